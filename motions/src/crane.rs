@@ -1,0 +1,282 @@
+//! The crane description: Denavit-Hartenberg links (paper Table I) and joint
+//! limits (Table II plus our acceleration limits), loaded from a TOML crane
+//! file and validated.
+//!
+//! The default crane is `motions/cranes/umea-lab.toml`, compiled in, so the
+//! paper's numbers live in exactly one place.
+
+use std::path::Path as FsPath;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::CraneError;
+use crate::JOINTS;
+
+/// Human-readable joint names, in joint order.
+pub const JOINT_NAMES: [&str; JOINTS] = [
+    "q1 (slew)",
+    "q2 (inner boom)",
+    "q3 (outer boom)",
+    "q4 (telescope)",
+];
+
+/// Unit of each joint's position (velocity and acceleration add /s and /s²).
+pub const JOINT_UNITS: [&str; JOINTS] = ["rad", "rad", "rad", "m"];
+
+/// The built-in crane file (paper Tables I and II).
+pub const DEFAULT_CRANE_TOML: &str = include_str!("../cranes/umea-lab.toml");
+
+/// Name of the built-in crane, usable as `crane = "umea-lab"` in a spec.
+pub const DEFAULT_CRANE_NAME: &str = "umea-lab";
+
+/// Kind of a joint in the DH chain.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JointKind {
+    /// θ_i = q_i + `theta`.
+    Revolute,
+    /// d_i = q_i + `d`.
+    Prismatic,
+}
+
+/// One row of the DH table, A_i = Rot_z(θ) Trans_z(d) Trans_x(a) Rot_x(α) (eq. 1).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DhLink {
+    /// Whether q_i adds to θ (revolute) or to d (prismatic).
+    pub joint: JointKind,
+    /// Joint angle θ_i, or its constant offset for a revolute joint [rad].
+    pub theta: f64,
+    /// Link offset d_i, or its constant offset for a prismatic joint [m].
+    pub d: f64,
+    /// Link length a_i [m].
+    pub a: f64,
+    /// Link twist α_i [rad].
+    pub alpha: f64,
+}
+
+/// Joint limits. Positions in rad (q1..q3) and m (q4); derivatives per second.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointLimits {
+    /// Lower position limit per joint (Table II, q_min).
+    pub q_min: [f64; JOINTS],
+    /// Upper position limit per joint (Table II, q_max).
+    pub q_max: [f64; JOINTS],
+    /// Lower (negative) velocity limit per joint (Table II, q̇_min).
+    pub qd_min: [f64; JOINTS],
+    /// Upper (positive) velocity limit per joint (Table II, q̇_max).
+    pub qd_max: [f64; JOINTS],
+    /// Symmetric acceleration limit |q̈| ≤ qdd_max per joint (our assumption,
+    /// not in the paper; see the crane file for the reasoning).
+    pub qdd_max: [f64; JOINTS],
+}
+
+/// A validated crane: name, DH chain and limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Crane {
+    /// Short identifier, e.g. `umea-lab`.
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// DH links, base to tip (exactly four).
+    pub links: Vec<DhLink>,
+    /// Joint limits.
+    pub limits: JointLimits,
+}
+
+impl Crane {
+    /// The paper's crane (Tables I and II, our acceleration limits).
+    pub fn umea_lab() -> Crane {
+        match Crane::from_toml_str(DEFAULT_CRANE_TOML, "<built-in umea-lab>") {
+            Ok(crane) => crane,
+            // The built-in file is tested (`default_crane_parses`); reaching
+            // this would be a build defect, not a user error.
+            Err(e) => unreachable!("built-in crane file is invalid: {e}"),
+        }
+    }
+
+    /// Parses and validates a crane from TOML text; `origin` names the source
+    /// in error messages.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Crane, CraneError> {
+        let crane: Crane = toml::from_str(text).map_err(|e| CraneError::Parse {
+            origin: origin.to_string(),
+            message: e.message().to_string(),
+            span: e.span().map(|s| line_col(text, s.start)),
+        })?;
+        crane
+            .validate()
+            .map_err(|(field, reason)| CraneError::Invalid {
+                origin: origin.to_string(),
+                field,
+                reason,
+            })?;
+        Ok(crane)
+    }
+
+    /// Reads a crane file.
+    pub fn from_file(path: &FsPath) -> Result<Crane, CraneError> {
+        let text = std::fs::read_to_string(path).map_err(|e| CraneError::Io {
+            origin: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        Crane::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Checks every number; returns (field, reason) of the first problem.
+    fn validate(&self) -> Result<(), (String, String)> {
+        if self.links.len() != JOINTS {
+            return Err((
+                "links".into(),
+                format!(
+                    "exactly {JOINTS} links are needed, found {}",
+                    self.links.len()
+                ),
+            ));
+        }
+        for (i, link) in self.links.iter().enumerate() {
+            for (name, v) in [
+                ("theta", link.theta),
+                ("d", link.d),
+                ("a", link.a),
+                ("alpha", link.alpha),
+            ] {
+                if !v.is_finite() {
+                    return Err((
+                        format!("links[{i}].{name}"),
+                        format!("must be finite, got {v}"),
+                    ));
+                }
+            }
+        }
+        let l = &self.limits;
+        for j in 0..JOINTS {
+            let checks = [
+                ("q_min", l.q_min[j]),
+                ("q_max", l.q_max[j]),
+                ("qd_min", l.qd_min[j]),
+                ("qd_max", l.qd_max[j]),
+                ("qdd_max", l.qdd_max[j]),
+            ];
+            for (name, v) in checks {
+                if !v.is_finite() {
+                    return Err((
+                        format!("limits.{name}[{j}]"),
+                        format!("must be finite, got {v}"),
+                    ));
+                }
+            }
+            if l.q_min[j] >= l.q_max[j] {
+                return Err((
+                    format!("limits.q_min[{j}]"),
+                    format!(
+                        "must be below limits.q_max[{j}] = {}, got {}",
+                        l.q_max[j], l.q_min[j]
+                    ),
+                ));
+            }
+            if l.qd_min[j] >= 0.0 {
+                return Err((
+                    format!("limits.qd_min[{j}]"),
+                    format!("must be negative, got {}", l.qd_min[j]),
+                ));
+            }
+            if l.qd_max[j] <= 0.0 {
+                return Err((
+                    format!("limits.qd_max[{j}]"),
+                    format!("must be positive, got {}", l.qd_max[j]),
+                ));
+            }
+            if l.qdd_max[j] <= 0.0 {
+                return Err((
+                    format!("limits.qdd_max[{j}]"),
+                    format!("must be positive, got {}", l.qdd_max[j]),
+                ));
+            }
+        }
+        crate::kinematics::check_structure(&self.links)
+    }
+}
+
+/// 1-based "line L, column C" of a byte offset, for error messages.
+pub(crate) fn line_col(text: &str, offset: usize) -> String {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |s| s.chars().count()) + 1;
+    format!("line {line}, column {col}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_crane_parses_with_table_values() {
+        let c = Crane::umea_lab();
+        assert_eq!(c.name, "umea-lab");
+        assert_eq!(c.links[0].d, 2.202);
+        assert_eq!(c.links[1].theta, 0.1192);
+        assert_eq!(c.links[1].a, 1.4);
+        assert_eq!(c.links[2].a, 0.104);
+        assert!((c.links[2].theta - (std::f64::consts::FRAC_PI_2 - 0.1192)).abs() < 1e-15);
+        assert_eq!(c.links[3].d, 1.813);
+        assert_eq!(c.limits.q_min, [-1.0, -0.45, -2.7, 0.0]);
+        assert_eq!(c.limits.q_max, [0.5, 1.37, -0.1, 1.55]);
+        assert_eq!(c.limits.qd_min, [-0.4, -0.16, -0.43, -0.67]);
+        assert_eq!(c.limits.qd_max, [0.4, 0.21, 0.39, 0.5]);
+    }
+
+    fn with_replaced(from: &str, to: &str) -> Result<Crane, CraneError> {
+        assert!(DEFAULT_CRANE_TOML.contains(from), "{from}");
+        Crane::from_toml_str(&DEFAULT_CRANE_TOML.replacen(from, to, 1), "test.toml")
+    }
+
+    #[test]
+    fn negative_velocity_limit_is_named() {
+        let e = with_replaced("qd_max = [0.4,", "qd_max = [-0.4,").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "test.toml: limits.qd_max[0]: must be positive, got -0.4"
+        );
+    }
+
+    #[test]
+    fn nan_is_rejected() {
+        let e = with_replaced("d = 2.202", "d = nan").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "test.toml: links[0].d: must be finite, got NaN"
+        );
+    }
+
+    #[test]
+    fn unknown_key_is_rejected_with_position() {
+        let e = with_replaced("[limits]", "[limits]\nq_mni = 1").unwrap_err();
+        let s = e.to_string();
+        assert!(s.starts_with("test.toml: line "), "{s}");
+        assert!(s.contains("unknown field `q_mni`"), "{s}");
+    }
+
+    #[test]
+    fn missing_limit_is_reported() {
+        let e = with_replaced("qdd_max = [0.5, 0.5, 1.0, 1.5]", "").unwrap_err();
+        assert!(e.to_string().contains("missing field `qdd_max`"), "{e}");
+    }
+
+    #[test]
+    fn inverted_position_limits_are_rejected() {
+        let e = with_replaced("q_min = [-1.0,", "q_min = [1.0,").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "test.toml: limits.q_min[0]: must be below limits.q_max[0] = 0.5, got 1"
+        );
+    }
+
+    #[test]
+    fn unsupported_structure_is_rejected() {
+        let e = with_replaced("alpha = 0.0", "alpha = 0.3").unwrap_err();
+        assert!(e.to_string().contains("links[1].alpha"), "{e}");
+    }
+}

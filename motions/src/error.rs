@@ -1,0 +1,190 @@
+//! Error types of the planner. Every variant names what went wrong, where
+//! (file and field, joint, or path parameter θ) and why, so that a CLI can
+//! print it as one line.
+
+use thiserror::Error;
+
+use crate::crane::JOINT_NAMES;
+
+/// A crane file could not be read or is invalid.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum CraneError {
+    /// The file could not be read.
+    #[error("{origin}: cannot read: {message}")]
+    Io {
+        /// File name.
+        origin: String,
+        /// Operating-system reason.
+        message: String,
+    },
+    /// The TOML is malformed, has an unknown key or misses a field.
+    #[error("{origin}: {}{message}", span.as_ref().map(|s| format!("{s}: ")).unwrap_or_default())]
+    Parse {
+        /// File name.
+        origin: String,
+        /// What the TOML reader reported.
+        message: String,
+        /// "line L, column C" where known.
+        span: Option<String>,
+    },
+    /// A value is out of its allowed range, or the DH chain is not of the
+    /// slew / boom / boom / telescope structure the inverse kinematics solves.
+    #[error("{origin}: {field}: {reason}")]
+    Invalid {
+        /// File name.
+        origin: String,
+        /// Dotted path of the offending field, e.g. `limits.qd_max[0]`.
+        field: String,
+        /// Why it is rejected.
+        reason: String,
+    },
+}
+
+/// Which side of a limit was crossed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bound {
+    /// Below the lower limit.
+    Min,
+    /// Above the upper limit.
+    Max,
+}
+
+impl std::fmt::Display for Bound {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Bound::Min => "below its minimum",
+            Bound::Max => "above its maximum",
+        })
+    }
+}
+
+/// Inverse kinematics failed for one boom-tip position.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum KinematicsError {
+    /// The point is outside the annulus the two booms can reach with this
+    /// telescope extension.
+    #[error(
+        "point is {distance:.4} m from the inner-boom pivot, outside the reach \
+         [{min:.4}, {max:.4}] m of the booms at this telescope extension"
+    )]
+    Unreachable {
+        /// Distance from the inner-boom pivot to the point [m].
+        distance: f64,
+        /// Smallest reachable distance [m].
+        min: f64,
+        /// Largest reachable distance [m].
+        max: f64,
+    },
+    /// The point is on the slew axis, where the slew angle is undefined.
+    #[error(
+        "point is on the slew axis (horizontal distance {radius:.2e} m): slew angle undefined"
+    )]
+    OnSlewAxis {
+        /// Horizontal distance from the slew axis [m].
+        radius: f64,
+    },
+    /// Every solution branch puts some joint outside its position limit; this
+    /// is the branch closest to the limits.
+    #[error(
+        "joint {} would be at {value:.4} {}, {bound} {limit} {}",
+        JOINT_NAMES[*joint], crate::crane::JOINT_UNITS[*joint], crate::crane::JOINT_UNITS[*joint]
+    )]
+    OutOfLimits {
+        /// Joint index 0..4.
+        joint: usize,
+        /// The joint value the nearest solution needs.
+        value: f64,
+        /// Which limit is crossed.
+        bound: Bound,
+        /// The limit value.
+        limit: f64,
+    },
+    /// The Jacobian of the boom joints q1..q3 is singular, so joint
+    /// velocities along the path are undefined (e.g. booms stretched straight).
+    #[error("the booms' Jacobian is singular here: joint velocities along the path are undefined")]
+    Singular,
+}
+
+/// A motion spec could not be read or is invalid.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SpecError {
+    /// The file could not be read.
+    #[error("{origin}: cannot read: {message}")]
+    Io {
+        /// File name.
+        origin: String,
+        /// Operating-system reason.
+        message: String,
+    },
+    /// Malformed TOML, an unknown key or kind, or a missing field.
+    #[error("{origin}: {}{message}", span.as_ref().map(|s| format!("{s}: ")).unwrap_or_default())]
+    Parse {
+        /// File name.
+        origin: String,
+        /// What the TOML reader reported.
+        message: String,
+        /// "line L, column C" where known.
+        span: Option<String>,
+    },
+    /// A value out of range (negative, NaN, empty, zero-length).
+    #[error("{origin}: {field}: {reason}")]
+    Invalid {
+        /// File name.
+        origin: String,
+        /// Dotted path of the offending field.
+        field: String,
+        /// Why it is rejected.
+        reason: String,
+    },
+    /// The crane file the spec names is invalid.
+    #[error(transparent)]
+    Crane(#[from] CraneError),
+}
+
+/// Planning failed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PlanError {
+    /// The path cannot be followed at parameter θ.
+    #[error("path infeasible at θ = {theta:.4}: {source}")]
+    Infeasible {
+        /// Path parameter where it fails (rad for the circle, m for the
+        /// parabola, m of chord length for a spline).
+        theta: f64,
+        /// Why.
+        source: KinematicsError,
+    },
+    /// No telescope profile the optimizer tried keeps every joint in its
+    /// limits along the whole path.
+    #[error(
+        "no feasible telescope profile found ({evaluations} evaluations); best attempt: {detail}"
+    )]
+    NoFeasibleTelescope {
+        /// Objective evaluations spent.
+        evaluations: usize,
+        /// The failure of the best candidate.
+        detail: String,
+    },
+    /// Time-optimal parameterization found no profile: the path cannot be
+    /// traversed (from rest to rest, if asked) within the limits.
+    #[error(
+        "no velocity profile satisfies the limits: the controllable set is empty at θ = {theta:.4}"
+    )]
+    NotControllable {
+        /// Path parameter where the set becomes empty.
+        theta: f64,
+    },
+    /// A rest-to-profile transition (Section V) respects the limits for no
+    /// duration tried.
+    #[error("the {which} transition from θ = {from:.4} to θ = {to:.4} violates the limits for every duration tried")]
+    TransitionInfeasible {
+        /// "start" or "stop".
+        which: &'static str,
+        /// Transition start parameter.
+        from: f64,
+        /// Transition end parameter.
+        to: f64,
+    },
+    /// The optimizer could not be configured (a bug in the options).
+    #[error("optimizer setup failed: {0}")]
+    Optimizer(String),
+}

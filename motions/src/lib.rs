@@ -1,0 +1,31 @@
+//! `crane-motions`: path-constrained, time-efficient motion planning for the
+//! 4-joint hydraulic forestry crane of Ortíz Morales et al. ("Steps in
+//! trajectory planning and controller design for a hydraulically driven crane
+//! with limited sensing").
+//!
+//! Pipeline (see [`plan::plan`]): crane model ([`crane`], [`kinematics`]) →
+//! tip path ([`path`]) → telescope redundancy ([`telescope`], [`optimize`]) →
+//! joint path and velocity envelope ([`joint_path`], [`envelope`]) → velocity
+//! profile ([`profile`]) and re-planning from rest ([`timeline`]) → sampled
+//! [`trajectory::Trajectory`], exported by [`output`] and drawn by [`plot`].
+#![forbid(unsafe_code)]
+
+pub mod crane;
+pub mod envelope;
+pub mod error;
+pub mod feasibility;
+pub mod joint_path;
+pub mod kinematics;
+pub mod optimize;
+pub mod output;
+pub mod path;
+pub mod plan;
+pub mod plot;
+pub mod profile;
+pub mod spec;
+pub mod telescope;
+pub mod timeline;
+pub mod trajectory;
+
+/// Number of joints: slew, inner boom, outer boom, telescope.
+pub const JOINTS: usize = crane_core::JOINT_COUNT;

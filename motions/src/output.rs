@@ -1,0 +1,263 @@
+//! Export of a plan: the trajectory JSON document (format in the README,
+//! "Trajectory JSON") and the human-readable summary the CLI prints.
+//! Files are written to a temporary sibling and renamed, so a failed write
+//! never leaves a half-written file behind under the requested name.
+
+use std::path::Path as FsPath;
+
+use serde::Serialize;
+
+use crate::crane::JOINT_NAMES;
+use crate::kinematics::JointVector;
+use crate::optimize::Objective;
+use crate::plan::{Plan, TransitionReport};
+use crate::spec::ProfileMethod;
+use crate::telescope::TelescopeProfile;
+use crate::trajectory::Trajectory;
+
+/// Identifies the document format.
+pub const TRAJECTORY_FORMAT: &str = "crane-motions/trajectory/v1";
+
+/// The limits the plan honoured.
+#[derive(Debug, Clone, Serialize)]
+pub struct LimitsDoc {
+    /// [rad, rad, rad, m].
+    pub q_min: JointVector,
+    /// [rad, rad, rad, m].
+    pub q_max: JointVector,
+    /// [rad/s, m/s].
+    pub qd_min: JointVector,
+    /// [rad/s, m/s].
+    pub qd_max: JointVector,
+    /// |q̈| limit [rad/s², m/s²]; absent when the plan used velocity limits only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub qdd_max: Option<JointVector>,
+}
+
+/// Summary figures of a plan.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// Motion duration, first to last sample [s].
+    pub duration_s: f64,
+    /// One revolution on the cyclic profile (periodic paths) [s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cycle_time_s: Option<f64>,
+    /// Revolutions (periodic paths).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub revolutions: Option<usize>,
+    /// ∫ dθ / envelope over one path domain [s].
+    pub envelope_time_s: f64,
+    /// Area under the envelope over one path domain.
+    pub envelope_area: f64,
+    /// `toppra` or `paper`.
+    pub profile_method: &'static str,
+    /// Starts and ends at rest.
+    pub start_from_rest: bool,
+    /// Objective used for the telescope, if optimized.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub objective: Option<Objective>,
+    /// Objective evaluations, if optimized.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub optimizer_evaluations: Option<usize>,
+    /// The telescope profile φ4.
+    pub telescope: TelescopeProfile,
+    /// Section-V transitions.
+    pub transitions: Vec<TransitionReport>,
+    /// Number of limit violations in the sampled trajectory.
+    pub violations: usize,
+    /// Planner remarks.
+    pub notes: Vec<String>,
+}
+
+/// The trajectory JSON document.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrajectoryDocument<'a> {
+    /// [`TRAJECTORY_FORMAT`].
+    pub format: &'static str,
+    /// Motion name.
+    pub name: &'a str,
+    /// Crane name.
+    pub crane: &'a str,
+    /// The samples (dt, t, theta, theta_dot, theta_ddot, q, qd, qdd, tip).
+    #[serde(flatten)]
+    pub trajectory: &'a Trajectory,
+    /// Limits honoured.
+    pub limits: LimitsDoc,
+    /// Summary.
+    pub summary: Summary,
+}
+
+/// Writing an output file failed.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: cannot write: {message}")]
+pub struct OutputError {
+    /// File.
+    pub path: String,
+    /// Reason.
+    pub message: String,
+}
+
+impl Plan {
+    /// The summary figures.
+    pub fn summary(&self) -> Summary {
+        Summary {
+            duration_s: self.trajectory.duration(),
+            cycle_time_s: self.cycle_time_s,
+            revolutions: self
+                .spec
+                .path
+                .is_periodic()
+                .then_some(self.spec.motion.revolutions),
+            envelope_time_s: self.envelope_time_s,
+            envelope_area: self.envelope_area,
+            profile_method: match self.spec.profile.method {
+                ProfileMethod::Toppra => "toppra",
+                ProfileMethod::Paper => "paper",
+            },
+            start_from_rest: self.spec.motion.start_from_rest,
+            objective: self
+                .optimization
+                .as_ref()
+                .map(|_| self.spec.optimizer.objective),
+            optimizer_evaluations: self.optimization.as_ref().map(|o| o.evaluations),
+            telescope: self.telescope.clone(),
+            transitions: self.transitions.clone(),
+            violations: self.violations.len(),
+            notes: self.notes.clone(),
+        }
+    }
+
+    /// The JSON document.
+    pub fn document(&self) -> TrajectoryDocument<'_> {
+        let l = &self.spec.crane.limits;
+        TrajectoryDocument {
+            format: TRAJECTORY_FORMAT,
+            name: &self.spec.name,
+            crane: &self.spec.crane.name,
+            trajectory: &self.trajectory,
+            limits: LimitsDoc {
+                q_min: l.q_min,
+                q_max: l.q_max,
+                qd_min: l.qd_min,
+                qd_max: l.qd_max,
+                qdd_max: self.spec.profile.acceleration_limits.then_some(l.qdd_max),
+            },
+            summary: self.summary(),
+        }
+    }
+
+    /// Human-readable summary, one fact per line.
+    pub fn summary_lines(&self) -> Vec<String> {
+        let s = self.summary();
+        let unit = self.spec.path.theta_unit();
+        let mut out = vec![format!(
+            "{}: {} profile, {} samples at {} s",
+            self.spec.name,
+            s.profile_method,
+            self.trajectory.t.len(),
+            self.trajectory.dt
+        )];
+        out.push(format!("  duration            {:.3} s", s.duration_s));
+        if let (Some(c), Some(r)) = (s.cycle_time_s, s.revolutions) {
+            out.push(format!(
+                "  cycle time          {c:.3} s per revolution ({r} revolutions)"
+            ));
+        }
+        out.push(format!(
+            "  envelope time       {:.3} s (∫dθ/envelope, one pass)",
+            s.envelope_time_s
+        ));
+        out.push(format!(
+            "  envelope area       {:.4} {unit}²/s",
+            s.envelope_area
+        ));
+        if let (Some(o), Some(e)) = (s.objective, s.optimizer_evaluations) {
+            out.push(format!(
+                "  telescope           optimized for {o:?} objective, {e} evaluations"
+            ));
+        }
+        out.push(format!(
+            "  telescope profile   {}",
+            telescope_text(&s.telescope)
+        ));
+        for t in &s.transitions {
+            out.push(format!(
+                "  {} transition    joins at θ = {:.4} {unit}, {:.3} s (profile: {:.3} s)",
+                t.which, t.theta_join, t.duration_s, t.profile_time_s
+            ));
+        }
+        let minmax = |j: usize| {
+            let (lo, hi) = self
+                .trajectory
+                .q
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), q| {
+                    (a.min(q[j]), b.max(q[j]))
+                });
+            format!("[{lo:.4}, {hi:.4}]")
+        };
+        for (j, name) in JOINT_NAMES.iter().enumerate() {
+            out.push(format!("  {name:<17}   range {}", minmax(j)));
+        }
+        out.push(format!("  limit violations    {}", s.violations));
+        for v in self.violations.iter().take(10) {
+            out.push(format!("    {v}"));
+        }
+        for n in &s.notes {
+            out.push(format!("  note: {n}"));
+        }
+        out
+    }
+
+    /// Writes the JSON document to `path`.
+    pub fn write_json(&self, path: &FsPath) -> Result<(), OutputError> {
+        let text = serde_json::to_string(&self.document()).map_err(|e| OutputError {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        write_atomically(path, text.as_bytes())
+    }
+}
+
+/// φ4 as one line.
+pub fn telescope_text(t: &TelescopeProfile) -> String {
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|c| format!("{c:.4}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    match t {
+        TelescopeProfile::Constant { value } => format!("constant {value:.4} m"),
+        TelescopeProfile::Fourier { mean, cos, sin } => {
+            format!(
+                "Fourier mean {mean:.4} m, cos [{}], sin [{}]",
+                list(cos),
+                list(sin)
+            )
+        }
+        TelescopeProfile::Bezier { points, .. } => format!("Bezier points [{}] m", list(points)),
+    }
+}
+
+/// Writes `bytes` to a temporary file beside `path` and renames it over
+/// `path`.
+pub fn write_atomically(path: &FsPath, bytes: &[u8]) -> Result<(), OutputError> {
+    let err = |e: std::io::Error| OutputError {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let name = path.file_name().ok_or_else(|| OutputError {
+        path: path.display().to_string(),
+        message: "not a file name".into(),
+    })?;
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(".tmp");
+    let tmp = path.with_file_name(tmp_name);
+    std::fs::write(&tmp, bytes).map_err(err)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        err(e)
+    })
+}

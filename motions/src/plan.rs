@@ -1,0 +1,380 @@
+//! The planning pipeline, spec to trajectory:
+//! 1. the telescope profile φ4 (fixed, or optimized: Section IV-B);
+//! 2. the joint path Φ(θ) on a fine grid, with position limits checked at
+//!    every grid θ (eq. 9), and the velocity envelope (eq. 11);
+//! 3. the velocity profile: time-optimal (TOPP-RA) with rest-to-rest
+//!    boundary conditions, or the paper's smooth profile joined to rest by the
+//!    quintic transitions of Section V (eqs. 16–17);
+//! 4. the trajectory sampled at the controller period, and its validation.
+//!
+//! Periodic paths (the circle) are unrolled over the requested number of
+//! revolutions: θ ∈ [θ0, θ0 + 2π·n].
+
+use serde::Serialize;
+
+use crate::envelope::{area, envelope, traversal_time, EnvelopePoint};
+use crate::error::PlanError;
+use crate::joint_path::{JointPath, JointPoint};
+use crate::optimize::{optimize_telescope, OptimizedTelescope};
+use crate::profile::{paper_profile, time_optimal_profile, Boundary, PhaseProfile, ToppraSettings};
+use crate::spec::{MotionSpec, ProfileMethod};
+use crate::telescope::TelescopeProfile;
+use crate::timeline::{PathState, Piece, Quintic, Timeline};
+use crate::trajectory::{Trajectory, Violation};
+
+/// How a Section-V transition was fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TransitionReport {
+    /// "start" or "stop".
+    pub which: &'static str,
+    /// θ where it leaves or joins the profile (eq. 16).
+    pub theta_join: f64,
+    /// The duration the original profile takes over the same stretch [s]
+    /// (the paper's choice of transition time).
+    pub profile_time_s: f64,
+    /// The duration used [s]; differs from `profile_time_s` when that one
+    /// violates a limit (see `notes`).
+    pub duration_s: f64,
+}
+
+/// A planned motion with everything an engineer needs to trust it.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The spec it was planned from.
+    pub spec: MotionSpec,
+    /// The telescope profile used.
+    pub telescope: TelescopeProfile,
+    /// The optimization result, when the coefficients were optimized.
+    pub optimization: Option<OptimizedTelescope>,
+    /// The joint path on the fine grid over one path domain (one revolution).
+    pub joint_grid: Vec<JointPoint>,
+    /// The velocity envelope on that grid.
+    pub envelope: Vec<EnvelopePoint>,
+    /// The profile the motion cruises on, over one path domain: the paper's
+    /// curve, or for TOPP-RA on a periodic path the cyclic profile (a middle
+    /// revolution of a free-boundary three-revolution solution), or for
+    /// TOPP-RA on an open path the whole rest-to-rest profile.
+    pub cruise: PhaseProfile,
+    /// θ(t) of the whole motion.
+    pub timeline: Timeline,
+    /// The Section-V transitions (paper method, from rest only).
+    pub transitions: Vec<TransitionReport>,
+    /// Time of one revolution on the cyclic profile (periodic paths) [s].
+    pub cycle_time_s: Option<f64>,
+    /// ∫ dθ/envelope over one path domain: the velocity-limited minimum [s].
+    pub envelope_time_s: f64,
+    /// Area under the envelope over one path domain.
+    pub envelope_area: f64,
+    /// The sampled trajectory.
+    pub trajectory: Trajectory,
+    /// Limit violations found by the validation pass (empty when valid).
+    pub violations: Vec<Violation>,
+    /// Adjustments and remarks made while planning.
+    pub notes: Vec<String>,
+}
+
+fn grid(domain: (f64, f64), points: usize) -> Vec<f64> {
+    (0..points)
+        .map(|i| domain.0 + (domain.1 - domain.0) * i as f64 / (points - 1) as f64)
+        .collect()
+}
+
+/// The telescope profile of a spec: its fixed coefficients, or optimized.
+pub fn telescope_for(
+    spec: &MotionSpec,
+) -> Result<(TelescopeProfile, Option<OptimizedTelescope>), PlanError> {
+    match &spec.telescope_coefficients {
+        Some(c) => Ok((spec.telescope.profile(c, spec.path.domain()), None)),
+        None => {
+            let opt = optimize_telescope(&spec.crane, &spec.path, spec.telescope, spec.optimizer)?;
+            Ok((opt.profile.clone(), Some(opt)))
+        }
+    }
+}
+
+/// Repeats one revolution's grid points `revolutions` times, shifting θ.
+fn unroll(points: &[JointPoint], revolutions: usize, period: f64) -> Vec<JointPoint> {
+    let per_rev = points.len() - 1;
+    let mut out = Vec::with_capacity(per_rev * revolutions + 1);
+    for r in 0..revolutions {
+        for p in &points[..per_rev] {
+            out.push(JointPoint {
+                theta: p.theta + period * r as f64,
+                ..*p
+            });
+        }
+    }
+    let last = points[per_rev];
+    out.push(JointPoint {
+        theta: last.theta + period * (revolutions - 1) as f64,
+        ..last
+    });
+    out
+}
+
+/// Plans a spec.
+pub fn plan(spec: &MotionSpec) -> Result<Plan, PlanError> {
+    let (telescope, optimization) = telescope_for(spec)?;
+    plan_with_telescope(spec, telescope, optimization)
+}
+
+/// Plans a spec with a given telescope profile.
+pub fn plan_with_telescope(
+    spec: &MotionSpec,
+    telescope: TelescopeProfile,
+    optimization: Option<OptimizedTelescope>,
+) -> Result<Plan, PlanError> {
+    let crane = &spec.crane;
+    let limits = &crane.limits;
+    let jp = JointPath {
+        crane,
+        path: &spec.path,
+        telescope: &telescope,
+    };
+    let domain = spec.path.domain();
+    let span = domain.1 - domain.0;
+    let n = spec.profile.grid_points;
+    let joint_grid = jp.sample(&grid(domain, n), true)?;
+    let env = envelope(&joint_grid, limits);
+    let envelope_time_s = traversal_time(&env);
+    let envelope_area = area(&env);
+    let periodic = spec.path.is_periodic();
+    let revolutions = if periodic { spec.motion.revolutions } else { 1 };
+    let motion_points = unroll(&joint_grid, revolutions, span);
+    let rest = spec.motion.start_from_rest;
+    let boundary = if rest { Boundary::Rest } else { Boundary::Free };
+    let toppra = |points: &[JointPoint], start, end| {
+        time_optimal_profile(
+            points,
+            limits,
+            ToppraSettings {
+                acceleration_limits: spec.profile.acceleration_limits,
+                limit_fraction: spec.profile.limit_fraction,
+                start,
+                end,
+            },
+        )
+    };
+    let mut notes = Vec::new();
+    let mut transitions = Vec::new();
+    let (cruise, timeline) = match spec.profile.method {
+        ProfileMethod::Toppra => {
+            let full = toppra(&motion_points, boundary, boundary)?;
+            let times = full
+                .times()
+                .ok_or(PlanError::NotControllable { theta: domain.0 })?;
+            let cruise = if periodic {
+                // The cyclic profile: the middle revolution of a free-boundary
+                // solution over three revolutions.
+                let three = unroll(&joint_grid, 3, span);
+                let free = toppra(&three, Boundary::Free, Boundary::Free)?;
+                PhaseProfile {
+                    theta: joint_grid.iter().map(|p| p.theta).collect(),
+                    x: free.x[n - 1..2 * n - 1].to_vec(),
+                }
+            } else {
+                full.clone()
+            };
+            (
+                cruise,
+                Timeline {
+                    pieces: vec![Piece::Profile {
+                        profile: full,
+                        times,
+                    }],
+                },
+            )
+        }
+        ProfileMethod::Paper => {
+            let values: Vec<f64> = env.iter().map(|e| e.value).collect();
+            let thetas: Vec<f64> = joint_grid.iter().map(|p| p.theta).collect();
+            let cruise = paper_profile(&thetas, &values, spec.profile.paper_fraction, periodic);
+            let per_rev = n - 1;
+            let mut x = Vec::with_capacity(per_rev * revolutions + 1);
+            for _ in 0..revolutions {
+                x.extend_from_slice(&cruise.x[..per_rev]);
+            }
+            x.push(cruise.x[per_rev]);
+            let full = PhaseProfile {
+                theta: motion_points.iter().map(|p| p.theta).collect(),
+                x,
+            };
+            let timeline = if rest {
+                paper_timeline_from_rest(spec, &jp, &full, &mut transitions, &mut notes)?
+            } else {
+                let times = full
+                    .times()
+                    .ok_or(PlanError::NotControllable { theta: domain.0 })?;
+                Timeline {
+                    pieces: vec![Piece::Profile {
+                        profile: full,
+                        times,
+                    }],
+                }
+            };
+            (cruise, timeline)
+        }
+    };
+    let cycle_time_s = if periodic {
+        cruise.times().and_then(|t| t.last().copied())
+    } else {
+        None
+    };
+    let trajectory = Trajectory::sample(&timeline, &jp, spec.motion.sample_period_s)?;
+    let accel = spec.profile.acceleration_limits;
+    let violations = trajectory.validate(limits, accel);
+    if spec.profile.method == ProfileMethod::Paper && !accel {
+        notes.push(
+            "velocity limits only (the paper's setting): joint accelerations are not limited"
+                .into(),
+        );
+    }
+    Ok(Plan {
+        spec: spec.clone(),
+        telescope,
+        optimization,
+        joint_grid,
+        envelope: env,
+        cruise,
+        timeline,
+        transitions,
+        cycle_time_s,
+        envelope_time_s,
+        envelope_area,
+        trajectory,
+        violations,
+        notes,
+    })
+}
+
+/// Whether a transition quintic keeps θ̇ ≥ 0 and every joint within its
+/// velocity (and, if enabled, acceleration) limits; checked at 400 instants.
+fn transition_respects_limits(quintic: &Quintic, jp: &JointPath<'_>, accel: bool) -> bool {
+    let limits = &jp.crane.limits;
+    let mut near = None;
+    (0..=400).all(|k| {
+        let s = quintic.eval(quintic.duration * k as f64 / 400.0);
+        if s.theta_dot < -1e-9 {
+            return false;
+        }
+        let Ok(p) = jp.eval(s.theta, near.as_ref(), true) else {
+            return false;
+        };
+        near = Some(p.q);
+        (0..crate::JOINTS).all(|j| {
+            let qd = p.dq[j] * s.theta_dot;
+            let qdd = p.dq[j] * s.theta_ddot + p.ddq[j] * s.theta_dot * s.theta_dot;
+            let v_ok =
+                qd >= limits.qd_min[j] * (1.0 + 1e-9) && qd <= limits.qd_max[j] * (1.0 + 1e-9);
+            v_ok && (!accel || qdd.abs() <= limits.qdd_max[j] * (1.0 + 1e-9))
+        })
+    })
+}
+
+/// Fits a transition quintic (Section V): the paper's duration (the time the
+/// profile takes over the same stretch) when it respects the limits, else the
+/// shortest duration from 0.5× to 4× that one (in 1% steps, longer first)
+/// that does.
+fn fit_transition(
+    which: &'static str,
+    start: PathState,
+    end: PathState,
+    profile_time: f64,
+    jp: &JointPath<'_>,
+    accel: bool,
+) -> Result<(Quintic, f64), PlanError> {
+    let candidates = (0..=300)
+        .map(|k| profile_time * (1.0 + 0.01 * k as f64))
+        .chain((1..=50).map(|k| profile_time * (1.0 - 0.01 * k as f64)));
+    for duration in candidates {
+        let q = Quintic::new(start, end, duration);
+        if transition_respects_limits(&q, jp, accel) {
+            return Ok((q, duration));
+        }
+    }
+    Err(PlanError::TransitionInfeasible {
+        which,
+        from: start.theta,
+        to: end.theta,
+    })
+}
+
+/// The paper's motion: quintic from rest to the profile at 5% of the span
+/// (eq. 16), the profile, and a quintic from the profile at 95% of the last
+/// span to rest.
+fn paper_timeline_from_rest(
+    spec: &MotionSpec,
+    jp: &JointPath<'_>,
+    full: &PhaseProfile,
+    transitions: &mut Vec<TransitionReport>,
+    notes: &mut Vec<String>,
+) -> Result<Timeline, PlanError> {
+    let n_full = full.theta.len();
+    let per_span = spec.profile.grid_points - 1;
+    let k = ((spec.motion.transition_fraction * per_span as f64).round() as usize).max(1);
+    let (i0, i1) = (k, n_full - 1 - k);
+    let times = full.times().ok_or(PlanError::NotControllable {
+        theta: full.theta[0],
+    })?;
+    let accel_at = |i: usize| {
+        (full.x[i + 1] - full.x[i - 1]) / (2.0 * (full.theta[i + 1] - full.theta[i - 1]))
+    };
+    let join_start = PathState {
+        theta: full.theta[i0],
+        theta_dot: full.speed(i0),
+        theta_ddot: accel_at(i0),
+    };
+    let join_end = PathState {
+        theta: full.theta[i1],
+        theta_dot: full.speed(i1),
+        theta_ddot: accel_at(i1),
+    };
+    let rest_start = PathState {
+        theta: full.theta[0],
+        theta_dot: 0.0,
+        theta_ddot: 0.0,
+    };
+    let rest_end = PathState {
+        theta: full.theta[n_full - 1],
+        ..rest_start
+    };
+    let accel = spec.profile.acceleration_limits;
+    let t_start = times[i0];
+    let t_stop = times[n_full - 1] - times[i1];
+    let (q_start, d_start) = fit_transition("start", rest_start, join_start, t_start, jp, accel)?;
+    let (q_stop, d_stop) = fit_transition("stop", join_end, rest_end, t_stop, jp, accel)?;
+    for (which, theta, t0, d) in [
+        ("start", join_start.theta, t_start, d_start),
+        ("stop", join_end.theta, t_stop, d_stop),
+    ] {
+        transitions.push(TransitionReport {
+            which,
+            theta_join: theta,
+            profile_time_s: t0,
+            duration_s: d,
+        });
+        if (d - t0).abs() > 1e-12 {
+            notes.push(format!(
+                "{which} transition: the paper's duration {t0:.3} s (the profile's time over the same \
+                 stretch) violates a limit; adjusted to {d:.3} s"
+            ));
+        }
+    }
+    let cruise = PhaseProfile {
+        theta: full.theta[i0..=i1].to_vec(),
+        x: full.x[i0..=i1].to_vec(),
+    };
+    let cruise_times = cruise.times().ok_or(PlanError::NotControllable {
+        theta: cruise.theta[0],
+    })?;
+    Ok(Timeline {
+        pieces: vec![
+            Piece::Quintic(q_start),
+            Piece::Profile {
+                profile: cruise,
+                times: cruise_times,
+            },
+            Piece::Quintic(q_stop),
+        ],
+    })
+}

@@ -1,0 +1,479 @@
+//! Velocity profiles θ̇ = f(θ) in the phase plane (eqs. 12–13).
+//!
+//! A profile is stored on a θ grid as x_i = θ̇_i²; between grid points θ̈ is
+//! constant (x is linear in θ, since dx/dθ = 2θ̈), which makes the time of a
+//! segment exact: Δt = 2Δθ / (θ̇_i + θ̇_{i+1}).
+//!
+//! Two constructions:
+//! - [`paper_profile`]: the paper's smooth curve under the envelope, at a
+//!   fraction (default 90%) of it, velocity limits only;
+//! - [`time_optimal_profile`]: time-optimal under joint velocity and
+//!   acceleration limits by reachability analysis (TOPP-RA, Pham & Pham
+//!   2018): a backward pass computes the controllable set of θ̇² at every grid
+//!   point, a forward pass takes the largest admissible θ̈ that stays in it.
+//!   Constraints are imposed at both ends of each segment (the "first-order
+//!   interpolation" scheme), so they hold at every grid point.
+
+use serde::Serialize;
+
+use crate::crane::JointLimits;
+use crate::envelope::ENVELOPE_CAP;
+use crate::error::PlanError;
+use crate::joint_path::JointPoint;
+use crate::JOINTS;
+
+/// A velocity profile on a θ grid.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PhaseProfile {
+    /// Grid of the path parameter, increasing.
+    pub theta: Vec<f64>,
+    /// θ̇² at each grid point.
+    pub x: Vec<f64>,
+}
+
+impl PhaseProfile {
+    /// θ̇ at grid point i.
+    pub fn speed(&self, i: usize) -> f64 {
+        self.x[i].max(0.0).sqrt()
+    }
+
+    /// θ̈ on segment i (constant): (x_{i+1} − x_i) / (2Δθ).
+    pub fn acceleration(&self, i: usize) -> f64 {
+        (self.x[i + 1] - self.x[i]) / (2.0 * (self.theta[i + 1] - self.theta[i]))
+    }
+
+    /// Time at each grid point from the first [s]; `None` if the profile
+    /// stops (θ̇ = 0 at both ends of a segment) before the end.
+    pub fn times(&self) -> Option<Vec<f64>> {
+        let mut t = Vec::with_capacity(self.theta.len());
+        t.push(0.0);
+        for i in 0..self.theta.len() - 1 {
+            let v = self.speed(i) + self.speed(i + 1);
+            if v <= 1e-12 {
+                return None;
+            }
+            t.push(t[i] + 2.0 * (self.theta[i + 1] - self.theta[i]) / v);
+        }
+        Some(t)
+    }
+
+    /// θ̇ at any θ in the grid's range (x interpolated linearly, exact for
+    /// this representation).
+    pub fn speed_at(&self, theta: f64) -> f64 {
+        let n = self.theta.len();
+        let i = self.theta[1..n - 1].partition_point(|&t| t <= theta);
+        let w = ((theta - self.theta[i]) / (self.theta[i + 1] - self.theta[i])).clamp(0.0, 1.0);
+        ((1.0 - w) * self.x[i] + w * self.x[i + 1]).max(0.0).sqrt()
+    }
+
+    /// θ̈ at any θ in the grid's range (the segment's constant value).
+    pub fn acceleration_at(&self, theta: f64) -> f64 {
+        let n = self.theta.len();
+        let i = self.theta[1..n - 1].partition_point(|&t| t <= theta);
+        self.acceleration(i)
+    }
+}
+
+/// Gaussian blur with edge replication (open) or wrap-around (periodic).
+fn blur(values: &[f64], sigma_points: f64, periodic: bool) -> Vec<f64> {
+    let n = values.len() as isize;
+    let half = (3.0 * sigma_points).ceil() as isize;
+    let kernel: Vec<f64> = (-half..=half)
+        .map(|k| (-0.5 * (k as f64 / sigma_points).powi(2)).exp())
+        .collect();
+    let norm: f64 = kernel.iter().sum();
+    (0..n)
+        .map(|i| {
+            (-half..=half)
+                .zip(&kernel)
+                .map(|(k, w)| {
+                    let j = i + k;
+                    let j = if periodic {
+                        // the last grid point repeats the first on a closed path
+                        j.rem_euclid(n - 1)
+                    } else {
+                        j.clamp(0, n - 1)
+                    };
+                    w * values[j as usize]
+                })
+                .sum::<f64>()
+                / norm
+        })
+        .collect()
+}
+
+/// The paper's profile (Section IV-B): a smooth curve below `fraction` of the
+/// envelope `envelope[i]` on grid `theta`, which on an open path starts and
+/// ends at `fraction` of the envelope there.
+///
+/// Construction: g = fraction·envelope; iterate f ← min(g, blur(f)) until it
+/// settles (a curve that touches g only where g is lowest and is smooth
+/// elsewhere), then blur once more and scale down so that f ≤ g everywhere.
+/// The blur width is 2% of the grid.
+pub fn paper_profile(
+    theta: &[f64],
+    envelope: &[f64],
+    fraction: f64,
+    periodic: bool,
+) -> PhaseProfile {
+    let g: Vec<f64> = envelope
+        .iter()
+        .map(|e| fraction * e.min(ENVELOPE_CAP))
+        .collect();
+    let sigma = (0.02 * theta.len() as f64).max(1.0);
+    let mut f = g.clone();
+    for _ in 0..60 {
+        f = blur(&f, sigma, periodic)
+            .iter()
+            .zip(&g)
+            .map(|(a, b)| a.min(*b))
+            .collect();
+    }
+    let mut smooth = blur(&f, sigma, periodic);
+    let scale = smooth
+        .iter()
+        .zip(&g)
+        .map(|(s, b)| if *s > 0.0 { b / s } else { 1.0 })
+        .fold(1.0f64, f64::min);
+    for s in &mut smooth {
+        *s *= scale;
+    }
+    if !periodic {
+        // Pin the ends exactly at fraction·envelope (the paper's initial and
+        // ending points); the blur leaves them within a fraction of a percent.
+        let last = smooth.len() - 1;
+        smooth[0] = smooth[0].min(g[0]);
+        smooth[last] = smooth[last].min(g[last]);
+    }
+    PhaseProfile {
+        theta: theta.to_vec(),
+        x: smooth.iter().map(|v| v * v).collect(),
+    }
+}
+
+/// Boundary condition of the time-optimal profile at one end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Boundary {
+    /// θ̇ = 0.
+    Rest,
+    /// As fast as the limits allow.
+    Free,
+}
+
+/// Settings of the time-optimal parameterization.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ToppraSettings {
+    /// Whether joint acceleration limits apply (else velocity limits only).
+    pub acceleration_limits: bool,
+    /// Fraction of each velocity and acceleration limit that the profile may
+    /// use (1 = all of it; slightly less leaves room for the errors of
+    /// sampling at the controller period).
+    pub limit_fraction: f64,
+    /// Start condition.
+    pub start: Boundary,
+    /// End condition.
+    pub end: Boundary,
+}
+
+/// Bound on |θ̈| when no constraint limits it (velocity-only setting).
+const MAX_PATH_ACCELERATION: f64 = 1e4;
+
+/// One half-plane g_x·x + g_u·u ≤ h in the (x = θ̇², u = θ̈) plane.
+#[derive(Debug, Clone, Copy)]
+struct Row {
+    gx: f64,
+    gu: f64,
+    h: f64,
+}
+
+/// Maximizes c·(x, u) over the polygon of `rows` by vertex enumeration (the
+/// polygons here have at most ~20 edges). `None` if empty.
+fn lp2(rows: &[Row], cx: f64, cu: f64) -> Option<(f64, f64)> {
+    let mut best: Option<(f64, f64, f64)> = None;
+    for (i, a) in rows.iter().enumerate() {
+        for b in &rows[i + 1..] {
+            let det = a.gx * b.gu - a.gu * b.gx;
+            if det.abs() < 1e-14 * (a.gx.abs() + a.gu.abs()) * (b.gx.abs() + b.gu.abs()) {
+                continue;
+            }
+            let x = (a.h * b.gu - a.gu * b.h) / det;
+            let u = (a.gx * b.h - a.h * b.gx) / det;
+            let feasible = rows
+                .iter()
+                .all(|r| r.gx * x + r.gu * u <= r.h + 1e-9 * (1.0 + r.h.abs()));
+            if feasible {
+                let value = cx * x + cu * u;
+                if best.is_none_or(|(v, _, _)| value > v) {
+                    best = Some((value, x, u));
+                }
+            }
+        }
+    }
+    best.map(|(_, x, u)| (x, u))
+}
+
+/// Constraint rows on (x_i, u_i) for segment i → i+1 (or the single point i
+/// when it is the last one), excluding the next-set bounds.
+fn segment_rows(
+    points: &[JointPoint],
+    i: usize,
+    xv: &[f64],
+    limits: &JointLimits,
+    settings: &ToppraSettings,
+) -> Vec<Row> {
+    let mut rows = vec![
+        Row {
+            gx: -1.0,
+            gu: 0.0,
+            h: 0.0,
+        },
+        Row {
+            gx: 1.0,
+            gu: 0.0,
+            h: xv[i],
+        },
+        Row {
+            gx: 0.0,
+            gu: 1.0,
+            h: MAX_PATH_ACCELERATION,
+        },
+        Row {
+            gx: 0.0,
+            gu: -1.0,
+            h: MAX_PATH_ACCELERATION,
+        },
+    ];
+    if settings.acceleration_limits {
+        let delta = points.get(i + 1).map(|p| p.theta - points[i].theta);
+        for j in 0..JOINTS {
+            let amax = settings.limit_fraction * limits.qdd_max[j];
+            // q̈_j = φ'_j·u + φ''_j·x at θ_i …
+            let (a, b) = (points[i].dq[j], points[i].ddq[j]);
+            let mut pairs = vec![(b, a)];
+            // … and at θ_{i+1}, where x_{i+1} = x + 2Δ·u.
+            if let Some(d) = delta {
+                let (a1, b1) = (points[i + 1].dq[j], points[i + 1].ddq[j]);
+                pairs.push((b1, a1 + 2.0 * d * b1));
+            }
+            for (gx, gu) in pairs {
+                if gx.abs() + gu.abs() > 1e-12 {
+                    rows.push(Row { gx, gu, h: amax });
+                    rows.push(Row {
+                        gx: -gx,
+                        gu: -gu,
+                        h: amax,
+                    });
+                }
+            }
+        }
+    }
+    rows
+}
+
+/// Squared envelope per grid point, scaled by the limit fraction.
+fn squared_speed_limits(points: &[JointPoint], limits: &JointLimits, fraction: f64) -> Vec<f64> {
+    points
+        .iter()
+        .map(|p| {
+            let e = crate::envelope::envelope_at(p, limits)
+                .value
+                .min(ENVELOPE_CAP);
+            (fraction * e).powi(2)
+        })
+        .collect()
+}
+
+/// Time-optimal θ̇(θ) along `points` (a grid with Φ' and Φ'') under the
+/// crane's limits, by reachability analysis.
+pub fn time_optimal_profile(
+    points: &[JointPoint],
+    limits: &JointLimits,
+    settings: ToppraSettings,
+) -> Result<PhaseProfile, PlanError> {
+    let n = points.len();
+    let xv = squared_speed_limits(points, limits, settings.limit_fraction);
+    // Backward pass: controllable sets K_i = [lo_i, hi_i] of x_i.
+    let mut sets = vec![(0.0, 0.0); n];
+    sets[n - 1] = match settings.end {
+        Boundary::Rest => (0.0, 0.0),
+        Boundary::Free => (0.0, xv[n - 1]),
+    };
+    let mut rows_cache: Vec<Vec<Row>> = Vec::with_capacity(n);
+    for i in 0..n {
+        rows_cache.push(segment_rows(points, i, &xv, limits, &settings));
+    }
+    for i in (0..n - 1).rev() {
+        let delta = points[i + 1].theta - points[i].theta;
+        let (lo, hi) = sets[i + 1];
+        let mut rows = rows_cache[i].clone();
+        rows.push(Row {
+            gx: 1.0,
+            gu: 2.0 * delta,
+            h: hi,
+        });
+        rows.push(Row {
+            gx: -1.0,
+            gu: -2.0 * delta,
+            h: -lo,
+        });
+        let top = lp2(&rows, 1.0, 0.0);
+        let bottom = lp2(&rows, -1.0, 0.0);
+        match (bottom, top) {
+            (Some((xl, _)), Some((xh, _))) => sets[i] = (xl.max(0.0), xh.max(0.0)),
+            _ => {
+                return Err(PlanError::NotControllable {
+                    theta: points[i].theta,
+                })
+            }
+        }
+    }
+    // Forward pass: greedy largest θ̈ that keeps x in the controllable sets.
+    let mut x = vec![0.0; n];
+    x[0] = match settings.start {
+        Boundary::Rest => {
+            if sets[0].0 > 1e-12 {
+                return Err(PlanError::NotControllable {
+                    theta: points[0].theta,
+                });
+            }
+            0.0
+        }
+        Boundary::Free => sets[0].1,
+    };
+    for i in 0..n - 1 {
+        let delta = points[i + 1].theta - points[i].theta;
+        let (lo, hi) = sets[i + 1];
+        let mut upper = (hi - x[i]) / (2.0 * delta);
+        let mut lower = (lo - x[i]) / (2.0 * delta);
+        for r in &rows_cache[i] {
+            let slack = r.h - r.gx * x[i];
+            if r.gu > 0.0 {
+                upper = upper.min(slack / r.gu);
+            } else if r.gu < 0.0 {
+                lower = lower.max(slack / r.gu);
+            }
+        }
+        // Rounding can leave lower a hair above upper; the controllable set
+        // guarantees a solution exists, so take the upper bound and clamp.
+        let u = if upper >= lower {
+            upper
+        } else {
+            0.5 * (upper + lower)
+        };
+        x[i + 1] = (x[i] + 2.0 * delta * u).clamp(lo, hi);
+    }
+    Ok(PhaseProfile {
+        theta: points.iter().map(|p| p.theta).collect(),
+        x,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A straight joint path q = [0, θ, 0, 0] (φ' = [0,1,0,0], φ'' = 0): the
+    /// time-optimal rest-to-rest profile is bang-coast-bang with the inner
+    /// boom's limits, whose duration is known in closed form.
+    #[test]
+    fn straight_line_is_bang_coast_bang() {
+        let limits = crate::crane::Crane::umea_lab().limits;
+        let length = 1.0;
+        let n = 2001;
+        let points: Vec<JointPoint> = (0..n)
+            .map(|i| JointPoint {
+                theta: length * i as f64 / (n - 1) as f64,
+                q: [0.0; 4],
+                dq: [0.0, 1.0, 0.0, 0.0],
+                ddq: [0.0; 4],
+            })
+            .collect();
+        let profile = time_optimal_profile(
+            &points,
+            &limits,
+            ToppraSettings {
+                acceleration_limits: true,
+                limit_fraction: 1.0,
+                start: Boundary::Rest,
+                end: Boundary::Rest,
+            },
+        )
+        .unwrap();
+        let (v, a) = (limits.qd_max[1], limits.qdd_max[1]);
+        let expected = length / v + v / a;
+        let t = *profile.times().unwrap().last().unwrap();
+        assert!((t - expected).abs() < 1e-3, "{t} vs {expected}");
+        assert_eq!(profile.x[0], 0.0);
+        assert_eq!(profile.x[n - 1], 0.0);
+        let peak = profile.x.iter().copied().fold(0.0, f64::max).sqrt();
+        assert!((peak - v).abs() < 1e-9);
+    }
+
+    #[test]
+    fn paper_profile_stays_under_fraction_of_envelope() {
+        let n = 400;
+        let theta: Vec<f64> = (0..n).map(|i| i as f64 / (n - 1) as f64).collect();
+        let env: Vec<f64> = theta
+            .iter()
+            .map(|t| 0.3 + 0.2 * (7.0 * t).sin().abs())
+            .collect();
+        let p = paper_profile(&theta, &env, 0.9, false);
+        for i in 0..n {
+            assert!(p.speed(i) <= 0.9 * env[i] + 1e-12, "at {i}");
+            assert!(p.speed(i) > 0.5 * 0.9 * 0.3, "at {i}");
+        }
+        assert!((p.speed(0) - 0.9 * env[0]).abs() < 0.02 * env[0]);
+    }
+
+    #[test]
+    fn lp2_finds_box_corner() {
+        let rows = [
+            Row {
+                gx: 1.0,
+                gu: 0.0,
+                h: 2.0,
+            },
+            Row {
+                gx: -1.0,
+                gu: 0.0,
+                h: 0.0,
+            },
+            Row {
+                gx: 0.0,
+                gu: 1.0,
+                h: 3.0,
+            },
+            Row {
+                gx: 0.0,
+                gu: -1.0,
+                h: 1.0,
+            },
+            Row {
+                gx: 1.0,
+                gu: 1.0,
+                h: 4.0,
+            },
+        ];
+        assert_eq!(lp2(&rows, 1.0, 0.0).unwrap().0, 2.0);
+        let (x, u) = lp2(&rows, 0.0, 1.0).unwrap();
+        assert_eq!(u, 3.0);
+        assert!(x <= 1.0 + 1e-12);
+        assert!(lp2(
+            &[
+                Row {
+                    gx: 1.0,
+                    gu: 0.0,
+                    h: -1.0
+                },
+                Row {
+                    gx: -1.0,
+                    gu: 0.0,
+                    h: 0.0
+                }
+            ],
+            1.0,
+            0.0
+        )
+        .is_none());
+    }
+}

@@ -1,0 +1,653 @@
+//! Motion specs: the TOML files in `motions/specs/` that say which path the
+//! boom tip follows, how the telescope redundancy is parameterized and
+//! optimized, how the velocity profile is built, and how the motion starts
+//! and ends. The format is documented in `motions/specs/README.md`; unknown
+//! keys are rejected, every number is range-checked, and errors name the file
+//! and the field.
+
+use std::path::{Path as FsPath, PathBuf};
+
+use serde::Deserialize;
+
+use crate::crane::{line_col, Crane, DEFAULT_CRANE_NAME};
+use crate::error::SpecError;
+use crate::optimize::{Objective, OptimizerSettings};
+use crate::path::{CartesianPath, Circle, Parabola, Spline};
+use crate::telescope::TelescopeKind;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SpecFile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    #[serde(default)]
+    crane: Option<String>,
+    path: PathSpec,
+    telescope: TelescopeSpec,
+    #[serde(default)]
+    optimization: OptimizationSpec,
+    #[serde(default)]
+    profile: ProfileSpec,
+    #[serde(default)]
+    motion: MotionSpecSection,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+enum PathSpec {
+    Circle {
+        radius_m: f64,
+        center_xz_m: [f64; 2],
+    },
+    Parabola {
+        slew_angle_rad: f64,
+        x_range_m: [f64; 2],
+        z_range_m: [f64; 2],
+    },
+    Spline {
+        waypoints_m: Vec<[f64; 3]>,
+    },
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TelescopeSpec {
+    kind: TelescopeKindName,
+    #[serde(default)]
+    order: Option<usize>,
+    #[serde(default)]
+    coefficients: Option<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum TelescopeKindName {
+    Constant,
+    Fourier,
+    Bezier,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct OptimizationSpec {
+    objective: Objective,
+    seed: u64,
+    max_evaluations: usize,
+    grid_points: usize,
+    limit_margin: f64,
+}
+
+impl Default for OptimizationSpec {
+    fn default() -> Self {
+        OptimizationSpec {
+            objective: Objective::Time,
+            seed: 1,
+            max_evaluations: 2500,
+            grid_points: 120,
+            limit_margin: 0.002,
+        }
+    }
+}
+
+/// How the velocity profile is built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ProfileMethod {
+    /// Time-optimal by reachability analysis (TOPP-RA), rest to rest by its
+    /// boundary conditions.
+    Toppra,
+    /// The paper's smooth curve under the envelope, with the quintic
+    /// transitions of Section V.
+    Paper,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct ProfileSpec {
+    method: ProfileMethod,
+    acceleration_limits: bool,
+    grid_points: usize,
+    paper_fraction: f64,
+    limit_fraction: f64,
+}
+
+impl Default for ProfileSpec {
+    fn default() -> Self {
+        ProfileSpec {
+            method: ProfileMethod::Toppra,
+            acceleration_limits: true,
+            grid_points: 600,
+            paper_fraction: 0.9,
+            limit_fraction: 0.99,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct MotionSpecSection {
+    revolutions: usize,
+    start_from_rest: bool,
+    sample_period_s: f64,
+    transition_fraction: f64,
+}
+
+impl Default for MotionSpecSection {
+    fn default() -> Self {
+        MotionSpecSection {
+            revolutions: 3,
+            start_from_rest: true,
+            sample_period_s: 0.01,
+            transition_fraction: 0.05,
+        }
+    }
+}
+
+/// Validated profile settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProfileSettings {
+    /// Construction method.
+    pub method: ProfileMethod,
+    /// Whether joint acceleration limits (crane `qdd_max`) are honoured.
+    pub acceleration_limits: bool,
+    /// θ grid points over the path domain (per revolution when periodic).
+    pub grid_points: usize,
+    /// The paper's profile runs at this fraction of the envelope (0.9).
+    pub paper_fraction: f64,
+    /// TOPP-RA uses this fraction of each velocity and acceleration limit.
+    pub limit_fraction: f64,
+}
+
+/// Validated start/stop and sampling settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionSettings {
+    /// Revolutions of a periodic path (ignored for open paths).
+    pub revolutions: usize,
+    /// Start (and end) at rest (Section V); off gives the motion that starts
+    /// and ends on the profile at speed, for comparison.
+    pub start_from_rest: bool,
+    /// Trajectory sample period [s].
+    pub sample_period_s: f64,
+    /// The paper's transitions join the profile at this fraction of the span
+    /// from each end (eq. 16: 0.05).
+    pub transition_fraction: f64,
+}
+
+/// A validated motion spec.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionSpec {
+    /// Motion name (also the table name).
+    pub name: String,
+    /// Free text.
+    pub description: String,
+    /// Where the spec came from.
+    pub origin: String,
+    /// The crane.
+    pub crane: Crane,
+    /// The tip path.
+    pub path: CartesianPath,
+    /// Telescope parameterization.
+    pub telescope: TelescopeKind,
+    /// Fixed telescope coefficients (skips optimization) if given.
+    pub telescope_coefficients: Option<Vec<f64>>,
+    /// Optimizer settings.
+    pub optimizer: OptimizerSettings,
+    /// Profile settings.
+    pub profile: ProfileSettings,
+    /// Motion settings.
+    pub motion: MotionSettings,
+}
+
+fn invalid(origin: &str, field: &str, reason: String) -> SpecError {
+    SpecError::Invalid {
+        origin: origin.to_string(),
+        field: field.to_string(),
+        reason,
+    }
+}
+
+fn finite(origin: &str, field: &str, values: &[f64]) -> Result<(), SpecError> {
+    match values.iter().find(|v| !v.is_finite()) {
+        Some(v) => Err(invalid(origin, field, format!("must be finite, got {v}"))),
+        None => Ok(()),
+    }
+}
+
+impl MotionSpec {
+    /// Reads and validates a spec file; a relative `crane` path is resolved
+    /// against the spec's folder.
+    pub fn from_file(path: &FsPath) -> Result<MotionSpec, SpecError> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| SpecError::Io {
+            origin: origin.clone(),
+            message: e.to_string(),
+        })?;
+        let dir = path.parent().map(FsPath::to_path_buf).unwrap_or_default();
+        MotionSpec::from_toml_str(&text, &origin, &dir)
+    }
+
+    /// Parses and validates spec text; `origin` names it in errors and `dir`
+    /// resolves a relative crane path.
+    pub fn from_toml_str(text: &str, origin: &str, dir: &FsPath) -> Result<MotionSpec, SpecError> {
+        let file: SpecFile = toml::from_str(text).map_err(|e| SpecError::Parse {
+            origin: origin.to_string(),
+            message: e.message().to_string(),
+            span: e.span().map(|s| line_col(text, s.start)),
+        })?;
+        if file.name.trim().is_empty() {
+            return Err(invalid(origin, "name", "must not be empty".into()));
+        }
+        let crane = match file.crane.as_deref() {
+            None | Some(DEFAULT_CRANE_NAME) => Crane::umea_lab(),
+            Some(p) => {
+                let path: PathBuf = dir.join(p);
+                Crane::from_file(&path)?
+            }
+        };
+        let path = build_path(&file.path, origin)?;
+        let (telescope, telescope_coefficients) = build_telescope(&file.telescope, &path, origin)?;
+
+        let o = &file.optimization;
+        finite(origin, "optimization.limit_margin", &[o.limit_margin])?;
+        if o.max_evaluations < 10 {
+            return Err(invalid(
+                origin,
+                "optimization.max_evaluations",
+                format!("must be at least 10, got {}", o.max_evaluations),
+            ));
+        }
+        if !(16..=100_000).contains(&o.grid_points) {
+            return Err(invalid(
+                origin,
+                "optimization.grid_points",
+                format!("must be in 16..=100000, got {}", o.grid_points),
+            ));
+        }
+        if !(0.0..0.25).contains(&o.limit_margin) {
+            return Err(invalid(
+                origin,
+                "optimization.limit_margin",
+                format!("must be in [0, 0.25), got {}", o.limit_margin),
+            ));
+        }
+        let p = &file.profile;
+        finite(origin, "profile.paper_fraction", &[p.paper_fraction])?;
+        finite(origin, "profile.limit_fraction", &[p.limit_fraction])?;
+        if !(16..=1_000_000).contains(&p.grid_points) {
+            return Err(invalid(
+                origin,
+                "profile.grid_points",
+                format!("must be in 16..=1000000, got {}", p.grid_points),
+            ));
+        }
+        for (field, v) in [
+            ("profile.paper_fraction", p.paper_fraction),
+            ("profile.limit_fraction", p.limit_fraction),
+        ] {
+            if !(v > 0.0 && v <= 1.0) {
+                return Err(invalid(
+                    origin,
+                    field,
+                    format!("must be in (0, 1], got {v}"),
+                ));
+            }
+        }
+        let m = &file.motion;
+        finite(origin, "motion.sample_period_s", &[m.sample_period_s])?;
+        finite(
+            origin,
+            "motion.transition_fraction",
+            &[m.transition_fraction],
+        )?;
+        if !(m.sample_period_s > 0.0 && m.sample_period_s <= 1.0) {
+            return Err(invalid(
+                origin,
+                "motion.sample_period_s",
+                format!("must be in (0, 1] s, got {}", m.sample_period_s),
+            ));
+        }
+        if !(1..=1000).contains(&m.revolutions) {
+            return Err(invalid(
+                origin,
+                "motion.revolutions",
+                format!("must be in 1..=1000, got {}", m.revolutions),
+            ));
+        }
+        if !(m.transition_fraction > 0.0 && m.transition_fraction < 0.5) {
+            return Err(invalid(
+                origin,
+                "motion.transition_fraction",
+                format!("must be in (0, 0.5), got {}", m.transition_fraction),
+            ));
+        }
+        Ok(MotionSpec {
+            name: file.name,
+            description: file.description,
+            origin: origin.to_string(),
+            crane,
+            path,
+            telescope,
+            telescope_coefficients,
+            optimizer: OptimizerSettings {
+                objective: o.objective,
+                seed: o.seed,
+                max_evaluations: o.max_evaluations,
+                grid_points: o.grid_points,
+                limit_margin: o.limit_margin,
+            },
+            profile: ProfileSettings {
+                method: p.method,
+                acceleration_limits: p.acceleration_limits,
+                grid_points: p.grid_points,
+                paper_fraction: p.paper_fraction,
+                limit_fraction: p.limit_fraction,
+            },
+            motion: MotionSettings {
+                revolutions: m.revolutions,
+                start_from_rest: m.start_from_rest,
+                sample_period_s: m.sample_period_s,
+                transition_fraction: m.transition_fraction,
+            },
+        })
+    }
+}
+
+fn build_path(spec: &PathSpec, origin: &str) -> Result<CartesianPath, SpecError> {
+    match spec {
+        PathSpec::Circle {
+            radius_m,
+            center_xz_m,
+        } => {
+            finite(origin, "path.radius_m", &[*radius_m])?;
+            finite(origin, "path.center_xz_m", center_xz_m)?;
+            if *radius_m <= 0.0 {
+                return Err(invalid(
+                    origin,
+                    "path.radius_m",
+                    format!("must be positive, got {radius_m}"),
+                ));
+            }
+            Ok(CartesianPath::Circle(Circle {
+                radius: *radius_m,
+                center_x: center_xz_m[0],
+                center_z: center_xz_m[1],
+            }))
+        }
+        PathSpec::Parabola {
+            slew_angle_rad,
+            x_range_m,
+            z_range_m,
+        } => {
+            finite(origin, "path.slew_angle_rad", &[*slew_angle_rad])?;
+            finite(origin, "path.x_range_m", x_range_m)?;
+            finite(origin, "path.z_range_m", z_range_m)?;
+            if slew_angle_rad.abs() >= 1.5 {
+                return Err(invalid(
+                    origin,
+                    "path.slew_angle_rad",
+                    format!(
+                        "must be within ±1.5 rad (x is the path parameter), got {slew_angle_rad}"
+                    ),
+                ));
+            }
+            if x_range_m[0] >= x_range_m[1] {
+                return Err(invalid(
+                    origin,
+                    "path.x_range_m",
+                    format!("must be increasing with non-zero length, got {x_range_m:?}"),
+                ));
+            }
+            if z_range_m[0] >= z_range_m[1] {
+                return Err(invalid(
+                    origin,
+                    "path.z_range_m",
+                    format!("must be [z_min, z_max] with z_min < z_max, got {z_range_m:?}"),
+                ));
+            }
+            Ok(CartesianPath::Parabola(Parabola {
+                slew_angle: *slew_angle_rad,
+                x_start: x_range_m[0],
+                x_end: x_range_m[1],
+                z_min: z_range_m[0],
+                z_max: z_range_m[1],
+            }))
+        }
+        PathSpec::Spline { waypoints_m } => {
+            if waypoints_m.len() < 2 {
+                return Err(invalid(
+                    origin,
+                    "path.waypoints_m",
+                    format!("needs at least 2 waypoints, got {}", waypoints_m.len()),
+                ));
+            }
+            for (i, w) in waypoints_m.iter().enumerate() {
+                finite(origin, &format!("path.waypoints_m[{i}]"), w)?;
+            }
+            for (i, pair) in waypoints_m.windows(2).enumerate() {
+                let d: f64 = (0..3)
+                    .map(|k| (pair[1][k] - pair[0][k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                if d < 1e-6 {
+                    return Err(invalid(
+                        origin,
+                        &format!("path.waypoints_m[{}]", i + 1),
+                        "repeats the previous waypoint (zero-length segment)".into(),
+                    ));
+                }
+            }
+            Ok(CartesianPath::Spline(Spline::new(waypoints_m.clone())))
+        }
+    }
+}
+
+fn build_telescope(
+    spec: &TelescopeSpec,
+    path: &CartesianPath,
+    origin: &str,
+) -> Result<(TelescopeKind, Option<Vec<f64>>), SpecError> {
+    let order = |max: usize| -> Result<usize, SpecError> {
+        match spec.order {
+            None => Err(invalid(
+                origin,
+                "telescope.order",
+                "is required for this kind".into(),
+            )),
+            Some(o) if o == 0 || o > max => Err(invalid(
+                origin,
+                "telescope.order",
+                format!("must be in 1..={max}, got {o}"),
+            )),
+            Some(o) => Ok(o),
+        }
+    };
+    let kind = match spec.kind {
+        TelescopeKindName::Constant => {
+            if spec.order.is_some() {
+                return Err(invalid(
+                    origin,
+                    "telescope.order",
+                    "a constant telescope has no order".into(),
+                ));
+            }
+            TelescopeKind::Constant
+        }
+        TelescopeKindName::Fourier => {
+            if !path.is_periodic() {
+                return Err(invalid(
+                    origin,
+                    "telescope.kind",
+                    "a Fourier series (eq. 14) needs a periodic path; use bezier".into(),
+                ));
+            }
+            TelescopeKind::Fourier { order: order(10)? }
+        }
+        TelescopeKindName::Bezier => {
+            if path.is_periodic() {
+                return Err(invalid(
+                    origin,
+                    "telescope.kind",
+                    "a Bezier polynomial (eq. 15) does not close on a periodic path; use fourier"
+                        .into(),
+                ));
+            }
+            TelescopeKind::Bezier { order: order(12)? }
+        }
+    };
+    if let Some(c) = &spec.coefficients {
+        finite(origin, "telescope.coefficients", c)?;
+        if c.len() != kind.dimension() {
+            return Err(invalid(
+                origin,
+                "telescope.coefficients",
+                format!(
+                    "this kind and order need {} values, got {}",
+                    kind.dimension(),
+                    c.len()
+                ),
+            ));
+        }
+    }
+    Ok((kind, spec.coefficients.clone()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CIRCLE: &str = r#"
+name = "c"
+[path]
+kind = "circle"
+radius_m = 0.7
+center_xz_m = [3.0, 2.5]
+[telescope]
+kind = "fourier"
+order = 2
+"#;
+
+    fn parse(text: &str) -> Result<MotionSpec, SpecError> {
+        MotionSpec::from_toml_str(text, "s.toml", FsPath::new("."))
+    }
+
+    #[test]
+    fn minimal_spec_takes_documented_defaults() {
+        let s = parse(CIRCLE).unwrap();
+        assert_eq!(s.crane.name, "umea-lab");
+        assert_eq!(s.motion.sample_period_s, 0.01);
+        assert_eq!(s.motion.revolutions, 3);
+        assert_eq!(s.profile.method, ProfileMethod::Toppra);
+        assert_eq!(s.optimizer.objective, Objective::Time);
+        assert_eq!(s.telescope, TelescopeKind::Fourier { order: 2 });
+    }
+
+    #[test]
+    fn errors_name_file_field_and_reason() {
+        let cases: [(&str, &str, &str); 12] = [
+            ("radius_m = 0.7", "radius_m = -0.7", "s.toml: path.radius_m: must be positive, got -0.7"),
+            ("radius_m = 0.7", "radius_m = nan", "s.toml: path.radius_m: must be finite, got NaN"),
+            ("order = 2", "order = 0", "s.toml: telescope.order: must be in 1..=10, got 0"),
+            ("order = 2\n", "", "s.toml: telescope.order: is required for this kind"),
+            (
+                "kind = \"fourier\"",
+                "kind = \"bezier\"",
+                "s.toml: telescope.kind: a Bezier polynomial (eq. 15) does not close on a periodic path; use fourier",
+            ),
+            ("name = \"c\"", "name = \" \"", "s.toml: name: must not be empty"),
+            (
+                "order = 2\n",
+                "order = 2\n[motion]\nsample_period_s = 0.0\n",
+                "s.toml: motion.sample_period_s: must be in (0, 1] s, got 0",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[motion]\nrevolutions = 0\n",
+                "s.toml: motion.revolutions: must be in 1..=1000, got 0",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\ncoefficients = [1.0]\n",
+                "s.toml: telescope.coefficients: this kind and order need 5 values, got 1",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[profile]\npaper_fraction = 1.5\n",
+                "s.toml: profile.paper_fraction: must be in (0, 1], got 1.5",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[optimization]\nmax_evaluations = 3\n",
+                "s.toml: optimization.max_evaluations: must be at least 10, got 3",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[profile]\ngrid_points = 2\n",
+                "s.toml: profile.grid_points: must be in 16..=1000000, got 2",
+            ),
+        ];
+        for (from, to, expected) in cases {
+            assert!(CIRCLE.contains(from), "{from}");
+            let e = parse(&CIRCLE.replacen(from, to, 1)).unwrap_err();
+            assert_eq!(e.to_string(), expected);
+        }
+    }
+
+    #[test]
+    fn unknown_kind_and_key_are_rejected_with_position() {
+        let e = parse(&CIRCLE.replace("kind = \"circle\"", "kind = \"ellipse\"")).unwrap_err();
+        let s = e.to_string();
+        assert!(s.starts_with("s.toml: line "), "{s}");
+        assert!(s.contains("unknown variant `ellipse`"), "{s}");
+        let e = parse(&CIRCLE.replace("radius_m", "radius")).unwrap_err();
+        assert!(e.to_string().contains("unknown field `radius`"), "{e}");
+        let e = parse(&CIRCLE.replace("[telescope]", "[telescop]")).unwrap_err();
+        assert!(e.to_string().contains("unknown field `telescop`"), "{e}");
+    }
+
+    #[test]
+    fn malformed_toml_is_reported() {
+        let e = parse("name = \"x\"\n[path\n").unwrap_err();
+        assert!(e.to_string().starts_with("s.toml: line 2"), "{e}");
+    }
+
+    #[test]
+    fn degenerate_paths_are_rejected() {
+        let open = |path: &str| {
+            format!("name = \"p\"\n[path]\n{path}\n[telescope]\nkind = \"bezier\"\norder = 3\n")
+        };
+        let e = parse(&open("kind = \"parabola\"\nslew_angle_rad = -0.5\nx_range_m = [2.0, 2.0]\nz_range_m = [1.5, 3.0]")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "s.toml: path.x_range_m: must be increasing with non-zero length, got [2.0, 2.0]"
+        );
+        let e = parse(&open("kind = \"spline\"\nwaypoints_m = [[3.0, 0.0, 2.0]]")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "s.toml: path.waypoints_m: needs at least 2 waypoints, got 1"
+        );
+        let e = parse(&open(
+            "kind = \"spline\"\nwaypoints_m = [[3.0, 0.0, 2.0], [3.0, 0.0, 2.0]]",
+        ))
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "s.toml: path.waypoints_m[1]: repeats the previous waypoint (zero-length segment)"
+        );
+        let e = parse(&open("kind = \"spline\"\nwaypoints_m = []")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "s.toml: path.waypoints_m: needs at least 2 waypoints, got 0"
+        );
+    }
+
+    #[test]
+    fn missing_crane_file_is_reported() {
+        let e = parse(&CIRCLE.replace("name = \"c\"", "name = \"c\"\ncrane = \"nope.toml\""))
+            .unwrap_err();
+        assert!(
+            e.to_string().starts_with("./nope.toml: cannot read: "),
+            "{e}"
+        );
+    }
+}

@@ -1,0 +1,211 @@
+//! The planner's output: the motion sampled at a fixed period (t, θ, θ̇, θ̈,
+//! q, q̇, q̈, tip position), and the validation pass that reports every limit
+//! violation with its time and joint.
+
+use serde::Serialize;
+
+use crate::crane::{JointLimits, JOINT_NAMES, JOINT_UNITS};
+use crate::error::{Bound, PlanError};
+use crate::joint_path::JointPath;
+use crate::kinematics::JointVector;
+use crate::timeline::Timeline;
+use crate::JOINTS;
+
+/// A motion sampled every `dt` seconds. Arrays are parallel, one entry per
+/// sample; the last sample is at rest at the end of the path (or at speed
+/// when the motion does not stop).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Trajectory {
+    /// Sample period [s].
+    pub dt: f64,
+    /// Time [s].
+    pub t: Vec<f64>,
+    /// Path parameter θ.
+    pub theta: Vec<f64>,
+    /// θ̇.
+    pub theta_dot: Vec<f64>,
+    /// θ̈.
+    pub theta_ddot: Vec<f64>,
+    /// Joint positions [rad, rad, rad, m].
+    pub q: Vec<JointVector>,
+    /// Joint velocities [rad/s, m/s].
+    pub qd: Vec<JointVector>,
+    /// Joint accelerations [rad/s², m/s²].
+    pub qdd: Vec<JointVector>,
+    /// Boom-tip position [m].
+    pub tip: Vec<[f64; 3]>,
+}
+
+/// Which quantity a violation concerns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Quantity {
+    /// q.
+    Position,
+    /// q̇.
+    Velocity,
+    /// q̈.
+    Acceleration,
+}
+
+/// One sample where a joint exceeds a limit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Violation {
+    /// Time [s].
+    pub t: f64,
+    /// Joint index.
+    pub joint: usize,
+    /// What is exceeded.
+    pub quantity: Quantity,
+    /// The value.
+    pub value: f64,
+    /// The limit crossed.
+    pub limit: f64,
+}
+
+impl std::fmt::Display for Violation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (what, suffix) = match self.quantity {
+            Quantity::Position => ("position", ""),
+            Quantity::Velocity => ("velocity", "/s"),
+            Quantity::Acceleration => ("acceleration", "/s²"),
+        };
+        let bound = if self.value < self.limit {
+            Bound::Min
+        } else {
+            Bound::Max
+        };
+        write!(
+            f,
+            "t = {:.3} s: {} {what} {:.5} {}{suffix} is {bound} {:.5}",
+            self.t, JOINT_NAMES[self.joint], self.value, JOINT_UNITS[self.joint], self.limit
+        )
+    }
+}
+
+impl Trajectory {
+    /// Samples `timeline` every `dt` seconds along `joint_path`, from t = 0 to
+    /// the first sample at or after the end.
+    pub fn sample(
+        timeline: &Timeline,
+        joint_path: &JointPath<'_>,
+        dt: f64,
+    ) -> Result<Trajectory, PlanError> {
+        let duration = timeline.duration();
+        let count = (duration / dt - 1e-9).ceil().max(0.0) as usize + 1;
+        let mut tr = Trajectory {
+            dt,
+            t: Vec::with_capacity(count),
+            theta: Vec::with_capacity(count),
+            theta_dot: Vec::with_capacity(count),
+            theta_ddot: Vec::with_capacity(count),
+            q: Vec::with_capacity(count),
+            qd: Vec::with_capacity(count),
+            qdd: Vec::with_capacity(count),
+            tip: Vec::with_capacity(count),
+        };
+        let mut near: Option<JointVector> = None;
+        for k in 0..count {
+            let t = k as f64 * dt;
+            let s = timeline.eval(t);
+            let jp = joint_path
+                .eval(s.theta, near.as_ref(), true)
+                .map_err(|source| PlanError::Infeasible {
+                    theta: s.theta,
+                    source,
+                })?;
+            near = Some(jp.q);
+            let qd = std::array::from_fn(|j| jp.dq[j] * s.theta_dot);
+            let qdd = std::array::from_fn(|j| {
+                jp.dq[j] * s.theta_ddot + jp.ddq[j] * s.theta_dot * s.theta_dot
+            });
+            let tip = joint_path.crane.forward(&jp.q);
+            tr.t.push(t);
+            tr.theta.push(s.theta);
+            tr.theta_dot.push(s.theta_dot);
+            tr.theta_ddot.push(s.theta_ddot);
+            tr.q.push(jp.q);
+            tr.qd.push(qd);
+            tr.qdd.push(qdd);
+            tr.tip.push([tip.x, tip.y, tip.z]);
+        }
+        Ok(tr)
+    }
+
+    /// Duration [s]: the time of the last sample.
+    pub fn duration(&self) -> f64 {
+        self.t.last().copied().unwrap_or(0.0)
+    }
+
+    /// Every sample and joint outside the position and velocity limits, and
+    /// the acceleration limits when `acceleration_limits`. Relative tolerance
+    /// 1e-6 (rounding only).
+    pub fn validate(&self, limits: &JointLimits, acceleration_limits: bool) -> Vec<Violation> {
+        let mut out = Vec::new();
+        let tol = 1e-6;
+        for k in 0..self.t.len() {
+            for j in 0..JOINTS {
+                let mut check = |quantity, value: f64, lo: f64, hi: f64| {
+                    if value < lo - tol * lo.abs().max(1e-3) {
+                        out.push(Violation {
+                            t: self.t[k],
+                            joint: j,
+                            quantity,
+                            value,
+                            limit: lo,
+                        });
+                    } else if value > hi + tol * hi.abs().max(1e-3) {
+                        out.push(Violation {
+                            t: self.t[k],
+                            joint: j,
+                            quantity,
+                            value,
+                            limit: hi,
+                        });
+                    }
+                };
+                check(
+                    Quantity::Position,
+                    self.q[k][j],
+                    limits.q_min[j],
+                    limits.q_max[j],
+                );
+                check(
+                    Quantity::Velocity,
+                    self.qd[k][j],
+                    limits.qd_min[j],
+                    limits.qd_max[j],
+                );
+                if acceleration_limits {
+                    check(
+                        Quantity::Acceleration,
+                        self.qdd[k][j],
+                        -limits.qdd_max[j],
+                        limits.qdd_max[j],
+                    );
+                }
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn violation_message_names_time_joint_and_limit() {
+        let v = Violation {
+            t: 1.25,
+            joint: 1,
+            quantity: Quantity::Velocity,
+            value: 0.25,
+            limit: 0.21,
+        };
+        assert_eq!(
+            v.to_string(),
+            "t = 1.250 s: q2 (inner boom) velocity 0.25000 rad/s is above its maximum 0.21000"
+        );
+    }
+}
