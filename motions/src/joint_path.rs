@@ -148,9 +148,9 @@ mod tests {
             center_z: 2.5,
         });
         let telescope = TelescopeProfile::Fourier {
-            mean: 0.8,
-            cos: vec![0.2],
-            sin: vec![-0.1],
+            mean: 1.05,
+            cos: vec![0.45],
+            sin: vec![-0.17],
         };
         let jp = JointPath {
             crane: &crane,

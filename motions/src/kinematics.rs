@@ -416,7 +416,7 @@ mod tests {
         assert!(matches!(e, KinematicsError::Unreachable { .. }), "{e:?}");
         let s = e.to_string();
         assert!(s.contains("outside the reach"), "{s}");
-        assert!(s.contains("4.7646 m"), "{s}");
+        assert!(s.contains("[1.9646, 4.7646] m"), "{s}");
     }
 
     #[test]
@@ -426,15 +426,18 @@ mod tests {
         let a = -std::f64::consts::FRAC_PI_3;
         let p = Vector3::new(2.0 * a.cos(), 2.0 * a.sin(), 2.5);
         let e = c.inverse(&p, 0.5, None).unwrap_err();
-        assert_eq!(
-            e,
+        match e {
             KinematicsError::OutOfLimits {
-                joint: 0,
-                value: wrap_angle(a),
-                bound: Bound::Min,
-                limit: -1.0
+                joint,
+                value,
+                bound,
+                limit,
+            } => {
+                assert_eq!((joint, bound, limit), (0, Bound::Min, -1.0));
+                assert!((value - a).abs() < 1e-12);
             }
-        );
+            other => panic!("{other:?}"),
+        }
         assert_eq!(
             e.to_string(),
             "joint q1 (slew) would be at -1.0472 rad, below its minimum -1 rad"

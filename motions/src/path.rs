@@ -150,6 +150,8 @@ impl Spline {
         let h = t1 - t0;
         let (a, b) = (t1 - t, t - t0);
         let mut out = [[0.0; 3]; 3];
+        // k indexes the coordinate in five parallel arrays
+        #[allow(clippy::needless_range_loop)]
         for k in 0..3 {
             let (m0, m1) = (self.curvature[seg][k], self.curvature[seg + 1][k]);
             let (y0, y1) = (self.waypoints[seg][k], self.waypoints[seg + 1][k]);
@@ -260,7 +262,8 @@ mod tests {
             let p = path.eval(theta).p;
             assert!(((p - Vector3::new(3.0, 0.0, 2.5)).norm() - 0.7).abs() < 1e-12);
             // eq. (5) recovers θ
-            assert!(((p.z - 2.5).atan2(p.x - 3.0) - theta).abs() < 1e-12);
+            let back = (p.z - 2.5).atan2(p.x - 3.0);
+            assert!(crate::kinematics::wrap_angle(back - theta).abs() < 1e-12);
         }
         check_derivatives(&path, &[-2.0, -0.3, 0.0, 1.1, 3.0]);
     }

@@ -139,7 +139,7 @@ pub fn plan_with_telescope(
     let envelope_time_s = traversal_time(&env);
     let envelope_area = area(&env);
     let periodic = spec.path.is_periodic();
-    let revolutions = if periodic { spec.motion.revolutions } else { 1 };
+    let revolutions = spec.motion.revolutions_or_one(periodic);
     let motion_points = unroll(&joint_grid, revolutions, span);
     let rest = spec.motion.start_from_rest;
     let boundary = if rest { Boundary::Rest } else { Boundary::Free };
@@ -310,24 +310,24 @@ fn paper_timeline_from_rest(
     notes: &mut Vec<String>,
 ) -> Result<Timeline, PlanError> {
     let n_full = full.theta.len();
-    let per_span = spec.profile.grid_points - 1;
-    let k = ((spec.motion.transition_fraction * per_span as f64).round() as usize).max(1);
-    let (i0, i1) = (k, n_full - 1 - k);
-    let times = full.times().ok_or(PlanError::NotControllable {
-        theta: full.theta[0],
-    })?;
-    let accel_at = |i: usize| {
-        (full.x[i + 1] - full.x[i - 1]) / (2.0 * (full.theta[i + 1] - full.theta[i - 1]))
-    };
+    let span = (full.theta[n_full - 1] - full.theta[0])
+        / spec.motion.revolutions_or_one(spec.path.is_periodic()) as f64;
+    let frac = spec.motion.transition_fraction;
+    // eq. (16): join at inf + 5% of the span and leave at inf + 95% (of the
+    // last revolution for periodic paths)
+    let theta_in = full.theta[0] + frac * span;
+    let theta_out = full.theta[n_full - 1] - frac * span;
+    let head = full.slice(full.theta[0], theta_in);
+    let tail = full.slice(theta_out, full.theta[n_full - 1]);
     let join_start = PathState {
-        theta: full.theta[i0],
-        theta_dot: full.speed(i0),
-        theta_ddot: accel_at(i0),
+        theta: theta_in,
+        theta_dot: full.speed_at(theta_in),
+        theta_ddot: full.smooth_acceleration_at(theta_in),
     };
     let join_end = PathState {
-        theta: full.theta[i1],
-        theta_dot: full.speed(i1),
-        theta_ddot: accel_at(i1),
+        theta: theta_out,
+        theta_dot: full.speed_at(theta_out),
+        theta_ddot: full.smooth_acceleration_at(theta_out),
     };
     let rest_start = PathState {
         theta: full.theta[0],
@@ -339,8 +339,13 @@ fn paper_timeline_from_rest(
         ..rest_start
     };
     let accel = spec.profile.acceleration_limits;
-    let t_start = times[i0];
-    let t_stop = times[n_full - 1] - times[i1];
+    let profile_time = |p: &PhaseProfile| {
+        p.times()
+            .and_then(|t| t.last().copied())
+            .ok_or(PlanError::NotControllable { theta: p.theta[0] })
+    };
+    let t_start = profile_time(&head)?;
+    let t_stop = profile_time(&tail)?;
     let (q_start, d_start) = fit_transition("start", rest_start, join_start, t_start, jp, accel)?;
     let (q_stop, d_stop) = fit_transition("stop", join_end, rest_end, t_stop, jp, accel)?;
     for (which, theta, t0, d) in [
@@ -360,10 +365,7 @@ fn paper_timeline_from_rest(
             ));
         }
     }
-    let cruise = PhaseProfile {
-        theta: full.theta[i0..=i1].to_vec(),
-        x: full.x[i0..=i1].to_vec(),
-    };
+    let cruise = full.slice(theta_in, theta_out);
     let cruise_times = cruise.times().ok_or(PlanError::NotControllable {
         theta: cruise.theta[0],
     })?;

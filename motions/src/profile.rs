@@ -66,6 +66,34 @@ impl PhaseProfile {
         ((1.0 - w) * self.x[i] + w * self.x[i + 1]).max(0.0).sqrt()
     }
 
+    /// The profile restricted to [from, to] (inside the grid's range), with
+    /// the end values interpolated (exactly, as x is linear per segment).
+    pub fn slice(&self, from: f64, to: f64) -> PhaseProfile {
+        let mut theta = vec![from];
+        let mut x = vec![self.speed_at(from).powi(2)];
+        for (t, v) in self.theta.iter().zip(&self.x) {
+            if *t > from + 1e-12 && *t < to - 1e-12 {
+                theta.push(*t);
+                x.push(*v);
+            }
+        }
+        theta.push(to);
+        x.push(self.speed_at(to).powi(2));
+        PhaseProfile { theta, x }
+    }
+
+    /// θ̈ at θ: the segment's constant value, or at a grid point the mean
+    /// of the two segments meeting there.
+    pub fn smooth_acceleration_at(&self, theta: f64) -> f64 {
+        let n = self.theta.len();
+        let i = self.theta[1..n - 1].partition_point(|&t| t <= theta);
+        if i > 0 && (self.theta[i] - theta).abs() < 1e-12 {
+            0.5 * (self.acceleration(i - 1) + self.acceleration(i))
+        } else {
+            self.acceleration(i)
+        }
+    }
+
     /// θ̈ at any θ in the grid's range (the segment's constant value).
     pub fn acceleration_at(&self, theta: f64) -> f64 {
         let n = self.theta.len();
@@ -139,11 +167,23 @@ pub fn paper_profile(
         *s *= scale;
     }
     if !periodic {
-        // Pin the ends exactly at fraction·envelope (the paper's initial and
-        // ending points); the blur leaves them within a fraction of a percent.
-        let last = smooth.len() - 1;
-        smooth[0] = smooth[0].min(g[0]);
-        smooth[last] = smooth[last].min(g[last]);
+        // Lift each end towards fraction·envelope there (the paper's initial
+        // and ending points) with a smooth Gaussian bump, as far as the bump
+        // stays under g everywhere.
+        let n = smooth.len();
+        for end in [0, n - 1] {
+            let bump: Vec<f64> = (0..n)
+                .map(|i| (-0.5 * ((i as f64 - end as f64) / sigma).powi(2)).exp())
+                .collect();
+            let lift = (0..n)
+                .filter(|&i| bump[i] > 1e-12)
+                .map(|i| (g[i] - smooth[i]) / bump[i])
+                .fold(f64::INFINITY, f64::min)
+                .max(0.0);
+            for i in 0..n {
+                smooth[i] += lift * bump[i];
+            }
+        }
     }
     PhaseProfile {
         theta: theta.to_vec(),
@@ -418,11 +458,17 @@ mod tests {
             .map(|t| 0.3 + 0.2 * (7.0 * t).sin().abs())
             .collect();
         let p = paper_profile(&theta, &env, 0.9, false);
-        for i in 0..n {
-            assert!(p.speed(i) <= 0.9 * env[i] + 1e-12, "at {i}");
+        for (i, e) in env.iter().enumerate() {
+            assert!(p.speed(i) <= 0.9 * e + 1e-12, "at {i}");
             assert!(p.speed(i) > 0.5 * 0.9 * 0.3, "at {i}");
         }
-        assert!((p.speed(0) - 0.9 * env[0]).abs() < 0.02 * env[0]);
+        assert!(
+            (p.speed(0) - 0.9 * env[0]).abs() < 0.02 * env[0],
+            "{} vs {}",
+            p.speed(0),
+            0.9 * env[0]
+        );
+        assert!((p.speed(n - 1) - 0.9 * env[n - 1]).abs() < 0.02 * env[n - 1]);
     }
 
     #[test]

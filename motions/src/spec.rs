@@ -174,6 +174,17 @@ pub struct MotionSettings {
     pub transition_fraction: f64,
 }
 
+impl MotionSettings {
+    /// Revolutions for a periodic path, 1 for an open one.
+    pub fn revolutions_or_one(&self, periodic: bool) -> usize {
+        if periodic {
+            self.revolutions
+        } else {
+            1
+        }
+    }
+}
+
 /// A validated motion spec.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MotionSpec {
