@@ -1,26 +1,52 @@
-//! `crane-core`: the code that runs on the valve controller.
+//! `crane-core`: the code that runs on the valve controller, and the one
+//! piece shared by the firmware and the simulator.
 //!
-//! This crate is `#![no_std]`, allocation-free and `unsafe`-free. It will hold
-//! the motion-table format, fixed-point feed-forward playback, the
-//! pressure-to-position estimator and the supervisor (issue 3). For now it
-//! defines only the facts every other crate shares: the joint and valve count
-//! of the crane.
+//! - [`table`]: the motion table format v1 (`core/FORMAT.md`), a validating
+//!   zero-copy reader; [`encode`] (feature `alloc`) writes it.
+//! - [`controller`]: `Controller::step`, once per tick: state machine,
+//!   feed-forward player, estimator, supervisor.
+//! - [`estimator`]: joint positions from differential pressure (de Casteljau
+//!   in fixed point).
+//! - [`sensor`]: raw pressure readings, validity, ADC-count conversion.
+//! - [`fixed`]: the named fixed-point types.
+//!
+//! `#![no_std]`, no allocator (except the encoder), no `unsafe`, and no
+//! panic reachable from any public function: no `unwrap`/`expect`, no
+//! unchecked indexing, no overflowing arithmetic — enforced by the lints
+//! below and by the tests in `core/tests/`.
 #![no_std]
 #![forbid(unsafe_code)]
+#![deny(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::arithmetic_side_effects,
+    clippy::unreachable,
+    clippy::todo,
+    clippy::unimplemented,
+    clippy::cast_possible_truncation,
+    clippy::cast_possible_wrap,
+    clippy::cast_sign_loss,
+    clippy::float_arithmetic,
+    missing_docs
+)]
+
+pub mod controller;
+#[cfg(feature = "alloc")]
+pub mod encode;
+pub mod estimator;
+pub mod fixed;
+pub mod sensor;
+pub mod table;
+
+pub use controller::{ConfigError, Controller, Fault, OperatorInputs, State, Status, StepOutput};
+pub use fixed::{JointPos, Pascal, ValveCommand};
+pub use sensor::{SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
+pub use table::{MotionTable, TableError};
 
 /// Number of joints of the crane: slew, inner boom, outer boom, telescope.
 pub const JOINT_COUNT: usize = 4;
 
 /// Number of proportional valves, one per joint actuator.
 pub const VALVE_COUNT: usize = JOINT_COUNT;
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn one_valve_per_joint() {
-        assert_eq!(VALVE_COUNT, JOINT_COUNT);
-        assert_eq!(JOINT_COUNT, 4);
-    }
-}

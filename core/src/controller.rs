@@ -1,0 +1,433 @@
+//! `Controller::step`, once per control tick: the operator state machine,
+//! the feed-forward player, the pressure-based estimator and the supervisor.
+//!
+//! States: `Idle` → `Armed` (operator enable / dead-man held) → `Running`
+//! (a rising edge of start, with the crane within the table's start
+//! tolerance) → `Finished`; or `Aborted` with a [`Fault`]. Stop, or release of
+//! the dead-man, neutralizes the valves on the same tick. `Finished` and
+//! `Aborted` hold until the reset input. Valves are neutral in every state
+//! but `Running`.
+//!
+//! Timing: tick k of a run is at t = k·period_us; the table sample is
+//! i = ⌊t / table_period⌋ and the command is interpolated linearly between
+//! samples i and i + 1 with weight (t mod table_period)/table_period, rounded
+//! to nearest. The run finishes once t passes the last sample.
+//!
+//! Only integer arithmetic, all of it checked or saturating: the same table
+//! and inputs give the same outputs, bit for bit, on every target.
+
+use crate::estimator::{estimate, Estimate};
+use crate::fixed::{JointPos, Pascal, ValveCommand};
+use crate::sensor::SensorReadings;
+use crate::table::{MotionTable, PERIOD_RANGE_US};
+use crate::JOINT_COUNT;
+
+/// Operator inputs of one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct OperatorInputs {
+    /// Enable / dead-man switch held.
+    pub enable: bool,
+    /// Start button (a run starts on its rising edge while armed).
+    pub start: bool,
+    /// Stop button (neutralizes and aborts a run on the same tick).
+    pub stop: bool,
+    /// Reset button (leaves `Finished` or `Aborted` for `Idle`).
+    pub reset: bool,
+}
+
+/// Controller state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum State {
+    /// Waiting for the operator's enable.
+    Idle,
+    /// Enable held; waiting for start.
+    Armed,
+    /// Playing the table.
+    Running,
+    /// The table played to its end.
+    Finished,
+    /// Stopped by a fault or by the operator; see the status's fault.
+    Aborted,
+}
+
+/// Why a run was refused or aborted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Fault {
+    /// A pressure reading is outside the sensor's valid range (open wire or
+    /// short).
+    SensorOutOfRange {
+        /// Channel (2·actuator for chamber A, +1 for B).
+        channel: u8,
+        /// The reading [counts].
+        counts: u16,
+    },
+    /// An actuator's ΔP is outside the range the table allows while running.
+    PressureOutOfRange {
+        /// Actuator.
+        actuator: u8,
+        /// Its ΔP.
+        dp: Pascal,
+    },
+    /// The estimate left the nominal motion by more than the table allows for
+    /// more than the allowed number of ticks.
+    DeviationExceeded {
+        /// Joint.
+        joint: u8,
+        /// |estimate − nominal|, raw Q16.
+        deviation: u32,
+    },
+    /// At start, the crane is not within the start tolerance of the table's
+    /// initial configuration.
+    StartOutOfTolerance {
+        /// Joint.
+        joint: u8,
+        /// |estimate − initial|, raw Q16.
+        deviation: u32,
+    },
+    /// The operator pressed stop during the run.
+    OperatorStop,
+    /// The operator released the dead-man during the run.
+    DeadManReleased,
+}
+
+/// What a tick reports besides the valve commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Status {
+    /// State after this tick.
+    pub state: State,
+    /// Table sample of this tick (0 when not running).
+    pub sample: u32,
+    /// Joint estimate, when a segment covers the sample.
+    pub estimate: Option<Estimate>,
+    /// The active fault: the abort reason, or a sensor fault that keeps the
+    /// controller from arming.
+    pub fault: Option<Fault>,
+}
+
+/// Output of one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct StepOutput {
+    /// Valve commands, joint order.
+    pub valves: [ValveCommand; JOINT_COUNT],
+    /// Status.
+    pub status: Status,
+}
+
+/// A controller could not be configured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ConfigError {
+    /// The controller period is outside 100 µs … 1 s.
+    PeriodOutOfRange {
+        /// The period [µs].
+        period_us: u32,
+    },
+    /// The controller period is longer than the table period: samples would
+    /// be skipped.
+    PeriodLongerThanTable {
+        /// Controller period [µs].
+        period_us: u32,
+        /// Table period [µs].
+        table_period_us: u32,
+    },
+}
+
+impl core::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ConfigError::PeriodOutOfRange { period_us } => {
+                write!(f, "controller period {period_us} µs is outside 100 µs … 1 s")
+            }
+            ConfigError::PeriodLongerThanTable { period_us, table_period_us } => write!(
+                f,
+                "controller period {period_us} µs is longer than the table period {table_period_us} µs"
+            ),
+        }
+    }
+}
+
+/// The valve controller for one motion table.
+#[derive(Debug, Clone)]
+pub struct Controller<'a> {
+    table: MotionTable<'a>,
+    period_us: u32,
+    state: State,
+    fault: Option<Fault>,
+    tick: u32,
+    deviation_ticks: u16,
+    start_was_pressed: bool,
+}
+
+const NEUTRAL: [ValveCommand; JOINT_COUNT] = [ValveCommand::NEUTRAL; JOINT_COUNT];
+
+impl<'a> Controller<'a> {
+    /// A controller playing `table` with control period `period_us`.
+    pub fn new(table: MotionTable<'a>, period_us: u32) -> Result<Controller<'a>, ConfigError> {
+        if !(PERIOD_RANGE_US.0..=PERIOD_RANGE_US.1).contains(&period_us) {
+            return Err(ConfigError::PeriodOutOfRange { period_us });
+        }
+        let table_period_us = table.header().table_period_us;
+        if period_us > table_period_us {
+            return Err(ConfigError::PeriodLongerThanTable {
+                period_us,
+                table_period_us,
+            });
+        }
+        Ok(Controller {
+            table,
+            period_us,
+            state: State::Idle,
+            fault: None,
+            tick: 0,
+            deviation_ticks: 0,
+            start_was_pressed: true,
+        })
+    }
+
+    /// The table being played.
+    pub fn table(&self) -> &MotionTable<'a> {
+        &self.table
+    }
+
+    /// Current state.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// Control period [µs].
+    pub fn period_us(&self) -> u32 {
+        self.period_us
+    }
+
+    /// Sample index and interpolation weight (numerator over the table
+    /// period) of run tick `tick`; `None` once past the last sample.
+    fn position(&self, tick: u32) -> Option<(u32, u32)> {
+        let table_period = self.table.header().table_period_us.max(1);
+        let t = u64::from(tick).saturating_mul(u64::from(self.period_us));
+        let sample = t.checked_div(u64::from(table_period))?;
+        let rem = t.checked_rem(u64::from(table_period))?;
+        let last = u64::from(self.table.header().sample_count.saturating_sub(1));
+        if sample > last || (sample == last && rem > 0) {
+            return None;
+        }
+        Some((u32::try_from(sample).ok()?, u32::try_from(rem).ok()?))
+    }
+
+    /// Feed-forward command at `sample` plus `rem`/table_period.
+    fn feed_forward(&self, sample: u32, rem: u32) -> [ValveCommand; JOINT_COUNT] {
+        let a = self.table.valve_commands(sample);
+        if rem == 0 {
+            return a;
+        }
+        let b = self.table.valve_commands(sample.saturating_add(1));
+        let period = i64::from(self.table.header().table_period_us.max(1));
+        let mut out = NEUTRAL;
+        for ((slot, a), b) in out.iter_mut().zip(a).zip(b) {
+            let (a, b) = (i64::from(a.raw()), i64::from(b.raw()));
+            // a + (b − a)·rem/period, rounded to nearest (half away from zero)
+            let num = b.saturating_sub(a).saturating_mul(i64::from(rem));
+            let half_abs = period.checked_div(2).unwrap_or(0);
+            let half = if num >= 0 {
+                half_abs
+            } else {
+                half_abs.saturating_neg()
+            };
+            let step = num.saturating_add(half).checked_div(period).unwrap_or(0);
+            let v = a.saturating_add(step);
+            *slot = ValveCommand::from_raw(i16::try_from(v).unwrap_or(0));
+        }
+        out
+    }
+
+    /// Nominal joint positions at `sample` plus `rem`/table_period,
+    /// interpolated between the stored (sub-rate) rows.
+    fn nominal(&self, sample: u32, rem: u32) -> [JointPos; JOINT_COUNT] {
+        let h = self.table.header();
+        let stride = u64::from(h.nominal_stride.max(1));
+        let period = u64::from(h.table_period_us.max(1));
+        // position in units of (table period / stride rows)
+        let row = u64::from(sample).checked_div(stride).unwrap_or(0);
+        let within = u64::from(sample).checked_rem(stride).unwrap_or(0);
+        let num = within.saturating_mul(period).saturating_add(u64::from(rem));
+        let den = stride.saturating_mul(period);
+        let a = self
+            .table
+            .nominal_row(u32::try_from(row).unwrap_or(u32::MAX));
+        if num == 0 {
+            return a;
+        }
+        let b = self
+            .table
+            .nominal_row(u32::try_from(row.saturating_add(1)).unwrap_or(u32::MAX));
+        let mut out = [JointPos(0); JOINT_COUNT];
+        let (num, den) = (
+            i64::try_from(num).unwrap_or(0),
+            i64::try_from(den).unwrap_or(1).max(1),
+        );
+        for ((slot, a), b) in out.iter_mut().zip(a).zip(b) {
+            let step = i64::from(b.0)
+                .saturating_sub(i64::from(a.0))
+                .saturating_mul(num)
+                .checked_div(den)
+                .unwrap_or(0);
+            *slot = JointPos(i32::try_from(i64::from(a.0).saturating_add(step)).unwrap_or(a.0));
+        }
+        out
+    }
+
+    fn estimate_at(&self, sample: u32, dp: &[Pascal; JOINT_COUNT]) -> Option<Estimate> {
+        self.table
+            .segment_at(sample)
+            .map(|s| estimate(&self.table, s, dp))
+    }
+
+    fn abort(&mut self, fault: Fault) {
+        self.state = State::Aborted;
+        self.fault = Some(fault);
+    }
+
+    /// Runs one control tick.
+    pub fn step(&mut self, sensors: &SensorReadings, inputs: OperatorInputs) -> StepOutput {
+        let calibration = self.table.header().sensor;
+        let sensor_fault = calibration
+            .first_invalid(sensors)
+            .map(|(channel, counts)| Fault::SensorOutOfRange { channel, counts });
+        let dp = calibration.differential_pressures(sensors);
+        let start_edge = inputs.start && !self.start_was_pressed;
+        self.start_was_pressed = inputs.start;
+        let mut valves = NEUTRAL;
+        let mut sample = 0;
+        let mut shown_estimate = None;
+
+        match self.state {
+            State::Finished | State::Aborted => {
+                if inputs.reset {
+                    self.state = State::Idle;
+                    self.fault = None;
+                }
+            }
+            State::Idle => {
+                self.fault = sensor_fault;
+                if sensor_fault.is_none() && inputs.enable && !inputs.stop {
+                    self.state = State::Armed;
+                }
+            }
+            State::Armed => {
+                if !inputs.enable {
+                    self.state = State::Idle;
+                } else if let Some(f) = sensor_fault {
+                    self.abort(f);
+                } else if start_edge && !inputs.stop {
+                    match self.start_check(&dp) {
+                        Some(f) => self.abort(f),
+                        None => {
+                            self.state = State::Running;
+                            self.tick = 0;
+                            self.deviation_ticks = 0;
+                        }
+                    }
+                }
+            }
+            State::Running => {}
+        }
+
+        if self.state == State::Running {
+            if inputs.stop {
+                self.abort(Fault::OperatorStop);
+            } else if !inputs.enable {
+                self.abort(Fault::DeadManReleased);
+            } else if let Some(f) = sensor_fault {
+                self.abort(f);
+            } else {
+                match self.position(self.tick) {
+                    None => self.state = State::Finished,
+                    Some((i, rem)) => {
+                        sample = i;
+                        match self.supervise(i, rem, &dp) {
+                            Err(f) => self.abort(f),
+                            Ok(est) => {
+                                shown_estimate = est;
+                                valves = self.feed_forward(i, rem);
+                                self.tick = self.tick.saturating_add(1);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if matches!(self.state, State::Idle | State::Armed) {
+            shown_estimate = self.estimate_at(0, &dp);
+        }
+        StepOutput {
+            valves,
+            status: Status {
+                state: self.state,
+                sample,
+                estimate: shown_estimate,
+                fault: self.fault,
+            },
+        }
+    }
+
+    /// The fault that refuses a start, if any: the estimate at sample 0 out
+    /// of the start tolerance (no check when no segment covers sample 0).
+    fn start_check(&self, dp: &[Pascal; JOINT_COUNT]) -> Option<Fault> {
+        let est = self.estimate_at(0, dp)?;
+        let h = self.table.header();
+        est.joints
+            .iter()
+            .zip(h.initial.iter().zip(&h.start_tolerance))
+            .zip(0u8..)
+            .find_map(|((e, (q0, tol)), joint)| {
+                let deviation = e.abs_diff(*q0);
+                (deviation > tol.0.unsigned_abs())
+                    .then_some(Fault::StartOutOfTolerance { joint, deviation })
+            })
+    }
+
+    /// Supervisor of one running tick: ΔP range, then the deviation of the
+    /// estimate from the nominal motion (debounced over `deviation_ticks`).
+    fn supervise(
+        &mut self,
+        sample: u32,
+        rem: u32,
+        dp: &[Pascal; JOINT_COUNT],
+    ) -> Result<Option<Estimate>, Fault> {
+        let h = *self.table.header();
+        for ((d, (lo, hi)), actuator) in dp.iter().zip(h.dp_allowed.iter()).zip(0u8..) {
+            if d < lo || d > hi {
+                return Err(Fault::PressureOutOfRange { actuator, dp: *d });
+            }
+        }
+        let Some(est) = self.estimate_at(sample, dp) else {
+            self.deviation_ticks = 0;
+            return Ok(None);
+        };
+        let nominal = self.nominal(sample, rem);
+        let worst = est
+            .joints
+            .iter()
+            .zip(nominal.iter().zip(&h.max_deviation))
+            .zip(0u8..)
+            .filter_map(|((e, (n, limit)), joint)| {
+                let deviation = e.abs_diff(*n);
+                (deviation > limit.0.unsigned_abs()).then_some((joint, deviation))
+            })
+            .next();
+        match worst {
+            None => self.deviation_ticks = 0,
+            Some((joint, deviation)) => {
+                self.deviation_ticks = self.deviation_ticks.saturating_add(1);
+                if self.deviation_ticks > h.deviation_ticks {
+                    return Err(Fault::DeviationExceeded { joint, deviation });
+                }
+            }
+        }
+        Ok(Some(est))
+    }
+}

@@ -1,0 +1,269 @@
+//! The table encoder (feature `alloc`): an owned [`TableSpec`] to the bytes
+//! of format version 1. The host tools (baking in `crane-sim`, tests) use it;
+//! the result is re-parsed before it is returned, so an encoded table is
+//! always one [`MotionTable::parse`] accepts.
+
+extern crate alloc;
+
+use alloc::string::String;
+use alloc::vec::Vec;
+
+use crate::fixed::{JointPos, Pascal, ValveCommand};
+use crate::sensor::{SensorCalibration, PRESSURE_CHANNELS};
+use crate::table::{
+    nominal_count, offset, MotionTable, TableError, CRC32, FORMAT_VERSION, HEADER_LEN, MAGIC,
+    MAX_ORDER, MAX_SEGMENTS, NAME_LEN,
+};
+use crate::JOINT_COUNT;
+
+/// One estimator segment to encode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SegmentSpec {
+    /// First sample covered.
+    pub start: u32,
+    /// One past the last sample covered.
+    pub end: u32,
+    /// Actuator whose ΔP is the parameter.
+    pub actuator: u8,
+    /// ΔP at parameter 0.
+    pub dp_low: Pascal,
+    /// ΔP at parameter 1.
+    pub dp_high: Pascal,
+    /// Bezier control points per joint (all the same length, 1..=9).
+    pub control_points: [Vec<JointPos>; JOINT_COUNT],
+}
+
+/// Everything a table holds, owned.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TableSpec {
+    /// Motion name (1..=32 bytes of UTF-8, no NUL).
+    pub name: String,
+    /// Sample period [µs].
+    pub table_period_us: u32,
+    /// Feed-forward commands per sample.
+    pub valve_commands: Vec<[ValveCommand; JOINT_COUNT]>,
+    /// Nominal rows are every this many samples.
+    pub nominal_stride: u16,
+    /// Nominal positions at samples 0, stride, 2·stride, … ≤ last.
+    pub nominal: Vec<[JointPos; JOINT_COUNT]>,
+    /// Nominal configuration at sample 0.
+    pub initial: [JointPos; JOINT_COUNT],
+    /// Start tolerance per joint.
+    pub start_tolerance: [JointPos; JOINT_COUNT],
+    /// Allowed |estimate − nominal| per joint while running.
+    pub max_deviation: [JointPos; JOINT_COUNT],
+    /// Ticks the deviation may exceed its limit before an abort.
+    pub deviation_ticks: u16,
+    /// Allowed ΔP per actuator while running.
+    pub dp_allowed: [(Pascal, Pascal); JOINT_COUNT],
+    /// Pressure sensor calibration.
+    pub sensor: SensorCalibration,
+    /// Estimator segments, in sample order.
+    pub segments: Vec<SegmentSpec>,
+}
+
+/// Why a spec could not be encoded.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EncodeError {
+    /// The name is empty, longer than 32 bytes or contains NUL.
+    BadName,
+    /// `nominal` does not have the row count the sample count and stride imply.
+    NominalRows {
+        /// Rows needed.
+        expected: usize,
+        /// Rows given.
+        actual: usize,
+    },
+    /// More than 16 segments.
+    TooManySegments,
+    /// A segment's joints have different numbers of control points, or more
+    /// than 9 (order 8), or none.
+    ControlPoints {
+        /// Segment index.
+        segment: usize,
+    },
+    /// Too many samples for the format.
+    TooManySamples,
+    /// The encoded table does not validate.
+    Invalid(TableError),
+}
+
+impl core::fmt::Display for EncodeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            EncodeError::BadName => write!(f, "motion name must be 1 to {NAME_LEN} bytes without NUL"),
+            EncodeError::NominalRows { expected, actual } => {
+                write!(f, "{actual} nominal rows given, {expected} needed")
+            }
+            EncodeError::TooManySegments => write!(f, "more than {MAX_SEGMENTS} estimator segments"),
+            EncodeError::ControlPoints { segment } => write!(
+                f,
+                "estimator segment {segment}: every joint needs the same number of control points, 1 to {}",
+                MAX_ORDER + 1
+            ),
+            EncodeError::TooManySamples => write!(f, "too many samples for the table format"),
+            EncodeError::Invalid(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+fn put(bytes: &mut [u8], at: usize, value: &[u8]) {
+    if let Some(dst) = bytes.get_mut(at..at.saturating_add(value.len())) {
+        dst.copy_from_slice(value);
+    }
+}
+
+/// Recomputes and stores the trailing CRC of `bytes` (for tools and tests
+/// that edit a table).
+pub fn fix_crc(bytes: &mut [u8]) {
+    let n = bytes.len().saturating_sub(4);
+    let crc = CRC32.checksum(bytes.get(..n).unwrap_or(&[]));
+    put(bytes, n, &crc.to_le_bytes());
+}
+
+/// Encodes a table.
+pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
+    let name = spec.name.as_bytes();
+    if name.is_empty() || name.len() > NAME_LEN || name.contains(&0) {
+        return Err(EncodeError::BadName);
+    }
+    let samples =
+        u32::try_from(spec.valve_commands.len()).map_err(|_| EncodeError::TooManySamples)?;
+    let rows = usize::try_from(nominal_count(samples, spec.nominal_stride))
+        .map_err(|_| EncodeError::TooManySamples)?;
+    if spec.nominal.len() != rows {
+        return Err(EncodeError::NominalRows {
+            expected: rows,
+            actual: spec.nominal.len(),
+        });
+    }
+    if spec.segments.len() > MAX_SEGMENTS {
+        return Err(EncodeError::TooManySegments);
+    }
+    let mut orders = Vec::with_capacity(spec.segments.len());
+    for (k, seg) in spec.segments.iter().enumerate() {
+        let n = seg.control_points[0].len();
+        if n == 0 || n > MAX_ORDER + 1 || seg.control_points.iter().any(|c| c.len() != n) {
+            return Err(EncodeError::ControlPoints { segment: k });
+        }
+        orders.push(
+            u8::try_from(n.saturating_sub(1))
+                .map_err(|_| EncodeError::ControlPoints { segment: k })?,
+        );
+    }
+
+    let mut bytes = alloc::vec![0u8; HEADER_LEN];
+    put(&mut bytes, 0, &MAGIC);
+    put(&mut bytes, offset::VERSION, &FORMAT_VERSION.to_le_bytes());
+    put(
+        &mut bytes,
+        offset::HEADER_LEN,
+        &u16::try_from(HEADER_LEN).unwrap_or(0).to_le_bytes(),
+    );
+    put(&mut bytes, offset::NAME, name);
+    put(
+        &mut bytes,
+        offset::TABLE_PERIOD,
+        &spec.table_period_us.to_le_bytes(),
+    );
+    put(&mut bytes, offset::SAMPLE_COUNT, &samples.to_le_bytes());
+    put(
+        &mut bytes,
+        offset::JOINT_COUNT,
+        &[4, 4, u8::try_from(PRESSURE_CHANNELS).unwrap_or(0)],
+    );
+    put(
+        &mut bytes,
+        offset::SEGMENT_COUNT,
+        &[u8::try_from(spec.segments.len()).unwrap_or(u8::MAX)],
+    );
+    put(
+        &mut bytes,
+        offset::VALVE_FULL_SCALE,
+        &ValveCommand::FULL_SCALE.to_le_bytes(),
+    );
+    put(&mut bytes, offset::JOINT_FRAC_BITS, &[16]);
+    put(&mut bytes, offset::PRESSURE_LSB, &1u32.to_le_bytes());
+    put(
+        &mut bytes,
+        offset::NOMINAL_STRIDE,
+        &spec.nominal_stride.to_le_bytes(),
+    );
+    put(
+        &mut bytes,
+        offset::DEVIATION_TICKS,
+        &spec.deviation_ticks.to_le_bytes(),
+    );
+    let joints = |bytes: &mut Vec<u8>, at: usize, v: &[JointPos; JOINT_COUNT]| {
+        for (j, p) in v.iter().enumerate() {
+            put(
+                bytes,
+                at.saturating_add(4usize.saturating_mul(j)),
+                &p.0.to_le_bytes(),
+            );
+        }
+    };
+    joints(&mut bytes, offset::INITIAL, &spec.initial);
+    joints(&mut bytes, offset::START_TOLERANCE, &spec.start_tolerance);
+    joints(&mut bytes, offset::MAX_DEVIATION, &spec.max_deviation);
+    for (j, (lo, hi)) in spec.dp_allowed.iter().enumerate() {
+        let at = 4usize.saturating_mul(j);
+        put(
+            &mut bytes,
+            offset::DP_MIN.saturating_add(at),
+            &lo.0.to_le_bytes(),
+        );
+        put(
+            &mut bytes,
+            offset::DP_MAX.saturating_add(at),
+            &hi.0.to_le_bytes(),
+        );
+    }
+    put(
+        &mut bytes,
+        offset::SENSOR_ZERO,
+        &spec.sensor.zero_counts.to_le_bytes(),
+    );
+    put(
+        &mut bytes,
+        offset::SENSOR_VALID_MIN,
+        &spec.sensor.valid_min_counts.to_le_bytes(),
+    );
+    put(
+        &mut bytes,
+        offset::SENSOR_VALID_MAX,
+        &spec.sensor.valid_max_counts.to_le_bytes(),
+    );
+    put(
+        &mut bytes,
+        offset::SENSOR_PA_PER_COUNT,
+        &spec.sensor.pa_per_count_q16.to_le_bytes(),
+    );
+
+    for row in &spec.valve_commands {
+        for v in row {
+            bytes.extend_from_slice(&v.raw().to_le_bytes());
+        }
+    }
+    for row in &spec.nominal {
+        for v in row {
+            bytes.extend_from_slice(&v.0.to_le_bytes());
+        }
+    }
+    for (seg, order) in spec.segments.iter().zip(orders) {
+        bytes.extend_from_slice(&seg.start.to_le_bytes());
+        bytes.extend_from_slice(&seg.end.to_le_bytes());
+        bytes.extend_from_slice(&[seg.actuator, order, 0, 0]);
+        bytes.extend_from_slice(&seg.dp_low.0.to_le_bytes());
+        bytes.extend_from_slice(&seg.dp_high.0.to_le_bytes());
+        for joint in &seg.control_points {
+            for p in joint {
+                bytes.extend_from_slice(&p.0.to_le_bytes());
+            }
+        }
+    }
+    bytes.extend_from_slice(&[0; 4]);
+    fix_crc(&mut bytes);
+    MotionTable::parse(&bytes).map_err(EncodeError::Invalid)?;
+    Ok(bytes)
+}

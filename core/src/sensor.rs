@@ -1,0 +1,143 @@
+//! Chamber pressure sensors: the raw readings the controller takes each tick,
+//! their validity check (open wire, short) and the conversion from ADC counts
+//! to pascal.
+//!
+//! Channel layout: channel 2·i is chamber A (piston side) of actuator i,
+//! channel 2·i + 1 its chamber B (rod side); actuators in joint order
+//! (slew, inner boom, outer boom, telescope), so ΔP_i = P_{2i} − P_{2i+1}
+//! (eq. 18).
+//!
+//! Conversion: P [Pa] = (counts − zero_counts) · pa_per_count_q16 / 2¹⁶,
+//! rounded to nearest. The reference sensor (see [`SensorCalibration::REFERENCE`])
+//! is a ratiometric 0.5–4.5 V, 0–25 MPa transducer read by a 12-bit ADC
+//! referenced to the same 5 V: 0.5 V = 410 counts = 0 Pa, 4.5 V = 3686 counts
+//! = 25 MPa, so 7631.26 Pa per count. Readings below 0.25 V (205 counts: open
+//! wire, pulled down) or above 4.75 V (3890 counts: short to supply) are
+//! invalid.
+
+use crate::fixed::Pascal;
+use crate::JOINT_COUNT;
+
+/// Pressure channels: two chambers per actuator.
+pub const PRESSURE_CHANNELS: usize = 2 * JOINT_COUNT;
+
+/// One tick's raw ADC counts of every chamber sensor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SensorReadings {
+    /// Counts per channel (layout in the module doc).
+    pub counts: [u16; PRESSURE_CHANNELS],
+}
+
+/// How counts map to pascal, and which counts are plausible.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SensorCalibration {
+    /// Counts at 0 Pa.
+    pub zero_counts: u16,
+    /// Pa per count, ×2¹⁶.
+    pub pa_per_count_q16: u32,
+    /// Lowest valid reading (below: open wire).
+    pub valid_min_counts: u16,
+    /// Highest valid reading (above: short).
+    pub valid_max_counts: u16,
+}
+
+impl SensorCalibration {
+    /// The reference 0.5–4.5 V, 0–25 MPa sensor on a 12-bit ratiometric ADC.
+    pub const REFERENCE: SensorCalibration = SensorCalibration {
+        zero_counts: 410,
+        // 25e6 Pa / (3686 − 410) counts × 65536
+        pa_per_count_q16: 500_121_263,
+        valid_min_counts: 205,
+        valid_max_counts: 3890,
+    };
+
+    /// Pascal of a reading (no validity check), rounded to nearest.
+    pub fn to_pascal(&self, counts: u16) -> Pascal {
+        let offset = i64::from(counts).saturating_sub(i64::from(self.zero_counts));
+        let scaled = offset
+            .saturating_mul(i64::from(self.pa_per_count_q16))
+            .saturating_add(1 << 15)
+            >> 16;
+        Pascal(i32::try_from(scaled).unwrap_or(if scaled < 0 { i32::MIN } else { i32::MAX }))
+    }
+
+    /// Counts of a pressure (tools and tests): the inverse of
+    /// [`Self::to_pascal`], rounded to nearest and saturated to u16.
+    #[allow(clippy::float_arithmetic)]
+    pub fn to_counts(&self, pascal: f64) -> u16 {
+        let counts =
+            f64::from(self.zero_counts) + pascal * 65536.0 / f64::from(self.pa_per_count_q16);
+        u16::try_from(crate::fixed::round_f64(counts).clamp(0, i64::from(u16::MAX))).unwrap_or(0)
+    }
+
+    /// The first channel outside the valid range, with its reading.
+    pub fn first_invalid(&self, readings: &SensorReadings) -> Option<(u8, u16)> {
+        readings
+            .counts
+            .iter()
+            .zip(0u8..)
+            .find(|(c, _)| **c < self.valid_min_counts || **c > self.valid_max_counts)
+            .map(|(c, ch)| (ch, *c))
+    }
+
+    /// ΔP = P_A − P_B of every actuator (eq. 18), saturating.
+    pub fn differential_pressures(&self, readings: &SensorReadings) -> [Pascal; JOINT_COUNT] {
+        let mut dp = [Pascal(0); JOINT_COUNT];
+        for (out, pair) in dp.iter_mut().zip(readings.counts.chunks_exact(2)) {
+            if let [a, b] = pair {
+                *out = Pascal(self.to_pascal(*a).0.saturating_sub(self.to_pascal(*b).0));
+            }
+        }
+        dp
+    }
+}
+
+#[cfg(test)]
+#[allow(
+    clippy::unwrap_used,
+    clippy::indexing_slicing,
+    clippy::arithmetic_side_effects
+)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reference_sensor_end_points() {
+        let c = SensorCalibration::REFERENCE;
+        assert_eq!(c.to_pascal(410), Pascal(0));
+        // 4.5 V: 25 MPa within one count's rounding of the Q16 factor
+        assert!(
+            (c.to_pascal(3686).0 - 25_000_000).abs() <= 1,
+            "{:?}",
+            c.to_pascal(3686)
+        );
+        assert!(c.to_pascal(300).0 < 0);
+        assert_eq!(c.to_counts(0.0), 410);
+        assert_eq!(c.to_counts(25e6), 3686);
+    }
+
+    #[test]
+    fn open_wire_and_short_are_detected() {
+        let c = SensorCalibration::REFERENCE;
+        let mut r = SensorReadings { counts: [1000; 8] };
+        assert_eq!(c.first_invalid(&r), None);
+        r.counts[5] = 12;
+        assert_eq!(c.first_invalid(&r), Some((5, 12)));
+        r.counts[5] = 1000;
+        r.counts[7] = 4095;
+        assert_eq!(c.first_invalid(&r), Some((7, 4095)));
+    }
+
+    #[test]
+    fn differential_pressure_is_a_minus_b() {
+        let c = SensorCalibration::REFERENCE;
+        let mut r = SensorReadings { counts: [410; 8] };
+        r.counts[2] = 1720; // actuator 1, chamber A
+        r.counts[3] = 1065; // actuator 1, chamber B
+        let dp = c.differential_pressures(&r);
+        assert_eq!(dp[1].0, c.to_pascal(1720).0 - c.to_pascal(1065).0);
+        assert_eq!(dp[0], Pascal(0));
+    }
+}

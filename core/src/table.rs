@@ -1,0 +1,610 @@
+//! The motion table, format version 1 (byte layout in `core/FORMAT.md`):
+//! a validating, zero-copy reader over `&[u8]`.
+//!
+//! [`MotionTable::parse`] checks the structure (magic, version, lengths),
+//! the CRC-32 and every value's documented range before it returns, so the
+//! accessors afterwards only read data that is known to be in bounds; they
+//! still use checked access and return neutral values rather than panic.
+
+use core::fmt;
+
+use crc::{Crc, CRC_32_ISO_HDLC};
+use heapless::Vec;
+
+use crate::fixed::{JointPos, Pascal, ValveCommand};
+use crate::sensor::{SensorCalibration, PRESSURE_CHANNELS};
+use crate::JOINT_COUNT;
+
+/// First four bytes of every table.
+pub const MAGIC: [u8; 4] = *b"CRMT";
+/// The format version this crate reads and writes.
+pub const FORMAT_VERSION: u16 = 1;
+/// Size of the fixed header [bytes].
+pub const HEADER_LEN: usize = 160;
+/// Bytes of the motion name field.
+pub const NAME_LEN: usize = 32;
+/// Most estimator segments a table may hold.
+pub const MAX_SEGMENTS: usize = 16;
+/// Highest Bezier order of an estimator polynomial.
+pub const MAX_ORDER: usize = 8;
+/// Size of a segment's fixed part [bytes].
+pub const SEGMENT_HEADER_LEN: usize = 20;
+/// Size of the trailing CRC [bytes].
+pub const CRC_LEN: usize = 4;
+/// Controller/table periods accepted [µs].
+pub const PERIOD_RANGE_US: (u32, u32) = (100, 1_000_000);
+/// Most samples a table may hold (about 28 h at 100 Hz).
+pub const MAX_SAMPLES: u32 = 10_000_000;
+
+/// The CRC of the format: CRC-32/ISO-HDLC (the zlib/PNG CRC-32).
+pub const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
+
+/// Header field offsets (see FORMAT.md).
+pub(crate) mod offset {
+    pub const VERSION: usize = 4;
+    pub const HEADER_LEN: usize = 6;
+    pub const NAME: usize = 8;
+    pub const TABLE_PERIOD: usize = 40;
+    pub const SAMPLE_COUNT: usize = 44;
+    pub const JOINT_COUNT: usize = 48;
+    pub const VALVE_COUNT: usize = 49;
+    pub const CHANNEL_COUNT: usize = 50;
+    pub const SEGMENT_COUNT: usize = 51;
+    pub const VALVE_FULL_SCALE: usize = 52;
+    pub const JOINT_FRAC_BITS: usize = 54;
+    pub const RESERVED_55: usize = 55;
+    pub const PRESSURE_LSB: usize = 56;
+    pub const NOMINAL_STRIDE: usize = 60;
+    pub const DEVIATION_TICKS: usize = 62;
+    pub const INITIAL: usize = 64;
+    pub const START_TOLERANCE: usize = 80;
+    pub const MAX_DEVIATION: usize = 96;
+    pub const DP_MIN: usize = 112;
+    pub const DP_MAX: usize = 128;
+    pub const SENSOR_ZERO: usize = 144;
+    pub const SENSOR_VALID_MIN: usize = 146;
+    pub const SENSOR_VALID_MAX: usize = 148;
+    pub const RESERVED_150: usize = 150;
+    pub const SENSOR_PA_PER_COUNT: usize = 152;
+    pub const RESERVED_156: usize = 156;
+}
+
+/// Why a table was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum TableError {
+    /// Fewer bytes than the header and the counts it declares need.
+    Truncated {
+        /// Bytes needed.
+        needed: usize,
+        /// Bytes given.
+        actual: usize,
+    },
+    /// The first four bytes are not `CRMT`.
+    BadMagic,
+    /// A format version this crate does not read.
+    UnsupportedVersion {
+        /// The version found.
+        found: u16,
+    },
+    /// A length field disagrees with the data: the header length, or extra
+    /// bytes after the declared content.
+    InconsistentLength {
+        /// Which length.
+        field: &'static str,
+        /// What the format requires.
+        expected: usize,
+        /// What the table has.
+        actual: usize,
+    },
+    /// The stored CRC-32 does not match the content.
+    CrcMismatch {
+        /// CRC in the table.
+        stored: u32,
+        /// CRC of the content.
+        computed: u32,
+    },
+    /// A fixed-point scale this crate does not implement.
+    UnsupportedScale {
+        /// Which scale field.
+        field: &'static str,
+    },
+    /// A value outside its documented range (FORMAT.md).
+    ValueOutOfRange {
+        /// Which field.
+        field: &'static str,
+    },
+}
+
+impl fmt::Display for TableError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            TableError::Truncated { needed, actual } => {
+                write!(f, "table truncated: {actual} bytes, {needed} needed")
+            }
+            TableError::BadMagic => write!(f, "not a motion table (bad magic)"),
+            TableError::UnsupportedVersion { found } => {
+                write!(
+                    f,
+                    "unsupported table format version {found} (this build reads {FORMAT_VERSION})"
+                )
+            }
+            TableError::InconsistentLength {
+                field,
+                expected,
+                actual,
+            } => {
+                write!(
+                    f,
+                    "inconsistent length: {field} is {actual}, the format requires {expected}"
+                )
+            }
+            TableError::CrcMismatch { stored, computed } => {
+                write!(
+                    f,
+                    "CRC mismatch: stored {stored:#010x}, content has {computed:#010x}"
+                )
+            }
+            TableError::UnsupportedScale { field } => {
+                write!(f, "unsupported fixed-point scale: {field}")
+            }
+            TableError::ValueOutOfRange { field } => write!(f, "value out of range: {field}"),
+        }
+    }
+}
+
+/// One estimator segment: joint positions as Bezier polynomials (eq. 15) of
+/// the normalized differential pressure of one actuator, valid for samples
+/// [`start`, `end`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Segment {
+    /// First sample index covered.
+    pub start: u32,
+    /// One past the last sample index covered.
+    pub end: u32,
+    /// Actuator whose ΔP is the parameter (0..4).
+    pub actuator: u8,
+    /// Bezier order N (N + 1 control points per joint).
+    pub order: u8,
+    /// ΔP mapped to parameter 0.
+    pub dp_low: Pascal,
+    /// ΔP mapped to parameter 1.
+    pub dp_high: Pascal,
+    /// Byte offset of the control points in the table.
+    coefficients_at: usize,
+}
+
+/// The scalar header fields, decoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct TableHeader {
+    /// Period between samples [µs].
+    pub table_period_us: u32,
+    /// Samples (≥ 2).
+    pub sample_count: u32,
+    /// Nominal positions are stored every this many samples.
+    pub nominal_stride: u16,
+    /// Ticks the estimate may exceed `max_deviation` before the supervisor
+    /// aborts.
+    pub deviation_ticks: u16,
+    /// Nominal configuration at sample 0.
+    pub initial: [JointPos; JOINT_COUNT],
+    /// Largest allowed |estimate − initial| per joint when starting.
+    pub start_tolerance: [JointPos; JOINT_COUNT],
+    /// Largest allowed |estimate − nominal| per joint while running.
+    pub max_deviation: [JointPos; JOINT_COUNT],
+    /// Allowed ΔP per actuator while running: [min, max].
+    pub dp_allowed: [(Pascal, Pascal); JOINT_COUNT],
+    /// Pressure sensor conversion and valid range.
+    pub sensor: SensorCalibration,
+}
+
+/// A validated motion table borrowing its bytes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MotionTable<'a> {
+    bytes: &'a [u8],
+    name: &'a str,
+    header: TableHeader,
+    segments: Vec<Segment, MAX_SEGMENTS>,
+}
+
+fn field<const N: usize>(bytes: &[u8], at: usize) -> Option<[u8; N]> {
+    let end = at.checked_add(N)?;
+    bytes.get(at..end)?.try_into().ok()
+}
+
+pub(crate) fn read_u8(bytes: &[u8], at: usize) -> Option<u8> {
+    bytes.get(at).copied()
+}
+pub(crate) fn read_u16(bytes: &[u8], at: usize) -> Option<u16> {
+    field(bytes, at).map(u16::from_le_bytes)
+}
+pub(crate) fn read_i16(bytes: &[u8], at: usize) -> Option<i16> {
+    field(bytes, at).map(i16::from_le_bytes)
+}
+pub(crate) fn read_u32(bytes: &[u8], at: usize) -> Option<u32> {
+    field(bytes, at).map(u32::from_le_bytes)
+}
+pub(crate) fn read_i32(bytes: &[u8], at: usize) -> Option<i32> {
+    field(bytes, at).map(i32::from_le_bytes)
+}
+
+/// Number of nominal rows for `samples` samples stored every `stride`.
+pub fn nominal_count(samples: u32, stride: u16) -> u32 {
+    match samples.checked_sub(1) {
+        Some(last) => last
+            .checked_div(u32::from(stride.max(1)))
+            .unwrap_or(0)
+            .saturating_add(1),
+        None => 0,
+    }
+}
+
+/// Bytes of a segment with Bezier order `order`.
+pub fn segment_len(order: u8) -> usize {
+    SEGMENT_HEADER_LEN
+        .saturating_add((usize::from(order).saturating_add(1)).saturating_mul(JOINT_COUNT * 4))
+}
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+}
+
+impl Reader<'_> {
+    fn need(&self, end: usize) -> Result<(), TableError> {
+        if end > self.bytes.len() {
+            Err(TableError::Truncated {
+                needed: end,
+                actual: self.bytes.len(),
+            })
+        } else {
+            Ok(())
+        }
+    }
+    fn u8(&self, at: usize) -> Result<u8, TableError> {
+        read_u8(self.bytes, at).ok_or(TableError::Truncated {
+            needed: at.saturating_add(1),
+            actual: self.bytes.len(),
+        })
+    }
+    fn u16(&self, at: usize) -> Result<u16, TableError> {
+        read_u16(self.bytes, at).ok_or(TableError::Truncated {
+            needed: at.saturating_add(2),
+            actual: self.bytes.len(),
+        })
+    }
+    fn u32(&self, at: usize) -> Result<u32, TableError> {
+        read_u32(self.bytes, at).ok_or(TableError::Truncated {
+            needed: at.saturating_add(4),
+            actual: self.bytes.len(),
+        })
+    }
+    fn i32(&self, at: usize) -> Result<i32, TableError> {
+        read_i32(self.bytes, at).ok_or(TableError::Truncated {
+            needed: at.saturating_add(4),
+            actual: self.bytes.len(),
+        })
+    }
+    fn joints(&self, at: usize) -> Result<[JointPos; JOINT_COUNT], TableError> {
+        let mut out = [JointPos(0); JOINT_COUNT];
+        for (j, slot) in out.iter_mut().enumerate() {
+            *slot = JointPos(self.i32(at.saturating_add(j.saturating_mul(4)))?);
+        }
+        Ok(out)
+    }
+    fn pascals(&self, at: usize) -> Result<[Pascal; JOINT_COUNT], TableError> {
+        let j = self.joints(at)?;
+        Ok(j.map(|v| Pascal(v.0)))
+    }
+}
+
+fn out_of_range(field: &'static str) -> TableError {
+    TableError::ValueOutOfRange { field }
+}
+
+fn check(ok: bool, field: &'static str) -> Result<(), TableError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(out_of_range(field))
+    }
+}
+
+fn joint_in_table_range(v: JointPos) -> bool {
+    v.0.checked_abs()
+        .is_some_and(|a| a <= JointPos::TABLE_LIMIT)
+}
+
+impl<'a> MotionTable<'a> {
+    /// Parses and validates a table. Never panics and never reads outside
+    /// `bytes`.
+    pub fn parse(bytes: &'a [u8]) -> Result<MotionTable<'a>, TableError> {
+        let r = Reader { bytes };
+        r.need(HEADER_LEN.saturating_add(CRC_LEN))?;
+        if bytes.get(0..4) != Some(&MAGIC[..]) {
+            return Err(TableError::BadMagic);
+        }
+        let version = r.u16(offset::VERSION)?;
+        if version != FORMAT_VERSION {
+            return Err(TableError::UnsupportedVersion { found: version });
+        }
+        let header_len = usize::from(r.u16(offset::HEADER_LEN)?);
+        if header_len != HEADER_LEN {
+            return Err(TableError::InconsistentLength {
+                field: "header_len",
+                expected: HEADER_LEN,
+                actual: header_len,
+            });
+        }
+        // Layout counts: a table for another crane layout is refused here.
+        check(
+            usize::from(r.u8(offset::JOINT_COUNT)?) == JOINT_COUNT,
+            "joint_count",
+        )?;
+        check(
+            usize::from(r.u8(offset::VALVE_COUNT)?) == JOINT_COUNT,
+            "valve_count",
+        )?;
+        check(
+            usize::from(r.u8(offset::CHANNEL_COUNT)?) == PRESSURE_CHANNELS,
+            "pressure_channel_count",
+        )?;
+        let segment_count = r.u8(offset::SEGMENT_COUNT)?;
+        check(usize::from(segment_count) <= MAX_SEGMENTS, "segment_count")?;
+        let sample_count = r.u32(offset::SAMPLE_COUNT)?;
+        check((2..=MAX_SAMPLES).contains(&sample_count), "sample_count")?;
+        let nominal_stride = r.u16(offset::NOMINAL_STRIDE)?;
+        check(nominal_stride >= 1, "nominal_stride")?;
+
+        // Section sizes (bounded by MAX_SAMPLES, so no overflow on 32-bit).
+        let samples = usize::try_from(sample_count).map_err(|_| out_of_range("sample_count"))?;
+        let valves_at = HEADER_LEN;
+        let valves_len = samples.saturating_mul(JOINT_COUNT * 2);
+        let nominal_at = valves_at.saturating_add(valves_len);
+        let nominal_rows = usize::try_from(nominal_count(sample_count, nominal_stride))
+            .map_err(|_| out_of_range("nominal_stride"))?;
+        let segments_at = nominal_at.saturating_add(nominal_rows.saturating_mul(JOINT_COUNT * 4));
+        let mut segments: Vec<Segment, MAX_SEGMENTS> = Vec::new();
+        let mut at = segments_at;
+        for _ in 0..segment_count {
+            r.need(at.saturating_add(SEGMENT_HEADER_LEN))?;
+            let order = r.u8(at.saturating_add(9))?;
+            check(usize::from(order) <= MAX_ORDER, "segment.order")?;
+            let seg = Segment {
+                start: r.u32(at)?,
+                end: r.u32(at.saturating_add(4))?,
+                actuator: r.u8(at.saturating_add(8))?,
+                order,
+                dp_low: Pascal(r.i32(at.saturating_add(12))?),
+                dp_high: Pascal(r.i32(at.saturating_add(16))?),
+                coefficients_at: at.saturating_add(SEGMENT_HEADER_LEN),
+            };
+            check(r.u16(at.saturating_add(10))? == 0, "segment.reserved")?;
+            segments
+                .push(seg)
+                .map_err(|_| out_of_range("segment_count"))?;
+            at = at.saturating_add(segment_len(order));
+        }
+        let total = at.saturating_add(CRC_LEN);
+        r.need(total)?;
+        if bytes.len() != total {
+            return Err(TableError::InconsistentLength {
+                field: "table size",
+                expected: total,
+                actual: bytes.len(),
+            });
+        }
+        let stored = r.u32(at)?;
+        let computed = CRC32.checksum(bytes.get(..at).unwrap_or(&[]));
+        if stored != computed {
+            return Err(TableError::CrcMismatch { stored, computed });
+        }
+
+        // Scales.
+        if read_i16(bytes, offset::VALVE_FULL_SCALE) != Some(ValveCommand::FULL_SCALE) {
+            return Err(TableError::UnsupportedScale {
+                field: "valve_full_scale",
+            });
+        }
+        if r.u8(offset::JOINT_FRAC_BITS)? != 16 {
+            return Err(TableError::UnsupportedScale {
+                field: "joint_frac_bits",
+            });
+        }
+        if r.u32(offset::PRESSURE_LSB)? != 1 {
+            return Err(TableError::UnsupportedScale {
+                field: "pressure_lsb_pa",
+            });
+        }
+        check(r.u8(offset::RESERVED_55)? == 0, "reserved")?;
+        check(r.u16(offset::RESERVED_150)? == 0, "reserved")?;
+        check(r.u32(offset::RESERVED_156)? == 0, "reserved")?;
+
+        // Name: UTF-8, NUL-padded, non-empty.
+        let raw_name = bytes
+            .get(offset::NAME..offset::NAME.saturating_add(NAME_LEN))
+            .unwrap_or(&[]);
+        let name_len = raw_name.iter().position(|b| *b == 0).unwrap_or(NAME_LEN);
+        let (name_bytes, padding) = raw_name.split_at(name_len.min(raw_name.len()));
+        check(name_len > 0, "name")?;
+        check(padding.iter().all(|b| *b == 0), "name")?;
+        let name = core::str::from_utf8(name_bytes).map_err(|_| out_of_range("name"))?;
+
+        let table_period_us = r.u32(offset::TABLE_PERIOD)?;
+        check(
+            (PERIOD_RANGE_US.0..=PERIOD_RANGE_US.1).contains(&table_period_us),
+            "table_period_us",
+        )?;
+        let initial = r.joints(offset::INITIAL)?;
+        let start_tolerance = r.joints(offset::START_TOLERANCE)?;
+        let max_deviation = r.joints(offset::MAX_DEVIATION)?;
+        check(initial.iter().all(|v| joint_in_table_range(*v)), "initial")?;
+        check(
+            start_tolerance
+                .iter()
+                .all(|v| v.0 >= 0 && joint_in_table_range(*v)),
+            "start_tolerance",
+        )?;
+        check(
+            max_deviation
+                .iter()
+                .all(|v| v.0 > 0 && joint_in_table_range(*v)),
+            "max_deviation",
+        )?;
+        let dp_min = r.pascals(offset::DP_MIN)?;
+        let dp_max = r.pascals(offset::DP_MAX)?;
+        check(dp_min.iter().zip(&dp_max).all(|(a, b)| a < b), "dp_allowed")?;
+        let mut dp_allowed = [(Pascal(0), Pascal(0)); JOINT_COUNT];
+        for ((slot, lo), hi) in dp_allowed.iter_mut().zip(dp_min).zip(dp_max) {
+            *slot = (lo, hi);
+        }
+        let sensor = SensorCalibration {
+            zero_counts: r.u16(offset::SENSOR_ZERO)?,
+            pa_per_count_q16: r.u32(offset::SENSOR_PA_PER_COUNT)?,
+            valid_min_counts: r.u16(offset::SENSOR_VALID_MIN)?,
+            valid_max_counts: r.u16(offset::SENSOR_VALID_MAX)?,
+        };
+        check(
+            sensor.valid_min_counts < sensor.valid_max_counts,
+            "sensor.valid_range",
+        )?;
+        check(sensor.pa_per_count_q16 > 0, "sensor.pa_per_count_q16")?;
+
+        // Data sections.
+        for k in 0..samples.saturating_mul(JOINT_COUNT) {
+            let v =
+                read_i16(bytes, valves_at.saturating_add(k.saturating_mul(2))).unwrap_or(i16::MIN);
+            check(v >= -ValveCommand::FULL_SCALE, "valve_command")?;
+        }
+        for k in 0..nominal_rows.saturating_mul(JOINT_COUNT) {
+            let v = r.i32(nominal_at.saturating_add(k.saturating_mul(4)))?;
+            check(joint_in_table_range(JointPos(v)), "nominal")?;
+        }
+        let mut previous_end = 0u32;
+        for seg in &segments {
+            check(
+                seg.start < seg.end && seg.end <= sample_count,
+                "segment.window",
+            )?;
+            check(seg.start >= previous_end, "segment.window")?;
+            check(usize::from(seg.actuator) < JOINT_COUNT, "segment.actuator")?;
+            check(seg.dp_low < seg.dp_high, "segment.dp_domain")?;
+            let points = (usize::from(seg.order).saturating_add(1)).saturating_mul(JOINT_COUNT);
+            for k in 0..points {
+                let v = r.i32(seg.coefficients_at.saturating_add(k.saturating_mul(4)))?;
+                check(joint_in_table_range(JointPos(v)), "segment.coefficient")?;
+            }
+            previous_end = seg.end;
+        }
+
+        Ok(MotionTable {
+            bytes,
+            name,
+            header: TableHeader {
+                table_period_us,
+                sample_count,
+                nominal_stride,
+                deviation_ticks: r.u16(offset::DEVIATION_TICKS)?,
+                initial,
+                start_tolerance,
+                max_deviation,
+                dp_allowed,
+                sensor,
+            },
+            segments,
+        })
+    }
+
+    /// The motion name.
+    pub fn name(&self) -> &'a str {
+        self.name
+    }
+
+    /// The decoded header.
+    pub fn header(&self) -> &TableHeader {
+        &self.header
+    }
+
+    /// The estimator segments, in sample order.
+    pub fn segments(&self) -> &[Segment] {
+        &self.segments
+    }
+
+    /// The table's bytes.
+    pub fn bytes(&self) -> &'a [u8] {
+        self.bytes
+    }
+
+    /// Feed-forward commands of `sample` (neutral past the end).
+    pub fn valve_commands(&self, sample: u32) -> [ValveCommand; JOINT_COUNT] {
+        let mut out = [ValveCommand::NEUTRAL; JOINT_COUNT];
+        if sample >= self.header.sample_count {
+            return out;
+        }
+        let base = usize::try_from(sample)
+            .unwrap_or(usize::MAX)
+            .saturating_mul(JOINT_COUNT * 2)
+            .saturating_add(HEADER_LEN);
+        for (v, slot) in out.iter_mut().enumerate() {
+            let raw = read_i16(self.bytes, base.saturating_add(v.saturating_mul(2))).unwrap_or(0);
+            *slot = ValveCommand::from_raw(raw);
+        }
+        out
+    }
+
+    /// Nominal positions at nominal row `row` (sample `row · stride`).
+    pub fn nominal_row(&self, row: u32) -> [JointPos; JOINT_COUNT] {
+        let rows = nominal_count(self.header.sample_count, self.header.nominal_stride);
+        let row = row.min(rows.saturating_sub(1));
+        let base = HEADER_LEN
+            .saturating_add(
+                usize::try_from(self.header.sample_count)
+                    .unwrap_or(usize::MAX)
+                    .saturating_mul(JOINT_COUNT * 2),
+            )
+            .saturating_add(
+                usize::try_from(row)
+                    .unwrap_or(usize::MAX)
+                    .saturating_mul(JOINT_COUNT * 4),
+            );
+        let mut out = [JointPos(0); JOINT_COUNT];
+        for (j, slot) in out.iter_mut().enumerate() {
+            *slot = JointPos(
+                read_i32(self.bytes, base.saturating_add(j.saturating_mul(4))).unwrap_or(0),
+            );
+        }
+        out
+    }
+
+    /// Control point `i` of joint `joint` in `segment` (0 if out of range).
+    pub fn control_point(&self, segment: &Segment, joint: usize, i: usize) -> i32 {
+        let per_joint = usize::from(segment.order).saturating_add(1);
+        if joint >= JOINT_COUNT || i >= per_joint {
+            return 0;
+        }
+        let k = joint.saturating_mul(per_joint).saturating_add(i);
+        read_i32(
+            self.bytes,
+            segment.coefficients_at.saturating_add(k.saturating_mul(4)),
+        )
+        .unwrap_or(0)
+    }
+
+    /// The segment covering `sample`, if any.
+    pub fn segment_at(&self, sample: u32) -> Option<&Segment> {
+        self.segments
+            .iter()
+            .find(|s| s.start <= sample && sample < s.end)
+    }
+
+    /// Table size [bytes].
+    pub fn len(&self) -> usize {
+        self.bytes.len()
+    }
+
+    /// Whether the table is empty (never, once parsed).
+    pub fn is_empty(&self) -> bool {
+        self.bytes.is_empty()
+    }
+}

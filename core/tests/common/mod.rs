@@ -1,0 +1,105 @@
+//! Shared test fixtures: a valid hand-made table spec and an f64 reference
+//! of the controller's math.
+#![allow(
+    dead_code,
+    clippy::unwrap_used,
+    clippy::indexing_slicing,
+    clippy::arithmetic_side_effects
+)]
+
+use crane_core::encode::{encode, SegmentSpec, TableSpec};
+use crane_core::{JointPos, Pascal, SensorCalibration, ValveCommand};
+
+/// A small valid table: 50 samples at 10 ms, nominal every 5 samples, two
+/// estimator segments on the inner-boom ΔP.
+pub fn spec() -> TableSpec {
+    let samples = 50usize;
+    let valve_commands = (0..samples)
+        .map(|k| {
+            let s = k as f64 / (samples - 1) as f64;
+            [
+                ValveCommand::from_f64(0.0),
+                ValveCommand::from_f64(0.8 * (3.0 * s).sin()),
+                ValveCommand::from_f64(-0.5 + s),
+                ValveCommand::from_f64(if k % 7 == 0 { -1.0 } else { 1.0 }),
+            ]
+        })
+        .collect();
+    let stride = 5u16;
+    let rows = (samples - 1) / stride as usize + 1;
+    let nominal: Vec<[JointPos; 4]> = (0..rows)
+        .map(|r| {
+            let s = r as f64 / (rows - 1) as f64;
+            [
+                JointPos::from_f64(0.0),
+                JointPos::from_f64(1.0 + 0.3 * s),
+                JointPos::from_f64(-1.5 - 0.2 * s),
+                JointPos::from_f64(0.5 + 0.5 * s),
+            ]
+        })
+        .collect();
+    let line = |a: f64, b: f64, n: usize| -> Vec<JointPos> {
+        (0..n)
+            .map(|i| JointPos::from_f64(a + (b - a) * i as f64 / (n - 1) as f64))
+            .collect()
+    };
+    TableSpec {
+        name: "fixture".into(),
+        table_period_us: 10_000,
+        valve_commands,
+        nominal_stride: stride,
+        nominal: nominal.clone(),
+        initial: nominal[0],
+        start_tolerance: [JointPos::from_f64(0.05); 4],
+        max_deviation: [JointPos::from_f64(0.1); 4],
+        deviation_ticks: 3,
+        dp_allowed: [(Pascal(-20_000_000), Pascal(20_000_000)); 4],
+        sensor: SensorCalibration::REFERENCE,
+        segments: vec![
+            SegmentSpec {
+                start: 0,
+                end: 25,
+                actuator: 1,
+                dp_low: Pascal(2_000_000),
+                dp_high: Pascal(6_000_000),
+                control_points: [
+                    line(0.0, 0.0, 4),
+                    line(1.0, 1.15, 4),
+                    line(-1.5, -1.6, 4),
+                    line(0.5, 0.75, 4),
+                ],
+            },
+            SegmentSpec {
+                start: 25,
+                end: 50,
+                actuator: 1,
+                dp_low: Pascal(1_000_000),
+                dp_high: Pascal(5_000_000),
+                control_points: [
+                    line(0.0, 0.0, 3),
+                    line(1.15, 1.3, 3),
+                    line(-1.6, -1.7, 3),
+                    line(0.75, 1.0, 3),
+                ],
+            },
+        ],
+    }
+}
+
+pub fn bytes() -> Vec<u8> {
+    encode(&spec()).unwrap()
+}
+
+/// f64 reference of eq. (15) by the Bernstein sum.
+pub fn bezier_f64(points: &[f64], s: f64) -> f64 {
+    let n = points.len() - 1;
+    let mut binom = 1.0;
+    let mut sum = 0.0;
+    for (i, p) in points.iter().enumerate() {
+        if i > 0 {
+            binom = binom * (n - i + 1) as f64 / i as f64;
+        }
+        sum += binom * (1.0 - s).powi((n - i) as i32) * s.powi(i as i32) * p;
+    }
+    sum
+}

@@ -1,0 +1,396 @@
+//! The table format: round trips, every parse error from a hand-made table
+//! (with its message), and thousands of random and bit-flipped tables that
+//! never panic and are rejected unless valid.
+#![allow(
+    clippy::unwrap_used,
+    clippy::indexing_slicing,
+    clippy::arithmetic_side_effects
+)]
+
+mod common;
+
+use crane_core::encode::{encode, fix_crc, EncodeError};
+use crane_core::table::{HEADER_LEN, MAX_SEGMENTS};
+use crane_core::{JointPos, MotionTable, Pascal, TableError, ValveCommand};
+use proptest::prelude::*;
+
+#[test]
+fn round_trip_preserves_every_field() {
+    let spec = common::spec();
+    let bytes = encode(&spec).unwrap();
+    let t = MotionTable::parse(&bytes).unwrap();
+    assert_eq!(t.name(), "fixture");
+    let h = t.header();
+    assert_eq!(h.table_period_us, 10_000);
+    assert_eq!(h.sample_count, 50);
+    assert_eq!(h.nominal_stride, 5);
+    assert_eq!(h.deviation_ticks, 3);
+    assert_eq!(h.initial, spec.initial);
+    assert_eq!(h.start_tolerance, spec.start_tolerance);
+    assert_eq!(h.max_deviation, spec.max_deviation);
+    assert_eq!(h.dp_allowed, spec.dp_allowed);
+    assert_eq!(h.sensor, spec.sensor);
+    for (k, row) in spec.valve_commands.iter().enumerate() {
+        assert_eq!(&t.valve_commands(k as u32), row);
+    }
+    assert_eq!(t.valve_commands(50), [ValveCommand::NEUTRAL; 4]);
+    for (r, row) in spec.nominal.iter().enumerate() {
+        assert_eq!(&t.nominal_row(r as u32), row);
+    }
+    assert_eq!(t.segments().len(), 2);
+    for (seg, s) in t.segments().iter().zip(&spec.segments) {
+        assert_eq!(
+            (seg.start, seg.end, seg.actuator),
+            (s.start, s.end, s.actuator)
+        );
+        assert_eq!((seg.dp_low, seg.dp_high), (s.dp_low, s.dp_high));
+        assert_eq!(usize::from(seg.order) + 1, s.control_points[0].len());
+        for j in 0..4 {
+            for (i, p) in s.control_points[j].iter().enumerate() {
+                assert_eq!(t.control_point(seg, j, i), p.0);
+            }
+        }
+    }
+    assert_eq!(t.segment_at(24).unwrap().start, 0);
+    assert_eq!(t.segment_at(25).unwrap().start, 25);
+    assert!(t.segment_at(50).is_none());
+    // deterministic bytes
+    assert_eq!(encode(&spec).unwrap(), bytes);
+}
+
+/// Table size: 160-byte header, 8 bytes per sample of valve commands, 16
+/// bytes per nominal row, the segments and the CRC. One second at 100 Hz
+/// with nominal rows every 10 samples and one order-5 segment is
+/// 160 + 800 + 176 + 116 + 4 = 1256 bytes.
+#[test]
+fn table_size_per_second_at_100_hz() {
+    let mut spec = common::spec();
+    spec.valve_commands = vec![[ValveCommand::NEUTRAL; 4]; 100];
+    spec.nominal_stride = 10;
+    spec.nominal = vec![[JointPos(0); 4]; 10];
+    spec.initial = [JointPos(0); 4];
+    spec.segments.truncate(1);
+    spec.segments[0].end = 100;
+    spec.segments[0].control_points = std::array::from_fn(|_| vec![JointPos(0); 6]);
+    let bytes = encode(&spec).unwrap();
+    assert_eq!(bytes.len(), 160 + 100 * 8 + 10 * 16 + (20 + 6 * 16) + 4);
+}
+
+fn edit(f: impl FnOnce(&mut Vec<u8>)) -> Result<(), TableError> {
+    let mut b = common::bytes();
+    f(&mut b);
+    MotionTable::parse(&b).map(|_| ())
+}
+
+fn edit_fixed(f: impl FnOnce(&mut Vec<u8>)) -> Result<(), TableError> {
+    edit(|b| {
+        f(b);
+        fix_crc(b);
+    })
+}
+
+fn put_u32(b: &mut [u8], at: usize, v: u32) {
+    b[at..at + 4].copy_from_slice(&v.to_le_bytes());
+}
+fn put_i32(b: &mut [u8], at: usize, v: i32) {
+    b[at..at + 4].copy_from_slice(&v.to_le_bytes());
+}
+fn put_u16(b: &mut [u8], at: usize, v: u16) {
+    b[at..at + 2].copy_from_slice(&v.to_le_bytes());
+}
+
+fn out_of_range(field: &'static str) -> Result<(), TableError> {
+    Err(TableError::ValueOutOfRange { field })
+}
+
+#[test]
+fn structural_errors_and_their_messages() {
+    let e = MotionTable::parse(&common::bytes()[..100]).unwrap_err();
+    assert_eq!(
+        e,
+        TableError::Truncated {
+            needed: 164,
+            actual: 100
+        }
+    );
+    assert_eq!(e.to_string(), "table truncated: 100 bytes, 164 needed");
+
+    let full = common::bytes();
+    let e = MotionTable::parse(&full[..full.len() - 1]).unwrap_err();
+    assert_eq!(
+        e,
+        TableError::Truncated {
+            needed: full.len(),
+            actual: full.len() - 1
+        }
+    );
+
+    let e = edit(|b| b[0] = b'X').unwrap_err();
+    assert_eq!(e, TableError::BadMagic);
+    assert_eq!(e.to_string(), "not a motion table (bad magic)");
+
+    let e = edit(|b| put_u16(b, 4, 2)).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "unsupported table format version 2 (this build reads 1)"
+    );
+
+    let e = edit(|b| put_u16(b, 6, 128)).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "inconsistent length: header_len is 128, the format requires 160"
+    );
+
+    let e = edit(|b| b.push(0)).unwrap_err();
+    assert_eq!(
+        e,
+        TableError::InconsistentLength {
+            field: "table size",
+            expected: full.len(),
+            actual: full.len() + 1
+        }
+    );
+
+    // more samples declared than present
+    let e = edit_fixed(|b| put_u32(b, 44, 5000)).unwrap_err();
+    assert!(matches!(e, TableError::Truncated { .. }), "{e:?}");
+
+    let e = edit(|b| b[HEADER_LEN + 3] ^= 0x10).unwrap_err();
+    assert!(matches!(e, TableError::CrcMismatch { .. }), "{e:?}");
+    assert!(e.to_string().starts_with("CRC mismatch: stored 0x"), "{e}");
+}
+
+#[test]
+fn scale_errors() {
+    let e = edit_fixed(|b| put_u16(b, 52, 32768u16)).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "unsupported fixed-point scale: valve_full_scale"
+    );
+    assert_eq!(
+        edit_fixed(|b| b[54] = 15),
+        Err(TableError::UnsupportedScale {
+            field: "joint_frac_bits"
+        })
+    );
+    assert_eq!(
+        edit_fixed(|b| put_u32(b, 56, 1000)),
+        Err(TableError::UnsupportedScale {
+            field: "pressure_lsb_pa"
+        })
+    );
+}
+
+#[test]
+fn value_range_errors() {
+    let valve0 = HEADER_LEN;
+    let nominal0 = HEADER_LEN + 50 * 8;
+    let segment0 = nominal0 + 10 * 16;
+    let e = edit_fixed(|b| b[8..40].fill(0)).unwrap_err();
+    assert_eq!(e.to_string(), "value out of range: name");
+    assert_eq!(edit_fixed(|b| b[8] = 0xff), out_of_range("name"));
+    assert_eq!(edit_fixed(|b| b[30] = b'x'), out_of_range("name"));
+    assert_eq!(
+        edit_fixed(|b| put_u32(b, 40, 50)),
+        out_of_range("table_period_us")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_u32(b, 44, 1)),
+        out_of_range("sample_count")
+    );
+    assert_eq!(edit_fixed(|b| b[48] = 5), out_of_range("joint_count"));
+    assert_eq!(edit_fixed(|b| b[49] = 3), out_of_range("valve_count"));
+    assert_eq!(
+        edit_fixed(|b| b[50] = 4),
+        out_of_range("pressure_channel_count")
+    );
+    assert_eq!(
+        edit_fixed(|b| b[51] = (MAX_SEGMENTS + 1) as u8),
+        out_of_range("segment_count")
+    );
+    assert_eq!(edit_fixed(|b| b[55] = 1), out_of_range("reserved"));
+    assert_eq!(
+        edit_fixed(|b| put_u16(b, 60, 0)),
+        out_of_range("nominal_stride")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_i32(b, 64, 65 << 16)),
+        out_of_range("initial")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_i32(b, 80, -1)),
+        out_of_range("start_tolerance")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_i32(b, 96, 0)),
+        out_of_range("max_deviation")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_i32(b, 112, 30_000_000)),
+        out_of_range("dp_allowed")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_u16(b, 146, 4000)),
+        out_of_range("sensor.valid_range")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_u32(b, 152, 0)),
+        out_of_range("sensor.pa_per_count_q16")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_u16(b, valve0 + 2, 0x8000)),
+        out_of_range("valve_command")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_i32(b, nominal0 + 4, i32::MIN)),
+        out_of_range("nominal")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_u32(b, segment0 + 4, 0)),
+        out_of_range("segment.window")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_u32(b, segment0 + 4, 51)),
+        out_of_range("segment.window")
+    );
+    // second segment starts inside the first
+    let segment1 = segment0 + 20 + 4 * 16;
+    assert_eq!(
+        edit_fixed(|b| put_u32(b, segment1, 20)),
+        out_of_range("segment.window")
+    );
+    assert_eq!(
+        edit_fixed(|b| b[segment0 + 8] = 4),
+        out_of_range("segment.actuator")
+    );
+    assert_eq!(
+        edit_fixed(|b| b[segment0 + 9] = 9),
+        out_of_range("segment.order")
+    );
+    assert_eq!(
+        edit_fixed(|b| b[segment0 + 10] = 1),
+        out_of_range("segment.reserved")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_i32(b, segment0 + 12, 7_000_000)),
+        out_of_range("segment.dp_domain")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_i32(b, segment0 + 20, 1 << 30)),
+        out_of_range("segment.coefficient")
+    );
+}
+
+#[test]
+fn encoder_rejects_inconsistent_specs() {
+    let mut s = common::spec();
+    s.name = String::new();
+    assert_eq!(encode(&s), Err(EncodeError::BadName));
+    let mut s = common::spec();
+    s.nominal.pop();
+    assert_eq!(
+        encode(&s),
+        Err(EncodeError::NominalRows {
+            expected: 10,
+            actual: 9
+        })
+    );
+    let mut s = common::spec();
+    s.segments[0].control_points[2].pop();
+    assert_eq!(encode(&s), Err(EncodeError::ControlPoints { segment: 0 }));
+    let mut s = common::spec();
+    s.segments[0].dp_high = Pascal(0);
+    assert_eq!(
+        encode(&s),
+        Err(EncodeError::Invalid(TableError::ValueOutOfRange {
+            field: "segment.dp_domain"
+        }))
+    );
+    assert_eq!(
+        EncodeError::NominalRows {
+            expected: 10,
+            actual: 9
+        }
+        .to_string(),
+        "9 nominal rows given, 10 needed"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 4000, ..ProptestConfig::default() })]
+
+    /// Arbitrary bytes never panic the parser.
+    #[test]
+    fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..600)) {
+        let _ = MotionTable::parse(&bytes);
+    }
+
+    /// Random bytes behind a valid magic and version get further into the
+    /// parser; still no panic and (practically always) a rejection.
+    #[test]
+    fn random_bodies_are_rejected(mut bytes in proptest::collection::vec(any::<u8>(), 164..2000)) {
+        bytes[..4].copy_from_slice(b"CRMT");
+        bytes[4..6].copy_from_slice(&1u16.to_le_bytes());
+        bytes[6..8].copy_from_slice(&160u16.to_le_bytes());
+        prop_assert!(MotionTable::parse(&bytes).is_err());
+    }
+
+    /// Every single-bit flip of a valid table is rejected (CRC-32 detects
+    /// every single-bit error), wherever it lands.
+    #[test]
+    fn bit_flips_are_rejected(bit in 0usize..(common::bytes().len() * 8)) {
+        let mut b = common::bytes();
+        b[bit / 8] ^= 1 << (bit % 8);
+        prop_assert!(MotionTable::parse(&b).is_err());
+    }
+
+    /// Multi-byte corruption with the CRC recomputed: never a panic; when
+    /// accepted, the table re-encodes consistently (all accessors in range).
+    #[test]
+    fn corrupted_tables_with_fixed_crc_never_panic(
+        edits in proptest::collection::vec((0usize..1000, any::<u8>()), 1..8)
+    ) {
+        let mut b = common::bytes();
+        let n = b.len() - 4;
+        for (at, v) in edits {
+            b[at % n] = v;
+        }
+        fix_crc(&mut b);
+        if let Ok(t) = MotionTable::parse(&b) {
+            for k in 0..t.header().sample_count + 2 {
+                for v in t.valve_commands(k) {
+                    prop_assert!(v.raw() >= -32767);
+                }
+            }
+        }
+    }
+
+    /// Random valid specs round-trip exactly.
+    #[test]
+    fn random_specs_round_trip(
+        samples in 2usize..300,
+        stride in 1u16..20,
+        period in 1000u32..100_000,
+        seed in any::<i16>(),
+    ) {
+        let mut s = common::spec();
+        s.table_period_us = period;
+        s.valve_commands = (0..samples)
+            .map(|k| std::array::from_fn(|v| ValveCommand::from_raw(seed.wrapping_add((k * 31 + v * 7) as i16).max(-32767))))
+            .collect();
+        s.nominal_stride = stride;
+        let rows = (samples - 1) / stride as usize + 1;
+        s.nominal = (0..rows).map(|r| [JointPos(r as i32); 4]).collect();
+        s.segments.truncate(1);
+        s.segments[0].end = samples as u32;
+        let bytes = encode(&s).unwrap();
+        let t = MotionTable::parse(&bytes).unwrap();
+        prop_assert_eq!(t.header().sample_count as usize, samples);
+        for (k, row) in s.valve_commands.iter().enumerate() {
+            prop_assert_eq!(&t.valve_commands(k as u32), row);
+        }
+        for (r, row) in s.nominal.iter().enumerate() {
+            prop_assert_eq!(&t.nominal_row(r as u32), row);
+        }
+    }
+}
