@@ -48,7 +48,7 @@ impl SensorCalibration {
     pub const REFERENCE: SensorCalibration = SensorCalibration {
         zero_counts: 410,
         // 25e6 Pa / (3686 − 410) counts × 65536
-        pa_per_count_q16: 500_121_263,
+        pa_per_count_q16: 500_122_100,
         valid_min_counts: 205,
         valid_max_counts: 3890,
     };

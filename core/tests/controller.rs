@@ -1,0 +1,491 @@
+//! `Controller::step`: every state transition, stop and dead-man release
+//! mid-motion, every fault, the player's interpolation against an f64
+//! reference (within 1 LSB), the estimator against an f64 reference, and
+//! random inputs that never panic and never open a valve outside `Running`.
+#![allow(
+    clippy::unwrap_used,
+    clippy::indexing_slicing,
+    clippy::arithmetic_side_effects
+)]
+
+mod common;
+
+use crane_core::encode::{encode, TableSpec};
+use crane_core::estimator::estimate;
+use crane_core::{
+    ConfigError, Controller, Fault, JointPos, MotionTable, OperatorInputs, Pascal,
+    SensorCalibration, SensorReadings, State, ValveCommand,
+};
+use proptest::prelude::*;
+
+const MPA: f64 = 1e6;
+
+/// Readings with the given ΔP on actuator 1 (inner boom), 5 MPa on both
+/// chambers of the others.
+fn readings(dp_inner_pa: f64) -> SensorReadings {
+    let c = SensorCalibration::REFERENCE;
+    let base = 5.0 * MPA;
+    let mut counts = [c.to_counts(base); 8];
+    counts[2] = c.to_counts(base + dp_inner_pa);
+    counts[3] = c.to_counts(base);
+    SensorReadings { counts }
+}
+
+/// ΔP that makes the fixture's estimator follow its nominal motion at
+/// `sample` (see common::spec: s = 2k/45 in segment 0, 2k/45 − 1 in 1).
+fn consistent_dp(sample: u32) -> f64 {
+    let s = 2.0 * f64::from(sample) / 45.0;
+    if sample < 25 {
+        (2.0 + 4.0 * s.min(1.0)) * MPA
+    } else {
+        (1.0 + 4.0 * (s - 1.0).min(1.0)) * MPA
+    }
+}
+
+const ENABLE: OperatorInputs = OperatorInputs {
+    enable: true,
+    start: false,
+    stop: false,
+    reset: false,
+};
+const START: OperatorInputs = OperatorInputs {
+    enable: true,
+    start: true,
+    stop: false,
+    reset: false,
+};
+const NONE: OperatorInputs = OperatorInputs {
+    enable: false,
+    start: false,
+    stop: false,
+    reset: false,
+};
+const RESET: OperatorInputs = OperatorInputs {
+    enable: false,
+    start: false,
+    stop: false,
+    reset: true,
+};
+
+fn controller(bytes: &[u8]) -> Controller<'_> {
+    Controller::new(MotionTable::parse(bytes).unwrap(), 10_000).unwrap()
+}
+
+/// Idle → Armed → Running (first sample played on the start tick).
+fn start_run(c: &mut Controller<'_>) {
+    let r = readings(consistent_dp(0));
+    assert_eq!(c.step(&r, NONE).status.state, State::Idle);
+    assert_eq!(c.step(&r, ENABLE).status.state, State::Armed);
+    let out = c.step(&r, START);
+    assert_eq!(out.status.state, State::Running, "{:?}", out.status);
+}
+
+fn neutral() -> [ValveCommand; 4] {
+    [ValveCommand::NEUTRAL; 4]
+}
+
+#[test]
+fn idle_arms_only_with_enable_and_disarms_on_release() {
+    let bytes = common::bytes();
+    let mut c = controller(&bytes);
+    let r = readings(consistent_dp(0));
+    for _ in 0..3 {
+        let out = c.step(&r, NONE);
+        assert_eq!(out.status.state, State::Idle);
+        assert_eq!(out.valves, neutral());
+    }
+    // stop held blocks arming
+    assert_eq!(
+        c.step(
+            &r,
+            OperatorInputs {
+                stop: true,
+                ..ENABLE
+            }
+        )
+        .status
+        .state,
+        State::Idle
+    );
+    assert_eq!(c.step(&r, ENABLE).status.state, State::Armed);
+    assert_eq!(c.step(&r, ENABLE).valves, neutral());
+    assert_eq!(c.step(&r, NONE).status.state, State::Idle);
+    // the estimate at the start is shown while idle or armed
+    let out = c.step(&r, NONE);
+    let est = out.status.estimate.unwrap();
+    assert!(est.joints[1].abs_diff(JointPos::from_f64(1.0)) <= 1);
+}
+
+#[test]
+fn start_needs_a_rising_edge_after_arming() {
+    let bytes = common::bytes();
+    let mut c = controller(&bytes);
+    let r = readings(consistent_dp(0));
+    // start held from before enable: arming happens, no run
+    assert_eq!(
+        c.step(
+            &r,
+            OperatorInputs {
+                enable: false,
+                start: true,
+                ..NONE
+            }
+        )
+        .status
+        .state,
+        State::Idle
+    );
+    assert_eq!(c.step(&r, START).status.state, State::Armed);
+    assert_eq!(c.step(&r, START).status.state, State::Armed);
+    assert_eq!(c.step(&r, ENABLE).status.state, State::Armed);
+    assert_eq!(c.step(&r, START).status.state, State::Running);
+}
+
+#[test]
+fn full_run_plays_every_sample_then_finishes_and_holds_until_reset() {
+    let spec = common::spec();
+    let bytes = encode(&spec).unwrap();
+    let mut c = controller(&bytes);
+    let r0 = readings(consistent_dp(0));
+    c.step(&r0, NONE);
+    c.step(&r0, ENABLE);
+    for k in 0..50u32 {
+        let out = c.step(
+            &readings(consistent_dp(k)),
+            if k == 0 { START } else { ENABLE },
+        );
+        assert_eq!(
+            out.status.state,
+            State::Running,
+            "sample {k}: {:?}",
+            out.status
+        );
+        assert_eq!(out.status.sample, k);
+        assert_eq!(out.valves, spec.valve_commands[k as usize], "sample {k}");
+        assert!(out.status.estimate.is_some());
+        assert_eq!(out.status.fault, None);
+    }
+    let out = c.step(&readings(consistent_dp(49)), ENABLE);
+    assert_eq!(out.status.state, State::Finished);
+    assert_eq!(out.valves, neutral());
+    for inputs in [ENABLE, START, NONE] {
+        assert_eq!(c.step(&r0, inputs).status.state, State::Finished);
+    }
+    assert_eq!(c.step(&r0, RESET).status.state, State::Idle);
+}
+
+fn run_then(
+    inputs: OperatorInputs,
+    sensors: SensorReadings,
+) -> (Controller<'static>, crane_core::StepOutput) {
+    let bytes: &'static [u8] = Box::leak(common::bytes().into_boxed_slice());
+    let mut c = controller(bytes);
+    start_run(&mut c);
+    for k in 1..10 {
+        let out = c.step(&readings(consistent_dp(k)), ENABLE);
+        assert_eq!(out.status.state, State::Running);
+        assert_ne!(out.valves, neutral());
+    }
+    let out = c.step(&sensors, inputs);
+    (c, out)
+}
+
+#[test]
+fn stop_mid_motion_neutralizes_on_the_same_tick_and_latches() {
+    let (mut c, out) = run_then(
+        OperatorInputs {
+            stop: true,
+            ..ENABLE
+        },
+        readings(consistent_dp(10)),
+    );
+    assert_eq!(out.valves, neutral());
+    assert_eq!(out.status.state, State::Aborted);
+    assert_eq!(out.status.fault, Some(Fault::OperatorStop));
+    // releasing stop and pressing start does not resume
+    let r = readings(consistent_dp(10));
+    assert_eq!(c.step(&r, START).status.state, State::Aborted);
+    assert_eq!(c.step(&r, ENABLE).valves, neutral());
+    let out = c.step(&r, RESET);
+    assert_eq!((out.status.state, out.status.fault), (State::Idle, None));
+}
+
+#[test]
+fn dead_man_release_mid_motion_neutralizes_on_the_same_tick() {
+    let (_, out) = run_then(NONE, readings(consistent_dp(10)));
+    assert_eq!(out.valves, neutral());
+    assert_eq!(out.status.fault, Some(Fault::DeadManReleased));
+}
+
+#[test]
+fn open_wire_and_short_abort_a_run() {
+    let mut r = readings(consistent_dp(10));
+    r.counts[6] = 3; // open wire on actuator 3, chamber A
+    let (_, out) = run_then(ENABLE, r);
+    assert_eq!(out.valves, neutral());
+    assert_eq!(
+        out.status.fault,
+        Some(Fault::SensorOutOfRange {
+            channel: 6,
+            counts: 3
+        })
+    );
+    let mut r = readings(consistent_dp(10));
+    r.counts[1] = 4095; // short on actuator 0, chamber B
+    let (_, out) = run_then(ENABLE, r);
+    assert_eq!(
+        out.status.fault,
+        Some(Fault::SensorOutOfRange {
+            channel: 1,
+            counts: 4095
+        })
+    );
+}
+
+#[test]
+fn sensor_fault_blocks_arming_and_aborts_when_armed() {
+    let bytes = common::bytes();
+    let mut c = controller(&bytes);
+    let mut bad = readings(consistent_dp(0));
+    bad.counts[0] = 0;
+    let out = c.step(&bad, ENABLE);
+    assert_eq!(out.status.state, State::Idle);
+    assert_eq!(
+        out.status.fault,
+        Some(Fault::SensorOutOfRange {
+            channel: 0,
+            counts: 0
+        })
+    );
+    // fault clears when the reading recovers, then arming works
+    let good = readings(consistent_dp(0));
+    assert_eq!(c.step(&good, ENABLE).status.state, State::Armed);
+    let out = c.step(&bad, ENABLE);
+    assert_eq!(out.status.state, State::Aborted);
+    assert_eq!(out.valves, neutral());
+}
+
+#[test]
+fn differential_pressure_outside_the_allowed_range_aborts() {
+    let mut spec = common::spec();
+    spec.dp_allowed[1] = (Pascal(0), Pascal(8_000_000));
+    let bytes = encode(&spec).unwrap();
+    let mut c = controller(&bytes);
+    start_run(&mut c);
+    let out = c.step(&readings(9.0 * MPA), ENABLE);
+    assert_eq!(out.valves, neutral());
+    match out.status.fault {
+        Some(Fault::PressureOutOfRange { actuator: 1, dp }) => {
+            assert!((dp.to_mpa() - 9.0).abs() < 0.01)
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn deviation_aborts_only_after_the_allowed_number_of_ticks() {
+    let bytes = common::bytes();
+    let mut c = controller(&bytes);
+    start_run(&mut c);
+    // 6 MPa at sample 1 estimates q2 = 1.15 rad against a nominal of ~1.007:
+    // over the 0.1 rad limit. Three ticks are allowed (deviation_ticks = 3).
+    let bad = readings(6.0 * MPA);
+    for k in 1..=3 {
+        let out = c.step(&bad, ENABLE);
+        assert_eq!(out.status.state, State::Running, "tick {k}");
+    }
+    // a good tick resets the count
+    assert_eq!(
+        c.step(&readings(consistent_dp(4)), ENABLE).status.state,
+        State::Running
+    );
+    for _ in 0..3 {
+        assert_eq!(c.step(&bad, ENABLE).status.state, State::Running);
+    }
+    let out = c.step(&bad, ENABLE);
+    assert_eq!(out.status.state, State::Aborted);
+    assert_eq!(out.valves, neutral());
+    match out.status.fault {
+        // at sample 8 the inner boom is 0.097 rad off (inside its limit); the
+        // telescope estimate 0.75 m is 0.161 m off its nominal 0.589 m
+        Some(Fault::DeviationExceeded {
+            joint: 3,
+            deviation,
+        }) => {
+            let m = f64::from(deviation) / 65536.0;
+            assert!((m - 0.161).abs() < 1e-3, "{m}");
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn start_outside_the_tolerance_is_refused() {
+    let bytes = common::bytes();
+    let mut c = controller(&bytes);
+    let r = readings(6.0 * MPA); // estimate q2 = 1.15 rad, initial 1.0, tolerance 0.05
+    c.step(&r, ENABLE);
+    let out = c.step(&r, START);
+    assert_eq!(out.status.state, State::Aborted);
+    assert_eq!(out.valves, neutral());
+    match out.status.fault {
+        Some(Fault::StartOutOfTolerance {
+            joint: 1,
+            deviation,
+        }) => {
+            assert!((f64::from(deviation) / 65536.0 - 0.15).abs() < 1e-3);
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn configuration_errors() {
+    let bytes = common::bytes();
+    let t = MotionTable::parse(&bytes).unwrap();
+    let e = Controller::new(t.clone(), 20_000).unwrap_err();
+    assert_eq!(
+        e,
+        ConfigError::PeriodLongerThanTable {
+            period_us: 20_000,
+            table_period_us: 10_000
+        }
+    );
+    assert_eq!(
+        e.to_string(),
+        "controller period 20000 µs is longer than the table period 10000 µs"
+    );
+    let e = Controller::new(t, 50).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "controller period 50 µs is outside 100 µs … 1 s"
+    );
+}
+
+#[test]
+fn same_inputs_same_outputs() {
+    let bytes = common::bytes();
+    let (mut a, mut b) = (controller(&bytes), controller(&bytes));
+    for k in 0..80u32 {
+        let r = readings(consistent_dp(k.saturating_sub(2)) + f64::from(k % 3) * 1e4);
+        let inputs = if k == 2 { START } else { ENABLE };
+        assert_eq!(a.step(&r, inputs), b.step(&r, inputs));
+    }
+}
+
+/// f64 reference of the player: a + (b − a)·frac.
+fn reference_command(spec: &TableSpec, t_us: u64, valve: usize) -> f64 {
+    let p = u64::from(spec.table_period_us);
+    let i = (t_us / p) as usize;
+    let frac = (t_us % p) as f64 / p as f64;
+    let a = f64::from(spec.valve_commands[i][valve].raw());
+    let b = spec
+        .valve_commands
+        .get(i + 1)
+        .map_or(a, |r| f64::from(r[valve].raw()));
+    a + (b - a) * frac
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+
+    /// Interpolated playback at a controller period shorter than the table
+    /// period is within 1 LSB of the f64 reference at every tick, and the
+    /// run ends exactly after the last sample.
+    #[test]
+    fn interpolation_within_one_lsb(
+        commands in proptest::collection::vec(proptest::array::uniform4(-32767i16..=32767), 2..40),
+        period_us in 100u32..=10_000,
+    ) {
+        let mut spec = common::spec();
+        let n = commands.len();
+        spec.valve_commands = commands.iter().map(|r| r.map(ValveCommand::from_raw)).collect();
+        spec.nominal_stride = 1;
+        spec.nominal = vec![spec.initial; n];
+        spec.segments.clear();
+        let bytes = encode(&spec).unwrap();
+        let mut c = Controller::new(MotionTable::parse(&bytes).unwrap(), period_us).unwrap();
+        let r = readings(2.0 * MPA);
+        c.step(&r, ENABLE);
+        let mut tick = 0u64;
+        loop {
+            let out = c.step(&r, if tick == 0 { START } else { ENABLE });
+            let t_us = tick * u64::from(period_us);
+            if t_us > (n as u64 - 1) * 10_000 {
+                prop_assert_eq!(out.status.state, State::Finished);
+                break;
+            }
+            prop_assert_eq!(out.status.state, State::Running);
+            for v in 0..4 {
+                let reference = reference_command(&spec, t_us, v);
+                let got = f64::from(out.valves[v].raw());
+                prop_assert!((got - reference).abs() <= 1.0, "tick {} valve {}: {} vs {}", tick, v, got, reference);
+            }
+            tick += 1;
+        }
+    }
+
+    /// The fixed-point estimator against eq. (15) in f64, over random
+    /// segments and pressures: within 2e-5 (the bound derived in FORMAT.md
+    /// is about 8e-6 plus the Q16 rounding of the control points, which the
+    /// reference shares).
+    #[test]
+    fn estimator_matches_f64_reference(
+        order in 0usize..=8,
+        points in proptest::collection::vec(-8.0f64..8.0, 36),
+        dp_low in -20e6f64..10e6,
+        span in 1e4f64..20e6,
+        dp in -30e6f64..30e6,
+    ) {
+        let mut spec = common::spec();
+        let seg = &mut spec.segments[0];
+        seg.dp_low = Pascal(dp_low as i32);
+        seg.dp_high = Pascal((dp_low + span) as i32);
+        seg.control_points = std::array::from_fn(|j| {
+            (0..=order).map(|i| JointPos::from_f64(points[j * 9 + i])).collect()
+        });
+        let bytes = encode(&spec).unwrap();
+        let table = MotionTable::parse(&bytes).unwrap();
+        let segment = table.segments()[0];
+        let mut dps = [Pascal(0); 4];
+        dps[1] = Pascal(dp as i32);
+        let est = estimate(&table, &segment, &dps);
+        let (lo, hi) = (f64::from(segment.dp_low.0), f64::from(segment.dp_high.0));
+        let x = f64::from(dps[1].0);
+        let s = ((x - lo) / (hi - lo)).clamp(0.0, 1.0);
+        prop_assert_eq!(est.clamped, x < lo || x > hi);
+        for j in 0..4 {
+            let cps: Vec<f64> = spec.segments[0].control_points[j].iter().map(|p| p.to_f64()).collect();
+            let reference = common::bezier_f64(&cps, s);
+            let err = (est.joints[j].to_f64() - reference).abs();
+            prop_assert!(err < 2e-5, "joint {} order {}: error {}", j, order, err);
+        }
+    }
+
+    /// Random sensor readings and operator inputs over many ticks: no panic,
+    /// valves neutral in every state but Running, and a run only from Armed.
+    #[test]
+    fn random_inputs_never_panic_and_keep_valves_safe(
+        ticks in proptest::collection::vec((proptest::array::uniform8(0u16..4096), 0u8..16), 1..300),
+    ) {
+        let bytes = common::bytes();
+        let mut c = controller(&bytes);
+        let mut previous = State::Idle;
+        for (counts, buttons) in ticks {
+            let inputs = OperatorInputs {
+                enable: buttons & 1 != 0,
+                start: buttons & 2 != 0,
+                stop: buttons & 4 != 0,
+                reset: buttons & 8 != 0,
+            };
+            let out = c.step(&SensorReadings { counts }, inputs);
+            if out.status.state != State::Running {
+                prop_assert_eq!(out.valves, neutral());
+            }
+            if out.status.state == State::Running && previous != State::Running {
+                prop_assert_eq!(previous, State::Armed);
+            }
+            previous = out.status.state;
+        }
+    }
+}
