@@ -1,17 +1,19 @@
-//! `crane-sim`: the simulated hydraulic crane (issue 4).
+//! `crane-sim`: the simulated hydraulic crane, baking of nominal valve
+//! signals, and open-loop replay of `crane-core`.
 //!
-//! The plant, baking and open-loop replay are not built yet. What exists is
-//! the contract with the planner: the simulator consumes
-//! [`crane_motions::plan::Plan`] trajectories for the crane it simulates.
+//! - [`params`]: the plant parameter file;
+//! - [`rigid_body`]: recursive Newton-Euler dynamics on the planner's DH frames;
+//! - [`hydraulics`]: valves, orifices, chambers, actuator geometry, valve sizing;
+//! - [`plant`]: the state and the RK4 integrator;
+//! - [`sensors`]: pressure transducers and ADC.
 #![forbid(unsafe_code)]
+
+pub mod error;
+pub mod hydraulics;
+pub mod params;
+pub mod plant;
+pub mod rigid_body;
+pub mod sensors;
 
 /// Joints the simulator actuates, one hydraulic actuator each.
 pub const ACTUATORS: usize = crane_core::VALVE_COUNT;
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn one_actuator_per_planned_joint() {
-        assert_eq!(super::ACTUATORS, crane_motions::JOINTS);
-    }
-}

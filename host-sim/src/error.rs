@@ -1,0 +1,52 @@
+//! Errors of the simulator. Each names the file, field or step and the
+//! reason, so the CLI prints one clear line.
+
+use thiserror::Error;
+
+/// Why a simulation command failed.
+#[derive(Debug, Error)]
+pub enum SimError {
+    /// A file could not be read or written.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file or folder.
+        path: String,
+        /// The reason.
+        message: String,
+    },
+    /// A parameter file is malformed or has a value out of range.
+    #[error("{origin}: {field}: {reason}")]
+    Params {
+        /// The file.
+        origin: String,
+        /// The field.
+        field: String,
+        /// Why.
+        reason: String,
+    },
+    /// The integrator produced a non-finite state: the step is too long for
+    /// the stiff pressure dynamics.
+    #[error(
+        "the integrator became unstable at t = {t:.4} s with step {dt:e} s (use a shorter --dt)"
+    )]
+    Unstable {
+        /// Simulated time [s].
+        t: f64,
+        /// Step [s].
+        dt: f64,
+    },
+    /// The planner failed.
+    #[error("{0}")]
+    Plan(String),
+    /// A motion table is invalid or is for another crane.
+    #[error("{path}: {message}")]
+    Table {
+        /// The table file.
+        path: String,
+        /// Why it is refused.
+        message: String,
+    },
+    /// Anything else the user asked that cannot be done, with the reason.
+    #[error("{0}")]
+    Invalid(String),
+}

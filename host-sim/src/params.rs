@@ -1,0 +1,373 @@
+//! Plant parameters: mass properties, fluid, supply, valves, actuators, end
+//! stops and sensors, read from a documented TOML file
+//! (`host-sim/params/umea-lab-hydraulics.toml` is the default, compiled in).
+
+use std::path::Path;
+
+use crane_motions::crane::Crane;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::error::SimError;
+use crate::rigid_body::{Body, Chain};
+
+/// The built-in parameter file.
+pub const DEFAULT_PARAMS_TOML: &str = include_str!("../params/umea-lab-hydraulics.toml");
+
+/// Mass properties of one link, in its DH frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkInertia {
+    /// Mass [kg].
+    pub mass_kg: f64,
+    /// Centre of mass [m].
+    pub com_m: [f64; 3],
+    /// Principal inertia about the COM [kg·m²].
+    pub inertia_kgm2: [f64; 3],
+}
+
+/// Oil properties.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fluid {
+    /// Effective bulk modulus β [Pa].
+    pub bulk_modulus_pa: f64,
+    /// Density ρ [kg/m³].
+    pub density_kg_m3: f64,
+    /// Orifice discharge coefficient Cq.
+    pub discharge_coefficient: f64,
+    /// Pressure drop below which orifice flow is laminar [Pa].
+    pub laminar_dp_pa: f64,
+}
+
+/// Supply and tank.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Supply {
+    /// Pump pressure [Pa].
+    pub pressure_pa: f64,
+    /// Port relief setting [Pa].
+    pub relief_pa: f64,
+    /// Tank pressure [Pa].
+    pub tank_pa: f64,
+    /// Δp held across each meter-in edge by the section compensators [Pa].
+    pub compensator_dp_pa: f64,
+}
+
+/// Valve parameters common to all sections.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Valves {
+    /// Spool bandwidth (first-order lag) [Hz].
+    pub bandwidth_hz: f64,
+    /// Overlap as a fraction of full stroke.
+    pub overlap: f64,
+    /// Outlet pressure the meter-out edges are sized for at rated speed [Pa].
+    pub min_back_pressure_pa: f64,
+    /// Internal leakage A↔B [m³/(s·Pa)].
+    pub leakage_m3_s_pa: f64,
+    /// Relief flow per Pa above the relief setting [m³/(s·Pa)].
+    pub relief_gain_m3_s_pa: f64,
+    /// Configuration the valves are sized at [rad, rad, rad, m].
+    pub reference_q: [f64; 4],
+}
+
+/// One actuator.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum ActuatorParams {
+    /// Rack-and-pinion slew actuator.
+    Rotary {
+        /// Displacement [m³/rad].
+        displacement_m3_rad: f64,
+        /// Dead volume per side [m³].
+        dead_volume_m3: f64,
+        /// Coulomb friction [N·m].
+        friction_coulomb: f64,
+        /// Viscous friction [N·m·s/rad].
+        friction_viscous: f64,
+    },
+    /// Boom cylinder through a triangle linkage.
+    Boom {
+        /// Bore [m].
+        bore_m: f64,
+        /// Rod diameter [m].
+        rod_m: f64,
+        /// Joint to cylinder base on the previous link [m].
+        base_m: f64,
+        /// Joint to cylinder eye on the moving link [m].
+        arm_m: f64,
+        /// Included angle at q = 0 [rad].
+        angle_offset_rad: f64,
+        /// Dead volume per chamber [m³].
+        dead_volume_m3: f64,
+        /// Coulomb friction [N].
+        friction_coulomb: f64,
+        /// Viscous friction [N·s/m].
+        friction_viscous: f64,
+    },
+    /// Telescope cylinder along the boom.
+    Telescope {
+        /// Bore [m].
+        bore_m: f64,
+        /// Rod diameter [m].
+        rod_m: f64,
+        /// Dead volume per chamber [m³].
+        dead_volume_m3: f64,
+        /// Coulomb friction [N].
+        friction_coulomb: f64,
+        /// Viscous friction [N·s/m].
+        friction_viscous: f64,
+    },
+}
+
+/// End stops.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EndStops {
+    /// Stroke beyond each joint limit before the stop [m or rad].
+    pub margin: f64,
+    /// Stop stiffness [N/m].
+    pub stiffness: f64,
+    /// Stop damping [N·s/m].
+    pub damping: f64,
+}
+
+/// Pressure sensors.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sensors {
+    /// Full-scale range [Pa].
+    pub range_pa: f64,
+    /// Noise, one sigma [Pa].
+    pub noise_pa: f64,
+    /// Offset added to every reading [Pa].
+    pub offset_pa: f64,
+}
+
+/// Every plant parameter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantParams {
+    /// Identifier.
+    pub name: String,
+    /// g [m/s²].
+    pub gravity_m_s2: f64,
+    /// Point mass at the boom tip [kg].
+    pub payload_kg: f64,
+    /// Link mass properties (4).
+    pub links: Vec<LinkInertia>,
+    /// Oil.
+    pub fluid: Fluid,
+    /// Supply.
+    pub supply: Supply,
+    /// Valves.
+    pub valves: Valves,
+    /// Actuators (4, joint order).
+    pub actuators: Vec<ActuatorParams>,
+    /// End stops.
+    pub end_stops: EndStops,
+    /// Sensors.
+    pub sensors: Sensors,
+}
+
+impl PlantParams {
+    /// The built-in lab crane parameters.
+    pub fn default_lab() -> PlantParams {
+        match PlantParams::from_toml_str(DEFAULT_PARAMS_TOML, "<built-in>") {
+            Ok(p) => p,
+            Err(e) => unreachable!("built-in plant parameters invalid: {e}"),
+        }
+    }
+
+    /// Reads a parameter file.
+    pub fn from_file(path: &Path) -> Result<PlantParams, SimError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SimError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        PlantParams::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates parameter text.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<PlantParams, SimError> {
+        let p: PlantParams = toml::from_str(text).map_err(|e| SimError::Params {
+            origin: origin.into(),
+            field: "toml".into(),
+            reason: e.message().to_string(),
+        })?;
+        p.validate().map_err(|(field, reason)| SimError::Params {
+            origin: origin.into(),
+            field,
+            reason,
+        })?;
+        Ok(p)
+    }
+
+    fn validate(&self) -> Result<(), (String, String)> {
+        let positive = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err((
+                    field.to_string(),
+                    format!("must be positive and finite, got {v}"),
+                ))
+            }
+        };
+        let non_negative = |field: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err((
+                    field.to_string(),
+                    format!("must be non-negative and finite, got {v}"),
+                ))
+            }
+        };
+        if self.links.len() != 4 {
+            return Err((
+                "links".into(),
+                format!("exactly 4 links needed, got {}", self.links.len()),
+            ));
+        }
+        if self.actuators.len() != 4 {
+            return Err((
+                "actuators".into(),
+                format!("exactly 4 actuators needed, got {}", self.actuators.len()),
+            ));
+        }
+        positive("gravity_m_s2", self.gravity_m_s2)?;
+        non_negative("payload_kg", self.payload_kg)?;
+        for (i, l) in self.links.iter().enumerate() {
+            positive(&format!("links[{i}].mass_kg"), l.mass_kg)?;
+            for (k, v) in l.inertia_kgm2.iter().enumerate() {
+                positive(&format!("links[{i}].inertia_kgm2[{k}]"), *v)?;
+            }
+            if !l.com_m.iter().all(|v| v.is_finite()) {
+                return Err((format!("links[{i}].com_m"), "must be finite".into()));
+            }
+        }
+        positive("fluid.bulk_modulus_pa", self.fluid.bulk_modulus_pa)?;
+        positive("fluid.density_kg_m3", self.fluid.density_kg_m3)?;
+        positive(
+            "fluid.discharge_coefficient",
+            self.fluid.discharge_coefficient,
+        )?;
+        positive("fluid.laminar_dp_pa", self.fluid.laminar_dp_pa)?;
+        positive("supply.pressure_pa", self.supply.pressure_pa)?;
+        positive("supply.relief_pa", self.supply.relief_pa)?;
+        non_negative("supply.tank_pa", self.supply.tank_pa)?;
+        positive("supply.compensator_dp_pa", self.supply.compensator_dp_pa)?;
+        if self.supply.compensator_dp_pa >= self.supply.pressure_pa {
+            return Err((
+                "supply.compensator_dp_pa".into(),
+                "must be below the supply pressure".into(),
+            ));
+        }
+        positive("valves.bandwidth_hz", self.valves.bandwidth_hz)?;
+        if !(0.0..0.5).contains(&self.valves.overlap) {
+            return Err((
+                "valves.overlap".into(),
+                format!("must be in [0, 0.5), got {}", self.valves.overlap),
+            ));
+        }
+        positive(
+            "valves.min_back_pressure_pa",
+            self.valves.min_back_pressure_pa,
+        )?;
+        non_negative("valves.leakage_m3_s_pa", self.valves.leakage_m3_s_pa)?;
+        positive(
+            "valves.relief_gain_m3_s_pa",
+            self.valves.relief_gain_m3_s_pa,
+        )?;
+        for (i, a) in self.actuators.iter().enumerate() {
+            let (sizes, frictions): (Vec<(&str, f64)>, [f64; 2]) = match *a {
+                ActuatorParams::Rotary {
+                    displacement_m3_rad,
+                    dead_volume_m3,
+                    friction_coulomb,
+                    friction_viscous,
+                } => (
+                    vec![
+                        ("displacement_m3_rad", displacement_m3_rad),
+                        ("dead_volume_m3", dead_volume_m3),
+                    ],
+                    [friction_coulomb, friction_viscous],
+                ),
+                ActuatorParams::Boom {
+                    bore_m,
+                    rod_m,
+                    base_m,
+                    arm_m,
+                    angle_offset_rad,
+                    dead_volume_m3,
+                    friction_coulomb,
+                    friction_viscous,
+                } => (
+                    vec![
+                        ("bore_m", bore_m),
+                        ("rod_m", rod_m),
+                        ("base_m", base_m),
+                        ("arm_m", arm_m),
+                        ("angle_offset_rad", angle_offset_rad),
+                        ("dead_volume_m3", dead_volume_m3),
+                    ],
+                    [friction_coulomb, friction_viscous],
+                ),
+                ActuatorParams::Telescope {
+                    bore_m,
+                    rod_m,
+                    dead_volume_m3,
+                    friction_coulomb,
+                    friction_viscous,
+                } => (
+                    vec![
+                        ("bore_m", bore_m),
+                        ("rod_m", rod_m),
+                        ("dead_volume_m3", dead_volume_m3),
+                    ],
+                    [friction_coulomb, friction_viscous],
+                ),
+            };
+            for (name, v) in sizes.iter().copied() {
+                positive(&format!("actuators[{i}].{name}"), v)?;
+            }
+            non_negative(&format!("actuators[{i}].friction_coulomb"), frictions[0])?;
+            non_negative(&format!("actuators[{i}].friction_viscous"), frictions[1])?;
+            let bore = sizes.iter().find(|(n, _)| *n == "bore_m").map(|x| x.1);
+            let rod = sizes.iter().find(|(n, _)| *n == "rod_m").map(|x| x.1);
+            if let (Some(bore), Some(rod)) = (bore, rod) {
+                if rod >= bore {
+                    return Err((
+                        format!("actuators[{i}].rod_m"),
+                        format!("must be smaller than the bore {bore}, got {rod}"),
+                    ));
+                }
+            }
+        }
+        positive("end_stops.stiffness", self.end_stops.stiffness)?;
+        non_negative("end_stops.damping", self.end_stops.damping)?;
+        non_negative("end_stops.margin", self.end_stops.margin)?;
+        positive("sensors.range_pa", self.sensors.range_pa)?;
+        non_negative("sensors.noise_pa", self.sensors.noise_pa)?;
+        if !self.sensors.offset_pa.is_finite() {
+            return Err(("sensors.offset_pa".into(), "must be finite".into()));
+        }
+        Ok(())
+    }
+
+    /// The rigid-body chain of these parameters on `crane`'s kinematics.
+    pub fn chain(&self, crane: &Crane) -> Chain {
+        let mut bodies = [Body::from_params(&self.links[0]); 4];
+        for (b, l) in bodies.iter_mut().zip(&self.links) {
+            *b = Body::from_params(l);
+        }
+        bodies[3] = bodies[3].with_point_mass(self.payload_kg, Vector3::zeros());
+        Chain {
+            crane: crane.clone(),
+            bodies,
+            gravity: self.gravity_m_s2,
+        }
+    }
+}

@@ -1,0 +1,61 @@
+//! Simulated chamber pressure transducers: range, per-sensor offset,
+//! Gaussian noise and the ADC quantization of `crane-core`'s reference
+//! calibration, producing the raw counts `Controller::step` consumes.
+
+use crane_core::{SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::plant::PlantState;
+
+/// Eight transducers (chamber A and B of every actuator).
+#[derive(Debug, Clone)]
+pub struct PressureSensors {
+    /// ADC conversion the controller assumes.
+    pub calibration: SensorCalibration,
+    /// Full-scale range [Pa].
+    pub range_pa: f64,
+    /// Noise, one sigma [Pa].
+    pub noise_pa: f64,
+    /// Offset of each channel [Pa].
+    pub offsets_pa: [f64; PRESSURE_CHANNELS],
+    rng: ChaCha8Rng,
+}
+
+impl PressureSensors {
+    /// Sensors with the given range, noise and a common offset, seeded.
+    pub fn new(range_pa: f64, noise_pa: f64, offset_pa: f64, seed: u64) -> PressureSensors {
+        PressureSensors {
+            calibration: SensorCalibration::REFERENCE,
+            range_pa,
+            noise_pa,
+            offsets_pa: [offset_pa; PRESSURE_CHANNELS],
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    /// True chamber pressure of channel `ch` [Pa].
+    pub fn true_pressure(state: &PlantState, ch: usize) -> f64 {
+        if ch % 2 == 0 {
+            state.pa[ch / 2]
+        } else {
+            state.pb[ch / 2]
+        }
+    }
+
+    /// One sample of all channels: pressure clipped to the range, plus
+    /// offset and noise, converted to counts (rounded, i.e. quantized).
+    pub fn read(&mut self, state: &PlantState) -> SensorReadings {
+        let normal = Normal::new(0.0, self.noise_pa.max(0.0)).ok();
+        let mut counts = [0u16; PRESSURE_CHANNELS];
+        for (ch, c) in counts.iter_mut().enumerate() {
+            let noise = normal.map_or(0.0, |n| n.sample(&mut self.rng));
+            let p = (Self::true_pressure(state, ch) + self.offsets_pa[ch])
+                .clamp(0.0, self.range_pa)
+                + noise;
+            *c = self.calibration.to_counts(p);
+        }
+        SensorReadings { counts }
+    }
+}
