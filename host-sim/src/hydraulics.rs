@@ -266,6 +266,37 @@ impl Hydraulics {
         )
     }
 
+    /// The steady-state inverse of the valve: the command (−1 … 1) whose
+    /// compensated meter-in flow moves joint `j` at velocity `v` at joint
+    /// position `q` (feed-forward of the tracking controller).
+    pub fn command_for_velocity(&self, j: usize, q: f64, v: f64) -> f64 {
+        let p = &self.params;
+        let act = &self.actuators[j];
+        let f = &p.fluid;
+        let (_, arm) = act.geometry.at(q);
+        let speed = (v * arm).abs();
+        if speed < 1e-9 {
+            return 0.0;
+        }
+        let dir = usize::from(v * arm < 0.0);
+        let area = if dir == 0 { act.area_a } else { act.area_b };
+        let full = act.valve.meter_in[dir]
+            * orifice_flow(
+                1.0,
+                p.supply.compensator_dp_pa,
+                f.discharge_coefficient,
+                f.density_kg_m3,
+                f.laminar_dp_pa,
+            );
+        let opening = (area * speed / full).min(1.0);
+        let u = p.valves.overlap + opening * (1.0 - p.valves.overlap);
+        if dir == 0 {
+            u
+        } else {
+            -u
+        }
+    }
+
     /// Net flows into chambers A and B of actuator `j` [m³/s] at spool
     /// position `x` (−1 … 1) and chamber pressures `pa`, `pb`.
     pub fn chamber_flows(&self, j: usize, x: f64, pa: f64, pb: f64) -> (f64, f64) {

@@ -8,10 +8,15 @@
 //! - [`sensors`]: pressure transducers and ADC.
 #![forbid(unsafe_code)]
 
+pub mod bake;
 pub mod error;
+pub mod experiments;
 pub mod hydraulics;
+pub mod mcap_log;
 pub mod params;
 pub mod plant;
+pub mod plots;
+pub mod replay;
 pub mod rigid_body;
 pub mod sensors;
 

@@ -1,0 +1,594 @@
+//! The experiments of the paper's Section VII, each writing an MCAP log,
+//! SVG figures and a markdown summary:
+//! - circle open loop over several revolutions, deviation per revolution,
+//!   and the same motion without the start-from-rest re-planning (Fig. 6);
+//! - parabola open loop, joints against the plan (Fig. 7a);
+//! - Monte Carlo of initial-configuration offsets and the envelope of the
+//!   resulting trajectories (Fig. 7b), in parallel (rayon) with a progress
+//!   bar;
+//! - pressure-based estimation along the parabola with sensor noise
+//!   (Figs. 5 and 8).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use crane_motions::plan::Plan;
+use crane_motions::spec::MotionSpec;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::bake::{bake, BakeSettings, Baked};
+use crate::error::SimError;
+use crate::mcap_log::write_mcap;
+use crate::params::PlantParams;
+use crate::plant::Plant;
+use crate::plots::{joint_panels, line_chart, Series, BLACK_, BLUE, GREY, RED};
+use crate::replay::{metrics, real_plant, replay, Metrics, Mismatch, ReplayLog};
+use crate::sensors::PressureSensors;
+
+/// Where the experiments read and write.
+pub struct Context {
+    /// Plant parameters.
+    pub params: PlantParams,
+    /// The nominal plant.
+    pub nominal: Plant,
+    /// Folder of motion specs.
+    pub specs: PathBuf,
+    /// Folder baked tables are written to (`motions/library`), if any.
+    pub library: Option<PathBuf>,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Bake settings.
+    pub settings: BakeSettings,
+    /// The "real crane".
+    pub mismatch: Mismatch,
+    /// Monte Carlo runs.
+    pub monte_carlo_runs: usize,
+    /// Largest initial offset of the Monte Carlo [rad, m].
+    pub monte_carlo_offset: f64,
+    /// Show progress bars.
+    pub progress: bool,
+}
+
+/// Figures of one experiment, for the summary.
+#[derive(Debug, Clone, Default)]
+pub struct Report {
+    /// Markdown section.
+    pub markdown: String,
+    /// One-line figures for the console.
+    pub lines: Vec<String>,
+}
+
+impl Context {
+    fn spec(&self, name: &str) -> Result<MotionSpec, SimError> {
+        MotionSpec::from_file(&self.specs.join(format!("{name}.toml")))
+            .map_err(|e| SimError::Plan(e.to_string()))
+    }
+
+    fn file(&self, name: &str) -> PathBuf {
+        self.out.join(name)
+    }
+
+    fn real(&self, m: &Mismatch) -> (Plant, PressureSensors) {
+        (
+            real_plant(&self.params, &self.nominal, m),
+            PressureSensors::new(
+                self.params.sensors.range_pa,
+                m.sensor_noise_pa,
+                m.sensor_offset_pa,
+                m.seed,
+            ),
+        )
+    }
+
+    /// Bakes `name` (writing `library/NAME.bin` when a library is set).
+    pub fn bake(&self, name: &str, settings: &BakeSettings) -> Result<Baked, SimError> {
+        let baked = bake(&self.spec(name)?, &self.nominal, settings)?;
+        if let Some(dir) = &self.library {
+            let path = dir.join(format!("{name}.bin"));
+            crane_motions::output::write_atomically(&path, &baked.table).map_err(|e| {
+                SimError::Io {
+                    path: e.path,
+                    message: e.message,
+                }
+            })?;
+        }
+        Ok(baked)
+    }
+
+    fn replay(&self, table: &[u8], m: &Mismatch) -> Result<ReplayLog, SimError> {
+        let (plant, mut sensors) = self.real(m);
+        replay(table, &plant, &mut sensors, m.initial_offset)
+    }
+}
+
+fn metrics_row(label: &str, m: &Metrics, final_state: &str) -> String {
+    format!(
+        "| {label} | {final_state} | {:.1} | {:.1} | {:.1} | {:.4} / {:.4} / {:.4} |",
+        1e3 * m.tip_max_m,
+        1e3 * m.tip_rms_m,
+        1e3 * m.tip_final_m,
+        m.joint_max[1],
+        m.joint_max[2],
+        m.joint_max[3]
+    )
+}
+
+const METRICS_HEADER: &str = "| run | end state | tip max [mm] | tip RMS [mm] | tip at end [mm] | max \\|q − q_nom\\| q2 / q3 [rad] / q4 [m] |\n|---|---|---|---|---|---|";
+
+/// Tip deviation per revolution: (max, RMS) [m].
+pub fn per_revolution(log: &ReplayLog, plan: &Plan) -> Vec<(f64, f64)> {
+    let (t0, t1) = plan.spec.path.domain();
+    let span = t1 - t0;
+    let revs = plan.spec.motion.revolutions;
+    let mut acc = vec![(0.0f64, 0.0f64, 0usize); revs];
+    for t in &log.ticks {
+        let (Some(i), Some(tn)) = (t.sample, t.tip_nominal) else {
+            continue;
+        };
+        let Some(theta) = plan.trajectory.theta.get(i as usize) else {
+            continue;
+        };
+        let r = (((theta - t0) / span).floor().max(0.0) as usize).min(revs - 1);
+        let d = ((0..3).map(|k| (t.tip[k] - tn[k]).powi(2)).sum::<f64>()).sqrt();
+        acc[r].0 = acc[r].0.max(d);
+        acc[r].1 += d * d;
+        acc[r].2 += 1;
+    }
+    acc.into_iter()
+        .map(|(m, s, n)| (m, if n > 0 { (s / n as f64).sqrt() } else { 0.0 }))
+        .collect()
+}
+
+fn tip_xz(log: &ReplayLog, nominal: bool) -> Vec<(f64, f64)> {
+    log.ticks
+        .iter()
+        .filter_map(|t| if nominal { t.tip_nominal } else { Some(t.tip) }.map(|p| (p[0], p[2])))
+        .collect()
+}
+
+fn tip_deviation(log: &ReplayLog) -> Vec<(f64, f64)> {
+    log.ticks
+        .iter()
+        .filter_map(|t| {
+            t.tip_nominal.map(|n| {
+                (
+                    t.t,
+                    1e3 * ((0..3).map(|k| (t.tip[k] - n[k]).powi(2)).sum::<f64>()).sqrt(),
+                )
+            })
+        })
+        .collect()
+}
+
+/// Circle, open loop, with and without the re-planning from rest (Fig. 6).
+pub fn circle(ctx: &Context) -> Result<Report, SimError> {
+    let baked = ctx.bake("circle", &ctx.settings)?;
+    let log = ctx.replay(&baked.table, &ctx.mismatch)?;
+    write_mcap(&log, &ctx.file("circle.mcap"))?;
+    let m = metrics(&log);
+    let revs = per_revolution(&log, &baked.plan);
+
+    let mut no_rest_spec = ctx.spec("circle")?;
+    no_rest_spec.motion.start_from_rest = false;
+    let settings = BakeSettings {
+        start_moving: true,
+        ..ctx.settings
+    };
+    let no_rest = bake(&no_rest_spec, &ctx.nominal, &settings)?;
+    let log_nr = ctx.replay(&no_rest.table, &ctx.mismatch)?;
+    write_mcap(&log_nr, &ctx.file("circle-no-replan.mcap"))?;
+    let m_nr = metrics(&log_nr);
+    let revs_nr = per_revolution(&log_nr, &no_rest.plan);
+
+    line_chart(
+        &ctx.file("circle-xz.svg"),
+        "Circle in open loop (x-z plane): plan vs replay (cf. paper Fig. 6)",
+        "x [m]",
+        "z [m]",
+        &[
+            Series {
+                label: "planned".into(),
+                color: RED,
+                points: tip_xz(&log, true),
+                dashed: true,
+            },
+            Series {
+                label: "open loop, re-planned from rest".into(),
+                color: BLUE,
+                points: tip_xz(&log, false),
+                dashed: false,
+            },
+            Series {
+                label: "open loop, not re-planned".into(),
+                color: GREY,
+                points: tip_xz(&log_nr, false),
+                dashed: false,
+            },
+        ],
+    )?;
+    line_chart(
+        &ctx.file("circle-deviation.svg"),
+        "Circle: boom-tip deviation from the plan",
+        "t [s]",
+        "deviation [mm]",
+        &[
+            Series {
+                label: "re-planned from rest".into(),
+                color: BLUE,
+                points: tip_deviation(&log),
+                dashed: false,
+            },
+            Series {
+                label: "not re-planned".into(),
+                color: GREY,
+                points: tip_deviation(&log_nr),
+                dashed: false,
+            },
+        ],
+    )?;
+    let mut md = String::from("## Circle, open loop (Fig. 6)\n\n");
+    let _ = writeln!(md, "{METRICS_HEADER}");
+    let _ = writeln!(
+        md,
+        "{}",
+        metrics_row("re-planned from rest", &m, &log.final_state)
+    );
+    let _ = writeln!(
+        md,
+        "{}",
+        metrics_row("not re-planned", &m_nr, &log_nr.final_state)
+    );
+    let _ = writeln!(md, "\nTip deviation per revolution [mm] (max / RMS):\n\n| revolution | re-planned | not re-planned |\n|---|---|---|");
+    for (k, (a, b)) in revs.iter().zip(&revs_nr).enumerate() {
+        let _ = writeln!(
+            md,
+            "| {} | {:.1} / {:.1} | {:.1} / {:.1} |",
+            k + 1,
+            1e3 * a.0,
+            1e3 * a.1,
+            1e3 * b.0,
+            1e3 * b.1
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nCycle time {:.3} s per revolution; table {} bytes; bake tracking error max q2 {:.4} q3 {:.4} rad q4 {:.4} m.\n\nFigures: `circle-xz.svg`, `circle-deviation.svg`; logs: `circle.mcap`, `circle-no-replan.mcap`.\n",
+        baked.plan.cycle_time_s.unwrap_or(f64::NAN),
+        baked.table.len(),
+        baked.tracking_max[1],
+        baked.tracking_max[2],
+        baked.tracking_max[3]
+    );
+    let per_rev = |r: &[(f64, f64)]| {
+        r.iter()
+            .map(|x| format!("{:.1}", 1e3 * x.0))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    Ok(Report {
+        markdown: md,
+        lines: vec![
+            format!(
+                "circle: cycle {:.3} s; open-loop tip deviation max {:.1} mm, per revolution [{}] mm; end {}",
+                baked.plan.cycle_time_s.unwrap_or(f64::NAN),
+                1e3 * m.tip_max_m,
+                per_rev(&revs),
+                log.final_state
+            ),
+            format!(
+                "circle without re-planning: tip deviation max {:.1} mm, per revolution [{}] mm; end {}",
+                1e3 * m_nr.tip_max_m,
+                per_rev(&revs_nr),
+                log_nr.final_state
+            ),
+        ],
+    })
+}
+
+fn joint_series(
+    log: &ReplayLog,
+    label: &str,
+    color: plotters::style::RGBColor,
+    pick: impl Fn(&crate::replay::Tick) -> Option<[f64; 4]>,
+    dashed: bool,
+) -> [Series; 4] {
+    std::array::from_fn(|j| Series {
+        label: label.to_string(),
+        color,
+        points: log
+            .ticks
+            .iter()
+            .filter_map(|t| pick(t).map(|q| (t.t, q[j])))
+            .collect(),
+        dashed,
+    })
+}
+
+/// Parabola, open loop (Fig. 7a), and the estimation along it (Figs. 5, 8).
+pub fn parabola(ctx: &Context) -> Result<(Report, Baked), SimError> {
+    let baked = ctx.bake("parabola", &ctx.settings)?;
+    let log = ctx.replay(&baked.table, &ctx.mismatch)?;
+    write_mcap(&log, &ctx.file("parabola.mcap"))?;
+    let m = metrics(&log);
+    let [a, b, c, d] = joint_series(&log, "planned", RED, |t| t.q_nominal, true);
+    let [e, f, g, h] = joint_series(&log, "open loop", BLUE, |t| t.sample.map(|_| t.q), false);
+    joint_panels(
+        &ctx.file("parabola-joints.svg"),
+        "Parabola in open loop: joints vs plan (cf. paper Fig. 7a)",
+        "t [s]",
+        [vec![a, e], vec![b, f], vec![c, g], vec![d, h]],
+    )?;
+    // estimation (the same replay: sensor noise on)
+    let [a, b, c, d] = joint_series(&log, "true", BLUE, |t| t.sample.map(|_| t.q), false);
+    let [e, f, g, h] = joint_series(&log, "estimated from ΔP", BLACK_, |t| t.estimate, false);
+    let [i, j, k, l] = joint_series(&log, "planned", RED, |t| t.q_nominal, true);
+    joint_panels(
+        &ctx.file("parabola-estimation.svg"),
+        "Parabola: joint positions estimated from differential pressure (cf. paper Figs. 5, 8)",
+        "t [s]",
+        [vec![i, a, e], vec![j, b, f], vec![k, c, g], vec![l, d, h]],
+    )?;
+    let mut md = String::from("## Parabola, open loop (Fig. 7a)\n\n");
+    let _ = writeln!(md, "{METRICS_HEADER}");
+    let _ = writeln!(md, "{}", metrics_row("real crane", &m, &log.final_state));
+    let _ = writeln!(
+        md,
+        "\nDuration {:.3} s; table {} bytes. Figures: `parabola-joints.svg`; log `parabola.mcap`.\n",
+        baked.plan.trajectory.duration(),
+        baked.table.len()
+    );
+    let _ = writeln!(
+        md,
+        "## Pressure-based estimation along the parabola (Figs. 5, 8)\n\nSensor noise {:.0} kPa (1σ), 12-bit ADC. Estimator: ΔP of actuator {} in {} window(s), Bezier order {}.\n\n| joint | fit RMS | fit max | replay RMS | replay max |\n|---|---|---|---|---|",
+        ctx.mismatch.sensor_noise_pa / 1e3,
+        baked.fit.segments.first().map_or(0, |s| s.2),
+        baked.fit.segments.len(),
+        ctx.settings.bezier_order
+    );
+    for jn in 0..4 {
+        let _ = writeln!(
+            md,
+            "| q{} | {:.4} | {:.4} | {:.4} | {:.4} |",
+            jn + 1,
+            baked.fit.rms[jn],
+            baked.fit.max[jn],
+            m.estimate_rms[jn],
+            m.estimate_max[jn]
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\n(rad for q1–q3, m for q4). Figure: `parabola-estimation.svg`.\n"
+    );
+    let report = Report {
+        markdown: md,
+        lines: vec![
+            format!(
+                "parabola: duration {:.3} s; open-loop tip deviation max {:.1} mm, RMS {:.1} mm; end {}",
+                baked.plan.trajectory.duration(),
+                1e3 * m.tip_max_m,
+                1e3 * m.tip_rms_m,
+                log.final_state
+            ),
+            format!(
+                "estimation (noise on): RMS q2 {:.4} q3 {:.4} rad, q4 {:.4} m; max q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
+                m.estimate_rms[1], m.estimate_rms[2], m.estimate_rms[3], m.estimate_max[1], m.estimate_max[2], m.estimate_max[3]
+            ),
+        ],
+    };
+    Ok((report, baked))
+}
+
+/// Monte Carlo of initial offsets on a baked motion (Fig. 7b).
+pub fn monte_carlo(ctx: &Context, baked: &Baked) -> Result<Report, SimError> {
+    let n = ctx.monte_carlo_runs;
+    let bar = if ctx.progress {
+        ProgressBar::with_draw_target(Some(n as u64), ProgressDrawTarget::stderr())
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "monte carlo {bar:40} {pos}/{len} runs ({per_sec}, eta {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let started = std::time::Instant::now();
+    let results: Vec<Result<(ReplayLog, [f64; 4]), SimError>> = (0..n)
+        .into_par_iter()
+        .map(|run| {
+            let mut rng = ChaCha8Rng::seed_from_u64(1000 + run as u64);
+            let offset: [f64; 4] = std::array::from_fn(|j| {
+                if j == 0
+                    && baked
+                        .plan
+                        .trajectory
+                        .q
+                        .iter()
+                        .all(|q| q[0] == baked.plan.trajectory.q[0][0])
+                {
+                    0.0
+                } else {
+                    rng.gen_range(-ctx.monte_carlo_offset..=ctx.monte_carlo_offset)
+                }
+            });
+            let m = Mismatch {
+                initial_offset: offset,
+                seed: 5000 + run as u64,
+                ..ctx.mismatch
+            };
+            let log = ctx.replay(&baked.table, &m);
+            bar.inc(1);
+            log.map(|l| (l, offset))
+        })
+        .collect();
+    bar.finish_and_clear();
+    let elapsed = started.elapsed().as_secs_f64();
+    let mut logs = Vec::with_capacity(n);
+    for r in results {
+        logs.push(r?);
+    }
+    let samples = baked.plan.trajectory.q.len();
+    let mut lo = vec![[f64::INFINITY; 4]; samples];
+    let mut hi = vec![[f64::NEG_INFINITY; 4]; samples];
+    let mut finished = 0;
+    let mut worst = (0usize, 0.0f64);
+    for (k, (log, _)) in logs.iter().enumerate() {
+        if log.final_state == "finished" {
+            finished += 1;
+        }
+        let m = metrics(log);
+        if m.tip_max_m > worst.1 {
+            worst = (k, m.tip_max_m);
+        }
+        for t in &log.ticks {
+            if let Some(i) = t.sample {
+                let i = i as usize;
+                if i < samples {
+                    for j in 0..4 {
+                        lo[i][j] = lo[i][j].min(t.q[j]);
+                        hi[i][j] = hi[i][j].max(t.q[j]);
+                    }
+                }
+            }
+        }
+    }
+    if let Some((log, _)) = logs.get(worst.0) {
+        write_mcap(log, &ctx.file("monte-carlo-worst.mcap"))?;
+    }
+    let dt = baked.plan.trajectory.dt;
+    let band = |j: usize, v: &Vec<[f64; 4]>| -> Vec<(f64, f64)> {
+        v.iter()
+            .enumerate()
+            .filter(|(_, q)| q[j].is_finite())
+            .map(|(i, q)| (i as f64 * dt, q[j]))
+            .collect()
+    };
+    let panels: [Vec<Series>; 4] = std::array::from_fn(|j| {
+        vec![
+            Series {
+                label: "planned".into(),
+                color: RED,
+                points: baked
+                    .plan
+                    .trajectory
+                    .q
+                    .iter()
+                    .enumerate()
+                    .map(|(i, q)| (i as f64 * dt, q[j]))
+                    .collect(),
+                dashed: true,
+            },
+            Series {
+                label: "envelope (min)".into(),
+                color: BLUE,
+                points: band(j, &lo),
+                dashed: false,
+            },
+            Series {
+                label: "envelope (max)".into(),
+                color: BLUE,
+                points: band(j, &hi),
+                dashed: false,
+            },
+        ]
+    });
+    joint_panels(
+        &ctx.file("monte-carlo-envelope.svg"),
+        &format!("Parabola: {n} open-loop runs from offset starts (±{} rad/m), envelope (cf. paper Fig. 7b)", ctx.monte_carlo_offset),
+        "t [s]",
+        panels,
+    )?;
+    let width: [f64; 4] = std::array::from_fn(|j| {
+        lo.iter()
+            .zip(&hi)
+            .filter(|(a, _)| a[j].is_finite())
+            .map(|(a, b)| b[j] - a[j])
+            .fold(0.0, f64::max)
+    });
+    let final_width: [f64; 4] = std::array::from_fn(|j| {
+        lo.iter()
+            .zip(&hi)
+            .rev()
+            .find(|(a, _)| a[j].is_finite())
+            .map_or(f64::NAN, |(a, b)| b[j] - a[j])
+    });
+    let mut md = format!(
+        "## Monte Carlo of initial offsets (Fig. 7b)\n\n{n} runs, offsets uniform in ±{} rad (m) on every moving joint, seeded; {finished} finished, {} aborted by the supervisor. Throughput {:.1} runs/s on {} threads.\n\n| joint | widest envelope | envelope at the end |\n|---|---|---|\n",
+        ctx.monte_carlo_offset,
+        n - finished,
+        n as f64 / elapsed,
+        rayon::current_num_threads()
+    );
+    for j in 0..4 {
+        let _ = writeln!(
+            md,
+            "| q{} | {:.4} | {:.4} |",
+            j + 1,
+            width[j],
+            final_width[j]
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nFigure: `monte-carlo-envelope.svg`; worst run's log: `monte-carlo-worst.mcap`.\n"
+    );
+    Ok(Report {
+        markdown: md,
+        lines: vec![format!(
+            "monte carlo: {n} runs ({finished} finished), {:.1} runs/s; envelope width at the end q2 {:.4} q3 {:.4} rad q4 {:.4} m (start ±{})",
+            n as f64 / elapsed,
+            final_width[1],
+            final_width[2],
+            final_width[3],
+            ctx.monte_carlo_offset
+        )],
+    })
+}
+
+/// Runs every experiment and writes `summary.md`.
+pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
+    std::fs::create_dir_all(&ctx.out).map_err(|e| SimError::Io {
+        path: ctx.out.display().to_string(),
+        message: format!("cannot create: {e}"),
+    })?;
+    if let Some(dir) = &ctx.library {
+        std::fs::create_dir_all(dir).map_err(|e| SimError::Io {
+            path: dir.display().to_string(),
+            message: format!("cannot create: {e}"),
+        })?;
+    }
+    let circle = circle(ctx)?;
+    let (parabola, baked) = parabola(ctx)?;
+    let mc = monte_carlo(ctx, &baked)?;
+    let mut md = String::from("# crane-sim demo: summary\n\n");
+    let _ = writeln!(
+        md,
+        "Real crane mismatch: payload {:+.0} kg, valve gains {:?}, friction ×{}, bulk modulus ×{}, sensor noise {:.0} kPa.\n",
+        ctx.mismatch.payload_delta_kg,
+        ctx.mismatch.valve_gain,
+        ctx.mismatch.friction_scale,
+        ctx.mismatch.bulk_modulus_scale,
+        ctx.mismatch.sensor_noise_pa / 1e3
+    );
+    let mut lines = Vec::new();
+    for r in [circle, parabola, mc] {
+        md.push_str(&r.markdown);
+        lines.extend(r.lines);
+    }
+    crane_motions::output::write_atomically(&ctx.file("summary.md"), md.as_bytes()).map_err(
+        |e| SimError::Io {
+            path: e.path,
+            message: e.message,
+        },
+    )?;
+    Ok(lines)
+}
+
+/// The default output of `demo`.
+pub fn default_out() -> &'static Path {
+    Path::new("out")
+}

@@ -1,0 +1,170 @@
+//! MCAP logs of replays: JSON messages with a JSON Schema per channel (the
+//! encoding Foxglove plots). Channels: `/joints/true`, `/joints/nominal`,
+//! `/joints/estimate`, `/valves`, `/pressures`, `/tip`, `/events`.
+//! Written to a temporary file and renamed, so no half-written log is left
+//! under the final name.
+
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+use std::path::Path;
+
+use mcap::records::MessageHeader;
+use mcap::{WriteOptions, Writer};
+use serde_json::json;
+
+use crate::error::SimError;
+use crate::replay::ReplayLog;
+
+/// Topics written, in order.
+pub const TOPICS: [&str; 7] = [
+    "/joints/true",
+    "/joints/nominal",
+    "/joints/estimate",
+    "/valves",
+    "/pressures",
+    "/tip",
+    "/events",
+];
+
+fn array_schema(title: &str, field: &str, len: usize, unit: &str) -> serde_json::Value {
+    json!({
+        "title": title,
+        "type": "object",
+        "properties": {
+            "t": {"type": "number", "description": "time [s]"},
+            field: {"type": "array", "items": {"type": "number"}, "minItems": len, "maxItems": len, "description": unit}
+        },
+        "required": ["t", field]
+    })
+}
+
+fn io(path: &Path, e: impl std::fmt::Display) -> SimError {
+    SimError::Io {
+        path: path.display().to_string(),
+        message: format!("cannot write MCAP: {e}"),
+    }
+}
+
+/// Writes `log` as MCAP to `path`.
+pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
+    let tmp = path.with_extension("mcap.tmp");
+    let file = std::fs::File::create(&tmp).map_err(|e| io(path, e))?;
+    let mut w: Writer<BufWriter<std::fs::File>> = WriteOptions::new()
+        .compression(None)
+        .profile("")
+        .create(BufWriter::new(file))
+        .map_err(|e| io(path, e))?;
+    let schemas = [
+        array_schema("joints", "q", 4, "q1..q3 [rad], q4 [m]"),
+        array_schema("joints", "q", 4, "q1..q3 [rad], q4 [m]"),
+        array_schema("joints", "q", 4, "q1..q3 [rad], q4 [m]"),
+        array_schema("valves", "command", 4, "normalized spool command -1..1"),
+        array_schema(
+            "pressures",
+            "pa",
+            8,
+            "chamber pressures A0,B0,A1,B1,.. [Pa]",
+        ),
+        array_schema("tip", "position", 3, "boom tip x,y,z [m]"),
+        json!({"title": "event", "type": "object",
+               "properties": {"t": {"type": "number"}, "message": {"type": "string"}},
+               "required": ["t", "message"]}),
+    ];
+    let mut channels = Vec::new();
+    for (topic, schema) in TOPICS.iter().zip(&schemas) {
+        let sid = w
+            .add_schema(
+                topic.trim_start_matches('/'),
+                "jsonschema",
+                schema.to_string().as_bytes(),
+            )
+            .map_err(|e| io(path, e))?;
+        channels.push(
+            w.add_channel(sid, topic, "json", &BTreeMap::new())
+                .map_err(|e| io(path, e))?,
+        );
+    }
+    let mut seq = 0u32;
+    let mut put =
+        |w: &mut Writer<BufWriter<std::fs::File>>, ch: u16, t: f64, msg: serde_json::Value| {
+            seq += 1;
+            let ns = (t * 1e9).round() as u64;
+            w.write_to_known_channel(
+                &MessageHeader {
+                    channel_id: ch,
+                    sequence: seq,
+                    log_time: ns,
+                    publish_time: ns,
+                },
+                msg.to_string().as_bytes(),
+            )
+        };
+    for tick in &log.ticks {
+        let t = tick.t;
+        put(&mut w, channels[0], t, json!({"t": t, "q": tick.q})).map_err(|e| io(path, e))?;
+        if let Some(q) = tick.q_nominal {
+            put(&mut w, channels[1], t, json!({"t": t, "q": q})).map_err(|e| io(path, e))?;
+        }
+        if let Some(q) = tick.estimate {
+            put(&mut w, channels[2], t, json!({"t": t, "q": q})).map_err(|e| io(path, e))?;
+        }
+        put(
+            &mut w,
+            channels[3],
+            t,
+            json!({"t": t, "command": tick.valves}),
+        )
+        .map_err(|e| io(path, e))?;
+        put(
+            &mut w,
+            channels[4],
+            t,
+            json!({"t": t, "pa": tick.pressures}),
+        )
+        .map_err(|e| io(path, e))?;
+        put(
+            &mut w,
+            channels[5],
+            t,
+            json!({"t": t, "position": tick.tip}),
+        )
+        .map_err(|e| io(path, e))?;
+    }
+    for e in &log.events {
+        put(
+            &mut w,
+            channels[6],
+            e.t,
+            json!({"t": e.t, "message": e.message}),
+        )
+        .map_err(|e| io(path, e))?;
+    }
+    w.finish().map_err(|e| io(path, e))?;
+    drop(w);
+    std::fs::rename(&tmp, path).map_err(|e| io(path, e))
+}
+
+/// Reads an MCAP file back: messages per topic (for tests and checks).
+pub fn count_messages(path: &Path) -> Result<BTreeMap<String, usize>, SimError> {
+    let bytes = std::fs::read(path).map_err(|e| SimError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let mut counts = BTreeMap::new();
+    let stream = mcap::MessageStream::new(&bytes).map_err(|e| SimError::Io {
+        path: path.display().to_string(),
+        message: format!("not a readable MCAP file: {e}"),
+    })?;
+    for m in stream {
+        let m = m.map_err(|e| SimError::Io {
+            path: path.display().to_string(),
+            message: format!("corrupt MCAP message: {e}"),
+        })?;
+        serde_json::from_slice::<serde_json::Value>(&m.data).map_err(|e| SimError::Io {
+            path: path.display().to_string(),
+            message: format!("message on {} is not JSON: {e}", m.channel.topic),
+        })?;
+        *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
+    }
+    Ok(counts)
+}
