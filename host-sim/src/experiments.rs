@@ -163,6 +163,13 @@ fn tip_deviation(log: &ReplayLog) -> Vec<(f64, f64)> {
         .collect()
 }
 
+fn last_event(log: &ReplayLog) -> String {
+    log.events.last().map_or_else(
+        || "no events".into(),
+        |e| format!("t = {:.2} s: {}", e.t, e.message),
+    )
+}
+
 /// Circle, open loop, with and without the re-planning from rest (Fig. 6).
 pub fn circle(ctx: &Context) -> Result<Report, SimError> {
     let baked = ctx.bake("circle", &ctx.settings)?;
@@ -241,6 +248,7 @@ pub fn circle(ctx: &Context) -> Result<Report, SimError> {
         "{}",
         metrics_row("not re-planned", &m_nr, &log_nr.final_state)
     );
+    let _ = writeln!(md, "\nWithout re-planning the recorded signal starts at speed while the crane starts at rest: {}.", last_event(&log_nr));
     let _ = writeln!(md, "\nTip deviation per revolution [mm] (max / RMS):\n\n| revolution | re-planned | not re-planned |\n|---|---|---|");
     for (k, (a, b)) in revs.iter().zip(&revs_nr).enumerate() {
         let _ = writeln!(
@@ -279,10 +287,11 @@ pub fn circle(ctx: &Context) -> Result<Report, SimError> {
                 log.final_state
             ),
             format!(
-                "circle without re-planning: tip deviation max {:.1} mm, per revolution [{}] mm; end {}",
+                "circle without re-planning: tip deviation max {:.1} mm, per revolution [{}] mm; end {} ({})",
                 1e3 * m_nr.tip_max_m,
                 per_rev(&revs_nr),
-                log_nr.final_state
+                log_nr.final_state,
+                last_event(&log_nr)
             ),
         ],
     })

@@ -210,10 +210,22 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 path: table.display().to_string(),
                 message: format!("cannot read: {e}"),
             })?;
-            crane_core::MotionTable::parse(&bytes).map_err(|e| SimError::Table {
+            let parsed = crane_core::MotionTable::parse(&bytes).map_err(|e| SimError::Table {
                 path: table.display().to_string(),
                 message: e.to_string(),
             })?;
+            let initial = parsed.header().initial.map(|v| v.to_f64());
+            if let Some((joint, bound, limit)) = crane.limits.position_violation(&initial, 1e-6) {
+                return Err(SimError::Table {
+                    path: table.display().to_string(),
+                    message: format!(
+                        "made for another crane: its initial {} = {:.4} is {bound} {limit} of crane {}",
+                        crane_motions::crane::JOINT_NAMES[joint],
+                        initial[joint],
+                        crane.name
+                    ),
+                });
+            }
             std::fs::create_dir_all(&out).map_err(|e| SimError::Io {
                 path: out.display().to_string(),
                 message: format!("cannot create: {e}"),

@@ -37,7 +37,7 @@ impl PressureSensors {
 
     /// True chamber pressure of channel `ch` [Pa].
     pub fn true_pressure(state: &PlantState, ch: usize) -> f64 {
-        if ch % 2 == 0 {
+        if ch.is_multiple_of(2) {
             state.pa[ch / 2]
         } else {
             state.pb[ch / 2]
