@@ -9,6 +9,7 @@ use crane_core::encode::{encode, SegmentSpec, TableSpec};
 use crane_core::{JointPos, Pascal, SensorCalibration, ValveCommand};
 use crane_motions::plan::{plan, Plan};
 use crane_motions::spec::MotionSpec;
+use crane_motions::telescope::bernstein;
 use crane_motions::trajectory::Trajectory;
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
@@ -176,19 +177,6 @@ fn monotonic_runs(x: &[f64], hysteresis: f64) -> Vec<(usize, usize)> {
     runs.push((start, x.len()));
     runs.retain(|(a, b)| b > a);
     runs
-}
-
-/// Bernstein basis of order n at s.
-fn bernstein(n: usize, s: f64) -> Vec<f64> {
-    let mut b = vec![0.0; n + 1];
-    b[0] = 1.0;
-    for k in 1..=n {
-        for i in (0..=k).rev() {
-            let left = if i > 0 { b[i - 1] } else { 0.0 };
-            b[i] = (1.0 - s) * b[i] + s * left;
-        }
-    }
-    b
 }
 
 /// Least-squares Bezier fit of y(s) of order n (tiny ridge for conditioning).

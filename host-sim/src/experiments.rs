@@ -10,7 +10,7 @@
 //!   (Figs. 5 and 8).
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use crane_motions::plan::Plan;
 use crane_motions::spec::MotionSpec;
@@ -595,9 +595,4 @@ pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
         },
     )?;
     Ok(lines)
-}
-
-/// The default output of `demo`.
-pub fn default_out() -> &'static Path {
-    Path::new("out")
 }

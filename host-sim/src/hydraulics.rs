@@ -95,7 +95,7 @@ pub struct Actuator {
 
 /// Smooth orifice flow [m³/s] through area `area` at pressure drop `dp`.
 pub fn orifice_flow(area: f64, dp: f64, cq: f64, density: f64, laminar_dp: f64) -> f64 {
-    cq * area * (2.0 / density).sqrt() * dp / (dp * dp + laminar_dp * laminar_dp).powf(0.25)
+    cq * area * (2.0 / density).sqrt() * dp / (dp * dp + laminar_dp * laminar_dp).sqrt().sqrt()
 }
 
 /// The hydraulic system of the crane.

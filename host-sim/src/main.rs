@@ -276,21 +276,29 @@ fn run(cli: Cli) -> Result<(), SimError> {
             Ok(())
         }
         Command::Bench => {
-            let mut state = nominal.at_rest([0.0, 0.5, -1.4, 0.8], 2e6);
-            let sim_seconds = 20.0;
-            let started = Instant::now();
-            for k in 0..(sim_seconds / 0.01) as usize {
-                let t = k as f64 * 0.01;
-                let u = [
-                    0.3 * (0.5 * t).sin(),
-                    0.4 * (0.3 * t).sin(),
-                    -0.4 * (0.4 * t).sin(),
-                    0.3 * (0.6 * t).sin(),
-                ];
-                nominal.advance(&mut state, &u, 0.01, cli.dt)?;
+            // 60 simulated seconds of varying commands, best of three runs
+            let sim_seconds = 60.0;
+            let mut best = f64::INFINITY;
+            for _ in 0..3 {
+                let mut state = nominal.at_rest([0.0, 0.5, -1.4, 0.8], 2e6);
+                let started = Instant::now();
+                for k in 0..(sim_seconds / 0.01) as usize {
+                    let t = k as f64 * 0.01;
+                    let u = [
+                        0.3 * (0.5 * t).sin(),
+                        0.4 * (0.3 * t).sin(),
+                        -0.4 * (0.4 * t).sin(),
+                        0.3 * (0.6 * t).sin(),
+                    ];
+                    nominal.advance(&mut state, &u, 0.01, cli.dt)?;
+                }
+                best = best.min(started.elapsed().as_secs_f64());
             }
-            let wall = started.elapsed().as_secs_f64();
-            println!("real-time factor: {:.0} (simulated {sim_seconds} s in {:.3} s, one thread, dt = {} s)", sim_seconds / wall, wall, cli.dt);
+            println!(
+                "real-time factor: {:.0} (simulated {sim_seconds} s in {best:.3} s, best of 3, one thread, dt = {} s)",
+                sim_seconds / best,
+                cli.dt
+            );
             let spec = MotionSpec::from_file(Path::new(concat!(
                 env!("CARGO_MANIFEST_DIR"),
                 "/../motions/specs/parabola.toml"

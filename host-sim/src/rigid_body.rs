@@ -61,16 +61,30 @@ pub struct Chain {
     pub gravity: f64,
 }
 
-/// Frame data needed by the recursion, computed once per configuration.
+/// Frame data needed by the recursion, computed once per configuration:
+/// joint axes and origins, and each link's COM offset and inertia in base
+/// coordinates.
 pub struct Frames {
-    frames: [Matrix4<f64>; 5],
+    axis: [Vector3<f64>; 4],
+    origin: [Vector3<f64>; 5],
+    com_offset: [Vector3<f64>; 4],
+    inertia: [Matrix3<f64>; 4],
 }
 
 impl Chain {
-    /// DH frames at q.
+    /// Frame data at q.
     pub fn frames(&self, q: &[f64; 4]) -> Frames {
+        let frames: [Matrix4<f64>; 5] = self.crane.frames(q);
+        let col = |i: usize, c: usize| frames[i].fixed_view::<3, 1>(0, c).into_owned();
+        let rot = |i: usize| frames[i].fixed_view::<3, 3>(0, 0).into_owned();
         Frames {
-            frames: self.crane.frames(q),
+            axis: std::array::from_fn(|i| col(i, 2)),
+            origin: std::array::from_fn(|i| col(i, 3)),
+            com_offset: std::array::from_fn(|i| rot(i + 1) * self.bodies[i].com),
+            inertia: std::array::from_fn(|i| {
+                let r = rot(i + 1);
+                r * self.bodies[i].inertia * r.transpose()
+            }),
         }
     }
 
@@ -78,9 +92,6 @@ impl Chain {
     /// (forces for the telescope) for q̇, q̈ at the configuration of
     /// `frames`, with or without gravity.
     pub fn rne(&self, f: &Frames, qd: &[f64; 4], qdd: &[f64; 4], with_gravity: bool) -> [f64; 4] {
-        let z = |i: usize| f.frames[i].fixed_view::<3, 1>(0, 2).into_owned();
-        let o = |i: usize| f.frames[i].fixed_view::<3, 1>(0, 3).into_owned();
-        let rot = |i: usize| f.frames[i].fixed_view::<3, 3>(0, 0).into_owned();
         let mut omega = Vector3::zeros();
         let mut alpha = Vector3::zeros();
         let mut acc = if with_gravity {
@@ -91,10 +102,9 @@ impl Chain {
         let mut com_acc = [Vector3::zeros(); 4];
         let mut omegas = [Vector3::zeros(); 4];
         let mut alphas = [Vector3::zeros(); 4];
-        let mut coms = [Vector3::zeros(); 4];
         for i in 0..4 {
-            let axis = z(i);
-            let r = o(i + 1) - o(i);
+            let axis = f.axis[i];
+            let r = f.origin[i + 1] - f.origin[i];
             match self.crane.links[i].joint {
                 JointKind::Revolute => {
                     let prev = omega;
@@ -109,30 +119,27 @@ impl Chain {
                         + axis * qdd[i];
                 }
             }
-            let c = rot(i + 1) * self.bodies[i].com;
+            let c = f.com_offset[i];
             com_acc[i] = acc + alpha.cross(&c) + omega.cross(&omega.cross(&c));
             omegas[i] = omega;
             alphas[i] = alpha;
-            coms[i] = o(i + 1) + c;
         }
         let mut force = Vector3::zeros();
         let mut moment = Vector3::zeros();
         let mut tau = [0.0; 4];
         for i in (0..4).rev() {
-            let b = &self.bodies[i];
-            let r = rot(i + 1);
-            let inertia = r * b.inertia * r.transpose();
-            let f_link = com_acc[i] * b.mass;
-            let moment_here = moment
-                + (o(i + 1) - o(i)).cross(&force)
-                + (coms[i] - o(i)).cross(&f_link)
+            let inertia = &f.inertia[i];
+            let f_link = com_acc[i] * self.bodies[i].mass;
+            let com = f.origin[i + 1] + f.com_offset[i];
+            moment = moment
+                + (f.origin[i + 1] - f.origin[i]).cross(&force)
+                + (com - f.origin[i]).cross(&f_link)
                 + inertia * alphas[i]
                 + omegas[i].cross(&(inertia * omegas[i]));
             force += f_link;
-            moment = moment_here;
             tau[i] = match self.crane.links[i].joint {
-                JointKind::Revolute => moment.dot(&z(i)),
-                JointKind::Prismatic => force.dot(&z(i)),
+                JointKind::Revolute => moment.dot(&f.axis[i]),
+                JointKind::Prismatic => force.dot(&f.axis[i]),
             };
         }
         tau

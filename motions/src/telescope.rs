@@ -101,7 +101,7 @@ impl TelescopeKind {
 }
 
 /// Bernstein basis values B_{i,n}(s), i = 0..=n, by de Casteljau's recurrence.
-fn bernstein(n: usize, s: f64) -> Vec<f64> {
+pub fn bernstein(n: usize, s: f64) -> Vec<f64> {
     let mut b = vec![0.0; n + 1];
     b[0] = 1.0;
     for k in 1..=n {
