@@ -50,3 +50,20 @@ pub enum SimError {
     #[error("{0}")]
     Invalid(String),
 }
+
+impl From<crane_motions::output::OutputError> for SimError {
+    fn from(e: crane_motions::output::OutputError) -> SimError {
+        SimError::Io {
+            path: e.path,
+            message: e.message,
+        }
+    }
+}
+
+/// Creates a folder and its parents, naming it in the error.
+pub fn create_dir(path: &std::path::Path) -> Result<(), SimError> {
+    std::fs::create_dir_all(path).map_err(|e| SimError::Io {
+        path: path.display().to_string(),
+        message: format!("cannot create: {e}"),
+    })
+}

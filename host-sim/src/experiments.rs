@@ -560,15 +560,9 @@ pub fn monte_carlo(ctx: &Context, baked: &Baked) -> Result<Report, SimError> {
 
 /// Runs every experiment and writes `summary.md`.
 pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
-    std::fs::create_dir_all(&ctx.out).map_err(|e| SimError::Io {
-        path: ctx.out.display().to_string(),
-        message: format!("cannot create: {e}"),
-    })?;
+    crate::error::create_dir(&ctx.out)?;
     if let Some(dir) = &ctx.library {
-        std::fs::create_dir_all(dir).map_err(|e| SimError::Io {
-            path: dir.display().to_string(),
-            message: format!("cannot create: {e}"),
-        })?;
+        crate::error::create_dir(dir)?;
     }
     let circle = circle(ctx)?;
     let (parabola, baked) = parabola(ctx)?;
@@ -588,11 +582,7 @@ pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
         md.push_str(&r.markdown);
         lines.extend(r.lines);
     }
-    crane_motions::output::write_atomically(&ctx.file("summary.md"), md.as_bytes()).map_err(
-        |e| SimError::Io {
-            path: e.path,
-            message: e.message,
-        },
-    )?;
+    crane_motions::output::write_atomically(&ctx.file("summary.md"), md.as_bytes())
+        .map_err(SimError::from)?;
     Ok(lines)
 }

@@ -117,10 +117,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
         } => {
             let started = Instant::now();
             // plans and phase-plane pictures of every default motion
-            std::fs::create_dir_all(&out).map_err(|e| SimError::Io {
-                path: out.display().to_string(),
-                message: format!("cannot create: {e}"),
-            })?;
+            crane_sim::error::create_dir(&out)?;
             for name in ["circle", "circle-paper", "parabola", "pile-to-bunk"] {
                 let spec = MotionSpec::from_file(&specs.join(format!("{name}.toml")))
                     .map_err(|e| SimError::Plan(e.to_string()))?;
@@ -129,17 +126,13 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 for line in plan.summary_lines().iter().take(3) {
                     println!("{line}");
                 }
-                let io = |e: crane_motions::output::OutputError| SimError::Io {
-                    path: e.path,
-                    message: e.message,
-                };
                 plan.write_json(&out.join(format!("{name}.json")))
-                    .map_err(io)?;
+                    .map_err(SimError::from)?;
                 crane_motions::plot::write_phase_plane(
                     &plan,
                     &out.join(format!("{name}-phase.svg")),
                 )
-                .map_err(io)?;
+                .map_err(SimError::from)?;
             }
             let ctx = Context {
                 params: params.clone(),
@@ -226,10 +219,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                     ),
                 });
             }
-            std::fs::create_dir_all(&out).map_err(|e| SimError::Io {
-                path: out.display().to_string(),
-                message: format!("cannot create: {e}"),
-            })?;
+            crane_sim::error::create_dir(&out)?;
             let m = if on_nominal {
                 Mismatch::NONE
             } else {
@@ -252,10 +242,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 &out.join(format!("{name}-metrics.json")),
                 text.as_bytes(),
             )
-            .map_err(|e| SimError::Io {
-                path: e.path,
-                message: e.message,
-            })?;
+            .map_err(SimError::from)?;
             println!(
                 "{name}: {} ({} running samples)",
                 log.final_state, me.samples
@@ -317,10 +304,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 monte_carlo_offset: 0.02,
                 progress: false,
             };
-            std::fs::create_dir_all(&ctx.out).map_err(|e| SimError::Io {
-                path: ctx.out.display().to_string(),
-                message: e.to_string(),
-            })?;
+            crane_sim::error::create_dir(&ctx.out)?;
             let lines = crane_sim::experiments::monte_carlo(&ctx, &baked)?.lines;
             for l in lines {
                 println!("{l}");

@@ -99,10 +99,7 @@ where
 }
 
 fn save(path: &Path, svg: String) -> Result<(), SimError> {
-    crane_motions::output::write_atomically(path, svg.as_bytes()).map_err(|e| SimError::Io {
-        path: e.path,
-        message: e.message,
-    })
+    crane_motions::output::write_atomically(path, svg.as_bytes()).map_err(SimError::from)
 }
 
 /// A single chart.
