@@ -91,6 +91,9 @@ pub enum Fault {
     OperatorStop,
     /// The operator released the dead-man during the run.
     DeadManReleased,
+    /// The firmware missed a tick deadline (the previous tick overran the
+    /// period); reported through [`Controller::abort_external`].
+    DeadlineMissed,
 }
 
 /// What a tick reports besides the valve commands.
@@ -289,6 +292,26 @@ impl<'a> Controller<'a> {
     fn abort(&mut self, fault: Fault) {
         self.state = State::Aborted;
         self.fault = Some(fault);
+    }
+
+    /// Aborts the run from outside the tick (e.g. the firmware saw a missed
+    /// deadline): the state becomes `Aborted` with `fault`, and the returned
+    /// output has neutral valves. From `Idle` or `Armed` it aborts too, so the
+    /// operator has to reset before the next start. An existing abort
+    /// reason is kept.
+    pub fn abort_external(&mut self, fault: Fault) -> StepOutput {
+        if self.state != State::Aborted {
+            self.abort(fault);
+        }
+        StepOutput {
+            valves: NEUTRAL,
+            status: Status {
+                state: self.state,
+                sample: 0,
+                estimate: None,
+                fault: self.fault,
+            },
+        }
     }
 
     /// Runs one control tick.

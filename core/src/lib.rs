@@ -9,6 +9,8 @@
 //!   in fixed point).
 //! - [`sensor`]: raw pressure readings, validity, ADC-count conversion.
 //! - [`fixed`]: the named fixed-point types.
+//! - [`vector`]: golden-vector records (tick inputs and outputs as bytes) for
+//!   comparing the firmware with the host bit for bit.
 //!
 //! `#![no_std]`, no allocator (except the encoder), no `unsafe`, and no
 //! panic reachable from any public function: no `unwrap`/`expect`, no
@@ -39,6 +41,7 @@ pub mod estimator;
 pub mod fixed;
 pub mod sensor;
 pub mod table;
+pub mod vector;
 
 pub use controller::{ConfigError, Controller, Fault, OperatorInputs, State, Status, StepOutput};
 pub use fixed::{JointPos, Pascal, ValveCommand};

@@ -489,3 +489,21 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn external_abort_neutralizes_a_run_and_holds_until_reset() {
+    let (mut c, _) = run_then(ENABLE, readings(consistent_dp(10)));
+    let out = c.abort_external(Fault::DeadlineMissed);
+    assert_eq!(out.valves, neutral());
+    assert_eq!(out.status.state, State::Aborted);
+    assert_eq!(out.status.fault, Some(Fault::DeadlineMissed));
+    // the next tick stays aborted with the same reason
+    let out = c.step(&readings(consistent_dp(11)), START);
+    assert_eq!(out.valves, neutral());
+    assert_eq!(out.status.fault, Some(Fault::DeadlineMissed));
+    // a second external abort keeps the first reason
+    let out = c.abort_external(Fault::OperatorStop);
+    assert_eq!(out.status.fault, Some(Fault::DeadlineMissed));
+    let out = c.step(&readings(consistent_dp(0)), RESET);
+    assert_eq!((out.status.state, out.status.fault), (State::Idle, None));
+}

@@ -1,0 +1,326 @@
+//! Golden-vector records: the tick-by-tick inputs and outputs of
+//! [`Controller::step`](crate::Controller::step) as fixed-size
+//! little-endian byte records, so that a replay recorded on the host can be
+//! played on the microcontroller (or under QEMU) and the outputs compared
+//! bit for bit.
+//!
+//! A vector is two files:
+//!
+//! - the input file: a [`VectorHeader`] ([`HEADER_LEN`] bytes) followed by
+//!   `ticks` input records of [`INPUT_LEN`] bytes;
+//! - an output file: `ticks` output records of [`OUTPUT_LEN`] bytes, no
+//!   header (written by the host as the expected outputs, and by the
+//!   firmware as its actual outputs).
+//!
+//! Input record: the eight raw sensor readings as `u16` counts (channel 2i =
+//! chamber A of actuator i, 2i + 1 = chamber B), then one byte of operator
+//! bits (bit 0 enable, 1 start, 2 stop, 3 reset; the other bits must be 0).
+//!
+//! Output record: the four valve commands as `i16` (Q15), the state (`u8`,
+//! [`state_code`]), the table sample (`u32`), the estimate (`u8` present, `u8`
+//! clamped, four `i32` Q16.16 joints; all zero when absent) and the fault
+//! (`u8` kind, [`fault_code`]; `u8` channel/actuator/joint; `u32` counts, ΔP
+//! bits or deviation; all zero when absent).
+
+use crate::controller::{Fault, OperatorInputs, State, Status, StepOutput};
+use crate::estimator::Estimate;
+use crate::fixed::{JointPos, Pascal, ValveCommand};
+use crate::sensor::{SensorReadings, PRESSURE_CHANNELS};
+use crate::table::{read_i16, read_i32, read_u16, read_u32, read_u8};
+use crate::JOINT_COUNT;
+
+/// Magic bytes at the start of an input file.
+pub const MAGIC: [u8; 4] = *b"CGV1";
+/// Length of the motion name field (as in the table header).
+pub const NAME_LEN: usize = 32;
+/// Bytes of the input file header.
+pub const HEADER_LEN: usize = 44;
+/// Bytes of one input record.
+pub const INPUT_LEN: usize = 17;
+/// Bytes of one output record.
+pub const OUTPUT_LEN: usize = 37;
+
+const OPERATOR_BITS: u8 = 0b1111;
+
+/// A record could not be decoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum VectorError {
+    /// The input file does not start with [`MAGIC`].
+    BadMagic,
+    /// The record or header is shorter than its fixed length.
+    Truncated,
+    /// The motion name is not NUL-padded UTF-8.
+    BadName,
+    /// The operator byte has bits set above bit 3.
+    BadOperatorBits {
+        /// The byte.
+        bits: u8,
+    },
+    /// An output record holds a state or fault code that does not exist.
+    BadCode {
+        /// The code.
+        code: u8,
+    },
+}
+
+impl core::fmt::Display for VectorError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            VectorError::BadMagic => write!(f, "not a golden-vector input file (bad magic)"),
+            VectorError::Truncated => write!(f, "record shorter than its fixed length"),
+            VectorError::BadName => write!(f, "motion name is not NUL-padded UTF-8"),
+            VectorError::BadOperatorBits { bits } => {
+                write!(f, "operator byte {bits:#04x} has bits set above bit 3")
+            }
+            VectorError::BadCode { code } => write!(f, "unknown state or fault code {code}"),
+        }
+    }
+}
+
+/// Header of an input file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct VectorHeader {
+    /// Motion name, NUL-padded (the table's name).
+    pub name: [u8; NAME_LEN],
+    /// Controller period [µs].
+    pub period_us: u32,
+    /// Number of input records that follow.
+    pub ticks: u32,
+}
+
+impl VectorHeader {
+    /// The motion name without its NUL padding.
+    pub fn name(&self) -> Result<&str, VectorError> {
+        let len = self.name.iter().position(|b| *b == 0).unwrap_or(NAME_LEN);
+        let (used, pad) = self.name.split_at(len);
+        if pad.iter().any(|b| *b != 0) {
+            return Err(VectorError::BadName);
+        }
+        core::str::from_utf8(used).map_err(|_| VectorError::BadName)
+    }
+
+    /// A header for `name` (truncated to [`NAME_LEN`] bytes).
+    pub fn new(name: &str, period_us: u32, ticks: u32) -> VectorHeader {
+        let mut field = [0u8; NAME_LEN];
+        for (slot, b) in field.iter_mut().zip(name.bytes()) {
+            *slot = b;
+        }
+        VectorHeader {
+            name: field,
+            period_us,
+            ticks,
+        }
+    }
+
+    /// The header's bytes.
+    pub fn encode(&self) -> [u8; HEADER_LEN] {
+        let mut out = [0u8; HEADER_LEN];
+        let mut w = Writer::new(&mut out);
+        w.bytes(&MAGIC);
+        w.bytes(&self.name);
+        w.bytes(&self.period_us.to_le_bytes());
+        w.bytes(&self.ticks.to_le_bytes());
+        out
+    }
+
+    /// Decodes a header from the first [`HEADER_LEN`] bytes of `bytes`.
+    pub fn decode(bytes: &[u8]) -> Result<VectorHeader, VectorError> {
+        let magic = bytes.get(..MAGIC.len()).ok_or(VectorError::Truncated)?;
+        if magic != MAGIC {
+            return Err(VectorError::BadMagic);
+        }
+        let name: [u8; NAME_LEN] = bytes
+            .get(4..4 + NAME_LEN)
+            .and_then(|s| s.try_into().ok())
+            .ok_or(VectorError::Truncated)?;
+        let header = VectorHeader {
+            name,
+            period_us: read_u32(bytes, 36).ok_or(VectorError::Truncated)?,
+            ticks: read_u32(bytes, 40).ok_or(VectorError::Truncated)?,
+        };
+        header.name()?;
+        Ok(header)
+    }
+}
+
+/// Writes consecutive fields into a fixed buffer; silently stops at its end
+/// (every caller sizes the buffer to fit).
+struct Writer<'a> {
+    buf: &'a mut [u8],
+    at: usize,
+}
+
+impl<'a> Writer<'a> {
+    fn new(buf: &'a mut [u8]) -> Writer<'a> {
+        Writer { buf, at: 0 }
+    }
+    fn bytes(&mut self, data: &[u8]) {
+        let end = self.at.saturating_add(data.len());
+        if let Some(dst) = self.buf.get_mut(self.at..end) {
+            dst.copy_from_slice(data);
+        }
+        self.at = end;
+    }
+}
+
+/// The input record of one tick.
+pub fn encode_input(readings: &SensorReadings, inputs: OperatorInputs) -> [u8; INPUT_LEN] {
+    let mut out = [0u8; INPUT_LEN];
+    let mut w = Writer::new(&mut out);
+    for c in readings.counts {
+        w.bytes(&c.to_le_bytes());
+    }
+    let bits = u8::from(inputs.enable)
+        | u8::from(inputs.start) << 1
+        | u8::from(inputs.stop) << 2
+        | u8::from(inputs.reset) << 3;
+    w.bytes(&[bits]);
+    out
+}
+
+/// Decodes an input record.
+pub fn decode_input(bytes: &[u8]) -> Result<(SensorReadings, OperatorInputs), VectorError> {
+    let mut counts = [0u16; PRESSURE_CHANNELS];
+    for (slot, at) in counts.iter_mut().zip((0usize..).step_by(2)) {
+        *slot = read_u16(bytes, at).ok_or(VectorError::Truncated)?;
+    }
+    let bits = read_u8(bytes, 2 * PRESSURE_CHANNELS).ok_or(VectorError::Truncated)?;
+    if bits & !OPERATOR_BITS != 0 {
+        return Err(VectorError::BadOperatorBits { bits });
+    }
+    let inputs = OperatorInputs {
+        enable: bits & 1 != 0,
+        start: bits & 2 != 0,
+        stop: bits & 4 != 0,
+        reset: bits & 8 != 0,
+    };
+    Ok((SensorReadings { counts }, inputs))
+}
+
+/// Code of a state in an output record.
+pub fn state_code(state: State) -> u8 {
+    match state {
+        State::Idle => 0,
+        State::Armed => 1,
+        State::Running => 2,
+        State::Finished => 3,
+        State::Aborted => 4,
+    }
+}
+
+fn state_from_code(code: u8) -> Result<State, VectorError> {
+    Ok(match code {
+        0 => State::Idle,
+        1 => State::Armed,
+        2 => State::Running,
+        3 => State::Finished,
+        4 => State::Aborted,
+        _ => return Err(VectorError::BadCode { code }),
+    })
+}
+
+/// Kind code (1 … 7), index and value of a fault in an output record.
+pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
+    match fault {
+        Fault::SensorOutOfRange { channel, counts } => (1, channel, u32::from(counts)),
+        Fault::PressureOutOfRange { actuator, dp } => {
+            (2, actuator, u32::from_le_bytes(dp.0.to_le_bytes()))
+        }
+        Fault::DeviationExceeded { joint, deviation } => (3, joint, deviation),
+        Fault::StartOutOfTolerance { joint, deviation } => (4, joint, deviation),
+        Fault::OperatorStop => (5, 0, 0),
+        Fault::DeadManReleased => (6, 0, 0),
+        Fault::DeadlineMissed => (7, 0, 0),
+    }
+}
+
+fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, VectorError> {
+    Ok(Some(match kind {
+        0 => return Ok(None),
+        1 => Fault::SensorOutOfRange {
+            channel: index,
+            counts: u16::try_from(value).map_err(|_| VectorError::BadCode { code: kind })?,
+        },
+        2 => Fault::PressureOutOfRange {
+            actuator: index,
+            dp: Pascal(i32::from_le_bytes(value.to_le_bytes())),
+        },
+        3 => Fault::DeviationExceeded {
+            joint: index,
+            deviation: value,
+        },
+        4 => Fault::StartOutOfTolerance {
+            joint: index,
+            deviation: value,
+        },
+        5 => Fault::OperatorStop,
+        6 => Fault::DeadManReleased,
+        7 => Fault::DeadlineMissed,
+        code => return Err(VectorError::BadCode { code }),
+    }))
+}
+
+/// The output record of one tick.
+pub fn encode_output(output: &StepOutput) -> [u8; OUTPUT_LEN] {
+    let mut out = [0u8; OUTPUT_LEN];
+    let mut w = Writer::new(&mut out);
+    for v in output.valves {
+        w.bytes(&v.raw().to_le_bytes());
+    }
+    let status = &output.status;
+    w.bytes(&[state_code(status.state)]);
+    w.bytes(&status.sample.to_le_bytes());
+    match status.estimate {
+        Some(e) => {
+            w.bytes(&[1, u8::from(e.clamped)]);
+            for j in e.joints {
+                w.bytes(&j.0.to_le_bytes());
+            }
+        }
+        None => w.bytes(&[0u8; 2 + 4 * JOINT_COUNT]),
+    }
+    let (kind, index, value) = status.fault.map_or((0, 0, 0), fault_code);
+    w.bytes(&[kind, index]);
+    w.bytes(&value.to_le_bytes());
+    out
+}
+
+/// Decodes an output record.
+pub fn decode_output(bytes: &[u8]) -> Result<StepOutput, VectorError> {
+    let t = VectorError::Truncated;
+    let mut valves = [ValveCommand::NEUTRAL; JOINT_COUNT];
+    for (slot, at) in valves.iter_mut().zip((0usize..).step_by(2)) {
+        *slot = ValveCommand::from_raw(read_i16(bytes, at).ok_or(t)?);
+    }
+    let state = state_from_code(read_u8(bytes, 8).ok_or(t)?)?;
+    let sample = read_u32(bytes, 9).ok_or(t)?;
+    let estimate = match read_u8(bytes, 13).ok_or(t)? {
+        0 => None,
+        1 => {
+            let mut joints = [JointPos(0); JOINT_COUNT];
+            for (slot, at) in joints.iter_mut().zip((15usize..).step_by(4)) {
+                *slot = JointPos(read_i32(bytes, at).ok_or(t)?);
+            }
+            Some(Estimate {
+                joints,
+                clamped: read_u8(bytes, 14).ok_or(t)? != 0,
+            })
+        }
+        code => return Err(VectorError::BadCode { code }),
+    };
+    let fault = fault_from_code(
+        read_u8(bytes, 31).ok_or(t)?,
+        read_u8(bytes, 32).ok_or(t)?,
+        read_u32(bytes, 33).ok_or(t)?,
+    )?;
+    Ok(StepOutput {
+        valves,
+        status: Status {
+            state,
+            sample,
+            estimate,
+            fault,
+        },
+    })
+}
