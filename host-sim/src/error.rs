@@ -46,6 +46,16 @@ pub enum SimError {
         /// Why it is refused.
         message: String,
     },
+    /// A golden-vector output differs from the expected one.
+    #[error("golden vector differs at tick {tick}: expected {expected}; actual {actual}")]
+    GoldenMismatch {
+        /// First differing tick.
+        tick: usize,
+        /// The expected record, decoded.
+        expected: String,
+        /// The actual record, decoded.
+        actual: String,
+    },
     /// Anything else the user asked that cannot be done, with the reason.
     #[error("{0}")]
     Invalid(String),

@@ -5,12 +5,14 @@
 //! - [`rigid_body`]: recursive Newton-Euler dynamics on the planner's DH frames;
 //! - [`hydraulics`]: valves, orifices, chambers, actuator geometry, valve sizing;
 //! - [`plant`]: the state and the RK4 integrator;
-//! - [`sensors`]: pressure transducers and ADC.
+//! - [`sensors`]: pressure transducers and ADC;
+//! - [`golden`]: golden vectors (tick inputs and host outputs) for the firmware.
 #![forbid(unsafe_code)]
 
 pub mod bake;
 pub mod error;
 pub mod experiments;
+pub mod golden;
 pub mod hydraulics;
 pub mod mcap_log;
 pub mod params;

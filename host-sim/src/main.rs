@@ -5,7 +5,9 @@
 //!   under `motions/library/`, and prints the summary;
 //! - `bake SPEC`: plan and bake one motion into a table;
 //! - `replay TABLE --out DIR`: open-loop replay on the "real crane";
-//! - `bench`: real-time factor and Monte Carlo throughput.
+//! - `bench`: real-time factor and Monte Carlo throughput;
+//! - `golden record --out DIR` / `golden compare EXPECTED ACTUAL`: golden
+//!   vectors for the firmware's bit-exact check.
 //!
 //! Errors are one `error:` line and exit code 1.
 
@@ -81,6 +83,36 @@ enum Command {
     },
     /// Real-time factor and Monte Carlo throughput.
     Bench,
+    /// Golden vectors for the firmware: record them, or compare outputs.
+    #[command(subcommand)]
+    Golden(GoldenCommand),
+}
+
+#[derive(Subcommand)]
+enum GoldenCommand {
+    /// Replay the library's motions and write inputs + host outputs to OUT.
+    Record {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Folder of the baked tables.
+        #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/library"))]
+        library: PathBuf,
+    },
+    /// Require ACTUAL output records to equal EXPECTED bit for bit.
+    Compare {
+        /// The host's output records (`NAME.expected`).
+        expected: PathBuf,
+        /// The firmware's output records.
+        actual: PathBuf,
+    },
+}
+
+fn read_file(path: &Path) -> Result<Vec<u8>, SimError> {
+    std::fs::read(path).map_err(|e| SimError::Io {
+        path: path.display().to_string(),
+        message: format!("cannot read: {e}"),
+    })
 }
 
 fn load_params(path: Option<&Path>) -> Result<PlantParams, SimError> {
@@ -199,10 +231,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             out,
             nominal: on_nominal,
         } => {
-            let bytes = std::fs::read(&table).map_err(|e| SimError::Io {
-                path: table.display().to_string(),
-                message: format!("cannot read: {e}"),
-            })?;
+            let bytes = read_file(&table)?;
             let parsed = crane_core::MotionTable::parse(&bytes).map_err(|e| SimError::Table {
                 path: table.display().to_string(),
                 message: e.to_string(),
@@ -309,6 +338,24 @@ fn run(cli: Cli) -> Result<(), SimError> {
             for l in lines {
                 println!("{l}");
             }
+            Ok(())
+        }
+        Command::Golden(GoldenCommand::Record { out, library }) => {
+            for line in crane_sim::golden::write_cases(&params, &nominal, &library, &out)? {
+                println!("{line}");
+            }
+            println!("wrote {}", out.display());
+            Ok(())
+        }
+        Command::Golden(GoldenCommand::Compare { expected, actual }) => {
+            let ticks = crane_sim::golden::compare(&read_file(&expected)?, &read_file(&actual)?)
+                .map_err(|e| match e {
+                    SimError::GoldenMismatch { .. } | SimError::Invalid(_) => SimError::Invalid(
+                        format!("{} vs {}: {e}", actual.display(), expected.display()),
+                    ),
+                    e => e,
+                })?;
+            println!("{}: {ticks} ticks identical", actual.display());
             Ok(())
         }
     }

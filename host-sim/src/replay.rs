@@ -4,7 +4,7 @@
 //! raw counts — the same crate the firmware runs. Produces a tick-by-tick
 //! log and the metrics of Section VII.
 
-use crane_core::{Controller, MotionTable, OperatorInputs, State};
+use crane_core::{Controller, MotionTable, OperatorInputs, State, StepOutput};
 use serde::Serialize;
 
 use crate::error::SimError;
@@ -109,6 +109,46 @@ pub struct Tick {
     pub tip: [f64; 3],
     /// Nominal boom-tip position [m].
     pub tip_nominal: Option<[f64; 3]>,
+    /// The operator inputs given to `Controller::step` (golden vectors).
+    #[serde(skip)]
+    pub inputs: OperatorInputs,
+    /// The raw output of `Controller::step` (golden vectors).
+    #[serde(skip)]
+    pub output: StepOutput,
+}
+
+/// What the operator and the sensors do during a replay, tick by tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Scenario {
+    /// Tick at which the operator lets go of the dead-man (never if `None`).
+    pub release_enable_at: Option<usize>,
+    /// A sensor fault injected from a tick on.
+    pub sensor_fault: Option<SensorFault>,
+}
+
+/// A sensor channel stuck at a reading from `from_tick` on (an open wire
+/// reads 0 counts).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorFault {
+    /// Channel (2·actuator for chamber A, +1 for B).
+    pub channel: usize,
+    /// First faulty tick.
+    pub from_tick: usize,
+    /// The stuck reading [counts].
+    pub counts: u16,
+}
+
+impl Scenario {
+    /// The operator's inputs at tick `k`: enable held from tick 0 (until
+    /// released), start pressed at tick 1.
+    pub fn inputs(&self, k: usize) -> OperatorInputs {
+        OperatorInputs {
+            enable: self.release_enable_at.is_none_or(|r| k < r),
+            start: k == 1,
+            stop: false,
+            reset: false,
+        }
+    }
 }
 
 /// A supervisor or state event.
@@ -152,6 +192,23 @@ pub fn replay(
     sensors: &mut PressureSensors,
     initial_offset: [f64; 4],
 ) -> Result<ReplayLog, SimError> {
+    replay_scenario(
+        table_bytes,
+        plant,
+        sensors,
+        initial_offset,
+        &Scenario::default(),
+    )
+}
+
+/// [`replay`] with the operator and sensor events of `scenario`.
+pub fn replay_scenario(
+    table_bytes: &[u8],
+    plant: &Plant,
+    sensors: &mut PressureSensors,
+    initial_offset: [f64; 4],
+    scenario: &Scenario,
+) -> Result<ReplayLog, SimError> {
     let table = MotionTable::parse(table_bytes).map_err(|e| SimError::Table {
         path: "table".into(),
         message: e.to_string(),
@@ -170,13 +227,13 @@ pub fn replay(
     let max_ticks = header.sample_count as usize + 200;
     let mut after_end = 0;
     for k in 0..max_ticks {
-        let readings = sensors.read(&state);
-        let inputs = OperatorInputs {
-            enable: true,
-            start: k == 1,
-            stop: false,
-            reset: false,
-        };
+        let mut readings = sensors.read(&state);
+        if let Some(f) = scenario.sensor_fault.filter(|f| k >= f.from_tick) {
+            if let Some(c) = readings.counts.get_mut(f.channel) {
+                *c = f.counts;
+            }
+        }
+        let inputs = scenario.inputs(k);
         let out = controller.step(&readings, inputs);
         let st = out.status.state;
         if st != last_state {
@@ -219,6 +276,8 @@ pub fn replay(
                 let p = crane.forward(&q);
                 [p.x, p.y, p.z]
             }),
+            inputs,
+            output: out,
         });
         if matches!(st, State::Finished | State::Aborted) {
             after_end += 1;

@@ -233,3 +233,61 @@ fn unwritable_output_folder() {
         &["cannot create"],
     );
 }
+
+#[test]
+fn golden_compare_reports_the_first_differing_tick_and_bad_files() {
+    let dir = scratch("golden");
+    let d = dir.display().to_string();
+    let out = run(&["golden", "record", "--out", &d]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tsv = std::fs::read_to_string(dir.join("cases.tsv")).unwrap();
+    assert!(tsv.contains("parabola-open-wire\tparabola\taborted\taborted: SensorOutOfRange { channel: 3, counts: 0 }"), "{tsv}");
+    assert!(tsv.contains("circle\tcircle\tfinished\tfinished"), "{tsv}");
+    let expected = dir.join("circle.expected").display().to_string();
+    let same = run(&["golden", "compare", &expected, &expected]);
+    assert!(same.status.success());
+    assert!(String::from_utf8_lossy(&same.stdout).contains("ticks identical"));
+
+    // one flipped bit in tick 7's sample field
+    let mut bytes = std::fs::read(&expected).unwrap();
+    bytes[7 * crane_core::vector::OUTPUT_LEN + 9] ^= 1;
+    let flipped = dir.join("flipped.out");
+    std::fs::write(&flipped, &bytes).unwrap();
+    let out = run(&[
+        "golden",
+        "compare",
+        &expected,
+        &flipped.display().to_string(),
+    ]);
+    assert_error(
+        &out,
+        &["golden vector differs at tick 7", "sample: 6", "sample: 7"],
+    );
+
+    // a truncated actual file
+    let short = dir.join("short.out");
+    let original = std::fs::read(&expected).unwrap();
+    std::fs::write(&short, &original[..10 * crane_core::vector::OUTPUT_LEN]).unwrap();
+    let out = run(&["golden", "compare", &expected, &short.display().to_string()]);
+    assert_error(&out, &["actual outputs have", "(10 ticks)"]);
+
+    // an expected file that is not whole records
+    let ragged = dir.join("ragged.expected");
+    std::fs::write(&ragged, [0u8; 5]).unwrap();
+    let out = run(&[
+        "golden",
+        "compare",
+        &ragged.display().to_string(),
+        &expected,
+    ]);
+    assert_error(&out, &["not a whole number of 37-byte records"]);
+
+    let out = run(&["golden", "compare", &expected, "/nonexistent/actual"]);
+    assert_error(&out, &["/nonexistent/actual", "cannot read"]);
+    let out = run(&["golden", "record", "--out", &d, "--library", "/nonexistent"]);
+    assert_error(&out, &["/nonexistent/circle.bin", "cannot read"]);
+}

@@ -1,0 +1,226 @@
+//! Golden vectors for the firmware: replays of the library's motions on the
+//! "real crane", recorded tick by tick as the raw inputs given to
+//! `Controller::step` and the outputs it returned on the host, in the byte
+//! records of [`crane_core::vector`]. The firmware (under QEMU, or on a
+//! board) plays the inputs through the same tables and writes its outputs;
+//! [`compare`] requires them to be identical bit for bit.
+//!
+//! Files written by [`write_cases`] into a folder:
+//! - `NAME.in`: vector header + input records;
+//! - `NAME.expected`: the host's output records;
+//! - `cases.tsv`: one line per case: name, motion, final state, and the
+//!   motion's final log event as the firmware prints it (`finished`, or
+//!   `aborted: FAULT`).
+
+use std::path::Path;
+
+use crane_core::vector::{self, VectorHeader, OUTPUT_LEN};
+use crane_core::{MotionTable, State};
+
+use crate::error::SimError;
+use crate::params::PlantParams;
+use crate::plant::Plant;
+use crate::replay::{real_plant, replay_scenario, Mismatch, ReplayLog, Scenario, SensorFault};
+use crate::sensors::PressureSensors;
+
+/// One recorded case.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GoldenCase {
+    /// File stem.
+    pub name: &'static str,
+    /// Motion table in the library (`NAME.bin`).
+    pub motion: &'static str,
+    /// Operator and sensor events.
+    pub scenario: Scenario,
+}
+
+/// The default cases: both library motions to the end, a run aborted by an
+/// open wire (sensor channel 3 reads 0 from tick 150) and one aborted by the
+/// operator letting go of the dead-man at tick 400.
+pub const CASES: [GoldenCase; 4] = [
+    GoldenCase {
+        name: "circle",
+        motion: "circle",
+        scenario: Scenario {
+            release_enable_at: None,
+            sensor_fault: None,
+        },
+    },
+    GoldenCase {
+        name: "parabola",
+        motion: "parabola",
+        scenario: Scenario {
+            release_enable_at: None,
+            sensor_fault: None,
+        },
+    },
+    GoldenCase {
+        name: "parabola-open-wire",
+        motion: "parabola",
+        scenario: Scenario {
+            release_enable_at: None,
+            sensor_fault: Some(SensorFault {
+                channel: 3,
+                from_tick: 150,
+                counts: 0,
+            }),
+        },
+    },
+    GoldenCase {
+        name: "circle-dead-man",
+        motion: "circle",
+        scenario: Scenario {
+            release_enable_at: Some(400),
+            sensor_fault: None,
+        },
+    },
+];
+
+/// A recorded vector.
+#[derive(Debug, Clone)]
+pub struct GoldenVector {
+    /// Header and input records.
+    pub input: Vec<u8>,
+    /// The host's output records.
+    pub expected: Vec<u8>,
+    /// The replay it was recorded from.
+    pub log: ReplayLog,
+}
+
+/// Records `table` replayed on `plant` under `scenario`.
+pub fn record(
+    table_bytes: &[u8],
+    plant: &Plant,
+    sensors: &mut PressureSensors,
+    initial_offset: [f64; 4],
+    scenario: &Scenario,
+) -> Result<GoldenVector, SimError> {
+    let log = replay_scenario(table_bytes, plant, sensors, initial_offset, scenario)?;
+    let table = MotionTable::parse(table_bytes).map_err(|e| SimError::Table {
+        path: "table".into(),
+        message: e.to_string(),
+    })?;
+    let ticks = u32::try_from(log.ticks.len())
+        .map_err(|_| SimError::Invalid("too many ticks for a vector".into()))?;
+    let header = VectorHeader::new(log.name.as_str(), table.header().table_period_us, ticks);
+    let mut input = header.encode().to_vec();
+    let mut expected = Vec::with_capacity(log.ticks.len() * OUTPUT_LEN);
+    for t in &log.ticks {
+        let readings = crane_core::SensorReadings { counts: t.counts };
+        input.extend_from_slice(&vector::encode_input(&readings, t.inputs));
+        expected.extend_from_slice(&vector::encode_output(&t.output));
+    }
+    Ok(GoldenVector {
+        input,
+        expected,
+        log,
+    })
+}
+
+/// The final event of a motion as the firmware logs it.
+fn final_event(log: &ReplayLog) -> Result<String, SimError> {
+    let last = log
+        .ticks
+        .last()
+        .ok_or_else(|| SimError::Invalid("empty replay".into()))?;
+    Ok(match (last.output.status.state, last.output.status.fault) {
+        (State::Finished, _) => "finished".to_string(),
+        (State::Aborted, Some(f)) => format!("aborted: {f:?}"),
+        (s, _) => format!("ended {s:?}"),
+    })
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
+    std::fs::write(path, bytes).map_err(|e| SimError::Io {
+        path: path.display().to_string(),
+        message: format!("cannot write: {e}"),
+    })
+}
+
+/// Records [`CASES`] from the tables in `library` on the real crane
+/// ([`Mismatch::REAL_CRANE`]) and writes them into `out`; returns the lines
+/// of `cases.tsv`.
+pub fn write_cases(
+    params: &PlantParams,
+    nominal: &Plant,
+    library: &Path,
+    out: &Path,
+) -> Result<Vec<String>, SimError> {
+    crate::error::create_dir(out)?;
+    let m = Mismatch::REAL_CRANE;
+    let plant = real_plant(params, nominal, &m);
+    let mut lines = Vec::new();
+    for case in CASES {
+        let path = library.join(format!("{}.bin", case.motion));
+        let bytes = std::fs::read(&path).map_err(|e| SimError::Io {
+            path: path.display().to_string(),
+            message: format!("cannot read: {e}"),
+        })?;
+        let mut sensors = PressureSensors::new(
+            params.sensors.range_pa,
+            m.sensor_noise_pa,
+            m.sensor_offset_pa,
+            m.seed,
+        );
+        let v = record(
+            &bytes,
+            &plant,
+            &mut sensors,
+            m.initial_offset,
+            &case.scenario,
+        )?;
+        write(&out.join(format!("{}.in", case.name)), &v.input)?;
+        write(&out.join(format!("{}.expected", case.name)), &v.expected)?;
+        lines.push(format!(
+            "{}\t{}\t{}\t{}",
+            case.name,
+            v.log.name,
+            v.log.final_state,
+            final_event(&v.log)?
+        ));
+    }
+    let mut tsv = lines.join("\n");
+    tsv.push('\n');
+    write(&out.join("cases.tsv"), tsv.as_bytes())?;
+    Ok(lines)
+}
+
+fn describe(record: &[u8]) -> String {
+    match vector::decode_output(record) {
+        Ok(o) => format!("{o:?}"),
+        Err(e) => format!("undecodable record ({e}): {record:02x?}"),
+    }
+}
+
+/// Compares output records; `Ok(ticks)` when identical.
+pub fn compare(expected: &[u8], actual: &[u8]) -> Result<usize, SimError> {
+    let ticks = expected.len() / OUTPUT_LEN;
+    if !expected.len().is_multiple_of(OUTPUT_LEN) {
+        return Err(SimError::Invalid(format!(
+            "expected outputs: {} bytes is not a whole number of {OUTPUT_LEN}-byte records",
+            expected.len()
+        )));
+    }
+    for (tick, (e, a)) in expected
+        .chunks(OUTPUT_LEN)
+        .zip(actual.chunks(OUTPUT_LEN))
+        .enumerate()
+    {
+        if e != a {
+            return Err(SimError::GoldenMismatch {
+                tick,
+                expected: describe(e),
+                actual: describe(a),
+            });
+        }
+    }
+    if actual.len() != expected.len() {
+        return Err(SimError::Invalid(format!(
+            "actual outputs have {} bytes ({} ticks), expected {} bytes ({ticks} ticks)",
+            actual.len(),
+            actual.len() / OUTPUT_LEN,
+            expected.len()
+        )));
+    }
+    Ok(ticks)
+}

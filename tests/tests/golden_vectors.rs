@@ -1,0 +1,60 @@
+//! Golden vectors: the recorded inputs alone reproduce the host's outputs
+//! through a fresh `Controller` (so a target that plays them needs nothing
+//! else), the aborted cases abort for the reason they were built for, and
+//! the library motions run to the end.
+
+use std::path::PathBuf;
+
+use crane_core::vector::{decode_input, decode_output, VectorHeader, HEADER_LEN, INPUT_LEN};
+use crane_core::{Controller, Fault, MotionTable, State};
+use crane_motions::crane::Crane;
+use crane_sim::golden::write_cases;
+use crane_sim::params::PlantParams;
+use crane_sim::plant::Plant;
+
+fn library() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/library"))
+}
+
+#[test]
+fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
+    let out = std::env::temp_dir().join(format!("crane-golden-{}", std::process::id()));
+    let params = PlantParams::default_lab();
+    let nominal = Plant::new(&params, &Crane::umea_lab());
+    let lines = write_cases(&params, &nominal, &library(), &out).unwrap();
+    assert_eq!(lines.len(), 4);
+    for line in &lines {
+        let fields: Vec<&str> = line.split('\t').collect();
+        let (name, motion) = (fields[0], fields[1]);
+        let input = std::fs::read(out.join(format!("{name}.in"))).unwrap();
+        let expected = std::fs::read(out.join(format!("{name}.expected"))).unwrap();
+        let header = VectorHeader::decode(&input).unwrap();
+        assert_eq!(header.name().unwrap(), motion);
+        assert_eq!(input.len(), HEADER_LEN + header.ticks as usize * INPUT_LEN);
+
+        let table_bytes = std::fs::read(library().join(format!("{motion}.bin"))).unwrap();
+        let table = MotionTable::parse(&table_bytes).unwrap();
+        let mut c = Controller::new(table, header.period_us).unwrap();
+        let mut last = None;
+        for (k, rec) in input[HEADER_LEN..].chunks(INPUT_LEN).enumerate() {
+            let (readings, inputs) = decode_input(rec).unwrap();
+            let o = c.step(&readings, inputs);
+            let e = decode_output(&expected[k * 37..(k + 1) * 37]).unwrap();
+            assert_eq!(o, e, "{name} tick {k}");
+            last = Some(o);
+        }
+        let last = last.unwrap();
+        match name {
+            "circle" | "parabola" => assert_eq!(last.status.state, State::Finished, "{name}"),
+            "parabola-open-wire" => assert_eq!(
+                last.status.fault,
+                Some(Fault::SensorOutOfRange {
+                    channel: 3,
+                    counts: 0
+                })
+            ),
+            "circle-dead-man" => assert_eq!(last.status.fault, Some(Fault::DeadManReleased)),
+            other => panic!("unexpected case {other}"),
+        }
+    }
+}
