@@ -94,6 +94,9 @@ pub enum Fault {
     /// The firmware missed a tick deadline (the previous tick overran the
     /// period); reported through [`Controller::abort_external`].
     DeadlineMissed,
+    /// The firmware could not write the valve outputs; reported through
+    /// [`Controller::abort_external`].
+    OutputFailed,
 }
 
 /// What a tick reports besides the valve commands.

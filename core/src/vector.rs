@@ -220,7 +220,7 @@ fn state_from_code(code: u8) -> Result<State, VectorError> {
     })
 }
 
-/// Kind code (1 … 7), index and value of a fault in an output record.
+/// Kind code (1 … 8), index and value of a fault in an output record.
 pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
     match fault {
         Fault::SensorOutOfRange { channel, counts } => (1, channel, u32::from(counts)),
@@ -232,6 +232,7 @@ pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
         Fault::OperatorStop => (5, 0, 0),
         Fault::DeadManReleased => (6, 0, 0),
         Fault::DeadlineMissed => (7, 0, 0),
+        Fault::OutputFailed => (8, 0, 0),
     }
 }
 
@@ -257,6 +258,7 @@ fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, Vec
         5 => Fault::OperatorStop,
         6 => Fault::DeadManReleased,
         7 => Fault::DeadlineMissed,
+        8 => Fault::OutputFailed,
         code => return Err(VectorError::BadCode { code }),
     }))
 }

@@ -28,6 +28,7 @@ fn fault_strategy() -> impl Strategy<Value = Option<Fault>> {
         Just(Some(Fault::OperatorStop)),
         Just(Some(Fault::DeadManReleased)),
         Just(Some(Fault::DeadlineMissed)),
+        Just(Some(Fault::OutputFailed)),
     ]
 }
 
@@ -193,8 +194,8 @@ fn decoding_errors_name_the_problem() {
     let e = decode_output(&b).unwrap_err();
     assert_eq!(e.to_string(), "unknown state or fault code 9");
     let mut b = encode_output(&out);
-    b[31] = 8;
-    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 8 }));
+    b[31] = 9;
+    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 9 }));
     let mut b = encode_output(&out);
     b[13] = 2;
     assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 2 }));

@@ -1,0 +1,358 @@
+//! One control tick of the valve controller, board-agnostic:
+//!
+//! 1. read the operator panel;
+//! 2. act on the motion selection if the controller is idle;
+//! 3. sample the eight pressure channels (a failed conversion is given to
+//!    the controller as 0 counts, which its supervisor treats as an open
+//!    wire: a run aborts, arming is refused);
+//! 4. `crane_core::Controller::step`;
+//! 5. write the valves (powered only while running; a write failure aborts
+//!    the run and retries neutral, unpowered);
+//! 6. set the status LED;
+//! 7. report what changed as [`Event`]s for the log.
+//!
+//! The board calls [`App::tick`] from its timer interrupt and
+//! [`App::deadline_missed`] when a tick started late or overran its period.
+
+use crane_core::controller::Status;
+use crane_core::{
+    Controller, Fault, SensorReadings, State, StepOutput, TableError, ValveCommand,
+    PRESSURE_CHANNELS, VALVE_COUNT,
+};
+use embedded_hal::digital::OutputPin;
+use heapless::Vec;
+
+use crate::io::{OperatorPanel, PressureAdc, ValveOutputs};
+use crate::led;
+use crate::library::Motion;
+
+/// Tick period used while no valid motion is selected [µs] (the default
+/// controller period, 100 Hz).
+pub const DEFAULT_PERIOD_US: u32 = 10_000;
+
+/// At most this many events come out of one tick.
+pub const MAX_EVENTS: usize = 6;
+
+/// Something the log should say.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Event {
+    /// A table of the library failed its boot check (or its check on
+    /// selection) and cannot be run.
+    MotionRefused {
+        /// Library index.
+        index: u8,
+        /// Why.
+        error: TableError,
+    },
+    /// The selection pins name an index the library does not have.
+    NoSuchMotion {
+        /// The index on the pins.
+        index: u8,
+    },
+    /// A motion was selected and its controller made.
+    MotionSelected {
+        /// Library index.
+        index: u8,
+        /// Table name.
+        name: &'static str,
+        /// Tick period [µs].
+        period_us: u32,
+    },
+    /// The controller changed state.
+    StateChanged {
+        /// Motion name.
+        name: &'static str,
+        /// Previous state.
+        from: State,
+        /// New state.
+        to: State,
+        /// The fault, when the new state is `Aborted`.
+        fault: Option<Fault>,
+    },
+    /// The controller refuses to arm because of this sensor fault.
+    ArmingBlocked {
+        /// The fault.
+        fault: Fault,
+    },
+    /// The pressure ADC failed (reported when it starts failing).
+    SensorReadFailed,
+    /// An operator input pin could not be read (its safe value was used).
+    PanelPinFailed,
+    /// The valve outputs could not be written.
+    ValveWriteFailed,
+    /// A tick started late or overran its period.
+    DeadlineMissed,
+}
+
+/// What one tick did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TickReport {
+    /// The controller's output (neutral and idle when no motion is
+    /// selected).
+    pub output: StepOutput,
+    /// Library index of the motion being run.
+    pub motion: Option<u8>,
+    /// Events of this tick, in order.
+    pub events: Vec<Event, MAX_EVENTS>,
+}
+
+const NEUTRAL: [ValveCommand; VALVE_COUNT] = [ValveCommand::NEUTRAL; VALVE_COUNT];
+
+const IDLE_NEUTRAL: StepOutput = StepOutput {
+    valves: NEUTRAL,
+    status: Status {
+        state: State::Idle,
+        sample: 0,
+        estimate: None,
+        fault: None,
+    },
+};
+
+/// The valve-controller application.
+pub struct App<A, P, V, L> {
+    motions: &'static [Motion],
+    /// Bit i set: motion i passed its boot check.
+    valid: u32,
+    controller: Option<(u8, Controller<'static>)>,
+    /// Last selection acted on.
+    requested: Option<u8>,
+    adc: A,
+    panel: P,
+    valves: V,
+    led: L,
+    time_us: u64,
+    last_state: Option<State>,
+    reported_fault: Option<Fault>,
+    adc_failing: bool,
+    panel_failing: bool,
+    valves_failing: bool,
+}
+
+fn push(events: &mut Vec<Event, MAX_EVENTS>, e: Event) {
+    // MAX_EVENTS exceeds what one tick can produce; a full list drops the
+    // extra event rather than fail the tick.
+    let _ = events.push(e);
+}
+
+impl<A, P, V, L> App<A, P, V, L>
+where
+    A: PressureAdc,
+    P: OperatorPanel,
+    V: ValveOutputs,
+    L: OutputPin,
+{
+    /// Boots the application: drives the valves neutral and unpowered,
+    /// checks every table of `motions` (CRC and structure), and returns the
+    /// app with the boot events (one per refused table). No motion is
+    /// selected until the first tick reads the selection pins.
+    pub fn new(
+        motions: &'static [Motion],
+        adc: A,
+        panel: P,
+        mut valves: V,
+        led: L,
+    ) -> (Self, Vec<Event, MAX_EVENTS>) {
+        let mut events = Vec::new();
+        let neutral_ok = valves.write(&NEUTRAL, false).is_ok();
+        if !neutral_ok {
+            push(&mut events, Event::ValveWriteFailed);
+        }
+        let mut valid = 0u32;
+        for (index, m) in (0u8..32).zip(motions.iter()) {
+            match m.table() {
+                Ok(_) => valid |= 1u32 << index,
+                Err(error) => push(&mut events, Event::MotionRefused { index, error }),
+            }
+        }
+        let app = App {
+            motions,
+            valid,
+            controller: None,
+            requested: None,
+            adc,
+            panel,
+            valves,
+            led,
+            time_us: 0,
+            last_state: None,
+            reported_fault: None,
+            adc_failing: false,
+            panel_failing: false,
+            valves_failing: !neutral_ok,
+        };
+        (app, events)
+    }
+
+    /// Tick period of the selected motion [µs]: the board's timer runs at
+    /// this period ([`DEFAULT_PERIOD_US`] with no motion selected).
+    pub fn period_us(&self) -> u32 {
+        self.controller
+            .as_ref()
+            .map_or(DEFAULT_PERIOD_US, |(_, c)| c.period_us())
+    }
+
+    /// Library index of the selected motion.
+    pub fn selected(&self) -> Option<u8> {
+        self.controller.as_ref().map(|(i, _)| *i)
+    }
+
+    /// Controller state (`None` with no motion selected).
+    pub fn state(&self) -> Option<State> {
+        self.controller.as_ref().map(|(_, c)| c.state())
+    }
+
+    /// The peripherals, for a board that needs them back.
+    pub fn release(self) -> (A, P, V, L) {
+        (self.adc, self.panel, self.valves, self.led)
+    }
+
+    fn select(&mut self, index: u8, events: &mut Vec<Event, MAX_EVENTS>) {
+        self.requested = Some(index);
+        self.controller = None;
+        let Some(motion) = self.motions.get(usize::from(index)) else {
+            push(events, Event::NoSuchMotion { index });
+            return;
+        };
+        if self.valid & 1u32.checked_shl(u32::from(index)).unwrap_or(0) == 0 {
+            // refused at boot (already reported); say so again for this
+            // selection
+            if let Err(error) = motion.table() {
+                push(events, Event::MotionRefused { index, error });
+            }
+            return;
+        }
+        // parsed again: the CRC is checked on every selection
+        match motion.table() {
+            Err(error) => push(events, Event::MotionRefused { index, error }),
+            Ok(table) => match Controller::new(table, motion.period_us) {
+                Ok(c) => {
+                    self.controller = Some((index, c));
+                    push(
+                        events,
+                        Event::MotionSelected {
+                            index,
+                            name: motion.name,
+                            period_us: motion.period_us,
+                        },
+                    );
+                }
+                // build.rs checked every table can be played at its period
+                Err(_) => push(events, Event::NoSuchMotion { index }),
+            },
+        }
+    }
+
+    /// Runs one tick.
+    pub fn tick(&mut self) -> TickReport {
+        let mut events = Vec::new();
+        self.time_us = self.time_us.saturating_add(u64::from(self.period_us()));
+
+        let panel = self.panel.read();
+        if panel.pin_error && !self.panel_failing {
+            push(&mut events, Event::PanelPinFailed);
+        }
+        self.panel_failing = panel.pin_error;
+
+        let idle = self.state().is_none_or(|s| s == State::Idle);
+        if idle && self.requested != Some(panel.select) {
+            self.select(panel.select, &mut events);
+        }
+
+        let counts = match self.adc.read() {
+            Ok(c) => {
+                self.adc_failing = false;
+                c
+            }
+            Err(_) => {
+                if !self.adc_failing {
+                    push(&mut events, Event::SensorReadFailed);
+                }
+                self.adc_failing = true;
+                [0; PRESSURE_CHANNELS]
+            }
+        };
+        let readings = SensorReadings { counts };
+
+        let mut output = match &mut self.controller {
+            Some((_, c)) => c.step(&readings, panel.inputs),
+            None => IDLE_NEUTRAL,
+        };
+        let running = output.status.state == State::Running;
+        if self.valves.write(&output.valves, running).is_err() {
+            if !self.valves_failing {
+                push(&mut events, Event::ValveWriteFailed);
+            }
+            self.valves_failing = true;
+            if let Some((_, c)) = &mut self.controller {
+                output = c.abort_external(Fault::OutputFailed);
+            }
+            // best effort: the enable line is dropped first
+            let _ = self.valves.write(&NEUTRAL, false);
+        } else {
+            self.valves_failing = false;
+        }
+        self.report(&output, &mut events);
+        TickReport {
+            output,
+            motion: self.selected(),
+            events,
+        }
+    }
+
+    /// A tick started late or overran its period: aborts the run (valves
+    /// neutral, unpowered) until the operator resets.
+    pub fn deadline_missed(&mut self) -> TickReport {
+        let mut events = Vec::new();
+        push(&mut events, Event::DeadlineMissed);
+        let output = match &mut self.controller {
+            Some((_, c)) => c.abort_external(Fault::DeadlineMissed),
+            None => IDLE_NEUTRAL,
+        };
+        if self.valves.write(&NEUTRAL, false).is_err() {
+            push(&mut events, Event::ValveWriteFailed);
+        }
+        self.report(&output, &mut events);
+        TickReport {
+            output,
+            motion: self.selected(),
+            events,
+        }
+    }
+
+    /// State-change and arming events, and the status LED.
+    fn report(&mut self, output: &StepOutput, events: &mut Vec<Event, MAX_EVENTS>) {
+        let state = self.controller.as_ref().map(|_| output.status.state);
+        if let (Some(to), Some(index)) = (state, self.selected()) {
+            let from = self.last_state.unwrap_or(State::Idle);
+            if to != from {
+                let name = self.motions.get(usize::from(index)).map_or("?", |m| m.name);
+                push(
+                    events,
+                    Event::StateChanged {
+                        name,
+                        from,
+                        to,
+                        fault: output.status.fault.filter(|_| to == State::Aborted),
+                    },
+                );
+            }
+        }
+        self.last_state = state;
+        let idle_fault = output
+            .status
+            .fault
+            .filter(|_| output.status.state == State::Idle);
+        if idle_fault != self.reported_fault {
+            if let Some(fault) = idle_fault {
+                push(events, Event::ArmingBlocked { fault });
+            }
+            self.reported_fault = idle_fault;
+        }
+        let time_ms = self.time_us.checked_div(1000).unwrap_or(0);
+        // The LED is information only: a failed write is not worth a fault.
+        let _ = self
+            .led
+            .set_state(led::lit(led::pattern(state), time_ms).into());
+    }
+}

@@ -1,0 +1,222 @@
+//! The hardware seams of the application.
+//!
+//! - [`PressureAdc`]: eight pressure channels as raw ADC counts, in
+//!   `crane-core`'s channel order (2i = chamber A of actuator i, 2i + 1 =
+//!   chamber B). The counts go to `Controller::step` unconverted: the table's
+//!   sensor calibration turns them into pascals (`core/FORMAT.md`).
+//! - [`OperatorPanel`], implemented by [`PinPanel`] on `InputPin`s: enable
+//!   (dead-man), start, stop, reset and two motion-selection pins. A pin
+//!   that cannot be read counts as the safe value: enable released, start
+//!   and reset not pressed, stop pressed.
+//! - [`ValveOutputs`], implemented by [`PwmValves`] on four `SetDutyCycle`
+//!   channels and a valve-power enable `OutputPin`: command −1 … +1 maps
+//!   linearly to duty 0 … max, neutral is half duty, and the enable line is
+//!   high only while a motion runs (the valve amplifiers' power relay; its
+//!   pull-down keeps the valves unpowered through reset).
+
+use crane_core::{OperatorInputs, ValveCommand, PRESSURE_CHANNELS, VALVE_COUNT};
+use embedded_hal::digital::{InputPin, OutputPin};
+use embedded_hal::pwm::SetDutyCycle;
+
+/// Eight pressure channels sampled once per tick.
+pub trait PressureAdc {
+    /// Why a conversion failed.
+    type Error: core::fmt::Debug;
+    /// Samples every channel; raw counts (12-bit on the reference sensor
+    /// front end).
+    fn read(&mut self) -> Result<[u16; PRESSURE_CHANNELS], Self::Error>;
+}
+
+/// What the operator panel says this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct PanelReading {
+    /// Enable, start, stop, reset.
+    pub inputs: OperatorInputs,
+    /// Motion index on the selection pins (bit 0 = select 0, bit 1 = select 1).
+    pub select: u8,
+    /// At least one pin could not be read (its safe value was used).
+    pub pin_error: bool,
+}
+
+/// The operator panel.
+pub trait OperatorPanel {
+    /// Reads every input.
+    fn read(&mut self) -> PanelReading;
+}
+
+/// An operator panel wired to six active-high `InputPin`s.
+#[derive(Debug)]
+pub struct PinPanel<EN, ST, SP, RS, S0, S1> {
+    /// Enable / dead-man.
+    pub enable: EN,
+    /// Start.
+    pub start: ST,
+    /// Stop.
+    pub stop: SP,
+    /// Reset.
+    pub reset: RS,
+    /// Motion selection, bit 0.
+    pub select0: S0,
+    /// Motion selection, bit 1.
+    pub select1: S1,
+}
+
+fn level<P: InputPin>(pin: &mut P, safe: bool, error: &mut bool) -> bool {
+    match pin.is_high() {
+        Ok(high) => high,
+        Err(_) => {
+            *error = true;
+            safe
+        }
+    }
+}
+
+impl<EN, ST, SP, RS, S0, S1> OperatorPanel for PinPanel<EN, ST, SP, RS, S0, S1>
+where
+    EN: InputPin,
+    ST: InputPin,
+    SP: InputPin,
+    RS: InputPin,
+    S0: InputPin,
+    S1: InputPin,
+{
+    fn read(&mut self) -> PanelReading {
+        let mut e = false;
+        let inputs = OperatorInputs {
+            enable: level(&mut self.enable, false, &mut e),
+            start: level(&mut self.start, false, &mut e),
+            stop: level(&mut self.stop, true, &mut e),
+            reset: level(&mut self.reset, false, &mut e),
+        };
+        let select = u8::from(level(&mut self.select0, false, &mut e))
+            | u8::from(level(&mut self.select1, false, &mut e)) << 1;
+        PanelReading {
+            inputs,
+            select,
+            pin_error: e,
+        }
+    }
+}
+
+/// The valve outputs.
+pub trait ValveOutputs {
+    /// Why an output could not be written.
+    type Error: core::fmt::Debug;
+    /// Sets the four valve commands and the valve-power enable line.
+    fn write(
+        &mut self,
+        commands: &[ValveCommand; VALVE_COUNT],
+        powered: bool,
+    ) -> Result<(), Self::Error>;
+}
+
+/// The duty cycle of `command` on a channel with maximum duty `max`:
+/// max/2 + command·(max/2), rounded to nearest; neutral is exactly max/2
+/// (rounded down for odd `max`), −1 is 0 and +1 is `max` for even `max`.
+pub fn duty_for(command: ValveCommand, max: u16) -> u16 {
+    let half = i32::from(max / 2);
+    let raw = i32::from(command.raw());
+    let full = i32::from(ValveCommand::FULL_SCALE);
+    // |raw| ≤ 32767 and half ≤ 32767: the product fits an i32.
+    let num = raw.saturating_mul(half);
+    let rounded = if num >= 0 {
+        num.saturating_add(full / 2)
+    } else {
+        num.saturating_sub(full / 2)
+    };
+    let delta = rounded.checked_div(full).unwrap_or(0);
+    let duty = half.saturating_add(delta).clamp(0, i32::from(max));
+    u16::try_from(duty).unwrap_or(max / 2)
+}
+
+/// An output of [`PwmValves`] failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ValveError {
+    /// Setting the duty of this valve's channel failed.
+    Pwm {
+        /// Valve (joint order).
+        valve: u8,
+    },
+    /// Driving the valve-power enable line failed.
+    Enable,
+}
+
+/// Four PWM valve channels plus the valve-power enable line.
+#[derive(Debug)]
+pub struct PwmValves<V0, V1, V2, V3, EN> {
+    channels: (V0, V1, V2, V3),
+    max: [u16; VALVE_COUNT],
+    enable: EN,
+}
+
+impl<V0, V1, V2, V3, EN> PwmValves<V0, V1, V2, V3, EN>
+where
+    V0: SetDutyCycle,
+    V1: SetDutyCycle,
+    V2: SetDutyCycle,
+    V3: SetDutyCycle,
+    EN: OutputPin,
+{
+    /// Takes the channels (their maximum duty is read once here) and
+    /// drives them neutral with the valves unpowered.
+    pub fn new(v0: V0, v1: V1, v2: V2, v3: V3, enable: EN) -> Result<Self, ValveError> {
+        let max = [
+            v0.max_duty_cycle(),
+            v1.max_duty_cycle(),
+            v2.max_duty_cycle(),
+            v3.max_duty_cycle(),
+        ];
+        let mut valves = PwmValves {
+            channels: (v0, v1, v2, v3),
+            max,
+            enable,
+        };
+        valves.write(&[ValveCommand::NEUTRAL; VALVE_COUNT], false)?;
+        Ok(valves)
+    }
+
+    /// Releases the channels and the enable pin.
+    pub fn release(self) -> ((V0, V1, V2, V3), EN) {
+        (self.channels, self.enable)
+    }
+}
+
+impl<V0, V1, V2, V3, EN> ValveOutputs for PwmValves<V0, V1, V2, V3, EN>
+where
+    V0: SetDutyCycle,
+    V1: SetDutyCycle,
+    V2: SetDutyCycle,
+    V3: SetDutyCycle,
+    EN: OutputPin,
+{
+    type Error = ValveError;
+
+    /// Unpowers first when going neutral, powers last when commanding, so
+    /// the valves never see a command without the controller meaning it.
+    fn write(
+        &mut self,
+        commands: &[ValveCommand; VALVE_COUNT],
+        powered: bool,
+    ) -> Result<(), ValveError> {
+        if !powered {
+            self.enable.set_low().map_err(|_| ValveError::Enable)?;
+        }
+        let [c0, c1, c2, c3] = *commands;
+        let [m0, m1, m2, m3] = self.max;
+        let (v0, v1, v2, v3) = &mut self.channels;
+        v0.set_duty_cycle(duty_for(c0, m0))
+            .map_err(|_| ValveError::Pwm { valve: 0 })?;
+        v1.set_duty_cycle(duty_for(c1, m1))
+            .map_err(|_| ValveError::Pwm { valve: 1 })?;
+        v2.set_duty_cycle(duty_for(c2, m2))
+            .map_err(|_| ValveError::Pwm { valve: 2 })?;
+        v3.set_duty_cycle(duty_for(c3, m3))
+            .map_err(|_| ValveError::Pwm { valve: 3 })?;
+        if powered {
+            self.enable.set_high().map_err(|_| ValveError::Enable)?;
+        }
+        Ok(())
+    }
+}

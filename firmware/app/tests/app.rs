@@ -1,0 +1,640 @@
+//! The application on the host: the exact pin and PWM traffic checked with
+//! `embedded-hal-mock`, and whole runs (selection, arming, running,
+//! finishing, every abort path, boot refusal of a corrupted table) on
+//! shared-cell fakes of the same traits.
+
+use std::cell::Cell;
+use std::convert::Infallible;
+use std::rc::Rc;
+
+use crane_core::encode::{encode, fix_crc, TableSpec};
+use crane_core::{
+    Fault, JointPos, MotionTable, Pascal, SensorCalibration, State, TableError, ValveCommand,
+};
+use crane_firmware::io::{
+    duty_for, OperatorPanel, PanelReading, PinPanel, PressureAdc, PwmValves, ValveError,
+    ValveOutputs,
+};
+use crane_firmware::led::{lit, pattern, Pattern};
+use crane_firmware::library::longest_period_us;
+use crane_firmware::{App, Event, Motion, MOTIONS};
+use embedded_hal::digital::{ErrorType as PinErrorType, InputPin, OutputPin};
+use embedded_hal::pwm::{ErrorType as PwmErrorType, SetDutyCycle};
+use embedded_hal_mock::eh1::digital::{Mock as PinMock, State as PinState, Transaction as PinTx};
+use embedded_hal_mock::eh1::pwm::{Mock as PwmMock, Transaction as PwmTx};
+use embedded_hal_mock::eh1::MockError;
+
+// ---------------------------------------------------------------- mocks
+
+#[test]
+fn pwm_valves_start_neutral_unpowered_and_power_last() {
+    let max = 1000;
+    let ch = |duties: &[u16]| {
+        let mut t = vec![PwmTx::max_duty_cycle(max)];
+        t.extend(duties.iter().map(|d| PwmTx::set_duty_cycle(*d)));
+        PwmMock::new(&t)
+    };
+    let full = ValveCommand::from_raw(ValveCommand::FULL_SCALE);
+    let minus = ValveCommand::from_raw(-ValveCommand::FULL_SCALE);
+    let half = ValveCommand::from_raw(16384);
+    // new(): neutral 500 on each; then one powered write; then neutral again
+    let v = [
+        ch(&[500, 1000, 500]),
+        ch(&[500, 0, 500]),
+        ch(&[500, 750, 500]),
+        ch(&[500, 500, 500]),
+    ];
+    let enable = PinMock::new(&[
+        PinTx::set(PinState::Low),  // new(): unpower before the neutral duties
+        PinTx::set(PinState::High), // powered write: after the duties
+        PinTx::set(PinState::Low),  // neutral write: before the duties
+    ]);
+    let [v0, v1, v2, v3] = v;
+    let mut valves = PwmValves::new(v0, v1, v2, v3, enable).unwrap();
+    valves
+        .write(&[full, minus, half, ValveCommand::NEUTRAL], true)
+        .unwrap();
+    valves.write(&[ValveCommand::NEUTRAL; 4], false).unwrap();
+    let ((mut v0, mut v1, mut v2, mut v3), mut enable) = valves.release();
+    v0.done();
+    v1.done();
+    v2.done();
+    v3.done();
+    enable.done();
+}
+
+#[test]
+fn pwm_valves_report_which_output_failed() {
+    let io_error = MockError::Io(std::io::ErrorKind::NotConnected);
+    let mut v0 = vec![PwmTx::max_duty_cycle(100), PwmTx::set_duty_cycle(50)];
+    v0.push(PwmTx::set_duty_cycle(50));
+    let v1 = [
+        PwmTx::max_duty_cycle(100),
+        PwmTx::set_duty_cycle(50),
+        PwmTx::set_duty_cycle(50).with_error(io_error),
+    ];
+    let rest = [PwmTx::max_duty_cycle(100), PwmTx::set_duty_cycle(50)];
+    let enable = PinMock::new(&[PinTx::set(PinState::Low)]);
+    let mut valves = PwmValves::new(
+        PwmMock::new(&v0),
+        PwmMock::new(&v1),
+        PwmMock::new(&rest),
+        PwmMock::new(&rest),
+        enable,
+    )
+    .unwrap();
+    let e = valves.write(&[ValveCommand::NEUTRAL; 4], true).unwrap_err();
+    assert_eq!(e, ValveError::Pwm { valve: 1 });
+    let ((mut v0, mut v1, mut v2, mut v3), mut enable) = valves.release();
+    v0.done();
+    v1.done();
+    v2.done();
+    v3.done();
+    enable.done();
+    // the enable line failing is reported as such
+    struct BrokenPin;
+    impl PinErrorType for BrokenPin {
+        type Error = embedded_hal::digital::ErrorKind;
+    }
+    impl OutputPin for BrokenPin {
+        fn set_low(&mut self) -> Result<(), Self::Error> {
+            Err(embedded_hal::digital::ErrorKind::Other)
+        }
+        fn set_high(&mut self) -> Result<(), Self::Error> {
+            Err(embedded_hal::digital::ErrorKind::Other)
+        }
+    }
+    let mk = Channel::default;
+    let e = PwmValves::new(mk(), mk(), mk(), mk(), BrokenPin).err();
+    assert_eq!(e, Some(ValveError::Enable));
+}
+
+#[test]
+fn pin_panel_reads_every_pin_and_uses_safe_values_on_errors() {
+    let high = |n: usize| PinMock::new(&vec![PinTx::get(PinState::High); n]);
+    let low = |n: usize| PinMock::new(&vec![PinTx::get(PinState::Low); n]);
+    let failing = || {
+        PinMock::new(&[
+            PinTx::get(PinState::High).with_error(MockError::Io(std::io::ErrorKind::Other))
+        ])
+    };
+    let mut p = PinPanel {
+        enable: high(1),
+        start: low(1),
+        stop: low(1),
+        reset: high(1),
+        select0: low(1),
+        select1: high(1),
+    };
+    let r = p.read();
+    assert!(r.inputs.enable && !r.inputs.start && !r.inputs.stop && r.inputs.reset);
+    assert_eq!((r.select, r.pin_error), (2, false));
+    for pin in [
+        &mut p.enable,
+        &mut p.start,
+        &mut p.stop,
+        &mut p.reset,
+        &mut p.select0,
+        &mut p.select1,
+    ] {
+        pin.done();
+    }
+
+    // every pin failing: enable released, stop pressed, nothing else
+    let mut p = PinPanel {
+        enable: failing(),
+        start: failing(),
+        stop: failing(),
+        reset: failing(),
+        select0: failing(),
+        select1: failing(),
+    };
+    let r = p.read();
+    assert_eq!(
+        (
+            r.inputs.enable,
+            r.inputs.start,
+            r.inputs.stop,
+            r.inputs.reset
+        ),
+        (false, false, true, false)
+    );
+    assert_eq!((r.select, r.pin_error), (0, true));
+    for pin in [
+        &mut p.enable,
+        &mut p.start,
+        &mut p.stop,
+        &mut p.reset,
+        &mut p.select0,
+        &mut p.select1,
+    ] {
+        pin.done();
+    }
+}
+
+#[test]
+fn duty_mapping_is_monotonic_bounded_and_centred() {
+    for max in [1000u16, 1001, 4199, 65535] {
+        assert_eq!(duty_for(ValveCommand::NEUTRAL, max), max / 2);
+        let mut last = 0;
+        for raw in -32767i16..=32767 {
+            let d = duty_for(ValveCommand::from_raw(raw), max);
+            assert!(d >= last && d <= max, "max {max} raw {raw}: {d}");
+            last = d;
+            // within half a count of the exact affine map
+            let exact = f64::from(max / 2) * (1.0 + f64::from(raw) / 32767.0);
+            assert!(
+                (f64::from(d) - exact).abs() <= 0.5 + 1e-9,
+                "max {max} raw {raw}"
+            );
+        }
+    }
+    assert_eq!(
+        duty_for(ValveCommand::from_raw(-32767), 1000),
+        0,
+        "full negative"
+    );
+    assert_eq!(
+        duty_for(ValveCommand::from_raw(32767), 1000),
+        1000,
+        "full positive"
+    );
+}
+
+// ---------------------------------------------------------------- fakes
+
+#[derive(Clone, Default)]
+struct Wire(Rc<Cell<bool>>);
+impl Wire {
+    fn get(&self) -> bool {
+        self.0.get()
+    }
+}
+impl PinErrorType for Wire {
+    type Error = Infallible;
+}
+impl InputPin for Wire {
+    fn is_high(&mut self) -> Result<bool, Infallible> {
+        Ok(self.0.get())
+    }
+    fn is_low(&mut self) -> Result<bool, Infallible> {
+        Ok(!self.0.get())
+    }
+}
+impl OutputPin for Wire {
+    fn set_low(&mut self) -> Result<(), Infallible> {
+        self.0.set(false);
+        Ok(())
+    }
+    fn set_high(&mut self) -> Result<(), Infallible> {
+        self.0.set(true);
+        Ok(())
+    }
+}
+
+const MAX_DUTY: u16 = 4200;
+
+#[derive(Clone, Default)]
+struct Channel {
+    duty: Rc<Cell<u16>>,
+    fail: Rc<Cell<bool>>,
+}
+impl PwmErrorType for Channel {
+    type Error = embedded_hal::pwm::ErrorKind;
+}
+impl SetDutyCycle for Channel {
+    fn max_duty_cycle(&self) -> u16 {
+        MAX_DUTY
+    }
+    fn set_duty_cycle(&mut self, duty: u16) -> Result<(), Self::Error> {
+        if self.fail.get() {
+            return Err(embedded_hal::pwm::ErrorKind::Other);
+        }
+        self.duty.set(duty);
+        Ok(())
+    }
+}
+
+#[derive(Clone)]
+struct Adc(Rc<Cell<Option<[u16; 8]>>>);
+impl PressureAdc for Adc {
+    type Error = ();
+    fn read(&mut self) -> Result<[u16; 8], ()> {
+        self.0.get().ok_or(())
+    }
+}
+
+/// A panel whose reading the test sets directly.
+#[derive(Clone, Default)]
+struct Panel(Rc<Cell<PanelReading>>);
+impl OperatorPanel for Panel {
+    fn read(&mut self) -> PanelReading {
+        self.0.get()
+    }
+}
+
+struct Rig {
+    adc: Rc<Cell<Option<[u16; 8]>>>,
+    panel: Rc<Cell<PanelReading>>,
+    channels: [Channel; 4],
+    enable: Wire,
+    led: Wire,
+}
+
+type TestApp = App<Adc, Panel, PwmValves<Channel, Channel, Channel, Channel, Wire>, Wire>;
+
+/// Mid-range pressures: 10 MPa in every chamber (ΔP 0), all valid.
+const GOOD_COUNTS: [u16; 8] = [2000; 8];
+
+fn rig(motions: &'static [Motion]) -> (TestApp, Vec<Event>, Rig) {
+    let r = Rig {
+        adc: Rc::new(Cell::new(Some(GOOD_COUNTS))),
+        panel: Rc::new(Cell::new(PanelReading::default())),
+        channels: Default::default(),
+        enable: Wire::default(),
+        led: Wire::default(),
+    };
+    let [c0, c1, c2, c3] = r.channels.clone();
+    let valves = PwmValves::new(c0, c1, c2, c3, r.enable.clone()).unwrap();
+    let (app, events) = App::new(
+        motions,
+        Adc(r.adc.clone()),
+        Panel(r.panel.clone()),
+        valves,
+        r.led.clone(),
+    );
+    (app, events.to_vec(), r)
+}
+
+impl Rig {
+    fn operator(&self, enable: bool, start: bool, stop: bool, reset: bool, select: u8) {
+        let mut p = self.panel.get();
+        p.inputs.enable = enable;
+        p.inputs.start = start;
+        p.inputs.stop = stop;
+        p.inputs.reset = reset;
+        p.select = select;
+        self.panel.set(p);
+    }
+    fn duties(&self) -> [u16; 4] {
+        std::array::from_fn(|i| self.channels[i].duty.get())
+    }
+    fn neutral(&self) -> bool {
+        self.duties() == [MAX_DUTY / 2; 4] && !self.enable.get()
+    }
+}
+
+const SAMPLES: usize = 40;
+
+/// A 40-sample table without estimator segments (no start or deviation
+/// check), with distinct commands per sample.
+fn spec(name: &str) -> TableSpec {
+    let valve_commands: Vec<[ValveCommand; 4]> = (0..SAMPLES)
+        .map(|k| {
+            let s = k as f64 / (SAMPLES - 1) as f64;
+            [
+                ValveCommand::from_f64(0.5 * s),
+                ValveCommand::from_f64(-0.8 * s),
+                ValveCommand::from_f64(0.3),
+                ValveCommand::from_f64(s - 0.5),
+            ]
+        })
+        .collect();
+    let stride = 4u16;
+    let rows = (SAMPLES - 1) / stride as usize + 1;
+    let nominal = vec![[JointPos::from_f64(0.5); 4]; rows];
+    TableSpec {
+        name: name.into(),
+        table_period_us: 10_000,
+        valve_commands,
+        nominal_stride: stride,
+        nominal: nominal.clone(),
+        initial: nominal[0],
+        start_tolerance: [JointPos::from_f64(0.05); 4],
+        max_deviation: [JointPos::from_f64(0.1); 4],
+        deviation_ticks: 3,
+        dp_allowed: [(Pascal(-20_000_000), Pascal(20_000_000)); 4],
+        sensor: SensorCalibration::REFERENCE,
+        segments: vec![],
+    }
+}
+
+fn leak(bytes: Vec<u8>) -> &'static [u8] {
+    Box::leak(bytes.into_boxed_slice())
+}
+
+fn motion(name: &'static str, bytes: &'static [u8]) -> Motion {
+    Motion {
+        name,
+        period_us: 10_000,
+        bytes,
+    }
+}
+
+fn library() -> &'static [Motion] {
+    let a = leak(encode(&spec("alpha")).unwrap());
+    let b = leak(encode(&spec("beta")).unwrap());
+    let mut bad = encode(&spec("gamma")).unwrap();
+    bad[200] ^= 0x40; // a flash bit flip: the CRC no longer matches
+    let bad = leak(bad);
+    Box::leak(Box::new([
+        motion("alpha", a),
+        motion("beta", b),
+        motion("gamma", bad),
+    ]))
+}
+
+// ---------------------------------------------------------------- runs
+
+#[test]
+fn boot_refuses_a_corrupted_table_and_keeps_the_valves_neutral() {
+    let lib = library();
+    let (mut app, boot, r) = rig(lib);
+    assert!(r.neutral(), "neutral and unpowered from boot");
+    assert_eq!(boot.len(), 1);
+    assert!(
+        matches!(
+            boot[0],
+            Event::MotionRefused {
+                index: 2,
+                error: TableError::CrcMismatch { .. }
+            }
+        ),
+        "{boot:?}"
+    );
+    // select the corrupted table, hold enable and press start: nothing runs
+    r.operator(true, false, false, false, 2);
+    let t = app.tick();
+    assert!(matches!(
+        t.events[..],
+        [Event::MotionRefused { index: 2, .. }]
+    ));
+    assert_eq!(app.state(), None);
+    for k in 0..20 {
+        r.operator(true, k % 2 == 0, false, false, 2);
+        let t = app.tick();
+        assert!(t.events.is_empty(), "reported once: {:?}", t.events);
+        assert_eq!(t.output.valves, [ValveCommand::NEUTRAL; 4]);
+        assert!(r.neutral());
+    }
+    assert_eq!(
+        pattern(app.state()),
+        Pattern::Blink {
+            half_period_ms: 100
+        }
+    );
+}
+
+#[test]
+fn a_selection_the_library_lacks_is_refused() {
+    let (mut app, _, r) = rig(library());
+    r.operator(false, false, false, false, 3);
+    let t = app.tick();
+    assert_eq!(t.events[..], [Event::NoSuchMotion { index: 3 }]);
+    assert_eq!((app.selected(), app.period_us()), (None, 10_000));
+    assert!(r.neutral());
+}
+
+/// Selects `index`, arms, starts; returns the tick reports up to the start.
+fn start(app: &mut TestApp, r: &Rig, index: u8) {
+    r.operator(false, false, false, false, index);
+    let t = app.tick();
+    assert!(
+        matches!(t.events[..], [Event::MotionSelected { index: i, period_us: 10_000, .. }] if i == index),
+        "{:?}",
+        t.events
+    );
+    r.operator(true, false, false, false, index);
+    let t = app.tick();
+    assert_eq!(t.output.status.state, State::Armed);
+    assert!(r.neutral());
+    r.operator(true, true, false, false, index);
+    let t = app.tick();
+    assert_eq!(t.output.status.state, State::Running);
+    assert!(matches!(
+        t.events[..],
+        [Event::StateChanged {
+            to: State::Running,
+            from: State::Armed,
+            ..
+        }]
+    ));
+}
+
+#[test]
+fn a_run_powers_the_valves_only_while_running_and_plays_the_table_to_its_end() {
+    let lib = library();
+    let (mut app, _, r) = rig(lib);
+    start(&mut app, &r, 1);
+    let table = MotionTable::parse(lib[1].bytes).unwrap();
+    // the start tick played sample 0
+    let expect = |k: u32| table.valve_commands(k).map(|c| duty_for(c, MAX_DUTY));
+    assert_eq!(r.duties(), expect(0));
+    assert!(r.enable.get());
+    for k in 1..SAMPLES as u32 {
+        let t = app.tick();
+        assert_eq!(t.output.status.state, State::Running);
+        assert_eq!(t.output.status.sample, k);
+        assert_eq!(r.duties(), expect(k), "sample {k}");
+        assert!(r.enable.get());
+    }
+    let t = app.tick();
+    assert_eq!(t.output.status.state, State::Finished);
+    assert!(matches!(
+        t.events[..],
+        [Event::StateChanged {
+            name: "beta",
+            to: State::Finished,
+            ..
+        }]
+    ));
+    assert!(r.neutral());
+
+    // selection is ignored until the controller is idle again
+    r.operator(true, false, false, false, 0);
+    assert!(app.tick().events.is_empty());
+    assert_eq!(app.selected(), Some(1));
+    r.operator(false, false, false, true, 0);
+    let t = app.tick(); // reset → idle
+    assert_eq!(t.output.status.state, State::Idle);
+    let t = app.tick(); // idle: the new selection is taken
+    assert!(matches!(
+        t.events[..],
+        [Event::MotionSelected {
+            index: 0,
+            name: "alpha",
+            ..
+        }]
+    ));
+}
+
+#[test]
+fn releasing_the_dead_man_neutralizes_on_the_same_tick() {
+    let (mut app, _, r) = rig(library());
+    start(&mut app, &r, 0);
+    app.tick();
+    assert!(r.enable.get());
+    r.operator(false, false, false, false, 0);
+    let t = app.tick();
+    assert_eq!(t.output.status.fault, Some(Fault::DeadManReleased));
+    assert!(r.neutral());
+    assert!(matches!(
+        t.events[..],
+        [Event::StateChanged {
+            to: State::Aborted,
+            fault: Some(Fault::DeadManReleased),
+            ..
+        }]
+    ));
+}
+
+#[test]
+fn a_failing_adc_aborts_the_run_as_an_open_wire() {
+    let (mut app, _, r) = rig(library());
+    start(&mut app, &r, 0);
+    r.adc.set(None);
+    let t = app.tick();
+    assert_eq!(t.events[0], Event::SensorReadFailed);
+    assert_eq!(
+        t.output.status.fault,
+        Some(Fault::SensorOutOfRange {
+            channel: 0,
+            counts: 0
+        })
+    );
+    assert!(r.neutral());
+    // reported once while it keeps failing
+    assert!(app.tick().events.is_empty());
+}
+
+#[test]
+fn a_sensor_fault_blocks_arming_and_is_reported_once() {
+    let (mut app, _, r) = rig(library());
+    let mut counts = GOOD_COUNTS;
+    counts[5] = 4095; // shorted to supply
+    r.adc.set(Some(counts));
+    r.operator(true, false, false, false, 0);
+    let t = app.tick();
+    assert!(matches!(
+        t.events[..],
+        [
+            Event::MotionSelected { .. },
+            Event::ArmingBlocked {
+                fault: Fault::SensorOutOfRange {
+                    channel: 5,
+                    counts: 4095
+                }
+            }
+        ]
+    ));
+    assert_eq!(app.state(), Some(State::Idle));
+    assert!(app.tick().events.is_empty());
+}
+
+#[test]
+fn a_missed_deadline_aborts_until_reset() {
+    let (mut app, _, r) = rig(library());
+    start(&mut app, &r, 0);
+    let t = app.deadline_missed();
+    assert_eq!(t.events[0], Event::DeadlineMissed);
+    assert_eq!(t.output.status.fault, Some(Fault::DeadlineMissed));
+    assert!(r.neutral());
+    r.operator(true, true, false, false, 0);
+    assert_eq!(app.tick().output.status.state, State::Aborted);
+    assert!(r.neutral());
+}
+
+#[test]
+fn a_valve_write_failure_aborts_the_run() {
+    let (mut app, _, r) = rig(library());
+    start(&mut app, &r, 0);
+    r.channels[2].fail.set(true);
+    let t = app.tick();
+    assert_eq!(t.events[0], Event::ValveWriteFailed);
+    assert_eq!(t.output.status.fault, Some(Fault::OutputFailed));
+    assert!(!r.enable.get(), "valve power dropped");
+}
+
+#[test]
+fn the_status_led_follows_the_state() {
+    let (mut app, _, r) = rig(library());
+    r.operator(true, false, false, false, 0);
+    app.tick();
+    app.tick();
+    assert_eq!(app.state(), Some(State::Armed));
+    assert!(r.led.get(), "armed: steady on");
+    assert!(lit(
+        Pattern::Blink {
+            half_period_ms: 500
+        },
+        499
+    ));
+    assert!(!lit(
+        Pattern::Blink {
+            half_period_ms: 500
+        },
+        500
+    ));
+    assert!(!lit(pattern(Some(State::Finished)), 123));
+}
+
+#[test]
+fn the_embedded_library_is_the_default_motions_and_passes_its_boot_check() {
+    let names: Vec<&str> = MOTIONS.iter().map(|m| m.name).collect();
+    assert_eq!(names, ["circle", "parabola"]);
+    for m in MOTIONS {
+        let t = m.table().unwrap();
+        assert_eq!(t.name(), m.name);
+        assert_eq!(t.header().table_period_us, m.period_us);
+    }
+    assert_eq!(longest_period_us(MOTIONS), 10_000);
+    // a corrupted copy fails the same check, with a CRC error
+    let mut copy = MOTIONS[0].bytes.to_vec();
+    copy[1000] ^= 1;
+    assert!(matches!(
+        MotionTable::parse(&copy),
+        Err(TableError::CrcMismatch { .. })
+    ));
+    fix_crc(&mut copy);
+    assert!(MotionTable::parse(&copy).is_ok());
+}
