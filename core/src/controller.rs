@@ -213,11 +213,17 @@ impl<'a> Controller<'a> {
     /// Sample index and interpolation weight (numerator over the table
     /// period) of run tick `tick`; `None` once past the last sample.
     fn position(&self, tick: u32) -> Option<(u32, u32)> {
-        let table_period = self.table.header().table_period_us.max(1);
+        let h = self.table.header();
+        let table_period = h.table_period_us.max(1);
+        let last = h.sample_count.saturating_sub(1);
+        if self.period_us == table_period {
+            // one tick per sample: no division on the common path
+            return (tick <= last).then_some((tick, 0));
+        }
         let t = u64::from(tick).saturating_mul(u64::from(self.period_us));
         let sample = t.checked_div(u64::from(table_period))?;
         let rem = t.checked_rem(u64::from(table_period))?;
-        let last = u64::from(self.table.header().sample_count.saturating_sub(1));
+        let last = u64::from(last);
         if sample > last || (sample == last && rem > 0) {
             return None;
         }
@@ -235,8 +241,9 @@ impl<'a> Controller<'a> {
         let mut out = NEUTRAL;
         for ((slot, a), b) in out.iter_mut().zip(a).zip(b) {
             let (a, b) = (i64::from(a.raw()), i64::from(b.raw()));
-            // a + (b − a)·rem/period, rounded to nearest (half away from zero)
-            let num = b.saturating_sub(a).saturating_mul(i64::from(rem));
+            // a + (b − a)·rem/period, rounded to nearest (half away from zero);
+            // |b − a| < 2^16 and rem < period ≤ 2^20: no wrap
+            let num = b.wrapping_sub(a).wrapping_mul(i64::from(rem));
             let half_abs = period.checked_div(2).unwrap_or(0);
             let half = if num >= 0 {
                 half_abs
@@ -254,33 +261,35 @@ impl<'a> Controller<'a> {
     /// interpolated between the stored (sub-rate) rows.
     fn nominal(&self, sample: u32, rem: u32) -> [JointPos; JOINT_COUNT] {
         let h = self.table.header();
-        let stride = u64::from(h.nominal_stride.max(1));
+        let stride = u32::from(h.nominal_stride.max(1));
         let period = u64::from(h.table_period_us.max(1));
         // position in units of (table period / stride rows)
-        let row = u64::from(sample).checked_div(stride).unwrap_or(0);
-        let within = u64::from(sample).checked_rem(stride).unwrap_or(0);
-        let num = within.saturating_mul(period).saturating_add(u64::from(rem));
-        let den = stride.saturating_mul(period);
-        let a = self
-            .table
-            .nominal_row(u32::try_from(row).unwrap_or(u32::MAX));
+        let row = sample.checked_div(stride).unwrap_or(0);
+        let within = sample.checked_rem(stride).unwrap_or(0);
+        let num = u64::from(within)
+            .saturating_mul(period)
+            .saturating_add(u64::from(rem));
+        let den = u64::from(stride).saturating_mul(period);
+        let a = self.table.nominal_row(row);
         if num == 0 {
             return a;
         }
-        let b = self
-            .table
-            .nominal_row(u32::try_from(row.saturating_add(1)).unwrap_or(u32::MAX));
+        let b = self.table.nominal_row(row.saturating_add(1));
         let mut out = [JointPos(0); JOINT_COUNT];
         let (num, den) = (
             i64::try_from(num).unwrap_or(0),
             i64::try_from(den).unwrap_or(1).max(1),
         );
+        // weight num/den in Q24, once (num < den ≤ 2^36 after the checks of
+        // the parser, so num·2^24 < 2^60)
+        let weight = num.wrapping_shl(24).checked_div(den).unwrap_or(0);
         for ((slot, a), b) in out.iter_mut().zip(a).zip(b) {
+            // |b − a| < 2^32 and weight ≤ 2^24: the product is below 2^56
             let step = i64::from(b.0)
-                .saturating_sub(i64::from(a.0))
-                .saturating_mul(num)
-                .checked_div(den)
-                .unwrap_or(0);
+                .wrapping_sub(i64::from(a.0))
+                .wrapping_mul(weight)
+                .wrapping_add(1 << 23)
+                >> 24;
             *slot = JointPos(i32::try_from(i64::from(a.0).saturating_add(step)).unwrap_or(a.0));
         }
         out

@@ -48,26 +48,33 @@ pub fn normalized_parameter(dp: Pascal, low: Pascal, high: Pascal) -> (i64, bool
     if dp >= high {
         return (ONE, dp > high);
     }
-    let num = i64::from(dp.0)
-        .saturating_sub(i64::from(low.0))
-        .saturating_mul(ONE);
-    let den = i64::from(high.0).saturating_sub(i64::from(low.0)).max(1);
+    // low < dp < high: 0 < dp − low < high − low < 2^32, so the shifted
+    // numerator is below 2^56 and nothing wraps.
+    let num = i64::from(dp.0).wrapping_sub(i64::from(low.0)).wrapping_shl(PARAM_BITS);
+    let den = i64::from(high.0).wrapping_sub(i64::from(low.0)).max(1);
     (num.checked_div(den).unwrap_or(0).clamp(0, ONE), false)
 }
 
 /// de Casteljau evaluation at s (Q24) of control points widened to Q24;
 /// returns Q24.
+///
+/// Bounds (why the wrapping operations are exact): control points are
+/// Q16.16 within ±[`JointPos::TABLE_LIMIT`] = ±64 (checked by the parser), so widened to Q24
+/// they are below 2^30 in magnitude. Every level is a convex combination
+/// (0 ≤ s ≤ 1) rounded to nearest, so values stay within the points' range
+/// plus one unit per level: |b − a| < 2^31 + 16 and |(b − a)·s| < 2^56.
 fn de_casteljau(points: &mut [i64], s: i64) -> i64 {
     let n = points.len();
     for level in 1..n {
-        for i in 0..n.saturating_sub(level) {
-            let (Some(&a), Some(&b)) = (points.get(i), points.get(i.saturating_add(1))) else {
-                continue;
-            };
-            let step = b.saturating_sub(a).saturating_mul(s).saturating_add(HALF) >> PARAM_BITS;
-            if let Some(slot) = points.get_mut(i) {
-                *slot = a.saturating_add(step);
+        let active = n.saturating_sub(level).saturating_add(1);
+        let mut previous: Option<&mut i64> = None;
+        for current in points.iter_mut().take(active) {
+            if let Some(a) = previous {
+                let b = *current;
+                let step = b.wrapping_sub(*a).wrapping_mul(s).wrapping_add(HALF) >> PARAM_BITS;
+                *a = a.wrapping_add(step);
             }
+            previous = Some(current);
         }
     }
     points.first().copied().unwrap_or(0)

@@ -55,10 +55,12 @@ impl SensorCalibration {
 
     /// Pascal of a reading (no validity check), rounded to nearest.
     pub fn to_pascal(&self, counts: u16) -> Pascal {
-        let offset = i64::from(counts).saturating_sub(i64::from(self.zero_counts));
+        // |offset| < 2^16 and the factor < 2^32: the product is below 2^48
+        // and nothing wraps.
+        let offset = i64::from(counts).wrapping_sub(i64::from(self.zero_counts));
         let scaled = offset
-            .saturating_mul(i64::from(self.pa_per_count_q16))
-            .saturating_add(1 << 15)
+            .wrapping_mul(i64::from(self.pa_per_count_q16))
+            .wrapping_add(1 << 15)
             >> 16;
         Pascal(i32::try_from(scaled).unwrap_or(if scaled < 0 { i32::MIN } else { i32::MAX }))
     }

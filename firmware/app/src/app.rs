@@ -121,7 +121,7 @@ pub struct App<A, P, V, L> {
     panel: P,
     valves: V,
     led: L,
-    time_us: u64,
+    blinker: led::Blinker,
     last_state: Option<State>,
     reported_fault: Option<Fault>,
     adc_failing: bool,
@@ -174,7 +174,7 @@ where
             panel,
             valves,
             led,
-            time_us: 0,
+            blinker: led::Blinker::default(),
             last_state: None,
             reported_fault: None,
             adc_failing: false,
@@ -246,7 +246,6 @@ where
     /// Runs one tick.
     pub fn tick(&mut self) -> TickReport {
         let mut events = Vec::new();
-        self.time_us = self.time_us.saturating_add(u64::from(self.period_us()));
 
         let panel = self.panel.read();
         if panel.pin_error && !self.panel_failing {
@@ -349,10 +348,8 @@ where
             }
             self.reported_fault = idle_fault;
         }
-        let time_ms = self.time_us.checked_div(1000).unwrap_or(0);
+        let on = self.blinker.advance(led::pattern(state), self.period_us());
         // The LED is information only: a failed write is not worth a fault.
-        let _ = self
-            .led
-            .set_state(led::lit(led::pattern(state), time_ms).into());
+        let _ = self.led.set_state(on.into());
     }
 }

@@ -638,3 +638,23 @@ fn the_embedded_library_is_the_default_motions_and_passes_its_boot_check() {
     fix_crc(&mut copy);
     assert!(MotionTable::parse(&copy).is_ok());
 }
+
+#[test]
+fn the_blinker_agrees_with_the_pattern_timing() {
+    use crane_firmware::led::Blinker;
+    for pattern in [
+        Pattern::On,
+        Pattern::Off,
+        Pattern::Blink { half_period_ms: 100 },
+        Pattern::Blink { half_period_ms: 500 },
+    ] {
+        for period_us in [1_000u32, 10_000, 30_000] {
+            let mut b = Blinker::default();
+            b.advance(Pattern::Blink { half_period_ms: 7 }, period_us); // another pattern first
+            for k in 0..1000u64 {
+                let expected = lit(pattern, k * u64::from(period_us) / 1000);
+                assert_eq!(b.advance(pattern, period_us), expected, "{pattern:?} {period_us} {k}");
+            }
+        }
+    }
+}

@@ -1,0 +1,310 @@
+//! The valve-controller application on QEMU's mps2-an386 Cortex-M4, for CI.
+//!
+//! Run by `firmware/qemu/run-tests.sh`:
+//!
+//! ```text
+//! qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic -icount shift=0 \
+//!   -semihosting-config enable=on,target=native,arg=crane-firmware-qemu,arg=IN,arg=OUT \
+//!   -kernel crane-firmware-qemu | defmt-print -e crane-firmware-qemu
+//! ```
+//!
+//! It reads the golden vector IN (`crane_core::vector`: header, then one
+//! input record per tick) over semihosting, sets the selection pins to the
+//! vector's motion, and runs the same `crane_firmware::App` as the board,
+//! tick by tick, with the ADC, panel pins, PWM channels and LED backed by the
+//! vector (`vector_io`). After each tick it checks that the PWM duties and
+//! the valve-power line are what the controller's output implies, and
+//! writes the output record to OUT. The host compares OUT with the host's
+//! outputs bit for bit.
+//!
+//! With `-icount shift=0` QEMU's virtual clock advances one nanosecond per
+//! instruction, so SysTick counts instructions; it is calibrated here
+//! against a block of 20,000 `nop`s, and the per-tick cost of `App::tick`
+//! (panel, ADC, `Controller::step`, valves, LED) is logged in instructions.
+//! The stack high-water mark (cortex-m-rt's `paint-stack`) is logged too.
+//!
+//! Exit code 0 when every tick ran and matched its duties; 1 with a defmt
+//! error line otherwise; 101 on a panic.
+#![no_std]
+#![no_main]
+
+mod vector_io;
+
+use core::cell::Cell;
+use core::ffi::CStr;
+
+use cortex_m::peripheral::syst::SystClkSource;
+use cortex_m::peripheral::SYST;
+use cortex_m_rt::{entry, exception, ExceptionFrame};
+// the critical section for the defmt logger
+use cortex_m as _;
+use defmt_semihosting as _;
+use semihosting::experimental::env;
+use semihosting::fs::File;
+use semihosting::io::{Read, Write};
+
+use crane_core::vector::{self, VectorHeader, HEADER_LEN, INPUT_LEN, OUTPUT_LEN};
+use crane_core::State;
+use crane_firmware::io::{duty_for, PinPanel, PwmValves};
+use crane_firmware::{App, MOTIONS};
+use vector_io::{
+    RecordedPin, RecordedPwm, VectorAdc, VectorInputs, VectorPin, MAX_DUTY, SELECT_SHIFT,
+};
+
+/// Why the run failed.
+#[derive(defmt::Format)]
+enum Failure {
+    /// Usage: crane-firmware-qemu IN OUT.
+    Usage,
+    /// A path argument is too long or not UTF-8.
+    BadPath,
+    /// Semihosting I/O failed.
+    Io(IoKind),
+    /// The vector is malformed.
+    Vector(crane_core::vector::VectorError),
+    /// The vector's motion is not in the embedded library.
+    UnknownMotion,
+    /// The application's tick period differs from the vector's.
+    PeriodMismatch { app_us: u32, vector_us: u32 },
+    /// A PWM duty or the valve-power line does not match the output.
+    OutputMismatch { tick: u32, valve: u8 },
+    /// The valve outputs could not be initialized.
+    Valves,
+}
+
+/// A semihosting I/O error kind, logged as its Debug text.
+struct IoKind(semihosting::io::ErrorKind);
+
+impl defmt::Format for IoKind {
+    fn format(&self, f: defmt::Formatter<'_>) {
+        defmt::write!(f, "{}", defmt::Debug2Format(&self.0));
+    }
+}
+
+impl From<semihosting::io::Error> for Failure {
+    fn from(e: semihosting::io::Error) -> Failure {
+        Failure::Io(IoKind(e.kind()))
+    }
+}
+
+impl From<crane_core::vector::VectorError> for Failure {
+    fn from(e: crane_core::vector::VectorError) -> Failure {
+        Failure::Vector(e)
+    }
+}
+
+/// `arg` as a NUL-terminated path in `buf`.
+fn c_path<'b>(arg: &str, buf: &'b mut [u8; 256]) -> Result<&'b CStr, Failure> {
+    let bytes = arg.as_bytes();
+    let dst = buf.get_mut(..bytes.len()).ok_or(Failure::BadPath)?;
+    dst.copy_from_slice(bytes);
+    *buf.get_mut(bytes.len()).ok_or(Failure::BadPath)? = 0;
+    CStr::from_bytes_until_nul(buf).map_err(|_| Failure::BadPath)
+}
+
+/// SysTick counts elapsed from `start` (the counter runs down, 24 bits).
+fn elapsed(start: u32) -> u32 {
+    start.wrapping_sub(SYST::get_current()) & 0x00FF_FFFF
+}
+
+/// SysTick counts of exactly 20,000 `nop`s (plus the two counter reads).
+fn calibrate() -> u32 {
+    let t0 = SYST::get_current();
+    // SAFETY: `nop`s touch no register or memory.
+    unsafe {
+        core::arch::asm!(".rept 20000", "nop", ".endr", options(nomem, nostack, preserves_flags));
+    }
+    elapsed(t0)
+}
+
+/// Instructions of `counts` SysTick counts, given `calib` counts per
+/// 20,000 instructions.
+fn instructions(counts: u64, calib: u32) -> u64 {
+    (counts * 20_000).checked_div(u64::from(calib)).unwrap_or(0)
+}
+
+/// Per-tick cost statistics [SysTick counts].
+#[derive(Default)]
+struct Cost {
+    ticks: u32,
+    total: u64,
+    max: u32,
+}
+
+impl Cost {
+    fn add(&mut self, counts: u32) {
+        self.ticks += 1;
+        self.total += u64::from(counts);
+        self.max = self.max.max(counts);
+    }
+    fn mean(&self) -> u64 {
+        self.total.checked_div(u64::from(self.ticks)).unwrap_or(0)
+    }
+}
+
+fn run() -> Result<(), Failure> {
+    let args = env::args::<512>()?;
+    let mut it = (&args).into_iter();
+    let _program = it.next();
+    let (Some(Ok(input_arg)), Some(Ok(output_arg))) = (it.next(), it.next()) else {
+        return Err(Failure::Usage);
+    };
+    let (mut in_buf, mut out_buf) = ([0u8; 256], [0u8; 256]);
+    let mut input = File::open(c_path(input_arg, &mut in_buf)?)?;
+    let mut output = File::create(c_path(output_arg, &mut out_buf)?)?;
+
+    let mut header_bytes = [0u8; HEADER_LEN];
+    input.read_exact(&mut header_bytes)?;
+    let header = VectorHeader::decode(&header_bytes)?;
+    let name = header.name()?;
+    let index = MOTIONS
+        .iter()
+        .position(|m| m.name == name)
+        .and_then(|i| u8::try_from(i).ok())
+        .ok_or(Failure::UnknownMotion)?;
+    defmt::info!(
+        "golden vector: motion {=str} (library index {=u8}), {=u32} ticks",
+        name,
+        index,
+        header.ticks
+    );
+
+    let inputs = VectorInputs::default();
+    let select_bits = index << SELECT_SHIFT;
+    inputs.bits.set(select_bits);
+    let duties = [Cell::new(0u16), Cell::new(0), Cell::new(0), Cell::new(0)];
+    let (power, led) = (Cell::new(true), Cell::new(false));
+    let pin = |bit| VectorPin {
+        inputs: &inputs,
+        bit,
+    };
+    let panel = PinPanel {
+        enable: pin(0),
+        start: pin(1),
+        stop: pin(2),
+        reset: pin(3),
+        select0: pin(SELECT_SHIFT),
+        select1: pin(SELECT_SHIFT + 1),
+    };
+    let [d0, d1, d2, d3] = &duties;
+    let valves = PwmValves::new(
+        RecordedPwm(d0),
+        RecordedPwm(d1),
+        RecordedPwm(d2),
+        RecordedPwm(d3),
+        RecordedPin(&power),
+    )
+    .map_err(|_| Failure::Valves)?;
+    let (mut app, boot) = App::new(MOTIONS, VectorAdc(&inputs), panel, valves, RecordedPin(&led));
+    for e in &boot {
+        crane_firmware::log::event(e);
+    }
+
+    let mut syst = cortex_m::Peripherals::take().map(|p| p.SYST);
+    if let Some(s) = syst.as_mut() {
+        s.set_clock_source(SystClkSource::Core);
+        s.set_reload(0x00FF_FFFF);
+        s.clear_current();
+        s.enable_counter();
+    }
+    let calib = calibrate();
+    let (mut all, mut running) = (Cost::default(), Cost::default());
+
+    let mut record = [0u8; INPUT_LEN];
+    for tick in 0..header.ticks {
+        input.read_exact(&mut record)?;
+        let (readings, op) = vector::decode_input(&record)?;
+        inputs.counts.set(readings.counts);
+        let op_bits = u8::from(op.enable)
+            | u8::from(op.start) << 1
+            | u8::from(op.stop) << 2
+            | u8::from(op.reset) << 3;
+        inputs.bits.set(select_bits | op_bits);
+
+        let t0 = SYST::get_current();
+        let report = app.tick();
+        let cost = elapsed(t0);
+
+        all.add(cost);
+        if report.output.status.state == State::Running {
+            running.add(cost);
+        }
+        for e in &report.events {
+            crane_firmware::log::event(e);
+        }
+        if tick == 0 && app.period_us() != header.period_us {
+            return Err(Failure::PeriodMismatch {
+                app_us: app.period_us(),
+                vector_us: header.period_us,
+            });
+        }
+        for ((valve, duty), command) in (0u8..).zip(&duties).zip(report.output.valves) {
+            if duty.get() != duty_for(command, MAX_DUTY) {
+                return Err(Failure::OutputMismatch { tick, valve });
+            }
+        }
+        if power.get() != (report.output.status.state == State::Running) {
+            return Err(Failure::OutputMismatch { tick, valve: 4 });
+        }
+        let out: [u8; OUTPUT_LEN] = vector::encode_output(&report.output);
+        output.write_all(&out)?;
+    }
+    defmt::info!("golden vector: {=u32} ticks written", header.ticks);
+    defmt::info!(
+        "tick cost: {=u64} instructions mean, {=u64} max over {=u32} running ticks; {=u64} mean over all {=u32} ticks (SysTick calibration: {=u32} counts per 20000 nops)",
+        instructions(running.mean(), calib),
+        instructions(u64::from(running.max), calib),
+        running.ticks,
+        instructions(all.mean(), calib),
+        all.ticks,
+        calib
+    );
+    Ok(())
+}
+
+/// Stack bytes used: the painted region's words no longer holding the paint.
+fn stack_used() -> (u32, u32) {
+    extern "C" {
+        static _stack_end: u32;
+        static _stack_start: u32;
+    }
+    let bottom = core::ptr::addr_of!(_stack_end) as usize;
+    let top = core::ptr::addr_of!(_stack_start) as usize;
+    let mut p = bottom;
+    while p < top {
+        // SAFETY: [_stack_end, _stack_start) is RAM reserved for the stack
+        // by cortex-m-rt's linker script, word-aligned; reading it is sound.
+        let word = unsafe { core::ptr::read_volatile(p as *const u32) };
+        if word != cortex_m_rt::STACK_PAINT_VALUE {
+            break;
+        }
+        p += 4;
+    }
+    ((top - p) as u32, (top - bottom) as u32)
+}
+
+#[entry]
+fn main() -> ! {
+    let code = match run() {
+        Ok(()) => 0,
+        Err(f) => {
+            defmt::error!("qemu run failed: {}", f);
+            1
+        }
+    };
+    let (used, size) = stack_used();
+    defmt::info!("stack: {=u32} bytes used (high-water mark) of {=u32}", used, size);
+    semihosting::process::exit(code)
+}
+
+#[exception]
+unsafe fn HardFault(frame: &ExceptionFrame) -> ! {
+    defmt::error!("hard fault at pc {=u32:#x}", frame.pc());
+    semihosting::process::exit(102)
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    defmt::error!("panic: {}", defmt::Display2Format(info));
+    semihosting::process::exit(101)
+}

@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# QEMU tests of the firmware (run by .ci/run):
+#  1. record the golden vectors on the host (crane-sim golden record);
+#  2. build the QEMU firmware (release) and run each vector on
+#     qemu-system-arm -machine mps2-an386 -cpu cortex-m4, -icount shift=0;
+#  3. require the firmware's outputs to equal the host's bit for bit;
+#  4. decode the defmt log (defmt-print) and require the expected lines:
+#     the motion started, and finished or aborted with the expected reason;
+#  5. report the per-tick instruction count and the stack high-water mark.
+# Usage: firmware/scripts/qemu-tests.sh [OUT_DIR]   (default target/qemu-golden)
+set -euo pipefail
+root="$(cd "$(dirname "$0")/../.." && pwd)"
+out="${1:-$root/target/qemu-golden}"
+elf="$root/firmware/target/thumbv7em-none-eabihf/release/crane-firmware-qemu"
+sim="$root/target/release/crane-sim"
+
+(cd "$root" && cargo build --release -q -p crane-sim)
+"$sim" golden record --out "$out" >/dev/null
+(cd "$root/firmware" && cargo build --release -q -p crane-firmware-qemu)
+
+passed=0
+failed=0
+fail() {
+  echo "FAIL $1: $2"
+  failed=$((failed + 1))
+}
+while IFS=$'\t' read -r name motion final event; do
+  rc=0
+  timeout 300 qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic \
+    -monitor none -serial none -icount shift=0 \
+    -semihosting-config "enable=on,target=native,arg=crane-firmware-qemu,arg=$out/$name.in,arg=$out/$name.actual" \
+    -kernel "$elf" >"$out/$name.defmt" || rc=$?
+  defmt-print -e "$elf" <"$out/$name.defmt" >"$out/$name.log" 2>&1 || true
+  if [ "$rc" -ne 0 ]; then
+    fail "$name" "qemu exited with $rc; log:"
+    cat "$out/$name.log"
+    continue
+  fi
+  if ! "$sim" golden compare "$out/$name.expected" "$out/$name.actual"; then
+    fail "$name" "outputs differ from the host's"
+    continue
+  fi
+  ok=1
+  for line in "motion $motion started" "motion $motion $event"; do
+    if ! grep -qF "$line" "$out/$name.log"; then
+      fail "$name" "log lacks \"$line\"; log:"
+      cat "$out/$name.log"
+      ok=0
+      break
+    fi
+  done
+  [ "$ok" -eq 1 ] || continue
+  echo "ok   $name: $final ($event); $(grep -o 'tick cost: .*' "$out/$name.log")"
+  grep -o 'stack: .*' "$out/$name.log" | sed 's/^/     /'
+  passed=$((passed + 1))
+done <"$out/cases.tsv"
+echo "qemu golden vectors: $passed passed, $failed failed"
+[ "$failed" -eq 0 ] && [ "$passed" -gt 0 ]
