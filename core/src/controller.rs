@@ -258,38 +258,31 @@ impl<'a> Controller<'a> {
     }
 
     /// Nominal joint positions at `sample` plus `rem`/table_period,
-    /// interpolated between the stored (sub-rate) rows.
+    /// interpolated between the stored (sub-rate) rows with a Q16 weight
+    /// (32-bit divisions only: one hardware `udiv` each on the Cortex-M4).
     fn nominal(&self, sample: u32, rem: u32) -> [JointPos; JOINT_COUNT] {
         let h = self.table.header();
         let stride = u32::from(h.nominal_stride.max(1));
-        let period = u64::from(h.table_period_us.max(1));
-        // position in units of (table period / stride rows)
+        let period = h.table_period_us.max(1);
         let row = sample.checked_div(stride).unwrap_or(0);
         let within = sample.checked_rem(stride).unwrap_or(0);
-        let num = u64::from(within)
-            .saturating_mul(period)
-            .saturating_add(u64::from(rem));
-        let den = u64::from(stride).saturating_mul(period);
         let a = self.table.nominal_row(row);
-        if num == 0 {
+        if within == 0 && rem == 0 {
             return a;
         }
+        // rem < period ≤ 2^20: rem·2^12 < 2^32; within < stride ≤ 2^16
+        let fraction_q12 = rem.wrapping_shl(12).checked_div(period).unwrap_or(0);
+        let position_q16 = within.wrapping_shl(16) | fraction_q12.wrapping_shl(4);
+        let weight = i64::from(position_q16.checked_div(stride).unwrap_or(0));
         let b = self.table.nominal_row(row.saturating_add(1));
         let mut out = [JointPos(0); JOINT_COUNT];
-        let (num, den) = (
-            i64::try_from(num).unwrap_or(0),
-            i64::try_from(den).unwrap_or(1).max(1),
-        );
-        // weight num/den in Q24, once (num < den ≤ 2^36 after the checks of
-        // the parser, so num·2^24 < 2^60)
-        let weight = num.wrapping_shl(24).checked_div(den).unwrap_or(0);
         for ((slot, a), b) in out.iter_mut().zip(a).zip(b) {
-            // |b − a| < 2^32 and weight ≤ 2^24: the product is below 2^56
+            // |b − a| ≤ 2^23 and weight < 2^16: the product is below 2^39
             let step = i64::from(b.0)
                 .wrapping_sub(i64::from(a.0))
                 .wrapping_mul(weight)
-                .wrapping_add(1 << 23)
-                >> 24;
+                .wrapping_add(1 << 15)
+                >> 16;
             *slot = JointPos(i32::try_from(i64::from(a.0).saturating_add(step)).unwrap_or(a.0));
         }
         out

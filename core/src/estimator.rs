@@ -6,26 +6,29 @@
 //!
 //! Fixed-point scheme (bound derived in FORMAT.md, "Estimator accuracy"):
 //! - parameter s = (ΔP − ΔP_low)/(ΔP_high − ΔP_low) clamped to [0, 1], in
-//!   Q24 (floor division; error < 2⁻²⁴);
-//! - control points widened from Q16 to Q24 (8 guard bits);
-//! - de Casteljau's recurrence b ← b_i + (b_{i+1} − b_i)·s, each step rounded
-//!   to nearest in Q24 (error ≤ 2⁻²⁵ per level, and the levels' errors do not
-//!   grow: each level is a convex combination of the previous one);
-//! - the result rounded to Q16: total error ≤ 2⁻¹⁷ + N·2⁻²⁵ + (spread)·2⁻²⁴
-//!   units ≈ 8 µrad, far below the 1e-4 target.
+//!   Q30 (floor division; error < 2⁻³⁰);
+//! - the Bernstein basis b_i = C(N,i)(1−s)^(N−i)s^i in Q30, built once per
+//!   tick and shared by the four joints, by raising the degree one level at a
+//!   time: u_i = round(s·b_i), b_i ← b_i − u_i + u_{i−1}. The basis stays
+//!   non-negative and sums to exactly 2³⁰ at every level (the updates
+//!   telescope), and each level adds at most one rounding per value;
+//! - each joint is the dot product of its Q16.16 control points with the
+//!   basis, accumulated exactly in i64 and rounded once to Q16.16.
 //!
-//! Magnitudes: table values are limited to |v| ≤ 64·2¹⁶, so widened values
-//! are below 2³⁰, differences below 2³¹ and products with s (≤ 2²⁴) below
-//! 2⁵⁵: no i64 overflow; the code still uses saturating operations.
+//! Cost on the Cortex-M4: N(N+1)/2 multiplies for the basis and 4(N+1)
+//! multiply-accumulates, against 4·N(N+1)/2 for de Casteljau per joint.
+//!
+//! Magnitudes (why the wrapping operations are exact): table values are
+//! limited to |v| ≤ 64·2¹⁶ = 2²² by the parser, basis values to [0, 2³⁰], so
+//! each product is below 2⁵², a joint's sum below 9·2⁵² < 2⁵⁶, and
+//! s·b_i ≤ 2⁶⁰.
 
 use crate::fixed::{JointPos, Pascal};
 use crate::table::{MotionTable, Segment, MAX_ORDER};
 use crate::JOINT_COUNT;
 
-/// Fractional bits of the normalized parameter.
-pub const PARAM_BITS: u32 = 24;
-/// Guard bits added to control points during evaluation.
-const GUARD_BITS: u32 = 8;
+/// Fractional bits of the normalized parameter and of the basis values.
+pub const PARAM_BITS: u32 = 30;
 const ONE: i64 = 1 << PARAM_BITS;
 const HALF: i64 = 1 << (PARAM_BITS - 1);
 
@@ -39,46 +42,51 @@ pub struct Estimate {
     pub clamped: bool,
 }
 
-/// s = (ΔP − low)/(high − low) in Q24, clamped to [0, 1]; `true` when it
-/// had to be clamped.
-pub fn normalized_parameter(dp: Pascal, low: Pascal, high: Pascal) -> (i64, bool) {
+/// s = (ΔP − low)/(high − low) in Q30, clamped to [0, 1]; `true` when it
+/// had to be clamped. `inv_span` is ⌊2⁶²/(high − low)⌋
+/// ([`inverse_span`](crate::table::inverse_span), stored per segment by the
+/// parser): s = ⌊(ΔP − low)·inv_span / 2³²⌋, two 32×32 multiplies and no
+/// division, within one unit (2⁻³⁰) below the exact quotient.
+pub fn normalized_parameter(dp: Pascal, low: Pascal, high: Pascal, inv_span: u64) -> (i64, bool) {
     if dp <= low {
         return (0, dp < low);
     }
     if dp >= high {
         return (ONE, dp > high);
     }
-    // low < dp < high: 0 < dp − low < high − low < 2^32, so the shifted
-    // numerator is below 2^56 and nothing wraps.
-    let num = i64::from(dp.0).wrapping_sub(i64::from(low.0)).wrapping_shl(PARAM_BITS);
-    let den = i64::from(high.0).wrapping_sub(i64::from(low.0)).max(1);
-    (num.checked_div(den).unwrap_or(0).clamp(0, ONE), false)
+    // low < dp < high: 0 < x < high − low < 2^32
+    let x = u64::try_from(i64::from(dp.0).wrapping_sub(i64::from(low.0))).unwrap_or(0);
+    // x·inv_span / 2^32 = x·hi + (x·lo) / 2^32 with inv_span = hi·2^32 + lo;
+    // hi ≤ 2^30, so x·hi < 2^62 and the sum cannot wrap
+    let (hi, lo) = (inv_span >> 32, inv_span & 0xffff_ffff);
+    let s = x.wrapping_mul(hi).wrapping_add(x.wrapping_mul(lo) >> 32);
+    (i64::try_from(s).unwrap_or(0).clamp(0, ONE), false)
 }
 
-/// de Casteljau evaluation at s (Q24) of control points widened to Q24;
-/// returns Q24.
-///
-/// Bounds (why the wrapping operations are exact): control points are
-/// Q16.16 within ±[`JointPos::TABLE_LIMIT`] = ±64 (checked by the parser), so widened to Q24
-/// they are below 2^30 in magnitude. Every level is a convex combination
-/// (0 ≤ s ≤ 1) rounded to nearest, so values stay within the points' range
-/// plus one unit per level: |b − a| < 2^31 + 16 and |(b − a)·s| < 2^56.
-fn de_casteljau(points: &mut [i64], s: i64) -> i64 {
-    let n = points.len();
-    for level in 1..n {
-        let active = n.saturating_sub(level).saturating_add(1);
-        let mut previous: Option<&mut i64> = None;
-        for current in points.iter_mut().take(active) {
-            if let Some(a) = previous {
-                let b = *current;
-                let step = b.wrapping_sub(*a).wrapping_mul(s).wrapping_add(HALF) >> PARAM_BITS;
-                *a = a.wrapping_add(step);
-            }
-            previous = Some(current);
+/// The Bernstein basis of degree `order` at s (Q30, 0 … 2³⁰), in Q30;
+/// entries past `order` are 0. Sums to exactly 2³⁰. 32-bit values and
+/// 32×32→64 products: one `umull` per update on the Cortex-M4.
+pub fn bernstein_basis(order: usize, s: i64) -> [u32; MAX_ORDER + 1] {
+    let s = u32::try_from(s.clamp(0, ONE)).unwrap_or(0);
+    let mut basis = [0u32; MAX_ORDER + 1];
+    if let Some(first) = basis.first_mut() {
+        *first = 1 << PARAM_BITS;
+    }
+    for degree in 1..=order.min(MAX_ORDER) {
+        let mut carry = 0u32;
+        for b in basis.iter_mut().take(degree.saturating_add(1)) {
+            // b ≤ 2^30 and s ≤ 2^30: the product is at most 2^60 and
+            // u = round(s·b) ≤ b, so b − u + carry stays in [0, 2^30]
+            let product = u64::from(*b).wrapping_mul(u64::from(s));
+            let u = u32::try_from(product.wrapping_add(HALF_U64) >> PARAM_BITS).unwrap_or(0);
+            *b = b.wrapping_sub(u).wrapping_add(carry);
+            carry = u;
         }
     }
-    points.first().copied().unwrap_or(0)
+    basis
 }
+
+const HALF_U64: u64 = 1 << (PARAM_BITS - 1);
 
 /// Evaluates `segment` of `table` at the actuators' differential pressures.
 pub fn estimate(
@@ -90,18 +98,24 @@ pub fn estimate(
         .get(usize::from(segment.actuator))
         .copied()
         .unwrap_or(Pascal(0));
-    let (s, clamped) = normalized_parameter(x, segment.dp_low, segment.dp_high);
-    let count = usize::from(segment.order)
-        .saturating_add(1)
-        .min(MAX_ORDER + 1);
+    let (s, clamped) = normalized_parameter(x, segment.dp_low, segment.dp_high, segment.inv_span());
+    let order = usize::from(segment.order).min(MAX_ORDER);
+    let basis = bernstein_basis(order, s).map(|b| i32::try_from(b).unwrap_or(0));
+    let count = order.saturating_add(1);
     let mut joints = [JointPos(0); JOINT_COUNT];
-    for (j, out) in joints.iter_mut().enumerate() {
-        let mut points = [0i64; MAX_ORDER + 1];
-        for (i, p) in points.iter_mut().take(count).enumerate() {
-            *p = i64::from(table.control_point(segment, j, i)) << GUARD_BITS;
+    let block = table.control_point_bytes(segment);
+    for (out, points) in joints
+        .iter_mut()
+        .zip(block.chunks_exact(count.saturating_mul(4)))
+    {
+        let mut acc = 0i64;
+        for (p, b) in points.chunks_exact(4).zip(basis) {
+            let c = p.try_into().map_or(0, i32::from_le_bytes);
+            // |c| ≤ 2^22, 0 ≤ b ≤ 2^30 (32×32→64, `smlal`); nine products
+            // sum below 2^56
+            acc = acc.wrapping_add(i64::from(c).wrapping_mul(i64::from(b)));
         }
-        let value = de_casteljau(points.get_mut(..count).unwrap_or(&mut []), s);
-        let rounded = value.saturating_add(1 << (GUARD_BITS - 1)) >> GUARD_BITS;
+        let rounded = acc.wrapping_add(HALF) >> PARAM_BITS;
         *out = JointPos(i32::try_from(rounded).unwrap_or(0));
     }
     Estimate { joints, clamped }
@@ -112,7 +126,11 @@ pub fn estimate(
     clippy::unwrap_used,
     clippy::indexing_slicing,
     clippy::arithmetic_side_effects,
-    clippy::cast_precision_loss
+    clippy::cast_precision_loss,
+    clippy::float_arithmetic,
+    clippy::cast_possible_truncation,
+    clippy::cast_possible_wrap,
+    clippy::cast_sign_loss
 )]
 mod tests {
     use super::*;
@@ -120,20 +138,84 @@ mod tests {
     #[test]
     fn parameter_is_clamped_and_flagged() {
         let (lo, hi) = (Pascal(-1000), Pascal(3000));
-        assert_eq!(normalized_parameter(Pascal(-1000), lo, hi), (0, false));
-        assert_eq!(normalized_parameter(Pascal(-5000), lo, hi), (0, true));
-        assert_eq!(normalized_parameter(Pascal(3000), lo, hi), (ONE, false));
-        assert_eq!(normalized_parameter(Pascal(9000), lo, hi), (ONE, true));
-        assert_eq!(normalized_parameter(Pascal(1000), lo, hi), (ONE / 2, false));
+        let inv = crate::table::inverse_span(lo, hi);
+        assert_eq!(inv, (1u64 << 62) / 4000);
+        assert_eq!(normalized_parameter(Pascal(-1000), lo, hi, inv), (0, false));
+        assert_eq!(normalized_parameter(Pascal(-5000), lo, hi, inv), (0, true));
+        assert_eq!(
+            normalized_parameter(Pascal(3000), lo, hi, inv),
+            (ONE, false)
+        );
+        assert_eq!(normalized_parameter(Pascal(9000), lo, hi, inv), (ONE, true));
+        // exact 1/2 lands one unit below (the reciprocal is floored)
+        let (half, _) = normalized_parameter(Pascal(1000), lo, hi, inv);
+        assert!(ONE / 2 - half <= 1, "{half}");
     }
 
     #[test]
-    fn de_casteljau_reproduces_a_line_and_end_points() {
-        let mut pts = [0i64, 1 << 24];
-        assert_eq!(de_casteljau(&mut pts, ONE / 4), 1 << 22);
-        let mut pts = [5i64 << 24, -3 << 24, 7 << 24];
-        assert_eq!(de_casteljau(&mut pts, 0), 5 << 24);
-        let mut pts = [5i64 << 24, -3 << 24, 7 << 24];
-        assert_eq!(de_casteljau(&mut pts, ONE), 7 << 24);
+    fn parameter_is_within_one_unit_below_the_exact_quotient() {
+        // spans from 1 Pa to the largest the format allows, many points each
+        for (lo, hi) in [
+            (0, 1),
+            (-7, 9),
+            (-20_000_000, 20_000_000),
+            (i32::MIN, i32::MAX),
+            (5, 1_000_003),
+        ] {
+            let (lo, hi) = (Pascal(lo), Pascal(hi));
+            let inv = crate::table::inverse_span(lo, hi);
+            let span = i128::from(hi.0) - i128::from(lo.0);
+            for k in 1..200i128 {
+                let dp = i128::from(lo.0) + span * k / 200;
+                if dp <= i128::from(lo.0) || dp >= i128::from(hi.0) {
+                    continue;
+                }
+                let (s, clamped) = normalized_parameter(Pascal(dp as i32), lo, hi, inv);
+                let exact = ((dp - i128::from(lo.0)) << 30) / span;
+                assert!(!clamped);
+                assert!(
+                    exact - i128::from(s) <= 1 && i128::from(s) <= exact,
+                    "{lo:?}..{hi:?} at {dp}: {s} vs {exact}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn basis_sums_to_one_exactly_and_matches_the_binomial_terms() {
+        for order in 0..=MAX_ORDER {
+            for k in 0..=64 {
+                let s = ONE * k / 64;
+                let b = bernstein_basis(order, s);
+                assert_eq!(
+                    b.iter().map(|v| i64::from(*v)).sum::<i64>(),
+                    ONE,
+                    "order {order} s {k}/64"
+                );
+                assert!(b.iter().all(|v| i64::from(*v) <= ONE));
+                assert!(b[order + 1..].iter().all(|v| *v == 0));
+                let sf = k as f64 / 64.0;
+                for (i, v) in b.iter().take(order + 1).enumerate() {
+                    let binom = (0..i).fold(1.0, |c, m| c * (order - m) as f64 / (m + 1) as f64);
+                    let exact = binom * sf.powi(i as i32) * (1.0 - sf).powi((order - i) as i32);
+                    let err = (f64::from(*v) / ONE as f64 - exact).abs();
+                    assert!(
+                        err <= order as f64 * 2f64.powi(-30),
+                        "order {order} i {i}: {err}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn end_points_are_exact() {
+        let one = 1u32 << 30;
+        assert_eq!(bernstein_basis(3, 0)[..4], [one, 0, 0, 0]);
+        assert_eq!(bernstein_basis(3, ONE)[..4], [0, 0, 0, one]);
+        assert_eq!(
+            bernstein_basis(2, ONE / 2)[..3],
+            [one / 4, one / 2, one / 4]
+        );
     }
 }

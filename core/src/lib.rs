@@ -5,8 +5,8 @@
 //!   zero-copy reader; [`encode`] (feature `alloc`) writes it.
 //! - [`controller`]: `Controller::step`, once per tick: state machine,
 //!   feed-forward player, estimator, supervisor.
-//! - [`estimator`]: joint positions from differential pressure (de Casteljau
-//!   in fixed point).
+//! - [`estimator`]: joint positions from differential pressure (Bernstein
+//!   basis in Q30, shared by the four joints).
 //! - [`sensor`]: raw pressure readings, validity, ADC-count conversion.
 //! - [`fixed`]: the named fixed-point types.
 //! - [`vector`]: golden-vector records (tick inputs and outputs as bytes) for

@@ -173,6 +173,25 @@ pub struct Segment {
     pub dp_high: Pascal,
     /// Byte offset of the control points in the table.
     coefficients_at: usize,
+    /// ⌊2⁶² / (dp_high − dp_low)⌋, computed once by the parser so that the
+    /// estimator's parameter needs no division per tick.
+    inv_span: u64,
+}
+
+impl Segment {
+    /// ⌊2⁶² / (dp_high − dp_low)⌋, as the parser stored it.
+    pub fn inv_span(&self) -> u64 {
+        self.inv_span
+    }
+}
+
+/// ⌊2⁶² / (high − low)⌋; 0 unless low < high.
+pub fn inverse_span(low: Pascal, high: Pascal) -> u64 {
+    let span = i64::from(high.0).saturating_sub(i64::from(low.0));
+    match u64::try_from(span) {
+        Ok(span) if span > 0 => (1u64 << 62).checked_div(span).unwrap_or(0),
+        _ => 0,
+    }
 }
 
 /// The scalar header fields, decoded.
@@ -379,6 +398,11 @@ impl<'a> MotionTable<'a> {
                 dp_low: Pascal(r.i32(at.saturating_add(12))?),
                 dp_high: Pascal(r.i32(at.saturating_add(16))?),
                 coefficients_at: at.saturating_add(SEGMENT_HEADER_LEN),
+                inv_span: 0,
+            };
+            let seg = Segment {
+                inv_span: inverse_span(seg.dp_low, seg.dp_high),
+                ..seg
             };
             check(r.u16(at.saturating_add(10))? == 0, "segment.reserved")?;
             segments
@@ -589,6 +613,17 @@ impl<'a> MotionTable<'a> {
             segment.coefficients_at.saturating_add(k.saturating_mul(4)),
         )
         .unwrap_or(0)
+    }
+
+    /// The control points of `segment`, joint after joint, each
+    /// `order + 1` little-endian `i32` (empty if out of range, which a
+    /// parsed table never is).
+    pub fn control_point_bytes(&self, segment: &Segment) -> &'a [u8] {
+        let len = usize::from(segment.order)
+            .saturating_add(1)
+            .saturating_mul(JOINT_COUNT * 4);
+        let end = segment.coefficients_at.saturating_add(len);
+        self.bytes.get(segment.coefficients_at..end).unwrap_or(&[])
     }
 
     /// The segment covering `sample`, if any.

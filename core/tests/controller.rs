@@ -426,13 +426,15 @@ proptest! {
     }
 
     /// The fixed-point estimator against eq. (15) in f64, over random
-    /// segments and pressures: within 2e-5 (the bound derived in FORMAT.md
-    /// is about 8e-6 plus the Q16 rounding of the control points, which the
-    /// reference shares).
+    /// segments and pressures, with control points up to the format's limit
+    /// ±64: within the bound derived in FORMAT.md ("Estimator accuracy"),
+    /// 2⁻¹⁷ + (spread/2)·N(N+1)·2⁻³⁰ + N·spread·2⁻³⁰ (the reference shares
+    /// the Q16 rounding of the control points).
     #[test]
     fn estimator_matches_f64_reference(
         order in 0usize..=8,
-        points in proptest::collection::vec(-8.0f64..8.0, 36),
+        scale in prop_oneof![Just(8.0f64), Just(63.9)],
+        unit_points in proptest::collection::vec(-1.0f64..1.0, 36),
         dp_low in -20e6f64..10e6,
         span in 1e4f64..20e6,
         dp in -30e6f64..30e6,
@@ -441,6 +443,7 @@ proptest! {
         let seg = &mut spec.segments[0];
         seg.dp_low = Pascal(dp_low as i32);
         seg.dp_high = Pascal((dp_low + span) as i32);
+        let points: Vec<f64> = unit_points.iter().map(|u| u * scale).collect();
         seg.control_points = std::array::from_fn(|j| {
             (0..=order).map(|i| JointPos::from_f64(points[j * 9 + i])).collect()
         });
@@ -458,7 +461,9 @@ proptest! {
             let cps: Vec<f64> = spec.segments[0].control_points[j].iter().map(|p| p.to_f64()).collect();
             let reference = common::bezier_f64(&cps, s);
             let err = (est.joints[j].to_f64() - reference).abs();
-            prop_assert!(err < 2e-5, "joint {} order {}: error {}", j, order, err);
+            let (n, spread) = (order as f64, 2.0 * scale);
+            let bound = 2f64.powi(-17) + (spread / 2.0 * n * (n + 1.0) + n * spread) * 2f64.powi(-30);
+            prop_assert!(err <= bound, "joint {} order {}: error {} > {}", j, order, err, bound);
         }
     }
 
