@@ -67,12 +67,37 @@ pub fn normalized_parameter(dp: Pascal, low: Pascal, high: Pascal, inv_span: u64
 /// entries past `order` are 0. Sums to exactly 2³⁰. 32-bit values and
 /// 32×32→64 products: one `umull` per update on the Cortex-M4.
 pub fn bernstein_basis(order: usize, s: i64) -> [u32; MAX_ORDER + 1] {
-    let s = u32::try_from(s.clamp(0, ONE)).unwrap_or(0);
     let mut basis = [0u32; MAX_ORDER + 1];
+    match order {
+        0 => fill_basis::<1>(&mut basis, s),
+        1 => fill_basis::<2>(&mut basis, s),
+        2 => fill_basis::<3>(&mut basis, s),
+        3 => fill_basis::<4>(&mut basis, s),
+        4 => fill_basis::<5>(&mut basis, s),
+        5 => fill_basis::<6>(&mut basis, s),
+        6 => fill_basis::<7>(&mut basis, s),
+        7 => fill_basis::<8>(&mut basis, s),
+        _ => fill_basis::<9>(&mut basis, s),
+    }
+    basis
+}
+
+/// The basis of degree N − 1 into the first N entries of `out`.
+fn fill_basis<const N: usize>(out: &mut [u32; MAX_ORDER + 1], s: i64) {
+    for (o, b) in out.iter_mut().zip(basis_of::<N>(s)) {
+        *o = b;
+    }
+}
+
+/// The N values of the Bernstein basis of degree N − 1 (fixed size, so the
+/// loops unroll).
+fn basis_of<const N: usize>(s: i64) -> [u32; N] {
+    let s = u32::try_from(s.clamp(0, ONE)).unwrap_or(0);
+    let mut basis = [0u32; N];
     if let Some(first) = basis.first_mut() {
         *first = 1 << PARAM_BITS;
     }
-    for degree in 1..=order.min(MAX_ORDER) {
+    for degree in 1..N {
         let mut carry = 0u32;
         for b in basis.iter_mut().take(degree.saturating_add(1)) {
             // b ≤ 2^30 and s ≤ 2^30: the product is at most 2^60 and
@@ -99,14 +124,29 @@ pub fn estimate(
         .copied()
         .unwrap_or(Pascal(0));
     let (s, clamped) = normalized_parameter(x, segment.dp_low, segment.dp_high, segment.inv_span());
-    let order = usize::from(segment.order).min(MAX_ORDER);
-    let basis = bernstein_basis(order, s).map(|b| i32::try_from(b).unwrap_or(0));
-    let count = order.saturating_add(1);
-    let mut joints = [JointPos(0); JOINT_COUNT];
     let block = table.control_point_bytes(segment);
+    let joints = match segment.order {
+        0 => joints_of::<1>(block, s),
+        1 => joints_of::<2>(block, s),
+        2 => joints_of::<3>(block, s),
+        3 => joints_of::<4>(block, s),
+        4 => joints_of::<5>(block, s),
+        5 => joints_of::<6>(block, s),
+        6 => joints_of::<7>(block, s),
+        7 => joints_of::<8>(block, s),
+        _ => joints_of::<9>(block, s),
+    };
+    Estimate { joints, clamped }
+}
+
+/// The joints of a segment with N control points per joint (`block`: the
+/// control points, joint after joint) at s.
+fn joints_of<const N: usize>(block: &[u8], s: i64) -> [JointPos; JOINT_COUNT] {
+    let basis = basis_of::<N>(s);
+    let mut joints = [JointPos(0); JOINT_COUNT];
     for (out, points) in joints
         .iter_mut()
-        .zip(block.chunks_exact(count.saturating_mul(4)))
+        .zip(block.chunks_exact(N.saturating_mul(4)))
     {
         let mut acc = 0i64;
         for (p, b) in points.chunks_exact(4).zip(basis) {
@@ -118,7 +158,7 @@ pub fn estimate(
         let rounded = acc.wrapping_add(HALF) >> PARAM_BITS;
         *out = JointPos(i32::try_from(rounded).unwrap_or(0));
     }
-    Estimate { joints, clamped }
+    joints
 }
 
 #[cfg(test)]

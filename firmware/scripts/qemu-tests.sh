@@ -50,8 +50,8 @@ while IFS=$'\t' read -r name motion final event; do
     fi
   done
   [ "$ok" -eq 1 ] || continue
-  echo "ok   $name: $final ($event); $(grep -o 'tick cost: .*' "$out/$name.log")"
-  grep -o 'stack: .*' "$out/$name.log" | sed 's/^/     /'
+  echo "ok   $name: $final ($event)"
+  grep -oE '(step cost|tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
   passed=$((passed + 1))
 done <"$out/cases.tsv"
 echo "qemu golden vectors: $passed passed, $failed failed"

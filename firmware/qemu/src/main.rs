@@ -44,7 +44,7 @@ use semihosting::fs::File;
 use semihosting::io::{Read, Write};
 
 use crane_core::vector::{self, VectorHeader, HEADER_LEN, INPUT_LEN, OUTPUT_LEN};
-use crane_core::State;
+use crane_core::{Controller, State};
 use crane_firmware::io::{duty_for, PinPanel, PwmValves};
 use crane_firmware::{App, MOTIONS};
 use vector_io::{
@@ -68,6 +68,13 @@ enum Failure {
     PeriodMismatch { app_us: u32, vector_us: u32 },
     /// A PWM duty or the valve-power line does not match the output.
     OutputMismatch { tick: u32, valve: u8 },
+    /// The application's controller output differs from a bare
+    /// `Controller::step` on the same inputs.
+    StepMismatch { tick: u32 },
+    /// The embedded table failed its check (cannot happen after build.rs).
+    Table(crane_core::TableError),
+    /// The controller could not be configured.
+    Config(crane_core::ConfigError),
     /// The valve outputs could not be initialized.
     Valves,
 }
@@ -210,6 +217,13 @@ fn run() -> Result<(), Failure> {
     let calib = calibrate();
     let (mut all, mut running) = (Cost::default(), Cost::default());
 
+    // A bare controller on the same inputs: its `step` alone is timed, and
+    // its output must equal the application's.
+    let motion = MOTIONS.get(usize::from(index)).ok_or(Failure::UnknownMotion)?;
+    let table = motion.table().map_err(Failure::Table)?;
+    let mut bare = Controller::new(table, motion.period_us).map_err(Failure::Config)?;
+    let mut step_cost = Cost::default();
+
     let mut record = [0u8; INPUT_LEN];
     for tick in 0..header.ticks {
         input.read_exact(&mut record)?;
@@ -222,8 +236,15 @@ fn run() -> Result<(), Failure> {
         inputs.bits.set(select_bits | op_bits);
 
         let t0 = SYST::get_current();
+        let bare_output = bare.step(&readings, op);
+        step_cost.add(elapsed(t0));
+
+        let t0 = SYST::get_current();
         let report = app.tick();
         let cost = elapsed(t0);
+        if report.output != bare_output {
+            return Err(Failure::StepMismatch { tick });
+        }
 
         all.add(cost);
         if report.output.status.state == State::Running {
@@ -251,11 +272,18 @@ fn run() -> Result<(), Failure> {
     }
     defmt::info!("golden vector: {=u32} ticks written", header.ticks);
     defmt::info!(
-        "tick cost: {=u64} instructions mean, {=u64} max over {=u32} running ticks; {=u64} mean over all {=u32} ticks (SysTick calibration: {=u32} counts per 20000 nops)",
+        "step cost: Controller::step {=u64} instructions mean, {=u64} max over {=u32} ticks",
+        instructions(step_cost.mean(), calib),
+        instructions(u64::from(step_cost.max), calib),
+        step_cost.ticks
+    );
+    defmt::info!(
+        "tick cost: App::tick {=u64} instructions mean, {=u64} max over {=u32} running ticks; {=u64} mean, {=u64} max over all {=u32} ticks (SysTick calibration: {=u32} counts per 20000 nops)",
         instructions(running.mean(), calib),
         instructions(u64::from(running.max), calib),
         running.ticks,
         instructions(all.mean(), calib),
+        instructions(u64::from(all.max), calib),
         all.ticks,
         calib
     );
