@@ -99,6 +99,24 @@ where
     }
 }
 
+/// An input wired active-low (a normally-closed contact, such as the stop
+/// button: pressed or a broken wire reads low), presented active-high.
+#[derive(Debug)]
+pub struct Inverted<P>(pub P);
+
+impl<P: InputPin> embedded_hal::digital::ErrorType for Inverted<P> {
+    type Error = P::Error;
+}
+
+impl<P: InputPin> InputPin for Inverted<P> {
+    fn is_high(&mut self) -> Result<bool, P::Error> {
+        self.0.is_low()
+    }
+    fn is_low(&mut self) -> Result<bool, P::Error> {
+        self.0.is_high()
+    }
+}
+
 /// The valve outputs.
 pub trait ValveOutputs {
     /// Why an output could not be written.

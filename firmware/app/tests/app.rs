@@ -645,16 +645,36 @@ fn the_blinker_agrees_with_the_pattern_timing() {
     for pattern in [
         Pattern::On,
         Pattern::Off,
-        Pattern::Blink { half_period_ms: 100 },
-        Pattern::Blink { half_period_ms: 500 },
+        Pattern::Blink {
+            half_period_ms: 100,
+        },
+        Pattern::Blink {
+            half_period_ms: 500,
+        },
     ] {
         for period_us in [1_000u32, 10_000, 30_000] {
             let mut b = Blinker::default();
             b.advance(Pattern::Blink { half_period_ms: 7 }, period_us); // another pattern first
             for k in 0..1000u64 {
                 let expected = lit(pattern, k * u64::from(period_us) / 1000);
-                assert_eq!(b.advance(pattern, period_us), expected, "{pattern:?} {period_us} {k}");
+                assert_eq!(
+                    b.advance(pattern, period_us),
+                    expected,
+                    "{pattern:?} {period_us} {k}"
+                );
             }
         }
     }
+}
+
+#[test]
+fn an_inverted_pin_reads_a_normally_closed_contact() {
+    use crane_firmware::io::Inverted;
+    let mut stop = Inverted(PinMock::new(&[
+        PinTx::get(PinState::High), // contact closed: not pressed
+        PinTx::get(PinState::Low),  // pressed, or the wire is broken
+    ]));
+    assert!(!stop.is_high().unwrap());
+    assert!(stop.is_high().unwrap());
+    stop.0.done();
 }

@@ -119,7 +119,12 @@ fn calibrate() -> u32 {
     let t0 = SYST::get_current();
     // SAFETY: `nop`s touch no register or memory.
     unsafe {
-        core::arch::asm!(".rept 20000", "nop", ".endr", options(nomem, nostack, preserves_flags));
+        core::arch::asm!(
+            ".rept 20000",
+            "nop",
+            ".endr",
+            options(nomem, nostack, preserves_flags)
+        );
     }
     elapsed(t0)
 }
@@ -202,7 +207,13 @@ fn run() -> Result<(), Failure> {
         RecordedPin(&power),
     )
     .map_err(|_| Failure::Valves)?;
-    let (mut app, boot) = App::new(MOTIONS, VectorAdc(&inputs), panel, valves, RecordedPin(&led));
+    let (mut app, boot) = App::new(
+        MOTIONS,
+        VectorAdc(&inputs),
+        panel,
+        valves,
+        RecordedPin(&led),
+    );
     for e in &boot {
         crane_firmware::log::event(e);
     }
@@ -219,7 +230,9 @@ fn run() -> Result<(), Failure> {
 
     // A bare controller on the same inputs: its `step` alone is timed, and
     // its output must equal the application's.
-    let motion = MOTIONS.get(usize::from(index)).ok_or(Failure::UnknownMotion)?;
+    let motion = MOTIONS
+        .get(usize::from(index))
+        .ok_or(Failure::UnknownMotion)?;
     let table = motion.table().map_err(Failure::Table)?;
     let mut bare = Controller::new(table, motion.period_us).map_err(Failure::Config)?;
     let mut step_cost = Cost::default();
@@ -321,7 +334,11 @@ fn main() -> ! {
         }
     };
     let (used, size) = stack_used();
-    defmt::info!("stack: {=u32} bytes used (high-water mark) of {=u32}", used, size);
+    defmt::info!(
+        "stack: {=u32} bytes used (high-water mark) of {=u32}",
+        used,
+        size
+    );
     semihosting::process::exit(code)
 }
 

@@ -1,0 +1,311 @@
+//! The valve-controller firmware for the STM32F4DISCOVERY board
+//! (STM32F407VG, Cortex-M4F at 168 MHz), through `stm32f4xx-hal`.
+//!
+//! Why this board: the STM32F407 has the floating-point Cortex-M4 the
+//! firmware targets, three 12-bit ADCs (the pressure front end's
+//! resolution), an advanced timer with four PWM channels for the valve
+//! amplifiers, an independent watchdog, and 1 MiB of flash for motion
+//! libraries; the Discovery board adds an on-board ST-LINK/V2, so
+//! `cargo run --release -p crane-firmware-board` flashes it and streams the
+//! defmt log through probe-rs with no extra hardware.
+//!
+//! Wiring (all inputs 3.3 V logic; see the README's firmware section):
+//!
+//! | signal | pin | notes |
+//! | --- | --- | --- |
+//! | pressure A0, B0, A1, B1, A2, B2, A3, B3 | PA1, PA2, PA3, PB0, PB1, PC1, PC2, PC4 | ADC1 IN1, 2, 3, 8, 9, 11, 12, 14; 0.5–4.5 V sensors through a 2:3 divider |
+//! | valves 0–3 (slew, inner, outer, telescope) | PE9, PE11, PE13, PE14 | TIM1 CH1–4, 20 kHz PWM, 50 % = neutral, to the amplifiers' ±10 V input filters |
+//! | valve power enable | PE7 | high only while running; the relay driver's pull-down keeps the valves unpowered through reset |
+//! | enable / dead-man | PD0 | active high, pull-down: a broken wire is a release |
+//! | start | PD1 | active high, pull-down |
+//! | stop | PD2 | normally closed to 3.3 V, pull-down: pressed or broken reads as stop |
+//! | reset | PD3 | active high, pull-down |
+//! | motion select bit 0, bit 1 | PD6, PD7 | pull-down; index into the library (`crane_firmware::library`) |
+//! | status LED | PD12 (green LED) | patterns in `crane_firmware::led` |
+//!
+//! Timing: TIM2 interrupts at the selected motion's table period (100 Hz for
+//! the default library). Each interrupt feeds the independent watchdog and
+//! runs one `App::tick`. A tick that starts more than half a period late,
+//! or that runs longer than its period (measured with the DWT cycle
+//! counter), aborts the run with `DeadlineMissed`. If the ticks stop, the
+//! watchdog resets the board (4 periods). A panic prints through defmt, then
+//! the HardFault handler drives the valves neutral and unpowered and waits
+//! for the watchdog.
+#![no_std]
+#![no_main]
+
+use core::cell::RefCell;
+use core::convert::Infallible;
+
+use cortex_m::peripheral::DWT;
+use cortex_m_rt::{entry, exception, ExceptionFrame};
+use critical_section::Mutex;
+use defmt_rtt as _;
+use panic_probe as _;
+use stm32f4xx_hal::adc::config::{AdcConfig, SampleTime};
+use stm32f4xx_hal::adc::Adc;
+use stm32f4xx_hal::gpio::{Analog, Input, Output, Pin, PushPull};
+use stm32f4xx_hal::pac::{self, interrupt, Interrupt, ADC1, TIM1, TIM2};
+use stm32f4xx_hal::prelude::*;
+use stm32f4xx_hal::rcc::Config;
+use stm32f4xx_hal::timer::{CounterUs, Event, PwmChannel};
+use stm32f4xx_hal::watchdog::IndependentWatchdog;
+
+use crane_core::PRESSURE_CHANNELS;
+use crane_firmware::io::{Inverted, PinPanel, PressureAdc, PwmValves};
+use crane_firmware::library::longest_period_us;
+use crane_firmware::{App, MOTIONS};
+
+/// System clock [Hz].
+const SYSCLK_HZ: u32 = 168_000_000;
+
+/// The pressure input pins, in channel order (A0, B0, A1, B1, …).
+type PressurePins = (
+    Pin<'A', 1, Analog>,
+    Pin<'A', 2, Analog>,
+    Pin<'A', 3, Analog>,
+    Pin<'B', 0, Analog>,
+    Pin<'B', 1, Analog>,
+    Pin<'C', 1, Analog>,
+    Pin<'C', 2, Analog>,
+    Pin<'C', 4, Analog>,
+);
+
+/// The eight pressure inputs on ADC1.
+struct BoardAdc {
+    adc: Adc<ADC1>,
+    pins: PressurePins,
+}
+
+/// 84 + 12 ADC cycles at 21 MHz: 4.6 µs per channel, 37 µs for the eight.
+const SAMPLE_TIME: SampleTime = SampleTime::Cycles_84;
+
+impl PressureAdc for BoardAdc {
+    type Error = Infallible;
+    fn read(&mut self) -> Result<[u16; PRESSURE_CHANNELS], Infallible> {
+        let (a0, b0, a1, b1, a2, b2, a3, b3) = &self.pins;
+        let adc = &mut self.adc;
+        Ok([
+            adc.convert(a0, SAMPLE_TIME),
+            adc.convert(b0, SAMPLE_TIME),
+            adc.convert(a1, SAMPLE_TIME),
+            adc.convert(b1, SAMPLE_TIME),
+            adc.convert(a2, SAMPLE_TIME),
+            adc.convert(b2, SAMPLE_TIME),
+            adc.convert(a3, SAMPLE_TIME),
+            adc.convert(b3, SAMPLE_TIME),
+        ])
+    }
+}
+
+type Panel = PinPanel<
+    Pin<'D', 0, Input>,
+    Pin<'D', 1, Input>,
+    Inverted<Pin<'D', 2, Input>>,
+    Pin<'D', 3, Input>,
+    Pin<'D', 6, Input>,
+    Pin<'D', 7, Input>,
+>;
+
+type Valves = PwmValves<
+    PwmChannel<TIM1, 0>,
+    PwmChannel<TIM1, 1>,
+    PwmChannel<TIM1, 2>,
+    PwmChannel<TIM1, 3>,
+    Pin<'E', 7, Output<PushPull>>,
+>;
+
+type Led = Pin<'D', 12, Output<PushPull>>;
+
+/// Everything the tick interrupt owns.
+struct Controller {
+    app: App<BoardAdc, Panel, Valves, Led>,
+    timer: CounterUs<TIM2>,
+    watchdog: IndependentWatchdog,
+    period_us: u32,
+    last_start: Option<u32>,
+}
+
+static CONTROLLER: Mutex<RefCell<Option<Controller>>> = Mutex::new(RefCell::new(None));
+
+/// CPU cycles of `us` microseconds.
+fn cycles(us: u32) -> u32 {
+    us.saturating_mul(SYSCLK_HZ / 1_000_000)
+}
+
+impl Controller {
+    fn on_tick(&mut self) {
+        // clear the update flag; the interrupt fired, so it was set
+        let _ = self.timer.wait();
+        let start = DWT::cycle_count();
+        let period = cycles(self.period_us);
+        let late = self
+            .last_start
+            .is_some_and(|last| start.wrapping_sub(last) > period.saturating_add(period / 2));
+        self.last_start = Some(start);
+        let report = if late {
+            self.app.deadline_missed()
+        } else {
+            self.app.tick()
+        };
+        for e in &report.events {
+            crane_firmware::log::event(e);
+        }
+        if DWT::cycle_count().wrapping_sub(start) > period {
+            // this tick overran its period: abort now, not one tick later
+            for e in &self.app.deadline_missed().events {
+                crane_firmware::log::event(e);
+            }
+        }
+        let wanted = self.app.period_us();
+        if wanted != self.period_us {
+            // a motion with another table period was selected
+            if self.timer.start(wanted.micros()).is_ok() {
+                self.period_us = wanted;
+                self.last_start = None;
+            } else {
+                defmt::error!("cannot run the tick timer at {=u32} us", wanted);
+            }
+        }
+        self.watchdog.feed();
+    }
+}
+
+#[interrupt]
+fn TIM2() {
+    critical_section::with(|cs| {
+        if let Some(c) = CONTROLLER.borrow_ref_mut(cs).as_mut() {
+            c.on_tick();
+        }
+    });
+}
+
+#[entry]
+fn main() -> ! {
+    let (Some(dp), Some(mut cp)) = (pac::Peripherals::take(), cortex_m::Peripherals::take()) else {
+        // taken twice: cannot happen at reset; the watchdog is not running
+        // yet and the valve pins are still inputs (unpowered)
+        defmt::panic!("peripherals already taken");
+    };
+    let mut rcc = dp.RCC.freeze(Config::hse(8.MHz()).sysclk(168.MHz()));
+    cp.DCB.enable_trace();
+    cp.DWT.enable_cycle_counter();
+
+    let gpioa = dp.GPIOA.split(&mut rcc);
+    let gpiob = dp.GPIOB.split(&mut rcc);
+    let gpioc = dp.GPIOC.split(&mut rcc);
+    let gpiod = dp.GPIOD.split(&mut rcc);
+    let gpioe = dp.GPIOE.split(&mut rcc);
+
+    // valves first: neutral duty, power off
+    let power = gpioe
+        .pe7
+        .into_push_pull_output_in_state(stm32f4xx_hal::gpio::PinState::Low);
+    let (_pwm, (c0, c1, c2, c3)) = dp.TIM1.pwm_hz(20.kHz(), &mut rcc);
+    let mut c0 = c0.with(gpioe.pe9);
+    let mut c1 = c1.with(gpioe.pe11);
+    let mut c2 = c2.with(gpioe.pe13);
+    let mut c3 = c3.with(gpioe.pe14);
+    // the outputs start at 0 % duty for the few instructions until new()
+    // writes neutral, with the valve power still off
+    c0.enable();
+    c1.enable();
+    c2.enable();
+    c3.enable();
+    let Ok(valves) = PwmValves::new(c0, c1, c2, c3, power) else {
+        defmt::panic!("valve outputs");
+    };
+
+    let adc = BoardAdc {
+        adc: Adc::new(dp.ADC1, true, AdcConfig::default(), &mut rcc),
+        pins: (
+            gpioa.pa1.into_analog(),
+            gpioa.pa2.into_analog(),
+            gpioa.pa3.into_analog(),
+            gpiob.pb0.into_analog(),
+            gpiob.pb1.into_analog(),
+            gpioc.pc1.into_analog(),
+            gpioc.pc2.into_analog(),
+            gpioc.pc4.into_analog(),
+        ),
+    };
+    let panel = PinPanel {
+        enable: gpiod.pd0.into_pull_down_input(),
+        start: gpiod.pd1.into_pull_down_input(),
+        stop: Inverted(gpiod.pd2.into_pull_down_input()),
+        reset: gpiod.pd3.into_pull_down_input(),
+        select0: gpiod.pd6.into_pull_down_input(),
+        select1: gpiod.pd7.into_pull_down_input(),
+    };
+    let led = gpiod.pd12.into_push_pull_output();
+
+    defmt::info!(
+        "crane valve controller: {=usize} motions embedded",
+        MOTIONS.len()
+    );
+    for (i, m) in MOTIONS.iter().enumerate() {
+        defmt::info!(
+            "  motion {=usize}: {=str}, period {=u32} us, {=usize} bytes",
+            i,
+            m.name,
+            m.period_us,
+            m.bytes.len()
+        );
+    }
+    let (app, boot) = App::new(MOTIONS, adc, panel, valves, led);
+    for e in &boot {
+        crane_firmware::log::event(e);
+    }
+
+    // the watchdog: 4 of the longest tick periods (at least 40 ms)
+    let mut watchdog = IndependentWatchdog::new(dp.IWDG);
+    let timeout_ms = longest_period_us(MOTIONS)
+        .saturating_mul(4)
+        .div_ceil(1000)
+        .max(40);
+    watchdog.start(timeout_ms.millis());
+
+    let period_us = app.period_us();
+    let mut timer = dp.TIM2.counter_us(&mut rcc);
+    if timer.start(period_us.micros()).is_err() {
+        defmt::panic!("cannot run the tick timer at {=u32} us", period_us);
+    }
+    timer.listen(Event::Update);
+    critical_section::with(|cs| {
+        CONTROLLER.borrow_ref_mut(cs).replace(Controller {
+            app,
+            timer,
+            watchdog,
+            period_us,
+            last_start: None,
+        });
+    });
+    // SAFETY: the handler only touches CONTROLLER, which is initialized.
+    unsafe { cortex_m::peripheral::NVIC::unmask(Interrupt::TIM2) };
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
+
+/// After a panic (panic-probe prints it, then `udf`) or a fault: valves
+/// neutral and unpowered by direct register writes (the HAL objects may be
+/// borrowed by the interrupted code), then wait for the watchdog reset.
+#[exception]
+unsafe fn HardFault(_frame: &ExceptionFrame) -> ! {
+    // SAFETY: single core, interrupts are not re-enabled; these writes only
+    // touch the valve-power pin (PE7 reset via BSRR) and the TIM1 compare
+    // registers, which nothing else writes once we are here.
+    unsafe {
+        let gpioe = &*pac::GPIOE::ptr();
+        gpioe.bsrr().write(|w| w.br7().set_bit());
+        let tim1 = &*pac::TIM1::ptr();
+        // max duty is ARR + 1 and neutral is max/2 (crane_firmware::io::duty_for)
+        let neutral = tim1.arr().read().bits().div_ceil(2);
+        for ch in 0..4 {
+            tim1.ccr(ch).write(|w| w.bits(neutral));
+        }
+    }
+    loop {
+        cortex_m::asm::nop();
+    }
+}
