@@ -54,5 +54,7 @@ while IFS=$'\t' read -r name motion final event; do
   grep -oE '(step cost|tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
   passed=$((passed + 1))
 done <"$out/cases.tsv"
+# the largest stack high-water mark of the runs, for check-size.sh
+cat "$out"/*.log | sed -n 's/.*stack: \([0-9]*\) bytes used.*/\1/p' | sort -n | tail -1 >"$out/stack-bytes"
 echo "qemu golden vectors: $passed passed, $failed failed"
 [ "$failed" -eq 0 ] && [ "$passed" -gt 0 ]

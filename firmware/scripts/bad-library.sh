@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# The motion library's build-time check: building the firmware against a
+# library with a corrupted table, an empty library, or more tables than the
+# selection pins address must fail, naming the file and the reason.
+# (The firmware's own build script, app/build.rs, reads CRANE_MOTION_LIBRARY.)
+set -euo pipefail
+root="$(cd "$(dirname "$0")/../.." && pwd)"
+host="$(rustc -vV | sed -n 's/^host: //p')"
+scratch="$(mktemp -d)"
+trap 'rm -rf "$scratch"' EXIT
+passed=0
+failed=0
+expect_failure() { # NAME LIBRARY EXPECTED-TEXT
+  local log="$scratch/$1.log"
+  if (cd "$root/firmware" && CRANE_MOTION_LIBRARY="$2" cargo build -q -p crane-firmware \
+      --target "$host" --target-dir "$root/target/firmware-bad-library") >"$log" 2>&1; then
+    echo "FAIL $1: the build succeeded"
+    failed=$((failed + 1))
+  elif grep -qF "$3" "$log"; then
+    echo "ok   $1: $(grep -F 'error: motion library' "$log" | head -1)"
+    passed=$((passed + 1))
+  else
+    echo "FAIL $1: the build failed without \"$3\":"
+    cat "$log"
+    failed=$((failed + 1))
+  fi
+}
+
+mkdir -p "$scratch/corrupt" "$scratch/empty" "$scratch/many"
+cp "$root/motions/library/circle.bin" "$scratch/corrupt/circle.bin"
+# flip one bit in the middle of the valve commands
+printf '\x55' | dd of="$scratch/corrupt/circle.bin" bs=1 seek=4000 conv=notrunc status=none
+expect_failure corrupted-table "$scratch/corrupt" "circle.bin: invalid table: CRC"
+expect_failure empty-library "$scratch/empty" "no *.bin motion tables"
+for i in 1 2 3 4 5; do cp "$root/motions/library/parabola.bin" "$scratch/many/p$i.bin"; done
+expect_failure too-many-tables "$scratch/many" "5 tables, but the selection pins address at most 4"
+expect_failure missing-folder "$scratch/nonexistent" "cannot read the folder"
+echo "motion library build check: $passed passed, $failed failed"
+[ "$failed" -eq 0 ]

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Flash and RAM of the release board firmware (llvm-size from rustup's
+# llvm-tools) against the budget: at most 128 KiB of flash with the default
+# motions embedded, at most 16 KiB of RAM. RAM = statics (.data, .bss,
+# .uninit) + the stack high-water mark measured by the QEMU run of the same
+# application (firmware/scripts/qemu-tests.sh, cortex-m-rt paint-stack),
+# passed as $1 in bytes.
+# Usage: firmware/scripts/check-size.sh STACK_BYTES
+set -euo pipefail
+root="$(cd "$(dirname "$0")/../.." && pwd)"
+stack="${1:?usage: check-size.sh STACK_BYTES}"
+elf="$root/firmware/target/thumbv7em-none-eabihf/release/crane-firmware-board"
+size="$(rustc --print sysroot)/lib/rustlib/$(rustc -vV | sed -n 's/^host: //p')/bin/llvm-size"
+[ -x "$size" ] || { echo "error: $size missing (rustup component add llvm-tools)"; exit 1; }
+section() { "$size" -A -d "$elf" | awk -v s="$1" '$1 == s { print $2 }' | sed 's/^$/0/'; }
+vt=$(section .vector_table); text=$(section .text); ro=$(section .rodata)
+data=$(section .data); bss=$(section .bss); uninit=$(section .uninit)
+flash=$((vt + text + ro + data))
+statics=$((data + bss + ${uninit:-0}))
+ram=$((statics + stack))
+tables=0
+for t in "$root"/motions/library/*.bin; do tables=$((tables + $(stat -c %s "$t"))); done
+echo "board firmware (STM32F407VG, release): flash $flash B ($((flash * 100 / 131072))% of 128 KiB; motion tables $tables B of it)"
+echo "  .vector_table $vt  .text $text  .rodata $ro  .data $data"
+echo "  RAM $ram B ($((ram * 100 / 16384))% of 16 KiB): statics $statics B (.data $data, .bss $bss, .uninit ${uninit:-0} = defmt-rtt buffer) + stack $stack B (QEMU high-water mark)"
+fail=0
+[ "$flash" -le 131072 ] || { echo "FAIL flash budget: $flash > 131072"; fail=1; }
+[ "$ram" -le 16384 ] || { echo "FAIL RAM budget: $ram > 16384"; fail=1; }
+[ "$fail" -eq 0 ] && echo "size budget: 2 passed, 0 failed"
+exit "$fail"
