@@ -13,7 +13,7 @@
 //!
 //! | signal | pin | notes |
 //! | --- | --- | --- |
-//! | pressure A0, B0, A1, B1, A2, B2, A3, B3 | PA1, PA2, PA3, PB0, PB1, PC1, PC2, PC4 | ADC1 IN1, 2, 3, 8, 9, 11, 12, 14; 0.5–4.5 V sensors through a 2:3 divider |
+//! | pressure A0, B0, A1, B1, A2, B2, A3, B3 | PA1, PA2, PA3, PB0, PB1, PC1, PC2, PC4 | ADC1 IN1, 2, 3, 8, 9, 11, 12, 14 (12-bit, 3.3 V reference); the 0.5–4.5 V transducers through a gain-0.66 divider, so 0 Pa reads 410 counts and 25 MPa 3686, as `SensorCalibration::REFERENCE` assumes |
 //! | valves 0–3 (slew, inner, outer, telescope) | PE9, PE11, PE13, PE14 | TIM1 CH1–4, 20 kHz PWM, 50 % = neutral, to the amplifiers' ±10 V input filters |
 //! | valve power enable | PE7 | high only while running; the relay driver's pull-down keeps the valves unpowered through reset |
 //! | enable / dead-man | PD0 | active high, pull-down: a broken wire is a release |
@@ -118,7 +118,7 @@ type Valves = PwmValves<
 type Led = Pin<'D', 12, Output<PushPull>>;
 
 /// Everything the tick interrupt owns.
-struct Controller {
+struct TickTask {
     app: App<BoardAdc, Panel, Valves, Led>,
     timer: CounterUs<TIM2>,
     watchdog: IndependentWatchdog,
@@ -126,14 +126,14 @@ struct Controller {
     last_start: Option<u32>,
 }
 
-static CONTROLLER: Mutex<RefCell<Option<Controller>>> = Mutex::new(RefCell::new(None));
+static TICK: Mutex<RefCell<Option<TickTask>>> = Mutex::new(RefCell::new(None));
 
 /// CPU cycles of `us` microseconds.
 fn cycles(us: u32) -> u32 {
     us.saturating_mul(SYSCLK_HZ / 1_000_000)
 }
 
-impl Controller {
+impl TickTask {
     fn on_tick(&mut self) {
         // clear the update flag; the interrupt fired, so it was set
         let _ = self.timer.wait();
@@ -174,7 +174,7 @@ impl Controller {
 #[interrupt]
 fn TIM2() {
     critical_section::with(|cs| {
-        if let Some(c) = CONTROLLER.borrow_ref_mut(cs).as_mut() {
+        if let Some(c) = TICK.borrow_ref_mut(cs).as_mut() {
             c.on_tick();
         }
     });
@@ -272,7 +272,7 @@ fn main() -> ! {
     }
     timer.listen(Event::Update);
     critical_section::with(|cs| {
-        CONTROLLER.borrow_ref_mut(cs).replace(Controller {
+        TICK.borrow_ref_mut(cs).replace(TickTask {
             app,
             timer,
             watchdog,
@@ -280,7 +280,7 @@ fn main() -> ! {
             last_start: None,
         });
     });
-    // SAFETY: the handler only touches CONTROLLER, which is initialized.
+    // SAFETY: the handler only touches TICK, which is initialized.
     unsafe { cortex_m::peripheral::NVIC::unmask(Interrupt::TIM2) };
     loop {
         cortex_m::asm::wfi();
