@@ -15,12 +15,14 @@
 use std::path::Path;
 
 use crane_core::vector::{self, VectorHeader, OUTPUT_LEN};
-use crane_core::{MotionTable, State};
+use crane_core::State;
 
 use crate::error::SimError;
 use crate::params::PlantParams;
 use crate::plant::Plant;
-use crate::replay::{real_plant, replay_scenario, Mismatch, ReplayLog, Scenario, SensorFault};
+use crate::replay::{
+    parse_table, real_plant, replay_scenario, Mismatch, ReplayLog, Scenario, SensorFault,
+};
 use crate::sensors::PressureSensors;
 
 /// One recorded case.
@@ -96,10 +98,7 @@ pub fn record(
     scenario: &Scenario,
 ) -> Result<GoldenVector, SimError> {
     let log = replay_scenario(table_bytes, plant, sensors, initial_offset, scenario)?;
-    let table = MotionTable::parse(table_bytes).map_err(|e| SimError::Table {
-        path: "table".into(),
-        message: e.to_string(),
-    })?;
+    let table = parse_table(table_bytes)?;
     let ticks = u32::try_from(log.ticks.len())
         .map_err(|_| SimError::Invalid("too many ticks for a vector".into()))?;
     let header = VectorHeader::new(log.name.as_str(), table.header().table_period_us, ticks);

@@ -183,6 +183,15 @@ fn state_name(s: State) -> &'static str {
     }
 }
 
+/// Parses a motion table given as bytes (not from a file: the error names
+/// it "table").
+pub fn parse_table(bytes: &[u8]) -> Result<MotionTable<'_>, SimError> {
+    MotionTable::parse(bytes).map_err(|e| SimError::Table {
+        path: "table".into(),
+        message: e.to_string(),
+    })
+}
+
 /// Replays `table` on `plant`, starting at rest at the table's initial
 /// configuration plus `initial_offset`. The operator holds enable from tick
 /// 0 and presses start at tick 1.
@@ -209,10 +218,7 @@ pub fn replay_scenario(
     initial_offset: [f64; 4],
     scenario: &Scenario,
 ) -> Result<ReplayLog, SimError> {
-    let table = MotionTable::parse(table_bytes).map_err(|e| SimError::Table {
-        path: "table".into(),
-        message: e.to_string(),
-    })?;
+    let table = parse_table(table_bytes)?;
     let header = *table.header();
     let name = table.name().to_string();
     let initial: [f64; 4] = std::array::from_fn(|j| header.initial[j].to_f64() + initial_offset[j]);

@@ -109,6 +109,22 @@ fn pwm_valves_report_which_output_failed() {
     assert_eq!(e, Some(ValveError::Enable));
 }
 
+type MockPanel = PinPanel<PinMock, PinMock, PinMock, PinMock, PinMock, PinMock>;
+
+/// Checks every pin mock of the panel consumed its transactions.
+fn done(p: &mut MockPanel) {
+    for pin in [
+        &mut p.enable,
+        &mut p.start,
+        &mut p.stop,
+        &mut p.reset,
+        &mut p.select0,
+        &mut p.select1,
+    ] {
+        pin.done();
+    }
+}
+
 #[test]
 fn pin_panel_reads_every_pin_and_uses_safe_values_on_errors() {
     let high = |n: usize| PinMock::new(&vec![PinTx::get(PinState::High); n]);
@@ -129,16 +145,7 @@ fn pin_panel_reads_every_pin_and_uses_safe_values_on_errors() {
     let r = p.read();
     assert!(r.inputs.enable && !r.inputs.start && !r.inputs.stop && r.inputs.reset);
     assert_eq!((r.select, r.pin_error), (2, false));
-    for pin in [
-        &mut p.enable,
-        &mut p.start,
-        &mut p.stop,
-        &mut p.reset,
-        &mut p.select0,
-        &mut p.select1,
-    ] {
-        pin.done();
-    }
+    done(&mut p);
 
     // every pin failing: enable released, stop pressed, nothing else
     let mut p = PinPanel {
@@ -160,16 +167,7 @@ fn pin_panel_reads_every_pin_and_uses_safe_values_on_errors() {
         (false, false, true, false)
     );
     assert_eq!((r.select, r.pin_error), (0, true));
-    for pin in [
-        &mut p.enable,
-        &mut p.start,
-        &mut p.stop,
-        &mut p.reset,
-        &mut p.select0,
-        &mut p.select1,
-    ] {
-        pin.done();
-    }
+    done(&mut p);
 }
 
 #[test]
