@@ -1,0 +1,126 @@
+//! Link-time proof that no panic is reachable from `crane-core`'s public
+//! entry points (`MotionTable::parse`, `Controller::new`, `Controller::step`,
+//! `Controller::abort_external`, the golden-vector codec) nor from the
+//! firmware's `App::new` / `App::tick` / `App::deadline_missed`, on any input.
+//!
+//! The panic handler calls a function that exists nowhere. The release
+//! build (fat LTO, the firmware's profile) removes every panic path that the
+//! optimizer can prove unreachable; if any path to a panic remains — an
+//! unchecked index, an `unwrap`, an overflow check, a slice out of range —
+//! the handler is kept and the link fails with an undefined symbol
+//! `crane_core_can_panic`. All inputs come through `black_box`, so nothing
+//! is constant-folded away: the table bytes, sensor counts, operator inputs
+//! and vector records are all opaque to the optimizer.
+//!
+//! Built (never run) by `.ci/run`: `cargo build --release -p crane-no-panic`.
+#![no_std]
+#![no_main]
+
+use core::convert::Infallible;
+use core::hint::black_box;
+
+use cortex_m as _;
+use defmt as _;
+use cortex_m_rt::entry;
+use crane_core::vector::{decode_input, decode_output, encode_output, VectorHeader};
+use crane_core::{Controller, Fault, MotionTable, OperatorInputs, SensorReadings};
+use crane_firmware::io::{OperatorPanel, PanelReading, PressureAdc, ValveOutputs};
+use crane_firmware::{App, Motion};
+use embedded_hal::digital::{ErrorType, OutputPin};
+
+struct Adc;
+impl PressureAdc for Adc {
+    type Error = ();
+    fn read(&mut self) -> Result<[u16; 8], ()> {
+        let counts: [u16; 8] = black_box([0; 8]);
+        if black_box(false) {
+            Err(())
+        } else {
+            Ok(counts)
+        }
+    }
+}
+
+struct Panel;
+impl OperatorPanel for Panel {
+    fn read(&mut self) -> PanelReading {
+        black_box(PanelReading::default())
+    }
+}
+
+struct Valves;
+impl ValveOutputs for Valves {
+    type Error = ();
+    fn write(&mut self, c: &[crane_core::ValveCommand; 4], powered: bool) -> Result<(), ()> {
+        black_box((c, powered));
+        if black_box(false) {
+            Err(())
+        } else {
+            Ok(())
+        }
+    }
+}
+
+struct Led;
+impl ErrorType for Led {
+    type Error = Infallible;
+}
+impl OutputPin for Led {
+    fn set_low(&mut self) -> Result<(), Infallible> {
+        Ok(())
+    }
+    fn set_high(&mut self) -> Result<(), Infallible> {
+        Ok(())
+    }
+}
+
+/// Opaque table bytes: the optimizer cannot see their content or length.
+static TABLE: [u8; 4096] = [0; 4096];
+
+fn opaque_motions() -> &'static [Motion] {
+    static MOTIONS: [Motion; 1] = [Motion {
+        name: "opaque",
+        period_us: 10_000,
+        bytes: &TABLE,
+    }];
+    black_box(&MOTIONS[..])
+}
+
+#[entry]
+fn main() -> ! {
+    let bytes: &'static [u8] = black_box(&TABLE[..]);
+    if let Ok(table) = MotionTable::parse(bytes) {
+        if let Ok(mut c) = Controller::new(table, black_box(10_000)) {
+            for _ in 0..black_box(3) {
+                let readings = SensorReadings {
+                    counts: black_box([0; 8]),
+                };
+                let inputs: OperatorInputs = black_box(OperatorInputs::default());
+                black_box(encode_output(&c.step(&readings, inputs)));
+            }
+            black_box(c.abort_external(black_box(Fault::DeadlineMissed)));
+        }
+    }
+    let _ = black_box(VectorHeader::decode(bytes).map(|h| h.name().map(|n| n.len())));
+    let _ = black_box(decode_input(bytes));
+    let _ = black_box(decode_output(bytes));
+
+    let (mut app, events) = App::new(opaque_motions(), Adc, Panel, Valves, Led);
+    black_box(events);
+    loop {
+        black_box(app.tick());
+        if black_box(false) {
+            black_box(app.deadline_missed());
+        }
+    }
+}
+
+#[panic_handler]
+fn panic(_: &core::panic::PanicInfo) -> ! {
+    extern "Rust" {
+        // Defined nowhere: linking fails if any panic path survived.
+        fn crane_core_can_panic() -> !;
+    }
+    // SAFETY: never executed — the point is the link error if reachable.
+    unsafe { crane_core_can_panic() }
+}
