@@ -20,12 +20,12 @@ use core::convert::Infallible;
 use core::hint::black_box;
 
 use cortex_m as _;
-use defmt as _;
 use cortex_m_rt::entry;
 use crane_core::vector::{decode_input, decode_output, encode_output, VectorHeader};
 use crane_core::{Controller, Fault, MotionTable, OperatorInputs, SensorReadings};
 use crane_firmware::io::{OperatorPanel, PanelReading, PressureAdc, ValveOutputs};
 use crane_firmware::{App, Motion};
+use defmt as _;
 use embedded_hal::digital::{ErrorType, OutputPin};
 
 struct Adc;
