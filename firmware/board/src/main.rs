@@ -42,7 +42,7 @@ use cortex_m_rt::{entry, exception, ExceptionFrame};
 use critical_section::Mutex;
 use defmt_rtt as _;
 use panic_probe as _;
-use stm32f4xx_hal::adc::config::{AdcConfig, SampleTime};
+use stm32f4xx_hal::adc::config::{AdcConfig, Clock, Resolution, SampleTime};
 use stm32f4xx_hal::adc::Adc;
 use stm32f4xx_hal::gpio::{Analog, Input, Output, Pin, PushPull};
 use stm32f4xx_hal::pac::{self, interrupt, Interrupt, ADC1, TIM1, TIM2};
@@ -187,7 +187,14 @@ fn main() -> ! {
         // yet and the valve pins are still inputs (unpowered)
         defmt::panic!("peripherals already taken");
     };
-    let mut rcc = dp.RCC.freeze(Config::hse(8.MHz()).sysclk(168.MHz()));
+    // 8 MHz crystal; 168 MHz core, APB1 42 MHz, APB2 84 MHz (timer clocks 84 and
+    // 168 MHz): TIM1 at 20 kHz counts to 8400
+    let mut rcc = dp.RCC.freeze(
+        Config::hse(8.MHz())
+            .sysclk(168.MHz())
+            .pclk1(42.MHz())
+            .pclk2(84.MHz()),
+    );
     cp.DCB.enable_trace();
     cp.DWT.enable_cycle_counter();
 
@@ -217,7 +224,17 @@ fn main() -> ! {
     };
 
     let adc = BoardAdc {
-        adc: Adc::new(dp.ADC1, true, AdcConfig::default(), &mut rcc),
+        // PCLK2 84 MHz / 4 = 21 MHz (the STM32F407's ADC maximum is 36 MHz;
+        // the HAL default, /2, would exceed it); 12-bit as the sensor
+        // calibration expects
+        adc: Adc::new(
+            dp.ADC1,
+            true,
+            AdcConfig::default()
+                .clock(Clock::Pclk2_div_4)
+                .resolution(Resolution::Twelve),
+            &mut rcc,
+        ),
         pins: (
             gpioa.pa1.into_analog(),
             gpioa.pa2.into_analog(),
