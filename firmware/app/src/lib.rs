@@ -10,6 +10,8 @@
 //!   `build.rs`) and checked again at boot;
 //! - [`app`]: one control tick: panel → motion selection → sensors →
 //!   `crane_core::Controller::step` → valves → status LED → events;
+//! - [`deadline`]: late and overrunning ticks from a cycle counter, and the
+//!   watchdog timeout;
 //! - [`led`]: the status LED's blink patterns;
 //! - [`log`] (feature `defmt`): the defmt lines of each event.
 //!
@@ -27,6 +29,7 @@
 )]
 
 pub mod app;
+pub mod deadline;
 pub mod io;
 pub mod led;
 pub mod library;

@@ -52,6 +52,7 @@ use stm32f4xx_hal::timer::{CounterUs, Event, PwmChannel};
 use stm32f4xx_hal::watchdog::IndependentWatchdog;
 
 use crane_core::PRESSURE_CHANNELS;
+use crane_firmware::deadline::{watchdog_timeout_ms, DeadlineMonitor};
 use crane_firmware::io::{Inverted, PinPanel, PressureAdc, PwmValves};
 use crane_firmware::library::longest_period_us;
 use crane_firmware::{App, MOTIONS};
@@ -123,7 +124,7 @@ struct TickTask {
     timer: CounterUs<TIM2>,
     watchdog: IndependentWatchdog,
     period_us: u32,
-    last_start: Option<u32>,
+    deadline: DeadlineMonitor,
 }
 
 static TICK: Mutex<RefCell<Option<TickTask>>> = Mutex::new(RefCell::new(None));
@@ -138,12 +139,7 @@ impl TickTask {
         // clear the update flag; the interrupt fired, so it was set
         let _ = self.timer.wait();
         let start = DWT::cycle_count();
-        let period = cycles(self.period_us);
-        let late = self
-            .last_start
-            .is_some_and(|last| start.wrapping_sub(last) > period.saturating_add(period / 2));
-        self.last_start = Some(start);
-        let report = if late {
+        let report = if self.deadline.tick_started(start) {
             self.app.deadline_missed()
         } else {
             self.app.tick()
@@ -151,7 +147,7 @@ impl TickTask {
         for e in &report.events {
             crane_firmware::log::event(e);
         }
-        if DWT::cycle_count().wrapping_sub(start) > period {
+        if self.deadline.tick_overran(start, DWT::cycle_count()) {
             // this tick overran its period: abort now, not one tick later
             for e in &self.app.deadline_missed().events {
                 crane_firmware::log::event(e);
@@ -162,7 +158,7 @@ impl TickTask {
             // a motion with another table period was selected
             if self.timer.start(wanted.micros()).is_ok() {
                 self.period_us = wanted;
-                self.last_start = None;
+                self.deadline.set_period(cycles(wanted));
             } else {
                 defmt::error!("cannot run the tick timer at {=u32} us", wanted);
             }
@@ -276,10 +272,7 @@ fn main() -> ! {
 
     // the watchdog: 4 of the longest tick periods (at least 40 ms)
     let mut watchdog = IndependentWatchdog::new(dp.IWDG);
-    let timeout_ms = longest_period_us(MOTIONS)
-        .saturating_mul(4)
-        .div_ceil(1000)
-        .max(40);
+    let timeout_ms = watchdog_timeout_ms(longest_period_us(MOTIONS));
     watchdog.start(timeout_ms.millis());
 
     let period_us = app.period_us();
@@ -294,7 +287,7 @@ fn main() -> ! {
             timer,
             watchdog,
             period_us,
-            last_start: None,
+            deadline: DeadlineMonitor::new(cycles(period_us)),
         });
     });
     // SAFETY: the handler only touches TICK, which is initialized.
