@@ -34,47 +34,69 @@ pub struct GoldenCase {
     pub motion: &'static str,
     /// Operator and sensor events.
     pub scenario: Scenario,
+    /// Start offset from the table's initial configuration [rad, rad, rad,
+    /// m] (`None`: the real crane's default offset).
+    pub initial_offset: Option<[f64; 4]>,
 }
 
-/// The default cases: both library motions to the end, a run aborted by an
-/// open wire (sensor channel 3 reads 0 from tick 150) and one aborted by the
-/// operator letting go of the dead-man at tick 400.
-pub const CASES: [GoldenCase; 4] = [
+/// The default cases: both library motions to the end; runs aborted by an
+/// open wire (sensor channel 3 reads 0 from tick 150), by the operator
+/// letting go of the dead-man at tick 400, and by the stop button held from
+/// tick 200.
+pub const CASES: [GoldenCase; 5] = [
     GoldenCase {
         name: "circle",
         motion: "circle",
         scenario: Scenario {
             release_enable_at: None,
+            stop_at: None,
             sensor_fault: None,
         },
+        initial_offset: None,
     },
     GoldenCase {
         name: "parabola",
         motion: "parabola",
         scenario: Scenario {
             release_enable_at: None,
+            stop_at: None,
             sensor_fault: None,
         },
+        initial_offset: None,
     },
     GoldenCase {
         name: "parabola-open-wire",
         motion: "parabola",
         scenario: Scenario {
             release_enable_at: None,
+            stop_at: None,
             sensor_fault: Some(SensorFault {
                 channel: 3,
                 from_tick: 150,
                 counts: 0,
             }),
         },
+        initial_offset: None,
     },
     GoldenCase {
         name: "circle-dead-man",
         motion: "circle",
         scenario: Scenario {
             release_enable_at: Some(400),
+            stop_at: None,
             sensor_fault: None,
         },
+        initial_offset: None,
+    },
+    GoldenCase {
+        name: "parabola-stop",
+        motion: "parabola",
+        scenario: Scenario {
+            release_enable_at: None,
+            stop_at: Some(200),
+            sensor_fault: None,
+        },
+        initial_offset: None,
     },
 ];
 

@@ -122,6 +122,8 @@ pub struct Tick {
 pub struct Scenario {
     /// Tick at which the operator lets go of the dead-man (never if `None`).
     pub release_enable_at: Option<usize>,
+    /// Tick from which the operator holds stop (never if `None`).
+    pub stop_at: Option<usize>,
     /// A sensor fault injected from a tick on.
     pub sensor_fault: Option<SensorFault>,
 }
@@ -145,7 +147,7 @@ impl Scenario {
         OperatorInputs {
             enable: self.release_enable_at.is_none_or(|r| k < r),
             start: k == 1,
-            stop: false,
+            stop: self.stop_at.is_some_and(|s| k >= s),
             reset: false,
         }
     }

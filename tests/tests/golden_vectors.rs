@@ -22,7 +22,7 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
     let params = PlantParams::default_lab();
     let nominal = Plant::new(&params, &Crane::umea_lab());
     let lines = write_cases(&params, &nominal, &library(), &out).unwrap();
-    assert_eq!(lines.len(), 4);
+    assert_eq!(lines.len(), 5);
     for line in &lines {
         let fields: Vec<&str> = line.split('\t').collect();
         let (name, motion) = (fields[0], fields[1]);
@@ -54,6 +54,7 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
                 })
             ),
             "circle-dead-man" => assert_eq!(last.status.fault, Some(Fault::DeadManReleased)),
+            "parabola-stop" => assert_eq!(last.status.fault, Some(Fault::OperatorStop)),
             other => panic!("unexpected case {other}"),
         }
     }
