@@ -85,7 +85,7 @@ pub enum Event {
     DeadlineMissed,
 }
 
-/// What one tick did.
+/// What one tick did (its events: [`App::events`]).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TickReport {
     /// The controller's output (neutral and idle when no motion is
@@ -93,8 +93,6 @@ pub struct TickReport {
     pub output: StepOutput,
     /// Library index of the motion being run.
     pub motion: Option<u8>,
-    /// Events of this tick, in order.
-    pub events: Vec<Event, MAX_EVENTS>,
 }
 
 const NEUTRAL: [ValveCommand; VALVE_COUNT] = [ValveCommand::NEUTRAL; VALVE_COUNT];
@@ -127,12 +125,8 @@ pub struct App<A, P, V, L> {
     adc_failing: bool,
     panel_failing: bool,
     valves_failing: bool,
-}
-
-fn push(events: &mut Vec<Event, MAX_EVENTS>, e: Event) {
-    // MAX_EVENTS exceeds what one tick can produce; a full list drops the
-    // extra event rather than fail the tick.
-    let _ = events.push(e);
+    /// Events of the last tick (or of the boot, before the first tick).
+    events: Vec<Event, MAX_EVENTS>,
 }
 
 impl<A, P, V, L> App<A, P, V, L>
@@ -142,32 +136,16 @@ where
     V: ValveOutputs,
     L: OutputPin,
 {
-    /// Boots the application: drives the valves neutral and unpowered,
-    /// checks every table of `motions` (CRC and structure), and returns the
-    /// app with the boot events (one per refused table). No motion is
-    /// selected until the first tick reads the selection pins.
-    pub fn new(
-        motions: &'static [Motion],
-        adc: A,
-        panel: P,
-        mut valves: V,
-        led: L,
-    ) -> (Self, Vec<Event, MAX_EVENTS>) {
-        let mut events = Vec::new();
+    /// Boots the application: drives the valves neutral and unpowered and
+    /// checks every table of `motions` (CRC and structure); [`App::events`]
+    /// then holds the boot events (one per refused table) until the first
+    /// tick. No motion is selected until the first tick reads the selection
+    /// pins.
+    pub fn new(motions: &'static [Motion], adc: A, panel: P, mut valves: V, led: L) -> Self {
         let neutral_ok = valves.write(&NEUTRAL, false).is_ok();
-        if !neutral_ok {
-            push(&mut events, Event::ValveWriteFailed);
-        }
-        let mut valid = 0u32;
-        for (index, m) in (0u8..32).zip(motions.iter()) {
-            match m.table() {
-                Ok(_) => valid |= 1u32 << index,
-                Err(error) => push(&mut events, Event::MotionRefused { index, error }),
-            }
-        }
-        let app = App {
+        let mut app = App {
             motions,
-            valid,
+            valid: 0,
             controller: None,
             requested: None,
             adc,
@@ -180,8 +158,30 @@ where
             adc_failing: false,
             panel_failing: false,
             valves_failing: !neutral_ok,
+            events: Vec::new(),
         };
-        (app, events)
+        if !neutral_ok {
+            app.push_event(Event::ValveWriteFailed);
+        }
+        for (index, m) in (0u8..32).zip(motions.iter()) {
+            match m.table() {
+                Ok(_) => app.valid |= 1u32 << index,
+                Err(error) => app.push_event(Event::MotionRefused { index, error }),
+            }
+        }
+        app
+    }
+
+    /// The events of the last tick (or of the boot before the first tick),
+    /// in order, for the log.
+    pub fn events(&self) -> &[Event] {
+        &self.events
+    }
+
+    fn push_event(&mut self, e: Event) {
+        // MAX_EVENTS exceeds what one tick can produce; a full list drops the
+        // extra event rather than fail the tick.
+        let _ = self.events.push(e);
     }
 
     /// Tick period of the selected motion [µs]: the board's timer runs at
@@ -207,55 +207,52 @@ where
         (self.adc, self.panel, self.valves, self.led)
     }
 
-    fn select(&mut self, index: u8, events: &mut Vec<Event, MAX_EVENTS>) {
+    fn select(&mut self, index: u8) {
         self.requested = Some(index);
         self.controller = None;
         let Some(motion) = self.motions.get(usize::from(index)) else {
-            push(events, Event::NoSuchMotion { index });
+            self.push_event(Event::NoSuchMotion { index });
             return;
         };
         if self.valid & 1u32.checked_shl(u32::from(index)).unwrap_or(0) == 0 {
             // refused at boot (already reported); say so again for this
             // selection
             if let Err(error) = motion.table() {
-                push(events, Event::MotionRefused { index, error });
+                self.push_event(Event::MotionRefused { index, error });
             }
             return;
         }
         // parsed again: the CRC is checked on every selection
         match motion.table() {
-            Err(error) => push(events, Event::MotionRefused { index, error }),
+            Err(error) => self.push_event(Event::MotionRefused { index, error }),
             Ok(table) => match Controller::new(table, motion.period_us) {
                 Ok(c) => {
                     self.controller = Some((index, c));
-                    push(
-                        events,
-                        Event::MotionSelected {
-                            index,
-                            name: motion.name,
-                            period_us: motion.period_us,
-                        },
-                    );
+                    self.push_event(Event::MotionSelected {
+                        index,
+                        name: motion.name,
+                        period_us: motion.period_us,
+                    });
                 }
                 // build.rs checked every table can be played at its period
-                Err(_) => push(events, Event::NoSuchMotion { index }),
+                Err(_) => self.push_event(Event::NoSuchMotion { index }),
             },
         }
     }
 
     /// Runs one tick.
     pub fn tick(&mut self) -> TickReport {
-        let mut events = Vec::new();
+        self.events.clear();
 
         let panel = self.panel.read();
         if panel.pin_error && !self.panel_failing {
-            push(&mut events, Event::PanelPinFailed);
+            self.push_event(Event::PanelPinFailed);
         }
         self.panel_failing = panel.pin_error;
 
         let idle = self.state().is_none_or(|s| s == State::Idle);
         if idle && self.requested != Some(panel.select) {
-            self.select(panel.select, &mut events);
+            self.select(panel.select);
         }
 
         let counts = match self.adc.read() {
@@ -265,7 +262,7 @@ where
             }
             Err(_) => {
                 if !self.adc_failing {
-                    push(&mut events, Event::SensorReadFailed);
+                    self.push_event(Event::SensorReadFailed);
                 }
                 self.adc_failing = true;
                 [0; PRESSURE_CHANNELS]
@@ -280,7 +277,7 @@ where
         let running = output.status.state == State::Running;
         if self.valves.write(&output.valves, running).is_err() {
             if !self.valves_failing {
-                push(&mut events, Event::ValveWriteFailed);
+                self.push_event(Event::ValveWriteFailed);
             }
             self.valves_failing = true;
             if let Some((_, c)) = &mut self.controller {
@@ -291,50 +288,45 @@ where
         } else {
             self.valves_failing = false;
         }
-        self.report(&output, &mut events);
+        self.report(&output);
         TickReport {
             output,
             motion: self.selected(),
-            events,
         }
     }
 
     /// A tick started late or overran its period: aborts the run (valves
     /// neutral, unpowered) until the operator resets.
     pub fn deadline_missed(&mut self) -> TickReport {
-        let mut events = Vec::new();
-        push(&mut events, Event::DeadlineMissed);
+        self.events.clear();
+        self.push_event(Event::DeadlineMissed);
         let output = match &mut self.controller {
             Some((_, c)) => c.abort_external(Fault::DeadlineMissed),
             None => IDLE_NEUTRAL,
         };
         if self.valves.write(&NEUTRAL, false).is_err() {
-            push(&mut events, Event::ValveWriteFailed);
+            self.push_event(Event::ValveWriteFailed);
         }
-        self.report(&output, &mut events);
+        self.report(&output);
         TickReport {
             output,
             motion: self.selected(),
-            events,
         }
     }
 
     /// State-change and arming events, and the status LED.
-    fn report(&mut self, output: &StepOutput, events: &mut Vec<Event, MAX_EVENTS>) {
+    fn report(&mut self, output: &StepOutput) {
         let state = self.controller.as_ref().map(|_| output.status.state);
         if let (Some(to), Some(index)) = (state, self.selected()) {
             let from = self.last_state.unwrap_or(State::Idle);
             if to != from {
                 let name = self.motions.get(usize::from(index)).map_or("?", |m| m.name);
-                push(
-                    events,
-                    Event::StateChanged {
-                        name,
-                        from,
-                        to,
-                        fault: output.status.fault.filter(|_| to == State::Aborted),
-                    },
-                );
+                self.push_event(Event::StateChanged {
+                    name,
+                    from,
+                    to,
+                    fault: output.status.fault.filter(|_| to == State::Aborted),
+                });
             }
         }
         self.last_state = state;
@@ -344,7 +336,7 @@ where
             .filter(|_| output.status.state == State::Idle);
         if idle_fault != self.reported_fault {
             if let Some(fault) = idle_fault {
-                push(events, Event::ArmingBlocked { fault });
+                self.push_event(Event::ArmingBlocked { fault });
             }
             self.reported_fault = idle_fault;
         }

@@ -294,14 +294,15 @@ fn rig(motions: &'static [Motion]) -> (TestApp, Vec<Event>, Rig) {
     };
     let [c0, c1, c2, c3] = r.channels.clone();
     let valves = PwmValves::new(c0, c1, c2, c3, r.enable.clone()).unwrap();
-    let (app, events) = App::new(
+    let app = App::new(
         motions,
         Adc(r.adc.clone()),
         Panel(r.panel.clone()),
         valves,
         r.led.clone(),
     );
-    (app, events.to_vec(), r)
+    let boot = app.events().to_vec();
+    (app, boot, r)
 }
 
 impl Rig {
@@ -402,16 +403,16 @@ fn boot_refuses_a_corrupted_table_and_keeps_the_valves_neutral() {
     );
     // select the corrupted table, hold enable and press start: nothing runs
     r.operator(true, false, false, false, 2);
-    let t = app.tick();
+    app.tick();
     assert!(matches!(
-        t.events[..],
+        app.events()[..],
         [Event::MotionRefused { index: 2, .. }]
     ));
     assert_eq!(app.state(), None);
     for k in 0..20 {
         r.operator(true, k % 2 == 0, false, false, 2);
         let t = app.tick();
-        assert!(t.events.is_empty(), "reported once: {:?}", t.events);
+        assert!(app.events().is_empty(), "reported once: {:?}", app.events());
         assert_eq!(t.output.valves, [ValveCommand::NEUTRAL; 4]);
         assert!(r.neutral());
     }
@@ -427,8 +428,8 @@ fn boot_refuses_a_corrupted_table_and_keeps_the_valves_neutral() {
 fn a_selection_the_library_lacks_is_refused() {
     let (mut app, _, r) = rig(library());
     r.operator(false, false, false, false, 3);
-    let t = app.tick();
-    assert_eq!(t.events[..], [Event::NoSuchMotion { index: 3 }]);
+    app.tick();
+    assert_eq!(app.events()[..], [Event::NoSuchMotion { index: 3 }]);
     assert_eq!((app.selected(), app.period_us()), (None, 10_000));
     assert!(r.neutral());
 }
@@ -436,11 +437,11 @@ fn a_selection_the_library_lacks_is_refused() {
 /// Selects `index`, arms, starts; returns the tick reports up to the start.
 fn start(app: &mut TestApp, r: &Rig, index: u8) {
     r.operator(false, false, false, false, index);
-    let t = app.tick();
+    app.tick();
     assert!(
-        matches!(t.events[..], [Event::MotionSelected { index: i, period_us: 10_000, .. }] if i == index),
+        matches!(app.events()[..], [Event::MotionSelected { index: i, period_us: 10_000, .. }] if i == index),
         "{:?}",
-        t.events
+        app.events()
     );
     r.operator(true, false, false, false, index);
     let t = app.tick();
@@ -450,7 +451,7 @@ fn start(app: &mut TestApp, r: &Rig, index: u8) {
     let t = app.tick();
     assert_eq!(t.output.status.state, State::Running);
     assert!(matches!(
-        t.events[..],
+        app.events()[..],
         [Event::StateChanged {
             to: State::Running,
             from: State::Armed,
@@ -479,7 +480,7 @@ fn a_run_powers_the_valves_only_while_running_and_plays_the_table_to_its_end() {
     let t = app.tick();
     assert_eq!(t.output.status.state, State::Finished);
     assert!(matches!(
-        t.events[..],
+        app.events()[..],
         [Event::StateChanged {
             name: "beta",
             to: State::Finished,
@@ -490,14 +491,18 @@ fn a_run_powers_the_valves_only_while_running_and_plays_the_table_to_its_end() {
 
     // selection is ignored until the controller is idle again
     r.operator(true, false, false, false, 0);
-    assert!(app.tick().events.is_empty());
+    assert!({
+        app.tick();
+        app.events()
+    }
+    .is_empty());
     assert_eq!(app.selected(), Some(1));
     r.operator(false, false, false, true, 0);
     let t = app.tick(); // reset → idle
     assert_eq!(t.output.status.state, State::Idle);
-    let t = app.tick(); // idle: the new selection is taken
+    app.tick(); // idle: the new selection is taken
     assert!(matches!(
-        t.events[..],
+        app.events()[..],
         [Event::MotionSelected {
             index: 0,
             name: "alpha",
@@ -517,7 +522,7 @@ fn releasing_the_dead_man_neutralizes_on_the_same_tick() {
     assert_eq!(t.output.status.fault, Some(Fault::DeadManReleased));
     assert!(r.neutral());
     assert!(matches!(
-        t.events[..],
+        app.events()[..],
         [Event::StateChanged {
             to: State::Aborted,
             fault: Some(Fault::DeadManReleased),
@@ -532,7 +537,7 @@ fn a_failing_adc_aborts_the_run_as_an_open_wire() {
     start(&mut app, &r, 0);
     r.adc.set(None);
     let t = app.tick();
-    assert_eq!(t.events[0], Event::SensorReadFailed);
+    assert_eq!(app.events()[0], Event::SensorReadFailed);
     assert_eq!(
         t.output.status.fault,
         Some(Fault::SensorOutOfRange {
@@ -542,7 +547,11 @@ fn a_failing_adc_aborts_the_run_as_an_open_wire() {
     );
     assert!(r.neutral());
     // reported once while it keeps failing
-    assert!(app.tick().events.is_empty());
+    assert!({
+        app.tick();
+        app.events()
+    }
+    .is_empty());
 }
 
 #[test]
@@ -552,9 +561,9 @@ fn a_sensor_fault_blocks_arming_and_is_reported_once() {
     counts[5] = 4095; // shorted to supply
     r.adc.set(Some(counts));
     r.operator(true, false, false, false, 0);
-    let t = app.tick();
+    app.tick();
     assert!(matches!(
-        t.events[..],
+        app.events()[..],
         [
             Event::MotionSelected { .. },
             Event::ArmingBlocked {
@@ -566,7 +575,11 @@ fn a_sensor_fault_blocks_arming_and_is_reported_once() {
         ]
     ));
     assert_eq!(app.state(), Some(State::Idle));
-    assert!(app.tick().events.is_empty());
+    assert!({
+        app.tick();
+        app.events()
+    }
+    .is_empty());
 }
 
 #[test]
@@ -574,7 +587,7 @@ fn a_missed_deadline_aborts_until_reset() {
     let (mut app, _, r) = rig(library());
     start(&mut app, &r, 0);
     let t = app.deadline_missed();
-    assert_eq!(t.events[0], Event::DeadlineMissed);
+    assert_eq!(app.events()[0], Event::DeadlineMissed);
     assert_eq!(t.output.status.fault, Some(Fault::DeadlineMissed));
     assert!(r.neutral());
     r.operator(true, true, false, false, 0);
@@ -588,7 +601,7 @@ fn a_valve_write_failure_aborts_the_run() {
     start(&mut app, &r, 0);
     r.channels[2].fail.set(true);
     let t = app.tick();
-    assert_eq!(t.events[0], Event::ValveWriteFailed);
+    assert_eq!(app.events()[0], Event::ValveWriteFailed);
     assert_eq!(t.output.status.fault, Some(Fault::OutputFailed));
     assert!(!r.enable.get(), "valve power dropped");
 }

@@ -139,17 +139,18 @@ impl TickTask {
         // clear the update flag; the interrupt fired, so it was set
         let _ = self.timer.wait();
         let start = DWT::cycle_count();
-        let report = if self.deadline.tick_started(start) {
-            self.app.deadline_missed()
+        if self.deadline.tick_started(start) {
+            self.app.deadline_missed();
         } else {
-            self.app.tick()
-        };
-        for e in &report.events {
+            self.app.tick();
+        }
+        for e in self.app.events() {
             crane_firmware::log::event(e);
         }
         if self.deadline.tick_overran(start, DWT::cycle_count()) {
             // this tick overran its period: abort now, not one tick later
-            for e in &self.app.deadline_missed().events {
+            self.app.deadline_missed();
+            for e in self.app.events() {
                 crane_firmware::log::event(e);
             }
         }
@@ -265,8 +266,8 @@ fn main() -> ! {
             m.bytes.len()
         );
     }
-    let (app, boot) = App::new(MOTIONS, adc, panel, valves, led);
-    for e in &boot {
+    let app = App::new(MOTIONS, adc, panel, valves, led);
+    for e in app.events() {
         crane_firmware::log::event(e);
     }
 

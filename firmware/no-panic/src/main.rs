@@ -105,10 +105,11 @@ fn main() -> ! {
     let _ = black_box(decode_input(bytes));
     let _ = black_box(decode_output(bytes));
 
-    let (mut app, events) = App::new(opaque_motions(), Adc, Panel, Valves, Led);
-    black_box(events);
+    let mut app = App::new(opaque_motions(), Adc, Panel, Valves, Led);
+    black_box(app.events());
     loop {
         black_box(app.tick());
+        black_box(app.events());
         if black_box(false) {
             black_box(app.deadline_missed());
         }

@@ -207,14 +207,14 @@ fn run() -> Result<(), Failure> {
         RecordedPin(&power),
     )
     .map_err(|_| Failure::Valves)?;
-    let (mut app, boot) = App::new(
+    let mut app = App::new(
         MOTIONS,
         VectorAdc(&inputs),
         panel,
         valves,
         RecordedPin(&led),
     );
-    for e in &boot {
+    for e in app.events() {
         crane_firmware::log::event(e);
     }
 
@@ -263,7 +263,7 @@ fn run() -> Result<(), Failure> {
         if report.output.status.state == State::Running {
             running.add(cost);
         }
-        for e in &report.events {
+        for e in app.events() {
             crane_firmware::log::event(e);
         }
         if tick == 0 && app.period_us() != header.period_us {
