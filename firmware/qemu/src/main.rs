@@ -1,6 +1,6 @@
 //! The valve-controller application on QEMU's mps2-an386 Cortex-M4, for CI.
 //!
-//! Run by `firmware/qemu/run-tests.sh`:
+//! Run by `firmware/scripts/qemu-tests.sh`:
 //!
 //! ```text
 //! qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic -icount shift=0 \
