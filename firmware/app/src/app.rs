@@ -250,8 +250,9 @@ where
         }
         self.panel_failing = panel.pin_error;
 
+        // a selection read with a failed pin is not trusted: keep the motion
         let idle = self.state().is_none_or(|s| s == State::Idle);
-        if idle && self.requested != Some(panel.select) {
+        if idle && !panel.pin_error && self.requested != Some(panel.select) {
             self.select(panel.select);
         }
 

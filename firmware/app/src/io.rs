@@ -7,7 +7,8 @@
 //! - [`OperatorPanel`], implemented by [`PinPanel`] on `InputPin`s: enable
 //!   (dead-man), start, stop, reset and two motion-selection pins. A pin
 //!   that cannot be read counts as the safe value: enable released, start
-//!   and reset not pressed, stop pressed.
+//!   and reset not pressed, stop pressed; and the application does not act
+//!   on a selection read in the same tick.
 //! - [`ValveOutputs`], implemented by [`PwmValves`] on four `SetDutyCycle`
 //!   channels and a valve-power enable `OutputPin`: command −1 … +1 maps
 //!   linearly to duty 0 … max, neutral is half duty, and the enable line is

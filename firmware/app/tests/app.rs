@@ -689,3 +689,29 @@ fn an_inverted_pin_reads_a_normally_closed_contact() {
     assert!(stop.is_high().unwrap());
     stop.0.done();
 }
+
+#[test]
+fn a_selection_read_with_a_failed_pin_keeps_the_motion() {
+    let (mut app, _, r) = rig(library());
+    r.operator(false, false, false, false, 0);
+    app.tick();
+    assert_eq!(app.selected(), Some(0));
+    let mut p = r.panel.get();
+    p.select = 1;
+    p.pin_error = true;
+    r.panel.set(p);
+    app.tick();
+    assert_eq!(app.events(), [Event::PanelPinFailed]);
+    assert_eq!(
+        app.selected(),
+        Some(0),
+        "not switched on an unreliable read"
+    );
+    p.pin_error = false;
+    r.panel.set(p);
+    app.tick();
+    assert!(matches!(
+        app.events(),
+        [Event::MotionSelected { index: 1, .. }]
+    ));
+}
