@@ -24,7 +24,7 @@
 //! s·b_i ≤ 2⁶⁰.
 
 use crate::fixed::{JointPos, Pascal};
-use crate::table::{MotionTable, Segment, MAX_ORDER};
+use crate::table::{MotionTable, Segment};
 use crate::JOINT_COUNT;
 
 /// Fractional bits of the normalized parameter and of the basis values.
@@ -63,34 +63,9 @@ pub fn normalized_parameter(dp: Pascal, low: Pascal, high: Pascal, inv_span: u64
     (i64::try_from(s).unwrap_or(0).clamp(0, ONE), false)
 }
 
-/// The Bernstein basis of degree `order` at s (Q30, 0 … 2³⁰), in Q30;
-/// entries past `order` are 0. Sums to exactly 2³⁰. 32-bit values and
-/// 32×32→64 products: one `umull` per update on the Cortex-M4.
-pub fn bernstein_basis(order: usize, s: i64) -> [u32; MAX_ORDER + 1] {
-    let mut basis = [0u32; MAX_ORDER + 1];
-    match order {
-        0 => fill_basis::<1>(&mut basis, s),
-        1 => fill_basis::<2>(&mut basis, s),
-        2 => fill_basis::<3>(&mut basis, s),
-        3 => fill_basis::<4>(&mut basis, s),
-        4 => fill_basis::<5>(&mut basis, s),
-        5 => fill_basis::<6>(&mut basis, s),
-        6 => fill_basis::<7>(&mut basis, s),
-        7 => fill_basis::<8>(&mut basis, s),
-        _ => fill_basis::<9>(&mut basis, s),
-    }
-    basis
-}
-
-/// The basis of degree N − 1 into the first N entries of `out`.
-fn fill_basis<const N: usize>(out: &mut [u32; MAX_ORDER + 1], s: i64) {
-    for (o, b) in out.iter_mut().zip(basis_of::<N>(s)) {
-        *o = b;
-    }
-}
-
-/// The N values of the Bernstein basis of degree N − 1 (fixed size, so the
-/// loops unroll).
+/// The N values of the Bernstein basis of degree N − 1 at s (Q30, 0 … 2³⁰),
+/// in Q30; they sum to exactly 2³⁰. Fixed size, so the loops unroll; 32-bit
+/// values and 32×32→64 products: one `umull` per update on the Cortex-M4.
 fn basis_of<const N: usize>(s: i64) -> [u32; N] {
     let s = u32::try_from(s.clamp(0, ONE)).unwrap_or(0);
     let mut basis = [0u32; N];
@@ -174,6 +149,28 @@ fn joints_of<const N: usize>(block: &[u8], s: i64) -> [JointPos; JOINT_COUNT] {
 )]
 mod tests {
     use super::*;
+    use crate::table::MAX_ORDER;
+
+    /// The basis of degree `order` (`basis_of` dispatched like `estimate`),
+    /// padded with zeros to MAX_ORDER + 1 entries.
+    fn bernstein_basis(order: usize, s: i64) -> [u32; MAX_ORDER + 1] {
+        fn padded<const N: usize>(s: i64) -> [u32; MAX_ORDER + 1] {
+            let mut out = [0u32; MAX_ORDER + 1];
+            out[..N].copy_from_slice(&basis_of::<N>(s));
+            out
+        }
+        match order {
+            0 => padded::<1>(s),
+            1 => padded::<2>(s),
+            2 => padded::<3>(s),
+            3 => padded::<4>(s),
+            4 => padded::<5>(s),
+            5 => padded::<6>(s),
+            6 => padded::<7>(s),
+            7 => padded::<8>(s),
+            _ => padded::<9>(s),
+        }
+    }
 
     #[test]
     fn parameter_is_clamped_and_flagged() {

@@ -249,6 +249,18 @@ pub(crate) fn read_i32(bytes: &[u8], at: usize) -> Option<i32> {
     field(bytes, at).map(i32::from_le_bytes)
 }
 
+/// The text of a NUL-padded name field: the bytes before the first NUL,
+/// if they are UTF-8 and only NULs follow (the table's and the golden
+/// vectors' name fields).
+pub(crate) fn padded_name(field: &[u8]) -> Option<&str> {
+    let len = field.iter().position(|b| *b == 0).unwrap_or(field.len());
+    let (text, padding) = field.split_at(len);
+    if padding.iter().any(|b| *b != 0) {
+        return None;
+    }
+    core::str::from_utf8(text).ok()
+}
+
 /// Number of nominal rows for `samples` samples stored every `stride`.
 pub fn nominal_count(samples: u32, stride: u16) -> u32 {
     match samples.checked_sub(1) {
@@ -390,19 +402,17 @@ impl<'a> MotionTable<'a> {
             r.need(at.saturating_add(SEGMENT_HEADER_LEN))?;
             let order = r.u8(at.saturating_add(9))?;
             check(usize::from(order) <= MAX_ORDER, "segment.order")?;
+            let dp_low = Pascal(r.i32(at.saturating_add(12))?);
+            let dp_high = Pascal(r.i32(at.saturating_add(16))?);
             let seg = Segment {
                 start: r.u32(at)?,
                 end: r.u32(at.saturating_add(4))?,
                 actuator: r.u8(at.saturating_add(8))?,
                 order,
-                dp_low: Pascal(r.i32(at.saturating_add(12))?),
-                dp_high: Pascal(r.i32(at.saturating_add(16))?),
+                dp_low,
+                dp_high,
                 coefficients_at: at.saturating_add(SEGMENT_HEADER_LEN),
-                inv_span: 0,
-            };
-            let seg = Segment {
-                inv_span: inverse_span(seg.dp_low, seg.dp_high),
-                ..seg
+                inv_span: inverse_span(dp_low, dp_high),
             };
             check(r.u16(at.saturating_add(10))? == 0, "segment.reserved")?;
             segments
@@ -449,11 +459,8 @@ impl<'a> MotionTable<'a> {
         let raw_name = bytes
             .get(offset::NAME..offset::NAME.saturating_add(NAME_LEN))
             .unwrap_or(&[]);
-        let name_len = raw_name.iter().position(|b| *b == 0).unwrap_or(NAME_LEN);
-        let (name_bytes, padding) = raw_name.split_at(name_len.min(raw_name.len()));
-        check(name_len > 0, "name")?;
-        check(padding.iter().all(|b| *b == 0), "name")?;
-        let name = core::str::from_utf8(name_bytes).map_err(|_| out_of_range("name"))?;
+        let name = padded_name(raw_name).ok_or_else(|| out_of_range("name"))?;
+        check(!name.is_empty(), "name")?;
 
         let table_period_us = r.u32(offset::TABLE_PERIOD)?;
         check(

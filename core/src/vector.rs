@@ -26,13 +26,13 @@ use crate::controller::{Fault, OperatorInputs, State, Status, StepOutput};
 use crate::estimator::Estimate;
 use crate::fixed::{JointPos, Pascal, ValveCommand};
 use crate::sensor::{SensorReadings, PRESSURE_CHANNELS};
-use crate::table::{read_i16, read_i32, read_u16, read_u32, read_u8};
+use crate::table::{padded_name, read_i16, read_i32, read_u16, read_u32, read_u8};
 use crate::JOINT_COUNT;
 
 /// Magic bytes at the start of an input file.
 pub const MAGIC: [u8; 4] = *b"CGV1";
 /// Length of the motion name field (as in the table header).
-pub const NAME_LEN: usize = 32;
+pub use crate::table::NAME_LEN;
 /// Bytes of the input file header.
 pub const HEADER_LEN: usize = 44;
 /// Bytes of one input record.
@@ -92,12 +92,7 @@ pub struct VectorHeader {
 impl VectorHeader {
     /// The motion name without its NUL padding.
     pub fn name(&self) -> Result<&str, VectorError> {
-        let len = self.name.iter().position(|b| *b == 0).unwrap_or(NAME_LEN);
-        let (used, pad) = self.name.split_at(len);
-        if pad.iter().any(|b| *b != 0) {
-            return Err(VectorError::BadName);
-        }
-        core::str::from_utf8(used).map_err(|_| VectorError::BadName)
+        padded_name(&self.name).ok_or(VectorError::BadName)
     }
 
     /// A header for `name` (truncated to [`NAME_LEN`] bytes).
@@ -171,12 +166,17 @@ pub fn encode_input(readings: &SensorReadings, inputs: OperatorInputs) -> [u8; I
     for c in readings.counts {
         w.bytes(&c.to_le_bytes());
     }
-    let bits = u8::from(inputs.enable)
+    w.bytes(&[operator_bits(inputs)]);
+    out
+}
+
+/// The operator byte of an input record: bit 0 enable, 1 start, 2 stop,
+/// 3 reset.
+pub fn operator_bits(inputs: OperatorInputs) -> u8 {
+    u8::from(inputs.enable)
         | u8::from(inputs.start) << 1
         | u8::from(inputs.stop) << 2
-        | u8::from(inputs.reset) << 3;
-    w.bytes(&[bits]);
-    out
+        | u8::from(inputs.reset) << 3
 }
 
 /// Decodes an input record.

@@ -242,11 +242,7 @@ fn run() -> Result<(), Failure> {
         input.read_exact(&mut record)?;
         let (readings, op) = vector::decode_input(&record)?;
         inputs.counts.set(readings.counts);
-        let op_bits = u8::from(op.enable)
-            | u8::from(op.start) << 1
-            | u8::from(op.stop) << 2
-            | u8::from(op.reset) << 3;
-        inputs.bits.set(select_bits | op_bits);
+        inputs.bits.set(select_bits | vector::operator_bits(op));
 
         let t0 = SYST::get_current();
         let bare_output = bare.step(&readings, op);
