@@ -77,3 +77,11 @@ pub fn create_dir(path: &std::path::Path) -> Result<(), SimError> {
         message: format!("cannot create: {e}"),
     })
 }
+
+/// Reads a whole file, naming it in the error.
+pub fn read_file(path: &std::path::Path) -> Result<Vec<u8>, SimError> {
+    std::fs::read(path).map_err(|e| SimError::Io {
+        path: path.display().to_string(),
+        message: format!("cannot read: {e}"),
+    })
+}

@@ -17,12 +17,12 @@ use std::path::Path;
 use crane_core::vector::{self, VectorHeader, OUTPUT_LEN};
 use crane_core::State;
 
-use crate::error::SimError;
+use crane_motions::output::write_atomically;
+
+use crate::error::{read_file, SimError};
 use crate::params::PlantParams;
 use crate::plant::Plant;
-use crate::replay::{
-    parse_table, real_plant, replay_scenario, Mismatch, ReplayLog, Scenario, SensorFault,
-};
+use crate::replay::{real_plant, replay_scenario, Mismatch, ReplayLog, Scenario, SensorFault};
 use crate::sensors::PressureSensors;
 
 /// One recorded case.
@@ -34,9 +34,6 @@ pub struct GoldenCase {
     pub motion: &'static str,
     /// Operator and sensor events.
     pub scenario: Scenario,
-    /// Start offset from the table's initial configuration [rad, rad, rad,
-    /// m] (`None`: the real crane's default offset).
-    pub initial_offset: Option<[f64; 4]>,
 }
 
 /// The default cases: both library motions to the end; runs aborted by an
@@ -47,56 +44,40 @@ pub const CASES: [GoldenCase; 5] = [
     GoldenCase {
         name: "circle",
         motion: "circle",
-        scenario: Scenario {
-            release_enable_at: None,
-            stop_at: None,
-            sensor_fault: None,
-        },
-        initial_offset: None,
+        scenario: Scenario::NOMINAL,
     },
     GoldenCase {
         name: "parabola",
         motion: "parabola",
-        scenario: Scenario {
-            release_enable_at: None,
-            stop_at: None,
-            sensor_fault: None,
-        },
-        initial_offset: None,
+        scenario: Scenario::NOMINAL,
     },
     GoldenCase {
         name: "parabola-open-wire",
         motion: "parabola",
         scenario: Scenario {
-            release_enable_at: None,
-            stop_at: None,
             sensor_fault: Some(SensorFault {
                 channel: 3,
                 from_tick: 150,
                 counts: 0,
             }),
+            ..Scenario::NOMINAL
         },
-        initial_offset: None,
     },
     GoldenCase {
         name: "circle-dead-man",
         motion: "circle",
         scenario: Scenario {
             release_enable_at: Some(400),
-            stop_at: None,
-            sensor_fault: None,
+            ..Scenario::NOMINAL
         },
-        initial_offset: None,
     },
     GoldenCase {
         name: "parabola-stop",
         motion: "parabola",
         scenario: Scenario {
-            release_enable_at: None,
             stop_at: Some(200),
-            sensor_fault: None,
+            ..Scenario::NOMINAL
         },
-        initial_offset: None,
     },
 ];
 
@@ -120,10 +101,9 @@ pub fn record(
     scenario: &Scenario,
 ) -> Result<GoldenVector, SimError> {
     let log = replay_scenario(table_bytes, plant, sensors, initial_offset, scenario)?;
-    let table = parse_table(table_bytes)?;
     let ticks = u32::try_from(log.ticks.len())
         .map_err(|_| SimError::Invalid("too many ticks for a vector".into()))?;
-    let header = VectorHeader::new(log.name.as_str(), table.header().table_period_us, ticks);
+    let header = VectorHeader::new(log.name.as_str(), log.period_us, ticks);
     let mut input = header.encode().to_vec();
     let mut expected = Vec::with_capacity(log.ticks.len() * OUTPUT_LEN);
     for t in &log.ticks {
@@ -151,13 +131,6 @@ fn final_event(log: &ReplayLog) -> Result<String, SimError> {
     })
 }
 
-fn write(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
-    std::fs::write(path, bytes).map_err(|e| SimError::Io {
-        path: path.display().to_string(),
-        message: format!("cannot write: {e}"),
-    })
-}
-
 /// Records [`CASES`] from the tables in `library` on the real crane
 /// ([`Mismatch::REAL_CRANE`]) and writes them into `out`; returns the lines
 /// of `cases.tsv`.
@@ -173,10 +146,7 @@ pub fn write_cases(
     let mut lines = Vec::new();
     for case in CASES {
         let path = library.join(format!("{}.bin", case.motion));
-        let bytes = std::fs::read(&path).map_err(|e| SimError::Io {
-            path: path.display().to_string(),
-            message: format!("cannot read: {e}"),
-        })?;
+        let bytes = read_file(&path)?;
         let mut sensors = PressureSensors::new(
             params.sensors.range_pa,
             m.sensor_noise_pa,
@@ -190,8 +160,8 @@ pub fn write_cases(
             m.initial_offset,
             &case.scenario,
         )?;
-        write(&out.join(format!("{}.in", case.name)), &v.input)?;
-        write(&out.join(format!("{}.expected", case.name)), &v.expected)?;
+        write_atomically(&out.join(format!("{}.in", case.name)), &v.input)?;
+        write_atomically(&out.join(format!("{}.expected", case.name)), &v.expected)?;
         lines.push(format!(
             "{}\t{}\t{}\t{}",
             case.name,
@@ -202,7 +172,7 @@ pub fn write_cases(
     }
     let mut tsv = lines.join("\n");
     tsv.push('\n');
-    write(&out.join("cases.tsv"), tsv.as_bytes())?;
+    write_atomically(&out.join("cases.tsv"), tsv.as_bytes())?;
     Ok(lines)
 }
 

@@ -20,7 +20,7 @@ use clap::{Parser, Subcommand};
 use crane_motions::crane::Crane;
 use crane_motions::spec::MotionSpec;
 use crane_sim::bake::{bake, BakeSettings};
-use crane_sim::error::SimError;
+use crane_sim::error::{read_file, SimError};
 use crane_sim::experiments::{run_all, Context};
 use crane_sim::mcap_log::write_mcap;
 use crane_sim::params::PlantParams;
@@ -106,13 +106,6 @@ enum GoldenCommand {
         /// The firmware's output records.
         actual: PathBuf,
     },
-}
-
-fn read_file(path: &Path) -> Result<Vec<u8>, SimError> {
-    std::fs::read(path).map_err(|e| SimError::Io {
-        path: path.display().to_string(),
-        message: format!("cannot read: {e}"),
-    })
 }
 
 fn load_params(path: Option<&Path>) -> Result<PlantParams, SimError> {

@@ -118,7 +118,7 @@ pub struct Tick {
 }
 
 /// What the operator and the sensors do during a replay, tick by tick.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Scenario {
     /// Tick at which the operator lets go of the dead-man (never if `None`).
     pub release_enable_at: Option<usize>,
@@ -141,6 +141,13 @@ pub struct SensorFault {
 }
 
 impl Scenario {
+    /// The plain run: enable held throughout, start at tick 1, no faults.
+    pub const NOMINAL: Scenario = Scenario {
+        release_enable_at: None,
+        stop_at: None,
+        sensor_fault: None,
+    };
+
     /// The operator's inputs at tick `k`: enable held from tick 0 (until
     /// released), start pressed at tick 1.
     pub fn inputs(&self, k: usize) -> OperatorInputs {
@@ -167,6 +174,8 @@ pub struct Event {
 pub struct ReplayLog {
     /// Motion name.
     pub name: String,
+    /// Controller (and table) period [µs].
+    pub period_us: u32,
     /// Ticks.
     pub ticks: Vec<Tick>,
     /// Events (state changes and faults).
@@ -187,7 +196,7 @@ fn state_name(s: State) -> &'static str {
 
 /// Parses a motion table given as bytes (not from a file: the error names
 /// it "table").
-pub fn parse_table(bytes: &[u8]) -> Result<MotionTable<'_>, SimError> {
+fn parse_table(bytes: &[u8]) -> Result<MotionTable<'_>, SimError> {
     MotionTable::parse(bytes).map_err(|e| SimError::Table {
         path: "table".into(),
         message: e.to_string(),
@@ -208,7 +217,7 @@ pub fn replay(
         plant,
         sensors,
         initial_offset,
-        &Scenario::default(),
+        &Scenario::NOMINAL,
     )
 }
 
@@ -297,6 +306,7 @@ pub fn replay_scenario(
     }
     Ok(ReplayLog {
         name,
+        period_us: header.table_period_us,
         ticks,
         events,
         final_state: state_name(last_state).to_string(),
