@@ -110,8 +110,6 @@ const IDLE_NEUTRAL: StepOutput = StepOutput {
 /// The valve-controller application.
 pub struct App<A, P, V, L> {
     motions: &'static [Motion],
-    /// Bit i set: motion i passed its boot check.
-    valid: u32,
     controller: Option<(u8, Controller<'static>)>,
     /// Last selection acted on.
     requested: Option<u8>,
@@ -145,7 +143,6 @@ where
         let neutral_ok = valves.write(&NEUTRAL, false).is_ok();
         let mut app = App {
             motions,
-            valid: 0,
             controller: None,
             requested: None,
             adc,
@@ -163,10 +160,9 @@ where
         if !neutral_ok {
             app.push_event(Event::ValveWriteFailed);
         }
-        for (index, m) in (0u8..32).zip(motions.iter()) {
-            match m.table() {
-                Ok(_) => app.valid |= 1u32 << index,
-                Err(error) => app.push_event(Event::MotionRefused { index, error }),
+        for (index, m) in (0u8..).zip(motions.iter()) {
+            if let Err(error) = m.table() {
+                app.push_event(Event::MotionRefused { index, error });
             }
         }
         app
@@ -214,15 +210,8 @@ where
             self.push_event(Event::NoSuchMotion { index });
             return;
         };
-        if self.valid & 1u32.checked_shl(u32::from(index)).unwrap_or(0) == 0 {
-            // refused at boot (already reported); say so again for this
-            // selection
-            if let Err(error) = motion.table() {
-                self.push_event(Event::MotionRefused { index, error });
-            }
-            return;
-        }
-        // parsed again: the CRC is checked on every selection
+        // parsed again: the CRC is checked on every selection (a table
+        // refused at boot is refused here again, with its reason)
         match motion.table() {
             Err(error) => self.push_event(Event::MotionRefused { index, error }),
             Ok(table) => match Controller::new(table, motion.period_us) {

@@ -1,5 +1,6 @@
-//! Puts this binary's `memory.x` (QEMU mps2-an386 memory map) on the linker
-//! search path for cortex-m-rt's `link.x`.
+//! Build script shared by the firmware binaries (`board`, `qemu`,
+//! `no-panic`): puts the package's own `memory.x` on the linker search path
+//! for cortex-m-rt's `link.x`.
 
 use std::path::PathBuf;
 
