@@ -3,7 +3,7 @@
 //! (`cargo bench -p crane-core --features alloc --bench step`; criterion
 //! reports the time of 1000 ticks and their throughput).
 
-use crane_core::encode::{encode, SegmentSpec, TableSpec};
+use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec};
 use crane_core::{
     Controller, JointPos, MotionTable, OperatorInputs, Pascal, SensorCalibration, SensorReadings,
     ValveCommand,
@@ -31,14 +31,19 @@ fn table() -> Vec<u8> {
         deviation_ticks: 5,
         dp_allowed: [(Pascal(-30_000_000), Pascal(30_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
-        segments: vec![SegmentSpec {
+        nominal_dp: vec![[Pascal(1_000_000); 4]; samples],
+        observed_joints: crane_core::table::ALL_JOINTS,
+        filter_alpha_q16: 4_000,
+        filter2_alpha_q16: 4_000,
+        fingerprint: [0; 16],
+        estimator: EstimatorSpec::PaperBezier(vec![SegmentSpec {
             start: 0,
             end: samples as u32,
             actuator: 1,
             dp_low: Pascal(0),
             dp_high: Pascal(10_000_000),
             control_points: std::array::from_fn(|j| points(0.4 + 0.1 * j as f64)),
-        }],
+        }]),
     })
     .expect("bench table encodes")
 }

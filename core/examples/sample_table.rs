@@ -1,13 +1,16 @@
-//! Writes a small valid motion table (60 samples, two estimator segments),
+//! Writes a small valid motion table (60 samples, two Bezier estimator
+//! segments; with `--map`, a pressure-map estimator of 4 windows instead),
 //! e.g. to seed the fuzzer's corpus:
 //! `cargo run -p crane-core --features alloc --example sample_table -- FILE`.
 
-use crane_core::encode::{encode, SegmentSpec, TableSpec};
+use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec, WindowSpec};
 use crane_core::{JointPos, Pascal, SensorCalibration, ValveCommand};
 
 fn main() -> std::process::ExitCode {
-    let Some(path) = std::env::args().nth(1) else {
-        eprintln!("usage: sample_table FILE");
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let map = args.iter().any(|a| a == "--map");
+    let Some(path) = args.iter().find(|a| *a != "--map").cloned() else {
+        eprintln!("usage: sample_table [--map] FILE");
         return std::process::ExitCode::FAILURE;
     };
     let samples = 60usize;
@@ -36,24 +39,32 @@ fn main() -> std::process::ExitCode {
         deviation_ticks: 5,
         dp_allowed: [(Pascal(-25_000_000), Pascal(25_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
-        segments: vec![
-            SegmentSpec {
-                start: 0,
-                end: 30,
-                actuator: 1,
-                dp_low: Pascal(-1_000_000),
-                dp_high: Pascal(4_000_000),
-                control_points: std::array::from_fn(|_| line(0.0, 0.15)),
-            },
-            SegmentSpec {
-                start: 30,
-                end: 60,
-                actuator: 2,
-                dp_low: Pascal(0),
-                dp_high: Pascal(3_000_000),
-                control_points: std::array::from_fn(|_| line(0.15, 0.3)),
-            },
-        ],
+        nominal_dp: (0..(samples - 1) / 4 + 1)
+            .map(|r| [Pascal(100_000 * r as i32); 4])
+            .collect(),
+        observed_joints: 0b1110,
+        filter_alpha_q16: 4_000,
+        filter2_alpha_q16: 4_000,
+        fingerprint: *b"sample-table-fp!",
+        estimator: if map {
+            EstimatorSpec::PressureMap {
+                window_samples: 20,
+                windows: (0..4)
+                    .map(|w| WindowSpec {
+                        bias: [JointPos(0), JointPos(100 * w), JointPos(-50), JointPos(7)],
+                        gains: [
+                            [0; 4],
+                            [1_000_000, -200_000, 0, 0],
+                            [0, 5_000_000, 0, 0],
+                            [0, 0, 0, 9_000_000],
+                        ],
+                        domain: [(Pascal(-2_000_000), Pascal(2_000_000)); 4],
+                    })
+                    .collect(),
+            }
+        } else {
+            EstimatorSpec::PaperBezier(segments(line))
+        },
     };
     match encode(&spec)
         .map_err(|e| e.to_string())
@@ -65,4 +76,26 @@ fn main() -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// Two Bezier segments on the inner- and outer-boom ΔP.
+fn segments(line: impl Fn(f64, f64) -> Vec<JointPos>) -> Vec<SegmentSpec> {
+    vec![
+        SegmentSpec {
+            start: 0,
+            end: 30,
+            actuator: 1,
+            dp_low: Pascal(-1_000_000),
+            dp_high: Pascal(4_000_000),
+            control_points: std::array::from_fn(|_| line(0.0, 0.15)),
+        },
+        SegmentSpec {
+            start: 30,
+            end: 60,
+            actuator: 2,
+            dp_low: Pascal(0),
+            dp_high: Pascal(3_000_000),
+            control_points: std::array::from_fn(|_| line(0.15, 0.3)),
+        },
+    ]
 }

@@ -16,10 +16,10 @@
 //! Only integer arithmetic, all of it checked or saturating: the same table
 //! and inputs give the same outputs, bit for bit, on every target.
 
-use crate::estimator::{estimate, Estimate};
+use crate::estimator::{estimate, estimate_map, DpFilter, Estimate};
 use crate::fixed::{JointPos, Pascal, ValveCommand};
 use crate::sensor::SensorReadings;
-use crate::table::{MotionTable, PERIOD_RANGE_US};
+use crate::table::{EstimatorKind, MotionTable, PERIOD_RANGE_US};
 use crate::JOINT_COUNT;
 
 /// Operator inputs of one tick.
@@ -107,7 +107,8 @@ pub struct Status {
     pub state: State,
     /// Table sample of this tick (0 when not running).
     pub sample: u32,
-    /// Joint estimate, when a segment covers the sample.
+    /// Joint estimate, when the table's estimator covers the sample (with
+    /// per-joint flags: out of the fitted domain, not observed).
     pub estimate: Option<Estimate>,
     /// The active fault: the abort reason, or a sensor fault that keeps the
     /// controller from arming.
@@ -167,6 +168,7 @@ pub struct Controller<'a> {
     tick: u32,
     deviation_ticks: u16,
     start_was_pressed: bool,
+    filter: DpFilter,
 }
 
 const NEUTRAL: [ValveCommand; JOINT_COUNT] = [ValveCommand::NEUTRAL; JOINT_COUNT];
@@ -192,6 +194,7 @@ impl<'a> Controller<'a> {
             tick: 0,
             deviation_ticks: 0,
             start_was_pressed: true,
+            filter: DpFilter::new(),
         })
     }
 
@@ -208,6 +211,13 @@ impl<'a> Controller<'a> {
     /// Control period [µs].
     pub fn period_us(&self) -> u32 {
         self.period_us
+    }
+
+    /// The filtered ΔP per actuator after the last tick (the pressure map's
+    /// input): the rest average while not running, the two-stage low-pass
+    /// while running ([`DpFilter`]).
+    pub fn filtered_dp(&self) -> [Pascal; JOINT_COUNT] {
+        self.filter.output()
     }
 
     /// Sample index and interpolation weight (numerator over the table
@@ -257,16 +267,21 @@ impl<'a> Controller<'a> {
         out
     }
 
-    /// Nominal joint positions at `sample` plus `rem`/table_period,
-    /// interpolated between the stored (sub-rate) rows with a Q16 weight
-    /// (32-bit divisions only: one hardware `udiv` each on the Cortex-M4).
-    fn nominal(&self, sample: u32, rem: u32) -> [JointPos; JOINT_COUNT] {
+    /// Rows of the table (every `nominal_stride` samples) interpolated at
+    /// `sample` plus `rem`/table_period with a Q16 weight (32-bit divisions
+    /// only: one hardware `udiv` each on the Cortex-M4).
+    fn interpolate_rows(
+        &self,
+        sample: u32,
+        rem: u32,
+        row: impl Fn(u32) -> [i32; JOINT_COUNT],
+    ) -> [i32; JOINT_COUNT] {
         let h = self.table.header();
         let stride = u32::from(h.nominal_stride.max(1));
         let period = h.table_period_us.max(1);
-        let row = sample.checked_div(stride).unwrap_or(0);
+        let index = sample.checked_div(stride).unwrap_or(0);
         let within = sample.checked_rem(stride).unwrap_or(0);
-        let a = self.table.nominal_row(row);
+        let a = row(index);
         if within == 0 && rem == 0 {
             return a;
         }
@@ -274,24 +289,57 @@ impl<'a> Controller<'a> {
         let fraction_q12 = rem.wrapping_shl(12).checked_div(period).unwrap_or(0);
         let position_q16 = within.wrapping_shl(16) | fraction_q12.wrapping_shl(4);
         let weight = i64::from(position_q16.checked_div(stride).unwrap_or(0));
-        let b = self.table.nominal_row(row.saturating_add(1));
-        let mut out = [JointPos(0); JOINT_COUNT];
+        let b = row(index.saturating_add(1));
+        let mut out = [0; JOINT_COUNT];
         for ((slot, a), b) in out.iter_mut().zip(a).zip(b) {
-            // |b − a| ≤ 2^23 and weight < 2^16: the product is below 2^39
-            let step = i64::from(b.0)
-                .wrapping_sub(i64::from(a.0))
+            // |b − a| ≤ 2^27 (positions 2^23, nominal ΔP 2^27) and
+            // weight < 2^16: the product is below 2^43
+            let step = i64::from(b)
+                .wrapping_sub(i64::from(a))
                 .wrapping_mul(weight)
                 .wrapping_add(1 << 15)
                 >> 16;
-            *slot = JointPos(i32::try_from(i64::from(a.0).saturating_add(step)).unwrap_or(a.0));
+            *slot = i32::try_from(i64::from(a).saturating_add(step)).unwrap_or(a);
         }
         out
     }
 
-    fn estimate_at(&self, sample: u32, dp: &[Pascal; JOINT_COUNT]) -> Option<Estimate> {
-        self.table
-            .segment_at(sample)
-            .map(|s| estimate(&self.table, s, dp))
+    /// Nominal joint positions at `sample` plus `rem`/table_period.
+    fn nominal(&self, sample: u32, rem: u32) -> [JointPos; JOINT_COUNT] {
+        self.interpolate_rows(sample, rem, |r| self.table.nominal_row(r).map(|p| p.0))
+            .map(JointPos)
+    }
+
+    /// The estimate at `sample` plus `rem` from the raw ΔP `dp` (Bezier
+    /// kind) or the filtered ΔP (pressure map), with the nominal positions
+    /// there.
+    fn estimate_at(
+        &self,
+        sample: u32,
+        rem: u32,
+        dp: &[Pascal; JOINT_COUNT],
+        nominal: &[JointPos; JOINT_COUNT],
+    ) -> Option<Estimate> {
+        let h = self.table.header();
+        match h.estimator {
+            EstimatorKind::PaperBezier => self
+                .table
+                .segment_at(sample)
+                .map(|s| estimate(&self.table, s, dp, nominal)),
+            EstimatorKind::PressureMap => {
+                let nominal_dp = self
+                    .interpolate_rows(sample, rem, |r| self.table.nominal_dp_row(r).map(|p| p.0))
+                    .map(Pascal);
+                let window = self.table.window_bytes(self.table.window_index(sample));
+                Some(estimate_map(
+                    window,
+                    h.observed_joints,
+                    nominal,
+                    &nominal_dp,
+                    &self.filter.output(),
+                ))
+            }
+        }
     }
 
     fn abort(&mut self, fault: Fault) {
@@ -326,6 +374,15 @@ impl<'a> Controller<'a> {
             .first_invalid(sensors)
             .map(|(channel, counts)| Fault::SensorOutOfRange { channel, counts });
         let dp = calibration.differential_pressures(sensors);
+        if sensor_fault.is_none() {
+            let h = self.table.header();
+            if self.state == State::Running {
+                self.filter
+                    .update_moving(&dp, h.filter_alpha_q16, h.filter2_alpha_q16);
+            } else {
+                self.filter.update_rest(&dp);
+            }
+        }
         let start_edge = inputs.start && !self.start_was_pressed;
         self.start_was_pressed = inputs.start;
         let mut valves = NEUTRAL;
@@ -389,7 +446,7 @@ impl<'a> Controller<'a> {
             }
         }
         if matches!(self.state, State::Idle | State::Armed) {
-            shown_estimate = self.estimate_at(0, &dp);
+            shown_estimate = self.estimate_at(0, 0, &dp, &self.table.header().initial);
         }
         StepOutput {
             valves,
@@ -402,15 +459,17 @@ impl<'a> Controller<'a> {
         }
     }
 
-    /// The fault that refuses a start, if any: the estimate at sample 0 out
-    /// of the start tolerance (no check when no segment covers sample 0).
+    /// The fault that refuses a start, if any: the estimate at sample 0 of
+    /// an observed joint out of the start tolerance (no check when the
+    /// estimator does not cover sample 0).
     fn start_check(&self, dp: &[Pascal; JOINT_COUNT]) -> Option<Fault> {
-        let est = self.estimate_at(0, dp)?;
         let h = self.table.header();
+        let est = self.estimate_at(0, 0, dp, &h.initial)?;
         est.joints
             .iter()
             .zip(h.initial.iter().zip(&h.start_tolerance))
             .zip(0u8..)
+            .filter(|(_, joint)| est.unobserved & (1 << joint) == 0)
             .find_map(|((e, (q0, tol)), joint)| {
                 let deviation = e.abs_diff(*q0);
                 (deviation > tol.0.unsigned_abs())
@@ -432,16 +491,17 @@ impl<'a> Controller<'a> {
                 return Err(Fault::PressureOutOfRange { actuator, dp: *d });
             }
         }
-        let Some(est) = self.estimate_at(sample, dp) else {
+        let nominal = self.nominal(sample, rem);
+        let Some(est) = self.estimate_at(sample, rem, dp, &nominal) else {
             self.deviation_ticks = 0;
             return Ok(None);
         };
-        let nominal = self.nominal(sample, rem);
         let worst = est
             .joints
             .iter()
             .zip(nominal.iter().zip(&h.max_deviation))
             .zip(0u8..)
+            .filter(|(_, joint)| est.unobserved & (1 << joint) == 0)
             .filter_map(|((e, (n, limit)), joint)| {
                 let deviation = e.abs_diff(*n);
                 (deviation > limit.0.unsigned_abs()).then_some((joint, deviation))

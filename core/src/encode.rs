@@ -1,5 +1,5 @@
 //! The table encoder (feature `alloc`): an owned [`TableSpec`] to the bytes
-//! of format version 1. The host tools (baking in `crane-sim`, tests) use it;
+//! of format version 2. The host tools (baking in `crane-sim`, tests) use it;
 //! the result is re-parsed before it is returned, so an encoded table is
 //! always one [`MotionTable::parse`] accepts.
 
@@ -11,8 +11,9 @@ use alloc::vec::Vec;
 use crate::fixed::{JointPos, Pascal, ValveCommand};
 use crate::sensor::{SensorCalibration, PRESSURE_CHANNELS};
 use crate::table::{
-    nominal_count, offset, MotionTable, TableError, CRC32, FORMAT_VERSION, HEADER_LEN, MAGIC,
-    MAX_ORDER, MAX_SEGMENTS, NAME_LEN,
+    nominal_count, offset, window_count, EstimatorKind, MotionTable, TableError, CRC32,
+    FINGERPRINT_LEN, FORMAT_VERSION, HEADER_LEN, MAGIC, MAX_ORDER, MAX_SEGMENTS, MAX_WINDOWS,
+    NAME_LEN,
 };
 use crate::JOINT_COUNT;
 
@@ -33,6 +34,31 @@ pub struct SegmentSpec {
     pub control_points: [Vec<JointPos>; JOINT_COUNT],
 }
 
+/// One pressure-map window to encode (FORMAT.md, "Pressure map").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct WindowSpec {
+    /// b_j: deviation of joint j at nominal pressures.
+    pub bias: [JointPos; JOINT_COUNT],
+    /// K_ja, joint-major, raw: round(K·2⁴⁸) for K in rad/Pa (m/Pa for q4).
+    pub gains: [[i32; JOINT_COUNT]; JOINT_COUNT],
+    /// Domain of ΔP_f − ΔP_nom per actuator: [low, high] [Pa].
+    pub domain: [(Pascal, Pascal); JOINT_COUNT],
+}
+
+/// The estimator of a table.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EstimatorSpec {
+    /// Paper Section VI: Bezier segments in one actuator's raw ΔP.
+    PaperBezier(Vec<SegmentSpec>),
+    /// Calibrated pressure map on the filtered ΔPs.
+    PressureMap {
+        /// Samples per window after the rest window (≥ 1).
+        window_samples: u16,
+        /// The rest window (sample 0) and then one per `window_samples`.
+        windows: Vec<WindowSpec>,
+    },
+}
+
 /// Everything a table holds, owned.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TableSpec {
@@ -46,6 +72,8 @@ pub struct TableSpec {
     pub nominal_stride: u16,
     /// Nominal positions at samples 0, stride, 2·stride, … ≤ last.
     pub nominal: Vec<[JointPos; JOINT_COUNT]>,
+    /// Nominal filtered ΔP per actuator at the same rows [Pa].
+    pub nominal_dp: Vec<[Pascal; JOINT_COUNT]>,
     /// Nominal configuration at sample 0.
     pub initial: [JointPos; JOINT_COUNT],
     /// Start tolerance per joint.
@@ -58,8 +86,26 @@ pub struct TableSpec {
     pub dp_allowed: [(Pascal, Pascal); JOINT_COUNT],
     /// Pressure sensor calibration.
     pub sensor: SensorCalibration,
-    /// Estimator segments, in sample order.
-    pub segments: Vec<SegmentSpec>,
+    /// The estimator.
+    pub estimator: EstimatorSpec,
+    /// Bit j: the pressures carry information on joint j.
+    pub observed_joints: u8,
+    /// ΔP low-pass weight of the first stage, α₁·2¹⁶ (1 … 65535).
+    pub filter_alpha_q16: u16,
+    /// ΔP low-pass weight of the second stage, α₂·2¹⁶ (1 … 65535).
+    pub filter2_alpha_q16: u16,
+    /// Provenance fingerprint (first 16 bytes of a SHA-256; zeros: unknown).
+    pub fingerprint: [u8; FINGERPRINT_LEN],
+}
+
+impl TableSpec {
+    /// The Bezier segments (empty for a pressure map).
+    pub fn segments(&self) -> &[SegmentSpec] {
+        match &self.estimator {
+            EstimatorSpec::PaperBezier(segments) => segments,
+            EstimatorSpec::PressureMap { .. } => &[],
+        }
+    }
 }
 
 /// Why a spec could not be encoded.
@@ -76,6 +122,14 @@ pub enum EncodeError {
     },
     /// More than 16 segments.
     TooManySegments,
+    /// The pressure map does not have one window per the window count the
+    /// sample count implies, or more than [`MAX_WINDOWS`].
+    Windows {
+        /// Windows needed.
+        expected: usize,
+        /// Windows given.
+        actual: usize,
+    },
     /// A segment's joints have different numbers of control points, or more
     /// than 9 (order 8), or none.
     ControlPoints {
@@ -96,6 +150,10 @@ impl core::fmt::Display for EncodeError {
                 write!(f, "{actual} nominal rows given, {expected} needed")
             }
             EncodeError::TooManySegments => write!(f, "more than {MAX_SEGMENTS} estimator segments"),
+            EncodeError::Windows { expected, actual } => write!(
+                f,
+                "{actual} pressure-map windows given, {expected} needed (at most {MAX_WINDOWS})"
+            ),
             EncodeError::ControlPoints { segment } => write!(
                 f,
                 "estimator segment {segment}: every joint needs the same number of control points, 1 to {}",
@@ -137,20 +195,45 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
             actual: spec.nominal.len(),
         });
     }
-    if spec.segments.len() > MAX_SEGMENTS {
-        return Err(EncodeError::TooManySegments);
+    if spec.nominal_dp.len() != rows {
+        return Err(EncodeError::NominalRows {
+            expected: rows,
+            actual: spec.nominal_dp.len(),
+        });
     }
-    let mut orders = Vec::with_capacity(spec.segments.len());
-    for (k, seg) in spec.segments.iter().enumerate() {
-        let n = seg.control_points[0].len();
-        if n == 0 || n > MAX_ORDER + 1 || seg.control_points.iter().any(|c| c.len() != n) {
-            return Err(EncodeError::ControlPoints { segment: k });
+    let mut orders = Vec::new();
+    let (kind, count, window_samples) = match &spec.estimator {
+        EstimatorSpec::PaperBezier(segments) => {
+            if segments.len() > MAX_SEGMENTS {
+                return Err(EncodeError::TooManySegments);
+            }
+            for (k, seg) in segments.iter().enumerate() {
+                let n = seg.control_points[0].len();
+                if n == 0 || n > MAX_ORDER + 1 || seg.control_points.iter().any(|c| c.len() != n) {
+                    return Err(EncodeError::ControlPoints { segment: k });
+                }
+                orders.push(
+                    u8::try_from(n.saturating_sub(1))
+                        .map_err(|_| EncodeError::ControlPoints { segment: k })?,
+                );
+            }
+            (EstimatorKind::PaperBezier, segments.len(), 0u16)
         }
-        orders.push(
-            u8::try_from(n.saturating_sub(1))
-                .map_err(|_| EncodeError::ControlPoints { segment: k })?,
-        );
-    }
+        EstimatorSpec::PressureMap {
+            window_samples,
+            windows,
+        } => {
+            let expected = usize::try_from(window_count(samples, *window_samples))
+                .map_err(|_| EncodeError::TooManySamples)?;
+            if windows.len() != expected || expected > MAX_WINDOWS || *window_samples == 0 {
+                return Err(EncodeError::Windows {
+                    expected,
+                    actual: windows.len(),
+                });
+            }
+            (EstimatorKind::PressureMap, windows.len(), *window_samples)
+        }
+    };
 
     let mut bytes = alloc::vec![0u8; HEADER_LEN];
     put(&mut bytes, 0, &MAGIC);
@@ -172,11 +255,29 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
         offset::JOINT_COUNT,
         &[4, 4, u8::try_from(PRESSURE_CHANNELS).unwrap_or(0)],
     );
+    put(&mut bytes, offset::ESTIMATOR_KIND, &[kind.code()]);
     put(
         &mut bytes,
-        offset::SEGMENT_COUNT,
-        &[u8::try_from(spec.segments.len()).unwrap_or(u8::MAX)],
+        offset::ESTIMATOR_COUNT,
+        &u16::try_from(count).unwrap_or(u16::MAX).to_le_bytes(),
     );
+    put(
+        &mut bytes,
+        offset::WINDOW_SAMPLES,
+        &window_samples.to_le_bytes(),
+    );
+    put(&mut bytes, offset::OBSERVED_JOINTS, &[spec.observed_joints]);
+    put(
+        &mut bytes,
+        offset::FILTER_ALPHA,
+        &spec.filter_alpha_q16.to_le_bytes(),
+    );
+    put(
+        &mut bytes,
+        offset::FILTER2_ALPHA,
+        &spec.filter2_alpha_q16.to_le_bytes(),
+    );
+    put(&mut bytes, offset::FINGERPRINT, &spec.fingerprint);
     put(
         &mut bytes,
         offset::VALVE_FULL_SCALE,
@@ -250,10 +351,27 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
             bytes.extend_from_slice(&v.0.to_le_bytes());
         }
     }
-    for (seg, order) in spec.segments.iter().zip(orders) {
+    for row in &spec.nominal_dp {
+        for v in row {
+            bytes.extend_from_slice(&v.0.to_le_bytes());
+        }
+    }
+    match &spec.estimator {
+        EstimatorSpec::PaperBezier(segments) => encode_segments(&mut bytes, segments, &orders),
+        EstimatorSpec::PressureMap { windows, .. } => encode_windows(&mut bytes, windows),
+    }
+    bytes.extend_from_slice(&[0; 4]);
+    fix_crc(&mut bytes);
+    MotionTable::parse(&bytes).map_err(EncodeError::Invalid)?;
+    Ok(bytes)
+}
+
+/// Appends the Bezier segments (kind 1) in the order of FORMAT.md.
+fn encode_segments(bytes: &mut Vec<u8>, segments: &[SegmentSpec], orders: &[u8]) {
+    for (seg, order) in segments.iter().zip(orders) {
         bytes.extend_from_slice(&seg.start.to_le_bytes());
         bytes.extend_from_slice(&seg.end.to_le_bytes());
-        bytes.extend_from_slice(&[seg.actuator, order, 0, 0]);
+        bytes.extend_from_slice(&[seg.actuator, *order, 0, 0]);
         bytes.extend_from_slice(&seg.dp_low.0.to_le_bytes());
         bytes.extend_from_slice(&seg.dp_high.0.to_le_bytes());
         for joint in &seg.control_points {
@@ -262,8 +380,23 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
             }
         }
     }
-    bytes.extend_from_slice(&[0; 4]);
-    fix_crc(&mut bytes);
-    MotionTable::parse(&bytes).map_err(EncodeError::Invalid)?;
-    Ok(bytes)
+}
+
+/// Appends the pressure-map windows (kind 2) in the order of FORMAT.md:
+/// biases, gains joint-major, domain lows, domain highs.
+fn encode_windows(bytes: &mut Vec<u8>, windows: &[WindowSpec]) {
+    for w in windows {
+        for b in w.bias {
+            bytes.extend_from_slice(&b.0.to_le_bytes());
+        }
+        for g in w.gains.iter().flatten() {
+            bytes.extend_from_slice(&g.to_le_bytes());
+        }
+        for (lo, _) in w.domain {
+            bytes.extend_from_slice(&lo.0.to_le_bytes());
+        }
+        for (_, hi) in w.domain {
+            bytes.extend_from_slice(&hi.0.to_le_bytes());
+        }
+    }
 }

@@ -1,10 +1,21 @@
-//! Joint positions from differential pressure (paper Section VI): along a
-//! known motion, each joint is a Bezier polynomial (eq. 15) of the normalized
-//! ΔP of one actuator; the table may hold several segments, each valid for a
-//! window of samples, so that a ΔP that is not monotonic over the whole
-//! motion can be used piecewise.
+//! Joint positions from differential pressure, two kinds (FORMAT.md,
+//! "Estimators"):
 //!
-//! Fixed-point scheme (bound derived in FORMAT.md, "Estimator accuracy"):
+//! - **paper Bezier** (paper Section VI): along a known motion, each joint is
+//!   a Bezier polynomial (eq. 15) of the normalized raw ΔP of one actuator;
+//!   the table may hold several segments, each valid for a window of
+//!   samples, so that a ΔP that is not monotonic over the whole motion can be
+//!   used piecewise;
+//! - **pressure map**: every actuator's ΔP is low-pass filtered
+//!   ([`DpFilter`]), and per time window the deviation of the joints from
+//!   their nominal positions is an affine function of the deviation of the
+//!   filtered ΔPs from their nominal values, q̂ = q_nom(t) + b_w +
+//!   K_w·(ΔP_f − ΔP_nom(t)), calibrated by the bake on the crane itself.
+//!
+//! Either way, a joint the table marks as not observed gets its nominal
+//! position, flagged, never a number that pretends to be a measurement.
+//!
+//! Fixed-point scheme of the Bezier kind (bound derived in FORMAT.md):
 //! - parameter s = (ΔP − ΔP_low)/(ΔP_high − ΔP_low) clamped to [0, 1], in
 //!   Q30 (floor division; error < 2⁻³⁰);
 //! - the Bernstein basis b_i = C(N,i)(1−s)^(N−i)s^i in Q30, built once per
@@ -24,7 +35,7 @@
 //! s·b_i ≤ 2⁶⁰.
 
 use crate::fixed::{JointPos, Pascal};
-use crate::table::{MotionTable, Segment};
+use crate::table::{MotionTable, Segment, WINDOW_LEN};
 use crate::JOINT_COUNT;
 
 /// Fractional bits of the normalized parameter and of the basis values.
@@ -38,8 +49,187 @@ const HALF: i64 = 1 << (PARAM_BITS - 1);
 pub struct Estimate {
     /// Estimated positions.
     pub joints: [JointPos; JOINT_COUNT],
-    /// ΔP was outside the segment's domain and was clamped to it.
-    pub clamped: bool,
+    /// Bit j set: an input of joint j's estimate was outside the domain the
+    /// estimator was fitted on and was clamped to it (the value is then a
+    /// bound, not a measurement).
+    pub out_of_domain: u8,
+    /// Bit j set: the pressures carry no information on joint j (the table
+    /// says so); its value is the nominal position.
+    pub unobserved: u8,
+}
+
+impl Estimate {
+    /// Whether joint `j`'s value is a measurement inside the fitted domain.
+    pub fn is_measured(&self, j: usize) -> bool {
+        let bit = 1u8.checked_shl(u32::try_from(j).unwrap_or(8)).unwrap_or(0);
+        bit != 0 && (self.out_of_domain | self.unobserved) & bit == 0
+    }
+}
+
+/// Fractional bits of the ΔP filter state.
+pub const FILTER_BITS: u32 = 8;
+
+/// Most rest readings the rest average weighs equally (2.56 s at 100 Hz);
+/// beyond, it becomes an exponential average with that horizon.
+pub const REST_AVERAGE_MAX: u32 = 256;
+
+/// The ΔP filter of the pressure map, per actuator, in fixed point (state
+/// in Pa·2⁸, i64):
+///
+/// - **at rest** (every tick the controller is not running, valves
+///   neutral): the running mean of the readings since the crane came to
+///   rest, y ← y + ⌊(x − y)/n⌋ for the n-th reading (n ≤
+///   [`REST_AVERAGE_MAX`], then a fixed 1/256 weight), both stages equal:
+///   a static ΔP measured with the noise averaged down by √n;
+/// - **moving**: two first-order stages, y₁ ← y₁ + ⌊α₁(x − y₁)⌋,
+///   y₂ ← y₂ + ⌊α₂(y₁ − y₂)⌋ (α in Q16), started from the rest average.
+///
+/// Each stage stays within 2⁻⁸/α Pa of its exact recursion (floor of each
+/// update). Magnitudes: |x|, |y| < 2³¹·2⁸ = 2³⁹, so α·(x − y) < 2¹⁶·2⁴⁰.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct DpFilter {
+    first: [i64; JOINT_COUNT],
+    second: [i64; JOINT_COUNT],
+    rest_count: u32,
+}
+
+/// y + ⌊w·(x − y)/2¹⁶⌋ (w ≤ 2¹⁶).
+fn toward(y: i64, x: i64, weight_q16: u32) -> i64 {
+    y.wrapping_add(x.wrapping_sub(y).wrapping_mul(i64::from(weight_q16)) >> 16)
+}
+
+impl DpFilter {
+    /// A filter that has seen no reading yet.
+    pub const fn new() -> DpFilter {
+        DpFilter {
+            first: [0; JOINT_COUNT],
+            second: [0; JOINT_COUNT],
+            rest_count: 0,
+        }
+    }
+
+    /// Feeds one reading taken with the crane at rest (valves neutral).
+    pub fn update_rest(&mut self, dp: &[Pascal; JOINT_COUNT]) {
+        self.rest_count = self.rest_count.saturating_add(1).min(REST_AVERAGE_MAX);
+        // 2^16/n: the n-th reading gets weight 1/n (n = 1 replaces the state)
+        let weight = (1u32 << 16).checked_div(self.rest_count).unwrap_or(0);
+        for ((y1, y2), x) in self.first.iter_mut().zip(self.second.iter_mut()).zip(dp) {
+            let x = i64::from(x.0).wrapping_shl(FILTER_BITS);
+            *y1 = toward(*y1, x, weight);
+            *y2 = *y1;
+        }
+    }
+
+    /// Feeds one reading taken while the crane moves, with stage weights
+    /// `alpha1_q16`, `alpha2_q16` (/2¹⁶). The stages start from the rest
+    /// average: the controller always has one (it arms only on valid
+    /// readings, each of which updates it).
+    pub fn update_moving(&mut self, dp: &[Pascal; JOINT_COUNT], alpha1_q16: u16, alpha2_q16: u16) {
+        self.rest_count = 0;
+        for ((y1, y2), x) in self.first.iter_mut().zip(self.second.iter_mut()).zip(dp) {
+            let x = i64::from(x.0).wrapping_shl(FILTER_BITS);
+            *y1 = toward(*y1, x, u32::from(alpha1_q16));
+            *y2 = toward(*y2, *y1, u32::from(alpha2_q16));
+        }
+    }
+
+    /// Readings averaged in the current rest period (0 while moving).
+    pub fn rest_count(&self) -> u32 {
+        self.rest_count
+    }
+
+    /// The filtered ΔP (second stage), rounded to the nearest pascal.
+    pub fn output(&self) -> [Pascal; JOINT_COUNT] {
+        self.second.map(|y| {
+            let v = y.wrapping_add(1 << (FILTER_BITS - 1)) >> FILTER_BITS;
+            Pascal(i32::try_from(v).unwrap_or(if v < 0 { i32::MIN } else { i32::MAX }))
+        })
+    }
+}
+
+/// Bits by which a pressure-map gain is scaled beyond Q16: a gain of
+/// K rad/Pa (or m/Pa) is stored as round(K·2⁴⁸).
+pub const GAIN_BITS: u32 = 32;
+
+/// Evaluates a pressure-map window (the [`WINDOW_LEN`] bytes of
+/// [`MotionTable::window_bytes`]): per observed joint j,
+/// q̂_j = q_nom,j + round((b_j·2³² + Σ_a K_ja·clamp(x_a)) / 2³²) with
+/// x_a = ΔP_f,a − ΔP_nom,a clamped to the window's domain [lo_a, hi_a].
+/// Joints outside `observed` (bit mask) get `nominal`, flagged unobserved.
+/// Magnitudes: |clamp(x)| ≤ 2²⁶ (parser), |K| < 2³¹, |b| ≤ 2²²: the sum
+/// stays below 2⁶⁰, exact in i64.
+pub fn estimate_map(
+    window: &[u8],
+    observed: u8,
+    nominal: &[JointPos; JOINT_COUNT],
+    nominal_dp: &[Pascal; JOINT_COUNT],
+    filtered_dp: &[Pascal; JOINT_COUNT],
+) -> Estimate {
+    let mut words = [0i32; WINDOW_LEN / 4];
+    for (w, c) in words.iter_mut().zip(window.chunks_exact(4)) {
+        *w = c.try_into().map_or(0, i32::from_le_bytes);
+    }
+    // layout (FORMAT.md): 4 biases, 16 gains joint-major, 4 lows, 4 highs
+    let (bias, rest) = words
+        .split_first_chunk::<JOINT_COUNT>()
+        .unwrap_or((&[0; 4], &[]));
+    let (gains, rest) = rest
+        .split_first_chunk::<{ JOINT_COUNT * JOINT_COUNT }>()
+        .unwrap_or((&[0; 16], &[]));
+    let (lows, highs) = rest
+        .split_first_chunk::<JOINT_COUNT>()
+        .unwrap_or((&[0; 4], &[]));
+    let mut x = [0i64; JOINT_COUNT];
+    let mut clamped_actuators = 0u8;
+    for (a, ((((slot, f), n), lo), hi)) in x
+        .iter_mut()
+        .zip(filtered_dp)
+        .zip(nominal_dp)
+        .zip(lows)
+        .zip(highs)
+        .enumerate()
+    {
+        let (lo, hi) = (i64::from(*lo), i64::from(*hi));
+        let raw = i64::from(f.0).wrapping_sub(i64::from(n.0));
+        if raw < lo || raw > hi {
+            clamped_actuators |= 1 << a;
+        }
+        *slot = raw.max(lo).min(hi);
+    }
+    let mut joints = *nominal;
+    let (mut out_of_domain, mut unobserved) = (0u8, 0u8);
+    let valid = window.len() == WINDOW_LEN;
+    for (j, ((q, b), k_row)) in joints
+        .iter_mut()
+        .zip(bias)
+        .zip(gains.chunks_exact(JOINT_COUNT))
+        .enumerate()
+    {
+        if !valid || observed & (1 << j) == 0 {
+            unobserved |= 1 << j;
+            continue;
+        }
+        let mut acc = i64::from(*b) << GAIN_BITS;
+        let mut uses = 0u8;
+        for (a, (k, xa)) in k_row.iter().zip(&x).enumerate() {
+            if *k != 0 {
+                uses |= 1 << a;
+            }
+            acc = acc.wrapping_add(i64::from(*k).wrapping_mul(*xa));
+        }
+        if uses & clamped_actuators != 0 {
+            out_of_domain |= 1 << j;
+        }
+        let deviation = acc.wrapping_add(1 << (GAIN_BITS - 1)) >> GAIN_BITS;
+        let v = i64::from(q.0).wrapping_add(deviation);
+        *q = JointPos(i32::try_from(v).unwrap_or(q.0));
+    }
+    Estimate {
+        joints,
+        out_of_domain,
+        unobserved,
+    }
 }
 
 /// s = (ΔP − low)/(high − low) in Q30, clamped to [0, 1]; `true` when it
@@ -88,11 +278,13 @@ fn basis_of<const N: usize>(s: i64) -> [u32; N] {
 
 const HALF_U64: u64 = 1 << (PARAM_BITS - 1);
 
-/// Evaluates `segment` of `table` at the actuators' differential pressures.
+/// Evaluates `segment` of `table` (estimator kind 1) at the actuators' raw
+/// differential pressures; joints the table does not observe get `nominal`.
 pub fn estimate(
     table: &MotionTable<'_>,
     segment: &Segment,
     dp: &[Pascal; JOINT_COUNT],
+    nominal: &[JointPos; JOINT_COUNT],
 ) -> Estimate {
     let x = dp
         .get(usize::from(segment.actuator))
@@ -111,7 +303,18 @@ pub fn estimate(
         7 => joints_of::<8>(block, s),
         _ => joints_of::<9>(block, s),
     };
-    Estimate { joints, clamped }
+    let observed = table.header().observed_joints;
+    let mut out = Estimate {
+        joints,
+        out_of_domain: if clamped { observed } else { 0 },
+        unobserved: !observed & crate::table::ALL_JOINTS,
+    };
+    for (j, (q, n)) in out.joints.iter_mut().zip(nominal).enumerate() {
+        if observed & (1 << j) == 0 {
+            *q = *n;
+        }
+    }
+    out
 }
 
 /// The joints of a segment with N control points per joint (`block`: the

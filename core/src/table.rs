@@ -1,5 +1,7 @@
-//! The motion table, format version 1 (byte layout in `core/FORMAT.md`):
-//! a validating, zero-copy reader over `&[u8]`.
+//! The motion table, format version 2 (byte layout in `core/FORMAT.md`):
+//! a validating, zero-copy reader over `&[u8]`. Version 1 tables are refused
+//! with [`TableError::UnsupportedVersion`] (they have no pressure filter, no
+//! nominal ΔP and no provenance: re-bake them).
 //!
 //! [`MotionTable::parse`] checks the structure (magic, version, lengths),
 //! the CRC-32 and every value's documented range before it returns, so the
@@ -18,9 +20,20 @@ use crate::JOINT_COUNT;
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 1;
+pub const FORMAT_VERSION: u16 = 2;
 /// Size of the fixed header [bytes].
-pub const HEADER_LEN: usize = 160;
+pub const HEADER_LEN: usize = 192;
+/// Bytes of the provenance fingerprint in the header.
+pub const FINGERPRINT_LEN: usize = 16;
+/// Most pressure-map windows a table may hold (rest window included).
+pub const MAX_WINDOWS: usize = 1024;
+/// Bytes of one pressure-map window (see FORMAT.md).
+pub const WINDOW_LEN: usize = 112;
+/// Largest |ΔP − ΔP_nominal| a window's domain may span [Pa] (2²⁶ Pa ≈ 67 MPa,
+/// three times the relief setting; keeps the map's products below 2⁵⁷).
+pub const MAX_DOMAIN_PA: i32 = 1 << 26;
+/// Joints with pressure information, when every joint is observable.
+pub const ALL_JOINTS: u8 = (1 << JOINT_COUNT) - 1;
 /// Bytes of the motion name field.
 pub const NAME_LEN: usize = 32;
 /// Most estimator segments a table may hold.
@@ -49,10 +62,10 @@ pub(crate) mod offset {
     pub const JOINT_COUNT: usize = 48;
     pub const VALVE_COUNT: usize = 49;
     pub const CHANNEL_COUNT: usize = 50;
-    pub const SEGMENT_COUNT: usize = 51;
+    pub const ESTIMATOR_KIND: usize = 51;
     pub const VALVE_FULL_SCALE: usize = 52;
     pub const JOINT_FRAC_BITS: usize = 54;
-    pub const RESERVED_55: usize = 55;
+    pub const OBSERVED_JOINTS: usize = 55;
     pub const PRESSURE_LSB: usize = 56;
     pub const NOMINAL_STRIDE: usize = 60;
     pub const DEVIATION_TICKS: usize = 62;
@@ -64,9 +77,64 @@ pub(crate) mod offset {
     pub const SENSOR_ZERO: usize = 144;
     pub const SENSOR_VALID_MIN: usize = 146;
     pub const SENSOR_VALID_MAX: usize = 148;
-    pub const RESERVED_150: usize = 150;
+    pub const FILTER_ALPHA: usize = 150;
     pub const SENSOR_PA_PER_COUNT: usize = 152;
-    pub const RESERVED_156: usize = 156;
+    pub const ESTIMATOR_COUNT: usize = 156;
+    pub const WINDOW_SAMPLES: usize = 158;
+    pub const FINGERPRINT: usize = 160;
+    pub const FILTER2_ALPHA: usize = 176;
+    pub const RESERVED_178: usize = 178;
+}
+
+/// Field offsets inside an estimator segment (estimator kind 1).
+pub(crate) mod segment_offset {
+    pub const START: usize = 0;
+    pub const END: usize = 4;
+    pub const ACTUATOR: usize = 8;
+    pub const ORDER: usize = 9;
+    pub const RESERVED: usize = 10;
+    pub const DP_LOW: usize = 12;
+    pub const DP_HIGH: usize = 16;
+}
+
+/// Field offsets inside a pressure-map window (estimator kind 2).
+pub(crate) mod window_offset {
+    pub const BIAS: usize = 0;
+    pub const GAINS: usize = 16;
+    pub const DOMAIN_LOW: usize = 80;
+    pub const DOMAIN_HIGH: usize = 96;
+}
+
+/// Which estimator a table carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum EstimatorKind {
+    /// Paper Section VI: per window of samples, every joint a Bezier
+    /// polynomial (eq. 15) of one actuator's raw ΔP.
+    PaperBezier,
+    /// Calibrated pressure map: per time window, the deviation from the
+    /// nominal positions is an affine function of the deviation of every
+    /// actuator's low-pass-filtered ΔP from its nominal value.
+    PressureMap,
+}
+
+impl EstimatorKind {
+    /// The header code of the kind.
+    pub fn code(self) -> u8 {
+        match self {
+            EstimatorKind::PaperBezier => 1,
+            EstimatorKind::PressureMap => 2,
+        }
+    }
+
+    /// The kind of a header code.
+    pub fn from_code(code: u8) -> Option<EstimatorKind> {
+        match code {
+            1 => Some(EstimatorKind::PaperBezier),
+            2 => Some(EstimatorKind::PressureMap),
+            _ => None,
+        }
+    }
 }
 
 /// Why a table was rejected.
@@ -123,6 +191,10 @@ impl fmt::Display for TableError {
                 write!(f, "table truncated: {actual} bytes, {needed} needed")
             }
             TableError::BadMagic => write!(f, "not a motion table (bad magic)"),
+            TableError::UnsupportedVersion { found: 1 } => write!(
+                f,
+                "table format version 1 is no longer read (no ΔP filter, nominal ΔP or provenance): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
             TableError::UnsupportedVersion { found } => {
                 write!(
                     f,
@@ -202,7 +274,7 @@ pub struct TableHeader {
     pub table_period_us: u32,
     /// Samples (≥ 2).
     pub sample_count: u32,
-    /// Nominal positions are stored every this many samples.
+    /// Nominal positions (and nominal ΔP) are stored every this many samples.
     pub nominal_stride: u16,
     /// Ticks the estimate may exceed `max_deviation` before the supervisor
     /// aborts.
@@ -217,6 +289,24 @@ pub struct TableHeader {
     pub dp_allowed: [(Pascal, Pascal); JOINT_COUNT],
     /// Pressure sensor conversion and valid range.
     pub sensor: SensorCalibration,
+    /// The estimator the table carries.
+    pub estimator: EstimatorKind,
+    /// Bit j set: joint j's estimate is a measurement; clear: the pressures
+    /// say nothing about it and its "estimate" is the nominal position.
+    pub observed_joints: u8,
+    /// Weight of a new ΔP reading in the first low-pass stage while moving,
+    /// Q16 (α₁·2¹⁶, 1 … 65535; FORMAT.md gives the cut-off).
+    pub filter_alpha_q16: u16,
+    /// Weight of the second low-pass stage, Q16 (α₂·2¹⁶, 1 … 65535).
+    pub filter2_alpha_q16: u16,
+    /// Estimator segments (kind 1) or pressure-map windows (kind 2).
+    pub estimator_count: u16,
+    /// Samples per pressure-map window after the rest window (kind 2; 0 for
+    /// kind 1).
+    pub window_samples: u16,
+    /// Provenance: the first 16 bytes of the SHA-256 of the bake's inputs
+    /// (crane file, plant files, spec, bake settings); all zero if unknown.
+    pub fingerprint: [u8; FINGERPRINT_LEN],
 }
 
 /// A validated motion table borrowing its bytes.
@@ -226,6 +316,22 @@ pub struct MotionTable<'a> {
     name: &'a str,
     header: TableHeader,
     segments: Vec<Segment, MAX_SEGMENTS>,
+    /// Byte offset of the nominal ΔP rows.
+    nominal_dp_at: usize,
+    /// Byte offset of the pressure-map windows (kind 2).
+    windows_at: usize,
+}
+
+/// Number of pressure-map windows for `samples` samples with `window_samples`
+/// samples per window: the rest window (sample 0) plus ⌈(S − 1)/L⌉.
+pub fn window_count(samples: u32, window_samples: u16) -> u32 {
+    let moving = samples.saturating_sub(1);
+    let l = u32::from(window_samples.max(1));
+    moving
+        .checked_add(l.saturating_sub(1))
+        .and_then(|v| v.checked_div(l))
+        .unwrap_or(0)
+        .saturating_add(1)
 }
 
 fn field<const N: usize>(bytes: &[u8], at: usize) -> Option<[u8; N]> {
@@ -352,7 +458,9 @@ impl<'a> MotionTable<'a> {
     /// `bytes`.
     pub fn parse(bytes: &'a [u8]) -> Result<MotionTable<'a>, TableError> {
         let r = Reader { bytes };
-        r.need(HEADER_LEN.saturating_add(CRC_LEN))?;
+        // the version comes first, so that a table of another version is
+        // named as such whatever its length
+        r.need(offset::VERSION.saturating_add(2))?;
         if bytes.get(0..4) != Some(&MAGIC[..]) {
             return Err(TableError::BadMagic);
         }
@@ -360,6 +468,7 @@ impl<'a> MotionTable<'a> {
         if version != FORMAT_VERSION {
             return Err(TableError::UnsupportedVersion { found: version });
         }
+        r.need(HEADER_LEN.saturating_add(CRC_LEN))?;
         let header_len = usize::from(r.u16(offset::HEADER_LEN)?);
         if header_len != HEADER_LEN {
             return Err(TableError::InconsistentLength {
@@ -381,12 +490,31 @@ impl<'a> MotionTable<'a> {
             usize::from(r.u8(offset::CHANNEL_COUNT)?) == PRESSURE_CHANNELS,
             "pressure_channel_count",
         )?;
-        let segment_count = r.u8(offset::SEGMENT_COUNT)?;
-        check(usize::from(segment_count) <= MAX_SEGMENTS, "segment_count")?;
+        let estimator = EstimatorKind::from_code(r.u8(offset::ESTIMATOR_KIND)?)
+            .ok_or_else(|| out_of_range("estimator_kind"))?;
+        let estimator_count = r.u16(offset::ESTIMATOR_COUNT)?;
+        let window_samples = r.u16(offset::WINDOW_SAMPLES)?;
         let sample_count = r.u32(offset::SAMPLE_COUNT)?;
         check((2..=MAX_SAMPLES).contains(&sample_count), "sample_count")?;
         let nominal_stride = r.u16(offset::NOMINAL_STRIDE)?;
         check(nominal_stride >= 1, "nominal_stride")?;
+        match estimator {
+            EstimatorKind::PaperBezier => {
+                check(
+                    usize::from(estimator_count) <= MAX_SEGMENTS,
+                    "estimator_count",
+                )?;
+                check(window_samples == 0, "window_samples")?;
+            }
+            EstimatorKind::PressureMap => {
+                check(window_samples >= 1, "window_samples")?;
+                check(
+                    u32::from(estimator_count) == window_count(sample_count, window_samples)
+                        && usize::from(estimator_count) <= MAX_WINDOWS,
+                    "estimator_count",
+                )?;
+            }
+        }
 
         // Section sizes (bounded by MAX_SAMPLES, so no overflow on 32-bit).
         let samples = usize::try_from(sample_count).map_err(|_| out_of_range("sample_count"))?;
@@ -395,30 +523,43 @@ impl<'a> MotionTable<'a> {
         let nominal_at = valves_at.saturating_add(valves_len);
         let nominal_rows = usize::try_from(nominal_count(sample_count, nominal_stride))
             .map_err(|_| out_of_range("nominal_stride"))?;
-        let segments_at = nominal_at.saturating_add(nominal_rows.saturating_mul(JOINT_COUNT * 4));
+        let rows_len = nominal_rows.saturating_mul(JOINT_COUNT * 4);
+        let nominal_dp_at = nominal_at.saturating_add(rows_len);
+        let estimator_at = nominal_dp_at.saturating_add(rows_len);
         let mut segments: Vec<Segment, MAX_SEGMENTS> = Vec::new();
-        let mut at = segments_at;
-        for _ in 0..segment_count {
-            r.need(at.saturating_add(SEGMENT_HEADER_LEN))?;
-            let order = r.u8(at.saturating_add(9))?;
-            check(usize::from(order) <= MAX_ORDER, "segment.order")?;
-            let dp_low = Pascal(r.i32(at.saturating_add(12))?);
-            let dp_high = Pascal(r.i32(at.saturating_add(16))?);
-            let seg = Segment {
-                start: r.u32(at)?,
-                end: r.u32(at.saturating_add(4))?,
-                actuator: r.u8(at.saturating_add(8))?,
-                order,
-                dp_low,
-                dp_high,
-                coefficients_at: at.saturating_add(SEGMENT_HEADER_LEN),
-                inv_span: inverse_span(dp_low, dp_high),
-            };
-            check(r.u16(at.saturating_add(10))? == 0, "segment.reserved")?;
-            segments
-                .push(seg)
-                .map_err(|_| out_of_range("segment_count"))?;
-            at = at.saturating_add(segment_len(order));
+        let mut at = estimator_at;
+        match estimator {
+            EstimatorKind::PaperBezier => {
+                for _ in 0..estimator_count {
+                    r.need(at.saturating_add(SEGMENT_HEADER_LEN))?;
+                    let field = |f: usize| at.saturating_add(f);
+                    let order = r.u8(field(segment_offset::ORDER))?;
+                    check(usize::from(order) <= MAX_ORDER, "segment.order")?;
+                    let dp_low = Pascal(r.i32(field(segment_offset::DP_LOW))?);
+                    let dp_high = Pascal(r.i32(field(segment_offset::DP_HIGH))?);
+                    let seg = Segment {
+                        start: r.u32(field(segment_offset::START))?,
+                        end: r.u32(field(segment_offset::END))?,
+                        actuator: r.u8(field(segment_offset::ACTUATOR))?,
+                        order,
+                        dp_low,
+                        dp_high,
+                        coefficients_at: at.saturating_add(SEGMENT_HEADER_LEN),
+                        inv_span: inverse_span(dp_low, dp_high),
+                    };
+                    check(
+                        r.u16(field(segment_offset::RESERVED))? == 0,
+                        "segment.reserved",
+                    )?;
+                    segments
+                        .push(seg)
+                        .map_err(|_| out_of_range("estimator_count"))?;
+                    at = at.saturating_add(segment_len(order));
+                }
+            }
+            EstimatorKind::PressureMap => {
+                at = at.saturating_add(usize::from(estimator_count).saturating_mul(WINDOW_LEN));
+            }
         }
         let total = at.saturating_add(CRC_LEN);
         r.need(total)?;
@@ -451,9 +592,18 @@ impl<'a> MotionTable<'a> {
                 field: "pressure_lsb_pa",
             });
         }
-        check(r.u8(offset::RESERVED_55)? == 0, "reserved")?;
-        check(r.u16(offset::RESERVED_150)? == 0, "reserved")?;
-        check(r.u32(offset::RESERVED_156)? == 0, "reserved")?;
+        let reserved = bytes.get(offset::RESERVED_178..HEADER_LEN).unwrap_or(&[1]);
+        check(reserved.iter().all(|b| *b == 0), "reserved")?;
+        let observed_joints = r.u8(offset::OBSERVED_JOINTS)?;
+        check(observed_joints & !ALL_JOINTS == 0, "observed_joints")?;
+        let filter_alpha_q16 = r.u16(offset::FILTER_ALPHA)?;
+        check(filter_alpha_q16 >= 1, "filter_alpha")?;
+        let filter2_alpha_q16 = r.u16(offset::FILTER2_ALPHA)?;
+        check(filter2_alpha_q16 >= 1, "filter2_alpha")?;
+        let mut fingerprint = [0u8; FINGERPRINT_LEN];
+        if let Some(src) = bytes.get(offset::FINGERPRINT..offset::FINGERPRINT + FINGERPRINT_LEN) {
+            fingerprint.copy_from_slice(src);
+        }
 
         // Name: UTF-8, NUL-padded, non-empty.
         let raw_name = bytes
@@ -511,6 +661,11 @@ impl<'a> MotionTable<'a> {
         for k in 0..nominal_rows.saturating_mul(JOINT_COUNT) {
             let v = r.i32(nominal_at.saturating_add(k.saturating_mul(4)))?;
             check(joint_in_table_range(JointPos(v)), "nominal")?;
+            let dp = r.i32(nominal_dp_at.saturating_add(k.saturating_mul(4)))?;
+            check(
+                dp.checked_abs().is_some_and(|a| a <= MAX_DOMAIN_PA),
+                "nominal_dp",
+            )?;
         }
         let mut previous_end = 0u32;
         for seg in &segments {
@@ -528,6 +683,33 @@ impl<'a> MotionTable<'a> {
             }
             previous_end = seg.end;
         }
+        if estimator == EstimatorKind::PressureMap {
+            for w in 0..usize::from(estimator_count) {
+                let base = estimator_at.saturating_add(w.saturating_mul(WINDOW_LEN));
+                let word = |f: usize, k: usize| {
+                    r.i32(base.saturating_add(f).saturating_add(k.saturating_mul(4)))
+                };
+                for j in 0..JOINT_COUNT {
+                    let bias = word(window_offset::BIAS, j)?;
+                    check(joint_in_table_range(JointPos(bias)), "window.bias")?;
+                    let observed = observed_joints & (1 << j) != 0;
+                    let row =
+                        window_offset::GAINS.saturating_add(j.saturating_mul(4 * JOINT_COUNT));
+                    let gains_zero = (0..JOINT_COUNT)
+                        .map(|a| word(row, a))
+                        .try_fold(true, |zero, g| g.map(|g| zero && g == 0))?;
+                    check(observed || (bias == 0 && gains_zero), "window.unobserved")?;
+                }
+                for a in 0..JOINT_COUNT {
+                    let lo = word(window_offset::DOMAIN_LOW, a)?;
+                    let hi = word(window_offset::DOMAIN_HIGH, a)?;
+                    check(
+                        lo <= hi && lo >= -MAX_DOMAIN_PA && hi <= MAX_DOMAIN_PA,
+                        "window.domain",
+                    )?;
+                }
+            }
+        }
 
         Ok(MotionTable {
             bytes,
@@ -542,8 +724,17 @@ impl<'a> MotionTable<'a> {
                 max_deviation,
                 dp_allowed,
                 sensor,
+                estimator,
+                observed_joints,
+                filter_alpha_q16,
+                filter2_alpha_q16,
+                estimator_count,
+                window_samples,
+                fingerprint,
             },
             segments,
+            nominal_dp_at,
+            windows_at: estimator_at,
         })
     }
 
@@ -557,7 +748,7 @@ impl<'a> MotionTable<'a> {
         &self.header
     }
 
-    /// The estimator segments, in sample order.
+    /// The estimator segments (estimator kind 1), in sample order.
     pub fn segments(&self) -> &[Segment] {
         &self.segments
     }
@@ -584,28 +775,35 @@ impl<'a> MotionTable<'a> {
         out
     }
 
-    /// Nominal positions at nominal row `row` (sample `row · stride`).
-    pub fn nominal_row(&self, row: u32) -> [JointPos; JOINT_COUNT] {
+    /// Row `row` (clamped to the last) of the four-i32 rows starting at `at`.
+    fn row_at(&self, at: usize, row: u32) -> [i32; JOINT_COUNT] {
         let rows = nominal_count(self.header.sample_count, self.header.nominal_stride);
         let row = row.min(rows.saturating_sub(1));
-        let base = HEADER_LEN
-            .saturating_add(
-                usize::try_from(self.header.sample_count)
-                    .unwrap_or(usize::MAX)
-                    .saturating_mul(JOINT_COUNT * 2),
-            )
-            .saturating_add(
-                usize::try_from(row)
-                    .unwrap_or(usize::MAX)
-                    .saturating_mul(JOINT_COUNT * 4),
-            );
-        let mut out = [JointPos(0); JOINT_COUNT];
+        let base = at.saturating_add(
+            usize::try_from(row)
+                .unwrap_or(usize::MAX)
+                .saturating_mul(JOINT_COUNT * 4),
+        );
+        let mut out = [0; JOINT_COUNT];
         for (j, slot) in out.iter_mut().enumerate() {
-            *slot = JointPos(
-                read_i32(self.bytes, base.saturating_add(j.saturating_mul(4))).unwrap_or(0),
-            );
+            *slot = read_i32(self.bytes, base.saturating_add(j.saturating_mul(4))).unwrap_or(0);
         }
         out
+    }
+
+    /// Nominal positions at nominal row `row` (sample `row · stride`).
+    pub fn nominal_row(&self, row: u32) -> [JointPos; JOINT_COUNT] {
+        let nominal_at = HEADER_LEN.saturating_add(
+            usize::try_from(self.header.sample_count)
+                .unwrap_or(usize::MAX)
+                .saturating_mul(JOINT_COUNT * 2),
+        );
+        self.row_at(nominal_at, row).map(JointPos)
+    }
+
+    /// Nominal low-pass-filtered ΔP per actuator at nominal row `row`.
+    pub fn nominal_dp_row(&self, row: u32) -> [Pascal; JOINT_COUNT] {
+        self.row_at(self.nominal_dp_at, row).map(Pascal)
     }
 
     /// Control point `i` of joint `joint` in `segment` (0 if out of range).
@@ -633,11 +831,44 @@ impl<'a> MotionTable<'a> {
         self.bytes.get(segment.coefficients_at..end).unwrap_or(&[])
     }
 
-    /// The segment covering `sample`, if any.
+    /// The segment covering `sample`, if any (estimator kind 1).
     pub fn segment_at(&self, sample: u32) -> Option<&Segment> {
         self.segments
             .iter()
             .find(|s| s.start <= sample && sample < s.end)
+    }
+
+    /// Index of the pressure-map window covering `sample` (kind 2): 0 for
+    /// sample 0 (the rest window), else 1 + ⌊(sample − 1)/L⌋, clamped to
+    /// the last window.
+    pub fn window_index(&self, sample: u32) -> u32 {
+        let last = u32::from(self.header.estimator_count).saturating_sub(1);
+        match sample.checked_sub(1) {
+            None => 0,
+            Some(moving) => moving
+                .checked_div(u32::from(self.header.window_samples.max(1)))
+                .unwrap_or(0)
+                .saturating_add(1)
+                .min(last),
+        }
+    }
+
+    /// The bytes of pressure-map window `index` ([`WINDOW_LEN`] bytes;
+    /// empty for a kind-1 table or an index past the last window).
+    pub fn window_bytes(&self, index: u32) -> &'a [u8] {
+        if self.header.estimator != EstimatorKind::PressureMap
+            || index >= u32::from(self.header.estimator_count)
+        {
+            return &[];
+        }
+        let at = self.windows_at.saturating_add(
+            usize::try_from(index)
+                .unwrap_or(usize::MAX)
+                .saturating_mul(WINDOW_LEN),
+        );
+        self.bytes
+            .get(at..at.saturating_add(WINDOW_LEN))
+            .unwrap_or(&[])
     }
 
     /// Table size [bytes].

@@ -18,7 +18,8 @@
 //!
 //! Output record: the four valve commands as `i16` (Q15), the state (`u8`,
 //! [`state_code`]), the table sample (`u32`), the estimate (`u8` present, `u8`
-//! clamped, four `i32` Q16.16 joints; all zero when absent) and the fault
+//! flags: bits 0–3 out of the fitted domain per joint, bits 4–7 not observed
+//! per joint; four `i32` Q16.16 joints; all zero when absent) and the fault
 //! (`u8` kind, [`fault_code`]; `u8` channel/actuator/joint; `u32` counts, ΔP
 //! bits or deviation; all zero when absent).
 
@@ -275,7 +276,7 @@ pub fn encode_output(output: &StepOutput) -> [u8; OUTPUT_LEN] {
     w.bytes(&status.sample.to_le_bytes());
     match status.estimate {
         Some(e) => {
-            w.bytes(&[1, u8::from(e.clamped)]);
+            w.bytes(&[1, (e.out_of_domain & 0x0f) | (e.unobserved << 4)]);
             for j in e.joints {
                 w.bytes(&j.0.to_le_bytes());
             }
@@ -304,9 +305,11 @@ pub fn decode_output(bytes: &[u8]) -> Result<StepOutput, VectorError> {
             for (slot, at) in joints.iter_mut().zip((15usize..).step_by(4)) {
                 *slot = JointPos(read_i32(bytes, at).ok_or(t)?);
             }
+            let flags = read_u8(bytes, 14).ok_or(t)?;
             Some(Estimate {
                 joints,
-                clamped: read_u8(bytes, 14).ok_or(t)? != 0,
+                out_of_domain: flags & 0x0f,
+                unobserved: flags >> 4,
             })
         }
         code => return Err(VectorError::BadCode { code }),

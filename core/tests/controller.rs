@@ -402,7 +402,8 @@ proptest! {
         spec.valve_commands = commands.iter().map(|r| r.map(ValveCommand::from_raw)).collect();
         spec.nominal_stride = 1;
         spec.nominal = vec![spec.initial; n];
-        spec.segments.clear();
+        spec.nominal_dp = vec![[Pascal(0); 4]; n];
+        common::segs(&mut spec).clear();
         let bytes = encode(&spec).unwrap();
         let mut c = Controller::new(MotionTable::parse(&bytes).unwrap(), period_us).unwrap();
         let r = readings(2.0 * MPA);
@@ -440,7 +441,7 @@ proptest! {
         dp in -30e6f64..30e6,
     ) {
         let mut spec = common::spec();
-        let seg = &mut spec.segments[0];
+        let seg = &mut common::segs(&mut spec)[0];
         seg.dp_low = Pascal(dp_low as i32);
         seg.dp_high = Pascal((dp_low + span) as i32);
         let points: Vec<f64> = unit_points.iter().map(|u| u * scale).collect();
@@ -452,13 +453,13 @@ proptest! {
         let segment = table.segments()[0];
         let mut dps = [Pascal(0); 4];
         dps[1] = Pascal(dp as i32);
-        let est = estimate(&table, &segment, &dps);
+        let est = estimate(&table, &segment, &dps, &spec.initial);
         let (lo, hi) = (f64::from(segment.dp_low.0), f64::from(segment.dp_high.0));
         let x = f64::from(dps[1].0);
         let s = ((x - lo) / (hi - lo)).clamp(0.0, 1.0);
-        prop_assert_eq!(est.clamped, x < lo || x > hi);
+        prop_assert_eq!(est.out_of_domain != 0, x < lo || x > hi);
         for j in 0..4 {
-            let cps: Vec<f64> = spec.segments[0].control_points[j].iter().map(|p| p.to_f64()).collect();
+            let cps: Vec<f64> = common::segs(&mut spec)[0].control_points[j].iter().map(|p| p.to_f64()).collect();
             let reference = common::bezier_f64(&cps, s);
             let err = (est.joints[j].to_f64() - reference).abs();
             let (n, spread) = (order as f64, 2.0 * scale);

@@ -9,8 +9,8 @@
 
 mod common;
 
-use crane_core::encode::{encode, fix_crc, EncodeError};
-use crane_core::table::{HEADER_LEN, MAX_SEGMENTS};
+use crane_core::encode::{encode, fix_crc, EncodeError, EstimatorSpec, TableSpec, WindowSpec};
+use crane_core::table::{EstimatorKind, HEADER_LEN, MAX_SEGMENTS, WINDOW_LEN};
 use crane_core::{JointPos, MotionTable, Pascal, TableError, ValveCommand};
 use proptest::prelude::*;
 
@@ -38,7 +38,7 @@ fn round_trip_preserves_every_field() {
         assert_eq!(&t.nominal_row(r as u32), row);
     }
     assert_eq!(t.segments().len(), 2);
-    for (seg, s) in t.segments().iter().zip(&spec.segments) {
+    for (seg, s) in t.segments().iter().zip(spec.segments()) {
         assert_eq!(
             (seg.start, seg.end, seg.actuator),
             (s.start, s.end, s.actuator)
@@ -58,22 +58,33 @@ fn round_trip_preserves_every_field() {
     assert_eq!(encode(&spec).unwrap(), bytes);
 }
 
-/// Table size: 160-byte header, 8 bytes per sample of valve commands, 16
-/// bytes per nominal row, the segments and the CRC. One second at 100 Hz
-/// with nominal rows every 10 samples and one order-5 segment is
-/// 160 + 800 + 176 + 116 + 4 = 1256 bytes.
+/// Table size: 192-byte header, 8 bytes per sample of valve commands, 16
+/// bytes per nominal row of positions and 16 of nominal ΔP, the estimator
+/// and the CRC. One second at 100 Hz with rows every 10 samples and one
+/// order-5 segment is 192 + 800 + 160 + 160 + 116 + 4 = 1432 bytes; with a
+/// pressure map of 0.5 s windows instead (rest window + 2 windows of 112
+/// bytes), 192 + 800 + 320 + 336 + 4 = 1652 bytes.
 #[test]
 fn table_size_per_second_at_100_hz() {
     let mut spec = common::spec();
     spec.valve_commands = vec![[ValveCommand::NEUTRAL; 4]; 100];
     spec.nominal_stride = 10;
     spec.nominal = vec![[JointPos(0); 4]; 10];
+    spec.nominal_dp = vec![[Pascal(0); 4]; 10];
     spec.initial = [JointPos(0); 4];
-    spec.segments.truncate(1);
-    spec.segments[0].end = 100;
-    spec.segments[0].control_points = std::array::from_fn(|_| vec![JointPos(0); 6]);
+    common::segs(&mut spec).truncate(1);
+    common::segs(&mut spec)[0].end = 100;
+    common::segs(&mut spec)[0].control_points = std::array::from_fn(|_| vec![JointPos(0); 6]);
     let bytes = encode(&spec).unwrap();
-    assert_eq!(bytes.len(), 160 + 100 * 8 + 10 * 16 + (20 + 6 * 16) + 4);
+    assert_eq!(bytes.len(), 192 + 100 * 8 + 2 * 10 * 16 + (20 + 6 * 16) + 4);
+    assert_eq!(bytes.len(), 1432);
+    spec.estimator = EstimatorSpec::PressureMap {
+        window_samples: 50,
+        windows: vec![WindowSpec::default(); 3],
+    };
+    let bytes = encode(&spec).unwrap();
+    assert_eq!(bytes.len(), 192 + 100 * 8 + 2 * 10 * 16 + 3 * 112 + 4);
+    assert_eq!(bytes.len(), 1652);
 }
 
 fn edit(f: impl FnOnce(&mut Vec<u8>)) -> Result<(), TableError> {
@@ -109,11 +120,11 @@ fn structural_errors_and_their_messages() {
     assert_eq!(
         e,
         TableError::Truncated {
-            needed: 164,
+            needed: 196,
             actual: 100
         }
     );
-    assert_eq!(e.to_string(), "table truncated: 100 bytes, 164 needed");
+    assert_eq!(e.to_string(), "table truncated: 100 bytes, 196 needed");
 
     let full = common::bytes();
     let e = MotionTable::parse(&full[..full.len() - 1]).unwrap_err();
@@ -129,16 +140,23 @@ fn structural_errors_and_their_messages() {
     assert_eq!(e, TableError::BadMagic);
     assert_eq!(e.to_string(), "not a motion table (bad magic)");
 
-    let e = edit(|b| put_u16(b, 4, 2)).unwrap_err();
+    let e = edit(|b| put_u16(b, 4, 3)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "unsupported table format version 2 (this build reads 1)"
+        "unsupported table format version 3 (this build reads 2)"
     );
+    // a version-1 table (160-byte header) is named as such, whatever its
+    // length, with the way out
+    let mut v1 = common::bytes()[..170].to_vec();
+    put_u16(&mut v1, 4, 1);
+    let e = MotionTable::parse(&v1).unwrap_err();
+    assert_eq!(e, TableError::UnsupportedVersion { found: 1 });
+    assert!(e.to_string().contains("re-bake"), "{e}");
 
     let e = edit(|b| put_u16(b, 6, 128)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "inconsistent length: header_len is 128, the format requires 160"
+        "inconsistent length: header_len is 128, the format requires 192"
     );
 
     let e = edit(|b| b.push(0)).unwrap_err();
@@ -185,7 +203,8 @@ fn scale_errors() {
 fn value_range_errors() {
     let valve0 = HEADER_LEN;
     let nominal0 = HEADER_LEN + 50 * 8;
-    let segment0 = nominal0 + 10 * 16;
+    let nominal_dp0 = nominal0 + 10 * 16;
+    let segment0 = nominal_dp0 + 10 * 16;
     let e = edit_fixed(|b| b[8..40].fill(0)).unwrap_err();
     assert_eq!(e.to_string(), "value out of range: name");
     assert_eq!(edit_fixed(|b| b[8] = 0xff), out_of_range("name"));
@@ -205,10 +224,27 @@ fn value_range_errors() {
         out_of_range("pressure_channel_count")
     );
     assert_eq!(
-        edit_fixed(|b| b[51] = (MAX_SEGMENTS + 1) as u8),
-        out_of_range("segment_count")
+        edit_fixed(|b| put_u16(b, 156, (MAX_SEGMENTS + 1) as u16)),
+        out_of_range("estimator_count")
     );
-    assert_eq!(edit_fixed(|b| b[55] = 1), out_of_range("reserved"));
+    assert_eq!(edit_fixed(|b| b[51] = 3), out_of_range("estimator_kind"));
+    assert_eq!(
+        edit_fixed(|b| put_u16(b, 158, 5)),
+        out_of_range("window_samples")
+    );
+    assert_eq!(
+        edit_fixed(|b| b[55] = 0x10),
+        out_of_range("observed_joints")
+    );
+    assert_eq!(
+        edit_fixed(|b| put_u16(b, 150, 0)),
+        out_of_range("filter_alpha")
+    );
+    assert_eq!(edit_fixed(|b| b[191] = 1), out_of_range("reserved"));
+    assert_eq!(
+        edit_fixed(|b| put_i32(b, nominal_dp0 + 8, 1 << 27)),
+        out_of_range("nominal_dp")
+    );
     assert_eq!(
         edit_fixed(|b| put_u16(b, 60, 0)),
         out_of_range("nominal_stride")
@@ -296,10 +332,10 @@ fn encoder_rejects_inconsistent_specs() {
         })
     );
     let mut s = common::spec();
-    s.segments[0].control_points[2].pop();
+    common::segs(&mut s)[0].control_points[2].pop();
     assert_eq!(encode(&s), Err(EncodeError::ControlPoints { segment: 0 }));
     let mut s = common::spec();
-    s.segments[0].dp_high = Pascal(0);
+    common::segs(&mut s)[0].dp_high = Pascal(0);
     assert_eq!(
         encode(&s),
         Err(EncodeError::Invalid(TableError::ValueOutOfRange {
@@ -381,8 +417,9 @@ proptest! {
         s.nominal_stride = stride;
         let rows = (samples - 1) / stride as usize + 1;
         s.nominal = (0..rows).map(|r| [JointPos(r as i32); 4]).collect();
-        s.segments.truncate(1);
-        s.segments[0].end = samples as u32;
+        s.nominal_dp = (0..rows).map(|r| [Pascal(1000 * r as i32 - 7); 4]).collect();
+        common::segs(&mut s).truncate(1);
+        common::segs(&mut s)[0].end = samples as u32;
         let bytes = encode(&s).unwrap();
         let t = MotionTable::parse(&bytes).unwrap();
         prop_assert_eq!(t.header().sample_count as usize, samples);
@@ -392,5 +429,96 @@ proptest! {
         for (r, row) in s.nominal.iter().enumerate() {
             prop_assert_eq!(&t.nominal_row(r as u32), row);
         }
+        for (r, row) in s.nominal_dp.iter().enumerate() {
+            prop_assert_eq!(&t.nominal_dp_row(r as u32), row);
+        }
     }
+}
+
+/// A pressure-map spec: the fixture's 50 samples in a rest window and
+/// windows of 20 samples (1 + ⌈49/20⌉ = 4 windows), slew unobserved.
+fn map_spec() -> TableSpec {
+    let mut s = common::spec();
+    s.observed_joints = 0b1110;
+    s.estimator = EstimatorSpec::PressureMap {
+        window_samples: 20,
+        windows: (0..4)
+            .map(|w| WindowSpec {
+                bias: [JointPos(0), JointPos(w), JointPos(-w), JointPos(3)],
+                gains: [[0; 4], [1, 2, 3, 4], [-5, 6, -7, 8], [0, 0, 9, 0]],
+                domain: [(Pascal(-1000 * w), Pascal(2000)); 4],
+            })
+            .collect(),
+    };
+    s
+}
+
+#[test]
+fn pressure_map_round_trips_and_is_validated() {
+    let spec = map_spec();
+    let bytes = encode(&spec).unwrap();
+    let t = MotionTable::parse(&bytes).unwrap();
+    assert_eq!(t.header().estimator, EstimatorKind::PressureMap);
+    assert_eq!(t.header().estimator_count, 4);
+    assert_eq!(t.header().window_samples, 20);
+    assert_eq!(t.header().observed_joints, 0b1110);
+    assert!(t.segments().is_empty());
+    // window of each sample: rest window for 0, then 20 samples each
+    for (sample, w) in [(0, 0), (1, 1), (20, 1), (21, 2), (41, 3), (49, 3), (500, 3)] {
+        assert_eq!(t.window_index(sample), w, "sample {sample}");
+    }
+    assert_eq!(t.window_bytes(3).len(), WINDOW_LEN);
+    assert!(t.window_bytes(4).is_empty());
+    let w2 = t.window_bytes(2);
+    let word = |k: usize| i32::from_le_bytes(w2[4 * k..4 * k + 4].try_into().unwrap());
+    assert_eq!(
+        (word(1), word(4 + 4), word(4 + 11), word(20)),
+        (2, 1, 8, -2000)
+    );
+
+    let mut s = map_spec();
+    if let EstimatorSpec::PressureMap { windows, .. } = &mut s.estimator {
+        windows.pop();
+    }
+    assert_eq!(
+        encode(&s),
+        Err(EncodeError::Windows {
+            expected: 4,
+            actual: 3
+        })
+    );
+    // an unobserved joint with a gain, a domain upside down or too wide
+    let windows_at = HEADER_LEN + 50 * 8 + 2 * 10 * 16;
+    let at = |w: usize, word: usize| windows_at + w * WINDOW_LEN + 4 * word;
+    let edited = |f: &dyn Fn(&mut Vec<u8>)| {
+        let mut b = bytes.clone();
+        f(&mut b);
+        fix_crc(&mut b);
+        MotionTable::parse(&b).map(|_| ())
+    };
+    assert_eq!(
+        edited(&|b| put_i32(b, at(1, 4), 1)),
+        out_of_range("window.unobserved")
+    );
+    assert_eq!(
+        edited(&|b| put_i32(b, at(1, 0), 1)),
+        out_of_range("window.unobserved")
+    );
+    assert_eq!(
+        edited(&|b| put_i32(b, at(2, 20), 3000)),
+        out_of_range("window.domain")
+    );
+    assert_eq!(
+        edited(&|b| put_i32(b, at(2, 24), (1 << 26) + 1)),
+        out_of_range("window.domain")
+    );
+    assert_eq!(
+        edited(&|b| put_i32(b, at(0, 1), 65 << 16)),
+        out_of_range("window.bias")
+    );
+    // a window count that does not match the samples
+    assert_eq!(
+        edited(&|b| put_u16(b, 158, 10)),
+        out_of_range("estimator_count")
+    );
 }

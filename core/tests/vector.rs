@@ -40,13 +40,13 @@ fn output_strategy() -> impl Strategy<Value = StepOutput> {
         Just(State::Finished),
         Just(State::Aborted)
     ];
-    let estimate =
-        proptest::option::of((any::<[i32; 4]>(), any::<bool>()).prop_map(|(j, clamped)| {
-            Estimate {
-                joints: j.map(JointPos),
-                clamped,
-            }
-        }));
+    let estimate = proptest::option::of((any::<[i32; 4]>(), 0u8..16, 0u8..16).prop_map(
+        |(j, out_of_domain, unobserved)| Estimate {
+            joints: j.map(JointPos),
+            out_of_domain,
+            unobserved,
+        },
+    ));
     (
         any::<[i16; 4]>(),
         state,

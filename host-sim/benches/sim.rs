@@ -1,15 +1,16 @@
 //! Simulator speed (`cargo bench -p crane-sim --bench sim`): one simulated
 //! second of the plant under varying commands at the default step, and one
-//! open-loop replay of the baked parabola through crane-core. The CLI's
+//! open-loop replay of the parabola baked on the lab crane through
+//! crane-core (2 s armed at rest, then the motion). The CLI's
 //! `crane-sim bench` prints the real-time factor and Monte Carlo throughput.
 
 use crane_motions::crane::Crane;
 use crane_motions::spec::MotionSpec;
 use crane_sim::bake::{bake, BakeSettings};
+use crane_sim::cranes;
 use crane_sim::params::PlantParams;
 use crane_sim::plant::{Plant, DEFAULT_DT};
-use crane_sim::replay::{real_plant, replay, Mismatch};
-use crane_sim::sensors::PressureSensors;
+use crane_sim::replay::{replay, Scenario};
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn bench(c: &mut Criterion) {
@@ -37,15 +38,21 @@ fn bench(c: &mut Criterion) {
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/specs/parabola.toml"),
     )
     .expect("spec");
-    let baked = bake(&spec, &plant, &BakeSettings::default()).expect("bakes");
-    let real = real_plant(&params, &plant, &Mismatch::REAL_CRANE);
+    let lab = cranes::build("lab", &params, &Crane::umea_lab()).expect("lab crane");
+    let baked = bake(&spec, &plant, &lab, &BakeSettings::default(), [0; 16]).expect("bakes");
     group.bench_function("replay_parabola", |b| {
         b.iter(|| {
-            let mut sensors = PressureSensors::new(25e6, 20e3, 0.0, 7);
-            replay(&baked.table, &real, &mut sensors, [0.0; 4])
-                .expect("replays")
-                .ticks
-                .len()
+            let mut sensors = lab.sensors(7);
+            replay(
+                &baked.table,
+                &lab.plant,
+                &mut sensors,
+                [0.0; 4],
+                &Scenario::NOMINAL,
+            )
+            .expect("replays")
+            .ticks
+            .len()
         })
     });
     group.finish();

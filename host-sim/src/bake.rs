@@ -1,35 +1,87 @@
-//! Baking a motion (paper Sections V and VI): track the planned trajectory
-//! in closed loop on the nominal plant with full state feedback and record
-//! the valve commands that achieve it (the nominal input signals) and the
-//! chamber pressures; fit the pressure-to-position estimator; encode the
-//! `crane-core` table. Baking is deterministic: the nominal plant has no
-//! noise, and the same spec gives the same bytes.
+//! Baking a motion as the paper did (Sections V and VI), as one closed
+//! stage: plan; track the plan in closed loop on the crane the table is for
+//! (default: the lab crane) with simulated encoders, the feed-forward from
+//! the nominal model's valve inverse plus position feedback, and record the
+//! commands it applied (the nominal input signals); replay the recorded
+//! table open loop from seeded perturbed starts on the same crane, with
+//! encoder ground truth, and calibrate the pressure estimator on those runs;
+//! gate on the tracking and the fit error; stamp the provenance fingerprint;
+//! encode the `crane-core` table. Deterministic: the same inputs give the
+//! same bytes.
 
-use crane_core::encode::{encode, SegmentSpec, TableSpec};
-use crane_core::{JointPos, Pascal, SensorCalibration, ValveCommand};
+use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec, WindowSpec};
+use crane_core::estimator::DpFilter;
+use crane_core::table::{window_count, FINGERPRINT_LEN, MAX_DOMAIN_PA};
+use crane_core::{JointPos, MotionTable, Pascal, SensorCalibration, ValveCommand};
 use crane_motions::plan::{plan, Plan};
 use crane_motions::spec::MotionSpec;
 use crane_motions::telescope::bernstein;
 use crane_motions::trajectory::Trajectory;
 use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::Serialize;
+use sha2::{Digest, Sha256};
 
+use crate::calibrate::{fit_map, rows_of, MapFitReport, OBSERVED_JOINTS};
+use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::plant::{Plant, PlantState, DEFAULT_DT};
+use crate::replay::{replay, Scenario};
+
+/// Which estimator the table carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum EstimatorChoice {
+    /// The calibrated multi-pressure map (default).
+    PressureMap,
+    /// The paper's single-ΔP Bezier segments (eq. 15), fitted on the
+    /// tracking run, for reproducing Figs. 5 and 8.
+    PaperBezier,
+}
 
 /// Settings of a bake.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BakeSettings {
-    /// Integration step of the nominal plant [s].
+    /// Integration step of the plant [s].
     pub dt: f64,
     /// Position gain of the tracking controller [1/s]: commanded velocity =
-    /// planned velocity + gain × position error.
+    /// planned velocity + gain × position error (encoders) + integral gain
+    /// × its integral.
     pub position_gain: f64,
-    /// Nominal positions are stored every this many samples.
+    /// Integral gain of the tracking controller [1/s²]: removes what the
+    /// nominal valve inverse gets wrong on the real crane (null offset,
+    /// overlap, edge gains) within about 1/gain s.
+    pub integral_gain: f64,
+    /// Nominal positions and nominal ΔP are stored every this many samples.
     pub nominal_stride: u16,
-    /// Bezier order of the estimator polynomials.
+    /// The estimator.
+    pub estimator: EstimatorChoice,
+    /// Bezier order of the paper's estimator polynomials.
     pub bezier_order: usize,
-    /// Start tolerance per joint [rad or m].
+    /// Cut-off of the first stage of the controller's ΔP low-pass filter
+    /// while moving [Hz]: 1 Hz, a fifth of the 4.5–5 Hz boom mode the
+    /// acceleration steps excite (attenuated about 5×).
+    pub filter_cutoff_hz: f64,
+    /// Cut-off of the second stage [Hz]: 0.3 Hz. The deviations from the
+    /// plan that the map estimates evolve over seconds, so a slower stage
+    /// costs little lag and averages the sensor noise further; measured on
+    /// held-out parabola runs (calibration split 10/10), the second stage
+    /// took the RMS error from 0.0056 / 0.0059 / 0.0154 to 0.0030 / 0.0036
+    /// / 0.0094 (q2 / q3 / q4), with 0.5 Hz 0.0032 / 0.0041 / 0.0094 and
+    /// 0.2 Hz 0.0029 / 0.0031 / 0.0098.
+    pub filter2_cutoff_hz: f64,
+    /// Length of a pressure-map window [s].
+    pub window_s: f64,
+    /// Calibration runs from perturbed starts (the paper's lab runs).
+    pub calibration_runs: usize,
+    /// Largest start offset of a calibration run, per joint [rad, m]:
+    /// ±0.03, wider than the ±0.02 the estimator is judged on, so the
+    /// held-out starts fall inside the calibrated domain.
+    pub calibration_offset: f64,
+    /// Seed of the calibration runs (held-out evaluations use other seeds).
+    pub calibration_seed: u64,
+    /// Start tolerance per joint beyond the rest-window fit error [rad, m].
     pub start_tolerance: f64,
     /// Floor of the supervisor's deviation limit [rad or m].
     pub min_deviation_limit: f64,
@@ -37,9 +89,30 @@ pub struct BakeSettings {
     pub deviation_ticks: u16,
     /// Margin of the allowed ΔP range beyond the nominal motion's [Pa].
     pub dp_margin_pa: f64,
-    /// Start the nominal plant moving at the planned initial velocity (to
-    /// record a motion that was not re-planned to start from rest).
+    /// Start the plant moving at the planned initial velocity (to record a
+    /// motion that was not re-planned to start from rest).
     pub start_moving: bool,
+    /// Gate: largest tracking error per joint of the recording run
+    /// [rad, rad, rad, m]. 0.02 rad at the booms is about 0.1 m at the tip
+    /// at full reach; a table recorded further from its plan is not the
+    /// plan's table. The slew gets 0.05 rad (it carries no gravity load and
+    /// its tracking error is not what the pressures can see). The telescope
+    /// gets 0.04 m: today's plans run it at 99% of its Table II velocity, so
+    /// a valve edge a few percent weaker than the catalogue one cannot keep
+    /// up at full speed (measured 0.034 m on the lab crane's circle; the
+    /// plans with valve headroom of the "plans an open-loop crane can
+    /// follow" issue remove the cause).
+    pub tracking_gate: [f64; 4],
+    /// Gate: largest RMS calibration residual of an observed joint
+    /// [rad or m]: 0.01. An estimator that misses its own training data by
+    /// more is unfit for the deviation and start checks (their limits are a
+    /// few times it). The held-out targets (RMS 0.005, max 0.02) are
+    /// tighter; `crane-sim demo` reports them, the bake does not gate on
+    /// them.
+    pub fit_gate_rms: f64,
+    /// Gate: largest calibration residual of an observed joint: 0.05, a
+    /// quarter of the ±0.2 rad a table's deviation limit may reach.
+    pub fit_gate_max: f64,
 }
 
 impl Default for BakeSettings {
@@ -47,14 +120,38 @@ impl Default for BakeSettings {
         BakeSettings {
             dt: DEFAULT_DT,
             position_gain: 5.0,
+            integral_gain: 6.0,
             nominal_stride: 5,
+            estimator: EstimatorChoice::PressureMap,
             bezier_order: 5,
+            filter_cutoff_hz: 1.0,
+            filter2_cutoff_hz: 0.3,
+            window_s: 0.25,
+            calibration_runs: 20,
+            calibration_offset: 0.03,
+            calibration_seed: 0xCA11_B000,
             start_tolerance: 0.05,
             min_deviation_limit: 0.08,
             deviation_ticks: 50,
             dp_margin_pa: 3.0e6,
             start_moving: false,
+            tracking_gate: [0.05, 0.02, 0.02, 0.04],
+            fit_gate_rms: 0.01,
+            fit_gate_max: 0.05,
         }
+    }
+}
+
+impl BakeSettings {
+    /// The filter weights α·2¹⁶ of the two stages for a table period
+    /// `period_s`: α = 1 − exp(−2π f_c T), the step-invariant discrete
+    /// equivalent of a one-pole low-pass at f_c.
+    pub fn filter_alphas_q16(&self, period_s: f64) -> (u16, u16) {
+        let alpha = |fc: f64| {
+            let a = 1.0 - (-2.0 * std::f64::consts::PI * fc * period_s).exp();
+            (a * 65536.0).round().clamp(1.0, 65535.0) as u16
+        };
+        (alpha(self.filter_cutoff_hz), alpha(self.filter2_cutoff_hz))
     }
 }
 
@@ -73,9 +170,15 @@ pub struct Recording {
 /// Estimator fit quality.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FitReport {
-    /// Segments: (first sample, end sample, actuator).
+    /// The estimator kind.
+    pub estimator: EstimatorChoice,
+    /// Bezier segments: (first sample, end sample, actuator); empty for the
+    /// map.
     pub segments: Vec<(u32, u32, u8)>,
-    /// RMS fit error per joint over the motion [rad, rad, rad, m].
+    /// Pressure-map calibration (absent for the Bezier kind).
+    pub map: Option<MapFitReport>,
+    /// RMS fit error per joint [rad, rad, rad, m] (map: over the
+    /// calibration runs; Bezier: over the tracking run).
     pub rms: [f64; 4],
     /// Largest fit error per joint.
     pub max: [f64; 4],
@@ -86,14 +189,43 @@ pub struct FitReport {
 pub struct Baked {
     /// The plan it came from.
     pub plan: Plan,
-    /// The closed-loop recording on the nominal plant.
+    /// The closed-loop recording on the crane.
     pub recording: Recording,
     /// The estimator fit.
     pub fit: FitReport,
     /// Largest tracking error of the closed loop per joint.
     pub tracking_max: [f64; 4],
+    /// The table's provenance fingerprint.
+    pub fingerprint: [u8; FINGERPRINT_LEN],
     /// The encoded table.
     pub table: Vec<u8>,
+}
+
+/// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
+/// bake's inputs, each in its parsed form (`Debug` text, so that comments
+/// and formatting of the files do not change it): the spec with its crane
+/// file, the nominal plant file, the recording crane's plant file and the
+/// bake settings.
+pub fn fingerprint(
+    spec: &MotionSpec,
+    nominal: &crate::params::PlantParams,
+    crane: &SimCrane,
+    settings: &BakeSettings,
+) -> [u8; FINGERPRINT_LEN] {
+    let mut h = Sha256::new();
+    for part in [
+        format!("{spec:?}"),
+        format!("{nominal:?}"),
+        format!("{:?}", crane.params),
+        format!("{settings:?}"),
+    ] {
+        h.update((part.len() as u64).to_le_bytes());
+        h.update(part.as_bytes());
+    }
+    let digest = h.finalize();
+    let mut out = [0u8; FINGERPRINT_LEN];
+    out.copy_from_slice(&digest[..FINGERPRINT_LEN]);
+    out
 }
 
 /// Planned velocity at time `t` by linear interpolation of the samples.
@@ -105,21 +237,26 @@ fn velocity_at(traj: &Trajectory, t: f64) -> [f64; 4] {
     std::array::from_fn(|k| (1.0 - w) * traj.qd[i][k] + w * traj.qd[j][k])
 }
 
-/// Tracks `traj` on `plant` in closed loop at the trajectory's sample period.
+/// Tracks `traj` on `plant` in closed loop at the trajectory's sample
+/// period: the command is the `model`'s valve inverse of the planned
+/// velocity (led by the spool lag) plus the position error the encoders
+/// measure on `plant` times the position gain.
 pub fn track(
+    model: &Plant,
     plant: &Plant,
     traj: &Trajectory,
     settings: &BakeSettings,
 ) -> Result<Recording, SimError> {
     let period = traj.dt;
     let mut state = plant.at_rest(traj.q[0], 2e6);
-    let lead = 1.0 / (2.0 * std::f64::consts::PI * plant.hydraulics.params.valves.bandwidth_hz);
+    let lead = 1.0 / (2.0 * std::f64::consts::PI * model.hydraulics.params.valves.bandwidth_hz);
     if settings.start_moving {
         state.qd = traj.qd[0];
         for j in 0..4 {
-            state.spool[j] = plant
+            state.spool[j] = model
                 .hydraulics
                 .command_for_velocity(j, traj.q[0][j], traj.qd[0][j]);
+            state.valve_target[j] = state.spool[j];
         }
     }
     let mut rec = Recording {
@@ -127,11 +264,14 @@ pub fn track(
         states: Vec::with_capacity(traj.t.len()),
         commands: Vec::with_capacity(traj.t.len()),
     };
+    let mut integral = [0.0f64; 4];
     for k in 0..traj.t.len() {
         let v_ref = velocity_at(traj, traj.t[k] + lead);
         let u: [f64; 4] = std::array::from_fn(|j| {
-            let v = v_ref[j] + settings.position_gain * (traj.q[k][j] - state.q[j]);
-            plant.hydraulics.command_for_velocity(j, state.q[j], v)
+            let e = traj.q[k][j] - state.q[j];
+            integral[j] += e * period;
+            let v = v_ref[j] + settings.position_gain * e + settings.integral_gain * integral[j];
+            model.hydraulics.command_for_velocity(j, state.q[j], v)
         });
         // the table stores the command as the controller will play it
         let u = u.map(|c| ValveCommand::from_f64(c).to_f64());
@@ -284,7 +424,9 @@ fn fit_windows(
     (
         segments,
         FitReport {
+            estimator: EstimatorChoice::PaperBezier,
             segments: report_segments,
+            map: None,
             rms,
             max,
         },
@@ -329,8 +471,14 @@ pub fn fit_estimator(rec: &Recording, order: usize) -> (Vec<SegmentSpec>, FitRep
     }
 }
 
-/// Plans, tracks, fits and encodes `spec` on the nominal `plant`.
-pub fn bake(spec: &MotionSpec, plant: &Plant, settings: &BakeSettings) -> Result<Baked, SimError> {
+/// Plans `spec`, then bakes it on `crane` with the `model`'s feed-forward.
+pub fn bake(
+    spec: &MotionSpec,
+    model: &Plant,
+    crane: &SimCrane,
+    settings: &BakeSettings,
+    fingerprint: [u8; FINGERPRINT_LEN],
+) -> Result<Baked, SimError> {
     let plan = plan(spec).map_err(|e| SimError::Plan(format!("{}: {e}", spec.origin)))?;
     if let Some(v) = plan.violations.first() {
         return Err(SimError::Plan(format!(
@@ -338,26 +486,67 @@ pub fn bake(spec: &MotionSpec, plant: &Plant, settings: &BakeSettings) -> Result
             spec.origin
         )));
     }
-    bake_plan(plan, plant, settings)
+    bake_plan(plan, model, crane, settings, fingerprint)
 }
 
-/// Tracks, fits and encodes an existing plan.
-pub fn bake_plan(plan: Plan, plant: &Plant, settings: &BakeSettings) -> Result<Baked, SimError> {
+const JOINT_LABELS: [&str; 4] = [
+    "q1 (slew)",
+    "q2 (inner boom)",
+    "q3 (outer boom)",
+    "q4 (telescope)",
+];
+const JOINT_UNITS: [&str; 4] = ["rad", "rad", "rad", "m"];
+
+/// The nominal filtered ΔP of the recording at every sample, with the
+/// controller's own fixed-point filter: the rest average of sample 0's
+/// static pressures at sample 0 (the start tick), the moving stages after.
+fn nominal_filtered_dp(rec: &Recording, alphas: (u16, u16)) -> Vec<[Pascal; 4]> {
+    let mut filter = DpFilter::new();
+    let pascal = |s: &PlantState| {
+        s.differential_pressures().map(|v| {
+            Pascal(
+                v.round()
+                    .clamp(-f64::from(MAX_DOMAIN_PA), f64::from(MAX_DOMAIN_PA))
+                    as i32,
+            )
+        })
+    };
+    rec.states
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            if k == 0 {
+                filter.update_rest(&pascal(s));
+            } else {
+                filter.update_moving(&pascal(s), alphas.0, alphas.1);
+            }
+            filter.output()
+        })
+        .collect()
+}
+
+/// Everything of the table but the estimator (which the calibration fills
+/// in) and the limits that depend on the fit.
+fn table_spec(
+    plan: &Plan,
+    rec: &Recording,
+    plant: &Plant,
+    settings: &BakeSettings,
+    fingerprint: [u8; FINGERPRINT_LEN],
+) -> TableSpec {
     let traj = &plan.trajectory;
-    let rec = track(plant, traj, settings)?;
-    let mut tracking_max = [0.0f64; 4];
-    for (s, q) in rec.states.iter().zip(&traj.q) {
-        for j in 0..4 {
-            tracking_max[j] = tracking_max[j].max((s.q[j] - q[j]).abs());
-        }
-    }
-    let (segments, fit) = fit_estimator(&rec, settings.bezier_order);
     let stride = settings.nominal_stride.max(1);
+    let period_s = traj.dt;
+    let alphas = settings.filter_alphas_q16(period_s);
     let nominal: Vec<[JointPos; 4]> = traj
         .q
         .iter()
         .step_by(usize::from(stride))
         .map(|q| q.map(JointPos::from_f64))
+        .collect();
+    let nominal_dp: Vec<[Pascal; 4]> = nominal_filtered_dp(rec, alphas)
+        .into_iter()
+        .step_by(usize::from(stride))
         .collect();
     let mut dp_lo = [f64::INFINITY; 4];
     let mut dp_hi = [f64::NEG_INFINITY; 4];
@@ -374,16 +563,9 @@ pub fn bake_plan(plan: Plan, plant: &Plant, settings: &BakeSettings) -> Result<B
             Pascal((dp_hi[j] + settings.dp_margin_pa).min(relief).ceil() as i32),
         )
     });
-    let max_deviation = std::array::from_fn(|j| {
-        JointPos::from_f64(settings.min_deviation_limit.max(3.0 * fit.max[j]))
-    });
-    let start_tolerance =
-        std::array::from_fn(|j| JointPos::from_f64(settings.start_tolerance + fit.max[j]));
-    let mut name = plan.spec.name.clone();
-    name.truncate(crane_core::table::NAME_LEN);
-    let table_spec = TableSpec {
-        name,
-        table_period_us: (traj.dt * 1e6).round() as u32,
+    TableSpec {
+        name: table_name(&plan.spec.name),
+        table_period_us: (period_s * 1e6).round() as u32,
         valve_commands: rec
             .commands
             .iter()
@@ -391,21 +573,163 @@ pub fn bake_plan(plan: Plan, plant: &Plant, settings: &BakeSettings) -> Result<B
             .collect(),
         nominal_stride: stride,
         nominal,
+        nominal_dp,
         initial: traj.q[0].map(JointPos::from_f64),
-        start_tolerance,
-        max_deviation,
+        start_tolerance: [JointPos::from_f64(settings.start_tolerance); 4],
+        max_deviation: [JointPos::from_f64(settings.min_deviation_limit); 4],
         deviation_ticks: settings.deviation_ticks,
         dp_allowed,
         sensor: SensorCalibration::REFERENCE,
-        segments,
+        estimator: EstimatorSpec::PaperBezier(Vec::new()),
+        observed_joints: OBSERVED_JOINTS,
+        filter_alpha_q16: alphas.0,
+        filter2_alpha_q16: alphas.1,
+        fingerprint,
+    }
+}
+
+/// The motion name cut to the table's 32 bytes at a character boundary.
+pub fn table_name(name: &str) -> String {
+    let mut end = name.len().min(crane_core::table::NAME_LEN);
+    while !name.is_char_boundary(end) {
+        end -= 1;
+    }
+    name[..end].to_string()
+}
+
+fn encode_spec(spec: &TableSpec) -> Result<Vec<u8>, SimError> {
+    encode(spec).map_err(|e| SimError::Invalid(format!("encoding the table: {e}")))
+}
+
+/// The pressure map calibrated on `crane` from `settings.calibration_runs`
+/// open-loop replays of the table `spec` (with an empty map) from seeded
+/// perturbed starts.
+fn calibrate(
+    spec: &TableSpec,
+    crane: &SimCrane,
+    settings: &BakeSettings,
+) -> Result<(Vec<WindowSpec>, MapFitReport), SimError> {
+    let samples = spec.valve_commands.len() as u32;
+    let window_samples =
+        ((settings.window_s * 1e6 / f64::from(spec.table_period_us)).round() as u16).max(1);
+    let windows = window_count(samples, window_samples) as usize;
+    let full = (Pascal(-MAX_DOMAIN_PA), Pascal(MAX_DOMAIN_PA));
+    let mut provisional = spec.clone();
+    provisional.estimator = EstimatorSpec::PressureMap {
+        window_samples,
+        windows: vec![
+            WindowSpec {
+                domain: [full; 4],
+                ..WindowSpec::default()
+            };
+            windows
+        ],
     };
-    let table =
-        encode(&table_spec).map_err(|e| SimError::Invalid(format!("encoding the table: {e}")))?;
+    // the calibration runs must not be cut short by the supervisor
+    provisional.max_deviation = [JointPos::from_f64(60.0); 4];
+    provisional.start_tolerance = [JointPos::from_f64(60.0); 4];
+    let bytes = encode_spec(&provisional)?;
+    let table = MotionTable::parse(&bytes)
+        .map_err(|e| SimError::Invalid(format!("provisional table: {e}")))?;
+    let scenario = Scenario::NOMINAL;
+    let logs: Vec<Result<Vec<crate::calibrate::Row>, SimError>> = (0..settings.calibration_runs)
+        .into_par_iter()
+        .map(|run| {
+            let seed = settings.calibration_seed.wrapping_add(run as u64);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let d = settings.calibration_offset;
+            let offset: [f64; 4] = std::array::from_fn(|_| rng.gen_range(-d..=d));
+            let mut sensors = crane.sensors(seed);
+            let log = replay(&bytes, &crane.plant, &mut sensors, offset, &scenario)?;
+            Ok(rows_of(&table, &log, scenario.start_at, &crane.plant))
+        })
+        .collect();
+    let mut rows = Vec::new();
+    for r in logs {
+        rows.extend(r?);
+    }
+    let (mut specs, report) = fit_map(&rows, windows, settings.calibration_runs);
+    if specs.is_empty() {
+        specs.push(WindowSpec::default());
+    }
+    Ok((specs, report))
+}
+
+/// Tracks, calibrates, gates and encodes an existing plan on `crane`.
+pub fn bake_plan(
+    plan: Plan,
+    model: &Plant,
+    crane: &SimCrane,
+    settings: &BakeSettings,
+    fingerprint: [u8; FINGERPRINT_LEN],
+) -> Result<Baked, SimError> {
+    let traj = &plan.trajectory;
+    let name = plan.spec.name.clone();
+    let rec = track(model, &crane.plant, traj, settings)?;
+    let mut tracking_max = [0.0f64; 4];
+    for (s, q) in rec.states.iter().zip(&traj.q) {
+        for j in 0..4 {
+            tracking_max[j] = tracking_max[j].max((s.q[j] - q[j]).abs());
+        }
+    }
+    if !settings.start_moving {
+        for j in 0..4 {
+            if tracking_max[j] > settings.tracking_gate[j] {
+                return Err(SimError::Invalid(format!(
+                    "bake of {name} on crane {}: tracking error of {} is {:.4} {}, above the {} {} gate",
+                    crane.label, JOINT_LABELS[j], tracking_max[j], JOINT_UNITS[j], settings.tracking_gate[j], JOINT_UNITS[j]
+                )));
+            }
+        }
+    }
+    let mut spec = table_spec(&plan, &rec, &crane.plant, settings, fingerprint);
+    let fit = match settings.estimator {
+        EstimatorChoice::PaperBezier => {
+            let (segments, fit) = fit_estimator(&rec, settings.bezier_order);
+            spec.estimator = EstimatorSpec::PaperBezier(segments);
+            fit
+        }
+        EstimatorChoice::PressureMap => {
+            let (windows, report) = calibrate(&spec, crane, settings)?;
+            let window_samples =
+                ((settings.window_s * 1e6 / f64::from(spec.table_period_us)).round() as u16).max(1);
+            spec.estimator = EstimatorSpec::PressureMap {
+                window_samples,
+                windows,
+            };
+            FitReport {
+                estimator: EstimatorChoice::PressureMap,
+                segments: Vec::new(),
+                rms: report.rms,
+                max: report.max,
+                map: Some(report),
+            }
+        }
+    };
+    if settings.estimator == EstimatorChoice::PressureMap && !settings.start_moving {
+        for j in (0..4).filter(|j| OBSERVED_JOINTS & (1 << j) != 0) {
+            let (rms, max) = (fit.rms[j], fit.max[j]);
+            if rms > settings.fit_gate_rms || max > settings.fit_gate_max {
+                return Err(SimError::Invalid(format!(
+                    "bake of {name} on crane {}: estimator fit error of {} is RMS {rms:.4} / max {max:.4} {}, above the {} / {} gate",
+                    crane.label, JOINT_LABELS[j], JOINT_UNITS[j], settings.fit_gate_rms, settings.fit_gate_max
+                )));
+            }
+        }
+    }
+    spec.max_deviation = std::array::from_fn(|j| {
+        JointPos::from_f64(settings.min_deviation_limit.max(3.0 * fit.max[j]))
+    });
+    let start_fit = fit.map.as_ref().map_or(fit.max, |m| m.rest_max);
+    spec.start_tolerance =
+        std::array::from_fn(|j| JointPos::from_f64(settings.start_tolerance + start_fit[j]));
+    let table = encode_spec(&spec)?;
     Ok(Baked {
         plan,
         recording: rec,
         fit,
         tracking_max,
+        fingerprint,
         table,
     })
 }

@@ -1,5 +1,7 @@
-//! The experiments of the paper's Section VII, each writing an MCAP log,
-//! SVG figures and a markdown summary:
+//! The experiments of the paper's Section VII in the paper's protocol: the
+//! tables of the committed library (baked and calibrated on the lab crane)
+//! replayed open loop on the lab crane, each experiment writing an MCAP
+//! log, SVG figures and a markdown summary:
 //! - circle open loop over several revolutions, deviation per revolution,
 //!   and the same motion without the start-from-rest re-planning (Fig. 6);
 //! - parabola open loop, joints against the plan (Fig. 7a);
@@ -7,7 +9,8 @@
 //!   resulting trajectories (Fig. 7b), in parallel (rayon) with a progress
 //!   bar;
 //! - pressure-based estimation along the parabola with sensor noise
-//!   (Figs. 5 and 8).
+//!   (Figs. 5 and 8); the held-out evaluation of the estimators is in
+//!   [`crate::estimation`].
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -19,31 +22,34 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::bake::{bake, BakeSettings, Baked};
-use crate::error::SimError;
+use crate::bake::{bake, BakeSettings, EstimatorChoice};
+use crate::cranes::SimCrane;
+use crate::error::{read_file, SimError};
 use crate::mcap_log::write_mcap;
 use crate::params::PlantParams;
 use crate::plant::Plant;
 use crate::plots::{joint_panels, line_chart, Series, BLACK_, BLUE, GREY, RED};
-use crate::replay::{metrics, real_plant, replay, Metrics, Mismatch, ReplayLog};
-use crate::sensors::PressureSensors;
+use crate::replay::{metrics, replay, Metrics, ReplayLog, Scenario};
 
 /// Where the experiments read and write.
 pub struct Context {
-    /// Plant parameters.
+    /// Nominal plant parameters (the planner-side model).
     pub params: PlantParams,
-    /// The nominal plant.
+    /// The nominal plant (the bake's feed-forward model).
     pub nominal: Plant,
+    /// The crane the library was recorded on and the experiments run on.
+    pub lab: SimCrane,
     /// Folder of motion specs.
     pub specs: PathBuf,
-    /// Folder baked tables are written to (`motions/library`), if any.
-    pub library: Option<PathBuf>,
+    /// Folder of the baked tables (`motions/library`), read only.
+    pub library: PathBuf,
     /// Output folder.
     pub out: PathBuf,
-    /// Bake settings.
+    /// Bake settings (for the motions baked on the fly, never written to
+    /// the library).
     pub settings: BakeSettings,
-    /// The "real crane".
-    pub mismatch: Mismatch,
+    /// Sensor-noise seed of the single replays.
+    pub seed: u64,
     /// Monte Carlo runs.
     pub monte_carlo_runs: usize,
     /// Largest initial offset of the Monte Carlo [rad, m].
@@ -71,36 +77,27 @@ impl Context {
         self.out.join(name)
     }
 
-    fn real(&self, m: &Mismatch) -> (Plant, PressureSensors) {
-        (
-            real_plant(&self.params, &self.nominal, m),
-            PressureSensors::new(
-                self.params.sensors.range_pa,
-                m.sensor_noise_pa,
-                m.sensor_offset_pa,
-                m.seed,
-            ),
+    /// The committed table `library/NAME.bin`.
+    pub fn table(&self, name: &str) -> Result<Vec<u8>, SimError> {
+        read_file(&self.library.join(format!("{name}.bin")))
+    }
+
+    /// The plan of `name` (as the library's table was baked from).
+    fn plan(&self, name: &str) -> Result<Plan, SimError> {
+        let spec = self.spec(name)?;
+        crane_motions::plan::plan(&spec)
+            .map_err(|e| SimError::Plan(format!("{}: {e}", spec.origin)))
+    }
+
+    fn replay(&self, table: &[u8], offset: [f64; 4], seed: u64) -> Result<ReplayLog, SimError> {
+        let mut sensors = self.lab.sensors(seed);
+        replay(
+            table,
+            &self.lab.plant,
+            &mut sensors,
+            offset,
+            &Scenario::NOMINAL,
         )
-    }
-
-    /// Bakes `name` (writing `library/NAME.bin` when a library is set).
-    pub fn bake(&self, name: &str, settings: &BakeSettings) -> Result<Baked, SimError> {
-        let baked = bake(&self.spec(name)?, &self.nominal, settings)?;
-        if let Some(dir) = &self.library {
-            let path = dir.join(format!("{name}.bin"));
-            crane_motions::output::write_atomically(&path, &baked.table).map_err(|e| {
-                SimError::Io {
-                    path: e.path,
-                    message: e.message,
-                }
-            })?;
-        }
-        Ok(baked)
-    }
-
-    fn replay(&self, table: &[u8], m: &Mismatch) -> Result<ReplayLog, SimError> {
-        let (plant, mut sensors) = self.real(m);
-        replay(table, &plant, &mut sensors, m.initial_offset)
     }
 }
 
@@ -172,20 +169,25 @@ fn last_event(log: &ReplayLog) -> String {
 
 /// Circle, open loop, with and without the re-planning from rest (Fig. 6).
 pub fn circle(ctx: &Context) -> Result<Report, SimError> {
-    let baked = ctx.bake("circle", &ctx.settings)?;
-    let log = ctx.replay(&baked.table, &ctx.mismatch)?;
+    let table = ctx.table("circle")?;
+    let plan = ctx.plan("circle")?;
+    let log = ctx.replay(&table, [0.0; 4], ctx.seed)?;
     write_mcap(&log, &ctx.file("circle.mcap"))?;
     let m = metrics(&log);
-    let revs = per_revolution(&log, &baked.plan);
+    let revs = per_revolution(&log, &plan);
 
+    // recorded on the lab crane without the re-planning from rest (the
+    // paper's Bezier estimator: a calibration from rest is meaningless for
+    // a motion that starts at speed)
     let mut no_rest_spec = ctx.spec("circle")?;
     no_rest_spec.motion.start_from_rest = false;
     let settings = BakeSettings {
         start_moving: true,
+        estimator: EstimatorChoice::PaperBezier,
         ..ctx.settings
     };
-    let no_rest = bake(&no_rest_spec, &ctx.nominal, &settings)?;
-    let log_nr = ctx.replay(&no_rest.table, &ctx.mismatch)?;
+    let no_rest = bake(&no_rest_spec, &ctx.nominal, &ctx.lab, &settings, [0; 16])?;
+    let log_nr = ctx.replay(&no_rest.table, [0.0; 4], ctx.seed)?;
     write_mcap(&log_nr, &ctx.file("circle-no-replan.mcap"))?;
     let m_nr = metrics(&log_nr);
     let revs_nr = per_revolution(&log_nr, &no_rest.plan);
@@ -263,12 +265,10 @@ pub fn circle(ctx: &Context) -> Result<Report, SimError> {
     }
     let _ = writeln!(
         md,
-        "\nCycle time {:.3} s per revolution; table {} bytes; bake tracking error max q2 {:.4} q3 {:.4} rad q4 {:.4} m.\n\nFigures: `circle-xz.svg`, `circle-deviation.svg`; logs: `circle.mcap`, `circle-no-replan.mcap`.\n",
-        baked.plan.cycle_time_s.unwrap_or(f64::NAN),
-        baked.table.len(),
-        baked.tracking_max[1],
-        baked.tracking_max[2],
-        baked.tracking_max[3]
+        "\nCycle time {:.3} s per revolution; table {} bytes (`motions/library/circle.bin`, fingerprint {}).\n\nFigures: `circle-xz.svg`, `circle-deviation.svg`; logs: `circle.mcap`, `circle-no-replan.mcap`.\n",
+        plan.cycle_time_s.unwrap_or(f64::NAN),
+        table.len(),
+        log.fingerprint
     );
     let per_rev = |r: &[(f64, f64)]| {
         r.iter()
@@ -281,7 +281,7 @@ pub fn circle(ctx: &Context) -> Result<Report, SimError> {
         lines: vec![
             format!(
                 "circle: cycle {:.3} s; open-loop tip deviation max {:.1} mm, per revolution [{}] mm; end {}",
-                baked.plan.cycle_time_s.unwrap_or(f64::NAN),
+                plan.cycle_time_s.unwrap_or(f64::NAN),
                 1e3 * m.tip_max_m,
                 per_rev(&revs),
                 log.final_state
@@ -317,9 +317,10 @@ fn joint_series(
 }
 
 /// Parabola, open loop (Fig. 7a), and the estimation along it (Figs. 5, 8).
-pub fn parabola(ctx: &Context) -> Result<(Report, Baked), SimError> {
-    let baked = ctx.bake("parabola", &ctx.settings)?;
-    let log = ctx.replay(&baked.table, &ctx.mismatch)?;
+pub fn parabola(ctx: &Context) -> Result<Report, SimError> {
+    let table = ctx.table("parabola")?;
+    let plan = ctx.plan("parabola")?;
+    let log = ctx.replay(&table, [0.0; 4], ctx.seed)?;
     write_mcap(&log, &ctx.file("parabola.mcap"))?;
     let m = metrics(&log);
     let [a, b, c, d] = joint_series(&log, "planned", RED, |t| t.q_nominal, true);
@@ -346,53 +347,49 @@ pub fn parabola(ctx: &Context) -> Result<(Report, Baked), SimError> {
     let _ = writeln!(
         md,
         "\nDuration {:.3} s; table {} bytes. Figures: `parabola-joints.svg`; log `parabola.mcap`.\n",
-        baked.plan.trajectory.duration(),
-        baked.table.len()
+        plan.trajectory.duration(),
+        table.len()
     );
     let _ = writeln!(
         md,
-        "## Pressure-based estimation along the parabola (Figs. 5, 8)\n\nSensor noise {:.0} kPa (1σ), 12-bit ADC. Estimator: ΔP of actuator {} in {} window(s), Bezier order {}.\n\n| joint | fit RMS | fit max | replay RMS | replay max |\n|---|---|---|---|---|",
-        ctx.mismatch.sensor_noise_pa / 1e3,
-        baked.fit.segments.first().map_or(0, |s| s.2),
-        baked.fit.segments.len(),
-        ctx.settings.bezier_order
+        "## Pressure-based estimation along the parabola (Figs. 5, 8)\n\nThis replay, sensor noise on: the calibrated pressure map (table `parabola`) against the table's nominal positions as the estimate.\n\n| joint | estimate RMS | estimate max | nominal-positions RMS | nominal-positions max |\n|---|---|---|---|---|"
     );
     for jn in 0..4 {
         let _ = writeln!(
             md,
             "| q{} | {:.4} | {:.4} | {:.4} | {:.4} |",
             jn + 1,
-            baked.fit.rms[jn],
-            baked.fit.max[jn],
             m.estimate_rms[jn],
-            m.estimate_max[jn]
+            m.estimate_max[jn],
+            m.joint_rms[jn],
+            m.joint_max[jn]
         );
     }
     let _ = writeln!(
         md,
-        "\n(rad for q1–q3, m for q4). Figure: `parabola-estimation.svg`.\n"
+        "\n(rad for q1–q3, m for q4; q1, the slew, is not observed: its estimate is the nominal). Figure: `parabola-estimation.svg`. Held-out figures: the estimation section below.\n"
     );
     let report = Report {
         markdown: md,
         lines: vec![
             format!(
                 "parabola: duration {:.3} s; open-loop tip deviation max {:.1} mm, RMS {:.1} mm; end {}",
-                baked.plan.trajectory.duration(),
+                plan.trajectory.duration(),
                 1e3 * m.tip_max_m,
                 1e3 * m.tip_rms_m,
                 log.final_state
             ),
             format!(
-                "estimation (noise on): RMS q2 {:.4} q3 {:.4} rad, q4 {:.4} m; max q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
-                m.estimate_rms[1], m.estimate_rms[2], m.estimate_rms[3], m.estimate_max[1], m.estimate_max[2], m.estimate_max[3]
+                "parabola estimation, this replay: RMS q2 {:.4} q3 {:.4} rad, q4 {:.4} m (nominal positions: {:.4} / {:.4} / {:.4})",
+                m.estimate_rms[1], m.estimate_rms[2], m.estimate_rms[3], m.joint_rms[1], m.joint_rms[2], m.joint_rms[3]
             ),
         ],
     };
-    Ok((report, baked))
+    Ok(report)
 }
 
 /// Monte Carlo of initial offsets on a baked motion (Fig. 7b).
-pub fn monte_carlo(ctx: &Context, baked: &Baked) -> Result<Report, SimError> {
+pub fn monte_carlo(ctx: &Context, table: &[u8], plan: &Plan) -> Result<Report, SimError> {
     let n = ctx.monte_carlo_runs;
     let bar = if ctx.progress {
         ProgressBar::with_draw_target(Some(n as u64), ProgressDrawTarget::stderr())
@@ -412,24 +409,18 @@ pub fn monte_carlo(ctx: &Context, baked: &Baked) -> Result<Report, SimError> {
             let mut rng = ChaCha8Rng::seed_from_u64(1000 + run as u64);
             let offset: [f64; 4] = std::array::from_fn(|j| {
                 if j == 0
-                    && baked
-                        .plan
+                    && plan
                         .trajectory
                         .q
                         .iter()
-                        .all(|q| q[0] == baked.plan.trajectory.q[0][0])
+                        .all(|q| q[0] == plan.trajectory.q[0][0])
                 {
                     0.0
                 } else {
                     rng.gen_range(-ctx.monte_carlo_offset..=ctx.monte_carlo_offset)
                 }
             });
-            let m = Mismatch {
-                initial_offset: offset,
-                seed: 5000 + run as u64,
-                ..ctx.mismatch
-            };
-            let log = ctx.replay(&baked.table, &m);
+            let log = ctx.replay(table, offset, 5000 + run as u64);
             bar.inc(1);
             log.map(|l| (l, offset))
         })
@@ -440,7 +431,7 @@ pub fn monte_carlo(ctx: &Context, baked: &Baked) -> Result<Report, SimError> {
     for r in results {
         logs.push(r?);
     }
-    let samples = baked.plan.trajectory.q.len();
+    let samples = plan.trajectory.q.len();
     let mut lo = vec![[f64::INFINITY; 4]; samples];
     let mut hi = vec![[f64::NEG_INFINITY; 4]; samples];
     let mut finished = 0;
@@ -468,7 +459,7 @@ pub fn monte_carlo(ctx: &Context, baked: &Baked) -> Result<Report, SimError> {
     if let Some((log, _)) = logs.get(worst.0) {
         write_mcap(log, &ctx.file("monte-carlo-worst.mcap"))?;
     }
-    let dt = baked.plan.trajectory.dt;
+    let dt = plan.trajectory.dt;
     let band = |j: usize, v: &Vec<[f64; 4]>| -> Vec<(f64, f64)> {
         v.iter()
             .enumerate()
@@ -481,8 +472,7 @@ pub fn monte_carlo(ctx: &Context, baked: &Baked) -> Result<Report, SimError> {
             Series {
                 label: "planned".into(),
                 color: RED,
-                points: baked
-                    .plan
+                points: plan
                     .trajectory
                     .q
                     .iter()
@@ -561,24 +551,19 @@ pub fn monte_carlo(ctx: &Context, baked: &Baked) -> Result<Report, SimError> {
 /// Runs every experiment and writes `summary.md`.
 pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
     crate::error::create_dir(&ctx.out)?;
-    if let Some(dir) = &ctx.library {
-        crate::error::create_dir(dir)?;
-    }
     let circle = circle(ctx)?;
-    let (parabola, baked) = parabola(ctx)?;
-    let mc = monte_carlo(ctx, &baked)?;
+    let parabola = parabola(ctx)?;
+    let mc = monte_carlo(ctx, &ctx.table("parabola")?, &ctx.plan("parabola")?)?;
+    let estimation = crate::estimation::report(ctx)?;
     let mut md = String::from("# crane-sim demo: summary\n\n");
     let _ = writeln!(
         md,
-        "Real crane mismatch: payload {:+.0} kg, valve gains {:?}, friction ×{}, bulk modulus ×{}, sensor noise {:.0} kPa.\n",
-        ctx.mismatch.payload_delta_kg,
-        ctx.mismatch.valve_gain,
-        ctx.mismatch.friction_scale,
-        ctx.mismatch.bulk_modulus_scale,
-        ctx.mismatch.sensor_noise_pa / 1e3
+        "Protocol of the paper: every table was recorded and calibrated on the lab crane (`host-sim/params/lab-crane.toml`: payload {:.0} kg, direction-asymmetric valve edges, overlap, null offset and hysteresis per valve, transducer offsets, sensor noise {:.0} kPa) and is replayed open loop on it; fleet cranes are seeded variations of it.\n",
+        ctx.lab.params.payload_kg,
+        ctx.lab.params.sensors.noise_pa / 1e3
     );
     let mut lines = Vec::new();
-    for r in [circle, parabola, mc] {
+    for r in [circle, parabola, mc, estimation] {
         md.push_str(&r.markdown);
         lines.extend(r.lines);
     }

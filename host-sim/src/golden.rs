@@ -1,5 +1,5 @@
 //! Golden vectors for the firmware: replays of the library's motions on the
-//! "real crane", recorded tick by tick as the raw inputs given to
+//! lab crane, recorded tick by tick as the raw inputs given to
 //! `Controller::step` and the outputs it returned on the host, in the byte
 //! records of [`crane_core::vector`]. The firmware (under QEMU, or on a
 //! board) plays the inputs through the same tables and writes its outputs;
@@ -19,14 +19,16 @@ use crane_core::State;
 
 use crane_motions::output::write_atomically;
 
+use crate::cranes::SimCrane;
 use crate::error::{read_file, SimError};
-use crate::params::PlantParams;
 use crate::plant::Plant;
-use crate::replay::{real_plant, replay_scenario, Mismatch, ReplayLog, Scenario, SensorFault};
+use crate::replay::{
+    replay, ReplayLog, Scenario, SensorFault, SensorFaultKind, DEFAULT_START_TICK,
+};
 use crate::sensors::PressureSensors;
 
 /// One recorded case.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct GoldenCase {
     /// File stem.
     pub name: &'static str,
@@ -36,50 +38,56 @@ pub struct GoldenCase {
     pub scenario: Scenario,
 }
 
-/// The default cases: both library motions to the end; runs aborted by an
-/// open wire (sensor channel 3 reads 0 from tick 150), by the operator
-/// letting go of the dead-man at tick 400, and by the stop button held from
-/// tick 200.
-pub const CASES: [GoldenCase; 5] = [
-    GoldenCase {
-        name: "circle",
-        motion: "circle",
+/// The default cases: every library motion to the end (the circle and the
+/// parabola with the calibrated pressure map, `parabola-bezier` with the
+/// paper's Bezier estimator); runs aborted by an open wire (sensor channel
+/// 3 reads 0 from 1.49 s after start), by the operator letting go of the
+/// dead-man 3.99 s after start, and by the stop button held from 1.99 s
+/// after start.
+pub fn cases() -> Vec<GoldenCase> {
+    let start = DEFAULT_START_TICK;
+    let plain = |name, motion| GoldenCase {
+        name,
+        motion,
         scenario: Scenario::NOMINAL,
-    },
-    GoldenCase {
-        name: "parabola",
-        motion: "parabola",
-        scenario: Scenario::NOMINAL,
-    },
-    GoldenCase {
-        name: "parabola-open-wire",
-        motion: "parabola",
-        scenario: Scenario {
-            sensor_fault: Some(SensorFault {
-                channel: 3,
-                from_tick: 150,
-                counts: 0,
-            }),
-            ..Scenario::NOMINAL
+    };
+    vec![
+        plain("circle", "circle"),
+        plain("parabola", "parabola"),
+        plain("parabola-bezier", "parabola-bezier"),
+        GoldenCase {
+            name: "parabola-open-wire",
+            motion: "parabola",
+            scenario: Scenario {
+                sensor_faults: vec![SensorFault {
+                    channel: 3,
+                    from_tick: start + 149,
+                    kind: SensorFaultKind::Open,
+                }],
+                ..Scenario::NOMINAL
+            },
         },
-    },
-    GoldenCase {
-        name: "circle-dead-man",
-        motion: "circle",
-        scenario: Scenario {
-            release_enable_at: Some(400),
-            ..Scenario::NOMINAL
+        GoldenCase {
+            name: "circle-dead-man",
+            motion: "circle",
+            scenario: Scenario {
+                release_enable_at: Some(start + 399),
+                ..Scenario::NOMINAL
+            },
         },
-    },
-    GoldenCase {
-        name: "parabola-stop",
-        motion: "parabola",
-        scenario: Scenario {
-            stop_at: Some(200),
-            ..Scenario::NOMINAL
+        GoldenCase {
+            name: "parabola-stop",
+            motion: "parabola",
+            scenario: Scenario {
+                stop_at: Some(start + 199),
+                ..Scenario::NOMINAL
+            },
         },
-    },
-];
+    ]
+}
+
+/// Sensor-noise seed of the golden replays.
+pub const GOLDEN_SEED: u64 = 7;
 
 /// A recorded vector.
 #[derive(Debug, Clone)]
@@ -100,7 +108,7 @@ pub fn record(
     initial_offset: [f64; 4],
     scenario: &Scenario,
 ) -> Result<GoldenVector, SimError> {
-    let log = replay_scenario(table_bytes, plant, sensors, initial_offset, scenario)?;
+    let log = replay(table_bytes, plant, sensors, initial_offset, scenario)?;
     let ticks = u32::try_from(log.ticks.len())
         .map_err(|_| SimError::Invalid("too many ticks for a vector".into()))?;
     let header = VectorHeader::new(log.name.as_str(), log.period_us, ticks);
@@ -131,35 +139,17 @@ fn final_event(log: &ReplayLog) -> Result<String, SimError> {
     })
 }
 
-/// Records [`CASES`] from the tables in `library` on the real crane
-/// ([`Mismatch::REAL_CRANE`]) and writes them into `out`; returns the lines
-/// of `cases.tsv`.
-pub fn write_cases(
-    params: &PlantParams,
-    nominal: &Plant,
-    library: &Path,
-    out: &Path,
-) -> Result<Vec<String>, SimError> {
+/// Records [`cases`] from the tables in `library` on `crane` (the lab
+/// crane the tables were recorded on) and writes them into `out`; returns
+/// the lines of `cases.tsv`.
+pub fn write_cases(crane: &SimCrane, library: &Path, out: &Path) -> Result<Vec<String>, SimError> {
     crate::error::create_dir(out)?;
-    let m = Mismatch::REAL_CRANE;
-    let plant = real_plant(params, nominal, &m);
     let mut lines = Vec::new();
-    for case in CASES {
+    for case in cases() {
         let path = library.join(format!("{}.bin", case.motion));
         let bytes = read_file(&path)?;
-        let mut sensors = PressureSensors::new(
-            params.sensors.range_pa,
-            m.sensor_noise_pa,
-            m.sensor_offset_pa,
-            m.seed,
-        );
-        let v = record(
-            &bytes,
-            &plant,
-            &mut sensors,
-            m.initial_offset,
-            &case.scenario,
-        )?;
+        let mut sensors = crane.sensors(GOLDEN_SEED);
+        let v = record(&bytes, &crane.plant, &mut sensors, [0.0; 4], &case.scenario)?;
         write_atomically(&out.join(format!("{}.in", case.name)), &v.input)?;
         write_atomically(&out.join(format!("{}.expected", case.name)), &v.expected)?;
         lines.push(format!(

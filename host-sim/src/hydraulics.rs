@@ -91,6 +91,8 @@ pub struct Actuator {
     pub friction_viscous: f64,
     /// Valve orifice areas.
     pub valve: ValveAreas,
+    /// Spool overlap (deadband), fraction of full stroke.
+    pub overlap: f64,
 }
 
 /// Smooth orifice flow [m³/s] through area `area` at pressure drop `dp`.
@@ -143,6 +145,7 @@ impl Hydraulics {
                 meter_in: [0.0; 2],
                 meter_out: [0.0; 2],
             },
+            overlap: params.valves.overlap,
         }; 4];
         for (j, a) in params.actuators.iter().enumerate() {
             let (q0, q1) = (lim.q_min[j] - margin, lim.q_max[j] + margin);
@@ -161,6 +164,7 @@ impl Hydraulics {
                     friction_coulomb,
                     friction_viscous,
                     valve: actuators[j].valve,
+                    overlap: params.valves.overlap,
                 },
                 ActuatorParams::Boom {
                     bore_m,
@@ -188,6 +192,7 @@ impl Hydraulics {
                         friction_coulomb,
                         friction_viscous,
                         valve: actuators[j].valve,
+                        overlap: params.valves.overlap,
                     }
                 }
                 ActuatorParams::Telescope {
@@ -205,6 +210,7 @@ impl Hydraulics {
                     friction_coulomb,
                     friction_viscous,
                     valve: actuators[j].valve,
+                    overlap: params.valves.overlap,
                 },
             };
         }
@@ -289,7 +295,7 @@ impl Hydraulics {
                 f.laminar_dp_pa,
             );
         let opening = (area * speed / full).min(1.0);
-        let u = p.valves.overlap + opening * (1.0 - p.valves.overlap);
+        let u = act.overlap + opening * (1.0 - act.overlap);
         if dir == 0 {
             u
         } else {
@@ -313,7 +319,7 @@ impl Hydraulics {
                 f.laminar_dp_pa,
             )
         };
-        let overlap = p.valves.overlap;
+        let overlap = act.overlap;
         let opening = ((x.abs() - overlap) / (1.0 - overlap)).clamp(0.0, 1.0);
         let (mut qa, mut qb) = (0.0, 0.0);
         if opening > 0.0 {

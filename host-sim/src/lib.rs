@@ -10,7 +10,10 @@
 #![forbid(unsafe_code)]
 
 pub mod bake;
+pub mod calibrate;
+pub mod cranes;
 pub mod error;
+pub mod estimation;
 pub mod experiments;
 pub mod golden;
 pub mod hydraulics;
@@ -20,6 +23,7 @@ pub mod plant;
 pub mod plots;
 pub mod replay;
 pub mod rigid_body;
+pub mod scenario;
 pub mod sensors;
 
 /// Joints the simulator actuates, one hydraulic actuator each.

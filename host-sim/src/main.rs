@@ -1,10 +1,13 @@
 //! `crane-sim`: the simulated crane's command line.
 //!
-//! - `demo`: the main job — plans, bakes and replays the default motions,
-//!   runs the experiments, writes everything under `out/` and the tables
-//!   under `motions/library/`, and prints the summary;
-//! - `bake SPEC`: plan and bake one motion into a table;
-//! - `replay TABLE --out DIR`: open-loop replay on the "real crane";
+//! - `demo`: the main job — plans the default motions, replays the
+//!   committed library's tables on the lab crane, runs the experiments and
+//!   the held-out estimation study, writes everything under `out/` and
+//!   prints the summary (it reads `motions/library/`, never writes it);
+//! - `bake SPEC`: plan, record on a crane with encoders, calibrate, gate and
+//!   encode one motion table;
+//! - `library`: bake every motion of the library into `motions/library/`;
+//! - `replay TABLE --out DIR`: open-loop replay on a crane under a scenario;
 //! - `bench`: real-time factor and Monte Carlo throughput;
 //! - `golden record --out DIR` / `golden compare EXPECTED ACTUAL`: golden
 //!   vectors for the firmware's bit-exact check.
@@ -15,18 +18,30 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 
 use crane_motions::crane::Crane;
 use crane_motions::spec::MotionSpec;
-use crane_sim::bake::{bake, BakeSettings};
+use crane_sim::bake::{bake, fingerprint, BakeSettings, EstimatorChoice};
+use crane_sim::cranes::{self, SimCrane};
 use crane_sim::error::{read_file, SimError};
 use crane_sim::experiments::{run_all, Context};
 use crane_sim::mcap_log::write_mcap;
 use crane_sim::params::PlantParams;
 use crane_sim::plant::{Plant, DEFAULT_DT};
-use crane_sim::replay::{metrics, real_plant, replay, Mismatch};
-use crane_sim::sensors::PressureSensors;
+use crane_sim::replay::{metrics, replay};
+use crane_sim::scenario::ScenarioFile;
+
+/// The library: (table name, spec, estimator), in the firmware's selection
+/// order (file-name order of `motions/library/*.bin`).
+const LIBRARY: [(&str, &str, EstimatorChoice); 3] = [
+    ("circle", "circle", EstimatorChoice::PressureMap),
+    ("parabola", "parabola", EstimatorChoice::PressureMap),
+    ("parabola-bezier", "parabola", EstimatorChoice::PaperBezier),
+];
+
+const DEFAULT_SPECS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/specs");
+const DEFAULT_LIBRARY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/library");
 
 #[derive(Parser)]
 #[command(
@@ -35,7 +50,9 @@ use crane_sim::sensors::PressureSensors;
     about = "Simulated hydraulic crane: bake, replay, experiments"
 )]
 struct Cli {
-    /// Plant parameter file (default: the built-in lab crane).
+    /// Nominal plant file: the planner-side model whose valve inverse is
+    /// the bake's feed-forward and whose valves every crane carries
+    /// (default: the built-in umea-lab-hydraulics.toml).
     #[arg(long, global = true)]
     params: Option<PathBuf>,
     /// Integration step [s].
@@ -45,41 +62,76 @@ struct Cli {
     command: Command,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum EstimatorArg {
+    /// The calibrated multi-pressure map (estimator kind 2).
+    Map,
+    /// The paper's single-ΔP Bezier segments (estimator kind 1).
+    Paper,
+}
+
 #[derive(Subcommand)]
 enum Command {
-    /// Plan, bake and replay the default motions; write results into OUT.
+    /// Plan the default motions, replay the library on the lab crane, run
+    /// the experiments; write results into OUT.
     Demo {
         /// Output folder.
         #[arg(long, default_value = "out")]
         out: PathBuf,
         /// Folder of motion specs.
-        #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/specs"))]
+        #[arg(long, default_value = DEFAULT_SPECS)]
         specs: PathBuf,
-        /// Folder for the baked tables.
-        #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/library"))]
+        /// Folder of the baked tables (read only).
+        #[arg(long, default_value = DEFAULT_LIBRARY)]
         library: PathBuf,
-        /// Monte Carlo runs.
+        /// Monte Carlo runs (1 … 100000).
         #[arg(long, default_value_t = 100)]
         runs: usize,
     },
-    /// Plan and bake a motion spec into a motion table.
+    /// Plan a motion spec, record it on a crane with encoders, calibrate the
+    /// estimator and write the motion table.
     Bake {
         /// Motion spec (TOML).
         spec: PathBuf,
         /// Table file (default: motions/library/NAME.bin).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Crane to record on: lab, nominal, fleet:SEED or a plant file.
+        #[arg(long, default_value = "lab")]
+        crane: String,
+        /// Estimator kind.
+        #[arg(long, value_enum, default_value = "map")]
+        estimator: EstimatorArg,
+        /// Table name (default: the spec's name).
+        #[arg(long)]
+        name: Option<String>,
+        /// Calibration runs from perturbed starts (1 … 1000).
+        #[arg(long, default_value_t = 20)]
+        calibration_runs: usize,
     },
-    /// Replay a motion table open loop on the mismatched "real crane".
+    /// Bake every motion of the library (circle, parabola, parabola-bezier)
+    /// on the lab crane into OUT.
+    Library {
+        /// Folder of motion specs.
+        #[arg(long, default_value = DEFAULT_SPECS)]
+        specs: PathBuf,
+        /// Output folder.
+        #[arg(long, default_value = DEFAULT_LIBRARY)]
+        out: PathBuf,
+    },
+    /// Replay a motion table open loop on a crane.
     Replay {
         /// Motion table.
         table: PathBuf,
         /// Output folder (MCAP log and metrics).
         #[arg(long)]
         out: PathBuf,
-        /// Replay on the nominal crane (no mismatch, no noise).
+        /// Crane: lab, nominal, fleet:SEED or a plant file.
+        #[arg(long, default_value = "lab")]
+        crane: String,
+        /// Scenario file (host-sim/scenarios/README.md).
         #[arg(long)]
-        nominal: bool,
+        scenario: Option<PathBuf>,
     },
     /// Real-time factor and Monte Carlo throughput.
     Bench,
@@ -96,7 +148,7 @@ enum GoldenCommand {
         #[arg(long)]
         out: PathBuf,
         /// Folder of the baked tables.
-        #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/library"))]
+        #[arg(long, default_value = DEFAULT_LIBRARY)]
         library: PathBuf,
     },
     /// Require ACTUAL output records to equal EXPECTED bit for bit.
@@ -115,12 +167,70 @@ fn load_params(path: Option<&Path>) -> Result<PlantParams, SimError> {
     }
 }
 
+/// Integration steps accepted [s]: 10 µs (below, a replay takes hours) to
+/// 10 ms (the controller period; the end stops need ≤ 4 ms to be right).
+const DT_RANGE_S: (f64, f64) = (1e-5, 0.01);
+
 fn check_dt(dt: f64) -> Result<(), SimError> {
-    if !(dt.is_finite() && dt > 0.0 && dt <= 0.01) {
+    if !(dt.is_finite() && (DT_RANGE_S.0..=DT_RANGE_S.1).contains(&dt)) {
         return Err(SimError::Invalid(format!(
-            "--dt: must be in (0, 0.01] s, got {dt}"
+            "--dt: must be in [{}, {}] s, got {dt}",
+            DT_RANGE_S.0, DT_RANGE_S.1
         )));
     }
+    Ok(())
+}
+
+fn load_spec(path: &Path) -> Result<MotionSpec, SimError> {
+    MotionSpec::from_file(path).map_err(|e| SimError::Plan(e.to_string()))
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
+    crane_motions::output::write_atomically(path, bytes).map_err(SimError::from)
+}
+
+/// Bakes `spec` on `crane` and prints what the gates saw.
+fn bake_one(
+    mut spec: MotionSpec,
+    name: Option<&str>,
+    nominal_params: &PlantParams,
+    crane: &SimCrane,
+    settings: &BakeSettings,
+    path: &Path,
+) -> Result<(), SimError> {
+    if let Some(n) = name {
+        spec.name = n.to_string();
+    }
+    let model = Plant::new(nominal_params, &spec.crane);
+    let fp = fingerprint(&spec, nominal_params, crane, settings);
+    let baked = bake(&spec, &model, crane, settings, fp)?;
+    write(path, &baked.table)?;
+    println!(
+        "{}: {} samples, {} bytes, recorded on crane {}, fingerprint {}",
+        spec.name,
+        baked.recording.commands.len(),
+        baked.table.len(),
+        crane.label,
+        crane_sim::replay::fingerprint_hex(&baked.fingerprint)
+    );
+    println!(
+        "  tracking error max (encoders): q1 {:.4} q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
+        baked.tracking_max[0], baked.tracking_max[1], baked.tracking_max[2], baked.tracking_max[3]
+    );
+    match &baked.fit.map {
+        Some(m) => println!(
+            "  pressure map: {} windows from {} calibration runs ({} ticks); fit RMS q2 {:.4} q3 {:.4} q4 {:.4}, max {:.4} / {:.4} / {:.4}; start (rest window) max {:.4} / {:.4} / {:.4}",
+            m.windows, m.runs, m.rows, m.rms[1], m.rms[2], m.rms[3], m.max[1], m.max[2], m.max[3],
+            m.rest_max[1], m.rest_max[2], m.rest_max[3]
+        ),
+        None => println!(
+            "  paper Bezier estimator: ΔP of actuator {} in {} window(s); fit RMS q2 {:.4} q3 {:.4} q4 {:.4}",
+            baked.fit.segments.first().map_or(0, |s| s.2),
+            baked.fit.segments.len(),
+            baked.fit.rms[1], baked.fit.rms[2], baked.fit.rms[3]
+        ),
+    }
+    println!("wrote {}", path.display());
     Ok(())
 }
 
@@ -140,12 +250,16 @@ fn run(cli: Cli) -> Result<(), SimError> {
             library,
             runs,
         } => {
+            if !(1..=100_000).contains(&runs) {
+                return Err(SimError::Invalid(format!(
+                    "--runs: must be 1 … 100000, got {runs}"
+                )));
+            }
             let started = Instant::now();
             // plans and phase-plane pictures of every default motion
             crane_sim::error::create_dir(&out)?;
             for name in ["circle", "circle-paper", "parabola", "pile-to-bunk"] {
-                let spec = MotionSpec::from_file(&specs.join(format!("{name}.toml")))
-                    .map_err(|e| SimError::Plan(e.to_string()))?;
+                let spec = load_spec(&specs.join(format!("{name}.toml")))?;
                 let plan = crane_motions::plan::plan(&spec)
                     .map_err(|e| SimError::Plan(format!("{}: {e}", spec.origin)))?;
                 for line in plan.summary_lines().iter().take(3) {
@@ -160,13 +274,14 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 .map_err(SimError::from)?;
             }
             let ctx = Context {
+                lab: cranes::build("lab", &params, &crane)?,
                 params: params.clone(),
                 nominal,
                 specs,
-                library: Some(library),
+                library,
                 out: out.clone(),
                 settings,
-                mismatch: Mismatch::REAL_CRANE,
+                seed: crane_sim::golden::GOLDEN_SEED,
                 monte_carlo_runs: runs,
                 monte_carlo_offset: 0.02,
                 progress: true,
@@ -183,53 +298,67 @@ fn run(cli: Cli) -> Result<(), SimError> {
             );
             Ok(())
         }
-        Command::Bake { spec, out } => {
-            let spec = MotionSpec::from_file(&spec).map_err(|e| SimError::Plan(e.to_string()))?;
-            let baked = bake(&spec, &nominal, &settings)?;
-            let path = out.unwrap_or_else(|| {
-                Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/library"))
-                    .join(format!("{}.bin", spec.name))
-            });
-            crane_motions::output::write_atomically(&path, &baked.table).map_err(|e| {
-                SimError::Io {
-                    path: e.path,
-                    message: e.message,
-                }
-            })?;
-            println!(
-                "{}: {} samples, {} bytes",
-                spec.name,
-                baked.recording.commands.len(),
-                baked.table.len()
-            );
-            println!(
-                "  closed-loop tracking error max: q1 {:.4} q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
-                baked.tracking_max[0],
-                baked.tracking_max[1],
-                baked.tracking_max[2],
-                baked.tracking_max[3]
-            );
-            println!(
-                "  estimator: ΔP of actuator {} in {} window(s); fit RMS {:?}, max {:?}",
-                baked.fit.segments.first().map_or(0, |s| s.2),
-                baked.fit.segments.len(),
-                baked.fit.rms.map(|v| (v * 1e4).round() / 1e4),
-                baked.fit.max.map(|v| (v * 1e4).round() / 1e4)
-            );
-            println!("wrote {}", path.display());
+        Command::Bake {
+            spec,
+            out,
+            crane: crane_name,
+            estimator,
+            name,
+            calibration_runs,
+        } => {
+            if !(1..=1000).contains(&calibration_runs) {
+                return Err(SimError::Invalid(format!(
+                    "--calibration-runs: must be 1 … 1000, got {calibration_runs}"
+                )));
+            }
+            let spec = load_spec(&spec)?;
+            let on = cranes::build(&crane_name, &params, &spec.crane)?;
+            let settings = BakeSettings {
+                estimator: match estimator {
+                    EstimatorArg::Map => EstimatorChoice::PressureMap,
+                    EstimatorArg::Paper => EstimatorChoice::PaperBezier,
+                },
+                calibration_runs,
+                ..settings
+            };
+            let table_name = name.clone().unwrap_or_else(|| spec.name.clone());
+            let path =
+                out.unwrap_or_else(|| Path::new(DEFAULT_LIBRARY).join(format!("{table_name}.bin")));
+            bake_one(spec, name.as_deref(), &params, &on, &settings, &path)
+        }
+        Command::Library { specs, out } => {
+            crane_sim::error::create_dir(&out)?;
+            for (name, spec_name, estimator) in LIBRARY {
+                let spec = load_spec(&specs.join(format!("{spec_name}.toml")))?;
+                let on = cranes::build("lab", &params, &spec.crane)?;
+                let settings = BakeSettings {
+                    estimator,
+                    ..settings
+                };
+                bake_one(
+                    spec,
+                    Some(name),
+                    &params,
+                    &on,
+                    &settings,
+                    &out.join(format!("{name}.bin")),
+                )?;
+            }
             Ok(())
         }
         Command::Replay {
             table,
             out,
-            nominal: on_nominal,
+            crane: crane_name,
+            scenario,
         } => {
             let bytes = read_file(&table)?;
             let parsed = crane_core::MotionTable::parse(&bytes).map_err(|e| SimError::Table {
                 path: table.display().to_string(),
                 message: e.to_string(),
             })?;
-            let initial = parsed.header().initial.map(|v| v.to_f64());
+            let header = *parsed.header();
+            let initial = header.initial.map(|v| v.to_f64());
             if let Some((joint, bound, limit)) = crane.limits.position_violation(&initial, 1e-6) {
                 return Err(SimError::Table {
                     path: table.display().to_string(),
@@ -241,33 +370,65 @@ fn run(cli: Cli) -> Result<(), SimError> {
                     ),
                 });
             }
-            crane_sim::error::create_dir(&out)?;
-            let m = if on_nominal {
-                Mismatch::NONE
-            } else {
-                Mismatch::REAL_CRANE
+            let period_s = f64::from(header.table_period_us) * 1e-6;
+            let duration_s = f64::from(header.sample_count - 1) * period_s;
+            let resolved = match &scenario {
+                Some(path) => ScenarioFile::from_file(path)?.resolve(
+                    &path.display().to_string(),
+                    period_s,
+                    duration_s,
+                    crane_sim::golden::GOLDEN_SEED,
+                )?,
+                None => ScenarioFile::default().resolve(
+                    "",
+                    period_s,
+                    duration_s,
+                    crane_sim::golden::GOLDEN_SEED,
+                )?,
             };
-            let plant = real_plant(&params, &nominal, &m);
-            let mut sensors = PressureSensors::new(
-                params.sensors.range_pa,
-                m.sensor_noise_pa,
-                m.sensor_offset_pa,
-                m.seed,
+            let mut on = cranes::build(&crane_name, &params, &crane)?;
+            if resolved.payload_delta_kg != 0.0 {
+                on.params.payload_kg = (on.params.payload_kg + resolved.payload_delta_kg).max(0.0);
+                on.plant = Plant::build(&on.params, &crane, &params);
+            }
+            crane_sim::error::create_dir(&out)?;
+            let mut sensors = on.sensors(resolved.seed);
+            let log = replay(
+                &bytes,
+                &on.plant,
+                &mut sensors,
+                resolved.start_offset,
+                &resolved.scenario,
+            )?;
+            let name = scenario.as_ref().and_then(|p| p.file_stem()).map_or_else(
+                || log.name.clone(),
+                |s| format!("{}-{}", log.name, s.to_string_lossy()),
             );
-            let log = replay(&bytes, &plant, &mut sensors, m.initial_offset)?;
-            let name = log.name.clone();
             write_mcap(&log, &out.join(format!("{name}.mcap")))?;
             let me = metrics(&log);
-            let text = serde_json::to_string_pretty(&serde_json::json!({"motion": name, "final_state": log.final_state, "events": log.events, "metrics": me}))
-                .map_err(|e| SimError::Invalid(e.to_string()))?;
-            crane_motions::output::write_atomically(
-                &out.join(format!("{name}-metrics.json")),
-                text.as_bytes(),
-            )
-            .map_err(SimError::from)?;
+            let text = serde_json::to_string_pretty(&serde_json::json!({
+                "motion": log.name,
+                "crane": on.label,
+                "final_state": log.final_state,
+                "fault": log.fault,
+                "abort_t_s": log.abort_t_s,
+                "tip_max_m": me.tip_max_m,
+                "tip_rms_m": me.tip_rms_m,
+                "tip_at_end_m": me.tip_final_m,
+                "joint_limit_contact": log.joint_limit_contact,
+                "estimate_rms": me.estimate_rms,
+                "estimate_max": me.estimate_max,
+                "estimate_out_of_domain": me.estimate_out_of_domain,
+                "nominal_baseline_rms": me.joint_rms,
+                "nominal_baseline_max": me.joint_max,
+                "fingerprint": log.fingerprint,
+                "events": log.events,
+            }))
+            .map_err(|e| SimError::Invalid(e.to_string()))?;
+            write(&out.join(format!("{name}-metrics.json")), text.as_bytes())?;
             println!(
-                "{name}: {} ({} running samples)",
-                log.final_state, me.samples
+                "{name}: {} on crane {} ({} running samples), table fingerprint {}",
+                log.final_state, on.label, me.samples, log.fingerprint
             );
             println!(
                 "  tip deviation max {:.1} mm, RMS {:.1} mm",
@@ -275,8 +436,9 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 1e3 * me.tip_rms_m
             );
             println!(
-                "  estimator error RMS {:?}",
-                me.estimate_rms.map(|v| (v * 1e4).round() / 1e4)
+                "  estimate error RMS q2 {:.4} q3 {:.4} q4 {:.4} (nominal positions {:.4} / {:.4} / {:.4})",
+                me.estimate_rms[1], me.estimate_rms[2], me.estimate_rms[3],
+                me.joint_rms[1], me.joint_rms[2], me.joint_rms[3]
             );
             for e in &log.events {
                 println!("  t = {:.2} s: {}", e.t, e.message);
@@ -313,28 +475,35 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 "/../motions/specs/parabola.toml"
             )))
             .map_err(|e| SimError::Plan(e.to_string()))?;
-            let baked = bake(&spec, &nominal, &settings)?;
+            let lab = cranes::build("lab", &params, &crane)?;
+            let bench_settings = BakeSettings {
+                estimator: EstimatorChoice::PaperBezier,
+                ..settings
+            };
+            let baked = bake(&spec, &nominal, &lab, &bench_settings, [0; 16])?;
             let ctx = Context {
                 params: params.clone(),
                 nominal: nominal.clone(),
-                specs: PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/specs")),
-                library: None,
+                lab,
+                specs: PathBuf::from(DEFAULT_SPECS),
+                library: PathBuf::from(DEFAULT_LIBRARY),
                 out: std::env::temp_dir().join("crane-sim-bench"),
                 settings,
-                mismatch: Mismatch::REAL_CRANE,
+                seed: crane_sim::golden::GOLDEN_SEED,
                 monte_carlo_runs: 100,
                 monte_carlo_offset: 0.02,
                 progress: false,
             };
             crane_sim::error::create_dir(&ctx.out)?;
-            let lines = crane_sim::experiments::monte_carlo(&ctx, &baked)?.lines;
+            let lines = crane_sim::experiments::monte_carlo(&ctx, &baked.table, &baked.plan)?.lines;
             for l in lines {
                 println!("{l}");
             }
             Ok(())
         }
         Command::Golden(GoldenCommand::Record { out, library }) => {
-            for line in crane_sim::golden::write_cases(&params, &nominal, &library, &out)? {
+            let lab = cranes::build("lab", &params, &crane)?;
+            for line in crane_sim::golden::write_cases(&lab, &library, &out)? {
                 println!("{line}");
             }
             println!("wrote {}", out.display());

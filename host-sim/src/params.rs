@@ -145,6 +145,88 @@ pub struct Sensors {
     pub offset_pa: f64,
 }
 
+/// How each valve section of a real crane differs from the catalogue valve
+/// the nominal model assumes (`host-sim/params/lab-crane.toml` explains the
+/// values). Arrays are in joint order: slew, inner boom, outer boom,
+/// telescope. A plant without quirks has ideal, symmetric valves.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValveQuirks {
+    /// Flow-area scale of the meter-in edge, [positive, negative] command.
+    pub meter_in_gain: [[f64; 2]; 4],
+    /// Flow-area scale of the meter-out edge, [positive, negative] command.
+    pub meter_out_gain: [[f64; 2]; 4],
+    /// Spool overlap (deadband) per valve, fraction of full stroke
+    /// (replaces `valves.overlap`).
+    pub overlap: [f64; 4],
+    /// Null offset: spool position at zero command, fraction of stroke.
+    pub null_offset: [f64; 4],
+    /// Hysteresis: width of the backlash band between command and spool
+    /// target, fraction of stroke.
+    pub hysteresis: [f64; 4],
+    /// Offset of each pressure transducer, channels A0 B0 … B3 [Pa].
+    pub sensor_offset_pa: [f64; 8],
+}
+
+impl ValveQuirks {
+    /// Ideal valves and sensors with the catalogue overlap `overlap`.
+    pub fn ideal(overlap: f64) -> ValveQuirks {
+        ValveQuirks {
+            meter_in_gain: [[1.0; 2]; 4],
+            meter_out_gain: [[1.0; 2]; 4],
+            overlap: [overlap; 4],
+            null_offset: [0.0; 4],
+            hysteresis: [0.0; 4],
+            sensor_offset_pa: [0.0; 8],
+        }
+    }
+
+    fn validate(&self) -> Result<(), (String, String)> {
+        let check = |field: String, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err((field, format!("must be in [{lo}, {hi}], got {v}")))
+            }
+        };
+        for j in 0..4 {
+            for d in 0..2 {
+                // a section that delivers under a fifth or over 5x its rated
+                // flow is a different valve, not a quirk
+                check(
+                    format!("quirks.meter_in_gain[{j}][{d}]"),
+                    self.meter_in_gain[j][d],
+                    0.2,
+                    5.0,
+                )?;
+                check(
+                    format!("quirks.meter_out_gain[{j}][{d}]"),
+                    self.meter_out_gain[j][d],
+                    0.2,
+                    5.0,
+                )?;
+            }
+            check(format!("quirks.overlap[{j}]"), self.overlap[j], 0.0, 0.49)?;
+            check(
+                format!("quirks.null_offset[{j}]"),
+                self.null_offset[j],
+                -0.2,
+                0.2,
+            )?;
+            check(
+                format!("quirks.hysteresis[{j}]"),
+                self.hysteresis[j],
+                0.0,
+                0.2,
+            )?;
+        }
+        for (ch, v) in self.sensor_offset_pa.iter().enumerate() {
+            check(format!("quirks.sensor_offset_pa[{ch}]"), *v, -2e6, 2e6)?;
+        }
+        Ok(())
+    }
+}
+
 /// Every plant parameter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -169,6 +251,9 @@ pub struct PlantParams {
     pub end_stops: EndStops,
     /// Sensors.
     pub sensors: Sensors,
+    /// Valve and sensor quirks of a real crane (absent: ideal).
+    #[serde(default)]
+    pub quirks: Option<ValveQuirks>,
 }
 
 impl PlantParams {
@@ -354,7 +439,16 @@ impl PlantParams {
         if !self.sensors.offset_pa.is_finite() {
             return Err(("sensors.offset_pa".into(), "must be finite".into()));
         }
+        if let Some(q) = &self.quirks {
+            q.validate()?;
+        }
         Ok(())
+    }
+
+    /// The quirks, or ideal valves with the catalogue overlap.
+    pub fn valve_quirks(&self) -> ValveQuirks {
+        self.quirks
+            .unwrap_or_else(|| ValveQuirks::ideal(self.valves.overlap))
     }
 
     /// The rigid-body chain of these parameters on `crane`'s kinematics.

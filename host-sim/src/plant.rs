@@ -1,8 +1,12 @@
 //! The simulated crane: rigid-body chain plus hydraulics, integrated by
 //! fixed-step RK4 (default step 1 ms). Every stage evaluates the
 //! hydraulics and the bias torques; the mass matrix is factorized once per
-//! step. State: joint positions and velocities, chamber pressures and
-//! spool positions.
+//! step. State: joint positions and velocities, chamber pressures, spool
+//! positions and the valve-electronics state (backlash of each command).
+//!
+//! Valve quirks of a real crane act on the command before the spool lag:
+//! hysteresis as a backlash (play) band, the spool target moves only when
+//! the command leaves the band around it, then a null offset is added.
 
 use serde::Serialize;
 
@@ -39,6 +43,9 @@ pub struct PlantState {
     pub pb: [f64; 4],
     /// Spool positions (−1 … 1).
     pub spool: [f64; 4],
+    /// Spool targets after the hysteresis band (−1 … 1), held between
+    /// controller ticks.
+    pub valve_target: [f64; 4],
 }
 
 /// Time derivative of a state (t component unused).
@@ -54,6 +61,7 @@ impl PlantState {
             pa: add(&self.pa, &d.pa),
             pb: add(&self.pb, &d.pb),
             spool: add(&self.spool, &d.spool),
+            valve_target: self.valve_target,
         }
     }
 
@@ -79,20 +87,61 @@ pub struct Plant {
     pub hydraulics: Hydraulics,
     /// How the valves were sized.
     pub sizing: SizingReport,
+    /// Null offset of each spool, fraction of stroke.
+    pub null_offset: [f64; 4],
+    /// Hysteresis band of each valve, fraction of stroke.
+    pub hysteresis: [f64; 4],
     spool_time_constant: f64,
 }
 
 impl Plant {
     /// A plant from parameters, with valves sized for the crane's Table II
-    /// velocity limits.
+    /// velocity limits on these same parameters.
     pub fn new(params: &PlantParams, crane: &Crane) -> Plant {
-        let chain = params.chain(crane);
-        let (hydraulics, sizing) =
-            Hydraulics::new(params, &chain, crane.limits.qd_max, crane.limits.qd_min);
-        Plant {
-            chain,
-            hydraulics,
+        Plant::build(params, crane, params)
+    }
+
+    /// A plant with the dynamics of `params` whose valves are the ones sized
+    /// for `sizing` (the catalogue valve chosen on the nominal model: every
+    /// crane of a fleet carries the same valve part), then altered by
+    /// `params`' quirks: per-edge flow gains, overlap, null offset,
+    /// hysteresis.
+    pub fn build(params: &PlantParams, crane: &Crane, sizing: &PlantParams) -> Plant {
+        let sizing_chain = sizing.chain(crane);
+        let (mut hydraulics, report) = Hydraulics::new(
             sizing,
+            &sizing_chain,
+            crane.limits.qd_max,
+            crane.limits.qd_min,
+        );
+        let (dynamics, _) = Hydraulics::new(
+            params,
+            &params.chain(crane),
+            crane.limits.qd_max,
+            crane.limits.qd_min,
+        );
+        let quirks = params.valve_quirks();
+        for (j, (act, own)) in hydraulics
+            .actuators
+            .iter_mut()
+            .zip(dynamics.actuators)
+            .enumerate()
+        {
+            let valve = act.valve;
+            *act = own;
+            for d in 0..2 {
+                act.valve.meter_in[d] = valve.meter_in[d] * quirks.meter_in_gain[j][d];
+                act.valve.meter_out[d] = valve.meter_out[d] * quirks.meter_out_gain[j][d];
+            }
+            act.overlap = quirks.overlap[j];
+        }
+        hydraulics.params = params.clone();
+        Plant {
+            chain: params.chain(crane),
+            hydraulics,
+            sizing: report,
+            null_offset: quirks.null_offset,
+            hysteresis: quirks.hysteresis,
             spool_time_constant: 1.0 / (2.0 * std::f64::consts::PI * params.valves.bandwidth_hz),
         }
     }
@@ -122,7 +171,8 @@ impl Plant {
             qd: [0.0; 4],
             pa,
             pb,
-            spool: [0.0; 4],
+            spool: self.null_offset,
+            valve_target: [0.0; 4],
         }
     }
 
@@ -168,6 +218,7 @@ impl Plant {
             pa: [0.0; 4],
             pb: [0.0; 4],
             spool: [0.0; 4],
+            valve_target: [0.0; 4],
         };
         for j in 0..4 {
             let act = &self.hydraulics.actuators[j];
@@ -239,9 +290,27 @@ impl Plant {
     ) -> Result<(), SimError> {
         let steps = (duration / dt).round().max(1.0) as usize;
         let h = duration / steps as f64;
+        let spool_input = self.valve_input(s, u);
         for _ in 0..steps {
-            self.step(s, u, h)?;
+            self.step(s, &spool_input, h)?;
         }
         Ok(())
+    }
+
+    /// The spool target a command tick produces: the command moves the
+    /// backlash output only by what leaves the hysteresis band
+    /// (`s.valve_target` is updated), then the null offset is added.
+    pub fn valve_input(&self, s: &mut PlantState, u: &[f64; 4]) -> [f64; 4] {
+        std::array::from_fn(|j| {
+            let half = 0.5 * self.hysteresis[j];
+            let c = u[j].clamp(-1.0, 1.0);
+            let y = &mut s.valve_target[j];
+            if c > *y + half {
+                *y = c - half;
+            } else if c < *y - half {
+                *y = c + half;
+            }
+            (*y + self.null_offset[j]).clamp(-1.0, 1.0)
+        })
     }
 }

@@ -1,88 +1,16 @@
-//! Open-loop replay through `crane-core`: the "real crane" (the nominal
-//! plant with a configurable mismatch) driven by `Controller::step` at the
-//! table's period with a zero-order hold, fed with the simulated sensors'
-//! raw counts — the same crate the firmware runs. Produces a tick-by-tick
-//! log and the metrics of Section VII.
+//! Open-loop replay through `crane-core`: a simulated crane (a
+//! [`SimCrane`](crate::cranes::SimCrane)'s plant) driven by
+//! `Controller::step` at the table's period with a zero-order hold, fed with
+//! the simulated sensors' raw counts — the same crate the firmware runs —
+//! under a [`Scenario`] of operator actions and injected faults. Produces a
+//! tick-by-tick log and the metrics of Section VII.
 
 use crane_core::{Controller, MotionTable, OperatorInputs, State, StepOutput};
 use serde::Serialize;
 
 use crate::error::SimError;
-use crate::params::PlantParams;
 use crate::plant::{Plant, PlantState, DEFAULT_DT};
 use crate::sensors::PressureSensors;
-
-/// How the replayed crane differs from the nominal one.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Mismatch {
-    /// Payload change [kg].
-    pub payload_delta_kg: f64,
-    /// Valve flow gain per section (orifice areas scaled).
-    pub valve_gain: [f64; 4],
-    /// Friction scale.
-    pub friction_scale: f64,
-    /// Bulk modulus scale.
-    pub bulk_modulus_scale: f64,
-    /// Sensor noise, one sigma [Pa].
-    pub sensor_noise_pa: f64,
-    /// Sensor offset on every channel [Pa].
-    pub sensor_offset_pa: f64,
-    /// Offset of the initial configuration from the table's [rad, m].
-    pub initial_offset: [f64; 4],
-    /// Noise seed.
-    pub seed: u64,
-}
-
-impl Mismatch {
-    /// No difference at all (the replay then reproduces the bake up to
-    /// sensor quantization).
-    pub const NONE: Mismatch = Mismatch {
-        payload_delta_kg: 0.0,
-        valve_gain: [1.0; 4],
-        friction_scale: 1.0,
-        bulk_modulus_scale: 1.0,
-        sensor_noise_pa: 0.0,
-        sensor_offset_pa: 0.0,
-        initial_offset: [0.0; 4],
-        seed: 1,
-    };
-
-    /// The default "real crane": 10 kg more payload, valve gains off by
-    /// ±2–3%, 20% more friction, 10% softer oil, 20 kPa sensor noise.
-    pub const REAL_CRANE: Mismatch = Mismatch {
-        payload_delta_kg: 10.0,
-        valve_gain: [1.03, 0.98, 1.02, 0.97],
-        friction_scale: 1.2,
-        bulk_modulus_scale: 0.9,
-        sensor_noise_pa: 20e3,
-        sensor_offset_pa: 0.0,
-        initial_offset: [0.0; 4],
-        seed: 7,
-    };
-}
-
-/// The nominal plant with a mismatch applied (same valve sizing hardware).
-pub fn real_plant(params: &PlantParams, nominal: &Plant, m: &Mismatch) -> Plant {
-    let mut p = params.clone();
-    p.payload_kg = (p.payload_kg + m.payload_delta_kg).max(0.0);
-    p.fluid.bulk_modulus_pa *= m.bulk_modulus_scale;
-    let mut plant = nominal.clone();
-    plant.chain = p.chain(&nominal.chain.crane);
-    plant.hydraulics.params = p;
-    for (act, g) in plant.hydraulics.actuators.iter_mut().zip(m.valve_gain) {
-        for a in act
-            .valve
-            .meter_in
-            .iter_mut()
-            .chain(act.valve.meter_out.iter_mut())
-        {
-            *a *= g;
-        }
-        act.friction_coulomb *= m.friction_scale;
-        act.friction_viscous *= m.friction_scale;
-    }
-    plant
-}
 
 /// One controller tick of a replay.
 #[derive(Debug, Clone, Serialize)]
@@ -99,6 +27,12 @@ pub struct Tick {
     pub q_nominal: Option<[f64; 4]>,
     /// The controller's estimate.
     pub estimate: Option<[f64; 4]>,
+    /// Bit j: joint j's estimate was clamped to the fitted domain.
+    pub estimate_out_of_domain: u8,
+    /// Bit j: joint j is not observed (its "estimate" is the nominal).
+    pub estimate_unobserved: u8,
+    /// The controller's low-pass-filtered ΔP per actuator [Pa].
+    pub filtered_dp: [i32; 4],
     /// Valve commands (−1 … 1).
     pub valves: [f64; 4],
     /// True chamber pressures [Pa]: A0, B0, A1, B1, …
@@ -117,46 +51,155 @@ pub struct Tick {
     pub output: StepOutput,
 }
 
-/// What the operator and the sensors do during a replay, tick by tick.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// What the operator, the sensors and the valves do during a replay, tick
+/// by tick (ticks counted from the first tick of the replay; the motion
+/// starts at `start_at`).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
+    /// Tick at which the operator presses start (enable is held from tick
+    /// 0, so the crane sits armed and at rest before it).
+    pub start_at: usize,
     /// Tick at which the operator lets go of the dead-man (never if `None`).
     pub release_enable_at: Option<usize>,
     /// Tick from which the operator holds stop (never if `None`).
     pub stop_at: Option<usize>,
-    /// A sensor fault injected from a tick on.
-    pub sensor_fault: Option<SensorFault>,
+    /// Sensor faults.
+    pub sensor_faults: Vec<SensorFault>,
+    /// Valve faults.
+    pub valve_faults: Vec<ValveFault>,
 }
 
-/// A sensor channel stuck at a reading from `from_tick` on (an open wire
-/// reads 0 counts).
+/// Ticks the crane sits armed at rest before start in every replay: 2 s at
+/// 100 Hz, as an operator arms, checks the crane and presses start. The
+/// controller averages the static pressures over this time (its rest
+/// average), which is what the start estimate and the start check see.
+pub const DEFAULT_START_TICK: usize = 200;
+
+/// What a faulty sensor channel reads.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SensorFaultKind {
+    /// Open wire: 0 counts.
+    Open,
+    /// Short to the supply rail: full-scale counts (4095).
+    Short,
+    /// Stuck: holds the pressure it read on the fault tick, or `value_pa`.
+    Stuck {
+        /// The stuck pressure [Pa], if given.
+        value_pa: Option<f64>,
+    },
+    /// Drift: adds `rate_pa_per_s` × time since the fault.
+    Drift {
+        /// Drift rate [Pa/s].
+        rate_pa_per_s: f64,
+    },
+    /// Spike: adds `value_pa` on the fault tick only.
+    Spike {
+        /// Spike height [Pa].
+        value_pa: f64,
+    },
+}
+
+/// A sensor fault from a tick on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SensorFault {
     /// Channel (2·actuator for chamber A, +1 for B).
     pub channel: usize,
     /// First faulty tick.
     pub from_tick: usize,
-    /// The stuck reading [counts].
-    pub counts: u16,
+    /// What the channel reads.
+    pub kind: SensorFaultKind,
+}
+
+/// What a faulty valve does.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ValveFaultKind {
+    /// Dead (no current, broken coil): the spool stays at rest whatever the
+    /// command.
+    Dead,
+    /// Stuck: the spool target holds `value` (−1 … 1) whatever the command.
+    Stuck {
+        /// The stuck command.
+        value: f64,
+    },
+}
+
+/// A valve fault from a tick on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValveFault {
+    /// Valve (joint order).
+    pub valve: usize,
+    /// First faulty tick.
+    pub from_tick: usize,
+    /// What the valve does.
+    pub kind: ValveFaultKind,
 }
 
 impl Scenario {
-    /// The plain run: enable held throughout, start at tick 1, no faults.
+    /// The plain run: enable held throughout, start after
+    /// [`DEFAULT_START_TICK`] ticks at rest, no faults.
     pub const NOMINAL: Scenario = Scenario {
+        start_at: DEFAULT_START_TICK,
         release_enable_at: None,
         stop_at: None,
-        sensor_fault: None,
+        sensor_faults: Vec::new(),
+        valve_faults: Vec::new(),
     };
 
     /// The operator's inputs at tick `k`: enable held from tick 0 (until
-    /// released), start pressed at tick 1.
+    /// released), start pressed at `start_at`.
     pub fn inputs(&self, k: usize) -> OperatorInputs {
         OperatorInputs {
             enable: self.release_enable_at.is_none_or(|r| k < r),
-            start: k == 1,
+            start: k == self.start_at,
             stop: self.stop_at.is_some_and(|s| k >= s),
             reset: false,
         }
+    }
+
+    /// Applies the sensor faults active at tick `k` to `readings`;
+    /// `stuck` holds each stuck channel's counts once it is stuck.
+    fn corrupt(
+        &self,
+        k: usize,
+        period_s: f64,
+        readings: &mut crane_core::SensorReadings,
+        stuck: &mut [Option<u16>; 8],
+        calibration: &crane_core::SensorCalibration,
+    ) {
+        for f in self.sensor_faults.iter().filter(|f| k >= f.from_tick) {
+            let Some(c) = readings.counts.get_mut(f.channel) else {
+                continue;
+            };
+            let pa = calibration.to_pascal(*c).0 as f64;
+            *c = match f.kind {
+                SensorFaultKind::Open => 0,
+                SensorFaultKind::Short => 4095,
+                SensorFaultKind::Stuck { value_pa } => *stuck[f.channel]
+                    .get_or_insert_with(|| value_pa.map_or(*c, |v| calibration.to_counts(v))),
+                SensorFaultKind::Drift { rate_pa_per_s } => {
+                    let dt = (k - f.from_tick) as f64 * period_s;
+                    calibration.to_counts(pa + rate_pa_per_s * dt)
+                }
+                SensorFaultKind::Spike { value_pa } if k == f.from_tick => {
+                    calibration.to_counts(pa + value_pa)
+                }
+                SensorFaultKind::Spike { .. } => *c,
+            };
+        }
+    }
+
+    /// The commands the valves act on at tick `k`.
+    fn valve_commands(&self, k: usize, commanded: [f64; 4]) -> [f64; 4] {
+        let mut u = commanded;
+        for f in self.valve_faults.iter().filter(|f| k >= f.from_tick) {
+            if let Some(slot) = u.get_mut(f.valve) {
+                *slot = match f.kind {
+                    ValveFaultKind::Dead => 0.0,
+                    ValveFaultKind::Stuck { value } => value,
+                };
+            }
+        }
+        u
     }
 }
 
@@ -182,6 +225,14 @@ pub struct ReplayLog {
     pub events: Vec<Event>,
     /// Final controller state.
     pub final_state: String,
+    /// The abort reason (`Fault` variant name), if the run aborted.
+    pub fault: Option<String>,
+    /// Time of the abort [s], if any.
+    pub abort_t_s: Option<f64>,
+    /// Whether any joint went past its limit into the end-stop margin.
+    pub joint_limit_contact: bool,
+    /// The table's provenance fingerprint (hex).
+    pub fingerprint: String,
 }
 
 fn state_name(s: State) -> &'static str {
@@ -203,26 +254,23 @@ fn parse_table(bytes: &[u8]) -> Result<MotionTable<'_>, SimError> {
     })
 }
 
-/// Replays `table` on `plant`, starting at rest at the table's initial
-/// configuration plus `initial_offset`. The operator holds enable from tick
-/// 0 and presses start at tick 1.
-pub fn replay(
-    table_bytes: &[u8],
-    plant: &Plant,
-    sensors: &mut PressureSensors,
-    initial_offset: [f64; 4],
-) -> Result<ReplayLog, SimError> {
-    replay_scenario(
-        table_bytes,
-        plant,
-        sensors,
-        initial_offset,
-        &Scenario::NOMINAL,
-    )
+/// The variant name of a fault (`DeviationExceeded`, …).
+pub fn fault_name(f: &crane_core::Fault) -> String {
+    let text = format!("{f:?}");
+    text.split([' ', '{', '('])
+        .next()
+        .unwrap_or_default()
+        .to_string()
 }
 
-/// [`replay`] with the operator and sensor events of `scenario`.
-pub fn replay_scenario(
+/// Hex text of a fingerprint.
+pub fn fingerprint_hex(fp: &[u8]) -> String {
+    fp.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Replays `table` on `plant`, starting at rest at the table's initial
+/// configuration plus `initial_offset`, under `scenario`.
+pub fn replay(
     table_bytes: &[u8],
     plant: &Plant,
     sensors: &mut PressureSensors,
@@ -237,25 +285,27 @@ pub fn replay_scenario(
         .map_err(|e| SimError::Invalid(format!("controller: {e}")))?;
     let period = f64::from(header.table_period_us) * 1e-6;
     let crane = &plant.chain.crane;
+    let limits = &crane.limits;
+    let margin = plant.hydraulics.params.end_stops.margin;
     let mut state: PlantState = plant.at_rest(initial, 2e6);
-    let mut ticks = Vec::with_capacity(header.sample_count as usize + 100);
+    let mut ticks = Vec::with_capacity(header.sample_count as usize + scenario.start_at + 100);
     let mut events = Vec::new();
     let mut last_state = State::Idle;
-    let max_ticks = header.sample_count as usize + 200;
+    let (mut fault, mut abort_t_s, mut contact) = (None, None, false);
+    let max_ticks = header.sample_count as usize + scenario.start_at + 200;
     let mut after_end = 0;
+    let mut stuck = [None; 8];
     for k in 0..max_ticks {
         let mut readings = sensors.read(&state);
-        if let Some(f) = scenario.sensor_fault.filter(|f| k >= f.from_tick) {
-            if let Some(c) = readings.counts.get_mut(f.channel) {
-                *c = f.counts;
-            }
-        }
+        scenario.corrupt(k, period, &mut readings, &mut stuck, &header.sensor);
         let inputs = scenario.inputs(k);
         let out = controller.step(&readings, inputs);
         let st = out.status.state;
         if st != last_state {
             let message = match out.status.fault {
                 Some(f) if st == State::Aborted => {
+                    fault = Some(fault_name(&f));
+                    abort_t_s = Some(state.t);
                     format!("{} → aborted: {f:?}", state_name(last_state))
                 }
                 _ => format!("{} → {}", state_name(last_state), state_name(st)),
@@ -266,6 +316,9 @@ pub fn replay_scenario(
             });
             last_state = st;
         }
+        contact |= (0..4).any(|j| {
+            state.q[j] < limits.q_min[j] - margin || state.q[j] > limits.q_max[j] + margin
+        });
         let running = st == State::Running;
         let sample = running.then_some(out.status.sample);
         let q_nominal = sample.map(|i| {
@@ -278,13 +331,17 @@ pub fn replay_scenario(
         });
         let tip = crane.forward(&state.q);
         let valves = out.valves.map(|v| v.to_f64());
+        let estimate = out.status.estimate;
         ticks.push(Tick {
             t: state.t,
             state: state_name(st),
             sample,
             q: state.q,
             q_nominal,
-            estimate: out.status.estimate.map(|e| e.joints.map(|j| j.to_f64())),
+            estimate: estimate.map(|e| e.joints.map(|j| j.to_f64())),
+            estimate_out_of_domain: estimate.map_or(0, |e| e.out_of_domain),
+            estimate_unobserved: estimate.map_or(0, |e| e.unobserved),
+            filtered_dp: controller.filtered_dp().map(|p| p.0),
             valves,
             pressures: std::array::from_fn(|ch| PressureSensors::true_pressure(&state, ch)),
             counts: readings.counts,
@@ -302,7 +359,8 @@ pub fn replay_scenario(
                 break;
             }
         }
-        plant.advance(&mut state, &valves, period, DEFAULT_DT)?;
+        let applied = scenario.valve_commands(k, valves);
+        plant.advance(&mut state, &applied, period, DEFAULT_DT)?;
     }
     Ok(ReplayLog {
         name,
@@ -310,6 +368,10 @@ pub fn replay_scenario(
         ticks,
         events,
         final_state: state_name(last_state).to_string(),
+        fault,
+        abort_t_s,
+        joint_limit_contact: contact,
+        fingerprint: fingerprint_hex(&header.fingerprint),
     })
 }
 
@@ -328,6 +390,9 @@ pub struct Metrics {
     pub estimate_max: [f64; 4],
     /// RMS |estimate − q| per joint.
     pub estimate_rms: [f64; 4],
+    /// Fraction of the running ticks with an estimate clamped to the fitted
+    /// domain, per joint.
+    pub estimate_out_of_domain: [f64; 4],
     /// Tip deviation at the end of the motion [m].
     pub tip_final_m: f64,
     /// Running samples.
@@ -354,6 +419,9 @@ pub fn metrics(log: &ReplayLog) -> Metrics {
         if let Some(est) = t.estimate {
             e_n += 1;
             for j in 0..4 {
+                if t.estimate_out_of_domain & (1 << j) != 0 {
+                    m.estimate_out_of_domain[j] += 1.0;
+                }
                 let e = (est[j] - t.q[j]).abs();
                 m.estimate_max[j] = m.estimate_max[j].max(e);
                 e_sq[j] += e * e;
@@ -368,6 +436,7 @@ pub fn metrics(log: &ReplayLog) -> Metrics {
     }
     if e_n > 0 {
         m.estimate_rms = e_sq.map(|v| (v / e_n as f64).sqrt());
+        m.estimate_out_of_domain = m.estimate_out_of_domain.map(|v| v / e_n as f64);
     }
     m
 }

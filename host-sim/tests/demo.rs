@@ -1,7 +1,9 @@
-//! The command line: the main job (`demo`), `bake`, `replay`, and every bad
-//! input (missing or corrupted table, a table for another crane, invalid
-//! parameters, a step the integrator cannot keep stable, an unwritable output
-//! folder): one `error:` line, exit 1, no panic, no half-written output.
+//! The command line: the main job (`demo`, which reads the committed library
+//! and never writes it), `bake` with its gates, `replay` with scenarios and
+//! cranes, and every bad input (missing, corrupted or version-1 table, a
+//! table for another crane, invalid parameters or scenario files, a step the
+//! integrator cannot keep stable, an unwritable output folder): one
+//! `error:` line, exit 1, no panic, no half-written output.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -37,19 +39,25 @@ fn assert_error(out: &Output, parts: &[&str]) {
     }
 }
 
+fn library_file(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../motions/library/{name}"))
+}
+
 #[test]
-fn demo_writes_every_result() {
+fn demo_writes_every_result_and_leaves_the_library_alone() {
     let out = scratch("demo");
-    let lib = scratch("demo-lib");
-    let r = run(&[
-        "demo",
-        "--out",
-        out.to_str().unwrap(),
-        "--library",
-        lib.to_str().unwrap(),
-        "--runs",
-        "8",
-    ]);
+    let names = ["circle.bin", "parabola.bin", "parabola-bezier.bin"];
+    let before: Vec<(Vec<u8>, std::time::SystemTime)> = names
+        .iter()
+        .map(|n| {
+            let p = library_file(n);
+            (
+                std::fs::read(&p).unwrap(),
+                p.metadata().unwrap().modified().unwrap(),
+            )
+        })
+        .collect();
+    let r = run(&["demo", "--out", out.to_str().unwrap(), "--runs", "8"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     for f in [
         "summary.md",
@@ -71,13 +79,22 @@ fn demo_writes_every_result() {
             "{f} missing or empty"
         );
     }
-    for f in ["circle.bin", "parabola.bin"] {
-        let bytes = std::fs::read(lib.join(f)).unwrap();
-        crane_core::MotionTable::parse(&bytes).unwrap();
+    for (n, (bytes, modified)) in names.iter().zip(&before) {
+        let p = library_file(n);
+        assert_eq!(&std::fs::read(&p).unwrap(), bytes, "{n} rewritten");
+        assert_eq!(
+            &p.metadata().unwrap().modified().unwrap(),
+            modified,
+            "{n} touched"
+        );
     }
     let stdout = String::from_utf8_lossy(&r.stdout);
     assert!(stdout.contains("per revolution"), "{stdout}");
     assert!(stdout.contains("monte carlo: 8 runs"), "{stdout}");
+    assert!(stdout.contains("held-out lab runs"), "{stdout}");
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(summary.contains("nominal-positions baseline"), "{summary}");
+    assert!(summary.contains("fleet:5"), "{summary}");
 }
 
 #[test]
@@ -86,6 +103,15 @@ fn bake_then_replay() {
     let table = dir.join("parabola.bin");
     let r = run(&["bake", &spec("parabola"), "--out", table.to_str().unwrap()]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        stdout.contains("recorded on crane lab, fingerprint "),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("pressure map: 19 windows from 20 calibration runs"),
+        "{stdout}"
+    );
     let r = run(&[
         "replay",
         table.to_str().unwrap(),
@@ -98,7 +124,171 @@ fn bake_then_replay() {
     let metrics: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("parabola-metrics.json")).unwrap())
             .unwrap();
-    assert!(metrics["metrics"]["tip_max_m"].as_f64().unwrap() < 0.1);
+    assert!(metrics["tip_max_m"].as_f64().unwrap() < 0.1);
+    assert_eq!(metrics["final_state"], "finished");
+    assert!(metrics["fault"].is_null());
+    assert_eq!(metrics["joint_limit_contact"], false);
+    assert_eq!(metrics["fingerprint"].as_str().unwrap().len(), 32);
+    for key in [
+        "estimate_rms",
+        "estimate_max",
+        "nominal_baseline_rms",
+        "tip_at_end_m",
+        "abort_t_s",
+    ] {
+        assert!(metrics.get(key).is_some(), "{key} missing");
+    }
+    // the same table baked twice is the same bytes
+    let again = dir.join("again.bin");
+    assert!(
+        run(&["bake", &spec("parabola"), "--out", again.to_str().unwrap()])
+            .status
+            .success()
+    );
+    assert_eq!(
+        std::fs::read(&table).unwrap(),
+        std::fs::read(&again).unwrap()
+    );
+}
+
+/// A scenario file in `dir` with `text`.
+fn scenario(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+#[test]
+fn scenario_replays_and_bad_scenarios() {
+    let dir = scratch("scenario");
+    let table = library_file("parabola.bin").display().to_string();
+    let d = dir.display().to_string();
+    // a dead outer-boom valve from the start, on a fleet crane
+    let dead = scenario(
+        &dir,
+        "dead",
+        "[[valve_fault]]\nvalve = 2\nkind = \"dead\"\nat_s = 0.0\n",
+    );
+    let r = run(&[
+        "replay",
+        &table,
+        "--out",
+        &d,
+        "--crane",
+        "fleet:3",
+        "--scenario",
+        &dead,
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let m: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("parabola-dead-metrics.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(m["crane"], "fleet:3");
+    assert!(dir.join("parabola-dead.mcap").exists());
+    // an open wire on channel 3 one second in: aborted then, named
+    let open = scenario(&dir, "open", "seed = 3\nstart_offset = [0.0, 0.01, 0.0, 0.0]\n[[sensor_fault]]\nchannel = 3\nkind = \"open\"\nat_s = 1.0\n");
+    let r = run(&["replay", &table, "--out", &d, "--scenario", &open]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let m: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("parabola-open-metrics.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(m["final_state"], "aborted");
+    assert_eq!(m["fault"], "SensorOutOfRange");
+    let t = m["abort_t_s"].as_f64().unwrap();
+    assert!((t - 3.0).abs() < 0.015, "{t}"); // 2 s armed at rest + 1 s
+    for (name, text, parts) in [
+        (
+            "unknown",
+            "start_ofset = [0.0, 0.0, 0.0, 0.0]\n",
+            vec!["unknown.toml", "unknown field `start_ofset`"],
+        ),
+        (
+            "nan",
+            "payload_delta_kg = nan\n",
+            vec!["nan.toml", "payload_delta_kg: must be finite"],
+        ),
+        (
+            "channel",
+            "[[sensor_fault]]\nchannel = 8\nkind = \"open\"\nat_s = 1.0\n",
+            vec!["sensor_fault[0].channel: must be 0 … 7, got 8"],
+        ),
+        (
+            "late",
+            "[[valve_fault]]\nvalve = 1\nkind = \"dead\"\nat_s = 9.0\n",
+            vec!["valve_fault[0].at_s: 9 s is after the motion ends (4.28 s after start)"],
+        ),
+        (
+            "kind",
+            "[[sensor_fault]]\nchannel = 1\nkind = \"melted\"\nat_s = 1.0\n",
+            vec!["unknown kind \"melted\""],
+        ),
+        (
+            "drift",
+            "[[sensor_fault]]\nchannel = 1\nkind = \"drift\"\nat_s = 1.0\n",
+            vec!["rate_pa_per_s: required for kind drift"],
+        ),
+    ] {
+        let p = scenario(&dir, name, text);
+        assert_error(
+            &run(&["replay", &table, "--out", &d, "--scenario", &p]),
+            &parts,
+        );
+    }
+    assert_error(
+        &run(&["replay", &table, "--out", &d, "--crane", "fleet:x"]),
+        &["--crane fleet:x: the fleet seed must be a whole number"],
+    );
+}
+
+#[test]
+fn bake_gates_name_the_joint_and_the_amount() {
+    let dir = scratch("gates");
+    let lab = include_str!("../params/lab-crane.toml");
+    // a telescope valve with half its flow on the extending edge cannot
+    // follow the plan: the tracking gate refuses it
+    let weak = dir.join("weak.toml");
+    std::fs::write(
+        &weak,
+        lab.replace("[0.97, 1.04]]\nmeter_out", "[0.5, 1.04]]\nmeter_out"),
+    )
+    .unwrap();
+    let out = dir.join("x.bin");
+    assert_error(
+        &run(&[
+            "bake",
+            &spec("parabola"),
+            "--crane",
+            weak.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &[
+            "bake of parabola on crane",
+            "tracking error of q4 (telescope) is",
+            "above the 0.04 m gate",
+        ],
+    );
+    // transducers twenty times noisier: the fit gate refuses the estimator
+    let noisy = dir.join("noisy.toml");
+    std::fs::write(
+        &noisy,
+        lab.replace("noise_pa = 20.0e3", "noise_pa = 400.0e3"),
+    )
+    .unwrap();
+    assert_error(
+        &run(&[
+            "bake",
+            &spec("parabola"),
+            "--crane",
+            noisy.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &["estimator fit error of", "above the 0.01 / 0.05 gate"],
+    );
+    assert!(!out.exists());
 }
 
 #[test]
@@ -138,13 +328,23 @@ fn corrupted_table() {
             "--out",
             dir.to_str().unwrap(),
         ]),
+        &["p.bin: not a motion table (bad magic)"],
+    );
+    std::fs::write(&table, b"CRM").unwrap();
+    assert_error(
+        &run(&[
+            "replay",
+            table.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ]),
         &["p.bin: table truncated"],
     );
 }
 
 #[test]
 fn table_for_another_crane() {
-    use crane_core::encode::{encode, TableSpec};
+    use crane_core::encode::{encode, EstimatorSpec, TableSpec};
     use crane_core::{JointPos, Pascal, SensorCalibration, ValveCommand};
     let dir = scratch("other");
     // a slew angle of 2 rad is outside this crane's q1 range
@@ -166,7 +366,12 @@ fn table_for_another_crane() {
         deviation_ticks: 5,
         dp_allowed: [(Pascal(-20_000_000), Pascal(20_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
-        segments: vec![],
+        nominal_dp: vec![[Pascal(0); 4]; 10],
+        estimator: EstimatorSpec::PaperBezier(vec![]),
+        observed_joints: 0b1110,
+        filter_alpha_q16: 4000,
+        filter2_alpha_q16: 1200,
+        fingerprint: [0; 16],
     })
     .unwrap();
     let table = dir.join("other.bin");
@@ -206,12 +411,23 @@ fn invalid_parameters() {
 #[test]
 fn unstable_step_and_bad_step() {
     let dir = scratch("dt");
+    // oil 20 times stiffer than the lab crane's: the chamber pressures'
+    // eigenvalues leave RK4's stability region at a 5 ms step
+    let stiff = dir.join("stiff.toml");
+    std::fs::write(
+        &stiff,
+        include_str!("../params/lab-crane.toml")
+            .replace("bulk_modulus_pa = 1.05e9", "bulk_modulus_pa = 2.0e10"),
+    )
+    .unwrap();
     assert_error(
         &run(&[
             "--dt",
-            "0.01",
+            "0.005",
             "bake",
             &spec("parabola"),
+            "--crane",
+            stiff.to_str().unwrap(),
             "--out",
             dir.join("x.bin").to_str().unwrap(),
         ]),
@@ -220,7 +436,11 @@ fn unstable_step_and_bad_step() {
     assert!(!dir.join("x.bin").exists());
     assert_error(
         &run(&["--dt=-1", "bench"]),
-        &["--dt: must be in (0, 0.01] s, got -1"],
+        &["--dt: must be in [0.00001, 0.01] s, got -1"],
+    );
+    assert_error(
+        &run(&["--dt=1e-12", "bench"]),
+        &["--dt: must be in [0.00001, 0.01] s, got 0.000000000001"],
     );
 }
 
@@ -231,6 +451,31 @@ fn unwritable_output_folder() {
     assert_error(
         &run(&["demo", "--out", file.to_str().unwrap(), "--runs", "1"]),
         &["cannot create"],
+    );
+    assert_error(
+        &run(&["demo", "--out", file.to_str().unwrap(), "--runs", "0"]),
+        &["--runs: must be 1 … 100000, got 0"],
+    );
+}
+
+#[test]
+fn version_1_table_says_re_bake() {
+    let dir = scratch("v1");
+    let mut bytes = std::fs::read(library_file("parabola.bin")).unwrap();
+    bytes[4] = 1;
+    let table = dir.join("old.bin");
+    std::fs::write(&table, &bytes).unwrap();
+    assert_error(
+        &run(&[
+            "replay",
+            table.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ]),
+        &[
+            "old.bin: table format version 1",
+            "re-bake it with `crane-sim bake`",
+        ],
     );
 }
 
@@ -252,9 +497,11 @@ fn golden_compare_reports_the_first_differing_tick_and_bad_files() {
     assert!(same.status.success());
     assert!(String::from_utf8_lossy(&same.stdout).contains("ticks identical"));
 
-    // one flipped bit in tick 7's sample field
+    // one flipped bit in the sample field of the 8th running tick (the
+    // crane sits armed for 200 ticks first)
+    let tick = 200 + 7;
     let mut bytes = std::fs::read(&expected).unwrap();
-    bytes[7 * crane_core::vector::OUTPUT_LEN + 9] ^= 1;
+    bytes[tick * crane_core::vector::OUTPUT_LEN + 9] ^= 1;
     let flipped = dir.join("flipped.out");
     std::fs::write(&flipped, &bytes).unwrap();
     let out = run(&[
@@ -265,7 +512,11 @@ fn golden_compare_reports_the_first_differing_tick_and_bad_files() {
     ]);
     assert_error(
         &out,
-        &["golden vector differs at tick 7", "sample: 6", "sample: 7"],
+        &[
+            "golden vector differs at tick 207",
+            "sample: 6",
+            "sample: 7",
+        ],
     );
 
     // a truncated actual file

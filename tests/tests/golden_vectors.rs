@@ -8,9 +8,9 @@ use std::path::PathBuf;
 use crane_core::vector::{decode_input, decode_output, VectorHeader, HEADER_LEN, INPUT_LEN};
 use crane_core::{Controller, Fault, MotionTable, State};
 use crane_motions::crane::Crane;
+use crane_sim::cranes;
 use crane_sim::golden::write_cases;
 use crane_sim::params::PlantParams;
-use crane_sim::plant::Plant;
 
 fn library() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/library"))
@@ -19,10 +19,9 @@ fn library() -> PathBuf {
 #[test]
 fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
     let out = std::env::temp_dir().join(format!("crane-golden-{}", std::process::id()));
-    let params = PlantParams::default_lab();
-    let nominal = Plant::new(&params, &Crane::umea_lab());
-    let lines = write_cases(&params, &nominal, &library(), &out).unwrap();
-    assert_eq!(lines.len(), 5);
+    let lab = cranes::build("lab", &PlantParams::default_lab(), &Crane::umea_lab()).unwrap();
+    let lines = write_cases(&lab, &library(), &out).unwrap();
+    assert_eq!(lines.len(), 6);
     for line in &lines {
         let fields: Vec<&str> = line.split('\t').collect();
         let (name, motion) = (fields[0], fields[1]);
@@ -30,6 +29,17 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         let expected = std::fs::read(out.join(format!("{name}.expected"))).unwrap();
         let header = VectorHeader::decode(&input).unwrap();
         assert_eq!(header.name().unwrap(), motion);
+        // both estimator kinds are covered
+        let kind =
+            MotionTable::parse(&std::fs::read(library().join(format!("{motion}.bin"))).unwrap())
+                .unwrap()
+                .header()
+                .estimator;
+        assert_eq!(
+            kind == crane_core::table::EstimatorKind::PaperBezier,
+            motion == "parabola-bezier",
+            "{name}"
+        );
         assert_eq!(input.len(), HEADER_LEN + header.ticks as usize * INPUT_LEN);
 
         let table_bytes = std::fs::read(library().join(format!("{motion}.bin"))).unwrap();
@@ -45,7 +55,9 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         }
         let last = last.unwrap();
         match name {
-            "circle" | "parabola" => assert_eq!(last.status.state, State::Finished, "{name}"),
+            "circle" | "parabola" | "parabola-bezier" => {
+                assert_eq!(last.status.state, State::Finished, "{name}")
+            }
             "parabola-open-wire" => assert_eq!(
                 last.status.fault,
                 Some(Fault::SensorOutOfRange {

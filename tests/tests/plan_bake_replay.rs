@@ -1,87 +1,100 @@
-//! Whole chain: plan → bake on the nominal plant → open-loop replay through
-//! crane-core on the mismatched "real crane", for the default motions, with
-//! the thresholds the README reports (with margin); baking is
+//! Whole chain in the paper's protocol: plan → record on the lab crane with
+//! encoders and calibrate the estimator on seeded perturbed runs → replay
+//! the table open loop through crane-core on the lab crane. Checks against
+//! independent facts: a replay on the recording crane from the recording
+//! start reproduces the recording; the pressure map beats the trivial
+//! estimate (the table's nominal positions) on runs the calibration never
+//! saw; the estimate at rest measures a start offset; baking is
 //! deterministic; the MCAP log is complete and readable.
 
 use crane_motions::crane::Crane;
 use crane_motions::spec::MotionSpec;
-use crane_sim::bake::{bake, BakeSettings};
+use crane_sim::bake::{bake, BakeSettings, Baked, EstimatorChoice};
+use crane_sim::cranes::{self, SimCrane};
+use crane_sim::estimation::{held_out, start_error};
 use crane_sim::experiments::per_revolution;
 use crane_sim::mcap_log::{count_messages, write_mcap, TOPICS};
 use crane_sim::params::PlantParams;
 use crane_sim::plant::Plant;
-use crane_sim::replay::{metrics, real_plant, replay, Mismatch};
-use crane_sim::sensors::PressureSensors;
+use crane_sim::replay::{metrics, replay, ReplayLog, Scenario};
 use crane_tests::spec;
 
-fn setup() -> (PlantParams, Plant) {
-    let params = PlantParams::default_lab();
-    let plant = Plant::new(&params, &Crane::umea_lab());
-    (params, plant)
+struct Setup {
+    nominal: Plant,
+    lab: SimCrane,
 }
 
-fn replay_real(
-    params: &PlantParams,
-    plant: &Plant,
-    table: &[u8],
-    m: &Mismatch,
-) -> crane_sim::replay::ReplayLog {
-    let real = real_plant(params, plant, m);
-    let mut sensors = PressureSensors::new(
-        params.sensors.range_pa,
-        m.sensor_noise_pa,
-        m.sensor_offset_pa,
-        m.seed,
-    );
-    replay(table, &real, &mut sensors, m.initial_offset).unwrap()
+fn setup() -> Setup {
+    let params = PlantParams::default_lab();
+    let crane = Crane::umea_lab();
+    Setup {
+        nominal: Plant::new(&params, &crane),
+        lab: cranes::build("lab", &params, &crane).unwrap(),
+    }
+}
+
+fn baked(s: &Setup, name: &str, settings: &BakeSettings) -> Baked {
+    let spec = MotionSpec::from_file(&spec(name)).unwrap();
+    bake(&spec, &s.nominal, &s.lab, settings, [0; 16]).unwrap()
+}
+
+fn replay_on(crane: &SimCrane, table: &[u8], noise_seed: u64) -> ReplayLog {
+    let mut sensors = crane.sensors(noise_seed);
+    replay(
+        table,
+        &crane.plant,
+        &mut sensors,
+        [0.0; 4],
+        &Scenario::NOMINAL,
+    )
+    .unwrap()
 }
 
 #[test]
 fn baking_twice_gives_identical_bytes() {
-    let (_, plant) = setup();
-    let s = MotionSpec::from_file(&spec("parabola")).unwrap();
-    let a = bake(&s, &plant, &BakeSettings::default()).unwrap();
-    let b = bake(&s, &plant, &BakeSettings::default()).unwrap();
+    let s = setup();
+    let a = baked(&s, "parabola", &BakeSettings::default());
+    let b = baked(&s, "parabola", &BakeSettings::default());
     assert_eq!(a.table, b.table);
 }
 
 #[test]
-fn parabola_open_loop_stays_near_the_plan_and_is_estimated() {
-    let (params, plant) = setup();
-    let baked = bake(
-        &MotionSpec::from_file(&spec("parabola")).unwrap(),
-        &plant,
-        &BakeSettings::default(),
-    )
-    .unwrap();
-    // replay on the nominal crane reproduces the closed-loop recording
-    let nominal = replay_real(&params, &plant, &baked.table, &Mismatch::NONE);
-    assert_eq!(nominal.final_state, "finished");
-    let m = metrics(&nominal);
+fn parabola_replay_reproduces_the_recording_and_the_map_beats_the_baseline() {
+    let s = setup();
+    let baked = baked(&s, "parabola", &BakeSettings::default());
+    // on the crane it was recorded on, from the recording's start, the
+    // open-loop replay follows the closed-loop recording: the joints stay
+    // within the recording's own tracking error of the plan (+ 3 mrad of
+    // sensor-noise-free ADC and spool-quantization effects)
+    let log = replay_on(&s.lab, &baked.table, 11);
+    assert_eq!(log.final_state, "finished", "{:?}", log.events);
+    let m = metrics(&log);
     for j in 1..4 {
         assert!(
-            m.joint_max[j] <= baked.tracking_max[j] + 2e-3,
+            m.joint_max[j] <= baked.tracking_max[j] + 3e-3,
             "joint {j}: {} vs {}",
             m.joint_max[j],
             baked.tracking_max[j]
         );
     }
-    // the real crane: README reports tip max 54 mm, estimation RMS 0.011 /
-    // 0.024 rad / 0.035 m
-    let real = replay_real(&params, &plant, &baked.table, &Mismatch::REAL_CRANE);
-    assert_eq!(real.final_state, "finished", "{:?}", real.events);
-    let m = metrics(&real);
-    assert!(m.tip_max_m < 0.08, "tip max {}", m.tip_max_m);
-    assert!(
-        m.estimate_rms[1] < 0.02 && m.estimate_rms[2] < 0.04 && m.estimate_rms[3] < 0.06,
-        "{:?}",
-        m.estimate_rms
-    );
+    // held-out runs (seeds the calibration never used): the estimate is at
+    // least twice as close to the crane as the nominal positions on every
+    // observed joint, and the slew is reported as not observed (= nominal)
+    let a = held_out(&baked.table, &s.lab, 8, 0.02).unwrap();
+    for j in 1..4 {
+        assert!(
+            a.estimate_rms[j] <= 0.5 * a.baseline_rms[j],
+            "joint {j}: estimate {} vs nominal {}",
+            a.estimate_rms[j],
+            a.baseline_rms[j]
+        );
+    }
+    assert!((a.estimate_rms[0] - a.baseline_rms[0]).abs() < 1e-12);
     // MCAP complete and readable
     let dir = std::env::temp_dir().join(format!("crane-chain-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("parabola.mcap");
-    write_mcap(&real, &path).unwrap();
+    write_mcap(&log, &path).unwrap();
     let counts = count_messages(&path).unwrap();
     for topic in TOPICS {
         assert!(
@@ -89,37 +102,68 @@ fn parabola_open_loop_stays_near_the_plan_and_is_estimated() {
             "{topic} empty: {counts:?}"
         );
     }
-    assert_eq!(counts["/joints/true"], real.ticks.len());
-    assert_eq!(counts["/events"], real.events.len());
+    assert_eq!(counts["/joints/true"], log.ticks.len());
+    assert_eq!(counts["/events"], log.events.len());
+}
+
+#[test]
+fn the_estimate_at_rest_measures_a_start_offset() {
+    let s = setup();
+    let baked = baked(&s, "parabola", &BakeSettings::default());
+    // 0.05 rad on the inner boom is 2.5 times the calibration's ±0.02 … 0.03
+    // starts; the rest map still measures it: the nominal positions would
+    // be 0.05 off
+    let e = start_error(&baked.table, &s.lab, 1, 0.05).unwrap();
+    assert!(e[1] < 0.01, "{e:?}");
+    let e = start_error(&baked.table, &s.lab, 2, -0.05).unwrap();
+    assert!(e[2] < 0.01, "{e:?}");
+}
+
+#[test]
+fn the_paper_estimator_is_selectable() {
+    let s = setup();
+    let settings = BakeSettings {
+        estimator: EstimatorChoice::PaperBezier,
+        ..BakeSettings::default()
+    };
+    let baked = baked(&s, "parabola", &settings);
+    let t = crane_core::MotionTable::parse(&baked.table).unwrap();
+    assert_eq!(
+        t.header().estimator,
+        crane_core::table::EstimatorKind::PaperBezier
+    );
+    assert!(!t.segments().is_empty());
+    let log = replay_on(&s.lab, &baked.table, 5);
+    assert!(log.ticks.iter().any(|t| t.estimate.is_some()));
 }
 
 #[test]
 fn circle_drift_stays_bounded_and_the_unreplanned_motion_diverges() {
-    let (params, plant) = setup();
-    let s = MotionSpec::from_file(&spec("circle")).unwrap();
-    let baked = bake(&s, &plant, &BakeSettings::default()).unwrap();
-    let log = replay_real(&params, &plant, &baked.table, &Mismatch::REAL_CRANE);
+    let s = setup();
+    let b = baked(&s, "circle", &BakeSettings::default());
+    let log = replay_on(&s.lab, &b.table, 7);
     assert_eq!(log.final_state, "finished", "{:?}", log.events);
-    let revs = per_revolution(&log, &baked.plan);
+    let revs = per_revolution(&log, &b.plan);
     assert_eq!(revs.len(), 3);
-    // README: 60 / 65 / 95 mm; bounded: no revolution above 150 mm, and the
-    // last revolution is not an exponential blow-up of the first
+    // bounded: no revolution above 150 mm, and the last revolution is not
+    // an exponential blow-up of the first
     for (max, _) in &revs {
         assert!(*max < 0.15, "{revs:?}");
     }
     assert!(revs[2].0 < 3.0 * revs[0].0, "{revs:?}");
 
-    let mut no_rest = s.clone();
+    let mut no_rest = MotionSpec::from_file(&spec("circle")).unwrap();
     no_rest.motion.start_from_rest = false;
     let settings = BakeSettings {
         start_moving: true,
+        estimator: EstimatorChoice::PaperBezier,
         ..BakeSettings::default()
     };
-    let baked_nr = bake(&no_rest, &plant, &settings).unwrap();
-    let log_nr = replay_real(&params, &plant, &baked_nr.table, &Mismatch::REAL_CRANE);
+    let b_nr = bake(&no_rest, &s.nominal, &s.lab, &settings, [0; 16]).unwrap();
+    let log_nr = replay_on(&s.lab, &b_nr.table, 7);
     // the recorded signal assumes a moving crane; from rest the supervisor
     // sees the motion leave the plan within the first revolution
     assert_eq!(log_nr.final_state, "aborted", "{:?}", log_nr.events);
-    let abort = log_nr.events.last().unwrap();
-    assert!(abort.t < baked.plan.cycle_time_s.unwrap(), "{abort:?}");
+    let abort = log_nr.abort_t_s.unwrap() - 2.0; // after 2 s armed at rest
+    assert!(abort < b.plan.cycle_time_s.unwrap(), "{abort}");
 }

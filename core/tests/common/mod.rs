@@ -7,7 +7,7 @@
     clippy::arithmetic_side_effects
 )]
 
-use crane_core::encode::{encode, SegmentSpec, TableSpec};
+use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec};
 use crane_core::{JointPos, Pascal, SensorCalibration, ValveCommand};
 
 /// A small valid table: 50 samples at 10 ms, nominal every 5 samples, two
@@ -55,7 +55,12 @@ pub fn spec() -> TableSpec {
         deviation_ticks: 3,
         dp_allowed: [(Pascal(-20_000_000), Pascal(20_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
-        segments: vec![
+        nominal_dp: vec![[Pascal(0); 4]; rows],
+        observed_joints: crane_core::table::ALL_JOINTS,
+        filter_alpha_q16: 4000,
+        filter2_alpha_q16: 4000,
+        fingerprint: [0; 16],
+        estimator: EstimatorSpec::PaperBezier(vec![
             SegmentSpec {
                 start: 0,
                 end: 25,
@@ -82,7 +87,15 @@ pub fn spec() -> TableSpec {
                     line(0.75, 1.0, 3),
                 ],
             },
-        ],
+        ]),
+    }
+}
+
+/// The Bezier segments of a paper-kind spec, for editing.
+pub fn segs(spec: &mut TableSpec) -> &mut Vec<SegmentSpec> {
+    match &mut spec.estimator {
+        EstimatorSpec::PaperBezier(s) => s,
+        EstimatorSpec::PressureMap { .. } => panic!("not a Bezier spec"),
     }
 }
 

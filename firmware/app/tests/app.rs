@@ -7,7 +7,7 @@ use std::cell::Cell;
 use std::convert::Infallible;
 use std::rc::Rc;
 
-use crane_core::encode::{encode, fix_crc, TableSpec};
+use crane_core::encode::{encode, fix_crc, EstimatorSpec, TableSpec};
 use crane_core::{
     Fault, JointPos, MotionTable, Pascal, SensorCalibration, State, TableError, ValveCommand,
 };
@@ -354,7 +354,12 @@ fn spec(name: &str) -> TableSpec {
         deviation_ticks: 3,
         dp_allowed: [(Pascal(-20_000_000), Pascal(20_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
-        segments: vec![],
+        nominal_dp: vec![[Pascal(0); 4]; rows],
+        estimator: EstimatorSpec::PaperBezier(vec![]),
+        observed_joints: 0b1110,
+        filter_alpha_q16: 3991,
+        filter2_alpha_q16: 1228,
+        fingerprint: [0; 16],
     }
 }
 
@@ -632,7 +637,7 @@ fn the_status_led_follows_the_state() {
 #[test]
 fn the_embedded_library_is_the_default_motions_and_passes_its_boot_check() {
     let names: Vec<&str> = MOTIONS.iter().map(|m| m.name).collect();
-    assert_eq!(names, ["circle", "parabola"]);
+    assert_eq!(names, ["circle", "parabola-bezier", "parabola"]);
     for m in MOTIONS {
         let t = m.table().unwrap();
         assert_eq!(t.name(), m.name);

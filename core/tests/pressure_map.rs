@@ -1,0 +1,272 @@
+//! The pressure-map estimator (estimator kind 2) and the ΔP low-pass filter:
+//! fixed point against f64 references within the bounds derived in
+//! FORMAT.md, hand-derived cases (rest window at the start, unobserved
+//! joints, clamping to the fitted domain), and the controller using them.
+#![allow(
+    clippy::unwrap_used,
+    clippy::indexing_slicing,
+    clippy::arithmetic_side_effects,
+    clippy::cast_precision_loss,
+    clippy::cast_possible_truncation
+)]
+
+mod common;
+
+use crane_core::encode::{encode, EstimatorSpec, WindowSpec};
+use crane_core::estimator::{estimate_map, DpFilter, FILTER_BITS, REST_AVERAGE_MAX};
+use crane_core::{
+    Controller, JointPos, MotionTable, OperatorInputs, Pascal, SensorCalibration, SensorReadings,
+    State,
+};
+use proptest::prelude::*;
+
+/// Gain raw value of K [rad/Pa] (FORMAT.md: round(K·2⁴⁸)).
+fn gain(k: f64) -> i32 {
+    (k * 2f64.powi(48)).round() as i32
+}
+
+fn window_bytes(w: &WindowSpec) -> Vec<u8> {
+    let mut b = Vec::new();
+    for v in w.bias {
+        b.extend_from_slice(&v.0.to_le_bytes());
+    }
+    for g in w.gains.iter().flatten() {
+        b.extend_from_slice(&g.to_le_bytes());
+    }
+    for (lo, _) in w.domain {
+        b.extend_from_slice(&lo.0.to_le_bytes());
+    }
+    for (_, hi) in w.domain {
+        b.extend_from_slice(&hi.0.to_le_bytes());
+    }
+    b
+}
+
+#[test]
+fn hand_derived_map() {
+    // joint 2: +0.01 rad per +100 kPa of actuator 1, bias −0.002 rad
+    let mut w = WindowSpec {
+        domain: [(Pascal(-1_000_000), Pascal(1_000_000)); 4],
+        ..WindowSpec::default()
+    };
+    w.gains[2][1] = gain(0.01 / 1e5);
+    w.bias[2] = JointPos::from_f64(-0.002);
+    let nominal = [
+        JointPos::from_f64(0.3),
+        JointPos::from_f64(0.5),
+        JointPos::from_f64(-1.0),
+        JointPos::from_f64(0.8),
+    ];
+    let nominal_dp = [Pascal(0), Pascal(4_000_000), Pascal(0), Pascal(0)];
+    let dp = [Pascal(0), Pascal(4_200_000), Pascal(0), Pascal(0)];
+    let e = estimate_map(&window_bytes(&w), 0b1110, &nominal, &nominal_dp, &dp);
+    assert!(
+        (e.joints[2].to_f64() - (-1.0 - 0.002 + 0.02)).abs() < 2e-5,
+        "{:?}",
+        e
+    );
+    assert_eq!(e.joints[0], nominal[0]);
+    assert_eq!(e.joints[1], nominal[1]);
+    assert_eq!(e.unobserved, 0b0001);
+    assert_eq!(e.out_of_domain, 0);
+    assert!(e.is_measured(2) && !e.is_measured(0));
+    // 3 MPa above nominal: clamped to the 1 MPa domain edge, flagged on the
+    // joint that uses actuator 1 only
+    let dp = [Pascal(0), Pascal(7_000_000), Pascal(0), Pascal(0)];
+    let e = estimate_map(&window_bytes(&w), 0b1110, &nominal, &nominal_dp, &dp);
+    assert!((e.joints[2].to_f64() - (-1.0 - 0.002 + 0.1)).abs() < 2e-5);
+    assert_eq!(e.out_of_domain, 0b0100);
+    // a window of the wrong size: nominal, every joint unobserved
+    let e = estimate_map(&[0; 7], 0b1110, &nominal, &nominal_dp, &dp);
+    assert_eq!((e.joints, e.unobserved), (nominal, 0b1111));
+}
+
+proptest! {
+    /// The map in fixed point against the same map in f64: one rounding of
+    /// an exact i64 sum, so within 2⁻¹⁷ (+ f64 error) of the reference.
+    #[test]
+    fn map_matches_f64_reference(
+        gains in proptest::array::uniform16(-2_000_000_000i32..2_000_000_000),
+        bias in proptest::array::uniform4(-(64i32 << 16)..(64 << 16)),
+        lo in proptest::array::uniform4(-(1i32 << 26)..0),
+        hi in proptest::array::uniform4(0i32..(1 << 26)),
+        dp in proptest::array::uniform4(-30_000_000i32..30_000_000),
+        ndp in proptest::array::uniform4(-20_000_000i32..20_000_000),
+        nominal in proptest::array::uniform4(-(64i32 << 16)..(64 << 16)),
+    ) {
+        let w = WindowSpec {
+            bias: bias.map(JointPos),
+            gains: std::array::from_fn(|j| std::array::from_fn(|a| gains[4 * j + a])),
+            domain: std::array::from_fn(|a| (Pascal(lo[a]), Pascal(hi[a]))),
+        };
+        let e = estimate_map(&window_bytes(&w), 0b1111, &nominal.map(JointPos), &ndp.map(Pascal), &dp.map(Pascal));
+        for j in 0..4 {
+            let mut dev = f64::from(bias[j]) / 65536.0;
+            let mut clamped = false;
+            for a in 0..4 {
+                let x = f64::from(dp[a]) - f64::from(ndp[a]);
+                let xc = x.clamp(f64::from(lo[a]), f64::from(hi[a]));
+                clamped |= x != xc && gains[4 * j + a] != 0;
+                dev += f64::from(gains[4 * j + a]) * xc / 2f64.powi(48);
+            }
+            let reference = f64::from(nominal[j]) / 65536.0 + dev;
+            let err = (e.joints[j].to_f64() - reference).abs();
+            prop_assert!(err <= 2f64.powi(-17) + 1e-12 * reference.abs().max(1.0), "joint {}: {}", j, err);
+            prop_assert_eq!(e.out_of_domain & (1 << j) != 0, clamped);
+        }
+    }
+
+    /// The fixed-point filter against its recursions in f64 (FORMAT.md):
+    /// at rest y ← y + w_n(x − y) with w_n = ⌊2¹⁶/n⌋/2¹⁶, each update
+    /// within 2⁻⁸ Pa (floor); moving, two stages, each within 2⁻⁸/α Pa of
+    /// its exact recursion; the output adds half a pascal of rounding.
+    #[test]
+    fn filter_matches_f64_reference(
+        alpha1 in 1u16..=65535,
+        alpha2 in 1u16..=65535,
+        rest in proptest::collection::vec(proptest::array::uniform4(-25_000_000i32..25_000_000), 1..300),
+        moving in proptest::collection::vec(proptest::array::uniform4(-25_000_000i32..25_000_000), 0..300),
+    ) {
+        let mut f = DpFilter::new();
+        let mut y = [0f64; 4];
+        let mut bound = 0.0f64;
+        for (k, x) in rest.iter().enumerate() {
+            f.update_rest(&x.map(Pascal));
+            let n = (k as u32 + 1).min(REST_AVERAGE_MAX);
+            let w = f64::from((1u32 << 16) / n) / 65536.0;
+            for i in 0..4 {
+                y[i] += w * (f64::from(x[i]) - y[i]);
+            }
+            // the previous error contracts by (1 − w), the floor adds 2⁻⁸
+            bound = (1.0 - w) * bound + 2f64.powi(-(FILTER_BITS as i32));
+            let out = f.output();
+            for i in 0..4 {
+                prop_assert!((f64::from(out[i].0) - y[i]).abs() <= bound + 0.5 + 1e-9 * y[i].abs(), "rest {} ch {}", k, i);
+            }
+        }
+        prop_assert_eq!(f.rest_count(), (rest.len() as u32).min(REST_AVERAGE_MAX));
+        let (a1, a2) = (f64::from(alpha1) / 65536.0, f64::from(alpha2) / 65536.0);
+        let mut y1 = y;
+        let mut y2 = y;
+        let start = bound;
+        for (k, x) in moving.iter().enumerate() {
+            f.update_moving(&x.map(Pascal), alpha1, alpha2);
+            for i in 0..4 {
+                y1[i] += a1 * (f64::from(x[i]) - y1[i]);
+                y2[i] += a2 * (y1[i] - y2[i]);
+            }
+            let out = f.output();
+            let e = 2f64.powi(-(FILTER_BITS as i32));
+            for i in 0..4 {
+                let b = start + e / a1 + e / a2 + 0.5 + 1e-9 * y2[i].abs();
+                prop_assert!((f64::from(out[i].0) - y2[i]).abs() <= b, "moving {} ch {}: {} vs {}", k, i, out[i].0, y2[i]);
+            }
+        }
+        if !moving.is_empty() {
+            prop_assert_eq!(f.rest_count(), 0);
+        }
+    }
+}
+
+#[test]
+fn rest_average_is_the_mean_of_the_readings() {
+    let mut f = DpFilter::new();
+    for k in 0..100 {
+        let v = if k % 2 == 0 { 1_000_000 } else { 1_020_000 };
+        f.update_rest(&[Pascal(v); 4]);
+    }
+    // the mean of 50 + 50 readings 20 kPa apart
+    assert!((f.output()[0].0 - 1_010_000).abs() <= 2, "{:?}", f.output());
+    // constant readings are reproduced exactly
+    let mut f = DpFilter::new();
+    for _ in 0..300 {
+        f.update_rest(&[Pascal(-1_234_567); 4]);
+    }
+    assert_eq!(f.output(), [Pascal(-1_234_567); 4]);
+}
+
+/// ΔP of actuator 1 (inner boom) in readings, others 0.
+fn readings(dp_inner_pa: f64) -> SensorReadings {
+    let c = SensorCalibration::REFERENCE;
+    let base = 5e6;
+    let mut counts = [c.to_counts(base); 8];
+    counts[2] = c.to_counts(base + dp_inner_pa);
+    SensorReadings { counts }
+}
+
+const ENABLE: OperatorInputs = OperatorInputs {
+    enable: true,
+    start: false,
+    stop: false,
+    reset: false,
+};
+
+#[test]
+fn controller_estimates_at_rest_from_the_filtered_pressure_and_refuses_a_far_start() {
+    // the fixture's 50 samples, rest window + 3 windows of 20; joint 1
+    // moves 0.01 rad per 100 kPa of inner-boom ΔP above the nominal 2 MPa
+    let mut spec = common::spec();
+    spec.observed_joints = 0b1110;
+    spec.nominal_dp =
+        vec![[Pascal(0), Pascal(2_000_000), Pascal(0), Pascal(0)]; spec.nominal.len()];
+    let mut w = WindowSpec {
+        domain: [(Pascal(-3_000_000), Pascal(3_000_000)); 4],
+        ..WindowSpec::default()
+    };
+    w.gains[1][1] = gain(0.01 / 1e5);
+    spec.estimator = EstimatorSpec::PressureMap {
+        window_samples: 20,
+        windows: vec![w; 4],
+    };
+    spec.start_tolerance = [JointPos::from_f64(0.05); 4];
+    let bytes = encode(&spec).unwrap();
+    let table = MotionTable::parse(&bytes).unwrap();
+    let q0 = spec.initial;
+
+    // at the nominal ΔP the estimate is the initial configuration
+    let mut c = Controller::new(table.clone(), 10_000).unwrap();
+    let out = c.step(&readings(2e6), ENABLE);
+    let e = out.status.estimate.unwrap();
+    assert!(e.joints[1].abs_diff(q0[1]) < 700, "{e:?}"); // one ADC count ≈ 7.6 kPa ≈ 0.76 mrad
+    assert_eq!(e.unobserved, 0b0001);
+
+    // the crane sits 0.06 rad off (ΔP 600 kPa higher): the filter, started
+    // on the first reading, shows it at once, and the start is refused
+    let mut c = Controller::new(table.clone(), 10_000).unwrap();
+    let mut out = c.step(&readings(2.6e6), ENABLE);
+    let e = out.status.estimate.unwrap();
+    assert!(
+        (e.joints[1].to_f64() - q0[1].to_f64() - 0.06).abs() < 1e-3,
+        "{e:?}"
+    );
+    for _ in 0..5 {
+        out = c.step(&readings(2.6e6), ENABLE);
+    }
+    assert_eq!(out.status.state, State::Armed);
+    let out = c.step(
+        &readings(2.6e6),
+        OperatorInputs {
+            start: true,
+            ..ENABLE
+        },
+    );
+    assert_eq!(out.status.state, State::Aborted);
+    assert!(
+        matches!(
+            out.status.fault,
+            Some(crane_core::Fault::StartOutOfTolerance { joint: 1, .. })
+        ),
+        "{:?}",
+        out.status.fault
+    );
+
+    // at rest the filter averages: one reading 1 MPa higher after one at
+    // the nominal moves the average by half of it
+    let mut c = Controller::new(table, 10_000).unwrap();
+    c.step(&readings(2e6), ENABLE);
+    let before = c.filtered_dp()[1].0;
+    c.step(&readings(3e6), ENABLE);
+    let moved = f64::from(c.filtered_dp()[1].0 - before);
+    let alpha = 0.5;
+    assert!((moved - alpha * 1e6).abs() < 8e3, "{moved}");
+}

@@ -1,0 +1,254 @@
+//! Scenario files for `crane-sim replay --scenario FILE.toml`: what the
+//! operator does and what breaks during a replay. Format documented in
+//! `host-sim/scenarios/README.md`; every time is in seconds after the
+//! operator presses start, every key is checked (unknown keys, non-finite
+//! values, channels or valves out of range and times after the motion's end
+//! are errors).
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use crate::error::SimError;
+use crate::replay::{Scenario, SensorFault, SensorFaultKind, ValveFault, ValveFaultKind};
+
+/// A scenario file as written.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// Added to the table's initial configuration [rad, rad, rad, m].
+    #[serde(default)]
+    pub start_offset: Option<[f64; 4]>,
+    /// Payload change of the crane [kg].
+    #[serde(default)]
+    pub payload_delta_kg: Option<f64>,
+    /// Seed of the sensor noise.
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// Sensor faults.
+    #[serde(default)]
+    pub sensor_fault: Vec<SensorFaultEntry>,
+    /// Valve faults.
+    #[serde(default)]
+    pub valve_fault: Vec<ValveFaultEntry>,
+    /// The operator lets go of the dead-man this long after start [s].
+    #[serde(default)]
+    pub dead_man_release_s: Option<f64>,
+    /// The operator holds stop from this long after start [s].
+    #[serde(default)]
+    pub stop_s: Option<f64>,
+}
+
+/// One `[[sensor_fault]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorFaultEntry {
+    /// Channel 0 … 7 (2·actuator for chamber A, +1 for B).
+    pub channel: usize,
+    /// open | short | stuck | drift | spike.
+    pub kind: String,
+    /// Seconds after start.
+    pub at_s: f64,
+    /// Drift rate [Pa/s] (drift).
+    #[serde(default)]
+    pub rate_pa_per_s: Option<f64>,
+    /// Stuck value or spike height [Pa] (stuck: optional, default the
+    /// reading at `at_s`; spike: required).
+    #[serde(default)]
+    pub value_pa: Option<f64>,
+}
+
+/// One `[[valve_fault]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValveFaultEntry {
+    /// Valve 0 … 3 (slew, inner boom, outer boom, telescope).
+    pub valve: usize,
+    /// dead | stuck.
+    pub kind: String,
+    /// Stuck command −1 … 1 (stuck).
+    #[serde(default)]
+    pub value: Option<f64>,
+    /// Seconds after start.
+    pub at_s: f64,
+}
+
+/// A scenario ready to replay.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Resolved {
+    /// Operator and fault events in ticks.
+    pub scenario: Scenario,
+    /// Start offset [rad, m].
+    pub start_offset: [f64; 4],
+    /// Payload change [kg].
+    pub payload_delta_kg: f64,
+    /// Sensor-noise seed.
+    pub seed: u64,
+}
+
+fn invalid(origin: &str, field: &str, reason: impl std::fmt::Display) -> SimError {
+    SimError::Params {
+        origin: origin.to_string(),
+        field: field.to_string(),
+        reason: reason.to_string(),
+    }
+}
+
+impl ScenarioFile {
+    /// Reads a scenario file.
+    pub fn from_file(path: &Path) -> Result<ScenarioFile, SimError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SimError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        ScenarioFile::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parses scenario text.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<ScenarioFile, SimError> {
+        toml::from_str(text).map_err(|e| invalid(origin, "toml", e.message()))
+    }
+
+    /// Checks every value and converts times to ticks for a motion of
+    /// `duration_s` played at `period_s`, started after `start_at` ticks.
+    pub fn resolve(
+        &self,
+        origin: &str,
+        period_s: f64,
+        duration_s: f64,
+        default_seed: u64,
+    ) -> Result<Resolved, SimError> {
+        let base = Scenario::NOMINAL;
+        let start_at = base.start_at;
+        let tick = |field: &str, t: f64| -> Result<usize, SimError> {
+            if !t.is_finite() || t < 0.0 {
+                return Err(invalid(
+                    origin,
+                    field,
+                    format!("must be a finite time ≥ 0 s, got {t}"),
+                ));
+            }
+            if t > duration_s {
+                return Err(invalid(
+                    origin,
+                    field,
+                    format!("{t} s is after the motion ends ({duration_s:.2} s after start)"),
+                ));
+            }
+            Ok(start_at + (t / period_s).round() as usize)
+        };
+        let finite = |field: &str, v: f64| {
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(invalid(origin, field, format!("must be finite, got {v}")))
+            }
+        };
+        let start_offset = self.start_offset.unwrap_or([0.0; 4]);
+        for (j, v) in start_offset.iter().enumerate() {
+            finite(&format!("start_offset[{j}]"), *v)?;
+            if v.abs() > 1.0 {
+                return Err(invalid(
+                    origin,
+                    &format!("start_offset[{j}]"),
+                    format!("{v} is more than 1 rad/m off the table's start"),
+                ));
+            }
+        }
+        let payload_delta_kg = finite("payload_delta_kg", self.payload_delta_kg.unwrap_or(0.0))?;
+        let mut scenario = base;
+        for (i, f) in self.sensor_fault.iter().enumerate() {
+            let field = |k: &str| format!("sensor_fault[{i}].{k}");
+            if f.channel >= 8 {
+                return Err(invalid(
+                    origin,
+                    &field("channel"),
+                    format!("must be 0 … 7, got {}", f.channel),
+                ));
+            }
+            let need = |k: &str, v: Option<f64>| -> Result<f64, SimError> {
+                let v = v.ok_or_else(|| {
+                    invalid(origin, &field(k), format!("required for kind {}", f.kind))
+                })?;
+                finite(&field(k), v)
+            };
+            let kind = match f.kind.as_str() {
+                "open" => SensorFaultKind::Open,
+                "short" => SensorFaultKind::Short,
+                "stuck" => SensorFaultKind::Stuck {
+                    value_pa: f
+                        .value_pa
+                        .map(|v| finite(&field("value_pa"), v))
+                        .transpose()?,
+                },
+                "drift" => SensorFaultKind::Drift {
+                    rate_pa_per_s: need("rate_pa_per_s", f.rate_pa_per_s)?,
+                },
+                "spike" => SensorFaultKind::Spike {
+                    value_pa: need("value_pa", f.value_pa)?,
+                },
+                other => {
+                    return Err(invalid(
+                        origin,
+                        &field("kind"),
+                        format!("unknown kind {other:?} (open, short, stuck, drift, spike)"),
+                    ))
+                }
+            };
+            scenario.sensor_faults.push(SensorFault {
+                channel: f.channel,
+                from_tick: tick(&field("at_s"), f.at_s)?,
+                kind,
+            });
+        }
+        for (i, f) in self.valve_fault.iter().enumerate() {
+            let field = |k: &str| format!("valve_fault[{i}].{k}");
+            if f.valve >= 4 {
+                return Err(invalid(
+                    origin,
+                    &field("valve"),
+                    format!("must be 0 … 3, got {}", f.valve),
+                ));
+            }
+            let kind = match f.kind.as_str() {
+                "dead" => ValveFaultKind::Dead,
+                "stuck" => {
+                    let v = f.value.ok_or_else(|| {
+                        invalid(origin, &field("value"), "required for kind stuck")
+                    })?;
+                    if !(v.is_finite() && (-1.0..=1.0).contains(&v)) {
+                        return Err(invalid(
+                            origin,
+                            &field("value"),
+                            format!("must be in −1 … 1, got {v}"),
+                        ));
+                    }
+                    ValveFaultKind::Stuck { value: v }
+                }
+                other => {
+                    return Err(invalid(
+                        origin,
+                        &field("kind"),
+                        format!("unknown kind {other:?} (dead, stuck)"),
+                    ))
+                }
+            };
+            scenario.valve_faults.push(ValveFault {
+                valve: f.valve,
+                from_tick: tick(&field("at_s"), f.at_s)?,
+                kind,
+            });
+        }
+        scenario.release_enable_at = self
+            .dead_man_release_s
+            .map(|t| tick("dead_man_release_s", t))
+            .transpose()?;
+        scenario.stop_at = self.stop_s.map(|t| tick("stop_s", t)).transpose()?;
+        Ok(Resolved {
+            scenario,
+            start_offset,
+            payload_delta_kg,
+            seed: self.seed.unwrap_or(default_seed),
+        })
+    }
+}
