@@ -267,36 +267,45 @@ impl<'a> Controller<'a> {
         out
     }
 
-    /// Rows of the table (every `nominal_stride` samples) interpolated at
-    /// `sample` plus `rem`/table_period with a Q16 weight (32-bit divisions
-    /// only: one hardware `udiv` each on the Cortex-M4).
-    fn interpolate_rows(
-        &self,
-        sample: u32,
-        rem: u32,
-        row: impl Fn(u32) -> [i32; JOINT_COUNT],
-    ) -> [i32; JOINT_COUNT] {
+    /// Where `sample` plus `rem`/table_period falls among the rows stored
+    /// every `nominal_stride` samples: (row, Q16 weight of the next row),
+    /// 32-bit divisions only (one hardware `udiv` each on the Cortex-M4).
+    fn row_position(&self, sample: u32, rem: u32) -> (u32, i32) {
         let h = self.table.header();
         let stride = u32::from(h.nominal_stride.max(1));
         let period = h.table_period_us.max(1);
         let index = sample.checked_div(stride).unwrap_or(0);
         let within = sample.checked_rem(stride).unwrap_or(0);
-        let a = row(index);
         if within == 0 && rem == 0 {
-            return a;
+            return (index, 0);
         }
         // rem < period ≤ 2^20: rem·2^12 < 2^32; within < stride ≤ 2^16
         let fraction_q12 = rem.wrapping_shl(12).checked_div(period).unwrap_or(0);
         let position_q16 = within.wrapping_shl(16) | fraction_q12.wrapping_shl(4);
-        let weight = i64::from(position_q16.checked_div(stride).unwrap_or(0));
+        // position_q16 < 2^16 · stride / stride: the weight is below 2^16
+        (
+            index,
+            i32::try_from(position_q16.checked_div(stride).unwrap_or(0)).unwrap_or(0),
+        )
+    }
+
+    /// Rows `row(index)` and `row(index + 1)` mixed with the Q16 `weight`
+    /// of [`row_position`](Self::row_position), rounded to nearest.
+    fn interpolate_rows(
+        (index, weight): (u32, i32),
+        row: impl Fn(u32) -> [i32; JOINT_COUNT],
+    ) -> [i32; JOINT_COUNT] {
+        let a = row(index);
+        if weight == 0 {
+            return a;
+        }
         let b = row(index.saturating_add(1));
         let mut out = [0; JOINT_COUNT];
         for ((slot, a), b) in out.iter_mut().zip(a).zip(b) {
-            // |b − a| ≤ 2^27 (positions 2^23, nominal ΔP 2^27) and
-            // weight < 2^16: the product is below 2^43
-            let step = i64::from(b)
-                .wrapping_sub(i64::from(a))
-                .wrapping_mul(weight)
+            // |b − a| ≤ 2^27 (positions 2^23, nominal ΔP 2^27, parser) fits
+            // i32 and weight < 2^16: one 32×32→64 `smull`, below 2^43
+            let step = i64::from(b.wrapping_sub(a))
+                .wrapping_mul(i64::from(weight))
                 .wrapping_add(1 << 15)
                 >> 16;
             *slot = i32::try_from(i64::from(a).saturating_add(step)).unwrap_or(a);
@@ -304,19 +313,18 @@ impl<'a> Controller<'a> {
         out
     }
 
-    /// Nominal joint positions at `sample` plus `rem`/table_period.
-    fn nominal(&self, sample: u32, rem: u32) -> [JointPos; JOINT_COUNT] {
-        self.interpolate_rows(sample, rem, |r| self.table.nominal_row(r).map(|p| p.0))
-            .map(JointPos)
+    /// Nominal joint positions at a row position.
+    fn nominal(&self, at: (u32, i32)) -> [JointPos; JOINT_COUNT] {
+        Self::interpolate_rows(at, |r| self.table.nominal_row(r).map(|p| p.0)).map(JointPos)
     }
 
-    /// The estimate at `sample` plus `rem` from the raw ΔP `dp` (Bezier
-    /// kind) or the filtered ΔP (pressure map), with the nominal positions
-    /// there.
+    /// The estimate at `sample` (row position `at`) from the raw ΔP `dp`
+    /// (Bezier kind) or the filtered ΔP (pressure map), with the nominal
+    /// positions there.
     fn estimate_at(
         &self,
         sample: u32,
-        rem: u32,
+        at: (u32, i32),
         dp: &[Pascal; JOINT_COUNT],
         nominal: &[JointPos; JOINT_COUNT],
     ) -> Option<Estimate> {
@@ -327,9 +335,9 @@ impl<'a> Controller<'a> {
                 .segment_at(sample)
                 .map(|s| estimate(&self.table, s, dp, nominal)),
             EstimatorKind::PressureMap => {
-                let nominal_dp = self
-                    .interpolate_rows(sample, rem, |r| self.table.nominal_dp_row(r).map(|p| p.0))
-                    .map(Pascal);
+                let nominal_dp =
+                    Self::interpolate_rows(at, |r| self.table.nominal_dp_row(r).map(|p| p.0))
+                        .map(Pascal);
                 let window = self.table.window_bytes(self.table.window_index(sample));
                 Some(estimate_map(
                     window,
@@ -446,7 +454,7 @@ impl<'a> Controller<'a> {
             }
         }
         if matches!(self.state, State::Idle | State::Armed) {
-            shown_estimate = self.estimate_at(0, 0, &dp, &self.table.header().initial);
+            shown_estimate = self.estimate_at(0, (0, 0), &dp, &self.table.header().initial);
         }
         StepOutput {
             valves,
@@ -464,7 +472,7 @@ impl<'a> Controller<'a> {
     /// estimator does not cover sample 0).
     fn start_check(&self, dp: &[Pascal; JOINT_COUNT]) -> Option<Fault> {
         let h = self.table.header();
-        let est = self.estimate_at(0, 0, dp, &h.initial)?;
+        let est = self.estimate_at(0, (0, 0), dp, &h.initial)?;
         est.joints
             .iter()
             .zip(h.initial.iter().zip(&h.start_tolerance))
@@ -485,14 +493,15 @@ impl<'a> Controller<'a> {
         rem: u32,
         dp: &[Pascal; JOINT_COUNT],
     ) -> Result<Option<Estimate>, Fault> {
-        let h = *self.table.header();
+        let h = self.table.header();
         for ((d, (lo, hi)), actuator) in dp.iter().zip(h.dp_allowed.iter()).zip(0u8..) {
             if d < lo || d > hi {
                 return Err(Fault::PressureOutOfRange { actuator, dp: *d });
             }
         }
-        let nominal = self.nominal(sample, rem);
-        let Some(est) = self.estimate_at(sample, rem, dp, &nominal) else {
+        let at = self.row_position(sample, rem);
+        let nominal = self.nominal(at);
+        let Some(est) = self.estimate_at(sample, at, dp, &nominal) else {
             self.deviation_ticks = 0;
             return Ok(None);
         };

@@ -35,7 +35,7 @@
 //! s·b_i ≤ 2⁶⁰.
 
 use crate::fixed::{JointPos, Pascal};
-use crate::table::{MotionTable, Segment, WINDOW_LEN};
+use crate::table::{window_offset, MotionTable, Segment, WINDOW_LEN};
 use crate::JOINT_COUNT;
 
 /// Fractional bits of the normalized parameter and of the basis values.
@@ -67,36 +67,51 @@ impl Estimate {
 }
 
 /// Fractional bits of the ΔP filter state.
-pub const FILTER_BITS: u32 = 8;
+pub const FILTER_BITS: u32 = 4;
+
+/// Largest |ΔP| the filter takes [Pa]: 2²⁶ Pa ≈ 67 MPa, three times the
+/// relief setting (readings beyond are held at it); keeps the state, in
+/// Pa·2⁴, inside i32.
+pub const FILTER_INPUT_LIMIT: i32 = 1 << 26;
 
 /// Most rest readings the rest average weighs equally (2.56 s at 100 Hz);
 /// beyond, it becomes an exponential average with that horizon.
 pub const REST_AVERAGE_MAX: u32 = 256;
 
 /// The ΔP filter of the pressure map, per actuator, in fixed point (state
-/// in Pa·2⁸, i64):
+/// in Pa·2⁴, i32; inputs held to ±[`FILTER_INPUT_LIMIT`]):
 ///
 /// - **at rest** (every tick the controller is not running, valves
 ///   neutral): the running mean of the readings since the crane came to
-///   rest, y ← y + ⌊(x − y)/n⌋ for the n-th reading (n ≤
-///   [`REST_AVERAGE_MAX`], then a fixed 1/256 weight), both stages equal:
-///   a static ΔP measured with the noise averaged down by √n;
+///   rest, y ← y + ⌊w_n(x − y)⌋ with w_n = ⌊2¹⁶/n⌋/2¹⁶ for the n-th reading
+///   (n ≤ [`REST_AVERAGE_MAX`], then a fixed 1/256 weight), both stages
+///   equal: a static ΔP measured with the noise averaged down by √n;
 /// - **moving**: two first-order stages, y₁ ← y₁ + ⌊α₁(x − y₁)⌋,
 ///   y₂ ← y₂ + ⌊α₂(y₁ − y₂)⌋ (α in Q16), started from the rest average.
 ///
-/// Each stage stays within 2⁻⁸/α Pa of its exact recursion (floor of each
-/// update). Magnitudes: |x|, |y| < 2³¹·2⁸ = 2³⁹, so α·(x − y) < 2¹⁶·2⁴⁰.
+/// Each stage stays within 2⁻⁴/α Pa of its exact recursion (floor of each
+/// update: 3.4 Pa for the 0.3 Hz stage at 100 Hz, against the ADC's 7.6 kPa
+/// step). Magnitudes: |x|, |y| ≤ 2³⁰, so |x − y| < 2³¹ and one 32×32→64
+/// multiply (`smull`) per update.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct DpFilter {
-    first: [i64; JOINT_COUNT],
-    second: [i64; JOINT_COUNT],
+    first: [i32; JOINT_COUNT],
+    second: [i32; JOINT_COUNT],
     rest_count: u32,
 }
 
-/// y + ⌊w·(x − y)/2¹⁶⌋ (w ≤ 2¹⁶).
-fn toward(y: i64, x: i64, weight_q16: u32) -> i64 {
-    y.wrapping_add(x.wrapping_sub(y).wrapping_mul(i64::from(weight_q16)) >> 16)
+/// y + ⌊w·(x − y)/2¹⁶⌋ (0 ≤ w ≤ 2¹⁶; |x|, |y| ≤ 2³⁰, so the result stays
+/// between y and x).
+fn toward(y: i32, x: i32, weight_q16: i32) -> i32 {
+    let step = i64::from(x.wrapping_sub(y)).wrapping_mul(i64::from(weight_q16)) >> 16;
+    y.wrapping_add(i32::try_from(step).unwrap_or(0))
+}
+
+/// A reading in the filter's fixed point.
+fn filter_input(dp: Pascal) -> i32 {
+    dp.0.clamp(-FILTER_INPUT_LIMIT, FILTER_INPUT_LIMIT)
+        .wrapping_shl(FILTER_BITS)
 }
 
 impl DpFilter {
@@ -113,10 +128,11 @@ impl DpFilter {
     pub fn update_rest(&mut self, dp: &[Pascal; JOINT_COUNT]) {
         self.rest_count = self.rest_count.saturating_add(1).min(REST_AVERAGE_MAX);
         // 2^16/n: the n-th reading gets weight 1/n (n = 1 replaces the state)
-        let weight = (1u32 << 16).checked_div(self.rest_count).unwrap_or(0);
+        let weight = (1i32 << 16)
+            .checked_div(i32::try_from(self.rest_count).unwrap_or(1))
+            .unwrap_or(0);
         for ((y1, y2), x) in self.first.iter_mut().zip(self.second.iter_mut()).zip(dp) {
-            let x = i64::from(x.0).wrapping_shl(FILTER_BITS);
-            *y1 = toward(*y1, x, weight);
+            *y1 = toward(*y1, filter_input(*x), weight);
             *y2 = *y1;
         }
     }
@@ -127,10 +143,10 @@ impl DpFilter {
     /// readings, each of which updates it).
     pub fn update_moving(&mut self, dp: &[Pascal; JOINT_COUNT], alpha1_q16: u16, alpha2_q16: u16) {
         self.rest_count = 0;
+        let (w1, w2) = (i32::from(alpha1_q16), i32::from(alpha2_q16));
         for ((y1, y2), x) in self.first.iter_mut().zip(self.second.iter_mut()).zip(dp) {
-            let x = i64::from(x.0).wrapping_shl(FILTER_BITS);
-            *y1 = toward(*y1, x, u32::from(alpha1_q16));
-            *y2 = toward(*y2, *y1, u32::from(alpha2_q16));
+            *y1 = toward(*y1, filter_input(*x), w1);
+            *y2 = toward(*y2, *y1, w2);
         }
     }
 
@@ -141,10 +157,9 @@ impl DpFilter {
 
     /// The filtered ΔP (second stage), rounded to the nearest pascal.
     pub fn output(&self) -> [Pascal; JOINT_COUNT] {
-        self.second.map(|y| {
-            let v = y.wrapping_add(1 << (FILTER_BITS - 1)) >> FILTER_BITS;
-            Pascal(i32::try_from(v).unwrap_or(if v < 0 { i32::MIN } else { i32::MAX }))
-        })
+        // |y| ≤ 2^30: adding half a unit cannot wrap
+        self.second
+            .map(|y| Pascal(y.wrapping_add(1 << (FILTER_BITS - 1)) >> FILTER_BITS))
     }
 }
 
@@ -166,57 +181,62 @@ pub fn estimate_map(
     nominal_dp: &[Pascal; JOINT_COUNT],
     filtered_dp: &[Pascal; JOINT_COUNT],
 ) -> Estimate {
-    let mut words = [0i32; WINDOW_LEN / 4];
-    for (w, c) in words.iter_mut().zip(window.chunks_exact(4)) {
-        *w = c.try_into().map_or(0, i32::from_le_bytes);
+    let section = |from: usize, to: usize| window.get(from..to).unwrap_or(&[]);
+    let (bias, gains) = (
+        section(window_offset::BIAS, window_offset::GAINS),
+        section(window_offset::GAINS, window_offset::DOMAIN_LOW),
+    );
+    let (lows, highs) = (
+        section(window_offset::DOMAIN_LOW, window_offset::DOMAIN_HIGH),
+        section(window_offset::DOMAIN_HIGH, WINDOW_LEN),
+    );
+    if window.len() != WINDOW_LEN {
+        return Estimate {
+            joints: *nominal,
+            out_of_domain: 0,
+            unobserved: crate::table::ALL_JOINTS,
+        };
     }
-    // layout (FORMAT.md): 4 biases, 16 gains joint-major, 4 lows, 4 highs
-    let (bias, rest) = words
-        .split_first_chunk::<JOINT_COUNT>()
-        .unwrap_or((&[0; 4], &[]));
-    let (gains, rest) = rest
-        .split_first_chunk::<{ JOINT_COUNT * JOINT_COUNT }>()
-        .unwrap_or((&[0; 16], &[]));
-    let (lows, highs) = rest
-        .split_first_chunk::<JOINT_COUNT>()
-        .unwrap_or((&[0; 4], &[]));
-    let mut x = [0i64; JOINT_COUNT];
+    let word = |b: &[u8]| b.try_into().map_or(0, i32::from_le_bytes);
+    let mut x = [0i32; JOINT_COUNT];
     let mut clamped_actuators = 0u8;
-    for (a, ((((slot, f), n), lo), hi)) in x
+    for (a, (((slot, f), n), (lo, hi))) in x
         .iter_mut()
         .zip(filtered_dp)
         .zip(nominal_dp)
-        .zip(lows)
-        .zip(highs)
+        .zip(lows.chunks_exact(4).zip(highs.chunks_exact(4)))
         .enumerate()
     {
-        let (lo, hi) = (i64::from(*lo), i64::from(*hi));
-        let raw = i64::from(f.0).wrapping_sub(i64::from(n.0));
+        let (lo, hi) = (word(lo), word(hi));
+        // i32 throughout, so that the products below are single `smlal`s:
+        // saturating cannot change the clamped value (|lo|, |hi| ≤ 2^26)
+        let raw = f.0.saturating_sub(n.0);
         if raw < lo || raw > hi {
             clamped_actuators |= 1 << a;
         }
-        *slot = raw.max(lo).min(hi);
+        *slot = raw.min(hi).max(lo);
     }
     let mut joints = *nominal;
     let (mut out_of_domain, mut unobserved) = (0u8, 0u8);
-    let valid = window.len() == WINDOW_LEN;
     for (j, ((q, b), k_row)) in joints
         .iter_mut()
-        .zip(bias)
-        .zip(gains.chunks_exact(JOINT_COUNT))
+        .zip(bias.chunks_exact(4))
+        .zip(gains.chunks_exact(4 * JOINT_COUNT))
         .enumerate()
     {
-        if !valid || observed & (1 << j) == 0 {
+        if observed & (1 << j) == 0 {
             unobserved |= 1 << j;
             continue;
         }
-        let mut acc = i64::from(*b) << GAIN_BITS;
+        let mut acc = i64::from(word(b)) << GAIN_BITS;
         let mut uses = 0u8;
-        for (a, (k, xa)) in k_row.iter().zip(&x).enumerate() {
-            if *k != 0 {
+        for (a, (k, xa)) in k_row.chunks_exact(4).zip(&x).enumerate() {
+            let k = word(k);
+            if k != 0 {
                 uses |= 1 << a;
             }
-            acc = acc.wrapping_add(i64::from(*k).wrapping_mul(*xa));
+            // 32×32→64 (`smlal`): |k| < 2^31, |x| ≤ 2^26
+            acc = acc.wrapping_add(i64::from(k).wrapping_mul(i64::from(*xa)));
         }
         if uses & clamped_actuators != 0 {
             out_of_domain |= 1 << j;

@@ -316,8 +316,12 @@ pub struct MotionTable<'a> {
     name: &'a str,
     header: TableHeader,
     segments: Vec<Segment, MAX_SEGMENTS>,
+    /// Byte offset of the nominal position rows.
+    nominal_at: usize,
     /// Byte offset of the nominal ΔP rows.
     nominal_dp_at: usize,
+    /// Index of the last nominal row.
+    last_row: u32,
     /// Byte offset of the pressure-map windows (kind 2).
     windows_at: usize,
 }
@@ -733,7 +737,9 @@ impl<'a> MotionTable<'a> {
                 fingerprint,
             },
             segments,
+            nominal_at,
             nominal_dp_at,
+            last_row: u32::try_from(nominal_rows.saturating_sub(1)).unwrap_or(0),
             windows_at: estimator_at,
         })
     }
@@ -777,28 +783,18 @@ impl<'a> MotionTable<'a> {
 
     /// Row `row` (clamped to the last) of the four-i32 rows starting at `at`.
     fn row_at(&self, at: usize, row: u32) -> [i32; JOINT_COUNT] {
-        let rows = nominal_count(self.header.sample_count, self.header.nominal_stride);
-        let row = row.min(rows.saturating_sub(1));
-        let base = at.saturating_add(
-            usize::try_from(row)
-                .unwrap_or(usize::MAX)
-                .saturating_mul(JOINT_COUNT * 4),
-        );
-        let mut out = [0; JOINT_COUNT];
-        for (j, slot) in out.iter_mut().enumerate() {
-            *slot = read_i32(self.bytes, base.saturating_add(j.saturating_mul(4))).unwrap_or(0);
-        }
-        out
+        let row = usize::try_from(row.min(self.last_row)).unwrap_or(0);
+        let base = at.saturating_add(row.saturating_mul(JOINT_COUNT * 4));
+        // one word read each (a loop over `chunks_exact` becomes a memcpy
+        // call on the Cortex-M4, three times slower)
+        let word =
+            |k: usize| read_i32(self.bytes, base.saturating_add(k.wrapping_mul(4))).unwrap_or(0);
+        [word(0), word(1), word(2), word(3)]
     }
 
     /// Nominal positions at nominal row `row` (sample `row · stride`).
     pub fn nominal_row(&self, row: u32) -> [JointPos; JOINT_COUNT] {
-        let nominal_at = HEADER_LEN.saturating_add(
-            usize::try_from(self.header.sample_count)
-                .unwrap_or(usize::MAX)
-                .saturating_mul(JOINT_COUNT * 2),
-        );
-        self.row_at(nominal_at, row).map(JointPos)
+        self.row_at(self.nominal_at, row).map(JointPos)
     }
 
     /// Nominal low-pass-filtered ΔP per actuator at nominal row `row`.

@@ -118,7 +118,7 @@ proptest! {
 
     /// The fixed-point filter against its recursions in f64 (FORMAT.md):
     /// at rest y ← y + w_n(x − y) with w_n = ⌊2¹⁶/n⌋/2¹⁶, each update
-    /// within 2⁻⁸ Pa (floor); moving, two stages, each within 2⁻⁸/α Pa of
+    /// within 2⁻⁴ Pa (floor); moving, two stages, each within 2⁻⁴/α Pa of
     /// its exact recursion; the output adds half a pascal of rounding.
     #[test]
     fn filter_matches_f64_reference(
@@ -137,7 +137,7 @@ proptest! {
             for i in 0..4 {
                 y[i] += w * (f64::from(x[i]) - y[i]);
             }
-            // the previous error contracts by (1 − w), the floor adds 2⁻⁸
+            // the previous error contracts by (1 − w), the floor adds 2⁻⁴
             bound = (1.0 - w) * bound + 2f64.powi(-(FILTER_BITS as i32));
             let out = f.output();
             for i in 0..4 {

@@ -58,6 +58,8 @@ pub enum Event {
         name: &'static str,
         /// Tick period [µs].
         period_us: u32,
+        /// The table's provenance fingerprint (which bake made it).
+        fingerprint: [u8; crane_core::table::FINGERPRINT_LEN],
     },
     /// The controller changed state.
     StateChanged {
@@ -216,11 +218,13 @@ where
             Err(error) => self.push_event(Event::MotionRefused { index, error }),
             Ok(table) => match Controller::new(table, motion.period_us) {
                 Ok(c) => {
+                    let fingerprint = c.table().header().fingerprint;
                     self.controller = Some((index, c));
                     self.push_event(Event::MotionSelected {
                         index,
                         name: motion.name,
                         period_us: motion.period_us,
+                        fingerprint,
                     });
                 }
                 // build.rs checked every table can be played at its period

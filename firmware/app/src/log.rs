@@ -23,11 +23,13 @@ pub fn event(e: &Event) {
             index,
             name,
             period_us,
+            fingerprint,
         } => defmt::info!(
-            "motion {=u8} selected: {=str}, period {=u32} us",
+            "motion {=u8} selected: {=str}, period {=u32} us, fingerprint {=[u8]:02x}",
             index,
             name,
-            period_us
+            period_us,
+            fingerprint
         ),
         Event::StateChanged {
             name,
