@@ -5,7 +5,8 @@
 #     qemu-system-arm -machine mps2-an386 -cpu cortex-m4, -icount shift=0;
 #  3. require the firmware's outputs to equal the host's bit for bit;
 #  4. decode the defmt log (defmt-print) and require the expected lines:
-#     the motion started, and finished or aborted with the expected reason;
+#     the motion selected with the table's fingerprint, started, and finished
+#     or aborted with the expected reason;
 #  5. report the per-tick instruction count and the stack high-water mark.
 # Usage: firmware/scripts/qemu-tests.sh [OUT_DIR]   (default target/qemu-golden)
 set -euo pipefail
@@ -24,7 +25,7 @@ fail() {
   echo "FAIL $1: $2"
   failed=$((failed + 1))
 }
-while IFS=$'\t' read -r name motion final event; do
+while IFS=$'\t' read -r name motion final event fingerprint; do
   rc=0
   timeout 300 qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic \
     -monitor none -serial none -icount shift=0 \
@@ -50,7 +51,13 @@ while IFS=$'\t' read -r name motion final event; do
     fi
   done
   [ "$ok" -eq 1 ] || continue
-  echo "ok   $name: $final ($event)"
+  # the selection line shows the table's provenance: "fingerprint [9a, 17, …]"
+  logged="$(sed -n 's/.*selected: .*fingerprint \[\(.*\)\].*/\1/p' "$out/$name.log" | head -1 | tr -d ', ')"
+  if [ "$logged" != "$fingerprint" ]; then
+    fail "$name" "log shows fingerprint \"$logged\", the table has \"$fingerprint\""
+    continue
+  fi
+  echo "ok   $name: $final ($event), table fingerprint $fingerprint"
   grep -oE '(step cost|tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
   passed=$((passed + 1))
 done <"$out/cases.tsv"

@@ -8,9 +8,10 @@
 //! Files written by [`write_cases`] into a folder:
 //! - `NAME.in`: vector header + input records;
 //! - `NAME.expected`: the host's output records;
-//! - `cases.tsv`: one line per case: name, motion, final state, and the
+//! - `cases.tsv`: one line per case: name, motion, final state, the
 //!   motion's final log event as the firmware prints it (`finished`, or
-//!   `aborted: FAULT`).
+//!   `aborted: FAULT`), and the table's fingerprint (hex) that the firmware
+//!   logs on selection.
 
 use std::path::Path;
 
@@ -153,11 +154,12 @@ pub fn write_cases(crane: &SimCrane, library: &Path, out: &Path) -> Result<Vec<S
         write_atomically(&out.join(format!("{}.in", case.name)), &v.input)?;
         write_atomically(&out.join(format!("{}.expected", case.name)), &v.expected)?;
         lines.push(format!(
-            "{}\t{}\t{}\t{}",
+            "{}\t{}\t{}\t{}\t{}",
             case.name,
             v.log.name,
             v.log.final_state,
-            final_event(&v.log)?
+            final_event(&v.log)?,
+            v.log.fingerprint
         ));
     }
     let mut tsv = lines.join("\n");
