@@ -36,6 +36,11 @@ pub struct Accuracy {
     pub runs: usize,
     /// Replays that finished.
     pub finished: usize,
+    /// Replays whose start the controller refused (`StartOutOfTolerance`).
+    pub refused: usize,
+    /// Largest |estimate − true| at rest on the last armed tick before
+    /// start (what the start check judges), per joint.
+    pub rest_max: [f64; 4],
     /// Running ticks pooled.
     pub ticks: usize,
     /// RMS of estimate − true per joint [rad, m].
@@ -59,6 +64,14 @@ pub fn accuracy(logs: &[ReplayLog]) -> Accuracy {
     let (mut e_sq, mut b_sq) = ([0.0; 4], [0.0; 4]);
     for log in logs {
         a.finished += usize::from(log.final_state == "finished");
+        a.refused += usize::from(log.fault.as_deref() == Some("StartOutOfTolerance"));
+        if let Some(t) = log.ticks.get(Scenario::NOMINAL.start_at.saturating_sub(1)) {
+            if let Some(est) = t.output.status.estimate {
+                for j in 0..4 {
+                    a.rest_max[j] = a.rest_max[j].max((est.joints[j].to_f64() - t.q[j]).abs());
+                }
+            }
+        }
         for t in &log.ticks {
             let (Some(est), Some(qn)) = (t.estimate, t.q_nominal) else {
                 continue;
@@ -146,14 +159,25 @@ fn row(md: &mut String, motion: &str, crane: &str, a: &Accuracy) {
             a.estimate_rms[j], a.estimate_max[j], a.baseline_rms[j], a.baseline_max[j]
         )
     };
+    let moving = |j: usize| {
+        if a.ticks == 0 {
+            "no run started".to_string()
+        } else {
+            cell(j)
+        }
+    };
     let _ = writeln!(
         md,
-        "| {motion} | {crane} | {}/{} | {} | {} | {} | {:.0}% / {:.0}% / {:.0}% |",
+        "| {motion} | {crane} | {} / {} / {} | {:.4} / {:.4} / {:.4} | {} | {} | {} | {:.0}% / {:.0}% / {:.0}% |",
         a.finished,
+        a.refused,
         a.runs,
-        cell(1),
-        cell(2),
-        cell(3),
+        a.rest_max[1],
+        a.rest_max[2],
+        a.rest_max[3],
+        moving(1),
+        moving(2),
+        moving(3),
         100.0 * a.out_of_domain[1],
         100.0 * a.out_of_domain[2],
         100.0 * a.out_of_domain[3]
@@ -170,7 +194,7 @@ pub fn report(ctx: &Context) -> Result<Report, SimError> {
         .map(|s| cranes::build(&format!("fleet:{s}"), &ctx.params, crane))
         .collect::<Result<_, _>>()?;
     let mut md = format!(
-        "## Estimation on held-out runs (Figs. 5, 8, in the paper's protocol)\n\n{HELD_OUT_RUNS} open-loop replays per motion and crane from seeded starts offset uniformly by up to ±{HELD_OUT_OFFSET} rad/m on every joint; none of them was used in the calibration (seeds {HELD_OUT_SEED:#x}+). Each cell: estimate RMS / max (nominal-positions baseline RMS / max), rad for q2 and q3, m for q4, pooled over every running tick. The slew (q1) is not observed: its estimate is the nominal position, flagged as such. Target on the lab crane: RMS ≤ 0.005, max ≤ 0.02, RMS at most half the baseline's. The fleet cranes were not calibrated: no target, honest figures.\n\n| motion (estimator) | crane | finished | q2 | q3 | q4 | clamped q2 / q3 / q4 |\n|---|---|---|---|---|---|---|\n"
+        "## Estimation on held-out runs (Figs. 5, 8, in the paper's protocol)\n\n{HELD_OUT_RUNS} open-loop replays per motion and crane from seeded starts offset uniformly by up to ±{HELD_OUT_OFFSET} rad/m on every joint; none of them was used in the calibration (seeds {HELD_OUT_SEED:#x}+). Each cell: estimate RMS / max (nominal-positions baseline RMS / max), rad for q2 and q3, m for q4, pooled over every running tick. The slew (q1) is not observed: its estimate is the nominal position, flagged as such. Target on the lab crane: RMS ≤ 0.005, max ≤ 0.02, RMS at most half the baseline's. The fleet cranes were not calibrated: no target, honest figures; a fleet crane's payload and transducer offsets change its static pressures, which the rest map reads as a pose offset, so the start check refuses many of its starts (column: finished / refused at start / runs; rest max: |estimate − true| at rest before start).\n\n| motion (estimator) | crane | finished / refused / runs | rest max q2 / q3 / q4 | q2 | q3 | q4 | clamped q2 / q3 / q4 |\n|---|---|---|---|---|---|---|---|\n"
     );
     let mut lines = Vec::new();
     for (motion, label) in [

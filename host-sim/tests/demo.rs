@@ -236,6 +236,35 @@ fn scenario_replays_and_bad_scenarios() {
             &parts,
         );
     }
+    // every example of host-sim/scenarios replays
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut n = 0;
+    for e in std::fs::read_dir(&examples).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let r = run(&[
+                "replay",
+                &table,
+                "--out",
+                &d,
+                "--scenario",
+                p.to_str().unwrap(),
+            ]);
+            assert!(
+                r.status.success(),
+                "{}: {}",
+                p.display(),
+                String::from_utf8_lossy(&r.stderr)
+            );
+            n += 1;
+        }
+    }
+    assert_eq!(n, 6);
+    let m: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("parabola-operator-stop-metrics.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(m["fault"], "OperatorStop");
     assert_error(
         &run(&["replay", &table, "--out", &d, "--crane", "fleet:x"]),
         &["--crane fleet:x: the fleet seed must be a whole number"],
