@@ -53,10 +53,16 @@ pub struct Accuracy {
     pub baseline_max: [f64; 4],
     /// Fraction of ticks with the estimate clamped to the fitted domain.
     pub out_of_domain: [f64; 4],
+    /// Largest |estimate − true| over the runs whose joints all stayed
+    /// inside their limits (at an end stop the pressures measure the stop,
+    /// and the motion after it is one no calibration run made).
+    pub estimate_max_clear_runs: [f64; 4],
+    /// Runs in which a joint went past its limit.
+    pub runs_past_limits: usize,
 }
 
-/// Pools the running ticks of `logs`.
-pub fn accuracy(logs: &[ReplayLog]) -> Accuracy {
+/// Pools the running ticks of `logs` of a crane with joint `limits`.
+pub fn accuracy(logs: &[ReplayLog], limits: &crane_motions::crane::JointLimits) -> Accuracy {
     let mut a = Accuracy {
         runs: logs.len(),
         ..Accuracy::default()
@@ -65,6 +71,12 @@ pub fn accuracy(logs: &[ReplayLog]) -> Accuracy {
     for log in logs {
         a.finished += usize::from(log.final_state == "finished");
         a.refused += usize::from(log.fault.as_deref() == Some("StartOutOfTolerance"));
+        let clear = log
+            .ticks
+            .iter()
+            .filter(|t| t.sample.is_some())
+            .all(|t| (0..4).all(|j| t.q[j] >= limits.q_min[j] && t.q[j] <= limits.q_max[j]));
+        a.runs_past_limits += usize::from(!clear);
         if let Some(t) = log.ticks.get(Scenario::NOMINAL.start_at.saturating_sub(1)) {
             if let Some(est) = t.output.status.estimate {
                 for j in 0..4 {
@@ -78,6 +90,10 @@ pub fn accuracy(logs: &[ReplayLog]) -> Accuracy {
             };
             a.ticks += 1;
             for j in 0..4 {
+                if clear {
+                    a.estimate_max_clear_runs[j] =
+                        a.estimate_max_clear_runs[j].max((est[j] - t.q[j]).abs());
+                }
                 let e = est[j] - t.q[j];
                 let b = qn[j] - t.q[j];
                 e_sq[j] += e * e;
@@ -117,7 +133,7 @@ pub fn held_out(
             replay(table, &crane.plant, &mut sensors, start, &Scenario::NOMINAL)
         })
         .collect();
-    Ok(accuracy(&logs?))
+    Ok(accuracy(&logs?, &crane.plant.chain.crane.limits))
 }
 
 /// The start estimate: the crane at rest at the table's initial
@@ -197,6 +213,7 @@ pub fn report(ctx: &Context) -> Result<Report, SimError> {
         "## Estimation on held-out runs (Figs. 5, 8, in the paper's protocol)\n\n{HELD_OUT_RUNS} open-loop replays per motion and crane from seeded starts offset uniformly by up to ±{HELD_OUT_OFFSET} rad/m on every joint; none of them was used in the calibration (seeds {HELD_OUT_SEED:#x}+). Each cell: estimate RMS / max (nominal-positions baseline RMS / max), rad for q2 and q3, m for q4, pooled over every running tick. The slew (q1) is not observed: its estimate is the nominal position, flagged as such. Target on the lab crane: RMS ≤ 0.005, max ≤ 0.02, RMS at most half the baseline's. The fleet cranes were not calibrated: no target, honest figures; a fleet crane's payload and transducer offsets change its static pressures, which the rest map reads as a pose offset, so the start check refuses many of its starts (column: finished / refused at start / runs; rest max: |estimate − true| at rest before start).\n\n| motion (estimator) | crane | finished / refused / runs | rest max q2 / q3 / q4 | q2 | q3 | q4 | clamped q2 / q3 / q4 |\n|---|---|---|---|---|---|---|---|\n"
     );
     let mut lines = Vec::new();
+    let mut within = Vec::new();
     for (motion, label) in [
         ("circle", "circle (pressure map)"),
         ("parabola", "parabola (pressure map)"),
@@ -205,6 +222,14 @@ pub fn report(ctx: &Context) -> Result<Report, SimError> {
         let table = ctx.table(motion)?;
         let lab = held_out(&table, &ctx.lab, HELD_OUT_RUNS, HELD_OUT_OFFSET)?;
         row(&mut md, label, "lab", &lab);
+        within.push(format!(
+            "| {label} | {} of {} | {:.4} / {:.4} / {:.4} |",
+            lab.runs_past_limits,
+            lab.runs,
+            lab.estimate_max_clear_runs[1],
+            lab.estimate_max_clear_runs[2],
+            lab.estimate_max_clear_runs[3]
+        ));
         lines.push(format!(
             "estimation {label}, {HELD_OUT_RUNS} held-out lab runs: RMS q2 {:.4} q3 {:.4} q4 {:.4} (nominal positions {:.4} / {:.4} / {:.4}); max {:.4} / {:.4} / {:.4}",
             lab.estimate_rms[1], lab.estimate_rms[2], lab.estimate_rms[3],
@@ -216,6 +241,11 @@ pub fn report(ctx: &Context) -> Result<Report, SimError> {
             row(&mut md, label, &format!("fleet:{seed}"), &a);
         }
     }
+    let _ = writeln!(
+        md,
+        "\nThe largest errors on the lab crane come from runs in which a joint drifted past its limit toward the end stop (0.01 rad/m further): there the pressures measure the stop's force, and the motion after it is one no calibration run made. The maximum over the other held-out runs:\n\n| motion (estimator) | runs with a joint past its limit | max q2 / q3 / q4 over the other runs |\n|---|---|---|\n{}",
+        within.join("\n")
+    );
     let _ = writeln!(
         md,
         "\nStart estimate (crane at rest at the table's initial configuration plus 0.05 on one joint; |estimate − true| on the last armed tick, target ≤ 0.01):\n\n| motion | offset on | q2 | q3 | q4 |\n|---|---|---|---|---|"

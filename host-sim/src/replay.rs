@@ -67,6 +67,9 @@ pub struct Scenario {
     pub sensor_faults: Vec<SensorFault>,
     /// Valve faults.
     pub valve_faults: Vec<ValveFault>,
+    /// The replay ends before this tick (never if `None`): e.g. a static
+    /// calibration pose that records the crane at rest and never starts.
+    pub end_at: Option<usize>,
 }
 
 /// Ticks the crane sits armed at rest before start in every replay: 2 s at
@@ -143,6 +146,7 @@ impl Scenario {
         stop_at: None,
         sensor_faults: Vec::new(),
         valve_faults: Vec::new(),
+        end_at: None,
     };
 
     /// The operator's inputs at tick `k`: enable held from tick 0 (until
@@ -295,6 +299,7 @@ pub fn replay(
     let max_ticks = header.sample_count as usize + scenario.start_at + 200;
     let mut after_end = 0;
     let mut stuck = [None; 8];
+    let max_ticks = scenario.end_at.map_or(max_ticks, |e| e.min(max_ticks));
     for k in 0..max_ticks {
         let mut readings = sensors.read(&state);
         scenario.corrupt(k, period, &mut readings, &mut stuck, &header.sensor);

@@ -109,7 +109,7 @@ fn bake_then_replay() {
         "{stdout}"
     );
     assert!(
-        stdout.contains("pressure map: 19 windows from 20 calibration runs"),
+        stdout.contains("pressure map: 44 windows from 20 calibration runs"),
         "{stdout}"
     );
     let r = run(&[
