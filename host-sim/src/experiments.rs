@@ -548,6 +548,60 @@ pub fn monte_carlo(ctx: &Context, table: &[u8], plan: &Plan) -> Result<Report, S
     })
 }
 
+/// The library's tables replayed from their nominal start on the lab crane
+/// and on the fleet cranes of [`crate::estimation::FLEET_SEEDS`]: what a
+/// table recorded and calibrated on one crane does on another.
+pub fn fleet(ctx: &Context) -> Result<Report, SimError> {
+    let crane = &ctx.lab.plant.chain.crane;
+    let mut md = String::from("## The same tables on the fleet
+
+Each table of the library replayed from its nominal start (2 s armed at rest, then start) on the lab crane it was recorded on and on five fleet cranes (`--crane fleet:SEED`, spread in `host-sim/src/cranes.rs`).\n\n| motion | crane | end state | fault | tip max [mm] | tip at end [mm] | end-stop contact |\n|---|---|---|---|---|---|---|\n");
+    let mut lines = Vec::new();
+    for motion in ["circle", "parabola"] {
+        let table = ctx.table(motion)?;
+        let mut refused = 0;
+        for label in std::iter::once("lab".to_string()).chain(
+            crate::estimation::FLEET_SEEDS
+                .iter()
+                .map(|s| format!("fleet:{s}")),
+        ) {
+            let on = if label == "lab" {
+                ctx.lab.clone()
+            } else {
+                crate::cranes::build(&label, &ctx.params, crane)?
+            };
+            let mut sensors = on.sensors(ctx.seed);
+            let log = replay(
+                &table,
+                &on.plant,
+                &mut sensors,
+                [0.0; 4],
+                &Scenario::NOMINAL,
+            )?;
+            let m = metrics(&log);
+            refused += usize::from(log.fault.as_deref() == Some("StartOutOfTolerance"));
+            let _ = writeln!(
+                md,
+                "| {motion} | {label} | {} | {} | {:.1} | {:.1} | {} |",
+                log.final_state,
+                log.fault.as_deref().unwrap_or("–"),
+                1e3 * m.tip_max_m,
+                1e3 * m.tip_final_m,
+                if log.joint_limit_contact { "yes" } else { "no" }
+            );
+        }
+        lines.push(format!(
+            "fleet: {motion} table refused at start on {refused} of {} fleet cranes",
+            crate::estimation::FLEET_SEEDS.len()
+        ));
+    }
+    md.push_str("\nA fleet crane's payload and transducer offsets change its static pressures; the rest map of a table calibrated on the lab crane reads them as a pose offset and the start check refuses the start. Tables are per crane: bake (record and calibrate) on each machine, `crane-sim bake SPEC --crane fleet:SEED`.\n\n");
+    Ok(Report {
+        markdown: md,
+        lines,
+    })
+}
+
 /// Runs every experiment and writes `summary.md`.
 pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
     crate::error::create_dir(&ctx.out)?;
@@ -555,6 +609,7 @@ pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
     let parabola = parabola(ctx)?;
     let mc = monte_carlo(ctx, &ctx.table("parabola")?, &ctx.plan("parabola")?)?;
     let estimation = crate::estimation::report(ctx)?;
+    let fleet = fleet(ctx)?;
     let mut md = String::from("# crane-sim demo: summary\n\n");
     let _ = writeln!(
         md,
@@ -563,7 +618,7 @@ pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
         ctx.lab.params.sensors.noise_pa / 1e3
     );
     let mut lines = Vec::new();
-    for r in [circle, parabola, mc, estimation] {
+    for r in [circle, parabola, mc, fleet, estimation] {
         md.push_str(&r.markdown);
         lines.extend(r.lines);
     }
