@@ -343,7 +343,7 @@ pub fn parabola(ctx: &Context) -> Result<Report, SimError> {
     )?;
     let mut md = String::from("## Parabola, open loop (Fig. 7a)\n\n");
     let _ = writeln!(md, "{METRICS_HEADER}");
-    let _ = writeln!(md, "{}", metrics_row("real crane", &m, &log.final_state));
+    let _ = writeln!(md, "{}", metrics_row("lab crane", &m, &log.final_state));
     let _ = writeln!(
         md,
         "\nDuration {:.3} s; table {} bytes. Figures: `parabola-joints.svg`; log `parabola.mcap`.\n",
