@@ -1,12 +1,13 @@
 //! `crane-core`: the code that runs on the valve controller, and the one
 //! piece shared by the firmware and the simulator.
 //!
-//! - [`table`]: the motion table format v1 (`core/FORMAT.md`), a validating
+//! - [`table`]: the motion table format v2 (`core/FORMAT.md`), a validating
 //!   zero-copy reader; [`encode`] (feature `alloc`) writes it.
 //! - [`controller`]: `Controller::step`, once per tick: state machine,
 //!   feed-forward player, estimator, supervisor.
-//! - [`estimator`]: joint positions from differential pressure (Bernstein
-//!   basis in Q30, shared by the four joints).
+//! - [`estimator`]: joint positions from differential pressure: the ΔP
+//!   filter (rest average, two moving stages), the calibrated pressure map,
+//!   and the paper's Bezier segments (Bernstein basis in Q30).
 //! - [`sensor`]: raw pressure readings, validity, ADC-count conversion.
 //! - [`fixed`]: the named fixed-point types.
 //! - [`vector`]: golden-vector records (tick inputs and outputs as bytes) for

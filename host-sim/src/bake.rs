@@ -225,16 +225,21 @@ pub struct Baked {
 /// bake's inputs, each in its parsed form (`Debug` text, so that comments
 /// and formatting of the files do not change it): the spec with its crane
 /// file, the nominal plant file, the recording crane's plant file and the
-/// bake settings.
+/// bake settings. Where the spec file lies is not an input (the same spec
+/// from another checkout gives the same table).
 pub fn fingerprint(
     spec: &MotionSpec,
     nominal: &crate::params::PlantParams,
     crane: &SimCrane,
     settings: &BakeSettings,
 ) -> [u8; FINGERPRINT_LEN] {
+    let content = MotionSpec {
+        origin: String::new(),
+        ..spec.clone()
+    };
     let mut h = Sha256::new();
     for part in [
-        format!("{spec:?}"),
+        format!("{content:?}"),
         format!("{nominal:?}"),
         format!("{:?}", crane.params),
         format!("{settings:?}"),

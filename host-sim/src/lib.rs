@@ -1,11 +1,18 @@
 //! `crane-sim`: the simulated hydraulic crane, baking of nominal valve
 //! signals, and open-loop replay of `crane-core`.
 //!
-//! - [`params`]: the plant parameter file;
+//! - [`params`]: the plant parameter files (valve quirks included);
+//! - [`cranes`]: the nominal model, the lab crane, the fleet;
 //! - [`rigid_body`]: recursive Newton-Euler dynamics on the planner's DH frames;
 //! - [`hydraulics`]: valves, orifices, chambers, actuator geometry, valve sizing;
 //! - [`plant`]: the state and the RK4 integrator;
 //! - [`sensors`]: pressure transducers and ADC;
+//! - [`bake`]: record on a crane with encoders, calibrate, gate, encode;
+//! - [`calibrate`]: the pressure-map fit;
+//! - [`replay`], [`scenario`]: open-loop replays under operator actions and
+//!   faults, and the scenario files;
+//! - [`estimation`]: the held-out estimation study;
+//! - [`experiments`], [`mcap_log`], [`plots`]: Section VII and its outputs;
 //! - [`golden`]: golden vectors (tick inputs and host outputs) for the firmware.
 #![forbid(unsafe_code)]
 

@@ -138,13 +138,19 @@ fn bake_then_replay() {
     ] {
         assert!(metrics.get(key).is_some(), "{key} missing");
     }
-    // the same table baked twice is the same bytes
+    // the same spec baked twice, once from another folder (another
+    // checkout), is the same bytes: the fingerprint hashes content, not
+    // paths
+    let copy = dir.join("parabola-copy.toml");
+    std::fs::copy(spec("parabola"), &copy).unwrap();
     let again = dir.join("again.bin");
-    assert!(
-        run(&["bake", &spec("parabola"), "--out", again.to_str().unwrap()])
-            .status
-            .success()
-    );
+    let r = run(&[
+        "bake",
+        copy.to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert_eq!(
         std::fs::read(&table).unwrap(),
         std::fs::read(&again).unwrap()
