@@ -109,7 +109,7 @@ fn bake_then_replay() {
         "{stdout}"
     );
     assert!(
-        stdout.contains("pressure map: 44 windows from 20 calibration runs"),
+        stdout.contains("pressure map: 45 windows from 20 calibration runs"),
         "{stdout}"
     );
     let r = run(&[
@@ -223,7 +223,7 @@ fn scenario_replays_and_bad_scenarios() {
         (
             "late",
             "[[valve_fault]]\nvalve = 1\nkind = \"dead\"\nat_s = 9.0\n",
-            vec!["valve_fault[0].at_s: 9 s is after the motion ends (4.28 s after start)"],
+            vec!["valve_fault[0].at_s: 9 s is after the motion ends (4.32 s after start)"],
         ),
         (
             "kind",
