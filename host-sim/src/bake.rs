@@ -163,6 +163,13 @@ impl Default for BakeSettings {
 }
 
 impl BakeSettings {
+    /// Samples per pressure-map window at a table period of `period_us`
+    /// (at least 1).
+    pub fn window_samples(&self, period_us: u32) -> u16 {
+        ((self.window_s * 1e6 / f64::from(period_us.max(1))).round())
+            .clamp(1.0, f64::from(u16::MAX)) as u16
+    }
+
     /// The filter weights α·2¹⁶ of the two stages for a table period
     /// `period_s`: α = 1 − exp(−2π f_c T), the step-invariant discrete
     /// equivalent of a one-pole low-pass at f_c.
@@ -636,8 +643,7 @@ fn calibrate(
     settings: &BakeSettings,
 ) -> Result<(Vec<WindowSpec>, MapFitReport), SimError> {
     let samples = spec.valve_commands.len() as u32;
-    let window_samples =
-        ((settings.window_s * 1e6 / f64::from(spec.table_period_us)).round() as u16).max(1);
+    let window_samples = settings.window_samples(spec.table_period_us);
     let windows = window_count(samples, window_samples) as usize;
     let full = (Pascal(-MAX_DOMAIN_PA), Pascal(MAX_DOMAIN_PA));
     let mut provisional = spec.clone();
@@ -728,8 +734,7 @@ pub fn bake_plan(
         }
         EstimatorChoice::PressureMap => {
             let (windows, report) = calibrate(&spec, crane, settings)?;
-            let window_samples =
-                ((settings.window_s * 1e6 / f64::from(spec.table_period_us)).round() as u16).max(1);
+            let window_samples = settings.window_samples(spec.table_period_us);
             spec.estimator = EstimatorSpec::PressureMap {
                 window_samples,
                 windows,
