@@ -1,16 +1,17 @@
-//! Host time per `Controller::step` while running a table with four joints,
-//! estimator segments of order 6 and interpolation at 4 ticks per sample
+//! Host time per `Controller::step` while running a table with four joints
+//! and interpolation at 4 ticks per sample, with the paper's estimator
+//! (Bezier segments of order 6) and with the pressure map (0.1 s windows)
 //! (`cargo bench -p crane-core --features alloc --bench step`; criterion
 //! reports the time of 1000 ticks and their throughput).
 
-use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec};
+use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec, WindowSpec};
 use crane_core::{
     Controller, JointPos, MotionTable, OperatorInputs, Pascal, SensorCalibration, SensorReadings,
     ValveCommand,
 };
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
-fn table() -> Vec<u8> {
+fn table(map: bool) -> Vec<u8> {
     let samples = 300;
     let points = |a: f64| {
         (0..7)
@@ -32,24 +33,52 @@ fn table() -> Vec<u8> {
         dp_allowed: [(Pascal(-30_000_000), Pascal(30_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
         nominal_dp: vec![[Pascal(1_000_000); 4]; samples],
-        observed_joints: crane_core::table::ALL_JOINTS,
+        observed_joints: if map {
+            0b1110
+        } else {
+            crane_core::table::ALL_JOINTS
+        },
         filter_alpha_q16: 4_000,
         filter2_alpha_q16: 4_000,
         fingerprint: [0; 16],
-        estimator: EstimatorSpec::PaperBezier(vec![SegmentSpec {
-            start: 0,
-            end: samples as u32,
-            actuator: 1,
-            dp_low: Pascal(0),
-            dp_high: Pascal(10_000_000),
-            control_points: std::array::from_fn(|j| points(0.4 + 0.1 * j as f64)),
-        }]),
+        estimator: if map {
+            EstimatorSpec::PressureMap {
+                window_samples: 10,
+                windows: vec![
+                    WindowSpec {
+                        bias: [JointPos(0), JointPos(30), JointPos(-20), JointPos(5)],
+                        gains: [
+                            [0; 4],
+                            [0, 1 << 20, -(1 << 19), 1 << 18],
+                            [0, 1 << 19, 1 << 20, 0],
+                            [0, 0, 1 << 18, 1 << 21]
+                        ],
+                        domain: [(Pascal(-2_000_000), Pascal(2_000_000)); 4],
+                    };
+                    31
+                ],
+            }
+        } else {
+            EstimatorSpec::PaperBezier(vec![SegmentSpec {
+                start: 0,
+                end: samples as u32,
+                actuator: 1,
+                dp_low: Pascal(0),
+                dp_high: Pascal(10_000_000),
+                control_points: std::array::from_fn(|j| points(0.4 + 0.1 * j as f64)),
+            }])
+        },
     })
     .expect("bench table encodes")
 }
 
 fn bench_step(c: &mut Criterion) {
-    let bytes = table();
+    for (name, map) in [("step_x1000", false), ("step_x1000_pressure_map", true)] {
+        bench_kind(c, name, &table(map));
+    }
+}
+
+fn bench_kind(c: &mut Criterion, name: &str, bytes: &[u8]) {
     let enable = OperatorInputs {
         enable: true,
         ..OperatorInputs::default()
@@ -60,9 +89,9 @@ fn bench_step(c: &mut Criterion) {
     };
     let mut group = c.benchmark_group("controller");
     group.throughput(Throughput::Elements(1000));
-    group.bench_function("step_x1000", |b| {
+    group.bench_function(name, |b| {
         b.iter(|| {
-            let table = MotionTable::parse(&bytes).expect("valid");
+            let table = MotionTable::parse(bytes).expect("valid");
             let mut ctl = Controller::new(table, 2_500).expect("valid period");
             let mut r = SensorReadings { counts: [1500; 8] };
             ctl.step(&r, enable);
