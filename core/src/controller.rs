@@ -169,6 +169,8 @@ pub struct Controller<'a> {
     deviation_ticks: u16,
     start_was_pressed: bool,
     filter: DpFilter,
+    /// The estimate the start check judged, for the first running tick.
+    start_estimate: Option<Estimate>,
 }
 
 const NEUTRAL: [ValveCommand; JOINT_COUNT] = [ValveCommand::NEUTRAL; JOINT_COUNT];
@@ -195,6 +197,7 @@ impl<'a> Controller<'a> {
             deviation_ticks: 0,
             start_was_pressed: true,
             filter: DpFilter::new(),
+            start_estimate: None,
         })
     }
 
@@ -470,9 +473,14 @@ impl<'a> Controller<'a> {
     /// The fault that refuses a start, if any: the estimate at sample 0 of
     /// an observed joint out of the start tolerance (no check when the
     /// estimator does not cover sample 0).
-    fn start_check(&self, dp: &[Pascal; JOINT_COUNT]) -> Option<Fault> {
+    fn start_check(&mut self, dp: &[Pascal; JOINT_COUNT]) -> Option<Fault> {
         let h = self.table.header();
-        let est = self.estimate_at(0, (0, 0), dp, &h.initial)?;
+        // the first running tick (same sample, same readings, same filter
+        // state) reuses it instead of computing it again; None clears what
+        // an earlier start left
+        self.start_estimate = self.estimate_at(0, (0, 0), dp, &h.initial);
+        let est = self.start_estimate?;
+        let h = self.table.header();
         est.joints
             .iter()
             .zip(h.initial.iter().zip(&h.start_tolerance))
@@ -501,7 +509,11 @@ impl<'a> Controller<'a> {
         }
         let at = self.row_position(sample, rem);
         let nominal = self.nominal(at);
-        let Some(est) = self.estimate_at(sample, at, dp, &nominal) else {
+        let reused = self
+            .start_estimate
+            .take()
+            .filter(|_| sample == 0 && rem == 0 && nominal == h.initial);
+        let Some(est) = reused.or_else(|| self.estimate_at(sample, at, dp, &nominal)) else {
             self.deviation_ticks = 0;
             return Ok(None);
         };

@@ -270,3 +270,46 @@ fn controller_estimates_at_rest_from_the_filtered_pressure_and_refuses_a_far_sta
     let alpha = 0.5;
     assert!((moved - alpha * 1e6).abs() < 8e3, "{moved}");
 }
+
+#[test]
+fn the_start_tick_estimate_is_the_one_the_start_check_judged() {
+    // constant readings: the rest average does not move, so the estimate
+    // on the start tick (the start check's, reused by the first running
+    // tick) equals the one shown while armed; the next tick estimates anew
+    let mut spec = common::spec();
+    spec.observed_joints = 0b1110;
+    spec.nominal_dp =
+        vec![[Pascal(0), Pascal(2_000_000), Pascal(0), Pascal(0)]; spec.nominal.len()];
+    let mut w = WindowSpec {
+        domain: [(Pascal(-3_000_000), Pascal(3_000_000)); 4],
+        ..WindowSpec::default()
+    };
+    w.gains[1][1] = gain(0.01 / 1e5);
+    spec.estimator = EstimatorSpec::PressureMap {
+        window_samples: 20,
+        windows: vec![w; 4],
+    };
+    let bytes = encode(&spec).unwrap();
+    let mut c = Controller::new(MotionTable::parse(&bytes).unwrap(), 10_000).unwrap();
+    let r = readings(2.2e6);
+    let mut armed = None;
+    for _ in 0..5 {
+        armed = c.step(&r, ENABLE).status.estimate;
+    }
+    let start = c.step(
+        &r,
+        OperatorInputs {
+            start: true,
+            ..ENABLE
+        },
+    );
+    assert_eq!(start.status.state, State::Running);
+    assert_eq!(start.status.sample, 0);
+    assert_eq!(start.status.estimate, armed);
+    // 0.02 rad above the initial configuration on joint 1
+    let e = start.status.estimate.unwrap();
+    assert!(
+        (e.joints[1].to_f64() - spec.initial[1].to_f64() - 0.02).abs() < 1e-3,
+        "{e:?}"
+    );
+}
