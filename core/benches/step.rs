@@ -44,19 +44,30 @@ fn table(map: bool) -> Vec<u8> {
         estimator: if map {
             EstimatorSpec::PressureMap {
                 window_samples: 10,
-                windows: vec![
-                    WindowSpec {
-                        bias: [JointPos(0), JointPos(30), JointPos(-20), JointPos(5)],
-                        gains: [
-                            [0; 4],
-                            [0, 1 << 20, -(1 << 19), 1 << 18],
-                            [0, 1 << 19, 1 << 20, 0],
-                            [0, 0, 1 << 18, 1 << 21]
-                        ],
-                        domain: [(Pascal(-2_000_000), Pascal(2_000_000)); 4],
-                    };
-                    31
-                ],
+                windows: {
+                    let mut w = vec![
+                        WindowSpec {
+                            bias: [JointPos(0), JointPos(30), JointPos(-20), JointPos(5)],
+                            gains: [
+                                [0; 4],
+                                [0, 1 << 20, -(1 << 19), 1 << 18],
+                                [0, 1 << 19, 1 << 20, 0],
+                                [0, 0, 1 << 18, 1 << 21]
+                            ],
+                            domain: [(Pascal(-2_000_000), Pascal(2_000_000)); 4],
+                            prior: [
+                                [0; 4],
+                                [0, 1 << 24, 0, 0],
+                                [0, 0, 1 << 24, 0],
+                                [0, 0, 0, 1 << 24]
+                            ],
+                        };
+                        31
+                    ];
+                    // the rest window measures the start deviation: no prior
+                    w[0].prior = [[0; 4]; 4];
+                    w
+                },
             }
         } else {
             EstimatorSpec::PaperBezier(vec![SegmentSpec {

@@ -59,6 +59,7 @@ fn main() -> std::process::ExitCode {
                             [0, 0, 0, 9_000_000],
                         ],
                         domain: [(Pascal(-2_000_000), Pascal(2_000_000)); 4],
+                        prior: [[0; 4]; 4],
                     })
                     .collect(),
             }

@@ -71,8 +71,9 @@ pub enum Fault {
         /// Its ΔP.
         dp: Pascal,
     },
-    /// The estimate left the nominal motion by more than the table allows for
-    /// more than the allowed number of ticks.
+    /// The estimate left the nominal motion by more than the table allows,
+    /// or (pressure map) left the domain the estimator was calibrated on,
+    /// for more than the allowed number of consecutive ticks.
     DeviationExceeded {
         /// Joint.
         joint: u8,
@@ -171,6 +172,10 @@ pub struct Controller<'a> {
     filter: DpFilter,
     /// The estimate the start check judged, for the first running tick.
     start_estimate: Option<Estimate>,
+    /// Estimate − initial configuration of each observed joint when the
+    /// run started (Q16; 0 for an unobserved joint): the pressure map's
+    /// prior term.
+    start_deviation: [i32; JOINT_COUNT],
 }
 
 const NEUTRAL: [ValveCommand; JOINT_COUNT] = [ValveCommand::NEUTRAL; JOINT_COUNT];
@@ -198,6 +203,7 @@ impl<'a> Controller<'a> {
             start_was_pressed: true,
             filter: DpFilter::new(),
             start_estimate: None,
+            start_deviation: [0; JOINT_COUNT],
         })
     }
 
@@ -348,6 +354,7 @@ impl<'a> Controller<'a> {
                     nominal,
                     &nominal_dp,
                     &self.filter.output(),
+                    &self.start_deviation,
                 ))
             }
         }
@@ -479,8 +486,21 @@ impl<'a> Controller<'a> {
         // state) reuses it instead of computing it again; None clears what
         // an earlier start left
         self.start_estimate = self.estimate_at(0, (0, 0), dp, &h.initial);
+        self.start_deviation = [0; JOINT_COUNT];
         let est = self.start_estimate?;
         let h = self.table.header();
+        for (j, ((d, e), q0)) in self
+            .start_deviation
+            .iter_mut()
+            .zip(est.joints)
+            .zip(h.initial)
+            .enumerate()
+        {
+            if est.unobserved & (1 << j) == 0 {
+                // both within ±2^22 (parser): no wrap
+                *d = e.0.wrapping_sub(q0.0);
+            }
+        }
         est.joints
             .iter()
             .zip(h.initial.iter().zip(&h.start_tolerance))
@@ -494,7 +514,8 @@ impl<'a> Controller<'a> {
     }
 
     /// Supervisor of one running tick: ΔP range, then the deviation of the
-    /// estimate from the nominal motion (debounced over `deviation_ticks`).
+    /// estimate from the nominal motion, an out-of-domain pressure-map
+    /// estimate counting as one (debounced over `deviation_ticks`).
     fn supervise(
         &mut self,
         sample: u32,
@@ -517,6 +538,7 @@ impl<'a> Controller<'a> {
             self.deviation_ticks = 0;
             return Ok(None);
         };
+        let map = h.estimator == EstimatorKind::PressureMap;
         let worst = est
             .joints
             .iter()
@@ -525,7 +547,13 @@ impl<'a> Controller<'a> {
             .filter(|(_, joint)| est.unobserved & (1 << joint) == 0)
             .filter_map(|((e, (n, limit)), joint)| {
                 let deviation = e.abs_diff(*n);
-                (deviation > limit.0.unsigned_abs()).then_some((joint, deviation))
+                // a calibrated map outside its domain measures nothing: the
+                // crane is not where any calibration run was (a dead or
+                // stuck valve, a stuck or drifting transducer), which counts
+                // against it like a deviation; the paper's Bezier segments
+                // clamp as a matter of course and are judged on the value
+                let outside = map && est.out_of_domain & (1 << joint) != 0;
+                (outside || deviation > limit.0.unsigned_abs()).then_some((joint, deviation))
             })
             .next();
         match worst {

@@ -43,6 +43,10 @@ pub struct WindowSpec {
     pub gains: [[i32; JOINT_COUNT]; JOINT_COUNT],
     /// Domain of ΔP_f − ΔP_nom per actuator: [low, high] [Pa].
     pub domain: [(Pascal, Pascal); JOINT_COUNT],
+    /// M_jk, joint-major, raw: round(M·2²⁴), the weight of joint k's start
+    /// deviation (measured by the rest window) in joint j's estimate;
+    /// all zero in the rest window.
+    pub prior: [[i32; JOINT_COUNT]; JOINT_COUNT],
 }
 
 /// The estimator of a table.
@@ -383,7 +387,8 @@ fn encode_segments(bytes: &mut Vec<u8>, segments: &[SegmentSpec], orders: &[u8])
 }
 
 /// Appends the pressure-map windows (kind 2) in the order of FORMAT.md:
-/// biases, gains joint-major, domain lows, domain highs.
+/// biases, gains joint-major, domain lows, domain highs, prior weights
+/// joint-major.
 fn encode_windows(bytes: &mut Vec<u8>, windows: &[WindowSpec]) {
     for w in windows {
         for b in w.bias {
@@ -397,6 +402,9 @@ fn encode_windows(bytes: &mut Vec<u8>, windows: &[WindowSpec]) {
         }
         for (_, hi) in w.domain {
             bytes.extend_from_slice(&hi.0.to_le_bytes());
+        }
+        for m in w.prior.iter().flatten() {
+            bytes.extend_from_slice(&m.to_le_bytes());
         }
     }
 }

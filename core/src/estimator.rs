@@ -163,14 +163,23 @@ impl DpFilter {
     }
 }
 
+/// Largest start deviation the prior term takes [Q16 rad or m]: ±16.
+pub const PRIOR_INPUT_LIMIT: i32 = 16 << 16;
+/// Fractional bits of a prior weight (raw = round(M·2²⁴)).
+pub const PRIOR_BITS: u32 = 24;
+/// Shift from a Q16 × Q24 product to the accumulator's Q48.
+const PRIOR_SHIFT: u32 = 16 + GAIN_BITS - 16 - PRIOR_BITS;
+
 /// Bits by which a pressure-map gain is scaled beyond Q16: a gain of
 /// K rad/Pa (or m/Pa) is stored as round(K·2⁴⁸).
 pub const GAIN_BITS: u32 = 32;
 
 /// Evaluates a pressure-map window (the [`WINDOW_LEN`] bytes of
 /// [`MotionTable::window_bytes`]): per observed joint j,
-/// q̂_j = q_nom,j + round((b_j·2³² + Σ_a K_ja·clamp(x_a)) / 2³²) with
-/// x_a = ΔP_f,a − ΔP_nom,a clamped to the window's domain [lo_a, hi_a].
+/// q̂_j = q_nom,j + round((b_j·2³² + Σ_a K_ja·clamp(x_a) + Σ_k M_jk·d_k·2⁸) / 2³²)
+/// with x_a = ΔP_f,a − ΔP_nom,a clamped to the window's domain [lo_a, hi_a]
+/// and d_k the start deviation of joint k (Q16, held to ±16) that the rest
+/// window measured when the run started.
 /// Joints outside `observed` (bit mask) get `nominal`, flagged unobserved.
 /// Magnitudes: |clamp(x)| ≤ 2²⁶ (parser), |K| < 2³¹, |b| ≤ 2²²: the sum
 /// stays below 2⁶⁰, exact in i64.
@@ -180,6 +189,7 @@ pub fn estimate_map(
     nominal: &[JointPos; JOINT_COUNT],
     nominal_dp: &[Pascal; JOINT_COUNT],
     filtered_dp: &[Pascal; JOINT_COUNT],
+    start_deviation: &[i32; JOINT_COUNT],
 ) -> Estimate {
     let section = |from: usize, to: usize| window.get(from..to).unwrap_or(&[]);
     let (bias, gains) = (
@@ -188,8 +198,9 @@ pub fn estimate_map(
     );
     let (lows, highs) = (
         section(window_offset::DOMAIN_LOW, window_offset::DOMAIN_HIGH),
-        section(window_offset::DOMAIN_HIGH, WINDOW_LEN),
+        section(window_offset::DOMAIN_HIGH, window_offset::PRIOR),
     );
+    let priors = section(window_offset::PRIOR, WINDOW_LEN);
     if window.len() != WINDOW_LEN {
         return Estimate {
             joints: *nominal,
@@ -218,10 +229,14 @@ pub fn estimate_map(
     }
     let mut joints = *nominal;
     let (mut out_of_domain, mut unobserved) = (0u8, 0u8);
-    for (j, ((q, b), k_row)) in joints
+    // the start deviation, held to ±16 rad/m so that the products below stay
+    // below 2^51
+    let start = start_deviation.map(|d| d.clamp(-PRIOR_INPUT_LIMIT, PRIOR_INPUT_LIMIT));
+    for (j, (((q, b), k_row), m_row)) in joints
         .iter_mut()
         .zip(bias.chunks_exact(4))
         .zip(gains.chunks_exact(4 * JOINT_COUNT))
+        .zip(priors.chunks_exact(4 * JOINT_COUNT))
         .enumerate()
     {
         if observed & (1 << j) == 0 {
@@ -237,6 +252,11 @@ pub fn estimate_map(
             }
             // 32×32→64 (`smlal`): |k| < 2^31, |x| ≤ 2^26
             acc = acc.wrapping_add(i64::from(k).wrapping_mul(i64::from(*xa)));
+        }
+        for (m, d) in m_row.chunks_exact(4).zip(&start) {
+            // Q16 × Q24 = Q40, ×2^8 to the accumulator's Q48: below 2^59
+            let product = i64::from(word(m)).wrapping_mul(i64::from(*d));
+            acc = acc.wrapping_add(product.wrapping_shl(PRIOR_SHIFT));
         }
         if uses & clamped_actuators != 0 {
             out_of_domain |= 1 << j;

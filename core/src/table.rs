@@ -28,7 +28,7 @@ pub const FINGERPRINT_LEN: usize = 16;
 /// Most pressure-map windows a table may hold (rest window included).
 pub const MAX_WINDOWS: usize = 1024;
 /// Bytes of one pressure-map window (see FORMAT.md).
-pub const WINDOW_LEN: usize = 112;
+pub const WINDOW_LEN: usize = 176;
 /// Largest |ΔP − ΔP_nominal| a window's domain may span [Pa] (2²⁶ Pa ≈ 67 MPa,
 /// three times the relief setting; keeps the map's products below 2⁵⁷).
 pub const MAX_DOMAIN_PA: i32 = 1 << 26;
@@ -103,6 +103,7 @@ pub(crate) mod window_offset {
     pub const GAINS: usize = 16;
     pub const DOMAIN_LOW: usize = 80;
     pub const DOMAIN_HIGH: usize = 96;
+    pub const PRIOR: usize = 112;
 }
 
 /// Which estimator a table carries.
@@ -702,7 +703,17 @@ impl<'a> MotionTable<'a> {
                     let gains_zero = (0..JOINT_COUNT)
                         .map(|a| word(row, a))
                         .try_fold(true, |zero, g| g.map(|g| zero && g == 0))?;
-                    check(observed || (bias == 0 && gains_zero), "window.unobserved")?;
+                    let prior_row =
+                        window_offset::PRIOR.saturating_add(j.saturating_mul(4 * JOINT_COUNT));
+                    let prior_zero = (0..JOINT_COUNT)
+                        .map(|k| word(prior_row, k))
+                        .try_fold(true, |zero, g| g.map(|g| zero && g == 0))?;
+                    check(
+                        observed || (bias == 0 && gains_zero && prior_zero),
+                        "window.unobserved",
+                    )?;
+                    // the rest window measures the start deviation: it cannot use it
+                    check(w != 0 || prior_zero, "window.prior")?;
                 }
                 for a in 0..JOINT_COUNT {
                     let lo = word(window_offset::DOMAIN_LOW, a)?;

@@ -39,6 +39,9 @@ fn window_bytes(w: &WindowSpec) -> Vec<u8> {
     for (_, hi) in w.domain {
         b.extend_from_slice(&hi.0.to_le_bytes());
     }
+    for m in w.prior.iter().flatten() {
+        b.extend_from_slice(&m.to_le_bytes());
+    }
     b
 }
 
@@ -59,7 +62,14 @@ fn hand_derived_map() {
     ];
     let nominal_dp = [Pascal(0), Pascal(4_000_000), Pascal(0), Pascal(0)];
     let dp = [Pascal(0), Pascal(4_200_000), Pascal(0), Pascal(0)];
-    let e = estimate_map(&window_bytes(&w), 0b1110, &nominal, &nominal_dp, &dp);
+    let e = estimate_map(
+        &window_bytes(&w),
+        0b1110,
+        &nominal,
+        &nominal_dp,
+        &dp,
+        &[0; 4],
+    );
     assert!(
         (e.joints[2].to_f64() - (-1.0 - 0.002 + 0.02)).abs() < 2e-5,
         "{:?}",
@@ -73,11 +83,32 @@ fn hand_derived_map() {
     // 3 MPa above nominal: clamped to the 1 MPa domain edge, flagged on the
     // joint that uses actuator 1 only
     let dp = [Pascal(0), Pascal(7_000_000), Pascal(0), Pascal(0)];
-    let e = estimate_map(&window_bytes(&w), 0b1110, &nominal, &nominal_dp, &dp);
+    let e = estimate_map(
+        &window_bytes(&w),
+        0b1110,
+        &nominal,
+        &nominal_dp,
+        &dp,
+        &[0; 4],
+    );
     assert!((e.joints[2].to_f64() - (-1.0 - 0.002 + 0.1)).abs() < 2e-5);
     assert_eq!(e.out_of_domain, 0b0100);
+    // the prior: joint 3 gets 0.8 of the start deviation of joint 3
+    // (+0.03 m at start: +0.024 m now) on top of its pressure term (none)
+    let mut wp = w;
+    wp.prior[3][3] = (0.8 * f64::from(1 << 24)) as i32;
+    let start = [0, 0, 0, JointPos::from_f64(0.03).0];
+    let e = estimate_map(
+        &window_bytes(&wp),
+        0b1110,
+        &nominal,
+        &nominal_dp,
+        &nominal_dp,
+        &start,
+    );
+    assert!((e.joints[3].to_f64() - (0.8 + 0.024)).abs() < 2e-5, "{e:?}");
     // a window of the wrong size: nominal, every joint unobserved
-    let e = estimate_map(&[0; 7], 0b1110, &nominal, &nominal_dp, &dp);
+    let e = estimate_map(&[0; 7], 0b1110, &nominal, &nominal_dp, &dp, &[0; 4]);
     assert_eq!((e.joints, e.unobserved), (nominal, 0b1111));
 }
 
@@ -93,13 +124,16 @@ proptest! {
         dp in proptest::array::uniform4(-30_000_000i32..30_000_000),
         ndp in proptest::array::uniform4(-20_000_000i32..20_000_000),
         nominal in proptest::array::uniform4(-(64i32 << 16)..(64 << 16)),
+        prior in proptest::array::uniform16(-2_000_000_000i32..2_000_000_000),
+        start in proptest::array::uniform4(-(20i32 << 16)..(20 << 16)),
     ) {
         let w = WindowSpec {
             bias: bias.map(JointPos),
             gains: std::array::from_fn(|j| std::array::from_fn(|a| gains[4 * j + a])),
             domain: std::array::from_fn(|a| (Pascal(lo[a]), Pascal(hi[a]))),
+            prior: std::array::from_fn(|j| std::array::from_fn(|k| prior[4 * j + k])),
         };
-        let e = estimate_map(&window_bytes(&w), 0b1111, &nominal.map(JointPos), &ndp.map(Pascal), &dp.map(Pascal));
+        let e = estimate_map(&window_bytes(&w), 0b1111, &nominal.map(JointPos), &ndp.map(Pascal), &dp.map(Pascal), &start);
         for j in 0..4 {
             let mut dev = f64::from(bias[j]) / 65536.0;
             let mut clamped = false;
@@ -108,6 +142,10 @@ proptest! {
                 let xc = x.clamp(f64::from(lo[a]), f64::from(hi[a]));
                 clamped |= x != xc && gains[4 * j + a] != 0;
                 dev += f64::from(gains[4 * j + a]) * xc / 2f64.powi(48);
+            }
+            for k in 0..4 {
+                let d = f64::from(start[k].clamp(-(16 << 16), 16 << 16)) / 65536.0;
+                dev += f64::from(prior[4 * j + k]) * d / 2f64.powi(24);
             }
             let reference = f64::from(nominal[j]) / 65536.0 + dev;
             let err = (e.joints[j].to_f64() - reference).abs();

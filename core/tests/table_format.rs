@@ -62,8 +62,8 @@ fn round_trip_preserves_every_field() {
 /// bytes per nominal row of positions and 16 of nominal ΔP, the estimator
 /// and the CRC. One second at 100 Hz with rows every 10 samples and one
 /// order-5 segment is 192 + 800 + 160 + 160 + 116 + 4 = 1432 bytes; with a
-/// pressure map of 0.5 s windows instead (rest window + 2 windows of 112
-/// bytes), 192 + 800 + 320 + 336 + 4 = 1652 bytes.
+/// pressure map of 0.5 s windows instead (rest window + 2 windows of 176
+/// bytes), 192 + 800 + 320 + 528 + 4 = 1844 bytes.
 #[test]
 fn table_size_per_second_at_100_hz() {
     let mut spec = common::spec();
@@ -83,8 +83,8 @@ fn table_size_per_second_at_100_hz() {
         windows: vec![WindowSpec::default(); 3],
     };
     let bytes = encode(&spec).unwrap();
-    assert_eq!(bytes.len(), 192 + 100 * 8 + 2 * 10 * 16 + 3 * 112 + 4);
-    assert_eq!(bytes.len(), 1652);
+    assert_eq!(bytes.len(), 192 + 100 * 8 + 2 * 10 * 16 + 3 * 176 + 4);
+    assert_eq!(bytes.len(), 1844);
 }
 
 fn edit(f: impl FnOnce(&mut Vec<u8>)) -> Result<(), TableError> {
@@ -447,6 +447,11 @@ fn map_spec() -> TableSpec {
                 bias: [JointPos(0), JointPos(w), JointPos(-w), JointPos(3)],
                 gains: [[0; 4], [1, 2, 3, 4], [-5, 6, -7, 8], [0, 0, 9, 0]],
                 domain: [(Pascal(-1000 * w), Pascal(2000)); 4],
+                prior: if w == 0 {
+                    [[0; 4]; 4]
+                } else {
+                    [[0; 4], [w, 0, 0, 0], [0, 0, -w, 0], [0, 0, 0, 1 << 24]]
+                },
             })
             .collect(),
     };
@@ -515,6 +520,15 @@ fn pressure_map_round_trips_and_is_validated() {
     assert_eq!(
         edited(&|b| put_i32(b, at(0, 1), 65 << 16)),
         out_of_range("window.bias")
+    );
+    // a prior in the rest window, or on the unobserved slew
+    assert_eq!(
+        edited(&|b| put_i32(b, at(0, 28 + 5), 1)),
+        out_of_range("window.prior")
+    );
+    assert_eq!(
+        edited(&|b| put_i32(b, at(2, 28), 1)),
+        out_of_range("window.unobserved")
     );
     // a window count that does not match the samples
     assert_eq!(

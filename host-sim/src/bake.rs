@@ -228,11 +228,17 @@ pub struct Baked {
     pub table: Vec<u8>,
 }
 
+/// Revision of the bake's algorithm, part of every fingerprint: bump it
+/// whenever a change to the bake (not to its inputs) changes the tables it
+/// writes, so that two different tables never carry the same fingerprint.
+/// 1: pressure map with the start-deviation prior.
+pub const BAKE_REVISION: u32 = 1;
+
 /// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
 /// bake's inputs, each in its parsed form (`Debug` text, so that comments
-/// and formatting of the files do not change it): the spec with its crane
-/// file, the nominal plant file, the recording crane's plant file and the
-/// bake settings. Where the spec file lies is not an input (the same spec
+/// and formatting of the files do not change it): [`BAKE_REVISION`], the
+/// spec with its crane file, the nominal plant file, the recording crane's
+/// plant file and the bake settings. Where the spec file lies is not an input (the same spec
 /// from another checkout gives the same table).
 pub fn fingerprint(
     spec: &MotionSpec,
@@ -246,6 +252,7 @@ pub fn fingerprint(
     };
     let mut h = Sha256::new();
     for part in [
+        format!("bake revision {BAKE_REVISION}"),
         format!("{content:?}"),
         format!("{nominal:?}"),
         format!("{:?}", crane.params),
@@ -684,14 +691,14 @@ fn calibrate(
             let offset: [f64; 4] = std::array::from_fn(|_| rng.gen_range(-d..=d));
             let mut sensors = crane.sensors(seed);
             let log = replay(&bytes, &crane.plant, &mut sensors, offset, scenario)?;
-            Ok(rows_of(&table, &log, scenario.start_at, &crane.plant))
+            Ok(rows_of(&table, &log, scenario.start_at, &crane.plant, run))
         })
         .collect();
     let mut rows = Vec::new();
     for r in logs {
         rows.extend(r?);
     }
-    let (mut specs, report) = fit_map(&rows, windows, settings.calibration_runs);
+    let (mut specs, report) = fit_map(&rows, windows, settings.calibration_runs, total);
     if specs.is_empty() {
         specs.push(WindowSpec::default());
     }

@@ -22,6 +22,7 @@
 //!   by [`DOMAIN_MARGIN`] of its span plus [`DOMAIN_MARGIN_PA`].
 
 use crane_core::encode::WindowSpec;
+use crane_core::estimator::PRIOR_BITS;
 use crane_core::table::MAX_DOMAIN_PA;
 use crane_core::{JointPos, MotionTable, Pascal};
 use nalgebra::{DMatrix, DVector};
@@ -59,6 +60,11 @@ pub struct Row {
     pub x: [f64; 4],
     /// q − q_nom per joint [rad, m].
     pub y: [f64; 4],
+    /// The calibration run it belongs to.
+    pub run: usize,
+    /// Whether this is the run's start tick (the estimate the start check
+    /// judges, from which the controller takes the start deviation).
+    pub start: bool,
 }
 
 /// Fit quality on the calibration runs (the training data).
@@ -99,6 +105,7 @@ pub fn rows_of(
     log: &ReplayLog,
     start_at: usize,
     plant: &crate::plant::Plant,
+    run: usize,
 ) -> Vec<Row> {
     let limits = &plant.chain.crane.limits;
     let margin = plant.hydraulics.params.end_stops.margin;
@@ -126,98 +133,191 @@ pub fn rows_of(
             window: table.window_index(sample) as usize,
             x: std::array::from_fn(|a| f64::from(t.filtered_dp[a]) - dn[a]),
             y: std::array::from_fn(|j| t.q[j] - qn[j]),
+            run,
+            start: k == start_at,
         });
     }
     rows
 }
 
-/// Ridge least squares with an intercept: y ≈ b + Σ k_a x_a over the rows,
-/// on standardized regressors. Returns (b, k).
-fn ridge_fit(x: &[[f64; 3]], y: &[f64]) -> (f64, [f64; 3]) {
+/// Ridge least squares with an intercept: y ≈ b + Σ k_i z_i over the rows,
+/// on standardized regressors (`scale` floors each regressor's spread: its
+/// unit's resolution, below which it counts as constant). Returns (b, k).
+fn ridge_fit(z: &[Vec<f64>], y: &[f64], scale: &[f64]) -> (f64, Vec<f64>) {
     let n = y.len();
+    let m = scale.len();
     if n == 0 {
-        return (0.0, [0.0; 3]);
+        return (0.0, vec![0.0; m]);
     }
     let nf = n as f64;
     let mean_y = y.iter().sum::<f64>() / nf;
-    let mean_x: [f64; 3] = std::array::from_fn(|a| x.iter().map(|r| r[a]).sum::<f64>() / nf);
-    let sd: [f64; 3] = std::array::from_fn(|a| {
-        (x.iter().map(|r| (r[a] - mean_x[a]).powi(2)).sum::<f64>() / nf)
-            .sqrt()
-            .max(1.0) // 1 Pa: below the ADC's resolution, a constant regressor
-    });
-    let z = DMatrix::from_fn(n, 3, |r, a| (x[r][a] - mean_x[a]) / sd[a]);
-    let lhs = z.transpose() * &z + DMatrix::identity(3, 3) * (RIDGE * nf);
-    let rhs = z.transpose() * DVector::from_iterator(n, y.iter().map(|v| v - mean_y));
+    let mean: Vec<f64> = (0..m)
+        .map(|i| z.iter().map(|r| r[i]).sum::<f64>() / nf)
+        .collect();
+    let sd: Vec<f64> = (0..m)
+        .map(|i| {
+            (z.iter().map(|r| (r[i] - mean[i]).powi(2)).sum::<f64>() / nf)
+                .sqrt()
+                .max(scale[i])
+        })
+        .collect();
+    let a = DMatrix::from_fn(n, m, |r, i| (z[r][i] - mean[i]) / sd[i]);
+    let lhs = a.transpose() * &a + DMatrix::identity(m, m) * (RIDGE * nf);
+    let rhs = a.transpose() * DVector::from_iterator(n, y.iter().map(|v| v - mean_y));
     let beta = lhs
         .cholesky()
-        .map_or_else(|| DVector::zeros(3), |c| c.solve(&rhs));
-    let k: [f64; 3] = std::array::from_fn(|a| beta[a] / sd[a]);
-    let b = mean_y - (0..3).map(|a| k[a] * mean_x[a]).sum::<f64>();
+        .map_or_else(|| DVector::zeros(m), |c| c.solve(&rhs));
+    let k: Vec<f64> = (0..m).map(|i| beta[i] / sd[i]).collect();
+    let b = mean_y - (0..m).map(|i| k[i] * mean[i]).sum::<f64>();
     (b, k)
 }
 
-/// Fits every window of the map from `rows` (of `runs` replays).
-pub fn fit_map(rows: &[Row], windows: usize, runs: usize) -> (Vec<WindowSpec>, MapFitReport) {
-    let mut specs = vec![WindowSpec::default(); windows];
+/// Observed joints, in joint order.
+fn observed() -> impl Iterator<Item = usize> {
+    (0..4).filter(|j| OBSERVED_JOINTS & (1 << j) != 0)
+}
+
+/// A window's domain from its rows' ΔP deviations.
+fn domain(rows: &[&Row]) -> [(Pascal, Pascal); 4] {
+    std::array::from_fn(|a| {
+        let (lo, hi) = rows
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| {
+                (l.min(r.x[a]), h.max(r.x[a]))
+            });
+        let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) };
+        let m = DOMAIN_MARGIN * (hi - lo) + DOMAIN_MARGIN_PA;
+        let limit = f64::from(MAX_DOMAIN_PA);
+        (
+            Pascal((lo - m).max(-limit).floor() as i32),
+            Pascal((hi + m).min(limit).ceil() as i32),
+        )
+    })
+}
+
+/// The deviation of joint `j` a window gives (its quantized coefficients,
+/// inputs clamped to its domain as the controller clamps them).
+fn evaluate(spec: &WindowSpec, j: usize, x: &[f64; 4], start: &[f64; 4]) -> f64 {
+    let mut v = spec.bias[j].to_f64();
+    for a in MAP_ACTUATORS {
+        let (lo, hi) = spec.domain[a];
+        v += f64::from(spec.gains[j][a]) * x[a].clamp(f64::from(lo.0), f64::from(hi.0))
+            / 2f64.powi(48);
+    }
+    for k in 0..4 {
+        v += f64::from(spec.prior[j][k]) * start[k] / 2f64.powi(PRIOR_BITS as i32);
+    }
+    v
+}
+
+/// round(v·2^bits), saturated to i32; `true` when it had to be saturated.
+fn raw(v: f64, bits: u32) -> (i32, bool) {
+    let r = (v * 2f64.powi(bits as i32)).round();
+    let limit = f64::from(i32::MAX);
+    (r.clamp(-limit, limit) as i32, r.abs() > limit)
+}
+
+/// Fits one window from its rows: per observed joint, the deviation from
+/// the ΔP deviations of [`MAP_ACTUATORS`] and, when `starts` is given (every
+/// window but the rest window), the start deviations of the observed
+/// joints of the row's run.
+fn fit_window(rows: &[&Row], starts: Option<&[[f64; 4]]>) -> (WindowSpec, bool) {
+    let mut spec = WindowSpec {
+        domain: domain(rows),
+        ..WindowSpec::default()
+    };
+    let mut saturated = false;
+    let observed_joints: Vec<usize> = observed().collect();
+    let z: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|r| {
+            let mut v: Vec<f64> = MAP_ACTUATORS.iter().map(|a| r.x[*a]).collect();
+            if let Some(s) = starts {
+                v.extend(observed_joints.iter().map(|k| s[r.run][*k]));
+            }
+            v
+        })
+        .collect();
+    // spreads below 1 Pa or 1 µrad are no information
+    let mut scale = vec![1.0; MAP_ACTUATORS.len()];
+    if starts.is_some() {
+        scale.extend(std::iter::repeat_n(1e-6, observed_joints.len()));
+    }
+    for j in observed() {
+        let y: Vec<f64> = rows.iter().map(|r| r.y[j]).collect();
+        let (b, k) = ridge_fit(&z, &y, &scale);
+        spec.bias[j] = JointPos::from_f64(b.clamp(-60.0, 60.0));
+        for (i, a) in MAP_ACTUATORS.iter().enumerate() {
+            let (v, sat) = raw(k[i], 48);
+            spec.gains[j][*a] = v;
+            saturated |= sat;
+        }
+        if starts.is_some() {
+            for (i, kk) in observed_joints.iter().enumerate() {
+                let (v, sat) = raw(k[MAP_ACTUATORS.len() + i], PRIOR_BITS);
+                spec.prior[j][*kk] = v;
+                saturated |= sat;
+            }
+        }
+    }
+    (spec, saturated)
+}
+
+/// Fits every window of the map from `rows` (of `runs` replays, run index
+/// below `run_count`): first the rest window, then each run's start
+/// deviation as the controller will measure it (the rest window at the
+/// run's start tick), then every moving window with the start deviations
+/// as further regressors (the prior: where a run started largely sets how
+/// it drifts, and the rest window measures it to a few mrad).
+pub fn fit_map(
+    rows: &[Row],
+    windows: usize,
+    runs: usize,
+    run_count: usize,
+) -> (Vec<WindowSpec>, MapFitReport) {
     let mut report = MapFitReport {
         runs,
         rows: rows.len(),
         windows,
         ..MapFitReport::default()
     };
+    let mut by_window: Vec<Vec<&Row>> = vec![Vec::new(); windows.max(1)];
+    for r in rows {
+        if let Some(w) = by_window.get_mut(r.window) {
+            w.push(r);
+        }
+    }
+    let mut specs = Vec::with_capacity(windows.max(1));
+    let (rest, sat) = fit_window(&by_window[0], None);
+    report.saturated_windows += usize::from(sat);
+    let mut starts = vec![[0.0f64; 4]; run_count];
+    for r in rows.iter().filter(|r| r.start) {
+        if let Some(s) = starts.get_mut(r.run) {
+            for j in observed() {
+                s[j] = JointPos::from_f64(evaluate(&rest, j, &r.x, &[0.0; 4])).to_f64();
+            }
+        }
+    }
+    specs.push(rest);
+    for w in by_window.iter().skip(1) {
+        let (spec, sat) = fit_window(w, Some(&starts));
+        report.saturated_windows += usize::from(sat);
+        specs.push(spec);
+    }
     let mut sq = [0.0; 4];
-    for (w, spec) in specs.iter_mut().enumerate() {
-        let in_window: Vec<&Row> = rows.iter().filter(|r| r.window == w).collect();
-        let x: Vec<[f64; 3]> = in_window
-            .iter()
-            .map(|r| MAP_ACTUATORS.map(|a| r.x[a]))
-            .collect();
-        // domain
-        for a in 0..4 {
-            let (lo, hi) = in_window
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| {
-                    (l.min(r.x[a]), h.max(r.x[a]))
-                });
-            let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) };
-            let m = DOMAIN_MARGIN * (hi - lo) + DOMAIN_MARGIN_PA;
-            let limit = f64::from(MAX_DOMAIN_PA);
-            spec.domain[a] = (
-                Pascal((lo - m).max(-limit).floor() as i32),
-                Pascal((hi + m).min(limit).ceil() as i32),
-            );
-        }
-        let mut saturated = false;
-        for j in 0..4 {
-            if OBSERVED_JOINTS & (1 << j) == 0 {
-                continue;
-            }
-            let y: Vec<f64> = in_window.iter().map(|r| r.y[j]).collect();
-            let (b, k) = ridge_fit(&x, &y);
-            spec.bias[j] = JointPos::from_f64(b.clamp(-60.0, 60.0));
-            for (slot, a) in k.iter().zip(MAP_ACTUATORS) {
-                let raw = (slot * 2f64.powi(48)).round();
-                saturated |= raw.abs() > f64::from(i32::MAX);
-                spec.gains[j][a] = raw.clamp(-f64::from(i32::MAX), f64::from(i32::MAX)) as i32;
-            }
-            // residuals with the quantized coefficients, inputs clamped to
-            // the domain as the controller clamps them
-            for r in &in_window {
-                let mut e = spec.bias[j].to_f64() - r.y[j];
-                for a in MAP_ACTUATORS {
-                    let (lo, hi) = spec.domain[a];
-                    let xa = r.x[a].clamp(f64::from(lo.0), f64::from(hi.0));
-                    e += f64::from(spec.gains[j][a]) * xa / 2f64.powi(48);
-                }
-                sq[j] += e * e;
-                report.max[j] = report.max[j].max(e.abs());
-                if w == 0 {
-                    report.rest_max[j] = report.rest_max[j].max(e.abs());
-                }
+    for r in rows {
+        let Some(spec) = specs.get(r.window) else {
+            continue;
+        };
+        let start = starts.get(r.run).copied().unwrap_or_default();
+        for j in observed() {
+            let e = evaluate(spec, j, &r.x, &start) - r.y[j];
+            sq[j] += e * e;
+            report.max[j] = report.max[j].max(e.abs());
+            if r.window == 0 {
+                report.rest_max[j] = report.rest_max[j].max(e.abs());
             }
         }
-        report.saturated_windows += usize::from(saturated);
     }
     if !rows.is_empty() {
         report.rms = sq.map(|v| (v / rows.len() as f64).sqrt());
@@ -232,10 +332,10 @@ mod tests {
     #[test]
     fn ridge_fit_recovers_a_plane() {
         // y = 0.01 + 2e-7·x1 − 1e-7·x2 + 5e-8·x3, x spread over ±1 MPa
-        let x: Vec<[f64; 3]> = (0..200)
+        let x: Vec<Vec<f64>> = (0..200)
             .map(|i| {
                 let f = i as f64;
-                [
+                vec![
                     1e6 * (0.37 * f).sin(),
                     8e5 * (0.11 * f).cos(),
                     5e5 * (0.23 * f + 1.0).sin(),
@@ -246,7 +346,7 @@ mod tests {
             .iter()
             .map(|r| 0.01 + 2e-7 * r[0] - 1e-7 * r[1] + 5e-8 * r[2])
             .collect();
-        let (b, k) = ridge_fit(&x, &y);
+        let (b, k) = ridge_fit(&x, &y, &[1.0; 3]);
         assert!((b - 0.01).abs() < 1e-4, "{b}");
         for (got, want) in k.iter().zip([2e-7, -1e-7, 5e-8]) {
             assert!((got - want).abs() < 0.01 * want.abs(), "{got} vs {want}");

@@ -167,3 +167,34 @@ fn circle_drift_stays_bounded_and_the_unreplanned_motion_diverges() {
     let abort = log_nr.abort_t_s.unwrap() - 2.0; // after 2 s armed at rest
     assert!(abort < b.plan.cycle_time_s.unwrap(), "{abort}");
 }
+
+#[test]
+fn a_dead_valve_is_caught_by_the_estimate_leaving_its_calibrated_domain() {
+    // the outer-boom valve dies at start: the pressures leave everything the
+    // calibration saw, and the supervisor aborts within a second of motion,
+    // long before the table's end (the rule: an out-of-domain pressure-map
+    // estimate counts as a deviation)
+    let s = setup();
+    let b = baked(&s, "parabola", &BakeSettings::default());
+    let scenario = Scenario {
+        valve_faults: vec![crane_sim::replay::ValveFault {
+            valve: 2,
+            from_tick: Scenario::NOMINAL.start_at,
+            kind: crane_sim::replay::ValveFaultKind::Dead,
+        }],
+        ..Scenario::NOMINAL
+    };
+    let mut sensors = s.lab.sensors(3);
+    let log = replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+    assert_eq!(
+        log.fault.as_deref(),
+        Some("DeviationExceeded"),
+        "{:?}",
+        log.events
+    );
+    let after_start = log.abort_t_s.unwrap() - 2.0;
+    assert!(after_start < 1.5, "{after_start}");
+    // and a healthy run of the same table is not stopped by it
+    let ok = replay_on(&s.lab, &b.table, 3);
+    assert_eq!(ok.final_state, "finished", "{:?}", ok.events);
+}
