@@ -3,7 +3,14 @@
 //! encoders: the table is replayed open loop from seeded perturbed starts,
 //! the controller's filtered ΔP and the encoders' true positions are logged,
 //! and per time window a ridge least-squares fit gives the map
-//! q − q_nom(t) = b_w + K_w·(ΔP_f − ΔP_nom(t)).
+//! q − q_nom(t) = b_w + K_w·(ΔP_f − ΔP_nom(t)) + M_w·d, with d the start
+//! deviation the rest window measured (FORMAT.md). Two passes: the rest
+//! window first (from the static poses and every run's armed ticks), then
+//! each run's d as the controller will take it (the rest window at the run's
+//! start tick), then the moving windows with d as three more regressors.
+//! Measured on the held-out lab runs, the prior took the circle's RMS from
+//! 0.0022 / 0.0027 / 0.0043 to 0.0013 / 0.0014 / 0.0019 and its maximum from
+//! 0.011 / 0.012 / 0.027 to 0.011 / 0.009 / 0.013 (q2 / q3 / q4).
 //!
 //! Choices (measured with `crane-sim demo`, which reports the fit on
 //! held-out runs next to the nominal-positions baseline):
