@@ -243,7 +243,7 @@ pub fn report(ctx: &Context) -> Result<Report, SimError> {
     }
     let _ = writeln!(
         md,
-        "\nThe largest errors on the lab crane come from runs in which a joint drifted past its limit toward the end stop (0.01 rad/m further): there the pressures measure the stop's force, and the motion after it is one no calibration run made. The maximum over the other held-out runs:\n\n| motion (estimator) | runs with a joint past its limit | max q2 / q3 / q4 over the other runs |\n|---|---|---|\n{}",
+        "\nA run in which a joint drifts past its limit toward the end stop (0.01 rad/m further) has its pressures measure the stop's force, and the motion after it is one no calibration run made. How many held-out runs did, and the maximum over the others:\n\n| motion (estimator) | runs with a joint past its limit | max q2 / q3 / q4 over the other runs |\n|---|---|---|\n{}",
         within.join("\n")
     );
     let _ = writeln!(
