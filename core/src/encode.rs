@@ -391,20 +391,23 @@ fn encode_segments(bytes: &mut Vec<u8>, segments: &[SegmentSpec], orders: &[u8])
 /// joint-major.
 fn encode_windows(bytes: &mut Vec<u8>, windows: &[WindowSpec]) {
     for w in windows {
-        for b in w.bias {
-            bytes.extend_from_slice(&b.0.to_le_bytes());
-        }
-        for g in w.gains.iter().flatten() {
-            bytes.extend_from_slice(&g.to_le_bytes());
-        }
-        for (lo, _) in w.domain {
-            bytes.extend_from_slice(&lo.0.to_le_bytes());
-        }
-        for (_, hi) in w.domain {
-            bytes.extend_from_slice(&hi.0.to_le_bytes());
-        }
-        for m in w.prior.iter().flatten() {
-            bytes.extend_from_slice(&m.to_le_bytes());
-        }
+        bytes.extend_from_slice(&w.to_bytes());
+    }
+}
+
+impl WindowSpec {
+    /// The window's [`WINDOW_LEN`](crate::table::WINDOW_LEN) bytes as a
+    /// table stores them (what [`MotionTable::window_bytes`] returns and
+    /// [`estimate_map`](crate::estimator::estimate_map) reads).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let words = self
+            .bias
+            .iter()
+            .map(|b| b.0)
+            .chain(self.gains.iter().flatten().copied())
+            .chain(self.domain.iter().map(|(lo, _)| lo.0))
+            .chain(self.domain.iter().map(|(_, hi)| hi.0))
+            .chain(self.prior.iter().flatten().copied());
+        words.flat_map(i32::to_le_bytes).collect()
     }
 }

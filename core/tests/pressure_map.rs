@@ -25,26 +25,6 @@ fn gain(k: f64) -> i32 {
     (k * 2f64.powi(48)).round() as i32
 }
 
-fn window_bytes(w: &WindowSpec) -> Vec<u8> {
-    let mut b = Vec::new();
-    for v in w.bias {
-        b.extend_from_slice(&v.0.to_le_bytes());
-    }
-    for g in w.gains.iter().flatten() {
-        b.extend_from_slice(&g.to_le_bytes());
-    }
-    for (lo, _) in w.domain {
-        b.extend_from_slice(&lo.0.to_le_bytes());
-    }
-    for (_, hi) in w.domain {
-        b.extend_from_slice(&hi.0.to_le_bytes());
-    }
-    for m in w.prior.iter().flatten() {
-        b.extend_from_slice(&m.to_le_bytes());
-    }
-    b
-}
-
 #[test]
 fn hand_derived_map() {
     // joint 2: +0.01 rad per +100 kPa of actuator 1, bias −0.002 rad
@@ -62,14 +42,7 @@ fn hand_derived_map() {
     ];
     let nominal_dp = [Pascal(0), Pascal(4_000_000), Pascal(0), Pascal(0)];
     let dp = [Pascal(0), Pascal(4_200_000), Pascal(0), Pascal(0)];
-    let e = estimate_map(
-        &window_bytes(&w),
-        0b1110,
-        &nominal,
-        &nominal_dp,
-        &dp,
-        &[0; 4],
-    );
+    let e = estimate_map(&w.to_bytes(), 0b1110, &nominal, &nominal_dp, &dp, &[0; 4]);
     assert!(
         (e.joints[2].to_f64() - (-1.0 - 0.002 + 0.02)).abs() < 2e-5,
         "{:?}",
@@ -83,14 +56,7 @@ fn hand_derived_map() {
     // 3 MPa above nominal: clamped to the 1 MPa domain edge, flagged on the
     // joint that uses actuator 1 only
     let dp = [Pascal(0), Pascal(7_000_000), Pascal(0), Pascal(0)];
-    let e = estimate_map(
-        &window_bytes(&w),
-        0b1110,
-        &nominal,
-        &nominal_dp,
-        &dp,
-        &[0; 4],
-    );
+    let e = estimate_map(&w.to_bytes(), 0b1110, &nominal, &nominal_dp, &dp, &[0; 4]);
     assert!((e.joints[2].to_f64() - (-1.0 - 0.002 + 0.1)).abs() < 2e-5);
     assert_eq!(e.out_of_domain, 0b0100);
     // the prior: joint 3 gets 0.8 of the start deviation of joint 3
@@ -99,7 +65,7 @@ fn hand_derived_map() {
     wp.prior[3][3] = (0.8 * f64::from(1 << 24)) as i32;
     let start = [0, 0, 0, JointPos::from_f64(0.03).0];
     let e = estimate_map(
-        &window_bytes(&wp),
+        &wp.to_bytes(),
         0b1110,
         &nominal,
         &nominal_dp,
@@ -133,7 +99,7 @@ proptest! {
             domain: std::array::from_fn(|a| (Pascal(lo[a]), Pascal(hi[a]))),
             prior: std::array::from_fn(|j| std::array::from_fn(|k| prior[4 * j + k])),
         };
-        let e = estimate_map(&window_bytes(&w), 0b1111, &nominal.map(JointPos), &ndp.map(Pascal), &dp.map(Pascal), &start);
+        let e = estimate_map(&w.to_bytes(), 0b1111, &nominal.map(JointPos), &ndp.map(Pascal), &dp.map(Pascal), &start);
         for j in 0..4 {
             let mut dev = f64::from(bias[j]) / 65536.0;
             let mut clamped = false;
@@ -239,10 +205,10 @@ const ENABLE: OperatorInputs = OperatorInputs {
     reset: false,
 };
 
-#[test]
-fn controller_estimates_at_rest_from_the_filtered_pressure_and_refuses_a_far_start() {
-    // the fixture's 50 samples, rest window + 3 windows of 20; joint 1
-    // moves 0.01 rad per 100 kPa of inner-boom ΔP above the nominal 2 MPa
+/// The fixture's 50 samples with a pressure map: rest window + 3 windows
+/// of 20, slew unobserved; joint 1 moves 0.01 rad per 100 kPa of
+/// inner-boom ΔP above its nominal 2 MPa.
+fn inner_boom_map_spec() -> crane_core::encode::TableSpec {
     let mut spec = common::spec();
     spec.observed_joints = 0b1110;
     spec.nominal_dp =
@@ -256,6 +222,12 @@ fn controller_estimates_at_rest_from_the_filtered_pressure_and_refuses_a_far_sta
         window_samples: 20,
         windows: vec![w; 4],
     };
+    spec
+}
+
+#[test]
+fn controller_estimates_at_rest_from_the_filtered_pressure_and_refuses_a_far_start() {
+    let mut spec = inner_boom_map_spec();
     spec.start_tolerance = [JointPos::from_f64(0.05); 4];
     let bytes = encode(&spec).unwrap();
     let table = MotionTable::parse(&bytes).unwrap();
@@ -313,20 +285,8 @@ fn controller_estimates_at_rest_from_the_filtered_pressure_and_refuses_a_far_sta
 fn the_start_tick_estimate_is_the_one_the_start_check_judged() {
     // constant readings: the rest average does not move, so the estimate
     // on the start tick (the start check's, reused by the first running
-    // tick) equals the one shown while armed; the next tick estimates anew
-    let mut spec = common::spec();
-    spec.observed_joints = 0b1110;
-    spec.nominal_dp =
-        vec![[Pascal(0), Pascal(2_000_000), Pascal(0), Pascal(0)]; spec.nominal.len()];
-    let mut w = WindowSpec {
-        domain: [(Pascal(-3_000_000), Pascal(3_000_000)); 4],
-        ..WindowSpec::default()
-    };
-    w.gains[1][1] = gain(0.01 / 1e5);
-    spec.estimator = EstimatorSpec::PressureMap {
-        window_samples: 20,
-        windows: vec![w; 4],
-    };
+    // tick) equals the one shown while armed
+    let spec = inner_boom_map_spec();
     let bytes = encode(&spec).unwrap();
     let mut c = Controller::new(MotionTable::parse(&bytes).unwrap(), 10_000).unwrap();
     let r = readings(2.2e6);
