@@ -35,7 +35,7 @@ use crane_core::{JointPos, MotionTable, Pascal};
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
-use crate::replay::ReplayLog;
+use crate::replay::{interpolated, ReplayLog};
 
 /// Actuators whose filtered ΔP enter the map (see the module docs).
 pub const MAP_ACTUATORS: [usize; 3] = [1, 2, 3];
@@ -91,16 +91,6 @@ pub struct MapFitReport {
     pub rest_max: [f64; 4],
     /// Windows whose gains had to be saturated to the format's range.
     pub saturated_windows: usize,
-}
-
-/// Linear interpolation of the table's rows at `sample` (the controller
-/// interpolates the same rows in fixed point).
-fn interpolated(table: &MotionTable<'_>, sample: u32, row: impl Fn(u32) -> [f64; 4]) -> [f64; 4] {
-    let stride = u32::from(table.header().nominal_stride);
-    let (r, within) = (sample / stride, sample % stride);
-    let (a, b) = (row(r), row(r + 1));
-    let w = f64::from(within) / f64::from(stride);
-    std::array::from_fn(|j| (1.0 - w) * a[j] + w * b[j])
 }
 
 /// The calibration rows of one replay log of `table` on `plant`. Ticks with

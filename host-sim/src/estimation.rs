@@ -148,8 +148,9 @@ pub fn start_error(
 ) -> Result<[f64; 4], SimError> {
     let mut start = [0.0; 4];
     start[joint] = offset;
+    // the replay ends before the start: only the crane at rest is needed
     let scenario = Scenario {
-        stop_at: Some(Scenario::NOMINAL.start_at + 1),
+        end_at: Some(Scenario::NOMINAL.start_at),
         ..Scenario::NOMINAL
     };
     let mut sensors = crane.sensors(HELD_OUT_SEED ^ 0x57A7);

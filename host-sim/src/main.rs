@@ -181,6 +181,17 @@ fn check_dt(dt: f64) -> Result<(), SimError> {
     Ok(())
 }
 
+/// A count option must be 1 … `max`.
+fn check_count(option: &str, value: usize, max: usize) -> Result<(), SimError> {
+    if (1..=max).contains(&value) {
+        Ok(())
+    } else {
+        Err(SimError::Invalid(format!(
+            "{option}: must be 1 … {max}, got {value}"
+        )))
+    }
+}
+
 fn load_spec(path: &Path) -> Result<MotionSpec, SimError> {
     MotionSpec::from_file(path).map_err(|e| SimError::Plan(e.to_string()))
 }
@@ -250,11 +261,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             library,
             runs,
         } => {
-            if !(1..=100_000).contains(&runs) {
-                return Err(SimError::Invalid(format!(
-                    "--runs: must be 1 … 100000, got {runs}"
-                )));
-            }
+            check_count("--runs", runs, 100_000)?;
             let started = Instant::now();
             // plans and phase-plane pictures of every default motion
             crane_sim::error::create_dir(&out)?;
@@ -306,11 +313,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             name,
             calibration_runs,
         } => {
-            if !(1..=1000).contains(&calibration_runs) {
-                return Err(SimError::Invalid(format!(
-                    "--calibration-runs: must be 1 … 1000, got {calibration_runs}"
-                )));
-            }
+            check_count("--calibration-runs", calibration_runs, 1000)?;
             let spec = load_spec(&spec)?;
             let on = cranes::build(&crane_name, &params, &spec.crane)?;
             let settings = BakeSettings {

@@ -5,7 +5,7 @@
 //! under a [`Scenario`] of operator actions and injected faults. Produces a
 //! tick-by-tick log and the metrics of Section VII.
 
-use crane_core::{Controller, MotionTable, OperatorInputs, State, StepOutput};
+use crane_core::{Controller, JointPos, MotionTable, OperatorInputs, State, StepOutput};
 use serde::Serialize;
 
 use crate::error::SimError;
@@ -258,6 +258,21 @@ fn parse_table(bytes: &[u8]) -> Result<MotionTable<'_>, SimError> {
     })
 }
 
+/// Linear interpolation at `sample` of the table's rows stored every
+/// `nominal_stride` samples (`row(r)`: nominal positions or nominal ΔP; the
+/// controller interpolates the same rows in fixed point).
+pub fn interpolated(
+    table: &MotionTable<'_>,
+    sample: u32,
+    row: impl Fn(u32) -> [f64; 4],
+) -> [f64; 4] {
+    let stride = u32::from(table.header().nominal_stride);
+    let (r, within) = (sample / stride, sample % stride);
+    let (a, b) = (row(r), row(r + 1));
+    let w = f64::from(within) / f64::from(stride);
+    std::array::from_fn(|j| (1.0 - w) * a[j] + w * b[j])
+}
+
 /// The variant name of a fault (`DeviationExceeded`, …).
 pub fn fault_name(f: &crane_core::Fault) -> String {
     let text = format!("{f:?}");
@@ -326,14 +341,8 @@ pub fn replay(
         });
         let running = st == State::Running;
         let sample = running.then_some(out.status.sample);
-        let q_nominal = sample.map(|i| {
-            let stride = u32::from(header.nominal_stride);
-            let (row, within) = (i / stride, i % stride);
-            let a = table.nominal_row(row);
-            let b = table.nominal_row(row + 1);
-            let w = f64::from(within) / f64::from(stride);
-            std::array::from_fn(|j| (1.0 - w) * a[j].to_f64() + w * b[j].to_f64())
-        });
+        let q_nominal =
+            sample.map(|i| interpolated(&table, i, |r| table.nominal_row(r).map(JointPos::to_f64)));
         let tip = crane.forward(&state.q);
         let valves = out.valves.map(|v| v.to_f64());
         let estimate = out.status.estimate;
