@@ -87,6 +87,21 @@ pub fn build(choice: &str, nominal: &PlantParams, crane: &Crane) -> Result<SimCr
     })
 }
 
+/// The fleet cranes the demo judges the tables on.
+pub const FLEET_SEEDS: [u64; 5] = [1, 2, 3, 4, 5];
+
+/// The cranes `fleet:SEED` of `seeds`, with valves sized on `nominal`.
+pub fn fleet(
+    seeds: &[u64],
+    nominal: &PlantParams,
+    crane: &Crane,
+) -> Result<Vec<SimCrane>, SimError> {
+    seeds
+        .iter()
+        .map(|s| build(&format!("fleet:{s}"), nominal, crane))
+        .collect()
+}
+
 /// A crane of the fleet: the lab crane's parameters varied by a seeded
 /// draw, each uniform in the band given (our assumptions for one crane type
 /// in service, stated per parameter):

@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::cranes::{self, SimCrane};
+use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::experiments::{Context, Report};
 use crate::replay::{replay, ReplayLog, Scenario};
@@ -25,8 +25,6 @@ pub const HELD_OUT_SEED: u64 = 0x4E1D_0000;
 pub const HELD_OUT_RUNS: usize = 20;
 /// Largest start offset of a held-out run [rad, m].
 pub const HELD_OUT_OFFSET: f64 = 0.02;
-/// Fleet cranes the tables are also judged on.
-pub const FLEET_SEEDS: [u64; 5] = [1, 2, 3, 4, 5];
 
 /// Estimation error against the nominal-positions baseline, pooled over
 /// the running ticks of several replays.
@@ -205,11 +203,6 @@ fn row(md: &mut String, motion: &str, crane: &str, a: &Accuracy) {
 /// `parabola` (pressure map) and `parabola-bezier` (the paper's estimator)
 /// on the lab crane and the fleet, and the start estimate.
 pub fn report(ctx: &Context) -> Result<Report, SimError> {
-    let crane = &ctx.lab.plant.chain.crane;
-    let fleet: Vec<SimCrane> = FLEET_SEEDS
-        .iter()
-        .map(|s| cranes::build(&format!("fleet:{s}"), &ctx.params, crane))
-        .collect::<Result<_, _>>()?;
     let mut md = format!(
         "## Estimation on held-out runs (Figs. 5, 8, in the paper's protocol)\n\n{HELD_OUT_RUNS} open-loop replays per motion and crane from seeded starts offset uniformly by up to ±{HELD_OUT_OFFSET} rad/m on every joint; none of them was used in the calibration (seeds {HELD_OUT_SEED:#x}+). Each cell: estimate RMS / max (nominal-positions baseline RMS / max), rad for q2 and q3, m for q4, pooled over every running tick. The slew (q1) is not observed: its estimate is the nominal position, flagged as such. Target on the lab crane: RMS ≤ 0.005, max ≤ 0.02, RMS at most half the baseline's. The fleet cranes were not calibrated: no target, honest figures; a fleet crane's payload and transducer offsets change its static pressures, which the rest map reads as a pose offset, so the start check refuses many of its starts (column: finished / refused at start / runs; rest max: |estimate − true| at rest before start).\n\n| motion (estimator) | crane | finished / refused / runs | rest max q2 / q3 / q4 | q2 | q3 | q4 | clamped q2 / q3 / q4 |\n|---|---|---|---|---|---|---|---|\n"
     );
@@ -237,9 +230,9 @@ pub fn report(ctx: &Context) -> Result<Report, SimError> {
             lab.baseline_rms[1], lab.baseline_rms[2], lab.baseline_rms[3],
             lab.estimate_max[1], lab.estimate_max[2], lab.estimate_max[3]
         ));
-        for (seed, f) in FLEET_SEEDS.iter().zip(&fleet) {
+        for f in &ctx.fleet {
             let a = held_out(&table, f, HELD_OUT_RUNS, HELD_OUT_OFFSET)?;
-            row(&mut md, label, &format!("fleet:{seed}"), &a);
+            row(&mut md, label, &f.label, &a);
         }
     }
     let _ = writeln!(

@@ -39,6 +39,8 @@ pub struct Context {
     pub nominal: Plant,
     /// The crane the library was recorded on and the experiments run on.
     pub lab: SimCrane,
+    /// Other cranes of the same type the tables are also judged on.
+    pub fleet: Vec<SimCrane>,
     /// Folder of motion specs.
     pub specs: PathBuf,
     /// Folder of the baked tables (`motions/library`), read only.
@@ -549,10 +551,9 @@ pub fn monte_carlo(ctx: &Context, table: &[u8], plan: &Plan) -> Result<Report, S
 }
 
 /// The library's tables replayed from their nominal start on the lab crane
-/// and on the fleet cranes of [`crate::estimation::FLEET_SEEDS`]: what a
+/// and on the context's fleet cranes: what a
 /// table recorded and calibrated on one crane does on another.
 pub fn fleet(ctx: &Context) -> Result<Report, SimError> {
-    let crane = &ctx.lab.plant.chain.crane;
     let mut md = String::from("## The same tables on the fleet
 
 Each table of the library replayed from its nominal start (2 s armed at rest, then start) on the lab crane it was recorded on and on five fleet cranes (`--crane fleet:SEED`, spread in `host-sim/src/cranes.rs`).\n\n| motion | crane | end state | fault | tip max [mm] | tip at end [mm] | end-stop contact |\n|---|---|---|---|---|---|---|\n");
@@ -560,16 +561,8 @@ Each table of the library replayed from its nominal start (2 s armed at rest, th
     for motion in ["circle", "parabola"] {
         let table = ctx.table(motion)?;
         let mut refused = 0;
-        for label in std::iter::once("lab".to_string()).chain(
-            crate::estimation::FLEET_SEEDS
-                .iter()
-                .map(|s| format!("fleet:{s}")),
-        ) {
-            let on = if label == "lab" {
-                ctx.lab.clone()
-            } else {
-                crate::cranes::build(&label, &ctx.params, crane)?
-            };
+        for on in std::iter::once(&ctx.lab).chain(&ctx.fleet) {
+            let label = &on.label;
             let mut sensors = on.sensors(ctx.seed);
             let log = replay(
                 &table,
@@ -592,7 +585,7 @@ Each table of the library replayed from its nominal start (2 s armed at rest, th
         }
         lines.push(format!(
             "fleet: {motion} table refused at start on {refused} of {} fleet cranes",
-            crate::estimation::FLEET_SEEDS.len()
+            ctx.fleet.len()
         ));
     }
     md.push_str("\nA fleet crane's payload and transducer offsets change its static pressures; the rest map of a table calibrated on the lab crane reads them as a pose offset and the start check refuses the start. Tables are per crane: bake (record and calibrate) on each machine, `crane-sim bake SPEC --crane fleet:SEED`.\n\n");

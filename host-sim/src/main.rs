@@ -282,6 +282,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             }
             let ctx = Context {
                 lab: cranes::build("lab", &params, &crane)?,
+                fleet: cranes::fleet(&cranes::FLEET_SEEDS, &params, &crane)?,
                 params: params.clone(),
                 nominal,
                 specs,
@@ -488,6 +489,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 params: params.clone(),
                 nominal: nominal.clone(),
                 lab,
+                fleet: Vec::new(),
                 specs: PathBuf::from(DEFAULT_SPECS),
                 library: PathBuf::from(DEFAULT_LIBRARY),
                 out: std::env::temp_dir().join("crane-sim-bench"),
