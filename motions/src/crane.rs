@@ -70,6 +70,10 @@ pub struct JointLimits {
     /// Symmetric acceleration limit |q̈| ≤ qdd_max per joint (our assumption,
     /// not in the paper; see the crane file for the reasoning).
     pub qdd_max: [f64; JOINTS],
+    /// Symmetric jerk limit |d³q/dt³| ≤ qddd_max per joint (our assumption,
+    /// not in the paper; see the crane file for the reasoning). Used by the
+    /// jerk-limited profile.
+    pub qddd_max: [f64; JOINTS],
 }
 
 /// A validated crane: name, DH chain and limits.
@@ -159,6 +163,7 @@ impl Crane {
                 ("qd_min", l.qd_min[j]),
                 ("qd_max", l.qd_max[j]),
                 ("qdd_max", l.qdd_max[j]),
+                ("qddd_max", l.qddd_max[j]),
             ];
             for (name, v) in checks {
                 if !v.is_finite() {
@@ -189,11 +194,13 @@ impl Crane {
                     format!("must be positive, got {}", l.qd_max[j]),
                 ));
             }
-            if l.qdd_max[j] <= 0.0 {
-                return Err((
-                    format!("limits.qdd_max[{j}]"),
-                    format!("must be positive, got {}", l.qdd_max[j]),
-                ));
+            for (name, v) in [("qdd_max", l.qdd_max[j]), ("qddd_max", l.qddd_max[j])] {
+                if v <= 0.0 {
+                    return Err((
+                        format!("limits.{name}[{j}]"),
+                        format!("must be positive, got {v}"),
+                    ));
+                }
             }
         }
         crate::kinematics::check_structure(&self.links)

@@ -184,6 +184,13 @@ pub enum PlanError {
         /// Transition end parameter.
         to: f64,
     },
+    /// The jerk-limited search found no window and limit fractions whose
+    /// sampled motion stays within every limit.
+    #[error("no jerk-limited profile within the limits after {iterations} iterations of the search")]
+    JerkInfeasible {
+        /// Iterations spent.
+        iterations: usize,
+    },
     /// The optimizer could not be configured (a bug in the options).
     #[error("optimizer setup failed: {0}")]
     Optimizer(String),

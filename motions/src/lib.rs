@@ -6,7 +6,7 @@
 //! Pipeline (see [`plan::plan`]): crane model ([`crane`], [`kinematics`]) →
 //! tip path ([`path`]) → telescope redundancy ([`telescope`], [`optimize`]) →
 //! joint path and velocity envelope ([`joint_path`], [`envelope`]) → velocity
-//! profile ([`profile`]) and re-planning from rest ([`timeline`]) → sampled
+//! profile ([`profile`], jerk-limited by [`shaper`]) and re-planning from rest ([`timeline`]) → sampled
 //! [`trajectory::Trajectory`], exported by [`output`] and drawn by [`plot`].
 #![forbid(unsafe_code)]
 
@@ -22,6 +22,7 @@ pub mod path;
 pub mod plan;
 pub mod plot;
 pub mod profile;
+pub mod shaper;
 pub mod spec;
 pub mod telescope;
 pub mod timeline;

@@ -11,6 +11,7 @@ use crate::crane::JOINT_NAMES;
 use crate::kinematics::JointVector;
 use crate::optimize::Objective;
 use crate::plan::{Plan, TransitionReport};
+use crate::shaper::JerkReport;
 use crate::spec::ProfileMethod;
 use crate::telescope::TelescopeProfile;
 use crate::trajectory::Trajectory;
@@ -32,6 +33,17 @@ pub struct LimitsDoc {
     /// |q̈| limit [rad/s², m/s²]; absent when the plan used velocity limits only.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub qdd_max: Option<JointVector>,
+    /// |q⃛| limit [rad/s³, m/s³]; present when the plan is jerk-limited.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub jerk_max: Option<JointVector>,
+    /// Share of each velocity limit the plan may use (the rest is tracking
+    /// headroom).
+    pub velocity_fraction: f64,
+    /// Share of each acceleration and jerk limit the plan may use.
+    pub limit_fraction: f64,
+    /// Position margin kept from every limit, as a fraction of each joint's
+    /// range (enforced on the telescope optimizer's grid).
+    pub position_margin: f64,
 }
 
 /// Summary figures of a plan.
@@ -49,8 +61,14 @@ pub struct Summary {
     pub envelope_time_s: f64,
     /// Area under the envelope over one path domain.
     pub envelope_area: f64,
-    /// `toppra` or `paper`.
+    /// `jerk-limited`, `toppra` or `paper`.
     pub profile_method: &'static str,
+    /// The jerk-limited search's outcome (that method only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub jerk: Option<JerkReport>,
+    /// Smallest distance of any sample to a position limit, as a fraction
+    /// of that joint's range, and the joint.
+    pub closest_to_limit: (f64, usize),
     /// Starts and ends at rest.
     pub start_from_rest: bool,
     /// Objective used for the telescope, if optimized.
@@ -111,9 +129,12 @@ impl Plan {
             envelope_time_s: self.envelope_time_s,
             envelope_area: self.envelope_area,
             profile_method: match self.spec.profile.method {
+                ProfileMethod::JerkLimited => "jerk-limited",
                 ProfileMethod::Toppra => "toppra",
                 ProfileMethod::Paper => "paper",
             },
+            jerk: self.jerk,
+            closest_to_limit: self.closest_to_limit(),
             start_from_rest: self.spec.motion.start_from_rest,
             objective: self
                 .optimization
@@ -141,6 +162,10 @@ impl Plan {
                 qd_min: l.qd_min,
                 qd_max: l.qd_max,
                 qdd_max: self.spec.profile.acceleration_limits.then_some(l.qdd_max),
+                jerk_max: self.jerk.map(|_| l.qddd_max),
+                velocity_fraction: self.spec.profile.velocity_fraction,
+                limit_fraction: self.spec.profile.limit_fraction,
+                position_margin: self.spec.optimizer.limit_margin,
             },
             summary: self.summary(),
         }
@@ -170,6 +195,24 @@ impl Plan {
         out.push(format!(
             "  envelope area       {:.4} {unit}²/s",
             s.envelope_area
+        ));
+        if let Some(j) = &s.jerk {
+            out.push(format!(
+                "  jerk limiting       window {:.3} s; {:.3} s vs {:.3} s acceleration-limited \
+                 TOPP-RA (gap ≤ {:.1}%)",
+                j.window_s,
+                j.duration_s,
+                j.toppra_duration_s,
+                100.0 * j.gap()
+            ));
+        }
+        out.push(format!(
+            "  margins             velocity {:.0}% of Table II, position {:.1}% of each range \
+             (closest sample: {:.2}%, {})",
+            100.0 * self.spec.profile.velocity_fraction,
+            100.0 * self.spec.optimizer.limit_margin,
+            100.0 * s.closest_to_limit.0,
+            JOINT_NAMES[s.closest_to_limit.1]
         ));
         if let (Some(o), Some(e)) = (s.objective, s.optimizer_evaluations) {
             out.push(format!(
@@ -207,6 +250,23 @@ impl Plan {
             out.push(format!("  note: {n}"));
         }
         out
+    }
+
+    /// Smallest distance of any sample to a position limit as a fraction of
+    /// that joint's range, and the joint.
+    pub fn closest_to_limit(&self) -> (f64, usize) {
+        let l = &self.spec.crane.limits;
+        let mut closest = (f64::INFINITY, 0);
+        for q in &self.trajectory.q {
+            for j in 0..crate::JOINTS {
+                let range = l.q_max[j] - l.q_min[j];
+                let d = (q[j] - l.q_min[j]).min(l.q_max[j] - q[j]) / range;
+                if d < closest.0 {
+                    closest = (d, j);
+                }
+            }
+        }
+        closest
     }
 
     /// Writes the JSON document to `path`.

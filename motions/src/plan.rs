@@ -20,7 +20,8 @@ use crate::profile::{paper_profile, time_optimal_profile, Boundary, PhaseProfile
 use crate::spec::{MotionSpec, ProfileMethod};
 use crate::telescope::TelescopeProfile;
 use crate::timeline::{PathState, Piece, Quintic, Timeline};
-use crate::trajectory::{Trajectory, Violation};
+use crate::shaper::{jerk_limited_timeline, JerkReport, JerkSettings};
+use crate::trajectory::{Checked, Trajectory, Violation};
 
 /// How a Section-V transition was fitted.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -67,6 +68,8 @@ pub struct Plan {
     pub envelope_area: f64,
     /// The sampled trajectory.
     pub trajectory: Trajectory,
+    /// What the jerk-limited search settled on (that method only).
+    pub jerk: Option<JerkReport>,
     /// Limit violations found by the validation pass (empty when valid).
     pub violations: Vec<Violation>,
     /// Adjustments and remarks made while planning.
@@ -143,35 +146,63 @@ pub fn plan_with_telescope(
     let motion_points = unroll(&joint_grid, revolutions, span);
     let rest = spec.motion.start_from_rest;
     let boundary = if rest { Boundary::Rest } else { Boundary::Free };
-    let toppra = |points: &[JointPoint], start, end| {
+    let toppra_at = |points: &[JointPoint], start, end, fv, fa| {
         time_optimal_profile(
             points,
             limits,
             ToppraSettings {
                 acceleration_limits: spec.profile.acceleration_limits,
-                limit_fraction: spec.profile.limit_fraction,
+                velocity_fraction: fv,
+                acceleration_fraction: fa,
                 start,
                 end,
             },
         )
     };
+    let (fv, fa) = (spec.profile.velocity_fraction, spec.profile.limit_fraction);
+    let toppra = |points: &[JointPoint], start, end| toppra_at(points, start, end, fv, fa);
+    // The cyclic profile of a periodic path: the middle revolution of a
+    // free-boundary solution over three revolutions.
+    let cyclic = |fv, fa| -> Result<PhaseProfile, PlanError> {
+        let three = unroll(&joint_grid, 3, span);
+        let free = toppra_at(&three, Boundary::Free, Boundary::Free, fv, fa)?;
+        Ok(PhaseProfile {
+            theta: joint_grid.iter().map(|p| p.theta).collect(),
+            x: free.x[n - 1..2 * n - 1].to_vec(),
+        })
+    };
     let mut notes = Vec::new();
     let mut transitions = Vec::new();
+    let mut jerk = None;
     let (cruise, timeline) = match spec.profile.method {
+        ProfileMethod::JerkLimited => {
+            let (timeline, report) = jerk_limited_timeline(
+                &motion_points,
+                &jp,
+                JerkSettings {
+                    velocity_fraction: fv,
+                    limit_fraction: fa,
+                    sample_period_s: spec.motion.sample_period_s,
+                },
+            )?;
+            let cruise = if periodic {
+                cyclic(report.base_velocity_fraction, report.base_acceleration_fraction)?
+            } else {
+                match &timeline.pieces[..] {
+                    [Piece::Shaped(s)] => s.profile.clone(),
+                    _ => unreachable!("the jerk-limited timeline is one shaped piece"),
+                }
+            };
+            jerk = Some(report);
+            (cruise, timeline)
+        }
         ProfileMethod::Toppra => {
             let full = toppra(&motion_points, boundary, boundary)?;
             let times = full
                 .times()
                 .ok_or(PlanError::NotControllable { theta: domain.0 })?;
             let cruise = if periodic {
-                // The cyclic profile: the middle revolution of a free-boundary
-                // solution over three revolutions.
-                let three = unroll(&joint_grid, 3, span);
-                let free = toppra(&three, Boundary::Free, Boundary::Free)?;
-                PhaseProfile {
-                    theta: joint_grid.iter().map(|p| p.theta).collect(),
-                    x: free.x[n - 1..2 * n - 1].to_vec(),
-                }
+                cyclic(fv, fa)?
             } else {
                 full.clone()
             };
@@ -188,7 +219,8 @@ pub fn plan_with_telescope(
         ProfileMethod::Paper => {
             let values: Vec<f64> = env.iter().map(|e| e.value).collect();
             let thetas: Vec<f64> = joint_grid.iter().map(|p| p.theta).collect();
-            let cruise = paper_profile(&thetas, &values, spec.profile.paper_fraction, periodic);
+            let fraction = spec.profile.paper_fraction * fv;
+            let cruise = paper_profile(&thetas, &values, fraction, periodic);
             let per_rev = n - 1;
             let mut x = Vec::with_capacity(per_rev * revolutions + 1);
             for _ in 0..revolutions {
@@ -222,7 +254,11 @@ pub fn plan_with_telescope(
     };
     let trajectory = Trajectory::sample(&timeline, &jp, spec.motion.sample_period_s)?;
     let accel = spec.profile.acceleration_limits;
-    let violations = trajectory.validate(limits, accel);
+    let checked = Checked {
+        acceleration: accel,
+        jerk: spec.profile.method == ProfileMethod::JerkLimited,
+    };
+    let violations = trajectory.validate(limits, checked);
     if spec.profile.method == ProfileMethod::Paper && !accel {
         notes.push(
             "velocity limits only (the paper's setting): joint accelerations are not limited"
@@ -242,6 +278,7 @@ pub fn plan_with_telescope(
         envelope_time_s,
         envelope_area,
         trajectory,
+        jerk,
         violations,
         notes,
     })
@@ -323,16 +360,17 @@ fn paper_timeline_from_rest(
         theta: theta_in,
         theta_dot: full.speed_at(theta_in),
         theta_ddot: full.smooth_acceleration_at(theta_in),
+        theta_dddot: 0.0,
     };
     let join_end = PathState {
         theta: theta_out,
         theta_dot: full.speed_at(theta_out),
         theta_ddot: full.smooth_acceleration_at(theta_out),
+        theta_dddot: 0.0,
     };
     let rest_start = PathState {
         theta: full.theta[0],
-        theta_dot: 0.0,
-        theta_ddot: 0.0,
+        ..PathState::default()
     };
     let rest_end = PathState {
         theta: full.theta[n_full - 1],

@@ -205,10 +205,11 @@ pub enum Boundary {
 pub struct ToppraSettings {
     /// Whether joint acceleration limits apply (else velocity limits only).
     pub acceleration_limits: bool,
-    /// Fraction of each velocity and acceleration limit that the profile may
-    /// use (1 = all of it; slightly less leaves room for the errors of
-    /// sampling at the controller period).
-    pub limit_fraction: f64,
+    /// Fraction of each velocity limit that the profile may use (1 = all of
+    /// it; less leaves the tracking headroom).
+    pub velocity_fraction: f64,
+    /// Fraction of each acceleration limit that the profile may use.
+    pub acceleration_fraction: f64,
     /// Start condition.
     pub start: Boundary,
     /// End condition.
@@ -217,6 +218,13 @@ pub struct ToppraSettings {
 
 /// Bound on |θ̈| when no constraint limits it (velocity-only setting).
 const MAX_PATH_ACCELERATION: f64 = 1e4;
+
+/// The profile keeps this fraction below every limit it is given: between
+/// grid points Φ' and Φ'' vary while the constraints hold only at the grid
+/// points, and at 600 points per circle revolution a profile at 100% of the
+/// limits exceeded them by up to 6e-5 (relative) between grid points. Twice
+/// that leaves the sampled trajectory inside.
+const INTERPOLATION_GUARD: f64 = 1.2e-4;
 
 /// One half-plane g_x·x + g_u·u ≤ h in the (x = θ̇², u = θ̈) plane.
 #[derive(Debug, Clone, Copy)]
@@ -286,7 +294,7 @@ fn segment_rows(
     if settings.acceleration_limits {
         let delta = points.get(i + 1).map(|p| p.theta - points[i].theta);
         for j in 0..JOINTS {
-            let amax = settings.limit_fraction * limits.qdd_max[j];
+            let amax = (1.0 - INTERPOLATION_GUARD) * settings.acceleration_fraction * limits.qdd_max[j];
             // q̈_j = φ'_j·u + φ''_j·x at θ_i …
             let (a, b) = (points[i].dq[j], points[i].ddq[j]);
             let mut pairs = vec![(b, a)];
@@ -331,7 +339,11 @@ pub fn time_optimal_profile(
     settings: ToppraSettings,
 ) -> Result<PhaseProfile, PlanError> {
     let n = points.len();
-    let xv = squared_speed_limits(points, limits, settings.limit_fraction);
+    let xv = squared_speed_limits(
+        points,
+        limits,
+        (1.0 - INTERPOLATION_GUARD) * settings.velocity_fraction,
+    );
     // Backward pass: controllable sets K_i = [lo_i, hi_i] of x_i.
     let mut sets = vec![(0.0, 0.0); n];
     sets[n - 1] = match settings.end {
@@ -433,13 +445,15 @@ mod tests {
             &limits,
             ToppraSettings {
                 acceleration_limits: true,
-                limit_fraction: 1.0,
+                velocity_fraction: 1.0,
+                acceleration_fraction: 1.0,
                 start: Boundary::Rest,
                 end: Boundary::Rest,
             },
         )
         .unwrap();
         let (v, a) = (limits.qd_max[1], limits.qdd_max[1]);
+        let (v, a) = (v * (1.0 - INTERPOLATION_GUARD), a * (1.0 - INTERPOLATION_GUARD));
         let expected = length / v + v / a;
         let t = *profile.times().unwrap().last().unwrap();
         assert!((t - expected).abs() < 1e-3, "{t} vs {expected}");

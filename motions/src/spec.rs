@@ -28,6 +28,8 @@ struct SpecFile {
     #[serde(default)]
     optimization: OptimizationSpec,
     #[serde(default)]
+    margins: MarginsSpec,
+    #[serde(default)]
     profile: ProfileSpec,
     #[serde(default)]
     motion: MotionSpecSection,
@@ -75,7 +77,6 @@ struct OptimizationSpec {
     seed: u64,
     max_evaluations: usize,
     grid_points: usize,
-    limit_margin: f64,
 }
 
 impl Default for OptimizationSpec {
@@ -85,7 +86,39 @@ impl Default for OptimizationSpec {
             seed: 1,
             max_evaluations: 2500,
             grid_points: 120,
-            limit_margin: 0.002,
+        }
+    }
+}
+
+/// Largest `optimization.max_evaluations`: CMA-ES at 120 grid points costs
+/// ~0.1 ms per evaluation, so this bounds a plan's optimization at a few
+/// seconds.
+pub const MAX_EVALUATIONS: usize = 50_000;
+
+/// Default `margins.position`: with 2% of each range (36 mrad on q2, 31 mm
+/// on q4) 10 of 20 held-out open-loop circle replays from ±0.02 starts
+/// reached an end stop, with 3.5% none did (`crane-sim demo`, estimation
+/// section, measured when the margin was introduced).
+pub const DEFAULT_POSITION_MARGIN: f64 = 0.035;
+
+/// Default `margins.velocity_fraction`: see [`MarginsSpec`] and the specs
+/// README for the measurement behind it.
+pub const DEFAULT_VELOCITY_FRACTION: f64 = 0.9;
+
+/// Room kept from the limits: first-class because open loop drifts and the
+/// bake's tracking loop needs valve authority beyond the plan.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct MarginsSpec {
+    position: f64,
+    velocity_fraction: f64,
+}
+
+impl Default for MarginsSpec {
+    fn default() -> Self {
+        MarginsSpec {
+            position: DEFAULT_POSITION_MARGIN,
+            velocity_fraction: DEFAULT_VELOCITY_FRACTION,
         }
     }
 }
@@ -97,6 +130,10 @@ pub enum ProfileMethod {
     /// Time-optimal by reachability analysis (TOPP-RA), rest to rest by its
     /// boundary conditions.
     Toppra,
+    /// TOPP-RA shaped by a moving average in time so that joint jerk stays
+    /// within the crane's `qddd_max` ([`crate::shaper`]); rest to rest only.
+    #[serde(rename = "jerk-limited")]
+    JerkLimited,
     /// The paper's smooth curve under the envelope, with the quintic
     /// transitions of Section V.
     Paper,
@@ -115,7 +152,7 @@ struct ProfileSpec {
 impl Default for ProfileSpec {
     fn default() -> Self {
         ProfileSpec {
-            method: ProfileMethod::Toppra,
+            method: ProfileMethod::JerkLimited,
             acceleration_limits: true,
             grid_points: 600,
             paper_fraction: 0.9,
@@ -155,8 +192,12 @@ pub struct ProfileSettings {
     pub grid_points: usize,
     /// The paper's profile runs at this fraction of the envelope (0.9).
     pub paper_fraction: f64,
-    /// TOPP-RA uses this fraction of each velocity and acceleration limit.
+    /// TOPP-RA and the jerk-limited profile use this fraction of each
+    /// acceleration and jerk limit.
     pub limit_fraction: f64,
+    /// Fraction of each Table II velocity limit the plan may use; the rest
+    /// is headroom for tracking (`margins.velocity_fraction`).
+    pub velocity_fraction: f64,
 }
 
 /// Validated start/stop and sampling settings.
@@ -260,12 +301,11 @@ impl MotionSpec {
         let (telescope, telescope_coefficients) = build_telescope(&file.telescope, &path, origin)?;
 
         let o = &file.optimization;
-        finite(origin, "optimization.limit_margin", &[o.limit_margin])?;
-        if o.max_evaluations < 10 {
+        if !(10..=MAX_EVALUATIONS).contains(&o.max_evaluations) {
             return Err(invalid(
                 origin,
                 "optimization.max_evaluations",
-                format!("must be at least 10, got {}", o.max_evaluations),
+                format!("must be in 10..={MAX_EVALUATIONS}, got {}", o.max_evaluations),
             ));
         }
         if !(16..=100_000).contains(&o.grid_points) {
@@ -275,11 +315,21 @@ impl MotionSpec {
                 format!("must be in 16..=100000, got {}", o.grid_points),
             ));
         }
-        if !(0.0..0.25).contains(&o.limit_margin) {
+        let margins = &file.margins;
+        finite(origin, "margins.position", &[margins.position])?;
+        finite(origin, "margins.velocity_fraction", &[margins.velocity_fraction])?;
+        if !(0.0..0.25).contains(&margins.position) {
             return Err(invalid(
                 origin,
-                "optimization.limit_margin",
-                format!("must be in [0, 0.25), got {}", o.limit_margin),
+                "margins.position",
+                format!("must be in [0, 0.25), got {}", margins.position),
+            ));
+        }
+        if !(margins.velocity_fraction >= 0.5 && margins.velocity_fraction <= 1.0) {
+            return Err(invalid(
+                origin,
+                "margins.velocity_fraction",
+                format!("must be in [0.5, 1], got {}", margins.velocity_fraction),
             ));
         }
         let p = &file.profile;
@@ -325,6 +375,23 @@ impl MotionSpec {
                 format!("must be in 1..=1000, got {}", m.revolutions),
             ));
         }
+        if p.method == ProfileMethod::JerkLimited && !m.start_from_rest {
+            return Err(invalid(
+                origin,
+                "motion.start_from_rest",
+                "the jerk-limited profile plans rest to rest; use method = \"toppra\" \
+                 to start and end at speed"
+                    .into(),
+            ));
+        }
+        if p.method == ProfileMethod::JerkLimited && !p.acceleration_limits {
+            return Err(invalid(
+                origin,
+                "profile.acceleration_limits",
+                "the jerk-limited profile honours the acceleration limits; it cannot be false"
+                    .into(),
+            ));
+        }
         if !(m.transition_fraction > 0.0 && m.transition_fraction < 0.5) {
             return Err(invalid(
                 origin,
@@ -345,7 +412,7 @@ impl MotionSpec {
                 seed: o.seed,
                 max_evaluations: o.max_evaluations,
                 grid_points: o.grid_points,
-                limit_margin: o.limit_margin,
+                limit_margin: margins.position,
             },
             profile: ProfileSettings {
                 method: p.method,
@@ -353,6 +420,7 @@ impl MotionSpec {
                 grid_points: p.grid_points,
                 paper_fraction: p.paper_fraction,
                 limit_fraction: p.limit_fraction,
+                velocity_fraction: margins.velocity_fraction,
             },
             motion: MotionSettings {
                 revolutions: m.revolutions,
@@ -548,14 +616,16 @@ order = 2
         assert_eq!(s.crane.name, "umea-lab");
         assert_eq!(s.motion.sample_period_s, 0.01);
         assert_eq!(s.motion.revolutions, 3);
-        assert_eq!(s.profile.method, ProfileMethod::Toppra);
+        assert_eq!(s.profile.method, ProfileMethod::JerkLimited);
+        assert_eq!(s.profile.velocity_fraction, DEFAULT_VELOCITY_FRACTION);
+        assert_eq!(s.optimizer.limit_margin, DEFAULT_POSITION_MARGIN);
         assert_eq!(s.optimizer.objective, Objective::Time);
         assert_eq!(s.telescope, TelescopeKind::Fourier { order: 2 });
     }
 
     #[test]
     fn errors_name_file_field_and_reason() {
-        let cases: [(&str, &str, &str); 12] = [
+        let cases: [(&str, &str, &str); 16] = [
             ("radius_m = 0.7", "radius_m = -0.7", "s.toml: path.radius_m: must be positive, got -0.7"),
             ("radius_m = 0.7", "radius_m = nan", "s.toml: path.radius_m: must be finite, got NaN"),
             ("order = 2", "order = 0", "s.toml: telescope.order: must be in 1..=10, got 0"),
@@ -589,7 +659,27 @@ order = 2
             (
                 "order = 2\n",
                 "order = 2\n[optimization]\nmax_evaluations = 3\n",
-                "s.toml: optimization.max_evaluations: must be at least 10, got 3",
+                "s.toml: optimization.max_evaluations: must be in 10..=50000, got 3",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[optimization]\nmax_evaluations = 18446744073709551615\n",
+                "s.toml: optimization.max_evaluations: must be in 10..=50000, got 18446744073709551615",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[margins]\nposition = 0.3\n",
+                "s.toml: margins.position: must be in [0, 0.25), got 0.3",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[margins]\nvelocity_fraction = 1.2\n",
+                "s.toml: margins.velocity_fraction: must be in [0.5, 1], got 1.2",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[motion]\nstart_from_rest = false\n",
+                "s.toml: motion.start_from_rest: the jerk-limited profile plans rest to rest; use method = \"toppra\" to start and end at speed",
             ),
             (
                 "order = 2\n",

@@ -5,6 +5,7 @@
 use serde::Serialize;
 
 use crate::profile::PhaseProfile;
+use crate::shaper::ShapedProfile;
 
 /// θ(t) = Σ_{k=0..5} c_k t^k on t ∈ [0, duration] (eq. 17).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -15,8 +16,8 @@ pub struct Quintic {
     pub coeffs: [f64; 6],
 }
 
-/// Position, speed and acceleration of θ.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Position, speed, acceleration and jerk of θ.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PathState {
     /// θ.
     pub theta: f64,
@@ -24,6 +25,10 @@ pub struct PathState {
     pub theta_dot: f64,
     /// θ̈.
     pub theta_ddot: f64,
+    /// d³θ/dt³ (a quintic's, a shaped profile's; zero inside a phase-plane
+    /// segment, whose θ̈ is constant and jumps at grid points). Ignored as an
+    /// input of [`Quintic::new`].
+    pub theta_dddot: f64,
 }
 
 impl Quintic {
@@ -62,6 +67,7 @@ impl Quintic {
             theta_dot: c[1]
                 + t * (2.0 * c[2] + t * (3.0 * c[3] + t * (4.0 * c[4] + t * 5.0 * c[5]))),
             theta_ddot: 2.0 * c[2] + t * (6.0 * c[3] + t * (12.0 * c[4] + t * 20.0 * c[5])),
+            theta_dddot: 6.0 * c[3] + t * (24.0 * c[4] + t * 60.0 * c[5]),
         }
     }
 }
@@ -80,6 +86,8 @@ pub enum Piece {
         /// Times of its grid points [s], from 0.
         times: Vec<f64>,
     },
+    /// A rest-to-rest profile averaged over a window in time (jerk-limited).
+    Shaped(ShapedProfile),
 }
 
 impl Piece {
@@ -88,6 +96,7 @@ impl Piece {
         match self {
             Piece::Quintic(q) => q.duration,
             Piece::Profile { times, .. } => times.last().copied().unwrap_or(0.0),
+            Piece::Shaped(s) => s.duration(),
         }
     }
 
@@ -95,6 +104,7 @@ impl Piece {
     pub fn eval(&self, t: f64) -> PathState {
         match self {
             Piece::Quintic(q) => q.eval(t),
+            Piece::Shaped(s) => s.eval(t),
             Piece::Profile { profile, times } => {
                 let n = times.len();
                 let t = t.clamp(0.0, times[n - 1]);
@@ -106,6 +116,7 @@ impl Piece {
                     theta: profile.theta[i] + v * tau + 0.5 * u * tau * tau,
                     theta_dot: v + u * tau,
                     theta_ddot: u,
+                    theta_dddot: 0.0,
                 }
             }
         }
@@ -135,11 +146,7 @@ impl Timeline {
             }
             start += d;
         }
-        PathState {
-            theta: 0.0,
-            theta_dot: 0.0,
-            theta_ddot: 0.0,
-        }
+        PathState::default()
     }
 }
 
@@ -152,12 +159,13 @@ mod tests {
         let a = PathState {
             theta: -1.0,
             theta_dot: 0.0,
-            theta_ddot: 0.0,
+            ..PathState::default()
         };
         let b = PathState {
             theta: 0.5,
             theta_dot: 0.8,
             theta_ddot: -0.3,
+            ..PathState::default()
         };
         let q = Quintic::new(a, b, 2.5);
         let s = q.eval(0.0);

@@ -1,6 +1,10 @@
 //! The planner's output: the motion sampled at a fixed period (t, θ, θ̇, θ̈,
-//! q, q̇, q̈, tip position), and the validation pass that reports every limit
-//! violation with its time and joint.
+//! q, q̇, q̈, q⃛, tip position), and the validation pass that reports every
+//! limit violation with its time and joint.
+//!
+//! Joint jerk is q⃛ = Φ'θ⃛ + 3Φ''θ̇θ̈ + Φ'''θ̇³; Φ''' is the central
+//! difference of Φ'' over ±[`THIRD_DERIVATIVE_STEP`] in θ (truncation error
+//! ~h²·Φ⁽⁵⁾ ≈ 1e-8, rounding of the Φ'' difference ~1e-10/h ≈ 1e-6).
 
 use serde::Serialize;
 
@@ -32,6 +36,8 @@ pub struct Trajectory {
     pub qd: Vec<JointVector>,
     /// Joint accelerations [rad/s², m/s²].
     pub qdd: Vec<JointVector>,
+    /// Joint jerks [rad/s³, m/s³].
+    pub qddd: Vec<JointVector>,
     /// Boom-tip position [m].
     pub tip: Vec<[f64; 3]>,
 }
@@ -46,6 +52,8 @@ pub enum Quantity {
     Velocity,
     /// q̈.
     Acceleration,
+    /// q⃛.
+    Jerk,
 }
 
 /// One sample where a joint exceeds a limit.
@@ -69,6 +77,7 @@ impl std::fmt::Display for Violation {
             Quantity::Position => ("position", ""),
             Quantity::Velocity => ("velocity", "/s"),
             Quantity::Acceleration => ("acceleration", "/s²"),
+            Quantity::Jerk => ("jerk", "/s³"),
         };
         let bound = if self.value < self.limit {
             Bound::Min
@@ -81,6 +90,18 @@ impl std::fmt::Display for Violation {
             self.t, JOINT_NAMES[self.joint], self.value, JOINT_UNITS[self.joint], self.limit
         )
     }
+}
+
+/// Step in θ of the central difference that gives Φ''' (θ in rad or m).
+pub const THIRD_DERIVATIVE_STEP: f64 = 1e-4;
+
+/// Which derivative limits a validation checks beyond position and velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Checked {
+    /// |q̈| ≤ qdd_max.
+    pub acceleration: bool,
+    /// |q⃛| ≤ qddd_max.
+    pub jerk: bool,
 }
 
 impl Trajectory {
@@ -102,6 +123,7 @@ impl Trajectory {
             q: Vec::with_capacity(count),
             qd: Vec::with_capacity(count),
             qdd: Vec::with_capacity(count),
+            qddd: Vec::with_capacity(count),
             tip: Vec::with_capacity(count),
         };
         let mut near: Option<JointVector> = None;
@@ -115,9 +137,22 @@ impl Trajectory {
                     source,
                 })?;
             near = Some(jp.q);
-            let qd = std::array::from_fn(|j| jp.dq[j] * s.theta_dot);
-            let qdd = std::array::from_fn(|j| {
-                jp.dq[j] * s.theta_ddot + jp.ddq[j] * s.theta_dot * s.theta_dot
+            let h = THIRD_DERIVATIVE_STEP;
+            let side = |sign: f64| {
+                joint_path
+                    .eval(s.theta + sign * h, Some(&jp.q), true)
+                    .map_err(|source| PlanError::Infeasible {
+                        theta: s.theta + sign * h,
+                        source,
+                    })
+            };
+            let (below, above) = (side(-1.0)?, side(1.0)?);
+            let (v, a, jerk) = (s.theta_dot, s.theta_ddot, s.theta_dddot);
+            let qd = std::array::from_fn(|j| jp.dq[j] * v);
+            let qdd = std::array::from_fn(|j| jp.dq[j] * a + jp.ddq[j] * v * v);
+            let qddd = std::array::from_fn(|j| {
+                let dddq = (above.ddq[j] - below.ddq[j]) / (2.0 * h);
+                jp.dq[j] * jerk + 3.0 * jp.ddq[j] * v * a + dddq * v * v * v
             });
             let tip = joint_path.crane.forward(&jp.q);
             tr.t.push(t);
@@ -127,6 +162,7 @@ impl Trajectory {
             tr.q.push(jp.q);
             tr.qd.push(qd);
             tr.qdd.push(qdd);
+            tr.qddd.push(qddd);
             tr.tip.push([tip.x, tip.y, tip.z]);
         }
         Ok(tr)
@@ -138,9 +174,9 @@ impl Trajectory {
     }
 
     /// Every sample and joint outside the position and velocity limits, and
-    /// the acceleration limits when `acceleration_limits`. Relative tolerance
-    /// 1e-6 (rounding only).
-    pub fn validate(&self, limits: &JointLimits, acceleration_limits: bool) -> Vec<Violation> {
+    /// the acceleration and jerk limits that `checked` asks for. Relative
+    /// tolerance 1e-6 (rounding only).
+    pub fn validate(&self, limits: &JointLimits, checked: Checked) -> Vec<Violation> {
         let mut out = Vec::new();
         let tol = 1e-6;
         for k in 0..self.t.len() {
@@ -176,12 +212,20 @@ impl Trajectory {
                     limits.qd_min[j],
                     limits.qd_max[j],
                 );
-                if acceleration_limits {
+                if checked.acceleration {
                     check(
                         Quantity::Acceleration,
                         self.qdd[k][j],
                         -limits.qdd_max[j],
                         limits.qdd_max[j],
+                    );
+                }
+                if checked.jerk {
+                    check(
+                        Quantity::Jerk,
+                        self.qddd[k][j],
+                        -limits.qddd_max[j],
+                        limits.qddd_max[j],
                     );
                 }
             }

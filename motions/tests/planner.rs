@@ -97,16 +97,19 @@ fn planning_is_deterministic() {
 #[test]
 fn toppra_motion_rides_a_limit_almost_always() {
     for name in ["circle", "parabola", "pile-to-bunk"] {
-        let p = plan(&spec(name)).unwrap();
+        let mut s = spec(name);
+        s.profile.method = ProfileMethod::Toppra;
+        let p = plan(&s).unwrap();
         let l = &p.spec.crane.limits;
+        let fv = p.spec.profile.velocity_fraction;
         let tr = &p.trajectory;
         let active = (1..tr.t.len() - 1)
             .filter(|&k| {
                 (0..4).any(|j| {
                     let v = if tr.qd[k][j] > 0.0 {
-                        tr.qd[k][j] / l.qd_max[j]
+                        tr.qd[k][j] / (fv * l.qd_max[j])
                     } else {
-                        tr.qd[k][j] / l.qd_min[j]
+                        tr.qd[k][j] / (fv * l.qd_min[j])
                     };
                     let a = tr.qdd[k][j].abs() / l.qdd_max[j];
                     v.max(a) > 0.95
@@ -192,6 +195,7 @@ fn middle_revolution_rides_the_cyclic_profile() {
 fn motion_without_rest_starts_at_speed() {
     let mut s = spec("circle");
     s.motion.start_from_rest = false;
+    s.profile.method = ProfileMethod::Toppra;
     let p = plan(&s).unwrap();
     assert!(
         p.trajectory.theta_dot[0] > 0.5,
@@ -244,4 +248,49 @@ fn fixed_coefficients_skip_the_optimizer() {
     let p = plan(&s).unwrap();
     assert!(p.optimization.is_none());
     check_plan(&p);
+}
+
+/// The product specs plan jerk-limited motions: q̈ starts and ends at 0 and
+/// is continuous (its change over one sample bounded by the jerk limit),
+/// the jerk taken by finite differences of the sampled q̈ stays within
+/// qddd_max, velocities within the velocity fraction, positions outside the
+/// margin, and the motion is no faster than the acceleration-limited
+/// time-optimal one at the same limits (which it cannot beat).
+#[test]
+fn product_specs_are_jerk_limited() {
+    for name in ["circle", "parabola", "pile-to-bunk"] {
+        let p = plan(&spec(name)).unwrap();
+        assert_eq!(p.spec.profile.method, ProfileMethod::JerkLimited, "{name}");
+        let l = &p.spec.crane.limits;
+        let tr = &p.trajectory;
+        let last = tr.t.len() - 1;
+        let fv = p.spec.profile.velocity_fraction;
+        let margin = p.spec.optimizer.limit_margin;
+        for j in 0..4 {
+            assert!(tr.qdd[0][j].abs() < 1e-9, "{name}: q̈{j} at start {}", tr.qdd[0][j]);
+            assert!(tr.qdd[last][j].abs() < 1e-9, "{name}: q̈{j} at end {}", tr.qdd[last][j]);
+            for k in 0..last {
+                let fd = (tr.qdd[k + 1][j] - tr.qdd[k][j]) / tr.dt;
+                assert!(
+                    fd.abs() <= l.qddd_max[j] * (1.0 + 1e-6),
+                    "{name}: joint {j} jerk {fd} at t = {} over {}",
+                    tr.t[k],
+                    l.qddd_max[j]
+                );
+            }
+            for k in 0..=last {
+                assert!(tr.qd[k][j] <= fv * l.qd_max[j] * (1.0 + 1e-9));
+                assert!(tr.qd[k][j] >= fv * l.qd_min[j] * (1.0 + 1e-9));
+                assert!(tr.qdd[k][j].abs() <= l.qdd_max[j] * (1.0 + 1e-9));
+                let range = l.q_max[j] - l.q_min[j];
+                // the optimizer enforces the margin on its grid; between its
+                // points the path may come 0.1% of the range closer
+                let kept = (tr.q[k][j] - l.q_min[j]).min(l.q_max[j] - tr.q[k][j]) / range;
+                assert!(kept >= margin - 1e-3, "{name}: joint {j} {kept} from a limit");
+            }
+        }
+        let report = p.jerk.expect("jerk report");
+        assert!(report.duration_s >= report.toppra_duration_s, "{name}");
+        assert!((report.duration_s - (tr.duration() - tr.dt)).abs() <= tr.dt + 1e-9);
+    }
 }
