@@ -87,16 +87,22 @@ impl JointPath<'_> {
         Ok(out)
     }
 
-    /// For the optimizer: the first-order samples when every θ of the grid
-    /// is inside the limits shrunk by `margin` (a fraction of each joint's
-    /// range), otherwise the total amount by which the grid violates them
-    /// (unreachable points count 1 plus the reach gap, singular points 1).
-    pub fn penalized_samples(&self, thetas: &[f64], margin: f64) -> Result<Vec<JointPoint>, f64> {
+    /// For the optimizer: the samples (second order if asked) when every θ
+    /// of the grid is inside the limits shrunk by `margin` (a fraction of
+    /// each joint's range), otherwise the total amount by which the grid
+    /// violates them (unreachable points count 1 plus the reach gap,
+    /// singular points 1).
+    pub fn penalized_samples(
+        &self,
+        thetas: &[f64],
+        margin: f64,
+        second_order: bool,
+    ) -> Result<Vec<JointPoint>, f64> {
         let mut out: Vec<JointPoint> = Vec::with_capacity(thetas.len());
         let mut excess = 0.0;
         for &theta in thetas {
             let near = out.last().map(|p| p.q);
-            match self.eval(theta, near.as_ref(), false) {
+            match self.eval(theta, near.as_ref(), second_order) {
                 Ok(point) => {
                     excess += self.crane.limits.position_excess(&point.q, margin);
                     out.push(point);

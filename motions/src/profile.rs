@@ -420,6 +420,91 @@ pub fn time_optimal_profile(
     })
 }
 
+/// Acceleration-limited traversal time by phase-plane integration: a
+/// forward pass at the largest admissible θ̈ and a backward pass at the
+/// smallest, each bound taken at the segment's first point (explicit
+/// scheme, first order in the grid step), under the velocity limit curve.
+/// Cheap (O(points · joints), no LP), so the telescope optimizer can call it
+/// thousands of times; it tracks [`time_optimal_profile`] on the same grid
+/// to within the step's first-order error (tested below).
+///
+/// `periodic`: the time of the middle revolution of three with free ends,
+/// i.e. the cyclic time; else rest to rest over `points`.
+pub fn integrated_time(
+    points: &[JointPoint],
+    limits: &JointLimits,
+    velocity_fraction: f64,
+    acceleration_fraction: f64,
+    periodic: bool,
+) -> f64 {
+    let unrolled: Vec<JointPoint>;
+    let grid: &[JointPoint] = if periodic {
+        let per_rev = points.len() - 1;
+        let span = points[per_rev].theta - points[0].theta;
+        unrolled = (0..3 * per_rev + 1)
+            .map(|k| JointPoint {
+                theta: points[k % per_rev].theta + span * (k / per_rev) as f64,
+                ..points[k % per_rev]
+            })
+            .collect();
+        &unrolled
+    } else {
+        points
+    };
+    let n = grid.len();
+    let mut xv = squared_speed_limits(grid, limits, velocity_fraction);
+    let amax: [f64; JOINTS] =
+        std::array::from_fn(|j| acceleration_fraction * limits.qdd_max[j]);
+    // θ̈ range at x: every joint's |φ'·u + φ''·x| ≤ a_max
+    let bounds = |p: &JointPoint, x: f64| -> (f64, f64) {
+        let (mut lo, mut hi) = (-MAX_PATH_ACCELERATION, MAX_PATH_ACCELERATION);
+        for j in 0..JOINTS {
+            let (a, b) = (p.dq[j], p.ddq[j]);
+            if a.abs() > 1e-12 {
+                let (u1, u2) = ((-amax[j] - b * x) / a, (amax[j] - b * x) / a);
+                lo = lo.max(u1.min(u2));
+                hi = hi.min(u1.max(u2));
+            }
+        }
+        (lo, hi)
+    };
+    // where φ'_j ≈ 0 the acceleration limit caps the speed: |φ''·x| ≤ a_max
+    for (p, cap) in grid.iter().zip(xv.iter_mut()) {
+        for j in 0..JOINTS {
+            if p.dq[j].abs() <= 1e-12 && p.ddq[j].abs() > 1e-12 {
+                *cap = cap.min(amax[j] / p.ddq[j].abs());
+            }
+        }
+    }
+    let mut x = xv.clone();
+    if !periodic {
+        x[0] = 0.0;
+        x[n - 1] = 0.0;
+    }
+    for i in 0..n - 1 {
+        let delta = grid[i + 1].theta - grid[i].theta;
+        let (_, hi) = bounds(&grid[i], x[i]);
+        x[i + 1] = x[i + 1].min((x[i] + 2.0 * delta * hi).max(0.0));
+    }
+    for i in (0..n - 1).rev() {
+        let delta = grid[i + 1].theta - grid[i].theta;
+        let (lo, _) = bounds(&grid[i + 1], x[i + 1]);
+        x[i] = x[i].min((x[i + 1] - 2.0 * delta * lo).max(0.0));
+    }
+    let range = if periodic {
+        let per_rev = points.len() - 1;
+        per_rev..2 * per_rev
+    } else {
+        0..n - 1
+    };
+    range
+        .map(|i| {
+            let v = x[i].sqrt() + x[i + 1].sqrt();
+            2.0 * (grid[i + 1].theta - grid[i].theta) / v.max(1e-12)
+        })
+        .sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -461,6 +546,67 @@ mod tests {
         assert_eq!(profile.x[n - 1], 0.0);
         let peak = profile.x.iter().copied().fold(0.0, f64::max).sqrt();
         assert!((peak - v).abs() < 1e-9);
+    }
+
+    /// The integrated time tracks TOPP-RA on the same grid: the product
+    /// circle (cyclic) and a rest-to-rest pass of it.
+    #[test]
+    fn integrated_time_tracks_toppra() {
+        use crate::joint_path::JointPath;
+        use crate::path::{CartesianPath, Circle};
+        use crate::telescope::TelescopeProfile;
+        let crane = crate::crane::Crane::umea_lab();
+        let path = CartesianPath::Circle(Circle {
+            radius: 0.7,
+            center_x: 3.0,
+            center_z: 2.5,
+        });
+        let telescope = TelescopeProfile::Fourier {
+            mean: 1.02,
+            cos: vec![0.47, -0.018],
+            sin: vec![-0.17, 0.03],
+        };
+        let jp = JointPath {
+            crane: &crane,
+            path: &path,
+            telescope: &telescope,
+        };
+        let n = 600;
+        let thetas: Vec<f64> = (0..n)
+            .map(|i| -std::f64::consts::PI + 2.0 * std::f64::consts::PI * i as f64 / (n - 1) as f64)
+            .collect();
+        let points = jp.sample(&thetas, true).unwrap();
+        let settings = |start, end| ToppraSettings {
+            acceleration_limits: true,
+            velocity_fraction: 0.9,
+            acceleration_fraction: 0.99,
+            start,
+            end,
+        };
+        let rest = time_optimal_profile(&points, &crane.limits, settings(Boundary::Rest, Boundary::Rest))
+            .unwrap();
+        let exact = *rest.times().unwrap().last().unwrap();
+        let fast = integrated_time(&points, &crane.limits, 0.9, 0.99, false);
+        assert!((fast / exact - 1.0).abs() < 0.01, "rest to rest {fast} vs {exact}");
+        let mut three = Vec::new();
+        for r in 0..3 {
+            for p in &points[..n - 1] {
+                three.push(JointPoint {
+                    theta: p.theta + 2.0 * std::f64::consts::PI * r as f64,
+                    ..*p
+                });
+            }
+        }
+        three.push(JointPoint {
+            theta: points[n - 1].theta + 4.0 * std::f64::consts::PI,
+            ..points[n - 1]
+        });
+        let free = time_optimal_profile(&three, &crane.limits, settings(Boundary::Free, Boundary::Free))
+            .unwrap();
+        let t = free.times().unwrap();
+        let exact = t[2 * (n - 1)] - t[n - 1];
+        let fast = integrated_time(&points, &crane.limits, 0.9, 0.99, true);
+        assert!((fast / exact - 1.0).abs() < 0.01, "cyclic {fast} vs {exact}");
     }
 
     #[test]

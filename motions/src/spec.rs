@@ -413,6 +413,8 @@ impl MotionSpec {
                 max_evaluations: o.max_evaluations,
                 grid_points: o.grid_points,
                 limit_margin: margins.position,
+                velocity_fraction: margins.velocity_fraction,
+                acceleration_fraction: p.limit_fraction,
             },
             profile: ProfileSettings {
                 method: p.method,
