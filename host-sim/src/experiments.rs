@@ -70,7 +70,7 @@ pub struct Report {
 }
 
 impl Context {
-    fn spec(&self, name: &str) -> Result<MotionSpec, SimError> {
+    pub(crate) fn spec(&self, name: &str) -> Result<MotionSpec, SimError> {
         MotionSpec::from_file(&self.specs.join(format!("{name}.toml")))
             .map_err(|e| SimError::Plan(e.to_string()))
     }
@@ -603,6 +603,7 @@ pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
     let mc = monte_carlo(ctx, &ctx.table("parabola")?, &ctx.plan("parabola")?)?;
     let estimation = crate::estimation::report(ctx)?;
     let fleet = fleet(ctx)?;
+    let profiles = crate::profile_study::report(ctx)?;
     let mut md = String::from("# crane-sim demo: summary\n\n");
     let _ = writeln!(
         md,
@@ -611,7 +612,7 @@ pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
         ctx.lab.params.sensors.noise_pa / 1e3
     );
     let mut lines = Vec::new();
-    for r in [circle, parabola, mc, fleet, estimation] {
+    for r in [circle, parabola, profiles, mc, fleet, estimation] {
         md.push_str(&r.markdown);
         lines.extend(r.lines);
     }

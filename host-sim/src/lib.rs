@@ -28,6 +28,7 @@ pub mod mcap_log;
 pub mod params;
 pub mod plant;
 pub mod plots;
+pub mod profile_study;
 pub mod replay;
 pub mod rigid_body;
 pub mod scenario;

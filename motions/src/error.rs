@@ -186,7 +186,9 @@ pub enum PlanError {
     },
     /// The jerk-limited search found no window and limit fractions whose
     /// sampled motion stays within every limit.
-    #[error("no jerk-limited profile within the limits after {iterations} iterations of the search")]
+    #[error(
+        "no jerk-limited profile within the limits after {iterations} iterations of the search"
+    )]
     JerkInfeasible {
         /// Iterations spent.
         iterations: usize,

@@ -13,7 +13,7 @@ use crane_motions::optimize::Objective;
 use crane_motions::output::telescope_text;
 use crane_motions::plan::{plan, plan_with_telescope, telescope_for, Plan};
 use crane_motions::plot::write_phase_plane;
-use crane_motions::spec::MotionSpec;
+use crane_motions::spec::{MotionSpec, ProfileMethod};
 use crane_motions::telescope::TelescopeKind;
 
 #[derive(Parser)]
@@ -50,8 +50,8 @@ enum Command {
         /// Motion spec (TOML).
         spec: PathBuf,
     },
-    /// Cycle/traversal times of the best constant telescope and of the
-    /// spec's parameterization optimized for area and for time.
+    /// Per telescope order and objective (envelope time, product cycle
+    /// time): envelope time, velocity-only time and the planned cycle time.
     CompareObjectives {
         /// Motion spec (TOML).
         spec: PathBuf,
@@ -148,59 +148,95 @@ fn check(spec: &MotionSpec) -> Result<(), String> {
     }
 }
 
+/// Highest order `compare-objectives` tries per telescope kind (the spec
+/// format's limits: Fourier M ≤ 10, Bezier N ≤ 12).
+fn orders(kind: TelescopeKind) -> Vec<TelescopeKind> {
+    match kind {
+        TelescopeKind::Constant => vec![TelescopeKind::Constant],
+        TelescopeKind::Fourier { .. } => (1..=10)
+            .map(|order| TelescopeKind::Fourier { order })
+            .collect(),
+        TelescopeKind::Bezier { .. } => (1..=12)
+            .map(|order| TelescopeKind::Bezier { order })
+            .collect(),
+    }
+}
+
+/// One row per telescope order and objective: envelope time (∫dθ/envelope,
+/// all of Table II), the velocity-only time at the spec's velocity fraction
+/// (the envelope time ÷ the fraction: with unlimited acceleration the
+/// profile rides the scaled envelope), and the cycle time (periodic) or
+/// duration (open) of the motion the spec's profile method plans. A row
+/// whose plan fails says why; the command fails only when every row does.
 fn compare(spec: &MotionSpec) -> Result<(), String> {
-    let variants: [(&str, TelescopeKind, Objective); 3] = [
-        (
-            "best constant telescope",
-            TelescopeKind::Constant,
-            Objective::Time,
-        ),
-        ("area objective (paper)", spec.telescope, Objective::Area),
-        ("time objective", spec.telescope, Objective::Time),
-    ];
     let periodic = spec.path.is_periodic();
+    let method = match spec.profile.method {
+        ProfileMethod::Paper => "paper",
+        ProfileMethod::Toppra => "toppra",
+        ProfileMethod::JerkLimited => "jerk-limited",
+    };
     println!(
-        "{}: {} profile, velocity{} limits",
+        "{}: {method} profile, velocity fraction {}, position margin {}, {}",
         spec.origin,
-        if spec.profile.method == crane_motions::spec::ProfileMethod::Paper {
-            "paper"
-        } else {
-            "toppra"
-        },
+        spec.profile.velocity_fraction,
+        spec.optimizer.limit_margin,
         if spec.profile.acceleration_limits {
-            " and acceleration"
+            "acceleration limits"
         } else {
-            ""
+            "velocity limits only"
         }
     );
+    let what = if periodic { "cycle time" } else { "duration" };
     println!(
-        "| variant | telescope | envelope area | ∫dθ/envelope [s] | {} [s] |",
-        if periodic { "cycle time" } else { "duration" }
+        "| telescope | objective | ∫dθ/envelope [s] | velocity-only at {:.0}% [s] | planned {what} [s] |",
+        100.0 * spec.profile.velocity_fraction
     );
     println!("|---|---|---|---|---|");
-    for (label, kind, objective) in variants {
+    let mut planned = 0;
+    let mut first_error = None;
+    let objectives = [Objective::Time, Objective::Cycle];
+    let mut variants = vec![(TelescopeKind::Constant, Objective::Time)];
+    for kind in orders(spec.telescope) {
+        if kind != TelescopeKind::Constant {
+            variants.extend(objectives.iter().map(|o| (kind, *o)));
+        }
+    }
+    for (kind, objective) in variants {
         let mut s = spec.clone();
         s.telescope = kind;
         s.telescope_coefficients = None;
         s.optimizer.objective = objective;
-        let (telescope, opt) =
-            telescope_for(&s).map_err(|e| format!("{}: {label}: {e}", s.origin))?;
-        let plan = plan_with_telescope(&s, telescope, opt)
-            .map_err(|e| format!("{}: {label}: {e}", s.origin))?;
-        let time = if periodic {
-            plan.cycle_time_s.unwrap_or(f64::NAN)
-        } else {
-            plan.trajectory.duration()
+        let label = match kind {
+            TelescopeKind::Constant => "constant".to_string(),
+            TelescopeKind::Fourier { order } => format!("Fourier M = {order}"),
+            TelescopeKind::Bezier { order } => format!("Bezier N = {order}"),
         };
-        println!(
-            "| {label} | {} | {:.4} | {:.3} | {:.3} |",
-            telescope_text(&plan.telescope),
-            plan.envelope_area,
-            plan.envelope_time_s,
-            time
-        );
+        let result = telescope_for(&s).and_then(|(t, o)| plan_with_telescope(&s, t, o));
+        match result {
+            Ok(plan) => {
+                planned += 1;
+                let time = if periodic {
+                    plan.cycle_time_s.unwrap_or(f64::NAN)
+                } else {
+                    plan.trajectory.duration()
+                };
+                println!(
+                    "| {label} | {objective:?} | {:.3} | {:.3} | {:.3} |",
+                    plan.envelope_time_s,
+                    plan.envelope_time_s / spec.profile.velocity_fraction,
+                    time
+                );
+            }
+            Err(e) => {
+                println!("| {label} | {objective:?} | infeasible: {e} | | |");
+                first_error.get_or_insert(format!("{}: {label}: {e}", s.origin));
+            }
+        }
     }
-    Ok(())
+    match (planned, first_error) {
+        (0, Some(e)) => Err(e),
+        _ => Ok(()),
+    }
 }
 
 fn main() -> ExitCode {

@@ -221,7 +221,10 @@ pub fn optimize_telescope(
         let best = results
             .best
             .ok_or_else(|| PlanError::Optimizer("CMA-ES returned no candidate".into()))?;
-        best.point.iter().map(|u| u.clamp(0.0, 1.0)).collect::<Vec<_>>()
+        best.point
+            .iter()
+            .map(|u| u.clamp(0.0, 1.0))
+            .collect::<Vec<_>>()
     };
     problem.cap.set(settings.max_evaluations);
     if settings.objective == Objective::Cycle {
@@ -296,7 +299,9 @@ fn refine(problem: &Problem<'_>, start: Vec<f64>) -> Result<Vec<f64>, PlanError>
 
 /// Dense scan of [0, 1] then golden-section refinement around the best.
 fn scan_one_dimension(problem: &Problem<'_>, objective: Objective, budget: usize) -> Vec<f64> {
-    let scan = (budget / 2).clamp(16, 2000).min(budget.saturating_sub(84).max(8));
+    let scan = (budget / 2)
+        .clamp(16, 2000)
+        .min(budget.saturating_sub(84).max(8));
     let mut best = (0.0, f64::INFINITY);
     for i in 0..=scan {
         let u = i as f64 / scan as f64;

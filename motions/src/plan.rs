@@ -17,10 +17,10 @@ use crate::error::PlanError;
 use crate::joint_path::{JointPath, JointPoint};
 use crate::optimize::{optimize_telescope, OptimizedTelescope};
 use crate::profile::{paper_profile, time_optimal_profile, Boundary, PhaseProfile, ToppraSettings};
+use crate::shaper::{jerk_limited_timeline, JerkReport, JerkSettings};
 use crate::spec::{MotionSpec, ProfileMethod};
 use crate::telescope::TelescopeProfile;
 use crate::timeline::{PathState, Piece, Quintic, Timeline};
-use crate::shaper::{jerk_limited_timeline, JerkReport, JerkSettings};
 use crate::trajectory::{Checked, Trajectory, Violation};
 
 /// How a Section-V transition was fitted.
@@ -186,7 +186,10 @@ pub fn plan_with_telescope(
                 },
             )?;
             let cruise = if periodic {
-                cyclic(report.base_velocity_fraction, report.base_acceleration_fraction)?
+                cyclic(
+                    report.base_velocity_fraction,
+                    report.base_acceleration_fraction,
+                )?
             } else {
                 match &timeline.pieces[..] {
                     [Piece::Shaped(s)] => s.profile.clone(),

@@ -294,7 +294,8 @@ fn segment_rows(
     if settings.acceleration_limits {
         let delta = points.get(i + 1).map(|p| p.theta - points[i].theta);
         for j in 0..JOINTS {
-            let amax = (1.0 - INTERPOLATION_GUARD) * settings.acceleration_fraction * limits.qdd_max[j];
+            let amax =
+                (1.0 - INTERPOLATION_GUARD) * settings.acceleration_fraction * limits.qdd_max[j];
             // q̈_j = φ'_j·u + φ''_j·x at θ_i …
             let (a, b) = (points[i].dq[j], points[i].ddq[j]);
             let mut pairs = vec![(b, a)];
@@ -453,8 +454,7 @@ pub fn integrated_time(
     };
     let n = grid.len();
     let mut xv = squared_speed_limits(grid, limits, velocity_fraction);
-    let amax: [f64; JOINTS] =
-        std::array::from_fn(|j| acceleration_fraction * limits.qdd_max[j]);
+    let amax: [f64; JOINTS] = std::array::from_fn(|j| acceleration_fraction * limits.qdd_max[j]);
     // θ̈ range at x: every joint's |φ'·u + φ''·x| ≤ a_max
     let bounds = |p: &JointPoint, x: f64| -> (f64, f64) {
         let (mut lo, mut hi) = (-MAX_PATH_ACCELERATION, MAX_PATH_ACCELERATION);
@@ -538,7 +538,10 @@ mod tests {
         )
         .unwrap();
         let (v, a) = (limits.qd_max[1], limits.qdd_max[1]);
-        let (v, a) = (v * (1.0 - INTERPOLATION_GUARD), a * (1.0 - INTERPOLATION_GUARD));
+        let (v, a) = (
+            v * (1.0 - INTERPOLATION_GUARD),
+            a * (1.0 - INTERPOLATION_GUARD),
+        );
         let expected = length / v + v / a;
         let t = *profile.times().unwrap().last().unwrap();
         assert!((t - expected).abs() < 1e-3, "{t} vs {expected}");
@@ -583,11 +586,18 @@ mod tests {
             start,
             end,
         };
-        let rest = time_optimal_profile(&points, &crane.limits, settings(Boundary::Rest, Boundary::Rest))
-            .unwrap();
+        let rest = time_optimal_profile(
+            &points,
+            &crane.limits,
+            settings(Boundary::Rest, Boundary::Rest),
+        )
+        .unwrap();
         let exact = *rest.times().unwrap().last().unwrap();
         let fast = integrated_time(&points, &crane.limits, 0.9, 0.99, false);
-        assert!((fast / exact - 1.0).abs() < 0.01, "rest to rest {fast} vs {exact}");
+        assert!(
+            (fast / exact - 1.0).abs() < 0.01,
+            "rest to rest {fast} vs {exact}"
+        );
         let mut three = Vec::new();
         for r in 0..3 {
             for p in &points[..n - 1] {
@@ -601,12 +611,19 @@ mod tests {
             theta: points[n - 1].theta + 4.0 * std::f64::consts::PI,
             ..points[n - 1]
         });
-        let free = time_optimal_profile(&three, &crane.limits, settings(Boundary::Free, Boundary::Free))
-            .unwrap();
+        let free = time_optimal_profile(
+            &three,
+            &crane.limits,
+            settings(Boundary::Free, Boundary::Free),
+        )
+        .unwrap();
         let t = free.times().unwrap();
         let exact = t[2 * (n - 1)] - t[n - 1];
         let fast = integrated_time(&points, &crane.limits, 0.9, 0.99, true);
-        assert!((fast / exact - 1.0).abs() < 0.01, "cyclic {fast} vs {exact}");
+        assert!(
+            (fast / exact - 1.0).abs() < 0.01,
+            "cyclic {fast} vs {exact}"
+        );
     }
 
     #[test]

@@ -195,7 +195,11 @@ pub struct LimitUse {
 }
 
 /// How much of each limit `trajectory` uses.
-pub fn limit_use(trajectory: &Trajectory, limits: &JointLimits, settings: &JerkSettings) -> LimitUse {
+pub fn limit_use(
+    trajectory: &Trajectory,
+    limits: &JointLimits,
+    settings: &JerkSettings,
+) -> LimitUse {
     let mut use_ = LimitUse {
         velocity: 0.0,
         acceleration: 0.0,
@@ -353,7 +357,10 @@ mod tests {
         let shaped = ShapedProfile::new(profile, times, window);
         assert!((shaped.duration() - 2.25).abs() < 1e-9);
         let start = shaped.eval(0.0);
-        assert_eq!((start.theta, start.theta_dot, start.theta_ddot), (0.0, 0.0, 0.0));
+        assert_eq!(
+            (start.theta, start.theta_dot, start.theta_ddot),
+            (0.0, 0.0, 0.0)
+        );
         // during the ramp θ̈ = t/T, jerk 1/T
         let s = shaped.eval(0.1);
         assert!((s.theta_ddot - 0.1 / window).abs() < 1e-9, "{s:?}");

@@ -305,7 +305,10 @@ impl MotionSpec {
             return Err(invalid(
                 origin,
                 "optimization.max_evaluations",
-                format!("must be in 10..={MAX_EVALUATIONS}, got {}", o.max_evaluations),
+                format!(
+                    "must be in 10..={MAX_EVALUATIONS}, got {}",
+                    o.max_evaluations
+                ),
             ));
         }
         if !(16..=100_000).contains(&o.grid_points) {
@@ -317,7 +320,11 @@ impl MotionSpec {
         }
         let margins = &file.margins;
         finite(origin, "margins.position", &[margins.position])?;
-        finite(origin, "margins.velocity_fraction", &[margins.velocity_fraction])?;
+        finite(
+            origin,
+            "margins.velocity_fraction",
+            &[margins.velocity_fraction],
+        )?;
         if !(0.0..0.25).contains(&margins.position) {
             return Err(invalid(
                 origin,
@@ -414,7 +421,12 @@ impl MotionSpec {
                 grid_points: o.grid_points,
                 limit_margin: margins.position,
                 velocity_fraction: margins.velocity_fraction,
-                acceleration_fraction: p.limit_fraction,
+                // velocity only: the cycle objective leaves θ̈ unbounded too
+                acceleration_fraction: if p.acceleration_limits {
+                    p.limit_fraction
+                } else {
+                    f64::INFINITY
+                },
             },
             profile: ProfileSettings {
                 method: p.method,

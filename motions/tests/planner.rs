@@ -267,8 +267,16 @@ fn product_specs_are_jerk_limited() {
         let fv = p.spec.profile.velocity_fraction;
         let margin = p.spec.optimizer.limit_margin;
         for j in 0..4 {
-            assert!(tr.qdd[0][j].abs() < 1e-9, "{name}: q̈{j} at start {}", tr.qdd[0][j]);
-            assert!(tr.qdd[last][j].abs() < 1e-9, "{name}: q̈{j} at end {}", tr.qdd[last][j]);
+            assert!(
+                tr.qdd[0][j].abs() < 1e-9,
+                "{name}: q̈{j} at start {}",
+                tr.qdd[0][j]
+            );
+            assert!(
+                tr.qdd[last][j].abs() < 1e-9,
+                "{name}: q̈{j} at end {}",
+                tr.qdd[last][j]
+            );
             for k in 0..last {
                 let fd = (tr.qdd[k + 1][j] - tr.qdd[k][j]) / tr.dt;
                 assert!(
@@ -286,7 +294,10 @@ fn product_specs_are_jerk_limited() {
                 // the optimizer enforces the margin on its grid; between its
                 // points the path may come 0.1% of the range closer
                 let kept = (tr.q[k][j] - l.q_min[j]).min(l.q_max[j] - tr.q[k][j]) / range;
-                assert!(kept >= margin - 1e-3, "{name}: joint {j} {kept} from a limit");
+                assert!(
+                    kept >= margin - 1e-3,
+                    "{name}: joint {j} {kept} from a limit"
+                );
             }
         }
         let report = p.jerk.expect("jerk report");
