@@ -193,6 +193,16 @@ pub enum PlanError {
         /// Iterations spent.
         iterations: usize,
     },
+    /// The motion would need more trajectory samples than are kept.
+    #[error("the motion lasts {duration_s:.3} s: at {period_s} s per sample that is more than {max} samples")]
+    TooManySamples {
+        /// Motion duration [s].
+        duration_s: f64,
+        /// Sample period [s].
+        period_s: f64,
+        /// The most samples kept.
+        max: usize,
+    },
     /// The optimizer could not be configured (a bug in the options).
     #[error("optimizer setup failed: {0}")]
     Optimizer(String),

@@ -95,6 +95,20 @@ impl Default for OptimizationSpec {
 /// seconds.
 pub const MAX_EVALUATIONS: usize = 50_000;
 
+/// Shortest `motion.sample_period_s` [s]: 0.1 ms, ten times faster than
+/// the board's fastest control period (1 kHz); below it a table only grows.
+pub const MIN_SAMPLE_PERIOD_S: f64 = 1e-4;
+
+/// Most θ grid points one motion is planned on (revolutions × grid
+/// points): the profile keeps ~0.6 kB per point (joint point, constraint
+/// rows), so this bounds planning memory at about 150 MB.
+pub const MAX_MOTION_GRID_POINTS: usize = 250_000;
+
+/// Smallest `path.radius_m` of a circle [m]: a 1 cm circle is already
+/// below what open-loop hydraulics position repeatably (the library's
+/// drift is ~10 mm); smaller ones are input mistakes.
+pub const MIN_CIRCLE_RADIUS_M: f64 = 0.01;
+
 /// Default `margins.position`: with 2% of each range (36 mrad on q2, 31 mm
 /// on q4) 10 of 20 held-out open-loop circle replays from ±0.02 starts
 /// reached an end stop, with 3.5% none did (`crane-sim demo`, estimation
@@ -259,6 +273,16 @@ fn invalid(origin: &str, field: &str, reason: String) -> SpecError {
     }
 }
 
+/// A number as a user wrote it: plain, or in exponent form when plain would
+/// be unreadable (1e-300 prints 300 zeros).
+fn number(v: f64) -> String {
+    if v != 0.0 && (v.abs() < 1e-3 || v.abs() >= 1e9) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 fn finite(origin: &str, field: &str, values: &[f64]) -> Result<(), SpecError> {
     match values.iter().find(|v| !v.is_finite()) {
         Some(v) => Err(invalid(origin, field, format!("must be finite, got {v}"))),
@@ -368,11 +392,14 @@ impl MotionSpec {
             "motion.transition_fraction",
             &[m.transition_fraction],
         )?;
-        if !(m.sample_period_s > 0.0 && m.sample_period_s <= 1.0) {
+        if !(MIN_SAMPLE_PERIOD_S..=1.0).contains(&m.sample_period_s) {
             return Err(invalid(
                 origin,
                 "motion.sample_period_s",
-                format!("must be in (0, 1] s, got {}", m.sample_period_s),
+                format!(
+                    "must be in [{MIN_SAMPLE_PERIOD_S}, 1] s, got {}",
+                    number(m.sample_period_s)
+                ),
             ));
         }
         if !(1..=1000).contains(&m.revolutions) {
@@ -380,6 +407,19 @@ impl MotionSpec {
                 origin,
                 "motion.revolutions",
                 format!("must be in 1..=1000, got {}", m.revolutions),
+            ));
+        }
+        let revolutions = if path.is_periodic() { m.revolutions } else { 1 };
+        if revolutions.saturating_mul(p.grid_points) > MAX_MOTION_GRID_POINTS {
+            return Err(invalid(
+                origin,
+                "profile.grid_points",
+                format!(
+                    "{} points per revolution × {revolutions} revolutions = {} grid points; at most \
+                     {MAX_MOTION_GRID_POINTS} are planned",
+                    p.grid_points,
+                    revolutions.saturating_mul(p.grid_points)
+                ),
             ));
         }
         if p.method == ProfileMethod::JerkLimited && !m.start_from_rest {
@@ -459,6 +499,16 @@ fn build_path(spec: &PathSpec, origin: &str) -> Result<CartesianPath, SpecError>
                     origin,
                     "path.radius_m",
                     format!("must be positive, got {radius_m}"),
+                ));
+            }
+            if *radius_m < MIN_CIRCLE_RADIUS_M {
+                return Err(invalid(
+                    origin,
+                    "path.radius_m",
+                    format!(
+                        "must be at least {MIN_CIRCLE_RADIUS_M} m, got {}",
+                        number(*radius_m)
+                    ),
                 ));
             }
             Ok(CartesianPath::Circle(Circle {
@@ -639,7 +689,27 @@ order = 2
 
     #[test]
     fn errors_name_file_field_and_reason() {
-        let cases: [(&str, &str, &str); 16] = [
+        let cases: [(&str, &str, &str); 20] = [
+            (
+                "order = 2\n",
+                "order = 2\n[motion]\nsample_period_s = 1e-9\n",
+                "s.toml: motion.sample_period_s: must be in [0.0001, 1] s, got 1e-9",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[motion]\nsample_period_s = 1e-300\n",
+                "s.toml: motion.sample_period_s: must be in [0.0001, 1] s, got 1e-300",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[motion]\nrevolutions = 1000\n[profile]\ngrid_points = 1000000\n",
+                "s.toml: profile.grid_points: 1000000 points per revolution × 1000 revolutions = 1000000000 grid points; at most 250000 are planned",
+            ),
+            (
+                "radius_m = 0.7",
+                "radius_m = 1e-300",
+                "s.toml: path.radius_m: must be at least 0.01 m, got 1e-300",
+            ),
             ("radius_m = 0.7", "radius_m = -0.7", "s.toml: path.radius_m: must be positive, got -0.7"),
             ("radius_m = 0.7", "radius_m = nan", "s.toml: path.radius_m: must be finite, got NaN"),
             ("order = 2", "order = 0", "s.toml: telescope.order: must be in 1..=10, got 0"),
@@ -653,7 +723,7 @@ order = 2
             (
                 "order = 2\n",
                 "order = 2\n[motion]\nsample_period_s = 0.0\n",
-                "s.toml: motion.sample_period_s: must be in (0, 1] s, got 0",
+                "s.toml: motion.sample_period_s: must be in [0.0001, 1] s, got 0",
             ),
             (
                 "order = 2\n",

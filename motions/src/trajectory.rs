@@ -92,6 +92,10 @@ impl std::fmt::Display for Violation {
     }
 }
 
+/// Most samples one trajectory holds (a 10 ms motion of 2.8 hours; ~100 B
+/// per sample, so 100 MB).
+pub const MAX_SAMPLES: usize = 1_000_000;
+
 /// Step in θ of the central difference that gives Φ''' (θ in rad or m).
 pub const THIRD_DERIVATIVE_STEP: f64 = 1e-4;
 
@@ -113,7 +117,23 @@ impl Trajectory {
         dt: f64,
     ) -> Result<Trajectory, PlanError> {
         let duration = timeline.duration();
-        let count = (duration / dt - 1e-9).ceil().max(0.0) as usize + 1;
+        // A motion that ends at rest holds there, so its last sample is the
+        // first at or after the end; one that ends at speed cannot be held,
+        // so it stops at the last sample within the motion.
+        let at_rest = timeline.eval(duration).theta_dot.abs() < 1e-12;
+        let steps = if at_rest {
+            (duration / dt - 1e-9).ceil()
+        } else {
+            (duration / dt + 1e-9).floor()
+        };
+        if !(steps.is_finite() && steps < MAX_SAMPLES as f64) {
+            return Err(PlanError::TooManySamples {
+                duration_s: duration,
+                period_s: dt,
+                max: MAX_SAMPLES,
+            });
+        }
+        let count = steps.max(0.0) as usize + 1;
         let mut tr = Trajectory {
             dt,
             t: Vec::with_capacity(count),

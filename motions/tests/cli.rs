@@ -346,7 +346,7 @@ fn unwritable_output_file() {
 }
 
 #[test]
-fn compare_objectives_prints_three_rows() {
+fn compare_objectives_prints_a_row_per_order_and_objective() {
     let dir = scratch("compare");
     let p = write_spec(&dir, "g.toml", GOOD);
     let out = run(&["compare-objectives", p.to_str().unwrap()]);
@@ -356,7 +356,21 @@ fn compare_objectives_prints_three_rows() {
         String::from_utf8_lossy(&out.stderr)
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(stdout.contains("| best constant telescope |"));
-    assert!(stdout.contains("| area objective (paper) |"));
-    assert!(stdout.contains("| time objective |"));
+    assert!(stdout.contains("| constant | Time |"), "{stdout}");
+    for order in 1..=10 {
+        for objective in ["Time", "Cycle"] {
+            let row = format!("| Fourier M = {order} | {objective} |");
+            assert!(stdout.contains(&row), "{row} missing:\n{stdout}");
+        }
+    }
+    // the first order plans (the default spec's neighbourhood): four numbers
+    let row = stdout
+        .lines()
+        .find(|l| l.starts_with("| Fourier M = 1 | Cycle |"))
+        .unwrap();
+    let numbers = row
+        .split('|')
+        .filter(|c| c.trim().parse::<f64>().is_ok())
+        .count();
+    assert_eq!(numbers, 3, "{row}");
 }

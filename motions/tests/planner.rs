@@ -305,3 +305,44 @@ fn product_specs_are_jerk_limited() {
         assert!((report.duration_s - (tr.duration() - tr.dt)).abs() <= tr.dt + 1e-9);
     }
 }
+
+/// Bad inputs of the planner issue: the whole of each limit (fraction 1)
+/// validates between grid points; the evaluation budget is a cap; a motion
+/// that ends at speed is not stamped past its end.
+#[test]
+fn full_limits_budget_cap_and_end_at_speed() {
+    let mut s = spec("circle");
+    s.profile.method = ProfileMethod::Toppra;
+    s.profile.limit_fraction = 1.0;
+    s.profile.velocity_fraction = 1.0;
+    let p = plan(&s).unwrap();
+    assert!(p.violations.is_empty(), "{:?}", p.violations.first());
+
+    for (objective, budget) in [
+        (Objective::Time, 200),
+        (Objective::Cycle, 200),
+        (Objective::Time, 37),
+    ] {
+        let mut s = spec("parabola");
+        s.optimizer.objective = objective;
+        s.optimizer.max_evaluations = budget;
+        let (_, opt) = telescope_for(&s).unwrap();
+        let spent = opt.unwrap().evaluations;
+        assert!(
+            spent <= budget,
+            "{objective:?}: {spent} evaluations for a budget of {budget}"
+        );
+    }
+
+    let mut s = spec("circle");
+    s.profile.method = ProfileMethod::Toppra;
+    s.motion.start_from_rest = false;
+    let p = plan(&s).unwrap();
+    let end = p.timeline.duration();
+    assert!(
+        p.trajectory.duration() <= end + 1e-9,
+        "{} after {end}",
+        p.trajectory.duration()
+    );
+    assert!(end - p.trajectory.duration() < p.trajectory.dt);
+}
