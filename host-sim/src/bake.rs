@@ -237,6 +237,7 @@ pub const BAKE_REVISION: u32 = 1;
 /// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
 /// bake's inputs, each in its parsed form (`Debug` text, so that comments
 /// and formatting of the files do not change it): [`BAKE_REVISION`], the
+/// planner's [`crane_motions::PLANNER_REVISION`], the
 /// spec with its crane file, the nominal plant file, the recording crane's
 /// plant file and the bake settings. Where the spec file lies is not an input (the same spec
 /// from another checkout gives the same table).
@@ -253,6 +254,7 @@ pub fn fingerprint(
     let mut h = Sha256::new();
     for part in [
         format!("bake revision {BAKE_REVISION}"),
+        format!("planner revision {}", crane_motions::PLANNER_REVISION),
         format!("{content:?}"),
         format!("{nominal:?}"),
         format!("{:?}", crane.params),

@@ -38,7 +38,8 @@ pub struct TrackedFigures {
 }
 
 /// RMS of `x` minus its centred moving average over `window` samples
-/// (shrunk at the ends).
+/// (shrunk symmetrically at the ends, so that a linear trend leaves no
+/// residual anywhere).
 pub fn ripple_rms(x: &[f64], window: usize) -> f64 {
     let n = x.len();
     if n == 0 {
@@ -51,7 +52,8 @@ pub fn ripple_rms(x: &[f64], window: usize) -> f64 {
     }
     let sum: f64 = (0..n)
         .map(|i| {
-            let (lo, hi) = (i.saturating_sub(half), (i + half + 1).min(n));
+            let h = half.min(i).min(n - 1 - i);
+            let (lo, hi) = (i - h, i + h + 1);
             let mean = (prefix[hi] - prefix[lo]) / (hi - lo) as f64;
             (x[i] - mean).powi(2)
         })

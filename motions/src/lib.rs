@@ -28,5 +28,12 @@ pub mod telescope;
 pub mod timeline;
 pub mod trajectory;
 
+/// Revision of the planning algorithms: bump it whenever a change to the
+/// planner (not to a spec or crane file) changes the trajectories it plans,
+/// so that a table's provenance fingerprint, which includes it, changes
+/// too. 1: TOPP-RA; 2: the jerk-limited profile, margins and the cycle
+/// objective.
+pub const PLANNER_REVISION: u32 = 2;
+
 /// Number of joints: slew, inner boom, outer boom, telescope.
 pub const JOINTS: usize = crane_core::JOINT_COUNT;

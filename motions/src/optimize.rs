@@ -92,8 +92,10 @@ const INFEASIBLE: f64 = 1e6;
 const EXHAUSTED: f64 = 1e12;
 
 /// Initial step of the cycle objective's local refinement, in the unit box
-/// (5% of each coefficient's range: the surrogate's optimum is close).
-const REFINE_STEP: f64 = 0.05;
+/// (20% of each coefficient's range). Measured on the circle with all of
+/// Table II: 0.05 gave 4.504 s (M = 2) / 4.558 s (M = 4) per revolution,
+/// 0.2 gave 4.498 / 4.484 s, 0.4 gave 4.499 / 4.537 s.
+const REFINE_STEP: f64 = 0.2;
 
 struct Problem<'a> {
     crane: &'a Crane,

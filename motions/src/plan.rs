@@ -176,7 +176,7 @@ pub fn plan_with_telescope(
     let mut jerk = None;
     let (cruise, timeline) = match spec.profile.method {
         ProfileMethod::JerkLimited => {
-            let (timeline, report) = jerk_limited_timeline(
+            let (shaped, report) = jerk_limited_timeline(
                 &motion_points,
                 &jp,
                 JerkSettings {
@@ -185,18 +185,25 @@ pub fn plan_with_telescope(
                     sample_period_s: spec.motion.sample_period_s,
                 },
             )?;
-            let cruise = if periodic {
-                cyclic(
-                    report.base_velocity_fraction,
-                    report.base_acceleration_fraction,
-                )?
-            } else {
-                match &timeline.pieces[..] {
-                    [Piece::Shaped(s)] => s.profile.clone(),
-                    _ => unreachable!("the jerk-limited timeline is one shaped piece"),
+            // the cruise: the base's middle revolution, whose period the
+            // shaped motion keeps; with fewer than three revolutions there
+            // is no cruising one, and the cyclic TOPP-RA profile stands in
+            let cruise = if periodic && revolutions >= 3 {
+                let per_rev = n - 1;
+                let middle = revolutions / 2;
+                PhaseProfile {
+                    theta: joint_grid.iter().map(|p| p.theta).collect(),
+                    x: shaped.profile.x[middle * per_rev..=(middle + 1) * per_rev].to_vec(),
                 }
+            } else if periodic {
+                cyclic(fv, fa)?
+            } else {
+                shaped.profile.clone()
             };
             jerk = Some(report);
+            let timeline = Timeline {
+                pieces: vec![Piece::Shaped(shaped)],
+            };
             (cruise, timeline)
         }
         ProfileMethod::Toppra => {

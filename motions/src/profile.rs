@@ -268,6 +268,7 @@ fn segment_rows(
     xv: &[f64],
     limits: &JointLimits,
     settings: &ToppraSettings,
+    acceleration_scale: f64,
 ) -> Vec<Row> {
     let mut rows = vec![
         Row {
@@ -294,8 +295,10 @@ fn segment_rows(
     if settings.acceleration_limits {
         let delta = points.get(i + 1).map(|p| p.theta - points[i].theta);
         for j in 0..JOINTS {
-            let amax =
-                (1.0 - INTERPOLATION_GUARD) * settings.acceleration_fraction * limits.qdd_max[j];
+            let amax = (1.0 - INTERPOLATION_GUARD)
+                * settings.acceleration_fraction
+                * acceleration_scale
+                * limits.qdd_max[j];
             // q̈_j = φ'_j·u + φ''_j·x at θ_i …
             let (a, b) = (points[i].dq[j], points[i].ddq[j]);
             let mut pairs = vec![(b, a)];
@@ -339,12 +342,34 @@ pub fn time_optimal_profile(
     limits: &JointLimits,
     settings: ToppraSettings,
 ) -> Result<PhaseProfile, PlanError> {
+    time_optimal_profile_scaled(points, limits, settings, None)
+}
+
+/// Per-grid-point scales (velocity, acceleration) on the limits of
+/// [`time_optimal_profile_scaled`], each in (0, 1].
+pub type PointScales = (Vec<f64>, Vec<f64>);
+
+/// [`time_optimal_profile`] with the velocity and acceleration limits at
+/// grid point i further scaled by `scales` (velocity, acceleration) there:
+/// how the jerk-limited search slows the base only where its shaped motion
+/// exceeded a limit.
+pub fn time_optimal_profile_scaled(
+    points: &[JointPoint],
+    limits: &JointLimits,
+    settings: ToppraSettings,
+    scales: Option<&PointScales>,
+) -> Result<PhaseProfile, PlanError> {
     let n = points.len();
-    let xv = squared_speed_limits(
+    let mut xv = squared_speed_limits(
         points,
         limits,
         (1.0 - INTERPOLATION_GUARD) * settings.velocity_fraction,
     );
+    if let Some((velocity, _)) = scales {
+        for (x, s) in xv.iter_mut().zip(velocity) {
+            *x *= s * s;
+        }
+    }
     // Backward pass: controllable sets K_i = [lo_i, hi_i] of x_i.
     let mut sets = vec![(0.0, 0.0); n];
     sets[n - 1] = match settings.end {
@@ -353,7 +378,15 @@ pub fn time_optimal_profile(
     };
     let mut rows_cache: Vec<Vec<Row>> = Vec::with_capacity(n);
     for i in 0..n {
-        rows_cache.push(segment_rows(points, i, &xv, limits, &settings));
+        let acceleration_scale = scales.map_or(1.0, |(_, a)| a[i]);
+        rows_cache.push(segment_rows(
+            points,
+            i,
+            &xv,
+            limits,
+            &settings,
+            acceleration_scale,
+        ));
     }
     for i in (0..n - 1).rev() {
         let delta = points[i + 1].theta - points[i].theta;

@@ -23,25 +23,39 @@
 //!
 //! Joint limits are in joint space, where q̇ = Φ'θ̇, q̈ = Φ'θ̈ + Φ''θ̇² and
 //! q⃛ = Φ'θ⃛ + 3Φ''θ̇θ̈ + Φ'''θ̇³, so the averaging does not bound them
-//! exactly. The search therefore samples the shaped motion at the
-//! controller period and, while a limit is exceeded by the ratio r, widens
-//! T (jerk), or lowers the base's velocity or acceleration fraction, by r;
-//! and narrows T while jerk has room. Every iterate is verified; only a
-//! verified one is returned.
+//! exactly. The search therefore checks every candidate at the controller
+//! period and corrects the base where it fails:
+//! - T starts at max_j a_j/J_j, the time a joint needs to ramp from rest to
+//!   its full acceleration at its jerk limit (0.25 s for the lab crane);
+//! - where a sample exceeds its velocity, acceleration or jerk limit, the
+//!   base's velocity or acceleration limit is lowered by the excess on the
+//!   grid points that sample's window averages (TOPP-RA with per-point
+//!   scales), so the base slows down or switches gentler only there;
+//! - the check interpolates Φ', Φ'', Φ''' on the grid (cheap); a candidate
+//!   that passes it is sampled with the exact joint path and kept only if
+//!   every limit holds there too. Jerk is checked both at the samples and
+//!   as the change of q̈ between samples (the table as it is played).
+//!
+//! If this local search does not settle, the fallback widens T globally by
+//! the jerk excess (and lowers the base's fractions by the others).
 //!
 //! # Optimality gap
 //!
 //! A jerk-limited motion cannot be faster than the acceleration-limited
 //! time-optimal one at the same velocity and acceleration limits, so
 //! (t_shaped − t_toppra)/t_toppra, which [`JerkReport`] carries and the plan
-//! summary prints, bounds the gap from above. On the product specs it is the
-//! window T plus the limit reductions the verification needed (see the
-//! README's planner figures).
+//! summary prints, bounds the gap from above: 4.0% on the product circle,
+//! 7.2% on the parabola, 7.4% on pile-to-bunk (`crane-motions plan
+//! motions/specs/NAME.toml`). Most of it is the window itself: even a 1-D
+//! rest-to-rest move that reaches its acceleration limit a needs a/J more
+//! than bang-coast-bang, 0.25 s here, 5.3% of the parabola.
 
 use crate::crane::JointLimits;
 use crate::error::PlanError;
 use crate::joint_path::{JointPath, JointPoint};
-use crate::profile::{time_optimal_profile, Boundary, PhaseProfile, ToppraSettings};
+use crate::profile::{
+    time_optimal_profile_scaled, Boundary, PhaseProfile, PointScales, ToppraSettings,
+};
 use crate::timeline::{PathState, Piece, Timeline};
 use crate::trajectory::Trajectory;
 use crate::JOINTS;
@@ -190,7 +204,9 @@ pub struct LimitUse {
     pub velocity: f64,
     /// max |q̈| / (fraction · qdd_max).
     pub acceleration: f64,
-    /// max |q⃛| / (fraction · qddd_max).
+    /// max |q⃛| / (fraction · qddd_max), q⃛ taken both at the samples and
+    /// as the change of q̈ between consecutive samples over the period (the
+    /// jerk of the table as it is played).
     pub jerk: f64,
 }
 
@@ -218,9 +234,12 @@ pub fn limit_use(
             use_.acceleration = use_
                 .acceleration
                 .max(trajectory.qdd[k][j].abs() / (fa * limits.qdd_max[j]));
-            use_.jerk = use_
-                .jerk
-                .max(trajectory.qddd[k][j].abs() / (fa * limits.qddd_max[j]));
+            let mut jerk = trajectory.qddd[k][j].abs();
+            if k > 0 {
+                let step = (trajectory.qdd[k][j] - trajectory.qdd[k - 1][j]) / trajectory.dt;
+                jerk = jerk.max(step.abs());
+            }
+            use_.jerk = use_.jerk.max(jerk / (fa * limits.qddd_max[j]));
         }
     }
     use_
@@ -234,104 +253,294 @@ fn initial_window(limits: &JointLimits) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Iterations of the search before it gives up (each one TOPP-RA run at
-/// most and one sampling pass; the product specs settle in 3–6).
+/// Iterations of one search before it gives up (each one TOPP-RA run and
+/// one cheap check; the product specs settle in 4–12).
 const MAX_ITERATIONS: usize = 24;
 
 /// Limit uses within this of 1 count as converged when narrowing T (the
 /// search stops narrowing once jerk is within 2% of its limit).
 const NARROWING_TOLERANCE: f64 = 0.02;
 
-/// Acceleration fractions (of the requested one) the base is tried at: a
-/// gentler base has smaller θ̈ jumps and so needs a narrower window, which
-/// can win back more than its longer acceleration phases cost (for a 1-D
-/// rest-to-rest move the best base acceleration is √(v·J/2)).
-const BASE_ACCELERATION_SCALES: [f64; 3] = [1.0, 0.85, 0.7];
+/// The cheap check must pass with this much room (relative), so that the
+/// exact sampling, whose Φ derivatives differ from the interpolated ones by
+/// ~1e-6 relative, passes too.
+const CHECK_GUARD: f64 = 1e-3;
+
+/// The searches, in order, as (acceleration fraction of the requested one,
+/// jerk handled locally); the first that gives a motion is kept.
+/// Handling jerk locally keeps the first window (the time to ramp from
+/// rest to the full acceleration) and lowers the base's acceleration only
+/// around the switches whose θ̈ jump needs more: on the product specs this
+/// gave 3.9% / 7.2% / 7.5% over TOPP-RA (circle, parabola, pile-to-bunk)
+/// against 5.8% / 13.0% / 11.4% for the best global window; a narrower
+/// first window (0.6×) never won. The global-window searches stay as the
+/// fallback (a gentler base has smaller θ̈ jumps and needs a narrower
+/// window; for a 1-D rest-to-rest move the best base acceleration is
+/// √(v·J/2)).
+const SEARCHES: [(f64, bool); 3] = [(1.0, true), (1.0, false), (0.75, false)];
+
+/// Φ', Φ'' and Φ''' at any θ of the unrolled grid: Φ' and Φ'' by cubic
+/// Hermite interpolation with their derivatives (Φ''' from central
+/// differences of Φ'' on the grid), Φ''' linearly. The search checks its
+/// candidates with it; the plan's trajectory is then sampled and validated
+/// with the exact joint path.
+struct GridDerivatives<'a> {
+    points: &'a [JointPoint],
+    dddq: Vec<[f64; JOINTS]>,
+}
+
+impl<'a> GridDerivatives<'a> {
+    fn new(points: &'a [JointPoint]) -> GridDerivatives<'a> {
+        let n = points.len();
+        let dddq = (0..n)
+            .map(|i| {
+                let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+                let d = points[b].theta - points[a].theta;
+                std::array::from_fn(|j| (points[b].ddq[j] - points[a].ddq[j]) / d)
+            })
+            .collect();
+        GridDerivatives { points, dddq }
+    }
+
+    fn eval(&self, theta: f64) -> ([f64; JOINTS], [f64; JOINTS], [f64; JOINTS]) {
+        let p = self.points;
+        let n = p.len();
+        let i = p[1..n - 1].partition_point(|q| q.theta <= theta);
+        let h = p[i + 1].theta - p[i].theta;
+        let s = ((theta - p[i].theta) / h).clamp(0.0, 1.0);
+        let (s2, s3) = (s * s, s * s * s);
+        let (h00, h10, h01, h11) = (
+            2.0 * s3 - 3.0 * s2 + 1.0,
+            s3 - 2.0 * s2 + s,
+            -2.0 * s3 + 3.0 * s2,
+            s3 - s2,
+        );
+        let hermite =
+            |f0: f64, d0: f64, f1: f64, d1: f64| h00 * f0 + h10 * h * d0 + h01 * f1 + h11 * h * d1;
+        let (a, b) = (&p[i], &p[i + 1]);
+        let (ta, tb) = (&self.dddq[i], &self.dddq[i + 1]);
+        (
+            std::array::from_fn(|j| hermite(a.dq[j], a.ddq[j], b.dq[j], b.ddq[j])),
+            std::array::from_fn(|j| hermite(a.ddq[j], ta[j], b.ddq[j], tb[j])),
+            std::array::from_fn(|j| (1.0 - s) * ta[j] + s * tb[j]),
+        )
+    }
+}
+
+/// One sample of the cheap check: limit use and the θ range of the base
+/// that the sample's window averages.
+struct CheckedSample {
+    velocity: f64,
+    acceleration: f64,
+    jerk: f64,
+    theta_range: (f64, f64),
+}
+
+/// The cheap check of a shaped candidate at the sample instants: the largest
+/// use of each limit, and the samples.
+fn check(
+    shaped: &ShapedProfile,
+    grid: &GridDerivatives<'_>,
+    limits: &JointLimits,
+    settings: &JerkSettings,
+) -> (LimitUse, Vec<CheckedSample>) {
+    let (fv, fa) = (settings.velocity_fraction, settings.limit_fraction);
+    let dt = settings.sample_period_s;
+    let count = (shaped.duration() / dt).ceil() as usize + 1;
+    let mut most = LimitUse {
+        velocity: 0.0,
+        acceleration: 0.0,
+        jerk: 0.0,
+    };
+    let mut samples = Vec::with_capacity(count);
+    let mut previous_qdd: Option<[f64; JOINTS]> = None;
+    for k in 0..count {
+        let t = k as f64 * dt;
+        let st = shaped.eval(t);
+        let (dq, ddq, dddq) = grid.eval(st.theta);
+        let (v, a, jk) = (st.theta_dot, st.theta_ddot, st.theta_dddot);
+        let mut sample = CheckedSample {
+            velocity: 0.0,
+            acceleration: 0.0,
+            jerk: 0.0,
+            theta_range: (shaped.base(t - shaped.window_s).theta, shaped.base(t).theta),
+        };
+        let qdd: [f64; JOINTS] = std::array::from_fn(|j| dq[j] * a + ddq[j] * v * v);
+        for j in 0..JOINTS {
+            let qd = dq[j] * v;
+            let qdd = qdd[j];
+            let mut qddd = dq[j] * jk + 3.0 * ddq[j] * v * a + dddq[j] * v * v * v;
+            if let Some(p) = previous_qdd {
+                qddd = qddd.abs().max(((qdd - p[j]) / dt).abs());
+            }
+            let rv = if qd >= 0.0 {
+                qd / (fv * limits.qd_max[j])
+            } else {
+                qd / (fv * limits.qd_min[j])
+            };
+            sample.velocity = sample.velocity.max(rv);
+            sample.acceleration = sample
+                .acceleration
+                .max(qdd.abs() / (fa * limits.qdd_max[j]));
+            sample.jerk = sample.jerk.max(qddd.abs() / (fa * limits.qddd_max[j]));
+        }
+        most.jerk = most.jerk.max(sample.jerk);
+        previous_qdd = Some(qdd);
+        most.velocity = most.velocity.max(sample.velocity);
+        most.acceleration = most.acceleration.max(sample.acceleration);
+        samples.push(sample);
+    }
+    (most, samples)
+}
+
+/// Slows the base where the checked samples exceed a limit: each grid point
+/// inside the averaged θ range of an offending sample gets its velocity
+/// (or acceleration) scale divided by the sample's excess; with
+/// `local_jerk`, a jerk excess divides the acceleration scale too (smaller
+/// θ̈ jumps there instead of a wider window everywhere). Where the
+/// acceleration scale is already below one half, the excess is in the Φ''
+/// terms, which only a lower speed reduces, so the velocity scale takes
+/// √excess as well.
+fn slow_down(
+    points: &[JointPoint],
+    samples: &[CheckedSample],
+    scales: &mut PointScales,
+    local_jerk: bool,
+) {
+    let limit = 1.0 - CHECK_GUARD;
+    // aim below the check's limit so that the search does not creep up on it
+    let target = 1.0 - 2.0 * CHECK_GUARD;
+    let n = points.len();
+    let mut factor_v = vec![1.0f64; n];
+    let mut factor_a = vec![1.0f64; n];
+    for s in samples {
+        let jerk = if local_jerk { s.jerk } else { 0.0 };
+        if s.velocity <= limit && s.acceleration <= limit && jerk <= limit {
+            continue;
+        }
+        let lo = points.partition_point(|p| p.theta < s.theta_range.0);
+        let hi = points.partition_point(|p| p.theta <= s.theta_range.1);
+        for i in lo.saturating_sub(1)..(hi + 1).min(n) {
+            factor_v[i] = factor_v[i].max(s.velocity / target);
+            factor_a[i] = factor_a[i].max(s.acceleration.max(jerk) / target);
+        }
+    }
+    let (velocity, acceleration) = scales;
+    for i in 0..n {
+        if factor_v[i] > 1.0 {
+            velocity[i] /= factor_v[i];
+        }
+        if factor_a[i] > 1.0 {
+            if acceleration[i] < 0.5 {
+                velocity[i] /= factor_a[i].sqrt();
+            }
+            acceleration[i] /= factor_a[i];
+        }
+    }
+}
 
 /// The jerk-limited rest-to-rest motion along `points` (the unrolled grid
 /// with Φ', Φ''), verified on `joint_path` sampled at the settings' period:
-/// the fastest of the searches from each of [`BASE_ACCELERATION_SCALES`].
+/// the first of the [`SEARCHES`] that succeeds.
+///
+/// One search: shape the base with the window T and check it cheaply; while
+/// jerk exceeds its limit widen T by the excess, and where velocity or
+/// acceleration exceed theirs slow the base there ([`slow_down`]); once
+/// the cheap check passes, sample the motion with the exact joint path and
+/// keep it if every limit holds, then narrow T while jerk has room.
 pub fn jerk_limited_timeline(
     points: &[JointPoint],
     joint_path: &JointPath<'_>,
     settings: JerkSettings,
-) -> Result<(Timeline, JerkReport), PlanError> {
+) -> Result<(ShapedProfile, JerkReport), PlanError> {
     let limits = &joint_path.crane.limits;
-    let base = |fv: f64, fa: f64| -> Result<(PhaseProfile, Vec<f64>), PlanError> {
-        let profile = time_optimal_profile(
+    let grid = GridDerivatives::new(points);
+    let n = points.len();
+    let base = |fa: f64, scales: &PointScales| -> Result<(PhaseProfile, Vec<f64>), PlanError> {
+        let profile = time_optimal_profile_scaled(
             points,
             limits,
             ToppraSettings {
                 acceleration_limits: true,
-                velocity_fraction: fv,
+                velocity_fraction: settings.velocity_fraction,
                 acceleration_fraction: fa,
                 start: Boundary::Rest,
                 end: Boundary::Rest,
             },
+            Some(scales),
         )?;
         let times = profile.times().ok_or(PlanError::NotControllable {
             theta: points[0].theta,
         })?;
         Ok((profile, times))
     };
-    let toppra = base(settings.velocity_fraction, settings.limit_fraction)?;
+    let ones = || (vec![1.0; n], vec![1.0; n]);
+    let toppra = base(settings.limit_fraction, &ones())?;
     let toppra_duration_s = toppra.1.last().copied().unwrap_or(0.0);
-    let mut best: Option<(Timeline, JerkReport)> = None;
+    let mut best: Option<(ShapedProfile, JerkReport)> = None;
     let mut iterations = 0;
-    for scale in BASE_ACCELERATION_SCALES {
-        let (mut fv, mut fa) = (settings.velocity_fraction, scale * settings.limit_fraction);
+    let limit = 1.0 - CHECK_GUARD;
+    for (scale, local_jerk) in SEARCHES {
+        if best.is_some() {
+            break;
+        }
+        let fa = scale * settings.limit_fraction;
+        let mut scales = ones();
         let (mut profile, mut times) = if scale == 1.0 {
             toppra.clone()
         } else {
-            base(fv, fa)?
+            base(fa, &scales)?
         };
         let mut window = initial_window(limits);
         for _ in 0..MAX_ITERATIONS {
             iterations += 1;
             let shaped = ShapedProfile::new(profile.clone(), times.clone(), window);
-            let duration_s = shaped.duration();
-            let timeline = Timeline {
-                pieces: vec![Piece::Shaped(shaped)],
-            };
-            let trajectory = Trajectory::sample(&timeline, joint_path, settings.sample_period_s)?;
-            let used = limit_use(&trajectory, limits, &settings);
-            if used.velocity <= 1.0 && used.acceleration <= 1.0 && used.jerk <= 1.0 {
-                if best.as_ref().is_none_or(|(_, r)| duration_s < r.duration_s) {
-                    best = Some((
-                        timeline,
-                        JerkReport {
-                            window_s: window,
-                            base_velocity_fraction: fv,
-                            base_acceleration_fraction: fa,
-                            toppra_duration_s,
-                            duration_s,
-                            iterations,
-                        },
-                    ));
+            let (most, samples) = check(&shaped, &grid, limits, &settings);
+            if most.velocity > limit || most.acceleration > limit || most.jerk > limit {
+                if most.jerk > limit && !local_jerk {
+                    window *= most.jerk / (1.0 - 2.0 * CHECK_GUARD);
                 }
-                if used.jerk >= 1.0 - NARROWING_TOLERANCE {
-                    break;
-                }
-                // room left in jerk: narrow the window (jerk grows about as 1/T)
-                window *= used.jerk.max(0.5) * (1.0 + 0.25 * NARROWING_TOLERANCE);
+                slow_down(points, &samples, &mut scales, local_jerk);
+                (profile, times) = base(fa, &scales)?;
                 continue;
             }
-            if used.jerk > 1.0 {
-                window *= used.jerk * (1.0 + 1e-3);
+            let duration_s = shaped.duration();
+            let timeline = Timeline {
+                pieces: vec![Piece::Shaped(shaped.clone())],
+            };
+            let trajectory = Trajectory::sample(&timeline, joint_path, settings.sample_period_s)?;
+            let exact = limit_use(&trajectory, limits, &settings);
+            if exact.velocity > 1.0 || exact.acceleration > 1.0 || exact.jerk > 1.0 {
+                // the interpolation missed an excess: slow down everywhere by it
+                let worst = exact.velocity.max(exact.acceleration).max(1.0) * (1.0 + CHECK_GUARD);
+                scales.0.iter_mut().for_each(|v| *v /= worst);
+                window *= exact.jerk.max(1.0) * (1.0 + CHECK_GUARD);
+                (profile, times) = base(fa, &scales)?;
+                continue;
             }
-            if used.velocity > 1.0 || used.acceleration > 1.0 {
-                if used.velocity > 1.0 {
-                    fv /= used.velocity * (1.0 + 1e-4);
-                }
-                if used.acceleration > 1.0 {
-                    fa /= used.acceleration * (1.0 + 1e-4);
-                }
-                (profile, times) = base(fv, fa)?;
+            if best.as_ref().is_none_or(|(_, r)| duration_s < r.duration_s) {
+                let min = |v: &[f64]| v.iter().copied().fold(1.0, f64::min);
+                best = Some((
+                    shaped,
+                    JerkReport {
+                        window_s: window,
+                        base_velocity_fraction: settings.velocity_fraction * min(&scales.0),
+                        base_acceleration_fraction: fa * min(&scales.1),
+                        toppra_duration_s,
+                        duration_s,
+                        iterations,
+                    },
+                ));
             }
+            if local_jerk || most.jerk >= 1.0 - NARROWING_TOLERANCE {
+                break;
+            }
+            // room left in jerk: narrow the window (jerk grows about as 1/T)
+            window *= most.jerk.max(0.5) * (1.0 + 0.25 * NARROWING_TOLERANCE);
         }
     }
     best.ok_or(PlanError::JerkInfeasible {
-        iterations: MAX_ITERATIONS * BASE_ACCELERATION_SCALES.len(),
+        iterations: MAX_ITERATIONS * SEARCHES.len(),
     })
 }
 

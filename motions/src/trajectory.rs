@@ -241,9 +241,20 @@ impl Trajectory {
                     );
                 }
                 if checked.jerk {
+                    // at the sample, and as played: q̈'s change since the last one
+                    let step = if k > 0 {
+                        (self.qdd[k][j] - self.qdd[k - 1][j]) / self.dt
+                    } else {
+                        0.0
+                    };
+                    let jerk = if step.abs() > self.qddd[k][j].abs() {
+                        step
+                    } else {
+                        self.qddd[k][j]
+                    };
                     check(
                         Quantity::Jerk,
-                        self.qddd[k][j],
+                        jerk,
                         -limits.qddd_max[j],
                         limits.qddd_max[j],
                     );
