@@ -14,7 +14,6 @@
 use std::fmt::Write as _;
 
 use crane_motions::plan::Plan;
-use crane_motions::spec::{MotionSpec, ProfileMethod};
 
 use crate::bake::track;
 use crate::error::SimError;
@@ -92,37 +91,23 @@ pub fn tracked_figures(ctx: &Context, plan: &Plan) -> Result<TrackedFigures, Sim
     })
 }
 
-/// Today's tables: TOPP-RA at 99% of every velocity and acceleration limit,
-/// with the spec's position margin (what the library held before the
-/// jerk-limited profile).
-fn toppra_variant(spec: &MotionSpec) -> MotionSpec {
-    let mut s = spec.clone();
-    s.profile.method = ProfileMethod::Toppra;
-    s.profile.velocity_fraction = 0.99;
-    s.profile.limit_fraction = 0.99;
-    s.optimizer.velocity_fraction = 0.99;
-    s.optimizer.acceleration_fraction = 0.99;
-    s
-}
-
 /// The study on the circle and the parabola.
 pub fn report(ctx: &Context) -> Result<Report, SimError> {
     let mut md = String::from(
         "\n## Profiles: TOPP-RA (today's tables) against jerk-limited with margins and headroom\n\n\
          Nominal crane, the bake's closed-loop tracking (encoders, feed-forward plus PI). \
          ΔP ripple: RMS of p_A − p_B above ~2 Hz (residual of a centred 0.5 s moving average). \
-         TOPP-RA: 99% of every velocity and acceleration limit, no jerk limit; jerk-limited: the product spec \
+         TOPP-RA: the library's tables before the jerk-limited profile (`motions/specs/NAME-toppra.toml`: \
+         99% of every velocity and acceleration limit, no jerk limit); jerk-limited: the product spec \
          (`crane-motions plan motions/specs/NAME.toml`).\n\n\
          | motion | profile | duration [s] | ΔP ripple q2 / q3 / q4 [MPa] | tip tracking max [mm] | q2 / q3 [mrad] / q4 [mm] max |\n|---|---|---|---|---|---|\n",
     );
     let mut lines = Vec::new();
     for name in ["circle", "parabola"] {
+        let reference = ctx.spec(&format!("{name}-toppra"))?;
         let product = ctx.spec(name)?;
         let mut rows = Vec::new();
-        for (label, spec) in [
-            ("TOPP-RA 99%", toppra_variant(&product)),
-            ("jerk-limited", product.clone()),
-        ] {
+        for (label, spec) in [("TOPP-RA 99%", reference), ("jerk-limited", product)] {
             let plan = crane_motions::plan::plan(&spec)
                 .map_err(|e| SimError::Plan(format!("{}: {e}", spec.origin)))?;
             let f = tracked_figures(ctx, &plan)?;

@@ -55,6 +55,12 @@ enum Command {
     CompareObjectives {
         /// Motion spec (TOML).
         spec: PathBuf,
+        /// Optimizer evaluations per telescope coefficient for each row
+        /// (capped at the spec format's 50,000): high orders need more
+        /// than the spec's budget (Fourier M = 10 reaches its optimum with
+        /// ~20,000).
+        #[arg(long, default_value_t = 1000)]
+        evaluations_per_coefficient: usize,
     },
 }
 
@@ -94,7 +100,10 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Command::Check { spec } => check(&load(&spec)?),
-        Command::CompareObjectives { spec } => compare(&load(&spec)?),
+        Command::CompareObjectives {
+            spec,
+            evaluations_per_coefficient,
+        } => compare(&load(&spec)?, evaluations_per_coefficient),
     }
 }
 
@@ -168,7 +177,10 @@ fn orders(kind: TelescopeKind) -> Vec<TelescopeKind> {
 /// profile rides the scaled envelope), and the cycle time (periodic) or
 /// duration (open) of the motion the spec's profile method plans. A row
 /// whose plan fails says why; the command fails only when every row does.
-fn compare(spec: &MotionSpec) -> Result<(), String> {
+fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), String> {
+    if evaluations_per_coefficient == 0 {
+        return Err("--evaluations-per-coefficient must be at least 1".into());
+    }
     let periodic = spec.path.is_periodic();
     let method = match spec.profile.method {
         ProfileMethod::Paper => "paper",
@@ -194,7 +206,12 @@ fn compare(spec: &MotionSpec) -> Result<(), String> {
     println!("|---|---|---|---|---|");
     let mut planned = 0;
     let mut first_error = None;
-    let objectives = [Objective::Time, Objective::Cycle];
+    // velocity only, the cycle objective is the envelope time: one row
+    let objectives: &[Objective] = if spec.profile.acceleration_limits {
+        &[Objective::Time, Objective::Cycle]
+    } else {
+        &[Objective::Time]
+    };
     let mut variants = vec![(TelescopeKind::Constant, Objective::Time)];
     for kind in orders(spec.telescope) {
         if kind != TelescopeKind::Constant {
@@ -206,6 +223,9 @@ fn compare(spec: &MotionSpec) -> Result<(), String> {
         s.telescope = kind;
         s.telescope_coefficients = None;
         s.optimizer.objective = objective;
+        s.optimizer.max_evaluations = evaluations_per_coefficient
+            .saturating_mul(kind.dimension())
+            .clamp(10, crane_motions::spec::MAX_EVALUATIONS);
         let label = match kind {
             TelescopeKind::Constant => "constant".to_string(),
             TelescopeKind::Fourier { order } => format!("Fourier M = {order}"),

@@ -349,7 +349,12 @@ fn unwritable_output_file() {
 fn compare_objectives_prints_a_row_per_order_and_objective() {
     let dir = scratch("compare");
     let p = write_spec(&dir, "g.toml", GOOD);
-    let out = run(&["compare-objectives", p.to_str().unwrap()]);
+    let out = run(&[
+        "compare-objectives",
+        p.to_str().unwrap(),
+        "--evaluations-per-coefficient",
+        "60",
+    ]);
     assert!(
         out.status.success(),
         "{}",
@@ -373,4 +378,11 @@ fn compare_objectives_prints_a_row_per_order_and_objective() {
         .filter(|c| c.trim().parse::<f64>().is_ok())
         .count();
     assert_eq!(numbers, 3, "{row}");
+    let out = run(&[
+        "compare-objectives",
+        p.to_str().unwrap(),
+        "--evaluations-per-coefficient",
+        "0",
+    ]);
+    assert_error(&out, &["--evaluations-per-coefficient must be at least 1"]);
 }
