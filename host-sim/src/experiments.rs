@@ -183,6 +183,9 @@ pub fn circle(ctx: &Context) -> Result<Report, SimError> {
     // a motion that starts at speed)
     let mut no_rest_spec = ctx.spec("circle")?;
     no_rest_spec.motion.start_from_rest = false;
+    // the jerk-limited profile is rest to rest by construction: the motion
+    // at speed is the time-optimal one with free ends
+    no_rest_spec.profile.method = crane_motions::spec::ProfileMethod::Toppra;
     let settings = BakeSettings {
         start_moving: true,
         estimator: EstimatorChoice::PaperBezier,

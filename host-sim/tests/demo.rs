@@ -21,6 +21,12 @@ fn scratch(name: &str) -> PathBuf {
     d
 }
 
+/// The planned trajectory of a library spec (what its table was baked from).
+fn planned(name: &str) -> crane_motions::trajectory::Trajectory {
+    let spec = crane_motions::spec::MotionSpec::from_file(Path::new(&spec(name))).unwrap();
+    crane_motions::plan::plan(&spec).unwrap().trajectory
+}
+
 fn spec(name: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join(format!("../motions/specs/{name}.toml"))
@@ -108,8 +114,12 @@ fn bake_then_replay() {
         stdout.contains("recorded on crane lab, fingerprint "),
         "{stdout}"
     );
+    // one window per 0.1 s of samples (10 at 10 ms) plus the rest window
+    let windows = planned("parabola").t.len().div_ceil(10) + 1;
     assert!(
-        stdout.contains("pressure map: 45 windows from 20 calibration runs"),
+        stdout.contains(&format!(
+            "pressure map: {windows} windows from 20 calibration runs"
+        )),
         "{stdout}"
     );
     let r = run(&[
@@ -167,6 +177,10 @@ fn scenario(dir: &Path, name: &str, text: &str) -> String {
 #[test]
 fn scenario_replays_and_bad_scenarios() {
     let dir = scratch("scenario");
+    let late_message = format!(
+        "valve_fault[0].at_s: 9 s is after the motion ends ({:.2} s after start)",
+        planned("parabola").duration()
+    );
     let table = library_file("parabola.bin").display().to_string();
     let d = dir.display().to_string();
     // a dead outer-boom valve from the start, on a fleet crane
@@ -223,7 +237,7 @@ fn scenario_replays_and_bad_scenarios() {
         (
             "late",
             "[[valve_fault]]\nvalve = 1\nkind = \"dead\"\nat_s = 9.0\n",
-            vec!["valve_fault[0].at_s: 9 s is after the motion ends (4.32 s after start)"],
+            vec![late_message.as_str()],
         ),
         (
             "kind",

@@ -193,6 +193,12 @@ pub enum PlanError {
         /// Iterations spent.
         iterations: usize,
     },
+    /// The jerk-limited profile was asked to start or end at speed; it plans
+    /// rest to rest only (the spec parser refuses this too).
+    #[error(
+        "the jerk-limited profile plans rest to rest; a motion at speed needs the toppra method"
+    )]
+    JerkLimitedAtSpeed,
     /// The motion would need more trajectory samples than are kept.
     #[error("the motion lasts {duration_s:.3} s: at {period_s} s per sample that is more than {max} samples")]
     TooManySamples {

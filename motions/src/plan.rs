@@ -175,6 +175,7 @@ pub fn plan_with_telescope(
     let mut transitions = Vec::new();
     let mut jerk = None;
     let (cruise, timeline) = match spec.profile.method {
+        ProfileMethod::JerkLimited if !rest => return Err(PlanError::JerkLimitedAtSpeed),
         ProfileMethod::JerkLimited => {
             let (shaped, report) = jerk_limited_timeline(
                 &motion_points,

@@ -154,6 +154,9 @@ fn circle_drift_stays_bounded_and_the_unreplanned_motion_diverges() {
 
     let mut no_rest = MotionSpec::from_file(&spec("circle")).unwrap();
     no_rest.motion.start_from_rest = false;
+    // at speed from the first sample: time-optimal with free ends (the
+    // jerk-limited profile is rest to rest)
+    no_rest.profile.method = crane_motions::spec::ProfileMethod::Toppra;
     let settings = BakeSettings {
         start_moving: true,
         estimator: EstimatorChoice::PaperBezier,
@@ -161,8 +164,9 @@ fn circle_drift_stays_bounded_and_the_unreplanned_motion_diverges() {
     };
     let b_nr = bake(&no_rest, &s.nominal, &s.lab, &settings, [0; 16]).unwrap();
     let log_nr = replay_on(&s.lab, &b_nr.table, 7);
-    // the recorded signal assumes a moving crane; from rest the supervisor
-    // sees the motion leave the plan within the first revolution
+    // the recorded signal assumes a moving crane; from rest the start check
+    // refuses it or the supervisor sees the motion leave the plan within the
+    // first revolution
     assert_eq!(log_nr.final_state, "aborted", "{:?}", log_nr.events);
     let abort = log_nr.abort_t_s.unwrap() - 2.0; // after 2 s armed at rest
     assert!(abort < b.plan.cycle_time_s.unwrap(), "{abort}");
