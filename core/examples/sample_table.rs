@@ -1,7 +1,11 @@
 //! Writes a small valid motion table (60 samples, two Bezier estimator
-//! segments; with `--map`, a pressure-map estimator of 4 windows instead),
-//! e.g. to seed the fuzzer's corpus:
-//! `cargo run -p crane-core --features alloc --example sample_table -- FILE`.
+//! segments; with `--map`, a pressure-map estimator of 4 windows instead).
+//! With `--fuzz-seed` the file starts with the fuzz target's mode byte
+//! (1: fix the CRC before parsing), to seed the fuzzer's corpus:
+//! `cargo run -p crane-core --features alloc --example sample_table -- --fuzz-seed FILE`.
+//! With `--loose` the table is well formed but its deviation limit (64 rad)
+//! loosens the firmware's safety limits: the firmware build must refuse it
+//! (`firmware/scripts/bad-library.sh`).
 
 use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec, WindowSpec};
 use crane_core::{JointPos, Pascal, SensorCalibration, ValveCommand};
@@ -9,8 +13,10 @@ use crane_core::{JointPos, Pascal, SensorCalibration, ValveCommand};
 fn main() -> std::process::ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let map = args.iter().any(|a| a == "--map");
-    let Some(path) = args.iter().find(|a| *a != "--map").cloned() else {
-        eprintln!("usage: sample_table [--map] FILE");
+    let fuzz_seed = args.iter().any(|a| a == "--fuzz-seed");
+    let loose = args.iter().any(|a| a == "--loose");
+    let Some(path) = args.iter().find(|a| !a.starts_with("--")).cloned() else {
+        eprintln!("usage: sample_table [--map] [--fuzz-seed] [--loose] FILE");
         return std::process::ExitCode::FAILURE;
     };
     let samples = 60usize;
@@ -34,8 +40,8 @@ fn main() -> std::process::ExitCode {
             .map(|r| [JointPos::from_f64(0.01 * r as f64); 4])
             .collect(),
         initial: [JointPos(0); 4],
-        start_tolerance: [JointPos::from_f64(0.05); 4],
-        max_deviation: [JointPos::from_f64(0.2); 4],
+        start_tolerance: [JointPos::from_f64(0.04); 4],
+        max_deviation: [JointPos::from_f64(if loose { 64.0 } else { 0.05 }); 4],
         deviation_ticks: 5,
         dp_allowed: [(Pascal(-25_000_000), Pascal(25_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
@@ -69,6 +75,13 @@ fn main() -> std::process::ExitCode {
     };
     match encode(&spec)
         .map_err(|e| e.to_string())
+        .map(|b| {
+            if fuzz_seed {
+                [&[1u8][..], &b].concat()
+            } else {
+                b
+            }
+        })
         .and_then(|b| std::fs::write(&path, b).map_err(|e| e.to_string()))
     {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -18,6 +18,7 @@
 
 use crate::estimator::{estimate, estimate_map, DpFilter, Estimate};
 use crate::fixed::{JointPos, Pascal, ValveCommand};
+use crate::safety::SafetyLimits;
 use crate::sensor::SensorReadings;
 use crate::table::{EstimatorKind, MotionTable, PERIOD_RANGE_US};
 use crate::JOINT_COUNT;
@@ -143,6 +144,12 @@ pub enum ConfigError {
         /// Table period [µs].
         table_period_us: u32,
     },
+    /// A table field would loosen one of the firmware's
+    /// [`SafetyLimits`]; the field is named as in FORMAT.md.
+    LoosensSafetyLimit {
+        /// The field.
+        field: &'static str,
+    },
 }
 
 impl core::fmt::Display for ConfigError {
@@ -154,6 +161,10 @@ impl core::fmt::Display for ConfigError {
             ConfigError::PeriodLongerThanTable { period_us, table_period_us } => write!(
                 f,
                 "controller period {period_us} µs is longer than the table period {table_period_us} µs"
+            ),
+            ConfigError::LoosensSafetyLimit { field } => write!(
+                f,
+                "table field {field} loosens the firmware's safety limits (a table may only tighten them)"
             ),
         }
     }
@@ -181,8 +192,20 @@ pub struct Controller<'a> {
 const NEUTRAL: [ValveCommand; JOINT_COUNT] = [ValveCommand::NEUTRAL; JOINT_COUNT];
 
 impl<'a> Controller<'a> {
-    /// A controller playing `table` with control period `period_us`.
+    /// A controller playing `table` with control period `period_us`, within
+    /// the firmware's [`SafetyLimits::FIRMWARE`].
     pub fn new(table: MotionTable<'a>, period_us: u32) -> Result<Controller<'a>, ConfigError> {
+        Controller::with_limits(table, period_us, &SafetyLimits::FIRMWARE)
+    }
+
+    /// A controller within other safety `limits`: for the host's
+    /// calibration replays of provisional tables, whose supervision must
+    /// not stop the runs that measure it. The firmware uses [`Self::new`].
+    pub fn with_limits(
+        table: MotionTable<'a>,
+        period_us: u32,
+        limits: &SafetyLimits,
+    ) -> Result<Controller<'a>, ConfigError> {
         if !(PERIOD_RANGE_US.0..=PERIOD_RANGE_US.1).contains(&period_us) {
             return Err(ConfigError::PeriodOutOfRange { period_us });
         }
@@ -192,6 +215,9 @@ impl<'a> Controller<'a> {
                 period_us,
                 table_period_us,
             });
+        }
+        if let Some(field) = limits.loosened_by(&table, period_us) {
+            return Err(ConfigError::LoosensSafetyLimit { field });
         }
         Ok(Controller {
             table,

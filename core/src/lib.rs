@@ -8,6 +8,8 @@
 //! - [`estimator`]: joint positions from differential pressure: the ΔP
 //!   filter (rest average, two moving stages), the calibrated pressure map,
 //!   and the paper's Bezier segments (Bernstein basis in Q30).
+//! - [`safety`]: the firmware-owned [`safety::SafetyLimits`] a table may
+//!   only tighten.
 //! - [`sensor`]: raw pressure readings, validity, ADC-count conversion.
 //! - [`fixed`]: the named fixed-point types.
 //! - [`vector`]: golden-vector records (tick inputs and outputs as bytes) for
@@ -40,12 +42,14 @@ pub mod controller;
 pub mod encode;
 pub mod estimator;
 pub mod fixed;
+pub mod safety;
 pub mod sensor;
 pub mod table;
 pub mod vector;
 
 pub use controller::{ConfigError, Controller, Fault, OperatorInputs, State, Status, StepOutput};
 pub use fixed::{JointPos, Pascal, ValveCommand};
+pub use safety::SafetyLimits;
 pub use sensor::{SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
 pub use table::{MotionTable, TableError};
 

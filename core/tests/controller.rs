@@ -13,7 +13,7 @@ mod common;
 use crane_core::encode::{encode, TableSpec};
 use crane_core::estimator::estimate;
 use crane_core::{
-    ConfigError, Controller, Fault, JointPos, MotionTable, OperatorInputs, Pascal,
+    ConfigError, Controller, Fault, JointPos, MotionTable, OperatorInputs, Pascal, SafetyLimits,
     SensorCalibration, SensorReadings, State, ValveCommand,
 };
 use proptest::prelude::*;
@@ -288,7 +288,7 @@ fn deviation_aborts_only_after_the_allowed_number_of_ticks() {
     let mut c = controller(&bytes);
     start_run(&mut c);
     // 6 MPa at sample 1 estimates q2 = 1.15 rad against a nominal of ~1.007:
-    // over the 0.1 rad limit. Three ticks are allowed (deviation_ticks = 3).
+    // over the 0.05 rad limit. Three ticks are allowed (deviation_ticks = 3).
     let bad = readings(6.0 * MPA);
     for k in 1..=3 {
         let out = c.step(&bad, ENABLE);
@@ -306,14 +306,14 @@ fn deviation_aborts_only_after_the_allowed_number_of_ticks() {
     assert_eq!(out.status.state, State::Aborted);
     assert_eq!(out.valves, neutral());
     match out.status.fault {
-        // at sample 8 the inner boom is 0.097 rad off (inside its limit); the
-        // telescope estimate 0.75 m is 0.161 m off its nominal 0.589 m
+        // at sample 8 the inner boom is 0.097 rad off, the first joint over
+        // its 0.05 limit (the telescope, 0.161 m off, is over it too)
         Some(Fault::DeviationExceeded {
-            joint: 3,
+            joint: 1,
             deviation,
         }) => {
             let m = f64::from(deviation) / 65536.0;
-            assert!((m - 0.161).abs() < 1e-3, "{m}");
+            assert!((m - 0.097).abs() < 1e-3, "{m}");
         }
         other => panic!("{other:?}"),
     }
@@ -405,7 +405,14 @@ proptest! {
         spec.nominal_dp = vec![[Pascal(0); 4]; n];
         common::segs(&mut spec).clear();
         let bytes = encode(&spec).unwrap();
-        let mut c = Controller::new(MotionTable::parse(&bytes).unwrap(), period_us).unwrap();
+        // random commands step by up to full scale: the interpolation math
+        // is under test here, not the firmware's valve-step limit
+        let mut c = Controller::with_limits(
+            MotionTable::parse(&bytes).unwrap(),
+            period_us,
+            &SafetyLimits::UNBOUNDED,
+        )
+        .unwrap();
         let r = readings(2.0 * MPA);
         c.step(&r, ENABLE);
         let mut tick = 0u64;
@@ -512,4 +519,82 @@ fn external_abort_neutralizes_a_run_and_holds_until_reset() {
     assert_eq!(out.status.fault, Some(Fault::DeadlineMissed));
     let out = c.step(&readings(consistent_dp(0)), RESET);
     assert_eq!((out.status.state, out.status.fault), (State::Idle, None));
+}
+
+/// Every table field that would loosen the firmware's safety limits is
+/// refused by `Controller::new`, naming the field, on tables whose CRC is
+/// correct (the encoder writes it): the values the supervision issue found
+/// accepted before. The fixture itself, inside every limit, is accepted.
+#[test]
+fn a_table_may_only_tighten_the_firmware_limits() {
+    let ok = encode(&common::spec()).unwrap();
+    assert!(Controller::new(MotionTable::parse(&ok).unwrap(), 10_000).is_ok());
+    type Loosen = fn(&mut TableSpec);
+    let cases: [(&str, Loosen); 9] = [
+        ("max_deviation", |s| {
+            s.max_deviation[2] = JointPos::from_f64(64.0)
+        }),
+        ("max_deviation", |s| {
+            s.max_deviation[1] = JointPos::from_f64(0.061)
+        }),
+        ("start_tolerance", |s| {
+            s.start_tolerance[3] = JointPos::from_f64(64.0)
+        }),
+        ("start_tolerance", |s| {
+            s.start_tolerance[1] = JointPos::from_f64(0.05)
+        }),
+        ("deviation_ticks", |s| s.deviation_ticks = 65_535),
+        ("dp_allowed", |s| {
+            s.dp_allowed[1] = (Pascal(i32::MIN + 1), Pascal(i32::MAX))
+        }),
+        ("sensor.valid_range", |s| {
+            s.sensor.valid_min_counts = 0;
+            s.sensor.valid_max_counts = 65_535;
+        }),
+        ("valve_command", |s| {
+            // a full-scale step between two samples
+            s.valve_commands[10][2] = ValveCommand::from_f64(1.0);
+            s.valve_commands[11][2] = ValveCommand::from_f64(-1.0);
+        }),
+        ("valve_command", |s| {
+            // commands alternating ±1 every sample
+            for (k, row) in s.valve_commands.iter_mut().enumerate() {
+                row[0] = ValveCommand::from_f64(if k % 2 == 0 { 1.0 } else { -1.0 });
+            }
+        }),
+    ];
+    for (field, loosen) in cases {
+        let mut spec = common::spec();
+        loosen(&mut spec);
+        let bytes = encode(&spec).unwrap();
+        let table = MotionTable::parse(&bytes).expect("a CRC-correct, well-formed table");
+        assert_eq!(
+            Controller::new(table.clone(), 10_000).err(),
+            Some(ConfigError::LoosensSafetyLimit { field }),
+            "{field}"
+        );
+        // the same table is playable without the limits: the refusal is
+        // the safety rule, not the format
+        assert!(Controller::with_limits(table, 10_000, &SafetyLimits::UNBOUNDED).is_ok());
+    }
+    // a 1 s table period (a 1 s dead-man reaction), played at its period
+    let mut spec = common::spec();
+    spec.table_period_us = 1_000_000;
+    let bytes = encode(&spec).unwrap();
+    let table = MotionTable::parse(&bytes).unwrap();
+    assert_eq!(
+        Controller::new(table, 1_000_000).err(),
+        Some(ConfigError::LoosensSafetyLimit {
+            field: "deviation_ticks"
+        })
+    );
+    spec.deviation_ticks = 0;
+    let bytes = encode(&spec).unwrap();
+    let table = MotionTable::parse(&bytes).unwrap();
+    assert_eq!(
+        Controller::new(table, 1_000_000).err(),
+        Some(ConfigError::LoosensSafetyLimit {
+            field: "table_period_us"
+        })
+    );
 }

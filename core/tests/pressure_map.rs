@@ -228,7 +228,7 @@ fn inner_boom_map_spec() -> crane_core::encode::TableSpec {
 #[test]
 fn controller_estimates_at_rest_from_the_filtered_pressure_and_refuses_a_far_start() {
     let mut spec = inner_boom_map_spec();
-    spec.start_tolerance = [JointPos::from_f64(0.05); 4];
+    spec.start_tolerance = [JointPos::from_f64(0.04); 4];
     let bytes = encode(&spec).unwrap();
     let table = MotionTable::parse(&bytes).unwrap();
     let q0 = spec.initial;

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The motion library's build-time check: building the firmware against a
-# library with a corrupted table, an empty library, or more tables than the
+# library with a corrupted table, a well-formed table that loosens the
+# firmware's safety limits, an empty library, or more tables than the
 # selection pins address must fail, naming the file and the reason.
 # (The firmware's own build script, app/build.rs, reads CRANE_MOTION_LIBRARY.)
 set -euo pipefail
@@ -26,11 +27,13 @@ expect_failure() { # NAME LIBRARY EXPECTED-TEXT
   fi
 }
 
-mkdir -p "$scratch/corrupt" "$scratch/empty" "$scratch/many"
+mkdir -p "$scratch/corrupt" "$scratch/empty" "$scratch/many" "$scratch/loose"
 cp "$root/motions/library/circle.bin" "$scratch/corrupt/circle.bin"
 # flip one bit in the middle of the valve commands
 printf '\x55' | dd of="$scratch/corrupt/circle.bin" bs=1 seek=4000 conv=notrunc status=none
 expect_failure corrupted-table "$scratch/corrupt" "circle.bin: invalid table: CRC"
+(cd "$root" && cargo run -q -p crane-core --features alloc --example sample_table -- --loose "$scratch/loose/loose.bin")
+expect_failure loosened-limit "$scratch/loose" "loose.bin: cannot be played: table field max_deviation loosens the firmware's safety limits"
 expect_failure empty-library "$scratch/empty" "no *.bin motion tables"
 for i in 1 2 3 4 5; do cp "$root/motions/library/parabola.bin" "$scratch/many/p$i.bin"; done
 expect_failure too-many-tables "$scratch/many" "5 tables, but the selection pins address at most 4"

@@ -12,7 +12,7 @@
 use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec, WindowSpec};
 use crane_core::estimator::DpFilter;
 use crane_core::table::{window_count, FINGERPRINT_LEN, MAX_DOMAIN_PA};
-use crane_core::{JointPos, MotionTable, Pascal, SensorCalibration, ValveCommand};
+use crane_core::{JointPos, MotionTable, Pascal, SafetyLimits, SensorCalibration, ValveCommand};
 use crane_motions::plan::{plan, Plan};
 use crane_motions::spec::MotionSpec;
 use crane_motions::telescope::bernstein;
@@ -28,7 +28,7 @@ use crate::calibrate::{fit_map, rows_of, MapFitReport, OBSERVED_JOINTS};
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::plant::{Plant, PlantState, DEFAULT_DT};
-use crate::replay::{replay, Scenario};
+use crate::replay::{replay_within, Scenario};
 
 /// Which estimator the table carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -99,12 +99,30 @@ pub struct BakeSettings {
     pub rest_pose_offset: f64,
     /// Seed of the calibration runs (held-out evaluations use other seeds).
     pub calibration_seed: u64,
-    /// Start tolerance per joint beyond the rest-window fit error [rad, m].
+    /// Start tolerance per joint [rad, m]: 0.03, midway between a start
+    /// the check must accept (0.01 off) and one it must refuse (0.05 off),
+    /// which leaves 0.02 either way: three times the largest start-estimate
+    /// error measured (0.0067 m on q4; `crane-sim demo`, start estimate).
     pub start_tolerance: f64,
-    /// Floor of the supervisor's deviation limit [rad or m].
+    /// Floor of the supervisor's deviation limit [rad or m]: 0.01 (45 mm
+    /// at the tip at full reach, below which a limit would judge the
+    /// estimator's noise).
     pub min_deviation_limit: f64,
-    /// Ticks the deviation may exceed its limit before an abort.
+    /// Ticks the deviation may exceed its limit before an abort: 10 (0.1 s
+    /// at 10 ms), the time the two-stage ΔP filter needs to settle on a
+    /// step (1 Hz and 0.3 Hz stages: the first one's time constant is
+    /// 0.16 s) is covered by the margin, not by waiting.
     pub deviation_ticks: u16,
+    /// Validation replays whose healthy deviations set the deviation limits
+    /// (seeded apart from the calibration and from the demo's held-out
+    /// runs).
+    pub validation_runs: usize,
+    /// Seed of the validation replays.
+    pub validation_seed: u64,
+    /// k of the deviation-limit rule (FORMAT.md): limit = the largest
+    /// |estimate − nominal| of the validation runs + k·σ, σ the RMS of
+    /// their estimate error. 4: the held-out maxima are 3–4.2 σ (demo).
+    pub deviation_sigmas: f64,
     /// Margin of the allowed ΔP range beyond the nominal motion's [Pa].
     pub dp_margin_pa: f64,
     /// Start the plant moving at the planned initial velocity (to record a
@@ -150,9 +168,12 @@ impl Default for BakeSettings {
             rest_poses: 20,
             rest_pose_offset: 0.06,
             calibration_seed: 0xCA11_B000,
-            start_tolerance: 0.05,
-            min_deviation_limit: 0.08,
-            deviation_ticks: 50,
+            start_tolerance: 0.03,
+            min_deviation_limit: 0.01,
+            deviation_ticks: 10,
+            validation_runs: 10,
+            validation_seed: 0x5A11_D000,
+            deviation_sigmas: 4.0,
             dp_margin_pa: 3.0e6,
             start_moving: false,
             tracking_gate: [0.05, 0.02, 0.02, 0.04],
@@ -231,8 +252,9 @@ pub struct Baked {
 /// Revision of the bake's algorithm, part of every fingerprint: bump it
 /// whenever a change to the bake (not to its inputs) changes the tables it
 /// writes, so that two different tables never carry the same fingerprint.
-/// 1: pressure map with the start-deviation prior.
-pub const BAKE_REVISION: u32 = 1;
+/// 1: pressure map with the start-deviation prior; 2: deviation limits
+/// from validation replays (FORMAT.md's rule), a fixed start tolerance.
+pub const BAKE_REVISION: u32 = 2;
 
 /// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
 /// bake's inputs, each in its parsed form (`Debug` text, so that comments
@@ -692,7 +714,14 @@ fn calibrate(
             };
             let offset: [f64; 4] = std::array::from_fn(|_| rng.gen_range(-d..=d));
             let mut sensors = crane.sensors(seed);
-            let log = replay(&bytes, &crane.plant, &mut sensors, offset, scenario)?;
+            let log = replay_within(
+                &bytes,
+                &crane.plant,
+                &mut sensors,
+                offset,
+                scenario,
+                &SafetyLimits::UNBOUNDED,
+            )?;
             Ok(rows_of(&table, &log, scenario.start_at, &crane.plant, run))
         })
         .collect();
@@ -768,12 +797,18 @@ pub fn bake_plan(
             }
         }
     }
-    spec.max_deviation = std::array::from_fn(|j| {
-        JointPos::from_f64(settings.min_deviation_limit.max(3.0 * fit.max[j]))
-    });
-    let start_fit = fit.map.as_ref().map_or(fit.max, |m| m.rest_max);
-    spec.start_tolerance =
-        std::array::from_fn(|j| JointPos::from_f64(settings.start_tolerance + start_fit[j]));
+    spec.start_tolerance = [JointPos::from_f64(settings.start_tolerance); 4];
+    // a motion recorded at speed cannot start from rest (no healthy run to
+    // measure), and the paper's Bezier estimator misses healthy runs by up
+    // to 0.3 rad (it is kept to reproduce the paper's figures, not to
+    // supervise): both get the firmware's bounds
+    let validation = if settings.start_moving || settings.estimator == EstimatorChoice::PaperBezier
+    {
+        None
+    } else {
+        Some(validate(&spec, crane, settings)?)
+    };
+    spec.max_deviation = deviation_limits(validation.as_ref(), settings, &name, crane)?;
     let table = encode_spec(&spec)?;
     Ok(Baked {
         plan,
@@ -783,6 +818,102 @@ pub fn bake_plan(
         fingerprint,
         table,
     })
+}
+
+/// What the validation replays measured, per joint [rad, m].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Validation {
+    /// Largest |estimate − nominal| over the running ticks: the deviation a
+    /// healthy crane shows the supervisor.
+    pub healthy_max: [f64; 4],
+    /// RMS of estimate − true over the same ticks.
+    pub estimate_rms: [f64; 4],
+}
+
+/// Replays `spec` (its estimator fitted, supervision provisional) open loop
+/// on `crane` from `validation_runs` seeded starts within
+/// ±`calibration_offset`, with the supervision off, and measures what a
+/// healthy run shows.
+fn validate(
+    spec: &TableSpec,
+    crane: &SimCrane,
+    settings: &BakeSettings,
+) -> Result<Validation, SimError> {
+    let mut provisional = spec.clone();
+    provisional.max_deviation = [JointPos::from_f64(60.0); 4];
+    let bytes = encode_spec(&provisional)?;
+    let d = settings.calibration_offset;
+    let logs: Result<Vec<_>, SimError> = (0..settings.validation_runs)
+        .into_par_iter()
+        .map(|run| {
+            let seed = settings.validation_seed.wrapping_add(run as u64);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let offset: [f64; 4] = std::array::from_fn(|_| rng.gen_range(-d..=d));
+            let mut sensors = crane.sensors(seed);
+            replay_within(
+                &bytes,
+                &crane.plant,
+                &mut sensors,
+                offset,
+                &Scenario::NOMINAL,
+                &SafetyLimits::UNBOUNDED,
+            )
+        })
+        .collect();
+    let mut v = Validation {
+        healthy_max: [0.0; 4],
+        estimate_rms: [0.0; 4],
+    };
+    let mut sq = [0.0; 4];
+    let mut n = 0usize;
+    for log in logs? {
+        for t in &log.ticks {
+            let (Some(est), Some(qn)) = (t.estimate, t.q_nominal) else {
+                continue;
+            };
+            n += 1;
+            for j in 0..4 {
+                v.healthy_max[j] = v.healthy_max[j].max((est[j] - qn[j]).abs());
+                sq[j] += (est[j] - t.q[j]).powi(2);
+            }
+        }
+    }
+    if n > 0 {
+        v.estimate_rms = sq.map(|s| (s / n as f64).sqrt());
+    }
+    Ok(v)
+}
+
+/// The deviation limits of the rule in FORMAT.md: per joint the healthy
+/// maximum plus `deviation_sigmas`·σ, at least `min_deviation_limit`. A
+/// limit the firmware's [`SafetyLimits::FIRMWARE`] would refuse fails the
+/// bake: the motion drifts too far open loop to be supervised. Without
+/// validation (a motion recorded at speed, the paper's estimator) every
+/// limit is the firmware's.
+fn deviation_limits(
+    validation: Option<&Validation>,
+    settings: &BakeSettings,
+    name: &str,
+    crane: &SimCrane,
+) -> Result<[JointPos; 4], SimError> {
+    let bound = SafetyLimits::FIRMWARE.max_deviation;
+    let Some(v) = validation else {
+        return Ok(bound);
+    };
+    let mut limits = [JointPos(0); 4];
+    for j in 0..4 {
+        let limit = (v.healthy_max[j] + settings.deviation_sigmas * v.estimate_rms[j])
+            .max(settings.min_deviation_limit);
+        let raw = JointPos::from_f64(limit);
+        if raw.0 > bound[j].0 {
+            return Err(SimError::Invalid(format!(
+                "bake of {name} on crane {}: the deviation limit of {} would be {limit:.4} {} (healthy runs deviate up to {:.4}), above the firmware's {:.4}: the motion drifts too far open loop to be supervised",
+                crane.label, JOINT_LABELS[j], JOINT_UNITS[j], v.healthy_max[j], bound[j].to_f64()
+            )));
+        }
+        limits[j] = raw;
+    }
+    Ok(limits)
 }
 
 #[cfg(test)]

@@ -228,6 +228,14 @@ fn bake_one(
         "  tracking error max (encoders): q1 {:.4} q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
         baked.tracking_max[0], baked.tracking_max[1], baked.tracking_max[2], baked.tracking_max[3]
     );
+    if let Ok(table) = crane_core::MotionTable::parse(&baked.table) {
+        let h = table.header();
+        let d = h.max_deviation.map(|v| v.to_f64());
+        println!(
+            "  supervision: deviation limit q2 {:.4} q3 {:.4} rad, q4 {:.4} m over {} ticks; start tolerance {:.3}",
+            d[1], d[2], d[3], h.deviation_ticks, h.start_tolerance[1].to_f64()
+        );
+    }
     match &baked.fit.map {
         Some(m) => println!(
             "  pressure map: {} windows from {} calibration runs ({} ticks); fit RMS q2 {:.4} q3 {:.4} q4 {:.4}, max {:.4} / {:.4} / {:.4}; start (rest window) max {:.4} / {:.4} / {:.4}",

@@ -5,7 +5,9 @@
 //! under a [`Scenario`] of operator actions and injected faults. Produces a
 //! tick-by-tick log and the metrics of Section VII.
 
-use crane_core::{Controller, JointPos, MotionTable, OperatorInputs, State, StepOutput};
+use crane_core::{
+    Controller, JointPos, MotionTable, OperatorInputs, SafetyLimits, State, StepOutput,
+};
 use serde::Serialize;
 
 use crate::error::SimError;
@@ -296,11 +298,32 @@ pub fn replay(
     initial_offset: [f64; 4],
     scenario: &Scenario,
 ) -> Result<ReplayLog, SimError> {
+    replay_within(
+        table_bytes,
+        plant,
+        sensors,
+        initial_offset,
+        scenario,
+        &SafetyLimits::FIRMWARE,
+    )
+}
+
+/// [`replay`] with the controller made within `safety` instead of the
+/// firmware's: the bake's calibration and validation replays of
+/// provisional tables use [`SafetyLimits::UNBOUNDED`].
+pub fn replay_within(
+    table_bytes: &[u8],
+    plant: &Plant,
+    sensors: &mut PressureSensors,
+    initial_offset: [f64; 4],
+    scenario: &Scenario,
+    safety: &SafetyLimits,
+) -> Result<ReplayLog, SimError> {
     let table = parse_table(table_bytes)?;
     let header = *table.header();
     let name = table.name().to_string();
     let initial: [f64; 4] = std::array::from_fn(|j| header.initial[j].to_f64() + initial_offset[j]);
-    let mut controller = Controller::new(table.clone(), header.table_period_us)
+    let mut controller = Controller::with_limits(table.clone(), header.table_period_us, safety)
         .map_err(|e| SimError::Invalid(format!("controller: {e}")))?;
     let period = f64::from(header.table_period_us) * 1e-6;
     let crane = &plant.chain.crane;

@@ -1,7 +1,7 @@
 //! Golden vectors: the recorded inputs alone reproduce the host's outputs
 //! through a fresh `Controller` (so a target that plays them needs nothing
 //! else), the aborted cases abort for the reason they were built for, and
-//! the library motions run to the end.
+//! the library motions with the pressure map run to the end.
 
 use std::path::PathBuf;
 
@@ -55,9 +55,21 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         }
         let last = last.unwrap();
         match name {
-            "circle" | "parabola" | "parabola-bezier" => {
+            "circle" | "parabola" => {
                 assert_eq!(last.status.state, State::Finished, "{name}")
             }
+            // the paper's estimator misses the healthy crane's telescope by
+            // more than the firmware's 0.06 m deviation bound late in the
+            // motion: supervised within the firmware's limits, its table
+            // aborts (after 444 of 503 samples on the lab crane)
+            "parabola-bezier" => assert!(
+                matches!(
+                    last.status.fault,
+                    Some(Fault::DeviationExceeded { joint: 3, .. })
+                ),
+                "{:?}",
+                last.status
+            ),
             "parabola-open-wire" => assert_eq!(
                 last.status.fault,
                 Some(Fault::SensorOutOfRange {

@@ -202,3 +202,85 @@ fn a_dead_valve_is_caught_by_the_estimate_leaving_its_calibrated_domain() {
     let ok = replay_on(&s.lab, &b.table, 3);
     assert_eq!(ok.final_state, "finished", "{:?}", ok.events);
 }
+
+/// The start check on a freshly baked parabola (the bake's start tolerance
+/// and rest map): a crane at rest 0.05 or 0.1 rad/m off on any of q2, q3,
+/// q4 is refused at start, one 0.01 off starts and finishes (the
+/// supervision issue's targets).
+#[test]
+fn the_start_check_refuses_five_centimetres_and_accepts_one() {
+    let s = setup();
+    let b = baked(&s, "parabola", &BakeSettings::default());
+    for joint in 1..4 {
+        for offset in [-0.1, -0.05, -0.01, 0.01, 0.05, 0.1] {
+            let mut start = [0.0; 4];
+            start[joint] = offset;
+            let mut sensors = s.lab.sensors(21);
+            let log = replay(
+                &b.table,
+                &s.lab.plant,
+                &mut sensors,
+                start,
+                &Scenario::NOMINAL,
+            )
+            .unwrap();
+            if f64::abs(offset) >= 0.05 {
+                assert_eq!(
+                    log.fault.as_deref(),
+                    Some("StartOutOfTolerance"),
+                    "q{} {offset}: {:?}",
+                    joint + 1,
+                    log.events
+                );
+            } else {
+                assert_eq!(
+                    log.final_state,
+                    "finished",
+                    "q{} {offset}: {:?}",
+                    joint + 1,
+                    log.events
+                );
+            }
+        }
+    }
+}
+
+/// Every valve dead or stuck from the start, on the circle and the
+/// parabola: the supervisor aborts with the tip at most 0.15 m off the plan
+/// and no joint in its end-stop margin, or the run finishes within 0.15 m
+/// (the supervision issue's target). The deviation limits come from the
+/// bake's validation replays (FORMAT.md's rule).
+#[test]
+fn valve_faults_abort_before_the_tip_is_far_off_or_an_end_stop() {
+    let s = setup();
+    for motion in ["parabola", "circle"] {
+        let b = baked(&s, motion, &BakeSettings::default());
+        for valve in 1..4 {
+            for kind in [
+                crane_sim::replay::ValveFaultKind::Dead,
+                crane_sim::replay::ValveFaultKind::Stuck { value: 0.3 },
+                crane_sim::replay::ValveFaultKind::Stuck { value: -0.3 },
+            ] {
+                let scenario = Scenario {
+                    valve_faults: vec![crane_sim::replay::ValveFault {
+                        valve,
+                        from_tick: Scenario::NOMINAL.start_at,
+                        kind,
+                    }],
+                    ..Scenario::NOMINAL
+                };
+                let mut sensors = s.lab.sensors(5);
+                let log =
+                    replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+                let m = metrics(&log);
+                let what = format!("{motion} valve {valve} {kind:?}: {:?}", log.fault);
+                assert!(m.tip_max_m <= 0.15, "{what}: tip {:.3} m off", m.tip_max_m);
+                assert!(!log.joint_limit_contact, "{what}: end-stop contact");
+                assert!(
+                    log.final_state == "aborted" || log.final_state == "finished",
+                    "{what}"
+                );
+            }
+        }
+    }
+}

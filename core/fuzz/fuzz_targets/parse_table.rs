@@ -1,12 +1,23 @@
 //! Fuzzes the table parser and, for every table it accepts, a controller
 //! run over it: neither may panic, and accepted tables must re-read
-//! consistently.
+//! consistently. The first input byte picks the mode: odd, the rest of the
+//! input gets a correct CRC first, so that the semantic checks (field
+//! ranges, the firmware's safety limits in `Controller::new`) are fuzzed
+//! too instead of stopping at the checksum; even, the rest is parsed as is.
 #![no_main]
 
 use crane_core::{Controller, MotionTable, OperatorInputs, SensorReadings, State};
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
+fuzz_target!(|input: &[u8]| {
+    let Some((mode, rest)) = input.split_first() else {
+        return;
+    };
+    let mut owned = rest.to_vec();
+    if mode & 1 == 1 {
+        crane_core::encode::fix_crc(&mut owned);
+    }
+    let data = owned.as_slice();
     let Ok(table) = MotionTable::parse(data) else {
         return;
     };

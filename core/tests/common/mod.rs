@@ -21,7 +21,7 @@ pub fn spec() -> TableSpec {
                 ValveCommand::from_f64(0.0),
                 ValveCommand::from_f64(0.8 * (3.0 * s).sin()),
                 ValveCommand::from_f64(-0.5 + s),
-                ValveCommand::from_f64(if k % 7 == 0 { -1.0 } else { 1.0 }),
+                ValveCommand::from_f64(0.9 * (5.0 * s).cos()),
             ]
         })
         .collect();
@@ -50,8 +50,10 @@ pub fn spec() -> TableSpec {
         nominal_stride: stride,
         nominal: nominal.clone(),
         initial: nominal[0],
-        start_tolerance: [JointPos::from_f64(0.05); 4],
-        max_deviation: [JointPos::from_f64(0.1); 4],
+        // within the firmware's safety limits (0.05 start tolerance, 0.06
+        // deviation limit)
+        start_tolerance: [JointPos::from_f64(0.04); 4],
+        max_deviation: [JointPos::from_f64(0.05); 4],
         deviation_ticks: 3,
         dp_allowed: [(Pascal(-20_000_000), Pascal(20_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,

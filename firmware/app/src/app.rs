@@ -16,7 +16,7 @@
 
 use crane_core::controller::Status;
 use crane_core::{
-    Controller, Fault, SensorReadings, State, StepOutput, TableError, ValveCommand,
+    ConfigError, Controller, Fault, SensorReadings, State, StepOutput, TableError, ValveCommand,
     PRESSURE_CHANNELS, VALVE_COUNT,
 };
 use embedded_hal::digital::OutputPin;
@@ -44,6 +44,16 @@ pub enum Event {
         index: u8,
         /// Why.
         error: TableError,
+    },
+    /// A table of the library parses but a controller refuses it: it would
+    /// loosen the firmware's safety limits (the field is named), or cannot
+    /// be played at its period. build.rs refuses such a library; this is
+    /// the board's own check on selection.
+    MotionUnplayable {
+        /// Library index.
+        index: u8,
+        /// Why.
+        error: ConfigError,
     },
     /// The selection pins name an index the library does not have.
     NoSuchMotion {
@@ -227,8 +237,7 @@ where
                         fingerprint,
                     });
                 }
-                // build.rs checked every table can be played at its period
-                Err(_) => self.push_event(Event::NoSuchMotion { index }),
+                Err(error) => self.push_event(Event::MotionUnplayable { index, error }),
             },
         }
     }

@@ -16,6 +16,13 @@ pub fn event(e: &Event) {
                 error
             )
         }
+        Event::MotionUnplayable { index, error } => {
+            defmt::error!(
+                "motion {=u8} refused, valves stay neutral: {}",
+                index,
+                error
+            )
+        }
         Event::NoSuchMotion { index } => {
             defmt::error!("no motion {=u8} in the library, valves stay neutral", index)
         }

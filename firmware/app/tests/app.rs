@@ -349,8 +349,9 @@ fn spec(name: &str) -> TableSpec {
         nominal_stride: stride,
         nominal: nominal.clone(),
         initial: nominal[0],
-        start_tolerance: [JointPos::from_f64(0.05); 4],
-        max_deviation: [JointPos::from_f64(0.1); 4],
+        // inside the firmware's safety limits (crane_core::SafetyLimits)
+        start_tolerance: [JointPos::from_f64(0.04); 4],
+        max_deviation: [JointPos::from_f64(0.05); 4],
         deviation_ticks: 3,
         dp_allowed: [(Pascal(-20_000_000), Pascal(20_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
@@ -437,6 +438,38 @@ fn a_selection_the_library_lacks_is_refused() {
     assert_eq!(app.events()[..], [Event::NoSuchMotion { index: 3 }]);
     assert_eq!((app.selected(), app.period_us()), (None, 10_000));
     assert!(r.neutral());
+}
+
+/// A table with a correct CRC that would loosen the firmware's safety
+/// limits (a 64 rad deviation limit, the "supervision off" table) is
+/// refused on selection with the field named, and the valves stay neutral
+/// and unpowered whatever the operator does.
+#[test]
+fn a_table_that_loosens_the_firmware_limits_is_refused_on_selection() {
+    let mut loose = spec("loose");
+    loose.max_deviation = [JointPos::from_f64(64.0); 4];
+    let bytes = leak(encode(&loose).unwrap());
+    let lib: &'static [Motion] = Box::leak(Box::new([motion("loose", bytes)]));
+    let (mut app, _, r) = rig(lib);
+    r.operator(false, false, false, false, 0);
+    app.tick();
+    assert_eq!(
+        app.events()[..],
+        [Event::MotionUnplayable {
+            index: 0,
+            error: crane_core::ConfigError::LoosensSafetyLimit {
+                field: "max_deviation"
+            }
+        }]
+    );
+    assert_eq!(app.selected(), None);
+    for (enable, start) in [(true, false), (true, true), (true, false)] {
+        r.operator(enable, start, false, false, 0);
+        let t = app.tick();
+        assert_eq!(t.output.valves, [ValveCommand::NEUTRAL; 4]);
+        assert!(r.neutral());
+        assert!(!r.enable.get(), "valve power stays off");
+    }
 }
 
 /// Selects `index`, arms, starts; returns the tick reports up to the start.

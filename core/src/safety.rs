@@ -1,0 +1,138 @@
+//! Safety limits that belong to the firmware, not to the table.
+//!
+//! A motion table carries its own supervision settings (deviation limits,
+//! debounce, start tolerance, allowed ΔP, sensor valid range). A table with
+//! a correct CRC could otherwise switch supervision off: a deviation limit
+//! of 64 rad, a debounce of 65,535 ticks, a 1 s period (a 1 s dead-man
+//! reaction), full-scale valve steps between samples. [`SafetyLimits`] are
+//! bounds compiled into the firmware; a table may only tighten them.
+//! [`crate::Controller::new`] refuses a table that would loosen any of
+//! them, naming the field ([`crate::ConfigError::LoosensSafetyLimit`]), so
+//! the firmware's `build.rs` refuses it at build, the board refuses it on
+//! selection, and the simulator's replays refuse it too.
+
+use crate::fixed::{JointPos, Pascal, ValveCommand};
+use crate::table::MotionTable;
+use crate::JOINT_COUNT;
+
+/// Bounds a table's supervision settings must stay within.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SafetyLimits {
+    /// Largest deviation limit a table may set, per joint.
+    pub max_deviation: [JointPos; JOINT_COUNT],
+    /// Largest start tolerance a table may set, per joint.
+    pub max_start_tolerance: [JointPos; JOINT_COUNT],
+    /// Longest the estimate may stay over its deviation limit before the
+    /// abort, as `deviation_ticks` × controller period [µs].
+    pub max_debounce_us: u32,
+    /// Longest table period [µs]: every rule, the dead-man included, reacts
+    /// within one period.
+    pub max_table_period_us: u32,
+    /// Largest change of one valve command between consecutive samples, in
+    /// raw command units ([`ValveCommand::FULL_SCALE`] = fully open).
+    pub max_valve_step_raw: u16,
+    /// The allowed ΔP range of every actuator must lie within ±this.
+    pub max_abs_dp: Pascal,
+    /// A sensor reading below this many counts must be invalid: the table's
+    /// `valid_min_counts` may not be lower.
+    pub min_sensor_valid_counts: u16,
+    /// A sensor reading above this many counts must be invalid: the table's
+    /// `valid_max_counts` may not be higher.
+    pub max_sensor_valid_counts: u16,
+}
+
+impl SafetyLimits {
+    /// The firmware's limits (the simulator replays with the same ones).
+    pub const FIRMWARE: SafetyLimits = SafetyLimits {
+        // 0.06 rad at the booms is 0.29 m at the tip at the 4.8 m reach,
+        // and 0.06 m of telescope is as much: a crane that far from its
+        // plan is not doing the planned motion. It is also below the
+        // product specs' 3.5% position margin (64 mrad on q2), so a limit
+        // at the bound still aborts before the margin is used up.
+        max_deviation: [JointPos(3932); JOINT_COUNT],
+        // 0.05 rad/m: a start at least that far from the motion's initial
+        // configuration must be refused (the start-check requirement), so
+        // no tolerance may reach it.
+        max_start_tolerance: [JointPos(3276); JOINT_COUNT],
+        // 0.2 s: at the booms' fastest drift seen in faults (a dead valve:
+        // ~0.2 rad/s on q3) 0.2 s is 0.04 rad beyond the limit, inside the
+        // 64 mrad margin the product leaves.
+        max_debounce_us: 200_000,
+        // 20 ms: twice the product's 10 ms period.
+        max_table_period_us: 20_000,
+        // A quarter of full scale per sample: the library's largest step is
+        // a few percent (jerk-limited plans, PI tracking); a step of 25% in
+        // 10 ms is a pressure shock, and ±1 alternation is a fault.
+        max_valve_step_raw: ValveCommand::FULL_SCALE.unsigned_abs() / 4,
+        // ±25 MPa: the reference transducer's range (0–25 MPa per chamber).
+        max_abs_dp: Pascal(25_000_000),
+        // 0.25 V / 4.75 V of the reference 0.5–4.5 V transducer: an open
+        // wire (pulled down) or a short to the supply reads beyond them.
+        min_sensor_valid_counts: 205,
+        max_sensor_valid_counts: 3890,
+    };
+
+    /// No bounds at all: for the host's calibration replays of provisional
+    /// tables only (their supervision must not stop the runs that measure
+    /// it). Nothing on the board uses it.
+    pub const UNBOUNDED: SafetyLimits = SafetyLimits {
+        max_deviation: [JointPos(i32::MAX); JOINT_COUNT],
+        max_start_tolerance: [JointPos(i32::MAX); JOINT_COUNT],
+        max_debounce_us: u32::MAX,
+        max_table_period_us: u32::MAX,
+        max_valve_step_raw: u16::MAX,
+        max_abs_dp: Pascal(i32::MAX),
+        min_sensor_valid_counts: 0,
+        max_sensor_valid_counts: u16::MAX,
+    };
+
+    /// The first field of `table` (played at `period_us`) that loosens a
+    /// limit, by the name FORMAT.md gives it; `None` if every one holds.
+    pub fn loosened_by(&self, table: &MotionTable<'_>, period_us: u32) -> Option<&'static str> {
+        let h = table.header();
+        let over = |values: &[JointPos; JOINT_COUNT], bounds: &[JointPos; JOINT_COUNT]| {
+            values.iter().zip(bounds).any(|(v, b)| v.0 > b.0)
+        };
+        if over(&h.max_deviation, &self.max_deviation) {
+            return Some("max_deviation");
+        }
+        if over(&h.start_tolerance, &self.max_start_tolerance) {
+            return Some("start_tolerance");
+        }
+        if u64::from(h.deviation_ticks).saturating_mul(u64::from(period_us))
+            > u64::from(self.max_debounce_us)
+        {
+            return Some("deviation_ticks");
+        }
+        if h.table_period_us > self.max_table_period_us {
+            return Some("table_period_us");
+        }
+        let bound = self.max_abs_dp.0;
+        if h.dp_allowed
+            .iter()
+            .any(|(lo, hi)| lo.0 < bound.saturating_neg() || hi.0 > bound)
+        {
+            return Some("dp_allowed");
+        }
+        if h.sensor.valid_min_counts < self.min_sensor_valid_counts
+            || h.sensor.valid_max_counts > self.max_sensor_valid_counts
+        {
+            return Some("sensor.valid_range");
+        }
+        let step = self.max_valve_step_raw;
+        let mut previous = table.valve_commands(0);
+        for sample in 1..h.sample_count {
+            let now = table.valve_commands(sample);
+            let jump = now
+                .iter()
+                .zip(&previous)
+                .any(|(a, b)| a.raw().abs_diff(b.raw()) > step);
+            if jump {
+                return Some("valve_command");
+            }
+            previous = now;
+        }
+        None
+    }
+}
