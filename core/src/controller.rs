@@ -18,6 +18,7 @@
 
 use crate::estimator::{estimate, estimate_map, DpFilter, Estimate};
 use crate::fixed::{JointPos, Pascal, ValveCommand};
+use crate::plausibility::StuckDetector;
 use crate::safety::SafetyLimits;
 use crate::sensor::SensorReadings;
 use crate::table::{EstimatorKind, MotionTable, PERIOD_RANGE_US};
@@ -99,6 +100,12 @@ pub enum Fault {
     /// The firmware could not write the valve outputs; reported through
     /// [`Controller::abort_external`].
     OutputFailed,
+    /// A pressure channel stayed frozen while the motion says its
+    /// actuator's pressure must change ([`crate::plausibility`]).
+    SensorStuck {
+        /// Channel (2·actuator for chamber A, +1 for B).
+        channel: u8,
+    },
 }
 
 /// What a tick reports besides the valve commands.
@@ -187,6 +194,8 @@ pub struct Controller<'a> {
     /// run started (Q16; 0 for an unobserved joint): the pressure map's
     /// prior term.
     start_deviation: [i32; JOINT_COUNT],
+    /// The stuck-channel check of the running ticks.
+    stuck: StuckDetector,
 }
 
 const NEUTRAL: [ValveCommand; JOINT_COUNT] = [ValveCommand::NEUTRAL; JOINT_COUNT];
@@ -230,6 +239,7 @@ impl<'a> Controller<'a> {
             filter: DpFilter::new(),
             start_estimate: None,
             start_deviation: [0; JOINT_COUNT],
+            stuck: StuckDetector::new(),
         })
     }
 
@@ -458,6 +468,7 @@ impl<'a> Controller<'a> {
                             self.state = State::Running;
                             self.tick = 0;
                             self.deviation_ticks = 0;
+                            self.stuck = StuckDetector::new();
                         }
                     }
                 }
@@ -477,7 +488,7 @@ impl<'a> Controller<'a> {
                     None => self.state = State::Finished,
                     Some((i, rem)) => {
                         sample = i;
-                        match self.supervise(i, rem, &dp) {
+                        match self.supervise(i, rem, &dp, sensors) {
                             Err(f) => self.abort(f),
                             Ok(est) => {
                                 shown_estimate = est;
@@ -539,14 +550,16 @@ impl<'a> Controller<'a> {
             })
     }
 
-    /// Supervisor of one running tick: ΔP range, then the deviation of the
-    /// estimate from the nominal motion, an out-of-domain pressure-map
-    /// estimate counting as one (debounced over `deviation_ticks`).
+    /// Supervisor of one running tick: ΔP range, a stuck channel, then the
+    /// deviation of the estimate from the nominal motion, an out-of-domain
+    /// pressure-map estimate counting as one (debounced over
+    /// `deviation_ticks`).
     fn supervise(
         &mut self,
         sample: u32,
         rem: u32,
         dp: &[Pascal; JOINT_COUNT],
+        sensors: &SensorReadings,
     ) -> Result<Option<Estimate>, Fault> {
         let h = self.table.header();
         for ((d, (lo, hi)), actuator) in dp.iter().zip(h.dp_allowed.iter()).zip(0u8..) {
@@ -555,6 +568,12 @@ impl<'a> Controller<'a> {
             }
         }
         let at = self.row_position(sample, rem);
+        // the nominal ΔP of the row (no interpolation: the stuck check
+        // compares changes over 0.2 s, far longer than a row)
+        let nominal_dp_row = self.table.nominal_dp_row(at.0);
+        if let Some(channel) = self.stuck.update(&sensors.counts, &nominal_dp_row) {
+            return Err(Fault::SensorStuck { channel });
+        }
         let nominal = self.nominal(at);
         let reused = self
             .start_estimate

@@ -8,6 +8,7 @@
 //! - [`estimator`]: joint positions from differential pressure: the ΔP
 //!   filter (rest average, two moving stages), the calibrated pressure map,
 //!   and the paper's Bezier segments (Bernstein basis in Q30).
+//! - [`plausibility`]: the stuck-channel check beyond the range check.
 //! - [`safety`]: the firmware-owned [`safety::SafetyLimits`] a table may
 //!   only tighten.
 //! - [`sensor`]: raw pressure readings, validity, ADC-count conversion.
@@ -42,6 +43,7 @@ pub mod controller;
 pub mod encode;
 pub mod estimator;
 pub mod fixed;
+pub mod plausibility;
 pub mod safety;
 pub mod sensor;
 pub mod table;

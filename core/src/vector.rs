@@ -234,6 +234,7 @@ pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
         Fault::DeadManReleased => (6, 0, 0),
         Fault::DeadlineMissed => (7, 0, 0),
         Fault::OutputFailed => (8, 0, 0),
+        Fault::SensorStuck { channel } => (9, channel, 0),
     }
 }
 
@@ -260,6 +261,7 @@ fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, Vec
         6 => Fault::DeadManReleased,
         7 => Fault::DeadlineMissed,
         8 => Fault::OutputFailed,
+        9 => Fault::SensorStuck { channel: index },
         code => return Err(VectorError::BadCode { code }),
     }))
 }

@@ -42,7 +42,10 @@ while IFS=$'\t' read -r name motion final event fingerprint; do
     continue
   fi
   ok=1
-  for line in "motion $motion started" "motion $motion $event"; do
+  expected=("motion $motion $event")
+  # a refused start never runs: no "started" line
+  [[ "$event" == *StartOutOfTolerance* ]] || expected=("motion $motion started" "${expected[@]}")
+  for line in "${expected[@]}"; do
     if ! grep -qF "$line" "$out/$name.log"; then
       fail "$name" "log lacks \"$line\"; log:"
       cat "$out/$name.log"

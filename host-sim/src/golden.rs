@@ -37,20 +37,26 @@ pub struct GoldenCase {
     pub motion: &'static str,
     /// Operator and sensor events.
     pub scenario: Scenario,
+    /// Where the crane rests at the start, relative to the table's initial
+    /// configuration [rad, m].
+    pub offset: [f64; 4],
 }
 
 /// The default cases: every library motion to the end (the circle and the
 /// parabola with the calibrated pressure map, `parabola-bezier` with the
 /// paper's Bezier estimator); runs aborted by an open wire (sensor channel
 /// 3 reads 0 from 1.49 s after start), by the operator letting go of the
-/// dead-man 3.99 s after start, and by the stop button held from 1.99 s
-/// after start.
+/// dead-man 3.99 s after start, by the stop button held from 1.99 s
+/// after start, and by the inner boom's chamber-A transducer freezing 2 s
+/// after start (`SensorStuck`); and a start refused with the outer boom
+/// resting 0.05 rad off the circle's initial configuration.
 pub fn cases() -> Vec<GoldenCase> {
     let start = DEFAULT_START_TICK;
     let plain = |name, motion| GoldenCase {
         name,
         motion,
         scenario: Scenario::NOMINAL,
+        offset: [0.0; 4],
     };
     vec![
         plain("circle", "circle"),
@@ -67,6 +73,7 @@ pub fn cases() -> Vec<GoldenCase> {
                 }],
                 ..Scenario::NOMINAL
             },
+            offset: [0.0; 4],
         },
         GoldenCase {
             name: "circle-dead-man",
@@ -75,6 +82,7 @@ pub fn cases() -> Vec<GoldenCase> {
                 release_enable_at: Some(start + 399),
                 ..Scenario::NOMINAL
             },
+            offset: [0.0; 4],
         },
         GoldenCase {
             name: "parabola-stop",
@@ -83,6 +91,26 @@ pub fn cases() -> Vec<GoldenCase> {
                 stop_at: Some(start + 199),
                 ..Scenario::NOMINAL
             },
+            offset: [0.0; 4],
+        },
+        GoldenCase {
+            name: "parabola-stuck",
+            motion: "parabola",
+            scenario: Scenario {
+                sensor_faults: vec![SensorFault {
+                    channel: 2,
+                    from_tick: start + 200,
+                    kind: SensorFaultKind::Stuck { value_pa: None },
+                }],
+                ..Scenario::NOMINAL
+            },
+            offset: [0.0; 4],
+        },
+        GoldenCase {
+            name: "circle-refused-start",
+            motion: "circle",
+            scenario: Scenario::NOMINAL,
+            offset: [0.0, 0.0, 0.05, 0.0],
         },
     ]
 }
@@ -150,7 +178,13 @@ pub fn write_cases(crane: &SimCrane, library: &Path, out: &Path) -> Result<Vec<S
         let path = library.join(format!("{}.bin", case.motion));
         let bytes = read_file(&path)?;
         let mut sensors = crane.sensors(GOLDEN_SEED);
-        let v = record(&bytes, &crane.plant, &mut sensors, [0.0; 4], &case.scenario)?;
+        let v = record(
+            &bytes,
+            &crane.plant,
+            &mut sensors,
+            case.offset,
+            &case.scenario,
+        )?;
         write_atomically(&out.join(format!("{}.in", case.name)), &v.input)?;
         write_atomically(&out.join(format!("{}.expected", case.name)), &v.expected)?;
         lines.push(format!(

@@ -21,7 +21,7 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
     let out = std::env::temp_dir().join(format!("crane-golden-{}", std::process::id()));
     let lab = cranes::build("lab", &PlantParams::default_lab(), &Crane::umea_lab()).unwrap();
     let lines = write_cases(&lab, &library(), &out).unwrap();
-    assert_eq!(lines.len(), 6);
+    assert_eq!(lines.len(), 8);
     for line in &lines {
         let fields: Vec<&str> = line.split('\t').collect();
         let (name, motion) = (fields[0], fields[1]);
@@ -79,6 +79,17 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
             ),
             "circle-dead-man" => assert_eq!(last.status.fault, Some(Fault::DeadManReleased)),
             "parabola-stop" => assert_eq!(last.status.fault, Some(Fault::OperatorStop)),
+            "parabola-stuck" => {
+                assert_eq!(last.status.fault, Some(Fault::SensorStuck { channel: 2 }))
+            }
+            "circle-refused-start" => assert!(
+                matches!(
+                    last.status.fault,
+                    Some(Fault::StartOutOfTolerance { joint: 2, .. })
+                ),
+                "{:?}",
+                last.status
+            ),
             other => panic!("unexpected case {other}"),
         }
     }

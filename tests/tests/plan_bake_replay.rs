@@ -284,3 +284,35 @@ fn valve_faults_abort_before_the_tip_is_far_off_or_an_end_stop() {
         }
     }
 }
+
+/// A transducer that freezes at its reading, on every channel of the three
+/// actuators the parabola moves, at 10%, 40% and 75% of the motion: the
+/// controller aborts with `SensorStuck` naming the channel within 0.5 s (the
+/// supervision issue's target), before the estimate's drift would
+/// (`DeviationExceeded` took 1.9–3.0 s before the check existed).
+#[test]
+fn a_stuck_transducer_is_caught_within_half_a_second() {
+    let s = setup();
+    let b = baked(&s, "parabola", &BakeSettings::default());
+    let samples = b.plan.trajectory.t.len();
+    let period = b.plan.trajectory.dt;
+    for channel in 2..8 {
+        for share in [0.1, 0.4, 0.75] {
+            let from_tick = Scenario::NOMINAL.start_at + (share * samples as f64) as usize;
+            let scenario = Scenario {
+                sensor_faults: vec![crane_sim::replay::SensorFault {
+                    channel,
+                    from_tick,
+                    kind: crane_sim::replay::SensorFaultKind::Stuck { value_pa: None },
+                }],
+                ..Scenario::NOMINAL
+            };
+            let mut sensors = s.lab.sensors(9);
+            let log = replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+            let what = format!("channel {channel} at {share}: {:?}", log.events);
+            assert_eq!(log.fault.as_deref(), Some("SensorStuck"), "{what}");
+            let latency = log.abort_t_s.unwrap() - from_tick as f64 * period;
+            assert!(latency <= 0.5, "{what}: {latency:.2} s");
+        }
+    }
+}
