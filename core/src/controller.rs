@@ -568,11 +568,17 @@ impl<'a> Controller<'a> {
             }
         }
         let at = self.row_position(sample, rem);
-        // the nominal ΔP of the row (no interpolation: the stuck check
-        // compares changes over 0.2 s, far longer than a row)
-        let nominal_dp_row = self.table.nominal_dp_row(at.0);
-        if let Some(channel) = self.stuck.update(&sensors.counts, &nominal_dp_row) {
-            return Err(Fault::SensorStuck { channel });
+        // rows, not interpolated: the stuck check compares the nominal ΔP
+        // over 0.2 s, far longer than a row
+        let candidates = self.stuck.update(&sensors.counts, at.0);
+        if candidates != 0 {
+            let table = &self.table;
+            if let Some(channel) = self
+                .stuck
+                .judge(candidates, at.0, |row| table.nominal_dp_row(row))
+            {
+                return Err(Fault::SensorStuck { channel });
+            }
         }
         let nominal = self.nominal(at);
         let reused = self

@@ -6,13 +6,16 @@
 //! channel that freezes at a plausible value is not: the estimate then
 //! drifts away only as fast as the motion changes the other readings
 //! (1.9–3.0 s in the demo's stuck-transducer scenario). This detector
-//! watches each channel while running: a channel whose readings have
-//! spanned at most [`BAND_COUNTS`] for at least [`WINDOW_TICKS`] ticks,
-//! while the table's nominal ΔP of its actuator changed by at least
-//! [`MIN_NOMINAL_CHANGE_PA`] over that time, is stuck. A live transducer is
-//! never that still: its noise alone (the reference transducer's 20 kPa ≈
-//! 2.6 counts RMS) spans about 4σ ≈ 10 counts over 20 readings, and a
-//! channel that moves more than the band restarts its window at once. A
+//! watches each channel while running: a channel that has read the very
+//! same count for [`WINDOW_TICKS`] ticks, while the table's nominal ΔP of
+//! its actuator changed by at least [`MIN_NOMINAL_CHANGE_PA`] over that
+//! time, is stuck (a frozen ADC channel or transducer output). A live
+//! transducer never holds one count that long: with the reference
+//! transducer's 20 kPa ≈ 2.6 counts RMS of noise a reading repeats the last
+//! one with odds of about 0.15, so 19 repeats in a row have odds of about
+//! 2·10⁻¹⁶. A transducer that flickers by one count while stuck is not
+//! caught by this rule (it needs a band, which costs twice the
+//! instructions per tick for the same false-alarm odds). A
 //! channel of an actuator the motion does not move (the slew in the
 //! library's motions) is never judged: a frozen reading there says nothing
 //! the motion contradicts. Detection takes [`WINDOW_TICKS`] (0.2 s at the
@@ -25,34 +28,28 @@ use crate::{JOINT_COUNT, PRESSURE_CHANNELS};
 /// Running ticks per window: 20 (0.2 s at 10 ms).
 pub const WINDOW_TICKS: u16 = 20;
 
-/// Largest span of readings over a window for a stuck channel [counts]: 1
-/// (7.6 kPa on the reference transducer: an ADC's last-bit flicker).
-pub const BAND_COUNTS: u16 = 1;
-
 /// Smallest change of the nominal ΔP of the channel's actuator over the
 /// window for the motion to "say it must change" [Pa]: 20 kPa, the
-/// transducer's noise. The band does most of the work (a live channel
-/// stays within one count for 20 readings with odds of about (1/3)²⁰ at 2.6
-/// counts RMS); this keeps a noise-free transducer on an actuator the
-/// motion holds still from being judged. 50 kPa missed the 0.5 s target on
+/// transducer's noise. The repeats do most of the work; this keeps a
+/// noise-free transducer on an actuator the motion holds still from being
+/// judged. 50 kPa missed the 0.5 s target on
 /// the telescope late in the parabola (0.68 s: its nominal ΔP changes
 /// slowly there).
 pub const MIN_NOMINAL_CHANGE_PA: i32 = 20_000;
 
-/// One channel's window: the span of its readings since it last moved,
-/// how many running ticks that is, and its actuator's nominal ΔP then.
+/// One channel's window: the reading it has held, for how many running
+/// ticks, and the table's nominal row when it started holding it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Window {
-    low: u16,
-    high: u16,
+    held: u16,
     ticks: u16,
-    nominal_at_start: i32,
+    start_row: u32,
 }
 
-/// The windows of every channel, two per actuator (chambers A, B).
+/// The windows of every channel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct StuckDetector {
-    windows: [[Window; 2]; JOINT_COUNT],
+    windows: [Window; PRESSURE_CHANNELS],
 }
 
 impl Default for StuckDetector {
@@ -65,62 +62,67 @@ impl StuckDetector {
     /// A detector with every channel's window empty.
     pub const fn new() -> StuckDetector {
         const EMPTY: Window = Window {
-            low: 0,
-            high: 0,
+            held: 0,
             ticks: 0,
-            nominal_at_start: 0,
+            start_row: 0,
         };
         StuckDetector {
-            windows: [[EMPTY; 2]; JOINT_COUNT],
+            windows: [EMPTY; PRESSURE_CHANNELS],
         }
     }
 
-    /// One running tick with the raw `counts` of every channel and the
-    /// table's nominal ΔP of every actuator at this tick; the first channel
-    /// judged stuck. A channel whose readings span more than
-    /// [`BAND_COUNTS`] is alive: its window restarts on this reading. One
-    /// still for at least [`WINDOW_TICKS`] while its actuator's nominal ΔP
-    /// changed by at least [`MIN_NOMINAL_CHANGE_PA`] since its window began
-    /// is stuck.
-    pub fn update(
-        &mut self,
-        counts: &[u16; PRESSURE_CHANNELS],
-        nominal_dp: &[Pascal; JOINT_COUNT],
-    ) -> Option<u8> {
-        let mut stuck = None;
-        let actuators = self
-            .windows
-            .iter_mut()
-            .zip(counts.chunks_exact(2))
-            .zip(nominal_dp)
-            .zip(0u8..);
-        for (((windows, pair), nominal), actuator) in actuators {
-            for ((w, c), side) in windows.iter_mut().zip(pair).zip(0u8..) {
-                let (lo, hi) = (w.low.min(*c), w.high.max(*c));
-                if w.ticks == 0 || hi.saturating_sub(lo) > BAND_COUNTS {
-                    // first reading, or the channel moved: a new window here
-                    *w = Window {
-                        low: *c,
-                        high: *c,
-                        ticks: 1,
-                        nominal_at_start: nominal.0,
-                    };
-                    continue;
-                }
-                w.low = lo;
-                w.high = hi;
+    /// One running tick with the raw `counts` of every channel at nominal
+    /// row `row`; bit c of the result is set when channel c has held its
+    /// reading for at least [`WINDOW_TICKS`] (a candidate: [`Self::judge`]
+    /// decides with the table's nominal ΔP). A channel whose reading
+    /// differs from the one it held is alive: its window restarts here.
+    /// Cheap on purpose (a compare and a store or an increment per channel):
+    /// the nominal ΔP is only read for candidates.
+    pub fn update(&mut self, counts: &[u16; PRESSURE_CHANNELS], row: u32) -> u8 {
+        let mut candidates = 0u8;
+        for ((w, c), bit) in self.windows.iter_mut().zip(counts).zip(0u32..) {
+            if w.ticks == 0 || w.held != *c {
+                *w = Window {
+                    held: *c,
+                    ticks: 1,
+                    start_row: row,
+                };
+            } else {
                 w.ticks = w.ticks.saturating_add(1);
-                if w.ticks >= WINDOW_TICKS
-                    && stuck.is_none()
-                    && nominal.0.abs_diff(w.nominal_at_start)
-                        >= MIN_NOMINAL_CHANGE_PA.unsigned_abs()
-                {
-                    // channel 2a + side; a < 4 and side < 2: no overflow
-                    stuck = Some(actuator.wrapping_mul(2).wrapping_add(side));
+                if w.ticks >= WINDOW_TICKS {
+                    candidates |= 1u8.checked_shl(bit).unwrap_or(0);
                 }
             }
         }
-        stuck
+        candidates
+    }
+
+    /// The first candidate channel (a bit of `candidates`) whose actuator's
+    /// nominal ΔP, `nominal_dp(row)`, changed by at least
+    /// [`MIN_NOMINAL_CHANGE_PA`] between its window's start and `row`: the
+    /// stuck channel.
+    pub fn judge(
+        &self,
+        candidates: u8,
+        row: u32,
+        nominal_dp: impl Fn(u32) -> [Pascal; JOINT_COUNT],
+    ) -> Option<u8> {
+        let now = nominal_dp(row);
+        self.windows
+            .iter()
+            .zip(0u8..)
+            .filter(|(_, channel)| {
+                candidates & 1u8.checked_shl(u32::from(*channel)).unwrap_or(0) != 0
+            })
+            .find_map(|(w, channel)| {
+                let actuator = usize::from(channel >> 1);
+                let then = nominal_dp(w.start_row);
+                let change = now
+                    .get(actuator)
+                    .zip(then.get(actuator))
+                    .map_or(0, |(a, b)| a.0.abs_diff(b.0));
+                (change >= MIN_NOMINAL_CHANGE_PA.unsigned_abs()).then_some(channel)
+            })
     }
 }
 
@@ -131,45 +133,49 @@ mod tests {
 
     const STILL: [u16; PRESSURE_CHANNELS] = [1000; PRESSURE_CHANNELS];
 
-    fn nominal(inner_boom_pa: i32) -> [Pascal; JOINT_COUNT] {
-        [Pascal(0), Pascal(inner_boom_pa), Pascal(0), Pascal(0)]
+    /// The inner boom's nominal ΔP ramps by 10 kPa per row; the others hold.
+    fn nominal(row: u32) -> [Pascal; JOINT_COUNT] {
+        [
+            Pascal(0),
+            Pascal(10_000 * row.cast_signed()),
+            Pascal(0),
+            Pascal(0),
+        ]
     }
 
-    /// Every channel frozen while the inner boom's nominal ΔP ramps by
-    /// 10 kPa per tick: channel 2 (its chamber A, the first of its two) is
-    /// judged on the tick its window reaches WINDOW_TICKS, not before; the
-    /// other actuators' channels never (their nominal does not move).
+    /// Every channel frozen, one nominal row per tick: every channel is a
+    /// candidate from the tick its window reaches WINDOW_TICKS, not before;
+    /// channel 2 (the inner boom's chamber A, the first of its two) is the
+    /// stuck one, the other actuators' channels are not (their nominal does
+    /// not move).
     #[test]
     fn a_frozen_channel_of_a_moving_actuator_is_stuck_after_one_window() {
         let mut d = StuckDetector::new();
-        for k in 0..WINDOW_TICKS - 1 {
-            assert_eq!(
-                d.update(&STILL, &nominal(10_000 * i32::from(k))),
-                None,
-                "tick {k}"
-            );
+        for row in 0..u32::from(WINDOW_TICKS) - 1 {
+            assert_eq!(d.update(&STILL, row), 0, "row {row}");
         }
-        // 19 ticks of 10 kPa: 190 kPa ≥ 20 kPa, the 20th reading closes the window
-        assert_eq!(d.update(&STILL, &nominal(10_000 * 19)), Some(2));
+        let candidates = d.update(&STILL, 19);
+        assert_eq!(candidates, 0xff);
+        // 19 rows of 10 kPa: 190 kPa ≥ 20 kPa
+        assert_eq!(d.judge(candidates, 19, nominal), Some(2));
+        // only the slew's and the outer boom's: their nominal holds
+        assert_eq!(d.judge(0b0011_0011, 19, nominal), None);
     }
 
-    /// A live channel (noise of ±2 counts) is never stuck, however much the
-    /// motion moves; a frozen one is not either while the motion does not
-    /// say it must change (nominal ΔP change below 20 kPa).
+    /// A live channel (noise of ±2 counts) is never a candidate, however
+    /// long it runs; a frozen one whose actuator's nominal changes by less
+    /// than 20 kPa is not judged stuck.
     #[test]
     fn live_channels_and_still_motions_are_not_stuck() {
-        let mut live = StuckDetector::new();
-        let mut still_motion = StuckDetector::new();
-        for k in 0..1000i32 {
+        let mut d = StuckDetector::new();
+        for row in 0..1000u32 {
             let mut counts = STILL;
-            counts[2] = if k % 2 == 0 { 998 } else { 1002 };
+            counts[2] = if row % 2 == 0 { 998 } else { 1002 };
             counts[3] = counts[2];
-            assert_eq!(live.update(&counts, &nominal(10_000 * k)), None, "tick {k}");
-            assert_eq!(
-                still_motion.update(&STILL, &nominal(19_999 * (k % 2))),
-                None,
-                "tick {k}"
-            );
+            let candidates = d.update(&counts, row);
+            assert_eq!(candidates & 0b1100, 0, "row {row}");
+            let small = |_: u32| [Pascal(0), Pascal(0), Pascal(19_999), Pascal(0)];
+            assert_eq!(d.judge(candidates & 0b0011_0000, row, small), None);
         }
     }
 }
