@@ -18,6 +18,7 @@
 
 pub mod bake;
 pub mod calibrate;
+pub mod campaign;
 pub mod cranes;
 pub mod error;
 pub mod estimation;

@@ -133,6 +133,20 @@ enum Command {
         #[arg(long)]
         scenario: Option<PathBuf>,
     },
+    /// The fault campaign: every library motion on the lab crane under
+    /// sensor, valve, start-offset, payload and operator faults plus nominal
+    /// runs; writes OUT/campaign.md and OUT/campaign.json.
+    Campaign {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Folder of the baked tables (read only).
+        #[arg(long, default_value = DEFAULT_LIBRARY)]
+        library: PathBuf,
+        /// Nominal runs per motion from ±0.02 starts (1 … 100000).
+        #[arg(long, default_value_t = 100)]
+        runs: usize,
+    },
     /// Real-time factor and Monte Carlo throughput.
     Bench,
     /// Golden vectors for the firmware: record them, or compare outputs.
@@ -263,6 +277,27 @@ fn run(cli: Cli) -> Result<(), SimError> {
         ..BakeSettings::default()
     };
     match cli.command {
+        Command::Campaign { out, library, runs } => {
+            check_count("--runs", runs, 100_000)?;
+            let started = Instant::now();
+            let lab = cranes::build("lab", &params, &crane)?;
+            let campaign = crane_sim::campaign::run(&library, &lab, &params, runs, true)?;
+            crane_sim::error::create_dir(&out)?;
+            write(&out.join("campaign.md"), campaign.markdown().as_bytes())?;
+            let json = serde_json::to_string_pretty(&campaign)
+                .map_err(|e| SimError::Invalid(e.to_string()))?;
+            write(&out.join("campaign.json"), json.as_bytes())?;
+            for line in campaign.lines() {
+                println!("{line}");
+            }
+            println!(
+                "wrote {} ({} runs) in {:.1} s",
+                out.join("campaign.md").display(),
+                campaign.outcomes.len(),
+                started.elapsed().as_secs_f64()
+            );
+            Ok(())
+        }
         Command::Demo {
             out,
             specs,

@@ -253,7 +253,7 @@ fn state_name(s: State) -> &'static str {
 
 /// Parses a motion table given as bytes (not from a file: the error names
 /// it "table").
-fn parse_table(bytes: &[u8]) -> Result<MotionTable<'_>, SimError> {
+pub fn parse_table(bytes: &[u8]) -> Result<MotionTable<'_>, SimError> {
     MotionTable::parse(bytes).map_err(|e| SimError::Table {
         path: "table".into(),
         message: e.to_string(),

@@ -591,3 +591,37 @@ fn golden_compare_reports_the_first_differing_tick_and_bad_files() {
     let out = run(&["golden", "record", "--out", &d, "--library", "/nonexistent"]);
     assert_error(&out, &["/nonexistent/circle.bin", "cannot read"]);
 }
+
+/// The fault campaign on the committed library: it writes campaign.md and
+/// campaign.json, the pressure-map motions' nominal runs all finish (no
+/// false abort) and every valve fault is ok; `--runs 0` is one error line.
+#[test]
+fn campaign_writes_its_reports() {
+    let dir = scratch("campaign");
+    let out = dir.join("c");
+    let r = run(&["campaign", "--out", out.to_str().unwrap(), "--runs", "3"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    for motion in ["circle", "parabola"] {
+        assert!(
+            stdout.contains(&format!("campaign {motion} nominal: 3 of 3 ok, 0 stopped")),
+            "{stdout}"
+        );
+        assert!(
+            stdout.contains(&format!("campaign {motion} valve: 16 of 16 ok")),
+            "{stdout}"
+        );
+    }
+    let md = std::fs::read_to_string(out.join("campaign.md")).unwrap();
+    assert!(md.starts_with("# Fault campaign"), "{md}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("campaign.json")).unwrap()).unwrap();
+    assert!(json["outcomes"].as_array().unwrap().len() > 400);
+    let r = run(&["campaign", "--out", out.to_str().unwrap(), "--runs", "0"]);
+    assert!(!r.status.success());
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        stderr.starts_with("error: ") && stderr.lines().count() == 1,
+        "{stderr}"
+    );
+}
