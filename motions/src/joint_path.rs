@@ -140,6 +140,27 @@ impl JointPath<'_> {
     }
 }
 
+/// Repeats one revolution's grid points `revolutions` times, shifting θ by
+/// `period` per revolution (a periodic path's grid, unrolled over a motion).
+pub fn unroll(points: &[JointPoint], revolutions: usize, period: f64) -> Vec<JointPoint> {
+    let per_rev = points.len() - 1;
+    let mut out = Vec::with_capacity(per_rev * revolutions + 1);
+    for r in 0..revolutions {
+        for p in &points[..per_rev] {
+            out.push(JointPoint {
+                theta: p.theta + period * r as f64,
+                ..*p
+            });
+        }
+    }
+    let last = points[per_rev];
+    out.push(JointPoint {
+        theta: last.theta + period * (revolutions - 1) as f64,
+        ..last
+    });
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

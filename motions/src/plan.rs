@@ -14,7 +14,7 @@ use serde::Serialize;
 
 use crate::envelope::{area, envelope, traversal_time, EnvelopePoint};
 use crate::error::PlanError;
-use crate::joint_path::{JointPath, JointPoint};
+use crate::joint_path::{unroll, JointPath, JointPoint};
 use crate::optimize::{optimize_telescope, OptimizedTelescope};
 use crate::profile::{paper_profile, time_optimal_profile, Boundary, PhaseProfile, ToppraSettings};
 use crate::shaper::{jerk_limited_timeline, JerkReport, JerkSettings};
@@ -93,26 +93,6 @@ pub fn telescope_for(
             Ok((opt.profile.clone(), Some(opt)))
         }
     }
-}
-
-/// Repeats one revolution's grid points `revolutions` times, shifting θ.
-fn unroll(points: &[JointPoint], revolutions: usize, period: f64) -> Vec<JointPoint> {
-    let per_rev = points.len() - 1;
-    let mut out = Vec::with_capacity(per_rev * revolutions + 1);
-    for r in 0..revolutions {
-        for p in &points[..per_rev] {
-            out.push(JointPoint {
-                theta: p.theta + period * r as f64,
-                ..*p
-            });
-        }
-    }
-    let last = points[per_rev];
-    out.push(JointPoint {
-        theta: last.theta + period * (revolutions - 1) as f64,
-        ..last
-    });
-    out
 }
 
 /// Plans a spec.

@@ -473,14 +473,8 @@ pub fn integrated_time(
 ) -> f64 {
     let unrolled: Vec<JointPoint>;
     let grid: &[JointPoint] = if periodic {
-        let per_rev = points.len() - 1;
-        let span = points[per_rev].theta - points[0].theta;
-        unrolled = (0..3 * per_rev + 1)
-            .map(|k| JointPoint {
-                theta: points[k % per_rev].theta + span * (k / per_rev) as f64,
-                ..points[k % per_rev]
-            })
-            .collect();
+        let span = points[points.len() - 1].theta - points[0].theta;
+        unrolled = crate::joint_path::unroll(points, 3, span);
         &unrolled
     } else {
         points
@@ -631,19 +625,7 @@ mod tests {
             (fast / exact - 1.0).abs() < 0.01,
             "rest to rest {fast} vs {exact}"
         );
-        let mut three = Vec::new();
-        for r in 0..3 {
-            for p in &points[..n - 1] {
-                three.push(JointPoint {
-                    theta: p.theta + 2.0 * std::f64::consts::PI * r as f64,
-                    ..*p
-                });
-            }
-        }
-        three.push(JointPoint {
-            theta: points[n - 1].theta + 4.0 * std::f64::consts::PI,
-            ..points[n - 1]
-        });
+        let three = crate::joint_path::unroll(&points, 3, 2.0 * std::f64::consts::PI);
         let free = time_optimal_profile(
             &three,
             &crane.limits,
