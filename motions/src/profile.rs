@@ -42,6 +42,22 @@ impl PhaseProfile {
         (self.x[i + 1] - self.x[i]) / (2.0 * (self.theta[i + 1] - self.theta[i]))
     }
 
+    /// θ, θ̇ and θ̈ `tau` seconds into segment i (θ̈ is constant there).
+    pub fn state_in_segment(&self, i: usize, tau: f64) -> (f64, f64, f64) {
+        let (v, u) = (self.speed(i), self.acceleration(i));
+        (
+            self.theta[i] + v * tau + 0.5 * u * tau * tau,
+            v + u * tau,
+            u,
+        )
+    }
+
+    /// ∫θ dt over the first `tau` seconds of segment i [s·θ unit].
+    pub fn integral_in_segment(&self, i: usize, tau: f64) -> f64 {
+        let (v, u) = (self.speed(i), self.acceleration(i));
+        tau * (self.theta[i] + tau * (v / 2.0 + tau * u / 6.0))
+    }
+
     /// Time at each grid point from the first [s]; `None` if the profile
     /// stops (θ̇ = 0 at both ends of a segment) before the end.
     pub fn times(&self) -> Option<Vec<f64>> {

@@ -88,10 +88,7 @@ impl ShapedProfile {
         let mut integral = Vec::with_capacity(times.len());
         integral.push(0.0);
         for i in 0..times.len() - 1 {
-            let tau = times[i + 1] - times[i];
-            let (v, u) = (profile.speed(i), profile.acceleration(i));
-            let theta = profile.theta[i];
-            integral.push(integral[i] + tau * (theta + tau * (v / 2.0 + tau * u / 6.0)));
+            integral.push(integral[i] + profile.integral_in_segment(i, times[i + 1] - times[i]));
         }
         ShapedProfile {
             profile,
@@ -134,13 +131,12 @@ impl ShapedProfile {
         }
         let i = self.times[1..n - 1].partition_point(|&ti| ti <= t);
         let tau = t - self.times[i];
-        let (v, u) = (self.profile.speed(i), self.profile.acceleration(i));
-        let theta = self.profile.theta[i];
+        let (theta, theta_dot, theta_ddot) = self.profile.state_in_segment(i, tau);
         BaseState {
-            theta: theta + v * tau + 0.5 * u * tau * tau,
-            theta_dot: v + u * tau,
-            theta_ddot: u,
-            integral: self.integral[i] + tau * (theta + tau * (v / 2.0 + tau * u / 6.0)),
+            theta,
+            theta_dot,
+            theta_ddot,
+            integral: self.integral[i] + self.profile.integral_in_segment(i, tau),
         }
     }
 
@@ -210,6 +206,35 @@ pub struct LimitUse {
     pub jerk: f64,
 }
 
+/// How much of joint `j`'s limits one sample uses, as (velocity,
+/// acceleration, jerk) ratios of the allowed values: q̇, q̈ and q⃛ at the
+/// sample, the jerk also as q̈'s change since the sample before
+/// (`previous_qdd`, `dt` earlier: the table as it is played).
+fn joint_use(
+    j: usize,
+    (qd, qdd, qddd): (f64, f64, f64),
+    previous_qdd: Option<f64>,
+    dt: f64,
+    limits: &JointLimits,
+    settings: &JerkSettings,
+) -> (f64, f64, f64) {
+    let (fv, fa) = (settings.velocity_fraction, settings.limit_fraction);
+    let velocity = if qd >= 0.0 {
+        qd / (fv * limits.qd_max[j])
+    } else {
+        qd / (fv * limits.qd_min[j])
+    };
+    let mut jerk = qddd.abs();
+    if let Some(p) = previous_qdd {
+        jerk = jerk.max(((qdd - p) / dt).abs());
+    }
+    (
+        velocity,
+        qdd.abs() / (fa * limits.qdd_max[j]),
+        jerk / (fa * limits.qddd_max[j]),
+    )
+}
+
 /// How much of each limit `trajectory` uses.
 pub fn limit_use(
     trajectory: &Trajectory,
@@ -221,25 +246,18 @@ pub fn limit_use(
         acceleration: 0.0,
         jerk: 0.0,
     };
-    let (fv, fa) = (settings.velocity_fraction, settings.limit_fraction);
     for k in 0..trajectory.t.len() {
         for j in 0..JOINTS {
-            let qd = trajectory.qd[k][j];
-            let v = if qd >= 0.0 {
-                qd / (fv * limits.qd_max[j])
-            } else {
-                qd / (fv * limits.qd_min[j])
-            };
+            let sample = (
+                trajectory.qd[k][j],
+                trajectory.qdd[k][j],
+                trajectory.qddd[k][j],
+            );
+            let previous = k.checked_sub(1).map(|p| trajectory.qdd[p][j]);
+            let (v, a, jerk) = joint_use(j, sample, previous, trajectory.dt, limits, settings);
             use_.velocity = use_.velocity.max(v);
-            use_.acceleration = use_
-                .acceleration
-                .max(trajectory.qdd[k][j].abs() / (fa * limits.qdd_max[j]));
-            let mut jerk = trajectory.qddd[k][j].abs();
-            if k > 0 {
-                let step = (trajectory.qdd[k][j] - trajectory.qdd[k - 1][j]) / trajectory.dt;
-                jerk = jerk.max(step.abs());
-            }
-            use_.jerk = use_.jerk.max(jerk / (fa * limits.qddd_max[j]));
+            use_.acceleration = use_.acceleration.max(a);
+            use_.jerk = use_.jerk.max(jerk);
         }
     }
     use_
@@ -344,7 +362,6 @@ fn check(
     limits: &JointLimits,
     settings: &JerkSettings,
 ) -> (LimitUse, Vec<CheckedSample>) {
-    let (fv, fa) = (settings.velocity_fraction, settings.limit_fraction);
     let dt = settings.sample_period_s;
     let count = (shaped.duration() / dt).ceil() as usize + 1;
     let mut most = LimitUse {
@@ -367,22 +384,13 @@ fn check(
         };
         let qdd: [f64; JOINTS] = std::array::from_fn(|j| dq[j] * a + ddq[j] * v * v);
         for j in 0..JOINTS {
-            let qd = dq[j] * v;
-            let qdd = qdd[j];
-            let mut qddd = dq[j] * jk + 3.0 * ddq[j] * v * a + dddq[j] * v * v * v;
-            if let Some(p) = previous_qdd {
-                qddd = qddd.abs().max(((qdd - p[j]) / dt).abs());
-            }
-            let rv = if qd >= 0.0 {
-                qd / (fv * limits.qd_max[j])
-            } else {
-                qd / (fv * limits.qd_min[j])
-            };
+            let qddd = dq[j] * jk + 3.0 * ddq[j] * v * a + dddq[j] * v * v * v;
+            let previous = previous_qdd.map(|p: [f64; JOINTS]| p[j]);
+            let (rv, ra, rj) =
+                joint_use(j, (dq[j] * v, qdd[j], qddd), previous, dt, limits, settings);
             sample.velocity = sample.velocity.max(rv);
-            sample.acceleration = sample
-                .acceleration
-                .max(qdd.abs() / (fa * limits.qdd_max[j]));
-            sample.jerk = sample.jerk.max(qddd.abs() / (fa * limits.qddd_max[j]));
+            sample.acceleration = sample.acceleration.max(ra);
+            sample.jerk = sample.jerk.max(rj);
         }
         most.jerk = most.jerk.max(sample.jerk);
         previous_qdd = Some(qdd);

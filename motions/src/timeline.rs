@@ -109,13 +109,11 @@ impl Piece {
                 let n = times.len();
                 let t = t.clamp(0.0, times[n - 1]);
                 let i = times[1..n - 1].partition_point(|&ti| ti <= t);
-                let tau = t - times[i];
-                let v = profile.speed(i);
-                let u = profile.acceleration(i);
+                let (theta, theta_dot, theta_ddot) = profile.state_in_segment(i, t - times[i]);
                 PathState {
-                    theta: profile.theta[i] + v * tau + 0.5 * u * tau * tau,
-                    theta_dot: v + u * tau,
-                    theta_ddot: u,
+                    theta,
+                    theta_dot,
+                    theta_ddot,
                     theta_dddot: 0.0,
                 }
             }
