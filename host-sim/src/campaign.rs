@@ -58,6 +58,29 @@ struct Case {
     seed: u64,
 }
 
+impl Case {
+    /// A nominal-scenario case; the builders below set the fault.
+    fn plain(
+        motion: &str,
+        category: &'static str,
+        name: String,
+        should_stop: bool,
+        seed: u64,
+    ) -> Case {
+        Case {
+            motion: motion.to_string(),
+            category,
+            name,
+            scenario: Scenario::NOMINAL,
+            start_offset: [0.0; 4],
+            payload_delta_kg: 0.0,
+            fault_tick: None,
+            should_stop,
+            seed,
+        }
+    }
+}
+
 /// What one scenario did.
 #[derive(Debug, Clone, Serialize)]
 pub struct Outcome {
@@ -110,10 +133,9 @@ fn sensor_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
         for (label, kind) in kinds {
             for share in [0.1, 0.4, 0.75] {
                 let from_tick = start + (share * samples as f64) as usize;
+                let name = format!("channel {channel} {label} at {:.0}%", 100.0 * share);
+                let seed = 0xCA_0000 + out.len() as u64;
                 out.push(Case {
-                    motion: motion.to_string(),
-                    category: "sensor",
-                    name: format!("channel {channel} {label} at {:.0}%", 100.0 * share),
                     scenario: Scenario {
                         sensor_faults: vec![SensorFault {
                             channel,
@@ -122,11 +144,8 @@ fn sensor_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
                         }],
                         ..Scenario::NOMINAL
                     },
-                    start_offset: [0.0; 4],
-                    payload_delta_kg: 0.0,
                     fault_tick: Some(from_tick),
-                    should_stop: true,
-                    seed: 0xCA_0000 + out.len() as u64,
+                    ..Case::plain(motion, "sensor", name, true, seed)
                 });
             }
         }
@@ -142,10 +161,9 @@ fn valve_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
             ("stuck +0.3", ValveFaultKind::Stuck { value: 0.3 }),
         ] {
             for (when, from_tick) in [("start", start), ("mid-motion", start + samples / 2)] {
+                let name = format!("valve {valve} {label} from {when}");
+                let seed = 0xCB_0000 + out.len() as u64;
                 out.push(Case {
-                    motion: motion.to_string(),
-                    category: "valve",
-                    name: format!("valve {valve} {label} from {when}"),
                     scenario: Scenario {
                         valve_faults: vec![ValveFault {
                             valve,
@@ -154,11 +172,8 @@ fn valve_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
                         }],
                         ..Scenario::NOMINAL
                     },
-                    start_offset: [0.0; 4],
-                    payload_delta_kg: 0.0,
                     fault_tick: Some(from_tick),
-                    should_stop: true,
-                    seed: 0xCB_0000 + out.len() as u64,
+                    ..Case::plain(motion, "valve", name, true, seed)
                 });
             }
         }
@@ -167,17 +182,8 @@ fn valve_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
 }
 
 fn other_cases(motion: &str, samples: usize, start: usize, nominal_runs: usize) -> Vec<Case> {
-    let plain = |category, name: String, should_stop, seed| Case {
-        motion: motion.to_string(),
-        category,
-        name,
-        scenario: Scenario::NOMINAL,
-        start_offset: [0.0; 4],
-        payload_delta_kg: 0.0,
-        fault_tick: None,
-        should_stop,
-        seed,
-    };
+    let plain =
+        |category, name, should_stop, seed| Case::plain(motion, category, name, should_stop, seed);
     let mut out = Vec::new();
     for joint in 1..4 {
         for offset in [0.01, 0.05, 0.1] {
@@ -341,6 +347,21 @@ pub fn run(
 }
 
 impl Campaign {
+    /// The outcomes grouped by (motion, category), in first-seen order.
+    fn groups(&self) -> Vec<(&str, &'static str, Vec<&Outcome>)> {
+        let mut groups: Vec<(&str, &'static str, Vec<&Outcome>)> = Vec::new();
+        for o in &self.outcomes {
+            match groups
+                .iter_mut()
+                .find(|(m, c, _)| *m == o.motion && *c == o.category)
+            {
+                Some((_, _, rows)) => rows.push(o),
+                None => groups.push((&o.motion, o.category, vec![o])),
+            }
+        }
+        groups
+    }
+
     /// The markdown report: a summary per motion and category, then every
     /// scenario that is not ok.
     pub fn markdown(&self) -> String {
@@ -351,19 +372,7 @@ impl Campaign {
              for nominal runs and starts 0.01 off: finished. Latency: ticks from the fault's first tick to the abort.\n\n\
              | motion | category | scenarios | ok | stopped | latency median / max [ticks] | tip max [mm] | end-stop contact |\n|---|---|---|---|---|---|---|---|\n",
         );
-        let mut groups: Vec<(String, &'static str)> = Vec::new();
-        for o in &self.outcomes {
-            let key = (o.motion.clone(), o.category);
-            if !groups.contains(&key) {
-                groups.push(key);
-            }
-        }
-        for (motion, category) in &groups {
-            let rows: Vec<&Outcome> = self
-                .outcomes
-                .iter()
-                .filter(|o| &o.motion == motion && o.category == *category)
-                .collect();
+        for (motion, category, rows) in self.groups() {
             let ok = rows.iter().filter(|o| o.ok).count();
             let stopped = rows.iter().filter(|o| o.final_state == "aborted").count();
             let mut lat: Vec<i64> = rows.iter().filter_map(|o| o.latency_ticks).collect();
@@ -405,22 +414,11 @@ impl Campaign {
     /// One line per motion and category for the console.
     pub fn lines(&self) -> Vec<String> {
         let mut out = Vec::new();
-        let mut seen: Vec<(String, &'static str)> = Vec::new();
-        for o in &self.outcomes {
-            let key = (o.motion.clone(), o.category);
-            if seen.contains(&key) {
-                continue;
-            }
-            seen.push(key.clone());
-            let rows: Vec<&Outcome> = self
-                .outcomes
-                .iter()
-                .filter(|r| r.motion == key.0 && r.category == key.1)
-                .collect();
+        for (motion, category, rows) in self.groups() {
             out.push(format!(
                 "campaign {} {}: {} of {} ok, {} stopped",
-                key.0,
-                key.1,
+                motion,
+                category,
                 rows.iter().filter(|r| r.ok).count(),
                 rows.len(),
                 rows.iter().filter(|r| r.final_state == "aborted").count()
