@@ -18,8 +18,6 @@ use crane_motions::spec::MotionSpec;
 use crane_motions::telescope::bernstein;
 use crane_motions::trajectory::Trajectory;
 use nalgebra::{DMatrix, DVector};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 use sha2::{Digest, Sha256};
@@ -28,7 +26,7 @@ use crate::calibrate::{fit_map, rows_of, MapFitReport, OBSERVED_JOINTS};
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::plant::{Plant, PlantState, DEFAULT_DT};
-use crate::replay::{replay_within, Scenario};
+use crate::replay::{replay_within, seeded_start, Scenario};
 
 /// Which estimator the table carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -706,13 +704,12 @@ fn calibrate(
         .into_par_iter()
         .map(|run| {
             let seed = settings.calibration_seed.wrapping_add(run as u64);
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let (scenario, d) = if run < settings.calibration_runs {
                 (&moving, settings.calibration_offset)
             } else {
                 (&pose, settings.rest_pose_offset)
             };
-            let offset: [f64; 4] = std::array::from_fn(|_| rng.gen_range(-d..=d));
+            let offset = seeded_start(seed, d);
             let mut sensors = crane.sensors(seed);
             let log = replay_within(
                 &bytes,
@@ -847,8 +844,7 @@ fn validate(
         .into_par_iter()
         .map(|run| {
             let seed = settings.validation_seed.wrapping_add(run as u64);
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let offset: [f64; 4] = std::array::from_fn(|_| rng.gen_range(-d..=d));
+            let offset = seeded_start(seed, d);
             let mut sensors = crane.sensors(seed);
             replay_within(
                 &bytes,

@@ -34,7 +34,7 @@ use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::plant::Plant;
 use crate::replay::{
-    metrics, parse_table, replay, Scenario, SensorFault, SensorFaultKind, ValveFault,
+    metrics, parse_table, replay, seeded_start, Scenario, SensorFault, SensorFaultKind, ValveFault,
     ValveFaultKind,
 };
 
@@ -225,9 +225,8 @@ fn other_cases(motion: &str, samples: usize, start: usize, nominal_runs: usize) 
     out.push(stop);
     for run in 0..nominal_runs {
         let seed = 0xCF_0000 + run as u64;
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut c = plain("nominal", format!("nominal run {run}"), false, seed);
-        c.start_offset = std::array::from_fn(|_| rng.gen_range(-0.02..=0.02));
+        c.start_offset = seeded_start(seed, 0.02);
         out.push(c);
     }
     out

@@ -8,15 +8,13 @@
 
 use std::fmt::Write as _;
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::experiments::{Context, Report};
-use crate::replay::{replay, ReplayLog, Scenario};
+use crate::replay::{replay, seeded_start, ReplayLog, Scenario};
 
 /// Seeds of the held-out runs: disjoint from the bake's calibration seeds
 /// (`BakeSettings::calibration_seed` + 0 … runs).
@@ -125,8 +123,7 @@ pub fn held_out(
         .into_par_iter()
         .map(|run| {
             let seed = HELD_OUT_SEED + run as u64;
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let start: [f64; 4] = std::array::from_fn(|_| rng.gen_range(-offset..=offset));
+            let start = seeded_start(seed, offset);
             let mut sensors = crane.sensors(seed);
             replay(table, &crane.plant, &mut sensors, start, &Scenario::NOMINAL)
         })

@@ -284,6 +284,15 @@ pub fn fault_name(f: &crane_core::Fault) -> String {
         .to_string()
 }
 
+/// A start offset drawn uniformly within ±`offset` on every joint from
+/// `seed` [rad, m]: the seeded starts of the calibration, validation,
+/// held-out and campaign runs.
+pub fn seeded_start(seed: u64, offset: f64) -> [f64; 4] {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    std::array::from_fn(|_| rng.gen_range(-offset..=offset))
+}
+
 /// Hex text of a fingerprint.
 pub fn fingerprint_hex(fp: &[u8]) -> String {
     fp.iter().map(|b| format!("{b:02x}")).collect()
