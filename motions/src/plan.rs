@@ -154,10 +154,12 @@ pub fn plan_with_telescope(
     let mut notes = Vec::new();
     let mut transitions = Vec::new();
     let mut jerk = None;
+    // the jerk-limited search hands back the trajectory it verified
+    let mut verified = None;
     let (cruise, timeline) = match spec.profile.method {
         ProfileMethod::JerkLimited if !rest => return Err(PlanError::JerkLimitedAtSpeed),
         ProfileMethod::JerkLimited => {
-            let (shaped, report) = jerk_limited_timeline(
+            let (shaped, trajectory, report) = jerk_limited_timeline(
                 &motion_points,
                 &jp,
                 JerkSettings {
@@ -182,6 +184,7 @@ pub fn plan_with_telescope(
                 shaped.profile.clone()
             };
             jerk = Some(report);
+            verified = Some(trajectory);
             let timeline = Timeline {
                 pieces: vec![Piece::Shaped(shaped)],
             };
@@ -243,7 +246,10 @@ pub fn plan_with_telescope(
     } else {
         None
     };
-    let trajectory = Trajectory::sample(&timeline, &jp, spec.motion.sample_period_s)?;
+    let trajectory = match verified {
+        Some(t) => t,
+        None => Trajectory::sample(&timeline, &jp, spec.motion.sample_period_s)?,
+    };
     let accel = spec.profile.acceleration_limits;
     let checked = Checked {
         acceleration: accel,

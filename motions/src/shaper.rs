@@ -449,7 +449,8 @@ fn slow_down(
 
 /// The jerk-limited rest-to-rest motion along `points` (the unrolled grid
 /// with Φ', Φ''), verified on `joint_path` sampled at the settings' period:
-/// the first of the [`SEARCHES`] that succeeds.
+/// the first of the [`SEARCHES`] that succeeds, with the trajectory it was
+/// verified on (the plan's, so it is not sampled twice).
 ///
 /// One search: shape the base with the window T and check it cheaply; while
 /// jerk exceeds its limit widen T by the excess, and where velocity or
@@ -460,7 +461,7 @@ pub fn jerk_limited_timeline(
     points: &[JointPoint],
     joint_path: &JointPath<'_>,
     settings: JerkSettings,
-) -> Result<(ShapedProfile, JerkReport), PlanError> {
+) -> Result<(ShapedProfile, Trajectory, JerkReport), PlanError> {
     let limits = &joint_path.crane.limits;
     let grid = GridDerivatives::new(points);
     let n = points.len();
@@ -485,7 +486,7 @@ pub fn jerk_limited_timeline(
     let ones = || (vec![1.0; n], vec![1.0; n]);
     let toppra = base(settings.limit_fraction, &ones())?;
     let toppra_duration_s = toppra.1.last().copied().unwrap_or(0.0);
-    let mut best: Option<(ShapedProfile, JerkReport)> = None;
+    let mut best: Option<(ShapedProfile, Trajectory, JerkReport)> = None;
     let mut iterations = 0;
     let limit = 1.0 - CHECK_GUARD;
     for (scale, local_jerk) in SEARCHES {
@@ -526,10 +527,14 @@ pub fn jerk_limited_timeline(
                 (profile, times) = base(fa, &scales)?;
                 continue;
             }
-            if best.as_ref().is_none_or(|(_, r)| duration_s < r.duration_s) {
+            if best
+                .as_ref()
+                .is_none_or(|(_, _, r)| duration_s < r.duration_s)
+            {
                 let min = |v: &[f64]| v.iter().copied().fold(1.0, f64::min);
                 best = Some((
                     shaped,
+                    trajectory,
                     JerkReport {
                         window_s: window,
                         base_velocity_fraction: settings.velocity_fraction * min(&scales.0),
