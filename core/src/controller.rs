@@ -16,7 +16,7 @@
 //! Only integer arithmetic, all of it checked or saturating: the same table
 //! and inputs give the same outputs, bit for bit, on every target.
 
-use crate::estimator::{estimate, estimate_map, DpFilter, Estimate};
+use crate::estimator::{estimate, estimate_map, DpFilter, Estimate, MapEstimate};
 use crate::fixed::{JointPos, Pascal, ValveCommand};
 use crate::plausibility::StuckDetector;
 use crate::safety::SafetyLimits;
@@ -73,8 +73,7 @@ pub enum Fault {
         /// Its ΔP.
         dp: Pascal,
     },
-    /// The estimate left the nominal motion by more than the table allows,
-    /// or (pressure map) left the domain the estimator was calibrated on,
+    /// The estimate left the nominal motion by more than the table allows
     /// for more than the allowed number of consecutive ticks.
     DeviationExceeded {
         /// Joint.
@@ -105,6 +104,23 @@ pub enum Fault {
     SensorStuck {
         /// Channel (2·actuator for chamber A, +1 for B).
         channel: u8,
+    },
+    /// A pressure reading changed by more than a chamber pressure can in
+    /// one tick ([`SafetyLimits::max_reading_step`]): an in-range spike.
+    SensorJump {
+        /// Channel (2·actuator for chamber A, +1 for B).
+        channel: u8,
+        /// The reading that jumped [counts].
+        counts: u16,
+    },
+    /// (Pressure map) an actuator's filtered ΔP left the band the
+    /// calibration runs showed in the current window (the window's domain)
+    /// for more than the allowed number of consecutive ticks: the crane is
+    /// not loaded as a crane following the plan is (a dead or stuck valve,
+    /// a drifting transducer, a payload the table was not made for).
+    PressureOffBand {
+        /// Actuator.
+        actuator: u8,
     },
 }
 
@@ -186,15 +202,17 @@ pub struct Controller<'a> {
     fault: Option<Fault>,
     tick: u32,
     deviation_ticks: u16,
+    /// Consecutive running ticks with an actuator off its expected-ΔP band.
+    band_ticks: u16,
     start_was_pressed: bool,
     filter: DpFilter,
     /// The estimate the start check judged, for the first running tick.
-    start_estimate: Option<Estimate>,
+    start_estimate: Option<MapEstimate>,
     /// Estimate − initial configuration of each observed joint when the
     /// run started (Q16; 0 for an unobserved joint): the pressure map's
     /// prior term.
     start_deviation: [i32; JOINT_COUNT],
-    /// The stuck-channel check of the running ticks.
+    /// The stuck-channel and rate-of-change checks of the running ticks.
     stuck: StuckDetector,
 }
 
@@ -229,17 +247,18 @@ impl<'a> Controller<'a> {
             return Err(ConfigError::LoosensSafetyLimit { field });
         }
         Ok(Controller {
-            table,
             period_us,
             state: State::Idle,
             fault: None,
             tick: 0,
             deviation_ticks: 0,
+            band_ticks: 0,
             start_was_pressed: true,
             filter: DpFilter::new(),
             start_estimate: None,
             start_deviation: [0; JOINT_COUNT],
-            stuck: StuckDetector::new(),
+            stuck: StuckDetector::with_max_step(&table.header().sensor, limits.max_reading_step),
+            table,
         })
     }
 
@@ -365,20 +384,20 @@ impl<'a> Controller<'a> {
 
     /// The estimate at `sample` (row position `at`) from the raw ΔP `dp`
     /// (Bezier kind) or the filtered ΔP (pressure map), with the nominal
-    /// positions there.
+    /// positions there; the Bezier kind has no ΔP band (`off_band` 0).
     fn estimate_at(
         &self,
         sample: u32,
         at: (u32, i32),
         dp: &[Pascal; JOINT_COUNT],
         nominal: &[JointPos; JOINT_COUNT],
-    ) -> Option<Estimate> {
+    ) -> Option<MapEstimate> {
         let h = self.table.header();
         match h.estimator {
-            EstimatorKind::PaperBezier => self
-                .table
-                .segment_at(sample)
-                .map(|s| estimate(&self.table, s, dp, nominal)),
+            EstimatorKind::PaperBezier => self.table.segment_at(sample).map(|s| MapEstimate {
+                estimate: estimate(&self.table, s, dp, nominal),
+                off_band: 0,
+            }),
             EstimatorKind::PressureMap => {
                 let nominal_dp =
                     Self::interpolate_rows(at, |r| self.table.nominal_dp_row(r).map(|p| p.0))
@@ -468,7 +487,8 @@ impl<'a> Controller<'a> {
                             self.state = State::Running;
                             self.tick = 0;
                             self.deviation_ticks = 0;
-                            self.stuck = StuckDetector::new();
+                            self.band_ticks = 0;
+                            self.stuck = self.stuck.restarted();
                         }
                     }
                 }
@@ -501,7 +521,9 @@ impl<'a> Controller<'a> {
             }
         }
         if matches!(self.state, State::Idle | State::Armed) {
-            shown_estimate = self.estimate_at(0, (0, 0), &dp, &self.table.header().initial);
+            shown_estimate = self
+                .estimate_at(0, (0, 0), &dp, &self.table.header().initial)
+                .map(|m| m.estimate);
         }
         StepOutput {
             valves,
@@ -524,7 +546,7 @@ impl<'a> Controller<'a> {
         // an earlier start left
         self.start_estimate = self.estimate_at(0, (0, 0), dp, &h.initial);
         self.start_deviation = [0; JOINT_COUNT];
-        let est = self.start_estimate?;
+        let est = self.start_estimate?.estimate;
         let h = self.table.header();
         for (j, ((d, e), q0)) in self
             .start_deviation
@@ -550,10 +572,10 @@ impl<'a> Controller<'a> {
             })
     }
 
-    /// Supervisor of one running tick: ΔP range, a stuck channel, then the
-    /// deviation of the estimate from the nominal motion, an out-of-domain
-    /// pressure-map estimate counting as one (debounced over
-    /// `deviation_ticks`).
+    /// Supervisor of one running tick, each rule in turn: ΔP range, a jump
+    /// (rate of change) or a stuck channel, then (pressure map) an
+    /// actuator off its expected-ΔP band and the deviation of the estimate
+    /// from the nominal motion, each debounced over `deviation_ticks`.
     fn supervise(
         &mut self,
         sample: u32,
@@ -570,13 +592,21 @@ impl<'a> Controller<'a> {
         let at = self.row_position(sample, rem);
         // rows, not interpolated: the stuck check compares the nominal ΔP
         // over 0.2 s, far longer than a row
-        let candidates = self.stuck.update(&sensors.counts, at.0);
-        if candidates != 0 {
+        let update = self.stuck.update(&sensors.counts, at.0);
+        if update.jumped != 0 {
+            let channel = u8::try_from(update.jumped.trailing_zeros()).unwrap_or(0);
+            let counts = sensors
+                .counts
+                .get(usize::from(channel))
+                .copied()
+                .unwrap_or(0);
+            return Err(Fault::SensorJump { channel, counts });
+        }
+        if update.stuck_candidates != 0 {
             let table = &self.table;
-            if let Some(channel) = self
-                .stuck
-                .judge(candidates, at.0, |row| table.nominal_dp_row(row))
-            {
+            if let Some(channel) = self.stuck.judge(update.stuck_candidates, at.0, |row| {
+                table.nominal_dp_row(row)
+            }) {
                 return Err(Fault::SensorStuck { channel });
             }
         }
@@ -585,29 +615,39 @@ impl<'a> Controller<'a> {
             .start_estimate
             .take()
             .filter(|_| sample == 0 && rem == 0 && nominal == h.initial);
-        let Some(est) = reused.or_else(|| self.estimate_at(sample, at, dp, &nominal)) else {
+        let Some(MapEstimate {
+            estimate: est,
+            off_band,
+        }) = reused.or_else(|| self.estimate_at(sample, at, dp, &nominal))
+        else {
             self.deviation_ticks = 0;
+            self.band_ticks = 0;
             return Ok(None);
         };
-        let map = h.estimator == EstimatorKind::PressureMap;
-        let worst = est
+        // outside its band the map measures nothing and the crane is loaded
+        // as no calibration run was: that counts against it, whichever
+        // joint uses the actuator (the slew's, which no joint uses, too)
+        if off_band == 0 {
+            self.band_ticks = 0;
+        } else {
+            self.band_ticks = self.band_ticks.saturating_add(1);
+            if self.band_ticks > h.deviation_ticks {
+                let actuator = u8::try_from(off_band.trailing_zeros()).unwrap_or(0);
+                return Err(Fault::PressureOffBand { actuator });
+            }
+        }
+        // the first observed joint over its limit
+        let over = est
             .joints
             .iter()
             .zip(nominal.iter().zip(&h.max_deviation))
             .zip(0u8..)
             .filter(|(_, joint)| est.unobserved & (1 << joint) == 0)
-            .filter_map(|((e, (n, limit)), joint)| {
+            .find_map(|((e, (n, limit)), joint)| {
                 let deviation = e.abs_diff(*n);
-                // a calibrated map outside its domain measures nothing: the
-                // crane is not where any calibration run was (a dead or
-                // stuck valve, a stuck or drifting transducer), which counts
-                // against it like a deviation; the paper's Bezier segments
-                // clamp as a matter of course and are judged on the value
-                let outside = map && est.out_of_domain & (1 << joint) != 0;
-                (outside || deviation > limit.0.unsigned_abs()).then_some((joint, deviation))
-            })
-            .next();
-        match worst {
+                (deviation > limit.0.unsigned_abs()).then_some((joint, deviation))
+            });
+        match over {
             None => self.deviation_ticks = 0,
             Some((joint, deviation)) => {
                 self.deviation_ticks = self.deviation_ticks.saturating_add(1);

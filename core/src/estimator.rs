@@ -174,6 +174,18 @@ const PRIOR_SHIFT: u32 = 16 + GAIN_BITS - 16 - PRIOR_BITS;
 /// K rad/Pa (or m/Pa) is stored as round(K·2⁴⁸).
 pub const GAIN_BITS: u32 = 32;
 
+/// What a pressure-map window gives for one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MapEstimate {
+    /// The joint estimate.
+    pub estimate: Estimate,
+    /// Bit a set: actuator a's x_a = ΔP_f,a − ΔP_nom,a was outside the
+    /// window's domain, the band of ΔP the calibration runs showed there
+    /// (widened by the baker's margin), whether or not a joint's map uses
+    /// it: the supervisor's expected-ΔP band rule (FORMAT.md).
+    pub off_band: u8,
+}
+
 /// Evaluates a pressure-map window (the [`WINDOW_LEN`] bytes of
 /// [`MotionTable::window_bytes`]): per observed joint j,
 /// q̂_j = q_nom,j + round((b_j·2³² + Σ_a K_ja·clamp(x_a) + Σ_k M_jk·d_k·2⁸) / 2³²)
@@ -181,7 +193,8 @@ pub const GAIN_BITS: u32 = 32;
 /// and d_k the start deviation of joint k (Q16, held to ±16) that the rest
 /// window measured when the run started.
 /// Joints outside `observed` (bit mask) get `nominal`, flagged unobserved.
-/// Magnitudes: |clamp(x)| ≤ 2²⁶ (parser), |K| < 2³¹, |b| ≤ 2²²: the sum
+/// Every actuator outside its domain is reported in
+/// [`MapEstimate::off_band`]. Magnitudes: |clamp(x)| ≤ 2²⁶ (parser), |K| < 2³¹, |b| ≤ 2²²: the sum
 /// stays below 2⁶⁰, exact in i64.
 pub fn estimate_map(
     window: &[u8],
@@ -190,7 +203,7 @@ pub fn estimate_map(
     nominal_dp: &[Pascal; JOINT_COUNT],
     filtered_dp: &[Pascal; JOINT_COUNT],
     start_deviation: &[i32; JOINT_COUNT],
-) -> Estimate {
+) -> MapEstimate {
     let section = |from: usize, to: usize| window.get(from..to).unwrap_or(&[]);
     let (bias, gains) = (
         section(window_offset::BIAS, window_offset::GAINS),
@@ -202,10 +215,13 @@ pub fn estimate_map(
     );
     let priors = section(window_offset::PRIOR, WINDOW_LEN);
     if window.len() != WINDOW_LEN {
-        return Estimate {
-            joints: *nominal,
-            out_of_domain: 0,
-            unobserved: crate::table::ALL_JOINTS,
+        return MapEstimate {
+            estimate: Estimate {
+                joints: *nominal,
+                out_of_domain: 0,
+                unobserved: crate::table::ALL_JOINTS,
+            },
+            off_band: 0,
         };
     }
     let word = |b: &[u8]| b.try_into().map_or(0, i32::from_le_bytes);
@@ -265,10 +281,13 @@ pub fn estimate_map(
         let v = i64::from(q.0).wrapping_add(deviation);
         *q = JointPos(i32::try_from(v).unwrap_or(q.0));
     }
-    Estimate {
-        joints,
-        out_of_domain,
-        unobserved,
+    MapEstimate {
+        estimate: Estimate {
+            joints,
+            out_of_domain,
+            unobserved,
+        },
+        off_band: clamped_actuators,
     }
 }
 

@@ -1,5 +1,6 @@
 //! Sensor plausibility beyond the range check: a stuck (frozen) pressure
-//! channel.
+//! channel, and a reading that jumps further in one tick than a chamber
+//! pressure does (the rate-of-change limit).
 //!
 //! An open wire or a short reads outside the valid range and is caught on
 //! the tick ([`crate::Fault::SensorOutOfRange`]). A transducer or ADC
@@ -21,8 +22,18 @@
 //! the motion contradicts. Detection takes [`WINDOW_TICKS`] (0.2 s at the
 //! product's 10 ms period) once the motion has changed the actuator's
 //! nominal ΔP by 20 kPa.
+//!
+//! **Rate of change.** A reading that differs from the previous running
+//! tick's by more than the firmware's
+//! [`SafetyLimits::max_reading_step`](crate::SafetyLimits) (2.5 MPa,
+//! converted once to counts with the table's sensor scale,
+//! [`StuckDetector::with_max_step`]) is not a chamber
+//! pressure: an in-range spike (interference, a loose connector, an ADC
+//! glitch) or a transducer failing. The same loop does it: the reading a
+//! window holds is always the previous one.
 
 use crate::fixed::Pascal;
+use crate::sensor::SensorCalibration;
 use crate::{JOINT_COUNT, PRESSURE_CHANNELS};
 
 /// Running ticks per window: 20 (0.2 s at 10 ms).
@@ -46,10 +57,24 @@ struct Window {
     start_row: u32,
 }
 
-/// The windows of every channel.
+/// The windows of every channel, and the rate-of-change limit in counts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct StuckDetector {
     windows: [Window; PRESSURE_CHANNELS],
+    max_step_counts: u16,
+    /// The limit of this tick: none on a run's first (no previous reading).
+    step_limit: u16,
+}
+
+/// What one running tick's readings show.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Update {
+    /// Bit c set: channel c has held its reading for at least
+    /// [`WINDOW_TICKS`] ([`StuckDetector::judge`] decides).
+    pub stuck_candidates: u8,
+    /// Bit c set: channel c's reading moved by more than the rate limit
+    /// since the previous tick.
+    pub jumped: u8,
 }
 
 impl Default for StuckDetector {
@@ -59,8 +84,24 @@ impl Default for StuckDetector {
 }
 
 impl StuckDetector {
-    /// A detector with every channel's window empty.
+    /// A detector with every channel's window empty and no rate limit.
     pub const fn new() -> StuckDetector {
+        StuckDetector::with_step_counts(u16::MAX)
+    }
+
+    /// A detector whose rate limit is `max_step` in the counts of `sensor`
+    /// (rounded down, at least one count).
+    pub fn with_max_step(sensor: &SensorCalibration, max_step: Pascal) -> StuckDetector {
+        // counts = Pa·2^16 / (Pa per count·2^16); a scale of 0 is refused by
+        // the parser, and a scale so fine that the limit exceeds u16 counts
+        // leaves no limit
+        let counts = (i64::from(max_step.0.max(0)) << 16)
+            .checked_div(i64::from(sensor.pa_per_count_q16))
+            .unwrap_or(i64::MAX);
+        StuckDetector::with_step_counts(u16::try_from(counts.max(1)).unwrap_or(u16::MAX))
+    }
+
+    const fn with_step_counts(max_step_counts: u16) -> StuckDetector {
         const EMPTY: Window = Window {
             held: 0,
             ticks: 0,
@@ -68,20 +109,32 @@ impl StuckDetector {
         };
         StuckDetector {
             windows: [EMPTY; PRESSURE_CHANNELS],
+            max_step_counts,
+            step_limit: u16::MAX,
         }
     }
 
+    /// The same detector with every window emptied (a new run).
+    pub fn restarted(&self) -> StuckDetector {
+        StuckDetector::with_step_counts(self.max_step_counts)
+    }
+
     /// One running tick with the raw `counts` of every channel at nominal
-    /// row `row`; bit c of the result is set when channel c has held its
-    /// reading for at least [`WINDOW_TICKS`] (a candidate: [`Self::judge`]
-    /// decides with the table's nominal ΔP). A channel whose reading
-    /// differs from the one it held is alive: its window restarts here.
-    /// Cheap on purpose (a compare and a store or an increment per channel):
-    /// the nominal ΔP is only read for candidates.
-    pub fn update(&mut self, counts: &[u16; PRESSURE_CHANNELS], row: u32) -> u8 {
-        let mut candidates = 0u8;
-        for ((w, c), bit) in self.windows.iter_mut().zip(counts).zip(0u32..) {
+    /// row `row`: the stuck candidates (a channel that has held its reading
+    /// for at least [`WINDOW_TICKS`]; [`Self::judge`] decides with the
+    /// table's nominal ΔP) and the channels that jumped by more than the
+    /// rate limit. A channel whose reading differs from the one it held
+    /// is alive: its window restarts here. Cheap on purpose (a compare and a
+    /// store or an increment per channel, the rate check only for a changed
+    /// reading): the nominal ΔP is only read for candidates.
+    pub fn update(&mut self, counts: &[u16; PRESSURE_CHANNELS], row: u32) -> Update {
+        let (mut candidates, mut jumped) = (0u8, 0u8);
+        let limit = self.step_limit;
+        for ((w, c), channel) in self.windows.iter_mut().zip(counts).zip(0u8..) {
             if w.ticks == 0 || w.held != *c {
+                if w.held.abs_diff(*c) > limit {
+                    jumped |= 1u8.checked_shl(u32::from(channel)).unwrap_or(0);
+                }
                 *w = Window {
                     held: *c,
                     ticks: 1,
@@ -90,11 +143,15 @@ impl StuckDetector {
             } else {
                 w.ticks = w.ticks.saturating_add(1);
                 if w.ticks >= WINDOW_TICKS {
-                    candidates |= 1u8.checked_shl(bit).unwrap_or(0);
+                    candidates |= 1u8.checked_shl(u32::from(channel)).unwrap_or(0);
                 }
             }
         }
-        candidates
+        self.step_limit = self.max_step_counts;
+        Update {
+            stuck_candidates: candidates,
+            jumped,
+        }
     }
 
     /// The first candidate channel (a bit of `candidates`) whose actuator's
@@ -152,9 +209,9 @@ mod tests {
     fn a_frozen_channel_of_a_moving_actuator_is_stuck_after_one_window() {
         let mut d = StuckDetector::new();
         for row in 0..u32::from(WINDOW_TICKS) - 1 {
-            assert_eq!(d.update(&STILL, row), 0, "row {row}");
+            assert_eq!(d.update(&STILL, row).stuck_candidates, 0, "row {row}");
         }
-        let candidates = d.update(&STILL, 19);
+        let candidates = d.update(&STILL, 19).stuck_candidates;
         assert_eq!(candidates, 0xff);
         // 19 rows of 10 kPa: 190 kPa ≥ 20 kPa
         assert_eq!(d.judge(candidates, 19, nominal), Some(2));
@@ -172,10 +229,39 @@ mod tests {
             let mut counts = STILL;
             counts[2] = if row % 2 == 0 { 998 } else { 1002 };
             counts[3] = counts[2];
-            let candidates = d.update(&counts, row);
+            let candidates = d.update(&counts, row).stuck_candidates;
             assert_eq!(candidates & 0b1100, 0, "row {row}");
             let small = |_: u32| [Pascal(0), Pascal(0), Pascal(19_999), Pascal(0)];
             assert_eq!(d.judge(candidates & 0b0011_0000, row, small), None);
         }
+    }
+
+    /// The reference transducer (7631.26 Pa per count): 2.5 MPa is 327.6
+    /// counts, so a step of 327 counts passes and 328 is a jump, up or
+    /// down, on the channel that made it; the first tick of a run has no
+    /// previous reading to compare with.
+    #[test]
+    fn a_reading_that_jumps_further_than_a_chamber_pressure_is_caught() {
+        let mut d = StuckDetector::with_max_step(&SensorCalibration::REFERENCE, Pascal(2_500_000));
+        let mut counts = STILL;
+        counts[5] = 3000;
+        assert_eq!(d.update(&counts, 0).jumped, 0, "first tick");
+        assert_eq!(d.update(&STILL, 1).jumped, 1 << 5);
+        let mut up = STILL;
+        up[3] = 1000 + 327;
+        assert_eq!(d.update(&up, 2).jumped, 0);
+        assert_eq!(d.update(&STILL, 3).jumped, 0);
+        let mut down = STILL;
+        down[6] = 1000 - 328;
+        down[1] = 4000;
+        assert_eq!(d.update(&down, 4).jumped, 1 << 6 | 1 << 1);
+        // the restarted detector keeps its limit and forgets the readings
+        let mut r = d.restarted();
+        assert_eq!(r.update(&counts, 0).jumped, 0);
+        assert_eq!(r.update(&STILL, 1).jumped, 1 << 5);
+        // no limit: nothing is a jump
+        let mut n = StuckDetector::new();
+        n.update(&counts, 0);
+        assert_eq!(n.update(&STILL, 1).jumped, 0);
     }
 }

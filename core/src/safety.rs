@@ -15,7 +15,8 @@ use crate::fixed::{JointPos, Pascal, ValveCommand};
 use crate::table::MotionTable;
 use crate::JOINT_COUNT;
 
-/// Bounds a table's supervision settings must stay within.
+/// Bounds a table's supervision settings must stay within, and the
+/// firmware's own plausibility limits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct SafetyLimits {
@@ -40,6 +41,11 @@ pub struct SafetyLimits {
     /// A sensor reading above this many counts must be invalid: the table's
     /// `valid_max_counts` may not be higher.
     pub max_sensor_valid_counts: u16,
+    /// Largest change of one chamber reading between consecutive running
+    /// ticks; a larger one aborts ([`crate::Fault::SensorJump`]). No table
+    /// field: the firmware's own plausibility rule
+    /// ([`crate::plausibility`]).
+    pub max_reading_step: Pascal,
 }
 
 impl SafetyLimits {
@@ -71,6 +77,15 @@ impl SafetyLimits {
         // wire (pulled down) or a short to the supply reads beyond them.
         min_sensor_valid_counts: 205,
         max_sensor_valid_counts: 3890,
+        // 2.5 MPa per tick. Measured on the lab crane: at most 0.55 MPa
+        // (72 counts) in the campaign's 100 nominal runs of each library
+        // motion at the 10 ms period (`crane-sim campaign` prints the
+        // nominal runs' largest step beside this limit): the
+        // jerk-limited tables bound how fast the flows change, and the boom
+        // mode's ripple at 4.5–5 Hz moves a few hundred kPa per tick at
+        // most. Five times that, and half the 5 MPa in-range spike the
+        // supervision must catch on the tick.
+        max_reading_step: Pascal(2_500_000),
     };
 
     /// No bounds at all: for the host's calibration replays of provisional
@@ -85,6 +100,7 @@ impl SafetyLimits {
         max_abs_dp: Pascal(i32::MAX),
         min_sensor_valid_counts: 0,
         max_sensor_valid_counts: u16::MAX,
+        max_reading_step: Pascal(i32::MAX),
     };
 
     /// The first field of `table` (played at `period_us`) that loosens a

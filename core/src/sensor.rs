@@ -84,12 +84,26 @@ impl SensorCalibration {
             .map(|(c, ch)| (ch, *c))
     }
 
-    /// ΔP = P_A − P_B of every actuator (eq. 18), saturating.
+    /// ΔP = P_A − P_B of every actuator (eq. 18) from the difference of
+    /// the counts, (c_A − c_B)·(Pa per count × 2¹⁶)/2¹⁶ rounded to nearest,
+    /// saturated to i32: the zero offset cancels, so one multiply and one
+    /// rounding per actuator (within 1 Pa of the difference of the two
+    /// rounded pressures).
     pub fn differential_pressures(&self, readings: &SensorReadings) -> [Pascal; JOINT_COUNT] {
         let mut dp = [Pascal(0); JOINT_COUNT];
         for (out, pair) in dp.iter_mut().zip(readings.counts.chunks_exact(2)) {
             if let [a, b] = pair {
-                *out = Pascal(self.to_pascal(*a).0.saturating_sub(self.to_pascal(*b).0));
+                // |c_A − c_B| < 2^16 and the factor < 2^32: below 2^48
+                let diff = i64::from(*a).wrapping_sub(i64::from(*b));
+                let scaled = diff
+                    .wrapping_mul(i64::from(self.pa_per_count_q16))
+                    .wrapping_add(1 << 15)
+                    >> 16;
+                *out = Pascal(i32::try_from(scaled).unwrap_or(if scaled < 0 {
+                    i32::MIN
+                } else {
+                    i32::MAX
+                }));
             }
         }
         dp
@@ -139,7 +153,14 @@ mod tests {
         r.counts[2] = 1720; // actuator 1, chamber A
         r.counts[3] = 1065; // actuator 1, chamber B
         let dp = c.differential_pressures(&r);
-        assert_eq!(dp[1].0, c.to_pascal(1720).0 - c.to_pascal(1065).0);
+        // 655 counts × 7631.2576 Pa = 4 998 473.7 Pa, and within 1 Pa of the
+        // difference of the two pressures
+        assert_eq!(dp[1].0, 4_998_474);
+        assert!((dp[1].0 - (c.to_pascal(1720).0 - c.to_pascal(1065).0)).abs() <= 1);
         assert_eq!(dp[0], Pascal(0));
+        // B above A: negative, rounded to nearest
+        r.counts[6] = 500;
+        r.counts[7] = 501;
+        assert_eq!(c.differential_pressures(&r)[3], Pascal(-7631));
     }
 }

@@ -221,7 +221,7 @@ fn state_from_code(code: u8) -> Result<State, VectorError> {
     })
 }
 
-/// Kind code (1 … 8), index and value of a fault in an output record.
+/// Kind code (1 … 11), index and value of a fault in an output record.
 pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
     match fault {
         Fault::SensorOutOfRange { channel, counts } => (1, channel, u32::from(counts)),
@@ -235,6 +235,8 @@ pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
         Fault::DeadlineMissed => (7, 0, 0),
         Fault::OutputFailed => (8, 0, 0),
         Fault::SensorStuck { channel } => (9, channel, 0),
+        Fault::SensorJump { channel, counts } => (10, channel, u32::from(counts)),
+        Fault::PressureOffBand { actuator } => (11, actuator, 0),
     }
 }
 
@@ -262,6 +264,11 @@ fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, Vec
         7 => Fault::DeadlineMissed,
         8 => Fault::OutputFailed,
         9 => Fault::SensorStuck { channel: index },
+        10 => Fault::SensorJump {
+            channel: index,
+            counts: u16::try_from(value).map_err(|_| VectorError::BadCode { code: kind })?,
+        },
+        11 => Fault::PressureOffBand { actuator: index },
         code => return Err(VectorError::BadCode { code }),
     }))
 }

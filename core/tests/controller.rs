@@ -67,8 +67,16 @@ const RESET: OperatorInputs = OperatorInputs {
     reset: true,
 };
 
+/// The fixture's ΔP steps by up to 5 MPa where its segments meet (it is
+/// not a crane), so the controller here has the firmware's limits but no
+/// reading-step rule; `a_reading_that_jumps_aborts_on_the_tick` tests that
+/// rule with the firmware's own.
 fn controller(bytes: &[u8]) -> Controller<'_> {
-    Controller::new(MotionTable::parse(bytes).unwrap(), 10_000).unwrap()
+    let limits = SafetyLimits {
+        max_reading_step: Pascal(i32::MAX),
+        ..SafetyLimits::FIRMWARE
+    };
+    Controller::with_limits(MotionTable::parse(bytes).unwrap(), 10_000, &limits).unwrap()
 }
 
 /// Idle → Armed → Running (first sample played on the start tick).
@@ -238,6 +246,35 @@ fn open_wire_and_short_abort_a_run() {
         Some(Fault::SensorOutOfRange {
             channel: 1,
             counts: 4095
+        })
+    );
+}
+
+/// With the firmware's limits (2.5 MPa per tick, 327 counts of the
+/// reference transducer): a chamber reading that moves by 2 MPa in one tick
+/// runs on, one that jumps by 3 MPa (a 5 MPa spike's half) aborts on that
+/// tick with the channel and its reading, valves neutral.
+#[test]
+fn a_reading_that_jumps_aborts_on_the_tick() {
+    let bytes = common::bytes();
+    let table = MotionTable::parse(&bytes).unwrap();
+    let mut c = Controller::new(table, 10_000).unwrap();
+    start_run(&mut c);
+    let calibration = SensorCalibration::REFERENCE;
+    let mut r = readings(consistent_dp(1));
+    r.counts[5] = calibration.to_counts(5.0 * MPA + 2.0 * MPA);
+    let out = c.step(&r, ENABLE);
+    assert_eq!(out.status.state, State::Running, "{:?}", out.status);
+    let base = readings(consistent_dp(2));
+    let mut spike = base;
+    spike.counts[5] = r.counts[5] + calibration.to_counts(3.0 * MPA) - calibration.zero_counts;
+    let out = c.step(&spike, ENABLE);
+    assert_eq!(out.valves, neutral());
+    assert_eq!(
+        out.status.fault,
+        Some(Fault::SensorJump {
+            channel: 5,
+            counts: spike.counts[5]
         })
     );
 }

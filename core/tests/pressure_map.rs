@@ -42,7 +42,9 @@ fn hand_derived_map() {
     ];
     let nominal_dp = [Pascal(0), Pascal(4_000_000), Pascal(0), Pascal(0)];
     let dp = [Pascal(0), Pascal(4_200_000), Pascal(0), Pascal(0)];
-    let e = estimate_map(&w.to_bytes(), 0b1110, &nominal, &nominal_dp, &dp, &[0; 4]);
+    let m = estimate_map(&w.to_bytes(), 0b1110, &nominal, &nominal_dp, &dp, &[0; 4]);
+    assert_eq!(m.off_band, 0);
+    let e = m.estimate;
     assert!(
         (e.joints[2].to_f64() - (-1.0 - 0.002 + 0.02)).abs() < 2e-5,
         "{:?}",
@@ -56,9 +58,12 @@ fn hand_derived_map() {
     // 3 MPa above nominal: clamped to the 1 MPa domain edge, flagged on the
     // joint that uses actuator 1 only
     let dp = [Pascal(0), Pascal(7_000_000), Pascal(0), Pascal(0)];
-    let e = estimate_map(&w.to_bytes(), 0b1110, &nominal, &nominal_dp, &dp, &[0; 4]);
+    let m = estimate_map(&w.to_bytes(), 0b1110, &nominal, &nominal_dp, &dp, &[0; 4]);
+    let e = m.estimate;
     assert!((e.joints[2].to_f64() - (-1.0 - 0.002 + 0.1)).abs() < 2e-5);
     assert_eq!(e.out_of_domain, 0b0100);
+    // the band rule sees actuator 1 off its band
+    assert_eq!(m.off_band, 0b0010);
     // the prior: joint 3 gets 0.8 of the start deviation of joint 3
     // (+0.03 m at start: +0.024 m now) on top of its pressure term (none)
     let mut wp = w;
@@ -71,10 +76,11 @@ fn hand_derived_map() {
         &nominal_dp,
         &nominal_dp,
         &start,
-    );
+    )
+    .estimate;
     assert!((e.joints[3].to_f64() - (0.8 + 0.024)).abs() < 2e-5, "{e:?}");
     // a window of the wrong size: nominal, every joint unobserved
-    let e = estimate_map(&[0; 7], 0b1110, &nominal, &nominal_dp, &dp, &[0; 4]);
+    let e = estimate_map(&[0; 7], 0b1110, &nominal, &nominal_dp, &dp, &[0; 4]).estimate;
     assert_eq!((e.joints, e.unobserved), (nominal, 0b1111));
 }
 
@@ -99,7 +105,7 @@ proptest! {
             domain: std::array::from_fn(|a| (Pascal(lo[a]), Pascal(hi[a]))),
             prior: std::array::from_fn(|j| std::array::from_fn(|k| prior[4 * j + k])),
         };
-        let e = estimate_map(&w.to_bytes(), 0b1111, &nominal.map(JointPos), &ndp.map(Pascal), &dp.map(Pascal), &start);
+        let e = estimate_map(&w.to_bytes(), 0b1111, &nominal.map(JointPos), &ndp.map(Pascal), &dp.map(Pascal), &start).estimate;
         for j in 0..4 {
             let mut dev = f64::from(bias[j]) / 65536.0;
             let mut clamped = false;

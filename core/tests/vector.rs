@@ -30,6 +30,9 @@ fn fault_strategy() -> impl Strategy<Value = Option<Fault>> {
         Just(Some(Fault::DeadlineMissed)),
         Just(Some(Fault::OutputFailed)),
         any::<u8>().prop_map(|channel| Some(Fault::SensorStuck { channel })),
+        (any::<u8>(), any::<u16>())
+            .prop_map(|(channel, counts)| Some(Fault::SensorJump { channel, counts })),
+        any::<u8>().prop_map(|actuator| Some(Fault::PressureOffBand { actuator })),
     ]
 }
 
@@ -195,8 +198,8 @@ fn decoding_errors_name_the_problem() {
     let e = decode_output(&b).unwrap_err();
     assert_eq!(e.to_string(), "unknown state or fault code 9");
     let mut b = encode_output(&out);
-    b[31] = 10; // fault codes end at 9 (SensorStuck)
-    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 10 }));
+    b[31] = 12; // fault codes end at 11 (PressureOffBand)
+    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 12 }));
     let mut b = encode_output(&out);
     b[13] = 2;
     assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 2 }));

@@ -251,8 +251,10 @@ pub struct Baked {
 /// whenever a change to the bake (not to its inputs) changes the tables it
 /// writes, so that two different tables never carry the same fingerprint.
 /// 1: pressure map with the start-deviation prior; 2: deviation limits
-/// from validation replays (FORMAT.md's rule), a fixed start tolerance.
-pub const BAKE_REVISION: u32 = 2;
+/// from validation replays (FORMAT.md's rule), a fixed start tolerance;
+/// 3: the controller's ΔP from the count difference (one rounding instead
+/// of two), which the recorded nominal ΔP and the calibration go through.
+pub const BAKE_REVISION: u32 = 3;
 
 /// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
 /// bake's inputs, each in its parsed form (`Debug` text, so that comments

@@ -106,6 +106,9 @@ pub struct Outcome {
     /// Stopped when it should be, tolerated (finished within 0.15 m), or
     /// not; for the nominal runs and the accepted starts: finished.
     pub ok: bool,
+    /// Largest change of one chamber reading between consecutive running
+    /// ticks [Pa] (the margin of the firmware's reading-step limit).
+    pub largest_reading_step_pa: f64,
 }
 
 /// The campaign's result.
@@ -262,6 +265,19 @@ fn run_case(
         _ => None,
     };
     let stopped = log.final_state == "aborted";
+    let pa_per_count = f64::from(parse_table(table)?.header().sensor.pa_per_count_q16) / 65536.0;
+    let largest_step = log
+        .ticks
+        .windows(2)
+        .filter(|w| w.iter().all(|t| t.state == "running"))
+        .flat_map(|w| {
+            w[0].counts
+                .iter()
+                .zip(&w[1].counts)
+                .map(|(a, b)| a.abs_diff(*b))
+        })
+        .max()
+        .unwrap_or(0);
     let ok = if case.category == "start" && case.should_stop {
         // refused at start; a crane placed 0.1 off may rest in its end-stop
         // margin already, which the scenario put it in, not the motion
@@ -283,6 +299,7 @@ fn run_case(
         tip_max_m: m.tip_max_m,
         end_stop_contact: log.joint_limit_contact,
         ok,
+        largest_reading_step_pa: f64::from(largest_step) * pa_per_count,
     })
 }
 
@@ -388,6 +405,24 @@ impl Campaign {
                 rows.len(),
                 1e3 * tip
             );
+        }
+        md.push_str(
+            "\nLargest change of one chamber reading between two running ticks on the nominal runs \
+             (the firmware aborts above `SafetyLimits::FIRMWARE.max_reading_step`, ",
+        );
+        let _ = writeln!(
+            md,
+            "{:.1} MPa):\n",
+            1e-6 * f64::from(crane_core::SafetyLimits::FIRMWARE.max_reading_step.0)
+        );
+        for (motion, category, rows) in self.groups() {
+            if category == "nominal" {
+                let step = rows
+                    .iter()
+                    .map(|o| o.largest_reading_step_pa)
+                    .fold(0.0, f64::max);
+                let _ = writeln!(md, "- {motion}: {:.2} MPa", 1e-6 * step);
+            }
         }
         let bad: Vec<&Outcome> = self.outcomes.iter().filter(|o| !o.ok).collect();
         let _ = writeln!(md, "\n## Scenarios that are not ok ({})\n", bad.len());

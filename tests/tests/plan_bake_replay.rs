@@ -172,12 +172,13 @@ fn circle_drift_stays_bounded_and_the_unreplanned_motion_diverges() {
     assert!(abort < b.plan.cycle_time_s.unwrap(), "{abort}");
 }
 
+/// The deviation-limit rule: the parabola's outer-boom valve dies at
+/// start; the pressures stay inside their calibrated bands long enough for
+/// the estimate to show the boom falling behind, and the deviation limit
+/// (FORMAT.md's held-out rule) aborts within 1.5 s of motion, long before
+/// the table's end.
 #[test]
-fn a_dead_valve_is_caught_by_the_estimate_leaving_its_calibrated_domain() {
-    // the outer-boom valve dies at start: the pressures leave everything the
-    // calibration saw, and the supervisor aborts within a second of motion,
-    // long before the table's end (the rule: an out-of-domain pressure-map
-    // estimate counts as a deviation)
+fn a_dead_valve_is_caught_by_the_deviation_limit() {
     let s = setup();
     let b = baked(&s, "parabola", &BakeSettings::default());
     let scenario = Scenario {
@@ -315,4 +316,108 @@ fn a_stuck_transducer_is_caught_within_half_a_second() {
             assert!(latency <= 0.5, "{what}: {latency:.2} s");
         }
     }
+}
+
+/// The expected-ΔP band rule: the circle's inner-boom valve dies at start;
+/// the inner boom's ΔP leaves the band its calibration runs showed in that
+/// window, and `PressureOffBand` aborts within 1 s of motion with the tip
+/// within 0.15 m of the plan.
+#[test]
+fn a_dead_valve_is_caught_by_the_expected_pressure_band() {
+    let s = setup();
+    let b = baked(&s, "circle", &BakeSettings::default());
+    let scenario = Scenario {
+        valve_faults: vec![crane_sim::replay::ValveFault {
+            valve: 1,
+            from_tick: Scenario::NOMINAL.start_at,
+            kind: crane_sim::replay::ValveFaultKind::Dead,
+        }],
+        ..Scenario::NOMINAL
+    };
+    let mut sensors = s.lab.sensors(3);
+    let log = replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+    assert_eq!(
+        log.fault.as_deref(),
+        Some("PressureOffBand"),
+        "{:?}",
+        log.events
+    );
+    let after_start = log.abort_t_s.unwrap() - 2.0;
+    assert!(after_start < 1.0, "{after_start}");
+    assert!(metrics(&log).tip_max_m <= 0.15);
+}
+
+/// The band rule on the slew, which no joint estimate uses: a slew
+/// transducer drifting by 1 MPa/s from 10%, 40% or 75% of the parabola
+/// (which holds the slew still) is caught by `PressureOffBand` within 1.0 s
+/// (the supervision issue's drift target); the ΔP range alone took about 3 s
+/// or never fired.
+#[test]
+fn a_drifting_slew_transducer_is_caught_within_a_second() {
+    let s = setup();
+    let b = baked(&s, "parabola", &BakeSettings::default());
+    let samples = b.plan.trajectory.t.len();
+    let period = b.plan.trajectory.dt;
+    for channel in 0..2 {
+        for share in [0.1, 0.4, 0.75] {
+            let from_tick = Scenario::NOMINAL.start_at + (share * samples as f64) as usize;
+            let scenario = Scenario {
+                sensor_faults: vec![crane_sim::replay::SensorFault {
+                    channel,
+                    from_tick,
+                    kind: crane_sim::replay::SensorFaultKind::Drift { rate_pa_per_s: 1e6 },
+                }],
+                ..Scenario::NOMINAL
+            };
+            let mut sensors = s.lab.sensors(13);
+            let log = replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+            let what = format!("channel {channel} at {share}: {:?}", log.events);
+            assert_eq!(log.fault.as_deref(), Some("PressureOffBand"), "{what}");
+            let latency = log.abort_t_s.unwrap() - from_tick as f64 * period;
+            assert!(latency <= 1.0, "{what}: {latency:.2} s");
+        }
+    }
+}
+
+/// The rate-of-change rule: a one-tick +5 MPa spike on any of the eight
+/// channels, at 10%, 40% or 75% of the parabola, aborts on the spike's own
+/// tick (the supervision issue's target for in-range spikes). The ΔP range
+/// catches some of them (a chamber whose ΔP sits near its range's edge);
+/// the rest, at least one per actuator here, only the reading-step limit
+/// catches: before it, 19 of the campaign's 48 parabola and circle spikes
+/// ran to the end.
+#[test]
+fn an_in_range_spike_aborts_on_its_tick() {
+    let s = setup();
+    let b = baked(&s, "parabola", &BakeSettings::default());
+    let samples = b.plan.trajectory.t.len();
+    let period = b.plan.trajectory.dt;
+    let mut by_step_rule = 0;
+    for channel in 0..8 {
+        for share in [0.1, 0.4, 0.75] {
+            let from_tick = Scenario::NOMINAL.start_at + (share * samples as f64) as usize;
+            let scenario = Scenario {
+                sensor_faults: vec![crane_sim::replay::SensorFault {
+                    channel,
+                    from_tick,
+                    kind: crane_sim::replay::SensorFaultKind::Spike { value_pa: 5e6 },
+                }],
+                ..Scenario::NOMINAL
+            };
+            let mut sensors = s.lab.sensors(17);
+            let log = replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+            let what = format!("channel {channel} at {share}: {:?}", log.events);
+            assert!(
+                matches!(
+                    log.fault.as_deref(),
+                    Some("SensorJump" | "PressureOutOfRange")
+                ),
+                "{what}"
+            );
+            let tick = (log.abort_t_s.unwrap() / period).round() as usize;
+            assert_eq!(tick, from_tick, "{what}");
+            by_step_rule += usize::from(log.fault.as_deref() == Some("SensorJump"));
+        }
+    }
+    assert!(by_step_rule >= 4, "{by_step_rule}");
 }
