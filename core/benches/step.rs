@@ -41,6 +41,7 @@ fn table(map: bool) -> Vec<u8> {
         filter_alpha_q16: 4_000,
         filter2_alpha_q16: 4_000,
         fingerprint: [0; 16],
+        slew_reference_window: JointPos::from_f64(0.035),
         estimator: if map {
             EstimatorSpec::PressureMap {
                 window_samples: 10,
@@ -92,6 +93,7 @@ fn bench_step(c: &mut Criterion) {
 fn bench_kind(c: &mut Criterion, name: &str, bytes: &[u8]) {
     let enable = OperatorInputs {
         enable: true,
+        slew_reference: true,
         ..OperatorInputs::default()
     };
     let start = OperatorInputs {

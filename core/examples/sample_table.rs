@@ -52,6 +52,7 @@ fn main() -> std::process::ExitCode {
         filter_alpha_q16: 4_000,
         filter2_alpha_q16: 4_000,
         fingerprint: *b"sample-table-fp!",
+        slew_reference_window: JointPos::from_f64(0.035),
         estimator: if map {
             EstimatorSpec::PressureMap {
                 window_samples: 20,

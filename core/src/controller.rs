@@ -36,6 +36,11 @@ pub struct OperatorInputs {
     pub stop: bool,
     /// Reset button (leaves `Finished` or `Aborted` for `Idle`).
     pub reset: bool,
+    /// The slew reference switch is made: a proximity switch at the
+    /// motion's start angle sees its target (not an operator control; read
+    /// with the panel). The start requires it; while running it must agree
+    /// with the nominal slew (FORMAT.md, "The slew reference switch").
+    pub slew_reference: bool,
 }
 
 /// Controller state.
@@ -112,6 +117,19 @@ pub enum Fault {
         channel: u8,
         /// The reading that jumped [counts].
         counts: u16,
+    },
+    /// At start, the slew reference switch is not made: the slew is not at
+    /// the motion's start angle (or the switch's wire is broken), which the
+    /// pressures cannot tell at rest.
+    SlewNotAtReference,
+    /// While running, the slew reference switch disagreed with the nominal
+    /// slew for more than the allowed number of consecutive ticks.
+    SlewReferenceMismatch {
+        /// `true`: still made though the slew should have left its start
+        /// angle (the slew is not moving, or the switch is stuck on);
+        /// `false`: lost though the slew should be at its start angle (the
+        /// slew moved off its plan, or a broken wire).
+        made: bool,
     },
     /// (Pressure map) an actuator's filtered ΔP left the band the
     /// calibration runs showed in the current window (the window's domain)
@@ -204,6 +222,9 @@ pub struct Controller<'a> {
     deviation_ticks: u16,
     /// Consecutive running ticks with an actuator off its expected-ΔP band.
     band_ticks: u16,
+    /// Consecutive running ticks the slew reference switch disagreed with
+    /// the nominal slew.
+    slew_ticks: u16,
     start_was_pressed: bool,
     filter: DpFilter,
     /// The estimate the start check judged, for the first running tick.
@@ -253,6 +274,7 @@ impl<'a> Controller<'a> {
             tick: 0,
             deviation_ticks: 0,
             band_ticks: 0,
+            slew_ticks: 0,
             start_was_pressed: true,
             filter: DpFilter::new(),
             start_estimate: None,
@@ -481,13 +503,14 @@ impl<'a> Controller<'a> {
                 } else if let Some(f) = sensor_fault {
                     self.abort(f);
                 } else if start_edge && !inputs.stop {
-                    match self.start_check(&dp) {
+                    match self.start_check(&dp, inputs.slew_reference) {
                         Some(f) => self.abort(f),
                         None => {
                             self.state = State::Running;
                             self.tick = 0;
                             self.deviation_ticks = 0;
                             self.band_ticks = 0;
+                            self.slew_ticks = 0;
                             self.stuck = self.stuck.restarted();
                         }
                     }
@@ -508,7 +531,7 @@ impl<'a> Controller<'a> {
                     None => self.state = State::Finished,
                     Some((i, rem)) => {
                         sample = i;
-                        match self.supervise(i, rem, &dp, sensors) {
+                        match self.supervise(i, rem, &dp, sensors, inputs.slew_reference) {
                             Err(f) => self.abort(f),
                             Ok(est) => {
                                 shown_estimate = est;
@@ -536,11 +559,16 @@ impl<'a> Controller<'a> {
         }
     }
 
-    /// The fault that refuses a start, if any: the estimate at sample 0 of
-    /// an observed joint out of the start tolerance (no check when the
+    /// The fault that refuses a start, if any: the slew reference switch
+    /// not made (a table that uses it), or the estimate at sample 0 of an
+    /// observed joint out of the start tolerance (no check when the
     /// estimator does not cover sample 0).
-    fn start_check(&mut self, dp: &[Pascal; JOINT_COUNT]) -> Option<Fault> {
+    fn start_check(&mut self, dp: &[Pascal; JOINT_COUNT], slew_reference: bool) -> Option<Fault> {
         let h = self.table.header();
+        if h.slew_reference_window.0 > 0 && !slew_reference {
+            self.start_estimate = None;
+            return Some(Fault::SlewNotAtReference);
+        }
         // the first running tick (same sample, same readings, same filter
         // state) reuses it instead of computing it again; None clears what
         // an earlier start left
@@ -572,16 +600,38 @@ impl<'a> Controller<'a> {
             })
     }
 
+    /// Whether the slew reference switch (`made`) contradicts the nominal
+    /// slew: it must be made while the nominal slew is within half the
+    /// window w of its start angle, and open once it is more than 2·w away
+    /// (between the two, where a healthy crane's lag or lead can put the
+    /// switch either way, it is not judged). A table without a window is
+    /// never judged.
+    fn slew_reference_disagrees(&self, nominal: &[JointPos; JOINT_COUNT], made: bool) -> bool {
+        let h = self.table.header();
+        let window = h.slew_reference_window.0.unsigned_abs();
+        if window == 0 {
+            return false;
+        }
+        let away = nominal[0].abs_diff(h.initial[0]);
+        if away <= window / 2 {
+            !made
+        } else {
+            made && away >= window.saturating_mul(2)
+        }
+    }
+
     /// Supervisor of one running tick, each rule in turn: ΔP range, a jump
-    /// (rate of change) or a stuck channel, then (pressure map) an
-    /// actuator off its expected-ΔP band and the deviation of the estimate
-    /// from the nominal motion, each debounced over `deviation_ticks`.
+    /// (rate of change) or a stuck channel, the slew reference switch
+    /// against the nominal slew, then (pressure map) an actuator off its
+    /// expected-ΔP band and the deviation of the estimate from the nominal
+    /// motion; the last three debounced over `deviation_ticks`.
     fn supervise(
         &mut self,
         sample: u32,
         rem: u32,
         dp: &[Pascal; JOINT_COUNT],
         sensors: &SensorReadings,
+        slew_reference: bool,
     ) -> Result<Option<Estimate>, Fault> {
         let h = self.table.header();
         for ((d, (lo, hi)), actuator) in dp.iter().zip(h.dp_allowed.iter()).zip(0u8..) {
@@ -611,6 +661,16 @@ impl<'a> Controller<'a> {
             }
         }
         let nominal = self.nominal(at);
+        if self.slew_reference_disagrees(&nominal, slew_reference) {
+            self.slew_ticks = self.slew_ticks.saturating_add(1);
+            if self.slew_ticks > h.deviation_ticks {
+                return Err(Fault::SlewReferenceMismatch {
+                    made: slew_reference,
+                });
+            }
+        } else {
+            self.slew_ticks = 0;
+        }
         let reused = self
             .start_estimate
             .take()

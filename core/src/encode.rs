@@ -100,6 +100,9 @@ pub struct TableSpec {
     pub filter2_alpha_q16: u16,
     /// Provenance fingerprint (first 16 bytes of a SHA-256; zeros: unknown).
     pub fingerprint: [u8; FINGERPRINT_LEN],
+    /// Half-width of the slew reference switch's window around q1(0)
+    /// (0: the table does not use the switch).
+    pub slew_reference_window: JointPos,
 }
 
 impl TableSpec {
@@ -282,6 +285,11 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
         &spec.filter2_alpha_q16.to_le_bytes(),
     );
     put(&mut bytes, offset::FINGERPRINT, &spec.fingerprint);
+    put(
+        &mut bytes,
+        offset::SLEW_REFERENCE_WINDOW,
+        &spec.slew_reference_window.0.to_le_bytes(),
+    );
     put(
         &mut bytes,
         offset::VALVE_FULL_SCALE,

@@ -46,6 +46,10 @@ pub struct SafetyLimits {
     /// field: the firmware's own plausibility rule
     /// ([`crate::plausibility`]).
     pub max_reading_step: Pascal,
+    /// Smallest and largest slew reference window a table may set: the
+    /// start needs the switch made, so a window must exist and be narrower
+    /// than the start offset that must be refused.
+    pub slew_reference_window: (JointPos, JointPos),
 }
 
 impl SafetyLimits {
@@ -86,6 +90,12 @@ impl SafetyLimits {
         // most. Five times that, and half the 5 MPa in-range spike the
         // supervision must catch on the tick.
         max_reading_step: Pascal(2_500_000),
+        // (0, 0.05) rad, ends excluded: the slew's position is not
+        // observable from pressure at rest (no gravity load about its
+        // axis), so the start needs the slew reference switch at the
+        // motion's start angle, whose window must be narrower than the
+        // 0.05 rad a start must be refused at.
+        slew_reference_window: (JointPos(1), JointPos(3276)),
     };
 
     /// No bounds at all: for the host's calibration replays of provisional
@@ -101,6 +111,7 @@ impl SafetyLimits {
         min_sensor_valid_counts: 0,
         max_sensor_valid_counts: u16::MAX,
         max_reading_step: Pascal(i32::MAX),
+        slew_reference_window: (JointPos(0), JointPos(i32::MAX)),
     };
 
     /// The first field of `table` (played at `period_us`) that loosens a
@@ -120,6 +131,10 @@ impl SafetyLimits {
             > u64::from(self.max_debounce_us)
         {
             return Some("deviation_ticks");
+        }
+        let (narrowest, widest) = self.slew_reference_window;
+        if h.slew_reference_window.0 < narrowest.0 || h.slew_reference_window.0 > widest.0 {
+            return Some("slew_reference_window");
         }
         if h.table_period_us > self.max_table_period_us {
             return Some("table_period_us");

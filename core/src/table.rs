@@ -84,6 +84,8 @@ pub(crate) mod offset {
     pub const FINGERPRINT: usize = 160;
     pub const FILTER2_ALPHA: usize = 176;
     pub const RESERVED_178: usize = 178;
+    pub const SLEW_REFERENCE_WINDOW: usize = 180;
+    pub const RESERVED_184: usize = 184;
 }
 
 /// Field offsets inside an estimator segment (estimator kind 1).
@@ -308,6 +310,10 @@ pub struct TableHeader {
     /// Provenance: the first 16 bytes of the SHA-256 of the bake's inputs
     /// (crane file, plant files, spec, bake settings); all zero if unknown.
     pub fingerprint: [u8; FINGERPRINT_LEN],
+    /// Half-width of the slew reference switch's window around the
+    /// initial slew angle [rad, Q16]: the switch is made while
+    /// |q1 − q1(0)| is below it. 0: the table does not use the switch.
+    pub slew_reference_window: JointPos,
 }
 
 /// A validated motion table borrowing its bytes.
@@ -597,8 +603,18 @@ impl<'a> MotionTable<'a> {
                 field: "pressure_lsb_pa",
             });
         }
-        let reserved = bytes.get(offset::RESERVED_178..HEADER_LEN).unwrap_or(&[1]);
-        check(reserved.iter().all(|b| *b == 0), "reserved")?;
+        let reserved = [
+            offset::RESERVED_178..offset::SLEW_REFERENCE_WINDOW,
+            offset::RESERVED_184..HEADER_LEN,
+        ]
+        .into_iter()
+        .all(|range| bytes.get(range).unwrap_or(&[1]).iter().all(|b| *b == 0));
+        check(reserved, "reserved")?;
+        let slew_reference_window = JointPos(r.i32(offset::SLEW_REFERENCE_WINDOW)?);
+        check(
+            slew_reference_window.0 >= 0 && joint_in_table_range(slew_reference_window),
+            "slew_reference_window",
+        )?;
         let observed_joints = r.u8(offset::OBSERVED_JOINTS)?;
         check(observed_joints & !ALL_JOINTS == 0, "observed_joints")?;
         let filter_alpha_q16 = r.u16(offset::FILTER_ALPHA)?;
@@ -746,6 +762,7 @@ impl<'a> MotionTable<'a> {
                 estimator_count,
                 window_samples,
                 fingerprint,
+                slew_reference_window,
             },
             segments,
             nominal_at,

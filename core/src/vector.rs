@@ -14,7 +14,8 @@
 //!
 //! Input record: the eight raw sensor readings as `u16` counts (channel 2i =
 //! chamber A of actuator i, 2i + 1 = chamber B), then one byte of operator
-//! bits (bit 0 enable, 1 start, 2 stop, 3 reset; the other bits must be 0).
+//! bits (bit 0 enable, 1 start, 2 stop, 3 reset, 4 slew reference switch
+//! made; the other bits must be 0).
 //!
 //! Output record: the four valve commands as `i16` (Q15), the state (`u8`,
 //! [`state_code`]), the table sample (`u32`), the estimate (`u8` present, `u8`
@@ -41,7 +42,7 @@ pub const INPUT_LEN: usize = 17;
 /// Bytes of one output record.
 pub const OUTPUT_LEN: usize = 37;
 
-const OPERATOR_BITS: u8 = 0b1111;
+const OPERATOR_BITS: u8 = 0b1_1111;
 
 /// A record could not be decoded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -53,7 +54,7 @@ pub enum VectorError {
     Truncated,
     /// The motion name is not NUL-padded UTF-8.
     BadName,
-    /// The operator byte has bits set above bit 3.
+    /// The operator byte has bits set above bit 4.
     BadOperatorBits {
         /// The byte.
         bits: u8,
@@ -72,7 +73,7 @@ impl core::fmt::Display for VectorError {
             VectorError::Truncated => write!(f, "record shorter than its fixed length"),
             VectorError::BadName => write!(f, "motion name is not NUL-padded UTF-8"),
             VectorError::BadOperatorBits { bits } => {
-                write!(f, "operator byte {bits:#04x} has bits set above bit 3")
+                write!(f, "operator byte {bits:#04x} has bits set above bit 4")
             }
             VectorError::BadCode { code } => write!(f, "unknown state or fault code {code}"),
         }
@@ -172,12 +173,13 @@ pub fn encode_input(readings: &SensorReadings, inputs: OperatorInputs) -> [u8; I
 }
 
 /// The operator byte of an input record: bit 0 enable, 1 start, 2 stop,
-/// 3 reset.
+/// 3 reset, 4 slew reference switch made.
 pub fn operator_bits(inputs: OperatorInputs) -> u8 {
     u8::from(inputs.enable)
         | u8::from(inputs.start) << 1
         | u8::from(inputs.stop) << 2
         | u8::from(inputs.reset) << 3
+        | u8::from(inputs.slew_reference) << 4
 }
 
 /// Decodes an input record.
@@ -195,6 +197,7 @@ pub fn decode_input(bytes: &[u8]) -> Result<(SensorReadings, OperatorInputs), Ve
         start: bits & 2 != 0,
         stop: bits & 4 != 0,
         reset: bits & 8 != 0,
+        slew_reference: bits & 16 != 0,
     };
     Ok((SensorReadings { counts }, inputs))
 }
@@ -221,7 +224,7 @@ fn state_from_code(code: u8) -> Result<State, VectorError> {
     })
 }
 
-/// Kind code (1 … 11), index and value of a fault in an output record.
+/// Kind code (1 … 13), index and value of a fault in an output record.
 pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
     match fault {
         Fault::SensorOutOfRange { channel, counts } => (1, channel, u32::from(counts)),
@@ -237,6 +240,8 @@ pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
         Fault::SensorStuck { channel } => (9, channel, 0),
         Fault::SensorJump { channel, counts } => (10, channel, u32::from(counts)),
         Fault::PressureOffBand { actuator } => (11, actuator, 0),
+        Fault::SlewNotAtReference => (12, 0, 0),
+        Fault::SlewReferenceMismatch { made } => (13, u8::from(made), 0),
     }
 }
 
@@ -269,6 +274,8 @@ fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, Vec
             counts: u16::try_from(value).map_err(|_| VectorError::BadCode { code: kind })?,
         },
         11 => Fault::PressureOffBand { actuator: index },
+        12 => Fault::SlewNotAtReference,
+        13 if index <= 1 => Fault::SlewReferenceMismatch { made: index == 1 },
         code => return Err(VectorError::BadCode { code }),
     }))
 }

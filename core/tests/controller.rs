@@ -47,24 +47,28 @@ const ENABLE: OperatorInputs = OperatorInputs {
     start: false,
     stop: false,
     reset: false,
+    slew_reference: true,
 };
 const START: OperatorInputs = OperatorInputs {
     enable: true,
     start: true,
     stop: false,
     reset: false,
+    slew_reference: true,
 };
 const NONE: OperatorInputs = OperatorInputs {
     enable: false,
     start: false,
     stop: false,
     reset: false,
+    slew_reference: true,
 };
 const RESET: OperatorInputs = OperatorInputs {
     enable: false,
     start: false,
     stop: false,
     reset: true,
+    slew_reference: true,
 };
 
 /// The fixture's ΔP steps by up to 5 MPa where its segments meet (it is
@@ -516,7 +520,7 @@ proptest! {
     /// valves neutral in every state but Running, and a run only from Armed.
     #[test]
     fn random_inputs_never_panic_and_keep_valves_safe(
-        ticks in proptest::collection::vec((proptest::array::uniform8(0u16..4096), 0u8..16), 1..300),
+        ticks in proptest::collection::vec((proptest::array::uniform8(0u16..4096), 0u8..32), 1..300),
     ) {
         let bytes = common::bytes();
         let mut c = controller(&bytes);
@@ -527,6 +531,7 @@ proptest! {
                 start: buttons & 2 != 0,
                 stop: buttons & 4 != 0,
                 reset: buttons & 8 != 0,
+                slew_reference: buttons & 16 != 0,
             };
             let out = c.step(&SensorReadings { counts }, inputs);
             if out.status.state != State::Running {
@@ -567,7 +572,14 @@ fn a_table_may_only_tighten_the_firmware_limits() {
     let ok = encode(&common::spec()).unwrap();
     assert!(Controller::new(MotionTable::parse(&ok).unwrap(), 10_000).is_ok());
     type Loosen = fn(&mut TableSpec);
-    let cases: [(&str, Loosen); 9] = [
+    let cases: [(&str, Loosen); 11] = [
+        ("slew_reference_window", |s| {
+            // no switch: the slew's start would go unchecked
+            s.slew_reference_window = JointPos(0)
+        }),
+        ("slew_reference_window", |s| {
+            s.slew_reference_window = JointPos::from_f64(0.05)
+        }),
         ("max_deviation", |s| {
             s.max_deviation[2] = JointPos::from_f64(64.0)
         }),
@@ -634,4 +646,105 @@ fn a_table_may_only_tighten_the_firmware_limits() {
             field: "table_period_us"
         })
     );
+}
+
+/// The slew reference switch at start: a table with a switch window refuses
+/// a start without the switch made (the pressures cannot tell the slew's
+/// angle at rest) with `SlewNotAtReference`, valves neutral; with it made
+/// the same crane starts.
+#[test]
+fn a_start_without_the_slew_reference_is_refused() {
+    let bytes = common::bytes();
+    let mut c = controller(&bytes);
+    let r = readings(consistent_dp(0));
+    let away = OperatorInputs {
+        slew_reference: false,
+        ..ENABLE
+    };
+    c.step(&r, away);
+    let out = c.step(
+        &r,
+        OperatorInputs {
+            start: true,
+            ..away
+        },
+    );
+    assert_eq!(out.status.state, State::Aborted);
+    assert_eq!(out.status.fault, Some(Fault::SlewNotAtReference));
+    assert_eq!(out.valves, neutral());
+    c.step(&r, RESET);
+    c.step(&r, ENABLE);
+    assert_eq!(c.step(&r, START).status.state, State::Running);
+}
+
+/// A fixture whose nominal slew turns from 0 to 0.3 rad over the run, the
+/// slew not observed (its estimate is the nominal), switch window 0.035 rad.
+fn slewing_table() -> Vec<u8> {
+    let mut spec = common::spec();
+    let rows = spec.nominal.len();
+    for (r, row) in spec.nominal.iter_mut().enumerate() {
+        row[0] = JointPos::from_f64(0.3 * r as f64 / (rows - 1) as f64);
+    }
+    spec.observed_joints = 0b1110;
+    encode(&spec).unwrap()
+}
+
+/// Runs `table` with the switch made while `made(sample)`; the final
+/// status.
+fn run_with_switch(table: &[u8], made: impl Fn(u32) -> bool) -> crane_core::Status {
+    let mut c = controller(table);
+    start_run(&mut c);
+    let mut last = None;
+    for k in 1..60u32 {
+        let out = c.step(
+            &readings(consistent_dp(k.min(49))),
+            OperatorInputs {
+                slew_reference: made(k),
+                ..ENABLE
+            },
+        );
+        last = Some(out.status);
+        if out.status.state != State::Running {
+            break;
+        }
+    }
+    last.unwrap()
+}
+
+/// The slew reference switch while running. The nominal slew is k/150 rad
+/// at sample k (0.3 rad at the last row, sample 45): it leaves the
+/// 0.035 rad window's half (0.0175 rad) at sample 3 and passes twice the
+/// window (0.07 rad) at sample 11.
+/// A switch that opens in between lets the run finish; one that stays made
+/// (the slew did not move: a dead slew valve, or a switch stuck on) aborts
+/// with `made: true` once the debounce (3 ticks) is over. On a motion that
+/// holds the slew still, a switch lost for the debounce or less is
+/// tolerated, and one lost for longer (the slew moved off its start angle,
+/// or a broken wire) aborts with `made: false`.
+#[test]
+fn the_slew_reference_switch_must_follow_the_nominal_slew() {
+    let slewing = slewing_table();
+    let healthy = run_with_switch(&slewing, |k| k < 8);
+    assert_eq!(healthy.state, State::Finished, "{healthy:?}");
+    let stuck_on = run_with_switch(&slewing, |_| true);
+    assert_eq!(
+        stuck_on.fault,
+        Some(Fault::SlewReferenceMismatch { made: true })
+    );
+    // disagreeing from sample 11; the fourth such tick aborts
+    assert_eq!(stuck_on.sample, 14, "{stuck_on:?}");
+    let lost_early = run_with_switch(&slewing, |k| (3..8).contains(&k));
+    assert_eq!(
+        lost_early.fault, None,
+        "two ticks lost at the start are within the debounce"
+    );
+    let still = common::bytes();
+    let short_loss = run_with_switch(&still, |k| !(20..23).contains(&k));
+    assert_eq!(short_loss.state, State::Finished, "{short_loss:?}");
+    let drifted = run_with_switch(&still, |k| k < 20);
+    assert_eq!(
+        drifted.fault,
+        Some(Fault::SlewReferenceMismatch { made: false })
+    );
+    assert_eq!(drifted.sample, 23);
 }

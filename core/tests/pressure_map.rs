@@ -209,6 +209,7 @@ const ENABLE: OperatorInputs = OperatorInputs {
     start: false,
     stop: false,
     reset: false,
+    slew_reference: true,
 };
 
 /// The fixture's 50 samples with a pressure map: rest window + 3 windows

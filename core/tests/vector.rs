@@ -33,6 +33,8 @@ fn fault_strategy() -> impl Strategy<Value = Option<Fault>> {
         (any::<u8>(), any::<u16>())
             .prop_map(|(channel, counts)| Some(Fault::SensorJump { channel, counts })),
         any::<u8>().prop_map(|actuator| Some(Fault::PressureOffBand { actuator })),
+        Just(Some(Fault::SlewNotAtReference)),
+        any::<bool>().prop_map(|made| Some(Fault::SlewReferenceMismatch { made })),
     ]
 }
 
@@ -77,12 +79,13 @@ proptest! {
     }
 
     #[test]
-    fn input_records_round_trip(counts in any::<[u16; 8]>(), bits in 0u8..16) {
+    fn input_records_round_trip(counts in any::<[u16; 8]>(), bits in 0u8..32) {
         let inputs = OperatorInputs {
             enable: bits & 1 != 0,
             start: bits & 2 != 0,
             stop: bits & 4 != 0,
             reset: bits & 8 != 0,
+            slew_reference: bits & 16 != 0,
         };
         let readings = SensorReadings { counts };
         let bytes = encode_input(&readings, inputs);
@@ -108,12 +111,13 @@ fn input_record_layout_is_little_endian_counts_then_bits() {
         start: false,
         stop: true,
         reset: false,
+        slew_reference: true,
     };
     let bytes = encode_input(&SensorReadings { counts }, inputs);
     assert_eq!(bytes.len(), INPUT_LEN);
     assert_eq!(&bytes[0..2], &[0x02, 0x01]);
     assert_eq!(&bytes[14..16], &[0xff, 0x0f]);
-    assert_eq!(bytes[16], 0b0101);
+    assert_eq!(bytes[16], 0b1_0101);
 }
 
 #[test]
@@ -175,9 +179,9 @@ fn decoding_errors_name_the_problem() {
         &SensorReadings { counts: [0; 8] },
         OperatorInputs::default(),
     );
-    rec[16] = 0x10;
+    rec[16] = 0x20;
     let e = decode_input(&rec).unwrap_err();
-    assert_eq!(e.to_string(), "operator byte 0x10 has bits set above bit 3");
+    assert_eq!(e.to_string(), "operator byte 0x20 has bits set above bit 4");
     assert_eq!(decode_input(&rec[..16]), Err(VectorError::Truncated));
     assert_eq!(
         VectorError::Truncated.to_string(),
@@ -198,8 +202,8 @@ fn decoding_errors_name_the_problem() {
     let e = decode_output(&b).unwrap_err();
     assert_eq!(e.to_string(), "unknown state or fault code 9");
     let mut b = encode_output(&out);
-    b[31] = 12; // fault codes end at 11 (PressureOffBand)
-    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 12 }));
+    b[31] = 14; // fault codes end at 13 (SlewReferenceMismatch)
+    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 14 }));
     let mut b = encode_output(&out);
     b[13] = 2;
     assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 2 }));

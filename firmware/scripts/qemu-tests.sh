@@ -44,7 +44,8 @@ while IFS=$'\t' read -r name motion final event fingerprint; do
   ok=1
   expected=("motion $motion $event")
   # a refused start never runs: no "started" line
-  [[ "$event" == *StartOutOfTolerance* ]] || expected=("motion $motion started" "${expected[@]}")
+  [[ "$event" == *StartOutOfTolerance* || "$event" == *SlewNotAtReference* ]] ||
+    expected=("motion $motion started" "${expected[@]}")
   for line in "${expected[@]}"; do
     if ! grep -qF "$line" "$out/$name.log"; then
       fail "$name" "log lacks \"$line\"; log:"

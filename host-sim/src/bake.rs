@@ -102,6 +102,14 @@ pub struct BakeSettings {
     /// which leaves 0.02 either way: three times the largest start-estimate
     /// error measured (0.0067 m on q4; `crane-sim demo`, start estimate).
     pub start_tolerance: f64,
+    /// Half-width of the slew reference switch's window around the
+    /// motion's start angle [rad]: 0.035. The simulated cranes carry an
+    /// inductive proximity switch on the slew housing and a target plate
+    /// at each library motion's start angle, made within ±0.035 rad (±2°,
+    /// ±0.17 m of arc at the 4.8 m reach): wider than the ±0.02 starts a
+    /// healthy crane is placed within, narrower than the 0.05 rad a start
+    /// must be refused at (the firmware allows below 0.05).
+    pub slew_reference_window: f64,
     /// Floor of the supervisor's deviation limit [rad or m]: 0.01 (45 mm
     /// at the tip at full reach, below which a limit would judge the
     /// estimator's noise).
@@ -167,6 +175,7 @@ impl Default for BakeSettings {
             rest_pose_offset: 0.06,
             calibration_seed: 0xCA11_B000,
             start_tolerance: 0.03,
+            slew_reference_window: 0.035,
             min_deviation_limit: 0.01,
             deviation_ticks: 10,
             validation_runs: 10,
@@ -253,8 +262,9 @@ pub struct Baked {
 /// 1: pressure map with the start-deviation prior; 2: deviation limits
 /// from validation replays (FORMAT.md's rule), a fixed start tolerance;
 /// 3: the controller's ΔP from the count difference (one rounding instead
-/// of two), which the recorded nominal ΔP and the calibration go through.
-pub const BAKE_REVISION: u32 = 3;
+/// of two), which the recorded nominal ΔP and the calibration go through;
+/// 4: the slew reference switch's window in the header.
+pub const BAKE_REVISION: u32 = 4;
 
 /// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
 /// bake's inputs, each in its parsed form (`Debug` text, so that comments
@@ -648,6 +658,7 @@ fn table_spec(
         filter_alpha_q16: alphas.0,
         filter2_alpha_q16: alphas.1,
         fingerprint,
+        slew_reference_window: JointPos::from_f64(settings.slew_reference_window),
     }
 }
 

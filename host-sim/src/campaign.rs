@@ -6,8 +6,11 @@
 //! - every pressure channel × open wire, short, stuck, drift 1 MPa/s, spike
 //!   5 MPa, from 10%, 40% and 75% of the motion;
 //! - every valve dead and stuck at +0.3, from the start and from mid-motion;
-//! - a start offset of 0.01, 0.05 and 0.1 on each of q2, q3, q4 (the slew is
-//!   not observable from pressure at rest);
+//! - a start offset of 0.01, 0.05 and 0.1 on each joint (the slew's through
+//!   the slew reference switch: it is not observable from pressure at
+//!   rest);
+//! - the slew reference switch open (a broken wire) from before start and
+//!   from mid-motion, and stuck made from mid-motion;
 //! - payload +50 kg;
 //! - the dead-man released and stop pressed at a seeded tick of the motion;
 //! - N nominal runs from seeded starts within ±0.02 on every joint.
@@ -86,7 +89,7 @@ impl Case {
 pub struct Outcome {
     /// Motion (table name).
     pub motion: String,
-    /// Scenario group: `sensor`, `valve`, `start`, `payload`, `operator`,
+    /// Scenario group: `sensor`, `valve`, `start`, `slew switch`, `payload`, `operator`,
     /// `nominal`.
     pub category: &'static str,
     /// Scenario.
@@ -188,7 +191,7 @@ fn other_cases(motion: &str, samples: usize, start: usize, nominal_runs: usize) 
     let plain =
         |category, name, should_stop, seed| Case::plain(motion, category, name, should_stop, seed);
     let mut out = Vec::new();
-    for joint in 1..4 {
+    for joint in 0..4 {
         for offset in [0.01, 0.05, 0.1] {
             let mut c = plain(
                 "start",
@@ -200,6 +203,27 @@ fn other_cases(motion: &str, samples: usize, start: usize, nominal_runs: usize) 
             c.fault_tick = Some(start);
             out.push(c);
         }
+    }
+    for (name, stuck) in [
+        ("slew switch open (broken wire) before start", (0, false)),
+        (
+            "slew switch open (broken wire) from mid-motion",
+            (start + samples / 2, false),
+        ),
+        (
+            "slew switch stuck made from mid-motion",
+            (start + samples / 2, true),
+        ),
+    ] {
+        let mut c = plain(
+            "slew switch",
+            name.into(),
+            true,
+            0xCC_1000 + out.len() as u64,
+        );
+        c.scenario.slew_switch_stuck = Some(stuck);
+        c.fault_tick = Some(stuck.0.max(start));
+        out.push(c);
     }
     let mut heavy = plain("payload", "payload +50 kg".into(), true, 0xCD_0000);
     heavy.payload_delta_kg = 50.0;
@@ -281,7 +305,10 @@ fn run_case(
     let ok = if case.category == "start" && case.should_stop {
         // refused at start; a crane placed 0.1 off may rest in its end-stop
         // margin already, which the scenario put it in, not the motion
-        log.fault.as_deref() == Some("StartOutOfTolerance")
+        matches!(
+            log.fault.as_deref(),
+            Some("StartOutOfTolerance" | "SlewNotAtReference")
+        )
     } else if case.should_stop {
         // stopped, or tolerated: finished close to the plan; never via an end stop
         !log.joint_limit_contact && (stopped || m.tip_max_m <= TOLERATED_TIP_M)

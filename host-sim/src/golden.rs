@@ -24,7 +24,8 @@ use crate::cranes::SimCrane;
 use crate::error::{read_file, SimError};
 use crate::plant::Plant;
 use crate::replay::{
-    replay, ReplayLog, Scenario, SensorFault, SensorFaultKind, DEFAULT_START_TICK,
+    replay, ReplayLog, Scenario, SensorFault, SensorFaultKind, ValveFault, ValveFaultKind,
+    DEFAULT_START_TICK,
 };
 use crate::sensors::PressureSensors;
 
@@ -48,8 +49,13 @@ pub struct GoldenCase {
 /// 3 reads 0 from 1.49 s after start), by the operator letting go of the
 /// dead-man 3.99 s after start, by the stop button held from 1.99 s
 /// after start, and by the inner boom's chamber-A transducer freezing 2 s
-/// after start (`SensorStuck`); and a start refused with the outer boom
-/// resting 0.05 rad off the circle's initial configuration.
+/// after start (`SensorStuck`), by a one-tick 5 MPa spike on the inner
+/// boom's chamber A 1.5 s after start (`SensorJump`), by the circle's
+/// inner-boom valve dead from the start (`PressureOffBand`); a start refused
+/// with the outer boom resting 0.05 rad off the circle's initial
+/// configuration, and one refused with the slew resting 0.05 rad off the
+/// parabola's, outside the slew reference switch's window
+/// (`SlewNotAtReference`).
 pub fn cases() -> Vec<GoldenCase> {
     let start = DEFAULT_START_TICK;
     let plain = |name, motion| GoldenCase {
@@ -111,6 +117,38 @@ pub fn cases() -> Vec<GoldenCase> {
             motion: "circle",
             scenario: Scenario::NOMINAL,
             offset: [0.0, 0.0, 0.05, 0.0],
+        },
+        GoldenCase {
+            name: "parabola-spike",
+            motion: "parabola",
+            scenario: Scenario {
+                sensor_faults: vec![SensorFault {
+                    channel: 2,
+                    from_tick: start + 150,
+                    kind: SensorFaultKind::Spike { value_pa: 5e6 },
+                }],
+                ..Scenario::NOMINAL
+            },
+            offset: [0.0; 4],
+        },
+        GoldenCase {
+            name: "circle-dead-valve",
+            motion: "circle",
+            scenario: Scenario {
+                valve_faults: vec![ValveFault {
+                    valve: 1,
+                    from_tick: start,
+                    kind: ValveFaultKind::Dead,
+                }],
+                ..Scenario::NOMINAL
+            },
+            offset: [0.0; 4],
+        },
+        GoldenCase {
+            name: "parabola-slew-off-reference",
+            motion: "parabola",
+            scenario: Scenario::NOMINAL,
+            offset: [0.05, 0.0, 0.0, 0.0],
         },
     ]
 }

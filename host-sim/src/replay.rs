@@ -72,6 +72,10 @@ pub struct Scenario {
     /// The replay ends before this tick (never if `None`): e.g. a static
     /// calibration pose that records the crane at rest and never starts.
     pub end_at: Option<usize>,
+    /// The slew reference switch stuck from a tick on: `(tick, made)`, made
+    /// (stuck on: it reports its target whatever the slew does) or open (a
+    /// broken wire, a dead switch). `None`: it follows the slew.
+    pub slew_switch_stuck: Option<(usize, bool)>,
 }
 
 /// Ticks the crane sits armed at rest before start in every replay: 2 s at
@@ -149,16 +153,29 @@ impl Scenario {
         sensor_faults: Vec::new(),
         valve_faults: Vec::new(),
         end_at: None,
+        slew_switch_stuck: None,
     };
 
+    /// What the slew reference switch reports at tick `k` when the slew is
+    /// (`at_reference` true) or is not within its window: that, or what a
+    /// stuck switch reports.
+    pub fn slew_switch(&self, k: usize, at_reference: bool) -> bool {
+        match self.slew_switch_stuck {
+            Some((from, made)) if k >= from => made,
+            _ => at_reference,
+        }
+    }
+
     /// The operator's inputs at tick `k`: enable held from tick 0 (until
-    /// released), start pressed at `start_at`.
+    /// released), start pressed at `start_at`; the slew reference switch
+    /// open (the replay sets it from the slew, [`Self::slew_switch`]).
     pub fn inputs(&self, k: usize) -> OperatorInputs {
         OperatorInputs {
             enable: self.release_enable_at.is_none_or(|r| k < r),
             start: k == self.start_at,
             stop: self.stop_at.is_some_and(|s| k >= s),
             reset: false,
+            slew_reference: false,
         }
     }
 
@@ -335,6 +352,12 @@ pub fn replay_within(
     let mut controller = Controller::with_limits(table.clone(), header.table_period_us, safety)
         .map_err(|e| SimError::Invalid(format!("controller: {e}")))?;
     let period = f64::from(header.table_period_us) * 1e-6;
+    // the simulated installation: a slew reference switch at the motion's
+    // start angle, made within the table's window (none: never made)
+    let (switch_angle, switch_window) = (
+        header.initial[0].to_f64(),
+        header.slew_reference_window.to_f64(),
+    );
     let crane = &plant.chain.crane;
     let limits = &crane.limits;
     let margin = plant.hydraulics.params.end_stops.margin;
@@ -350,7 +373,9 @@ pub fn replay_within(
     for k in 0..max_ticks {
         let mut readings = sensors.read(&state);
         scenario.corrupt(k, period, &mut readings, &mut stuck, &header.sensor);
-        let inputs = scenario.inputs(k);
+        let mut inputs = scenario.inputs(k);
+        inputs.slew_reference =
+            scenario.slew_switch(k, (state.q[0] - switch_angle).abs() < switch_window);
         let out = controller.step(&readings, inputs);
         let st = out.status.state;
         if st != last_state {

@@ -37,6 +37,20 @@ pub struct ScenarioFile {
     /// The operator holds stop from this long after start [s].
     #[serde(default)]
     pub stop_s: Option<f64>,
+    /// The slew reference switch stuck.
+    #[serde(default)]
+    pub slew_switch: Option<SlewSwitchEntry>,
+}
+
+/// The `[slew_switch]` table.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlewSwitchEntry {
+    /// made (stuck on) | open (broken wire, dead switch).
+    pub stuck: String,
+    /// Seconds after start; absent: from the first tick, before start.
+    #[serde(default)]
+    pub at_s: Option<f64>,
 }
 
 /// One `[[sensor_fault]]`.
@@ -244,6 +258,25 @@ impl ScenarioFile {
             .map(|t| tick("dead_man_release_s", t))
             .transpose()?;
         scenario.stop_at = self.stop_s.map(|t| tick("stop_s", t)).transpose()?;
+        if let Some(s) = &self.slew_switch {
+            let made = match s.stuck.as_str() {
+                "made" => true,
+                "open" => false,
+                other => {
+                    return Err(invalid(
+                        origin,
+                        "slew_switch.stuck",
+                        format!("unknown state {other:?} (made, open)"),
+                    ))
+                }
+            };
+            let from = s
+                .at_s
+                .map(|t| tick("slew_switch.at_s", t))
+                .transpose()?
+                .unwrap_or(0);
+            scenario.slew_switch_stuck = Some((from, made));
+        }
         Ok(Resolved {
             scenario,
             start_offset,

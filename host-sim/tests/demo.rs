@@ -249,6 +249,11 @@ fn scenario_replays_and_bad_scenarios() {
             "[[sensor_fault]]\nchannel = 1\nkind = \"drift\"\nat_s = 1.0\n",
             vec!["rate_pa_per_s: required for kind drift"],
         ),
+        (
+            "slew",
+            "[slew_switch]\nstuck = \"sideways\"\n",
+            vec!["slew_switch.stuck: unknown state \"sideways\" (made, open)"],
+        ),
     ] {
         let p = scenario(&dir, name, text);
         assert_error(
@@ -279,7 +284,7 @@ fn scenario_replays_and_bad_scenarios() {
             n += 1;
         }
     }
-    assert_eq!(n, 6);
+    assert_eq!(n, 7);
     let m: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(dir.join("parabola-operator-stop-metrics.json")).unwrap(),
     )
@@ -421,6 +426,7 @@ fn table_for_another_crane() {
         filter_alpha_q16: 4000,
         filter2_alpha_q16: 1200,
         fingerprint: [0; 16],
+        slew_reference_window: JointPos::from_f64(0.035),
     })
     .unwrap();
     let table = dir.join("other.bin");

@@ -21,7 +21,7 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
     let out = std::env::temp_dir().join(format!("crane-golden-{}", std::process::id()));
     let lab = cranes::build("lab", &PlantParams::default_lab(), &Crane::umea_lab()).unwrap();
     let lines = write_cases(&lab, &library(), &out).unwrap();
-    assert_eq!(lines.len(), 8);
+    assert_eq!(lines.len(), 11);
     for line in &lines {
         let fields: Vec<&str> = line.split('\t').collect();
         let (name, motion) = (fields[0], fields[1]);
@@ -90,6 +90,21 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
                 "{:?}",
                 last.status
             ),
+            "parabola-spike" => assert!(
+                matches!(
+                    last.status.fault,
+                    Some(Fault::SensorJump { channel: 2, .. })
+                ),
+                "{:?}",
+                last.status
+            ),
+            "circle-dead-valve" => assert_eq!(
+                last.status.fault,
+                Some(Fault::PressureOffBand { actuator: 1 })
+            ),
+            "parabola-slew-off-reference" => {
+                assert_eq!(last.status.fault, Some(Fault::SlewNotAtReference))
+            }
             other => panic!("unexpected case {other}"),
         }
     }

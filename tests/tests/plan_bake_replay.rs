@@ -207,12 +207,20 @@ fn a_dead_valve_is_caught_by_the_deviation_limit() {
 /// The start check on a freshly baked parabola (the bake's start tolerance
 /// and rest map): a crane at rest 0.05 or 0.1 rad/m off on any of q2, q3,
 /// q4 is refused at start, one 0.01 off starts and finishes (the
-/// supervision issue's targets).
+/// supervision issue's targets). The slew, which the pressures cannot see
+/// at rest, the same through the slew reference switch (made within
+/// 0.035 rad of the start angle): 0.05 and 0.1 off refused with
+/// `SlewNotAtReference`, 0.01 off accepted.
 #[test]
 fn the_start_check_refuses_five_centimetres_and_accepts_one() {
     let s = setup();
     let b = baked(&s, "parabola", &BakeSettings::default());
-    for joint in 1..4 {
+    for joint in 0..4 {
+        let refusal = if joint == 0 {
+            "SlewNotAtReference"
+        } else {
+            "StartOutOfTolerance"
+        };
         for offset in [-0.1, -0.05, -0.01, 0.01, 0.05, 0.1] {
             let mut start = [0.0; 4];
             start[joint] = offset;
@@ -228,7 +236,7 @@ fn the_start_check_refuses_five_centimetres_and_accepts_one() {
             if f64::abs(offset) >= 0.05 {
                 assert_eq!(
                     log.fault.as_deref(),
-                    Some("StartOutOfTolerance"),
+                    Some(refusal),
                     "q{} {offset}: {:?}",
                     joint + 1,
                     log.events

@@ -62,6 +62,7 @@ pub fn spec() -> TableSpec {
         filter_alpha_q16: 4000,
         filter2_alpha_q16: 4000,
         fingerprint: [0; 16],
+        slew_reference_window: JointPos::from_f64(0.035),
         estimator: EstimatorSpec::PaperBezier(vec![
             SegmentSpec {
                 start: 0,

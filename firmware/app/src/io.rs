@@ -5,10 +5,12 @@
 //!   chamber B). The counts go to `Controller::step` unconverted: the table's
 //!   sensor calibration turns them into pascals (`core/FORMAT.md`).
 //! - [`OperatorPanel`], implemented by [`PinPanel`] on `InputPin`s: enable
-//!   (dead-man), start, stop, reset and two motion-selection pins. A pin
-//!   that cannot be read counts as the safe value: enable released, start
-//!   and reset not pressed, stop pressed; and the application does not act
-//!   on a selection read in the same tick.
+//!   (dead-man), start, stop, reset, the slew reference switch (a
+//!   proximity switch at the motions' start angle, read with the panel) and
+//!   two motion-selection pins. A pin that cannot be read counts as the
+//!   safe value: enable released, start and reset not pressed, stop
+//!   pressed, the slew not at its reference; and the application does not
+//!   act on a selection read in the same tick.
 //! - [`ValveOutputs`], implemented by [`PwmValves`] on four `SetDutyCycle`
 //!   channels and a valve-power enable `OutputPin`: command −1 … +1 maps
 //!   linearly to duty 0 … max, neutral is half duty, and the enable line is
@@ -46,9 +48,9 @@ pub trait OperatorPanel {
     fn read(&mut self) -> PanelReading;
 }
 
-/// An operator panel wired to six active-high `InputPin`s.
+/// An operator panel wired to seven active-high `InputPin`s.
 #[derive(Debug)]
-pub struct PinPanel<EN, ST, SP, RS, S0, S1> {
+pub struct PinPanel<EN, ST, SP, RS, SR, S0, S1> {
     /// Enable / dead-man.
     pub enable: EN,
     /// Start.
@@ -57,6 +59,9 @@ pub struct PinPanel<EN, ST, SP, RS, S0, S1> {
     pub stop: SP,
     /// Reset.
     pub reset: RS,
+    /// The slew reference switch (high: made, the slew at the motion's
+    /// start angle).
+    pub slew_reference: SR,
     /// Motion selection, bit 0.
     pub select0: S0,
     /// Motion selection, bit 1.
@@ -73,12 +78,13 @@ fn level<P: InputPin>(pin: &mut P, safe: bool, error: &mut bool) -> bool {
     }
 }
 
-impl<EN, ST, SP, RS, S0, S1> OperatorPanel for PinPanel<EN, ST, SP, RS, S0, S1>
+impl<EN, ST, SP, RS, SR, S0, S1> OperatorPanel for PinPanel<EN, ST, SP, RS, SR, S0, S1>
 where
     EN: InputPin,
     ST: InputPin,
     SP: InputPin,
     RS: InputPin,
+    SR: InputPin,
     S0: InputPin,
     S1: InputPin,
 {
@@ -89,6 +95,7 @@ where
             start: level(&mut self.start, false, &mut e),
             stop: level(&mut self.stop, true, &mut e),
             reset: level(&mut self.reset, false, &mut e),
+            slew_reference: level(&mut self.slew_reference, false, &mut e),
         };
         let select = u8::from(level(&mut self.select0, false, &mut e))
             | u8::from(level(&mut self.select1, false, &mut e)) << 1;

@@ -109,7 +109,7 @@ fn pwm_valves_report_which_output_failed() {
     assert_eq!(e, Some(ValveError::Enable));
 }
 
-type MockPanel = PinPanel<PinMock, PinMock, PinMock, PinMock, PinMock, PinMock>;
+type MockPanel = PinPanel<PinMock, PinMock, PinMock, PinMock, PinMock, PinMock, PinMock>;
 
 /// Checks every pin mock of the panel consumed its transactions.
 fn done(p: &mut MockPanel) {
@@ -118,6 +118,7 @@ fn done(p: &mut MockPanel) {
         &mut p.start,
         &mut p.stop,
         &mut p.reset,
+        &mut p.slew_reference,
         &mut p.select0,
         &mut p.select1,
     ] {
@@ -139,20 +140,24 @@ fn pin_panel_reads_every_pin_and_uses_safe_values_on_errors() {
         start: low(1),
         stop: low(1),
         reset: high(1),
+        slew_reference: high(1),
         select0: low(1),
         select1: high(1),
     };
     let r = p.read();
     assert!(r.inputs.enable && !r.inputs.start && !r.inputs.stop && r.inputs.reset);
+    assert!(r.inputs.slew_reference);
     assert_eq!((r.select, r.pin_error), (2, false));
     done(&mut p);
 
-    // every pin failing: enable released, stop pressed, nothing else
+    // every pin failing: enable released, stop pressed, the slew not at its
+    // reference, nothing else
     let mut p = PinPanel {
         enable: failing(),
         start: failing(),
         stop: failing(),
         reset: failing(),
+        slew_reference: failing(),
         select0: failing(),
         select1: failing(),
     };
@@ -162,9 +167,10 @@ fn pin_panel_reads_every_pin_and_uses_safe_values_on_errors() {
             r.inputs.enable,
             r.inputs.start,
             r.inputs.stop,
-            r.inputs.reset
+            r.inputs.reset,
+            r.inputs.slew_reference
         ),
-        (false, false, true, false)
+        (false, false, true, false, false)
     );
     assert_eq!((r.select, r.pin_error), (0, true));
     done(&mut p);
@@ -306,13 +312,22 @@ fn rig(motions: &'static [Motion]) -> (TestApp, Vec<Event>, Rig) {
 }
 
 impl Rig {
+    /// The panel's buttons and selection; the slew reference switch made
+    /// (the rig's crane stands at the motions' start angle).
     fn operator(&self, enable: bool, start: bool, stop: bool, reset: bool, select: u8) {
         let mut p = self.panel.get();
         p.inputs.enable = enable;
         p.inputs.start = start;
         p.inputs.stop = stop;
         p.inputs.reset = reset;
+        p.inputs.slew_reference = true;
         p.select = select;
+        self.panel.set(p);
+    }
+    /// The slew reference switch made or not.
+    fn slew_reference(&self, made: bool) {
+        let mut p = self.panel.get();
+        p.inputs.slew_reference = made;
         self.panel.set(p);
     }
     fn duties(&self) -> [u16; 4] {
@@ -361,6 +376,7 @@ fn spec(name: &str) -> TableSpec {
         filter_alpha_q16: 3991,
         filter2_alpha_q16: 1228,
         fingerprint: [0; 16],
+        slew_reference_window: JointPos::from_f64(0.035),
     }
 }
 
@@ -564,6 +580,33 @@ fn releasing_the_dead_man_neutralizes_on_the_same_tick() {
         [Event::StateChanged {
             to: State::Aborted,
             fault: Some(Fault::DeadManReleased),
+            ..
+        }]
+    ));
+}
+
+/// A start with the slew reference switch open (the slew elsewhere, or the
+/// switch's wire broken: PD8's pull-down reads "not at the reference") is
+/// refused: the valves stay neutral and unpowered and the abort is logged
+/// with its reason.
+#[test]
+fn a_start_without_the_slew_reference_is_refused() {
+    let (mut app, _, r) = rig(library());
+    r.operator(false, false, false, false, 0);
+    app.tick();
+    r.operator(true, false, false, false, 0);
+    r.slew_reference(false);
+    app.tick();
+    r.operator(true, true, false, false, 0);
+    r.slew_reference(false);
+    let t = app.tick();
+    assert_eq!(t.output.status.fault, Some(Fault::SlewNotAtReference));
+    assert!(r.neutral());
+    assert!(matches!(
+        app.events()[..],
+        [Event::StateChanged {
+            to: State::Aborted,
+            fault: Some(Fault::SlewNotAtReference),
             ..
         }]
     ));

@@ -20,6 +20,7 @@
 //! | start | PD1 | active high, pull-down |
 //! | stop | PD2 | normally closed to 3.3 V, pull-down: pressed or broken reads as stop |
 //! | reset | PD3 | active high, pull-down |
+//! | slew reference switch | PD8 | active high (a PNP inductive proximity switch at the motions' start angle, through a 24 V → 3.3 V input stage), pull-down: a broken wire reads "not at the reference", which refuses a start |
 //! | motion select bit 0, bit 1 | PD6, PD7 | pull-down; index into the library (`crane_firmware::library`) |
 //! | status LED | PD12 (green LED) | patterns in `crane_firmware::led` |
 //!
@@ -104,6 +105,7 @@ type Panel = PinPanel<
     Pin<'D', 1, Input>,
     Inverted<Pin<'D', 2, Input>>,
     Pin<'D', 3, Input>,
+    Pin<'D', 8, Input>,
     Pin<'D', 6, Input>,
     Pin<'D', 7, Input>,
 >;
@@ -248,6 +250,7 @@ fn main() -> ! {
         start: gpiod.pd1.into_pull_down_input(),
         stop: Inverted(gpiod.pd2.into_pull_down_input()),
         reset: gpiod.pd3.into_pull_down_input(),
+        slew_reference: gpiod.pd8.into_pull_down_input(),
         select0: gpiod.pd6.into_pull_down_input(),
         select1: gpiod.pd7.into_pull_down_input(),
     };

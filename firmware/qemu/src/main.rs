@@ -195,6 +195,7 @@ fn run() -> Result<(), Failure> {
         start: pin(1),
         stop: pin(2),
         reset: pin(3),
+        slew_reference: pin(4),
         select0: pin(SELECT_SHIFT),
         select1: pin(SELECT_SHIFT + 1),
     };

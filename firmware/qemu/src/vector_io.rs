@@ -17,9 +17,9 @@ use embedded_hal::pwm::{ErrorType as PwmErrorType, SetDutyCycle};
 pub const MAX_DUTY: u16 = 8400;
 
 /// Bit of the operator panel inputs in [`VectorInputs::bits`]: the vector's
-/// operator byte (enable, start, stop, reset in bits 0–3) plus the two
-/// selection pins in bits 4–5.
-pub const SELECT_SHIFT: u8 = 4;
+/// operator byte (enable, start, stop, reset, slew reference in bits 0–4)
+/// plus the two selection pins in bits 5–6.
+pub const SELECT_SHIFT: u8 = 5;
 
 /// This tick's inputs.
 #[derive(Default)]
