@@ -45,6 +45,7 @@ fn table(map: bool) -> Vec<u8> {
         estimator: if map {
             EstimatorSpec::PressureMap {
                 window_samples: 10,
+                map_actuators: 0b1110,
                 windows: {
                     let mut w = vec![
                         WindowSpec {

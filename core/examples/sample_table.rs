@@ -56,6 +56,7 @@ fn main() -> std::process::ExitCode {
         estimator: if map {
             EstimatorSpec::PressureMap {
                 window_samples: 20,
+                map_actuators: 0b1111,
                 windows: (0..4)
                     .map(|w| WindowSpec {
                         bias: [JointPos(0), JointPos(100 * w), JointPos(-50), JointPos(7)],

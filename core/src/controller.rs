@@ -427,7 +427,7 @@ impl<'a> Controller<'a> {
                 let window = self.table.window_bytes(self.table.window_index(sample));
                 Some(estimate_map(
                     window,
-                    h.observed_joints,
+                    self.table.window_layout(),
                     nominal,
                     &nominal_dp,
                     &self.filter.output(),

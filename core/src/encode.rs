@@ -1,5 +1,5 @@
 //! The table encoder (feature `alloc`): an owned [`TableSpec`] to the bytes
-//! of format version 2. The host tools (baking in `crane-sim`, tests) use it;
+//! of format version 3. The host tools (baking in `crane-sim`, tests) use it;
 //! the result is re-parsed before it is returned, so an encoded table is
 //! always one [`MotionTable::parse`] accepts.
 
@@ -11,9 +11,9 @@ use alloc::vec::Vec;
 use crate::fixed::{JointPos, Pascal, ValveCommand};
 use crate::sensor::{SensorCalibration, PRESSURE_CHANNELS};
 use crate::table::{
-    nominal_count, offset, window_count, EstimatorKind, MotionTable, TableError, CRC32,
-    FINGERPRINT_LEN, FORMAT_VERSION, HEADER_LEN, MAGIC, MAX_ORDER, MAX_SEGMENTS, MAX_WINDOWS,
-    NAME_LEN,
+    nominal_count, offset, window_count, EstimatorKind, MotionTable, TableError, WindowLayout,
+    CRC32, FINGERPRINT_LEN, FORMAT_VERSION, HEADER_LEN, MAGIC, MAX_ORDER, MAX_SEGMENTS,
+    MAX_WINDOWS, NAME_LEN,
 };
 use crate::JOINT_COUNT;
 
@@ -58,6 +58,9 @@ pub enum EstimatorSpec {
     PressureMap {
         /// Samples per window after the rest window (≥ 1).
         window_samples: u16,
+        /// Bit a set: the gains use actuator a's ΔP (the table stores gain
+        /// columns for these only).
+        map_actuators: u8,
         /// The rest window (sample 0) and then one per `window_samples`.
         windows: Vec<WindowSpec>,
     },
@@ -137,6 +140,13 @@ pub enum EncodeError {
         /// Windows given.
         actual: usize,
     },
+    /// A pressure-map window has a bias, gain or prior weight that the
+    /// table's layout does not store (a joint it does not observe, an
+    /// actuator that is not a map actuator): it would be lost.
+    WindowOutsideLayout {
+        /// Window index.
+        window: usize,
+    },
     /// A segment's joints have different numbers of control points, or more
     /// than 9 (order 8), or none.
     ControlPoints {
@@ -160,6 +170,10 @@ impl core::fmt::Display for EncodeError {
             EncodeError::Windows { expected, actual } => write!(
                 f,
                 "{actual} pressure-map windows given, {expected} needed (at most {MAX_WINDOWS})"
+            ),
+            EncodeError::WindowOutsideLayout { window } => write!(
+                f,
+                "pressure-map window {window} has a coefficient of a joint the table does not observe or an actuator that is not a map actuator"
             ),
             EncodeError::ControlPoints { segment } => write!(
                 f,
@@ -209,7 +223,7 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
         });
     }
     let mut orders = Vec::new();
-    let (kind, count, window_samples) = match &spec.estimator {
+    let (kind, count, window_samples, map_actuators) = match &spec.estimator {
         EstimatorSpec::PaperBezier(segments) => {
             if segments.len() > MAX_SEGMENTS {
                 return Err(EncodeError::TooManySegments);
@@ -224,10 +238,11 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
                         .map_err(|_| EncodeError::ControlPoints { segment: k })?,
                 );
             }
-            (EstimatorKind::PaperBezier, segments.len(), 0u16)
+            (EstimatorKind::PaperBezier, segments.len(), 0u16, 0u8)
         }
         EstimatorSpec::PressureMap {
             window_samples,
+            map_actuators,
             windows,
         } => {
             let expected = usize::try_from(window_count(samples, *window_samples))
@@ -238,7 +253,16 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
                     actual: windows.len(),
                 });
             }
-            (EstimatorKind::PressureMap, windows.len(), *window_samples)
+            let layout = WindowLayout::new(spec.observed_joints, *map_actuators);
+            if let Some(window) = windows.iter().position(|w| !w.fits(&layout)) {
+                return Err(EncodeError::WindowOutsideLayout { window });
+            }
+            (
+                EstimatorKind::PressureMap,
+                windows.len(),
+                *window_samples,
+                *map_actuators,
+            )
         }
     };
 
@@ -274,6 +298,7 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
         &window_samples.to_le_bytes(),
     );
     put(&mut bytes, offset::OBSERVED_JOINTS, &[spec.observed_joints]);
+    put(&mut bytes, offset::MAP_ACTUATORS, &[map_actuators]);
     put(
         &mut bytes,
         offset::FILTER_ALPHA,
@@ -370,7 +395,12 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
     }
     match &spec.estimator {
         EstimatorSpec::PaperBezier(segments) => encode_segments(&mut bytes, segments, &orders),
-        EstimatorSpec::PressureMap { windows, .. } => encode_windows(&mut bytes, windows),
+        EstimatorSpec::PressureMap { windows, .. } => {
+            let layout = WindowLayout::new(spec.observed_joints, map_actuators);
+            for w in windows {
+                bytes.extend_from_slice(&w.to_bytes(&layout));
+            }
+        }
     }
     bytes.extend_from_slice(&[0; 4]);
     fix_crc(&mut bytes);
@@ -394,28 +424,49 @@ fn encode_segments(bytes: &mut Vec<u8>, segments: &[SegmentSpec], orders: &[u8])
     }
 }
 
-/// Appends the pressure-map windows (kind 2) in the order of FORMAT.md:
-/// biases, gains joint-major, domain lows, domain highs, prior weights
-/// joint-major.
-fn encode_windows(bytes: &mut Vec<u8>, windows: &[WindowSpec]) {
-    for w in windows {
-        bytes.extend_from_slice(&w.to_bytes());
-    }
-}
-
 impl WindowSpec {
-    /// The window's [`WINDOW_LEN`](crate::table::WINDOW_LEN) bytes as a
-    /// table stores them (what [`MotionTable::window_bytes`] returns and
-    /// [`estimate_map`](crate::estimator::estimate_map) reads).
-    pub fn to_bytes(&self) -> Vec<u8> {
-        let words = self
-            .bias
+    /// The window's bytes in `layout` (what [`MotionTable::window_bytes`]
+    /// returns and [`estimate_map`](crate::estimator::estimate_map) reads):
+    /// biases, gains row-major, domain lows, domain highs, prior weights
+    /// row-major, rows and columns as [`WindowLayout`] says. Entries the
+    /// layout does not store are left out ([`Self::fits`] says whether they
+    /// are all zero).
+    pub fn to_bytes(&self, layout: &WindowLayout) -> Vec<u8> {
+        // the entries of `values` whose bit is set in `mask`
+        fn stored<T: Copy>(values: &[T; JOINT_COUNT], mask: u8) -> impl Iterator<Item = T> + '_ {
+            values
+                .iter()
+                .zip([1u8, 2, 4, 8])
+                .filter(move |(_, bit)| mask & bit != 0)
+                .map(|(v, _)| *v)
+        }
+        let mut words: Vec<i32> = stored(&self.bias, layout.joints()).map(|b| b.0).collect();
+        for row in stored(&self.gains, layout.joints()) {
+            words.extend(stored(&row, layout.actuators()));
+        }
+        words.extend(self.domain.iter().map(|(lo, _)| lo.0));
+        words.extend(self.domain.iter().map(|(_, hi)| hi.0));
+        for row in stored(&self.prior, layout.joints()) {
+            words.extend(stored(&row, layout.joints()));
+        }
+        words.into_iter().flat_map(i32::to_le_bytes).collect()
+    }
+
+    /// Whether every bias, gain and prior weight `layout` does not store
+    /// is zero.
+    pub fn fits(&self, layout: &WindowLayout) -> bool {
+        let bits = [1u8, 2, 4, 8];
+        self.bias
             .iter()
-            .map(|b| b.0)
-            .chain(self.gains.iter().flatten().copied())
-            .chain(self.domain.iter().map(|(lo, _)| lo.0))
-            .chain(self.domain.iter().map(|(_, hi)| hi.0))
-            .chain(self.prior.iter().flatten().copied());
-        words.flat_map(i32::to_le_bytes).collect()
+            .zip(self.gains.iter().zip(&self.prior))
+            .zip(bits)
+            .all(|((bias, (gains, prior)), row)| {
+                let row_stored = layout.joints() & row != 0;
+                (row_stored || bias.0 == 0)
+                    && gains.iter().zip(prior).zip(bits).all(|((g, m), column)| {
+                        (row_stored && layout.actuators() & column != 0 || *g == 0)
+                            && (row_stored && layout.joints() & column != 0 || *m == 0)
+                    })
+            })
     }
 }

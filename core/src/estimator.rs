@@ -35,7 +35,7 @@
 //! s·b_i ≤ 2⁶⁰.
 
 use crate::fixed::{JointPos, Pascal};
-use crate::table::{window_offset, MotionTable, Segment, WINDOW_LEN};
+use crate::table::{MotionTable, Segment, WindowLayout};
 use crate::JOINT_COUNT;
 
 /// Fractional bits of the normalized parameter and of the basis values.
@@ -186,35 +186,27 @@ pub struct MapEstimate {
     pub off_band: u8,
 }
 
-/// Evaluates a pressure-map window (the [`WINDOW_LEN`] bytes of
-/// [`MotionTable::window_bytes`]): per observed joint j,
+/// Evaluates a pressure-map window (the [`WindowLayout::len`] bytes of
+/// [`MotionTable::window_bytes`], laid out as `layout` says): per observed
+/// joint j,
 /// q̂_j = q_nom,j + round((b_j·2³² + Σ_a K_ja·clamp(x_a) + Σ_k M_jk·d_k·2⁸) / 2³²)
-/// with x_a = ΔP_f,a − ΔP_nom,a clamped to the window's domain [lo_a, hi_a]
-/// and d_k the start deviation of joint k (Q16, held to ±16) that the rest
-/// window measured when the run started.
-/// Joints outside `observed` (bit mask) get `nominal`, flagged unobserved.
-/// Every actuator outside its domain is reported in
-/// [`MapEstimate::off_band`]. Magnitudes: |clamp(x)| ≤ 2²⁶ (parser), |K| < 2³¹, |b| ≤ 2²²: the sum
-/// stays below 2⁶⁰, exact in i64.
+/// with a over the map actuators, x_a = ΔP_f,a − ΔP_nom,a clamped to the
+/// window's domain [lo_a, hi_a], k over the observed joints and d_k the
+/// start deviation of joint k (Q16, held to ±16) that the rest window
+/// measured when the run started. Joints outside `layout.joints` get
+/// `nominal`, flagged unobserved. Every actuator outside its domain (map
+/// actuator or not) is reported in [`MapEstimate::off_band`]. Magnitudes:
+/// |clamp(x)| ≤ 2²⁶ (parser), |K| < 2³¹, |b| ≤ 2²²: the sum stays below
+/// 2⁶⁰, exact in i64.
 pub fn estimate_map(
     window: &[u8],
-    observed: u8,
+    layout: &WindowLayout,
     nominal: &[JointPos; JOINT_COUNT],
     nominal_dp: &[Pascal; JOINT_COUNT],
     filtered_dp: &[Pascal; JOINT_COUNT],
     start_deviation: &[i32; JOINT_COUNT],
 ) -> MapEstimate {
-    let section = |from: usize, to: usize| window.get(from..to).unwrap_or(&[]);
-    let (bias, gains) = (
-        section(window_offset::BIAS, window_offset::GAINS),
-        section(window_offset::GAINS, window_offset::DOMAIN_LOW),
-    );
-    let (lows, highs) = (
-        section(window_offset::DOMAIN_LOW, window_offset::DOMAIN_HIGH),
-        section(window_offset::DOMAIN_HIGH, window_offset::PRIOR),
-    );
-    let priors = section(window_offset::PRIOR, WINDOW_LEN);
-    if window.len() != WINDOW_LEN {
+    if window.len() != layout.len() {
         return MapEstimate {
             estimate: Estimate {
                 joints: *nominal,
@@ -224,70 +216,171 @@ pub fn estimate_map(
             off_band: 0,
         };
     }
+    let section = |from: usize, to: usize| window.get(from..to).unwrap_or(&[]);
+    let (lows, highs) = (
+        section(layout.domain_low(), layout.domain_high()),
+        section(layout.domain_high(), layout.prior()),
+    );
     let word = |b: &[u8]| b.try_into().map_or(0, i32::from_le_bytes);
     let mut x = [0i32; JOINT_COUNT];
-    let mut clamped_actuators = 0u8;
-    for (a, (((slot, f), n), (lo, hi))) in x
+    let mut off_band = 0u8;
+    for ((((slot, f), n), (lo, hi)), bit) in x
         .iter_mut()
         .zip(filtered_dp)
         .zip(nominal_dp)
         .zip(lows.chunks_exact(4).zip(highs.chunks_exact(4)))
-        .enumerate()
+        .zip([1u8, 2, 4, 8])
     {
         let (lo, hi) = (word(lo), word(hi));
         // i32 throughout, so that the products below are single `smlal`s:
         // saturating cannot change the clamped value (|lo|, |hi| ≤ 2^26)
         let raw = f.0.saturating_sub(n.0);
         if raw < lo || raw > hi {
-            clamped_actuators |= 1 << a;
+            off_band |= bit;
         }
         *slot = raw.min(hi).max(lo);
     }
-    let mut joints = *nominal;
-    let (mut out_of_domain, mut unobserved) = (0u8, 0u8);
-    // the start deviation, held to ±16 rad/m so that the products below stay
-    // below 2^51
-    let start = start_deviation.map(|d| d.clamp(-PRIOR_INPUT_LIMIT, PRIOR_INPUT_LIMIT));
-    for (j, (((q, b), k_row), m_row)) in joints
-        .iter_mut()
-        .zip(bias.chunks_exact(4))
-        .zip(gains.chunks_exact(4 * JOINT_COUNT))
-        .zip(priors.chunks_exact(4 * JOINT_COUNT))
-        .enumerate()
-    {
-        if observed & (1 << j) == 0 {
-            unobserved |= 1 << j;
-            continue;
-        }
-        let mut acc = i64::from(word(b)) << GAIN_BITS;
-        let mut uses = 0u8;
-        for (a, (k, xa)) in k_row.chunks_exact(4).zip(&x).enumerate() {
-            let k = word(k);
-            if k != 0 {
-                uses |= 1 << a;
-            }
-            // 32×32→64 (`smlal`): |k| < 2^31, |x| ≤ 2^26
-            acc = acc.wrapping_add(i64::from(k).wrapping_mul(i64::from(*xa)));
-        }
-        for (m, d) in m_row.chunks_exact(4).zip(&start) {
-            // Q16 × Q24 = Q40, ×2^8 to the accumulator's Q48: below 2^59
-            let product = i64::from(word(m)).wrapping_mul(i64::from(*d));
-            acc = acc.wrapping_add(product.wrapping_shl(PRIOR_SHIFT));
-        }
-        if uses & clamped_actuators != 0 {
-            out_of_domain |= 1 << j;
-        }
-        let deviation = acc.wrapping_add(1 << (GAIN_BITS - 1)) >> GAIN_BITS;
-        let v = i64::from(q.0).wrapping_add(deviation);
-        *q = JointPos(i32::try_from(v).unwrap_or(q.0));
+    // the map's inputs in column order with their actuator bits, and the
+    // observed joints' start deviations in row order, held to ±16 rad/m so
+    // that the prior products stay below 2^51
+    let mut inputs = [(0i32, 0u8); JOINT_COUNT];
+    for (slot, a) in inputs.iter_mut().zip(layout.column_actuators()) {
+        let a = a & 3;
+        *slot = (x.get(usize::from(a)).copied().unwrap_or(0), 1 << a);
     }
+    let row_joints = layout.row_joints();
+    let mut starts = [0i32; JOINT_COUNT];
+    for (slot, j) in starts.iter_mut().zip(row_joints) {
+        let d = start_deviation
+            .get(usize::from(j & 3))
+            .copied()
+            .unwrap_or(0);
+        // held to ±16 rad/m (2^20 in Q16) and scaled by 2^8 from the
+        // prior's Q40 to the accumulator's Q48 here, once, so that each
+        // prior product is a single `smlal`: |d·2^8| ≤ 2^28 fits i32
+        *slot = d
+            .clamp(-PRIOR_INPUT_LIMIT, PRIOR_INPUT_LIMIT)
+            .wrapping_shl(PRIOR_SHIFT);
+    }
+    let gains = section(layout.gains(), layout.domain_low());
+    let priors = section(layout.prior(), layout.len());
+    let bias = section(WindowLayout::BIAS, layout.gains());
+    let mut joints = *nominal;
+    // the baker's layout (three rows, three columns) with row widths known
+    // at compile time, so that its loops unroll; any other layout row by row
+    let rows = Rows {
+        inputs: &inputs,
+        starts: &starts,
+        off_band,
+    };
+    let out_of_domain = if (layout.rows(), layout.columns()) == (3, 3) {
+        rows.fixed::<3, 3>(bias, gains, priors, row_joints, &mut joints)
+    } else {
+        rows.any(bias, gains, priors, layout, &mut joints)
+    };
     MapEstimate {
         estimate: Estimate {
             joints,
             out_of_domain,
-            unobserved,
+            unobserved: !layout.joints() & crate::table::ALL_JOINTS,
         },
-        off_band: clamped_actuators,
+        off_band,
+    }
+}
+
+/// What every row of a pressure-map window is evaluated with: the map's
+/// inputs in column order with their actuator bits, the observed joints'
+/// start deviations in row order, and the actuators off their band.
+struct Rows<'a> {
+    inputs: &'a [(i32, u8); JOINT_COUNT],
+    starts: &'a [i32; JOINT_COUNT],
+    off_band: u8,
+}
+
+impl Rows<'_> {
+    /// One row: its bias (4 bytes), gains and prior weights (4 bytes per
+    /// column); adds the rounded deviation to `q` and returns the actuators
+    /// its nonzero gains use.
+    #[inline(always)]
+    fn apply(&self, b: &[u8], k_row: &[u8], m_row: &[u8], q: &mut JointPos) -> u8 {
+        let word = |b: &[u8]| b.try_into().map_or(0, i32::from_le_bytes);
+        let mut acc = i64::from(word(b)) << GAIN_BITS;
+        let mut uses = 0u8;
+        for (k, (x, a)) in k_row.chunks_exact(4).zip(self.inputs) {
+            let k = word(k);
+            if k != 0 {
+                uses |= a;
+            }
+            // 32×32→64 (`smlal`): |k| < 2^31, |x| ≤ 2^26
+            acc = acc.wrapping_add(i64::from(k).wrapping_mul(i64::from(*x)));
+        }
+        for (m, d) in m_row.chunks_exact(4).zip(self.starts) {
+            // Q24 × (Q16·2^8) = Q48: |m| < 2^31, |d| ≤ 2^28, below 2^59
+            acc = acc.wrapping_add(i64::from(word(m)).wrapping_mul(i64::from(*d)));
+        }
+        let deviation = acc.wrapping_add(1 << (GAIN_BITS - 1)) >> GAIN_BITS;
+        let v = i64::from(q.0).wrapping_add(deviation);
+        *q = JointPos(i32::try_from(v).unwrap_or(q.0));
+        uses
+    }
+
+    /// The out-of-domain bit of joint `j` given the actuators its row uses.
+    fn flag(&self, uses: u8, j: u8) -> u8 {
+        if uses & self.off_band != 0 {
+            1 << (j & 3)
+        } else {
+            0
+        }
+    }
+
+    /// Every row of a window of `R` rows and `C` columns (both ≥ 1).
+    fn fixed<const R: usize, const C: usize>(
+        &self,
+        bias: &[u8],
+        gains: &[u8],
+        priors: &[u8],
+        row_joints: &[u8],
+        joints: &mut [JointPos; JOINT_COUNT],
+    ) -> u8 {
+        let mut out_of_domain = 0u8;
+        for (((b, k_row), m_row), &j) in bias
+            .chunks_exact(4)
+            .zip(gains.chunks_exact(C.saturating_mul(4).max(4)))
+            .zip(priors.chunks_exact(R.saturating_mul(4).max(4)))
+            .zip(row_joints)
+        {
+            if let Some(q) = joints.get_mut(usize::from(j & 3)) {
+                out_of_domain |= self.flag(self.apply(b, k_row, m_row, q), j);
+            }
+        }
+        out_of_domain
+    }
+
+    /// Every row of a window in any `layout`.
+    fn any(
+        &self,
+        bias: &[u8],
+        gains: &[u8],
+        priors: &[u8],
+        layout: &WindowLayout,
+        joints: &mut [JointPos; JOINT_COUNT],
+    ) -> u8 {
+        let (gain_row, prior_row) = (
+            layout.columns().saturating_mul(4),
+            layout.rows().saturating_mul(4),
+        );
+        fn row(part: &[u8], width: usize, r: usize) -> &[u8] {
+            let from = r.saturating_mul(width);
+            part.get(from..from.saturating_add(width)).unwrap_or(&[])
+        }
+        let mut out_of_domain = 0u8;
+        for (r, (b, &j)) in bias.chunks_exact(4).zip(layout.row_joints()).enumerate() {
+            let (k_row, m_row) = (row(gains, gain_row, r), row(priors, prior_row, r));
+            if let Some(q) = joints.get_mut(usize::from(j & 3)) {
+                out_of_domain |= self.flag(self.apply(b, k_row, m_row, q), j);
+            }
+        }
+        out_of_domain
     }
 }
 

@@ -1,7 +1,8 @@
-//! The motion table, format version 2 (byte layout in `core/FORMAT.md`):
-//! a validating, zero-copy reader over `&[u8]`. Version 1 tables are refused
-//! with [`TableError::UnsupportedVersion`] (they have no pressure filter, no
-//! nominal ΔP and no provenance: re-bake them).
+//! The motion table, format version 3 (byte layout in `core/FORMAT.md`):
+//! a validating, zero-copy reader over `&[u8]`. Version 1 and 2 tables are
+//! refused with [`TableError::UnsupportedVersion`] (version 1 has no
+//! pressure filter, no nominal ΔP and no provenance; version 2 stores every
+//! pressure-map window at full size): re-bake them.
 //!
 //! [`MotionTable::parse`] checks the structure (magic, version, lengths),
 //! the CRC-32 and every value's documented range before it returns, so the
@@ -20,15 +21,13 @@ use crate::JOINT_COUNT;
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 2;
+pub const FORMAT_VERSION: u16 = 3;
 /// Size of the fixed header [bytes].
 pub const HEADER_LEN: usize = 192;
 /// Bytes of the provenance fingerprint in the header.
 pub const FINGERPRINT_LEN: usize = 16;
 /// Most pressure-map windows a table may hold (rest window included).
 pub const MAX_WINDOWS: usize = 1024;
-/// Bytes of one pressure-map window (see FORMAT.md).
-pub const WINDOW_LEN: usize = 176;
 /// Largest |ΔP − ΔP_nominal| a window's domain may span [Pa] (2²⁶ Pa ≈ 67 MPa,
 /// three times the relief setting; keeps the map's products below 2⁵⁷).
 pub const MAX_DOMAIN_PA: i32 = 1 << 26;
@@ -83,7 +82,8 @@ pub(crate) mod offset {
     pub const WINDOW_SAMPLES: usize = 158;
     pub const FINGERPRINT: usize = 160;
     pub const FILTER2_ALPHA: usize = 176;
-    pub const RESERVED_178: usize = 178;
+    pub const MAP_ACTUATORS: usize = 178;
+    pub const RESERVED_179: usize = 179;
     pub const SLEW_REFERENCE_WINDOW: usize = 180;
     pub const RESERVED_184: usize = 184;
 }
@@ -99,13 +99,147 @@ pub(crate) mod segment_offset {
     pub const DP_HIGH: usize = 16;
 }
 
-/// Field offsets inside a pressure-map window (estimator kind 2).
-pub(crate) mod window_offset {
+/// Where the parts of a pressure-map window (estimator kind 2) lie: the
+/// one description of the window layout that the parser, the estimator
+/// and the encoder share (FORMAT.md, "Estimator kind 2"). A window stores
+/// a row per observed joint (n_j of them, in joint order): its bias, its
+/// gains on the map actuators (n_a columns, in actuator order) and its
+/// prior weights on the observed joints' start deviations (n_j columns);
+/// and the band of every actuator (all four: the supervisor's
+/// expected-ΔP band covers actuators no gain uses).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct WindowLayout {
+    joints: u8,
+    actuators: u8,
+    rows: u8,
+    columns: u8,
+    /// Joint of each row, then unused entries.
+    row_joint: [u8; JOINT_COUNT],
+    /// Actuator of each gain column, then unused entries.
+    column_actuator: [u8; JOINT_COUNT],
+    /// Offsets of the gains, band lows, band highs, prior weights and the
+    /// window's length [bytes].
+    gains_at: u16,
+    domain_low_at: u16,
+    domain_high_at: u16,
+    prior_at: u16,
+    len: u16,
+}
+
+impl Default for WindowLayout {
+    /// No observed joint, no map actuator: the bands only.
+    fn default() -> WindowLayout {
+        WindowLayout::new(0, 0)
+    }
+}
+
+impl WindowLayout {
+    /// The layout of windows for observed joints `joints` (bit j) and map
+    /// actuators `actuators` (bit a); bits above 3 are ignored (the parser
+    /// refuses them). Computed once per table, so that the estimator's tick
+    /// does no counting.
+    pub fn new(joints: u8, actuators: u8) -> WindowLayout {
+        let (joints, actuators) = (joints & ALL_JOINTS, actuators & ALL_JOINTS);
+        // the set bits of `mask`, lowest first, and how many there are
+        let list = |mask: u8| {
+            let mut out = [0u8; JOINT_COUNT];
+            let mut n = 0u8;
+            for (i, slot) in (0u8..4)
+                .filter(|i| mask & (1 << i) != 0)
+                .zip(out.iter_mut())
+            {
+                *slot = i;
+                n = n.saturating_add(1);
+            }
+            (out, n)
+        };
+        let ((row_joint, rows), (column_actuator, columns)) = (list(joints), list(actuators));
+        // at most 4 rows and columns: every offset is below 256
+        let (r, c) = (u16::from(rows), u16::from(columns));
+        let bands = u16::try_from(4 * JOINT_COUNT).unwrap_or(16);
+        let gains_at = r.saturating_mul(4);
+        let domain_low_at = gains_at.saturating_add(r.saturating_mul(c).saturating_mul(4));
+        let domain_high_at = domain_low_at.saturating_add(bands);
+        let prior_at = domain_high_at.saturating_add(bands);
+        WindowLayout {
+            joints,
+            actuators,
+            rows,
+            columns,
+            row_joint,
+            column_actuator,
+            gains_at,
+            domain_low_at,
+            domain_high_at,
+            prior_at,
+            len: prior_at.saturating_add(r.saturating_mul(r).saturating_mul(4)),
+        }
+    }
+
+    /// Observed joints (bit j): the rows.
+    pub fn joints(&self) -> u8 {
+        self.joints
+    }
+
+    /// Map actuators (bit a): the gain columns.
+    pub fn actuators(&self) -> u8 {
+        self.actuators
+    }
+
+    /// Rows: observed joints.
+    pub fn rows(&self) -> usize {
+        usize::from(self.rows)
+    }
+
+    /// Gain columns: map actuators.
+    pub fn columns(&self) -> usize {
+        usize::from(self.columns)
+    }
+
+    /// The joint of each row (the first [`Self::rows`] entries).
+    pub fn row_joints(&self) -> &[u8] {
+        self.row_joint.get(..self.rows()).unwrap_or(&[])
+    }
+
+    /// The actuator of each gain column (the first [`Self::columns`]
+    /// entries).
+    pub fn column_actuators(&self) -> &[u8] {
+        self.column_actuator.get(..self.columns()).unwrap_or(&[])
+    }
+
+    /// Offset of the biases, one i32 Q16 per row.
     pub const BIAS: usize = 0;
-    pub const GAINS: usize = 16;
-    pub const DOMAIN_LOW: usize = 80;
-    pub const DOMAIN_HIGH: usize = 96;
-    pub const PRIOR: usize = 112;
+
+    /// Offset of the gains, rows × columns i32, row-major.
+    pub fn gains(&self) -> usize {
+        usize::from(self.gains_at)
+    }
+
+    /// Offset of the band lows, one i32 [Pa] per actuator (all four).
+    pub fn domain_low(&self) -> usize {
+        usize::from(self.domain_low_at)
+    }
+
+    /// Offset of the band highs, one i32 [Pa] per actuator (all four).
+    pub fn domain_high(&self) -> usize {
+        usize::from(self.domain_high_at)
+    }
+
+    /// Offset of the prior weights, rows × rows i32, row-major.
+    pub fn prior(&self) -> usize {
+        usize::from(self.prior_at)
+    }
+
+    /// Bytes of one window.
+    pub fn len(&self) -> usize {
+        usize::from(self.len)
+    }
+
+    /// Whether a window has no byte (never: the bands are always there).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
 }
 
 /// Which estimator a table carries.
@@ -197,6 +331,10 @@ impl fmt::Display for TableError {
             TableError::UnsupportedVersion { found: 1 } => write!(
                 f,
                 "table format version 1 is no longer read (no ΔP filter, nominal ΔP or provenance): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
+            TableError::UnsupportedVersion { found: 2 } => write!(
+                f,
+                "table format version 2 is no longer read (full-size pressure-map windows): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
             ),
             TableError::UnsupportedVersion { found } => {
                 write!(
@@ -314,6 +452,9 @@ pub struct TableHeader {
     /// initial slew angle [rad, Q16]: the switch is made while
     /// |q1 − q1(0)| is below it. 0: the table does not use the switch.
     pub slew_reference_window: JointPos,
+    /// (Pressure map) bit a set: the map's gains use actuator a's ΔP
+    /// (0 for kind 1).
+    pub map_actuators: u8,
 }
 
 /// A validated motion table borrowing its bytes.
@@ -331,6 +472,7 @@ pub struct MotionTable<'a> {
     last_row: u32,
     /// Byte offset of the pressure-map windows (kind 2).
     windows_at: usize,
+    window_layout: WindowLayout,
 }
 
 /// Number of pressure-map windows for `samples` samples with `window_samples`
@@ -509,6 +651,11 @@ impl<'a> MotionTable<'a> {
         check((2..=MAX_SAMPLES).contains(&sample_count), "sample_count")?;
         let nominal_stride = r.u16(offset::NOMINAL_STRIDE)?;
         check(nominal_stride >= 1, "nominal_stride")?;
+        let observed_joints = r.u8(offset::OBSERVED_JOINTS)?;
+        check(observed_joints & !ALL_JOINTS == 0, "observed_joints")?;
+        let map_actuators = r.u8(offset::MAP_ACTUATORS)?;
+        check(map_actuators & !ALL_JOINTS == 0, "map_actuators")?;
+        let layout = WindowLayout::new(observed_joints, map_actuators);
         match estimator {
             EstimatorKind::PaperBezier => {
                 check(
@@ -516,6 +663,7 @@ impl<'a> MotionTable<'a> {
                     "estimator_count",
                 )?;
                 check(window_samples == 0, "window_samples")?;
+                check(map_actuators == 0, "map_actuators")?;
             }
             EstimatorKind::PressureMap => {
                 check(window_samples >= 1, "window_samples")?;
@@ -569,7 +717,7 @@ impl<'a> MotionTable<'a> {
                 }
             }
             EstimatorKind::PressureMap => {
-                at = at.saturating_add(usize::from(estimator_count).saturating_mul(WINDOW_LEN));
+                at = at.saturating_add(usize::from(estimator_count).saturating_mul(layout.len()));
             }
         }
         let total = at.saturating_add(CRC_LEN);
@@ -604,7 +752,7 @@ impl<'a> MotionTable<'a> {
             });
         }
         let reserved = [
-            offset::RESERVED_178..offset::SLEW_REFERENCE_WINDOW,
+            offset::RESERVED_179..offset::SLEW_REFERENCE_WINDOW,
             offset::RESERVED_184..HEADER_LEN,
         ]
         .into_iter()
@@ -615,8 +763,6 @@ impl<'a> MotionTable<'a> {
             slew_reference_window.0 >= 0 && joint_in_table_range(slew_reference_window),
             "slew_reference_window",
         )?;
-        let observed_joints = r.u8(offset::OBSERVED_JOINTS)?;
-        check(observed_joints & !ALL_JOINTS == 0, "observed_joints")?;
         let filter_alpha_q16 = r.u16(offset::FILTER_ALPHA)?;
         check(filter_alpha_q16 >= 1, "filter_alpha")?;
         let filter2_alpha_q16 = r.u16(offset::FILTER2_ALPHA)?;
@@ -706,34 +852,23 @@ impl<'a> MotionTable<'a> {
         }
         if estimator == EstimatorKind::PressureMap {
             for w in 0..usize::from(estimator_count) {
-                let base = estimator_at.saturating_add(w.saturating_mul(WINDOW_LEN));
+                let base = estimator_at.saturating_add(w.saturating_mul(layout.len()));
                 let word = |f: usize, k: usize| {
                     r.i32(base.saturating_add(f).saturating_add(k.saturating_mul(4)))
                 };
-                for j in 0..JOINT_COUNT {
-                    let bias = word(window_offset::BIAS, j)?;
+                for row in 0..layout.rows() {
+                    let bias = word(WindowLayout::BIAS, row)?;
                     check(joint_in_table_range(JointPos(bias)), "window.bias")?;
-                    let observed = observed_joints & (1 << j) != 0;
-                    let row =
-                        window_offset::GAINS.saturating_add(j.saturating_mul(4 * JOINT_COUNT));
-                    let gains_zero = (0..JOINT_COUNT)
-                        .map(|a| word(row, a))
-                        .try_fold(true, |zero, g| g.map(|g| zero && g == 0))?;
-                    let prior_row =
-                        window_offset::PRIOR.saturating_add(j.saturating_mul(4 * JOINT_COUNT));
-                    let prior_zero = (0..JOINT_COUNT)
-                        .map(|k| word(prior_row, k))
-                        .try_fold(true, |zero, g| g.map(|g| zero && g == 0))?;
-                    check(
-                        observed || (bias == 0 && gains_zero && prior_zero),
-                        "window.unobserved",
-                    )?;
-                    // the rest window measures the start deviation: it cannot use it
-                    check(w != 0 || prior_zero, "window.prior")?;
                 }
+                // the rest window measures the start deviation: it cannot use it
+                let priors = layout.rows().saturating_mul(layout.rows());
+                let prior_zero = (0..priors)
+                    .map(|k| word(layout.prior(), k))
+                    .try_fold(true, |zero, m| m.map(|m| zero && m == 0))?;
+                check(w != 0 || prior_zero, "window.prior")?;
                 for a in 0..JOINT_COUNT {
-                    let lo = word(window_offset::DOMAIN_LOW, a)?;
-                    let hi = word(window_offset::DOMAIN_HIGH, a)?;
+                    let lo = word(layout.domain_low(), a)?;
+                    let hi = word(layout.domain_high(), a)?;
                     check(
                         lo <= hi && lo >= -MAX_DOMAIN_PA && hi <= MAX_DOMAIN_PA,
                         "window.domain",
@@ -763,12 +898,14 @@ impl<'a> MotionTable<'a> {
                 window_samples,
                 fingerprint,
                 slew_reference_window,
+                map_actuators,
             },
             segments,
             nominal_at,
             nominal_dp_at,
             last_row: u32::try_from(nominal_rows.saturating_sub(1)).unwrap_or(0),
             windows_at: estimator_at,
+            window_layout: layout,
         })
     }
 
@@ -877,22 +1014,27 @@ impl<'a> MotionTable<'a> {
         }
     }
 
-    /// The bytes of pressure-map window `index` ([`WINDOW_LEN`] bytes;
-    /// empty for a kind-1 table or an index past the last window).
+    /// The layout of the pressure-map windows (kind 2; observed joints and
+    /// map actuators of the header).
+    pub fn window_layout(&self) -> &WindowLayout {
+        &self.window_layout
+    }
+
+    /// The bytes of pressure-map window `index` ([`WindowLayout::len`]
+    /// bytes; empty for a kind-1 table or an index past the last window).
     pub fn window_bytes(&self, index: u32) -> &'a [u8] {
         if self.header.estimator != EstimatorKind::PressureMap
             || index >= u32::from(self.header.estimator_count)
         {
             return &[];
         }
+        let len = self.window_layout.len();
         let at = self.windows_at.saturating_add(
             usize::try_from(index)
                 .unwrap_or(usize::MAX)
-                .saturating_mul(WINDOW_LEN),
+                .saturating_mul(len),
         );
-        self.bytes
-            .get(at..at.saturating_add(WINDOW_LEN))
-            .unwrap_or(&[])
+        self.bytes.get(at..at.saturating_add(len)).unwrap_or(&[])
     }
 
     /// Table size [bytes].

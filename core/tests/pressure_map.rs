@@ -14,6 +14,7 @@ mod common;
 
 use crane_core::encode::{encode, EstimatorSpec, WindowSpec};
 use crane_core::estimator::{estimate_map, DpFilter, FILTER_BITS, REST_AVERAGE_MAX};
+use crane_core::table::WindowLayout;
 use crane_core::{
     Controller, JointPos, MotionTable, OperatorInputs, Pascal, SensorCalibration, SensorReadings,
     State,
@@ -23,6 +24,25 @@ use proptest::prelude::*;
 /// Gain raw value of K [rad/Pa] (FORMAT.md: round(K·2⁴⁸)).
 fn gain(k: f64) -> i32 {
     (k * 2f64.powi(48)).round() as i32
+}
+
+/// The booms and the telescope observed, their three actuators mapped (the
+/// baker's layout): 12 + 36 + 32 + 36 = 116 bytes a window.
+fn layout() -> WindowLayout {
+    WindowLayout::new(0b1110, 0b1110)
+}
+
+#[test]
+fn the_baker_layout_is_116_bytes_and_the_full_one_176() {
+    assert_eq!(layout().len(), 116);
+    let full = WindowLayout::new(0b1111, 0b1111);
+    assert_eq!(full.len(), 176);
+    assert_eq!(
+        (full.gains(), full.domain_low(), full.prior()),
+        (16, 80, 112)
+    );
+    // bands only: no observed joint
+    assert_eq!(WindowLayout::default().len(), 32);
 }
 
 #[test]
@@ -42,7 +62,14 @@ fn hand_derived_map() {
     ];
     let nominal_dp = [Pascal(0), Pascal(4_000_000), Pascal(0), Pascal(0)];
     let dp = [Pascal(0), Pascal(4_200_000), Pascal(0), Pascal(0)];
-    let m = estimate_map(&w.to_bytes(), 0b1110, &nominal, &nominal_dp, &dp, &[0; 4]);
+    let m = estimate_map(
+        &w.to_bytes(&layout()),
+        &layout(),
+        &nominal,
+        &nominal_dp,
+        &dp,
+        &[0; 4],
+    );
     assert_eq!(m.off_band, 0);
     let e = m.estimate;
     assert!(
@@ -58,7 +85,14 @@ fn hand_derived_map() {
     // 3 MPa above nominal: clamped to the 1 MPa domain edge, flagged on the
     // joint that uses actuator 1 only
     let dp = [Pascal(0), Pascal(7_000_000), Pascal(0), Pascal(0)];
-    let m = estimate_map(&w.to_bytes(), 0b1110, &nominal, &nominal_dp, &dp, &[0; 4]);
+    let m = estimate_map(
+        &w.to_bytes(&layout()),
+        &layout(),
+        &nominal,
+        &nominal_dp,
+        &dp,
+        &[0; 4],
+    );
     let e = m.estimate;
     assert!((e.joints[2].to_f64() - (-1.0 - 0.002 + 0.1)).abs() < 2e-5);
     assert_eq!(e.out_of_domain, 0b0100);
@@ -70,8 +104,8 @@ fn hand_derived_map() {
     wp.prior[3][3] = (0.8 * f64::from(1 << 24)) as i32;
     let start = [0, 0, 0, JointPos::from_f64(0.03).0];
     let e = estimate_map(
-        &wp.to_bytes(),
-        0b1110,
+        &wp.to_bytes(&layout()),
+        &layout(),
         &nominal,
         &nominal_dp,
         &nominal_dp,
@@ -80,7 +114,7 @@ fn hand_derived_map() {
     .estimate;
     assert!((e.joints[3].to_f64() - (0.8 + 0.024)).abs() < 2e-5, "{e:?}");
     // a window of the wrong size: nominal, every joint unobserved
-    let e = estimate_map(&[0; 7], 0b1110, &nominal, &nominal_dp, &dp, &[0; 4]).estimate;
+    let e = estimate_map(&[0; 7], &layout(), &nominal, &nominal_dp, &dp, &[0; 4]).estimate;
     assert_eq!((e.joints, e.unobserved), (nominal, 0b1111));
 }
 
@@ -98,26 +132,47 @@ proptest! {
         nominal in proptest::array::uniform4(-(64i32 << 16)..(64 << 16)),
         prior in proptest::array::uniform16(-2_000_000_000i32..2_000_000_000),
         start in proptest::array::uniform4(-(20i32 << 16)..(20 << 16)),
+        joints in 0u8..16,
+        actuators in 0u8..16,
     ) {
+        let layout = WindowLayout::new(joints, actuators);
+        let on = |mask: u8, i: usize| mask & (1 << i) != 0;
+        // what the layout stores; the rest is zero
+        let gain = |j: usize, a: usize| if on(joints, j) && on(actuators, a) { gains[4 * j + a] } else { 0 };
+        let weight = |j: usize, k: usize| if on(joints, j) && on(joints, k) { prior[4 * j + k] } else { 0 };
         let w = WindowSpec {
-            bias: bias.map(JointPos),
-            gains: std::array::from_fn(|j| std::array::from_fn(|a| gains[4 * j + a])),
+            bias: std::array::from_fn(|j| JointPos(if on(joints, j) { bias[j] } else { 0 })),
+            gains: std::array::from_fn(|j| std::array::from_fn(|a| gain(j, a))),
             domain: std::array::from_fn(|a| (Pascal(lo[a]), Pascal(hi[a]))),
-            prior: std::array::from_fn(|j| std::array::from_fn(|k| prior[4 * j + k])),
+            prior: std::array::from_fn(|j| std::array::from_fn(|k| weight(j, k))),
         };
-        let e = estimate_map(&w.to_bytes(), 0b1111, &nominal.map(JointPos), &ndp.map(Pascal), &dp.map(Pascal), &start).estimate;
+        prop_assert!(w.fits(&layout));
+        let bytes = w.to_bytes(&layout);
+        prop_assert_eq!(bytes.len(), layout.len());
+        let m = estimate_map(&bytes, &layout, &nominal.map(JointPos), &ndp.map(Pascal), &dp.map(Pascal), &start);
+        let e = m.estimate;
+        for a in 0..4 {
+            let x = i64::from(dp[a]) - i64::from(ndp[a]);
+            let band = x < i64::from(lo[a]) || x > i64::from(hi[a]);
+            prop_assert_eq!(m.off_band & (1 << a) != 0, band, "actuator {}", a);
+        }
         for j in 0..4 {
+            if !on(joints, j) {
+                prop_assert_eq!(e.joints[j], JointPos(nominal[j]));
+                prop_assert!(e.unobserved & (1 << j) != 0);
+                continue;
+            }
             let mut dev = f64::from(bias[j]) / 65536.0;
             let mut clamped = false;
             for a in 0..4 {
                 let x = f64::from(dp[a]) - f64::from(ndp[a]);
                 let xc = x.clamp(f64::from(lo[a]), f64::from(hi[a]));
-                clamped |= x != xc && gains[4 * j + a] != 0;
-                dev += f64::from(gains[4 * j + a]) * xc / 2f64.powi(48);
+                clamped |= x != xc && gain(j, a) != 0;
+                dev += f64::from(gain(j, a)) * xc / 2f64.powi(48);
             }
-            for k in 0..4 {
-                let d = f64::from(start[k].clamp(-(16 << 16), 16 << 16)) / 65536.0;
-                dev += f64::from(prior[4 * j + k]) * d / 2f64.powi(24);
+            for (k, s) in start.iter().enumerate() {
+                let d = f64::from((*s).clamp(-(16 << 16), 16 << 16)) / 65536.0;
+                dev += f64::from(weight(j, k)) * d / 2f64.powi(24);
             }
             let reference = f64::from(nominal[j]) / 65536.0 + dev;
             let err = (e.joints[j].to_f64() - reference).abs();
@@ -227,6 +282,7 @@ fn inner_boom_map_spec() -> crane_core::encode::TableSpec {
     w.gains[1][1] = gain(0.01 / 1e5);
     spec.estimator = EstimatorSpec::PressureMap {
         window_samples: 20,
+        map_actuators: 0b1110,
         windows: vec![w; 4],
     };
     spec

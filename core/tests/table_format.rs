@@ -10,7 +10,7 @@
 mod common;
 
 use crane_core::encode::{encode, fix_crc, EncodeError, EstimatorSpec, TableSpec, WindowSpec};
-use crane_core::table::{EstimatorKind, HEADER_LEN, MAX_SEGMENTS, WINDOW_LEN};
+use crane_core::table::{EstimatorKind, WindowLayout, HEADER_LEN, MAX_SEGMENTS};
 use crane_core::{JointPos, MotionTable, Pascal, TableError, ValveCommand};
 use proptest::prelude::*;
 
@@ -78,13 +78,26 @@ fn table_size_per_second_at_100_hz() {
     let bytes = encode(&spec).unwrap();
     assert_eq!(bytes.len(), 192 + 100 * 8 + 2 * 10 * 16 + (20 + 6 * 16) + 4);
     assert_eq!(bytes.len(), 1432);
+    // every joint observed and every actuator mapped: 176-byte windows
     spec.estimator = EstimatorSpec::PressureMap {
         window_samples: 50,
+        map_actuators: 0b1111,
         windows: vec![WindowSpec::default(); 3],
     };
     let bytes = encode(&spec).unwrap();
     assert_eq!(bytes.len(), 192 + 100 * 8 + 2 * 10 * 16 + 3 * 176 + 4);
     assert_eq!(bytes.len(), 1844);
+    // the baker's layout (the booms and the telescope, their actuators):
+    // 3 + 9 + 8 + 9 words, 116 bytes a window
+    spec.observed_joints = 0b1110;
+    spec.estimator = EstimatorSpec::PressureMap {
+        window_samples: 50,
+        map_actuators: 0b1110,
+        windows: vec![WindowSpec::default(); 3],
+    };
+    let bytes = encode(&spec).unwrap();
+    assert_eq!(bytes.len(), 192 + 100 * 8 + 2 * 10 * 16 + 3 * 116 + 4);
+    assert_eq!(bytes.len(), 1664);
 }
 
 fn edit(f: impl FnOnce(&mut Vec<u8>)) -> Result<(), TableError> {
@@ -140,11 +153,15 @@ fn structural_errors_and_their_messages() {
     assert_eq!(e, TableError::BadMagic);
     assert_eq!(e.to_string(), "not a motion table (bad magic)");
 
-    let e = edit(|b| put_u16(b, 4, 3)).unwrap_err();
+    let e = edit(|b| put_u16(b, 4, 4)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "unsupported table format version 3 (this build reads 2)"
+        "unsupported table format version 4 (this build reads 3)"
     );
+    // a version-2 table (full-size windows) says to re-bake it
+    let e = edit(|b| put_u16(b, 4, 2)).unwrap_err();
+    assert_eq!(e, TableError::UnsupportedVersion { found: 2 });
+    assert!(e.to_string().contains("re-bake"), "{e}");
     // a version-1 table (160-byte header) is named as such, whatever its
     // length, with the way out
     let mut v1 = common::bytes()[..170].to_vec();
@@ -442,20 +459,28 @@ fn map_spec() -> TableSpec {
     s.observed_joints = 0b1110;
     s.estimator = EstimatorSpec::PressureMap {
         window_samples: 20,
+        map_actuators: 0b1110,
         windows: (0..4)
             .map(|w| WindowSpec {
                 bias: [JointPos(0), JointPos(w), JointPos(-w), JointPos(3)],
-                gains: [[0; 4], [1, 2, 3, 4], [-5, 6, -7, 8], [0, 0, 9, 0]],
+                gains: [[0; 4], [0, 2, 3, 4], [0, 6, -7, 8], [0, 0, 9, 0]],
                 domain: [(Pascal(-1000 * w), Pascal(2000)); 4],
                 prior: if w == 0 {
                     [[0; 4]; 4]
                 } else {
-                    [[0; 4], [w, 0, 0, 0], [0, 0, -w, 0], [0, 0, 0, 1 << 24]]
+                    [[0; 4], [0, w, 0, 0], [0, 0, -w, 0], [0, 0, 0, 1 << 24]]
                 },
             })
             .collect(),
     };
     s
+}
+
+/// The map spec's layout: three rows (q2, q3, q4), three gain columns
+/// (actuators 1–3); words: biases 0–2, gains 3–11, band lows 12–15, band
+/// highs 16–19, prior weights 20–28.
+fn map_layout() -> WindowLayout {
+    WindowLayout::new(0b1110, 0b1110)
 }
 
 #[test]
@@ -472,14 +497,33 @@ fn pressure_map_round_trips_and_is_validated() {
     for (sample, w) in [(0, 0), (1, 1), (20, 1), (21, 2), (41, 3), (49, 3), (500, 3)] {
         assert_eq!(t.window_index(sample), w, "sample {sample}");
     }
-    assert_eq!(t.window_bytes(3).len(), WINDOW_LEN);
+    assert_eq!(*t.window_layout(), map_layout());
+    assert_eq!(t.window_bytes(3).len(), 116);
     assert!(t.window_bytes(4).is_empty());
     let w2 = t.window_bytes(2);
     let word = |k: usize| i32::from_le_bytes(w2[4 * k..4 * k + 4].try_into().unwrap());
+    // q2's bias, q2's gain on actuator 1, q3's on actuator 3, actuator 0's
+    // band low, q3's prior weight on its own start deviation
     assert_eq!(
-        (word(1), word(4 + 4), word(4 + 11), word(20)),
-        (2, 1, 8, -2000)
+        (word(0), word(3), word(3 + 5), word(12), word(20 + 4)),
+        (2, 2, 8, -2000, -2)
     );
+    // a coefficient the layout does not store is refused, not dropped
+    for outside in [
+        |w: &mut WindowSpec| w.gains[0][1] = 1, // the unobserved slew's row
+        |w: &mut WindowSpec| w.gains[2][0] = 1, // actuator 0 is not mapped
+        |w: &mut WindowSpec| w.prior[1][0] = 1, // the slew's start deviation
+        |w: &mut WindowSpec| w.bias[0] = JointPos(1),
+    ] {
+        let mut s = map_spec();
+        if let EstimatorSpec::PressureMap { windows, .. } = &mut s.estimator {
+            outside(&mut windows[2]);
+        }
+        assert_eq!(
+            encode(&s),
+            Err(EncodeError::WindowOutsideLayout { window: 2 })
+        );
+    }
 
     let mut s = map_spec();
     if let EstimatorSpec::PressureMap { windows, .. } = &mut s.estimator {
@@ -492,9 +536,9 @@ fn pressure_map_round_trips_and_is_validated() {
             actual: 3
         })
     );
-    // an unobserved joint with a gain, a domain upside down or too wide
+    // a domain upside down or too wide, a bias out of range
     let windows_at = HEADER_LEN + 50 * 8 + 2 * 10 * 16;
-    let at = |w: usize, word: usize| windows_at + w * WINDOW_LEN + 4 * word;
+    let at = |w: usize, word: usize| windows_at + w * map_layout().len() + 4 * word;
     let edited = |f: &dyn Fn(&mut Vec<u8>)| {
         let mut b = bytes.clone();
         f(&mut b);
@@ -502,33 +546,33 @@ fn pressure_map_round_trips_and_is_validated() {
         MotionTable::parse(&b).map(|_| ())
     };
     assert_eq!(
-        edited(&|b| put_i32(b, at(1, 4), 1)),
-        out_of_range("window.unobserved")
-    );
-    assert_eq!(
-        edited(&|b| put_i32(b, at(1, 0), 1)),
-        out_of_range("window.unobserved")
-    );
-    assert_eq!(
-        edited(&|b| put_i32(b, at(2, 20), 3000)),
+        edited(&|b| put_i32(b, at(2, 12), 3000)),
         out_of_range("window.domain")
     );
     assert_eq!(
-        edited(&|b| put_i32(b, at(2, 24), (1 << 26) + 1)),
+        edited(&|b| put_i32(b, at(2, 16), (1 << 26) + 1)),
         out_of_range("window.domain")
     );
     assert_eq!(
         edited(&|b| put_i32(b, at(0, 1), 65 << 16)),
         out_of_range("window.bias")
     );
-    // a prior in the rest window, or on the unobserved slew
+    // a prior in the rest window
     assert_eq!(
-        edited(&|b| put_i32(b, at(0, 28 + 5), 1)),
+        edited(&|b| put_i32(b, at(0, 20 + 4), 1)),
         out_of_range("window.prior")
     );
+    // a map-actuator bit beyond the four actuators, or on a Bezier table
     assert_eq!(
-        edited(&|b| put_i32(b, at(2, 28), 1)),
-        out_of_range("window.unobserved")
+        edited(&|b| b[178] = 0b1_0000),
+        out_of_range("map_actuators")
+    );
+    let mut bezier = common::bytes();
+    bezier[178] = 0b0010;
+    fix_crc(&mut bezier);
+    assert_eq!(
+        MotionTable::parse(&bezier).map(|_| ()),
+        out_of_range("map_actuators")
     );
     // a window count that does not match the samples
     assert_eq!(

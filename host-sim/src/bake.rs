@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 
-use crate::calibrate::{fit_map, rows_of, MapFitReport, OBSERVED_JOINTS};
+use crate::calibrate::{fit_map, rows_of, MapFitReport, MAP_ACTUATOR_BITS, OBSERVED_JOINTS};
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::plant::{Plant, PlantState, DEFAULT_DT};
@@ -263,8 +263,10 @@ pub struct Baked {
 /// from validation replays (FORMAT.md's rule), a fixed start tolerance;
 /// 3: the controller's ΔP from the count difference (one rounding instead
 /// of two), which the recorded nominal ΔP and the calibration go through;
-/// 4: the slew reference switch's window in the header.
-pub const BAKE_REVISION: u32 = 4;
+/// 4: the slew reference switch's window in the header; 5: table format
+/// 3 (windows store the observed joints' rows and the map actuators'
+/// columns only).
+pub const BAKE_REVISION: u32 = 5;
 
 /// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
 /// bake's inputs, each in its parsed form (`Debug` text, so that comments
@@ -691,6 +693,7 @@ fn calibrate(
     let mut provisional = spec.clone();
     provisional.estimator = EstimatorSpec::PressureMap {
         window_samples,
+        map_actuators: MAP_ACTUATOR_BITS,
         windows: vec![
             WindowSpec {
                 domain: [full; 4],
@@ -785,6 +788,7 @@ pub fn bake_plan(
             let window_samples = settings.window_samples(spec.table_period_us);
             spec.estimator = EstimatorSpec::PressureMap {
                 window_samples,
+                map_actuators: MAP_ACTUATOR_BITS,
                 windows,
             };
             FitReport {

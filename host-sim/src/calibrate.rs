@@ -39,6 +39,17 @@ use crate::replay::{interpolated, ReplayLog};
 
 /// Actuators whose filtered ΔP enter the map (see the module docs).
 pub const MAP_ACTUATORS: [usize; 3] = [1, 2, 3];
+/// Bit a set for each actuator of [`MAP_ACTUATORS`]: the table's
+/// `map_actuators` (its windows store gain columns for these only).
+pub const MAP_ACTUATOR_BITS: u8 = {
+    let mut bits = 0u8;
+    let mut i = 0;
+    while i < MAP_ACTUATORS.len() {
+        bits |= 1 << MAP_ACTUATORS[i];
+        i += 1;
+    }
+    bits
+};
 /// Joints the map estimates (bit mask): inner boom, outer boom, telescope.
 pub const OBSERVED_JOINTS: u8 = 0b1110;
 /// Armed ticks before start used for the rest window: the last 10 of the

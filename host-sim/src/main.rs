@@ -34,10 +34,11 @@ use crane_sim::scenario::ScenarioFile;
 
 /// The library: (table name, spec, estimator), in the firmware's selection
 /// order (file-name order of `motions/library/*.bin`).
-const LIBRARY: [(&str, &str, EstimatorChoice); 3] = [
+const LIBRARY: [(&str, &str, EstimatorChoice); 4] = [
     ("circle", "circle", EstimatorChoice::PressureMap),
     ("parabola", "parabola", EstimatorChoice::PressureMap),
     ("parabola-bezier", "parabola", EstimatorChoice::PaperBezier),
+    ("pile-to-bunk", "pile-to-bunk", EstimatorChoice::PressureMap),
 ];
 
 const DEFAULT_SPECS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/specs");
@@ -109,7 +110,7 @@ enum Command {
         #[arg(long, default_value_t = 20)]
         calibration_runs: usize,
     },
-    /// Bake every motion of the library (circle, parabola, parabola-bezier)
+    /// Bake every motion of the library (circle, parabola, parabola-bezier, pile-to-bunk)
     /// on the lab crane into OUT.
     Library {
         /// Folder of motion specs.
