@@ -97,11 +97,23 @@ pub struct BakeSettings {
     pub rest_pose_offset: f64,
     /// Seed of the calibration runs (held-out evaluations use other seeds).
     pub calibration_seed: u64,
-    /// Start tolerance per joint [rad, m]: 0.03, midway between a start
-    /// the check must accept (0.01 off) and one it must refuse (0.05 off),
-    /// which leaves 0.02 either way: three times the largest start-estimate
-    /// error measured (0.0067 m on q4; `crane-sim demo`, start estimate).
-    pub start_tolerance: f64,
+    /// A start this far off on any joint must be accepted [rad, m]: 0.01
+    /// (the supervision issue's target).
+    pub start_accept: f64,
+    /// A start this far off on one observed joint must be refused [rad,
+    /// m]: 0.05 (the supervision issue's target).
+    pub start_refuse: f64,
+    /// Seeded sensor-noise draws of each start-check measurement (every
+    /// observed joint at ±`start_accept` and ±`start_refuse`, at rest):
+    /// 10, the ones the start tolerance is set from ([`start_check`]).
+    pub start_check_seeds: usize,
+    /// Seed of the start-check measurement (apart from the calibration,
+    /// the validation and the demo's held-out runs).
+    pub start_check_seed: u64,
+    /// Start tolerance of the joints the pressures do not observe (the
+    /// slew, whose start the slew reference switch checks) [rad]: not
+    /// judged; 0.03, inside the firmware's bound.
+    pub unobserved_start_tolerance: f64,
     /// Half-width of the slew reference switch's window around the
     /// motion's start angle [rad]: 0.035. The simulated cranes carry an
     /// inductive proximity switch on the slew housing and a target plate
@@ -174,11 +186,15 @@ impl Default for BakeSettings {
             rest_poses: 20,
             rest_pose_offset: 0.06,
             calibration_seed: 0xCA11_B000,
-            start_tolerance: 0.03,
+            start_accept: 0.01,
+            start_refuse: 0.05,
+            start_check_seeds: 20,
+            start_check_seed: 0x57A7_C000,
+            unobserved_start_tolerance: 0.03,
             slew_reference_window: 0.035,
             min_deviation_limit: 0.01,
             deviation_ticks: 10,
-            validation_runs: 10,
+            validation_runs: 40,
             validation_seed: 0x5A11_D000,
             deviation_sigmas: 4.0,
             dp_margin_pa: 3.0e6,
@@ -254,6 +270,9 @@ pub struct Baked {
     pub fingerprint: [u8; FINGERPRINT_LEN],
     /// The encoded table.
     pub table: Vec<u8>,
+    /// What set the start tolerance (pressure map from rest; `None` for the
+    /// paper's estimator and motions recorded at speed).
+    pub start_check: Option<StartCheck>,
 }
 
 /// Revision of the bake's algorithm, part of every fingerprint: bump it
@@ -265,8 +284,9 @@ pub struct Baked {
 /// of two), which the recorded nominal ΔP and the calibration go through;
 /// 4: the slew reference switch's window in the header; 5: table format
 /// 3 (windows store the observed joints' rows and the map actuators'
-/// columns only).
-pub const BAKE_REVISION: u32 = 5;
+/// columns only); 6: start tolerances from measured start estimates
+/// ([`start_check`]).
+pub const BAKE_REVISION: u32 = 6;
 
 /// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
 /// bake's inputs, each in its parsed form (`Debug` text, so that comments
@@ -650,7 +670,7 @@ fn table_spec(
         nominal,
         nominal_dp,
         initial: traj.q[0].map(JointPos::from_f64),
-        start_tolerance: [JointPos::from_f64(settings.start_tolerance); 4],
+        start_tolerance: [JointPos::from_f64(settings.unobserved_start_tolerance); 4],
         max_deviation: [JointPos::from_f64(settings.min_deviation_limit); 4],
         deviation_ticks: settings.deviation_ticks,
         dp_allowed,
@@ -811,7 +831,15 @@ pub fn bake_plan(
             }
         }
     }
-    spec.start_tolerance = [JointPos::from_f64(settings.start_tolerance); 4];
+    let start_check =
+        if settings.estimator == EstimatorChoice::PressureMap && !settings.start_moving {
+            let check = start_check(&spec, crane, settings)?;
+            spec.start_tolerance = check.tolerance.map(JointPos::from_f64);
+            Some(check)
+        } else {
+            spec.start_tolerance = [JointPos::from_f64(settings.unobserved_start_tolerance); 4];
+            None
+        };
     // a motion recorded at speed cannot start from rest (no healthy run to
     // measure), and the paper's Bezier estimator misses healthy runs by up
     // to 0.3 rad (it is kept to reproduce the paper's figures, not to
@@ -831,7 +859,83 @@ pub fn bake_plan(
         tracking_max,
         fingerprint,
         table,
+        start_check,
     })
+}
+
+/// What the start-check measurement found, per joint [rad, m] (the
+/// observed joints; the others get `unobserved_start_tolerance`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StartCheck {
+    /// Largest |start estimate − initial| of joint j over the starts that
+    /// must be accepted: every observed joint in turn ±`start_accept` off,
+    /// and healthy placements within ±`calibration_offset` on every joint
+    /// (the nominal runs' starts).
+    pub accept_max: [f64; 4],
+    /// Smallest |start estimate − initial| of joint j over the starts that
+    /// must be refused (joint j ±`start_refuse` off).
+    pub refuse_min: [f64; 4],
+    /// The tolerance set: midway between the two, within the firmware's
+    /// bound.
+    pub tolerance: [f64; 4],
+    /// Joints whose accepted and refused starts overlap (accept_max ≥
+    /// refuse_min): the pressures at rest cannot tell a start
+    /// `start_accept` off from one `start_refuse` off there, and the
+    /// midway tolerance errs both ways.
+    pub overlap: u8,
+}
+
+/// The start tolerance from measured start estimates (FORMAT.md, "The
+/// start tolerance rule"): the fitted table replayed at rest (no start)
+/// from starts ±`start_accept` off on each observed joint and ±`start_refuse`
+/// off on each, `start_check_seeds` sensor-noise draws each, and from
+/// 2·`start_check_seeds` healthy placements within ±`calibration_offset`
+/// on every joint; per observed
+/// joint the tolerance is midway between the largest estimate deviation an
+/// accepted start showed and the smallest a refused start showed, capped
+/// below the firmware's bound.
+fn start_check(
+    spec: &TableSpec,
+    crane: &SimCrane,
+    settings: &BakeSettings,
+) -> Result<StartCheck, SimError> {
+    let mut provisional = spec.clone();
+    provisional.start_tolerance = [JointPos::from_f64(60.0); 4];
+    let bytes = encode_spec(&provisional)?;
+    let initial = spec.initial.map(|q| q.to_f64());
+    let observed: Vec<usize> = (0..4).filter(|j| OBSERVED_JOINTS & (1 << j) != 0).collect();
+    let cases = start_cases(&observed, settings);
+    let estimates: Result<Vec<(&StartCase, [f64; 4])>, SimError> = cases
+        .par_iter()
+        .map(|case| Ok((case, estimate_at_rest(&bytes, crane, case)?)))
+        .collect();
+    let mut check = StartCheck {
+        accept_max: [0.0; 4],
+        refuse_min: [f64::INFINITY; 4],
+        tolerance: [settings.unobserved_start_tolerance; 4],
+        overlap: 0,
+    };
+    for (case, est) in estimates? {
+        if case.refused {
+            for &j in observed.iter().filter(|&&j| case.start[j] != 0.0) {
+                check.refuse_min[j] = check.refuse_min[j].min((est[j] - initial[j]).abs());
+            }
+        } else {
+            for &k in &observed {
+                check.accept_max[k] = check.accept_max[k].max((est[k] - initial[k]).abs());
+            }
+        }
+    }
+    // the firmware refuses a tolerance of 0.05 or more: one unit below it
+    let cap = SafetyLimits::FIRMWARE.max_start_tolerance;
+    for &j in &observed {
+        let (accept, refuse) = (check.accept_max[j], check.refuse_min[j]);
+        if accept >= refuse {
+            check.overlap |= 1 << j;
+        }
+        check.tolerance[j] = (0.5 * (accept + refuse)).min(cap[j].to_f64());
+    }
+    Ok(check)
 }
 
 /// What the validation replays measured, per joint [rad, m].
@@ -927,6 +1031,79 @@ fn deviation_limits(
         limits[j] = raw;
     }
     Ok(limits)
+}
+
+/// One start the start-check measurement replays at rest.
+#[derive(Debug, Clone, Copy)]
+struct StartCase {
+    /// Offset from the initial configuration [rad, m].
+    start: [f64; 4],
+    /// Whether the start check must refuse it.
+    refused: bool,
+    /// Sensor-noise seed.
+    seed: u64,
+}
+
+/// The start-check cases: every observed joint ±`start_accept` and
+/// ±`start_refuse` off in turn, and healthy placements within
+/// ±`calibration_offset` on every joint, `start_check_seeds` (twice as many
+/// placements) each, seeded from `start_check_seed`.
+fn start_cases(observed: &[usize], settings: &BakeSettings) -> Vec<StartCase> {
+    let offsets = [
+        (settings.start_accept, false),
+        (-settings.start_accept, false),
+        (settings.start_refuse, true),
+        (-settings.start_refuse, true),
+    ];
+    let single = observed
+        .iter()
+        .flat_map(|&j| offsets.map(|(offset, refused)| (j, offset, refused)))
+        .flat_map(|(j, offset, refused)| {
+            (0..settings.start_check_seeds).map(move |_| {
+                let mut start = [0.0; 4];
+                start[j] = offset;
+                (start, refused)
+            })
+        });
+    let placements = (0..2 * settings.start_check_seeds).map(|n| {
+        let seed = settings.start_check_seed ^ 0x9_0000 ^ n as u64;
+        (seeded_start(seed, settings.calibration_offset), false)
+    });
+    single
+        .chain(placements)
+        .enumerate()
+        .map(|(k, (start, refused))| StartCase {
+            start,
+            refused,
+            seed: settings.start_check_seed.wrapping_add(k as u64),
+        })
+        .collect()
+}
+
+/// The estimate the start check would judge: `table` (supervision off)
+/// with the crane at rest at the case's start, on the last armed tick.
+fn estimate_at_rest(
+    table: &[u8],
+    crane: &SimCrane,
+    case: &StartCase,
+) -> Result<[f64; 4], SimError> {
+    let scenario = Scenario {
+        end_at: Some(Scenario::NOMINAL.start_at),
+        ..Scenario::NOMINAL
+    };
+    let mut sensors = crane.sensors(case.seed);
+    let log = replay_within(
+        table,
+        &crane.plant,
+        &mut sensors,
+        case.start,
+        &scenario,
+        &SafetyLimits::UNBOUNDED,
+    )?;
+    log.ticks
+        .get(scenario.start_at.saturating_sub(1))
+        .and_then(|t| t.estimate)
+        .ok_or_else(|| SimError::Invalid("start check: no estimate at rest".into()))
 }
 
 #[cfg(test)]

@@ -104,8 +104,13 @@ pub struct Outcome {
     pub latency_ticks: Option<i64>,
     /// Largest tip distance to the plan over the run [m].
     pub tip_max_m: f64,
-    /// Whether a joint went into its end-stop margin.
+    /// Whether a joint went into its end-stop margin while the motion ran
+    /// (up to and including the abort tick).
     pub end_stop_contact: bool,
+    /// Whether a joint went into its end-stop margin after the run ended
+    /// (a spool stuck open keeps moving the actuator with the valves
+    /// commanded neutral and unpowered).
+    pub end_stop_contact_after_stop: bool,
     /// Stopped when it should be, tolerated (finished within 0.15 m), or
     /// not; for the nominal runs and the accepted starts: finished.
     pub ok: bool,
@@ -289,6 +294,11 @@ fn run_case(
         _ => None,
     };
     let stopped = log.final_state == "aborted";
+    // end-stop contact while the controller ran the motion (up to and
+    // including the abort tick), and after it: a spool stuck open keeps
+    // the actuator moving whatever the controller commands
+    let contact_running = log.joint_limit_contact_running;
+    let contact_after = log.joint_limit_contact && !contact_running;
     let pa_per_count = f64::from(parse_table(table)?.header().sensor.pa_per_count_q16) / 65536.0;
     let largest_step = log
         .ticks
@@ -311,7 +321,7 @@ fn run_case(
         )
     } else if case.should_stop {
         // stopped, or tolerated: finished close to the plan; never via an end stop
-        !log.joint_limit_contact && (stopped || m.tip_max_m <= TOLERATED_TIP_M)
+        !contact_running && (stopped || m.tip_max_m <= TOLERATED_TIP_M)
     } else {
         log.final_state == "finished"
     };
@@ -324,7 +334,8 @@ fn run_case(
         fault: log.fault.clone(),
         latency_ticks,
         tip_max_m: m.tip_max_m,
-        end_stop_contact: log.joint_limit_contact,
+        end_stop_contact: contact_running,
+        end_stop_contact_after_stop: contact_after,
         ok,
         largest_reading_step_pa: f64::from(largest_step) * pa_per_count,
     })
@@ -412,8 +423,10 @@ impl Campaign {
             "# Fault campaign\n\n\
              Lab crane, open loop, every library motion (`crane-sim campaign`). \
              ok: stopped when it should be (no end-stop contact before), or not stopped but finished within 0.15 m of the plan; \
-             for nominal runs and starts 0.01 off: finished. Latency: ticks from the fault's first tick to the abort.\n\n\
-             | motion | category | scenarios | ok | stopped | latency median / max [ticks] | tip max [mm] | end-stop contact |\n|---|---|---|---|---|---|---|---|\n",
+             for nominal runs and starts 0.01 off: finished. Latency: ticks from the fault's first tick to the abort. \
+             End-stop contact: runs in which a joint entered its end-stop margin while the motion ran (up to the abort tick); \
+             after: only after the run ended (a spool stuck open keeps moving the actuator with the valves commanded neutral).\n\n\
+             | motion | category | scenarios | ok | stopped | latency median / max [ticks] | tip max [mm] | end-stop contact | after |\n|---|---|---|---|---|---|---|---|---|\n",
         );
         for (motion, category, rows) in self.groups() {
             let ok = rows.iter().filter(|o| o.ok).count();
@@ -426,9 +439,13 @@ impl Campaign {
             };
             let tip = rows.iter().map(|o| o.tip_max_m).fold(0.0, f64::max);
             let contact = rows.iter().filter(|o| o.end_stop_contact).count();
+            let after = rows
+                .iter()
+                .filter(|o| o.end_stop_contact_after_stop)
+                .count();
             let _ = writeln!(
                 md,
-                "| {motion} | {category} | {} | {ok} | {stopped} | {latency} | {:.1} | {contact} |",
+                "| {motion} | {category} | {} | {ok} | {stopped} | {latency} | {:.1} | {contact} | {after} |",
                 rows.len(),
                 1e3 * tip
             );

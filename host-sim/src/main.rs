@@ -246,9 +246,30 @@ fn bake_one(
     if let Ok(table) = crane_core::MotionTable::parse(&baked.table) {
         let h = table.header();
         let d = h.max_deviation.map(|v| v.to_f64());
+        let t = h.start_tolerance.map(|v| v.to_f64());
         println!(
-            "  supervision: deviation limit q2 {:.4} q3 {:.4} rad, q4 {:.4} m over {} ticks; start tolerance {:.3}",
-            d[1], d[2], d[3], h.deviation_ticks, h.start_tolerance[1].to_f64()
+            "  supervision: deviation limit q2 {:.4} q3 {:.4} rad, q4 {:.4} m over {} ticks; start tolerance q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
+            d[1], d[2], d[3], h.deviation_ticks, t[1], t[2], t[3]
+        );
+    }
+    if let Some(c) = &baked.start_check {
+        println!(
+            "  start check (at rest, {} seeds): accepted starts deviate up to {:.4} / {:.4} / {:.4}, refused ones at least {:.4} / {:.4} / {:.4}{}",
+            crane_sim::bake::BakeSettings::default().start_check_seeds,
+            c.accept_max[1], c.accept_max[2], c.accept_max[3],
+            c.refuse_min[1], c.refuse_min[2], c.refuse_min[3],
+            if c.overlap == 0 {
+                String::new()
+            } else {
+                format!(
+                    "; they overlap on {}: the pressures at rest cannot tell those starts apart there",
+                    (0..4)
+                        .filter(|j| c.overlap & (1 << j) != 0)
+                        .map(|j| format!("q{}", j + 1))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            }
         );
     }
     match &baked.fit.map {

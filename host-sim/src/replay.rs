@@ -254,6 +254,11 @@ pub struct ReplayLog {
     pub abort_t_s: Option<f64>,
     /// Whether any joint went past its limit into the end-stop margin.
     pub joint_limit_contact: bool,
+    /// Whether that happened while the motion ran (up to and including the
+    /// tick that ended it): what the supervisor answers for. After it, a
+    /// spool stuck open keeps moving its actuator whatever the controller
+    /// commands.
+    pub joint_limit_contact_running: bool,
     /// The table's provenance fingerprint (hex).
     pub fingerprint: String,
 }
@@ -366,6 +371,7 @@ pub fn replay_within(
     let mut events = Vec::new();
     let mut last_state = State::Idle;
     let (mut fault, mut abort_t_s, mut contact) = (None, None, false);
+    let (mut contact_running, mut was_running, mut ended) = (false, false, false);
     let max_ticks = header.sample_count as usize + scenario.start_at + 200;
     let mut after_end = 0;
     let mut stuck = [None; 8];
@@ -393,9 +399,14 @@ pub fn replay_within(
             });
             last_state = st;
         }
-        contact |= (0..4).any(|j| {
+        let beyond = (0..4).any(|j| {
             state.q[j] < limits.q_min[j] - margin || state.q[j] > limits.q_max[j] + margin
         });
+        contact |= beyond;
+        // every tick until the run has ended, the tick that ends it included
+        contact_running |= beyond && !ended;
+        ended |= was_running && st != State::Running;
+        was_running |= st == State::Running;
         let running = st == State::Running;
         let sample = running.then_some(out.status.sample);
         let q_nominal =
@@ -442,6 +453,7 @@ pub fn replay_within(
         fault,
         abort_t_s,
         joint_limit_contact: contact,
+        joint_limit_contact_running: contact_running,
         fingerprint: fingerprint_hex(&header.fingerprint),
     })
 }

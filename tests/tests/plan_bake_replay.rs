@@ -214,7 +214,13 @@ fn a_dead_valve_is_caught_by_the_deviation_limit() {
 #[test]
 fn the_start_check_refuses_five_centimetres_and_accepts_one() {
     let s = setup();
-    let b = baked(&s, "parabola", &BakeSettings::default());
+    for motion in ["parabola", "pile-to-bunk"] {
+        start_check_on(&s, motion);
+    }
+}
+
+fn start_check_on(s: &Setup, motion: &str) {
+    let b = baked(s, motion, &BakeSettings::default());
     for joint in 0..4 {
         let refusal = if joint == 0 {
             "SlewNotAtReference"
@@ -237,7 +243,7 @@ fn the_start_check_refuses_five_centimetres_and_accepts_one() {
                 assert_eq!(
                     log.fault.as_deref(),
                     Some(refusal),
-                    "q{} {offset}: {:?}",
+                    "{motion} q{} {offset}: {:?}",
                     joint + 1,
                     log.events
                 );
@@ -245,7 +251,7 @@ fn the_start_check_refuses_five_centimetres_and_accepts_one() {
                 assert_eq!(
                     log.final_state,
                     "finished",
-                    "q{} {offset}: {:?}",
+                    "{motion} q{} {offset}: {:?}",
                     joint + 1,
                     log.events
                 );
@@ -254,17 +260,19 @@ fn the_start_check_refuses_five_centimetres_and_accepts_one() {
     }
 }
 
-/// Every valve dead or stuck from the start, on the circle and the
-/// parabola: the supervisor aborts with the tip at most 0.15 m off the plan
-/// and no joint in its end-stop margin, or the run finishes within 0.15 m
-/// (the supervision issue's target). The deviation limits come from the
-/// bake's validation replays (FORMAT.md's rule).
+/// Every valve dead or stuck from the start, on the circle, the parabola
+/// and pile-to-bunk (the slew's valve too, which pile-to-bunk uses): the
+/// supervisor aborts with the tip at most 0.15 m off the plan and no joint
+/// in its end-stop margin while the motion runs, or the run finishes within
+/// 0.15 m (the supervision issue's target). The deviation limits come from
+/// the bake's validation replays (FORMAT.md's rule).
 #[test]
 fn valve_faults_abort_before_the_tip_is_far_off_or_an_end_stop() {
     let s = setup();
-    for motion in ["parabola", "circle"] {
+    for motion in ["parabola", "circle", "pile-to-bunk"] {
         let b = baked(&s, motion, &BakeSettings::default());
-        for valve in 1..4 {
+        let first = if motion == "pile-to-bunk" { 0 } else { 1 };
+        for valve in first..4 {
             for kind in [
                 crane_sim::replay::ValveFaultKind::Dead,
                 crane_sim::replay::ValveFaultKind::Stuck { value: 0.3 },
@@ -284,7 +292,7 @@ fn valve_faults_abort_before_the_tip_is_far_off_or_an_end_stop() {
                 let m = metrics(&log);
                 let what = format!("{motion} valve {valve} {kind:?}: {:?}", log.fault);
                 assert!(m.tip_max_m <= 0.15, "{what}: tip {:.3} m off", m.tip_max_m);
-                assert!(!log.joint_limit_contact, "{what}: end-stop contact");
+                assert!(!log.joint_limit_contact_running, "{what}: end-stop contact");
                 assert!(
                     log.final_state == "aborted" || log.final_state == "finished",
                     "{what}"
@@ -428,4 +436,37 @@ fn an_in_range_spike_aborts_on_its_tick() {
         }
     }
     assert!(by_step_rule >= 4, "{by_step_rule}");
+}
+
+/// The slew reference switch on pile-to-bunk, the library's slewing motion:
+/// a healthy run finishes (the switch opens as the slew leaves its start
+/// angle); a switch stuck made from the start (or a slew that does not
+/// leave) aborts with `SlewReferenceMismatch { made: true }` once the
+/// nominal slew is twice the window away, before the slew has turned
+/// 0.15 rad; without the rule the run goes to the end.
+#[test]
+fn a_slew_reference_switch_stuck_made_aborts_a_slewing_motion() {
+    let s = setup();
+    let b = baked(&s, "pile-to-bunk", &BakeSettings::default());
+    let healthy = replay_on(&s.lab, &b.table, 4);
+    assert_eq!(healthy.final_state, "finished", "{:?}", healthy.events);
+    let scenario = Scenario {
+        slew_switch_stuck: Some((0, true)),
+        ..Scenario::NOMINAL
+    };
+    let mut sensors = s.lab.sensors(4);
+    let log = replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+    assert_eq!(
+        log.fault.as_deref(),
+        Some("SlewReferenceMismatch"),
+        "{:?}",
+        log.events
+    );
+    let q1_start = log.ticks[0].q[0];
+    let turned = log
+        .ticks
+        .iter()
+        .map(|t| (t.q[0] - q1_start).abs())
+        .fold(0.0, f64::max);
+    assert!(turned < 0.15, "{turned}");
 }
