@@ -16,8 +16,14 @@ elf="$root/firmware/target/thumbv7em-none-eabihf/release/crane-firmware-qemu"
 sim="$root/target/release/crane-sim"
 
 (cd "$root" && cargo build --release -q -p crane-sim)
-"$sim" golden record --out "$out" >/dev/null
-(cd "$root/firmware" && cargo build --release -q -p crane-firmware-qemu)
+# the QEMU build embeds the library and the reference tables (the paper's
+# Bezier estimator, not flashed on a crane, so that its estimator kind is
+# played on the Cortex-M4 too); the board build embeds the library only
+vectors_library="$out/library"
+rm -rf "$vectors_library" && mkdir -p "$vectors_library"
+cp "$root"/motions/library/*.bin "$root"/motions/reference/*.bin "$vectors_library/"
+"$sim" golden record --out "$out" --library "$vectors_library" >/dev/null
+(cd "$root/firmware" && CRANE_MOTION_LIBRARY="$vectors_library" cargo build --release -q -p crane-firmware-qemu)
 
 passed=0
 failed=0

@@ -24,7 +24,7 @@ use rayon::prelude::*;
 
 use crate::bake::{bake, BakeSettings, EstimatorChoice};
 use crate::cranes::SimCrane;
-use crate::error::{read_file, SimError};
+use crate::error::SimError;
 use crate::mcap_log::write_mcap;
 use crate::params::PlantParams;
 use crate::plant::Plant;
@@ -45,6 +45,9 @@ pub struct Context {
     pub specs: PathBuf,
     /// Folder of the baked tables (`motions/library`), read only.
     pub library: PathBuf,
+    /// Folder of the reference tables (`motions/reference`: the paper's
+    /// Bezier estimator), read only.
+    pub reference: PathBuf,
     /// Output folder.
     pub out: PathBuf,
     /// Bake settings (for the motions baked on the fly, never written to
@@ -79,9 +82,10 @@ impl Context {
         self.out.join(name)
     }
 
-    /// The committed table `library/NAME.bin`.
+    /// The committed table `NAME.bin` of the library, or else of the
+    /// reference tables.
     pub fn table(&self, name: &str) -> Result<Vec<u8>, SimError> {
-        read_file(&self.library.join(format!("{name}.bin")))
+        crate::error::find_table(&[&self.library, &self.reference], name)
     }
 
     /// The plan of `name` (as the library's table was baked from).

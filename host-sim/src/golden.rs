@@ -21,7 +21,7 @@ use crane_core::State;
 use crane_motions::output::write_atomically;
 
 use crate::cranes::SimCrane;
-use crate::error::{read_file, SimError};
+use crate::error::{find_table, SimError};
 use crate::plant::Plant;
 use crate::replay::{
     replay, ReplayLog, Scenario, SensorFault, SensorFaultKind, ValveFault, ValveFaultKind,
@@ -43,8 +43,9 @@ pub struct GoldenCase {
     pub offset: [f64; 4],
 }
 
-/// The default cases: every library motion to the end (the circle and the
-/// parabola with the calibrated pressure map, `parabola-bezier` with the
+/// The default cases: every library motion to the end (the circle, the
+/// parabola and pile-to-bunk, which slews off its reference switch, with the
+/// calibrated pressure map; the reference table `parabola-bezier` with the
 /// paper's Bezier estimator); runs aborted by an open wire (sensor channel
 /// 3 reads 0 from 1.49 s after start), by the operator letting go of the
 /// dead-man 3.99 s after start, by the stop button held from 1.99 s
@@ -68,6 +69,7 @@ pub fn cases() -> Vec<GoldenCase> {
         plain("circle", "circle"),
         plain("parabola", "parabola"),
         plain("parabola-bezier", "parabola-bezier"),
+        plain("pile-to-bunk", "pile-to-bunk"),
         GoldenCase {
             name: "parabola-open-wire",
             motion: "parabola",
@@ -206,15 +208,18 @@ fn final_event(log: &ReplayLog) -> Result<String, SimError> {
     })
 }
 
-/// Records [`cases`] from the tables in `library` on `crane` (the lab
-/// crane the tables were recorded on) and writes them into `out`; returns
-/// the lines of `cases.tsv`.
-pub fn write_cases(crane: &SimCrane, library: &Path, out: &Path) -> Result<Vec<String>, SimError> {
+/// Records [`cases`] from the tables in `folders` (the library, then the
+/// reference tables) on `crane` (the lab crane the tables were recorded
+/// on) and writes them into `out`; returns the lines of `cases.tsv`.
+pub fn write_cases(
+    crane: &SimCrane,
+    folders: &[&Path],
+    out: &Path,
+) -> Result<Vec<String>, SimError> {
     crate::error::create_dir(out)?;
     let mut lines = Vec::new();
     for case in cases() {
-        let path = library.join(format!("{}.bin", case.motion));
-        let bytes = read_file(&path)?;
+        let bytes = find_table(folders, case.motion)?;
         let mut sensors = crane.sensors(GOLDEN_SEED);
         let v = record(
             &bytes,

@@ -34,15 +34,25 @@ use crane_sim::scenario::ScenarioFile;
 
 /// The library: (table name, spec, estimator), in the firmware's selection
 /// order (file-name order of `motions/library/*.bin`).
-const LIBRARY: [(&str, &str, EstimatorChoice); 4] = [
+const LIBRARY: [(&str, &str, EstimatorChoice); 3] = [
     ("circle", "circle", EstimatorChoice::PressureMap),
     ("parabola", "parabola", EstimatorChoice::PressureMap),
-    ("parabola-bezier", "parabola", EstimatorChoice::PaperBezier),
     ("pile-to-bunk", "pile-to-bunk", EstimatorChoice::PressureMap),
 ];
 
+/// The reference tables (`motions/reference`), baked like the library but
+/// not flashed: the paper's Bezier estimator on the parabola, kept to
+/// reproduce the paper's figures (the demo) and to cover the Bezier kind
+/// on the microcontroller (the QEMU golden vectors embed it beside the
+/// library). Within the firmware's safety limits its supervision stops
+/// two thirds of healthy runs (its estimator misses them by up to
+/// 0.3 rad), so no crane should be able to select it.
+const REFERENCE: [(&str, &str, EstimatorChoice); 1] =
+    [("parabola-bezier", "parabola", EstimatorChoice::PaperBezier)];
+
 const DEFAULT_SPECS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/specs");
 const DEFAULT_LIBRARY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/library");
+const DEFAULT_REFERENCE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/reference");
 
 #[derive(Parser)]
 #[command(
@@ -85,6 +95,9 @@ enum Command {
         /// Folder of the baked tables (read only).
         #[arg(long, default_value = DEFAULT_LIBRARY)]
         library: PathBuf,
+        /// Folder of the reference tables (read only).
+        #[arg(long, default_value = DEFAULT_REFERENCE)]
+        reference: PathBuf,
         /// Monte Carlo runs (1 … 100000).
         #[arg(long, default_value_t = 100)]
         runs: usize,
@@ -110,8 +123,9 @@ enum Command {
         #[arg(long, default_value_t = 20)]
         calibration_runs: usize,
     },
-    /// Bake every motion of the library (circle, parabola, parabola-bezier, pile-to-bunk)
-    /// on the lab crane into OUT.
+    /// Bake every motion of the library (circle, parabola, pile-to-bunk) on
+    /// the lab crane into OUT, and the reference tables (parabola-bezier,
+    /// the paper's estimator) into REFERENCE.
     Library {
         /// Folder of motion specs.
         #[arg(long, default_value = DEFAULT_SPECS)]
@@ -119,6 +133,9 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = DEFAULT_LIBRARY)]
         out: PathBuf,
+        /// Output folder of the reference tables.
+        #[arg(long, default_value = DEFAULT_REFERENCE)]
+        reference: PathBuf,
     },
     /// Replay a motion table open loop on a crane.
     Replay {
@@ -165,6 +182,10 @@ enum GoldenCommand {
         /// Folder of the baked tables.
         #[arg(long, default_value = DEFAULT_LIBRARY)]
         library: PathBuf,
+        /// Folder of the reference tables (a case's motion is looked up in
+        /// LIBRARY, then here).
+        #[arg(long, default_value = DEFAULT_REFERENCE)]
+        reference: PathBuf,
     },
     /// Require ACTUAL output records to equal EXPECTED bit for bit.
     Compare {
@@ -324,6 +345,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             out,
             specs,
             library,
+            reference,
             runs,
         } => {
             check_count("--runs", runs, 100_000)?;
@@ -352,6 +374,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 nominal,
                 specs,
                 library,
+                reference,
                 out: out.clone(),
                 settings,
                 seed: crane_sim::golden::GOLDEN_SEED,
@@ -395,9 +418,18 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 out.unwrap_or_else(|| Path::new(DEFAULT_LIBRARY).join(format!("{table_name}.bin")));
             bake_one(spec, name.as_deref(), &params, &on, &settings, &path)
         }
-        Command::Library { specs, out } => {
+        Command::Library {
+            specs,
+            out,
+            reference,
+        } => {
             crane_sim::error::create_dir(&out)?;
-            for (name, spec_name, estimator) in LIBRARY {
+            crane_sim::error::create_dir(&reference)?;
+            let tables = LIBRARY
+                .iter()
+                .map(|t| (t, &out))
+                .chain(REFERENCE.iter().map(|t| (t, &reference)));
+            for (&(name, spec_name, estimator), out) in tables {
                 let spec = load_spec(&specs.join(format!("{spec_name}.toml")))?;
                 let on = cranes::build("lab", &params, &spec.crane)?;
                 let settings = BakeSettings {
@@ -557,6 +589,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 fleet: Vec::new(),
                 specs: PathBuf::from(DEFAULT_SPECS),
                 library: PathBuf::from(DEFAULT_LIBRARY),
+                reference: PathBuf::from(DEFAULT_REFERENCE),
                 out: std::env::temp_dir().join("crane-sim-bench"),
                 settings,
                 seed: crane_sim::golden::GOLDEN_SEED,
@@ -571,9 +604,13 @@ fn run(cli: Cli) -> Result<(), SimError> {
             }
             Ok(())
         }
-        Command::Golden(GoldenCommand::Record { out, library }) => {
+        Command::Golden(GoldenCommand::Record {
+            out,
+            library,
+            reference,
+        }) => {
             let lab = cranes::build("lab", &params, &crane)?;
-            for line in crane_sim::golden::write_cases(&lab, &library, &out)? {
+            for line in crane_sim::golden::write_cases(&lab, &[&library, &reference], &out)? {
                 println!("{line}");
             }
             println!("wrote {}", out.display());

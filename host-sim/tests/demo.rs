@@ -52,7 +52,7 @@ fn library_file(name: &str) -> PathBuf {
 #[test]
 fn demo_writes_every_result_and_leaves_the_library_alone() {
     let out = scratch("demo");
-    let names = ["circle.bin", "parabola.bin", "parabola-bezier.bin"];
+    let names = ["circle.bin", "parabola.bin", "pile-to-bunk.bin"];
     let before: Vec<(Vec<u8>, std::time::SystemTime)> = names
         .iter()
         .map(|n| {

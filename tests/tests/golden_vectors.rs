@@ -16,12 +16,22 @@ fn library() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/library"))
 }
 
+/// The reference tables (the paper's Bezier estimator), which the QEMU
+/// build embeds beside the library.
+fn reference() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/reference"))
+}
+
+fn table(motion: &str) -> Vec<u8> {
+    crane_sim::error::find_table(&[&library(), &reference()], motion).unwrap()
+}
+
 #[test]
 fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
     let out = std::env::temp_dir().join(format!("crane-golden-{}", std::process::id()));
     let lab = cranes::build("lab", &PlantParams::default_lab(), &Crane::umea_lab()).unwrap();
-    let lines = write_cases(&lab, &library(), &out).unwrap();
-    assert_eq!(lines.len(), 11);
+    let lines = write_cases(&lab, &[&library(), &reference()], &out).unwrap();
+    assert_eq!(lines.len(), 12);
     for line in &lines {
         let fields: Vec<&str> = line.split('\t').collect();
         let (name, motion) = (fields[0], fields[1]);
@@ -30,11 +40,8 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         let header = VectorHeader::decode(&input).unwrap();
         assert_eq!(header.name().unwrap(), motion);
         // both estimator kinds are covered
-        let kind =
-            MotionTable::parse(&std::fs::read(library().join(format!("{motion}.bin"))).unwrap())
-                .unwrap()
-                .header()
-                .estimator;
+        let bytes = table(motion);
+        let kind = MotionTable::parse(&bytes).unwrap().header().estimator;
         assert_eq!(
             kind == crane_core::table::EstimatorKind::PaperBezier,
             motion == "parabola-bezier",
@@ -42,8 +49,7 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         );
         assert_eq!(input.len(), HEADER_LEN + header.ticks as usize * INPUT_LEN);
 
-        let table_bytes = std::fs::read(library().join(format!("{motion}.bin"))).unwrap();
-        let table = MotionTable::parse(&table_bytes).unwrap();
+        let table = MotionTable::parse(&bytes).unwrap();
         let mut c = Controller::new(table, header.period_us).unwrap();
         let mut last = None;
         for (k, rec) in input[HEADER_LEN..].chunks(INPUT_LEN).enumerate() {
@@ -55,7 +61,7 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         }
         let last = last.unwrap();
         match name {
-            "circle" | "parabola" => {
+            "circle" | "parabola" | "pile-to-bunk" => {
                 assert_eq!(last.status.state, State::Finished, "{name}")
             }
             // the paper's estimator misses the healthy crane's telescope by

@@ -4,10 +4,13 @@
 //! is refused.
 //!
 //! Selection: the two selection pins give the motion's index in file-name
-//! order (`circle` = 0, `parabola-bezier` = 1, `parabola` = 2 with the
-//! default library). The selection is read on every tick but only acted on
-//! while the controller is idle (no enable held): to change motion, release enable (and press
-//! reset after a finished or aborted run), set the pins, and enable again.
+//! order (`circle` = 0, `parabola` = 1, `pile-to-bunk` = 2 with the
+//! default library; index 3 selects nothing). The QEMU build embeds the
+//! reference table `parabola-bezier` too (`firmware/scripts/qemu-tests.sh`).
+//! The selection is read on every tick but only acted on while the
+//! controller is idle (no enable held): to change motion, release enable
+//! (and press reset after a finished or aborted run), set the pins, and
+//! enable again.
 
 use crane_core::{MotionTable, TableError};
 

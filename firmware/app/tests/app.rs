@@ -713,10 +713,7 @@ fn the_status_led_follows_the_state() {
 #[test]
 fn the_embedded_library_is_the_default_motions_and_passes_its_boot_check() {
     let names: Vec<&str> = MOTIONS.iter().map(|m| m.name).collect();
-    assert_eq!(
-        names,
-        ["circle", "parabola-bezier", "parabola", "pile-to-bunk"]
-    );
+    assert_eq!(names, ["circle", "parabola", "pile-to-bunk"]);
     for m in MOTIONS {
         let t = m.table().unwrap();
         assert_eq!(t.name(), m.name);
