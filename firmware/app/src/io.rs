@@ -221,28 +221,44 @@ where
 
     /// Unpowers first when going neutral, powers last when commanding, so
     /// the valves never see a command without the controller meaning it.
+    /// Fail-safe: every output is attempted whatever failed before it (an
+    /// enable line that cannot be driven low still gets the four duties
+    /// written), the first failure is reported, and the valves are powered
+    /// only when every duty was written.
     fn write(
         &mut self,
         commands: &[ValveCommand; VALVE_COUNT],
         powered: bool,
     ) -> Result<(), ValveError> {
+        let mut first: Option<ValveError> = None;
+        let mut note = |failed: bool, error: ValveError| {
+            if failed && first.is_none() {
+                first = Some(error);
+            }
+        };
         if !powered {
-            self.enable.set_low().map_err(|_| ValveError::Enable)?;
+            note(self.enable.set_low().is_err(), ValveError::Enable);
         }
         let [c0, c1, c2, c3] = *commands;
         let [m0, m1, m2, m3] = self.max;
         let (v0, v1, v2, v3) = &mut self.channels;
-        v0.set_duty_cycle(duty_for(c0, m0))
-            .map_err(|_| ValveError::Pwm { valve: 0 })?;
-        v1.set_duty_cycle(duty_for(c1, m1))
-            .map_err(|_| ValveError::Pwm { valve: 1 })?;
-        v2.set_duty_cycle(duty_for(c2, m2))
-            .map_err(|_| ValveError::Pwm { valve: 2 })?;
-        v3.set_duty_cycle(duty_for(c3, m3))
-            .map_err(|_| ValveError::Pwm { valve: 3 })?;
-        if powered {
-            self.enable.set_high().map_err(|_| ValveError::Enable)?;
+        let duties = [
+            v0.set_duty_cycle(duty_for(c0, m0)).is_err(),
+            v1.set_duty_cycle(duty_for(c1, m1)).is_err(),
+            v2.set_duty_cycle(duty_for(c2, m2)).is_err(),
+            v3.set_duty_cycle(duty_for(c3, m3)).is_err(),
+        ];
+        for (failed, valve) in duties.into_iter().zip(0u8..) {
+            note(failed, ValveError::Pwm { valve });
         }
-        Ok(())
+        if powered {
+            if duties.contains(&true) {
+                // a duty that could not be written must not be powered
+                note(self.enable.set_low().is_err(), ValveError::Enable);
+            } else {
+                note(self.enable.set_high().is_err(), ValveError::Enable);
+            }
+        }
+        first.map_or(Ok(()), Err)
     }
 }

@@ -73,13 +73,19 @@ fn pwm_valves_report_which_output_failed() {
         PwmTx::set_duty_cycle(50),
         PwmTx::set_duty_cycle(50).with_error(io_error),
     ];
-    let rest = [PwmTx::max_duty_cycle(100), PwmTx::set_duty_cycle(50)];
-    let enable = PinMock::new(&[PinTx::set(PinState::Low)]);
+    // the later channels are still written after valve 1 failed, and the
+    // enable line is driven low, not high: a failed duty is never powered
+    let later = [
+        PwmTx::max_duty_cycle(100),
+        PwmTx::set_duty_cycle(50),
+        PwmTx::set_duty_cycle(50),
+    ];
+    let enable = PinMock::new(&[PinTx::set(PinState::Low), PinTx::set(PinState::Low)]);
     let mut valves = PwmValves::new(
         PwmMock::new(&v0),
         PwmMock::new(&v1),
-        PwmMock::new(&rest),
-        PwmMock::new(&rest),
+        PwmMock::new(&later),
+        PwmMock::new(&later),
         enable,
     )
     .unwrap();
@@ -107,6 +113,31 @@ fn pwm_valves_report_which_output_failed() {
     let mk = Channel::default;
     let e = PwmValves::new(mk(), mk(), mk(), mk(), BrokenPin).err();
     assert_eq!(e, Some(ValveError::Enable));
+    // ... and the duties are driven neutral all the same (fail-safe: every
+    // safe action is attempted whatever failed before it)
+    let channels: [Channel; 4] = Default::default();
+    for c in &channels {
+        c.duty.set(0);
+    }
+    let [a, b, c, d] = channels.clone();
+    assert_eq!(
+        PwmValves::new(a, b, c, d, BrokenPin).err(),
+        Some(ValveError::Enable)
+    );
+    assert!(channels.iter().all(|c| c.duty.get() == MAX_DUTY / 2));
+    // a failing PWM channel does not keep the others from going neutral
+    let channels: [Channel; 4] = Default::default();
+    channels[1].fail.set(true);
+    let [a, b, c, d] = channels.clone();
+    let wire = Wire::default();
+    assert_eq!(
+        PwmValves::new(a, b, c, d, wire.clone()).err(),
+        Some(ValveError::Pwm { valve: 1 })
+    );
+    for i in [0, 2, 3] {
+        assert_eq!(channels[i].duty.get(), MAX_DUTY / 2, "channel {i}");
+    }
+    assert!(!wire.0.get(), "unpowered");
 }
 
 type MockPanel = PinPanel<PinMock, PinMock, PinMock, PinMock, PinMock, PinMock, PinMock>;

@@ -52,9 +52,10 @@ use stm32f4xx_hal::rcc::Config;
 use stm32f4xx_hal::timer::{CounterUs, Event, PwmChannel};
 use stm32f4xx_hal::watchdog::IndependentWatchdog;
 
+use crane_core::ValveCommand;
 use crane_core::PRESSURE_CHANNELS;
 use crane_firmware::deadline::{watchdog_timeout_ms, DeadlineMonitor};
-use crane_firmware::io::{Inverted, PinPanel, PressureAdc, PwmValves};
+use crane_firmware::io::{duty_for, Inverted, PinPanel, PressureAdc, PwmValves};
 use crane_firmware::library::longest_period_us;
 use crane_firmware::{App, MOTIONS};
 
@@ -313,8 +314,9 @@ unsafe fn HardFault(_frame: &ExceptionFrame) -> ! {
         let gpioe = &*pac::GPIOE::ptr();
         gpioe.bsrr().write(|w| w.br7().set_bit());
         let tim1 = &*pac::TIM1::ptr();
-        // max duty is ARR + 1 and neutral is max/2 (crane_firmware::io::duty_for)
-        let neutral = tim1.arr().read().bits().div_ceil(2);
+        // the max duty is ARR + 1; neutral as the application computes it
+        let max = u16::try_from(tim1.arr().read().bits().saturating_add(1)).unwrap_or(u16::MAX);
+        let neutral = u32::from(duty_for(ValveCommand::NEUTRAL, max));
         for ch in 0..4 {
             tim1.ccr(ch).write(|w| w.bits(neutral));
         }
