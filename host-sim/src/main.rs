@@ -32,6 +32,17 @@ use crane_sim::plant::{Plant, DEFAULT_DT};
 use crane_sim::replay::{metrics, replay};
 use crane_sim::scenario::ScenarioFile;
 
+/// `println!` through [`crane_motions::output::print_line`]: a closed pipe
+/// ends the program quietly, a failed write with an `error:` line.
+macro_rules! say {
+    () => {
+        crane_motions::output::print_line(format_args!(""))
+    };
+    ($($arg:tt)*) => {
+        crane_motions::output::print_line(format_args!($($arg)*))
+    };
+}
+
 /// The library: (table name, spec, estimator), in the firmware's selection
 /// order (file-name order of `motions/library/*.bin`).
 const LIBRARY: [(&str, &str, EstimatorChoice); 3] = [
@@ -248,11 +259,13 @@ fn bake_one(
     if let Some(n) = name {
         spec.name = n.to_string();
     }
+    // refuse an output that cannot be written before the bake's work
+    crane_motions::output::check_replaceable(path).map_err(SimError::from)?;
     let model = Plant::new(nominal_params, &spec.crane);
     let fp = fingerprint(&spec, nominal_params, crane, settings);
     let baked = bake(&spec, &model, crane, settings, fp)?;
     write(path, &baked.table)?;
-    println!(
+    say!(
         "{}: {} samples, {} bytes, recorded on crane {}, fingerprint {}",
         spec.name,
         baked.recording.commands.len(),
@@ -260,21 +273,24 @@ fn bake_one(
         crane.label,
         crane_sim::replay::fingerprint_hex(&baked.fingerprint)
     );
-    println!(
+    say!(
         "  tracking error max (encoders): q1 {:.4} q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
-        baked.tracking_max[0], baked.tracking_max[1], baked.tracking_max[2], baked.tracking_max[3]
+        baked.tracking_max[0],
+        baked.tracking_max[1],
+        baked.tracking_max[2],
+        baked.tracking_max[3]
     );
     if let Ok(table) = crane_core::MotionTable::parse(&baked.table) {
         let h = table.header();
         let d = h.max_deviation.map(|v| v.to_f64());
         let t = h.start_tolerance.map(|v| v.to_f64());
-        println!(
+        say!(
             "  supervision: deviation limit q2 {:.4} q3 {:.4} rad, q4 {:.4} m over {} ticks; start tolerance q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
             d[1], d[2], d[3], h.deviation_ticks, t[1], t[2], t[3]
         );
     }
     if let Some(c) = &baked.start_check {
-        println!(
+        say!(
             "  start check (at rest, {} seeds): accepted starts deviate up to {:.4} / {:.4} / {:.4}, refused ones at least {:.4} / {:.4} / {:.4}{}",
             crane_sim::bake::BakeSettings::default().start_check_seeds,
             c.accept_max[1], c.accept_max[2], c.accept_max[3],
@@ -294,19 +310,19 @@ fn bake_one(
         );
     }
     match &baked.fit.map {
-        Some(m) => println!(
+        Some(m) => say!(
             "  pressure map: {} windows from {} calibration runs ({} ticks); fit RMS q2 {:.4} q3 {:.4} q4 {:.4}, max {:.4} / {:.4} / {:.4}; start (rest window) max {:.4} / {:.4} / {:.4}",
             m.windows, m.runs, m.rows, m.rms[1], m.rms[2], m.rms[3], m.max[1], m.max[2], m.max[3],
             m.rest_max[1], m.rest_max[2], m.rest_max[3]
         ),
-        None => println!(
+        None => say!(
             "  paper Bezier estimator: ΔP of actuator {} in {} window(s); fit RMS q2 {:.4} q3 {:.4} q4 {:.4}",
             baked.fit.segments.first().map_or(0, |s| s.2),
             baked.fit.segments.len(),
             baked.fit.rms[1], baked.fit.rms[2], baked.fit.rms[3]
         ),
     }
-    println!("wrote {}", path.display());
+    say!("wrote {}", path.display());
     Ok(())
 }
 
@@ -331,9 +347,9 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 .map_err(|e| SimError::Invalid(e.to_string()))?;
             write(&out.join("campaign.json"), json.as_bytes())?;
             for line in campaign.lines() {
-                println!("{line}");
+                say!("{line}");
             }
-            println!(
+            say!(
                 "wrote {} ({} runs) in {:.1} s",
                 out.join("campaign.md").display(),
                 campaign.outcomes.len(),
@@ -357,7 +373,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 let plan = crane_motions::plan::plan(&spec)
                     .map_err(|e| SimError::Plan(format!("{}: {e}", spec.origin)))?;
                 for line in plan.summary_lines().iter().take(3) {
-                    println!("{line}");
+                    say!("{line}");
                 }
                 plan.write_json(&out.join(format!("{name}.json")))
                     .map_err(SimError::from)?;
@@ -383,11 +399,11 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 progress: true,
             };
             let lines = run_all(&ctx)?;
-            println!();
+            say!();
             for l in lines {
-                println!("{l}");
+                say!("{l}");
             }
-            println!(
+            say!(
                 "wrote {} (summary.md, MCAP logs, SVG figures) in {:.1} s",
                 out.display(),
                 started.elapsed().as_secs_f64()
@@ -527,24 +543,27 @@ fn run(cli: Cli) -> Result<(), SimError> {
             }))
             .map_err(|e| SimError::Invalid(e.to_string()))?;
             write(&out.join(format!("{name}-metrics.json")), text.as_bytes())?;
-            println!(
+            say!(
                 "{name}: {} on crane {} ({} running samples), table fingerprint {}",
-                log.final_state, on.label, me.samples, log.fingerprint
+                log.final_state,
+                on.label,
+                me.samples,
+                log.fingerprint
             );
-            println!(
+            say!(
                 "  tip deviation max {:.1} mm, RMS {:.1} mm",
                 1e3 * me.tip_max_m,
                 1e3 * me.tip_rms_m
             );
-            println!(
+            say!(
                 "  estimate error RMS q2 {:.4} q3 {:.4} q4 {:.4} (nominal positions {:.4} / {:.4} / {:.4})",
                 me.estimate_rms[1], me.estimate_rms[2], me.estimate_rms[3],
                 me.joint_rms[1], me.joint_rms[2], me.joint_rms[3]
             );
             for e in &log.events {
-                println!("  t = {:.2} s: {}", e.t, e.message);
+                say!("  t = {:.2} s: {}", e.t, e.message);
             }
-            println!("wrote {}", out.display());
+            say!("wrote {}", out.display());
             Ok(())
         }
         Command::Bench => {
@@ -566,7 +585,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 }
                 best = best.min(started.elapsed().as_secs_f64());
             }
-            println!(
+            say!(
                 "real-time factor: {:.0} (simulated {sim_seconds} s in {best:.3} s, best of 3, one thread, dt = {} s)",
                 sim_seconds / best,
                 cli.dt
@@ -600,7 +619,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             crane_sim::error::create_dir(&ctx.out)?;
             let lines = crane_sim::experiments::monte_carlo(&ctx, &baked.table, &baked.plan)?.lines;
             for l in lines {
-                println!("{l}");
+                say!("{l}");
             }
             Ok(())
         }
@@ -611,9 +630,9 @@ fn run(cli: Cli) -> Result<(), SimError> {
         }) => {
             let lab = cranes::build("lab", &params, &crane)?;
             for line in crane_sim::golden::write_cases(&lab, &[&library, &reference], &out)? {
-                println!("{line}");
+                say!("{line}");
             }
-            println!("wrote {}", out.display());
+            say!("wrote {}", out.display());
             Ok(())
         }
         Command::Golden(GoldenCommand::Compare { expected, actual }) => {
@@ -624,7 +643,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                     ),
                     e => e,
                 })?;
-            println!("{}: {ticks} ticks identical", actual.display());
+            say!("{}: {ticks} ticks identical", actual.display());
             Ok(())
         }
     }

@@ -631,3 +631,57 @@ fn campaign_writes_its_reports() {
         "{stderr}"
     );
 }
+
+/// Standard output closed or full, an output file that is a device or a
+/// link: a closed pipe ends the program quietly with status 0 (the reader
+/// has what it wanted), a full device gives one `error:` line and status 1,
+/// and an `--out` that is not a regular file is refused before any work,
+/// never replaced (before: a panic in `println!`, and `bake --out
+/// /dev/full` replaced the device node with a regular file).
+#[test]
+fn closed_or_full_standard_output_and_non_regular_outputs() {
+    use std::process::Stdio;
+    let table = library_file("parabola.bin").display().to_string();
+    let d = scratch("stdout");
+    let ds = d.to_str().unwrap();
+    // the reader goes away before the first line
+    let mut child = Command::new(env!("CARGO_BIN_EXE_crane-sim"))
+        .args(["replay", &table, "--out", ds])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    // standard output on a full device
+    let full = std::fs::File::create("/dev/full").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_crane-sim"))
+        .args(["replay", &table, "--out", ds])
+        .stdout(full)
+        .output()
+        .unwrap();
+    assert_error(&out, &["cannot write to standard output"]);
+    // an output that is a device node or a symbolic link is not replaced
+    let out = run(&["bake", &spec("parabola"), "--out", "/dev/full"]);
+    assert_error(&out, &["/dev/full", "not a regular file"]);
+    use std::os::unix::fs::FileTypeExt;
+    assert!(std::fs::metadata("/dev/full")
+        .unwrap()
+        .file_type()
+        .is_char_device());
+    let target = d.join("target.bin");
+    std::fs::write(&target, b"keep").unwrap();
+    let link = d.join("link.bin");
+    let _ = std::fs::remove_file(&link);
+    std::os::unix::fs::symlink(&target, &link).unwrap();
+    let out = run(&["bake", &spec("parabola"), "--out", link.to_str().unwrap()]);
+    assert_error(&out, &["link.bin", "not a regular file"]);
+    assert!(std::fs::symlink_metadata(&link)
+        .unwrap()
+        .file_type()
+        .is_symlink());
+    assert_eq!(std::fs::read(&target).unwrap(), b"keep");
+}

@@ -16,6 +16,17 @@ use crane_motions::plot::write_phase_plane;
 use crane_motions::spec::{MotionSpec, ProfileMethod};
 use crane_motions::telescope::TelescopeKind;
 
+/// `println!` through [`crane_motions::output::print_line`]: a closed pipe
+/// ends the program quietly, a failed write with an `error:` line.
+macro_rules! say {
+    () => {
+        crane_motions::output::print_line(format_args!(""))
+    };
+    ($($arg:tt)*) => {
+        crane_motions::output::print_line(format_args!($($arg)*))
+    };
+}
+
 #[derive(Parser)]
 #[command(
     name = "crane-motions",
@@ -78,7 +89,7 @@ fn run(cli: Cli) -> Result<(), String> {
             let spec = load(&spec)?;
             let plan = plan_spec(&spec)?;
             for line in plan.summary_lines() {
-                println!("{line}");
+                say!("{line}");
             }
             if !plan.violations.is_empty() {
                 return Err(format!(
@@ -89,14 +100,14 @@ fn run(cli: Cli) -> Result<(), String> {
                 ));
             }
             plan.write_json(&out).map_err(|e| e.to_string())?;
-            println!("wrote {}", out.display());
+            say!("wrote {}", out.display());
             Ok(())
         }
         Command::Envelope { spec, svg } => {
             let spec = load(&spec)?;
             let plan = plan_spec(&spec)?;
             write_phase_plane(&plan, &svg).map_err(|e| e.to_string())?;
-            println!("wrote {}", svg.display());
+            say!("wrote {}", svg.display());
             Ok(())
         }
         Command::Check { spec } => check(&load(&spec)?),
@@ -110,12 +121,13 @@ fn run(cli: Cli) -> Result<(), String> {
 fn check(spec: &MotionSpec) -> Result<(), String> {
     let findings = geometric_findings(&spec.crane, &spec.path, 1001);
     if !findings.is_empty() {
-        println!(
+        say!(
             "{}: INFEASIBLE path for crane {}",
-            spec.origin, spec.crane.name
+            spec.origin,
+            spec.crane.name
         );
         for f in &findings {
-            println!("  {}", f.message);
+            say!("  {}", f.message);
         }
         return Err(format!(
             "{}: infeasible: {}",
@@ -128,14 +140,14 @@ fn check(spec: &MotionSpec) -> Result<(), String> {
         .iter()
         .min_by(|a, b| a.value.total_cmp(&b.value))
         .ok_or("empty envelope")?;
-    println!("{}: feasible for crane {}", spec.origin, spec.crane.name);
-    println!("  reach and slew limits: inside along the whole path");
-    println!("  telescope: {}", telescope_text(&plan.telescope));
-    println!(
+    say!("{}: feasible for crane {}", spec.origin, spec.crane.name);
+    say!("  reach and slew limits: inside along the whole path");
+    say!("  telescope: {}", telescope_text(&plan.telescope));
+    say!(
         "  joint position limits: inside at all {} grid points",
         plan.joint_grid.len()
     );
-    println!(
+    say!(
         "  envelope minimum: {:.4} {}/s at θ = {:.4}, set by {}",
         env_min.value,
         spec.path.theta_unit(),
@@ -143,7 +155,7 @@ fn check(spec: &MotionSpec) -> Result<(), String> {
         crane_motions::crane::JOINT_NAMES[env_min.limiting_joint]
     );
     for line in plan.summary_lines().iter().skip(1) {
-        println!("{line}");
+        say!("{line}");
     }
     if plan.violations.is_empty() {
         Ok(())
@@ -187,7 +199,7 @@ fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), 
         ProfileMethod::Toppra => "toppra",
         ProfileMethod::JerkLimited => "jerk-limited",
     };
-    println!(
+    say!(
         "{}: {method} profile, velocity fraction {}, position margin {}, {}",
         spec.origin,
         spec.profile.velocity_fraction,
@@ -199,11 +211,11 @@ fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), 
         }
     );
     let what = if periodic { "cycle time" } else { "duration" };
-    println!(
+    say!(
         "| telescope | objective | ∫dθ/envelope [s] | velocity-only at {:.0}% [s] | planned {what} [s] |",
         100.0 * spec.profile.velocity_fraction
     );
-    println!("|---|---|---|---|---|");
+    say!("|---|---|---|---|---|");
     let mut planned = 0;
     let mut first_error = None;
     // velocity only, the cycle objective is the envelope time: one row
@@ -240,7 +252,7 @@ fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), 
                 } else {
                     plan.trajectory.duration()
                 };
-                println!(
+                say!(
                     "| {label} | {objective:?} | {:.3} | {:.3} | {:.3} |",
                     plan.envelope_time_s,
                     plan.envelope_time_s / spec.profile.velocity_fraction,
@@ -248,7 +260,7 @@ fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), 
                 );
             }
             Err(e) => {
-                println!("| {label} | {objective:?} | infeasible: {e} | | |");
+                say!("| {label} | {objective:?} | infeasible: {e} | | |");
                 first_error.get_or_insert(format!("{}: {label}: {e}", s.origin));
             }
         }

@@ -1,7 +1,10 @@
 //! Export of a plan: the trajectory JSON document (format in the README,
 //! "Trajectory JSON") and the human-readable summary the CLI prints.
 //! Files are written to a temporary sibling and renamed, so a failed write
-//! never leaves a half-written file behind under the requested name.
+//! never leaves a half-written file behind under the requested name; a
+//! target that exists and is not a regular file (a device node, a symlink,
+//! a folder) is refused, never replaced. [`print_line`] is the CLIs'
+//! standard output: a closed pipe ends the program quietly.
 
 use std::path::Path as FsPath;
 
@@ -301,12 +304,15 @@ pub fn telescope_text(t: &TelescopeProfile) -> String {
 }
 
 /// Writes `bytes` to a temporary file beside `path` and renames it over
-/// `path`.
+/// `path`. A `path` that exists and is not a regular file (a device node
+/// such as `/dev/full`, a symbolic link, a folder) is refused: renaming
+/// over it would replace it.
 pub fn write_atomically(path: &FsPath, bytes: &[u8]) -> Result<(), OutputError> {
     let err = |e: std::io::Error| OutputError {
         path: path.display().to_string(),
         message: e.to_string(),
     };
+    check_replaceable(path)?;
     let name = path.file_name().ok_or_else(|| OutputError {
         path: path.display().to_string(),
         message: "not a file name".into(),
@@ -320,4 +326,35 @@ pub fn write_atomically(path: &FsPath, bytes: &[u8]) -> Result<(), OutputError> 
         let _ = std::fs::remove_file(&tmp);
         err(e)
     })
+}
+
+/// Whether [`write_atomically`] may write `path`: it does not exist or is a
+/// regular file. The CLIs call it before they start work on an output.
+pub fn check_replaceable(path: &FsPath) -> Result<(), OutputError> {
+    match std::fs::symlink_metadata(path) {
+        Ok(meta) if !meta.file_type().is_file() => Err(OutputError {
+            path: path.display().to_string(),
+            message:
+                "exists and is not a regular file (a device, a link or a folder): not replacing it"
+                    .into(),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// Prints one line on standard output for the CLIs (their `say!`). A
+/// closed pipe (`crane-sim bench | head -1`) ends the program quietly with
+/// status 0: the reader has what it wanted. Any other failure to write
+/// (standard output on a full device) prints one `error:` line on standard
+/// error and exits with status 1.
+pub fn print_line(line: std::fmt::Arguments<'_>) {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = writeln!(out, "{line}").and_then(|()| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: cannot write to standard output: {e}");
+        std::process::exit(1);
+    }
 }

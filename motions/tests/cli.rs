@@ -386,3 +386,32 @@ fn compare_objectives_prints_a_row_per_order_and_objective() {
     ]);
     assert_error(&out, &["--evaluations-per-coefficient must be at least 1"]);
 }
+
+/// Standard output full, an output that is a device node: one `error:`
+/// line each, and the device is left alone (before: a panic in `println!`,
+/// and `--out /dev/full` was renamed over).
+#[test]
+fn full_standard_output_and_a_device_as_output() {
+    let spec = specs().join("parabola.toml");
+    let dir = scratch("stdout");
+    let json = dir.join("p.json");
+    let full = std::fs::File::create("/dev/full").unwrap();
+    let out = bin()
+        .args([
+            "plan",
+            spec.to_str().unwrap(),
+            "--out",
+            json.to_str().unwrap(),
+        ])
+        .stdout(full)
+        .output()
+        .unwrap();
+    assert_error(&out, &["cannot write to standard output"]);
+    let out = run(&["plan", spec.to_str().unwrap(), "--out", "/dev/full"]);
+    assert_error(&out, &["/dev/full", "not a regular file"]);
+    use std::os::unix::fs::FileTypeExt;
+    assert!(std::fs::metadata("/dev/full")
+        .unwrap()
+        .file_type()
+        .is_char_device());
+}
