@@ -274,7 +274,8 @@ fn run_case(
     let plant: &Plant = if case.payload_delta_kg != 0.0 {
         let mut params = crane.params.clone();
         params.payload_kg = (params.payload_kg + case.payload_delta_kg).max(0.0);
-        plant_owned = Plant::build(&params, &crane.plant.chain.crane, nominal);
+        plant_owned =
+            Plant::build(&params, &crane.plant.chain.crane, nominal).with_step(crane.plant.step_s);
         &plant_owned
     } else {
         &crane.plant

@@ -261,6 +261,12 @@ pub fn compare(expected: &[u8], actual: &[u8]) -> Result<usize, SimError> {
             expected.len()
         )));
     }
+    if ticks == 0 {
+        // nothing compared is not a pass
+        return Err(SimError::Invalid(
+            "expected outputs: no output record (an empty file)".into(),
+        ));
+    }
     for (tick, (e, a)) in expected
         .chunks(OUTPUT_LEN)
         .zip(actual.chunks(OUTPUT_LEN))

@@ -326,6 +326,32 @@ fn bake_one(
     Ok(())
 }
 
+/// The crane `choice` (`cranes::build`) whose replays integrate at `dt`
+/// (the global `--dt`).
+fn crane_at(
+    dt: f64,
+    choice: &str,
+    nominal: &PlantParams,
+    crane: &crane_motions::crane::Crane,
+) -> Result<cranes::SimCrane, SimError> {
+    let mut c = cranes::build(choice, nominal, crane)?;
+    c.plant = c.plant.with_step(dt);
+    Ok(c)
+}
+
+/// The fleet cranes of the demo (`cranes::fleet`), integrated at `dt`.
+fn fleet_at(
+    dt: f64,
+    nominal: &PlantParams,
+    crane: &crane_motions::crane::Crane,
+) -> Result<Vec<cranes::SimCrane>, SimError> {
+    let mut fleet = cranes::fleet(&cranes::FLEET_SEEDS, nominal, crane)?;
+    for c in &mut fleet {
+        c.plant = c.plant.clone().with_step(dt);
+    }
+    Ok(fleet)
+}
+
 fn run(cli: Cli) -> Result<(), SimError> {
     check_dt(cli.dt)?;
     let params = load_params(cli.params.as_deref())?;
@@ -339,7 +365,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
         Command::Campaign { out, library, runs } => {
             check_count("--runs", runs, 100_000)?;
             let started = Instant::now();
-            let lab = cranes::build("lab", &params, &crane)?;
+            let lab = crane_at(cli.dt, "lab", &params, &crane)?;
             let campaign = crane_sim::campaign::run(&library, &lab, &params, runs, true)?;
             crane_sim::error::create_dir(&out)?;
             write(&out.join("campaign.md"), campaign.markdown().as_bytes())?;
@@ -384,8 +410,8 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 .map_err(SimError::from)?;
             }
             let ctx = Context {
-                lab: cranes::build("lab", &params, &crane)?,
-                fleet: cranes::fleet(&cranes::FLEET_SEEDS, &params, &crane)?,
+                lab: crane_at(cli.dt, "lab", &params, &crane)?,
+                fleet: fleet_at(cli.dt, &params, &crane)?,
                 params: params.clone(),
                 nominal,
                 specs,
@@ -420,7 +446,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
         } => {
             check_count("--calibration-runs", calibration_runs, 1000)?;
             let spec = load_spec(&spec)?;
-            let on = cranes::build(&crane_name, &params, &spec.crane)?;
+            let on = crane_at(cli.dt, &crane_name, &params, &spec.crane)?;
             let settings = BakeSettings {
                 estimator: match estimator {
                     EstimatorArg::Map => EstimatorChoice::PressureMap,
@@ -447,7 +473,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 .chain(REFERENCE.iter().map(|t| (t, &reference)));
             for (&(name, spec_name, estimator), out) in tables {
                 let spec = load_spec(&specs.join(format!("{spec_name}.toml")))?;
-                let on = cranes::build("lab", &params, &spec.crane)?;
+                let on = crane_at(cli.dt, "lab", &params, &spec.crane)?;
                 let settings = BakeSettings {
                     estimator,
                     ..settings
@@ -503,10 +529,10 @@ fn run(cli: Cli) -> Result<(), SimError> {
                     crane_sim::golden::GOLDEN_SEED,
                 )?,
             };
-            let mut on = cranes::build(&crane_name, &params, &crane)?;
+            let mut on = crane_at(cli.dt, &crane_name, &params, &crane)?;
             if resolved.payload_delta_kg != 0.0 {
                 on.params.payload_kg = (on.params.payload_kg + resolved.payload_delta_kg).max(0.0);
-                on.plant = Plant::build(&on.params, &crane, &params);
+                on.plant = Plant::build(&on.params, &crane, &params).with_step(cli.dt);
             }
             crane_sim::error::create_dir(&out)?;
             let mut sensors = on.sensors(resolved.seed);
@@ -595,7 +621,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 "/../motions/specs/parabola.toml"
             )))
             .map_err(|e| SimError::Plan(e.to_string()))?;
-            let lab = cranes::build("lab", &params, &crane)?;
+            let lab = crane_at(cli.dt, "lab", &params, &crane)?;
             let bench_settings = BakeSettings {
                 estimator: EstimatorChoice::PaperBezier,
                 ..settings
@@ -628,7 +654,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             library,
             reference,
         }) => {
-            let lab = cranes::build("lab", &params, &crane)?;
+            let lab = crane_at(cli.dt, "lab", &params, &crane)?;
             for line in crane_sim::golden::write_cases(&lab, &[&library, &reference], &out)? {
                 say!("{line}");
             }

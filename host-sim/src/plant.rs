@@ -91,6 +91,9 @@ pub struct Plant {
     pub null_offset: [f64; 4],
     /// Hysteresis band of each valve, fraction of stroke.
     pub hysteresis: [f64; 4],
+    /// Integration step of the replays on this plant [s]: [`DEFAULT_DT`]
+    /// unless set ([`Plant::with_step`], the CLIs' `--dt`).
+    pub step_s: f64,
     spool_time_constant: f64,
 }
 
@@ -142,8 +145,15 @@ impl Plant {
             sizing: report,
             null_offset: quirks.null_offset,
             hysteresis: quirks.hysteresis,
+            step_s: DEFAULT_DT,
             spool_time_constant: 1.0 / (2.0 * std::f64::consts::PI * params.valves.bandwidth_hz),
         }
+    }
+
+    /// The same plant integrated at `step_s` in replays.
+    pub fn with_step(mut self, step_s: f64) -> Plant {
+        self.step_s = step_s;
+        self
     }
 
     /// The crane at rest at `q`, valves closed, chamber pressures holding

@@ -11,7 +11,7 @@ use crane_core::{
 use serde::Serialize;
 
 use crate::error::SimError;
-use crate::plant::{Plant, PlantState, DEFAULT_DT};
+use crate::plant::{Plant, PlantState};
 use crate::sensors::PressureSensors;
 
 /// One controller tick of a replay.
@@ -442,7 +442,7 @@ pub fn replay_within(
             }
         }
         let applied = scenario.valve_commands(k, valves);
-        plant.advance(&mut state, &applied, period, DEFAULT_DT)?;
+        plant.advance(&mut state, &applied, period, plant.step_s)?;
     }
     Ok(ReplayLog {
         name,

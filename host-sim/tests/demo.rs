@@ -596,6 +596,9 @@ fn golden_compare_reports_the_first_differing_tick_and_bad_files() {
     assert_error(&out, &["/nonexistent/actual", "cannot read"]);
     let out = run(&["golden", "record", "--out", &d, "--library", "/nonexistent"]);
     assert_error(&out, &["/nonexistent/circle.bin", "cannot read"]);
+    // nothing compared is not a pass (before: "0 ticks identical", status 0)
+    let out = run(&["golden", "compare", "/dev/null", "/dev/null"]);
+    assert_error(&out, &["no output record"]);
 }
 
 /// The fault campaign on the committed library: it writes campaign.md and
@@ -608,7 +611,7 @@ fn campaign_writes_its_reports() {
     let r = run(&["campaign", "--out", out.to_str().unwrap(), "--runs", "3"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let stdout = String::from_utf8_lossy(&r.stdout);
-    for motion in ["circle", "parabola"] {
+    for motion in ["circle", "parabola", "pile-to-bunk"] {
         assert!(
             stdout.contains(&format!("campaign {motion} nominal: 3 of 3 ok, 0 stopped")),
             "{stdout}"
@@ -684,4 +687,25 @@ fn closed_or_full_standard_output_and_non_regular_outputs() {
         .file_type()
         .is_symlink());
     assert_eq!(std::fs::read(&target).unwrap(), b"keep");
+}
+
+/// `--dt` reaches the replay's integrator (before, `replay` always
+/// integrated at the default 1 ms): the same table replayed at 4 ms ends
+/// with other metrics, within the 1 mm the step may change a replay.
+#[test]
+fn replay_integrates_at_the_given_step() {
+    let table = library_file("parabola.bin").display().to_string();
+    let tip = |dt: &str| {
+        let d = scratch(&format!("dt-{dt}"));
+        let r = run(&["--dt", dt, "replay", &table, "--out", d.to_str().unwrap()]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let m: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.join("parabola-metrics.json")).unwrap(),
+        )
+        .unwrap();
+        m["tip_max_m"].as_f64().unwrap()
+    };
+    let (fine, coarse) = (tip("0.001"), tip("0.004"));
+    assert_ne!(fine, coarse);
+    assert!((fine - coarse).abs() < 1e-3, "{fine} {coarse}");
 }
