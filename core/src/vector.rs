@@ -97,11 +97,18 @@ impl VectorHeader {
         padded_name(&self.name).ok_or(VectorError::BadName)
     }
 
-    /// A header for `name` (truncated to [`NAME_LEN`] bytes).
+    /// A header for `name`, cut to at most [`NAME_LEN`] bytes at a
+    /// character boundary (so that the stored name is valid UTF-8 and
+    /// decodes, as a table's name does).
     pub fn new(name: &str, period_us: u32, ticks: u32) -> VectorHeader {
         let mut field = [0u8; NAME_LEN];
-        for (slot, b) in field.iter_mut().zip(name.bytes()) {
-            *slot = b;
+        let end = (0..=name.len().min(NAME_LEN))
+            .rev()
+            .find(|&i| name.is_char_boundary(i))
+            .unwrap_or(0);
+        let kept = name.as_bytes().get(..end).unwrap_or(&[]);
+        for (slot, b) in field.iter_mut().zip(kept) {
+            *slot = *b;
         }
         VectorHeader {
             name: field,

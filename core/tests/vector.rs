@@ -210,3 +210,19 @@ fn decoding_errors_name_the_problem() {
     let b = encode_output(&out);
     assert_eq!(decode_output(&b[..36]), Err(VectorError::Truncated));
 }
+
+/// A name whose 32nd byte falls inside a character is cut before that
+/// character, so the header's name decodes (before: the raw bytes were cut
+/// and the name did not decode).
+#[test]
+fn a_long_name_is_cut_at_a_character_boundary() {
+    let name = format!("{}é-more", "a".repeat(31));
+    let h = VectorHeader::new(&name, 10_000, 5);
+    assert_eq!(h.name().unwrap(), "a".repeat(31));
+    let decoded = VectorHeader::decode(&h.encode()).unwrap();
+    assert_eq!(decoded.name().unwrap(), "a".repeat(31));
+    assert_eq!(
+        VectorHeader::new("circle", 10_000, 5).name().unwrap(),
+        "circle"
+    );
+}
