@@ -290,26 +290,32 @@ impl PlantParams {
     }
 
     fn validate(&self) -> Result<(), (String, String)> {
-        let positive = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
+        // Every value must lie in the range of a hydraulic crane of this
+        // class (a forestry crane of 5–10 m reach on mobile hydraulics);
+        // outside it the models (orifice flow, chamber stiffness, end
+        // stops) and the integrator's step are not valid, and a value like
+        // relief_pa = 1 or bore_m = 1e-300 would only show up later as an
+        // "unstable integrator". The ranges are wide on purpose: a limit
+        // of plausibility, not a tolerance.
+        let within = |field: &str, v: f64, (lo, hi): (f64, f64), unit: &str| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
                 Ok(())
             } else {
                 Err((
                     field.to_string(),
-                    format!("must be positive and finite, got {v}"),
+                    format!("must be in [{lo:e}, {hi:e}] {unit}, got {v}"),
                 ))
             }
         };
-        let non_negative = |field: &str, v: f64| {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
+        let positive = |field: &str, v: f64, range: (f64, f64), unit: &str| {
+            if v > 0.0 {
+                within(field, v, range, unit)
             } else {
-                Err((
-                    field.to_string(),
-                    format!("must be non-negative and finite, got {v}"),
-                ))
+                Err((field.to_string(), format!("must be positive, got {v}")))
             }
         };
+        let non_negative =
+            |field: &str, v: f64, range: (f64, f64), unit: &str| within(field, v, range, unit);
         if self.links.len() != 4 {
             return Err((
                 "links".into(),
@@ -322,49 +328,115 @@ impl PlantParams {
                 format!("exactly 4 actuators needed, got {}", self.actuators.len()),
             ));
         }
-        positive("gravity_m_s2", self.gravity_m_s2)?;
-        non_negative("payload_kg", self.payload_kg)?;
+        // on Earth's surface
+        positive("gravity_m_s2", self.gravity_m_s2, (9.7, 9.9), "m/s²")?;
+        // up to a 1 t log bundle: beyond the class's lifting capacity
+        non_negative("payload_kg", self.payload_kg, (0.0, 1000.0), "kg")?;
         for (i, l) in self.links.iter().enumerate() {
-            positive(&format!("links[{i}].mass_kg"), l.mass_kg)?;
+            // a grapple to a crane pillar
+            positive(
+                &format!("links[{i}].mass_kg"),
+                l.mass_kg,
+                (0.1, 5000.0),
+                "kg",
+            )?;
             for (k, v) in l.inertia_kgm2.iter().enumerate() {
-                positive(&format!("links[{i}].inertia_kgm2[{k}]"), *v)?;
+                let field = format!("links[{i}].inertia_kgm2[{k}]");
+                positive(&field, *v, (1e-3, 1e5), "kg·m²")?;
             }
-            if !l.com_m.iter().all(|v| v.is_finite()) {
-                return Err((format!("links[{i}].com_m"), "must be finite".into()));
+            for (k, v) in l.com_m.iter().enumerate() {
+                // within the link's own 10 m
+                within(&format!("links[{i}].com_m[{k}]"), *v, (-10.0, 10.0), "m")?;
             }
         }
-        positive("fluid.bulk_modulus_pa", self.fluid.bulk_modulus_pa)?;
-        positive("fluid.density_kg_m3", self.fluid.density_kg_m3)?;
+        // entrained air (0.1 GPa) to stiff steel-piped mineral oil (2.5 GPa)
+        let bulk = (1e8, 2.5e9);
+        positive(
+            "fluid.bulk_modulus_pa",
+            self.fluid.bulk_modulus_pa,
+            bulk,
+            "Pa",
+        )?;
+        // hydraulic oils and water glycols
+        let density = (700.0, 1200.0);
+        positive(
+            "fluid.density_kg_m3",
+            self.fluid.density_kg_m3,
+            density,
+            "kg/m³",
+        )?;
+        // orifice discharge coefficients (sharp-edged: about 0.6–0.7)
+        let cd = (0.3, 1.0);
         positive(
             "fluid.discharge_coefficient",
             self.fluid.discharge_coefficient,
+            cd,
+            "",
         )?;
-        positive("fluid.laminar_dp_pa", self.fluid.laminar_dp_pa)?;
-        positive("supply.pressure_pa", self.supply.pressure_pa)?;
-        positive("supply.relief_pa", self.supply.relief_pa)?;
-        non_negative("supply.tank_pa", self.supply.tank_pa)?;
-        positive("supply.compensator_dp_pa", self.supply.compensator_dp_pa)?;
+        let laminar = (1e3, 2e6);
+        positive(
+            "fluid.laminar_dp_pa",
+            self.fluid.laminar_dp_pa,
+            laminar,
+            "Pa",
+        )?;
+        // mobile hydraulics: 5–42 MPa pumps and reliefs
+        let pressure = (5e6, 42e6);
+        positive(
+            "supply.pressure_pa",
+            self.supply.pressure_pa,
+            pressure,
+            "Pa",
+        )?;
+        positive("supply.relief_pa", self.supply.relief_pa, pressure, "Pa")?;
+        non_negative("supply.tank_pa", self.supply.tank_pa, (0.0, 1e6), "Pa")?;
+        let compensator = (1e5, 5e6);
+        positive(
+            "supply.compensator_dp_pa",
+            self.supply.compensator_dp_pa,
+            compensator,
+            "Pa",
+        )?;
         if self.supply.compensator_dp_pa >= self.supply.pressure_pa {
             return Err((
                 "supply.compensator_dp_pa".into(),
                 "must be below the supply pressure".into(),
             ));
         }
-        positive("valves.bandwidth_hz", self.valves.bandwidth_hz)?;
+        // proportional valves: a few Hz (pilot-operated) to 200 Hz (servo)
+        positive(
+            "valves.bandwidth_hz",
+            self.valves.bandwidth_hz,
+            (1.0, 200.0),
+            "Hz",
+        )?;
         if !(0.0..0.5).contains(&self.valves.overlap) {
             return Err((
                 "valves.overlap".into(),
                 format!("must be in [0, 0.5), got {}", self.valves.overlap),
             ));
         }
+        let back = (1e3, 5e6);
         positive(
             "valves.min_back_pressure_pa",
             self.valves.min_back_pressure_pa,
+            back,
+            "Pa",
         )?;
-        non_negative("valves.leakage_m3_s_pa", self.valves.leakage_m3_s_pa)?;
+        // up to 0.6 L/min per MPa: a worn spool
+        let leakage = (0.0, 1e-11);
+        non_negative(
+            "valves.leakage_m3_s_pa",
+            self.valves.leakage_m3_s_pa,
+            leakage,
+            "m³/(s·Pa)",
+        )?;
+        let relief_gain = (1e-12, 1e-7);
         positive(
             "valves.relief_gain_m3_s_pa",
             self.valves.relief_gain_m3_s_pa,
+            relief_gain,
+            "m³/(s·Pa)",
         )?;
         for (i, a) in self.actuators.iter().enumerate() {
             let (sizes, frictions): (Vec<(&str, f64)>, [f64; 2]) = match *a {
@@ -416,10 +488,32 @@ impl PlantParams {
                 ),
             };
             for (name, v) in sizes.iter().copied() {
-                positive(&format!("actuators[{i}].{name}"), v)?;
+                let (range, unit) = match name {
+                    // cylinders of 10 mm to 0.5 m bore
+                    "bore_m" | "rod_m" => ((0.01, 0.5), "m"),
+                    // linkage lengths of a crane's booms
+                    "base_m" | "arm_m" => ((0.05, 5.0), "m"),
+                    "angle_offset_rad" => ((1e-6, std::f64::consts::TAU), "rad"),
+                    // hoses and end caps: 10 mL to 10 L
+                    "dead_volume_m3" => ((1e-5, 1e-2), "m³"),
+                    // slew motors: 1 mL to 10 L per rad
+                    _ => ((1e-6, 1e-2), "m³/rad"),
+                };
+                positive(&format!("actuators[{i}].{name}"), v, range, unit)?;
             }
-            non_negative(&format!("actuators[{i}].friction_coulomb"), frictions[0])?;
-            non_negative(&format!("actuators[{i}].friction_viscous"), frictions[1])?;
+            let (coulomb, viscous) = ((0.0, 1e5), (0.0, 1e6));
+            non_negative(
+                &format!("actuators[{i}].friction_coulomb"),
+                frictions[0],
+                coulomb,
+                "N or N·m",
+            )?;
+            non_negative(
+                &format!("actuators[{i}].friction_viscous"),
+                frictions[1],
+                viscous,
+                "N·s/m or N·m·s/rad",
+            )?;
             let bore = sizes.iter().find(|(n, _)| *n == "bore_m").map(|x| x.1);
             let rod = sizes.iter().find(|(n, _)| *n == "rod_m").map(|x| x.1);
             if let (Some(bore), Some(rod)) = (bore, rod) {
@@ -431,14 +525,35 @@ impl PlantParams {
                 }
             }
         }
-        positive("end_stops.stiffness", self.end_stops.stiffness)?;
-        non_negative("end_stops.damping", self.end_stops.damping)?;
-        non_negative("end_stops.margin", self.end_stops.margin)?;
-        positive("sensors.range_pa", self.sensors.range_pa)?;
-        non_negative("sensors.noise_pa", self.sensors.noise_pa)?;
-        if !self.sensors.offset_pa.is_finite() {
-            return Err(("sensors.offset_pa".into(), "must be finite".into()));
-        }
+        // rubber buffers (1e5) to steel on steel (1e9)
+        let stiffness = (1e5, 1e9);
+        positive(
+            "end_stops.stiffness",
+            self.end_stops.stiffness,
+            stiffness,
+            "N/m or N·m/rad",
+        )?;
+        non_negative(
+            "end_stops.damping",
+            self.end_stops.damping,
+            (0.0, 1e8),
+            "N·s/m",
+        )?;
+        non_negative(
+            "end_stops.margin",
+            self.end_stops.margin,
+            (0.0, 0.1),
+            "m or rad",
+        )?;
+        // transducers of 1 to 100 MPa span
+        positive("sensors.range_pa", self.sensors.range_pa, (1e6, 1e8), "Pa")?;
+        non_negative("sensors.noise_pa", self.sensors.noise_pa, (0.0, 1e6), "Pa")?;
+        within(
+            "sensors.offset_pa",
+            self.sensors.offset_pa,
+            (-1e6, 1e6),
+            "Pa",
+        )?;
         if let Some(q) = &self.quirks {
             q.validate()?;
         }

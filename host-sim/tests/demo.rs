@@ -458,27 +458,64 @@ fn invalid_parameters() {
             "--out",
             dir.join("x.bin").to_str().unwrap(),
         ]),
-        &["bad.toml: fluid.bulk_modulus_pa: must be positive and finite, got -1200000000"],
+        &["bad.toml: fluid.bulk_modulus_pa: must be positive, got -1200000000"],
     );
     assert!(!dir.join("x.bin").exists());
+    // values outside the physical range of the crane class are named, with
+    // the range, before any work (before: "unstable integrator, use a
+    // shorter --dt" after the bake had started)
+    let base = include_str!("../params/umea-lab-hydraulics.toml");
+    for (from, to, message) in [
+        (
+            "relief_pa = 21.0e6",
+            "relief_pa = 1",
+            "supply.relief_pa: must be in [5e6, 4.2e7] Pa, got 1",
+        ),
+        (
+            "bore_m = 0.080",
+            "bore_m = 1e-300",
+            "actuators[1].bore_m: must be in [1e-2, 5e-1] m, got 0.",
+        ),
+        (
+            "noise_pa = 20.0e3",
+            "noise_pa = 5e9",
+            "sensors.noise_pa: must be in [0e0, 1e6] Pa, got 5000000000",
+        ),
+    ] {
+        assert!(base.contains(from), "{from}");
+        let p = dir.join("range.toml");
+        std::fs::write(&p, base.replacen(from, to, 1)).unwrap();
+        assert_error(
+            &run(&[
+                "--params",
+                p.to_str().unwrap(),
+                "bake",
+                &spec("parabola"),
+                "--out",
+                dir.join("x.bin").to_str().unwrap(),
+            ]),
+            &[message],
+        );
+    }
 }
 
 #[test]
 fn unstable_step_and_bad_step() {
     let dir = scratch("dt");
-    // oil 20 times stiffer than the lab crane's: the chamber pressures'
-    // eigenvalues leave RK4's stability region at a 5 ms step
+    // the stiffest oil of the plausible range (2.5 GPa, 2.4 times the lab
+    // crane's) at the longest step allowed, 10 ms: the integration does not
+    // stay stable (measured; 5 ms is)
     let stiff = dir.join("stiff.toml");
     std::fs::write(
         &stiff,
         include_str!("../params/lab-crane.toml")
-            .replace("bulk_modulus_pa = 1.05e9", "bulk_modulus_pa = 2.0e10"),
+            .replace("bulk_modulus_pa = 1.05e9", "bulk_modulus_pa = 2.5e9"),
     )
     .unwrap();
     assert_error(
         &run(&[
             "--dt",
-            "0.005",
+            "0.01",
             "bake",
             &spec("parabola"),
             "--crane",
