@@ -25,7 +25,7 @@ use sha2::{Digest, Sha256};
 use crate::calibrate::{fit_map, rows_of, MapFitReport, MAP_ACTUATOR_BITS, OBSERVED_JOINTS};
 use crate::cranes::SimCrane;
 use crate::error::SimError;
-use crate::plant::{Plant, PlantState, DEFAULT_DT};
+use crate::plant::{Plant, PlantState, DEFAULT_DT, REST_PRELOAD_PA};
 use crate::replay::{replay_within, seeded_start, Scenario};
 
 /// Which estimator the table carries.
@@ -275,6 +275,26 @@ pub struct Baked {
     pub start_check: Option<StartCheck>,
 }
 
+/// Paper Bezier kind: a ΔP reversal smaller than this (or 2% of the ΔP's
+/// span, the larger) does not split a monotonic window [Pa]: 50 kPa, about
+/// the noise of one ΔP (two transducers of 20 kPa RMS each, peaks).
+const MIN_REVERSAL_PA: f64 = 5e4;
+/// Paper Bezier kind: a segment's ΔP span is widened to at least this
+/// [Pa]: 2 kPa, so that a window where the ΔP barely moves still maps to a
+/// finite parameter (the format needs ΔP_low < ΔP_high).
+const MIN_SEGMENT_SPAN_PA: f64 = 2e3;
+/// Paper Bezier kind: an actuator whose ΔP spans less than this over the
+/// motion is not tried as the parameter [Pa]: 0.3 MPa, fifteen times one
+/// transducer's noise; below it the parameter is mostly noise.
+const MIN_PARAMETER_SPAN_PA: f64 = 3e5;
+/// Paper Bezier kind: control points are held to ±60 rad/m, inside the
+/// format's ±64 (`JointPos::TABLE_LIMIT`) with room for rounding.
+const COEFFICIENT_LIMIT: f64 = 60.0;
+/// A deviation limit or start tolerance that never fires, for the
+/// provisional tables the bake's own replays use [rad, m]: 60, inside the
+/// format's ±64.
+const NO_LIMIT: f64 = 60.0;
+
 /// Revision of the bake's algorithm, part of every fingerprint: bump it
 /// whenever a change to the bake (not to its inputs) changes the tables it
 /// writes, so that two different tables never carry the same fingerprint.
@@ -343,7 +363,7 @@ pub fn track(
     settings: &BakeSettings,
 ) -> Result<Recording, SimError> {
     let period = traj.dt;
-    let mut state = plant.at_rest(traj.q[0], 2e6);
+    let mut state = plant.at_rest(traj.q[0], REST_PRELOAD_PA);
     let lead = 1.0 / (2.0 * std::f64::consts::PI * model.hydraulics.params.valves.bandwidth_hz);
     if settings.start_moving {
         state.qd = traj.qd[0];
@@ -438,7 +458,7 @@ fn windows(dp: &[[f64; 4]], j: usize) -> (Vec<(usize, usize)>, f64) {
             (a.min(*v), b.max(*v))
         });
     let span = hi - lo;
-    let mut runs = monotonic_runs(&x, (0.02 * span).max(5e4));
+    let mut runs = monotonic_runs(&x, (0.02 * span).max(MIN_REVERSAL_PA));
     while runs.len() > crane_core::table::MAX_SEGMENTS {
         // merge the shortest window into its neighbour
         let k = runs
@@ -476,9 +496,9 @@ fn fit_windows(
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
                 (l.min(*v), h.max(*v))
             });
-        if hi - lo < 2e3 {
-            lo -= 1e3;
-            hi += 1e3;
+        if hi - lo < MIN_SEGMENT_SPAN_PA {
+            lo -= MIN_SEGMENT_SPAN_PA / 2.0;
+            hi += MIN_SEGMENT_SPAN_PA / 2.0;
         }
         let (lo_pa, hi_pa) = (lo.floor() as i32, hi.ceil() as i32);
         let s: Vec<f64> = x
@@ -491,7 +511,7 @@ fn fit_windows(
             let y: Vec<f64> = rec.states[a..b].iter().map(|st| st.q[j]).collect();
             let coeffs: Vec<f64> = fit_bezier(&s, &y, k)
                 .iter()
-                .map(|c| c.clamp(-60.0, 60.0))
+                .map(|c| c.clamp(-COEFFICIENT_LIMIT, COEFFICIENT_LIMIT))
                 .collect();
             for (si, yi) in s.iter().zip(&y) {
                 let e: f64 = bernstein(k, *si)
@@ -551,7 +571,7 @@ pub fn fit_estimator(rec: &Recording, order: usize) -> (Vec<SegmentSpec>, FitRep
     let mut best: Option<(f64, (Vec<SegmentSpec>, FitReport))> = None;
     for j in 0..4 {
         let (runs, span) = windows(&dp, j);
-        if span < 3e5 {
+        if span < MIN_PARAMETER_SPAN_PA {
             continue;
         }
         let fit = fit_windows(rec, &dp, j, &runs, order);
@@ -723,8 +743,8 @@ fn calibrate(
         ],
     };
     // the calibration runs must not be cut short by the supervisor
-    provisional.max_deviation = [JointPos::from_f64(60.0); 4];
-    provisional.start_tolerance = [JointPos::from_f64(60.0); 4];
+    provisional.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
+    provisional.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
     let bytes = encode_spec(&provisional)?;
     let table = MotionTable::parse(&bytes)
         .map_err(|e| SimError::Invalid(format!("provisional table: {e}")))?;
@@ -900,7 +920,7 @@ fn start_check(
     settings: &BakeSettings,
 ) -> Result<StartCheck, SimError> {
     let mut provisional = spec.clone();
-    provisional.start_tolerance = [JointPos::from_f64(60.0); 4];
+    provisional.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
     let bytes = encode_spec(&provisional)?;
     let initial = spec.initial.map(|q| q.to_f64());
     let observed: Vec<usize> = (0..4).filter(|j| OBSERVED_JOINTS & (1 << j) != 0).collect();
@@ -958,7 +978,7 @@ fn validate(
     settings: &BakeSettings,
 ) -> Result<Validation, SimError> {
     let mut provisional = spec.clone();
-    provisional.max_deviation = [JointPos::from_f64(60.0); 4];
+    provisional.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
     let bytes = encode_spec(&provisional)?;
     let d = settings.calibration_offset;
     let logs: Result<Vec<_>, SimError> = (0..settings.validation_runs)

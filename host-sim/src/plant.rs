@@ -20,6 +20,14 @@ use crate::rigid_body::Chain;
 /// Default integration step [s].
 pub const DEFAULT_DT: f64 = 1e-3;
 
+/// Pressure of each cylinder's lower chamber when the crane comes to rest
+/// [Pa]: 2 MPa, above the valves' 1 MPa minimum back pressure
+/// (`valves.min_back_pressure_pa`), so that no chamber starts near
+/// cavitation. The bake's recordings and every replay start from it: a
+/// table replayed from another preload starts from other static pressures
+/// than it was recorded and calibrated with.
+pub const REST_PRELOAD_PA: f64 = 2e6;
+
 /// Speed scale of the tanh-smoothed Coulomb friction [m/s or rad/s]: below
 /// it friction acts like a strong viscous damper. 1 cm/s keeps that damper
 /// within RK4’s stability region at the 1 ms step.
@@ -157,7 +165,9 @@ impl Plant {
     }
 
     /// The crane at rest at `q`, valves closed, chamber pressures holding
-    /// gravity with the lower chamber at `preload` Pa.
+    /// gravity with the lower chamber at `preload` Pa ([`REST_PRELOAD_PA`]
+    /// in the bake's recordings and in every replay: both must start from
+    /// the same state).
     pub fn at_rest(&self, q: [f64; 4], preload: f64) -> PlantState {
         let gravity = self.chain.gravity_torques(&q);
         let mut pa = [0.0; 4];

@@ -11,7 +11,7 @@ use crane_core::{
 use serde::Serialize;
 
 use crate::error::SimError;
-use crate::plant::{Plant, PlantState};
+use crate::plant::{Plant, PlantState, REST_PRELOAD_PA};
 use crate::sensors::PressureSensors;
 
 /// One controller tick of a replay.
@@ -366,7 +366,7 @@ pub fn replay_within(
     let crane = &plant.chain.crane;
     let limits = &crane.limits;
     let margin = plant.hydraulics.params.end_stops.margin;
-    let mut state: PlantState = plant.at_rest(initial, 2e6);
+    let mut state: PlantState = plant.at_rest(initial, REST_PRELOAD_PA);
     let mut ticks = Vec::with_capacity(header.sample_count as usize + scenario.start_at + 100);
     let mut events = Vec::new();
     let mut last_state = State::Idle;
