@@ -397,6 +397,69 @@ pub fn parabola(ctx: &Context) -> Result<Report, SimError> {
     Ok(report)
 }
 
+/// The Monte Carlo's running summary: the envelope of the joints per
+/// table sample, the finished runs, and the run with the largest tip
+/// deviation (its log, for the MCAP).
+struct Envelope {
+    lo: Vec<[f64; 4]>,
+    hi: Vec<[f64; 4]>,
+    finished: usize,
+    worst: Option<(f64, ReplayLog)>,
+}
+
+impl Envelope {
+    fn new(samples: usize) -> Envelope {
+        Envelope {
+            lo: vec![[f64::INFINITY; 4]; samples],
+            hi: vec![[f64::NEG_INFINITY; 4]; samples],
+            finished: 0,
+            worst: None,
+        }
+    }
+
+    /// Folds one run in.
+    fn add(mut self, log: ReplayLog) -> Envelope {
+        if log.final_state == "finished" {
+            self.finished += 1;
+        }
+        for t in &log.ticks {
+            let Some(i) = t.sample else { continue };
+            if let (Some(lo), Some(hi)) = (self.lo.get_mut(i as usize), self.hi.get_mut(i as usize)) {
+                for j in 0..4 {
+                    lo[j] = lo[j].min(t.q[j]);
+                    hi[j] = hi[j].max(t.q[j]);
+                }
+            }
+        }
+        let tip = metrics(&log).tip_max_m;
+        if self.worst.as_ref().is_none_or(|(w, _)| tip > *w) {
+            self.worst = Some((tip, log));
+        }
+        self
+    }
+
+    /// Two summaries of disjoint runs as one.
+    fn merge(mut self, other: Envelope) -> Envelope {
+        for (a, b) in self.lo.iter_mut().zip(&other.lo) {
+            for j in 0..4 {
+                a[j] = a[j].min(b[j]);
+            }
+        }
+        for (a, b) in self.hi.iter_mut().zip(&other.hi) {
+            for j in 0..4 {
+                a[j] = a[j].max(b[j]);
+            }
+        }
+        self.finished += other.finished;
+        if let Some((tip, log)) = other.worst {
+            if self.worst.as_ref().is_none_or(|(w, _)| tip > *w) {
+                self.worst = Some((tip, log));
+            }
+        }
+        self
+    }
+}
+
 /// Monte Carlo of initial offsets on a baked motion (Fig. 7b).
 pub fn monte_carlo(ctx: &Context, table: &[u8], plan: &Plan) -> Result<Report, SimError> {
     let n = ctx.monte_carlo_runs;
@@ -412,7 +475,10 @@ pub fn monte_carlo(ctx: &Context, table: &[u8], plan: &Plan) -> Result<Report, S
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let started = std::time::Instant::now();
-    let results: Vec<Result<(ReplayLog, [f64; 4]), SimError>> = (0..n)
+    let samples = plan.trajectory.q.len();
+    // streamed: each run is folded into the envelope as it ends and only
+    // the worst run's log is kept, so memory does not grow with `n`
+    let envelope = (0..n)
         .into_par_iter()
         .map(|run| {
             let mut rng = ChaCha8Rng::seed_from_u64(1000 + run as u64);
@@ -431,41 +497,22 @@ pub fn monte_carlo(ctx: &Context, table: &[u8], plan: &Plan) -> Result<Report, S
             });
             let log = ctx.replay(table, offset, 5000 + run as u64);
             bar.inc(1);
-            log.map(|l| (l, offset))
+            log
         })
-        .collect();
+        .try_fold(
+            || Envelope::new(samples),
+            |acc, log| log.map(|l| acc.add(l)),
+        )
+        .try_reduce(|| Envelope::new(samples), |a, b| Ok(a.merge(b)))?;
     bar.finish_and_clear();
     let elapsed = started.elapsed().as_secs_f64();
-    let mut logs = Vec::with_capacity(n);
-    for r in results {
-        logs.push(r?);
-    }
-    let samples = plan.trajectory.q.len();
-    let mut lo = vec![[f64::INFINITY; 4]; samples];
-    let mut hi = vec![[f64::NEG_INFINITY; 4]; samples];
-    let mut finished = 0;
-    let mut worst = (0usize, 0.0f64);
-    for (k, (log, _)) in logs.iter().enumerate() {
-        if log.final_state == "finished" {
-            finished += 1;
-        }
-        let m = metrics(log);
-        if m.tip_max_m > worst.1 {
-            worst = (k, m.tip_max_m);
-        }
-        for t in &log.ticks {
-            if let Some(i) = t.sample {
-                let i = i as usize;
-                if i < samples {
-                    for j in 0..4 {
-                        lo[i][j] = lo[i][j].min(t.q[j]);
-                        hi[i][j] = hi[i][j].max(t.q[j]);
-                    }
-                }
-            }
-        }
-    }
-    if let Some((log, _)) = logs.get(worst.0) {
+    let Envelope {
+        lo,
+        hi,
+        finished,
+        worst,
+    } = envelope;
+    if let Some((_, log)) = &worst {
         write_mcap(log, &ctx.file("monte-carlo-worst.mcap"))?;
     }
     let dt = plan.trajectory.dt;
