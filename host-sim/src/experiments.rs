@@ -424,7 +424,8 @@ impl Envelope {
         }
         for t in &log.ticks {
             let Some(i) = t.sample else { continue };
-            if let (Some(lo), Some(hi)) = (self.lo.get_mut(i as usize), self.hi.get_mut(i as usize)) {
+            if let (Some(lo), Some(hi)) = (self.lo.get_mut(i as usize), self.hi.get_mut(i as usize))
+            {
                 for j in 0..4 {
                     lo[j] = lo[j].min(t.q[j]);
                     hi[j] = hi[j].max(t.q[j]);
