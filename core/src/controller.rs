@@ -68,7 +68,7 @@ pub enum Fault {
     SensorOutOfRange {
         /// Channel (2·actuator for chamber A, +1 for B).
         channel: u8,
-        /// The reading [counts].
+        /// The reading \[counts\].
         counts: u16,
     },
     /// An actuator's ΔP is outside the range the table allows while running.
@@ -115,7 +115,7 @@ pub enum Fault {
     SensorJump {
         /// Channel (2·actuator for chamber A, +1 for B).
         channel: u8,
-        /// The reading that jumped [counts].
+        /// The reading that jumped \[counts\].
         counts: u16,
     },
     /// At start, the slew reference switch is not made: the slew is not at
@@ -174,15 +174,15 @@ pub struct StepOutput {
 pub enum ConfigError {
     /// The controller period is outside 100 µs … 1 s.
     PeriodOutOfRange {
-        /// The period [µs].
+        /// The period \[µs\].
         period_us: u32,
     },
     /// The controller period is longer than the table period: samples would
     /// be skipped.
     PeriodLongerThanTable {
-        /// Controller period [µs].
+        /// Controller period \[µs\].
         period_us: u32,
-        /// Table period [µs].
+        /// Table period \[µs\].
         table_period_us: u32,
     },
     /// A table field would loosen one of the firmware's
@@ -191,6 +191,69 @@ pub enum ConfigError {
         /// The field.
         field: &'static str,
     },
+}
+
+impl core::error::Error for ConfigError {}
+
+impl core::fmt::Display for Fault {
+    /// One sentence per fault, with its values in the units of the table
+    /// (counts, Pa, Q16 rad or m shown as decimals).
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let q16 = |raw: u32| (raw >> 16, (u64::from(raw & 0xffff) * 10_000) >> 16);
+        match *self {
+            Fault::SensorOutOfRange { channel, counts } => write!(
+                f,
+                "pressure channel {channel} reads {counts} counts, outside the valid range (open wire or short)"
+            ),
+            Fault::PressureOutOfRange { actuator, dp } => write!(
+                f,
+                "actuator {actuator}'s ΔP is {} Pa, outside the range the table allows",
+                dp.0
+            ),
+            Fault::DeviationExceeded { joint, deviation } => {
+                let (int, frac) = q16(deviation);
+                write!(
+                    f,
+                    "joint {joint}'s estimate is {int}.{frac:04} rad/m off the plan, over its limit for too long"
+                )
+            }
+            Fault::StartOutOfTolerance { joint, deviation } => {
+                let (int, frac) = q16(deviation);
+                write!(
+                    f,
+                    "joint {joint} is {int}.{frac:04} rad/m from the motion's start, outside the start tolerance"
+                )
+            }
+            Fault::OperatorStop => write!(f, "the operator pressed stop"),
+            Fault::DeadManReleased => write!(f, "the operator released the dead-man switch"),
+            Fault::DeadlineMissed => write!(f, "a tick missed its deadline"),
+            Fault::OutputFailed => write!(f, "the valve outputs could not be written"),
+            Fault::SensorStuck { channel } => write!(
+                f,
+                "pressure channel {channel} is stuck: frozen while the motion says it must change"
+            ),
+            Fault::SensorJump { channel, counts } => write!(
+                f,
+                "pressure channel {channel} jumped to {counts} counts in one tick, further than a chamber pressure can"
+            ),
+            Fault::PressureOffBand { actuator } => write!(
+                f,
+                "actuator {actuator}'s filtered ΔP left the band its calibration runs showed"
+            ),
+            Fault::SlewNotAtReference => write!(
+                f,
+                "the slew reference switch is not made: the slew is not at the motion's start angle"
+            ),
+            Fault::SlewReferenceMismatch { made: true } => write!(
+                f,
+                "the slew reference switch stayed made though the slew should have left its start angle"
+            ),
+            Fault::SlewReferenceMismatch { made: false } => write!(
+                f,
+                "the slew reference switch was lost though the slew should be at its start angle"
+            ),
+        }
+    }
 }
 
 impl core::fmt::Display for ConfigError {
@@ -294,7 +357,7 @@ impl<'a> Controller<'a> {
         self.state
     }
 
-    /// Control period [µs].
+    /// Control period \[µs\].
     pub fn period_us(&self) -> u32 {
         self.period_us
     }

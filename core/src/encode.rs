@@ -41,7 +41,7 @@ pub struct WindowSpec {
     pub bias: [JointPos; JOINT_COUNT],
     /// K_ja, joint-major, raw: round(K·2⁴⁸) for K in rad/Pa (m/Pa for q4).
     pub gains: [[i32; JOINT_COUNT]; JOINT_COUNT],
-    /// Domain of ΔP_f − ΔP_nom per actuator: [low, high] [Pa].
+    /// Domain of ΔP_f − ΔP_nom per actuator: [low, high] \[Pa\].
     pub domain: [(Pascal, Pascal); JOINT_COUNT],
     /// M_jk, joint-major, raw: round(M·2²⁴), the weight of joint k's start
     /// deviation (measured by the rest window) in joint j's estimate;
@@ -71,7 +71,7 @@ pub enum EstimatorSpec {
 pub struct TableSpec {
     /// Motion name (1..=32 bytes of UTF-8, no NUL).
     pub name: String,
-    /// Sample period [µs].
+    /// Sample period \[µs\].
     pub table_period_us: u32,
     /// Feed-forward commands per sample.
     pub valve_commands: Vec<[ValveCommand; JOINT_COUNT]>,
@@ -79,7 +79,7 @@ pub struct TableSpec {
     pub nominal_stride: u16,
     /// Nominal positions at samples 0, stride, 2·stride, … ≤ last.
     pub nominal: Vec<[JointPos; JOINT_COUNT]>,
-    /// Nominal filtered ΔP per actuator at the same rows [Pa].
+    /// Nominal filtered ΔP per actuator at the same rows \[Pa\].
     pub nominal_dp: Vec<[Pascal; JOINT_COUNT]>,
     /// Nominal configuration at sample 0.
     pub initial: [JointPos; JOINT_COUNT],
@@ -158,6 +158,8 @@ pub enum EncodeError {
     /// The encoded table does not validate.
     Invalid(TableError),
 }
+
+impl core::error::Error for EncodeError {}
 
 impl core::fmt::Display for EncodeError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {

@@ -69,7 +69,7 @@ impl Estimate {
 /// Fractional bits of the ΔP filter state.
 pub const FILTER_BITS: u32 = 4;
 
-/// Largest |ΔP| the filter takes [Pa]: 2²⁶ Pa ≈ 67 MPa, three times the
+/// Largest |ΔP| the filter takes \[Pa\]: 2²⁶ Pa ≈ 67 MPa, three times the
 /// relief setting (readings beyond are held at it); keeps the state, in
 /// Pa·2⁴, inside i32.
 pub const FILTER_INPUT_LIMIT: i32 = 1 << 26;

@@ -1,14 +1,15 @@
 //! `crane-core`: the code that runs on the valve controller, and the one
 //! piece shared by the firmware and the simulator.
 //!
-//! - [`table`]: the motion table format v2 (`core/FORMAT.md`), a validating
-//!   zero-copy reader; [`encode`] (feature `alloc`) writes it.
+//! - [`table`]: the motion table format v3 (`core/FORMAT.md`), a validating
+//!   zero-copy reader; `encode` (feature `alloc`) writes it.
 //! - [`controller`]: `Controller::step`, once per tick: state machine,
 //!   feed-forward player, estimator, supervisor.
 //! - [`estimator`]: joint positions from differential pressure: the ΔP
 //!   filter (rest average, two moving stages), the calibrated pressure map,
 //!   and the paper's Bezier segments (Bernstein basis in Q30).
-//! - [`plausibility`]: the stuck-channel check beyond the range check.
+//! - [`plausibility`]: the stuck-channel and reading-step checks beyond the
+//!   range check.
 //! - [`safety`]: the firmware-owned [`safety::SafetyLimits`] a table may
 //!   only tighten.
 //! - [`sensor`]: raw pressure readings, validity, ADC-count conversion.
@@ -20,6 +21,24 @@
 //! panic reachable from any public function: no `unwrap`/`expect`, no
 //! unchecked indexing, no overflowing arithmetic — enforced by the lints
 //! below and by the tests in `core/tests/`.
+//!
+//! Playing a table: parse it, make a controller at its period, and step it
+//! once per tick with the raw sensor counts and the operator's inputs.
+//!
+//! ```
+//! use crane_core::{Controller, MotionTable, OperatorInputs, SensorReadings, State};
+//!
+//! let bytes = include_bytes!("../../motions/library/parabola.bin");
+//! let table = MotionTable::parse(bytes)?;
+//! let period_us = table.header().table_period_us;
+//! let mut controller = Controller::new(table, period_us)?;
+//! // every chamber at 4.7 MPa, no button pressed: idle, valves neutral
+//! let readings = SensorReadings { counts: [1000; 8] };
+//! let out = controller.step(&readings, OperatorInputs::default());
+//! assert_eq!(out.status.state, State::Idle);
+//! assert!(out.valves.iter().all(|v| v.raw() == 0));
+//! # Ok::<(), Box<dyn core::error::Error>>(())
+//! ```
 #![no_std]
 #![forbid(unsafe_code)]
 #![deny(
@@ -50,6 +69,7 @@ pub mod table;
 pub mod vector;
 
 pub use controller::{ConfigError, Controller, Fault, OperatorInputs, State, Status, StepOutput};
+pub use estimator::Estimate;
 pub use fixed::{JointPos, Pascal, ValveCommand};
 pub use safety::SafetyLimits;
 pub use sensor::{SensorCalibration, SensorReadings, PRESSURE_CHANNELS};

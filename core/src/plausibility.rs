@@ -40,7 +40,7 @@ use crate::{JOINT_COUNT, PRESSURE_CHANNELS};
 pub const WINDOW_TICKS: u16 = 20;
 
 /// Smallest change of the nominal ΔP of the channel's actuator over the
-/// window for the motion to "say it must change" [Pa]: 20 kPa, the
+/// window for the motion to "say it must change" \[Pa\]: 20 kPa, the
 /// transducer's noise. The repeats do most of the work; this keeps a
 /// noise-free transducer on an actuator the motion holds still from being
 /// judged. 50 kPa missed the 0.5 s target on

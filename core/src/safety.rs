@@ -25,9 +25,9 @@ pub struct SafetyLimits {
     /// Largest start tolerance a table may set, per joint.
     pub max_start_tolerance: [JointPos; JOINT_COUNT],
     /// Longest the estimate may stay over its deviation limit before the
-    /// abort, as `deviation_ticks` × controller period [µs].
+    /// abort, as `deviation_ticks` × controller period \[µs\].
     pub max_debounce_us: u32,
-    /// Longest table period [µs]: every rule, the dead-man included, reacts
+    /// Longest table period \[µs\]: every rule, the dead-man included, reacts
     /// within one period.
     pub max_table_period_us: u32,
     /// Largest change of one valve command between consecutive samples, in

@@ -7,7 +7,7 @@
 //! (slew, inner boom, outer boom, telescope), so ΔP_i = P_{2i} − P_{2i+1}
 //! (eq. 18).
 //!
-//! Conversion: P [Pa] = (counts − zero_counts) · pa_per_count_q16 / 2¹⁶,
+//! Conversion: P \[Pa\] = (counts − zero_counts) · pa_per_count_q16 / 2¹⁶,
 //! rounded to nearest. The reference sensor (see [`SensorCalibration::REFERENCE`])
 //! is a ratiometric 0.5–4.5 V, 0–25 MPa transducer read by a 12-bit ADC
 //! referenced to the same 5 V: 0.5 V = 410 counts = 0 Pa, 4.5 V = 3686 counts

@@ -22,13 +22,13 @@ use crate::JOINT_COUNT;
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
 pub const FORMAT_VERSION: u16 = 3;
-/// Size of the fixed header [bytes].
+/// Size of the fixed header \[bytes\].
 pub const HEADER_LEN: usize = 192;
 /// Bytes of the provenance fingerprint in the header.
 pub const FINGERPRINT_LEN: usize = 16;
 /// Most pressure-map windows a table may hold (rest window included).
 pub const MAX_WINDOWS: usize = 1024;
-/// Largest |ΔP − ΔP_nominal| a window's domain may span [Pa] (2²⁶ Pa ≈ 67 MPa,
+/// Largest |ΔP − ΔP_nominal| a window's domain may span \[Pa\] (2²⁶ Pa ≈ 67 MPa,
 /// three times the relief setting; keeps the map's products below 2⁵⁷).
 pub const MAX_DOMAIN_PA: i32 = 1 << 26;
 /// Joints with pressure information, when every joint is observable.
@@ -39,11 +39,11 @@ pub const NAME_LEN: usize = 32;
 pub const MAX_SEGMENTS: usize = 16;
 /// Highest Bezier order of an estimator polynomial.
 pub const MAX_ORDER: usize = 8;
-/// Size of a segment's fixed part [bytes].
+/// Size of a segment's fixed part \[bytes\].
 pub const SEGMENT_HEADER_LEN: usize = 20;
-/// Size of the trailing CRC [bytes].
+/// Size of the trailing CRC \[bytes\].
 pub const CRC_LEN: usize = 4;
-/// Controller/table periods accepted [µs].
+/// Controller/table periods accepted \[µs\].
 pub const PERIOD_RANGE_US: (u32, u32) = (100, 1_000_000);
 /// Most samples a table may hold (about 28 h at 100 Hz).
 pub const MAX_SAMPLES: u32 = 10_000_000;
@@ -216,12 +216,12 @@ impl WindowLayout {
         usize::from(self.gains_at)
     }
 
-    /// Offset of the band lows, one i32 [Pa] per actuator (all four).
+    /// Offset of the band lows, one i32 \[Pa\] per actuator (all four).
     pub fn domain_low(&self) -> usize {
         usize::from(self.domain_low_at)
     }
 
-    /// Offset of the band highs, one i32 [Pa] per actuator (all four).
+    /// Offset of the band highs, one i32 \[Pa\] per actuator (all four).
     pub fn domain_high(&self) -> usize {
         usize::from(self.domain_high_at)
     }
@@ -321,6 +321,8 @@ pub enum TableError {
     },
 }
 
+impl core::error::Error for TableError {}
+
 impl fmt::Display for TableError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -411,7 +413,7 @@ pub fn inverse_span(low: Pascal, high: Pascal) -> u64 {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct TableHeader {
-    /// Period between samples [µs].
+    /// Period between samples \[µs\].
     pub table_period_us: u32,
     /// Samples (≥ 2).
     pub sample_count: u32,
@@ -1037,7 +1039,7 @@ impl<'a> MotionTable<'a> {
         self.bytes.get(at..at.saturating_add(len)).unwrap_or(&[])
     }
 
-    /// Table size [bytes].
+    /// Table size \[bytes\].
     pub fn len(&self) -> usize {
         self.bytes.len()
     }

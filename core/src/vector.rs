@@ -66,6 +66,8 @@ pub enum VectorError {
     },
 }
 
+impl core::error::Error for VectorError {}
+
 impl core::fmt::Display for VectorError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
@@ -85,7 +87,7 @@ impl core::fmt::Display for VectorError {
 pub struct VectorHeader {
     /// Motion name, NUL-padded (the table's name).
     pub name: [u8; NAME_LEN],
-    /// Controller period [µs].
+    /// Controller period \[µs\].
     pub period_us: u32,
     /// Number of input records that follow.
     pub ticks: u32,

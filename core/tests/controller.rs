@@ -748,3 +748,48 @@ fn the_slew_reference_switch_must_follow_the_nominal_slew() {
     );
     assert_eq!(drifted.sample, 23);
 }
+
+/// Every fault says what happened in one sentence, with its values: Q16
+/// deviations as decimals (0x1_8000 is 1.5 rad), ΔP in Pa, counts as read.
+#[test]
+fn faults_read_as_sentences() {
+    let cases = [
+        (
+            Fault::DeviationExceeded {
+                joint: 2,
+                deviation: 0x1_8000,
+            },
+            "joint 2's estimate is 1.5000 rad/m off the plan",
+        ),
+        (
+            Fault::StartOutOfTolerance {
+                joint: 3,
+                deviation: 3277,
+            },
+            "joint 3 is 0.0500 rad/m from the motion's start",
+        ),
+        (
+            Fault::SensorJump {
+                channel: 5,
+                counts: 1517,
+            },
+            "channel 5 jumped to 1517 counts",
+        ),
+        (
+            Fault::PressureOutOfRange {
+                actuator: 1,
+                dp: Pascal(-2_500_000),
+            },
+            "ΔP is -2500000 Pa",
+        ),
+        (Fault::SlewReferenceMismatch { made: true }, "stayed made"),
+        (Fault::SlewNotAtReference, "not at the motion's start angle"),
+    ];
+    for (fault, part) in cases {
+        let text = fault.to_string();
+        assert!(text.contains(part), "{text}");
+    }
+    // the error types are std errors, for `?` into `Box<dyn Error>`
+    let e: Box<dyn std::error::Error> = Box::new(ConfigError::PeriodOutOfRange { period_us: 0 });
+    assert!(e.to_string().contains("0 µs"));
+}
