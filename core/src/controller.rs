@@ -59,6 +59,25 @@ pub enum State {
     Aborted,
 }
 
+impl State {
+    /// The state's lowercase name, as logs and reports write it.
+    pub fn name(self) -> &'static str {
+        match self {
+            State::Idle => "idle",
+            State::Armed => "armed",
+            State::Running => "running",
+            State::Finished => "finished",
+            State::Aborted => "aborted",
+        }
+    }
+}
+
+impl core::fmt::Display for State {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// Why a run was refused or aborted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]

@@ -31,6 +31,7 @@
 use crane_core::encode::WindowSpec;
 use crane_core::estimator::PRIOR_BITS;
 use crane_core::table::MAX_DOMAIN_PA;
+use crane_core::State;
 use crane_core::{JointPos, MotionTable, Pascal};
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
@@ -133,7 +134,7 @@ pub fn rows_of(
         }
         let sample = match t.sample {
             Some(s) => s,
-            None if t.state == "armed" && k + REST_TICKS_USED >= start_at && k < start_at => 0,
+            None if t.state == State::Armed && k + REST_TICKS_USED >= start_at && k < start_at => 0,
             None => continue,
         };
         let (qn, dn) = (q_nom(sample), dp_nom(sample));

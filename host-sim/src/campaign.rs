@@ -33,6 +33,8 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crane_core::State;
+
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::plant::Plant;
@@ -97,7 +99,8 @@ pub struct Outcome {
     /// Whether the controller should stop the run.
     pub should_stop: bool,
     /// Final controller state.
-    pub final_state: String,
+    #[serde(serialize_with = "crate::replay::serialize_state")]
+    pub final_state: State,
     /// Abort reason, if aborted.
     pub fault: Option<String>,
     /// Ticks from the fault's first tick to the abort.
@@ -294,7 +297,7 @@ fn run_case(
         (Some(t), Some(k)) => Some((t / period).round() as i64 - k as i64),
         _ => None,
     };
-    let stopped = log.final_state == "aborted";
+    let stopped = log.final_state == State::Aborted;
     // end-stop contact while the controller ran the motion (up to and
     // including the abort tick), and after it: a spool stuck open keeps
     // the actuator moving whatever the controller commands
@@ -304,7 +307,7 @@ fn run_case(
     let largest_step = log
         .ticks
         .windows(2)
-        .filter(|w| w.iter().all(|t| t.state == "running"))
+        .filter(|w| w.iter().all(|t| t.state == State::Running))
         .flat_map(|w| {
             w[0].counts
                 .iter()
@@ -324,14 +327,14 @@ fn run_case(
         // stopped, or tolerated: finished close to the plan; never via an end stop
         !contact_running && (stopped || m.tip_max_m <= TOLERATED_TIP_M)
     } else {
-        log.final_state == "finished"
+        log.final_state == State::Finished
     };
     Ok(Outcome {
         motion: case.motion.clone(),
         category: case.category,
         name: case.name.clone(),
         should_stop: case.should_stop,
-        final_state: log.final_state.clone(),
+        final_state: log.final_state,
         fault: log.fault.clone(),
         latency_ticks,
         tip_max_m: m.tip_max_m,
@@ -431,7 +434,10 @@ impl Campaign {
         );
         for (motion, category, rows) in self.groups() {
             let ok = rows.iter().filter(|o| o.ok).count();
-            let stopped = rows.iter().filter(|o| o.final_state == "aborted").count();
+            let stopped = rows
+                .iter()
+                .filter(|o| o.final_state == State::Aborted)
+                .count();
             let mut lat: Vec<i64> = rows.iter().filter_map(|o| o.latency_ticks).collect();
             lat.sort_unstable();
             let latency = match (lat.get(lat.len() / 2), lat.last()) {
@@ -500,7 +506,9 @@ impl Campaign {
                 category,
                 rows.iter().filter(|r| r.ok).count(),
                 rows.len(),
-                rows.iter().filter(|r| r.final_state == "aborted").count()
+                rows.iter()
+                    .filter(|r| r.final_state == State::Aborted)
+                    .count()
             ));
         }
         out

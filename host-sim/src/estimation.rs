@@ -6,6 +6,7 @@
 //! not; plus the start estimate with the crane at rest 0.05 off on one
 //! joint.
 
+use crane_core::State;
 use std::fmt::Write as _;
 
 use rayon::prelude::*;
@@ -65,7 +66,7 @@ pub fn accuracy(logs: &[ReplayLog], limits: &crane_motions::crane::JointLimits) 
     };
     let (mut e_sq, mut b_sq) = ([0.0; 4], [0.0; 4]);
     for log in logs {
-        a.finished += usize::from(log.final_state == "finished");
+        a.finished += usize::from(log.final_state == State::Finished);
         a.refused += usize::from(log.fault.as_deref() == Some("StartOutOfTolerance"));
         let clear = log
             .ticks

@@ -12,6 +12,7 @@
 //!   (Figs. 5 and 8); the held-out evaluation of the estimators is in
 //!   [`crate::estimation`].
 
+use crane_core::State;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -252,12 +253,12 @@ pub fn circle(ctx: &Context) -> Result<Report, SimError> {
     let _ = writeln!(
         md,
         "{}",
-        metrics_row("re-planned from rest", &m, &log.final_state)
+        metrics_row("re-planned from rest", &m, log.final_state.name())
     );
     let _ = writeln!(
         md,
         "{}",
-        metrics_row("not re-planned", &m_nr, &log_nr.final_state)
+        metrics_row("not re-planned", &m_nr, log_nr.final_state.name())
     );
     let _ = writeln!(md, "\nWithout re-planning the recorded signal starts at speed while the crane starts at rest: {}.", last_event(&log_nr));
     let _ = writeln!(md, "\nTip deviation per revolution [mm] (max / RMS):\n\n| revolution | re-planned | not re-planned |\n|---|---|---|");
@@ -352,7 +353,11 @@ pub fn parabola(ctx: &Context) -> Result<Report, SimError> {
     )?;
     let mut md = String::from("## Parabola, open loop (Fig. 7a)\n\n");
     let _ = writeln!(md, "{METRICS_HEADER}");
-    let _ = writeln!(md, "{}", metrics_row("lab crane", &m, &log.final_state));
+    let _ = writeln!(
+        md,
+        "{}",
+        metrics_row("lab crane", &m, log.final_state.name())
+    );
     let _ = writeln!(
         md,
         "\nDuration {:.3} s; table {} bytes. Figures: `parabola-joints.svg`; log `parabola.mcap`.\n",
@@ -419,7 +424,7 @@ impl Envelope {
 
     /// Folds one run in.
     fn add(mut self, log: ReplayLog) -> Envelope {
-        if log.final_state == "finished" {
+        if log.final_state == State::Finished {
             self.finished += 1;
         }
         for t in &log.ticks {

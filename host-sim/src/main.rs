@@ -552,7 +552,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             let text = serde_json::to_string_pretty(&serde_json::json!({
                 "motion": log.name,
                 "crane": on.label,
-                "final_state": log.final_state,
+                "final_state": log.final_state.name(),
                 "fault": log.fault,
                 "abort_t_s": log.abort_t_s,
                 "tip_max_m": me.tip_max_m,

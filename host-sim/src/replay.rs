@@ -20,7 +20,8 @@ pub struct Tick {
     /// Time [s].
     pub t: f64,
     /// Controller state after the tick.
-    pub state: &'static str,
+    #[serde(serialize_with = "serialize_state")]
+    pub state: State,
     /// Table sample (while running).
     pub sample: Option<u32>,
     /// True joint positions.
@@ -247,7 +248,8 @@ pub struct ReplayLog {
     /// Events (state changes and faults).
     pub events: Vec<Event>,
     /// Final controller state.
-    pub final_state: String,
+    #[serde(serialize_with = "serialize_state")]
+    pub final_state: State,
     /// The abort reason (`Fault` variant name), if the run aborted.
     pub fault: Option<String>,
     /// Time of the abort [s], if any.
@@ -263,14 +265,10 @@ pub struct ReplayLog {
     pub fingerprint: String,
 }
 
-fn state_name(s: State) -> &'static str {
-    match s {
-        State::Idle => "idle",
-        State::Armed => "armed",
-        State::Running => "running",
-        State::Finished => "finished",
-        State::Aborted => "aborted",
-    }
+/// A state as the logs and reports write it: `idle`, `armed`, `running`,
+/// `finished`, `aborted`.
+pub fn serialize_state<S: serde::Serializer>(state: &State, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(state.name())
 }
 
 /// Parses a motion table given as bytes (not from a file: the error names
@@ -389,9 +387,9 @@ pub fn replay_within(
                 Some(f) if st == State::Aborted => {
                     fault = Some(fault_name(&f));
                     abort_t_s = Some(state.t);
-                    format!("{} → aborted: {f:?}", state_name(last_state))
+                    format!("{} → aborted: {f:?}", last_state.name())
                 }
-                _ => format!("{} → {}", state_name(last_state), state_name(st)),
+                _ => format!("{} → {}", last_state.name(), st.name()),
             };
             events.push(Event {
                 t: state.t,
@@ -416,7 +414,7 @@ pub fn replay_within(
         let estimate = out.status.estimate;
         ticks.push(Tick {
             t: state.t,
-            state: state_name(st),
+            state: st,
             sample,
             q: state.q,
             q_nominal,
@@ -449,7 +447,7 @@ pub fn replay_within(
         period_us: header.table_period_us,
         ticks,
         events,
-        final_state: state_name(last_state).to_string(),
+        final_state: last_state,
         fault,
         abort_t_s,
         joint_limit_contact: contact,

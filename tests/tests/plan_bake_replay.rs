@@ -7,6 +7,7 @@
 //! saw; the estimate at rest measures a start offset; baking is
 //! deterministic; the MCAP log is complete and readable.
 
+use crane_core::State;
 use crane_motions::crane::Crane;
 use crane_motions::spec::MotionSpec;
 use crane_sim::bake::{bake, BakeSettings, Baked, EstimatorChoice};
@@ -67,7 +68,7 @@ fn parabola_replay_reproduces_the_recording_and_the_map_beats_the_baseline() {
     // within the recording's own tracking error of the plan (+ 3 mrad of
     // sensor-noise-free ADC and spool-quantization effects)
     let log = replay_on(&s.lab, &baked.table, 11);
-    assert_eq!(log.final_state, "finished", "{:?}", log.events);
+    assert_eq!(log.final_state, State::Finished, "{:?}", log.events);
     let m = metrics(&log);
     for j in 1..4 {
         assert!(
@@ -142,7 +143,7 @@ fn circle_drift_stays_bounded_and_the_unreplanned_motion_diverges() {
     let s = setup();
     let b = baked(&s, "circle", &BakeSettings::default());
     let log = replay_on(&s.lab, &b.table, 7);
-    assert_eq!(log.final_state, "finished", "{:?}", log.events);
+    assert_eq!(log.final_state, State::Finished, "{:?}", log.events);
     let revs = per_revolution(&log, &b.plan);
     assert_eq!(revs.len(), 3);
     // bounded: no revolution above 150 mm, and the last revolution is not
@@ -167,7 +168,7 @@ fn circle_drift_stays_bounded_and_the_unreplanned_motion_diverges() {
     // the recorded signal assumes a moving crane; from rest the start check
     // refuses it or the supervisor sees the motion leave the plan within the
     // first revolution
-    assert_eq!(log_nr.final_state, "aborted", "{:?}", log_nr.events);
+    assert_eq!(log_nr.final_state, State::Aborted, "{:?}", log_nr.events);
     let abort = log_nr.abort_t_s.unwrap() - 2.0; // after 2 s armed at rest
     assert!(abort < b.plan.cycle_time_s.unwrap(), "{abort}");
 }
@@ -201,7 +202,7 @@ fn a_dead_valve_is_caught_by_the_deviation_limit() {
     assert!(after_start < 1.5, "{after_start}");
     // and a healthy run of the same table is not stopped by it
     let ok = replay_on(&s.lab, &b.table, 3);
-    assert_eq!(ok.final_state, "finished", "{:?}", ok.events);
+    assert_eq!(ok.final_state, State::Finished, "{:?}", ok.events);
 }
 
 /// The start check on a freshly baked parabola (the bake's start tolerance
@@ -250,7 +251,7 @@ fn start_check_on(s: &Setup, motion: &str) {
             } else {
                 assert_eq!(
                     log.final_state,
-                    "finished",
+                    State::Finished,
                     "{motion} q{} {offset}: {:?}",
                     joint + 1,
                     log.events
@@ -294,7 +295,7 @@ fn valve_faults_abort_before_the_tip_is_far_off_or_an_end_stop() {
                 assert!(m.tip_max_m <= 0.15, "{what}: tip {:.3} m off", m.tip_max_m);
                 assert!(!log.joint_limit_contact_running, "{what}: end-stop contact");
                 assert!(
-                    log.final_state == "aborted" || log.final_state == "finished",
+                    log.final_state == State::Aborted || log.final_state == State::Finished,
                     "{what}"
                 );
             }
@@ -449,7 +450,7 @@ fn a_slew_reference_switch_stuck_made_aborts_a_slewing_motion() {
     let s = setup();
     let b = baked(&s, "pile-to-bunk", &BakeSettings::default());
     let healthy = replay_on(&s.lab, &b.table, 4);
-    assert_eq!(healthy.final_state, "finished", "{:?}", healthy.events);
+    assert_eq!(healthy.final_state, State::Finished, "{:?}", healthy.events);
     let scenario = Scenario {
         slew_switch_stuck: Some((0, true)),
         ..Scenario::NOMINAL
