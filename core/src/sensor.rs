@@ -9,8 +9,10 @@
 //!
 //! Conversion: P \[Pa\] = (counts − zero_counts) · pa_per_count_q16 / 2¹⁶,
 //! rounded to nearest. The reference sensor (see [`SensorCalibration::REFERENCE`])
-//! is a ratiometric 0.5–4.5 V, 0–25 MPa transducer read by a 12-bit ADC
-//! referenced to the same 5 V: 0.5 V = 410 counts = 0 Pa, 4.5 V = 3686 counts
+//! is a 0.5–4.5 V, 0–25 MPa transducer read by a 12-bit ADC whose full scale
+//! is 5 V at the transducer (the board: a gain-0.66 divider into its 3.3 V
+//! ADC; ratiometric to the transducer's supply on other front ends):
+//! 0.5 V = 410 counts = 0 Pa, 4.5 V = 3686 counts
 //! = 25 MPa, so 7631.26 Pa per count. Readings below 0.25 V (205 counts: open
 //! wire, pulled down) or above 4.75 V (3890 counts: short to supply) are
 //! invalid.
@@ -44,7 +46,8 @@ pub struct SensorCalibration {
 }
 
 impl SensorCalibration {
-    /// The reference 0.5–4.5 V, 0–25 MPa sensor on a 12-bit ratiometric ADC.
+    /// The reference 0.5–4.5 V, 0–25 MPa sensor on a 12-bit ADC with 5 V
+    /// full scale at the transducer.
     pub const REFERENCE: SensorCalibration = SensorCalibration {
         zero_counts: 410,
         // 25e6 Pa / (3686 − 410) counts × 65536

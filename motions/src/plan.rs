@@ -306,9 +306,10 @@ fn transition_respects_limits(quintic: &Quintic, jp: &JointPath<'_>, accel: bool
 }
 
 /// Fits a transition quintic (Section V): the paper's duration (the time the
-/// profile takes over the same stretch) when it respects the limits, else the
-/// shortest duration from 0.5× to 4× that one (in 1% steps, longer first)
-/// that does.
+/// profile takes over the same stretch) when it respects the limits, else
+/// the first that does of the longer ones up to 4× that duration, then the
+/// shorter ones down to 0.5× (1% steps, in that order: a slower transition
+/// is preferred to a faster one).
 fn fit_transition(
     which: &'static str,
     start: PathState,

@@ -455,8 +455,9 @@ pub fn time_optimal_profile_scaled(
                 lower = lower.max(slack / r.gu);
             }
         }
-        // Rounding can leave lower a hair above upper; the controllable set
-        // guarantees a solution exists, so take the upper bound and clamp.
+        // Take the upper bound (the fastest admissible step). Rounding can
+        // leave lower a hair above upper although the controllable set
+        // guarantees a solution: then their midpoint. Clamp either way.
         let u = if upper >= lower {
             upper
         } else {

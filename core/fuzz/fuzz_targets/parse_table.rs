@@ -1,6 +1,6 @@
 //! Fuzzes the table parser and, for every table it accepts, a controller
-//! run over it: neither may panic, and accepted tables must re-read
-//! consistently. The first input byte picks the mode: odd, the rest of the
+//! run over it: neither may panic, and in every state but running the
+//! valves stay neutral. The first input byte picks the mode: odd, the rest of the
 //! input gets a correct CRC first, so that the semantic checks (field
 //! ranges, the firmware's safety limits in `Controller::new`) are fuzzed
 //! too instead of stopping at the checksum; even, the rest is parsed as is.

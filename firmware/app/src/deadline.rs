@@ -1,8 +1,9 @@
 //! Tick deadline supervision from a free-running 32-bit cycle counter (the
 //! Cortex-M DWT `CYCCNT` on the board), and the watchdog timeout.
 //!
-//! A tick is late when it starts more than half a period after the previous
-//! one (the timer interrupt was held off, e.g. by a higher-priority
+//! A tick is late when it starts more than half a period late, i.e. more
+//! than 1.5 periods after the previous one started (the timer interrupt was
+//! held off, e.g. by a higher-priority
 //! interrupt or an overrunning tick), and it overran when it ran longer than
 //! its period. Either aborts the run (`App::deadline_missed`). Counter
 //! wrap-around is handled by wrapping differences (valid for periods below
