@@ -177,8 +177,8 @@ pub enum PlanError {
     /// duration tried.
     #[error("the {which} transition from θ = {from:.4} to θ = {to:.4} violates the limits for every duration tried")]
     TransitionInfeasible {
-        /// "start" or "stop".
-        which: &'static str,
+        /// Which transition.
+        which: crate::plan::Transition,
         /// Transition start parameter.
         from: f64,
         /// Transition end parameter.

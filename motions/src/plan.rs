@@ -23,11 +23,31 @@ use crate::telescope::TelescopeProfile;
 use crate::timeline::{PathState, Piece, Quintic, Timeline};
 use crate::trajectory::{Checked, Trajectory, Violation};
 
+/// Which of the two Section-V transitions: from rest onto the profile, or
+/// from the profile to rest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Transition {
+    /// From rest onto the profile.
+    Start,
+    /// From the profile to rest.
+    Stop,
+}
+
+impl std::fmt::Display for Transition {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Transition::Start => "start",
+            Transition::Stop => "stop",
+        })
+    }
+}
+
 /// How a Section-V transition was fitted.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TransitionReport {
-    /// "start" or "stop".
-    pub which: &'static str,
+    /// Which transition (`"start"` or `"stop"` in the JSON).
+    pub which: Transition,
     /// θ where it leaves or joins the profile (eq. 16).
     pub theta_join: f64,
     /// The duration the original profile takes over the same stretch [s]
@@ -311,7 +331,7 @@ fn transition_respects_limits(quintic: &Quintic, jp: &JointPath<'_>, accel: bool
 /// shorter ones down to 0.5× (1% steps, in that order: a slower transition
 /// is preferred to a faster one).
 fn fit_transition(
-    which: &'static str,
+    which: Transition,
     start: PathState,
     end: PathState,
     profile_time: f64,
@@ -382,11 +402,18 @@ fn paper_timeline_from_rest(
     };
     let t_start = profile_time(&head)?;
     let t_stop = profile_time(&tail)?;
-    let (q_start, d_start) = fit_transition("start", rest_start, join_start, t_start, jp, accel)?;
-    let (q_stop, d_stop) = fit_transition("stop", join_end, rest_end, t_stop, jp, accel)?;
+    let (q_start, d_start) = fit_transition(
+        Transition::Start,
+        rest_start,
+        join_start,
+        t_start,
+        jp,
+        accel,
+    )?;
+    let (q_stop, d_stop) = fit_transition(Transition::Stop, join_end, rest_end, t_stop, jp, accel)?;
     for (which, theta, t0, d) in [
-        ("start", join_start.theta, t_start, d_start),
-        ("stop", join_end.theta, t_stop, d_stop),
+        (Transition::Start, join_start.theta, t_start, d_start),
+        (Transition::Stop, join_end.theta, t_stop, d_stop),
     ] {
         transitions.push(TransitionReport {
             which,
