@@ -278,7 +278,10 @@ impl PlantParams {
     pub fn from_toml_str(text: &str, origin: &str) -> Result<PlantParams, SimError> {
         let p: PlantParams = toml::from_str(text).map_err(|e| SimError::Params {
             origin: origin.into(),
-            field: "toml".into(),
+            field: e.span().map_or_else(
+                || "toml".into(),
+                |s| crane_motions::crane::line_col(text, s.start),
+            ),
             reason: e.message().to_string(),
         })?;
         p.validate().map_err(|(field, reason)| SimError::Params {

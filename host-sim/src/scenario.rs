@@ -120,7 +120,13 @@ impl ScenarioFile {
 
     /// Parses scenario text.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<ScenarioFile, SimError> {
-        toml::from_str(text).map_err(|e| invalid(origin, "toml", e.message()))
+        toml::from_str(text).map_err(|e| {
+            let at = e.span().map_or_else(
+                || "toml".into(),
+                |s| crane_motions::crane::line_col(text, s.start),
+            );
+            invalid(origin, &at, e.message())
+        })
     }
 
     /// Checks every value and converts times to ticks for a motion of

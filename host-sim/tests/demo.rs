@@ -254,6 +254,11 @@ fn scenario_replays_and_bad_scenarios() {
             "[slew_switch]\nstuck = \"sideways\"\n",
             vec!["slew_switch.stuck: unknown state \"sideways\" (made, open)"],
         ),
+        (
+            "syntax",
+            "seed = 3\nstop_s = [1\n",
+            vec!["syntax.toml: line 2, column 12: unclosed array"],
+        ),
     ] {
         let p = scenario(&dir, name, text);
         assert_error(
@@ -461,6 +466,20 @@ fn invalid_parameters() {
         &["bad.toml: fluid.bulk_modulus_pa: must be positive, got -1200000000"],
     );
     assert!(!dir.join("x.bin").exists());
+    // a malformed plant file names the line and column (before: "toml")
+    let p = dir.join("syntax.toml");
+    std::fs::write(&p, "gravity_m_s2 = 9.81\npayload_kg = \"heavy\"\n").unwrap();
+    assert_error(
+        &run(&[
+            "--params",
+            p.to_str().unwrap(),
+            "bake",
+            &spec("parabola"),
+            "--out",
+            dir.join("x.bin").to_str().unwrap(),
+        ]),
+        &["syntax.toml: line 2, column 14: invalid type"],
+    );
     // values outside the physical range of the crane class are named, with
     // the range, before any work (before: "unstable integrator, use a
     // shorter --dt" after the bake had started)

@@ -207,8 +207,9 @@ impl Crane {
     }
 }
 
-/// 1-based "line L, column C" of a byte offset, for error messages.
-pub(crate) fn line_col(text: &str, offset: usize) -> String {
+/// 1-based "line L, column C" of a byte offset, for error messages (the
+/// crane and spec files here, the plant and scenario files of crane-sim).
+pub fn line_col(text: &str, offset: usize) -> String {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
     let col = before.rsplit('\n').next().map_or(0, |s| s.chars().count()) + 1;
