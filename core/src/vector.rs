@@ -35,12 +35,62 @@ use crate::JOINT_COUNT;
 pub const MAGIC: [u8; 4] = *b"CGV1";
 /// Length of the motion name field (as in the table header).
 pub use crate::table::NAME_LEN;
+/// Byte offsets of every field of the three records: the one description of
+/// the layout, from which the encoders, the decoders and the lengths follow.
+pub mod offset {
+    /// The input file's header.
+    pub mod header {
+        /// [`MAGIC`](super::super::MAGIC), 4 bytes.
+        pub const MAGIC: usize = 0;
+        /// The motion name, NUL-padded, [`NAME_LEN`](super::super::NAME_LEN) bytes.
+        pub const NAME: usize = 4;
+        /// The controller period \[µs\], `u32`.
+        pub const PERIOD_US: usize = 36;
+        /// The number of input records, `u32`.
+        pub const TICKS: usize = 40;
+        /// The header's length.
+        pub const END: usize = 44;
+    }
+    /// An input record.
+    pub mod input {
+        /// The eight sensor readings, `u16` counts each.
+        pub const COUNTS: usize = 0;
+        /// The operator bits, `u8`.
+        pub const OPERATOR: usize = 16;
+        /// The record's length.
+        pub const END: usize = 17;
+    }
+    /// An output record.
+    pub mod output {
+        /// The four valve commands, `i16` each.
+        pub const VALVES: usize = 0;
+        /// The state code, `u8`.
+        pub const STATE: usize = 8;
+        /// The table sample, `u32`.
+        pub const SAMPLE: usize = 9;
+        /// 1 if an estimate follows, `u8`.
+        pub const ESTIMATE_PRESENT: usize = 13;
+        /// The estimate's flags, `u8` (out of domain, not observed).
+        pub const ESTIMATE_FLAGS: usize = 14;
+        /// The four joints, `i32` Q16.16 each.
+        pub const ESTIMATE_JOINTS: usize = 15;
+        /// The fault kind, `u8`.
+        pub const FAULT_KIND: usize = 31;
+        /// The fault's channel, actuator or joint, `u8`.
+        pub const FAULT_INDEX: usize = 32;
+        /// The fault's value, `u32`.
+        pub const FAULT_VALUE: usize = 33;
+        /// The record's length.
+        pub const END: usize = 37;
+    }
+}
+
 /// Bytes of the input file header.
-pub const HEADER_LEN: usize = 44;
+pub const HEADER_LEN: usize = offset::header::END;
 /// Bytes of one input record.
-pub const INPUT_LEN: usize = 17;
+pub const INPUT_LEN: usize = offset::input::END;
 /// Bytes of one output record.
-pub const OUTPUT_LEN: usize = 37;
+pub const OUTPUT_LEN: usize = offset::output::END;
 
 const OPERATOR_BITS: u8 = 0b1_1111;
 
@@ -121,63 +171,54 @@ impl VectorHeader {
 
     /// The header's bytes.
     pub fn encode(&self) -> [u8; HEADER_LEN] {
+        use offset::header as at;
         let mut out = [0u8; HEADER_LEN];
-        let mut w = Writer::new(&mut out);
-        w.bytes(&MAGIC);
-        w.bytes(&self.name);
-        w.bytes(&self.period_us.to_le_bytes());
-        w.bytes(&self.ticks.to_le_bytes());
+        put(&mut out, at::MAGIC, &MAGIC);
+        put(&mut out, at::NAME, &self.name);
+        put(&mut out, at::PERIOD_US, &self.period_us.to_le_bytes());
+        put(&mut out, at::TICKS, &self.ticks.to_le_bytes());
         out
     }
 
     /// Decodes a header from the first [`HEADER_LEN`] bytes of `bytes`.
     pub fn decode(bytes: &[u8]) -> Result<VectorHeader, VectorError> {
-        let magic = bytes.get(..MAGIC.len()).ok_or(VectorError::Truncated)?;
+        use offset::header as at;
+        let magic = bytes
+            .get(at::MAGIC..at::MAGIC.saturating_add(MAGIC.len()))
+            .ok_or(VectorError::Truncated)?;
         if magic != MAGIC {
             return Err(VectorError::BadMagic);
         }
         let name: [u8; NAME_LEN] = bytes
-            .get(4..4 + NAME_LEN)
+            .get(at::NAME..at::NAME.saturating_add(NAME_LEN))
             .and_then(|s| s.try_into().ok())
             .ok_or(VectorError::Truncated)?;
         let header = VectorHeader {
             name,
-            period_us: read_u32(bytes, 36).ok_or(VectorError::Truncated)?,
-            ticks: read_u32(bytes, 40).ok_or(VectorError::Truncated)?,
+            period_us: read_u32(bytes, at::PERIOD_US).ok_or(VectorError::Truncated)?,
+            ticks: read_u32(bytes, at::TICKS).ok_or(VectorError::Truncated)?,
         };
         header.name()?;
         Ok(header)
     }
 }
 
-/// Writes consecutive fields into a fixed buffer; silently stops at its end
-/// (every caller sizes the buffer to fit).
-struct Writer<'a> {
-    buf: &'a mut [u8],
-    at: usize,
-}
-
-impl<'a> Writer<'a> {
-    fn new(buf: &'a mut [u8]) -> Writer<'a> {
-        Writer { buf, at: 0 }
-    }
-    fn bytes(&mut self, data: &[u8]) {
-        let end = self.at.saturating_add(data.len());
-        if let Some(dst) = self.buf.get_mut(self.at..end) {
-            dst.copy_from_slice(data);
-        }
-        self.at = end;
+/// Writes `data` into `buf` at `at` (every record is sized by its
+/// [`offset`] module to fit its fields; a field past the end is dropped).
+fn put(buf: &mut [u8], at: usize, data: &[u8]) {
+    if let Some(dst) = buf.get_mut(at..at.saturating_add(data.len())) {
+        dst.copy_from_slice(data);
     }
 }
 
 /// The input record of one tick.
 pub fn encode_input(readings: &SensorReadings, inputs: OperatorInputs) -> [u8; INPUT_LEN] {
+    use offset::input as at;
     let mut out = [0u8; INPUT_LEN];
-    let mut w = Writer::new(&mut out);
-    for c in readings.counts {
-        w.bytes(&c.to_le_bytes());
+    for (c, k) in readings.counts.iter().zip((at::COUNTS..).step_by(2)) {
+        put(&mut out, k, &c.to_le_bytes());
     }
-    w.bytes(&[operator_bits(inputs)]);
+    put(&mut out, at::OPERATOR, &[operator_bits(inputs)]);
     out
 }
 
@@ -193,11 +234,12 @@ pub fn operator_bits(inputs: OperatorInputs) -> u8 {
 
 /// Decodes an input record.
 pub fn decode_input(bytes: &[u8]) -> Result<(SensorReadings, OperatorInputs), VectorError> {
+    use offset::input as at;
     let mut counts = [0u16; PRESSURE_CHANNELS];
-    for (slot, at) in counts.iter_mut().zip((0usize..).step_by(2)) {
-        *slot = read_u16(bytes, at).ok_or(VectorError::Truncated)?;
+    for (slot, k) in counts.iter_mut().zip((at::COUNTS..).step_by(2)) {
+        *slot = read_u16(bytes, k).ok_or(VectorError::Truncated)?;
     }
-    let bits = read_u8(bytes, 2 * PRESSURE_CHANNELS).ok_or(VectorError::Truncated)?;
+    let bits = read_u8(bytes, at::OPERATOR).ok_or(VectorError::Truncated)?;
     if bits & !OPERATOR_BITS != 0 {
         return Err(VectorError::BadOperatorBits { bits });
     }
@@ -291,46 +333,48 @@ fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, Vec
 
 /// The output record of one tick.
 pub fn encode_output(output: &StepOutput) -> [u8; OUTPUT_LEN] {
+    use offset::output as at;
     let mut out = [0u8; OUTPUT_LEN];
-    let mut w = Writer::new(&mut out);
-    for v in output.valves {
-        w.bytes(&v.raw().to_le_bytes());
+    for (v, k) in output.valves.iter().zip((at::VALVES..).step_by(2)) {
+        put(&mut out, k, &v.raw().to_le_bytes());
     }
     let status = &output.status;
-    w.bytes(&[state_code(status.state)]);
-    w.bytes(&status.sample.to_le_bytes());
-    match status.estimate {
-        Some(e) => {
-            w.bytes(&[1, (e.out_of_domain & 0x0f) | (e.unobserved << 4)]);
-            for j in e.joints {
-                w.bytes(&j.0.to_le_bytes());
-            }
+    put(&mut out, at::STATE, &[state_code(status.state)]);
+    put(&mut out, at::SAMPLE, &status.sample.to_le_bytes());
+    // an absent estimate leaves its fields zero
+    if let Some(e) = status.estimate {
+        put(&mut out, at::ESTIMATE_PRESENT, &[1]);
+        let flags = (e.out_of_domain & 0x0f) | (e.unobserved << 4);
+        put(&mut out, at::ESTIMATE_FLAGS, &[flags]);
+        for (j, k) in e.joints.iter().zip((at::ESTIMATE_JOINTS..).step_by(4)) {
+            put(&mut out, k, &j.0.to_le_bytes());
         }
-        None => w.bytes(&[0u8; 2 + 4 * JOINT_COUNT]),
     }
     let (kind, index, value) = status.fault.map_or((0, 0, 0), fault_code);
-    w.bytes(&[kind, index]);
-    w.bytes(&value.to_le_bytes());
+    put(&mut out, at::FAULT_KIND, &[kind]);
+    put(&mut out, at::FAULT_INDEX, &[index]);
+    put(&mut out, at::FAULT_VALUE, &value.to_le_bytes());
     out
 }
 
 /// Decodes an output record.
 pub fn decode_output(bytes: &[u8]) -> Result<StepOutput, VectorError> {
+    use offset::output as at;
     let t = VectorError::Truncated;
     let mut valves = [ValveCommand::NEUTRAL; JOINT_COUNT];
-    for (slot, at) in valves.iter_mut().zip((0usize..).step_by(2)) {
-        *slot = ValveCommand::from_raw(read_i16(bytes, at).ok_or(t)?);
+    for (slot, k) in valves.iter_mut().zip((at::VALVES..).step_by(2)) {
+        *slot = ValveCommand::from_raw(read_i16(bytes, k).ok_or(t)?);
     }
-    let state = state_from_code(read_u8(bytes, 8).ok_or(t)?)?;
-    let sample = read_u32(bytes, 9).ok_or(t)?;
-    let estimate = match read_u8(bytes, 13).ok_or(t)? {
+    let state = state_from_code(read_u8(bytes, at::STATE).ok_or(t)?)?;
+    let sample = read_u32(bytes, at::SAMPLE).ok_or(t)?;
+    let estimate = match read_u8(bytes, at::ESTIMATE_PRESENT).ok_or(t)? {
         0 => None,
         1 => {
             let mut joints = [JointPos(0); JOINT_COUNT];
-            for (slot, at) in joints.iter_mut().zip((15usize..).step_by(4)) {
-                *slot = JointPos(read_i32(bytes, at).ok_or(t)?);
+            for (slot, k) in joints.iter_mut().zip((at::ESTIMATE_JOINTS..).step_by(4)) {
+                *slot = JointPos(read_i32(bytes, k).ok_or(t)?);
             }
-            let flags = read_u8(bytes, 14).ok_or(t)?;
+            let flags = read_u8(bytes, at::ESTIMATE_FLAGS).ok_or(t)?;
             Some(Estimate {
                 joints,
                 out_of_domain: flags & 0x0f,
@@ -340,9 +384,9 @@ pub fn decode_output(bytes: &[u8]) -> Result<StepOutput, VectorError> {
         code => return Err(VectorError::BadCode { code }),
     };
     let fault = fault_from_code(
-        read_u8(bytes, 31).ok_or(t)?,
-        read_u8(bytes, 32).ok_or(t)?,
-        read_u32(bytes, 33).ok_or(t)?,
+        read_u8(bytes, at::FAULT_KIND).ok_or(t)?,
+        read_u8(bytes, at::FAULT_INDEX).ok_or(t)?,
+        read_u32(bytes, at::FAULT_VALUE).ok_or(t)?,
     )?;
     Ok(StepOutput {
         valves,

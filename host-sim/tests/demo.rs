@@ -612,7 +612,7 @@ fn golden_compare_reports_the_first_differing_tick_and_bad_files() {
     // crane sits armed for 200 ticks first)
     let tick = 200 + 7;
     let mut bytes = std::fs::read(&expected).unwrap();
-    bytes[tick * crane_core::vector::OUTPUT_LEN + 9] ^= 1;
+    bytes[tick * crane_core::vector::OUTPUT_LEN + crane_core::vector::offset::output::SAMPLE] ^= 1;
     let flipped = dir.join("flipped.out");
     std::fs::write(&flipped, &bytes).unwrap();
     let out = run(&[

@@ -5,7 +5,9 @@
 
 use std::path::PathBuf;
 
-use crane_core::vector::{decode_input, decode_output, VectorHeader, HEADER_LEN, INPUT_LEN};
+use crane_core::vector::{
+    decode_input, decode_output, VectorHeader, HEADER_LEN, INPUT_LEN, OUTPUT_LEN,
+};
 use crane_core::{Controller, Fault, MotionTable, State};
 use crane_motions::crane::Crane;
 use crane_sim::cranes;
@@ -55,7 +57,7 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         for (k, rec) in input[HEADER_LEN..].chunks(INPUT_LEN).enumerate() {
             let (readings, inputs) = decode_input(rec).unwrap();
             let o = c.step(&readings, inputs);
-            let e = decode_output(&expected[k * 37..(k + 1) * 37]).unwrap();
+            let e = decode_output(&expected[k * OUTPUT_LEN..(k + 1) * OUTPUT_LEN]).unwrap();
             assert_eq!(o, e, "{name} tick {k}");
             last = Some(o);
         }
