@@ -977,8 +977,12 @@ fn validate(
     crane: &SimCrane,
     settings: &BakeSettings,
 ) -> Result<Validation, SimError> {
+    // supervision off: no deviation limit, and no start tolerance either
+    // (the measured one is already in `spec`; a healthy start it refuses
+    // must still count here)
     let mut provisional = spec.clone();
     provisional.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
+    provisional.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
     let bytes = encode_spec(&provisional)?;
     let d = settings.calibration_offset;
     let logs: Result<Vec<_>, SimError> = (0..settings.validation_runs)
