@@ -51,6 +51,49 @@ fn replay_on(crane: &SimCrane, table: &[u8], noise_seed: u64) -> ReplayLog {
     .unwrap()
 }
 
+/// `table` replayed on the lab crane from its nominal start with one
+/// sensor fault from `from_tick` on.
+fn with_sensor_fault(
+    s: &Setup,
+    table: &[u8],
+    channel: usize,
+    from_tick: usize,
+    kind: crane_sim::replay::SensorFaultKind,
+    seed: u64,
+) -> ReplayLog {
+    let scenario = Scenario {
+        sensor_faults: vec![crane_sim::replay::SensorFault {
+            channel,
+            from_tick,
+            kind,
+        }],
+        ..Scenario::NOMINAL
+    };
+    let mut sensors = s.lab.sensors(seed);
+    replay(table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap()
+}
+
+/// `table` replayed on the lab crane from its nominal start with `valve`
+/// faulty from the start.
+fn with_valve_fault(
+    s: &Setup,
+    table: &[u8],
+    valve: usize,
+    kind: crane_sim::replay::ValveFaultKind,
+    seed: u64,
+) -> ReplayLog {
+    let scenario = Scenario {
+        valve_faults: vec![crane_sim::replay::ValveFault {
+            valve,
+            from_tick: Scenario::NOMINAL.start_at,
+            kind,
+        }],
+        ..Scenario::NOMINAL
+    };
+    let mut sensors = s.lab.sensors(seed);
+    replay(table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap()
+}
+
 #[test]
 fn baking_twice_gives_identical_bytes() {
     let s = setup();
@@ -182,16 +225,7 @@ fn circle_drift_stays_bounded_and_the_unreplanned_motion_diverges() {
 fn a_dead_valve_is_caught_by_the_deviation_limit() {
     let s = setup();
     let b = baked(&s, "parabola", &BakeSettings::default());
-    let scenario = Scenario {
-        valve_faults: vec![crane_sim::replay::ValveFault {
-            valve: 2,
-            from_tick: Scenario::NOMINAL.start_at,
-            kind: crane_sim::replay::ValveFaultKind::Dead,
-        }],
-        ..Scenario::NOMINAL
-    };
-    let mut sensors = s.lab.sensors(3);
-    let log = replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+    let log = with_valve_fault(&s, &b.table, 2, crane_sim::replay::ValveFaultKind::Dead, 3);
     assert_eq!(
         log.fault.as_deref(),
         Some("DeviationExceeded"),
@@ -279,17 +313,7 @@ fn valve_faults_abort_before_the_tip_is_far_off_or_an_end_stop() {
                 crane_sim::replay::ValveFaultKind::Stuck { value: 0.3 },
                 crane_sim::replay::ValveFaultKind::Stuck { value: -0.3 },
             ] {
-                let scenario = Scenario {
-                    valve_faults: vec![crane_sim::replay::ValveFault {
-                        valve,
-                        from_tick: Scenario::NOMINAL.start_at,
-                        kind,
-                    }],
-                    ..Scenario::NOMINAL
-                };
-                let mut sensors = s.lab.sensors(5);
-                let log =
-                    replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+                let log = with_valve_fault(&s, &b.table, valve, kind, 5);
                 let m = metrics(&log);
                 let what = format!("{motion} valve {valve} {kind:?}: {:?}", log.fault);
                 assert!(m.tip_max_m <= 0.15, "{what}: tip {:.3} m off", m.tip_max_m);
@@ -317,16 +341,14 @@ fn a_stuck_transducer_is_caught_within_half_a_second() {
     for channel in 2..8 {
         for share in [0.1, 0.4, 0.75] {
             let from_tick = Scenario::NOMINAL.start_at + (share * samples as f64) as usize;
-            let scenario = Scenario {
-                sensor_faults: vec![crane_sim::replay::SensorFault {
-                    channel,
-                    from_tick,
-                    kind: crane_sim::replay::SensorFaultKind::Stuck { value_pa: None },
-                }],
-                ..Scenario::NOMINAL
-            };
-            let mut sensors = s.lab.sensors(9);
-            let log = replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+            let log = with_sensor_fault(
+                &s,
+                &b.table,
+                channel,
+                from_tick,
+                crane_sim::replay::SensorFaultKind::Stuck { value_pa: None },
+                9,
+            );
             let what = format!("channel {channel} at {share}: {:?}", log.events);
             assert_eq!(log.fault.as_deref(), Some("SensorStuck"), "{what}");
             let latency = log.abort_t_s.unwrap() - from_tick as f64 * period;
@@ -343,16 +365,7 @@ fn a_stuck_transducer_is_caught_within_half_a_second() {
 fn a_dead_valve_is_caught_by_the_expected_pressure_band() {
     let s = setup();
     let b = baked(&s, "circle", &BakeSettings::default());
-    let scenario = Scenario {
-        valve_faults: vec![crane_sim::replay::ValveFault {
-            valve: 1,
-            from_tick: Scenario::NOMINAL.start_at,
-            kind: crane_sim::replay::ValveFaultKind::Dead,
-        }],
-        ..Scenario::NOMINAL
-    };
-    let mut sensors = s.lab.sensors(3);
-    let log = replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+    let log = with_valve_fault(&s, &b.table, 1, crane_sim::replay::ValveFaultKind::Dead, 3);
     assert_eq!(
         log.fault.as_deref(),
         Some("PressureOffBand"),
@@ -378,16 +391,14 @@ fn a_drifting_slew_transducer_is_caught_within_a_second() {
     for channel in 0..2 {
         for share in [0.1, 0.4, 0.75] {
             let from_tick = Scenario::NOMINAL.start_at + (share * samples as f64) as usize;
-            let scenario = Scenario {
-                sensor_faults: vec![crane_sim::replay::SensorFault {
-                    channel,
-                    from_tick,
-                    kind: crane_sim::replay::SensorFaultKind::Drift { rate_pa_per_s: 1e6 },
-                }],
-                ..Scenario::NOMINAL
-            };
-            let mut sensors = s.lab.sensors(13);
-            let log = replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+            let log = with_sensor_fault(
+                &s,
+                &b.table,
+                channel,
+                from_tick,
+                crane_sim::replay::SensorFaultKind::Drift { rate_pa_per_s: 1e6 },
+                13,
+            );
             let what = format!("channel {channel} at {share}: {:?}", log.events);
             assert_eq!(log.fault.as_deref(), Some("PressureOffBand"), "{what}");
             let latency = log.abort_t_s.unwrap() - from_tick as f64 * period;
@@ -413,16 +424,14 @@ fn an_in_range_spike_aborts_on_its_tick() {
     for channel in 0..8 {
         for share in [0.1, 0.4, 0.75] {
             let from_tick = Scenario::NOMINAL.start_at + (share * samples as f64) as usize;
-            let scenario = Scenario {
-                sensor_faults: vec![crane_sim::replay::SensorFault {
-                    channel,
-                    from_tick,
-                    kind: crane_sim::replay::SensorFaultKind::Spike { value_pa: 5e6 },
-                }],
-                ..Scenario::NOMINAL
-            };
-            let mut sensors = s.lab.sensors(17);
-            let log = replay(&b.table, &s.lab.plant, &mut sensors, [0.0; 4], &scenario).unwrap();
+            let log = with_sensor_fault(
+                &s,
+                &b.table,
+                channel,
+                from_tick,
+                crane_sim::replay::SensorFaultKind::Spike { value_pa: 5e6 },
+                17,
+            );
             let what = format!("channel {channel} at {share}: {:?}", log.events);
             assert!(
                 matches!(
