@@ -402,6 +402,54 @@ pub fn parabola(ctx: &Context) -> Result<Report, SimError> {
     Ok(report)
 }
 
+/// The reference integration step of the accuracy comparison [s]:
+/// 0.25 ms, a quarter of the default (the simulator issue's reference).
+pub const REFERENCE_DT: f64 = 2.5e-4;
+
+/// How far a replay at one integration step lands from the same replay at
+/// [`REFERENCE_DT`]: the largest differences over the ticks both ran.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepAccuracy {
+    /// Largest boom-tip distance [m].
+    pub tip_m: f64,
+    /// Largest |Δq| per joint [rad, rad, rad, m].
+    pub joints: [f64; 4],
+    /// Ticks compared.
+    pub ticks: usize,
+}
+
+/// `table` replayed open loop on `crane` at step `dt` and at
+/// [`REFERENCE_DT`] from its nominal start (the same sensor noise), compared
+/// tick by tick.
+pub fn step_accuracy(table: &[u8], crane: &SimCrane, dt: f64) -> Result<StepAccuracy, SimError> {
+    let run = |step: f64| {
+        let plant = crane.plant.clone().with_step(step);
+        let mut sensors = crane.sensors(crate::golden::GOLDEN_SEED);
+        replay(table, &plant, &mut sensors, [0.0; 4], &Scenario::NOMINAL)
+    };
+    let (a, b) = (run(dt)?, run(REFERENCE_DT)?);
+    let mut d = StepAccuracy {
+        tip_m: 0.0,
+        joints: [0.0; 4],
+        ticks: 0,
+    };
+    for (x, y) in a.ticks.iter().zip(&b.ticks) {
+        let tip = x
+            .tip
+            .iter()
+            .zip(&y.tip)
+            .map(|(p, q)| (p - q).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        d.tip_m = d.tip_m.max(tip);
+        for (m, (p, q)) in d.joints.iter_mut().zip(x.q.iter().zip(&y.q)) {
+            *m = m.max((p - q).abs());
+        }
+        d.ticks += 1;
+    }
+    Ok(d)
+}
+
 /// The Monte Carlo's running summary: the envelope of the joints per
 /// table sample, the finished runs, and the run with the largest tip
 /// deviation (its log, for the MCAP).

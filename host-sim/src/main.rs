@@ -352,6 +352,29 @@ fn fleet_at(
     Ok(fleet)
 }
 
+/// Wall time of 60 simulated seconds of varying valve commands on `plant`
+/// at step `dt`, best of three: (simulated seconds, wall seconds).
+fn real_time(plant: &Plant, dt: f64) -> Result<(f64, f64), SimError> {
+    let sim_seconds = 60.0;
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let mut state = plant.at_rest([0.0, 0.5, -1.4, 0.8], crane_sim::plant::REST_PRELOAD_PA);
+        let started = Instant::now();
+        for k in 0..(sim_seconds / 0.01) as usize {
+            let t = k as f64 * 0.01;
+            let u = [
+                0.3 * (0.5 * t).sin(),
+                0.4 * (0.3 * t).sin(),
+                -0.4 * (0.4 * t).sin(),
+                0.3 * (0.6 * t).sin(),
+            ];
+            plant.advance(&mut state, &u, 0.01, dt)?;
+        }
+        best = best.min(started.elapsed().as_secs_f64());
+    }
+    Ok((sim_seconds, best))
+}
+
 fn run(cli: Cli) -> Result<(), SimError> {
     check_dt(cli.dt)?;
     let params = load_params(cli.params.as_deref())?;
@@ -593,29 +616,33 @@ fn run(cli: Cli) -> Result<(), SimError> {
             Ok(())
         }
         Command::Bench => {
-            // 60 simulated seconds of varying commands, best of three runs
-            let sim_seconds = 60.0;
-            let mut best = f64::INFINITY;
-            for _ in 0..3 {
-                let mut state = nominal.at_rest([0.0, 0.5, -1.4, 0.8], 2e6);
-                let started = Instant::now();
-                for k in 0..(sim_seconds / 0.01) as usize {
-                    let t = k as f64 * 0.01;
-                    let u = [
-                        0.3 * (0.5 * t).sin(),
-                        0.4 * (0.3 * t).sin(),
-                        -0.4 * (0.4 * t).sin(),
-                        0.3 * (0.6 * t).sin(),
-                    ];
-                    nominal.advance(&mut state, &u, 0.01, cli.dt)?;
-                }
-                best = best.min(started.elapsed().as_secs_f64());
+            // the step asked for and the fine reference, each: 60 simulated
+            // seconds of varying commands, best of three runs
+            for dt in [cli.dt, crane_sim::experiments::REFERENCE_DT] {
+                let (sim_seconds, best) = real_time(&nominal, dt)?;
+                say!(
+                    "real-time factor: {:.0} (simulated {sim_seconds} s in {best:.3} s, best of 3, one thread, dt = {dt} s)",
+                    sim_seconds / best
+                );
             }
-            say!(
-                "real-time factor: {:.0} (simulated {sim_seconds} s in {best:.3} s, best of 3, one thread, dt = {} s)",
-                sim_seconds / best,
-                cli.dt
-            );
+            // what the step costs in accuracy: the library's motions replayed
+            // at dt against the same replays at the reference step
+            let lab = crane_at(cli.dt, "lab", &params, &crane)?;
+            for motion in ["circle", "parabola"] {
+                let table = read_file(&Path::new(DEFAULT_LIBRARY).join(format!("{motion}.bin")))?;
+                let d = crane_sim::experiments::step_accuracy(&table, &lab, cli.dt)?;
+                say!(
+                    "accuracy at dt = {} s against {} s, {motion}: tip {:.3} mm; q1 / q2 / q3 {:.3} / {:.3} / {:.3} mrad, q4 {:.3} mm (largest differences over {} ticks)",
+                    cli.dt,
+                    crane_sim::experiments::REFERENCE_DT,
+                    1e3 * d.tip_m,
+                    1e3 * d.joints[0],
+                    1e3 * d.joints[1],
+                    1e3 * d.joints[2],
+                    1e3 * d.joints[3],
+                    d.ticks
+                );
+            }
             let spec = MotionSpec::from_file(Path::new(concat!(
                 env!("CARGO_MANIFEST_DIR"),
                 "/../motions/specs/parabola.toml"
