@@ -412,8 +412,8 @@ fn a_drifting_slew_transducer_is_caught_within_a_second() {
 /// tick (the supervision issue's target for in-range spikes). The ΔP range
 /// catches some of them (a chamber whose ΔP sits near its range's edge);
 /// the rest, at least one per actuator here, only the reading-step limit
-/// catches: before it, 19 of the campaign's 48 parabola and circle spikes
-/// ran to the end.
+/// catches: before it, 14 of the campaign's 48 parabola and circle spikes
+/// ran to the end and 2 were caught late.
 #[test]
 fn an_in_range_spike_aborts_on_its_tick() {
     let s = setup();
