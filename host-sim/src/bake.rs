@@ -295,6 +295,15 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// format's ±64.
 const NO_LIMIT: f64 = 60.0;
 
+/// `spec` with its deviation limits and start tolerances at [`NO_LIMIT`]:
+/// the provisional table of the bake's own replays (calibration,
+/// start check, validation), which the supervisor must not cut short.
+fn without_supervision(mut spec: TableSpec) -> TableSpec {
+    spec.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
+    spec.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
+    spec
+}
+
 /// Revision of the bake's algorithm, part of every fingerprint: bump it
 /// whenever a change to the bake (not to its inputs) changes the tables it
 /// writes, so that two different tables never carry the same fingerprint.
@@ -743,9 +752,7 @@ fn calibrate(
         ],
     };
     // the calibration runs must not be cut short by the supervisor
-    provisional.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
-    provisional.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
-    let bytes = encode_spec(&provisional)?;
+    let bytes = encode_spec(&without_supervision(provisional))?;
     let table = MotionTable::parse(&bytes)
         .map_err(|e| SimError::Invalid(format!("provisional table: {e}")))?;
     let moving = Scenario::NOMINAL;
@@ -919,9 +926,7 @@ fn start_check(
     crane: &SimCrane,
     settings: &BakeSettings,
 ) -> Result<StartCheck, SimError> {
-    let mut provisional = spec.clone();
-    provisional.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
-    let bytes = encode_spec(&provisional)?;
+    let bytes = encode_spec(&without_supervision(spec.clone()))?;
     let initial = spec.initial.map(|q| q.to_f64());
     let observed: Vec<usize> = (0..4).filter(|j| OBSERVED_JOINTS & (1 << j) != 0).collect();
     let cases = start_cases(&observed, settings);
@@ -977,13 +982,9 @@ fn validate(
     crane: &SimCrane,
     settings: &BakeSettings,
 ) -> Result<Validation, SimError> {
-    // supervision off: no deviation limit, and no start tolerance either
-    // (the measured one is already in `spec`; a healthy start it refuses
-    // must still count here)
-    let mut provisional = spec.clone();
-    provisional.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
-    provisional.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
-    let bytes = encode_spec(&provisional)?;
+    // no start tolerance either: the measured one is already in `spec`, and
+    // a healthy start it refuses must still count here
+    let bytes = encode_spec(&without_supervision(spec.clone()))?;
     let d = settings.calibration_offset;
     let logs: Result<Vec<_>, SimError> = (0..settings.validation_runs)
         .into_par_iter()

@@ -269,7 +269,7 @@ fn other_cases(motion: &str, samples: usize, start: usize, nominal_runs: usize) 
 
 fn run_case(
     case: &Case,
-    table: &[u8],
+    (table, pa_per_count): (&[u8], f64),
     crane: &SimCrane,
     nominal: &crate::params::PlantParams,
 ) -> Result<Outcome, SimError> {
@@ -303,7 +303,6 @@ fn run_case(
     // the actuator moving whatever the controller commands
     let contact_running = log.joint_limit_contact_running;
     let contact_after = log.joint_limit_contact && !contact_running;
-    let pa_per_count = f64::from(parse_table(table)?.header().sensor.pa_per_count_q16) / 65536.0;
     let largest_step = log
         .ticks
         .windows(2)
@@ -372,6 +371,8 @@ pub fn run(
         let motion = table.name().to_string();
         let start = Scenario::NOMINAL.start_at;
         let index = tables.len();
+        // the sensor scale, for the healthy reading steps in pascals
+        let pa_per_count = f64::from(table.header().sensor.pa_per_count_q16) / 65536.0;
         for c in sensor_cases(&motion, samples, start)
             .into_iter()
             .chain(valve_cases(&motion, samples, start))
@@ -379,7 +380,7 @@ pub fn run(
         {
             cases.push((index, c));
         }
-        tables.push(bytes);
+        tables.push((bytes, pa_per_count));
     }
     let bar = if progress {
         ProgressBar::with_draw_target(Some(cases.len() as u64), ProgressDrawTarget::stderr())
@@ -393,7 +394,8 @@ pub fn run(
     let outcomes: Result<Vec<Outcome>, SimError> = cases
         .par_iter()
         .map(|(index, case)| {
-            let r = run_case(case, &tables[*index], crane, nominal);
+            let (bytes, pa_per_count) = &tables[*index];
+            let r = run_case(case, (bytes, *pa_per_count), crane, nominal);
             bar.inc(1);
             r
         })

@@ -347,7 +347,7 @@ fn fleet_at(
 ) -> Result<Vec<cranes::SimCrane>, SimError> {
     let mut fleet = cranes::fleet(&cranes::FLEET_SEEDS, nominal, crane)?;
     for c in &mut fleet {
-        c.plant = c.plant.clone().with_step(dt);
+        c.plant.step_s = dt;
     }
     Ok(fleet)
 }

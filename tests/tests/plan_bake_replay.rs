@@ -51,6 +51,18 @@ fn replay_on(crane: &SimCrane, table: &[u8], noise_seed: u64) -> ReplayLog {
     .unwrap()
 }
 
+/// The replay ticks at 10%, 40% and 75% of `b`'s motion, with the share:
+/// when the sensor-fault tests inject their fault.
+fn fault_ticks(b: &Baked) -> [(f64, usize); 3] {
+    let samples = b.plan.trajectory.t.len();
+    [0.1, 0.4, 0.75].map(|share| {
+        (
+            share,
+            Scenario::NOMINAL.start_at + (share * samples as f64) as usize,
+        )
+    })
+}
+
 /// `table` replayed on the lab crane from its nominal start with one
 /// sensor fault from `from_tick` on.
 fn with_sensor_fault(
@@ -336,11 +348,9 @@ fn valve_faults_abort_before_the_tip_is_far_off_or_an_end_stop() {
 fn a_stuck_transducer_is_caught_within_half_a_second() {
     let s = setup();
     let b = baked(&s, "parabola", &BakeSettings::default());
-    let samples = b.plan.trajectory.t.len();
     let period = b.plan.trajectory.dt;
     for channel in 2..8 {
-        for share in [0.1, 0.4, 0.75] {
-            let from_tick = Scenario::NOMINAL.start_at + (share * samples as f64) as usize;
+        for (share, from_tick) in fault_ticks(&b) {
             let log = with_sensor_fault(
                 &s,
                 &b.table,
@@ -386,11 +396,9 @@ fn a_dead_valve_is_caught_by_the_expected_pressure_band() {
 fn a_drifting_slew_transducer_is_caught_within_a_second() {
     let s = setup();
     let b = baked(&s, "parabola", &BakeSettings::default());
-    let samples = b.plan.trajectory.t.len();
     let period = b.plan.trajectory.dt;
     for channel in 0..2 {
-        for share in [0.1, 0.4, 0.75] {
-            let from_tick = Scenario::NOMINAL.start_at + (share * samples as f64) as usize;
+        for (share, from_tick) in fault_ticks(&b) {
             let log = with_sensor_fault(
                 &s,
                 &b.table,
@@ -418,12 +426,10 @@ fn a_drifting_slew_transducer_is_caught_within_a_second() {
 fn an_in_range_spike_aborts_on_its_tick() {
     let s = setup();
     let b = baked(&s, "parabola", &BakeSettings::default());
-    let samples = b.plan.trajectory.t.len();
     let period = b.plan.trajectory.dt;
     let mut by_step_rule = 0;
     for channel in 0..8 {
-        for share in [0.1, 0.4, 0.75] {
-            let from_tick = Scenario::NOMINAL.start_at + (share * samples as f64) as usize;
+        for (share, from_tick) in fault_ticks(&b) {
             let log = with_sensor_fault(
                 &s,
                 &b.table,
