@@ -22,7 +22,7 @@ tables=0
 for t in "$root"/motions/library/*.bin; do tables=$((tables + $(stat -c %s "$t"))); done
 echo "board firmware (STM32F407VG, release): flash $flash B ($((flash * 100 / 131072))% of 128 KiB; motion tables $tables B of it)"
 echo "  .vector_table $vt  .text $text  .rodata $ro  .data $data"
-echo "  RAM $ram B ($((ram * 100 / 16384))% of 16 KiB): statics $statics B (.data $data, .bss $bss, .uninit ${uninit:-0} = defmt-rtt buffer) + stack $stack B (QEMU high-water mark)"
+echo "  RAM $ram B ($((ram * 100 / 16384))% of 16 KiB): statics $statics B (.data $data, .bss $bss, .uninit ${uninit:-0} = defmt-rtt buffer and the RTIC tick task's local resources) + stack $stack B (QEMU high-water mark)"
 fail=0
 [ "$flash" -le 131072 ] || { echo "FAIL flash budget: $flash > 131072"; fail=1; }
 [ "$ram" -le 16384 ] || { echo "FAIL RAM budget: $ram > 16384"; fail=1; }

@@ -24,6 +24,12 @@
 //! | motion select bit 0, bit 1 | PD6, PD7 | pull-down; index into the library (`crane_firmware::library`) |
 //! | status LED | PD12 (green LED) | patterns in `crane_firmware::led` |
 //!
+//! Structure: an RTIC 2 application (`app` below). `init` brings the board
+//! up with the valves neutral and unpowered and hands the application, the
+//! timer and the watchdog to the `tick` hardware task as `local` resources;
+//! nothing is shared, so there is no lock and no `unsafe` outside the
+//! HardFault handler.
+//!
 //! Timing: TIM2 interrupts at the selected motion's table period (100 Hz for
 //! the default library). Each interrupt feeds the independent watchdog and
 //! runs one `App::tick`. A tick that starts more than half a period late,
@@ -35,18 +41,16 @@
 #![no_std]
 #![no_main]
 
-use core::cell::RefCell;
 use core::convert::Infallible;
 
 use cortex_m::peripheral::DWT;
-use cortex_m_rt::{entry, exception, ExceptionFrame};
-use critical_section::Mutex;
+use cortex_m_rt::{exception, ExceptionFrame};
 use defmt_rtt as _;
 use panic_probe as _;
 use stm32f4xx_hal::adc::config::{AdcConfig, Clock, Resolution, SampleTime};
 use stm32f4xx_hal::adc::Adc;
 use stm32f4xx_hal::gpio::{Analog, Input, Output, Pin, PushPull};
-use stm32f4xx_hal::pac::{self, interrupt, Interrupt, ADC1, TIM1, TIM2};
+use stm32f4xx_hal::pac::{self, ADC1, TIM1, TIM2};
 use stm32f4xx_hal::prelude::*;
 use stm32f4xx_hal::rcc::Config;
 use stm32f4xx_hal::timer::{CounterUs, Event, PwmChannel};
@@ -121,184 +125,197 @@ type Valves = PwmValves<
 
 type Led = Pin<'D', 12, Output<PushPull>>;
 
-/// Everything the tick interrupt owns.
-struct TickTask {
-    app: App<BoardAdc, Panel, Valves, Led>,
-    timer: CounterUs<TIM2>,
-    watchdog: IndependentWatchdog,
-    period_us: u32,
-    deadline: DeadlineMonitor,
-}
-
-static TICK: Mutex<RefCell<Option<TickTask>>> = Mutex::new(RefCell::new(None));
-
 /// CPU cycles of `us` microseconds.
 fn cycles(us: u32) -> u32 {
     us.saturating_mul(SYSCLK_HZ / 1_000_000)
 }
 
-impl TickTask {
-    fn on_tick(&mut self) {
-        // clear the update flag; the interrupt fired, so it was set
-        let _ = self.timer.wait();
-        let start = DWT::cycle_count();
-        if self.deadline.tick_started(start) {
-            self.app.deadline_missed();
-        } else {
-            self.app.tick();
+/// The RTIC application: `init` brings the board up with the valves neutral
+/// and unpowered, the `tick` hardware task (TIM2) runs the controller, and
+/// `idle` sleeps between ticks. RTIC unmasks TIM2 after `init` returns.
+#[rtic::app(device = stm32f4xx_hal::pac, peripherals = true)]
+mod app {
+    use super::*;
+
+    /// No resource is shared between tasks: the tick owns everything.
+    #[shared]
+    struct Shared {}
+
+    /// Everything the tick task owns.
+    #[local]
+    struct Local {
+        app: App<BoardAdc, Panel, Valves, Led>,
+        timer: CounterUs<TIM2>,
+        watchdog: IndependentWatchdog,
+        period_us: u32,
+        deadline: DeadlineMonitor,
+    }
+
+    #[init]
+    fn init(cx: init::Context) -> (Shared, Local) {
+        let dp = cx.device;
+        let mut cp = cx.core;
+        // 8 MHz crystal; 168 MHz core, APB1 42 MHz, APB2 84 MHz (timer clocks 84 and
+        // 168 MHz): TIM1 at 20 kHz counts to 8400
+        let mut rcc = dp.RCC.freeze(
+            Config::hse(8.MHz())
+                .sysclk(SYSCLK_HZ.Hz())
+                .pclk1(42.MHz())
+                .pclk2(84.MHz()),
+        );
+        cp.DCB.enable_trace();
+        cp.DWT.enable_cycle_counter();
+
+        let gpioa = dp.GPIOA.split(&mut rcc);
+        let gpiob = dp.GPIOB.split(&mut rcc);
+        let gpioc = dp.GPIOC.split(&mut rcc);
+        let gpiod = dp.GPIOD.split(&mut rcc);
+        let gpioe = dp.GPIOE.split(&mut rcc);
+
+        // valves first: neutral duty, power off
+        let power = gpioe
+            .pe7
+            .into_push_pull_output_in_state(stm32f4xx_hal::gpio::PinState::Low);
+        let (_pwm, (c0, c1, c2, c3)) = dp.TIM1.pwm_hz(20.kHz(), &mut rcc);
+        let mut c0 = c0.with(gpioe.pe9);
+        let mut c1 = c1.with(gpioe.pe11);
+        let mut c2 = c2.with(gpioe.pe13);
+        let mut c3 = c3.with(gpioe.pe14);
+        // the outputs start at 0 % duty for the few instructions until new()
+        // writes neutral, with the valve power still off
+        c0.enable();
+        c1.enable();
+        c2.enable();
+        c3.enable();
+        let Ok(valves) = PwmValves::new(c0, c1, c2, c3, power) else {
+            defmt::panic!("valve outputs");
+        };
+
+        let adc = BoardAdc {
+            // PCLK2 84 MHz / 4 = 21 MHz (the STM32F407's ADC maximum is 36 MHz;
+            // the HAL default, /2, would exceed it); 12-bit as the sensor
+            // calibration expects
+            adc: Adc::new(
+                dp.ADC1,
+                true,
+                AdcConfig::default()
+                    .clock(Clock::Pclk2_div_4)
+                    .resolution(Resolution::Twelve),
+                &mut rcc,
+            ),
+            pins: (
+                gpioa.pa1.into_analog(),
+                gpioa.pa2.into_analog(),
+                gpioa.pa3.into_analog(),
+                gpiob.pb0.into_analog(),
+                gpiob.pb1.into_analog(),
+                gpioc.pc1.into_analog(),
+                gpioc.pc2.into_analog(),
+                gpioc.pc4.into_analog(),
+            ),
+        };
+        let panel = PinPanel {
+            enable: gpiod.pd0.into_pull_down_input(),
+            start: gpiod.pd1.into_pull_down_input(),
+            stop: Inverted(gpiod.pd2.into_pull_down_input()),
+            reset: gpiod.pd3.into_pull_down_input(),
+            slew_reference: gpiod.pd8.into_pull_down_input(),
+            select0: gpiod.pd6.into_pull_down_input(),
+            select1: gpiod.pd7.into_pull_down_input(),
+        };
+        let led = gpiod.pd12.into_push_pull_output();
+
+        defmt::info!(
+            "crane valve controller: {=usize} motions embedded",
+            MOTIONS.len()
+        );
+        for (i, m) in MOTIONS.iter().enumerate() {
+            defmt::info!(
+                "  motion {=usize}: {=str}, period {=u32} us, {=usize} bytes",
+                i,
+                m.name,
+                m.period_us,
+                m.bytes.len()
+            );
         }
-        for e in self.app.events() {
+        let app = App::new(MOTIONS, adc, panel, valves, led);
+        for e in app.events() {
             crane_firmware::log::event(e);
         }
-        if self.deadline.tick_overran(start, DWT::cycle_count()) {
-            // this tick overran its period: abort now, not one tick later
-            self.app.deadline_missed();
-            for e in self.app.events() {
-                crane_firmware::log::event(e);
-            }
+
+        // the watchdog: 4 of the longest tick periods (at least 40 ms)
+        let mut watchdog = IndependentWatchdog::new(dp.IWDG);
+        let timeout_ms = watchdog_timeout_ms(longest_period_us(MOTIONS));
+        watchdog.start(timeout_ms.millis());
+
+        let period_us = app.period_us();
+        let mut timer = dp.TIM2.counter_us(&mut rcc);
+        if timer.start(period_us.micros()).is_err() {
+            defmt::panic!("cannot run the tick timer at {=u32} us", period_us);
         }
-        let wanted = self.app.period_us();
-        if wanted != self.period_us {
-            // a motion with another table period was selected
-            if self.timer.start(wanted.micros()).is_ok() {
-                self.period_us = wanted;
-                self.deadline.set_period(cycles(wanted));
-            } else {
-                defmt::error!("cannot run the tick timer at {=u32} us", wanted);
-            }
+        timer.listen(Event::Update);
+        (
+            Shared {},
+            Local {
+                app,
+                timer,
+                watchdog,
+                period_us,
+                deadline: DeadlineMonitor::new(cycles(period_us)),
+            },
+        )
+    }
+
+    /// Sleep until the next interrupt.
+    #[idle]
+    fn idle(_: idle::Context) -> ! {
+        loop {
+            cortex_m::asm::wfi();
         }
-        self.watchdog.feed();
-    }
-}
-
-#[interrupt]
-fn TIM2() {
-    critical_section::with(|cs| {
-        if let Some(c) = TICK.borrow_ref_mut(cs).as_mut() {
-            c.on_tick();
-        }
-    });
-}
-
-#[entry]
-fn main() -> ! {
-    let (Some(dp), Some(mut cp)) = (pac::Peripherals::take(), cortex_m::Peripherals::take()) else {
-        // taken twice: cannot happen at reset; the watchdog is not running
-        // yet and the valve pins are still inputs (unpowered)
-        defmt::panic!("peripherals already taken");
-    };
-    // 8 MHz crystal; 168 MHz core, APB1 42 MHz, APB2 84 MHz (timer clocks 84 and
-    // 168 MHz): TIM1 at 20 kHz counts to 8400
-    let mut rcc = dp.RCC.freeze(
-        Config::hse(8.MHz())
-            .sysclk(168.MHz())
-            .pclk1(42.MHz())
-            .pclk2(84.MHz()),
-    );
-    cp.DCB.enable_trace();
-    cp.DWT.enable_cycle_counter();
-
-    let gpioa = dp.GPIOA.split(&mut rcc);
-    let gpiob = dp.GPIOB.split(&mut rcc);
-    let gpioc = dp.GPIOC.split(&mut rcc);
-    let gpiod = dp.GPIOD.split(&mut rcc);
-    let gpioe = dp.GPIOE.split(&mut rcc);
-
-    // valves first: neutral duty, power off
-    let power = gpioe
-        .pe7
-        .into_push_pull_output_in_state(stm32f4xx_hal::gpio::PinState::Low);
-    let (_pwm, (c0, c1, c2, c3)) = dp.TIM1.pwm_hz(20.kHz(), &mut rcc);
-    let mut c0 = c0.with(gpioe.pe9);
-    let mut c1 = c1.with(gpioe.pe11);
-    let mut c2 = c2.with(gpioe.pe13);
-    let mut c3 = c3.with(gpioe.pe14);
-    // the outputs start at 0 % duty for the few instructions until new()
-    // writes neutral, with the valve power still off
-    c0.enable();
-    c1.enable();
-    c2.enable();
-    c3.enable();
-    let Ok(valves) = PwmValves::new(c0, c1, c2, c3, power) else {
-        defmt::panic!("valve outputs");
-    };
-
-    let adc = BoardAdc {
-        // PCLK2 84 MHz / 4 = 21 MHz (the STM32F407's ADC maximum is 36 MHz;
-        // the HAL default, /2, would exceed it); 12-bit as the sensor
-        // calibration expects
-        adc: Adc::new(
-            dp.ADC1,
-            true,
-            AdcConfig::default()
-                .clock(Clock::Pclk2_div_4)
-                .resolution(Resolution::Twelve),
-            &mut rcc,
-        ),
-        pins: (
-            gpioa.pa1.into_analog(),
-            gpioa.pa2.into_analog(),
-            gpioa.pa3.into_analog(),
-            gpiob.pb0.into_analog(),
-            gpiob.pb1.into_analog(),
-            gpioc.pc1.into_analog(),
-            gpioc.pc2.into_analog(),
-            gpioc.pc4.into_analog(),
-        ),
-    };
-    let panel = PinPanel {
-        enable: gpiod.pd0.into_pull_down_input(),
-        start: gpiod.pd1.into_pull_down_input(),
-        stop: Inverted(gpiod.pd2.into_pull_down_input()),
-        reset: gpiod.pd3.into_pull_down_input(),
-        slew_reference: gpiod.pd8.into_pull_down_input(),
-        select0: gpiod.pd6.into_pull_down_input(),
-        select1: gpiod.pd7.into_pull_down_input(),
-    };
-    let led = gpiod.pd12.into_push_pull_output();
-
-    defmt::info!(
-        "crane valve controller: {=usize} motions embedded",
-        MOTIONS.len()
-    );
-    for (i, m) in MOTIONS.iter().enumerate() {
-        defmt::info!(
-            "  motion {=usize}: {=str}, period {=u32} us, {=usize} bytes",
-            i,
-            m.name,
-            m.period_us,
-            m.bytes.len()
-        );
-    }
-    let app = App::new(MOTIONS, adc, panel, valves, led);
-    for e in app.events() {
-        crane_firmware::log::event(e);
     }
 
-    // the watchdog: 4 of the longest tick periods (at least 40 ms)
-    let mut watchdog = IndependentWatchdog::new(dp.IWDG);
-    let timeout_ms = watchdog_timeout_ms(longest_period_us(MOTIONS));
-    watchdog.start(timeout_ms.millis());
-
-    let period_us = app.period_us();
-    let mut timer = dp.TIM2.counter_us(&mut rcc);
-    if timer.start(period_us.micros()).is_err() {
-        defmt::panic!("cannot run the tick timer at {=u32} us", period_us);
-    }
-    timer.listen(Event::Update);
-    critical_section::with(|cs| {
-        TICK.borrow_ref_mut(cs).replace(TickTask {
+    /// One controller tick per TIM2 update: deadline check, `App::tick`,
+    /// the events to the log, the period of a newly selected motion, and
+    /// the watchdog.
+    #[task(binds = TIM2, local = [app, timer, watchdog, period_us, deadline])]
+    fn tick(cx: tick::Context) {
+        let tick::LocalResources {
             app,
             timer,
             watchdog,
             period_us,
-            deadline: DeadlineMonitor::new(cycles(period_us)),
-        });
-    });
-    // SAFETY: the handler only touches TICK, which is initialized.
-    unsafe { cortex_m::peripheral::NVIC::unmask(Interrupt::TIM2) };
-    loop {
-        cortex_m::asm::wfi();
+            deadline,
+            ..
+        } = cx.local;
+        // clear the update flag; the interrupt fired, so it was set
+        let _ = timer.wait();
+        let start = DWT::cycle_count();
+        if deadline.tick_started(start) {
+            app.deadline_missed();
+        } else {
+            app.tick();
+        }
+        for e in app.events() {
+            crane_firmware::log::event(e);
+        }
+        if deadline.tick_overran(start, DWT::cycle_count()) {
+            // this tick overran its period: abort now, not one tick later
+            app.deadline_missed();
+            for e in app.events() {
+                crane_firmware::log::event(e);
+            }
+        }
+        let wanted = app.period_us();
+        if wanted != *period_us {
+            // a motion with another table period was selected
+            if timer.start(wanted.micros()).is_ok() {
+                *period_us = wanted;
+                deadline.set_period(cycles(wanted));
+            } else {
+                defmt::error!("cannot run the tick timer at {=u32} us", wanted);
+            }
+        }
+        watchdog.feed();
     }
 }
 
