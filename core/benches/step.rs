@@ -30,9 +30,9 @@ fn table(map: bool) -> Vec<u8> {
         start_tolerance: [JointPos::from_f64(10.0); 4],
         max_deviation: [JointPos::from_f64(10.0); 4],
         deviation_ticks: 5,
-        dp_allowed: [(Pascal(-30_000_000), Pascal(30_000_000)); 4],
+        dp_allowed: [(Pascal::from_raw(-30_000_000), Pascal::from_raw(30_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
-        nominal_dp: vec![[Pascal(1_000_000); 4]; samples],
+        nominal_dp: vec![[Pascal::from_raw(1_000_000); 4]; samples],
         observed_joints: if map {
             0b1110
         } else {
@@ -49,14 +49,20 @@ fn table(map: bool) -> Vec<u8> {
                 windows: {
                     let mut w = vec![
                         WindowSpec {
-                            bias: [JointPos(0), JointPos(30), JointPos(-20), JointPos(5)],
+                            bias: [
+                                JointPos::from_raw(0),
+                                JointPos::from_raw(30),
+                                JointPos::from_raw(-20),
+                                JointPos::from_raw(5)
+                            ],
                             gains: [
                                 [0; 4],
                                 [0, 1 << 20, -(1 << 19), 1 << 18],
                                 [0, 1 << 19, 1 << 20, 0],
                                 [0, 0, 1 << 18, 1 << 21]
                             ],
-                            domain: [(Pascal(-2_000_000), Pascal(2_000_000)); 4],
+                            domain: [(Pascal::from_raw(-2_000_000), Pascal::from_raw(2_000_000));
+                                4],
                             prior: [
                                 [0; 4],
                                 [0, 1 << 24, 0, 0],
@@ -76,8 +82,8 @@ fn table(map: bool) -> Vec<u8> {
                 start: 0,
                 end: samples as u32,
                 actuator: 1,
-                dp_low: Pascal(0),
-                dp_high: Pascal(10_000_000),
+                dp_low: Pascal::from_raw(0),
+                dp_high: Pascal::from_raw(10_000_000),
                 control_points: std::array::from_fn(|j| points(0.4 + 0.1 * j as f64)),
             }])
         },

@@ -39,14 +39,14 @@ fn main() -> std::process::ExitCode {
         nominal: (0..(samples - 1) / 4 + 1)
             .map(|r| [JointPos::from_f64(0.01 * r as f64); 4])
             .collect(),
-        initial: [JointPos(0); 4],
+        initial: [JointPos::from_raw(0); 4],
         start_tolerance: [JointPos::from_f64(0.04); 4],
         max_deviation: [JointPos::from_f64(if loose { 64.0 } else { 0.05 }); 4],
         deviation_ticks: 5,
-        dp_allowed: [(Pascal(-25_000_000), Pascal(25_000_000)); 4],
+        dp_allowed: [(Pascal::from_raw(-25_000_000), Pascal::from_raw(25_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
         nominal_dp: (0..(samples - 1) / 4 + 1)
-            .map(|r| [Pascal(100_000 * r as i32); 4])
+            .map(|r| [Pascal::from_raw(100_000 * r as i32); 4])
             .collect(),
         observed_joints: 0b1110,
         filter_alpha_q16: 4_000,
@@ -59,14 +59,19 @@ fn main() -> std::process::ExitCode {
                 map_actuators: 0b1111,
                 windows: (0..4)
                     .map(|w| WindowSpec {
-                        bias: [JointPos(0), JointPos(100 * w), JointPos(-50), JointPos(7)],
+                        bias: [
+                            JointPos::from_raw(0),
+                            JointPos::from_raw(100 * w),
+                            JointPos::from_raw(-50),
+                            JointPos::from_raw(7),
+                        ],
                         gains: [
                             [0; 4],
                             [1_000_000, -200_000, 0, 0],
                             [0, 5_000_000, 0, 0],
                             [0, 0, 0, 9_000_000],
                         ],
-                        domain: [(Pascal(-2_000_000), Pascal(2_000_000)); 4],
+                        domain: [(Pascal::from_raw(-2_000_000), Pascal::from_raw(2_000_000)); 4],
                         prior: [[0; 4]; 4],
                     })
                     .collect(),
@@ -101,16 +106,16 @@ fn segments(line: impl Fn(f64, f64) -> Vec<JointPos>) -> Vec<SegmentSpec> {
             start: 0,
             end: 30,
             actuator: 1,
-            dp_low: Pascal(-1_000_000),
-            dp_high: Pascal(4_000_000),
+            dp_low: Pascal::from_raw(-1_000_000),
+            dp_high: Pascal::from_raw(4_000_000),
             control_points: std::array::from_fn(|_| line(0.0, 0.15)),
         },
         SegmentSpec {
             start: 30,
             end: 60,
             actuator: 2,
-            dp_low: Pascal(0),
-            dp_high: Pascal(3_000_000),
+            dp_low: Pascal::from_raw(0),
+            dp_high: Pascal::from_raw(3_000_000),
             control_points: std::array::from_fn(|_| line(0.15, 0.3)),
         },
     ]

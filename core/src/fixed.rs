@@ -1,9 +1,10 @@
 //! The named fixed-point types of the controller, with their scales and
 //! ranges. The tick path uses only their integer arithmetic; the `f64`
-//! conversions exist for tools, logs and tests.
+//! conversions (feature `f64`) exist for tools, logs and tests.
 
 /// Rounds to the nearest integer, halves away from zero, saturating; NaN
 /// gives 0. For the tool-side `f64` conversions only (not in the tick path).
+#[cfg(feature = "f64")]
 #[allow(clippy::float_arithmetic, clippy::cast_possible_truncation)]
 pub fn round_f64(x: f64) -> i64 {
     if x.is_nan() {
@@ -42,12 +43,14 @@ impl ValveCommand {
     }
 
     /// As a fraction of full opening (tools and tests).
+    #[cfg(feature = "f64")]
     #[allow(clippy::float_arithmetic)]
     pub fn to_f64(self) -> f64 {
         f64::from(self.0) / f64::from(Self::FULL_SCALE)
     }
 
     /// From a fraction of full opening, rounded to nearest and saturated.
+    #[cfg(feature = "f64")]
     #[allow(clippy::float_arithmetic)]
     pub fn from_f64(value: f64) -> ValveCommand {
         let full = i64::from(Self::FULL_SCALE);
@@ -62,7 +65,7 @@ impl ValveCommand {
 /// intermediate products cannot overflow.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct JointPos(pub i32);
+pub struct JointPos(pub(crate) i32);
 
 impl JointPos {
     /// Fractional bits.
@@ -71,16 +74,28 @@ impl JointPos {
     pub const TABLE_LIMIT: i32 = 64 << Self::FRAC_BITS;
 
     /// As rad or m.
+    #[cfg(feature = "f64")]
     #[allow(clippy::float_arithmetic)]
     pub fn to_f64(self) -> f64 {
         f64::from(self.0) / f64::from(1u32 << Self::FRAC_BITS)
     }
 
     /// From rad or m, rounded to nearest, saturated to the i32 range.
+    #[cfg(feature = "f64")]
     #[allow(clippy::float_arithmetic)]
     pub fn from_f64(value: f64) -> JointPos {
         let raw = round_f64(value * f64::from(1u32 << Self::FRAC_BITS));
         JointPos(i32::try_from(raw.clamp(i64::from(i32::MIN), i64::from(i32::MAX))).unwrap_or(0))
+    }
+
+    /// From a raw Q15.16 value.
+    pub const fn from_raw(raw: i32) -> JointPos {
+        JointPos(raw)
+    }
+
+    /// The raw Q15.16 value.
+    pub const fn raw(self) -> i32 {
+        self.0
     }
 
     /// |self − other|, saturating.
@@ -92,17 +107,28 @@ impl JointPos {
 /// A pressure or pressure difference in pascal (i32: ±2.1 GPa).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct Pascal(pub i32);
+pub struct Pascal(pub(crate) i32);
 
 impl Pascal {
+    /// From pascal.
+    pub const fn from_raw(pa: i32) -> Pascal {
+        Pascal(pa)
+    }
+
+    /// In pascal.
+    pub const fn raw(self) -> i32 {
+        self.0
+    }
+
     /// In MPa (logs and tests).
+    #[cfg(feature = "f64")]
     #[allow(clippy::float_arithmetic)]
     pub fn to_mpa(self) -> f64 {
         f64::from(self.0) * 1e-6
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "f64"))]
 #[allow(clippy::unwrap_used, clippy::float_cmp)]
 mod tests {
     use super::*;

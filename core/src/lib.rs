@@ -14,8 +14,13 @@
 //!   only tighten.
 //! - [`sensor`]: raw pressure readings, validity, ADC-count conversion.
 //! - [`fixed`]: the named fixed-point types.
-//! - [`vector`]: golden-vector records (tick inputs and outputs as bytes) for
-//!   comparing the firmware with the host bit for bit.
+//! - `vector` (feature `vector`): golden-vector records (tick inputs and
+//!   outputs as bytes) for comparing the firmware with the host bit for bit.
+//!
+//! Features: `alloc` (the table encoder), `f64` (the fixed-point types'
+//! `f64` conversions, for tools and tests), `vector` (the golden-vector
+//! codec), `defmt` (`defmt::Format` on the logged types). The MCU build
+//! needs none of them.
 //!
 //! `#![no_std]`, no allocator (except the encoder), no `unsafe`, and no
 //! panic reachable from any public function: no `unwrap`/`expect`, no
@@ -66,6 +71,7 @@ pub mod plausibility;
 pub mod safety;
 pub mod sensor;
 pub mod table;
+#[cfg(feature = "vector")]
 pub mod vector;
 
 pub use controller::{ConfigError, Controller, Fault, OperatorInputs, State, Status, StepOutput};

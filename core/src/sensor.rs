@@ -70,6 +70,7 @@ impl SensorCalibration {
 
     /// Counts of a pressure (tools and tests): the inverse of
     /// [`Self::to_pascal`], rounded to nearest and saturated to u16.
+    #[cfg(feature = "f64")]
     #[allow(clippy::float_arithmetic)]
     pub fn to_counts(&self, pascal: f64) -> u16 {
         let counts =
@@ -133,6 +134,12 @@ mod tests {
             c.to_pascal(3686)
         );
         assert!(c.to_pascal(300).0 < 0);
+    }
+
+    #[cfg(feature = "f64")]
+    #[test]
+    fn reference_sensor_counts_of_pressure() {
+        let c = SensorCalibration::REFERENCE;
         assert_eq!(c.to_counts(0.0), 410);
         assert_eq!(c.to_counts(25e6), 3686);
     }

@@ -77,7 +77,7 @@ const RESET: OperatorInputs = OperatorInputs {
 /// rule with the firmware's own.
 fn controller(bytes: &[u8]) -> Controller<'_> {
     let limits = SafetyLimits {
-        max_reading_step: Pascal(i32::MAX),
+        max_reading_step: Pascal::from_raw(i32::MAX),
         ..SafetyLimits::FIRMWARE
     };
     Controller::with_limits(MotionTable::parse(bytes).unwrap(), 10_000, &limits).unwrap()
@@ -309,7 +309,7 @@ fn sensor_fault_blocks_arming_and_aborts_when_armed() {
 #[test]
 fn differential_pressure_outside_the_allowed_range_aborts() {
     let mut spec = common::spec();
-    spec.dp_allowed[1] = (Pascal(0), Pascal(8_000_000));
+    spec.dp_allowed[1] = (Pascal::from_raw(0), Pascal::from_raw(8_000_000));
     let bytes = encode(&spec).unwrap();
     let mut c = controller(&bytes);
     start_run(&mut c);
@@ -443,7 +443,7 @@ proptest! {
         spec.valve_commands = commands.iter().map(|r| r.map(ValveCommand::from_raw)).collect();
         spec.nominal_stride = 1;
         spec.nominal = vec![spec.initial; n];
-        spec.nominal_dp = vec![[Pascal(0); 4]; n];
+        spec.nominal_dp = vec![[Pascal::from_raw(0); 4]; n];
         common::segs(&mut spec).clear();
         let bytes = encode(&spec).unwrap();
         // random commands step by up to full scale: the interpolation math
@@ -490,8 +490,8 @@ proptest! {
     ) {
         let mut spec = common::spec();
         let seg = &mut common::segs(&mut spec)[0];
-        seg.dp_low = Pascal(dp_low as i32);
-        seg.dp_high = Pascal((dp_low + span) as i32);
+        seg.dp_low = Pascal::from_raw(dp_low as i32);
+        seg.dp_high = Pascal::from_raw((dp_low + span) as i32);
         let points: Vec<f64> = unit_points.iter().map(|u| u * scale).collect();
         seg.control_points = std::array::from_fn(|j| {
             (0..=order).map(|i| JointPos::from_f64(points[j * 9 + i])).collect()
@@ -499,11 +499,11 @@ proptest! {
         let bytes = encode(&spec).unwrap();
         let table = MotionTable::parse(&bytes).unwrap();
         let segment = table.segments()[0];
-        let mut dps = [Pascal(0); 4];
-        dps[1] = Pascal(dp as i32);
+        let mut dps = [Pascal::from_raw(0); 4];
+        dps[1] = Pascal::from_raw(dp as i32);
         let est = estimate(&table, &segment, &dps, &spec.initial);
-        let (lo, hi) = (f64::from(segment.dp_low.0), f64::from(segment.dp_high.0));
-        let x = f64::from(dps[1].0);
+        let (lo, hi) = (f64::from(segment.dp_low.raw()), f64::from(segment.dp_high.raw()));
+        let x = f64::from(dps[1].raw());
         let s = ((x - lo) / (hi - lo)).clamp(0.0, 1.0);
         prop_assert_eq!(est.out_of_domain != 0, x < lo || x > hi);
         for j in 0..4 {
@@ -575,7 +575,7 @@ fn a_table_may_only_tighten_the_firmware_limits() {
     let cases: [(&str, Loosen); 11] = [
         ("slew_reference_window", |s| {
             // no switch: the slew's start would go unchecked
-            s.slew_reference_window = JointPos(0)
+            s.slew_reference_window = JointPos::from_raw(0)
         }),
         ("slew_reference_window", |s| {
             s.slew_reference_window = JointPos::from_f64(0.05)
@@ -594,7 +594,7 @@ fn a_table_may_only_tighten_the_firmware_limits() {
         }),
         ("deviation_ticks", |s| s.deviation_ticks = 65_535),
         ("dp_allowed", |s| {
-            s.dp_allowed[1] = (Pascal(i32::MIN + 1), Pascal(i32::MAX))
+            s.dp_allowed[1] = (Pascal::from_raw(i32::MIN + 1), Pascal::from_raw(i32::MAX))
         }),
         ("sensor.valid_range", |s| {
             s.sensor.valid_min_counts = 0;
@@ -778,7 +778,7 @@ fn faults_read_as_sentences() {
         (
             Fault::PressureOutOfRange {
                 actuator: 1,
-                dp: Pascal(-2_500_000),
+                dp: Pascal::from_raw(-2_500_000),
             },
             "ΔP is -2500000 Pa",
         ),

@@ -49,7 +49,7 @@ fn the_baker_layout_is_116_bytes_and_the_full_one_176() {
 fn hand_derived_map() {
     // joint 2: +0.01 rad per +100 kPa of actuator 1, bias −0.002 rad
     let mut w = WindowSpec {
-        domain: [(Pascal(-1_000_000), Pascal(1_000_000)); 4],
+        domain: [(Pascal::from_raw(-1_000_000), Pascal::from_raw(1_000_000)); 4],
         ..WindowSpec::default()
     };
     w.gains[2][1] = gain(0.01 / 1e5);
@@ -60,8 +60,18 @@ fn hand_derived_map() {
         JointPos::from_f64(-1.0),
         JointPos::from_f64(0.8),
     ];
-    let nominal_dp = [Pascal(0), Pascal(4_000_000), Pascal(0), Pascal(0)];
-    let dp = [Pascal(0), Pascal(4_200_000), Pascal(0), Pascal(0)];
+    let nominal_dp = [
+        Pascal::from_raw(0),
+        Pascal::from_raw(4_000_000),
+        Pascal::from_raw(0),
+        Pascal::from_raw(0),
+    ];
+    let dp = [
+        Pascal::from_raw(0),
+        Pascal::from_raw(4_200_000),
+        Pascal::from_raw(0),
+        Pascal::from_raw(0),
+    ];
     let m = estimate_map(
         &w.to_bytes(&layout()),
         &layout(),
@@ -84,7 +94,12 @@ fn hand_derived_map() {
     assert!(e.is_measured(2) && !e.is_measured(0));
     // 3 MPa above nominal: clamped to the 1 MPa domain edge, flagged on the
     // joint that uses actuator 1 only
-    let dp = [Pascal(0), Pascal(7_000_000), Pascal(0), Pascal(0)];
+    let dp = [
+        Pascal::from_raw(0),
+        Pascal::from_raw(7_000_000),
+        Pascal::from_raw(0),
+        Pascal::from_raw(0),
+    ];
     let m = estimate_map(
         &w.to_bytes(&layout()),
         &layout(),
@@ -102,7 +117,7 @@ fn hand_derived_map() {
     // (+0.03 m at start: +0.024 m now) on top of its pressure term (none)
     let mut wp = w;
     wp.prior[3][3] = (0.8 * f64::from(1 << 24)) as i32;
-    let start = [0, 0, 0, JointPos::from_f64(0.03).0];
+    let start = [0, 0, 0, JointPos::from_f64(0.03).raw()];
     let e = estimate_map(
         &wp.to_bytes(&layout()),
         &layout(),
@@ -141,15 +156,15 @@ proptest! {
         let gain = |j: usize, a: usize| if on(joints, j) && on(actuators, a) { gains[4 * j + a] } else { 0 };
         let weight = |j: usize, k: usize| if on(joints, j) && on(joints, k) { prior[4 * j + k] } else { 0 };
         let w = WindowSpec {
-            bias: std::array::from_fn(|j| JointPos(if on(joints, j) { bias[j] } else { 0 })),
+            bias: std::array::from_fn(|j| JointPos::from_raw(if on(joints, j) { bias[j] } else { 0 })),
             gains: std::array::from_fn(|j| std::array::from_fn(|a| gain(j, a))),
-            domain: std::array::from_fn(|a| (Pascal(lo[a]), Pascal(hi[a]))),
+            domain: std::array::from_fn(|a| (Pascal::from_raw(lo[a]), Pascal::from_raw(hi[a]))),
             prior: std::array::from_fn(|j| std::array::from_fn(|k| weight(j, k))),
         };
         prop_assert!(w.fits(&layout));
         let bytes = w.to_bytes(&layout);
         prop_assert_eq!(bytes.len(), layout.len());
-        let m = estimate_map(&bytes, &layout, &nominal.map(JointPos), &ndp.map(Pascal), &dp.map(Pascal), &start);
+        let m = estimate_map(&bytes, &layout, &nominal.map(JointPos::from_raw), &ndp.map(Pascal::from_raw), &dp.map(Pascal::from_raw), &start);
         let e = m.estimate;
         for a in 0..4 {
             let x = i64::from(dp[a]) - i64::from(ndp[a]);
@@ -158,7 +173,7 @@ proptest! {
         }
         for j in 0..4 {
             if !on(joints, j) {
-                prop_assert_eq!(e.joints[j], JointPos(nominal[j]));
+                prop_assert_eq!(e.joints[j], JointPos::from_raw(nominal[j]));
                 prop_assert!(e.unobserved & (1 << j) != 0);
                 continue;
             }
@@ -196,7 +211,7 @@ proptest! {
         let mut y = [0f64; 4];
         let mut bound = 0.0f64;
         for (k, x) in rest.iter().enumerate() {
-            f.update_rest(&x.map(Pascal));
+            f.update_rest(&x.map(Pascal::from_raw));
             let n = (k as u32 + 1).min(REST_AVERAGE_MAX);
             let w = f64::from((1u32 << 16) / n) / 65536.0;
             for i in 0..4 {
@@ -206,7 +221,7 @@ proptest! {
             bound = (1.0 - w) * bound + 2f64.powi(-(FILTER_BITS as i32));
             let out = f.output();
             for i in 0..4 {
-                prop_assert!((f64::from(out[i].0) - y[i]).abs() <= bound + 0.5 + 1e-9 * y[i].abs(), "rest {} ch {}", k, i);
+                prop_assert!((f64::from(out[i].raw()) - y[i]).abs() <= bound + 0.5 + 1e-9 * y[i].abs(), "rest {} ch {}", k, i);
             }
         }
         prop_assert_eq!(f.rest_count(), (rest.len() as u32).min(REST_AVERAGE_MAX));
@@ -215,7 +230,7 @@ proptest! {
         let mut y2 = y;
         let start = bound;
         for (k, x) in moving.iter().enumerate() {
-            f.update_moving(&x.map(Pascal), alpha1, alpha2);
+            f.update_moving(&x.map(Pascal::from_raw), alpha1, alpha2);
             for i in 0..4 {
                 y1[i] += a1 * (f64::from(x[i]) - y1[i]);
                 y2[i] += a2 * (y1[i] - y2[i]);
@@ -224,7 +239,7 @@ proptest! {
             let e = 2f64.powi(-(FILTER_BITS as i32));
             for i in 0..4 {
                 let b = start + e / a1 + e / a2 + 0.5 + 1e-9 * y2[i].abs();
-                prop_assert!((f64::from(out[i].0) - y2[i]).abs() <= b, "moving {} ch {}: {} vs {}", k, i, out[i].0, y2[i]);
+                prop_assert!((f64::from(out[i].raw()) - y2[i]).abs() <= b, "moving {} ch {}: {} vs {}", k, i, out[i].raw(), y2[i]);
             }
         }
         if !moving.is_empty() {
@@ -238,16 +253,20 @@ fn rest_average_is_the_mean_of_the_readings() {
     let mut f = DpFilter::new();
     for k in 0..100 {
         let v = if k % 2 == 0 { 1_000_000 } else { 1_020_000 };
-        f.update_rest(&[Pascal(v); 4]);
+        f.update_rest(&[Pascal::from_raw(v); 4]);
     }
     // the mean of 50 + 50 readings 20 kPa apart
-    assert!((f.output()[0].0 - 1_010_000).abs() <= 2, "{:?}", f.output());
+    assert!(
+        (f.output()[0].raw() - 1_010_000).abs() <= 2,
+        "{:?}",
+        f.output()
+    );
     // constant readings are reproduced exactly
     let mut f = DpFilter::new();
     for _ in 0..300 {
-        f.update_rest(&[Pascal(-1_234_567); 4]);
+        f.update_rest(&[Pascal::from_raw(-1_234_567); 4]);
     }
-    assert_eq!(f.output(), [Pascal(-1_234_567); 4]);
+    assert_eq!(f.output(), [Pascal::from_raw(-1_234_567); 4]);
 }
 
 /// ΔP of actuator 1 (inner boom) in readings, others 0.
@@ -273,10 +292,17 @@ const ENABLE: OperatorInputs = OperatorInputs {
 fn inner_boom_map_spec() -> crane_core::encode::TableSpec {
     let mut spec = common::spec();
     spec.observed_joints = 0b1110;
-    spec.nominal_dp =
-        vec![[Pascal(0), Pascal(2_000_000), Pascal(0), Pascal(0)]; spec.nominal.len()];
+    spec.nominal_dp = vec![
+        [
+            Pascal::from_raw(0),
+            Pascal::from_raw(2_000_000),
+            Pascal::from_raw(0),
+            Pascal::from_raw(0)
+        ];
+        spec.nominal.len()
+    ];
     let mut w = WindowSpec {
-        domain: [(Pascal(-3_000_000), Pascal(3_000_000)); 4],
+        domain: [(Pascal::from_raw(-3_000_000), Pascal::from_raw(3_000_000)); 4],
         ..WindowSpec::default()
     };
     w.gains[1][1] = gain(0.01 / 1e5);
@@ -337,9 +363,9 @@ fn controller_estimates_at_rest_from_the_filtered_pressure_and_refuses_a_far_sta
     // the nominal moves the average by half of it
     let mut c = Controller::new(table, 10_000).unwrap();
     c.step(&readings(2e6), ENABLE);
-    let before = c.filtered_dp()[1].0;
+    let before = c.filtered_dp()[1].raw();
     c.step(&readings(3e6), ENABLE);
-    let moved = f64::from(c.filtered_dp()[1].0 - before);
+    let moved = f64::from(c.filtered_dp()[1].raw() - before);
     let alpha = 0.5;
     assert!((moved - alpha * 1e6).abs() < 8e3, "{moved}");
 }

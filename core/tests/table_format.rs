@@ -47,7 +47,7 @@ fn round_trip_preserves_every_field() {
         assert_eq!(usize::from(seg.order) + 1, s.control_points[0].len());
         for j in 0..4 {
             for (i, p) in s.control_points[j].iter().enumerate() {
-                assert_eq!(t.control_point(seg, j, i), p.0);
+                assert_eq!(t.control_point(seg, j, i), p.raw());
             }
         }
     }
@@ -69,12 +69,13 @@ fn table_size_per_second_at_100_hz() {
     let mut spec = common::spec();
     spec.valve_commands = vec![[ValveCommand::NEUTRAL; 4]; 100];
     spec.nominal_stride = 10;
-    spec.nominal = vec![[JointPos(0); 4]; 10];
-    spec.nominal_dp = vec![[Pascal(0); 4]; 10];
-    spec.initial = [JointPos(0); 4];
+    spec.nominal = vec![[JointPos::from_raw(0); 4]; 10];
+    spec.nominal_dp = vec![[Pascal::from_raw(0); 4]; 10];
+    spec.initial = [JointPos::from_raw(0); 4];
     common::segs(&mut spec).truncate(1);
     common::segs(&mut spec)[0].end = 100;
-    common::segs(&mut spec)[0].control_points = std::array::from_fn(|_| vec![JointPos(0); 6]);
+    common::segs(&mut spec)[0].control_points =
+        std::array::from_fn(|_| vec![JointPos::from_raw(0); 6]);
     let bytes = encode(&spec).unwrap();
     assert_eq!(bytes.len(), 192 + 100 * 8 + 2 * 10 * 16 + (20 + 6 * 16) + 4);
     assert_eq!(bytes.len(), 1432);
@@ -352,7 +353,7 @@ fn encoder_rejects_inconsistent_specs() {
     common::segs(&mut s)[0].control_points[2].pop();
     assert_eq!(encode(&s), Err(EncodeError::ControlPoints { segment: 0 }));
     let mut s = common::spec();
-    common::segs(&mut s)[0].dp_high = Pascal(0);
+    common::segs(&mut s)[0].dp_high = Pascal::from_raw(0);
     assert_eq!(
         encode(&s),
         Err(EncodeError::Invalid(TableError::ValueOutOfRange {
@@ -433,8 +434,8 @@ proptest! {
             .collect();
         s.nominal_stride = stride;
         let rows = (samples - 1) / stride as usize + 1;
-        s.nominal = (0..rows).map(|r| [JointPos(r as i32); 4]).collect();
-        s.nominal_dp = (0..rows).map(|r| [Pascal(1000 * r as i32 - 7); 4]).collect();
+        s.nominal = (0..rows).map(|r| [JointPos::from_raw(r as i32); 4]).collect();
+        s.nominal_dp = (0..rows).map(|r| [Pascal::from_raw(1000 * r as i32 - 7); 4]).collect();
         common::segs(&mut s).truncate(1);
         common::segs(&mut s)[0].end = samples as u32;
         let bytes = encode(&s).unwrap();
@@ -462,9 +463,14 @@ fn map_spec() -> TableSpec {
         map_actuators: 0b1110,
         windows: (0..4)
             .map(|w| WindowSpec {
-                bias: [JointPos(0), JointPos(w), JointPos(-w), JointPos(3)],
+                bias: [
+                    JointPos::from_raw(0),
+                    JointPos::from_raw(w),
+                    JointPos::from_raw(-w),
+                    JointPos::from_raw(3),
+                ],
                 gains: [[0; 4], [0, 2, 3, 4], [0, 6, -7, 8], [0, 0, 9, 0]],
-                domain: [(Pascal(-1000 * w), Pascal(2000)); 4],
+                domain: [(Pascal::from_raw(-1000 * w), Pascal::from_raw(2000)); 4],
                 prior: if w == 0 {
                     [[0; 4]; 4]
                 } else {
@@ -513,7 +519,7 @@ fn pressure_map_round_trips_and_is_validated() {
         |w: &mut WindowSpec| w.gains[0][1] = 1, // the unobserved slew's row
         |w: &mut WindowSpec| w.gains[2][0] = 1, // actuator 0 is not mapped
         |w: &mut WindowSpec| w.prior[1][0] = 1, // the slew's start deviation
-        |w: &mut WindowSpec| w.bias[0] = JointPos(1),
+        |w: &mut WindowSpec| w.bias[0] = JointPos::from_raw(1),
     ] {
         let mut s = map_spec();
         if let EstimatorSpec::PressureMap { windows, .. } = &mut s.estimator {

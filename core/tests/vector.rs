@@ -1,11 +1,11 @@
 //! Golden-vector records: round trips of every field and every fault kind,
 //! hand-checked byte layouts, and each decoding error with its message.
 
-use crane_core::estimator::Estimate;
 use crane_core::vector::{
     decode_input, decode_output, encode_input, encode_output, VectorError, VectorHeader,
     HEADER_LEN, INPUT_LEN, OUTPUT_LEN,
 };
+use crane_core::Estimate;
 use crane_core::{
     Fault, JointPos, OperatorInputs, Pascal, SensorReadings, State, Status, StepOutput,
     ValveCommand,
@@ -19,7 +19,7 @@ fn fault_strategy() -> impl Strategy<Value = Option<Fault>> {
             .prop_map(|(channel, counts)| Some(Fault::SensorOutOfRange { channel, counts })),
         (any::<u8>(), any::<i32>()).prop_map(|(actuator, dp)| Some(Fault::PressureOutOfRange {
             actuator,
-            dp: Pascal(dp)
+            dp: Pascal::from_raw(dp)
         })),
         (any::<u8>(), any::<u32>())
             .prop_map(|(joint, deviation)| Some(Fault::DeviationExceeded { joint, deviation })),
@@ -48,7 +48,7 @@ fn output_strategy() -> impl Strategy<Value = StepOutput> {
     ];
     let estimate = proptest::option::of((any::<[i32; 4]>(), 0u8..16, 0u8..16).prop_map(
         |(j, out_of_domain, unobserved)| Estimate {
-            joints: j.map(JointPos),
+            joints: j.map(JointPos::from_raw),
             out_of_domain,
             unobserved,
         },
@@ -130,7 +130,7 @@ fn output_record_layout_matches_the_documented_offsets() {
             estimate: None,
             fault: Some(Fault::PressureOutOfRange {
                 actuator: 2,
-                dp: Pascal(-2),
+                dp: Pascal::from_raw(-2),
             }),
         },
     };

@@ -538,8 +538,8 @@ fn fit_windows(
             start: a as u32,
             end: b as u32,
             actuator: actuator as u8,
-            dp_low: Pascal(lo_pa),
-            dp_high: Pascal(hi_pa),
+            dp_low: Pascal::from_raw(lo_pa),
+            dp_high: Pascal::from_raw(hi_pa),
             control_points,
         });
         report_segments.push((a as u32, b as u32, actuator as u8));
@@ -628,7 +628,7 @@ fn nominal_filtered_dp(rec: &Recording, alphas: (u16, u16)) -> Vec<[Pascal; 4]> 
     let mut filter = DpFilter::new();
     let pascal = |s: &PlantState| {
         s.differential_pressures().map(|v| {
-            Pascal(
+            Pascal::from_raw(
                 v.round()
                     .clamp(-f64::from(MAX_DOMAIN_PA), f64::from(MAX_DOMAIN_PA))
                     as i32,
@@ -683,8 +683,8 @@ fn table_spec(
     let relief = plant.hydraulics.params.supply.relief_pa;
     let dp_allowed = std::array::from_fn(|j| {
         (
-            Pascal((dp_lo[j] - settings.dp_margin_pa).max(-relief).floor() as i32),
-            Pascal((dp_hi[j] + settings.dp_margin_pa).min(relief).ceil() as i32),
+            Pascal::from_raw((dp_lo[j] - settings.dp_margin_pa).max(-relief).floor() as i32),
+            Pascal::from_raw((dp_hi[j] + settings.dp_margin_pa).min(relief).ceil() as i32),
         )
     });
     TableSpec {
@@ -738,7 +738,10 @@ fn calibrate(
     let samples = spec.valve_commands.len() as u32;
     let window_samples = settings.window_samples(spec.table_period_us);
     let windows = window_count(samples, window_samples) as usize;
-    let full = (Pascal(-MAX_DOMAIN_PA), Pascal(MAX_DOMAIN_PA));
+    let full = (
+        Pascal::from_raw(-MAX_DOMAIN_PA),
+        Pascal::from_raw(MAX_DOMAIN_PA),
+    );
     let mut provisional = spec.clone();
     provisional.estimator = EstimatorSpec::PressureMap {
         window_samples,
@@ -1042,12 +1045,12 @@ fn deviation_limits(
     let Some(v) = validation else {
         return Ok(bound);
     };
-    let mut limits = [JointPos(0); 4];
+    let mut limits = [JointPos::from_raw(0); 4];
     for j in 0..4 {
         let limit = (v.healthy_max[j] + settings.deviation_sigmas * v.estimate_rms[j])
             .max(settings.min_deviation_limit);
         let raw = JointPos::from_f64(limit);
-        if raw.0 > bound[j].0 {
+        if raw.raw() > bound[j].raw() {
             return Err(SimError::Invalid(format!(
                 "bake of {name} on crane {}: the deviation limit of {} would be {limit:.4} {} (healthy runs deviate up to {:.4}), above the firmware's {:.4}: the motion drifts too far open loop to be supervised",
                 crane.label, JOINT_LABELS[j], JOINT_UNITS[j], v.healthy_max[j], bound[j].to_f64()

@@ -124,7 +124,7 @@ pub fn rows_of(
     let q_nom = |s: u32| interpolated(table, s, |r| table.nominal_row(r).map(JointPos::to_f64));
     let dp_nom = |s: u32| {
         interpolated(table, s, |r| {
-            table.nominal_dp_row(r).map(|p| f64::from(p.0))
+            table.nominal_dp_row(r).map(|p| f64::from(p.raw()))
         })
     };
     let mut rows = Vec::with_capacity(log.ticks.len());
@@ -198,8 +198,8 @@ fn domain(rows: &[&Row]) -> [(Pascal, Pascal); 4] {
         let m = DOMAIN_MARGIN * (hi - lo) + DOMAIN_MARGIN_PA;
         let limit = f64::from(MAX_DOMAIN_PA);
         (
-            Pascal((lo - m).max(-limit).floor() as i32),
-            Pascal((hi + m).min(limit).ceil() as i32),
+            Pascal::from_raw((lo - m).max(-limit).floor() as i32),
+            Pascal::from_raw((hi + m).min(limit).ceil() as i32),
         )
     })
 }
@@ -210,7 +210,7 @@ fn evaluate(spec: &WindowSpec, j: usize, x: &[f64; 4], start: &[f64; 4]) -> f64 
     let mut v = spec.bias[j].to_f64();
     for a in MAP_ACTUATORS {
         let (lo, hi) = spec.domain[a];
-        v += f64::from(spec.gains[j][a]) * x[a].clamp(f64::from(lo.0), f64::from(hi.0))
+        v += f64::from(spec.gains[j][a]) * x[a].clamp(f64::from(lo.raw()), f64::from(hi.raw()))
             / 2f64.powi(48);
     }
     for k in 0..4 {

@@ -466,7 +466,7 @@ impl Campaign {
         let _ = writeln!(
             md,
             "{:.1} MPa):\n",
-            1e-6 * f64::from(crane_core::SafetyLimits::FIRMWARE.max_reading_step.0)
+            1e-6 * f64::from(crane_core::SafetyLimits::FIRMWARE.max_reading_step.raw())
         );
         for (motion, category, rows) in self.groups() {
             if category == "nominal" {

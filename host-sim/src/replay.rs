@@ -194,7 +194,7 @@ impl Scenario {
             let Some(c) = readings.counts.get_mut(f.channel) else {
                 continue;
             };
-            let pa = calibration.to_pascal(*c).0 as f64;
+            let pa = calibration.to_pascal(*c).raw() as f64;
             *c = match f.kind {
                 SensorFaultKind::Open => 0,
                 SensorFaultKind::Short => 4095,
@@ -421,7 +421,7 @@ pub fn replay_within(
             estimate: estimate.map(|e| e.joints.map(|j| j.to_f64())),
             estimate_out_of_domain: estimate.map_or(0, |e| e.out_of_domain),
             estimate_unobserved: estimate.map_or(0, |e| e.unobserved),
-            filtered_dp: controller.filtered_dp().map(|p| p.0),
+            filtered_dp: controller.filtered_dp().map(|p| p.raw()),
             valves,
             pressures: std::array::from_fn(|ch| PressureSensors::true_pressure(&state, ch)),
             counts: readings.counts,

@@ -14,7 +14,7 @@
 //! The board calls [`App::tick`] from its timer interrupt and
 //! [`App::deadline_missed`] when a tick started late or overran its period.
 
-use crane_core::controller::Status;
+use crane_core::Status;
 use crane_core::{
     ConfigError, Controller, Fault, SensorReadings, State, StepOutput, TableError, ValveCommand,
     PRESSURE_CHANNELS, VALVE_COUNT,
