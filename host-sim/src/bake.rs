@@ -13,7 +13,7 @@ use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec, WindowSp
 use crane_core::estimator::DpFilter;
 use crane_core::table::{window_count, FINGERPRINT_LEN, MAX_DOMAIN_PA};
 use crane_core::{JointPos, MotionTable, Pascal, SafetyLimits, SensorCalibration, ValveCommand};
-use crane_motions::plan::{plan, Plan};
+use crane_motions::plan::Plan;
 use crane_motions::spec::MotionSpec;
 use crane_motions::telescope::bernstein;
 use crane_motions::trajectory::Trajectory;
@@ -603,13 +603,7 @@ pub fn bake(
     settings: &BakeSettings,
     fingerprint: [u8; FINGERPRINT_LEN],
 ) -> Result<Baked, SimError> {
-    let plan = plan(spec).map_err(|e| SimError::Plan(format!("{}: {e}", spec.origin)))?;
-    if let Some(v) = plan.violations.first() {
-        return Err(SimError::Plan(format!(
-            "{}: planned motion violates a limit: {v}",
-            spec.origin
-        )));
-    }
+    let plan = crane_motions::plan::plan_within_limits(spec)?;
     bake_plan(plan, model, crane, settings, fingerprint)
 }
 
@@ -723,7 +717,7 @@ pub fn table_name(name: &str) -> String {
 }
 
 fn encode_spec(spec: &TableSpec) -> Result<Vec<u8>, SimError> {
-    encode(spec).map_err(|e| SimError::Invalid(format!("encoding the table: {e}")))
+    Ok(encode(spec)?)
 }
 
 /// The pressure map calibrated on `crane` from `settings.calibration_runs`
@@ -756,8 +750,7 @@ fn calibrate(
     };
     // the calibration runs must not be cut short by the supervisor
     let bytes = encode_spec(&without_supervision(provisional))?;
-    let table = MotionTable::parse(&bytes)
-        .map_err(|e| SimError::Invalid(format!("provisional table: {e}")))?;
+    let table = MotionTable::parse(&bytes).map_err(SimError::ProvisionalTable)?;
     let moving = Scenario::NOMINAL;
     let pose = Scenario {
         end_at: Some(moving.start_at),

@@ -35,9 +35,13 @@ pub enum SimError {
         /// Step [s].
         dt: f64,
     },
-    /// The planner failed.
-    #[error("{0}")]
-    Plan(String),
+    /// A motion spec is invalid, or planning it failed (the planner's error
+    /// kept as the source).
+    #[error(transparent)]
+    Motions(#[from] crane_motions::error::MotionsError),
+    /// Drawing a plot failed.
+    #[error(transparent)]
+    Plot(#[from] crane_motions::plot::PlotError),
     /// A motion table is invalid or is for another crane.
     #[error("{path}: {message}")]
     Table {
@@ -56,9 +60,28 @@ pub enum SimError {
         /// The actual record, decoded.
         actual: String,
     },
+    /// A table the bake built does not encode (a value out of the format's
+    /// range).
+    #[error("encoding the table: {0}")]
+    Encode(#[from] crane_core::encode::EncodeError),
+    /// A table the bake built for its own replays does not parse back.
+    #[error("provisional table: {0}")]
+    ProvisionalTable(#[source] crane_core::TableError),
+    /// A controller could not be made for a table (its period or limits).
+    #[error("controller: {0}")]
+    Controller(#[from] crane_core::ConfigError),
+    /// A JSON document could not be written.
+    #[error("cannot serialize JSON: {0}")]
+    Json(#[from] serde_json::Error),
     /// Anything else the user asked that cannot be done, with the reason.
     #[error("{0}")]
     Invalid(String),
+}
+
+impl From<crane_motions::error::SpecError> for SimError {
+    fn from(e: crane_motions::error::SpecError) -> SimError {
+        SimError::Motions(e.into())
+    }
 }
 
 impl From<crane_motions::output::OutputError> for SimError {

@@ -75,8 +75,7 @@ pub struct Report {
 
 impl Context {
     pub(crate) fn spec(&self, name: &str) -> Result<MotionSpec, SimError> {
-        MotionSpec::from_file(&self.specs.join(format!("{name}.toml")))
-            .map_err(|e| SimError::Plan(e.to_string()))
+        MotionSpec::from_file(&self.specs.join(format!("{name}.toml"))).map_err(SimError::from)
     }
 
     fn file(&self, name: &str) -> PathBuf {
@@ -92,8 +91,7 @@ impl Context {
     /// The plan of `name` (as the library's table was baked from).
     fn plan(&self, name: &str) -> Result<Plan, SimError> {
         let spec = self.spec(name)?;
-        crane_motions::plan::plan(&spec)
-            .map_err(|e| SimError::Plan(format!("{}: {e}", spec.origin)))
+        Ok(crane_motions::plan::plan_spec(&spec)?)
     }
 
     fn replay(&self, table: &[u8], offset: [f64; 4], seed: u64) -> Result<ReplayLog, SimError> {

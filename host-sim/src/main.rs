@@ -240,7 +240,7 @@ fn check_count(option: &str, value: usize, max: usize) -> Result<(), SimError> {
 }
 
 fn load_spec(path: &Path) -> Result<MotionSpec, SimError> {
-    MotionSpec::from_file(path).map_err(|e| SimError::Plan(e.to_string()))
+    MotionSpec::from_file(path).map_err(SimError::from)
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
@@ -392,8 +392,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             let campaign = crane_sim::campaign::run(&library, &lab, &params, runs, true)?;
             crane_sim::error::create_dir(&out)?;
             write(&out.join("campaign.md"), campaign.markdown().as_bytes())?;
-            let json = serde_json::to_string_pretty(&campaign)
-                .map_err(|e| SimError::Invalid(e.to_string()))?;
+            let json = serde_json::to_string_pretty(&campaign)?;
             write(&out.join("campaign.json"), json.as_bytes())?;
             for line in campaign.lines() {
                 say!("{line}");
@@ -419,8 +418,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             crane_sim::error::create_dir(&out)?;
             for name in ["circle", "circle-paper", "parabola", "pile-to-bunk"] {
                 let spec = load_spec(&specs.join(format!("{name}.toml")))?;
-                let plan = crane_motions::plan::plan(&spec)
-                    .map_err(|e| SimError::Plan(format!("{}: {e}", spec.origin)))?;
+                let plan = crane_motions::plan::plan_spec(&spec)?;
                 for line in plan.summary_lines().iter().take(3) {
                     say!("{line}");
                 }
@@ -589,8 +587,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 "nominal_baseline_max": me.joint_max,
                 "fingerprint": log.fingerprint,
                 "events": log.events,
-            }))
-            .map_err(|e| SimError::Invalid(e.to_string()))?;
+            }))?;
             write(&out.join(format!("{name}-metrics.json")), text.as_bytes())?;
             say!(
                 "{name}: {} on crane {} ({} running samples), table fingerprint {}",
@@ -647,7 +644,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 env!("CARGO_MANIFEST_DIR"),
                 "/../motions/specs/parabola.toml"
             )))
-            .map_err(|e| SimError::Plan(e.to_string()))?;
+            .map_err(SimError::from)?;
             let lab = crane_at(cli.dt, "lab", &params, &crane)?;
             let bench_settings = BakeSettings {
                 estimator: EstimatorChoice::PaperBezier,

@@ -5,6 +5,7 @@
 use std::path::Path;
 
 use crane_motions::crane::Crane;
+use crane_motions::error::FieldError;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -181,12 +182,15 @@ impl ValveQuirks {
         }
     }
 
-    fn validate(&self) -> Result<(), (String, String)> {
+    fn validate(&self) -> Result<(), FieldError> {
         let check = |field: String, v: f64, lo: f64, hi: f64| {
             if v.is_finite() && (lo..=hi).contains(&v) {
                 Ok(())
             } else {
-                Err((field, format!("must be in [{lo}, {hi}], got {v}")))
+                Err(FieldError::new(
+                    field,
+                    format!("must be in [{lo}, {hi}], got {v}"),
+                ))
             }
         };
         for j in 0..4 {
@@ -284,15 +288,16 @@ impl PlantParams {
             ),
             reason: e.message().to_string(),
         })?;
-        p.validate().map_err(|(field, reason)| SimError::Params {
-            origin: origin.into(),
-            field,
-            reason,
-        })?;
+        p.validate()
+            .map_err(|FieldError { field, reason }| SimError::Params {
+                origin: origin.into(),
+                field,
+                reason,
+            })?;
         Ok(p)
     }
 
-    fn validate(&self) -> Result<(), (String, String)> {
+    fn validate(&self) -> Result<(), FieldError> {
         // Every value must lie in the range of a hydraulic crane of this
         // class (a forestry crane of 5–10 m reach on mobile hydraulics);
         // outside it the models (orifice flow, chamber stiffness, end
@@ -304,7 +309,7 @@ impl PlantParams {
             if v.is_finite() && (lo..=hi).contains(&v) {
                 Ok(())
             } else {
-                Err((
+                Err(FieldError::new(
                     field.to_string(),
                     format!("must be in [{lo:e}, {hi:e}] {unit}, got {v}"),
                 ))
@@ -314,19 +319,22 @@ impl PlantParams {
             if v > 0.0 {
                 within(field, v, range, unit)
             } else {
-                Err((field.to_string(), format!("must be positive, got {v}")))
+                Err(FieldError::new(
+                    field.to_string(),
+                    format!("must be positive, got {v}"),
+                ))
             }
         };
         let non_negative =
             |field: &str, v: f64, range: (f64, f64), unit: &str| within(field, v, range, unit);
         if self.links.len() != 4 {
-            return Err((
+            return Err(FieldError::new(
                 "links".into(),
                 format!("exactly 4 links needed, got {}", self.links.len()),
             ));
         }
         if self.actuators.len() != 4 {
-            return Err((
+            return Err(FieldError::new(
                 "actuators".into(),
                 format!("exactly 4 actuators needed, got {}", self.actuators.len()),
             ));
@@ -401,7 +409,7 @@ impl PlantParams {
             "Pa",
         )?;
         if self.supply.compensator_dp_pa >= self.supply.pressure_pa {
-            return Err((
+            return Err(FieldError::new(
                 "supply.compensator_dp_pa".into(),
                 "must be below the supply pressure".into(),
             ));
@@ -414,7 +422,7 @@ impl PlantParams {
             "Hz",
         )?;
         if !(0.0..0.5).contains(&self.valves.overlap) {
-            return Err((
+            return Err(FieldError::new(
                 "valves.overlap".into(),
                 format!("must be in [0, 0.5), got {}", self.valves.overlap),
             ));
@@ -521,7 +529,7 @@ impl PlantParams {
             let rod = sizes.iter().find(|(n, _)| *n == "rod_m").map(|x| x.1);
             if let (Some(bore), Some(rod)) = (bore, rod) {
                 if rod >= bore {
-                    return Err((
+                    return Err(FieldError::new(
                         format!("actuators[{i}].rod_m"),
                         format!("must be smaller than the bore {bore}, got {rod}"),
                     ));

@@ -5,6 +5,8 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
+use crane_motions::plot::PlotError;
+
 use crate::error::SimError;
 
 /// One line of a chart.
@@ -50,16 +52,13 @@ fn bounds(series: &[Series]) -> ((f64, f64), (f64, f64)) {
     (x, (y.0 - pad, y.1 + pad))
 }
 
-fn draw_panel<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
+fn draw_panel(
+    area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
     title: &str,
     x_label: &str,
     y_label: &str,
     series: &[Series],
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
+) -> Result<(), PlotError> {
     let (xr, yr) = bounds(series);
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 18))
@@ -67,13 +66,13 @@ where
         .x_label_area_size(35)
         .y_label_area_size(60)
         .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
-        .map_err(|e| e.to_string())?;
+        .map_err(PlotError::from)?;
     chart
         .configure_mesh()
         .x_desc(x_label)
         .y_desc(y_label)
         .draw()
-        .map_err(|e| e.to_string())?;
+        .map_err(PlotError::from)?;
     for s in series {
         let style = s.color.stroke_width(if s.dashed { 2 } else { 1 });
         let color = s.color;
@@ -82,7 +81,7 @@ where
         } else {
             chart.draw_series(LineSeries::new(s.points.iter().copied(), style))
         }
-        .map_err(|e| e.to_string())?;
+        .map_err(PlotError::from)?;
         if !s.label.is_empty() {
             drawn.label(s.label.clone()).legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
@@ -94,7 +93,7 @@ where
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()
-        .map_err(|e| e.to_string())?;
+        .map_err(PlotError::from)?;
     Ok(())
 }
 
@@ -113,11 +112,9 @@ pub fn line_chart(
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (1000, 560)).into_drawing_area();
-        root.fill(&WHITE)
-            .map_err(|e| SimError::Invalid(e.to_string()))?;
-        draw_panel(&root, title, x_label, y_label, series).map_err(SimError::Invalid)?;
-        root.present()
-            .map_err(|e| SimError::Invalid(e.to_string()))?;
+        root.fill(&WHITE).map_err(PlotError::from)?;
+        draw_panel(&root, title, x_label, y_label, series)?;
+        root.present().map_err(PlotError::from)?;
     }
     save(path, svg)
 }
@@ -138,21 +135,19 @@ pub fn joint_panels(
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (1200, 800)).into_drawing_area();
-        root.fill(&WHITE)
-            .map_err(|e| SimError::Invalid(e.to_string()))?;
+        root.fill(&WHITE).map_err(PlotError::from)?;
         let root = root
             .titled(title, ("sans-serif", 22))
-            .map_err(|e| SimError::Invalid(e.to_string()))?;
+            .map_err(PlotError::from)?;
         for ((area, s), name) in root
             .split_evenly((2, 2))
             .iter()
             .zip(series.iter())
             .zip(names)
         {
-            draw_panel(area, name, x_label, name, s).map_err(SimError::Invalid)?;
+            draw_panel(area, name, x_label, name, s)?;
         }
-        root.present()
-            .map_err(|e| SimError::Invalid(e.to_string()))?;
+        root.present().map_err(PlotError::from)?;
     }
     save(path, svg)
 }

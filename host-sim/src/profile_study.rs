@@ -108,8 +108,7 @@ pub fn report(ctx: &Context) -> Result<Report, SimError> {
         let product = ctx.spec(name)?;
         let mut rows = Vec::new();
         for (label, spec) in [("TOPP-RA 99%", reference), ("jerk-limited", product)] {
-            let plan = crane_motions::plan::plan(&spec)
-                .map_err(|e| SimError::Plan(format!("{}: {e}", spec.origin)))?;
+            let plan = crane_motions::plan::plan_spec(&spec)?;
             let f = tracked_figures(ctx, &plan)?;
             let _ = writeln!(
                 md,

@@ -352,8 +352,7 @@ pub fn replay_within(
     let header = *table.header();
     let name = table.name().to_string();
     let initial: [f64; 4] = std::array::from_fn(|j| header.initial[j].to_f64() + initial_offset[j]);
-    let mut controller = Controller::with_limits(table.clone(), header.table_period_us, safety)
-        .map_err(|e| SimError::Invalid(format!("controller: {e}")))?;
+    let mut controller = Controller::with_limits(table.clone(), header.table_period_us, safety)?;
     let period = f64::from(header.table_period_us) * 1e-6;
     // the simulated installation: a slew reference switch at the motion's
     // start angle, made within the table's window (none: never made)

@@ -9,7 +9,7 @@ use std::path::Path as FsPath;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::CraneError;
+use crate::error::{CraneError, FieldError};
 use crate::JOINTS;
 
 /// Human-readable joint names, in joint order.
@@ -112,7 +112,7 @@ impl Crane {
         })?;
         crane
             .validate()
-            .map_err(|(field, reason)| CraneError::Invalid {
+            .map_err(|FieldError { field, reason }| CraneError::Invalid {
                 origin: origin.to_string(),
                 field,
                 reason,
@@ -130,9 +130,9 @@ impl Crane {
     }
 
     /// Checks every number; returns (field, reason) of the first problem.
-    fn validate(&self) -> Result<(), (String, String)> {
+    fn validate(&self) -> Result<(), FieldError> {
         if self.links.len() != JOINTS {
-            return Err((
+            return Err(FieldError::new(
                 "links".into(),
                 format!(
                     "exactly {JOINTS} links are needed, found {}",
@@ -148,7 +148,7 @@ impl Crane {
                 ("alpha", link.alpha),
             ] {
                 if !v.is_finite() {
-                    return Err((
+                    return Err(FieldError::new(
                         format!("links[{i}].{name}"),
                         format!("must be finite, got {v}"),
                     ));
@@ -167,14 +167,14 @@ impl Crane {
             ];
             for (name, v) in checks {
                 if !v.is_finite() {
-                    return Err((
+                    return Err(FieldError::new(
                         format!("limits.{name}[{j}]"),
                         format!("must be finite, got {v}"),
                     ));
                 }
             }
             if l.q_min[j] >= l.q_max[j] {
-                return Err((
+                return Err(FieldError::new(
                     format!("limits.q_min[{j}]"),
                     format!(
                         "must be below limits.q_max[{j}] = {}, got {}",
@@ -183,20 +183,20 @@ impl Crane {
                 ));
             }
             if l.qd_min[j] >= 0.0 {
-                return Err((
+                return Err(FieldError::new(
                     format!("limits.qd_min[{j}]"),
                     format!("must be negative, got {}", l.qd_min[j]),
                 ));
             }
             if l.qd_max[j] <= 0.0 {
-                return Err((
+                return Err(FieldError::new(
                     format!("limits.qd_max[{j}]"),
                     format!("must be positive, got {}", l.qd_max[j]),
                 ));
             }
             for (name, v) in [("qdd_max", l.qdd_max[j]), ("qddd_max", l.qddd_max[j])] {
                 if v <= 0.0 {
-                    return Err((
+                    return Err(FieldError::new(
                         format!("limits.{name}[{j}]"),
                         format!("must be positive, got {v}"),
                     ));

@@ -6,6 +6,24 @@ use thiserror::Error;
 
 use crate::crane::JOINT_NAMES;
 
+/// One invalid value of a file: the dotted path of the field and why it is
+/// rejected. The validators return it; the file's error adds the origin.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{field}: {reason}")]
+pub struct FieldError {
+    /// Dotted path of the offending field, e.g. `limits.qd_max[0]`.
+    pub field: String,
+    /// Why it is rejected.
+    pub reason: String,
+}
+
+impl FieldError {
+    /// The field and the reason.
+    pub fn new(field: String, reason: String) -> FieldError {
+        FieldError { field, reason }
+    }
+}
+
 /// A crane file could not be read or is invalid.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum CraneError {
@@ -212,4 +230,46 @@ pub enum PlanError {
     /// The optimizer could not be configured (a bug in the options).
     #[error("optimizer setup failed: {0}")]
     Optimizer(String),
+}
+
+/// Why a planner command failed: the one error of the `crane-motions` CLI
+/// and of the tools that plan through the library, each cause kept as its
+/// source.
+#[derive(Debug, Error)]
+pub enum MotionsError {
+    /// The motion spec (or the crane file it names) is unreadable or invalid.
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+    /// Planning the spec failed.
+    #[error("{origin}: {source}")]
+    Plan {
+        /// The spec file.
+        origin: String,
+        /// Why the planner failed.
+        source: PlanError,
+    },
+    /// The plan was made, but its sampled trajectory crosses a limit.
+    #[error("{origin}: the planned trajectory violates {count} limit(s), first: {first}")]
+    Violations {
+        /// The spec file.
+        origin: String,
+        /// How many samples cross a limit.
+        count: usize,
+        /// The first of them.
+        first: crate::trajectory::Violation,
+    },
+    /// The path leaves the crane's reach or slew range (`check`).
+    #[error("{origin}: infeasible: {first}")]
+    Infeasible {
+        /// The spec file.
+        origin: String,
+        /// The first geometric finding.
+        first: String,
+    },
+    /// An output file could not be written.
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
+    /// A command-line value is out of its range.
+    #[error("{0}")]
+    Argument(String),
 }

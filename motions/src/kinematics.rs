@@ -18,7 +18,7 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use nalgebra::{Matrix3, Matrix3x4, Matrix4, Vector3};
 
 use crate::crane::{Crane, DhLink, JointKind, JointLimits};
-use crate::error::{Bound, KinematicsError};
+use crate::error::{Bound, FieldError, KinematicsError};
 use crate::JOINTS;
 
 /// Joint vector [q1, q2, q3, q4] in rad, rad, rad, m.
@@ -29,7 +29,7 @@ const STRUCTURE_TOL: f64 = 1e-6;
 /// Checks that a DH chain has the structure the analytic inverse kinematics
 /// solves: revolute slew about the vertical axis, two parallel revolute boom
 /// joints, a prismatic telescope along the outer boom.
-pub(crate) fn check_structure(links: &[DhLink]) -> Result<(), (String, String)> {
+pub(crate) fn check_structure(links: &[DhLink]) -> Result<(), FieldError> {
     let kinds = [
         JointKind::Revolute,
         JointKind::Revolute,
@@ -38,7 +38,7 @@ pub(crate) fn check_structure(links: &[DhLink]) -> Result<(), (String, String)> 
     ];
     for (i, (link, kind)) in links.iter().zip(kinds).enumerate() {
         if link.joint != kind {
-            return Err((
+            return Err(FieldError::new(
                 format!("links[{i}].joint"),
                 format!(
                     "the inverse kinematics solves slew/boom/boom/telescope cranes: \
@@ -59,7 +59,7 @@ pub(crate) fn check_structure(links: &[DhLink]) -> Result<(), (String, String)> 
     ];
     for (i, name, value, expected) in fixed {
         if (value - expected).abs() > STRUCTURE_TOL {
-            return Err((
+            return Err(FieldError::new(
                 format!("links[{i}].{name}"),
                 format!(
                     "the inverse kinematics needs {expected} here (slew/boom/boom/telescope \
@@ -69,7 +69,7 @@ pub(crate) fn check_structure(links: &[DhLink]) -> Result<(), (String, String)> 
         }
     }
     if (links[3].theta).abs() > STRUCTURE_TOL {
-        return Err((
+        return Err(FieldError::new(
             "links[3].theta".into(),
             format!(
                 "the telescope must not twist the tip frame (0 needed), got {}",
@@ -78,7 +78,7 @@ pub(crate) fn check_structure(links: &[DhLink]) -> Result<(), (String, String)> 
         ));
     }
     if links[1].a <= 0.0 {
-        return Err((
+        return Err(FieldError::new(
             "links[1].a".into(),
             format!("inner boom length must be positive, got {}", links[1].a),
         ));

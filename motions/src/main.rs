@@ -8,10 +8,11 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+use crane_motions::error::MotionsError;
 use crane_motions::feasibility::geometric_findings;
 use crane_motions::optimize::Objective;
 use crane_motions::output::telescope_text;
-use crane_motions::plan::{plan, plan_with_telescope, telescope_for, Plan};
+use crane_motions::plan::{plan_spec, plan_with_telescope, telescope_for};
 use crane_motions::plot::write_phase_plane;
 use crane_motions::spec::{MotionSpec, ProfileMethod};
 use crane_motions::telescope::TelescopeKind;
@@ -75,15 +76,26 @@ enum Command {
     },
 }
 
-fn load(path: &std::path::Path) -> Result<MotionSpec, String> {
-    MotionSpec::from_file(path).map_err(|e| e.to_string())
+fn load(path: &std::path::Path) -> Result<MotionSpec, MotionsError> {
+    Ok(MotionSpec::from_file(path)?)
 }
 
-fn plan_spec(spec: &MotionSpec) -> Result<Plan, String> {
-    plan(spec).map_err(|e| format!("{}: {e}", spec.origin))
+/// The first of a plan's limit violations as the error, if any.
+fn refuse_violations(
+    spec: &MotionSpec,
+    plan: &crane_motions::plan::Plan,
+) -> Result<(), MotionsError> {
+    match plan.violations.first() {
+        Some(first) => Err(MotionsError::Violations {
+            origin: spec.origin.clone(),
+            count: plan.violations.len(),
+            first: *first,
+        }),
+        None => Ok(()),
+    }
 }
 
-fn run(cli: Cli) -> Result<(), String> {
+fn run(cli: Cli) -> Result<(), MotionsError> {
     match cli.command {
         Command::Plan { spec, out } => {
             let spec = load(&spec)?;
@@ -91,22 +103,15 @@ fn run(cli: Cli) -> Result<(), String> {
             for line in plan.summary_lines() {
                 say!("{line}");
             }
-            if !plan.violations.is_empty() {
-                return Err(format!(
-                    "{}: the planned trajectory violates {} limit(s), first: {}",
-                    spec.origin,
-                    plan.violations.len(),
-                    plan.violations[0]
-                ));
-            }
-            plan.write_json(&out).map_err(|e| e.to_string())?;
+            refuse_violations(&spec, &plan)?;
+            plan.write_json(&out)?;
             say!("wrote {}", out.display());
             Ok(())
         }
         Command::Envelope { spec, svg } => {
             let spec = load(&spec)?;
             let plan = plan_spec(&spec)?;
-            write_phase_plane(&plan, &svg).map_err(|e| e.to_string())?;
+            write_phase_plane(&plan, &svg)?;
             say!("wrote {}", svg.display());
             Ok(())
         }
@@ -118,7 +123,7 @@ fn run(cli: Cli) -> Result<(), String> {
     }
 }
 
-fn check(spec: &MotionSpec) -> Result<(), String> {
+fn check(spec: &MotionSpec) -> Result<(), MotionsError> {
     let findings = geometric_findings(&spec.crane, &spec.path, 1001);
     if !findings.is_empty() {
         say!(
@@ -129,17 +134,19 @@ fn check(spec: &MotionSpec) -> Result<(), String> {
         for f in &findings {
             say!("  {}", f.message);
         }
-        return Err(format!(
-            "{}: infeasible: {}",
-            spec.origin, findings[0].message
-        ));
+        return Err(MotionsError::Infeasible {
+            origin: spec.origin.clone(),
+            first: findings[0].message.clone(),
+        });
     }
     let plan = plan_spec(spec)?;
     let env_min = plan
         .envelope
         .iter()
         .min_by(|a, b| a.value.total_cmp(&b.value))
-        .ok_or("empty envelope")?;
+        .ok_or_else(|| {
+            MotionsError::Argument(format!("{}: the plan has an empty envelope", spec.origin))
+        })?;
     say!("{}: feasible for crane {}", spec.origin, spec.crane.name);
     say!("  reach and slew limits: inside along the whole path");
     say!("  telescope: {}", telescope_text(&plan.telescope));
@@ -157,16 +164,7 @@ fn check(spec: &MotionSpec) -> Result<(), String> {
     for line in plan.summary_lines().iter().skip(1) {
         say!("{line}");
     }
-    if plan.violations.is_empty() {
-        Ok(())
-    } else {
-        Err(format!(
-            "{}: {} limit violation(s), first: {}",
-            spec.origin,
-            plan.violations.len(),
-            plan.violations[0]
-        ))
-    }
+    refuse_violations(spec, &plan)
 }
 
 /// Highest order `compare-objectives` tries per telescope kind (the spec
@@ -189,9 +187,11 @@ fn orders(kind: TelescopeKind) -> Vec<TelescopeKind> {
 /// profile rides the scaled envelope), and the cycle time (periodic) or
 /// duration (open) of the motion the spec's profile method plans. A row
 /// whose plan fails says why; the command fails only when every row does.
-fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), String> {
+fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), MotionsError> {
     if evaluations_per_coefficient == 0 {
-        return Err("--evaluations-per-coefficient must be at least 1".into());
+        return Err(MotionsError::Argument(
+            "--evaluations-per-coefficient must be at least 1".into(),
+        ));
     }
     let periodic = spec.path.is_periodic();
     let method = match spec.profile.method {
@@ -261,7 +261,10 @@ fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), 
             }
             Err(e) => {
                 say!("| {label} | {objective:?} | infeasible: {e} | | |");
-                first_error.get_or_insert(format!("{}: {label}: {e}", s.origin));
+                first_error.get_or_insert(MotionsError::Plan {
+                    origin: format!("{}: {label}", s.origin),
+                    source: e,
+                });
             }
         }
     }

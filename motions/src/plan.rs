@@ -121,6 +121,28 @@ pub fn plan(spec: &MotionSpec) -> Result<Plan, PlanError> {
     plan_with_telescope(spec, telescope, optimization)
 }
 
+/// Plans a spec, naming its file in the error (the CLIs' form of [`plan`]).
+pub fn plan_spec(spec: &MotionSpec) -> Result<Plan, crate::error::MotionsError> {
+    plan(spec).map_err(|source| crate::error::MotionsError::Plan {
+        origin: spec.origin.clone(),
+        source,
+    })
+}
+
+/// Plans a spec and refuses a plan whose sampled trajectory crosses a
+/// limit, naming the spec's file in the error.
+pub fn plan_within_limits(spec: &MotionSpec) -> Result<Plan, crate::error::MotionsError> {
+    let plan = plan_spec(spec)?;
+    match plan.violations.first() {
+        Some(first) => Err(crate::error::MotionsError::Violations {
+            origin: spec.origin.clone(),
+            count: plan.violations.len(),
+            first: *first,
+        }),
+        None => Ok(plan),
+    }
+}
+
 /// Plans a spec with a given telescope profile.
 pub fn plan_with_telescope(
     spec: &MotionSpec,

@@ -21,8 +21,13 @@ const JOINT_COLORS: [RGBColor; 4] = [
     RGBColor(123, 104, 238),
 ];
 
+/// Drawing the picture failed (plotters' SVG backend reports it).
+#[derive(Debug, thiserror::Error)]
+#[error("cannot draw the phase plane: {0}")]
+pub struct PlotError(#[from] DrawingAreaErrorKind<std::io::Error>);
+
 /// Renders the phase plane of `plan` as an SVG document.
-pub fn phase_plane_svg(plan: &Plan) -> Result<String, String> {
+pub fn phase_plane_svg(plan: &Plan) -> Result<String, PlotError> {
     let env = &plan.envelope;
     let (t0, t1) = plan.spec.path.domain();
     let span = t1 - t0;
@@ -40,7 +45,7 @@ pub fn phase_plane_svg(plan: &Plan) -> Result<String, String> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (1000, 600)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        root.fill(&WHITE).map_err(PlotError::from)?;
         let mut chart = ChartBuilder::on(&root)
             .caption(
                 format!("{}: phase plane (θ, θ̇)", plan.spec.name),
@@ -50,13 +55,13 @@ pub fn phase_plane_svg(plan: &Plan) -> Result<String, String> {
             .x_label_area_size(45)
             .y_label_area_size(65)
             .build_cartesian_2d(t0..t1, 0.0..y_top)
-            .map_err(|e| e.to_string())?;
+            .map_err(PlotError::from)?;
         chart
             .configure_mesh()
             .x_desc(format!("θ [{unit}]"))
             .y_desc(format!("θ̇ [{unit}/s]"))
             .draw()
-            .map_err(|e| e.to_string())?;
+            .map_err(PlotError::from)?;
         let clip = |v: f64| v.min(y_top);
         chart
             .draw_series(AreaSeries::new(
@@ -64,7 +69,7 @@ pub fn phase_plane_svg(plan: &Plan) -> Result<String, String> {
                 y_top,
                 RGBColor(90, 90, 90).mix(0.35),
             ))
-            .map_err(|e| e.to_string())?
+            .map_err(PlotError::from)?
             .label("forbidden: above the velocity envelope (eq. 11)")
             .legend(|(x, y)| {
                 Rectangle::new(
@@ -84,7 +89,7 @@ pub fn phase_plane_svg(plan: &Plan) -> Result<String, String> {
                     env.iter().map(|e| (e.theta, clip(e.per_joint[j]))),
                     color.stroke_width(1),
                 ))
-                .map_err(|e| e.to_string())?
+                .map_err(PlotError::from)?
                 .label(format!("limit of {}", JOINT_NAMES[j]))
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(1))
@@ -95,7 +100,7 @@ pub fn phase_plane_svg(plan: &Plan) -> Result<String, String> {
                 env.iter().map(|e| (e.theta, clip(e.value))),
                 RED.stroke_width(2),
             ))
-            .map_err(|e| e.to_string())?
+            .map_err(PlotError::from)?
             .label("envelope (min over joints)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
         chart
@@ -107,7 +112,7 @@ pub fn phase_plane_svg(plan: &Plan) -> Result<String, String> {
                     .map(|(i, &t)| (t, plan.cruise.speed(i))),
                 BLACK.stroke_width(2),
             ))
-            .map_err(|e| e.to_string())?
+            .map_err(PlotError::from)?
             .label("profile θ̇ = f(θ)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
         // The motion itself, θ wrapped into one revolution for periodic paths;
@@ -135,7 +140,7 @@ pub fn phase_plane_svg(plan: &Plan) -> Result<String, String> {
         for (k, stroke) in strokes.into_iter().enumerate() {
             let series = chart
                 .draw_series(DashedLineSeries::new(stroke, 6, 4, blue.stroke_width(2)))
-                .map_err(|e| e.to_string())?;
+                .map_err(PlotError::from)?;
             if k == 0 {
                 series
                     .label("motion (transitions from/to rest)")
@@ -150,17 +155,17 @@ pub fn phase_plane_svg(plan: &Plan) -> Result<String, String> {
             .border_style(BLACK)
             .position(SeriesLabelPosition::UpperRight)
             .draw()
-            .map_err(|e| e.to_string())?;
-        root.present().map_err(|e| e.to_string())?;
+            .map_err(PlotError::from)?;
+        root.present().map_err(PlotError::from)?;
     }
     Ok(svg)
 }
 
 /// Writes the phase-plane SVG to `path`.
 pub fn write_phase_plane(plan: &Plan, path: &FsPath) -> Result<(), OutputError> {
-    let svg = phase_plane_svg(plan).map_err(|message| OutputError {
+    let svg = phase_plane_svg(plan).map_err(|e| OutputError {
         path: path.display().to_string(),
-        message,
+        message: e.to_string(),
     })?;
     write_atomically(path, svg.as_bytes())
 }

@@ -346,3 +346,24 @@ fn full_limits_budget_cap_and_end_at_speed() {
     );
     assert!(end - p.trajectory.duration() < p.trajectory.dt);
 }
+
+#[test]
+fn plan_errors_keep_the_planner_error_as_their_source() {
+    use std::error::Error as _;
+    // the paper's printed parabola leaves the slew range (Section VII)
+    let e = crane_motions::plan::plan_spec(&spec("parabola-paper")).unwrap_err();
+    let text = e.to_string();
+    assert!(text.starts_with(&spec("parabola-paper").origin), "{text}");
+    let source = e
+        .source()
+        .and_then(|s| s.downcast_ref::<crane_motions::error::PlanError>())
+        .expect("the PlanError is the source");
+    assert!(
+        matches!(
+            source,
+            crane_motions::error::PlanError::NoFeasibleTelescope { .. }
+        ),
+        "{source:?}"
+    );
+    assert!(text.ends_with(&source.to_string()), "{text}");
+}
