@@ -375,328 +375,410 @@ fn real_time(plant: &Plant, dt: f64) -> Result<(f64, f64), SimError> {
     Ok((sim_seconds, best))
 }
 
+/// What every command shares: the global `--dt`, the plant parameters,
+/// the crane, the nominal plant model and the bake settings at `--dt`.
+struct Setup {
+    dt: f64,
+    params: PlantParams,
+    crane: Crane,
+    nominal: Plant,
+    settings: BakeSettings,
+}
+
 fn run(cli: Cli) -> Result<(), SimError> {
     check_dt(cli.dt)?;
     let params = load_params(cli.params.as_deref())?;
     let crane = Crane::umea_lab();
-    let nominal = Plant::new(&params, &crane);
-    let settings = BakeSettings {
+    let setup = Setup {
         dt: cli.dt,
-        ..BakeSettings::default()
+        nominal: Plant::new(&params, &crane),
+        settings: BakeSettings {
+            dt: cli.dt,
+            ..BakeSettings::default()
+        },
+        params,
+        crane,
     };
     match cli.command {
-        Command::Campaign { out, library, runs } => {
-            check_count("--runs", runs, 100_000)?;
-            let started = Instant::now();
-            let lab = crane_at(cli.dt, "lab", &params, &crane)?;
-            let campaign = crane_sim::campaign::run(&library, &lab, &params, runs, true)?;
-            crane_sim::error::create_dir(&out)?;
-            write(&out.join("campaign.md"), campaign.markdown().as_bytes())?;
-            let json = serde_json::to_string_pretty(&campaign)?;
-            write(&out.join("campaign.json"), json.as_bytes())?;
-            for line in campaign.lines() {
-                say!("{line}");
-            }
-            say!(
-                "wrote {} ({} runs) in {:.1} s",
-                out.join("campaign.md").display(),
-                campaign.outcomes.len(),
-                started.elapsed().as_secs_f64()
-            );
-            Ok(())
-        }
+        Command::Campaign { out, library, runs } => campaign(&setup, &out, &library, runs),
         Command::Demo {
             out,
             specs,
             library,
             reference,
             runs,
-        } => {
-            check_count("--runs", runs, 100_000)?;
-            let started = Instant::now();
-            // plans and phase-plane pictures of every default motion
-            crane_sim::error::create_dir(&out)?;
-            for name in ["circle", "circle-paper", "parabola", "pile-to-bunk"] {
-                let spec = load_spec(&specs.join(format!("{name}.toml")))?;
-                let plan = crane_motions::plan::plan_spec(&spec)?;
-                for line in plan.summary_lines().iter().take(3) {
-                    say!("{line}");
-                }
-                plan.write_json(&out.join(format!("{name}.json")))
-                    .map_err(SimError::from)?;
-                crane_motions::plot::write_phase_plane(
-                    &plan,
-                    &out.join(format!("{name}-phase.svg")),
-                )
-                .map_err(SimError::from)?;
-            }
-            let ctx = Context {
-                lab: crane_at(cli.dt, "lab", &params, &crane)?,
-                fleet: fleet_at(cli.dt, &params, &crane)?,
-                params: params.clone(),
-                nominal,
-                specs,
-                library,
-                reference,
-                out: out.clone(),
-                settings,
-                seed: crane_sim::golden::GOLDEN_SEED,
-                monte_carlo_runs: runs,
-                monte_carlo_offset: 0.02,
-                progress: true,
-            };
-            let lines = run_all(&ctx)?;
-            say!();
-            for l in lines {
-                say!("{l}");
-            }
-            say!(
-                "wrote {} (summary.md, MCAP logs, SVG figures) in {:.1} s",
-                out.display(),
-                started.elapsed().as_secs_f64()
-            );
-            Ok(())
-        }
+        } => demo(&setup, out, specs, library, reference, runs),
         Command::Bake {
             spec,
             out,
-            crane: crane_name,
+            crane,
             estimator,
             name,
             calibration_runs,
-        } => {
-            check_count("--calibration-runs", calibration_runs, 1000)?;
-            let spec = load_spec(&spec)?;
-            let on = crane_at(cli.dt, &crane_name, &params, &spec.crane)?;
-            let settings = BakeSettings {
-                estimator: match estimator {
-                    EstimatorArg::Map => EstimatorChoice::PressureMap,
-                    EstimatorArg::Paper => EstimatorChoice::PaperBezier,
-                },
-                calibration_runs,
-                ..settings
-            };
-            let table_name = name.clone().unwrap_or_else(|| spec.name.clone());
-            let path =
-                out.unwrap_or_else(|| Path::new(DEFAULT_LIBRARY).join(format!("{table_name}.bin")));
-            bake_one(spec, name.as_deref(), &params, &on, &settings, &path)
-        }
+        } => bake_command(
+            &setup,
+            &spec,
+            out,
+            &crane,
+            estimator,
+            name,
+            calibration_runs,
+        ),
         Command::Library {
             specs,
             out,
             reference,
-        } => {
-            crane_sim::error::create_dir(&out)?;
-            crane_sim::error::create_dir(&reference)?;
-            let tables = LIBRARY
-                .iter()
-                .map(|t| (t, &out))
-                .chain(REFERENCE.iter().map(|t| (t, &reference)));
-            for (&(name, spec_name, estimator), out) in tables {
-                let spec = load_spec(&specs.join(format!("{spec_name}.toml")))?;
-                let on = crane_at(cli.dt, "lab", &params, &spec.crane)?;
-                let settings = BakeSettings {
-                    estimator,
-                    ..settings
-                };
-                bake_one(
-                    spec,
-                    Some(name),
-                    &params,
-                    &on,
-                    &settings,
-                    &out.join(format!("{name}.bin")),
-                )?;
-            }
-            Ok(())
-        }
+        } => library(&setup, &specs, &out, &reference),
         Command::Replay {
             table,
             out,
-            crane: crane_name,
+            crane,
             scenario,
-        } => {
-            let bytes = read_file(&table)?;
-            let parsed = crane_core::MotionTable::parse(&bytes).map_err(|e| SimError::Table {
-                path: table.display().to_string(),
-                message: e.to_string(),
-            })?;
-            let header = *parsed.header();
-            let initial = header.initial.map(|v| v.to_f64());
-            if let Some((joint, bound, limit)) = crane.limits.position_violation(&initial, 1e-6) {
-                return Err(SimError::Table {
-                    path: table.display().to_string(),
-                    message: format!(
-                        "made for another crane: its initial {} = {:.4} is {bound} {limit} of crane {}",
-                        crane_motions::crane::JOINT_NAMES[joint],
-                        initial[joint],
-                        crane.name
-                    ),
-                });
-            }
-            let period_s = f64::from(header.table_period_us) * 1e-6;
-            let duration_s = f64::from(header.sample_count - 1) * period_s;
-            let resolved = match &scenario {
-                Some(path) => ScenarioFile::from_file(path)?.resolve(
-                    &path.display().to_string(),
-                    period_s,
-                    duration_s,
-                    crane_sim::golden::GOLDEN_SEED,
-                )?,
-                None => ScenarioFile::default().resolve(
-                    "",
-                    period_s,
-                    duration_s,
-                    crane_sim::golden::GOLDEN_SEED,
-                )?,
-            };
-            let mut on = crane_at(cli.dt, &crane_name, &params, &crane)?;
-            if resolved.payload_delta_kg != 0.0 {
-                on.params.payload_kg = (on.params.payload_kg + resolved.payload_delta_kg).max(0.0);
-                on.plant = Plant::build(&on.params, &crane, &params).with_step(cli.dt);
-            }
-            crane_sim::error::create_dir(&out)?;
-            let mut sensors = on.sensors(resolved.seed);
-            let log = replay(
-                &bytes,
-                &on.plant,
-                &mut sensors,
-                resolved.start_offset,
-                &resolved.scenario,
-            )?;
-            let name = scenario.as_ref().and_then(|p| p.file_stem()).map_or_else(
-                || log.name.clone(),
-                |s| format!("{}-{}", log.name, s.to_string_lossy()),
-            );
-            write_mcap(&log, &out.join(format!("{name}.mcap")))?;
-            let me = metrics(&log);
-            let text = serde_json::to_string_pretty(&serde_json::json!({
-                "motion": log.name,
-                "crane": on.label,
-                "final_state": log.final_state.name(),
-                "fault": log.fault,
-                "abort_t_s": log.abort_t_s,
-                "tip_max_m": me.tip_max_m,
-                "tip_rms_m": me.tip_rms_m,
-                "tip_at_end_m": me.tip_final_m,
-                "joint_limit_contact": log.joint_limit_contact,
-                "estimate_rms": me.estimate_rms,
-                "estimate_max": me.estimate_max,
-                "estimate_out_of_domain": me.estimate_out_of_domain,
-                "nominal_baseline_rms": me.joint_rms,
-                "nominal_baseline_max": me.joint_max,
-                "fingerprint": log.fingerprint,
-                "events": log.events,
-            }))?;
-            write(&out.join(format!("{name}-metrics.json")), text.as_bytes())?;
-            say!(
-                "{name}: {} on crane {} ({} running samples), table fingerprint {}",
-                log.final_state,
-                on.label,
-                me.samples,
-                log.fingerprint
-            );
-            say!(
-                "  tip deviation max {:.1} mm, RMS {:.1} mm",
-                1e3 * me.tip_max_m,
-                1e3 * me.tip_rms_m
-            );
-            say!(
-                "  estimate error RMS q2 {:.4} q3 {:.4} q4 {:.4} (nominal positions {:.4} / {:.4} / {:.4})",
-                me.estimate_rms[1], me.estimate_rms[2], me.estimate_rms[3],
-                me.joint_rms[1], me.joint_rms[2], me.joint_rms[3]
-            );
-            for e in &log.events {
-                say!("  t = {:.2} s: {}", e.t, e.message);
-            }
-            say!("wrote {}", out.display());
-            Ok(())
-        }
-        Command::Bench => {
-            // the step asked for and the fine reference, each: 60 simulated
-            // seconds of varying commands, best of three runs
-            for dt in [cli.dt, crane_sim::experiments::REFERENCE_DT] {
-                let (sim_seconds, best) = real_time(&nominal, dt)?;
-                say!(
-                    "real-time factor: {:.0} (simulated {sim_seconds} s in {best:.3} s, best of 3, one thread, dt = {dt} s)",
-                    sim_seconds / best
-                );
-            }
-            // what the step costs in accuracy: the library's motions replayed
-            // at dt against the same replays at the reference step
-            let lab = crane_at(cli.dt, "lab", &params, &crane)?;
-            for motion in ["circle", "parabola"] {
-                let table = read_file(&Path::new(DEFAULT_LIBRARY).join(format!("{motion}.bin")))?;
-                let d = crane_sim::experiments::step_accuracy(&table, &lab, cli.dt)?;
-                say!(
-                    "accuracy at dt = {} s against {} s, {motion}: tip {:.3} mm; q1 / q2 / q3 {:.3} / {:.3} / {:.3} mrad, q4 {:.3} mm (largest differences over {} ticks)",
-                    cli.dt,
-                    crane_sim::experiments::REFERENCE_DT,
-                    1e3 * d.tip_m,
-                    1e3 * d.joints[0],
-                    1e3 * d.joints[1],
-                    1e3 * d.joints[2],
-                    1e3 * d.joints[3],
-                    d.ticks
-                );
-            }
-            let spec = MotionSpec::from_file(Path::new(concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../motions/specs/parabola.toml"
-            )))
-            .map_err(SimError::from)?;
-            let lab = crane_at(cli.dt, "lab", &params, &crane)?;
-            let bench_settings = BakeSettings {
-                estimator: EstimatorChoice::PaperBezier,
-                ..settings
-            };
-            let baked = bake(&spec, &nominal, &lab, &bench_settings, [0; 16])?;
-            let ctx = Context {
-                params: params.clone(),
-                nominal: nominal.clone(),
-                lab,
-                fleet: Vec::new(),
-                specs: PathBuf::from(DEFAULT_SPECS),
-                library: PathBuf::from(DEFAULT_LIBRARY),
-                reference: PathBuf::from(DEFAULT_REFERENCE),
-                out: std::env::temp_dir().join("crane-sim-bench"),
-                settings,
-                seed: crane_sim::golden::GOLDEN_SEED,
-                monte_carlo_runs: 100,
-                monte_carlo_offset: 0.02,
-                progress: false,
-            };
-            crane_sim::error::create_dir(&ctx.out)?;
-            let lines = crane_sim::experiments::monte_carlo(&ctx, &baked.table, &baked.plan)?.lines;
-            for l in lines {
-                say!("{l}");
-            }
-            Ok(())
-        }
+        } => replay_command(&setup, &table, &out, &crane, scenario.as_deref()),
+        Command::Bench => bench(&setup),
         Command::Golden(GoldenCommand::Record {
             out,
             library,
             reference,
-        }) => {
-            let lab = crane_at(cli.dt, "lab", &params, &crane)?;
-            for line in crane_sim::golden::write_cases(&lab, &[&library, &reference], &out)? {
-                say!("{line}");
-            }
-            say!("wrote {}", out.display());
-            Ok(())
-        }
+        }) => golden_record(&setup, &out, &library, &reference),
         Command::Golden(GoldenCommand::Compare { expected, actual }) => {
-            let ticks = crane_sim::golden::compare(&read_file(&expected)?, &read_file(&actual)?)
-                .map_err(|e| match e {
-                    SimError::GoldenMismatch { .. } | SimError::Invalid(_) => SimError::Invalid(
-                        format!("{} vs {}: {e}", actual.display(), expected.display()),
-                    ),
-                    e => e,
-                })?;
-            say!("{}: {ticks} ticks identical", actual.display());
-            Ok(())
+            golden_compare(&expected, &actual)
         }
     }
+}
+
+/// `campaign`: every fault scenario on every library table, then the
+/// nominal runs; campaign.md and campaign.json under `out`.
+fn campaign(setup: &Setup, out: &Path, library: &Path, runs: usize) -> Result<(), SimError> {
+    check_count("--runs", runs, 100_000)?;
+    let started = Instant::now();
+    let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
+    let campaign = crane_sim::campaign::run(library, &lab, &setup.params, runs, true)?;
+    crane_sim::error::create_dir(out)?;
+    write(&out.join("campaign.md"), campaign.markdown().as_bytes())?;
+    let json = serde_json::to_string_pretty(&campaign)?;
+    write(&out.join("campaign.json"), json.as_bytes())?;
+    for line in campaign.lines() {
+        say!("{line}");
+    }
+    say!(
+        "wrote {} ({} runs) in {:.1} s",
+        out.join("campaign.md").display(),
+        campaign.outcomes.len(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// `demo`, the main job: plans and phase planes of the default motions,
+/// then every experiment (`experiments::run_all`) into `out`.
+fn demo(
+    setup: &Setup,
+    out: PathBuf,
+    specs: PathBuf,
+    library: PathBuf,
+    reference: PathBuf,
+    runs: usize,
+) -> Result<(), SimError> {
+    check_count("--runs", runs, 100_000)?;
+    let started = Instant::now();
+    // plans and phase-plane pictures of every default motion
+    crane_sim::error::create_dir(&out)?;
+    for name in ["circle", "circle-paper", "parabola", "pile-to-bunk"] {
+        let spec = load_spec(&specs.join(format!("{name}.toml")))?;
+        let plan = crane_motions::plan::plan_spec(&spec)?;
+        for line in plan.summary_lines().iter().take(3) {
+            say!("{line}");
+        }
+        plan.write_json(&out.join(format!("{name}.json")))
+            .map_err(SimError::from)?;
+        crane_motions::plot::write_phase_plane(&plan, &out.join(format!("{name}-phase.svg")))
+            .map_err(SimError::from)?;
+    }
+    let ctx = Context {
+        lab: crane_at(setup.dt, "lab", &setup.params, &setup.crane)?,
+        fleet: fleet_at(setup.dt, &setup.params, &setup.crane)?,
+        params: setup.params.clone(),
+        nominal: setup.nominal.clone(),
+        specs,
+        library,
+        reference,
+        out: out.clone(),
+        settings: setup.settings,
+        seed: crane_sim::golden::GOLDEN_SEED,
+        monte_carlo_runs: runs,
+        monte_carlo_offset: 0.02,
+        progress: true,
+    };
+    let lines = run_all(&ctx)?;
+    say!();
+    for l in lines {
+        say!("{l}");
+    }
+    say!(
+        "wrote {} (summary.md, MCAP logs, SVG figures) in {:.1} s",
+        out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// `bake SPEC`: one table on the chosen crane.
+fn bake_command(
+    setup: &Setup,
+    spec: &Path,
+    out: Option<PathBuf>,
+    crane_name: &str,
+    estimator: EstimatorArg,
+    name: Option<String>,
+    calibration_runs: usize,
+) -> Result<(), SimError> {
+    check_count("--calibration-runs", calibration_runs, 1000)?;
+    let spec = load_spec(spec)?;
+    let on = crane_at(setup.dt, crane_name, &setup.params, &spec.crane)?;
+    let settings = BakeSettings {
+        estimator: match estimator {
+            EstimatorArg::Map => EstimatorChoice::PressureMap,
+            EstimatorArg::Paper => EstimatorChoice::PaperBezier,
+        },
+        calibration_runs,
+        ..setup.settings
+    };
+    let table_name = name.clone().unwrap_or_else(|| spec.name.clone());
+    let path = out.unwrap_or_else(|| Path::new(DEFAULT_LIBRARY).join(format!("{table_name}.bin")));
+    bake_one(spec, name.as_deref(), &setup.params, &on, &settings, &path)
+}
+
+/// `library`: every table of the library and of the reference set.
+fn library(setup: &Setup, specs: &Path, out: &Path, reference: &Path) -> Result<(), SimError> {
+    crane_sim::error::create_dir(out)?;
+    crane_sim::error::create_dir(reference)?;
+    let tables = LIBRARY
+        .iter()
+        .map(|t| (t, out))
+        .chain(REFERENCE.iter().map(|t| (t, reference)));
+    for (&(name, spec_name, estimator), out) in tables {
+        let spec = load_spec(&specs.join(format!("{spec_name}.toml")))?;
+        let on = crane_at(setup.dt, "lab", &setup.params, &spec.crane)?;
+        let settings = BakeSettings {
+            estimator,
+            ..setup.settings
+        };
+        bake_one(
+            spec,
+            Some(name),
+            &setup.params,
+            &on,
+            &settings,
+            &out.join(format!("{name}.bin")),
+        )?;
+    }
+    Ok(())
+}
+
+/// `replay TABLE`: one open-loop replay under a scenario, its MCAP log and
+/// metrics under `out`.
+fn replay_command(
+    setup: &Setup,
+    table: &Path,
+    out: &Path,
+    crane_name: &str,
+    scenario: Option<&Path>,
+) -> Result<(), SimError> {
+    let crane = &setup.crane;
+    let bytes = read_file(table)?;
+    let parsed = crane_core::MotionTable::parse(&bytes).map_err(|e| SimError::Table {
+        path: table.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let header = *parsed.header();
+    let initial = header.initial.map(|v| v.to_f64());
+    if let Some((joint, bound, limit)) = crane.limits.position_violation(&initial, 1e-6) {
+        return Err(SimError::Table {
+            path: table.display().to_string(),
+            message: format!(
+                "made for another crane: its initial {} = {:.4} is {bound} {limit} of crane {}",
+                crane_motions::crane::JOINT_NAMES[joint],
+                initial[joint],
+                crane.name
+            ),
+        });
+    }
+    let period_s = f64::from(header.table_period_us) * 1e-6;
+    let duration_s = f64::from(header.sample_count - 1) * period_s;
+    let resolved = match scenario {
+        Some(path) => ScenarioFile::from_file(path)?.resolve(
+            &path.display().to_string(),
+            period_s,
+            duration_s,
+            crane_sim::golden::GOLDEN_SEED,
+        )?,
+        None => ScenarioFile::default().resolve(
+            "",
+            period_s,
+            duration_s,
+            crane_sim::golden::GOLDEN_SEED,
+        )?,
+    };
+    let mut on = crane_at(setup.dt, crane_name, &setup.params, crane)?;
+    if resolved.payload_delta_kg != 0.0 {
+        on.params.payload_kg = (on.params.payload_kg + resolved.payload_delta_kg).max(0.0);
+        on.plant = Plant::build(&on.params, crane, &setup.params).with_step(setup.dt);
+    }
+    crane_sim::error::create_dir(out)?;
+    let mut sensors = on.sensors(resolved.seed);
+    let log = replay(
+        &bytes,
+        &on.plant,
+        &mut sensors,
+        resolved.start_offset,
+        &resolved.scenario,
+    )?;
+    let name = scenario.and_then(|p| p.file_stem()).map_or_else(
+        || log.name.clone(),
+        |s| format!("{}-{}", log.name, s.to_string_lossy()),
+    );
+    write_mcap(&log, &out.join(format!("{name}.mcap")))?;
+    let me = metrics(&log);
+    let text = serde_json::to_string_pretty(&serde_json::json!({
+        "motion": log.name,
+        "crane": on.label,
+        "final_state": log.final_state.name(),
+        "fault": log.fault,
+        "abort_t_s": log.abort_t_s,
+        "tip_max_m": me.tip_max_m,
+        "tip_rms_m": me.tip_rms_m,
+        "tip_at_end_m": me.tip_final_m,
+        "joint_limit_contact": log.joint_limit_contact,
+        "estimate_rms": me.estimate_rms,
+        "estimate_max": me.estimate_max,
+        "estimate_out_of_domain": me.estimate_out_of_domain,
+        "nominal_baseline_rms": me.joint_rms,
+        "nominal_baseline_max": me.joint_max,
+        "fingerprint": log.fingerprint,
+        "events": log.events,
+    }))?;
+    write(&out.join(format!("{name}-metrics.json")), text.as_bytes())?;
+    say!(
+        "{name}: {} on crane {} ({} running samples), table fingerprint {}",
+        log.final_state,
+        on.label,
+        me.samples,
+        log.fingerprint
+    );
+    say!(
+        "  tip deviation max {:.1} mm, RMS {:.1} mm",
+        1e3 * me.tip_max_m,
+        1e3 * me.tip_rms_m
+    );
+    say!(
+        "  estimate error RMS q2 {:.4} q3 {:.4} q4 {:.4} (nominal positions {:.4} / {:.4} / {:.4})",
+        me.estimate_rms[1],
+        me.estimate_rms[2],
+        me.estimate_rms[3],
+        me.joint_rms[1],
+        me.joint_rms[2],
+        me.joint_rms[3]
+    );
+    for e in &log.events {
+        say!("  t = {:.2} s: {}", e.t, e.message);
+    }
+    say!("wrote {}", out.display());
+    Ok(())
+}
+
+/// `bench`: the real-time factor at `--dt` and at the reference step, the
+/// accuracy the step costs, and the Monte Carlo throughput.
+fn bench(setup: &Setup) -> Result<(), SimError> {
+    // the step asked for and the fine reference, each: 60 simulated
+    // seconds of varying commands, best of three runs
+    for dt in [setup.dt, crane_sim::experiments::REFERENCE_DT] {
+        let (sim_seconds, best) = real_time(&setup.nominal, dt)?;
+        say!(
+            "real-time factor: {:.0} (simulated {sim_seconds} s in {best:.3} s, best of 3, one thread, dt = {dt} s)",
+            sim_seconds / best
+        );
+    }
+    // what the step costs in accuracy: the library's motions replayed
+    // at dt against the same replays at the reference step
+    let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
+    for motion in ["circle", "parabola"] {
+        let table = read_file(&Path::new(DEFAULT_LIBRARY).join(format!("{motion}.bin")))?;
+        let d = crane_sim::experiments::step_accuracy(&table, &lab, setup.dt)?;
+        say!(
+            "accuracy at dt = {} s against {} s, {motion}: tip {:.3} mm; q1 / q2 / q3 {:.3} / {:.3} / {:.3} mrad, q4 {:.3} mm (largest differences over {} ticks)",
+            setup.dt,
+            crane_sim::experiments::REFERENCE_DT,
+            1e3 * d.tip_m,
+            1e3 * d.joints[0],
+            1e3 * d.joints[1],
+            1e3 * d.joints[2],
+            1e3 * d.joints[3],
+            d.ticks
+        );
+    }
+    let spec = MotionSpec::from_file(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../motions/specs/parabola.toml"
+    )))
+    .map_err(SimError::from)?;
+    let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
+    let bench_settings = BakeSettings {
+        estimator: EstimatorChoice::PaperBezier,
+        ..setup.settings
+    };
+    let baked = bake(&spec, &setup.nominal, &lab, &bench_settings, [0; 16])?;
+    let ctx = Context {
+        params: setup.params.clone(),
+        nominal: setup.nominal.clone(),
+        lab,
+        fleet: Vec::new(),
+        specs: PathBuf::from(DEFAULT_SPECS),
+        library: PathBuf::from(DEFAULT_LIBRARY),
+        reference: PathBuf::from(DEFAULT_REFERENCE),
+        out: std::env::temp_dir().join("crane-sim-bench"),
+        settings: setup.settings,
+        seed: crane_sim::golden::GOLDEN_SEED,
+        monte_carlo_runs: 100,
+        monte_carlo_offset: 0.02,
+        progress: false,
+    };
+    crane_sim::error::create_dir(&ctx.out)?;
+    let lines = crane_sim::experiments::monte_carlo(&ctx, &baked.table, &baked.plan)?.lines;
+    for l in lines {
+        say!("{l}");
+    }
+    Ok(())
+}
+
+/// `golden record`: the golden vectors of the library and reference tables.
+fn golden_record(
+    setup: &Setup,
+    out: &Path,
+    library: &Path,
+    reference: &Path,
+) -> Result<(), SimError> {
+    let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
+    for line in crane_sim::golden::write_cases(&lab, &[library, reference], out)? {
+        say!("{line}");
+    }
+    say!("wrote {}", out.display());
+    Ok(())
+}
+
+/// `golden compare EXPECTED ACTUAL`: the firmware's outputs against the host's.
+fn golden_compare(expected: &Path, actual: &Path) -> Result<(), SimError> {
+    let ticks =
+        crane_sim::golden::compare(&read_file(expected)?, &read_file(actual)?).map_err(
+            |e| match e {
+                SimError::GoldenMismatch { .. } | SimError::Invalid(_) => SimError::Invalid(
+                    format!("{} vs {}: {e}", actual.display(), expected.display()),
+                ),
+                e => e,
+            },
+        )?;
+    say!("{}: {ticks} ticks identical", actual.display());
+    Ok(())
 }
 
 fn main() -> ExitCode {
