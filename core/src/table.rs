@@ -608,306 +608,410 @@ fn joint_in_table_range(v: JointPos) -> bool {
         .is_some_and(|a| a <= JointPos::TABLE_LIMIT)
 }
 
+/// What the header's layout fields say about the table: the estimator, the
+/// counts, and where each section starts. Read by [`read_layout`] before
+/// any section is touched.
+struct Layout {
+    estimator: EstimatorKind,
+    estimator_count: u16,
+    window_samples: u16,
+    sample_count: u32,
+    nominal_stride: u16,
+    observed_joints: u8,
+    map_actuators: u8,
+    window_layout: WindowLayout,
+    /// Samples (valve rows).
+    samples: usize,
+    /// Nominal rows (every `nominal_stride`-th sample and the last).
+    nominal_rows: usize,
+    valves_at: usize,
+    nominal_at: usize,
+    nominal_dp_at: usize,
+    estimator_at: usize,
+}
+
+/// Magic, version, header length and the crane layout counts: a table for
+/// another format version or crane layout is refused here. The version is
+/// read first, so a table of another version is named as such whatever its
+/// length.
+fn check_identity(r: &Reader<'_>) -> Result<(), TableError> {
+    r.need(offset::VERSION.saturating_add(2))?;
+    if r.bytes.get(0..4) != Some(&MAGIC[..]) {
+        return Err(TableError::BadMagic);
+    }
+    let version = r.u16(offset::VERSION)?;
+    if version != FORMAT_VERSION {
+        return Err(TableError::UnsupportedVersion { found: version });
+    }
+    r.need(HEADER_LEN.saturating_add(CRC_LEN))?;
+    let header_len = usize::from(r.u16(offset::HEADER_LEN)?);
+    if header_len != HEADER_LEN {
+        return Err(TableError::InconsistentLength {
+            field: "header_len",
+            expected: HEADER_LEN,
+            actual: header_len,
+        });
+    }
+    check(
+        usize::from(r.u8(offset::JOINT_COUNT)?) == JOINT_COUNT,
+        "joint_count",
+    )?;
+    check(
+        usize::from(r.u8(offset::VALVE_COUNT)?) == JOINT_COUNT,
+        "valve_count",
+    )?;
+    check(
+        usize::from(r.u8(offset::CHANNEL_COUNT)?) == PRESSURE_CHANNELS,
+        "pressure_channel_count",
+    )
+}
+
+/// The estimator kind, the counts and the section offsets, each checked
+/// against the format's bounds (so no offset overflows on 32 bits).
+fn read_layout(r: &Reader<'_>) -> Result<Layout, TableError> {
+    let estimator = EstimatorKind::from_code(r.u8(offset::ESTIMATOR_KIND)?)
+        .ok_or_else(|| out_of_range("estimator_kind"))?;
+    let estimator_count = r.u16(offset::ESTIMATOR_COUNT)?;
+    let window_samples = r.u16(offset::WINDOW_SAMPLES)?;
+    let sample_count = r.u32(offset::SAMPLE_COUNT)?;
+    check((2..=MAX_SAMPLES).contains(&sample_count), "sample_count")?;
+    let nominal_stride = r.u16(offset::NOMINAL_STRIDE)?;
+    check(nominal_stride >= 1, "nominal_stride")?;
+    let observed_joints = r.u8(offset::OBSERVED_JOINTS)?;
+    check(observed_joints & !ALL_JOINTS == 0, "observed_joints")?;
+    let map_actuators = r.u8(offset::MAP_ACTUATORS)?;
+    check(map_actuators & !ALL_JOINTS == 0, "map_actuators")?;
+    match estimator {
+        EstimatorKind::PaperBezier => {
+            check(
+                usize::from(estimator_count) <= MAX_SEGMENTS,
+                "estimator_count",
+            )?;
+            check(window_samples == 0, "window_samples")?;
+            check(map_actuators == 0, "map_actuators")?;
+        }
+        EstimatorKind::PressureMap => {
+            check(window_samples >= 1, "window_samples")?;
+            check(
+                u32::from(estimator_count) == window_count(sample_count, window_samples)
+                    && usize::from(estimator_count) <= MAX_WINDOWS,
+                "estimator_count",
+            )?;
+        }
+    }
+    let samples = usize::try_from(sample_count).map_err(|_| out_of_range("sample_count"))?;
+    let valves_at = HEADER_LEN;
+    let nominal_at = valves_at.saturating_add(samples.saturating_mul(JOINT_COUNT * 2));
+    let nominal_rows = usize::try_from(nominal_count(sample_count, nominal_stride))
+        .map_err(|_| out_of_range("nominal_stride"))?;
+    let rows_len = nominal_rows.saturating_mul(JOINT_COUNT * 4);
+    let nominal_dp_at = nominal_at.saturating_add(rows_len);
+    Ok(Layout {
+        estimator,
+        estimator_count,
+        window_samples,
+        sample_count,
+        nominal_stride,
+        observed_joints,
+        map_actuators,
+        window_layout: WindowLayout::new(observed_joints, map_actuators),
+        samples,
+        nominal_rows,
+        valves_at,
+        nominal_at,
+        nominal_dp_at,
+        estimator_at: nominal_dp_at.saturating_add(rows_len),
+    })
+}
+
+/// The paper-Bezier segment headers (none for a pressure map), and the
+/// offset where the estimator section ends (the CRC's).
+fn read_segments(
+    r: &Reader<'_>,
+    layout: &Layout,
+) -> Result<(Vec<Segment, MAX_SEGMENTS>, usize), TableError> {
+    let mut segments: Vec<Segment, MAX_SEGMENTS> = Vec::new();
+    let mut at = layout.estimator_at;
+    match layout.estimator {
+        EstimatorKind::PaperBezier => {
+            for _ in 0..layout.estimator_count {
+                r.need(at.saturating_add(SEGMENT_HEADER_LEN))?;
+                let field = |f: usize| at.saturating_add(f);
+                let order = r.u8(field(segment_offset::ORDER))?;
+                check(usize::from(order) <= MAX_ORDER, "segment.order")?;
+                let dp_low = Pascal(r.i32(field(segment_offset::DP_LOW))?);
+                let dp_high = Pascal(r.i32(field(segment_offset::DP_HIGH))?);
+                let seg = Segment {
+                    start: r.u32(field(segment_offset::START))?,
+                    end: r.u32(field(segment_offset::END))?,
+                    actuator: r.u8(field(segment_offset::ACTUATOR))?,
+                    order,
+                    dp_low,
+                    dp_high,
+                    coefficients_at: at.saturating_add(SEGMENT_HEADER_LEN),
+                    inv_span: inverse_span(dp_low, dp_high),
+                };
+                check(
+                    r.u16(field(segment_offset::RESERVED))? == 0,
+                    "segment.reserved",
+                )?;
+                segments
+                    .push(seg)
+                    .map_err(|_| out_of_range("estimator_count"))?;
+                at = at.saturating_add(segment_len(order));
+            }
+        }
+        EstimatorKind::PressureMap => {
+            at = at.saturating_add(
+                usize::from(layout.estimator_count).saturating_mul(layout.window_layout.len()),
+            );
+        }
+    }
+    Ok((segments, at))
+}
+
+/// The table is exactly as long as its layout says, and its CRC (stored at
+/// `crc_at`) matches.
+fn check_length_and_crc(r: &Reader<'_>, crc_at: usize) -> Result<(), TableError> {
+    let total = crc_at.saturating_add(CRC_LEN);
+    r.need(total)?;
+    if r.bytes.len() != total {
+        return Err(TableError::InconsistentLength {
+            field: "table size",
+            expected: total,
+            actual: r.bytes.len(),
+        });
+    }
+    let stored = r.u32(crc_at)?;
+    let computed = CRC32.checksum(r.bytes.get(..crc_at).unwrap_or(&[]));
+    if stored != computed {
+        return Err(TableError::CrcMismatch { stored, computed });
+    }
+    Ok(())
+}
+
+/// The fixed scales (valve full scale, joint fraction bits, pressure LSB)
+/// are the ones this controller computes in, and the reserved bytes are 0.
+fn check_scales_and_reserved(r: &Reader<'_>) -> Result<(), TableError> {
+    if read_i16(r.bytes, offset::VALVE_FULL_SCALE) != Some(ValveCommand::FULL_SCALE) {
+        return Err(TableError::UnsupportedScale {
+            field: "valve_full_scale",
+        });
+    }
+    if r.u8(offset::JOINT_FRAC_BITS)? != 16 {
+        return Err(TableError::UnsupportedScale {
+            field: "joint_frac_bits",
+        });
+    }
+    if r.u32(offset::PRESSURE_LSB)? != 1 {
+        return Err(TableError::UnsupportedScale {
+            field: "pressure_lsb_pa",
+        });
+    }
+    let reserved = [
+        offset::RESERVED_179..offset::SLEW_REFERENCE_WINDOW,
+        offset::RESERVED_184..HEADER_LEN,
+    ]
+    .into_iter()
+    .all(|range| r.bytes.get(range).unwrap_or(&[1]).iter().all(|b| *b == 0));
+    check(reserved, "reserved")
+}
+
+/// The header's playback, supervision, filter and sensor fields, each
+/// checked against its range, and the name.
+fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a str), TableError> {
+    let bytes = r.bytes;
+    let slew_reference_window = JointPos(r.i32(offset::SLEW_REFERENCE_WINDOW)?);
+    check(
+        slew_reference_window.0 >= 0 && joint_in_table_range(slew_reference_window),
+        "slew_reference_window",
+    )?;
+    let filter_alpha_q16 = r.u16(offset::FILTER_ALPHA)?;
+    check(filter_alpha_q16 >= 1, "filter_alpha")?;
+    let filter2_alpha_q16 = r.u16(offset::FILTER2_ALPHA)?;
+    check(filter2_alpha_q16 >= 1, "filter2_alpha")?;
+    let mut fingerprint = [0u8; FINGERPRINT_LEN];
+    if let Some(src) = bytes.get(offset::FINGERPRINT..offset::FINGERPRINT + FINGERPRINT_LEN) {
+        fingerprint.copy_from_slice(src);
+    }
+
+    // Name: UTF-8, NUL-padded, non-empty.
+    let raw_name = bytes
+        .get(offset::NAME..offset::NAME.saturating_add(NAME_LEN))
+        .unwrap_or(&[]);
+    let name = padded_name(raw_name).ok_or_else(|| out_of_range("name"))?;
+    check(!name.is_empty(), "name")?;
+
+    let table_period_us = r.u32(offset::TABLE_PERIOD)?;
+    check(
+        (PERIOD_RANGE_US.0..=PERIOD_RANGE_US.1).contains(&table_period_us),
+        "table_period_us",
+    )?;
+    let initial = r.joints(offset::INITIAL)?;
+    let start_tolerance = r.joints(offset::START_TOLERANCE)?;
+    let max_deviation = r.joints(offset::MAX_DEVIATION)?;
+    check(initial.iter().all(|v| joint_in_table_range(*v)), "initial")?;
+    check(
+        start_tolerance
+            .iter()
+            .all(|v| v.0 >= 0 && joint_in_table_range(*v)),
+        "start_tolerance",
+    )?;
+    check(
+        max_deviation
+            .iter()
+            .all(|v| v.0 > 0 && joint_in_table_range(*v)),
+        "max_deviation",
+    )?;
+    let dp_min = r.pascals(offset::DP_MIN)?;
+    let dp_max = r.pascals(offset::DP_MAX)?;
+    check(dp_min.iter().zip(&dp_max).all(|(a, b)| a < b), "dp_allowed")?;
+    let mut dp_allowed = [(Pascal(0), Pascal(0)); JOINT_COUNT];
+    for ((slot, lo), hi) in dp_allowed.iter_mut().zip(dp_min).zip(dp_max) {
+        *slot = (lo, hi);
+    }
+    let sensor = SensorCalibration {
+        zero_counts: r.u16(offset::SENSOR_ZERO)?,
+        pa_per_count_q16: r.u32(offset::SENSOR_PA_PER_COUNT)?,
+        valid_min_counts: r.u16(offset::SENSOR_VALID_MIN)?,
+        valid_max_counts: r.u16(offset::SENSOR_VALID_MAX)?,
+    };
+    check(
+        sensor.valid_min_counts < sensor.valid_max_counts,
+        "sensor.valid_range",
+    )?;
+    check(sensor.pa_per_count_q16 > 0, "sensor.pa_per_count_q16")?;
+    let header = TableHeader {
+        table_period_us,
+        sample_count: layout.sample_count,
+        nominal_stride: layout.nominal_stride,
+        deviation_ticks: r.u16(offset::DEVIATION_TICKS)?,
+        initial,
+        start_tolerance,
+        max_deviation,
+        dp_allowed,
+        sensor,
+        estimator: layout.estimator,
+        observed_joints: layout.observed_joints,
+        filter_alpha_q16,
+        filter2_alpha_q16,
+        estimator_count: layout.estimator_count,
+        window_samples: layout.window_samples,
+        fingerprint,
+        slew_reference_window,
+        map_actuators: layout.map_actuators,
+    };
+    Ok((header, name))
+}
+
+/// Every valve command, nominal row and nominal ΔP within its range.
+fn check_rows(r: &Reader<'_>, layout: &Layout) -> Result<(), TableError> {
+    for k in 0..layout.samples.saturating_mul(JOINT_COUNT) {
+        let v = read_i16(
+            r.bytes,
+            layout.valves_at.saturating_add(k.saturating_mul(2)),
+        )
+        .unwrap_or(i16::MIN);
+        check(v >= -ValveCommand::FULL_SCALE, "valve_command")?;
+    }
+    for k in 0..layout.nominal_rows.saturating_mul(JOINT_COUNT) {
+        let v = r.i32(layout.nominal_at.saturating_add(k.saturating_mul(4)))?;
+        check(joint_in_table_range(JointPos(v)), "nominal")?;
+        let dp = r.i32(layout.nominal_dp_at.saturating_add(k.saturating_mul(4)))?;
+        check(
+            dp.checked_abs().is_some_and(|a| a <= MAX_DOMAIN_PA),
+            "nominal_dp",
+        )?;
+    }
+    Ok(())
+}
+
+/// Bezier segments: ordered, non-overlapping windows inside the motion, a
+/// real actuator, a non-empty ΔP domain and control points in range.
+fn check_segments(
+    r: &Reader<'_>,
+    segments: &[Segment],
+    sample_count: u32,
+) -> Result<(), TableError> {
+    let mut previous_end = 0u32;
+    for seg in segments {
+        check(
+            seg.start < seg.end && seg.end <= sample_count,
+            "segment.window",
+        )?;
+        check(seg.start >= previous_end, "segment.window")?;
+        check(usize::from(seg.actuator) < JOINT_COUNT, "segment.actuator")?;
+        check(seg.dp_low < seg.dp_high, "segment.dp_domain")?;
+        let points = (usize::from(seg.order).saturating_add(1)).saturating_mul(JOINT_COUNT);
+        for k in 0..points {
+            let v = r.i32(seg.coefficients_at.saturating_add(k.saturating_mul(4)))?;
+            check(joint_in_table_range(JointPos(v)), "segment.coefficient")?;
+        }
+        previous_end = seg.end;
+    }
+    Ok(())
+}
+
+/// Pressure-map windows: biases in range, no prior in the rest window (it
+/// measures the start deviation, so it cannot assume one), and ordered ΔP
+/// domains within the format's bound.
+fn check_windows(r: &Reader<'_>, layout: &Layout) -> Result<(), TableError> {
+    let wl = &layout.window_layout;
+    for w in 0..usize::from(layout.estimator_count) {
+        let base = layout
+            .estimator_at
+            .saturating_add(w.saturating_mul(wl.len()));
+        let word =
+            |f: usize, k: usize| r.i32(base.saturating_add(f).saturating_add(k.saturating_mul(4)));
+        for row in 0..wl.rows() {
+            let bias = word(WindowLayout::BIAS, row)?;
+            check(joint_in_table_range(JointPos(bias)), "window.bias")?;
+        }
+        let priors = wl.rows().saturating_mul(wl.rows());
+        let prior_zero = (0..priors)
+            .map(|k| word(wl.prior(), k))
+            .try_fold(true, |zero, m| m.map(|m| zero && m == 0))?;
+        check(w != 0 || prior_zero, "window.prior")?;
+        for a in 0..JOINT_COUNT {
+            let lo = word(wl.domain_low(), a)?;
+            let hi = word(wl.domain_high(), a)?;
+            check(
+                lo <= hi && lo >= -MAX_DOMAIN_PA && hi <= MAX_DOMAIN_PA,
+                "window.domain",
+            )?;
+        }
+    }
+    Ok(())
+}
+
 impl<'a> MotionTable<'a> {
     /// Parses and validates a table. Never panics and never reads outside
-    /// `bytes`.
+    /// `bytes`. The checks run in the order of the steps below, so a table
+    /// of another version or crane is named as such before its sizes and
+    /// CRC are looked at, and nothing after the CRC is trusted before it.
     pub fn parse(bytes: &'a [u8]) -> Result<MotionTable<'a>, TableError> {
         let r = Reader { bytes };
-        // the version comes first, so that a table of another version is
-        // named as such whatever its length
-        r.need(offset::VERSION.saturating_add(2))?;
-        if bytes.get(0..4) != Some(&MAGIC[..]) {
-            return Err(TableError::BadMagic);
+        check_identity(&r)?;
+        let layout = read_layout(&r)?;
+        let (segments, crc_at) = read_segments(&r, &layout)?;
+        check_length_and_crc(&r, crc_at)?;
+        check_scales_and_reserved(&r)?;
+        let (header, name) = read_header(&r, &layout)?;
+        check_rows(&r, &layout)?;
+        check_segments(&r, &segments, layout.sample_count)?;
+        if layout.estimator == EstimatorKind::PressureMap {
+            check_windows(&r, &layout)?;
         }
-        let version = r.u16(offset::VERSION)?;
-        if version != FORMAT_VERSION {
-            return Err(TableError::UnsupportedVersion { found: version });
-        }
-        r.need(HEADER_LEN.saturating_add(CRC_LEN))?;
-        let header_len = usize::from(r.u16(offset::HEADER_LEN)?);
-        if header_len != HEADER_LEN {
-            return Err(TableError::InconsistentLength {
-                field: "header_len",
-                expected: HEADER_LEN,
-                actual: header_len,
-            });
-        }
-        // Layout counts: a table for another crane layout is refused here.
-        check(
-            usize::from(r.u8(offset::JOINT_COUNT)?) == JOINT_COUNT,
-            "joint_count",
-        )?;
-        check(
-            usize::from(r.u8(offset::VALVE_COUNT)?) == JOINT_COUNT,
-            "valve_count",
-        )?;
-        check(
-            usize::from(r.u8(offset::CHANNEL_COUNT)?) == PRESSURE_CHANNELS,
-            "pressure_channel_count",
-        )?;
-        let estimator = EstimatorKind::from_code(r.u8(offset::ESTIMATOR_KIND)?)
-            .ok_or_else(|| out_of_range("estimator_kind"))?;
-        let estimator_count = r.u16(offset::ESTIMATOR_COUNT)?;
-        let window_samples = r.u16(offset::WINDOW_SAMPLES)?;
-        let sample_count = r.u32(offset::SAMPLE_COUNT)?;
-        check((2..=MAX_SAMPLES).contains(&sample_count), "sample_count")?;
-        let nominal_stride = r.u16(offset::NOMINAL_STRIDE)?;
-        check(nominal_stride >= 1, "nominal_stride")?;
-        let observed_joints = r.u8(offset::OBSERVED_JOINTS)?;
-        check(observed_joints & !ALL_JOINTS == 0, "observed_joints")?;
-        let map_actuators = r.u8(offset::MAP_ACTUATORS)?;
-        check(map_actuators & !ALL_JOINTS == 0, "map_actuators")?;
-        let layout = WindowLayout::new(observed_joints, map_actuators);
-        match estimator {
-            EstimatorKind::PaperBezier => {
-                check(
-                    usize::from(estimator_count) <= MAX_SEGMENTS,
-                    "estimator_count",
-                )?;
-                check(window_samples == 0, "window_samples")?;
-                check(map_actuators == 0, "map_actuators")?;
-            }
-            EstimatorKind::PressureMap => {
-                check(window_samples >= 1, "window_samples")?;
-                check(
-                    u32::from(estimator_count) == window_count(sample_count, window_samples)
-                        && usize::from(estimator_count) <= MAX_WINDOWS,
-                    "estimator_count",
-                )?;
-            }
-        }
-
-        // Section sizes (bounded by MAX_SAMPLES, so no overflow on 32-bit).
-        let samples = usize::try_from(sample_count).map_err(|_| out_of_range("sample_count"))?;
-        let valves_at = HEADER_LEN;
-        let valves_len = samples.saturating_mul(JOINT_COUNT * 2);
-        let nominal_at = valves_at.saturating_add(valves_len);
-        let nominal_rows = usize::try_from(nominal_count(sample_count, nominal_stride))
-            .map_err(|_| out_of_range("nominal_stride"))?;
-        let rows_len = nominal_rows.saturating_mul(JOINT_COUNT * 4);
-        let nominal_dp_at = nominal_at.saturating_add(rows_len);
-        let estimator_at = nominal_dp_at.saturating_add(rows_len);
-        let mut segments: Vec<Segment, MAX_SEGMENTS> = Vec::new();
-        let mut at = estimator_at;
-        match estimator {
-            EstimatorKind::PaperBezier => {
-                for _ in 0..estimator_count {
-                    r.need(at.saturating_add(SEGMENT_HEADER_LEN))?;
-                    let field = |f: usize| at.saturating_add(f);
-                    let order = r.u8(field(segment_offset::ORDER))?;
-                    check(usize::from(order) <= MAX_ORDER, "segment.order")?;
-                    let dp_low = Pascal(r.i32(field(segment_offset::DP_LOW))?);
-                    let dp_high = Pascal(r.i32(field(segment_offset::DP_HIGH))?);
-                    let seg = Segment {
-                        start: r.u32(field(segment_offset::START))?,
-                        end: r.u32(field(segment_offset::END))?,
-                        actuator: r.u8(field(segment_offset::ACTUATOR))?,
-                        order,
-                        dp_low,
-                        dp_high,
-                        coefficients_at: at.saturating_add(SEGMENT_HEADER_LEN),
-                        inv_span: inverse_span(dp_low, dp_high),
-                    };
-                    check(
-                        r.u16(field(segment_offset::RESERVED))? == 0,
-                        "segment.reserved",
-                    )?;
-                    segments
-                        .push(seg)
-                        .map_err(|_| out_of_range("estimator_count"))?;
-                    at = at.saturating_add(segment_len(order));
-                }
-            }
-            EstimatorKind::PressureMap => {
-                at = at.saturating_add(usize::from(estimator_count).saturating_mul(layout.len()));
-            }
-        }
-        let total = at.saturating_add(CRC_LEN);
-        r.need(total)?;
-        if bytes.len() != total {
-            return Err(TableError::InconsistentLength {
-                field: "table size",
-                expected: total,
-                actual: bytes.len(),
-            });
-        }
-        let stored = r.u32(at)?;
-        let computed = CRC32.checksum(bytes.get(..at).unwrap_or(&[]));
-        if stored != computed {
-            return Err(TableError::CrcMismatch { stored, computed });
-        }
-
-        // Scales.
-        if read_i16(bytes, offset::VALVE_FULL_SCALE) != Some(ValveCommand::FULL_SCALE) {
-            return Err(TableError::UnsupportedScale {
-                field: "valve_full_scale",
-            });
-        }
-        if r.u8(offset::JOINT_FRAC_BITS)? != 16 {
-            return Err(TableError::UnsupportedScale {
-                field: "joint_frac_bits",
-            });
-        }
-        if r.u32(offset::PRESSURE_LSB)? != 1 {
-            return Err(TableError::UnsupportedScale {
-                field: "pressure_lsb_pa",
-            });
-        }
-        let reserved = [
-            offset::RESERVED_179..offset::SLEW_REFERENCE_WINDOW,
-            offset::RESERVED_184..HEADER_LEN,
-        ]
-        .into_iter()
-        .all(|range| bytes.get(range).unwrap_or(&[1]).iter().all(|b| *b == 0));
-        check(reserved, "reserved")?;
-        let slew_reference_window = JointPos(r.i32(offset::SLEW_REFERENCE_WINDOW)?);
-        check(
-            slew_reference_window.0 >= 0 && joint_in_table_range(slew_reference_window),
-            "slew_reference_window",
-        )?;
-        let filter_alpha_q16 = r.u16(offset::FILTER_ALPHA)?;
-        check(filter_alpha_q16 >= 1, "filter_alpha")?;
-        let filter2_alpha_q16 = r.u16(offset::FILTER2_ALPHA)?;
-        check(filter2_alpha_q16 >= 1, "filter2_alpha")?;
-        let mut fingerprint = [0u8; FINGERPRINT_LEN];
-        if let Some(src) = bytes.get(offset::FINGERPRINT..offset::FINGERPRINT + FINGERPRINT_LEN) {
-            fingerprint.copy_from_slice(src);
-        }
-
-        // Name: UTF-8, NUL-padded, non-empty.
-        let raw_name = bytes
-            .get(offset::NAME..offset::NAME.saturating_add(NAME_LEN))
-            .unwrap_or(&[]);
-        let name = padded_name(raw_name).ok_or_else(|| out_of_range("name"))?;
-        check(!name.is_empty(), "name")?;
-
-        let table_period_us = r.u32(offset::TABLE_PERIOD)?;
-        check(
-            (PERIOD_RANGE_US.0..=PERIOD_RANGE_US.1).contains(&table_period_us),
-            "table_period_us",
-        )?;
-        let initial = r.joints(offset::INITIAL)?;
-        let start_tolerance = r.joints(offset::START_TOLERANCE)?;
-        let max_deviation = r.joints(offset::MAX_DEVIATION)?;
-        check(initial.iter().all(|v| joint_in_table_range(*v)), "initial")?;
-        check(
-            start_tolerance
-                .iter()
-                .all(|v| v.0 >= 0 && joint_in_table_range(*v)),
-            "start_tolerance",
-        )?;
-        check(
-            max_deviation
-                .iter()
-                .all(|v| v.0 > 0 && joint_in_table_range(*v)),
-            "max_deviation",
-        )?;
-        let dp_min = r.pascals(offset::DP_MIN)?;
-        let dp_max = r.pascals(offset::DP_MAX)?;
-        check(dp_min.iter().zip(&dp_max).all(|(a, b)| a < b), "dp_allowed")?;
-        let mut dp_allowed = [(Pascal(0), Pascal(0)); JOINT_COUNT];
-        for ((slot, lo), hi) in dp_allowed.iter_mut().zip(dp_min).zip(dp_max) {
-            *slot = (lo, hi);
-        }
-        let sensor = SensorCalibration {
-            zero_counts: r.u16(offset::SENSOR_ZERO)?,
-            pa_per_count_q16: r.u32(offset::SENSOR_PA_PER_COUNT)?,
-            valid_min_counts: r.u16(offset::SENSOR_VALID_MIN)?,
-            valid_max_counts: r.u16(offset::SENSOR_VALID_MAX)?,
-        };
-        check(
-            sensor.valid_min_counts < sensor.valid_max_counts,
-            "sensor.valid_range",
-        )?;
-        check(sensor.pa_per_count_q16 > 0, "sensor.pa_per_count_q16")?;
-
-        // Data sections.
-        for k in 0..samples.saturating_mul(JOINT_COUNT) {
-            let v =
-                read_i16(bytes, valves_at.saturating_add(k.saturating_mul(2))).unwrap_or(i16::MIN);
-            check(v >= -ValveCommand::FULL_SCALE, "valve_command")?;
-        }
-        for k in 0..nominal_rows.saturating_mul(JOINT_COUNT) {
-            let v = r.i32(nominal_at.saturating_add(k.saturating_mul(4)))?;
-            check(joint_in_table_range(JointPos(v)), "nominal")?;
-            let dp = r.i32(nominal_dp_at.saturating_add(k.saturating_mul(4)))?;
-            check(
-                dp.checked_abs().is_some_and(|a| a <= MAX_DOMAIN_PA),
-                "nominal_dp",
-            )?;
-        }
-        let mut previous_end = 0u32;
-        for seg in &segments {
-            check(
-                seg.start < seg.end && seg.end <= sample_count,
-                "segment.window",
-            )?;
-            check(seg.start >= previous_end, "segment.window")?;
-            check(usize::from(seg.actuator) < JOINT_COUNT, "segment.actuator")?;
-            check(seg.dp_low < seg.dp_high, "segment.dp_domain")?;
-            let points = (usize::from(seg.order).saturating_add(1)).saturating_mul(JOINT_COUNT);
-            for k in 0..points {
-                let v = r.i32(seg.coefficients_at.saturating_add(k.saturating_mul(4)))?;
-                check(joint_in_table_range(JointPos(v)), "segment.coefficient")?;
-            }
-            previous_end = seg.end;
-        }
-        if estimator == EstimatorKind::PressureMap {
-            for w in 0..usize::from(estimator_count) {
-                let base = estimator_at.saturating_add(w.saturating_mul(layout.len()));
-                let word = |f: usize, k: usize| {
-                    r.i32(base.saturating_add(f).saturating_add(k.saturating_mul(4)))
-                };
-                for row in 0..layout.rows() {
-                    let bias = word(WindowLayout::BIAS, row)?;
-                    check(joint_in_table_range(JointPos(bias)), "window.bias")?;
-                }
-                // the rest window measures the start deviation: it cannot use it
-                let priors = layout.rows().saturating_mul(layout.rows());
-                let prior_zero = (0..priors)
-                    .map(|k| word(layout.prior(), k))
-                    .try_fold(true, |zero, m| m.map(|m| zero && m == 0))?;
-                check(w != 0 || prior_zero, "window.prior")?;
-                for a in 0..JOINT_COUNT {
-                    let lo = word(layout.domain_low(), a)?;
-                    let hi = word(layout.domain_high(), a)?;
-                    check(
-                        lo <= hi && lo >= -MAX_DOMAIN_PA && hi <= MAX_DOMAIN_PA,
-                        "window.domain",
-                    )?;
-                }
-            }
-        }
-
         Ok(MotionTable {
             bytes,
             name,
-            header: TableHeader {
-                table_period_us,
-                sample_count,
-                nominal_stride,
-                deviation_ticks: r.u16(offset::DEVIATION_TICKS)?,
-                initial,
-                start_tolerance,
-                max_deviation,
-                dp_allowed,
-                sensor,
-                estimator,
-                observed_joints,
-                filter_alpha_q16,
-                filter2_alpha_q16,
-                estimator_count,
-                window_samples,
-                fingerprint,
-                slew_reference_window,
-                map_actuators,
-            },
+            header,
             segments,
-            nominal_at,
-            nominal_dp_at,
-            last_row: u32::try_from(nominal_rows.saturating_sub(1)).unwrap_or(0),
-            windows_at: estimator_at,
-            window_layout: layout,
+            nominal_at: layout.nominal_at,
+            nominal_dp_at: layout.nominal_dp_at,
+            last_row: u32::try_from(layout.nominal_rows.saturating_sub(1)).unwrap_or(0),
+            windows_at: layout.estimator_at,
+            window_layout: layout.window_layout,
         })
     }
 
