@@ -143,146 +143,228 @@ pub fn plan_within_limits(spec: &MotionSpec) -> Result<Plan, crate::error::Motio
     }
 }
 
-/// Plans a spec with a given telescope profile.
-pub fn plan_with_telescope(
-    spec: &MotionSpec,
-    telescope: TelescopeProfile,
-    optimization: Option<OptimizedTelescope>,
-) -> Result<Plan, PlanError> {
-    let crane = &spec.crane;
-    let limits = &crane.limits;
-    let jp = JointPath {
-        crane,
-        path: &spec.path,
-        telescope: &telescope,
-    };
-    let domain = spec.path.domain();
-    let span = domain.1 - domain.0;
-    let n = spec.profile.grid_points;
-    let joint_grid = jp.sample(&grid(domain, n), true)?;
-    let env = envelope(&joint_grid, limits);
-    let envelope_time_s = traversal_time(&env);
-    let envelope_area = area(&env);
-    let periodic = spec.path.is_periodic();
-    let revolutions = spec.motion.revolutions_or_one(periodic);
-    let motion_points = unroll(&joint_grid, revolutions, span);
-    let rest = spec.motion.start_from_rest;
-    let boundary = if rest { Boundary::Rest } else { Boundary::Free };
-    let toppra_at = |points: &[JointPoint], start, end, fv, fa| {
+/// The sampled path a profile method plans over: one path domain on the
+/// planning grid with its velocity envelope, and the whole motion (every
+/// revolution of a periodic path) on the same grid.
+struct PathGrid<'a> {
+    spec: &'a MotionSpec,
+    jp: &'a JointPath<'a>,
+    joint_grid: &'a [JointPoint],
+    envelope: &'a [EnvelopePoint],
+    motion_points: &'a [JointPoint],
+    periodic: bool,
+    revolutions: usize,
+}
+
+/// What a profile method returns: the cruise profile (one revolution of a
+/// periodic path, the whole profile of an open one), the timeline, and, for
+/// the jerk-limited method, its report and the trajectory it verified.
+struct Profiled {
+    cruise: PhaseProfile,
+    timeline: Timeline,
+    jerk: Option<JerkReport>,
+    verified: Option<Trajectory>,
+}
+
+impl PathGrid<'_> {
+    /// Grid points per path domain.
+    fn n(&self) -> usize {
+        self.joint_grid.len()
+    }
+
+    /// Path parameters of one domain's grid.
+    fn thetas(&self) -> Vec<f64> {
+        self.joint_grid.iter().map(|p| p.theta).collect()
+    }
+
+    /// TOPP-RA over `points` with the spec's acceleration setting and the
+    /// fractions `fv` (velocity) and `fa` (acceleration) of the limits.
+    fn toppra(
+        &self,
+        points: &[JointPoint],
+        start: Boundary,
+        end: Boundary,
+        fv: f64,
+        fa: f64,
+    ) -> Result<PhaseProfile, PlanError> {
         time_optimal_profile(
             points,
-            limits,
+            &self.spec.crane.limits,
             ToppraSettings {
-                acceleration_limits: spec.profile.acceleration_limits,
+                acceleration_limits: self.spec.profile.acceleration_limits,
                 velocity_fraction: fv,
                 acceleration_fraction: fa,
                 start,
                 end,
             },
         )
-    };
-    let (fv, fa) = (spec.profile.velocity_fraction, spec.profile.limit_fraction);
-    let toppra = |points: &[JointPoint], start, end| toppra_at(points, start, end, fv, fa);
-    // The cyclic profile of a periodic path: the middle revolution of a
-    // free-boundary solution over three revolutions.
-    let cyclic = |fv, fa| -> Result<PhaseProfile, PlanError> {
-        let three = unroll(&joint_grid, 3, span);
-        let free = toppra_at(&three, Boundary::Free, Boundary::Free, fv, fa)?;
+    }
+
+    /// The cyclic profile of a periodic path: the middle revolution of a
+    /// free-boundary solution over three revolutions.
+    fn cyclic(&self, fv: f64, fa: f64) -> Result<PhaseProfile, PlanError> {
+        let n = self.n();
+        let span = self.spec.path.domain().1 - self.spec.path.domain().0;
+        let three = unroll(self.joint_grid, 3, span);
+        let free = self.toppra(&three, Boundary::Free, Boundary::Free, fv, fa)?;
         Ok(PhaseProfile {
-            theta: joint_grid.iter().map(|p| p.theta).collect(),
+            theta: self.thetas(),
             x: free.x[n - 1..2 * n - 1].to_vec(),
         })
+    }
+
+    /// A timeline of one phase profile, timed by integrating it.
+    fn profile_timeline(&self, profile: PhaseProfile) -> Result<Timeline, PlanError> {
+        let times = profile.times().ok_or(PlanError::NotControllable {
+            theta: self.spec.path.domain().0,
+        })?;
+        Ok(Timeline {
+            pieces: vec![Piece::Profile { profile, times }],
+        })
+    }
+
+    /// The jerk-limited method (rest to rest only): the shaped TOPP-RA
+    /// profile, verified by the shaper itself.
+    fn jerk_limited(&self) -> Result<Profiled, PlanError> {
+        let spec = self.spec;
+        if !spec.motion.start_from_rest {
+            return Err(PlanError::JerkLimitedAtSpeed);
+        }
+        let (fv, fa) = (spec.profile.velocity_fraction, spec.profile.limit_fraction);
+        let (shaped, trajectory, report) = jerk_limited_timeline(
+            self.motion_points,
+            self.jp,
+            JerkSettings {
+                velocity_fraction: fv,
+                limit_fraction: fa,
+                sample_period_s: spec.motion.sample_period_s,
+            },
+        )?;
+        // the cruise: the base's middle revolution, whose period the
+        // shaped motion keeps; with fewer than three revolutions there is
+        // no cruising one, and the cyclic TOPP-RA profile stands in
+        let cruise = if self.periodic && self.revolutions >= 3 {
+            let per_rev = self.n() - 1;
+            let middle = self.revolutions / 2;
+            PhaseProfile {
+                theta: self.thetas(),
+                x: shaped.profile.x[middle * per_rev..=(middle + 1) * per_rev].to_vec(),
+            }
+        } else if self.periodic {
+            self.cyclic(fv, fa)?
+        } else {
+            shaped.profile.clone()
+        };
+        Ok(Profiled {
+            cruise,
+            timeline: Timeline {
+                pieces: vec![Piece::Shaped(shaped)],
+            },
+            jerk: Some(report),
+            verified: Some(trajectory),
+        })
+    }
+
+    /// TOPP-RA over the whole motion, rest to rest or at speed.
+    fn time_optimal(&self) -> Result<Profiled, PlanError> {
+        let spec = self.spec;
+        let (fv, fa) = (spec.profile.velocity_fraction, spec.profile.limit_fraction);
+        let boundary = if spec.motion.start_from_rest {
+            Boundary::Rest
+        } else {
+            Boundary::Free
+        };
+        let full = self.toppra(self.motion_points, boundary, boundary, fv, fa)?;
+        let cruise = if self.periodic {
+            self.cyclic(fv, fa)?
+        } else {
+            full.clone()
+        };
+        Ok(Profiled {
+            cruise,
+            timeline: self.profile_timeline(full)?,
+            jerk: None,
+            verified: None,
+        })
+    }
+
+    /// The paper's smooth profile under the envelope, repeated every
+    /// revolution, joined to rest by the Section-V transitions.
+    fn paper(
+        &self,
+        transitions: &mut Vec<TransitionReport>,
+        notes: &mut Vec<String>,
+    ) -> Result<Profiled, PlanError> {
+        let spec = self.spec;
+        let values: Vec<f64> = self.envelope.iter().map(|e| e.value).collect();
+        let fraction = spec.profile.paper_fraction * spec.profile.velocity_fraction;
+        let cruise = paper_profile(&self.thetas(), &values, fraction, self.periodic);
+        let per_rev = self.n() - 1;
+        let mut x = Vec::with_capacity(per_rev * self.revolutions + 1);
+        for _ in 0..self.revolutions {
+            x.extend_from_slice(&cruise.x[..per_rev]);
+        }
+        x.push(cruise.x[per_rev]);
+        let full = PhaseProfile {
+            theta: self.motion_points.iter().map(|p| p.theta).collect(),
+            x,
+        };
+        let timeline = if spec.motion.start_from_rest {
+            paper_timeline_from_rest(spec, self.jp, &full, transitions, notes)?
+        } else {
+            self.profile_timeline(full)?
+        };
+        Ok(Profiled {
+            cruise,
+            timeline,
+            jerk: None,
+            verified: None,
+        })
+    }
+}
+
+/// Plans a spec with a given telescope profile: the joint path on the
+/// grid and its envelope, the velocity profile of the spec's method, the
+/// trajectory sampled at the controller period, and its validation.
+pub fn plan_with_telescope(
+    spec: &MotionSpec,
+    telescope: TelescopeProfile,
+    optimization: Option<OptimizedTelescope>,
+) -> Result<Plan, PlanError> {
+    let limits = &spec.crane.limits;
+    let jp = JointPath {
+        crane: &spec.crane,
+        path: &spec.path,
+        telescope: &telescope,
+    };
+    let domain = spec.path.domain();
+    let joint_grid = jp.sample(&grid(domain, spec.profile.grid_points), true)?;
+    let env = envelope(&joint_grid, limits);
+    let periodic = spec.path.is_periodic();
+    let revolutions = spec.motion.revolutions_or_one(periodic);
+    let motion_points = unroll(&joint_grid, revolutions, domain.1 - domain.0);
+    let path_grid = PathGrid {
+        spec,
+        jp: &jp,
+        joint_grid: &joint_grid,
+        envelope: &env,
+        motion_points: &motion_points,
+        periodic,
+        revolutions,
     };
     let mut notes = Vec::new();
     let mut transitions = Vec::new();
-    let mut jerk = None;
-    // the jerk-limited search hands back the trajectory it verified
-    let mut verified = None;
-    let (cruise, timeline) = match spec.profile.method {
-        ProfileMethod::JerkLimited if !rest => return Err(PlanError::JerkLimitedAtSpeed),
-        ProfileMethod::JerkLimited => {
-            let (shaped, trajectory, report) = jerk_limited_timeline(
-                &motion_points,
-                &jp,
-                JerkSettings {
-                    velocity_fraction: fv,
-                    limit_fraction: fa,
-                    sample_period_s: spec.motion.sample_period_s,
-                },
-            )?;
-            // the cruise: the base's middle revolution, whose period the
-            // shaped motion keeps; with fewer than three revolutions there
-            // is no cruising one, and the cyclic TOPP-RA profile stands in
-            let cruise = if periodic && revolutions >= 3 {
-                let per_rev = n - 1;
-                let middle = revolutions / 2;
-                PhaseProfile {
-                    theta: joint_grid.iter().map(|p| p.theta).collect(),
-                    x: shaped.profile.x[middle * per_rev..=(middle + 1) * per_rev].to_vec(),
-                }
-            } else if periodic {
-                cyclic(fv, fa)?
-            } else {
-                shaped.profile.clone()
-            };
-            jerk = Some(report);
-            verified = Some(trajectory);
-            let timeline = Timeline {
-                pieces: vec![Piece::Shaped(shaped)],
-            };
-            (cruise, timeline)
-        }
-        ProfileMethod::Toppra => {
-            let full = toppra(&motion_points, boundary, boundary)?;
-            let times = full
-                .times()
-                .ok_or(PlanError::NotControllable { theta: domain.0 })?;
-            let cruise = if periodic {
-                cyclic(fv, fa)?
-            } else {
-                full.clone()
-            };
-            (
-                cruise,
-                Timeline {
-                    pieces: vec![Piece::Profile {
-                        profile: full,
-                        times,
-                    }],
-                },
-            )
-        }
-        ProfileMethod::Paper => {
-            let values: Vec<f64> = env.iter().map(|e| e.value).collect();
-            let thetas: Vec<f64> = joint_grid.iter().map(|p| p.theta).collect();
-            let fraction = spec.profile.paper_fraction * fv;
-            let cruise = paper_profile(&thetas, &values, fraction, periodic);
-            let per_rev = n - 1;
-            let mut x = Vec::with_capacity(per_rev * revolutions + 1);
-            for _ in 0..revolutions {
-                x.extend_from_slice(&cruise.x[..per_rev]);
-            }
-            x.push(cruise.x[per_rev]);
-            let full = PhaseProfile {
-                theta: motion_points.iter().map(|p| p.theta).collect(),
-                x,
-            };
-            let timeline = if rest {
-                paper_timeline_from_rest(spec, &jp, &full, &mut transitions, &mut notes)?
-            } else {
-                let times = full
-                    .times()
-                    .ok_or(PlanError::NotControllable { theta: domain.0 })?;
-                Timeline {
-                    pieces: vec![Piece::Profile {
-                        profile: full,
-                        times,
-                    }],
-                }
-            };
-            (cruise, timeline)
-        }
+    let profiled = match spec.profile.method {
+        ProfileMethod::JerkLimited => path_grid.jerk_limited()?,
+        ProfileMethod::Toppra => path_grid.time_optimal()?,
+        ProfileMethod::Paper => path_grid.paper(&mut transitions, &mut notes)?,
     };
+    let Profiled {
+        cruise,
+        timeline,
+        jerk,
+        verified,
+    } = profiled;
     let cycle_time_s = if periodic {
         cruise.times().and_then(|t| t.last().copied())
     } else {
@@ -308,14 +390,14 @@ pub fn plan_with_telescope(
         spec: spec.clone(),
         telescope,
         optimization,
+        envelope_time_s: traversal_time(&env),
+        envelope_area: area(&env),
         joint_grid,
         envelope: env,
         cruise,
         timeline,
         transitions,
         cycle_time_s,
-        envelope_time_s,
-        envelope_area,
         trajectory,
         jerk,
         violations,
