@@ -512,8 +512,12 @@ impl Envelope {
     }
 }
 
-/// Monte Carlo of initial offsets on a baked motion (Fig. 7b).
-pub fn monte_carlo(ctx: &Context, table: &[u8], plan: &Plan) -> Result<Report, SimError> {
+/// The Monte Carlo's runs, in parallel: each run starts from a seeded
+/// offset (uniform in ±`ctx.monte_carlo_offset` on every moving joint; the
+/// slew only if the plan moves it) and is folded into the envelope as it
+/// ends, and only the worst run's log is kept, so memory does not grow
+/// with the number of runs. Returns the envelope and the wall time [s].
+fn offset_runs(ctx: &Context, table: &[u8], plan: &Plan) -> Result<(Envelope, f64), SimError> {
     let n = ctx.monte_carlo_runs;
     let bar = if ctx.progress {
         ProgressBar::with_draw_target(Some(n as u64), ProgressDrawTarget::stderr())
@@ -528,20 +532,17 @@ pub fn monte_carlo(ctx: &Context, table: &[u8], plan: &Plan) -> Result<Report, S
     );
     let started = std::time::Instant::now();
     let samples = plan.trajectory.q.len();
-    // streamed: each run is folded into the envelope as it ends and only
-    // the worst run's log is kept, so memory does not grow with `n`
+    let slew_still = plan
+        .trajectory
+        .q
+        .iter()
+        .all(|q| q[0] == plan.trajectory.q[0][0]);
     let envelope = (0..n)
         .into_par_iter()
         .map(|run| {
             let mut rng = ChaCha8Rng::seed_from_u64(1000 + run as u64);
             let offset: [f64; 4] = std::array::from_fn(|j| {
-                if j == 0
-                    && plan
-                        .trajectory
-                        .q
-                        .iter()
-                        .all(|q| q[0] == plan.trajectory.q[0][0])
-                {
+                if j == 0 && slew_still {
                     0.0
                 } else {
                     rng.gen_range(-ctx.monte_carlo_offset..=ctx.monte_carlo_offset)
@@ -557,18 +558,38 @@ pub fn monte_carlo(ctx: &Context, table: &[u8], plan: &Plan) -> Result<Report, S
         )
         .try_reduce(|| Envelope::new(samples), |a, b| Ok(a.merge(b)))?;
     bar.finish_and_clear();
-    let elapsed = started.elapsed().as_secs_f64();
-    let Envelope {
-        lo,
-        hi,
-        finished,
-        worst,
-    } = envelope;
-    if let Some((_, log)) = &worst {
-        write_mcap(log, &ctx.file("monte-carlo-worst.mcap"))?;
-    }
+    Ok((envelope, started.elapsed().as_secs_f64()))
+}
+
+/// The envelope's widest spread over the run and its spread at the end,
+/// per joint.
+fn envelope_widths(lo: &[[f64; 4]], hi: &[[f64; 4]]) -> ([f64; 4], [f64; 4]) {
+    let widest = std::array::from_fn(|j| {
+        lo.iter()
+            .zip(hi)
+            .filter(|(a, _)| a[j].is_finite())
+            .map(|(a, b)| b[j] - a[j])
+            .fold(0.0, f64::max)
+    });
+    let at_end = std::array::from_fn(|j| {
+        lo.iter()
+            .zip(hi)
+            .rev()
+            .find(|(a, _)| a[j].is_finite())
+            .map_or(f64::NAN, |(a, b)| b[j] - a[j])
+    });
+    (widest, at_end)
+}
+
+/// Fig. 7b: the planned joints and the envelope of the runs, per joint.
+fn envelope_figure(
+    ctx: &Context,
+    plan: &Plan,
+    lo: &[[f64; 4]],
+    hi: &[[f64; 4]],
+) -> Result<(), SimError> {
     let dt = plan.trajectory.dt;
-    let band = |j: usize, v: &Vec<[f64; 4]>| -> Vec<(f64, f64)> {
+    let band = |j: usize, v: &[[f64; 4]]| -> Vec<(f64, f64)> {
         v.iter()
             .enumerate()
             .filter(|(_, q)| q[j].is_finite())
@@ -592,37 +613,41 @@ pub fn monte_carlo(ctx: &Context, table: &[u8], plan: &Plan) -> Result<Report, S
             Series {
                 label: "envelope (min)".into(),
                 color: BLUE,
-                points: band(j, &lo),
+                points: band(j, lo),
                 dashed: false,
             },
             Series {
                 label: "envelope (max)".into(),
                 color: BLUE,
-                points: band(j, &hi),
+                points: band(j, hi),
                 dashed: false,
             },
         ]
     });
     joint_panels(
         &ctx.file("monte-carlo-envelope.svg"),
-        &format!("Parabola: {n} open-loop runs from offset starts (±{} rad/m), envelope (cf. paper Fig. 7b)", ctx.monte_carlo_offset),
+        &format!("Parabola: {} open-loop runs from offset starts (±{} rad/m), envelope (cf. paper Fig. 7b)", ctx.monte_carlo_runs, ctx.monte_carlo_offset),
         "t [s]",
         panels,
-    )?;
-    let width: [f64; 4] = std::array::from_fn(|j| {
-        lo.iter()
-            .zip(&hi)
-            .filter(|(a, _)| a[j].is_finite())
-            .map(|(a, b)| b[j] - a[j])
-            .fold(0.0, f64::max)
-    });
-    let final_width: [f64; 4] = std::array::from_fn(|j| {
-        lo.iter()
-            .zip(&hi)
-            .rev()
-            .find(|(a, _)| a[j].is_finite())
-            .map_or(f64::NAN, |(a, b)| b[j] - a[j])
-    });
+    )
+}
+
+/// Monte Carlo of initial offsets on a baked motion (Fig. 7b): the runs,
+/// the worst run's MCAP log, the envelope figure and the report.
+pub fn monte_carlo(ctx: &Context, table: &[u8], plan: &Plan) -> Result<Report, SimError> {
+    let n = ctx.monte_carlo_runs;
+    let (envelope, elapsed) = offset_runs(ctx, table, plan)?;
+    let Envelope {
+        lo,
+        hi,
+        finished,
+        worst,
+    } = envelope;
+    if let Some((_, log)) = &worst {
+        write_mcap(log, &ctx.file("monte-carlo-worst.mcap"))?;
+    }
+    envelope_figure(ctx, plan, &lo, &hi)?;
+    let (width, final_width) = envelope_widths(&lo, &hi);
     let mut md = format!(
         "## Monte Carlo of initial offsets (Fig. 7b)\n\n{n} runs, offsets uniform in ±{} rad (m) on every moving joint, seeded; {finished} finished, {} aborted by the supervisor. Throughput {:.1} runs/s on {} threads.\n\n| joint | widest envelope | envelope at the end |\n|---|---|---|\n",
         ctx.monte_carlo_offset,
