@@ -724,13 +724,15 @@ fn read_layout(r: &Reader<'_>) -> Result<Layout, TableError> {
     })
 }
 
-/// The paper-Bezier segment headers (none for a pressure map), and the
-/// offset where the estimator section ends (the CRC's).
+/// The paper-Bezier segment headers into `segments` (none for a pressure
+/// map; filled in place, so the 16-segment vector is not copied on the
+/// microcontroller's stack), and the offset where the estimator section
+/// ends (the CRC's).
 fn read_segments(
     r: &Reader<'_>,
     layout: &Layout,
-) -> Result<(Vec<Segment, MAX_SEGMENTS>, usize), TableError> {
-    let mut segments: Vec<Segment, MAX_SEGMENTS> = Vec::new();
+    segments: &mut Vec<Segment, MAX_SEGMENTS>,
+) -> Result<usize, TableError> {
     let mut at = layout.estimator_at;
     match layout.estimator {
         EstimatorKind::PaperBezier => {
@@ -767,7 +769,7 @@ fn read_segments(
             );
         }
     }
-    Ok((segments, at))
+    Ok(at)
 }
 
 /// The table is exactly as long as its layout says, and its CRC (stored at
@@ -993,7 +995,8 @@ impl<'a> MotionTable<'a> {
         let r = Reader { bytes };
         check_identity(&r)?;
         let layout = read_layout(&r)?;
-        let (segments, crc_at) = read_segments(&r, &layout)?;
+        let mut segments = Vec::new();
+        let crc_at = read_segments(&r, &layout, &mut segments)?;
         check_length_and_crc(&r, crc_at)?;
         check_scales_and_reserved(&r)?;
         let (header, name) = read_header(&r, &layout)?;

@@ -41,7 +41,7 @@ pub enum EstimatorChoice {
 /// Settings of a bake.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BakeSettings {
-    /// Integration step of the plant [s].
+    /// Largest integration step of the plant [s] (`Plant::advance`).
     pub dt: f64,
     /// Position gain of the tracking controller [1/s]: commanded velocity =
     /// planned velocity + gain × position error (encoders) + integral gain
@@ -314,8 +314,10 @@ fn without_supervision(mut spec: TableSpec) -> TableSpec {
 /// 4: the slew reference switch's window in the header; 5: table format
 /// 3 (windows store the observed joints' rows and the map actuators'
 /// columns only); 6: start tolerances from measured start estimates
-/// ([`start_check`]).
-pub const BAKE_REVISION: u32 = 6;
+/// ([`start_check`]); 7: the plant integrated with the step the physics
+/// allows (the 10 ms tick halved for stiffness and events, the rigid body
+/// held over a tick) instead of fixed 1 ms steps.
+pub const BAKE_REVISION: u32 = 7;
 
 /// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
 /// bake's inputs, each in its parsed form (`Debug` text, so that comments

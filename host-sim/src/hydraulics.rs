@@ -55,6 +55,31 @@ impl Geometry {
         }
     }
 
+    /// Cylinder position s, moment arm ds/dq and its slope d²s/dq² at q:
+    /// for the triangle, d(ab·sin φ / L)/dφ = (ab·cos φ − (ds/dq)²) / L.
+    pub fn at_with_slope(&self, q: f64) -> (f64, f64, f64) {
+        match *self {
+            Geometry::Direct { q_start } => (q - q_start, 1.0, 0.0),
+            Geometry::Triangle {
+                base,
+                arm,
+                angle_offset,
+                length_start,
+            } => {
+                let (sin, cos) = (angle_offset + q).sin_cos();
+                let len = (base * base + arm * arm - 2.0 * base * arm * cos)
+                    .max(1e-12)
+                    .sqrt();
+                let moment_arm = base * arm * sin / len;
+                (
+                    len - length_start,
+                    moment_arm,
+                    (base * arm * cos - moment_arm * moment_arm) / len,
+                )
+            }
+        }
+    }
+
     fn length(base: f64, arm: f64, phi: f64) -> f64 {
         (base * base + arm * arm - 2.0 * base * arm * phi.cos())
             .max(1e-12)

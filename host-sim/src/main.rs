@@ -8,7 +8,8 @@
 //!   encode one motion table;
 //! - `library`: bake every motion of the library into `motions/library/`;
 //! - `replay TABLE --out DIR`: open-loop replay on a crane under a scenario;
-//! - `bench`: real-time factor and Monte Carlo throughput;
+//! - `bench`: real-time factor and the accuracy the step costs, and Monte
+//!   Carlo throughput;
 //! - `golden record --out DIR` / `golden compare EXPECTED ACTUAL`: golden
 //!   vectors for the firmware's bit-exact check.
 //!
@@ -77,7 +78,8 @@ struct Cli {
     /// (default: the built-in umea-lab-hydraulics.toml).
     #[arg(long, global = true)]
     params: Option<PathBuf>,
-    /// Integration step [s].
+    /// Largest integration step [s]: the integrator halves it where the
+    /// physics needs a shorter one (host-sim/src/plant.rs).
     #[arg(long, global = true, default_value_t = DEFAULT_DT)]
     dt: f64,
     #[command(subcommand)]
@@ -176,8 +178,14 @@ enum Command {
         #[arg(long, default_value_t = 100)]
         runs: usize,
     },
-    /// Real-time factor and Monte Carlo throughput.
-    Bench,
+    /// Real-time factor, the accuracy the step costs, and Monte Carlo
+    /// throughput.
+    Bench {
+        /// Monte Carlo runs of the library's parabola from seeded ±0.02
+        /// starts, on every thread (1 … 100000).
+        #[arg(long, default_value_t = 1000)]
+        runs: usize,
+    },
     /// Golden vectors for the firmware: record them, or compare outputs.
     #[command(subcommand)]
     Golden(GoldenCommand),
@@ -214,8 +222,9 @@ fn load_params(path: Option<&Path>) -> Result<PlantParams, SimError> {
     }
 }
 
-/// Integration steps accepted [s]: 10 µs (below, a replay takes hours) to
-/// 10 ms (the controller period; the end stops need ≤ 4 ms to be right).
+/// Largest integration steps accepted [s]: 10 µs (below, a replay takes
+/// hours) to 10 ms (the controller period: a command holds for one tick,
+/// and the integrator halves the step for stiffness and events inside it).
 const DT_RANGE_S: (f64, f64) = (1e-5, 0.01);
 
 fn check_dt(dt: f64) -> Result<(), SimError> {
@@ -435,7 +444,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             crane,
             scenario,
         } => replay_command(&setup, &table, &out, &crane, scenario.as_deref()),
-        Command::Bench => bench(&setup),
+        Command::Bench { runs } => bench(&setup, runs),
         Command::Golden(GoldenCommand::Record {
             out,
             library,
@@ -689,7 +698,8 @@ fn replay_command(
 
 /// `bench`: the real-time factor at `--dt` and at the reference step, the
 /// accuracy the step costs, and the Monte Carlo throughput.
-fn bench(setup: &Setup) -> Result<(), SimError> {
+fn bench(setup: &Setup, runs: usize) -> Result<(), SimError> {
+    check_count("--runs", runs, 100_000)?;
     // the step asked for and the fine reference, each: 60 simulated
     // seconds of varying commands, best of three runs
     for dt in [setup.dt, crane_sim::experiments::REFERENCE_DT] {
@@ -717,17 +727,11 @@ fn bench(setup: &Setup) -> Result<(), SimError> {
             d.ticks
         );
     }
-    let spec = MotionSpec::from_file(Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../motions/specs/parabola.toml"
-    )))
-    .map_err(SimError::from)?;
-    let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
-    let bench_settings = BakeSettings {
-        estimator: EstimatorChoice::PaperBezier,
-        ..setup.settings
-    };
-    let baked = bake(&spec, &setup.nominal, &lab, &bench_settings, [0; 16])?;
+    // Monte Carlo throughput: the library's parabola (the table the
+    // firmware flashes) from seeded offset starts, streamed over threads
+    let spec = load_spec(&Path::new(DEFAULT_SPECS).join("parabola.toml"))?;
+    let plan = crane_motions::plan::plan_spec(&spec)?;
+    let table = read_file(&Path::new(DEFAULT_LIBRARY).join("parabola.bin"))?;
     let ctx = Context {
         params: setup.params.clone(),
         nominal: setup.nominal.clone(),
@@ -739,15 +743,21 @@ fn bench(setup: &Setup) -> Result<(), SimError> {
         out: std::env::temp_dir().join("crane-sim-bench"),
         settings: setup.settings,
         seed: crane_sim::golden::GOLDEN_SEED,
-        monte_carlo_runs: 100,
+        monte_carlo_runs: runs,
         monte_carlo_offset: 0.02,
         progress: false,
     };
     crane_sim::error::create_dir(&ctx.out)?;
-    let lines = crane_sim::experiments::monte_carlo(&ctx, &baked.table, &baked.plan)?.lines;
+    let started = Instant::now();
+    let lines = crane_sim::experiments::monte_carlo(&ctx, &table, &plan)?.lines;
     for l in lines {
         say!("{l}");
     }
+    say!(
+        "monte carlo wall time: {runs} parabola replays in {:.2} s on {} threads",
+        started.elapsed().as_secs_f64(),
+        rayon::current_num_threads()
+    );
     Ok(())
 }
 

@@ -584,10 +584,6 @@ impl PlantParams {
             *b = Body::from_params(l);
         }
         bodies[3] = bodies[3].with_point_mass(self.payload_kg, Vector3::zeros());
-        Chain {
-            crane: crane.clone(),
-            bodies,
-            gravity: self.gravity_m_s2,
-        }
+        Chain::new(crane.clone(), bodies, self.gravity_m_s2)
     }
 }

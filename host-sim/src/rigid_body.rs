@@ -59,6 +59,22 @@ pub struct Chain {
     pub bodies: [Body; 4],
     /// Gravitational acceleration [m/s²].
     pub gravity: f64,
+    /// The constant part of each DH row of `crane`, for [`Chain::frames`].
+    rows: [DhRow; 4],
+}
+
+/// The constant part of one DH row: cos α, sin α, a, and the θ and d the
+/// joint variable adds to.
+#[derive(Debug, Clone, Copy)]
+struct DhRow {
+    cos_alpha: f64,
+    sin_alpha: f64,
+    a: f64,
+    d: f64,
+    theta: f64,
+    /// sin θ, cos θ: the whole rotation of a prismatic joint's row.
+    theta_sin_cos: (f64, f64),
+    joint: JointKind,
 }
 
 /// Frame data needed by the recursion, computed once per configuration:
@@ -69,11 +85,88 @@ pub struct Frames {
     origin: [Vector3<f64>; 5],
     com_offset: [Vector3<f64>; 4],
     inertia: [Matrix3<f64>; 4],
+    /// origin[i + 1] − origin[i]: joint i to joint i + 1.
+    link: [Vector3<f64>; 4],
+    /// origin[i + 1] + com_offset[i] − origin[i]: joint i to link i's COM.
+    com_lever: [Vector3<f64>; 4],
+}
+
+impl Frames {
+    /// Σ tr(inertia) (benchmarks only).
+    pub fn inertia_trace(&self) -> f64 {
+        self.inertia.iter().map(|m| m.trace()).sum()
+    }
+
+    /// The derived levers, once the origins and COM offsets are set.
+    fn with_levers(mut self) -> Frames {
+        for i in 0..4 {
+            self.link[i] = self.origin[i + 1] - self.origin[i];
+            self.com_lever[i] = self.link[i] + self.com_offset[i];
+        }
+        self
+    }
 }
 
 impl Chain {
-    /// Frame data at q.
+    /// The chain of `crane`'s kinematics with these bodies.
+    pub fn new(crane: Crane, bodies: [Body; 4], gravity: f64) -> Chain {
+        let rows = std::array::from_fn(|i| {
+            let link = &crane.links[i];
+            let (sin_alpha, cos_alpha) = link.alpha.sin_cos();
+            DhRow {
+                cos_alpha,
+                sin_alpha,
+                a: link.a,
+                d: link.d,
+                theta: link.theta,
+                theta_sin_cos: link.theta.sin_cos(),
+                joint: link.joint,
+            }
+        });
+        Chain {
+            crane,
+            bodies,
+            gravity,
+            rows,
+        }
+    }
+
+    /// Frame data at q: each frame's rotation and origin chained from the
+    /// cached DH rows (one sin/cos per joint), the same frames as
+    /// `Crane::frames` (tested).
     pub fn frames(&self, q: &[f64; 4]) -> Frames {
+        let mut rot = Matrix3::identity();
+        let mut origin = Vector3::zeros();
+        let mut frames = Frames {
+            axis: [Vector3::zeros(); 4],
+            origin: [Vector3::zeros(); 5],
+            com_offset: [Vector3::zeros(); 4],
+            inertia: [Matrix3::zeros(); 4],
+            link: [Vector3::zeros(); 4],
+            com_lever: [Vector3::zeros(); 4],
+        };
+        for (i, row) in self.rows.iter().enumerate() {
+            frames.axis[i] = rot.column(2).into_owned();
+            frames.origin[i] = origin;
+            let ((st, ct), d) = match row.joint {
+                JointKind::Revolute => ((row.theta + q[i]).sin_cos(), row.d),
+                JointKind::Prismatic => (row.theta_sin_cos, row.d + q[i]),
+            };
+            let (ca, sa) = (row.cos_alpha, row.sin_alpha);
+            let link = Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca);
+            origin += rot * Vector3::new(row.a * ct, row.a * st, d);
+            rot *= link;
+            let body = &self.bodies[i];
+            frames.com_offset[i] = rot * body.com;
+            frames.inertia[i] = rot * body.inertia * rot.transpose();
+        }
+        frames.origin[4] = origin;
+        frames.with_levers()
+    }
+
+    /// Frame data at q from the planner's 4×4 DH frames (the reference
+    /// [`Chain::frames`] is tested against).
+    pub fn frames_from_dh(&self, q: &[f64; 4]) -> Frames {
         let frames: [Matrix4<f64>; 5] = self.crane.frames(q);
         let col = |i: usize, c: usize| frames[i].fixed_view::<3, 1>(0, c).into_owned();
         let rot = |i: usize| frames[i].fixed_view::<3, 3>(0, 0).into_owned();
@@ -85,7 +178,10 @@ impl Chain {
                 let r = rot(i + 1);
                 r * self.bodies[i].inertia * r.transpose()
             }),
+            link: [Vector3::zeros(); 4],
+            com_lever: [Vector3::zeros(); 4],
         }
+        .with_levers()
     }
 
     /// Inverse dynamics by recursive Newton-Euler: the joint torques
@@ -104,12 +200,12 @@ impl Chain {
         let mut alphas = [Vector3::zeros(); 4];
         for i in 0..4 {
             let axis = f.axis[i];
-            let r = f.origin[i + 1] - f.origin[i];
-            match self.crane.links[i].joint {
+            let r = f.link[i];
+            match self.rows[i].joint {
                 JointKind::Revolute => {
-                    let prev = omega;
-                    omega += axis * qd[i];
-                    alpha += axis * qdd[i] + prev.cross(&(axis * qd[i]));
+                    let spin = axis * qd[i];
+                    alpha += axis * qdd[i] + omega.cross(&spin);
+                    omega += spin;
                     acc += alpha.cross(&r) + omega.cross(&omega.cross(&r));
                 }
                 JointKind::Prismatic => {
@@ -130,14 +226,12 @@ impl Chain {
         for i in (0..4).rev() {
             let inertia = &f.inertia[i];
             let f_link = com_acc[i] * self.bodies[i].mass;
-            let com = f.origin[i + 1] + f.com_offset[i];
-            moment = moment
-                + (f.origin[i + 1] - f.origin[i]).cross(&force)
-                + (com - f.origin[i]).cross(&f_link)
+            moment += f.link[i].cross(&force)
+                + f.com_lever[i].cross(&f_link)
                 + inertia * alphas[i]
                 + omegas[i].cross(&(inertia * omegas[i]));
             force += f_link;
-            tau[i] = match self.crane.links[i].joint {
+            tau[i] = match self.rows[i].joint {
                 JointKind::Revolute => moment.dot(&f.axis[i]),
                 JointKind::Prismatic => force.dot(&f.axis[i]),
             };
@@ -145,14 +239,125 @@ impl Chain {
         tau
     }
 
-    /// Mass matrix M(q) (columns by unit accelerations, no gravity, at rest).
+    /// The bias torques h(q, q̇) (gravity, Coriolis, centrifugal) at the
+    /// configuration of `f`: [`Chain::rne`] at q̈ = 0 with gravity, with the
+    /// q̈ terms dropped (tested against it); the simulator's every stage.
+    pub fn bias_torques(&self, f: &Frames, qd: &[f64; 4]) -> [f64; 4] {
+        let mut omega = Vector3::zeros();
+        let mut alpha = Vector3::zeros();
+        let mut acc = Vector3::new(0.0, 0.0, self.gravity);
+        let mut com_acc = [Vector3::zeros(); 4];
+        let mut omegas = [Vector3::zeros(); 4];
+        let mut alphas = [Vector3::zeros(); 4];
+        for i in 0..4 {
+            let spin = f.axis[i] * qd[i];
+            let r = f.link[i];
+            match self.rows[i].joint {
+                JointKind::Revolute => {
+                    alpha += omega.cross(&spin);
+                    omega += spin;
+                    acc += alpha.cross(&r) + omega.cross(&omega.cross(&r));
+                }
+                JointKind::Prismatic => {
+                    acc += alpha.cross(&r) + omega.cross(&(omega.cross(&r) + 2.0 * spin));
+                }
+            }
+            let c = f.com_offset[i];
+            com_acc[i] = acc + alpha.cross(&c) + omega.cross(&omega.cross(&c));
+            omegas[i] = omega;
+            alphas[i] = alpha;
+        }
+        let mut force = Vector3::zeros();
+        let mut moment = Vector3::zeros();
+        let mut tau = [0.0; 4];
+        for i in (0..4).rev() {
+            let inertia = &f.inertia[i];
+            let f_link = com_acc[i] * self.bodies[i].mass;
+            moment += f.link[i].cross(&force)
+                + f.com_lever[i].cross(&f_link)
+                + inertia * alphas[i]
+                + omegas[i].cross(&(inertia * omegas[i]));
+            force += f_link;
+            tau[i] = match self.rows[i].joint {
+                JointKind::Revolute => moment.dot(&f.axis[i]),
+                JointKind::Prismatic => force.dot(&f.axis[i]),
+            };
+        }
+        tau
+    }
+
+    /// The joint torques of accelerations `qdd` from rest without
+    /// gravity, M(q)·q̈: [`Chain::rne`] with every velocity term dropped
+    /// (they vanish at rest); the reference the composite-rigid-body mass
+    /// matrix is tested against.
+    #[cfg(test)]
+    fn inertial_torques(&self, f: &Frames, qdd: &[f64; 4]) -> [f64; 4] {
+        let mut alpha = Vector3::zeros();
+        let mut acc = Vector3::zeros();
+        let mut com_acc = [Vector3::zeros(); 4];
+        let mut alphas = [Vector3::zeros(); 4];
+        for i in 0..4 {
+            let axis = f.axis[i];
+            let r = f.link[i];
+            match self.rows[i].joint {
+                JointKind::Revolute => {
+                    alpha += axis * qdd[i];
+                    acc += alpha.cross(&r);
+                }
+                JointKind::Prismatic => acc += alpha.cross(&r) + axis * qdd[i],
+            }
+            com_acc[i] = acc + alpha.cross(&f.com_offset[i]);
+            alphas[i] = alpha;
+        }
+        let mut force = Vector3::zeros();
+        let mut moment = Vector3::zeros();
+        let mut tau = [0.0; 4];
+        for i in (0..4).rev() {
+            let f_link = com_acc[i] * self.bodies[i].mass;
+            moment +=
+                f.link[i].cross(&force) + f.com_lever[i].cross(&f_link) + f.inertia[i] * alphas[i];
+            force += f_link;
+            tau[i] = match self.rows[i].joint {
+                JointKind::Revolute => moment.dot(&f.axis[i]),
+                JointKind::Prismatic => force.dot(&f.axis[i]),
+            };
+        }
+        tau
+    }
+
+    /// Mass matrix M(q) by the composite-rigid-body algorithm. The links
+    /// from joint j outward form one body (mass m, first moment h = Σ m·c
+    /// and rotational inertia J about the base origin, base axes). Its force
+    /// and moment for joint j's unit motion (ω, v) are f = m·v + ω × h and
+    /// n = J·ω + h × v, and M_ij = ω_i·n + v_i·f for i ≤ j, where (ω, v) of
+    /// a revolute joint about axis z through o is (z, o × z) and of a
+    /// prismatic one (0, z). Equal to the columns of unit accelerations
+    /// through [`Chain::rne`] (tested) at a quarter of the cost.
     pub fn mass_matrix(&self, f: &Frames) -> nalgebra::Matrix4<f64> {
+        let motion: [(Vector3<f64>, Vector3<f64>); 4] =
+            std::array::from_fn(|i| match self.rows[i].joint {
+                JointKind::Revolute => (f.axis[i], f.origin[i].cross(&f.axis[i])),
+                JointKind::Prismatic => (Vector3::zeros(), f.axis[i]),
+            });
+        let mut mass = 0.0;
+        let mut first_moment = Vector3::zeros();
+        let mut inertia = Matrix3::zeros();
         let mut m = nalgebra::Matrix4::zeros();
-        for j in 0..4 {
-            let mut e = [0.0; 4];
-            e[j] = 1.0;
-            let col = self.rne(f, &[0.0; 4], &e, false);
-            m.set_column(j, &Vector4::from(col));
+        for j in (0..4).rev() {
+            let body = &self.bodies[j];
+            let c = f.origin[j + 1] + f.com_offset[j];
+            mass += body.mass;
+            first_moment += c * body.mass;
+            inertia += f.inertia[j]
+                + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * body.mass;
+            let (w, v) = motion[j];
+            let force = v * mass + w.cross(&first_moment);
+            let moment = inertia * w + first_moment.cross(&v);
+            for (i, (wi, vi)) in motion.iter().enumerate().take(j + 1) {
+                let mij = wi.dot(&moment) + vi.dot(&force);
+                m[(i, j)] = mij;
+                m[(j, i)] = mij;
+            }
         }
         m
     }
@@ -202,6 +407,52 @@ mod tests {
 
     fn chain() -> Chain {
         PlantParams::default_lab().chain(&Crane::umea_lab())
+    }
+
+    #[test]
+    fn frames_match_the_planners_dh_frames() {
+        let c = chain();
+        for q in [[0.2, 0.9, -1.5, 0.7], [-1.0, 0.1, -2.5, 0.05], [0.0; 4]] {
+            let (a, b) = (c.frames(&q), c.frames_from_dh(&q));
+            for i in 0..4 {
+                assert!((a.axis[i] - b.axis[i]).norm() < 1e-12);
+                assert!((a.origin[i + 1] - b.origin[i + 1]).norm() < 1e-12);
+                assert!((a.com_offset[i] - b.com_offset[i]).norm() < 1e-12);
+                assert!((a.inertia[i] - b.inertia[i]).norm() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn mass_matrix_columns_are_the_general_recursion_at_rest() {
+        let c = chain();
+        let f = c.frames(&[0.2, 0.9, -1.5, 0.7]);
+        let m = c.mass_matrix(&f);
+        for j in 0..4 {
+            let mut e = [0.0; 4];
+            e[j] = 1.0;
+            let col = c.rne(&f, &[0.0; 4], &e, false);
+            let rest = c.inertial_torques(&f, &e);
+            for i in 0..4 {
+                assert!((m[(i, j)] - col[i]).abs() <= 1e-12 * m.norm(), "{i},{j}");
+                assert!((rest[i] - col[i]).abs() <= 1e-12 * m.norm(), "{i},{j}");
+            }
+        }
+    }
+
+    #[test]
+    fn bias_torques_are_the_general_recursion_without_acceleration() {
+        let c = chain();
+        let f = c.frames(&[0.2, 0.9, -1.5, 0.7]);
+        for qd in [[0.3, -0.2, 0.4, 0.1], [0.0; 4], [-1.0, 0.5, 0.2, -0.3]] {
+            let (a, b) = (c.bias_torques(&f, &qd), c.rne(&f, &qd, &[0.0; 4], true));
+            for j in 0..4 {
+                assert!(
+                    (a[j] - b[j]).abs() <= 1e-9 * (1.0 + b[j].abs()),
+                    "{j}: {a:?} vs {b:?}"
+                );
+            }
+        }
     }
 
     #[test]

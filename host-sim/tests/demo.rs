@@ -519,11 +519,13 @@ fn invalid_parameters() {
 }
 
 #[test]
-fn unstable_step_and_bad_step() {
+fn stiffest_oil_at_the_largest_step_and_bad_steps() {
     let dir = scratch("dt");
     // the stiffest oil of the plausible range (2.5 GPa, 2.4 times the lab
-    // crane's) at the longest step allowed, 10 ms: the integration does not
-    // stay stable (measured; 5 ms is)
+    // crane's) at the largest step allowed, 10 ms: with a fixed step the
+    // integration diverged (the fixed-step test in tests/plant.rs keeps
+    // that error reachable); the integrator halves the step for it, and
+    // the bake runs to its table
     let stiff = dir.join("stiff.toml");
     std::fs::write(
         &stiff,
@@ -531,20 +533,22 @@ fn unstable_step_and_bad_step() {
             .replace("bulk_modulus_pa = 1.05e9", "bulk_modulus_pa = 2.5e9"),
     )
     .unwrap();
-    assert_error(
-        &run(&[
-            "--dt",
-            "0.01",
-            "bake",
-            &spec("parabola"),
-            "--crane",
-            stiff.to_str().unwrap(),
-            "--out",
-            dir.join("x.bin").to_str().unwrap(),
-        ]),
-        &["integrator became unstable"],
+    let out = run(&[
+        "--dt",
+        "0.01",
+        "bake",
+        &spec("parabola"),
+        "--crane",
+        stiff.to_str().unwrap(),
+        "--out",
+        dir.join("x.bin").to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
     );
-    assert!(!dir.join("x.bin").exists());
+    assert!(crane_core::MotionTable::parse(&std::fs::read(dir.join("x.bin")).unwrap()).is_ok());
     assert_error(
         &run(&["--dt=-1", "bench"]),
         &["--dt: must be in [0.00001, 0.01] s, got -1"],

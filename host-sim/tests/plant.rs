@@ -2,7 +2,8 @@
 //! Table II velocities within ±15% in mid-range configurations; a crane
 //! with closed valves holds its load apart from leakage drift; steady
 //! chamber pressures balance the gravity moment; halving the step changes
-//! the result by less than a stated tolerance.
+//! the result by less than a stated tolerance; end-stop contact and relief
+//! opening at the default (largest) step agree with fixed 0.25 ms steps.
 
 use crane_motions::crane::Crane;
 use crane_sim::params::PlantParams;
@@ -118,8 +119,9 @@ fn run(dt: f64) -> PlantState {
     s
 }
 
-/// 2 s of varying commands: the default step (1 ms) and half of it agree
-/// within 2e-4 rad (m) on every joint and 0.2 MPa on every chamber.
+/// 2 s of varying commands: the default largest step (10 ms) and half of
+/// it agree within 2e-4 rad (m) on every joint and 0.2 MPa on every
+/// chamber.
 #[test]
 fn halving_the_step_changes_the_result_by_less_than_the_tolerance() {
     let a = run(DEFAULT_DT);
@@ -146,12 +148,127 @@ fn halving_the_step_changes_the_result_by_less_than_the_tolerance() {
     }
 }
 
+/// A fixed RK4 step far beyond the stability limit is reported, not
+/// returned as a state.
 #[test]
-fn too_long_a_step_is_reported_as_unstable() {
+fn too_long_a_fixed_step_is_reported_as_unstable() {
     let (plant, _) = plant();
     let mut s = plant.at_rest([0.0, 0.5, -1.4, 0.8], 2e6);
-    let e = plant
-        .advance(&mut s, &[1.0, 1.0, 1.0, 1.0], 1.0, 0.05)
+    let e = (0..20)
+        .try_for_each(|_| plant.step(&mut s, &[1.0, 1.0, 1.0, 1.0], 0.05))
         .unwrap_err();
     assert!(e.to_string().contains("integrator became unstable"), "{e}");
+}
+
+/// The integrator halves a largest step of 50 ms (ρ·h ≈ 10 at rest) where
+/// the physics needs it: the result agrees with fixed 0.25 ms steps.
+#[test]
+fn a_largest_step_beyond_stability_is_halved_where_needed() {
+    let (plant, _) = plant();
+    let run = |dt: f64| {
+        let mut s = plant.at_rest([0.0, 0.5, -1.4, 0.8], 2e6);
+        plant
+            .advance(&mut s, &[0.5, 0.5, -0.5, 0.5], 1.0, dt)
+            .unwrap();
+        s
+    };
+    let (a, b) = (run(0.05), run(2.5e-4));
+    for j in 0..4 {
+        assert!(
+            (a.q[j] - b.q[j]).abs() < 1e-3,
+            "joint {j}: {} vs {}",
+            a.q[j],
+            b.q[j]
+        );
+    }
+}
+
+/// The largest |difference| of q (rad or m) and of the chamber pressures
+/// [Pa] of joint `j` between two runs of the same ticks.
+fn largest_difference(a: &[PlantState], b: &[PlantState], j: usize) -> (f64, f64) {
+    a.iter().zip(b).fold((0.0, 0.0), |(dq, dp), (x, y)| {
+        (
+            dq.max((x.q[j] - y.q[j]).abs()),
+            dp.max((x.pa[j] - y.pa[j]).abs())
+                .max((x.pb[j] - y.pb[j]).abs()),
+        )
+    })
+}
+
+/// 10 ms ticks of `u(tick)` from rest at `q0`, integrated with largest step
+/// `dt`: the state after every tick.
+fn ticks(
+    plant: &Plant,
+    q0: [f64; 4],
+    n: usize,
+    u: impl Fn(usize) -> [f64; 4],
+    dt: f64,
+) -> Vec<PlantState> {
+    let mut s = plant.at_rest(q0, 2e6);
+    (0..n)
+        .map(|k| {
+            plant.advance(&mut s, &u(k), 0.01, dt).unwrap();
+            s
+        })
+        .collect()
+}
+
+/// The telescope driven out at full opening into its end stop for 1.5 s:
+/// the stop holds it within its margin while the piston-side chamber rises
+/// to the pump pressure, and the default step (10 ms, halved on contact)
+/// agrees with fixed 0.25 ms steps within 1 mm and 0.5 MPa throughout.
+#[test]
+fn end_stop_contact_agrees_with_the_fine_step() {
+    let (plant, crane) = plant();
+    let margin = plant.hydraulics.params.end_stops.margin;
+    let supply = plant.hydraulics.params.supply.pressure_pa;
+    let q_max = crane.limits.q_max[3];
+    let q0 = [0.0, 0.5, -1.4, q_max - 0.05];
+    let run = |dt| ticks(&plant, q0, 150, |_| [0.0, 0.0, 0.0, 1.0], dt);
+    let (fast, fine) = (run(DEFAULT_DT), run(2.5e-4));
+    let last = fine.last().unwrap();
+    // beyond the limit (in the stop's margin), compressed by at most 1 mm
+    assert!(last.q[3] > q_max, "{} vs limit {q_max}", last.q[3]);
+    assert!(last.q[3] < q_max + margin + 1e-3, "{}", last.q[3]);
+    assert!(
+        (last.pa[3] - supply).abs() < 5e5,
+        "{} vs supply {supply}",
+        last.pa[3]
+    );
+    let (dq, dp) = largest_difference(&fast, &fine, 3);
+    assert!(dq < 1e-3 && dp < 5e5, "q4 {dq} m, pressure {dp} Pa");
+}
+
+/// The slew at full speed for 1 s, then its valve closed, with the port
+/// reliefs at 12 MPa: accelerating and then braking the slew's inertia
+/// lifts a chamber above the relief setting, and the relief opens and
+/// caps it. The default step (halved at the relief) agrees with fixed
+/// 0.25 ms steps within 1 mrad and 0.2 MPa throughout (without the relief
+/// rule it misses by 0.5 MPa).
+#[test]
+fn relief_opening_agrees_with_the_fine_step() {
+    let crane = Crane::umea_lab();
+    let mut params = PlantParams::default_lab();
+    params.supply.relief_pa = 12e6;
+    let plant = Plant::new(&params, &crane);
+    let q0 = [-0.8, 0.5, -1.4, 0.5];
+    let u = |k: usize| {
+        if k < 100 {
+            [1.0, 0.0, 0.0, 0.0]
+        } else {
+            [0.0; 4]
+        }
+    };
+    let run = |dt| ticks(&plant, q0, 200, u, dt);
+    let (fast, fine) = (run(DEFAULT_DT), run(2.5e-4));
+    let braking_peak = fine[100..]
+        .iter()
+        .map(|s| s.pa[0].max(s.pb[0]))
+        .fold(0.0, f64::max);
+    assert!(
+        braking_peak > 12e6 && braking_peak < 12.5e6,
+        "braking peak {braking_peak} Pa"
+    );
+    let (dq, dp) = largest_difference(&fast, &fine, 0);
+    assert!(dq < 1e-3 && dp < 2e5, "q1 {dq} rad, pressure {dp} Pa");
 }
