@@ -1,7 +1,7 @@
 //! Host time per `Controller::step` while running a table with four joints
 //! and interpolation at 4 ticks per sample, with the paper's estimator
 //! (Bezier segments of order 6) and with the pressure map (0.1 s windows)
-//! (`cargo bench -p crane-core --features alloc --bench step`; criterion
+//! (`cargo bench -p crane-core --features alloc,f64 --bench step`; criterion
 //! reports the time of 1000 ticks and their throughput).
 
 use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec, WindowSpec};

@@ -2,7 +2,7 @@
 //! segments; with `--map`, a pressure-map estimator of 4 windows instead).
 //! With `--fuzz-seed` the file starts with the fuzz target's mode byte
 //! (1: fix the CRC before parsing), to seed the fuzzer's corpus:
-//! `cargo run -p crane-core --features alloc --example sample_table -- --fuzz-seed FILE`.
+//! `cargo run -p crane-core --features alloc,f64 --example sample_table -- --fuzz-seed FILE`.
 //! With `--loose` the table is well formed but its deviation limit (64 rad)
 //! loosens the firmware's safety limits: the firmware build must refuse it
 //! (`firmware/scripts/bad-library.sh`).

@@ -32,7 +32,7 @@ cp "$root/motions/library/circle.bin" "$scratch/corrupt/circle.bin"
 # flip one bit in the middle of the valve commands
 printf '\x55' | dd of="$scratch/corrupt/circle.bin" bs=1 seek=4000 conv=notrunc status=none
 expect_failure corrupted-table "$scratch/corrupt" "circle.bin: invalid table: CRC"
-(cd "$root" && cargo run -q -p crane-core --features alloc --example sample_table -- --loose "$scratch/loose/loose.bin")
+(cd "$root" && cargo run -q -p crane-core --features alloc,f64 --example sample_table -- --loose "$scratch/loose/loose.bin")
 expect_failure loosened-limit "$scratch/loose" "loose.bin: cannot be played: table field max_deviation loosens the firmware's safety limits"
 expect_failure empty-library "$scratch/empty" "no *.bin motion tables"
 for i in 1 2 3 4 5; do cp "$root/motions/library/parabola.bin" "$scratch/many/p$i.bin"; done
