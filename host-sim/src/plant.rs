@@ -319,11 +319,13 @@ impl Plant {
     /// `q` (`None` if M(q) is not positive definite).
     fn held_at(&self, q: [f64; 4]) -> Option<Held> {
         let frames = self.chain.frames(&q);
-        // M is symmetric positive definite for any real chain; Cholesky
-        // checks it, the closed-form 4×4 inverse is cheaper than its solves
-        let mass = self.chain.mass_matrix(&frames);
-        mass.cholesky()?;
-        let inverse_mass = mass.try_inverse()?;
+        // M is symmetric positive definite for any chain of positive masses;
+        // a singular or indefinite one (degenerate bodies) shows as a
+        // missing inverse or a non-positive diagonal of it
+        let inverse_mass = self.chain.mass_matrix(&frames).try_inverse()?;
+        if !(0..4).all(|j| inverse_mass[(j, j)] > 0.0 && inverse_mass[(j, j)].is_finite()) {
+            return None;
+        }
         Some(Held {
             q,
             frames,

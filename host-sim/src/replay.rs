@@ -408,7 +408,7 @@ pub fn replay_within(
         let sample = running.then_some(out.status.sample);
         let q_nominal =
             sample.map(|i| interpolated(&table, i, |r| table.nominal_row(r).map(JointPos::to_f64)));
-        let tip = crane.forward(&state.q);
+        let tip = plant.chain.tip(&state.q);
         let valves = out.valves.map(|v| v.to_f64());
         let estimate = out.status.estimate;
         ticks.push(Tick {
@@ -426,7 +426,7 @@ pub fn replay_within(
             counts: readings.counts,
             tip: [tip.x, tip.y, tip.z],
             tip_nominal: q_nominal.map(|q| {
-                let p = crane.forward(&q);
+                let p = plant.chain.tip(&q);
                 [p.x, p.y, p.z]
             }),
             inputs,

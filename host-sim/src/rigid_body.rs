@@ -164,6 +164,25 @@ impl Chain {
         frames.with_levers()
     }
 
+    /// The boom tip (origin of the last DH frame) at q [m], base
+    /// coordinates: `Crane::forward` from the cached rows (tested).
+    pub fn tip(&self, q: &[f64; 4]) -> Vector3<f64> {
+        let mut rot = Matrix3::identity();
+        let mut origin = Vector3::zeros();
+        for (i, row) in self.rows.iter().enumerate() {
+            let ((st, ct), d) = match row.joint {
+                JointKind::Revolute => ((row.theta + q[i]).sin_cos(), row.d),
+                JointKind::Prismatic => (row.theta_sin_cos, row.d + q[i]),
+            };
+            origin += rot * Vector3::new(row.a * ct, row.a * st, d);
+            if i < 3 {
+                let (ca, sa) = (row.cos_alpha, row.sin_alpha);
+                rot *= Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca);
+            }
+        }
+        origin
+    }
+
     /// Frame data at q from the planner's 4×4 DH frames (the reference
     /// [`Chain::frames`] is tested against).
     pub fn frames_from_dh(&self, q: &[f64; 4]) -> Frames {
@@ -413,6 +432,7 @@ mod tests {
     fn frames_match_the_planners_dh_frames() {
         let c = chain();
         for q in [[0.2, 0.9, -1.5, 0.7], [-1.0, 0.1, -2.5, 0.05], [0.0; 4]] {
+            assert!((c.tip(&q) - c.crane.forward(&q)).norm() < 1e-12);
             let (a, b) = (c.frames(&q), c.frames_from_dh(&q));
             for i in 0..4 {
                 assert!((a.axis[i] - b.axis[i]).norm() < 1e-12);
