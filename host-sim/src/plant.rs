@@ -174,6 +174,22 @@ impl PlantState {
         }
     }
 
+    /// self + h·(k1 + 2k2 + 2k3 + k4)/6, in one pass (the RK4 update).
+    fn rk4_combination(&self, h: f64, [k1, k2, k3, k4]: [&Derivative; 4]) -> PlantState {
+        let combine = |x: &[f64; 4], a: &[f64; 4], b: &[f64; 4], c: &[f64; 4], d: &[f64; 4]| {
+            std::array::from_fn(|i| x[i] + h / 6.0 * (a[i] + 2.0 * (b[i] + c[i]) + d[i]))
+        };
+        PlantState {
+            t: self.t + h,
+            q: combine(&self.q, &k1.q, &k2.q, &k3.q, &k4.q),
+            qd: combine(&self.qd, &k1.qd, &k2.qd, &k3.qd, &k4.qd),
+            pa: combine(&self.pa, &k1.pa, &k2.pa, &k3.pa, &k4.pa),
+            pb: combine(&self.pb, &k1.pb, &k2.pb, &k3.pb, &k4.pb),
+            spool: combine(&self.spool, &k1.spool, &k2.spool, &k3.spool, &k4.spool),
+            valve_target: self.valve_target,
+        }
+    }
+
     fn is_finite(&self) -> bool {
         [self.q, self.qd, self.pa, self.pb, self.spool]
             .iter()
@@ -408,11 +424,7 @@ impl Plant {
         let k3 = self.derivative_with(held, &s.plus(&k2, dt / 2.0), u);
         let k4 = self.derivative_with(held, &s.plus(&k3, dt), u);
         let t = s.t;
-        let mut next = s
-            .plus(k1, dt / 6.0)
-            .plus(&k2, dt / 3.0)
-            .plus(&k3, dt / 3.0)
-            .plus(&k4, dt / 6.0);
+        let mut next = s.rk4_combination(dt, [k1, &k2, &k3, &k4]);
         next.t = t + dt;
         for j in 0..4 {
             next.pa[j] = next.pa[j].max(MIN_PRESSURE);
