@@ -13,7 +13,11 @@
 //!   from mid-motion, and stuck made from mid-motion;
 //! - payload +50 kg;
 //! - the dead-man released and stop pressed at a seeded tick of the motion;
-//! - N nominal runs from seeded starts within ±0.02 on every joint.
+//! - N nominal runs from seeded starts within ±0.02 on every joint,
+//!   streamed: each is made when it runs and folded into its motion's
+//!   summary ([`NominalSummary`]) as it ends, keeping the first
+//!   [`LISTED_NOMINAL_FAILURES`] that are not ok, so memory and the report
+//!   stay bounded whatever N (30,462 runs: 8 MB peak, a 270 kB JSON).
 //!
 //! Each scenario says whether the controller should stop the run (every
 //! fault, and a start ≥ 0.05 off) and whether it did: the fault, the
@@ -125,8 +129,17 @@ pub struct Outcome {
 /// The campaign's result.
 #[derive(Debug, Clone, Serialize)]
 pub struct Campaign {
-    /// Every scenario.
+    /// Every fault and operator scenario.
     pub outcomes: Vec<Outcome>,
+    /// The nominal runs of each motion, summarized.
+    pub nominal: Vec<NominalSummary>,
+}
+
+impl Campaign {
+    /// Runs in all: the scenarios and the nominal runs.
+    pub fn runs(&self) -> usize {
+        self.outcomes.len() + self.nominal.iter().map(|n| n.runs).sum::<usize>()
+    }
 }
 
 fn sensor_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
@@ -195,7 +208,7 @@ fn valve_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
     out
 }
 
-fn other_cases(motion: &str, samples: usize, start: usize, nominal_runs: usize) -> Vec<Case> {
+fn other_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
     let plain =
         |category, name, should_stop, seed| Case::plain(motion, category, name, should_stop, seed);
     let mut out = Vec::new();
@@ -258,13 +271,108 @@ fn other_cases(motion: &str, samples: usize, start: usize, nominal_runs: usize) 
     stop.scenario.stop_at = Some(stop_tick);
     stop.fault_tick = Some(stop_tick);
     out.push(stop);
-    for run in 0..nominal_runs {
-        let seed = 0xCF_0000 + run as u64;
-        let mut c = plain("nominal", format!("nominal run {run}"), false, seed);
-        c.start_offset = seeded_start(seed, 0.02);
-        out.push(c);
-    }
     out
+}
+
+/// Nominal run `run` of `motion`: a seeded start within ±0.02 on every
+/// joint, no fault. Made when it runs (the campaign streams them).
+fn nominal_case(motion: &str, run: usize) -> Case {
+    let seed = 0xCF_0000 + run as u64;
+    let mut c = Case::plain(motion, "nominal", format!("nominal run {run}"), false, seed);
+    c.start_offset = seeded_start(seed, 0.02);
+    c
+}
+
+/// Nominal runs not ok that the report lists one by one, per motion; the
+/// rest are counted (memory and the report stay bounded whatever `--runs`).
+pub const LISTED_NOMINAL_FAILURES: usize = 100;
+
+/// The nominal runs of one motion, folded as they end.
+#[derive(Debug, Clone, Serialize)]
+pub struct NominalSummary {
+    /// Motion (table name).
+    pub motion: String,
+    /// Runs.
+    pub runs: usize,
+    /// Runs that finished.
+    pub ok: usize,
+    /// Runs the controller aborted (refused at start or stopped).
+    pub stopped: usize,
+    /// Largest tip distance to the plan over every run [m].
+    pub tip_max_m: f64,
+    /// Runs with end-stop contact while running, and only after the end.
+    pub end_stop_contact: usize,
+    /// Runs with end-stop contact only after the run ended.
+    pub end_stop_contact_after_stop: usize,
+    /// Largest change of one chamber reading between consecutive running
+    /// ticks over every run [Pa].
+    pub largest_reading_step_pa: f64,
+    /// The first [`LISTED_NOMINAL_FAILURES`] runs that were not ok, by run
+    /// number.
+    pub not_ok: Vec<Outcome>,
+}
+
+impl NominalSummary {
+    fn new(motion: &str) -> NominalSummary {
+        NominalSummary {
+            motion: motion.to_string(),
+            runs: 0,
+            ok: 0,
+            stopped: 0,
+            tip_max_m: 0.0,
+            end_stop_contact: 0,
+            end_stop_contact_after_stop: 0,
+            largest_reading_step_pa: 0.0,
+            not_ok: Vec::new(),
+        }
+    }
+
+    /// Folds in one run's outcome.
+    fn add(mut self, o: Outcome) -> NominalSummary {
+        self.runs += 1;
+        self.ok += usize::from(o.ok);
+        self.stopped += usize::from(o.final_state == State::Aborted);
+        self.tip_max_m = self.tip_max_m.max(o.tip_max_m);
+        self.end_stop_contact += usize::from(o.end_stop_contact);
+        self.end_stop_contact_after_stop += usize::from(o.end_stop_contact_after_stop);
+        self.largest_reading_step_pa = self.largest_reading_step_pa.max(o.largest_reading_step_pa);
+        if !o.ok {
+            self.not_ok.push(o);
+            self.keep_first_failures();
+        }
+        self
+    }
+
+    /// Merges two partial summaries of the same motion.
+    fn merge(mut self, other: NominalSummary) -> NominalSummary {
+        self.runs += other.runs;
+        self.ok += other.ok;
+        self.stopped += other.stopped;
+        self.tip_max_m = self.tip_max_m.max(other.tip_max_m);
+        self.end_stop_contact += other.end_stop_contact;
+        self.end_stop_contact_after_stop += other.end_stop_contact_after_stop;
+        self.largest_reading_step_pa = self
+            .largest_reading_step_pa
+            .max(other.largest_reading_step_pa);
+        self.not_ok.extend(other.not_ok);
+        self.keep_first_failures();
+        self
+    }
+
+    /// The first [`LISTED_NOMINAL_FAILURES`] failures by run number (the
+    /// order the parallel runs end in is not the order they were started).
+    fn keep_first_failures(&mut self) {
+        self.not_ok.sort_by_key(|o| run_number(&o.name));
+        self.not_ok.truncate(LISTED_NOMINAL_FAILURES);
+    }
+}
+
+/// The run number of a nominal outcome's name (`nominal run N`).
+fn run_number(name: &str) -> usize {
+    name.rsplit(' ')
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(usize::MAX)
 }
 
 fn run_case(
@@ -376,14 +484,15 @@ pub fn run(
         for c in sensor_cases(&motion, samples, start)
             .into_iter()
             .chain(valve_cases(&motion, samples, start))
-            .chain(other_cases(&motion, samples, start, nominal_runs))
+            .chain(other_cases(&motion, samples, start))
         {
             cases.push((index, c));
         }
-        tables.push((bytes, pa_per_count));
+        tables.push((bytes, pa_per_count, motion));
     }
+    let total = cases.len() + tables.len() * nominal_runs;
     let bar = if progress {
-        ProgressBar::with_draw_target(Some(cases.len() as u64), ProgressDrawTarget::stderr())
+        ProgressBar::with_draw_target(Some(total as u64), ProgressDrawTarget::stderr())
     } else {
         ProgressBar::hidden()
     };
@@ -394,15 +503,40 @@ pub fn run(
     let outcomes: Result<Vec<Outcome>, SimError> = cases
         .par_iter()
         .map(|(index, case)| {
-            let (bytes, pa_per_count) = &tables[*index];
+            let (bytes, pa_per_count, _) = &tables[*index];
             let r = run_case(case, (bytes, *pa_per_count), crane, nominal);
             bar.inc(1);
             r
         })
         .collect();
+    // the nominal runs, streamed: each is made when it runs and folded into
+    // its motion's summary as it ends
+    let summaries: Result<Vec<NominalSummary>, SimError> = tables
+        .iter()
+        .map(|(bytes, pa_per_count, motion)| {
+            (0..nominal_runs)
+                .into_par_iter()
+                .map(|run| {
+                    let r = run_case(
+                        &nominal_case(motion, run),
+                        (bytes, *pa_per_count),
+                        crane,
+                        nominal,
+                    );
+                    bar.inc(1);
+                    r
+                })
+                .try_fold(
+                    || NominalSummary::new(motion),
+                    |acc, o| o.map(|o| acc.add(o)),
+                )
+                .try_reduce(|| NominalSummary::new(motion), |a, b| Ok(a.merge(b)))
+        })
+        .collect();
     bar.finish_and_clear();
     Ok(Campaign {
         outcomes: outcomes?,
+        nominal: summaries?,
     })
 }
 
@@ -422,8 +556,56 @@ impl Campaign {
         groups
     }
 
+    /// The summary rows in report order: per motion, its scenario
+    /// categories then its nominal runs.
+    fn rows(&self) -> Vec<SummaryRow<'_>> {
+        let mut rows: Vec<SummaryRow<'_>> = Vec::new();
+        for (motion, category, group) in self.groups() {
+            let mut lat: Vec<i64> = group.iter().filter_map(|o| o.latency_ticks).collect();
+            lat.sort_unstable();
+            rows.push(SummaryRow {
+                motion,
+                category,
+                scenarios: group.len(),
+                ok: group.iter().filter(|o| o.ok).count(),
+                stopped: group
+                    .iter()
+                    .filter(|o| o.final_state == State::Aborted)
+                    .count(),
+                latency: match (lat.get(lat.len() / 2), lat.last()) {
+                    (Some(m), Some(x)) => format!("{m} / {x}"),
+                    _ => "–".into(),
+                },
+                tip_max_m: group.iter().map(|o| o.tip_max_m).fold(0.0, f64::max),
+                contact: group.iter().filter(|o| o.end_stop_contact).count(),
+                after: group
+                    .iter()
+                    .filter(|o| o.end_stop_contact_after_stop)
+                    .count(),
+            });
+            let last_of_motion = self
+                .outcomes
+                .iter()
+                .rposition(|o| o.motion == motion)
+                .map(|i| self.outcomes[i].category);
+            if last_of_motion == Some(category) {
+                if let Some(n) = self.nominal.iter().find(|n| n.motion == motion) {
+                    rows.push(SummaryRow::nominal(n));
+                }
+            }
+        }
+        // a motion with nominal runs only
+        for n in &self.nominal {
+            if !self.outcomes.iter().any(|o| o.motion == n.motion) {
+                rows.push(SummaryRow::nominal(n));
+            }
+        }
+        rows
+    }
+
     /// The markdown report: a summary per motion and category, then every
-    /// scenario that is not ok.
+    /// scenario that is not ok (nominal runs: the first
+    /// [`LISTED_NOMINAL_FAILURES`] per motion, and how many more).
     pub fn markdown(&self) -> String {
         let mut md = String::from(
             "# Fault campaign\n\n\
@@ -434,29 +616,19 @@ impl Campaign {
              after: only after the run ended (a spool stuck open keeps moving the actuator with the valves commanded neutral).\n\n\
              | motion | category | scenarios | ok | stopped | latency median / max [ticks] | tip max [mm] | end-stop contact | after |\n|---|---|---|---|---|---|---|---|---|\n",
         );
-        for (motion, category, rows) in self.groups() {
-            let ok = rows.iter().filter(|o| o.ok).count();
-            let stopped = rows
-                .iter()
-                .filter(|o| o.final_state == State::Aborted)
-                .count();
-            let mut lat: Vec<i64> = rows.iter().filter_map(|o| o.latency_ticks).collect();
-            lat.sort_unstable();
-            let latency = match (lat.get(lat.len() / 2), lat.last()) {
-                (Some(m), Some(x)) => format!("{m} / {x}"),
-                _ => "–".into(),
-            };
-            let tip = rows.iter().map(|o| o.tip_max_m).fold(0.0, f64::max);
-            let contact = rows.iter().filter(|o| o.end_stop_contact).count();
-            let after = rows
-                .iter()
-                .filter(|o| o.end_stop_contact_after_stop)
-                .count();
+        for r in self.rows() {
             let _ = writeln!(
                 md,
-                "| {motion} | {category} | {} | {ok} | {stopped} | {latency} | {:.1} | {contact} | {after} |",
-                rows.len(),
-                1e3 * tip
+                "| {} | {} | {} | {} | {} | {} | {:.1} | {} | {} |",
+                r.motion,
+                r.category,
+                r.scenarios,
+                r.ok,
+                r.stopped,
+                r.latency,
+                1e3 * r.tip_max_m,
+                r.contact,
+                r.after
             );
         }
         md.push_str(
@@ -468,17 +640,30 @@ impl Campaign {
             "{:.1} MPa):\n",
             1e-6 * f64::from(crane_core::SafetyLimits::FIRMWARE.max_reading_step.raw())
         );
-        for (motion, category, rows) in self.groups() {
-            if category == "nominal" {
-                let step = rows
-                    .iter()
-                    .map(|o| o.largest_reading_step_pa)
-                    .fold(0.0, f64::max);
-                let _ = writeln!(md, "- {motion}: {:.2} MPa", 1e-6 * step);
-            }
+        for n in &self.nominal {
+            let _ = writeln!(
+                md,
+                "- {}: {:.2} MPa",
+                n.motion,
+                1e-6 * n.largest_reading_step_pa
+            );
         }
-        let bad: Vec<&Outcome> = self.outcomes.iter().filter(|o| !o.ok).collect();
-        let _ = writeln!(md, "\n## Scenarios that are not ok ({})\n", bad.len());
+        let bad: Vec<&Outcome> = self
+            .outcomes
+            .iter()
+            .chain(self.nominal.iter().flat_map(|n| &n.not_ok))
+            .filter(|o| !o.ok)
+            .collect();
+        let unlisted: usize = self
+            .nominal
+            .iter()
+            .map(|n| n.runs - n.ok - n.not_ok.len())
+            .sum();
+        let _ = writeln!(
+            md,
+            "\n## Scenarios that are not ok ({})\n",
+            bad.len() + unlisted
+        );
         if !bad.is_empty() {
             md.push_str("| motion | scenario | end state | fault | latency [ticks] | tip max [mm] | end-stop contact |\n|---|---|---|---|---|---|---|\n");
             for o in bad {
@@ -495,24 +680,107 @@ impl Campaign {
                 );
             }
         }
+        if unlisted > 0 {
+            let _ = writeln!(
+                md,
+                "\nand {unlisted} more nominal runs not ok, not listed (the first {LISTED_NOMINAL_FAILURES} per motion are)."
+            );
+        }
         md
     }
 
     /// One line per motion and category for the console.
     pub fn lines(&self) -> Vec<String> {
-        let mut out = Vec::new();
-        for (motion, category, rows) in self.groups() {
-            out.push(format!(
-                "campaign {} {}: {} of {} ok, {} stopped",
-                motion,
-                category,
-                rows.iter().filter(|r| r.ok).count(),
-                rows.len(),
-                rows.iter()
-                    .filter(|r| r.final_state == State::Aborted)
-                    .count()
-            ));
+        self.rows()
+            .iter()
+            .map(|r| {
+                format!(
+                    "campaign {} {}: {} of {} ok, {} stopped",
+                    r.motion, r.category, r.ok, r.scenarios, r.stopped
+                )
+            })
+            .collect()
+    }
+}
+
+impl SummaryRow<'_> {
+    /// The row of a motion's nominal runs.
+    fn nominal(n: &NominalSummary) -> SummaryRow<'_> {
+        SummaryRow {
+            motion: &n.motion,
+            category: "nominal",
+            scenarios: n.runs,
+            ok: n.ok,
+            stopped: n.stopped,
+            latency: "–".into(),
+            tip_max_m: n.tip_max_m,
+            contact: n.end_stop_contact,
+            after: n.end_stop_contact_after_stop,
         }
-        out
+    }
+}
+
+/// One row of the campaign's summary table.
+struct SummaryRow<'a> {
+    motion: &'a str,
+    category: &'a str,
+    scenarios: usize,
+    ok: usize,
+    stopped: usize,
+    latency: String,
+    tip_max_m: f64,
+    contact: usize,
+    after: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn outcome(run: usize, ok: bool) -> Outcome {
+        Outcome {
+            motion: "m".into(),
+            category: "nominal",
+            name: format!("nominal run {run}"),
+            should_stop: false,
+            final_state: if ok { State::Finished } else { State::Aborted },
+            fault: None,
+            latency_ticks: None,
+            tip_max_m: run as f64 * 1e-3,
+            end_stop_contact: false,
+            end_stop_contact_after_stop: false,
+            ok,
+            largest_reading_step_pa: run as f64,
+        }
+    }
+
+    /// 1,000 runs folded in two halves, in reverse order, every third not
+    /// ok: the counts and maxima are those of all runs, and the listed
+    /// failures are the first LISTED_NOMINAL_FAILURES by run number.
+    #[test]
+    fn nominal_summaries_count_everything_and_list_the_first_failures() {
+        let fold = |runs: std::ops::Range<usize>| {
+            runs.rev().fold(NominalSummary::new("m"), |s, r| {
+                s.add(outcome(r, r % 3 != 0))
+            })
+        };
+        let s = fold(500..1000).merge(fold(0..500));
+        assert_eq!(s.runs, 1000);
+        assert_eq!(s.ok, 1000 - 334);
+        assert_eq!(s.stopped, 334);
+        assert_eq!(s.largest_reading_step_pa, 999.0);
+        assert_eq!(s.not_ok.len(), LISTED_NOMINAL_FAILURES);
+        let listed: Vec<usize> = s.not_ok.iter().map(|o| run_number(&o.name)).collect();
+        let expected: Vec<usize> = (0..1000).step_by(3).take(LISTED_NOMINAL_FAILURES).collect();
+        assert_eq!(listed, expected);
+        let campaign = Campaign {
+            outcomes: Vec::new(),
+            nominal: vec![s],
+        };
+        assert_eq!(campaign.runs(), 1000);
+        let md = campaign.markdown();
+        assert!(md.contains("## Scenarios that are not ok (334)"), "{md}");
+        assert!(md.contains("and 234 more nominal runs not ok"), "{md}");
+        assert!(md.contains("| m | nominal | 1000 | 666 | 334 |"), "{md}");
     }
 }

@@ -473,7 +473,7 @@ fn campaign(setup: &Setup, out: &Path, library: &Path, runs: usize) -> Result<()
     say!(
         "wrote {} ({} runs) in {:.1} s",
         out.join("campaign.md").display(),
-        campaign.outcomes.len(),
+        campaign.runs(),
         started.elapsed().as_secs_f64()
     );
     Ok(())
