@@ -462,10 +462,7 @@ pub fn run(
     progress: bool,
 ) -> Result<Campaign, SimError> {
     let mut files: Vec<_> = std::fs::read_dir(library)
-        .map_err(|e| SimError::Io {
-            path: library.display().to_string(),
-            message: e.to_string(),
-        })?
+        .map_err(crate::error::file_error(library, "cannot read the folder"))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "bin"))
         .collect();

@@ -6,14 +6,40 @@ use thiserror::Error;
 /// Why a simulation command failed.
 #[derive(Debug, Error)]
 pub enum SimError {
-    /// A file could not be read or written.
-    #[error("{path}: {message}")]
-    Io {
+    /// A file or folder could not be read, created or renamed.
+    #[error("{path}: {action}: {source}")]
+    File {
         /// The file or folder.
         path: String,
-        /// The reason.
-        message: String,
+        /// What was tried: "cannot read", "cannot create", …
+        action: &'static str,
+        /// The operating system's reason.
+        source: std::io::Error,
     },
+    /// An MCAP log could not be written or read back.
+    #[error("{path}: {action}: {source}")]
+    Mcap {
+        /// The log file.
+        path: String,
+        /// What was tried.
+        action: &'static str,
+        /// The MCAP library's reason.
+        source: mcap::McapError,
+    },
+    /// A message of an MCAP log read back is not the JSON its channel says.
+    #[error("{path}: message on {topic} is not JSON: {source}")]
+    LogMessage {
+        /// The log file.
+        path: String,
+        /// The message's channel.
+        topic: String,
+        /// The JSON reader's reason.
+        source: serde_json::Error,
+    },
+    /// An output file could not be written (atomically, through a
+    /// temporary sibling).
+    #[error(transparent)]
+    Output(#[from] crane_motions::output::OutputError),
     /// A parameter file is malformed or has a value out of range.
     #[error("{origin}: {field}: {reason}")]
     Params {
@@ -84,29 +110,26 @@ impl From<crane_motions::error::SpecError> for SimError {
     }
 }
 
-impl From<crane_motions::output::OutputError> for SimError {
-    fn from(e: crane_motions::output::OutputError) -> SimError {
-        SimError::Io {
-            path: e.path,
-            message: e.message,
-        }
+/// The error of `action` on the file at `path`, for `map_err`.
+pub fn file_error<'a>(
+    path: &'a std::path::Path,
+    action: &'static str,
+) -> impl Fn(std::io::Error) -> SimError + 'a {
+    move |source| SimError::File {
+        path: path.display().to_string(),
+        action,
+        source,
     }
 }
 
 /// Creates a folder and its parents, naming it in the error.
 pub fn create_dir(path: &std::path::Path) -> Result<(), SimError> {
-    std::fs::create_dir_all(path).map_err(|e| SimError::Io {
-        path: path.display().to_string(),
-        message: format!("cannot create: {e}"),
-    })
+    std::fs::create_dir_all(path).map_err(file_error(path, "cannot create"))
 }
 
 /// Reads a whole file, naming it in the error.
 pub fn read_file(path: &std::path::Path) -> Result<Vec<u8>, SimError> {
-    std::fs::read(path).map_err(|e| SimError::Io {
-        path: path.display().to_string(),
-        message: format!("cannot read: {e}"),
-    })
+    std::fs::read(path).map_err(file_error(path, "cannot read"))
 }
 
 /// The table `NAME.bin` from the first of `folders` that has it (the
@@ -121,4 +144,28 @@ pub fn find_table(folders: &[&std::path::Path], name: &str) -> Result<Vec<u8>, S
         .or_else(|| folders.first().map(|f| f.join(&file)))
         .unwrap_or_else(|| file.clone().into());
     read_file(&path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::error::Error as _;
+
+    /// A failed read names the file and the action, and keeps the
+    /// operating system's error as its source.
+    #[test]
+    fn file_errors_keep_the_io_error_as_their_source() {
+        let missing = std::path::Path::new("/nonexistent/crane-sim/table.bin");
+        let e = read_file(missing).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("/nonexistent/crane-sim/table.bin: cannot read: "),
+            "{e}"
+        );
+        let io = e
+            .source()
+            .and_then(|s| s.downcast_ref::<std::io::Error>())
+            .expect("the io::Error is the source");
+        assert_eq!(io.kind(), std::io::ErrorKind::NotFound);
+    }
 }

@@ -38,22 +38,28 @@ fn array_schema(title: &str, field: &str, len: usize, unit: &str) -> serde_json:
     })
 }
 
-fn io(path: &Path, e: impl std::fmt::Display) -> SimError {
-    SimError::Io {
+/// The error of writing the MCAP log at `path`, for `map_err`.
+fn mcap_error<'a>(
+    path: &'a Path,
+    action: &'static str,
+) -> impl Fn(mcap::McapError) -> SimError + 'a {
+    move |source| SimError::Mcap {
         path: path.display().to_string(),
-        message: format!("cannot write MCAP: {e}"),
+        action,
+        source,
     }
 }
 
 /// Writes `log` as MCAP to `path`.
 pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
     let tmp = path.with_extension("mcap.tmp");
-    let file = std::fs::File::create(&tmp).map_err(|e| io(path, e))?;
+    let file = std::fs::File::create(&tmp)
+        .map_err(crate::error::file_error(path, "cannot create the log"))?;
     let mut w: Writer<BufWriter<std::fs::File>> = WriteOptions::new()
         .compression(None)
         .profile("")
         .create(BufWriter::new(file))
-        .map_err(|e| io(path, e))?;
+        .map_err(mcap_error(path, "cannot write MCAP"))?;
     let schemas = [
         array_schema("joints", "q", 4, "q1..q3 [rad], q4 [m]"),
         array_schema("joints", "q", 4, "q1..q3 [rad], q4 [m]"),
@@ -78,10 +84,10 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
                 "jsonschema",
                 schema.to_string().as_bytes(),
             )
-            .map_err(|e| io(path, e))?;
+            .map_err(mcap_error(path, "cannot write MCAP"))?;
         channels.push(
             w.add_channel(sid, topic, "json", &BTreeMap::new())
-                .map_err(|e| io(path, e))?,
+                .map_err(mcap_error(path, "cannot write MCAP"))?,
         );
     }
     let mut seq = 0u32;
@@ -101,12 +107,15 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
         };
     for tick in &log.ticks {
         let t = tick.t;
-        put(&mut w, channels[0], t, json!({"t": t, "q": tick.q})).map_err(|e| io(path, e))?;
+        put(&mut w, channels[0], t, json!({"t": t, "q": tick.q}))
+            .map_err(mcap_error(path, "cannot write MCAP"))?;
         if let Some(q) = tick.q_nominal {
-            put(&mut w, channels[1], t, json!({"t": t, "q": q})).map_err(|e| io(path, e))?;
+            put(&mut w, channels[1], t, json!({"t": t, "q": q}))
+                .map_err(mcap_error(path, "cannot write MCAP"))?;
         }
         if let Some(q) = tick.estimate {
-            put(&mut w, channels[2], t, json!({"t": t, "q": q})).map_err(|e| io(path, e))?;
+            put(&mut w, channels[2], t, json!({"t": t, "q": q}))
+                .map_err(mcap_error(path, "cannot write MCAP"))?;
         }
         put(
             &mut w,
@@ -114,21 +123,21 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
             t,
             json!({"t": t, "command": tick.valves}),
         )
-        .map_err(|e| io(path, e))?;
+        .map_err(mcap_error(path, "cannot write MCAP"))?;
         put(
             &mut w,
             channels[4],
             t,
             json!({"t": t, "pa": tick.pressures}),
         )
-        .map_err(|e| io(path, e))?;
+        .map_err(mcap_error(path, "cannot write MCAP"))?;
         put(
             &mut w,
             channels[5],
             t,
             json!({"t": t, "position": tick.tip}),
         )
-        .map_err(|e| io(path, e))?;
+        .map_err(mcap_error(path, "cannot write MCAP"))?;
     }
     for e in &log.events {
         put(
@@ -137,32 +146,30 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
             e.t,
             json!({"t": e.t, "message": e.message}),
         )
-        .map_err(|e| io(path, e))?;
+        .map_err(mcap_error(path, "cannot write MCAP"))?;
     }
-    w.finish().map_err(|e| io(path, e))?;
+    w.finish().map_err(mcap_error(path, "cannot write MCAP"))?;
     drop(w);
-    std::fs::rename(&tmp, path).map_err(|e| io(path, e))
+    std::fs::rename(&tmp, path).map_err(crate::error::file_error(
+        path,
+        "cannot rename the log into place",
+    ))
 }
 
 /// Reads an MCAP file back: messages per topic (for tests and checks).
 pub fn count_messages(path: &Path) -> Result<BTreeMap<String, usize>, SimError> {
-    let bytes = std::fs::read(path).map_err(|e| SimError::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })?;
+    let bytes = std::fs::read(path).map_err(crate::error::file_error(path, "cannot read"))?;
     let mut counts = BTreeMap::new();
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| SimError::Io {
-        path: path.display().to_string(),
-        message: format!("not a readable MCAP file: {e}"),
-    })?;
+    let stream =
+        mcap::MessageStream::new(&bytes).map_err(mcap_error(path, "not a readable MCAP file"))?;
     for m in stream {
-        let m = m.map_err(|e| SimError::Io {
-            path: path.display().to_string(),
-            message: format!("corrupt MCAP message: {e}"),
-        })?;
-        serde_json::from_slice::<serde_json::Value>(&m.data).map_err(|e| SimError::Io {
-            path: path.display().to_string(),
-            message: format!("message on {} is not JSON: {e}", m.channel.topic),
+        let m = m.map_err(mcap_error(path, "corrupt MCAP message"))?;
+        serde_json::from_slice::<serde_json::Value>(&m.data).map_err(|source| {
+            SimError::LogMessage {
+                path: path.display().to_string(),
+                topic: m.channel.topic.clone(),
+                source,
+            }
         })?;
         *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
     }

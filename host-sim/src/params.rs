@@ -271,10 +271,8 @@ impl PlantParams {
 
     /// Reads a parameter file.
     pub fn from_file(path: &Path) -> Result<PlantParams, SimError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SimError::Io {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let text =
+            std::fs::read_to_string(path).map_err(crate::error::file_error(path, "cannot read"))?;
         PlantParams::from_toml_str(&text, &path.display().to_string())
     }
 

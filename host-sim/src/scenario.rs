@@ -111,10 +111,8 @@ fn invalid(origin: &str, field: &str, reason: impl std::fmt::Display) -> SimErro
 impl ScenarioFile {
     /// Reads a scenario file.
     pub fn from_file(path: &Path) -> Result<ScenarioFile, SimError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SimError::Io {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let text =
+            std::fs::read_to_string(path).map_err(crate::error::file_error(path, "cannot read"))?;
         ScenarioFile::from_toml_str(&text, &path.display().to_string())
     }
 
