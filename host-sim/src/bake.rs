@@ -316,8 +316,9 @@ fn without_supervision(mut spec: TableSpec) -> TableSpec {
 /// columns only); 6: start tolerances from measured start estimates
 /// ([`start_check`]); 7: the plant integrated with the step the physics
 /// allows (the 10 ms tick halved for stiffness and events, the rigid body
-/// held over a tick) instead of fixed 1 ms steps.
-pub const BAKE_REVISION: u32 = 7;
+/// held over a tick) instead of fixed 1 ms steps; 8: the plant's bias
+/// torques evaluated once per step.
+pub const BAKE_REVISION: u32 = 8;
 
 /// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
 /// bake's inputs, each in its parsed form (`Debug` text, so that comments

@@ -361,27 +361,31 @@ fn fleet_at(
     Ok(fleet)
 }
 
-/// Wall time of 60 simulated seconds of varying valve commands on `plant`
-/// at step `dt`, best of three: (simulated seconds, wall seconds).
-fn real_time(plant: &Plant, dt: f64) -> Result<(f64, f64), SimError> {
+/// Wall time of the real-time workload at step `dt`, best of three runs:
+/// (simulated seconds, wall seconds). The workload: 60 s of varying valve
+/// commands from rest, repeated `repeats` times per run (each run ≥ 0.1 s
+/// of wall time, so that the machine's scheduling noise averages out).
+fn real_time(plant: &Plant, dt: f64, repeats: usize) -> Result<(f64, f64), SimError> {
     let sim_seconds = 60.0;
     let mut best = f64::INFINITY;
     for _ in 0..3 {
-        let mut state = plant.at_rest([0.0, 0.5, -1.4, 0.8], crane_sim::plant::REST_PRELOAD_PA);
         let started = Instant::now();
-        for k in 0..(sim_seconds / 0.01) as usize {
-            let t = k as f64 * 0.01;
-            let u = [
-                0.3 * (0.5 * t).sin(),
-                0.4 * (0.3 * t).sin(),
-                -0.4 * (0.4 * t).sin(),
-                0.3 * (0.6 * t).sin(),
-            ];
-            plant.advance(&mut state, &u, 0.01, dt)?;
+        for _ in 0..repeats {
+            let mut state = plant.at_rest([0.0, 0.5, -1.4, 0.8], crane_sim::plant::REST_PRELOAD_PA);
+            for k in 0..(sim_seconds / 0.01) as usize {
+                let t = k as f64 * 0.01;
+                let u = [
+                    0.3 * (0.5 * t).sin(),
+                    0.4 * (0.3 * t).sin(),
+                    -0.4 * (0.4 * t).sin(),
+                    0.3 * (0.6 * t).sin(),
+                ];
+                plant.advance(&mut state, &u, 0.01, dt)?;
+            }
         }
         best = best.min(started.elapsed().as_secs_f64());
     }
-    Ok((sim_seconds, best))
+    Ok((sim_seconds * repeats as f64, best))
 }
 
 /// What every command shares: the global `--dt`, the plant parameters,
@@ -703,7 +707,9 @@ fn bench(setup: &Setup, runs: usize) -> Result<(), SimError> {
     // the step asked for and the fine reference, each: 60 simulated
     // seconds of varying commands, best of three runs
     for dt in [setup.dt, crane_sim::experiments::REFERENCE_DT] {
-        let (sim_seconds, best) = real_time(&setup.nominal, dt)?;
+        // the fine reference is 40 times slower: one repeat is long enough
+        let repeats = if dt >= 1e-3 { 10 } else { 1 };
+        let (sim_seconds, best) = real_time(&setup.nominal, dt, repeats)?;
         say!(
             "real-time factor: {:.0} (simulated {sim_seconds} s in {best:.3} s, best of 3, one thread, dt = {dt} s)",
             sim_seconds / best

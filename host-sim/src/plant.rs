@@ -21,12 +21,19 @@
 //! oscillation, |λ| ≈ 190 /s, which the accuracy budget
 //! ([`OSCILLATION_BUDGET`]) holds to 5 ms steps; at rest the friction
 //! slope (a decay, |λ| up to ≈ 420 /s) needs stability only, which 5 ms
-//! steps have. Every stage evaluates the
-//! hydraulics and the bias torques; the mass matrix is factorized once per
-//! interval of the largest step, at its midpoint estimate, and held for the
-//! stages and halvings inside it. The accuracy this costs is measured
-//! against fixed 0.25 ms steps (`crane-sim bench`, and the tests in
-//! `host-sim/tests/plant.rs`).
+//! steps have.
+//!
+//! What is evaluated how often: the hydraulics (flows, chamber pressures,
+//! friction, end stops, spools) at every stage; the bias torques h(q, q̇)
+//! once per step, at its start, and held over its four stages (gravity is
+//! constant on the held frames, and the velocity terms, Coriolis and
+//! centrifugal, are about 1% of it at Table II speeds and change by a few
+//! percent within a 5 ms step); the rigid body (frames, mass matrix and its
+//! inverse, the cylinders' geometry) once per interval of the largest
+//! step, at its midpoint estimate, held for the steps and halvings inside
+//! it ([`Held`]). The accuracy this costs is measured against fixed
+//! 0.25 ms steps (`crane-sim bench`) and against an RK4 that evaluates the
+//! whole rigid body at every stage (`host-sim/tests/plant.rs`).
 //!
 //! Valve quirks of a real crane act on the command before the spool lag:
 //! hysteresis as a backlash (play) band, the spool target moves only when
@@ -136,8 +143,8 @@ struct StepRates {
 /// (frames, M⁻¹) and each actuator's geometry there, which the stages
 /// continue to second order: s(q) = s_m + a_m·Δq + ½a′_m·Δq², a(q) = a_m +
 /// a′_m·Δq with a the moment arm ds/dq. Over a 10 ms interval q moves by
-/// at most ~3 mrad (or mm); the bias torques are evaluated at every stage
-/// with that stage's velocities on the held frames.
+/// at most ~3 mrad (or mm); the bias torques are evaluated on the held
+/// frames at the start of each step.
 struct Held {
     q: [f64; 4],
     frames: crate::rigid_body::Frames,
@@ -355,11 +362,19 @@ impl Plant {
     /// The state derivative under spool inputs `u` (−1 … 1), with the
     /// rigid body evaluated at `s` itself.
     pub fn derivative(&self, s: &PlantState, u: &[f64; 4]) -> Option<Derivative> {
-        Some(self.derivative_with(&self.held_at(s.q)?, s, u))
+        let held = self.held_at(s.q)?;
+        let bias = self.chain.bias_torques(&held.frames, &s.qd);
+        Some(self.derivative_with(&held, &bias, s, u))
     }
 
     /// The state derivative with the rigid-body quantities of `held`.
-    fn derivative_with(&self, held: &Held, s: &PlantState, u: &[f64; 4]) -> Derivative {
+    fn derivative_with(
+        &self,
+        held: &Held,
+        bias: &[f64; 4],
+        s: &PlantState,
+        u: &[f64; 4],
+    ) -> Derivative {
         let beta = self.hydraulics.params.fluid.bulk_modulus_pa;
         let mut tau = [0.0; 4];
         let mut d = PlantState {
@@ -392,9 +407,8 @@ impl Plant {
             }
             d.spool[j] = (u[j].clamp(-1.0, 1.0) - s.spool[j]) / self.spool_time_constant;
         }
-        let bias = self.chain.bias_torques(&held.frames, &s.qd);
         let qdd =
-            held.inverse_mass * (nalgebra::Vector4::from(tau) - nalgebra::Vector4::from(bias));
+            held.inverse_mass * (nalgebra::Vector4::from(tau) - nalgebra::Vector4::from(*bias));
         d.qd = [qdd[0], qdd[1], qdd[2], qdd[3]];
         d
     }
@@ -407,8 +421,9 @@ impl Plant {
         let Some(held) = self.held_at(mid) else {
             return Err(SimError::Unstable { t: s.t, dt });
         };
-        let k1 = self.derivative_with(&held, s, u);
-        self.rk4_from(s, &k1, &held, u, dt)
+        let bias = self.chain.bias_torques(&held.frames, &s.qd);
+        let k1 = self.derivative_with(&held, &bias, s, u);
+        self.rk4_from(s, &k1, &held, &bias, u, dt)
     }
 
     /// The RK4 step of `dt` from `s`, whose first stage `k1` is known.
@@ -417,12 +432,13 @@ impl Plant {
         s: &mut PlantState,
         k1: &Derivative,
         held: &Held,
+        bias: &[f64; 4],
         u: &[f64; 4],
         dt: f64,
     ) -> Result<(), SimError> {
-        let k2 = self.derivative_with(held, &s.plus(k1, dt / 2.0), u);
-        let k3 = self.derivative_with(held, &s.plus(&k2, dt / 2.0), u);
-        let k4 = self.derivative_with(held, &s.plus(&k3, dt), u);
+        let k2 = self.derivative_with(held, bias, &s.plus(k1, dt / 2.0), u);
+        let k3 = self.derivative_with(held, bias, &s.plus(&k2, dt / 2.0), u);
+        let k4 = self.derivative_with(held, bias, &s.plus(&k3, dt), u);
         let t = s.t;
         let mut next = s.rk4_combination(dt, [k1, &k2, &k3, &k4]);
         next.t = t + dt;
@@ -567,9 +583,10 @@ impl Plant {
             // the last step ends the interval exactly; a remainder under a
             // millionth of the interval is rounding
             while left > 1e-6 * interval {
-                let k1 = self.derivative_with(&held, s, &spool_input);
+                let bias = self.chain.bias_torques(&held.frames, &s.qd);
+                let k1 = self.derivative_with(&held, &bias, s, &spool_input);
                 let h = self.step_length(s, &k1, &held, interval).min(left);
-                self.rk4_from(s, &k1, &held, &spool_input, h)?;
+                self.rk4_from(s, &k1, &held, &bias, &spool_input, h)?;
                 left = end - s.t;
             }
             s.t = end;

@@ -272,3 +272,79 @@ fn relief_opening_agrees_with_the_fine_step() {
     let (dq, dp) = largest_difference(&fast, &fine, 0);
     assert!(dq < 1e-3 && dp < 2e5, "q1 {dq} rad, pressure {dp} Pa");
 }
+
+/// The integrator's held quantities (the rigid body over the tick, the
+/// bias torques over each step) against an RK4 that evaluates the whole
+/// rigid body at every stage (`Plant::derivative`), at fixed 0.5 ms steps:
+/// 2 s of varying commands agree within 1e-4 rad (m) on every joint, a
+/// tenth of the simulator issue's 1 mrad, and 20 kPa on every chamber, the
+/// transducers' noise (measured: 1.5e-5 rad and 0.7 kPa).
+#[test]
+fn held_rigid_body_terms_agree_with_evaluating_them_at_every_stage() {
+    let (plant, _) = plant();
+    let exact = {
+        let mut s = plant.at_rest([0.0, 0.5, -1.4, 0.8], 2e6);
+        let h = 5e-4;
+        for k in 0..200 {
+            let t = k as f64 * 0.01;
+            let u = [
+                0.6 * (2.0 * t).sin(),
+                0.8 * (1.3 * t).cos(),
+                -0.7 * (1.7 * t).sin(),
+                0.5 * (2.3 * t).sin(),
+            ];
+            let input = plant.valve_input(&mut s, &u);
+            for _ in 0..20 {
+                let f = |x: &PlantState| plant.derivative(x, &input).unwrap();
+                let add = |x: &PlantState, d: &PlantState, c: f64| {
+                    let mut y = *x;
+                    for j in 0..4 {
+                        y.q[j] += c * d.q[j];
+                        y.qd[j] += c * d.qd[j];
+                        y.pa[j] += c * d.pa[j];
+                        y.pb[j] += c * d.pb[j];
+                        y.spool[j] += c * d.spool[j];
+                    }
+                    y
+                };
+                let k1 = f(&s);
+                let k2 = f(&add(&s, &k1, h / 2.0));
+                let k3 = f(&add(&s, &k2, h / 2.0));
+                let k4 = f(&add(&s, &k3, h));
+                let mut next = add(
+                    &add(&add(&add(&s, &k1, h / 6.0), &k2, h / 3.0), &k3, h / 3.0),
+                    &k4,
+                    h / 6.0,
+                );
+                // the plant's cavitation floor, 10 kPa
+                for j in 0..4 {
+                    next.pa[j] = next.pa[j].max(1e4);
+                    next.pb[j] = next.pb[j].max(1e4);
+                }
+                s = next;
+            }
+        }
+        s
+    };
+    let held = run(DEFAULT_DT);
+    for j in 0..4 {
+        assert!(
+            (held.q[j] - exact.q[j]).abs() < 1e-4,
+            "q{j}: {} vs {}",
+            held.q[j],
+            exact.q[j]
+        );
+        assert!(
+            (held.pa[j] - exact.pa[j]).abs() < 2e4,
+            "pa{j}: {} vs {}",
+            held.pa[j],
+            exact.pa[j]
+        );
+        assert!(
+            (held.pb[j] - exact.pb[j]).abs() < 2e4,
+            "pb{j}: {} vs {}",
+            held.pb[j],
+            exact.pb[j]
+        );
+    }
+}
