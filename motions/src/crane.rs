@@ -124,7 +124,7 @@ impl Crane {
     pub fn from_file(path: &FsPath) -> Result<Crane, CraneError> {
         let text = std::fs::read_to_string(path).map_err(|e| CraneError::Io {
             origin: path.display().to_string(),
-            message: e.to_string(),
+            source: e,
         })?;
         Crane::from_toml_str(&text, &path.display().to_string())
     }

@@ -25,15 +25,15 @@ impl FieldError {
 }
 
 /// A crane file could not be read or is invalid.
-#[derive(Debug, Clone, PartialEq, Error)]
+#[derive(Debug, Error)]
 pub enum CraneError {
     /// The file could not be read.
-    #[error("{origin}: cannot read: {message}")]
+    #[error("{origin}: cannot read: {source}")]
     Io {
         /// File name.
         origin: String,
-        /// Operating-system reason.
-        message: String,
+        /// The operating system's reason.
+        source: std::io::Error,
     },
     /// The TOML is malformed, has an unknown key or misses a field.
     #[error("{origin}: {}{message}", span.as_ref().map(|s| format!("{s}: ")).unwrap_or_default())]
@@ -124,15 +124,15 @@ pub enum KinematicsError {
 }
 
 /// A motion spec could not be read or is invalid.
-#[derive(Debug, Clone, PartialEq, Error)]
+#[derive(Debug, Error)]
 pub enum SpecError {
     /// The file could not be read.
-    #[error("{origin}: cannot read: {message}")]
+    #[error("{origin}: cannot read: {source}")]
     Io {
         /// File name.
         origin: String,
-        /// Operating-system reason.
-        message: String,
+        /// The operating system's reason.
+        source: std::io::Error,
     },
     /// Malformed TOML, an unknown key or kind, or a missing field.
     #[error("{origin}: {}{message}", span.as_ref().map(|s| format!("{s}: ")).unwrap_or_default())]

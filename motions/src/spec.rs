@@ -297,7 +297,7 @@ impl MotionSpec {
         let origin = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| SpecError::Io {
             origin: origin.clone(),
-            message: e.to_string(),
+            source: e,
         })?;
         let dir = path.parent().map(FsPath::to_path_buf).unwrap_or_default();
         MotionSpec::from_toml_str(&text, &origin, &dir)

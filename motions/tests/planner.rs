@@ -367,3 +367,19 @@ fn plan_errors_keep_the_planner_error_as_their_source() {
     );
     assert!(text.ends_with(&source.to_string()), "{text}");
 }
+
+#[test]
+fn a_missing_spec_keeps_the_io_error_as_its_source() {
+    use std::error::Error as _;
+    let e = MotionSpec::from_file(Path::new("/nonexistent/crane-motions/spec.toml")).unwrap_err();
+    assert!(
+        e.to_string()
+            .starts_with("/nonexistent/crane-motions/spec.toml: cannot read: "),
+        "{e}"
+    );
+    let io = e
+        .source()
+        .and_then(|s| s.downcast_ref::<std::io::Error>())
+        .expect("the io::Error is the source");
+    assert_eq!(io.kind(), std::io::ErrorKind::NotFound);
+}
