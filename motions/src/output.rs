@@ -110,12 +110,32 @@ pub struct TrajectoryDocument<'a> {
 
 /// Writing an output file failed.
 #[derive(Debug, thiserror::Error)]
-#[error("{path}: cannot write: {message}")]
-pub struct OutputError {
-    /// File.
-    pub path: String,
-    /// Reason.
-    pub message: String,
+pub enum OutputError {
+    /// The file system refused the write or the rename.
+    #[error("{path}: cannot write: {source}")]
+    Io {
+        /// File.
+        path: String,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// The target is not something a file may be written over (a device,
+    /// a link, a folder, a path without a file name).
+    #[error("{path}: cannot write: {reason}")]
+    Refused {
+        /// File.
+        path: String,
+        /// Why.
+        reason: &'static str,
+    },
+    /// The document could not be made.
+    #[error("{path}: cannot write: {source}")]
+    Document {
+        /// File.
+        path: String,
+        /// What failed to produce it.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
 }
 
 impl Plan {
@@ -274,9 +294,9 @@ impl Plan {
 
     /// Writes the JSON document to `path`.
     pub fn write_json(&self, path: &FsPath) -> Result<(), OutputError> {
-        let text = serde_json::to_string(&self.document()).map_err(|e| OutputError {
+        let text = serde_json::to_string(&self.document()).map_err(|e| OutputError::Document {
             path: path.display().to_string(),
-            message: e.to_string(),
+            source: Box::new(e),
         })?;
         write_atomically(path, text.as_bytes())
     }
@@ -308,14 +328,14 @@ pub fn telescope_text(t: &TelescopeProfile) -> String {
 /// such as `/dev/full`, a symbolic link, a folder) is refused: renaming
 /// over it would replace it.
 pub fn write_atomically(path: &FsPath, bytes: &[u8]) -> Result<(), OutputError> {
-    let err = |e: std::io::Error| OutputError {
+    let err = |source: std::io::Error| OutputError::Io {
         path: path.display().to_string(),
-        message: e.to_string(),
+        source,
     };
     check_replaceable(path)?;
-    let name = path.file_name().ok_or_else(|| OutputError {
+    let name = path.file_name().ok_or_else(|| OutputError::Refused {
         path: path.display().to_string(),
-        message: "not a file name".into(),
+        reason: "not a file name",
     })?;
     let mut tmp_name = std::ffi::OsString::from(".");
     tmp_name.push(name);
@@ -332,11 +352,10 @@ pub fn write_atomically(path: &FsPath, bytes: &[u8]) -> Result<(), OutputError> 
 /// regular file. The CLIs call it before they start work on an output.
 pub fn check_replaceable(path: &FsPath) -> Result<(), OutputError> {
     match std::fs::symlink_metadata(path) {
-        Ok(meta) if !meta.file_type().is_file() => Err(OutputError {
+        Ok(meta) if !meta.file_type().is_file() => Err(OutputError::Refused {
             path: path.display().to_string(),
-            message:
-                "exists and is not a regular file (a device, a link or a folder): not replacing it"
-                    .into(),
+            reason:
+                "exists and is not a regular file (a device, a link or a folder): not replacing it",
         }),
         _ => Ok(()),
     }

@@ -163,9 +163,9 @@ pub fn phase_plane_svg(plan: &Plan) -> Result<String, PlotError> {
 
 /// Writes the phase-plane SVG to `path`.
 pub fn write_phase_plane(plan: &Plan, path: &FsPath) -> Result<(), OutputError> {
-    let svg = phase_plane_svg(plan).map_err(|e| OutputError {
+    let svg = phase_plane_svg(plan).map_err(|e| OutputError::Document {
         path: path.display().to_string(),
-        message: e.to_string(),
+        source: Box::new(e),
     })?;
     write_atomically(path, svg.as_bytes())
 }
