@@ -269,6 +269,13 @@ pub enum MotionsError {
     /// An output file could not be written.
     #[error(transparent)]
     Output(#[from] crate::output::OutputError),
+    /// A crane file given on the command line is unreadable or invalid.
+    #[error(transparent)]
+    Crane(#[from] CraneError),
+    /// A plant file given for the URDF's mass properties is unreadable or
+    /// invalid.
+    #[error(transparent)]
+    PlantFile(#[from] crate::urdf::PlantFileError),
     /// A command-line value is out of its range.
     #[error("{0}")]
     Argument(String),

@@ -27,6 +27,7 @@ pub mod spec;
 pub mod telescope;
 pub mod timeline;
 pub mod trajectory;
+pub mod urdf;
 
 /// Revision of the planning algorithms: bump it whenever a change to the
 /// planner (not to a spec or crane file) changes the trajectories it plans,

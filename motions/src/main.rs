@@ -62,6 +62,19 @@ enum Command {
         /// Motion spec (TOML).
         spec: PathBuf,
     },
+    /// Write the crane as URDF: DH rows as joint origins, Table II limits,
+    /// visual cylinders, and with `--plant` the links' mass properties.
+    Urdf {
+        /// Crane file (TOML).
+        crane: PathBuf,
+        /// Output file (URDF).
+        #[arg(long)]
+        out: PathBuf,
+        /// Plant file whose `[[links]]` and `payload_kg` give the inertial
+        /// elements (e.g. host-sim/params/umea-lab-hydraulics.toml).
+        #[arg(long)]
+        plant: Option<PathBuf>,
+    },
     /// Per telescope order and objective (envelope time, product cycle
     /// time): envelope time, velocity-only time and the planned cycle time.
     CompareObjectives {
@@ -116,6 +129,18 @@ fn run(cli: Cli) -> Result<(), MotionsError> {
             Ok(())
         }
         Command::Check { spec } => check(&load(&spec)?),
+        Command::Urdf { crane, out, plant } => {
+            crane_motions::output::check_replaceable(&out)?;
+            let crane = crane_motions::crane::Crane::from_file(&crane)?;
+            let bodies = plant
+                .as_deref()
+                .map(crane_motions::urdf::PlantBodies::from_file)
+                .transpose()?;
+            let text = crane_motions::urdf::urdf(&crane, bodies.as_ref());
+            crane_motions::output::write_atomically(&out, text.as_bytes())?;
+            say!("wrote {}", out.display());
+            Ok(())
+        }
         Command::CompareObjectives {
             spec,
             evaluations_per_coefficient,

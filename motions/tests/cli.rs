@@ -415,3 +415,66 @@ fn full_standard_output_and_a_device_as_output() {
         .file_type()
         .is_char_device());
 }
+
+#[test]
+fn urdf_writes_the_committed_file_and_refuses_bad_inputs() {
+    let dir = scratch("urdf");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let crane = root.join("motions/cranes/umea-lab.toml");
+    let plant = root.join("host-sim/params/umea-lab-hydraulics.toml");
+    let out = dir.join("crane.urdf");
+    let ok = run(&[
+        "urdf",
+        crane.to_str().unwrap(),
+        "--plant",
+        plant.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert_eq!(
+        std::fs::read(&out).unwrap(),
+        std::fs::read(root.join("motions/cranes/umea-lab.urdf")).unwrap()
+    );
+    assert_error(
+        &run(&["urdf", "/nonexistent.toml", "--out", out.to_str().unwrap()]),
+        &["/nonexistent.toml", "cannot read"],
+    );
+    // a plant file without link masses
+    let bad = write_spec(&dir, "plant.toml", "payload_kg = 10.0\n");
+    assert_error(
+        &run(&[
+            "urdf",
+            crane.to_str().unwrap(),
+            "--plant",
+            bad.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &["plant.toml", "links"],
+    );
+    let negative = write_spec(
+        &dir,
+        "negative.toml",
+        "payload_kg = 10.0\n[[links]]\nmass_kg = -1.0\ncom_m = [0.0, 0.0, 0.0]\ninertia_kgm2 = [1.0, 1.0, 1.0]\n",
+    );
+    assert_error(
+        &run(&[
+            "urdf",
+            crane.to_str().unwrap(),
+            "--plant",
+            negative.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &["negative.toml", "links"],
+    );
+    assert_error(
+        &run(&["urdf", crane.to_str().unwrap(), "--out", "/dev/full"]),
+        &["/dev/full", "not a regular file"],
+    );
+}

@@ -1,0 +1,418 @@
+//! The crane as URDF (`crane-motions urdf`), for Foxglove, RViz, MoveIt and
+//! the planners that load one.
+//!
+//! The DH chain becomes URDF joints. DH frame i is
+//! T_i = T_{i−1}·Rz(θ_i)·Tz(d_i)·Tx(a_i)·Rx(α_i), with the joint variable in
+//! θ_i (revolute) or d_i (prismatic). URDF moves a joint last, after its
+//! fixed origin, so joint i's origin is X_{i−1}·Tz(d_i)·Rz(θ_i) and its
+//! motion a rotation about, or translation along, its z axis. Here
+//! X_{i−1} = Tx(a_{i−1})·Rx(α_{i−1}) is the previous row's constant part,
+//! and the identity for the first joint. Rz and Tz commute, so the
+//! product is the DH chain.
+//!
+//! URDF link `link<i>` is therefore DH frame i without its X_i. A fixed
+//! joint with origin X_4 ends the chain in link `tip`, which is DH frame 4:
+//! the boom tip.
+//!
+//! Limits are Table II's positions. URDF has one velocity limit per joint,
+//! so it gets the larger magnitude of q̇_min and q̇_max. The effort is 0:
+//! the hydraulics, not the description, bound it.
+//!
+//! With a plant file (`--plant`), each link gets the inertial element of
+//! the plant's `[[links]]` (mass, centre of mass and principal inertia in
+//! DH frame i, moved into the URDF link frame by X_i). The payload becomes
+//! a point mass in link `payload`, fixed at the tip.
+//!
+//! Visual elements are cylinders of 0.06 m radius along each link's
+//! segment to the next joint origin. The telescope's is its travel behind
+//! the tip. They are for seeing the crane, not for collision checking.
+
+use std::fmt::Write as _;
+use std::path::Path as FsPath;
+
+use nalgebra::{Matrix3, Matrix4, Vector3};
+use serde::Deserialize;
+
+use crate::crane::{Crane, JointKind, JOINT_NAMES};
+use crate::JOINTS;
+
+/// Radius of the visual cylinders [m]: about a forestry boom's half-width.
+const VISUAL_RADIUS_M: f64 = 0.06;
+
+/// One link's mass properties from a plant file, in its DH frame.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+pub struct LinkInertia {
+    /// Mass [kg].
+    pub mass_kg: f64,
+    /// Centre of mass in DH frame i [m].
+    pub com_m: [f64; 3],
+    /// Principal inertia about the centre of mass, frame-i axes [kg·m²].
+    pub inertia_kgm2: [f64; 3],
+}
+
+/// The parts of a plant file the URDF uses: the links' mass properties
+/// and the payload. The other keys are the simulator's and are ignored.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct PlantBodies {
+    /// One per link, in chain order.
+    pub links: Vec<LinkInertia>,
+    /// Payload at the tip [kg].
+    pub payload_kg: f64,
+}
+
+/// A plant file could not be read or has no usable link masses.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantFileError {
+    /// The file could not be read.
+    #[error("{origin}: cannot read: {source}")]
+    Io {
+        /// File name.
+        origin: String,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// The TOML is malformed or lacks `links`/`payload_kg`.
+    #[error("{origin}: {message}")]
+    Parse {
+        /// File name.
+        origin: String,
+        /// What the TOML reader reported, with line and column.
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("{origin}: {field}: {reason}")]
+    Invalid {
+        /// File name.
+        origin: String,
+        /// The field.
+        field: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+impl PlantBodies {
+    /// Reads the link masses and the payload of a plant file.
+    pub fn from_file(path: &FsPath) -> Result<PlantBodies, PlantFileError> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| PlantFileError::Io {
+            origin: origin.clone(),
+            source,
+        })?;
+        let bodies: PlantBodies = toml::from_str(&text).map_err(|e| PlantFileError::Parse {
+            origin: origin.clone(),
+            message: match e.span() {
+                Some(s) => format!(
+                    "{}: {}",
+                    crate::crane::line_col(&text, s.start),
+                    e.message()
+                ),
+                None => e.message().to_string(),
+            },
+        })?;
+        let invalid = |field: String, reason: String| PlantFileError::Invalid {
+            origin: origin.clone(),
+            field,
+            reason,
+        };
+        if bodies.links.len() != JOINTS {
+            return Err(invalid(
+                "links".into(),
+                format!(
+                    "exactly {JOINTS} links are needed, found {}",
+                    bodies.links.len()
+                ),
+            ));
+        }
+        for (i, l) in bodies.links.iter().enumerate() {
+            let values = [l.mass_kg].into_iter().chain(l.com_m).chain(l.inertia_kgm2);
+            if values.clone().any(|v| !v.is_finite())
+                || l.mass_kg <= 0.0
+                || l.inertia_kgm2.iter().any(|v| *v < 0.0)
+            {
+                return Err(invalid(
+                    format!("links[{i}]"),
+                    "mass must be positive, inertia non-negative, every value finite".into(),
+                ));
+            }
+        }
+        if !(bodies.payload_kg.is_finite() && bodies.payload_kg >= 0.0) {
+            return Err(invalid(
+                "payload_kg".into(),
+                format!("must be finite and non-negative, got {}", bodies.payload_kg),
+            ));
+        }
+        Ok(bodies)
+    }
+}
+
+/// The URDF joint names, chain order.
+pub const URDF_JOINTS: [&str; JOINTS] = ["slew", "inner_boom", "outer_boom", "telescope"];
+
+fn rot_x(a: f64) -> Matrix4<f64> {
+    let (s, c) = a.sin_cos();
+    Matrix4::new(
+        1.0, 0.0, 0.0, 0.0, 0.0, c, -s, 0.0, 0.0, s, c, 0.0, 0.0, 0.0, 0.0, 1.0,
+    )
+}
+
+fn rot_z(a: f64) -> Matrix4<f64> {
+    let (s, c) = a.sin_cos();
+    Matrix4::new(
+        c, -s, 0.0, 0.0, s, c, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+    )
+}
+
+fn translation(x: f64, y: f64, z: f64) -> Matrix4<f64> {
+    Matrix4::new_translation(&Vector3::new(x, y, z))
+}
+
+/// Roll, pitch, yaw of a rotation, URDF's convention: R = Rz(yaw)·Ry(pitch)·Rx(roll).
+pub fn rpy(r: &Matrix3<f64>) -> [f64; 3] {
+    let pitch = (-r[(2, 0)]).atan2((r[(0, 0)] * r[(0, 0)] + r[(1, 0)] * r[(1, 0)]).sqrt());
+    if r[(2, 0)].abs() > 1.0 - 1e-12 {
+        // gimbal lock: roll and yaw turn about the same axis; put it in roll
+        [(-r[(1, 2)]).atan2(r[(1, 1)]), pitch, 0.0]
+    } else {
+        [
+            r[(2, 1)].atan2(r[(2, 2)]),
+            pitch,
+            r[(1, 0)].atan2(r[(0, 0)]),
+        ]
+    }
+}
+
+/// A number as URDF text: the shortest decimal that reads back to the same
+/// f64, with rounding noise below 1e-12 (sin π/2 and the like) written as 0.
+fn num(v: f64) -> String {
+    if v.abs() < 1e-12 {
+        "0".into()
+    } else {
+        format!("{v}")
+    }
+}
+
+/// "x y z" of three numbers.
+fn triple(v: [f64; 3]) -> String {
+    format!("{} {} {}", num(v[0]), num(v[1]), num(v[2]))
+}
+
+/// An `<origin>` element of a transform.
+fn origin(t: &Matrix4<f64>) -> String {
+    let r = t.fixed_view::<3, 3>(0, 0).into_owned();
+    format!(
+        r#"<origin xyz="{}" rpy="{}"/>"#,
+        triple([t[(0, 3)], t[(1, 3)], t[(2, 3)]]),
+        triple(rpy(&r))
+    )
+}
+
+/// A visual cylinder from `from` to `to` (link frame).
+fn segment_visual(from: Vector3<f64>, to: Vector3<f64>) -> String {
+    let v = to - from;
+    let length = v.norm();
+    if length < 1e-9 {
+        return String::new();
+    }
+    let mid = from + 0.5 * v;
+    let pitch = (v.x.hypot(v.y)).atan2(v.z);
+    let yaw = v.y.atan2(v.x);
+    format!(
+        r#"    <visual>
+      <origin xyz="{}" rpy="{}"/>
+      <geometry><cylinder radius="{VISUAL_RADIUS_M}" length="{}"/></geometry>
+      <material name="boom"/>
+    </visual>
+"#,
+        triple([mid.x, mid.y, mid.z]),
+        triple([0.0, pitch, yaw]),
+        num(length)
+    )
+}
+
+/// An `<inertial>` element: mass, centre of mass and principal inertia in
+/// the frame `frame` (link frame of the frame the values are given in).
+fn inertial(frame: &Matrix4<f64>, mass: f64, com: [f64; 3], inertia: [f64; 3]) -> String {
+    let at = frame * translation(com[0], com[1], com[2]);
+    format!(
+        r#"    <inertial>
+      {}
+      <mass value="{}"/>
+      <inertia ixx="{}" ixy="0" ixz="0" iyy="{}" iyz="0" izz="{}"/>
+    </inertial>
+"#,
+        origin(&at),
+        num(mass),
+        num(inertia[0]),
+        num(inertia[1]),
+        num(inertia[2])
+    )
+}
+
+/// The URDF document of `crane`, with the mass properties of `bodies` if
+/// given (module documentation).
+pub fn urdf(crane: &Crane, bodies: Option<&PlantBodies>) -> String {
+    let links = &crane.links;
+    // X_i = Tx(a_i)·Rx(α_i): the constant end of DH row i
+    let x: Vec<Matrix4<f64>> = links
+        .iter()
+        .map(|l| translation(l.a, 0.0, 0.0) * rot_x(l.alpha))
+        .collect();
+    let mut out = String::new();
+    let _ = writeln!(out, r#"<?xml version="1.0"?>"#);
+    let _ = writeln!(
+        out,
+        "<!-- {}: generated by `crane-motions urdf` from the crane file's DH rows and Table II limits{}; do not edit. -->",
+        crane.name,
+        if bodies.is_some() {
+            " and the plant file's link masses"
+        } else {
+            ""
+        }
+    );
+    let _ = writeln!(out, r#"<robot name="{}">"#, xml_escape(&crane.name));
+    let _ = writeln!(
+        out,
+        r#"  <material name="boom"><color rgba="0.85 0.55 0.1 1"/></material>"#
+    );
+    // the base carries the slew column, up to the slew joint's origin
+    let _ = writeln!(out, r#"  <link name="base">"#);
+    out.push_str(&segment_visual(
+        Vector3::zeros(),
+        Vector3::new(0.0, 0.0, links[0].d),
+    ));
+    let _ = writeln!(out, "  </link>");
+    for (i, link) in links.iter().enumerate() {
+        let name = format!("link{}", i + 1);
+        let _ = writeln!(out, r#"  <link name="{name}">"#);
+        // the segment to the next joint's origin (at q = 0), or for the
+        // telescope its travel behind the tip
+        let next = if i + 1 < JOINTS {
+            x[i] * translation(0.0, 0.0, links[i + 1].d)
+        } else {
+            x[i]
+        };
+        let end = Vector3::new(next[(0, 3)], next[(1, 3)], next[(2, 3)]);
+        let visual = if link.joint == JointKind::Prismatic {
+            let travel = crane.limits.q_max[i] - crane.limits.q_min[i];
+            segment_visual(Vector3::new(0.0, 0.0, -travel), Vector3::zeros())
+        } else {
+            segment_visual(Vector3::zeros(), end)
+        };
+        out.push_str(&visual);
+        if let Some(b) = bodies {
+            let l = &b.links[i];
+            out.push_str(&inertial(&x[i], l.mass_kg, l.com_m, l.inertia_kgm2));
+        }
+        let _ = writeln!(out, "  </link>");
+        let parent = if i == 0 {
+            "base".to_string()
+        } else {
+            format!("link{i}")
+        };
+        let before = if i == 0 {
+            Matrix4::identity()
+        } else {
+            x[i - 1]
+        };
+        let fixed = before * translation(0.0, 0.0, link.d) * rot_z(link.theta);
+        let kind = match link.joint {
+            JointKind::Revolute => "revolute",
+            JointKind::Prismatic => "prismatic",
+        };
+        let (lower, upper) = (crane.limits.q_min[i], crane.limits.q_max[i]);
+        let velocity = crane.limits.qd_min[i]
+            .abs()
+            .max(crane.limits.qd_max[i].abs());
+        let _ = writeln!(
+            out,
+            r#"  <!-- {} -->
+  <joint name="{}" type="{kind}">
+    <parent link="{parent}"/>
+    <child link="{name}"/>
+    {}
+    <axis xyz="0 0 1"/>
+    <limit lower="{}" upper="{}" velocity="{}" effort="0"/>
+  </joint>"#,
+            JOINT_NAMES[i],
+            URDF_JOINTS[i],
+            origin(&fixed),
+            num(lower),
+            num(upper),
+            num(velocity)
+        );
+    }
+    let _ = writeln!(out, r#"  <link name="tip"/>"#);
+    let _ = writeln!(
+        out,
+        r#"  <joint name="tip" type="fixed">
+    <parent link="link{JOINTS}"/>
+    <child link="tip"/>
+    {}
+  </joint>"#,
+        origin(&x[JOINTS - 1])
+    );
+    if let Some(b) = bodies {
+        let _ = writeln!(
+            out,
+            r#"  <link name="payload">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="{}"/>
+      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
+    </inertial>
+  </link>
+  <joint name="payload" type="fixed">
+    <parent link="tip"/>
+    <child link="payload"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+  </joint>"#,
+            num(b.payload_kg)
+        );
+    }
+    let _ = writeln!(out, "</robot>");
+    out
+}
+
+/// `s` with the five XML special characters escaped.
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+        .replace('\'', "&apos;")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rotation(roll: f64, pitch: f64, yaw: f64) -> Matrix3<f64> {
+        let r = |m: Matrix4<f64>| m.fixed_view::<3, 3>(0, 0).into_owned();
+        let (sp, cp) = pitch.sin_cos();
+        let ry = Matrix3::new(cp, 0.0, sp, 0.0, 1.0, 0.0, -sp, 0.0, cp);
+        r(rot_z(yaw)) * ry * r(rot_x(roll))
+    }
+
+    #[test]
+    fn rpy_inverts_the_urdf_rotation() {
+        for (roll, pitch, yaw) in [
+            (0.3, -0.4, 1.2),
+            (-2.0, 1.0, -3.0),
+            (std::f64::consts::FRAC_PI_2, 0.0, 0.1192),
+            (0.2, std::f64::consts::FRAC_PI_2, 0.0),
+        ] {
+            let r = rotation(roll, pitch, yaw);
+            let [a, b, c] = rpy(&r);
+            assert!(
+                (rotation(a, b, c) - r).norm() < 1e-12,
+                "{roll} {pitch} {yaw}"
+            );
+        }
+    }
+
+    #[test]
+    fn names_are_escaped() {
+        assert_eq!(xml_escape(r#"a<b>&"c'"#), "a&lt;b&gt;&amp;&quot;c&apos;");
+    }
+}

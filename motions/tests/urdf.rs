@@ -1,0 +1,106 @@
+//! The generated URDF loads with a standard parser (urdf-rs), and chaining
+//! its joint origins and motions by hand gives the DH forward kinematics
+//! at random configurations within the limits; the committed URDF of the
+//! default crane is what the generator writes.
+
+use std::path::Path;
+
+use crane_motions::crane::Crane;
+use crane_motions::urdf::{urdf, PlantBodies, URDF_JOINTS};
+use nalgebra::{Matrix4, Rotation3, Translation3, Vector3};
+use proptest::prelude::*;
+
+fn repo(path: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path)
+}
+
+fn bodies() -> PlantBodies {
+    PlantBodies::from_file(&repo("host-sim/params/umea-lab-hydraulics.toml")).unwrap()
+}
+
+/// The transform of a URDF `<origin>`: translation, then R = Rz(y)·Ry(p)·Rx(r).
+fn pose(p: &urdf_rs::Pose) -> Matrix4<f64> {
+    let r = Rotation3::from_euler_angles(p.rpy[0], p.rpy[1], p.rpy[2]);
+    Translation3::new(p.xyz[0], p.xyz[1], p.xyz[2]).to_homogeneous() * r.to_homogeneous()
+}
+
+/// Base-to-tip transform of the parsed URDF at joint values `q`, chained
+/// from the root through each joint's origin and motion.
+fn urdf_tip(robot: &urdf_rs::Robot, q: &[f64; 4]) -> Matrix4<f64> {
+    let mut t = Matrix4::identity();
+    let mut link = "base".to_string();
+    while link != "tip" {
+        let joint = robot
+            .joints
+            .iter()
+            .find(|j| j.parent.link == link)
+            .unwrap_or_else(|| panic!("no joint below {link}"));
+        let axis = Vector3::new(joint.axis.xyz[0], joint.axis.xyz[1], joint.axis.xyz[2]);
+        let motion = match joint.joint_type {
+            urdf_rs::JointType::Fixed => Matrix4::identity(),
+            urdf_rs::JointType::Revolute => {
+                let k = URDF_JOINTS.iter().position(|n| *n == joint.name).unwrap();
+                Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), q[k])
+                    .to_homogeneous()
+            }
+            urdf_rs::JointType::Prismatic => {
+                let k = URDF_JOINTS.iter().position(|n| *n == joint.name).unwrap();
+                Translation3::from(axis * q[k]).to_homogeneous()
+            }
+            ref other => panic!("unexpected joint type {other:?}"),
+        };
+        t = t * pose(&joint.origin) * motion;
+        link = joint.child.link.clone();
+    }
+    t
+}
+
+#[test]
+fn the_urdf_loads_and_carries_the_limits() {
+    let crane = Crane::umea_lab();
+    let robot = urdf_rs::read_from_string(&urdf(&crane, Some(&bodies()))).unwrap();
+    assert_eq!(robot.name, "umea-lab");
+    for (k, name) in URDF_JOINTS.iter().enumerate() {
+        let j = robot.joints.iter().find(|j| j.name == *name).unwrap();
+        assert_eq!(j.limit.lower, crane.limits.q_min[k]);
+        assert_eq!(j.limit.upper, crane.limits.q_max[k]);
+        let v = crane.limits.qd_min[k].abs().max(crane.limits.qd_max[k]);
+        assert_eq!(j.limit.velocity, v);
+    }
+    // the payload and the four links carry the plant's masses
+    let mass: f64 = robot.links.iter().map(|l| l.inertial.mass.value).sum();
+    let b = bodies();
+    let expected: f64 = b.links.iter().map(|l| l.mass_kg).sum::<f64>() + b.payload_kg;
+    assert!((mass - expected).abs() < 1e-9, "{mass} vs {expected}");
+    // without a plant file: no mass anywhere, the same joints
+    let bare = urdf_rs::read_from_string(&urdf(&crane, None)).unwrap();
+    assert!(bare.links.iter().all(|l| l.inertial.mass.value == 0.0));
+    assert_eq!(bare.joints.len(), robot.joints.len() - 1);
+}
+
+#[test]
+fn the_committed_urdf_is_what_the_generator_writes() {
+    let committed = std::fs::read_to_string(repo("motions/cranes/umea-lab.urdf")).unwrap();
+    assert!(
+        committed == urdf(&Crane::umea_lab(), Some(&bodies())),
+        "motions/cranes/umea-lab.urdf is stale: run `cargo run -p crane-motions -- urdf motions/cranes/umea-lab.toml --plant host-sim/params/umea-lab-hydraulics.toml --out motions/cranes/umea-lab.urdf`"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+    /// The URDF chain reproduces the DH tip within 1e-9 m, and its tip
+    /// frame is DH frame 4 (rotation within 1e-9).
+    #[test]
+    fn urdf_forward_kinematics_is_the_dh_forward_kinematics(
+        f in prop::array::uniform4(0.0f64..=1.0)
+    ) {
+        let crane = Crane::umea_lab();
+        let l = &crane.limits;
+        let q: [f64; 4] = std::array::from_fn(|j| l.q_min[j] + f[j] * (l.q_max[j] - l.q_min[j]));
+        let robot = urdf_rs::read_from_string(&urdf(&crane, Some(&bodies()))).unwrap();
+        let t = urdf_tip(&robot, &q);
+        let dh = crane.frames(&q)[4];
+        prop_assert!((t - dh).abs().max() < 1e-9, "{t} vs {dh}");
+    }
+}
