@@ -167,6 +167,47 @@ fn translation(x: f64, y: f64, z: f64) -> Matrix4<f64> {
     Matrix4::new_translation(&Vector3::new(x, y, z))
 }
 
+/// The fixed origin of each URDF joint, parent link frame to joint frame
+/// (X_{i−1}·Tz(d_i)·Rz(θ_i)), and of the fixed tip joint (X_4).
+pub fn joint_origins(crane: &Crane) -> ([Matrix4<f64>; JOINTS], Matrix4<f64>) {
+    let x = row_ends(crane);
+    let origins = std::array::from_fn(|i| {
+        let before = if i == 0 {
+            Matrix4::identity()
+        } else {
+            x[i - 1]
+        };
+        let link = &crane.links[i];
+        before * translation(0.0, 0.0, link.d) * rot_z(link.theta)
+    });
+    (origins, x[JOINTS - 1])
+}
+
+/// X_i = Tx(a_i)·Rx(α_i): the constant end of each DH row.
+fn row_ends(crane: &Crane) -> [Matrix4<f64>; JOINTS] {
+    std::array::from_fn(|i| {
+        let l = &crane.links[i];
+        translation(l.a, 0.0, 0.0) * rot_x(l.alpha)
+    })
+}
+
+/// Parent-to-child transform of each URDF joint at joint values `q`:
+/// `base`→`link1` … `link3`→`link4`, then `link4`→`tip`. Their product is
+/// DH frame 4 (`Crane::frames`, tested).
+pub fn link_transforms(crane: &Crane, q: &[f64; JOINTS]) -> [Matrix4<f64>; JOINTS + 1] {
+    let (origins, tip) = joint_origins(crane);
+    std::array::from_fn(|i| {
+        if i == JOINTS {
+            return tip;
+        }
+        let motion = match crane.links[i].joint {
+            JointKind::Revolute => rot_z(q[i]),
+            JointKind::Prismatic => translation(0.0, 0.0, q[i]),
+        };
+        origins[i] * motion
+    })
+}
+
 /// Roll, pitch, yaw of a rotation, URDF's convention: R = Rz(yaw)·Ry(pitch)·Rx(roll).
 pub fn rpy(r: &Matrix3<f64>) -> [f64; 3] {
     let pitch = (-r[(2, 0)]).atan2((r[(0, 0)] * r[(0, 0)] + r[(1, 0)] * r[(1, 0)]).sqrt());
@@ -253,11 +294,8 @@ fn inertial(frame: &Matrix4<f64>, mass: f64, com: [f64; 3], inertia: [f64; 3]) -
 /// given (module documentation).
 pub fn urdf(crane: &Crane, bodies: Option<&PlantBodies>) -> String {
     let links = &crane.links;
-    // X_i = Tx(a_i)·Rx(α_i): the constant end of DH row i
-    let x: Vec<Matrix4<f64>> = links
-        .iter()
-        .map(|l| translation(l.a, 0.0, 0.0) * rot_x(l.alpha))
-        .collect();
+    let x = row_ends(crane);
+    let (origins, _) = joint_origins(crane);
     let mut out = String::new();
     let _ = writeln!(out, r#"<?xml version="1.0"?>"#);
     let _ = writeln!(
@@ -310,12 +348,7 @@ pub fn urdf(crane: &Crane, bodies: Option<&PlantBodies>) -> String {
         } else {
             format!("link{i}")
         };
-        let before = if i == 0 {
-            Matrix4::identity()
-        } else {
-            x[i - 1]
-        };
-        let fixed = before * translation(0.0, 0.0, link.d) * rot_z(link.theta);
+        let fixed = origins[i];
         let kind = match link.joint {
             JointKind::Revolute => "revolute",
             JointKind::Prismatic => "prismatic",
@@ -408,6 +441,21 @@ mod tests {
                 (rotation(a, b, c) - r).norm() < 1e-12,
                 "{roll} {pitch} {yaw}"
             );
+        }
+    }
+
+    #[test]
+    fn link_transforms_chain_to_the_dh_tip_frame() {
+        let crane = Crane::umea_lab();
+        for q in [
+            [0.2, 0.9, -1.5, 0.7],
+            [-1.0, -0.45, -2.7, 0.0],
+            [0.5, 1.37, -0.1, 1.55],
+        ] {
+            let t = link_transforms(&crane, &q)
+                .iter()
+                .fold(Matrix4::identity(), |acc, m| acc * m);
+            assert!((t - crane.frames(&q)[JOINTS]).abs().max() < 1e-12);
         }
     }
 
