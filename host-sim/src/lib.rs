@@ -33,6 +33,7 @@ pub mod profile_study;
 pub mod replay;
 pub mod rigid_body;
 pub mod scenario;
+pub mod scene;
 pub mod sensors;
 
 /// Joints the simulator actuates, one hydraulic actuator each.

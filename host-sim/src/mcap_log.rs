@@ -1,8 +1,10 @@
 //! MCAP logs of replays: JSON messages with a JSON Schema per channel (the
 //! encoding Foxglove plots). Channels: `/joints/true`, `/joints/nominal`,
-//! `/joints/estimate`, `/valves`, `/pressures`, `/tip`, `/events`.
-//! Written to a temporary file and renamed, so no half-written log is left
-//! under the final name.
+//! `/joints/estimate`, `/valves`, `/pressures`, `/dp` (true and filtered ΔP),
+//! `/tip`, `/events`, and the 3D scene in Foxglove's schemas, `/tf` and
+//! `/scene` (`crate::scene`). Chunks are LZ4-compressed (Foxglove reads
+//! them): with the scene, a log takes about 90 kB per second of motion. Written to a temporary file and renamed, so no half-written log
+//! is left under the final name.
 
 use std::collections::BTreeMap;
 use std::io::BufWriter;
@@ -14,9 +16,10 @@ use serde_json::json;
 
 use crate::error::SimError;
 use crate::replay::ReplayLog;
+use crate::scene;
 
 /// Topics written, in order.
-pub const TOPICS: [&str; 7] = [
+pub const TOPICS: [&str; 10] = [
     "/joints/true",
     "/joints/nominal",
     "/joints/estimate",
@@ -24,6 +27,9 @@ pub const TOPICS: [&str; 7] = [
     "/pressures",
     "/tip",
     "/events",
+    "/tf",
+    "/scene",
+    "/dp",
 ];
 
 fn array_schema(title: &str, field: &str, len: usize, unit: &str) -> serde_json::Value {
@@ -56,7 +62,7 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
     let file = std::fs::File::create(&tmp)
         .map_err(crate::error::file_error(path, "cannot create the log"))?;
     let mut w: Writer<BufWriter<std::fs::File>> = WriteOptions::new()
-        .compression(None)
+        .compression(Some(mcap::Compression::Lz4))
         .profile("")
         .create(BufWriter::new(file))
         .map_err(mcap_error(path, "cannot write MCAP"))?;
@@ -76,14 +82,42 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
                "properties": {"t": {"type": "number"}, "message": {"type": "string"}},
                "required": ["t", "message"]}),
     ];
-    let mut channels = Vec::new();
-    for (topic, schema) in TOPICS.iter().zip(&schemas) {
-        let sid = w
-            .add_schema(
-                topic.trim_start_matches('/'),
-                "jsonschema",
-                schema.to_string().as_bytes(),
+    let dp_schema = json!({
+        "title": "dp", "type": "object",
+        "properties": {
+            "t": {"type": "number", "description": "time [s]"},
+            "dp": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4,
+                   "description": "true ΔP = p_A − p_B per actuator [Pa]"},
+            "filtered": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4,
+                         "description": "the controller's filtered ΔP per actuator [Pa]"}
+        },
+        "required": ["t", "dp", "filtered"]
+    });
+    // (schema name, schema text) per topic: ours named after the topic,
+    // Foxglove's by their published names, which its 3D panel looks for
+    let mut named: Vec<(String, String)> = TOPICS
+        .iter()
+        .zip(&schemas)
+        .map(|(topic, schema)| {
+            (
+                topic.trim_start_matches('/').to_string(),
+                schema.to_string(),
             )
+        })
+        .collect();
+    named.push((
+        "foxglove.FrameTransforms".into(),
+        scene::FRAME_TRANSFORMS_SCHEMA.into(),
+    ));
+    named.push((
+        "foxglove.SceneUpdate".into(),
+        scene::SCENE_UPDATE_SCHEMA.into(),
+    ));
+    named.push(("dp".into(), dp_schema.to_string()));
+    let mut channels = Vec::new();
+    for (topic, (name, schema)) in TOPICS.iter().zip(&named) {
+        let sid = w
+            .add_schema(name, "jsonschema", schema.as_bytes())
             .map_err(mcap_error(path, "cannot write MCAP"))?;
         channels.push(
             w.add_channel(sid, topic, "json", &BTreeMap::new())
@@ -138,6 +172,43 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
             json!({"t": t, "position": tick.tip}),
         )
         .map_err(mcap_error(path, "cannot write MCAP"))?;
+        let dp: [f64; 4] =
+            std::array::from_fn(|j| tick.pressures[2 * j] - tick.pressures[2 * j + 1]);
+        put(
+            &mut w,
+            channels[9],
+            t,
+            json!({"t": t, "dp": dp, "filtered": tick.filtered_dp}),
+        )
+        .map_err(mcap_error(path, "cannot write MCAP"))?;
+    }
+    // the 3D scene: the static parts once, the transforms every tick, the
+    // tip trail once per second
+    let planned: Vec<[f64; 3]> = log.ticks.iter().filter_map(|t| t.tip_nominal).collect();
+    if let Some(first) = log.ticks.first() {
+        let msg = scene::static_scene(first.t, &log.crane, &planned);
+        put(&mut w, channels[8], first.t, msg).map_err(mcap_error(path, "cannot write MCAP"))?;
+    }
+    let mut trail: Vec<[f64; 3]> = Vec::new();
+    let mut pieces = 0;
+    let mut next_trail = log.ticks.first().map_or(0.0, |t| t.t) + scene::TRAIL_PERIOD_S;
+    for tick in &log.ticks {
+        let t = tick.t;
+        let mut transforms = scene::crane_transforms(t, &log.crane, "true", &tick.q);
+        if let Some(q) = tick.q_nominal {
+            transforms.extend(scene::crane_transforms(t, &log.crane, "nominal", &q));
+        }
+        put(&mut w, channels[7], t, scene::frame_transforms(transforms))
+            .map_err(mcap_error(path, "cannot write MCAP"))?;
+        trail.push(tick.tip);
+        let last = std::ptr::eq(tick, log.ticks.last().unwrap_or(tick));
+        if t >= next_trail || last {
+            put(&mut w, channels[8], t, scene::tip_trail(t, pieces, &trail))
+                .map_err(mcap_error(path, "cannot write MCAP"))?;
+            pieces += 1;
+            trail = vec![tick.tip];
+            next_trail = t + scene::TRAIL_PERIOD_S;
+        }
     }
     for e in &log.events {
         put(

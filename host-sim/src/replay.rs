@@ -263,6 +263,9 @@ pub struct ReplayLog {
     pub joint_limit_contact_running: bool,
     /// The table's provenance fingerprint (hex).
     pub fingerprint: String,
+    /// The crane's kinematics (for the logs' 3D scene).
+    #[serde(skip)]
+    pub crane: crane_motions::crane::Crane,
 }
 
 /// A state as the logs and reports write it: `idle`, `armed`, `running`,
@@ -452,6 +455,7 @@ pub fn replay_within(
         joint_limit_contact: contact,
         joint_limit_contact_running: contact_running,
         fingerprint: fingerprint_hex(&header.fingerprint),
+        crane: plant.chain.crane.clone(),
     })
 }
 

@@ -290,6 +290,40 @@ fn inertial(frame: &Matrix4<f64>, mass: f64, com: [f64; 3], inertia: [f64; 3]) -
     )
 }
 
+/// The visual segments of each URDF link, in its own frame: (link name,
+/// from, to) [m]. The base carries the slew column up to the slew joint;
+/// each boom link the segment to the next joint's origin (at q = 0); the
+/// telescope its travel behind the tip. The logs' 3D scene draws the same.
+pub fn visual_segments(crane: &Crane) -> Vec<(String, Vector3<f64>, Vector3<f64>)> {
+    let x = row_ends(crane);
+    let mut out = vec![(
+        "base".to_string(),
+        Vector3::zeros(),
+        Vector3::new(0.0, 0.0, crane.links[0].d),
+    )];
+    for (i, link) in crane.links.iter().enumerate() {
+        let name = format!("link{}", i + 1);
+        let (from, to) = if link.joint == JointKind::Prismatic {
+            let travel = crane.limits.q_max[i] - crane.limits.q_min[i];
+            (Vector3::new(0.0, 0.0, -travel), Vector3::zeros())
+        } else {
+            let next = if i + 1 < JOINTS {
+                x[i] * translation(0.0, 0.0, crane.links[i + 1].d)
+            } else {
+                x[i]
+            };
+            (
+                Vector3::zeros(),
+                Vector3::new(next[(0, 3)], next[(1, 3)], next[(2, 3)]),
+            )
+        };
+        if (to - from).norm() > 1e-9 {
+            out.push((name, from, to));
+        }
+    }
+    out
+}
+
 /// The URDF document of `crane`, with the mass properties of `bodies` if
 /// given (module documentation).
 pub fn urdf(crane: &Crane, bodies: Option<&PlantBodies>) -> String {
@@ -313,31 +347,21 @@ pub fn urdf(crane: &Crane, bodies: Option<&PlantBodies>) -> String {
         out,
         r#"  <material name="boom"><color rgba="0.85 0.55 0.1 1"/></material>"#
     );
-    // the base carries the slew column, up to the slew joint's origin
+    let segments = visual_segments(crane);
+    let visuals = |link: &str| -> String {
+        segments
+            .iter()
+            .filter(|(name, _, _)| name == link)
+            .map(|(_, from, to)| segment_visual(*from, *to))
+            .collect()
+    };
     let _ = writeln!(out, r#"  <link name="base">"#);
-    out.push_str(&segment_visual(
-        Vector3::zeros(),
-        Vector3::new(0.0, 0.0, links[0].d),
-    ));
+    out.push_str(&visuals("base"));
     let _ = writeln!(out, "  </link>");
     for (i, link) in links.iter().enumerate() {
         let name = format!("link{}", i + 1);
         let _ = writeln!(out, r#"  <link name="{name}">"#);
-        // the segment to the next joint's origin (at q = 0), or for the
-        // telescope its travel behind the tip
-        let next = if i + 1 < JOINTS {
-            x[i] * translation(0.0, 0.0, links[i + 1].d)
-        } else {
-            x[i]
-        };
-        let end = Vector3::new(next[(0, 3)], next[(1, 3)], next[(2, 3)]);
-        let visual = if link.joint == JointKind::Prismatic {
-            let travel = crane.limits.q_max[i] - crane.limits.q_min[i];
-            segment_visual(Vector3::new(0.0, 0.0, -travel), Vector3::zeros())
-        } else {
-            segment_visual(Vector3::zeros(), end)
-        };
-        out.push_str(&visual);
+        out.push_str(&visuals(&name));
         if let Some(b) = bodies {
             let l = &b.links[i];
             out.push_str(&inertial(&x[i], l.mass_kg, l.com_m, l.inertia_kgm2));

@@ -1,0 +1,191 @@
+//! The replay log's 3D scene, read back: `crane-sim replay` of the
+//! library's parabola writes `/tf` and `/scene` in Foxglove's published
+//! schemas, and chaining each `/tf` message's transforms from `world` to
+//! the tip gives the DH forward kinematics of the joints logged at the same
+//! time, for the true and the nominal crane, within 1e-6 m.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+
+use crane_motions::crane::Crane;
+use nalgebra::{Matrix4, Quaternion, Translation3, UnitQuaternion};
+use serde_json::Value;
+
+/// The 4×4 transform of a `foxglove.FrameTransform`.
+fn transform(t: &Value) -> Matrix4<f64> {
+    let v = |o: &Value, k: &str| o[k].as_f64().unwrap();
+    let (p, r) = (&t["translation"], &t["rotation"]);
+    let q = UnitQuaternion::from_quaternion(Quaternion::new(
+        v(r, "w"),
+        v(r, "x"),
+        v(r, "y"),
+        v(r, "z"),
+    ));
+    Translation3::new(v(p, "x"), v(p, "y"), v(p, "z")).to_homogeneous() * q.to_homogeneous()
+}
+
+/// `world` → `<crane>/tip` by chaining the message's transforms child by
+/// child; `None` if the message has no transforms of that crane.
+fn chain_to_tip(transforms: &[Value], crane: &str) -> Option<Matrix4<f64>> {
+    let mut frame = "world".to_string();
+    let mut t = Matrix4::identity();
+    let tip = format!("{crane}/tip");
+    while frame != tip {
+        let next = transforms.iter().find(|x| {
+            x["parent_frame_id"] == frame.as_str()
+                && x["child_frame_id"]
+                    .as_str()
+                    .is_some_and(|c| c.starts_with(crane))
+        })?;
+        t *= transform(next);
+        frame = next["child_frame_id"].as_str().unwrap().to_string();
+    }
+    Some(t)
+}
+
+#[test]
+fn tf_reproduces_the_dh_forward_kinematics_of_the_logged_joints() {
+    let dir = std::env::temp_dir().join(format!("crane-sim-scene-{}", std::process::id()));
+    let table = Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/library/parabola.bin");
+    let out = Command::new(env!("CARGO_BIN_EXE_crane-sim"))
+        .args([
+            "replay",
+            table.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bytes = std::fs::read(dir.join("parabola.mcap")).unwrap();
+    let mut joints: BTreeMap<(String, u64), [f64; 4]> = BTreeMap::new();
+    let mut tf: Vec<(u64, Vec<Value>)> = Vec::new();
+    let mut scenes: Vec<Value> = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let msg: Value = serde_json::from_slice(&m.data).unwrap();
+        let schema = m.channel.schema.as_ref().unwrap();
+        match m.channel.topic.as_str() {
+            "/joints/true" | "/joints/nominal" => {
+                let q: Vec<f64> = serde_json::from_value(msg["q"].clone()).unwrap();
+                let key = (m.channel.topic.clone(), m.log_time);
+                joints.insert(key, [q[0], q[1], q[2], q[3]]);
+            }
+            "/tf" => {
+                assert_eq!(schema.name, "foxglove.FrameTransforms");
+                assert_eq!(schema.encoding, "jsonschema");
+                tf.push((m.log_time, msg["transforms"].as_array().unwrap().clone()));
+            }
+            "/scene" => {
+                assert_eq!(schema.name, "foxglove.SceneUpdate");
+                scenes.push(msg);
+            }
+            _ => {}
+        }
+    }
+    let crane = Crane::umea_lab();
+    let (mut checked_true, mut checked_nominal, mut worst) = (0, 0, 0.0f64);
+    for (time, transforms) in &tf {
+        for (prefix, topic, count) in [
+            ("true", "/joints/true", &mut checked_true),
+            ("nominal", "/joints/nominal", &mut checked_nominal),
+        ] {
+            let Some(q) = joints.get(&(topic.to_string(), *time)) else {
+                continue;
+            };
+            let t = chain_to_tip(transforms, prefix).expect("a transform chain to the tip");
+            let tip = crane.forward(q);
+            let error = (Translation3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]).vector - tip).norm();
+            worst = worst.max(error);
+            *count += 1;
+        }
+    }
+    assert!(checked_true > 700, "{checked_true} ticks checked");
+    assert!(checked_nominal > 400, "{checked_nominal} ticks checked");
+    eprintln!("largest tip difference {worst:e} m over {checked_true} + {checked_nominal} ticks");
+    assert!(worst < 1e-6, "largest tip difference {worst} m");
+    // the static scene first: both cranes' links and the planned path
+    let first = &scenes[0]["entities"];
+    let ids: Vec<&str> = first
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["id"].as_str().unwrap())
+        .collect();
+    for id in [
+        "true/base",
+        "true/link2",
+        "nominal/link4",
+        "planned tip path",
+    ] {
+        assert!(ids.contains(&id), "{id} missing from {ids:?}");
+    }
+    assert!(scenes.len() > 5, "tip trail pieces: {}", scenes.len() - 1);
+}
+
+/// The shipped Foxglove layout: valid JSON; every panel the layout tree
+/// names is configured; the 3D panel shows `/scene` from `world`; every
+/// plotted path is a logged topic and one of its array fields.
+#[test]
+fn the_foxglove_layout_names_only_logged_topics_and_fields() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("foxglove/crane-layout.json");
+    let layout: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let config = layout["configById"].as_object().unwrap();
+    fn panels<'a>(node: &'a Value, out: &mut Vec<&'a str>) {
+        match node {
+            Value::String(id) => out.push(id),
+            Value::Object(o) => {
+                panels(&o["first"], out);
+                panels(&o["second"], out);
+            }
+            other => panic!("unexpected layout node {other}"),
+        }
+    }
+    let mut ids = Vec::new();
+    panels(&layout["layout"], &mut ids);
+    for id in &ids {
+        assert!(config.contains_key(*id), "{id} not configured");
+    }
+    let scene = &config["3D!scene"];
+    assert_eq!(scene["followTf"], "world");
+    assert_eq!(scene["topics"]["/scene"]["visible"], true);
+    // the array fields of each plotted topic (their JSON schemas in mcap_log)
+    let fields = |topic: &str| -> &[&str] {
+        match topic {
+            "/joints/true" | "/joints/nominal" | "/joints/estimate" => &["q"],
+            "/pressures" => &["pa"],
+            "/valves" => &["command"],
+            "/dp" => &["dp", "filtered"],
+            _ => &[],
+        }
+    };
+    let mut plotted = 0;
+    for (id, panel) in config {
+        if !id.starts_with("Plot!") {
+            continue;
+        }
+        for p in panel["paths"].as_array().unwrap() {
+            let value = p["value"].as_str().unwrap();
+            let (topic, field) = value.split_once('.').unwrap();
+            let name = field.split('[').next().unwrap();
+            assert!(
+                crane_sim::mcap_log::TOPICS.contains(&topic),
+                "{value}: {topic} is not logged"
+            );
+            assert!(fields(topic).contains(&name), "{value}: no field {name}");
+            plotted += 1;
+        }
+    }
+    assert!(plotted >= 24, "{plotted} plotted paths");
+    let events = config
+        .iter()
+        .find(|(id, _)| id.starts_with("RawMessages!"))
+        .unwrap()
+        .1;
+    assert_eq!(events["topicPath"], "/events");
+}
