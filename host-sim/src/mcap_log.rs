@@ -3,7 +3,7 @@
 //! `/joints/estimate`, `/valves`, `/pressures`, `/dp` (true and filtered ΔP),
 //! `/tip`, `/events`, and the 3D scene in Foxglove's schemas, `/tf` and
 //! `/scene` (`crate::scene`). Chunks are LZ4-compressed (Foxglove reads
-//! them): with the scene, a log takes about 90 kB per second of motion. Written to a temporary file and renamed, so no half-written log
+//! them): with the scene, a log takes about 105 kB per second. Written to a temporary file and renamed, so no half-written log
 //! is left under the final name.
 
 use std::collections::BTreeMap;
@@ -192,7 +192,7 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
     let mut trail: Vec<[f64; 3]> = Vec::new();
     let mut pieces = 0;
     let mut next_trail = log.ticks.first().map_or(0.0, |t| t.t) + scene::TRAIL_PERIOD_S;
-    for tick in &log.ticks {
+    for (k, tick) in log.ticks.iter().enumerate() {
         let t = tick.t;
         let mut transforms = scene::crane_transforms(t, &log.crane, "true", &tick.q);
         if let Some(q) = tick.q_nominal {
@@ -200,6 +200,17 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
         }
         put(&mut w, channels[7], t, scene::frame_transforms(transforms))
             .map_err(mcap_error(path, "cannot write MCAP"))?;
+        if k % scene::CYLINDER_TICKS == 0 {
+            let cranes = [("true", Some(tick.q)), ("nominal", tick.q_nominal)];
+            for ((prefix, q), rgba) in cranes.into_iter().zip(scene::CYLINDER_COLORS) {
+                if let Some(q) = q {
+                    let msg =
+                        scene::hydraulic_cylinders(t, &log.crane, prefix, &q, &log.cylinders, rgba);
+                    put(&mut w, channels[8], t, msg)
+                        .map_err(mcap_error(path, "cannot write MCAP"))?;
+                }
+            }
+        }
         trail.push(tick.tip);
         let last = std::ptr::eq(tick, log.ticks.last().unwrap_or(tick));
         if t >= next_trail || last {

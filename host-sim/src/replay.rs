@@ -266,6 +266,12 @@ pub struct ReplayLog {
     /// The crane's kinematics (for the logs' 3D scene).
     #[serde(skip)]
     pub crane: crane_motions::crane::Crane,
+    /// Each joint's hydraulic cylinder as a triangle (base, arm [m], angle
+    /// offset φ0 [rad]: length √(a² + b² − 2ab·cos(φ0 + q))), if it has
+    /// one (the slew's rotary actuator and the telescope's in-line
+    /// cylinder have none), for the logs' 3D scene.
+    #[serde(skip)]
+    pub cylinders: [Option<crate::scene::CylinderTriangle>; 4],
 }
 
 /// A state as the logs and reports write it: `idle`, `armed`, `running`,
@@ -456,6 +462,19 @@ pub fn replay_within(
         joint_limit_contact_running: contact_running,
         fingerprint: fingerprint_hex(&header.fingerprint),
         crane: plant.chain.crane.clone(),
+        cylinders: std::array::from_fn(|j| match plant.hydraulics.actuators[j].geometry {
+            crate::hydraulics::Geometry::Triangle {
+                base,
+                arm,
+                angle_offset,
+                ..
+            } => Some(crate::scene::CylinderTriangle {
+                base,
+                arm,
+                angle_offset,
+            }),
+            crate::hydraulics::Geometry::Direct { .. } => None,
+        }),
     })
 }
 

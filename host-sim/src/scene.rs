@@ -20,6 +20,16 @@
 //! The real tip's trail follows once per second of log: a line strip of
 //! that second's points, joined to the previous one, added as a new entity,
 //! so each point is sent once.
+//!
+//! The hydraulic cylinders of the booms are sent at 25 Hz, as lines locked
+//! to the boom they push. The plant models each as the third side of a
+//! triangle: base a and arm b from the joint, at the angle φ0 + q between
+//! them. The arm point lies on the boom, at b along its segment direction
+//! d. The base point is fixed in the parent link, at a along d turned by
+//! −φ0 about the joint axis at q = 0. In the boom's frame at q, that is
+//! a·Rz(−(φ0 + q))·d. The drawn length is the model's √(a² + b² −
+//! 2ab·cos(φ0 + q)) (tested); the model has no other 3D attachment
+//! geometry.
 
 use nalgebra::{Matrix4, Rotation3, UnitQuaternion, Vector3};
 use serde_json::{json, Value};
@@ -44,6 +54,20 @@ const BOOM_RADIUS_M: f64 = 0.06;
 
 /// Seconds between two sends of the tip trail [s].
 pub const TRAIL_PERIOD_S: f64 = 1.0;
+
+/// Ticks between two sends of the hydraulic cylinders (25 Hz at 100 Hz).
+pub const CYLINDER_TICKS: usize = 4;
+
+/// A boom's hydraulic cylinder as the plant models it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CylinderTriangle {
+    /// Base distance a from the joint [m].
+    pub base: f64,
+    /// Arm distance b from the joint [m].
+    pub arm: f64,
+    /// Angle offset φ0 [rad].
+    pub angle_offset: f64,
+}
 
 /// A time as Foxglove's {sec, nsec} (t ≥ 0).
 pub fn timestamp(t: f64) -> Value {
@@ -194,3 +218,45 @@ pub fn static_scene(t: f64, crane: &Crane, planned_tip: &[[f64; 3]]) -> Value {
 pub fn tip_trail(t: f64, k: usize, points: &[[f64; 3]]) -> Value {
     json!({"deletions": [], "entities": [line_entity(t, &format!("tip trail {k}"), points, color(0.85, 0.2, 0.1, 1.0))]})
 }
+
+/// The hydraulic cylinders of the crane `prefix` at joints `q`: per boom
+/// joint with a triangle, a line from its base point to its arm point in
+/// the boom's frame (module documentation).
+pub fn hydraulic_cylinders(
+    t: f64,
+    crane: &Crane,
+    prefix: &str,
+    q: &[f64; 4],
+    cylinders: &[Option<CylinderTriangle>; 4],
+    rgba: [f64; 4],
+) -> Value {
+    let segments = visual_segments(crane);
+    let entities: Vec<Value> = cylinders
+        .iter()
+        .enumerate()
+        .filter_map(|(j, c)| {
+            let c = (*c)?;
+            let link = format!("link{}", j + 1);
+            let (_, from, to) = segments.iter().find(|(name, _, _)| *name == link)?;
+            let d = (to - from).try_normalize(1e-12)?;
+            let turn =
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -(c.angle_offset + q[j]));
+            let base = turn * d * c.base;
+            let arm = d * c.arm;
+            let mut e = line_entity(
+                t,
+                &format!("{prefix}/cylinder{}", j + 1),
+                &[[base.x, base.y, base.z], [arm.x, arm.y, arm.z]],
+                color(rgba[0], rgba[1], rgba[2], rgba[3]),
+            );
+            e["frame_id"] = json!(format!("{prefix}/{link}"));
+            e["frame_locked"] = json!(true);
+            e["lines"][0]["thickness"] = json!(0.05);
+            Some(e)
+        })
+        .collect();
+    json!({"deletions": [], "entities": entities})
+}
+
+/// The true crane's cylinders' color, and the nominal ghost's.
+pub const CYLINDER_COLORS: [[f64; 4]; 2] = [[0.35, 0.35, 0.4, 1.0], [0.3, 0.5, 0.9, 0.35]];

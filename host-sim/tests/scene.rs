@@ -66,6 +66,7 @@ fn tf_reproduces_the_dh_forward_kinematics_of_the_logged_joints() {
     let mut joints: BTreeMap<(String, u64), [f64; 4]> = BTreeMap::new();
     let mut tf: Vec<(u64, Vec<Value>)> = Vec::new();
     let mut scenes: Vec<Value> = Vec::new();
+    let mut scene_times: Vec<u64> = Vec::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         let msg: Value = serde_json::from_slice(&m.data).unwrap();
@@ -84,6 +85,7 @@ fn tf_reproduces_the_dh_forward_kinematics_of_the_logged_joints() {
             "/scene" => {
                 assert_eq!(schema.name, "foxglove.SceneUpdate");
                 scenes.push(msg);
+                scene_times.push(m.log_time);
             }
             _ => {}
         }
@@ -125,7 +127,56 @@ fn tf_reproduces_the_dh_forward_kinematics_of_the_logged_joints() {
     ] {
         assert!(ids.contains(&id), "{id} missing from {ids:?}");
     }
-    assert!(scenes.len() > 5, "tip trail pieces: {}", scenes.len() - 1);
+    assert!(scenes.len() > 5, "{} scene updates", scenes.len());
+    // the hydraulic cylinders: drawn lengths are the plant's triangle sides
+    let lab = crane_sim::cranes::build(
+        "lab",
+        &crane_sim::params::PlantParams::default_lab(),
+        &crane,
+    )
+    .unwrap();
+    let mut cylinders_checked = 0;
+    for (time, msg) in scene_times.iter().zip(&scenes) {
+        for e in msg["entities"].as_array().unwrap() {
+            let id = e["id"].as_str().unwrap();
+            let Some(j) = id
+                .strip_prefix("true/cylinder")
+                .and_then(|n| n.parse::<usize>().ok())
+            else {
+                continue;
+            };
+            let crane_sim::hydraulics::Geometry::Triangle {
+                base,
+                arm,
+                angle_offset,
+                ..
+            } = lab.plant.hydraulics.actuators[j - 1].geometry
+            else {
+                panic!("{id}: joint {j} has no triangle");
+            };
+            let q = joints[&("/joints/true".to_string(), *time)][j - 1];
+            let p = e["lines"][0]["points"].as_array().unwrap();
+            let point = |k: usize| {
+                nalgebra::Vector3::new(
+                    p[k]["x"].as_f64().unwrap(),
+                    p[k]["y"].as_f64().unwrap(),
+                    p[k]["z"].as_f64().unwrap(),
+                )
+            };
+            let drawn = (point(1) - point(0)).norm();
+            let model =
+                (base * base + arm * arm - 2.0 * base * arm * (angle_offset + q).cos()).sqrt();
+            assert!(
+                (drawn - model).abs() < 1e-6,
+                "{id} at {time}: {drawn} vs {model}"
+            );
+            cylinders_checked += 1;
+        }
+    }
+    assert!(
+        cylinders_checked > 300,
+        "{cylinders_checked} cylinders checked"
+    );
 }
 
 /// The shipped Foxglove layout: valid JSON; every panel the layout tree
