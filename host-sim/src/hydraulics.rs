@@ -38,21 +38,8 @@ pub enum Geometry {
 impl Geometry {
     /// Cylinder position s [m or rad] and moment arm ds/dq at joint value q.
     pub fn at(&self, q: f64) -> (f64, f64) {
-        match *self {
-            Geometry::Direct { q_start } => (q - q_start, 1.0),
-            Geometry::Triangle {
-                base,
-                arm,
-                angle_offset,
-                length_start,
-            } => {
-                let phi = angle_offset + q;
-                let len = (base * base + arm * arm - 2.0 * base * arm * phi.cos())
-                    .max(1e-12)
-                    .sqrt();
-                (len - length_start, base * arm * phi.sin() / len)
-            }
-        }
+        let (pos, arm, _) = self.at_with_slope(q);
+        (pos, arm)
     }
 
     /// Cylinder position s, moment arm ds/dq and its slope d²s/dq² at q:

@@ -365,7 +365,7 @@ impl Plant {
     /// rigid body evaluated at `s` itself.
     pub fn derivative(&self, s: &PlantState, u: &[f64; 4]) -> Option<Derivative> {
         let held = self.held_at(s.q)?;
-        let bias = self.chain.bias_torques(&held.frames, &s.qd);
+        let bias = self.chain.rne(&held.frames, &s.qd, &[0.0; 4], true);
         Some(self.derivative_with(&held, &bias, s, u))
     }
 
@@ -423,7 +423,7 @@ impl Plant {
         let Some(held) = self.held_at(mid) else {
             return Err(SimError::Unstable { t: s.t, dt });
         };
-        let bias = self.chain.bias_torques(&held.frames, &s.qd);
+        let bias = self.chain.rne(&held.frames, &s.qd, &[0.0; 4], true);
         let k1 = self.derivative_with(&held, &bias, s, u);
         self.rk4_from(s, &k1, &held, &bias, u, dt)
     }
@@ -585,7 +585,7 @@ impl Plant {
             // the last step ends the interval exactly; a remainder under a
             // millionth of the interval is rounding
             while left > 1e-6 * interval {
-                let bias = self.chain.bias_torques(&held.frames, &s.qd);
+                let bias = self.chain.rne(&held.frames, &s.qd, &[0.0; 4], true);
                 let k1 = self.derivative_with(&held, &bias, s, &spool_input);
                 let h = self.step_length(s, &k1, &held, interval).min(left);
                 self.rk4_from(s, &k1, &held, &bias, &spool_input, h)?;

@@ -1,6 +1,7 @@
-//! Rigid-body dynamics of the four links by recursive Newton-Euler on the
-//! planner's DH frames: inverse dynamics τ = M(q)q̈ + h(q, q̇), the mass
-//! matrix by unit accelerations (n + 1 passes), and forward dynamics.
+//! Rigid-body dynamics of the four links on the planner's DH frames (built
+//! from cached DH rows): inverse dynamics τ = M(q)q̈ + h(q, q̇) by recursive
+//! Newton-Euler, the mass matrix by the composite-rigid-body algorithm, and
+//! forward dynamics.
 //!
 //! Vectors are in base coordinates. Gravity enters as an upward base
 //! acceleration of g. The payload is a point mass at the boom tip, merged
@@ -258,92 +259,6 @@ impl Chain {
         tau
     }
 
-    /// The bias torques h(q, q̇) (gravity, Coriolis, centrifugal) at the
-    /// configuration of `f`: [`Chain::rne`] at q̈ = 0 with gravity, with the
-    /// q̈ terms dropped (tested against it); the simulator's every stage.
-    pub fn bias_torques(&self, f: &Frames, qd: &[f64; 4]) -> [f64; 4] {
-        let mut omega = Vector3::zeros();
-        let mut alpha = Vector3::zeros();
-        let mut acc = Vector3::new(0.0, 0.0, self.gravity);
-        let mut com_acc = [Vector3::zeros(); 4];
-        let mut omegas = [Vector3::zeros(); 4];
-        let mut alphas = [Vector3::zeros(); 4];
-        for i in 0..4 {
-            let spin = f.axis[i] * qd[i];
-            let r = f.link[i];
-            match self.rows[i].joint {
-                JointKind::Revolute => {
-                    alpha += omega.cross(&spin);
-                    omega += spin;
-                    acc += alpha.cross(&r) + omega.cross(&omega.cross(&r));
-                }
-                JointKind::Prismatic => {
-                    acc += alpha.cross(&r) + omega.cross(&(omega.cross(&r) + 2.0 * spin));
-                }
-            }
-            let c = f.com_offset[i];
-            com_acc[i] = acc + alpha.cross(&c) + omega.cross(&omega.cross(&c));
-            omegas[i] = omega;
-            alphas[i] = alpha;
-        }
-        let mut force = Vector3::zeros();
-        let mut moment = Vector3::zeros();
-        let mut tau = [0.0; 4];
-        for i in (0..4).rev() {
-            let inertia = &f.inertia[i];
-            let f_link = com_acc[i] * self.bodies[i].mass;
-            moment += f.link[i].cross(&force)
-                + f.com_lever[i].cross(&f_link)
-                + inertia * alphas[i]
-                + omegas[i].cross(&(inertia * omegas[i]));
-            force += f_link;
-            tau[i] = match self.rows[i].joint {
-                JointKind::Revolute => moment.dot(&f.axis[i]),
-                JointKind::Prismatic => force.dot(&f.axis[i]),
-            };
-        }
-        tau
-    }
-
-    /// The joint torques of accelerations `qdd` from rest without
-    /// gravity, M(q)·q̈: [`Chain::rne`] with every velocity term dropped
-    /// (they vanish at rest); the reference the composite-rigid-body mass
-    /// matrix is tested against.
-    #[cfg(test)]
-    fn inertial_torques(&self, f: &Frames, qdd: &[f64; 4]) -> [f64; 4] {
-        let mut alpha = Vector3::zeros();
-        let mut acc = Vector3::zeros();
-        let mut com_acc = [Vector3::zeros(); 4];
-        let mut alphas = [Vector3::zeros(); 4];
-        for i in 0..4 {
-            let axis = f.axis[i];
-            let r = f.link[i];
-            match self.rows[i].joint {
-                JointKind::Revolute => {
-                    alpha += axis * qdd[i];
-                    acc += alpha.cross(&r);
-                }
-                JointKind::Prismatic => acc += alpha.cross(&r) + axis * qdd[i],
-            }
-            com_acc[i] = acc + alpha.cross(&f.com_offset[i]);
-            alphas[i] = alpha;
-        }
-        let mut force = Vector3::zeros();
-        let mut moment = Vector3::zeros();
-        let mut tau = [0.0; 4];
-        for i in (0..4).rev() {
-            let f_link = com_acc[i] * self.bodies[i].mass;
-            moment +=
-                f.link[i].cross(&force) + f.com_lever[i].cross(&f_link) + f.inertia[i] * alphas[i];
-            force += f_link;
-            tau[i] = match self.rows[i].joint {
-                JointKind::Revolute => moment.dot(&f.axis[i]),
-                JointKind::Prismatic => force.dot(&f.axis[i]),
-            };
-        }
-        tau
-    }
-
     /// Mass matrix M(q) by the composite-rigid-body algorithm. The links
     /// from joint j outward form one body (mass m, first moment h = Σ m·c
     /// and rotational inertia J about the base origin, base axes). Its force
@@ -384,28 +299,6 @@ impl Chain {
     /// Joint torques gravity needs at q (at rest).
     pub fn gravity_torques(&self, q: &[f64; 4]) -> [f64; 4] {
         self.rne(&self.frames(q), &[0.0; 4], &[0.0; 4], true)
-    }
-
-    /// q̈ = M⁻¹ (τ − h(q, q̇)) with a given factorized M (the caller may
-    /// hold M over a short integration step, where q barely changes).
-    pub fn forward_with(
-        &self,
-        mass: &nalgebra::Cholesky<f64, nalgebra::Const<4>>,
-        q: &[f64; 4],
-        qd: &[f64; 4],
-        tau: &[f64; 4],
-    ) -> [f64; 4] {
-        let h = self.rne(&self.frames(q), qd, &[0.0; 4], true);
-        let x = mass.solve(&(Vector4::from(*tau) - Vector4::from(h)));
-        [x[0], x[1], x[2], x[3]]
-    }
-
-    /// Factorized mass matrix at q; `None` if not positive definite.
-    pub fn factorized_mass(
-        &self,
-        q: &[f64; 4],
-    ) -> Option<nalgebra::Cholesky<f64, nalgebra::Const<4>>> {
-        self.mass_matrix(&self.frames(q)).cholesky()
     }
 
     /// q̈ = M⁻¹ (τ − h(q, q̇)); `None` if M is singular.
@@ -452,25 +345,8 @@ mod tests {
             let mut e = [0.0; 4];
             e[j] = 1.0;
             let col = c.rne(&f, &[0.0; 4], &e, false);
-            let rest = c.inertial_torques(&f, &e);
             for i in 0..4 {
                 assert!((m[(i, j)] - col[i]).abs() <= 1e-12 * m.norm(), "{i},{j}");
-                assert!((rest[i] - col[i]).abs() <= 1e-12 * m.norm(), "{i},{j}");
-            }
-        }
-    }
-
-    #[test]
-    fn bias_torques_are_the_general_recursion_without_acceleration() {
-        let c = chain();
-        let f = c.frames(&[0.2, 0.9, -1.5, 0.7]);
-        for qd in [[0.3, -0.2, 0.4, 0.1], [0.0; 4], [-1.0, 0.5, 0.2, -0.3]] {
-            let (a, b) = (c.bias_torques(&f, &qd), c.rne(&f, &qd, &[0.0; 4], true));
-            for j in 0..4 {
-                assert!(
-                    (a[j] - b[j]).abs() <= 1e-9 * (1.0 + b[j].abs()),
-                    "{j}: {a:?} vs {b:?}"
-                );
             }
         }
     }
