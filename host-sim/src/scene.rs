@@ -52,6 +52,12 @@ pub const LINK_FRAMES: [&str; 5] = ["link1", "link2", "link3", "link4", "tip"];
 /// Radius of the drawn booms [m]: the URDF's visual cylinders'.
 const BOOM_RADIUS_M: f64 = 0.06;
 
+/// Width of the drawn tip path and trail [m]: thin beside the 0.12 m booms.
+const TRAIL_THICKNESS_M: f64 = 0.02;
+
+/// Width of the drawn hydraulic cylinders [m]: about an 80 mm bore.
+const CYLINDER_THICKNESS_M: f64 = 0.05;
+
 /// Seconds between two sends of the tip trail [s].
 pub const TRAIL_PERIOD_S: f64 = 1.0;
 
@@ -148,50 +154,62 @@ fn crane_entities(t: f64, crane: &Crane, prefix: &str, rgba: Value) -> Vec<Value
                 UnitQuaternion::rotation_between(&Vector3::z(), &v).unwrap_or_else(|| {
                     UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
                 });
-            json!({
-                "timestamp": timestamp(t),
-                "frame_id": format!("{prefix}/{link}"),
-                "id": format!("{prefix}/{link}"),
-                "lifetime": {"sec": 0, "nsec": 0},
-                "frame_locked": true,
-                "metadata": [],
-                "arrows": [], "cubes": [], "spheres": [], "lines": [],
-                "triangles": [], "texts": [], "models": [],
-                "cylinders": [{
-                    "pose": {"position": vector(&mid), "orientation": quaternion(&orientation)},
-                    "size": {"x": 2.0 * BOOM_RADIUS_M, "y": 2.0 * BOOM_RADIUS_M, "z": v.norm()},
-                    "bottom_scale": 1.0,
-                    "top_scale": 1.0,
-                    "color": rgba.clone(),
-                }],
-            })
+            let mut e = entity(
+                t,
+                &format!("{prefix}/{link}"),
+                &format!("{prefix}/{link}"),
+                true,
+            );
+            e["cylinders"] = json!([{
+                "pose": {"position": vector(&mid), "orientation": quaternion(&orientation)},
+                "size": {"x": 2.0 * BOOM_RADIUS_M, "y": 2.0 * BOOM_RADIUS_M, "z": v.norm()},
+                "bottom_scale": 1.0,
+                "top_scale": 1.0,
+                "color": rgba.clone(),
+            }]);
+            e
         })
         .collect()
 }
 
-/// A line strip in `world` as a scene entity.
-fn line_entity(t: f64, id: &str, points: &[[f64; 3]], rgba: Value) -> Value {
+/// A `foxglove.SceneEntity` in `frame_id` with no primitives yet, kept
+/// until replaced (lifetime 0), moving with its frame if `frame_locked`.
+fn entity(t: f64, frame_id: &str, id: &str, frame_locked: bool) -> Value {
     json!({
         "timestamp": timestamp(t),
-        "frame_id": WORLD,
+        "frame_id": frame_id,
         "id": id,
         "lifetime": {"sec": 0, "nsec": 0},
-        "frame_locked": false,
+        "frame_locked": frame_locked,
         "metadata": [],
-        "arrows": [], "cubes": [], "spheres": [], "cylinders": [],
+        "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": [],
         "triangles": [], "texts": [], "models": [],
-        "lines": [{
-            "type": 0,
-            "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
-                     "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
-            "thickness": 0.02,
-            "scale_invariant": false,
-            "points": points.iter().map(|p| vector(&Vector3::from(*p))).collect::<Vec<_>>(),
-            "color": rgba,
-            "colors": [],
-            "indices": [],
-        }],
     })
+}
+
+/// A line strip of `points` [m] in `frame_id`, `thickness` [m] wide, as a
+/// scene entity (locked to its frame unless it is `world`).
+fn line_entity(
+    t: f64,
+    frame_id: &str,
+    id: &str,
+    points: &[[f64; 3]],
+    thickness: f64,
+    rgba: Value,
+) -> Value {
+    let mut e = entity(t, frame_id, id, frame_id != WORLD);
+    e["lines"] = json!([{
+        "type": 0,
+        "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
+                 "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+        "thickness": thickness,
+        "scale_invariant": false,
+        "points": points.iter().map(|p| vector(&Vector3::from(*p))).collect::<Vec<_>>(),
+        "color": rgba,
+        "colors": [],
+        "indices": [],
+    }]);
+    e
 }
 
 /// The static scene, sent once: the true crane, the nominal ghost and the
@@ -206,8 +224,10 @@ pub fn static_scene(t: f64, crane: &Crane, planned_tip: &[[f64; 3]]) -> Value {
     ));
     entities.push(line_entity(
         t,
+        WORLD,
         "planned tip path",
         planned_tip,
+        TRAIL_THICKNESS_M,
         color(0.3, 0.5, 0.9, 1.0),
     ));
     json!({"deletions": [], "entities": entities})
@@ -216,7 +236,7 @@ pub fn static_scene(t: f64, crane: &Crane, planned_tip: &[[f64; 3]]) -> Value {
 /// Piece `k` of the real tip's trail: its points (the previous piece's
 /// last one first, so that the pieces join).
 pub fn tip_trail(t: f64, k: usize, points: &[[f64; 3]]) -> Value {
-    json!({"deletions": [], "entities": [line_entity(t, &format!("tip trail {k}"), points, color(0.85, 0.2, 0.1, 1.0))]})
+    json!({"deletions": [], "entities": [line_entity(t, WORLD, &format!("tip trail {k}"), points, TRAIL_THICKNESS_M, color(0.85, 0.2, 0.1, 1.0))]})
 }
 
 /// The hydraulic cylinders of the crane `prefix` at joints `q`: per boom
@@ -243,16 +263,14 @@ pub fn hydraulic_cylinders(
                 UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -(c.angle_offset + q[j]));
             let base = turn * d * c.base;
             let arm = d * c.arm;
-            let mut e = line_entity(
+            Some(line_entity(
                 t,
+                &format!("{prefix}/{link}"),
                 &format!("{prefix}/cylinder{}", j + 1),
                 &[[base.x, base.y, base.z], [arm.x, arm.y, arm.z]],
+                CYLINDER_THICKNESS_M,
                 color(rgba[0], rgba[1], rgba[2], rgba[3]),
-            );
-            e["frame_id"] = json!(format!("{prefix}/{link}"));
-            e["frame_locked"] = json!(true);
-            e["lines"][0]["thickness"] = json!(0.05);
-            Some(e)
+            ))
         })
         .collect();
     json!({"deletions": [], "entities": entities})
