@@ -103,44 +103,46 @@ fn steady_pressures_balance_the_gravity_moment() {
     }
 }
 
+/// Tick `k` of 2 s of varying valve commands (10 ms ticks).
+fn varying_command(k: usize) -> [f64; 4] {
+    let t = k as f64 * 0.01;
+    [
+        0.6 * (2.0 * t).sin(),
+        0.8 * (1.3 * t).cos(),
+        -0.7 * (1.7 * t).sin(),
+        0.5 * (2.3 * t).sin(),
+    ]
+}
+
 fn run(dt: f64) -> PlantState {
     let (plant, _) = plant();
     let mut s = plant.at_rest([0.0, 0.5, -1.4, 0.8], 2e6);
     for k in 0..200 {
-        let t = k as f64 * 0.01;
-        let u = [
-            0.6 * (2.0 * t).sin(),
-            0.8 * (1.3 * t).cos(),
-            -0.7 * (1.7 * t).sin(),
-            0.5 * (2.3 * t).sin(),
-        ];
-        plant.advance(&mut s, &u, 0.01, dt).unwrap();
+        plant
+            .advance(&mut s, &varying_command(k), 0.01, dt)
+            .unwrap();
     }
     s
 }
 
-/// 2 s of varying commands: the default largest step (10 ms) and half of
-/// it agree within 2e-4 rad (m) on every joint and 0.2 MPa on every
-/// chamber.
-#[test]
-fn halving_the_step_changes_the_result_by_less_than_the_tolerance() {
-    let a = run(DEFAULT_DT);
-    let b = run(DEFAULT_DT / 2.0);
+/// Every joint of `a` and `b` within `dq` (rad or m), every chamber within
+/// `dp` [Pa].
+fn assert_close(a: &PlantState, b: &PlantState, dq: f64, dp: f64) {
     for j in 0..4 {
         assert!(
-            (a.q[j] - b.q[j]).abs() < 2e-4,
+            (a.q[j] - b.q[j]).abs() < dq,
             "joint {j}: {} vs {}",
             a.q[j],
             b.q[j]
         );
         assert!(
-            (a.pa[j] - b.pa[j]).abs() < 2e5,
+            (a.pa[j] - b.pa[j]).abs() < dp,
             "pa {j}: {} vs {}",
             a.pa[j],
             b.pa[j]
         );
         assert!(
-            (a.pb[j] - b.pb[j]).abs() < 2e5,
+            (a.pb[j] - b.pb[j]).abs() < dp,
             "pb {j}: {} vs {}",
             a.pb[j],
             b.pb[j]
@@ -148,8 +150,14 @@ fn halving_the_step_changes_the_result_by_less_than_the_tolerance() {
     }
 }
 
-/// A fixed RK4 step far beyond the stability limit is reported, not
-/// returned as a state.
+/// 2 s of varying commands: the default largest step (10 ms) and half of
+/// it agree within 2e-4 rad (m) on every joint and 0.2 MPa on every
+/// chamber.
+#[test]
+fn halving_the_step_changes_the_result_by_less_than_the_tolerance() {
+    assert_close(&run(DEFAULT_DT), &run(DEFAULT_DT / 2.0), 2e-4, 2e5);
+}
+
 #[test]
 fn too_long_a_fixed_step_is_reported_as_unstable() {
     let (plant, _) = plant();
@@ -286,14 +294,7 @@ fn held_rigid_body_terms_agree_with_evaluating_them_at_every_stage() {
         let mut s = plant.at_rest([0.0, 0.5, -1.4, 0.8], 2e6);
         let h = 5e-4;
         for k in 0..200 {
-            let t = k as f64 * 0.01;
-            let u = [
-                0.6 * (2.0 * t).sin(),
-                0.8 * (1.3 * t).cos(),
-                -0.7 * (1.7 * t).sin(),
-                0.5 * (2.3 * t).sin(),
-            ];
-            let input = plant.valve_input(&mut s, &u);
+            let input = plant.valve_input(&mut s, &varying_command(k));
             for _ in 0..20 {
                 let f = |x: &PlantState| plant.derivative(x, &input).unwrap();
                 let add = |x: &PlantState, d: &PlantState, c: f64| {
@@ -326,25 +327,5 @@ fn held_rigid_body_terms_agree_with_evaluating_them_at_every_stage() {
         }
         s
     };
-    let held = run(DEFAULT_DT);
-    for j in 0..4 {
-        assert!(
-            (held.q[j] - exact.q[j]).abs() < 1e-4,
-            "q{j}: {} vs {}",
-            held.q[j],
-            exact.q[j]
-        );
-        assert!(
-            (held.pa[j] - exact.pa[j]).abs() < 2e4,
-            "pa{j}: {} vs {}",
-            held.pa[j],
-            exact.pa[j]
-        );
-        assert!(
-            (held.pb[j] - exact.pb[j]).abs() < 2e4,
-            "pb{j}: {} vs {}",
-            held.pb[j],
-            exact.pb[j]
-        );
-    }
+    assert_close(&run(DEFAULT_DT), &exact, 1e-4, 2e4);
 }
