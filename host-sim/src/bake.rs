@@ -41,7 +41,7 @@ pub enum EstimatorChoice {
 /// Settings of a bake.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BakeSettings {
-    /// Largest integration step of the plant [s] (`Plant::advance`).
+    /// Largest integration step of the plant [s]; see `Plant::advance`.
     pub dt: f64,
     /// Position gain of the tracking controller [1/s]: commanded velocity =
     /// planned velocity + gain × position error (encoders) + integral gain

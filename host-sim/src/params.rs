@@ -15,17 +15,9 @@ use crate::rigid_body::{Body, Chain};
 /// The built-in parameter file.
 pub const DEFAULT_PARAMS_TOML: &str = include_str!("../params/umea-lab-hydraulics.toml");
 
-/// Mass properties of one link, in its DH frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LinkInertia {
-    /// Mass [kg].
-    pub mass_kg: f64,
-    /// Centre of mass [m].
-    pub com_m: [f64; 3],
-    /// Principal inertia about the COM [kg·m²].
-    pub inertia_kgm2: [f64; 3],
-}
+/// Mass properties of one link, in its DH frame (the planner's type, which
+/// its URDF writer reads from the same plant files).
+pub use crane_motions::urdf::LinkInertia;
 
 /// Oil properties.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -31,7 +31,7 @@ use std::fmt::Write as _;
 use std::path::Path as FsPath;
 
 use nalgebra::{Matrix3, Matrix4, Vector3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::crane::{Crane, JointKind, JOINT_NAMES};
 use crate::JOINTS;
@@ -39,8 +39,10 @@ use crate::JOINTS;
 /// Radius of the visual cylinders [m]: about a forestry boom's half-width.
 const VISUAL_RADIUS_M: f64 = 0.06;
 
-/// One link's mass properties from a plant file, in its DH frame.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+/// One link's mass properties, in its DH frame: a plant file's
+/// `[[links]]` entry (the simulator's rigid body reads the same type).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LinkInertia {
     /// Mass [kg].
     pub mass_kg: f64,
