@@ -42,6 +42,7 @@ fn table(map: bool) -> Vec<u8> {
         filter2_alpha_q16: 4_000,
         fingerprint: [0; 16],
         slew_reference_window: JointPos::from_f64(0.035),
+        control: crane_core::ControlMode::OpenLoop,
         estimator: if map {
             EstimatorSpec::PressureMap {
                 window_samples: 10,

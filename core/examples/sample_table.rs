@@ -53,6 +53,7 @@ fn main() -> std::process::ExitCode {
         filter2_alpha_q16: 4_000,
         fingerprint: *b"sample-table-fp!",
         slew_reference_window: JointPos::from_f64(0.035),
+        control: crane_core::ControlMode::OpenLoop,
         estimator: if map {
             EstimatorSpec::PressureMap {
                 window_samples: 20,

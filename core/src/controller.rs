@@ -13,6 +13,10 @@
 //! samples i and i + 1 with weight (t mod table_period)/table_period, rounded
 //! to nearest. The run finishes once t passes the last sample.
 //!
+//! Control mode trim ([`crate::trim`]): a running tick's command is the
+//! interpolated feed-forward plus the trim's bounded correction from the
+//! estimate the supervisor judged; open loop, the feed-forward alone.
+//!
 //! Only integer arithmetic, all of it checked or saturating: the same table
 //! and inputs give the same outputs, bit for bit, on every target.
 
@@ -22,6 +26,7 @@ use crate::plausibility::StuckDetector;
 use crate::safety::SafetyLimits;
 use crate::sensor::SensorReadings;
 use crate::table::{EstimatorKind, MotionTable, PERIOD_RANGE_US};
+use crate::trim;
 use crate::JOINT_COUNT;
 
 /// Operator inputs of one tick.
@@ -159,6 +164,14 @@ pub enum Fault {
         /// Actuator.
         actuator: u8,
     },
+    /// (Control mode trim) a joint's trim correction stayed at its
+    /// authority for more than the table's saturation ticks: the crane is
+    /// further from its plan than the trim may pull it back, or its valve
+    /// does not answer ([`crate::trim`]).
+    TrimSaturated {
+        /// Joint.
+        joint: u8,
+    },
 }
 
 /// What a tick reports besides the valve commands.
@@ -259,6 +272,10 @@ impl core::fmt::Display for Fault {
                 f,
                 "actuator {actuator}'s filtered ΔP left the band its calibration runs showed"
             ),
+            Fault::TrimSaturated { joint } => write!(
+                f,
+                "joint {joint}'s trim stayed at its authority for too long: the crane does not answer the correction"
+            ),
             Fault::SlewNotAtReference => write!(
                 f,
                 "the slew reference switch is not made: the slew is not at the motion's start angle"
@@ -317,6 +334,17 @@ pub struct Controller<'a> {
     start_deviation: [i32; JOINT_COUNT],
     /// The stuck-channel and rate-of-change checks of the running ticks.
     stuck: StuckDetector,
+    /// Consecutive running ticks a trim correction was at its authority.
+    trim_ticks: u16,
+    /// The trim's correction of the last tick \[raw valve counts\].
+    trim: [i32; JOINT_COUNT],
+}
+
+/// What the supervisor of a running tick hands on: the estimate it judged
+/// and the nominal positions it judged it against.
+struct Supervised {
+    estimate: Option<Estimate>,
+    nominal: [JointPos; JOINT_COUNT],
 }
 
 const NEUTRAL: [ValveCommand; JOINT_COUNT] = [ValveCommand::NEUTRAL; JOINT_COUNT];
@@ -362,6 +390,8 @@ impl<'a> Controller<'a> {
             start_estimate: None,
             start_deviation: [0; JOINT_COUNT],
             stuck: StuckDetector::with_max_step(&table.header().sensor, limits.max_reading_step),
+            trim_ticks: 0,
+            trim: [0; JOINT_COUNT],
             table,
         })
     }
@@ -379,6 +409,14 @@ impl<'a> Controller<'a> {
     /// Control period \[µs\].
     pub fn period_us(&self) -> u32 {
         self.period_us
+    }
+
+    /// The trim's correction of the last tick per joint, in valve command
+    /// units (what the valve commands hold beyond the feed-forward); zero
+    /// in open loop and outside `Running`.
+    pub fn trim_correction(&self) -> [ValveCommand; JOINT_COUNT] {
+        self.trim
+            .map(|c| ValveCommand::from_raw(i16::try_from(c).unwrap_or(0)))
     }
 
     /// The filtered ΔP per actuator after the last tick (the pressure map's
@@ -560,6 +598,7 @@ impl<'a> Controller<'a> {
                 self.filter.update_rest(&dp);
             }
         }
+        self.trim = [0; JOINT_COUNT];
         let start_edge = inputs.start && !self.start_was_pressed;
         self.start_was_pressed = inputs.start;
         let mut valves = NEUTRAL;
@@ -593,6 +632,7 @@ impl<'a> Controller<'a> {
                             self.deviation_ticks = 0;
                             self.band_ticks = 0;
                             self.slew_ticks = 0;
+                            self.trim_ticks = 0;
                             self.stuck = self.stuck.restarted();
                         }
                     }
@@ -613,11 +653,16 @@ impl<'a> Controller<'a> {
                     None => self.state = State::Finished,
                     Some((i, rem)) => {
                         sample = i;
-                        match self.supervise(i, rem, &dp, sensors, inputs.slew_reference) {
+                        let commands = self
+                            .supervise(i, rem, &dp, sensors, inputs.slew_reference)
+                            .and_then(|judged| {
+                                shown_estimate = judged.estimate;
+                                self.trimmed(self.feed_forward(i, rem), &judged)
+                            });
+                        match commands {
                             Err(f) => self.abort(f),
-                            Ok(est) => {
-                                shown_estimate = est;
-                                valves = self.feed_forward(i, rem);
+                            Ok(v) => {
+                                valves = v;
                                 self.tick = self.tick.saturating_add(1);
                             }
                         }
@@ -702,6 +747,33 @@ impl<'a> Controller<'a> {
         }
     }
 
+    /// The feed-forward `ff` with the trim's correction (control mode trim,
+    /// an estimate this tick), or `ff` itself; counts the ticks a
+    /// correction is at its authority and aborts past the table's bound.
+    fn trimmed(
+        &mut self,
+        ff: [ValveCommand; JOINT_COUNT],
+        judged: &Supervised,
+    ) -> Result<[ValveCommand; JOINT_COUNT], Fault> {
+        let (Some(params), Some(est)) = (self.table.header().control.trim(), &judged.estimate)
+        else {
+            self.trim_ticks = 0;
+            return Ok(ff);
+        };
+        let c = trim::correction(params, est, &judged.nominal);
+        self.trim = c.valves;
+        if c.saturated == 0 {
+            self.trim_ticks = 0;
+        } else {
+            self.trim_ticks = self.trim_ticks.saturating_add(1);
+            if self.trim_ticks > params.saturation_ticks {
+                let joint = u8::try_from(c.saturated.trailing_zeros()).unwrap_or(0);
+                return Err(Fault::TrimSaturated { joint });
+            }
+        }
+        Ok(trim::apply(ff, &c))
+    }
+
     /// Supervisor of one running tick, each rule in turn: ΔP range, a jump
     /// (rate of change) or a stuck channel, the slew reference switch
     /// against the nominal slew, then (pressure map) an actuator off its
@@ -714,7 +786,7 @@ impl<'a> Controller<'a> {
         dp: &[Pascal; JOINT_COUNT],
         sensors: &SensorReadings,
         slew_reference: bool,
-    ) -> Result<Option<Estimate>, Fault> {
+    ) -> Result<Supervised, Fault> {
         let h = self.table.header();
         for ((d, (lo, hi)), actuator) in dp.iter().zip(h.dp_allowed.iter()).zip(0u8..) {
             if d < lo || d > hi {
@@ -764,7 +836,10 @@ impl<'a> Controller<'a> {
         else {
             self.deviation_ticks = 0;
             self.band_ticks = 0;
-            return Ok(None);
+            return Ok(Supervised {
+                estimate: None,
+                nominal,
+            });
         };
         // outside its band the map measures nothing and the crane is loaded
         // as no calibration run was: that counts against it, whichever
@@ -798,6 +873,9 @@ impl<'a> Controller<'a> {
                 }
             }
         }
-        Ok(Some(est))
+        Ok(Supervised {
+            estimate: Some(est),
+            nominal,
+        })
     }
 }

@@ -1,5 +1,5 @@
 //! The table encoder (feature `alloc`): an owned [`TableSpec`] to the bytes
-//! of format version 3. The host tools (baking in `crane-sim`, tests) use it;
+//! of format version 4. The host tools (baking in `crane-sim`, tests) use it;
 //! the result is re-parsed before it is returned, so an encoded table is
 //! always one [`MotionTable::parse`] accepts.
 
@@ -15,6 +15,7 @@ use crate::table::{
     CRC32, FINGERPRINT_LEN, FORMAT_VERSION, HEADER_LEN, MAGIC, MAX_ORDER, MAX_SEGMENTS,
     MAX_WINDOWS, NAME_LEN,
 };
+use crate::trim::ControlMode;
 use crate::JOINT_COUNT;
 
 /// One estimator segment to encode.
@@ -106,6 +107,8 @@ pub struct TableSpec {
     /// Half-width of the slew reference switch's window around q1(0)
     /// (0: the table does not use the switch).
     pub slew_reference_window: JointPos,
+    /// Open loop, or the pressure-feedback trim with its fields.
+    pub control: ControlMode,
 }
 
 impl TableSpec {
@@ -379,6 +382,26 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
         offset::SENSOR_PA_PER_COUNT,
         &spec.sensor.pa_per_count_q16.to_le_bytes(),
     );
+    put(&mut bytes, offset::CONTROL_MODE, &[spec.control.code()]);
+    if let Some(trim) = spec.control.trim() {
+        for (j, (gain, authority)) in trim.gain.iter().zip(&trim.authority).enumerate() {
+            put(
+                &mut bytes,
+                offset::TRIM_GAIN.saturating_add(4usize.saturating_mul(j)),
+                &gain.to_le_bytes(),
+            );
+            put(
+                &mut bytes,
+                offset::TRIM_AUTHORITY.saturating_add(2usize.saturating_mul(j)),
+                &authority.to_le_bytes(),
+            );
+        }
+        put(
+            &mut bytes,
+            offset::TRIM_SATURATION_TICKS,
+            &trim.saturation_ticks.to_le_bytes(),
+        );
+    }
 
     for row in &spec.valve_commands {
         for v in row {

@@ -1,13 +1,15 @@
 //! `crane-core`: the code that runs on the valve controller, and the one
 //! piece shared by the firmware and the simulator.
 //!
-//! - [`table`]: the motion table format v3 (`core/FORMAT.md`), a validating
+//! - [`table`]: the motion table format v4 (`core/FORMAT.md`), a validating
 //!   zero-copy reader; `encode` (feature `alloc`) writes it.
 //! - [`controller`]: `Controller::step`, once per tick: state machine,
 //!   feed-forward player, estimator, supervisor.
 //! - [`estimator`]: joint positions from differential pressure: the ΔP
 //!   filter (rest average, two moving stages), the calibrated pressure map,
 //!   and the paper's Bezier segments (Bernstein basis in Q30).
+//! - [`trim`]: the pressure-feedback trim of control mode `trim`, a
+//!   bounded correction of the feed-forward from the estimate.
 //! - [`plausibility`]: the stuck-channel and reading-step checks beyond the
 //!   range check.
 //! - [`safety`]: the firmware-owned [`safety::SafetyLimits`] a table may
@@ -71,6 +73,7 @@ pub mod plausibility;
 pub mod safety;
 pub mod sensor;
 pub mod table;
+pub mod trim;
 #[cfg(feature = "vector")]
 pub mod vector;
 
@@ -80,6 +83,7 @@ pub use fixed::{JointPos, Pascal, ValveCommand};
 pub use safety::SafetyLimits;
 pub use sensor::{SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
 pub use table::{MotionTable, TableError};
+pub use trim::{ControlMode, TrimParams};
 
 /// Number of joints of the crane: slew, inner boom, outer boom, telescope.
 pub const JOINT_COUNT: usize = 4;

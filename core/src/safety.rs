@@ -50,6 +50,12 @@ pub struct SafetyLimits {
     /// start needs the switch made, so a window must exist and be narrower
     /// than the start offset that must be refused.
     pub slew_reference_window: (JointPos, JointPos),
+    /// Largest trim authority a table may set, per joint, in raw command
+    /// units ([`ValveCommand::FULL_SCALE`] = fully open).
+    pub max_trim_authority: u16,
+    /// Longest a trim correction may stay at its authority before the
+    /// abort, as `trim_saturation_ticks` × controller period \[µs\].
+    pub max_trim_saturation_us: u32,
 }
 
 impl SafetyLimits {
@@ -96,6 +102,18 @@ impl SafetyLimits {
         // motion's start angle, whose window must be narrower than the
         // 0.05 rad a start must be refused at.
         slew_reference_window: (JointPos(1), JointPos(3276)),
+        // 15% of full scale: the trim corrects a drift, it does not drive
+        // the motion. Above the lab crane's 7–10% spool overlap, 15% is
+        // about 0.04 rad/s on the booms (valve gain ≈ 0.25 rad/s per unit
+        // command, `crane-sim library` prints the bake's), so a trim held
+        // at the bound for the longest saturation below moves a boom by
+        // about 0.04 rad: less than the 0.06 rad deviation bound.
+        max_trim_authority: 4915,
+        // 1 s: see `max_trim_authority`; and five boom-mode periods
+        // longer than the 0.2 s deviation debounce, so a healthy start
+        // correction (a start up to 0.02 off, pulled in at full authority)
+        // is not mistaken for a crane that does not answer.
+        max_trim_saturation_us: 1_000_000,
     };
 
     /// No bounds at all: for the host's calibration replays of provisional
@@ -112,6 +130,8 @@ impl SafetyLimits {
         max_sensor_valid_counts: u16::MAX,
         max_reading_step: Pascal(i32::MAX),
         slew_reference_window: (JointPos(0), JointPos(i32::MAX)),
+        max_trim_authority: u16::MAX,
+        max_trim_saturation_us: u32::MAX,
     };
 
     /// The first field of `table` (played at `period_us`) that loosens a
@@ -135,6 +155,16 @@ impl SafetyLimits {
         let (narrowest, widest) = self.slew_reference_window;
         if h.slew_reference_window.0 < narrowest.0 || h.slew_reference_window.0 > widest.0 {
             return Some("slew_reference_window");
+        }
+        if let Some(trim) = h.control.trim() {
+            if trim.authority.iter().any(|a| *a > self.max_trim_authority) {
+                return Some("trim_authority");
+            }
+            if u64::from(trim.saturation_ticks).saturating_mul(u64::from(period_us))
+                > u64::from(self.max_trim_saturation_us)
+            {
+                return Some("trim_saturation_ticks");
+            }
         }
         if h.table_period_us > self.max_table_period_us {
             return Some("table_period_us");

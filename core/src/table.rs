@@ -1,8 +1,9 @@
-//! The motion table, format version 3 (byte layout in `core/FORMAT.md`):
-//! a validating, zero-copy reader over `&[u8]`. Version 1 and 2 tables are
-//! refused with [`TableError::UnsupportedVersion`] (version 1 has no
+//! The motion table, format version 4 (byte layout in `core/FORMAT.md`):
+//! a validating, zero-copy reader over `&[u8]`. Version 1, 2 and 3 tables
+//! are refused with [`TableError::UnsupportedVersion`] (version 1 has no
 //! pressure filter, no nominal ΔP and no provenance; version 2 stores every
-//! pressure-map window at full size): re-bake them.
+//! pressure-map window at full size; version 3 has no control mode): re-bake
+//! them.
 //!
 //! [`MotionTable::parse`] checks the structure (magic, version, lengths),
 //! the CRC-32 and every value's documented range before it returns, so the
@@ -16,14 +17,15 @@ use heapless::Vec;
 
 use crate::fixed::{JointPos, Pascal, ValveCommand};
 use crate::sensor::{SensorCalibration, PRESSURE_CHANNELS};
+use crate::trim::{ControlMode, TrimParams};
 use crate::JOINT_COUNT;
 
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 3;
+pub const FORMAT_VERSION: u16 = 4;
 /// Size of the fixed header \[bytes\].
-pub const HEADER_LEN: usize = 192;
+pub const HEADER_LEN: usize = 224;
 /// Bytes of the provenance fingerprint in the header.
 pub const FINGERPRINT_LEN: usize = 16;
 /// Most pressure-map windows a table may hold (rest window included).
@@ -83,9 +85,13 @@ pub(crate) mod offset {
     pub const FINGERPRINT: usize = 160;
     pub const FILTER2_ALPHA: usize = 176;
     pub const MAP_ACTUATORS: usize = 178;
-    pub const RESERVED_179: usize = 179;
+    pub const CONTROL_MODE: usize = 179;
     pub const SLEW_REFERENCE_WINDOW: usize = 180;
     pub const RESERVED_184: usize = 184;
+    pub const TRIM_GAIN: usize = 192;
+    pub const TRIM_AUTHORITY: usize = 208;
+    pub const TRIM_SATURATION_TICKS: usize = 216;
+    pub const RESERVED_218: usize = 218;
 }
 
 /// Field offsets inside an estimator segment (estimator kind 1).
@@ -338,6 +344,10 @@ impl fmt::Display for TableError {
                 f,
                 "table format version 2 is no longer read (full-size pressure-map windows): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
             ),
+            TableError::UnsupportedVersion { found: 3 } => write!(
+                f,
+                "table format version 3 is no longer read (no control mode): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
             TableError::UnsupportedVersion { found } => {
                 write!(
                     f,
@@ -457,6 +467,9 @@ pub struct TableHeader {
     /// (Pressure map) bit a set: the map's gains use actuator a's ΔP
     /// (0 for kind 1).
     pub map_actuators: u8,
+    /// How the valve commands are made: the recorded feed-forward (open
+    /// loop) or with the pressure-feedback trim and its fields.
+    pub control: ControlMode,
 }
 
 /// A validated motion table borrowing its bytes.
@@ -811,8 +824,8 @@ fn check_scales_and_reserved(r: &Reader<'_>) -> Result<(), TableError> {
         });
     }
     let reserved = [
-        offset::RESERVED_179..offset::SLEW_REFERENCE_WINDOW,
-        offset::RESERVED_184..HEADER_LEN,
+        offset::RESERVED_184..offset::TRIM_GAIN,
+        offset::RESERVED_218..HEADER_LEN,
     ]
     .into_iter()
     .all(|range| r.bytes.get(range).unwrap_or(&[1]).iter().all(|b| *b == 0));
@@ -902,8 +915,46 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
         fingerprint,
         slew_reference_window,
         map_actuators: layout.map_actuators,
+        control: read_control(r, layout.observed_joints)?,
     };
     Ok((header, name))
+}
+
+/// The control mode and, for the trim, its fields: gains never negative,
+/// authorities within full scale, no trim on a joint the pressures do not
+/// observe, at least one tick of saturation allowed. An open-loop table's
+/// trim fields are all zero.
+fn read_control(r: &Reader<'_>, observed_joints: u8) -> Result<ControlMode, TableError> {
+    let mut params = TrimParams {
+        saturation_ticks: r.u16(offset::TRIM_SATURATION_TICKS)?,
+        ..TrimParams::default()
+    };
+    for (j, (gain, authority)) in params
+        .gain
+        .iter_mut()
+        .zip(params.authority.iter_mut())
+        .enumerate()
+    {
+        *gain = r.i32(offset::TRIM_GAIN.saturating_add(j.saturating_mul(4)))?;
+        *authority = r.u16(offset::TRIM_AUTHORITY.saturating_add(j.saturating_mul(2)))?;
+        let observed = observed_joints & (1 << j) != 0;
+        check(*gain >= 0 && (observed || *gain == 0), "trim_gain")?;
+        check(
+            *authority <= ValveCommand::FULL_SCALE.unsigned_abs() && (observed || *authority == 0),
+            "trim_authority",
+        )?;
+    }
+    match r.u8(offset::CONTROL_MODE)? {
+        0 => {
+            check(params == TrimParams::default(), "trim")?;
+            Ok(ControlMode::OpenLoop)
+        }
+        1 => {
+            check(params.saturation_ticks >= 1, "trim_saturation_ticks")?;
+            Ok(ControlMode::Trim(params))
+        }
+        _ => Err(out_of_range("control_mode")),
+    }
 }
 
 /// Every valve command, nominal row and nominal ΔP within its range.

@@ -275,7 +275,7 @@ fn state_from_code(code: u8) -> Result<State, VectorError> {
     })
 }
 
-/// Kind code (1 … 13), index and value of a fault in an output record.
+/// Kind code (1 … 14), index and value of a fault in an output record.
 pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
     match fault {
         Fault::SensorOutOfRange { channel, counts } => (1, channel, u32::from(counts)),
@@ -293,6 +293,7 @@ pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
         Fault::PressureOffBand { actuator } => (11, actuator, 0),
         Fault::SlewNotAtReference => (12, 0, 0),
         Fault::SlewReferenceMismatch { made } => (13, u8::from(made), 0),
+        Fault::TrimSaturated { joint } => (14, joint, 0),
     }
 }
 
@@ -327,6 +328,7 @@ fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, Vec
         11 => Fault::PressureOffBand { actuator: index },
         12 => Fault::SlewNotAtReference,
         13 if index <= 1 => Fault::SlewReferenceMismatch { made: index == 1 },
+        14 => Fault::TrimSaturated { joint: index },
         code => return Err(VectorError::BadCode { code }),
     }))
 }

@@ -58,12 +58,12 @@ fn round_trip_preserves_every_field() {
     assert_eq!(encode(&spec).unwrap(), bytes);
 }
 
-/// Table size: 192-byte header, 8 bytes per sample of valve commands, 16
+/// Table size: 224-byte header, 8 bytes per sample of valve commands, 16
 /// bytes per nominal row of positions and 16 of nominal ΔP, the estimator
 /// and the CRC. One second at 100 Hz with rows every 10 samples and one
-/// order-5 segment is 192 + 800 + 160 + 160 + 116 + 4 = 1432 bytes; with a
+/// order-5 segment is 224 + 800 + 160 + 160 + 116 + 4 = 1464 bytes; with a
 /// pressure map of 0.5 s windows instead (rest window + 2 windows of 176
-/// bytes), 192 + 800 + 320 + 528 + 4 = 1844 bytes.
+/// bytes), 224 + 800 + 320 + 528 + 4 = 1876 bytes.
 #[test]
 fn table_size_per_second_at_100_hz() {
     let mut spec = common::spec();
@@ -77,8 +77,8 @@ fn table_size_per_second_at_100_hz() {
     common::segs(&mut spec)[0].control_points =
         std::array::from_fn(|_| vec![JointPos::from_raw(0); 6]);
     let bytes = encode(&spec).unwrap();
-    assert_eq!(bytes.len(), 192 + 100 * 8 + 2 * 10 * 16 + (20 + 6 * 16) + 4);
-    assert_eq!(bytes.len(), 1432);
+    assert_eq!(bytes.len(), 224 + 100 * 8 + 2 * 10 * 16 + (20 + 6 * 16) + 4);
+    assert_eq!(bytes.len(), 1464);
     // every joint observed and every actuator mapped: 176-byte windows
     spec.estimator = EstimatorSpec::PressureMap {
         window_samples: 50,
@@ -86,8 +86,8 @@ fn table_size_per_second_at_100_hz() {
         windows: vec![WindowSpec::default(); 3],
     };
     let bytes = encode(&spec).unwrap();
-    assert_eq!(bytes.len(), 192 + 100 * 8 + 2 * 10 * 16 + 3 * 176 + 4);
-    assert_eq!(bytes.len(), 1844);
+    assert_eq!(bytes.len(), 224 + 100 * 8 + 2 * 10 * 16 + 3 * 176 + 4);
+    assert_eq!(bytes.len(), 1876);
     // the baker's layout (the booms and the telescope, their actuators):
     // 3 + 9 + 8 + 9 words, 116 bytes a window
     spec.observed_joints = 0b1110;
@@ -97,8 +97,8 @@ fn table_size_per_second_at_100_hz() {
         windows: vec![WindowSpec::default(); 3],
     };
     let bytes = encode(&spec).unwrap();
-    assert_eq!(bytes.len(), 192 + 100 * 8 + 2 * 10 * 16 + 3 * 116 + 4);
-    assert_eq!(bytes.len(), 1664);
+    assert_eq!(bytes.len(), 224 + 100 * 8 + 2 * 10 * 16 + 3 * 116 + 4);
+    assert_eq!(bytes.len(), 1696);
 }
 
 fn edit(f: impl FnOnce(&mut Vec<u8>)) -> Result<(), TableError> {
@@ -134,11 +134,11 @@ fn structural_errors_and_their_messages() {
     assert_eq!(
         e,
         TableError::Truncated {
-            needed: 196,
+            needed: 228,
             actual: 100
         }
     );
-    assert_eq!(e.to_string(), "table truncated: 100 bytes, 196 needed");
+    assert_eq!(e.to_string(), "table truncated: 100 bytes, 228 needed");
 
     let full = common::bytes();
     let e = MotionTable::parse(&full[..full.len() - 1]).unwrap_err();
@@ -154,11 +154,15 @@ fn structural_errors_and_their_messages() {
     assert_eq!(e, TableError::BadMagic);
     assert_eq!(e.to_string(), "not a motion table (bad magic)");
 
-    let e = edit(|b| put_u16(b, 4, 4)).unwrap_err();
+    let e = edit(|b| put_u16(b, 4, 5)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "unsupported table format version 4 (this build reads 3)"
+        "unsupported table format version 5 (this build reads 4)"
     );
+    // a version-3 table (no control mode) says to re-bake it
+    let e = edit(|b| put_u16(b, 4, 3)).unwrap_err();
+    assert_eq!(e, TableError::UnsupportedVersion { found: 3 });
+    assert!(e.to_string().contains("re-bake"), "{e}");
     // a version-2 table (full-size windows) says to re-bake it
     let e = edit(|b| put_u16(b, 4, 2)).unwrap_err();
     assert_eq!(e, TableError::UnsupportedVersion { found: 2 });
@@ -174,7 +178,7 @@ fn structural_errors_and_their_messages() {
     let e = edit(|b| put_u16(b, 6, 128)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "inconsistent length: header_len is 128, the format requires 192"
+        "inconsistent length: header_len is 128, the format requires 224"
     );
 
     let e = edit(|b| b.push(0)).unwrap_err();

@@ -35,6 +35,7 @@ fn fault_strategy() -> impl Strategy<Value = Option<Fault>> {
         any::<u8>().prop_map(|actuator| Some(Fault::PressureOffBand { actuator })),
         Just(Some(Fault::SlewNotAtReference)),
         any::<bool>().prop_map(|made| Some(Fault::SlewReferenceMismatch { made })),
+        any::<u8>().prop_map(|joint| Some(Fault::TrimSaturated { joint })),
     ]
 }
 
@@ -202,8 +203,8 @@ fn decoding_errors_name_the_problem() {
     let e = decode_output(&b).unwrap_err();
     assert_eq!(e.to_string(), "unknown state or fault code 9");
     let mut b = encode_output(&out);
-    b[31] = 14; // fault codes end at 13 (SlewReferenceMismatch)
-    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 14 }));
+    b[31] = 15; // fault codes end at 14 (TrimSaturated)
+    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 15 }));
     let mut b = encode_output(&out);
     b[13] = 2;
     assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 2 }));

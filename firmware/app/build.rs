@@ -2,14 +2,14 @@
 //! in the folder named by `CRANE_MOTION_LIBRARY`), in file-name order,
 //! validated here with the same `crane_core` parser the firmware runs at
 //! boot. A table that does not parse, that a controller cannot play at its
-//! own period, or more tables than the two selection pins can address,
+//! own period, or more tables than the three selection pins can address,
 //! fails the build with the file and the reason.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// Two selection pins address four motions.
-const MAX_MOTIONS: usize = 4;
+/// Three selection pins address eight motions.
+const MAX_MOTIONS: usize = 8;
 
 fn fail(message: String) -> ! {
     eprintln!("error: motion library: {message}");

@@ -35,8 +35,8 @@ expect_failure corrupted-table "$scratch/corrupt" "circle.bin: invalid table: CR
 (cd "$root" && cargo run -q -p crane-core --features alloc,f64 --example sample_table -- --loose "$scratch/loose/loose.bin")
 expect_failure loosened-limit "$scratch/loose" "loose.bin: cannot be played: table field max_deviation loosens the firmware's safety limits"
 expect_failure empty-library "$scratch/empty" "no *.bin motion tables"
-for i in 1 2 3 4 5; do cp "$root/motions/library/parabola.bin" "$scratch/many/p$i.bin"; done
-expect_failure too-many-tables "$scratch/many" "5 tables, but the selection pins address at most 4"
+for i in 1 2 3 4 5 6 7 8 9; do cp "$root/motions/library/parabola.bin" "$scratch/many/p$i.bin"; done
+expect_failure too-many-tables "$scratch/many" "9 tables, but the selection pins address at most 8"
 expect_failure missing-folder "$scratch/nonexistent" "cannot read the folder"
 echo "motion library build check: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]

@@ -12,9 +12,11 @@
 use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec, WindowSpec};
 use crane_core::estimator::DpFilter;
 use crane_core::table::{window_count, FINGERPRINT_LEN, MAX_DOMAIN_PA};
-use crane_core::{JointPos, MotionTable, Pascal, SafetyLimits, SensorCalibration, ValveCommand};
+use crane_core::{
+    ControlMode, JointPos, MotionTable, Pascal, SafetyLimits, SensorCalibration, ValveCommand,
+};
 use crane_motions::plan::Plan;
-use crane_motions::spec::MotionSpec;
+use crane_motions::spec::{ControlChoice, MotionSpec};
 use crane_motions::telescope::bernstein;
 use crane_motions::trajectory::Trajectory;
 use nalgebra::{DMatrix, DVector};
@@ -27,6 +29,7 @@ use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::plant::{Plant, PlantState, DEFAULT_DT, REST_PRELOAD_PA};
 use crate::replay::{replay_within, seeded_start, Scenario};
+use crate::trim_design::{self, TrimDesign, TrimSettings};
 
 /// Which estimator the table carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -167,6 +170,8 @@ pub struct BakeSettings {
     /// Gate: largest calibration residual of an observed joint: 0.05, a
     /// quarter of the ±0.2 rad a table's deviation limit may reach.
     pub fit_gate_max: f64,
+    /// How the trim of a spec with `[control] mode = "trim"` is chosen.
+    pub trim: TrimSettings,
 }
 
 impl Default for BakeSettings {
@@ -202,6 +207,7 @@ impl Default for BakeSettings {
             tracking_gate: [0.05, 0.02, 0.02, 0.04],
             fit_gate_rms: 0.01,
             fit_gate_max: 0.05,
+            trim: TrimSettings::default(),
         }
     }
 }
@@ -273,6 +279,8 @@ pub struct Baked {
     /// What set the start tolerance (pressure map from rest; `None` for the
     /// paper's estimator and motions recorded at speed).
     pub start_check: Option<StartCheck>,
+    /// The trim the bake chose (control mode trim).
+    pub trim: Option<TrimDesign>,
 }
 
 /// Paper Bezier kind: a ΔP reversal smaller than this (or 2% of the ΔP's
@@ -301,6 +309,9 @@ const NO_LIMIT: f64 = 60.0;
 fn without_supervision(mut spec: TableSpec) -> TableSpec {
     spec.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
     spec.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
+    if let ControlMode::Trim(params) = &mut spec.control {
+        params.saturation_ticks = u16::MAX;
+    }
     spec
 }
 
@@ -318,7 +329,21 @@ fn without_supervision(mut spec: TableSpec) -> TableSpec {
 /// allows (the 10 ms tick halved for stiffness and events, the rigid body
 /// held over a tick) instead of fixed 1 ms steps; 8: the plant's bias
 /// torques evaluated once per step.
-pub const BAKE_REVISION: u32 = 8;
+pub const BAKE_REVISION: u32 = 9;
+
+/// Refits of a trim table's pressure map on runs played with the trim on
+/// the map fitted before ([`bake_plan`]). The map of a trim table has no
+/// start-deviation prior: the prior predicts how a run drifts open loop
+/// from where it started, which is what the trim changes, so a trim read
+/// from a prior map pushes the crane by its own prediction. Measured on the
+/// 10-revolution circle (`crane-sim trim-study`, validation replays from
+/// ±0.02 starts): with the prior the estimate's RMS error under trim was
+/// 0.019 / 0.020 rad (q2 / q3; open loop 0.0009 / 0.0013) and the
+/// deviation limit left the firmware's bound; refitting the prior map on
+/// trim runs diverged (healthy runs 0.74 rad off after two refits).
+/// Without the prior: 0.0036 / 0.0038 rad, one refit 0.0031 / 0.0029, two
+/// 0.0026 / 0.0029 for another calibration's cost; one is kept.
+const TRIM_REFITS: usize = 1;
 
 /// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
 /// bake's inputs, each in its parsed form (`Debug` text, so that comments
@@ -707,6 +732,7 @@ fn table_spec(
         filter2_alpha_q16: alphas.1,
         fingerprint,
         slew_reference_window: JointPos::from_f64(settings.slew_reference_window),
+        control: crane_core::ControlMode::OpenLoop,
     }
 }
 
@@ -724,13 +750,17 @@ fn encode_spec(spec: &TableSpec) -> Result<Vec<u8>, SimError> {
 }
 
 /// The pressure map calibrated on `crane` from `settings.calibration_runs`
-/// open-loop replays of the table `spec` (with an empty map) from seeded
-/// perturbed starts, plus `settings.rest_poses` static poses for the rest
-/// window.
+/// replays of the table `spec` from seeded perturbed starts, plus
+/// `settings.rest_poses` static poses for the rest window. The runs play
+/// `played`, a map fitted before, or with `None` an empty one: open loop
+/// either way, the trim of a trim table included (with the empty map its
+/// correction is zero), so that a map is refitted on the runs of the trim
+/// that reads it.
 fn calibrate(
     spec: &TableSpec,
     crane: &SimCrane,
     settings: &BakeSettings,
+    played: Option<&[WindowSpec]>,
 ) -> Result<(Vec<WindowSpec>, MapFitReport), SimError> {
     let samples = spec.valve_commands.len() as u32;
     let window_samples = settings.window_samples(spec.table_period_us);
@@ -743,13 +773,24 @@ fn calibrate(
     provisional.estimator = EstimatorSpec::PressureMap {
         window_samples,
         map_actuators: MAP_ACTUATOR_BITS,
-        windows: vec![
-            WindowSpec {
-                domain: [full; 4],
-                ..WindowSpec::default()
-            };
-            windows
-        ],
+        // with their domains opened: a run the map was not fitted on must
+        // not have its inputs clamped
+        windows: match played {
+            Some(fitted) => fitted
+                .iter()
+                .map(|w| WindowSpec {
+                    domain: [full; 4],
+                    ..*w
+                })
+                .collect(),
+            None => vec![
+                WindowSpec {
+                    domain: [full; 4],
+                    ..WindowSpec::default()
+                };
+                windows
+            ],
+        },
     };
     // the calibration runs must not be cut short by the supervisor
     let bytes = encode_spec(&without_supervision(provisional))?;
@@ -788,7 +829,9 @@ fn calibrate(
     for r in logs {
         rows.extend(r?);
     }
-    let (mut specs, report) = fit_map(&rows, windows, settings.calibration_runs, total);
+    // a trim table's map has no prior: see `bake_plan`
+    let prior = spec.control == ControlMode::OpenLoop;
+    let (mut specs, report) = fit_map(&rows, windows, settings.calibration_runs, total, prior);
     if specs.is_empty() {
         specs.push(WindowSpec::default());
     }
@@ -823,6 +866,13 @@ pub fn bake_plan(
         }
     }
     let mut spec = table_spec(&plan, &rec, &crane.plant, settings, fingerprint);
+    // the trim is part of the table its calibration, start check and
+    // validation replays play
+    let trim = (plan.spec.control == ControlChoice::Trim).then(|| {
+        let design = trim_design::design(model, traj, &settings.trim);
+        spec.control = ControlMode::Trim(design.params);
+        design
+    });
     let fit = match settings.estimator {
         EstimatorChoice::PaperBezier => {
             let (segments, fit) = fit_estimator(&rec, settings.bezier_order);
@@ -830,7 +880,18 @@ pub fn bake_plan(
             fit
         }
         EstimatorChoice::PressureMap => {
-            let (windows, report) = calibrate(&spec, crane, settings)?;
+            // a trim table: the first calibration runs play it with an
+            // empty map (no correction: open loop), then the map is
+            // refitted TRIM_REFITS times on runs played with the trim on
+            // the map before, so that it is fitted on the motions the
+            // trimmed crane makes; and it has no prior term (see
+            // `TRIM_REFITS`)
+            let (mut windows, mut report) = calibrate(&spec, crane, settings, None)?;
+            if trim.is_some() {
+                for _ in 0..TRIM_REFITS {
+                    (windows, report) = calibrate(&spec, crane, settings, Some(&windows))?;
+                }
+            }
             let window_samples = settings.window_samples(spec.table_period_us);
             spec.estimator = EstimatorSpec::PressureMap {
                 window_samples,
@@ -886,6 +947,7 @@ pub fn bake_plan(
         fingerprint,
         table,
         start_check,
+        trim,
     })
 }
 

@@ -283,6 +283,7 @@ pub fn fit_map(
     windows: usize,
     runs: usize,
     run_count: usize,
+    prior: bool,
 ) -> (Vec<WindowSpec>, MapFitReport) {
     let mut report = MapFitReport {
         runs,
@@ -309,7 +310,7 @@ pub fn fit_map(
     }
     specs.push(rest);
     for w in by_window.iter().skip(1) {
-        let (spec, sat) = fit_window(w, Some(&starts));
+        let (spec, sat) = fit_window(w, prior.then_some(&starts[..]));
         report.saturated_windows += usize::from(sat);
         specs.push(spec);
     }

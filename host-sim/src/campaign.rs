@@ -5,7 +5,8 @@
 //! The matrix, per motion:
 //! - every pressure channel × open wire, short, stuck, drift 1 MPa/s, spike
 //!   5 MPa, from 10%, 40% and 75% of the motion;
-//! - every valve dead and stuck at +0.3, from the start and from mid-motion;
+//! - every valve dead, stuck at +0.3 and weak (its spool following 70% of
+//!   the command), from the start and from mid-motion;
 //! - a start offset of 0.01, 0.05 and 0.1 on each joint (the slew's through
 //!   the slew reference switch: it is not observable from pressure at
 //!   rest);
@@ -186,6 +187,10 @@ fn valve_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
         for (label, kind) in [
             ("dead", ValveFaultKind::Dead),
             ("stuck +0.3", ValveFaultKind::Stuck { value: 0.3 }),
+            (
+                "weak (70% of the command)",
+                ValveFaultKind::Weak { gain: 0.7 },
+            ),
         ] {
             for (when, from_tick) in [("start", start), ("mid-motion", start + samples / 2)] {
                 let name = format!("valve {valve} {label} from {when}");

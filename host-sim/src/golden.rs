@@ -45,8 +45,10 @@ pub struct GoldenCase {
 
 /// The default cases: every library motion to the end (the circle, the
 /// parabola and pile-to-bunk, which slews off its reference switch, with the
-/// calibrated pressure map; the reference table `parabola-bezier` with the
-/// paper's Bezier estimator); runs aborted by an open wire (sensor channel
+/// calibrated pressure map; `parabola-trim` with the pressure-feedback
+/// trim, from its nominal start and with the inner boom resting 0.02 rad
+/// off, which the trim pulls in; the reference table `parabola-bezier`
+/// with the paper's Bezier estimator); runs aborted by an open wire (sensor channel
 /// 3 reads 0 from 1.49 s after start), by the operator letting go of the
 /// dead-man 3.99 s after start, by the stop button held from 1.99 s
 /// after start, and by the inner boom's chamber-A transducer freezing 2 s
@@ -69,6 +71,13 @@ pub fn cases() -> Vec<GoldenCase> {
         plain("circle", "circle"),
         plain("parabola", "parabola"),
         plain("parabola-bezier", "parabola-bezier"),
+        plain("parabola-trim", "parabola-trim"),
+        GoldenCase {
+            name: "parabola-trim-offset",
+            motion: "parabola-trim",
+            scenario: Scenario::NOMINAL,
+            offset: [0.0, 0.02, 0.0, 0.0],
+        },
         plain("pile-to-bunk", "pile-to-bunk"),
         GoldenCase {
             name: "parabola-open-wire",

@@ -9,6 +9,7 @@
 //! - [`sensors`]: pressure transducers and ADC;
 //! - [`bake`]: record on a crane with encoders, calibrate, gate, encode;
 //! - [`calibrate`]: the pressure-map fit;
+//! - [`trim_design`]: the gains and bounds of a table's pressure-feedback trim;
 //! - [`replay`], [`scenario`]: open-loop replays under operator actions and
 //!   faults, and the scenario files;
 //! - [`estimation`]: the held-out estimation study;
@@ -35,6 +36,8 @@ pub mod rigid_body;
 pub mod scenario;
 pub mod scene;
 pub mod sensors;
+pub mod trim_design;
+pub mod trim_study;
 
 /// Joints the simulator actuates, one hydraulic actuator each.
 pub const ACTUATORS: usize = crane_core::VALVE_COUNT;

@@ -46,9 +46,14 @@ macro_rules! say {
 
 /// The library: (table name, spec, estimator), in the firmware's selection
 /// order (file-name order of `motions/library/*.bin`).
-const LIBRARY: [(&str, &str, EstimatorChoice); 3] = [
+const LIBRARY: [(&str, &str, EstimatorChoice); 4] = [
     ("circle", "circle", EstimatorChoice::PressureMap),
     ("parabola", "parabola", EstimatorChoice::PressureMap),
+    (
+        "parabola-trim",
+        "parabola-trim",
+        EstimatorChoice::PressureMap,
+    ),
     ("pile-to-bunk", "pile-to-bunk", EstimatorChoice::PressureMap),
 ];
 
@@ -136,7 +141,8 @@ enum Command {
         #[arg(long, default_value_t = 20)]
         calibration_runs: usize,
     },
-    /// Bake every motion of the library (circle, parabola, pile-to-bunk) on
+    /// Bake every motion of the library (circle, parabola, parabola-trim,
+    /// pile-to-bunk) on
     /// the lab crane into OUT, and the reference tables (parabola-bezier,
     /// the paper's estimator) into REFERENCE.
     Library {
@@ -185,6 +191,18 @@ enum Command {
         /// starts, on every thread (1 … 100000).
         #[arg(long, default_value_t = 1000)]
         runs: usize,
+    },
+    /// Open loop against the pressure-feedback trim: the library's circle
+    /// for N revolutions baked in both control modes on the lab crane and
+    /// replayed on the lab crane, with 50 kg more payload, and on the fleet
+    /// (the demo's section, on its own).
+    TrimStudy {
+        /// Revolutions of the circle (1 … 100).
+        #[arg(long, default_value_t = crane_sim::trim_study::REVOLUTIONS)]
+        revolutions: usize,
+        /// Folder of motion specs.
+        #[arg(long, default_value = DEFAULT_SPECS)]
+        specs: PathBuf,
     },
     /// Golden vectors for the firmware: record them, or compare outputs.
     #[command(subcommand)]
@@ -449,6 +467,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             scenario,
         } => replay_command(&setup, &table, &out, &crane, scenario.as_deref()),
         Command::Bench { runs } => bench(&setup, runs),
+        Command::TrimStudy { revolutions, specs } => trim_study(&setup, revolutions, specs),
         Command::Golden(GoldenCommand::Record {
             out,
             library,
@@ -702,6 +721,36 @@ fn replay_command(
 
 /// `bench`: the real-time factor at `--dt` and at the reference step, the
 /// accuracy the step costs, and the Monte Carlo throughput.
+fn trim_study(setup: &Setup, revolutions: usize, specs: PathBuf) -> Result<(), SimError> {
+    check_count("--revolutions", revolutions, 100)?;
+    let ctx = Context {
+        lab: crane_at(setup.dt, "lab", &setup.params, &setup.crane)?,
+        fleet: fleet_at(setup.dt, &setup.params, &setup.crane)?,
+        params: setup.params.clone(),
+        nominal: setup.nominal.clone(),
+        specs,
+        library: PathBuf::from(DEFAULT_LIBRARY),
+        reference: PathBuf::from(DEFAULT_REFERENCE),
+        out: PathBuf::new(),
+        settings: setup.settings,
+        seed: crane_sim::golden::GOLDEN_SEED,
+        monte_carlo_runs: 0,
+        monte_carlo_offset: 0.02,
+        progress: false,
+    };
+    let study = crane_sim::trim_study::study(&ctx, revolutions)?;
+    if let Some(t) = &study.trim {
+        say!(
+            "trim: valve gain {:.3} / {:.3} / {:.3}, K {:.2} / {:.2} / {:.2}, authority {:.3} / {:.3} / {:.3} (q2 / q3 / q4)",
+            t.valve_gain[1], t.valve_gain[2], t.valve_gain[3], t.gain[1], t.gain[2], t.gain[3], t.authority[1], t.authority[2], t.authority[3]
+        );
+    }
+    for line in crane_sim::trim_study::lines(&study) {
+        say!("{line}");
+    }
+    Ok(())
+}
+
 fn bench(setup: &Setup, runs: usize) -> Result<(), SimError> {
     check_count("--runs", runs, 100_000)?;
     // the step asked for and the fine reference, each: 60 simulated

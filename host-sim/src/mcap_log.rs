@@ -70,7 +70,17 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
         array_schema("joints", "q", 4, "q1..q3 [rad], q4 [m]"),
         array_schema("joints", "q", 4, "q1..q3 [rad], q4 [m]"),
         array_schema("joints", "q", 4, "q1..q3 [rad], q4 [m]"),
-        array_schema("valves", "command", 4, "normalized spool command -1..1"),
+        json!({
+            "title": "valves", "type": "object",
+            "properties": {
+                "t": {"type": "number", "description": "time [s]"},
+                "command": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4,
+                            "description": "normalized spool command -1..1"},
+                "trim": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4,
+                         "description": "the pressure-feedback trim's share of the command (0 open loop)"}
+            },
+            "required": ["t", "command", "trim"]
+        }),
         array_schema(
             "pressures",
             "pa",
@@ -155,7 +165,7 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
             &mut w,
             channels[3],
             t,
-            json!({"t": t, "command": tick.valves}),
+            json!({"t": t, "command": tick.valves, "trim": tick.trim}),
         )
         .map_err(mcap_error(path, "cannot write MCAP"))?;
         put(

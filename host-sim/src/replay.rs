@@ -36,6 +36,8 @@ pub struct Tick {
     pub estimate_unobserved: u8,
     /// The controller's low-pass-filtered ΔP per actuator [Pa].
     pub filtered_dp: [i32; 4],
+    /// The trim's correction in the valve commands (−1 … 1; 0 open loop).
+    pub trim: [f64; 4],
     /// Valve commands (−1 … 1).
     pub valves: [f64; 4],
     /// True chamber pressures [Pa]: A0, B0, A1, B1, …
@@ -131,6 +133,13 @@ pub enum ValveFaultKind {
         /// The stuck command.
         value: f64,
     },
+    /// Weak: the spool opens only `gain` × the command (0 … 1): a worn or
+    /// sticking pilot stage, a failing amplifier, a clogged pilot filter.
+    /// The valve answers, but too little.
+    Weak {
+        /// Share of the command the spool follows.
+        gain: f64,
+    },
 }
 
 /// A valve fault from a tick on.
@@ -220,6 +229,7 @@ impl Scenario {
                 *slot = match f.kind {
                     ValveFaultKind::Dead => 0.0,
                     ValveFaultKind::Stuck { value } => value,
+                    ValveFaultKind::Weak { gain } => gain * *slot,
                 };
             }
         }
@@ -430,6 +440,7 @@ pub fn replay_within(
             estimate_out_of_domain: estimate.map_or(0, |e| e.out_of_domain),
             estimate_unobserved: estimate.map_or(0, |e| e.unobserved),
             filtered_dp: controller.filtered_dp().map(|p| p.raw()),
+            trim: controller.trim_correction().map(|v| v.to_f64()),
             valves,
             pressures: std::array::from_fn(|ch| PressureSensors::true_pressure(&state, ch)),
             counts: readings.counts,

@@ -78,9 +78,10 @@ pub struct SensorFaultEntry {
 pub struct ValveFaultEntry {
     /// Valve 0 … 3 (slew, inner boom, outer boom, telescope).
     pub valve: usize,
-    /// dead | stuck.
+    /// dead | stuck | weak.
     pub kind: String,
-    /// Stuck command −1 … 1 (stuck).
+    /// Stuck command −1 … 1 (stuck), or the share of the command the
+    /// spool follows, 0 … 1 (weak).
     #[serde(default)]
     pub value: Option<f64>,
     /// Seconds after start.
@@ -243,11 +244,24 @@ impl ScenarioFile {
                     }
                     ValveFaultKind::Stuck { value: v }
                 }
+                "weak" => {
+                    let v = f.value.ok_or_else(|| {
+                        invalid(origin, &field("value"), "required for kind weak")
+                    })?;
+                    if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                        return Err(invalid(
+                            origin,
+                            &field("value"),
+                            format!("must be in 0 … 1, got {v}"),
+                        ));
+                    }
+                    ValveFaultKind::Weak { gain: v }
+                }
                 other => {
                     return Err(invalid(
                         origin,
                         &field("kind"),
-                        format!("unknown kind {other:?} (dead, stuck)"),
+                        format!("unknown kind {other:?} (dead, stuck, weak)"),
                     ))
                 }
             };

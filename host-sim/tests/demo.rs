@@ -52,7 +52,12 @@ fn library_file(name: &str) -> PathBuf {
 #[test]
 fn demo_writes_every_result_and_leaves_the_library_alone() {
     let out = scratch("demo");
-    let names = ["circle.bin", "parabola.bin", "pile-to-bunk.bin"];
+    let names = [
+        "circle.bin",
+        "parabola.bin",
+        "parabola-trim.bin",
+        "pile-to-bunk.bin",
+    ];
     let before: Vec<(Vec<u8>, std::time::SystemTime)> = names
         .iter()
         .map(|n| {
@@ -432,6 +437,7 @@ fn table_for_another_crane() {
         filter2_alpha_q16: 1200,
         fingerprint: [0; 16],
         slew_reference_window: JointPos::from_f64(0.035),
+        control: crane_core::ControlMode::OpenLoop,
     })
     .unwrap();
     let table = dir.join("other.bin");
@@ -671,13 +677,13 @@ fn campaign_writes_its_reports() {
     let r = run(&["campaign", "--out", out.to_str().unwrap(), "--runs", "3"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let stdout = String::from_utf8_lossy(&r.stdout);
-    for motion in ["circle", "parabola", "pile-to-bunk"] {
+    for motion in ["circle", "parabola", "parabola-trim", "pile-to-bunk"] {
         assert!(
             stdout.contains(&format!("campaign {motion} nominal: 3 of 3 ok, 0 stopped")),
             "{stdout}"
         );
         assert!(
-            stdout.contains(&format!("campaign {motion} valve: 16 of 16 ok")),
+            stdout.contains(&format!("campaign {motion} valve: 24 of 24 ok")),
             "{stdout}"
         );
     }

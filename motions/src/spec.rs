@@ -33,6 +33,28 @@ struct SpecFile {
     profile: ProfileSpec,
     #[serde(default)]
     motion: MotionSpecSection,
+    #[serde(default)]
+    control: ControlSection,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct ControlSection {
+    mode: ControlChoice,
+}
+
+/// How the controller plays the baked table (`[control] mode`): the
+/// paper's open loop, or with the pressure-feedback trim that corrects the
+/// feed-forward from the pressure estimate (`crane_core::trim`; the bake
+/// chooses its gains and bounds).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlChoice {
+    /// The recorded feed-forward only (the default, the paper's).
+    #[default]
+    OpenLoop,
+    /// The feed-forward plus the bounded trim.
+    Trim,
 }
 
 #[derive(Debug, Deserialize)]
@@ -263,6 +285,8 @@ pub struct MotionSpec {
     pub profile: ProfileSettings,
     /// Motion settings.
     pub motion: MotionSettings,
+    /// Control mode of the baked table.
+    pub control: ControlChoice,
 }
 
 fn invalid(origin: &str, field: &str, reason: String) -> SpecError {
@@ -482,6 +506,7 @@ impl MotionSpec {
                 sample_period_s: m.sample_period_s,
                 transition_fraction: m.transition_fraction,
             },
+            control: file.control.mode,
         })
     }
 }

@@ -33,7 +33,7 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
     let out = std::env::temp_dir().join(format!("crane-golden-{}", std::process::id()));
     let lab = cranes::build("lab", &PlantParams::default_lab(), &Crane::umea_lab()).unwrap();
     let lines = write_cases(&lab, &[&library(), &reference()], &out).unwrap();
-    assert_eq!(lines.len(), 12);
+    assert_eq!(lines.len(), 14);
     for line in &lines {
         let fields: Vec<&str> = line.split('\t').collect();
         let (name, motion) = (fields[0], fields[1]);
@@ -54,16 +54,34 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         let table = MotionTable::parse(&bytes).unwrap();
         let mut c = Controller::new(table, header.period_us).unwrap();
         let mut last = None;
+        // the trim tables' vectors exercise the trim: a correction on a
+        // running tick, as large as the inner boom's 0.02 rad start offset
+        // asks for in the offset case
+        let trimmed = c.table().header().control.trim().is_some();
+        assert_eq!(trimmed, motion == "parabola-trim", "{name}");
+        let mut largest_trim = 0i32;
         for (k, rec) in input[HEADER_LEN..].chunks(INPUT_LEN).enumerate() {
             let (readings, inputs) = decode_input(rec).unwrap();
             let o = c.step(&readings, inputs);
+            largest_trim = largest_trim.max(
+                c.trim_correction()
+                    .iter()
+                    .map(|v| i32::from(v.raw()).abs())
+                    .max()
+                    .unwrap_or(0),
+            );
             let e = decode_output(&expected[k * OUTPUT_LEN..(k + 1) * OUTPUT_LEN]).unwrap();
             assert_eq!(o, e, "{name} tick {k}");
             last = Some(o);
         }
         let last = last.unwrap();
         match name {
-            "circle" | "parabola" | "pile-to-bunk" => {
+            "parabola-trim-offset" => assert!(largest_trim > 500, "{largest_trim}"),
+            "parabola-trim" => assert!(largest_trim > 0),
+            _ => assert_eq!(largest_trim, 0, "{name}"),
+        }
+        match name {
+            "circle" | "parabola" | "parabola-trim" | "parabola-trim-offset" | "pile-to-bunk" => {
                 assert_eq!(last.status.state, State::Finished, "{name}")
             }
             // the paper's estimator misses the healthy crane's telescope by

@@ -63,6 +63,7 @@ pub fn spec() -> TableSpec {
         filter2_alpha_q16: 4000,
         fingerprint: [0; 16],
         slew_reference_window: JointPos::from_f64(0.035),
+        control: crane_core::ControlMode::OpenLoop,
         estimator: EstimatorSpec::PaperBezier(vec![
             SegmentSpec {
                 start: 0,

@@ -7,7 +7,7 @@
 //! - [`OperatorPanel`], implemented by [`PinPanel`] on `InputPin`s: enable
 //!   (dead-man), start, stop, reset, the slew reference switch (a
 //!   proximity switch at the motions' start angle, read with the panel) and
-//!   two motion-selection pins. A pin that cannot be read counts as the
+//!   three motion-selection pins. A pin that cannot be read counts as the
 //!   safe value: enable released, start and reset not pressed, stop
 //!   pressed, the slew not at its reference; and the application does not
 //!   act on a selection read in the same tick.
@@ -36,7 +36,7 @@ pub trait PressureAdc {
 pub struct PanelReading {
     /// Enable, start, stop, reset.
     pub inputs: OperatorInputs,
-    /// Motion index on the selection pins (bit 0 = select 0, bit 1 = select 1).
+    /// Motion index on the selection pins (bit k = select k).
     pub select: u8,
     /// At least one pin could not be read (its safe value was used).
     pub pin_error: bool,
@@ -48,9 +48,9 @@ pub trait OperatorPanel {
     fn read(&mut self) -> PanelReading;
 }
 
-/// An operator panel wired to seven active-high `InputPin`s.
+/// An operator panel wired to eight active-high `InputPin`s.
 #[derive(Debug)]
-pub struct PinPanel<EN, ST, SP, RS, SR, S0, S1> {
+pub struct PinPanel<EN, ST, SP, RS, SR, S0, S1, S2> {
     /// Enable / dead-man.
     pub enable: EN,
     /// Start.
@@ -66,6 +66,8 @@ pub struct PinPanel<EN, ST, SP, RS, SR, S0, S1> {
     pub select0: S0,
     /// Motion selection, bit 1.
     pub select1: S1,
+    /// Motion selection, bit 2.
+    pub select2: S2,
 }
 
 fn level<P: InputPin>(pin: &mut P, safe: bool, error: &mut bool) -> bool {
@@ -78,7 +80,7 @@ fn level<P: InputPin>(pin: &mut P, safe: bool, error: &mut bool) -> bool {
     }
 }
 
-impl<EN, ST, SP, RS, SR, S0, S1> OperatorPanel for PinPanel<EN, ST, SP, RS, SR, S0, S1>
+impl<EN, ST, SP, RS, SR, S0, S1, S2> OperatorPanel for PinPanel<EN, ST, SP, RS, SR, S0, S1, S2>
 where
     EN: InputPin,
     ST: InputPin,
@@ -87,6 +89,7 @@ where
     SR: InputPin,
     S0: InputPin,
     S1: InputPin,
+    S2: InputPin,
 {
     fn read(&mut self) -> PanelReading {
         let mut e = false;
@@ -98,7 +101,8 @@ where
             slew_reference: level(&mut self.slew_reference, false, &mut e),
         };
         let select = u8::from(level(&mut self.select0, false, &mut e))
-            | u8::from(level(&mut self.select1, false, &mut e)) << 1;
+            | u8::from(level(&mut self.select1, false, &mut e)) << 1
+            | u8::from(level(&mut self.select2, false, &mut e)) << 2;
         PanelReading {
             inputs,
             select,

@@ -3,10 +3,11 @@
 //! and checked again at boot — a flash bit flip fails the CRC and the table
 //! is refused.
 //!
-//! Selection: the two selection pins give the motion's index in file-name
-//! order (`circle` = 0, `parabola` = 1, `pile-to-bunk` = 2 with the
-//! default library; index 3 selects nothing). The QEMU build embeds the
-//! reference table `parabola-bezier` too (`firmware/scripts/qemu-tests.sh`).
+//! Selection: the three selection pins give the motion's index in
+//! file-name order (`circle` = 0, `parabola-trim` = 1, `parabola` = 2,
+//! `pile-to-bunk` = 3 with the default library; indices 4–7 select
+//! nothing). The QEMU build embeds the reference table `parabola-bezier`
+//! too, as index 4 (`firmware/scripts/qemu-tests.sh`).
 //! The selection is read on every tick but only acted on while the
 //! controller is idle (no enable held): to change motion, release enable
 //! (and press reset after a finished or aborted run), set the pins, and
@@ -21,7 +22,7 @@ pub struct Motion {
     pub name: &'static str,
     /// The table's sample period [µs] (the controller and tick period).
     pub period_us: u32,
-    /// The table bytes (format v1, `core/FORMAT.md`).
+    /// The table bytes (format v4, `core/FORMAT.md`).
     pub bytes: &'static [u8],
 }
 

@@ -140,7 +140,7 @@ fn pwm_valves_report_which_output_failed() {
     assert!(!wire.0.get(), "unpowered");
 }
 
-type MockPanel = PinPanel<PinMock, PinMock, PinMock, PinMock, PinMock, PinMock, PinMock>;
+type MockPanel = PinPanel<PinMock, PinMock, PinMock, PinMock, PinMock, PinMock, PinMock, PinMock>;
 
 /// Checks every pin mock of the panel consumed its transactions.
 fn done(p: &mut MockPanel) {
@@ -152,6 +152,7 @@ fn done(p: &mut MockPanel) {
         &mut p.slew_reference,
         &mut p.select0,
         &mut p.select1,
+        &mut p.select2,
     ] {
         pin.done();
     }
@@ -174,11 +175,12 @@ fn pin_panel_reads_every_pin_and_uses_safe_values_on_errors() {
         slew_reference: high(1),
         select0: low(1),
         select1: high(1),
+        select2: high(1),
     };
     let r = p.read();
     assert!(r.inputs.enable && !r.inputs.start && !r.inputs.stop && r.inputs.reset);
     assert!(r.inputs.slew_reference);
-    assert_eq!((r.select, r.pin_error), (2, false));
+    assert_eq!((r.select, r.pin_error), (6, false));
     done(&mut p);
 
     // every pin failing: enable released, stop pressed, the slew not at its
@@ -191,6 +193,7 @@ fn pin_panel_reads_every_pin_and_uses_safe_values_on_errors() {
         slew_reference: failing(),
         select0: failing(),
         select1: failing(),
+        select2: failing(),
     };
     let r = p.read();
     assert_eq!(
@@ -408,6 +411,7 @@ fn spec(name: &str) -> TableSpec {
         filter2_alpha_q16: 1228,
         fingerprint: [0; 16],
         slew_reference_window: JointPos::from_f64(0.035),
+        control: crane_core::ControlMode::OpenLoop,
     }
 }
 
@@ -744,7 +748,10 @@ fn the_status_led_follows_the_state() {
 #[test]
 fn the_embedded_library_is_the_default_motions_and_passes_its_boot_check() {
     let names: Vec<&str> = MOTIONS.iter().map(|m| m.name).collect();
-    assert_eq!(names, ["circle", "parabola", "pile-to-bunk"]);
+    assert_eq!(
+        names,
+        ["circle", "parabola-trim", "parabola", "pile-to-bunk"]
+    );
     for m in MOTIONS {
         let t = m.table().unwrap();
         assert_eq!(t.name(), m.name);

@@ -21,7 +21,7 @@
 //! | stop | PD2 | normally closed to 3.3 V, pull-down: pressed or broken reads as stop |
 //! | reset | PD3 | active high, pull-down |
 //! | slew reference switch | PD8 | active high (a PNP inductive proximity switch at the motions' start angle, through a 24 V → 3.3 V input stage), pull-down: a broken wire reads "not at the reference", which refuses a start |
-//! | motion select bit 0, bit 1 | PD6, PD7 | pull-down; index into the library (`crane_firmware::library`) |
+//! | motion select bit 0, bit 1, bit 2 | PD6, PD7, PD9 | pull-down; index into the library (`crane_firmware::library`) |
 //! | status LED | PD12 (green LED) | patterns in `crane_firmware::led` |
 //!
 //! Structure: an RTIC 2 application (`app` below). `init` brings the board
@@ -113,6 +113,7 @@ type Panel = PinPanel<
     Pin<'D', 8, Input>,
     Pin<'D', 6, Input>,
     Pin<'D', 7, Input>,
+    Pin<'D', 9, Input>,
 >;
 
 type Valves = PwmValves<
@@ -222,6 +223,7 @@ mod app {
             slew_reference: gpiod.pd8.into_pull_down_input(),
             select0: gpiod.pd6.into_pull_down_input(),
             select1: gpiod.pd7.into_pull_down_input(),
+            select2: gpiod.pd9.into_pull_down_input(),
         };
         let led = gpiod.pd12.into_push_pull_output();
 

@@ -198,6 +198,7 @@ fn run() -> Result<(), Failure> {
         slew_reference: pin(4),
         select0: pin(SELECT_SHIFT),
         select1: pin(SELECT_SHIFT + 1),
+        select2: pin(SELECT_SHIFT + 2),
     };
     let [d0, d1, d2, d3] = &duties;
     let valves = PwmValves::new(

@@ -18,7 +18,7 @@ pub const MAX_DUTY: u16 = 8400;
 
 /// Bit of the operator panel inputs in [`VectorInputs::bits`]: the vector's
 /// operator byte (enable, start, stop, reset, slew reference in bits 0–4)
-/// plus the two selection pins in bits 5–6.
+/// plus the three selection pins in bits 5–7.
 pub const SELECT_SHIFT: u8 = 5;
 
 /// This tick's inputs.

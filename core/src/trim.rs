@@ -1,0 +1,131 @@
+//! The pressure-feedback trim (control mode `trim`, FORMAT.md "Control
+//! mode"): the valve command is the table's feed-forward plus a bounded
+//! proportional correction from the pressure estimate,
+//!
+//! u_j = u_ff,j(t) + clamp(round(g_j·(q_nom,j(t) − q̂_j)/2¹⁶), ±a_j),
+//!
+//! with the gain g_j (valve counts per rad, or per m for the telescope) and
+//! the authority a_j (valve counts) from the table, within the firmware's
+//! [`crate::SafetyLimits`]. A joint the pressures do not observe has no
+//! trim (its "estimate" is the nominal position). A correction held at its
+//! authority for more than the table's saturation ticks aborts the run
+//! ([`crate::Fault::TrimSaturated`]): the crane is further off than the
+//! trim may pull it back, or the valve does not answer.
+//!
+//! Integer arithmetic only: one 32×32→64 multiply per joint.
+
+use crate::estimator::Estimate;
+use crate::fixed::{JointPos, ValveCommand};
+use crate::JOINT_COUNT;
+
+/// The trim's table fields (FORMAT.md, header offsets 192–217).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct TrimParams {
+    /// Gain g_j per joint: raw valve counts per rad (m for q4) of
+    /// q_nom − q̂; the correction is round(g·e/2¹⁶) for e in Q16. 0: no
+    /// trim on that joint. Never negative.
+    pub gain: [i32; JOINT_COUNT],
+    /// Largest |correction| per joint \[raw valve counts, full scale
+    /// 32767\].
+    pub authority: [u16; JOINT_COUNT],
+    /// Consecutive running ticks a correction may stay at its authority
+    /// before the run aborts (≥ 1).
+    pub saturation_ticks: u16,
+}
+
+/// How a table's valve commands are made (header offset 179).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ControlMode {
+    /// The paper's open loop: the recorded feed-forward only (code 0).
+    #[default]
+    OpenLoop,
+    /// The feed-forward plus the pressure-feedback trim (code 1).
+    Trim(TrimParams),
+}
+
+impl ControlMode {
+    /// The header code of the mode.
+    pub fn code(&self) -> u8 {
+        match self {
+            ControlMode::OpenLoop => 0,
+            ControlMode::Trim(_) => 1,
+        }
+    }
+
+    /// The trim's fields, if the mode has them.
+    pub fn trim(&self) -> Option<&TrimParams> {
+        match self {
+            ControlMode::OpenLoop => None,
+            ControlMode::Trim(p) => Some(p),
+        }
+    }
+
+    /// The mode's lowercase name, as specs and reports write it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ControlMode::OpenLoop => "open_loop",
+            ControlMode::Trim(_) => "trim",
+        }
+    }
+}
+
+/// The trim's corrections of one tick, and whether one of them is held at
+/// its authority.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Correction {
+    /// Correction per joint \[raw valve counts\], within ±authority.
+    pub valves: [i32; JOINT_COUNT],
+    /// Bit j set: joint j's correction was clamped to its authority.
+    pub saturated: u8,
+}
+
+/// The corrections for the estimate `est` at the nominal positions
+/// `nominal`. Joints flagged unobserved get none.
+pub fn correction(
+    params: &TrimParams,
+    est: &Estimate,
+    nominal: &[JointPos; JOINT_COUNT],
+) -> Correction {
+    let mut out = Correction::default();
+    for (j, (((slot, gain), limit), (q_hat, q_nom))) in out
+        .valves
+        .iter_mut()
+        .zip(params.gain)
+        .zip(params.authority)
+        .zip(est.joints.iter().zip(nominal))
+        .enumerate()
+    {
+        if gain == 0 || est.unobserved & (1 << j) != 0 {
+            continue;
+        }
+        // positions within ±2²³ (parser, estimator): the error within ±2²⁴,
+        // the product within ±2⁵⁵
+        let error = i64::from(q_nom.0.saturating_sub(q_hat.0));
+        let raw = i64::from(gain).wrapping_mul(error).wrapping_add(1 << 15) >> 16;
+        let limit = i64::from(limit);
+        if raw > limit || raw < limit.wrapping_neg() {
+            out.saturated |= 1 << j;
+        }
+        *slot = i32::try_from(raw.clamp(limit.wrapping_neg(), limit)).unwrap_or(0);
+    }
+    out
+}
+
+/// The feed-forward `ff` plus the corrections, each held to ±full scale.
+pub fn apply(
+    ff: [ValveCommand; JOINT_COUNT],
+    correction: &Correction,
+) -> [ValveCommand; JOINT_COUNT] {
+    let full = i32::from(ValveCommand::FULL_SCALE);
+    let mut out = ff;
+    for (slot, c) in out.iter_mut().zip(correction.valves) {
+        let v = i32::from(slot.raw())
+            .saturating_add(c)
+            .clamp(full.wrapping_neg(), full);
+        *slot = ValveCommand::from_raw(i16::try_from(v).unwrap_or(0));
+    }
+    out
+}

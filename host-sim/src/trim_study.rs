@@ -1,0 +1,337 @@
+//! Open loop against the pressure-feedback trim on the same runs: the
+//! library's circle spec played for 10 revolutions, baked twice on the lab
+//! crane (`[control] mode = "open_loop"` and `"trim"`), each table replayed
+//! from its nominal start on the lab crane, on the lab crane with 50 kg
+//! more payload than it was recorded with, and on the fleet cranes. Per
+//! run: the end state and fault, the tip deviation per revolution, and
+//! whether a joint touched an end stop while the table played.
+
+use std::fmt::Write as _;
+
+use crane_motions::spec::{ControlChoice, MotionSpec};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::bake::{bake, Baked};
+use crate::cranes::SimCrane;
+use crate::error::SimError;
+use crate::experiments::{per_revolution, Context, Report};
+use crate::plant::Plant;
+use crate::replay::{metrics, replay, seeded_start, Scenario};
+use crate::trim_design::TrimDesign;
+
+/// Revolutions of the study's circle: 10, the issue's.
+pub const REVOLUTIONS: usize = 10;
+
+/// Payload added to the lab crane for the heavy runs [kg]: 50, the
+/// issue's (the lab crane carries its recorded payload plus this).
+pub const EXTRA_PAYLOAD_KG: f64 = 50.0;
+
+/// One replay of the study.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrimRun {
+    /// The crane it ran on.
+    pub crane: String,
+    /// `open_loop` or `trim`.
+    pub mode: &'static str,
+    /// End state.
+    pub final_state: String,
+    /// The fault, if the run was refused or aborted.
+    pub fault: Option<String>,
+    /// When it aborted [s from the replay's start].
+    pub abort_t_s: Option<f64>,
+    /// Largest tip deviation from the plan per revolution [m] (revolutions
+    /// the run did not reach are absent).
+    pub revolution_max_m: Vec<f64>,
+    /// Largest tip deviation of the run [m].
+    pub tip_max_m: f64,
+    /// Largest |q − q_nom| per joint after the first revolution [rad, m]
+    /// (the start offset pulled in or not).
+    pub joint_max_after_first: [f64; 4],
+    /// A joint went beyond its end stop while the table played.
+    pub end_stop: bool,
+}
+
+/// The study's tables and runs.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrimStudy {
+    /// The trim the bake chose for the trim table.
+    pub trim: Option<TrimDesign>,
+    /// Every run from the nominal start, open loop and trim per crane.
+    pub runs: Vec<TrimRun>,
+    /// The lab crane's runs from seeded offset starts, per mode.
+    pub offsets: Vec<OffsetSummary>,
+}
+
+/// Runs from seeded starts within ±[`OFFSET`] on every joint, per mode.
+pub const OFFSET_RUNS: usize = 20;
+/// Largest start offset of those runs [rad, m]: 0.02, the healthy spread.
+pub const OFFSET: f64 = 0.02;
+/// Seeds of those runs (apart from the bake's and the estimation study's).
+pub const OFFSET_SEED: u64 = 0x7819_0000;
+
+/// What the offset-start runs of one mode showed.
+#[derive(Debug, Clone, Serialize)]
+pub struct OffsetSummary {
+    /// `open_loop` or `trim`.
+    pub mode: &'static str,
+    /// Runs that finished.
+    pub finished: usize,
+    /// Faults of the others, by name.
+    pub faults: Vec<String>,
+    /// Largest tip deviation per revolution over the runs [m].
+    pub revolution_max_m: Vec<f64>,
+    /// Mean over the runs of the per-revolution maximum [m].
+    pub revolution_mean_m: Vec<f64>,
+    /// Runs that touched an end stop while playing.
+    pub end_stops: usize,
+    /// Largest |q − q_nom| per joint after the first revolution over the
+    /// runs [rad, m].
+    pub joint_max_after_first: [f64; 4],
+}
+
+impl OffsetSummary {
+    fn of(mode: &'static str, runs: &[TrimRun]) -> OffsetSummary {
+        let revs = runs
+            .iter()
+            .map(|r| r.revolution_max_m.len())
+            .max()
+            .unwrap_or(0);
+        let mut max = vec![0.0f64; revs];
+        let mut sum = vec![(0.0f64, 0usize); revs];
+        for r in runs {
+            for (i, m) in r.revolution_max_m.iter().enumerate() {
+                max[i] = max[i].max(*m);
+                sum[i].0 += m;
+                sum[i].1 += 1;
+            }
+        }
+        OffsetSummary {
+            mode,
+            finished: runs.iter().filter(|r| r.final_state == "finished").count(),
+            faults: runs.iter().filter_map(|r| r.fault.clone()).collect(),
+            revolution_max_m: max,
+            revolution_mean_m: sum.iter().map(|(s, n)| s / (*n).max(1) as f64).collect(),
+            end_stops: runs.iter().filter(|r| r.end_stop).count(),
+            joint_max_after_first: std::array::from_fn(|j| {
+                runs.iter()
+                    .map(|r| r.joint_max_after_first[j])
+                    .fold(0.0, f64::max)
+            }),
+        }
+    }
+}
+
+/// The circle spec for `revolutions` revolutions in `mode`.
+fn circle_spec(
+    ctx: &Context,
+    revolutions: usize,
+    mode: ControlChoice,
+) -> Result<MotionSpec, SimError> {
+    let mut spec = ctx.spec("circle")?;
+    spec.motion.revolutions = revolutions;
+    spec.control = mode;
+    spec.name = match mode {
+        ControlChoice::OpenLoop => format!("circle-{revolutions}rev"),
+        ControlChoice::Trim => format!("circle-{revolutions}rev-trim"),
+    };
+    Ok(spec)
+}
+
+/// The lab crane with `extra_kg` more payload.
+fn heavier(ctx: &Context, extra_kg: f64) -> SimCrane {
+    let mut params = ctx.lab.params.clone();
+    params.payload_kg += extra_kg;
+    SimCrane {
+        label: format!("lab +{extra_kg:.0} kg"),
+        plant: Plant::build(&params, &ctx.lab.plant.chain.crane, &ctx.params)
+            .with_step(ctx.lab.plant.step_s),
+        params,
+    }
+}
+
+fn run(
+    baked: &Baked,
+    mode: &'static str,
+    on: &SimCrane,
+    offset: [f64; 4],
+    seed: u64,
+) -> Result<TrimRun, SimError> {
+    let mut sensors = on.sensors(seed);
+    let log = replay(
+        &baked.table,
+        &on.plant,
+        &mut sensors,
+        offset,
+        &Scenario::NOMINAL,
+    )?;
+    let reached = log
+        .ticks
+        .iter()
+        .filter_map(|t| t.sample)
+        .max()
+        .and_then(|i| baked.plan.trajectory.theta.get(i as usize).copied());
+    let (t0, t1) = baked.plan.spec.path.domain();
+    let revolutions = reached.map_or(0, |theta| {
+        ((theta - t0) / (t1 - t0)).ceil().max(0.0) as usize
+    });
+    let mut revolution_max_m: Vec<f64> = per_revolution(&log, &baked.plan)
+        .into_iter()
+        .map(|(max, _)| max)
+        .collect();
+    revolution_max_m.truncate(revolutions);
+    let (t0, span) = (t0, t1 - t0);
+    let mut joint_max_after_first = [0.0f64; 4];
+    for t in &log.ticks {
+        let (Some(i), Some(qn)) = (t.sample, t.q_nominal) else {
+            continue;
+        };
+        let after_first = baked
+            .plan
+            .trajectory
+            .theta
+            .get(i as usize)
+            .is_some_and(|theta| theta - t0 >= span);
+        if after_first {
+            for j in 0..4 {
+                joint_max_after_first[j] = joint_max_after_first[j].max((t.q[j] - qn[j]).abs());
+            }
+        }
+    }
+    Ok(TrimRun {
+        crane: on.label.clone(),
+        mode,
+        final_state: log.final_state.name().to_string(),
+        fault: log.fault.clone(),
+        abort_t_s: log.abort_t_s,
+        revolution_max_m,
+        tip_max_m: metrics(&log).tip_max_m,
+        joint_max_after_first,
+        end_stop: log.joint_limit_contact_running,
+    })
+}
+
+/// Bakes both tables and replays them on every crane of the study.
+pub fn study(ctx: &Context, revolutions: usize) -> Result<TrimStudy, SimError> {
+    let tables: Vec<(&'static str, Baked)> = [
+        ("open_loop", ControlChoice::OpenLoop),
+        ("trim", ControlChoice::Trim),
+    ]
+    .into_par_iter()
+    .map(|(name, mode)| {
+        let spec = circle_spec(ctx, revolutions, mode)?;
+        Ok((
+            name,
+            bake(&spec, &ctx.nominal, &ctx.lab, &ctx.settings, [0; 16])?,
+        ))
+    })
+    .collect::<Result<_, SimError>>()?;
+    let heavy = heavier(ctx, EXTRA_PAYLOAD_KG);
+    let cranes: Vec<&SimCrane> = std::iter::once(&ctx.lab)
+        .chain(std::iter::once(&heavy))
+        .chain(&ctx.fleet)
+        .collect();
+    let jobs: Vec<(&SimCrane, &(&'static str, Baked))> = cranes
+        .iter()
+        .flat_map(|c| tables.iter().map(move |t| (*c, t)))
+        .collect();
+    let runs = jobs
+        .par_iter()
+        .map(|(on, (mode, baked))| run(baked, mode, on, [0.0; 4], ctx.seed))
+        .collect::<Result<Vec<_>, SimError>>()?;
+    let offsets = tables
+        .iter()
+        .map(|(mode, baked)| {
+            let runs = (0..OFFSET_RUNS)
+                .into_par_iter()
+                .map(|k| {
+                    let seed = OFFSET_SEED + k as u64;
+                    run(baked, mode, &ctx.lab, seeded_start(seed, OFFSET), seed)
+                })
+                .collect::<Result<Vec<_>, SimError>>()?;
+            Ok(OffsetSummary::of(mode, &runs))
+        })
+        .collect::<Result<Vec<_>, SimError>>()?;
+    Ok(TrimStudy {
+        trim: tables.iter().find_map(|(_, b)| b.trim),
+        runs,
+        offsets,
+    })
+}
+
+fn millimetres(v: &[f64]) -> String {
+    if v.is_empty() {
+        return "–".into();
+    }
+    v.iter()
+        .map(|m| format!("{:.0}", 1e3 * m))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The study as a summary section.
+pub fn report(ctx: &Context) -> Result<Report, SimError> {
+    let s = study(ctx, REVOLUTIONS)?;
+    let mut md = format!(
+        "## Open loop and the pressure-feedback trim: the circle over {REVOLUTIONS} revolutions\n\n\
+         The library's circle spec for {REVOLUTIONS} revolutions, baked twice on the lab crane (`[control] mode = \"open_loop\"` and `\"trim\"`), each table replayed from its nominal start on the lab crane, on the lab crane with {EXTRA_PAYLOAD_KG:.0} kg more payload than it was recorded with, and on the fleet cranes (`crane-sim demo`, `host-sim/src/trim_study.rs`).\n\n"
+    );
+    if let Some(t) = &s.trim {
+        let _ = writeln!(
+            md,
+            "Trim chosen by the bake (`host-sim/src/trim_design.rs`): valve gain G = {:.3} / {:.3} / {:.3} (rad/s, rad/s, m/s per unit command, q2 / q3 / q4), gain K = {:.2} / {:.2} / {:.2} per rad (m), authority {:.3} / {:.3} / {:.3} of full scale.\n",
+            t.valve_gain[1], t.valve_gain[2], t.valve_gain[3], t.gain[1], t.gain[2], t.gain[3], t.authority[1], t.authority[2], t.authority[3]
+        );
+    }
+    md.push_str("| crane | mode | end state | fault | tip max per revolution [mm] | tip max [mm] | end stop |\n|---|---|---|---|---|---|---|\n");
+    for r in &s.runs {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {:.1} | {} |",
+            r.crane,
+            r.mode,
+            r.final_state,
+            r.fault.as_deref().unwrap_or("–"),
+            millimetres(&r.revolution_max_m),
+            1e3 * r.tip_max_m,
+            if r.end_stop { "yes" } else { "no" }
+        );
+    }
+    md.push('\n');
+    Ok(Report {
+        markdown: md,
+        lines: lines(&s),
+    })
+}
+
+/// One console line per run.
+pub fn lines(s: &TrimStudy) -> Vec<String> {
+    let offsets = s.offsets.iter().map(|o| {
+        format!(
+            "trim study: lab from {OFFSET_RUNS} ±{OFFSET} starts, {}: {} finished {:?}, per revolution max {} mm, mean {} mm; after the first revolution |q − q_nom| ≤ {:.4} / {:.4} / {:.4} / {:.4}",
+            o.mode,
+            o.finished,
+            o.faults,
+            millimetres(&o.revolution_max_m),
+            millimetres(&o.revolution_mean_m),
+            o.joint_max_after_first[0],
+            o.joint_max_after_first[1],
+            o.joint_max_after_first[2],
+            o.joint_max_after_first[3]
+        )
+    });
+    s.runs
+        .iter()
+        .map(|r| {
+            format!(
+                "trim study: {} {}: {} ({}), per revolution {} mm",
+                r.crane,
+                r.mode,
+                r.final_state,
+                r.fault.as_deref().unwrap_or("no fault"),
+                millimetres(&r.revolution_max_m)
+            )
+        })
+        .chain(offsets)
+        .collect()
+}
