@@ -206,6 +206,18 @@ pub fn estimate_map(
     filtered_dp: &[Pascal; JOINT_COUNT],
     start_deviation: &[i32; JOINT_COUNT],
 ) -> MapEstimate {
+    // the baker's layout with every offset known at compile time
+    if layout.joints() == BAKER_LAYOUT && layout.actuators() == BAKER_LAYOUT {
+        if let Ok(window) = <&[u8; BAKER_WINDOW_LEN]>::try_from(window) {
+            return estimate_baker_layout(
+                window,
+                nominal,
+                nominal_dp,
+                filtered_dp,
+                start_deviation,
+            );
+        }
+    }
     if window.len() != layout.len() {
         return MapEstimate {
             estimate: Estimate {
@@ -221,7 +233,6 @@ pub fn estimate_map(
         section(layout.domain_low(), layout.domain_high()),
         section(layout.domain_high(), layout.prior()),
     );
-    let word = |b: &[u8]| b.try_into().map_or(0, i32::from_le_bytes);
     let mut x = [0i32; JOINT_COUNT];
     let mut off_band = 0u8;
     for ((((slot, f), n), (lo, hi)), bit) in x
@@ -231,18 +242,14 @@ pub fn estimate_map(
         .zip(lows.chunks_exact(4).zip(highs.chunks_exact(4)))
         .zip([1u8, 2, 4, 8])
     {
-        let (lo, hi) = (word(lo), word(hi));
-        // i32 throughout, so that the products below are single `smlal`s:
-        // saturating cannot change the clamped value (|lo|, |hi| ≤ 2^26)
-        let raw = f.0.saturating_sub(n.0);
-        if raw < lo || raw > hi {
+        let (input, off) = clamped_input(*f, *n, le_word(lo), le_word(hi));
+        *slot = input;
+        if off {
             off_band |= bit;
         }
-        *slot = raw.min(hi).max(lo);
     }
     // the map's inputs in column order with their actuator bits, and the
-    // observed joints' start deviations in row order, held to ±16 rad/m so
-    // that the prior products stay below 2^51
+    // observed joints' start deviations in row order
     let mut inputs = [(0i32, 0u8); JOINT_COUNT];
     for (slot, a) in inputs.iter_mut().zip(layout.column_actuators()) {
         let a = a & 3;
@@ -255,34 +262,142 @@ pub fn estimate_map(
             .get(usize::from(j & 3))
             .copied()
             .unwrap_or(0);
-        // held to ±16 rad/m (2^20 in Q16) and scaled by 2^8 from the
-        // prior's Q40 to the accumulator's Q48 here, once, so that each
-        // prior product is a single `smlal`: |d·2^8| ≤ 2^28 fits i32
-        *slot = d
-            .clamp(-PRIOR_INPUT_LIMIT, PRIOR_INPUT_LIMIT)
-            .wrapping_shl(PRIOR_SHIFT);
+        *slot = prior_input(d);
     }
     let gains = section(layout.gains(), layout.domain_low());
     let priors = section(layout.prior(), layout.len());
     let bias = section(WindowLayout::BIAS, layout.gains());
     let mut joints = *nominal;
-    // the baker's layout (three rows, three columns) with row widths known
-    // at compile time, so that its loops unroll; any other layout row by row
     let rows = Rows {
         inputs: &inputs,
         starts: &starts,
         off_band,
     };
-    let out_of_domain = if (layout.rows(), layout.columns()) == (3, 3) {
-        rows.fixed::<3, 3>(bias, gains, priors, row_joints, &mut joints)
-    } else {
-        rows.any(bias, gains, priors, layout, &mut joints)
-    };
+    let out_of_domain = rows.any(bias, gains, priors, layout, &mut joints);
     MapEstimate {
         estimate: Estimate {
             joints,
             out_of_domain,
             unobserved: !layout.joints() & crate::table::ALL_JOINTS,
+        },
+        off_band,
+    }
+}
+
+/// The baker's layout (`host-sim/src/calibrate.rs`): the booms and the
+/// telescope observed (joints 1–3), on the ΔP of their own actuators
+/// (actuators 1–3), three rows of three columns.
+const BAKER_LAYOUT: u8 = 0b1110;
+/// Bytes of a window in the baker's layout (FORMAT.md): 3 biases, 3×3
+/// gains, 4 + 4 band bounds, 3×3 prior weights, 4 bytes each.
+const BAKER_WINDOW_LEN: usize = 116;
+
+/// A little-endian i32 of a 4-byte slice (0 for another length).
+#[inline(always)]
+fn le_word(b: &[u8]) -> i32 {
+    b.try_into().map_or(0, i32::from_le_bytes)
+}
+
+/// The i32 at byte `at` of a fixed-size window; with a constant `at` the
+/// bounds check folds away.
+#[inline(always)]
+fn word_at<const N: usize>(window: &[u8; N], at: usize) -> i32 {
+    window.get(at..at.saturating_add(4)).map_or(0, le_word)
+}
+
+/// x = ΔP_f − ΔP_nom clamped to the band [lo, hi], and whether it had to
+/// be clamped. i32 throughout, so that the products after are single
+/// `smlal`s: saturating cannot change the clamped value (|lo|, |hi| ≤ 2²⁶).
+#[inline(always)]
+fn clamped_input(filtered: Pascal, nominal: Pascal, lo: i32, hi: i32) -> (i32, bool) {
+    let raw = filtered.0.saturating_sub(nominal.0);
+    (raw.min(hi).max(lo), raw < lo || raw > hi)
+}
+
+/// A start deviation as the prior term takes it: held to ±16 rad/m (2²⁰ in
+/// Q16) and scaled by 2⁸ from the prior's Q40 to the accumulator's Q48
+/// here, once, so that each prior product is a single `smlal`:
+/// |d·2⁸| ≤ 2²⁸ fits i32.
+#[inline(always)]
+fn prior_input(d: i32) -> i32 {
+    d.clamp(-PRIOR_INPUT_LIMIT, PRIOR_INPUT_LIMIT)
+        .wrapping_shl(PRIOR_SHIFT)
+}
+
+/// Row `R` (0 … 2: joints 1 … 3) of a window in the baker's layout at its
+/// compile-time offsets (bias 4R, gains 12 + 12R, prior weights 80 + 12R):
+/// `q` plus the rounded deviation, and the actuators its nonzero gains use
+/// (bit a). Products as in `Rows::apply`: |k| < 2³¹, |x| ≤ 2²⁶; |m| < 2³¹,
+/// |d| ≤ 2²⁸; the sum stays below 2⁶².
+#[inline(always)]
+fn baker_row<const R: usize>(
+    window: &[u8; BAKER_WINDOW_LEN],
+    inputs: &[i32; 3],
+    starts: &[i32; 3],
+    q: JointPos,
+) -> (JointPos, u8) {
+    // offsets below 116: no wrap
+    let row = R.wrapping_mul(12);
+    let gain = |c: usize| word_at(window, row.wrapping_add(12).wrapping_add(c.wrapping_mul(4)));
+    let prior = |c: usize| word_at(window, row.wrapping_add(80).wrapping_add(c.wrapping_mul(4)));
+    let (k1, k2, k3) = (gain(0), gain(1), gain(2));
+    let [x1, x2, x3] = *inputs;
+    let [d1, d2, d3] = *starts;
+    let acc = (i64::from(word_at(window, R.wrapping_mul(4))) << GAIN_BITS)
+        .wrapping_add(i64::from(k1).wrapping_mul(i64::from(x1)))
+        .wrapping_add(i64::from(k2).wrapping_mul(i64::from(x2)))
+        .wrapping_add(i64::from(k3).wrapping_mul(i64::from(x3)))
+        .wrapping_add(i64::from(prior(0)).wrapping_mul(i64::from(d1)))
+        .wrapping_add(i64::from(prior(1)).wrapping_mul(i64::from(d2)))
+        .wrapping_add(i64::from(prior(2)).wrapping_mul(i64::from(d3)));
+    let deviation = acc.wrapping_add(1 << (GAIN_BITS - 1)) >> GAIN_BITS;
+    let q = JointPos(i32::try_from(i64::from(q.0).wrapping_add(deviation)).unwrap_or(q.0));
+    let uses = (u8::from(k1 != 0) << 1) | (u8::from(k2 != 0) << 2) | (u8::from(k3 != 0) << 3);
+    (q, uses)
+}
+
+/// [`estimate_map`] for a window in the baker's layout: the same sums in
+/// the same order, with the offsets of FORMAT.md's bracketed column
+/// (bias 0, gains 12, band lows 48, highs 64, prior weights 80) known at
+/// compile time, so that the loops unroll and no read is bounds-checked at
+/// run time.
+fn estimate_baker_layout(
+    window: &[u8; BAKER_WINDOW_LEN],
+    nominal: &[JointPos; JOINT_COUNT],
+    nominal_dp: &[Pascal; JOINT_COUNT],
+    filtered_dp: &[Pascal; JOINT_COUNT],
+    start_deviation: &[i32; JOINT_COUNT],
+) -> MapEstimate {
+    const LOWS: usize = 48;
+    const HIGHS: usize = 64;
+    let mut x = [0i32; JOINT_COUNT];
+    let mut off_band = 0u8;
+    for (a, ((slot, f), n)) in x.iter_mut().zip(filtered_dp).zip(nominal_dp).enumerate() {
+        let at = a.wrapping_mul(4);
+        let (lo, hi) = (
+            word_at(window, LOWS.wrapping_add(at)),
+            word_at(window, HIGHS.wrapping_add(at)),
+        );
+        let (input, off) = clamped_input(*f, *n, lo, hi);
+        *slot = input;
+        if off {
+            off_band |= 1 << a;
+        }
+    }
+    let inputs = [x[1], x[2], x[3]];
+    let starts = [start_deviation[1], start_deviation[2], start_deviation[3]].map(prior_input);
+    let [q0, q1, q2, q3] = *nominal;
+    let (q1, uses1) = baker_row::<0>(window, &inputs, &starts, q1);
+    let (q2, uses2) = baker_row::<1>(window, &inputs, &starts, q2);
+    let (q3, uses3) = baker_row::<2>(window, &inputs, &starts, q3);
+    let joints = [q0, q1, q2, q3];
+    let flag = |uses: u8, bit: u8| if uses & off_band != 0 { bit } else { 0 };
+    let out_of_domain = flag(uses1, 2) | flag(uses2, 4) | flag(uses3, 8);
+    MapEstimate {
+        estimate: Estimate {
+            joints,
+            out_of_domain,
+            unobserved: !BAKER_LAYOUT & crate::table::ALL_JOINTS,
         },
         off_band,
     }
@@ -301,9 +416,8 @@ impl Rows<'_> {
     /// One row: its bias (4 bytes), gains and prior weights (4 bytes per
     /// column); adds the rounded deviation to `q` and returns the actuators
     /// its nonzero gains use.
-    #[inline(always)]
     fn apply(&self, b: &[u8], k_row: &[u8], m_row: &[u8], q: &mut JointPos) -> u8 {
-        let word = |b: &[u8]| b.try_into().map_or(0, i32::from_le_bytes);
+        let word = le_word;
         let mut acc = i64::from(word(b)) << GAIN_BITS;
         let mut uses = 0u8;
         for (k, (x, a)) in k_row.chunks_exact(4).zip(self.inputs) {
@@ -331,29 +445,6 @@ impl Rows<'_> {
         } else {
             0
         }
-    }
-
-    /// Every row of a window of `R` rows and `C` columns (both ≥ 1).
-    fn fixed<const R: usize, const C: usize>(
-        &self,
-        bias: &[u8],
-        gains: &[u8],
-        priors: &[u8],
-        row_joints: &[u8],
-        joints: &mut [JointPos; JOINT_COUNT],
-    ) -> u8 {
-        let mut out_of_domain = 0u8;
-        for (((b, k_row), m_row), &j) in bias
-            .chunks_exact(4)
-            .zip(gains.chunks_exact(C.saturating_mul(4).max(4)))
-            .zip(priors.chunks_exact(R.saturating_mul(4).max(4)))
-            .zip(row_joints)
-        {
-            if let Some(q) = joints.get_mut(usize::from(j & 3)) {
-                out_of_domain |= self.flag(self.apply(b, k_row, m_row, q), j);
-            }
-        }
-        out_of_domain
     }
 
     /// Every row of a window in any `layout`.

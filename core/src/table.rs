@@ -1110,11 +1110,22 @@ impl<'a> MotionTable<'a> {
     fn row_at(&self, at: usize, row: u32) -> [i32; JOINT_COUNT] {
         let row = usize::try_from(row.min(self.last_row)).unwrap_or(0);
         let base = at.saturating_add(row.saturating_mul(JOINT_COUNT * 4));
-        // one word read each (a loop over `chunks_exact` becomes a memcpy
+        // the row's 16 bytes with one bounds check, then four words at
+        // constant offsets (a loop over `chunks_exact` becomes a memcpy
         // call on the Cortex-M4, three times slower)
-        let word =
-            |k: usize| read_i32(self.bytes, base.saturating_add(k.wrapping_mul(4))).unwrap_or(0);
-        [word(0), word(1), word(2), word(3)]
+        let Some(&[a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, c2, c3, d0, d1, d2, d3]) = self
+            .bytes
+            .get(base..base.saturating_add(JOINT_COUNT * 4))
+            .and_then(|b| <&[u8; JOINT_COUNT * 4]>::try_from(b).ok())
+        else {
+            return [0; JOINT_COUNT];
+        };
+        [
+            i32::from_le_bytes([a0, a1, a2, a3]),
+            i32::from_le_bytes([b0, b1, b2, b3]),
+            i32::from_le_bytes([c0, c1, c2, c3]),
+            i32::from_le_bytes([d0, d1, d2, d3]),
+        ]
     }
 
     /// Nominal positions at nominal row `row` (sample `row · stride`).

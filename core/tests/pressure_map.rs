@@ -135,7 +135,8 @@ fn hand_derived_map() {
 
 proptest! {
     /// The map in fixed point against the same map in f64: one rounding of
-    /// an exact i64 sum, so within 2⁻¹⁷ (+ f64 error) of the reference.
+    /// an exact i64 sum, so within 2⁻¹⁷ (+ f64 error) of the reference, in
+    /// the baker's layout and in any other.
     #[test]
     fn map_matches_f64_reference(
         gains in proptest::array::uniform16(-2_000_000_000i32..2_000_000_000),
@@ -147,8 +148,9 @@ proptest! {
         nominal in proptest::array::uniform4(-(64i32 << 16)..(64 << 16)),
         prior in proptest::array::uniform16(-2_000_000_000i32..2_000_000_000),
         start in proptest::array::uniform4(-(20i32 << 16)..(20 << 16)),
-        joints in 0u8..16,
-        actuators in 0u8..16,
+        // half the cases in the baker's layout (its own code path), half
+        // in any layout
+        (joints, actuators) in prop_oneof![Just((0b1110u8, 0b1110u8)), (0u8..16, 0u8..16)],
     ) {
         let layout = WindowLayout::new(joints, actuators);
         let on = |mask: u8, i: usize| mask & (1 << i) != 0;
