@@ -338,6 +338,8 @@ pub struct Controller<'a> {
     trim_ticks: u16,
     /// The trim's correction of the last tick \[raw valve counts\].
     trim: [i32; JOINT_COUNT],
+    /// The low-pass the trim's corrections pass through.
+    smoother: trim::Smoother,
 }
 
 /// What the supervisor of a running tick hands on: the estimate it judged
@@ -392,6 +394,7 @@ impl<'a> Controller<'a> {
             stuck: StuckDetector::with_max_step(&table.header().sensor, limits.max_reading_step),
             trim_ticks: 0,
             trim: [0; JOINT_COUNT],
+            smoother: trim::Smoother::default(),
             table,
         })
     }
@@ -633,6 +636,7 @@ impl<'a> Controller<'a> {
                             self.band_ticks = 0;
                             self.slew_ticks = 0;
                             self.trim_ticks = 0;
+                            self.smoother = trim::Smoother::default();
                             self.stuck = self.stuck.restarted();
                         }
                     }
@@ -747,21 +751,23 @@ impl<'a> Controller<'a> {
         }
     }
 
-    /// The feed-forward `ff` with the trim's correction (control mode trim,
-    /// an estimate this tick), or `ff` itself; counts the ticks a
-    /// correction is at its authority and aborts past the table's bound.
+    /// The feed-forward `ff` with the trim's smoothed correction (control
+    /// mode trim), or `ff` itself; counts the ticks a correction is at its
+    /// authority and aborts past the table's bound. A tick without an
+    /// estimate asks for no correction (the smoothed one decays).
     fn trimmed(
         &mut self,
         ff: [ValveCommand; JOINT_COUNT],
         judged: &Supervised,
     ) -> Result<[ValveCommand; JOINT_COUNT], Fault> {
-        let (Some(params), Some(est)) = (self.table.header().control.trim(), &judged.estimate)
-        else {
-            self.trim_ticks = 0;
+        let h = self.table.header();
+        let Some(params) = h.control.trim() else {
             return Ok(ff);
         };
-        let c = trim::correction(params, est, &judged.nominal);
-        self.trim = c.valves;
+        let c = judged
+            .estimate
+            .map(|est| trim::correction(params, &est, &judged.nominal))
+            .unwrap_or_default();
         if c.saturated == 0 {
             self.trim_ticks = 0;
         } else {
@@ -771,7 +777,8 @@ impl<'a> Controller<'a> {
                 return Err(Fault::TrimSaturated { joint });
             }
         }
-        Ok(trim::apply(ff, &c))
+        self.trim = self.smoother.update(&c.valves, h.filter2_alpha_q16);
+        Ok(trim::apply(ff, &self.trim))
     }
 
     /// Supervisor of one running tick, each rule in turn: ΔP range, a jump

@@ -102,8 +102,8 @@ pub struct DpFilter {
 }
 
 /// y + ⌊w·(x − y)/2¹⁶⌋ (0 ≤ w ≤ 2¹⁶; |x|, |y| ≤ 2³⁰, so the result stays
-/// between y and x).
-fn toward(y: i32, x: i32, weight_q16: i32) -> i32 {
+/// between y and x): one update of a first-order stage.
+pub(crate) fn toward(y: i32, x: i32, weight_q16: i32) -> i32 {
     let step = i64::from(x.wrapping_sub(y)).wrapping_mul(i64::from(weight_q16)) >> 16;
     y.wrapping_add(i32::try_from(step).unwrap_or(0))
 }

@@ -6,7 +6,12 @@
 //!
 //! with the gain g_j (valve counts per rad, or per m for the telescope) and
 //! the authority a_j (valve counts) from the table, within the firmware's
-//! [`crate::SafetyLimits`]. A joint the pressures do not observe has no
+//! [`crate::SafetyLimits`], passed through a first-order low-pass with the
+//! table's first ΔP-filter weight α₁ (1 Hz from the baker) before it is
+//! added ([`Smoother`]): the pressure map's coefficients change from one
+//! 0.1 s window to the next, and the steps they put into the estimate
+//! would otherwise reach the valves as a 10 Hz ripple next to the boom
+//! mode. A joint the pressures do not observe has no
 //! trim (its "estimate" is the nominal position). A correction held at its
 //! authority for more than the table's saturation ticks aborts the run
 //! ([`crate::Fault::TrimSaturated`]): the crane is further off than the
@@ -114,14 +119,47 @@ pub fn correction(
     out
 }
 
-/// The feed-forward `ff` plus the corrections, each held to ±full scale.
+/// Fractional bits of the smoother's state (valve counts · 2⁴).
+const SMOOTH_BITS: u32 = 4;
+
+/// The first-order low-pass the corrections pass through, per joint, in
+/// valve counts · 2⁴ (|state| ≤ 2¹⁹: one 32×32→64 multiply per joint).
+/// It starts at zero when a run starts, so the first correction ramps in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Smoother {
+    state: [i32; JOINT_COUNT],
+}
+
+impl Smoother {
+    /// One update toward `target` (valve counts, within ±full scale) with
+    /// weight `alpha_q16`/2¹⁶; the smoothed corrections, rounded to counts.
+    /// Each stays between its previous value and its target, so within
+    /// the authority.
+    pub fn update(&mut self, target: &[i32; JOINT_COUNT], alpha_q16: u16) -> [i32; JOINT_COUNT] {
+        let mut out = [0; JOINT_COUNT];
+        for ((y, x), slot) in self.state.iter_mut().zip(target).zip(out.iter_mut()) {
+            let full = i32::from(ValveCommand::FULL_SCALE);
+            let x = (*x)
+                .clamp(full.wrapping_neg(), full)
+                .wrapping_shl(SMOOTH_BITS);
+            *y = crate::estimator::toward(*y, x, i32::from(alpha_q16));
+            // floor toward the target's side never leaves [y, x]; round
+            *slot = y.wrapping_add(1 << (SMOOTH_BITS - 1)) >> SMOOTH_BITS;
+        }
+        out
+    }
+}
+
+/// The feed-forward `ff` plus the corrections `valves` (valve counts),
+/// each held to ±full scale.
 pub fn apply(
     ff: [ValveCommand; JOINT_COUNT],
-    correction: &Correction,
+    valves: &[i32; JOINT_COUNT],
 ) -> [ValveCommand; JOINT_COUNT] {
     let full = i32::from(ValveCommand::FULL_SCALE);
     let mut out = ff;
-    for (slot, c) in out.iter_mut().zip(correction.valves) {
+    for (slot, c) in out.iter_mut().zip(*valves) {
         let v = i32::from(slot.raw())
             .saturating_add(c)
             .clamp(full.wrapping_neg(), full);

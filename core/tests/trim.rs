@@ -78,26 +78,46 @@ fn start(c: &mut Controller<'_>) {
     assert_eq!(c.step(&r, START).status.state, State::Running);
 }
 
-/// On ticks that play a stored nominal row (every 5th sample), the trim
-/// table's command minus the same table's open-loop command is
-/// round(g·(q_nom − q̂)/2¹⁶) on the inner boom, and nothing on the other
-/// joints; with the estimate 0.015 rad above the plan it is negative
-/// (the boom is lowered), −0.015·g in size.
+/// The trim table's command minus the same table's open-loop command is,
+/// on the inner boom and nowhere else, the correction
+/// c = round(g·(q_nom − q̂)/2¹⁶) through FORMAT.md's smoother,
+/// y ← y + ⌊α₁(16·c − y)/2¹⁶⌋ from y = 0 at start, rounded y/16: here
+/// computed on every tick from the table's nominal rows (one per sample)
+/// and the controller's own estimate. With the estimate 0.015 rad above
+/// the plan the correction is negative (the boom is lowered), heading for
+/// −0.015·g.
 #[test]
-fn the_correction_is_the_gain_times_the_estimate_error() {
+fn the_correction_is_the_smoothed_gain_times_the_estimate_error() {
     // 2 per rad of full scale (65,534 counts per rad), authority 0.1
     let (gain, authority) = (65_534, 3_277);
-    let trim = encode(&trim_spec(gain, authority, 50)).unwrap();
-    let open = common::bytes();
+    let mut trim_spec = trim_spec(gain, authority, 50);
+    let mut open_spec = common::spec();
+    for spec in [&mut trim_spec, &mut open_spec] {
+        // a nominal row per sample, so that q_nom is a row on every tick
+        let rows = spec.valve_commands.len();
+        spec.nominal_stride = 1;
+        spec.nominal = (0..rows)
+            .map(|k| {
+                // the fixture's rows (every 5th sample, s = k/45), per sample
+                let s = k as f64 / 45.0;
+                [0.0, 1.0 + 0.3 * s, -1.5 - 0.2 * s, 0.5 + 0.5 * s]
+                    .map(crane_core::JointPos::from_f64)
+            })
+            .collect();
+        spec.initial = spec.nominal[0];
+        spec.nominal_dp = vec![[Pascal::from_raw(0); 4]; rows];
+    }
+    let (trim, open) = (encode(&trim_spec).unwrap(), encode(&open_spec).unwrap());
     let (mut t, mut o) = (controller(&trim), controller(&open));
     start(&mut t);
     start(&mut o);
     let table = MotionTable::parse(&trim).unwrap();
-    let mut checked = 0;
+    let alpha = i64::from(table.header().filter_alpha_q16);
+    let mut y = 0i64;
     // segment 0's ΔP domain ends at 6 MPa: 0.4 MPa above the consistent
     // ΔP stays inside it up to sample 20
     for k in 1..=20u32 {
-        // 0.4 MPa above the consistent ΔP: q̂2 = q_nom + 0.015 rad
+        // 0.4 MPa above the consistent ΔP: q̂2 ≈ q_nom + 0.015 rad
         let r = readings(consistent_dp(k) + 0.4 * MPA);
         let (a, b) = (t.step(&r, ENABLE), o.step(&r, ENABLE));
         assert_eq!(a.status.state, State::Running, "tick {k}");
@@ -107,17 +127,17 @@ fn the_correction_is_the_gain_times_the_estimate_error() {
             .collect();
         assert_eq!((diff[0], diff[2], diff[3]), (0, 0, 0), "tick {k}");
         let est = a.status.estimate.unwrap().joints[1].raw();
-        if k % 5 == 0 {
-            let nominal = table.nominal_row(k / 5)[1].raw();
-            let error = i64::from(nominal - est);
-            let want = (i64::from(gain) * error + (1 << 15)) >> 16;
-            assert_eq!(i64::from(diff[1]), want, "tick {k}");
-            checked += 1;
-        }
-        // −0.015 rad × 65,534 ≈ −983 counts (ADC steps move it by ±10)
-        assert!((-1000..=-960).contains(&diff[1]), "tick {k}: {}", diff[1]);
+        let error = i64::from(table.nominal_row(k)[1].raw() - est);
+        let c = ((i64::from(gain) * error + (1 << 15)) >> 16)
+            .clamp(-i64::from(authority), i64::from(authority));
+        y += (alpha * (16 * c - y)).div_euclid(1 << 16);
+        assert_eq!(i64::from(diff[1]), (y + 8) >> 4, "tick {k}");
+        assert_eq!(t.trim_correction()[1].raw(), diff[1] as i16);
     }
-    assert_eq!(checked, 4);
+    // the fixture's α₁ = 4000/2¹⁶: after 20 ticks the smoother has come
+    // 1 − (1 − 0.061)²⁰ = 72% of the way to −0.015 × 65,534 ≈ −983
+    let last = t.trim_correction()[1].raw();
+    assert!((-760..=-650).contains(&last), "{last}");
 }
 
 /// A correction held at its authority for more than the table's

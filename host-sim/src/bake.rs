@@ -328,8 +328,10 @@ fn without_supervision(mut spec: TableSpec) -> TableSpec {
 /// ([`start_check`]); 7: the plant integrated with the step the physics
 /// allows (the 10 ms tick halved for stiffness and events, the rigid body
 /// held over a tick) instead of fixed 1 ms steps; 8: the plant's bias
-/// torques evaluated once per step.
-pub const BAKE_REVISION: u32 = 9;
+/// torques evaluated once per step; 9: table format 4 (the control mode,
+/// and for a trim spec the trim with its prior-free, refitted map); 10:
+/// the trim's correction smoothed (its validation replays change).
+pub const BAKE_REVISION: u32 = 10;
 
 /// Refits of a trim table's pressure map on runs played with the trim on
 /// the map fitted before ([`bake_plan`]). The map of a trim table has no

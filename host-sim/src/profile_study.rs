@@ -21,7 +21,7 @@ use crate::experiments::{Context, Report};
 
 /// Window of the moving average whose residual is the ripple [s]: its first
 /// spectral zero is at 1 / 0.5 s = 2 Hz.
-const RIPPLE_WINDOW_S: f64 = 0.5;
+pub const RIPPLE_WINDOW_S: f64 = 0.5;
 
 /// Figures of one plan tracked on the nominal crane.
 #[derive(Debug, Clone, Copy)]

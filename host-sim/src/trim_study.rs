@@ -2,9 +2,13 @@
 //! library's circle spec played for 10 revolutions, baked twice on the lab
 //! crane (`[control] mode = "open_loop"` and `"trim"`), each table replayed
 //! from its nominal start on the lab crane, on the lab crane with 50 kg
-//! more payload than it was recorded with, and on the fleet cranes. Per
-//! run: the end state and fault, the tip deviation per revolution, and
-//! whether a joint touched an end stop while the table played.
+//! more payload than it was recorded with, and on the fleet cranes; each
+//! fleet crane's own pair of tables (baked on it, the product's protocol)
+//! replayed on it; and the lab tables from seeded offset starts. Per run:
+//! the end state and fault, the tip deviation per revolution, the ΔP
+//! ripple above 2 Hz (a limit cycle of the trim at the boom mode would
+//! raise it), and whether a joint touched an end stop while the table
+//! played.
 
 use std::fmt::Write as _;
 
@@ -48,8 +52,28 @@ pub struct TrimRun {
     /// Largest |q − q_nom| per joint after the first revolution [rad, m]
     /// (the start offset pulled in or not).
     pub joint_max_after_first: [f64; 4],
+    /// RMS of the true p_A − p_B above ~2 Hz per actuator over the running
+    /// ticks [Pa] ([`ripple`]).
+    pub ripple_pa: [f64; 4],
     /// A joint went beyond its end stop while the table played.
     pub end_stop: bool,
+}
+
+/// The ΔP ripple above ~2 Hz of `log`'s running ticks per actuator [Pa]:
+/// RMS of the true p_A − p_B minus its centred 0.5 s moving average
+/// ([`crate::profile_study::ripple_rms`]).
+pub fn ripple(log: &crate::replay::ReplayLog) -> [f64; 4] {
+    let period = f64::from(log.period_us) * 1e-6;
+    let window = (crate::profile_study::RIPPLE_WINDOW_S / period).round() as usize;
+    std::array::from_fn(|j| {
+        let dp: Vec<f64> = log
+            .ticks
+            .iter()
+            .filter(|t| t.sample.is_some())
+            .map(|t| t.pressures[2 * j] - t.pressures[2 * j + 1])
+            .collect();
+        crate::profile_study::ripple_rms(&dp, window)
+    })
 }
 
 /// The study's tables and runs.
@@ -207,25 +231,14 @@ fn run(
         revolution_max_m,
         tip_max_m: metrics(&log).tip_max_m,
         joint_max_after_first,
+        ripple_pa: ripple(&log),
         end_stop: log.joint_limit_contact_running,
     })
 }
 
 /// Bakes both tables and replays them on every crane of the study.
 pub fn study(ctx: &Context, revolutions: usize) -> Result<TrimStudy, SimError> {
-    let tables: Vec<(&'static str, Baked)> = [
-        ("open_loop", ControlChoice::OpenLoop),
-        ("trim", ControlChoice::Trim),
-    ]
-    .into_par_iter()
-    .map(|(name, mode)| {
-        let spec = circle_spec(ctx, revolutions, mode)?;
-        Ok((
-            name,
-            bake(&spec, &ctx.nominal, &ctx.lab, &ctx.settings, [0; 16])?,
-        ))
-    })
-    .collect::<Result<_, SimError>>()?;
+    let tables = bake_pair(ctx, revolutions, &ctx.lab)?;
     let heavy = heavier(ctx, EXTRA_PAYLOAD_KG);
     let cranes: Vec<&SimCrane> = std::iter::once(&ctx.lab)
         .chain(std::iter::once(&heavy))
@@ -252,11 +265,68 @@ pub fn study(ctx: &Context, revolutions: usize) -> Result<TrimStudy, SimError> {
             Ok(OffsetSummary::of(mode, &runs))
         })
         .collect::<Result<Vec<_>, SimError>>()?;
+    // each fleet crane with its own tables: a bake the crane's gates
+    // refuse is reported, not an error of the study
+    let own = ctx
+        .fleet
+        .par_iter()
+        .map(|on| {
+            let label = format!("{} (own table)", on.label);
+            match bake_pair(ctx, revolutions, on) {
+                Ok(pair) => pair
+                    .iter()
+                    .map(|(mode, baked)| {
+                        let mut r = run(baked, mode, on, [0.0; 4], ctx.seed)?;
+                        r.crane.clone_from(&label);
+                        Ok(r)
+                    })
+                    .collect::<Result<Vec<_>, SimError>>(),
+                Err(SimError::Invalid(reason)) => Ok(vec![TrimRun::refused(label, reason)]),
+                Err(e) => Err(e),
+            }
+        })
+        .collect::<Result<Vec<_>, SimError>>()?;
     Ok(TrimStudy {
         trim: tables.iter().find_map(|(_, b)| b.trim),
-        runs,
+        runs: runs.into_iter().chain(own.into_iter().flatten()).collect(),
         offsets,
     })
+}
+
+/// The study's circle baked on `on` in both control modes.
+fn bake_pair(
+    ctx: &Context,
+    revolutions: usize,
+    on: &SimCrane,
+) -> Result<Vec<(&'static str, Baked)>, SimError> {
+    [
+        ("open_loop", ControlChoice::OpenLoop),
+        ("trim", ControlChoice::Trim),
+    ]
+    .into_par_iter()
+    .map(|(name, mode)| {
+        let spec = circle_spec(ctx, revolutions, mode)?;
+        Ok((name, bake(&spec, &ctx.nominal, on, &ctx.settings, [0; 16])?))
+    })
+    .collect()
+}
+
+impl TrimRun {
+    /// A crane whose bake refused the study's tables, with the reason.
+    fn refused(crane: String, reason: String) -> TrimRun {
+        TrimRun {
+            crane,
+            mode: "bake refused",
+            final_state: "–".into(),
+            fault: Some(reason),
+            abort_t_s: None,
+            revolution_max_m: Vec::new(),
+            tip_max_m: 0.0,
+            joint_max_after_first: [0.0; 4],
+            ripple_pa: [0.0; 4],
+            end_stop: false,
+        }
+    }
 }
 
 fn millimetres(v: &[f64]) -> String {
@@ -324,12 +394,14 @@ pub fn lines(s: &TrimStudy) -> Vec<String> {
         .iter()
         .map(|r| {
             format!(
-                "trim study: {} {}: {} ({}), per revolution {} mm",
+                "trim study: {} {}: {} ({}), per revolution {} mm, ΔP ripple >2 Hz q2 / q3 {:.3} / {:.3} MPa",
                 r.crane,
                 r.mode,
                 r.final_state,
                 r.fault.as_deref().unwrap_or("no fault"),
-                millimetres(&r.revolution_max_m)
+                millimetres(&r.revolution_max_m),
+                r.ripple_pa[1] / 1e6,
+                r.ripple_pa[2] / 1e6
             )
         })
         .chain(offsets)
