@@ -1,0 +1,208 @@
+//! The pressure-feedback trim on the simulated lab crane, against the same
+//! motion open loop: no limit cycle at the boom mode (the ΔP ripple above
+//! 2 Hz with the trim is no larger than without, within the trimmed runs'
+//! own seed-to-seed spread, which resolves a 1% increase); a start offset
+//! pulled in; and the saturation rule stopping a trim that oscillates
+//! sooner, and nearer the plan, than the other rules do without it.
+
+use crane_core::{ControlMode, MotionTable};
+use crane_motions::crane::Crane;
+use crane_sim::cranes::{self, SimCrane};
+use crane_sim::params::PlantParams;
+use crane_sim::replay::{replay, Scenario};
+use crane_sim::trim_study::ripple;
+
+fn library(name: &str) -> Vec<u8> {
+    std::fs::read(format!(
+        "{}/../motions/library/{name}.bin",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+}
+
+fn lab() -> SimCrane {
+    cranes::build("lab", &PlantParams::default_lab(), &Crane::umea_lab()).unwrap()
+}
+
+/// Sensor-noise seeds of the ripple comparison.
+const SEEDS: u64 = 10;
+
+/// The ripple above 2 Hz of the inner and the outer boom per seed [Pa],
+/// over the running ticks, and the faults of the runs that did not finish.
+fn ripples(table: &[u8], crane: &SimCrane) -> (Vec<[f64; 2]>, Vec<String>) {
+    let mut faults = Vec::new();
+    let r = (1..=SEEDS)
+        .map(|seed| {
+            let mut sensors = crane.sensors(seed);
+            let log = replay(
+                table,
+                &crane.plant,
+                &mut sensors,
+                [0.0; 4],
+                &Scenario::NOMINAL,
+            )
+            .unwrap();
+            faults.extend(log.fault.clone());
+            let r = ripple(&log);
+            [r[1], r[2]]
+        })
+        .collect();
+    (r, faults)
+}
+
+/// Mean and standard error of the mean.
+fn mean_and_error(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (var / n).sqrt())
+}
+
+/// Whether the trimmed runs' ripple exceeds the open-loop ripple by more
+/// than their own seed-to-seed spread explains: mean − 2·SE above it.
+/// Open loop the valves never see the sensors, so its ripple is the same
+/// on every seed (checked); trimmed, the sensor noise reaches the valves
+/// through the estimate, and the ripple varies from seed to seed.
+fn larger_than_open_loop(trimmed: &[[f64; 2]], open: &[[f64; 2]]) -> bool {
+    (0..2).any(|a| {
+        let o = open[0][a];
+        assert!(
+            open.iter().all(|r| r[a] == o),
+            "open loop ignores the sensors"
+        );
+        let (mean, se) = mean_and_error(&trimmed.iter().map(|r| r[a]).collect::<Vec<_>>());
+        mean - 2.0 * se > o
+    })
+}
+
+/// Header offsets of the trim gains (4 × i32), authorities (4 × u16) and
+/// saturation ticks (u16), FORMAT.md.
+const TRIM_GAIN: usize = 192;
+const TRIM_AUTHORITY: usize = 208;
+const TRIM_SATURATION_TICKS: usize = 216;
+
+/// `table` with every trim gain multiplied by `factor` and its authority
+/// at the firmware's bound (CRC fixed).
+fn stiffer(table: &[u8], factor: i32) -> Vec<u8> {
+    let mut bytes = table.to_vec();
+    for j in 0..4 {
+        let at = TRIM_GAIN + 4 * j;
+        let g = i32::from_le_bytes(bytes[at..at + 4].try_into().unwrap());
+        bytes[at..at + 4].copy_from_slice(&(g * factor).to_le_bytes());
+        let a = TRIM_AUTHORITY + 2 * j;
+        let bound = crane_core::SafetyLimits::FIRMWARE.max_trim_authority;
+        if g != 0 {
+            bytes[a..a + 2].copy_from_slice(&bound.to_le_bytes());
+        }
+    }
+    let n = bytes.len() - 4;
+    let crc = crane_core::table::CRC32.checksum(&bytes[..n]);
+    bytes[n..].copy_from_slice(&crc.to_le_bytes());
+    bytes
+}
+
+#[test]
+fn the_trim_adds_no_ripple_at_the_boom_mode() {
+    let crane = lab();
+    let trim_table = library("parabola-trim");
+    let header = *MotionTable::parse(&trim_table).unwrap().header();
+    assert!(matches!(header.control, ControlMode::Trim(_)));
+    let (open, faults) = ripples(&library("parabola"), &crane);
+    assert!(faults.is_empty(), "{faults:?}");
+    let (trimmed, faults) = ripples(&trim_table, &crane);
+    assert!(faults.is_empty(), "{faults:?}");
+    assert!(
+        !larger_than_open_loop(&trimmed, &open),
+        "trim {trimmed:?} against open loop {:?}",
+        open[0]
+    );
+    // the comparison resolves a 1% increase: the same runs with 1% more
+    // ripple would fail it
+    let more: Vec<[f64; 2]> = trimmed.iter().map(|r| r.map(|v| 1.01 * v)).collect();
+    assert!(larger_than_open_loop(&more, &open), "{more:?}");
+}
+
+/// `table` with its trim saturation allowed for `ticks` ticks (CRC fixed).
+fn with_saturation_ticks(table: &[u8], ticks: u16) -> Vec<u8> {
+    let mut bytes = table.to_vec();
+    bytes[TRIM_SATURATION_TICKS..TRIM_SATURATION_TICKS + 2].copy_from_slice(&ticks.to_le_bytes());
+    let n = bytes.len() - 4;
+    let crc = crane_core::table::CRC32.checksum(&bytes[..n]);
+    bytes[n..].copy_from_slice(&crc.to_le_bytes());
+    bytes
+}
+
+/// A trim that oscillates: twenty times the bake's gain (a 10 rad/s
+/// crossover, far inside the lag of the estimate's 0.3 Hz filter and of
+/// the smoother), authority at the firmware's bound. Its correction swings
+/// between its bounds, and the saturation rule stops the run; without the
+/// rule (saturation allowed for 65,535 ticks) the expected-ΔP band stops
+/// it, later and further from the plan. Five sensor-noise seeds.
+#[test]
+fn the_saturation_rule_stops_an_oscillating_trim_sooner() {
+    let crane = lab();
+    let oscillating = stiffer(&library("parabola-trim"), 20);
+    let without_rule = with_saturation_ticks(&oscillating, u16::MAX);
+    let run = |table: &[u8], seed: u64| {
+        let mut sensors = crane.sensors(seed);
+        let log = crane_sim::replay::replay_within(
+            table,
+            &crane.plant,
+            &mut sensors,
+            [0.0; 4],
+            &Scenario::NOMINAL,
+            &crane_core::SafetyLimits::UNBOUNDED,
+        )
+        .unwrap();
+        assert!(!log.joint_limit_contact_running, "seed {seed}");
+        let tip = crane_sim::replay::metrics(&log).tip_max_m;
+        (log.fault, log.abort_t_s.unwrap(), tip)
+    };
+    let mut caught = 0;
+    for seed in 1..=5 {
+        let (fault, t, tip) = run(&oscillating, seed);
+        let (fault_without, t_without, tip_without) = run(&without_rule, seed);
+        assert_eq!(
+            fault_without.as_deref(),
+            Some("PressureOffBand"),
+            "seed {seed}"
+        );
+        assert!(t <= t_without && tip <= tip_without, "seed {seed}");
+        if fault.as_deref() == Some("TrimSaturated") {
+            caught += 1;
+            assert!(t < t_without - 0.3, "seed {seed}: {t} against {t_without}");
+        }
+    }
+    assert!(caught >= 4, "{caught} of 5");
+}
+
+/// The inner boom resting 0.02 rad off its start: open loop keeps most of
+/// the offset through the motion, the trim pulls it in (the deviation in
+/// the last second is at most half the open loop's).
+#[test]
+fn the_trim_pulls_a_start_offset_in() {
+    let crane = lab();
+    let last_second = |table: &[u8]| {
+        let mut sensors = crane.sensors(3);
+        let log = replay(
+            table,
+            &crane.plant,
+            &mut sensors,
+            [0.0, 0.02, 0.0, 0.0],
+            &Scenario::NOMINAL,
+        )
+        .unwrap();
+        assert_eq!(log.final_state, crane_core::State::Finished);
+        let running: Vec<_> = log.ticks.iter().filter(|t| t.sample.is_some()).collect();
+        running[running.len() - 100..]
+            .iter()
+            .map(|t| (t.q[1] - t.q_nominal.unwrap()[1]).abs())
+            .fold(0.0, f64::max)
+    };
+    let (open, trim) = (
+        last_second(&library("parabola")),
+        last_second(&library("parabola-trim")),
+    );
+    assert!(open > 0.01, "open loop keeps the offset: {open}");
+    assert!(trim < 0.5 * open, "trim {trim} against open loop {open}");
+}
