@@ -734,6 +734,7 @@ pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
     let mc = monte_carlo(ctx, &ctx.table("parabola")?, &ctx.plan("parabola")?)?;
     let estimation = crate::estimation::report(ctx)?;
     let fleet = fleet(ctx)?;
+    let trim = crate::trim_study::report(ctx)?;
     let profiles = crate::profile_study::report(ctx)?;
     let mut md = String::from("# crane-sim demo: summary\n\n");
     let _ = writeln!(
@@ -743,7 +744,7 @@ pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
         ctx.lab.params.sensors.noise_pa / 1e3
     );
     let mut lines = Vec::new();
-    for r in [circle, parabola, profiles, mc, fleet, estimation] {
+    for r in [circle, parabola, profiles, mc, fleet, trim, estimation] {
         md.push_str(&r.markdown);
         lines.extend(r.lines);
     }

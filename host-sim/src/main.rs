@@ -316,6 +316,12 @@ fn bake_one(
             d[1], d[2], d[3], h.deviation_ticks, t[1], t[2], t[3]
         );
     }
+    if let Some(t) = &baked.trim {
+        say!(
+            "  trim: valve gain q2 {:.3} q3 {:.3} rad/s per unit command, gain {:.2} / {:.2} per rad, authority {:.3} / {:.3} of full scale, saturation {} ticks",
+            t.valve_gain[1], t.valve_gain[2], t.gain[1], t.gain[2], t.authority[1], t.authority[2], t.params.saturation_ticks
+        );
+    }
     if let Some(c) = &baked.start_check {
         say!(
             "  start check (at rest, {} seeds): accepted starts deviate up to {:.4} / {:.4} / {:.4}, refused ones at least {:.4} / {:.4} / {:.4}{}",
@@ -741,8 +747,8 @@ fn trim_study(setup: &Setup, revolutions: usize, specs: PathBuf) -> Result<(), S
     let study = crane_sim::trim_study::study(&ctx, revolutions)?;
     if let Some(t) = &study.trim {
         say!(
-            "trim: valve gain {:.3} / {:.3} / {:.3}, K {:.2} / {:.2} / {:.2}, authority {:.3} / {:.3} / {:.3} (q2 / q3 / q4)",
-            t.valve_gain[1], t.valve_gain[2], t.valve_gain[3], t.gain[1], t.gain[2], t.gain[3], t.authority[1], t.authority[2], t.authority[3]
+            "trim (the booms): valve gain q2 {:.3} q3 {:.3} rad/s per unit command, gain {:.2} / {:.2} per rad, authority {:.3} / {:.3} of full scale",
+            t.valve_gain[1], t.valve_gain[2], t.gain[1], t.gain[2], t.authority[1], t.authority[2]
         );
     }
     for line in crane_sim::trim_study::lines(&study) {

@@ -339,71 +339,140 @@ fn millimetres(v: &[f64]) -> String {
         .join(", ")
 }
 
+/// The issue's bound on a trimmed run from its nominal start: every
+/// revolution within `each_m`, and the last at most 1.2 times the second
+/// (bounded, not drifting). `None` for a run that did not reach two
+/// revolutions.
+pub fn bounded(r: &TrimRun, each_m: f64) -> Option<bool> {
+    let revs = &r.revolution_max_m;
+    let (second, last) = (revs.get(1)?, revs.last()?);
+    Some(revs.iter().all(|m| *m <= each_m) && *last <= 1.2 * second)
+}
+
+/// Every revolution within this on the lab crane [m]: 40 mm (the issue's).
+pub const LAB_BOUND_M: f64 = 0.040;
+/// Every revolution within this on another crane or load [m]: 60 mm.
+pub const OTHER_BOUND_M: f64 = 0.060;
+
+fn verdict(r: &TrimRun) -> &'static str {
+    let each = if r.crane == "lab" {
+        LAB_BOUND_M
+    } else {
+        OTHER_BOUND_M
+    };
+    match (bounded(r, each), r.end_stop) {
+        _ if r.mode == "bake refused" => "–",
+        (_, true) => "end stop",
+        (Some(true), _) => "yes",
+        (Some(false), _) => "no",
+        (None, _) if r.fault.is_some() => "stopped before an end stop",
+        (None, _) => "–",
+    }
+}
+
 /// The study as a summary section.
 pub fn report(ctx: &Context) -> Result<Report, SimError> {
     let s = study(ctx, REVOLUTIONS)?;
     let mut md = format!(
         "## Open loop and the pressure-feedback trim: the circle over {REVOLUTIONS} revolutions\n\n\
-         The library's circle spec for {REVOLUTIONS} revolutions, baked twice on the lab crane (`[control] mode = \"open_loop\"` and `\"trim\"`), each table replayed from its nominal start on the lab crane, on the lab crane with {EXTRA_PAYLOAD_KG:.0} kg more payload than it was recorded with, and on the fleet cranes (`crane-sim demo`, `host-sim/src/trim_study.rs`).\n\n"
+         The library's circle spec for {REVOLUTIONS} revolutions, baked twice on the lab crane (`[control] mode = \"open_loop\"` and `\"trim\"`), each table replayed from its nominal start on the lab crane, on the lab crane with {EXTRA_PAYLOAD_KG:.0} kg more payload than it was recorded with, and on the fleet cranes; each fleet crane's own pair of tables (baked on it, the product's protocol) on it; and the lab tables from {OFFSET_RUNS} seeded starts within ±{OFFSET} on every joint (`crane-sim demo`, or `crane-sim trim-study`; `host-sim/src/trim_study.rs`).\n\n"
     );
     if let Some(t) = &s.trim {
         let _ = writeln!(
             md,
-            "Trim chosen by the bake (`host-sim/src/trim_design.rs`): valve gain G = {:.3} / {:.3} / {:.3} (rad/s, rad/s, m/s per unit command, q2 / q3 / q4), gain K = {:.2} / {:.2} / {:.2} per rad (m), authority {:.3} / {:.3} / {:.3} of full scale.\n",
-            t.valve_gain[1], t.valve_gain[2], t.valve_gain[3], t.gain[1], t.gain[2], t.gain[3], t.authority[1], t.authority[2], t.authority[3]
+            "Trim chosen by the bake (`host-sim/src/trim_design.rs`, the booms only): largest valve gain along the motion G = {:.3} / {:.3} rad/s per unit command (q2 / q3), gain K = 0.5 rad/s / G = {:.2} / {:.2} per rad, authority {:.3} / {:.3} of full scale (the correction of a 0.03 rad error), saturation {} ticks.\n",
+            t.valve_gain[1], t.valve_gain[2], t.gain[1], t.gain[2], t.authority[1], t.authority[2], t.params.saturation_ticks
         );
     }
-    md.push_str("| crane | mode | end state | fault | tip max per revolution [mm] | tip max [mm] | end stop |\n|---|---|---|---|---|---|---|\n");
+    let _ = writeln!(
+        md,
+        "Bounded: every revolution within {:.0} mm on the lab crane ({:.0} mm on another crane or load) and revolution {REVOLUTIONS} at most 1.2 × revolution 2. ΔP ripple: RMS of the true p_A − p_B above ~2 Hz over the run (a limit cycle of the trim would raise it).\n",
+        1e3 * LAB_BOUND_M,
+        1e3 * OTHER_BOUND_M
+    );
+    md.push_str("| crane | mode | end state | fault | tip max per revolution [mm] | bounded | ΔP ripple q2 / q3 [MPa] | end stop |\n|---|---|---|---|---|---|---|---|\n");
     for r in &s.runs {
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {:.1} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {:.3} / {:.3} | {} |",
             r.crane,
             r.mode,
             r.final_state,
             r.fault.as_deref().unwrap_or("–"),
             millimetres(&r.revolution_max_m),
-            1e3 * r.tip_max_m,
+            verdict(r),
+            r.ripple_pa[1] / 1e6,
+            r.ripple_pa[2] / 1e6,
             if r.end_stop { "yes" } else { "no" }
         );
     }
-    md.push('\n');
-    Ok(Report {
-        markdown: md,
-        lines: lines(&s),
-    })
-}
-
-/// One console line per run.
-pub fn lines(s: &TrimStudy) -> Vec<String> {
-    let offsets = s.offsets.iter().map(|o| {
-        format!(
-            "trim study: lab from {OFFSET_RUNS} ±{OFFSET} starts, {}: {} finished {:?}, per revolution max {} mm, mean {} mm; after the first revolution |q − q_nom| ≤ {:.4} / {:.4} / {:.4} / {:.4}",
+    let _ = writeln!(
+        md,
+        "\nFrom {OFFSET_RUNS} seeded starts within ±{OFFSET} on every joint (lab crane, seeds `{OFFSET_SEED:#x}`+, apart from the bake's):\n\n| mode | finished | tip max per revolution over the runs [mm] | mean of the runs' per-revolution max [mm] | after revolution 1: max \\|q − q_nom\\| q1 / q2 / q3 [rad], q4 [m] |\n|---|---|---|---|---|"
+    );
+    for o in &s.offsets {
+        let _ = writeln!(
+            md,
+            "| {} | {} of {OFFSET_RUNS} | {} | {} | {:.4} / {:.4} / {:.4} / {:.4} |",
             o.mode,
             o.finished,
-            o.faults,
             millimetres(&o.revolution_max_m),
             millimetres(&o.revolution_mean_m),
             o.joint_max_after_first[0],
             o.joint_max_after_first[1],
             o.joint_max_after_first[2],
             o.joint_max_after_first[3]
-        )
-    });
-    s.runs
+        );
+    }
+    md.push_str("\nThe trim corrects the booms (q2, q3): a start offset there is pulled in within the first revolution, where open loop carries it through the motion. The slew is not observed (no gravity load about its axis) and the telescope barely (its own ΔP does not change with its extension), so their start offsets stay, and with them most of the tip's deviation from offset starts. From the nominal start on the crane it was recorded on, open loop already repeats the recording and the trim has little to correct. A table replayed with more payload, or on another crane, is refused at start (`StartOutOfTolerance`) or stopped by the expected-ΔP band, in both modes and before any end stop: at rest the three boom and telescope pressures cannot tell a heavier load from a pose offset (three measurements, four unknowns), so the estimate reads the load as position, and a trim acting on it would drive the crane off its plan. Tables are per crane and per load.\n\n");
+    Ok(Report {
+        markdown: md,
+        lines: lines(&s),
+    })
+}
+
+/// The console lines: the lab runs, the offset starts, and how the other
+/// cranes and the heavier load ended.
+pub fn lines(s: &TrimStudy) -> Vec<String> {
+    let mut out: Vec<String> = s
+        .runs
         .iter()
+        .filter(|r| r.crane == "lab")
         .map(|r| {
             format!(
-                "trim study: {} {}: {} ({}), per revolution {} mm, ΔP ripple >2 Hz q2 / q3 {:.3} / {:.3} MPa",
-                r.crane,
+                "trim study, lab {}: {}, per revolution {} mm (bounded: {}), ΔP ripple >2 Hz q2 / q3 {:.3} / {:.3} MPa",
                 r.mode,
                 r.final_state,
-                r.fault.as_deref().unwrap_or("no fault"),
                 millimetres(&r.revolution_max_m),
+                verdict(r),
                 r.ripple_pa[1] / 1e6,
                 r.ripple_pa[2] / 1e6
             )
         })
-        .chain(offsets)
-        .collect()
+        .collect();
+    out.extend(s.offsets.iter().map(|o| {
+        format!(
+            "trim study, lab from {OFFSET_RUNS} ±{OFFSET} starts, {}: {} finished, max |q − q_nom| after revolution 1 q2 / q3 {:.4} / {:.4} rad",
+            o.mode, o.finished, o.joint_max_after_first[1], o.joint_max_after_first[2]
+        )
+    }));
+    for mode in ["open_loop", "trim"] {
+        let others: Vec<&TrimRun> = s
+            .runs
+            .iter()
+            .filter(|r| r.crane != "lab" && r.mode == mode)
+            .collect();
+        let finished = others
+            .iter()
+            .filter(|r| r.final_state == "finished")
+            .count();
+        let bounded = others.iter().filter(|r| verdict(r) == "yes").count();
+        let end_stops = others.iter().filter(|r| r.end_stop).count();
+        out.push(format!(
+            "trim study, other cranes and loads, {mode}: {} runs, {finished} finished ({bounded} bounded), {} stopped, {end_stops} at an end stop",
+            others.len(),
+            others.len() - finished
+        ));
+    }
+    out
 }

@@ -106,6 +106,42 @@ fn demo_writes_every_result_and_leaves_the_library_alone() {
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(summary.contains("nominal-positions baseline"), "{summary}");
     assert!(summary.contains("fleet:5"), "{summary}");
+    trim_section_meets_its_bounds(&summary);
+}
+
+/// The demo's trim section (issue 15's targets): on the lab crane both
+/// modes finish the 10-revolution circle bounded (every revolution within
+/// 40 mm, revolution 10 at most 1.2 × revolution 2); every other crane or
+/// load either finishes bounded (within 60 mm) or is stopped before an end
+/// stop, in both modes.
+fn trim_section_meets_its_bounds(summary: &str) {
+    let section = summary
+        .split("## Open loop and the pressure-feedback trim")
+        .nth(1)
+        .and_then(|s| s.split("\n## ").next())
+        .expect("the trim section");
+    let rows: Vec<Vec<&str>> = section
+        .lines()
+        .filter(|l| l.starts_with("| lab") || l.starts_with("| fleet"))
+        .map(|l| l.split('|').map(str::trim).collect())
+        .collect();
+    // crane, mode, end state, fault, per revolution, bounded, ripple, end stop
+    assert_eq!(rows.len(), 2 + 2 * 6 + 2 * 4 + 1, "{section}");
+    for mode in ["open_loop", "trim"] {
+        let lab = rows
+            .iter()
+            .find(|r| r[1] == "lab" && r[2] == mode)
+            .expect("lab row");
+        assert_eq!((lab[3], lab[6]), ("finished", "yes"), "{lab:?}");
+        assert_eq!(lab[5].split(", ").count(), 10, "{lab:?}");
+    }
+    for r in &rows {
+        assert_eq!(r[8], "no", "end stop: {r:?}");
+        assert!(
+            matches!(r[6], "yes" | "stopped before an end stop" | "–"),
+            "{r:?}"
+        );
+    }
 }
 
 #[test]
@@ -577,6 +613,16 @@ fn unwritable_output_folder() {
         &run(&["demo", "--out", file.to_str().unwrap(), "--runs", "0"]),
         &["--runs: must be 1 … 100000, got 0"],
     );
+}
+
+#[test]
+fn trim_study_refuses_a_bad_revolution_count() {
+    for n in ["0", "101"] {
+        assert_error(
+            &run(&["trim-study", "--revolutions", n]),
+            &[&format!("--revolutions: must be 1 … 100, got {n}")],
+        );
+    }
 }
 
 #[test]
