@@ -103,16 +103,17 @@ impl SafetyLimits {
         // 0.05 rad a start must be refused at.
         slew_reference_window: (JointPos(1), JointPos(3276)),
         // 15% of full scale: the trim corrects a drift, it does not drive
-        // the motion. Above the lab crane's 7–10% spool overlap, 15% is
-        // about 0.04 rad/s on the booms (valve gain ≈ 0.25 rad/s per unit
-        // command, `crane-sim library` prints the bake's), so a trim held
-        // at the bound for the longest saturation below moves a boom by
-        // about 0.04 rad: less than the 0.06 rad deviation bound.
+        // the motion. At the booms' valve gains above the spool overlap
+        // (0.27–0.58 rad/s per unit command on the library's trim table;
+        // `crane-sim library` prints them) 15% is 0.04–0.09 rad/s: what a
+        // trim acting on a wrong estimate can add until another rule stops
+        // the run (a transducer drifting 1 MPa/s is stopped within 0.8 s
+        // in the campaign). The bake's own authorities are a third of it
+        // or less (0.055 / 0.026 of full scale).
         max_trim_authority: 4915,
-        // 1 s: see `max_trim_authority`; and five boom-mode periods
-        // longer than the 0.2 s deviation debounce, so a healthy start
-        // correction (a start up to 0.02 off, pulled in at full authority)
-        // is not mistaken for a crane that does not answer.
+        // 1 s: five times the 0.2 s bound on the deviation debounce, so a
+        // correction pinned at its authority that long is not a transient
+        // (a trim that oscillates, a crane that does not answer it).
         max_trim_saturation_us: 1_000_000,
     };
 

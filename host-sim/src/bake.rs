@@ -342,9 +342,10 @@ pub const BAKE_REVISION: u32 = 10;
 /// ±0.02 starts): with the prior the estimate's RMS error under trim was
 /// 0.019 / 0.020 rad (q2 / q3; open loop 0.0009 / 0.0013) and the
 /// deviation limit left the firmware's bound; refitting the prior map on
-/// trim runs diverged (healthy runs 0.74 rad off after two refits).
-/// Without the prior: 0.0036 / 0.0038 rad, one refit 0.0031 / 0.0029, two
-/// 0.0026 / 0.0029 for another calibration's cost; one is kept.
+/// trim runs diverged (healthy runs 0.74 rad off after two refits, with
+/// the telescope trimmed too). Without the prior: 0.0036 / 0.0038 rad, one
+/// refit 0.0031 / 0.0029, two 0.0026 / 0.0029 for another calibration's
+/// cost; one is kept. (Measured before the trim's smoother.)
 const TRIM_REFITS: usize = 1;
 
 /// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
@@ -850,6 +851,13 @@ pub fn bake_plan(
 ) -> Result<Baked, SimError> {
     let traj = &plan.trajectory;
     let name = plan.spec.name.clone();
+    if plan.spec.control == ControlChoice::Trim
+        && settings.estimator == EstimatorChoice::PaperBezier
+    {
+        return Err(SimError::Invalid(format!(
+            "bake of {name}: control mode trim needs the pressure-map estimator (the paper's Bezier estimator misses healthy runs by up to 0.3 rad, and a trim would act on that)"
+        )));
+    }
     let rec = track(model, &crane.plant, traj, settings)?;
     let mut tracking_max = [0.0f64; 4];
     for (s, q) in rec.states.iter().zip(&traj.q) {

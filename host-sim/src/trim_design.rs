@@ -50,8 +50,10 @@ pub struct TrimSettings {
     pub bandwidth_rad_s: f64,
     /// Error at which the correction reaches its authority [rad, or m for
     /// the telescope]: 0.03, one and a half times the ±0.02 spread of the
-    /// healthy starts (a healthy start is pulled in without saturating) and
-    /// about the deviation limits the bake sets (0.02–0.03).
+    /// healthy starts (a healthy start is pulled in without saturating)
+    /// and below the deviation limits the bake sets for trim tables
+    /// (0.033 / 0.035 rad on parabola-trim's booms), so that a crane the
+    /// trim cannot pull back saturates it before it is that far off.
     pub full_authority_at: f64,
     /// Longest a correction may stay at its authority before the abort
     /// [s]: 0.5, half the firmware's 1 s bound and five times the

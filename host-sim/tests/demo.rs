@@ -616,6 +616,24 @@ fn unwritable_output_folder() {
 }
 
 #[test]
+fn a_trim_spec_needs_the_pressure_map() {
+    let dir = scratch("trim-bezier");
+    let out = dir.join("t.bin");
+    assert_error(
+        &run(&[
+            "bake",
+            &spec("parabola-trim"),
+            "--estimator",
+            "paper",
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &["control mode trim needs the pressure-map estimator"],
+    );
+    assert!(!out.exists());
+}
+
+#[test]
 fn trim_study_refuses_a_bad_revolution_count() {
     for n in ["0", "101"] {
         assert_error(

@@ -210,7 +210,7 @@ fn the_foxglove_layout_names_only_logged_topics_and_fields() {
         match topic {
             "/joints/true" | "/joints/nominal" | "/joints/estimate" => &["q"],
             "/pressures" => &["pa"],
-            "/valves" => &["command"],
+            "/valves" => &["command", "trim"],
             "/dp" => &["dp", "filtered"],
             _ => &[],
         }
