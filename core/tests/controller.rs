@@ -18,18 +18,7 @@ use crane_core::{
 };
 use proptest::prelude::*;
 
-const MPA: f64 = 1e6;
-
-/// Readings with the given ΔP on actuator 1 (inner boom), 5 MPa on both
-/// chambers of the others.
-fn readings(dp_inner_pa: f64) -> SensorReadings {
-    let c = SensorCalibration::REFERENCE;
-    let base = 5.0 * MPA;
-    let mut counts = [c.to_counts(base); 8];
-    counts[2] = c.to_counts(base + dp_inner_pa);
-    counts[3] = c.to_counts(base);
-    SensorReadings { counts }
-}
+use common::{controller, readings, ENABLE, MPA, NONE, RESET, START};
 
 /// ΔP that makes the fixture's estimator follow its nominal motion at
 /// `sample` (see common::spec: s = 2k/45 in segment 0, 2k/45 − 1 in 1).
@@ -40,47 +29,6 @@ fn consistent_dp(sample: u32) -> f64 {
     } else {
         (1.0 + 4.0 * (s - 1.0).min(1.0)) * MPA
     }
-}
-
-const ENABLE: OperatorInputs = OperatorInputs {
-    enable: true,
-    start: false,
-    stop: false,
-    reset: false,
-    slew_reference: true,
-};
-const START: OperatorInputs = OperatorInputs {
-    enable: true,
-    start: true,
-    stop: false,
-    reset: false,
-    slew_reference: true,
-};
-const NONE: OperatorInputs = OperatorInputs {
-    enable: false,
-    start: false,
-    stop: false,
-    reset: false,
-    slew_reference: true,
-};
-const RESET: OperatorInputs = OperatorInputs {
-    enable: false,
-    start: false,
-    stop: false,
-    reset: true,
-    slew_reference: true,
-};
-
-/// The fixture's ΔP steps by up to 5 MPa where its segments meet (it is
-/// not a crane), so the controller here has the firmware's limits but no
-/// reading-step rule; `a_reading_that_jumps_aborts_on_the_tick` tests that
-/// rule with the firmware's own.
-fn controller(bytes: &[u8]) -> Controller<'_> {
-    let limits = SafetyLimits {
-        max_reading_step: Pascal::from_raw(i32::MAX),
-        ..SafetyLimits::FIRMWARE
-    };
-    Controller::with_limits(MotionTable::parse(bytes).unwrap(), 10_000, &limits).unwrap()
 }
 
 /// Idle → Armed → Running (first sample played on the start tick).

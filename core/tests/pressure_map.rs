@@ -15,10 +15,7 @@ mod common;
 use crane_core::encode::{encode, EstimatorSpec, WindowSpec};
 use crane_core::estimator::{estimate_map, DpFilter, FILTER_BITS, REST_AVERAGE_MAX};
 use crane_core::table::WindowLayout;
-use crane_core::{
-    Controller, JointPos, MotionTable, OperatorInputs, Pascal, SensorCalibration, SensorReadings,
-    State,
-};
+use crane_core::{Controller, JointPos, MotionTable, OperatorInputs, Pascal, State};
 use proptest::prelude::*;
 
 /// Gain raw value of K [rad/Pa] (FORMAT.md: round(K·2⁴⁸)).
@@ -272,21 +269,7 @@ fn rest_average_is_the_mean_of_the_readings() {
 }
 
 /// ΔP of actuator 1 (inner boom) in readings, others 0.
-fn readings(dp_inner_pa: f64) -> SensorReadings {
-    let c = SensorCalibration::REFERENCE;
-    let base = 5e6;
-    let mut counts = [c.to_counts(base); 8];
-    counts[2] = c.to_counts(base + dp_inner_pa);
-    SensorReadings { counts }
-}
-
-const ENABLE: OperatorInputs = OperatorInputs {
-    enable: true,
-    start: false,
-    stop: false,
-    reset: false,
-    slew_reference: true,
-};
+use common::{readings, ENABLE};
 
 /// The fixture's 50 samples with a pressure map: rest window + 3 windows
 /// of 20, slew unobserved; joint 1 moves 0.01 rad per 100 kPa of

@@ -13,23 +13,12 @@ mod common;
 
 use crane_core::encode::{encode, EncodeError, TableSpec};
 use crane_core::{
-    ConfigError, ControlMode, Controller, Fault, MotionTable, OperatorInputs, Pascal, SafetyLimits,
-    SensorCalibration, SensorReadings, State, TableError, TrimParams, ValveCommand,
+    ConfigError, ControlMode, Controller, Fault, MotionTable, Pascal, SafetyLimits, SensorReadings,
+    State, TableError, TrimParams, ValveCommand,
 };
 use proptest::prelude::*;
 
-const MPA: f64 = 1e6;
-
-/// Readings with ΔP `dp_inner_pa` on the inner boom (actuator 1), 5 MPa on
-/// both chambers of the others (as in `controller.rs`).
-fn readings(dp_inner_pa: f64) -> SensorReadings {
-    let c = SensorCalibration::REFERENCE;
-    let base = 5.0 * MPA;
-    let mut counts = [c.to_counts(base); 8];
-    counts[2] = c.to_counts(base + dp_inner_pa);
-    counts[3] = c.to_counts(base);
-    SensorReadings { counts }
-}
+use common::{controller, readings, ENABLE, MPA, START};
 
 /// The fixture's ΔP at `sample` on which its estimate of q2 follows the
 /// nominal q2 (segment 0 of `common::spec`: q2 = 1 + 0.15·s, s = (ΔP −
@@ -37,18 +26,6 @@ fn readings(dp_inner_pa: f64) -> SensorReadings {
 fn consistent_dp(sample: u32) -> f64 {
     (2.0 + 4.0 * (2.0 * f64::from(sample) / 45.0)) * MPA
 }
-
-const ENABLE: OperatorInputs = OperatorInputs {
-    enable: true,
-    start: false,
-    stop: false,
-    reset: false,
-    slew_reference: true,
-};
-const START: OperatorInputs = OperatorInputs {
-    start: true,
-    ..ENABLE
-};
 
 /// The fixture with a trim on the inner boom only: gain `gain` raw counts
 /// per rad, authority `authority` raw counts, `saturation_ticks`.
@@ -60,16 +37,6 @@ fn trim_spec(gain: i32, authority: u16, saturation_ticks: u16) -> TableSpec {
         saturation_ticks,
     });
     spec
-}
-
-/// A controller without the reading-step rule (the fixture's ΔP is not a
-/// crane's; `controller.rs` explains).
-fn controller(bytes: &[u8]) -> Controller<'_> {
-    let limits = SafetyLimits {
-        max_reading_step: Pascal::from_raw(i32::MAX),
-        ..SafetyLimits::FIRMWARE
-    };
-    Controller::with_limits(MotionTable::parse(bytes).unwrap(), 10_000, &limits).unwrap()
 }
 
 fn start(c: &mut Controller<'_>) {
@@ -237,18 +204,12 @@ fn trim_fields_round_trip_and_are_range_checked() {
     let mut bytes = encode(&trim_spec(10, 10, 10)).unwrap();
     for (mode, field) in [(0u8, "trim"), (2u8, "control_mode")] {
         bytes[179] = mode;
-        fix_crc(&mut bytes);
+        crane_core::encode::fix_crc(&mut bytes);
         assert_eq!(
             MotionTable::parse(&bytes).err(),
             Some(TableError::ValueOutOfRange { field })
         );
     }
-}
-
-fn fix_crc(bytes: &mut [u8]) {
-    let n = bytes.len() - 4;
-    let crc = crane_core::table::CRC32.checksum(&bytes[..n]);
-    bytes[n..].copy_from_slice(&crc.to_le_bytes());
 }
 
 /// The firmware bounds the trim: a table may not give it more authority

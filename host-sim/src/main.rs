@@ -533,21 +533,7 @@ fn demo(
         crane_motions::plot::write_phase_plane(&plan, &out.join(format!("{name}-phase.svg")))
             .map_err(SimError::from)?;
     }
-    let ctx = Context {
-        lab: crane_at(setup.dt, "lab", &setup.params, &setup.crane)?,
-        fleet: fleet_at(setup.dt, &setup.params, &setup.crane)?,
-        params: setup.params.clone(),
-        nominal: setup.nominal.clone(),
-        specs,
-        library,
-        reference,
-        out: out.clone(),
-        settings: setup.settings,
-        seed: crane_sim::golden::GOLDEN_SEED,
-        monte_carlo_runs: runs,
-        monte_carlo_offset: 0.02,
-        progress: true,
-    };
+    let ctx = experiment_context(setup, specs, library, reference, out.clone(), runs)?;
     let lines = run_all(&ctx)?;
     say!();
     for l in lines {
@@ -725,25 +711,46 @@ fn replay_command(
     Ok(())
 }
 
-/// `bench`: the real-time factor at `--dt` and at the reference step, the
-/// accuracy the step costs, and the Monte Carlo throughput.
-fn trim_study(setup: &Setup, revolutions: usize, specs: PathBuf) -> Result<(), SimError> {
-    check_count("--revolutions", revolutions, 100)?;
-    let ctx = Context {
+/// The experiments' context: the lab crane and the fleet at `--dt`, the
+/// folders, `runs` Monte Carlo runs from ±0.02 starts, the golden seed for
+/// the single replays, progress bars on.
+fn experiment_context(
+    setup: &Setup,
+    specs: PathBuf,
+    library: PathBuf,
+    reference: PathBuf,
+    out: PathBuf,
+    runs: usize,
+) -> Result<Context, SimError> {
+    Ok(Context {
         lab: crane_at(setup.dt, "lab", &setup.params, &setup.crane)?,
         fleet: fleet_at(setup.dt, &setup.params, &setup.crane)?,
         params: setup.params.clone(),
         nominal: setup.nominal.clone(),
         specs,
-        library: PathBuf::from(DEFAULT_LIBRARY),
-        reference: PathBuf::from(DEFAULT_REFERENCE),
-        out: PathBuf::new(),
+        library,
+        reference,
+        out,
         settings: setup.settings,
         seed: crane_sim::golden::GOLDEN_SEED,
-        monte_carlo_runs: 0,
+        monte_carlo_runs: runs,
         monte_carlo_offset: 0.02,
-        progress: false,
-    };
+        progress: true,
+    })
+}
+
+/// `trim-study`: the demo's open loop against the trim, on its own (it
+/// writes nothing: the lines go to standard output).
+fn trim_study(setup: &Setup, revolutions: usize, specs: PathBuf) -> Result<(), SimError> {
+    check_count("--revolutions", revolutions, 100)?;
+    let ctx = experiment_context(
+        setup,
+        specs,
+        PathBuf::from(DEFAULT_LIBRARY),
+        PathBuf::from(DEFAULT_REFERENCE),
+        PathBuf::new(),
+        1,
+    )?;
     let study = crane_sim::trim_study::study(&ctx, revolutions)?;
     if let Some(t) = &study.trim {
         say!(
@@ -757,6 +764,8 @@ fn trim_study(setup: &Setup, revolutions: usize, specs: PathBuf) -> Result<(), S
     Ok(())
 }
 
+/// `bench`: the real-time factor at `--dt` and at the reference step, the
+/// accuracy the step costs, and the Monte Carlo throughput.
 fn bench(setup: &Setup, runs: usize) -> Result<(), SimError> {
     check_count("--runs", runs, 100_000)?;
     // the step asked for and the fine reference, each: 60 simulated

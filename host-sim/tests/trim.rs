@@ -95,9 +95,7 @@ fn stiffer(table: &[u8], factor: i32) -> Vec<u8> {
             bytes[a..a + 2].copy_from_slice(&bound.to_le_bytes());
         }
     }
-    let n = bytes.len() - 4;
-    let crc = crane_core::table::CRC32.checksum(&bytes[..n]);
-    bytes[n..].copy_from_slice(&crc.to_le_bytes());
+    crane_core::encode::fix_crc(&mut bytes);
     bytes
 }
 
@@ -126,9 +124,7 @@ fn the_trim_adds_no_ripple_at_the_boom_mode() {
 fn with_saturation_ticks(table: &[u8], ticks: u16) -> Vec<u8> {
     let mut bytes = table.to_vec();
     bytes[TRIM_SATURATION_TICKS..TRIM_SATURATION_TICKS + 2].copy_from_slice(&ticks.to_le_bytes());
-    let n = bytes.len() - 4;
-    let crc = crane_core::table::CRC32.checksum(&bytes[..n]);
-    bytes[n..].copy_from_slice(&crc.to_le_bytes());
+    crane_core::encode::fix_crc(&mut bytes);
     bytes
 }
 

@@ -8,7 +8,60 @@
 )]
 
 use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec};
-use crane_core::{JointPos, Pascal, SensorCalibration, ValveCommand};
+use crane_core::{
+    Controller, JointPos, MotionTable, OperatorInputs, Pascal, SafetyLimits, SensorCalibration,
+    SensorReadings, ValveCommand,
+};
+
+/// 1 MPa [Pa].
+pub const MPA: f64 = 1e6;
+
+/// Readings with the given ΔP on actuator 1 (inner boom), 5 MPa on both
+/// chambers of the others.
+pub fn readings(dp_inner_pa: f64) -> SensorReadings {
+    let c = SensorCalibration::REFERENCE;
+    let base = 5.0 * MPA;
+    let mut counts = [c.to_counts(base); 8];
+    counts[2] = c.to_counts(base + dp_inner_pa);
+    counts[3] = c.to_counts(base);
+    SensorReadings { counts }
+}
+
+/// Enable held, the slew reference switch made.
+pub const ENABLE: OperatorInputs = OperatorInputs {
+    enable: true,
+    start: false,
+    stop: false,
+    reset: false,
+    slew_reference: true,
+};
+/// Enable and start held.
+pub const START: OperatorInputs = OperatorInputs {
+    start: true,
+    ..ENABLE
+};
+/// Nothing held (the slew reference switch made).
+pub const NONE: OperatorInputs = OperatorInputs {
+    enable: false,
+    ..ENABLE
+};
+/// Reset held, enable released.
+pub const RESET: OperatorInputs = OperatorInputs {
+    reset: true,
+    ..NONE
+};
+
+/// A controller of the fixture at 10 ms with the firmware's limits but no
+/// reading-step rule: the fixture's ΔP steps by up to 5 MPa where its
+/// segments meet (it is not a crane); `controller.rs` tests that rule with
+/// the firmware's own limits.
+pub fn controller(bytes: &[u8]) -> Controller<'_> {
+    let limits = SafetyLimits {
+        max_reading_step: Pascal::from_raw(i32::MAX),
+        ..SafetyLimits::FIRMWARE
+    };
+    Controller::with_limits(MotionTable::parse(bytes).unwrap(), 10_000, &limits).unwrap()
+}
 
 /// A small valid table: 50 samples at 10 ms, nominal every 5 samples, two
 /// estimator segments on the inner-boom ΔP.
