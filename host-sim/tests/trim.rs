@@ -3,7 +3,8 @@
 //! 2 Hz with the trim is no larger than without, within the trimmed runs'
 //! own seed-to-seed spread, which resolves a 1% increase); a start offset
 //! pulled in; and the saturation rule stopping a trim that oscillates
-//! sooner, and nearer the plan, than the other rules do without it.
+//! sooner, and nearer the plan, than the other rules do without it; and
+//! that the rest pressures could tell a heavier load from a pose offset.
 
 use crane_core::{ControlMode, MotionTable};
 use crane_motions::crane::Crane;
@@ -201,4 +202,76 @@ fn the_trim_pulls_a_start_offset_in() {
     );
     assert!(open > 0.01, "open loop keeps the offset: {open}");
     assert!(trim < 0.5 * open, "trim {trim} against open loop {open}");
+}
+
+/// Why a heavier load is refused and what would let the trim carry it:
+/// the library's rest maps are calibrated at the recorded payload, so
+/// 50 kg more reads as a pose offset (the trim study's `StartOutOfTolerance`).
+/// The pressures themselves separate the two: a linear map from the three
+/// rest ΔPs (booms and telescope), fitted on 80 static poses within ±0.02
+/// on q2–q4 with the payload varied by up to ±60 kg, recovers the booms'
+/// offsets on 40 other poses within 0.005 rad RMS — four of which fit
+/// between the 0.01 a start must be accepted at and the 0.05 it must be
+/// refused at — and the load within 5 kg. The telescope is left out: its
+/// extension barely changes the pressures, with or without a load.
+#[test]
+fn the_rest_pressures_separate_a_load_from_the_booms_pose() {
+    use crane_sim::plant::Plant;
+    use crane_sim::replay::{replay_within, seeded_start};
+    use nalgebra::{DMatrix, DVector};
+    let lab = lab();
+    let nominal = PlantParams::default_lab();
+    let bytes = library("circle");
+    let table = MotionTable::parse(&bytes).unwrap();
+    let (nominal_dp, initial) = (table.nominal_dp_row(0), table.header().initial);
+    // per pose: regressors (1, x1, x2, x3 in MPa) and targets (q2, q3 offsets, load)
+    let poses: Vec<([f64; 4], [f64; 3])> = (0..120u64)
+        .map(|k| {
+            let seed = 0x10AD_0000 + k;
+            let mut offset = seeded_start(seed, 0.02);
+            offset[0] = 0.0;
+            let load = seeded_start(seed ^ 0xFFFF, 60.0)[0];
+            let mut params = lab.params.clone();
+            params.payload_kg += load;
+            let plant =
+                Plant::build(&params, &lab.plant.chain.crane, &nominal).with_step(lab.plant.step_s);
+            let mut sensors = lab.sensors(seed);
+            let at_rest = Scenario {
+                end_at: Some(Scenario::NOMINAL.start_at),
+                ..Scenario::NOMINAL
+            };
+            let log = replay_within(
+                &bytes,
+                &plant,
+                &mut sensors,
+                offset,
+                &at_rest,
+                &crane_core::SafetyLimits::UNBOUNDED,
+            )
+            .unwrap();
+            let t = log.ticks.last().unwrap();
+            let x = |a: usize| f64::from(t.filtered_dp[a] - nominal_dp[a].raw()) / 1e6;
+            let q = |j: usize| t.q[j] - initial[j].to_f64();
+            ([1.0, x(1), x(2), x(3)], [q(1), q(2), load])
+        })
+        .collect();
+    let (fit, held_out) = poses.split_at(80);
+    let a = DMatrix::from_fn(fit.len(), 4, |i, c| fit[i].0[c]);
+    let rms: Vec<f64> = (0..3)
+        .map(|j| {
+            let b = DVector::from_fn(fit.len(), |i, _| fit[i].1[j]);
+            let w = a.clone().svd(true, true).solve(&b, 1e-12).unwrap();
+            let sq: f64 = held_out
+                .iter()
+                .map(|(x, y)| ((0..4).map(|c| w[c] * x[c]).sum::<f64>() - y[j]).powi(2))
+                .sum();
+            (sq / held_out.len() as f64).sqrt()
+        })
+        .collect();
+    eprintln!(
+        "held-out RMS: q2 {:.4} rad, q3 {:.4} rad, load {:.1} kg",
+        rms[0], rms[1], rms[2]
+    );
+    assert!(rms[0] < 0.005 && rms[1] < 0.005, "{rms:?}");
+    assert!(rms[2] < 5.0, "{rms:?}");
 }
