@@ -1,6 +1,7 @@
 //! The fault campaign (`crane-sim campaign`): every library motion replayed
-//! open loop on the lab crane under a matrix of faults and operator actions,
-//! with what the controller did about each.
+//! on the lab crane in its table's control mode (open loop, or with the
+//! trim) under a matrix of faults and operator actions, with what the
+//! controller did about each.
 //!
 //! The matrix, per motion:
 //! - every pressure channel × open wire, short, stuck, drift 1 MPa/s, spike
@@ -611,7 +612,7 @@ impl Campaign {
     pub fn markdown(&self) -> String {
         let mut md = String::from(
             "# Fault campaign\n\n\
-             Lab crane, open loop, every library motion (`crane-sim campaign`). \
+             Lab crane, every library motion played in its table's control mode (open loop, or with the trim: `parabola-trim`; `crane-sim campaign`). \
              ok: stopped when it should be (no end-stop contact before), or not stopped but finished within 0.15 m of the plan; \
              for nominal runs and starts 0.01 off: finished. Latency: ticks from the fault's first tick to the abort. \
              End-stop contact: runs in which a joint entered its end-stop margin while the motion ran (up to the abort tick); \
