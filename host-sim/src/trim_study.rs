@@ -2,9 +2,9 @@
 //! library's circle spec played for 10 revolutions, baked twice on the lab
 //! crane (`[control] mode = "open_loop"` and `"trim"`), each table replayed
 //! from its nominal start on the lab crane, on the lab crane with 50 kg
-//! more payload than it was recorded with, and on the fleet cranes; each
-//! fleet crane's own pair of tables (baked on it, the product's protocol)
-//! replayed on it; and the lab tables from seeded offset starts. Per run:
+//! more payload than it was recorded with, and on the fleet cranes; the
+//! heavier crane's and each fleet crane's own pair of tables (baked on it,
+//! the product's protocol) replayed on it; and the lab tables from seeded offset starts. Per run:
 //! the end state and fault, the tip deviation per revolution, the ΔP
 //! ripple above 2 Hz (a limit cycle of the trim at the boom mode would
 //! raise it), and whether a joint touched an end stop while the table
@@ -265,10 +265,10 @@ pub fn study(ctx: &Context, revolutions: usize) -> Result<TrimStudy, SimError> {
             Ok(OffsetSummary::of(mode, &runs))
         })
         .collect::<Result<Vec<_>, SimError>>()?;
-    // each fleet crane with its own tables: a bake the crane's gates
-    // refuse is reported, not an error of the study
-    let own = ctx
-        .fleet
+    // the heavier load and each fleet crane with its own tables (recorded
+    // and calibrated on it): a bake the crane's gates refuse is reported,
+    // not an error of the study
+    let own = cranes[1..]
         .par_iter()
         .map(|on| {
             let label = format!("{} (own table)", on.label);
@@ -375,7 +375,7 @@ pub fn report(ctx: &Context) -> Result<Report, SimError> {
     let s = study(ctx, REVOLUTIONS)?;
     let mut md = format!(
         "## Open loop and the pressure-feedback trim: the circle over {REVOLUTIONS} revolutions\n\n\
-         The library's circle spec for {REVOLUTIONS} revolutions, baked twice on the lab crane (`[control] mode = \"open_loop\"` and `\"trim\"`), each table replayed from its nominal start on the lab crane, on the lab crane with {EXTRA_PAYLOAD_KG:.0} kg more payload than it was recorded with, and on the fleet cranes; each fleet crane's own pair of tables (baked on it, the product's protocol) on it; and the lab tables from {OFFSET_RUNS} seeded starts within ±{OFFSET} on every joint (`crane-sim demo`, or `crane-sim trim-study`; `host-sim/src/trim_study.rs`).\n\n"
+         The library's circle spec for {REVOLUTIONS} revolutions, baked twice on the lab crane (`[control] mode = \"open_loop\"` and `\"trim\"`), each table replayed from its nominal start on the lab crane, on the lab crane with {EXTRA_PAYLOAD_KG:.0} kg more payload than it was recorded with, and on the fleet cranes; the heavier crane's and each fleet crane's own pair of tables (baked on it, the product's protocol) on it; and the lab tables from {OFFSET_RUNS} seeded starts within ±{OFFSET} on every joint (`crane-sim demo`, or `crane-sim trim-study`; `host-sim/src/trim_study.rs`).\n\n"
     );
     if let Some(t) = &s.trim {
         let _ = writeln!(

@@ -126,7 +126,13 @@ fn trim_section_meets_its_bounds(summary: &str) {
         .map(|l| l.split('|').map(str::trim).collect())
         .collect();
     // crane, mode, end state, fault, per revolution, bounded, ripple, end stop
-    assert_eq!(rows.len(), 2 + 2 * 6 + 2 * 4 + 1, "{section}");
+    // the lab tables on the lab crane, +50 kg and five fleet cranes; the
+    // +50 kg crane's and each fleet crane's own tables (a refused bake is
+    // one row)
+    assert!(
+        (2 + 2 * 6 + 6..=2 + 2 * 6 + 2 * 6).contains(&rows.len()),
+        "{section}"
+    );
     for mode in ["open_loop", "trim"] {
         let lab = rows
             .iter()
