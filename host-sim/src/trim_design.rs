@@ -136,3 +136,79 @@ pub fn design(model: &Plant, traj: &Trajectory, settings: &TrimSettings) -> Trim
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crane_motions::crane::Crane;
+
+    use crate::params::PlantParams;
+    use crate::plant::DEFAULT_DT;
+
+    /// The valve gain the design reads off the model's valve inverse is the
+    /// one the simulated crane shows: on the nominal plant at rest in mid
+    /// range, the steady velocity at commands 0.4 and 0.6 differs by
+    /// G·0.2 within 10% (the inverse neglects the meter-out edge and the
+    /// load's effect on the compensated flow), for both booms and both
+    /// directions.
+    #[test]
+    fn the_valve_gain_is_the_crane_s() {
+        let crane = Crane::umea_lab();
+        let plant = Plant::new(&PlantParams::default_lab(), &crane);
+        let l = &crane.limits;
+        let q0: [f64; 4] = std::array::from_fn(|j| 0.5 * (l.q_min[j] + l.q_max[j]));
+        for j in [1usize, 2] {
+            for sign in [1.0, -1.0] {
+                let speed = |u: f64| {
+                    let mut s = plant.at_rest(q0, 2e6);
+                    let mut cmd = [0.0; 4];
+                    cmd[j] = sign * u;
+                    // settle 0.3 s, then average over 0.2 s (mid range: no
+                    // joint reaches a limit)
+                    plant.advance(&mut s, &cmd, 0.3, DEFAULT_DT).unwrap();
+                    let start = s.q[j];
+                    plant.advance(&mut s, &cmd, 0.2, DEFAULT_DT).unwrap();
+                    (s.q[j] - start) / 0.2
+                };
+                let measured = (speed(0.6) - speed(0.4)).abs() / 0.2;
+                let model = valve_gain_at(&plant, j, q0[j], sign);
+                assert!(
+                    (measured / model - 1.0).abs() < 0.1,
+                    "joint {j} sign {sign}: crane {measured:.4}, model {model:.4}"
+                );
+            }
+        }
+    }
+
+    /// The design: K = ω_c/G and a = K·e_full on the booms only, none on
+    /// the slew and the telescope, every authority within the firmware's
+    /// bound, the saturation time in ticks.
+    #[test]
+    fn the_design_follows_its_rules() {
+        let crane = Crane::umea_lab();
+        let plant = Plant::new(&PlantParams::default_lab(), &crane);
+        let spec = crane_motions::spec::MotionSpec::from_file(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../motions/specs/parabola.toml"
+        )))
+        .unwrap();
+        let plan = crane_motions::plan::plan_spec(&spec).unwrap();
+        let settings = TrimSettings::default();
+        let d = design(&plant, &plan.trajectory, &settings);
+        for j in [0usize, 3] {
+            assert_eq!(
+                (d.gain[j], d.params.gain[j], d.params.authority[j]),
+                (0.0, 0, 0)
+            );
+        }
+        let full = f64::from(ValveCommand::FULL_SCALE);
+        for j in [1usize, 2] {
+            assert!(d.valve_gain[j] > 0.0);
+            assert!((d.gain[j] * d.valve_gain[j] - settings.bandwidth_rad_s).abs() < 1e-12);
+            assert!((d.authority[j] - d.gain[j] * settings.full_authority_at).abs() < 1e-12);
+            assert_eq!(d.params.gain[j], (d.gain[j] * full).round() as i32);
+            assert!(d.params.authority[j] <= SafetyLimits::FIRMWARE.max_trim_authority);
+        }
+        assert_eq!(d.params.saturation_ticks, 50);
+    }
+}
