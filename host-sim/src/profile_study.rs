@@ -10,6 +10,9 @@
 //!   passed almost whole) and drops the slow, load-following part.
 //! - **Tracking error**: largest tip distance [m] and joint errors between
 //!   the tracked crane and the plan, the error the bake records into a table.
+//!
+//! The same ripple of a replay's running ticks is [`replay_ripple`] (the
+//! trim study and its stability test).
 
 use std::fmt::Write as _;
 
@@ -58,6 +61,23 @@ pub fn ripple_rms(x: &[f64], window: usize) -> f64 {
         })
         .sum();
     (sum / n as f64).sqrt()
+}
+
+/// The ΔP ripple above ~2 Hz of `log`'s running ticks per actuator [Pa]:
+/// RMS of the true p_A − p_B minus its centred 0.5 s moving average
+/// ([`ripple_rms`]).
+pub fn replay_ripple(log: &crate::replay::ReplayLog) -> [f64; 4] {
+    let period = f64::from(log.period_us) * 1e-6;
+    let window = (RIPPLE_WINDOW_S / period).round() as usize;
+    std::array::from_fn(|j| {
+        let dp: Vec<f64> = log
+            .ticks
+            .iter()
+            .filter(|t| t.sample.is_some())
+            .map(|t| t.pressures[2 * j] - t.pressures[2 * j + 1])
+            .collect();
+        ripple_rms(&dp, window)
+    })
 }
 
 /// Tracks `plan` on the nominal crane as the bake does and measures it.

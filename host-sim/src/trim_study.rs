@@ -4,11 +4,11 @@
 //! from its nominal start on the lab crane, on the lab crane with 50 kg
 //! more payload than it was recorded with, and on the fleet cranes; the
 //! heavier crane's and each fleet crane's own pair of tables (baked on it,
-//! the product's protocol) replayed on it; and the lab tables from seeded offset starts. Per run:
-//! the end state and fault, the tip deviation per revolution, the ΔP
-//! ripple above 2 Hz (a limit cycle of the trim at the boom mode would
-//! raise it), and whether a joint touched an end stop while the table
-//! played.
+//! the product's protocol) replayed on it; and the lab tables from seeded
+//! offset starts. Per run: the end state and fault, the tip deviation per
+//! revolution, the ΔP ripple above 2 Hz (a limit cycle of the trim at the
+//! boom mode would raise it), and whether a joint touched an end stop while
+//! the table played.
 
 use std::fmt::Write as _;
 
@@ -53,27 +53,10 @@ pub struct TrimRun {
     /// (the start offset pulled in or not).
     pub joint_max_after_first: [f64; 4],
     /// RMS of the true p_A − p_B above ~2 Hz per actuator over the running
-    /// ticks [Pa] ([`ripple`]).
+    /// ticks [Pa] ([`crate::profile_study::replay_ripple`]).
     pub ripple_pa: [f64; 4],
     /// A joint went beyond its end stop while the table played.
     pub end_stop: bool,
-}
-
-/// The ΔP ripple above ~2 Hz of `log`'s running ticks per actuator [Pa]:
-/// RMS of the true p_A − p_B minus its centred 0.5 s moving average
-/// ([`crate::profile_study::ripple_rms`]).
-pub fn ripple(log: &crate::replay::ReplayLog) -> [f64; 4] {
-    let period = f64::from(log.period_us) * 1e-6;
-    let window = (crate::profile_study::RIPPLE_WINDOW_S / period).round() as usize;
-    std::array::from_fn(|j| {
-        let dp: Vec<f64> = log
-            .ticks
-            .iter()
-            .filter(|t| t.sample.is_some())
-            .map(|t| t.pressures[2 * j] - t.pressures[2 * j + 1])
-            .collect();
-        crate::profile_study::ripple_rms(&dp, window)
-    })
 }
 
 /// The study's tables and runs.
@@ -231,7 +214,7 @@ fn run(
         revolution_max_m,
         tip_max_m: metrics(&log).tip_max_m,
         joint_max_after_first,
-        ripple_pa: ripple(&log),
+        ripple_pa: crate::profile_study::replay_ripple(&log),
         end_stop: log.joint_limit_contact_running,
     })
 }

@@ -10,8 +10,8 @@ use crane_core::{ControlMode, MotionTable};
 use crane_motions::crane::Crane;
 use crane_sim::cranes::{self, SimCrane};
 use crane_sim::params::PlantParams;
+use crane_sim::profile_study::replay_ripple as ripple;
 use crane_sim::replay::{replay, Scenario};
-use crane_sim::trim_study::ripple;
 
 fn library(name: &str) -> Vec<u8> {
     std::fs::read(format!(
