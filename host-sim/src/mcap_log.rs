@@ -32,15 +32,27 @@ pub const TOPICS: [&str; 10] = [
     "/dp",
 ];
 
-fn array_schema(title: &str, field: &str, len: usize, unit: &str) -> serde_json::Value {
+/// The JSON Schema of a message with a time `t` and, per `(field,
+/// description)`, an array of `len` numbers.
+fn array_schema(title: &str, len: usize, fields: &[(&str, &str)]) -> serde_json::Value {
+    let mut properties = serde_json::Map::new();
+    properties.insert(
+        "t".into(),
+        json!({"type": "number", "description": "time [s]"}),
+    );
+    let mut required = vec![json!("t")];
+    for (field, description) in fields {
+        properties.insert(
+            (*field).into(),
+            json!({"type": "array", "items": {"type": "number"}, "minItems": len, "maxItems": len, "description": description}),
+        );
+        required.push(json!(field));
+    }
     json!({
         "title": title,
         "type": "object",
-        "properties": {
-            "t": {"type": "number", "description": "time [s]"},
-            field: {"type": "array", "items": {"type": "number"}, "minItems": len, "maxItems": len, "description": unit}
-        },
-        "required": ["t", field]
+        "properties": properties,
+        "required": required
     })
 }
 
@@ -66,43 +78,40 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
         .profile("")
         .create(BufWriter::new(file))
         .map_err(mcap_error(path, "cannot write MCAP"))?;
+    let joints = [("q", "q1..q3 [rad], q4 [m]")];
     let schemas = [
-        array_schema("joints", "q", 4, "q1..q3 [rad], q4 [m]"),
-        array_schema("joints", "q", 4, "q1..q3 [rad], q4 [m]"),
-        array_schema("joints", "q", 4, "q1..q3 [rad], q4 [m]"),
-        json!({
-            "title": "valves", "type": "object",
-            "properties": {
-                "t": {"type": "number", "description": "time [s]"},
-                "command": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4,
-                            "description": "normalized spool command -1..1"},
-                "trim": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4,
-                         "description": "the pressure-feedback trim's share of the command (0 open loop)"}
-            },
-            "required": ["t", "command", "trim"]
-        }),
+        array_schema("joints", 4, &joints),
+        array_schema("joints", 4, &joints),
+        array_schema("joints", 4, &joints),
+        array_schema(
+            "valves",
+            4,
+            &[
+                ("command", "normalized spool command -1..1"),
+                (
+                    "trim",
+                    "the pressure-feedback trim's share of the command (0 open loop)",
+                ),
+            ],
+        ),
         array_schema(
             "pressures",
-            "pa",
             8,
-            "chamber pressures A0,B0,A1,B1,.. [Pa]",
+            &[("pa", "chamber pressures A0,B0,A1,B1,.. [Pa]")],
         ),
-        array_schema("tip", "position", 3, "boom tip x,y,z [m]"),
+        array_schema("tip", 3, &[("position", "boom tip x,y,z [m]")]),
         json!({"title": "event", "type": "object",
                "properties": {"t": {"type": "number"}, "message": {"type": "string"}},
                "required": ["t", "message"]}),
     ];
-    let dp_schema = json!({
-        "title": "dp", "type": "object",
-        "properties": {
-            "t": {"type": "number", "description": "time [s]"},
-            "dp": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4,
-                   "description": "true ΔP = p_A − p_B per actuator [Pa]"},
-            "filtered": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4,
-                         "description": "the controller's filtered ΔP per actuator [Pa]"}
-        },
-        "required": ["t", "dp", "filtered"]
-    });
+    let dp_schema = array_schema(
+        "dp",
+        4,
+        &[
+            ("dp", "true ΔP = p_A − p_B per actuator [Pa]"),
+            ("filtered", "the controller's filtered ΔP per actuator [Pa]"),
+        ],
+    );
     // (schema name, schema text) per topic: ours named after the topic,
     // Foxglove's by their published names, which its 3D panel looks for
     let mut named: Vec<(String, String)> = TOPICS
