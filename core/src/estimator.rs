@@ -298,11 +298,11 @@ fn le_word(b: &[u8]) -> i32 {
     b.try_into().map_or(0, i32::from_le_bytes)
 }
 
-/// The i32 at byte `at` of a fixed-size window; with a constant `at` the
-/// bounds check folds away.
+/// The i32 at byte `at` of a fixed-size window (the table's reader); with
+/// a constant `at` its bounds check folds away.
 #[inline(always)]
 fn word_at<const N: usize>(window: &[u8; N], at: usize) -> i32 {
-    window.get(at..at.saturating_add(4)).map_or(0, le_word)
+    crate::table::read_i32(window, at).unwrap_or(0)
 }
 
 /// x = ΔP_f − ΔP_nom clamped to the band [lo, hi], and whether it had to

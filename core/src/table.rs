@@ -1113,10 +1113,8 @@ impl<'a> MotionTable<'a> {
         // the row's 16 bytes with one bounds check, then four words at
         // constant offsets (a loop over `chunks_exact` becomes a memcpy
         // call on the Cortex-M4, three times slower)
-        let Some(&[a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, c2, c3, d0, d1, d2, d3]) = self
-            .bytes
-            .get(base..base.saturating_add(JOINT_COUNT * 4))
-            .and_then(|b| <&[u8; JOINT_COUNT * 4]>::try_from(b).ok())
+        let Some([a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, c2, c3, d0, d1, d2, d3]) =
+            field::<{ JOINT_COUNT * 4 }>(self.bytes, base)
         else {
             return [0; JOINT_COUNT];
         };

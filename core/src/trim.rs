@@ -1,23 +1,26 @@
 //! The pressure-feedback trim (control mode `trim`, FORMAT.md "Control
-//! mode"): the valve command is the table's feed-forward plus a bounded
-//! proportional correction from the pressure estimate,
+//! mode trim"): the valve command is the table's feed-forward plus a
+//! bounded proportional correction from the pressure estimate,
 //!
-//! u_j = u_ff,j(t) + clamp(round(g_j·(q_nom,j(t) − q̂_j)/2¹⁶), ±a_j),
+//! c_j = clamp(round(g_j·(q_nom,j(t) − q̂_j)/2¹⁶), ±a_j),
+//! u_j = u_ff,j(t) + smooth(c_j),
 //!
 //! with the gain g_j (valve counts per rad, or per m for the telescope) and
 //! the authority a_j (valve counts) from the table, within the firmware's
-//! [`crate::SafetyLimits`], passed through a first-order low-pass with the
-//! table's first ΔP-filter weight α₁ (1 Hz from the baker) before it is
-//! added ([`Smoother`]): the pressure map's coefficients change from one
-//! 0.1 s window to the next, and the steps they put into the estimate
-//! would otherwise reach the valves as a 10 Hz ripple next to the boom
-//! mode. A joint the pressures do not observe has no
-//! trim (its "estimate" is the nominal position). A correction held at its
-//! authority for more than the table's saturation ticks aborts the run
+//! [`crate::SafetyLimits`]. The correction passes a first-order low-pass
+//! with the table's second ΔP-filter weight α₂ (0.3 Hz from the baker)
+//! before it is added ([`Smoother`]): the pressure map's coefficients
+//! change from one 0.1 s window to the next, and the steps they put into
+//! the estimate would otherwise reach the valves as a 10 Hz ripple next to
+//! the boom mode. A joint the pressures do not observe has no trim (its
+//! "estimate" is the nominal position). A correction held at its authority
+//! for more than the table's saturation ticks aborts the run
 //! ([`crate::Fault::TrimSaturated`]): the crane is further off than the
-//! trim may pull it back, or the valve does not answer.
+//! trim may pull it back, the loop oscillates, or the valve does not
+//! answer.
 //!
-//! Integer arithmetic only: one 32×32→64 multiply per joint.
+//! Integer arithmetic only: one 32×32→64 multiply per joint for the
+//! correction and one for the smoother.
 
 use crate::estimator::Estimate;
 use crate::fixed::{JointPos, ValveCommand};
