@@ -735,7 +735,7 @@ fn table_spec(
         filter2_alpha_q16: alphas.1,
         fingerprint,
         slew_reference_window: JointPos::from_f64(settings.slew_reference_window),
-        control: crane_core::ControlMode::OpenLoop,
+        control: ControlMode::OpenLoop,
     }
 }
 
@@ -755,10 +755,10 @@ fn encode_spec(spec: &TableSpec) -> Result<Vec<u8>, SimError> {
 /// The pressure map calibrated on `crane` from `settings.calibration_runs`
 /// replays of the table `spec` from seeded perturbed starts, plus
 /// `settings.rest_poses` static poses for the rest window. The runs play
-/// `played`, a map fitted before, or with `None` an empty one: open loop
-/// either way, the trim of a trim table included (with the empty map its
-/// correction is zero), so that a map is refitted on the runs of the trim
-/// that reads it.
+/// the table in its control mode with the map `played` (one fitted
+/// before) or, with `None`, an empty map, under which a trim table's
+/// correction is zero: so a trim table's map can be refitted on the runs
+/// of the trim that reads it.
 fn calibrate(
     spec: &TableSpec,
     crane: &SimCrane,
@@ -778,22 +778,17 @@ fn calibrate(
         map_actuators: MAP_ACTUATOR_BITS,
         // with their domains opened: a run the map was not fitted on must
         // not have its inputs clamped
-        windows: match played {
-            Some(fitted) => fitted
-                .iter()
-                .map(|w| WindowSpec {
-                    domain: [full; 4],
-                    ..*w
-                })
-                .collect(),
-            None => vec![
-                WindowSpec {
-                    domain: [full; 4],
-                    ..WindowSpec::default()
-                };
-                windows
-            ],
-        },
+        windows: played
+            .map_or_else(
+                || vec![WindowSpec::default(); windows],
+                <[WindowSpec]>::to_vec,
+            )
+            .into_iter()
+            .map(|w| WindowSpec {
+                domain: [full; 4],
+                ..w
+            })
+            .collect(),
     };
     // the calibration runs must not be cut short by the supervisor
     let bytes = encode_spec(&without_supervision(provisional))?;
@@ -832,7 +827,7 @@ fn calibrate(
     for r in logs {
         rows.extend(r?);
     }
-    // a trim table's map has no prior: see `bake_plan`
+    // a trim table's map has no prior: see `TRIM_REFITS`
     let prior = spec.control == ControlMode::OpenLoop;
     let (mut specs, report) = fit_map(&rows, windows, settings.calibration_runs, total, prior);
     if specs.is_empty() {
