@@ -229,34 +229,30 @@ impl ScenarioFile {
                     format!("must be 0 … 3, got {}", f.valve),
                 ));
             }
+            // the value a kind needs, within its range (`range` as written
+            // in the error)
+            let value = |kind: &str, (lo, hi): (f64, f64), range: &str| {
+                let v = f.value.ok_or_else(|| {
+                    invalid(origin, &field("value"), format!("required for kind {kind}"))
+                })?;
+                if v.is_finite() && (lo..=hi).contains(&v) {
+                    Ok(v)
+                } else {
+                    Err(invalid(
+                        origin,
+                        &field("value"),
+                        format!("must be in {range}, got {v}"),
+                    ))
+                }
+            };
             let kind = match f.kind.as_str() {
                 "dead" => ValveFaultKind::Dead,
-                "stuck" => {
-                    let v = f.value.ok_or_else(|| {
-                        invalid(origin, &field("value"), "required for kind stuck")
-                    })?;
-                    if !(v.is_finite() && (-1.0..=1.0).contains(&v)) {
-                        return Err(invalid(
-                            origin,
-                            &field("value"),
-                            format!("must be in −1 … 1, got {v}"),
-                        ));
-                    }
-                    ValveFaultKind::Stuck { value: v }
-                }
-                "weak" => {
-                    let v = f.value.ok_or_else(|| {
-                        invalid(origin, &field("value"), "required for kind weak")
-                    })?;
-                    if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
-                        return Err(invalid(
-                            origin,
-                            &field("value"),
-                            format!("must be in 0 … 1, got {v}"),
-                        ));
-                    }
-                    ValveFaultKind::Weak { gain: v }
-                }
+                "stuck" => ValveFaultKind::Stuck {
+                    value: value("stuck", (-1.0, 1.0), "−1 … 1")?,
+                },
+                "weak" => ValveFaultKind::Weak {
+                    gain: value("weak", (0.0, 1.0), "0 … 1")?,
+                },
                 other => {
                     return Err(invalid(
                         origin,

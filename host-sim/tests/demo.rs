@@ -297,6 +297,21 @@ fn scenario_replays_and_bad_scenarios() {
             vec!["rate_pa_per_s: required for kind drift"],
         ),
         (
+            "weak",
+            "[[valve_fault]]\nvalve = 1\nkind = \"weak\"\nat_s = 1.0\n",
+            vec!["valve_fault[0].value: required for kind weak"],
+        ),
+        (
+            "weaker",
+            "[[valve_fault]]\nvalve = 1\nkind = \"weak\"\nvalue = 1.5\nat_s = 1.0\n",
+            vec!["valve_fault[0].value: must be in 0 … 1, got 1.5"],
+        ),
+        (
+            "stuck",
+            "[[valve_fault]]\nvalve = 1\nkind = \"stuck\"\nvalue = -2.0\nat_s = 1.0\n",
+            vec!["valve_fault[0].value: must be in −1 … 1, got -2"],
+        ),
+        (
             "slew",
             "[slew_switch]\nstuck = \"sideways\"\n",
             vec!["slew_switch.stuck: unknown state \"sideways\" (made, open)"],
