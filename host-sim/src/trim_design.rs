@@ -103,7 +103,8 @@ fn valve_gain_at(model: &Plant, j: usize, q: f64, sign: f64) -> f64 {
     }
 }
 
-/// The trim for `traj` played at `period_s` on a crane like `model`.
+/// The trim for `traj`, played at its sample period on a crane like
+/// `model`.
 pub fn design(model: &Plant, traj: &Trajectory, settings: &TrimSettings) -> TrimDesign {
     let full = f64::from(ValveCommand::FULL_SCALE);
     let bound = f64::from(SafetyLimits::FIRMWARE.max_trim_authority) / full;
