@@ -315,9 +315,46 @@ impl Hydraulics {
         }
     }
 
+    /// The flow actuator `j`'s meter-in edge draws from the pump [m³/s] at
+    /// spool position `x` and chamber pressures `pa`, `pb` (the inflow of
+    /// [`Self::chamber_flows`] at a full share).
+    pub fn pump_demand(&self, j: usize, x: f64, pa: f64, pb: f64) -> f64 {
+        let p = &self.params;
+        let act = &self.actuators[j];
+        let (f, s) = (&p.fluid, &p.supply);
+        let opening = ((x.abs() - act.overlap) / (1.0 - act.overlap)).clamp(0.0, 1.0);
+        if opening <= 0.0 {
+            return 0.0;
+        }
+        let dir = usize::from(x < 0.0);
+        let inlet = if dir == 0 { pa } else { pb };
+        orifice_flow(
+            opening * act.valve.meter_in[dir],
+            (s.pressure_pa - inlet).min(s.compensator_dp_pa).max(0.0),
+            f.discharge_coefficient,
+            f.density_kg_m3,
+            f.laminar_dp_pa,
+        )
+    }
+
+    /// The share of its demand every meter-in edge gets [0 … 1] when the
+    /// sections draw `demand` [m³/s] in all: 1 within the pump's flow (or
+    /// with no limit), else the pump's flow over the demand, the same for
+    /// every section (post-compensated flow sharing: the sections'
+    /// compensators all lower their Δp together, so no function stops while
+    /// another takes the whole pump, as load-sensing blocks with flow sharing
+    /// behave, e.g. Danfoss PVG with PVBZ flow sharing, Rexroth LUDV).
+    pub fn pump_share(&self, demand: f64) -> f64 {
+        match self.params.supply.pump_flow_m3_s {
+            Some(pump) if demand > pump => pump / demand,
+            _ => 1.0,
+        }
+    }
+
     /// Net flows into chambers A and B of actuator `j` [m³/s] at spool
-    /// position `x` (−1 … 1) and chamber pressures `pa`, `pb`.
-    pub fn chamber_flows(&self, j: usize, x: f64, pa: f64, pb: f64) -> (f64, f64) {
+    /// position `x` (−1 … 1) and chamber pressures `pa`, `pb`, with the
+    /// meter-in edge given `share` of its demand ([`Self::pump_share`]).
+    pub fn chamber_flows(&self, j: usize, x: f64, pa: f64, pb: f64, share: f64) -> (f64, f64) {
         let p = &self.params;
         let act = &self.actuators[j];
         let f = &p.fluid;
@@ -339,10 +376,10 @@ impl Hydraulics {
             let a_in = opening * act.valve.meter_in[dir];
             let a_out = opening * act.valve.meter_out[dir];
             if dir == 0 {
-                qa += flow(a_in, (s.pressure_pa - pa).min(s.compensator_dp_pa).max(0.0));
+                qa += share * flow(a_in, (s.pressure_pa - pa).min(s.compensator_dp_pa).max(0.0));
                 qb -= flow(a_out, pb - s.tank_pa);
             } else {
-                qb += flow(a_in, (s.pressure_pa - pb).min(s.compensator_dp_pa).max(0.0));
+                qb += share * flow(a_in, (s.pressure_pa - pb).min(s.compensator_dp_pa).max(0.0));
                 qa -= flow(a_out, pa - s.tank_pa);
             }
         }

@@ -2,6 +2,8 @@
 //! signals, and open-loop replay of `crane-core`.
 //!
 //! - [`params`]: the plant parameter files (valve quirks included);
+//! - [`conditions`]: operating conditions (load, oil temperature, pump
+//!   flow, leakage) applied to a plant file;
 //! - [`cranes`]: the nominal model, the lab crane, the fleet;
 //! - [`rigid_body`]: recursive Newton-Euler dynamics on the planner's DH frames;
 //! - [`hydraulics`]: valves, orifices, chambers, actuator geometry, valve sizing;
@@ -20,6 +22,7 @@
 pub mod bake;
 pub mod calibrate;
 pub mod campaign;
+pub mod conditions;
 pub mod cranes;
 pub mod error;
 pub mod estimation;

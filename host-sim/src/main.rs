@@ -630,7 +630,7 @@ fn replay_command(
     }
     let period_s = f64::from(header.table_period_us) * 1e-6;
     let duration_s = f64::from(header.sample_count - 1) * period_s;
-    let resolved = match scenario {
+    let mut resolved = match scenario {
         Some(path) => ScenarioFile::from_file(path)?.resolve(
             &path.display().to_string(),
             period_s,
@@ -645,10 +645,13 @@ fn replay_command(
         )?,
     };
     let mut on = crane_at(setup.dt, crane_name, &setup.params, crane)?;
-    if resolved.payload_delta_kg != 0.0 {
-        on.params.payload_kg = (on.params.payload_kg + resolved.payload_delta_kg).max(0.0);
-        on.plant = Plant::build(&on.params, crane, &setup.params).with_step(setup.dt);
-    }
+    resolved.put_on(
+        &mut on,
+        crane,
+        &setup.params,
+        setup.dt,
+        &scenario.map_or(String::new(), |p| p.display().to_string()),
+    )?;
     crane_sim::error::create_dir(out)?;
     let mut sensors = on.sensors(resolved.seed);
     let log = replay(

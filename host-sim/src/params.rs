@@ -45,6 +45,53 @@ pub struct Supply {
     pub tank_pa: f64,
     /// Δp held across each meter-in edge by the section compensators [Pa].
     pub compensator_dp_pa: f64,
+    /// Largest flow the pump delivers [m³/s] (engine speed × displacement;
+    /// what other functions on the same pump leave): absent, it delivers
+    /// whatever the valves ask. When the sections ask for more, every
+    /// meter-in flow is cut by the same factor (post-compensated flow
+    /// sharing, as load-sensing valve blocks with flow sharing do; see
+    /// `Hydraulics::pump_share`).
+    #[serde(default)]
+    pub pump_flow_m3_s: Option<f64>,
+}
+
+/// The hydraulic oil's temperature behaviour (see `crate::conditions`):
+/// the plant file's bulk modulus, density, viscous frictions and leakage
+/// hold at `reference_temperature_c`; another oil temperature changes them
+/// by the relations of `crate::conditions::oil_at`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Oil {
+    /// Kinematic viscosity at 40 °C [mm²/s] (the ISO VG grade: VG 46 is
+    /// 46 mm²/s).
+    pub viscosity_40c_mm2_s: f64,
+    /// Kinematic viscosity at 100 °C [mm²/s] (the oil's datasheet; with
+    /// the 40 °C value it fixes the ASTM D341 line).
+    pub viscosity_100c_mm2_s: f64,
+    /// Oil temperature at which the file's fluid, friction and leakage
+    /// values hold [°C].
+    pub reference_temperature_c: f64,
+    /// Relative fall of the bulk modulus per kelvin [1/K].
+    pub bulk_modulus_per_k: f64,
+    /// Cubical thermal expansion coefficient [1/K].
+    pub thermal_expansion_per_k: f64,
+}
+
+/// The operating envelope the crane is built and its tables are made for:
+/// what a working day brings (the load in the grapple, the oil warming
+/// up, the transducers' zeros).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Envelope {
+    /// Tip mass with the grapple empty (grapple and rotator) [kg].
+    pub grapple_kg: f64,
+    /// Rated payload: the largest tip mass, grapple and load [kg]
+    /// (`crane-sim envelope` derives it from the library's motions).
+    pub rated_payload_kg: f64,
+    /// Oil temperatures from a cold start to a hot afternoon [°C].
+    pub oil_temperature_c: [f64; 2],
+    /// Transducer zeros lie within ± this of their calibration [Pa].
+    pub transducer_zero_spread_pa: f64,
 }
 
 /// Valve parameters common to all sections.
@@ -223,6 +270,88 @@ impl ValveQuirks {
     }
 }
 
+fn in_range(field: &str, v: f64, (lo, hi): (f64, f64), unit: &str) -> Result<(), FieldError> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            field.to_string(),
+            format!("must be in [{lo}, {hi}] {unit}, got {v}"),
+        ))
+    }
+}
+
+impl Oil {
+    fn validate(&self) -> Result<(), FieldError> {
+        // ISO VG 10 to VG 150 at 40 °C; a mineral oil keeps 5–25% of it at
+        // 100 °C (viscosity index about 0–200)
+        in_range(
+            "oil.viscosity_40c_mm2_s",
+            self.viscosity_40c_mm2_s,
+            (5.0, 200.0),
+            "mm²/s",
+        )?;
+        in_range(
+            "oil.viscosity_100c_mm2_s",
+            self.viscosity_100c_mm2_s,
+            (
+                0.05 * self.viscosity_40c_mm2_s,
+                0.25 * self.viscosity_40c_mm2_s,
+            ),
+            "mm²/s (5–25% of the 40 °C value)",
+        )?;
+        // where a crane's oil runs
+        in_range(
+            "oil.reference_temperature_c",
+            self.reference_temperature_c,
+            (-20.0, 100.0),
+            "°C",
+        )?;
+        // mineral oils lose 0.3–0.8% of their bulk modulus per kelvin
+        in_range(
+            "oil.bulk_modulus_per_k",
+            self.bulk_modulus_per_k,
+            (0.0, 0.02),
+            "1/K",
+        )?;
+        // liquids: 2e-4 (water) to 1.2e-3 /K (light oils)
+        in_range(
+            "oil.thermal_expansion_per_k",
+            self.thermal_expansion_per_k,
+            (0.0, 2e-3),
+            "1/K",
+        )
+    }
+}
+
+impl Envelope {
+    fn validate(&self) -> Result<(), FieldError> {
+        // the plant file's own payload range
+        in_range("envelope.grapple_kg", self.grapple_kg, (0.0, 1000.0), "kg")?;
+        in_range(
+            "envelope.rated_payload_kg",
+            self.rated_payload_kg,
+            (self.grapple_kg, 1000.0),
+            "kg (at least the grapple)",
+        )?;
+        let [cold, hot] = self.oil_temperature_c;
+        in_range("envelope.oil_temperature_c[0]", cold, (-40.0, 100.0), "°C")?;
+        in_range(
+            "envelope.oil_temperature_c[1]",
+            hot,
+            (cold, 100.0),
+            "°C (at least the cold end)",
+        )?;
+        // up to 2 MPa: the plant file's transducer offsets
+        in_range(
+            "envelope.transducer_zero_spread_pa",
+            self.transducer_zero_spread_pa,
+            (0.0, 2e6),
+            "Pa",
+        )
+    }
+}
+
 /// Every plant parameter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -250,6 +379,13 @@ pub struct PlantParams {
     /// Valve and sensor quirks of a real crane (absent: ideal).
     #[serde(default)]
     pub quirks: Option<ValveQuirks>,
+    /// The oil's temperature behaviour (absent: the oil temperature cannot
+    /// be changed).
+    #[serde(default)]
+    pub oil: Option<Oil>,
+    /// The operating envelope (absent: not stated).
+    #[serde(default)]
+    pub envelope: Option<Envelope>,
 }
 
 impl PlantParams {
@@ -287,7 +423,9 @@ impl PlantParams {
         Ok(p)
     }
 
-    fn validate(&self) -> Result<(), FieldError> {
+    /// Checks every value against the physical range of a crane of this
+    /// class (also run on the parameters a scenario's conditions make).
+    pub fn validate(&self) -> Result<(), FieldError> {
         // Every value must lie in the range of a hydraulic crane of this
         // class (a forestry crane of 5–10 m reach on mobile hydraulics);
         // outside it the models (orifice flow, chamber stiffness, end
@@ -403,6 +541,15 @@ impl PlantParams {
                 "supply.compensator_dp_pa".into(),
                 "must be below the supply pressure".into(),
             ));
+        }
+        if let Some(flow) = self.supply.pump_flow_m3_s {
+            // 1 L/min (a hand pump) to 1,000 L/min (the largest mobile pumps)
+            positive(
+                "supply.pump_flow_m3_s",
+                flow,
+                (1.0 / 60_000.0, 1000.0 / 60_000.0),
+                "m³/s",
+            )?;
         }
         // proportional valves: a few Hz (pilot-operated) to 200 Hz (servo)
         positive(
@@ -557,6 +704,12 @@ impl PlantParams {
         )?;
         if let Some(q) = &self.quirks {
             q.validate()?;
+        }
+        if let Some(oil) = &self.oil {
+            oil.validate()?;
+        }
+        if let Some(e) = &self.envelope {
+            e.validate()?;
         }
         Ok(())
     }

@@ -79,6 +79,29 @@ pub struct Scenario {
     /// (stuck on: it reports its target whatever the slew does) or open (a
     /// broken wire, a dead switch). `None`: it follows the slew.
     pub slew_switch_stuck: Option<(usize, bool)>,
+    /// The crane under other operating conditions from a tick on (a load
+    /// dropped, the oil warmer, the pump shared), in tick order: from its
+    /// tick the replay integrates that plant instead of the one it was
+    /// given, from the state reached.
+    pub plant_changes: Vec<PlantChange>,
+}
+
+/// The crane's plant from a tick on ([`Scenario::plant_changes`]).
+#[derive(Debug, Clone)]
+pub struct PlantChange {
+    /// First tick on the new plant.
+    pub from_tick: usize,
+    /// The plant (shared: the campaign's cases clone their scenarios).
+    pub plant: std::sync::Arc<Plant>,
+}
+
+/// Two changes are equal when they switch at the same tick to the same
+/// plant object (a plant has no meaningful equality of its own: it holds
+/// floating-point models built from a plant file).
+impl PartialEq for PlantChange {
+    fn eq(&self, other: &PlantChange) -> bool {
+        self.from_tick == other.from_tick && std::sync::Arc::ptr_eq(&self.plant, &other.plant)
+    }
 }
 
 /// Ticks the crane sits armed at rest before start in every replay: 2 s at
@@ -108,6 +131,18 @@ pub enum SensorFaultKind {
     Spike {
         /// Spike height [Pa].
         value_pa: f64,
+    },
+    /// Zero shift: adds `value_pa` to every reading from the fault on (a
+    /// transducer's zero moved since the table was made).
+    Offset {
+        /// Zero shift [Pa].
+        value_pa: f64,
+    },
+    /// Gain error: the reading is `gain` × what it would be (a transducer's
+    /// span changed: ageing, a supply-voltage fault in a ratiometric one).
+    Gain {
+        /// Factor on the reading.
+        gain: f64,
     },
 }
 
@@ -164,6 +199,7 @@ impl Scenario {
         valve_faults: Vec::new(),
         end_at: None,
         slew_switch_stuck: None,
+        plant_changes: Vec::new(),
     };
 
     /// What the slew reference switch reports at tick `k` when the slew is
@@ -217,8 +253,19 @@ impl Scenario {
                     calibration.to_counts(pa + value_pa)
                 }
                 SensorFaultKind::Spike { .. } => *c,
+                SensorFaultKind::Offset { value_pa } => calibration.to_counts(pa + value_pa),
+                SensorFaultKind::Gain { gain } => calibration.to_counts(pa * gain),
             };
         }
+    }
+
+    /// The plant of the last change at or before tick `k`, if any.
+    fn plant_at(&self, k: usize) -> Option<&Plant> {
+        self.plant_changes
+            .iter()
+            .rev()
+            .find(|c| k >= c.from_tick)
+            .map(|c| &*c.plant)
     }
 
     /// The commands the valves act on at tick `k`.
@@ -459,6 +506,7 @@ pub fn replay_within(
             }
         }
         let applied = scenario.valve_commands(k, valves);
+        let plant = scenario.plant_at(k).unwrap_or(plant);
         plant.advance(&mut state, &applied, period, plant.step_s)?;
     }
     Ok(ReplayLog {

@@ -9,8 +9,17 @@ use std::path::Path;
 
 use serde::Deserialize;
 
+use crane_motions::crane::Crane;
+use crane_motions::error::FieldError;
+
+use crate::conditions::Conditions;
+use crate::cranes::SimCrane;
 use crate::error::SimError;
-use crate::replay::{Scenario, SensorFault, SensorFaultKind, ValveFault, ValveFaultKind};
+use crate::params::PlantParams;
+use crate::plant::Plant;
+use crate::replay::{
+    PlantChange, Scenario, SensorFault, SensorFaultKind, ValveFault, ValveFaultKind,
+};
 
 /// A scenario file as written.
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -22,6 +31,21 @@ pub struct ScenarioFile {
     /// Payload change of the crane [kg].
     #[serde(default)]
     pub payload_delta_kg: Option<f64>,
+    /// Tip mass, grapple and load [kg] (instead of `payload_delta_kg`).
+    #[serde(default)]
+    pub payload_kg: Option<f64>,
+    /// Oil temperature [°C].
+    #[serde(default)]
+    pub oil_temperature_c: Option<f64>,
+    /// Largest pump flow [L/min].
+    #[serde(default)]
+    pub pump_flow_l_min: Option<f64>,
+    /// Internal leakage as a multiple of the plant file's.
+    #[serde(default)]
+    pub leakage_factor: Option<f64>,
+    /// Conditions changed during the run.
+    #[serde(default)]
+    pub change: Vec<ChangeEntry>,
     /// Seed of the sensor noise.
     #[serde(default)]
     pub seed: Option<u64>,
@@ -42,6 +66,38 @@ pub struct ScenarioFile {
     pub slew_switch: Option<SlewSwitchEntry>,
 }
 
+/// One `[[change]]`: operating conditions from `at_s` on; a condition it
+/// does not name keeps its value.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChangeEntry {
+    /// Seconds after start.
+    pub at_s: f64,
+    /// Tip mass, grapple and load [kg].
+    #[serde(default)]
+    pub payload_kg: Option<f64>,
+    /// Oil temperature [°C].
+    #[serde(default)]
+    pub oil_temperature_c: Option<f64>,
+    /// Largest pump flow [L/min].
+    #[serde(default)]
+    pub pump_flow_l_min: Option<f64>,
+    /// Internal leakage as a multiple of the plant file's.
+    #[serde(default)]
+    pub leakage_factor: Option<f64>,
+}
+
+impl ChangeEntry {
+    fn conditions(&self) -> Conditions {
+        Conditions {
+            payload_kg: self.payload_kg,
+            oil_temperature_c: self.oil_temperature_c,
+            pump_flow_l_min: self.pump_flow_l_min,
+            leakage_factor: self.leakage_factor,
+        }
+    }
+}
+
 /// The `[slew_switch]` table.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -59,17 +115,21 @@ pub struct SlewSwitchEntry {
 pub struct SensorFaultEntry {
     /// Channel 0 … 7 (2·actuator for chamber A, +1 for B).
     pub channel: usize,
-    /// open | short | stuck | drift | spike.
+    /// open | short | stuck | drift | spike | offset | gain.
     pub kind: String,
-    /// Seconds after start.
-    pub at_s: f64,
+    /// Seconds after start; absent: from the first tick, before start.
+    #[serde(default)]
+    pub at_s: Option<f64>,
     /// Drift rate [Pa/s] (drift).
     #[serde(default)]
     pub rate_pa_per_s: Option<f64>,
-    /// Stuck value or spike height [Pa] (stuck: optional, default the
-    /// reading at `at_s`; spike: required).
+    /// Stuck value, spike height or zero shift [Pa] (stuck: optional,
+    /// default the reading at `at_s`; spike and offset: required).
     #[serde(default)]
     pub value_pa: Option<f64>,
+    /// Factor on the reading (gain: required).
+    #[serde(default)]
+    pub gain: Option<f64>,
 }
 
 /// One `[[valve_fault]]`.
@@ -97,8 +157,61 @@ pub struct Resolved {
     pub start_offset: [f64; 4],
     /// Payload change [kg].
     pub payload_delta_kg: f64,
+    /// Operating conditions from the first tick.
+    pub conditions: Conditions,
+    /// Operating conditions changed from a tick on, in tick order; each
+    /// names only what it changes.
+    pub changes: Vec<(usize, Conditions)>,
     /// Sensor-noise seed.
     pub seed: u64,
+}
+
+/// Largest transducer zero shift a scenario may name [Pa]: the plant
+/// file's bound on a transducer's offset.
+pub const OFFSET_RANGE_PA: f64 = 2e6;
+
+/// Transducer gain errors a scenario may name: ±50% of the span (beyond,
+/// the transducer is broken, which `open`, `short` and `stuck` model).
+pub const GAIN_RANGE: (f64, f64) = (0.5, 1.5);
+
+impl Resolved {
+    /// Puts the crane `on` under the scenario's conditions: its payload
+    /// change or its conditions from the first tick (its plant rebuilt with
+    /// valves sized on `nominal`, stepped at `dt`), and each later change
+    /// as a plant change of the scenario. Errors name the scenario file
+    /// `origin` and the field.
+    pub fn put_on(
+        &mut self,
+        on: &mut SimCrane,
+        crane: &Crane,
+        nominal: &PlantParams,
+        dt: f64,
+        origin: &str,
+    ) -> Result<(), SimError> {
+        let field_error = |FieldError { field, reason }| invalid(origin, &field, reason);
+        let base = on.params.clone();
+        if self.payload_delta_kg != 0.0 || !self.conditions.is_empty() {
+            let mut p = self.conditions.apply(&base, "").map_err(field_error)?;
+            if self.payload_delta_kg != 0.0 {
+                p.payload_kg = (p.payload_kg + self.payload_delta_kg).max(0.0);
+            }
+            on.params = p;
+            on.plant = Plant::build(&on.params, crane, nominal).with_step(dt);
+        }
+        let mut now = self.conditions;
+        self.scenario.plant_changes.clear();
+        for (i, (tick, change)) in self.changes.iter().enumerate() {
+            now = now.then(change);
+            let p = now
+                .apply(&base, &format!("change[{i}]."))
+                .map_err(field_error)?;
+            self.scenario.plant_changes.push(PlantChange {
+                from_tick: *tick,
+                plant: std::sync::Arc::new(Plant::build(&p, crane, nominal).with_step(dt)),
+            });
+        }
+        Ok(())
+    }
 }
 
 fn invalid(origin: &str, field: &str, reason: impl std::fmt::Display) -> SimError {
@@ -175,6 +288,37 @@ impl ScenarioFile {
             }
         }
         let payload_delta_kg = finite("payload_delta_kg", self.payload_delta_kg.unwrap_or(0.0))?;
+        if self.payload_delta_kg.is_some() && self.payload_kg.is_some() {
+            return Err(invalid(
+                origin,
+                "payload_kg",
+                "give payload_kg (the tip mass) or payload_delta_kg (a change of it), not both",
+            ));
+        }
+        let field_error = |FieldError { field, reason }| invalid(origin, &field, reason);
+        let conditions = Conditions {
+            payload_kg: self.payload_kg,
+            oil_temperature_c: self.oil_temperature_c,
+            pump_flow_l_min: self.pump_flow_l_min,
+            leakage_factor: self.leakage_factor,
+        };
+        conditions.validate("").map_err(field_error)?;
+        let mut changes = Vec::new();
+        for (i, c) in self.change.iter().enumerate() {
+            let prefix = format!("change[{i}].");
+            let set = c.conditions();
+            if set.is_empty() {
+                return Err(invalid(
+                    origin,
+                    &format!("change[{i}]"),
+                    "names no condition (payload_kg, oil_temperature_c, pump_flow_l_min, leakage_factor)",
+                ));
+            }
+            set.validate(&prefix).map_err(field_error)?;
+            changes.push((tick(&format!("{prefix}at_s"), c.at_s)?, set));
+        }
+        // in time order; changes at the same tick apply in file order
+        changes.sort_by_key(|(tick, _)| *tick);
         let mut scenario = base;
         for (i, f) in self.sensor_fault.iter().enumerate() {
             let field = |k: &str| format!("sensor_fault[{i}].{k}");
@@ -206,17 +350,50 @@ impl ScenarioFile {
                 "spike" => SensorFaultKind::Spike {
                     value_pa: need("value_pa", f.value_pa)?,
                 },
-                other => {
-                    return Err(invalid(
-                        origin,
-                        &field("kind"),
-                        format!("unknown kind {other:?} (open, short, stuck, drift, spike)"),
-                    ))
+                "offset" => {
+                    let v = need("value_pa", f.value_pa)?;
+                    if v.abs() > OFFSET_RANGE_PA {
+                        return Err(invalid(
+                            origin,
+                            &field("value_pa"),
+                            format!("a zero shift must be within ±{OFFSET_RANGE_PA} Pa, got {v}"),
+                        ));
+                    }
+                    SensorFaultKind::Offset { value_pa: v }
                 }
+                "gain" => {
+                    let g = need("gain", f.gain)?;
+                    if !(GAIN_RANGE.0..=GAIN_RANGE.1).contains(&g) {
+                        return Err(invalid(
+                            origin,
+                            &field("gain"),
+                            format!("must be in [{}, {}], got {g}", GAIN_RANGE.0, GAIN_RANGE.1),
+                        ));
+                    }
+                    SensorFaultKind::Gain { gain: g }
+                }
+                other => return Err(invalid(
+                    origin,
+                    &field("kind"),
+                    format!(
+                        "unknown kind {other:?} (open, short, stuck, drift, spike, offset, gain)"
+                    ),
+                )),
             };
+            if f.kind != "gain" && f.gain.is_some() {
+                return Err(invalid(
+                    origin,
+                    &field("gain"),
+                    "only kind gain takes a gain",
+                ));
+            }
             scenario.sensor_faults.push(SensorFault {
                 channel: f.channel,
-                from_tick: tick(&field("at_s"), f.at_s)?,
+                from_tick: f
+                    .at_s
+                    .map(|t| tick(&field("at_s"), t))
+                    .transpose()?
+                    .unwrap_or(0),
                 kind,
             });
         }
@@ -295,6 +472,8 @@ impl ScenarioFile {
             scenario,
             start_offset,
             payload_delta_kg,
+            conditions,
+            changes,
             seed: self.seed.unwrap_or(default_seed),
         })
     }

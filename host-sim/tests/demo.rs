@@ -317,6 +317,51 @@ fn scenario_replays_and_bad_scenarios() {
             vec!["slew_switch.stuck: unknown state \"sideways\" (made, open)"],
         ),
         (
+            "both",
+            "payload_kg = 200.0\npayload_delta_kg = 5.0\n",
+            vec!["both.toml: payload_kg: give payload_kg (the tip mass) or payload_delta_kg"],
+        ),
+        (
+            "boiling",
+            "oil_temperature_c = 500.0\n",
+            vec!["oil_temperature_c: must be in [-30, 100] °C, got 500"],
+        ),
+        (
+            "pump",
+            "pump_flow_l_min = 0.0\n",
+            vec!["pump_flow_l_min: must be in [1, 1000] L/min, got 0"],
+        ),
+        (
+            "leak",
+            "leakage_factor = -1.0\n",
+            vec!["leakage_factor: must be in [0, 1000] , got -1"],
+        ),
+        (
+            "worn",
+            "leakage_factor = 1000.0\n",
+            vec!["conditions: the crane under these conditions is out of range: valves.leakage_m3_s_pa"],
+        ),
+        (
+            "change",
+            "[[change]]\nat_s = 1.0\n",
+            vec!["change[0]: names no condition"],
+        ),
+        (
+            "heavy",
+            "[[change]]\nat_s = 1.0\npayload_kg = 2000.0\n",
+            vec!["change[0].payload_kg: must be in [0, 1000] kg, got 2000"],
+        ),
+        (
+            "offset",
+            "[[sensor_fault]]\nchannel = 2\nkind = \"offset\"\n",
+            vec!["sensor_fault[0].value_pa: required for kind offset"],
+        ),
+        (
+            "gain",
+            "[[sensor_fault]]\nchannel = 2\nkind = \"gain\"\ngain = 3.0\n",
+            vec!["sensor_fault[0].gain: must be in [0.5, 1.5], got 3"],
+        ),
+        (
             "syntax",
             "seed = 3\nstop_s = [1\n",
             vec!["syntax.toml: line 2, column 12: unclosed array"],
@@ -351,7 +396,7 @@ fn scenario_replays_and_bad_scenarios() {
             n += 1;
         }
     }
-    assert_eq!(n, 7);
+    assert_eq!(n, 9);
     let m: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(dir.join("parabola-operator-stop-metrics.json")).unwrap(),
     )
