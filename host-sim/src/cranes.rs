@@ -120,7 +120,8 @@ pub fn fleet_member(lab: &PlantParams, seed: u64) -> PlantParams {
     let mut rng = ChaCha8Rng::seed_from_u64(0xF1EE_7000 ^ seed);
     let mut p = lab.clone();
     p.name = format!("{}-fleet-{seed}", lab.name);
-    p.payload_kg = (p.payload_kg + rng.gen_range(-40.0..=80.0)).max(0.0);
+    let payload_change: f64 = rng.gen_range(-40.0..=80.0);
+    p.payload_kg = (p.payload_kg + payload_change).max(0.0);
     p.fluid.bulk_modulus_pa *= rng.gen_range(0.8..=1.1);
     let mut q = lab.valve_quirks();
     for j in 0..4 {
@@ -136,6 +137,11 @@ pub fn fleet_member(lab: &PlantParams, seed: u64) -> PlantParams {
         *o += rng.gen_range(-50e3..=50e3);
     }
     p.quirks = Some(q);
+    // a heavier or lighter grapple: the empty grapple moves with it, the
+    // rated tip mass (the booms' and the hydraulics') does not
+    if let Some(e) = p.envelope.as_mut() {
+        e.grapple_kg = (e.grapple_kg + payload_change).clamp(0.0, e.rated_payload_kg);
+    }
     for a in p.actuators.iter_mut() {
         let (c, v) = match a {
             crate::params::ActuatorParams::Rotary {

@@ -5,6 +5,7 @@
 //! - [`conditions`]: operating conditions (load, oil temperature, pump
 //!   flow, leakage) applied to a plant file;
 //! - [`cranes`]: the nominal model, the lab crane, the fleet;
+//! - [`envelope`]: the rated load, derived from the library's motions;
 //! - [`rigid_body`]: recursive Newton-Euler dynamics on the planner's DH frames;
 //! - [`hydraulics`]: valves, orifices, chambers, actuator geometry, valve sizing;
 //! - [`plant`]: the state and the RK4 integrator;
@@ -24,6 +25,7 @@ pub mod calibrate;
 pub mod campaign;
 pub mod conditions;
 pub mod cranes;
+pub mod envelope;
 pub mod error;
 pub mod estimation;
 pub mod experiments;

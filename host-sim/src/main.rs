@@ -207,6 +207,19 @@ enum Command {
     /// Golden vectors for the firmware: record them, or compare outputs.
     #[command(subcommand)]
     Golden(GoldenCommand),
+    /// The crane's rated load: the largest tip mass at which every library
+    /// motion keeps every chamber 20% below the relief and below the
+    /// pressure full valve flow needs, derived from the planned motions;
+    /// checked against the plant file's
+    /// `envelope.rated_payload_kg` (exit 1 if it states more).
+    Envelope {
+        /// Folder of motion specs.
+        #[arg(long, default_value = DEFAULT_SPECS)]
+        specs: PathBuf,
+        /// The crane: lab, nominal, fleet:SEED or a plant file.
+        #[arg(long, default_value = "lab")]
+        crane: String,
+    },
 }
 
 #[derive(Subcommand)]
@@ -473,6 +486,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             scenario,
         } => replay_command(&setup, &table, &out, &crane, scenario.as_deref()),
         Command::Bench { runs } => bench(&setup, runs),
+        Command::Envelope { specs, crane } => envelope(&setup, &specs, &crane),
         Command::TrimStudy { revolutions, specs } => trim_study(&setup, revolutions, specs),
         Command::Golden(GoldenCommand::Record {
             out,
@@ -571,6 +585,90 @@ fn bake_command(
     let table_name = name.clone().unwrap_or_else(|| spec.name.clone());
     let path = out.unwrap_or_else(|| Path::new(DEFAULT_LIBRARY).join(format!("{table_name}.bin")));
     bake_one(spec, name.as_deref(), &setup.params, &on, &settings, &path)
+}
+
+/// `envelope`: the rated load on the library's motions, against what the
+/// crane's plant file states.
+fn envelope(setup: &Setup, specs: &Path, crane_name: &str) -> Result<(), SimError> {
+    use crane_sim::envelope::{pressure_limits, rate, rated_payload_kg, MotionLimit};
+    let on = crane_at(setup.dt, crane_name, &setup.params, &setup.crane)?;
+    let mut motions = Vec::new();
+    for &(name, spec_name, _) in &LIBRARY {
+        let spec = load_spec(&specs.join(format!("{spec_name}.toml")))?;
+        let plan = crane_motions::plan::plan_within_limits(&spec)?;
+        motions.push((name.to_string(), plan.trajectory));
+    }
+    let mut ratings = rate(&on.params, &on.plant, &motions);
+    for (r, (_, traj)) in ratings.iter_mut().zip(&motions) {
+        let upper = r.relief.payload_kg.min(r.supply.payload_kg);
+        r.tracked = Some(crane_sim::envelope::largest_tracked_payload(
+            &on.params,
+            &setup.params,
+            &setup.crane,
+            traj,
+            upper,
+        )?);
+    }
+    let (relief, supply) = pressure_limits(&on.params);
+    say!(
+        "crane {}: largest tip mass (grapple and load) per library motion, every chamber at most {:.1} MPa (relief {:.1} MPa less {:.0}%), and at most {:.1} MPa (supply less the compensator's Δp: full flow)",
+        on.label,
+        relief * 1e-6,
+        on.params.supply.relief_pa * 1e-6,
+        100.0 * crane_sim::envelope::RELIEF_MARGIN,
+        supply * 1e-6
+    );
+    let at = |m: &MotionLimit| {
+        m.limiting.map_or_else(
+            || "none below 1000 kg".to_string(),
+            |l| {
+                format!(
+                    "{} chamber {} at t = {:.2} s",
+                    crane_motions::crane::JOINT_NAMES[l.joint],
+                    l.chamber,
+                    l.t_s
+                )
+            },
+        )
+    };
+    say!("| motion | rigid body, relief margin [kg] | where | rigid body, full flow [kg] | where | tracked, relief margin [kg] | where |");
+    say!("|---|---|---|---|---|---|---|");
+    for r in &ratings {
+        let tracked = r.tracked.unwrap_or(r.relief);
+        say!(
+            "| {} | {:.1} | {} | {:.1} | {} | {:.1} | {} |",
+            r.motion,
+            r.relief.payload_kg,
+            at(&r.relief),
+            r.supply.payload_kg,
+            at(&r.supply),
+            tracked.payload_kg,
+            at(&tracked)
+        );
+    }
+    let rated = rated_payload_kg(&ratings);
+    say!("rated tip mass: {rated:.1} kg (the smallest over the motions and the three limits)");
+    match on.params.envelope {
+        Some(e) => {
+            say!(
+                "the plant file states {:.1} kg (grapple {:.1} kg: {:.1} kg of load), oil {} … {} °C, transducer zeros ±{:.0} kPa",
+                e.rated_payload_kg,
+                e.grapple_kg,
+                e.rated_payload_kg - e.grapple_kg,
+                e.oil_temperature_c[0],
+                e.oil_temperature_c[1],
+                e.transducer_zero_spread_pa * 1e-3
+            );
+            if e.rated_payload_kg > rated + crane_sim::envelope::PAYLOAD_RESOLUTION_KG {
+                return Err(SimError::Invalid(format!(
+                    "crane {}: its plant file's envelope.rated_payload_kg = {} kg is above the derived {rated:.1} kg",
+                    on.label, e.rated_payload_kg
+                )));
+            }
+        }
+        None => say!("the plant file states no [envelope]"),
+    }
+    Ok(())
 }
 
 /// `library`: every table of the library and of the reference set.

@@ -372,13 +372,15 @@ impl ScenarioFile {
                     }
                     SensorFaultKind::Gain { gain: g }
                 }
-                other => return Err(invalid(
-                    origin,
-                    &field("kind"),
-                    format!(
+                other => {
+                    return Err(invalid(
+                        origin,
+                        &field("kind"),
+                        format!(
                         "unknown kind {other:?} (open, short, stuck, drift, spike, offset, gain)"
                     ),
-                )),
+                    ))
+                }
             };
             if f.kind != "gain" && f.gain.is_some() {
                 return Err(invalid(

@@ -458,6 +458,42 @@ fn bake_gates_name_the_joint_and_the_amount() {
 }
 
 #[test]
+fn envelope_derives_the_rated_load_the_plant_file_states() {
+    let r = run(&["envelope"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = String::from_utf8_lossy(&r.stdout);
+    let derived: f64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix("rated tip mass: "))
+        .and_then(|l| l.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{text}"));
+    let stated = crane_sim::cranes::lab_params()
+        .unwrap()
+        .envelope
+        .unwrap()
+        .rated_payload_kg;
+    // stated at most what is derived, rounded down by less than 10 kg
+    assert!(
+        stated <= derived && derived - stated < 10.0,
+        "{stated} vs {derived}"
+    );
+    // a plant file that states more than its crane holds is refused
+    let dir = scratch("envelope");
+    let heavy = dir.join("heavy.toml");
+    std::fs::write(
+        &heavy,
+        include_str!("../params/lab-crane.toml")
+            .replace("rated_payload_kg = 220.0", "rated_payload_kg = 400.0"),
+    )
+    .unwrap();
+    assert_error(
+        &run(&["envelope", "--crane", heavy.to_str().unwrap()]),
+        &["envelope.rated_payload_kg = 400 kg is above the derived"],
+    );
+}
+
+#[test]
 fn missing_table() {
     assert_error(
         &run(&["replay", "/nonexistent/t.bin", "--out", "/tmp"]),
