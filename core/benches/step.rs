@@ -43,6 +43,7 @@ fn table(map: bool) -> Vec<u8> {
         fingerprint: [0; 16],
         slew_reference_window: JointPos::from_f64(0.035),
         control: crane_core::ControlMode::OpenLoop,
+        load: Default::default(),
         estimator: if map {
             EstimatorSpec::PressureMap {
                 window_samples: 10,
@@ -70,6 +71,7 @@ fn table(map: bool) -> Vec<u8> {
                                 [0, 0, 1 << 24, 0],
                                 [0, 0, 0, 1 << 24]
                             ],
+                            ..WindowSpec::default()
                         };
                         31
                     ];

@@ -54,6 +54,7 @@ fn main() -> std::process::ExitCode {
         fingerprint: *b"sample-table-fp!",
         slew_reference_window: JointPos::from_f64(0.035),
         control: crane_core::ControlMode::OpenLoop,
+        load: Default::default(),
         estimator: if map {
             EstimatorSpec::PressureMap {
                 window_samples: 20,
@@ -74,6 +75,7 @@ fn main() -> std::process::ExitCode {
                         ],
                         domain: [(Pascal::from_raw(-2_000_000), Pascal::from_raw(2_000_000)); 4],
                         prior: [[0; 4]; 4],
+                        ..WindowSpec::default()
                     })
                     .collect(),
             }

@@ -13,6 +13,12 @@
 //! samples i and i + 1 with weight (t mod table_period)/table_period, rounded
 //! to nearest. The run finishes once t passes the last sample.
 //!
+//! Load points ([`crate::load`]): while armed, the tip mass is estimated
+//! from the rest average; a start outside the table's accepted range is
+//! refused (`Fault::PayloadOutOfRange`); the estimate is frozen at start,
+//! and every valve command and nominal ΔP row is blended between the two
+//! load points around it.
+//!
 //! Control mode trim ([`crate::trim`]): a running tick's command is the
 //! interpolated feed-forward plus the trim's bounded correction from the
 //! estimate the supervisor judged; open loop, the feed-forward alone.
@@ -20,8 +26,9 @@
 //! Only integer arithmetic, all of it checked or saturating: the same table
 //! and inputs give the same outputs, bit for bit, on every target.
 
-use crate::estimator::{estimate, estimate_map, DpFilter, Estimate, MapEstimate};
-use crate::fixed::{JointPos, Pascal, ValveCommand};
+use crate::estimator::{estimate, estimate_map, DpFilter, Estimate, MapEstimate, LOAD_UNIT_KG};
+use crate::fixed::{JointPos, Kilograms, Pascal, ValveCommand};
+use crate::load::LoadBlend;
 use crate::plausibility::StuckDetector;
 use crate::safety::SafetyLimits;
 use crate::sensor::SensorReadings;
@@ -172,6 +179,14 @@ pub enum Fault {
         /// Joint.
         joint: u8,
     },
+    /// At start, the tip mass the rest pressures say is outside the range
+    /// the table was calibrated for ([`crate::load`]): a load heavier or
+    /// lighter than any its recordings and calibration saw, which its
+    /// feed-forward would not carry along the plan.
+    PayloadOutOfRange {
+        /// The estimated tip mass.
+        estimated: Kilograms,
+    },
 }
 
 /// What a tick reports besides the valve commands.
@@ -276,6 +291,16 @@ impl core::fmt::Display for Fault {
                 f,
                 "joint {joint}'s trim stayed at its authority for too long: the crane does not answer the correction"
             ),
+            Fault::PayloadOutOfRange { estimated } => {
+                let raw = estimated.raw();
+                let sign = if raw < 0 { "-" } else { "" };
+                let (int, frac) = q16(raw.unsigned_abs());
+                write!(
+                    f,
+                    "the tip mass is estimated at {sign}{int}.{:01} kg, outside the range the table was calibrated for",
+                    frac / 1000
+                )
+            }
             Fault::SlewNotAtReference => write!(
                 f,
                 "the slew reference switch is not made: the slew is not at the motion's start angle"
@@ -340,6 +365,14 @@ pub struct Controller<'a> {
     trim: [i32; JOINT_COUNT],
     /// The low-pass the trim's corrections pass through.
     smoother: trim::Smoother,
+    /// The tip mass estimated from the rest average (updated while not
+    /// running, frozen at start).
+    load: Kilograms,
+    /// The load points the rows are blended from.
+    blend: LoadBlend,
+    /// The estimated tip mass above the first load point, Q16 units of
+    /// [`LOAD_UNIT_KG`]: the pressure map's load input.
+    load_dm: i32,
 }
 
 /// What the supervisor of a running tick hands on: the estimate it judged
@@ -395,6 +428,9 @@ impl<'a> Controller<'a> {
             trim_ticks: 0,
             trim: [0; JOINT_COUNT],
             smoother: trim::Smoother::default(),
+            load: table.header().load.points[0],
+            blend: LoadBlend::default(),
+            load_dm: 0,
             table,
         })
     }
@@ -420,6 +456,40 @@ impl<'a> Controller<'a> {
     pub fn trim_correction(&self) -> [ValveCommand; JOINT_COUNT] {
         self.trim
             .map(|c| ValveCommand::from_raw(i16::try_from(c).unwrap_or(0)))
+    }
+
+    /// The tip mass estimated at rest: while armed, from the rest average
+    /// so far; while running, the one the run started with.
+    pub fn estimated_load(&self) -> Kilograms {
+        self.load
+    }
+
+    /// Re-estimates the tip mass from the rest average and the load points
+    /// to blend (not while running: the run keeps the start's).
+    fn update_load(&mut self) {
+        let model = &self.table.header().load;
+        self.load = model.estimate(&self.filter.output(), &self.table.nominal_dp_row(0));
+        self.blend = model.blend(self.load);
+        // both within ±2^26 (parser, estimate clamp): no wrap
+        self.load_dm = self
+            .load
+            .raw()
+            .saturating_sub(model.points[0].raw())
+            .checked_div(LOAD_UNIT_KG)
+            .unwrap_or(0);
+    }
+
+    /// Valve commands at `sample`, blended between the load points.
+    fn commands(&self, sample: u32) -> [ValveCommand; JOINT_COUNT] {
+        self.table.valve_commands_blended(self.blend, sample)
+    }
+
+    /// Nominal filtered ΔP at nominal row `row`, blended between the load
+    /// points.
+    fn nominal_dp_row(&self, row: u32) -> [i32; JOINT_COUNT] {
+        self.table
+            .nominal_dp_row_blended(self.blend, row)
+            .map(|p| p.0)
     }
 
     /// The filtered ΔP per actuator after the last tick (the pressure map's
@@ -451,11 +521,11 @@ impl<'a> Controller<'a> {
 
     /// Feed-forward command at `sample` plus `rem`/table_period.
     fn feed_forward(&self, sample: u32, rem: u32) -> [ValveCommand; JOINT_COUNT] {
-        let a = self.table.valve_commands(sample);
+        let a = self.commands(sample);
         if rem == 0 {
             return a;
         }
-        let b = self.table.valve_commands(sample.saturating_add(1));
+        let b = self.commands(sample.saturating_add(1));
         let period = i64::from(self.table.header().table_period_us.max(1));
         let mut out = NEUTRAL;
         for ((slot, a), b) in out.iter_mut().zip(a).zip(b) {
@@ -544,9 +614,7 @@ impl<'a> Controller<'a> {
                 off_band: 0,
             }),
             EstimatorKind::PressureMap => {
-                let nominal_dp =
-                    Self::interpolate_rows(at, |r| self.table.nominal_dp_row(r).map(|p| p.0))
-                        .map(Pascal);
+                let nominal_dp = Self::interpolate_rows(at, |r| self.nominal_dp_row(r)).map(Pascal);
                 let window = self.table.window_bytes(self.table.window_index(sample));
                 Some(estimate_map(
                     window,
@@ -555,6 +623,7 @@ impl<'a> Controller<'a> {
                     &nominal_dp,
                     &self.filter.output(),
                     &self.start_deviation,
+                    self.load_dm,
                 ))
             }
         }
@@ -607,6 +676,9 @@ impl<'a> Controller<'a> {
         let mut valves = NEUTRAL;
         let mut sample = 0;
         let mut shown_estimate = None;
+        if self.state != State::Running && sensor_fault.is_none() {
+            self.update_load();
+        }
 
         match self.state {
             State::Finished | State::Aborted => {
@@ -699,6 +771,12 @@ impl<'a> Controller<'a> {
         if h.slew_reference_window.0 > 0 && !slew_reference {
             self.start_estimate = None;
             return Some(Fault::SlewNotAtReference);
+        }
+        if !h.load.accepts(self.load) {
+            self.start_estimate = None;
+            return Some(Fault::PayloadOutOfRange {
+                estimated: self.load,
+            });
         }
         // the first running tick (same sample, same readings, same filter
         // state) reuses it instead of computing it again; None clears what
@@ -814,10 +892,8 @@ impl<'a> Controller<'a> {
             return Err(Fault::SensorJump { channel, counts });
         }
         if update.stuck_candidates != 0 {
-            let table = &self.table;
-            if let Some(channel) = self.stuck.judge(update.stuck_candidates, at.0, |row| {
-                table.nominal_dp_row(row)
-            }) {
+            let rows = |row: u32| self.nominal_dp_row(row).map(Pascal);
+            if let Some(channel) = self.stuck.judge(update.stuck_candidates, at.0, rows) {
                 return Err(Fault::SensorStuck { channel });
             }
         }

@@ -1,5 +1,5 @@
 //! The table encoder (feature `alloc`): an owned [`TableSpec`] to the bytes
-//! of format version 4. The host tools (baking in `crane-sim`, tests) use it;
+//! of format version 5. The host tools (baking in `crane-sim`, tests) use it;
 //! the result is re-parsed before it is returned, so an encoded table is
 //! always one [`MotionTable::parse`] accepts.
 
@@ -8,7 +8,8 @@ extern crate alloc;
 use alloc::string::String;
 use alloc::vec::Vec;
 
-use crate::fixed::{JointPos, Pascal, ValveCommand};
+use crate::fixed::{JointPos, Kilograms, Pascal, ValveCommand};
+use crate::load::MAX_LOAD_POINTS;
 use crate::sensor::{SensorCalibration, PRESSURE_CHANNELS};
 use crate::table::{
     nominal_count, offset, window_count, EstimatorKind, MotionTable, TableError, WindowLayout,
@@ -48,6 +49,14 @@ pub struct WindowSpec {
     /// deviation (measured by the rest window) in joint j's estimate;
     /// all zero in the rest window.
     pub prior: [[i32; JOINT_COUNT]; JOINT_COUNT],
+    /// L_ja, joint-major, raw: round(L·2⁴⁸) for L in rad/(Pa·100 kg) (m
+    /// for q4): the change of K_ja per 100 kg of estimated tip mass above
+    /// the first load point (FORMAT.md, "Load points").
+    pub load_gains: [[i32; JOINT_COUNT]; JOINT_COUNT],
+    /// c_j, raw: round(c·2²⁴) for c in rad (or m) per 100 kg: the
+    /// deviation the tip mass above the first load point shifts joint j's
+    /// estimate by.
+    pub load_bias: [i32; JOINT_COUNT],
 }
 
 /// The estimator of a table.
@@ -65,6 +74,53 @@ pub enum EstimatorSpec {
         /// The rest window (sample 0) and then one per `window_samples`.
         windows: Vec<WindowSpec>,
     },
+}
+
+/// The rows of one further load point.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LoadPointRows {
+    /// Feed-forward commands per sample (as many as the table's).
+    pub valve_commands: Vec<[ValveCommand; JOINT_COUNT]>,
+    /// Nominal filtered ΔP at the table's nominal rows \[Pa\].
+    pub nominal_dp: Vec<[Pascal; JOINT_COUNT]>,
+}
+
+/// The load points of a table and its rest estimate of the tip mass
+/// (FORMAT.md, "Load points").
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadSpec {
+    /// Tip mass of each load point, increasing: the first is the table's
+    /// own rows (`TableSpec::valve_commands`, `TableSpec::nominal_dp`).
+    pub points: Vec<Kilograms>,
+    /// The rows of `points[1..]`, in order.
+    pub further: Vec<LoadPointRows>,
+    /// Estimated tip masses a start is accepted at.
+    pub range: (Kilograms, Kilograms),
+    /// Bias of the rest estimate.
+    pub rest_bias: Kilograms,
+    /// Gains of the rest estimate, raw Q32 kg/Pa, per actuator.
+    pub rest_gain: [i32; JOINT_COUNT],
+}
+
+impl LoadSpec {
+    /// One load point at tip mass `m` whose rest estimate always says `m`
+    /// (no gains) and accepts it: a table for one load, with no load check.
+    pub fn single(m: Kilograms) -> LoadSpec {
+        LoadSpec {
+            points: alloc::vec![m],
+            further: Vec::new(),
+            range: (m, m),
+            rest_bias: Kilograms::from_raw(0),
+            rest_gain: [0; JOINT_COUNT],
+        }
+    }
+}
+
+impl Default for LoadSpec {
+    /// [`LoadSpec::single`] at 0 kg.
+    fn default() -> LoadSpec {
+        LoadSpec::single(Kilograms::from_raw(0))
+    }
 }
 
 /// Everything a table holds, owned.
@@ -109,6 +165,8 @@ pub struct TableSpec {
     pub slew_reference_window: JointPos,
     /// Open loop, or the pressure-feedback trim with its fields.
     pub control: ControlMode,
+    /// Load points and the rest estimate of the tip mass.
+    pub load: LoadSpec,
 }
 
 impl TableSpec {
@@ -158,6 +216,9 @@ pub enum EncodeError {
     },
     /// Too many samples for the format.
     TooManySamples,
+    /// No load point, more than [`MAX_LOAD_POINTS`], or a further load
+    /// point whose rows do not match the table's sample and row counts.
+    LoadPoints,
     /// The encoded table does not validate.
     Invalid(TableError),
 }
@@ -186,6 +247,10 @@ impl core::fmt::Display for EncodeError {
                 MAX_ORDER + 1
             ),
             EncodeError::TooManySamples => write!(f, "too many samples for the table format"),
+            EncodeError::LoadPoints => write!(
+                f,
+                "a table needs 1 to {MAX_LOAD_POINTS} load points, each with the table's samples and nominal rows"
+            ),
             EncodeError::Invalid(e) => write!(f, "{e}"),
         }
     }
@@ -226,6 +291,16 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
             expected: rows,
             actual: spec.nominal_dp.len(),
         });
+    }
+    let load = &spec.load;
+    if load.points.is_empty()
+        || load.points.len() > MAX_LOAD_POINTS
+        || load.further.len() != load.points.len().saturating_sub(1)
+        || load.further.iter().any(|p| {
+            p.valve_commands.len() != spec.valve_commands.len() || p.nominal_dp.len() != rows
+        })
+    {
+        return Err(EncodeError::LoadPoints);
     }
     let mut orders = Vec::new();
     let (kind, count, window_samples, map_actuators) = match &spec.estimator {
@@ -403,11 +478,42 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
         );
     }
 
-    for row in &spec.valve_commands {
-        for v in row {
-            bytes.extend_from_slice(&v.raw().to_le_bytes());
-        }
+    put(
+        &mut bytes,
+        offset::LOAD_POINT_COUNT,
+        &[u8::try_from(load.points.len()).unwrap_or(0)],
+    );
+    for (i, m) in load.points.iter().enumerate() {
+        put(
+            &mut bytes,
+            offset::LOAD_POINTS.saturating_add(4usize.saturating_mul(i)),
+            &m.raw().to_le_bytes(),
+        );
     }
+    put(
+        &mut bytes,
+        offset::LOAD_RANGE_LOW,
+        &load.range.0.raw().to_le_bytes(),
+    );
+    put(
+        &mut bytes,
+        offset::LOAD_RANGE_HIGH,
+        &load.range.1.raw().to_le_bytes(),
+    );
+    put(
+        &mut bytes,
+        offset::REST_LOAD_BIAS,
+        &load.rest_bias.raw().to_le_bytes(),
+    );
+    for (a, g) in load.rest_gain.iter().enumerate() {
+        put(
+            &mut bytes,
+            offset::REST_LOAD_GAIN.saturating_add(4usize.saturating_mul(a)),
+            &g.to_le_bytes(),
+        );
+    }
+
+    encode_commands(&mut bytes, &spec.valve_commands);
     for row in &spec.nominal {
         for v in row {
             bytes.extend_from_slice(&v.0.to_le_bytes());
@@ -427,10 +533,27 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
             }
         }
     }
+    for point in &load.further {
+        encode_commands(&mut bytes, &point.valve_commands);
+        for row in &point.nominal_dp {
+            for v in row {
+                bytes.extend_from_slice(&v.0.to_le_bytes());
+            }
+        }
+    }
     bytes.extend_from_slice(&[0; 4]);
     fix_crc(&mut bytes);
     MotionTable::parse(&bytes).map_err(EncodeError::Invalid)?;
     Ok(bytes)
+}
+
+/// Appends valve command rows.
+fn encode_commands(bytes: &mut Vec<u8>, rows: &[[ValveCommand; JOINT_COUNT]]) {
+    for row in rows {
+        for v in row {
+            bytes.extend_from_slice(&v.raw().to_le_bytes());
+        }
+    }
 }
 
 /// Appends the Bezier segments (kind 1) in the order of FORMAT.md.
@@ -474,24 +597,29 @@ impl WindowSpec {
         for row in stored(&self.prior, layout.joints()) {
             words.extend(stored(&row, layout.joints()));
         }
+        for row in stored(&self.load_gains, layout.joints()) {
+            words.extend(stored(&row, layout.actuators()));
+        }
+        words.extend(stored(&self.load_bias, layout.joints()));
         words.into_iter().flat_map(i32::to_le_bytes).collect()
     }
 
-    /// Whether every bias, gain and prior weight `layout` does not store
-    /// is zero.
+    /// Whether every bias, gain, prior weight, load gain and load bias
+    /// `layout` does not store is zero.
     pub fn fits(&self, layout: &WindowLayout) -> bool {
         let bits = [1u8, 2, 4, 8];
-        self.bias
-            .iter()
-            .zip(self.gains.iter().zip(&self.prior))
-            .zip(bits)
-            .all(|((bias, (gains, prior)), row)| {
-                let row_stored = layout.joints() & row != 0;
-                (row_stored || bias.0 == 0)
-                    && gains.iter().zip(prior).zip(bits).all(|((g, m), column)| {
-                        (row_stored && layout.actuators() & column != 0 || *g == 0)
-                            && (row_stored && layout.joints() & column != 0 || *m == 0)
-                    })
-            })
+        (0..JOINT_COUNT).zip(bits).all(|(j, row)| {
+            let row_stored = layout.joints() & row != 0;
+            let at = |m: &[[i32; JOINT_COUNT]; JOINT_COUNT], k: usize| {
+                m.get(j).and_then(|r| r.get(k)).copied().unwrap_or(0)
+            };
+            (row_stored
+                || (self.bias.get(j).map_or(0, |b| b.0) == 0 && self.load_bias.get(j) == Some(&0)))
+                && (0..JOINT_COUNT).zip(bits).all(|(k, column)| {
+                    let gain_stored = row_stored && layout.actuators() & column != 0;
+                    (gain_stored || (at(&self.gains, k) == 0 && at(&self.load_gains, k) == 0))
+                        && (row_stored && layout.joints() & column != 0 || at(&self.prior, k) == 0)
+                })
+        })
     }
 }

@@ -167,6 +167,12 @@ impl DpFilter {
 pub const PRIOR_INPUT_LIMIT: i32 = 16 << 16;
 /// Fractional bits of a prior weight (raw = round(M·2²⁴)).
 pub const PRIOR_BITS: u32 = 24;
+/// Fractional bits of a load bias (raw = round(c·2²⁴), c in rad or m per
+/// [`LOAD_UNIT_KG`] of tip mass).
+pub const LOAD_BIAS_BITS: u32 = 24;
+/// Unit of the load input δm of a pressure-map window [kg]: 100 kg, so that
+/// δm·x stays within i32 over the format's 1,000 kg and 2²⁶ Pa.
+pub const LOAD_UNIT_KG: i32 = 100;
 /// Shift from a Q16 × Q24 product to the accumulator's Q48.
 const PRIOR_SHIFT: u32 = 16 + GAIN_BITS - 16 - PRIOR_BITS;
 
@@ -205,7 +211,9 @@ pub fn estimate_map(
     nominal_dp: &[Pascal; JOINT_COUNT],
     filtered_dp: &[Pascal; JOINT_COUNT],
     start_deviation: &[i32; JOINT_COUNT],
+    load_dm: i32,
 ) -> MapEstimate {
+    let dm = load_dm.clamp(-LOAD_INPUT_LIMIT, LOAD_INPUT_LIMIT);
     // the baker's layout with every offset known at compile time
     if layout.joints() == BAKER_LAYOUT && layout.actuators() == BAKER_LAYOUT {
         if let Ok(window) = <&[u8; BAKER_WINDOW_LEN]>::try_from(window) {
@@ -215,6 +223,7 @@ pub fn estimate_map(
                 nominal_dp,
                 filtered_dp,
                 start_deviation,
+                dm,
             );
         }
     }
@@ -265,15 +274,33 @@ pub fn estimate_map(
         *slot = prior_input(d);
     }
     let gains = section(layout.gains(), layout.domain_low());
-    let priors = section(layout.prior(), layout.len());
+    let priors = section(layout.prior(), layout.load_gains());
+    let load_gains = section(layout.load_gains(), layout.load_bias());
+    let load_bias = section(layout.load_bias(), layout.len());
     let bias = section(WindowLayout::BIAS, layout.gains());
     let mut joints = *nominal;
+    let mut loaded = [0i32; JOINT_COUNT];
+    for (z, (x, _)) in loaded.iter_mut().zip(&inputs) {
+        *z = load_input(*x, dm);
+    }
     let rows = Rows {
         inputs: &inputs,
         starts: &starts,
+        loaded: &loaded,
+        dm: dm.wrapping_shl(LOAD_BIAS_SHIFT),
         off_band,
     };
-    let out_of_domain = rows.any(bias, gains, priors, layout, &mut joints);
+    let out_of_domain = rows.any(
+        &RowSections {
+            bias,
+            gains,
+            priors,
+            load_gains,
+            load_bias,
+        },
+        layout,
+        &mut joints,
+    );
     MapEstimate {
         estimate: Estimate {
             joints,
@@ -289,8 +316,24 @@ pub fn estimate_map(
 /// (actuators 1–3), three rows of three columns.
 const BAKER_LAYOUT: u8 = 0b1110;
 /// Bytes of a window in the baker's layout (FORMAT.md): 3 biases, 3×3
-/// gains, 4 + 4 band bounds, 3×3 prior weights, 4 bytes each.
-const BAKER_WINDOW_LEN: usize = 116;
+/// gains, 4 + 4 band bounds, 3×3 prior weights, 3×3 load gains, 3 load
+/// biases, 4 bytes each.
+const BAKER_WINDOW_LEN: usize = 164;
+
+/// Largest |δm| the load terms take [Q16 of LOAD_UNIT_KG]: ±16 units
+/// (1,600 kg, beyond the format's 1,000 kg), so that δm·x and δm·2⁸ fit.
+pub const LOAD_INPUT_LIMIT: i32 = 16 << 16;
+/// Shift from a Q24 load bias × Q16 δm (Q40) to the accumulator's Q48.
+const LOAD_BIAS_SHIFT: u32 = 16 + GAIN_BITS - LOAD_BIAS_BITS - 16;
+
+/// The load term's input z = x·δm (δm in Q16 units of [`LOAD_UNIT_KG`]):
+/// |x| ≤ 2²⁶ and |δm| ≤ 2²⁰, so |z| ≤ 2³⁰ after the shift, an i32 whose
+/// product with a gain is one `smlal`.
+#[inline(always)]
+fn load_input(x: i32, dm: i32) -> i32 {
+    let z = i64::from(x).wrapping_mul(i64::from(dm)) >> 16;
+    i32::try_from(z).unwrap_or(0)
+}
 
 /// A little-endian i32 of a 4-byte slice (0 for another length).
 #[inline(always)]
@@ -325,31 +368,48 @@ fn prior_input(d: i32) -> i32 {
 }
 
 /// Row `R` (0 … 2: joints 1 … 3) of a window in the baker's layout at its
-/// compile-time offsets (bias 4R, gains 12 + 12R, prior weights 80 + 12R):
-/// `q` plus the rounded deviation, and the actuators its nonzero gains use
-/// (bit a). Products as in `Rows::apply`: |k| < 2³¹, |x| ≤ 2²⁶; |m| < 2³¹,
-/// |d| ≤ 2²⁸; the sum stays below 2⁶².
+/// compile-time offsets (bias 4R, gains 12 + 12R, prior weights 80 + 12R,
+/// load gains 116 + 12R, load bias 152 + 4R): `q` plus the rounded
+/// deviation, and the actuators its nonzero gains use (bit a). Products as
+/// in `Rows::apply`: |k| < 2³¹, |x| ≤ 2²⁶; |m| < 2³¹, |d| ≤ 2²⁸; |l| < 2³¹,
+/// |z| ≤ 2³⁰; |c| < 2³¹, |δm·2⁸| ≤ 2²⁸: every product below 2⁶¹.
 #[inline(always)]
 fn baker_row<const R: usize>(
     window: &[u8; BAKER_WINDOW_LEN],
     inputs: &[i32; 3],
     starts: &[i32; 3],
+    loaded: &[i32; 3],
+    dm8: i32,
     q: JointPos,
 ) -> (JointPos, u8) {
     // offsets below 116: no wrap
     let row = R.wrapping_mul(12);
     let gain = |c: usize| word_at(window, row.wrapping_add(12).wrapping_add(c.wrapping_mul(4)));
     let prior = |c: usize| word_at(window, row.wrapping_add(80).wrapping_add(c.wrapping_mul(4)));
+    let load = |c: usize| {
+        word_at(
+            window,
+            row.wrapping_add(116).wrapping_add(c.wrapping_mul(4)),
+        )
+    };
     let (k1, k2, k3) = (gain(0), gain(1), gain(2));
     let [x1, x2, x3] = *inputs;
     let [d1, d2, d3] = *starts;
+    let [z1, z2, z3] = *loaded;
     let acc = (i64::from(word_at(window, R.wrapping_mul(4))) << GAIN_BITS)
         .wrapping_add(i64::from(k1).wrapping_mul(i64::from(x1)))
         .wrapping_add(i64::from(k2).wrapping_mul(i64::from(x2)))
         .wrapping_add(i64::from(k3).wrapping_mul(i64::from(x3)))
         .wrapping_add(i64::from(prior(0)).wrapping_mul(i64::from(d1)))
         .wrapping_add(i64::from(prior(1)).wrapping_mul(i64::from(d2)))
-        .wrapping_add(i64::from(prior(2)).wrapping_mul(i64::from(d3)));
+        .wrapping_add(i64::from(prior(2)).wrapping_mul(i64::from(d3)))
+        .wrapping_add(i64::from(load(0)).wrapping_mul(i64::from(z1)))
+        .wrapping_add(i64::from(load(1)).wrapping_mul(i64::from(z2)))
+        .wrapping_add(i64::from(load(2)).wrapping_mul(i64::from(z3)))
+        .wrapping_add(
+            i64::from(word_at(window, 152usize.wrapping_add(R.wrapping_mul(4))))
+                .wrapping_mul(i64::from(dm8)),
+        );
     let deviation = acc.wrapping_add(1 << (GAIN_BITS - 1)) >> GAIN_BITS;
     let q = JointPos(i32::try_from(i64::from(q.0).wrapping_add(deviation)).unwrap_or(q.0));
     let uses = (u8::from(k1 != 0) << 1) | (u8::from(k2 != 0) << 2) | (u8::from(k3 != 0) << 3);
@@ -367,6 +427,7 @@ fn estimate_baker_layout(
     nominal_dp: &[Pascal; JOINT_COUNT],
     filtered_dp: &[Pascal; JOINT_COUNT],
     start_deviation: &[i32; JOINT_COUNT],
+    dm: i32,
 ) -> MapEstimate {
     const LOWS: usize = 48;
     const HIGHS: usize = 64;
@@ -386,10 +447,12 @@ fn estimate_baker_layout(
     }
     let inputs = [x[1], x[2], x[3]];
     let starts = [start_deviation[1], start_deviation[2], start_deviation[3]].map(prior_input);
+    let loaded = inputs.map(|x| load_input(x, dm));
+    let dm8 = dm.wrapping_shl(LOAD_BIAS_SHIFT);
     let [q0, q1, q2, q3] = *nominal;
-    let (q1, uses1) = baker_row::<0>(window, &inputs, &starts, q1);
-    let (q2, uses2) = baker_row::<1>(window, &inputs, &starts, q2);
-    let (q3, uses3) = baker_row::<2>(window, &inputs, &starts, q3);
+    let (q1, uses1) = baker_row::<0>(window, &inputs, &starts, &loaded, dm8, q1);
+    let (q2, uses2) = baker_row::<1>(window, &inputs, &starts, &loaded, dm8, q2);
+    let (q3, uses3) = baker_row::<2>(window, &inputs, &starts, &loaded, dm8, q3);
     let joints = [q0, q1, q2, q3];
     let flag = |uses: u8, bit: u8| if uses & off_band != 0 { bit } else { 0 };
     let out_of_domain = flag(uses1, 2) | flag(uses2, 4) | flag(uses3, 8);
@@ -409,16 +472,41 @@ fn estimate_baker_layout(
 struct Rows<'a> {
     inputs: &'a [(i32, u8); JOINT_COUNT],
     starts: &'a [i32; JOINT_COUNT],
+    /// The load terms' inputs z = x·δm, in column order.
+    loaded: &'a [i32; JOINT_COUNT],
+    /// δm·2⁸ for the load bias.
+    dm: i32,
     off_band: u8,
+}
+
+/// The parts of a window every row takes its coefficients from.
+struct RowSections<'a> {
+    bias: &'a [u8],
+    gains: &'a [u8],
+    priors: &'a [u8],
+    load_gains: &'a [u8],
+    load_bias: &'a [u8],
 }
 
 impl Rows<'_> {
     /// One row: its bias (4 bytes), gains and prior weights (4 bytes per
     /// column); adds the rounded deviation to `q` and returns the actuators
     /// its nonzero gains use.
-    fn apply(&self, b: &[u8], k_row: &[u8], m_row: &[u8], q: &mut JointPos) -> u8 {
+    fn apply(
+        &self,
+        (b, c): (&[u8], &[u8]),
+        k_row: &[u8],
+        m_row: &[u8],
+        l_row: &[u8],
+        q: &mut JointPos,
+    ) -> u8 {
         let word = le_word;
-        let mut acc = i64::from(word(b)) << GAIN_BITS;
+        let mut acc = (i64::from(word(b)) << GAIN_BITS)
+            .wrapping_add(i64::from(word(c)).wrapping_mul(i64::from(self.dm)));
+        for (l, z) in l_row.chunks_exact(4).zip(self.loaded) {
+            // |l| < 2^31, |z| ≤ 2^30
+            acc = acc.wrapping_add(i64::from(word(l)).wrapping_mul(i64::from(*z)));
+        }
         let mut uses = 0u8;
         for (k, (x, a)) in k_row.chunks_exact(4).zip(self.inputs) {
             let k = word(k);
@@ -450,9 +538,7 @@ impl Rows<'_> {
     /// Every row of a window in any `layout`.
     fn any(
         &self,
-        bias: &[u8],
-        gains: &[u8],
-        priors: &[u8],
+        sections: &RowSections<'_>,
         layout: &WindowLayout,
         joints: &mut [JointPos; JOINT_COUNT],
     ) -> u8 {
@@ -465,10 +551,18 @@ impl Rows<'_> {
             part.get(from..from.saturating_add(width)).unwrap_or(&[])
         }
         let mut out_of_domain = 0u8;
-        for (r, (b, &j)) in bias.chunks_exact(4).zip(layout.row_joints()).enumerate() {
-            let (k_row, m_row) = (row(gains, gain_row, r), row(priors, prior_row, r));
+        let s = sections;
+        for (r, ((b, c), &j)) in s
+            .bias
+            .chunks_exact(4)
+            .zip(s.load_bias.chunks_exact(4))
+            .zip(layout.row_joints())
+            .enumerate()
+        {
+            let (k_row, m_row) = (row(s.gains, gain_row, r), row(s.priors, prior_row, r));
+            let l_row = row(s.load_gains, gain_row, r);
             if let Some(q) = joints.get_mut(usize::from(j & 3)) {
-                out_of_domain |= self.flag(self.apply(b, k_row, m_row, q), j);
+                out_of_domain |= self.flag(self.apply((b, c), k_row, m_row, l_row, q), j);
             }
         }
         out_of_domain

@@ -128,6 +128,46 @@ impl Pascal {
     }
 }
 
+/// A mass in kilograms as Q16.16 (raw = kg·2¹⁶; i32: ±32,768 kg): the tip
+/// mass (grapple and load) of a table's load points and of the estimate
+/// at rest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Kilograms(pub(crate) i32);
+
+impl Kilograms {
+    /// Fractional bits.
+    pub const FRAC_BITS: u32 = 16;
+    /// Largest mass a table may name: 1,000 kg (the plant files' payload
+    /// range, a forestry crane's largest log bundle).
+    pub const TABLE_LIMIT: i32 = 1000 << Self::FRAC_BITS;
+
+    /// From the raw Q16.16 value.
+    pub const fn from_raw(raw: i32) -> Kilograms {
+        Kilograms(raw)
+    }
+
+    /// The raw Q16.16 value.
+    pub const fn raw(self) -> i32 {
+        self.0
+    }
+
+    /// In kilograms.
+    #[cfg(feature = "f64")]
+    #[allow(clippy::float_arithmetic)]
+    pub fn to_f64(self) -> f64 {
+        f64::from(self.0) / f64::from(1u32 << Self::FRAC_BITS)
+    }
+
+    /// From kilograms, rounded to nearest, saturating.
+    #[cfg(feature = "f64")]
+    #[allow(clippy::float_arithmetic)]
+    pub fn from_f64(value: f64) -> Kilograms {
+        let raw = round_f64(value * f64::from(1u32 << Self::FRAC_BITS));
+        Kilograms(i32::try_from(raw.clamp(i64::from(i32::MIN), i64::from(i32::MAX))).unwrap_or(0))
+    }
+}
+
 #[cfg(all(test, feature = "f64"))]
 #[allow(clippy::unwrap_used, clippy::float_cmp)]
 mod tests {

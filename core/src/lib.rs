@@ -1,13 +1,14 @@
 //! `crane-core`: the code that runs on the valve controller, and the one
 //! piece shared by the firmware and the simulator.
 //!
-//! - [`table`]: the motion table format v4 (`core/FORMAT.md`), a validating
+//! - [`table`]: the motion table format v5 (`core/FORMAT.md`), a validating
 //!   zero-copy reader; `encode` (feature `alloc`) writes it.
 //! - [`controller`]: `Controller::step`, once per tick: state machine,
 //!   feed-forward player, estimator, supervisor.
 //! - [`estimator`]: joint positions from differential pressure: the ΔP
 //!   filter (rest average, two moving stages), the calibrated pressure map,
 //!   and the paper's Bezier segments (Bernstein basis in Q30).
+//! - [`load`]: load points and the tip mass estimated at rest.
 //! - [`trim`]: the pressure-feedback trim of control mode `trim`, a
 //!   bounded correction of the feed-forward from the estimate.
 //! - [`plausibility`]: the stuck-channel and reading-step checks beyond the
@@ -39,7 +40,8 @@
 //! let table = MotionTable::parse(bytes)?;
 //! let period_us = table.header().table_period_us;
 //! let mut controller = Controller::new(table, period_us)?;
-//! // every chamber at 4.7 MPa, no button pressed: idle, valves neutral
+//! // every chamber at 4.50 MPa ((1000 − 410) counts of 7.63 kPa), no
+//! // button pressed: idle, valves neutral
 //! let readings = SensorReadings { counts: [1000; 8] };
 //! let out = controller.step(&readings, OperatorInputs::default());
 //! assert_eq!(out.status.state, State::Idle);
@@ -69,6 +71,7 @@ pub mod controller;
 pub mod encode;
 pub mod estimator;
 pub mod fixed;
+pub mod load;
 pub mod plausibility;
 pub mod safety;
 pub mod sensor;
@@ -79,7 +82,8 @@ pub mod vector;
 
 pub use controller::{ConfigError, Controller, Fault, OperatorInputs, State, Status, StepOutput};
 pub use estimator::Estimate;
-pub use fixed::{JointPos, Pascal, ValveCommand};
+pub use fixed::{JointPos, Kilograms, Pascal, ValveCommand};
+pub use load::{LoadBlend, LoadModel};
 pub use safety::SafetyLimits;
 pub use sensor::{SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
 pub use table::{MotionTable, TableError};

@@ -1,9 +1,9 @@
-//! The motion table, format version 4 (byte layout in `core/FORMAT.md`):
-//! a validating, zero-copy reader over `&[u8]`. Version 1, 2 and 3 tables
-//! are refused with [`TableError::UnsupportedVersion`] (version 1 has no
+//! The motion table, format version 5 (byte layout in `core/FORMAT.md`):
+//! a validating, zero-copy reader over `&[u8]`. Version 1 to 4 tables are
+//! refused with [`TableError::UnsupportedVersion`] (version 1 has no
 //! pressure filter, no nominal ΔP and no provenance; version 2 stores every
-//! pressure-map window at full size; version 3 has no control mode): re-bake
-//! them.
+//! pressure-map window at full size; version 3 has no control mode;
+//! version 4 has one load point and no load estimate): re-bake them.
 //!
 //! [`MotionTable::parse`] checks the structure (magic, version, lengths),
 //! the CRC-32 and every value's documented range before it returns, so the
@@ -15,7 +15,8 @@ use core::fmt;
 use crc::{Crc, CRC_32_ISO_HDLC};
 use heapless::Vec;
 
-use crate::fixed::{JointPos, Pascal, ValveCommand};
+use crate::fixed::{JointPos, Kilograms, Pascal, ValveCommand};
+use crate::load::{blend_rows, LoadBlend, LoadModel, MAX_LOAD_POINTS};
 use crate::sensor::{SensorCalibration, PRESSURE_CHANNELS};
 use crate::trim::{ControlMode, TrimParams};
 use crate::JOINT_COUNT;
@@ -23,9 +24,9 @@ use crate::JOINT_COUNT;
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 4;
+pub const FORMAT_VERSION: u16 = 5;
 /// Size of the fixed header \[bytes\].
-pub const HEADER_LEN: usize = 224;
+pub const HEADER_LEN: usize = 320;
 /// Bytes of the provenance fingerprint in the header.
 pub const FINGERPRINT_LEN: usize = 16;
 /// Most pressure-map windows a table may hold (rest window included).
@@ -50,7 +51,10 @@ pub const PERIOD_RANGE_US: (u32, u32) = (100, 1_000_000);
 /// Most samples a table may hold (about 28 h at 100 Hz).
 pub const MAX_SAMPLES: u32 = 10_000_000;
 
-/// The CRC of the format: CRC-32/ISO-HDLC (the zlib/PNG CRC-32).
+/// The CRC of the format: CRC-32/ISO-HDLC (the zlib/PNG CRC-32), one
+/// table lookup per byte (the crate's slice-by-16 variant was no faster on
+/// the Cortex-M4 under QEMU and leaves a bounds check, a panic path, in
+/// the build).
 pub const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
 
 /// Header field offsets (see FORMAT.md).
@@ -92,6 +96,14 @@ pub(crate) mod offset {
     pub const TRIM_AUTHORITY: usize = 208;
     pub const TRIM_SATURATION_TICKS: usize = 216;
     pub const RESERVED_218: usize = 218;
+    pub const LOAD_POINT_COUNT: usize = 224;
+    pub const RESERVED_225: usize = 225;
+    pub const LOAD_POINTS: usize = 228;
+    pub const LOAD_RANGE_LOW: usize = 264;
+    pub const LOAD_RANGE_HIGH: usize = 268;
+    pub const REST_LOAD_BIAS: usize = 272;
+    pub const REST_LOAD_GAIN: usize = 276;
+    pub const RESERVED_292: usize = 292;
 }
 
 /// Field offsets inside an estimator segment (estimator kind 1).
@@ -124,12 +136,14 @@ pub struct WindowLayout {
     row_joint: [u8; JOINT_COUNT],
     /// Actuator of each gain column, then unused entries.
     column_actuator: [u8; JOINT_COUNT],
-    /// Offsets of the gains, band lows, band highs, prior weights and the
-    /// window's length [bytes].
+    /// Offsets of the gains, band lows, band highs, prior weights, load
+    /// gains, load biases and the window's length [bytes].
     gains_at: u16,
     domain_low_at: u16,
     domain_high_at: u16,
     prior_at: u16,
+    load_gains_at: u16,
+    load_bias_at: u16,
     len: u16,
 }
 
@@ -168,6 +182,8 @@ impl WindowLayout {
         let domain_low_at = gains_at.saturating_add(r.saturating_mul(c).saturating_mul(4));
         let domain_high_at = domain_low_at.saturating_add(bands);
         let prior_at = domain_high_at.saturating_add(bands);
+        let load_gains_at = prior_at.saturating_add(r.saturating_mul(r).saturating_mul(4));
+        let load_bias_at = load_gains_at.saturating_add(r.saturating_mul(c).saturating_mul(4));
         WindowLayout {
             joints,
             actuators,
@@ -179,7 +195,9 @@ impl WindowLayout {
             domain_low_at,
             domain_high_at,
             prior_at,
-            len: prior_at.saturating_add(r.saturating_mul(r).saturating_mul(4)),
+            load_gains_at,
+            load_bias_at,
+            len: load_bias_at.saturating_add(r.saturating_mul(4)),
         }
     }
 
@@ -235,6 +253,18 @@ impl WindowLayout {
     /// Offset of the prior weights, rows × rows i32, row-major.
     pub fn prior(&self) -> usize {
         usize::from(self.prior_at)
+    }
+
+    /// Offset of the load gains, rows × columns i32, row-major (the change
+    /// of each gain per [`LOAD_UNIT_KG`](crate::estimator::LOAD_UNIT_KG) of
+    /// tip mass above the first load point).
+    pub fn load_gains(&self) -> usize {
+        usize::from(self.load_gains_at)
+    }
+
+    /// Offset of the load biases, one i32 per row.
+    pub fn load_bias(&self) -> usize {
+        usize::from(self.load_bias_at)
     }
 
     /// Bytes of one window.
@@ -347,6 +377,10 @@ impl fmt::Display for TableError {
             TableError::UnsupportedVersion { found: 3 } => write!(
                 f,
                 "table format version 3 is no longer read (no control mode): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
+            TableError::UnsupportedVersion { found: 4 } => write!(
+                f,
+                "table format version 4 is no longer read (one load point, no load estimate): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
             ),
             TableError::UnsupportedVersion { found } => {
                 write!(
@@ -470,6 +504,9 @@ pub struct TableHeader {
     /// How the valve commands are made: the recorded feed-forward (open
     /// loop) or with the pressure-feedback trim and its fields.
     pub control: ControlMode,
+    /// The load points the rows are recorded at and the rest estimate of
+    /// the tip mass ([`crate::load`]).
+    pub load: LoadModel,
 }
 
 /// A validated motion table borrowing its bytes.
@@ -488,6 +525,11 @@ pub struct MotionTable<'a> {
     /// Byte offset of the pressure-map windows (kind 2).
     windows_at: usize,
     window_layout: WindowLayout,
+    /// Byte offset of load point 1's rows (valve commands, then nominal
+    /// ΔP); each further point follows at `load_stride`.
+    load_rows_at: usize,
+    /// Bytes of one further load point's rows.
+    load_stride: usize,
 }
 
 /// Number of pressure-map windows for `samples` samples with `window_samples`
@@ -641,6 +683,8 @@ struct Layout {
     nominal_at: usize,
     nominal_dp_at: usize,
     estimator_at: usize,
+    /// Load points (1 … MAX_LOAD_POINTS).
+    load_points: usize,
 }
 
 /// Magic, version, header length and the crane layout counts: a table for
@@ -692,6 +736,11 @@ fn read_layout(r: &Reader<'_>) -> Result<Layout, TableError> {
     check(nominal_stride >= 1, "nominal_stride")?;
     let observed_joints = r.u8(offset::OBSERVED_JOINTS)?;
     check(observed_joints & !ALL_JOINTS == 0, "observed_joints")?;
+    let load_points = usize::from(r.u8(offset::LOAD_POINT_COUNT)?);
+    check(
+        (1..=MAX_LOAD_POINTS).contains(&load_points),
+        "load_point_count",
+    )?;
     let map_actuators = r.u8(offset::MAP_ACTUATORS)?;
     check(map_actuators & !ALL_JOINTS == 0, "map_actuators")?;
     match estimator {
@@ -734,7 +783,18 @@ fn read_layout(r: &Reader<'_>) -> Result<Layout, TableError> {
         nominal_at,
         nominal_dp_at,
         estimator_at: nominal_dp_at.saturating_add(rows_len),
+        load_points,
     })
+}
+
+impl Layout {
+    /// Bytes of one further load point's rows: its valve commands and its
+    /// nominal ΔP rows.
+    fn load_stride(&self) -> usize {
+        self.samples
+            .saturating_mul(JOINT_COUNT * 2)
+            .saturating_add(self.nominal_rows.saturating_mul(JOINT_COUNT * 4))
+    }
 }
 
 /// The paper-Bezier segment headers into `segments` (none for a pressure
@@ -825,7 +885,9 @@ fn check_scales_and_reserved(r: &Reader<'_>) -> Result<(), TableError> {
     }
     let reserved = [
         offset::RESERVED_184..offset::TRIM_GAIN,
-        offset::RESERVED_218..HEADER_LEN,
+        offset::RESERVED_218..offset::LOAD_POINT_COUNT,
+        offset::RESERVED_225..offset::LOAD_POINTS,
+        offset::RESERVED_292..HEADER_LEN,
     ]
     .into_iter()
     .all(|range| r.bytes.get(range).unwrap_or(&[1]).iter().all(|b| *b == 0));
@@ -916,8 +978,54 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
         slew_reference_window,
         map_actuators: layout.map_actuators,
         control: read_control(r, layout.observed_joints)?,
+        load: read_load(r, layout.load_points)?,
     };
     Ok((header, name))
+}
+
+/// The load points (increasing, within 0 … 1,000 kg, unused entries 0),
+/// the accepted range (ordered, within the same bounds) and the rest
+/// estimate's bias (within ±1,000 kg).
+fn read_load(r: &Reader<'_>, count: usize) -> Result<LoadModel, TableError> {
+    let kg = |at: usize| r.i32(at).map(Kilograms::from_raw);
+    let in_bounds = |m: Kilograms| (0..=Kilograms::TABLE_LIMIT).contains(&m.raw());
+    let mut points = [Kilograms::default(); MAX_LOAD_POINTS];
+    for (i, p) in points.iter_mut().enumerate() {
+        *p = kg(offset::LOAD_POINTS.saturating_add(i.saturating_mul(4)))?;
+    }
+    let (used, unused) = points
+        .split_at_checked(count)
+        .ok_or_else(|| out_of_range("load_point_count"))?;
+    check(
+        used.iter().all(|p| in_bounds(*p))
+            && used.windows(2).all(|w| w.first() < w.get(1))
+            && unused.iter().all(|p| p.raw() == 0),
+        "load_points",
+    )?;
+    let range = (kg(offset::LOAD_RANGE_LOW)?, kg(offset::LOAD_RANGE_HIGH)?);
+    check(
+        in_bounds(range.0) && in_bounds(range.1) && range.0 <= range.1,
+        "load_range",
+    )?;
+    let rest_bias = kg(offset::REST_LOAD_BIAS)?;
+    check(
+        rest_bias
+            .raw()
+            .checked_abs()
+            .is_some_and(|a| a <= Kilograms::TABLE_LIMIT),
+        "rest_load_bias",
+    )?;
+    let mut rest_gain = [0i32; JOINT_COUNT];
+    for (a, g) in rest_gain.iter_mut().enumerate() {
+        *g = r.i32(offset::REST_LOAD_GAIN.saturating_add(a.saturating_mul(4)))?;
+    }
+    Ok(LoadModel {
+        count: u8::try_from(count).unwrap_or(1),
+        points,
+        range,
+        rest_bias,
+        rest_gain,
+    })
 }
 
 /// The control mode and, for the trim, its fields: gains never negative,
@@ -957,22 +1065,66 @@ fn read_control(r: &Reader<'_>, observed_joints: u8) -> Result<ControlMode, Tabl
     }
 }
 
+/// `n` valve commands from byte `at` all at least −full scale (one bounds
+/// check, then 2-byte chunks: a selection checks a whole table in one idle
+/// tick, so this runs over up to hundreds of kilobytes).
+fn commands_valid(bytes: &[u8], at: usize, n: usize) -> bool {
+    at.checked_add(n.saturating_mul(2))
+        .and_then(|end| bytes.get(at..end))
+        .is_some_and(|b| {
+            b.chunks_exact(2).all(|c| {
+                <[u8; 2]>::try_from(c)
+                    .is_ok_and(|c| i16::from_le_bytes(c) >= -ValveCommand::FULL_SCALE)
+            })
+        })
+}
+
+/// `n` i32 words from byte `at`, every one satisfying `ok`.
+fn words_valid(bytes: &[u8], at: usize, n: usize, ok: impl Fn(i32) -> bool) -> bool {
+    at.checked_add(n.saturating_mul(4))
+        .and_then(|end| bytes.get(at..end))
+        .is_some_and(|b| {
+            b.chunks_exact(4)
+                .all(|c| <[u8; 4]>::try_from(c).is_ok_and(|c| ok(i32::from_le_bytes(c))))
+        })
+}
+
+fn dp_in_range(dp: i32) -> bool {
+    dp.checked_abs().is_some_and(|a| a <= MAX_DOMAIN_PA)
+}
+
 /// Every valve command, nominal row and nominal ΔP within its range.
 fn check_rows(r: &Reader<'_>, layout: &Layout) -> Result<(), TableError> {
-    for k in 0..layout.samples.saturating_mul(JOINT_COUNT) {
-        let v = read_i16(
-            r.bytes,
-            layout.valves_at.saturating_add(k.saturating_mul(2)),
-        )
-        .unwrap_or(i16::MIN);
-        check(v >= -ValveCommand::FULL_SCALE, "valve_command")?;
-    }
-    for k in 0..layout.nominal_rows.saturating_mul(JOINT_COUNT) {
-        let v = r.i32(layout.nominal_at.saturating_add(k.saturating_mul(4)))?;
-        check(joint_in_table_range(JointPos(v)), "nominal")?;
-        let dp = r.i32(layout.nominal_dp_at.saturating_add(k.saturating_mul(4)))?;
+    let values = layout.samples.saturating_mul(JOINT_COUNT);
+    let words = layout.nominal_rows.saturating_mul(JOINT_COUNT);
+    check(
+        commands_valid(r.bytes, layout.valves_at, values),
+        "valve_command",
+    )?;
+    check(
+        words_valid(r.bytes, layout.nominal_at, words, |v| {
+            joint_in_table_range(JointPos(v))
+        }),
+        "nominal",
+    )?;
+    check(
+        words_valid(r.bytes, layout.nominal_dp_at, words, dp_in_range),
+        "nominal_dp",
+    )
+}
+
+/// The further load points' valve commands and nominal ΔP rows within
+/// their ranges (as the first point's, [`check_rows`]).
+fn check_load_rows(r: &Reader<'_>, layout: &Layout, load_rows_at: usize) -> Result<(), TableError> {
+    let stride = layout.load_stride();
+    let values = layout.samples.saturating_mul(JOINT_COUNT);
+    let words = layout.nominal_rows.saturating_mul(JOINT_COUNT);
+    for p in 1..layout.load_points {
+        let valves_at = load_rows_at.saturating_add(stride.saturating_mul(p.saturating_sub(1)));
+        let dp_at = valves_at.saturating_add(values.saturating_mul(2));
+        check(commands_valid(r.bytes, valves_at, values), "valve_command")?;
         check(
-            dp.checked_abs().is_some_and(|a| a <= MAX_DOMAIN_PA),
+            words_valid(r.bytes, dp_at, words, dp_in_range),
             "nominal_dp",
         )?;
     }
@@ -1047,11 +1199,15 @@ impl<'a> MotionTable<'a> {
         check_identity(&r)?;
         let layout = read_layout(&r)?;
         let mut segments = Vec::new();
-        let crc_at = read_segments(&r, &layout, &mut segments)?;
+        let load_rows_at = read_segments(&r, &layout, &mut segments)?;
+        let load_stride = layout.load_stride();
+        let crc_at = load_rows_at
+            .saturating_add(load_stride.saturating_mul(layout.load_points.saturating_sub(1)));
         check_length_and_crc(&r, crc_at)?;
         check_scales_and_reserved(&r)?;
         let (header, name) = read_header(&r, &layout)?;
         check_rows(&r, &layout)?;
+        check_load_rows(&r, &layout, load_rows_at)?;
         check_segments(&r, &segments, layout.sample_count)?;
         if layout.estimator == EstimatorKind::PressureMap {
             check_windows(&r, &layout)?;
@@ -1066,6 +1222,8 @@ impl<'a> MotionTable<'a> {
             last_row: u32::try_from(layout.nominal_rows.saturating_sub(1)).unwrap_or(0),
             windows_at: layout.estimator_at,
             window_layout: layout.window_layout,
+            load_rows_at,
+            load_stride,
         })
     }
 
@@ -1091,14 +1249,38 @@ impl<'a> MotionTable<'a> {
 
     /// Feed-forward commands of `sample` (neutral past the end).
     pub fn valve_commands(&self, sample: u32) -> [ValveCommand; JOINT_COUNT] {
+        self.valve_commands_at(0, sample)
+    }
+
+    /// Byte offset of load point `point`'s valve commands (its nominal ΔP
+    /// rows follow them); `None` past the table's load points.
+    fn load_point_at(&self, point: u8) -> Option<usize> {
+        match point {
+            0 => Some(HEADER_LEN),
+            p if p < self.header.load.count => Some(
+                self.load_rows_at.saturating_add(
+                    self.load_stride
+                        .saturating_mul(usize::from(p).saturating_sub(1)),
+                ),
+            ),
+            _ => None,
+        }
+    }
+
+    /// Valve commands of load point `point` at `sample` (neutral past the
+    /// last sample or the last load point).
+    pub fn valve_commands_at(&self, point: u8, sample: u32) -> [ValveCommand; JOINT_COUNT] {
         let mut out = [ValveCommand::NEUTRAL; JOINT_COUNT];
+        let Some(at) = self.load_point_at(point) else {
+            return out;
+        };
         if sample >= self.header.sample_count {
             return out;
         }
         let base = usize::try_from(sample)
             .unwrap_or(usize::MAX)
             .saturating_mul(JOINT_COUNT * 2)
-            .saturating_add(HEADER_LEN);
+            .saturating_add(at);
         for (v, slot) in out.iter_mut().enumerate() {
             let raw = read_i16(self.bytes, base.saturating_add(v.saturating_mul(2))).unwrap_or(0);
             *slot = ValveCommand::from_raw(raw);
@@ -1131,9 +1313,61 @@ impl<'a> MotionTable<'a> {
         self.row_at(self.nominal_at, row).map(JointPos)
     }
 
-    /// Nominal low-pass-filtered ΔP per actuator at nominal row `row`.
+    /// Nominal low-pass-filtered ΔP per actuator at nominal row `row`
+    /// (the first load point's).
     pub fn nominal_dp_row(&self, row: u32) -> [Pascal; JOINT_COUNT] {
         self.row_at(self.nominal_dp_at, row).map(Pascal)
+    }
+
+    /// Valve commands at `sample` blended between the load points as
+    /// `blend` says ([`crate::load`]).
+    pub fn valve_commands_blended(
+        &self,
+        blend: LoadBlend,
+        sample: u32,
+    ) -> [ValveCommand; JOINT_COUNT] {
+        let a = self.valve_commands_at(blend.lower, sample);
+        if blend.weight_q16 == 0 {
+            return a;
+        }
+        let b = self.valve_commands_at(blend.lower.saturating_add(1), sample);
+        blend_rows(
+            a.map(|v| i32::from(v.raw())),
+            b.map(|v| i32::from(v.raw())),
+            blend.weight_q16,
+        )
+        .map(|v| ValveCommand::from_raw(i16::try_from(v).unwrap_or(0)))
+    }
+
+    /// Nominal filtered ΔP at nominal row `row` blended between the load
+    /// points as `blend` says.
+    pub fn nominal_dp_row_blended(&self, blend: LoadBlend, row: u32) -> [Pascal; JOINT_COUNT] {
+        let a = self.nominal_dp_row_at(blend.lower, row).map(|p| p.0);
+        if blend.weight_q16 == 0 {
+            return a.map(Pascal);
+        }
+        let b = self
+            .nominal_dp_row_at(blend.lower.saturating_add(1), row)
+            .map(|p| p.0);
+        blend_rows(a, b, blend.weight_q16).map(Pascal)
+    }
+
+    /// Nominal filtered ΔP of load point `point` at nominal row `row`
+    /// (zeros past the last load point).
+    pub fn nominal_dp_row_at(&self, point: u8, row: u32) -> [Pascal; JOINT_COUNT] {
+        let at = match point {
+            0 => Some(self.nominal_dp_at),
+            _ => self.load_point_at(point).map(|at| {
+                at.saturating_add(
+                    usize::try_from(self.header.sample_count)
+                        .unwrap_or(0)
+                        .saturating_mul(JOINT_COUNT * 2),
+                )
+            }),
+        };
+        at.map_or([Pascal(0); JOINT_COUNT], |at| {
+            self.row_at(at, row).map(Pascal)
+        })
     }
 
     /// Control point `i` of joint `joint` in `segment` (0 if out of range).

@@ -275,7 +275,7 @@ fn state_from_code(code: u8) -> Result<State, VectorError> {
     })
 }
 
-/// Kind code (1 … 14), index and value of a fault in an output record.
+/// Kind code (1 … 15), index and value of a fault in an output record.
 pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
     match fault {
         Fault::SensorOutOfRange { channel, counts } => (1, channel, u32::from(counts)),
@@ -294,6 +294,9 @@ pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
         Fault::SlewNotAtReference => (12, 0, 0),
         Fault::SlewReferenceMismatch { made } => (13, u8::from(made), 0),
         Fault::TrimSaturated { joint } => (14, joint, 0),
+        Fault::PayloadOutOfRange { estimated } => {
+            (15, 0, u32::from_le_bytes(estimated.raw().to_le_bytes()))
+        }
     }
 }
 
@@ -329,6 +332,9 @@ fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, Vec
         12 => Fault::SlewNotAtReference,
         13 if index <= 1 => Fault::SlewReferenceMismatch { made: index == 1 },
         14 => Fault::TrimSaturated { joint: index },
+        15 => Fault::PayloadOutOfRange {
+            estimated: crate::fixed::Kilograms::from_raw(i32::from_le_bytes(value.to_le_bytes())),
+        },
         code => return Err(VectorError::BadCode { code }),
     }))
 }

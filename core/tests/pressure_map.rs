@@ -24,19 +24,26 @@ fn gain(k: f64) -> i32 {
 }
 
 /// The booms and the telescope observed, their three actuators mapped (the
-/// baker's layout): 12 + 36 + 32 + 36 = 116 bytes a window.
+/// baker's layout): 12 + 36 + 32 + 36 + 36 + 12 = 164 bytes a window
+/// (FORMAT.md).
 fn layout() -> WindowLayout {
     WindowLayout::new(0b1110, 0b1110)
 }
 
 #[test]
-fn the_baker_layout_is_116_bytes_and_the_full_one_176() {
-    assert_eq!(layout().len(), 116);
+fn the_baker_layout_is_164_bytes_and_the_full_one_256() {
+    assert_eq!(layout().len(), 164);
     let full = WindowLayout::new(0b1111, 0b1111);
-    assert_eq!(full.len(), 176);
+    assert_eq!(full.len(), 256);
     assert_eq!(
-        (full.gains(), full.domain_low(), full.prior()),
-        (16, 80, 112)
+        (
+            full.gains(),
+            full.domain_low(),
+            full.prior(),
+            full.load_gains(),
+            full.load_bias()
+        ),
+        (16, 80, 112, 176, 240)
     );
     // bands only: no observed joint
     assert_eq!(WindowLayout::default().len(), 32);
@@ -76,6 +83,7 @@ fn hand_derived_map() {
         &nominal_dp,
         &dp,
         &[0; 4],
+        0,
     );
     assert_eq!(m.off_band, 0);
     let e = m.estimate;
@@ -104,6 +112,7 @@ fn hand_derived_map() {
         &nominal_dp,
         &dp,
         &[0; 4],
+        0,
     );
     let e = m.estimate;
     assert!((e.joints[2].to_f64() - (-1.0 - 0.002 + 0.1)).abs() < 2e-5);
@@ -122,11 +131,12 @@ fn hand_derived_map() {
         &nominal_dp,
         &nominal_dp,
         &start,
+        0,
     )
     .estimate;
     assert!((e.joints[3].to_f64() - (0.8 + 0.024)).abs() < 2e-5, "{e:?}");
     // a window of the wrong size: nominal, every joint unobserved
-    let e = estimate_map(&[0; 7], &layout(), &nominal, &nominal_dp, &dp, &[0; 4]).estimate;
+    let e = estimate_map(&[0; 7], &layout(), &nominal, &nominal_dp, &dp, &[0; 4], 0).estimate;
     assert_eq!((e.joints, e.unobserved), (nominal, 0b1111));
 }
 
@@ -145,6 +155,10 @@ proptest! {
         nominal in proptest::array::uniform4(-(64i32 << 16)..(64 << 16)),
         prior in proptest::array::uniform16(-2_000_000_000i32..2_000_000_000),
         start in proptest::array::uniform4(-(20i32 << 16)..(20 << 16)),
+        load_gains in proptest::array::uniform16(-2_000_000_000i32..2_000_000_000),
+        load_bias in proptest::array::uniform4(-2_000_000_000i32..2_000_000_000),
+        // past the ±16 units the load input is held to, both ways
+        dm in -(20i32 << 16)..(20 << 16),
         // half the cases in the baker's layout (its own code path), half
         // in any layout
         (joints, actuators) in prop_oneof![Just((0b1110u8, 0b1110u8)), (0u8..16, 0u8..16)],
@@ -159,11 +173,13 @@ proptest! {
             gains: std::array::from_fn(|j| std::array::from_fn(|a| gain(j, a))),
             domain: std::array::from_fn(|a| (Pascal::from_raw(lo[a]), Pascal::from_raw(hi[a]))),
             prior: std::array::from_fn(|j| std::array::from_fn(|k| weight(j, k))),
+            load_gains: std::array::from_fn(|j| std::array::from_fn(|a| if on(joints, j) && on(actuators, a) { load_gains[4 * j + a] } else { 0 })),
+            load_bias: std::array::from_fn(|j| if on(joints, j) { load_bias[j] } else { 0 }),
         };
         prop_assert!(w.fits(&layout));
         let bytes = w.to_bytes(&layout);
         prop_assert_eq!(bytes.len(), layout.len());
-        let m = estimate_map(&bytes, &layout, &nominal.map(JointPos::from_raw), &ndp.map(Pascal::from_raw), &dp.map(Pascal::from_raw), &start);
+        let m = estimate_map(&bytes, &layout, &nominal.map(JointPos::from_raw), &ndp.map(Pascal::from_raw), &dp.map(Pascal::from_raw), &start, dm);
         let e = m.estimate;
         for a in 0..4 {
             let x = i64::from(dp[a]) - i64::from(ndp[a]);
@@ -176,6 +192,7 @@ proptest! {
                 prop_assert!(e.unobserved & (1 << j) != 0);
                 continue;
             }
+            let dmc = dm.clamp(-(16 << 16), 16 << 16);
             let mut dev = f64::from(bias[j]) / 65536.0;
             let mut clamped = false;
             for a in 0..4 {
@@ -183,7 +200,12 @@ proptest! {
                 let xc = x.clamp(f64::from(lo[a]), f64::from(hi[a]));
                 clamped |= x != xc && gain(j, a) != 0;
                 dev += f64::from(gain(j, a)) * xc / 2f64.powi(48);
+                // the load input z = ⌊x·δm / 2¹⁶⌋ (an integer, exact)
+                let l = w.load_gains[j][a];
+                let z = ((xc as i64) * i64::from(dmc)) >> 16;
+                dev += f64::from(l) * z as f64 / 2f64.powi(48);
             }
+            dev += f64::from(w.load_bias[j]) * f64::from(dmc) / 2f64.powi(40);
             for (k, s) in start.iter().enumerate() {
                 let d = f64::from((*s).clamp(-(16 << 16), 16 << 16)) / 65536.0;
                 dev += f64::from(weight(j, k)) * d / 2f64.powi(24);

@@ -58,12 +58,12 @@ fn round_trip_preserves_every_field() {
     assert_eq!(encode(&spec).unwrap(), bytes);
 }
 
-/// Table size: 224-byte header, 8 bytes per sample of valve commands, 16
-/// bytes per nominal row of positions and 16 of nominal ΔP, the estimator
-/// and the CRC. One second at 100 Hz with rows every 10 samples and one
-/// order-5 segment is 224 + 800 + 160 + 160 + 116 + 4 = 1464 bytes; with a
-/// pressure map of 0.5 s windows instead (rest window + 2 windows of 176
-/// bytes), 224 + 800 + 320 + 528 + 4 = 1876 bytes.
+/// Table size (FORMAT.md): 320-byte header, 8 bytes per sample of valve
+/// commands, 16 bytes per nominal row of positions and 16 of nominal ΔP,
+/// the estimator, 8 bytes per sample and 16 per row for each further load
+/// point, and the CRC. One second at 100 Hz with rows every 10 samples and
+/// one order-5 segment, then a pressure map of 0.5 s windows instead (rest
+/// window + 2 windows), then three load points.
 #[test]
 fn table_size_per_second_at_100_hz() {
     let mut spec = common::spec();
@@ -77,19 +77,17 @@ fn table_size_per_second_at_100_hz() {
     common::segs(&mut spec)[0].control_points =
         std::array::from_fn(|_| vec![JointPos::from_raw(0); 6]);
     let bytes = encode(&spec).unwrap();
-    assert_eq!(bytes.len(), 224 + 100 * 8 + 2 * 10 * 16 + (20 + 6 * 16) + 4);
-    assert_eq!(bytes.len(), 1464);
-    // every joint observed and every actuator mapped: 176-byte windows
+    assert_eq!(bytes.len(), 320 + 100 * 8 + 2 * 10 * 16 + (20 + 6 * 16) + 4);
+    // every joint observed and every actuator mapped: 256-byte windows
     spec.estimator = EstimatorSpec::PressureMap {
         window_samples: 50,
         map_actuators: 0b1111,
         windows: vec![WindowSpec::default(); 3],
     };
     let bytes = encode(&spec).unwrap();
-    assert_eq!(bytes.len(), 224 + 100 * 8 + 2 * 10 * 16 + 3 * 176 + 4);
-    assert_eq!(bytes.len(), 1876);
+    assert_eq!(bytes.len(), 320 + 100 * 8 + 2 * 10 * 16 + 3 * 256 + 4);
     // the baker's layout (the booms and the telescope, their actuators):
-    // 3 + 9 + 8 + 9 words, 116 bytes a window
+    // 3 + 9 + 8 + 9 + 9 + 3 words, 164 bytes a window
     spec.observed_joints = 0b1110;
     spec.estimator = EstimatorSpec::PressureMap {
         window_samples: 50,
@@ -97,8 +95,32 @@ fn table_size_per_second_at_100_hz() {
         windows: vec![WindowSpec::default(); 3],
     };
     let bytes = encode(&spec).unwrap();
-    assert_eq!(bytes.len(), 224 + 100 * 8 + 2 * 10 * 16 + 3 * 116 + 4);
-    assert_eq!(bytes.len(), 1696);
+    assert_eq!(bytes.len(), 320 + 100 * 8 + 2 * 10 * 16 + 3 * 164 + 4);
+    // two further load points: their valve commands and nominal ΔP rows
+    let kg = |m: i32| crane_core::Kilograms::from_raw(m << 16);
+    spec.load = crane_core::encode::LoadSpec {
+        points: vec![kg(72), kg(146), kg(220)],
+        further: vec![
+            crane_core::encode::LoadPointRows {
+                valve_commands: spec.valve_commands.clone(),
+                nominal_dp: spec.nominal_dp.clone(),
+            };
+            2
+        ],
+        range: (kg(62), kg(230)),
+        ..crane_core::encode::LoadSpec::default()
+    };
+    let bytes = encode(&spec).unwrap();
+    assert_eq!(
+        bytes.len(),
+        320 + 100 * 8 + 2 * 10 * 16 + 3 * 164 + 2 * (100 * 8 + 10 * 16) + 4
+    );
+    // a further point without its rows is refused
+    spec.load.further.pop();
+    assert_eq!(
+        encode(&spec),
+        Err(crane_core::encode::EncodeError::LoadPoints)
+    );
 }
 
 fn edit(f: impl FnOnce(&mut Vec<u8>)) -> Result<(), TableError> {
@@ -134,11 +156,11 @@ fn structural_errors_and_their_messages() {
     assert_eq!(
         e,
         TableError::Truncated {
-            needed: 228,
+            needed: crane_core::table::HEADER_LEN + 4,
             actual: 100
         }
     );
-    assert_eq!(e.to_string(), "table truncated: 100 bytes, 228 needed");
+    assert_eq!(e.to_string(), "table truncated: 100 bytes, 324 needed");
 
     let full = common::bytes();
     let e = MotionTable::parse(&full[..full.len() - 1]).unwrap_err();
@@ -154,11 +176,15 @@ fn structural_errors_and_their_messages() {
     assert_eq!(e, TableError::BadMagic);
     assert_eq!(e.to_string(), "not a motion table (bad magic)");
 
-    let e = edit(|b| put_u16(b, 4, 5)).unwrap_err();
+    let e = edit(|b| put_u16(b, 4, 6)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "unsupported table format version 5 (this build reads 4)"
+        "unsupported table format version 6 (this build reads 5)"
     );
+    // a version-4 table (one load point) says to re-bake it
+    let e = edit(|b| put_u16(b, 4, 4)).unwrap_err();
+    assert_eq!(e, TableError::UnsupportedVersion { found: 4 });
+    assert!(e.to_string().contains("re-bake"), "{e}");
     // a version-3 table (no control mode) says to re-bake it
     let e = edit(|b| put_u16(b, 4, 3)).unwrap_err();
     assert_eq!(e, TableError::UnsupportedVersion { found: 3 });
@@ -178,7 +204,7 @@ fn structural_errors_and_their_messages() {
     let e = edit(|b| put_u16(b, 6, 128)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "inconsistent length: header_len is 128, the format requires 224"
+        "inconsistent length: header_len is 128, the format requires 320"
     );
 
     let e = edit(|b| b.push(0)).unwrap_err();
@@ -480,6 +506,8 @@ fn map_spec() -> TableSpec {
                 } else {
                     [[0; 4], [0, w, 0, 0], [0, 0, -w, 0], [0, 0, 0, 1 << 24]]
                 },
+                load_gains: [[0; 4], [0, 5 * w, 0, 0], [0; 4], [0, 0, 0, -w]],
+                load_bias: [0, w, 0, -3],
             })
             .collect(),
     };
@@ -508,15 +536,24 @@ fn pressure_map_round_trips_and_is_validated() {
         assert_eq!(t.window_index(sample), w, "sample {sample}");
     }
     assert_eq!(*t.window_layout(), map_layout());
-    assert_eq!(t.window_bytes(3).len(), 116);
+    assert_eq!(t.window_bytes(3).len(), 164);
     assert!(t.window_bytes(4).is_empty());
     let w2 = t.window_bytes(2);
     let word = |k: usize| i32::from_le_bytes(w2[4 * k..4 * k + 4].try_into().unwrap());
     // q2's bias, q2's gain on actuator 1, q3's on actuator 3, actuator 0's
-    // band low, q3's prior weight on its own start deviation
+    // band low, q3's prior weight on its own start deviation, q2's load
+    // gain on actuator 1, q4's load bias
     assert_eq!(
-        (word(0), word(3), word(3 + 5), word(12), word(20 + 4)),
-        (2, 2, 8, -2000, -2)
+        (
+            word(0),
+            word(3),
+            word(3 + 5),
+            word(12),
+            word(20 + 4),
+            word(29),
+            word(40)
+        ),
+        (2, 2, 8, -2000, -2, 10, -3)
     );
     // a coefficient the layout does not store is refused, not dropped
     for outside in [
@@ -524,6 +561,8 @@ fn pressure_map_round_trips_and_is_validated() {
         |w: &mut WindowSpec| w.gains[2][0] = 1, // actuator 0 is not mapped
         |w: &mut WindowSpec| w.prior[1][0] = 1, // the slew's start deviation
         |w: &mut WindowSpec| w.bias[0] = JointPos::from_raw(1),
+        |w: &mut WindowSpec| w.load_gains[1][0] = 1, // actuator 0 is not mapped
+        |w: &mut WindowSpec| w.load_bias[0] = 1,     // the slew's row
     ] {
         let mut s = map_spec();
         if let EstimatorSpec::PressureMap { windows, .. } = &mut s.estimator {

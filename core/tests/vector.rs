@@ -36,6 +36,9 @@ fn fault_strategy() -> impl Strategy<Value = Option<Fault>> {
         Just(Some(Fault::SlewNotAtReference)),
         any::<bool>().prop_map(|made| Some(Fault::SlewReferenceMismatch { made })),
         any::<u8>().prop_map(|joint| Some(Fault::TrimSaturated { joint })),
+        any::<i32>().prop_map(|raw| Some(Fault::PayloadOutOfRange {
+            estimated: crane_core::Kilograms::from_raw(raw)
+        })),
     ]
 }
 
@@ -203,8 +206,8 @@ fn decoding_errors_name_the_problem() {
     let e = decode_output(&b).unwrap_err();
     assert_eq!(e.to_string(), "unknown state or fault code 9");
     let mut b = encode_output(&out);
-    b[31] = 15; // fault codes end at 14 (TrimSaturated)
-    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 15 }));
+    b[31] = 16; // fault codes end at 15 (PayloadOutOfRange)
+    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 16 }));
     let mut b = encode_output(&out);
     b[13] = 2;
     assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 2 }));

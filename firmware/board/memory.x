@@ -1,9 +1,23 @@
 /* STM32F407VG (STM32F4DISCOVERY): 1 MiB flash, 128 KiB SRAM1+SRAM2
-   (the 64 KiB CCM RAM at 0x10000000 is not used). The firmware's budget is
-   128 KiB of flash and 16 KiB of RAM: firmware/scripts/check-size.sh checks
-   it on the release ELF. */
+   (the 64 KiB CCM RAM at 0x10000000 is not used). The code's budget is the
+   first 128 KiB of flash (sectors 0-4) and 16 KiB of RAM; the motion
+   library has its own region, sectors 5-11 (7 x 128 KiB from 0x08020000),
+   so that it can be erased and written apart from the code.
+   firmware/scripts/check-size.sh checks both on the release ELF. */
 MEMORY
 {
-  FLASH : ORIGIN = 0x08000000, LENGTH = 1024K
-  RAM   : ORIGIN = 0x20000000, LENGTH = 128K
+  FLASH   : ORIGIN = 0x08000000, LENGTH = 128K
+  LIBRARY : ORIGIN = 0x08020000, LENGTH = 896K
+  RAM     : ORIGIN = 0x20000000, LENGTH = 128K
 }
+
+/* The tables (crane-motion-library's `.motion_library` statics), kept
+   whole, in the library's region. */
+SECTIONS
+{
+  .motion_library : ALIGN(4)
+  {
+    KEEP(*(.motion_library .motion_library.*));
+    . = ALIGN(4);
+  } > LIBRARY
+} INSERT AFTER .rodata;

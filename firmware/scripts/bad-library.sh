@@ -3,7 +3,7 @@
 # library with a corrupted table, a well-formed table that loosens the
 # firmware's safety limits, an empty library, or more tables than the
 # selection pins address must fail, naming the file and the reason.
-# (The firmware's own build script, app/build.rs, reads CRANE_MOTION_LIBRARY.)
+# (The motion library crate's build script, library/build.rs, reads CRANE_MOTION_LIBRARY.)
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 host="$(rustc -vV | sed -n 's/^host: //p')"

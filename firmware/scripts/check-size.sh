@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Flash and RAM of the release board firmware (llvm-size from rustup's
-# llvm-tools) against the budget: at most 128 KiB of flash with the default
-# motions embedded, at most 16 KiB of RAM. RAM = statics (.data, .bss,
-# .uninit) + the stack high-water mark measured by the QEMU run of the same
-# application (firmware/scripts/qemu-tests.sh, cortex-m-rt paint-stack),
-# passed as $1 in bytes.
+# llvm-tools) against the budget: the code (everything in flash but the
+# motion library) at most 128 KiB, the motion library's own region
+# (`.motion_library`, sectors 5-11 of the STM32F407VG) at most 896 KiB, and
+# at most 16 KiB of RAM. RAM = statics (.data, .bss, .uninit) + the stack
+# high-water mark measured by the QEMU run of the same application
+# (firmware/scripts/qemu-tests.sh, cortex-m-rt paint-stack), passed as $1 in
+# bytes.
 # Usage: firmware/scripts/check-size.sh STACK_BYTES
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
@@ -15,16 +17,19 @@ size="$(rustc --print sysroot)/lib/rustlib/$(rustc -vV | sed -n 's/^host: //p')/
 section() { "$size" -A -d "$elf" | awk -v s="$1" '$1 == s { print $2 }' | sed 's/^$/0/'; }
 vt=$(section .vector_table); text=$(section .text); ro=$(section .rodata)
 data=$(section .data); bss=$(section .bss); uninit=$(section .uninit)
-flash=$((vt + text + ro + data))
+library=$(section .motion_library)
+code=$((vt + text + ro + data))
 statics=$((data + bss + ${uninit:-0}))
 ram=$((statics + stack))
 tables=0
 for t in "$root"/motions/library/*.bin; do tables=$((tables + $(stat -c %s "$t"))); done
-echo "board firmware (STM32F407VG, release): flash $flash B ($((flash * 100 / 131072))% of 128 KiB; motion tables $tables B of it)"
-echo "  .vector_table $vt  .text $text  .rodata $ro  .data $data"
+echo "board firmware (STM32F407VG, release): code $code B ($((code * 100 / 131072))% of 128 KiB), motion library ${library:-0} B ($((${library:-0} * 100 / 917504))% of its 896 KiB region; tables $tables B)"
+echo "  .vector_table $vt  .text $text  .rodata $ro  .data $data  .motion_library ${library:-0}"
 echo "  RAM $ram B ($((ram * 100 / 16384))% of 16 KiB): statics $statics B (.data $data, .bss $bss, .uninit ${uninit:-0} = defmt-rtt buffer and the RTIC tick task's local resources) + stack $stack B (QEMU high-water mark)"
 fail=0
-[ "$flash" -le 131072 ] || { echo "FAIL flash budget: $flash > 131072"; fail=1; }
+[ "$code" -le 131072 ] || { echo "FAIL code budget: $code > 131072"; fail=1; }
+[ "${library:-0}" -ge "$tables" ] || { echo "FAIL the library region holds ${library:-0} B, the tables $tables B: a table is not in it"; fail=1; }
+[ "${library:-0}" -le 917504 ] || { echo "FAIL library region: ${library:-0} > 917504"; fail=1; }
 [ "$ram" -le 16384 ] || { echo "FAIL RAM budget: $ram > 16384"; fail=1; }
-[ "$fail" -eq 0 ] && echo "size budget: 2 passed, 0 failed"
+[ "$fail" -eq 0 ] && echo "size budget: 4 passed, 0 failed"
 exit "$fail"

@@ -50,7 +50,7 @@ while IFS=$'\t' read -r name motion final event fingerprint; do
   ok=1
   expected=("motion $motion $event")
   # a refused start never runs: no "started" line
-  [[ "$event" == *StartOutOfTolerance* || "$event" == *SlewNotAtReference* ]] ||
+  [[ "$event" == *StartOutOfTolerance* || "$event" == *SlewNotAtReference* || "$event" == *PayloadOutOfRange* ]] ||
     expected=("motion $motion started" "${expected[@]}")
   for line in "${expected[@]}"; do
     if ! grep -qF "$line" "$out/$name.log"; then

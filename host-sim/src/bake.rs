@@ -24,9 +24,12 @@ use rayon::prelude::*;
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 
-use crate::calibrate::{fit_map, rows_of, MapFitReport, MAP_ACTUATOR_BITS, OBSERVED_JOINTS};
+use crate::calibrate::{
+    fit_map, rows_of, MapFitReport, MAP_ACTUATOR_BITS, OBSERVED_JOINTS, OBSERVED_JOINTS_ANY_LOAD,
+};
 use crate::cranes::SimCrane;
 use crate::error::SimError;
+use crate::load_points::{fit_rest_load, load_spec, open_range, LoadFit, Loads};
 use crate::plant::{Plant, PlantState, DEFAULT_DT, REST_PRELOAD_PA};
 use crate::replay::{replay_within, seeded_start, Scenario};
 use crate::trim_design::{self, TrimDesign, TrimSettings};
@@ -172,6 +175,27 @@ pub struct BakeSettings {
     pub fit_gate_max: f64,
     /// How the trim of a spec with `[control] mode = "trim"` is chosen.
     pub trim: TrimSettings,
+    /// Load points a table is recorded at, evenly over the recording
+    /// crane's envelope (FORMAT.md, "Load points"): 9, 18.5 kg apart on the
+    /// lab crane. Measured on the lab crane: the open-loop tip deviation of
+    /// a feed-forward blended halfway between two recordings 74 kg apart is
+    /// 11–54 mm on the library's motions (a table recorded at that very
+    /// mass: 12–39 mm; the lighter point's table alone: 35–389 mm; example
+    /// `feed_forward_blend`); with 3
+    /// points pile-to-bunk's validation runs set a q2 deviation limit of
+    /// 0.061 rad, beyond the firmware's 0.06, with 5 points 0.060; the
+    /// 10-revolution circle at the lab's 112 kg grows from 18 to 32 mm per
+    /// revolution open loop with 5 points, 19 to 27 mm with 9, and the
+    /// trimmed circle finishes 15 / 17 of 20 offset starts (`crane-sim
+    /// trim-study`). Each point costs 8 bytes per sample and 16 per
+    /// nominal row.
+    pub load_points: usize,
+    /// Static poses the rest estimate of the tip mass is fitted on, at
+    /// seeded tip masses over the load points and starts within
+    /// ±`calibration_offset`.
+    pub load_fit_poses: usize,
+    /// Seed of those poses.
+    pub load_fit_seed: u64,
 }
 
 impl Default for BakeSettings {
@@ -208,6 +232,9 @@ impl Default for BakeSettings {
             fit_gate_rms: 0.01,
             fit_gate_max: 0.05,
             trim: TrimSettings::default(),
+            load_points: 9,
+            load_fit_poses: 60,
+            load_fit_seed: 0x10AD_F000,
         }
     }
 }
@@ -281,6 +308,11 @@ pub struct Baked {
     pub start_check: Option<StartCheck>,
     /// The trim the bake chose (control mode trim).
     pub trim: Option<TrimDesign>,
+    /// The load points [kg].
+    pub load_points: Vec<f64>,
+    /// The rest estimate of the tip mass (tables of more than one load
+    /// point).
+    pub load_fit: Option<LoadFit>,
 }
 
 /// Paper Bezier kind: a ΔP reversal smaller than this (or 2% of the ΔP's
@@ -306,7 +338,8 @@ const NO_LIMIT: f64 = 60.0;
 /// `spec` with its deviation limits and start tolerances at [`NO_LIMIT`]:
 /// the provisional table of the bake's own replays (calibration,
 /// start check, validation), which the supervisor must not cut short.
-fn without_supervision(mut spec: TableSpec) -> TableSpec {
+fn without_supervision(spec: TableSpec) -> TableSpec {
+    let mut spec = open_range(spec);
     spec.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
     spec.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
     if let ControlMode::Trim(params) = &mut spec.control {
@@ -330,8 +363,11 @@ fn without_supervision(mut spec: TableSpec) -> TableSpec {
 /// held over a tick) instead of fixed 1 ms steps; 8: the plant's bias
 /// torques evaluated once per step; 9: table format 4 (the control mode,
 /// and for a trim spec the trim with its prior-free, refitted map); 10:
-/// the trim's correction smoothed (its validation replays change).
-pub const BAKE_REVISION: u32 = 10;
+/// the trim's correction smoothed (its validation replays change); 11:
+/// table format 5, recorded at load points over the crane's envelope with
+/// the rest estimate of the tip mass, every calibration, start-check and
+/// validation run at a seeded tip mass.
+pub const BAKE_REVISION: u32 = 11;
 
 /// Refits of a trim table's pressure map on runs played with the trim on
 /// the map fitted before ([`bake_plan`]). The map of a trim table has no
@@ -678,12 +714,14 @@ fn nominal_filtered_dp(rec: &Recording, alphas: (u16, u16)) -> Vec<[Pascal; 4]> 
 /// in) and the limits that depend on the fit.
 fn table_spec(
     plan: &Plan,
-    rec: &Recording,
+    recs: &[Recording],
+    loads: &Loads,
     plant: &Plant,
     settings: &BakeSettings,
     fingerprint: [u8; FINGERPRINT_LEN],
 ) -> TableSpec {
     let traj = &plan.trajectory;
+    let rec = &recs[0];
     let stride = settings.nominal_stride.max(1);
     let period_s = traj.dt;
     let alphas = settings.filter_alphas_q16(period_s);
@@ -693,13 +731,30 @@ fn table_spec(
         .step_by(usize::from(stride))
         .map(|q| q.map(JointPos::from_f64))
         .collect();
-    let nominal_dp: Vec<[Pascal; 4]> = nominal_filtered_dp(rec, alphas)
-        .into_iter()
-        .step_by(usize::from(stride))
+    let nominal_dp_of = |rec: &Recording| -> Vec<[Pascal; 4]> {
+        nominal_filtered_dp(rec, alphas)
+            .into_iter()
+            .step_by(usize::from(stride))
+            .collect()
+    };
+    let commands_of = |rec: &Recording| -> Vec<[ValveCommand; 4]> {
+        rec.commands
+            .iter()
+            .map(|u| u.map(ValveCommand::from_f64))
+            .collect()
+    };
+    let nominal_dp = nominal_dp_of(rec);
+    let further = recs[1..]
+        .iter()
+        .map(|r| crane_core::encode::LoadPointRows {
+            valve_commands: commands_of(r),
+            nominal_dp: nominal_dp_of(r),
+        })
         .collect();
+    // the allowed ΔP covers every load point's recording
     let mut dp_lo = [f64::INFINITY; 4];
     let mut dp_hi = [f64::NEG_INFINITY; 4];
-    for s in &rec.states {
+    for s in recs.iter().flat_map(|r| &r.states) {
         for (j, d) in s.differential_pressures().iter().enumerate() {
             dp_lo[j] = dp_lo[j].min(*d);
             dp_hi[j] = dp_hi[j].max(*d);
@@ -715,11 +770,7 @@ fn table_spec(
     TableSpec {
         name: table_name(&plan.spec.name),
         table_period_us: (period_s * 1e6).round() as u32,
-        valve_commands: rec
-            .commands
-            .iter()
-            .map(|u| u.map(ValveCommand::from_f64))
-            .collect(),
+        valve_commands: commands_of(rec),
         nominal_stride: stride,
         nominal,
         nominal_dp,
@@ -730,12 +781,17 @@ fn table_spec(
         dp_allowed,
         sensor: SensorCalibration::REFERENCE,
         estimator: EstimatorSpec::PaperBezier(Vec::new()),
-        observed_joints: OBSERVED_JOINTS,
+        observed_joints: if loads.varies() {
+            OBSERVED_JOINTS_ANY_LOAD
+        } else {
+            OBSERVED_JOINTS
+        },
         filter_alpha_q16: alphas.0,
         filter2_alpha_q16: alphas.1,
         fingerprint,
         slew_reference_window: JointPos::from_f64(settings.slew_reference_window),
         control: ControlMode::OpenLoop,
+        load: load_spec(loads, further),
     }
 }
 
@@ -762,6 +818,7 @@ fn encode_spec(spec: &TableSpec) -> Result<Vec<u8>, SimError> {
 fn calibrate(
     spec: &TableSpec,
     crane: &SimCrane,
+    loads: &Loads,
     settings: &BakeSettings,
     played: Option<&[WindowSpec]>,
 ) -> Result<(Vec<WindowSpec>, MapFitReport), SimError> {
@@ -812,15 +869,16 @@ fn calibrate(
             };
             let offset = seeded_start(seed, d);
             let mut sensors = crane.sensors(seed);
+            let plant = loads.plant_for(crane, seed);
             let log = replay_within(
                 &bytes,
-                &crane.plant,
+                &plant,
                 &mut sensors,
                 offset,
                 scenario,
                 &SafetyLimits::UNBOUNDED,
             )?;
-            Ok(rows_of(&table, &log, scenario.start_at, &crane.plant, run))
+            Ok(rows_of(&table, &log, scenario.start_at, &plant, run))
         })
         .collect();
     let mut rows = Vec::new();
@@ -829,7 +887,15 @@ fn calibrate(
     }
     // a trim table's map has no prior: see `TRIM_REFITS`
     let prior = spec.control == ControlMode::OpenLoop;
-    let (mut specs, report) = fit_map(&rows, windows, settings.calibration_runs, total, prior);
+    let (mut specs, report) = fit_map(
+        &rows,
+        windows,
+        settings.calibration_runs,
+        total,
+        prior,
+        loads.varies(),
+        spec.observed_joints,
+    );
     if specs.is_empty() {
         specs.push(WindowSpec::default());
     }
@@ -853,11 +919,32 @@ pub fn bake_plan(
             "bake of {name}: control mode trim needs the pressure-map estimator (the paper's Bezier estimator misses healthy runs by up to 0.3 rad, and a trim would act on that)"
         )));
     }
-    let rec = track(model, &crane.plant, traj, settings)?;
+    // the paper's estimator and a motion recorded at speed have one load
+    // point: neither has the pressure map that separates a load at rest
+    let one = settings.estimator == EstimatorChoice::PaperBezier || settings.start_moving;
+    let loads = Loads::of(
+        crane,
+        &model.hydraulics.params,
+        if one { 1 } else { settings.load_points },
+    );
+    let recs: Vec<Recording> = loads
+        .points
+        .par_iter()
+        .map(|&kg| {
+            if loads.varies() {
+                track(model, &loads.plant_at(crane, kg), traj, settings)
+            } else {
+                track(model, &crane.plant, traj, settings)
+            }
+        })
+        .collect::<Result<_, _>>()?;
+    // the gate holds at every load point; the report gives the worst
     let mut tracking_max = [0.0f64; 4];
-    for (s, q) in rec.states.iter().zip(&traj.q) {
-        for j in 0..4 {
-            tracking_max[j] = tracking_max[j].max((s.q[j] - q[j]).abs());
+    for rec in &recs {
+        for (s, q) in rec.states.iter().zip(&traj.q) {
+            for j in 0..4 {
+                tracking_max[j] = tracking_max[j].max((s.q[j] - q[j]).abs());
+            }
         }
     }
     if !settings.start_moving {
@@ -870,7 +957,7 @@ pub fn bake_plan(
             }
         }
     }
-    let mut spec = table_spec(&plan, &rec, &crane.plant, settings, fingerprint);
+    let mut spec = table_spec(&plan, &recs, &loads, &crane.plant, settings, fingerprint);
     // the trim is part of the table its calibration, start check and
     // validation replays play
     let trim = (plan.spec.control == ControlChoice::Trim).then(|| {
@@ -878,9 +965,19 @@ pub fn bake_plan(
         spec.control = ControlMode::Trim(design.params);
         design
     });
+    // the tip mass at rest, before the calibration runs play the table at
+    // the mass it estimates
+    let load_fit = fit_rest_load(
+        &mut spec,
+        crane,
+        &loads,
+        settings.load_fit_poses,
+        settings.calibration_offset,
+        settings.load_fit_seed,
+    )?;
     let fit = match settings.estimator {
         EstimatorChoice::PaperBezier => {
-            let (segments, fit) = fit_estimator(&rec, settings.bezier_order);
+            let (segments, fit) = fit_estimator(&recs[0], settings.bezier_order);
             spec.estimator = EstimatorSpec::PaperBezier(segments);
             fit
         }
@@ -891,10 +988,10 @@ pub fn bake_plan(
             // the map before, so that it is fitted on the motions the
             // trimmed crane makes; and it has no prior term (see
             // `TRIM_REFITS`)
-            let (mut windows, mut report) = calibrate(&spec, crane, settings, None)?;
+            let (mut windows, mut report) = calibrate(&spec, crane, &loads, settings, None)?;
             if trim.is_some() {
                 for _ in 0..TRIM_REFITS {
-                    (windows, report) = calibrate(&spec, crane, settings, Some(&windows))?;
+                    (windows, report) = calibrate(&spec, crane, &loads, settings, Some(&windows))?;
                 }
             }
             let window_samples = settings.window_samples(spec.table_period_us);
@@ -913,7 +1010,7 @@ pub fn bake_plan(
         }
     };
     if settings.estimator == EstimatorChoice::PressureMap && !settings.start_moving {
-        for j in (0..4).filter(|j| OBSERVED_JOINTS & (1 << j) != 0) {
+        for j in (0..4).filter(|j| spec.observed_joints & (1 << j) != 0) {
             let (rms, max) = (fit.rms[j], fit.max[j]);
             if rms > settings.fit_gate_rms || max > settings.fit_gate_max {
                 return Err(SimError::Invalid(format!(
@@ -925,7 +1022,7 @@ pub fn bake_plan(
     }
     let start_check =
         if settings.estimator == EstimatorChoice::PressureMap && !settings.start_moving {
-            let check = start_check(&spec, crane, settings)?;
+            let check = start_check(&spec, crane, &loads, settings)?;
             spec.start_tolerance = check.tolerance.map(JointPos::from_f64);
             Some(check)
         } else {
@@ -940,19 +1037,33 @@ pub fn bake_plan(
     {
         None
     } else {
-        Some(validate(&spec, crane, settings)?)
+        Some(validate(&spec, crane, &loads, settings)?)
     };
     spec.max_deviation = deviation_limits(validation.as_ref(), settings, &name, crane)?;
     let table = encode_spec(&spec)?;
+    // the recording reported: the load point nearest the crane's own mass
+    let own = loads
+        .points
+        .iter()
+        .enumerate()
+        .min_by(|a, b| {
+            (a.1 - crane.params.payload_kg)
+                .abs()
+                .total_cmp(&(b.1 - crane.params.payload_kg).abs())
+        })
+        .map_or(0, |(i, _)| i);
+    let recording = recs.into_iter().nth(own).unwrap_or_default();
     Ok(Baked {
         plan,
-        recording: rec,
+        recording,
         fit,
         tracking_max,
         fingerprint,
         table,
         start_check,
         trim,
+        load_points: loads.points.clone(),
+        load_fit,
     })
 }
 
@@ -990,15 +1101,18 @@ pub struct StartCheck {
 fn start_check(
     spec: &TableSpec,
     crane: &SimCrane,
+    loads: &Loads,
     settings: &BakeSettings,
 ) -> Result<StartCheck, SimError> {
     let bytes = encode_spec(&without_supervision(spec.clone()))?;
     let initial = spec.initial.map(|q| q.to_f64());
-    let observed: Vec<usize> = (0..4).filter(|j| OBSERVED_JOINTS & (1 << j) != 0).collect();
+    let observed: Vec<usize> = (0..4)
+        .filter(|j| spec.observed_joints & (1 << j) != 0)
+        .collect();
     let cases = start_cases(&observed, settings);
     let estimates: Result<Vec<(&StartCase, [f64; 4])>, SimError> = cases
         .par_iter()
-        .map(|case| Ok((case, estimate_at_rest(&bytes, crane, case)?)))
+        .map(|case| Ok((case, estimate_at_rest(&bytes, crane, loads, case)?)))
         .collect();
     let mut check = StartCheck {
         accept_max: [0.0; 4],
@@ -1046,6 +1160,7 @@ pub struct Validation {
 fn validate(
     spec: &TableSpec,
     crane: &SimCrane,
+    loads: &Loads,
     settings: &BakeSettings,
 ) -> Result<Validation, SimError> {
     // no start tolerance either: the measured one is already in `spec`, and
@@ -1060,7 +1175,7 @@ fn validate(
             let mut sensors = crane.sensors(seed);
             replay_within(
                 &bytes,
-                &crane.plant,
+                &loads.plant_for(crane, seed),
                 &mut sensors,
                 offset,
                 &Scenario::NOMINAL,
@@ -1176,6 +1291,7 @@ fn start_cases(observed: &[usize], settings: &BakeSettings) -> Vec<StartCase> {
 fn estimate_at_rest(
     table: &[u8],
     crane: &SimCrane,
+    loads: &Loads,
     case: &StartCase,
 ) -> Result<[f64; 4], SimError> {
     let scenario = Scenario {
@@ -1185,7 +1301,7 @@ fn estimate_at_rest(
     let mut sensors = crane.sensors(case.seed);
     let log = replay_within(
         table,
-        &crane.plant,
+        &loads.plant_for(crane, case.seed),
         &mut sensors,
         case.start,
         &scenario,

@@ -29,7 +29,7 @@
 //!   by [`DOMAIN_MARGIN`] of its span plus [`DOMAIN_MARGIN_PA`].
 
 use crane_core::encode::WindowSpec;
-use crane_core::estimator::PRIOR_BITS;
+use crane_core::estimator::{LOAD_BIAS_BITS, PRIOR_BITS};
 use crane_core::table::MAX_DOMAIN_PA;
 use crane_core::State;
 use crane_core::{JointPos, MotionTable, Pascal};
@@ -51,8 +51,19 @@ pub const MAP_ACTUATOR_BITS: u8 = {
     }
     bits
 };
-/// Joints the map estimates (bit mask): inner boom, outer boom, telescope.
+/// Joints the map of a one-load table estimates (bit mask): inner boom,
+/// outer boom, telescope.
 pub const OBSERVED_JOINTS: u8 = 0b1110;
+/// Joints the map of a table of several load points estimates: the booms.
+/// The telescope's extension shows in the pressures only through the boom
+/// torques of the mass at the tip, which is what the load points vary: at
+/// rest the three ΔPs cannot tell a telescope offset from a few kilograms
+/// more (measured on the lab crane's parabola over 72–220 kg: rest-window
+/// q4 error up to 0.051 m at ±0.06 poses, moving windows 0.0052 m RMS on
+/// the calibration runs, and a deviation limit of 0.077 m from the
+/// validation runs against the firmware's 0.06), so its estimate would be
+/// a number that pretends to be a measurement.
+pub const OBSERVED_JOINTS_ANY_LOAD: u8 = 0b0110;
 /// Armed ticks before start used for the rest window: the last 10 of the
 /// 200 (the rest average then holds 190–200 readings; more rows of one run
 /// would only repeat the same average).
@@ -84,7 +95,13 @@ pub struct Row {
     /// Whether this is the run's start tick (the estimate the start check
     /// judges, from which the controller takes the start deviation).
     pub start: bool,
+    /// The controller's tip-mass estimate less the table's first load
+    /// point, in units of [`LOAD_UNIT_KG`].
+    pub dm: f64,
 }
+
+/// Unit of the load regressor δm [kg] (the estimator's).
+pub const LOAD_UNIT_KG: f64 = crane_core::estimator::LOAD_UNIT_KG as f64;
 
 /// Fit quality on the calibration runs (the training data).
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -101,6 +118,8 @@ pub struct MapFitReport {
     pub max: [f64; 4],
     /// Largest residual in the rest window (the start estimate).
     pub rest_max: [f64; 4],
+    /// RMS residual per joint over the moving windows' rows.
+    pub moving_rms: [f64; 4],
     /// Windows whose gains had to be saturated to the format's range.
     pub saturated_windows: usize,
 }
@@ -122,9 +141,15 @@ pub fn rows_of(
         (0..4).any(|j| q[j] < limits.q_min[j] - margin || q[j] > limits.q_max[j] + margin)
     };
     let q_nom = |s: u32| interpolated(table, s, |r| table.nominal_row(r).map(JointPos::to_f64));
-    let dp_nom = |s: u32| {
+    // the nominal ΔP of the load points the controller blended at the
+    // tip mass it estimated
+    let model = table.header().load;
+    let dp_nom = |s: u32, load: crane_core::Kilograms| {
+        let blend = model.blend(load);
         interpolated(table, s, |r| {
-            table.nominal_dp_row(r).map(|p| f64::from(p.raw()))
+            table
+                .nominal_dp_row_blended(blend, r)
+                .map(|p| f64::from(p.raw()))
         })
     };
     let mut rows = Vec::with_capacity(log.ticks.len());
@@ -137,13 +162,14 @@ pub fn rows_of(
             None if t.state == State::Armed && k + REST_TICKS_USED >= start_at && k < start_at => 0,
             None => continue,
         };
-        let (qn, dn) = (q_nom(sample), dp_nom(sample));
+        let (qn, dn) = (q_nom(sample), dp_nom(sample, t.load));
         rows.push(Row {
             window: table.window_index(sample) as usize,
             x: std::array::from_fn(|a| f64::from(t.filtered_dp[a]) - dn[a]),
             y: std::array::from_fn(|j| t.q[j] - qn[j]),
             run,
             start: k == start_at,
+            dm: (t.load.to_f64() - model.points[0].to_f64()) / LOAD_UNIT_KG,
         });
     }
     rows
@@ -182,8 +208,8 @@ fn ridge_fit(z: &[Vec<f64>], y: &[f64], scale: &[f64]) -> (f64, Vec<f64>) {
 }
 
 /// Observed joints, in joint order.
-fn observed() -> impl Iterator<Item = usize> {
-    (0..4).filter(|j| OBSERVED_JOINTS & (1 << j) != 0)
+fn observed(mask: u8) -> impl Iterator<Item = usize> {
+    (0..4).filter(move |j| mask & (1 << j) != 0)
 }
 
 /// A window's domain from its rows' ΔP deviations.
@@ -206,13 +232,15 @@ fn domain(rows: &[&Row]) -> [(Pascal, Pascal); 4] {
 
 /// The deviation of joint `j` a window gives (its quantized coefficients,
 /// inputs clamped to its domain as the controller clamps them).
-fn evaluate(spec: &WindowSpec, j: usize, x: &[f64; 4], start: &[f64; 4]) -> f64 {
+fn evaluate(spec: &WindowSpec, j: usize, x: &[f64; 4], start: &[f64; 4], dm: f64) -> f64 {
     let mut v = spec.bias[j].to_f64();
     for a in MAP_ACTUATORS {
         let (lo, hi) = spec.domain[a];
-        v += f64::from(spec.gains[j][a]) * x[a].clamp(f64::from(lo.raw()), f64::from(hi.raw()))
-            / 2f64.powi(48);
+        let x = x[a].clamp(f64::from(lo.raw()), f64::from(hi.raw()));
+        v += f64::from(spec.gains[j][a]) * x / 2f64.powi(48);
+        v += f64::from(spec.load_gains[j][a]) * x * dm / 2f64.powi(48);
     }
+    v += f64::from(spec.load_bias[j]) * dm / 2f64.powi(LOAD_BIAS_BITS as i32);
     for k in 0..4 {
         v += f64::from(spec.prior[j][k]) * start[k] / 2f64.powi(PRIOR_BITS as i32);
     }
@@ -230,19 +258,28 @@ fn raw(v: f64, bits: u32) -> (i32, bool) {
 /// the ΔP deviations of [`MAP_ACTUATORS`] and, when `starts` is given (every
 /// window but the rest window), the start deviations of the observed
 /// joints of the row's run.
-fn fit_window(rows: &[&Row], starts: Option<&[[f64; 4]]>) -> (WindowSpec, bool) {
+fn fit_window(
+    rows: &[&Row],
+    starts: Option<&[[f64; 4]]>,
+    load: bool,
+    joints: u8,
+) -> (WindowSpec, bool) {
     let mut spec = WindowSpec {
         domain: domain(rows),
         ..WindowSpec::default()
     };
     let mut saturated = false;
-    let observed_joints: Vec<usize> = observed().collect();
+    let observed_joints: Vec<usize> = observed(joints).collect();
     let z: Vec<Vec<f64>> = rows
         .iter()
         .map(|r| {
             let mut v: Vec<f64> = MAP_ACTUATORS.iter().map(|a| r.x[*a]).collect();
             if let Some(s) = starts {
                 v.extend(observed_joints.iter().map(|k| s[r.run][*k]));
+            }
+            if load {
+                v.extend(MAP_ACTUATORS.iter().map(|a| r.x[*a] * r.dm));
+                v.push(r.dm);
             }
             v
         })
@@ -252,7 +289,12 @@ fn fit_window(rows: &[&Row], starts: Option<&[[f64; 4]]>) -> (WindowSpec, bool) 
     if starts.is_some() {
         scale.extend(std::iter::repeat_n(1e-6, observed_joints.len()));
     }
-    for j in observed() {
+    if load {
+        // 1 Pa·(100 kg) and 1e-6·(100 kg): below, no information
+        scale.extend(std::iter::repeat_n(1e-2, MAP_ACTUATORS.len()));
+        scale.push(1e-6);
+    }
+    for j in observed(joints) {
         let y: Vec<f64> = rows.iter().map(|r| r.y[j]).collect();
         let (b, k) = ridge_fit(&z, &y, &scale);
         spec.bias[j] = JointPos::from_f64(b.clamp(-60.0, 60.0));
@@ -261,12 +303,24 @@ fn fit_window(rows: &[&Row], starts: Option<&[[f64; 4]]>) -> (WindowSpec, bool) 
             spec.gains[j][*a] = v;
             saturated |= sat;
         }
+        let mut next = MAP_ACTUATORS.len();
         if starts.is_some() {
             for (i, kk) in observed_joints.iter().enumerate() {
-                let (v, sat) = raw(k[MAP_ACTUATORS.len() + i], PRIOR_BITS);
+                let (v, sat) = raw(k[next + i], PRIOR_BITS);
                 spec.prior[j][*kk] = v;
                 saturated |= sat;
             }
+            next += observed_joints.len();
+        }
+        if load {
+            for (i, a) in MAP_ACTUATORS.iter().enumerate() {
+                let (v, sat) = raw(k[next + i], 48);
+                spec.load_gains[j][*a] = v;
+                saturated |= sat;
+            }
+            let (v, sat) = raw(k[next + MAP_ACTUATORS.len()], LOAD_BIAS_BITS);
+            spec.load_bias[j] = v;
+            saturated |= sat;
         }
     }
     (spec, saturated)
@@ -284,6 +338,8 @@ pub fn fit_map(
     runs: usize,
     run_count: usize,
     prior: bool,
+    load: bool,
+    joints: u8,
 ) -> (Vec<WindowSpec>, MapFitReport) {
     let mut report = MapFitReport {
         runs,
@@ -298,36 +354,43 @@ pub fn fit_map(
         }
     }
     let mut specs = Vec::with_capacity(windows.max(1));
-    let (rest, sat) = fit_window(&by_window[0], None);
+    let (rest, sat) = fit_window(&by_window[0], None, load, joints);
     report.saturated_windows += usize::from(sat);
     let mut starts = vec![[0.0f64; 4]; run_count];
     for r in rows.iter().filter(|r| r.start) {
         if let Some(s) = starts.get_mut(r.run) {
-            for j in observed() {
-                s[j] = JointPos::from_f64(evaluate(&rest, j, &r.x, &[0.0; 4])).to_f64();
+            for j in observed(joints) {
+                s[j] = JointPos::from_f64(evaluate(&rest, j, &r.x, &[0.0; 4], r.dm)).to_f64();
             }
         }
     }
     specs.push(rest);
     for w in by_window.iter().skip(1) {
-        let (spec, sat) = fit_window(w, prior.then_some(&starts[..]));
+        let (spec, sat) = fit_window(w, prior.then_some(&starts[..]), load, joints);
         report.saturated_windows += usize::from(sat);
         specs.push(spec);
     }
     let mut sq = [0.0; 4];
+    let (mut moving_sq, mut moving_n) = ([0.0; 4], 0usize);
     for r in rows {
         let Some(spec) = specs.get(r.window) else {
             continue;
         };
         let start = starts.get(r.run).copied().unwrap_or_default();
-        for j in observed() {
-            let e = evaluate(spec, j, &r.x, &start) - r.y[j];
+        for j in observed(joints) {
+            let e = evaluate(spec, j, &r.x, &start, r.dm) - r.y[j];
             sq[j] += e * e;
             report.max[j] = report.max[j].max(e.abs());
             if r.window == 0 {
                 report.rest_max[j] = report.rest_max[j].max(e.abs());
+            } else {
+                moving_sq[j] += e * e;
             }
         }
+        moving_n += usize::from(r.window != 0);
+    }
+    if moving_n > 0 {
+        report.moving_rms = moving_sq.map(|v| (v / moving_n as f64).sqrt());
     }
     if !rows.is_empty() {
         report.rms = sq.map(|v| (v / rows.len() as f64).sqrt());

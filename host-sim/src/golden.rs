@@ -41,6 +41,8 @@ pub struct GoldenCase {
     /// Where the crane rests at the start, relative to the table's initial
     /// configuration [rad, m].
     pub offset: [f64; 4],
+    /// The crane's tip mass, if not its own [kg].
+    pub payload_kg: Option<f64>,
 }
 
 /// The default cases: every library motion to the end (the circle, the
@@ -58,7 +60,9 @@ pub struct GoldenCase {
 /// with the outer boom resting 0.05 rad off the circle's initial
 /// configuration, and one refused with the slew resting 0.05 rad off the
 /// parabola's, outside the slew reference switch's window
-/// (`SlewNotAtReference`).
+/// (`SlewNotAtReference`); the parabola with an empty grapple (72 kg) and
+/// the circle at the rated load (220 kg), both to the end, and the parabola
+/// with 260 kg refused at start (`PayloadOutOfRange`).
 pub fn cases() -> Vec<GoldenCase> {
     let start = DEFAULT_START_TICK;
     let plain = |name, motion| GoldenCase {
@@ -66,6 +70,11 @@ pub fn cases() -> Vec<GoldenCase> {
         motion,
         scenario: Scenario::NOMINAL,
         offset: [0.0; 4],
+        payload_kg: None,
+    };
+    let loaded = |name, motion, kg| GoldenCase {
+        payload_kg: Some(kg),
+        ..plain(name, motion)
     };
     vec![
         plain("circle", "circle"),
@@ -77,6 +86,7 @@ pub fn cases() -> Vec<GoldenCase> {
             motion: "parabola-trim",
             scenario: Scenario::NOMINAL,
             offset: [0.0, 0.02, 0.0, 0.0],
+            payload_kg: None,
         },
         plain("pile-to-bunk", "pile-to-bunk"),
         GoldenCase {
@@ -91,6 +101,7 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
             offset: [0.0; 4],
+            payload_kg: None,
         },
         GoldenCase {
             name: "circle-dead-man",
@@ -100,6 +111,7 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
             offset: [0.0; 4],
+            payload_kg: None,
         },
         GoldenCase {
             name: "parabola-stop",
@@ -109,6 +121,7 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
             offset: [0.0; 4],
+            payload_kg: None,
         },
         GoldenCase {
             name: "parabola-stuck",
@@ -122,12 +135,14 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
             offset: [0.0; 4],
+            payload_kg: None,
         },
         GoldenCase {
             name: "circle-refused-start",
             motion: "circle",
             scenario: Scenario::NOMINAL,
             offset: [0.0, 0.0, 0.05, 0.0],
+            payload_kg: None,
         },
         GoldenCase {
             name: "parabola-spike",
@@ -141,6 +156,7 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
             offset: [0.0; 4],
+            payload_kg: None,
         },
         GoldenCase {
             name: "circle-dead-valve",
@@ -154,13 +170,20 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
             offset: [0.0; 4],
+            payload_kg: None,
         },
         GoldenCase {
             name: "parabola-slew-off-reference",
             motion: "parabola",
             scenario: Scenario::NOMINAL,
             offset: [0.05, 0.0, 0.0, 0.0],
+            payload_kg: None,
         },
+        // the envelope's ends and beyond (host-sim/params/lab-crane.toml:
+        // grapple 72 kg, rated 220 kg)
+        loaded("parabola-empty-grapple", "parabola", 72.0),
+        loaded("circle-rated-load", "circle", 220.0),
+        loaded("parabola-overload", "parabola", 260.0),
     ]
 }
 
@@ -219,9 +242,11 @@ fn final_event(log: &ReplayLog) -> Result<String, SimError> {
 
 /// Records [`cases`] from the tables in `folders` (the library, then the
 /// reference tables) on `crane` (the lab crane the tables were recorded
-/// on) and writes them into `out`; returns the lines of `cases.tsv`.
+/// on; a case's own tip mass on its plant rebuilt with the valves sized on
+/// `nominal`) and writes them into `out`; returns the lines of `cases.tsv`.
 pub fn write_cases(
     crane: &SimCrane,
+    nominal: &crate::params::PlantParams,
     folders: &[&Path],
     out: &Path,
 ) -> Result<Vec<String>, SimError> {
@@ -230,13 +255,18 @@ pub fn write_cases(
     for case in cases() {
         let bytes = find_table(folders, case.motion)?;
         let mut sensors = crane.sensors(GOLDEN_SEED);
-        let v = record(
-            &bytes,
-            &crane.plant,
-            &mut sensors,
-            case.offset,
-            &case.scenario,
-        )?;
+        let own;
+        let plant = match case.payload_kg {
+            Some(kg) => {
+                let mut p = crane.params.clone();
+                p.payload_kg = kg;
+                own = Plant::build(&p, &crane.plant.chain.crane, nominal)
+                    .with_step(crane.plant.step_s);
+                &own
+            }
+            None => &crane.plant,
+        };
+        let v = record(&bytes, plant, &mut sensors, case.offset, &case.scenario)?;
         write_atomically(&out.join(format!("{}.in", case.name)), &v.input)?;
         write_atomically(&out.join(format!("{}.expected", case.name)), &v.expected)?;
         lines.push(format!(

@@ -12,6 +12,8 @@
 //! - [`sensors`]: pressure transducers and ADC;
 //! - [`bake`]: record on a crane with encoders, calibrate, gate, encode;
 //! - [`calibrate`]: the pressure-map fit;
+//! - [`load_points`]: the tip masses a table is recorded at and the rest
+//!   estimate of the tip mass;
 //! - [`trim_design`]: the gains and bounds of a table's pressure-feedback trim;
 //! - [`replay`], [`scenario`]: open-loop replays under operator actions and
 //!   faults, and the scenario files;
@@ -31,6 +33,7 @@ pub mod estimation;
 pub mod experiments;
 pub mod golden;
 pub mod hydraulics;
+pub mod load_points;
 pub mod mcap_log;
 pub mod params;
 pub mod plant;

@@ -313,8 +313,25 @@ fn bake_one(
         crane.label,
         crane_sim::replay::fingerprint_hex(&baked.fingerprint)
     );
+    let points: Vec<String> = baked
+        .load_points
+        .iter()
+        .map(|m| format!("{m:.1}"))
+        .collect();
+    match &baked.load_fit {
+        Some(f) => say!(
+            "  load points {} kg; tip mass at rest from {} static poses: RMS {:.1} kg, max {:.1} kg; starts accepted at {:.1} … {:.1} kg",
+            points.join(" / "),
+            f.poses,
+            f.rms_kg,
+            f.max_kg,
+            f.range_kg.0,
+            f.range_kg.1
+        ),
+        None => say!("  one load point, {} kg", points.join("")),
+    }
     say!(
-        "  tracking error max (encoders): q1 {:.4} q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
+        "  tracking error max (encoders, every load point): q1 {:.4} q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
         baked.tracking_max[0],
         baked.tracking_max[1],
         baked.tracking_max[2],
@@ -940,7 +957,7 @@ fn golden_record(
     reference: &Path,
 ) -> Result<(), SimError> {
     let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
-    for line in crane_sim::golden::write_cases(&lab, &[library, reference], out)? {
+    for line in crane_sim::golden::write_cases(&lab, &setup.params, &[library, reference], out)? {
         say!("{line}");
     }
     say!("wrote {}", out.display());

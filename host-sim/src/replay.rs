@@ -36,6 +36,9 @@ pub struct Tick {
     pub estimate_unobserved: u8,
     /// The controller's low-pass-filtered ΔP per actuator [Pa].
     pub filtered_dp: [i32; 4],
+    /// The tip mass the controller estimated at rest (frozen at start).
+    #[serde(serialize_with = "serialize_kilograms")]
+    pub load: crane_core::Kilograms,
     /// The trim's correction in the valve commands (−1 … 1; 0 open loop).
     pub trim: [f64; 4],
     /// Valve commands (−1 … 1).
@@ -337,6 +340,14 @@ pub fn serialize_state<S: serde::Serializer>(state: &State, s: S) -> Result<S::O
     s.serialize_str(state.name())
 }
 
+/// A mass as logs write it: kilograms.
+pub fn serialize_kilograms<S: serde::Serializer>(
+    m: &crane_core::Kilograms,
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    s.serialize_f64(m.to_f64())
+}
+
 /// Parses a motion table given as bytes (not from a file: the error names
 /// it "table").
 pub fn parse_table(bytes: &[u8]) -> Result<MotionTable<'_>, SimError> {
@@ -487,6 +498,7 @@ pub fn replay_within(
             estimate_out_of_domain: estimate.map_or(0, |e| e.out_of_domain),
             estimate_unobserved: estimate.map_or(0, |e| e.unobserved),
             filtered_dp: controller.filtered_dp().map(|p| p.raw()),
+            load: controller.estimated_load(),
             trim: controller.trim_correction().map(|v| v.to_f64()),
             valves,
             pressures: std::array::from_fn(|ch| PressureSensors::true_pressure(&state, ch)),

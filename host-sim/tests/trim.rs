@@ -60,19 +60,17 @@ fn mean_and_error(v: &[f64]) -> (f64, f64) {
 }
 
 /// Whether the trimmed runs' ripple exceeds the open-loop ripple by more
-/// than their own seed-to-seed spread explains: mean − 2·SE above it.
-/// Open loop the valves never see the sensors, so its ripple is the same
-/// on every seed (checked); trimmed, the sensor noise reaches the valves
-/// through the estimate, and the ripple varies from seed to seed.
+/// than the two sets' seed-to-seed spread explains: the difference of the
+/// means less twice its standard error above zero. Open loop the valves see
+/// the sensors only through the tip mass estimated at rest (which load
+/// points the feed-forward blends), so its ripple varies a little from seed
+/// to seed; trimmed, the sensor noise reaches the valves through every
+/// tick's estimate.
 fn larger_than_open_loop(trimmed: &[[f64; 2]], open: &[[f64; 2]]) -> bool {
     (0..2).any(|a| {
-        let o = open[0][a];
-        assert!(
-            open.iter().all(|r| r[a] == o),
-            "open loop ignores the sensors"
-        );
-        let (mean, se) = mean_and_error(&trimmed.iter().map(|r| r[a]).collect::<Vec<_>>());
-        mean - 2.0 * se > o
+        let (mean_t, se_t) = mean_and_error(&trimmed.iter().map(|r| r[a]).collect::<Vec<_>>());
+        let (mean_o, se_o) = mean_and_error(&open.iter().map(|r| r[a]).collect::<Vec<_>>());
+        mean_t - mean_o > 2.0 * (se_t * se_t + se_o * se_o).sqrt()
     })
 }
 
@@ -112,8 +110,7 @@ fn the_trim_adds_no_ripple_at_the_boom_mode() {
     assert!(faults.is_empty(), "{faults:?}");
     assert!(
         !larger_than_open_loop(&trimmed, &open),
-        "trim {trimmed:?} against open loop {:?}",
-        open[0]
+        "trim {trimmed:?} against open loop {open:?}"
     );
     // the comparison resolves a 1% increase: the same runs with 1% more
     // ripple would fail it

@@ -32,8 +32,14 @@ fn table(motion: &str) -> Vec<u8> {
 fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
     let out = std::env::temp_dir().join(format!("crane-golden-{}", std::process::id()));
     let lab = cranes::build("lab", &PlantParams::default_lab(), &Crane::umea_lab()).unwrap();
-    let lines = write_cases(&lab, &[&library(), &reference()], &out).unwrap();
-    assert_eq!(lines.len(), 14);
+    let lines = write_cases(
+        &lab,
+        &PlantParams::default_lab(),
+        &[&library(), &reference()],
+        &out,
+    )
+    .unwrap();
+    assert_eq!(lines.len(), 17);
     for line in &lines {
         let fields: Vec<&str> = line.split('\t').collect();
         let (name, motion) = (fields[0], fields[1]);
@@ -81,9 +87,23 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
             _ => assert_eq!(largest_trim, 0, "{name}"),
         }
         match name {
-            "circle" | "parabola" | "parabola-trim" | "parabola-trim-offset" | "pile-to-bunk" => {
+            "circle"
+            | "parabola"
+            | "parabola-trim"
+            | "parabola-trim-offset"
+            | "pile-to-bunk"
+            | "parabola-empty-grapple"
+            | "circle-rated-load" => {
                 assert_eq!(last.status.state, State::Finished, "{name}")
             }
+            // 260 kg against a table calibrated to 220 kg: refused at start,
+            // with the mass it read (within 3 kg of the true one)
+            "parabola-overload" => match last.status.fault {
+                Some(Fault::PayloadOutOfRange { estimated }) => {
+                    assert!((estimated.to_f64() - 260.0).abs() < 3.0, "{estimated:?}")
+                }
+                f => panic!("{f:?}"),
+            },
             // the paper's estimator misses the healthy crane's telescope by
             // more than the firmware's 0.06 m deviation bound late in the
             // motion: supervised within the firmware's limits, its table

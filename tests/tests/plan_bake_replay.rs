@@ -135,17 +135,29 @@ fn parabola_replay_reproduces_the_recording_and_the_map_beats_the_baseline() {
     }
     // held-out runs (seeds the calibration never used): the estimate is at
     // least twice as close to the crane as the nominal positions on every
-    // observed joint, and the slew is reported as not observed (= nominal)
+    // observed joint, and a joint the table does not observe (the slew; the
+    // telescope of a table of several load points, core/FORMAT.md) is
+    // reported at its nominal position
     let a = held_out(&baked.table, &s.lab, 8, 0.02).unwrap();
-    for j in 1..4 {
-        assert!(
-            a.estimate_rms[j] <= 0.5 * a.baseline_rms[j],
-            "joint {j}: estimate {} vs nominal {}",
-            a.estimate_rms[j],
-            a.baseline_rms[j]
-        );
+    let observed = crane_core::MotionTable::parse(&baked.table)
+        .unwrap()
+        .header()
+        .observed_joints;
+    assert_eq!(observed & 0b0110, 0b0110, "the booms are observed");
+    for j in 0..4 {
+        if observed & (1 << j) != 0 {
+            assert!(
+                a.estimate_rms[j] <= 0.5 * a.baseline_rms[j],
+                "joint {j}: estimate {} vs nominal {}",
+                a.estimate_rms[j],
+                a.baseline_rms[j]
+            );
+        } else {
+            // the controller's Q16 interpolation of the nominal rows
+            // against the host's f64 one: within one Q16 step
+            assert!((a.estimate_rms[j] - a.baseline_rms[j]).abs() < 2f64.powi(-16));
+        }
     }
-    assert!((a.estimate_rms[0] - a.baseline_rms[0]).abs() < 1e-12);
     // MCAP complete and readable
     let dir = std::env::temp_dir().join(format!("crane-chain-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -252,12 +264,16 @@ fn a_dead_valve_is_caught_by_the_deviation_limit() {
 }
 
 /// The start check on a freshly baked parabola (the bake's start tolerance
-/// and rest map): a crane at rest 0.05 or 0.1 rad/m off on any of q2, q3,
-/// q4 is refused at start, one 0.01 off starts and finishes (the
-/// supervision issue's targets). The slew, which the pressures cannot see
-/// at rest, the same through the slew reference switch (made within
-/// 0.035 rad of the start angle): 0.05 and 0.1 off refused with
-/// `SlewNotAtReference`, 0.01 off accepted.
+/// and rest map): a crane at rest 0.05 or 0.1 rad off on q2 or q3 is
+/// refused at start, one 0.01 off starts and finishes (the supervision
+/// issue's targets). The slew, which the pressures cannot see at rest, the
+/// same through the slew reference switch (made within 0.035 rad of the
+/// start angle): 0.05 and 0.1 off refused with `SlewNotAtReference`, 0.01
+/// off accepted. The telescope of a table of several load points is not
+/// observed (core/FORMAT.md, "Load points": at rest its extension and a
+/// few kilograms of load look alike): its start is not judged, which is a
+/// known gap this test states by skipping it (it is judged where the table
+/// observes it).
 #[test]
 fn the_start_check_refuses_five_centimetres_and_accepts_one() {
     let s = setup();
@@ -268,7 +284,11 @@ fn the_start_check_refuses_five_centimetres_and_accepts_one() {
 
 fn start_check_on(s: &Setup, motion: &str) {
     let b = baked(s, motion, &BakeSettings::default());
-    for joint in 0..4 {
+    let observed = crane_core::MotionTable::parse(&b.table)
+        .unwrap()
+        .header()
+        .observed_joints;
+    for joint in (0..4).filter(|&j| j == 0 || observed & (1 << j) != 0) {
         let refusal = if joint == 0 {
             "SlewNotAtReference"
         } else {

@@ -117,6 +117,7 @@ pub fn spec() -> TableSpec {
         fingerprint: [0; 16],
         slew_reference_window: JointPos::from_f64(0.035),
         control: crane_core::ControlMode::OpenLoop,
+        load: Default::default(),
         estimator: EstimatorSpec::PaperBezier(vec![
             SegmentSpec {
                 start: 0,

@@ -105,6 +105,12 @@ pub struct TickReport {
     pub output: StepOutput,
     /// Library index of the motion being run.
     pub motion: Option<u8>,
+    /// This tick selected a motion and checked its whole table (CRC and
+    /// every value's range): the one tick that may run past its period. It
+    /// only happens with the controller idle, valves neutral and unpowered,
+    /// and the watchdog still bounds it (`library/build.rs` caps a table's
+    /// size for that).
+    pub selected: bool,
 }
 
 const NEUTRAL: [ValveCommand; VALVE_COUNT] = [ValveCommand::NEUTRAL; VALVE_COUNT];
@@ -254,7 +260,8 @@ where
 
         // a selection read with a failed pin is not trusted: keep the motion
         let idle = self.state().is_none_or(|s| s == State::Idle);
-        if idle && !panel.pin_error && self.requested != Some(panel.select) {
+        let selected = idle && !panel.pin_error && self.requested != Some(panel.select);
+        if selected {
             self.select(panel.select);
         }
 
@@ -295,6 +302,7 @@ where
         TickReport {
             output,
             motion: self.selected(),
+            selected,
         }
     }
 
@@ -314,6 +322,7 @@ where
         TickReport {
             output,
             motion: self.selected(),
+            selected: false,
         }
     }
 

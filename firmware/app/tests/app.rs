@@ -412,6 +412,7 @@ fn spec(name: &str) -> TableSpec {
         fingerprint: [0; 16],
         slew_reference_window: JointPos::from_f64(0.035),
         control: crane_core::ControlMode::OpenLoop,
+        load: Default::default(),
     }
 }
 
@@ -489,6 +490,26 @@ fn a_selection_the_library_lacks_is_refused() {
     assert_eq!(app.events()[..], [Event::NoSuchMotion { index: 3 }]);
     assert_eq!((app.selected(), app.period_us()), (None, 10_000));
     assert!(r.neutral());
+}
+
+/// Only the tick that selects a motion (and checks its whole table) says
+/// so: the board exempts that one idle tick from the period, no other. A
+/// running motion is never reselected, whatever the pins do.
+#[test]
+fn only_the_selecting_tick_is_reported_as_a_selection() {
+    let (mut app, _, r) = rig(library());
+    r.operator(false, false, false, false, 1);
+    assert!(app.tick().selected);
+    assert!(!app.tick().selected);
+    r.operator(true, false, false, false, 1);
+    assert!(!app.tick().selected);
+    r.operator(true, true, false, false, 1);
+    let t = app.tick();
+    assert_eq!(t.output.status.state, State::Running);
+    // the pins change while running: no selection
+    r.operator(true, false, false, false, 0);
+    let t = app.tick();
+    assert!(!t.selected && t.output.status.state == State::Running);
 }
 
 /// A table with a correct CRC that would loosen the firmware's safety

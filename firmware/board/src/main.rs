@@ -292,15 +292,21 @@ mod app {
         // clear the update flag; the interrupt fired, so it was set
         let _ = timer.wait();
         let start = DWT::cycle_count();
-        if deadline.tick_started(start) {
+        let selected = if deadline.tick_started(start) {
             app.deadline_missed();
+            false
         } else {
-            app.tick();
-        }
+            app.tick().selected
+        };
         for e in app.events() {
             crane_firmware::log::event(e);
         }
-        if deadline.tick_overran(start, DWT::cycle_count()) {
+        if selected {
+            // a selection checks a whole table, idle with valves neutral:
+            // not judged against the period (the watchdog bounds it), and
+            // the next tick is not late for it
+            deadline.set_period(deadline.period_cycles());
+        } else if deadline.tick_overran(start, DWT::cycle_count()) {
             // this tick overran its period: abort now, not one tick later
             app.deadline_missed();
             for e in app.events() {
