@@ -18,6 +18,8 @@
 //! - [`replay`], [`scenario`]: open-loop replays under operator actions and
 //!   faults, and the scenario files;
 //! - [`estimation`]: the held-out estimation study;
+//! - [`working_day`]: the library across the crane's envelope (`crane-sim
+//!   working-day`);
 //! - [`experiments`], [`mcap_log`], [`plots`]: Section VII and its outputs;
 //! - [`golden`]: golden vectors (tick inputs and host outputs) for the firmware.
 #![forbid(unsafe_code)]
@@ -46,6 +48,7 @@ pub mod scene;
 pub mod sensors;
 pub mod trim_design;
 pub mod trim_study;
+pub mod working_day;
 
 /// Joints the simulator actuates, one hydraulic actuator each.
 pub const ACTUATORS: usize = crane_core::VALVE_COUNT;

@@ -207,6 +207,22 @@ enum Command {
     /// Golden vectors for the firmware: record them, or compare outputs.
     #[command(subcommand)]
     Golden(GoldenCommand),
+    /// A working day on the lab crane: every library motion from held-out
+    /// seeds, the tip mass, oil temperature, transducer zeros and start
+    /// drawn across the crane's envelope, against the nominal-positions
+    /// baseline; then a 50 kPa zero shift on each channel.
+    WorkingDay {
+        /// Runs per motion (1 … 100000).
+        #[arg(long, default_value_t = 1000)]
+        runs: usize,
+        /// Folder of the motion library.
+        #[arg(long, default_value = DEFAULT_LIBRARY)]
+        library: PathBuf,
+        /// The conditions varied, comma-separated: payload, oil, zeros
+        /// (the others stay at the crane's own).
+        #[arg(long, default_value = "payload,oil,zeros")]
+        vary: String,
+    },
     /// The crane's rated load: the largest tip mass at which every library
     /// motion keeps every chamber 20% below the relief and below the
     /// pressure full valve flow needs, derived from the planned motions;
@@ -504,6 +520,11 @@ fn run(cli: Cli) -> Result<(), SimError> {
         } => replay_command(&setup, &table, &out, &crane, scenario.as_deref()),
         Command::Bench { runs } => bench(&setup, runs),
         Command::Envelope { specs, crane } => envelope(&setup, &specs, &crane),
+        Command::WorkingDay {
+            runs,
+            library,
+            vary,
+        } => working_day(&setup, runs, &library, &vary),
         Command::TrimStudy { revolutions, specs } => trim_study(&setup, revolutions, specs),
         Command::Golden(GoldenCommand::Record {
             out,
@@ -602,6 +623,95 @@ fn bake_command(
     let table_name = name.clone().unwrap_or_else(|| spec.name.clone());
     let path = out.unwrap_or_else(|| Path::new(DEFAULT_LIBRARY).join(format!("{table_name}.bin")));
     bake_one(spec, name.as_deref(), &setup.params, &on, &settings, &path)
+}
+
+/// `working-day`: the library across the lab crane's envelope.
+fn working_day(setup: &Setup, runs: usize, library: &Path, vary: &str) -> Result<(), SimError> {
+    use crane_sim::working_day::{summarize, working_day, zero_shifts, Vary};
+    check_count("--runs", runs, 100_000)?;
+    let mut varied = Vary {
+        payload: false,
+        oil: false,
+        zeros: false,
+    };
+    for c in vary.split(',').map(str::trim) {
+        match c {
+            "payload" => varied.payload = true,
+            "oil" => varied.oil = true,
+            "zeros" => varied.zeros = true,
+            other => {
+                return Err(SimError::Invalid(format!(
+                    "--vary {vary}: unknown condition {other:?} (payload, oil, zeros)"
+                )))
+            }
+        }
+    }
+    let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
+    let envelope = lab.params.envelope.ok_or_else(|| {
+        SimError::Invalid("the lab crane's plant file states no [envelope]".into())
+    })?;
+    say!(
+        "working day on crane {}: {runs} held-out runs per motion, varying {vary} (tip mass uniform {:.0} … {:.0} kg, oil {:.0} … {:.0} °C, transducer zeros ±{:.0} kPa; the others the crane's own), starts ±{} rad/m",
+        lab.label,
+        envelope.grapple_kg,
+        envelope.rated_payload_kg,
+        envelope.oil_temperature_c[0],
+        envelope.oil_temperature_c[1],
+        envelope.transducer_zero_spread_pa * 1e-3,
+        crane_sim::working_day::START_OFFSET
+    );
+    say!("| motion | finished | refused at start | stopped running | tip max of finished [mm] | estimate RMS q2 / q3 / q4 (baseline) | worst decile estimate / baseline q2 / q3 / q4 | tip mass at rest: RMS / max error [kg] (% of rated) |");
+    say!("|---|---|---|---|---|---|---|---|");
+    for &(name, _, _) in &LIBRARY {
+        let table = read_file(&library.join(format!("{name}.bin")))?;
+        let outcomes = working_day(&table, &lab, &setup.params, runs, varied)?;
+        let d = summarize(name, &outcomes, &envelope);
+        let faults: Vec<String> = d.faults.iter().map(|(f, n)| format!("{n} {f}")).collect();
+        let ratio = |j: usize| {
+            d.deciles
+                .iter()
+                .map(|(e, b)| if b[j] > 0.0 { e[j] / b[j] } else { 0.0 })
+                .fold(0.0, f64::max)
+        };
+        say!(
+            "| {name} | {} / {} | {} | {}{} | {:.0} | {:.4} / {:.4} / {:.4} ({:.4} / {:.4} / {:.4}) | {:.2} / {:.2} / {:.2} | {:.1} / {:.1} ({:.1}%) |",
+            d.finished,
+            d.runs,
+            d.refused,
+            d.stopped,
+            if faults.is_empty() { String::new() } else { format!(" ({})", faults.join(", ")) },
+            1e3 * d.tip_max_m,
+            d.estimate_rms[1],
+            d.estimate_rms[2],
+            d.estimate_rms[3],
+            d.baseline_rms[1],
+            d.baseline_rms[2],
+            d.baseline_rms[3],
+            ratio(1),
+            ratio(2),
+            ratio(3),
+            d.load_rms_kg,
+            d.load_max_kg,
+            100.0 * d.load_rms_kg / envelope.rated_payload_kg
+        );
+    }
+    say!("50 kPa zero shift on one channel from key-on (crane's own tip mass and oil, nominal start): channel ±: outcome");
+    for &(name, _, _) in &LIBRARY {
+        let table = read_file(&library.join(format!("{name}.bin")))?;
+        let cases = zero_shifts(&table, &lab, &setup.params)?;
+        let line: Vec<String> = cases
+            .iter()
+            .map(|(ch, shift, o)| {
+                format!(
+                    "{ch}{} {}",
+                    if *shift > 0.0 { "+" } else { "−" },
+                    o.fault.unwrap_or(o.state)
+                )
+            })
+            .collect();
+        say!("  {name}: {}", line.join(", "));
+    }
+    Ok(())
 }
 
 /// `envelope`: the rated load on the library's motions, against what the

@@ -516,6 +516,22 @@ fn envelope_derives_the_rated_load_the_plant_file_states() {
 }
 
 #[test]
+fn working_day_reports_every_motion_and_refuses_an_unknown_condition() {
+    let r = run(&["working-day", "--runs", "4", "--vary", "payload"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = String::from_utf8_lossy(&r.stdout);
+    for motion in ["circle", "parabola", "parabola-trim", "pile-to-bunk"] {
+        assert!(text.contains(&format!("| {motion} | ")), "{text}");
+        assert!(text.contains(&format!("  {motion}: 0+ ")), "{text}");
+    }
+    assert_error(
+        &run(&["working-day", "--vary", "payload,rain"]),
+        &["--vary payload,rain: unknown condition \"rain\" (payload, oil, zeros)"],
+    );
+    assert_error(&run(&["working-day", "--runs", "0"]), &["--runs"]);
+}
+
+#[test]
 fn missing_table() {
     assert_error(
         &run(&["replay", "/nonexistent/t.bin", "--out", "/tmp"]),
