@@ -170,7 +170,7 @@ pub const PRIOR_BITS: u32 = 24;
 /// Fractional bits of a load bias (raw = round(c·2²⁴), c in rad or m per
 /// [`LOAD_UNIT_KG`] of tip mass).
 pub const LOAD_BIAS_BITS: u32 = 24;
-/// Unit of the load input δm of a pressure-map window [kg]: 100 kg, so that
+/// Unit of the load input δm of a pressure-map window \[kg\]: 100 kg, so that
 /// δm·x stays within i32 over the format's 1,000 kg and 2²⁶ Pa.
 pub const LOAD_UNIT_KG: i32 = 100;
 /// Shift from a Q16 × Q24 product to the accumulator's Q48.
