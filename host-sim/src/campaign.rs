@@ -6,8 +6,8 @@
 //! The matrix, per motion:
 //! - every pressure channel × open wire, short, stuck, drift 1 MPa/s, spike
 //!   5 MPa, from 10%, 40% and 75% of the motion;
-//! - every valve dead, stuck at +0.3 and weak (its spool following 70% of
-//!   the command), from the start and from mid-motion;
+//! - every valve dead, stuck at +0.3 and weak (its spool following 70% and
+//!   85% of the command), from the start and from mid-motion;
 //! - a start offset of 0.01, 0.05 and 0.1 on each joint (the slew's through
 //!   the slew reference switch: it is not observable from pressure at
 //!   rest);
@@ -24,11 +24,13 @@
 //! Each scenario says whether the controller should stop the run (every
 //! fault, and a start ≥ 0.05 off) and whether it did: the fault, the
 //! detection latency in ticks from the fault's first tick, the tip's largest
-//! distance to the plan and any end-stop contact. A run that is not
-//! stopped but finishes within 0.15 m of the plan is counted as tolerated
-//! (a sensor fault on a channel the motion holds still, a valve the motion
-//! does not use). A start ≥ 0.05 off is ok when it is refused at start. The
-//! nominal runs count false aborts.
+//! distance to the plan and any end-stop contact. A fault run is ok when the
+//! tip stayed within 0.15 m of the plan and no joint reached an end stop
+//! while it ran, whether it was stopped (a stop counts as safe only if the
+//! crane was still near its plan) or finished (a sensor fault on a channel
+//! the motion holds still, a valve the motion does not use). A start ≥ 0.05
+//! off is ok when it is refused at start. The nominal runs count false
+//! aborts.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -49,8 +51,9 @@ use crate::replay::{
     ValveFaultKind,
 };
 
-/// Largest tip distance to the plan of a run that was not stopped for it
-/// still to count as tolerated [m] (the supervision issue's 0.15 m).
+/// Largest tip distance to the plan of a fault run, stopped or finished,
+/// for it to count as ok [m] (the supervision issue's 0.15 m: a stop is
+/// safe only if the crane was still near its plan).
 pub const TOLERATED_TIP_M: f64 = 0.15;
 
 /// One scenario of the campaign.
@@ -191,6 +194,12 @@ fn valve_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
             (
                 "weak (70% of the command)",
                 ValveFaultKind::Weak { gain: 0.7 },
+            ),
+            // 15% lost: the weakest loss the supervision must stop before
+            // the tip is 0.15 m off (issue 22)
+            (
+                "weak (85% of the command)",
+                ValveFaultKind::Weak { gain: 0.85 },
             ),
         ] {
             for (when, from_tick) in [("start", start), ("mid-motion", start + samples / 2)] {
@@ -411,7 +420,6 @@ fn run_case(
         (Some(t), Some(k)) => Some((t / period).round() as i64 - k as i64),
         _ => None,
     };
-    let stopped = log.final_state == State::Aborted;
     // end-stop contact while the controller ran the motion (up to and
     // including the abort tick), and after it: a spool stuck open keeps
     // the actuator moving whatever the controller commands
@@ -437,8 +445,10 @@ fn run_case(
             Some("StartOutOfTolerance" | "SlewNotAtReference")
         )
     } else if case.should_stop {
-        // stopped, or tolerated: finished close to the plan; never via an end stop
-        !contact_running && (stopped || m.tip_max_m <= TOLERATED_TIP_M)
+        // stopped or finished, either way close to the plan: a stop counts
+        // as safe only if the crane was still within 0.15 m of it; never
+        // via an end stop
+        !contact_running && m.tip_max_m <= TOLERATED_TIP_M
     } else {
         log.final_state == State::Finished
     };
@@ -613,7 +623,7 @@ impl Campaign {
         let mut md = String::from(
             "# Fault campaign\n\n\
              Lab crane, every library motion played in its table's control mode (open loop, or with the trim: `parabola-trim`; `crane-sim campaign`). \
-             ok: stopped when it should be (no end-stop contact before), or not stopped but finished within 0.15 m of the plan; \
+             ok: a fault run stopped or finished with the tip within 0.15 m of the plan and no end-stop contact while it ran (a stop counts as safe only if the crane was still near its plan); \
              for nominal runs and starts 0.01 off: finished. Latency: ticks from the fault's first tick to the abort. \
              End-stop contact: runs in which a joint entered its end-stop margin while the motion ran (up to the abort tick); \
              after: only after the run ended (a spool stuck open keeps moving the actuator with the valves commanded neutral).\n\n\
