@@ -196,6 +196,13 @@ pub struct BakeSettings {
     pub load_fit_poses: usize,
     /// Seed of those poses.
     pub load_fit_seed: u64,
+    /// Whether the calibration, start-check and validation runs of a table
+    /// of several load points draw their oil temperature over the crane's
+    /// envelope too (`load_points.rs` has the measurements); without (the
+    /// default, and the library's), they run at the oil's reference
+    /// temperature: the bands the map learns over the whole range are wide
+    /// enough to let faulty valves run on (`crane-sim bake --oil-envelope`).
+    pub oil_conditions: bool,
 }
 
 impl Default for BakeSettings {
@@ -235,6 +242,7 @@ impl Default for BakeSettings {
             load_points: 9,
             load_fit_poses: 60,
             load_fit_seed: 0x10AD_F000,
+            oil_conditions: false,
         }
     }
 }
@@ -366,7 +374,7 @@ fn without_supervision(spec: TableSpec) -> TableSpec {
 /// the trim's correction smoothed (its validation replays change); 11:
 /// table format 5, recorded at load points over the crane's envelope with
 /// the rest estimate of the tip mass, every calibration, start-check and
-/// validation run at a seeded tip mass.
+/// validation run at a seeded tip mass and oil temperature.
 pub const BAKE_REVISION: u32 = 11;
 
 /// Refits of a trim table's pressure map on runs played with the trim on
@@ -926,6 +934,7 @@ pub fn bake_plan(
         crane,
         &model.hydraulics.params,
         if one { 1 } else { settings.load_points },
+        settings.oil_conditions,
     );
     let recs: Vec<Recording> = loads
         .points

@@ -2,12 +2,24 @@
 //! table is recorded at, spread evenly over the recording crane's
 //! operating envelope (empty grapple to rated load); the cranes the
 //! calibration, start-check and validation runs play on, each with a
-//! seeded tip mass within the envelope; and the rest estimate of the tip
-//! mass, fitted on static poses at seeded masses and starts.
+//! seeded tip mass within the envelope and, where the crane states its
+//! oil, a seeded oil temperature over the envelope's range (the recordings
+//! themselves at the oil's reference temperature); and the rest estimate of
+//! the tip mass, fitted on static poses at seeded masses and starts.
 //!
-//! A crane without an `[envelope]` (or a bake asked for one load point)
-//! gets one load point at its own tip mass, every run on the crane itself,
-//! and a rest estimate that always says that mass: a table for one load.
+//! What drawing the oil temperature buys and costs, measured on the lab
+//! crane (`crane-sim bake … --oil-envelope`, then `crane-sim working-day
+//! --vary oil`, 200 held-out runs at 20–70 °C, and `crane-sim campaign`):
+//! the circle finished 28 and the parabola 43 of 200 with the map fitted at
+//! 40 °C, 200 and 200 with the runs drawn over the range; but the bands the
+//! map learns over the range are wider, and the campaign's strict verdict
+//! found 39 fault runs not ok instead of 26 (a telescope valve stuck at
+//! +0.3 stopped 0.25 m off the plan; 13 more weak valves beyond 0.15 m);
+//! pile-to-bunk's validation runs asked for a q2 deviation limit of 0.063
+//! rad, beyond the firmware's 0.06. So the library is calibrated at the
+//! reference temperature, and a temperature input (an oil temperature
+//! transducer, tables blended by temperature as they are by tip mass) is
+//! the way to serve the range without widening the bands.
 
 use std::borrow::Cow;
 
@@ -34,7 +46,12 @@ pub struct Loads {
     pub points: Vec<f64>,
     /// The plant file the cranes' valves are sized on (the nominal model).
     sizing: PlantParams,
+    /// Whether the runs' oil temperature is drawn too.
+    pub oil: bool,
 }
+
+/// Seed mixed into a run's seed for its oil temperature.
+const OIL_SEED: u64 = 0x0011_7E30;
 
 /// Seed mixed into a run's seed for its tip mass, so that the mass is not
 /// correlated with its start offset or its sensor noise.
@@ -43,8 +60,9 @@ const LOAD_SEED: u64 = 0x10AD_5EED;
 impl Loads {
     /// `count` load points over `crane`'s envelope (one at its own tip
     /// mass without an envelope or for `count` 1), valves sized on
-    /// `sizing`.
-    pub fn of(crane: &SimCrane, sizing: &PlantParams, count: usize) -> Loads {
+    /// `sizing`; with `oil`, the runs' oil temperatures drawn over the
+    /// envelope too (where the crane states its oil).
+    pub fn of(crane: &SimCrane, sizing: &PlantParams, count: usize, oil: bool) -> Loads {
         let points = match crane.params.envelope {
             Some(e) if count > 1 => (0..count)
                 .map(|k| {
@@ -54,9 +72,16 @@ impl Loads {
                 .collect(),
             _ => vec![crane.params.payload_kg],
         };
+        // the runs' oil temperature too, where the crane states how its oil
+        // changes with it
+        let oil = oil
+            && points.len() > 1
+            && crane.params.oil.is_some()
+            && crane.params.envelope.is_some();
         Loads {
             points,
             sizing: sizing.clone(),
+            oil,
         }
     }
 
@@ -91,12 +116,31 @@ impl Loads {
     }
 
     /// The plant the run seeded `seed` plays on (the crane's own for one
-    /// load point).
+    /// load point): its tip mass drawn, and with `oil` its oil temperature
+    /// drawn uniformly over the crane's envelope.
     pub fn plant_for<'c>(&self, crane: &'c SimCrane, seed: u64) -> Cow<'c, Plant> {
-        if self.varies() {
-            Cow::Owned(self.plant_at(crane, self.draw(crane, seed)))
-        } else {
-            Cow::Borrowed(&crane.plant)
+        if !self.varies() {
+            return Cow::Borrowed(&crane.plant);
+        }
+        let kg = self.draw(crane, seed);
+        match (self.oil, crane.params.envelope) {
+            (true, Some(e)) => {
+                let [cold, hot] = e.oil_temperature_c;
+                let t = ChaCha8Rng::seed_from_u64(seed ^ OIL_SEED).gen_range(cold..=hot);
+                let c = crate::conditions::Conditions {
+                    payload_kg: Some(kg),
+                    oil_temperature_c: Some(t),
+                    ..Default::default()
+                };
+                match c.apply(&crane.params, "") {
+                    Ok(p) => Cow::Owned(
+                        Plant::build(&p, &crane.plant.chain.crane, &self.sizing)
+                            .with_step(crane.plant.step_s),
+                    ),
+                    Err(_) => Cow::Owned(self.plant_at(crane, kg)),
+                }
+            }
+            _ => Cow::Owned(self.plant_at(crane, kg)),
         }
     }
 }

@@ -140,6 +140,11 @@ enum Command {
         /// Calibration runs from perturbed starts (1 … 1000).
         #[arg(long, default_value_t = 20)]
         calibration_runs: usize,
+        /// Draw the calibration, start-check and validation runs' oil
+        /// temperatures over the crane's envelope (default: the oil's
+        /// reference temperature).
+        #[arg(long)]
+        oil_envelope: bool,
     },
     /// Bake every motion of the library (circle, parabola, parabola-trim,
     /// pile-to-bunk) on
@@ -498,14 +503,15 @@ fn run(cli: Cli) -> Result<(), SimError> {
             estimator,
             name,
             calibration_runs,
+            oil_envelope,
         } => bake_command(
             &setup,
             &spec,
             out,
             &crane,
-            estimator,
-            name,
+            (estimator, name),
             calibration_runs,
+            oil_envelope,
         ),
         Command::Library {
             specs,
@@ -605,9 +611,9 @@ fn bake_command(
     spec: &Path,
     out: Option<PathBuf>,
     crane_name: &str,
-    estimator: EstimatorArg,
-    name: Option<String>,
+    (estimator, name): (EstimatorArg, Option<String>),
     calibration_runs: usize,
+    oil_envelope: bool,
 ) -> Result<(), SimError> {
     check_count("--calibration-runs", calibration_runs, 1000)?;
     let spec = load_spec(spec)?;
@@ -618,6 +624,7 @@ fn bake_command(
             EstimatorArg::Paper => EstimatorChoice::PaperBezier,
         },
         calibration_runs,
+        oil_conditions: oil_envelope,
         ..setup.settings
     };
     let table_name = name.clone().unwrap_or_else(|| spec.name.clone());

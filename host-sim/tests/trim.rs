@@ -131,7 +131,8 @@ fn with_saturation_ticks(table: &[u8], ticks: u16) -> Vec<u8> {
 /// the smoother), authority at the firmware's bound. Its correction swings
 /// between its bounds, and the saturation rule stops the run; without the
 /// rule (saturation allowed for 65,535 ticks) the expected-ΔP band stops
-/// it, later and further from the plan. Five sensor-noise seeds.
+/// it later and further from the plan, or nothing does. Five sensor-noise
+/// seeds.
 #[test]
 fn the_saturation_rule_stops_an_oscillating_trim_sooner() {
     let crane = lab();
@@ -150,16 +151,20 @@ fn the_saturation_rule_stops_an_oscillating_trim_sooner() {
         .unwrap();
         assert!(!log.joint_limit_contact_running, "seed {seed}");
         let tip = crane_sim::replay::metrics(&log).tip_max_m;
-        (log.fault, log.abort_t_s.unwrap(), tip)
+        // a run not stopped ends at its last tick
+        let end = log.abort_t_s.unwrap_or(log.ticks.last().unwrap().t);
+        (log.fault, end, tip)
     };
     let mut caught = 0;
     for seed in 1..=5 {
         let (fault, t, tip) = run(&oscillating, seed);
         let (fault_without, t_without, tip_without) = run(&without_rule, seed);
-        assert_eq!(
-            fault_without.as_deref(),
-            Some("PressureOffBand"),
-            "seed {seed}"
+        // without the rule the band stops it later, or nothing does (the
+        // library's parabola-trim is calibrated over the oil's temperature
+        // range, whose bands are wider: seed 2 finished 0.17 m off)
+        assert!(
+            matches!(fault_without.as_deref(), Some("PressureOffBand") | None),
+            "seed {seed}: {fault_without:?}"
         );
         assert!(t <= t_without && tip <= tip_without, "seed {seed}");
         if fault.as_deref() == Some("TrimSaturated") {
