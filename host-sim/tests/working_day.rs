@@ -48,3 +48,59 @@ fn the_parabola_serves_every_tip_mass_of_the_envelope() {
         day.load_rms_kg
     );
 }
+
+/// A tip mass beyond the rated load is refused at start by the payload
+/// rule, which names the mass it read (within 3 kg of the true one on every
+/// library motion). With the table's accepted range opened (CRC fixed) the
+/// same start is still refused, but by the start check, naming a boom
+/// joint as out of place: the rule is what tells the operator the cause.
+#[test]
+fn an_overload_is_refused_naming_the_mass() {
+    use crane_core::{Fault, Kilograms};
+    use crane_sim::replay::{replay, Scenario};
+    let nominal = PlantParams::default_lab();
+    let lab = cranes::build("lab", &nominal, &Crane::umea_lab()).unwrap();
+    let mut heavy = lab.params.clone();
+    heavy.payload_kg = 260.0;
+    let plant = crane_sim::plant::Plant::build(&heavy, &Crane::umea_lab(), &nominal);
+    for motion in ["circle", "parabola", "parabola-trim", "pile-to-bunk"] {
+        let table = std::fs::read(format!(
+            "{}/../motions/library/{motion}.bin",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap();
+        let first = |bytes: &[u8]| {
+            let log = replay(
+                bytes,
+                &plant,
+                &mut lab.sensors(5),
+                [0.0; 4],
+                &Scenario::NOMINAL,
+            )
+            .unwrap();
+            log.ticks.iter().find_map(|t| t.output.status.fault)
+        };
+        match first(&table) {
+            Some(Fault::PayloadOutOfRange { estimated }) => {
+                assert!(
+                    (estimated.to_f64() - 260.0).abs() < 3.0,
+                    "{motion}: {estimated:?}"
+                )
+            }
+            f => panic!("{motion}: {f:?}"),
+        }
+        let mut open = table.clone();
+        let at = 264; // FORMAT.md: the accepted range, two Q16 kg words
+        open[at..at + 4].copy_from_slice(&0i32.to_le_bytes());
+        open[at + 4..at + 8].copy_from_slice(&Kilograms::TABLE_LIMIT.to_le_bytes());
+        crane_core::encode::fix_crc(&mut open);
+        assert!(
+            matches!(
+                first(&open),
+                Some(Fault::StartOutOfTolerance { joint: 1 | 2, .. })
+            ),
+            "{motion}: {:?}",
+            first(&open)
+        );
+    }
+}
