@@ -667,7 +667,7 @@ fn working_day(setup: &Setup, runs: usize, library: &Path, vary: &str) -> Result
         envelope.transducer_zero_spread_pa * 1e-3,
         crane_sim::working_day::START_OFFSET
     );
-    say!("| motion | finished | refused at start | stopped running | tip max of finished [mm] | estimate RMS q2 / q3 / q4 (baseline) | worst decile estimate / baseline q2 / q3 / q4 | tip mass at rest: RMS / max error [kg] (% of rated) |");
+    say!("| motion | finished | refused at start | stopped running (the faults of every run not finished) | tip max of finished [mm] | estimate RMS q2 / q3 / q4 (baseline) | worst decile estimate / baseline q2 / q3 / q4 | tip mass at rest: RMS / max error [kg] (% of rated) |");
     say!("|---|---|---|---|---|---|---|---|");
     for &(name, _, _) in &LIBRARY {
         let table = read_file(&library.join(format!("{name}.bin")))?;
