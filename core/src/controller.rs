@@ -28,7 +28,7 @@
 
 use crate::estimator::{estimate, estimate_map, DpFilter, Estimate, MapEstimate, LOAD_UNIT_KG};
 use crate::fixed::{JointPos, Kilograms, Pascal, ValveCommand};
-use crate::load::LoadBlend;
+use crate::load::{blend_rows, LoadBlend};
 use crate::plausibility::StuckDetector;
 use crate::safety::SafetyLimits;
 use crate::sensor::SensorReadings;
@@ -578,18 +578,9 @@ impl<'a> Controller<'a> {
         if weight == 0 {
             return a;
         }
-        let b = row(index.saturating_add(1));
-        let mut out = [0; JOINT_COUNT];
-        for ((slot, a), b) in out.iter_mut().zip(a).zip(b) {
-            // |b − a| ≤ 2^27 (positions 2^23, nominal ΔP 2^27, parser) fits
-            // i32 and weight < 2^16: one 32×32→64 `smull`, below 2^43
-            let step = i64::from(b.wrapping_sub(a))
-                .wrapping_mul(i64::from(weight))
-                .wrapping_add(1 << 15)
-                >> 16;
-            *slot = i32::try_from(i64::from(a).saturating_add(step)).unwrap_or(a);
-        }
-        out
+        // |b − a| ≤ 2^27 (positions 2^23, nominal ΔP 2^27, parser) and
+        // weight < 2^16: the load points' blend, one multiply per value
+        blend_rows(a, row(index.saturating_add(1)), weight)
     }
 
     /// Nominal joint positions at a row position.
