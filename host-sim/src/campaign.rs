@@ -145,6 +145,12 @@ impl Campaign {
     pub fn runs(&self) -> usize {
         self.outcomes.len() + self.nominal.iter().map(|n| n.runs).sum::<usize>()
     }
+
+    /// Runs that are ok (fault scenarios and nominal runs).
+    pub fn ok(&self) -> usize {
+        self.outcomes.iter().filter(|o| o.ok).count()
+            + self.nominal.iter().map(|n| n.ok).sum::<usize>()
+    }
 }
 
 fn sensor_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {

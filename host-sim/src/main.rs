@@ -188,6 +188,11 @@ enum Command {
         /// Nominal runs per motion from ±0.02 starts (1 … 100000).
         #[arg(long, default_value_t = 100)]
         runs: usize,
+        /// Run the matrix at three tip masses (empty grapple, halfway,
+        /// rated) × two oil temperatures (the envelope's ends) of the lab
+        /// crane's envelope too, each into OUT/NAME.
+        #[arg(long)]
+        envelope: bool,
     },
     /// Real-time factor, the accuracy the step costs, and Monte Carlo
     /// throughput.
@@ -488,7 +493,12 @@ fn run(cli: Cli) -> Result<(), SimError> {
         crane,
     };
     match cli.command {
-        Command::Campaign { out, library, runs } => campaign(&setup, &out, &library, runs),
+        Command::Campaign {
+            out,
+            library,
+            runs,
+            envelope,
+        } => campaign(&setup, &out, &library, runs, envelope),
         Command::Demo {
             out,
             specs,
@@ -545,10 +555,19 @@ fn run(cli: Cli) -> Result<(), SimError> {
 
 /// `campaign`: every fault scenario on every library table, then the
 /// nominal runs; campaign.md and campaign.json under `out`.
-fn campaign(setup: &Setup, out: &Path, library: &Path, runs: usize) -> Result<(), SimError> {
+fn campaign(
+    setup: &Setup,
+    out: &Path,
+    library: &Path,
+    runs: usize,
+    envelope: bool,
+) -> Result<(), SimError> {
     check_count("--runs", runs, 100_000)?;
     let started = Instant::now();
     let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
+    if envelope {
+        campaign_over_envelope(setup, out, library, runs, &lab)?;
+    }
     let campaign = crane_sim::campaign::run(library, &lab, &setup.params, runs, true)?;
     crane_sim::error::create_dir(out)?;
     write(&out.join("campaign.md"), campaign.markdown().as_bytes())?;
@@ -563,6 +582,54 @@ fn campaign(setup: &Setup, out: &Path, library: &Path, runs: usize) -> Result<()
         campaign.runs(),
         started.elapsed().as_secs_f64()
     );
+    Ok(())
+}
+
+/// The campaign at the lab crane's envelope corners (three tip masses ×
+/// two oil temperatures), each into `out/NAME`, with a line per corner.
+fn campaign_over_envelope(
+    setup: &Setup,
+    out: &Path,
+    library: &Path,
+    runs: usize,
+    lab: &cranes::SimCrane,
+) -> Result<(), SimError> {
+    let e = lab.params.envelope.ok_or_else(|| {
+        SimError::Invalid("--envelope: the lab crane's plant file states no [envelope]".into())
+    })?;
+    let masses = [
+        e.grapple_kg,
+        0.5 * (e.grapple_kg + e.rated_payload_kg),
+        e.rated_payload_kg,
+    ];
+    for kg in masses {
+        for t in e.oil_temperature_c {
+            let conditions = crane_sim::conditions::Conditions {
+                payload_kg: Some(kg),
+                oil_temperature_c: Some(t),
+                ..Default::default()
+            };
+            let params = conditions
+                .apply(&lab.params, "")
+                .map_err(|f| SimError::Invalid(format!("--envelope: {}: {}", f.field, f.reason)))?;
+            let crane = cranes::SimCrane {
+                label: format!("lab at {kg:.0} kg, {t:.0} °C"),
+                plant: Plant::build(&params, &setup.crane, &setup.params).with_step(setup.dt),
+                params,
+            };
+            let c = crane_sim::campaign::run(library, &crane, &setup.params, runs, false)?;
+            let dir = out.join(format!("{kg:.0}kg-{t:.0}C"));
+            crane_sim::error::create_dir(&dir)?;
+            write(&dir.join("campaign.md"), c.markdown().as_bytes())?;
+            say!(
+                "campaign on {}: {} of {} runs ok ({})",
+                crane.label,
+                c.ok(),
+                c.runs(),
+                dir.join("campaign.md").display()
+            );
+        }
+    }
     Ok(())
 }
 

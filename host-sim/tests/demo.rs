@@ -912,6 +912,31 @@ fn campaign_writes_its_reports() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("campaign.json")).unwrap()).unwrap();
     assert!(json["outcomes"].as_array().unwrap().len() > 400);
+    // at the envelope's corners too: one line and one report per corner
+    let corners = dir.join("e");
+    let r = run(&[
+        "campaign",
+        "--out",
+        corners.to_str().unwrap(),
+        "--runs",
+        "1",
+        "--envelope",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    for corner in ["72kg-20C", "146kg-70C", "220kg-70C"] {
+        assert!(
+            corners.join(corner).join("campaign.md").exists(),
+            "{corner}"
+        );
+    }
+    assert_eq!(
+        stdout
+            .lines()
+            .filter(|l| l.starts_with("campaign on lab at "))
+            .count(),
+        6
+    );
     let r = run(&["campaign", "--out", out.to_str().unwrap(), "--runs", "0"]);
     assert!(!r.status.success());
     let stderr = String::from_utf8_lossy(&r.stderr);
