@@ -316,8 +316,9 @@ impl Hydraulics {
     }
 
     /// The flow actuator `j`'s meter-in edge draws from the pump [m³/s] at
-    /// spool position `x` and chamber pressures `pa`, `pb` (the inflow of
-    /// [`Self::chamber_flows`] at a full share).
+    /// spool position `x` and chamber pressures `pa`, `pb`, with the pump
+    /// giving all it asks (into chamber A for a positive command, B for a
+    /// negative one).
     pub fn pump_demand(&self, j: usize, x: f64, pa: f64, pb: f64) -> f64 {
         let p = &self.params;
         let act = &self.actuators[j];
@@ -352,9 +353,10 @@ impl Hydraulics {
     }
 
     /// Net flows into chambers A and B of actuator `j` [m³/s] at spool
-    /// position `x` (−1 … 1) and chamber pressures `pa`, `pb`, with the
-    /// meter-in edge given `share` of its demand ([`Self::pump_share`]).
-    pub fn chamber_flows(&self, j: usize, x: f64, pa: f64, pb: f64, share: f64) -> (f64, f64) {
+    /// position `x` (−1 … 1) and chamber pressures `pa`, `pb`, with
+    /// `inflow` through the meter-in edge (its [`Self::pump_demand`] times
+    /// the [`Self::pump_share`] it gets).
+    pub fn chamber_flows(&self, j: usize, x: f64, pa: f64, pb: f64, inflow: f64) -> (f64, f64) {
         let p = &self.params;
         let act = &self.actuators[j];
         let f = &p.fluid;
@@ -373,13 +375,12 @@ impl Hydraulics {
         let (mut qa, mut qb) = (0.0, 0.0);
         if opening > 0.0 {
             let dir = usize::from(x < 0.0);
-            let a_in = opening * act.valve.meter_in[dir];
             let a_out = opening * act.valve.meter_out[dir];
             if dir == 0 {
-                qa += share * flow(a_in, (s.pressure_pa - pa).min(s.compensator_dp_pa).max(0.0));
+                qa += inflow;
                 qb -= flow(a_out, pb - s.tank_pa);
             } else {
-                qb += share * flow(a_in, (s.pressure_pa - pb).min(s.compensator_dp_pa).max(0.0));
+                qb += inflow;
                 qa -= flow(a_out, pa - s.tank_pa);
             }
         }

@@ -389,21 +389,18 @@ impl Plant {
             valve_target: [0.0; 4],
         };
         let hydraulics = &self.hydraulics;
-        // the pump's flow, shared by the sections when they ask for more
-        let share = if hydraulics.params.supply.pump_flow_m3_s.is_some() {
-            let demand = (0..4)
-                .map(|j| hydraulics.pump_demand(j, s.spool[j], s.pa[j], s.pb[j]))
-                .sum();
-            hydraulics.pump_share(demand)
-        } else {
-            1.0
-        };
+        // each meter-in edge's demand, and the pump's flow shared by the
+        // sections when they ask for more
+        let demand: [f64; 4] =
+            std::array::from_fn(|j| hydraulics.pump_demand(j, s.spool[j], s.pa[j], s.pb[j]));
+        let share = hydraulics.pump_share(demand.iter().sum());
         for j in 0..4 {
             let act = &hydraulics.actuators[j];
             let (pos, arm) = held.geometry(j, s.q[j]);
             tau[j] = arm * self.actuator_force(j, s, pos, arm);
             let speed = arm * s.qd[j];
-            let (qa, qb) = hydraulics.chamber_flows(j, s.spool[j], s.pa[j], s.pb[j], share);
+            let (qa, qb) =
+                hydraulics.chamber_flows(j, s.spool[j], s.pa[j], s.pb[j], share * demand[j]);
             let inside = pos.clamp(0.0, act.stroke);
             let va = act.dead_volume + act.area_a * inside;
             let vb = act.dead_volume + act.area_b * (act.stroke - inside);
