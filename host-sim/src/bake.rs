@@ -877,7 +877,7 @@ fn calibrate(
             };
             let offset = seeded_start(seed, d);
             let mut sensors = crane.sensors(seed);
-            let plant = loads.plant_for(crane, seed);
+            let plant = loads.plant_for(crane, seed)?;
             let log = replay_within(
                 &bytes,
                 &plant,
@@ -941,7 +941,7 @@ pub fn bake_plan(
         .par_iter()
         .map(|&kg| {
             if loads.varies() {
-                track(model, &loads.plant_at(crane, kg), traj, settings)
+                track(model, &loads.plant_at(crane, kg)?, traj, settings)
             } else {
                 track(model, &crane.plant, traj, settings)
             }
@@ -1184,7 +1184,7 @@ fn validate(
             let mut sensors = crane.sensors(seed);
             replay_within(
                 &bytes,
-                &loads.plant_for(crane, seed),
+                &*loads.plant_for(crane, seed)?,
                 &mut sensors,
                 offset,
                 &Scenario::NOMINAL,
@@ -1310,7 +1310,7 @@ fn estimate_at_rest(
     let mut sensors = crane.sensors(case.seed);
     let log = replay_within(
         table,
-        &loads.plant_for(crane, case.seed),
+        &*loads.plant_for(crane, case.seed)?,
         &mut sensors,
         case.start,
         &scenario,

@@ -55,6 +55,25 @@ impl SimCrane {
         }
         s
     }
+
+    /// This crane under other operating `conditions`: its plant file as
+    /// [`Conditions::apply`](crate::conditions::Conditions::apply) makes it
+    /// (errors name the field under `prefix`), its plant rebuilt with the
+    /// valves sized on `sizing` and integrated at the same step.
+    pub fn under(
+        &self,
+        conditions: &crate::conditions::Conditions,
+        sizing: &PlantParams,
+        prefix: &str,
+    ) -> Result<SimCrane, crane_motions::error::FieldError> {
+        let params = conditions.apply(&self.params, prefix)?;
+        Ok(SimCrane {
+            label: self.label.clone(),
+            plant: Plant::build(&params, &self.plant.chain.crane, sizing)
+                .with_step(self.plant.step_s),
+            params,
+        })
+    }
 }
 
 /// The lab crane's parameters.

@@ -258,11 +258,17 @@ pub fn write_cases(
         let own;
         let plant = match case.payload_kg {
             Some(kg) => {
-                let mut p = crane.params.clone();
-                p.payload_kg = kg;
-                own = Plant::build(&p, &crane.plant.chain.crane, nominal)
-                    .with_step(crane.plant.step_s);
-                &own
+                let conditions = crate::conditions::Conditions {
+                    payload_kg: Some(kg),
+                    ..Default::default()
+                };
+                own = crane.under(&conditions, nominal, "").map_err(|e| {
+                    SimError::Invalid(format!(
+                        "golden case {}: {}: {}",
+                        case.name, e.field, e.reason
+                    ))
+                })?;
+                &own.plant
             }
             None => &crane.plant,
         };

@@ -33,6 +33,9 @@ use crane_core::encode::{LoadSpec, TableSpec};
 use crane_core::load::REST_GAIN_BITS;
 use crane_core::{Kilograms, SafetyLimits};
 
+use crane_motions::error::FieldError;
+
+use crate::conditions::Conditions;
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::params::PlantParams;
@@ -98,11 +101,32 @@ impl Loads {
         )
     }
 
+    /// `crane`'s plant with tip mass `kg` and, if given, oil temperature
+    /// `oil_c` [°C].
+    fn plant_under(
+        &self,
+        crane: &SimCrane,
+        kg: f64,
+        oil_c: Option<f64>,
+    ) -> Result<Plant, SimError> {
+        let conditions = Conditions {
+            payload_kg: Some(kg),
+            oil_temperature_c: oil_c,
+            ..Conditions::default()
+        };
+        crane
+            .under(&conditions, &self.sizing, "")
+            .map(|c| c.plant)
+            .map_err(|FieldError { field, reason }| SimError::Params {
+                origin: crane.label.clone(),
+                field,
+                reason,
+            })
+    }
+
     /// `crane`'s plant with tip mass `kg`.
-    pub fn plant_at(&self, crane: &SimCrane, kg: f64) -> Plant {
-        let mut p = crane.params.clone();
-        p.payload_kg = kg;
-        Plant::build(&p, &crane.plant.chain.crane, &self.sizing).with_step(crane.plant.step_s)
+    pub fn plant_at(&self, crane: &SimCrane, kg: f64) -> Result<Plant, SimError> {
+        self.plant_under(crane, kg, None)
     }
 
     /// The tip mass of the run seeded `seed`: uniform over the load points'
@@ -118,30 +142,23 @@ impl Loads {
     /// The plant the run seeded `seed` plays on (the crane's own for one
     /// load point): its tip mass drawn, and with `oil` its oil temperature
     /// drawn uniformly over the crane's envelope.
-    pub fn plant_for<'c>(&self, crane: &'c SimCrane, seed: u64) -> Cow<'c, Plant> {
+    pub fn plant_for<'c>(
+        &self,
+        crane: &'c SimCrane,
+        seed: u64,
+    ) -> Result<Cow<'c, Plant>, SimError> {
         if !self.varies() {
-            return Cow::Borrowed(&crane.plant);
+            return Ok(Cow::Borrowed(&crane.plant));
         }
-        let kg = self.draw(crane, seed);
-        match (self.oil, crane.params.envelope) {
+        let oil_c = match (self.oil, crane.params.envelope) {
             (true, Some(e)) => {
                 let [cold, hot] = e.oil_temperature_c;
-                let t = ChaCha8Rng::seed_from_u64(seed ^ OIL_SEED).gen_range(cold..=hot);
-                let c = crate::conditions::Conditions {
-                    payload_kg: Some(kg),
-                    oil_temperature_c: Some(t),
-                    ..Default::default()
-                };
-                match c.apply(&crane.params, "") {
-                    Ok(p) => Cow::Owned(
-                        Plant::build(&p, &crane.plant.chain.crane, &self.sizing)
-                            .with_step(crane.plant.step_s),
-                    ),
-                    Err(_) => Cow::Owned(self.plant_at(crane, kg)),
-                }
+                Some(ChaCha8Rng::seed_from_u64(seed ^ OIL_SEED).gen_range(cold..=hot))
             }
-            _ => Cow::Owned(self.plant_at(crane, kg)),
-        }
+            _ => None,
+        };
+        self.plant_under(crane, self.draw(crane, seed), oil_c)
+            .map(Cow::Owned)
     }
 }
 
@@ -203,7 +220,7 @@ pub fn fit_rest_load(
         .map(|k| {
             let seed = seed.wrapping_add(k as u64);
             let kg = loads.draw(crane, seed);
-            let plant = loads.plant_at(crane, kg);
+            let plant = loads.plant_at(crane, kg)?;
             let mut sensors = crane.sensors(seed);
             let log = replay_within(
                 &bytes,

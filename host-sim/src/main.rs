@@ -609,13 +609,11 @@ fn campaign_over_envelope(
                 oil_temperature_c: Some(t),
                 ..Default::default()
             };
-            let params = conditions
-                .apply(&lab.params, "")
-                .map_err(|f| SimError::Invalid(format!("--envelope: {}: {}", f.field, f.reason)))?;
             let crane = cranes::SimCrane {
                 label: format!("lab at {kg:.0} kg, {t:.0} °C"),
-                plant: Plant::build(&params, &setup.crane, &setup.params).with_step(setup.dt),
-                params,
+                ..lab.under(&conditions, &setup.params, "").map_err(|f| {
+                    SimError::Invalid(format!("--envelope: {}: {}", f.field, f.reason))
+                })?
             };
             let c = crane_sim::campaign::run(library, &crane, &setup.params, runs, false)?;
             let dir = out.join(format!("{kg:.0}kg-{t:.0}C"));

@@ -189,9 +189,12 @@ impl Resolved {
         origin: &str,
     ) -> Result<(), SimError> {
         let field_error = |FieldError { field, reason }| invalid(origin, &field, reason);
-        let base = on.params.clone();
+        let base = on.clone();
         if self.payload_delta_kg != 0.0 || !self.conditions.is_empty() {
-            let mut p = self.conditions.apply(&base, "").map_err(field_error)?;
+            let mut p = self
+                .conditions
+                .apply(&base.params, "")
+                .map_err(field_error)?;
             if self.payload_delta_kg != 0.0 {
                 p.payload_kg = (p.payload_kg + self.payload_delta_kg).max(0.0);
             }
@@ -202,12 +205,12 @@ impl Resolved {
         self.scenario.plant_changes.clear();
         for (i, (tick, change)) in self.changes.iter().enumerate() {
             now = now.then(change);
-            let p = now
-                .apply(&base, &format!("change[{i}]."))
+            let changed = base
+                .under(&now, nominal, &format!("change[{i}]."))
                 .map_err(field_error)?;
             self.scenario.plant_changes.push(PlantChange {
                 from_tick: *tick,
-                plant: std::sync::Arc::new(Plant::build(&p, crane, nominal).with_step(dt)),
+                plant: std::sync::Arc::new(changed.plant),
             });
         }
         Ok(())

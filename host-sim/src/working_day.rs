@@ -25,7 +25,6 @@ use crate::conditions::Conditions;
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::params::PlantParams;
-use crate::plant::Plant;
 use crate::replay::{metrics, replay, seeded_start, Scenario, SensorFault, SensorFaultKind};
 
 /// Seed base of the working day's runs, apart from the bake's
@@ -148,11 +147,10 @@ fn run_one(
         oil_temperature_c: Some(draw.oil_temperature_c),
         ..Conditions::default()
     };
-    let params = conditions
-        .apply(&crane.params, "")
-        .map_err(|e| SimError::Invalid(format!("working day: {}: {}", e.field, e.reason)))?;
-    let plant =
-        Plant::build(&params, &crane.plant.chain.crane, nominal).with_step(crane.plant.step_s);
+    let plant = crane
+        .under(&conditions, nominal, "")
+        .map_err(|e| SimError::Invalid(format!("working day: {}: {}", e.field, e.reason)))?
+        .plant;
     let mut sensors = crane.sensors(draw.seed);
     for (o, d) in sensors.offsets_pa.iter_mut().zip(draw.zero_shift_pa) {
         *o += d;
