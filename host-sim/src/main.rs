@@ -777,7 +777,7 @@ fn working_day(setup: &Setup, runs: usize, library: &Path, vary: &str) -> Result
                 format!(
                     "{ch}{} {}",
                     if *shift > 0.0 { "+" } else { "−" },
-                    o.fault.unwrap_or(o.state)
+                    o.fault.as_deref().unwrap_or(o.state)
                 )
             })
             .collect();

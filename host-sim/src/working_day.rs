@@ -24,6 +24,7 @@ use crane_core::State;
 use crate::conditions::Conditions;
 use crate::cranes::SimCrane;
 use crate::error::SimError;
+use crate::estimation::accuracy;
 use crate::params::PlantParams;
 use crate::replay::{metrics, replay, seeded_start, Scenario, SensorFault, SensorFaultKind};
 
@@ -112,18 +113,18 @@ fn own_oil_temperature(crane: &SimCrane) -> f64 {
 }
 
 /// What one run did.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunOutcome {
     /// Its conditions.
     pub draw: Draw,
     /// Finished, refused at start (no running tick), or stopped running.
     pub state: &'static str,
     /// The fault's name, if stopped.
-    pub fault: Option<&'static str>,
+    pub fault: Option<String>,
     /// Largest tip distance to the plan [m].
     pub tip_max_m: f64,
-    /// Σ (estimate − true)² per joint over the running ticks, and Σ
-    /// (nominal − true)², and the ticks.
+    /// Σ (estimate − true)² per joint over the running ticks (pooled as
+    /// `estimation::accuracy` pools them).
     pub estimate_sq: [f64; 4],
     /// The baseline's sum of squares.
     pub baseline_sq: [f64; 4],
@@ -161,17 +162,9 @@ fn run_one(
     };
     let log = replay(table, &plant, &mut sensors, draw.start, &scenario)?;
     let m = metrics(&log);
-    let (mut estimate_sq, mut baseline_sq, mut samples) = ([0.0; 4], [0.0; 4], 0);
-    for t in log.ticks.iter().filter(|t| t.sample.is_some()) {
-        let (Some(e), Some(n)) = (t.estimate, t.q_nominal) else {
-            continue;
-        };
-        samples += 1;
-        for j in 0..4 {
-            estimate_sq[j] += (e[j] - t.q[j]).powi(2);
-            baseline_sq[j] += (n[j] - t.q[j]).powi(2);
-        }
-    }
+    // this run's sums of squares, from the held-out study's pooling
+    let a = accuracy(std::slice::from_ref(&log), &crane.plant.chain.crane.limits);
+    let sum_of_squares = |rms: [f64; 4]| rms.map(|r| r * r * a.ticks as f64);
     let ran = log.ticks.iter().any(|t| t.state == State::Running);
     let state = match log.final_state {
         State::Finished => "finished",
@@ -185,35 +178,13 @@ fn run_one(
     Ok(RunOutcome {
         draw: *draw,
         state,
-        fault: log.fault.as_deref().map(fault_name_static),
+        fault: log.fault.clone(),
         tip_max_m: m.tip_max_m,
-        estimate_sq,
-        baseline_sq,
-        samples,
+        estimate_sq: sum_of_squares(a.estimate_rms),
+        baseline_sq: sum_of_squares(a.baseline_rms),
+        samples: a.ticks,
         load_error_kg: at_start - draw.payload_kg,
     })
-}
-
-/// A fault name as a static string (the names the controller has).
-fn fault_name_static(name: &str) -> &'static str {
-    const NAMES: [&str; 15] = [
-        "SensorOutOfRange",
-        "PressureOutOfRange",
-        "DeviationExceeded",
-        "StartOutOfTolerance",
-        "OperatorStop",
-        "DeadManReleased",
-        "DeadlineMissed",
-        "OutputFailed",
-        "SensorStuck",
-        "SensorJump",
-        "PressureOffBand",
-        "SlewNotAtReference",
-        "SlewReferenceMismatch",
-        "TrimSaturated",
-        "PayloadOutOfRange",
-    ];
-    NAMES.into_iter().find(|n| *n == name).unwrap_or("other")
 }
 
 /// One motion's working day.
@@ -230,7 +201,7 @@ pub struct MotionDay {
     /// Stopped once running.
     pub stopped: usize,
     /// The faults of the runs that did not finish, with their counts.
-    pub faults: Vec<(&'static str, usize)>,
+    pub faults: Vec<(String, usize)>,
     /// Largest tip distance to the plan of a finished run [m].
     pub tip_max_m: f64,
     /// Pooled estimation RMS per joint over the finished runs.
@@ -258,12 +229,12 @@ pub fn summarize(
     envelope: &crate::params::Envelope,
 ) -> MotionDay {
     let count = |s: &str| runs.iter().filter(|r| r.state == s).count();
-    let mut faults: Vec<(&'static str, usize)> = Vec::new();
+    let mut faults: Vec<(String, usize)> = Vec::new();
     for r in runs.iter().filter(|r| r.state != "finished") {
-        let f = r.fault.unwrap_or("none");
-        match faults.iter_mut().find(|(n, _)| *n == f) {
+        let f = r.fault.as_deref().unwrap_or("none");
+        match faults.iter_mut().find(|(n, _)| n == f) {
             Some(e) => e.1 += 1,
-            None => faults.push((f, 1)),
+            None => faults.push((f.to_string(), 1)),
         }
     }
     let pooled = |rs: &mut dyn Iterator<Item = &RunOutcome>| {
