@@ -111,13 +111,9 @@ impl LoadModel {
                 };
             }
         }
-        let last = if m.raw() <= self.points[0].raw() {
-            0
-        } else {
-            used.saturating_sub(1)
-        };
+        // at or beyond the last point (or the only one)
         LoadBlend {
-            lower: u8::try_from(last).unwrap_or(0),
+            lower: u8::try_from(used.saturating_sub(1)).unwrap_or(0),
             weight_q16: 0,
         }
     }
@@ -179,55 +175,22 @@ mod tests {
     #[test]
     fn the_blend_finds_the_points_around_a_mass() {
         let m = model();
-        assert_eq!(
-            m.blend(kg(50)),
-            LoadBlend {
-                lower: 0,
-                weight_q16: 0
-            }
-        );
-        assert_eq!(
-            m.blend(kg(72)),
-            LoadBlend {
-                lower: 0,
-                weight_q16: 0
-            }
-        );
-        assert_eq!(
-            m.blend(kg(109)),
-            LoadBlend {
-                lower: 0,
-                weight_q16: 32768
-            }
-        );
-        assert_eq!(
-            m.blend(kg(146)),
-            LoadBlend {
-                lower: 1,
-                weight_q16: 0
-            }
-        );
-        assert_eq!(
-            m.blend(kg(201)),
-            LoadBlend {
-                lower: 1,
-                weight_q16: (55 << 16) / 74
-            }
-        );
-        assert_eq!(
-            m.blend(kg(220)),
-            LoadBlend {
-                lower: 2,
-                weight_q16: 0
-            }
-        );
-        assert_eq!(
-            m.blend(kg(300)),
-            LoadBlend {
-                lower: 2,
-                weight_q16: 0
-            }
-        );
+        // mass, lower point, weight of the next
+        for (mass, lower, weight_q16) in [
+            (50, 0, 0),
+            (72, 0, 0),
+            (109, 0, 32768),
+            (146, 1, 0),
+            (201, 1, (55 << 16) / 74),
+            (220, 2, 0),
+            (300, 2, 0),
+        ] {
+            assert_eq!(
+                m.blend(kg(mass)),
+                LoadBlend { lower, weight_q16 },
+                "{mass} kg"
+            );
+        }
         let single = LoadModel {
             count: 1,
             ..model()
