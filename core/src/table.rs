@@ -1065,6 +1065,27 @@ fn read_control(r: &Reader<'_>, observed_joints: u8) -> Result<ControlMode, Tabl
     }
 }
 
+/// Byte offsets of load point `point`'s valve commands and nominal-ΔP
+/// rows: load point 0's are the table's first sections (`first`), each
+/// further point's follow the estimator section (from `load_rows_at`, a
+/// `stride` apiece: `samples` valve rows, then the nominal-ΔP rows).
+fn point_offsets(
+    point: usize,
+    first: (usize, usize),
+    load_rows_at: usize,
+    stride: usize,
+    samples: usize,
+) -> (usize, usize) {
+    if point == 0 {
+        return first;
+    }
+    let valves_at = load_rows_at.saturating_add(stride.saturating_mul(point.saturating_sub(1)));
+    (
+        valves_at,
+        valves_at.saturating_add(samples.saturating_mul(JOINT_COUNT * 2)),
+    )
+}
+
 /// `n` valve commands from byte `at` all at least −full scale (one bounds
 /// check, then 2-byte chunks: a selection checks a whole table in one idle
 /// tick, so this runs over up to hundreds of kilobytes).
@@ -1093,35 +1114,25 @@ fn dp_in_range(dp: i32) -> bool {
     dp.checked_abs().is_some_and(|a| a <= MAX_DOMAIN_PA)
 }
 
-/// Every valve command, nominal row and nominal ΔP within its range.
-fn check_rows(r: &Reader<'_>, layout: &Layout) -> Result<(), TableError> {
+/// Every nominal row, and every load point's valve commands and nominal
+/// ΔP, within its range.
+fn check_rows(r: &Reader<'_>, layout: &Layout, load_rows_at: usize) -> Result<(), TableError> {
     let values = layout.samples.saturating_mul(JOINT_COUNT);
     let words = layout.nominal_rows.saturating_mul(JOINT_COUNT);
-    check(
-        commands_valid(r.bytes, layout.valves_at, values),
-        "valve_command",
-    )?;
     check(
         words_valid(r.bytes, layout.nominal_at, words, |v| {
             joint_in_table_range(JointPos(v))
         }),
         "nominal",
     )?;
-    check(
-        words_valid(r.bytes, layout.nominal_dp_at, words, dp_in_range),
-        "nominal_dp",
-    )
-}
-
-/// The further load points' valve commands and nominal ΔP rows within
-/// their ranges (as the first point's, [`check_rows`]).
-fn check_load_rows(r: &Reader<'_>, layout: &Layout, load_rows_at: usize) -> Result<(), TableError> {
-    let stride = layout.load_stride();
-    let values = layout.samples.saturating_mul(JOINT_COUNT);
-    let words = layout.nominal_rows.saturating_mul(JOINT_COUNT);
-    for p in 1..layout.load_points {
-        let valves_at = load_rows_at.saturating_add(stride.saturating_mul(p.saturating_sub(1)));
-        let dp_at = valves_at.saturating_add(values.saturating_mul(2));
+    for p in 0..layout.load_points {
+        let (valves_at, dp_at) = point_offsets(
+            p,
+            (layout.valves_at, layout.nominal_dp_at),
+            load_rows_at,
+            layout.load_stride(),
+            layout.samples,
+        );
         check(commands_valid(r.bytes, valves_at, values), "valve_command")?;
         check(
             words_valid(r.bytes, dp_at, words, dp_in_range),
@@ -1206,8 +1217,7 @@ impl<'a> MotionTable<'a> {
         check_length_and_crc(&r, crc_at)?;
         check_scales_and_reserved(&r)?;
         let (header, name) = read_header(&r, &layout)?;
-        check_rows(&r, &layout)?;
-        check_load_rows(&r, &layout, load_rows_at)?;
+        check_rows(&r, &layout, load_rows_at)?;
         check_segments(&r, &segments, layout.sample_count)?;
         if layout.estimator == EstimatorKind::PressureMap {
             check_windows(&r, &layout)?;
@@ -1252,26 +1262,25 @@ impl<'a> MotionTable<'a> {
         self.valve_commands_at(0, sample)
     }
 
-    /// Byte offset of load point `point`'s valve commands (its nominal ΔP
-    /// rows follow them); `None` past the table's load points.
-    fn load_point_at(&self, point: u8) -> Option<usize> {
-        match point {
-            0 => Some(HEADER_LEN),
-            p if p < self.header.load.count => Some(
-                self.load_rows_at.saturating_add(
-                    self.load_stride
-                        .saturating_mul(usize::from(p).saturating_sub(1)),
-                ),
-            ),
-            _ => None,
-        }
+    /// Byte offsets of load point `point`'s valve commands and nominal-ΔP
+    /// rows; `None` past the table's load points.
+    fn load_point_at(&self, point: u8) -> Option<(usize, usize)> {
+        (point < self.header.load.count).then(|| {
+            point_offsets(
+                usize::from(point),
+                (HEADER_LEN, self.nominal_dp_at),
+                self.load_rows_at,
+                self.load_stride,
+                usize::try_from(self.header.sample_count).unwrap_or(0),
+            )
+        })
     }
 
     /// Valve commands of load point `point` at `sample` (neutral past the
     /// last sample or the last load point).
     pub fn valve_commands_at(&self, point: u8, sample: u32) -> [ValveCommand; JOINT_COUNT] {
         let mut out = [ValveCommand::NEUTRAL; JOINT_COUNT];
-        let Some(at) = self.load_point_at(point) else {
+        let Some((at, _)) = self.load_point_at(point) else {
             return out;
         };
         if sample >= self.header.sample_count {
@@ -1355,19 +1364,10 @@ impl<'a> MotionTable<'a> {
     /// Nominal filtered ΔP of load point `point` at nominal row `row`
     /// (zeros past the last load point).
     pub fn nominal_dp_row_at(&self, point: u8, row: u32) -> [Pascal; JOINT_COUNT] {
-        let at = match point {
-            0 => Some(self.nominal_dp_at),
-            _ => self.load_point_at(point).map(|at| {
-                at.saturating_add(
-                    usize::try_from(self.header.sample_count)
-                        .unwrap_or(0)
-                        .saturating_mul(JOINT_COUNT * 2),
-                )
-            }),
-        };
-        at.map_or([Pascal(0); JOINT_COUNT], |at| {
-            self.row_at(at, row).map(Pascal)
-        })
+        self.load_point_at(point)
+            .map_or([Pascal(0); JOINT_COUNT], |(_, at)| {
+                self.row_at(at, row).map(Pascal)
+            })
     }
 
     /// Control point `i` of joint `joint` in `segment` (0 if out of range).
