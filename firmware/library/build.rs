@@ -14,7 +14,7 @@ const MAX_MOTIONS: usize = 8;
 
 /// Largest table [bytes]: 256 KiB. Selecting a motion checks its whole
 /// table in one idle tick, at about 10.3 instructions per byte on the
-/// Cortex-M4 (the circle's 181 KB table: 1.86 M instructions, QEMU
+/// Cortex-M4 (the circle's 181 KB table: 1.85 M instructions, QEMU
 /// `qemu-tests.sh`); 256 KiB is 2.8 M instructions, 17 ms at 168 MHz and
 /// one instruction a cycle, 34 ms at half that, inside the 40 ms watchdog
 /// that bounds the selection tick.

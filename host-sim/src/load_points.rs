@@ -261,8 +261,7 @@ pub fn fit_rest_load(
     let margin = (RANGE_SIGMAS * rms).max(MIN_RANGE_MARGIN_KG);
     let (lo, hi) = loads.span();
     let range = ((lo - margin).max(0.0), hi + margin);
-    let scale = f64::from(1u32 << 16) * f64::from(1u32 << 16);
-    debug_assert_eq!(REST_GAIN_BITS, 32);
+    let scale = 2f64.powi(REST_GAIN_BITS as i32);
     spec.load.range = (Kilograms::from_f64(range.0), Kilograms::from_f64(range.1));
     spec.load.rest_bias = Kilograms::from_f64(w[0]);
     spec.load.rest_gain =
