@@ -44,6 +44,7 @@ fn table(map: bool) -> Vec<u8> {
         slew_reference_window: JointPos::from_f64(0.035),
         control: crane_core::ControlMode::OpenLoop,
         load: Default::default(),
+        oil: Default::default(),
         estimator: if map {
             EstimatorSpec::PressureMap {
                 window_samples: 10,
@@ -116,7 +117,10 @@ fn bench_kind(c: &mut Criterion, name: &str, bytes: &[u8]) {
         b.iter(|| {
             let table = MotionTable::parse(bytes).expect("valid");
             let mut ctl = Controller::new(table, 2_500).expect("valid period");
-            let mut r = SensorReadings { counts: [1500; 8] };
+            let mut r = SensorReadings {
+                counts: [1500; 8],
+                oil_counts: 0,
+            };
             ctl.step(&r, enable);
             ctl.step(&r, start);
             let mut acc = 0i32;

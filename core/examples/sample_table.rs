@@ -55,6 +55,7 @@ fn main() -> std::process::ExitCode {
         slew_reference_window: JointPos::from_f64(0.035),
         control: crane_core::ControlMode::OpenLoop,
         load: Default::default(),
+        oil: Default::default(),
         estimator: if map {
             EstimatorSpec::PressureMap {
                 window_samples: 20,

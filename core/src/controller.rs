@@ -27,8 +27,9 @@
 //! and inputs give the same outputs, bit for bit, on every target.
 
 use crate::estimator::{estimate, estimate_map, DpFilter, Estimate, MapEstimate, LOAD_UNIT_KG};
-use crate::fixed::{JointPos, Kilograms, Pascal, ValveCommand};
-use crate::load::{blend_rows, LoadBlend};
+use crate::fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
+use crate::load::{blend_rows, Blend};
+use crate::oil::OilAverage;
 use crate::plausibility::StuckDetector;
 use crate::safety::SafetyLimits;
 use crate::sensor::SensorReadings;
@@ -187,6 +188,20 @@ pub enum Fault {
         /// The estimated tip mass.
         estimated: Kilograms,
     },
+    /// At start, a table that reads the oil temperature ([`crate::oil`])
+    /// finds its transmitter's reading outside the valid range (open wire
+    /// or short), or no valid reading since key-on.
+    OilSensorOutOfRange {
+        /// The reading \[counts\].
+        counts: u16,
+    },
+    /// At start, the oil temperature averaged at rest is outside the range
+    /// the table's oil points serve: colder or hotter oil than any its
+    /// recordings saw.
+    OilTemperatureOutOfRange {
+        /// The measured temperature.
+        measured: Celsius,
+    },
 }
 
 /// What a tick reports besides the valve commands.
@@ -301,6 +316,21 @@ impl core::fmt::Display for Fault {
                     frac / 1000
                 )
             }
+            Fault::OilSensorOutOfRange { counts } => write!(
+                f,
+                "the oil temperature transmitter reads {counts} counts, outside the valid range (open wire or short)"
+            ),
+            Fault::OilTemperatureOutOfRange { measured } => {
+                let raw = measured.raw();
+                let sign = if raw < 0 { "-" } else { "" };
+                let abs = raw.unsigned_abs();
+                write!(
+                    f,
+                    "the oil is at {sign}{}.{} °C, outside the range the table's oil points serve",
+                    abs / 100,
+                    (abs % 100) / 10
+                )
+            }
             Fault::SlewNotAtReference => write!(
                 f,
                 "the slew reference switch is not made: the slew is not at the motion's start angle"
@@ -369,10 +399,19 @@ pub struct Controller<'a> {
     /// running, frozen at start).
     load: Kilograms,
     /// The load points the rows are blended from.
-    blend: LoadBlend,
+    blend: Blend,
     /// The estimated tip mass above the first load point, Q16 units of
     /// [`LOAD_UNIT_KG`]: the pressure map's load input.
     load_dm: i32,
+    /// The oil temperature transmitter's rest average (a table of several
+    /// oil points).
+    oil_average: OilAverage,
+    /// Its last reading \[counts\].
+    oil_counts: u16,
+    /// The oil temperature of the average (frozen at start).
+    oil_temperature: Celsius,
+    /// The oil points the nominal-ΔP offsets are blended from.
+    oil_blend: Blend,
 }
 
 /// What the supervisor of a running tick hands on: the estimate it judged
@@ -429,8 +468,12 @@ impl<'a> Controller<'a> {
             trim: [0; JOINT_COUNT],
             smoother: trim::Smoother::default(),
             load: table.header().load.points[0],
-            blend: LoadBlend::default(),
+            blend: Blend::default(),
             load_dm: 0,
+            oil_average: OilAverage::default(),
+            oil_counts: 0,
+            oil_temperature: table.header().oil.points[0],
+            oil_blend: Blend::default(),
             table,
         })
     }
@@ -479,17 +522,70 @@ impl<'a> Controller<'a> {
             .unwrap_or(0);
     }
 
+    /// The oil temperature read at rest: while not running, the average so
+    /// far; while running, the one the run started with (a table of one
+    /// oil point: its point's temperature, the transmitter not read).
+    pub fn oil_temperature(&self) -> Celsius {
+        self.oil_temperature
+    }
+
+    /// Feeds the oil transmitter's reading to the rest average and the
+    /// oil points to blend (not while running: the run keeps the
+    /// start's). An invalid reading restarts the average.
+    fn update_oil(&mut self, counts: u16) {
+        let model = &self.table.header().oil;
+        if !model.reads_temperature() {
+            return;
+        }
+        self.oil_counts = counts;
+        if model.sensor.is_valid(counts) {
+            self.oil_average.update(counts);
+            self.oil_temperature = model.sensor.to_celsius_q16(self.oil_average.counts_q16());
+            self.oil_blend = model.blend(self.oil_temperature);
+        } else {
+            self.oil_average.reset();
+        }
+    }
+
+    /// The oil fault that refuses a start, if any (a table that reads the
+    /// temperature): an invalid reading now or no valid one averaged, or
+    /// a temperature outside the accepted range.
+    fn oil_check(&self) -> Option<Fault> {
+        let model = &self.table.header().oil;
+        if !model.reads_temperature() {
+            return None;
+        }
+        if !model.sensor.is_valid(self.oil_counts) || self.oil_average.count() == 0 {
+            return Some(Fault::OilSensorOutOfRange {
+                counts: self.oil_counts,
+            });
+        }
+        (!model.accepts(self.oil_temperature)).then_some(Fault::OilTemperatureOutOfRange {
+            measured: self.oil_temperature,
+        })
+    }
+
     /// Valve commands at `sample`, blended between the load points.
     fn commands(&self, sample: u32) -> [ValveCommand; JOINT_COUNT] {
         self.table.valve_commands_blended(self.blend, sample)
     }
 
     /// Nominal filtered ΔP at nominal row `row`, blended between the load
-    /// points.
+    /// points, plus the oil offset blended between the oil points (held
+    /// to the format's ±2²⁶ Pa, the bound every later product assumes).
     fn nominal_dp_row(&self, row: u32) -> [i32; JOINT_COUNT] {
-        self.table
-            .nominal_dp_row_blended(self.blend, row)
-            .map(|p| p.0)
+        let dp = self.table.nominal_dp_row_blended(self.blend, row);
+        if !self.table.header().oil.reads_temperature() {
+            return dp.map(|p| p.0);
+        }
+        let offset = self.table.oil_dp_offset_row_blended(self.oil_blend, row);
+        let mut out = [0; JOINT_COUNT];
+        for ((slot, p), o) in out.iter_mut().zip(dp).zip(offset) {
+            *slot =
+                p.0.saturating_add(o.0)
+                    .clamp(-crate::table::MAX_DOMAIN_PA, crate::table::MAX_DOMAIN_PA);
+        }
+        out
     }
 
     /// The filtered ΔP per actuator after the last tick (the pressure map's
@@ -667,8 +763,11 @@ impl<'a> Controller<'a> {
         let mut valves = NEUTRAL;
         let mut sample = 0;
         let mut shown_estimate = None;
-        if self.state != State::Running && sensor_fault.is_none() {
-            self.update_load();
+        if self.state != State::Running {
+            self.update_oil(sensors.oil_counts);
+            if sensor_fault.is_none() {
+                self.update_load();
+            }
         }
 
         match self.state {
@@ -768,6 +867,10 @@ impl<'a> Controller<'a> {
             return Some(Fault::PayloadOutOfRange {
                 estimated: self.load,
             });
+        }
+        if let Some(f) = self.oil_check() {
+            self.start_estimate = None;
+            return Some(f);
         }
         // the first running tick (same sample, same readings, same filter
         // state) reuses it instead of computing it again; None clears what

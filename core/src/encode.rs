@@ -1,5 +1,5 @@
 //! The table encoder (feature `alloc`): an owned [`TableSpec`] to the bytes
-//! of format version 5. The host tools (baking in `crane-sim`, tests) use it;
+//! of format version 6. The host tools (baking in `crane-sim`, tests) use it;
 //! the result is re-parsed before it is returned, so an encoded table is
 //! always one [`MotionTable::parse`] accepts.
 
@@ -8,9 +8,10 @@ extern crate alloc;
 use alloc::string::String;
 use alloc::vec::Vec;
 
-use crate::fixed::{JointPos, Kilograms, Pascal, ValveCommand};
+use crate::fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
 use crate::load::MAX_LOAD_POINTS;
-use crate::sensor::{SensorCalibration, PRESSURE_CHANNELS};
+use crate::oil::MAX_OIL_POINTS;
+use crate::sensor::{OilSensorCalibration, SensorCalibration, PRESSURE_CHANNELS};
 use crate::table::{
     nominal_count, offset, window_count, EstimatorKind, MotionTable, TableError, WindowLayout,
     CRC32, FINGERPRINT_LEN, FORMAT_VERSION, HEADER_LEN, MAGIC, MAX_ORDER, MAX_SEGMENTS,
@@ -123,6 +124,40 @@ impl Default for LoadSpec {
     }
 }
 
+/// The oil points of a table (FORMAT.md, "Oil points").
+#[derive(Debug, Clone, PartialEq)]
+pub struct OilSpec {
+    /// Temperature of each oil point, increasing.
+    pub points: Vec<Celsius>,
+    /// Nominal-ΔP offset rows of each point (as many rows as the table's
+    /// nominal rows); empty for one point.
+    pub offsets: Vec<Vec<[Pascal; JOINT_COUNT]>>,
+    /// Temperatures a start is accepted at.
+    pub range: (Celsius, Celsius),
+    /// The oil temperature transmitter.
+    pub sensor: OilSensorCalibration,
+}
+
+impl OilSpec {
+    /// One oil point at temperature `t`: a table that does not read the
+    /// oil temperature.
+    pub fn single(t: Celsius) -> OilSpec {
+        OilSpec {
+            points: alloc::vec![t],
+            offsets: Vec::new(),
+            range: (t, t),
+            sensor: OilSensorCalibration::REFERENCE,
+        }
+    }
+}
+
+impl Default for OilSpec {
+    /// [`OilSpec::single`] at 40 °C (the VG grades' reference).
+    fn default() -> OilSpec {
+        OilSpec::single(Celsius::from_raw(40 * Celsius::SCALE))
+    }
+}
+
 /// Everything a table holds, owned.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TableSpec {
@@ -167,6 +202,8 @@ pub struct TableSpec {
     pub control: ControlMode,
     /// Load points and the rest estimate of the tip mass.
     pub load: LoadSpec,
+    /// Oil points and their nominal-ΔP offsets.
+    pub oil: OilSpec,
 }
 
 impl TableSpec {
@@ -219,6 +256,10 @@ pub enum EncodeError {
     /// No load point, more than [`MAX_LOAD_POINTS`], or a further load
     /// point whose rows do not match the table's sample and row counts.
     LoadPoints,
+    /// No oil point, more than [`MAX_OIL_POINTS`], offset rows for one
+    /// point, or a point's offset rows that do not match the table's
+    /// nominal rows.
+    OilPoints,
     /// The encoded table does not validate.
     Invalid(TableError),
 }
@@ -250,6 +291,10 @@ impl core::fmt::Display for EncodeError {
             EncodeError::LoadPoints => write!(
                 f,
                 "a table needs 1 to {MAX_LOAD_POINTS} load points, each with the table's samples and nominal rows"
+            ),
+            EncodeError::OilPoints => write!(
+                f,
+                "a table needs 1 to {MAX_OIL_POINTS} oil points, and for more than one an offset row set of the table's nominal rows per point"
             ),
             EncodeError::Invalid(e) => write!(f, "{e}"),
         }
@@ -301,6 +346,19 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
         })
     {
         return Err(EncodeError::LoadPoints);
+    }
+    let oil = &spec.oil;
+    let stored_oil = if oil.points.len() >= 2 {
+        oil.points.len()
+    } else {
+        0
+    };
+    if oil.points.is_empty()
+        || oil.points.len() > MAX_OIL_POINTS
+        || oil.offsets.len() != stored_oil
+        || oil.offsets.iter().any(|o| o.len() != rows)
+    {
+        return Err(EncodeError::OilPoints);
     }
     let mut orders = Vec::new();
     let (kind, count, window_samples, map_actuators) = match &spec.estimator {
@@ -513,6 +571,49 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
         );
     }
 
+    put(
+        &mut bytes,
+        offset::OIL_POINT_COUNT,
+        &[u8::try_from(oil.points.len()).unwrap_or(0)],
+    );
+    for (i, t) in oil.points.iter().enumerate() {
+        put(
+            &mut bytes,
+            offset::OIL_POINTS.saturating_add(2usize.saturating_mul(i)),
+            &celsius_i16(*t).to_le_bytes(),
+        );
+    }
+    put(
+        &mut bytes,
+        offset::OIL_RANGE_LOW,
+        &celsius_i16(oil.range.0).to_le_bytes(),
+    );
+    put(
+        &mut bytes,
+        offset::OIL_RANGE_HIGH,
+        &celsius_i16(oil.range.1).to_le_bytes(),
+    );
+    put(
+        &mut bytes,
+        offset::OIL_SENSOR_ZERO,
+        &oil.sensor.zero_counts.to_le_bytes(),
+    );
+    put(
+        &mut bytes,
+        offset::OIL_SENSOR_VALID_MIN,
+        &oil.sensor.valid_min_counts.to_le_bytes(),
+    );
+    put(
+        &mut bytes,
+        offset::OIL_SENSOR_VALID_MAX,
+        &oil.sensor.valid_max_counts.to_le_bytes(),
+    );
+    put(
+        &mut bytes,
+        offset::OIL_SENSOR_PER_COUNT,
+        &oil.sensor.centi_per_count_q16.to_le_bytes(),
+    );
+
     encode_commands(&mut bytes, &spec.valve_commands);
     for row in &spec.nominal {
         for v in row {
@@ -541,10 +642,23 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
             }
         }
     }
+    for rows in &oil.offsets {
+        for row in rows {
+            for v in row {
+                bytes.extend_from_slice(&v.0.to_le_bytes());
+            }
+        }
+    }
     bytes.extend_from_slice(&[0; 4]);
     fix_crc(&mut bytes);
     MotionTable::parse(&bytes).map_err(EncodeError::Invalid)?;
     Ok(bytes)
+}
+
+/// A temperature as the table's i16 (saturated: the parser refuses one
+/// beyond its bounds).
+fn celsius_i16(t: Celsius) -> i16 {
+    i16::try_from(t.raw()).unwrap_or(if t.raw() < 0 { i16::MIN } else { i16::MAX })
 }
 
 /// Appends valve command rows.

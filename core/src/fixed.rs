@@ -168,6 +168,46 @@ impl Kilograms {
     }
 }
 
+/// An oil temperature in hundredths of a degree Celsius (raw = °C·100;
+/// i32): the oil points of a table and the temperature the controller
+/// reads at rest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Celsius(pub(crate) i32);
+
+impl Celsius {
+    /// Raw units per degree.
+    pub const SCALE: i32 = 100;
+    /// Temperatures a table may name: −40 … 150 °C (a mineral oil's and
+    /// the transmitters' range; beyond it no crane works), raw.
+    pub const TABLE_LIMITS: (i32, i32) = (-40 * Self::SCALE, 150 * Self::SCALE);
+
+    /// From the raw value (hundredths of a degree).
+    pub const fn from_raw(raw: i32) -> Celsius {
+        Celsius(raw)
+    }
+
+    /// The raw value (hundredths of a degree).
+    pub const fn raw(self) -> i32 {
+        self.0
+    }
+
+    /// In degrees Celsius.
+    #[cfg(feature = "f64")]
+    #[allow(clippy::float_arithmetic)]
+    pub fn to_f64(self) -> f64 {
+        f64::from(self.0) / f64::from(Self::SCALE)
+    }
+
+    /// From degrees Celsius, rounded to nearest, saturating.
+    #[cfg(feature = "f64")]
+    #[allow(clippy::float_arithmetic)]
+    pub fn from_f64(value: f64) -> Celsius {
+        let raw = round_f64(value * f64::from(Self::SCALE));
+        Celsius(i32::try_from(raw.clamp(i64::from(i32::MIN), i64::from(i32::MAX))).unwrap_or(0))
+    }
+}
+
 #[cfg(all(test, feature = "f64"))]
 #[allow(clippy::unwrap_used, clippy::float_cmp)]
 mod tests {

@@ -1,7 +1,7 @@
 //! `crane-core`: the code that runs on the valve controller, and the one
 //! piece shared by the firmware and the simulator.
 //!
-//! - [`table`]: the motion table format v5 (`core/FORMAT.md`), a validating
+//! - [`table`]: the motion table format v6 (`core/FORMAT.md`), a validating
 //!   zero-copy reader; `encode` (feature `alloc`) writes it.
 //! - [`controller`]: `Controller::step`, once per tick: state machine,
 //!   feed-forward player, estimator, supervisor.
@@ -9,6 +9,7 @@
 //!   filter (rest average, two moving stages), the calibrated pressure map,
 //!   and the paper's Bezier segments (Bernstein basis in Q30).
 //! - [`load`]: load points and the tip mass estimated at rest.
+//! - [`oil`]: oil points and the oil temperature read at rest.
 //! - [`trim`]: the pressure-feedback trim of control mode `trim`, a
 //!   bounded correction of the feed-forward from the estimate.
 //! - [`plausibility`]: the stuck-channel and reading-step checks beyond the
@@ -42,7 +43,7 @@
 //! let mut controller = Controller::new(table, period_us)?;
 //! // every chamber at 4.50 MPa ((1000 − 410) counts of 7.63 kPa), no
 //! // button pressed: idle, valves neutral
-//! let readings = SensorReadings { counts: [1000; 8] };
+//! let readings = SensorReadings { counts: [1000; 8], oil_counts: 0 };
 //! let out = controller.step(&readings, OperatorInputs::default());
 //! assert_eq!(out.status.state, State::Idle);
 //! assert!(out.valves.iter().all(|v| v.raw() == 0));
@@ -72,6 +73,7 @@ pub mod encode;
 pub mod estimator;
 pub mod fixed;
 pub mod load;
+pub mod oil;
 pub mod plausibility;
 pub mod safety;
 pub mod sensor;
@@ -82,10 +84,11 @@ pub mod vector;
 
 pub use controller::{ConfigError, Controller, Fault, OperatorInputs, State, Status, StepOutput};
 pub use estimator::Estimate;
-pub use fixed::{JointPos, Kilograms, Pascal, ValveCommand};
-pub use load::{LoadBlend, LoadModel};
+pub use fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
+pub use load::{Blend, LoadModel};
+pub use oil::OilModel;
 pub use safety::SafetyLimits;
-pub use sensor::{SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
+pub use sensor::{OilSensorCalibration, SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
 pub use table::{MotionTable, TableError};
 pub use trim::{ControlMode, TrimParams};
 

@@ -12,7 +12,7 @@
 //! range is refused (`Fault::PayloadOutOfRange`); otherwise m̂ is frozen at
 //! start, and every row the controller reads (valve commands, nominal ΔP)
 //! is the linear interpolation between the two load points around m̂
-//! ([`LoadBlend`]), clamped to the end points. A table of one load point
+//! ([`Blend`]), clamped to the end points. A table of one load point
 //! plays as before.
 //!
 //! Fixed point: gains are Q32 kg/Pa (raw = round(g·2³²), |g| < 0.5 kg/Pa);
@@ -47,12 +47,13 @@ pub struct LoadModel {
     pub rest_gain: [i32; JOINT_COUNT],
 }
 
-/// Where a tip mass lies among the load points: the lower point and the
-/// Q16 weight of the next one (0 at or below the first point, and at or
-/// above the last).
+/// Where a value lies among a table's points (a tip mass among the load
+/// points, an oil temperature among the oil points): the lower point and
+/// the Q16 weight of the next one (0 at or below the first point, and at
+/// or above the last).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct LoadBlend {
+pub struct Blend {
     /// Index of the lower load point.
     pub lower: u8,
     /// Weight of load point `lower + 1`, Q16 (0 … 65535).
@@ -89,33 +90,48 @@ impl LoadModel {
     }
 
     /// The load points around `m` and the weight of the upper one.
-    pub fn blend(&self, m: Kilograms) -> LoadBlend {
+    pub fn blend(&self, m: Kilograms) -> Blend {
         let used = usize::from(self.count).clamp(1, MAX_LOAD_POINTS);
-        let points = self.points.get(..used).unwrap_or(&[]);
-        for (i, pair) in points.windows(2).enumerate() {
-            let [lo, hi] = [pair.first(), pair.get(1)].map(|p| p.map_or(0, |k| k.raw()));
-            if m.raw() < hi {
-                if m.raw() <= lo {
-                    return LoadBlend {
-                        lower: u8::try_from(i).unwrap_or(0),
-                        weight_q16: 0,
-                    };
-                }
-                // 0 < m − lo < hi − lo ≤ 2^27: the quotient is below 2^16
-                let num = i64::from(m.raw().wrapping_sub(lo)).wrapping_shl(16);
-                let den = i64::from(hi.wrapping_sub(lo)).max(1);
-                let w = num.checked_div(den).unwrap_or(0);
-                return LoadBlend {
-                    lower: u8::try_from(i).unwrap_or(0),
-                    weight_q16: i32::try_from(w).unwrap_or(0),
+        blend_among(
+            self.points
+                .get(..used)
+                .unwrap_or(&[])
+                .iter()
+                .map(|p| p.raw()),
+            m.raw(),
+        )
+    }
+}
+
+/// Where `x` lies among the increasing `points` (raw values of one
+/// quantity, differences below 2²⁷): the lower point and the Q16 weight
+/// of the next, clamped to the first and the last point.
+pub fn blend_among(points: impl Iterator<Item = i32> + Clone, x: i32) -> Blend {
+    let mut last = 0usize;
+    for (i, (lo, hi)) in points.clone().zip(points.skip(1)).enumerate() {
+        last = i.saturating_add(1);
+        if x < hi {
+            let lower = u8::try_from(i).unwrap_or(0);
+            if x <= lo {
+                return Blend {
+                    lower,
+                    weight_q16: 0,
                 };
             }
+            // 0 < x − lo < hi − lo ≤ 2^27: the quotient is below 2^16
+            let num = i64::from(x.wrapping_sub(lo)).wrapping_shl(16);
+            let den = i64::from(hi.wrapping_sub(lo)).max(1);
+            let w = num.checked_div(den).unwrap_or(0);
+            return Blend {
+                lower,
+                weight_q16: i32::try_from(w).unwrap_or(0),
+            };
         }
-        // at or beyond the last point (or the only one)
-        LoadBlend {
-            lower: u8::try_from(used.saturating_sub(1)).unwrap_or(0),
-            weight_q16: 0,
-        }
+    }
+    // at or beyond the last point (or the only one)
+    Blend {
+        lower: u8::try_from(last).unwrap_or(0),
+        weight_q16: 0,
     }
 }
 
@@ -185,11 +201,7 @@ mod tests {
             (220, 2, 0),
             (300, 2, 0),
         ] {
-            assert_eq!(
-                m.blend(kg(mass)),
-                LoadBlend { lower, weight_q16 },
-                "{mass} kg"
-            );
+            assert_eq!(m.blend(kg(mass)), Blend { lower, weight_q16 }, "{mass} kg");
         }
         let single = LoadModel {
             count: 1,
@@ -197,7 +209,7 @@ mod tests {
         };
         assert_eq!(
             single.blend(kg(150)),
-            LoadBlend {
+            Blend {
                 lower: 0,
                 weight_q16: 0
             }

@@ -16,8 +16,15 @@
 //! = 25 MPa, so 7631.26 Pa per count. Readings below 0.25 V (205 counts: open
 //! wire, pulled down) or above 4.75 V (3890 counts: short to supply) are
 //! invalid.
+//!
+//! The oil temperature transmitter ([`OilSensorCalibration`]) is read on
+//! the same ADC: the reference one is a 0.5–4.5 V transmitter over
+//! −25 … 125 °C (the range of the hydraulic temperature transmitters
+//! made for tank and return lines), so 410 counts = −25 °C and 3686 counts
+//! = 125 °C, 4.58 hundredths of a degree per count, with the same
+//! open-wire and short bounds.
 
-use crate::fixed::Pascal;
+use crate::fixed::{Celsius, Pascal};
 use crate::JOINT_COUNT;
 
 /// Pressure channels: two chambers per actuator.
@@ -29,6 +36,67 @@ pub const PRESSURE_CHANNELS: usize = 2 * JOINT_COUNT;
 pub struct SensorReadings {
     /// Counts per channel (layout in the module doc).
     pub counts: [u16; PRESSURE_CHANNELS],
+    /// Counts of the oil temperature transmitter (read only by a table
+    /// of several oil points: [`crate::oil`]).
+    pub oil_counts: u16,
+}
+
+/// How the oil temperature transmitter's counts map to temperature, and
+/// which counts are plausible.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct OilSensorCalibration {
+    /// Counts at 0 °C.
+    pub zero_counts: u16,
+    /// Hundredths of a degree per count, ×2¹⁶.
+    pub centi_per_count_q16: u32,
+    /// Lowest valid reading (below: open wire).
+    pub valid_min_counts: u16,
+    /// Highest valid reading (above: short).
+    pub valid_max_counts: u16,
+}
+
+impl OilSensorCalibration {
+    /// The reference 0.5–4.5 V, −25 … 125 °C transmitter on the pressure
+    /// sensors' 12-bit ADC (5 V full scale at the transmitter).
+    pub const REFERENCE: OilSensorCalibration = OilSensorCalibration {
+        // 410 counts at −25 °C, 15000/3276 hundredths of a degree per
+        // count: 0 °C is 410 + 2500·3276/15000 = 956.0 counts
+        zero_counts: 956,
+        // 15000 / (3686 − 410) × 65536
+        centi_per_count_q16: 300_073,
+        valid_min_counts: 205,
+        valid_max_counts: 3890,
+    };
+
+    /// Whether `counts` is a plausible reading.
+    pub fn is_valid(&self, counts: u16) -> bool {
+        (self.valid_min_counts..=self.valid_max_counts).contains(&counts)
+    }
+
+    /// The temperature of a reading (no validity check), rounded to
+    /// nearest; `counts_q16` is counts × 2¹⁶ (an average's fraction
+    /// kept).
+    pub fn to_celsius_q16(&self, counts_q16: i64) -> Celsius {
+        // |counts·2^16 − zero·2^16| < 2^32 and the factor ≤ 2^24 (the
+        // parser's bound, 2.56 °C per count): below 2^56, no wrap
+        let offset = counts_q16.wrapping_sub(i64::from(self.zero_counts).wrapping_shl(16));
+        let scaled = offset
+            .wrapping_mul(i64::from(self.centi_per_count_q16))
+            .wrapping_add(1 << 31)
+            >> 32;
+        Celsius(i32::try_from(scaled).unwrap_or(if scaled < 0 { i32::MIN } else { i32::MAX }))
+    }
+
+    /// Counts of a temperature (tools and tests), rounded to nearest and
+    /// saturated to u16.
+    #[cfg(feature = "f64")]
+    #[allow(clippy::float_arithmetic)]
+    pub fn to_counts(&self, celsius: f64) -> u16 {
+        let counts = f64::from(self.zero_counts)
+            + celsius * 100.0 * 65536.0 / f64::from(self.centi_per_count_q16);
+        u16::try_from(crate::fixed::round_f64(counts).clamp(0, i64::from(u16::MAX))).unwrap_or(0)
+    }
 }
 
 /// How counts map to pascal, and which counts are plausible.
@@ -145,9 +213,31 @@ mod tests {
     }
 
     #[test]
+    fn reference_oil_transmitter_end_points() {
+        let c = OilSensorCalibration::REFERENCE;
+        let at = |counts: i64| c.to_celsius_q16(counts << 16).raw();
+        // 0.5 V is −25 °C and 4.5 V 125 °C, within a hundredth
+        assert!((at(410) + 2500).abs() <= 1, "{}", at(410));
+        assert!((at(3686) - 12500).abs() <= 1, "{}", at(3686));
+        assert_eq!(at(956), 0);
+        assert!(c.is_valid(410) && !c.is_valid(204) && !c.is_valid(3891));
+    }
+
+    #[cfg(feature = "f64")]
+    #[test]
+    fn reference_oil_transmitter_counts_of_temperature() {
+        let c = OilSensorCalibration::REFERENCE;
+        assert_eq!(c.to_counts(-25.0), 410);
+        assert_eq!(c.to_counts(125.0), 3686);
+    }
+
+    #[test]
     fn open_wire_and_short_are_detected() {
         let c = SensorCalibration::REFERENCE;
-        let mut r = SensorReadings { counts: [1000; 8] };
+        let mut r = SensorReadings {
+            counts: [1000; 8],
+            oil_counts: 0,
+        };
         assert_eq!(c.first_invalid(&r), None);
         r.counts[5] = 12;
         assert_eq!(c.first_invalid(&r), Some((5, 12)));
@@ -159,7 +249,10 @@ mod tests {
     #[test]
     fn differential_pressure_is_a_minus_b() {
         let c = SensorCalibration::REFERENCE;
-        let mut r = SensorReadings { counts: [410; 8] };
+        let mut r = SensorReadings {
+            counts: [410; 8],
+            oil_counts: 0,
+        };
         r.counts[2] = 1720; // actuator 1, chamber A
         r.counts[3] = 1065; // actuator 1, chamber B
         let dp = c.differential_pressures(&r);

@@ -1,9 +1,10 @@
-//! The motion table, format version 5 (byte layout in `core/FORMAT.md`):
-//! a validating, zero-copy reader over `&[u8]`. Version 1 to 4 tables are
+//! The motion table, format version 6 (byte layout in `core/FORMAT.md`):
+//! a validating, zero-copy reader over `&[u8]`. Version 1 to 5 tables are
 //! refused with [`TableError::UnsupportedVersion`] (version 1 has no
 //! pressure filter, no nominal ΔP and no provenance; version 2 stores every
 //! pressure-map window at full size; version 3 has no control mode;
-//! version 4 has one load point and no load estimate): re-bake them.
+//! version 4 has one load point and no load estimate; version 5 has no oil
+//! points): re-bake them.
 //!
 //! [`MotionTable::parse`] checks the structure (magic, version, lengths),
 //! the CRC-32 and every value's documented range before it returns, so the
@@ -15,16 +16,17 @@ use core::fmt;
 use crc::{Crc, CRC_32_ISO_HDLC};
 use heapless::Vec;
 
-use crate::fixed::{JointPos, Kilograms, Pascal, ValveCommand};
-use crate::load::{blend_rows, LoadBlend, LoadModel, MAX_LOAD_POINTS};
-use crate::sensor::{SensorCalibration, PRESSURE_CHANNELS};
+use crate::fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
+use crate::load::{blend_rows, Blend, LoadModel, MAX_LOAD_POINTS};
+use crate::oil::{OilModel, MAX_OIL_POINTS};
+use crate::sensor::{OilSensorCalibration, SensorCalibration, PRESSURE_CHANNELS};
 use crate::trim::{ControlMode, TrimParams};
 use crate::JOINT_COUNT;
 
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 5;
+pub const FORMAT_VERSION: u16 = 6;
 /// Size of the fixed header \[bytes\].
 pub const HEADER_LEN: usize = 320;
 /// Bytes of the provenance fingerprint in the header.
@@ -103,7 +105,16 @@ pub(crate) mod offset {
     pub const LOAD_RANGE_HIGH: usize = 268;
     pub const REST_LOAD_BIAS: usize = 272;
     pub const REST_LOAD_GAIN: usize = 276;
-    pub const RESERVED_292: usize = 292;
+    pub const OIL_POINT_COUNT: usize = 292;
+    pub const RESERVED_293: usize = 293;
+    pub const OIL_POINTS: usize = 294;
+    pub const OIL_RANGE_LOW: usize = 304;
+    pub const OIL_RANGE_HIGH: usize = 306;
+    pub const OIL_SENSOR_ZERO: usize = 308;
+    pub const OIL_SENSOR_VALID_MIN: usize = 310;
+    pub const OIL_SENSOR_VALID_MAX: usize = 312;
+    pub const RESERVED_314: usize = 314;
+    pub const OIL_SENSOR_PER_COUNT: usize = 316;
 }
 
 /// Field offsets inside an estimator segment (estimator kind 1).
@@ -382,6 +393,10 @@ impl fmt::Display for TableError {
                 f,
                 "table format version 4 is no longer read (one load point, no load estimate): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
             ),
+            TableError::UnsupportedVersion { found: 5 } => write!(
+                f,
+                "table format version 5 is no longer read (no oil points): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
             TableError::UnsupportedVersion { found } => {
                 write!(
                     f,
@@ -507,6 +522,9 @@ pub struct TableHeader {
     /// The load points the rows are recorded at and the rest estimate of
     /// the tip mass ([`crate::load`]).
     pub load: LoadModel,
+    /// The oil points of the nominal-ΔP offsets and the oil temperature
+    /// transmitter ([`crate::oil`]).
+    pub oil: OilModel,
 }
 
 /// A validated motion table borrowing its bytes.
@@ -530,6 +548,9 @@ pub struct MotionTable<'a> {
     load_rows_at: usize,
     /// Bytes of one further load point's rows.
     load_stride: usize,
+    /// Byte offset of oil point 0's nominal-ΔP offset rows (a table of
+    /// several oil points); each further point follows at 16 bytes a row.
+    oil_rows_at: usize,
 }
 
 /// Number of pressure-map windows for `samples` samples with `window_samples`
@@ -685,6 +706,8 @@ struct Layout {
     estimator_at: usize,
     /// Load points (1 … MAX_LOAD_POINTS).
     load_points: usize,
+    /// Oil points (1 … MAX_OIL_POINTS).
+    oil_points: usize,
 }
 
 /// Magic, version, header length and the crane layout counts: a table for
@@ -741,6 +764,11 @@ fn read_layout(r: &Reader<'_>) -> Result<Layout, TableError> {
         (1..=MAX_LOAD_POINTS).contains(&load_points),
         "load_point_count",
     )?;
+    let oil_points = usize::from(r.u8(offset::OIL_POINT_COUNT)?);
+    check(
+        (1..=MAX_OIL_POINTS).contains(&oil_points),
+        "oil_point_count",
+    )?;
     let map_actuators = r.u8(offset::MAP_ACTUATORS)?;
     check(map_actuators & !ALL_JOINTS == 0, "map_actuators")?;
     match estimator {
@@ -784,6 +812,7 @@ fn read_layout(r: &Reader<'_>) -> Result<Layout, TableError> {
         nominal_dp_at,
         estimator_at: nominal_dp_at.saturating_add(rows_len),
         load_points,
+        oil_points,
     })
 }
 
@@ -794,6 +823,21 @@ impl Layout {
         self.samples
             .saturating_mul(JOINT_COUNT * 2)
             .saturating_add(self.nominal_rows.saturating_mul(JOINT_COUNT * 4))
+    }
+
+    /// Oil points whose offset rows the table stores: none for one (the
+    /// table does not read the temperature), every point for more.
+    fn stored_oil_points(&self) -> usize {
+        if self.oil_points >= 2 {
+            self.oil_points
+        } else {
+            0
+        }
+    }
+
+    /// Bytes of one oil point's nominal-ΔP offset rows.
+    fn oil_stride(&self) -> usize {
+        self.nominal_rows.saturating_mul(JOINT_COUNT * 4)
     }
 }
 
@@ -887,7 +931,8 @@ fn check_scales_and_reserved(r: &Reader<'_>) -> Result<(), TableError> {
         offset::RESERVED_184..offset::TRIM_GAIN,
         offset::RESERVED_218..offset::LOAD_POINT_COUNT,
         offset::RESERVED_225..offset::LOAD_POINTS,
-        offset::RESERVED_292..HEADER_LEN,
+        offset::RESERVED_293..offset::OIL_POINTS,
+        offset::RESERVED_314..offset::OIL_SENSOR_PER_COUNT,
     ]
     .into_iter()
     .all(|range| r.bytes.get(range).unwrap_or(&[1]).iter().all(|b| *b == 0));
@@ -979,6 +1024,7 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
         map_actuators: layout.map_actuators,
         control: read_control(r, layout.observed_joints)?,
         load: read_load(r, layout.load_points)?,
+        oil: read_oil(r, layout.oil_points)?,
     };
     Ok((header, name))
 }
@@ -1027,6 +1073,69 @@ fn read_load(r: &Reader<'_>, count: usize) -> Result<LoadModel, TableError> {
         rest_gain,
     })
 }
+
+/// The oil points (increasing, within the format's −40 … 150 °C, unused
+/// entries 0), the accepted range (ordered, within the same bounds) and
+/// the transmitter's calibration (an ordered valid range, a scale of at
+/// most 2.56 °C per count so that the conversion cannot wrap).
+fn read_oil(r: &Reader<'_>, count: usize) -> Result<OilModel, TableError> {
+    let temperature = |at: usize| {
+        read_i16(r.bytes, at)
+            .map(|v| Celsius::from_raw(i32::from(v)))
+            .ok_or(TableError::Truncated {
+                needed: at.saturating_add(2),
+                actual: r.bytes.len(),
+            })
+    };
+    let in_bounds =
+        |t: Celsius| (Celsius::TABLE_LIMITS.0..=Celsius::TABLE_LIMITS.1).contains(&t.raw());
+    let mut points = [Celsius::default(); MAX_OIL_POINTS];
+    for (i, p) in points.iter_mut().enumerate() {
+        *p = temperature(offset::OIL_POINTS.saturating_add(i.saturating_mul(2)))?;
+    }
+    let (used, unused) = points
+        .split_at_checked(count)
+        .ok_or_else(|| out_of_range("oil_point_count"))?;
+    check(
+        used.iter().all(|p| in_bounds(*p))
+            && used.windows(2).all(|w| w.first() < w.get(1))
+            && unused.iter().all(|p| p.raw() == 0),
+        "oil_points",
+    )?;
+    let range = (
+        temperature(offset::OIL_RANGE_LOW)?,
+        temperature(offset::OIL_RANGE_HIGH)?,
+    );
+    check(
+        in_bounds(range.0) && in_bounds(range.1) && range.0 <= range.1,
+        "oil_range",
+    )?;
+    let sensor = OilSensorCalibration {
+        zero_counts: r.u16(offset::OIL_SENSOR_ZERO)?,
+        centi_per_count_q16: r.u32(offset::OIL_SENSOR_PER_COUNT)?,
+        valid_min_counts: r.u16(offset::OIL_SENSOR_VALID_MIN)?,
+        valid_max_counts: r.u16(offset::OIL_SENSOR_VALID_MAX)?,
+    };
+    check(
+        sensor.valid_min_counts < sensor.valid_max_counts,
+        "oil_sensor.valid_range",
+    )?;
+    check(
+        (1..=MAX_OIL_SENSOR_SCALE_Q16).contains(&sensor.centi_per_count_q16),
+        "oil_sensor.centi_per_count_q16",
+    )?;
+    Ok(OilModel {
+        count: u8::try_from(count).unwrap_or(1),
+        points,
+        range,
+        sensor,
+    })
+}
+
+/// Largest oil transmitter scale a table may name: 2.56 °C per count
+/// (256 hundredths × 2¹⁶), a 70-count ADC over the whole −40 … 150 °C; it
+/// keeps the conversion's product below 2⁵⁶.
+pub const MAX_OIL_SENSOR_SCALE_Q16: u32 = 1 << 24;
 
 /// The control mode and, for the trim, its fields: gains never negative,
 /// authorities within full scale, no trim on a joint the pressures do not
@@ -1139,6 +1248,20 @@ fn check_rows(r: &Reader<'_>, layout: &Layout, load_rows_at: usize) -> Result<()
             "nominal_dp",
         )?;
     }
+    let oil_rows_at = load_rows_at.saturating_add(
+        layout
+            .load_stride()
+            .saturating_mul(layout.load_points.saturating_sub(1)),
+    );
+    check(
+        words_valid(
+            r.bytes,
+            oil_rows_at,
+            words.saturating_mul(layout.stored_oil_points()),
+            dp_in_range,
+        ),
+        "oil_dp_offset",
+    )?;
     Ok(())
 }
 
@@ -1212,8 +1335,13 @@ impl<'a> MotionTable<'a> {
         let mut segments = Vec::new();
         let load_rows_at = read_segments(&r, &layout, &mut segments)?;
         let load_stride = layout.load_stride();
-        let crc_at = load_rows_at
+        let oil_rows_at = load_rows_at
             .saturating_add(load_stride.saturating_mul(layout.load_points.saturating_sub(1)));
+        let crc_at = oil_rows_at.saturating_add(
+            layout
+                .oil_stride()
+                .saturating_mul(layout.stored_oil_points()),
+        );
         check_length_and_crc(&r, crc_at)?;
         check_scales_and_reserved(&r)?;
         let (header, name) = read_header(&r, &layout)?;
@@ -1234,6 +1362,7 @@ impl<'a> MotionTable<'a> {
             window_layout: layout.window_layout,
             load_rows_at,
             load_stride,
+            oil_rows_at,
         })
     }
 
@@ -1330,11 +1459,7 @@ impl<'a> MotionTable<'a> {
 
     /// Valve commands at `sample` blended between the load points as
     /// `blend` says ([`crate::load`]).
-    pub fn valve_commands_blended(
-        &self,
-        blend: LoadBlend,
-        sample: u32,
-    ) -> [ValveCommand; JOINT_COUNT] {
+    pub fn valve_commands_blended(&self, blend: Blend, sample: u32) -> [ValveCommand; JOINT_COUNT] {
         let a = self.valve_commands_at(blend.lower, sample);
         if blend.weight_q16 == 0 {
             return a;
@@ -1350,7 +1475,7 @@ impl<'a> MotionTable<'a> {
 
     /// Nominal filtered ΔP at nominal row `row` blended between the load
     /// points as `blend` says.
-    pub fn nominal_dp_row_blended(&self, blend: LoadBlend, row: u32) -> [Pascal; JOINT_COUNT] {
+    pub fn nominal_dp_row_blended(&self, blend: Blend, row: u32) -> [Pascal; JOINT_COUNT] {
         let a = self.nominal_dp_row_at(blend.lower, row).map(|p| p.0);
         if blend.weight_q16 == 0 {
             return a.map(Pascal);
@@ -1368,6 +1493,35 @@ impl<'a> MotionTable<'a> {
             .map_or([Pascal(0); JOINT_COUNT], |(_, at)| {
                 self.row_at(at, row).map(Pascal)
             })
+    }
+
+    /// Nominal-ΔP offset of oil point `point` at nominal row `row` (zeros
+    /// for a table of one oil point and past the last point).
+    pub fn oil_dp_offset_row_at(&self, point: u8, row: u32) -> [Pascal; JOINT_COUNT] {
+        if !self.header.oil.reads_temperature() || point >= self.header.oil.count {
+            return [Pascal(0); JOINT_COUNT];
+        }
+        let stride = usize::try_from(self.last_row)
+            .unwrap_or(0)
+            .saturating_add(1)
+            .saturating_mul(JOINT_COUNT * 4);
+        let at = self
+            .oil_rows_at
+            .saturating_add(stride.saturating_mul(usize::from(point)));
+        self.row_at(at, row).map(Pascal)
+    }
+
+    /// Nominal-ΔP offset at nominal row `row` blended between the oil
+    /// points as `blend` says.
+    pub fn oil_dp_offset_row_blended(&self, blend: Blend, row: u32) -> [Pascal; JOINT_COUNT] {
+        let a = self.oil_dp_offset_row_at(blend.lower, row).map(|p| p.0);
+        if blend.weight_q16 == 0 {
+            return a.map(Pascal);
+        }
+        let b = self
+            .oil_dp_offset_row_at(blend.lower.saturating_add(1), row)
+            .map(|p| p.0);
+        blend_rows(a, b, blend.weight_q16).map(Pascal)
     }
 
     /// Control point `i` of joint `joint` in `segment` (0 if out of range).

@@ -13,7 +13,8 @@
 //!   firmware as its actual outputs).
 //!
 //! Input record: the eight raw sensor readings as `u16` counts (channel 2i =
-//! chamber A of actuator i, 2i + 1 = chamber B), then one byte of operator
+//! chamber A of actuator i, 2i + 1 = chamber B), the oil temperature
+//! transmitter's `u16` counts, then one byte of operator
 //! bits (bit 0 enable, 1 start, 2 stop, 3 reset, 4 slew reference switch
 //! made; the other bits must be 0).
 //!
@@ -32,7 +33,7 @@ use crate::table::{padded_name, read_i16, read_i32, read_u16, read_u32, read_u8}
 use crate::JOINT_COUNT;
 
 /// Magic bytes at the start of an input file.
-pub const MAGIC: [u8; 4] = *b"CGV1";
+pub const MAGIC: [u8; 4] = *b"CGV2";
 /// Length of the motion name field (as in the table header).
 pub use crate::table::NAME_LEN;
 /// Byte offsets of every field of the three records: the one description of
@@ -55,10 +56,12 @@ pub mod offset {
     pub mod input {
         /// The eight sensor readings, `u16` counts each.
         pub const COUNTS: usize = 0;
+        /// The oil temperature transmitter's counts, `u16`.
+        pub const OIL_COUNTS: usize = 16;
         /// The operator bits, `u8`.
-        pub const OPERATOR: usize = 16;
+        pub const OPERATOR: usize = 18;
         /// The record's length.
-        pub const END: usize = 17;
+        pub const END: usize = 19;
     }
     /// An output record.
     pub mod output {
@@ -218,6 +221,7 @@ pub fn encode_input(readings: &SensorReadings, inputs: OperatorInputs) -> [u8; I
     for (c, k) in readings.counts.iter().zip((at::COUNTS..).step_by(2)) {
         put(&mut out, k, &c.to_le_bytes());
     }
+    put(&mut out, at::OIL_COUNTS, &readings.oil_counts.to_le_bytes());
     put(&mut out, at::OPERATOR, &[operator_bits(inputs)]);
     out
 }
@@ -239,6 +243,7 @@ pub fn decode_input(bytes: &[u8]) -> Result<(SensorReadings, OperatorInputs), Ve
     for (slot, k) in counts.iter_mut().zip((at::COUNTS..).step_by(2)) {
         *slot = read_u16(bytes, k).ok_or(VectorError::Truncated)?;
     }
+    let oil_counts = read_u16(bytes, at::OIL_COUNTS).ok_or(VectorError::Truncated)?;
     let bits = read_u8(bytes, at::OPERATOR).ok_or(VectorError::Truncated)?;
     if bits & !OPERATOR_BITS != 0 {
         return Err(VectorError::BadOperatorBits { bits });
@@ -250,7 +255,7 @@ pub fn decode_input(bytes: &[u8]) -> Result<(SensorReadings, OperatorInputs), Ve
         reset: bits & 8 != 0,
         slew_reference: bits & 16 != 0,
     };
-    Ok((SensorReadings { counts }, inputs))
+    Ok((SensorReadings { counts, oil_counts }, inputs))
 }
 
 /// Code of a state in an output record.
@@ -275,7 +280,7 @@ fn state_from_code(code: u8) -> Result<State, VectorError> {
     })
 }
 
-/// Kind code (1 … 15), index and value of a fault in an output record.
+/// Kind code (1 … 17), index and value of a fault in an output record.
 pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
     match fault {
         Fault::SensorOutOfRange { channel, counts } => (1, channel, u32::from(counts)),
@@ -296,6 +301,10 @@ pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
         Fault::TrimSaturated { joint } => (14, joint, 0),
         Fault::PayloadOutOfRange { estimated } => {
             (15, 0, u32::from_le_bytes(estimated.raw().to_le_bytes()))
+        }
+        Fault::OilSensorOutOfRange { counts } => (16, 0, u32::from(counts)),
+        Fault::OilTemperatureOutOfRange { measured } => {
+            (17, 0, u32::from_le_bytes(measured.raw().to_le_bytes()))
         }
     }
 }
@@ -334,6 +343,12 @@ fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, Vec
         14 => Fault::TrimSaturated { joint: index },
         15 => Fault::PayloadOutOfRange {
             estimated: crate::fixed::Kilograms::from_raw(i32::from_le_bytes(value.to_le_bytes())),
+        },
+        16 => Fault::OilSensorOutOfRange {
+            counts: u16::try_from(value).map_err(|_| VectorError::BadCode { code: kind })?,
+        },
+        17 => Fault::OilTemperatureOutOfRange {
+            measured: crate::fixed::Celsius::from_raw(i32::from_le_bytes(value.to_le_bytes())),
         },
         code => return Err(VectorError::BadCode { code }),
     }))

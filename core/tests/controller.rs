@@ -481,7 +481,7 @@ proptest! {
                 reset: buttons & 8 != 0,
                 slew_reference: buttons & 16 != 0,
             };
-            let out = c.step(&SensorReadings { counts }, inputs);
+            let out = c.step(&SensorReadings { counts, oil_counts: 0 }, inputs);
             if out.status.state != State::Running {
                 prop_assert_eq!(out.valves, neutral());
             }

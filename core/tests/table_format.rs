@@ -176,11 +176,15 @@ fn structural_errors_and_their_messages() {
     assert_eq!(e, TableError::BadMagic);
     assert_eq!(e.to_string(), "not a motion table (bad magic)");
 
-    let e = edit(|b| put_u16(b, 4, 6)).unwrap_err();
+    let e = edit(|b| put_u16(b, 4, 7)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "unsupported table format version 6 (this build reads 5)"
+        "unsupported table format version 7 (this build reads 6)"
     );
+    // a version-5 table (no oil points) says to re-bake it
+    let e = edit(|b| put_u16(b, 4, 5)).unwrap_err();
+    assert_eq!(e, TableError::UnsupportedVersion { found: 5 });
+    assert!(e.to_string().contains("re-bake"), "{e}");
     // a version-4 table (one load point) says to re-bake it
     let e = edit(|b| put_u16(b, 4, 4)).unwrap_err();
     assert_eq!(e, TableError::UnsupportedVersion { found: 4 });

@@ -251,7 +251,7 @@ proptest! {
         let mut t = Controller::with_limits(MotionTable::parse(&trim).unwrap(), 10_000, &limits).unwrap();
         let mut o = Controller::with_limits(MotionTable::parse(&open).unwrap(), 10_000, &limits).unwrap();
         for (k, c) in counts.iter().enumerate() {
-            let r = SensorReadings { counts: *c };
+            let r = SensorReadings { counts: *c, oil_counts: 0 };
             let inputs = if k == 1 { START } else { ENABLE };
             let (a, b) = (t.step(&r, inputs), o.step(&r, inputs));
             if a.status.state != State::Running || b.status.state != State::Running {

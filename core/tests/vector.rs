@@ -83,7 +83,7 @@ proptest! {
     }
 
     #[test]
-    fn input_records_round_trip(counts in any::<[u16; 8]>(), bits in 0u8..32) {
+    fn input_records_round_trip(counts in any::<[u16; 8]>(), oil_counts in any::<u16>(), bits in 0u8..32) {
         let inputs = OperatorInputs {
             enable: bits & 1 != 0,
             start: bits & 2 != 0,
@@ -91,9 +91,9 @@ proptest! {
             reset: bits & 8 != 0,
             slew_reference: bits & 16 != 0,
         };
-        let readings = SensorReadings { counts };
+        let readings = SensorReadings { counts, oil_counts };
         let bytes = encode_input(&readings, inputs);
-        prop_assert_eq!(bytes[16], bits);
+        prop_assert_eq!(bytes[18], bits);
         prop_assert_eq!(decode_input(&bytes), Ok((readings, inputs)));
     }
 
@@ -106,7 +106,7 @@ proptest! {
 }
 
 #[test]
-fn input_record_layout_is_little_endian_counts_then_bits() {
+fn input_record_layout_is_little_endian_counts_oil_then_bits() {
     let mut counts = [0u16; 8];
     counts[0] = 0x0102;
     counts[7] = 0x0fff;
@@ -117,11 +117,16 @@ fn input_record_layout_is_little_endian_counts_then_bits() {
         reset: false,
         slew_reference: true,
     };
-    let bytes = encode_input(&SensorReadings { counts }, inputs);
+    let readings = SensorReadings {
+        counts,
+        oil_counts: 0x0a0b,
+    };
+    let bytes = encode_input(&readings, inputs);
     assert_eq!(bytes.len(), INPUT_LEN);
     assert_eq!(&bytes[0..2], &[0x02, 0x01]);
     assert_eq!(&bytes[14..16], &[0xff, 0x0f]);
-    assert_eq!(bytes[16], 0b1_0101);
+    assert_eq!(&bytes[16..18], &[0x0b, 0x0a]);
+    assert_eq!(bytes[18], 0b1_0101);
 }
 
 #[test]
@@ -152,7 +157,7 @@ fn header_round_trips_and_trims_the_name() {
     let h = VectorHeader::new("circle", 10_000, 1380);
     let bytes = h.encode();
     assert_eq!(bytes.len(), HEADER_LEN);
-    assert_eq!(&bytes[0..4], b"CGV1");
+    assert_eq!(&bytes[0..4], b"CGV2");
     let back = VectorHeader::decode(&bytes).unwrap();
     assert_eq!(back, h);
     assert_eq!(back.name(), Ok("circle"));
@@ -180,13 +185,16 @@ fn decoding_errors_name_the_problem() {
     assert_eq!(VectorHeader::decode(&bytes), Err(VectorError::BadName));
 
     let mut rec = encode_input(
-        &SensorReadings { counts: [0; 8] },
+        &SensorReadings {
+            counts: [0; 8],
+            oil_counts: 0,
+        },
         OperatorInputs::default(),
     );
-    rec[16] = 0x20;
+    rec[18] = 0x20;
     let e = decode_input(&rec).unwrap_err();
     assert_eq!(e.to_string(), "operator byte 0x20 has bits set above bit 4");
-    assert_eq!(decode_input(&rec[..16]), Err(VectorError::Truncated));
+    assert_eq!(decode_input(&rec[..18]), Err(VectorError::Truncated));
     assert_eq!(
         VectorError::Truncated.to_string(),
         "record shorter than its fixed length"
@@ -206,8 +214,8 @@ fn decoding_errors_name_the_problem() {
     let e = decode_output(&b).unwrap_err();
     assert_eq!(e.to_string(), "unknown state or fault code 9");
     let mut b = encode_output(&out);
-    b[31] = 16; // fault codes end at 15 (PayloadOutOfRange)
-    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 16 }));
+    b[31] = 18; // fault codes end at 17 (OilTemperatureOutOfRange)
+    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 18 }));
     let mut b = encode_output(&out);
     b[13] = 2;
     assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 2 }));

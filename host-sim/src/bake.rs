@@ -9,11 +9,12 @@
 //! encode the `crane-core` table. Deterministic: the same inputs give the
 //! same bytes.
 
-use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec, WindowSpec};
+use crane_core::encode::{encode, EstimatorSpec, OilSpec, SegmentSpec, TableSpec, WindowSpec};
 use crane_core::estimator::DpFilter;
 use crane_core::table::{window_count, FINGERPRINT_LEN, MAX_DOMAIN_PA};
 use crane_core::{
-    ControlMode, JointPos, MotionTable, Pascal, SafetyLimits, SensorCalibration, ValveCommand,
+    Celsius, ControlMode, JointPos, MotionTable, Pascal, SafetyLimits, SensorCalibration,
+    ValveCommand,
 };
 use crane_motions::plan::Plan;
 use crane_motions::spec::{ControlChoice, MotionSpec};
@@ -30,6 +31,7 @@ use crate::calibrate::{
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::load_points::{fit_rest_load, load_spec, open_range, LoadFit, Loads};
+use crate::oil_points;
 use crate::plant::{Plant, PlantState, DEFAULT_DT, REST_PRELOAD_PA};
 use crate::replay::{replay_within, seeded_start, Scenario};
 use crate::trim_design::{self, TrimDesign, TrimSettings};
@@ -203,6 +205,11 @@ pub struct BakeSettings {
     /// temperature: the bands the map learns over the whole range are wide
     /// enough to let faulty valves run on (`crane-sim bake --oil-envelope`).
     pub oil_conditions: bool,
+    /// Whether a table of several load points, on a crane that states its
+    /// oil and envelope, gets oil points (`oil_points.rs`): its nominal ΔP
+    /// offset at five oil temperatures over the envelope, blended by the
+    /// temperature the controller reads at rest.
+    pub oil_points: bool,
 }
 
 impl Default for BakeSettings {
@@ -243,6 +250,7 @@ impl Default for BakeSettings {
             load_fit_poses: 60,
             load_fit_seed: 0x10AD_F000,
             oil_conditions: false,
+            oil_points: true,
         }
     }
 }
@@ -346,7 +354,7 @@ const NO_LIMIT: f64 = 60.0;
 /// `spec` with its deviation limits and start tolerances at [`NO_LIMIT`]:
 /// the provisional table of the bake's own replays (calibration,
 /// start check, validation), which the supervisor must not cut short.
-fn without_supervision(spec: TableSpec) -> TableSpec {
+pub(crate) fn without_supervision(spec: TableSpec) -> TableSpec {
     let mut spec = open_range(spec);
     spec.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
     spec.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
@@ -374,8 +382,10 @@ fn without_supervision(spec: TableSpec) -> TableSpec {
 /// the trim's correction smoothed (its validation replays change); 11:
 /// table format 5, recorded at load points over the crane's envelope with
 /// the rest estimate of the tip mass, every calibration, start-check and
-/// validation run at a seeded tip mass and oil temperature.
-pub const BAKE_REVISION: u32 = 11;
+/// validation run at a seeded tip mass and oil temperature; 12: table
+/// format 6, with oil points measured on the finished table
+/// (`oil_points.rs`).
+pub const BAKE_REVISION: u32 = 12;
 
 /// Refits of a trim table's pressure map on runs played with the trim on
 /// the map fitted before ([`bake_plan`]). The map of a trim table has no
@@ -800,6 +810,7 @@ fn table_spec(
         slew_reference_window: JointPos::from_f64(settings.slew_reference_window),
         control: ControlMode::OpenLoop,
         load: load_spec(loads, further),
+        oil: OilSpec::single(Celsius::from_f64(plant.hydraulics.params.oil_temperature())),
     }
 }
 
@@ -1049,6 +1060,20 @@ pub fn bake_plan(
         Some(validate(&spec, crane, &loads, settings)?)
     };
     spec.max_deviation = deviation_limits(validation.as_ref(), settings, &name, crane)?;
+    // the oil points, measured on the finished table (`oil_points.rs`)
+    if let Some(points) =
+        oil_points::oil_points(crane).filter(|_| loads.varies() && settings.oil_points)
+    {
+        let passes = if trim.is_some() { 2 } else { 1 };
+        spec.oil = oil_points::measure(
+            &spec,
+            crane,
+            &loads,
+            &points,
+            settings.calibration_offset,
+            passes,
+        )?;
+    }
     let table = encode_spec(&spec)?;
     // the recording reported: the load point nearest the crane's own mass
     let own = loads

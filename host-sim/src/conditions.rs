@@ -173,6 +173,7 @@ impl Conditions {
                 )
             })?;
             let f = oil_at(&oil, t);
+            p.oil_temperature_c = Some(t);
             p.fluid.bulk_modulus_pa *= f.bulk_modulus;
             p.fluid.density_kg_m3 *= f.density;
             p.valves.leakage_m3_s_pa *= f.leakage;

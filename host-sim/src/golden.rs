@@ -41,8 +41,9 @@ pub struct GoldenCase {
     /// Where the crane rests at the start, relative to the table's initial
     /// configuration [rad, m].
     pub offset: [f64; 4],
-    /// The crane's tip mass, if not its own [kg].
-    pub payload_kg: Option<f64>,
+    /// The crane's operating conditions (tip mass, oil temperature), where
+    /// not its own.
+    pub conditions: crate::conditions::Conditions,
 }
 
 /// The default cases: every library motion to the end (the circle, the
@@ -62,7 +63,9 @@ pub struct GoldenCase {
 /// parabola's, outside the slew reference switch's window
 /// (`SlewNotAtReference`); the parabola with an empty grapple (72 kg) and
 /// the circle at the rated load (220 kg), both to the end, and the parabola
-/// with 260 kg refused at start (`PayloadOutOfRange`).
+/// with 260 kg refused at start (`PayloadOutOfRange`); the circle with the
+/// oil at 70 °C to the end, and the parabola with it at 10 °C refused at
+/// start (`OilTemperatureOutOfRange`).
 pub fn cases() -> Vec<GoldenCase> {
     let start = DEFAULT_START_TICK;
     let plain = |name, motion| GoldenCase {
@@ -70,10 +73,20 @@ pub fn cases() -> Vec<GoldenCase> {
         motion,
         scenario: Scenario::NOMINAL,
         offset: [0.0; 4],
-        payload_kg: None,
+        conditions: Default::default(),
     };
     let loaded = |name, motion, kg| GoldenCase {
-        payload_kg: Some(kg),
+        conditions: crate::conditions::Conditions {
+            payload_kg: Some(kg),
+            ..Default::default()
+        },
+        ..plain(name, motion)
+    };
+    let oil = |name, motion, celsius| GoldenCase {
+        conditions: crate::conditions::Conditions {
+            oil_temperature_c: Some(celsius),
+            ..Default::default()
+        },
         ..plain(name, motion)
     };
     vec![
@@ -86,7 +99,7 @@ pub fn cases() -> Vec<GoldenCase> {
             motion: "parabola-trim",
             scenario: Scenario::NOMINAL,
             offset: [0.0, 0.02, 0.0, 0.0],
-            payload_kg: None,
+            conditions: Default::default(),
         },
         plain("pile-to-bunk", "pile-to-bunk"),
         GoldenCase {
@@ -101,7 +114,7 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
             offset: [0.0; 4],
-            payload_kg: None,
+            conditions: Default::default(),
         },
         GoldenCase {
             name: "circle-dead-man",
@@ -111,7 +124,7 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
             offset: [0.0; 4],
-            payload_kg: None,
+            conditions: Default::default(),
         },
         GoldenCase {
             name: "parabola-stop",
@@ -121,7 +134,7 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
             offset: [0.0; 4],
-            payload_kg: None,
+            conditions: Default::default(),
         },
         GoldenCase {
             name: "parabola-stuck",
@@ -135,14 +148,14 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
             offset: [0.0; 4],
-            payload_kg: None,
+            conditions: Default::default(),
         },
         GoldenCase {
             name: "circle-refused-start",
             motion: "circle",
             scenario: Scenario::NOMINAL,
             offset: [0.0, 0.0, 0.05, 0.0],
-            payload_kg: None,
+            conditions: Default::default(),
         },
         GoldenCase {
             name: "parabola-spike",
@@ -156,7 +169,7 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
             offset: [0.0; 4],
-            payload_kg: None,
+            conditions: Default::default(),
         },
         GoldenCase {
             name: "circle-dead-valve",
@@ -170,20 +183,24 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
             offset: [0.0; 4],
-            payload_kg: None,
+            conditions: Default::default(),
         },
         GoldenCase {
             name: "parabola-slew-off-reference",
             motion: "parabola",
             scenario: Scenario::NOMINAL,
             offset: [0.05, 0.0, 0.0, 0.0],
-            payload_kg: None,
+            conditions: Default::default(),
         },
         // the envelope's ends and beyond (host-sim/params/lab-crane.toml:
         // grapple 72 kg, rated 220 kg)
         loaded("parabola-empty-grapple", "parabola", 72.0),
         loaded("circle-rated-load", "circle", 220.0),
         loaded("parabola-overload", "parabola", 260.0),
+        // the oil at the envelope's hot end (20 … 70 °C) and below its
+        // cold end
+        oil("circle-hot-oil", "circle", 70.0),
+        oil("parabola-cold-oil", "parabola", 10.0),
     ]
 }
 
@@ -216,7 +233,10 @@ pub fn record(
     let mut input = header.encode().to_vec();
     let mut expected = Vec::with_capacity(log.ticks.len() * OUTPUT_LEN);
     for t in &log.ticks {
-        let readings = crane_core::SensorReadings { counts: t.counts };
+        let readings = crane_core::SensorReadings {
+            counts: t.counts,
+            oil_counts: t.oil_counts,
+        };
         input.extend_from_slice(&vector::encode_input(&readings, t.inputs));
         expected.extend_from_slice(&vector::encode_output(&t.output));
     }
@@ -256,12 +276,9 @@ pub fn write_cases(
         let bytes = find_table(folders, case.motion)?;
         let mut sensors = crane.sensors(GOLDEN_SEED);
         let own;
-        let plant = match case.payload_kg {
-            Some(kg) => {
-                let conditions = crate::conditions::Conditions {
-                    payload_kg: Some(kg),
-                    ..Default::default()
-                };
+        let plant = match case.conditions {
+            c if c.is_empty() => &crane.plant,
+            conditions => {
                 own = crane.under(&conditions, nominal, "").map_err(|e| {
                     SimError::Invalid(format!(
                         "golden case {}: {}: {}",
@@ -270,7 +287,6 @@ pub fn write_cases(
                 })?;
                 &own.plant
             }
-            None => &crane.plant,
         };
         let v = record(&bytes, plant, &mut sensors, case.offset, &case.scenario)?;
         write_atomically(&out.join(format!("{}.in", case.name)), &v.input)?;

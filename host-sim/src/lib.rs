@@ -37,6 +37,7 @@ pub mod golden;
 pub mod hydraulics;
 pub mod load_points;
 pub mod mcap_log;
+pub mod oil_points;
 pub mod params;
 pub mod plant;
 pub mod plots;

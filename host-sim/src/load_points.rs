@@ -103,7 +103,7 @@ impl Loads {
 
     /// `crane`'s plant with tip mass `kg` and, if given, oil temperature
     /// `oil_c` [°C].
-    fn plant_under(
+    pub fn plant_under(
         &self,
         crane: &SimCrane,
         kg: f64,

@@ -386,9 +386,22 @@ pub struct PlantParams {
     /// The operating envelope (absent: not stated).
     #[serde(default)]
     pub envelope: Option<Envelope>,
+    /// The oil temperature the plant is at [°C], where a condition set it
+    /// (not a plant-file key: absent, the oil's reference temperature).
+    #[serde(skip)]
+    pub oil_temperature_c: Option<f64>,
 }
 
 impl PlantParams {
+    /// The oil temperature the plant is at [°C]: the one a condition set,
+    /// else the oil's reference temperature (40 °C without an `[oil]`
+    /// section: the VG grades' reference).
+    pub fn oil_temperature(&self) -> f64 {
+        self.oil_temperature_c
+            .or(self.oil.map(|o| o.reference_temperature_c))
+            .unwrap_or(40.0)
+    }
+
     /// The built-in lab crane parameters.
     pub fn default_lab() -> PlantParams {
         match PlantParams::from_toml_str(DEFAULT_PARAMS_TOML, "<built-in>") {

@@ -47,6 +47,8 @@ pub struct Tick {
     pub pressures: [f64; 8],
     /// Raw sensor counts.
     pub counts: [u16; 8],
+    /// The oil temperature transmitter's counts.
+    pub oil_counts: u16,
     /// True boom-tip position [m].
     pub tip: [f64; 3],
     /// Nominal boom-tip position [m].
@@ -451,7 +453,13 @@ pub fn replay_within(
     let mut stuck = [None; 8];
     let max_ticks = scenario.end_at.map_or(max_ticks, |e| e.min(max_ticks));
     for k in 0..max_ticks {
-        let mut readings = sensors.read(&state);
+        let oil_c = scenario
+            .plant_at(k)
+            .unwrap_or(plant)
+            .hydraulics
+            .params
+            .oil_temperature();
+        let mut readings = sensors.read(&state, oil_c);
         scenario.corrupt(k, period, &mut readings, &mut stuck, &header.sensor);
         let mut inputs = scenario.inputs(k);
         inputs.slew_reference =
@@ -503,6 +511,7 @@ pub fn replay_within(
             valves,
             pressures: std::array::from_fn(|ch| PressureSensors::true_pressure(&state, ch)),
             counts: readings.counts,
+            oil_counts: readings.oil_counts,
             tip: [tip.x, tip.y, tip.z],
             tip_nominal: q_nominal.map(|q| {
                 let p = plant.chain.tip(&q);

@@ -1,8 +1,11 @@
 //! Simulated chamber pressure transducers: range, per-sensor offset,
 //! Gaussian noise and the ADC quantization of `crane-core`'s reference
-//! calibration, producing the raw counts `Controller::step` consumes.
+//! calibration, producing the raw counts `Controller::step` consumes; and
+//! the oil temperature transmitter (`crane-core`'s reference one, read
+//! without noise: a thermistor transmitter's noise is below its 0.05 °C
+//! count).
 
-use crane_core::{SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
+use crane_core::{OilSensorCalibration, SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -45,8 +48,9 @@ impl PressureSensors {
     }
 
     /// One sample of all channels: pressure clipped to the range, plus
-    /// offset and noise, converted to counts (rounded, i.e. quantized).
-    pub fn read(&mut self, state: &PlantState) -> SensorReadings {
+    /// offset and noise, converted to counts (rounded, i.e. quantized),
+    /// and the oil transmitter at `oil_temperature_c` [°C].
+    pub fn read(&mut self, state: &PlantState, oil_temperature_c: f64) -> SensorReadings {
         let normal = Normal::new(0.0, self.noise_pa.max(0.0)).ok();
         let mut counts = [0u16; PRESSURE_CHANNELS];
         for (ch, c) in counts.iter_mut().enumerate() {
@@ -56,6 +60,9 @@ impl PressureSensors {
                 + noise;
             *c = self.calibration.to_counts(p);
         }
-        SensorReadings { counts }
+        SensorReadings {
+            counts,
+            oil_counts: OilSensorCalibration::REFERENCE.to_counts(oil_temperature_c),
+        }
     }
 }

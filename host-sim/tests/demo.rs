@@ -615,6 +615,7 @@ fn table_for_another_crane() {
         slew_reference_window: JointPos::from_f64(0.035),
         control: crane_core::ControlMode::OpenLoop,
         load: Default::default(),
+        oil: Default::default(),
     })
     .unwrap();
     let table = dir.join("other.bin");
@@ -704,16 +705,19 @@ fn invalid_parameters() {
 #[test]
 fn stiffest_oil_at_the_largest_step_and_bad_steps() {
     let dir = scratch("dt");
-    // the stiffest oil of the plausible range (2.5 GPa, 2.4 times the lab
-    // crane's) at the largest step allowed, 10 ms: with a fixed step the
-    // integration diverged (the fixed-step test in tests/plant.rs keeps
-    // that error reachable); the integrator halves the step for it, and
-    // the bake runs to its table
+    // near the stiffest oil of the plausible range (2.5 GPa): 2.2 GPa at
+    // the 40 °C reference, 2.1 times the lab crane's, is 2.46 GPa at the
+    // crane's coldest oil, 20 °C, where its oil points are measured (×1.116
+    // colder; 2.5 GPa there would be out of the plant range), at
+    // the largest step allowed, 10 ms: with a fixed step the integration
+    // diverged (the fixed-step test in tests/plant.rs keeps that error
+    // reachable); the integrator halves the step for it, and the bake runs
+    // to its table
     let stiff = dir.join("stiff.toml");
     std::fs::write(
         &stiff,
         include_str!("../params/lab-crane.toml")
-            .replace("bulk_modulus_pa = 1.05e9", "bulk_modulus_pa = 2.5e9"),
+            .replace("bulk_modulus_pa = 1.05e9", "bulk_modulus_pa = 2.2e9"),
     )
     .unwrap();
     let out = run(&[

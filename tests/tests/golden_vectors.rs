@@ -39,7 +39,7 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         &out,
     )
     .unwrap();
-    assert_eq!(lines.len(), 17);
+    assert_eq!(lines.len(), 19);
     for line in &lines {
         let fields: Vec<&str> = line.split('\t').collect();
         let (name, motion) = (fields[0], fields[1]);
@@ -93,7 +93,8 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
             | "parabola-trim-offset"
             | "pile-to-bunk"
             | "parabola-empty-grapple"
-            | "circle-rated-load" => {
+            | "circle-rated-load"
+            | "circle-hot-oil" => {
                 assert_eq!(last.status.state, State::Finished, "{name}")
             }
             // 260 kg against a table calibrated to 220 kg: refused at start,
@@ -101,6 +102,14 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
             "parabola-overload" => match last.status.fault {
                 Some(Fault::PayloadOutOfRange { estimated }) => {
                     assert!((estimated.to_f64() - 260.0).abs() < 3.0, "{estimated:?}")
+                }
+                f => panic!("{f:?}"),
+            },
+            // 10 °C against a table whose oil points span 20 … 70 °C:
+            // refused at start, with the temperature it read
+            "parabola-cold-oil" => match last.status.fault {
+                Some(Fault::OilTemperatureOutOfRange { measured }) => {
+                    assert!((measured.to_f64() - 10.0).abs() < 0.1, "{measured:?}")
                 }
                 f => panic!("{f:?}"),
             },

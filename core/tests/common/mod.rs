@@ -24,7 +24,10 @@ pub fn readings(dp_inner_pa: f64) -> SensorReadings {
     let mut counts = [c.to_counts(base); 8];
     counts[2] = c.to_counts(base + dp_inner_pa);
     counts[3] = c.to_counts(base);
-    SensorReadings { counts }
+    SensorReadings {
+        counts,
+        oil_counts: 0,
+    }
 }
 
 /// Enable held, the slew reference switch made.
@@ -118,6 +121,7 @@ pub fn spec() -> TableSpec {
         slew_reference_window: JointPos::from_f64(0.035),
         control: crane_core::ControlMode::OpenLoop,
         load: Default::default(),
+        oil: Default::default(),
         estimator: EstimatorSpec::PaperBezier(vec![
             SegmentSpec {
                 start: 0,

@@ -17,12 +17,12 @@
 use crane_core::Status;
 use crane_core::{
     ConfigError, Controller, Fault, SensorReadings, State, StepOutput, TableError, ValveCommand,
-    PRESSURE_CHANNELS, VALVE_COUNT,
+    VALVE_COUNT,
 };
 use embedded_hal::digital::OutputPin;
 use heapless::Vec;
 
-use crate::io::{OperatorPanel, PressureAdc, ValveOutputs};
+use crate::io::{OperatorPanel, SensorAdc, ValveOutputs};
 use crate::led;
 use crate::library::Motion;
 
@@ -147,7 +147,7 @@ pub struct App<A, P, V, L> {
 
 impl<A, P, V, L> App<A, P, V, L>
 where
-    A: PressureAdc,
+    A: SensorAdc,
     P: OperatorPanel,
     V: ValveOutputs,
     L: OutputPin,
@@ -265,7 +265,7 @@ where
             self.select(panel.select);
         }
 
-        let counts = match self.adc.read() {
+        let readings = match self.adc.read() {
             Ok(c) => {
                 self.adc_failing = false;
                 c
@@ -275,10 +275,11 @@ where
                     self.push_event(Event::SensorReadFailed);
                 }
                 self.adc_failing = true;
-                [0; PRESSURE_CHANNELS]
+                // every channel reads as an open wire: no start, and a
+                // running motion aborts
+                SensorReadings::default()
             }
         };
-        let readings = SensorReadings { counts };
 
         let mut output = match &mut self.controller {
             Some((_, c)) => c.step(&readings, panel.inputs),

@@ -1,9 +1,10 @@
 //! The hardware seams of the application.
 //!
-//! - [`PressureAdc`]: eight pressure channels as raw ADC counts, in
+//! - [`SensorAdc`]: eight pressure channels as raw ADC counts, in
 //!   `crane-core`'s channel order (2i = chamber A of actuator i, 2i + 1 =
-//!   chamber B). The counts go to `Controller::step` unconverted: the table's
-//!   sensor calibration turns them into pascals (`core/FORMAT.md`).
+//!   chamber B), and the oil temperature transmitter's counts. The counts
+//!   go to `Controller::step` unconverted: the table's sensor calibrations
+//!   turn them into pascals and degrees (`core/FORMAT.md`).
 //! - [`OperatorPanel`], implemented by [`PinPanel`] on `InputPin`s: enable
 //!   (dead-man), start, stop, reset, the slew reference switch (a
 //!   proximity switch at the motions' start angle, read with the panel) and
@@ -17,17 +18,18 @@
 //!   high only while a motion runs (the valve amplifiers' power relay; its
 //!   pull-down keeps the valves unpowered through reset).
 
-use crane_core::{OperatorInputs, ValveCommand, PRESSURE_CHANNELS, VALVE_COUNT};
+use crane_core::{OperatorInputs, SensorReadings, ValveCommand, VALVE_COUNT};
 use embedded_hal::digital::{InputPin, OutputPin};
 use embedded_hal::pwm::SetDutyCycle;
 
-/// Eight pressure channels sampled once per tick.
-pub trait PressureAdc {
+/// Eight pressure channels and the oil temperature transmitter sampled
+/// once per tick.
+pub trait SensorAdc {
     /// Why a conversion failed.
     type Error: core::fmt::Debug;
     /// Samples every channel; raw counts (12-bit on the reference sensor
     /// front end).
-    fn read(&mut self) -> Result<[u16; PRESSURE_CHANNELS], Self::Error>;
+    fn read(&mut self) -> Result<SensorReadings, Self::Error>;
 }
 
 /// What the operator panel says this tick.

@@ -9,11 +9,11 @@ use std::rc::Rc;
 
 use crane_core::encode::{encode, fix_crc, EstimatorSpec, TableSpec};
 use crane_core::{
-    Fault, JointPos, MotionTable, Pascal, SensorCalibration, State, TableError, ValveCommand,
+    Fault, JointPos, MotionTable, Pascal, SensorCalibration, SensorReadings, State, TableError,
+    ValveCommand,
 };
 use crane_firmware::io::{
-    duty_for, OperatorPanel, PanelReading, PinPanel, PressureAdc, PwmValves, ValveError,
-    ValveOutputs,
+    duty_for, OperatorPanel, PanelReading, PinPanel, PwmValves, SensorAdc, ValveError, ValveOutputs,
 };
 use crane_firmware::led::{lit, pattern, Pattern};
 use crane_firmware::library::longest_period_us;
@@ -295,10 +295,16 @@ impl SetDutyCycle for Channel {
 
 #[derive(Clone)]
 struct Adc(Rc<Cell<Option<[u16; 8]>>>);
-impl PressureAdc for Adc {
+impl SensorAdc for Adc {
     type Error = ();
-    fn read(&mut self) -> Result<[u16; 8], ()> {
-        self.0.get().ok_or(())
+    fn read(&mut self) -> Result<SensorReadings, ()> {
+        self.0
+            .get()
+            .map(|counts| SensorReadings {
+                counts,
+                oil_counts: 0,
+            })
+            .ok_or(())
     }
 }
 
@@ -413,6 +419,7 @@ fn spec(name: &str) -> TableSpec {
         slew_reference_window: JointPos::from_f64(0.035),
         control: crane_core::ControlMode::OpenLoop,
         load: Default::default(),
+        oil: Default::default(),
     }
 }
 

@@ -14,6 +14,7 @@
 //! | signal | pin | notes |
 //! | --- | --- | --- |
 //! | pressure A0, B0, A1, B1, A2, B2, A3, B3 | PA1, PA2, PA3, PB0, PB1, PC1, PC2, PC4 | ADC1 IN1, 2, 3, 8, 9, 11, 12, 14 (12-bit, 3.3 V reference); the 0.5–4.5 V transducers through a gain-0.66 divider, so 0 Pa reads 410 counts and 25 MPa 3686, as `SensorCalibration::REFERENCE` assumes |
+//! | oil temperature transmitter | PC5 | ADC1 IN15, the same 0.66 divider: a 0.5–4.5 V transmitter over −25 … 125 °C in the tank or return line (the cooler's own, or one beside it), as `OilSensorCalibration::REFERENCE` assumes; read only by tables with oil points |
 //! | valves 0–3 (slew, inner, outer, telescope) | PE9, PE11, PE13, PE14 | TIM1 CH1–4, 20 kHz PWM, 50 % = neutral, to the amplifiers' ±10 V input filters |
 //! | valve power enable | PE7 | high only while running; the relay driver's pull-down keeps the valves unpowered through reset |
 //! | enable / dead-man | PD0 | active high, pull-down: a broken wire is a release |
@@ -56,10 +57,9 @@ use stm32f4xx_hal::rcc::Config;
 use stm32f4xx_hal::timer::{CounterUs, Event, PwmChannel};
 use stm32f4xx_hal::watchdog::IndependentWatchdog;
 
-use crane_core::ValveCommand;
-use crane_core::PRESSURE_CHANNELS;
+use crane_core::{SensorReadings, ValveCommand};
 use crane_firmware::deadline::{watchdog_timeout_ms, DeadlineMonitor};
-use crane_firmware::io::{duty_for, Inverted, PinPanel, PressureAdc, PwmValves};
+use crane_firmware::io::{duty_for, Inverted, PinPanel, PwmValves, SensorAdc};
 use crane_firmware::library::longest_period_us;
 use crane_firmware::{App, MOTIONS};
 
@@ -78,30 +78,34 @@ type PressurePins = (
     Pin<'C', 4, Analog>,
 );
 
-/// The eight pressure inputs on ADC1.
+/// The eight pressure inputs and the oil temperature transmitter on ADC1.
 struct BoardAdc {
     adc: Adc<ADC1>,
     pins: PressurePins,
+    oil: Pin<'C', 5, Analog>,
 }
 
-/// 84 + 12 ADC cycles at 21 MHz: 4.6 µs per channel, 37 µs for the eight.
+/// 84 + 12 ADC cycles at 21 MHz: 4.6 µs per channel, 41 µs for the nine.
 const SAMPLE_TIME: SampleTime = SampleTime::Cycles_84;
 
-impl PressureAdc for BoardAdc {
+impl SensorAdc for BoardAdc {
     type Error = Infallible;
-    fn read(&mut self) -> Result<[u16; PRESSURE_CHANNELS], Infallible> {
+    fn read(&mut self) -> Result<SensorReadings, Infallible> {
         let (a0, b0, a1, b1, a2, b2, a3, b3) = &self.pins;
         let adc = &mut self.adc;
-        Ok([
-            adc.convert(a0, SAMPLE_TIME),
-            adc.convert(b0, SAMPLE_TIME),
-            adc.convert(a1, SAMPLE_TIME),
-            adc.convert(b1, SAMPLE_TIME),
-            adc.convert(a2, SAMPLE_TIME),
-            adc.convert(b2, SAMPLE_TIME),
-            adc.convert(a3, SAMPLE_TIME),
-            adc.convert(b3, SAMPLE_TIME),
-        ])
+        Ok(SensorReadings {
+            counts: [
+                adc.convert(a0, SAMPLE_TIME),
+                adc.convert(b0, SAMPLE_TIME),
+                adc.convert(a1, SAMPLE_TIME),
+                adc.convert(b1, SAMPLE_TIME),
+                adc.convert(a2, SAMPLE_TIME),
+                adc.convert(b2, SAMPLE_TIME),
+                adc.convert(a3, SAMPLE_TIME),
+                adc.convert(b3, SAMPLE_TIME),
+            ],
+            oil_counts: adc.convert(&self.oil, SAMPLE_TIME),
+        })
     }
 }
 
@@ -214,6 +218,7 @@ mod app {
                 gpioc.pc2.into_analog(),
                 gpioc.pc4.into_analog(),
             ),
+            oil: gpioc.pc5.into_analog(),
         };
         let panel = PinPanel {
             enable: gpiod.pd0.into_pull_down_input(),

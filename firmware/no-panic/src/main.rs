@@ -23,20 +23,23 @@ use cortex_m as _;
 use cortex_m_rt::entry;
 use crane_core::vector::{decode_input, decode_output, encode_output, VectorHeader};
 use crane_core::{Controller, Fault, MotionTable, OperatorInputs, SensorReadings};
-use crane_firmware::io::{OperatorPanel, PanelReading, PressureAdc, ValveOutputs};
+use crane_firmware::io::{OperatorPanel, PanelReading, SensorAdc, ValveOutputs};
 use crane_firmware::{App, Motion};
 use defmt as _;
 use embedded_hal::digital::{ErrorType, OutputPin};
 
 struct Adc;
-impl PressureAdc for Adc {
+impl SensorAdc for Adc {
     type Error = ();
-    fn read(&mut self) -> Result<[u16; 8], ()> {
-        let counts: [u16; 8] = black_box([0; 8]);
+    fn read(&mut self) -> Result<SensorReadings, ()> {
+        let readings = SensorReadings {
+            counts: black_box([0; 8]),
+            oil_counts: black_box(0),
+        };
         if black_box(false) {
             Err(())
         } else {
-            Ok(counts)
+            Ok(readings)
         }
     }
 }
@@ -94,6 +97,7 @@ fn main() -> ! {
             for _ in 0..black_box(3) {
                 let readings = SensorReadings {
                     counts: black_box([0; 8]),
+                    oil_counts: black_box(0),
                 };
                 let inputs: OperatorInputs = black_box(OperatorInputs::default());
                 black_box(encode_output(&c.step(&readings, inputs)));

@@ -243,7 +243,7 @@ fn run() -> Result<(), Failure> {
     for tick in 0..header.ticks {
         input.read_exact(&mut record)?;
         let (readings, op) = vector::decode_input(&record)?;
-        inputs.counts.set(readings.counts);
+        inputs.readings.set(readings);
         inputs.bits.set(select_bits | vector::operator_bits(op));
 
         let t0 = SYST::get_current();

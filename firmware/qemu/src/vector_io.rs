@@ -7,8 +7,8 @@
 use core::cell::Cell;
 use core::convert::Infallible;
 
-use crane_core::PRESSURE_CHANNELS;
-use crane_firmware::io::PressureAdc;
+use crane_core::SensorReadings;
+use crane_firmware::io::SensorAdc;
 use embedded_hal::digital::{ErrorType as PinErrorType, InputPin, OutputPin};
 use embedded_hal::pwm::{ErrorType as PwmErrorType, SetDutyCycle};
 
@@ -24,8 +24,8 @@ pub const SELECT_SHIFT: u8 = 5;
 /// This tick's inputs.
 #[derive(Default)]
 pub struct VectorInputs {
-    /// Raw pressure counts.
-    pub counts: Cell<[u16; PRESSURE_CHANNELS]>,
+    /// Raw pressure and oil temperature counts.
+    pub readings: Cell<SensorReadings>,
     /// Pin levels (see [`SELECT_SHIFT`]).
     pub bits: Cell<u8>,
 }
@@ -33,10 +33,10 @@ pub struct VectorInputs {
 /// The pressure ADC, reading the vector.
 pub struct VectorAdc<'a>(pub &'a VectorInputs);
 
-impl PressureAdc for VectorAdc<'_> {
+impl SensorAdc for VectorAdc<'_> {
     type Error = Infallible;
-    fn read(&mut self) -> Result<[u16; PRESSURE_CHANNELS], Infallible> {
-        Ok(self.0.counts.get())
+    fn read(&mut self) -> Result<SensorReadings, Infallible> {
+        Ok(self.0.readings.get())
     }
 }
 

@@ -1,0 +1,287 @@
+//! Oil points (FORMAT.md, "Oil points"): a table that reads the oil
+//! temperature adds its nominal-ΔP offsets blended at the temperature it
+//! averaged at rest, refuses a start on a bad transmitter or outside its
+//! range, and a table of one oil point ignores the transmitter; the parser
+//! refuses malformed oil fields.
+#![allow(
+    clippy::unwrap_used,
+    clippy::indexing_slicing,
+    clippy::arithmetic_side_effects,
+    clippy::cast_possible_truncation
+)]
+
+mod common;
+
+use common::{readings, ENABLE, START};
+use crane_core::encode::{encode, fix_crc, EstimatorSpec, OilSpec, TableSpec, WindowSpec};
+use crane_core::{
+    Celsius, Controller, Fault, MotionTable, OilSensorCalibration, Pascal, SensorReadings, State,
+    TableError,
+};
+
+/// Header offsets of the oil fields, as FORMAT.md's header table states
+/// them (the test checks the documented layout, not the parser's own
+/// constants).
+mod offset {
+    pub const OIL_POINT_COUNT: usize = 292;
+    pub const OIL_POINTS: usize = 294;
+    pub const OIL_RANGE_LOW: usize = 304;
+    pub const OIL_SENSOR_VALID_MIN: usize = 310;
+    pub const OIL_SENSOR_PER_COUNT: usize = 316;
+}
+
+fn c(t: f64) -> Celsius {
+    Celsius::from_f64(t)
+}
+
+/// The fixture with a pressure map on the inner boom (0.01 rad per 100 kPa
+/// of ΔP above the nominal 2 MPa) and no other gain.
+fn map_spec() -> TableSpec {
+    let mut spec = common::spec();
+    spec.observed_joints = 0b1110;
+    spec.nominal_dp = vec![
+        [
+            Pascal::from_raw(0),
+            Pascal::from_raw(2_000_000),
+            Pascal::from_raw(0),
+            Pascal::from_raw(0)
+        ];
+        spec.nominal.len()
+    ];
+    let mut w = WindowSpec {
+        domain: [(Pascal::from_raw(-3_000_000), Pascal::from_raw(3_000_000)); 4],
+        ..WindowSpec::default()
+    };
+    w.gains[1][1] = (0.01 / 1e5 * 2f64.powi(48)).round() as i32;
+    spec.estimator = EstimatorSpec::PressureMap {
+        window_samples: 20,
+        map_actuators: 0b1110,
+        windows: vec![w; 4],
+    };
+    spec
+}
+
+/// Oil points at 20, 40 and 70 °C whose inner-boom offset is +200 kPa, 0
+/// and −300 kPa at every row.
+fn oil(rows: usize) -> OilSpec {
+    let row = |dp: i32| vec![[0, dp, 0, 0].map(Pascal::from_raw); rows];
+    OilSpec {
+        points: vec![c(20.0), c(40.0), c(70.0)],
+        offsets: vec![row(200_000), row(0), row(-300_000)],
+        range: (c(19.0), c(71.0)),
+        sensor: OilSensorCalibration::REFERENCE,
+    }
+}
+
+/// The fixture's readings with the oil transmitter at `t` °C.
+fn at(dp_inner_pa: f64, t: f64) -> SensorReadings {
+    SensorReadings {
+        oil_counts: OilSensorCalibration::REFERENCE.to_counts(t),
+        ..readings(dp_inner_pa)
+    }
+}
+
+/// The inner boom's estimate at rest after 20 armed ticks.
+fn rest_estimate(bytes: &[u8], r: &SensorReadings) -> f64 {
+    let mut ctl = Controller::new(MotionTable::parse(bytes).unwrap(), 10_000).unwrap();
+    let mut out = ctl.step(r, ENABLE);
+    for _ in 0..20 {
+        out = ctl.step(r, ENABLE);
+    }
+    out.status.estimate.unwrap().joints[1].to_f64()
+}
+
+#[test]
+fn the_offset_at_the_measured_temperature_is_added_to_the_nominal_dp() {
+    let mut spec = map_spec();
+    spec.oil = oil(spec.nominal.len());
+    let bytes = encode(&spec).unwrap();
+    let q0 = spec.initial[1].to_f64();
+    // at 40 °C (offset 0) the nominal ΔP reads as the start; at 70 °C the
+    // nominal is 300 kPa lower, so the same 2 MPa reads +0.03 rad; at 55 °C
+    // (halfway) +0.015; at 30 °C −0.01; beyond the last point the offset
+    // is the last point's (the range still accepts 70.5 °C)
+    for (t, shift) in [
+        (40.0, 0.0),
+        (70.0, 0.03),
+        (55.0, 0.015),
+        (30.0, -0.01),
+        (70.5, 0.03),
+    ] {
+        let e = rest_estimate(&bytes, &at(2e6, t));
+        // the transmitter's count is 0.046 °C: ±0.1 kPa of offset here;
+        // the ΔP count 7.6 kPa (0.76 mrad)
+        assert!(
+            (e - q0 - shift).abs() < 8e-4,
+            "{t} °C: {e} vs {q0} + {shift}"
+        );
+    }
+    // the same table with the offset of 55 °C baked into its rows reads
+    // the same at any temperature as the oil table at 55 °C
+    let mut baked = map_spec();
+    for row in baked.nominal_dp.iter_mut() {
+        row[1] = Pascal::from_raw(2_000_000 - 150_000);
+    }
+    let baked = encode(&baked).unwrap();
+    let a = rest_estimate(&bytes, &at(2.1e6, 55.0));
+    let b = rest_estimate(&baked, &at(2.1e6, 10.0));
+    assert!((a - b).abs() < 2e-5, "{a} vs {b}");
+}
+
+#[test]
+fn a_start_is_refused_on_a_bad_transmitter_or_outside_the_range() {
+    let mut spec = map_spec();
+    spec.oil = oil(spec.nominal.len());
+    let bytes = encode(&spec).unwrap();
+    let start = |r: SensorReadings| {
+        let mut ctl = Controller::new(MotionTable::parse(&bytes).unwrap(), 10_000).unwrap();
+        for _ in 0..10 {
+            ctl.step(&r, ENABLE);
+        }
+        ctl.step(&r, START)
+    };
+    // open wire (0 counts) and short (4095)
+    for counts in [0u16, 4095] {
+        let out = start(SensorReadings {
+            oil_counts: counts,
+            ..readings(2e6)
+        });
+        assert_eq!(out.status.state, State::Aborted);
+        assert_eq!(
+            out.status.fault,
+            Some(Fault::OilSensorOutOfRange { counts })
+        );
+    }
+    // 15 °C and 75 °C: outside 19 … 71 °C, the measured value named
+    for t in [15.0, 75.0] {
+        let out = start(at(2e6, t));
+        assert_eq!(out.status.state, State::Aborted);
+        match out.status.fault {
+            Some(Fault::OilTemperatureOutOfRange { measured }) => {
+                assert!((measured.to_f64() - t).abs() < 0.05, "{measured:?}");
+                assert!(Fault::OilTemperatureOutOfRange { measured }
+                    .to_string()
+                    .contains("°C"));
+            }
+            f => panic!("{t} °C: {f:?}"),
+        }
+    }
+    // inside the range: it runs
+    assert_eq!(start(at(2e6, 45.0)).status.state, State::Running);
+    // a table of one oil point does not read the transmitter
+    let single = encode(&map_spec()).unwrap();
+    let mut ctl = Controller::new(MotionTable::parse(&single).unwrap(), 10_000).unwrap();
+    let r = SensorReadings {
+        oil_counts: 0,
+        ..readings(2e6)
+    };
+    for _ in 0..10 {
+        ctl.step(&r, ENABLE);
+    }
+    assert_eq!(ctl.step(&r, START).status.state, State::Running);
+}
+
+#[test]
+fn one_wild_reading_does_not_move_the_temperature_and_running_freezes_it() {
+    let mut spec = map_spec();
+    spec.oil = oil(spec.nominal.len());
+    let bytes = encode(&spec).unwrap();
+    let mut ctl = Controller::new(MotionTable::parse(&bytes).unwrap(), 10_000).unwrap();
+    for _ in 0..100 {
+        ctl.step(&at(2e6, 40.0), ENABLE);
+    }
+    // a reading of 120 °C among them moves the average by under 1 K
+    ctl.step(&at(2e6, 120.0), ENABLE);
+    assert!((ctl.oil_temperature().to_f64() - 40.0).abs() < 1.0);
+    ctl.step(&at(2e6, 40.0), START);
+    assert_eq!(ctl.state(), State::Running);
+    let frozen = ctl.oil_temperature();
+    // while running the transmitter is not read: an open wire changes
+    // nothing
+    for _ in 0..5 {
+        let out = ctl.step(
+            &SensorReadings {
+                oil_counts: 0,
+                ..readings(2e6)
+            },
+            START,
+        );
+        assert_eq!(out.status.state, State::Running);
+    }
+    assert_eq!(ctl.oil_temperature(), frozen);
+}
+
+#[test]
+fn malformed_oil_fields_are_refused() {
+    let mut spec = map_spec();
+    spec.oil = oil(spec.nominal.len());
+    let good = encode(&spec).unwrap();
+    let edit = |f: &dyn Fn(&mut Vec<u8>)| {
+        let mut b = good.clone();
+        f(&mut b);
+        fix_crc(&mut b);
+        MotionTable::parse(&b).map(|_| ())
+    };
+    let put_i16 =
+        |b: &mut Vec<u8>, at: usize, v: i16| b[at..at + 2].copy_from_slice(&v.to_le_bytes());
+    let field = |e: TableError| match e {
+        TableError::ValueOutOfRange { field } => field,
+        e => panic!("{e:?}"),
+    };
+    // points not increasing, beyond 150 °C, range reversed, count 6,
+    // valid range empty, scale 0 or above 2.56 °C per count
+    assert_eq!(
+        field(edit(&|b| put_i16(b, offset::OIL_POINTS + 2, 1000)).unwrap_err()),
+        "oil_points"
+    );
+    assert_eq!(
+        field(edit(&|b| put_i16(b, offset::OIL_POINTS + 4, 15_100)).unwrap_err()),
+        "oil_points"
+    );
+    assert_eq!(
+        field(edit(&|b| put_i16(b, offset::OIL_RANGE_LOW, 7200)).unwrap_err()),
+        "oil_range"
+    );
+    assert_eq!(
+        field(edit(&|b| b[offset::OIL_POINT_COUNT] = 6).unwrap_err()),
+        "oil_point_count"
+    );
+    assert_eq!(
+        field(
+            edit(
+                &|b| b[offset::OIL_SENSOR_VALID_MIN..offset::OIL_SENSOR_VALID_MIN + 2]
+                    .copy_from_slice(&4000u16.to_le_bytes())
+            )
+            .unwrap_err()
+        ),
+        "oil_sensor.valid_range"
+    );
+    for scale in [0u32, (1 << 24) + 1] {
+        assert_eq!(
+            field(
+                edit(
+                    &|b| b[offset::OIL_SENSOR_PER_COUNT..offset::OIL_SENSOR_PER_COUNT + 4]
+                        .copy_from_slice(&scale.to_le_bytes())
+                )
+                .unwrap_err()
+            ),
+            "oil_sensor.centi_per_count_q16"
+        );
+    }
+    // an offset row beyond the format's ±2^26 Pa
+    let last_row = good.len() - 4 - 16;
+    assert_eq!(
+        field(
+            edit(&|b| b[last_row + 4..last_row + 8].copy_from_slice(&(1i32 << 27).to_le_bytes()))
+                .unwrap_err()
+        ),
+        "oil_dp_offset"
+    );
+    // the encoder refuses offsets for one point or rows of another length
+    let mut one = map_spec();
+    one.oil.offsets = vec![vec![[Pascal::from_raw(0); 4]; one.nominal.len()]];
+    assert!(encode(&one).is_err());
+    let mut short = map_spec();
+    short.oil = oil(short.nominal.len() - 1);
+    assert!(encode(&short).is_err());
+}
