@@ -35,6 +35,7 @@ use crate::safety::SafetyLimits;
 use crate::sensor::SensorReadings;
 use crate::table::{EstimatorKind, MotionTable, PERIOD_RANGE_US};
 use crate::trim;
+use crate::zeroing::{dp_offsets, vented_pascal, KeyOnZero};
 use crate::JOINT_COUNT;
 
 /// Operator inputs of one tick.
@@ -202,6 +203,20 @@ pub enum Fault {
         /// The measured temperature.
         measured: Celsius,
     },
+    /// The key-on zeroing did not complete (an ADC reading failed during
+    /// it): every start is refused until the next key-on
+    /// ([`crate::zeroing`]).
+    NotZeroed,
+    /// At key-on a vented channel read more than the firmware's
+    /// `max_zero_offset` from 0 Pa: its transducer is out of its tolerance,
+    /// or the crane was not vented. Every start is refused until the next
+    /// key-on.
+    ZeroOutOfRange {
+        /// Channel (2·actuator for chamber A, +1 for B).
+        channel: u8,
+        /// Its key-on average \[counts\].
+        counts: u16,
+    },
 }
 
 /// What a tick reports besides the valve commands.
@@ -331,6 +346,14 @@ impl core::fmt::Display for Fault {
                     (abs % 100) / 10
                 )
             }
+            Fault::NotZeroed => write!(
+                f,
+                "the transducers were not zeroed at key-on (a reading failed): vent the crane and key on again"
+            ),
+            Fault::ZeroOutOfRange { channel, counts } => write!(
+                f,
+                "pressure channel {channel} read {counts} counts at key-on, beyond the zero tolerance: replace the transducer, or vent the crane and key on again"
+            ),
             Fault::SlewNotAtReference => write!(
                 f,
                 "the slew reference switch is not made: the slew is not at the motion's start angle"
@@ -412,6 +435,14 @@ pub struct Controller<'a> {
     oil_temperature: Celsius,
     /// The oil points the nominal-ΔP offsets are blended from.
     oil_blend: Blend,
+    /// Each actuator's vented ΔP at key-on, taken off every ΔP
+    /// ([`crate::zeroing`]; 0 until [`Self::set_zero`]).
+    dp_zero: [Pascal; JOINT_COUNT],
+    /// The firmware's bound on a vented reading.
+    max_zero_offset: Pascal,
+    /// Why the key-on zeroing refused, if it did: every start is refused
+    /// with it.
+    zero_fault: Option<Fault>,
 }
 
 /// What the supervisor of a running tick hands on: the estimate it judged
@@ -474,6 +505,9 @@ impl<'a> Controller<'a> {
             oil_counts: 0,
             oil_temperature: table.header().oil.points[0],
             oil_blend: Blend::default(),
+            dp_zero: [Pascal(0); JOINT_COUNT],
+            max_zero_offset: limits.max_zero_offset,
+            zero_fault: None,
             table,
         })
     }
@@ -520,6 +554,39 @@ impl<'a> Controller<'a> {
             .saturating_sub(model.points[0].raw())
             .checked_div(LOAD_UNIT_KG)
             .unwrap_or(0);
+    }
+
+    /// Takes the key-on zeroing ([`crate::zeroing`]): every channel's
+    /// offset from the table's 0 Pa counts, within the firmware's
+    /// `max_zero_offset`. An incomplete zeroing or a channel beyond the
+    /// bound is refused: the controller aborts with the fault and refuses
+    /// every later start with it. Call it before the first step.
+    pub fn set_zero(&mut self, zero: &KeyOnZero) -> Result<(), Fault> {
+        let result = self.zero_offsets(zero);
+        match result {
+            Ok(offset) => self.dp_zero = offset,
+            Err(f) => {
+                self.zero_fault = Some(f);
+                self.abort(f);
+            }
+        }
+        result.map(|_| ())
+    }
+
+    /// The ΔP offsets of a complete zeroing whose every channel is within
+    /// the bound, or the fault.
+    fn zero_offsets(&self, zero: &KeyOnZero) -> Result<[Pascal; JOINT_COUNT], Fault> {
+        let (Some(q8), Some(counts)) = (zero.averages_q8(), zero.averages()) else {
+            return Err(Fault::NotZeroed);
+        };
+        let calibration = self.table.header().sensor;
+        for ((avg, counts), channel) in q8.iter().zip(counts).zip(0u8..) {
+            let vented = vented_pascal(&calibration, *avg);
+            if vented.0.unsigned_abs() > self.max_zero_offset.0.unsigned_abs() {
+                return Err(Fault::ZeroOutOfRange { channel, counts });
+            }
+        }
+        Ok(dp_offsets(&calibration, &q8))
     }
 
     /// The oil temperature read at rest: while not running, the average so
@@ -747,7 +814,12 @@ impl<'a> Controller<'a> {
         let sensor_fault = calibration
             .first_invalid(sensors)
             .map(|(channel, counts)| Fault::SensorOutOfRange { channel, counts });
-        let dp = calibration.differential_pressures(sensors);
+        // every ΔP rule, the filter and the map see the ΔP less its key-on
+        // zero (|ΔP| < 2^31 − 2^26 for counts below 2^16: no saturation)
+        let mut dp = calibration.differential_pressures(sensors);
+        for (p, z) in dp.iter_mut().zip(self.dp_zero) {
+            p.0 = p.0.saturating_sub(z.0);
+        }
         if sensor_fault.is_none() {
             let h = self.table.header();
             if self.state == State::Running {
@@ -857,6 +929,10 @@ impl<'a> Controller<'a> {
     /// observed joint out of the start tolerance (no check when the
     /// estimator does not cover sample 0).
     fn start_check(&mut self, dp: &[Pascal; JOINT_COUNT], slew_reference: bool) -> Option<Fault> {
+        if let Some(f) = self.zero_fault {
+            self.start_estimate = None;
+            return Some(f);
+        }
         let h = self.table.header();
         if h.slew_reference_window.0 > 0 && !slew_reference {
             self.start_estimate = None;

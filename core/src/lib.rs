@@ -14,6 +14,7 @@
 //!   bounded correction of the feed-forward from the estimate.
 //! - [`plausibility`]: the stuck-channel and reading-step checks beyond the
 //!   range check.
+//! - [`zeroing`]: the transducers' key-on zeroing in the vented crane.
 //! - [`safety`]: the firmware-owned [`safety::SafetyLimits`] a table may
 //!   only tighten.
 //! - [`sensor`]: raw pressure readings, validity, ADC-count conversion.
@@ -81,6 +82,7 @@ pub mod table;
 pub mod trim;
 #[cfg(feature = "vector")]
 pub mod vector;
+pub mod zeroing;
 
 pub use controller::{ConfigError, Controller, Fault, OperatorInputs, State, Status, StepOutput};
 pub use estimator::Estimate;

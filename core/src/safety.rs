@@ -56,6 +56,10 @@ pub struct SafetyLimits {
     /// Longest a trim correction may stay at its authority before the
     /// abort, as `trim_saturation_ticks` × controller period \[µs\].
     pub max_trim_saturation_us: u32,
+    /// Largest pressure a vented chamber may read at key-on
+    /// ([`crate::zeroing`]); beyond it the zeroing refuses every start,
+    /// naming the channel. No table field: the firmware's own rule.
+    pub max_zero_offset: Pascal,
 }
 
 impl SafetyLimits {
@@ -115,6 +119,13 @@ impl SafetyLimits {
         // correction pinned at its authority that long is not a transient
         // (a trim that oscillates, a crane that does not answer it).
         max_trim_saturation_us: 1_000_000,
+        // 250 kPa, 1% of the reference transducer's 25 MPa span: twice the
+        // ±0.5% zero tolerance of a hydraulic pressure transducer's
+        // accuracy class and five times the fleet's ±50 kPa spread, with
+        // room for a tank line's back-pressure (10–30 kPa). A vented chamber
+        // reading more is a transducer out of its class or a crane not
+        // vented.
+        max_zero_offset: Pascal(250_000),
     };
 
     /// No bounds at all: for the host's calibration replays of provisional
@@ -133,6 +144,7 @@ impl SafetyLimits {
         slew_reference_window: (JointPos(0), JointPos(i32::MAX)),
         max_trim_authority: u16::MAX,
         max_trim_saturation_us: u32::MAX,
+        max_zero_offset: Pascal(i32::MAX),
     };
 
     /// The first field of `table` (played at `period_us`) that loosens a

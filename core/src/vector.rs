@@ -280,7 +280,7 @@ fn state_from_code(code: u8) -> Result<State, VectorError> {
     })
 }
 
-/// Kind code (1 … 17), index and value of a fault in an output record.
+/// Kind code (1 … 19), index and value of a fault in an output record.
 pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
     match fault {
         Fault::SensorOutOfRange { channel, counts } => (1, channel, u32::from(counts)),
@@ -306,6 +306,8 @@ pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
         Fault::OilTemperatureOutOfRange { measured } => {
             (17, 0, u32::from_le_bytes(measured.raw().to_le_bytes()))
         }
+        Fault::NotZeroed => (18, 0, 0),
+        Fault::ZeroOutOfRange { channel, counts } => (19, channel, u32::from(counts)),
     }
 }
 
@@ -345,6 +347,11 @@ fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, Vec
             estimated: crate::fixed::Kilograms::from_raw(i32::from_le_bytes(value.to_le_bytes())),
         },
         16 => Fault::OilSensorOutOfRange {
+            counts: u16::try_from(value).map_err(|_| VectorError::BadCode { code: kind })?,
+        },
+        18 => Fault::NotZeroed,
+        19 => Fault::ZeroOutOfRange {
+            channel: index,
             counts: u16::try_from(value).map_err(|_| VectorError::BadCode { code: kind })?,
         },
         17 => Fault::OilTemperatureOutOfRange {

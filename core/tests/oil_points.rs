@@ -13,7 +13,7 @@
 mod common;
 
 use common::{readings, ENABLE, START};
-use crane_core::encode::{encode, fix_crc, EstimatorSpec, OilSpec, TableSpec, WindowSpec};
+use crane_core::encode::{encode, fix_crc, OilSpec};
 use crane_core::{
     Celsius, Controller, Fault, MotionTable, OilSensorCalibration, Pascal, SensorReadings, State,
     TableError,
@@ -32,33 +32,6 @@ mod offset {
 
 fn c(t: f64) -> Celsius {
     Celsius::from_f64(t)
-}
-
-/// The fixture with a pressure map on the inner boom (0.01 rad per 100 kPa
-/// of ΔP above the nominal 2 MPa) and no other gain.
-fn map_spec() -> TableSpec {
-    let mut spec = common::spec();
-    spec.observed_joints = 0b1110;
-    spec.nominal_dp = vec![
-        [
-            Pascal::from_raw(0),
-            Pascal::from_raw(2_000_000),
-            Pascal::from_raw(0),
-            Pascal::from_raw(0)
-        ];
-        spec.nominal.len()
-    ];
-    let mut w = WindowSpec {
-        domain: [(Pascal::from_raw(-3_000_000), Pascal::from_raw(3_000_000)); 4],
-        ..WindowSpec::default()
-    };
-    w.gains[1][1] = (0.01 / 1e5 * 2f64.powi(48)).round() as i32;
-    spec.estimator = EstimatorSpec::PressureMap {
-        window_samples: 20,
-        map_actuators: 0b1110,
-        windows: vec![w; 4],
-    };
-    spec
 }
 
 /// Oil points at 20, 40 and 70 °C whose inner-boom offset is +200 kPa, 0
@@ -93,7 +66,7 @@ fn rest_estimate(bytes: &[u8], r: &SensorReadings) -> f64 {
 
 #[test]
 fn the_offset_at_the_measured_temperature_is_added_to_the_nominal_dp() {
-    let mut spec = map_spec();
+    let mut spec = common::inner_boom_map_spec();
     spec.oil = oil(spec.nominal.len());
     let bytes = encode(&spec).unwrap();
     let q0 = spec.initial[1].to_f64();
@@ -118,7 +91,7 @@ fn the_offset_at_the_measured_temperature_is_added_to_the_nominal_dp() {
     }
     // the same table with the offset of 55 °C baked into its rows reads
     // the same at any temperature as the oil table at 55 °C
-    let mut baked = map_spec();
+    let mut baked = common::inner_boom_map_spec();
     for row in baked.nominal_dp.iter_mut() {
         row[1] = Pascal::from_raw(2_000_000 - 150_000);
     }
@@ -130,7 +103,7 @@ fn the_offset_at_the_measured_temperature_is_added_to_the_nominal_dp() {
 
 #[test]
 fn a_start_is_refused_on_a_bad_transmitter_or_outside_the_range() {
-    let mut spec = map_spec();
+    let mut spec = common::inner_boom_map_spec();
     spec.oil = oil(spec.nominal.len());
     let bytes = encode(&spec).unwrap();
     let start = |r: SensorReadings| {
@@ -169,7 +142,7 @@ fn a_start_is_refused_on_a_bad_transmitter_or_outside_the_range() {
     // inside the range: it runs
     assert_eq!(start(at(2e6, 45.0)).status.state, State::Running);
     // a table of one oil point does not read the transmitter
-    let single = encode(&map_spec()).unwrap();
+    let single = encode(&common::inner_boom_map_spec()).unwrap();
     let mut ctl = Controller::new(MotionTable::parse(&single).unwrap(), 10_000).unwrap();
     let r = SensorReadings {
         oil_counts: 0,
@@ -183,7 +156,7 @@ fn a_start_is_refused_on_a_bad_transmitter_or_outside_the_range() {
 
 #[test]
 fn one_wild_reading_does_not_move_the_temperature_and_running_freezes_it() {
-    let mut spec = map_spec();
+    let mut spec = common::inner_boom_map_spec();
     spec.oil = oil(spec.nominal.len());
     let bytes = encode(&spec).unwrap();
     let mut ctl = Controller::new(MotionTable::parse(&bytes).unwrap(), 10_000).unwrap();
@@ -213,7 +186,7 @@ fn one_wild_reading_does_not_move_the_temperature_and_running_freezes_it() {
 
 #[test]
 fn malformed_oil_fields_are_refused() {
-    let mut spec = map_spec();
+    let mut spec = common::inner_boom_map_spec();
     spec.oil = oil(spec.nominal.len());
     let good = encode(&spec).unwrap();
     let edit = |f: &dyn Fn(&mut Vec<u8>)| {
@@ -278,10 +251,10 @@ fn malformed_oil_fields_are_refused() {
         "oil_dp_offset"
     );
     // the encoder refuses offsets for one point or rows of another length
-    let mut one = map_spec();
+    let mut one = common::inner_boom_map_spec();
     one.oil.offsets = vec![vec![[Pascal::from_raw(0); 4]; one.nominal.len()]];
     assert!(encode(&one).is_err());
-    let mut short = map_spec();
+    let mut short = common::inner_boom_map_spec();
     short.oil = oil(short.nominal.len() - 1);
     assert!(encode(&short).is_err());
 }

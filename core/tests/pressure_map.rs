@@ -12,7 +12,7 @@
 
 mod common;
 
-use crane_core::encode::{encode, EstimatorSpec, WindowSpec};
+use crane_core::encode::{encode, WindowSpec};
 use crane_core::estimator::{estimate_map, DpFilter, FILTER_BITS, REST_AVERAGE_MAX};
 use crane_core::table::WindowLayout;
 use crane_core::{Controller, JointPos, MotionTable, OperatorInputs, Pascal, State};
@@ -293,37 +293,9 @@ fn rest_average_is_the_mean_of_the_readings() {
 /// ΔP of actuator 1 (inner boom) in readings, others 0.
 use common::{readings, ENABLE};
 
-/// The fixture's 50 samples with a pressure map: rest window + 3 windows
-/// of 20, slew unobserved; joint 1 moves 0.01 rad per 100 kPa of
-/// inner-boom ΔP above its nominal 2 MPa.
-fn inner_boom_map_spec() -> crane_core::encode::TableSpec {
-    let mut spec = common::spec();
-    spec.observed_joints = 0b1110;
-    spec.nominal_dp = vec![
-        [
-            Pascal::from_raw(0),
-            Pascal::from_raw(2_000_000),
-            Pascal::from_raw(0),
-            Pascal::from_raw(0)
-        ];
-        spec.nominal.len()
-    ];
-    let mut w = WindowSpec {
-        domain: [(Pascal::from_raw(-3_000_000), Pascal::from_raw(3_000_000)); 4],
-        ..WindowSpec::default()
-    };
-    w.gains[1][1] = gain(0.01 / 1e5);
-    spec.estimator = EstimatorSpec::PressureMap {
-        window_samples: 20,
-        map_actuators: 0b1110,
-        windows: vec![w; 4],
-    };
-    spec
-}
-
 #[test]
 fn controller_estimates_at_rest_from_the_filtered_pressure_and_refuses_a_far_start() {
-    let mut spec = inner_boom_map_spec();
+    let mut spec = common::inner_boom_map_spec();
     spec.start_tolerance = [JointPos::from_f64(0.04); 4];
     let bytes = encode(&spec).unwrap();
     let table = MotionTable::parse(&bytes).unwrap();
@@ -382,7 +354,7 @@ fn the_start_tick_estimate_is_the_one_the_start_check_judged() {
     // constant readings: the rest average does not move, so the estimate
     // on the start tick (the start check's, reused by the first running
     // tick) equals the one shown while armed
-    let spec = inner_boom_map_spec();
+    let spec = common::inner_boom_map_spec();
     let bytes = encode(&spec).unwrap();
     let mut c = Controller::new(MotionTable::parse(&bytes).unwrap(), 10_000).unwrap();
     let r = readings(2.2e6);

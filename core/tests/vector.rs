@@ -214,8 +214,8 @@ fn decoding_errors_name_the_problem() {
     let e = decode_output(&b).unwrap_err();
     assert_eq!(e.to_string(), "unknown state or fault code 9");
     let mut b = encode_output(&out);
-    b[31] = 18; // fault codes end at 17 (OilTemperatureOutOfRange)
-    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 18 }));
+    b[31] = 20; // fault codes end at 19 (ZeroOutOfRange)
+    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 20 }));
     let mut b = encode_output(&out);
     b[13] = 2;
     assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 2 }));

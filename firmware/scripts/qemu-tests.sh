@@ -31,7 +31,7 @@ fail() {
   echo "FAIL $1: $2"
   failed=$((failed + 1))
 }
-while IFS=$'\t' read -r name motion final event fingerprint; do
+while IFS=$'\t' read -r name motion final event fingerprint ran; do
   rc=0
   timeout 300 qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic \
     -monitor none -serial none -icount shift=0 \
@@ -49,9 +49,8 @@ while IFS=$'\t' read -r name motion final event fingerprint; do
   fi
   ok=1
   expected=("motion $motion $event")
-  # a refused start never runs: no "started" line
-  [[ "$event" == *StartOutOfTolerance* || "$event" == *SlewNotAtReference* || "$event" == *PayloadOutOfRange* ]] ||
-    expected=("motion $motion started" "${expected[@]}")
+  # a refused start never runs: no "started" line (the host says which)
+  [[ "$ran" == ran ]] && expected=("motion $motion started" "${expected[@]}")
   for line in "${expected[@]}"; do
     if ! grep -qF "$line" "$out/$name.log"; then
       fail "$name" "log lacks \"$line\"; log:"

@@ -87,7 +87,13 @@ pub struct BakeSettings {
     /// 0.0043, 0.0015 / 0.0026 / 0.0044. Costs 1,120 bytes per second of
     /// motion.
     pub window_s: f64,
-    /// Calibration runs from perturbed starts (the paper's lab runs).
+    /// Calibration runs from perturbed starts (the paper's lab runs): 80.
+    /// Measured on pile-to-bunk, whose q2 deviation limit sits at the
+    /// firmware's 0.06 rad bound: with the key-on zeroing's run-to-run
+    /// error (1.6 kPa of ΔP) in every run, 20 runs asked for 0.090 rad, 40
+    /// for 0.062, 80 for 0.060 (`crane-sim bake … --calibration-runs N`);
+    /// on a real crane 80 runs of a 10 s motion are about 15 minutes of
+    /// commissioning.
     pub calibration_runs: usize,
     /// Largest start offset of a calibration run, per joint [rad, m]:
     /// ±0.02, the spread of starts the estimator is judged on (a wider
@@ -224,7 +230,7 @@ impl Default for BakeSettings {
             filter_cutoff_hz: 1.0,
             filter2_cutoff_hz: 0.3,
             window_s: 0.1,
-            calibration_runs: 20,
+            calibration_runs: 80,
             calibration_offset: 0.02,
             rest_poses: 20,
             rest_pose_offset: 0.06,
@@ -384,8 +390,9 @@ pub(crate) fn without_supervision(spec: TableSpec) -> TableSpec {
 /// the rest estimate of the tip mass, every calibration, start-check and
 /// validation run at a seeded tip mass and oil temperature; 12: table
 /// format 6, with oil points measured on the finished table
-/// (`oil_points.rs`).
-pub const BAKE_REVISION: u32 = 12;
+/// (`oil_points.rs`); 13: every run's transducers zeroed at key-on
+/// (`crane_core::zeroing`), 80 calibration runs.
+pub const BAKE_REVISION: u32 = 13;
 
 /// Refits of a trim table's pressure map on runs played with the trim on
 /// the map fitted before ([`bake_plan`]). The map of a trim table has no

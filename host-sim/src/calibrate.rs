@@ -26,7 +26,8 @@
 //! - ridge on the standardized regressors, weight [`RIDGE`], so that a
 //!   window whose pressures barely vary gets small gains instead of noise;
 //! - domain of each window: the calibration range of ΔP_f − ΔP_nom widened
-//!   by [`DOMAIN_MARGIN`] of its span plus [`DOMAIN_MARGIN_PA`].
+//!   by [`DOMAIN_MARGIN`] of its span plus [`DOMAIN_MARGIN_PA`], over the
+//!   first [`BAND_RUNS`] moving runs and every static pose.
 
 use crane_core::encode::WindowSpec;
 use crane_core::estimator::{LOAD_BIAS_BITS, PRIOR_BITS};
@@ -79,6 +80,15 @@ pub const DOMAIN_MARGIN: f64 = 0.25;
 /// four times the filtered noise of one ΔP (2 × 20 kPa per chamber through
 /// the 1 Hz filter ≈ 5 kPa).
 pub const DOMAIN_MARGIN_PA: f64 = 20e3;
+/// Moving calibration runs a window's domain (the expected-ΔP band) is
+/// taken from: the first 20, however many the map is fitted on. The band
+/// is the range the runs showed, so every run more widens it (extreme
+/// values): with all 80 of the bake's runs a circle whose outer-boom valve
+/// stuck at −0.3 was stopped 0.156 m off the plan instead of within 0.15;
+/// 20 runs are what the bands were measured with against false aborts (0
+/// in the campaign's 100 healthy runs of every motion). The static poses
+/// (the rest window's rows) all count.
+pub const BAND_RUNS: usize = 20;
 
 /// One calibration row: the window, the filtered-ΔP deviation and the true
 /// position deviation.
@@ -213,10 +223,11 @@ fn observed(mask: u8) -> impl Iterator<Item = usize> {
 }
 
 /// A window's domain from its rows' ΔP deviations.
-fn domain(rows: &[&Row]) -> [(Pascal, Pascal); 4] {
+fn domain(rows: &[&Row], moving_runs: usize) -> [(Pascal, Pascal); 4] {
     std::array::from_fn(|a| {
         let (lo, hi) = rows
             .iter()
+            .filter(|r| r.run < BAND_RUNS || r.run >= moving_runs)
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| {
                 (l.min(r.x[a]), h.max(r.x[a]))
             });
@@ -263,9 +274,10 @@ fn fit_window(
     starts: Option<&[[f64; 4]]>,
     load: bool,
     joints: u8,
+    moving_runs: usize,
 ) -> (WindowSpec, bool) {
     let mut spec = WindowSpec {
-        domain: domain(rows),
+        domain: domain(rows, moving_runs),
         ..WindowSpec::default()
     };
     let mut saturated = false;
@@ -354,7 +366,7 @@ pub fn fit_map(
         }
     }
     let mut specs = Vec::with_capacity(windows.max(1));
-    let (rest, sat) = fit_window(&by_window[0], None, load, joints);
+    let (rest, sat) = fit_window(&by_window[0], None, load, joints, runs);
     report.saturated_windows += usize::from(sat);
     let mut starts = vec![[0.0f64; 4]; run_count];
     for r in rows.iter().filter(|r| r.start) {
@@ -366,7 +378,7 @@ pub fn fit_map(
     }
     specs.push(rest);
     for w in by_window.iter().skip(1) {
-        let (spec, sat) = fit_window(w, prior.then_some(&starts[..]), load, joints);
+        let (spec, sat) = fit_window(w, prior.then_some(&starts[..]), load, joints, runs);
         report.saturated_windows += usize::from(sat);
         specs.push(spec);
     }

@@ -10,8 +10,13 @@
 //! - `NAME.expected`: the host's output records;
 //! - `cases.tsv`: one line per case: name, motion, final state, the
 //!   motion's final log event as the firmware prints it (`finished`, or
-//!   `aborted: FAULT`), and the table's fingerprint (hex) that the firmware
-//!   logs on selection.
+//!   `aborted: FAULT`), the table's fingerprint (hex) that the firmware
+//!   logs on selection, and `ran` or `refused` (whether the motion started:
+//!   a refused one logs no "started" line).
+//!
+//! Every vector starts with the board's key-on zeroing
+//! (`crane_core::zeroing::ZERO_TICKS` records of the vented crane, nothing
+//! pressed, [`crane_core::zeroing::ZEROING_OUTPUT`] expected).
 
 use std::path::Path;
 
@@ -227,11 +232,16 @@ pub fn record(
     scenario: &Scenario,
 ) -> Result<GoldenVector, SimError> {
     let log = replay(table_bytes, plant, sensors, initial_offset, scenario)?;
-    let ticks = u32::try_from(log.ticks.len())
+    let ticks = u32::try_from(log.key_on.len() + log.ticks.len())
         .map_err(|_| SimError::Invalid("too many ticks for a vector".into()))?;
     let header = VectorHeader::new(log.name.as_str(), log.period_us, ticks);
     let mut input = header.encode().to_vec();
-    let mut expected = Vec::with_capacity(log.ticks.len() * OUTPUT_LEN);
+    let mut expected = Vec::with_capacity(ticks as usize * OUTPUT_LEN);
+    // the board's key-on zeroing first: nothing pressed, nothing played
+    for r in &log.key_on {
+        input.extend_from_slice(&vector::encode_input(r, Default::default()));
+        expected.extend_from_slice(&vector::encode_output(&crane_core::zeroing::ZEROING_OUTPUT));
+    }
     for t in &log.ticks {
         let readings = crane_core::SensorReadings {
             counts: t.counts,
@@ -292,12 +302,18 @@ pub fn write_cases(
         write_atomically(&out.join(format!("{}.in", case.name)), &v.input)?;
         write_atomically(&out.join(format!("{}.expected", case.name)), &v.expected)?;
         lines.push(format!(
-            "{}\t{}\t{}\t{}\t{}",
+            "{}\t{}\t{}\t{}\t{}\t{}",
             case.name,
             v.log.name,
             v.log.final_state,
             final_event(&v.log)?,
-            v.log.fingerprint
+            v.log.fingerprint,
+            // whether the motion ran (a refused start logs no "started")
+            if v.log.ticks.iter().any(|t| t.state == State::Running) {
+                "ran"
+            } else {
+                "refused"
+            }
         ));
     }
     let mut tsv = lines.join("\n");

@@ -138,7 +138,7 @@ enum Command {
         #[arg(long)]
         name: Option<String>,
         /// Calibration runs from perturbed starts (1 … 1000).
-        #[arg(long, default_value_t = 20)]
+        #[arg(long, default_value_t = BakeSettings::default().calibration_runs)]
         calibration_runs: usize,
         /// Draw the calibration, start-check and validation runs' oil
         /// temperatures over the crane's envelope (default: the oil's

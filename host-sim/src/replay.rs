@@ -5,6 +5,7 @@
 //! under a [`Scenario`] of operator actions and injected faults. Produces a
 //! tick-by-tick log and the metrics of Section VII.
 
+use crane_core::zeroing::{KeyOnZero, ZERO_TICKS};
 use crane_core::{
     Controller, JointPos, MotionTable, OperatorInputs, SafetyLimits, State, StepOutput,
 };
@@ -305,6 +306,10 @@ pub struct ReplayLog {
     pub name: String,
     /// Controller (and table) period [µs].
     pub period_us: u32,
+    /// The key-on zeroing's readings, before the ticks
+    /// (`crane_core::zeroing`).
+    #[serde(skip)]
+    pub key_on: Vec<crane_core::SensorReadings>,
     /// Ticks.
     pub ticks: Vec<Tick>,
     /// Events (state changes and faults).
@@ -433,6 +438,7 @@ pub fn replay_within(
     let initial: [f64; 4] = std::array::from_fn(|j| header.initial[j].to_f64() + initial_offset[j]);
     let mut controller = Controller::with_limits(table.clone(), header.table_period_us, safety)?;
     let period = f64::from(header.table_period_us) * 1e-6;
+    let key_on = key_on_zeroing(&mut controller, plant, sensors, scenario, &header.sensor);
     // the simulated installation: a slew reference switch at the motion's
     // start angle, made within the table's window (none: never made)
     let (switch_angle, switch_window) = (
@@ -533,6 +539,7 @@ pub fn replay_within(
     Ok(ReplayLog {
         name,
         period_us: header.table_period_us,
+        key_on,
         ticks,
         events,
         final_state: last_state,
@@ -556,6 +563,35 @@ pub fn replay_within(
             crate::hydraulics::Geometry::Direct { .. } => None,
         }),
     })
+}
+
+/// The board's key-on zeroing ([`crane_core::zeroing`]) on the simulated
+/// crane: [`ZERO_TICKS`] readings with every chamber vented to the tank,
+/// through the scenario's sensor faults that act from key-on (tick 0),
+/// handed to `controller` (which refuses every start if they are beyond
+/// the firmware's bound). Returns the readings, for the golden vectors.
+fn key_on_zeroing(
+    controller: &mut Controller<'_>,
+    plant: &Plant,
+    sensors: &mut PressureSensors,
+    scenario: &Scenario,
+    calibration: &crane_core::SensorCalibration,
+) -> Vec<crane_core::SensorReadings> {
+    let params = &plant.hydraulics.params;
+    let mut stuck = [None; 8];
+    let mut zero = KeyOnZero::default();
+    let readings: Vec<_> = (0..ZERO_TICKS)
+        .map(|_| {
+            let mut r = sensors.read_vented(params.supply.tank_pa, params.oil_temperature());
+            scenario.corrupt(0, 0.0, &mut r, &mut stuck, calibration);
+            zero.feed(Some(&r));
+            r
+        })
+        .collect();
+    // a refusal is the controller's state from here on (it aborts with the
+    // fault and refuses every start): the replay records it
+    let _ = controller.set_zero(&zero);
+    readings
 }
 
 /// Summary figures of a replay.

@@ -48,16 +48,32 @@ impl PressureSensors {
     }
 
     /// One sample of all channels: pressure clipped to the range, plus
-    /// offset and noise, converted to counts (rounded, i.e. quantized),
+    /// the transducer's offset and noise, converted to counts (rounded, i.e. quantized),
     /// and the oil transmitter at `oil_temperature_c` [°C].
     pub fn read(&mut self, state: &PlantState, oil_temperature_c: f64) -> SensorReadings {
+        self.read_pressures(|ch| Self::true_pressure(state, ch), oil_temperature_c)
+    }
+
+    /// One sample at key-on with every chamber vented to the tank at
+    /// `tank_pa` [Pa] (the zeroing's crane state: `crane_core::zeroing`).
+    pub fn read_vented(&mut self, tank_pa: f64, oil_temperature_c: f64) -> SensorReadings {
+        self.read_pressures(|_| tank_pa, oil_temperature_c)
+    }
+
+    /// One sample of the chamber pressures `pressure(ch)` [Pa].
+    fn read_pressures(
+        &mut self,
+        pressure: impl Fn(usize) -> f64,
+        oil_temperature_c: f64,
+    ) -> SensorReadings {
         let normal = Normal::new(0.0, self.noise_pa.max(0.0)).ok();
         let mut counts = [0u16; PRESSURE_CHANNELS];
         for (ch, c) in counts.iter_mut().enumerate() {
             let noise = normal.map_or(0.0, |n| n.sample(&mut self.rng));
-            let p = (Self::true_pressure(state, ch) + self.offsets_pa[ch])
-                .clamp(0.0, self.range_pa)
-                + noise;
+            // the transducer senses 0 … range; its zero error and noise are
+            // on its output, so a vented chamber reads its offset, below
+            // 0 Pa when that is negative (the ADC's own limits clip later)
+            let p = pressure(ch).clamp(0.0, self.range_pa) + self.offsets_pa[ch] + noise;
             *c = self.calibration.to_counts(p);
         }
         SensorReadings {

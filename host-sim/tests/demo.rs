@@ -180,7 +180,7 @@ fn bake_then_replay() {
     let windows = planned("parabola").t.len().div_ceil(10) + 1;
     assert!(
         stdout.contains(&format!(
-            "pressure map: {windows} windows from 20 calibration runs"
+            "pressure map: {windows} windows from 80 calibration runs"
         )),
         "{stdout}"
     );
@@ -451,12 +451,36 @@ fn bake_gates_name_the_joint_and_the_amount() {
             "above the 0.04 m gate",
         ],
     );
-    // transducers twenty times noisier: the booms' map still fits its
-    // calibration runs within the fit gate (the ridge shrinks the noisy
-    // gains), but the validation runs show an estimate too far off for any
-    // deviation limit the firmware allows, and the bake is refused naming
-    // the joint and the amount
+    // transducers ten times noisier and 10 calibration runs: the booms'
+    // map still fits its calibration runs within the fit gate (the ridge
+    // shrinks the noisy gains), but the validation runs show an estimate
+    // too far off for any deviation limit the firmware allows (0.108 rad
+    // asked for when this was written), and the bake is refused naming the
+    // joint and the amount
     let noisy = dir.join("noisy.toml");
+    std::fs::write(
+        &noisy,
+        lab.replace("noise_pa = 20.0e3", "noise_pa = 200.0e3"),
+    )
+    .unwrap();
+    assert_error(
+        &run(&[
+            "bake",
+            &spec("parabola"),
+            "--crane",
+            noisy.to_str().unwrap(),
+            "--calibration-runs",
+            "10",
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &[
+            "the deviation limit of q2 (inner boom) would be",
+            "above the firmware's 0.0600",
+        ],
+    );
+    // twenty times noisier: the map no longer fits its own calibration
+    // runs, and the fit gate refuses it, naming the joint and the amount
     std::fs::write(
         &noisy,
         lab.replace("noise_pa = 20.0e3", "noise_pa = 400.0e3"),
@@ -471,10 +495,7 @@ fn bake_gates_name_the_joint_and_the_amount() {
             "--out",
             out.to_str().unwrap(),
         ]),
-        &[
-            "the deviation limit of q2 (inner boom) would be",
-            "above the firmware's 0.0600",
-        ],
+        &["estimator fit error of q", "above the 0.01 / 0.05 gate"],
     );
     assert!(!out.exists());
 }
@@ -828,8 +849,9 @@ fn golden_compare_reports_the_first_differing_tick_and_bad_files() {
     assert!(String::from_utf8_lossy(&same.stdout).contains("ticks identical"));
 
     // one flipped bit in the sample field of the 8th running tick (the
-    // crane sits armed for 200 ticks first)
-    let tick = 200 + 7;
+    // board zeroes for ZERO_TICKS ticks at key-on, then the crane sits
+    // armed for 200)
+    let tick = usize::from(crane_core::zeroing::ZERO_TICKS) + 200 + 7;
     let mut bytes = std::fs::read(&expected).unwrap();
     bytes[tick * crane_core::vector::OUTPUT_LEN + crane_core::vector::offset::output::SAMPLE] ^= 1;
     let flipped = dir.join("flipped.out");
@@ -843,7 +865,7 @@ fn golden_compare_reports_the_first_differing_tick_and_bad_files() {
     assert_error(
         &out,
         &[
-            "golden vector differs at tick 207",
+            &format!("golden vector differs at tick {tick}"),
             "sample: 6",
             "sample: 7",
         ],

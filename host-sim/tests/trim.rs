@@ -126,9 +126,11 @@ fn with_saturation_ticks(table: &[u8], ticks: u16) -> Vec<u8> {
     bytes
 }
 
-/// A trim that oscillates: twenty times the bake's gain (a 10 rad/s
+/// A trim that oscillates: forty times the bake's gain (a 20 rad/s
 /// crossover, far inside the lag of the estimate's 0.3 Hz filter and of
-/// the smoother), authority at the firmware's bound. Its correction swings
+/// the smoother; at twenty times, with the tables zeroed at key-on, three
+/// of the five seeds swung too little to saturate before the band stopped
+/// them 0.07–0.11 m off), authority at the firmware's bound. Its correction swings
 /// between its bounds, and the saturation rule stops the run; without the
 /// rule (saturation allowed for 65,535 ticks) the expected-ΔP band stops
 /// it later and further from the plan, or nothing does. Five sensor-noise
@@ -136,7 +138,7 @@ fn with_saturation_ticks(table: &[u8], ticks: u16) -> Vec<u8> {
 #[test]
 fn the_saturation_rule_stops_an_oscillating_trim_sooner() {
     let crane = lab();
-    let oscillating = stiffer(&library("parabola-trim"), 20);
+    let oscillating = stiffer(&library("parabola-trim"), 40);
     let without_rule = with_saturation_ticks(&oscillating, u16::MAX);
     let run = |table: &[u8], seed: u64| {
         let mut sensors = crane.sensors(seed);

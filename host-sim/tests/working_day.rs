@@ -52,8 +52,9 @@ fn the_parabola_serves_every_tip_mass_of_the_envelope() {
 /// A tip mass beyond the rated load is refused at start by the payload
 /// rule, which names the mass it read (within 3 kg of the true one on every
 /// library motion). With the table's accepted range opened (CRC fixed) the
-/// same start is still refused, but by the start check, naming a boom
-/// joint as out of place: the rule is what tells the operator the cause.
+/// same run is still stopped, but by another rule that names a boom joint
+/// as out of place or its ΔP as off its band (the start check, or the band
+/// once moving): the rule is what tells the operator the cause.
 #[test]
 fn an_overload_is_refused_naming_the_mass() {
     use crane_core::{Fault, Kilograms};
@@ -97,7 +98,11 @@ fn an_overload_is_refused_naming_the_mass() {
         assert!(
             matches!(
                 first(&open),
-                Some(Fault::StartOutOfTolerance { joint: 1 | 2, .. })
+                Some(
+                    Fault::StartOutOfTolerance { joint: 1 | 2, .. }
+                        | Fault::PressureOffBand { actuator: 1 | 2 }
+                        | Fault::DeviationExceeded { joint: 1 | 2, .. }
+                )
             ),
             "{motion}: {:?}",
             first(&open)

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use crane_core::vector::{
     decode_input, decode_output, VectorHeader, HEADER_LEN, INPUT_LEN, OUTPUT_LEN,
 };
+use crane_core::zeroing::{KeyOnZero, ZEROING_OUTPUT, ZERO_TICKS};
 use crane_core::{Controller, Fault, MotionTable, State};
 use crane_motions::crane::Crane;
 use crane_sim::cranes;
@@ -66,9 +67,20 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         let trimmed = c.table().header().control.trim().is_some();
         assert_eq!(trimmed, motion == "parabola-trim", "{name}");
         let mut largest_trim = 0i32;
+        // the board's key-on zeroing: the first ZERO_TICKS records feed it
+        // and play nothing; the controller then takes it, as the board's
+        let mut zero = KeyOnZero::default();
         for (k, rec) in input[HEADER_LEN..].chunks(INPUT_LEN).enumerate() {
             let (readings, inputs) = decode_input(rec).unwrap();
-            let o = c.step(&readings, inputs);
+            let o = if k < usize::from(ZERO_TICKS) {
+                zero.feed(Some(&readings));
+                ZEROING_OUTPUT
+            } else {
+                if k == usize::from(ZERO_TICKS) {
+                    let _ = c.set_zero(&zero);
+                }
+                c.step(&readings, inputs)
+            };
             largest_trim = largest_trim.max(
                 c.trim_correction()
                     .iter()
@@ -113,18 +125,14 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
                 }
                 f => panic!("{f:?}"),
             },
-            // the paper's estimator misses the healthy crane's telescope by
-            // more than the firmware's 0.06 m deviation bound late in the
-            // motion: supervised within the firmware's limits, its table
-            // aborts (after 444 of 503 samples on the lab crane)
-            "parabola-bezier" => assert!(
-                matches!(
-                    last.status.fault,
-                    Some(Fault::DeviationExceeded { joint: 3, .. })
-                ),
-                "{:?}",
-                last.status
-            ),
+            // the paper's estimator on the healthy crane: with the lab
+            // crane's transducer offsets in its readings (before the key-on
+            // zeroing) its telescope estimate crossed the firmware's 0.06 m
+            // bound after 444 of 503 samples; zeroed, it stays within and the
+            // run finishes
+            "parabola-bezier" => {
+                assert_eq!(last.status.state, State::Finished, "{:?}", last.status)
+            }
             "parabola-open-wire" => assert_eq!(
                 last.status.fault,
                 Some(Fault::SensorOutOfRange {

@@ -178,3 +178,31 @@ pub fn bezier_f64(points: &[f64], s: f64) -> f64 {
     }
     sum
 }
+
+/// The fixture's 50 samples with a pressure map: rest window + 3 windows
+/// of 20, slew unobserved; joint 1 moves 0.01 rad per 100 kPa of
+/// inner-boom ΔP above its nominal 2 MPa.
+pub fn inner_boom_map_spec() -> crane_core::encode::TableSpec {
+    let mut spec = spec();
+    spec.observed_joints = 0b1110;
+    spec.nominal_dp = vec![
+        [
+            Pascal::from_raw(0),
+            Pascal::from_raw(2_000_000),
+            Pascal::from_raw(0),
+            Pascal::from_raw(0)
+        ];
+        spec.nominal.len()
+    ];
+    let mut w = crane_core::encode::WindowSpec {
+        domain: [(Pascal::from_raw(-3_000_000), Pascal::from_raw(3_000_000)); 4],
+        ..crane_core::encode::WindowSpec::default()
+    };
+    w.gains[1][1] = (0.01 / 1e5 * 2f64.powi(48)).round() as i32;
+    spec.estimator = EstimatorSpec::PressureMap {
+        window_samples: 20,
+        map_actuators: 0b1110,
+        windows: vec![w; 4],
+    };
+    spec
+}

@@ -25,6 +25,7 @@ use heapless::Vec;
 use crate::io::{OperatorPanel, SensorAdc, ValveOutputs};
 use crate::led;
 use crate::library::Motion;
+use crane_core::zeroing::{KeyOnZero, ZEROING_OUTPUT};
 
 /// Tick period used while no valid motion is selected [µs] (the default
 /// controller period, 100 Hz).
@@ -95,6 +96,12 @@ pub enum Event {
     ValveWriteFailed,
     /// A tick started late or overran its period.
     DeadlineMissed,
+    /// The key-on zeroing ended ([`crane_core::zeroing`]): with every
+    /// channel's vented average, or `None` if a reading failed.
+    Zeroed {
+        /// Each channel's key-on average \[counts\].
+        averages: Option<[u16; crane_core::PRESSURE_CHANNELS]>,
+    },
 }
 
 /// What one tick did (its events: [`App::events`]).
@@ -143,6 +150,8 @@ pub struct App<A, P, V, L> {
     valves_failing: bool,
     /// Events of the last tick (or of the boot, before the first tick).
     events: Vec<Event, MAX_EVENTS>,
+    /// The transducers' key-on zeroing: the first ticks after boot.
+    zero: KeyOnZero,
 }
 
 impl<A, P, V, L> App<A, P, V, L>
@@ -174,6 +183,7 @@ where
             panel_failing: false,
             valves_failing: !neutral_ok,
             events: Vec::new(),
+            zero: KeyOnZero::default(),
         };
         if !neutral_ok {
             app.push_event(Event::ValveWriteFailed);
@@ -233,7 +243,11 @@ where
         match motion.table() {
             Err(error) => self.push_event(Event::MotionRefused { index, error }),
             Ok(table) => match Controller::new(table, motion.period_us) {
-                Ok(c) => {
+                Ok(mut c) => {
+                    // a refused zeroing leaves the controller aborted with
+                    // its fault, refusing every start (logged as its state
+                    // change)
+                    let _ = c.set_zero(&self.zero);
                     let fingerprint = c.table().header().fingerprint;
                     self.controller = Some((index, c));
                     self.push_event(Event::MotionSelected {
@@ -248,9 +262,14 @@ where
         }
     }
 
-    /// Runs one tick.
+    /// Runs one tick: the first [`ZERO_TICKS`](crane_core::zeroing::ZERO_TICKS) after boot zero the
+    /// transducers ([`crane_core::zeroing`]: nothing is selected or
+    /// played, valves neutral and unpowered), the others play.
     pub fn tick(&mut self) -> TickReport {
         self.events.clear();
+        if !self.zero.is_complete() {
+            return self.zeroing_tick();
+        }
 
         let panel = self.panel.read();
         if panel.pin_error && !self.panel_failing {
@@ -304,6 +323,30 @@ where
             output,
             motion: self.selected(),
             selected,
+        }
+    }
+
+    /// One key-on zeroing tick.
+    fn zeroing_tick(&mut self) -> TickReport {
+        let readings = self.adc.read().ok();
+        if readings.is_none() {
+            self.push_event(Event::SensorReadFailed);
+        }
+        self.zero.feed(readings.as_ref());
+        if self.zero.is_complete() {
+            self.push_event(Event::Zeroed {
+                averages: self.zero.averages(),
+            });
+        }
+        if self.valves.write(&NEUTRAL, false).is_err() {
+            self.push_event(Event::ValveWriteFailed);
+        }
+        let output = ZEROING_OUTPUT;
+        self.report(&output);
+        TickReport {
+            output,
+            motion: None,
+            selected: false,
         }
     }
 

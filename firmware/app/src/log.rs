@@ -62,5 +62,11 @@ pub fn event(e: &Event) {
         Event::PanelPinFailed => defmt::error!("operator panel pin read failed"),
         Event::ValveWriteFailed => defmt::error!("valve output write failed"),
         Event::DeadlineMissed => defmt::error!("tick deadline missed"),
+        Event::Zeroed { averages: Some(a) } => {
+            defmt::info!("transducers zeroed at key-on: vented averages {} counts", a)
+        }
+        Event::Zeroed { averages: None } => {
+            defmt::error!("key-on zeroing failed: every start is refused until the next key-on")
+        }
     }
 }

@@ -8,6 +8,7 @@ use std::convert::Infallible;
 use std::rc::Rc;
 
 use crane_core::encode::{encode, fix_crc, EstimatorSpec, TableSpec};
+use crane_core::zeroing::{ZEROING_OUTPUT, ZERO_TICKS};
 use crane_core::{
     Fault, JointPos, MotionTable, Pascal, SensorCalibration, SensorReadings, State, TableError,
     ValveCommand,
@@ -330,7 +331,23 @@ type TestApp = App<Adc, Panel, PwmValves<Channel, Channel, Channel, Channel, Wir
 /// Mid-range pressures: 10 MPa in every chamber (ΔP 0), all valid.
 const GOOD_COUNTS: [u16; 8] = [2000; 8];
 
+/// Every chamber vented to the tank: 0 Pa on the reference transducer.
+const VENTED_COUNTS: [u16; 8] = [410; 8];
+
+/// A booted app past its key-on zeroing (every chamber vented), the
+/// chambers then at [`GOOD_COUNTS`]; the boot events.
 fn rig(motions: &'static [Motion]) -> (TestApp, Vec<Event>, Rig) {
+    let (mut app, boot, r) = rig_at_key_on(motions);
+    r.adc.set(Some(VENTED_COUNTS));
+    for _ in 0..ZERO_TICKS {
+        app.tick();
+    }
+    r.adc.set(Some(GOOD_COUNTS));
+    (app, boot, r)
+}
+
+/// A booted app before its key-on zeroing; the boot events.
+fn rig_at_key_on(motions: &'static [Motion]) -> (TestApp, Vec<Event>, Rig) {
     let r = Rig {
         adc: Rc::new(Cell::new(Some(GOOD_COUNTS))),
         panel: Rc::new(Cell::new(PanelReading::default())),
@@ -861,4 +878,84 @@ fn a_selection_read_with_a_failed_pin_keeps_the_motion() {
         app.events(),
         [Event::MotionSelected { index: 1, .. }]
     ));
+}
+
+#[test]
+fn the_key_on_zeroing_plays_nothing_then_corrects_every_channel() {
+    let (mut app, _, r) = rig_at_key_on(library());
+    // vented, but channel 2 reads 100 kPa (13 counts) above its zero: within
+    // the firmware's 250 kPa
+    let mut vented = VENTED_COUNTS;
+    vented[2] += 13;
+    r.adc.set(Some(vented));
+    r.operator(true, true, false, false, 0);
+    for k in 0..ZERO_TICKS {
+        let report = app.tick();
+        // nothing selected or played while zeroing, whatever is pressed
+        assert_eq!(report.output, ZEROING_OUTPUT, "tick {k}");
+        assert_eq!(report.motion, None);
+        assert!(r.neutral());
+    }
+    assert!(app.events().iter().any(|e| matches!(
+        e,
+        Event::Zeroed { averages: Some(a) } if a[2] == 423 && a[0] == 410
+    )));
+    // then the motion is selected and plays from a clean start
+    r.adc.set(Some(GOOD_COUNTS));
+    r.operator(false, false, false, false, 0);
+    app.tick();
+    assert_eq!(app.selected(), Some(0));
+    assert_eq!(app.state(), Some(State::Idle));
+}
+
+#[test]
+fn a_transducer_beyond_its_zero_tolerance_refuses_every_start_naming_it() {
+    let (mut app, _, r) = rig_at_key_on(library());
+    // channel 5 reads 300 kPa at key-on (40 counts): beyond 250 kPa
+    let mut vented = VENTED_COUNTS;
+    vented[5] += 40;
+    r.adc.set(Some(vented));
+    for _ in 0..ZERO_TICKS {
+        app.tick();
+    }
+    r.adc.set(Some(GOOD_COUNTS));
+    let report = app.tick();
+    assert_eq!(report.output.status.state, State::Aborted);
+    assert_eq!(
+        report.output.status.fault,
+        Some(Fault::ZeroOutOfRange {
+            channel: 5,
+            counts: 450
+        })
+    );
+    // a reset and a start: refused again, with the same fault
+    r.operator(true, false, false, true, 0);
+    app.tick();
+    r.operator(true, false, false, false, 0);
+    app.tick();
+    r.operator(true, true, false, false, 0);
+    let report = app.tick();
+    assert_eq!(report.output.status.state, State::Aborted);
+    assert!(matches!(
+        report.output.status.fault,
+        Some(Fault::ZeroOutOfRange { channel: 5, .. })
+    ));
+    assert!(r.neutral());
+}
+
+#[test]
+fn an_adc_failure_at_key_on_refuses_every_start() {
+    let (mut app, _, r) = rig_at_key_on(library());
+    r.adc.set(Some(VENTED_COUNTS));
+    app.tick();
+    r.adc.set(None);
+    app.tick();
+    assert!(app
+        .events()
+        .iter()
+        .any(|e| matches!(e, Event::Zeroed { averages: None })));
+    r.adc.set(Some(GOOD_COUNTS));
+    let report = app.tick();
+    assert_eq!(report.output.status.fault, Some(Fault::NotZeroed));
+    assert_eq!(report.output.status.state, State::Aborted);
 }

@@ -44,6 +44,7 @@ use semihosting::fs::File;
 use semihosting::io::{Read, Write};
 
 use crane_core::vector::{self, VectorHeader, HEADER_LEN, INPUT_LEN, OUTPUT_LEN};
+use crane_core::zeroing::{KeyOnZero, ZEROING_OUTPUT, ZERO_TICKS};
 use crane_core::{Controller, State};
 use crane_firmware::io::{duty_for, PinPanel, PwmValves};
 use crane_firmware::{App, MOTIONS};
@@ -238,6 +239,7 @@ fn run() -> Result<(), Failure> {
     let table = motion.table().map_err(Failure::Table)?;
     let mut bare = Controller::new(table, motion.period_us).map_err(Failure::Config)?;
     let mut step_cost = Cost::default();
+    let mut zero = KeyOnZero::default();
 
     let mut record = [0u8; INPUT_LEN];
     for tick in 0..header.ticks {
@@ -246,9 +248,20 @@ fn run() -> Result<(), Failure> {
         inputs.readings.set(readings);
         inputs.bits.set(select_bits | vector::operator_bits(op));
 
-        let t0 = SYST::get_current();
-        let bare_output = bare.step(&readings, op);
-        step_cost.add(elapsed(t0));
+        // the board's key-on zeroing: the first ZERO_TICKS records feed it
+        // and play nothing; then the controller takes it, as the app's
+        let bare_output = if tick < u32::from(ZERO_TICKS) {
+            zero.feed(Some(&readings));
+            ZEROING_OUTPUT
+        } else {
+            if tick == u32::from(ZERO_TICKS) {
+                let _ = bare.set_zero(&zero);
+            }
+            let t0 = SYST::get_current();
+            let out = bare.step(&readings, op);
+            step_cost.add(elapsed(t0));
+            out
+        };
 
         let t0 = SYST::get_current();
         let report = app.tick();
