@@ -91,16 +91,14 @@ impl LoadModel {
 
     /// The load points around `m` and the weight of the upper one.
     pub fn blend(&self, m: Kilograms) -> Blend {
-        let used = usize::from(self.count).clamp(1, MAX_LOAD_POINTS);
-        blend_among(
-            self.points
-                .get(..used)
-                .unwrap_or(&[])
-                .iter()
-                .map(|p| p.raw()),
-            m.raw(),
-        )
+        blend_among(used(&self.points, self.count).map(Kilograms::raw), m.raw())
     }
+}
+
+/// The first `count` of a table's `points` (at least one, at most all).
+pub fn used<T: Copy>(points: &[T], count: u8) -> impl Iterator<Item = T> + Clone + '_ {
+    let n = usize::from(count).clamp(1, points.len().max(1));
+    points.get(..n).unwrap_or(&[]).iter().copied()
 }
 
 /// Where `x` lies among the increasing `points` (raw values of one

@@ -23,7 +23,7 @@
 //! transmitter.
 
 use crate::fixed::Celsius;
-use crate::load::{blend_among, Blend};
+use crate::load::{blend_among, used, Blend};
 use crate::sensor::OilSensorCalibration;
 
 /// Most oil points a table holds.
@@ -61,15 +61,7 @@ impl OilModel {
 
     /// The oil points around `t` and the weight of the upper one.
     pub fn blend(&self, t: Celsius) -> Blend {
-        let used = usize::from(self.count).clamp(1, MAX_OIL_POINTS);
-        blend_among(
-            self.points
-                .get(..used)
-                .unwrap_or(&[])
-                .iter()
-                .map(|p| p.raw()),
-            t.raw(),
-        )
+        blend_among(used(&self.points, self.count).map(Celsius::raw), t.raw())
     }
 }
 

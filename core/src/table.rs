@@ -1029,6 +1029,27 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
     Ok((header, name))
 }
 
+/// A table's points of one quantity (load or oil points): the first
+/// `count` within bounds and strictly increasing, the rest the default
+/// (0).
+fn check_points<T: Copy + PartialOrd + Default>(
+    points: &[T],
+    count: usize,
+    in_bounds: impl Fn(T) -> bool,
+    count_field: &'static str,
+    field: &'static str,
+) -> Result<(), TableError> {
+    let (used, unused) = points
+        .split_at_checked(count)
+        .ok_or_else(|| out_of_range(count_field))?;
+    check(
+        used.iter().all(|p| in_bounds(*p))
+            && used.windows(2).all(|w| w.first() < w.get(1))
+            && unused.iter().all(|p| *p == T::default()),
+        field,
+    )
+}
+
 /// The load points (increasing, within 0 … 1,000 kg, unused entries 0),
 /// the accepted range (ordered, within the same bounds) and the rest
 /// estimate's bias (within ±1,000 kg).
@@ -1039,15 +1060,7 @@ fn read_load(r: &Reader<'_>, count: usize) -> Result<LoadModel, TableError> {
     for (i, p) in points.iter_mut().enumerate() {
         *p = kg(offset::LOAD_POINTS.saturating_add(i.saturating_mul(4)))?;
     }
-    let (used, unused) = points
-        .split_at_checked(count)
-        .ok_or_else(|| out_of_range("load_point_count"))?;
-    check(
-        used.iter().all(|p| in_bounds(*p))
-            && used.windows(2).all(|w| w.first() < w.get(1))
-            && unused.iter().all(|p| p.raw() == 0),
-        "load_points",
-    )?;
+    check_points(&points, count, in_bounds, "load_point_count", "load_points")?;
     let range = (kg(offset::LOAD_RANGE_LOW)?, kg(offset::LOAD_RANGE_HIGH)?);
     check(
         in_bounds(range.0) && in_bounds(range.1) && range.0 <= range.1,
@@ -1093,15 +1106,7 @@ fn read_oil(r: &Reader<'_>, count: usize) -> Result<OilModel, TableError> {
     for (i, p) in points.iter_mut().enumerate() {
         *p = temperature(offset::OIL_POINTS.saturating_add(i.saturating_mul(2)))?;
     }
-    let (used, unused) = points
-        .split_at_checked(count)
-        .ok_or_else(|| out_of_range("oil_point_count"))?;
-    check(
-        used.iter().all(|p| in_bounds(*p))
-            && used.windows(2).all(|w| w.first() < w.get(1))
-            && unused.iter().all(|p| p.raw() == 0),
-        "oil_points",
-    )?;
+    check_points(&points, count, in_bounds, "oil_point_count", "oil_points")?;
     let range = (
         temperature(offset::OIL_RANGE_LOW)?,
         temperature(offset::OIL_RANGE_HIGH)?,
