@@ -26,7 +26,18 @@
 //! The temperature does not change how the tip mass or the pose shows at
 //! rest (no flow, no viscous friction), so the offsets are measured at one
 //! load point and added at every load; the rest window's offset (row 0) is
-//! the leakage the hotter oil adds over the armed rest.
+//! the leakage the hotter oil adds over the armed rest. Measured against
+//! the alternatives (`crane-sim working-day --runs 1000 --vary
+//! payload,oil,zeros`, circle / parabola / parabola-trim / pile-to-bunk
+//! finished): one set at the middle load point (146 kg) 982 / 995 / 931 /
+//! 796; at 72 kg 977 / 995 / 926 / 809; at 220 kg 969 / 989 / 869 / 491;
+//! the runs' masses drawn over the envelope 981 / 995 / 939 / 811; two
+//! sets, at the lightest and the heaviest point, blended by the estimated
+//! mass (a second load anchor in the format, tried and taken out) 982 /
+//! 993 / 917 / 747. The circle's remaining stops are at the rated load
+//! whatever the oil: at 220 kg a start 0.02 off on every joint leaves the
+//! inner boom's band at 20, 40 and 70 °C alike (the calibration runs'
+//! masses rarely reach the envelope's end).
 
 use rayon::prelude::*;
 
