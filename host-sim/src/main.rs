@@ -217,14 +217,20 @@ enum Command {
     /// Golden vectors for the firmware: record them, or compare outputs.
     #[command(subcommand)]
     Golden(GoldenCommand),
-    /// A working day on the lab crane: every library motion from held-out
-    /// seeds, the tip mass, oil temperature, transducer zeros and start
-    /// drawn across the crane's envelope, against the nominal-positions
-    /// baseline; then a 50 kPa zero shift on each channel.
+    /// A working day on a crane (the lab's by default): every library
+    /// motion from held-out seeds, the tip mass, oil temperature,
+    /// transducer zeros and start drawn across the crane's envelope,
+    /// against the nominal-positions baseline; then a 50 kPa zero shift on
+    /// each channel.
     WorkingDay {
         /// Runs per motion (1 … 100000).
         #[arg(long, default_value_t = 1000)]
         runs: usize,
+        /// The crane: lab, nominal, fleet:SEED or a plant file (its plant
+        /// file must state its [envelope]; play it the tables baked on it,
+        /// `--library`).
+        #[arg(long, default_value = "lab")]
+        crane: String,
         /// Folder of the motion library.
         #[arg(long, default_value = DEFAULT_LIBRARY)]
         library: PathBuf,
@@ -538,9 +544,10 @@ fn run(cli: Cli) -> Result<(), SimError> {
         Command::Envelope { specs, crane } => envelope(&setup, &specs, &crane),
         Command::WorkingDay {
             runs,
+            crane,
             library,
             vary,
-        } => working_day(&setup, runs, &library, &vary),
+        } => working_day(&setup, runs, &crane, &library, &vary),
         Command::TrimStudy { revolutions, specs } => trim_study(&setup, revolutions, specs),
         Command::Golden(GoldenCommand::Record {
             out,
@@ -698,7 +705,13 @@ fn bake_command(
 }
 
 /// `working-day`: the library across the lab crane's envelope.
-fn working_day(setup: &Setup, runs: usize, library: &Path, vary: &str) -> Result<(), SimError> {
+fn working_day(
+    setup: &Setup,
+    runs: usize,
+    crane: &str,
+    library: &Path,
+    vary: &str,
+) -> Result<(), SimError> {
     use crane_sim::working_day::{summarize, working_day, zero_shifts, Vary};
     check_count("--runs", runs, 100_000)?;
     let mut varied = Vary {
@@ -718,9 +731,12 @@ fn working_day(setup: &Setup, runs: usize, library: &Path, vary: &str) -> Result
             }
         }
     }
-    let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
+    let lab = crane_at(setup.dt, crane, &setup.params, &setup.crane)?;
     let envelope = lab.params.envelope.ok_or_else(|| {
-        SimError::Invalid("the lab crane's plant file states no [envelope]".into())
+        SimError::Invalid(format!(
+            "crane {}: its plant file states no [envelope]",
+            lab.label
+        ))
     })?;
     say!(
         "working day on crane {}: {runs} held-out runs per motion, varying {vary} (tip mass uniform {:.0} … {:.0} kg, oil {:.0} … {:.0} °C, transducer zeros ±{:.0} kPa; the others the crane's own), starts ±{} rad/m",

@@ -550,6 +550,15 @@ fn working_day_reports_every_motion_and_refuses_an_unknown_condition() {
         &["--vary payload,rain: unknown condition \"rain\" (payload, oil, zeros)"],
     );
     assert_error(&run(&["working-day", "--runs", "0"]), &["--runs"]);
+    // a crane whose plant file states no envelope has no working day
+    assert_error(
+        &run(&["working-day", "--runs", "2", "--crane", "nominal"]),
+        &["crane nominal: its plant file states no [envelope]"],
+    );
+    assert_error(
+        &run(&["working-day", "--runs", "2", "--crane", "fleet:x"]),
+        &["fleet:x"],
+    );
 }
 
 #[test]
