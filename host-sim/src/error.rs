@@ -127,9 +127,12 @@ pub fn create_dir(path: &std::path::Path) -> Result<(), SimError> {
     std::fs::create_dir_all(path).map_err(file_error(path, "cannot create"))
 }
 
-/// Reads a whole file, naming it in the error.
+/// Reads a whole binary input (a table, a golden vector): a regular file
+/// of at most [`crane_motions::input::BINARY_CAP_BYTES`], naming it in the
+/// error.
 pub fn read_file(path: &std::path::Path) -> Result<Vec<u8>, SimError> {
-    std::fs::read(path).map_err(file_error(path, "cannot read"))
+    crane_motions::input::read_capped(path, crane_motions::input::BINARY_CAP_BYTES)
+        .map_err(file_error(path, "cannot read"))
 }
 
 /// The table `NAME.bin` from the first of `folders` that has it (the

@@ -688,6 +688,15 @@ fn bake_command(
     oil_envelope: bool,
 ) -> Result<(), SimError> {
     check_count("--calibration-runs", calibration_runs, 1000)?;
+    // a table name is 1 to 32 bytes (FORMAT.md): refused before any work
+    if let Some(n) = &name {
+        if n.is_empty() || n.len() > crane_core::table::NAME_LEN || n.contains('\0') {
+            return Err(SimError::Invalid(format!(
+                "--name {n:?}: a table name is 1 to {} bytes without NUL",
+                crane_core::table::NAME_LEN
+            )));
+        }
+    }
     let spec = load_spec(spec)?;
     let on = crane_at(setup.dt, crane_name, &setup.params, &spec.crane)?;
     let settings = BakeSettings {
@@ -700,7 +709,21 @@ fn bake_command(
         ..setup.settings
     };
     let table_name = name.clone().unwrap_or_else(|| spec.name.clone());
-    let path = out.unwrap_or_else(|| Path::new(DEFAULT_LIBRARY).join(format!("{table_name}.bin")));
+    let path = match out {
+        Some(p) => p,
+        None => {
+            // the name becomes a file name in the library, never a path
+            let plain = !table_name.is_empty()
+                && !table_name.starts_with('.')
+                && Path::new(&table_name).file_name() == Some(std::ffi::OsStr::new(&table_name));
+            if !plain {
+                return Err(SimError::Invalid(format!(
+                    "motion name {table_name:?} is not a plain file name: give the output with --out"
+                )));
+            }
+            Path::new(DEFAULT_LIBRARY).join(format!("{table_name}.bin"))
+        }
+    };
     bake_one(spec, name.as_deref(), &setup.params, &on, &settings, &path)
 }
 
@@ -974,10 +997,16 @@ fn replay_command(
         resolved.start_offset,
         &resolved.scenario,
     )?;
-    let name = scenario.and_then(|p| p.file_stem()).map_or_else(
-        || log.name.clone(),
-        |s| format!("{}-{}", log.name, s.to_string_lossy()),
-    );
+    // the outputs are named after the files given on the command line,
+    // never after the table's own name (a table is data: its name could be
+    // a path): TABLE-SCENARIO.mcap in --out
+    let stem = |p: &Path| {
+        p.file_stem().map_or_else(
+            || "replay".to_string(),
+            |s| s.to_string_lossy().into_owned(),
+        )
+    };
+    let name = scenario.map_or_else(|| stem(table), |s| format!("{}-{}", stem(table), stem(s)));
     write_mcap(&log, &out.join(format!("{name}.mcap")))?;
     let me = metrics(&log);
     let text = serde_json::to_string_pretty(&serde_json::json!({

@@ -70,8 +70,12 @@ fn mcap_error<'a>(
 
 /// Writes `log` as MCAP to `path`.
 pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
-    let tmp = path.with_extension("mcap.tmp");
-    let file = std::fs::File::create(&tmp)
+    // a unique temporary file beside the log, deleted if anything below
+    // fails: two replays into one folder never share it
+    let tmp = crane_motions::output::temp_beside(path)?;
+    let file = tmp
+        .as_file()
+        .try_clone()
         .map_err(crate::error::file_error(path, "cannot create the log"))?;
     let mut w: Writer<BufWriter<std::fs::File>> = WriteOptions::new()
         .compression(Some(mcap::Compression::Lz4))
@@ -251,15 +255,13 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
     }
     w.finish().map_err(mcap_error(path, "cannot write MCAP"))?;
     drop(w);
-    std::fs::rename(&tmp, path).map_err(crate::error::file_error(
-        path,
-        "cannot rename the log into place",
-    ))
+    Ok(crane_motions::output::persist(tmp, path)?)
 }
 
 /// Reads an MCAP file back: messages per topic (for tests and checks).
 pub fn count_messages(path: &Path) -> Result<BTreeMap<String, usize>, SimError> {
-    let bytes = std::fs::read(path).map_err(crate::error::file_error(path, "cannot read"))?;
+    let bytes = crane_motions::input::read_capped(path, crane_motions::input::BINARY_CAP_BYTES)
+        .map_err(crate::error::file_error(path, "cannot read"))?;
     let mut counts = BTreeMap::new();
     let stream =
         mcap::MessageStream::new(&bytes).map_err(mcap_error(path, "not a readable MCAP file"))?;

@@ -412,8 +412,8 @@ impl PlantParams {
 
     /// Reads a parameter file.
     pub fn from_file(path: &Path) -> Result<PlantParams, SimError> {
-        let text =
-            std::fs::read_to_string(path).map_err(crate::error::file_error(path, "cannot read"))?;
+        let text = crane_motions::input::read_text(path)
+            .map_err(crate::error::file_error(path, "cannot read"))?;
         PlantParams::from_toml_str(&text, &path.display().to_string())
     }
 

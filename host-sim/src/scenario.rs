@@ -228,8 +228,8 @@ fn invalid(origin: &str, field: &str, reason: impl std::fmt::Display) -> SimErro
 impl ScenarioFile {
     /// Reads a scenario file.
     pub fn from_file(path: &Path) -> Result<ScenarioFile, SimError> {
-        let text =
-            std::fs::read_to_string(path).map_err(crate::error::file_error(path, "cannot read"))?;
+        let text = crane_motions::input::read_text(path)
+            .map_err(crate::error::file_error(path, "cannot read"))?;
         ScenarioFile::from_toml_str(&text, &path.display().to_string())
     }
 

@@ -903,7 +903,10 @@ fn golden_compare_reports_the_first_differing_tick_and_bad_files() {
     let out = run(&["golden", "record", "--out", &d, "--library", "/nonexistent"]);
     assert_error(&out, &["/nonexistent/circle.bin", "cannot read"]);
     // nothing compared is not a pass (before: "0 ticks identical", status 0)
-    let out = run(&["golden", "compare", "/dev/null", "/dev/null"]);
+    let empty = dir.join("empty.out");
+    std::fs::write(&empty, b"").unwrap();
+    let e = empty.display().to_string();
+    let out = run(&["golden", "compare", &e, &e]);
     assert_error(&out, &["no output record"]);
 }
 
@@ -1054,4 +1057,112 @@ fn replay_integrates_at_the_given_step() {
     let (fine, coarse) = (tip("0.001"), tip("0.004"));
     assert_ne!(fine, coarse);
     assert!((fine - coarse).abs() < 1e-3, "{fine} {coarse}");
+}
+
+/// A table's own name never becomes a path: a CRC-valid table named
+/// `../../escaped` replays into `--out`, its outputs named after the table
+/// file given on the command line.
+#[test]
+fn a_table_name_never_becomes_a_path() {
+    let dir = scratch("name-path");
+    let mut bytes = std::fs::read(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/library/parabola.bin"),
+    )
+    .unwrap();
+    let name = b"../../escaped";
+    bytes[8..40].fill(0); // FORMAT.md: the name field, 32 bytes at offset 8
+    bytes[8..8 + name.len()].copy_from_slice(name);
+    crane_core::encode::fix_crc(&mut bytes);
+    let table = dir.join("evil.bin");
+    std::fs::write(&table, &bytes).unwrap();
+    let out = dir.join("a/b/out");
+    let r = run(&[
+        "replay",
+        table.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(out.join("evil.mcap").is_file());
+    assert!(out.join("evil-metrics.json").is_file());
+    assert!(!dir.join("a/escaped.mcap").exists() && !dir.join("a/escaped-metrics.json").exists());
+    // bake without --out: a motion name that is not a plain file name is
+    // refused before any work
+    assert_error(
+        &run(&["bake", &spec("parabola"), "--name", "../../escaped"]),
+        &["motion name \"../../escaped\" is not a plain file name: give the output with --out"],
+    );
+    for bad in ["", "a-name-of-forty-characters-for-a-table!!"] {
+        assert_error(
+            &run(&["bake", &spec("parabola"), "--name", bad]),
+            &["a table name is 1 to 32 bytes without NUL"],
+        );
+    }
+}
+
+/// Two replays of one table into one folder at the same time: each writes
+/// its own temporary file, both succeed, the log left is whole, and no
+/// temporary file stays behind.
+#[test]
+fn concurrent_replays_into_one_folder_leave_a_whole_log() {
+    let dir = scratch("concurrent");
+    let table = Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/library/parabola.bin");
+    let replay = || {
+        Command::new(env!("CARGO_BIN_EXE_crane-sim"))
+            .args([
+                "replay",
+                table.to_str().unwrap(),
+                "--out",
+                dir.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap()
+    };
+    let (a, b) = std::thread::scope(|s| {
+        let a = s.spawn(replay);
+        let b = s.spawn(replay);
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    assert!(a.status.success() && b.status.success());
+    let counts = crane_sim::mcap_log::count_messages(&dir.join("parabola.mcap")).unwrap();
+    assert!(
+        counts.get("/joints/true").copied().unwrap_or(0) > 500,
+        "{counts:?}"
+    );
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
+
+/// Inputs that are not regular files (a device that reads forever, a
+/// folder) are refused at once, naming the file.
+#[test]
+fn devices_and_folders_are_refused_as_inputs() {
+    let dir = scratch("inputs");
+    let d = dir.to_str().unwrap();
+    for args in [
+        vec!["replay", "/dev/zero", "--out", d],
+        vec!["replay", d, "--out", d],
+        vec!["bake", "/dev/zero", "--out", "/tmp/never.bin"],
+        vec![
+            "replay",
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../motions/library/parabola.bin"
+            ),
+            "--out",
+            d,
+            "--scenario",
+            "/dev/zero",
+        ],
+    ] {
+        let r = run(&args);
+        assert_error(
+            &r,
+            &["cannot read: not a regular file (a device, a pipe or a folder)"],
+        );
+    }
 }

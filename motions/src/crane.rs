@@ -122,7 +122,7 @@ impl Crane {
 
     /// Reads a crane file.
     pub fn from_file(path: &FsPath) -> Result<Crane, CraneError> {
-        let text = std::fs::read_to_string(path).map_err(|e| CraneError::Io {
+        let text = crate::input::read_text(path).map_err(|e| CraneError::Io {
             origin: path.display().to_string(),
             source: e,
         })?;

@@ -14,6 +14,7 @@ pub mod crane;
 pub mod envelope;
 pub mod error;
 pub mod feasibility;
+pub mod input;
 pub mod joint_path;
 pub mod kinematics;
 pub mod optimize;

@@ -328,23 +328,51 @@ pub fn telescope_text(t: &TelescopeProfile) -> String {
 /// such as `/dev/full`, a symbolic link, a folder) is refused: renaming
 /// over it would replace it.
 pub fn write_atomically(path: &FsPath, bytes: &[u8]) -> Result<(), OutputError> {
+    use std::io::Write as _;
     let err = |source: std::io::Error| OutputError::Io {
         path: path.display().to_string(),
         source,
     };
+    let mut tmp = temp_beside(path)?;
+    tmp.write_all(bytes)
+        .and_then(|()| tmp.flush())
+        .map_err(err)?;
+    persist(tmp, path)
+}
+
+/// A uniquely named temporary file beside `path` (in its folder, so that
+/// the rename is atomic), deleted when dropped: two writers of one output
+/// never share it, and a failed write leaves nothing behind. `path` must be
+/// replaceable ([`check_replaceable`]).
+pub fn temp_beside(path: &FsPath) -> Result<tempfile::NamedTempFile, OutputError> {
     check_replaceable(path)?;
     let name = path.file_name().ok_or_else(|| OutputError::Refused {
         path: path.display().to_string(),
         reason: "not a file name",
     })?;
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(name);
-    tmp_name.push(".tmp");
-    let tmp = path.with_file_name(tmp_name);
-    std::fs::write(&tmp, bytes).map_err(err)?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        err(e)
+    let mut prefix = std::ffi::OsString::from(".");
+    prefix.push(name);
+    prefix.push(".");
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => FsPath::new("."),
+    };
+    tempfile::Builder::new()
+        .prefix(&prefix)
+        .suffix(".tmp")
+        .tempfile_in(folder)
+        .map_err(|source| OutputError::Io {
+            path: path.display().to_string(),
+            source,
+        })
+}
+
+/// Renames the finished temporary file `tmp` over `path` (deleting it if
+/// the rename fails).
+pub fn persist(tmp: tempfile::NamedTempFile, path: &FsPath) -> Result<(), OutputError> {
+    tmp.persist(path).map(|_| ()).map_err(|e| OutputError::Io {
+        path: path.display().to_string(),
+        source: e.error,
     })
 }
 

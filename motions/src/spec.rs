@@ -319,7 +319,7 @@ impl MotionSpec {
     /// against the spec's folder.
     pub fn from_file(path: &FsPath) -> Result<MotionSpec, SpecError> {
         let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SpecError::Io {
+        let text = crate::input::read_text(path).map_err(|e| SpecError::Io {
             origin: origin.clone(),
             source: e,
         })?;

@@ -97,7 +97,7 @@ impl PlantBodies {
     /// Reads the link masses and the payload of a plant file.
     pub fn from_file(path: &FsPath) -> Result<PlantBodies, PlantFileError> {
         let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| PlantFileError::Io {
+        let text = crate::input::read_text(path).map_err(|source| PlantFileError::Io {
             origin: origin.clone(),
             source,
         })?;
