@@ -1,13 +1,18 @@
-//! Embeds the motion library: every `*.bin` table in `motions/library/` (or
-//! in the folder named by `CRANE_MOTION_LIBRARY`), in file-name order, each
-//! as a static in the linker section `.motion_library`, validated here with
-//! the same `crane_core` parser the firmware runs at boot. A table that does
-//! not parse, that a controller cannot play at its own period, or more
-//! tables than the three selection pins can address, fails the build with
-//! the file and the reason.
+//! Embeds the motion library: the tables `motions/library/manifest.tsv`
+//! names (or the manifest of the folder named by `CRANE_MOTION_LIBRARY`),
+//! in its pin order, each as a static in the linker section
+//! `.motion_library`, validated here with the same `crane_core` parser the
+//! firmware runs at boot. A missing or malformed manifest, a table it names
+//! that is missing or whose SHA-256 differs (a library cut short, a table
+//! from another bake), a `*.bin` it does not name, a table that does not
+//! parse or that a controller cannot play at its own period, or more tables
+//! than the three selection pins can address, fails the build with the
+//! file and the reason (manifest format: `host-sim/src/library.rs`).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+
+use sha2::{Digest, Sha256};
 
 /// Three selection pins address eight motions.
 const MAX_MOTIONS: usize = 8;
@@ -35,13 +40,22 @@ fn main() {
     println!("cargo:rerun-if-changed={}", dir.display());
     let entries = std::fs::read_dir(&dir)
         .unwrap_or_else(|e| fail(format!("{}: cannot read the folder: {e}", dir.display())));
-    let mut files: Vec<PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "bin"))
+    let present: Vec<String> = entries
+        .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
+        .filter(|n| n.ends_with(".bin"))
         .collect();
-    files.sort();
-    if files.is_empty() {
+    if present.is_empty() {
         fail(format!("{}: no *.bin motion tables", dir.display()));
+    }
+    let files = manifest_files(&dir);
+    if let Some(extra) = present
+        .iter()
+        .find(|n| !files.iter().any(|f| f.ends_with(n.as_str())))
+    {
+        fail(format!(
+            "{}: {extra} is not in the library's manifest (an extra table)",
+            dir.display()
+        ));
     }
     if files.len() > MAX_MOTIONS {
         fail(format!(
@@ -77,6 +91,61 @@ fn main() {
     let out = PathBuf::from(std::env::var("OUT_DIR").unwrap_or_default()).join("motions.rs");
     std::fs::write(&out, code)
         .unwrap_or_else(|e| fail(format!("{}: cannot write: {e}", out.display())));
+}
+
+/// The tables the folder's `manifest.tsv` names, in pin order, each
+/// present with the SHA-256 the manifest states; a build failure naming
+/// the manifest line or the table otherwise.
+fn manifest_files(dir: &Path) -> Vec<PathBuf> {
+    let path = dir.join("manifest.tsv");
+    println!("cargo:rerun-if-changed={}", path.display());
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| {
+        fail(format!(
+            "{}: cannot read the library's manifest: {e} (crane-sim library writes it)",
+            path.display()
+        ))
+    });
+    let mut files = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        if line.starts_with('#') || line.trim().is_empty() {
+            continue;
+        }
+        let bad = |why: &str| -> ! { fail(format!("{}: line {}: {why}", path.display(), n + 1)) };
+        let fields: Vec<&str> = line.split('\t').collect();
+        let [pin, file, sha] = fields[..] else {
+            bad("expected PIN, FILE and SHA256 separated by tabs")
+        };
+        if pin.parse::<usize>().ok() != Some(files.len()) {
+            bad(&format!(
+                "pin {pin} out of order (expected {})",
+                files.len()
+            ));
+        }
+        if Path::new(file).file_name() != Some(std::ffi::OsStr::new(file))
+            || !file.ends_with(".bin")
+        {
+            bad(&format!("{file:?} is not a table file name"));
+        }
+        let table = dir.join(file);
+        let bytes = std::fs::read(&table).unwrap_or_else(|e| {
+            fail(format!(
+                "{}: named by the manifest but cannot be read: {e} (a library cut short?)",
+                table.display()
+            ))
+        });
+        let hash: String = Sha256::digest(&bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        if hash != sha {
+            fail(format!(
+                "{}: does not match the library's manifest (changed, or from another bake)",
+                table.display()
+            ));
+        }
+        files.push(table);
+    }
+    files
 }
 
 /// The table's name, period and length, or a build failure naming the file.

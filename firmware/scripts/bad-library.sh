@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # The motion library's build-time check: building the firmware against a
 # library with a corrupted table, a well-formed table that loosens the
-# firmware's safety limits, an empty library, or more tables than the
-# selection pins address must fail, naming the file and the reason.
+# firmware's safety limits, an empty library, more tables than the
+# selection pins address, no manifest, a table the manifest names but the
+# folder lacks (a library cut short), a table changed after the manifest,
+# or a table the manifest does not name must fail, naming the file and the
+# reason.
 # (The motion library crate's build script, library/build.rs, reads CRANE_MOTION_LIBRARY.)
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
@@ -27,16 +30,35 @@ expect_failure() { # NAME LIBRARY EXPECTED-TEXT
   fi
 }
 
-mkdir -p "$scratch/corrupt" "$scratch/empty" "$scratch/many" "$scratch/loose"
+manifest() { (cd "$root" && cargo run -q --release -p crane-sim -- manifest "$1" >/dev/null); }
+mkdir -p "$scratch/corrupt" "$scratch/empty" "$scratch/many" "$scratch/loose" \
+  "$scratch/no-manifest" "$scratch/cut-short" "$scratch/changed" "$scratch/extra"
 cp "$root/motions/library/circle.bin" "$scratch/corrupt/circle.bin"
-# flip one bit in the middle of the valve commands
+# flip one bit in the middle of the valve commands (the manifest written
+# after it: the CRC is what refuses it)
 printf '\x55' | dd of="$scratch/corrupt/circle.bin" bs=1 seek=4000 conv=notrunc status=none
+manifest "$scratch/corrupt"
 expect_failure corrupted-table "$scratch/corrupt" "circle.bin: invalid table: CRC"
 (cd "$root" && cargo run -q -p crane-core --features alloc,f64 --example sample_table -- --loose "$scratch/loose/loose.bin")
+manifest "$scratch/loose"
 expect_failure loosened-limit "$scratch/loose" "loose.bin: cannot be played: table field max_deviation loosens the firmware's safety limits"
 expect_failure empty-library "$scratch/empty" "no *.bin motion tables"
 for i in 1 2 3 4 5 6 7 8 9; do cp "$root/motions/library/parabola.bin" "$scratch/many/p$i.bin"; done
+manifest "$scratch/many"
 expect_failure too-many-tables "$scratch/many" "9 tables, but the selection pins address at most 8"
+cp "$root/motions/library/parabola.bin" "$scratch/no-manifest/"
+expect_failure no-manifest "$scratch/no-manifest" "cannot read the library's manifest"
+# the committed library with one table gone, as a killed bake leaves it
+cp "$root"/motions/library/* "$scratch/cut-short/"
+rm "$scratch/cut-short/pile-to-bunk.bin"
+expect_failure cut-short "$scratch/cut-short" "pile-to-bunk.bin: named by the manifest but cannot be read"
+# a table from another bake under a manifest's name
+cp "$root"/motions/library/* "$scratch/changed/"
+cp "$root/motions/library/parabola.bin" "$scratch/changed/circle.bin"
+expect_failure changed-table "$scratch/changed" "circle.bin: does not match the library's manifest"
+cp "$root"/motions/library/* "$scratch/extra/"
+cp "$root/motions/library/parabola.bin" "$scratch/extra/zz-extra.bin"
+expect_failure extra-table "$scratch/extra" "zz-extra.bin is not in the library's manifest"
 expect_failure missing-folder "$scratch/nonexistent" "cannot read the folder"
 echo "motion library build check: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]

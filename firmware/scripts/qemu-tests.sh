@@ -22,6 +22,8 @@ sim="$root/target/release/crane-sim"
 vectors_library="$out/library"
 rm -rf "$vectors_library" && mkdir -p "$vectors_library"
 cp "$root"/motions/library/*.bin "$root"/motions/reference/*.bin "$vectors_library/"
+# a library put together here: its own manifest, in file-name order
+"$sim" manifest "$vectors_library" >/dev/null
 "$sim" golden record --out "$out" --library "$vectors_library" >/dev/null
 (cd "$root/firmware" && CRANE_MOTION_LIBRARY="$vectors_library" cargo build --release -q -p crane-firmware-qemu)
 

@@ -474,8 +474,9 @@ fn run_case(
     })
 }
 
-/// Runs the campaign on every `*.bin` table in `library` on `crane`, with
-/// `nominal_runs` nominal runs per motion.
+/// Runs the campaign on every table of the checked library in `library`
+/// (its manifest, [`crate::library`]) on `crane`, with `nominal_runs`
+/// nominal runs per motion.
 pub fn run(
     library: &Path,
     crane: &SimCrane,
@@ -483,16 +484,9 @@ pub fn run(
     nominal_runs: usize,
     progress: bool,
 ) -> Result<Campaign, SimError> {
-    let mut files: Vec<_> = std::fs::read_dir(library)
-        .map_err(crate::error::file_error(library, "cannot read the folder"))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "bin"))
-        .collect();
-    files.sort();
     let mut tables = Vec::new();
     let mut cases = Vec::new();
-    for path in &files {
-        let bytes = crate::error::read_file(path)?;
+    for (_, bytes) in crate::library::load(library)? {
         let table = parse_table(&bytes)?;
         let samples = table.header().sample_count as usize;
         let motion = table.name().to_string();

@@ -35,6 +35,7 @@ pub mod estimation;
 pub mod experiments;
 pub mod golden;
 pub mod hydraulics;
+pub mod library;
 pub mod load_points;
 pub mod mcap_log;
 pub mod oil_points;

@@ -161,6 +161,13 @@ enum Command {
         #[arg(long, default_value = DEFAULT_REFERENCE)]
         reference: PathBuf,
     },
+    /// Write DIR/manifest.tsv for the tables in DIR, in file-name order (a
+    /// library put together by hand, e.g. the QEMU build's library with the
+    /// reference tables; `library` writes its own).
+    Manifest {
+        /// Folder of motion tables.
+        dir: PathBuf,
+    },
     /// Replay a motion table open loop on a crane.
     Replay {
         /// Motion table.
@@ -534,6 +541,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             out,
             reference,
         } => library(&setup, &specs, &out, &reference),
+        Command::Manifest { dir } => manifest(&dir),
         Command::Replay {
             table,
             out,
@@ -774,7 +782,7 @@ fn working_day(
     say!("| motion | finished | refused at start | stopped running (the faults of every run not finished) | tip max of finished [mm] | estimate RMS q2 / q3 / q4 (baseline) | worst decile estimate / baseline q2 / q3 / q4 | tip mass at rest: RMS / max error [kg] (% of rated) |");
     say!("|---|---|---|---|---|---|---|---|");
     for &(name, _, _) in &LIBRARY {
-        let table = read_file(&library.join(format!("{name}.bin")))?;
+        let table = crane_sim::library::table(library, name)?;
         let outcomes = working_day(&table, &lab, &setup.params, runs, varied)?;
         let d = summarize(name, &outcomes, &envelope);
         let faults: Vec<String> = d.faults.iter().map(|(f, n)| format!("{n} {f}")).collect();
@@ -808,7 +816,7 @@ fn working_day(
     }
     say!("50 kPa zero shift on one channel from key-on (crane's own tip mass and oil, nominal start): channel ±: outcome");
     for &(name, _, _) in &LIBRARY {
-        let table = read_file(&library.join(format!("{name}.bin")))?;
+        let table = crane_sim::library::table(library, name)?;
         let cases = zero_shifts(&table, &lab, &setup.params)?;
         let line: Vec<String> = cases
             .iter()
@@ -933,6 +941,34 @@ fn library(setup: &Setup, specs: &Path, out: &Path, reference: &Path) -> Result<
             &out.join(format!("{name}.bin")),
         )?;
     }
+    // the manifest last: a library cut short never matches it; pins in
+    // file-name order (the board's pins before the manifest)
+    let mut files: Vec<String> = LIBRARY.iter().map(|(n, _, _)| format!("{n}.bin")).collect();
+    files.sort();
+    crane_sim::library::write_manifest(out, &files)
+}
+
+/// `manifest DIR`: the manifest of the tables in `dir`, in file-name order.
+fn manifest(dir: &Path) -> Result<(), SimError> {
+    let mut files: Vec<String> = std::fs::read_dir(dir)
+        .map_err(crane_sim::error::file_error(dir, "cannot read"))?
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".bin") && !n.starts_with('.'))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(SimError::Invalid(format!(
+            "{}: no *.bin motion tables",
+            dir.display()
+        )));
+    }
+    crane_sim::library::write_manifest(dir, &files)?;
+    say!(
+        "wrote {} ({} tables)",
+        dir.join(crane_sim::library::MANIFEST).display(),
+        files.len()
+    );
     Ok(())
 }
 

@@ -1166,3 +1166,71 @@ fn devices_and_folders_are_refused_as_inputs() {
         );
     }
 }
+
+/// A library is played only as its manifest says: an empty folder, a
+/// folder of tables without a manifest, and a table changed after it are
+/// each refused with one line naming the file (the campaign printed "0
+/// runs" and exited 0 on an empty folder).
+#[test]
+fn a_library_must_match_its_manifest() {
+    let dir = scratch("manifest");
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let e = empty.to_str().unwrap();
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    assert_error(
+        &run(&["campaign", "--library", e, "--out", o]),
+        &["empty/manifest.tsv: cannot read"],
+    );
+    let lib = dir.join("lib");
+    std::fs::create_dir_all(&lib).unwrap();
+    let committed = Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/library");
+    for f in [
+        "circle.bin",
+        "parabola.bin",
+        "parabola-trim.bin",
+        "pile-to-bunk.bin",
+        "manifest.tsv",
+    ] {
+        std::fs::copy(committed.join(f), lib.join(f)).unwrap();
+    }
+    let l = lib.to_str().unwrap();
+    // as committed: it plays
+    assert!(run(&[
+        "working-day",
+        "--runs",
+        "1",
+        "--vary",
+        "payload",
+        "--library",
+        l
+    ])
+    .status
+    .success());
+    // one table replaced by another: refused naming it
+    std::fs::copy(committed.join("parabola.bin"), lib.join("circle.bin")).unwrap();
+    assert_error(
+        &run(&["working-day", "--runs", "1", "--library", l]),
+        &["circle.bin does not match its manifest"],
+    );
+    assert_error(
+        &run(&["campaign", "--library", l, "--out", o]),
+        &["circle.bin does not match its manifest"],
+    );
+    // `manifest DIR` writes one for the tables as they are now
+    let r = run(&["manifest", l]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(run(&[
+        "working-day",
+        "--runs",
+        "1",
+        "--vary",
+        "payload",
+        "--library",
+        l
+    ])
+    .status
+    .success());
+    assert_error(&run(&["manifest", e]), &["no *.bin motion tables"]);
+}

@@ -1,0 +1,198 @@
+//! The motion library's manifest: which table each selection pin plays,
+//! with the SHA-256 of its file, written last by `crane-sim library`
+//! (atomically), so that a library cut short (a killed bake, a copy that
+//! lost a file) never matches it. The firmware's build
+//! (`firmware/library/build.rs`) and the simulator's commands that play a
+//! library refuse one whose tables are missing, extra or changed, naming
+//! the table.
+//!
+//! Format (`manifest.tsv`, UTF-8): lines starting with `#` are comments;
+//! every other line is `PIN<TAB>FILE<TAB>SHA256`: the pin index (0, 1, …
+//! in order), the table's file name in the folder (`NAME.bin`, a plain file
+//! name), and the lowercase hex SHA-256 of its bytes.
+
+use std::path::Path;
+
+use sha2::{Digest, Sha256};
+
+use crate::error::{read_file, SimError};
+
+/// The manifest's file name in a library folder.
+pub const MANIFEST: &str = "manifest.tsv";
+
+/// One line of the manifest.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Entry {
+    /// Selection pin index.
+    pub pin: u8,
+    /// Table file name in the folder.
+    pub file: String,
+    /// Lowercase hex SHA-256 of the file.
+    pub sha256: String,
+}
+
+/// The lowercase hex SHA-256 of `bytes`.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// Writes `dir/manifest.tsv` for the tables `files` (file names in `dir`,
+/// in pin order), hashing each as it is now: call it after every table is
+/// written.
+pub fn write_manifest(dir: &Path, files: &[String]) -> Result<(), SimError> {
+    let mut text = String::from(
+        "# crane motion library: selection pin, table file, SHA-256 of the file\n\
+         # (written last by `crane-sim library`; the firmware build and the simulator\n\
+         # refuse tables that do not match it)\n",
+    );
+    for (pin, file) in files.iter().enumerate() {
+        let bytes = read_file(&dir.join(file))?;
+        text.push_str(&format!("{pin}\t{file}\t{}\n", sha256_hex(&bytes)));
+    }
+    crane_motions::output::write_atomically(&dir.join(MANIFEST), text.as_bytes())?;
+    Ok(())
+}
+
+/// The manifest of `dir`, each line checked for its form.
+pub fn read_manifest(dir: &Path) -> Result<Vec<Entry>, SimError> {
+    let path = dir.join(MANIFEST);
+    let text = String::from_utf8(read_file(&path)?)
+        .map_err(|_| SimError::Invalid(format!("{}: not UTF-8 text", path.display())))?;
+    let mut entries = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        if line.starts_with('#') || line.trim().is_empty() {
+            continue;
+        }
+        let bad =
+            |why: &str| SimError::Invalid(format!("{}: line {}: {why}", path.display(), n + 1));
+        let fields: Vec<&str> = line.split('\t').collect();
+        let [pin, file, sha] = fields[..] else {
+            return Err(bad("expected PIN, FILE and SHA256 separated by tabs"));
+        };
+        let pin: u8 = pin.parse().map_err(|_| bad("the pin is not a number"))?;
+        if usize::from(pin) != entries.len() {
+            return Err(bad(&format!(
+                "pin {pin} out of order (expected {})",
+                entries.len()
+            )));
+        }
+        let plain = Path::new(file).file_name() == Some(std::ffi::OsStr::new(file));
+        if !plain || !file.ends_with(".bin") || file.starts_with('.') {
+            return Err(bad(&format!(
+                "{file:?} is not a table file name (NAME.bin)"
+            )));
+        }
+        if sha.len() != 64
+            || !sha
+                .bytes()
+                .all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase())
+        {
+            return Err(bad("the SHA-256 is not 64 lowercase hex digits"));
+        }
+        entries.push(Entry {
+            pin,
+            file: file.to_string(),
+            sha256: sha.to_string(),
+        });
+    }
+    if entries.is_empty() {
+        return Err(SimError::Invalid(format!(
+            "{}: names no table",
+            path.display()
+        )));
+    }
+    Ok(entries)
+}
+
+/// The tables of the library in `dir`, in pin order, with their entries:
+/// every table the manifest names, unchanged, and no other `*.bin` file.
+pub fn load(dir: &Path) -> Result<Vec<(Entry, Vec<u8>)>, SimError> {
+    let entries = read_manifest(dir)?;
+    let folder = std::fs::read_dir(dir).map_err(crate::error::file_error(dir, "cannot read"))?;
+    for e in folder.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.ends_with(".bin") && !entries.iter().any(|x| x.file == name) {
+            return Err(SimError::Invalid(format!(
+                "motion library {}: {name} is not in its manifest (an extra table)",
+                dir.display()
+            )));
+        }
+    }
+    entries
+        .into_iter()
+        .map(|entry| {
+            let path = dir.join(&entry.file);
+            let bytes = read_file(&path)?;
+            if sha256_hex(&bytes) != entry.sha256 {
+                return Err(SimError::Invalid(format!(
+                    "motion library {}: {} does not match its manifest (changed, or from another bake)",
+                    dir.display(),
+                    entry.file
+                )));
+            }
+            Ok((entry, bytes))
+        })
+        .collect()
+}
+
+/// The table named `name` (`NAME.bin`) of the checked library in `dir`.
+pub fn table(dir: &Path, name: &str) -> Result<Vec<u8>, SimError> {
+    let file = format!("{name}.bin");
+    load(dir)?
+        .into_iter()
+        .find(|(e, _)| e.file == file)
+        .map(|(_, bytes)| bytes)
+        .ok_or_else(|| {
+            SimError::Invalid(format!(
+                "motion library {}: its manifest names no {file}",
+                dir.display()
+            ))
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The manifest round-trips, and a table gone, changed or extra is
+    /// refused naming it.
+    #[test]
+    fn a_library_must_match_its_manifest() {
+        let dir = std::env::temp_dir().join(format!("crane-library-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("a.bin"), b"table a").unwrap();
+        std::fs::write(dir.join("b.bin"), b"table b").unwrap();
+        let files = vec!["b.bin".to_string(), "a.bin".to_string()];
+        write_manifest(&dir, &files).unwrap();
+        let loaded = load(&dir).unwrap();
+        assert_eq!(loaded.len(), 2);
+        assert_eq!((loaded[0].0.pin, loaded[0].0.file.as_str()), (0, "b.bin"));
+        assert_eq!(loaded[1].1, b"table a");
+        // SHA-256 of "table a", computed independently (sha256sum)
+        assert_eq!(
+            loaded[1].0.sha256,
+            "04160602a69c1b14e46db9b26510b4f450355463f67419e62a8b1d8c4ba61a3e"
+        );
+        std::fs::write(dir.join("a.bin"), b"table A").unwrap();
+        let e = load(&dir).unwrap_err().to_string();
+        assert!(e.contains("a.bin does not match its manifest"), "{e}");
+        std::fs::write(dir.join("a.bin"), b"table a").unwrap();
+        std::fs::write(dir.join("c.bin"), b"table c").unwrap();
+        let e = load(&dir).unwrap_err().to_string();
+        assert!(e.contains("c.bin is not in its manifest"), "{e}");
+        std::fs::remove_file(dir.join("c.bin")).unwrap();
+        std::fs::remove_file(dir.join("b.bin")).unwrap();
+        let e = load(&dir).unwrap_err().to_string();
+        assert!(e.contains("b.bin") && e.contains("cannot read"), "{e}");
+        std::fs::write(dir.join(MANIFEST), "0\tx.bin\tnothex\n").unwrap();
+        let e = load(&dir).unwrap_err().to_string();
+        assert!(
+            e.contains("line 1: the SHA-256 is not 64 lowercase hex digits"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
