@@ -56,6 +56,18 @@ pub struct SafetyLimits {
     /// Longest a trim correction may stay at its authority before the
     /// abort, as `trim_saturation_ticks` × controller period \[µs\].
     pub max_trim_saturation_us: u32,
+    /// The counts a table may name as 0 Pa: [low, high].
+    pub sensor_zero_counts: (u16, u16),
+    /// The transducer scales a table may name, Pa per count × 2¹⁶: [low,
+    /// high].
+    pub sensor_pa_per_count_q16: (u32, u32),
+    /// Lowest cut-off of either ΔP filter stage \[mHz\]: a slower stage
+    /// holds the filtered ΔP, and so the band and the estimate, near where
+    /// it was while the crane leaves its plan.
+    pub min_filter_cutoff_mhz: u32,
+    /// Widest expected-ΔP band (a pressure-map window's domain) per
+    /// actuator.
+    pub max_band_width: Pascal,
     /// Largest pressure a vented chamber may read at key-on
     /// ([`crate::zeroing`]); beyond it the zeroing refuses every start,
     /// naming the channel. No table field: the firmware's own rule.
@@ -126,6 +138,24 @@ impl SafetyLimits {
         // reading more is a transducer out of its class or a crane not
         // vented.
         max_zero_offset: Pascal(250_000),
+        // 0.4 … 0.6 V at the transducer (0.5 V ± 0.1 V, ±2.5% of the 4 V
+        // span: five times the ±0.5% zero tolerance of a transducer's
+        // accuracy class) through the board's 0.66 divider into its 12-bit
+        // 3.3 V ADC: 0.4·0.66/3.3·4095 = 327.6, 0.6 V = 491.4 counts
+        sensor_zero_counts: (328, 491),
+        // transducers of 10 … 60 MPa over the 3276-count span (0.5–4.5 V):
+        // the ranges made for 16–35 MPa mobile hydraulics, with room; ×2¹⁶:
+        // 10e6/3276·65536 = 200 048 840, 60e6/3276·65536 = 1 200 293 040
+        sensor_pa_per_count_q16: (200_048_840, 1_200_293_040),
+        // 0.1 Hz (a 1.6 s time constant): the bake's stages are 1 and
+        // 0.3 Hz; a stage at 0.1 Hz shows a ΔP step at 12% of its size
+        // after the 0.2 s debounce bound, one at 0.3 Hz at 31%
+        min_filter_cutoff_mhz: 100,
+        // 50 MPa: the widest ΔP two 25 MPa transducers can show (−25 …
+        // +25 MPa); no measured band comes near (the lab library's widest is
+        // 1.56 MPa, pile-to-bunk's outer boom), and a tighter physical bound
+        // needs a measurement of the narrowest fault a band must see
+        max_band_width: Pascal(50_000_000),
     };
 
     /// No bounds at all: for the host's calibration replays of provisional
@@ -145,6 +175,10 @@ impl SafetyLimits {
         max_trim_authority: u16::MAX,
         max_trim_saturation_us: u32::MAX,
         max_zero_offset: Pascal(i32::MAX),
+        sensor_zero_counts: (0, u16::MAX),
+        sensor_pa_per_count_q16: (1, u32::MAX),
+        min_filter_cutoff_mhz: 0,
+        max_band_width: Pascal(i32::MAX),
     };
 
     /// The first field of `table` (played at `period_us`) that loosens a
@@ -194,19 +228,73 @@ impl SafetyLimits {
         {
             return Some("sensor.valid_range");
         }
+        let (zero_lo, zero_hi) = self.sensor_zero_counts;
+        if !(zero_lo..=zero_hi).contains(&h.sensor.zero_counts) {
+            return Some("sensor.zero_counts");
+        }
+        let (scale_lo, scale_hi) = self.sensor_pa_per_count_q16;
+        if !(scale_lo..=scale_hi).contains(&h.sensor.pa_per_count_q16) {
+            return Some("sensor.pa_per_count_q16");
+        }
+        // α ≥ 1 − e^(−2π·f·T) ≈ 2π·f·T (the linear term, a little more: the
+        // bound is the stricter for it), ×2¹⁶, T the table period in µs
+        let alpha_min = u64::from(self.min_filter_cutoff_mhz)
+            .saturating_mul(u64::from(h.table_period_us))
+            .saturating_mul(411_775) // 2π · 2¹⁶
+            .checked_div(1_000_000_000) // mHz · µs to Hz · s
+            .unwrap_or(0);
+        if u64::from(h.filter_alpha_q16) < alpha_min {
+            return Some("filter_alpha");
+        }
+        if u64::from(h.filter2_alpha_q16) < alpha_min {
+            return Some("filter2_alpha");
+        }
+        if self.band_too_wide(table) {
+            return Some("window.domain");
+        }
+        // every load point's commands: each is played at some tip mass
+        // (over the raw bytes: a selection checks a whole table in one tick)
         let step = self.max_valve_step_raw;
-        let mut previous = table.valve_commands(0);
-        for sample in 1..h.sample_count {
-            let now = table.valve_commands(sample);
-            let jump = now
-                .iter()
-                .zip(&previous)
-                .any(|(a, b)| a.raw().abs_diff(b.raw()) > step);
+        for point in 0..h.load.count {
+            let rows = table.valve_command_bytes(point);
+            let jump = rows
+                .chunks_exact(JOINT_COUNT * 2)
+                .zip(rows.chunks_exact(JOINT_COUNT * 2).skip(1))
+                .any(|(a, b)| {
+                    a.chunks_exact(2).zip(b.chunks_exact(2)).any(|(x, y)| {
+                        let v = |c: &[u8]| match c {
+                            [lo, hi] => i16::from_le_bytes([*lo, *hi]),
+                            _ => 0,
+                        };
+                        v(x).abs_diff(v(y)) > step
+                    })
+                });
             if jump {
                 return Some("valve_command");
             }
-            previous = now;
         }
         None
+    }
+
+    /// Whether any pressure-map window's domain (band) of any actuator is
+    /// wider than [`Self::max_band_width`].
+    fn band_too_wide(&self, table: &MotionTable<'_>) -> bool {
+        let layout = table.window_layout();
+        let (lo_at, hi_at) = (layout.domain_low(), layout.domain_high());
+        (0..u32::from(table.header().estimator_count)).any(|w| {
+            let bytes = table.window_bytes(w);
+            (0..JOINT_COUNT).any(|a| {
+                let word = |at: usize| {
+                    crate::table::read_i32(bytes, at.saturating_add(a.saturating_mul(4)))
+                };
+                match (word(lo_at), word(hi_at)) {
+                    (Some(lo), Some(hi)) => {
+                        i64::from(hi).saturating_sub(i64::from(lo))
+                            > i64::from(self.max_band_width.0)
+                    }
+                    _ => false,
+                }
+            })
+        })
     }
 }

@@ -1410,6 +1410,19 @@ impl<'a> MotionTable<'a> {
         })
     }
 
+    /// The raw valve-command bytes of load point `point` (8 a sample:
+    /// four little-endian i16; empty past the last load point), for checks
+    /// that run over a whole table.
+    pub fn valve_command_bytes(&self, point: u8) -> &'a [u8] {
+        let Some((at, _)) = self.load_point_at(point) else {
+            return &[];
+        };
+        let len = usize::try_from(self.header.sample_count)
+            .unwrap_or(0)
+            .saturating_mul(JOINT_COUNT * 2);
+        self.bytes.get(at..at.saturating_add(len)).unwrap_or(&[])
+    }
+
     /// Valve commands of load point `point` at `sample` (neutral past the
     /// last sample or the last load point).
     pub fn valve_commands_at(&self, point: u8, sample: u32) -> [ValveCommand; JOINT_COUNT] {

@@ -13,8 +13,8 @@ mod common;
 use crane_core::encode::{encode, TableSpec};
 use crane_core::estimator::estimate;
 use crane_core::{
-    ConfigError, Controller, Fault, JointPos, MotionTable, OperatorInputs, Pascal, SafetyLimits,
-    SensorCalibration, SensorReadings, State, ValveCommand,
+    ConfigError, Controller, Fault, JointPos, Kilograms, MotionTable, OperatorInputs, Pascal,
+    SafetyLimits, SensorCalibration, SensorReadings, State, ValveCommand,
 };
 use proptest::prelude::*;
 
@@ -520,7 +520,7 @@ fn a_table_may_only_tighten_the_firmware_limits() {
     let ok = encode(&common::spec()).unwrap();
     assert!(Controller::new(MotionTable::parse(&ok).unwrap(), 10_000).is_ok());
     type Loosen = fn(&mut TableSpec);
-    let cases: [(&str, Loosen); 11] = [
+    let cases: [(&str, Loosen); 16] = [
         ("slew_reference_window", |s| {
             // no switch: the slew's start would go unchecked
             s.slew_reference_window = JointPos::from_raw(0)
@@ -553,6 +553,15 @@ fn a_table_may_only_tighten_the_firmware_limits() {
             s.valve_commands[10][2] = ValveCommand::from_f64(1.0);
             s.valve_commands[11][2] = ValveCommand::from_f64(-1.0);
         }),
+        ("sensor.zero_counts", |s| s.sensor.zero_counts = 600),
+        ("sensor.zero_counts", |s| s.sensor.zero_counts = 300),
+        // a 100 MPa transducer: 30 kPa per count
+        ("sensor.pa_per_count_q16", |s| {
+            s.sensor.pa_per_count_q16 = 2_000_000_000
+        }),
+        // 0.05 Hz at 10 ms: below the firmware's 0.1 Hz (α ≥ 412)
+        ("filter_alpha", |s| s.filter_alpha_q16 = 205),
+        ("filter2_alpha", |s| s.filter2_alpha_q16 = 1),
         ("valve_command", |s| {
             // commands alternating ±1 every sample
             for (k, row) in s.valve_commands.iter_mut().enumerate() {
@@ -574,6 +583,56 @@ fn a_table_may_only_tighten_the_firmware_limits() {
         // the safety rule, not the format
         assert!(Controller::with_limits(table, 10_000, &SafetyLimits::UNBOUNDED).is_ok());
     }
+    // the pressure map's bands: one window's inner-boom domain ±2^26 Pa
+    // (134 MPa wide: the blinding table's), and a load point's valve step
+    let mut spec = common::inner_boom_map_spec();
+    if let crane_core::encode::EstimatorSpec::PressureMap { windows, .. } = &mut spec.estimator {
+        windows[2].domain[1] = (Pascal::from_raw(-(1 << 26)), Pascal::from_raw(1 << 26));
+    }
+    let bytes = encode(&spec).unwrap();
+    let table = MotionTable::parse(&bytes).unwrap();
+    assert_eq!(
+        Controller::new(table, 10_000).err(),
+        Some(ConfigError::LoosensSafetyLimit {
+            field: "window.domain"
+        })
+    );
+    // the same band 50 MPa wide is the bound itself: accepted
+    let mut spec = common::inner_boom_map_spec();
+    if let crane_core::encode::EstimatorSpec::PressureMap { windows, .. } = &mut spec.estimator {
+        windows[2].domain[1] = (Pascal::from_raw(-25_000_000), Pascal::from_raw(25_000_000));
+    }
+    let bytes = encode(&spec).unwrap();
+    assert!(Controller::new(MotionTable::parse(&bytes).unwrap(), 10_000).is_ok());
+    // a full-scale step in a further load point's commands (the firmware
+    // checked load point 0 only before)
+    let mut spec = common::spec();
+    let mut further = spec.valve_commands.clone();
+    further[20][1] = ValveCommand::from_f64(1.0);
+    further[21][1] = ValveCommand::from_f64(-1.0);
+    spec.load = crane_core::encode::LoadSpec {
+        points: vec![
+            Kilograms::from_raw(100 << 16),
+            Kilograms::from_raw(200 << 16),
+        ],
+        further: vec![crane_core::encode::LoadPointRows {
+            valve_commands: further,
+            nominal_dp: spec.nominal_dp.clone(),
+        }],
+        range: (
+            Kilograms::from_raw(100 << 16),
+            Kilograms::from_raw(200 << 16),
+        ),
+        rest_bias: Kilograms::from_raw(0),
+        rest_gain: [0; 4],
+    };
+    let bytes = encode(&spec).unwrap();
+    assert_eq!(
+        Controller::new(MotionTable::parse(&bytes).unwrap(), 10_000).err(),
+        Some(ConfigError::LoosensSafetyLimit {
+            field: "valve_command"
+        })
+    );
     // a 1 s table period (a 1 s dead-man reaction), played at its period
     let mut spec = common::spec();
     spec.table_period_us = 1_000_000;

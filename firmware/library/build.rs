@@ -17,13 +17,14 @@ use sha2::{Digest, Sha256};
 /// Three selection pins address eight motions.
 const MAX_MOTIONS: usize = 8;
 
-/// Largest table [bytes]: 256 KiB. Selecting a motion checks its whole
-/// table in one idle tick, at about 10.3 instructions per byte on the
-/// Cortex-M4 (the circle's 181 KB table: 1.85 M instructions, QEMU
-/// `qemu-tests.sh`); 256 KiB is 2.8 M instructions, 17 ms at 168 MHz and
-/// one instruction a cycle, 34 ms at half that, inside the 40 ms watchdog
-/// that bounds the selection tick.
-const MAX_TABLE_BYTES: usize = 256 * 1024;
+/// Largest table [bytes]: 224 KiB. Selecting a motion checks its whole
+/// table in one idle tick, at about 14.2 instructions per byte on the
+/// Cortex-M4 (the circle's 206 KB table: 2.93 M instructions, QEMU
+/// `qemu-tests.sh`: CRC, every value's range, the firmware's limits with
+/// every load point's valve steps); 224 KiB is 3.26 M instructions, 19 ms
+/// at 168 MHz and one instruction a cycle, 39 ms at half that, inside the
+/// 40 ms watchdog that bounds the selection tick.
+const MAX_TABLE_BYTES: usize = 224 * 1024;
 
 fn fail(message: String) -> ! {
     eprintln!("error: motion library: {message}");
