@@ -1234,3 +1234,47 @@ fn a_library_must_match_its_manifest() {
     .success());
     assert_error(&run(&["manifest", e]), &["no *.bin motion tables"]);
 }
+
+/// The blinding table (every pressure-map window's gains zeroed and its
+/// bands widened to ±2²⁶ Pa, CRC recomputed), which once reported
+/// `Finished` with a dead valve 2 m off the plan, is refused by `replay`
+/// naming the field (the firmware's build and board refuse it through the
+/// same `Controller::new`).
+#[test]
+fn the_blinding_table_is_refused() {
+    let dir = scratch("blinding");
+    let mut b = std::fs::read(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/library/parabola.bin"),
+    )
+    .unwrap();
+    let u32_at =
+        |b: &[u8], at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as usize;
+    let u16_at =
+        |b: &[u8], at: usize| u16::from_le_bytes(b[at..at + 2].try_into().unwrap()) as usize;
+    // FORMAT.md: S at 44, stride at 60, windows at 156; the library's
+    // windows observe 2 joints on 3 actuators: 112 bytes, gains at 8,
+    // domain lows at 32 and highs at 48
+    let (samples, stride, windows) = (u32_at(&b, 44), u16_at(&b, 60), u16_at(&b, 156));
+    let rows = (samples - 1) / stride + 1;
+    let first = 320 + 8 * samples + 32 * rows;
+    for w in 0..windows {
+        let at = first + w * 112;
+        b[at + 8..at + 32].fill(0);
+        for a in 0..4 {
+            b[at + 32 + 4 * a..at + 36 + 4 * a].copy_from_slice(&(-(1i32 << 26)).to_le_bytes());
+            b[at + 48 + 4 * a..at + 52 + 4 * a].copy_from_slice(&(1i32 << 26).to_le_bytes());
+        }
+    }
+    crane_core::encode::fix_crc(&mut b);
+    let table = dir.join("blind.bin");
+    std::fs::write(&table, &b).unwrap();
+    assert!(
+        crane_core::MotionTable::parse(&b).is_ok(),
+        "CRC-valid and well-formed"
+    );
+    let d = dir.display().to_string();
+    assert_error(
+        &run(&["replay", table.to_str().unwrap(), "--out", &d]),
+        &["table field window.domain loosens the firmware's safety limits"],
+    );
+}
