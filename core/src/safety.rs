@@ -257,18 +257,25 @@ impl SafetyLimits {
         let step = self.max_valve_step_raw;
         for point in 0..h.load.count {
             let rows = table.valve_command_bytes(point);
-            let jump = rows
-                .chunks_exact(JOINT_COUNT * 2)
-                .zip(rows.chunks_exact(JOINT_COUNT * 2).skip(1))
-                .any(|(a, b)| {
-                    a.chunks_exact(2).zip(b.chunks_exact(2)).any(|(x, y)| {
-                        let v = |c: &[u8]| match c {
-                            [lo, hi] => i16::from_le_bytes([*lo, *hi]),
-                            _ => 0,
-                        };
-                        v(x).abs_diff(v(y)) > step
-                    })
-                });
+            // two consecutive samples' 16 bytes at a time (one bounds
+            // check, then constant offsets: four i16 a sample)
+            let samples = rows.len().checked_div(JOINT_COUNT * 2).unwrap_or(0);
+            let jump = (1..samples).any(|k| {
+                let at = k.saturating_sub(1).saturating_mul(JOINT_COUNT * 2);
+                let Some(pair) = rows
+                    .get(at..at.saturating_add(JOINT_COUNT * 4))
+                    .and_then(|p| <[u8; JOINT_COUNT * 4]>::try_from(p).ok())
+                else {
+                    return false;
+                };
+                let [a0, a1, b0, b1, c0, c1, d0, d1, e0, e1, f0, f1, g0, g1, h0, h1] = pair;
+                let before = [[a0, a1], [b0, b1], [c0, c1], [d0, d1]];
+                let after = [[e0, e1], [f0, f1], [g0, g1], [h0, h1]];
+                before
+                    .iter()
+                    .zip(&after)
+                    .any(|(x, y)| i16::from_le_bytes(*x).abs_diff(i16::from_le_bytes(*y)) > step)
+            });
             if jump {
                 return Some("valve_command");
             }

@@ -18,11 +18,11 @@ use sha2::{Digest, Sha256};
 const MAX_MOTIONS: usize = 8;
 
 /// Largest table [bytes]: 224 KiB. Selecting a motion checks its whole
-/// table in one idle tick, at about 14.2 instructions per byte on the
-/// Cortex-M4 (the circle's 206 KB table: 2.93 M instructions, QEMU
+/// table in one idle tick, at about 12.9 instructions per byte on the
+/// Cortex-M4 (the circle's 206 KB table: 2.66 M instructions, QEMU
 /// `qemu-tests.sh`: CRC, every value's range, the firmware's limits with
-/// every load point's valve steps); 224 KiB is 3.26 M instructions, 19 ms
-/// at 168 MHz and one instruction a cycle, 39 ms at half that, inside the
+/// every load point's valve steps); 224 KiB is 2.96 M instructions, 18 ms
+/// at 168 MHz and one instruction a cycle, 35 ms at half that, inside the
 /// 40 ms watchdog that bounds the selection tick.
 const MAX_TABLE_BYTES: usize = 224 * 1024;
 
