@@ -168,6 +168,12 @@ impl Kilograms {
     }
 }
 
+/// `v` saturated to the i32 range (a product rounded back to a 32-bit
+/// fixed-point value).
+pub(crate) fn saturate_i32(v: i64) -> i32 {
+    i32::try_from(v).unwrap_or(if v < 0 { i32::MIN } else { i32::MAX })
+}
+
 /// An oil temperature in hundredths of a degree Celsius (raw = °C·100;
 /// i32): the oil points of a table and the temperature the controller
 /// reads at rest.

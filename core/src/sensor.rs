@@ -24,7 +24,7 @@
 //! = 125 °C, 4.58 hundredths of a degree per count, with the same
 //! open-wire and short bounds.
 
-use crate::fixed::{Celsius, Pascal};
+use crate::fixed::{saturate_i32, Celsius, Pascal};
 use crate::JOINT_COUNT;
 
 /// Pressure channels: two chambers per actuator.
@@ -85,7 +85,7 @@ impl OilSensorCalibration {
             .wrapping_mul(i64::from(self.centi_per_count_q16))
             .wrapping_add(1 << 31)
             >> 32;
-        Celsius(i32::try_from(scaled).unwrap_or(if scaled < 0 { i32::MIN } else { i32::MAX }))
+        Celsius(saturate_i32(scaled))
     }
 
     /// Counts of a temperature (tools and tests), rounded to nearest and
@@ -133,7 +133,7 @@ impl SensorCalibration {
             .wrapping_mul(i64::from(self.pa_per_count_q16))
             .wrapping_add(1 << 15)
             >> 16;
-        Pascal(i32::try_from(scaled).unwrap_or(if scaled < 0 { i32::MIN } else { i32::MAX }))
+        Pascal(saturate_i32(scaled))
     }
 
     /// Counts of a pressure (tools and tests): the inverse of
@@ -171,11 +171,7 @@ impl SensorCalibration {
                     .wrapping_mul(i64::from(self.pa_per_count_q16))
                     .wrapping_add(1 << 15)
                     >> 16;
-                *out = Pascal(i32::try_from(scaled).unwrap_or(if scaled < 0 {
-                    i32::MIN
-                } else {
-                    i32::MAX
-                }));
+                *out = Pascal(saturate_i32(scaled));
             }
         }
         dp

@@ -30,8 +30,8 @@
 //! [`SafetyLimits::max_zero_offset`]: crate::SafetyLimits::max_zero_offset
 
 use crate::controller::{State, Status, StepOutput};
-use crate::fixed::Pascal;
 use crate::fixed::ValveCommand;
+use crate::fixed::{saturate_i32, Pascal};
 use crate::sensor::{SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
 use crate::JOINT_COUNT;
 
@@ -123,7 +123,7 @@ pub fn vented_pascal(calibration: &SensorCalibration, avg_q8: u32) -> Pascal {
         .wrapping_mul(i64::from(calibration.pa_per_count_q16))
         .wrapping_add(1 << 23)
         >> 24;
-    Pascal::from_raw(i32::try_from(scaled).unwrap_or(if scaled < 0 { i32::MIN } else { i32::MAX }))
+    Pascal::from_raw(saturate_i32(scaled))
 }
 
 /// Each actuator's vented ΔP (chamber A's key-on pressure less chamber
@@ -141,7 +141,7 @@ pub fn dp_offsets(
                 .wrapping_mul(i64::from(calibration.pa_per_count_q16))
                 .wrapping_add(1 << 23)
                 >> 24;
-            *o = Pascal::from_raw(i32::try_from(scaled).unwrap_or(0));
+            *o = Pascal::from_raw(saturate_i32(scaled));
         }
     }
     out
