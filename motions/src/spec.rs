@@ -122,9 +122,21 @@ pub const MAX_EVALUATIONS: usize = 50_000;
 pub const MIN_SAMPLE_PERIOD_S: f64 = 1e-4;
 
 /// Most θ grid points one motion is planned on (revolutions × grid
-/// points): the profile keeps ~0.6 kB per point (joint point, constraint
-/// rows), so this bounds planning memory at about 150 MB.
-pub const MAX_MOTION_GRID_POINTS: usize = 250_000;
+/// points): 80,000. Measured on this 2-core machine (`crane-motions plan`
+/// of the parabola, jerk-limited): 100,000 points take 10.3 s and 128 MB,
+/// 250,000 take 25 s and 314 MB, about 0.1 ms and 1.3 kB a point; 80,000
+/// stay near 8 s, inside the 10 s every accepted input must finish in.
+/// The library plans 600 a revolution (the 10-revolution study circle:
+/// 6,000).
+pub const MAX_MOTION_GRID_POINTS: usize = 80_000;
+
+/// Most telescope-optimization work one plan may ask for,
+/// `optimization.max_evaluations × optimization.grid_points`: 12.5 million.
+/// Measured on this 2-core machine (the parabola, 2,500 evaluations): 120
+/// grid points 0.37 s, 1,000 1.8 s, 5,000 9.0 s, about 0.7 µs an
+/// evaluation and point; 2,500 × 5,000 = 12.5 million is the most that
+/// finishes inside 10 s (the defaults: 2,500 × 120 = 0.3 million).
+pub const MAX_OPTIMIZATION_WORK: usize = 12_500_000;
 
 /// Smallest `path.radius_m` of a circle [m]: a 1 cm circle is already
 /// below what open-loop hydraulics position repeatably (the library's
@@ -366,6 +378,18 @@ impl MotionSpec {
                 format!("must be in 16..=100000, got {}", o.grid_points),
             ));
         }
+        let work = o.max_evaluations.saturating_mul(o.grid_points);
+        if work > MAX_OPTIMIZATION_WORK {
+            return Err(invalid(
+                origin,
+                "optimization.grid_points",
+                format!(
+                    "{} evaluations × {} grid points = {work}; at most {MAX_OPTIMIZATION_WORK} \
+                     (about 10 s of optimization)",
+                    o.max_evaluations, o.grid_points
+                ),
+            ));
+        }
         let margins = &file.margins;
         finite(origin, "margins.position", &[margins.position])?;
         finite(
@@ -390,11 +414,14 @@ impl MotionSpec {
         let p = &file.profile;
         finite(origin, "profile.paper_fraction", &[p.paper_fraction])?;
         finite(origin, "profile.limit_fraction", &[p.limit_fraction])?;
-        if !(16..=1_000_000).contains(&p.grid_points) {
+        if !(16..=MAX_MOTION_GRID_POINTS).contains(&p.grid_points) {
             return Err(invalid(
                 origin,
                 "profile.grid_points",
-                format!("must be in 16..=1000000, got {}", p.grid_points),
+                format!(
+                    "must be in 16..={MAX_MOTION_GRID_POINTS}, got {}",
+                    p.grid_points
+                ),
             ));
         }
         for (field, v) in [
@@ -714,7 +741,7 @@ order = 2
 
     #[test]
     fn errors_name_file_field_and_reason() {
-        let cases: [(&str, &str, &str); 20] = [
+        let cases: [(&str, &str, &str); 23] = [
             (
                 "order = 2\n",
                 "order = 2\n[motion]\nsample_period_s = 1e-9\n",
@@ -727,8 +754,23 @@ order = 2
             ),
             (
                 "order = 2\n",
-                "order = 2\n[motion]\nrevolutions = 1000\n[profile]\ngrid_points = 1000000\n",
-                "s.toml: profile.grid_points: 1000000 points per revolution × 1000 revolutions = 1000000000 grid points; at most 250000 are planned",
+                "order = 2\n[motion]\nrevolutions = 1000\n[profile]\ngrid_points = 80000\n",
+                "s.toml: profile.grid_points: 80000 points per revolution × 1000 revolutions = 80000000 grid points; at most 80000 are planned",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[profile]\ngrid_points = 250000\n",
+                "s.toml: profile.grid_points: must be in 16..=80000, got 250000",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[optimization]\ngrid_points = 100000\n",
+                "s.toml: optimization.grid_points: 2500 evaluations × 100000 grid points = 250000000; at most 12500000 (about 10 s of optimization)",
+            ),
+            (
+                "order = 2\n",
+                "order = 2\n[optimization]\ngrid_points = 5000\nmax_evaluations = 2501\n",
+                "s.toml: optimization.grid_points: 2501 evaluations × 5000 grid points = 12505000; at most 12500000 (about 10 s of optimization)",
             ),
             (
                 "radius_m = 0.7",
@@ -793,7 +835,7 @@ order = 2
             (
                 "order = 2\n",
                 "order = 2\n[profile]\ngrid_points = 2\n",
-                "s.toml: profile.grid_points: must be in 16..=1000000, got 2",
+                "s.toml: profile.grid_points: must be in 16..=80000, got 2",
             ),
         ];
         for (from, to, expected) in cases {
