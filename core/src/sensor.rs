@@ -27,6 +27,23 @@
 use crate::fixed::{saturate_i32, Celsius, Pascal};
 use crate::JOINT_COUNT;
 
+/// `delta` counts with `frac_bits` fractional bits times `factor_q16`
+/// (units per count × 2¹⁶), rounded to nearest and saturated to i32: every
+/// count conversion of the transducers, one multiply and one shift. Every
+/// caller keeps the product below 2⁵⁶, so nothing wraps: the pressures'
+/// |delta| < 2^(16 + frac_bits) with frac_bits 0 or 8 and a factor below
+/// 2³²; the oil's |delta| < 2³² (Q16 counts) with a factor of at most 2²⁴.
+pub(crate) fn scale_counts(delta: i64, factor_q16: u32, frac_bits: u32) -> i32 {
+    let shift = frac_bits.saturating_add(16);
+    let half = 1i64.wrapping_shl(shift.saturating_sub(1));
+    saturate_i32(
+        delta
+            .wrapping_mul(i64::from(factor_q16))
+            .wrapping_add(half)
+            .wrapping_shr(shift),
+    )
+}
+
 /// Pressure channels: two chambers per actuator.
 pub const PRESSURE_CHANNELS: usize = 2 * JOINT_COUNT;
 
@@ -81,11 +98,7 @@ impl OilSensorCalibration {
         // |counts·2^16 − zero·2^16| < 2^32 and the factor ≤ 2^24 (the
         // parser's bound, 2.56 °C per count): below 2^56, no wrap
         let offset = counts_q16.wrapping_sub(i64::from(self.zero_counts).wrapping_shl(16));
-        let scaled = offset
-            .wrapping_mul(i64::from(self.centi_per_count_q16))
-            .wrapping_add(1 << 31)
-            >> 32;
-        Celsius(saturate_i32(scaled))
+        Celsius(scale_counts(offset, self.centi_per_count_q16, 16))
     }
 
     /// Counts of a temperature (tools and tests), rounded to nearest and
@@ -126,14 +139,8 @@ impl SensorCalibration {
 
     /// Pascal of a reading (no validity check), rounded to nearest.
     pub fn to_pascal(&self, counts: u16) -> Pascal {
-        // |offset| < 2^16 and the factor < 2^32: the product is below 2^48
-        // and nothing wraps.
         let offset = i64::from(counts).wrapping_sub(i64::from(self.zero_counts));
-        let scaled = offset
-            .wrapping_mul(i64::from(self.pa_per_count_q16))
-            .wrapping_add(1 << 15)
-            >> 16;
-        Pascal(saturate_i32(scaled))
+        Pascal(scale_counts(offset, self.pa_per_count_q16, 0))
     }
 
     /// Counts of a pressure (tools and tests): the inverse of
@@ -165,13 +172,8 @@ impl SensorCalibration {
         let mut dp = [Pascal(0); JOINT_COUNT];
         for (out, pair) in dp.iter_mut().zip(readings.counts.chunks_exact(2)) {
             if let [a, b] = pair {
-                // |c_A − c_B| < 2^16 and the factor < 2^32: below 2^48
                 let diff = i64::from(*a).wrapping_sub(i64::from(*b));
-                let scaled = diff
-                    .wrapping_mul(i64::from(self.pa_per_count_q16))
-                    .wrapping_add(1 << 15)
-                    >> 16;
-                *out = Pascal(saturate_i32(scaled));
+                *out = Pascal(scale_counts(diff, self.pa_per_count_q16, 0));
             }
         }
         dp

@@ -30,9 +30,9 @@
 //! [`SafetyLimits::max_zero_offset`]: crate::SafetyLimits::max_zero_offset
 
 use crate::controller::{State, Status, StepOutput};
+use crate::fixed::Pascal;
 use crate::fixed::ValveCommand;
-use crate::fixed::{saturate_i32, Pascal};
-use crate::sensor::{SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
+use crate::sensor::{scale_counts, SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
 use crate::JOINT_COUNT;
 
 /// Readings averaged at key-on: 300, 3 s at the 10 ms period (a forestry
@@ -117,13 +117,8 @@ impl KeyOnZero {
 /// The pressure of a key-on average `avg_q8` (1/256 counts) with the
 /// calibration's zero and scale, rounded to nearest.
 pub fn vented_pascal(calibration: &SensorCalibration, avg_q8: u32) -> Pascal {
-    // |avg − zero| < 2^24 (Q8 of a u16) and the factor < 2^32: below 2^56
     let offset = i64::from(avg_q8).wrapping_sub(i64::from(calibration.zero_counts).wrapping_shl(8));
-    let scaled = offset
-        .wrapping_mul(i64::from(calibration.pa_per_count_q16))
-        .wrapping_add(1 << 23)
-        >> 24;
-    Pascal::from_raw(saturate_i32(scaled))
+    Pascal::from_raw(scale_counts(offset, calibration.pa_per_count_q16, 8))
 }
 
 /// Each actuator's vented ΔP (chamber A's key-on pressure less chamber
@@ -135,13 +130,8 @@ pub fn dp_offsets(
     let mut out = [Pascal::from_raw(0); JOINT_COUNT];
     for (o, pair) in out.iter_mut().zip(avg_q8.chunks_exact(2)) {
         if let [a, b] = pair {
-            // |c_A − c_B| < 2^24 in Q8 and the factor < 2^32: below 2^56
             let diff = i64::from(*a).wrapping_sub(i64::from(*b));
-            let scaled = diff
-                .wrapping_mul(i64::from(calibration.pa_per_count_q16))
-                .wrapping_add(1 << 23)
-                >> 24;
-            *o = Pascal::from_raw(saturate_i32(scaled));
+            *o = Pascal::from_raw(scale_counts(diff, calibration.pa_per_count_q16, 8));
         }
     }
     out
