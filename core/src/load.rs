@@ -133,6 +133,17 @@ pub fn blend_among(points: impl Iterator<Item = i32> + Clone, x: i32) -> Blend {
     }
 }
 
+/// The row `row(point)` of `blend`'s lower point mixed with the next
+/// point's by its weight (read once when the weight is 0): the load
+/// points' valve commands and nominal ΔP, the oil points' offsets.
+pub fn blended(blend: Blend, row: impl Fn(u8) -> [i32; JOINT_COUNT]) -> [i32; JOINT_COUNT] {
+    let a = row(blend.lower);
+    if blend.weight_q16 == 0 {
+        return a;
+    }
+    blend_rows(a, row(blend.lower.saturating_add(1)), blend.weight_q16)
+}
+
 /// Rows `a` and `b` mixed with the Q16 `weight` of `b`, rounded to nearest
 /// (|b − a| ≤ 2²⁸ for every row the parser admits, weight < 2¹⁶: one
 /// 32×32→64 multiply each, below 2⁴⁴).

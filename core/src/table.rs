@@ -17,7 +17,7 @@ use crc::{Crc, CRC_32_ISO_HDLC};
 use heapless::Vec;
 
 use crate::fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
-use crate::load::{blend_rows, Blend, LoadModel, MAX_LOAD_POINTS};
+use crate::load::{blended, Blend, LoadModel, MAX_LOAD_POINTS};
 use crate::oil::{OilModel, MAX_OIL_POINTS};
 use crate::sensor::{OilSensorCalibration, SensorCalibration, PRESSURE_CHANNELS};
 use crate::trim::{ControlMode, TrimParams};
@@ -1478,30 +1478,20 @@ impl<'a> MotionTable<'a> {
     /// Valve commands at `sample` blended between the load points as
     /// `blend` says ([`crate::load`]).
     pub fn valve_commands_blended(&self, blend: Blend, sample: u32) -> [ValveCommand; JOINT_COUNT] {
-        let a = self.valve_commands_at(blend.lower, sample);
-        if blend.weight_q16 == 0 {
-            return a;
-        }
-        let b = self.valve_commands_at(blend.lower.saturating_add(1), sample);
-        blend_rows(
-            a.map(|v| i32::from(v.raw())),
-            b.map(|v| i32::from(v.raw())),
-            blend.weight_q16,
-        )
+        blended(blend, |point| {
+            self.valve_commands_at(point, sample)
+                .map(|v| i32::from(v.raw()))
+        })
         .map(|v| ValveCommand::from_raw(i16::try_from(v).unwrap_or(0)))
     }
 
     /// Nominal filtered ΔP at nominal row `row` blended between the load
     /// points as `blend` says.
     pub fn nominal_dp_row_blended(&self, blend: Blend, row: u32) -> [Pascal; JOINT_COUNT] {
-        let a = self.nominal_dp_row_at(blend.lower, row).map(|p| p.0);
-        if blend.weight_q16 == 0 {
-            return a.map(Pascal);
-        }
-        let b = self
-            .nominal_dp_row_at(blend.lower.saturating_add(1), row)
-            .map(|p| p.0);
-        blend_rows(a, b, blend.weight_q16).map(Pascal)
+        blended(blend, |point| {
+            self.nominal_dp_row_at(point, row).map(|p| p.0)
+        })
+        .map(Pascal)
     }
 
     /// Nominal filtered ΔP of load point `point` at nominal row `row`
@@ -1532,14 +1522,10 @@ impl<'a> MotionTable<'a> {
     /// Nominal-ΔP offset at nominal row `row` blended between the oil
     /// points as `blend` says.
     pub fn oil_dp_offset_row_blended(&self, blend: Blend, row: u32) -> [Pascal; JOINT_COUNT] {
-        let a = self.oil_dp_offset_row_at(blend.lower, row).map(|p| p.0);
-        if blend.weight_q16 == 0 {
-            return a.map(Pascal);
-        }
-        let b = self
-            .oil_dp_offset_row_at(blend.lower.saturating_add(1), row)
-            .map(|p| p.0);
-        blend_rows(a, b, blend.weight_q16).map(Pascal)
+        blended(blend, |point| {
+            self.oil_dp_offset_row_at(point, row).map(|p| p.0)
+        })
+        .map(Pascal)
     }
 
     /// Control point `i` of joint `joint` in `segment` (0 if out of range).
