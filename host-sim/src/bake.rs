@@ -370,6 +370,24 @@ pub(crate) fn without_supervision(spec: TableSpec) -> TableSpec {
     spec
 }
 
+/// `spec` [`without_supervision`] and with every pressure-map window's
+/// band (domain) opened to the format's ±2²⁶ Pa: the table of the bake's
+/// replays that must play to their end whatever the pressures show (the
+/// calibration runs, whose inputs must not be clamped; the oil points'
+/// runs at other temperatures).
+pub(crate) fn unsupervised_open(spec: TableSpec) -> TableSpec {
+    let mut spec = without_supervision(spec);
+    if let EstimatorSpec::PressureMap { windows, .. } = &mut spec.estimator {
+        for w in windows.iter_mut() {
+            w.domain = [(
+                Pascal::from_raw(-MAX_DOMAIN_PA),
+                Pascal::from_raw(MAX_DOMAIN_PA),
+            ); 4];
+        }
+    }
+    spec
+}
+
 /// Revision of the bake's algorithm, part of every fingerprint: bump it
 /// whenever a change to the bake (not to its inputs) changes the tables it
 /// writes, so that two different tables never carry the same fingerprint.
@@ -851,30 +869,18 @@ fn calibrate(
     let samples = spec.valve_commands.len() as u32;
     let window_samples = settings.window_samples(spec.table_period_us);
     let windows = window_count(samples, window_samples) as usize;
-    let full = (
-        Pascal::from_raw(-MAX_DOMAIN_PA),
-        Pascal::from_raw(MAX_DOMAIN_PA),
-    );
     let mut provisional = spec.clone();
     provisional.estimator = EstimatorSpec::PressureMap {
         window_samples,
         map_actuators: MAP_ACTUATOR_BITS,
-        // with their domains opened: a run the map was not fitted on must
-        // not have its inputs clamped
-        windows: played
-            .map_or_else(
-                || vec![WindowSpec::default(); windows],
-                <[WindowSpec]>::to_vec,
-            )
-            .into_iter()
-            .map(|w| WindowSpec {
-                domain: [full; 4],
-                ..w
-            })
-            .collect(),
+        windows: played.map_or_else(
+            || vec![WindowSpec::default(); windows],
+            <[WindowSpec]>::to_vec,
+        ),
     };
-    // the calibration runs must not be cut short by the supervisor
-    let bytes = encode_spec(&without_supervision(provisional))?;
+    // the calibration runs must not be cut short by the supervisor, nor a
+    // run the map was not fitted on have its inputs clamped
+    let bytes = encode_spec(&unsupervised_open(provisional))?;
     let table = MotionTable::parse(&bytes).map_err(SimError::ProvisionalTable)?;
     let moving = Scenario::NOMINAL;
     let pose = Scenario {

@@ -41,7 +41,7 @@
 
 use rayon::prelude::*;
 
-use crane_core::encode::{EstimatorSpec, OilSpec, TableSpec};
+use crane_core::encode::{OilSpec, TableSpec};
 use crane_core::table::MAX_DOMAIN_PA;
 use crane_core::{Celsius, OilSensorCalibration, Pascal, SafetyLimits, State};
 
@@ -118,7 +118,7 @@ pub fn measure(
         sensor: OilSensorCalibration::REFERENCE,
     };
     for _ in 0..passes.max(1) {
-        let mut played = open(spec.clone());
+        let mut played = crate::bake::unsupervised_open(spec.clone());
         played.oil = oil.clone();
         let bytes = crane_core::encode::encode(&played)?;
         let stride = u32::from(spec.nominal_stride.max(1));
@@ -156,21 +156,6 @@ pub fn measure(
             .collect();
     }
     Ok(oil)
-}
-
-/// `spec` with its supervision off and its bands opened: the offsets'
-/// runs must play to their end.
-fn open(spec: TableSpec) -> TableSpec {
-    let mut spec = crate::bake::without_supervision(spec);
-    if let EstimatorSpec::PressureMap { windows, .. } = &mut spec.estimator {
-        for w in windows.iter_mut() {
-            w.domain = [(
-                Pascal::from_raw(-MAX_DOMAIN_PA),
-                Pascal::from_raw(MAX_DOMAIN_PA),
-            ); 4];
-        }
-    }
-    spec
 }
 
 /// The filtered ΔP at every nominal row (running ticks whose sample is a
