@@ -9,6 +9,7 @@
 //!   filter (rest average, two moving stages), the calibrated pressure map,
 //!   and the paper's Bezier segments (Bernstein basis in Q30).
 //! - [`load`]: load points and the tip mass estimated at rest.
+//! - [`manifest`]: the motion library's manifest lines (pin, table, SHA-256).
 //! - [`oil`]: oil points and the oil temperature read at rest.
 //! - [`trim`]: the pressure-feedback trim of control mode `trim`, a
 //!   bounded correction of the feed-forward from the estimate.
@@ -74,6 +75,7 @@ pub mod encode;
 pub mod estimator;
 pub mod fixed;
 pub mod load;
+pub mod manifest;
 pub mod oil;
 pub mod plausibility;
 pub mod safety;

@@ -7,7 +7,7 @@
 //! from another bake), a `*.bin` it does not name, a table that does not
 //! parse or that a controller cannot play at its own period, or more tables
 //! than the three selection pins can address, fails the build with the
-//! file and the reason (manifest format: `host-sim/src/library.rs`).
+//! file and the reason (manifest format: `crane_core::manifest`).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -108,25 +108,14 @@ fn manifest_files(dir: &Path) -> Vec<PathBuf> {
     });
     let mut files = Vec::new();
     for (n, line) in text.lines().enumerate() {
-        if line.starts_with('#') || line.trim().is_empty() {
+        let entry = crane_core::manifest::parse_line(line, files.len())
+            .unwrap_or_else(|why| fail(format!("{}: line {}: {why}", path.display(), n + 1)));
+        let Some(crane_core::manifest::Entry {
+            file, sha256: sha, ..
+        }) = entry
+        else {
             continue;
-        }
-        let bad = |why: &str| -> ! { fail(format!("{}: line {}: {why}", path.display(), n + 1)) };
-        let fields: Vec<&str> = line.split('\t').collect();
-        let [pin, file, sha] = fields[..] else {
-            bad("expected PIN, FILE and SHA256 separated by tabs")
         };
-        if pin.parse::<usize>().ok() != Some(files.len()) {
-            bad(&format!(
-                "pin {pin} out of order (expected {})",
-                files.len()
-            ));
-        }
-        if Path::new(file).file_name() != Some(std::ffi::OsStr::new(file))
-            || !file.ends_with(".bin")
-        {
-            bad(&format!("{file:?} is not a table file name"));
-        }
         let table = dir.join(file);
         let bytes = std::fs::read(&table).unwrap_or_else(|e| {
             fail(format!(

@@ -6,10 +6,8 @@
 //! library refuse one whose tables are missing, extra or changed, naming
 //! the table.
 //!
-//! Format (`manifest.tsv`, UTF-8): lines starting with `#` are comments;
-//! every other line is `PIN<TAB>FILE<TAB>SHA256`: the pin index (0, 1, …
-//! in order), the table's file name in the folder (`NAME.bin`, a plain file
-//! name), and the lowercase hex SHA-256 of its bytes.
+//! Format (`manifest.tsv`): `crane_core::manifest`, whose line check the
+//! firmware's build shares.
 
 use std::path::Path;
 
@@ -59,44 +57,25 @@ pub fn write_manifest(dir: &Path, files: &[String]) -> Result<(), SimError> {
 /// The manifest of `dir`, each line checked for its form.
 pub fn read_manifest(dir: &Path) -> Result<Vec<Entry>, SimError> {
     let path = dir.join(MANIFEST);
-    let text = String::from_utf8(read_file(&path)?)
-        .map_err(|_| SimError::Invalid(format!("{}: not UTF-8 text", path.display())))?;
+    let text = crane_motions::input::read_text(&path)
+        .map_err(crate::error::file_error(&path, "cannot read"))?;
     let mut entries = Vec::new();
     for (n, line) in text.lines().enumerate() {
-        if line.starts_with('#') || line.trim().is_empty() {
-            continue;
+        match crane_core::manifest::parse_line(line, entries.len()) {
+            Ok(None) => {}
+            Ok(Some(e)) => entries.push(Entry {
+                pin: e.pin,
+                file: e.file.to_string(),
+                sha256: e.sha256.to_string(),
+            }),
+            Err(why) => {
+                return Err(SimError::Invalid(format!(
+                    "{}: line {}: {why}",
+                    path.display(),
+                    n + 1
+                )))
+            }
         }
-        let bad =
-            |why: &str| SimError::Invalid(format!("{}: line {}: {why}", path.display(), n + 1));
-        let fields: Vec<&str> = line.split('\t').collect();
-        let [pin, file, sha] = fields[..] else {
-            return Err(bad("expected PIN, FILE and SHA256 separated by tabs"));
-        };
-        let pin: u8 = pin.parse().map_err(|_| bad("the pin is not a number"))?;
-        if usize::from(pin) != entries.len() {
-            return Err(bad(&format!(
-                "pin {pin} out of order (expected {})",
-                entries.len()
-            )));
-        }
-        let plain = Path::new(file).file_name() == Some(std::ffi::OsStr::new(file));
-        if !plain || !file.ends_with(".bin") || file.starts_with('.') {
-            return Err(bad(&format!(
-                "{file:?} is not a table file name (NAME.bin)"
-            )));
-        }
-        if sha.len() != 64
-            || !sha
-                .bytes()
-                .all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase())
-        {
-            return Err(bad("the SHA-256 is not 64 lowercase hex digits"));
-        }
-        entries.push(Entry {
-            pin,
-            file: file.to_string(),
-            sha256: sha.to_string(),
-        });
     }
     if entries.is_empty() {
         return Err(SimError::Invalid(format!(
