@@ -54,14 +54,10 @@ fn at(dp_inner_pa: f64, t: f64) -> SensorReadings {
     }
 }
 
-/// The inner boom's estimate at rest after 20 armed ticks.
+/// The inner boom's estimate at rest of a fresh controller playing `bytes`.
 fn rest_estimate(bytes: &[u8], r: &SensorReadings) -> f64 {
     let mut ctl = Controller::new(MotionTable::parse(bytes).unwrap(), 10_000).unwrap();
-    let mut out = ctl.step(r, ENABLE);
-    for _ in 0..20 {
-        out = ctl.step(r, ENABLE);
-    }
-    out.status.estimate.unwrap().joints[1].to_f64()
+    common::rest_estimate(&mut ctl, r)
 }
 
 #[test]

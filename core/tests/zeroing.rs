@@ -11,7 +11,7 @@
 
 mod common;
 
-use common::{readings, ENABLE, RESET, START};
+use common::{readings, rest_estimate, ENABLE, RESET, START};
 use crane_core::encode::encode;
 use crane_core::zeroing::{KeyOnZero, ZERO_TICKS};
 use crane_core::{Controller, Fault, MotionTable, SensorCalibration, SensorReadings, State};
@@ -39,15 +39,6 @@ fn zeroing(channel: usize, shift_pa: f64) -> KeyOnZero {
         z.feed(Some(&r));
     }
     z
-}
-
-/// The inner boom's estimate at rest after 20 armed ticks of `r`.
-fn rest_estimate(c: &mut Controller<'_>, r: &SensorReadings) -> f64 {
-    let mut out = c.step(r, ENABLE);
-    for _ in 0..20 {
-        out = c.step(r, ENABLE);
-    }
-    out.status.estimate.unwrap().joints[1].to_f64()
 }
 
 #[test]

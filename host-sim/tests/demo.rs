@@ -1107,17 +1107,8 @@ fn a_table_name_never_becomes_a_path() {
 fn concurrent_replays_into_one_folder_leave_a_whole_log() {
     let dir = scratch("concurrent");
     let table = Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/library/parabola.bin");
-    let replay = || {
-        Command::new(env!("CARGO_BIN_EXE_crane-sim"))
-            .args([
-                "replay",
-                table.to_str().unwrap(),
-                "--out",
-                dir.to_str().unwrap(),
-            ])
-            .output()
-            .unwrap()
-    };
+    let (t, d) = (table.to_str().unwrap(), dir.to_str().unwrap());
+    let replay = || run(&["replay", t, "--out", d]);
     let (a, b) = std::thread::scope(|s| {
         let a = s.spawn(replay);
         let b = s.spawn(replay);

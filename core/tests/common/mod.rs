@@ -206,3 +206,12 @@ pub fn inner_boom_map_spec() -> crane_core::encode::TableSpec {
     };
     spec
 }
+
+/// The inner boom's estimate at rest after 21 armed ticks of `r` on `c`.
+pub fn rest_estimate(c: &mut Controller<'_>, r: &SensorReadings) -> f64 {
+    let mut out = c.step(r, ENABLE);
+    for _ in 0..20 {
+        out = c.step(r, ENABLE);
+    }
+    out.status.estimate.unwrap().joints[1].to_f64()
+}
