@@ -5,7 +5,9 @@
 //! `cargo run -p crane-core --features alloc,f64 --example sample_table -- --fuzz-seed FILE`.
 //! With `--loose` the table is well formed but its deviation limit (64 rad)
 //! loosens the firmware's safety limits: the firmware build must refuse it
-//! (`firmware/scripts/bad-library.sh`).
+//! (`firmware/scripts/bad-library.sh`). With `--sign KEYFILE` the table is
+//! signed with the key in KEYFILE (64 hex digits, `#` comments: the format
+//! of `keys/development-signing-key.txt`), as the bake signs.
 
 use crane_core::encode::{encode, EstimatorSpec, SegmentSpec, TableSpec, WindowSpec};
 use crane_core::{JointPos, Pascal, SensorCalibration, ValveCommand};
@@ -15,8 +17,20 @@ fn main() -> std::process::ExitCode {
     let map = args.iter().any(|a| a == "--map");
     let fuzz_seed = args.iter().any(|a| a == "--fuzz-seed");
     let loose = args.iter().any(|a| a == "--loose");
-    let Some(path) = args.iter().find(|a| !a.starts_with("--")).cloned() else {
-        eprintln!("usage: sample_table [--map] [--fuzz-seed] [--loose] FILE");
+    let key_file = args
+        .iter()
+        .position(|a| a == "--sign")
+        .and_then(|i| args.get(i + 1).cloned());
+    let Some(path) = args
+        .iter()
+        .enumerate()
+        .find(|(i, a)| {
+            !a.starts_with("--")
+                && args.get(i.wrapping_sub(1)).map(String::as_str) != Some("--sign")
+        })
+        .map(|(_, a)| a.clone())
+    else {
+        eprintln!("usage: sample_table [--map] [--fuzz-seed] [--loose] [--sign KEYFILE] FILE");
         return std::process::ExitCode::FAILURE;
     };
     let samples = 60usize;
@@ -86,6 +100,10 @@ fn main() -> std::process::ExitCode {
     };
     match encode(&spec)
         .map_err(|e| e.to_string())
+        .and_then(|b| match &key_file {
+            Some(k) => sign(b, k),
+            None => Ok(b),
+        })
         .map(|b| {
             if fuzz_seed {
                 [&[1u8][..], &b].concat()
@@ -101,6 +119,33 @@ fn main() -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// `table` followed by its signature trailer, signed with the key file.
+fn sign(table: Vec<u8>, key_file: &str) -> Result<Vec<u8>, String> {
+    use ed25519_dalek::Signer as _;
+    let text = std::fs::read_to_string(key_file).map_err(|e| format!("{key_file}: {e}"))?;
+    let line = text
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty() && !l.starts_with('#'))
+        .unwrap_or("");
+    let seed: Vec<u8> = (0..line.len())
+        .step_by(2)
+        .filter_map(|i| {
+            line.get(i..i + 2)
+                .and_then(|d| u8::from_str_radix(d, 16).ok())
+        })
+        .collect();
+    let seed: [u8; 32] = seed
+        .try_into()
+        .map_err(|_| format!("{key_file}: not 64 hex digits"))?;
+    let key = ed25519_dalek::SigningKey::from_bytes(&seed);
+    let public = crane_core::signature::PublicKey(key.verifying_key().to_bytes());
+    let signature = key.sign(&table).to_bytes();
+    let mut file = table;
+    file.extend_from_slice(&crane_core::signature::trailer(&public, &signature));
+    Ok(file)
 }
 
 /// Two Bezier segments on the inner- and outer-boom ΔP.

@@ -19,6 +19,8 @@
 //! - [`safety`]: the firmware-owned [`safety::SafetyLimits`] a table may
 //!   only tighten.
 //! - [`sensor`]: raw pressure readings, validity, ADC-count conversion.
+//! - [`signature`]: the Ed25519 signature after each table, verified
+//!   against the keys a build trusts.
 //! - [`fixed`]: the named fixed-point types.
 //! - `vector` (feature `vector`): golden-vector records (tick inputs and
 //!   outputs as bytes) for comparing the firmware with the host bit for bit.
@@ -37,9 +39,11 @@
 //! once per tick with the raw sensor counts and the operator's inputs.
 //!
 //! ```
-//! use crane_core::{Controller, MotionTable, OperatorInputs, SensorReadings, State};
+//! use crane_core::{signature, Controller, MotionTable, OperatorInputs, SensorReadings, State};
 //!
-//! let bytes = include_bytes!("../../motions/library/parabola.bin");
+//! let file = include_bytes!("../../motions/library/parabola.bin");
+//! // the bake signs every table: verify, then parse what was signed
+//! let bytes = signature::verify(file, &[signature::DEVELOPMENT_KEY])?;
 //! let table = MotionTable::parse(bytes)?;
 //! let period_us = table.header().table_period_us;
 //! let mut controller = Controller::new(table, period_us)?;
@@ -80,6 +84,7 @@ pub mod oil;
 pub mod plausibility;
 pub mod safety;
 pub mod sensor;
+pub mod signature;
 pub mod table;
 pub mod trim;
 #[cfg(feature = "vector")]

@@ -3,7 +3,10 @@
 # llvm-tools) against the budget: the code (everything in flash but the
 # motion library) at most 128 KiB, the motion library's own region
 # (`.motion_library`, sectors 5-11 of the STM32F407VG) at most 896 KiB, and
-# at most 16 KiB of RAM. RAM = statics (.data, .bss, .uninit) + the stack
+# at most 24 KiB of RAM (of the part's 128 KiB SRAM: the boot check's
+# Ed25519 verification, crane_core::signature, alone takes about 15 KB of
+# stack, 3.8 KB more than the deepest tick; 24 KiB keeps 104 KiB free for
+# what the commissioning recorder will need). RAM = statics (.data, .bss, .uninit) + the stack
 # high-water mark measured by the QEMU run of the same application
 # (firmware/scripts/qemu-tests.sh, cortex-m-rt paint-stack), passed as $1 in
 # bytes.
@@ -25,11 +28,11 @@ tables=0
 for t in "$root"/motions/library/*.bin; do tables=$((tables + $(stat -c %s "$t"))); done
 echo "board firmware (STM32F407VG, release): code $code B ($((code * 100 / 131072))% of 128 KiB), motion library ${library:-0} B ($((${library:-0} * 100 / 917504))% of its 896 KiB region; tables $tables B)"
 echo "  .vector_table $vt  .text $text  .rodata $ro  .data $data  .motion_library ${library:-0}"
-echo "  RAM $ram B ($((ram * 100 / 16384))% of 16 KiB): statics $statics B (.data $data, .bss $bss, .uninit ${uninit:-0} = defmt-rtt buffer and the RTIC tick task's local resources) + stack $stack B (QEMU high-water mark)"
+echo "  RAM $ram B ($((ram * 100 / 24576))% of 24 KiB): statics $statics B (.data $data, .bss $bss, .uninit ${uninit:-0} = defmt-rtt buffer and the RTIC tick task's local resources) + stack $stack B (QEMU high-water mark)"
 fail=0
 [ "$code" -le 131072 ] || { echo "FAIL code budget: $code > 131072"; fail=1; }
 [ "${library:-0}" -ge "$tables" ] || { echo "FAIL the library region holds ${library:-0} B, the tables $tables B: a table is not in it"; fail=1; }
 [ "${library:-0}" -le 917504 ] || { echo "FAIL library region: ${library:-0} > 917504"; fail=1; }
-[ "$ram" -le 16384 ] || { echo "FAIL RAM budget: $ram > 16384"; fail=1; }
+[ "$ram" -le 24576 ] || { echo "FAIL RAM budget: $ram > 24576"; fail=1; }
 [ "$fail" -eq 0 ] && echo "size budget: 4 passed, 0 failed"
 exit "$fail"

@@ -69,7 +69,7 @@ while IFS=$'\t' read -r name motion final event fingerprint ran; do
     continue
   fi
   echo "ok   $name: $final ($event), table fingerprint $fingerprint"
-  grep -oE '(step cost|tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
+  grep -oE '(boot cost|signature cost|step cost|tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
   passed=$((passed + 1))
 done <"$out/cases.tsv"
 # the largest stack high-water mark of the runs, for check-size.sh

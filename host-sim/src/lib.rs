@@ -21,6 +21,8 @@
 //! - [`working_day`]: the library across the crane's envelope (`crane-sim
 //!   working-day`);
 //! - [`experiments`], [`mcap_log`], [`plots`]: Section VII and its outputs;
+//! - [`signing`]: the bake's table signatures and the keys this build
+//!   trusts;
 //! - [`golden`]: golden vectors (tick inputs and host outputs) for the firmware.
 #![forbid(unsafe_code)]
 
@@ -48,6 +50,7 @@ pub mod rigid_body;
 pub mod scenario;
 pub mod scene;
 pub mod sensors;
+pub mod signing;
 pub mod trim_design;
 pub mod trim_study;
 pub mod working_day;

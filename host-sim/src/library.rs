@@ -87,7 +87,9 @@ pub fn read_manifest(dir: &Path) -> Result<Vec<Entry>, SimError> {
 }
 
 /// The tables of the library in `dir`, in pin order, with their entries:
-/// every table the manifest names, unchanged, and no other `*.bin` file.
+/// every table the manifest names, unchanged, and no other `*.bin` file;
+/// each table's signature verified and the table returned without it
+/// ([`crate::signing::verified_table`]).
 pub fn load(dir: &Path) -> Result<Vec<(Entry, Vec<u8>)>, SimError> {
     let entries = read_manifest(dir)?;
     let folder = std::fs::read_dir(dir).map_err(crate::error::file_error(dir, "cannot read"))?;
@@ -112,7 +114,7 @@ pub fn load(dir: &Path) -> Result<Vec<(Entry, Vec<u8>)>, SimError> {
                     entry.file
                 )));
             }
-            Ok((entry, bytes))
+            Ok((entry, crate::signing::verified_table(&bytes, &path)?))
         })
         .collect()
 }
@@ -142,24 +144,33 @@ mod tests {
     fn a_library_must_match_its_manifest() {
         let dir = std::env::temp_dir().join(format!("crane-library-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(dir.join("a.bin"), b"table a").unwrap();
-        std::fs::write(dir.join("b.bin"), b"table b").unwrap();
+        let key = crate::signing::SigningKey::development().unwrap();
+        let signed = |t: &[u8]| key.sign(t);
+        std::fs::write(dir.join("a.bin"), signed(b"table a")).unwrap();
+        std::fs::write(dir.join("b.bin"), signed(b"table b")).unwrap();
         let files = vec!["b.bin".to_string(), "a.bin".to_string()];
         write_manifest(&dir, &files).unwrap();
         let loaded = load(&dir).unwrap();
         assert_eq!(loaded.len(), 2);
         assert_eq!((loaded[0].0.pin, loaded[0].0.file.as_str()), (0, "b.bin"));
         assert_eq!(loaded[1].1, b"table a");
+        assert_eq!(loaded[1].0.sha256, sha256_hex(&signed(b"table a")));
         // SHA-256 of "table a", computed independently (sha256sum)
         assert_eq!(
-            loaded[1].0.sha256,
+            sha256_hex(b"table a"),
             "04160602a69c1b14e46db9b26510b4f450355463f67419e62a8b1d8c4ba61a3e"
         );
-        std::fs::write(dir.join("a.bin"), b"table A").unwrap();
+        std::fs::write(dir.join("a.bin"), signed(b"table A")).unwrap();
         let e = load(&dir).unwrap_err().to_string();
         assert!(e.contains("a.bin does not match its manifest"), "{e}");
+        // an unsigned table under a manifest that matches it
         std::fs::write(dir.join("a.bin"), b"table a").unwrap();
-        std::fs::write(dir.join("c.bin"), b"table c").unwrap();
+        write_manifest(&dir, &files).unwrap();
+        let e = load(&dir).unwrap_err().to_string();
+        assert!(e.contains("a.bin: the table is not signed"), "{e}");
+        std::fs::write(dir.join("a.bin"), signed(b"table a")).unwrap();
+        write_manifest(&dir, &files).unwrap();
+        std::fs::write(dir.join("c.bin"), signed(b"table c")).unwrap();
         let e = load(&dir).unwrap_err().to_string();
         assert!(e.contains("c.bin is not in its manifest"), "{e}");
         std::fs::remove_file(dir.join("c.bin")).unwrap();

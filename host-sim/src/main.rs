@@ -32,6 +32,7 @@ use crane_sim::params::PlantParams;
 use crane_sim::plant::{Plant, DEFAULT_DT};
 use crane_sim::replay::{metrics, replay};
 use crane_sim::scenario::ScenarioFile;
+use crane_sim::signing::SigningKey;
 
 /// `println!` through [`crane_motions::output::print_line`]: a closed pipe
 /// ends the program quietly, a failed write with an `error:` line.
@@ -87,6 +88,11 @@ struct Cli {
     /// physics needs a shorter one (host-sim/src/plant.rs).
     #[arg(long, global = true, default_value_t = DEFAULT_DT)]
     dt: f64,
+    /// Secret key the bake and the library sign their tables with: a file
+    /// of 64 hex digits kept outside the repo (default: the committed
+    /// development key, which a production firmware refuses; keys/README.md).
+    #[arg(long, global = true)]
+    signing_key: Option<PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -318,6 +324,14 @@ fn check_count(option: &str, value: usize, max: usize) -> Result<(), SimError> {
     }
 }
 
+/// The key the bake signs with: `--signing-key`, or the development key.
+fn signing_key(setup: &Setup) -> Result<SigningKey, SimError> {
+    match &setup.signing_key {
+        Some(path) => SigningKey::read(path),
+        None => SigningKey::development(),
+    }
+}
+
 fn load_spec(path: &Path) -> Result<MotionSpec, SimError> {
     MotionSpec::from_file(path).map_err(SimError::from)
 }
@@ -333,6 +347,7 @@ fn bake_one(
     nominal_params: &PlantParams,
     crane: &SimCrane,
     settings: &BakeSettings,
+    key: &SigningKey,
     path: &Path,
 ) -> Result<(), SimError> {
     if let Some(n) = name {
@@ -343,14 +358,15 @@ fn bake_one(
     let model = Plant::new(nominal_params, &spec.crane);
     let fp = fingerprint(&spec, nominal_params, crane, settings);
     let baked = bake(&spec, &model, crane, settings, fp)?;
-    write(path, &baked.table)?;
+    write(path, &key.sign(&baked.table))?;
     say!(
-        "{}: {} samples, {} bytes, recorded on crane {}, fingerprint {}",
+        "{}: {} samples, {} bytes, recorded on crane {}, fingerprint {}, signed with {}",
         spec.name,
         baked.recording.commands.len(),
         baked.table.len(),
         crane.label,
-        crane_sim::replay::fingerprint_hex(&baked.fingerprint)
+        crane_sim::replay::fingerprint_hex(&baked.fingerprint),
+        key.source
     );
     let points: Vec<String> = baked
         .load_points
@@ -485,6 +501,8 @@ fn real_time(plant: &Plant, dt: f64, repeats: usize) -> Result<(f64, f64), SimEr
 /// the crane, the nominal plant model and the bake settings at `--dt`.
 struct Setup {
     dt: f64,
+    /// The `--signing-key` file (the development key when `None`).
+    signing_key: Option<PathBuf>,
     params: PlantParams,
     crane: Crane,
     nominal: Plant,
@@ -497,6 +515,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
     let crane = Crane::umea_lab();
     let setup = Setup {
         dt: cli.dt,
+        signing_key: cli.signing_key,
         nominal: Plant::new(&params, &crane),
         settings: BakeSettings {
             dt: cli.dt,
@@ -732,7 +751,16 @@ fn bake_command(
             Path::new(DEFAULT_LIBRARY).join(format!("{table_name}.bin"))
         }
     };
-    bake_one(spec, name.as_deref(), &setup.params, &on, &settings, &path)
+    let key = signing_key(setup)?;
+    bake_one(
+        spec,
+        name.as_deref(),
+        &setup.params,
+        &on,
+        &settings,
+        &key,
+        &path,
+    )
 }
 
 /// `working-day`: the library across the lab crane's envelope.
@@ -919,6 +947,7 @@ fn envelope(setup: &Setup, specs: &Path, crane_name: &str) -> Result<(), SimErro
 
 /// `library`: every table of the library and of the reference set.
 fn library(setup: &Setup, specs: &Path, out: &Path, reference: &Path) -> Result<(), SimError> {
+    let key = signing_key(setup)?;
     crane_sim::error::create_dir(out)?;
     crane_sim::error::create_dir(reference)?;
     let tables = LIBRARY
@@ -938,6 +967,7 @@ fn library(setup: &Setup, specs: &Path, out: &Path, reference: &Path) -> Result<
             &setup.params,
             &on,
             &settings,
+            &key,
             &out.join(format!("{name}.bin")),
         )?;
     }
@@ -982,7 +1012,7 @@ fn replay_command(
     scenario: Option<&Path>,
 ) -> Result<(), SimError> {
     let crane = &setup.crane;
-    let bytes = read_file(table)?;
+    let bytes = crane_sim::signing::read_table(table)?;
     let parsed = crane_core::MotionTable::parse(&bytes).map_err(|e| SimError::Table {
         path: table.display().to_string(),
         message: e.to_string(),
@@ -1164,7 +1194,9 @@ fn bench(setup: &Setup, runs: usize) -> Result<(), SimError> {
     // at dt against the same replays at the reference step
     let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
     for motion in ["circle", "parabola"] {
-        let table = read_file(&Path::new(DEFAULT_LIBRARY).join(format!("{motion}.bin")))?;
+        let table = crane_sim::signing::read_table(
+            &Path::new(DEFAULT_LIBRARY).join(format!("{motion}.bin")),
+        )?;
         let d = crane_sim::experiments::step_accuracy(&table, &lab, setup.dt)?;
         say!(
             "accuracy at dt = {} s against {} s, {motion}: tip {:.3} mm; q1 / q2 / q3 {:.3} / {:.3} / {:.3} mrad, q4 {:.3} mm (largest differences over {} ticks)",
@@ -1182,7 +1214,7 @@ fn bench(setup: &Setup, runs: usize) -> Result<(), SimError> {
     // firmware flashes) from seeded offset starts, streamed over threads
     let spec = load_spec(&Path::new(DEFAULT_SPECS).join("parabola.toml"))?;
     let plan = crane_motions::plan::plan_spec(&spec)?;
-    let table = read_file(&Path::new(DEFAULT_LIBRARY).join("parabola.bin"))?;
+    let table = crane_sim::signing::read_table(&Path::new(DEFAULT_LIBRARY).join("parabola.bin"))?;
     let ctx = Context {
         params: setup.params.clone(),
         nominal: setup.nominal.clone(),

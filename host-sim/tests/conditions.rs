@@ -20,11 +20,12 @@ fn lab_oil() -> Oil {
     lab().params.oil.expect("the lab crane states its oil")
 }
 
+/// A committed library table, its signature verified.
 fn library(name: &str) -> Vec<u8> {
-    std::fs::read(format!(
+    crane_sim::signing::read_table(std::path::Path::new(&format!(
         "{}/../motions/library/{name}.bin",
         env!("CARGO_MANIFEST_DIR")
-    ))
+    )))
     .unwrap()
 }
 

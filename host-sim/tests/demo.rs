@@ -45,6 +45,19 @@ fn assert_error(out: &Output, parts: &[&str]) {
     }
 }
 
+/// A committed library table, its signature verified and taken off: the
+/// table the bake signed.
+fn library_table(name: &str) -> Vec<u8> {
+    crane_sim::signing::read_table(&library_file(name)).unwrap()
+}
+
+/// `table` signed with the development key, as the bake signs it.
+fn signed(table: &[u8]) -> Vec<u8> {
+    crane_sim::signing::SigningKey::development()
+        .unwrap()
+        .sign(table)
+}
+
 fn library_file(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../motions/library/{name}"))
 }
@@ -581,34 +594,33 @@ fn corrupted_table() {
     let mut bytes = std::fs::read(&table).unwrap();
     bytes[300] ^= 0x40;
     std::fs::write(&table, &bytes).unwrap();
-    assert_error(
-        &run(&[
+    let replay = || {
+        run(&[
             "replay",
             table.to_str().unwrap(),
             "--out",
             dir.to_str().unwrap(),
-        ]),
-        &["p.bin: CRC mismatch"],
-    );
+        ])
+    };
+    assert_error(&replay(), &["p.bin: the table's signature does not verify"]);
+    // a corrupted table that a buggy bake signed: the CRC refuses it
+    let signed_part = bytes.len() - crane_core::signature::TRAILER_LEN;
+    std::fs::write(&table, signed(&bytes[..signed_part])).unwrap();
+    assert_error(&replay(), &["p.bin: CRC mismatch"]);
     std::fs::write(&table, b"not a table at all").unwrap();
+    assert_error(&replay(), &["p.bin: the table is not signed", "re-bake it"]);
+    std::fs::write(&table, signed(b"not a table at all")).unwrap();
+    assert_error(&replay(), &["p.bin: not a motion table (bad magic)"]);
+    std::fs::write(&table, signed(b"CRM")).unwrap();
+    assert_error(&replay(), &["p.bin: table truncated"]);
+    // signed with a key this build does not trust
+    let dir_key = dir.join("other-key.txt");
+    std::fs::write(&dir_key, format!("{}\n", "5a".repeat(32))).unwrap();
+    let other = crane_sim::signing::SigningKey::read(&dir_key).unwrap();
+    std::fs::write(&table, other.sign(&library_table("parabola.bin"))).unwrap();
     assert_error(
-        &run(&[
-            "replay",
-            table.to_str().unwrap(),
-            "--out",
-            dir.to_str().unwrap(),
-        ]),
-        &["p.bin: not a motion table (bad magic)"],
-    );
-    std::fs::write(&table, b"CRM").unwrap();
-    assert_error(
-        &run(&[
-            "replay",
-            table.to_str().unwrap(),
-            "--out",
-            dir.to_str().unwrap(),
-        ]),
-        &["p.bin: table truncated"],
+        &replay(),
+        &["p.bin: the table is signed with key", "does not trust"],
     );
 }
 
@@ -649,7 +661,7 @@ fn table_for_another_crane() {
     })
     .unwrap();
     let table = dir.join("other.bin");
-    std::fs::write(&table, bytes).unwrap();
+    std::fs::write(&table, signed(&bytes)).unwrap();
     assert_error(
         &run(&[
             "replay",
@@ -765,7 +777,11 @@ fn stiffest_oil_at_the_largest_step_and_bad_steps() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(crane_core::MotionTable::parse(&std::fs::read(dir.join("x.bin")).unwrap()).is_ok());
+    assert!(crane_core::signature::parse_verified(
+        &std::fs::read(dir.join("x.bin")).unwrap(),
+        &[crane_core::signature::DEVELOPMENT_KEY]
+    )
+    .is_ok());
     assert_error(
         &run(&["--dt=-1", "bench"]),
         &["--dt: must be in [0.00001, 0.01] s, got -1"],
@@ -821,10 +837,10 @@ fn trim_study_refuses_a_bad_revolution_count() {
 #[test]
 fn version_1_table_says_re_bake() {
     let dir = scratch("v1");
-    let mut bytes = std::fs::read(library_file("parabola.bin")).unwrap();
+    let mut bytes = library_table("parabola.bin");
     bytes[4] = 1;
     let table = dir.join("old.bin");
-    std::fs::write(&table, &bytes).unwrap();
+    std::fs::write(&table, signed(&bytes)).unwrap();
     assert_error(
         &run(&[
             "replay",
@@ -1065,16 +1081,13 @@ fn replay_integrates_at_the_given_step() {
 #[test]
 fn a_table_name_never_becomes_a_path() {
     let dir = scratch("name-path");
-    let mut bytes = std::fs::read(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/library/parabola.bin"),
-    )
-    .unwrap();
+    let mut bytes = library_table("parabola.bin");
     let name = b"../../escaped";
     bytes[8..40].fill(0); // FORMAT.md: the name field, 32 bytes at offset 8
     bytes[8..8 + name.len()].copy_from_slice(name);
     crane_core::encode::fix_crc(&mut bytes);
     let table = dir.join("evil.bin");
-    std::fs::write(&table, &bytes).unwrap();
+    std::fs::write(&table, signed(&bytes)).unwrap();
     let out = dir.join("a/b/out");
     let r = run(&[
         "replay",
@@ -1234,10 +1247,7 @@ fn a_library_must_match_its_manifest() {
 #[test]
 fn the_blinding_table_is_refused() {
     let dir = scratch("blinding");
-    let mut b = std::fs::read(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/library/parabola.bin"),
-    )
-    .unwrap();
+    let mut b = library_table("parabola.bin");
     let u32_at =
         |b: &[u8], at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as usize;
     let u16_at =
@@ -1258,7 +1268,8 @@ fn the_blinding_table_is_refused() {
     }
     crane_core::encode::fix_crc(&mut b);
     let table = dir.join("blind.bin");
-    std::fs::write(&table, &b).unwrap();
+    // signed: the bounds the firmware owns refuse it, not the key
+    std::fs::write(&table, signed(&b)).unwrap();
     assert!(
         crane_core::MotionTable::parse(&b).is_ok(),
         "CRC-valid and well-formed"

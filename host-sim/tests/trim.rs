@@ -13,11 +13,12 @@ use crane_sim::params::PlantParams;
 use crane_sim::profile_study::replay_ripple as ripple;
 use crane_sim::replay::{replay, Scenario};
 
+/// A committed library table, its signature verified.
 fn library(name: &str) -> Vec<u8> {
-    std::fs::read(format!(
+    crane_sim::signing::read_table(std::path::Path::new(&format!(
         "{}/../motions/library/{name}.bin",
         env!("CARGO_MANIFEST_DIR")
-    ))
+    )))
     .unwrap()
 }
 

@@ -18,10 +18,10 @@ fn the_parabola_serves_every_tip_mass_of_the_envelope() {
     let nominal = PlantParams::default_lab();
     let lab = cranes::build("lab", &nominal, &Crane::umea_lab()).unwrap();
     let envelope = lab.params.envelope.unwrap();
-    let table = std::fs::read(concat!(
+    let table = crane_sim::signing::read_table(std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../motions/library/parabola.bin"
-    ))
+    )))
     .unwrap();
     let vary = Vary {
         payload: true,
@@ -65,10 +65,10 @@ fn an_overload_is_refused_naming_the_mass() {
     heavy.payload_kg = 260.0;
     let plant = crane_sim::plant::Plant::build(&heavy, &Crane::umea_lab(), &nominal);
     for motion in ["circle", "parabola", "parabola-trim", "pile-to-bunk"] {
-        let table = std::fs::read(format!(
+        let table = crane_sim::signing::read_table(std::path::Path::new(&format!(
             "{}/../motions/library/{motion}.bin",
             env!("CARGO_MANIFEST_DIR")
-        ))
+        )))
         .unwrap();
         let first = |bytes: &[u8]| {
             let log = replay(

@@ -14,22 +14,25 @@
 //! The board calls [`App::tick`] from its timer interrupt and
 //! [`App::deadline_missed`] when a tick started late or overran its period.
 
+use crane_core::signature::{SignatureError, SignedTableError};
 use crane_core::Status;
 use crane_core::{
-    ConfigError, Controller, Fault, SensorReadings, State, StepOutput, TableError, ValveCommand,
-    VALVE_COUNT,
+    ConfigError, Controller, Fault, SensorReadings, State, StepOutput, ValveCommand, VALVE_COUNT,
 };
 use embedded_hal::digital::OutputPin;
 use heapless::Vec;
 
 use crate::io::{OperatorPanel, SensorAdc, ValveOutputs};
 use crate::led;
-use crate::library::Motion;
+use crate::library::{Library, Motion};
 use crane_core::zeroing::{KeyOnZero, ZEROING_OUTPUT};
 
 /// Tick period used while no valid motion is selected [µs] (the default
 /// controller period, 100 Hz).
 pub const DEFAULT_PERIOD_US: u32 = 10_000;
+
+/// The selection pins address this many motions.
+pub const MAX_MOTIONS: usize = 8;
 
 /// At most this many events come out of one tick.
 pub const MAX_EVENTS: usize = 6;
@@ -39,12 +42,12 @@ pub const MAX_EVENTS: usize = 6;
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum Event {
     /// A table of the library failed its boot check (or its check on
-    /// selection) and cannot be run.
+    /// selection) and cannot be run: its signature, or the table itself.
     MotionRefused {
         /// Library index.
         index: u8,
         /// Why.
-        error: TableError,
+        error: SignedTableError,
     },
     /// A table of the library parses but a controller refuses it: it would
     /// loosen the firmware's safety limits (the field is named), or cannot
@@ -135,6 +138,9 @@ const IDLE_NEUTRAL: StepOutput = StepOutput {
 /// The valve-controller application.
 pub struct App<A, P, V, L> {
     motions: &'static [Motion],
+    /// Each table's signature as the boot check found it (index order; a
+    /// table past [`MAX_MOTIONS`] is never verified, so never played).
+    signatures: [Result<(), SignatureError>; MAX_MOTIONS],
     controller: Option<(u8, Controller<'static>)>,
     /// Last selection acted on.
     requested: Option<u8>,
@@ -162,14 +168,16 @@ where
     L: OutputPin,
 {
     /// Boots the application: drives the valves neutral and unpowered and
-    /// checks every table of `motions` (CRC and structure); [`App::events`]
+    /// checks every table of the library (its signature against the
+    /// library's trusted keys, then CRC and structure); [`App::events`]
     /// then holds the boot events (one per refused table) until the first
     /// tick. No motion is selected until the first tick reads the selection
     /// pins.
-    pub fn new(motions: &'static [Motion], adc: A, panel: P, mut valves: V, led: L) -> Self {
+    pub fn new(library: &Library, adc: A, panel: P, mut valves: V, led: L) -> Self {
         let neutral_ok = valves.write(&NEUTRAL, false).is_ok();
         let mut app = App {
-            motions,
+            motions: library.motions,
+            signatures: [Err(SignatureError::Unsigned); MAX_MOTIONS],
             controller: None,
             requested: None,
             adc,
@@ -188,8 +196,15 @@ where
         if !neutral_ok {
             app.push_event(Event::ValveWriteFailed);
         }
-        for (index, m) in (0u8..).zip(motions.iter()) {
-            if let Err(error) = m.table() {
+        for (index, m) in (0u8..).zip(library.motions.iter()) {
+            let checked = m.verified_table(library.trusted_keys);
+            if let Some(s) = app.signatures.get_mut(usize::from(index)) {
+                *s = match checked {
+                    Err(SignedTableError::Signature(e)) => Err(e),
+                    _ => Ok(()),
+                };
+            }
+            if let Err(error) = checked {
                 app.push_event(Event::MotionRefused { index, error });
             }
         }
@@ -238,9 +253,20 @@ where
             self.push_event(Event::NoSuchMotion { index });
             return;
         };
-        // parsed again: the CRC is checked on every selection (a table
-        // refused at boot is refused here again, with its reason)
-        match motion.table() {
+        // the signature as the boot check found it (verifying it again
+        // costs 72 instructions a byte, 18 M for the circle: past the
+        // watchdog), then the CRC and every value checked again (a flash
+        // bit flip since boot); a table refused at boot is refused here
+        // again, with its reason
+        let signature = self
+            .signatures
+            .get(usize::from(index))
+            .copied()
+            .unwrap_or(Err(SignatureError::Unsigned));
+        let table = signature
+            .map_err(SignedTableError::Signature)
+            .and_then(|()| motion.table());
+        match table {
             Err(error) => self.push_event(Event::MotionRefused { index, error }),
             Ok(table) => match Controller::new(table, motion.period_us) {
                 Ok(mut c) => {

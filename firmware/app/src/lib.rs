@@ -37,4 +37,4 @@ pub mod library;
 pub mod log;
 
 pub use app::{App, Event, TickReport};
-pub use library::{Motion, MOTIONS};
+pub use library::{Library, Motion, LIBRARY, MOTIONS};

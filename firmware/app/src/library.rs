@@ -13,4 +13,4 @@
 //! (and press reset after a finished or aborted run), set the pins, and
 //! enable again.
 
-pub use crane_motion_library::{longest_period_us, Motion, MOTIONS};
+pub use crane_motion_library::{longest_period_us, Library, Motion, LIBRARY, MOTIONS};

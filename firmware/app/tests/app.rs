@@ -8,6 +8,7 @@ use std::convert::Infallible;
 use std::rc::Rc;
 
 use crane_core::encode::{encode, fix_crc, EstimatorSpec, TableSpec};
+use crane_core::signature::{SignatureError, SignedTableError, DEVELOPMENT_KEY};
 use crane_core::zeroing::{ZEROING_OUTPUT, ZERO_TICKS};
 use crane_core::{
     Fault, JointPos, MotionTable, Pascal, SensorCalibration, SensorReadings, State, TableError,
@@ -18,7 +19,7 @@ use crane_firmware::io::{
 };
 use crane_firmware::led::{lit, pattern, Pattern};
 use crane_firmware::library::longest_period_us;
-use crane_firmware::{App, Event, Motion, MOTIONS};
+use crane_firmware::{App, Event, Library, Motion, LIBRARY, MOTIONS};
 use embedded_hal::digital::{ErrorType as PinErrorType, InputPin, OutputPin};
 use embedded_hal::pwm::{ErrorType as PwmErrorType, SetDutyCycle};
 use embedded_hal_mock::eh1::digital::{Mock as PinMock, State as PinState, Transaction as PinTx};
@@ -357,8 +358,13 @@ fn rig_at_key_on(motions: &'static [Motion]) -> (TestApp, Vec<Event>, Rig) {
     };
     let [c0, c1, c2, c3] = r.channels.clone();
     let valves = PwmValves::new(c0, c1, c2, c3, r.enable.clone()).unwrap();
-    let app = App::new(
+    let library: &'static Library = Box::leak(Box::new(Library {
         motions,
+        trusted_keys: &[DEVELOPMENT_KEY],
+        development_key: true,
+    }));
+    let app = App::new(
+        library,
         Adc(r.adc.clone()),
         Panel(r.panel.clone()),
         valves,
@@ -444,6 +450,35 @@ fn leak(bytes: Vec<u8>) -> &'static [u8] {
     Box::leak(bytes.into_boxed_slice())
 }
 
+/// The development key (`keys/development-signing-key.txt`), as the bake
+/// signs with it.
+fn development_key() -> ed25519_dalek::SigningKey {
+    let text = include_str!("../../../keys/development-signing-key.txt");
+    let line = text.lines().find(|l| !l.starts_with('#')).unwrap().trim();
+    let seed: Vec<u8> = (0..32)
+        .map(|i| u8::from_str_radix(&line[2 * i..2 * i + 2], 16).unwrap())
+        .collect();
+    ed25519_dalek::SigningKey::from_bytes(&seed.try_into().unwrap())
+}
+
+/// `table` signed as the bake signs it: a table file.
+fn signed(table: Vec<u8>) -> Vec<u8> {
+    use ed25519_dalek::Signer as _;
+    let key = development_key();
+    let public = crane_core::signature::PublicKey(key.verifying_key().to_bytes());
+    let mut file = table.clone();
+    file.extend_from_slice(&crane_core::signature::trailer(
+        &public,
+        &key.sign(&table).to_bytes(),
+    ));
+    file
+}
+
+/// The table inside a signed file.
+fn table_of(file: &[u8]) -> MotionTable<'_> {
+    crane_core::signature::parse_unverified(file).unwrap()
+}
+
 fn motion(name: &'static str, bytes: &'static [u8]) -> Motion {
     Motion {
         name,
@@ -453,10 +488,10 @@ fn motion(name: &'static str, bytes: &'static [u8]) -> Motion {
 }
 
 fn library() -> &'static [Motion] {
-    let a = leak(encode(&spec("alpha")).unwrap());
-    let b = leak(encode(&spec("beta")).unwrap());
-    let mut bad = encode(&spec("gamma")).unwrap();
-    bad[200] ^= 0x40; // a flash bit flip: the CRC no longer matches
+    let a = leak(signed(encode(&spec("alpha")).unwrap()));
+    let b = leak(signed(encode(&spec("beta")).unwrap()));
+    let mut bad = signed(encode(&spec("gamma")).unwrap());
+    bad[200] ^= 0x40; // a flash bit flip: the signature no longer verifies
     let bad = leak(bad);
     Box::leak(Box::new([
         motion("alpha", a),
@@ -478,7 +513,7 @@ fn boot_refuses_a_corrupted_table_and_keeps_the_valves_neutral() {
             boot[0],
             Event::MotionRefused {
                 index: 2,
-                error: TableError::CrcMismatch { .. }
+                error: SignedTableError::Signature(SignatureError::BadSignature)
             }
         ),
         "{boot:?}"
@@ -503,6 +538,83 @@ fn boot_refuses_a_corrupted_table_and_keeps_the_valves_neutral() {
         Pattern::Blink {
             half_period_ms: 100
         }
+    );
+}
+
+/// The boot check refuses an unsigned table, a table signed with another
+/// key and (on a production firmware, trusting only its production key) a
+/// development-signed one, each with its own reason; selecting any of them
+/// is refused with the same reason and the valves stay neutral.
+#[test]
+fn boot_refuses_unsigned_foreign_and_development_tables() {
+    use ed25519_dalek::Signer as _;
+    let table = encode(&spec("alpha")).unwrap();
+    let other = ed25519_dalek::SigningKey::from_bytes(&[5; 32]);
+    let other_public = crane_core::signature::PublicKey(other.verifying_key().to_bytes());
+    let mut foreign = table.clone();
+    foreign.extend_from_slice(&crane_core::signature::trailer(
+        &other_public,
+        &other.sign(&table).to_bytes(),
+    ));
+    let motions: &'static [Motion] = Box::leak(Box::new([
+        motion("alpha", leak(table.clone())),
+        motion("alpha", leak(foreign)),
+        motion("alpha", leak(signed(table))),
+    ]));
+    let (mut app, boot, r) = rig(motions);
+    let refused = |index, e| Event::MotionRefused {
+        index,
+        error: SignedTableError::Signature(e),
+    };
+    assert_eq!(
+        boot,
+        [
+            refused(0, SignatureError::Unsigned),
+            refused(
+                1,
+                SignatureError::UnknownKey {
+                    key: other_public.prefix()
+                }
+            ),
+        ]
+    );
+    for index in [0, 1] {
+        r.operator(true, false, false, false, index);
+        app.tick();
+        assert_eq!(app.events()[..], [boot[usize::from(index)]]);
+        r.operator(true, true, false, false, index);
+        app.tick();
+        assert_eq!((app.state(), r.neutral()), (None, true));
+    }
+    r.operator(false, false, false, false, 2);
+    app.tick();
+    assert!(matches!(
+        app.events()[..],
+        [Event::MotionSelected { index: 2, .. }]
+    ));
+
+    // a production firmware: only the production key is trusted
+    let production: &'static Library = Box::leak(Box::new(Library {
+        motions,
+        trusted_keys: Box::leak(Box::new([other_public])),
+        development_key: false,
+    }));
+    let r = rig_at_key_on(motions).2;
+    let [c0, c1, c2, c3] = r.channels.clone();
+    let valves = PwmValves::new(c0, c1, c2, c3, r.enable.clone()).unwrap();
+    let app = App::new(
+        production,
+        Adc(r.adc.clone()),
+        Panel(r.panel.clone()),
+        valves,
+        r.led.clone(),
+    );
+    assert_eq!(
+        app.events()[..],
+        [
+            refused(0, SignatureError::Unsigned),
+            refused(2, SignatureError::DevelopmentKey),
+        ]
     );
 }
 
@@ -544,7 +656,7 @@ fn only_the_selecting_tick_is_reported_as_a_selection() {
 fn a_table_that_loosens_the_firmware_limits_is_refused_on_selection() {
     let mut loose = spec("loose");
     loose.max_deviation = [JointPos::from_f64(64.0); 4];
-    let bytes = leak(encode(&loose).unwrap());
+    let bytes = leak(signed(encode(&loose).unwrap()));
     let lib: &'static [Motion] = Box::leak(Box::new([motion("loose", bytes)]));
     let (mut app, _, r) = rig(lib);
     r.operator(false, false, false, false, 0);
@@ -599,7 +711,7 @@ fn a_run_powers_the_valves_only_while_running_and_plays_the_table_to_its_end() {
     let lib = library();
     let (mut app, _, r) = rig(lib);
     start(&mut app, &r, 1);
-    let table = MotionTable::parse(lib[1].bytes).unwrap();
+    let table = table_of(lib[1].bytes);
     // the start tick played sample 0
     let expect = |k: u32| table.valve_commands(k).map(|c| duty_for(c, MAX_DUTY));
     assert_eq!(r.duties(), expect(0));
@@ -797,14 +909,18 @@ fn the_embedded_library_is_the_default_motions_and_passes_its_boot_check() {
         names,
         ["circle", "parabola-trim", "parabola", "pile-to-bunk"]
     );
+    assert_eq!(LIBRARY.trusted_keys, [DEVELOPMENT_KEY]);
+    assert!(LIBRARY.development_key);
     for m in MOTIONS {
-        let t = m.table().unwrap();
+        let t = m.verified_table(LIBRARY.trusted_keys).unwrap();
         assert_eq!(t.name(), m.name);
         assert_eq!(t.header().table_period_us, m.period_us);
     }
     assert_eq!(longest_period_us(MOTIONS), 10_000);
     // a corrupted copy fails the same check, with a CRC error
-    let mut copy = MOTIONS[0].bytes.to_vec();
+    // a corrupted copy fails the CRC; with the CRC made right again (a
+    // table the bake did not make) it fails the signature
+    let mut copy = table_of(MOTIONS[0].bytes).bytes().to_vec();
     copy[1000] ^= 1;
     assert!(matches!(
         MotionTable::parse(&copy),
@@ -812,6 +928,13 @@ fn the_embedded_library_is_the_default_motions_and_passes_its_boot_check() {
     ));
     fix_crc(&mut copy);
     assert!(MotionTable::parse(&copy).is_ok());
+    copy.extend_from_slice(
+        &MOTIONS[0].bytes[MOTIONS[0].bytes.len() - crane_core::signature::TRAILER_LEN..],
+    );
+    assert_eq!(
+        crane_core::signature::parse_verified(&copy, &[DEVELOPMENT_KEY]).err(),
+        Some(SignedTableError::Signature(SignatureError::BadSignature))
+    );
 }
 
 #[test]

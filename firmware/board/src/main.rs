@@ -61,7 +61,7 @@ use crane_core::{SensorReadings, ValveCommand};
 use crane_firmware::deadline::{watchdog_timeout_ms, DeadlineMonitor};
 use crane_firmware::io::{duty_for, Inverted, PinPanel, PwmValves, SensorAdc};
 use crane_firmware::library::longest_period_us;
-use crane_firmware::{App, MOTIONS};
+use crane_firmware::{App, LIBRARY, MOTIONS};
 
 /// System clock [Hz].
 const SYSCLK_HZ: u32 = 168_000_000;
@@ -245,7 +245,7 @@ mod app {
                 m.bytes.len()
             );
         }
-        let app = App::new(MOTIONS, adc, panel, valves, led);
+        let app = App::new(&LIBRARY, adc, panel, valves, led);
         for e in app.events() {
             crane_firmware::log::event(e);
         }

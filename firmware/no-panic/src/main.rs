@@ -1,5 +1,5 @@
 //! Link-time proof that no panic is reachable from `crane-core`'s public
-//! entry points (`MotionTable::parse`, `Controller::new`, `Controller::step`,
+//! entry points (`signature::verify`, `MotionTable::parse`, `Controller::new`, `Controller::step`,
 //! `Controller::abort_external`, the golden-vector codec) nor from the
 //! firmware's `App::new` / `App::tick` / `App::deadline_missed`, on any input.
 //!
@@ -21,10 +21,11 @@ use core::hint::black_box;
 
 use cortex_m as _;
 use cortex_m_rt::entry;
+use crane_core::signature::{self, PublicKey};
 use crane_core::vector::{decode_input, decode_output, encode_output, VectorHeader};
 use crane_core::{Controller, Fault, MotionTable, OperatorInputs, SensorReadings};
 use crane_firmware::io::{OperatorPanel, PanelReading, SensorAdc, ValveOutputs};
-use crane_firmware::{App, Motion};
+use crane_firmware::{App, Library, Motion};
 use defmt as _;
 use embedded_hal::digital::{ErrorType, OutputPin};
 
@@ -80,18 +81,27 @@ impl OutputPin for Led {
 /// Opaque table bytes: the optimizer cannot see their content or length.
 static TABLE: [u8; 4096] = [0; 4096];
 
-fn opaque_motions() -> &'static [Motion] {
+/// Opaque key bytes: signature verification sees an unknown key.
+static KEY: [PublicKey; 1] = [PublicKey([0; 32])];
+
+fn opaque_library() -> &'static Library {
     static MOTIONS: [Motion; 1] = [Motion {
         name: "opaque",
         period_us: 10_000,
         bytes: &TABLE,
     }];
-    black_box(&MOTIONS[..])
+    static LIBRARY: Library = Library {
+        motions: &MOTIONS,
+        trusted_keys: &KEY,
+        development_key: false,
+    };
+    black_box(&LIBRARY)
 }
 
 #[entry]
 fn main() -> ! {
     let bytes: &'static [u8] = black_box(&TABLE[..]);
+    let _ = black_box(signature::verify(bytes, black_box(&KEY[..])));
     if let Ok(table) = MotionTable::parse(bytes) {
         if let Ok(mut c) = Controller::new(table, black_box(10_000)) {
             for _ in 0..black_box(3) {
@@ -109,7 +119,7 @@ fn main() -> ! {
     let _ = black_box(decode_input(bytes));
     let _ = black_box(decode_output(bytes));
 
-    let mut app = App::new(opaque_motions(), Adc, Panel, Valves, Led);
+    let mut app = App::new(opaque_library(), Adc, Panel, Valves, Led);
     black_box(app.events());
     loop {
         black_box(app.tick());

@@ -32,6 +32,7 @@ mod vector_io;
 
 use core::cell::Cell;
 use core::ffi::CStr;
+use core::sync::atomic::{AtomicU32, Ordering};
 
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m::peripheral::SYST;
@@ -47,7 +48,7 @@ use crane_core::vector::{self, VectorHeader, HEADER_LEN, INPUT_LEN, OUTPUT_LEN};
 use crane_core::zeroing::{KeyOnZero, ZEROING_OUTPUT, ZERO_TICKS};
 use crane_core::{Controller, State};
 use crane_firmware::io::{duty_for, PinPanel, PwmValves};
-use crane_firmware::{App, MOTIONS};
+use crane_firmware::{App, LIBRARY, MOTIONS};
 use vector_io::{
     RecordedPin, RecordedPwm, VectorAdc, VectorInputs, VectorPin, MAX_DUTY, SELECT_SHIFT,
 };
@@ -73,7 +74,7 @@ enum Failure {
     /// `Controller::step` on the same inputs.
     StepMismatch { tick: u32 },
     /// The embedded table failed its check (cannot happen after build.rs).
-    Table(crane_core::TableError),
+    Table(crane_core::signature::SignedTableError),
     /// The controller could not be configured.
     Config(crane_core::ConfigError),
     /// The valve outputs could not be initialized.
@@ -110,14 +111,39 @@ fn c_path<'b>(arg: &str, buf: &'b mut [u8; 256]) -> Result<&'b CStr, Failure> {
     CStr::from_bytes_until_nul(buf).map_err(|_| Failure::BadPath)
 }
 
-/// SysTick counts elapsed from `start` (the counter runs down, 24 bits).
-fn elapsed(start: u32) -> u32 {
-    start.wrapping_sub(SYST::get_current()) & 0x00FF_FFFF
+/// SysTick wraps (each 2^24 counts) since the clock started, counted by
+/// the SysTick exception so that costs above 16.7 M instructions (a
+/// selection's signature check) are measured too.
+static WRAPS: AtomicU32 = AtomicU32::new(0);
+
+/// SysTick's reload: the whole 24-bit range.
+const RELOAD: u32 = 0x00FF_FFFF;
+
+#[exception]
+fn SysTick() {
+    WRAPS.fetch_add(1, Ordering::Relaxed);
+}
+
+/// SysTick counts since the clock started (wraps included).
+fn now() -> u64 {
+    loop {
+        let wraps = WRAPS.load(Ordering::Relaxed);
+        let current = SYST::get_current();
+        // a wrap between the two reads: read again
+        if WRAPS.load(Ordering::Relaxed) == wraps {
+            return u64::from(wraps) * u64::from(RELOAD + 1) + u64::from(RELOAD - current);
+        }
+    }
+}
+
+/// SysTick counts elapsed since `start` (a [`now`] reading).
+fn elapsed(start: u64) -> u64 {
+    now().saturating_sub(start)
 }
 
 /// SysTick counts of exactly 20,000 `nop`s (plus the two counter reads).
-fn calibrate() -> u32 {
-    let t0 = SYST::get_current();
+fn calibrate() -> u64 {
+    let t0 = now();
     // SAFETY: `nop`s touch no register or memory.
     unsafe {
         core::arch::asm!(
@@ -132,8 +158,8 @@ fn calibrate() -> u32 {
 
 /// Instructions of `counts` SysTick counts, given `calib` counts per
 /// 20,000 instructions.
-fn instructions(counts: u64, calib: u32) -> u64 {
-    (counts * 20_000).checked_div(u64::from(calib)).unwrap_or(0)
+fn instructions(counts: u64, calib: u64) -> u64 {
+    (counts * 20_000).checked_div(calib).unwrap_or(0)
 }
 
 /// Per-tick cost statistics [SysTick counts].
@@ -141,13 +167,13 @@ fn instructions(counts: u64, calib: u32) -> u64 {
 struct Cost {
     ticks: u32,
     total: u64,
-    max: u32,
+    max: u64,
 }
 
 impl Cost {
-    fn add(&mut self, counts: u32) {
+    fn add(&mut self, counts: u64) {
         self.ticks += 1;
-        self.total += u64::from(counts);
+        self.total += counts;
         self.max = self.max.max(counts);
     }
     fn mean(&self) -> u64 {
@@ -210,25 +236,49 @@ fn run() -> Result<(), Failure> {
         RecordedPin(&power),
     )
     .map_err(|_| Failure::Valves)?;
+    let mut syst = cortex_m::Peripherals::take().map(|p| p.SYST);
+    if let Some(s) = syst.as_mut() {
+        s.set_clock_source(SystClkSource::Core);
+        s.set_reload(RELOAD);
+        s.clear_current();
+        s.enable_interrupt();
+        s.enable_counter();
+        // the cleared counter reads 0 until its first reload
+        while SYST::get_current() == 0 {}
+    }
+    let calib = calibrate();
+
+    // the boot check: every table's signature, CRC and values
+    let t0 = now();
     let mut app = App::new(
-        MOTIONS,
+        &LIBRARY,
         VectorAdc(&inputs),
         panel,
         valves,
         RecordedPin(&led),
     );
+    let boot = elapsed(t0);
+    let library_bytes: usize = MOTIONS.iter().map(|m| m.bytes.len()).sum();
+    defmt::info!(
+        "boot cost: App::new {=u64} instructions for {=usize} tables, {=usize} bytes",
+        instructions(boot, calib),
+        MOTIONS.len(),
+        library_bytes
+    );
     for e in app.events() {
         crane_firmware::log::event(e);
     }
-
-    let mut syst = cortex_m::Peripherals::take().map(|p| p.SYST);
-    if let Some(s) = syst.as_mut() {
-        s.set_clock_source(SystClkSource::Core);
-        s.set_reload(0x00FF_FFFF);
-        s.clear_current();
-        s.enable_counter();
+    // the signature check alone, of the vector's table
+    if let Some(m) = MOTIONS.get(usize::from(index)) {
+        let t0 = now();
+        let verified = crane_core::signature::verify(m.bytes, LIBRARY.trusted_keys).is_ok();
+        defmt::info!(
+            "signature cost: {=u64} instructions for {=usize} bytes (verified: {=bool})",
+            instructions(elapsed(t0), calib),
+            m.bytes.len(),
+            verified
+        );
     }
-    let calib = calibrate();
     let (mut all, mut running) = (Cost::default(), Cost::default());
 
     // A bare controller on the same inputs: its `step` alone is timed, and
@@ -257,13 +307,13 @@ fn run() -> Result<(), Failure> {
             if tick == u32::from(ZERO_TICKS) {
                 let _ = bare.set_zero(&zero);
             }
-            let t0 = SYST::get_current();
+            let t0 = now();
             let out = bare.step(&readings, op);
             step_cost.add(elapsed(t0));
             out
         };
 
-        let t0 = SYST::get_current();
+        let t0 = now();
         let report = app.tick();
         let cost = elapsed(t0);
         if report.output != bare_output {
@@ -298,16 +348,16 @@ fn run() -> Result<(), Failure> {
     defmt::info!(
         "step cost: Controller::step {=u64} instructions mean, {=u64} max over {=u32} ticks",
         instructions(step_cost.mean(), calib),
-        instructions(u64::from(step_cost.max), calib),
+        instructions(step_cost.max, calib),
         step_cost.ticks
     );
     defmt::info!(
-        "tick cost: App::tick {=u64} instructions mean, {=u64} max over {=u32} running ticks; {=u64} mean, {=u64} max over all {=u32} ticks (SysTick calibration: {=u32} counts per 20000 nops)",
+        "tick cost: App::tick {=u64} instructions mean, {=u64} max over {=u32} running ticks; {=u64} mean, {=u64} max over all {=u32} ticks (SysTick calibration: {=u64} counts per 20000 nops)",
         instructions(running.mean(), calib),
-        instructions(u64::from(running.max), calib),
+        instructions(running.max, calib),
         running.ticks,
         instructions(all.mean(), calib),
-        instructions(u64::from(all.max), calib),
+        instructions(all.max, calib),
         all.ticks,
         calib
     );
