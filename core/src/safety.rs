@@ -68,6 +68,12 @@ pub struct SafetyLimits {
     /// Widest expected-ΔP band (a pressure-map window's domain) per
     /// actuator.
     pub max_band_width: Pascal,
+    /// Smallest sensitivity of a pressure-map window, per observed joint:
+    /// how far its gains can move the estimate across the window's band,
+    /// Σ_a |K_ja|·(hi_a − lo_a), as a fraction ×256 of the joint's start
+    /// tolerance. A window below it barely sees the pressures (zeroed
+    /// gains blind the start check and the deviation rule).
+    pub min_window_span_q8: u16,
     /// Largest pressure a vented chamber may read at key-on
     /// ([`crate::zeroing`]); beyond it the zeroing refuses every start,
     /// naming the channel. No table field: the firmware's own rule.
@@ -156,6 +162,15 @@ impl SafetyLimits {
         // 1.56 MPa, pile-to-bunk's outer boom), and a tighter physical bound
         // needs a measurement of the narrowest fault a band must see
         max_band_width: Pascal(50_000_000),
+        // 1/8 of the start tolerance: an accepted start and a refused one
+        // differ by at least the tolerance, so a window whose whole band
+        // moves the estimate by an eighth of it reads them nearly alike.
+        // The lab library's least sensitive window moves q3 by 0.18 of
+        // its tolerance (parabola; the median window 1.2–11.6 times it;
+        // `cargo test -p crane-core --all-features --test safety_bounds --
+        // --nocapture` prints them), so the bound refuses a table whose
+        // gains a bake shrank eightfold or zeroed
+        min_window_span_q8: 32,
     };
 
     /// No bounds at all: for the host's calibration replays of provisional
@@ -179,6 +194,7 @@ impl SafetyLimits {
         sensor_pa_per_count_q16: (1, u32::MAX),
         min_filter_cutoff_mhz: 0,
         max_band_width: Pascal(i32::MAX),
+        min_window_span_q8: 0,
     };
 
     /// The first field of `table` (played at `period_us`) that loosens a
@@ -252,6 +268,9 @@ impl SafetyLimits {
         if self.band_too_wide(table) {
             return Some("window.domain");
         }
+        if self.window_insensitive(table) {
+            return Some("window.gain");
+        }
         // every load point's commands: each is played at some tip mass
         // (over the raw bytes: a selection checks a whole table in one tick)
         let step = self.max_valve_step_raw;
@@ -281,6 +300,60 @@ impl SafetyLimits {
             }
         }
         None
+    }
+
+    /// Whether any pressure-map window moves an observed joint's estimate
+    /// across its band by less than [`Self::min_window_span_q8`] of the
+    /// joint's start tolerance (gains raw K·2⁴⁸ rad/Pa, bands in Pa).
+    fn window_insensitive(&self, table: &MotionTable<'_>) -> bool {
+        let h = table.header();
+        if h.estimator != crate::table::EstimatorKind::PressureMap {
+            return false;
+        }
+        let layout = table.window_layout();
+        let columns = layout.columns();
+        (0..u32::from(h.estimator_count)).any(|w| {
+            let bytes = table.window_bytes(w);
+            let word = |at: usize| crate::table::read_i32(bytes, at);
+            layout.row_joints().iter().enumerate().any(|(row, joint)| {
+                // Σ |K|·width in Q48 rad: |K| < 2³¹, width < 2²⁸ Pa, four
+                // columns: below 2⁶¹
+                let span = layout
+                    .column_actuators()
+                    .iter()
+                    .enumerate()
+                    .map(|(column, actuator)| {
+                        let a = usize::from(*actuator).saturating_mul(4);
+                        let k = word(
+                            layout.gains().saturating_add(
+                                row.saturating_mul(columns)
+                                    .saturating_add(column)
+                                    .saturating_mul(4),
+                            ),
+                        );
+                        let lo = word(layout.domain_low().saturating_add(a));
+                        let hi = word(layout.domain_high().saturating_add(a));
+                        match (k, lo, hi) {
+                            (Some(k), Some(lo), Some(hi)) => u64::from(k.unsigned_abs())
+                                .saturating_mul(
+                                    u64::try_from(i64::from(hi).saturating_sub(i64::from(lo)))
+                                        .unwrap_or(0),
+                                ),
+                            _ => 0,
+                        }
+                    })
+                    .fold(0u64, u64::saturating_add);
+                let tolerance = h
+                    .start_tolerance
+                    .get(usize::from(*joint))
+                    .map_or(0, |t| u64::try_from(t.0).unwrap_or(0));
+                // tolerance Q16 → Q48 is « 32; the fraction ×256 is » 8
+                let floor = tolerance
+                    .saturating_mul(u64::from(self.min_window_span_q8))
+                    .saturating_mul(1 << 24);
+                span < floor
+            })
+        })
     }
 
     /// Whether any pressure-map window's domain (band) of any actuator is

@@ -6,7 +6,9 @@
 #  3. require the firmware's outputs to equal the host's bit for bit;
 #  4. decode the defmt log (defmt-print) and require the expected lines:
 #     the motion selected with the table's fingerprint, started, and finished
-#     or aborted with the expected reason;
+#     or aborted with the expected reason, and the boot check's refusal of
+#     the library's first table with a byte flipped after signing
+#     (BadSignature);
 #  5. report the per-tick instruction count and the stack high-water mark.
 # Usage: firmware/scripts/qemu-tests.sh [OUT_DIR]   (default target/qemu-golden)
 set -euo pipefail
@@ -50,7 +52,7 @@ while IFS=$'\t' read -r name motion final event fingerprint ran; do
     continue
   fi
   ok=1
-  expected=("motion $motion $event")
+  expected=("motion $motion $event" "with byte 1000 flipped after signing refused, valves neutral and unpowered" "motion 0 refused, valves stay neutral: Signature(BadSignature)")
   # a refused start never runs: no "started" line (the host says which)
   [[ "$ran" == ran ]] && expected=("motion $motion started" "${expected[@]}")
   for line in "${expected[@]}"; do

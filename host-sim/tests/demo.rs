@@ -1240,14 +1240,16 @@ fn a_library_must_match_its_manifest() {
 }
 
 /// The blinding table (every pressure-map window's gains zeroed and its
-/// bands widened to ±2²⁶ Pa, CRC recomputed), which once reported
-/// `Finished` with a dead valve 2 m off the plan, is refused by `replay`
-/// naming the field (the firmware's build and board refuse it through the
-/// same `Controller::new`).
+/// bands widened to ±2²⁶ Pa, CRC recomputed, signed with the development
+/// key), which once reported `Finished` with a dead valve 2 m off the
+/// plan, is refused by `replay` naming the field, and so is the one with
+/// its gains zeroed alone (the firmware's build and board refuse them
+/// through the same `Controller::new`).
 #[test]
 fn the_blinding_table_is_refused() {
     let dir = scratch("blinding");
-    let mut b = library_table("parabola.bin");
+    let original = library_table("parabola.bin");
+    let mut b = original.clone();
     let u32_at =
         |b: &[u8], at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as usize;
     let u16_at =
@@ -1278,5 +1280,18 @@ fn the_blinding_table_is_refused() {
     assert_error(
         &run(&["replay", table.to_str().unwrap(), "--out", &d]),
         &["table field window.domain loosens the firmware's safety limits"],
+    );
+    // the gains alone zeroed (the bands as baked): the estimate no longer
+    // moves with the pressures, which the sensitivity floor refuses
+    let mut b = original;
+    for w in 0..windows {
+        let at = first + w * 112;
+        b[at + 8..at + 32].fill(0);
+    }
+    crane_core::encode::fix_crc(&mut b);
+    std::fs::write(&table, signed(&b)).unwrap();
+    assert_error(
+        &run(&["replay", table.to_str().unwrap(), "--out", &d]),
+        &["table field window.gain loosens the firmware's safety limits"],
     );
 }

@@ -34,8 +34,9 @@ pub const DEFAULT_PERIOD_US: u32 = 10_000;
 /// The selection pins address this many motions.
 pub const MAX_MOTIONS: usize = 8;
 
-/// At most this many events come out of one tick.
-pub const MAX_EVENTS: usize = 6;
+/// At most this many events come out of one tick (or the boot: one per
+/// refused table of a full library, and the valve outputs failing).
+pub const MAX_EVENTS: usize = MAX_MOTIONS + 1;
 
 /// Something the log should say.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -52,7 +53,7 @@ pub enum Event {
     /// A table of the library parses but a controller refuses it: it would
     /// loosen the firmware's safety limits (the field is named), or cannot
     /// be played at its period. build.rs refuses such a library; this is
-    /// the board's own check on selection.
+    /// the board's own check, at boot and on selection.
     MotionUnplayable {
         /// Library index.
         index: u8,
@@ -169,7 +170,8 @@ where
 {
     /// Boots the application: drives the valves neutral and unpowered and
     /// checks every table of the library (its signature against the
-    /// library's trusted keys, then CRC and structure); [`App::events`]
+    /// library's trusted keys, then CRC, structure and the firmware's
+    /// safety limits); [`App::events`]
     /// then holds the boot events (one per refused table) until the first
     /// tick. No motion is selected until the first tick reads the selection
     /// pins.
@@ -204,8 +206,14 @@ where
                     _ => Ok(()),
                 };
             }
-            if let Err(error) = checked {
-                app.push_event(Event::MotionRefused { index, error });
+            match checked {
+                Err(error) => app.push_event(Event::MotionRefused { index, error }),
+                // what the selection's controller would refuse, said at boot
+                Ok(table) => {
+                    if let Err(error) = Controller::new(table, m.period_us) {
+                        app.push_event(Event::MotionUnplayable { index, error });
+                    }
+                }
             }
         }
         app

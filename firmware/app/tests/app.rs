@@ -618,6 +618,87 @@ fn boot_refuses_unsigned_foreign_and_development_tables() {
     );
 }
 
+/// The committed parabola with one supervision field loosened past the
+/// firmware's bounds (FORMAT.md offsets; a pressure-map window's gains or
+/// bands), CRC fixed and signed with the development key as a buggy bake
+/// would: the boot check and the selection refuse each, naming the field,
+/// and the valves stay neutral.
+#[test]
+fn signed_tables_that_loosen_supervision_are_refused_at_boot_and_on_selection() {
+    let committed = table_of(MOTIONS[2].bytes);
+    assert_eq!(committed.name(), "parabola");
+    let original = committed.bytes().to_vec();
+    let windows_at =
+        committed.window_bytes(0).as_ptr() as usize - committed.bytes().as_ptr() as usize;
+    let window_len = committed.window_bytes(0).len();
+    let windows = usize::from(committed.header().estimator_count);
+    let layout = *committed.window_layout();
+    let put = |b: &mut Vec<u8>, at: usize, v: &[u8]| b[at..at + v.len()].copy_from_slice(v);
+    type Mutation = Box<dyn Fn(&mut Vec<u8>)>;
+    let mutants: Vec<(&str, Mutation)> = vec![
+        (
+            "max_deviation",
+            Box::new(move |b| put(b, 96 + 4, &(3i32 << 16).to_le_bytes())),
+        ),
+        (
+            "sensor.valid_range",
+            Box::new(move |b| put(b, 146, &100u16.to_le_bytes())),
+        ),
+        (
+            "sensor.zero_counts",
+            Box::new(move |b| put(b, 144, &600u16.to_le_bytes())),
+        ),
+        (
+            "filter_alpha",
+            Box::new(move |b| put(b, 150, &1u16.to_le_bytes())),
+        ),
+        (
+            "filter2_alpha",
+            Box::new(move |b| put(b, 176, &1u16.to_le_bytes())),
+        ),
+        (
+            "sensor.pa_per_count_q16",
+            Box::new(move |b| put(b, 152, &2_000_000_000u32.to_le_bytes())),
+        ),
+        (
+            "window.domain",
+            Box::new(move |b| {
+                for w in 0..windows {
+                    let at = windows_at + w * window_len + layout.domain_high();
+                    put(b, at + 4, &(1i32 << 26).to_le_bytes());
+                }
+            }),
+        ),
+        (
+            "window.gain",
+            Box::new(move |b| {
+                for w in 0..windows {
+                    let at = windows_at + w * window_len + layout.gains();
+                    b[at..at + 4 * layout.rows() * layout.columns()].fill(0);
+                }
+            }),
+        ),
+    ];
+    for (field, mutate) in mutants {
+        let mut bytes = original.clone();
+        mutate(&mut bytes);
+        fix_crc(&mut bytes);
+        let lib: &'static [Motion] = Box::leak(Box::new([motion("parabola", leak(signed(bytes)))]));
+        let (mut app, boot, r) = rig(lib);
+        let refused = Event::MotionUnplayable {
+            index: 0,
+            error: crane_core::ConfigError::LoosensSafetyLimit { field },
+        };
+        assert_eq!(boot, [refused], "{field}");
+        r.operator(true, false, false, false, 0);
+        app.tick();
+        assert_eq!(app.events()[..], [refused], "{field}");
+        r.operator(true, true, false, false, 0);
+        app.tick();
+        assert_eq!((app.state(), r.neutral()), (None, true), "{field}");
+    }
+}
+
 #[test]
 fn a_selection_the_library_lacks_is_refused() {
     let (mut app, _, r) = rig(library());

@@ -44,11 +44,13 @@ use semihosting::experimental::env;
 use semihosting::fs::File;
 use semihosting::io::{Read, Write};
 
+use crane_core::signature::{SignatureError, SignedTableError};
 use crane_core::vector::{self, VectorHeader, HEADER_LEN, INPUT_LEN, OUTPUT_LEN};
 use crane_core::zeroing::{KeyOnZero, ZEROING_OUTPUT, ZERO_TICKS};
 use crane_core::{Controller, State};
+use crane_firmware::app::Event;
 use crane_firmware::io::{duty_for, PinPanel, PwmValves};
-use crane_firmware::{App, LIBRARY, MOTIONS};
+use crane_firmware::{App, Library, Motion, LIBRARY, MOTIONS};
 use vector_io::{
     RecordedPin, RecordedPwm, VectorAdc, VectorInputs, VectorPin, MAX_DUTY, SELECT_SHIFT,
 };
@@ -79,6 +81,9 @@ enum Failure {
     Config(crane_core::ConfigError),
     /// The valve outputs could not be initialized.
     Valves,
+    /// The boot check accepted a table changed after signing, or left the
+    /// valves powered.
+    FlippedCheck,
 }
 
 /// A semihosting I/O error kind, logged as its Debug text.
@@ -181,6 +186,7 @@ impl Cost {
     }
 }
 
+#[inline(never)] // its own frame, not merged with the boot check's
 fn run() -> Result<(), Failure> {
     let args = env::args::<512>()?;
     let mut it = (&args).into_iter();
@@ -213,29 +219,8 @@ fn run() -> Result<(), Failure> {
     inputs.bits.set(select_bits);
     let duties = [Cell::new(0u16), Cell::new(0), Cell::new(0), Cell::new(0)];
     let (power, led) = (Cell::new(true), Cell::new(false));
-    let pin = |bit| VectorPin {
-        inputs: &inputs,
-        bit,
-    };
-    let panel = PinPanel {
-        enable: pin(0),
-        start: pin(1),
-        stop: pin(2),
-        reset: pin(3),
-        slew_reference: pin(4),
-        select0: pin(SELECT_SHIFT),
-        select1: pin(SELECT_SHIFT + 1),
-        select2: pin(SELECT_SHIFT + 2),
-    };
-    let [d0, d1, d2, d3] = &duties;
-    let valves = PwmValves::new(
-        RecordedPwm(d0),
-        RecordedPwm(d1),
-        RecordedPwm(d2),
-        RecordedPwm(d3),
-        RecordedPin(&power),
-    )
-    .map_err(|_| Failure::Valves)?;
+    let panel = vector_panel(&inputs);
+    let valves = recorded_valves(&duties, &power)?;
     let mut syst = cortex_m::Peripherals::take().map(|p| p.SYST);
     if let Some(s) = syst.as_mut() {
         s.set_clock_source(SystClkSource::Core);
@@ -364,6 +349,107 @@ fn run() -> Result<(), Failure> {
     Ok(())
 }
 
+/// The operator panel read from the vector's pin bits.
+#[allow(clippy::type_complexity)]
+fn vector_panel(
+    inputs: &VectorInputs,
+) -> PinPanel<
+    VectorPin<'_>,
+    VectorPin<'_>,
+    VectorPin<'_>,
+    VectorPin<'_>,
+    VectorPin<'_>,
+    VectorPin<'_>,
+    VectorPin<'_>,
+    VectorPin<'_>,
+> {
+    let pin = |bit| VectorPin { inputs, bit };
+    PinPanel {
+        enable: pin(0),
+        start: pin(1),
+        stop: pin(2),
+        reset: pin(3),
+        slew_reference: pin(4),
+        select0: pin(SELECT_SHIFT),
+        select1: pin(SELECT_SHIFT + 1),
+        select2: pin(SELECT_SHIFT + 2),
+    }
+}
+
+/// Valve outputs whose duties and power line are recorded in the cells.
+#[allow(clippy::type_complexity)]
+fn recorded_valves<'a>(
+    duties: &'a [Cell<u16>; 4],
+    power: &'a Cell<bool>,
+) -> Result<
+    PwmValves<RecordedPwm<'a>, RecordedPwm<'a>, RecordedPwm<'a>, RecordedPwm<'a>, RecordedPin<'a>>,
+    Failure,
+> {
+    let [d0, d1, d2, d3] = duties;
+    PwmValves::new(
+        RecordedPwm(d0),
+        RecordedPwm(d1),
+        RecordedPwm(d2),
+        RecordedPwm(d3),
+        RecordedPin(power),
+    )
+    .map_err(|_| Failure::Valves)
+}
+
+/// Room for the largest table the library's build accepts, its signature
+/// trailer included [bytes].
+const FLIPPED_LEN: usize = 224 * 1024 + crane_core::signature::TRAILER_LEN;
+
+/// The copy of a table that [`flipped_table_boot_check`] corrupts.
+static mut FLIPPED: [u8; FLIPPED_LEN] = [0; FLIPPED_LEN];
+
+/// Boots a second application on a library of one table, `motion`'s with
+/// one byte of its valve commands flipped after signing (a flash bit flip,
+/// or a table changed after the bake), and requires the boot check to
+/// refuse it for its signature, the valves neutral and unpowered; logs the
+/// refusal for `qemu-tests.sh`.
+#[inline(never)] // its own frame, popped before run()'s
+fn flipped_table_boot_check(motion: &Motion) -> Result<(), Failure> {
+    // SAFETY: the only reference to FLIPPED ever made: run() calls this
+    // once, on the one core, and no interrupt handler touches it.
+    let buf: &'static mut [u8; FLIPPED_LEN] = unsafe { &mut *core::ptr::addr_of_mut!(FLIPPED) };
+    let copy = buf
+        .get_mut(..motion.bytes.len())
+        .ok_or(Failure::FlippedCheck)?;
+    copy.copy_from_slice(motion.bytes);
+    *copy.get_mut(1000).ok_or(Failure::FlippedCheck)? ^= 0x10;
+    let bytes: &'static [u8] = copy;
+    let motions = cortex_m::singleton!(: [Motion; 1] = [Motion { bytes, ..*motion }])
+        .ok_or(Failure::FlippedCheck)?;
+    let library = Library { motions, ..LIBRARY };
+    let inputs = VectorInputs::default();
+    let duties = [Cell::new(0u16), Cell::new(0), Cell::new(0), Cell::new(0)];
+    let (power, led) = (Cell::new(true), Cell::new(false));
+    let app = App::new(
+        &library,
+        VectorAdc(&inputs),
+        vector_panel(&inputs),
+        recorded_valves(&duties, &power)?,
+        RecordedPin(&led),
+    );
+    let refused = Event::MotionRefused {
+        index: 0,
+        error: SignedTableError::Signature(SignatureError::BadSignature),
+    };
+    let neutral = duties.iter().all(|d| d.get() == MAX_DUTY / 2) && !power.get();
+    if app.events() != [refused] || !neutral {
+        return Err(Failure::FlippedCheck);
+    }
+    defmt::info!(
+        "flipped-table boot check: {=str} with byte 1000 flipped after signing refused, valves neutral and unpowered",
+        motion.name
+    );
+    for e in app.events() {
+        crane_firmware::log::event(e);
+    }
+    Ok(())
+}
+
 /// Stack bytes used: the painted region's words no longer holding the paint.
 fn stack_used() -> (u32, u32) {
     extern "C" {
@@ -387,7 +473,14 @@ fn stack_used() -> (u32, u32) {
 
 #[entry]
 fn main() -> ! {
-    let code = match run() {
+    // before the vector's run, so that its stack is not counted on top of
+    // the run's (the board boots one application, not two)
+    let code = match MOTIONS
+        .first()
+        .ok_or(Failure::UnknownMotion)
+        .and_then(flipped_table_boot_check)
+        .and_then(|()| run())
+    {
         Ok(()) => 0,
         Err(f) => {
             defmt::error!("qemu run failed: {}", f);
