@@ -174,6 +174,14 @@ enum Command {
         /// Folder of motion tables.
         dir: PathBuf,
     },
+    /// Make a new table-signing key (a production key): writes its secret
+    /// half to OUT (owner-readable only; keep it outside the repo) and
+    /// prints its public half, the value of CRANE_PRODUCTION_PUBLIC_KEY for
+    /// the firmware and simulator builds that must trust it (keys/README.md).
+    Keygen {
+        /// The secret key file to write (must not exist).
+        out: PathBuf,
+    },
     /// Replay a motion table open loop on a crane.
     Replay {
         /// Motion table.
@@ -561,6 +569,13 @@ fn run(cli: Cli) -> Result<(), SimError> {
             reference,
         } => library(&setup, &specs, &out, &reference),
         Command::Manifest { dir } => manifest(&dir),
+        Command::Keygen { out } => {
+            let key = SigningKey::generate(&out)?;
+            say!("wrote the secret key {} (keep it off the repo)", out.display());
+            say!("public key: {}", key.public_hex());
+            say!("build the firmware and crane-sim with CRANE_PRODUCTION_PUBLIC_KEY={}; bake with --signing-key {}", key.public_hex(), out.display());
+            Ok(())
+        }
         Command::Replay {
             table,
             out,

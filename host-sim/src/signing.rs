@@ -35,6 +35,16 @@ pub struct SigningKey {
     pub source: String,
 }
 
+/// Names the key by its public half and source, never its secret.
+impl std::fmt::Debug for SigningKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SigningKey")
+            .field("public", &self.public_hex())
+            .field("source", &self.source)
+            .finish_non_exhaustive()
+    }
+}
+
 impl SigningKey {
     /// The committed development key.
     pub fn development() -> Result<SigningKey, SimError> {
@@ -62,6 +72,43 @@ impl SigningKey {
         })
     }
 
+    /// A new key from the operating system's random source, its secret
+    /// half written to `path` (which must not exist; mode 0600 on Unix).
+    pub fn generate(path: &Path) -> Result<SigningKey, SimError> {
+        use rand::RngCore as _;
+        use std::io::Write as _;
+        let mut seed = [0u8; 32];
+        rand::rngs::OsRng
+            .try_fill_bytes(&mut seed)
+            .map_err(|e| SimError::Invalid(format!("no random source for a new key: {e}")))?;
+        let key = ed25519_dalek::SigningKey::from_bytes(&seed);
+        let hex: String = seed.iter().map(|b| format!("{b:02x}")).collect();
+        let text = format!(
+            "# crane table-signing key (Ed25519 secret key, RFC 8032 seed, hex),\n\
+             # made by `crane-sim keygen`; public key {}\n{hex}\n",
+            public_hex(&PublicKey(key.verifying_key().to_bytes()))
+        );
+        let mut options = std::fs::OpenOptions::new();
+        options.write(true).create_new(true);
+        #[cfg(unix)]
+        std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
+        let mut file = options
+            .open(path)
+            .map_err(crate::error::file_error(path, "cannot create"))?;
+        file.write_all(text.as_bytes())
+            .and_then(|()| file.sync_all())
+            .map_err(crate::error::file_error(path, "cannot write"))?;
+        Ok(SigningKey {
+            key,
+            source: path.display().to_string(),
+        })
+    }
+
+    /// The public half as 64 hex digits.
+    pub fn public_hex(&self) -> String {
+        public_hex(&self.public())
+    }
+
     /// The key's public half.
     pub fn public(&self) -> PublicKey {
         PublicKey(self.key.verifying_key().to_bytes())
@@ -79,6 +126,11 @@ impl SigningKey {
         file.extend_from_slice(&signature::trailer(&self.public(), &signature));
         file
     }
+}
+
+/// A public key as 64 hex digits.
+pub fn public_hex(key: &PublicKey) -> String {
+    key.0.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// 32 bytes from one line of 64 hex digits (`#` lines and blank lines
@@ -206,6 +258,27 @@ mod tests {
             signature::verify(&file, &[other.public()]).unwrap_err(),
             SignatureError::DevelopmentKey
         );
+    }
+
+    /// A generated key reads back as the same key, its file is not
+    /// readable by others, and an existing file is never overwritten.
+    #[test]
+    fn a_generated_key_reads_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("production.key");
+        let key = SigningKey::generate(&path).unwrap();
+        let read = SigningKey::read(&path).unwrap();
+        assert_eq!(read.public(), key.public());
+        assert!(!key.is_development() && key.public().is_valid());
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt as _;
+            let mode = std::fs::metadata(&path).unwrap().permissions().mode();
+            assert_eq!(mode & 0o077, 0, "{mode:o}");
+        }
+        let e = SigningKey::generate(&path).unwrap_err().to_string();
+        assert!(e.contains("cannot create"), "{e}");
+        assert_eq!(SigningKey::read(&path).unwrap().public(), key.public());
     }
 
     #[test]

@@ -1295,3 +1295,49 @@ fn the_blinding_table_is_refused() {
         &["table field window.gain loosens the firmware's safety limits"],
     );
 }
+
+/// `keygen` makes a production key (its public half printed for
+/// CRANE_PRODUCTION_PUBLIC_KEY) and never overwrites one; a bake given a
+/// missing or malformed `--signing-key` fails before any work.
+#[test]
+fn keygen_and_signing_key_errors() {
+    let dir = scratch("keygen");
+    let key = dir.join("production.key");
+    let _ = std::fs::remove_file(&key);
+    let out = run(&["keygen", key.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let printed = String::from_utf8_lossy(&out.stdout).to_string();
+    let public = crane_sim::signing::SigningKey::read(&key)
+        .unwrap()
+        .public_hex();
+    assert!(printed.contains(&format!("public key: {public}")), "{printed}");
+    assert_error(
+        &run(&["keygen", key.to_str().unwrap()]),
+        &["production.key: cannot create"],
+    );
+    let table = dir.join("t.bin");
+    let missing = run(&[
+        "bake",
+        &spec("parabola"),
+        "--signing-key",
+        "/nonexistent/k.txt",
+        "--out",
+        table.to_str().unwrap(),
+    ]);
+    assert_error(&missing, &["/nonexistent/k.txt: cannot read"]);
+    // refused before the bake's work: it printed nothing
+    assert!(missing.stdout.is_empty());
+    std::fs::write(dir.join("bad.key"), "not a key\n").unwrap();
+    assert_error(
+        &run(&[
+            "bake",
+            &spec("parabola"),
+            "--signing-key",
+            dir.join("bad.key").to_str().unwrap(),
+            "--out",
+            table.to_str().unwrap(),
+        ]),
+        &["bad.key: not a signing key", "64 hex digits"],
+    );
+    assert!(!table.exists());
+}

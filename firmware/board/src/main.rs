@@ -245,6 +245,15 @@ mod app {
                 m.bytes.len()
             );
         }
+        if LIBRARY.development_key {
+            defmt::warn!(
+                "this firmware trusts the DEVELOPMENT signing key (anyone can sign with it): not for a production crane; build with CRANE_PRODUCTION_PUBLIC_KEY (keys/README.md)"
+            );
+        } else {
+            defmt::info!("tables must be signed with the production key");
+        }
+        // the boot check: every table's signature, CRC and limits (about
+        // 0.35 s at 168 MHz for the library, before the watchdog starts)
         let app = App::new(&LIBRARY, adc, panel, valves, led);
         for e in app.events() {
             crane_firmware::log::event(e);
