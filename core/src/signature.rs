@@ -36,13 +36,13 @@ use crate::{MotionTable, TableError};
 /// The trailer's last four bytes.
 pub const MAGIC: [u8; 4] = *b"CRSG";
 
-/// An Ed25519 public key's length [bytes].
+/// An Ed25519 public key's length \[bytes\].
 pub const PUBLIC_KEY_LEN: usize = 32;
 
-/// An Ed25519 signature's length [bytes].
+/// An Ed25519 signature's length \[bytes\].
 pub const SIGNATURE_LEN: usize = 64;
 
-/// The trailer after the table: public key, signature, magic [bytes].
+/// The trailer after the table: public key, signature, magic \[bytes\].
 pub const TRAILER_LEN: usize = PUBLIC_KEY_LEN + SIGNATURE_LEN + MAGIC.len();
 
 /// An Ed25519 public key a build trusts to sign tables.

@@ -571,7 +571,10 @@ fn run(cli: Cli) -> Result<(), SimError> {
         Command::Manifest { dir } => manifest(&dir),
         Command::Keygen { out } => {
             let key = SigningKey::generate(&out)?;
-            say!("wrote the secret key {} (keep it off the repo)", out.display());
+            say!(
+                "wrote the secret key {} (keep it off the repo)",
+                out.display()
+            );
             say!("public key: {}", key.public_hex());
             say!("build the firmware and crane-sim with CRANE_PRODUCTION_PUBLIC_KEY={}; bake with --signing-key {}", key.public_hex(), out.display());
             Ok(())

@@ -161,7 +161,13 @@ pub fn parse_hex_key(text: &str) -> Result<[u8; 32], String> {
 /// The keys this build trusts: the production key it was built with, or
 /// else the development key.
 pub fn trusted_keys() -> Result<Vec<PublicKey>, SimError> {
-    match PRODUCTION_PUBLIC_KEY {
+    trusted_keys_for(PRODUCTION_PUBLIC_KEY)
+}
+
+/// The keys a build given `production` (the CRANE_PRODUCTION_PUBLIC_KEY
+/// value, if any) trusts.
+fn trusted_keys_for(production: Option<&str>) -> Result<Vec<PublicKey>, SimError> {
+    match production {
         None => Ok(vec![DEVELOPMENT_KEY]),
         Some(hex) => parse_hex_key(hex)
             .and_then(|k| {
@@ -279,6 +285,30 @@ mod tests {
         let e = SigningKey::generate(&path).unwrap_err().to_string();
         assert!(e.contains("cannot create"), "{e}");
         assert_eq!(SigningKey::read(&path).unwrap().public(), key.public());
+    }
+
+    /// A production build trusts its key only: the development key's
+    /// tables are refused, named as such; a production value that is not
+    /// a curve point is an error.
+    #[test]
+    fn a_production_build_trusts_its_key_only() {
+        let production = SigningKey {
+            key: ed25519_dalek::SigningKey::from_bytes(&[11; 32]),
+            source: "test".into(),
+        };
+        let keys = trusted_keys_for(Some(&production.public_hex())).unwrap();
+        assert_eq!(keys, [production.public()]);
+        let table = b"CRMT table".to_vec();
+        let dev = SigningKey::development().unwrap().sign(&table);
+        assert_eq!(
+            signature::verify(&dev, &keys).unwrap_err(),
+            SignatureError::DevelopmentKey
+        );
+        assert!(signature::verify(&production.sign(&table), &keys).is_ok());
+        let identity = format!("01{}", "0".repeat(62));
+        let e = trusted_keys_for(Some(&identity)).unwrap_err().to_string();
+        assert!(e.contains("not an Ed25519 curve point"), "{e}");
+        assert_eq!(trusted_keys_for(None).unwrap(), [DEVELOPMENT_KEY]);
     }
 
     #[test]

@@ -1305,12 +1305,19 @@ fn keygen_and_signing_key_errors() {
     let key = dir.join("production.key");
     let _ = std::fs::remove_file(&key);
     let out = run(&["keygen", key.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let printed = String::from_utf8_lossy(&out.stdout).to_string();
     let public = crane_sim::signing::SigningKey::read(&key)
         .unwrap()
         .public_hex();
-    assert!(printed.contains(&format!("public key: {public}")), "{printed}");
+    assert!(
+        printed.contains(&format!("public key: {public}")),
+        "{printed}"
+    );
     assert_error(
         &run(&["keygen", key.to_str().unwrap()]),
         &["production.key: cannot create"],

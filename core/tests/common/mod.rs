@@ -181,7 +181,8 @@ pub fn bezier_f64(points: &[f64], s: f64) -> f64 {
 
 /// The fixture's 50 samples with a pressure map: rest window + 3 windows
 /// of 20, slew unobserved; joint 1 moves 0.01 rad per 100 kPa of
-/// inner-boom ΔP above its nominal 2 MPa.
+/// inner-boom ΔP above its nominal 2 MPa (joints 2 and 3 as much per
+/// 100 kPa of their own actuators' ΔP above their nominal 0).
 pub fn inner_boom_map_spec() -> crane_core::encode::TableSpec {
     let mut spec = spec();
     spec.observed_joints = 0b1110;
@@ -199,6 +200,11 @@ pub fn inner_boom_map_spec() -> crane_core::encode::TableSpec {
         ..crane_core::encode::WindowSpec::default()
     };
     w.gains[1][1] = (0.01 / 1e5 * 2f64.powi(48)).round() as i32;
+    // the other observed joints see their own actuators as much (the
+    // firmware refuses a window blind to an observed joint: window.gain);
+    // the fixture's readings hold those actuators at their nominal ΔP
+    w.gains[2][2] = w.gains[1][1];
+    w.gains[3][3] = w.gains[1][1];
     spec.estimator = EstimatorSpec::PressureMap {
         window_samples: 20,
         map_actuators: 0b1110,
