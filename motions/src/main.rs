@@ -81,9 +81,10 @@ enum Command {
         /// Motion spec (TOML).
         spec: PathBuf,
         /// Optimizer evaluations per telescope coefficient for each row
-        /// (capped at the spec format's 50,000): high orders need more
-        /// than the spec's budget (Fourier M = 10 reaches its optimum with
-        /// ~20,000).
+        /// (capped at the spec format's 50,000 and its optimization work,
+        /// 12.5 million evaluation-points: each row under 10 s; up to 25
+        /// rows, printed as they finish): high orders need more than the
+        /// spec's budget (Fourier M = 10 reaches its optimum with ~20,000).
         #[arg(long, default_value_t = 1000)]
         evaluations_per_coefficient: usize,
     },
@@ -235,14 +236,6 @@ fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), 
             "velocity limits only"
         }
     );
-    let what = if periodic { "cycle time" } else { "duration" };
-    say!(
-        "| telescope | objective | ∫dθ/envelope [s] | velocity-only at {:.0}% [s] | planned {what} [s] |",
-        100.0 * spec.profile.velocity_fraction
-    );
-    say!("|---|---|---|---|---|");
-    let mut planned = 0;
-    let mut first_error = None;
     // velocity only, the cycle objective is the envelope time: one row
     let objectives: &[Objective] = if spec.profile.acceleration_limits {
         &[Objective::Time, Objective::Cycle]
@@ -255,13 +248,32 @@ fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), 
             variants.extend(objectives.iter().map(|o| (kind, *o)));
         }
     }
+    say!(
+        "{} rows, printed as each finishes (at most {} optimizer evaluations a row: under 10 s a row on a 2-core machine)",
+        variants.len(),
+        crane_motions::spec::MAX_EVALUATIONS
+            .min(crane_motions::spec::MAX_OPTIMIZATION_WORK / spec.optimizer.grid_points.max(1))
+    );
+    let what = if periodic { "cycle time" } else { "duration" };
+    say!(
+        "| telescope | objective | ∫dθ/envelope [s] | velocity-only at {:.0}% [s] | planned {what} [s] |",
+        100.0 * spec.profile.velocity_fraction
+    );
+    say!("|---|---|---|---|---|");
+    let mut planned = 0;
+    let mut first_error = None;
     for (kind, objective) in variants {
         let mut s = spec.clone();
         s.telescope = kind;
         s.telescope_coefficients = None;
         s.optimizer.objective = objective;
+        // within the spec format's bounds: at most MAX_EVALUATIONS, and at
+        // most MAX_OPTIMIZATION_WORK over the grid (each row then plans
+        // in under 10 s on a 2-core machine)
+        let work_cap = crane_motions::spec::MAX_OPTIMIZATION_WORK / s.optimizer.grid_points.max(1);
         s.optimizer.max_evaluations = evaluations_per_coefficient
             .saturating_mul(kind.dimension())
+            .min(work_cap)
             .clamp(10, crane_motions::spec::MAX_EVALUATIONS);
         let label = match kind {
             TelescopeKind::Constant => "constant".to_string(),
