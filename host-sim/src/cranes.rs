@@ -96,6 +96,11 @@ pub fn build(choice: &str, nominal: &PlantParams, crane: &Crane) -> Result<SimCr
                 })?;
                 fleet_member(&lab_params()?, seed)
             }
+            None if choice.trim().is_empty() => {
+                return Err(SimError::Invalid(
+                    "--crane is empty: give lab, nominal, fleet:SEED or a plant file".into(),
+                ))
+            }
             None => PlantParams::from_file(Path::new(choice))?,
         },
     };

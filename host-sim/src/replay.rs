@@ -457,6 +457,8 @@ pub fn replay_within(
     let max_ticks = header.sample_count as usize + scenario.start_at + 200;
     let mut after_end = 0;
     let mut stuck = [None; 8];
+    // why the controller refuses to arm, reported when it changes
+    let mut refusing = None;
     let max_ticks = scenario.end_at.map_or(max_ticks, |e| e.min(max_ticks));
     for k in 0..max_ticks {
         let oil_c = scenario
@@ -486,6 +488,16 @@ pub fn replay_within(
                 message,
             });
             last_state = st;
+        }
+        let refusal = out.status.fault.filter(|_| st == State::Idle);
+        if refusal != refusing {
+            if let Some(f) = refusal {
+                events.push(Event {
+                    t: state.t,
+                    message: format!("arming refused: {f:?}"),
+                });
+            }
+            refusing = refusal;
         }
         let beyond = (0..4).any(|j| {
             state.q[j] < limits.q_min[j] - margin || state.q[j] > limits.q_max[j] + margin

@@ -291,6 +291,17 @@ impl ScenarioFile {
             }
         }
         let payload_delta_kg = finite("payload_delta_kg", self.payload_delta_kg.unwrap_or(0.0))?;
+        // a change within the plant files' own tip-mass range (0 … 1000 kg)
+        if payload_delta_kg.abs() > 1000.0 {
+            return Err(invalid(
+                origin,
+                "payload_delta_kg",
+                format!(
+                    "must be in [-1000, 1000] kg (a change of the 0 … 1000 kg tip mass), got {}",
+                    crane_motions::crane::shown(payload_delta_kg)
+                ),
+            ));
+        }
         if self.payload_delta_kg.is_some() && self.payload_kg.is_some() {
             return Err(invalid(
                 origin,

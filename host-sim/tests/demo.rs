@@ -305,6 +305,16 @@ fn scenario_replays_and_bad_scenarios() {
             vec!["nan.toml", "payload_delta_kg: must be finite"],
         ),
         (
+            "light",
+            "payload_delta_kg = -1e6\n",
+            vec!["payload_delta_kg: must be in [-1000, 1000] kg", "got -1e6"],
+        ),
+        (
+            "heavy",
+            "payload_delta_kg = 1e12\n",
+            vec!["payload_delta_kg: must be in [-1000, 1000] kg", "got 1e12"],
+        ),
+        (
             "channel",
             "[[sensor_fault]]\nchannel = 8\nkind = \"open\"\nat_s = 1.0\n",
             vec!["sensor_fault[0].channel: must be 0 … 7, got 8"],
@@ -1347,4 +1357,51 @@ fn keygen_and_signing_key_errors() {
         &["bad.key: not a signing key", "64 hex digits"],
     );
     assert!(!table.exists());
+}
+
+/// An empty `--crane` names what a crane can be, not an empty path.
+#[test]
+fn an_empty_crane_is_named() {
+    let dir = scratch("empty-crane");
+    let table = library_file("parabola.bin").display().to_string();
+    assert_error(
+        &run(&[
+            "replay",
+            &table,
+            "--out",
+            dir.to_str().unwrap(),
+            "--crane",
+            "",
+        ]),
+        &["--crane is empty: give lab, nominal, fleet:SEED or a plant file"],
+    );
+}
+
+/// A table whose sensor valid range (205 … 206 counts) no healthy reading
+/// is in never arms; the replay says why instead of ending idle silently.
+#[test]
+fn a_replay_that_never_arms_says_why() {
+    let dir = scratch("never-arms");
+    let mut bytes = library_table("parabola.bin");
+    bytes[148..150].copy_from_slice(&206u16.to_le_bytes()); // FORMAT.md: valid maximum
+    crane_core::encode::fix_crc(&mut bytes);
+    let table = dir.join("narrow.bin");
+    std::fs::write(&table, signed(&bytes)).unwrap();
+    let out = run(&[
+        "replay",
+        table.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("narrow: idle"), "{stdout}");
+    assert!(
+        stdout.contains("arming refused: SensorOutOfRange"),
+        "{stdout}"
+    );
 }

@@ -153,6 +153,12 @@ impl Crane {
                         format!("must be finite, got {v}"),
                     ));
                 }
+                if v.abs() > MAX_LINK_PARAMETER {
+                    return Err(FieldError::new(
+                        format!("links[{i}].{name}"),
+                        format!("must be within ±{MAX_LINK_PARAMETER}, got {}", shown(v)),
+                    ));
+                }
             }
         }
         let l = &self.limits;
@@ -170,6 +176,22 @@ impl Crane {
                     return Err(FieldError::new(
                         format!("limits.{name}[{j}]"),
                         format!("must be finite, got {v}"),
+                    ));
+                }
+            }
+            // magnitudes no crane has: the lab crane's are 1–3 orders below
+            for (name, v, bound) in [
+                ("q_min", l.q_min[j], MAX_POSITION),
+                ("q_max", l.q_max[j], MAX_POSITION),
+                ("qd_min", l.qd_min[j], MAX_VELOCITY),
+                ("qd_max", l.qd_max[j], MAX_VELOCITY),
+                ("qdd_max", l.qdd_max[j], MAX_ACCELERATION),
+                ("qddd_max", l.qddd_max[j], MAX_JERK),
+            ] {
+                if v.abs() > bound {
+                    return Err(FieldError::new(
+                        format!("limits.{name}[{j}]"),
+                        format!("must be within ±{bound}, got {}", shown(v)),
                     ));
                 }
             }
@@ -207,6 +229,39 @@ impl Crane {
     }
 }
 
+/// Largest |θ|, |d|, |a|, |α| of a DH row [m or rad]: 100. A forestry
+/// crane reaches 10–12 m (the lab crane's longest row is 2.2 m) and its
+/// angles lie within ±π; beyond this a file is a typo, not a crane.
+pub const MAX_LINK_PARAMETER: f64 = 100.0;
+
+/// Largest |q_min|, |q_max| [rad or m]: 100 (the lab crane's are within
+/// 2.7; a slew of ±100 rad or a 100 m telescope is no crane).
+pub const MAX_POSITION: f64 = 100.0;
+
+/// Largest |qd| limit [rad/s or m/s]: 10, about 25 times the lab crane's
+/// fastest joint (0.67 m/s): a hydraulic crane joint at 10 rad/s would
+/// turn 1.6 revolutions a second.
+pub const MAX_VELOCITY: f64 = 10.0;
+
+/// Largest qdd limit [rad/s² or m/s²]: 100, about 70 times the lab crane's
+/// (1.5).
+pub const MAX_ACCELERATION: f64 = 100.0;
+
+/// Largest qddd limit [rad/s³ or m/s³]: 10,000, about 1,700 times the lab
+/// crane's (6): the profile's jerk steps stay representable at the
+/// planner's 10 ms samples.
+pub const MAX_JERK: f64 = 10_000.0;
+
+/// A number for an error message: plain below a million, else in
+/// scientific notation (a typo of 1e300 is not printed as 301 digits).
+pub fn shown(v: f64) -> String {
+    if v.abs() < 1e6 {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// 1-based "line L, column C" of a byte offset, for error messages (the
 /// crane and spec files here, the plant and scenario files of crane-sim).
 pub fn line_col(text: &str, offset: usize) -> String {
@@ -239,6 +294,31 @@ mod tests {
     fn with_replaced(from: &str, to: &str) -> Result<Crane, CraneError> {
         assert!(DEFAULT_CRANE_TOML.contains(from), "{from}");
         Crane::from_toml_str(&DEFAULT_CRANE_TOML.replacen(from, to, 1), "test.toml")
+    }
+
+    /// Magnitudes no crane has are refused naming the field, and a huge
+    /// value is shown in scientific notation, not as 301 digits.
+    #[test]
+    fn absurd_magnitudes_are_refused() {
+        let e = with_replaced("qd_max = [0.4,", "qd_max = [1e30,").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "test.toml: limits.qd_max[0]: must be within ±10, got 1e30"
+        );
+        let e = with_replaced("qddd_max = [2.0,", "qddd_max = [1e5,").unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("limits.qddd_max[0]: must be within ±10000"),
+            "{e}"
+        );
+        let e = with_replaced("a = 0.0\n", "a = 1e300\n").unwrap_err();
+        assert!(
+            e.to_string().contains("must be within ±100, got 1e300"),
+            "{e}"
+        );
+        assert!(e.to_string().len() < 100, "{e}");
+        // the lab crane's own values are far inside every bound
+        assert!(with_replaced("qd_max = [0.4,", "qd_max = [9.9,").is_ok());
     }
 
     #[test]

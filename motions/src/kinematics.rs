@@ -63,7 +63,8 @@ pub(crate) fn check_structure(links: &[DhLink]) -> Result<(), FieldError> {
                 format!("links[{i}].{name}"),
                 format!(
                     "the inverse kinematics needs {expected} here (slew/boom/boom/telescope \
-                     structure of Table I), got {value}"
+                     structure of Table I), got {}",
+                    crate::crane::shown(value)
                 ),
             ));
         }
