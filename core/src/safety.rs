@@ -201,6 +201,10 @@ impl SafetyLimits {
     /// limit, by the name FORMAT.md gives it; `None` if every one holds.
     pub fn loosened_by(&self, table: &MotionTable<'_>, period_us: u32) -> Option<&'static str> {
         let h = table.header();
+        // first: the debounce and trim bounds are in ticks of this period
+        if h.table_period_us > self.max_table_period_us {
+            return Some("table_period_us");
+        }
         let over = |values: &[JointPos; JOINT_COUNT], bounds: &[JointPos; JOINT_COUNT]| {
             values.iter().zip(bounds).any(|(v, b)| v.0 > b.0)
         };
@@ -228,9 +232,6 @@ impl SafetyLimits {
             {
                 return Some("trim_saturation_ticks");
             }
-        }
-        if h.table_period_us > self.max_table_period_us {
-            return Some("table_period_us");
         }
         let bound = self.max_abs_dp.0;
         if h.dp_allowed

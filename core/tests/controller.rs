@@ -633,26 +633,21 @@ fn a_table_may_only_tighten_the_firmware_limits() {
             field: "valve_command"
         })
     );
-    // a 1 s table period (a 1 s dead-man reaction), played at its period
-    let mut spec = common::spec();
-    spec.table_period_us = 1_000_000;
-    let bytes = encode(&spec).unwrap();
-    let table = MotionTable::parse(&bytes).unwrap();
-    assert_eq!(
-        Controller::new(table, 1_000_000).err(),
-        Some(ConfigError::LoosensSafetyLimit {
-            field: "deviation_ticks"
-        })
-    );
-    spec.deviation_ticks = 0;
-    let bytes = encode(&spec).unwrap();
-    let table = MotionTable::parse(&bytes).unwrap();
-    assert_eq!(
-        Controller::new(table, 1_000_000).err(),
-        Some(ConfigError::LoosensSafetyLimit {
-            field: "table_period_us"
-        })
-    );
+    // a 1 s table period (a 1 s dead-man reaction), or 1 µs past the 20 ms
+    // bound, played at its period: the period is named (not the debounce
+    // its ticks then exceed)
+    for period in [1_000_000, 20_001] {
+        let mut spec = common::spec();
+        spec.table_period_us = period;
+        let bytes = encode(&spec).unwrap();
+        let table = MotionTable::parse(&bytes).unwrap();
+        assert_eq!(
+            Controller::new(table, period).err(),
+            Some(ConfigError::LoosensSafetyLimit {
+                field: "table_period_us"
+            })
+        );
+    }
 }
 
 /// The slew reference switch at start: a table with a switch window refuses

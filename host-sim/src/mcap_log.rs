@@ -56,15 +56,40 @@ fn array_schema(title: &str, len: usize, fields: &[(&str, &str)]) -> serde_json:
     })
 }
 
-/// The error of writing the MCAP log at `path`, for `map_err`.
+/// The error of writing the MCAP log at `path`, for `map_err`: an I/O
+/// failure as the operating system's reason ("No space left on device"),
+/// not the MCAP crate's generic "I/O error from writing".
 fn mcap_error<'a>(
     path: &'a Path,
     action: &'static str,
 ) -> impl Fn(mcap::McapError) -> SimError + 'a {
-    move |source| SimError::Mcap {
-        path: path.display().to_string(),
-        action,
-        source,
+    move |source| match source {
+        mcap::McapError::Io(source) => SimError::File {
+            path: path.display().to_string(),
+            action,
+            source,
+        },
+        source => SimError::Mcap {
+            path: path.display().to_string(),
+            action,
+            source,
+        },
+    }
+}
+
+#[cfg(test)]
+mod error_tests {
+    /// A full disk says so, naming the log.
+    #[test]
+    fn a_full_disk_is_named() {
+        let path = std::path::Path::new("out/circle.mcap");
+        let enospc = std::io::Error::from_raw_os_error(28);
+        let e = super::mcap_error(path, "cannot write MCAP")(mcap::McapError::Io(enospc));
+        let text = e.to_string();
+        assert!(
+            text.starts_with("out/circle.mcap: cannot write MCAP: No space left on device"),
+            "{text}"
+        );
     }
 }
 

@@ -298,7 +298,7 @@ impl ScenarioFile {
                 "payload_delta_kg",
                 format!(
                     "must be in [-1000, 1000] kg (a change of the 0 … 1000 kg tip mass), got {}",
-                    crane_motions::crane::shown(payload_delta_kg)
+                    crane_motions::error::shown(payload_delta_kg)
                 ),
             ));
         }

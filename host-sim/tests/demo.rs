@@ -307,7 +307,7 @@ fn scenario_replays_and_bad_scenarios() {
         (
             "light",
             "payload_delta_kg = -1e6\n",
-            vec!["payload_delta_kg: must be in [-1000, 1000] kg", "got -1e6"],
+            vec!["payload_delta_kg: must be in [-1000, 1000] kg", "got -1000000"],
         ),
         (
             "heavy",

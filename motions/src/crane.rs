@@ -156,7 +156,10 @@ impl Crane {
                 if v.abs() > MAX_LINK_PARAMETER {
                     return Err(FieldError::new(
                         format!("links[{i}].{name}"),
-                        format!("must be within ±{MAX_LINK_PARAMETER}, got {}", shown(v)),
+                        format!(
+                            "must be within ±{MAX_LINK_PARAMETER}, got {}",
+                            crate::error::shown(v)
+                        ),
                     ));
                 }
             }
@@ -191,7 +194,7 @@ impl Crane {
                 if v.abs() > bound {
                     return Err(FieldError::new(
                         format!("limits.{name}[{j}]"),
-                        format!("must be within ±{bound}, got {}", shown(v)),
+                        format!("must be within ±{bound}, got {}", crate::error::shown(v)),
                     ));
                 }
             }
@@ -224,6 +227,22 @@ impl Crane {
                     ));
                 }
             }
+            for (name, v) in [
+                ("qd_min", -l.qd_min[j]),
+                ("qd_max", l.qd_max[j]),
+                ("qdd_max", l.qdd_max[j]),
+                ("qddd_max", l.qddd_max[j]),
+            ] {
+                if v < MIN_RATE_LIMIT {
+                    return Err(FieldError::new(
+                        format!("limits.{name}[{j}]"),
+                        format!(
+                            "must be at least {MIN_RATE_LIMIT} in size, got {}",
+                            crate::error::shown(if name == "qd_min" { -v } else { v })
+                        ),
+                    ));
+                }
+            }
         }
         crate::kinematics::check_structure(&self.links)
     }
@@ -252,15 +271,11 @@ pub const MAX_ACCELERATION: f64 = 100.0;
 /// planner's 10 ms samples.
 pub const MAX_JERK: f64 = 10_000.0;
 
-/// A number for an error message: plain below a million, else in
-/// scientific notation (a typo of 1e300 is not printed as 301 digits).
-pub fn shown(v: f64) -> String {
-    if v.abs() < 1e6 {
-        format!("{v}")
-    } else {
-        format!("{v:e}")
-    }
-}
+/// Smallest size of a velocity, acceleration or jerk limit [per s, s², s³]:
+/// 0.001. A joint limited to 1 mrad/s needs 17 minutes for one radian
+/// (the lab crane's slowest limit is 0.16 rad/s); below it a file is a
+/// typo, and a plan would never end.
+pub const MIN_RATE_LIMIT: f64 = 1e-3;
 
 /// 1-based "line L, column C" of a byte offset, for error messages (the
 /// crane and spec files here, the plant and scenario files of crane-sim).
@@ -317,6 +332,11 @@ mod tests {
             "{e}"
         );
         assert!(e.to_string().len() < 100, "{e}");
+        let e = with_replaced("qd_max = [0.4,", "qd_max = [1e-300,").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "test.toml: limits.qd_max[0]: must be at least 0.001 in size, got 1e-300"
+        );
         // the lab crane's own values are far inside every bound
         assert!(with_replaced("qd_max = [0.4,", "qd_max = [9.9,").is_ok());
     }

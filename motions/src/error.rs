@@ -280,3 +280,13 @@ pub enum MotionsError {
     #[error("{0}")]
     Argument(String),
 }
+
+/// A number for an error message: in scientific notation when tiny or
+/// huge (a typo of 1e300 is not printed as 301 digits), plainly otherwise.
+pub fn shown(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && (v.abs() < 1e-3 || v.abs() >= 1e9) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}

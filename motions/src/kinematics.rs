@@ -64,7 +64,7 @@ pub(crate) fn check_structure(links: &[DhLink]) -> Result<(), FieldError> {
                 format!(
                     "the inverse kinematics needs {expected} here (slew/boom/boom/telescope \
                      structure of Table I), got {}",
-                    crate::crane::shown(value)
+                    crate::error::shown(value)
                 ),
             ));
         }

@@ -143,6 +143,11 @@ pub const MAX_OPTIMIZATION_WORK: usize = 12_500_000;
 /// drift is ~10 mm); smaller ones are input mistakes.
 pub const MIN_CIRCLE_RADIUS_M: f64 = 0.01;
 
+/// Largest coordinate or size of a path [m]: 100. A forestry crane reaches
+/// 10–12 m (the lab crane 4.8 m); a path beyond this is an input mistake,
+/// refused with its field rather than reported as out of reach.
+pub const MAX_PATH_COORDINATE_M: f64 = 100.0;
+
 /// Default `margins.position`: with 2% of each range (36 mrad on q2, 31 mm
 /// on q4) 10 of 20 held-out open-loop circle replays from ±0.02 starts
 /// reached an end stop, with 3.5% none did (`crane-sim demo`, estimation
@@ -311,11 +316,18 @@ fn invalid(origin: &str, field: &str, reason: String) -> SpecError {
 
 /// A number as a user wrote it: plain, or in exponent form when plain would
 /// be unreadable (1e-300 prints 300 zeros).
-fn number(v: f64) -> String {
-    if v != 0.0 && (v.abs() < 1e-3 || v.abs() >= 1e9) {
-        format!("{v:e}")
-    } else {
-        format!("{v}")
+/// Every value within ±[`MAX_PATH_COORDINATE_M`].
+fn within_reach(origin: &str, field: &str, values: &[f64]) -> Result<(), SpecError> {
+    match values.iter().find(|v| v.abs() > MAX_PATH_COORDINATE_M) {
+        Some(v) => Err(invalid(
+            origin,
+            field,
+            format!(
+                "must be within ±{MAX_PATH_COORDINATE_M} m (no crane reaches farther), got {}",
+                crate::error::shown(*v)
+            ),
+        )),
+        None => Ok(()),
     }
 }
 
@@ -449,7 +461,7 @@ impl MotionSpec {
                 "motion.sample_period_s",
                 format!(
                     "must be in [{MIN_SAMPLE_PERIOD_S}, 1] s, got {}",
-                    number(m.sample_period_s)
+                    crate::error::shown(m.sample_period_s)
                 ),
             ));
         }
@@ -546,6 +558,8 @@ fn build_path(spec: &PathSpec, origin: &str) -> Result<CartesianPath, SpecError>
         } => {
             finite(origin, "path.radius_m", &[*radius_m])?;
             finite(origin, "path.center_xz_m", center_xz_m)?;
+            within_reach(origin, "path.radius_m", &[*radius_m])?;
+            within_reach(origin, "path.center_xz_m", center_xz_m)?;
             if *radius_m <= 0.0 {
                 return Err(invalid(
                     origin,
@@ -559,7 +573,7 @@ fn build_path(spec: &PathSpec, origin: &str) -> Result<CartesianPath, SpecError>
                     "path.radius_m",
                     format!(
                         "must be at least {MIN_CIRCLE_RADIUS_M} m, got {}",
-                        number(*radius_m)
+                        crate::error::shown(*radius_m)
                     ),
                 ));
             }
@@ -577,6 +591,8 @@ fn build_path(spec: &PathSpec, origin: &str) -> Result<CartesianPath, SpecError>
             finite(origin, "path.slew_angle_rad", &[*slew_angle_rad])?;
             finite(origin, "path.x_range_m", x_range_m)?;
             finite(origin, "path.z_range_m", z_range_m)?;
+            within_reach(origin, "path.x_range_m", x_range_m)?;
+            within_reach(origin, "path.z_range_m", z_range_m)?;
             if slew_angle_rad.abs() >= 1.5 {
                 return Err(invalid(
                     origin,
@@ -741,7 +757,7 @@ order = 2
 
     #[test]
     fn errors_name_file_field_and_reason() {
-        let cases: [(&str, &str, &str); 23] = [
+        let cases: [(&str, &str, &str); 24] = [
             (
                 "order = 2\n",
                 "order = 2\n[motion]\nsample_period_s = 1e-9\n",
@@ -779,6 +795,11 @@ order = 2
             ),
             ("radius_m = 0.7", "radius_m = -0.7", "s.toml: path.radius_m: must be positive, got -0.7"),
             ("radius_m = 0.7", "radius_m = nan", "s.toml: path.radius_m: must be finite, got NaN"),
+            (
+                "radius_m = 0.7",
+                "radius_m = 1e308",
+                "s.toml: path.radius_m: must be within ±100 m (no crane reaches farther), got 1e308",
+            ),
             ("order = 2", "order = 0", "s.toml: telescope.order: must be in 1..=10, got 0"),
             ("order = 2\n", "", "s.toml: telescope.order: is required for this kind"),
             (
