@@ -77,21 +77,6 @@ fn mcap_error<'a>(
     }
 }
 
-#[cfg(test)]
-mod error_tests {
-    /// A full disk says so, naming the log.
-    #[test]
-    fn a_full_disk_is_named() {
-        let path = std::path::Path::new("out/circle.mcap");
-        let enospc = std::io::Error::from_raw_os_error(28);
-        let e = super::mcap_error(path, "cannot write MCAP")(mcap::McapError::Io(enospc));
-        let text = e.to_string();
-        assert!(
-            text.starts_with("out/circle.mcap: cannot write MCAP: No space left on device"),
-            "{text}"
-        );
-    }
-}
 
 /// Writes `log` as MCAP to `path`.
 pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
@@ -302,4 +287,20 @@ pub fn count_messages(path: &Path) -> Result<BTreeMap<String, usize>, SimError> 
         *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
     }
     Ok(counts)
+}
+
+#[cfg(test)]
+mod error_tests {
+    /// A full disk says so, naming the log.
+    #[test]
+    fn a_full_disk_is_named() {
+        let path = std::path::Path::new("out/circle.mcap");
+        let enospc = std::io::Error::from_raw_os_error(28);
+        let e = super::mcap_error(path, "cannot write MCAP")(mcap::McapError::Io(enospc));
+        let text = e.to_string();
+        assert!(
+            text.starts_with("out/circle.mcap: cannot write MCAP: No space left on device"),
+            "{text}"
+        );
+    }
 }
