@@ -77,7 +77,6 @@ fn mcap_error<'a>(
     }
 }
 
-
 /// Writes `log` as MCAP to `path`.
 pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
     // a unique temporary file beside the log, deleted if anything below

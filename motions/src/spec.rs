@@ -143,6 +143,13 @@ pub const MAX_OPTIMIZATION_WORK: usize = 12_500_000;
 /// drift is ~10 mm); smaller ones are input mistakes.
 pub const MIN_CIRCLE_RADIUS_M: f64 = 0.01;
 
+/// Most waypoints of a spline path: 1,000. Measured on this 2-core
+/// machine (`crane-motions plan`, pile-to-bunk's path through N points):
+/// 1,000 plan in 0.32 s and 9 MB, 5,000 in 0.50 s and 39 MB, 20,000 in
+/// 3.5 s and 432 MB (the spline's memory grows with the square of N);
+/// pile-to-bunk has 5. More than 1,000 is a recording, not a path.
+pub const MAX_SPLINE_WAYPOINTS: usize = 1000;
+
 /// Largest coordinate or size of a path [m]: 100. A forestry crane reaches
 /// 10–12 m (the lab crane 4.8 m); a path beyond this is an input mistake,
 /// refused with its field rather than reported as out of reach.
@@ -625,15 +632,19 @@ fn build_path(spec: &PathSpec, origin: &str) -> Result<CartesianPath, SpecError>
             }))
         }
         PathSpec::Spline { waypoints_m } => {
-            if waypoints_m.len() < 2 {
+            if !(2..=MAX_SPLINE_WAYPOINTS).contains(&waypoints_m.len()) {
                 return Err(invalid(
                     origin,
                     "path.waypoints_m",
-                    format!("needs at least 2 waypoints, got {}", waypoints_m.len()),
+                    format!(
+                        "needs 2 … {MAX_SPLINE_WAYPOINTS} waypoints, got {}",
+                        waypoints_m.len()
+                    ),
                 ));
             }
             for (i, w) in waypoints_m.iter().enumerate() {
                 finite(origin, &format!("path.waypoints_m[{i}]"), w)?;
+                within_reach(origin, &format!("path.waypoints_m[{i}]"), w)?;
             }
             for (i, pair) in waypoints_m.windows(2).enumerate() {
                 let d: f64 = (0..3)
@@ -897,7 +908,7 @@ order = 2
         let e = parse(&open("kind = \"spline\"\nwaypoints_m = [[3.0, 0.0, 2.0]]")).unwrap_err();
         assert_eq!(
             e.to_string(),
-            "s.toml: path.waypoints_m: needs at least 2 waypoints, got 1"
+            "s.toml: path.waypoints_m: needs 2 … 1000 waypoints, got 1"
         );
         let e = parse(&open(
             "kind = \"spline\"\nwaypoints_m = [[3.0, 0.0, 2.0], [3.0, 0.0, 2.0]]",
@@ -910,7 +921,19 @@ order = 2
         let e = parse(&open("kind = \"spline\"\nwaypoints_m = []")).unwrap_err();
         assert_eq!(
             e.to_string(),
-            "s.toml: path.waypoints_m: needs at least 2 waypoints, got 0"
+            "s.toml: path.waypoints_m: needs 2 … 1000 waypoints, got 0"
+        );
+        let many: Vec<String> = (0..1001)
+            .map(|i| format!("[3.0, {}, 2.0]", f64::from(i) * 1e-3))
+            .collect();
+        let e = parse(&open(&format!(
+            "kind = \"spline\"\nwaypoints_m = [{}]",
+            many.join(", ")
+        )))
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "s.toml: path.waypoints_m: needs 2 … 1000 waypoints, got 1001"
         );
     }
 

@@ -259,7 +259,7 @@ fn empty_and_zero_length_paths() {
     let p = write_spec(&dir, "e.toml", &spline("[]"));
     assert_error(
         &run(&["check", p.to_str().unwrap()]),
-        &["e.toml: path.waypoints_m: needs at least 2 waypoints, got 0"],
+        &["e.toml: path.waypoints_m: needs 2 … 1000 waypoints, got 0"],
     );
     let p = write_spec(
         &dir,
