@@ -649,11 +649,9 @@ pub fn monte_carlo(ctx: &Context, table: &[u8], plan: &Plan) -> Result<Report, S
     envelope_figure(ctx, plan, &lo, &hi)?;
     let (width, final_width) = envelope_widths(&lo, &hi);
     let mut md = format!(
-        "## Monte Carlo of initial offsets (Fig. 7b)\n\n{n} runs, offsets uniform in ±{} rad (m) on every moving joint, seeded; {finished} finished, {} aborted by the supervisor. Throughput {:.1} runs/s on {} threads.\n\n| joint | widest envelope | envelope at the end |\n|---|---|---|\n",
+        "## Monte Carlo of initial offsets (Fig. 7b)\n\n{n} runs, offsets uniform in ±{} rad (m) on every moving joint, seeded; {finished} finished, {} aborted by the supervisor (the runs' throughput depends on the machine: the demo's console and `crane-sim bench` report it).\n\n| joint | widest envelope | envelope at the end |\n|---|---|---|\n",
         ctx.monte_carlo_offset,
         n - finished,
-        n as f64 / elapsed,
-        rayon::current_num_threads()
     );
     for j in 0..4 {
         let _ = writeln!(
@@ -736,7 +734,12 @@ pub fn run_all(ctx: &Context) -> Result<Vec<String>, SimError> {
     let fleet = fleet(ctx)?;
     let trim = crate::trim_study::report(ctx)?;
     let profiles = crate::profile_study::report(ctx)?;
-    let mut md = String::from("# crane-sim demo: summary\n\n");
+    let mut md = String::from(
+        "# crane-sim demo: summary\n\n\
+         Written by the main job, `cargo run --release -p crane-sim -- demo`, as \
+         `out/summary.md` (the figures and logs it names are beside it in `out/`); \
+         `docs/results.md` is this file, and CI checks that the two match.\n\n",
+    );
     let _ = writeln!(
         md,
         "Protocol of the paper: every table was recorded and calibrated on the lab crane (`host-sim/params/lab-crane.toml`: payload {:.0} kg, direction-asymmetric valve edges, overlap, null offset and hysteresis per valve, transducer offsets, sensor noise {:.0} kPa) and is replayed open loop on it; fleet cranes are seeded variations of it.\n",

@@ -114,10 +114,10 @@ pub fn tracked_figures(ctx: &Context, plan: &Plan) -> Result<TrackedFigures, Sim
 /// The study on the circle and the parabola.
 pub fn report(ctx: &Context) -> Result<Report, SimError> {
     let mut md = String::from(
-        "\n## Profiles: TOPP-RA (today's tables) against jerk-limited with margins and headroom\n\n\
+        "\n## Profiles: TOPP-RA against jerk-limited with margins and headroom\n\n\
          Nominal crane, the bake's closed-loop tracking (encoders, feed-forward plus PI). \
          ΔP ripple: RMS of p_A − p_B above ~2 Hz (residual of a centred 0.5 s moving average). \
-         TOPP-RA: the library's tables before the jerk-limited profile (`motions/specs/NAME-toppra.toml`: \
+         TOPP-RA: the time-optimal profile without a jerk limit (`motions/specs/NAME-toppra.toml`: \
          99% of every velocity and acceleration limit, no jerk limit); jerk-limited: the product spec \
          (`crane-motions plan motions/specs/NAME.toml`).\n\n\
          | motion | profile | duration [s] | ΔP ripple q2 / q3 / q4 [MPa] | tip tracking max [mm] | q2 / q3 [mrad] / q4 [mm] max |\n|---|---|---|---|---|---|\n",

@@ -955,7 +955,7 @@ fn campaign_writes_its_reports() {
     }
     // every dead and every stuck valve is stopped within 0.15 m of the plan
     // and before an end stop (the strict verdict); the weak ones are
-    // reported, and some are not ok yet (the README's campaign row)
+    // reported, and some are not ok yet (the campaign row of docs/status.md)
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("campaign.json")).unwrap()).unwrap();
     let valves: Vec<&serde_json::Value> = json["outcomes"]

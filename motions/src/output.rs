@@ -1,4 +1,4 @@
-//! Export of a plan: the trajectory JSON document (format in the README,
+//! Export of a plan: the trajectory JSON document (format in `docs/cli.md`,
 //! "Trajectory JSON") and the human-readable summary the CLI prints.
 //! Files are written to a temporary sibling and renamed, so a failed write
 //! never leaves a half-written file behind under the requested name; a

@@ -18,7 +18,7 @@ fn every_default_spec_is_planned_or_rejected_as_documented() {
         let s = MotionSpec::from_file(&path).unwrap();
         let result = plan(&s);
         if s.name == "parabola-paper" {
-            // documented as infeasible (see its header and the README)
+            // documented as infeasible (see its header and docs/design.md)
             let e = result.unwrap_err().to_string();
             assert!(e.contains("q1 (slew)"), "{e}");
             continue;

@@ -9,7 +9,7 @@
 //! `cargo run --release -p crane-firmware-board` flashes it and streams the
 //! defmt log through probe-rs with no extra hardware.
 //!
-//! Wiring (all inputs 3.3 V logic; see the README's firmware section):
+//! Wiring (all inputs 3.3 V logic; see `docs/firmware.md`):
 //!
 //! | signal | pin | notes |
 //! | --- | --- | --- |
