@@ -165,11 +165,10 @@ pub struct BakeSettings {
     /// at full reach; a table recorded further from its plan is not the
     /// plan's table. The slew gets 0.05 rad (it carries no gravity load and
     /// its tracking error is not what the pressures can see). The telescope
-    /// gets 0.04 m: today's plans run it at 99% of its Table II velocity, so
-    /// a valve edge a few percent weaker than the catalogue one cannot keep
-    /// up at full speed (measured 0.034 m on the lab crane's circle; the
-    /// plans with valve headroom of the "plans an open-loop crane can
-    /// follow" issue remove the cause).
+    /// gets 0.04 m: at 99% of its Table II velocity (TOPP-RA plans) a valve
+    /// edge a few percent weaker than the catalogue one cannot keep up at
+    /// full speed (measured 0.034 m on the lab crane's circle); the product
+    /// plans keep velocity headroom (`margins.velocity_fraction`).
     pub tracking_gate: [f64; 4],
     /// Gate: largest RMS calibration residual of an observed joint
     /// [rad or m]: 0.01. An estimator that misses its own training data by

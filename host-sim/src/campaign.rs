@@ -52,8 +52,9 @@ use crate::replay::{
 };
 
 /// Largest tip distance to the plan of a fault run, stopped or finished,
-/// for it to count as ok [m] (the supervision issue's 0.15 m: a stop is
-/// safe only if the crane was still near its plan).
+/// for it to count as ok [m]: 0.15 m, the product's bound on how far from
+/// its plan a crane may be when a fault stops it (a stop is safe only if
+/// the crane was still near its plan).
 pub const TOLERATED_TIP_M: f64 = 0.15;
 
 /// One scenario of the campaign.
@@ -202,7 +203,7 @@ fn valve_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
                 ValveFaultKind::Weak { gain: 0.7 },
             ),
             // 15% lost: the weakest loss the supervision must stop before
-            // the tip is 0.15 m off (issue 22)
+            // the tip is 0.15 m off (the campaign's bound)
             (
                 "weak (85% of the command)",
                 ValveFaultKind::Weak { gain: 0.85 },

@@ -12,7 +12,7 @@
 //! That is what a technician's commissioning does on a real crane: the
 //! same motion recorded from cold and again warm.
 //!
-//! Measured on the lab crane before this was built (the library's
+//! Measured on the lab crane with the rows of one temperature (the library's
 //! parabola and circle, nominal ΔP shifted to one temperature, `crane-sim
 //! working-day --vary payload` at a fixed 20 or 70 °C, 100 runs): with
 //! the rows recorded at 40 °C every run aborted (`PressureOffBand`,

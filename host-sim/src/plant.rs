@@ -83,10 +83,9 @@ pub const MAX_HALVINGS: u32 = 8;
 pub const REST_PRELOAD_PA: f64 = 2e6;
 
 /// Speed scale of the tanh-smoothed Coulomb friction [m/s or rad/s]: below
-/// it friction acts like a strong viscous damper, F_c / 1 cm/s. It was
-/// chosen so that this damper stays within RK4's stability region at a 1 ms
-/// step. The integrator now counts its slope in the step's rate (at rest,
-/// |λ| ≈ 420 /s: 5 ms steps), and the library was baked with it.
+/// it friction acts like a strong viscous damper, F_c / 1 cm/s, chosen to
+/// stay within RK4's stability region at a 1 ms step; the integrator counts
+/// its slope in the step it takes (at rest |λ| ≈ 420 /s: 5 ms steps).
 const STICTION_SPEED: f64 = 1e-2;
 
 /// tanh(x) from one `exp`, (1 − e^(−2|x|)) / (1 + e^(−2|x|)) with the sign

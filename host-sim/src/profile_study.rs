@@ -1,5 +1,5 @@
-//! The profile study of the demo: today's time-optimal (TOPP-RA) tables
-//! against the product's jerk-limited ones with margins and headroom, on the
+//! The profile study of the demo: time-optimal (TOPP-RA) tables against
+//! the product's jerk-limited ones with margins and headroom, on the
 //! nominal crane, as the bake sees them (closed-loop tracking with encoders).
 //!
 //! Two figures per motion, side by side:

@@ -24,7 +24,8 @@ use crate::plant::Plant;
 use crate::replay::{metrics, replay, seeded_start, Scenario};
 use crate::trim_design::TrimDesign;
 
-/// Revolutions of the study's circle: 10, the issue's.
+/// Revolutions of the study's circle: 10, long enough for a drift that
+/// grows by a millimetre a revolution to show against one that does not.
 pub const REVOLUTIONS: usize = 10;
 
 /// Payload added to the lab crane for the heavy runs [kg]: 50, the
@@ -332,7 +333,8 @@ pub fn bounded(r: &TrimRun, each_m: f64) -> Option<bool> {
     Some(revs.iter().all(|m| *m <= each_m) && *last <= 1.2 * second)
 }
 
-/// Every revolution within this on the lab crane [m]: 40 mm (the issue's).
+/// Every revolution within this on the lab crane [m]: 40 mm, twice the
+/// open-loop circle's 20 mm per revolution on its own crane.
 pub const LAB_BOUND_M: f64 = 0.040;
 /// Every revolution within this on another crane or load [m]: 60 mm.
 pub const OTHER_BOUND_M: f64 = 0.060;

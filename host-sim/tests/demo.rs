@@ -122,7 +122,7 @@ fn demo_writes_every_result_and_leaves_the_library_alone() {
     trim_section_meets_its_bounds(&summary);
 }
 
-/// The demo's trim section (issue 15's targets): on the lab crane both
+/// The demo's trim section and its targets: on the lab crane both
 /// modes finish the 10-revolution circle bounded (every revolution within
 /// 40 mm, revolution 10 at most 1.2 × revolution 2); every other crane or
 /// load either finishes bounded (within 60 mm) or is stopped before an end

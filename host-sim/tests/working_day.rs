@@ -1,11 +1,11 @@
 //! The library across the lab crane's envelope of tip masses, against the
-//! issue's targets (held-out seeds the bake never used): every parabola
+//! working day's targets (held-out seeds the bake never used): every parabola
 //! run from the empty grapple to the rated load finishes within the
 //! campaign's 0.15 m, the booms' estimate is at most half the nominal
 //! positions' error in every payload decile, and the tip mass estimated at
-//! rest is within 3% of the rated load (RMS). (The tables of one load
-//! point the bake made before, recorded at the lab's own 112 kg, refused
-//! 2 kg more with `StartOutOfTolerance`: issue 22's measurement.)
+//! rest is within 3% of the rated load (RMS). (A table of one load point,
+//! recorded at the lab's own 112 kg, refuses 2 kg more with
+//! `StartOutOfTolerance`.)
 
 use crane_motions::crane::Crane;
 use crane_sim::campaign::TOLERATED_TIP_M;
