@@ -112,10 +112,10 @@ pub struct BakeSettings {
     /// Seed of the calibration runs (held-out evaluations use other seeds).
     pub calibration_seed: u64,
     /// A start this far off on any joint must be accepted [rad, m]: 0.01
-    /// (the supervision issue's target).
+    /// (the product's start-check requirement).
     pub start_accept: f64,
     /// A start this far off on one observed joint must be refused [rad,
-    /// m]: 0.05 (the supervision issue's target).
+    /// m]: 0.05 (the product's start-check requirement).
     pub start_refuse: f64,
     /// Seeded sensor-noise draws of each start-check measurement (every
     /// observed joint at ±`start_accept` and ±`start_refuse`, at rest):

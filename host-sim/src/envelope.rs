@@ -33,7 +33,7 @@ use crate::params::PlantParams;
 use crate::plant::Plant;
 
 /// The pressure margin to the relief a rated load keeps [-]: 20% (the
-/// issue's requirement; the relief must never open in normal work, and a
+/// product's requirement; the relief must never open in normal work, and a
 /// 20% margin covers dynamic pressure peaks above the rigid-body estimate:
 /// the boom mode's ringing at the start of a move).
 pub const RELIEF_MARGIN: f64 = 0.2;

@@ -401,7 +401,7 @@ pub fn parabola(ctx: &Context) -> Result<Report, SimError> {
 }
 
 /// The reference integration step of the accuracy comparison [s]:
-/// 0.25 ms, a quarter of the default (the simulator issue's reference).
+/// 0.25 ms, a quarter of the 1 ms fixed step the simulator was validated at.
 pub const REFERENCE_DT: f64 = 2.5e-4;
 
 /// How far a replay at one integration step lands from the same replay at

@@ -28,8 +28,8 @@ use crate::trim_design::TrimDesign;
 /// grows by a millimetre a revolution to show against one that does not.
 pub const REVOLUTIONS: usize = 10;
 
-/// Payload added to the lab crane for the heavy runs [kg]: 50, the
-/// issue's (the lab crane carries its recorded payload plus this).
+/// Payload added to the lab crane for the heavy runs [kg]: 50, about half
+/// the lab crane's recorded 112 kg (it carries that plus this).
 pub const EXTRA_PAYLOAD_KG: f64 = 50.0;
 
 /// One replay of the study.
@@ -323,7 +323,7 @@ fn millimetres(v: &[f64]) -> String {
         .join(", ")
 }
 
-/// The bound on a trimmed run from its nominal start: every
+/// The study's bound on a trimmed run from its nominal start: every
 /// revolution within `each_m`, and the last at most 1.2 times the second
 /// (bounded, not drifting). `None` for a run that did not reach two
 /// revolutions.

@@ -285,7 +285,7 @@ fn relief_opening_agrees_with_the_fine_step() {
 /// bias torques over each step) against an RK4 that evaluates the whole
 /// rigid body at every stage (`Plant::derivative`), at fixed 0.5 ms steps:
 /// 2 s of varying commands agree within 1e-4 rad (m) on every joint, a
-/// tenth of the simulator issue's 1 mrad, and 20 kPa on every chamber, the
+/// tenth of the simulator's 1 mrad accuracy target, and 20 kPa on every chamber, the
 /// transducers' noise (measured: 1.5e-5 rad and 0.7 kPa).
 #[test]
 fn held_rigid_body_terms_agree_with_evaluating_them_at_every_stage() {

@@ -306,7 +306,7 @@ fn product_specs_are_jerk_limited() {
     }
 }
 
-/// Bad inputs of the planner issue: the whole of each limit (fraction 1)
+/// Bad planner inputs: the whole of each limit (fraction 1)
 /// validates between grid points; the evaluation budget is a cap; a motion
 /// that ends at speed is not stamped past its end.
 #[test]

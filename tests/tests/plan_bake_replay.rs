@@ -265,8 +265,8 @@ fn a_dead_valve_is_caught_by_the_deviation_limit() {
 
 /// The start check on a freshly baked parabola (the bake's start tolerance
 /// and rest map): a crane at rest 0.05 or 0.1 rad off on q2 or q3 is
-/// refused at start, one 0.01 off starts and finishes (the supervision
-/// issue's targets). The slew, which the pressures cannot see at rest, the
+/// refused at start, one 0.01 off starts and finishes (the start-check
+/// requirement). The slew, which the pressures cannot see at rest, the
 /// same through the slew reference switch (made within 0.035 rad of the
 /// start angle): 0.05 and 0.1 off refused with `SlewNotAtReference`, 0.01
 /// off accepted. The telescope of a table of several load points is not
@@ -331,7 +331,7 @@ fn start_check_on(s: &Setup, motion: &str) {
 /// and pile-to-bunk (the slew's valve too, which pile-to-bunk uses): the
 /// supervisor aborts with the tip at most 0.15 m off the plan and no joint
 /// in its end-stop margin while the motion runs, or the run finishes within
-/// 0.15 m (the supervision issue's target). The deviation limits come from
+/// 0.15 m (the product's bound). The deviation limits come from
 /// the bake's validation replays (FORMAT.md's rule).
 #[test]
 fn valve_faults_abort_before_the_tip_is_far_off_or_an_end_stop() {
