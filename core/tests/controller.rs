@@ -513,8 +513,8 @@ fn external_abort_neutralizes_a_run_and_holds_until_reset() {
 
 /// Every table field that would loosen the firmware's safety limits is
 /// refused by `Controller::new`, naming the field, on tables whose CRC is
-/// correct (the encoder writes it): the values the supervision issue found
-/// accepted before. The fixture itself, inside every limit, is accepted.
+/// correct (the encoder writes it). The fixture itself, inside every limit,
+/// is accepted.
 #[test]
 fn a_table_may_only_tighten_the_firmware_limits() {
     let ok = encode(&common::spec()).unwrap();

@@ -362,8 +362,8 @@ fn valve_faults_abort_before_the_tip_is_far_off_or_an_end_stop() {
 /// A transducer that freezes at its reading, on every channel of the three
 /// actuators the parabola moves, at 10%, 40% and 75% of the motion: the
 /// controller aborts with `SensorStuck` naming the channel within 0.5 s (the
-/// supervision issue's target), before the estimate's drift would
-/// (`DeviationExceeded` took 1.9–3.0 s before the check existed).
+/// product's target), before the estimate's drift would (`DeviationExceeded`
+/// alone takes 1.9–3.0 s).
 #[test]
 fn a_stuck_transducer_is_caught_within_half_a_second() {
     let s = setup();
@@ -410,8 +410,8 @@ fn a_dead_valve_is_caught_by_the_expected_pressure_band() {
 /// The band rule on the slew, which no joint estimate uses: a slew
 /// transducer drifting by 1 MPa/s from 10%, 40% or 75% of the parabola
 /// (which holds the slew still) is caught by `PressureOffBand` within 1.0 s
-/// (the supervision issue's drift target); the ΔP range alone took about 3 s
-/// or never fired.
+/// (the product's drift target; the ΔP range alone takes about 3 s or never
+/// fires).
 #[test]
 fn a_drifting_slew_transducer_is_caught_within_a_second() {
     let s = setup();
@@ -437,7 +437,7 @@ fn a_drifting_slew_transducer_is_caught_within_a_second() {
 
 /// The rate-of-change rule: a one-tick +5 MPa spike on any of the eight
 /// channels, at 10%, 40% or 75% of the parabola, aborts on the spike's own
-/// tick (the supervision issue's target for in-range spikes). The ΔP range
+/// tick (the product's target for in-range spikes). The ΔP range
 /// catches some of them (a chamber whose ΔP sits near its range's edge);
 /// the rest, at least one per actuator here, only the reading-step limit
 /// catches: before it, 14 of the campaign's 48 parabola and circle spikes
