@@ -54,7 +54,7 @@ use stm32f4xx_hal::gpio::{Analog, Input, Output, Pin, PushPull};
 use stm32f4xx_hal::pac::{self, ADC1, TIM1, TIM2};
 use stm32f4xx_hal::prelude::*;
 use stm32f4xx_hal::rcc::Config;
-use stm32f4xx_hal::timer::{CounterUs, Event, PwmChannel};
+use stm32f4xx_hal::timer::{CounterUs, Event, Flag as TimerFlag, PwmChannel};
 use stm32f4xx_hal::watchdog::IndependentWatchdog;
 
 use crane_core::{SensorReadings, ValveCommand};
@@ -159,6 +159,14 @@ mod app {
     #[init]
     fn init(cx: init::Context) -> (Shared, Local) {
         let dp = cx.device;
+        // debug builds: keep the debug port clocked while `idle` sleeps in
+        // `wfi`, or probe-rs loses the target (RM0090 §38.16.1, DBGMCU_CR)
+        #[cfg(debug_assertions)]
+        dp.DBGMCU.cr().modify(|_, w| {
+            w.dbg_sleep().set_bit();
+            w.dbg_stop().set_bit();
+            w.dbg_standby().set_bit()
+        });
         let mut cp = cx.core;
         // 8 MHz crystal; 168 MHz core, APB1 42 MHz, APB2 84 MHz (timer clocks 84 and
         // 168 MHz): TIM1 at 20 kHz counts to 8400
@@ -303,8 +311,8 @@ mod app {
             deadline,
             ..
         } = cx.local;
-        // clear the update flag; the interrupt fired, so it was set
-        let _ = timer.wait();
+        // clear the update flag (the interrupt fired, so it was set)
+        timer.clear_flags(TimerFlag::Update);
         let start = DWT::cycle_count();
         let selected = if deadline.tick_started(start) {
             app.deadline_missed();
