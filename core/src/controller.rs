@@ -272,6 +272,34 @@ pub enum ConfigError {
 
 impl core::error::Error for ConfigError {}
 
+impl Fault {
+    /// The fault's variant name (`DeviationExceeded`, …), as logs and
+    /// reports name it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Fault::SensorOutOfRange { .. } => "SensorOutOfRange",
+            Fault::PressureOutOfRange { .. } => "PressureOutOfRange",
+            Fault::DeviationExceeded { .. } => "DeviationExceeded",
+            Fault::StartOutOfTolerance { .. } => "StartOutOfTolerance",
+            Fault::OperatorStop => "OperatorStop",
+            Fault::DeadManReleased => "DeadManReleased",
+            Fault::DeadlineMissed => "DeadlineMissed",
+            Fault::OutputFailed => "OutputFailed",
+            Fault::SensorStuck { .. } => "SensorStuck",
+            Fault::SensorJump { .. } => "SensorJump",
+            Fault::SlewNotAtReference => "SlewNotAtReference",
+            Fault::SlewReferenceMismatch { .. } => "SlewReferenceMismatch",
+            Fault::PressureOffBand { .. } => "PressureOffBand",
+            Fault::TrimSaturated { .. } => "TrimSaturated",
+            Fault::PayloadOutOfRange { .. } => "PayloadOutOfRange",
+            Fault::OilSensorOutOfRange { .. } => "OilSensorOutOfRange",
+            Fault::OilTemperatureOutOfRange { .. } => "OilTemperatureOutOfRange",
+            Fault::NotZeroed => "NotZeroed",
+            Fault::ZeroOutOfRange { .. } => "ZeroOutOfRange",
+        }
+    }
+}
+
 impl core::fmt::Display for Fault {
     /// One sentence per fault, with its values in the units of the table
     /// (counts, Pa, Q16 rad or m shown as decimals).

@@ -795,3 +795,30 @@ fn faults_read_as_sentences() {
     let e: Box<dyn std::error::Error> = Box::new(ConfigError::PeriodOutOfRange { period_us: 0 });
     assert!(e.to_string().contains("0 µs"));
 }
+
+/// A fault's name is its variant's, as its `Debug` text begins (the logs
+/// and reports name faults by it).
+#[test]
+fn fault_names_are_the_variant_names() {
+    for f in [
+        Fault::SensorOutOfRange {
+            channel: 3,
+            counts: 100,
+        },
+        Fault::OperatorStop,
+        Fault::DeadManReleased,
+        Fault::DeadlineMissed,
+        Fault::OutputFailed,
+        Fault::SlewNotAtReference,
+        Fault::NotZeroed,
+        Fault::ZeroOutOfRange {
+            channel: 1,
+            counts: 900,
+        },
+    ] {
+        let debug = format!("{f:?}");
+        assert!(debug.starts_with(f.name()), "{debug} / {}", f.name());
+        let rest = &debug[f.name().len()..];
+        assert!(rest.is_empty() || rest.starts_with(' '), "{debug}");
+    }
+}

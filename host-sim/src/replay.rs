@@ -379,15 +379,6 @@ pub fn interpolated(
     std::array::from_fn(|j| (1.0 - w) * a[j] + w * b[j])
 }
 
-/// The variant name of a fault (`DeviationExceeded`, …).
-pub fn fault_name(f: &crane_core::Fault) -> String {
-    let text = format!("{f:?}");
-    text.split([' ', '{', '('])
-        .next()
-        .unwrap_or_default()
-        .to_string()
-}
-
 /// A start offset drawn uniformly within ±`offset` on every joint from
 /// `seed` [rad, m]: the seeded starts of the calibration, validation,
 /// held-out and campaign runs.
@@ -477,7 +468,7 @@ pub fn replay_within(
         if st != last_state {
             let message = match out.status.fault {
                 Some(f) if st == State::Aborted => {
-                    fault = Some(fault_name(&f));
+                    fault = Some(f.name().to_string());
                     abort_t_s = Some(state.t);
                     format!("{} → aborted: {f:?}", last_state.name())
                 }
