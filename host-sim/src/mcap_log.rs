@@ -215,7 +215,9 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
         .map_err(mcap_error(path, "cannot write MCAP"))?;
     }
     // the 3D scene: the static parts once, the transforms every tick, the
-    // tip trail once per second
+    // tip trail every TRAIL_PERIOD_S; the nominal crane waits at the plan's
+    // start before the table plays and stays at its end after, so that its
+    // ghost's frames exist from the first tick
     let planned: Vec<[f64; 3]> = log.ticks.iter().filter_map(|t| t.tip_nominal).collect();
     if let Some(first) = log.ticks.first() {
         let msg = scene::static_scene(first.t, &log.crane, &planned);
@@ -224,16 +226,18 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
     let mut trail: Vec<[f64; 3]> = Vec::new();
     let mut pieces = 0;
     let mut next_trail = log.ticks.first().map_or(0.0, |t| t.t) + scene::TRAIL_PERIOD_S;
+    let mut ghost = log.ticks.iter().find_map(|t| t.q_nominal);
     for (k, tick) in log.ticks.iter().enumerate() {
         let t = tick.t;
+        ghost = tick.q_nominal.or(ghost);
         let mut transforms = scene::crane_transforms(t, &log.crane, "true", &tick.q);
-        if let Some(q) = tick.q_nominal {
+        if let Some(q) = ghost {
             transforms.extend(scene::crane_transforms(t, &log.crane, "nominal", &q));
         }
         put(&mut w, channels[7], t, scene::frame_transforms(transforms))
             .map_err(mcap_error(path, "cannot write MCAP"))?;
         if k % scene::CYLINDER_TICKS == 0 {
-            let cranes = [("true", Some(tick.q)), ("nominal", tick.q_nominal)];
+            let cranes = [("true", Some(tick.q)), ("nominal", ghost)];
             for ((prefix, q), rgba) in cranes.into_iter().zip(scene::CYLINDER_COLORS) {
                 if let Some(q) = q {
                     let msg =

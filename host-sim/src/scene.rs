@@ -7,8 +7,8 @@
 //! `<crane>/base`, then one per URDF joint (`crane_motions::urdf`):
 //! `<crane>/base` → `<crane>/link1` … `<crane>/link4` → `<crane>/tip`. The
 //! frames are the URDF's links, so the committed URDF with frame prefix
-//! `true/` or `nominal/` sits on them. The nominal crane is sent while the
-//! table plays.
+//! `true/` or `nominal/` sits on them. The nominal crane is sent every tick
+//! too: at the plan's start before the table plays, at its end after.
 //!
 //! `/scene` carries `foxglove.SceneUpdate`, with the static parts sent
 //! once, at the first tick:
@@ -17,9 +17,9 @@
 //!   translucent ghost;
 //! - the planned tip path as a line strip in `world`.
 //!
-//! The real tip's trail follows once per second of log: a line strip of
-//! that second's points, joined to the previous one, added as a new entity,
-//! so each point is sent once.
+//! The real tip's trail follows every 0.1 s of log: a line strip of those
+//! points, joined to the previous piece, added as a new entity, so each
+//! point is sent once.
 //!
 //! The hydraulic cylinders of the booms are sent at 25 Hz, as lines locked
 //! to the boom they push. The plant models each as the third side of a
@@ -58,8 +58,10 @@ const TRAIL_THICKNESS_M: f64 = 0.02;
 /// Width of the drawn hydraulic cylinders [m]: about an 80 mm bore.
 const CYLINDER_THICKNESS_M: f64 = 0.05;
 
-/// Seconds between two sends of the tip trail [s].
-pub const TRAIL_PERIOD_S: f64 = 1.0;
+/// Seconds between two sends of the tip trail [s]: 0.1, so the trail's
+/// end is never more than 0.1 s of motion behind the tip (at the lab
+/// crane's fastest tip speed, about 0.5 m/s, 5 cm).
+pub const TRAIL_PERIOD_S: f64 = 0.1;
 
 /// Ticks between two sends of the hydraulic cylinders (25 Hz at 100 Hz).
 pub const CYLINDER_TICKS: usize = 4;

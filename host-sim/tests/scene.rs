@@ -177,6 +177,39 @@ fn tf_reproduces_the_dh_forward_kinematics_of_the_logged_joints() {
         cylinders_checked > 300,
         "{cylinders_checked} cylinders checked"
     );
+    // the nominal ghost's frames exist from the first tick to the last
+    for (time, transforms) in &tf {
+        assert!(
+            chain_to_tip(transforms, "nominal").is_some(),
+            "no nominal frames at {time}"
+        );
+    }
+    // the tip trail: a piece at least every 0.1 s of log (and one tick),
+    // the last at the last tick, so its end is within 0.1 s of the tip
+    let trail_times: Vec<u64> = scene_times
+        .iter()
+        .zip(&scenes)
+        .filter(|(_, msg)| {
+            msg["entities"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|e| e["id"].as_str().unwrap().starts_with("tip trail"))
+        })
+        .map(|(t, _)| *t)
+        .collect();
+    let tick_ns = 10_000_000;
+    let first_tick = tf.first().unwrap().0;
+    let last_tick = tf.last().unwrap().0;
+    assert_eq!(trail_times.last(), Some(&last_tick));
+    let mut previous = first_tick;
+    for t in &trail_times {
+        assert!(
+            t - previous <= 100_000_000 + tick_ns,
+            "trail pieces {previous} → {t} ns"
+        );
+        previous = *t;
+    }
 }
 
 /// The shipped Foxglove layout: valid JSON; every panel the layout tree
