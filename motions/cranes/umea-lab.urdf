@@ -22,7 +22,7 @@
     <child link="link1"/>
     <origin xyz="0 0 2.202" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1" upper="0.5" velocity="0.4" effort="0"/>
+    <limit lower="-1" upper="0.5" velocity="0.4" effort="18000"/>
   </joint>
   <link name="link2">
     <visual>
@@ -42,7 +42,7 @@
     <child link="link2"/>
     <origin xyz="0 0 0" rpy="1.5707963267948966 -0.1192 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.45" upper="1.37" velocity="0.21" effort="0"/>
+    <limit lower="-0.45" upper="1.37" velocity="0.21" effort="45239"/>
   </joint>
   <link name="link3">
     <visual>
@@ -62,7 +62,7 @@
     <child link="link3"/>
     <origin xyz="1.4 0 0" rpy="0 0 1.4515963267948966"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.7" upper="-0.1" velocity="0.43" effort="0"/>
+    <limit lower="-2.7" upper="-0.1" velocity="0.43" effort="20782"/>
   </joint>
   <link name="link4">
     <visual>
@@ -82,7 +82,7 @@
     <child link="link4"/>
     <origin xyz="0.104 -1.813 0" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="0" upper="1.55" velocity="0.67" effort="0"/>
+    <limit lower="0" upper="1.55" velocity="0.67" effort="35343"/>
   </joint>
   <link name="tip"/>
   <joint name="tip" type="fixed">

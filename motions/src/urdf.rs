@@ -15,8 +15,11 @@
 //! the boom tip.
 //!
 //! Limits are Table II's positions. URDF has one velocity limit per joint,
-//! so it gets the larger magnitude of q̇_min and q̇_max. The effort is 0:
-//! the hydraulics, not the description, bound it.
+//! so it gets the larger magnitude of q̇_min and q̇_max. With a plant file
+//! the effort is the actuator's largest force or torque at the supply
+//! pressure over the joint's range (the boom cylinders' through their
+//! largest moment arm); without one it is 0, which tools read as "no
+//! force": give `--plant`.
 //!
 //! With a plant file (`--plant`), each link gets the inertial element of
 //! the plant's `[[links]]` (mass, centre of mass and principal inertia in
@@ -52,14 +55,74 @@ pub struct LinkInertia {
     pub inertia_kgm2: [f64; 3],
 }
 
-/// The parts of a plant file the URDF uses: the links' mass properties
-/// and the payload. The other keys are the simulator's and are ignored.
+/// The parts of a plant file the URDF uses: the links' mass properties,
+/// the payload, and the actuators and supply pressure its joint efforts
+/// come from. The other keys are the simulator's and are ignored.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct PlantBodies {
     /// One per link, in chain order.
     pub links: Vec<LinkInertia>,
     /// Payload at the tip [kg].
     pub payload_kg: f64,
+    /// The pump's setting (`[supply] pressure_pa`).
+    pub supply: Option<Supply>,
+    /// One per joint, in chain order (`[[actuators]]`).
+    #[serde(default)]
+    pub actuators: Vec<ActuatorGeometry>,
+}
+
+/// A plant file's `[supply]`, the part the URDF uses.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+pub struct Supply {
+    /// Pump pressure [Pa].
+    pub pressure_pa: f64,
+}
+
+/// A plant file's `[[actuators]]` entry, the parts a joint's effort
+/// depends on (the simulator's `hydraulics` reads the whole entry).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+pub struct ActuatorGeometry {
+    /// Displacement of a rotary actuator [m³/rad].
+    pub displacement_m3_rad: Option<f64>,
+    /// Cylinder bore [m].
+    pub bore_m: Option<f64>,
+    /// Triangle base: the cylinder's fixed pin from the joint [m].
+    pub base_m: Option<f64>,
+    /// Triangle arm: the cylinder's pin on the moving link from the joint [m].
+    pub arm_m: Option<f64>,
+    /// Included angle at q = 0 [rad].
+    pub angle_offset_rad: Option<f64>,
+}
+
+impl ActuatorGeometry {
+    /// The largest force or torque the actuator makes at `pressure` on its
+    /// larger area, over the joint range `q` [N·m or N]: a rotary actuator
+    /// p·D; a boom cylinder p·A_bore times its largest moment arm
+    /// a·b·sin(φ0 + q) / L(q) over the range (L by the law of cosines); a
+    /// telescope cylinder p·A_bore. `None` when the entry lacks what its
+    /// kind needs.
+    pub fn max_effort(&self, pressure: f64, (q_min, q_max): (f64, f64)) -> Option<f64> {
+        if let Some(d) = self.displacement_m3_rad {
+            return Some(pressure * d);
+        }
+        let area = std::f64::consts::PI / 4.0 * self.bore_m?.powi(2);
+        let force = pressure * area;
+        match (self.base_m, self.arm_m, self.angle_offset_rad) {
+            (Some(a), Some(b), Some(phi0)) => {
+                let arm = |q: f64| {
+                    let angle = phi0 + q;
+                    let length = (a * a + b * b - 2.0 * a * b * angle.cos()).sqrt();
+                    a * b * angle.sin().abs() / length
+                };
+                // sampled finely: the arm is smooth over a joint's range
+                let largest = (0..=1000)
+                    .map(|k| arm(q_min + (q_max - q_min) * f64::from(k) / 1000.0))
+                    .fold(0.0, f64::max);
+                Some(force * largest)
+            }
+            _ => Some(force),
+        }
+    }
 }
 
 /// A plant file could not be read or has no usable link masses.
@@ -138,6 +201,43 @@ impl PlantBodies {
                 ));
             }
         }
+        if let Some(supply) = bodies.supply {
+            if !(supply.pressure_pa.is_finite()
+                && supply.pressure_pa > 0.0
+                && supply.pressure_pa <= 100e6)
+            {
+                return Err(invalid(
+                    "supply.pressure_pa".into(),
+                    format!(
+                        "must be in (0, 100 MPa], got {}",
+                        crate::error::shown(supply.pressure_pa)
+                    ),
+                ));
+            }
+        }
+        if !bodies.actuators.is_empty() && bodies.actuators.len() != JOINTS {
+            return Err(invalid(
+                "actuators".into(),
+                format!(
+                    "one per joint ({JOINTS}) is needed, found {}",
+                    bodies.actuators.len()
+                ),
+            ));
+        }
+        for (i, a) in bodies.actuators.iter().enumerate() {
+            let values = [a.displacement_m3_rad, a.bore_m, a.base_m, a.arm_m];
+            if values
+                .iter()
+                .flatten()
+                .any(|v| !(v.is_finite() && *v > 0.0))
+                || a.angle_offset_rad.is_some_and(|v| !v.is_finite())
+            {
+                return Err(invalid(
+                    format!("actuators[{i}]"),
+                    "displacement, bore, base and arm must be positive, every value finite".into(),
+                ));
+            }
+        }
         if !(bodies.payload_kg.is_finite() && bodies.payload_kg >= 0.0) {
             return Err(invalid(
                 "payload_kg".into(),
@@ -146,6 +246,17 @@ impl PlantBodies {
         }
         Ok(bodies)
     }
+}
+
+/// Joint `i`'s effort limit [N·m or N]: its actuator's largest force or
+/// torque at the supply pressure ([`ActuatorGeometry::max_effort`]); 0
+/// without a plant file (the crane file alone says nothing of the
+/// hydraulics).
+fn effort(bodies: Option<&PlantBodies>, i: usize, range: (f64, f64)) -> f64 {
+    bodies
+        .and_then(|b| Some((b.supply?.pressure_pa, b.actuators.get(i)?)))
+        .and_then(|(p, a)| a.max_effort(p, range))
+        .unwrap_or(0.0)
 }
 
 /// The URDF joint names, chain order.
@@ -391,14 +502,15 @@ pub fn urdf(crane: &Crane, bodies: Option<&PlantBodies>) -> String {
     <child link="{name}"/>
     {}
     <axis xyz="0 0 1"/>
-    <limit lower="{}" upper="{}" velocity="{}" effort="0"/>
+    <limit lower="{}" upper="{}" velocity="{}" effort="{}"/>
   </joint>"#,
             JOINT_NAMES[i],
             URDF_JOINTS[i],
             origin(&fixed),
             num(lower),
             num(upper),
-            num(velocity)
+            num(velocity),
+            num(effort(bodies, i, (lower, upper)).round())
         );
     }
     let _ = writeln!(out, r#"  <link name="tip"/>"#);

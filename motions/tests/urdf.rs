@@ -104,3 +104,33 @@ proptest! {
         prop_assert!((t - dh).abs().max() < 1e-9, "{t} vs {dh}");
     }
 }
+
+/// The joint efforts of the committed URDF, derived by hand from the plant
+/// file at its 18 MPa supply: the slew's rotary actuator 18e6 Pa × 1e-3
+/// m³/rad = 18,000 N·m; a boom cylinder's largest moment arm is its
+/// triangle's shorter side (cylinder square to it, reached inside the
+/// joint's range: q2 at 0.46 rad, q3 at −1.48 rad), so the inner boom
+/// 18e6 · π/4 · 0.08² · 0.5 = 45,239 N·m and the outer boom
+/// 18e6 · π/4 · 0.07² · 0.3 = 20,782 N·m; the telescope 18e6 · π/4 · 0.05²
+/// = 35,343 N. None is 0, which Gazebo or ros2_control take as "no force".
+#[test]
+fn efforts_are_the_actuators_at_the_supply_pressure() {
+    let committed = std::fs::read_to_string(repo("motions/cranes/umea-lab.urdf")).unwrap();
+    let efforts: Vec<f64> = committed
+        .split("effort=\"")
+        .skip(1)
+        .map(|s| s.split('"').next().unwrap().parse().unwrap())
+        .collect();
+    let p = 18e6;
+    let area = |bore: f64| std::f64::consts::PI / 4.0 * bore * bore;
+    let expected = [
+        p * 1e-3,
+        p * area(0.08) * 0.5,
+        p * area(0.07) * 0.3,
+        p * area(0.05),
+    ];
+    assert_eq!(efforts.len(), 4);
+    for (got, want) in efforts.iter().zip(expected) {
+        assert!((got - want).abs() <= 0.5, "{got} vs {want}");
+    }
+}
