@@ -351,6 +351,61 @@ fn squared_speed_limits(points: &[JointPoint], limits: &JointLimits, fraction: f
         .collect()
 }
 
+/// Points at which the envelope is evaluated inside one grid interval.
+const ENVELOPE_SUBSAMPLES: usize = 8;
+
+/// The between-point rows keep this fraction below the envelope on top of
+/// [`INTERPOLATION_GUARD`]: the cubic Hermite of Φ' misses the exact joint
+/// path by up to about 1.4e-4 (relative) inside an interval at a Fourier
+/// telescope of order 10 (one sample 2e-5 over q2's limit with the guard
+/// alone); 5e-4 leaves room, and costs the velocity-only profile 0.05%.
+const HERMITE_GUARD: f64 = 5e-4;
+
+/// Rows keeping x under the envelope inside segment i, not only at its
+/// ends: at fractions t of the interval, x(θ_i + tδ) = x + 2tδ·u (x is
+/// linear in θ between grid points) must stay below the squared envelope
+/// there, each joint's Φ' there by the cubic Hermite of its values and
+/// slopes (Φ'') at the ends (error of order δ⁴). The velocity-only profile
+/// rides the envelope everywhere: held at the grid points alone, at all of
+/// Table II with a Fourier telescope of order 10 it exceeded q4's limit by
+/// up to 0.15% between them (1,286 samples), past the
+/// [`INTERPOLATION_GUARD`]. With acceleration limits the guard alone keeps
+/// every library motion within its limits at the controller period (the
+/// plan's validation); the rows are not added there, and the tables baked
+/// from those plans stay as they are.
+fn between_point_rows(
+    points: &[JointPoint],
+    i: usize,
+    limits: &JointLimits,
+    fraction: f64,
+) -> Vec<Row> {
+    let (Some(a), Some(b)) = (points.get(i), points.get(i + 1)) else {
+        return Vec::new();
+    };
+    let h = b.theta - a.theta;
+    (1..ENVELOPE_SUBSAMPLES)
+        .filter_map(|k| {
+            let t = k as f64 / ENVELOPE_SUBSAMPLES as f64;
+            let (t2, t3) = (t * t, t * t * t);
+            let (h00, h10) = (2.0 * t3 - 3.0 * t2 + 1.0, t3 - 2.0 * t2 + t);
+            let (h01, h11) = (-2.0 * t3 + 3.0 * t2, t3 - t2);
+            let envelope = (0..JOINTS)
+                .map(|j| {
+                    let dq =
+                        h00 * a.dq[j] + h10 * h * a.ddq[j] + h01 * b.dq[j] + h11 * h * b.ddq[j];
+                    crate::envelope::joint_speed_limit(dq, limits.qd_min[j], limits.qd_max[j])
+                })
+                .fold(f64::INFINITY, f64::min)
+                .min(ENVELOPE_CAP);
+            envelope.is_finite().then(|| Row {
+                gx: 1.0,
+                gu: 2.0 * t * h,
+                h: ((1.0 - HERMITE_GUARD) * fraction * envelope).powi(2),
+            })
+        })
+        .collect()
+}
+
 /// Time-optimal θ̇(θ) along `points` (a grid with Φ' and Φ'') under the
 /// crane's limits, by reachability analysis.
 pub fn time_optimal_profile(
@@ -376,11 +431,8 @@ pub fn time_optimal_profile_scaled(
     scales: Option<&PointScales>,
 ) -> Result<PhaseProfile, PlanError> {
     let n = points.len();
-    let mut xv = squared_speed_limits(
-        points,
-        limits,
-        (1.0 - INTERPOLATION_GUARD) * settings.velocity_fraction,
-    );
+    let velocity_fraction = (1.0 - INTERPOLATION_GUARD) * settings.velocity_fraction;
+    let mut xv = squared_speed_limits(points, limits, velocity_fraction);
     if let Some((velocity, _)) = scales {
         for (x, s) in xv.iter_mut().zip(velocity) {
             *x *= s * s;
@@ -395,14 +447,17 @@ pub fn time_optimal_profile_scaled(
     let mut rows_cache: Vec<Vec<Row>> = Vec::with_capacity(n);
     for i in 0..n {
         let acceleration_scale = scales.map_or(1.0, |(_, a)| a[i]);
-        rows_cache.push(segment_rows(
-            points,
-            i,
-            &xv,
-            limits,
-            &settings,
-            acceleration_scale,
-        ));
+        let mut rows = segment_rows(points, i, &xv, limits, &settings, acceleration_scale);
+        if !settings.acceleration_limits {
+            let scale = scales.map_or(1.0, |(v, _)| v[i]);
+            rows.extend(between_point_rows(
+                points,
+                i,
+                limits,
+                velocity_fraction * scale,
+            ));
+        }
+        rows_cache.push(rows);
     }
     for i in (0..n - 1).rev() {
         let delta = points[i + 1].theta - points[i].theta;

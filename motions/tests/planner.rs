@@ -169,6 +169,38 @@ fn velocity_only_toppra_reaches_the_envelope_bound() {
     );
 }
 
+/// The paper's velocity-only setting at all of Table II with the
+/// time-optimal profile plans, at Fourier orders 2 and 10: its sampled
+/// trajectory keeps every velocity limit between the grid points too (the
+/// profile rides the envelope everywhere; the grid points held under the
+/// envelope's dips between them, or order 10 exceeded q4's limit by 0.15%
+/// at 1,286 samples), and the revolution still takes the envelope's
+/// traversal time within 0.5%.
+#[test]
+fn velocity_only_toppra_at_all_of_table_ii_plans_within_every_limit() {
+    for order in [2, 10] {
+        let mut s = spec("circle-paper");
+        s.profile.method = ProfileMethod::Toppra;
+        s.profile.limit_fraction = 1.0;
+        s.profile.velocity_fraction = 1.0;
+        s.telescope = crane_motions::telescope::TelescopeKind::Fourier { order };
+        s.telescope_coefficients = None;
+        let p = plan(&s).unwrap();
+        assert!(
+            p.violations.is_empty(),
+            "order {order}: {:?}",
+            p.violations.first()
+        );
+        let bound = traversal_time(&p.envelope);
+        let cycle = p.cycle_time_s.unwrap();
+        assert!(
+            cycle >= bound * (1.0 - 1e-9),
+            "order {order}: {cycle} vs {bound}"
+        );
+        assert!(cycle < bound * 1.005, "order {order}: {cycle} vs {bound}");
+    }
+}
+
 /// The cyclic profile is what the middle revolution of the rest-to-rest
 /// motion rides on.
 #[test]
