@@ -55,5 +55,8 @@ pub mod trim_design;
 pub mod trim_study;
 pub mod working_day;
 
+// The planner and the controller count the same joints.
+const _: () = assert!(crane_motions::JOINTS == crane_core::JOINT_COUNT);
+
 /// Joints the simulator actuates, one hydraulic actuator each.
 pub const ACTUATORS: usize = crane_core::VALVE_COUNT;

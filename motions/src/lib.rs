@@ -37,5 +37,6 @@ pub mod urdf;
 /// objective.
 pub const PLANNER_REVISION: u32 = 2;
 
-/// Number of joints: slew, inner boom, outer boom, telescope.
-pub const JOINTS: usize = crane_core::JOINT_COUNT;
+/// Number of joints: slew, inner boom, outer boom, telescope (the
+/// simulator checks at compile time that `crane_core::JOINT_COUNT` agrees).
+pub const JOINTS: usize = 4;
