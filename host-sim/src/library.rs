@@ -1,7 +1,8 @@
-//! The motion library's manifest: which table each selection pin plays,
-//! with the SHA-256 of its file, written last by `crane-sim library`
-//! (atomically), so that a library cut short (a killed bake, a copy that
-//! lost a file) never matches it. The firmware's build
+//! The motion library: the tables it holds ([`LIBRARY`], [`REFERENCE`])
+//! and its manifest, which table each selection pin plays with the
+//! SHA-256 of its file, written last by `crane-sim library` (atomically),
+//! so that a library cut short (a killed bake, a copy that lost a file)
+//! never matches it. The firmware's build
 //! (`firmware/library/build.rs`) and the simulator's commands that play a
 //! library refuse one whose tables are missing, extra or changed, naming
 //! the table.
@@ -13,7 +14,32 @@ use std::path::Path;
 
 use sha2::{Digest, Sha256};
 
+use crate::bake::EstimatorChoice;
 use crate::error::{read_file, SimError};
+
+/// The motion library `crane-sim library` bakes: (table name, spec in
+/// `motions/specs/`, estimator), in the firmware's selection order (the
+/// file-name order its manifest's pins follow).
+pub const LIBRARY: [(&str, &str, EstimatorChoice); 4] = [
+    ("circle", "circle", EstimatorChoice::PressureMap),
+    ("parabola", "parabola", EstimatorChoice::PressureMap),
+    (
+        "parabola-trim",
+        "parabola-trim",
+        EstimatorChoice::PressureMap,
+    ),
+    ("pile-to-bunk", "pile-to-bunk", EstimatorChoice::PressureMap),
+];
+
+/// The reference tables (`motions/reference`), baked like the library but
+/// not flashed: the paper's Bezier estimator on the parabola, kept to
+/// reproduce the paper's figures (the demo) and to cover the Bezier kind
+/// on the microcontroller (the QEMU golden vectors embed it beside the
+/// library). Within the firmware's safety limits its supervision stops
+/// two thirds of healthy runs (its estimator misses them by up to
+/// 0.3 rad), so no crane should be able to select it.
+pub const REFERENCE: [(&str, &str, EstimatorChoice); 1] =
+    [("parabola-bezier", "parabola", EstimatorChoice::PaperBezier)];
 
 /// The manifest's file name in a library folder.
 pub const MANIFEST: &str = "manifest.tsv";

@@ -27,6 +27,7 @@ use crane_sim::bake::{bake, fingerprint, BakeSettings, EstimatorChoice};
 use crane_sim::cranes::{self, SimCrane};
 use crane_sim::error::{read_file, SimError};
 use crane_sim::experiments::{run_all, Context};
+use crane_sim::library::{LIBRARY, REFERENCE};
 use crane_sim::mcap_log::write_mcap;
 use crane_sim::params::PlantParams;
 use crane_sim::plant::{Plant, DEFAULT_DT};
@@ -44,29 +45,6 @@ macro_rules! say {
         crane_motions::output::print_line(format_args!($($arg)*))
     };
 }
-
-/// The library: (table name, spec, estimator), in the firmware's selection
-/// order (file-name order of `motions/library/*.bin`).
-const LIBRARY: [(&str, &str, EstimatorChoice); 4] = [
-    ("circle", "circle", EstimatorChoice::PressureMap),
-    ("parabola", "parabola", EstimatorChoice::PressureMap),
-    (
-        "parabola-trim",
-        "parabola-trim",
-        EstimatorChoice::PressureMap,
-    ),
-    ("pile-to-bunk", "pile-to-bunk", EstimatorChoice::PressureMap),
-];
-
-/// The reference tables (`motions/reference`), baked like the library but
-/// not flashed: the paper's Bezier estimator on the parabola, kept to
-/// reproduce the paper's figures (the demo) and to cover the Bezier kind
-/// on the microcontroller (the QEMU golden vectors embed it beside the
-/// library). Within the firmware's safety limits its supervision stops
-/// two thirds of healthy runs (its estimator misses them by up to
-/// 0.3 rad), so no crane should be able to select it.
-const REFERENCE: [(&str, &str, EstimatorChoice); 1] =
-    [("parabola-bezier", "parabola", EstimatorChoice::PaperBezier)];
 
 const DEFAULT_SPECS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/specs");
 const DEFAULT_LIBRARY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/library");
