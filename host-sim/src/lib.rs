@@ -18,11 +18,18 @@
 //! - [`replay`], [`scenario`]: open-loop replays under operator actions and
 //!   faults, and the scenario files;
 //! - [`estimation`]: the held-out estimation study;
+//! - [`campaign`]: the fault matrix (`crane-sim campaign`);
+//! - [`profile_study`], [`trim_study`]: TOPP-RA against jerk-limited
+//!   tables, open loop against the trim (the demo's sections);
+//! - [`scene`]: the logs' Foxglove 3D scene;
+//! - [`library`]: the library's tables and manifest;
+//! - [`oil_points`]: the oil temperatures a table serves and their offsets;
 //! - [`working_day`]: the library across the crane's envelope (`crane-sim
 //!   working-day`);
 //! - [`experiments`], [`mcap_log`], [`plots`]: Section VII and its outputs;
 //! - [`signing`]: the bake's table signatures and the keys this build
 //!   trusts;
+//! - [`error`]: the simulator's error type and its file helpers;
 //! - [`golden`]: golden vectors (tick inputs and host outputs) for the firmware.
 #![forbid(unsafe_code)]
 

@@ -6,8 +6,16 @@
 //!   prints the summary (it reads `motions/library/`, never writes it);
 //! - `bake SPEC`: plan, record on a crane with encoders, calibrate, gate and
 //!   encode one motion table;
-//! - `library`: bake every motion of the library into `motions/library/`;
+//! - `library`: bake every motion of the library into `motions/library/`,
+//!   signed, with its manifest;
+//! - `manifest DIR`: the manifest of a library put together by hand;
+//! - `keygen FILE`: a new production signing key;
 //! - `replay TABLE --out DIR`: open-loop replay on a crane under a scenario;
+//! - `campaign --out DIR`: the fault matrix over the library;
+//! - `working-day`: the library across the crane's envelope of tip mass,
+//!   oil temperature and transducer zeros;
+//! - `envelope`: the rated load the library's motions allow;
+//! - `trim-study`: open loop against the pressure-feedback trim;
 //! - `bench`: real-time factor and the accuracy the step costs, and Monte
 //!   Carlo throughput;
 //! - `golden record --out DIR` / `golden compare EXPECTED ACTUAL`: golden
