@@ -59,8 +59,12 @@ pub const MAX_SAMPLES: u32 = 10_000_000;
 /// the build).
 pub const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
 
-/// Header field offsets (see FORMAT.md).
-pub(crate) mod offset {
+/// Header field offsets [bytes from the table's start]: each constant is
+/// the FORMAT.md header row of the field it names, for the encoder, the
+/// parser and hosts that read or patch a table (tests, mutation studies)
+/// without copying numbers.
+#[allow(missing_docs)] // one per FORMAT.md header row, named after its field
+pub mod offset {
     pub const VERSION: usize = 4;
     pub const HEADER_LEN: usize = 6;
     pub const NAME: usize = 8;

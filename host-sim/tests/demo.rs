@@ -1093,8 +1093,9 @@ fn a_table_name_never_becomes_a_path() {
     let dir = scratch("name-path");
     let mut bytes = library_table("parabola.bin");
     let name = b"../../escaped";
-    bytes[8..40].fill(0); // FORMAT.md: the name field, 32 bytes at offset 8
-    bytes[8..8 + name.len()].copy_from_slice(name);
+    let at = crane_core::table::offset::NAME;
+    bytes[at..at + crane_core::table::NAME_LEN].fill(0);
+    bytes[at..at + name.len()].copy_from_slice(name);
     crane_core::encode::fix_crc(&mut bytes);
     let table = dir.join("evil.bin");
     std::fs::write(&table, signed(&bytes)).unwrap();
@@ -1264,12 +1265,16 @@ fn the_blinding_table_is_refused() {
         |b: &[u8], at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as usize;
     let u16_at =
         |b: &[u8], at: usize| u16::from_le_bytes(b[at..at + 2].try_into().unwrap()) as usize;
-    // FORMAT.md: S at 44, stride at 60, windows at 156; the library's
-    // windows observe 2 joints on 3 actuators: 112 bytes, gains at 8,
-    // domain lows at 32 and highs at 48
-    let (samples, stride, windows) = (u32_at(&b, 44), u16_at(&b, 60), u16_at(&b, 156));
+    // the library's windows observe 2 joints on 3 actuators: 112 bytes,
+    // gains at 8, domain lows at 32 and highs at 48 (FORMAT.md)
+    use crane_core::table::offset::{ESTIMATOR_COUNT, NOMINAL_STRIDE, SAMPLE_COUNT};
+    let (samples, stride, windows) = (
+        u32_at(&b, SAMPLE_COUNT),
+        u16_at(&b, NOMINAL_STRIDE),
+        u16_at(&b, ESTIMATOR_COUNT),
+    );
     let rows = (samples - 1) / stride + 1;
-    let first = 320 + 8 * samples + 32 * rows;
+    let first = crane_core::table::HEADER_LEN + 8 * samples + 32 * rows;
     for w in 0..windows {
         let at = first + w * 112;
         b[at + 8..at + 32].fill(0);
@@ -1383,7 +1388,8 @@ fn an_empty_crane_is_named() {
 fn a_replay_that_never_arms_says_why() {
     let dir = scratch("never-arms");
     let mut bytes = library_table("parabola.bin");
-    bytes[148..150].copy_from_slice(&206u16.to_le_bytes()); // FORMAT.md: valid maximum
+    let at = crane_core::table::offset::SENSOR_VALID_MAX;
+    bytes[at..at + 2].copy_from_slice(&206u16.to_le_bytes());
     crane_core::encode::fix_crc(&mut bytes);
     let table = dir.join("narrow.bin");
     std::fs::write(&table, signed(&bytes)).unwrap();

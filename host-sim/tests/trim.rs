@@ -75,11 +75,9 @@ fn larger_than_open_loop(trimmed: &[[f64; 2]], open: &[[f64; 2]]) -> bool {
     })
 }
 
-/// Header offsets of the trim gains (4 × i32), authorities (4 × u16) and
-/// saturation ticks (u16), FORMAT.md.
-const TRIM_GAIN: usize = 192;
-const TRIM_AUTHORITY: usize = 208;
-const TRIM_SATURATION_TICKS: usize = 216;
+// header offsets of the trim gains (4 × i32), authorities (4 × u16) and
+// saturation ticks (u16): the format's own
+use crane_core::table::offset::{TRIM_AUTHORITY, TRIM_GAIN, TRIM_SATURATION_TICKS};
 
 /// `table` with every trim gain multiplied by `factor` and its authority
 /// at the firmware's bound (CRC fixed).

@@ -619,7 +619,7 @@ fn boot_refuses_unsigned_foreign_and_development_tables() {
 }
 
 /// The committed parabola with one supervision field loosened past the
-/// firmware's bounds (FORMAT.md offsets; a pressure-map window's gains or
+/// firmware's bounds (`crane_core::table::offset`; a pressure-map window's gains or
 /// bands), CRC fixed and signed with the development key as a buggy bake
 /// would: the boot check and the selection refuse each, naming the field,
 /// and the valves stay neutral.
@@ -635,30 +635,37 @@ fn signed_tables_that_loosen_supervision_are_refused_at_boot_and_on_selection() 
     let layout = *committed.window_layout();
     let put = |b: &mut Vec<u8>, at: usize, v: &[u8]| b[at..at + v.len()].copy_from_slice(v);
     type Mutation = Box<dyn Fn(&mut Vec<u8>)>;
+    use crane_core::table::offset as field;
     let mutants: Vec<(&str, Mutation)> = vec![
         (
             "max_deviation",
-            Box::new(move |b| put(b, 96 + 4, &(3i32 << 16).to_le_bytes())),
+            Box::new(move |b| put(b, field::MAX_DEVIATION + 4, &(3i32 << 16).to_le_bytes())),
         ),
         (
             "sensor.valid_range",
-            Box::new(move |b| put(b, 146, &100u16.to_le_bytes())),
+            Box::new(move |b| put(b, field::SENSOR_VALID_MIN, &100u16.to_le_bytes())),
         ),
         (
             "sensor.zero_counts",
-            Box::new(move |b| put(b, 144, &600u16.to_le_bytes())),
+            Box::new(move |b| put(b, field::SENSOR_ZERO, &600u16.to_le_bytes())),
         ),
         (
             "filter_alpha",
-            Box::new(move |b| put(b, 150, &1u16.to_le_bytes())),
+            Box::new(move |b| put(b, field::FILTER_ALPHA, &1u16.to_le_bytes())),
         ),
         (
             "filter2_alpha",
-            Box::new(move |b| put(b, 176, &1u16.to_le_bytes())),
+            Box::new(move |b| put(b, field::FILTER2_ALPHA, &1u16.to_le_bytes())),
         ),
         (
             "sensor.pa_per_count_q16",
-            Box::new(move |b| put(b, 152, &2_000_000_000u32.to_le_bytes())),
+            Box::new(move |b| {
+                put(
+                    b,
+                    field::SENSOR_PA_PER_COUNT,
+                    &2_000_000_000u32.to_le_bytes(),
+                )
+            }),
         ),
         (
             "window.domain",
