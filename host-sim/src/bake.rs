@@ -49,7 +49,7 @@ pub enum EstimatorChoice {
 /// Settings of a bake.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BakeSettings {
-    /// Largest integration step of the plant [s]; see `Plant::advance`.
+    /// Largest integration step of the plant \[s\]; see `Plant::advance`.
     pub dt: f64,
     /// Position gain of the tracking controller [1/s]: commanded velocity =
     /// planned velocity + gain × position error (encoders) + integral gain
@@ -66,10 +66,10 @@ pub struct BakeSettings {
     /// Bezier order of the paper's estimator polynomials.
     pub bezier_order: usize,
     /// Cut-off of the first stage of the controller's ΔP low-pass filter
-    /// while moving [Hz]: 1 Hz, a fifth of the 4.5–5 Hz boom mode the
+    /// while moving \[Hz\]: 1 Hz, a fifth of the 4.5–5 Hz boom mode the
     /// acceleration steps excite (attenuated about 5×).
     pub filter_cutoff_hz: f64,
-    /// Cut-off of the second stage [Hz]: 0.3 Hz. The deviations from the
+    /// Cut-off of the second stage \[Hz\]: 0.3 Hz. The deviations from the
     /// plan that the map estimates evolve over seconds, so a slower stage
     /// costs little lag and averages the sensor noise further; measured on
     /// held-out parabola runs (calibration split 10/10), the second stage
@@ -77,7 +77,7 @@ pub struct BakeSettings {
     /// / 0.0094 (q2 / q3 / q4), with 0.5 Hz 0.0032 / 0.0041 / 0.0094 and
     /// 0.2 Hz 0.0029 / 0.0031 / 0.0098.
     pub filter2_cutoff_hz: f64,
-    /// Length of a pressure-map window [s]: 0.1 s. The map between
+    /// Length of a pressure-map window \[s\]: 0.1 s. The map between
     /// pressure and position deviation changes as the crane moves along its
     /// path, so shorter windows fit it better as long as each keeps enough
     /// rows (20 runs × 10 ticks for 4 parameters per joint). Measured on
@@ -119,17 +119,17 @@ pub struct BakeSettings {
     pub start_refuse: f64,
     /// Seeded sensor-noise draws of each start-check measurement (every
     /// observed joint at ±`start_accept` and ±`start_refuse`, at rest):
-    /// 10, the ones the start tolerance is set from ([`start_check`]).
+    /// 10, the ones the start tolerance is set from (`start_check`).
     pub start_check_seeds: usize,
     /// Seed of the start-check measurement (apart from the calibration,
     /// the validation and the demo's held-out runs).
     pub start_check_seed: u64,
     /// Start tolerance of the joints the pressures do not observe (the
-    /// slew, whose start the slew reference switch checks) [rad]: not
+    /// slew, whose start the slew reference switch checks) \[rad\]: not
     /// judged; 0.03, inside the firmware's bound.
     pub unobserved_start_tolerance: f64,
     /// Half-width of the slew reference switch's window around the
-    /// motion's start angle [rad]: 0.035. The simulated cranes carry an
+    /// motion's start angle \[rad\]: 0.035. The simulated cranes carry an
     /// inductive proximity switch on the slew housing and a target plate
     /// at each library motion's start angle, made within ±0.035 rad (±2°,
     /// ±0.17 m of arc at the 4.8 m reach): wider than the ±0.02 starts a
@@ -155,7 +155,7 @@ pub struct BakeSettings {
     /// |estimate − nominal| of the validation runs + k·σ, σ the RMS of
     /// their estimate error. 4: the held-out maxima are 3–4.2 σ (demo).
     pub deviation_sigmas: f64,
-    /// Margin of the allowed ΔP range beyond the nominal motion's [Pa].
+    /// Margin of the allowed ΔP range beyond the nominal motion's \[Pa\].
     pub dp_margin_pa: f64,
     /// Start the plant moving at the planned initial velocity (to record a
     /// motion that was not re-planned to start from rest).
@@ -284,7 +284,7 @@ impl BakeSettings {
 /// (the state at the start of the tick and the command applied during it).
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Recording {
-    /// Tick period [s].
+    /// Tick period \[s\].
     pub period_s: f64,
     /// Plant state at each tick.
     pub states: Vec<PlantState>,
@@ -329,7 +329,7 @@ pub struct Baked {
     pub start_check: Option<StartCheck>,
     /// The trim the bake chose (control mode trim).
     pub trim: Option<TrimDesign>,
-    /// The load points [kg].
+    /// The load points \[kg\].
     pub load_points: Vec<f64>,
     /// The rest estimate of the tip mass (tables of more than one load
     /// point).
@@ -397,7 +397,7 @@ pub(crate) fn unsupervised_open(spec: TableSpec) -> TableSpec {
 /// 4: the slew reference switch's window in the header; 5: table format
 /// 3 (windows store the observed joints' rows and the map actuators'
 /// columns only); 6: start tolerances from measured start estimates
-/// ([`start_check`]); 7: the plant integrated with the step the physics
+/// (`start_check`); 7: the plant integrated with the step the physics
 /// allows (the 10 ms tick halved for stiffness and events, the rigid body
 /// held over a tick) instead of fixed 1 ms steps; 8: the plant's bias
 /// torques evaluated once per step; 9: table format 4 (the control mode,

@@ -76,7 +76,7 @@ pub const RIDGE: f64 = 1e-3;
 /// Widening of a window's domain beyond the calibration range, as a fraction
 /// of its span.
 pub const DOMAIN_MARGIN: f64 = 0.25;
-/// Widening of a window's domain beyond the calibration range [Pa]: about
+/// Widening of a window's domain beyond the calibration range \[Pa\]: about
 /// four times the filtered noise of one ΔP (2 × 20 kPa per chamber through
 /// the 1 Hz filter ≈ 5 kPa).
 pub const DOMAIN_MARGIN_PA: f64 = 20e3;
@@ -96,7 +96,7 @@ pub const BAND_RUNS: usize = 20;
 pub struct Row {
     /// Window index.
     pub window: usize,
-    /// ΔP_f − ΔP_nom per actuator [Pa].
+    /// ΔP_f − ΔP_nom per actuator \[Pa\].
     pub x: [f64; 4],
     /// q − q_nom per joint [rad, m].
     pub y: [f64; 4],
@@ -110,7 +110,7 @@ pub struct Row {
     pub dm: f64,
 }
 
-/// Unit of the load regressor δm [kg] (the estimator's).
+/// Unit of the load regressor δm \[kg\] (the estimator's).
 pub const LOAD_UNIT_KG: f64 = crane_core::estimator::LOAD_UNIT_KG as f64;
 
 /// Fit quality on the calibration runs (the training data).

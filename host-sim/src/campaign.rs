@@ -52,7 +52,7 @@ use crate::replay::{
 };
 
 /// Largest tip distance to the plan of a fault run, stopped or finished,
-/// for it to count as ok [m]: 0.15 m, the product's bound on how far from
+/// for it to count as ok \[m\]: 0.15 m, the product's bound on how far from
 /// its plan a crane may be when a fault stops it (a stop is safe only if
 /// the crane was still near its plan).
 pub const TOLERATED_TIP_M: f64 = 0.15;
@@ -115,7 +115,7 @@ pub struct Outcome {
     pub fault: Option<String>,
     /// Ticks from the fault's first tick to the abort.
     pub latency_ticks: Option<i64>,
-    /// Largest tip distance to the plan over the run [m].
+    /// Largest tip distance to the plan over the run \[m\].
     pub tip_max_m: f64,
     /// Whether a joint went into its end-stop margin while the motion ran
     /// (up to and including the abort tick).
@@ -128,7 +128,7 @@ pub struct Outcome {
     /// not; for the nominal runs and the accepted starts: finished.
     pub ok: bool,
     /// Largest change of one chamber reading between consecutive running
-    /// ticks [Pa] (the margin of the firmware's reading-step limit).
+    /// ticks \[Pa\] (the margin of the firmware's reading-step limit).
     pub largest_reading_step_pa: f64,
 }
 
@@ -320,14 +320,14 @@ pub struct NominalSummary {
     pub ok: usize,
     /// Runs the controller aborted (refused at start or stopped).
     pub stopped: usize,
-    /// Largest tip distance to the plan over every run [m].
+    /// Largest tip distance to the plan over every run \[m\].
     pub tip_max_m: f64,
     /// Runs with end-stop contact while running, and only after the end.
     pub end_stop_contact: usize,
     /// Runs with end-stop contact only after the run ended.
     pub end_stop_contact_after_stop: usize,
     /// Largest change of one chamber reading between consecutive running
-    /// ticks over every run [Pa].
+    /// ticks over every run \[Pa\].
     pub largest_reading_step_pa: f64,
     /// The first [`LISTED_NOMINAL_FAILURES`] runs that were not ok, by run
     /// number.

@@ -12,7 +12,7 @@
 //!
 //! | quantity | relation | source |
 //! |---|---|---|
-//! | kinematic viscosity ν | ASTM D341 (Walther): log₁₀ log₁₀(ν + 0.7) = A − B·log₁₀ T [K], A and B through the oil's 40 °C and 100 °C values | ASTM D341; VG 46 mineral oil: 46 / 6.8 mm²/s (VI ≈ 100) |
+//! | kinematic viscosity ν | ASTM D341 (Walther): log₁₀ log₁₀(ν + 0.7) = A − B·log₁₀ T \[K\], A and B through the oil's 40 °C and 100 °C values | ASTM D341; VG 46 mineral oil: 46 / 6.8 mm²/s (VI ≈ 100) |
 //! | bulk modulus β | β(T) = β_ref · exp(−k·(T − T_ref)), k = `oil.bulk_modulus_per_k` | mineral oils lose about 0.5–0.6% of their bulk modulus per kelvin (the manufacturers' β-against-temperature curves, e.g. Danfoss 520L0463); k = 0.0055 /K gives ×0.76 from 20 to 70 °C |
 //! | density ρ | ρ(T) = ρ_ref / (1 + α·(T − T_ref)) | cubical expansion of mineral oil, α ≈ 7e-4 /K |
 //! | cylinder and slew viscous friction | × (ν/ν_ref)^½ | hydrodynamic film of a lubricated reciprocating seal: film thickness ∝ (μ·v)^½, so the shear force ∝ (μ·v)^½ (Müller & Nau, *Fluid Sealing Technology*); the plant's friction is linear in speed, so its coefficient takes the viscosity's square root |
@@ -80,7 +80,7 @@ pub fn oil_at(oil: &Oil, temperature_c: f64) -> OilFactors {
 /// one not set keeps it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Conditions {
-    /// Tip mass: grapple and its load [kg] (the plant file's `payload_kg`).
+    /// Tip mass: grapple and its load \[kg\] (the plant file's `payload_kg`).
     pub payload_kg: Option<f64>,
     /// Oil temperature [°C] (the plant file's is `oil.reference_temperature_c`).
     pub oil_temperature_c: Option<f64>,

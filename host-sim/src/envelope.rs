@@ -38,10 +38,10 @@ use crate::plant::Plant;
 /// the boom mode's ringing at the start of a move).
 pub const RELIEF_MARGIN: f64 = 0.2;
 
-/// Tip masses searched [kg]: the plant file's payload range.
+/// Tip masses searched \[kg\]: the plant file's payload range.
 pub const PAYLOAD_SEARCH_KG: (f64, f64) = (0.0, 1000.0);
 
-/// Bisection resolution of the tip mass [kg].
+/// Bisection resolution of the tip mass \[kg\].
 pub const PAYLOAD_RESOLUTION_KG: f64 = 0.05;
 
 /// Where a motion is closest to a pressure limit.
@@ -49,7 +49,7 @@ pub const PAYLOAD_RESOLUTION_KG: f64 = 0.05;
 pub struct Limiting {
     /// Joint (0 slew … 3 telescope).
     pub joint: usize,
-    /// Time in the motion [s].
+    /// Time in the motion \[s\].
     pub t_s: f64,
     /// Chamber (A or B) whose pressure reaches the limit.
     pub chamber: char,
@@ -58,7 +58,7 @@ pub struct Limiting {
 /// The largest tip mass one motion allows under one pressure limit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MotionLimit {
-    /// Largest tip mass [kg] (the search's upper end if none limits it).
+    /// Largest tip mass \[kg\] (the search's upper end if none limits it).
     pub payload_kg: f64,
     /// Where the limit is reached at that mass (none below the search's
     /// upper end).
@@ -147,7 +147,7 @@ pub fn largest_payload(
     }
 }
 
-/// The pressure limits of the rating [Pa]: the relief less its margin, and
+/// The pressure limits of the rating \[Pa\]: the relief less its margin, and
 /// the supply less the compensator's Δp.
 pub fn pressure_limits(params: &PlantParams) -> (f64, f64) {
     (
@@ -189,7 +189,7 @@ pub fn rate(
         .collect()
 }
 
-/// Bisection resolution of the tracked rating [kg]: each step is one
+/// Bisection resolution of the tracked rating \[kg\]: each step is one
 /// tracking run of the motion.
 pub const TRACKED_RESOLUTION_KG: f64 = 1.0;
 
@@ -236,7 +236,7 @@ pub fn largest_tracked_payload(
 }
 
 /// The rated tip mass of a rating: the smallest mass over the motions and
-/// the limits [kg]. The supply limit counts: above it the compensated
+/// the limits \[kg\]. The supply limit counts: above it the compensated
 /// valves lose flow, the crane slows, and no recorded feed-forward carries
 /// it along its plan. The tracked limit counts: lowering an overrunning
 /// load through a meter-out orifice (the plant has no load-holding valves)
@@ -259,7 +259,7 @@ pub fn rated_payload_kg(ratings: &[MotionRating]) -> f64 {
 /// The highest chamber pressure of the bake's closed-loop tracking run
 /// (`bake::track`: the nominal model's valve inverse plus PI on encoders)
 /// of `traj` on the crane of `params` (kinematics `crane`) with tip mass
-/// `payload_kg`, valves sized on `nominal` [Pa], and where it is.
+/// `payload_kg`, valves sized on `nominal` \[Pa\], and where it is.
 pub fn tracked_peak(
     params: &PlantParams,
     nominal: &PlantParams,

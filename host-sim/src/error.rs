@@ -56,9 +56,9 @@ pub enum SimError {
         "the integrator became unstable at t = {t:.4} s with step {dt:e} s (use a shorter --dt)"
     )]
     Unstable {
-        /// Simulated time [s].
+        /// Simulated time \[s\].
         t: f64,
-        /// Step [s].
+        /// Step \[s\].
         dt: f64,
     },
     /// A motion spec is invalid, or planning it failed (the planner's error

@@ -120,7 +120,7 @@ fn metrics_row(label: &str, m: &Metrics, final_state: &str) -> String {
 
 const METRICS_HEADER: &str = "| run | end state | tip max [mm] | tip RMS [mm] | tip at end [mm] | max \\|q − q_nom\\| q2 / q3 [rad] / q4 [m] |\n|---|---|---|---|---|---|";
 
-/// Tip deviation per revolution: (max, RMS) [m].
+/// Tip deviation per revolution: (max, RMS) \[m\].
 pub fn per_revolution(log: &ReplayLog, plan: &Plan) -> Vec<(f64, f64)> {
     let (t0, t1) = plan.spec.path.domain();
     let span = t1 - t0;
@@ -400,7 +400,7 @@ pub fn parabola(ctx: &Context) -> Result<Report, SimError> {
     Ok(report)
 }
 
-/// The reference integration step of the accuracy comparison [s]:
+/// The reference integration step of the accuracy comparison \[s\]:
 /// 0.25 ms, a quarter of the 1 ms fixed step the simulator was validated at.
 pub const REFERENCE_DT: f64 = 2.5e-4;
 
@@ -408,7 +408,7 @@ pub const REFERENCE_DT: f64 = 2.5e-4;
 /// [`REFERENCE_DT`]: the largest differences over the ticks both ran.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepAccuracy {
-    /// Largest boom-tip distance [m].
+    /// Largest boom-tip distance \[m\].
     pub tip_m: f64,
     /// Largest |Δq| per joint [rad, rad, rad, m].
     pub joints: [f64; 4],

@@ -24,13 +24,13 @@ pub enum Geometry {
     },
     /// Triangle: L = √(a² + b² − 2ab·cos(φ0 + q)), s = L − L_start.
     Triangle {
-        /// Base distance a [m].
+        /// Base distance a \[m\].
         base: f64,
-        /// Arm distance b [m].
+        /// Arm distance b \[m\].
         arm: f64,
-        /// φ0 [rad].
+        /// φ0 \[rad\].
         angle_offset: f64,
-        /// L at s = 0 [m].
+        /// L at s = 0 \[m\].
         length_start: f64,
     },
 }
@@ -74,7 +74,7 @@ impl Geometry {
     }
 }
 
-/// Orifice areas of one valve section at full opening [m²]: index 0 for a
+/// Orifice areas of one valve section at full opening \[m²\]: index 0 for a
 /// positive command (P→A, B→T), 1 for a negative one (P→B, A→T).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ValveAreas {
@@ -95,7 +95,7 @@ pub struct Actuator {
     pub area_b: f64,
     /// Usable stroke [m or rad].
     pub stroke: f64,
-    /// Dead volume per chamber [m³].
+    /// Dead volume per chamber \[m³\].
     pub dead_volume: f64,
     /// Coulomb friction [N or N·m].
     pub friction_coulomb: f64,
@@ -127,7 +127,7 @@ pub struct Hydraulics {
 pub struct SizingReport {
     /// Mean moment arm over the middle half of each joint's range.
     pub reference_arm: [f64; 4],
-    /// Cylinder force holding gravity at the reference configuration [N].
+    /// Cylinder force holding gravity at the reference configuration \[N\].
     pub holding_force: [f64; 4],
 }
 

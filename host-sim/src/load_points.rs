@@ -45,7 +45,7 @@ use crate::replay::{replay_within, seeded_start, Scenario};
 /// The tip masses of a bake and how its runs draw theirs.
 #[derive(Debug, Clone)]
 pub struct Loads {
-    /// Load points [kg], increasing.
+    /// Load points \[kg\], increasing.
     pub points: Vec<f64>,
     /// The plant file the cranes' valves are sized on (the nominal model).
     sizing: PlantParams,
@@ -93,7 +93,7 @@ impl Loads {
         self.points.len() > 1
     }
 
-    /// The lightest and the heaviest load point [kg].
+    /// The lightest and the heaviest load point \[kg\].
     pub fn span(&self) -> (f64, f64) {
         (
             self.points.first().copied().unwrap_or(0.0),
@@ -167,16 +167,16 @@ impl Loads {
 pub struct LoadFit {
     /// Static poses it was fitted on.
     pub poses: usize,
-    /// Bias [kg] and gains [kg/Pa] per actuator.
+    /// Bias \[kg\] and gains [kg/Pa] per actuator.
     pub bias_kg: f64,
     /// Gains [kg/Pa], per actuator (the slew's 0: it carries no gravity
     /// load).
     pub gain_kg_per_pa: [f64; 4],
-    /// RMS and largest |estimate − true| over the poses [kg].
+    /// RMS and largest |estimate − true| over the poses \[kg\].
     pub rms_kg: f64,
-    /// Largest |estimate − true| [kg].
+    /// Largest |estimate − true| \[kg\].
     pub max_kg: f64,
-    /// The range a start is accepted in [kg].
+    /// The range a start is accepted in \[kg\].
     pub range_kg: (f64, f64),
 }
 
@@ -186,7 +186,7 @@ pub struct LoadFit {
 /// Gaussian), at least [`MIN_RANGE_MARGIN_KG`].
 pub const RANGE_SIGMAS: f64 = 4.0;
 
-/// Smallest margin of the accepted range beyond the load points [kg]: 2 kg,
+/// Smallest margin of the accepted range beyond the load points \[kg\]: 2 kg,
 /// the grapple's own spread (a rotator's hose, mud, a wet log's water).
 pub const MIN_RANGE_MARGIN_KG: f64 = 2.0;
 

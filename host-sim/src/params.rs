@@ -23,13 +23,13 @@ pub use crane_motions::urdf::LinkInertia;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Fluid {
-    /// Effective bulk modulus β [Pa].
+    /// Effective bulk modulus β \[Pa\].
     pub bulk_modulus_pa: f64,
     /// Density ρ [kg/m³].
     pub density_kg_m3: f64,
     /// Orifice discharge coefficient Cq.
     pub discharge_coefficient: f64,
-    /// Pressure drop below which orifice flow is laminar [Pa].
+    /// Pressure drop below which orifice flow is laminar \[Pa\].
     pub laminar_dp_pa: f64,
 }
 
@@ -37,13 +37,13 @@ pub struct Fluid {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Supply {
-    /// Pump pressure [Pa].
+    /// Pump pressure \[Pa\].
     pub pressure_pa: f64,
-    /// Port relief setting [Pa].
+    /// Port relief setting \[Pa\].
     pub relief_pa: f64,
-    /// Tank pressure [Pa].
+    /// Tank pressure \[Pa\].
     pub tank_pa: f64,
-    /// Δp held across each meter-in edge by the section compensators [Pa].
+    /// Δp held across each meter-in edge by the section compensators \[Pa\].
     pub compensator_dp_pa: f64,
     /// Largest flow the pump delivers [m³/s] (engine speed × displacement;
     /// what other functions on the same pump leave): absent, it delivers
@@ -83,14 +83,14 @@ pub struct Oil {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Envelope {
-    /// Tip mass with the grapple empty (grapple and rotator) [kg].
+    /// Tip mass with the grapple empty (grapple and rotator) \[kg\].
     pub grapple_kg: f64,
-    /// Rated payload: the largest tip mass, grapple and load [kg]
+    /// Rated payload: the largest tip mass, grapple and load \[kg\]
     /// (`crane-sim envelope` derives it from the library's motions).
     pub rated_payload_kg: f64,
     /// Oil temperatures from a cold start to a hot afternoon [°C].
     pub oil_temperature_c: [f64; 2],
-    /// Transducer zeros lie within ± this of their calibration [Pa].
+    /// Transducer zeros lie within ± this of their calibration \[Pa\].
     pub transducer_zero_spread_pa: f64,
 }
 
@@ -98,11 +98,11 @@ pub struct Envelope {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Valves {
-    /// Spool bandwidth (first-order lag) [Hz].
+    /// Spool bandwidth (first-order lag) \[Hz\].
     pub bandwidth_hz: f64,
     /// Overlap as a fraction of full stroke.
     pub overlap: f64,
-    /// Outlet pressure the meter-out edges are sized for at rated speed [Pa].
+    /// Outlet pressure the meter-out edges are sized for at rated speed \[Pa\].
     pub min_back_pressure_pa: f64,
     /// Internal leakage A↔B [m³/(s·Pa)].
     pub leakage_m3_s_pa: f64,
@@ -120,7 +120,7 @@ pub enum ActuatorParams {
     Rotary {
         /// Displacement [m³/rad].
         displacement_m3_rad: f64,
-        /// Dead volume per side [m³].
+        /// Dead volume per side \[m³\].
         dead_volume_m3: f64,
         /// Coulomb friction [N·m].
         friction_coulomb: f64,
@@ -129,32 +129,32 @@ pub enum ActuatorParams {
     },
     /// Boom cylinder through a triangle linkage.
     Boom {
-        /// Bore [m].
+        /// Bore \[m\].
         bore_m: f64,
-        /// Rod diameter [m].
+        /// Rod diameter \[m\].
         rod_m: f64,
-        /// Joint to cylinder base on the previous link [m].
+        /// Joint to cylinder base on the previous link \[m\].
         base_m: f64,
-        /// Joint to cylinder eye on the moving link [m].
+        /// Joint to cylinder eye on the moving link \[m\].
         arm_m: f64,
-        /// Included angle at q = 0 [rad].
+        /// Included angle at q = 0 \[rad\].
         angle_offset_rad: f64,
-        /// Dead volume per chamber [m³].
+        /// Dead volume per chamber \[m³\].
         dead_volume_m3: f64,
-        /// Coulomb friction [N].
+        /// Coulomb friction \[N\].
         friction_coulomb: f64,
         /// Viscous friction [N·s/m].
         friction_viscous: f64,
     },
     /// Telescope cylinder along the boom.
     Telescope {
-        /// Bore [m].
+        /// Bore \[m\].
         bore_m: f64,
-        /// Rod diameter [m].
+        /// Rod diameter \[m\].
         rod_m: f64,
-        /// Dead volume per chamber [m³].
+        /// Dead volume per chamber \[m³\].
         dead_volume_m3: f64,
-        /// Coulomb friction [N].
+        /// Coulomb friction \[N\].
         friction_coulomb: f64,
         /// Viscous friction [N·s/m].
         friction_viscous: f64,
@@ -177,11 +177,11 @@ pub struct EndStops {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sensors {
-    /// Full-scale range [Pa].
+    /// Full-scale range \[Pa\].
     pub range_pa: f64,
-    /// Noise, one sigma [Pa].
+    /// Noise, one sigma \[Pa\].
     pub noise_pa: f64,
-    /// Offset added to every reading [Pa].
+    /// Offset added to every reading \[Pa\].
     pub offset_pa: f64,
 }
 
@@ -204,7 +204,7 @@ pub struct ValveQuirks {
     /// Hysteresis: width of the backlash band between command and spool
     /// target, fraction of stroke.
     pub hysteresis: [f64; 4],
-    /// Offset of each pressure transducer, channels A0 B0 … B3 [Pa].
+    /// Offset of each pressure transducer, channels A0 B0 … B3 \[Pa\].
     pub sensor_offset_pa: [f64; 8],
 }
 
@@ -360,7 +360,7 @@ pub struct PlantParams {
     pub name: String,
     /// g [m/s²].
     pub gravity_m_s2: f64,
-    /// Point mass at the boom tip [kg].
+    /// Point mass at the boom tip \[kg\].
     pub payload_kg: f64,
     /// Link mass properties (4).
     pub links: Vec<LinkInertia>,

@@ -6,7 +6,7 @@
 //! The integrator ([`Plant::advance`]): every interval of the largest step
 //! (`--dt`, default one 10 ms controller tick) is integrated by RK4 steps
 //! of that length, halved (up to [`MAX_HALVINGS`] times) wherever the
-//! state's stiffest rate ρ ([`Plant::stiffest_rate`]) would put ρ·h beyond
+//! state's stiffest rate ρ (`Plant::step_rates`) would put ρ·h beyond
 //! [`STABILITY_BUDGET`], and shortened ahead of the events that need a
 //! small step: end-stop contact (the stop's stiffness enters ρ once a joint
 //! can reach its stop within the step), relief-valve opening (the relief's
@@ -31,7 +31,7 @@
 //! percent within a 5 ms step); the rigid body (frames, mass matrix and its
 //! inverse, the cylinders' geometry) once per interval of the largest
 //! step, at its midpoint estimate, held for the steps and halvings inside
-//! it ([`Held`]). The accuracy this costs is measured against fixed
+//! it (`Held`). The accuracy this costs is measured against fixed
 //! 0.25 ms steps (`crane-sim bench`) and against an RK4 that evaluates the
 //! whole rigid body at every stage (`host-sim/tests/plant.rs`).
 //!
@@ -48,7 +48,7 @@ use crate::hydraulics::{Hydraulics, SizingReport};
 use crate::params::PlantParams;
 use crate::rigid_body::Chain;
 
-/// Default largest integration step [s]: one controller tick (the
+/// Default largest integration step \[s\]: one controller tick (the
 /// library's 100 Hz tables), which the integrator halves where the physics
 /// needs a shorter one.
 pub const DEFAULT_DT: f64 = 1e-2;
@@ -75,7 +75,7 @@ pub const OSCILLATION_BUDGET: f64 = 1.25;
 pub const MAX_HALVINGS: u32 = 8;
 
 /// Pressure of each cylinder's lower chamber when the crane comes to rest
-/// [Pa]: 2 MPa, above the valves' 1 MPa minimum back pressure
+/// \[Pa\]: 2 MPa, above the valves' 1 MPa minimum back pressure
 /// (`valves.min_back_pressure_pa`), so that no chamber starts near
 /// cavitation. The bake's recordings and every replay start from it: a
 /// table replayed from another preload starts from other static pressures
@@ -108,15 +108,15 @@ const MIN_PRESSURE: f64 = 1e4;
 /// The plant state.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PlantState {
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub t: f64,
     /// Joint positions [rad, rad, rad, m].
     pub q: [f64; 4],
     /// Joint velocities.
     pub qd: [f64; 4],
-    /// Chamber A pressures [Pa].
+    /// Chamber A pressures \[Pa\].
     pub pa: [f64; 4],
-    /// Chamber B pressures [Pa].
+    /// Chamber B pressures \[Pa\].
     pub pb: [f64; 4],
     /// Spool positions (−1 … 1).
     pub spool: [f64; 4],
@@ -205,7 +205,7 @@ impl PlantState {
             .all(|v| v.is_finite())
     }
 
-    /// ΔP = p_A − p_B per actuator [Pa].
+    /// ΔP = p_A − p_B per actuator \[Pa\].
     pub fn differential_pressures(&self) -> [f64; 4] {
         std::array::from_fn(|j| self.pa[j] - self.pb[j])
     }
@@ -224,7 +224,7 @@ pub struct Plant {
     pub null_offset: [f64; 4],
     /// Hysteresis band of each valve, fraction of stroke.
     pub hysteresis: [f64; 4],
-    /// Integration step of the replays on this plant [s]: [`DEFAULT_DT`]
+    /// Integration step of the replays on this plant \[s\]: [`DEFAULT_DT`]
     /// unless set ([`Plant::with_step`], the CLIs' `--dt`).
     pub step_s: f64,
     spool_time_constant: f64,

@@ -8,7 +8,7 @@
 //!   average. A 0.5 s box has its first spectral zero at 2 Hz, so the
 //!   residual keeps what is above ~2 Hz (the boom mode at 4.5–5 Hz is
 //!   passed almost whole) and drops the slow, load-following part.
-//! - **Tracking error**: largest tip distance [m] and joint errors between
+//! - **Tracking error**: largest tip distance \[m\] and joint errors between
 //!   the tracked crane and the plan, the error the bake records into a table.
 //!
 //! The same ripple of a replay's running ticks is [`replay_ripple`] (the
@@ -22,18 +22,18 @@ use crate::bake::track;
 use crate::error::SimError;
 use crate::experiments::{Context, Report};
 
-/// Window of the moving average whose residual is the ripple [s]: its first
+/// Window of the moving average whose residual is the ripple \[s\]: its first
 /// spectral zero is at 1 / 0.5 s = 2 Hz.
 pub const RIPPLE_WINDOW_S: f64 = 0.5;
 
 /// Figures of one plan tracked on the nominal crane.
 #[derive(Debug, Clone, Copy)]
 pub struct TrackedFigures {
-    /// Motion duration [s].
+    /// Motion duration \[s\].
     pub duration_s: f64,
-    /// RMS of p_A − p_B above ~2 Hz per actuator [Pa].
+    /// RMS of p_A − p_B above ~2 Hz per actuator \[Pa\].
     pub ripple_pa: [f64; 4],
-    /// Largest tip distance to the plan [m].
+    /// Largest tip distance to the plan \[m\].
     pub tip_max_m: f64,
     /// Largest joint error per joint [rad, rad, rad, m].
     pub joint_max: [f64; 4],
@@ -63,7 +63,7 @@ pub fn ripple_rms(x: &[f64], window: usize) -> f64 {
     (sum / n as f64).sqrt()
 }
 
-/// The ΔP ripple above ~2 Hz of `log`'s running ticks per actuator [Pa]:
+/// The ΔP ripple above ~2 Hz of `log`'s running ticks per actuator \[Pa\]:
 /// RMS of the true p_A − p_B minus its centred 0.5 s moving average
 /// ([`ripple_rms`]).
 pub fn replay_ripple(log: &crate::replay::ReplayLog) -> [f64; 4] {

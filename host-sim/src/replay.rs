@@ -18,7 +18,7 @@ use crate::sensors::PressureSensors;
 /// One controller tick of a replay.
 #[derive(Debug, Clone, Serialize)]
 pub struct Tick {
-    /// Time [s].
+    /// Time \[s\].
     pub t: f64,
     /// Controller state after the tick.
     #[serde(serialize_with = "serialize_state")]
@@ -35,7 +35,7 @@ pub struct Tick {
     pub estimate_out_of_domain: u8,
     /// Bit j: joint j is not observed (its "estimate" is the nominal).
     pub estimate_unobserved: u8,
-    /// The controller's low-pass-filtered ΔP per actuator [Pa].
+    /// The controller's low-pass-filtered ΔP per actuator \[Pa\].
     pub filtered_dp: [i32; 4],
     /// The tip mass the controller estimated at rest (frozen at start).
     #[serde(serialize_with = "serialize_kilograms")]
@@ -44,15 +44,15 @@ pub struct Tick {
     pub trim: [f64; 4],
     /// Valve commands (−1 … 1).
     pub valves: [f64; 4],
-    /// True chamber pressures [Pa]: A0, B0, A1, B1, …
+    /// True chamber pressures \[Pa\]: A0, B0, A1, B1, …
     pub pressures: [f64; 8],
     /// Raw sensor counts.
     pub counts: [u16; 8],
     /// The oil temperature transmitter's counts.
     pub oil_counts: u16,
-    /// True boom-tip position [m].
+    /// True boom-tip position \[m\].
     pub tip: [f64; 3],
-    /// Nominal boom-tip position [m].
+    /// Nominal boom-tip position \[m\].
     pub tip_nominal: Option<[f64; 3]>,
     /// The operator inputs given to `Controller::step` (golden vectors).
     #[serde(skip)]
@@ -125,7 +125,7 @@ pub enum SensorFaultKind {
     Short,
     /// Stuck: holds the pressure it read on the fault tick, or `value_pa`.
     Stuck {
-        /// The stuck pressure [Pa], if given.
+        /// The stuck pressure \[Pa\], if given.
         value_pa: Option<f64>,
     },
     /// Drift: adds `rate_pa_per_s` × time since the fault.
@@ -135,13 +135,13 @@ pub enum SensorFaultKind {
     },
     /// Spike: adds `value_pa` on the fault tick only.
     Spike {
-        /// Spike height [Pa].
+        /// Spike height \[Pa\].
         value_pa: f64,
     },
     /// Zero shift: adds `value_pa` to every reading from the fault on (a
     /// transducer's zero moved since the table was made).
     Offset {
-        /// Zero shift [Pa].
+        /// Zero shift \[Pa\].
         value_pa: f64,
     },
     /// Gain error: the reading is `gain` × what it would be (a transducer's
@@ -293,7 +293,7 @@ impl Scenario {
 /// A supervisor or state event.
 #[derive(Debug, Clone, Serialize)]
 pub struct Event {
-    /// Time [s].
+    /// Time \[s\].
     pub t: f64,
     /// What happened.
     pub message: String,
@@ -304,7 +304,7 @@ pub struct Event {
 pub struct ReplayLog {
     /// Motion name.
     pub name: String,
-    /// Controller (and table) period [µs].
+    /// Controller (and table) period \[µs\].
     pub period_us: u32,
     /// The key-on zeroing's readings, before the ticks
     /// (`crane_core::zeroing`).
@@ -319,7 +319,7 @@ pub struct ReplayLog {
     pub final_state: State,
     /// The abort reason (`Fault` variant name), if the run aborted.
     pub fault: Option<String>,
-    /// Time of the abort [s], if any.
+    /// Time of the abort \[s\], if any.
     pub abort_t_s: Option<f64>,
     /// Whether any joint went past its limit into the end-stop margin.
     pub joint_limit_contact: bool,
@@ -333,8 +333,8 @@ pub struct ReplayLog {
     /// The crane's kinematics (for the logs' 3D scene).
     #[serde(skip)]
     pub crane: crane_motions::crane::Crane,
-    /// Each joint's hydraulic cylinder as a triangle (base, arm [m], angle
-    /// offset φ0 [rad]: length √(a² + b² − 2ab·cos(φ0 + q))), if it has
+    /// Each joint's hydraulic cylinder as a triangle (base, arm \[m\], angle
+    /// offset φ0 \[rad\]: length √(a² + b² − 2ab·cos(φ0 + q))), if it has
     /// one (the slew's rotary actuator and the telescope's in-line
     /// cylinder have none), for the logs' 3D scene.
     #[serde(skip)]
@@ -600,9 +600,9 @@ fn key_on_zeroing(
 /// Summary figures of a replay.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Metrics {
-    /// Largest boom-tip distance from the nominal tip at the same sample [m].
+    /// Largest boom-tip distance from the nominal tip at the same sample \[m\].
     pub tip_max_m: f64,
-    /// RMS of it [m].
+    /// RMS of it \[m\].
     pub tip_rms_m: f64,
     /// Largest |q − q_nominal| per joint.
     pub joint_max: [f64; 4],
@@ -615,7 +615,7 @@ pub struct Metrics {
     /// Fraction of the running ticks with an estimate clamped to the fitted
     /// domain, per joint.
     pub estimate_out_of_domain: [f64; 4],
-    /// Tip deviation at the end of the motion [m].
+    /// Tip deviation at the end of the motion \[m\].
     pub tip_final_m: f64,
     /// Running samples.
     pub samples: usize,

@@ -15,9 +15,9 @@ use crate::params::LinkInertia;
 /// Mass properties of one link in its own DH frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Body {
-    /// Mass [kg].
+    /// Mass \[kg\].
     pub mass: f64,
-    /// Centre of mass in the link frame [m].
+    /// Centre of mass in the link frame \[m\].
     pub com: Vector3<f64>,
     /// Inertia about the centre of mass, link-frame axes [kg·m²].
     pub inertia: Matrix3<f64>,
@@ -165,7 +165,7 @@ impl Chain {
         frames.with_levers()
     }
 
-    /// The boom tip (origin of the last DH frame) at q [m], base
+    /// The boom tip (origin of the last DH frame) at q \[m\], base
     /// coordinates: `Crane::forward` from the cached rows (tested).
     pub fn tip(&self, q: &[f64; 4]) -> Vector3<f64> {
         let mut rot = Matrix3::identity();

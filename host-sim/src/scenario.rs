@@ -28,10 +28,10 @@ pub struct ScenarioFile {
     /// Added to the table's initial configuration [rad, rad, rad, m].
     #[serde(default)]
     pub start_offset: Option<[f64; 4]>,
-    /// Payload change of the crane [kg].
+    /// Payload change of the crane \[kg\].
     #[serde(default)]
     pub payload_delta_kg: Option<f64>,
-    /// Tip mass, grapple and load [kg] (instead of `payload_delta_kg`).
+    /// Tip mass, grapple and load \[kg\] (instead of `payload_delta_kg`).
     #[serde(default)]
     pub payload_kg: Option<f64>,
     /// Oil temperature [°C].
@@ -55,10 +55,10 @@ pub struct ScenarioFile {
     /// Valve faults.
     #[serde(default)]
     pub valve_fault: Vec<ValveFaultEntry>,
-    /// The operator lets go of the dead-man this long after start [s].
+    /// The operator lets go of the dead-man this long after start \[s\].
     #[serde(default)]
     pub dead_man_release_s: Option<f64>,
-    /// The operator holds stop from this long after start [s].
+    /// The operator holds stop from this long after start \[s\].
     #[serde(default)]
     pub stop_s: Option<f64>,
     /// The slew reference switch stuck.
@@ -73,7 +73,7 @@ pub struct ScenarioFile {
 pub struct ChangeEntry {
     /// Seconds after start.
     pub at_s: f64,
-    /// Tip mass, grapple and load [kg].
+    /// Tip mass, grapple and load \[kg\].
     #[serde(default)]
     pub payload_kg: Option<f64>,
     /// Oil temperature [°C].
@@ -123,7 +123,7 @@ pub struct SensorFaultEntry {
     /// Drift rate [Pa/s] (drift).
     #[serde(default)]
     pub rate_pa_per_s: Option<f64>,
-    /// Stuck value, spike height or zero shift [Pa] (stuck: optional,
+    /// Stuck value, spike height or zero shift \[Pa\] (stuck: optional,
     /// default the reading at `at_s`; spike and offset: required).
     #[serde(default)]
     pub value_pa: Option<f64>,
@@ -155,7 +155,7 @@ pub struct Resolved {
     pub scenario: Scenario,
     /// Start offset [rad, m].
     pub start_offset: [f64; 4],
-    /// Payload change [kg].
+    /// Payload change \[kg\].
     pub payload_delta_kg: f64,
     /// Operating conditions from the first tick.
     pub conditions: Conditions,
@@ -166,7 +166,7 @@ pub struct Resolved {
     pub seed: u64,
 }
 
-/// Largest transducer zero shift a scenario may name [Pa]: the plant
+/// Largest transducer zero shift a scenario may name \[Pa\]: the plant
 /// file's bound on a transducer's offset.
 pub const OFFSET_RANGE_PA: f64 = 2e6;
 

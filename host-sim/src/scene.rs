@@ -58,7 +58,7 @@ const TRAIL_THICKNESS_M: f64 = 0.02;
 /// Width of the drawn hydraulic cylinders [m]: about an 80 mm bore.
 const CYLINDER_THICKNESS_M: f64 = 0.05;
 
-/// Seconds between two sends of the tip trail [s]: 0.1, so the trail's
+/// Seconds between two sends of the tip trail \[s\]: 0.1, so the trail's
 /// end is never more than 0.1 s of motion behind the tip (at the lab
 /// crane's fastest tip speed, about 0.5 m/s, 5 cm).
 pub const TRAIL_PERIOD_S: f64 = 0.1;
@@ -69,11 +69,11 @@ pub const CYLINDER_TICKS: usize = 4;
 /// A boom's hydraulic cylinder as the plant models it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CylinderTriangle {
-    /// Base distance a from the joint [m].
+    /// Base distance a from the joint \[m\].
     pub base: f64,
-    /// Arm distance b from the joint [m].
+    /// Arm distance b from the joint \[m\].
     pub arm: f64,
-    /// Angle offset φ0 [rad].
+    /// Angle offset φ0 \[rad\].
     pub angle_offset: f64,
 }
 

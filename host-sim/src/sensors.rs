@@ -17,11 +17,11 @@ use crate::plant::PlantState;
 pub struct PressureSensors {
     /// ADC conversion the controller assumes.
     pub calibration: SensorCalibration,
-    /// Full-scale range [Pa].
+    /// Full-scale range \[Pa\].
     pub range_pa: f64,
-    /// Noise, one sigma [Pa].
+    /// Noise, one sigma \[Pa\].
     pub noise_pa: f64,
-    /// Offset of each channel [Pa].
+    /// Offset of each channel \[Pa\].
     pub offsets_pa: [f64; PRESSURE_CHANNELS],
     rng: ChaCha8Rng,
 }
@@ -38,7 +38,7 @@ impl PressureSensors {
         }
     }
 
-    /// True chamber pressure of channel `ch` [Pa].
+    /// True chamber pressure of channel `ch` \[Pa\].
     pub fn true_pressure(state: &PlantState, ch: usize) -> f64 {
         if ch.is_multiple_of(2) {
             state.pa[ch / 2]
@@ -55,7 +55,7 @@ impl PressureSensors {
     }
 
     /// One sample at key-on with every chamber vented to the tank at
-    /// `tank_pa` [Pa] (the zeroing's crane state: `crane_core::zeroing`).
+    /// `tank_pa` \[Pa\] (the zeroing's crane state: `crane_core::zeroing`).
     pub fn read_vented(&mut self, tank_pa: f64, oil_temperature_c: f64) -> SensorReadings {
         self.read_pressures(|_| tank_pa, oil_temperature_c)
     }

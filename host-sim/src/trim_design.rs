@@ -56,7 +56,7 @@ pub struct TrimSettings {
     /// trim cannot pull back saturates it before it is that far off.
     pub full_authority_at: f64,
     /// Longest a correction may stay at its authority before the abort
-    /// [s]: 0.5, half the firmware's 1 s bound and five times the
+    /// \[s\]: 0.5, half the firmware's 1 s bound and five times the
     /// deviation debounce: a crane held that long at full correction is not
     /// answering it (a dead valve), which the deviation check alone would
     /// see only once the estimate has crossed its limit.

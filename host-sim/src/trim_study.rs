@@ -28,7 +28,7 @@ use crate::trim_design::TrimDesign;
 /// grows by a millimetre a revolution to show against one that does not.
 pub const REVOLUTIONS: usize = 10;
 
-/// Payload added to the lab crane for the heavy runs [kg]: 50, about half
+/// Payload added to the lab crane for the heavy runs \[kg\]: 50, about half
 /// the lab crane's recorded 112 kg (it carries that plus this).
 pub const EXTRA_PAYLOAD_KG: f64 = 50.0;
 
@@ -45,16 +45,16 @@ pub struct TrimRun {
     pub fault: Option<String>,
     /// When it aborted [s from the replay's start].
     pub abort_t_s: Option<f64>,
-    /// Largest tip deviation from the plan per revolution [m] (revolutions
+    /// Largest tip deviation from the plan per revolution \[m\] (revolutions
     /// the run did not reach are absent).
     pub revolution_max_m: Vec<f64>,
-    /// Largest tip deviation of the run [m].
+    /// Largest tip deviation of the run \[m\].
     pub tip_max_m: f64,
     /// Largest |q − q_nom| per joint after the first revolution [rad, m]
     /// (the start offset pulled in or not).
     pub joint_max_after_first: [f64; 4],
     /// RMS of the true p_A − p_B above ~2 Hz per actuator over the running
-    /// ticks [Pa] ([`crate::profile_study::replay_ripple`]).
+    /// ticks \[Pa\] ([`crate::profile_study::replay_ripple`]).
     pub ripple_pa: [f64; 4],
     /// A joint went beyond its end stop while the table played.
     pub end_stop: bool,
@@ -87,9 +87,9 @@ pub struct OffsetSummary {
     pub finished: usize,
     /// Faults of the others, by name.
     pub faults: Vec<String>,
-    /// Largest tip deviation per revolution over the runs [m].
+    /// Largest tip deviation per revolution over the runs \[m\].
     pub revolution_max_m: Vec<f64>,
-    /// Mean over the runs of the per-revolution maximum [m].
+    /// Mean over the runs of the per-revolution maximum \[m\].
     pub revolution_mean_m: Vec<f64>,
     /// Runs that touched an end stop while playing.
     pub end_stops: usize,
@@ -333,10 +333,10 @@ pub fn bounded(r: &TrimRun, each_m: f64) -> Option<bool> {
     Some(revs.iter().all(|m| *m <= each_m) && *last <= 1.2 * second)
 }
 
-/// Every revolution within this on the lab crane [m]: 40 mm, twice the
+/// Every revolution within this on the lab crane \[m\]: 40 mm, twice the
 /// open-loop circle's 20 mm per revolution on its own crane.
 pub const LAB_BOUND_M: f64 = 0.040;
-/// Every revolution within this on another crane or load [m]: 60 mm.
+/// Every revolution within this on another crane or load \[m\]: 60 mm.
 pub const OTHER_BOUND_M: f64 = 0.060;
 
 fn verdict(r: &TrimRun) -> &'static str {

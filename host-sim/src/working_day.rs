@@ -38,7 +38,7 @@ pub const START_OFFSET: f64 = 0.02;
 /// Payload deciles the estimation is pooled in.
 pub const DECILES: usize = 10;
 
-/// Zero shift of the one-channel runs [Pa]: 50 kPa, the envelope's spread.
+/// Zero shift of the one-channel runs \[Pa\]: 50 kPa, the envelope's spread.
 pub const ZERO_SHIFT_PA: f64 = 50e3;
 
 /// Which conditions a working day varies (the others stay at the crane's
@@ -66,11 +66,11 @@ impl Vary {
 /// One run's conditions.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Draw {
-    /// Tip mass [kg].
+    /// Tip mass \[kg\].
     pub payload_kg: f64,
     /// Oil temperature [°C].
     pub oil_temperature_c: f64,
-    /// Zero shift of each transducer [Pa].
+    /// Zero shift of each transducer \[Pa\].
     pub zero_shift_pa: [f64; 8],
     /// Start offset [rad, m].
     pub start: [f64; 4],
@@ -121,7 +121,7 @@ pub struct RunOutcome {
     pub state: &'static str,
     /// The fault's name, if stopped.
     pub fault: Option<String>,
-    /// Largest tip distance to the plan [m].
+    /// Largest tip distance to the plan \[m\].
     pub tip_max_m: f64,
     /// Σ (estimate − true)² per joint over the running ticks (pooled as
     /// `estimation::accuracy` pools them).
@@ -130,7 +130,7 @@ pub struct RunOutcome {
     pub baseline_sq: [f64; 4],
     /// Running ticks with an estimate.
     pub samples: usize,
-    /// The tip mass the controller estimated at rest − the true one [kg].
+    /// The tip mass the controller estimated at rest − the true one \[kg\].
     pub load_error_kg: f64,
 }
 
@@ -202,7 +202,7 @@ pub struct MotionDay {
     pub stopped: usize,
     /// The faults of the runs that did not finish, with their counts.
     pub faults: Vec<(String, usize)>,
-    /// Largest tip distance to the plan of a finished run [m].
+    /// Largest tip distance to the plan of a finished run \[m\].
     pub tip_max_m: f64,
     /// Pooled estimation RMS per joint over the finished runs.
     pub estimate_rms: [f64; 4],
@@ -211,9 +211,9 @@ pub struct MotionDay {
     /// Per payload decile (lightest first): estimation RMS and baseline
     /// RMS per joint.
     pub deciles: Vec<([f64; 4], [f64; 4])>,
-    /// RMS of the tip-mass estimate's error [kg], over every run.
+    /// RMS of the tip-mass estimate's error \[kg\], over every run.
     pub load_rms_kg: f64,
-    /// Largest |error| [kg].
+    /// Largest |error| \[kg\].
     pub load_max_kg: f64,
 }
 

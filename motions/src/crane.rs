@@ -45,13 +45,13 @@ pub enum JointKind {
 pub struct DhLink {
     /// Whether q_i adds to θ (revolute) or to d (prismatic).
     pub joint: JointKind,
-    /// Joint angle θ_i, or its constant offset for a revolute joint [rad].
+    /// Joint angle θ_i, or its constant offset for a revolute joint \[rad\].
     pub theta: f64,
-    /// Link offset d_i, or its constant offset for a prismatic joint [m].
+    /// Link offset d_i, or its constant offset for a prismatic joint \[m\].
     pub d: f64,
-    /// Link length a_i [m].
+    /// Link length a_i \[m\].
     pub a: f64,
-    /// Link twist α_i [rad].
+    /// Link twist α_i \[rad\].
     pub alpha: f64,
 }
 

@@ -71,7 +71,7 @@ pub fn area(env: &[EnvelopePoint]) -> f64 {
         .sum()
 }
 
-/// Traversal time ∫ dθ / envelope(θ) by the trapezoidal rule [s]: the time
+/// Traversal time ∫ dθ / envelope(θ) by the trapezoidal rule \[s\]: the time
 /// to traverse the path riding the envelope, the shortest possible under the
 /// velocity limits alone.
 pub fn traversal_time(env: &[EnvelopePoint]) -> f64 {

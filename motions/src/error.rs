@@ -86,11 +86,11 @@ pub enum KinematicsError {
          [{min:.4}, {max:.4}] m of the booms at this telescope extension"
     )]
     Unreachable {
-        /// Distance from the inner-boom pivot to the point [m].
+        /// Distance from the inner-boom pivot to the point \[m\].
         distance: f64,
-        /// Smallest reachable distance [m].
+        /// Smallest reachable distance \[m\].
         min: f64,
-        /// Largest reachable distance [m].
+        /// Largest reachable distance \[m\].
         max: f64,
     },
     /// The point is on the slew axis, where the slew angle is undefined.
@@ -98,7 +98,7 @@ pub enum KinematicsError {
         "point is on the slew axis (horizontal distance {radius:.2e} m): slew angle undefined"
     )]
     OnSlewAxis {
-        /// Horizontal distance from the slew axis [m].
+        /// Horizontal distance from the slew axis \[m\].
         radius: f64,
     },
     /// Every solution branch puts some joint outside its position limit; this
@@ -220,9 +220,9 @@ pub enum PlanError {
     /// The motion would need more trajectory samples than are kept.
     #[error("the motion lasts {duration_s:.3} s: at {period_s} s per sample that is more than {max} samples")]
     TooManySamples {
-        /// Motion duration [s].
+        /// Motion duration \[s\].
         duration_s: f64,
-        /// Sample period [s].
+        /// Sample period \[s\].
         period_s: f64,
         /// The most samples kept.
         max: usize,

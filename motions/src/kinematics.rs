@@ -162,7 +162,7 @@ impl Crane {
         frames
     }
 
-    /// Boom-tip position p⁰ in the base frame [m] (eqs. 1–2).
+    /// Boom-tip position p⁰ in the base frame \[m\] (eqs. 1–2).
     pub fn forward(&self, q: &JointVector) -> Vector3<f64> {
         let t = self.frames(q)[JOINTS];
         Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)])

@@ -40,10 +40,10 @@ use crate::telescope::{TelescopeKind, TelescopeProfile};
 pub enum Objective {
     /// Maximize ∫ envelope dθ (the paper's choice).
     Area,
-    /// Minimize ∫ dθ / envelope [s].
+    /// Minimize ∫ dθ / envelope \[s\].
     Time,
     /// Minimize the acceleration-limited cycle time (periodic paths) or
-    /// rest-to-rest duration (open paths) of the planned profile [s].
+    /// rest-to-rest duration (open paths) of the planned profile \[s\].
     Cycle,
 }
 
@@ -75,10 +75,10 @@ pub struct OptimizedTelescope {
     pub coefficients: Vec<f64>,
     /// Area under its envelope on the optimizer grid.
     pub area: f64,
-    /// Traversal time riding its envelope on the optimizer grid [s].
+    /// Traversal time riding its envelope on the optimizer grid \[s\].
     pub envelope_time_s: f64,
     /// Acceleration-limited cycle (or rest-to-rest) time on the optimizer
-    /// grid, when the cycle objective was used [s].
+    /// grid, when the cycle objective was used \[s\].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cycle_time_s: Option<f64>,
     /// Objective evaluations spent.

@@ -52,15 +52,15 @@ pub struct LimitsDoc {
 /// Summary figures of a plan.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
-    /// Motion duration, first to last sample [s].
+    /// Motion duration, first to last sample \[s\].
     pub duration_s: f64,
-    /// One revolution on the cyclic profile (periodic paths) [s].
+    /// One revolution on the cyclic profile (periodic paths) \[s\].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cycle_time_s: Option<f64>,
     /// Revolutions (periodic paths).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub revolutions: Option<usize>,
-    /// ∫ dθ / envelope over one path domain [s].
+    /// ∫ dθ / envelope over one path domain \[s\].
     pub envelope_time_s: f64,
     /// Area under the envelope over one path domain.
     pub envelope_area: f64,

@@ -8,10 +8,10 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 /// The tip position and its derivatives with respect to the path parameter
-/// at one θ: p [m], dp/dθ, d²p/dθ² (units m per unit of θ).
+/// at one θ: p \[m\], dp/dθ, d²p/dθ² (units m per unit of θ).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PathPoint {
-    /// p⁰(θ) [m].
+    /// p⁰(θ) \[m\].
     pub p: Vector3<f64>,
     /// dp⁰/dθ.
     pub dp: Vector3<f64>,
@@ -23,15 +23,15 @@ pub struct PathPoint {
 /// θ ∈ [−π, π] rad (the angle of eq. 5), periodic.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Circle {
-    /// Radius R [m] (paper: 0.7).
+    /// Radius R \[m\] (paper: 0.7).
     pub radius: f64,
-    /// Centre x_C [m] (paper: 3).
+    /// Centre x_C \[m\] (paper: 3).
     pub center_x: f64,
-    /// Centre z_C [m] (paper: 2.5).
+    /// Centre z_C \[m\] (paper: 2.5).
     pub center_z: f64,
 }
 
-/// Parabola of eqs. (6)–(8) with θ = x [m]:
+/// Parabola of eqs. (6)–(8) with θ = x \[m\]:
 /// p = [θ, tan(α)·θ, (θ − h)²/(4a) + k], h = (x0 + x_end)/2, k = z_max,
 /// a = (x0 − h)²/(4(z_min − k)) < 0.
 ///
@@ -40,26 +40,26 @@ pub struct Circle {
 /// which is what the text describes, so (θ − h)² is what we implement.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Parabola {
-    /// Constant slew angle α of the vertical plane the parabola lies in [rad]
+    /// Constant slew angle α of the vertical plane the parabola lies in \[rad\]
     /// (paper: −π/3).
     pub slew_angle: f64,
-    /// x0 [m] (paper: 1.6).
+    /// x0 \[m\] (paper: 1.6).
     pub x_start: f64,
-    /// x_end [m] (paper: 3.07).
+    /// x_end \[m\] (paper: 3.07).
     pub x_end: f64,
-    /// z_min, the height at both ends [m] (paper: 1.5).
+    /// z_min, the height at both ends \[m\] (paper: 1.5).
     pub z_min: f64,
-    /// z_max, the height of the vertex [m] (paper: 3).
+    /// z_max, the height of the vertex \[m\] (paper: 3).
     pub z_max: f64,
 }
 
 impl Parabola {
-    /// h of eq. (7): the x of the vertex [m].
+    /// h of eq. (7): the x of the vertex \[m\].
     pub fn vertex_x(&self) -> f64 {
         0.5 * (self.x_start + self.x_end)
     }
 
-    /// a of eq. (8) [m], negative.
+    /// a of eq. (8) \[m\], negative.
     pub fn focal_parameter(&self) -> f64 {
         let h = self.vertex_x();
         (self.x_start - h).powi(2) / (4.0 * (self.z_min - self.z_max))
@@ -70,7 +70,7 @@ impl Parabola {
 /// length θ ∈ [0, Σ|w_{i+1} − w_i|] m, so θ is close to arc length.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Spline {
-    /// Waypoints [m].
+    /// Waypoints \[m\].
     pub waypoints: Vec<[f64; 3]>,
     /// Chord-length knot of each waypoint [m].
     knots: Vec<f64>,
@@ -137,7 +137,7 @@ impl Spline {
         }
     }
 
-    /// Total chord length [m].
+    /// Total chord length \[m\].
     pub fn length(&self) -> f64 {
         self.knots.last().copied().unwrap_or(0.0)
     }

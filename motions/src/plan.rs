@@ -50,10 +50,10 @@ pub struct TransitionReport {
     pub which: Transition,
     /// θ where it leaves or joins the profile (eq. 16).
     pub theta_join: f64,
-    /// The duration the original profile takes over the same stretch [s]
+    /// The duration the original profile takes over the same stretch \[s\]
     /// (the paper's choice of transition time).
     pub profile_time_s: f64,
-    /// The duration used [s]; differs from `profile_time_s` when that one
+    /// The duration used \[s\]; differs from `profile_time_s` when that one
     /// violates a limit (see `notes`).
     pub duration_s: f64,
 }
@@ -80,9 +80,9 @@ pub struct Plan {
     pub timeline: Timeline,
     /// The Section-V transitions (paper method, from rest only).
     pub transitions: Vec<TransitionReport>,
-    /// Time of one revolution on the cyclic profile (periodic paths) [s].
+    /// Time of one revolution on the cyclic profile (periodic paths) \[s\].
     pub cycle_time_s: Option<f64>,
-    /// ∫ dθ/envelope over one path domain: the velocity-limited minimum [s].
+    /// ∫ dθ/envelope over one path domain: the velocity-limited minimum \[s\].
     pub envelope_time_s: f64,
     /// Area under the envelope over one path domain.
     pub envelope_area: f64,

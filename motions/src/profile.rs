@@ -58,7 +58,7 @@ impl PhaseProfile {
         tau * (self.theta[i] + tau * (v / 2.0 + tau * u / 6.0))
     }
 
-    /// Time at each grid point from the first [s]; `None` if the profile
+    /// Time at each grid point from the first \[s\]; `None` if the profile
     /// stops (θ̇ = 0 at both ends of a segment) before the end.
     pub fn times(&self) -> Option<Vec<f64>> {
         let mut t = Vec::with_capacity(self.theta.len());

@@ -65,11 +65,11 @@ use crate::JOINTS;
 pub struct ShapedProfile {
     /// The time-optimal base profile.
     pub profile: PhaseProfile,
-    /// Times of its grid points [s], from 0.
+    /// Times of its grid points \[s\], from 0.
     pub times: Vec<f64>,
     /// ∫₀^{t_i} θ_b dt at each grid time [s·θ unit].
     integral: Vec<f64>,
-    /// Averaging window T [s].
+    /// Averaging window T \[s\].
     pub window_s: f64,
 }
 
@@ -103,7 +103,7 @@ impl ShapedProfile {
         self.times.last().copied().unwrap_or(0.0)
     }
 
-    /// Duration of the shaped motion: base plus window [s].
+    /// Duration of the shaped motion: base plus window \[s\].
     pub fn duration(&self) -> f64 {
         self.base_duration() + self.window_s
     }
@@ -162,23 +162,23 @@ pub struct JerkSettings {
     pub velocity_fraction: f64,
     /// Fraction of each acceleration and jerk limit the motion may use.
     pub limit_fraction: f64,
-    /// Trajectory sample period at which the limits are verified [s].
+    /// Trajectory sample period at which the limits are verified \[s\].
     pub sample_period_s: f64,
 }
 
 /// What the search settled on.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct JerkReport {
-    /// Averaging window T [s].
+    /// Averaging window T \[s\].
     pub window_s: f64,
     /// Velocity fraction of the base profile after verification.
     pub base_velocity_fraction: f64,
     /// Acceleration fraction of the base profile after verification.
     pub base_acceleration_fraction: f64,
     /// Rest-to-rest duration of TOPP-RA at the requested velocity and
-    /// acceleration fractions, no jerk limit: the lower bound [s].
+    /// acceleration fractions, no jerk limit: the lower bound \[s\].
     pub toppra_duration_s: f64,
-    /// Duration of the shaped motion [s].
+    /// Duration of the shaped motion \[s\].
     pub duration_s: f64,
     /// Iterations of the search.
     pub iterations: usize,
@@ -449,12 +449,12 @@ fn slow_down(
 
 /// The jerk-limited rest-to-rest motion along `points` (the unrolled grid
 /// with Φ', Φ''), verified on `joint_path` sampled at the settings' period:
-/// the first of the [`SEARCHES`] that succeeds, with the trajectory it was
+/// the first of the `SEARCHES` that succeeds, with the trajectory it was
 /// verified on (the plan's, so it is not sampled twice).
 ///
 /// One search: shape the base with the window T and check it cheaply; while
 /// jerk exceeds its limit widen T by the excess, and where velocity or
-/// acceleration exceed theirs slow the base there ([`slow_down`]); once
+/// acceleration exceed theirs slow the base there (`slow_down`); once
 /// the cheap check passes, sample the motion with the exact joint path and
 /// keep it if every limit holds, then narrow T while jerk has room.
 pub fn jerk_limited_timeline(

@@ -117,7 +117,7 @@ impl Default for OptimizationSpec {
 /// seconds.
 pub const MAX_EVALUATIONS: usize = 50_000;
 
-/// Shortest `motion.sample_period_s` [s]: 0.1 ms, ten times faster than
+/// Shortest `motion.sample_period_s` \[s\]: 0.1 ms, ten times faster than
 /// the board's fastest control period (1 kHz); below it a table only grows.
 pub const MIN_SAMPLE_PERIOD_S: f64 = 1e-4;
 
@@ -138,7 +138,7 @@ pub const MAX_MOTION_GRID_POINTS: usize = 80_000;
 /// finishes inside 10 s (the defaults: 2,500 × 120 = 0.3 million).
 pub const MAX_OPTIMIZATION_WORK: usize = 12_500_000;
 
-/// Smallest `path.radius_m` of a circle [m]: a 1 cm circle is already
+/// Smallest `path.radius_m` of a circle \[m\]: a 1 cm circle is already
 /// below what open-loop hydraulics position repeatably (the library's
 /// drift is ~10 mm); smaller ones are input mistakes.
 pub const MIN_CIRCLE_RADIUS_M: f64 = 0.01;
@@ -150,7 +150,7 @@ pub const MIN_CIRCLE_RADIUS_M: f64 = 0.01;
 /// pile-to-bunk has 5. More than 1,000 is a recording, not a path.
 pub const MAX_SPLINE_WAYPOINTS: usize = 1000;
 
-/// Largest coordinate or size of a path [m]: 100. A forestry crane reaches
+/// Largest coordinate or size of a path \[m\]: 100. A forestry crane reaches
 /// 10–12 m (the lab crane 4.8 m); a path beyond this is an input mistake,
 /// refused with its field rather than reported as out of reach.
 pub const MAX_PATH_COORDINATE_M: f64 = 100.0;
@@ -161,7 +161,7 @@ pub const MAX_PATH_COORDINATE_M: f64 = 100.0;
 /// section, measured when the margin was introduced).
 pub const DEFAULT_POSITION_MARGIN: f64 = 0.035;
 
-/// Default `margins.velocity_fraction`: see [`MarginsSpec`] and the specs
+/// Default `margins.velocity_fraction`: see `MarginsSpec` and the specs
 /// README for the measurement behind it.
 pub const DEFAULT_VELOCITY_FRACTION: f64 = 0.9;
 
@@ -268,7 +268,7 @@ pub struct MotionSettings {
     /// Start (and end) at rest (Section V); off gives the motion that starts
     /// and ends on the profile at speed, for comparison.
     pub start_from_rest: bool,
-    /// Trajectory sample period [s].
+    /// Trajectory sample period \[s\].
     pub sample_period_s: f64,
     /// The paper's transitions join the profile at this fraction of the span
     /// from each end (eq. 16: 0.05).

@@ -13,26 +13,26 @@ use crate::crane::JointLimits;
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum TelescopeProfile {
-    /// q4 = value [m].
+    /// q4 = value \[m\].
     Constant {
-        /// Extension [m].
+        /// Extension \[m\].
         value: f64,
     },
-    /// Eq. (14): φ40 + Σ_{i=1..M} (a_i cos iθ + b_i sin iθ) [m], θ in rad.
+    /// Eq. (14): φ40 + Σ_{i=1..M} (a_i cos iθ + b_i sin iθ) \[m\], θ in rad.
     Fourier {
-        /// φ40 [m].
+        /// φ40 \[m\].
         mean: f64,
-        /// φ4a,i [m].
+        /// φ4a,i \[m\].
         cos: Vec<f64>,
-        /// φ4b,i [m].
+        /// φ4b,i \[m\].
         sin: Vec<f64>,
     },
     /// Eq. (15) in the normalized s = (θ − θ0)/(θ1 − θ0) ∈ [0, 1]:
-    /// Σ_{i=0..N} C(N,i) (1−s)^{N−i} s^i P_i [m].
+    /// Σ_{i=0..N} C(N,i) (1−s)^{N−i} s^i P_i \[m\].
     Bezier {
         /// θ0 and θ1, the path domain.
         domain: (f64, f64),
-        /// Control points P_0..P_N [m].
+        /// Control points P_0..P_N \[m\].
         points: Vec<f64>,
     },
 }

@@ -10,7 +10,7 @@ use crate::shaper::ShapedProfile;
 /// θ(t) = Σ_{k=0..5} c_k t^k on t ∈ [0, duration] (eq. 17).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Quintic {
-    /// Duration [s].
+    /// Duration \[s\].
     pub duration: f64,
     /// Coefficients c_0..c_5.
     pub coeffs: [f64; 6],
@@ -83,7 +83,7 @@ pub enum Piece {
     Profile {
         /// The profile.
         profile: PhaseProfile,
-        /// Times of its grid points [s], from 0.
+        /// Times of its grid points \[s\], from 0.
         times: Vec<f64>,
     },
     /// A rest-to-rest profile averaged over a window in time (jerk-limited).
@@ -91,7 +91,7 @@ pub enum Piece {
 }
 
 impl Piece {
-    /// Duration [s].
+    /// Duration \[s\].
     pub fn duration(&self) -> f64 {
         match self {
             Piece::Quintic(q) => q.duration,
@@ -129,7 +129,7 @@ pub struct Timeline {
 }
 
 impl Timeline {
-    /// Total duration [s].
+    /// Total duration \[s\].
     pub fn duration(&self) -> f64 {
         self.pieces.iter().map(Piece::duration).sum()
     }

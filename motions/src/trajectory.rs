@@ -20,9 +20,9 @@ use crate::JOINTS;
 /// when the motion does not stop).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Trajectory {
-    /// Sample period [s].
+    /// Sample period \[s\].
     pub dt: f64,
-    /// Time [s].
+    /// Time \[s\].
     pub t: Vec<f64>,
     /// Path parameter θ.
     pub theta: Vec<f64>,
@@ -38,7 +38,7 @@ pub struct Trajectory {
     pub qdd: Vec<JointVector>,
     /// Joint jerks [rad/s³, m/s³].
     pub qddd: Vec<JointVector>,
-    /// Boom-tip position [m].
+    /// Boom-tip position \[m\].
     pub tip: Vec<[f64; 3]>,
 }
 
@@ -59,7 +59,7 @@ pub enum Quantity {
 /// One sample where a joint exceeds a limit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Violation {
-    /// Time [s].
+    /// Time \[s\].
     pub t: f64,
     /// Joint index.
     pub joint: usize,
@@ -188,7 +188,7 @@ impl Trajectory {
         Ok(tr)
     }
 
-    /// Duration [s]: the time of the last sample.
+    /// Duration \[s\]: the time of the last sample.
     pub fn duration(&self) -> f64 {
         self.t.last().copied().unwrap_or(0.0)
     }

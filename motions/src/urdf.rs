@@ -47,9 +47,9 @@ const VISUAL_RADIUS_M: f64 = 0.06;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LinkInertia {
-    /// Mass [kg].
+    /// Mass \[kg\].
     pub mass_kg: f64,
-    /// Centre of mass in DH frame i [m].
+    /// Centre of mass in DH frame i \[m\].
     pub com_m: [f64; 3],
     /// Principal inertia about the centre of mass, frame-i axes [kg·m²].
     pub inertia_kgm2: [f64; 3],
@@ -62,7 +62,7 @@ pub struct LinkInertia {
 pub struct PlantBodies {
     /// One per link, in chain order.
     pub links: Vec<LinkInertia>,
-    /// Payload at the tip [kg].
+    /// Payload at the tip \[kg\].
     pub payload_kg: f64,
     /// The pump's setting (`[supply] pressure_pa`).
     pub supply: Option<Supply>,
@@ -74,7 +74,7 @@ pub struct PlantBodies {
 /// A plant file's `[supply]`, the part the URDF uses.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 pub struct Supply {
-    /// Pump pressure [Pa].
+    /// Pump pressure \[Pa\].
     pub pressure_pa: f64,
 }
 
@@ -84,13 +84,13 @@ pub struct Supply {
 pub struct ActuatorGeometry {
     /// Displacement of a rotary actuator [m³/rad].
     pub displacement_m3_rad: Option<f64>,
-    /// Cylinder bore [m].
+    /// Cylinder bore \[m\].
     pub bore_m: Option<f64>,
-    /// Triangle base: the cylinder's fixed pin from the joint [m].
+    /// Triangle base: the cylinder's fixed pin from the joint \[m\].
     pub base_m: Option<f64>,
-    /// Triangle arm: the cylinder's pin on the moving link from the joint [m].
+    /// Triangle arm: the cylinder's pin on the moving link from the joint \[m\].
     pub arm_m: Option<f64>,
-    /// Included angle at q = 0 [rad].
+    /// Included angle at q = 0 \[rad\].
     pub angle_offset_rad: Option<f64>,
 }
 
@@ -404,7 +404,7 @@ fn inertial(frame: &Matrix4<f64>, mass: f64, com: [f64; 3], inertia: [f64; 3]) -
 }
 
 /// The visual segments of each URDF link, in its own frame: (link name,
-/// from, to) [m]. The base carries the slew column up to the slew joint;
+/// from, to) \[m\]. The base carries the slew column up to the slew joint;
 /// each boom link the segment to the next joint's origin (at q = 0); the
 /// telescope its travel behind the tip. The logs' 3D scene draws the same.
 pub fn visual_segments(crane: &Crane) -> Vec<(String, Vector3<f64>, Vector3<f64>)> {
