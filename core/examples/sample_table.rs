@@ -125,21 +125,8 @@ fn main() -> std::process::ExitCode {
 fn sign(table: Vec<u8>, key_file: &str) -> Result<Vec<u8>, String> {
     use ed25519_dalek::Signer as _;
     let text = std::fs::read_to_string(key_file).map_err(|e| format!("{key_file}: {e}"))?;
-    let line = text
-        .lines()
-        .map(str::trim)
-        .find(|l| !l.is_empty() && !l.starts_with('#'))
-        .unwrap_or("");
-    let seed: Vec<u8> = (0..line.len())
-        .step_by(2)
-        .filter_map(|i| {
-            line.get(i..i + 2)
-                .and_then(|d| u8::from_str_radix(d, 16).ok())
-        })
-        .collect();
-    let seed: [u8; 32] = seed
-        .try_into()
-        .map_err(|_| format!("{key_file}: not 64 hex digits"))?;
+    let seed =
+        crane_core::signature::key_from_text(&text).map_err(|e| format!("{key_file}: {e}"))?;
     let key = ed25519_dalek::SigningKey::from_bytes(&seed);
     let public = crane_core::signature::PublicKey(key.verifying_key().to_bytes());
     let signature = key.sign(&table).to_bytes();

@@ -66,6 +66,64 @@ impl PublicKey {
     }
 }
 
+/// Why a key's text (a key file, or a `CRANE_PRODUCTION_PUBLIC_KEY` value)
+/// was refused by [`key_from_text`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KeyTextError {
+    /// Only blank lines and `#` comments.
+    NoKeyLine,
+    /// More than one line that is neither blank nor a comment.
+    SeveralKeyLines,
+    /// The key line is not 64 hex digits (its length in characters).
+    NotHex {
+        /// The key line's length \[characters\].
+        chars: usize,
+    },
+}
+
+impl fmt::Display for KeyTextError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            KeyTextError::NoKeyLine => write!(f, "no key line"),
+            KeyTextError::SeveralKeyLines => write!(f, "more than one key line"),
+            KeyTextError::NotHex { chars } => write!(
+                f,
+                "the key line has {chars} characters; a key is 64 hex digits"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for KeyTextError {}
+
+/// The 32 bytes of a key's text: one line of 64 hex digits (an Ed25519
+/// secret seed or public key), blank lines and lines starting with `#`
+/// skipped, the line trimmed. The format of `keys/*.txt` and of
+/// `CRANE_PRODUCTION_PUBLIC_KEY`.
+pub fn key_from_text(text: &str) -> Result<[u8; 32], KeyTextError> {
+    let mut lines = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'));
+    let line = lines.next().ok_or(KeyTextError::NoKeyLine)?;
+    if lines.next().is_some() {
+        return Err(KeyTextError::SeveralKeyLines);
+    }
+    let not_hex = KeyTextError::NotHex {
+        chars: line.chars().count(),
+    };
+    // every byte a hex digit first: `from_str_radix` alone would take "+f"
+    if line.len() != 64 || !line.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(not_hex);
+    }
+    let mut key = [0u8; 32];
+    for (byte, pair) in key.iter_mut().zip(line.as_bytes().chunks(2)) {
+        let digits = core::str::from_utf8(pair).map_err(|_| not_hex)?;
+        *byte = u8::from_str_radix(digits, 16).map_err(|_| not_hex)?;
+    }
+    Ok(key)
+}
+
 /// The DEVELOPMENT key's public half: the key CI, the tests and the
 /// simulator sign with. Its secret half is committed on purpose
 /// (`keys/development-signing-key.txt`), so anyone can sign with it: a

@@ -160,22 +160,11 @@ fn trusted_key() -> PublicKey {
     let Ok(hex) = std::env::var("CRANE_PRODUCTION_PUBLIC_KEY") else {
         return DEVELOPMENT_KEY;
     };
-    let hex = hex.trim();
-    let mut key = [0u8; 32];
-    let digits: Option<Vec<u8>> = (0..hex.len())
-        .step_by(2)
-        .map(|i| {
-            hex.get(i..i + 2)
-                .and_then(|d| u8::from_str_radix(d, 16).ok())
-        })
-        .collect();
-    match digits {
-        Some(d) if d.len() == 32 && hex.len() == 64 => key.copy_from_slice(&d),
-        _ => fail(format!(
-            "CRANE_PRODUCTION_PUBLIC_KEY is not a public key: {} characters, a key is 64 hex digits",
-            hex.len()
-        )),
-    }
+    let key = crane_core::signature::key_from_text(&hex).unwrap_or_else(|e| {
+        fail(format!(
+            "CRANE_PRODUCTION_PUBLIC_KEY is not a public key: {e}"
+        ))
+    });
     if !PublicKey(key).is_valid() {
         fail("CRANE_PRODUCTION_PUBLIC_KEY is not a public key: not an Ed25519 curve point".into());
     }

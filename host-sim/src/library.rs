@@ -55,12 +55,14 @@ pub struct Entry {
     pub sha256: String,
 }
 
+/// `bytes` as lowercase hex text (a digest, a fingerprint, a key).
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// The lowercase hex SHA-256 of `bytes`.
 pub fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    hex(&Sha256::digest(bytes))
 }
 
 /// Writes `dir/manifest.tsv` for the tables `files` (file names in `dir`,

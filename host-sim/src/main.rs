@@ -359,7 +359,7 @@ fn bake_one(
         baked.recording.commands.len(),
         baked.table.len(),
         crane.label,
-        crane_sim::replay::fingerprint_hex(&baked.fingerprint),
+        crane_sim::library::hex(&baked.fingerprint),
         key.source
     );
     let points: Vec<String> = baked

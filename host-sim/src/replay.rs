@@ -388,11 +388,6 @@ pub fn seeded_start(seed: u64, offset: f64) -> [f64; 4] {
     std::array::from_fn(|_| rng.gen_range(-offset..=offset))
 }
 
-/// Hex text of a fingerprint.
-pub fn fingerprint_hex(fp: &[u8]) -> String {
-    fp.iter().map(|b| format!("{b:02x}")).collect()
-}
-
 /// Replays `table` on `plant`, starting at rest at the table's initial
 /// configuration plus `initial_offset`, under `scenario`.
 pub fn replay(
@@ -550,7 +545,7 @@ pub fn replay_within(
         abort_t_s,
         joint_limit_contact: contact,
         joint_limit_contact_running: contact_running,
-        fingerprint: fingerprint_hex(&header.fingerprint),
+        fingerprint: crate::library::hex(&header.fingerprint),
         crane: plant.chain.crane.clone(),
         cylinders: std::array::from_fn(|j| match plant.hydraulics.actuators[j].geometry {
             crate::hydraulics::Geometry::Triangle {

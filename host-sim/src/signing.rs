@@ -48,7 +48,7 @@ impl std::fmt::Debug for SigningKey {
 impl SigningKey {
     /// The committed development key.
     pub fn development() -> Result<SigningKey, SimError> {
-        let seed = parse_hex_key(DEVELOPMENT_KEY_FILE).map_err(|why| {
+        let seed = signature::key_from_text(DEVELOPMENT_KEY_FILE).map_err(|why| {
             SimError::Invalid(format!(
                 "keys/development-signing-key.txt (built in) is not a key: {why}"
             ))
@@ -63,7 +63,7 @@ impl SigningKey {
     pub fn read(path: &Path) -> Result<SigningKey, SimError> {
         let text = crane_motions::input::read_text(path)
             .map_err(crate::error::file_error(path, "cannot read"))?;
-        let seed = parse_hex_key(&text).map_err(|why| {
+        let seed = signature::key_from_text(&text).map_err(|why| {
             SimError::Invalid(format!("{}: not a signing key: {why}", path.display()))
         })?;
         Ok(SigningKey {
@@ -82,7 +82,7 @@ impl SigningKey {
             .try_fill_bytes(&mut seed)
             .map_err(|e| SimError::Invalid(format!("no random source for a new key: {e}")))?;
         let key = ed25519_dalek::SigningKey::from_bytes(&seed);
-        let hex: String = seed.iter().map(|b| format!("{b:02x}")).collect();
+        let hex = crate::library::hex(&seed);
         let text = format!(
             "# crane table-signing key (Ed25519 secret key, RFC 8032 seed, hex),\n\
              # made by `crane-sim keygen`; public key {}\n{hex}\n",
@@ -130,32 +130,7 @@ impl SigningKey {
 
 /// A public key as 64 hex digits.
 pub fn public_hex(key: &PublicKey) -> String {
-    key.0.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-/// 32 bytes from one line of 64 hex digits (`#` lines and blank lines
-/// skipped).
-pub fn parse_hex_key(text: &str) -> Result<[u8; 32], String> {
-    let mut lines = text
-        .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty() && !l.starts_with('#'));
-    let line = lines.next().ok_or("no key line")?;
-    if lines.next().is_some() {
-        return Err("more than one key line".into());
-    }
-    if line.len() != 64 || !line.bytes().all(|b| b.is_ascii_hexdigit()) {
-        return Err(format!(
-            "the key line has {} characters; a key is 64 hex digits",
-            line.chars().count()
-        ));
-    }
-    let mut key = [0u8; 32];
-    for (byte, pair) in key.iter_mut().zip(line.as_bytes().chunks(2)) {
-        let hex = std::str::from_utf8(pair).map_err(|e| e.to_string())?;
-        *byte = u8::from_str_radix(hex, 16).map_err(|e| e.to_string())?;
-    }
-    Ok(key)
+    crate::library::hex(&key.0)
 }
 
 /// The keys this build trusts: the production key it was built with, or
@@ -169,7 +144,8 @@ pub fn trusted_keys() -> Result<Vec<PublicKey>, SimError> {
 fn trusted_keys_for(production: Option<&str>) -> Result<Vec<PublicKey>, SimError> {
     match production {
         None => Ok(vec![DEVELOPMENT_KEY]),
-        Some(hex) => parse_hex_key(hex)
+        Some(hex) => signature::key_from_text(hex)
+            .map_err(|e| e.to_string())
             .and_then(|k| {
                 let key = PublicKey(k);
                 key.is_valid()
@@ -223,11 +199,13 @@ mod tests {
     #[test]
     fn signs_as_rfc_8032_test_1() {
         let key = ed25519_dalek::SigningKey::from_bytes(
-            &parse_hex_key("9d61b19deffd5a60ba844af492ec2cc44449c5697b326919703bac031cae7f60")
-                .unwrap(),
+            &signature::key_from_text(
+                "9d61b19deffd5a60ba844af492ec2cc44449c5697b326919703bac031cae7f60",
+            )
+            .unwrap(),
         );
         let sig = key.sign(b"").to_bytes();
-        let hex: String = sig.iter().map(|b| format!("{b:02x}")).collect();
+        let hex = crate::library::hex(&sig);
         assert_eq!(
             hex,
             "e5564300c360ac729086e2cc806e828a84877f1eb8e5d974d873e065224901555fb8821590a33bacc61e39701cf9b46bd25bf5f0595bbe24655141438e7a100b"
@@ -313,10 +291,13 @@ mod tests {
 
     #[test]
     fn key_files_are_checked() {
-        assert!(parse_hex_key("# only a comment\n").is_err());
-        assert!(parse_hex_key("abcd").is_err());
-        assert!(parse_hex_key(&format!("{0}\n{0}", "a".repeat(64))).is_err());
-        assert!(parse_hex_key(&"g".repeat(64)).is_err());
-        assert_eq!(parse_hex_key(&"0f".repeat(32)).unwrap(), [0x0f; 32]);
+        assert!(signature::key_from_text("# only a comment\n").is_err());
+        assert!(signature::key_from_text("abcd").is_err());
+        assert!(signature::key_from_text(&format!("{0}\n{0}", "a".repeat(64))).is_err());
+        assert!(signature::key_from_text(&"g".repeat(64)).is_err());
+        assert_eq!(
+            signature::key_from_text(&"0f".repeat(32)).unwrap(),
+            [0x0f; 32]
+        );
     }
 }

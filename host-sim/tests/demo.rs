@@ -1211,18 +1211,21 @@ fn a_library_must_match_its_manifest() {
         std::fs::copy(committed.join(f), lib.join(f)).unwrap();
     }
     let l = lib.to_str().unwrap();
+    let plays = || {
+        run(&[
+            "working-day",
+            "--runs",
+            "1",
+            "--vary",
+            "payload",
+            "--library",
+            l,
+        ])
+        .status
+        .success()
+    };
     // as committed: it plays
-    assert!(run(&[
-        "working-day",
-        "--runs",
-        "1",
-        "--vary",
-        "payload",
-        "--library",
-        l
-    ])
-    .status
-    .success());
+    assert!(plays());
     // one table replaced by another: refused naming it
     std::fs::copy(committed.join("parabola.bin"), lib.join("circle.bin")).unwrap();
     assert_error(
@@ -1236,17 +1239,7 @@ fn a_library_must_match_its_manifest() {
     // `manifest DIR` writes one for the tables as they are now
     let r = run(&["manifest", l]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    assert!(run(&[
-        "working-day",
-        "--runs",
-        "1",
-        "--vary",
-        "payload",
-        "--library",
-        l
-    ])
-    .status
-    .success());
+    assert!(plays());
     assert_error(&run(&["manifest", e]), &["no *.bin motion tables"]);
 }
 

@@ -347,8 +347,19 @@ fn rig(motions: &'static [Motion]) -> (TestApp, Vec<Event>, Rig) {
     (app, boot, r)
 }
 
-/// A booted app before its key-on zeroing; the boot events.
+/// A booted app of `motions` (the development key trusted) before its
+/// key-on zeroing; the boot events.
 fn rig_at_key_on(motions: &'static [Motion]) -> (TestApp, Vec<Event>, Rig) {
+    booted(Box::leak(Box::new(Library {
+        motions,
+        trusted_keys: &[DEVELOPMENT_KEY],
+        development_key: true,
+    })))
+}
+
+/// `library` booted on a fresh rig, before its key-on zeroing; the boot
+/// events.
+fn booted(library: &'static Library) -> (TestApp, Vec<Event>, Rig) {
     let r = Rig {
         adc: Rc::new(Cell::new(Some(GOOD_COUNTS))),
         panel: Rc::new(Cell::new(PanelReading::default())),
@@ -358,11 +369,6 @@ fn rig_at_key_on(motions: &'static [Motion]) -> (TestApp, Vec<Event>, Rig) {
     };
     let [c0, c1, c2, c3] = r.channels.clone();
     let valves = PwmValves::new(c0, c1, c2, c3, r.enable.clone()).unwrap();
-    let library: &'static Library = Box::leak(Box::new(Library {
-        motions,
-        trusted_keys: &[DEVELOPMENT_KEY],
-        development_key: true,
-    }));
     let app = App::new(
         library,
         Adc(r.adc.clone()),
@@ -454,11 +460,8 @@ fn leak(bytes: Vec<u8>) -> &'static [u8] {
 /// signs with it.
 fn development_key() -> ed25519_dalek::SigningKey {
     let text = include_str!("../../../keys/development-signing-key.txt");
-    let line = text.lines().find(|l| !l.starts_with('#')).unwrap().trim();
-    let seed: Vec<u8> = (0..32)
-        .map(|i| u8::from_str_radix(&line[2 * i..2 * i + 2], 16).unwrap())
-        .collect();
-    ed25519_dalek::SigningKey::from_bytes(&seed.try_into().unwrap())
+    let seed = crane_core::signature::key_from_text(text).unwrap();
+    ed25519_dalek::SigningKey::from_bytes(&seed)
 }
 
 /// `table` signed as the bake signs it: a table file.
@@ -599,18 +602,9 @@ fn boot_refuses_unsigned_foreign_and_development_tables() {
         trusted_keys: Box::leak(Box::new([other_public])),
         development_key: false,
     }));
-    let r = rig_at_key_on(motions).2;
-    let [c0, c1, c2, c3] = r.channels.clone();
-    let valves = PwmValves::new(c0, c1, c2, c3, r.enable.clone()).unwrap();
-    let app = App::new(
-        production,
-        Adc(r.adc.clone()),
-        Panel(r.panel.clone()),
-        valves,
-        r.led.clone(),
-    );
+    let boot = booted(production).1;
     assert_eq!(
-        app.events()[..],
+        boot[..],
         [
             refused(0, SignatureError::Unsigned),
             refused(2, SignatureError::DevelopmentKey),
