@@ -78,6 +78,7 @@ pub mod controller;
 pub mod encode;
 pub mod estimator;
 pub mod fixed;
+pub mod image;
 pub mod load;
 pub mod manifest;
 pub mod oil;

@@ -11,13 +11,10 @@ MEMORY
   RAM     : ORIGIN = 0x20000000, LENGTH = 128K
 }
 
-/* The tables (crane-motion-library's `.motion_library` statics), kept
-   whole, in the library's region. */
-SECTIONS
-{
-  .motion_library : ALIGN(4)
-  {
-    KEEP(*(.motion_library .motion_library.*));
-    . = ALIGN(4);
-  } > LIBRARY
-} INSERT AFTER .rodata;
+/* The library image (crane-sim library-image, FORMAT.md "Library image")
+   is written into the LIBRARY region on its own (probe-rs download
+   --base-address 0x08020000, docs/firmware.md); the firmware links
+   nothing there and reads it through these two symbols
+   (crane_motion_library::region). */
+__library_start = ORIGIN(LIBRARY);
+__library_end = ORIGIN(LIBRARY) + LENGTH(LIBRARY);

@@ -1,15 +1,20 @@
 #!/usr/bin/env bash
 # QEMU tests of the firmware (run by .ci/run):
 #  1. record the golden vectors on the host (crane-sim golden record);
-#  2. build the QEMU firmware (release) and run each vector on
-#     qemu-system-arm -machine mps2-an386 -cpu cortex-m4, -icount shift=0;
+#  2. build the library image (crane-sim library-image) and the QEMU
+#     firmware (release), and run each vector on qemu-system-arm -machine
+#     mps2-an386 -cpu cortex-m4, -icount shift=0, the image loaded into the
+#     library region as probe-rs writes it on the board;
 #  3. require the firmware's outputs to equal the host's bit for bit;
 #  4. decode the defmt log (defmt-print) and require the expected lines:
 #     the motion selected with the table's fingerprint, started, and finished
 #     or aborted with the expected reason, and the boot check's refusal of
 #     the library's first table with a byte flipped after signing
 #     (BadSignature);
-#  5. report the per-tick instruction count and the stack high-water mark.
+#  5. report the per-tick instruction count and the stack high-water mark;
+#  6. boot with no image, and with an image whose table changed after it
+#     was signed: the boot must report why and play nothing with every
+#     selection, enable and start held.
 # Usage: firmware/scripts/qemu-tests.sh [OUT_DIR]   (default target/qemu-golden)
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
@@ -18,16 +23,24 @@ elf="$root/firmware/target/thumbv7em-none-eabihf/release/crane-firmware-qemu"
 sim="$root/target/release/crane-sim"
 
 (cd "$root" && cargo build --release -q -p crane-sim)
-# the QEMU build embeds the library and the reference tables (the paper's
-# Bezier estimator, not flashed on a crane, so that its estimator kind is
-# played on the Cortex-M4 too); the board build embeds the library only
+# the QEMU runs' image holds the library and the reference tables (the
+# paper's Bezier estimator, not flashed on a crane, so that its estimator
+# kind is played on the Cortex-M4 too); a crane's image holds the library
 vectors_library="$out/library"
 rm -rf "$vectors_library" && mkdir -p "$vectors_library"
 cp "$root"/motions/library/*.bin "$root"/motions/reference/*.bin "$vectors_library/"
 # a library put together here: its own manifest, in file-name order
 "$sim" manifest "$vectors_library" >/dev/null
 "$sim" golden record --out "$out" --library "$vectors_library" >/dev/null
-(cd "$root/firmware" && CRANE_MOTION_LIBRARY="$vectors_library" cargo build --release -q -p crane-firmware-qemu)
+image="$out/library.img"
+"$sim" library-image --library "$vectors_library" --out "$image" >/dev/null
+(cd "$root/firmware" && cargo build --release -q -p crane-firmware-qemu)
+# the library region of qemu/memory.x
+image_addr=0x00100000
+qemu() {
+  timeout 300 qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic \
+    -monitor none -serial none -icount shift=0 "$@" -kernel "$elf"
+}
 
 passed=0
 failed=0
@@ -37,10 +50,9 @@ fail() {
 }
 while IFS=$'\t' read -r name motion final event fingerprint ran; do
   rc=0
-  timeout 300 qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic \
-    -monitor none -serial none -icount shift=0 \
+  qemu -device "loader,file=$image,addr=$image_addr" \
     -semihosting-config "enable=on,target=native,arg=crane-firmware-qemu,arg=$out/$name.in,arg=$out/$name.actual" \
-    -kernel "$elf" >"$out/$name.defmt" || rc=$?
+    >"$out/$name.defmt" || rc=$?
   defmt-print -e "$elf" <"$out/$name.defmt" >"$out/$name.log" 2>&1 || true
   if [ "$rc" -ne 0 ]; then
     fail "$name" "qemu exited with $rc; log:"
@@ -71,9 +83,38 @@ while IFS=$'\t' read -r name motion final event fingerprint ran; do
     continue
   fi
   echo "ok   $name: $final ($event), table fingerprint $fingerprint"
-  grep -oE '(boot cost|signature cost|step cost|tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
+  grep -oE '(image cost|boot cost|signature cost|step cost|tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
   passed=$((passed + 1))
 done <"$out/cases.tsv"
+# a board with no image, and one whose first table changed after the image
+# was signed (the directory's SHA-256 no longer matches)
+# entry 0's offset: bytes 16-19, little-endian (FORMAT.md "Library image";
+# od reads the host's order, little-endian on the x86-64 and arm64 hosts CI runs on)
+first="$(od -An -tu4 -j16 -N4 "$image" | tr -d ' ')"
+at=$((first + 1000))
+byte="$(od -An -tu1 -j"$at" -N1 "$image" | tr -d ' ')"
+cp "$image" "$out/tampered.img"
+# shellcheck disable=SC2059 # the octal escape is the format
+printf "$(printf '\\%03o' $((byte ^ 16)))" | dd of="$out/tampered.img" bs=1 seek="$at" conv=notrunc status=none
+for run in "no-image::Missing" "tampered-image:$out/tampered.img:TableDigest { pin: 0 }"; do
+  IFS=: read -r name file reason <<<"$run"
+  loader=()
+  [ -n "$file" ] && loader=(-device "loader,file=$file,addr=$image_addr")
+  rc=0
+  qemu "${loader[@]}" -semihosting-config "enable=on,target=native,arg=crane-firmware-qemu" \
+    >"$out/$name.defmt" || rc=$?
+  defmt-print -e "$elf" <"$out/$name.defmt" >"$out/$name.log" 2>&1 || true
+  ok=1
+  [ "$rc" -eq 0 ] || { fail "$name" "qemu exited with $rc"; ok=0; }
+  for line in "motion library refused, nothing can be played: $reason" "valves neutral and unpowered"; do
+    if [ "$ok" -eq 1 ] && ! grep -qF "$line" "$out/$name.log"; then
+      fail "$name" "log lacks \"$line\"; log:"
+      cat "$out/$name.log"
+      ok=0
+    fi
+  done
+  [ "$ok" -eq 1 ] && { echo "ok   $name: refused ($reason), nothing played"; passed=$((passed + 1)); }
+done
 # the largest stack high-water mark of the runs, for check-size.sh
 cat "$out"/*.log | sed -n 's/.*stack: \([0-9]*\) bytes used.*/\1/p' | sort -n | tail -1 >"$out/stack-bytes"
 echo "qemu golden vectors: $passed passed, $failed failed"

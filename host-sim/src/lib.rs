@@ -23,6 +23,8 @@
 //!   tables, open loop against the trim (the demo's sections);
 //! - [`scene`]: the logs' Foxglove 3D scene;
 //! - [`library`]: the library's tables and manifest;
+//! - [`library_image`]: the library as the image the board's library flash
+//!   region holds;
 //! - [`oil_points`]: the oil temperatures a table serves and their offsets;
 //! - [`working_day`]: the library across the crane's envelope (`crane-sim
 //!   working-day`);
@@ -45,6 +47,7 @@ pub mod experiments;
 pub mod golden;
 pub mod hydraulics;
 pub mod library;
+pub mod library_image;
 pub mod load_points;
 pub mod mcap_log;
 pub mod oil_points;

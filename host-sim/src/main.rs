@@ -9,6 +9,8 @@
 //! - `library`: bake every motion of the library into `motions/library/`,
 //!   signed, with its manifest;
 //! - `manifest DIR`: the manifest of a library put together by hand;
+//! - `library-image --out FILE`: the library as the image the board's
+//!   library flash region holds (written with probe-rs, no firmware build);
 //! - `keygen FILE`: a new production signing key;
 //! - `replay TABLE --out DIR`: open-loop replay on a crane under a scenario;
 //! - `campaign --out DIR`: the fault matrix over the library;
@@ -152,6 +154,18 @@ enum Command {
         /// Output folder of the reference tables.
         #[arg(long, default_value = DEFAULT_REFERENCE)]
         reference: PathBuf,
+    },
+    /// Write the library image the board's library flash region holds (the
+    /// tables of LIBRARY in its manifest's pin order behind a directory
+    /// signed with --signing-key; FORMAT.md "Library image"), checked as the
+    /// board's boot check would; flash it with probe-rs (docs/firmware.md).
+    LibraryImage {
+        /// Folder of the library (its manifest and tables).
+        #[arg(long, default_value = DEFAULT_LIBRARY)]
+        library: PathBuf,
+        /// The image file to write.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Write DIR/manifest.tsv for the tables in DIR, in file-name order (a
     /// library put together by hand, e.g. the QEMU build's library with the
@@ -554,6 +568,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             out,
             reference,
         } => library(&setup, &specs, &out, &reference),
+        Command::LibraryImage { library, out } => library_image(&setup, &library, &out),
         Command::Manifest { dir } => manifest(&dir),
         Command::Keygen { out } => {
             let key = SigningKey::generate(&out)?;
@@ -980,6 +995,27 @@ fn library(setup: &Setup, specs: &Path, out: &Path, reference: &Path) -> Result<
     let mut files: Vec<String> = LIBRARY.iter().map(|(n, _, _)| format!("{n}.bin")).collect();
     files.sort();
     crane_sim::library::write_manifest(out, &files)
+}
+
+/// `library-image`: the image of the library in `dir`, written to `out`.
+fn library_image(setup: &Setup, dir: &Path, out: &Path) -> Result<(), SimError> {
+    let key = signing_key(setup)?;
+    let img = crane_sim::library_image::build(dir, &key)?;
+    crane_motions::output::write_atomically(out, &img)?;
+    say!(
+        "wrote {} ({} bytes of the {}-byte library region at {:#010x}, signed with {}{})",
+        out.display(),
+        img.len(),
+        crane_sim::library_image::REGION_BYTES,
+        crane_sim::library_image::REGION_ADDRESS,
+        key.public_hex(),
+        if key.is_development() {
+            ", the development key"
+        } else {
+            ""
+        }
+    );
+    Ok(())
 }
 
 /// `manifest DIR`: the manifest of the tables in `dir`, in file-name order.

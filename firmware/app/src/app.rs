@@ -14,6 +14,7 @@
 //! The board calls [`App::tick`] from its timer interrupt and
 //! [`App::deadline_missed`] when a tick started late or overran its period.
 
+use crane_core::image::ImageError;
 use crane_core::signature::{SignatureError, SignedTableError};
 use crane_core::Status;
 use crane_core::{
@@ -32,16 +33,23 @@ use crane_core::zeroing::{KeyOnZero, ZEROING_OUTPUT};
 pub const DEFAULT_PERIOD_US: u32 = 10_000;
 
 /// The selection pins address this many motions.
-pub const MAX_MOTIONS: usize = 8;
+pub use crate::library::MAX_MOTIONS;
 
 /// At most this many events come out of one tick (or the boot: one per
-/// refused table of a full library, and the valve outputs failing).
-pub const MAX_EVENTS: usize = MAX_MOTIONS + 1;
+/// refused table of a full library, the image refused, and the valve
+/// outputs failing).
+pub const MAX_EVENTS: usize = MAX_MOTIONS + 2;
 
 /// Something the log should say.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum Event {
+    /// The library image was missing or refused at boot
+    /// ([`Library::refused`]): no motion can be selected.
+    LibraryRefused {
+        /// Why.
+        error: ImageError,
+    },
     /// A table of the library failed its boot check (or its check on
     /// selection) and cannot be run: its signature, or the table itself.
     MotionRefused {
@@ -52,8 +60,8 @@ pub enum Event {
     },
     /// A table of the library parses but a controller refuses it: it would
     /// loosen the firmware's safety limits (the field is named), or cannot
-    /// be played at its period. build.rs refuses such a library; this is
-    /// the board's own check, at boot and on selection.
+    /// be played at its period. `crane-sim library-image` refuses such a
+    /// library; this is the board's own check, at boot and on selection.
     MotionUnplayable {
         /// Library index.
         index: u8,
@@ -119,7 +127,7 @@ pub struct TickReport {
     /// This tick selected a motion and checked its whole table (CRC and
     /// every value's range): the one tick that may run past its period. It
     /// only happens with the controller idle, valves neutral and unpowered,
-    /// and the watchdog still bounds it (`library/build.rs` caps a table's
+    /// and the watchdog still bounds it (`crane_core::image::MAX_TABLE_BYTES` caps a table's
     /// size for that).
     pub selected: bool,
 }
@@ -138,7 +146,7 @@ const IDLE_NEUTRAL: StepOutput = StepOutput {
 
 /// The valve-controller application.
 pub struct App<A, P, V, L> {
-    motions: &'static [Motion],
+    motions: Vec<Motion, MAX_MOTIONS>,
     /// Each table's signature as the boot check found it (index order; a
     /// table past [`MAX_MOTIONS`] is never verified, so never played).
     signatures: [Result<(), SignatureError>; MAX_MOTIONS],
@@ -178,7 +186,7 @@ where
     pub fn new(library: &Library, adc: A, panel: P, mut valves: V, led: L) -> Self {
         let neutral_ok = valves.write(&NEUTRAL, false).is_ok();
         let mut app = App {
-            motions: library.motions,
+            motions: library.motions.clone(),
             signatures: [Err(SignatureError::Unsigned); MAX_MOTIONS],
             controller: None,
             requested: None,
@@ -197,6 +205,9 @@ where
         };
         if !neutral_ok {
             app.push_event(Event::ValveWriteFailed);
+        }
+        if let Some(error) = library.refused {
+            app.push_event(Event::LibraryRefused { error });
         }
         for (index, m) in (0u8..).zip(library.motions.iter()) {
             let checked = m.verified_table(library.trusted_keys);

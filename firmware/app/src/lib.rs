@@ -6,8 +6,8 @@
 //!   (embedded-hal 1.0 has none), the operator panel on `InputPin`s, the
 //!   valve outputs on `SetDutyCycle` PWM channels plus a valve-power enable
 //!   `OutputPin`;
-//! - [`library`]: the motion tables embedded at build time (validated by
-//!   `build.rs`) and checked again at boot;
+//! - [`library`]: the motion library image in its own flash region,
+//!   checked at boot;
 //! - [`app`]: one control tick: panel → motion selection → sensors →
 //!   `crane_core::Controller::step` → valves → status LED → events;
 //! - [`deadline`]: late and overrunning ticks from a cycle counter, and the
@@ -37,4 +37,4 @@ pub mod library;
 pub mod log;
 
 pub use app::{App, Event, TickReport};
-pub use library::{Library, Motion, LIBRARY, MOTIONS};
+pub use library::{Library, Motion};

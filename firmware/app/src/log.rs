@@ -9,6 +9,9 @@ use crate::app::Event;
 /// Logs one event.
 pub fn event(e: &Event) {
     match *e {
+        Event::LibraryRefused { error } => {
+            defmt::error!("motion library refused, nothing can be played: {}", error)
+        }
         Event::MotionRefused { index, error } => {
             defmt::error!(
                 "motion {=u8} refused, valves stay neutral: {}",

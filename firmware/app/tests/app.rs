@@ -8,6 +8,7 @@ use std::convert::Infallible;
 use std::rc::Rc;
 
 use crane_core::encode::{encode, fix_crc, EstimatorSpec, TableSpec};
+use crane_core::image::ImageError;
 use crane_core::signature::{SignatureError, SignedTableError, DEVELOPMENT_KEY};
 use crane_core::zeroing::{ZEROING_OUTPUT, ZERO_TICKS};
 use crane_core::{
@@ -18,8 +19,7 @@ use crane_firmware::io::{
     duty_for, OperatorPanel, PanelReading, PinPanel, PwmValves, SensorAdc, ValveError, ValveOutputs,
 };
 use crane_firmware::led::{lit, pattern, Pattern};
-use crane_firmware::library::longest_period_us;
-use crane_firmware::{App, Event, Library, Motion, LIBRARY, MOTIONS};
+use crane_firmware::{App, Event, Library, Motion};
 use embedded_hal::digital::{ErrorType as PinErrorType, InputPin, OutputPin};
 use embedded_hal::pwm::{ErrorType as PwmErrorType, SetDutyCycle};
 use embedded_hal_mock::eh1::digital::{Mock as PinMock, State as PinState, Transaction as PinTx};
@@ -350,11 +350,11 @@ fn rig(motions: &'static [Motion]) -> (TestApp, Vec<Event>, Rig) {
 /// A booted app of `motions` (the development key trusted) before its
 /// key-on zeroing; the boot events.
 fn rig_at_key_on(motions: &'static [Motion]) -> (TestApp, Vec<Event>, Rig) {
-    booted(Box::leak(Box::new(Library {
+    booted(Box::leak(Box::new(Library::of(
         motions,
-        trusted_keys: &[DEVELOPMENT_KEY],
-        development_key: true,
-    })))
+        &[DEVELOPMENT_KEY],
+        true,
+    ))))
 }
 
 /// `library` booted on a fresh rig, before its key-on zeroing; the boot
@@ -597,11 +597,11 @@ fn boot_refuses_unsigned_foreign_and_development_tables() {
     ));
 
     // a production firmware: only the production key is trusted
-    let production: &'static Library = Box::leak(Box::new(Library {
+    let production: &'static Library = Box::leak(Box::new(Library::of(
         motions,
-        trusted_keys: Box::leak(Box::new([other_public])),
-        development_key: false,
-    }));
+        Box::leak(Box::new([other_public])),
+        false,
+    )));
     let boot = booted(production).1;
     assert_eq!(
         boot[..],
@@ -619,7 +619,7 @@ fn boot_refuses_unsigned_foreign_and_development_tables() {
 /// and the valves stay neutral.
 #[test]
 fn signed_tables_that_loosen_supervision_are_refused_at_boot_and_on_selection() {
-    let committed = table_of(MOTIONS[2].bytes);
+    let committed = table_of(COMMITTED[2].1);
     assert_eq!(committed.name(), "parabola");
     let original = committed.bytes().to_vec();
     let windows_at =
@@ -984,25 +984,80 @@ fn the_status_led_follows_the_state() {
     assert!(!lit(pattern(Some(State::Finished)), 123));
 }
 
+/// The committed library in its manifest's pin order (name, signed file).
+const COMMITTED: [(&str, &[u8]); 4] = [
+    (
+        "circle",
+        include_bytes!("../../../motions/library/circle.bin"),
+    ),
+    (
+        "parabola-trim",
+        include_bytes!("../../../motions/library/parabola-trim.bin"),
+    ),
+    (
+        "parabola",
+        include_bytes!("../../../motions/library/parabola.bin"),
+    ),
+    (
+        "pile-to-bunk",
+        include_bytes!("../../../motions/library/pile-to-bunk.bin"),
+    ),
+];
+
+/// The committed library's image, its directory signed with `key`, in a
+/// flash region of the board's size (erased after the image).
+fn committed_image(key: &ed25519_dalek::SigningKey) -> &'static [u8] {
+    use ed25519_dalek::Signer as _;
+    let public = crane_core::signature::PublicKey(key.verifying_key().to_bytes());
+    let files: Vec<&[u8]> = COMMITTED.iter().map(|(_, b)| *b).collect();
+    let mut region = crane_core::image::encode(&files, |d| {
+        crane_core::signature::trailer(&public, &key.sign(d).to_bytes())
+    })
+    .unwrap();
+    region.resize(896 * 1024, 0xff);
+    leak(region)
+}
+
 #[test]
-fn the_embedded_library_is_the_default_motions_and_passes_its_boot_check() {
-    let names: Vec<&str> = MOTIONS.iter().map(|m| m.name).collect();
-    assert_eq!(
-        names,
-        ["circle", "parabola-trim", "parabola", "pile-to-bunk"]
+fn the_committed_library_image_boots_in_pin_order_and_passes_its_boot_check() {
+    let library = Library::from_image_trusting(
+        committed_image(&development_key()),
+        &[DEVELOPMENT_KEY],
+        true,
     );
-    assert_eq!(LIBRARY.trusted_keys, [DEVELOPMENT_KEY]);
-    assert!(LIBRARY.development_key);
-    for m in MOTIONS {
-        let t = m.verified_table(LIBRARY.trusted_keys).unwrap();
-        assert_eq!(t.name(), m.name);
+    assert_eq!(library.refused, None);
+    let names: Vec<&str> = library.motions.iter().map(|m| m.name).collect();
+    assert_eq!(names, COMMITTED.map(|(n, _)| n));
+    for (m, (_, file)) in library.motions.iter().zip(COMMITTED) {
+        assert_eq!(m.bytes, file);
+        let t = m.verified_table(library.trusted_keys).unwrap();
         assert_eq!(t.header().table_period_us, m.period_us);
     }
-    assert_eq!(longest_period_us(MOTIONS), 10_000);
-    // a corrupted copy fails the same check, with a CRC error
+    assert_eq!(library.longest_period_us(), 10_000);
+    let (mut app, boot, r) = booted(Box::leak(Box::new(library)));
+    assert_eq!(boot, []);
+    r.adc.set(Some(VENTED_COUNTS));
+    for _ in 0..ZERO_TICKS {
+        app.tick();
+    }
+    r.adc.set(Some(GOOD_COUNTS));
+    r.operator(false, false, false, false, 2);
+    app.tick();
+    assert!(
+        matches!(
+            app.events()[..],
+            [Event::MotionSelected {
+                index: 2,
+                name: "parabola",
+                ..
+            }]
+        ),
+        "{:?}",
+        app.events()
+    );
     // a corrupted copy fails the CRC; with the CRC made right again (a
     // table the bake did not make) it fails the signature
-    let mut copy = table_of(MOTIONS[0].bytes).bytes().to_vec();
+    let mut copy = table_of(COMMITTED[0].1).bytes().to_vec();
     copy[1000] ^= 1;
     assert!(matches!(
         MotionTable::parse(&copy),
@@ -1011,12 +1066,64 @@ fn the_embedded_library_is_the_default_motions_and_passes_its_boot_check() {
     fix_crc(&mut copy);
     assert!(MotionTable::parse(&copy).is_ok());
     copy.extend_from_slice(
-        &MOTIONS[0].bytes[MOTIONS[0].bytes.len() - crane_core::signature::TRAILER_LEN..],
+        &COMMITTED[0].1[COMMITTED[0].1.len() - crane_core::signature::TRAILER_LEN..],
     );
     assert_eq!(
         crane_core::signature::parse_verified(&copy, &[DEVELOPMENT_KEY]).err(),
         Some(SignedTableError::Signature(SignatureError::BadSignature))
     );
+}
+
+/// A library image missing (erased flash), signed with the development key
+/// on a production firmware, or with a table changed after signing: the
+/// boot reports why, and with every selection, enable and start held the
+/// valves stay neutral and unpowered.
+#[test]
+fn a_missing_or_refused_image_is_reported_at_boot_and_plays_nothing() {
+    let production = ed25519_dalek::SigningKey::from_bytes(&[9; 32]);
+    let production_public = crane_core::signature::PublicKey(production.verifying_key().to_bytes());
+    let erased: &'static [u8] = leak(vec![0xff; 896 * 1024]);
+    let mut tampered = committed_image(&development_key()).to_vec();
+    let first = u32::from_le_bytes(tampered[16..20].try_into().unwrap()) as usize;
+    tampered[first + 1000] ^= 0x10;
+    let cases: [(
+        &'static [u8],
+        &'static [crane_core::signature::PublicKey],
+        ImageError,
+    ); 3] = [
+        (erased, &[DEVELOPMENT_KEY], ImageError::Missing),
+        (
+            committed_image(&development_key()),
+            Box::leak(Box::new([production_public])),
+            ImageError::Signature(SignatureError::DevelopmentKey),
+        ),
+        (
+            leak(tampered),
+            &[DEVELOPMENT_KEY],
+            ImageError::TableDigest { pin: 0 },
+        ),
+    ];
+    for (region, trusted, error) in cases {
+        let library = Library::from_image_trusting(region, trusted, false);
+        assert_eq!(library.refused, Some(error));
+        assert!(library.motions.is_empty());
+        let (mut app, boot, r) = booted(Box::leak(Box::new(library)));
+        assert_eq!(boot, [Event::LibraryRefused { error }]);
+        for k in 0..(u32::from(ZERO_TICKS) + 40) {
+            r.operator(true, true, false, false, (k % 8) as u8);
+            let t = app.tick();
+            assert_eq!(t.output.valves, [ValveCommand::NEUTRAL; 4]);
+            assert!(r.neutral(), "{error:?} tick {k}");
+            assert_eq!(app.state(), None);
+        }
+    }
+    // the same image signed with the production key boots on it
+    let library = Library::from_image_trusting(
+        committed_image(&production),
+        Box::leak(Box::new([production_public])),
+        false,
+    );
+    assert_eq!(library.refused, None);
 }
 
 #[test]

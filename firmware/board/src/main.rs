@@ -60,8 +60,8 @@ use stm32f4xx_hal::watchdog::IndependentWatchdog;
 use crane_core::{SensorReadings, ValveCommand};
 use crane_firmware::deadline::{watchdog_timeout_ms, DeadlineMonitor};
 use crane_firmware::io::{duty_for, Inverted, PinPanel, PwmValves, SensorAdc};
-use crane_firmware::library::longest_period_us;
-use crane_firmware::{App, LIBRARY, MOTIONS};
+use crane_firmware::library::{region, Library};
+use crane_firmware::App;
 
 /// System clock [Hz].
 const SYSCLK_HZ: u32 = 168_000_000;
@@ -240,11 +240,15 @@ mod app {
         };
         let led = gpiod.pd12.into_push_pull_output();
 
+        // the library image in its own flash region: its directory's
+        // signature and every table's SHA-256 (an erased or refused image
+        // leaves no motion, and the app reports why)
+        let library = Library::from_image(region());
         defmt::info!(
-            "crane valve controller: {=usize} motions embedded",
-            MOTIONS.len()
+            "crane valve controller: {=usize} motions in the library image",
+            library.motions.len()
         );
-        for (i, m) in MOTIONS.iter().enumerate() {
+        for (i, m) in library.motions.iter().enumerate() {
             defmt::info!(
                 "  motion {=usize}: {=str}, period {=u32} us, {=usize} bytes",
                 i,
@@ -253,7 +257,7 @@ mod app {
                 m.bytes.len()
             );
         }
-        if LIBRARY.development_key {
+        if library.development_key {
             defmt::warn!(
                 "this firmware trusts the DEVELOPMENT signing key (anyone can sign with it): not for a production crane; build with CRANE_PRODUCTION_PUBLIC_KEY (keys/README.md)"
             );
@@ -262,14 +266,14 @@ mod app {
         }
         // the boot check: every table's signature, CRC and limits (about
         // 0.35 s at 168 MHz for the library, before the watchdog starts)
-        let app = App::new(&LIBRARY, adc, panel, valves, led);
+        let app = App::new(&library, adc, panel, valves, led);
         for e in app.events() {
             crane_firmware::log::event(e);
         }
 
         // the watchdog: 4 of the longest tick periods (at least 40 ms)
         let mut watchdog = IndependentWatchdog::new(dp.IWDG);
-        let timeout_ms = watchdog_timeout_ms(longest_period_us(MOTIONS));
+        let timeout_ms = watchdog_timeout_ms(library.longest_period_us());
         watchdog.start(timeout_ms.millis());
 
         let period_us = app.period_us();

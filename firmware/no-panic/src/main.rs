@@ -1,7 +1,9 @@
 //! Link-time proof that no panic is reachable from `crane-core`'s public
-//! entry points (`signature::verify`, `MotionTable::parse`, `Controller::new`, `Controller::step`,
+//! entry points (`signature::verify`, `image::LibraryImage::parse_verified`,
+//! `MotionTable::parse`, `Controller::new`, `Controller::step`,
 //! `Controller::abort_external`, the golden-vector codec) nor from the
-//! firmware's `App::new` / `App::tick` / `App::deadline_missed`, on any input.
+//! firmware's `Library::from_image_trusting`, `App::new` / `App::tick` /
+//! `App::deadline_missed`, on any input.
 //!
 //! The panic handler calls a function that exists nowhere. The release
 //! build (fat LTO, the firmware's profile) removes every panic path that the
@@ -25,7 +27,7 @@ use crane_core::signature::{self, PublicKey};
 use crane_core::vector::{decode_input, decode_output, encode_output, VectorHeader};
 use crane_core::{Controller, Fault, MotionTable, OperatorInputs, SensorReadings};
 use crane_firmware::io::{OperatorPanel, PanelReading, SensorAdc, ValveOutputs};
-use crane_firmware::{App, Library, Motion};
+use crane_firmware::{App, Library};
 use defmt as _;
 use embedded_hal::digital::{ErrorType, OutputPin};
 
@@ -84,18 +86,10 @@ static TABLE: [u8; 4096] = [0; 4096];
 /// Opaque key bytes: signature verification sees an unknown key.
 static KEY: [PublicKey; 1] = [PublicKey([0; 32])];
 
-fn opaque_library() -> &'static Library {
-    static MOTIONS: [Motion; 1] = [Motion {
-        name: "opaque",
-        period_us: 10_000,
-        bytes: &TABLE,
-    }];
-    static LIBRARY: Library = Library {
-        motions: &MOTIONS,
-        trusted_keys: &KEY,
-        development_key: false,
-    };
-    black_box(&LIBRARY)
+/// A library from opaque image bytes: the image check
+/// (`LibraryImage::parse_verified`) and whatever tables it yields.
+fn opaque_library() -> Library {
+    Library::from_image_trusting(black_box(&TABLE[..]), &KEY, black_box(false))
 }
 
 #[entry]
@@ -119,7 +113,7 @@ fn main() -> ! {
     let _ = black_box(decode_input(bytes));
     let _ = black_box(decode_output(bytes));
 
-    let mut app = App::new(opaque_library(), Adc, Panel, Valves, Led);
+    let mut app = App::new(&opaque_library(), Adc, Panel, Valves, Led);
     black_box(app.events());
     loop {
         black_box(app.tick());

@@ -50,7 +50,8 @@ use crane_core::zeroing::{KeyOnZero, ZEROING_OUTPUT, ZERO_TICKS};
 use crane_core::{Controller, State};
 use crane_firmware::app::Event;
 use crane_firmware::io::{duty_for, PinPanel, PwmValves};
-use crane_firmware::{App, Library, Motion, LIBRARY, MOTIONS};
+use crane_firmware::library::region;
+use crane_firmware::{App, Library, Motion};
 use vector_io::{
     RecordedPin, RecordedPwm, VectorAdc, VectorInputs, VectorPin, MAX_DUTY, SELECT_SHIFT,
 };
@@ -66,7 +67,7 @@ enum Failure {
     Io(IoKind),
     /// The vector is malformed.
     Vector(crane_core::vector::VectorError),
-    /// The vector's motion is not in the embedded library.
+    /// The vector's motion is not in the library image.
     UnknownMotion,
     /// The application's tick period differs from the vector's.
     PeriodMismatch { app_us: u32, vector_us: u32 },
@@ -75,7 +76,7 @@ enum Failure {
     /// The application's controller output differs from a bare
     /// `Controller::step` on the same inputs.
     StepMismatch { tick: u32 },
-    /// The embedded table failed its check (cannot happen after build.rs).
+    /// The image's table failed its check (the boot check said why).
     Table(crane_core::signature::SignedTableError),
     /// The controller could not be configured.
     Config(crane_core::ConfigError),
@@ -84,6 +85,9 @@ enum Failure {
     /// The boot check accepted a table changed after signing, or left the
     /// valves powered.
     FlippedCheck,
+    /// With the library image refused, a tick powered the valves or moved
+    /// them off neutral, or the boot did not report the refusal.
+    RefusedLibraryPlayed { tick: u32 },
 }
 
 /// A semihosting I/O error kind, logged as its Debug text.
@@ -187,7 +191,7 @@ impl Cost {
 }
 
 #[inline(never)] // its own frame, not merged with the boot check's
-fn run() -> Result<(), Failure> {
+fn run(library: &Library) -> Result<(), Failure> {
     let args = env::args::<512>()?;
     let mut it = (&args).into_iter();
     let _program = it.next();
@@ -202,7 +206,8 @@ fn run() -> Result<(), Failure> {
     input.read_exact(&mut header_bytes)?;
     let header = VectorHeader::decode(&header_bytes)?;
     let name = header.name()?;
-    let index = MOTIONS
+    let index = library
+        .motions
         .iter()
         .position(|m| m.name == name)
         .and_then(|i| u8::try_from(i).ok())
@@ -233,30 +238,41 @@ fn run() -> Result<(), Failure> {
     }
     let calib = calibrate();
 
+    // the image check (directory signature, every table's SHA-256), timed
+    // again here: main's ran before the clock
+    let t0 = now();
+    let image_ok = crane_core::image::LibraryImage::parse_verified(region(), library.trusted_keys)
+        .map(|i| i.byte_len());
+    defmt::info!(
+        "image cost: {=u64} instructions for the library image's check ({=usize} bytes, verified: {=bool})",
+        instructions(elapsed(t0), calib),
+        image_ok.unwrap_or(0),
+        image_ok.is_ok()
+    );
     // the boot check: every table's signature, CRC and values
     let t0 = now();
     let mut app = App::new(
-        &LIBRARY,
+        library,
         VectorAdc(&inputs),
         panel,
         valves,
         RecordedPin(&led),
     );
     let boot = elapsed(t0);
-    let library_bytes: usize = MOTIONS.iter().map(|m| m.bytes.len()).sum();
+    let library_bytes: usize = library.motions.iter().map(|m| m.bytes.len()).sum();
     defmt::info!(
         "boot cost: App::new {=u64} instructions for {=usize} tables, {=usize} bytes",
         instructions(boot, calib),
-        MOTIONS.len(),
+        library.motions.len(),
         library_bytes
     );
     for e in app.events() {
         crane_firmware::log::event(e);
     }
     // the signature check alone, of the vector's table
-    if let Some(m) = MOTIONS.get(usize::from(index)) {
+    if let Some(m) = library.motions.get(usize::from(index)) {
         let t0 = now();
-        let verified = crane_core::signature::verify(m.bytes, LIBRARY.trusted_keys).is_ok();
+        let verified = crane_core::signature::verify(m.bytes, library.trusted_keys).is_ok();
         defmt::info!(
             "signature cost: {=u64} instructions for {=usize} bytes (verified: {=bool})",
             instructions(elapsed(t0), calib),
@@ -268,7 +284,8 @@ fn run() -> Result<(), Failure> {
 
     // A bare controller on the same inputs: its `step` alone is timed, and
     // its output must equal the application's.
-    let motion = MOTIONS
+    let motion = library
+        .motions
         .get(usize::from(index))
         .ok_or(Failure::UnknownMotion)?;
     let table = motion.table().map_err(Failure::Table)?;
@@ -409,7 +426,7 @@ static mut FLIPPED: [u8; FLIPPED_LEN] = [0; FLIPPED_LEN];
 /// refuse it for its signature, the valves neutral and unpowered; logs the
 /// refusal for `qemu-tests.sh`.
 #[inline(never)] // its own frame, popped before run()'s
-fn flipped_table_boot_check(motion: &Motion) -> Result<(), Failure> {
+fn flipped_table_boot_check(library: &Library, motion: &Motion) -> Result<(), Failure> {
     // SAFETY: the only reference to FLIPPED ever made: run() calls this
     // once, on the one core, and no interrupt handler touches it.
     let buf: &'static mut [u8; FLIPPED_LEN] = unsafe { &mut *core::ptr::addr_of_mut!(FLIPPED) };
@@ -419,9 +436,11 @@ fn flipped_table_boot_check(motion: &Motion) -> Result<(), Failure> {
     copy.copy_from_slice(motion.bytes);
     *copy.get_mut(1000).ok_or(Failure::FlippedCheck)? ^= 0x10;
     let bytes: &'static [u8] = copy;
-    let motions = cortex_m::singleton!(: [Motion; 1] = [Motion { bytes, ..*motion }])
-        .ok_or(Failure::FlippedCheck)?;
-    let library = Library { motions, ..LIBRARY };
+    let library = Library::of(
+        &[Motion { bytes, ..*motion }],
+        library.trusted_keys,
+        library.development_key,
+    );
     let inputs = VectorInputs::default();
     let duties = [Cell::new(0u16), Cell::new(0), Cell::new(0), Cell::new(0)];
     let (power, led) = (Cell::new(true), Cell::new(false));
@@ -450,6 +469,57 @@ fn flipped_table_boot_check(motion: &Motion) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Ticks [`refused_library_plays_nothing`] runs with enable and start held:
+/// 3 s at the default period, past the key-on zeroing's 300 ticks.
+const REFUSED_TICKS: u32 = 400;
+
+/// Boots the application on a library whose image was missing or refused,
+/// requires the boot to report it, and ticks it with every selection and
+/// enable and start held: the valves must stay neutral and unpowered.
+#[inline(never)]
+fn refused_library_plays_nothing(library: &Library) -> Result<(), Failure> {
+    let inputs = VectorInputs::default();
+    let duties = [Cell::new(0u16), Cell::new(0), Cell::new(0), Cell::new(0)];
+    let (power, led) = (Cell::new(true), Cell::new(false));
+    let mut app = App::new(
+        library,
+        VectorAdc(&inputs),
+        vector_panel(&inputs),
+        recorded_valves(&duties, &power)?,
+        RecordedPin(&led),
+    );
+    for e in app.events() {
+        crane_firmware::log::event(e);
+    }
+    let reported = app
+        .events()
+        .iter()
+        .any(|e| matches!(e, Event::LibraryRefused { .. }));
+    if !reported {
+        return Err(Failure::RefusedLibraryPlayed { tick: 0 });
+    }
+    let held = vector::operator_bits(crane_core::OperatorInputs {
+        enable: true,
+        start: true,
+        ..Default::default()
+    });
+    for tick in 0..REFUSED_TICKS {
+        // every selection in turn, enable and start held
+        let select = u8::try_from(tick % 8).unwrap_or(0) << SELECT_SHIFT;
+        inputs.bits.set(held | select);
+        let report = app.tick();
+        let neutral = duties.iter().all(|d| d.get() == MAX_DUTY / 2);
+        if !neutral || power.get() || report.output.status.state == State::Running {
+            return Err(Failure::RefusedLibraryPlayed { tick });
+        }
+    }
+    defmt::info!(
+        "refused library: {=u32} ticks with every selection, enable and start held, valves neutral and unpowered",
+        REFUSED_TICKS
+    );
+    Ok(())
+}
+
 /// Stack bytes used: the painted region's words no longer holding the paint.
 fn stack_used() -> (u32, u32) {
     extern "C" {
@@ -475,12 +545,15 @@ fn stack_used() -> (u32, u32) {
 fn main() -> ! {
     // before the vector's run, so that its stack is not counted on top of
     // the run's (the board boots one application, not two)
-    let code = match MOTIONS
-        .first()
-        .ok_or(Failure::UnknownMotion)
-        .and_then(flipped_table_boot_check)
-        .and_then(|()| run())
-    {
+    let library = Library::from_image(region());
+    let checked = match (&library.refused, library.motions.first()) {
+        // no image, or a refused one: the boot must say so and play nothing
+        (Some(_), _) | (None, None) => refused_library_plays_nothing(&library),
+        (None, Some(first)) => {
+            flipped_table_boot_check(&library, first).and_then(|()| run(&library))
+        }
+    };
+    let code = match checked {
         Ok(()) => 0,
         Err(f) => {
             defmt::error!("qemu run failed: {}", f);
