@@ -33,7 +33,11 @@ use crate::error::SimError;
 use crate::load_points::{fit_rest_load, load_spec, open_range, LoadFit, Loads};
 use crate::oil_points;
 use crate::plant::{Plant, PlantState, DEFAULT_DT, REST_PRELOAD_PA};
-use crate::replay::{replay_within, seeded_start, Scenario};
+use crate::replay::{seeded_start, Scenario};
+use crate::sessions::{
+    RunConditions, RunRequest, SessionKind, Sessions, SimSessions, TrackRequest, TrackingLog,
+    TrackingTick,
+};
 use crate::trim_design::{self, TrimDesign, TrimSettings};
 
 /// Which estimator the table carries.
@@ -314,8 +318,9 @@ pub struct FitReport {
 pub struct Baked {
     /// The plan it came from.
     pub plan: Plan,
-    /// The closed-loop recording on the crane.
-    pub recording: Recording,
+    /// The closed-loop tracking session on the crane (the load point
+    /// nearest the crane's own tip mass).
+    pub recording: TrackingLog,
     /// The estimator fit.
     pub fit: FitReport,
     /// Largest tracking error of the closed loop per joint.
@@ -596,13 +601,13 @@ fn windows(dp: &[[f64; 4]], j: usize) -> (Vec<(usize, usize)>, f64) {
 
 /// Fits every joint over `runs` of actuator `actuator`'s ΔP.
 fn fit_windows(
-    rec: &Recording,
+    rec: &TrackingLog,
     dp: &[[f64; 4]],
     actuator: usize,
     runs: &[(usize, usize)],
     order: usize,
 ) -> (Vec<SegmentSpec>, FitReport) {
-    let n = rec.states.len();
+    let n = rec.ticks.len();
     let mut segments = Vec::new();
     let mut sq = [0.0; 4];
     let mut max = [0.0f64; 4];
@@ -626,7 +631,7 @@ fn fit_windows(
         let k = order.min(b - a - 1);
         let mut control_points: [Vec<JointPos>; 4] = Default::default();
         for (j, cp) in control_points.iter_mut().enumerate() {
-            let y: Vec<f64> = rec.states[a..b].iter().map(|st| st.q[j]).collect();
+            let y: Vec<f64> = rec.ticks[a..b].iter().map(|st| st.q[j]).collect();
             let coeffs: Vec<f64> = fit_bezier(&s, &y, k)
                 .iter()
                 .map(|c| c.clamp(-COEFFICIENT_LIMIT, COEFFICIENT_LIMIT))
@@ -671,15 +676,15 @@ fn fit_windows(
 /// whose ΔP varies by at least 0.3 MPa is tried, split into its monotonic
 /// windows, and the one with the smallest fit error (largest error per joint
 /// relative to the joint's motion range, summed) is kept.
-pub fn fit_estimator(rec: &Recording, order: usize) -> (Vec<SegmentSpec>, FitReport) {
+pub fn fit_estimator(rec: &TrackingLog, order: usize) -> (Vec<SegmentSpec>, FitReport) {
     let dp: Vec<[f64; 4]> = rec
-        .states
+        .ticks
         .iter()
         .map(|s| s.differential_pressures())
         .collect();
     let range: [f64; 4] = std::array::from_fn(|j| {
         let (lo, hi) = rec
-            .states
+            .ticks
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), s| {
                 (a.min(s.q[j]), b.max(s.q[j]))
@@ -700,7 +705,7 @@ pub fn fit_estimator(rec: &Recording, order: usize) -> (Vec<SegmentSpec>, FitRep
     }
     match best {
         Some((_, fit)) => fit,
-        None => fit_windows(rec, &dp, 1, &[(0, rec.states.len())], order),
+        None => fit_windows(rec, &dp, 1, &[(0, rec.ticks.len())], order),
     }
 }
 
@@ -727,9 +732,9 @@ const JOINT_UNITS: [&str; 4] = ["rad", "rad", "rad", "m"];
 /// The nominal filtered ΔP of the recording at every sample, with the
 /// controller's own fixed-point filter: the rest average of sample 0's
 /// static pressures at sample 0 (the start tick), the moving stages after.
-fn nominal_filtered_dp(rec: &Recording, alphas: (u16, u16)) -> Vec<[Pascal; 4]> {
+fn nominal_filtered_dp(rec: &TrackingLog, alphas: (u16, u16)) -> Vec<[Pascal; 4]> {
     let mut filter = DpFilter::new();
-    let pascal = |s: &PlantState| {
+    let pascal = |s: &TrackingTick| {
         s.differential_pressures().map(|v| {
             Pascal::from_raw(
                 v.round()
@@ -738,7 +743,7 @@ fn nominal_filtered_dp(rec: &Recording, alphas: (u16, u16)) -> Vec<[Pascal; 4]> 
             )
         })
     };
-    rec.states
+    rec.ticks
         .iter()
         .enumerate()
         .map(|(k, s)| {
@@ -756,7 +761,7 @@ fn nominal_filtered_dp(rec: &Recording, alphas: (u16, u16)) -> Vec<[Pascal; 4]> 
 /// in) and the limits that depend on the fit.
 fn table_spec(
     plan: &Plan,
-    recs: &[Recording],
+    recs: &[TrackingLog],
     loads: &Loads,
     plant: &Plant,
     settings: &BakeSettings,
@@ -773,16 +778,16 @@ fn table_spec(
         .step_by(usize::from(stride))
         .map(|q| q.map(JointPos::from_f64))
         .collect();
-    let nominal_dp_of = |rec: &Recording| -> Vec<[Pascal; 4]> {
+    let nominal_dp_of = |rec: &TrackingLog| -> Vec<[Pascal; 4]> {
         nominal_filtered_dp(rec, alphas)
             .into_iter()
             .step_by(usize::from(stride))
             .collect()
     };
-    let commands_of = |rec: &Recording| -> Vec<[ValveCommand; 4]> {
-        rec.commands
+    let commands_of = |rec: &TrackingLog| -> Vec<[ValveCommand; 4]> {
+        rec.ticks
             .iter()
-            .map(|u| u.map(ValveCommand::from_f64))
+            .map(|t| t.command.map(ValveCommand::from_f64))
             .collect()
     };
     let nominal_dp = nominal_dp_of(rec);
@@ -796,7 +801,7 @@ fn table_spec(
     // the allowed ΔP covers every load point's recording
     let mut dp_lo = [f64::INFINITY; 4];
     let mut dp_hi = [f64::NEG_INFINITY; 4];
-    for s in recs.iter().flat_map(|r| &r.states) {
+    for s in recs.iter().flat_map(|r| &r.ticks) {
         for (j, d) in s.differential_pressures().iter().enumerate() {
             dp_lo[j] = dp_lo[j].min(*d);
             dp_hi[j] = dp_hi[j].max(*d);
@@ -860,6 +865,7 @@ fn encode_spec(spec: &TableSpec) -> Result<Vec<u8>, SimError> {
 /// of the trim that reads it.
 fn calibrate(
     spec: &TableSpec,
+    sessions: &dyn Sessions,
     crane: &SimCrane,
     loads: &Loads,
     settings: &BakeSettings,
@@ -881,11 +887,6 @@ fn calibrate(
     // run the map was not fitted on have its inputs clamped
     let bytes = encode_spec(&unsupervised_open(provisional))?;
     let table = MotionTable::parse(&bytes).map_err(SimError::ProvisionalTable)?;
-    let moving = Scenario::NOMINAL;
-    let pose = Scenario {
-        end_at: Some(moving.start_at),
-        ..Scenario::NOMINAL
-    };
     // runs 0 … N−1 move from starts within ±calibration_offset; the static
     // poses after them sit at rest within ±rest_pose_offset
     let total = settings.calibration_runs + settings.rest_poses;
@@ -893,23 +894,30 @@ fn calibrate(
         .into_par_iter()
         .map(|run| {
             let seed = settings.calibration_seed.wrapping_add(run as u64);
-            let (scenario, d) = if run < settings.calibration_runs {
-                (&moving, settings.calibration_offset)
+            let moving = run < settings.calibration_runs;
+            let d = if moving {
+                settings.calibration_offset
             } else {
-                (&pose, settings.rest_pose_offset)
+                settings.rest_pose_offset
             };
-            let offset = seeded_start(seed, d);
-            let mut sensors = crane.sensors(seed);
-            let plant = loads.plant_for(crane, seed)?;
-            let log = replay_within(
+            let log = sessions.play(
                 &bytes,
-                &plant,
-                &mut sensors,
-                offset,
-                scenario,
-                &SafetyLimits::UNBOUNDED,
+                &RunRequest {
+                    kind: SessionKind::Calibration,
+                    index: run,
+                    seed,
+                    start: seeded_start(seed, d),
+                    rest_only: !moving,
+                    conditions: loads.conditions_for(crane, seed),
+                },
             )?;
-            Ok(rows_of(&table, &log, scenario.start_at, &plant, run))
+            Ok(rows_of(
+                &table,
+                &log.ticks,
+                Scenario::NOMINAL.start_at,
+                &crane.plant,
+                run,
+            ))
         })
         .collect();
     let mut rows = Vec::new();
@@ -933,9 +941,31 @@ fn calibrate(
     Ok((specs, report))
 }
 
-/// Tracks, calibrates, gates and encodes an existing plan on `crane`.
+/// Tracks, calibrates, gates and encodes an existing plan on the
+/// simulated `crane`.
 pub fn bake_plan(
     plan: Plan,
+    model: &Plant,
+    crane: &SimCrane,
+    settings: &BakeSettings,
+    fingerprint: [u8; FINGERPRINT_LEN],
+) -> Result<Baked, SimError> {
+    let sessions = SimSessions {
+        model,
+        crane,
+        settings,
+    };
+    bake_with(plan, &sessions, model, crane, settings, fingerprint)
+}
+
+/// Tracks, calibrates, gates and encodes an existing plan with the
+/// sessions `sessions` serves (the simulator's, or recordings of them):
+/// everything the bake learns of the crane comes from them; `crane` is
+/// its description (label, joint limits and end stops, relief pressure,
+/// envelope), `model` the nominal model the trim's gains are designed on.
+pub fn bake_with(
+    plan: Plan,
+    sessions: &dyn Sessions,
     model: &Plant,
     crane: &SimCrane,
     settings: &BakeSettings,
@@ -959,21 +989,32 @@ pub fn bake_plan(
         if one { 1 } else { settings.load_points },
         settings.oil_conditions,
     );
-    let recs: Vec<Recording> = loads
+    let recs: Vec<TrackingLog> = loads
         .points
         .par_iter()
-        .map(|&kg| {
-            if loads.varies() {
-                track(model, &loads.plant_at(crane, kg)?, traj, settings)
+        .enumerate()
+        .map(|(load_point, &kg)| {
+            let conditions = if loads.varies() {
+                RunConditions::Under {
+                    tip_mass_kg: kg,
+                    oil_c: None,
+                }
             } else {
-                track(model, &crane.plant, traj, settings)
-            }
+                RunConditions::AsIs
+            };
+            sessions.track(
+                traj,
+                &TrackRequest {
+                    load_point,
+                    conditions,
+                },
+            )
         })
         .collect::<Result<_, _>>()?;
     // the gate holds at every load point; the report gives the worst
     let mut tracking_max = [0.0f64; 4];
     for rec in &recs {
-        for (s, q) in rec.states.iter().zip(&traj.q) {
+        for (s, q) in rec.ticks.iter().zip(&traj.q) {
             for j in 0..4 {
                 tracking_max[j] = tracking_max[j].max((s.q[j] - q[j]).abs());
             }
@@ -1001,6 +1042,7 @@ pub fn bake_plan(
     // the mass it estimates
     let load_fit = fit_rest_load(
         &mut spec,
+        sessions,
         crane,
         &loads,
         settings.load_fit_poses,
@@ -1020,10 +1062,12 @@ pub fn bake_plan(
             // the map before, so that it is fitted on the motions the
             // trimmed crane makes; and it has no prior term (see
             // `TRIM_REFITS`)
-            let (mut windows, mut report) = calibrate(&spec, crane, &loads, settings, None)?;
+            let (mut windows, mut report) =
+                calibrate(&spec, sessions, crane, &loads, settings, None)?;
             if trim.is_some() {
                 for _ in 0..TRIM_REFITS {
-                    (windows, report) = calibrate(&spec, crane, &loads, settings, Some(&windows))?;
+                    (windows, report) =
+                        calibrate(&spec, sessions, crane, &loads, settings, Some(&windows))?;
                 }
             }
             let window_samples = settings.window_samples(spec.table_period_us);
@@ -1054,7 +1098,7 @@ pub fn bake_plan(
     }
     let start_check =
         if settings.estimator == EstimatorChoice::PressureMap && !settings.start_moving {
-            let check = start_check(&spec, crane, &loads, settings)?;
+            let check = start_check(&spec, sessions, crane, &loads, settings)?;
             spec.start_tolerance = check.tolerance.map(JointPos::from_f64);
             Some(check)
         } else {
@@ -1069,7 +1113,7 @@ pub fn bake_plan(
     {
         None
     } else {
-        Some(validate(&spec, crane, &loads, settings)?)
+        Some(validate(&spec, sessions, crane, &loads, settings)?)
     };
     spec.max_deviation = deviation_limits(validation.as_ref(), settings, &name, crane)?;
     // the oil points, measured on the finished table (`oil_points.rs`)
@@ -1079,7 +1123,7 @@ pub fn bake_plan(
         let passes = if trim.is_some() { 2 } else { 1 };
         spec.oil = oil_points::measure(
             &spec,
-            crane,
+            sessions,
             &loads,
             &points,
             settings.calibration_offset,
@@ -1146,6 +1190,7 @@ pub struct StartCheck {
 /// below the firmware's bound.
 fn start_check(
     spec: &TableSpec,
+    sessions: &dyn Sessions,
     crane: &SimCrane,
     loads: &Loads,
     settings: &BakeSettings,
@@ -1158,7 +1203,18 @@ fn start_check(
     let cases = start_cases(&observed, settings);
     let estimates: Result<Vec<(&StartCase, [f64; 4])>, SimError> = cases
         .par_iter()
-        .map(|case| Ok((case, estimate_at_rest(&bytes, crane, loads, case)?)))
+        .enumerate()
+        .map(|(index, case)| {
+            let request = RunRequest {
+                kind: SessionKind::StartCheck,
+                index,
+                seed: case.seed,
+                start: case.start,
+                rest_only: true,
+                conditions: loads.conditions_for(crane, case.seed),
+            };
+            Ok((case, estimate_at_rest(&bytes, sessions, &request)?))
+        })
         .collect();
     let mut check = StartCheck {
         accept_max: [0.0; 4],
@@ -1205,6 +1261,7 @@ pub struct Validation {
 /// healthy run shows.
 fn validate(
     spec: &TableSpec,
+    sessions: &dyn Sessions,
     crane: &SimCrane,
     loads: &Loads,
     settings: &BakeSettings,
@@ -1217,15 +1274,16 @@ fn validate(
         .into_par_iter()
         .map(|run| {
             let seed = settings.validation_seed.wrapping_add(run as u64);
-            let offset = seeded_start(seed, d);
-            let mut sensors = crane.sensors(seed);
-            replay_within(
+            sessions.play(
                 &bytes,
-                &*loads.plant_for(crane, seed)?,
-                &mut sensors,
-                offset,
-                &Scenario::NOMINAL,
-                &SafetyLimits::UNBOUNDED,
+                &RunRequest {
+                    kind: SessionKind::Validation,
+                    index: run,
+                    seed,
+                    start: seeded_start(seed, d),
+                    rest_only: false,
+                    conditions: loads.conditions_for(crane, seed),
+                },
             )
         })
         .collect();
@@ -1333,28 +1391,15 @@ fn start_cases(observed: &[usize], settings: &BakeSettings) -> Vec<StartCase> {
 }
 
 /// The estimate the start check would judge: `table` (supervision off)
-/// with the crane at rest at the case's start, on the last armed tick.
+/// with the crane at rest at the request's start, on the last armed tick.
 fn estimate_at_rest(
     table: &[u8],
-    crane: &SimCrane,
-    loads: &Loads,
-    case: &StartCase,
+    sessions: &dyn Sessions,
+    request: &RunRequest,
 ) -> Result<[f64; 4], SimError> {
-    let scenario = Scenario {
-        end_at: Some(Scenario::NOMINAL.start_at),
-        ..Scenario::NOMINAL
-    };
-    let mut sensors = crane.sensors(case.seed);
-    let log = replay_within(
-        table,
-        &*loads.plant_for(crane, case.seed)?,
-        &mut sensors,
-        case.start,
-        &scenario,
-        &SafetyLimits::UNBOUNDED,
-    )?;
+    let log = sessions.play(table, request)?;
     log.ticks
-        .get(scenario.start_at.saturating_sub(1))
+        .get(Scenario::NOMINAL.start_at.saturating_sub(1))
         .and_then(|t| t.estimate)
         .ok_or_else(|| SimError::Invalid("start check: no estimate at rest".into()))
 }

@@ -37,7 +37,8 @@ use crane_core::{JointPos, MotionTable, Pascal};
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
-use crate::replay::{interpolated, ReplayLog};
+use crate::replay::interpolated;
+use crate::sessions::SessionTick;
 
 /// Actuators whose filtered ΔP enter the map (see the module docs).
 pub const MAP_ACTUATORS: [usize; 3] = [1, 2, 3];
@@ -134,13 +135,14 @@ pub struct MapFitReport {
     pub saturated_windows: usize,
 }
 
-/// The calibration rows of one replay log of `table` on `plant`. Ticks with
-/// a joint in its end stop (the encoders show it past its limit by more
-/// than the stop margin) are left out: the pressures there measure the
-/// stop's force, not the configuration.
+/// The calibration rows of one play of `table` (`ticks`, started at
+/// `start_at`) on a crane of `plant`'s joint limits and end-stop margin.
+/// Ticks with a joint in its end stop (the position sensors show it past
+/// its limit by more than the stop margin) are left out: the pressures
+/// there measure the stop's force, not the configuration.
 pub fn rows_of(
     table: &MotionTable<'_>,
-    log: &ReplayLog,
+    ticks: &[SessionTick],
     start_at: usize,
     plant: &crate::plant::Plant,
     run: usize,
@@ -162,8 +164,8 @@ pub fn rows_of(
                 .map(|p| f64::from(p.raw()))
         })
     };
-    let mut rows = Vec::with_capacity(log.ticks.len());
-    for (k, t) in log.ticks.iter().enumerate() {
+    let mut rows = Vec::with_capacity(ticks.len());
+    for (k, t) in ticks.iter().enumerate() {
         if in_stop(&t.q) {
             continue;
         }

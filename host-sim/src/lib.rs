@@ -11,6 +11,8 @@
 //! - [`plant`]: the state and the RK4 integrator;
 //! - [`sensors`]: pressure transducers and ADC;
 //! - [`bake`]: record on a crane with encoders, calibrate, gate, encode;
+//! - [`sessions`]: the sessions a bake runs on a crane (tracking, the
+//!   open-loop plays), the only way the bake learns from one;
 //! - [`calibrate`]: the pressure-map fit;
 //! - [`load_points`]: the tip masses a table is recorded at and the rest
 //!   estimate of the tip mass;
@@ -60,6 +62,7 @@ pub mod rigid_body;
 pub mod scenario;
 pub mod scene;
 pub mod sensors;
+pub mod sessions;
 pub mod signing;
 pub mod trim_design;
 pub mod trim_study;

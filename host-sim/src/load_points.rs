@@ -31,7 +31,7 @@ use serde::Serialize;
 
 use crane_core::encode::{LoadSpec, TableSpec};
 use crane_core::load::REST_GAIN_BITS;
-use crane_core::{Kilograms, SafetyLimits};
+use crane_core::Kilograms;
 
 use crane_motions::error::FieldError;
 
@@ -40,7 +40,8 @@ use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::params::PlantParams;
 use crate::plant::Plant;
-use crate::replay::{replay_within, seeded_start, Scenario};
+use crate::replay::seeded_start;
+use crate::sessions::{RunConditions, RunRequest, SessionKind, Sessions};
 
 /// The tip masses of a bake and how its runs draw theirs.
 #[derive(Debug, Clone)]
@@ -147,8 +148,20 @@ impl Loads {
         crane: &'c SimCrane,
         seed: u64,
     ) -> Result<Cow<'c, Plant>, SimError> {
+        match self.conditions_for(crane, seed) {
+            RunConditions::AsIs => Ok(Cow::Borrowed(&crane.plant)),
+            RunConditions::Under { tip_mass_kg, oil_c } => {
+                self.plant_under(crane, tip_mass_kg, oil_c).map(Cow::Owned)
+            }
+        }
+    }
+
+    /// The conditions of the run seeded `seed`, as [`Loads::plant_for`]
+    /// plays it: the crane as it is for one load point, else its tip mass
+    /// drawn and, with `oil`, its oil temperature drawn.
+    pub fn conditions_for(&self, crane: &SimCrane, seed: u64) -> RunConditions {
         if !self.varies() {
-            return Ok(Cow::Borrowed(&crane.plant));
+            return RunConditions::AsIs;
         }
         let oil_c = match (self.oil, crane.params.envelope) {
             (true, Some(e)) => {
@@ -157,8 +170,10 @@ impl Loads {
             }
             _ => None,
         };
-        self.plant_under(crane, self.draw(crane, seed), oil_c)
-            .map(Cow::Owned)
+        RunConditions::Under {
+            tip_mass_kg: self.draw(crane, seed),
+            oil_c,
+        }
     }
 }
 
@@ -199,6 +214,7 @@ pub const MIN_RANGE_MARGIN_KG: f64 = 2.0;
 /// the single-load estimate (gains 0).
 pub fn fit_rest_load(
     spec: &mut TableSpec,
+    sessions: &dyn Sessions,
     crane: &SimCrane,
     loads: &Loads,
     poses: usize,
@@ -211,24 +227,24 @@ pub fn fit_rest_load(
     let bytes = crane_core::encode::encode(&open_range(spec.clone()))?;
     let nominal0 = spec.nominal_dp.first().copied().unwrap_or_default();
     let m0 = loads.span().0;
-    let scenario = Scenario {
-        end_at: Some(Scenario::NOMINAL.start_at),
-        ..Scenario::NOMINAL
-    };
     let samples: Result<Vec<([f64; 4], f64)>, SimError> = (0..poses)
         .into_par_iter()
         .map(|k| {
             let seed = seed.wrapping_add(k as u64);
             let kg = loads.draw(crane, seed);
-            let plant = loads.plant_at(crane, kg)?;
-            let mut sensors = crane.sensors(seed);
-            let log = replay_within(
+            let log = sessions.play(
                 &bytes,
-                &plant,
-                &mut sensors,
-                seeded_start(seed, offset),
-                &scenario,
-                &SafetyLimits::UNBOUNDED,
+                &RunRequest {
+                    kind: SessionKind::LoadFit,
+                    index: k,
+                    seed,
+                    start: seeded_start(seed, offset),
+                    rest_only: true,
+                    conditions: RunConditions::Under {
+                        tip_mass_kg: kg,
+                        oil_c: None,
+                    },
+                },
             )?;
             let t = log
                 .ticks

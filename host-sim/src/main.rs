@@ -370,7 +370,7 @@ fn bake_one(
     say!(
         "{}: {} samples, {} bytes, recorded on crane {}, fingerprint {}, signed with {}",
         spec.name,
-        baked.recording.commands.len(),
+        baked.recording.ticks.len(),
         baked.table.len(),
         crane.label,
         crane_sim::library::hex(&baked.fingerprint),

@@ -43,12 +43,13 @@ use rayon::prelude::*;
 
 use crane_core::encode::{OilSpec, TableSpec};
 use crane_core::table::MAX_DOMAIN_PA;
-use crane_core::{Celsius, OilSensorCalibration, Pascal, SafetyLimits, State};
+use crane_core::{Celsius, OilSensorCalibration, Pascal, State};
 
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::load_points::Loads;
-use crate::replay::{replay_within, seeded_start, Scenario};
+use crate::replay::seeded_start;
+use crate::sessions::{RunConditions, RunRequest, SessionKind, Sessions};
 
 /// Open-loop runs per oil point (and as many at the reference): 8, as many
 /// as a commissioning technician can make in a few minutes per
@@ -102,7 +103,7 @@ pub fn oil_points(crane: &SimCrane) -> Option<Vec<f64>> {
 /// another temperature depends on the offsets.
 pub fn measure(
     spec: &TableSpec,
-    crane: &SimCrane,
+    sessions: &dyn Sessions,
     loads: &Loads,
     points: &[f64],
     offset: f64,
@@ -128,10 +129,11 @@ pub fn measure(
             .get(loads.points.len() / 2)
             .copied()
             .unwrap_or(0.0);
-        let reference = mean_rows(&bytes, crane, loads, kg, None, offset, stride, rows)?;
+        let reference = mean_rows(&bytes, sessions, 0, kg, None, offset, stride, rows)?;
         let measured: Vec<Vec<Option<[f64; 4]>>> = points
             .par_iter()
-            .map(|t| mean_rows(&bytes, crane, loads, kg, Some(*t), offset, stride, rows))
+            .enumerate()
+            .map(|(i, t)| mean_rows(&bytes, sessions, i + 1, kg, Some(*t), offset, stride, rows))
             .collect::<Result<_, _>>()?;
         oil.offsets = measured
             .iter()
@@ -160,32 +162,37 @@ pub fn measure(
 
 /// The filtered ΔP at every nominal row (running ticks whose sample is a
 /// multiple of `stride`), averaged over the [`OIL_RUNS`] runs of the table
-/// `bytes` on `crane` at tip mass `kg` and oil temperature `oil_c` (None:
-/// the reference).
+/// `bytes` at tip mass `kg` and oil temperature `oil_c` (None: the
+/// reference); `set` numbers the temperature (0: the reference) in the
+/// sessions' indices.
 #[allow(clippy::too_many_arguments)]
 fn mean_rows(
     bytes: &[u8],
-    crane: &SimCrane,
-    loads: &Loads,
+    sessions: &dyn Sessions,
+    set: usize,
     kg: f64,
     oil_c: Option<f64>,
     offset: f64,
     stride: u32,
     rows: usize,
 ) -> Result<Vec<Option<[f64; 4]>>, SimError> {
-    let plant = loads.plant_under(crane, kg, oil_c)?;
     let mut sum = vec![[0.0f64; 4]; rows];
     let mut n = vec![0u32; rows];
     for run in 0..OIL_RUNS {
         let seed = OIL_SEED.wrapping_add(run);
-        let mut sensors = crane.sensors(seed);
-        let log = replay_within(
+        let log = sessions.play(
             bytes,
-            &plant,
-            &mut sensors,
-            seeded_start(seed, offset),
-            &Scenario::NOMINAL,
-            &SafetyLimits::UNBOUNDED,
+            &RunRequest {
+                kind: SessionKind::OilPoint,
+                index: set * OIL_RUNS as usize + run as usize,
+                seed,
+                start: seeded_start(seed, offset),
+                rest_only: false,
+                conditions: RunConditions::Under {
+                    tip_mass_kg: kg,
+                    oil_c,
+                },
+            },
         )?;
         for tick in log.ticks.iter().filter(|t| t.state == State::Running) {
             let Some(sample) = tick.sample.filter(|s| s % stride == 0) else {

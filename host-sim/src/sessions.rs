@@ -1,0 +1,275 @@
+//! The sessions a bake runs on a crane, and the only way the table builder
+//! (`bake`, `calibrate`, `load_points`, `oil_points`) learns anything from
+//! one: the closed-loop tracking of the plan at each load point
+//! ([`Sessions::track`]), and open-loop plays of a provisional or finished
+//! table with position-sensor truth ([`Sessions::play`]: the rest poses of
+//! the load fit, the calibration runs and static poses, the start-check
+//! placements, the validation runs, the oil-point runs). Each request says
+//! what a technician or the simulator must do (start offset, rest only or
+//! to the end, tip mass and oil temperature); each answer is what a board
+//! with a commissioning kit records ([`TrackingLog`], [`SessionLog`]).
+//!
+//! [`SimSessions`] runs them on the simulated crane: the bake as it always
+//! ran. `recording` writes them to files as it serves them and reads them
+//! back, so a table can be built from recordings alone.
+
+use crane_core::{Kilograms, State};
+use serde::{Deserialize, Serialize};
+
+use crate::bake::{track, BakeSettings};
+use crate::conditions::Conditions;
+use crate::cranes::SimCrane;
+use crate::error::SimError;
+use crate::plant::Plant;
+use crate::replay::{replay_within, ReplayLog, Scenario};
+use crane_motions::error::FieldError;
+use crane_motions::trajectory::Trajectory;
+
+/// What a session is for (the recording's file names and headers say it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SessionKind {
+    /// The plan tracked in closed loop at one load point.
+    Tracking,
+    /// A rest pose at a known tip mass, for the rest estimate of the load.
+    LoadFit,
+    /// A calibration run (moving) or static pose of the provisional table.
+    Calibration,
+    /// A placement at rest that the start check's tolerance is measured on.
+    StartCheck,
+    /// A validation run of the fitted table.
+    Validation,
+    /// A run at one oil temperature (or the reference) of the finished table.
+    OilPoint,
+}
+
+impl SessionKind {
+    /// The kind as the recordings' file names spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            SessionKind::Tracking => "tracking",
+            SessionKind::LoadFit => "load-fit",
+            SessionKind::Calibration => "calibration",
+            SessionKind::StartCheck => "start-check",
+            SessionKind::Validation => "validation",
+            SessionKind::OilPoint => "oil-point",
+        }
+    }
+}
+
+/// The crane's conditions during a session.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum RunConditions {
+    /// The crane as it is (its own tip mass and oil temperature).
+    AsIs,
+    /// A tip mass \[kg\] and, if given, an oil temperature \[°C\].
+    Under {
+        /// Tip mass (grapple and load) \[kg\].
+        tip_mass_kg: f64,
+        /// Oil temperature \[°C\] (`None`: the crane's own).
+        oil_c: Option<f64>,
+    },
+}
+
+/// One open-loop play of a table.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RunRequest {
+    /// What it is for.
+    pub kind: SessionKind,
+    /// Its index among the plays of its kind of the same table.
+    pub index: usize,
+    /// The sensors' noise seed (the simulator's; a board records what its
+    /// transducers read).
+    pub seed: u64,
+    /// Start offset from the table's initial configuration [rad, m].
+    pub start: [f64; 4],
+    /// Whether the play ends at the start tick (a pose at rest) instead of
+    /// running the table to its end.
+    pub rest_only: bool,
+    /// The crane's conditions.
+    pub conditions: RunConditions,
+}
+
+/// One closed-loop tracking of the plan.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrackRequest {
+    /// The load point's index.
+    pub load_point: usize,
+    /// The crane's conditions.
+    pub conditions: RunConditions,
+}
+
+/// One tick of a tracking session: the state at the start of the tick and
+/// the command applied during it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrackingTick {
+    /// Joint positions (the commissioning kit's position sensors) [rad, m].
+    pub q: [f64; 4],
+    /// Chamber pressures A0, B0, A1, B1, … \[Pa\].
+    pub pressures: [f64; 8],
+    /// Valve commands (−1 … 1), as the controller will play them.
+    pub command: [f64; 4],
+}
+
+impl TrackingTick {
+    /// Each actuator's ΔP = p_A − p_B \[Pa\].
+    pub fn differential_pressures(&self) -> [f64; 4] {
+        std::array::from_fn(|j| self.pressures[2 * j] - self.pressures[2 * j + 1])
+    }
+}
+
+/// What a tracking session recorded.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrackingLog {
+    /// Tick period \[s\].
+    pub period_s: f64,
+    /// One entry per tick.
+    pub ticks: Vec<TrackingTick>,
+}
+
+/// One tick of an open-loop play: the controller's status and what the
+/// sensors read.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SessionTick {
+    /// Controller state after the tick.
+    pub state: State,
+    /// Table sample (while running).
+    pub sample: Option<u32>,
+    /// Joint positions (the commissioning kit's position sensors) [rad, m].
+    pub q: [f64; 4],
+    /// The table's nominal positions at this sample [rad, m].
+    pub q_nominal: Option<[f64; 4]>,
+    /// The controller's estimate [rad, m].
+    pub estimate: Option<[f64; 4]>,
+    /// The controller's filtered ΔP per actuator \[Pa\].
+    pub filtered_dp: [i32; 4],
+    /// The tip mass the controller estimated at rest.
+    pub load: Kilograms,
+    /// Raw pressure counts.
+    pub counts: [u16; 8],
+    /// The oil temperature transmitter's counts.
+    pub oil_counts: u16,
+    /// Valve commands (−1 … 1).
+    pub valves: [f64; 4],
+}
+
+/// What an open-loop play recorded.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SessionLog {
+    /// One entry per tick, from the first armed tick after the key-on
+    /// zeroing.
+    pub ticks: Vec<SessionTick>,
+}
+
+impl From<&ReplayLog> for SessionLog {
+    fn from(log: &ReplayLog) -> SessionLog {
+        SessionLog {
+            ticks: log
+                .ticks
+                .iter()
+                .map(|t| SessionTick {
+                    state: t.state,
+                    sample: t.sample,
+                    q: t.q,
+                    q_nominal: t.q_nominal,
+                    estimate: t.estimate,
+                    filtered_dp: t.filtered_dp,
+                    load: t.load,
+                    counts: t.counts,
+                    oil_counts: t.oil_counts,
+                    valves: t.valves,
+                })
+                .collect(),
+        }
+    }
+}
+
+/// A source of sessions: the simulator, or recordings.
+pub trait Sessions: Sync {
+    /// Tracks `traj` in closed loop under `request`.
+    fn track(&self, traj: &Trajectory, request: &TrackRequest) -> Result<TrackingLog, SimError>;
+    /// Plays `table` (an unsigned encoded table) open loop under `request`.
+    fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError>;
+}
+
+/// The sessions on the simulated crane: `crane` with `model`'s valve
+/// inverse as the tracking's feed-forward.
+pub struct SimSessions<'a> {
+    /// The nominal model (the tracking's feed-forward, and the sizing a
+    /// tip mass or oil temperature is applied with).
+    pub model: &'a Plant,
+    /// The crane the sessions run on.
+    pub crane: &'a SimCrane,
+    /// The bake's settings (the tracking's gains, the integration step).
+    pub settings: &'a BakeSettings,
+}
+
+impl SimSessions<'_> {
+    /// The crane's plant under `conditions`.
+    fn plant(&self, conditions: &RunConditions) -> Result<std::borrow::Cow<'_, Plant>, SimError> {
+        let RunConditions::Under { tip_mass_kg, oil_c } = *conditions else {
+            return Ok(std::borrow::Cow::Borrowed(&self.crane.plant));
+        };
+        let conditions = Conditions {
+            payload_kg: Some(tip_mass_kg),
+            oil_temperature_c: oil_c,
+            ..Conditions::default()
+        };
+        self.crane
+            .under(&conditions, &self.model.hydraulics.params, "")
+            .map(|c| std::borrow::Cow::Owned(c.plant))
+            .map_err(|FieldError { field, reason }| SimError::Params {
+                origin: self.crane.label.clone(),
+                field,
+                reason,
+            })
+    }
+}
+
+impl Sessions for SimSessions<'_> {
+    fn track(&self, traj: &Trajectory, request: &TrackRequest) -> Result<TrackingLog, SimError> {
+        let plant = self.plant(&request.conditions)?;
+        let rec = track(self.model, &plant, traj, self.settings)?;
+        Ok(TrackingLog {
+            period_s: rec.period_s,
+            ticks: rec
+                .states
+                .iter()
+                .zip(&rec.commands)
+                .map(|(s, u)| TrackingTick {
+                    q: s.q,
+                    pressures: std::array::from_fn(|c| {
+                        if c % 2 == 0 {
+                            s.pa[c / 2]
+                        } else {
+                            s.pb[c / 2]
+                        }
+                    }),
+                    command: *u,
+                })
+                .collect(),
+        })
+    }
+
+    fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError> {
+        let scenario = if request.rest_only {
+            Scenario {
+                end_at: Some(Scenario::NOMINAL.start_at),
+                ..Scenario::NOMINAL
+            }
+        } else {
+            Scenario::NOMINAL
+        };
+        let plant = self.plant(&request.conditions)?;
+        let mut sensors = self.crane.sensors(request.seed);
+        let log = replay_within(
+            table,
+            &plant,
+            &mut sensors,
+            request.start,
+            &scenario,
+            &crane_core::SafetyLimits::UNBOUNDED,
+        )?;
+        Ok(SessionLog::from(&log))
+    }
+}
