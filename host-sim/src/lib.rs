@@ -13,6 +13,8 @@
 //! - [`bake`]: record on a crane with encoders, calibrate, gate, encode;
 //! - [`sessions`]: the sessions a bake runs on a crane (tracking, the
 //!   open-loop plays), the only way the bake learns from one;
+//! - [`recording`]: the sessions' recording files, written as they are
+//!   served and read back for a build from recordings;
 //! - [`calibrate`]: the pressure-map fit;
 //! - [`load_points`]: the tip masses a table is recorded at and the rest
 //!   estimate of the tip mass;
@@ -57,6 +59,7 @@ pub mod params;
 pub mod plant;
 pub mod plots;
 pub mod profile_study;
+pub mod recording;
 pub mod replay;
 pub mod rigid_body;
 pub mod scenario;

@@ -33,7 +33,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use crane_motions::crane::Crane;
 use crane_motions::spec::MotionSpec;
-use crane_sim::bake::{bake, fingerprint, BakeSettings, EstimatorChoice};
+use crane_sim::bake::{bake_with, fingerprint, BakeSettings, EstimatorChoice};
 use crane_sim::cranes::{self, SimCrane};
 use crane_sim::error::{read_file, SimError};
 use crane_sim::experiments::{run_all, Context};
@@ -41,8 +41,10 @@ use crane_sim::library::{LIBRARY, REFERENCE};
 use crane_sim::mcap_log::write_mcap;
 use crane_sim::params::PlantParams;
 use crane_sim::plant::{Plant, DEFAULT_DT};
+use crane_sim::recording::{Recorded, Recorder, SensorBounds, SessionDir};
 use crane_sim::replay::{metrics, replay};
 use crane_sim::scenario::ScenarioFile;
+use crane_sim::sessions::SimSessions;
 use crane_sim::signing::SigningKey;
 
 /// `println!` through [`crane_motions::output::print_line`]: a closed pipe
@@ -93,6 +95,31 @@ enum EstimatorArg {
     Paper,
 }
 
+/// What `bake`, `record` and `build` share: the spec, the crane and the
+/// bake's choices.
+#[derive(clap::Args)]
+struct BakeOptions {
+    /// Motion spec (TOML).
+    spec: PathBuf,
+    /// Crane to record on: lab, nominal, fleet:SEED or a plant file.
+    #[arg(long, default_value = "lab")]
+    crane: String,
+    /// Estimator kind.
+    #[arg(long, value_enum, default_value = "map")]
+    estimator: EstimatorArg,
+    /// Table name (default: the spec's name).
+    #[arg(long)]
+    name: Option<String>,
+    /// Calibration runs from perturbed starts (1 … 1000).
+    #[arg(long, default_value_t = BakeSettings::default().calibration_runs)]
+    calibration_runs: usize,
+    /// Draw the calibration, start-check and validation runs' oil
+    /// temperatures over the crane's envelope (default: the oil's
+    /// reference temperature).
+    #[arg(long)]
+    oil_envelope: bool,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Plan the default motions, replay the library on the lab crane, run
@@ -115,30 +142,38 @@ enum Command {
         runs: usize,
     },
     /// Plan a motion spec, record it on a crane with encoders, calibrate the
-    /// estimator and write the motion table.
+    /// estimator and write the motion table (record + build in one).
     Bake {
-        /// Motion spec (TOML).
-        spec: PathBuf,
+        #[command(flatten)]
+        bake: BakeOptions,
         /// Table file (default: motions/library/NAME.bin).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Crane to record on: lab, nominal, fleet:SEED or a plant file.
-        #[arg(long, default_value = "lab")]
-        crane: String,
-        /// Estimator kind.
-        #[arg(long, value_enum, default_value = "map")]
-        estimator: EstimatorArg,
-        /// Table name (default: the spec's name).
+    },
+    /// Run the sessions a bake of SPEC needs on the simulated crane (the
+    /// tracking at each load point, every open-loop play) and write each as
+    /// a recording into OUT (core/RECORDING.md), as a commissioning board
+    /// records them; `build` makes the table from them.
+    Record {
+        #[command(flatten)]
+        bake: BakeOptions,
+        /// Folder of the recordings (one MCAP file per session).
         #[arg(long)]
-        name: Option<String>,
-        /// Calibration runs from perturbed starts (1 … 1000).
-        #[arg(long, default_value_t = BakeSettings::default().calibration_runs)]
-        calibration_runs: usize,
-        /// Draw the calibration, start-check and validation runs' oil
-        /// temperatures over the crane's envelope (default: the oil's
-        /// reference temperature).
+        out: PathBuf,
+    },
+    /// Build SPEC's table from the recordings in RECORDINGS alone (no
+    /// simulation), each session checked: present, of this plan and crane,
+    /// as asked, whole, in order, its position sensors plausible and its
+    /// start where the plan starts.
+    Build {
+        #[command(flatten)]
+        bake: BakeOptions,
+        /// Folder of the recordings (`record` writes them).
         #[arg(long)]
-        oil_envelope: bool,
+        recordings: PathBuf,
+        /// Table file (default: motions/library/NAME.bin).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Bake every motion of the library (circle, parabola, parabola-trim,
     /// pile-to-bunk) on
@@ -348,6 +383,25 @@ fn write(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
     crane_motions::output::write_atomically(path, bytes).map_err(SimError::from)
 }
 
+/// Where a bake's sessions come from.
+enum Source {
+    /// The simulated crane.
+    Simulator,
+    /// The simulated crane, each session written into the folder (no table).
+    Record(PathBuf),
+    /// The recordings in the folder alone.
+    Recorded(PathBuf),
+}
+
+/// The recordings (`*.mcap`) in `dir`.
+fn count_sessions(dir: &Path) -> Result<usize, SimError> {
+    Ok(std::fs::read_dir(dir)
+        .map_err(crane_sim::error::file_error(dir, "cannot read"))?
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".mcap"))
+        .count())
+}
+
 /// Bakes `spec` on `crane` and prints what the gates saw.
 fn bake_one(
     mut spec: MotionSpec,
@@ -356,16 +410,56 @@ fn bake_one(
     crane: &SimCrane,
     settings: &BakeSettings,
     key: &SigningKey,
-    path: &Path,
+    (source, path): (&Source, &Path),
 ) -> Result<(), SimError> {
     if let Some(n) = name {
         spec.name = n.to_string();
     }
     // refuse an output that cannot be written before the bake's work
-    crane_motions::output::check_replaceable(path).map_err(SimError::from)?;
+    if !matches!(source, Source::Record(_)) {
+        crane_motions::output::check_replaceable(path).map_err(SimError::from)?;
+    }
     let model = Plant::new(nominal_params, &spec.crane);
     let fp = fingerprint(&spec, nominal_params, crane, settings);
-    let baked = bake(&spec, &model, crane, settings, fp)?;
+    let plan = crane_motions::plan::plan_within_limits(&spec)?;
+    let sim = SimSessions {
+        model: &model,
+        crane,
+        settings,
+    };
+    let folder = |dir: &Path| SessionDir {
+        dir: dir.to_path_buf(),
+        crane: crane.label.clone(),
+        fingerprint: fp,
+    };
+    let baked = match source {
+        Source::Simulator => bake_with(plan, &sim, &model, crane, settings, fp)?,
+        Source::Record(dir) => {
+            crane_sim::error::create_dir(dir)?;
+            let recorder = Recorder {
+                inner: &sim,
+                to: folder(dir),
+            };
+            let baked = bake_with(plan, &recorder, &model, crane, settings, fp)?;
+            say!(
+                "{}: recorded {} sessions into {} on crane {}, fingerprint {}",
+                spec.name,
+                count_sessions(dir)?,
+                dir.display(),
+                crane.label,
+                crane_sim::library::hex(&fp)
+            );
+            drop(baked);
+            return Ok(());
+        }
+        Source::Recorded(dir) => {
+            let recorded = Recorded {
+                from: folder(dir),
+                bounds: SensorBounds::of(crane),
+            };
+            bake_with(plan, &recorded, &model, crane, settings, fp)?
+        }
+    };
     write(path, &key.sign(&baked.table))?;
     say!(
         "{}: {} samples, {} bytes, recorded on crane {}, fingerprint {}, signed with {}",
@@ -546,23 +640,13 @@ fn run(cli: Cli) -> Result<(), SimError> {
             reference,
             runs,
         } => demo(&setup, out, specs, library, reference, runs),
-        Command::Bake {
-            spec,
+        Command::Bake { bake, out } => bake_command(&setup, &bake, Source::Simulator, out),
+        Command::Record { bake, out } => bake_command(&setup, &bake, Source::Record(out), None),
+        Command::Build {
+            bake,
+            recordings,
             out,
-            crane,
-            estimator,
-            name,
-            calibration_runs,
-            oil_envelope,
-        } => bake_command(
-            &setup,
-            &spec,
-            out,
-            &crane,
-            (estimator, name),
-            calibration_runs,
-            oil_envelope,
-        ),
+        } => bake_command(&setup, &bake, Source::Recorded(recordings), out),
         Command::Library {
             specs,
             out,
@@ -726,14 +810,19 @@ fn demo(
 /// `bake SPEC`: one table on the chosen crane.
 fn bake_command(
     setup: &Setup,
-    spec: &Path,
+    options: &BakeOptions,
+    source: Source,
     out: Option<PathBuf>,
-    crane_name: &str,
-    (estimator, name): (EstimatorArg, Option<String>),
-    calibration_runs: usize,
-    oil_envelope: bool,
 ) -> Result<(), SimError> {
-    check_count("--calibration-runs", calibration_runs, 1000)?;
+    let BakeOptions {
+        spec,
+        crane: crane_name,
+        estimator,
+        name,
+        calibration_runs,
+        oil_envelope,
+    } = options;
+    check_count("--calibration-runs", *calibration_runs, 1000)?;
     // a table name is 1 to 32 bytes (FORMAT.md): refused before any work
     if let Some(n) = &name {
         if n.is_empty() || n.len() > crane_core::table::NAME_LEN || n.contains('\0') {
@@ -750,8 +839,8 @@ fn bake_command(
             EstimatorArg::Map => EstimatorChoice::PressureMap,
             EstimatorArg::Paper => EstimatorChoice::PaperBezier,
         },
-        calibration_runs,
-        oil_conditions: oil_envelope,
+        calibration_runs: *calibration_runs,
+        oil_conditions: *oil_envelope,
         ..setup.settings
     };
     let table_name = name.clone().unwrap_or_else(|| spec.name.clone());
@@ -778,7 +867,7 @@ fn bake_command(
         &on,
         &settings,
         &key,
-        &path,
+        (&source, &path),
     )
 }
 
@@ -987,7 +1076,7 @@ fn library(setup: &Setup, specs: &Path, out: &Path, reference: &Path) -> Result<
             &on,
             &settings,
             &key,
-            &out.join(format!("{name}.bin")),
+            (&Source::Simulator, &out.join(format!("{name}.bin"))),
         )?;
     }
     // the manifest last: a library cut short never matches it; pins in

@@ -1,0 +1,728 @@
+//! Recordings of a bake's sessions (`core/RECORDING.md`): one MCAP file per
+//! session, JSON messages with a JSON Schema per channel — `/session` (one
+//! message: what the session is, for which plan and crane, what was asked
+//! of it) and `/tick` (one message per controller tick: what a board with a
+//! commissioning kit records). [`Recorder`] writes the sessions another
+//! source serves (`crane-sim record`: the simulator's); [`Recorded`] serves
+//! them from the files (`crane-sim build`), refusing a bad recording with
+//! one line naming the session, the tick and the reason.
+//!
+//! A session's file name says what it is: `tracking-LL.mcap` for load point
+//! LL, `KIND-TTTTTTTTTTTT-NNNN.mcap` for play NNNN of the table whose
+//! SHA-256 starts with TTTTTTTTTTTT (a trim table's calibration plays two
+//! tables, the oil points' second pass another).
+
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use crane_core::{Kilograms, MotionTable, State};
+use mcap::records::MessageHeader;
+use mcap::{WriteOptions, Writer};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+use crate::error::SimError;
+use crate::library::{hex, sha256_hex};
+use crate::replay::DEFAULT_START_TICK;
+use crate::sessions::{
+    RunRequest, SessionKind, SessionLog, SessionTick, Sessions, TrackRequest, TrackingLog,
+    TrackingTick,
+};
+use crane_motions::trajectory::Trajectory;
+
+/// The recording format's version (`/session`'s `format`).
+pub const FORMAT: u32 = 1;
+
+/// Largest miss of the planned start a play may show at its first tick
+/// [rad, m]: a quarter of the calibration starts' ±0.02 spread, and three
+/// times a commissioning kit's inclinometer accuracy (±0.1° ≈ 0.0017 rad).
+/// The simulator's plays start exactly where asked.
+pub const START_MISS: f64 = 0.005;
+
+/// A reading held to the bit for this many ticks (1 s at 100 Hz) while the
+/// plan moves that joint by more than [`STUCK_MOTION`] is a stuck sensor.
+pub const STUCK_TICKS: usize = 100;
+
+/// Planned motion over [`STUCK_TICKS`] above which a constant reading is
+/// stuck [rad, m]: 0.01 rad is about 6 counts of a 12-bit inclinometer
+/// over ±90°.
+pub const STUCK_MOTION: f64 = 0.01;
+
+/// A reading may move at most this factor times the joint's velocity limit
+/// over one tick, plus [`JUMP_FLOOR`]: beyond it the sensor jumped (a
+/// loose connector, a draw-wire that slipped).
+pub const JUMP_FACTOR: f64 = 3.0;
+
+/// Floor of the jump limit [rad, m]: a sensor's noise and quantization
+/// (12 bits over ±90° is 0.0008 rad).
+pub const JUMP_FLOOR: f64 = 0.002;
+
+/// What `/session` says.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionHeader {
+    /// [`FORMAT`].
+    pub format: u32,
+    /// What the session is for.
+    pub kind: SessionKind,
+    /// The crane's label (`lab`, `fleet:3`, a plant file).
+    pub crane: String,
+    /// The bake's provenance fingerprint (hex): the plan, the crane and
+    /// the settings the session belongs to.
+    pub fingerprint: String,
+    /// SHA-256 (hex) of the table played; `None` for a tracking session.
+    pub table_sha256: Option<String>,
+    /// The tracking asked for (tracking sessions).
+    pub track: Option<TrackRequest>,
+    /// The play asked for (every other session).
+    pub play: Option<RunRequest>,
+    /// Controller tick period \[µs\].
+    pub period_us: u32,
+    /// Ticks recorded.
+    pub ticks: usize,
+}
+
+/// One `/tick` message of a tracking session.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct TrackingRecord {
+    tick: usize,
+    t: f64,
+    q: [f64; 4],
+    pressures: [f64; 8],
+    command: [f64; 4],
+}
+
+/// One `/tick` message of a play.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct PlayRecord {
+    tick: usize,
+    t: f64,
+    state: String,
+    sample: Option<u32>,
+    q: [f64; 4],
+    q_nominal: Option<[f64; 4]>,
+    estimate: Option<[f64; 4]>,
+    filtered_dp: [i32; 4],
+    load_raw: i32,
+    counts: [u16; 8],
+    oil_counts: u16,
+    valves: [f64; 4],
+}
+
+fn state_named(name: &str) -> Option<State> {
+    [
+        State::Idle,
+        State::Armed,
+        State::Running,
+        State::Finished,
+        State::Aborted,
+    ]
+    .into_iter()
+    .find(|s| s.name() == name)
+}
+
+/// The JSON Schemas of `/session` and of a session kind's `/tick`.
+fn schemas(tracking: bool) -> (serde_json::Value, serde_json::Value) {
+    let numbers = |n: usize, d: &str| json!({"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n, "description": d});
+    let session = json!({
+        "title": "session", "type": "object",
+        "description": "what the session is, for which plan and crane, and what was asked of it (core/RECORDING.md)",
+        "properties": {
+            "format": {"type": "integer", "description": "recording format version (1)"},
+            "kind": {"type": "string", "enum": ["tracking", "load-fit", "calibration", "start-check", "validation", "oil-point"]},
+            "crane": {"type": "string"},
+            "fingerprint": {"type": "string", "description": "the bake's provenance fingerprint, hex"},
+            "table_sha256": {"type": ["string", "null"], "description": "SHA-256 of the table played, hex"},
+            "track": {"type": ["object", "null"]},
+            "play": {"type": ["object", "null"]},
+            "period_us": {"type": "integer", "description": "tick period [µs]"},
+            "ticks": {"type": "integer"}
+        },
+        "required": ["format", "kind", "crane", "fingerprint", "period_us", "ticks"]
+    });
+    let tick = if tracking {
+        json!({
+            "title": "tracking tick", "type": "object",
+            "properties": {
+                "tick": {"type": "integer"}, "t": {"type": "number", "description": "time [s]"},
+                "q": numbers(4, "position sensors q1..q3 [rad], q4 [m]"),
+                "pressures": numbers(8, "chamber pressures A0,B0,A1,B1,.. [Pa]"),
+                "command": numbers(4, "valve commands -1..1 applied during the tick")
+            },
+            "required": ["tick", "t", "q", "pressures", "command"]
+        })
+    } else {
+        json!({
+            "title": "play tick", "type": "object",
+            "properties": {
+                "tick": {"type": "integer"}, "t": {"type": "number", "description": "time [s]"},
+                "state": {"type": "string", "enum": ["idle", "armed", "running", "finished", "aborted"]},
+                "sample": {"type": ["integer", "null"]},
+                "q": numbers(4, "position sensors q1..q3 [rad], q4 [m]"),
+                "q_nominal": {"type": ["array", "null"], "items": {"type": "number"}},
+                "estimate": {"type": ["array", "null"], "items": {"type": "number"}},
+                "filtered_dp": numbers(4, "the controller's filtered ΔP [Pa]"),
+                "load_raw": {"type": "integer", "description": "the controller's tip mass estimate (crane_core::Kilograms raw)"},
+                "counts": numbers(8, "raw pressure counts"),
+                "oil_counts": {"type": "integer"},
+                "valves": numbers(4, "valve commands -1..1")
+            },
+            "required": ["tick", "t", "state", "q", "filtered_dp", "load_raw", "counts", "oil_counts", "valves"]
+        })
+    };
+    (session, tick)
+}
+
+/// Writes one session: its header, then each tick's message.
+fn write_session<T: Serialize>(
+    path: &Path,
+    header: &SessionHeader,
+    ticks: impl Iterator<Item = T>,
+) -> Result<(), SimError> {
+    let err = |source: mcap::McapError| {
+        SimError::Invalid(format!(
+            "{}: cannot write the recording: {source}",
+            path.display()
+        ))
+    };
+    let tmp = crane_motions::output::temp_beside(path)?;
+    let file = tmp.as_file().try_clone().map_err(crate::error::file_error(
+        path,
+        "cannot create the recording",
+    ))?;
+    let mut w: Writer<BufWriter<std::fs::File>> = WriteOptions::new()
+        .compression(Some(mcap::Compression::Lz4))
+        .profile("")
+        .create(BufWriter::new(file))
+        .map_err(err)?;
+    let (session_schema, tick_schema) = schemas(header.kind == SessionKind::Tracking);
+    let s = w
+        .add_schema(
+            "session",
+            "jsonschema",
+            session_schema.to_string().as_bytes(),
+        )
+        .map_err(err)?;
+    let session = w
+        .add_channel(s, "/session", "json", &BTreeMap::new())
+        .map_err(err)?;
+    let s = w
+        .add_schema("tick", "jsonschema", tick_schema.to_string().as_bytes())
+        .map_err(err)?;
+    let tick = w
+        .add_channel(s, "/tick", "json", &BTreeMap::new())
+        .map_err(err)?;
+    let message = |channel_id, sequence, ns| MessageHeader {
+        channel_id,
+        sequence,
+        log_time: ns,
+        publish_time: ns,
+    };
+    let text = |e: serde_json::Error| {
+        SimError::Invalid(format!(
+            "{}: cannot encode the recording: {e}",
+            path.display()
+        ))
+    };
+    w.write_to_known_channel(
+        &message(session, 0, 0),
+        &serde_json::to_vec(header).map_err(text)?,
+    )
+    .map_err(err)?;
+    let period_ns = u64::from(header.period_us) * 1000;
+    for (k, t) in ticks.enumerate() {
+        let seq = u32::try_from(k + 1).unwrap_or(u32::MAX);
+        w.write_to_known_channel(
+            &message(tick, seq, k as u64 * period_ns),
+            &serde_json::to_vec(&t).map_err(text)?,
+        )
+        .map_err(err)?;
+    }
+    w.finish().map_err(err)?;
+    drop(w);
+    Ok(crane_motions::output::persist(tmp, path)?)
+}
+
+/// A session read back: its header and its `/tick` messages' JSON.
+fn read_session(path: &Path) -> Result<(SessionHeader, Vec<Vec<u8>>), SimError> {
+    let bytes = crate::error::read_file(path)?;
+    let bad = |why: String| SimError::Invalid(format!("recording {}: {why}", path.display()));
+    let stream = mcap::MessageStream::new(&bytes)
+        .map_err(|e| bad(format!("not a readable MCAP file: {e}")))?;
+    let mut header = None;
+    let mut ticks = Vec::new();
+    for m in stream {
+        let m = m.map_err(|e| bad(format!("not a readable MCAP file: {e}")))?;
+        match m.channel.topic.as_str() {
+            "/session" => {
+                header = Some(
+                    serde_json::from_slice::<SessionHeader>(&m.data)
+                        .map_err(|e| bad(format!("/session: {e}")))?,
+                )
+            }
+            "/tick" => ticks.push(m.data.into_owned()),
+            other => return Err(bad(format!("unknown channel {other}"))),
+        }
+    }
+    let header = header.ok_or_else(|| bad("no /session message".into()))?;
+    if header.format != FORMAT {
+        return Err(bad(format!(
+            "format {}, this build reads {FORMAT}",
+            header.format
+        )));
+    }
+    Ok((header, ticks))
+}
+
+/// Where the sessions of one bake live, and what they must belong to.
+#[derive(Debug, Clone)]
+pub struct SessionDir {
+    /// The folder of the session files.
+    pub dir: PathBuf,
+    /// The crane's label.
+    pub crane: String,
+    /// The bake's provenance fingerprint.
+    pub fingerprint: [u8; crane_core::table::FINGERPRINT_LEN],
+}
+
+impl SessionDir {
+    fn tracking_path(&self, request: &TrackRequest) -> PathBuf {
+        self.dir
+            .join(format!("tracking-{:02}.mcap", request.load_point))
+    }
+
+    fn play_path(&self, table: &[u8], request: &RunRequest) -> PathBuf {
+        let sha = sha256_hex(table);
+        self.dir.join(format!(
+            "{}-{}-{:04}.mcap",
+            request.kind.name(),
+            &sha[..12],
+            request.index
+        ))
+    }
+
+    fn header(&self, kind: SessionKind, period_us: u32, ticks: usize) -> SessionHeader {
+        SessionHeader {
+            format: FORMAT,
+            kind,
+            crane: self.crane.clone(),
+            fingerprint: hex(&self.fingerprint),
+            table_sha256: None,
+            track: None,
+            play: None,
+            period_us,
+            ticks,
+        }
+    }
+}
+
+/// Serves the sessions of `inner` and writes each into the folder.
+pub struct Recorder<'a> {
+    /// The source that runs the sessions (the simulator).
+    pub inner: &'a dyn Sessions,
+    /// Where to write them.
+    pub to: SessionDir,
+}
+
+impl Sessions for Recorder<'_> {
+    fn track(&self, traj: &Trajectory, request: &TrackRequest) -> Result<TrackingLog, SimError> {
+        let log = self.inner.track(traj, request)?;
+        let period_us = (log.period_s * 1e6).round() as u32;
+        let header = SessionHeader {
+            track: Some(*request),
+            ..self
+                .to
+                .header(SessionKind::Tracking, period_us, log.ticks.len())
+        };
+        let records = log
+            .ticks
+            .iter()
+            .enumerate()
+            .map(|(tick, t)| TrackingRecord {
+                tick,
+                t: tick as f64 * log.period_s,
+                q: t.q,
+                pressures: t.pressures,
+                command: t.command,
+            });
+        write_session(&self.to.tracking_path(request), &header, records)?;
+        Ok(log)
+    }
+
+    fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError> {
+        let log = self.inner.play(table, request)?;
+        let period_us = crate::replay::parse_table(table)?.header().table_period_us;
+        let header = SessionHeader {
+            table_sha256: Some(sha256_hex(table)),
+            play: Some(*request),
+            ..self.to.header(request.kind, period_us, log.ticks.len())
+        };
+        let records = log.ticks.iter().enumerate().map(|(tick, t)| PlayRecord {
+            tick,
+            t: tick as f64 * f64::from(period_us) * 1e-6,
+            state: t.state.name().to_string(),
+            sample: t.sample,
+            q: t.q,
+            q_nominal: t.q_nominal,
+            estimate: t.estimate,
+            filtered_dp: t.filtered_dp,
+            load_raw: t.load.raw(),
+            counts: t.counts,
+            oil_counts: t.oil_counts,
+            valves: t.valves,
+        });
+        write_session(&self.to.play_path(table, request), &header, records)?;
+        Ok(log)
+    }
+}
+
+/// What a recorded session is checked against besides its request: the
+/// crane's joint limits, end-stop margin and velocity limits.
+#[derive(Debug, Clone, Copy)]
+pub struct SensorBounds {
+    /// Lower joint limits [rad, m].
+    pub q_min: [f64; 4],
+    /// Upper joint limits [rad, m].
+    pub q_max: [f64; 4],
+    /// How far past a limit the end stop lets a joint go [rad, m].
+    pub margin: f64,
+    /// Velocity limits [rad/s, m/s].
+    pub qd_max: [f64; 4],
+}
+
+impl SensorBounds {
+    /// The bounds of `crane` (its joint limits and end stops).
+    pub fn of(crane: &crate::cranes::SimCrane) -> SensorBounds {
+        let limits = &crane.plant.chain.crane.limits;
+        SensorBounds {
+            q_min: limits.q_min,
+            q_max: limits.q_max,
+            margin: crane.plant.hydraulics.params.end_stops.margin,
+            qd_max: limits.qd_max,
+        }
+    }
+}
+
+/// Serves the sessions recorded in a folder, each checked: the session the
+/// build asks for is there, of this plan and crane, as asked, whole, tick
+/// after tick at the table's period, its position sensors neither
+/// saturated, stuck nor jumping, and its start where the plan starts.
+pub struct Recorded {
+    /// The folder and what its sessions must belong to.
+    pub from: SessionDir,
+    /// The crane's sensor bounds.
+    pub bounds: SensorBounds,
+}
+
+/// A recording refused: one line naming the session, the tick (if one) and
+/// the reason.
+fn refused(path: &Path, tick: Option<usize>, why: String) -> SimError {
+    let name = path
+        .file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    match tick {
+        Some(k) => SimError::Invalid(format!("recording {name}: tick {k}: {why}")),
+        None => SimError::Invalid(format!("recording {name}: {why}")),
+    }
+}
+
+impl Recorded {
+    /// The header checked against what the build asks for.
+    fn check_header(
+        &self,
+        path: &Path,
+        header: &SessionHeader,
+        kind: SessionKind,
+        period_us: u32,
+        ticks: usize,
+    ) -> Result<(), SimError> {
+        let fingerprint = hex(&self.from.fingerprint);
+        if header.crane != self.from.crane {
+            return Err(refused(
+                path,
+                None,
+                format!(
+                    "recorded on crane {}, this build is for crane {}",
+                    header.crane, self.from.crane
+                ),
+            ));
+        }
+        if header.fingerprint != fingerprint {
+            return Err(refused(path, None, format!("a recording of another plan, crane or bake (fingerprint {}, this build's {fingerprint})", header.fingerprint)));
+        }
+        if header.kind != kind {
+            return Err(refused(
+                path,
+                None,
+                format!(
+                    "a {} session, the build asks for {}",
+                    header.kind.name(),
+                    kind.name()
+                ),
+            ));
+        }
+        if header.period_us != period_us {
+            return Err(refused(
+                path,
+                None,
+                format!(
+                    "recorded at a {} µs period, the table's is {period_us} µs",
+                    header.period_us
+                ),
+            ));
+        }
+        if ticks != header.ticks {
+            return Err(refused(
+                path,
+                None,
+                format!(
+                    "cut short: {ticks} of the {} ticks its header states",
+                    header.ticks
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Every tick's position sensors checked; `moving` is each tick's
+    /// planned position, where the plan says one.
+    fn check_positions(
+        &self,
+        path: &Path,
+        q: &[[f64; 4]],
+        planned: &dyn Fn(usize) -> Option<[f64; 4]>,
+        period_s: f64,
+    ) -> Result<(), SimError> {
+        let b = &self.bounds;
+        let mut held = [0usize; 4];
+        let mut held_from: [Option<[f64; 4]>; 4] = [None; 4];
+        for (k, now) in q.iter().enumerate() {
+            for j in 0..4 {
+                let v = now[j];
+                if !v.is_finite() || v < b.q_min[j] - b.margin || v > b.q_max[j] + b.margin {
+                    return Err(refused(path, Some(k), format!("position sensor q{} reads {v:.4}, outside the joint's range {:.4} … {:.4} with its end stop: saturated or unplugged", j + 1, b.q_min[j] - b.margin, b.q_max[j] + b.margin)));
+                }
+                if let Some(before) = k.checked_sub(1).map(|p| q[p][j]) {
+                    let limit = JUMP_FACTOR * b.qd_max[j] * period_s + JUMP_FLOOR;
+                    if (v - before).abs() > limit {
+                        return Err(refused(path, Some(k), format!("position sensor q{} jumps {:.4} in one tick, more than the {limit:.4} the joint can move", j + 1, v - before)));
+                    }
+                    if v.to_bits() == before.to_bits() {
+                        held[j] += 1;
+                    } else {
+                        held[j] = 0;
+                        held_from[j] = planned(k);
+                    }
+                } else {
+                    held_from[j] = planned(k);
+                }
+                if held[j] >= STUCK_TICKS {
+                    let moved = match (held_from[j], planned(k)) {
+                        (Some(a), Some(b)) => (b[j] - a[j]).abs(),
+                        _ => 0.0,
+                    };
+                    if moved > STUCK_MOTION {
+                        return Err(refused(path, Some(k), format!("position sensor q{} stuck at {v:.4} for {} ticks while the plan moves it {moved:.4}", j + 1, held[j])));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The tick indices 0, 1, … in order: none dropped or repeated.
+    fn check_sequence(path: &Path, ticks: impl Iterator<Item = usize>) -> Result<(), SimError> {
+        for (expected, tick) in ticks.enumerate() {
+            if tick != expected {
+                let why = if tick < expected {
+                    format!("tick {tick} repeated (expected {expected})")
+                } else {
+                    format!("ticks {expected} … {} dropped", tick - 1)
+                };
+                return Err(refused(path, Some(expected), why));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Sessions for Recorded {
+    fn track(&self, traj: &Trajectory, request: &TrackRequest) -> Result<TrackingLog, SimError> {
+        let path = self.from.tracking_path(request);
+        let (header, messages) = read_session(&path)?;
+        let period_us = (traj.dt * 1e6).round() as u32;
+        self.check_header(
+            &path,
+            &header,
+            SessionKind::Tracking,
+            period_us,
+            messages.len(),
+        )?;
+        if header.track.as_ref() != Some(request) {
+            return Err(refused(
+                &path,
+                None,
+                format!(
+                    "recorded for {:?}, the build asks for {request:?}",
+                    header.track
+                ),
+            ));
+        }
+        let records: Vec<TrackingRecord> = messages
+            .iter()
+            .enumerate()
+            .map(|(k, m)| {
+                serde_json::from_slice(m)
+                    .map_err(|e| refused(&path, Some(k), format!("/tick: {e}")))
+            })
+            .collect::<Result<_, _>>()?;
+        Self::check_sequence(&path, records.iter().map(|r| r.tick))?;
+        if records.len() != traj.q.len() {
+            return Err(refused(
+                &path,
+                None,
+                format!(
+                    "cut short: {} ticks, the plan has {}",
+                    records.len(),
+                    traj.q.len()
+                ),
+            ));
+        }
+        let q: Vec<[f64; 4]> = records.iter().map(|r| r.q).collect();
+        self.check_positions(&path, &q, &|k| traj.q.get(k).copied(), traj.dt)?;
+        if let (Some(first), Some(planned)) = (q.first(), traj.q.first()) {
+            check_start(&path, first, planned)?;
+        }
+        Ok(TrackingLog {
+            period_s: traj.dt,
+            ticks: records
+                .iter()
+                .map(|r| TrackingTick {
+                    q: r.q,
+                    pressures: r.pressures,
+                    command: r.command,
+                })
+                .collect(),
+        })
+    }
+
+    fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError> {
+        let path = self.from.play_path(table, request);
+        let (header, messages) = read_session(&path).map_err(|e| match e {
+            SimError::File { .. } if !path.exists() => refused(
+                &path,
+                None,
+                format!(
+                    "missing: the build asks for {} session {} of this table{}",
+                    request.kind.name(),
+                    request.index,
+                    if request.kind == SessionKind::Calibration {
+                        " (too few calibration runs recorded?)"
+                    } else {
+                        ""
+                    }
+                ),
+            ),
+            e => e,
+        })?;
+        let parsed: MotionTable<'_> = crate::replay::parse_table(table)?;
+        let period_us = parsed.header().table_period_us;
+        self.check_header(&path, &header, request.kind, period_us, messages.len())?;
+        if header.table_sha256.as_deref() != Some(sha256_hex(table).as_str()) {
+            return Err(refused(&path, None, "a recording of another table".into()));
+        }
+        if header.play.as_ref() != Some(request) {
+            return Err(refused(
+                &path,
+                None,
+                format!(
+                    "recorded for {:?}, the build asks for {request:?}",
+                    header.play
+                ),
+            ));
+        }
+        let records: Vec<PlayRecord> = messages
+            .iter()
+            .enumerate()
+            .map(|(k, m)| {
+                serde_json::from_slice(m)
+                    .map_err(|e| refused(&path, Some(k), format!("/tick: {e}")))
+            })
+            .collect::<Result<_, _>>()?;
+        Self::check_sequence(&path, records.iter().map(|r| r.tick))?;
+        let ticks: Vec<SessionTick> = records
+            .iter()
+            .enumerate()
+            .map(|(k, r)| {
+                Ok(SessionTick {
+                    state: state_named(&r.state).ok_or_else(|| {
+                        refused(&path, Some(k), format!("unknown state {:?}", r.state))
+                    })?,
+                    sample: r.sample,
+                    q: r.q,
+                    q_nominal: r.q_nominal,
+                    estimate: r.estimate,
+                    filtered_dp: r.filtered_dp,
+                    load: Kilograms::from_raw(r.load_raw),
+                    counts: r.counts,
+                    oil_counts: r.oil_counts,
+                    valves: r.valves,
+                })
+            })
+            .collect::<Result<_, SimError>>()?;
+        // whole: a rest pose to its start tick, a run to the table's end
+        let finished = ticks.last().is_some_and(|t| t.state == State::Finished);
+        if request.rest_only && ticks.len() != DEFAULT_START_TICK {
+            return Err(refused(
+                &path,
+                None,
+                format!(
+                    "cut short: {} ticks at rest, the build asks for {DEFAULT_START_TICK}",
+                    ticks.len()
+                ),
+            ));
+        }
+        if !request.rest_only && !finished {
+            return Err(refused(
+                &path,
+                None,
+                format!(
+                    "cut short: {} ticks, and the table did not finish",
+                    ticks.len()
+                ),
+            ));
+        }
+        let q: Vec<[f64; 4]> = ticks.iter().map(|t| t.q).collect();
+        let period_s = f64::from(period_us) * 1e-6;
+        self.check_positions(
+            &path,
+            &q,
+            &|k| ticks.get(k).and_then(|t| t.q_nominal),
+            period_s,
+        )?;
+        let initial = parsed.header().initial.map(|j| j.to_f64());
+        let planned: [f64; 4] = std::array::from_fn(|j| initial[j] + request.start[j]);
+        if let Some(first) = q.first() {
+            check_start(&path, first, &planned)?;
+        }
+        Ok(SessionLog { ticks })
+    }
+}
+
+/// The session's first tick within [`START_MISS`] of the planned start.
+fn check_start(path: &Path, first: &[f64; 4], planned: &[f64; 4]) -> Result<(), SimError> {
+    for j in 0..4 {
+        let miss = first[j] - planned[j];
+        if miss.abs() > START_MISS {
+            return Err(refused(
+                path,
+                Some(0),
+                format!(
+                    "starts {miss:+.4} off the planned start on q{} (more than {START_MISS})",
+                    j + 1
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
