@@ -189,6 +189,14 @@ enum Command {
         /// Output folder of the reference tables.
         #[arg(long, default_value = DEFAULT_REFERENCE)]
         reference: PathBuf,
+        /// Also write every session each bake runs as recordings, into
+        /// RECORD/NAME/ (as `record` does).
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Build every table from the recordings in FROM_RECORDINGS/NAME/
+        /// alone (as `build` does), instead of simulating.
+        #[arg(long, conflicts_with = "record")]
+        from_recordings: Option<PathBuf>,
     },
     /// Write the library image the board's library flash region holds (the
     /// tables of LIBRARY in its manifest's pin order behind a directory
@@ -410,13 +418,13 @@ fn bake_one(
     crane: &SimCrane,
     settings: &BakeSettings,
     key: &SigningKey,
-    (source, path): (&Source, &Path),
+    (source, path): (&Source, Option<&Path>),
 ) -> Result<(), SimError> {
     if let Some(n) = name {
         spec.name = n.to_string();
     }
     // refuse an output that cannot be written before the bake's work
-    if !matches!(source, Source::Record(_)) {
+    if let Some(path) = path {
         crane_motions::output::check_replaceable(path).map_err(SimError::from)?;
     }
     let model = Plant::new(nominal_params, &spec.crane);
@@ -449,8 +457,7 @@ fn bake_one(
                 crane.label,
                 crane_sim::library::hex(&fp)
             );
-            drop(baked);
-            return Ok(());
+            baked
         }
         Source::Recorded(dir) => {
             let recorded = Recorded {
@@ -459,6 +466,9 @@ fn bake_one(
             };
             bake_with(plan, &recorded, &model, crane, settings, fp)?
         }
+    };
+    let Some(path) = path else {
+        return Ok(());
     };
     write(path, &key.sign(&baked.table))?;
     say!(
@@ -651,7 +661,16 @@ fn run(cli: Cli) -> Result<(), SimError> {
             specs,
             out,
             reference,
-        } => library(&setup, &specs, &out, &reference),
+            record,
+            from_recordings,
+        } => {
+            let source = |name: &str| match (&record, &from_recordings) {
+                (Some(dir), _) => Source::Record(dir.join(name)),
+                (_, Some(dir)) => Source::Recorded(dir.join(name)),
+                _ => Source::Simulator,
+            };
+            library(&setup, &specs, (&out, &reference), &source)
+        }
         Command::LibraryImage { library, out } => library_image(&setup, &library, &out),
         Command::Manifest { dir } => manifest(&dir),
         Command::Keygen { out } => {
@@ -867,7 +886,10 @@ fn bake_command(
         &on,
         &settings,
         &key,
-        (&source, &path),
+        (
+            &source,
+            (!matches!(source, Source::Record(_))).then_some(path.as_path()),
+        ),
     )
 }
 
@@ -1054,7 +1076,12 @@ fn envelope(setup: &Setup, specs: &Path, crane_name: &str) -> Result<(), SimErro
 }
 
 /// `library`: every table of the library and of the reference set.
-fn library(setup: &Setup, specs: &Path, out: &Path, reference: &Path) -> Result<(), SimError> {
+fn library(
+    setup: &Setup,
+    specs: &Path,
+    (out, reference): (&Path, &Path),
+    source: &dyn Fn(&str) -> Source,
+) -> Result<(), SimError> {
     let key = signing_key(setup)?;
     crane_sim::error::create_dir(out)?;
     crane_sim::error::create_dir(reference)?;
@@ -1076,7 +1103,7 @@ fn library(setup: &Setup, specs: &Path, out: &Path, reference: &Path) -> Result<
             &on,
             &settings,
             &key,
-            (&Source::Simulator, &out.join(format!("{name}.bin"))),
+            (&source(name), Some(&out.join(format!("{name}.bin")))),
         )?;
     }
     // the manifest last: a library cut short never matches it; pins in

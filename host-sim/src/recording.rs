@@ -726,3 +726,374 @@ fn check_start(path: &Path, first: &[f64; 4], planned: &[f64; 4]) -> Result<(), 
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bake::BakeSettings;
+    use crate::cranes::{self, SimCrane};
+    use crate::params::PlantParams;
+    use crate::plant::Plant;
+    use crate::sessions::{RunConditions, SimSessions};
+    use crane_motions::crane::Crane;
+
+    struct Rig {
+        model: Plant,
+        lab: SimCrane,
+        settings: BakeSettings,
+        table: Vec<u8>,
+        dir: PathBuf,
+    }
+
+    impl Rig {
+        fn new(name: &str) -> Rig {
+            let crane = Crane::umea_lab();
+            let nominal = PlantParams::default_lab();
+            let dir =
+                std::env::temp_dir().join(format!("crane-recording-{name}-{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&dir);
+            std::fs::create_dir_all(&dir).unwrap();
+            let library = Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/library");
+            Rig {
+                model: Plant::new(&nominal, &crane),
+                lab: cranes::build("lab", &nominal, &crane).unwrap(),
+                settings: BakeSettings::default(),
+                table: crate::signing::read_table(&library.join("parabola.bin")).unwrap(),
+                dir,
+            }
+        }
+
+        fn folder(&self) -> SessionDir {
+            SessionDir {
+                dir: self.dir.clone(),
+                crane: "lab".into(),
+                fingerprint: [7; 16],
+            }
+        }
+
+        fn recorded(&self) -> Recorded {
+            Recorded {
+                from: self.folder(),
+                bounds: SensorBounds::of(&self.lab),
+            }
+        }
+
+        /// Records `request`'s play of the parabola and returns what the
+        /// simulator served.
+        fn record(&self, request: &RunRequest) -> SessionLog {
+            let sim = SimSessions {
+                model: &self.model,
+                crane: &self.lab,
+                settings: &self.settings,
+            };
+            let recorder = Recorder {
+                inner: &sim,
+                to: self.folder(),
+            };
+            recorder.play(&self.table, request).unwrap()
+        }
+
+        /// The recorded play rewritten: its header and records edited.
+        fn edit(
+            &self,
+            request: &RunRequest,
+            header: impl FnOnce(&mut SessionHeader),
+            records: impl FnOnce(&mut Vec<PlayRecord>),
+        ) {
+            let path = self.folder().play_path(&self.table, request);
+            let (mut h, messages) = read_session(&path).unwrap();
+            let mut r: Vec<PlayRecord> = messages
+                .iter()
+                .map(|m| serde_json::from_slice(m).unwrap())
+                .collect();
+            records(&mut r);
+            h.ticks = r.len();
+            header(&mut h);
+            write_session(&path, &h, r.into_iter()).unwrap();
+        }
+
+        /// The error a build from the recordings gives for `request`.
+        fn refusal(&self, request: &RunRequest) -> String {
+            self.recorded()
+                .play(&self.table, request)
+                .unwrap_err()
+                .to_string()
+        }
+    }
+
+    impl Drop for Rig {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+
+    fn moving(index: usize) -> RunRequest {
+        RunRequest {
+            kind: SessionKind::Validation,
+            index,
+            seed: 11 + index as u64,
+            start: [0.0, 0.01, -0.01, 0.005],
+            rest_only: false,
+            conditions: RunConditions::Under {
+                tip_mass_kg: 146.0,
+                oil_c: None,
+            },
+        }
+    }
+
+    /// A recording reads back as exactly what the simulator served.
+    #[test]
+    fn a_recorded_play_reads_back_bit_for_bit() {
+        let rig = Rig::new("round-trip");
+        let rest = RunRequest {
+            kind: SessionKind::StartCheck,
+            rest_only: true,
+            ..moving(0)
+        };
+        for request in [moving(0), rest] {
+            let served = rig.record(&request);
+            assert_eq!(rig.recorded().play(&rig.table, &request).unwrap(), served);
+        }
+    }
+
+    /// Each bad recording is refused with one line naming the session, the
+    /// tick where there is one, and the reason.
+    #[test]
+    fn bad_recordings_are_refused_naming_the_session_the_tick_and_the_reason() {
+        let rig = Rig::new("bad");
+        let session = |r: &RunRequest| {
+            rig.folder()
+                .play_path(&rig.table, r)
+                .file_name()
+                .unwrap()
+                .to_string_lossy()
+                .into_owned()
+        };
+        let running_at = |r: &[PlayRecord]| r.iter().position(|t| t.state == "running").unwrap();
+        type Edit = Box<dyn Fn(&mut SessionHeader, &mut Vec<PlayRecord>)>;
+        let cases: Vec<(&str, Edit, String)> = vec![
+            (
+                "dropped ticks",
+                Box::new(|_, r| {
+                    r.drain(300..303);
+                }),
+                "tick 300: ticks 300 … 302 dropped".into(),
+            ),
+            (
+                "a repeated tick",
+                Box::new(|_, r| {
+                    let t = r[250].clone();
+                    r.insert(251, t);
+                }),
+                "tick 251: tick 250 repeated (expected 251)".into(),
+            ),
+            (
+                "another period",
+                Box::new(|h, _| h.period_us = 20_000),
+                "recorded at a 20000 µs period, the table's is 10000 µs".into(),
+            ),
+            (
+                "a saturated position sensor",
+                Box::new(move |_, r| {
+                    let k = running_at(r) + 40;
+                    for t in &mut r[k..] {
+                        t.q[1] = 4.0;
+                    }
+                }),
+                "position sensor q2 reads 4.0000, outside the joint's range".into(),
+            ),
+            (
+                "a jumping position sensor",
+                Box::new(move |_, r| {
+                    let k = running_at(r) + 40;
+                    r[k].q[2] += 0.05;
+                }),
+                "position sensor q3 jumps".into(),
+            ),
+            (
+                "a stuck position sensor",
+                Box::new(move |_, r| {
+                    let k = running_at(r) + 20;
+                    let held = r[k].q[1];
+                    for t in &mut r[k..k + 150] {
+                        t.q[1] = held;
+                    }
+                }),
+                "position sensor q2 stuck at".into(),
+            ),
+            (
+                "another plan or bake",
+                Box::new(|h, _| h.fingerprint = "00".repeat(16)),
+                "a recording of another plan, crane or bake".into(),
+            ),
+            (
+                "another crane",
+                Box::new(|h, _| h.crane = "fleet:3".into()),
+                "recorded on crane fleet:3, this build is for crane lab".into(),
+            ),
+            (
+                "a start off the planned start",
+                Box::new(|_, r| {
+                    for t in r.iter_mut() {
+                        t.q[3] += 0.01;
+                    }
+                }),
+                "tick 0: starts +0.0100 off the planned start on q4".into(),
+            ),
+            (
+                "a session cut short",
+                Box::new(|_, r| r.truncate(r.len() - 100)),
+                "and the table did not finish".into(),
+            ),
+            (
+                "a header stating more ticks than recorded",
+                Box::new(|h, r| h.ticks = r.len() + 5),
+                "cut short:".into(),
+            ),
+            (
+                "another request",
+                Box::new(|h, _| {
+                    if let Some(p) = h.play.as_mut() {
+                        p.start[1] = 0.02;
+                    }
+                }),
+                "the build asks for".into(),
+            ),
+        ];
+        for (index, (what, edit, expected)) in cases.iter().enumerate() {
+            let request = moving(index);
+            rig.record(&request);
+            rig.edit(&request, |_| {}, |_| {});
+            assert!(
+                rig.recorded().play(&rig.table, &request).is_ok(),
+                "{what}: unedited"
+            );
+            let path = rig.folder().play_path(&rig.table, &request);
+            let (mut h, messages) = read_session(&path).unwrap();
+            let mut r: Vec<PlayRecord> = messages
+                .iter()
+                .map(|m| serde_json::from_slice(m).unwrap())
+                .collect();
+            let recorded = r.len();
+            h.ticks = recorded;
+            edit(&mut h, &mut r);
+            // the header follows the records, unless the edit is the header's
+            if h.ticks == recorded {
+                h.ticks = r.len();
+            }
+            write_session(&path, &h, r.into_iter()).unwrap();
+            let e = match rig.recorded().play(&rig.table, &request) {
+                Ok(_) => panic!("{what}: accepted"),
+                Err(e) => e.to_string(),
+            };
+            assert!(
+                e.starts_with(&format!("recording {}: ", session(&request)))
+                    && e.contains(expected.as_str()),
+                "{what}: {e}"
+            );
+            assert!(!e.contains('\n'), "{what}: one line: {e}");
+        }
+        // too few calibration runs: the run the build asks for is not there
+        let missing = RunRequest {
+            kind: SessionKind::Calibration,
+            index: 79,
+            ..moving(0)
+        };
+        let e = rig.refusal(&missing);
+        assert!(
+            e.contains("missing: the build asks for calibration session 79")
+                && e.contains("too few calibration runs"),
+            "{e}"
+        );
+        // another table played
+        let request = moving(40);
+        rig.record(&request);
+        let other = crate::signing::read_table(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/library/circle.bin"),
+        )
+        .unwrap();
+        let path = rig.folder().play_path(&rig.table, &request);
+        std::fs::copy(&path, rig.folder().play_path(&other, &request)).unwrap();
+        let e = rig
+            .recorded()
+            .play(&other, &request)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("a recording of another table"), "{e}");
+    }
+
+    /// A tracking session reads back bit for bit, and one cut short, with a
+    /// dropped tick or recorded for another load point is refused.
+    #[test]
+    fn a_tracking_session_reads_back_and_a_bad_one_is_refused() {
+        let rig = Rig::new("tracking");
+        let spec = crane_motions::spec::MotionSpec::from_file(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/specs/parabola.toml"),
+        )
+        .unwrap();
+        let plan = crane_motions::plan::plan_within_limits(&spec).unwrap();
+        let traj = &plan.trajectory;
+        let sim = SimSessions {
+            model: &rig.model,
+            crane: &rig.lab,
+            settings: &rig.settings,
+        };
+        let request = TrackRequest {
+            load_point: 3,
+            conditions: RunConditions::Under {
+                tip_mass_kg: 127.5,
+                oil_c: None,
+            },
+        };
+        let recorder = Recorder {
+            inner: &sim,
+            to: rig.folder(),
+        };
+        let served = recorder.track(traj, &request).unwrap();
+        assert_eq!(rig.recorded().track(traj, &request).unwrap(), served);
+        let path = rig.folder().tracking_path(&request);
+        let rewrite = |edit: &dyn Fn(&mut SessionHeader, &mut Vec<TrackingRecord>)| {
+            let (mut h, messages) = read_session(&path).unwrap();
+            let mut r: Vec<TrackingRecord> = messages
+                .iter()
+                .map(|m| serde_json::from_slice(m).unwrap())
+                .collect();
+            edit(&mut h, &mut r);
+            h.ticks = r.len();
+            write_session(&path.with_extension("edited"), &h, r.into_iter()).unwrap();
+            std::fs::rename(path.with_extension("edited"), &path).unwrap();
+        };
+        rewrite(&|_, r| r.truncate(r.len() - 1));
+        let e = rig
+            .recorded()
+            .track(traj, &request)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("tracking-03.mcap: cut short:") && e.contains("the plan has"),
+            "{e}"
+        );
+        recorder.track(traj, &request).unwrap();
+        rewrite(&|_, r| {
+            r.remove(10);
+        });
+        let e = rig
+            .recorded()
+            .track(traj, &request)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("tick 10: ticks 10 … 10 dropped"), "{e}");
+        recorder.track(traj, &request).unwrap();
+        rewrite(&|h, _| {
+            if let Some(t) = h.track.as_mut() {
+                t.load_point = 4;
+            }
+        });
+        let e = rig
+            .recorded()
+            .track(traj, &request)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("the build asks for"), "{e}");
+    }
+}
