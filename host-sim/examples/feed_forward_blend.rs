@@ -26,7 +26,7 @@ fn main() {
             .unwrap()
             .trajectory;
         let rec = |kg: f64| {
-            crane_sim::bake::track(
+            crane_sim::sim_sessions::track(
                 &model,
                 &plant_at(kg),
                 &traj,

@@ -19,7 +19,6 @@ use crane_core::{
 use crane_motions::plan::Plan;
 use crane_motions::spec::{ControlChoice, MotionSpec};
 use crane_motions::telescope::bernstein;
-use crane_motions::trajectory::Trajectory;
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -32,12 +31,13 @@ use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::load_points::{fit_rest_load, load_spec, open_range, LoadFit, Loads};
 use crate::oil_points;
-use crate::plant::{Plant, PlantState, DEFAULT_DT, REST_PRELOAD_PA};
+use crate::plant::Plant;
 use crate::replay::{seeded_start, Scenario};
 use crate::sessions::{
-    RunConditions, RunRequest, SessionKind, Sessions, SimSessions, TrackRequest, TrackingLog,
-    TrackingTick,
+    RunConditions, RunRequest, SessionKind, Sessions, TrackRequest, TrackingLog, TrackingTick,
+    DEFAULT_DT,
 };
+use crate::sim_sessions::SimSessions;
 use crate::trim_design::{self, TrimDesign, TrimSettings};
 
 /// Which estimator the table carries.
@@ -284,18 +284,6 @@ impl BakeSettings {
     }
 }
 
-/// What the closed-loop tracking recorded, one entry per controller tick
-/// (the state at the start of the tick and the command applied during it).
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct Recording {
-    /// Tick period \[s\].
-    pub period_s: f64,
-    /// Plant state at each tick.
-    pub states: Vec<PlantState>,
-    /// Commands (−1 … 1) applied during each tick.
-    pub commands: Vec<[f64; 4]>,
-}
-
 /// Estimator fit quality.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FitReport {
@@ -464,60 +452,6 @@ pub fn fingerprint(
     let mut out = [0u8; FINGERPRINT_LEN];
     out.copy_from_slice(&digest[..FINGERPRINT_LEN]);
     out
-}
-
-/// Planned velocity at time `t` by linear interpolation of the samples.
-fn velocity_at(traj: &Trajectory, t: f64) -> [f64; 4] {
-    let x = (t / traj.dt).max(0.0);
-    let i = (x.floor() as usize).min(traj.qd.len() - 1);
-    let j = (i + 1).min(traj.qd.len() - 1);
-    let w = (x - i as f64).clamp(0.0, 1.0);
-    std::array::from_fn(|k| (1.0 - w) * traj.qd[i][k] + w * traj.qd[j][k])
-}
-
-/// Tracks `traj` on `plant` in closed loop at the trajectory's sample
-/// period: the command is the `model`'s valve inverse of the planned
-/// velocity (led by the spool lag) plus the position error the encoders
-/// measure on `plant` times the position gain.
-pub fn track(
-    model: &Plant,
-    plant: &Plant,
-    traj: &Trajectory,
-    settings: &BakeSettings,
-) -> Result<Recording, SimError> {
-    let period = traj.dt;
-    let mut state = plant.at_rest(traj.q[0], REST_PRELOAD_PA);
-    let lead = 1.0 / (2.0 * std::f64::consts::PI * model.hydraulics.params.valves.bandwidth_hz);
-    if settings.start_moving {
-        state.qd = traj.qd[0];
-        for j in 0..4 {
-            state.spool[j] = model
-                .hydraulics
-                .command_for_velocity(j, traj.q[0][j], traj.qd[0][j]);
-            state.valve_target[j] = state.spool[j];
-        }
-    }
-    let mut rec = Recording {
-        period_s: period,
-        states: Vec::with_capacity(traj.t.len()),
-        commands: Vec::with_capacity(traj.t.len()),
-    };
-    let mut integral = [0.0f64; 4];
-    for k in 0..traj.t.len() {
-        let v_ref = velocity_at(traj, traj.t[k] + lead);
-        let u: [f64; 4] = std::array::from_fn(|j| {
-            let e = traj.q[k][j] - state.q[j];
-            integral[j] += e * period;
-            let v = v_ref[j] + settings.position_gain * e + settings.integral_gain * integral[j];
-            model.hydraulics.command_for_velocity(j, state.q[j], v)
-        });
-        // the table stores the command as the controller will play it
-        let u = u.map(|c| ValveCommand::from_f64(c).to_f64());
-        rec.states.push(state);
-        rec.commands.push(u);
-        plant.advance(&mut state, &u, period, settings.dt)?;
-    }
-    Ok(rec)
 }
 
 /// Turning points of x (indices where a monotonic run ends), ignoring
@@ -1034,7 +968,7 @@ pub fn bake_with(
     // the trim is part of the table its calibration, start check and
     // validation replays play
     let trim = (plan.spec.control == ControlChoice::Trim).then(|| {
-        let design = trim_design::design(model, traj, &settings.trim);
+        let design = trim_design::design(&model.hydraulics, traj, &settings.trim);
         spec.control = ControlMode::Trim(design.params);
         design
     });

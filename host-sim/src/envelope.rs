@@ -94,7 +94,7 @@ fn first_excess(
 ) -> Option<Limiting> {
     let mut p = params.clone();
     p.payload_kg = payload_kg;
-    let chain = p.chain(&plant.chain.crane);
+    let chain = crate::rigid_body::Chain::of(&p, &plant.chain.crane);
     for (k, q) in traj.q.iter().enumerate() {
         let frames = chain.frames(q);
         let tau = chain.rne(&frames, &traj.qd[k], &traj.qdd[k], true);
@@ -257,7 +257,7 @@ pub fn rated_payload_kg(ratings: &[MotionRating]) -> f64 {
 }
 
 /// The highest chamber pressure of the bake's closed-loop tracking run
-/// (`bake::track`: the nominal model's valve inverse plus PI on encoders)
+/// (`sim_sessions::track`: the nominal model's valve inverse plus PI on encoders)
 /// of `traj` on the crane of `params` (kinematics `crane`) with tip mass
 /// `payload_kg`, valves sized on `nominal` \[Pa\], and where it is.
 pub fn tracked_peak(
@@ -271,7 +271,7 @@ pub fn tracked_peak(
     p.payload_kg = payload_kg;
     let plant = Plant::build(&p, crane, nominal);
     let model = Plant::new(nominal, crane);
-    let rec = crate::bake::track(&model, &plant, traj, &crate::bake::BakeSettings::default())?;
+    let rec = crate::sim_sessions::track(&model, &plant, traj, &crate::bake::BakeSettings::default())?;
     let mut peak = (
         0.0,
         Limiting {

@@ -390,3 +390,9 @@ impl Hydraulics {
         (qa, qb)
     }
 }
+
+impl crate::trim_design::ValveInverse for Hydraulics {
+    fn command_for_velocity(&self, j: usize, q: f64, v: f64) -> f64 {
+        Hydraulics::command_for_velocity(self, j, q, v)
+    }
+}

@@ -13,6 +13,7 @@
 //! - [`bake`]: record on a crane with encoders, calibrate, gate, encode;
 //! - [`sessions`]: the sessions a bake runs on a crane (tracking, the
 //!   open-loop plays), the only way the bake learns from one;
+//! - [`sim_sessions`]: those sessions on the simulated crane;
 //! - [`recording`]: the sessions' recording files, written as they are
 //!   served and read back for a build from recordings;
 //! - [`calibrate`]: the pressure-map fit;
@@ -67,6 +68,7 @@ pub mod scene;
 pub mod sensors;
 pub mod sessions;
 pub mod signing;
+pub mod sim_sessions;
 pub mod trim_design;
 pub mod trim_study;
 pub mod working_day;

@@ -44,7 +44,7 @@ use crane_sim::plant::{Plant, DEFAULT_DT};
 use crane_sim::recording::{Recorded, Recorder, SensorBounds, SessionDir};
 use crane_sim::replay::{metrics, replay};
 use crane_sim::scenario::ScenarioFile;
-use crane_sim::sessions::SimSessions;
+use crane_sim::sim_sessions::SimSessions;
 use crane_sim::signing::SigningKey;
 
 /// `println!` through [`crane_motions::output::print_line`]: a closed pipe

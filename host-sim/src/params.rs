@@ -4,13 +4,10 @@
 
 use std::path::Path;
 
-use crane_motions::crane::Crane;
 use crane_motions::error::FieldError;
-use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
-use crate::rigid_body::{Body, Chain};
 
 /// The built-in parameter file.
 pub const DEFAULT_PARAMS_TOML: &str = include_str!("../params/umea-lab-hydraulics.toml");
@@ -733,13 +730,4 @@ impl PlantParams {
             .unwrap_or_else(|| ValveQuirks::ideal(self.valves.overlap))
     }
 
-    /// The rigid-body chain of these parameters on `crane`'s kinematics.
-    pub fn chain(&self, crane: &Crane) -> Chain {
-        let mut bodies = [Body::from_params(&self.links[0]); 4];
-        for (b, l) in bodies.iter_mut().zip(&self.links) {
-            *b = Body::from_params(l);
-        }
-        bodies[3] = bodies[3].with_point_mass(self.payload_kg, Vector3::zeros());
-        Chain::new(crane.clone(), bodies, self.gravity_m_s2)
-    }
 }

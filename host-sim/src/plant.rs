@@ -48,10 +48,7 @@ use crate::hydraulics::{Hydraulics, SizingReport};
 use crate::params::PlantParams;
 use crate::rigid_body::Chain;
 
-/// Default largest integration step \[s\]: one controller tick (the
-/// library's 100 Hz tables), which the integrator halves where the physics
-/// needs a shorter one.
-pub const DEFAULT_DT: f64 = 1e-2;
+pub use crate::sessions::DEFAULT_DT;
 
 /// Largest ρ·h an RK4 step may take [-]: RK4 is stable up to 2.78 on the
 /// negative real axis and 2.83 on the imaginary axis (and further in
@@ -243,7 +240,7 @@ impl Plant {
     /// `params`' quirks: per-edge flow gains, overlap, null offset,
     /// hysteresis.
     pub fn build(params: &PlantParams, crane: &Crane, sizing: &PlantParams) -> Plant {
-        let sizing_chain = sizing.chain(crane);
+        let sizing_chain = Chain::of(sizing, crane);
         let (mut hydraulics, report) = Hydraulics::new(
             sizing,
             &sizing_chain,
@@ -252,7 +249,7 @@ impl Plant {
         );
         let (dynamics, _) = Hydraulics::new(
             params,
-            &params.chain(crane),
+            &Chain::of(params, crane),
             crane.limits.qd_max,
             crane.limits.qd_min,
         );
@@ -273,7 +270,7 @@ impl Plant {
         }
         hydraulics.params = params.clone();
         Plant {
-            chain: params.chain(crane),
+            chain: Chain::of(params, crane),
             hydraulics,
             sizing: report,
             null_offset: quirks.null_offset,

@@ -18,7 +18,7 @@ use std::fmt::Write as _;
 
 use crane_motions::plan::Plan;
 
-use crate::bake::track;
+use crate::sim_sessions::track;
 use crate::error::SimError;
 use crate::experiments::{Context, Report};
 

@@ -734,7 +734,8 @@ mod tests {
     use crate::cranes::{self, SimCrane};
     use crate::params::PlantParams;
     use crate::plant::Plant;
-    use crate::sessions::{RunConditions, SimSessions};
+    use crate::sessions::RunConditions;
+    use crate::sim_sessions::SimSessions;
     use crane_motions::crane::Crane;
 
     struct Rig {

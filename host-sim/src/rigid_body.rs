@@ -109,6 +109,17 @@ impl Frames {
 }
 
 impl Chain {
+    /// The rigid-body chain of the plant file `params` on `crane`'s
+    /// kinematics: its links' inertias, the tip mass on the last.
+    pub fn of(params: &crate::params::PlantParams, crane: &Crane) -> Chain {
+        let mut bodies = [Body::from_params(&params.links[0]); 4];
+        for (b, l) in bodies.iter_mut().zip(&params.links) {
+            *b = Body::from_params(l);
+        }
+        bodies[3] = bodies[3].with_point_mass(params.payload_kg, Vector3::zeros());
+        Chain::new(crane.clone(), bodies, params.gravity_m_s2)
+    }
+
     /// The chain of `crane`'s kinematics with these bodies.
     pub fn new(crane: Crane, bodies: [Body; 4], gravity: f64) -> Chain {
         let rows = std::array::from_fn(|i| {
@@ -318,7 +329,7 @@ mod tests {
     use crate::params::PlantParams;
 
     fn chain() -> Chain {
-        PlantParams::default_lab().chain(&Crane::umea_lab())
+        Chain::of(&PlantParams::default_lab(), &Crane::umea_lab())
     }
 
     #[test]

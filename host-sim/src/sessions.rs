@@ -9,21 +9,23 @@
 //! to the end, tip mass and oil temperature); each answer is what a board
 //! with a commissioning kit records ([`TrackingLog`], [`SessionLog`]).
 //!
-//! [`SimSessions`] runs them on the simulated crane: the bake as it always
-//! ran. `recording` writes them to files as it serves them and reads them
-//! back, so a table can be built from recordings alone.
+//! `sim_sessions::SimSessions` runs them on the simulated crane;
+//! `recording` writes them to files as it serves them and reads them back,
+//! so a table can be built from recordings alone. This module and the
+//! builder (`bake`, `calibrate`, `load_points`, `oil_points`,
+//! `trim_design`) do not reach the simulated plant.
 
 use crane_core::{Kilograms, State};
 use serde::{Deserialize, Serialize};
 
-use crate::bake::{track, BakeSettings};
-use crate::conditions::Conditions;
-use crate::cranes::SimCrane;
 use crate::error::SimError;
-use crate::plant::Plant;
-use crate::replay::{replay_within, ReplayLog, Scenario};
-use crane_motions::error::FieldError;
+use crate::replay::ReplayLog;
 use crane_motions::trajectory::Trajectory;
+
+/// Default largest integration step of the simulator's sessions \[s\]: one
+/// controller tick (the library's 100 Hz tables), which the integrator
+/// halves where the physics needs a shorter one (`crate::plant`).
+pub const DEFAULT_DT: f64 = 1e-2;
 
 /// What a session is for (the recording's file names and headers say it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -192,84 +194,3 @@ pub trait Sessions: Sync {
     fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError>;
 }
 
-/// The sessions on the simulated crane: `crane` with `model`'s valve
-/// inverse as the tracking's feed-forward.
-pub struct SimSessions<'a> {
-    /// The nominal model (the tracking's feed-forward, and the sizing a
-    /// tip mass or oil temperature is applied with).
-    pub model: &'a Plant,
-    /// The crane the sessions run on.
-    pub crane: &'a SimCrane,
-    /// The bake's settings (the tracking's gains, the integration step).
-    pub settings: &'a BakeSettings,
-}
-
-impl SimSessions<'_> {
-    /// The crane's plant under `conditions`.
-    fn plant(&self, conditions: &RunConditions) -> Result<std::borrow::Cow<'_, Plant>, SimError> {
-        let RunConditions::Under { tip_mass_kg, oil_c } = *conditions else {
-            return Ok(std::borrow::Cow::Borrowed(&self.crane.plant));
-        };
-        let conditions = Conditions {
-            payload_kg: Some(tip_mass_kg),
-            oil_temperature_c: oil_c,
-            ..Conditions::default()
-        };
-        self.crane
-            .under(&conditions, &self.model.hydraulics.params, "")
-            .map(|c| std::borrow::Cow::Owned(c.plant))
-            .map_err(|FieldError { field, reason }| SimError::Params {
-                origin: self.crane.label.clone(),
-                field,
-                reason,
-            })
-    }
-}
-
-impl Sessions for SimSessions<'_> {
-    fn track(&self, traj: &Trajectory, request: &TrackRequest) -> Result<TrackingLog, SimError> {
-        let plant = self.plant(&request.conditions)?;
-        let rec = track(self.model, &plant, traj, self.settings)?;
-        Ok(TrackingLog {
-            period_s: rec.period_s,
-            ticks: rec
-                .states
-                .iter()
-                .zip(&rec.commands)
-                .map(|(s, u)| TrackingTick {
-                    q: s.q,
-                    pressures: std::array::from_fn(|c| {
-                        if c % 2 == 0 {
-                            s.pa[c / 2]
-                        } else {
-                            s.pb[c / 2]
-                        }
-                    }),
-                    command: *u,
-                })
-                .collect(),
-        })
-    }
-
-    fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError> {
-        let scenario = if request.rest_only {
-            Scenario {
-                end_at: Some(Scenario::NOMINAL.start_at),
-                ..Scenario::NOMINAL
-            }
-        } else {
-            Scenario::NOMINAL
-        };
-        let plant = self.plant(&request.conditions)?;
-        let mut sensors = self.crane.sensors(request.seed);
-        let log = replay_within(
-            table,
-            &plant,
-            &mut sensors,
-            request.start,
-            &scenario,
-            &crane_core::SafetyLimits::UNBOUNDED,
-        )?;
-        Ok(SessionLog::from(&log))
-    }
-}

@@ -26,7 +26,14 @@ use crane_motions::trajectory::Trajectory;
 use serde::Serialize;
 
 use crate::calibrate::OBSERVED_JOINTS;
-use crate::plant::Plant;
+
+/// A model's valve inverse: the command (−1 … 1) that moves joint `j` at
+/// position `q` [rad, m] at velocity `v` [rad/s, m/s] (the nominal model's
+/// hydraulics, `crate::hydraulics::Hydraulics`).
+pub trait ValveInverse: Sync {
+    /// The command for velocity `v` of joint `j` at `q`.
+    fn command_for_velocity(&self, j: usize, q: f64, v: f64) -> f64;
+}
 
 /// Joints the trim corrects (bit j): the inner and the outer boom, whose
 /// positions the pressures measure through the gravity moments. Not the
@@ -91,10 +98,10 @@ pub struct TrimDesign {
 /// Joint velocity per unit of command above the spool overlap of `model`'s
 /// joint `j` at position `q`, in the direction of `sign` (the model's
 /// valve inverse is linear there: two velocities give its slope).
-fn valve_gain_at(model: &Plant, j: usize, q: f64, sign: f64) -> f64 {
+fn valve_gain_at(model: &dyn ValveInverse, j: usize, q: f64, sign: f64) -> f64 {
     let (v1, v2) = (0.02 * sign, 0.04 * sign);
-    let u1 = model.hydraulics.command_for_velocity(j, q, v1);
-    let u2 = model.hydraulics.command_for_velocity(j, q, v2);
+    let u1 = model.command_for_velocity(j, q, v1);
+    let u2 = model.command_for_velocity(j, q, v2);
     let du = u2 - u1;
     if du.abs() < 1e-12 {
         0.0
@@ -105,7 +112,7 @@ fn valve_gain_at(model: &Plant, j: usize, q: f64, sign: f64) -> f64 {
 
 /// The trim for `traj`, played at its sample period on a crane like
 /// `model`.
-pub fn design(model: &Plant, traj: &Trajectory, settings: &TrimSettings) -> TrimDesign {
+pub fn design(model: &dyn ValveInverse, traj: &Trajectory, settings: &TrimSettings) -> TrimDesign {
     let full = f64::from(ValveCommand::FULL_SCALE);
     let bound = f64::from(SafetyLimits::FIRMWARE.max_trim_authority) / full;
     let mut out = TrimDesign {
@@ -144,7 +151,7 @@ mod tests {
     use crane_motions::crane::Crane;
 
     use crate::params::PlantParams;
-    use crate::plant::DEFAULT_DT;
+    use crate::plant::{Plant, DEFAULT_DT};
 
     /// The valve gain the design reads off the model's valve inverse is the
     /// one the simulated crane shows: on the nominal plant at rest in mid
@@ -172,7 +179,7 @@ mod tests {
                     (s.q[j] - start) / 0.2
                 };
                 let measured = (speed(0.6) - speed(0.4)).abs() / 0.2;
-                let model = valve_gain_at(&plant, j, q0[j], sign);
+                let model = valve_gain_at(&plant.hydraulics, j, q0[j], sign);
                 assert!(
                     (measured / model - 1.0).abs() < 0.1,
                     "joint {j} sign {sign}: crane {measured:.4}, model {model:.4}"
@@ -195,7 +202,7 @@ mod tests {
         .unwrap();
         let plan = crane_motions::plan::plan_spec(&spec).unwrap();
         let settings = TrimSettings::default();
-        let d = design(&plant, &plan.trajectory, &settings);
+        let d = design(&plant.hydraulics, &plan.trajectory, &settings);
         for j in [0usize, 3] {
             assert_eq!(
                 (d.gain[j], d.params.gain[j], d.params.authority[j]),
