@@ -27,18 +27,14 @@ use sha2::{Digest, Sha256};
 use crate::calibrate::{
     fit_map, rows_of, MapFitReport, MAP_ACTUATOR_BITS, OBSERVED_JOINTS, OBSERVED_JOINTS_ANY_LOAD,
 };
-use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::load_points::{fit_rest_load, load_spec, open_range, LoadFit, Loads};
 use crate::oil_points;
-use crate::plant::Plant;
-use crate::replay::{seeded_start, Scenario};
 use crate::sessions::{
-    RunConditions, RunRequest, SessionKind, Sessions, TrackRequest, TrackingLog, TrackingTick,
-    DEFAULT_DT,
+    seeded_start, CraneDescription, RunConditions, RunRequest, SessionKind, Sessions, TrackRequest,
+    TrackingLog, TrackingTick, DEFAULT_DT, DEFAULT_START_TICK,
 };
-use crate::sim_sessions::SimSessions;
-use crate::trim_design::{self, TrimDesign, TrimSettings};
+use crate::trim_design::{self, TrimDesign, TrimSettings, ValveInverse};
 
 /// Which estimator the table carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -429,7 +425,7 @@ const TRIM_REFITS: usize = 1;
 pub fn fingerprint(
     spec: &MotionSpec,
     nominal: &crate::params::PlantParams,
-    crane: &SimCrane,
+    crane: &CraneDescription<'_>,
     settings: &BakeSettings,
 ) -> [u8; FINGERPRINT_LEN] {
     let content = MotionSpec {
@@ -643,18 +639,6 @@ pub fn fit_estimator(rec: &TrackingLog, order: usize) -> (Vec<SegmentSpec>, FitR
     }
 }
 
-/// Plans `spec`, then bakes it on `crane` with the `model`'s feed-forward.
-pub fn bake(
-    spec: &MotionSpec,
-    model: &Plant,
-    crane: &SimCrane,
-    settings: &BakeSettings,
-    fingerprint: [u8; FINGERPRINT_LEN],
-) -> Result<Baked, SimError> {
-    let plan = crane_motions::plan::plan_within_limits(spec)?;
-    bake_plan(plan, model, crane, settings, fingerprint)
-}
-
 const JOINT_LABELS: [&str; 4] = [
     "q1 (slew)",
     "q2 (inner boom)",
@@ -697,7 +681,7 @@ fn table_spec(
     plan: &Plan,
     recs: &[TrackingLog],
     loads: &Loads,
-    plant: &Plant,
+    crane: &CraneDescription<'_>,
     settings: &BakeSettings,
     fingerprint: [u8; FINGERPRINT_LEN],
 ) -> TableSpec {
@@ -741,7 +725,7 @@ fn table_spec(
             dp_hi[j] = dp_hi[j].max(*d);
         }
     }
-    let relief = plant.hydraulics.params.supply.relief_pa;
+    let relief = crane.params.supply.relief_pa;
     let dp_allowed = std::array::from_fn(|j| {
         (
             Pascal::from_raw((dp_lo[j] - settings.dp_margin_pa).max(-relief).floor() as i32),
@@ -773,7 +757,7 @@ fn table_spec(
         slew_reference_window: JointPos::from_f64(settings.slew_reference_window),
         control: ControlMode::OpenLoop,
         load: load_spec(loads, further),
-        oil: OilSpec::single(Celsius::from_f64(plant.hydraulics.params.oil_temperature())),
+        oil: OilSpec::single(Celsius::from_f64(crane.params.oil_temperature())),
     }
 }
 
@@ -800,7 +784,7 @@ fn encode_spec(spec: &TableSpec) -> Result<Vec<u8>, SimError> {
 fn calibrate(
     spec: &TableSpec,
     sessions: &dyn Sessions,
-    crane: &SimCrane,
+    crane: &CraneDescription<'_>,
     loads: &Loads,
     settings: &BakeSettings,
     played: Option<&[WindowSpec]>,
@@ -845,13 +829,7 @@ fn calibrate(
                     conditions: loads.conditions_for(crane, seed),
                 },
             )?;
-            Ok(rows_of(
-                &table,
-                &log.ticks,
-                Scenario::NOMINAL.start_at,
-                &crane.plant,
-                run,
-            ))
+            Ok(rows_of(&table, &log.ticks, DEFAULT_START_TICK, crane, run))
         })
         .collect();
     let mut rows = Vec::new();
@@ -875,33 +853,17 @@ fn calibrate(
     Ok((specs, report))
 }
 
-/// Tracks, calibrates, gates and encodes an existing plan on the
-/// simulated `crane`.
-pub fn bake_plan(
-    plan: Plan,
-    model: &Plant,
-    crane: &SimCrane,
-    settings: &BakeSettings,
-    fingerprint: [u8; FINGERPRINT_LEN],
-) -> Result<Baked, SimError> {
-    let sessions = SimSessions {
-        model,
-        crane,
-        settings,
-    };
-    bake_with(plan, &sessions, model, crane, settings, fingerprint)
-}
-
 /// Tracks, calibrates, gates and encodes an existing plan with the
 /// sessions `sessions` serves (the simulator's, or recordings of them):
 /// everything the bake learns of the crane comes from them; `crane` is
 /// its description (label, joint limits and end stops, relief pressure,
-/// envelope), `model` the nominal model the trim's gains are designed on.
+/// envelope), `nominal` the nominal model's valve inverse a trim's gains
+/// are designed on.
 pub fn bake_with(
     plan: Plan,
     sessions: &dyn Sessions,
-    model: &Plant,
-    crane: &SimCrane,
+    nominal: &dyn ValveInverse,
+    crane: &CraneDescription<'_>,
     settings: &BakeSettings,
     fingerprint: [u8; FINGERPRINT_LEN],
 ) -> Result<Baked, SimError> {
@@ -919,7 +881,6 @@ pub fn bake_with(
     let one = settings.estimator == EstimatorChoice::PaperBezier || settings.start_moving;
     let loads = Loads::of(
         crane,
-        &model.hydraulics.params,
         if one { 1 } else { settings.load_points },
         settings.oil_conditions,
     );
@@ -964,11 +925,11 @@ pub fn bake_with(
             }
         }
     }
-    let mut spec = table_spec(&plan, &recs, &loads, &crane.plant, settings, fingerprint);
+    let mut spec = table_spec(&plan, &recs, &loads, crane, settings, fingerprint);
     // the trim is part of the table its calibration, start check and
     // validation replays play
     let trim = (plan.spec.control == ControlChoice::Trim).then(|| {
-        let design = trim_design::design(&model.hydraulics, traj, &settings.trim);
+        let design = trim_design::design(nominal, traj, &settings.trim);
         spec.control = ControlMode::Trim(design.params);
         design
     });
@@ -1125,7 +1086,7 @@ pub struct StartCheck {
 fn start_check(
     spec: &TableSpec,
     sessions: &dyn Sessions,
-    crane: &SimCrane,
+    crane: &CraneDescription<'_>,
     loads: &Loads,
     settings: &BakeSettings,
 ) -> Result<StartCheck, SimError> {
@@ -1196,7 +1157,7 @@ pub struct Validation {
 fn validate(
     spec: &TableSpec,
     sessions: &dyn Sessions,
-    crane: &SimCrane,
+    crane: &CraneDescription<'_>,
     loads: &Loads,
     settings: &BakeSettings,
 ) -> Result<Validation, SimError> {
@@ -1255,7 +1216,7 @@ fn deviation_limits(
     validation: Option<&Validation>,
     settings: &BakeSettings,
     name: &str,
-    crane: &SimCrane,
+    crane: &CraneDescription<'_>,
 ) -> Result<[JointPos; 4], SimError> {
     let bound = SafetyLimits::FIRMWARE.max_deviation;
     let Some(v) = validation else {
@@ -1333,7 +1294,7 @@ fn estimate_at_rest(
 ) -> Result<[f64; 4], SimError> {
     let log = sessions.play(table, request)?;
     log.ticks
-        .get(Scenario::NOMINAL.start_at.saturating_sub(1))
+        .get(DEFAULT_START_TICK.saturating_sub(1))
         .and_then(|t| t.estimate)
         .ok_or_else(|| SimError::Invalid("start check: no estimate at rest".into()))
 }

@@ -37,8 +37,7 @@ use crane_core::{JointPos, MotionTable, Pascal};
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
-use crate::replay::interpolated;
-use crate::sessions::SessionTick;
+use crate::sessions::{interpolated, CraneDescription, SessionTick};
 
 /// Actuators whose filtered ΔP enter the map (see the module docs).
 pub const MAP_ACTUATORS: [usize; 3] = [1, 2, 3];
@@ -136,7 +135,7 @@ pub struct MapFitReport {
 }
 
 /// The calibration rows of one play of `table` (`ticks`, started at
-/// `start_at`) on a crane of `plant`'s joint limits and end-stop margin.
+/// `start_at`) on `crane` (its joint limits and end-stop margin).
 /// Ticks with a joint in its end stop (the position sensors show it past
 /// its limit by more than the stop margin) are left out: the pressures
 /// there measure the stop's force, not the configuration.
@@ -144,11 +143,11 @@ pub fn rows_of(
     table: &MotionTable<'_>,
     ticks: &[SessionTick],
     start_at: usize,
-    plant: &crate::plant::Plant,
+    crane: &CraneDescription<'_>,
     run: usize,
 ) -> Vec<Row> {
-    let limits = &plant.chain.crane.limits;
-    let margin = plant.hydraulics.params.end_stops.margin;
+    let limits = &crane.kinematics.limits;
+    let margin = crane.params.end_stops.margin;
     let in_stop = |q: &[f64; 4]| {
         (0..4).any(|j| q[j] < limits.q_min[j] - margin || q[j] > limits.q_max[j] + margin)
     };

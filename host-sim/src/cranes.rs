@@ -40,6 +40,16 @@ pub struct SimCrane {
 }
 
 impl SimCrane {
+    /// What the table builder may know of it: its label, plant file and
+    /// kinematics, not its simulation.
+    pub fn description(&self) -> crate::sessions::CraneDescription<'_> {
+        crate::sessions::CraneDescription {
+            label: &self.label,
+            params: &self.params,
+            kinematics: &self.plant.chain.crane,
+        }
+    }
+
     /// Its pressure sensors: range and noise from the plant file, offsets
     /// per channel (common offset plus quirks), seeded.
     pub fn sensors(&self, seed: u64) -> PressureSensors {

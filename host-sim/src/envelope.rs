@@ -271,7 +271,8 @@ pub fn tracked_peak(
     p.payload_kg = payload_kg;
     let plant = Plant::build(&p, crane, nominal);
     let model = Plant::new(nominal, crane);
-    let rec = crate::sim_sessions::track(&model, &plant, traj, &crate::bake::BakeSettings::default())?;
+    let rec =
+        crate::sim_sessions::track(&model, &plant, traj, &crate::bake::BakeSettings::default())?;
     let mut peak = (
         0.0,
         Limiting {

@@ -23,7 +23,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::bake::{bake, BakeSettings, EstimatorChoice};
+use crate::bake::{BakeSettings, EstimatorChoice};
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::mcap_log::write_mcap;
@@ -31,6 +31,7 @@ use crate::params::PlantParams;
 use crate::plant::Plant;
 use crate::plots::{joint_panels, line_chart, Series, BLACK_, BLUE, GREY, RED};
 use crate::replay::{metrics, replay, Metrics, ReplayLog, Scenario};
+use crate::sim_sessions::bake;
 
 /// Where the experiments read and write.
 pub struct Context {

@@ -21,8 +21,6 @@
 //! transducer, tables blended by temperature as they are by tip mass) is
 //! the way to serve the range without widening the bands.
 
-use std::borrow::Cow;
-
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -33,23 +31,16 @@ use crane_core::encode::{LoadSpec, TableSpec};
 use crane_core::load::REST_GAIN_BITS;
 use crane_core::Kilograms;
 
-use crane_motions::error::FieldError;
-
-use crate::conditions::Conditions;
-use crate::cranes::SimCrane;
 use crate::error::SimError;
-use crate::params::PlantParams;
-use crate::plant::Plant;
-use crate::replay::seeded_start;
-use crate::sessions::{RunConditions, RunRequest, SessionKind, Sessions};
+use crate::sessions::{
+    seeded_start, CraneDescription, RunConditions, RunRequest, SessionKind, Sessions,
+};
 
 /// The tip masses of a bake and how its runs draw theirs.
 #[derive(Debug, Clone)]
 pub struct Loads {
     /// Load points \[kg\], increasing.
     pub points: Vec<f64>,
-    /// The plant file the cranes' valves are sized on (the nominal model).
-    sizing: PlantParams,
     /// Whether the runs' oil temperature is drawn too.
     pub oil: bool,
 }
@@ -63,10 +54,10 @@ const LOAD_SEED: u64 = 0x10AD_5EED;
 
 impl Loads {
     /// `count` load points over `crane`'s envelope (one at its own tip
-    /// mass without an envelope or for `count` 1), valves sized on
-    /// `sizing`; with `oil`, the runs' oil temperatures drawn over the
-    /// envelope too (where the crane states its oil).
-    pub fn of(crane: &SimCrane, sizing: &PlantParams, count: usize, oil: bool) -> Loads {
+    /// mass without an envelope or for `count` 1); with `oil`, the runs'
+    /// oil temperatures drawn over the envelope too (where the crane states
+    /// its oil).
+    pub fn of(crane: &CraneDescription<'_>, count: usize, oil: bool) -> Loads {
         let points = match crane.params.envelope {
             Some(e) if count > 1 => (0..count)
                 .map(|k| {
@@ -82,11 +73,7 @@ impl Loads {
             && points.len() > 1
             && crane.params.oil.is_some()
             && crane.params.envelope.is_some();
-        Loads {
-            points,
-            sizing: sizing.clone(),
-            oil,
-        }
+        Loads { points, oil }
     }
 
     /// Whether the table has more than one load point.
@@ -102,37 +89,9 @@ impl Loads {
         )
     }
 
-    /// `crane`'s plant with tip mass `kg` and, if given, oil temperature
-    /// `oil_c` [°C].
-    pub fn plant_under(
-        &self,
-        crane: &SimCrane,
-        kg: f64,
-        oil_c: Option<f64>,
-    ) -> Result<Plant, SimError> {
-        let conditions = Conditions {
-            payload_kg: Some(kg),
-            oil_temperature_c: oil_c,
-            ..Conditions::default()
-        };
-        crane
-            .under(&conditions, &self.sizing, "")
-            .map(|c| c.plant)
-            .map_err(|FieldError { field, reason }| SimError::Params {
-                origin: crane.label.clone(),
-                field,
-                reason,
-            })
-    }
-
-    /// `crane`'s plant with tip mass `kg`.
-    pub fn plant_at(&self, crane: &SimCrane, kg: f64) -> Result<Plant, SimError> {
-        self.plant_under(crane, kg, None)
-    }
-
     /// The tip mass of the run seeded `seed`: uniform over the load points'
     /// span (the crane's own for one load point).
-    pub fn draw(&self, crane: &SimCrane, seed: u64) -> f64 {
+    pub fn draw(&self, crane: &CraneDescription<'_>, seed: u64) -> f64 {
         let (lo, hi) = self.span();
         if !self.varies() {
             return crane.params.payload_kg;
@@ -140,26 +99,10 @@ impl Loads {
         ChaCha8Rng::seed_from_u64(seed ^ LOAD_SEED).gen_range(lo..=hi)
     }
 
-    /// The plant the run seeded `seed` plays on (the crane's own for one
-    /// load point): its tip mass drawn, and with `oil` its oil temperature
-    /// drawn uniformly over the crane's envelope.
-    pub fn plant_for<'c>(
-        &self,
-        crane: &'c SimCrane,
-        seed: u64,
-    ) -> Result<Cow<'c, Plant>, SimError> {
-        match self.conditions_for(crane, seed) {
-            RunConditions::AsIs => Ok(Cow::Borrowed(&crane.plant)),
-            RunConditions::Under { tip_mass_kg, oil_c } => {
-                self.plant_under(crane, tip_mass_kg, oil_c).map(Cow::Owned)
-            }
-        }
-    }
-
-    /// The conditions of the run seeded `seed`, as [`Loads::plant_for`]
-    /// plays it: the crane as it is for one load point, else its tip mass
-    /// drawn and, with `oil`, its oil temperature drawn.
-    pub fn conditions_for(&self, crane: &SimCrane, seed: u64) -> RunConditions {
+    /// The conditions of the run seeded `seed`: the crane as it is for one
+    /// load point, else its tip mass drawn and, with `oil`, its oil
+    /// temperature drawn uniformly over the crane's envelope.
+    pub fn conditions_for(&self, crane: &CraneDescription<'_>, seed: u64) -> RunConditions {
         if !self.varies() {
             return RunConditions::AsIs;
         }
@@ -215,7 +158,7 @@ pub const MIN_RANGE_MARGIN_KG: f64 = 2.0;
 pub fn fit_rest_load(
     spec: &mut TableSpec,
     sessions: &dyn Sessions,
-    crane: &SimCrane,
+    crane: &CraneDescription<'_>,
     loads: &Loads,
     poses: usize,
     offset: f64,

@@ -44,8 +44,8 @@ use crane_sim::plant::{Plant, DEFAULT_DT};
 use crane_sim::recording::{Recorded, Recorder, SensorBounds, SessionDir};
 use crane_sim::replay::{metrics, replay};
 use crane_sim::scenario::ScenarioFile;
-use crane_sim::sim_sessions::SimSessions;
 use crane_sim::signing::SigningKey;
+use crane_sim::sim_sessions::SimSessions;
 
 /// `println!` through [`crane_motions::output::print_line`]: a closed pipe
 /// ends the program quietly, a failed write with an `error:` line.
@@ -428,7 +428,8 @@ fn bake_one(
         crane_motions::output::check_replaceable(path).map_err(SimError::from)?;
     }
     let model = Plant::new(nominal_params, &spec.crane);
-    let fp = fingerprint(&spec, nominal_params, crane, settings);
+    let described = crane.description();
+    let fp = fingerprint(&spec, nominal_params, &described, settings);
     let plan = crane_motions::plan::plan_within_limits(&spec)?;
     let sim = SimSessions {
         model: &model,
@@ -441,14 +442,14 @@ fn bake_one(
         fingerprint: fp,
     };
     let baked = match source {
-        Source::Simulator => bake_with(plan, &sim, &model, crane, settings, fp)?,
+        Source::Simulator => bake_with(plan, &sim, &model.hydraulics, &described, settings, fp)?,
         Source::Record(dir) => {
             crane_sim::error::create_dir(dir)?;
             let recorder = Recorder {
                 inner: &sim,
                 to: folder(dir),
             };
-            let baked = bake_with(plan, &recorder, &model, crane, settings, fp)?;
+            let baked = bake_with(plan, &recorder, &model.hydraulics, &described, settings, fp)?;
             say!(
                 "{}: recorded {} sessions into {} on crane {}, fingerprint {}",
                 spec.name,
@@ -462,9 +463,9 @@ fn bake_one(
         Source::Recorded(dir) => {
             let recorded = Recorded {
                 from: folder(dir),
-                bounds: SensorBounds::of(crane),
+                bounds: SensorBounds::of(&described),
             };
-            bake_with(plan, &recorded, &model, crane, settings, fp)?
+            bake_with(plan, &recorded, &model.hydraulics, &described, settings, fp)?
         }
     };
     let Some(path) = path else {

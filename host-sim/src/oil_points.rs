@@ -45,11 +45,11 @@ use crane_core::encode::{OilSpec, TableSpec};
 use crane_core::table::MAX_DOMAIN_PA;
 use crane_core::{Celsius, OilSensorCalibration, Pascal, State};
 
-use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::load_points::Loads;
-use crate::replay::seeded_start;
-use crate::sessions::{RunConditions, RunRequest, SessionKind, Sessions};
+use crate::sessions::{
+    seeded_start, CraneDescription, RunConditions, RunRequest, SessionKind, Sessions,
+};
 
 /// Open-loop runs per oil point (and as many at the reference): 8, as many
 /// as a commissioning technician can make in a few minutes per
@@ -73,7 +73,7 @@ pub const OIL_RANGE_MARGIN_C: f64 = 1.0;
 /// 20 to 70 °C, and piecewise-linear over 5 points follows it within 4%);
 /// 5 evenly over the range if the reference lies outside it. `None`: the
 /// table does not read the temperature.
-pub fn oil_points(crane: &SimCrane) -> Option<Vec<f64>> {
+pub fn oil_points(crane: &CraneDescription<'_>) -> Option<Vec<f64>> {
     let oil = crane.params.oil?;
     let [cold, hot] = crane.params.envelope?.oil_temperature_c;
     let reference = oil.reference_temperature_c;

@@ -729,5 +729,4 @@ impl PlantParams {
         self.quirks
             .unwrap_or_else(|| ValveQuirks::ideal(self.valves.overlap))
     }
-
 }

@@ -24,10 +24,9 @@ use serde_json::json;
 
 use crate::error::SimError;
 use crate::library::{hex, sha256_hex};
-use crate::replay::DEFAULT_START_TICK;
 use crate::sessions::{
-    RunRequest, SessionKind, SessionLog, SessionTick, Sessions, TrackRequest, TrackingLog,
-    TrackingTick,
+    parse_table, CraneDescription, RunRequest, SessionKind, SessionLog, SessionTick, Sessions,
+    TrackRequest, TrackingLog, TrackingTick, DEFAULT_START_TICK,
 };
 use crane_motions::trajectory::Trajectory;
 
@@ -351,7 +350,7 @@ impl Sessions for Recorder<'_> {
 
     fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError> {
         let log = self.inner.play(table, request)?;
-        let period_us = crate::replay::parse_table(table)?.header().table_period_us;
+        let period_us = parse_table(table)?.header().table_period_us;
         let header = SessionHeader {
             table_sha256: Some(sha256_hex(table)),
             play: Some(*request),
@@ -392,12 +391,12 @@ pub struct SensorBounds {
 
 impl SensorBounds {
     /// The bounds of `crane` (its joint limits and end stops).
-    pub fn of(crane: &crate::cranes::SimCrane) -> SensorBounds {
-        let limits = &crane.plant.chain.crane.limits;
+    pub fn of(crane: &CraneDescription<'_>) -> SensorBounds {
+        let limits = &crane.kinematics.limits;
         SensorBounds {
             q_min: limits.q_min,
             q_max: limits.q_max,
-            margin: crane.plant.hydraulics.params.end_stops.margin,
+            margin: crane.params.end_stops.margin,
             qd_max: limits.qd_max,
         }
     }
@@ -625,7 +624,7 @@ impl Sessions for Recorded {
             ),
             e => e,
         })?;
-        let parsed: MotionTable<'_> = crate::replay::parse_table(table)?;
+        let parsed: MotionTable<'_> = parse_table(table)?;
         let period_us = parsed.header().table_period_us;
         self.check_header(&path, &header, request.kind, period_us, messages.len())?;
         if header.table_sha256.as_deref() != Some(sha256_hex(table).as_str()) {
@@ -775,7 +774,7 @@ mod tests {
         fn recorded(&self) -> Recorded {
             Recorded {
                 from: self.folder(),
-                bounds: SensorBounds::of(&self.lab),
+                bounds: SensorBounds::of(&self.lab.description()),
             }
         }
 

@@ -6,9 +6,7 @@
 //! tick-by-tick log and the metrics of Section VII.
 
 use crane_core::zeroing::{KeyOnZero, ZERO_TICKS};
-use crane_core::{
-    Controller, JointPos, MotionTable, OperatorInputs, SafetyLimits, State, StepOutput,
-};
+use crane_core::{Controller, JointPos, OperatorInputs, SafetyLimits, State, StepOutput};
 use serde::Serialize;
 
 use crate::error::SimError;
@@ -110,11 +108,7 @@ impl PartialEq for PlantChange {
     }
 }
 
-/// Ticks the crane sits armed at rest before start in every replay: 2 s at
-/// 100 Hz, as an operator arms, checks the crane and presses start. The
-/// controller averages the static pressures over this time (its rest
-/// average), which is what the start estimate and the start check see.
-pub const DEFAULT_START_TICK: usize = 200;
+pub use crate::sessions::{interpolated, parse_table, seeded_start, DEFAULT_START_TICK};
 
 /// What a faulty sensor channel reads.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -353,39 +347,6 @@ pub fn serialize_kilograms<S: serde::Serializer>(
     s: S,
 ) -> Result<S::Ok, S::Error> {
     s.serialize_f64(m.to_f64())
-}
-
-/// Parses a motion table given as bytes (not from a file: the error names
-/// it "table").
-pub fn parse_table(bytes: &[u8]) -> Result<MotionTable<'_>, SimError> {
-    MotionTable::parse(bytes).map_err(|e| SimError::Table {
-        path: "table".into(),
-        message: e.to_string(),
-    })
-}
-
-/// Linear interpolation at `sample` of the table's rows stored every
-/// `nominal_stride` samples (`row(r)`: nominal positions or nominal ΔP; the
-/// controller interpolates the same rows in fixed point).
-pub fn interpolated(
-    table: &MotionTable<'_>,
-    sample: u32,
-    row: impl Fn(u32) -> [f64; 4],
-) -> [f64; 4] {
-    let stride = u32::from(table.header().nominal_stride);
-    let (r, within) = (sample / stride, sample % stride);
-    let (a, b) = (row(r), row(r + 1));
-    let w = f64::from(within) / f64::from(stride);
-    std::array::from_fn(|j| (1.0 - w) * a[j] + w * b[j])
-}
-
-/// A start offset drawn uniformly within ±`offset` on every joint from
-/// `seed` [rad, m]: the seeded starts of the calibration, validation,
-/// held-out and campaign runs.
-pub fn seeded_start(seed: u64, offset: f64) -> [f64; 4] {
-    use rand::{Rng, SeedableRng};
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    std::array::from_fn(|_| rng.gen_range(-offset..=offset))
 }
 
 /// Replays `table` on `plant`, starting at rest at the table's initial

@@ -19,13 +19,68 @@ use crane_core::{Kilograms, State};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
-use crate::replay::ReplayLog;
+use crate::params::PlantParams;
+use crane_core::MotionTable;
+use crane_motions::crane::Crane;
 use crane_motions::trajectory::Trajectory;
 
 /// Default largest integration step of the simulator's sessions \[s\]: one
 /// controller tick (the library's 100 Hz tables), which the integrator
 /// halves where the physics needs a shorter one (`crate::plant`).
 pub const DEFAULT_DT: f64 = 1e-2;
+
+/// Ticks the crane sits armed at rest before start in every replay: 2 s at
+/// 100 Hz, as an operator arms, checks the crane and presses start. The
+/// controller averages the static pressures over this time (its rest
+/// average), which is what the start estimate and the start check see. A
+/// rest pose ends there.
+pub const DEFAULT_START_TICK: usize = 200;
+
+/// What the builder knows of the crane a table is for: its name, its plant
+/// file (tip mass, envelope, oil, relief pressure, end stops) and its
+/// kinematics (joint limits) — a description, not a simulation.
+#[derive(Debug, Clone, Copy)]
+pub struct CraneDescription<'a> {
+    /// How it is named (`lab`, `fleet:3`, a plant file).
+    pub label: &'a str,
+    /// Its plant file.
+    pub params: &'a PlantParams,
+    /// Its kinematics and joint limits.
+    pub kinematics: &'a Crane,
+}
+
+/// A start offset drawn uniformly within ±`offset` on every joint from
+/// `seed` [rad, m]: the starts the builder asks a play to begin from (and
+/// the held-out and campaign runs').
+pub fn seeded_start(seed: u64, offset: f64) -> [f64; 4] {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    std::array::from_fn(|_| rng.gen_range(-offset..=offset))
+}
+
+/// Linear interpolation at `sample` of the table's rows stored every
+/// `nominal_stride` samples (`row(r)`: nominal positions or nominal ΔP; the
+/// controller interpolates the same rows in fixed point).
+pub fn interpolated(
+    table: &MotionTable<'_>,
+    sample: u32,
+    row: impl Fn(u32) -> [f64; 4],
+) -> [f64; 4] {
+    let stride = u32::from(table.header().nominal_stride);
+    let (r, within) = (sample / stride, sample % stride);
+    let (a, b) = (row(r), row(r + 1));
+    let w = f64::from(within) / f64::from(stride);
+    std::array::from_fn(|j| (1.0 - w) * a[j] + w * b[j])
+}
+
+/// Parses a motion table given as bytes (not from a file: the error names
+/// it "table").
+pub fn parse_table(bytes: &[u8]) -> Result<MotionTable<'_>, SimError> {
+    MotionTable::parse(bytes).map_err(|e| SimError::Table {
+        path: "table".into(),
+        message: e.to_string(),
+    })
+}
 
 /// What a session is for (the recording's file names and headers say it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -163,29 +218,6 @@ pub struct SessionLog {
     pub ticks: Vec<SessionTick>,
 }
 
-impl From<&ReplayLog> for SessionLog {
-    fn from(log: &ReplayLog) -> SessionLog {
-        SessionLog {
-            ticks: log
-                .ticks
-                .iter()
-                .map(|t| SessionTick {
-                    state: t.state,
-                    sample: t.sample,
-                    q: t.q,
-                    q_nominal: t.q_nominal,
-                    estimate: t.estimate,
-                    filtered_dp: t.filtered_dp,
-                    load: t.load,
-                    counts: t.counts,
-                    oil_counts: t.oil_counts,
-                    valves: t.valves,
-                })
-                .collect(),
-        }
-    }
-}
-
 /// A source of sessions: the simulator, or recordings.
 pub trait Sessions: Sync {
     /// Tracks `traj` in closed loop under `request`.
@@ -193,4 +225,3 @@ pub trait Sessions: Sync {
     /// Plays `table` (an unsigned encoded table) open loop under `request`.
     fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError>;
 }
-

@@ -9,16 +9,20 @@ use crane_motions::error::FieldError;
 use crane_motions::trajectory::Trajectory;
 use serde::Serialize;
 
-use crate::bake::BakeSettings;
+use crate::bake::{bake_with, BakeSettings, Baked};
 use crate::conditions::Conditions;
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::plant::{Plant, PlantState, REST_PRELOAD_PA};
-use crate::replay::{replay_within, Scenario};
+use crate::replay::{replay_within, ReplayLog, Scenario};
 use crate::sessions::{
-    RunConditions, RunRequest, SessionLog, Sessions, TrackRequest, TrackingLog, TrackingTick,
+    RunConditions, RunRequest, SessionLog, SessionTick, Sessions, TrackRequest, TrackingLog,
+    TrackingTick,
 };
+use crane_core::table::FINGERPRINT_LEN;
 use crane_core::ValveCommand;
+use crane_motions::plan::Plan;
+use crane_motions::spec::MotionSpec;
 
 /// What the closed-loop tracking recorded, one entry per controller tick
 /// (the state at the start of the tick and the command applied during it).
@@ -84,6 +88,31 @@ pub fn track(
         plant.advance(&mut state, &u, period, settings.dt)?;
     }
     Ok(rec)
+}
+
+/// What a play recorded, as a board would: the replay's controller status
+/// and sensor readings per tick.
+impl From<&ReplayLog> for SessionLog {
+    fn from(log: &ReplayLog) -> SessionLog {
+        SessionLog {
+            ticks: log
+                .ticks
+                .iter()
+                .map(|t| SessionTick {
+                    state: t.state,
+                    sample: t.sample,
+                    q: t.q,
+                    q_nominal: t.q_nominal,
+                    estimate: t.estimate,
+                    filtered_dp: t.filtered_dp,
+                    load: t.load,
+                    counts: t.counts,
+                    oil_counts: t.oil_counts,
+                    valves: t.valves,
+                })
+                .collect(),
+        }
+    }
 }
 
 /// The sessions on the simulated crane: `crane` with `model`'s valve
@@ -166,4 +195,40 @@ impl Sessions for SimSessions<'_> {
         )?;
         Ok(SessionLog::from(&log))
     }
+}
+
+/// Plans `spec`, then bakes it on `crane` with the `model`'s feed-forward.
+pub fn bake(
+    spec: &MotionSpec,
+    model: &Plant,
+    crane: &SimCrane,
+    settings: &BakeSettings,
+    fingerprint: [u8; FINGERPRINT_LEN],
+) -> Result<Baked, SimError> {
+    let plan = crane_motions::plan::plan_within_limits(spec)?;
+    bake_plan(plan, model, crane, settings, fingerprint)
+}
+
+/// Tracks, calibrates, gates and encodes an existing plan on the
+/// simulated `crane`.
+pub fn bake_plan(
+    plan: Plan,
+    model: &Plant,
+    crane: &SimCrane,
+    settings: &BakeSettings,
+    fingerprint: [u8; FINGERPRINT_LEN],
+) -> Result<Baked, SimError> {
+    let sessions = SimSessions {
+        model,
+        crane,
+        settings,
+    };
+    bake_with(
+        plan,
+        &sessions,
+        &model.hydraulics,
+        &crane.description(),
+        settings,
+        fingerprint,
+    )
 }

@@ -16,12 +16,13 @@ use crane_motions::spec::{ControlChoice, MotionSpec};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::bake::{bake, Baked};
+use crate::bake::Baked;
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::experiments::{per_revolution, Context, Report};
 use crate::plant::Plant;
 use crate::replay::{metrics, replay, seeded_start, Scenario};
+use crate::sim_sessions::bake;
 use crate::trim_design::TrimDesign;
 
 /// Revolutions of the study's circle: 10, long enough for a drift that

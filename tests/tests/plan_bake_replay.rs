@@ -10,7 +10,7 @@
 use crane_core::State;
 use crane_motions::crane::Crane;
 use crane_motions::spec::MotionSpec;
-use crane_sim::bake::{bake, BakeSettings, Baked, EstimatorChoice};
+use crane_sim::bake::{BakeSettings, Baked, EstimatorChoice};
 use crane_sim::cranes::{self, SimCrane};
 use crane_sim::estimation::{held_out, start_error};
 use crane_sim::experiments::per_revolution;
@@ -18,6 +18,7 @@ use crane_sim::mcap_log::{count_messages, write_mcap, TOPICS};
 use crane_sim::params::PlantParams;
 use crane_sim::plant::Plant;
 use crane_sim::replay::{metrics, replay, ReplayLog, Scenario};
+use crane_sim::sim_sessions::bake;
 use crane_tests::spec;
 
 struct Setup {
