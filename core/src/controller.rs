@@ -245,6 +245,18 @@ pub struct StepOutput {
     pub status: Status,
 }
 
+/// What the board outputs on every key-on tick: valves neutral, idle, no
+/// estimate, no fault (no motion is selected yet).
+pub const ZEROING_OUTPUT: StepOutput = StepOutput {
+    valves: [ValveCommand::NEUTRAL; crate::JOINT_COUNT],
+    status: Status {
+        state: State::Idle,
+        sample: 0,
+        estimate: None,
+        fault: None,
+    },
+};
+
 /// A controller could not be configured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]

@@ -92,7 +92,9 @@ pub mod trim;
 pub mod vector;
 pub mod zeroing;
 
-pub use controller::{ConfigError, Controller, Fault, OperatorInputs, State, Status, StepOutput};
+pub use controller::{
+    ConfigError, Controller, Fault, OperatorInputs, State, Status, StepOutput, ZEROING_OUTPUT,
+};
 pub use estimator::Estimate;
 pub use fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
 pub use load::{Blend, LoadModel};

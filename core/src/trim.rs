@@ -26,58 +26,7 @@ use crate::estimator::Estimate;
 use crate::fixed::{JointPos, ValveCommand};
 use crate::JOINT_COUNT;
 
-/// The trim's table fields (FORMAT.md, header offsets 192–217).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct TrimParams {
-    /// Gain g_j per joint: raw valve counts per rad (m for q4) of
-    /// q_nom − q̂; the correction is round(g·e/2¹⁶) for e in Q16. 0: no
-    /// trim on that joint. Never negative.
-    pub gain: [i32; JOINT_COUNT],
-    /// Largest |correction| per joint \[raw valve counts, full scale
-    /// 32767\].
-    pub authority: [u16; JOINT_COUNT],
-    /// Consecutive running ticks a correction may stay at its authority
-    /// before the run aborts (≥ 1).
-    pub saturation_ticks: u16,
-}
-
-/// How a table's valve commands are made (header offset 179).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum ControlMode {
-    /// The paper's open loop: the recorded feed-forward only (code 0).
-    #[default]
-    OpenLoop,
-    /// The feed-forward plus the pressure-feedback trim (code 1).
-    Trim(TrimParams),
-}
-
-impl ControlMode {
-    /// The header code of the mode.
-    pub fn code(&self) -> u8 {
-        match self {
-            ControlMode::OpenLoop => 0,
-            ControlMode::Trim(_) => 1,
-        }
-    }
-
-    /// The trim's fields, if the mode has them.
-    pub fn trim(&self) -> Option<&TrimParams> {
-        match self {
-            ControlMode::OpenLoop => None,
-            ControlMode::Trim(p) => Some(p),
-        }
-    }
-
-    /// The mode's lowercase name, as specs and reports write it.
-    pub fn name(&self) -> &'static str {
-        match self {
-            ControlMode::OpenLoop => "open_loop",
-            ControlMode::Trim(_) => "trim",
-        }
-    }
-}
+pub use crate::table::{ControlMode, TrimParams};
 
 /// The trim's corrections of one tick, and whether one of them is held at
 /// its authority.

@@ -29,9 +29,7 @@
 //! [`Controller::set_zero`]: crate::Controller::set_zero
 //! [`SafetyLimits::max_zero_offset`]: crate::SafetyLimits::max_zero_offset
 
-use crate::controller::{State, Status, StepOutput};
 use crate::fixed::Pascal;
-use crate::fixed::ValveCommand;
 use crate::sensor::{scale_counts, SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
 use crate::JOINT_COUNT;
 
@@ -42,18 +40,6 @@ use crate::JOINT_COUNT;
 /// (about 4 kPa of ΔP) raised pile-to-bunk's q2 deviation limit from 0.060
 /// to 0.077 rad, beyond the firmware's 0.06.
 pub const ZERO_TICKS: u16 = 300;
-
-/// What the board outputs on every key-on tick: valves neutral, idle, no
-/// estimate, no fault (no motion is selected yet).
-pub const ZEROING_OUTPUT: StepOutput = StepOutput {
-    valves: [ValveCommand::NEUTRAL; JOINT_COUNT],
-    status: Status {
-        state: State::Idle,
-        sample: 0,
-        estimate: None,
-        fault: None,
-    },
-};
 
 /// The key-on average of every channel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

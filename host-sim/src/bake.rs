@@ -28,8 +28,9 @@ use crate::calibrate::{
     fit_map, rows_of, MapFitReport, MAP_ACTUATOR_BITS, OBSERVED_JOINTS, OBSERVED_JOINTS_ANY_LOAD,
 };
 use crate::error::SimError;
-use crate::load_points::{fit_rest_load, load_spec, open_range, LoadFit, Loads};
+use crate::load_points::{fit_rest_load, load_spec, LoadFit, Loads};
 use crate::oil_points;
+use crate::provisional::{unsupervised_open, without_supervision};
 use crate::sessions::{
     seeded_start, CraneDescription, RunConditions, RunRequest, SessionKind, Sessions, TrackRequest,
     TrackingLog, TrackingTick, DEFAULT_DT, DEFAULT_START_TICK,
@@ -340,41 +341,6 @@ const MIN_PARAMETER_SPAN_PA: f64 = 3e5;
 /// Paper Bezier kind: control points are held to ±60 rad/m, inside the
 /// format's ±64 (`JointPos::TABLE_LIMIT`) with room for rounding.
 const COEFFICIENT_LIMIT: f64 = 60.0;
-/// A deviation limit or start tolerance that never fires, for the
-/// provisional tables the bake's own replays use [rad, m]: 60, inside the
-/// format's ±64.
-const NO_LIMIT: f64 = 60.0;
-
-/// `spec` with its deviation limits and start tolerances at [`NO_LIMIT`]:
-/// the provisional table of the bake's own replays (calibration,
-/// start check, validation), which the supervisor must not cut short.
-pub(crate) fn without_supervision(spec: TableSpec) -> TableSpec {
-    let mut spec = open_range(spec);
-    spec.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
-    spec.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
-    if let ControlMode::Trim(params) = &mut spec.control {
-        params.saturation_ticks = u16::MAX;
-    }
-    spec
-}
-
-/// `spec` [`without_supervision`] and with every pressure-map window's
-/// band (domain) opened to the format's ±2²⁶ Pa: the table of the bake's
-/// replays that must play to their end whatever the pressures show (the
-/// calibration runs, whose inputs must not be clamped; the oil points'
-/// runs at other temperatures).
-pub(crate) fn unsupervised_open(spec: TableSpec) -> TableSpec {
-    let mut spec = without_supervision(spec);
-    if let EstimatorSpec::PressureMap { windows, .. } = &mut spec.estimator {
-        for w in windows.iter_mut() {
-            w.domain = [(
-                Pascal::from_raw(-MAX_DOMAIN_PA),
-                Pascal::from_raw(MAX_DOMAIN_PA),
-            ); 4];
-        }
-    }
-    spec
-}
 
 /// Revision of the bake's algorithm, part of every fingerprint: bump it
 /// whenever a change to the bake (not to its inputs) changes the tables it

@@ -135,21 +135,6 @@ pub fn read_file(path: &std::path::Path) -> Result<Vec<u8>, SimError> {
         .map_err(file_error(path, "cannot read"))
 }
 
-/// The table `NAME.bin` from the first of `folders` that has it (the
-/// library, then the reference tables), its signature verified
-/// ([`crate::signing::read_table`]); when none has it, the error names the
-/// file in the first folder.
-pub fn find_table(folders: &[&std::path::Path], name: &str) -> Result<Vec<u8>, SimError> {
-    let file = format!("{name}.bin");
-    let path = folders
-        .iter()
-        .map(|f| f.join(&file))
-        .find(|p| p.is_file())
-        .or_else(|| folders.first().map(|f| f.join(&file)))
-        .unwrap_or_else(|| file.clone().into());
-    crate::signing::read_table(&path)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -14,8 +14,8 @@ use serde::Serialize;
 
 use crate::cranes::SimCrane;
 use crate::error::SimError;
-use crate::experiments::{Context, Report};
 use crate::replay::{replay, seeded_start, ReplayLog, Scenario};
+use crate::study::{Context, Report};
 
 /// Seeds of the held-out runs: disjoint from the bake's calibration seeds
 /// (`BakeSettings::calibration_seed` + 0 … runs).

@@ -14,10 +14,8 @@
 
 use crane_core::State;
 use std::fmt::Write as _;
-use std::path::PathBuf;
 
 use crane_motions::plan::Plan;
-use crane_motions::spec::MotionSpec;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -27,85 +25,10 @@ use crate::bake::{BakeSettings, EstimatorChoice};
 use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::mcap_log::write_mcap;
-use crate::params::PlantParams;
-use crate::plant::Plant;
 use crate::plots::{joint_panels, line_chart, Series, BLACK_, BLUE, GREY, RED};
 use crate::replay::{metrics, replay, Metrics, ReplayLog, Scenario};
 use crate::sim_sessions::bake;
-
-/// Where the experiments read and write.
-pub struct Context {
-    /// Nominal plant parameters (the planner-side model).
-    pub params: PlantParams,
-    /// The nominal plant (the bake's feed-forward model).
-    pub nominal: Plant,
-    /// The crane the library was recorded on and the experiments run on.
-    pub lab: SimCrane,
-    /// Other cranes of the same type the tables are also judged on.
-    pub fleet: Vec<SimCrane>,
-    /// Folder of motion specs.
-    pub specs: PathBuf,
-    /// Folder of the baked tables (`motions/library`), read only.
-    pub library: PathBuf,
-    /// Folder of the reference tables (`motions/reference`: the paper's
-    /// Bezier estimator), read only.
-    pub reference: PathBuf,
-    /// Output folder.
-    pub out: PathBuf,
-    /// Bake settings (for the motions baked on the fly, never written to
-    /// the library).
-    pub settings: BakeSettings,
-    /// Sensor-noise seed of the single replays.
-    pub seed: u64,
-    /// Monte Carlo runs.
-    pub monte_carlo_runs: usize,
-    /// Largest initial offset of the Monte Carlo [rad, m].
-    pub monte_carlo_offset: f64,
-    /// Show progress bars.
-    pub progress: bool,
-}
-
-/// Figures of one experiment, for the summary.
-#[derive(Debug, Clone, Default)]
-pub struct Report {
-    /// Markdown section.
-    pub markdown: String,
-    /// One-line figures for the console.
-    pub lines: Vec<String>,
-}
-
-impl Context {
-    pub(crate) fn spec(&self, name: &str) -> Result<MotionSpec, SimError> {
-        MotionSpec::from_file(&self.specs.join(format!("{name}.toml"))).map_err(SimError::from)
-    }
-
-    fn file(&self, name: &str) -> PathBuf {
-        self.out.join(name)
-    }
-
-    /// The committed table `NAME.bin` of the library, or else of the
-    /// reference tables.
-    pub fn table(&self, name: &str) -> Result<Vec<u8>, SimError> {
-        crate::error::find_table(&[&self.library, &self.reference], name)
-    }
-
-    /// The plan of `name` (as the library's table was baked from).
-    fn plan(&self, name: &str) -> Result<Plan, SimError> {
-        let spec = self.spec(name)?;
-        Ok(crane_motions::plan::plan_spec(&spec)?)
-    }
-
-    fn replay(&self, table: &[u8], offset: [f64; 4], seed: u64) -> Result<ReplayLog, SimError> {
-        let mut sensors = self.lab.sensors(seed);
-        replay(
-            table,
-            &self.lab.plant,
-            &mut sensors,
-            offset,
-            &Scenario::NOMINAL,
-        )
-    }
-}
+pub use crate::study::{per_revolution, Context, Report};
 
 fn metrics_row(label: &str, m: &Metrics, final_state: &str) -> String {
     format!(
@@ -120,30 +43,6 @@ fn metrics_row(label: &str, m: &Metrics, final_state: &str) -> String {
 }
 
 const METRICS_HEADER: &str = "| run | end state | tip max [mm] | tip RMS [mm] | tip at end [mm] | max \\|q − q_nom\\| q2 / q3 [rad] / q4 [m] |\n|---|---|---|---|---|---|";
-
-/// Tip deviation per revolution: (max, RMS) \[m\].
-pub fn per_revolution(log: &ReplayLog, plan: &Plan) -> Vec<(f64, f64)> {
-    let (t0, t1) = plan.spec.path.domain();
-    let span = t1 - t0;
-    let revs = plan.spec.motion.revolutions;
-    let mut acc = vec![(0.0f64, 0.0f64, 0usize); revs];
-    for t in &log.ticks {
-        let (Some(i), Some(tn)) = (t.sample, t.tip_nominal) else {
-            continue;
-        };
-        let Some(theta) = plan.trajectory.theta.get(i as usize) else {
-            continue;
-        };
-        let r = (((theta - t0) / span).floor().max(0.0) as usize).min(revs - 1);
-        let d = ((0..3).map(|k| (t.tip[k] - tn[k]).powi(2)).sum::<f64>()).sqrt();
-        acc[r].0 = acc[r].0.max(d);
-        acc[r].1 += d * d;
-        acc[r].2 += 1;
-    }
-    acc.into_iter()
-        .map(|(m, s, n)| (m, if n > 0 { (s / n as f64).sqrt() } else { 0.0 }))
-        .collect()
-}
 
 fn tip_xz(log: &ReplayLog, nominal: bool) -> Vec<(f64, f64)> {
     log.ticks

@@ -16,7 +16,7 @@
 //!
 //! Every vector starts with the board's key-on zeroing
 //! (`crane_core::zeroing::ZERO_TICKS` records of the vented crane, nothing
-//! pressed, [`crane_core::zeroing::ZEROING_OUTPUT`] expected).
+//! pressed, [`crane_core::ZEROING_OUTPUT`] expected).
 
 use std::path::Path;
 
@@ -26,13 +26,14 @@ use crane_core::State;
 use crane_motions::output::write_atomically;
 
 use crate::cranes::SimCrane;
-use crate::error::{find_table, SimError};
+use crate::error::SimError;
 use crate::plant::Plant;
 use crate::replay::{
     replay, ReplayLog, Scenario, SensorFault, SensorFaultKind, ValveFault, ValveFaultKind,
     DEFAULT_START_TICK,
 };
 use crate::sensors::PressureSensors;
+use crate::signing::find_table;
 
 /// One recorded case.
 #[derive(Debug, Clone, PartialEq)]
@@ -240,7 +241,7 @@ pub fn record(
     // the board's key-on zeroing first: nothing pressed, nothing played
     for r in &log.key_on {
         input.extend_from_slice(&vector::encode_input(r, Default::default()));
-        expected.extend_from_slice(&vector::encode_output(&crane_core::zeroing::ZEROING_OUTPUT));
+        expected.extend_from_slice(&vector::encode_output(&crane_core::ZEROING_OUTPUT));
     }
     for t in &log.ticks {
         let readings = crane_core::SensorReadings {

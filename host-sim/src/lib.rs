@@ -19,6 +19,8 @@
 //! - [`calibrate`]: the pressure-map fit;
 //! - [`load_points`]: the tip masses a table is recorded at and the rest
 //!   estimate of the tip mass;
+//! - [`provisional`]: the tables the bake's own sessions play, their
+//!   supervision opened;
 //! - [`trim_design`]: the gains and bounds of a table's pressure-feedback trim;
 //! - [`replay`], [`scenario`]: open-loop replays under operator actions and
 //!   faults, and the scenario files;
@@ -33,10 +35,13 @@
 //! - [`oil_points`]: the oil temperatures a table serves and their offsets;
 //! - [`working_day`]: the library across the crane's envelope (`crane-sim
 //!   working-day`);
+//! - [`study`]: what the studies and the demo share (cranes, outputs,
+//!   report sections);
 //! - [`experiments`], [`mcap_log`], [`plots`]: Section VII and its outputs;
 //! - [`signing`]: the bake's table signatures and the keys this build
 //!   trusts;
 //! - [`error`]: the simulator's error type and its file helpers;
+//! - [`digest`]: bytes as hex text, SHA-256 digests;
 //! - [`golden`]: golden vectors (tick inputs and host outputs) for the firmware.
 #![forbid(unsafe_code)]
 
@@ -45,6 +50,7 @@ pub mod calibrate;
 pub mod campaign;
 pub mod conditions;
 pub mod cranes;
+pub mod digest;
 pub mod envelope;
 pub mod error;
 pub mod estimation;
@@ -60,6 +66,7 @@ pub mod params;
 pub mod plant;
 pub mod plots;
 pub mod profile_study;
+pub mod provisional;
 pub mod recording;
 pub mod replay;
 pub mod rigid_body;
@@ -69,6 +76,7 @@ pub mod sensors;
 pub mod sessions;
 pub mod signing;
 pub mod sim_sessions;
+pub mod study;
 pub mod trim_design;
 pub mod trim_study;
 pub mod working_day;

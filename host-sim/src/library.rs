@@ -12,9 +12,8 @@
 
 use std::path::Path;
 
-use sha2::{Digest, Sha256};
-
 use crate::bake::EstimatorChoice;
+use crate::digest::sha256_hex;
 use crate::error::{read_file, SimError};
 
 /// The motion library `crane-sim library` bakes: (table name, spec in
@@ -53,16 +52,6 @@ pub struct Entry {
     pub file: String,
     /// Lowercase hex SHA-256 of the file.
     pub sha256: String,
-}
-
-/// `bytes` as lowercase hex text (a digest, a fingerprint, a key).
-pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-/// The lowercase hex SHA-256 of `bytes`.
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    hex(&Sha256::digest(bytes))
 }
 
 /// Writes `dir/manifest.tsv` for the tables `files` (file names in `dir`,

@@ -167,7 +167,7 @@ pub fn fit_rest_load(
     if !loads.varies() {
         return Ok(None);
     }
-    let bytes = crane_core::encode::encode(&open_range(spec.clone()))?;
+    let bytes = crane_core::encode::encode(&crate::provisional::open_range(spec.clone()))?;
     let nominal0 = spec.nominal_dp.first().copied().unwrap_or_default();
     let m0 = loads.span().0;
     let samples: Result<Vec<([f64; 4], f64)>, SimError> = (0..poses)
@@ -233,16 +233,6 @@ pub fn fit_rest_load(
         max_kg: max,
         range_kg: range,
     }))
-}
-
-/// `spec` with every tip mass accepted at start: the runs that measure a
-/// table must not be refused by its own load check.
-pub fn open_range(mut spec: TableSpec) -> TableSpec {
-    spec.load.range = (
-        Kilograms::from_raw(0),
-        Kilograms::from_raw(Kilograms::TABLE_LIMIT),
-    );
-    spec
 }
 
 /// The load points of `loads` as the table stores them, with the rows of

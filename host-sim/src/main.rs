@@ -456,7 +456,7 @@ fn bake_one(
                 count_sessions(dir)?,
                 dir.display(),
                 crane.label,
-                crane_sim::library::hex(&fp)
+                crane_sim::digest::hex(&fp)
             );
             baked
         }
@@ -478,7 +478,7 @@ fn bake_one(
         baked.recording.ticks.len(),
         baked.table.len(),
         crane.label,
-        crane_sim::library::hex(&baked.fingerprint),
+        crane_sim::digest::hex(&baked.fingerprint),
         key.source
     );
     let points: Vec<String> = baked

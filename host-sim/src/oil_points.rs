@@ -119,7 +119,7 @@ pub fn measure(
         sensor: OilSensorCalibration::REFERENCE,
     };
     for _ in 0..passes.max(1) {
-        let mut played = crate::bake::unsupervised_open(spec.clone());
+        let mut played = crate::provisional::unsupervised_open(spec.clone());
         played.oil = oil.clone();
         let bytes = crane_core::encode::encode(&played)?;
         let stride = u32::from(spec.nominal_stride.max(1));

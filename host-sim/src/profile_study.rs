@@ -19,8 +19,8 @@ use std::fmt::Write as _;
 use crane_motions::plan::Plan;
 
 use crate::error::SimError;
-use crate::experiments::{Context, Report};
 use crate::sim_sessions::track;
+use crate::study::{Context, Report};
 
 /// Window of the moving average whose residual is the ripple \[s\]: its first
 /// spectral zero is at 1 / 0.5 s = 2 Hz.

@@ -22,8 +22,8 @@ use mcap::{WriteOptions, Writer};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use crate::digest::{hex, sha256_hex};
 use crate::error::SimError;
-use crate::library::{hex, sha256_hex};
 use crate::sessions::{
     parse_table, CraneDescription, RunRequest, SessionKind, SessionLog, SessionTick, Sessions,
     TrackRequest, TrackingLog, TrackingTick, DEFAULT_START_TICK,

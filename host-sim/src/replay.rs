@@ -506,7 +506,7 @@ pub fn replay_within(
         abort_t_s,
         joint_limit_contact: contact,
         joint_limit_contact_running: contact_running,
-        fingerprint: crate::library::hex(&header.fingerprint),
+        fingerprint: crate::digest::hex(&header.fingerprint),
         crane: plant.chain.crane.clone(),
         cylinders: std::array::from_fn(|j| match plant.hydraulics.actuators[j].geometry {
             crate::hydraulics::Geometry::Triangle {

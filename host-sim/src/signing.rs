@@ -82,7 +82,7 @@ impl SigningKey {
             .try_fill_bytes(&mut seed)
             .map_err(|e| SimError::Invalid(format!("no random source for a new key: {e}")))?;
         let key = ed25519_dalek::SigningKey::from_bytes(&seed);
-        let hex = crate::library::hex(&seed);
+        let hex = crate::digest::hex(&seed);
         let text = format!(
             "# crane table-signing key (Ed25519 secret key, RFC 8032 seed, hex),\n\
              # made by `crane-sim keygen`; public key {}\n{hex}\n",
@@ -130,7 +130,7 @@ impl SigningKey {
 
 /// A public key as 64 hex digits.
 pub fn public_hex(key: &PublicKey) -> String {
-    crate::library::hex(&key.0)
+    crate::digest::hex(&key.0)
 }
 
 /// The keys this build trusts: the production key it was built with, or
@@ -182,6 +182,21 @@ pub fn read_table(path: &Path) -> Result<Vec<u8>, SimError> {
     verified_table(&read_file(path)?, path)
 }
 
+/// The table `NAME.bin` from the first of `folders` that has it (the
+/// library, then the reference tables), its signature verified
+/// ([`read_table`]); when none has it, the error names the
+/// file in the first folder.
+pub fn find_table(folders: &[&std::path::Path], name: &str) -> Result<Vec<u8>, SimError> {
+    let file = format!("{name}.bin");
+    let path = folders
+        .iter()
+        .map(|f| f.join(&file))
+        .find(|p| p.is_file())
+        .or_else(|| folders.first().map(|f| f.join(&file)))
+        .unwrap_or_else(|| file.clone().into());
+    read_table(&path)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -205,7 +220,7 @@ mod tests {
             .unwrap(),
         );
         let sig = key.sign(b"").to_bytes();
-        let hex = crate::library::hex(&sig);
+        let hex = crate::digest::hex(&sig);
         assert_eq!(
             hex,
             "e5564300c360ac729086e2cc806e828a84877f1eb8e5d974d873e065224901555fb8821590a33bacc61e39701cf9b46bd25bf5f0595bbe24655141438e7a100b"

@@ -19,10 +19,10 @@ use serde::Serialize;
 use crate::bake::Baked;
 use crate::cranes::SimCrane;
 use crate::error::SimError;
-use crate::experiments::{per_revolution, Context, Report};
 use crate::plant::Plant;
 use crate::replay::{metrics, replay, seeded_start, Scenario};
 use crate::sim_sessions::bake;
+use crate::study::{per_revolution, Context, Report};
 use crate::trim_design::TrimDesign;
 
 /// Revolutions of the study's circle: 10, long enough for a drift that

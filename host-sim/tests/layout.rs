@@ -1,9 +1,10 @@
-//! The table builder does not reach the simulated plant: from the builder's
-//! modules (`bake`, `calibrate`, `load_points`, `oil_points`,
-//! `trim_design`, `sessions`, `recording`), following every `crate::`
-//! path outside their tests, no module of the simulation is reached — so a
-//! table is built from a crane's description and its session recordings
-//! alone, whoever recorded them.
+//! The layout's rules, from every `crate::` path outside the modules' tests:
+//! the table builder does not reach the simulated plant — from the
+//! builder's modules (`bake`, `calibrate`, `load_points`, `oil_points`,
+//! `trim_design`, `provisional`, `sessions`, `recording`) no module of the
+//! simulation is reached, so a table is built from a crane's description
+//! and its session recordings alone, whoever recorded them; and no module
+//! circle in crane-sim or crane-core.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -22,20 +23,22 @@ const SIMULATION: [&str; 9] = [
 ];
 
 /// The builder's modules.
-const BUILDER: [&str; 7] = [
+const BUILDER: [&str; 8] = [
     "bake",
     "calibrate",
     "load_points",
     "oil_points",
     "trim_design",
+    "provisional",
     "sessions",
     "recording",
 ];
 
-/// Each module of `host-sim/src` with the modules its code (not its tests,
-/// not its comments) names as `crate::NAME`.
-fn imports() -> BTreeMap<String, BTreeSet<String>> {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+/// Each module of `src` (a crate's source folder, relative to host-sim)
+/// with the modules its code (not its tests, not its comments) names as
+/// `crate::NAME`.
+fn imports(src: &str) -> BTreeMap<String, BTreeSet<String>> {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join(src);
     let mut names = BTreeSet::new();
     let mut texts = BTreeMap::new();
     for entry in std::fs::read_dir(&src).unwrap() {
@@ -85,7 +88,7 @@ fn imports() -> BTreeMap<String, BTreeSet<String>> {
 
 #[test]
 fn the_table_builder_does_not_reach_the_simulated_plant() {
-    let graph = imports();
+    let graph = imports("src");
     for m in BUILDER {
         assert!(graph.contains_key(m), "no module {m}");
     }
@@ -115,4 +118,52 @@ fn the_table_builder_does_not_reach_the_simulated_plant() {
     }
     // the check sees imports: the simulator's side does reach the plant
     assert!(graph["sim_sessions"].contains("plant"));
+}
+
+/// A module circle of `graph`, if there is one (depth first: a module met
+/// again while on the path closes a circle).
+fn circle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
+    fn visit(
+        m: &str,
+        graph: &BTreeMap<String, BTreeSet<String>>,
+        path: &mut Vec<String>,
+        done: &mut BTreeSet<String>,
+    ) -> Option<Vec<String>> {
+        if let Some(i) = path.iter().position(|p| p == m) {
+            let mut c = path[i..].to_vec();
+            c.push(m.to_string());
+            return Some(c);
+        }
+        if done.contains(m) {
+            return None;
+        }
+        path.push(m.to_string());
+        for d in &graph[m] {
+            if let Some(c) = visit(d, graph, path, done) {
+                return Some(c);
+            }
+        }
+        path.pop();
+        done.insert(m.to_string());
+        None
+    }
+    let mut done = BTreeSet::new();
+    graph
+        .keys()
+        .find_map(|m| visit(m, graph, &mut Vec::new(), &mut done))
+}
+
+#[test]
+fn no_module_circle_in_crane_sim_or_crane_core() {
+    for src in ["src", "../core/src"] {
+        let graph = imports(src);
+        assert!(graph.len() > 10, "{src}: {} modules", graph.len());
+        if let Some(c) = circle(&graph) {
+            panic!("{src}: module circle {}", c.join(" → "));
+        }
+    }
+    // the check finds a circle where there is one
+    let mut graph = imports("src");
+    graph.get_mut("sessions").unwrap().insert("bake".into());
+    assert!(circle(&graph).is_some());
 }

@@ -8,7 +8,8 @@ use std::path::PathBuf;
 use crane_core::vector::{
     decode_input, decode_output, VectorHeader, HEADER_LEN, INPUT_LEN, OUTPUT_LEN,
 };
-use crane_core::zeroing::{KeyOnZero, ZEROING_OUTPUT, ZERO_TICKS};
+use crane_core::zeroing::{KeyOnZero, ZERO_TICKS};
+use crane_core::ZEROING_OUTPUT;
 use crane_core::{Controller, Fault, MotionTable, State};
 use crane_motions::crane::Crane;
 use crane_sim::cranes;
@@ -26,7 +27,7 @@ fn reference() -> PathBuf {
 }
 
 fn table(motion: &str) -> Vec<u8> {
-    crane_sim::error::find_table(&[&library(), &reference()], motion).unwrap()
+    crane_sim::signing::find_table(&[&library(), &reference()], motion).unwrap()
 }
 
 #[test]

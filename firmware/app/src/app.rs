@@ -26,7 +26,8 @@ use heapless::Vec;
 use crate::io::{OperatorPanel, SensorAdc, ValveOutputs};
 use crate::led;
 use crate::library::{Library, Motion};
-use crane_core::zeroing::{KeyOnZero, ZEROING_OUTPUT};
+use crane_core::zeroing::KeyOnZero;
+use crane_core::ZEROING_OUTPUT;
 
 /// Tick period used while no valid motion is selected [µs] (the default
 /// controller period, 100 Hz).

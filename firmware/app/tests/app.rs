@@ -10,7 +10,8 @@ use std::rc::Rc;
 use crane_core::encode::{encode, fix_crc, EstimatorSpec, TableSpec};
 use crane_core::image::ImageError;
 use crane_core::signature::{SignatureError, SignedTableError, DEVELOPMENT_KEY};
-use crane_core::zeroing::{ZEROING_OUTPUT, ZERO_TICKS};
+use crane_core::zeroing::ZERO_TICKS;
+use crane_core::ZEROING_OUTPUT;
 use crane_core::{
     Fault, JointPos, MotionTable, Pascal, SensorCalibration, SensorReadings, State, TableError,
     ValveCommand,

@@ -46,7 +46,8 @@ use semihosting::io::{Read, Write};
 
 use crane_core::signature::{SignatureError, SignedTableError};
 use crane_core::vector::{self, VectorHeader, HEADER_LEN, INPUT_LEN, OUTPUT_LEN};
-use crane_core::zeroing::{KeyOnZero, ZEROING_OUTPUT, ZERO_TICKS};
+use crane_core::zeroing::{KeyOnZero, ZERO_TICKS};
+use crane_core::ZEROING_OUTPUT;
 use crane_core::{Controller, State};
 use crane_firmware::app::Event;
 use crane_firmware::io::{duty_for, PinPanel, PwmValves};
