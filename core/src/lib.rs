@@ -3,6 +3,9 @@
 //!
 //! - [`table`]: the motion table format v6 (`core/FORMAT.md`), a validating
 //!   zero-copy reader; `encode` (feature `alloc`) writes it.
+//! - [`commissioning`]: the commissioning kit's position sensors and the
+//!   fixed-point tracking controller (feed-forward plus PI) a plan is
+//!   recorded with, on the board and in the simulator.
 //! - [`controller`]: `Controller::step`, once per tick: state machine,
 //!   feed-forward player, estimator, supervisor.
 //! - [`estimator`]: joint positions from differential pressure: the ΔP
@@ -73,6 +76,7 @@
     missing_docs
 )]
 
+pub mod commissioning;
 pub mod controller;
 #[cfg(feature = "alloc")]
 pub mod encode;
