@@ -154,18 +154,18 @@ impl core::fmt::Display for PlanError {
 
 impl core::error::Error for PlanError {}
 
-/// One kit channel: position = (counts − zero) × per_count, plausible
+/// One kit channel: position = origin + counts × per_count, plausible
 /// while counts lie within [min, max] (a broken wire reads 0, a short
 /// full scale: the range excludes both).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct KitChannel {
-    /// Counts at position 0.
-    pub zero_counts: u16,
     /// Lowest plausible count.
     pub min_counts: u16,
     /// Highest plausible count.
     pub max_counts: u16,
+    /// The position 0 counts would read, Q15.16 [rad, m].
+    pub origin: i32,
     /// Position per count, Q0.32 of a rad or m, signed (a sensor mounted
     /// the other way round counts down).
     pub per_count: i32,
@@ -177,11 +177,10 @@ impl KitChannel {
         if counts < self.min_counts || counts > self.max_counts {
             return None;
         }
-        let delta = i64::from(counts).saturating_sub(i64::from(self.zero_counts));
-        let q = round_shift(
-            delta.saturating_mul(i64::from(self.per_count)),
+        let q = i64::from(self.origin).saturating_add(round_shift(
+            i64::from(counts).saturating_mul(i64::from(self.per_count)),
             PER_COUNT_FRAC_BITS - JointPos::FRAC_BITS,
-        );
+        ));
         i32::try_from(q).ok().map(JointPos::from_raw)
     }
 }
@@ -224,6 +223,20 @@ pub struct TrackingPlan<'a> {
     joints: [JointTracking; JOINT_COUNT],
     kit: [KitChannel; JOINT_COUNT],
     fingerprint: [u8; FINGERPRINT_LEN],
+}
+
+/// The length of the plan at the start of `bytes` (header, rows, CRC), as
+/// its header states it, if the header is there and states a row count the
+/// format allows: where a signature trailer after it starts.
+pub fn plan_len(bytes: &[u8]) -> Option<usize> {
+    if bytes.get(..4) != Some(&PLAN_MAGIC[..]) {
+        return None;
+    }
+    let rows = read_u32(bytes, at::ROWS).filter(|r| (2..=MAX_PLAN_ROWS).contains(r))?;
+    usize::try_from(rows)
+        .ok()?
+        .checked_mul(PLAN_ROW_LEN)?
+        .checked_add(PLAN_HEADER_LEN + 4)
 }
 
 /// Offsets of the header's fields.
@@ -328,7 +341,7 @@ impl<'a> TrackingPlan<'a> {
             following_error: 0,
         }; JOINT_COUNT];
         let mut kit = [KitChannel {
-            zero_counts: 0,
+            origin: 0,
             min_counts: 0,
             max_counts: 0,
             per_count: 0,
@@ -365,17 +378,20 @@ impl<'a> TrackingPlan<'a> {
             let base = at::KIT.saturating_add(j.saturating_mul(at::KIT_LEN));
             let u16_at = |a: usize| read_u16(bytes, base.saturating_add(a)).ok_or(short);
             *channel = KitChannel {
-                zero_counts: u16_at(0)?,
-                min_counts: u16_at(2)?,
-                max_counts: u16_at(4)?,
+                min_counts: u16_at(0)?,
+                max_counts: u16_at(2)?,
+                origin: i32_at(base.saturating_add(4))?,
                 per_count: i32_at(base.saturating_add(8))?,
             };
-            if u16_at(6)? != 0 {
-                return Err(PlanError::Reserved);
-            }
+            let reach = i64::from(channel.origin).saturating_add(
+                i64::from(KIT_FULL_SCALE).saturating_mul(i64::from(channel.per_count)) >> 16,
+            );
+            let limit = i64::from(JointPos::TABLE_LIMIT);
             if channel.min_counts > channel.max_counts
                 || channel.max_counts > KIT_FULL_SCALE
                 || channel.per_count == 0
+                || !(limit.saturating_neg()..=limit).contains(&i64::from(channel.origin))
+                || !(limit.saturating_neg()..=limit).contains(&reach)
             {
                 return Err(PlanError::OutOfBounds {
                     field: "kit channel",
@@ -383,12 +399,10 @@ impl<'a> TrackingPlan<'a> {
                 });
             }
         }
-        let mut fingerprint = [0u8; FINGERPRINT_LEN];
-        fingerprint.copy_from_slice(
-            bytes
-                .get(at::FINGERPRINT..at::FINGERPRINT + FINGERPRINT_LEN)
-                .ok_or(short)?,
-        );
+        let fingerprint: [u8; FINGERPRINT_LEN] = bytes
+            .get(at::FINGERPRINT..at::FINGERPRINT + FINGERPRINT_LEN)
+            .and_then(|f| f.try_into().ok())
+            .ok_or(short)?;
         let plan = TrackingPlan {
             bytes,
             rows,
@@ -434,7 +448,7 @@ impl<'a> TrackingPlan<'a> {
         self.rows
     }
 
-    /// The tick period [µs].
+    /// The tick period \[µs\].
     pub fn period_us(&self) -> u32 {
         self.period_us
     }
@@ -442,6 +456,16 @@ impl<'a> TrackingPlan<'a> {
     /// The fingerprint of the plan it was made from.
     pub fn fingerprint(&self) -> [u8; FINGERPRINT_LEN] {
         self.fingerprint
+    }
+
+    /// The position gain, Q15.16 [1/s].
+    pub fn position_gain(&self) -> i32 {
+        self.position_gain
+    }
+
+    /// The integral gain, Q15.16 [1/s²].
+    pub fn integral_gain(&self) -> i32 {
+        self.integral_gain
     }
 
     /// The kit's channels, one per joint.
@@ -566,7 +590,8 @@ impl Tracker {
             let integral = self.integral.get_mut(j).ok_or(TrackingFault::Finished)?;
             *integral = integral
                 .saturating_add(e.saturating_mul(i64::from(plan.period_us)))
-                .clamp(limit.saturating_neg(), limit);
+                .max(limit.saturating_neg())
+                .min(limit);
             let v = i64::from(row.v.get(j).copied().unwrap_or(0))
                 .saturating_add(round_shift(
                     e.saturating_mul(i64::from(plan.position_gain)),
@@ -597,11 +622,8 @@ fn inverse(joint: &JointTracking, w: i64) -> ValveCommand {
     if w == 0 {
         return ValveCommand::NEUTRAL;
     }
-    let per_speed = if w > 0 {
-        joint.per_speed[0]
-    } else {
-        joint.per_speed[1]
-    };
+    let [extending, retracting] = joint.per_speed;
+    let per_speed = if w > 0 { extending } else { retracting };
     let one = 1i64 << ARM_FRAC_BITS;
     let opening = round_shift(
         w.saturating_abs().saturating_mul(i64::from(per_speed)),
@@ -634,7 +656,7 @@ pub mod encode {
     /// What a commissioning plan is made of, in its fixed-point units.
     #[derive(Debug, Clone, PartialEq)]
     pub struct PlanSpec {
-        /// Tick period [µs].
+        /// Tick period \[µs\].
         pub period_us: u32,
         /// The fingerprint of the plan it is made from.
         pub fingerprint: [u8; FINGERPRINT_LEN],
@@ -681,9 +703,9 @@ pub mod encode {
             b.extend_from_slice(&j.following_error.to_le_bytes());
         }
         for k in &spec.kit {
-            for c in [k.zero_counts, k.min_counts, k.max_counts, 0] {
-                b.extend_from_slice(&c.to_le_bytes());
-            }
+            b.extend_from_slice(&k.min_counts.to_le_bytes());
+            b.extend_from_slice(&k.max_counts.to_le_bytes());
+            b.extend_from_slice(&k.origin.to_le_bytes());
             b.extend_from_slice(&k.per_count.to_le_bytes());
         }
         for r in &spec.rows {

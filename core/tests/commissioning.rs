@@ -16,7 +16,7 @@ const Q24: f64 = 16_777_216.0;
 /// 100 counts of either end.
 fn channel() -> KitChannel {
     KitChannel {
-        zero_counts: KIT_FULL_SCALE / 2,
+        origin: -(f64::from(KIT_FULL_SCALE / 2) * 1e-4 * Q16).round() as i32,
         min_counts: 100,
         max_counts: KIT_FULL_SCALE - 100,
         per_count: (1e-4 * 4_294_967_296.0_f64).round() as i32,
@@ -116,7 +116,8 @@ fn the_feed_forward_is_the_valve_inverse_by_hand() {
     let u = Tracker::new().step(&plan, &[counts_at(0.0); 4]).unwrap();
     let expected = -(overlap + 0.3 * (32767.0 - overlap));
     assert!(
-        u.iter().all(|c| (f64::from(c.raw()) - expected).abs() <= 1.0),
+        u.iter()
+            .all(|c| (f64::from(c.raw()) - expected).abs() <= 1.0),
         "{u:?} against {expected}"
     );
     // no velocity, no error: neutral (the inverse does not jump the overlap)

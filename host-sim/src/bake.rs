@@ -1,10 +1,11 @@
 //! Baking a motion as the paper did (Sections V and VI), as one closed
 //! stage: plan; track the plan in closed loop on the crane the table is for
-//! (default: the lab crane) with simulated encoders, the feed-forward from
-//! the nominal model's valve inverse plus position feedback, and record the
-//! commands it applied (the nominal input signals); replay the recorded
-//! table open loop from seeded perturbed starts on the same crane, with
-//! encoder ground truth, and calibrate the pressure estimator on those runs;
+//! (default: the lab crane) on the commissioning kit's position sensors
+//! (the commissioning plan: the nominal model's valve inverse of the
+//! planned velocity plus PI on the position error, `crate::commissioning`),
+//! and record the commands it applied (the nominal input signals); replay
+//! the recorded table open loop from seeded perturbed starts on the same
+//! crane, with position-sensor truth, and calibrate the pressure estimator on those runs;
 //! gate on the tracking and the fit error; stamp the provenance fingerprint;
 //! encode the `crane-core` table. Deterministic: the same inputs give the
 //! same bytes.
@@ -27,6 +28,7 @@ use sha2::{Digest, Sha256};
 use crate::calibrate::{
     fit_map, rows_of, MapFitReport, MAP_ACTUATOR_BITS, OBSERVED_JOINTS, OBSERVED_JOINTS_ANY_LOAD,
 };
+use crate::commissioning::{commissioning_plan, Kit, TrackingGains};
 use crate::error::SimError;
 use crate::load_points::{fit_rest_load, load_spec, LoadFit, Loads};
 use crate::oil_points;
@@ -35,6 +37,7 @@ use crate::sessions::{
     seeded_start, CraneDescription, RunConditions, RunRequest, SessionKind, Sessions, TrackRequest,
     TrackingLog, TrackingTick, DEFAULT_DT, DEFAULT_START_TICK,
 };
+use crate::sessions::{JOINT_LABELS, JOINT_UNITS};
 use crate::trim_design::{self, TrimDesign, TrimSettings, ValveInverse};
 
 /// Which estimator the table carries.
@@ -53,7 +56,7 @@ pub struct BakeSettings {
     /// Largest integration step of the plant \[s\]; see `Plant::advance`.
     pub dt: f64,
     /// Position gain of the tracking controller [1/s]: commanded velocity =
-    /// planned velocity + gain × position error (encoders) + integral gain
+    /// planned velocity + gain × position error (the commissioning kit) + integral gain
     /// × its integral.
     pub position_gain: f64,
     /// Integral gain of the tracking controller [1/s²]: removes what the
@@ -363,8 +366,11 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// validation run at a seeded tip mass and oil temperature; 12: table
 /// format 6, with oil points measured on the finished table
 /// (`oil_points.rs`); 13: every run's transducers zeroed at key-on
-/// (`crane_core::zeroing`), 80 calibration runs.
-pub const BAKE_REVISION: u32 = 13;
+/// (`crane_core::zeroing`), 80 calibration runs; 14: the tracking played
+/// as a commissioning plan by `crane_core::commissioning` (fixed point) on
+/// the commissioning kit's counts, every session's positions as the kit
+/// reads them.
+pub const BAKE_REVISION: u32 = 14;
 
 /// Refits of a trim table's pressure map on runs played with the trim on
 /// the map fitted before ([`bake_plan`]). The map of a trim table has no
@@ -605,14 +611,6 @@ pub fn fit_estimator(rec: &TrackingLog, order: usize) -> (Vec<SegmentSpec>, FitR
     }
 }
 
-const JOINT_LABELS: [&str; 4] = [
-    "q1 (slew)",
-    "q2 (inner boom)",
-    "q3 (outer boom)",
-    "q4 (telescope)",
-];
-const JOINT_UNITS: [&str; 4] = ["rad", "rad", "rad", "m"];
-
 /// The nominal filtered ΔP of the recording at every sample, with the
 /// controller's own fixed-point filter: the rest average of sample 0's
 /// static pressures at sample 0 (the start tick), the moving stages after.
@@ -850,6 +848,10 @@ pub fn bake_with(
         if one { 1 } else { settings.load_points },
         settings.oil_conditions,
     );
+    let kit = Kit::spanning(&crane.kinematics.limits);
+    let gains = TrackingGains::of(settings.position_gain, settings.integral_gain)
+        .stopping_at_twice(&settings.tracking_gate);
+    let commissioning = commissioning_plan(traj, nominal, &kit, &gains, fingerprint)?;
     let recs: Vec<TrackingLog> = loads
         .points
         .par_iter()
@@ -863,14 +865,24 @@ pub fn bake_with(
             } else {
                 RunConditions::AsIs
             };
-            sessions.track(
-                traj,
-                &TrackRequest {
-                    load_point,
-                    conditions,
-                },
-            )
+            sessions
+                .track(
+                    &commissioning,
+                    &TrackRequest {
+                        load_point,
+                        conditions,
+                    },
+                )
+                .map_err(|e| {
+                    SimError::Invalid(format!(
+                        "bake of {name} on crane {}: load point {load_point}: {e}",
+                        crane.label
+                    ))
+                })
         })
+        // the first load point's error in order, whichever thread met one first
+        .collect::<Vec<_>>()
+        .into_iter()
         .collect::<Result<_, _>>()?;
     // the gate holds at every load point; the report gives the worst
     let mut tracking_max = [0.0f64; 4];

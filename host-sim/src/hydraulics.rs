@@ -288,31 +288,41 @@ impl Hydraulics {
     /// compensated meter-in flow moves joint `j` at velocity `v` at joint
     /// position `q` (feed-forward of the tracking controller).
     pub fn command_for_velocity(&self, j: usize, q: f64, v: f64) -> f64 {
-        let p = &self.params;
         let act = &self.actuators[j];
-        let f = &p.fluid;
         let (_, arm) = act.geometry.at(q);
         let speed = (v * arm).abs();
         if speed < 1e-9 {
             return 0.0;
         }
         let dir = usize::from(v * arm < 0.0);
-        let area = if dir == 0 { act.area_a } else { act.area_b };
-        let full = act.valve.meter_in[dir]
-            * orifice_flow(
-                1.0,
-                p.supply.compensator_dp_pa,
-                f.discharge_coefficient,
-                f.density_kg_m3,
-                f.laminar_dp_pa,
-            );
-        let opening = (area * speed / full).min(1.0);
+        let opening = (speed * self.opening_per_speed(j)[dir]).min(1.0);
         let u = act.overlap + opening * (1.0 - act.overlap);
         if dir == 0 {
             u
         } else {
             -u
         }
+    }
+
+    /// The meter-in opening per cylinder speed of actuator `j` extending
+    /// and retracting [1 per m/s]: the side's area over the edge's flow at
+    /// full opening and the compensator's pressure drop.
+    pub fn opening_per_speed(&self, j: usize) -> [f64; 2] {
+        let p = &self.params;
+        let act = &self.actuators[j];
+        let f = &p.fluid;
+        std::array::from_fn(|dir| {
+            let area = if dir == 0 { act.area_a } else { act.area_b };
+            let full = act.valve.meter_in[dir]
+                * orifice_flow(
+                    1.0,
+                    p.supply.compensator_dp_pa,
+                    f.discharge_coefficient,
+                    f.density_kg_m3,
+                    f.laminar_dp_pa,
+                );
+            area / full
+        })
     }
 
     /// The flow actuator `j`'s meter-in edge draws from the pump [m³/s] at
@@ -394,5 +404,17 @@ impl Hydraulics {
 impl crate::trim_design::ValveInverse for Hydraulics {
     fn command_for_velocity(&self, j: usize, q: f64, v: f64) -> f64 {
         Hydraulics::command_for_velocity(self, j, q, v)
+    }
+
+    fn moment_arm(&self, j: usize, q: f64) -> f64 {
+        self.actuators[j].geometry.at(q).1
+    }
+
+    fn inverse_terms(&self, j: usize) -> (f64, [f64; 2]) {
+        (self.actuators[j].overlap, self.opening_per_speed(j))
+    }
+
+    fn valve_lag_s(&self) -> f64 {
+        1.0 / (2.0 * std::f64::consts::PI * self.params.valves.bandwidth_hz)
     }
 }

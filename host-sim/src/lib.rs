@@ -10,7 +10,10 @@
 //! - [`hydraulics`]: valves, orifices, chambers, actuator geometry, valve sizing;
 //! - [`plant`]: the state and the RK4 integrator;
 //! - [`sensors`]: pressure transducers and ADC;
-//! - [`bake`]: record on a crane with encoders, calibrate, gate, encode;
+//! - [`bake`]: record on a crane with the commissioning kit, calibrate,
+//!   gate, encode;
+//! - [`commissioning`]: the commissioning plan a tracking session plays
+//!   (`crane_core::commissioning`) and the kit's channels;
 //! - [`sessions`]: the sessions a bake runs on a crane (tracking, the
 //!   open-loop plays), the only way the bake learns from one;
 //! - [`sim_sessions`]: those sessions on the simulated crane;
@@ -48,6 +51,7 @@
 pub mod bake;
 pub mod calibrate;
 pub mod campaign;
+pub mod commissioning;
 pub mod conditions;
 pub mod cranes;
 pub mod digest;

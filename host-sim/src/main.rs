@@ -4,7 +4,7 @@
 //!   committed library's tables on the lab crane, runs the experiments and
 //!   the held-out estimation study, writes everything under `out/` and
 //!   prints the summary (it reads `motions/library/`, never writes it);
-//! - `bake SPEC`: plan, record on a crane with encoders, calibrate, gate and
+//! - `bake SPEC`: plan, record on a crane with the commissioning kit, calibrate, gate and
 //!   encode one motion table;
 //! - `library`: bake every motion of the library into `motions/library/`,
 //!   signed, with its manifest;
@@ -141,7 +141,7 @@ enum Command {
         #[arg(long, default_value_t = 100)]
         runs: usize,
     },
-    /// Plan a motion spec, record it on a crane with encoders, calibrate the
+    /// Plan a motion spec, record it on a crane with the commissioning kit, calibrate the
     /// estimator and write the motion table (record + build in one).
     Bake {
         #[command(flatten)]
@@ -464,6 +464,7 @@ fn bake_one(
             let recorded = Recorded {
                 from: folder(dir),
                 bounds: SensorBounds::of(&described),
+                kit: crane_sim::commissioning::Kit::spanning(&described.kinematics.limits),
             };
             bake_with(plan, &recorded, &model.hydraulics, &described, settings, fp)?
         }
@@ -499,7 +500,7 @@ fn bake_one(
         None => say!("  one load point, {} kg", points.join("")),
     }
     say!(
-        "  tracking error max (encoders, every load point): q1 {:.4} q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
+        "  tracking error max (commissioning kit, every load point): q1 {:.4} q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
         baked.tracking_max[0],
         baked.tracking_max[1],
         baked.tracking_max[2],

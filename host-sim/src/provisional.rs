@@ -23,7 +23,7 @@ pub fn open_range(mut spec: TableSpec) -> TableSpec {
     spec
 }
 
-/// `spec` with its deviation limits and start tolerances at [`NO_LIMIT`]:
+/// `spec` with its deviation limits and start tolerances at `NO_LIMIT`:
 /// the provisional table of the bake's own replays (calibration,
 /// start check, validation), which the supervisor must not cut short.
 pub fn without_supervision(spec: TableSpec) -> TableSpec {

@@ -22,13 +22,15 @@ use mcap::{WriteOptions, Writer};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use crate::commissioning::{kit_positions, Kit};
 use crate::digest::{hex, sha256_hex};
 use crate::error::SimError;
 use crate::sessions::{
     parse_table, CraneDescription, RunRequest, SessionKind, SessionLog, SessionTick, Sessions,
     TrackRequest, TrackingLog, TrackingTick, DEFAULT_START_TICK,
 };
-use crane_motions::trajectory::Trajectory;
+use crane_core::commissioning::TrackingPlan;
+use crane_core::JointPos;
 
 /// The recording format's version (`/session`'s `format`).
 pub const FORMAT: u32 = 1;
@@ -87,6 +89,7 @@ struct TrackingRecord {
     tick: usize,
     t: f64,
     q: [f64; 4],
+    kit_counts: [u16; 4],
     pressures: [f64; 8],
     command: [f64; 4],
 }
@@ -99,6 +102,7 @@ struct PlayRecord {
     state: String,
     sample: Option<u32>,
     q: [f64; 4],
+    kit_counts: [u16; 4],
     q_nominal: Option<[f64; 4]>,
     estimate: Option<[f64; 4]>,
     filtered_dp: [i32; 4],
@@ -131,7 +135,7 @@ fn schemas(tracking: bool) -> (serde_json::Value, serde_json::Value) {
             "kind": {"type": "string", "enum": ["tracking", "load-fit", "calibration", "start-check", "validation", "oil-point"]},
             "crane": {"type": "string"},
             "fingerprint": {"type": "string", "description": "the bake's provenance fingerprint, hex"},
-            "table_sha256": {"type": ["string", "null"], "description": "SHA-256 of the table played, hex"},
+            "table_sha256": {"type": ["string", "null"], "description": "SHA-256 of the table (a play) or the commissioning plan (tracking) played, hex"},
             "track": {"type": ["object", "null"]},
             "play": {"type": ["object", "null"]},
             "period_us": {"type": "integer", "description": "tick period [µs]"},
@@ -144,11 +148,12 @@ fn schemas(tracking: bool) -> (serde_json::Value, serde_json::Value) {
             "title": "tracking tick", "type": "object",
             "properties": {
                 "tick": {"type": "integer"}, "t": {"type": "number", "description": "time [s]"},
-                "q": numbers(4, "position sensors q1..q3 [rad], q4 [m]"),
+                "q": numbers(4, "position sensors q1..q3 [rad], q4 [m], from kit_counts by the plan's kit channels"),
+                "kit_counts": {"type": "array", "items": {"type": "integer", "minimum": 0, "maximum": 65520}, "minItems": 4, "maxItems": 4, "description": "the commissioning kit's counts (16 summed 12-bit conversions)"},
                 "pressures": numbers(8, "chamber pressures A0,B0,A1,B1,.. [Pa]"),
                 "command": numbers(4, "valve commands -1..1 applied during the tick")
             },
-            "required": ["tick", "t", "q", "pressures", "command"]
+            "required": ["tick", "t", "q", "kit_counts", "pressures", "command"]
         })
     } else {
         json!({
@@ -324,10 +329,11 @@ pub struct Recorder<'a> {
 }
 
 impl Sessions for Recorder<'_> {
-    fn track(&self, traj: &Trajectory, request: &TrackRequest) -> Result<TrackingLog, SimError> {
-        let log = self.inner.track(traj, request)?;
+    fn track(&self, plan: &[u8], request: &TrackRequest) -> Result<TrackingLog, SimError> {
+        let log = self.inner.track(plan, request)?;
         let period_us = (log.period_s * 1e6).round() as u32;
         let header = SessionHeader {
+            table_sha256: Some(sha256_hex(plan)),
             track: Some(*request),
             ..self
                 .to
@@ -341,6 +347,7 @@ impl Sessions for Recorder<'_> {
                 tick,
                 t: tick as f64 * log.period_s,
                 q: t.q,
+                kit_counts: t.kit_counts,
                 pressures: t.pressures,
                 command: t.command,
             });
@@ -362,6 +369,7 @@ impl Sessions for Recorder<'_> {
             state: t.state.name().to_string(),
             sample: t.sample,
             q: t.q,
+            kit_counts: t.kit_counts,
             q_nominal: t.q_nominal,
             estimate: t.estimate,
             filtered_dp: t.filtered_dp,
@@ -411,6 +419,43 @@ pub struct Recorded {
     pub from: SessionDir,
     /// The crane's sensor bounds.
     pub bounds: SensorBounds,
+    /// The commissioning kit the plays were recorded with (a tracking
+    /// session's kit is its commissioning plan's).
+    pub kit: Kit,
+}
+
+/// Each tick's positions are what the kit's counts read: refused naming
+/// the first tick where they are not.
+fn check_kit_readings<'r>(
+    path: &Path,
+    kit: &[crane_core::commissioning::KitChannel; 4],
+    readings: impl Iterator<Item = (&'r [f64; 4], &'r [u16; 4])>,
+) -> Result<(), SimError> {
+    for (k, (q, counts)) in readings.enumerate() {
+        for (j, (c, channel)) in counts.iter().zip(kit).enumerate() {
+            if !(channel.min_counts..=channel.max_counts).contains(c) {
+                return Err(refused(
+                    path,
+                    Some(k),
+                    format!(
+                        "kit sensor q{} reads {c} counts, outside its plausible {} … {} (saturated or unplugged)",
+                        j + 1,
+                        channel.min_counts,
+                        channel.max_counts
+                    ),
+                ));
+            }
+        }
+        let read = kit_positions(kit, counts);
+        if read != *q {
+            return Err(refused(
+                path,
+                Some(k),
+                format!("positions {q:?} are not what the kit's counts {counts:?} read ({read:?})"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// A recording refused: one line naming the session, the tick (if one) and
@@ -546,10 +591,12 @@ impl Recorded {
 }
 
 impl Sessions for Recorded {
-    fn track(&self, traj: &Trajectory, request: &TrackRequest) -> Result<TrackingLog, SimError> {
+    fn track(&self, plan: &[u8], request: &TrackRequest) -> Result<TrackingLog, SimError> {
         let path = self.from.tracking_path(request);
         let (header, messages) = read_session(&path)?;
-        let period_us = (traj.dt * 1e6).round() as u32;
+        let parsed = TrackingPlan::parse(plan)
+            .map_err(|e| SimError::Invalid(format!("tracking session: {e}")))?;
+        let period_us = parsed.period_us();
         self.check_header(
             &path,
             &header,
@@ -557,6 +604,13 @@ impl Sessions for Recorded {
             period_us,
             messages.len(),
         )?;
+        if header.table_sha256.as_deref() != Some(sha256_hex(plan).as_str()) {
+            return Err(refused(
+                &path,
+                None,
+                "a recording of another commissioning plan".into(),
+            ));
+        }
         if header.track.as_ref() != Some(request) {
             return Err(refused(
                 &path,
@@ -576,28 +630,37 @@ impl Sessions for Recorded {
             })
             .collect::<Result<_, _>>()?;
         Self::check_sequence(&path, records.iter().map(|r| r.tick))?;
-        if records.len() != traj.q.len() {
+        let rows = parsed.rows() as usize;
+        if records.len() != rows {
             return Err(refused(
                 &path,
                 None,
-                format!(
-                    "cut short: {} ticks, the plan has {}",
-                    records.len(),
-                    traj.q.len()
-                ),
+                format!("cut short: {} ticks, the plan has {rows}", records.len()),
             ));
         }
+        check_kit_readings(
+            &path,
+            parsed.kit(),
+            records.iter().map(|r| (&r.q, &r.kit_counts)),
+        )?;
+        let planned = |k: usize| {
+            parsed
+                .row(u32::try_from(k).ok()?)
+                .map(|row| row.q.map(JointPos::to_f64))
+        };
         let q: Vec<[f64; 4]> = records.iter().map(|r| r.q).collect();
-        self.check_positions(&path, &q, &|k| traj.q.get(k).copied(), traj.dt)?;
-        if let (Some(first), Some(planned)) = (q.first(), traj.q.first()) {
-            check_start(&path, first, planned)?;
+        let period_s = f64::from(period_us) * 1e-6;
+        self.check_positions(&path, &q, &planned, period_s)?;
+        if let (Some(first), Some(start)) = (q.first(), planned(0)) {
+            check_start(&path, first, &start)?;
         }
         Ok(TrackingLog {
-            period_s: traj.dt,
+            period_s,
             ticks: records
                 .iter()
                 .map(|r| TrackingTick {
                     q: r.q,
+                    kit_counts: r.kit_counts,
                     pressures: r.pressures,
                     command: r.command,
                 })
@@ -649,6 +712,11 @@ impl Sessions for Recorded {
             })
             .collect::<Result<_, _>>()?;
         Self::check_sequence(&path, records.iter().map(|r| r.tick))?;
+        check_kit_readings(
+            &path,
+            &self.kit.channels,
+            records.iter().map(|r| (&r.q, &r.kit_counts)),
+        )?;
         let ticks: Vec<SessionTick> = records
             .iter()
             .enumerate()
@@ -659,6 +727,7 @@ impl Sessions for Recorded {
                     })?,
                     sample: r.sample,
                     q: r.q,
+                    kit_counts: r.kit_counts,
                     q_nominal: r.q_nominal,
                     estimate: r.estimate,
                     filtered_dp: r.filtered_dp,
@@ -735,6 +804,7 @@ mod tests {
     use crate::plant::Plant;
     use crate::sessions::RunConditions;
     use crate::sim_sessions::SimSessions;
+    use crane_core::commissioning::KIT_FULL_SCALE;
     use crane_motions::crane::Crane;
 
     struct Rig {
@@ -775,6 +845,7 @@ mod tests {
             Recorded {
                 from: self.folder(),
                 bounds: SensorBounds::of(&self.lab.description()),
+                kit: Kit::spanning(&self.lab.description().kinematics.limits),
             }
         }
 
@@ -870,6 +941,15 @@ mod tests {
                 .into_owned()
         };
         let running_at = |r: &[PlayRecord]| r.iter().position(|t| t.state == "running").unwrap();
+        // a position sensor edited as the board would stream it: its kit
+        // counts, and the positions they read
+        let kit = rig.recorded().kit;
+        let reads = move |t: &mut PlayRecord, j: usize, q: f64| {
+            let mut at = t.q;
+            at[j] = q;
+            t.kit_counts = kit.counts(&at);
+            t.q = kit_positions(&kit.channels, &t.kit_counts);
+        };
         type Edit = Box<dyn Fn(&mut SessionHeader, &mut Vec<PlayRecord>)>;
         let cases: Vec<(&str, Edit, String)> = vec![
             (
@@ -897,16 +977,21 @@ mod tests {
                 Box::new(move |_, r| {
                     let k = running_at(r) + 40;
                     for t in &mut r[k..] {
-                        t.q[1] = 4.0;
+                        reads(t, 1, 4.0);
                     }
                 }),
-                "position sensor q2 reads 4.0000, outside the joint's range".into(),
+                // the kit's full scale
+                format!(
+                    "kit sensor q2 reads {KIT_FULL_SCALE} counts, outside its plausible {} … {} (saturated or unplugged)",
+                    kit.channels[1].min_counts, kit.channels[1].max_counts
+                ),
             ),
             (
                 "a jumping position sensor",
                 Box::new(move |_, r| {
                     let k = running_at(r) + 40;
-                    r[k].q[2] += 0.05;
+                    let q = r[k].q[2] + 0.05;
+                    reads(&mut r[k], 2, q);
                 }),
                 "position sensor q3 jumps".into(),
             ),
@@ -916,7 +1001,7 @@ mod tests {
                     let k = running_at(r) + 20;
                     let held = r[k].q[1];
                     for t in &mut r[k..k + 150] {
-                        t.q[1] = held;
+                        reads(t, 1, held);
                     }
                 }),
                 "position sensor q2 stuck at".into(),
@@ -933,9 +1018,10 @@ mod tests {
             ),
             (
                 "a start off the planned start",
-                Box::new(|_, r| {
+                Box::new(move |_, r| {
                     for t in r.iter_mut() {
-                        t.q[3] += 0.01;
+                        let q = t.q[3] + 0.01;
+                        reads(t, 3, q);
                     }
                 }),
                 "tick 0: starts +0.0100 off the planned start on q4".into(),
@@ -1031,8 +1117,8 @@ mod tests {
             &Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/specs/parabola.toml"),
         )
         .unwrap();
-        let plan = crane_motions::plan::plan_within_limits(&spec).unwrap();
-        let traj = &plan.trajectory;
+        let spec_plan = crane_motions::plan::plan_within_limits(&spec).unwrap();
+        let traj = &spec_plan.trajectory;
         let sim = SimSessions {
             model: &rig.model,
             crane: &rig.lab,
@@ -1049,6 +1135,17 @@ mod tests {
             inner: &sim,
             to: rig.folder(),
         };
+        let kit = crate::commissioning::Kit::spanning(&Crane::umea_lab().limits);
+        let gains = crate::commissioning::TrackingGains::of(5.0, 6.0);
+        let plan = crate::commissioning::commissioning_plan(
+            traj,
+            &rig.model.hydraulics,
+            &kit,
+            &gains,
+            [7; 16],
+        )
+        .unwrap();
+        let traj = &plan[..];
         let served = recorder.track(traj, &request).unwrap();
         assert_eq!(rig.recorded().track(traj, &request).unwrap(), served);
         let path = rig.folder().tracking_path(&request);
@@ -1095,5 +1192,38 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("the build asks for"), "{e}");
+        recorder.track(traj, &request).unwrap();
+        rewrite(&|_, r| r[20].q[1] += 1e-3);
+        let e = rig
+            .recorded()
+            .track(traj, &request)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("tick 20: positions") && e.contains("are not what the kit's counts"),
+            "{e}"
+        );
+        // another commissioning plan: the same motion with other gains
+        let other = crate::commissioning::commissioning_plan(
+            &spec_plan.trajectory,
+            &rig.model.hydraulics,
+            &kit,
+            &crate::commissioning::TrackingGains {
+                position_gain: 4.0,
+                ..gains
+            },
+            [7; 16],
+        )
+        .unwrap();
+        recorder.track(traj, &request).unwrap();
+        let e = rig
+            .recorded()
+            .track(&other, &request)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("a recording of another commissioning plan"),
+            "{e}"
+        );
     }
 }

@@ -22,7 +22,16 @@ use crate::error::SimError;
 use crate::params::PlantParams;
 use crane_core::MotionTable;
 use crane_motions::crane::Crane;
-use crane_motions::trajectory::Trajectory;
+
+/// The joints as messages name them.
+pub const JOINT_LABELS: [&str; 4] = [
+    "q1 (slew)",
+    "q2 (inner boom)",
+    "q3 (outer boom)",
+    "q4 (telescope)",
+];
+/// The joints' position units.
+pub const JOINT_UNITS: [&str; 4] = ["rad", "rad", "rad", "m"];
 
 /// Default largest integration step of the simulator's sessions \[s\]: one
 /// controller tick (the library's 100 Hz tables), which the integrator
@@ -162,6 +171,8 @@ pub struct TrackRequest {
 pub struct TrackingTick {
     /// Joint positions (the commissioning kit's position sensors) [rad, m].
     pub q: [f64; 4],
+    /// The kit's counts those positions were read from.
+    pub kit_counts: [u16; 4],
     /// Chamber pressures A0, B0, A1, B1, … \[Pa\].
     pub pressures: [f64; 8],
     /// Valve commands (−1 … 1), as the controller will play them.
@@ -194,6 +205,8 @@ pub struct SessionTick {
     pub sample: Option<u32>,
     /// Joint positions (the commissioning kit's position sensors) [rad, m].
     pub q: [f64; 4],
+    /// The kit's counts those positions were read from.
+    pub kit_counts: [u16; 4],
     /// The table's nominal positions at this sample [rad, m].
     pub q_nominal: Option<[f64; 4]>,
     /// The controller's estimate [rad, m].
@@ -220,8 +233,10 @@ pub struct SessionLog {
 
 /// A source of sessions: the simulator, or recordings.
 pub trait Sessions: Sync {
-    /// Tracks `traj` in closed loop under `request`.
-    fn track(&self, traj: &Trajectory, request: &TrackRequest) -> Result<TrackingLog, SimError>;
+    /// Plays the commissioning plan `plan` (`crane_core::commissioning`:
+    /// the plan tracked in closed loop on the kit's sensors) under
+    /// `request`.
+    fn track(&self, plan: &[u8], request: &TrackRequest) -> Result<TrackingLog, SimError>;
     /// Plays `table` (an unsigned encoded table) open loop under `request`.
     fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError>;
 }

@@ -1,7 +1,8 @@
 //! The bake's sessions on the simulated crane (`crate::sessions`): the
-//! closed-loop tracking of the plan with simulated encoders, and the
-//! open-loop replays through `crane-core`, each under the conditions the
-//! request names.
+//! commissioning plan tracked in closed loop by `crane_core::commissioning`
+//! on a simulated commissioning kit (the board's code on the counts the
+//! kit would read), and the open-loop replays through `crane-core`, each
+//! under the conditions the request names.
 
 use std::borrow::Cow;
 
@@ -19,8 +20,11 @@ use crate::sessions::{
     RunConditions, RunRequest, SessionLog, SessionTick, Sessions, TrackRequest, TrackingLog,
     TrackingTick,
 };
+use crane_core::commissioning::{Tracker, TrackingPlan};
 use crane_core::table::FINGERPRINT_LEN;
-use crane_core::ValveCommand;
+use crane_core::{JointPos, ValveCommand};
+
+use crate::commissioning::{commissioning_plan, describe, kit_positions, Kit, TrackingGains};
 use crane_motions::plan::Plan;
 use crane_motions::spec::MotionSpec;
 
@@ -32,76 +36,102 @@ pub struct Recording {
     pub period_s: f64,
     /// Plant state at each tick.
     pub states: Vec<PlantState>,
+    /// What the commissioning kit read at each tick.
+    pub kit_counts: Vec<[u16; 4]>,
     /// Commands (−1 … 1) applied during each tick.
     pub commands: Vec<[f64; 4]>,
 }
 
-/// Planned velocity at time `t` by linear interpolation of the samples.
-fn velocity_at(traj: &Trajectory, t: f64) -> [f64; 4] {
-    let x = (t / traj.dt).max(0.0);
-    let i = (x.floor() as usize).min(traj.qd.len() - 1);
-    let j = (i + 1).min(traj.qd.len() - 1);
-    let w = (x - i as f64).clamp(0.0, 1.0);
-    std::array::from_fn(|k| (1.0 - w) * traj.qd[i][k] + w * traj.qd[j][k])
-}
-
-/// Tracks `traj` on `plant` in closed loop at the trajectory's sample
-/// period: the command is the `model`'s valve inverse of the planned
-/// velocity (led by the spool lag) plus the position error the encoders
-/// measure on `plant` times the position gain.
+/// Tracks `traj` on `plant` in closed loop as the bake does: the
+/// commissioning plan of `traj` with `model`'s valve inverse and a kit
+/// spanning `plant`'s joint limits, played by [`play_tracking`] — for the
+/// studies: the following error stops it only at the format's widest
+/// limit.
 pub fn track(
     model: &Plant,
     plant: &Plant,
     traj: &Trajectory,
     settings: &BakeSettings,
 ) -> Result<Recording, SimError> {
-    let period = traj.dt;
-    let mut state = plant.at_rest(traj.q[0], REST_PRELOAD_PA);
-    let lead = 1.0 / (2.0 * std::f64::consts::PI * model.hydraulics.params.valves.bandwidth_hz);
+    let kit = Kit::spanning(&plant.chain.crane.limits);
+    let gains = TrackingGains::of(settings.position_gain, settings.integral_gain);
+    let bytes = commissioning_plan(traj, &model.hydraulics, &kit, &gains, [0; FINGERPRINT_LEN])?;
+    play_tracking(model, plant, &bytes, settings)
+}
+
+/// Plays the commissioning plan `plan` on `plant` in closed loop at its
+/// period: each tick the kit the plan describes reads the plant's joints
+/// and `crane_core::commissioning::Tracker` computes the commands, as on
+/// the board. With `settings.start_moving` the plant starts at the planned
+/// velocity with `model`'s spools for it. A stop of the tracker (following
+/// error, implausible kit reading) ends the session with an error naming
+/// the tick.
+pub fn play_tracking(
+    model: &Plant,
+    plant: &Plant,
+    plan: &[u8],
+    settings: &BakeSettings,
+) -> Result<Recording, SimError> {
+    let plan = TrackingPlan::parse(plan)
+        .map_err(|e| SimError::Invalid(format!("tracking session: {e}")))?;
+    let period = f64::from(plan.period_us()) * 1e-6;
+    let kit = Kit {
+        channels: *plan.kit(),
+    };
+    let first = plan
+        .row(0)
+        .ok_or_else(|| SimError::Invalid("tracking session: an empty plan".into()))?;
+    let mut state = plant.at_rest(first.q.map(JointPos::to_f64), REST_PRELOAD_PA);
     if settings.start_moving {
-        state.qd = traj.qd[0];
+        let v0 = first.v.map(|v| f64::from(v) / 65536.0);
+        state.qd = v0;
         for j in 0..4 {
-            state.spool[j] = model
-                .hydraulics
-                .command_for_velocity(j, traj.q[0][j], traj.qd[0][j]);
+            state.spool[j] = model.hydraulics.command_for_velocity(j, state.q[j], v0[j]);
             state.valve_target[j] = state.spool[j];
         }
     }
+    let n = plan.rows() as usize;
     let mut rec = Recording {
         period_s: period,
-        states: Vec::with_capacity(traj.t.len()),
-        commands: Vec::with_capacity(traj.t.len()),
+        states: Vec::with_capacity(n),
+        kit_counts: Vec::with_capacity(n),
+        commands: Vec::with_capacity(n),
     };
-    let mut integral = [0.0f64; 4];
-    for k in 0..traj.t.len() {
-        let v_ref = velocity_at(traj, traj.t[k] + lead);
-        let u: [f64; 4] = std::array::from_fn(|j| {
-            let e = traj.q[k][j] - state.q[j];
-            integral[j] += e * period;
-            let v = v_ref[j] + settings.position_gain * e + settings.integral_gain * integral[j];
-            model.hydraulics.command_for_velocity(j, state.q[j], v)
-        });
-        // the table stores the command as the controller will play it
-        let u = u.map(|c| ValveCommand::from_f64(c).to_f64());
+    let mut tracker = Tracker::new();
+    for k in 0..n {
+        let counts = kit.counts(&state.q);
+        let u = tracker
+            .step(&plan, &counts)
+            .map_err(|fault| {
+                SimError::Invalid(format!(
+                    "tracking session stopped at tick {k} of {n}: {}",
+                    describe(&fault, &plan)
+                ))
+            })?
+            .map(ValveCommand::to_f64);
         rec.states.push(state);
+        rec.kit_counts.push(counts);
         rec.commands.push(u);
         plant.advance(&mut state, &u, period, settings.dt)?;
     }
     Ok(rec)
 }
 
-/// What a play recorded, as a board would: the replay's controller status
-/// and sensor readings per tick.
-impl From<&ReplayLog> for SessionLog {
-    fn from(log: &ReplayLog) -> SessionLog {
-        SessionLog {
-            ticks: log
-                .ticks
-                .iter()
-                .map(|t| SessionTick {
+/// What a play recorded, as a board with the commissioning `kit` would:
+/// the replay's controller status and sensor readings per tick, the joint
+/// positions as the kit reads them.
+fn session_log(log: &ReplayLog, kit: &Kit) -> SessionLog {
+    SessionLog {
+        ticks: log
+            .ticks
+            .iter()
+            .map(|t| {
+                let kit_counts = kit.counts(&t.q);
+                SessionTick {
                     state: t.state,
                     sample: t.sample,
-                    q: t.q,
+                    q: kit_positions(&kit.channels, &kit_counts),
+                    kit_counts,
                     q_nominal: t.q_nominal,
                     estimate: t.estimate,
                     filtered_dp: t.filtered_dp,
@@ -109,9 +139,9 @@ impl From<&ReplayLog> for SessionLog {
                     counts: t.counts,
                     oil_counts: t.oil_counts,
                     valves: t.valves,
-                })
-                .collect(),
-        }
+                }
+            })
+            .collect(),
     }
 }
 
@@ -150,17 +180,23 @@ impl SimSessions<'_> {
 }
 
 impl Sessions for SimSessions<'_> {
-    fn track(&self, traj: &Trajectory, request: &TrackRequest) -> Result<TrackingLog, SimError> {
+    fn track(&self, plan: &[u8], request: &TrackRequest) -> Result<TrackingLog, SimError> {
         let plant = self.plant(&request.conditions)?;
-        let rec = track(self.model, &plant, traj, self.settings)?;
+        let rec = play_tracking(self.model, &plant, plan, self.settings)?;
+        let kit = TrackingPlan::parse(plan)
+            .map_err(|e| SimError::Invalid(format!("tracking session: {e}")))?
+            .kit()
+            .to_owned();
         Ok(TrackingLog {
             period_s: rec.period_s,
             ticks: rec
                 .states
                 .iter()
+                .zip(&rec.kit_counts)
                 .zip(&rec.commands)
-                .map(|(s, u)| TrackingTick {
-                    q: s.q,
+                .map(|((s, counts), u)| TrackingTick {
+                    q: kit_positions(&kit, counts),
+                    kit_counts: *counts,
                     pressures: std::array::from_fn(|c| {
                         if c % 2 == 0 {
                             s.pa[c / 2]
@@ -193,7 +229,8 @@ impl Sessions for SimSessions<'_> {
             &scenario,
             &crane_core::SafetyLimits::UNBOUNDED,
         )?;
-        Ok(SessionLog::from(&log))
+        let kit = Kit::spanning(&self.crane.description().kinematics.limits);
+        Ok(session_log(&log, &kit))
     }
 }
 

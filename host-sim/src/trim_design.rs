@@ -33,6 +33,17 @@ use crate::calibrate::OBSERVED_JOINTS;
 pub trait ValveInverse: Sync {
     /// The command for velocity `v` of joint `j` at `q`.
     fn command_for_velocity(&self, j: usize, q: f64, v: f64) -> f64;
+    /// The moment arm of joint `j`'s cylinder at `q`: cylinder speed per
+    /// joint velocity [m per rad or m].
+    fn moment_arm(&self, j: usize, q: f64) -> f64;
+    /// The inverse's terms for joint `j`: the spool overlap (fraction of
+    /// full stroke) and the opening per cylinder speed extending and
+    /// retracting [1 per m/s]: command = sign·(overlap + min(|arm·v| ×
+    /// opening per speed, 1)·(1 − overlap)).
+    fn inverse_terms(&self, j: usize) -> (f64, [f64; 2]);
+    /// The valve's lag \[s\]: the spool's time constant, 1 / (2π × its
+    /// bandwidth); the tracking leads the planned velocity by it.
+    fn valve_lag_s(&self) -> f64;
 }
 
 /// Joints the trim corrects (bit j): the inner and the outer boom, whose

@@ -451,7 +451,8 @@ fn bake_gates_name_the_joint_and_the_amount() {
     let dir = scratch("gates");
     let lab = include_str!("../params/lab-crane.toml");
     // a telescope valve with half its flow on the extending edge cannot
-    // follow the plan: the tracking gate refuses it
+    // follow the plan: the tracking session stops at twice the tracking
+    // gate, 0.08 m (the commissioning's following-error stop)
     let weak = dir.join("weak.toml");
     std::fs::write(
         &weak,
@@ -459,6 +460,29 @@ fn bake_gates_name_the_joint_and_the_amount() {
     )
     .unwrap();
     let out = dir.join("x.bin");
+    assert_error(
+        &run(&[
+            "bake",
+            &spec("parabola"),
+            "--crane",
+            weak.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &[
+            "bake of parabola on crane",
+            "load point 0: tracking session stopped at tick",
+            "q4 (telescope) 0.08",
+            "beyond its following-error limit of 0.0800 m",
+        ],
+    );
+    // with 85% of its flow it follows, but further off than the 0.04 m
+    // tracking gate allows: the gate refuses the table
+    std::fs::write(
+        &weak,
+        lab.replace("[0.97, 1.04]]\nmeter_out", "[0.85, 1.04]]\nmeter_out"),
+    )
+    .unwrap();
     assert_error(
         &run(&[
             "bake",

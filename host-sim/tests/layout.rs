@@ -1,7 +1,8 @@
 //! The layout's rules, from every `crate::` path outside the modules' tests:
 //! the table builder does not reach the simulated plant — from the
-//! builder's modules (`bake`, `calibrate`, `load_points`, `oil_points`,
-//! `trim_design`, `provisional`, `sessions`, `recording`) no module of the
+//! builder's modules (`bake`, `commissioning`, `calibrate`, `load_points`,
+//! `oil_points`, `trim_design`, `provisional`, `sessions`, `recording`) no
+//! module of the
 //! simulation is reached, so a table is built from a crane's description
 //! and its session recordings alone, whoever recorded them; and no module
 //! circle in crane-sim or crane-core.
@@ -23,8 +24,9 @@ const SIMULATION: [&str; 9] = [
 ];
 
 /// The builder's modules.
-const BUILDER: [&str; 8] = [
+const BUILDER: [&str; 9] = [
     "bake",
+    "commissioning",
     "calibrate",
     "load_points",
     "oil_points",
