@@ -10,6 +10,9 @@
 //!   checked at boot;
 //! - [`app`]: one control tick: panel → motion selection → sensors →
 //!   `crane_core::Controller::step` → valves → status LED → events;
+//! - [`commissioning`]: commissioning mode — a signed commissioning plan
+//!   tracked on the commissioning kit's sensors, each tick's record for
+//!   the stream;
 //! - [`deadline`]: late and overrunning ticks from a cycle counter, and the
 //!   watchdog timeout;
 //! - [`led`]: the status LED's blink patterns;
@@ -29,6 +32,7 @@
 )]
 
 pub mod app;
+pub mod commissioning;
 pub mod deadline;
 pub mod io;
 pub mod led;

@@ -3,7 +3,9 @@
 //! `MotionTable::parse`, `Controller::new`, `Controller::step`,
 //! `Controller::abort_external`, the golden-vector codec) nor from the
 //! firmware's `Library::from_image_trusting`, `App::new` / `App::tick` /
-//! `App::deadline_missed`, on any input.
+//! `App::deadline_missed`, and commissioning mode's `enter`,
+//! `Commissioning::tick` / `deadline_missed` (with
+//! `crane_core::commissioning`'s plan parser and tracker), on any input.
 //!
 //! The panic handler calls a function that exists nowhere. The release
 //! build (fat LTO, the firmware's profile) removes every panic path that the
@@ -26,6 +28,7 @@ use cortex_m_rt::entry;
 use crane_core::signature::{self, PublicKey};
 use crane_core::vector::{decode_input, decode_output, encode_output, VectorHeader};
 use crane_core::{Controller, Fault, MotionTable, OperatorInputs, SensorReadings};
+use crane_firmware::commissioning::{enter, Commissioning, KitAdc};
 use crane_firmware::io::{OperatorPanel, PanelReading, SensorAdc, ValveOutputs};
 use crane_firmware::{App, Library};
 use defmt as _;
@@ -63,6 +66,18 @@ impl ValveOutputs for Valves {
             Err(())
         } else {
             Ok(())
+        }
+    }
+}
+
+struct Kit;
+impl KitAdc for Kit {
+    type Error = ();
+    fn read(&mut self) -> Result<[u16; 4], ()> {
+        if black_box(false) {
+            Err(())
+        } else {
+            Ok(black_box([0; 4]))
         }
     }
 }
@@ -112,6 +127,14 @@ fn main() -> ! {
     let _ = black_box(VectorHeader::decode(bytes).map(|h| h.name().map(|n| n.len())));
     let _ = black_box(decode_input(bytes));
     let _ = black_box(decode_output(bytes));
+
+    if let Ok(plan) = enter(bytes, black_box(&KEY[..]), black_box(true)) {
+        let mut session = Commissioning::new(plan, Kit, Adc, Panel, Valves);
+        for _ in 0..black_box(3) {
+            black_box(session.tick());
+        }
+        black_box(session.deadline_missed());
+    }
 
     let mut app = App::new(&opaque_library(), Adc, Panel, Valves, Led);
     black_box(app.events());

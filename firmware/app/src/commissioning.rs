@@ -1,0 +1,291 @@
+//! Commissioning mode: the board tracks a commissioning plan in closed loop
+//! on the commissioning kit's position sensors
+//! (`crane_core::commissioning::Tracker`, the same code the simulator's
+//! recording runs) and reports each tick's record for the stream the host
+//! turns into a tracking session's recording (`core/RECORDING.md`).
+//!
+//! Entry ([`enter`]) cannot happen by accident: the library region must
+//! hold a signed commissioning plan instead of a library image (a
+//! production board's region holds the library, which is not a plan), the
+//! plan's signature must verify against the build's trusted keys, and the
+//! commissioning key must be held at power-up. The firmware owns the
+//! commissioning's limits ([`limits`]); a plan may only tighten them.
+//!
+//! A session ([`Commissioning::tick`]): the technician holds enable (the
+//! dead-man) and presses start; every tick reads the panel, the kit and
+//! the pressures, steps the tracker and writes the valves (powered only
+//! while tracking). It stops, valves neutral and unpowered, on any of:
+//! enable released or a panel pin unreadable, stop pressed, a kit or
+//! pressure read failing, a kit reading outside its plausible range, a
+//! following error beyond the joint's limit (the tracker's stops), a valve
+//! write failing, a late tick. After the plan's last row it finishes.
+//! Enable released and reset pressed make it wait for the next session
+//! (the next test weight) with the tracker at the plan's start.
+
+use crane_core::commissioning::{plan_len, PlanError, Tracker, TrackingFault, TrackingPlan};
+use crane_core::signature::{self, PublicKey, SignatureError};
+use crane_core::{SensorReadings, ValveCommand, JOINT_COUNT, VALVE_COUNT};
+
+use crate::io::{OperatorPanel, SensorAdc, ValveOutputs};
+
+/// The firmware's bounds on a commissioning plan: a plan beyond them is
+/// refused at entry.
+pub mod limits {
+    /// Largest following-error limit of any joint, Q15.16 [rad, m]: 0.1,
+    /// twice the bake's largest tracking gate (the slew's 0.05 rad: 0.4 m
+    /// at the lab crane's 4 m reach) — a session further off than that is
+    /// refused by the gate anyway.
+    pub const FOLLOWING_ERROR: i32 = 6554;
+    /// Largest position gain, Q15.16 [1/s]: 20, four times the bake's
+    /// 5 1/s (a loop gain far above the valves' 4.5–5 Hz boom mode would
+    /// excite it).
+    pub const POSITION_GAIN: i32 = 20 << 16;
+    /// Largest integral gain, Q15.16 [1/s²]: 20, about three times the
+    /// bake's 6 1/s².
+    pub const INTEGRAL_GAIN: i32 = 20 << 16;
+}
+
+/// The commissioning kit's position sensors, one channel per joint,
+/// sampled once per tick (16 conversions of a 12-bit ADC summed,
+/// `crane_core::commissioning::KIT_FULL_SCALE`).
+pub trait KitAdc {
+    /// Why a conversion failed.
+    type Error: core::fmt::Debug;
+    /// Samples every channel.
+    fn read(&mut self) -> Result<[u16; JOINT_COUNT], Self::Error>;
+}
+
+/// Why the board did not enter commissioning mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum EntryError {
+    /// The commissioning key was not held at power-up.
+    KeyNotHeld,
+    /// The region does not start with a commissioning plan.
+    NotAPlan,
+    /// The plan's signature is refused.
+    Signature(SignatureError),
+    /// The plan itself is refused.
+    Plan(PlanError),
+    /// A joint's following-error limit is above the firmware's.
+    FollowingErrorAboveFirmware {
+        /// The joint.
+        joint: u8,
+    },
+    /// A gain is above the firmware's.
+    GainAboveFirmware,
+}
+
+/// The commissioning plan at the start of `region`, if the commissioning
+/// key was held at power-up (`key_held`), its signature verifies against
+/// `trusted` and it is within the firmware's [`limits`].
+pub fn enter<'a>(
+    region: &'a [u8],
+    trusted: &[PublicKey],
+    key_held: bool,
+) -> Result<TrackingPlan<'a>, EntryError> {
+    if !key_held {
+        return Err(EntryError::KeyNotHeld);
+    }
+    let len = plan_len(region)
+        .and_then(|n| n.checked_add(signature::TRAILER_LEN))
+        .ok_or(EntryError::NotAPlan)?;
+    let file = region.get(..len).ok_or(EntryError::NotAPlan)?;
+    let bytes = signature::verify(file, trusted).map_err(EntryError::Signature)?;
+    let plan = TrackingPlan::parse(bytes).map_err(EntryError::Plan)?;
+    for (joint, j) in (0u8..).zip(plan.joints()) {
+        if j.following_error > limits::FOLLOWING_ERROR {
+            return Err(EntryError::FollowingErrorAboveFirmware { joint });
+        }
+    }
+    if plan.position_gain() > limits::POSITION_GAIN || plan.integral_gain() > limits::INTEGRAL_GAIN
+    {
+        return Err(EntryError::GainAboveFirmware);
+    }
+    Ok(plan)
+}
+
+/// Why a session stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Stop {
+    /// The tracker stopped: a following error or an implausible kit
+    /// reading.
+    Tracker(TrackingFault),
+    /// Enable (the dead-man) released, or a panel pin unreadable.
+    EnableReleased,
+    /// Stop pressed.
+    StopPressed,
+    /// The kit's ADC failed.
+    KitReadFailed,
+    /// The pressure ADC failed.
+    SensorReadFailed,
+    /// The valve outputs could not be written.
+    ValveWriteFailed,
+    /// A tick started late or overran its period.
+    DeadlineMissed,
+}
+
+/// Where a session is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Phase {
+    /// Waiting for enable held and start pressed (valves neutral,
+    /// unpowered).
+    Waiting,
+    /// Tracking the plan.
+    Tracking,
+    /// The plan's last row was played.
+    Finished,
+    /// Stopped before the end.
+    Stopped(Stop),
+}
+
+/// One tick of a session, as the stream carries it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Record {
+    /// The plan row this tick played (while tracking), or the next one.
+    pub row: u32,
+    /// Where the session is after this tick.
+    pub phase: Phase,
+    /// The kit's counts (0 if its read failed).
+    pub kit_counts: [u16; JOINT_COUNT],
+    /// The pressure channels' and the oil transmitter's counts (0 if the
+    /// read failed).
+    pub pressures: SensorReadings,
+    /// The valve commands written.
+    pub commands: [ValveCommand; VALVE_COUNT],
+}
+
+const NEUTRAL: [ValveCommand; VALVE_COUNT] = [ValveCommand::NEUTRAL; VALVE_COUNT];
+
+/// Commissioning mode's application: the plan, the tracker and the
+/// hardware seams.
+pub struct Commissioning<'a, K, A, P, V> {
+    plan: TrackingPlan<'a>,
+    tracker: Tracker,
+    phase: Phase,
+    kit: K,
+    adc: A,
+    panel: P,
+    valves: V,
+}
+
+impl<'a, K, A, P, V> Commissioning<'a, K, A, P, V>
+where
+    K: KitAdc,
+    A: SensorAdc,
+    P: OperatorPanel,
+    V: ValveOutputs,
+{
+    /// Waits for a session of `plan`, valves driven neutral and unpowered.
+    pub fn new(plan: TrackingPlan<'a>, kit: K, adc: A, panel: P, mut valves: V) -> Self {
+        let _ = valves.write(&NEUTRAL, false);
+        Commissioning {
+            plan,
+            tracker: Tracker::new(),
+            phase: Phase::Waiting,
+            kit,
+            adc,
+            panel,
+            valves,
+        }
+    }
+
+    /// Where the session is.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The plan's tick period [µs]: the board's timer runs at it.
+    pub fn period_us(&self) -> u32 {
+        self.plan.period_us()
+    }
+
+    /// One tick.
+    pub fn tick(&mut self) -> Record {
+        let panel = self.panel.read();
+        let kit = self.kit.read();
+        let pressures = self.adc.read();
+        let kit_counts = kit.as_ref().map_or([0; JOINT_COUNT], |c| *c);
+        let readings = pressures.as_ref().map_or(SensorReadings::default(), |r| *r);
+        let inputs = panel.inputs;
+        let row = self.tracker.tick();
+        if self.phase == Phase::Waiting
+            && inputs.enable
+            && inputs.start
+            && !inputs.stop
+            && !panel.pin_error
+        {
+            self.phase = Phase::Tracking;
+        }
+        if matches!(self.phase, Phase::Finished | Phase::Stopped(_))
+            && !inputs.enable
+            && inputs.reset
+            && !panel.pin_error
+        {
+            self.tracker = Tracker::new();
+            self.phase = Phase::Waiting;
+        }
+        let mut commands = NEUTRAL;
+        if self.phase == Phase::Tracking {
+            let stop = if panel.pin_error || !inputs.enable {
+                Some(Stop::EnableReleased)
+            } else if inputs.stop {
+                Some(Stop::StopPressed)
+            } else if kit.is_err() {
+                Some(Stop::KitReadFailed)
+            } else if pressures.is_err() {
+                Some(Stop::SensorReadFailed)
+            } else {
+                match self.tracker.step(&self.plan, &kit_counts) {
+                    Ok(u) => {
+                        commands = u;
+                        None
+                    }
+                    Err(TrackingFault::Finished) => {
+                        self.phase = Phase::Finished;
+                        None
+                    }
+                    Err(fault) => Some(Stop::Tracker(fault)),
+                }
+            };
+            if let Some(stop) = stop {
+                self.phase = Phase::Stopped(stop);
+            }
+        }
+        let powered = self.phase == Phase::Tracking;
+        if !powered {
+            commands = NEUTRAL;
+        }
+        if self.valves.write(&commands, powered).is_err() {
+            self.phase = Phase::Stopped(Stop::ValveWriteFailed);
+            commands = NEUTRAL;
+            // best effort: the enable line is dropped first
+            let _ = self.valves.write(&NEUTRAL, false);
+        }
+        Record {
+            row,
+            phase: self.phase,
+            kit_counts,
+            pressures: readings,
+            commands,
+        }
+    }
+
+    /// A tick started late or overran its period: a session stops (valves
+    /// neutral, unpowered).
+    pub fn deadline_missed(&mut self) -> Phase {
+        if self.phase == Phase::Tracking {
+            self.phase = Phase::Stopped(Stop::DeadlineMissed);
+        }
+        let _ = self.valves.write(&NEUTRAL, false);
+        self.phase
+    }
+
+    /// The peripherals, for a board that needs them back.
+    pub fn release(self) -> (K, A, P, V) {
+        (self.kit, self.adc, self.panel, self.valves)
+    }
+}

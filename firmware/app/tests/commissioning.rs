@@ -1,0 +1,362 @@
+//! Commissioning mode on the host: entry refused without the key, with an
+//! unsigned, foreign or loosened plan; a session tracking to the end with
+//! the tracker's own commands; and every stop (dead-man, stop button, kit
+//! and pressure reads, following error, implausible kit reading, valve
+//! write, late tick) leaving the valves neutral and unpowered.
+
+use std::cell::Cell;
+use std::rc::Rc;
+
+use crane_core::commissioning::encode::{encode, PlanSpec};
+use crane_core::commissioning::{
+    JointTracking, KitChannel, PlanRow, Tracker, TrackingFault, TrackingPlan, KIT_FULL_SCALE,
+};
+use crane_core::signature::{PublicKey, SignatureError, DEVELOPMENT_KEY};
+use crane_core::{JointPos, OperatorInputs, SensorReadings, ValveCommand};
+use crane_firmware::commissioning::{enter, Commissioning, EntryError, KitAdc, Phase, Stop};
+use crane_firmware::io::{OperatorPanel, PanelReading, SensorAdc, ValveOutputs};
+
+const Q16: f64 = 65536.0;
+
+fn development_key() -> ed25519_dalek::SigningKey {
+    let text = include_str!("../../../keys/development-signing-key.txt");
+    let seed = crane_core::signature::key_from_text(text).unwrap();
+    ed25519_dalek::SigningKey::from_bytes(&seed)
+}
+
+fn signed_by(key: &ed25519_dalek::SigningKey, bytes: Vec<u8>) -> Vec<u8> {
+    use ed25519_dalek::Signer as _;
+    let public = PublicKey(key.verifying_key().to_bytes());
+    let mut file = bytes.clone();
+    file.extend_from_slice(&crane_core::signature::trailer(
+        &public,
+        &key.sign(&bytes).to_bytes(),
+    ));
+    file
+}
+
+/// A kit of 1e-4 rad per count, 0 rad at mid-scale.
+fn channel() -> KitChannel {
+    KitChannel {
+        min_counts: 100,
+        max_counts: KIT_FULL_SCALE - 100,
+        origin: -(f64::from(KIT_FULL_SCALE / 2) * 1e-4 * Q16).round() as i32,
+        per_count: (1e-4 * 4_294_967_296.0_f64).round() as i32,
+    }
+}
+
+/// A plan of `n` rows moving every joint at 0.2 rad/s from 0, following
+/// error limit 0.05.
+fn spec(n: usize) -> PlanSpec {
+    PlanSpec {
+        period_us: 10_000,
+        fingerprint: [3; 16],
+        position_gain: (5.0 * Q16) as i32,
+        integral_gain: (6.0 * Q16) as i32,
+        integral_limit: (0.5 * Q16) as i32,
+        joints: [JointTracking {
+            overlap: 3277,
+            per_speed: [2 << 24, 3 << 24],
+            following_error: (0.05 * Q16) as i32,
+        }; 4],
+        kit: [channel(); 4],
+        rows: (0..n)
+            .map(|k| PlanRow {
+                q: [JointPos::from_f64(0.2 * 0.01 * k as f64); 4],
+                v: [(0.2 * Q16) as i32; 4],
+                arm: [(0.25 * 16_777_216.0) as i32; 4],
+            })
+            .collect(),
+    }
+}
+
+/// The region as `crane-sim` would flash it: the signed plan, then erased
+/// flash.
+fn region(file: Vec<u8>) -> &'static [u8] {
+    let mut r = file;
+    r.resize(r.len() + 4096, 0xFF);
+    Box::leak(r.into_boxed_slice())
+}
+
+fn counts_at(q: f64) -> u16 {
+    (f64::from(KIT_FULL_SCALE / 2) + q / 1e-4).round() as u16
+}
+
+#[test]
+fn entry_needs_the_key_a_signed_plan_and_the_firmwares_limits() {
+    let key = development_key();
+    let good = region(signed_by(&key, encode(&spec(50)).unwrap()));
+    assert_eq!(
+        enter(good, &[DEVELOPMENT_KEY], false).err(),
+        Some(EntryError::KeyNotHeld)
+    );
+    assert_eq!(enter(good, &[DEVELOPMENT_KEY], true).unwrap().rows(), 50);
+    // erased flash, or a library image: not a plan
+    assert_eq!(
+        enter(&[0xFF; 4096], &[DEVELOPMENT_KEY], true).err(),
+        Some(EntryError::NotAPlan)
+    );
+    let library = include_bytes!("../../../motions/library/parabola.bin");
+    assert_eq!(
+        enter(library, &[DEVELOPMENT_KEY], true).err(),
+        Some(EntryError::NotAPlan)
+    );
+    // unsigned, signed by a key the build does not trust
+    let unsigned = region(encode(&spec(50)).unwrap());
+    assert!(matches!(
+        enter(unsigned, &[DEVELOPMENT_KEY], true),
+        Err(EntryError::Signature(_))
+    ));
+    let other = ed25519_dalek::SigningKey::from_bytes(&[5; 32]);
+    let foreign = region(signed_by(&other, encode(&spec(50)).unwrap()));
+    assert!(matches!(
+        enter(foreign, &[DEVELOPMENT_KEY], true),
+        Err(EntryError::Signature(SignatureError::UnknownKey { .. }))
+    ));
+    // a following-error limit or a gain above the firmware's
+    let mut loose = spec(50);
+    loose.joints[2].following_error = (0.2 * Q16) as i32;
+    let loose = region(signed_by(&key, encode(&loose).unwrap()));
+    assert_eq!(
+        enter(loose, &[DEVELOPMENT_KEY], true).err(),
+        Some(EntryError::FollowingErrorAboveFirmware { joint: 2 })
+    );
+    let mut hot = spec(50);
+    hot.position_gain = 30 << 16;
+    let hot = region(signed_by(&key, encode(&hot).unwrap()));
+    assert_eq!(
+        enter(hot, &[DEVELOPMENT_KEY], true).err(),
+        Some(EntryError::GainAboveFirmware)
+    );
+}
+
+#[derive(Clone, Default)]
+struct Rig {
+    kit: Rc<Cell<Option<[u16; 4]>>>,
+    pressures: Rc<Cell<Option<[u16; 8]>>>,
+    panel: Rc<Cell<PanelReading>>,
+    valves: Rc<Cell<([ValveCommand; 4], bool)>>,
+    valves_fail: Rc<Cell<bool>>,
+}
+
+struct Kit(Rc<Cell<Option<[u16; 4]>>>);
+impl KitAdc for Kit {
+    type Error = ();
+    fn read(&mut self) -> Result<[u16; 4], ()> {
+        self.0.get().ok_or(())
+    }
+}
+struct Adc(Rc<Cell<Option<[u16; 8]>>>);
+impl SensorAdc for Adc {
+    type Error = ();
+    fn read(&mut self) -> Result<SensorReadings, ()> {
+        self.0
+            .get()
+            .map(|counts| SensorReadings {
+                counts,
+                oil_counts: 7,
+            })
+            .ok_or(())
+    }
+}
+struct Panel(Rc<Cell<PanelReading>>);
+impl OperatorPanel for Panel {
+    fn read(&mut self) -> PanelReading {
+        self.0.get()
+    }
+}
+struct Valves(Rc<Cell<([ValveCommand; 4], bool)>>, Rc<Cell<bool>>);
+impl ValveOutputs for Valves {
+    type Error = ();
+    fn write(&mut self, c: &[ValveCommand; 4], powered: bool) -> Result<(), ()> {
+        if self.1.get() {
+            self.0.set(([ValveCommand::NEUTRAL; 4], false));
+            return Err(());
+        }
+        self.0.set((*c, powered));
+        Ok(())
+    }
+}
+
+impl Rig {
+    fn new() -> Rig {
+        let rig = Rig::default();
+        rig.kit.set(Some([counts_at(0.0); 4]));
+        rig.pressures.set(Some([1000; 8]));
+        rig
+    }
+    fn press(&self, enable: bool, start: bool, stop: bool, reset: bool) {
+        self.panel.set(PanelReading {
+            inputs: OperatorInputs {
+                enable,
+                start,
+                stop,
+                reset,
+                slew_reference: false,
+            },
+            select: 0,
+            pin_error: false,
+        });
+    }
+    fn app(&self, plan: TrackingPlan<'static>) -> Commissioning<'static, Kit, Adc, Panel, Valves> {
+        Commissioning::new(
+            plan,
+            Kit(self.kit.clone()),
+            Adc(self.pressures.clone()),
+            Panel(self.panel.clone()),
+            Valves(self.valves.clone(), self.valves_fail.clone()),
+        )
+    }
+    fn unpowered_neutral(&self) -> bool {
+        self.valves.get() == ([ValveCommand::NEUTRAL; 4], false)
+    }
+}
+
+fn plan(n: usize) -> TrackingPlan<'static> {
+    let bytes: &'static [u8] = Box::leak(encode(&spec(n)).unwrap().into_boxed_slice());
+    TrackingPlan::parse(bytes).unwrap()
+}
+
+#[test]
+fn a_session_waits_for_the_dead_man_tracks_with_the_trackers_commands_and_finishes() {
+    let rig = Rig::new();
+    let plan = plan(20);
+    let mut app = rig.app(plan);
+    rig.press(false, true, false, false);
+    assert_eq!(app.tick().phase, Phase::Waiting, "start without enable");
+    assert!(rig.unpowered_neutral());
+    rig.press(true, true, false, false);
+    // a reference tracker on the same counts gives the same commands
+    let mut reference = Tracker::new();
+    for k in 0..20u32 {
+        let q = 0.2 * 0.01 * f64::from(k) - 0.001;
+        rig.kit.set(Some([counts_at(q); 4]));
+        let r = app.tick();
+        assert_eq!(r.phase, Phase::Tracking);
+        assert_eq!(r.row, k);
+        assert_eq!(r.kit_counts, [counts_at(q); 4]);
+        assert_eq!(r.pressures.counts, [1000; 8]);
+        assert_eq!(r.pressures.oil_counts, 7);
+        let expected = reference.step(&plan, &[counts_at(q); 4]).unwrap();
+        assert_eq!(r.commands, expected);
+        assert_eq!(rig.valves.get(), (expected, true));
+        assert!(expected.iter().all(|c| c.raw() > 0), "moving: {expected:?}");
+    }
+    let r = app.tick();
+    assert_eq!(r.phase, Phase::Finished);
+    assert!(rig.unpowered_neutral());
+    // enable released and reset: the next session from the plan's start
+    rig.press(false, false, false, true);
+    assert_eq!(app.tick().phase, Phase::Waiting);
+    rig.press(true, true, false, false);
+    rig.kit.set(Some([counts_at(0.0); 4]));
+    let r = app.tick();
+    assert_eq!((r.phase, r.row), (Phase::Tracking, 0));
+}
+
+/// Starts a session of `plan(50)`, runs 5 ticks, applies `fault` and
+/// returns the phase after the next tick, with the valves then.
+fn stopped_by(fault: &dyn Fn(&Rig)) -> (Phase, bool) {
+    let rig = Rig::new();
+    let mut app = rig.app(plan(50));
+    rig.press(true, true, false, false);
+    for k in 0..5 {
+        rig.kit.set(Some([counts_at(0.002 * f64::from(k)); 4]));
+        assert_eq!(app.tick().phase, Phase::Tracking);
+    }
+    fault(&rig);
+    let phase = app.tick().phase;
+    (phase, rig.unpowered_neutral())
+}
+
+#[test]
+fn every_stop_leaves_the_valves_neutral_and_unpowered() {
+    type Fault = Box<dyn Fn(&Rig)>;
+    let cases: Vec<(&str, Fault, Phase)> = vec![
+        (
+            "dead-man released",
+            Box::new(|r| r.press(false, false, false, false)),
+            Phase::Stopped(Stop::EnableReleased),
+        ),
+        (
+            "a panel pin unreadable",
+            Box::new(|r| {
+                let mut p = r.panel.get();
+                p.pin_error = true;
+                r.panel.set(p);
+            }),
+            Phase::Stopped(Stop::EnableReleased),
+        ),
+        (
+            "stop pressed",
+            Box::new(|r| r.press(true, false, true, false)),
+            Phase::Stopped(Stop::StopPressed),
+        ),
+        (
+            "the kit's ADC failing",
+            Box::new(|r| r.kit.set(None)),
+            Phase::Stopped(Stop::KitReadFailed),
+        ),
+        (
+            "the pressure ADC failing",
+            Box::new(|r| r.pressures.set(None)),
+            Phase::Stopped(Stop::SensorReadFailed),
+        ),
+        (
+            "a following error of 0.06 on the outer boom (limit 0.05)",
+            Box::new(|r| {
+                r.kit.set(Some([
+                    counts_at(0.01),
+                    counts_at(0.01),
+                    counts_at(0.07),
+                    counts_at(0.01),
+                ]))
+            }),
+            Phase::Stopped(Stop::Tracker(TrackingFault::FollowingError {
+                joint: 2,
+                error: -(0.06 * Q16).round() as i32,
+            })),
+        ),
+        (
+            "a broken kit wire",
+            Box::new(|r| {
+                r.kit
+                    .set(Some([counts_at(0.01), 0, counts_at(0.01), counts_at(0.01)]))
+            }),
+            Phase::Stopped(Stop::Tracker(TrackingFault::KitSensorOutOfRange {
+                channel: 1,
+                counts: 0,
+            })),
+        ),
+        (
+            "the valve outputs failing",
+            Box::new(|r| r.valves_fail.set(true)),
+            Phase::Stopped(Stop::ValveWriteFailed),
+        ),
+    ];
+    for (what, fault, expected) in cases {
+        let (phase, neutral) = stopped_by(&*fault);
+        match (phase, expected) {
+            // the error's exact rounding is the tracker's: match the joint
+            (
+                Phase::Stopped(Stop::Tracker(TrackingFault::FollowingError { joint, error })),
+                Phase::Stopped(Stop::Tracker(TrackingFault::FollowingError { joint: j, error: e })),
+            ) => assert!(joint == j && (error - e).abs() <= 2, "{what}: {phase:?}"),
+            _ => assert_eq!(phase, expected, "{what}"),
+        }
+        assert!(neutral, "{what}: valves not neutral and unpowered");
+    }
+}
+
+#[test]
+fn a_late_tick_stops_the_session() {
+    let rig = Rig::new();
+    let mut app = rig.app(plan(50));
+    rig.press(true, true, false, false);
+    assert_eq!(app.tick().phase, Phase::Tracking);
+    assert_eq!(app.deadline_missed(), Phase::Stopped(Stop::DeadlineMissed));
+    assert!(rig.unpowered_neutral());
+    // and it stays stopped while enable is held
+    assert_eq!(app.tick().phase, Phase::Stopped(Stop::DeadlineMissed));
+    assert!(rig.unpowered_neutral());
+}
