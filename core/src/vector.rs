@@ -24,6 +24,14 @@
 //! per joint; four `i32` Q16.16 joints; all zero when absent) and the fault
 //! (`u8` kind, [`fault_code`]; `u8` channel/actuator/joint; `u32` counts, ΔP
 //! bits or deviation; all zero when absent).
+//!
+//! A commissioning vector (a tracking session of
+//! [`commissioning`](crate::commissioning)) has the same header, then input
+//! records of [`COMMISSIONING_INPUT_LEN`] bytes (the kit's four `u16` counts,
+//! then an input record as above) and output records of
+//! [`COMMISSIONING_OUTPUT_LEN`] bytes: the plan row (`u32`), the session's
+//! phase code (`u8`: 0 waiting, 1 tracking, 2 finished, 3 stopped) and the
+//! four valve commands as `i16`.
 
 use crate::controller::{Fault, OperatorInputs, State, Status, StepOutput};
 use crate::estimator::Estimate;
@@ -427,4 +435,66 @@ pub fn decode_output(bytes: &[u8]) -> Result<StepOutput, VectorError> {
             fault,
         },
     })
+}
+
+/// Bytes of a commissioning input record: the kit's counts, then an input
+/// record.
+pub const COMMISSIONING_INPUT_LEN: usize = 2 * JOINT_COUNT + INPUT_LEN;
+
+/// Bytes of a commissioning output record: row, phase code, commands.
+pub const COMMISSIONING_OUTPUT_LEN: usize = 4 + 1 + 2 * JOINT_COUNT;
+
+/// The commissioning input record of one tick.
+pub fn encode_commissioning_input(
+    kit: &[u16; JOINT_COUNT],
+    readings: &SensorReadings,
+    inputs: OperatorInputs,
+) -> [u8; COMMISSIONING_INPUT_LEN] {
+    let mut out = [0u8; COMMISSIONING_INPUT_LEN];
+    for (c, k) in kit.iter().zip((0..).step_by(2)) {
+        put(&mut out, k, &c.to_le_bytes());
+    }
+    put(&mut out, 2 * JOINT_COUNT, &encode_input(readings, inputs));
+    out
+}
+
+/// Decodes a commissioning input record.
+pub fn decode_commissioning_input(
+    bytes: &[u8],
+) -> Result<([u16; JOINT_COUNT], SensorReadings, OperatorInputs), VectorError> {
+    let mut kit = [0u16; JOINT_COUNT];
+    for (slot, k) in kit.iter_mut().zip((0..).step_by(2)) {
+        *slot = read_u16(bytes, k).ok_or(VectorError::Truncated)?;
+    }
+    let (readings, inputs) =
+        decode_input(bytes.get(2 * JOINT_COUNT..).ok_or(VectorError::Truncated)?)?;
+    Ok((kit, readings, inputs))
+}
+
+/// The commissioning output record of one tick.
+pub fn encode_commissioning_output(
+    row: u32,
+    phase: u8,
+    commands: &[ValveCommand; JOINT_COUNT],
+) -> [u8; COMMISSIONING_OUTPUT_LEN] {
+    let mut out = [0u8; COMMISSIONING_OUTPUT_LEN];
+    put(&mut out, 0, &row.to_le_bytes());
+    put(&mut out, 4, &[phase]);
+    for (c, k) in commands.iter().zip((5..).step_by(2)) {
+        put(&mut out, k, &c.raw().to_le_bytes());
+    }
+    out
+}
+
+/// Decodes a commissioning output record: row, phase code, commands.
+pub fn decode_commissioning_output(
+    bytes: &[u8],
+) -> Result<(u32, u8, [ValveCommand; JOINT_COUNT]), VectorError> {
+    let row = read_u32(bytes, 0).ok_or(VectorError::Truncated)?;
+    let phase = read_u8(bytes, 4).ok_or(VectorError::Truncated)?;
+    let mut commands = [ValveCommand::NEUTRAL; JOINT_COUNT];
+    for (slot, k) in commands.iter_mut().zip((5..).step_by(2)) {
+        *slot = ValveCommand::from_raw(read_i16(bytes, k).ok_or(VectorError::Truncated)?);
+    }
+    Ok((row, phase, commands))
 }

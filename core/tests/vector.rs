@@ -2,8 +2,9 @@
 //! hand-checked byte layouts, and each decoding error with its message.
 
 use crane_core::vector::{
-    decode_input, decode_output, encode_input, encode_output, VectorError, VectorHeader,
-    HEADER_LEN, INPUT_LEN, OUTPUT_LEN,
+    decode_commissioning_input, decode_commissioning_output, decode_input, decode_output,
+    encode_commissioning_input, encode_commissioning_output, encode_input, encode_output,
+    VectorError, VectorHeader, HEADER_LEN, INPUT_LEN, OUTPUT_LEN,
 };
 use crane_core::Estimate;
 use crane_core::{
@@ -98,10 +99,36 @@ proptest! {
     }
 
     #[test]
+    fn commissioning_records_round_trip(
+        kit in any::<[u16; 4]>(), counts in any::<[u16; 8]>(), oil_counts in any::<u16>(),
+        bits in 0u8..32, row in any::<u32>(), phase in any::<u8>(), raw in any::<[i16; 4]>(),
+    ) {
+        let inputs = OperatorInputs {
+            enable: bits & 1 != 0,
+            start: bits & 2 != 0,
+            stop: bits & 4 != 0,
+            reset: bits & 8 != 0,
+            slew_reference: bits & 16 != 0,
+        };
+        let readings = SensorReadings { counts, oil_counts };
+        let bytes = encode_commissioning_input(&kit, &readings, inputs);
+        // the kit's counts first, little-endian, then the input record
+        prop_assert_eq!(u16::from_le_bytes([bytes[2], bytes[3]]), kit[1]);
+        prop_assert_eq!(&bytes[8..], &encode_input(&readings, inputs)[..]);
+        prop_assert_eq!(decode_commissioning_input(&bytes), Ok((kit, readings, inputs)));
+        let commands = raw.map(ValveCommand::from_raw);
+        let out = encode_commissioning_output(row, phase, &commands);
+        prop_assert_eq!(u32::from_le_bytes([out[0], out[1], out[2], out[3]]), row);
+        prop_assert_eq!(decode_commissioning_output(&out), Ok((row, phase, commands)));
+    }
+
+    #[test]
     fn decoding_arbitrary_bytes_never_panics(bytes in proptest::collection::vec(any::<u8>(), 0..64)) {
         let _ = decode_output(&bytes);
         let _ = decode_input(&bytes);
         let _ = VectorHeader::decode(&bytes);
+        let _ = decode_commissioning_input(&bytes);
+        let _ = decode_commissioning_output(&bytes);
     }
 }
 

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # QEMU tests of the firmware (run by .ci/run):
-#  1. record the golden vectors on the host (crane-sim golden record);
+#  1. record the golden vectors on the host (crane-sim golden record: the
+#     library's plays and the commissioning vectors);
 #  2. build the library image (crane-sim library-image) and the QEMU
 #     firmware (release), and run each vector on qemu-system-arm -machine
 #     mps2-an386 -cpu cortex-m4, -icount shift=0, the image loaded into the
@@ -86,6 +87,40 @@ while IFS=$'\t' read -r name motion final event fingerprint ran; do
   grep -oE '(image cost|boot cost|signature cost|step cost|tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
   passed=$((passed + 1))
 done <"$out/cases.tsv"
+# commissioning mode: each signed commissioning plan in the library region,
+# the commissioning key held (the `commissioning` argument), its tracking
+# session on the simulator's inputs; the outputs (row, phase, valve
+# commands) must be the host's bit for bit
+while IFS=$'\t' read -r name motion rows; do
+  rc=0
+  qemu -device "loader,file=$out/$name.plan,addr=$image_addr" \
+    -semihosting-config "enable=on,target=native,arg=crane-firmware-qemu,arg=commissioning,arg=$out/$name.in,arg=$out/$name.actual" \
+    >"$out/$name.defmt" || rc=$?
+  defmt-print -e "$elf" <"$out/$name.defmt" >"$out/$name.log" 2>&1 || true
+  if [ "$rc" -ne 0 ]; then
+    fail "$name" "qemu exited with $rc; log:"
+    cat "$out/$name.log"
+    continue
+  fi
+  if ! cmp -s "$out/$name.expected" "$out/$name.actual"; then
+    # the first differing record (13 bytes each: row, phase, commands)
+    at="$(cmp "$out/$name.expected" "$out/$name.actual" 2>&1 | sed -n 's/.* byte \([0-9]*\).*/\1/p')"
+    fail "$name" "outputs differ from the host's from tick $(( (${at:-1} - 1) / 13 ))"
+    continue
+  fi
+  if ! grep -qF "row $rows: Finished" "$out/$name.log"; then
+    fail "$name" "log lacks \"row $rows: Finished\"; log:"
+    cat "$out/$name.log"
+    continue
+  fi
+  echo "ok   $name: $rows rows of $motion tracked, commands bit-identical to the host's, finished"
+  grep -oE '(commissioning tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
+  passed=$((passed + 1))
+done <"$out/commissioning.tsv"
+# a commissioning plan in the region without the commissioning key: the
+# board boots as in production, finds no library image and plays nothing
+# (the no-image case below with the plan as the region's content)
+plan_without_key="$(head -1 "$out/commissioning.tsv" | cut -f1)"
 # a board with no image, and one whose first table changed after the image
 # was signed (the directory's SHA-256 no longer matches)
 # entry 0's offset: bytes 16-19, little-endian (FORMAT.md "Library image";
@@ -96,7 +131,8 @@ byte="$(od -An -tu1 -j"$at" -N1 "$image" | tr -d ' ')"
 cp "$image" "$out/tampered.img"
 # shellcheck disable=SC2059 # the octal escape is the format
 printf "$(printf '\\%03o' $((byte ^ 16)))" | dd of="$out/tampered.img" bs=1 seek="$at" conv=notrunc status=none
-for run in "no-image::Missing" "tampered-image:$out/tampered.img:TableDigest { pin: 0 }"; do
+for run in "no-image::Missing" "tampered-image:$out/tampered.img:TableDigest { pin: 0 }" \
+  "plan-without-key:$out/$plan_without_key.plan:Missing"; do
   IFS=: read -r name file reason <<<"$run"
   loader=()
   [ -n "$file" ] && loader=(-device "loader,file=$file,addr=$image_addr")

@@ -372,6 +372,23 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// reads them.
 pub const BAKE_REVISION: u32 = 14;
 
+/// The commissioning plan a bake's tracking sessions play (and a board's
+/// commissioning mode): `traj` with `nominal`'s valve inverse, a kit
+/// spanning the crane's joint limits, the settings' tracking gains,
+/// stopping at twice the tracking gate.
+pub fn tracking_plan(
+    traj: &crane_motions::trajectory::Trajectory,
+    nominal: &dyn ValveInverse,
+    crane: &CraneDescription<'_>,
+    settings: &BakeSettings,
+    fingerprint: [u8; FINGERPRINT_LEN],
+) -> Result<Vec<u8>, SimError> {
+    let kit = Kit::spanning(&crane.kinematics.limits);
+    let gains = TrackingGains::of(settings.position_gain, settings.integral_gain)
+        .stopping_at_twice(&settings.tracking_gate);
+    commissioning_plan(traj, nominal, &kit, &gains, fingerprint)
+}
+
 /// Refits of a trim table's pressure map on runs played with the trim on
 /// the map fitted before ([`bake_plan`]). The map of a trim table has no
 /// start-deviation prior: the prior predicts how a run drifts open loop
@@ -848,10 +865,7 @@ pub fn bake_with(
         if one { 1 } else { settings.load_points },
         settings.oil_conditions,
     );
-    let kit = Kit::spanning(&crane.kinematics.limits);
-    let gains = TrackingGains::of(settings.position_gain, settings.integral_gain)
-        .stopping_at_twice(&settings.tracking_gate);
-    let commissioning = commissioning_plan(traj, nominal, &kit, &gains, fingerprint)?;
+    let commissioning = tracking_plan(traj, nominal, crane, settings, fingerprint)?;
     let recs: Vec<TrackingLog> = loads
         .points
         .par_iter()

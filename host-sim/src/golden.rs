@@ -368,3 +368,86 @@ pub fn compare(expected: &[u8], actual: &[u8]) -> Result<usize, SimError> {
     }
     Ok(ticks)
 }
+
+/// The motions recorded as commissioning vectors: an open path (the
+/// parabola) and the circle.
+pub const COMMISSIONING_MOTIONS: [&str; 2] = ["parabola", "circle"];
+
+/// A commissioning vector: the signed plan (for the library region), the
+/// input records and the host's output records.
+#[derive(Debug, Clone)]
+pub struct CommissioningVector {
+    /// The signed commissioning plan.
+    pub plan: Vec<u8>,
+    /// Header + commissioning input records.
+    pub input: Vec<u8>,
+    /// The host's commissioning output records.
+    pub expected: Vec<u8>,
+    /// Rows of the plan.
+    pub rows: usize,
+}
+
+/// The tracking session of `plan` (an unsigned commissioning plan of the
+/// motion `name`) on `crane`, tracked by `crane_core::commissioning` as
+/// the bake's sessions are ([`crate::sim_sessions::play_tracking`]),
+/// recorded as the board's inputs (the kit's counts, the crane's
+/// transducer counts seeded with [`GOLDEN_SEED`], enable and start held
+/// from the first tick) and the outputs the host computed: one record per
+/// row, tracking, then one finished record.
+pub fn record_commissioning(
+    name: &str,
+    plan: &[u8],
+    signed: Vec<u8>,
+    model: &Plant,
+    crane: &SimCrane,
+    settings: &crate::bake::BakeSettings,
+) -> Result<CommissioningVector, SimError> {
+    let rec = crate::sim_sessions::play_tracking(model, &crane.plant, plan, settings)?;
+    let rows = rec.commands.len();
+    let period_us = (rec.period_s * 1e6).round() as u32;
+    let ticks = u32::try_from(rows + 1)
+        .map_err(|_| SimError::Invalid("too many ticks for a vector".into()))?;
+    let mut input = VectorHeader::new(name, period_us, ticks).encode().to_vec();
+    let mut expected = Vec::with_capacity((rows + 1) * vector::COMMISSIONING_OUTPUT_LEN);
+    let held = crane_core::OperatorInputs {
+        enable: true,
+        start: true,
+        ..Default::default()
+    };
+    let mut sensors = crane.sensors(GOLDEN_SEED);
+    let oil_c = crane.plant.hydraulics.params.oil_temperature();
+    for (k, ((state, kit), u)) in rec
+        .states
+        .iter()
+        .zip(&rec.kit_counts)
+        .zip(&rec.commands)
+        .enumerate()
+    {
+        let readings = sensors.read(state, oil_c);
+        input.extend_from_slice(&vector::encode_commissioning_input(kit, &readings, held));
+        let commands = u.map(crane_core::ValveCommand::from_f64);
+        expected.extend_from_slice(&vector::encode_commissioning_output(k as u32, 1, &commands));
+    }
+    // the tick after the last row: the session finishes, valves neutral
+    let last = rec
+        .states
+        .last()
+        .ok_or_else(|| SimError::Invalid("an empty tracking session".into()))?;
+    let kit = rec.kit_counts.last().copied().unwrap_or_default();
+    input.extend_from_slice(&vector::encode_commissioning_input(
+        &kit,
+        &sensors.read(last, oil_c),
+        held,
+    ));
+    expected.extend_from_slice(&vector::encode_commissioning_output(
+        ticks - 1,
+        2,
+        &[crane_core::ValveCommand::NEUTRAL; 4],
+    ));
+    Ok(CommissioningVector {
+        plan: signed,
+        input,
+        expected,
+        rows,
+    })
+}

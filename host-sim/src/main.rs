@@ -175,6 +175,20 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Write the signed commissioning plan of SPEC for CRANE (the plan its
+    /// tracking sessions play on the commissioning kit, core/FORMAT.md
+    /// "Commissioning plan"), to be flashed into the board's library region
+    /// for commissioning mode.
+    CommissioningPlan {
+        /// Motion spec (TOML).
+        spec: PathBuf,
+        /// Crane the plan is for: lab, nominal, fleet:SEED or a plant file.
+        #[arg(long, default_value = "lab")]
+        crane: String,
+        /// Plan file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Bake every motion of the library (circle, parabola, parabola-trim,
     /// pile-to-bunk) on
     /// the lab crane into OUT, and the reference tables (parabola-bezier,
@@ -332,6 +346,9 @@ enum GoldenCommand {
         /// LIBRARY, then here).
         #[arg(long, default_value = DEFAULT_REFERENCE)]
         reference: PathBuf,
+        /// Folder of motion specs (the commissioning vectors' plans).
+        #[arg(long, default_value = DEFAULT_SPECS)]
+        specs: PathBuf,
     },
     /// Require ACTUAL output records to equal EXPECTED bit for bit.
     Compare {
@@ -700,11 +717,15 @@ fn run(cli: Cli) -> Result<(), SimError> {
             vary,
         } => working_day(&setup, runs, &crane, &library, &vary),
         Command::TrimStudy { revolutions, specs } => trim_study(&setup, revolutions, specs),
+        Command::CommissioningPlan { spec, crane, out } => {
+            commissioning_plan_command(&setup, &spec, &crane, &out)
+        }
         Command::Golden(GoldenCommand::Record {
             out,
             library,
             reference,
-        }) => golden_record(&setup, &out, &library, &reference),
+            specs,
+        }) => golden_record(&setup, &out, &library, &reference, &specs),
         Command::Golden(GoldenCommand::Compare { expected, actual }) => {
             golden_compare(&expected, &actual)
         }
@@ -1408,12 +1429,91 @@ fn golden_record(
     out: &Path,
     library: &Path,
     reference: &Path,
+    specs: &Path,
 ) -> Result<(), SimError> {
     let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
     for line in crane_sim::golden::write_cases(&lab, &setup.params, &[library, reference], out)? {
         say!("{line}");
     }
+    // the commissioning vectors: each plan signed as `commissioning-plan`
+    // writes it, its tracking session on the lab crane
+    let key = signing_key(setup)?;
+    let mut lines = Vec::new();
+    for name in crane_sim::golden::COMMISSIONING_MOTIONS {
+        let spec = load_spec(&specs.join(format!("{name}.toml")))?;
+        let plan = commissioning_plan_of(setup, &spec, &lab)?;
+        let v = crane_sim::golden::record_commissioning(
+            name,
+            &plan,
+            key.sign(&plan),
+            &Plant::new(&setup.params, &spec.crane),
+            &lab,
+            &setup.settings,
+        )?;
+        let case = format!("{name}-commissioning");
+        write(&out.join(format!("{case}.plan")), &v.plan)?;
+        write(&out.join(format!("{case}.in")), &v.input)?;
+        write(&out.join(format!("{case}.expected")), &v.expected)?;
+        lines.push(format!("{case}\t{name}\t{}", v.rows));
+        say!("{case}\t{name}\t{} rows", v.rows);
+    }
+    write(
+        &out.join("commissioning.tsv"),
+        format!("{}\n", lines.join("\n")).as_bytes(),
+    )?;
     say!("wrote {}", out.display());
+    Ok(())
+}
+
+/// The unsigned commissioning plan of `spec` for `crane`, with the bake's
+/// default settings and fingerprint.
+fn commissioning_plan_of(
+    setup: &Setup,
+    spec: &MotionSpec,
+    crane: &SimCrane,
+) -> Result<Vec<u8>, SimError> {
+    let model = Plant::new(&setup.params, &spec.crane);
+    let described = crane.description();
+    let fp = fingerprint(spec, &setup.params, &described, &setup.settings);
+    let plan = crane_motions::plan::plan_within_limits(spec)?;
+    crane_sim::bake::tracking_plan(
+        &plan.trajectory,
+        &model.hydraulics,
+        &described,
+        &setup.settings,
+        fp,
+    )
+}
+
+/// `commissioning-plan SPEC --crane CRANE --out FILE`.
+fn commissioning_plan_command(
+    setup: &Setup,
+    spec: &Path,
+    crane_name: &str,
+    out: &Path,
+) -> Result<(), SimError> {
+    crane_motions::output::check_replaceable(out).map_err(SimError::from)?;
+    let spec = load_spec(spec)?;
+    let crane = crane_at(setup.dt, crane_name, &setup.params, &spec.crane)?;
+    let plan = commissioning_plan_of(setup, &spec, &crane)?;
+    let key = signing_key(setup)?;
+    let parsed = crane_core::commissioning::TrackingPlan::parse(&plan)
+        .map_err(|e| SimError::Invalid(format!("commissioning plan: {e}")))?;
+    write(out, &key.sign(&plan))?;
+    say!(
+        "{}: commissioning plan for crane {}, {} rows at {} µs, {} bytes signed with the {} key, fingerprint {}",
+        spec.name,
+        crane.label,
+        parsed.rows(),
+        parsed.period_us(),
+        plan.len() + crane_core::signature::TRAILER_LEN,
+        if key.is_development() { "development" } else { "given" },
+        crane_sim::digest::hex(&parsed.fingerprint())
+    );
+    say!(
+        "flash it into the library region (commissioning mode needs the commissioning key held at power-up): probe-rs download --chip STM32F407VGTx --binary-format bin --base-address 0x08020000 {}",
+        out.display()
+    );
     Ok(())
 }
 

@@ -1428,3 +1428,63 @@ fn a_replay_that_never_arms_says_why() {
         "{stdout}"
     );
 }
+
+#[test]
+fn a_commissioning_plan_tracks_the_bakes_plan_and_bad_inputs_are_refused() {
+    use crane_core::commissioning::TrackingPlan;
+    use crane_core::signature::{verify, DEVELOPMENT_KEY};
+    let dir = scratch("commissioning-plan");
+    let out = dir.join("parabola.plan");
+    let r = run(&[
+        "commissioning-plan",
+        &spec("parabola"),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let file = std::fs::read(&out).unwrap();
+    let plan = TrackingPlan::parse(verify(&file, &[DEVELOPMENT_KEY]).unwrap()).unwrap();
+    // one row per planned sample, at the planned positions
+    let traj = planned("parabola");
+    assert_eq!(plan.rows() as usize, traj.q.len());
+    for k in [0, traj.q.len() / 2, traj.q.len() - 1] {
+        let row = plan.row(k as u32).unwrap();
+        for j in 0..4 {
+            assert!((row.q[j].to_f64() - traj.q[k][j]).abs() <= 1.0 / 65536.0);
+        }
+    }
+    // the plan of the bake that made the committed table
+    let table = library_table("parabola.bin");
+    let table = crane_core::MotionTable::parse(&table).unwrap();
+    assert_eq!(plan.fingerprint(), table.header().fingerprint);
+    // bad inputs: no spec, an unknown crane, an output that is a folder
+    assert_error(
+        &run(&[
+            "commissioning-plan",
+            dir.join("none.toml").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &["none.toml"],
+    );
+    assert_error(
+        &run(&[
+            "commissioning-plan",
+            &spec("parabola"),
+            "--crane",
+            "moon",
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &["moon"],
+    );
+    assert_error(
+        &run(&[
+            "commissioning-plan",
+            &spec("parabola"),
+            "--out",
+            dir.to_str().unwrap(),
+        ]),
+        &[dir.file_name().unwrap().to_str().unwrap()],
+    );
+}

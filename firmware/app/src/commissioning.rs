@@ -141,6 +141,20 @@ pub enum Phase {
     Stopped(Stop),
 }
 
+impl Phase {
+    /// The phase's code in a commissioning output record
+    /// (`crane_core::vector`): 0 waiting, 1 tracking, 2 finished, 3
+    /// stopped.
+    pub fn code(self) -> u8 {
+        match self {
+            Phase::Waiting => 0,
+            Phase::Tracking => 1,
+            Phase::Finished => 2,
+            Phase::Stopped(_) => 3,
+        }
+    }
+}
+
 /// One tick of a session, as the stream carries it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]

@@ -45,16 +45,19 @@ use semihosting::fs::File;
 use semihosting::io::{Read, Write};
 
 use crane_core::signature::{SignatureError, SignedTableError};
-use crane_core::vector::{self, VectorHeader, HEADER_LEN, INPUT_LEN, OUTPUT_LEN};
+use crane_core::vector::{
+    self, VectorHeader, COMMISSIONING_INPUT_LEN, HEADER_LEN, INPUT_LEN, OUTPUT_LEN,
+};
 use crane_core::zeroing::{KeyOnZero, ZERO_TICKS};
 use crane_core::ZEROING_OUTPUT;
 use crane_core::{Controller, State};
 use crane_firmware::app::Event;
+use crane_firmware::commissioning::{Commissioning, Phase};
 use crane_firmware::io::{duty_for, PinPanel, PwmValves};
-use crane_firmware::library::region;
+use crane_firmware::library::{region, TRUSTED_KEYS};
 use crane_firmware::{App, Library, Motion};
 use vector_io::{
-    RecordedPin, RecordedPwm, VectorAdc, VectorInputs, VectorPin, MAX_DUTY, SELECT_SHIFT,
+    RecordedPin, RecordedPwm, VectorAdc, VectorInputs, VectorKit, VectorPin, MAX_DUTY, SELECT_SHIFT,
 };
 
 /// Why the run failed.
@@ -89,6 +92,10 @@ enum Failure {
     /// With the library image refused, a tick powered the valves or moved
     /// them off neutral, or the boot did not report the refusal.
     RefusedLibraryPlayed { tick: u32 },
+    /// Commissioning mode was not entered.
+    Commissioning(crane_firmware::commissioning::EntryError),
+    /// The commissioning vector's period is not the plan's.
+    CommissioningPeriod { plan_us: u32, vector_us: u32 },
 }
 
 /// A semihosting I/O error kind, logged as its Debug text.
@@ -542,8 +549,144 @@ fn stack_used() -> (u32, u32) {
     ((top - p) as u32, (top - bottom) as u32)
 }
 
+/// The commissioning session of the signed plan in the library region
+/// (commissioning key held) on a commissioning vector's inputs: each tick
+/// the kit's and the transducers' counts and the panel from IN, the
+/// session's row, phase and commands to OUT, the PWM duties and the power
+/// line checked against them, and the tick's cost.
+#[inline(never)]
+fn commissioning_run(input_arg: &str, output_arg: &str) -> Result<(), Failure> {
+    let plan = crane_firmware::commissioning::enter(region(), TRUSTED_KEYS, true)
+        .map_err(Failure::Commissioning)?;
+    let (mut in_buf, mut out_buf) = ([0u8; 256], [0u8; 256]);
+    let mut input = File::open(c_path(input_arg, &mut in_buf)?)?;
+    let mut output = File::create(c_path(output_arg, &mut out_buf)?)?;
+    let mut header_bytes = [0u8; HEADER_LEN];
+    input.read_exact(&mut header_bytes)?;
+    let header = VectorHeader::decode(&header_bytes)?;
+    if header.period_us != plan.period_us() {
+        return Err(Failure::CommissioningPeriod {
+            plan_us: plan.period_us(),
+            vector_us: header.period_us,
+        });
+    }
+    defmt::info!(
+        "commissioning: plan of {=u32} rows at {=u32} us, fingerprint {=[u8]:02x}; vector {=str}, {=u32} ticks",
+        plan.rows(),
+        plan.period_us(),
+        plan.fingerprint(),
+        header.name()?,
+        header.ticks
+    );
+    let inputs = VectorInputs::default();
+    let kit = Cell::new([0u16; 4]);
+    let duties = [Cell::new(0u16), Cell::new(0), Cell::new(0), Cell::new(0)];
+    let power = Cell::new(true);
+    let mut session = Commissioning::new(
+        plan,
+        VectorKit(&kit),
+        VectorAdc(&inputs),
+        vector_panel(&inputs),
+        recorded_valves(&duties, &power)?,
+    );
+    let mut syst = cortex_m::Peripherals::take().map(|p| p.SYST);
+    if let Some(s) = syst.as_mut() {
+        s.set_clock_source(SystClkSource::Core);
+        s.set_reload(RELOAD);
+        s.clear_current();
+        s.enable_interrupt();
+        s.enable_counter();
+        while SYST::get_current() == 0 {}
+    }
+    let calib = calibrate();
+    let (mut tracking, mut all) = (Cost::default(), Cost::default());
+    let mut record = [0u8; COMMISSIONING_INPUT_LEN];
+    let mut last = session.phase();
+    for tick in 0..header.ticks {
+        input.read_exact(&mut record)?;
+        let (counts, readings, op) = vector::decode_commissioning_input(&record)?;
+        kit.set(counts);
+        inputs.readings.set(readings);
+        inputs.bits.set(vector::operator_bits(op));
+        let t0 = now();
+        let r = session.tick();
+        let cost = elapsed(t0);
+        all.add(cost);
+        if r.phase == Phase::Tracking {
+            tracking.add(cost);
+        }
+        for ((valve, duty), command) in (0u8..).zip(&duties).zip(r.commands) {
+            if duty.get() != duty_for(command, MAX_DUTY) {
+                return Err(Failure::OutputMismatch { tick, valve });
+            }
+        }
+        if power.get() != (r.phase == Phase::Tracking) {
+            return Err(Failure::OutputMismatch { tick, valve: 4 });
+        }
+        if r.phase != last {
+            defmt::info!(
+                "commissioning: tick {=u32}, row {=u32}: {}",
+                tick,
+                r.row,
+                r.phase
+            );
+            last = r.phase;
+        }
+        output.write_all(&vector::encode_commissioning_output(
+            r.row,
+            r.phase.code(),
+            &r.commands,
+        ))?;
+    }
+    defmt::info!(
+        "commissioning tick cost: Commissioning::tick {=u64} instructions mean, {=u64} max over {=u32} tracking ticks; {=u64} max over all {=u32} ticks",
+        instructions(tracking.mean(), calib),
+        instructions(tracking.max, calib),
+        tracking.ticks,
+        instructions(all.max, calib),
+        all.ticks
+    );
+    Ok(())
+}
+
+/// The semihosting arguments `commissioning IN OUT`, if given.
+fn commissioning_args(args: &env::Args<512>) -> Option<(&str, &str)> {
+    let mut it = args.into_iter();
+    let _program = it.next();
+    match (it.next(), it.next(), it.next()) {
+        (Some(Ok("commissioning")), Some(Ok(input)), Some(Ok(output))) => Some((input, output)),
+        _ => None,
+    }
+}
+
+/// Runs commissioning mode if the arguments ask for it (`commissioning
+/// IN OUT`), returning the exit code; its own frame, popped before the
+/// production path runs, so that the arguments' buffer is not counted on
+/// that path's stack.
+#[inline(never)]
+fn commissioning_main() -> Option<i32> {
+    let args = env::args::<512>();
+    let (input, output) = args.as_ref().ok().and_then(commissioning_args)?;
+    Some(match commissioning_run(input, output) {
+        Ok(()) => 0,
+        Err(f) => {
+            defmt::error!("qemu commissioning run failed: {}", f);
+            1
+        }
+    })
+}
+
 #[entry]
 fn main() -> ! {
+    if let Some(code) = commissioning_main() {
+        let (used, size) = stack_used();
+        defmt::info!(
+            "stack: {=u32} bytes used (high-water mark) of {=u32}",
+            used,
+            size
+        );
+        semihosting::process::exit(code)
+    }
     // before the vector's run, so that its stack is not counted on top of
     // the run's (the board boots one application, not two)
     let library = Library::from_image(region());

@@ -8,6 +8,7 @@ use core::cell::Cell;
 use core::convert::Infallible;
 
 use crane_core::SensorReadings;
+use crane_firmware::commissioning::KitAdc;
 use crane_firmware::io::SensorAdc;
 use embedded_hal::digital::{ErrorType as PinErrorType, InputPin, OutputPin};
 use embedded_hal::pwm::{ErrorType as PwmErrorType, SetDutyCycle};
@@ -37,6 +38,16 @@ impl SensorAdc for VectorAdc<'_> {
     type Error = Infallible;
     fn read(&mut self) -> Result<SensorReadings, Infallible> {
         Ok(self.0.readings.get())
+    }
+}
+
+/// The commissioning kit's ADC, reading the vector's kit counts.
+pub struct VectorKit<'a>(pub &'a Cell<[u16; 4]>);
+
+impl KitAdc for VectorKit<'_> {
+    type Error = Infallible;
+    fn read(&mut self) -> Result<[u16; 4], Infallible> {
+        Ok(self.0.get())
     }
 }
 
