@@ -113,10 +113,34 @@ while IFS=$'\t' read -r name motion rows; do
     cat "$out/$name.log"
     continue
   fi
-  echo "ok   $name: $rows rows of $motion tracked, commands bit-identical to the host's, finished"
+  # the stream: the board's defmt records decoded on the host into a
+  # tracking session recording, its commands the host's, read back as a
+  # build reads it
+  if ! imported="$("$sim" recording import "$out/$name.defmt" --elf "$elf" --plan "$out/$name.plan" \
+    --out "$out/$name-recording" --expect "$out/$name.expected" 2>&1)"; then
+    fail "$name" "recording import: $imported"
+    continue
+  fi
+  echo "ok   $name: $rows rows of $motion tracked, commands bit-identical to the host's, finished; streamed and imported"
   grep -oE '(commissioning tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
+  echo "$imported" | head -1 | sed 's/^[^:]*: /     stream: /'
   passed=$((passed + 1))
 done <"$out/commissioning.tsv"
+# a stream the import refuses: cut short, or of another plan
+first_case="$(head -1 "$out/commissioning.tsv" | cut -f1)"
+other_case="$(tail -1 "$out/commissioning.tsv" | cut -f1)"
+head -c 5000 "$out/$first_case.defmt" >"$out/short.defmt"
+for bad in "short.defmt:$first_case:cut short after" "$first_case.defmt:$other_case:rows tracked, the plan has"; do
+  IFS=: read -r stream plan expected <<<"$bad"
+  if said="$("$sim" recording import "$out/$stream" --elf "$elf" --plan "$out/$plan.plan" --out "$out/refused-recording" 2>&1)"; then
+    fail "import-$stream" "accepted a stream of another plan or cut short"
+  elif [[ "$said" != error:*"$expected"* ]] || [ "$(echo "$said" | wc -l)" -ne 1 ]; then
+    fail "import-$stream" "expected one error line with \"$expected\", got: $said"
+  else
+    echo "ok   import refuses $stream with $plan.plan: $said"
+    passed=$((passed + 1))
+  fi
+done
 # a commissioning plan in the region without the commissioning key: the
 # board boots as in production, finds no library image and plays nothing
 # (the no-image case below with the plan as the region's content)

@@ -17,6 +17,8 @@
 //! - [`sessions`]: the sessions a bake runs on a crane (tracking, the
 //!   open-loop plays), the only way the bake learns from one;
 //! - [`sim_sessions`]: those sessions on the simulated crane;
+//! - [`board_stream`]: the commissioning board's defmt stream decoded
+//!   into a tracking session;
 //! - [`recording`]: the sessions' recording files, written as they are
 //!   served and read back for a build from recordings;
 //! - [`calibrate`]: the pressure-map fit;
@@ -49,6 +51,7 @@
 #![forbid(unsafe_code)]
 
 pub mod bake;
+pub mod board_stream;
 pub mod calibrate;
 pub mod campaign;
 pub mod commissioning;

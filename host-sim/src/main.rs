@@ -295,6 +295,9 @@ enum Command {
     /// Golden vectors for the firmware: record them, or compare outputs.
     #[command(subcommand)]
     Golden(GoldenCommand),
+    /// Session recordings from a commissioning board.
+    #[command(subcommand)]
+    Recording(RecordingCommand),
     /// A working day on a crane (the lab's by default): every library
     /// motion from held-out seeds, the tip mass, oil temperature,
     /// transducer zeros and start drawn across the crane's envelope,
@@ -329,6 +332,43 @@ enum Command {
         /// The crane: lab, nominal, fleet:SEED or a plant file.
         #[arg(long, default_value = "lab")]
         crane: String,
+    },
+}
+
+#[derive(Subcommand)]
+enum RecordingCommand {
+    /// Decode a commissioning board's defmt stream (the raw frames of its
+    /// RTT channel, or of QEMU's semihosting output) against the
+    /// firmware's ELF, and write the tracking session of PLAN it recorded
+    /// into OUT as `tracking-LL.mcap` (core/RECORDING.md).
+    Import {
+        /// The raw defmt stream.
+        log: PathBuf,
+        /// The firmware ELF that sent it (its defmt table).
+        #[arg(long)]
+        elf: PathBuf,
+        /// The signed commissioning plan the board played.
+        #[arg(long)]
+        plan: PathBuf,
+        /// Folder of the session recordings.
+        #[arg(long)]
+        out: PathBuf,
+        /// The crane's label, as the build names it (lab, fleet:SEED, a
+        /// plant file).
+        #[arg(long, default_value = "lab")]
+        crane: String,
+        /// The load point the session was recorded at.
+        #[arg(long, default_value_t = 0)]
+        load_point: usize,
+        /// The tip mass hung for the session [kg] (grapple and test
+        /// weight); without it the crane as it is.
+        #[arg(long)]
+        tip_mass_kg: Option<f64>,
+        /// Require the session's rows, phases and commands to equal these
+        /// commissioning output records (a golden vector's expected
+        /// outputs).
+        #[arg(long)]
+        expect: Option<PathBuf>,
     },
 }
 
@@ -717,6 +757,26 @@ fn run(cli: Cli) -> Result<(), SimError> {
             vary,
         } => working_day(&setup, runs, &crane, &library, &vary),
         Command::TrimStudy { revolutions, specs } => trim_study(&setup, revolutions, specs),
+        Command::Recording(RecordingCommand::Import {
+            log,
+            elf,
+            plan,
+            out,
+            crane,
+            load_point,
+            tip_mass_kg,
+            expect,
+        }) => recording_import(
+            &setup,
+            &log,
+            &elf,
+            &plan,
+            &out,
+            &crane,
+            load_point,
+            tip_mass_kg,
+            expect.as_deref(),
+        ),
         Command::CommissioningPlan { spec, crane, out } => {
             commissioning_plan_command(&setup, &spec, &crane, &out)
         }
@@ -1483,6 +1543,121 @@ fn commissioning_plan_of(
         &setup.settings,
         fp,
     )
+}
+
+/// `recording import LOG --elf ELF --plan PLAN --out DIR`: the board's
+/// stream as a tracking session.
+#[allow(clippy::too_many_arguments)]
+fn recording_import(
+    setup: &Setup,
+    log: &Path,
+    elf: &Path,
+    plan_path: &Path,
+    out: &Path,
+    crane: &str,
+    load_point: usize,
+    tip_mass_kg: Option<f64>,
+    expect: Option<&Path>,
+) -> Result<(), SimError> {
+    use crane_core::commissioning::TrackingPlan;
+    let stream = read_file(log)?;
+    let plan_file = read_file(plan_path)?;
+    let unsigned = crane_sim::signing::verified_table(&plan_file, plan_path)?;
+    let plan = TrackingPlan::parse(&unsigned)
+        .map_err(|e| SimError::Invalid(format!("{}: {e}", plan_path.display())))?;
+    if let Some(m) = tip_mass_kg {
+        if !(m.is_finite() && m > 0.0 && m < 10_000.0) {
+            return Err(SimError::Invalid(format!(
+                "--tip-mass-kg {m}: a tip mass is above 0 and below 10000 kg"
+            )));
+        }
+    }
+    let decoded = crane_sim::board_stream::decode(&stream, &read_file(elf)?)
+        .map_err(|e| SimError::Invalid(format!("{}: {e}", log.display())))?;
+    let session = crane_sim::board_stream::tracking_log(
+        &decoded.records,
+        &plan,
+        &crane_core::SensorCalibration::REFERENCE,
+    )
+    .map_err(|e| SimError::Invalid(format!("{}: {e}", log.display())))?;
+    if let Some(expected) = expect {
+        let bytes = read_file(expected)?;
+        let streamed: Vec<u8> = decoded
+            .records
+            .iter()
+            .flat_map(|r| {
+                crane_core::vector::encode_commissioning_output(
+                    r.row,
+                    r.phase,
+                    &r.commands.map(crane_core::ValveCommand::from_raw),
+                )
+            })
+            .collect();
+        if streamed != bytes {
+            let n = crane_core::vector::COMMISSIONING_OUTPUT_LEN;
+            let tick = streamed
+                .chunks(n)
+                .zip(bytes.chunks(n))
+                .position(|(a, b)| a != b)
+                .unwrap_or(streamed.len().min(bytes.len()) / n);
+            return Err(SimError::Invalid(format!(
+                "{}: the streamed session differs from {} from tick {tick} ({} and {} ticks)",
+                log.display(),
+                expected.display(),
+                streamed.len() / n,
+                bytes.len() / n
+            )));
+        }
+    }
+    let request = crane_sim::sessions::TrackRequest {
+        load_point,
+        conditions: match tip_mass_kg {
+            Some(m) => crane_sim::sessions::RunConditions::Under {
+                tip_mass_kg: m,
+                oil_c: None,
+            },
+            None => crane_sim::sessions::RunConditions::AsIs,
+        },
+    };
+    crane_sim::error::create_dir(out)?;
+    let dir = SessionDir {
+        dir: out.to_path_buf(),
+        crane: crane.to_string(),
+        fingerprint: plan.fingerprint(),
+    };
+    // the crane the session is for: the builder's checks of the written
+    // recording need its joint limits
+    let on = crane_at(setup.dt, crane, &setup.params, &setup.crane)?;
+    let path = crane_sim::recording::write_tracking(&dir, &unsigned, &request, &session)?;
+    // read back as a build reads it: every check of a recording applies
+    let described = on.description();
+    let recorded = Recorded {
+        from: dir,
+        bounds: SensorBounds::of(&described),
+        kit: crane_sim::commissioning::Kit::spanning(&described.kinematics.limits),
+    };
+    use crane_sim::sessions::Sessions as _;
+    if let Err(e) = recorded.track(&unsigned, &request) {
+        let _ = std::fs::remove_file(&path);
+        return Err(e);
+    }
+    let ticks = decoded.records.len().max(1);
+    say!(
+        "{}: {} records ({} rows tracked) and {} other lines in {} stream bytes: {:.1} bytes per tick, {:.2} kB/s at the plan's {} µs period",
+        log.display(),
+        decoded.records.len(),
+        session.ticks.len(),
+        decoded.other_lines,
+        stream.len(),
+        stream.len() as f64 / ticks as f64,
+        stream.len() as f64 / ticks as f64 / (f64::from(plan.period_us()) * 1e-6) / 1e3,
+        plan.period_us()
+    );
+    if expect.is_some() {
+        say!("rows, phases and commands identical to the expected records");
+    }
+    say!("wrote {}", path.display());
+    Ok(())
 }
 
 /// `commissioning-plan SPEC --crane CRANE --out FILE`.

@@ -290,7 +290,8 @@ pub struct SessionDir {
 }
 
 impl SessionDir {
-    fn tracking_path(&self, request: &TrackRequest) -> PathBuf {
+    /// Where the tracking session of `request` is.
+    pub fn tracking_path(&self, request: &TrackRequest) -> PathBuf {
         self.dir
             .join(format!("tracking-{:02}.mcap", request.load_point))
     }
@@ -320,6 +321,38 @@ impl SessionDir {
     }
 }
 
+/// Writes the tracking session `log` of the commissioning plan `plan`
+/// (unsigned) under `request` into `to`, named as a build looks for it;
+/// returns its path.
+pub fn write_tracking(
+    to: &SessionDir,
+    plan: &[u8],
+    request: &TrackRequest,
+    log: &TrackingLog,
+) -> Result<PathBuf, SimError> {
+    let period_us = (log.period_s * 1e6).round() as u32;
+    let header = SessionHeader {
+        table_sha256: Some(sha256_hex(plan)),
+        track: Some(*request),
+        ..to.header(SessionKind::Tracking, period_us, log.ticks.len())
+    };
+    let records = log
+        .ticks
+        .iter()
+        .enumerate()
+        .map(|(tick, t)| TrackingRecord {
+            tick,
+            t: tick as f64 * log.period_s,
+            q: t.q,
+            kit_counts: t.kit_counts,
+            pressures: t.pressures,
+            command: t.command,
+        });
+    let path = to.tracking_path(request);
+    write_session(&path, &header, records)?;
+    Ok(path)
+}
+
 /// Serves the sessions of `inner` and writes each into the folder.
 pub struct Recorder<'a> {
     /// The source that runs the sessions (the simulator).
@@ -331,27 +364,7 @@ pub struct Recorder<'a> {
 impl Sessions for Recorder<'_> {
     fn track(&self, plan: &[u8], request: &TrackRequest) -> Result<TrackingLog, SimError> {
         let log = self.inner.track(plan, request)?;
-        let period_us = (log.period_s * 1e6).round() as u32;
-        let header = SessionHeader {
-            table_sha256: Some(sha256_hex(plan)),
-            track: Some(*request),
-            ..self
-                .to
-                .header(SessionKind::Tracking, period_us, log.ticks.len())
-        };
-        let records = log
-            .ticks
-            .iter()
-            .enumerate()
-            .map(|(tick, t)| TrackingRecord {
-                tick,
-                t: tick as f64 * log.period_s,
-                q: t.q,
-                kit_counts: t.kit_counts,
-                pressures: t.pressures,
-                command: t.command,
-            });
-        write_session(&self.to.tracking_path(request), &header, records)?;
+        write_tracking(&self.to, plan, request, &log)?;
         Ok(log)
     }
 

@@ -1,10 +1,13 @@
-//! The defmt lines of each [`Event`] (feature `defmt`). The QEMU test reads
-//! these lines back: keep `motion NAME started`, `motion NAME finished` and
-//! `motion NAME aborted: FAULT` stable.
+//! The defmt lines of each [`Event`] (feature `defmt`), and of each
+//! commissioning tick's [`Record`] (the stream `crane-sim recording
+//! import` decodes). The QEMU test reads these lines back: keep `motion
+//! NAME started`, `motion NAME finished`, `motion NAME aborted: FAULT` and
+//! the record line's format stable.
 
 use crane_core::State;
 
 use crate::app::Event;
+use crate::commissioning::Record;
 
 /// Logs one event.
 pub fn event(e: &Event) {
@@ -72,4 +75,37 @@ pub fn event(e: &Event) {
             defmt::error!("key-on zeroing failed: every start is refused until the next key-on")
         }
     }
+}
+
+/// Streams one commissioning tick: row, phase code, the kit's four counts,
+/// the eight pressure counts, the oil transmitter's counts and the four
+/// valve commands (raw), each argument on its own so that a frame is 45
+/// bytes on the wire (`crane-sim recording import` parses this line; keep
+/// its format).
+pub fn record(r: &Record) {
+    let [k0, k1, k2, k3] = r.kit_counts;
+    let [p0, p1, p2, p3, p4, p5, p6, p7] = r.pressures.counts;
+    let [u0, u1, u2, u3] = r.commands.map(|c| c.raw());
+    defmt::info!(
+        "commissioning record {=u32} {=u8} {=u16} {=u16} {=u16} {=u16} {=u16} {=u16} {=u16} {=u16} {=u16} {=u16} {=u16} {=u16} {=u16} {=i16} {=i16} {=i16} {=i16}",
+        r.row,
+        r.phase.code(),
+        k0,
+        k1,
+        k2,
+        k3,
+        p0,
+        p1,
+        p2,
+        p3,
+        p4,
+        p5,
+        p6,
+        p7,
+        r.pressures.oil_counts,
+        u0,
+        u1,
+        u2,
+        u3
+    );
 }

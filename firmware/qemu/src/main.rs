@@ -611,6 +611,8 @@ fn commissioning_run(input_arg: &str, output_arg: &str) -> Result<(), Failure> {
         let t0 = now();
         let r = session.tick();
         let cost = elapsed(t0);
+        // the stream: what the board sends the host each tick
+        crane_firmware::log::record(&r);
         all.add(cost);
         if r.phase == Phase::Tracking {
             tracking.add(cost);
