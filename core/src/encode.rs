@@ -323,6 +323,33 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
     }
     let samples =
         u32::try_from(spec.valve_commands.len()).map_err(|_| EncodeError::TooManySamples)?;
+    check_rows(spec, samples)?;
+    let estimator = checked_estimator(spec, samples)?;
+    let mut bytes = alloc::vec![0u8; HEADER_LEN];
+    put_identity(&mut bytes, spec, samples, &estimator);
+    put_supervision(&mut bytes, spec);
+    put_trim(&mut bytes, &spec.control);
+    put_load_header(&mut bytes, &spec.load);
+    put_oil_header(&mut bytes, &spec.oil);
+    put_body(&mut bytes, spec, &estimator);
+    bytes.extend_from_slice(&[0; 4]);
+    fix_crc(&mut bytes);
+    MotionTable::parse(&bytes).map_err(EncodeError::Invalid)?;
+    Ok(bytes)
+}
+
+/// The estimator's header fields and each Bezier segment's order, checked.
+struct EstimatorHeader {
+    kind: EstimatorKind,
+    count: usize,
+    window_samples: u16,
+    map_actuators: u8,
+    orders: Vec<u8>,
+}
+
+/// The nominal rows, the load points' and the oil points' counts, checked
+/// against the samples.
+fn check_rows(spec: &TableSpec, samples: u32) -> Result<(), EncodeError> {
     let rows = usize::try_from(nominal_count(samples, spec.nominal_stride))
         .map_err(|_| EncodeError::TooManySamples)?;
     if spec.nominal.len() != rows {
@@ -360,6 +387,11 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
     {
         return Err(EncodeError::OilPoints);
     }
+    Ok(())
+}
+
+/// The estimator's segments or windows, checked.
+fn checked_estimator(spec: &TableSpec, samples: u32) -> Result<EstimatorHeader, EncodeError> {
     let mut orders = Vec::new();
     let (kind, count, window_samples, map_actuators) = match &spec.estimator {
         EstimatorSpec::PaperBezier(segments) => {
@@ -404,73 +436,88 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
         }
     };
 
-    let mut bytes = alloc::vec![0u8; HEADER_LEN];
-    put(&mut bytes, 0, &MAGIC);
-    put(&mut bytes, offset::VERSION, &FORMAT_VERSION.to_le_bytes());
+    Ok(EstimatorHeader {
+        kind,
+        count,
+        window_samples,
+        map_actuators,
+        orders,
+    })
+}
+
+/// The header's identity, layout and estimator fields.
+fn put_identity(bytes: &mut [u8], spec: &TableSpec, samples: u32, e: &EstimatorHeader) {
+    let name = spec.name.as_bytes();
+    put(bytes, 0, &MAGIC);
+    put(bytes, offset::VERSION, &FORMAT_VERSION.to_le_bytes());
     put(
-        &mut bytes,
+        bytes,
         offset::HEADER_LEN,
         &u16::try_from(HEADER_LEN).unwrap_or(0).to_le_bytes(),
     );
-    put(&mut bytes, offset::NAME, name);
+    put(bytes, offset::NAME, name);
     put(
-        &mut bytes,
+        bytes,
         offset::TABLE_PERIOD,
         &spec.table_period_us.to_le_bytes(),
     );
-    put(&mut bytes, offset::SAMPLE_COUNT, &samples.to_le_bytes());
+    put(bytes, offset::SAMPLE_COUNT, &samples.to_le_bytes());
     put(
-        &mut bytes,
+        bytes,
         offset::JOINT_COUNT,
         &[4, 4, u8::try_from(PRESSURE_CHANNELS).unwrap_or(0)],
     );
-    put(&mut bytes, offset::ESTIMATOR_KIND, &[kind.code()]);
+    put(bytes, offset::ESTIMATOR_KIND, &[e.kind.code()]);
     put(
-        &mut bytes,
+        bytes,
         offset::ESTIMATOR_COUNT,
-        &u16::try_from(count).unwrap_or(u16::MAX).to_le_bytes(),
+        &u16::try_from(e.count).unwrap_or(u16::MAX).to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::WINDOW_SAMPLES,
-        &window_samples.to_le_bytes(),
+        &e.window_samples.to_le_bytes(),
     );
-    put(&mut bytes, offset::OBSERVED_JOINTS, &[spec.observed_joints]);
-    put(&mut bytes, offset::MAP_ACTUATORS, &[map_actuators]);
+    put(bytes, offset::OBSERVED_JOINTS, &[spec.observed_joints]);
+    put(bytes, offset::MAP_ACTUATORS, &[e.map_actuators]);
     put(
-        &mut bytes,
+        bytes,
         offset::FILTER_ALPHA,
         &spec.filter_alpha_q16.to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::FILTER2_ALPHA,
         &spec.filter2_alpha_q16.to_le_bytes(),
     );
-    put(&mut bytes, offset::FINGERPRINT, &spec.fingerprint);
+    put(bytes, offset::FINGERPRINT, &spec.fingerprint);
     put(
-        &mut bytes,
+        bytes,
         offset::SLEW_REFERENCE_WINDOW,
         &spec.slew_reference_window.0.to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::VALVE_FULL_SCALE,
         &ValveCommand::FULL_SCALE.to_le_bytes(),
     );
-    put(&mut bytes, offset::JOINT_FRAC_BITS, &[16]);
-    put(&mut bytes, offset::PRESSURE_LSB, &1u32.to_le_bytes());
+    put(bytes, offset::JOINT_FRAC_BITS, &[16]);
+    put(bytes, offset::PRESSURE_LSB, &1u32.to_le_bytes());
     put(
-        &mut bytes,
+        bytes,
         offset::NOMINAL_STRIDE,
         &spec.nominal_stride.to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::DEVIATION_TICKS,
         &spec.deviation_ticks.to_le_bytes(),
     );
-    let joints = |bytes: &mut Vec<u8>, at: usize, v: &[JointPos; JOINT_COUNT]| {
+}
+
+/// The supervision limits and the transducers' calibration.
+fn put_supervision(bytes: &mut [u8], spec: &TableSpec) {
+    let joints = |bytes: &mut [u8], at: usize, v: &[JointPos; JOINT_COUNT]| {
         for (j, p) in v.iter().enumerate() {
             put(
                 bytes,
@@ -479,142 +526,157 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
             );
         }
     };
-    joints(&mut bytes, offset::INITIAL, &spec.initial);
-    joints(&mut bytes, offset::START_TOLERANCE, &spec.start_tolerance);
-    joints(&mut bytes, offset::MAX_DEVIATION, &spec.max_deviation);
+    joints(bytes, offset::INITIAL, &spec.initial);
+    joints(bytes, offset::START_TOLERANCE, &spec.start_tolerance);
+    joints(bytes, offset::MAX_DEVIATION, &spec.max_deviation);
     for (j, (lo, hi)) in spec.dp_allowed.iter().enumerate() {
         let at = 4usize.saturating_mul(j);
         put(
-            &mut bytes,
+            bytes,
             offset::DP_MIN.saturating_add(at),
             &lo.0.to_le_bytes(),
         );
         put(
-            &mut bytes,
+            bytes,
             offset::DP_MAX.saturating_add(at),
             &hi.0.to_le_bytes(),
         );
     }
     put(
-        &mut bytes,
+        bytes,
         offset::SENSOR_ZERO,
         &spec.sensor.zero_counts.to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::SENSOR_VALID_MIN,
         &spec.sensor.valid_min_counts.to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::SENSOR_VALID_MAX,
         &spec.sensor.valid_max_counts.to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::SENSOR_PA_PER_COUNT,
         &spec.sensor.pa_per_count_q16.to_le_bytes(),
     );
-    put(&mut bytes, offset::CONTROL_MODE, &[spec.control.code()]);
-    if let Some(trim) = spec.control.trim() {
+}
+
+/// The control mode and, for a trim, its gains and bounds.
+fn put_trim(bytes: &mut [u8], control: &ControlMode) {
+    put(bytes, offset::CONTROL_MODE, &[control.code()]);
+    if let Some(trim) = control.trim() {
         for (j, (gain, authority)) in trim.gain.iter().zip(&trim.authority).enumerate() {
             put(
-                &mut bytes,
+                bytes,
                 offset::TRIM_GAIN.saturating_add(4usize.saturating_mul(j)),
                 &gain.to_le_bytes(),
             );
             put(
-                &mut bytes,
+                bytes,
                 offset::TRIM_AUTHORITY.saturating_add(2usize.saturating_mul(j)),
                 &authority.to_le_bytes(),
             );
         }
         put(
-            &mut bytes,
+            bytes,
             offset::TRIM_SATURATION_TICKS,
             &trim.saturation_ticks.to_le_bytes(),
         );
     }
+}
 
+/// The load points' header fields.
+fn put_load_header(bytes: &mut [u8], load: &LoadSpec) {
     put(
-        &mut bytes,
+        bytes,
         offset::LOAD_POINT_COUNT,
         &[u8::try_from(load.points.len()).unwrap_or(0)],
     );
     for (i, m) in load.points.iter().enumerate() {
         put(
-            &mut bytes,
+            bytes,
             offset::LOAD_POINTS.saturating_add(4usize.saturating_mul(i)),
             &m.raw().to_le_bytes(),
         );
     }
     put(
-        &mut bytes,
+        bytes,
         offset::LOAD_RANGE_LOW,
         &load.range.0.raw().to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::LOAD_RANGE_HIGH,
         &load.range.1.raw().to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::REST_LOAD_BIAS,
         &load.rest_bias.raw().to_le_bytes(),
     );
     for (a, g) in load.rest_gain.iter().enumerate() {
         put(
-            &mut bytes,
+            bytes,
             offset::REST_LOAD_GAIN.saturating_add(4usize.saturating_mul(a)),
             &g.to_le_bytes(),
         );
     }
+}
 
+/// The oil points' header fields.
+fn put_oil_header(bytes: &mut [u8], oil: &OilSpec) {
     put(
-        &mut bytes,
+        bytes,
         offset::OIL_POINT_COUNT,
         &[u8::try_from(oil.points.len()).unwrap_or(0)],
     );
     for (i, t) in oil.points.iter().enumerate() {
         put(
-            &mut bytes,
+            bytes,
             offset::OIL_POINTS.saturating_add(2usize.saturating_mul(i)),
             &celsius_i16(*t).to_le_bytes(),
         );
     }
     put(
-        &mut bytes,
+        bytes,
         offset::OIL_RANGE_LOW,
         &celsius_i16(oil.range.0).to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::OIL_RANGE_HIGH,
         &celsius_i16(oil.range.1).to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::OIL_SENSOR_ZERO,
         &oil.sensor.zero_counts.to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::OIL_SENSOR_VALID_MIN,
         &oil.sensor.valid_min_counts.to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::OIL_SENSOR_VALID_MAX,
         &oil.sensor.valid_max_counts.to_le_bytes(),
     );
     put(
-        &mut bytes,
+        bytes,
         offset::OIL_SENSOR_PER_COUNT,
         &oil.sensor.centi_per_count_q16.to_le_bytes(),
     );
+}
 
-    encode_commands(&mut bytes, &spec.valve_commands);
+/// Everything after the header but the CRC: valve commands, nominal rows,
+/// the estimator, the further load points, the oil offsets.
+fn put_body(bytes: &mut Vec<u8>, spec: &TableSpec, e: &EstimatorHeader) {
+    let (load, oil) = (&spec.load, &spec.oil);
+    encode_commands(bytes, &spec.valve_commands);
     for row in &spec.nominal {
         for v in row {
             bytes.extend_from_slice(&v.0.to_le_bytes());
@@ -626,16 +688,16 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
         }
     }
     match &spec.estimator {
-        EstimatorSpec::PaperBezier(segments) => encode_segments(&mut bytes, segments, &orders),
+        EstimatorSpec::PaperBezier(segments) => encode_segments(bytes, segments, &e.orders),
         EstimatorSpec::PressureMap { windows, .. } => {
-            let layout = WindowLayout::new(spec.observed_joints, map_actuators);
+            let layout = WindowLayout::new(spec.observed_joints, e.map_actuators);
             for w in windows {
                 bytes.extend_from_slice(&w.to_bytes(&layout));
             }
         }
     }
     for point in &load.further {
-        encode_commands(&mut bytes, &point.valve_commands);
+        encode_commands(bytes, &point.valve_commands);
         for row in &point.nominal_dp {
             for v in row {
                 bytes.extend_from_slice(&v.0.to_le_bytes());
@@ -649,10 +711,6 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
             }
         }
     }
-    bytes.extend_from_slice(&[0; 4]);
-    fix_crc(&mut bytes);
-    MotionTable::parse(&bytes).map_err(EncodeError::Invalid)?;
-    Ok(bytes)
 }
 
 /// A temperature as the table's i16 (saturated: the parser refuses one
