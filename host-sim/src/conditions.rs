@@ -125,12 +125,11 @@ impl Conditions {
     /// Checks each value on its own (the field names are the scenario
     /// file's, under `prefix`).
     pub fn validate(&self, prefix: &str) -> Result<(), FieldError> {
-        let check = |name: &str, v: Option<f64>, (lo, hi): (f64, f64), unit: &str| match v {
-            Some(v) if !(v.is_finite() && (lo..=hi).contains(&v)) => Err(FieldError::new(
-                format!("{prefix}{name}"),
-                format!("must be in [{lo}, {hi}] {unit}, got {v}"),
-            )),
-            _ => Ok(()),
+        let check = |name: &str, v: Option<f64>, bounds: (f64, f64), unit: &str| match v {
+            Some(v) => {
+                FieldError::check_range(&format!("{prefix}{name}"), v, bounds, unit).map(|_| ())
+            }
+            None => Ok(()),
         };
         // the plant file's own payload range
         check("payload_kg", self.payload_kg, (0.0, 1000.0), "kg")?;

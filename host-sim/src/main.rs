@@ -412,13 +412,9 @@ fn load_params(path: Option<&Path>) -> Result<PlantParams, SimError> {
 const DT_RANGE_S: (f64, f64) = (1e-5, 0.01);
 
 fn check_dt(dt: f64) -> Result<(), SimError> {
-    if !(dt.is_finite() && (DT_RANGE_S.0..=DT_RANGE_S.1).contains(&dt)) {
-        return Err(SimError::Invalid(format!(
-            "--dt: must be in [{}, {}] s, got {dt}",
-            DT_RANGE_S.0, DT_RANGE_S.1
-        )));
-    }
-    Ok(())
+    crane_motions::error::FieldError::check_range("--dt", dt, DT_RANGE_S, "s")
+        .map(|_| ())
+        .map_err(|e| SimError::Invalid(e.to_string()))
 }
 
 /// A count option must be 1 … `max`.

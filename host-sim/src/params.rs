@@ -219,16 +219,7 @@ impl ValveQuirks {
     }
 
     fn validate(&self) -> Result<(), FieldError> {
-        let check = |field: String, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(FieldError::new(
-                    field,
-                    format!("must be in [{lo}, {hi}], got {v}"),
-                ))
-            }
-        };
+        let check = |field: String, v: f64, lo: f64, hi: f64| range(&field, v, (lo, hi), "");
         for j in 0..4 {
             for d in 0..2 {
                 // a section that delivers under a fifth or over 5x its rated
@@ -267,28 +258,17 @@ impl ValveQuirks {
     }
 }
 
-fn in_range(field: &str, v: f64, (lo, hi): (f64, f64), unit: &str) -> Result<(), FieldError> {
-    if v.is_finite() && (lo..=hi).contains(&v) {
-        Ok(())
-    } else {
-        Err(FieldError::new(
-            field.to_string(),
-            format!("must be in [{lo}, {hi}] {unit}, got {v}"),
-        ))
-    }
-}
-
 impl Oil {
     fn validate(&self) -> Result<(), FieldError> {
         // ISO VG 10 to VG 150 at 40 °C; a mineral oil keeps 5–25% of it at
         // 100 °C (viscosity index about 0–200)
-        in_range(
+        range(
             "oil.viscosity_40c_mm2_s",
             self.viscosity_40c_mm2_s,
             (5.0, 200.0),
             "mm²/s",
         )?;
-        in_range(
+        range(
             "oil.viscosity_100c_mm2_s",
             self.viscosity_100c_mm2_s,
             (
@@ -298,21 +278,21 @@ impl Oil {
             "mm²/s (5–25% of the 40 °C value)",
         )?;
         // where a crane's oil runs
-        in_range(
+        range(
             "oil.reference_temperature_c",
             self.reference_temperature_c,
             (-20.0, 100.0),
             "°C",
         )?;
         // mineral oils lose 0.3–0.8% of their bulk modulus per kelvin
-        in_range(
+        range(
             "oil.bulk_modulus_per_k",
             self.bulk_modulus_per_k,
             (0.0, 0.02),
             "1/K",
         )?;
         // liquids: 2e-4 (water) to 1.2e-3 /K (light oils)
-        in_range(
+        range(
             "oil.thermal_expansion_per_k",
             self.thermal_expansion_per_k,
             (0.0, 2e-3),
@@ -324,23 +304,23 @@ impl Oil {
 impl Envelope {
     fn validate(&self) -> Result<(), FieldError> {
         // the plant file's own payload range
-        in_range("envelope.grapple_kg", self.grapple_kg, (0.0, 1000.0), "kg")?;
-        in_range(
+        range("envelope.grapple_kg", self.grapple_kg, (0.0, 1000.0), "kg")?;
+        range(
             "envelope.rated_payload_kg",
             self.rated_payload_kg,
             (self.grapple_kg, 1000.0),
             "kg (at least the grapple)",
         )?;
         let [cold, hot] = self.oil_temperature_c;
-        in_range("envelope.oil_temperature_c[0]", cold, (-40.0, 100.0), "°C")?;
-        in_range(
+        range("envelope.oil_temperature_c[0]", cold, (-40.0, 100.0), "°C")?;
+        range(
             "envelope.oil_temperature_c[1]",
             hot,
             (cold, 100.0),
             "°C (at least the cold end)",
         )?;
         // up to 2 MPa: the plant file's transducer offsets
-        in_range(
+        range(
             "envelope.transducer_zero_spread_pa",
             self.transducer_zero_spread_pa,
             (0.0, 2e6),
@@ -435,36 +415,16 @@ impl PlantParams {
 
     /// Checks every value against the physical range of a crane of this
     /// class (also run on the parameters a scenario's conditions make).
+    ///
+    /// Every value must lie in the range of a hydraulic crane of this class
+    /// (a forestry crane of 5–10 m reach on mobile hydraulics); outside it
+    /// the models (orifice flow, chamber stiffness, end stops) and the
+    /// integrator's step are not valid, and a value like relief_pa = 1 or
+    /// bore_m = 1e-300 would only show up later as an "unstable
+    /// integrator". The ranges are wide on purpose: a limit of
+    /// plausibility, not a tolerance. Each is checked by
+    /// `FieldError::check_range`.
     pub fn validate(&self) -> Result<(), FieldError> {
-        // Every value must lie in the range of a hydraulic crane of this
-        // class (a forestry crane of 5–10 m reach on mobile hydraulics);
-        // outside it the models (orifice flow, chamber stiffness, end
-        // stops) and the integrator's step are not valid, and a value like
-        // relief_pa = 1 or bore_m = 1e-300 would only show up later as an
-        // "unstable integrator". The ranges are wide on purpose: a limit
-        // of plausibility, not a tolerance.
-        let within = |field: &str, v: f64, (lo, hi): (f64, f64), unit: &str| {
-            if v.is_finite() && (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(FieldError::new(
-                    field.to_string(),
-                    format!("must be in [{lo:e}, {hi:e}] {unit}, got {v}"),
-                ))
-            }
-        };
-        let positive = |field: &str, v: f64, range: (f64, f64), unit: &str| {
-            if v > 0.0 {
-                within(field, v, range, unit)
-            } else {
-                Err(FieldError::new(
-                    field.to_string(),
-                    format!("must be positive, got {v}"),
-                ))
-            }
-        };
-        let non_negative =
-            |field: &str, v: f64, range: (f64, f64), unit: &str| within(field, v, range, unit);
         if self.links.len() != 4 {
             return Err(FieldError::new(
                 "links".into(),
@@ -478,240 +438,20 @@ impl PlantParams {
             ));
         }
         // on Earth's surface
-        positive("gravity_m_s2", self.gravity_m_s2, (9.7, 9.9), "m/s²")?;
+        range("gravity_m_s2", self.gravity_m_s2, (9.7, 9.9), "m/s²")?;
         // up to a 1 t log bundle: beyond the class's lifting capacity
-        non_negative("payload_kg", self.payload_kg, (0.0, 1000.0), "kg")?;
+        range("payload_kg", self.payload_kg, (0.0, 1000.0), "kg")?;
         for (i, l) in self.links.iter().enumerate() {
-            // a grapple to a crane pillar
-            positive(
-                &format!("links[{i}].mass_kg"),
-                l.mass_kg,
-                (0.1, 5000.0),
-                "kg",
-            )?;
-            for (k, v) in l.inertia_kgm2.iter().enumerate() {
-                let field = format!("links[{i}].inertia_kgm2[{k}]");
-                positive(&field, *v, (1e-3, 1e5), "kg·m²")?;
-            }
-            for (k, v) in l.com_m.iter().enumerate() {
-                // within the link's own 10 m
-                within(&format!("links[{i}].com_m[{k}]"), *v, (-10.0, 10.0), "m")?;
-            }
+            validate_link(l, i)?;
         }
-        // entrained air (0.1 GPa) to stiff steel-piped mineral oil (2.5 GPa)
-        let bulk = (1e8, 2.5e9);
-        positive(
-            "fluid.bulk_modulus_pa",
-            self.fluid.bulk_modulus_pa,
-            bulk,
-            "Pa",
-        )?;
-        // hydraulic oils and water glycols
-        let density = (700.0, 1200.0);
-        positive(
-            "fluid.density_kg_m3",
-            self.fluid.density_kg_m3,
-            density,
-            "kg/m³",
-        )?;
-        // orifice discharge coefficients (sharp-edged: about 0.6–0.7)
-        let cd = (0.3, 1.0);
-        positive(
-            "fluid.discharge_coefficient",
-            self.fluid.discharge_coefficient,
-            cd,
-            "",
-        )?;
-        let laminar = (1e3, 2e6);
-        positive(
-            "fluid.laminar_dp_pa",
-            self.fluid.laminar_dp_pa,
-            laminar,
-            "Pa",
-        )?;
-        // mobile hydraulics: 5–42 MPa pumps and reliefs
-        let pressure = (5e6, 42e6);
-        positive(
-            "supply.pressure_pa",
-            self.supply.pressure_pa,
-            pressure,
-            "Pa",
-        )?;
-        positive("supply.relief_pa", self.supply.relief_pa, pressure, "Pa")?;
-        non_negative("supply.tank_pa", self.supply.tank_pa, (0.0, 1e6), "Pa")?;
-        let compensator = (1e5, 5e6);
-        positive(
-            "supply.compensator_dp_pa",
-            self.supply.compensator_dp_pa,
-            compensator,
-            "Pa",
-        )?;
-        if self.supply.compensator_dp_pa >= self.supply.pressure_pa {
-            return Err(FieldError::new(
-                "supply.compensator_dp_pa".into(),
-                "must be below the supply pressure".into(),
-            ));
-        }
-        if let Some(flow) = self.supply.pump_flow_m3_s {
-            // 1 L/min (a hand pump) to 1,000 L/min (the largest mobile pumps)
-            positive(
-                "supply.pump_flow_m3_s",
-                flow,
-                (1.0 / 60_000.0, 1000.0 / 60_000.0),
-                "m³/s",
-            )?;
-        }
-        // proportional valves: a few Hz (pilot-operated) to 200 Hz (servo)
-        positive(
-            "valves.bandwidth_hz",
-            self.valves.bandwidth_hz,
-            (1.0, 200.0),
-            "Hz",
-        )?;
-        if !(0.0..0.5).contains(&self.valves.overlap) {
-            return Err(FieldError::new(
-                "valves.overlap".into(),
-                format!("must be in [0, 0.5), got {}", self.valves.overlap),
-            ));
-        }
-        let back = (1e3, 5e6);
-        positive(
-            "valves.min_back_pressure_pa",
-            self.valves.min_back_pressure_pa,
-            back,
-            "Pa",
-        )?;
-        // up to 0.6 L/min per MPa: a worn spool
-        let leakage = (0.0, 1e-11);
-        non_negative(
-            "valves.leakage_m3_s_pa",
-            self.valves.leakage_m3_s_pa,
-            leakage,
-            "m³/(s·Pa)",
-        )?;
-        let relief_gain = (1e-12, 1e-7);
-        positive(
-            "valves.relief_gain_m3_s_pa",
-            self.valves.relief_gain_m3_s_pa,
-            relief_gain,
-            "m³/(s·Pa)",
-        )?;
+        self.fluid.validate()?;
+        self.supply.validate()?;
+        self.valves.validate()?;
         for (i, a) in self.actuators.iter().enumerate() {
-            let (sizes, frictions): (Vec<(&str, f64)>, [f64; 2]) = match *a {
-                ActuatorParams::Rotary {
-                    displacement_m3_rad,
-                    dead_volume_m3,
-                    friction_coulomb,
-                    friction_viscous,
-                } => (
-                    vec![
-                        ("displacement_m3_rad", displacement_m3_rad),
-                        ("dead_volume_m3", dead_volume_m3),
-                    ],
-                    [friction_coulomb, friction_viscous],
-                ),
-                ActuatorParams::Boom {
-                    bore_m,
-                    rod_m,
-                    base_m,
-                    arm_m,
-                    angle_offset_rad,
-                    dead_volume_m3,
-                    friction_coulomb,
-                    friction_viscous,
-                } => (
-                    vec![
-                        ("bore_m", bore_m),
-                        ("rod_m", rod_m),
-                        ("base_m", base_m),
-                        ("arm_m", arm_m),
-                        ("angle_offset_rad", angle_offset_rad),
-                        ("dead_volume_m3", dead_volume_m3),
-                    ],
-                    [friction_coulomb, friction_viscous],
-                ),
-                ActuatorParams::Telescope {
-                    bore_m,
-                    rod_m,
-                    dead_volume_m3,
-                    friction_coulomb,
-                    friction_viscous,
-                } => (
-                    vec![
-                        ("bore_m", bore_m),
-                        ("rod_m", rod_m),
-                        ("dead_volume_m3", dead_volume_m3),
-                    ],
-                    [friction_coulomb, friction_viscous],
-                ),
-            };
-            for (name, v) in sizes.iter().copied() {
-                let (range, unit) = match name {
-                    // cylinders of 10 mm to 0.5 m bore
-                    "bore_m" | "rod_m" => ((0.01, 0.5), "m"),
-                    // linkage lengths of a crane's booms
-                    "base_m" | "arm_m" => ((0.05, 5.0), "m"),
-                    "angle_offset_rad" => ((1e-6, std::f64::consts::TAU), "rad"),
-                    // hoses and end caps: 10 mL to 10 L
-                    "dead_volume_m3" => ((1e-5, 1e-2), "m³"),
-                    // slew motors: 1 mL to 10 L per rad
-                    _ => ((1e-6, 1e-2), "m³/rad"),
-                };
-                positive(&format!("actuators[{i}].{name}"), v, range, unit)?;
-            }
-            let (coulomb, viscous) = ((0.0, 1e5), (0.0, 1e6));
-            non_negative(
-                &format!("actuators[{i}].friction_coulomb"),
-                frictions[0],
-                coulomb,
-                "N or N·m",
-            )?;
-            non_negative(
-                &format!("actuators[{i}].friction_viscous"),
-                frictions[1],
-                viscous,
-                "N·s/m or N·m·s/rad",
-            )?;
-            let bore = sizes.iter().find(|(n, _)| *n == "bore_m").map(|x| x.1);
-            let rod = sizes.iter().find(|(n, _)| *n == "rod_m").map(|x| x.1);
-            if let (Some(bore), Some(rod)) = (bore, rod) {
-                if rod >= bore {
-                    return Err(FieldError::new(
-                        format!("actuators[{i}].rod_m"),
-                        format!("must be smaller than the bore {bore}, got {rod}"),
-                    ));
-                }
-            }
+            a.validate(i)?;
         }
-        // rubber buffers (1e5) to steel on steel (1e9)
-        let stiffness = (1e5, 1e9);
-        positive(
-            "end_stops.stiffness",
-            self.end_stops.stiffness,
-            stiffness,
-            "N/m or N·m/rad",
-        )?;
-        non_negative(
-            "end_stops.damping",
-            self.end_stops.damping,
-            (0.0, 1e8),
-            "N·s/m",
-        )?;
-        non_negative(
-            "end_stops.margin",
-            self.end_stops.margin,
-            (0.0, 0.1),
-            "m or rad",
-        )?;
-        // transducers of 1 to 100 MPa span
-        positive("sensors.range_pa", self.sensors.range_pa, (1e6, 1e8), "Pa")?;
-        non_negative("sensors.noise_pa", self.sensors.noise_pa, (0.0, 1e6), "Pa")?;
-        within(
-            "sensors.offset_pa",
-            self.sensors.offset_pa,
-            (-1e6, 1e6),
-            "Pa",
-        )?;
+        self.end_stops.validate()?;
+        self.sensors.validate()?;
         if let Some(q) = &self.quirks {
             q.validate()?;
         }
@@ -728,5 +468,243 @@ impl PlantParams {
     pub fn valve_quirks(&self) -> ValveQuirks {
         self.quirks
             .unwrap_or_else(|| ValveQuirks::ideal(self.valves.overlap))
+    }
+}
+
+/// `FieldError::check_range`, the value dropped.
+fn range(field: &str, v: f64, bounds: (f64, f64), unit: &str) -> Result<(), FieldError> {
+    FieldError::check_range(field, v, bounds, unit).map(|_| ())
+}
+
+/// Link `i`'s mass, inertia and centre of mass.
+fn validate_link(l: &LinkInertia, i: usize) -> Result<(), FieldError> {
+    // a grapple to a crane pillar
+    range(
+        &format!("links[{i}].mass_kg"),
+        l.mass_kg,
+        (0.1, 5000.0),
+        "kg",
+    )?;
+    for (k, v) in l.inertia_kgm2.iter().enumerate() {
+        range(
+            &format!("links[{i}].inertia_kgm2[{k}]"),
+            *v,
+            (1e-3, 1e5),
+            "kg·m²",
+        )?;
+    }
+    for (k, v) in l.com_m.iter().enumerate() {
+        // within the link's own 10 m
+        range(&format!("links[{i}].com_m[{k}]"), *v, (-10.0, 10.0), "m")?;
+    }
+    Ok(())
+}
+
+impl Fluid {
+    fn validate(&self) -> Result<(), FieldError> {
+        // entrained air (0.1 GPa) to stiff steel-piped mineral oil (2.5 GPa)
+        range(
+            "fluid.bulk_modulus_pa",
+            self.bulk_modulus_pa,
+            (1e8, 2.5e9),
+            "Pa",
+        )?;
+        // hydraulic oils and water glycols
+        range(
+            "fluid.density_kg_m3",
+            self.density_kg_m3,
+            (700.0, 1200.0),
+            "kg/m³",
+        )?;
+        // orifice discharge coefficients (sharp-edged: about 0.6–0.7)
+        range(
+            "fluid.discharge_coefficient",
+            self.discharge_coefficient,
+            (0.3, 1.0),
+            "",
+        )?;
+        range("fluid.laminar_dp_pa", self.laminar_dp_pa, (1e3, 2e6), "Pa")
+    }
+}
+
+impl Supply {
+    fn validate(&self) -> Result<(), FieldError> {
+        // mobile hydraulics: 5–42 MPa pumps and reliefs
+        let pressure = (5e6, 42e6);
+        range("supply.pressure_pa", self.pressure_pa, pressure, "Pa")?;
+        range("supply.relief_pa", self.relief_pa, pressure, "Pa")?;
+        range("supply.tank_pa", self.tank_pa, (0.0, 1e6), "Pa")?;
+        range(
+            "supply.compensator_dp_pa",
+            self.compensator_dp_pa,
+            (1e5, 5e6),
+            "Pa",
+        )?;
+        if self.compensator_dp_pa >= self.pressure_pa {
+            return Err(FieldError::new(
+                "supply.compensator_dp_pa".into(),
+                "must be below the supply pressure".into(),
+            ));
+        }
+        if let Some(flow) = self.pump_flow_m3_s {
+            // 1 L/min (a hand pump) to 1,000 L/min (the largest mobile pumps)
+            range(
+                "supply.pump_flow_m3_s",
+                flow,
+                (1.0 / 60_000.0, 1000.0 / 60_000.0),
+                "m³/s",
+            )?;
+        }
+        Ok(())
+    }
+}
+
+impl Valves {
+    fn validate(&self) -> Result<(), FieldError> {
+        // proportional valves: a few Hz (pilot-operated) to 200 Hz (servo)
+        range("valves.bandwidth_hz", self.bandwidth_hz, (1.0, 200.0), "Hz")?;
+        if !(0.0..0.5).contains(&self.overlap) {
+            return Err(FieldError::new(
+                "valves.overlap".into(),
+                format!("must be in [0, 0.5), got {}", self.overlap),
+            ));
+        }
+        range(
+            "valves.min_back_pressure_pa",
+            self.min_back_pressure_pa,
+            (1e3, 5e6),
+            "Pa",
+        )?;
+        // up to 0.6 L/min per MPa: a worn spool
+        range(
+            "valves.leakage_m3_s_pa",
+            self.leakage_m3_s_pa,
+            (0.0, 1e-11),
+            "m³/(s·Pa)",
+        )?;
+        range(
+            "valves.relief_gain_m3_s_pa",
+            self.relief_gain_m3_s_pa,
+            (1e-12, 1e-7),
+            "m³/(s·Pa)",
+        )
+    }
+}
+
+impl ActuatorParams {
+    /// The named sizes and the Coulomb and viscous friction.
+    fn sizes(&self) -> (Vec<(&'static str, f64)>, [f64; 2]) {
+        match *self {
+            ActuatorParams::Rotary {
+                displacement_m3_rad,
+                dead_volume_m3,
+                friction_coulomb,
+                friction_viscous,
+            } => (
+                vec![
+                    ("displacement_m3_rad", displacement_m3_rad),
+                    ("dead_volume_m3", dead_volume_m3),
+                ],
+                [friction_coulomb, friction_viscous],
+            ),
+            ActuatorParams::Boom {
+                bore_m,
+                rod_m,
+                base_m,
+                arm_m,
+                angle_offset_rad,
+                dead_volume_m3,
+                friction_coulomb,
+                friction_viscous,
+            } => (
+                vec![
+                    ("bore_m", bore_m),
+                    ("rod_m", rod_m),
+                    ("base_m", base_m),
+                    ("arm_m", arm_m),
+                    ("angle_offset_rad", angle_offset_rad),
+                    ("dead_volume_m3", dead_volume_m3),
+                ],
+                [friction_coulomb, friction_viscous],
+            ),
+            ActuatorParams::Telescope {
+                bore_m,
+                rod_m,
+                dead_volume_m3,
+                friction_coulomb,
+                friction_viscous,
+            } => (
+                vec![
+                    ("bore_m", bore_m),
+                    ("rod_m", rod_m),
+                    ("dead_volume_m3", dead_volume_m3),
+                ],
+                [friction_coulomb, friction_viscous],
+            ),
+        }
+    }
+
+    /// Actuator `i`'s sizes, friction, and rod inside its bore.
+    fn validate(&self, i: usize) -> Result<(), FieldError> {
+        let (sizes, frictions) = self.sizes();
+        for (name, v) in sizes.iter().copied() {
+            let (bounds, unit) = match name {
+                // cylinders of 10 mm to 0.5 m bore
+                "bore_m" | "rod_m" => ((0.01, 0.5), "m"),
+                // linkage lengths of a crane's booms
+                "base_m" | "arm_m" => ((0.05, 5.0), "m"),
+                "angle_offset_rad" => ((1e-6, std::f64::consts::TAU), "rad"),
+                // hoses and end caps: 10 mL to 10 L
+                "dead_volume_m3" => ((1e-5, 1e-2), "m³"),
+                // slew motors: 1 mL to 10 L per rad
+                _ => ((1e-6, 1e-2), "m³/rad"),
+            };
+            range(&format!("actuators[{i}].{name}"), v, bounds, unit)?;
+        }
+        range(
+            &format!("actuators[{i}].friction_coulomb"),
+            frictions[0],
+            (0.0, 1e5),
+            "N or N·m",
+        )?;
+        range(
+            &format!("actuators[{i}].friction_viscous"),
+            frictions[1],
+            (0.0, 1e6),
+            "N·s/m or N·m·s/rad",
+        )?;
+        let size = |n: &str| sizes.iter().find(|(name, _)| *name == n).map(|x| x.1);
+        if let (Some(bore), Some(rod)) = (size("bore_m"), size("rod_m")) {
+            if rod >= bore {
+                return Err(FieldError::new(
+                    format!("actuators[{i}].rod_m"),
+                    format!("must be smaller than the bore {bore}, got {rod}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl EndStops {
+    fn validate(&self) -> Result<(), FieldError> {
+        // rubber buffers (1e5) to steel on steel (1e9)
+        range(
+            "end_stops.stiffness",
+            self.stiffness,
+            (1e5, 1e9),
+            "N/m or N·m/rad",
+        )?;
+        range("end_stops.damping", self.damping, (0.0, 1e8), "N·s/m")?;
+        range("end_stops.margin", self.margin, (0.0, 0.1), "m or rad")
+    }
+}
+
+impl Sensors {
+    fn validate(&self) -> Result<(), FieldError> {
+        // transducers of 1 to 100 MPa span
+        range("sensors.range_pa", self.range_pa, (1e6, 1e8), "Pa")?;
+        range("sensors.noise_pa", self.noise_pa, (0.0, 1e6), "Pa")?;
+        range("sensors.offset_pa", self.offset_pa, (-1e6, 1e6), "Pa")
     }
 }

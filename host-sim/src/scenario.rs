@@ -377,13 +377,8 @@ impl ScenarioFile {
                 }
                 "gain" => {
                     let g = need("gain", f.gain)?;
-                    if !(GAIN_RANGE.0..=GAIN_RANGE.1).contains(&g) {
-                        return Err(invalid(
-                            origin,
-                            &field("gain"),
-                            format!("must be in [{}, {}], got {g}", GAIN_RANGE.0, GAIN_RANGE.1),
-                        ));
-                    }
+                    FieldError::check_range(&field("gain"), g, GAIN_RANGE, "")
+                        .map_err(|e| invalid(origin, &e.field, e.reason))?;
                     SensorFaultKind::Gain { gain: g }
                 }
                 other => {

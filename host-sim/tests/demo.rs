@@ -372,7 +372,7 @@ fn scenario_replays_and_bad_scenarios() {
         (
             "leak",
             "leakage_factor = -1.0\n",
-            vec!["leakage_factor: must be in [0, 1000] , got -1"],
+            vec!["leakage_factor: must be in [0, 1000], got -1"],
         ),
         (
             "worn",
@@ -723,7 +723,7 @@ fn invalid_parameters() {
             "--out",
             dir.join("x.bin").to_str().unwrap(),
         ]),
-        &["bad.toml: fluid.bulk_modulus_pa: must be positive, got -1200000000"],
+        &["bad.toml: fluid.bulk_modulus_pa: must be in [100000000, 2.5e9] Pa, got -1.2e9"],
     );
     assert!(!dir.join("x.bin").exists());
     // a malformed plant file names the line and column (before: "toml")
@@ -748,17 +748,17 @@ fn invalid_parameters() {
         (
             "relief_pa = 21.0e6",
             "relief_pa = 1",
-            "supply.relief_pa: must be in [5e6, 4.2e7] Pa, got 1",
+            "supply.relief_pa: must be in [5000000, 42000000] Pa, got 1",
         ),
         (
             "bore_m = 0.080",
             "bore_m = 1e-300",
-            "actuators[1].bore_m: must be in [1e-2, 5e-1] m, got 0.",
+            "actuators[1].bore_m: must be in [0.01, 0.5] m, got 1e-300",
         ),
         (
             "noise_pa = 20.0e3",
             "noise_pa = 5e9",
-            "sensors.noise_pa: must be in [0e0, 1e6] Pa, got 5000000000",
+            "sensors.noise_pa: must be in [0, 1000000] Pa, got 5e9",
         ),
     ] {
         assert!(base.contains(from), "{from}");
@@ -818,11 +818,11 @@ fn stiffest_oil_at_the_largest_step_and_bad_steps() {
     .is_ok());
     assert_error(
         &run(&["--dt=-1", "bench"]),
-        &["--dt: must be in [0.00001, 0.01] s, got -1"],
+        &["--dt: must be in [1e-5, 0.01] s, got -1"],
     );
     assert_error(
         &run(&["--dt=1e-12", "bench"]),
-        &["--dt: must be in [0.00001, 0.01] s, got 0.000000000001"],
+        &["--dt: must be in [1e-5, 0.01] s, got 1e-12"],
     );
 }
 

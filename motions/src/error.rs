@@ -22,6 +22,35 @@ impl FieldError {
     pub fn new(field: String, reason: String) -> FieldError {
         FieldError { field, reason }
     }
+
+    /// The one range check of every file validation: `v` if it is finite
+    /// and within [lo, hi] (both included), else the field's error
+    /// `must be in [lo, hi] UNIT, got V` (numbers as [`shown`]; no unit
+    /// word when `unit` is empty).
+    pub fn check_range(
+        field: &str,
+        v: f64,
+        (lo, hi): (f64, f64),
+        unit: &str,
+    ) -> Result<f64, FieldError> {
+        if v.is_finite() && (lo..=hi).contains(&v) {
+            return Ok(v);
+        }
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
+        Err(FieldError::new(
+            field.to_string(),
+            format!(
+                "must be in [{}, {}]{unit}, got {}",
+                shown(lo),
+                shown(hi),
+                shown(v)
+            ),
+        ))
+    }
 }
 
 /// A crane file could not be read or is invalid.

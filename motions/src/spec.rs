@@ -10,7 +10,7 @@ use std::path::{Path as FsPath, PathBuf};
 use serde::Deserialize;
 
 use crate::crane::{line_col, Crane, DEFAULT_CRANE_NAME};
-use crate::error::SpecError;
+use crate::error::{FieldError, SpecError};
 use crate::optimize::{Objective, OptimizerSettings};
 use crate::path::{CartesianPath, Circle, Parabola, Spline};
 use crate::telescope::TelescopeKind;
@@ -423,13 +423,13 @@ impl MotionSpec {
                 format!("must be in [0, 0.25), got {}", margins.position),
             ));
         }
-        if !(margins.velocity_fraction >= 0.5 && margins.velocity_fraction <= 1.0) {
-            return Err(invalid(
-                origin,
-                "margins.velocity_fraction",
-                format!("must be in [0.5, 1], got {}", margins.velocity_fraction),
-            ));
-        }
+        FieldError::check_range(
+            "margins.velocity_fraction",
+            margins.velocity_fraction,
+            (0.5, 1.0),
+            "",
+        )
+        .map_err(|e| invalid(origin, &e.field, e.reason))?;
         let p = &file.profile;
         finite(origin, "profile.paper_fraction", &[p.paper_fraction])?;
         finite(origin, "profile.limit_fraction", &[p.limit_fraction])?;
@@ -462,16 +462,13 @@ impl MotionSpec {
             "motion.transition_fraction",
             &[m.transition_fraction],
         )?;
-        if !(MIN_SAMPLE_PERIOD_S..=1.0).contains(&m.sample_period_s) {
-            return Err(invalid(
-                origin,
-                "motion.sample_period_s",
-                format!(
-                    "must be in [{MIN_SAMPLE_PERIOD_S}, 1] s, got {}",
-                    crate::error::shown(m.sample_period_s)
-                ),
-            ));
-        }
+        FieldError::check_range(
+            "motion.sample_period_s",
+            m.sample_period_s,
+            (MIN_SAMPLE_PERIOD_S, 1.0),
+            "s",
+        )
+        .map_err(|e| invalid(origin, &e.field, e.reason))?;
         if !(1..=1000).contains(&m.revolutions) {
             return Err(invalid(
                 origin,
@@ -772,12 +769,12 @@ order = 2
             (
                 "order = 2\n",
                 "order = 2\n[motion]\nsample_period_s = 1e-9\n",
-                "s.toml: motion.sample_period_s: must be in [0.0001, 1] s, got 1e-9",
+                "s.toml: motion.sample_period_s: must be in [1e-4, 1] s, got 1e-9",
             ),
             (
                 "order = 2\n",
                 "order = 2\n[motion]\nsample_period_s = 1e-300\n",
-                "s.toml: motion.sample_period_s: must be in [0.0001, 1] s, got 1e-300",
+                "s.toml: motion.sample_period_s: must be in [1e-4, 1] s, got 1e-300",
             ),
             (
                 "order = 2\n",
@@ -822,7 +819,7 @@ order = 2
             (
                 "order = 2\n",
                 "order = 2\n[motion]\nsample_period_s = 0.0\n",
-                "s.toml: motion.sample_period_s: must be in [0.0001, 1] s, got 0",
+                "s.toml: motion.sample_period_s: must be in [1e-4, 1] s, got 0",
             ),
             (
                 "order = 2\n",
