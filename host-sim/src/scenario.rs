@@ -253,48 +253,58 @@ impl ScenarioFile {
         duration_s: f64,
         default_seed: u64,
     ) -> Result<Resolved, SimError> {
-        let base = Scenario::NOMINAL;
-        let start_at = base.start_at;
-        let tick = |field: &str, t: f64| -> Result<usize, SimError> {
-            if !t.is_finite() || t < 0.0 {
-                return Err(invalid(
-                    origin,
-                    field,
-                    format!("must be a finite time ≥ 0 s, got {t}"),
-                ));
-            }
-            if t > duration_s {
-                return Err(invalid(
-                    origin,
-                    field,
-                    format!("{t} s is after the motion ends ({duration_s:.2} s after start)"),
-                ));
-            }
-            Ok(start_at + (t / period_s).round() as usize)
+        let r = Resolver {
+            origin,
+            period_s,
+            duration_s,
+            start_at: Scenario::NOMINAL.start_at,
         };
-        let finite = |field: &str, v: f64| {
-            if v.is_finite() {
-                Ok(v)
-            } else {
-                Err(invalid(origin, field, format!("must be finite, got {v}")))
-            }
-        };
+        let (start_offset, payload_delta_kg) = self.start_and_payload(&r)?;
+        let (conditions, changes) = self.conditions_and_changes(&r)?;
+        let mut scenario = Scenario::NOMINAL;
+        for (i, f) in self.sensor_fault.iter().enumerate() {
+            scenario.sensor_faults.push(f.resolve(&r, i)?);
+        }
+        for (i, f) in self.valve_fault.iter().enumerate() {
+            scenario.valve_faults.push(f.resolve(&r, i)?);
+        }
+        scenario.release_enable_at = self
+            .dead_man_release_s
+            .map(|t| r.tick("dead_man_release_s", t))
+            .transpose()?;
+        scenario.stop_at = self.stop_s.map(|t| r.tick("stop_s", t)).transpose()?;
+        if let Some(s) = &self.slew_switch {
+            scenario.slew_switch_stuck = Some(s.resolve(&r)?);
+        }
+        Ok(Resolved {
+            scenario,
+            start_offset,
+            payload_delta_kg,
+            conditions,
+            changes,
+            seed: self.seed.unwrap_or(default_seed),
+        })
+    }
+
+    /// The start offset and the tip-mass change, checked.
+    fn start_and_payload(&self, r: &Resolver<'_>) -> Result<([f64; 4], f64), SimError> {
         let start_offset = self.start_offset.unwrap_or([0.0; 4]);
         for (j, v) in start_offset.iter().enumerate() {
-            finite(&format!("start_offset[{j}]"), *v)?;
+            r.finite(&format!("start_offset[{j}]"), *v)?;
             if v.abs() > 1.0 {
                 return Err(invalid(
-                    origin,
+                    r.origin,
                     &format!("start_offset[{j}]"),
                     format!("{v} is more than 1 rad/m off the table's start"),
                 ));
             }
         }
-        let payload_delta_kg = finite("payload_delta_kg", self.payload_delta_kg.unwrap_or(0.0))?;
+        let payload_delta_kg =
+            r.finite("payload_delta_kg", self.payload_delta_kg.unwrap_or(0.0))?;
         // a change within the plant files' own tip-mass range (0 … 1000 kg)
         if payload_delta_kg.abs() > 1000.0 {
             return Err(invalid(
-                origin,
+                r.origin,
                 "payload_delta_kg",
                 format!(
                     "must be in [-1000, 1000] kg (a change of the 0 … 1000 kg tip mass), got {}",
@@ -304,12 +314,22 @@ impl ScenarioFile {
         }
         if self.payload_delta_kg.is_some() && self.payload_kg.is_some() {
             return Err(invalid(
-                origin,
+                r.origin,
                 "payload_kg",
                 "give payload_kg (the tip mass) or payload_delta_kg (a change of it), not both",
             ));
         }
-        let field_error = |FieldError { field, reason }| invalid(origin, &field, reason);
+        Ok((start_offset, payload_delta_kg))
+    }
+
+    /// The conditions from the start and the changes in time order,
+    /// checked.
+    #[allow(clippy::type_complexity)]
+    fn conditions_and_changes(
+        &self,
+        r: &Resolver<'_>,
+    ) -> Result<(Conditions, Vec<(usize, Conditions)>), SimError> {
+        let field_error = |FieldError { field, reason }| invalid(r.origin, &field, reason);
         let conditions = Conditions {
             payload_kg: self.payload_kg,
             oil_temperature_c: self.oil_temperature_c,
@@ -323,169 +343,221 @@ impl ScenarioFile {
             let set = c.conditions();
             if set.is_empty() {
                 return Err(invalid(
-                    origin,
+                    r.origin,
                     &format!("change[{i}]"),
                     "names no condition (payload_kg, oil_temperature_c, pump_flow_l_min, leakage_factor)",
                 ));
             }
             set.validate(&prefix).map_err(field_error)?;
-            changes.push((tick(&format!("{prefix}at_s"), c.at_s)?, set));
+            changes.push((r.tick(&format!("{prefix}at_s"), c.at_s)?, set));
         }
         // in time order; changes at the same tick apply in file order
         changes.sort_by_key(|(tick, _)| *tick);
-        let mut scenario = base;
-        for (i, f) in self.sensor_fault.iter().enumerate() {
-            let field = |k: &str| format!("sensor_fault[{i}].{k}");
-            if f.channel >= 8 {
-                return Err(invalid(
-                    origin,
-                    &field("channel"),
-                    format!("must be 0 … 7, got {}", f.channel),
-                ));
-            }
-            let need = |k: &str, v: Option<f64>| -> Result<f64, SimError> {
-                let v = v.ok_or_else(|| {
-                    invalid(origin, &field(k), format!("required for kind {}", f.kind))
-                })?;
-                finite(&field(k), v)
-            };
-            let kind = match f.kind.as_str() {
-                "open" => SensorFaultKind::Open,
-                "short" => SensorFaultKind::Short,
-                "stuck" => SensorFaultKind::Stuck {
-                    value_pa: f
-                        .value_pa
-                        .map(|v| finite(&field("value_pa"), v))
-                        .transpose()?,
-                },
-                "drift" => SensorFaultKind::Drift {
-                    rate_pa_per_s: need("rate_pa_per_s", f.rate_pa_per_s)?,
-                },
-                "spike" => SensorFaultKind::Spike {
-                    value_pa: need("value_pa", f.value_pa)?,
-                },
-                "offset" => {
-                    let v = need("value_pa", f.value_pa)?;
-                    if v.abs() > OFFSET_RANGE_PA {
-                        return Err(invalid(
-                            origin,
-                            &field("value_pa"),
-                            format!("a zero shift must be within ±{OFFSET_RANGE_PA} Pa, got {v}"),
-                        ));
-                    }
-                    SensorFaultKind::Offset { value_pa: v }
-                }
-                "gain" => {
-                    let g = need("gain", f.gain)?;
-                    FieldError::check_range(&field("gain"), g, GAIN_RANGE, "")
-                        .map_err(|e| invalid(origin, &e.field, e.reason))?;
-                    SensorFaultKind::Gain { gain: g }
-                }
-                other => {
+        Ok((conditions, changes))
+    }
+}
+
+/// What resolving a scenario's times and values needs: the file's name,
+/// the tick period, the motion's duration and the start tick.
+struct Resolver<'a> {
+    origin: &'a str,
+    period_s: f64,
+    duration_s: f64,
+    start_at: usize,
+}
+
+impl Resolver<'_> {
+    /// The tick of time `t` after start, within the motion.
+    fn tick(&self, field: &str, t: f64) -> Result<usize, SimError> {
+        if !t.is_finite() || t < 0.0 {
+            return Err(invalid(
+                self.origin,
+                field,
+                format!("must be a finite time ≥ 0 s, got {t}"),
+            ));
+        }
+        if t > self.duration_s {
+            return Err(invalid(
+                self.origin,
+                field,
+                format!(
+                    "{t} s is after the motion ends ({:.2} s after start)",
+                    self.duration_s
+                ),
+            ));
+        }
+        Ok(self.start_at + (t / self.period_s).round() as usize)
+    }
+
+    /// `v`, if finite.
+    fn finite(&self, field: &str, v: f64) -> Result<f64, SimError> {
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(invalid(
+                self.origin,
+                field,
+                format!("must be finite, got {v}"),
+            ))
+        }
+    }
+}
+
+impl SensorFaultEntry {
+    /// Sensor fault `i`, checked.
+    fn resolve(&self, r: &Resolver<'_>, i: usize) -> Result<SensorFault, SimError> {
+        let f = self;
+        let field = |k: &str| format!("sensor_fault[{i}].{k}");
+        if f.channel >= 8 {
+            return Err(invalid(
+                r.origin,
+                &field("channel"),
+                format!("must be 0 … 7, got {}", f.channel),
+            ));
+        }
+        let need = |k: &str, v: Option<f64>| -> Result<f64, SimError> {
+            let v = v.ok_or_else(|| {
+                invalid(r.origin, &field(k), format!("required for kind {}", f.kind))
+            })?;
+            r.finite(&field(k), v)
+        };
+        let kind = match f.kind.as_str() {
+            "open" => SensorFaultKind::Open,
+            "short" => SensorFaultKind::Short,
+            "stuck" => SensorFaultKind::Stuck {
+                value_pa: f
+                    .value_pa
+                    .map(|v| r.finite(&field("value_pa"), v))
+                    .transpose()?,
+            },
+            "drift" => SensorFaultKind::Drift {
+                rate_pa_per_s: need("rate_pa_per_s", f.rate_pa_per_s)?,
+            },
+            "spike" => SensorFaultKind::Spike {
+                value_pa: need("value_pa", f.value_pa)?,
+            },
+            "offset" => {
+                let v = need("value_pa", f.value_pa)?;
+                if v.abs() > OFFSET_RANGE_PA {
                     return Err(invalid(
-                        origin,
-                        &field("kind"),
-                        format!(
+                        r.origin,
+                        &field("value_pa"),
+                        format!("a zero shift must be within ±{OFFSET_RANGE_PA} Pa, got {v}"),
+                    ));
+                }
+                SensorFaultKind::Offset { value_pa: v }
+            }
+            "gain" => {
+                let g = need("gain", f.gain)?;
+                FieldError::check_range(&field("gain"), g, GAIN_RANGE, "")
+                    .map_err(|e| invalid(r.origin, &e.field, e.reason))?;
+                SensorFaultKind::Gain { gain: g }
+            }
+            other => {
+                return Err(invalid(
+                    r.origin,
+                    &field("kind"),
+                    format!(
                         "unknown kind {other:?} (open, short, stuck, drift, spike, offset, gain)"
                     ),
-                    ))
-                }
-            };
-            if f.kind != "gain" && f.gain.is_some() {
-                return Err(invalid(
-                    origin,
-                    &field("gain"),
-                    "only kind gain takes a gain",
-                ));
+                ))
             }
-            scenario.sensor_faults.push(SensorFault {
-                channel: f.channel,
-                from_tick: f
-                    .at_s
-                    .map(|t| tick(&field("at_s"), t))
-                    .transpose()?
-                    .unwrap_or(0),
-                kind,
-            });
+        };
+        if f.kind != "gain" && f.gain.is_some() {
+            return Err(invalid(
+                r.origin,
+                &field("gain"),
+                "only kind gain takes a gain",
+            ));
         }
-        for (i, f) in self.valve_fault.iter().enumerate() {
-            let field = |k: &str| format!("valve_fault[{i}].{k}");
-            if f.valve >= 4 {
-                return Err(invalid(
-                    origin,
-                    &field("valve"),
-                    format!("must be 0 … 3, got {}", f.valve),
-                ));
-            }
-            // the value a kind needs, within its range (`range` as written
-            // in the error)
-            let value = |kind: &str, (lo, hi): (f64, f64), range: &str| {
-                let v = f.value.ok_or_else(|| {
-                    invalid(origin, &field("value"), format!("required for kind {kind}"))
-                })?;
-                if v.is_finite() && (lo..=hi).contains(&v) {
-                    Ok(v)
-                } else {
-                    Err(invalid(
-                        origin,
-                        &field("value"),
-                        format!("must be in {range}, got {v}"),
-                    ))
-                }
-            };
-            let kind = match f.kind.as_str() {
-                "dead" => ValveFaultKind::Dead,
-                "stuck" => ValveFaultKind::Stuck {
-                    value: value("stuck", (-1.0, 1.0), "−1 … 1")?,
-                },
-                "weak" => ValveFaultKind::Weak {
-                    gain: value("weak", (0.0, 1.0), "0 … 1")?,
-                },
-                other => {
-                    return Err(invalid(
-                        origin,
-                        &field("kind"),
-                        format!("unknown kind {other:?} (dead, stuck, weak)"),
-                    ))
-                }
-            };
-            scenario.valve_faults.push(ValveFault {
-                valve: f.valve,
-                from_tick: tick(&field("at_s"), f.at_s)?,
-                kind,
-            });
-        }
-        scenario.release_enable_at = self
-            .dead_man_release_s
-            .map(|t| tick("dead_man_release_s", t))
-            .transpose()?;
-        scenario.stop_at = self.stop_s.map(|t| tick("stop_s", t)).transpose()?;
-        if let Some(s) = &self.slew_switch {
-            let made = match s.stuck.as_str() {
-                "made" => true,
-                "open" => false,
-                other => {
-                    return Err(invalid(
-                        origin,
-                        "slew_switch.stuck",
-                        format!("unknown state {other:?} (made, open)"),
-                    ))
-                }
-            };
-            let from = s
+        Ok(SensorFault {
+            channel: f.channel,
+            from_tick: f
                 .at_s
-                .map(|t| tick("slew_switch.at_s", t))
+                .map(|t| r.tick(&field("at_s"), t))
                 .transpose()?
-                .unwrap_or(0);
-            scenario.slew_switch_stuck = Some((from, made));
-        }
-        Ok(Resolved {
-            scenario,
-            start_offset,
-            payload_delta_kg,
-            conditions,
-            changes,
-            seed: self.seed.unwrap_or(default_seed),
+                .unwrap_or(0),
+            kind,
         })
+    }
+}
+
+impl ValveFaultEntry {
+    /// Valve fault `i`, checked.
+    fn resolve(&self, r: &Resolver<'_>, i: usize) -> Result<ValveFault, SimError> {
+        let f = self;
+        let field = |k: &str| format!("valve_fault[{i}].{k}");
+        if f.valve >= 4 {
+            return Err(invalid(
+                r.origin,
+                &field("valve"),
+                format!("must be 0 … 3, got {}", f.valve),
+            ));
+        }
+        // the value a kind needs, within its range (`range` as written
+        // in the error)
+        let value = |kind: &str, (lo, hi): (f64, f64), range: &str| {
+            let v = f.value.ok_or_else(|| {
+                invalid(
+                    r.origin,
+                    &field("value"),
+                    format!("required for kind {kind}"),
+                )
+            })?;
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(v)
+            } else {
+                Err(invalid(
+                    r.origin,
+                    &field("value"),
+                    format!("must be in {range}, got {v}"),
+                ))
+            }
+        };
+        let kind = match f.kind.as_str() {
+            "dead" => ValveFaultKind::Dead,
+            "stuck" => ValveFaultKind::Stuck {
+                value: value("stuck", (-1.0, 1.0), "−1 … 1")?,
+            },
+            "weak" => ValveFaultKind::Weak {
+                gain: value("weak", (0.0, 1.0), "0 … 1")?,
+            },
+            other => {
+                return Err(invalid(
+                    r.origin,
+                    &field("kind"),
+                    format!("unknown kind {other:?} (dead, stuck, weak)"),
+                ))
+            }
+        };
+        Ok(ValveFault {
+            valve: f.valve,
+            from_tick: r.tick(&field("at_s"), f.at_s)?,
+            kind,
+        })
+    }
+}
+
+impl SlewSwitchEntry {
+    /// The tick the switch sticks from and whether it sticks made.
+    fn resolve(&self, r: &Resolver<'_>) -> Result<(usize, bool), SimError> {
+        let s = self;
+        let made = match s.stuck.as_str() {
+            "made" => true,
+            "open" => false,
+            other => {
+                return Err(invalid(
+                    r.origin,
+                    "slew_switch.stuck",
+                    format!("unknown state {other:?} (made, open)"),
+                ))
+            }
+        };
+        let from = s
+            .at_s
+            .map(|t| r.tick("slew_switch.at_s", t))
+            .transpose()?
+            .unwrap_or(0);
+        Ok((from, made))
     }
 }
