@@ -379,140 +379,16 @@ impl MotionSpec {
         let path = build_path(&file.path, origin)?;
         let (telescope, telescope_coefficients) = build_telescope(&file.telescope, &path, origin)?;
 
-        let o = &file.optimization;
-        if !(10..=MAX_EVALUATIONS).contains(&o.max_evaluations) {
-            return Err(invalid(
-                origin,
-                "optimization.max_evaluations",
-                format!(
-                    "must be in 10..={MAX_EVALUATIONS}, got {}",
-                    o.max_evaluations
-                ),
-            ));
-        }
-        if !(16..=100_000).contains(&o.grid_points) {
-            return Err(invalid(
-                origin,
-                "optimization.grid_points",
-                format!("must be in 16..=100000, got {}", o.grid_points),
-            ));
-        }
-        let work = o.max_evaluations.saturating_mul(o.grid_points);
-        if work > MAX_OPTIMIZATION_WORK {
-            return Err(invalid(
-                origin,
-                "optimization.grid_points",
-                format!(
-                    "{} evaluations × {} grid points = {work}; at most {MAX_OPTIMIZATION_WORK} \
-                     (about 10 s of optimization)",
-                    o.max_evaluations, o.grid_points
-                ),
-            ));
-        }
-        let margins = &file.margins;
-        finite(origin, "margins.position", &[margins.position])?;
-        finite(
-            origin,
-            "margins.velocity_fraction",
-            &[margins.velocity_fraction],
-        )?;
-        if !(0.0..0.25).contains(&margins.position) {
-            return Err(invalid(
-                origin,
-                "margins.position",
-                format!("must be in [0, 0.25), got {}", margins.position),
-            ));
-        }
-        FieldError::check_range(
-            "margins.velocity_fraction",
-            margins.velocity_fraction,
-            (0.5, 1.0),
-            "",
-        )
-        .map_err(|e| invalid(origin, &e.field, e.reason))?;
-        let p = &file.profile;
-        finite(origin, "profile.paper_fraction", &[p.paper_fraction])?;
-        finite(origin, "profile.limit_fraction", &[p.limit_fraction])?;
-        if !(16..=MAX_MOTION_GRID_POINTS).contains(&p.grid_points) {
-            return Err(invalid(
-                origin,
-                "profile.grid_points",
-                format!(
-                    "must be in 16..={MAX_MOTION_GRID_POINTS}, got {}",
-                    p.grid_points
-                ),
-            ));
-        }
-        for (field, v) in [
-            ("profile.paper_fraction", p.paper_fraction),
-            ("profile.limit_fraction", p.limit_fraction),
-        ] {
-            if !(v > 0.0 && v <= 1.0) {
-                return Err(invalid(
-                    origin,
-                    field,
-                    format!("must be in (0, 1], got {v}"),
-                ));
-            }
-        }
-        let m = &file.motion;
-        finite(origin, "motion.sample_period_s", &[m.sample_period_s])?;
-        finite(
-            origin,
-            "motion.transition_fraction",
-            &[m.transition_fraction],
-        )?;
-        FieldError::check_range(
-            "motion.sample_period_s",
-            m.sample_period_s,
-            (MIN_SAMPLE_PERIOD_S, 1.0),
-            "s",
-        )
-        .map_err(|e| invalid(origin, &e.field, e.reason))?;
-        if !(1..=1000).contains(&m.revolutions) {
-            return Err(invalid(
-                origin,
-                "motion.revolutions",
-                format!("must be in 1..=1000, got {}", m.revolutions),
-            ));
-        }
-        let revolutions = if path.is_periodic() { m.revolutions } else { 1 };
-        if revolutions.saturating_mul(p.grid_points) > MAX_MOTION_GRID_POINTS {
-            return Err(invalid(
-                origin,
-                "profile.grid_points",
-                format!(
-                    "{} points per revolution × {revolutions} revolutions = {} grid points; at most \
-                     {MAX_MOTION_GRID_POINTS} are planned",
-                    p.grid_points,
-                    revolutions.saturating_mul(p.grid_points)
-                ),
-            ));
-        }
-        if p.method == ProfileMethod::JerkLimited && !m.start_from_rest {
-            return Err(invalid(
-                origin,
-                "motion.start_from_rest",
-                "the jerk-limited profile plans rest to rest; use method = \"toppra\" \
-                 to start and end at speed"
-                    .into(),
-            ));
-        }
-        if p.method == ProfileMethod::JerkLimited && !p.acceleration_limits {
-            return Err(invalid(
-                origin,
-                "profile.acceleration_limits",
-                "the jerk-limited profile honours the acceleration limits; it cannot be false"
-                    .into(),
-            ));
-        }
-        if !(m.transition_fraction > 0.0 && m.transition_fraction < 0.5) {
-            return Err(invalid(
-                origin,
-                "motion.transition_fraction",
-                format!("must be in (0, 0.5), got {}", m.transition_fraction),
-            ));
-        }
+        let (o, margins, p, m) = (
+            &file.optimization,
+            &file.margins,
+            &file.profile,
+            &file.motion,
+        );
+        check_optimization(o, origin)?;
+        check_margins(margins, origin)?;
+        check_profile(p, origin)?;
+        check_motion(m, p, path.is_periodic(), origin)?;
         Ok(MotionSpec {
             name: file.name,
             description: file.description,
@@ -552,6 +428,162 @@ impl MotionSpec {
             control: file.control.mode,
         })
     }
+}
+
+/// `[optimization]`: the evaluation budget and its work bound.
+fn check_optimization(o: &OptimizationSpec, origin: &str) -> Result<(), SpecError> {
+    if !(10..=MAX_EVALUATIONS).contains(&o.max_evaluations) {
+        return Err(invalid(
+            origin,
+            "optimization.max_evaluations",
+            format!(
+                "must be in 10..={MAX_EVALUATIONS}, got {}",
+                o.max_evaluations
+            ),
+        ));
+    }
+    if !(16..=100_000).contains(&o.grid_points) {
+        return Err(invalid(
+            origin,
+            "optimization.grid_points",
+            format!("must be in 16..=100000, got {}", o.grid_points),
+        ));
+    }
+    let work = o.max_evaluations.saturating_mul(o.grid_points);
+    if work > MAX_OPTIMIZATION_WORK {
+        return Err(invalid(
+            origin,
+            "optimization.grid_points",
+            format!(
+                "{} evaluations × {} grid points = {work}; at most {MAX_OPTIMIZATION_WORK} \
+                 (about 10 s of optimization)",
+                o.max_evaluations, o.grid_points
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `[margins]`: the position margin and the velocity fraction.
+fn check_margins(margins: &MarginsSpec, origin: &str) -> Result<(), SpecError> {
+    finite(origin, "margins.position", &[margins.position])?;
+    finite(
+        origin,
+        "margins.velocity_fraction",
+        &[margins.velocity_fraction],
+    )?;
+    if !(0.0..0.25).contains(&margins.position) {
+        return Err(invalid(
+            origin,
+            "margins.position",
+            format!("must be in [0, 0.25), got {}", margins.position),
+        ));
+    }
+    FieldError::check_range(
+        "margins.velocity_fraction",
+        margins.velocity_fraction,
+        (0.5, 1.0),
+        "",
+    )
+    .map_err(|e| invalid(origin, &e.field, e.reason))?;
+    Ok(())
+}
+
+/// `[profile]`: the grid and the fractions.
+fn check_profile(p: &ProfileSpec, origin: &str) -> Result<(), SpecError> {
+    finite(origin, "profile.paper_fraction", &[p.paper_fraction])?;
+    finite(origin, "profile.limit_fraction", &[p.limit_fraction])?;
+    if !(16..=MAX_MOTION_GRID_POINTS).contains(&p.grid_points) {
+        return Err(invalid(
+            origin,
+            "profile.grid_points",
+            format!(
+                "must be in 16..={MAX_MOTION_GRID_POINTS}, got {}",
+                p.grid_points
+            ),
+        ));
+    }
+    for (field, v) in [
+        ("profile.paper_fraction", p.paper_fraction),
+        ("profile.limit_fraction", p.limit_fraction),
+    ] {
+        if !(v > 0.0 && v <= 1.0) {
+            return Err(invalid(
+                origin,
+                field,
+                format!("must be in (0, 1], got {v}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `[motion]` with the profile it is planned by: the sample period, the
+/// revolutions within the grid bound, the transitions, and what the
+/// jerk-limited profile needs.
+fn check_motion(
+    m: &MotionSpecSection,
+    p: &ProfileSpec,
+    periodic: bool,
+    origin: &str,
+) -> Result<(), SpecError> {
+    finite(origin, "motion.sample_period_s", &[m.sample_period_s])?;
+    finite(
+        origin,
+        "motion.transition_fraction",
+        &[m.transition_fraction],
+    )?;
+    FieldError::check_range(
+        "motion.sample_period_s",
+        m.sample_period_s,
+        (MIN_SAMPLE_PERIOD_S, 1.0),
+        "s",
+    )
+    .map_err(|e| invalid(origin, &e.field, e.reason))?;
+    if !(1..=1000).contains(&m.revolutions) {
+        return Err(invalid(
+            origin,
+            "motion.revolutions",
+            format!("must be in 1..=1000, got {}", m.revolutions),
+        ));
+    }
+    let revolutions = if periodic { m.revolutions } else { 1 };
+    if revolutions.saturating_mul(p.grid_points) > MAX_MOTION_GRID_POINTS {
+        return Err(invalid(
+            origin,
+            "profile.grid_points",
+            format!(
+                "{} points per revolution × {revolutions} revolutions = {} grid points; at most \
+                 {MAX_MOTION_GRID_POINTS} are planned",
+                p.grid_points,
+                revolutions.saturating_mul(p.grid_points)
+            ),
+        ));
+    }
+    if p.method == ProfileMethod::JerkLimited && !m.start_from_rest {
+        return Err(invalid(
+            origin,
+            "motion.start_from_rest",
+            "the jerk-limited profile plans rest to rest; use method = \"toppra\" \
+             to start and end at speed"
+                .into(),
+        ));
+    }
+    if p.method == ProfileMethod::JerkLimited && !p.acceleration_limits {
+        return Err(invalid(
+            origin,
+            "profile.acceleration_limits",
+            "the jerk-limited profile honours the acceleration limits; it cannot be false".into(),
+        ));
+    }
+    if !(m.transition_fraction > 0.0 && m.transition_fraction < 0.5) {
+        return Err(invalid(
+            origin,
+            "motion.transition_fraction",
+            format!("must be in (0, 0.5), got {}", m.transition_fraction),
+        ));
+    }
+    Ok(())
 }
 
 fn build_path(spec: &PathSpec, origin: &str) -> Result<CartesianPath, SpecError> {
