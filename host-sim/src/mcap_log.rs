@@ -91,6 +91,36 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
         .profile("")
         .create(BufWriter::new(file))
         .map_err(mcap_error(path, "cannot write MCAP"))?;
+    let mut channels = Vec::new();
+    for (topic, (name, schema)) in TOPICS.iter().zip(&topic_schemas()) {
+        let sid = w
+            .add_schema(name, "jsonschema", schema.as_bytes())
+            .map_err(mcap_error(path, "cannot write MCAP"))?;
+        channels.push(
+            w.add_channel(sid, topic, "json", &BTreeMap::new())
+                .map_err(mcap_error(path, "cannot write MCAP"))?,
+        );
+    }
+    let mut out = LogWriter {
+        w,
+        channels,
+        seq: 0,
+        path,
+    };
+    write_ticks(&mut out, log)?;
+    write_scene(&mut out, log)?;
+    write_events(&mut out, log)?;
+    out.w
+        .finish()
+        .map_err(mcap_error(path, "cannot write MCAP"))?;
+    drop(out);
+    Ok(crane_motions::output::persist(tmp, path)?)
+}
+
+/// (schema name, schema text) per topic of [`TOPICS`]: ours named after
+/// the topic, Foxglove's by their published names, which its 3D panel
+/// looks for.
+fn topic_schemas() -> Vec<(String, String)> {
     let joints = [("q", "q1..q3 [rad], q4 [m]")];
     let schemas = [
         array_schema("joints", 4, &joints),
@@ -125,8 +155,6 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
             ("filtered", "the controller's filtered ΔP per actuator [Pa]"),
         ],
     );
-    // (schema name, schema text) per topic: ours named after the topic,
-    // Foxglove's by their published names, which its 3D panel looks for
     let mut named: Vec<(String, String)> = TOPICS
         .iter()
         .zip(&schemas)
@@ -146,74 +174,70 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
         scene::SCENE_UPDATE_SCHEMA.into(),
     ));
     named.push(("dp".into(), dp_schema.to_string()));
-    let mut channels = Vec::new();
-    for (topic, (name, schema)) in TOPICS.iter().zip(&named) {
-        let sid = w
-            .add_schema(name, "jsonschema", schema.as_bytes())
-            .map_err(mcap_error(path, "cannot write MCAP"))?;
-        channels.push(
-            w.add_channel(sid, topic, "json", &BTreeMap::new())
-                .map_err(mcap_error(path, "cannot write MCAP"))?,
-        );
-    }
-    let mut seq = 0u32;
-    let mut put =
-        |w: &mut Writer<BufWriter<std::fs::File>>, ch: u16, t: f64, msg: serde_json::Value| {
-            seq += 1;
-            let ns = (t * 1e9).round() as u64;
-            w.write_to_known_channel(
+    named
+}
+
+/// The log being written: its channels (in [`TOPICS`] order) and the
+/// messages' sequence.
+struct LogWriter<'p> {
+    w: Writer<BufWriter<std::fs::File>>,
+    channels: Vec<u16>,
+    seq: u32,
+    path: &'p Path,
+}
+
+impl LogWriter<'_> {
+    /// One JSON message on channel `ch` at time `t` [s].
+    fn put(&mut self, ch: u16, t: f64, msg: serde_json::Value) -> Result<(), SimError> {
+        self.seq += 1;
+        let ns = (t * 1e9).round() as u64;
+        self.w
+            .write_to_known_channel(
                 &MessageHeader {
                     channel_id: ch,
-                    sequence: seq,
+                    sequence: self.seq,
                     log_time: ns,
                     publish_time: ns,
                 },
                 msg.to_string().as_bytes(),
             )
-        };
+            .map_err(mcap_error(self.path, "cannot write MCAP"))
+    }
+}
+
+/// Each tick's joints, nominal and estimated joints, valves, pressures,
+/// tip and ΔP.
+fn write_ticks(out: &mut LogWriter<'_>, log: &ReplayLog) -> Result<(), SimError> {
     for tick in &log.ticks {
         let t = tick.t;
-        put(&mut w, channels[0], t, json!({"t": t, "q": tick.q}))
-            .map_err(mcap_error(path, "cannot write MCAP"))?;
+        out.put(out.channels[0], t, json!({"t": t, "q": tick.q}))?;
         if let Some(q) = tick.q_nominal {
-            put(&mut w, channels[1], t, json!({"t": t, "q": q}))
-                .map_err(mcap_error(path, "cannot write MCAP"))?;
+            out.put(out.channels[1], t, json!({"t": t, "q": q}))?;
         }
         if let Some(q) = tick.estimate {
-            put(&mut w, channels[2], t, json!({"t": t, "q": q}))
-                .map_err(mcap_error(path, "cannot write MCAP"))?;
+            out.put(out.channels[2], t, json!({"t": t, "q": q}))?;
         }
-        put(
-            &mut w,
-            channels[3],
+        out.put(
+            out.channels[3],
             t,
             json!({"t": t, "command": tick.valves, "trim": tick.trim}),
-        )
-        .map_err(mcap_error(path, "cannot write MCAP"))?;
-        put(
-            &mut w,
-            channels[4],
-            t,
-            json!({"t": t, "pa": tick.pressures}),
-        )
-        .map_err(mcap_error(path, "cannot write MCAP"))?;
-        put(
-            &mut w,
-            channels[5],
-            t,
-            json!({"t": t, "position": tick.tip}),
-        )
-        .map_err(mcap_error(path, "cannot write MCAP"))?;
+        )?;
+        out.put(out.channels[4], t, json!({"t": t, "pa": tick.pressures}))?;
+        out.put(out.channels[5], t, json!({"t": t, "position": tick.tip}))?;
         let dp: [f64; 4] =
             std::array::from_fn(|j| tick.pressures[2 * j] - tick.pressures[2 * j + 1]);
-        put(
-            &mut w,
-            channels[9],
+        out.put(
+            out.channels[9],
             t,
             json!({"t": t, "dp": dp, "filtered": tick.filtered_dp}),
-        )
-        .map_err(mcap_error(path, "cannot write MCAP"))?;
+        )?;
     }
+    Ok(())
+}
+
+/// The 3D scene: the static parts once, the transforms every tick, the
+/// cylinders every few ticks, the tip trail every `scene::TRAIL_PERIOD_S`.
+fn write_scene(out: &mut LogWriter<'_>, log: &ReplayLog) -> Result<(), SimError> {
     // the 3D scene: the static parts once, the transforms every tick, the
     // tip trail every TRAIL_PERIOD_S; the nominal crane waits at the plan's
     // start before the table plays and stays at its end after, so that its
@@ -221,7 +245,7 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
     let planned: Vec<[f64; 3]> = log.ticks.iter().filter_map(|t| t.tip_nominal).collect();
     if let Some(first) = log.ticks.first() {
         let msg = scene::static_scene(first.t, &log.crane, &planned);
-        put(&mut w, channels[8], first.t, msg).map_err(mcap_error(path, "cannot write MCAP"))?;
+        out.put(out.channels[8], first.t, msg)?;
     }
     let mut trail: Vec<[f64; 3]> = Vec::new();
     let mut pieces = 0;
@@ -234,41 +258,39 @@ pub fn write_mcap(log: &ReplayLog, path: &Path) -> Result<(), SimError> {
         if let Some(q) = ghost {
             transforms.extend(scene::crane_transforms(t, &log.crane, "nominal", &q));
         }
-        put(&mut w, channels[7], t, scene::frame_transforms(transforms))
-            .map_err(mcap_error(path, "cannot write MCAP"))?;
+        out.put(out.channels[7], t, scene::frame_transforms(transforms))?;
         if k % scene::CYLINDER_TICKS == 0 {
             let cranes = [("true", Some(tick.q)), ("nominal", ghost)];
             for ((prefix, q), rgba) in cranes.into_iter().zip(scene::CYLINDER_COLORS) {
                 if let Some(q) = q {
                     let msg =
                         scene::hydraulic_cylinders(t, &log.crane, prefix, &q, &log.cylinders, rgba);
-                    put(&mut w, channels[8], t, msg)
-                        .map_err(mcap_error(path, "cannot write MCAP"))?;
+                    out.put(out.channels[8], t, msg)?;
                 }
             }
         }
         trail.push(tick.tip);
         let last = std::ptr::eq(tick, log.ticks.last().unwrap_or(tick));
         if t >= next_trail || last {
-            put(&mut w, channels[8], t, scene::tip_trail(t, pieces, &trail))
-                .map_err(mcap_error(path, "cannot write MCAP"))?;
+            out.put(out.channels[8], t, scene::tip_trail(t, pieces, &trail))?;
             pieces += 1;
             trail = vec![tick.tip];
             next_trail = t + scene::TRAIL_PERIOD_S;
         }
     }
+    Ok(())
+}
+
+/// The replay's events.
+fn write_events(out: &mut LogWriter<'_>, log: &ReplayLog) -> Result<(), SimError> {
     for e in &log.events {
-        put(
-            &mut w,
-            channels[6],
+        out.put(
+            out.channels[6],
             e.t,
             json!({"t": e.t, "message": e.message}),
-        )
-        .map_err(mcap_error(path, "cannot write MCAP"))?;
+        )?;
     }
-    w.finish().map_err(mcap_error(path, "cannot write MCAP"))?;
-    drop(w);
-    Ok(crane_motions::output::persist(tmp, path)?)
+    Ok(())
 }
 
 /// Reads an MCAP file back: messages per topic (for tests and checks).
