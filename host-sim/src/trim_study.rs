@@ -293,6 +293,10 @@ fn bake_pair(
         let spec = circle_spec(ctx, revolutions, mode)?;
         Ok((name, bake(&spec, &ctx.nominal, on, &ctx.settings, [0; 16])?))
     })
+    // the first mode's error in order, whichever thread met one first
+    // (the study's report quotes it)
+    .collect::<Vec<_>>()
+    .into_iter()
     .collect()
 }
 
