@@ -173,6 +173,22 @@ fn calibrate() -> u64 {
     elapsed(t0)
 }
 
+/// Starts SysTick over its whole range on the core clock (its wraps
+/// counted by the exception) and returns [`calibrate`]'s counts per
+/// 20,000 instructions.
+fn start_clock() -> u64 {
+    if let Some(mut s) = cortex_m::Peripherals::take().map(|p| p.SYST) {
+        s.set_clock_source(SystClkSource::Core);
+        s.set_reload(RELOAD);
+        s.clear_current();
+        s.enable_interrupt();
+        s.enable_counter();
+        // the cleared counter reads 0 until its first reload
+        while SYST::get_current() == 0 {}
+    }
+    calibrate()
+}
+
 /// Instructions of `counts` SysTick counts, given `calib` counts per
 /// 20,000 instructions.
 fn instructions(counts: u64, calib: u64) -> u64 {
@@ -234,17 +250,7 @@ fn run(library: &Library) -> Result<(), Failure> {
     let (power, led) = (Cell::new(true), Cell::new(false));
     let panel = vector_panel(&inputs);
     let valves = recorded_valves(&duties, &power)?;
-    let mut syst = cortex_m::Peripherals::take().map(|p| p.SYST);
-    if let Some(s) = syst.as_mut() {
-        s.set_clock_source(SystClkSource::Core);
-        s.set_reload(RELOAD);
-        s.clear_current();
-        s.enable_interrupt();
-        s.enable_counter();
-        // the cleared counter reads 0 until its first reload
-        while SYST::get_current() == 0 {}
-    }
-    let calib = calibrate();
+    let calib = start_clock();
 
     // the image check (directory signature, every table's SHA-256), timed
     // again here: main's ran before the clock
@@ -589,16 +595,7 @@ fn commissioning_run(input_arg: &str, output_arg: &str) -> Result<(), Failure> {
         vector_panel(&inputs),
         recorded_valves(&duties, &power)?,
     );
-    let mut syst = cortex_m::Peripherals::take().map(|p| p.SYST);
-    if let Some(s) = syst.as_mut() {
-        s.set_clock_source(SystClkSource::Core);
-        s.set_reload(RELOAD);
-        s.clear_current();
-        s.enable_interrupt();
-        s.enable_counter();
-        while SYST::get_current() == 0 {}
-    }
-    let calib = calibrate();
+    let calib = start_clock();
     let (mut tracking, mut all) = (Cost::default(), Cost::default());
     let mut record = [0u8; COMMISSIONING_INPUT_LEN];
     let mut last = session.phase();
