@@ -13,6 +13,18 @@ use crane_core::{
 };
 use proptest::prelude::*;
 
+/// The operator inputs of an operator byte, as `crane_core::vector`'s
+/// input record lays the bits out (bit 0 enable … bit 4 slew reference).
+fn inputs_of(bits: u8) -> OperatorInputs {
+    OperatorInputs {
+        enable: bits & 1 != 0,
+        start: bits & 2 != 0,
+        stop: bits & 4 != 0,
+        reset: bits & 8 != 0,
+        slew_reference: bits & 16 != 0,
+    }
+}
+
 fn fault_strategy() -> impl Strategy<Value = Option<Fault>> {
     prop_oneof![
         Just(None),
@@ -85,13 +97,7 @@ proptest! {
 
     #[test]
     fn input_records_round_trip(counts in any::<[u16; 8]>(), oil_counts in any::<u16>(), bits in 0u8..32) {
-        let inputs = OperatorInputs {
-            enable: bits & 1 != 0,
-            start: bits & 2 != 0,
-            stop: bits & 4 != 0,
-            reset: bits & 8 != 0,
-            slew_reference: bits & 16 != 0,
-        };
+        let inputs = inputs_of(bits);
         let readings = SensorReadings { counts, oil_counts };
         let bytes = encode_input(&readings, inputs);
         prop_assert_eq!(bytes[18], bits);
@@ -103,13 +109,7 @@ proptest! {
         kit in any::<[u16; 4]>(), counts in any::<[u16; 8]>(), oil_counts in any::<u16>(),
         bits in 0u8..32, row in any::<u32>(), phase in any::<u8>(), raw in any::<[i16; 4]>(),
     ) {
-        let inputs = OperatorInputs {
-            enable: bits & 1 != 0,
-            start: bits & 2 != 0,
-            stop: bits & 4 != 0,
-            reset: bits & 8 != 0,
-            slew_reference: bits & 16 != 0,
-        };
+        let inputs = inputs_of(bits);
         let readings = SensorReadings { counts, oil_counts };
         let bytes = encode_commissioning_input(&kit, &readings, inputs);
         // the kit's counts first, little-endian, then the input record
