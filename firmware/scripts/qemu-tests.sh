@@ -43,6 +43,21 @@ qemu() {
     -monitor none -serial none -icount shift=0 "$@" -kernel "$elf"
 }
 
+# run_case NAME FILE [ARG ...]: the QEMU binary with the library region
+# loaded from FILE (nothing loaded if FILE is empty) and the semihosting
+# arguments ARG; its defmt output in NAME.defmt, decoded into NAME.log;
+# returns QEMU's exit code
+run_case() {
+  local name="$1" file="$2" args="arg=crane-firmware-qemu" a rc=0
+  shift 2
+  local loader=()
+  [ -n "$file" ] && loader=(-device "loader,file=$file,addr=$image_addr")
+  for a in "$@"; do args="$args,arg=$a"; done
+  qemu "${loader[@]}" -semihosting-config "enable=on,target=native,$args" >"$out/$name.defmt" || rc=$?
+  defmt-print -e "$elf" <"$out/$name.defmt" >"$out/$name.log" 2>&1 || true
+  return "$rc"
+}
+
 passed=0
 failed=0
 fail() {
@@ -51,10 +66,7 @@ fail() {
 }
 while IFS=$'\t' read -r name motion final event fingerprint ran; do
   rc=0
-  qemu -device "loader,file=$image,addr=$image_addr" \
-    -semihosting-config "enable=on,target=native,arg=crane-firmware-qemu,arg=$out/$name.in,arg=$out/$name.actual" \
-    >"$out/$name.defmt" || rc=$?
-  defmt-print -e "$elf" <"$out/$name.defmt" >"$out/$name.log" 2>&1 || true
+  run_case "$name" "$image" "$out/$name.in" "$out/$name.actual" || rc=$?
   if [ "$rc" -ne 0 ]; then
     fail "$name" "qemu exited with $rc; log:"
     cat "$out/$name.log"
@@ -93,10 +105,7 @@ done <"$out/cases.tsv"
 # commands) must be the host's bit for bit
 while IFS=$'\t' read -r name motion rows; do
   rc=0
-  qemu -device "loader,file=$out/$name.plan,addr=$image_addr" \
-    -semihosting-config "enable=on,target=native,arg=crane-firmware-qemu,arg=commissioning,arg=$out/$name.in,arg=$out/$name.actual" \
-    >"$out/$name.defmt" || rc=$?
-  defmt-print -e "$elf" <"$out/$name.defmt" >"$out/$name.log" 2>&1 || true
+  run_case "$name" "$out/$name.plan" commissioning "$out/$name.in" "$out/$name.actual" || rc=$?
   if [ "$rc" -ne 0 ]; then
     fail "$name" "qemu exited with $rc; log:"
     cat "$out/$name.log"
@@ -158,12 +167,8 @@ printf "$(printf '\\%03o' $((byte ^ 16)))" | dd of="$out/tampered.img" bs=1 seek
 for run in "no-image::Missing" "tampered-image:$out/tampered.img:TableDigest { pin: 0 }" \
   "plan-without-key:$out/$plan_without_key.plan:Missing"; do
   IFS=: read -r name file reason <<<"$run"
-  loader=()
-  [ -n "$file" ] && loader=(-device "loader,file=$file,addr=$image_addr")
   rc=0
-  qemu "${loader[@]}" -semihosting-config "enable=on,target=native,arg=crane-firmware-qemu" \
-    >"$out/$name.defmt" || rc=$?
-  defmt-print -e "$elf" <"$out/$name.defmt" >"$out/$name.log" 2>&1 || true
+  run_case "$name" "$file" || rc=$?
   ok=1
   [ "$rc" -eq 0 ] || { fail "$name" "qemu exited with $rc"; ok=0; }
   for line in "motion library refused, nothing can be played: $reason" "valves neutral and unpowered"; do
