@@ -402,7 +402,8 @@ pub fn record_commissioning(
     crane: &SimCrane,
     settings: &crate::bake::BakeSettings,
 ) -> Result<CommissioningVector, SimError> {
-    let rec = crate::sim_sessions::play_tracking(model, &crane.plant, plan, settings)?;
+    let parsed = crate::sim_sessions::parse_plan(plan)?;
+    let rec = crate::sim_sessions::play_tracking(model, &crane.plant, &parsed, settings)?;
     let rows = rec.commands.len();
     let period_us = (rec.period_s * 1e6).round() as u32;
     let ticks = u32::try_from(rows + 1)

@@ -56,7 +56,13 @@ pub fn track(
     let kit = Kit::spanning(&plant.chain.crane.limits);
     let gains = TrackingGains::of(settings.position_gain, settings.integral_gain);
     let bytes = commissioning_plan(traj, &model.hydraulics, &kit, &gains, [0; FINGERPRINT_LEN])?;
-    play_tracking(model, plant, &bytes, settings)
+    play_tracking(model, plant, &parse_plan(&bytes)?, settings)
+}
+
+/// The commissioning plan `bytes`, parsed (a tracking session's error if
+/// refused).
+pub fn parse_plan(bytes: &[u8]) -> Result<TrackingPlan<'_>, SimError> {
+    TrackingPlan::parse(bytes).map_err(|e| SimError::Invalid(format!("tracking session: {e}")))
 }
 
 /// Plays the commissioning plan `plan` on `plant` in closed loop at its
@@ -69,11 +75,9 @@ pub fn track(
 pub fn play_tracking(
     model: &Plant,
     plant: &Plant,
-    plan: &[u8],
+    plan: &TrackingPlan<'_>,
     settings: &BakeSettings,
 ) -> Result<Recording, SimError> {
-    let plan = TrackingPlan::parse(plan)
-        .map_err(|e| SimError::Invalid(format!("tracking session: {e}")))?;
     let period = f64::from(plan.period_us()) * 1e-6;
     let kit = Kit {
         channels: *plan.kit(),
@@ -101,11 +105,11 @@ pub fn play_tracking(
     for k in 0..n {
         let counts = kit.counts(&state.q);
         let u = tracker
-            .step(&plan, &counts)
+            .step(plan, &counts)
             .map_err(|fault| {
                 SimError::Invalid(format!(
                     "tracking session stopped at tick {k} of {n}: {}",
-                    describe(&fault, &plan)
+                    describe(&fault, plan)
                 ))
             })?
             .map(ValveCommand::to_f64);
@@ -182,11 +186,9 @@ impl SimSessions<'_> {
 impl Sessions for SimSessions<'_> {
     fn track(&self, plan: &[u8], request: &TrackRequest) -> Result<TrackingLog, SimError> {
         let plant = self.plant(&request.conditions)?;
-        let rec = play_tracking(self.model, &plant, plan, self.settings)?;
-        let kit = TrackingPlan::parse(plan)
-            .map_err(|e| SimError::Invalid(format!("tracking session: {e}")))?
-            .kit()
-            .to_owned();
+        let parsed = parse_plan(plan)?;
+        let rec = play_tracking(self.model, &plant, &parsed, self.settings)?;
+        let kit = parsed.kit();
         Ok(TrackingLog {
             period_s: rec.period_s,
             ticks: rec
@@ -195,7 +197,7 @@ impl Sessions for SimSessions<'_> {
                 .zip(&rec.kit_counts)
                 .zip(&rec.commands)
                 .map(|((s, counts), u)| TrackingTick {
-                    q: kit_positions(&kit, counts),
+                    q: kit_positions(kit, counts),
                     kit_counts: *counts,
                     pressures: std::array::from_fn(|c| {
                         if c % 2 == 0 {
