@@ -23,17 +23,26 @@
 //! | reset | PD3 | active high, pull-down |
 //! | slew reference switch | PD8 | active high (a PNP inductive proximity switch at the motions' start angle, through a 24 V → 3.3 V input stage), pull-down: a broken wire reads "not at the reference", which refuses a start |
 //! | motion select bit 0, bit 1, bit 2 | PD6, PD7, PD9 | pull-down; index into the library (`crane_firmware::library`) |
-//! | status LED | PD12 (green LED) | patterns in `crane_firmware::led` |
+//! | status LED | PD12 (green LED) | patterns in `crane_firmware::led`; steady on in commissioning mode |
+//! | commissioning kit: slew, inner boom, outer boom, telescope | PA5, PA6, PA7, PC0 | ADC2 IN5, 6, 7, 10; 4–20 mA through 150 Ω shunts, each sampled 16 times a tick and summed (`KIT_FULL_SCALE`); read only in commissioning mode; PE3 (the accelerometer's chip select) is driven high so that it releases PA5–PA7 |
+//!
+//! Commissioning mode: start (PD1) and reset (PD3) held together at
+//! power-up, with a signed commissioning plan in the library region
+//! (`crane_firmware::commissioning::enter`), run `Commissioning` instead of
+//! `App`; with the key but no plan (a production board's library) the
+//! board says why and runs the library as usual.
 //!
 //! Structure: an RTIC 2 application (`app` below). `init` brings the board
-//! up with the valves neutral and unpowered and hands the application, the
-//! timer and the watchdog to the `tick` hardware task as `local` resources;
-//! nothing is shared, so there is no lock and no `unsafe` outside the
-//! HardFault handler.
+//! up with the valves neutral and unpowered and hands the mode (the
+//! application or the commissioning session), the timer and the watchdog
+//! to the `tick` hardware task as `local` resources; nothing is shared, so
+//! there is no lock, and `unsafe` only in the HardFault handler and the
+//! kit ADC's channel selection.
 //!
 //! Timing: TIM2 interrupts at the selected motion's table period (100 Hz for
-//! the default library). Each interrupt feeds the independent watchdog and
-//! runs one `App::tick`. A tick that starts more than half a period late,
+//! the default library), or the commissioning plan's. Each interrupt feeds
+//! the independent watchdog and runs one `App::tick` (or
+//! `Commissioning::tick`, whose record goes to the stream). A tick that starts more than half a period late,
 //! or that runs longer than its period (measured with the DWT cycle
 //! counter), aborts the run with `DeadlineMissed`. If the ticks stop, the
 //! watchdog resets the board (4 periods). A panic prints through defmt, then
@@ -51,16 +60,17 @@ use panic_probe as _;
 use stm32f4xx_hal::adc::config::{AdcConfig, Clock, Resolution, SampleTime};
 use stm32f4xx_hal::adc::Adc;
 use stm32f4xx_hal::gpio::{Analog, Input, Output, Pin, PushPull};
-use stm32f4xx_hal::pac::{self, ADC1, TIM1, TIM2};
+use stm32f4xx_hal::pac::{self, ADC1, ADC2, TIM1, TIM2};
 use stm32f4xx_hal::prelude::*;
-use stm32f4xx_hal::rcc::Config;
+use stm32f4xx_hal::rcc::{Config, Enable};
 use stm32f4xx_hal::timer::{CounterUs, Event, Flag as TimerFlag, PwmChannel};
 use stm32f4xx_hal::watchdog::IndependentWatchdog;
 
-use crane_core::{SensorReadings, ValveCommand};
+use crane_core::{SensorReadings, ValveCommand, JOINT_COUNT};
+use crane_firmware::commissioning::{self, Commissioning, KitAdc, Phase};
 use crane_firmware::deadline::{watchdog_timeout_ms, DeadlineMonitor};
 use crane_firmware::io::{duty_for, Inverted, PinPanel, PwmValves, SensorAdc};
-use crane_firmware::library::{region, Library};
+use crane_firmware::library::{region, Library, TRUSTED_KEYS};
 use crane_firmware::App;
 
 /// System clock [Hz].
@@ -109,6 +119,97 @@ impl SensorAdc for BoardAdc {
     }
 }
 
+/// The commissioning kit's inputs on ADC2, driven through its registers:
+/// stm32f4xx-hal 0.23's `Adc::new` requires a calibration only ADC1
+/// implements (fixed upstream after 0.23: stm32-rs/stm32f4xx-hal#859).
+/// ADC2 shares ADC1's clock prescaler (ADC_CCR, set by ADC1's `adc_config`).
+struct BoardKit {
+    adc: ADC2,
+    /// The pins, held in analog mode: slew PA5 (IN5), inner boom PA6
+    /// (IN6), outer boom PA7 (IN7), telescope PC0 (IN10).
+    _pins: (
+        Pin<'A', 5, Analog>,
+        Pin<'A', 6, Analog>,
+        Pin<'A', 7, Analog>,
+        Pin<'C', 0, Analog>,
+    ),
+}
+
+/// ADC2's channels of the kit, in joint order (RM0090 Table 7: PA5, PA6,
+/// PA7 are ADC12_IN5–7, PC0 ADC123_IN10).
+const KIT_CHANNELS: [u8; JOINT_COUNT] = [5, 6, 7, 10];
+
+/// Conversions summed per kit channel and tick: 16 × 4095 is
+/// `crane_core::commissioning::KIT_FULL_SCALE`, and 16 samples bring a
+/// 4–20 mA loop's noise down 4× (two more bits).
+const KIT_OVERSAMPLING: u16 = 16;
+
+/// Status polls before a kit conversion counts as failed: one conversion
+/// is 40 ADC cycles (28 sampling + 12), 320 CPU cycles, and a poll takes
+/// at least 2 CPU cycles; 10,000 polls is 60 times that.
+const KIT_CONVERSION_POLLS: u32 = 10_000;
+
+/// A kit conversion did not finish.
+#[derive(Debug)]
+struct KitTimeout;
+
+impl BoardKit {
+    /// ADC2 on, 12-bit, one software-triggered conversion at a time, 28
+    /// sampling cycles on the kit's channels: 1.9 µs a conversion at 21 MHz
+    /// (a 150 Ω shunt is a stiff source; RM0090 allows 6.8 kΩ at 28
+    /// cycles), 122 µs for the kit's 64 conversions a tick.
+    fn new(
+        adc: ADC2,
+        pins: (
+            Pin<'A', 5, Analog>,
+            Pin<'A', 6, Analog>,
+            Pin<'A', 7, Analog>,
+            Pin<'C', 0, Analog>,
+        ),
+        rcc: &mut stm32f4xx_hal::rcc::Rcc,
+    ) -> BoardKit {
+        ADC2::enable(rcc);
+        adc.cr1().write(|w| w.res().twelve_bit());
+        adc.smpr2()
+            .write(|w| w.smp5().cycles28().smp6().cycles28().smp7().cycles28());
+        adc.smpr1().write(|w| w.smp10().cycles28());
+        adc.sqr1().write(|w| w.l().set(0));
+        adc.cr2().write(|w| w.adon().set_bit());
+        // t_STAB: 3 µs from ADON to the first conversion (datasheet)
+        cortex_m::asm::delay(SYSCLK_HZ / 1_000_000 * 3);
+        BoardKit { adc, _pins: pins }
+    }
+
+    /// One conversion of `channel`.
+    fn convert(&mut self, channel: u8) -> Result<u16, KitTimeout> {
+        // SAFETY: SQ1 takes a channel number 0–18 (RM0090 §13.13.11);
+        // `channel` is one of KIT_CHANNELS
+        self.adc.sqr3().write(|w| unsafe { w.sq1().bits(channel) });
+        self.adc.cr2().modify(|_, w| w.swstart().set_bit());
+        for _ in 0..KIT_CONVERSION_POLLS {
+            if self.adc.sr().read().eoc().bit_is_set() {
+                // reading DR clears EOC
+                return Ok(self.adc.dr().read().data().bits());
+            }
+        }
+        Err(KitTimeout)
+    }
+}
+
+impl KitAdc for BoardKit {
+    type Error = KitTimeout;
+    fn read(&mut self) -> Result<[u16; JOINT_COUNT], KitTimeout> {
+        let mut sum = [0u16; JOINT_COUNT];
+        for _ in 0..KIT_OVERSAMPLING {
+            for (s, channel) in sum.iter_mut().zip(KIT_CHANNELS) {
+                // 16 × 4095 = 65,520: the sum cannot overflow a u16
+                *s = s.saturating_add(self.convert(channel)?);
+            }
+        }
+        Ok(sum)
+    }
+}
+
 type Panel = PinPanel<
     Pin<'D', 0, Input>,
     Pin<'D', 1, Input>,
@@ -130,6 +231,63 @@ type Valves = PwmValves<
 
 type Led = Pin<'D', 12, Output<PushPull>>;
 
+/// What the board runs: the motion library, or a commissioning session
+/// (entered at power-up only).
+#[allow(clippy::large_enum_variant)] // one instance, owned by the tick task
+enum Mode {
+    /// The motion library's controller.
+    Play(App<BoardAdc, Panel, Valves, Led>),
+    /// Commissioning mode, its LED steady on.
+    Commission(Commissioning<'static, BoardKit, BoardAdc, Panel, Valves>),
+}
+
+impl Mode {
+    /// The tick period the timer must run at [µs].
+    fn period_us(&self) -> u32 {
+        match self {
+            Mode::Play(app) => app.period_us(),
+            Mode::Commission(session) => session.period_us(),
+        }
+    }
+}
+
+/// Both ADCs' configuration: PCLK2 84 MHz / 4 = 21 MHz (the STM32F407's ADC
+/// maximum is 36 MHz; the HAL default, /2, would exceed it); 12-bit as the
+/// sensor calibrations and `KIT_FULL_SCALE` expect.
+fn adc_config() -> AdcConfig {
+    AdcConfig::default()
+        .clock(Clock::Pclk2_div_4)
+        .resolution(Resolution::Twelve)
+}
+
+/// The library image in its own flash region, checked (its directory's
+/// signature and every table's SHA-256: an erased or refused image leaves
+/// no motion, and the app reports why), and what it holds, logged.
+fn play_library() -> Library {
+    let library = Library::from_image(region());
+    defmt::info!(
+        "crane valve controller: {=usize} motions in the library image",
+        library.motions.len()
+    );
+    for (i, m) in library.motions.iter().enumerate() {
+        defmt::info!(
+            "  motion {=usize}: {=str}, period {=u32} us, {=usize} bytes",
+            i,
+            m.name,
+            m.period_us,
+            m.bytes.len()
+        );
+    }
+    if library.development_key {
+        defmt::warn!(
+            "this firmware trusts the DEVELOPMENT signing key (anyone can sign with it): not for a production crane; build with CRANE_PRODUCTION_PUBLIC_KEY (keys/README.md)"
+        );
+    } else {
+        defmt::info!("tables must be signed with the production key");
+    }
+    library
+}
+
 /// CPU cycles of `us` microseconds.
 fn cycles(us: u32) -> u32 {
     us.saturating_mul(SYSCLK_HZ / 1_000_000)
@@ -149,7 +307,8 @@ mod app {
     /// Everything the tick task owns.
     #[local]
     struct Local {
-        app: App<BoardAdc, Panel, Valves, Led>,
+        mode: Mode,
+        last_phase: Phase,
         timer: CounterUs<TIM2>,
         watchdog: IndependentWatchdog,
         period_us: u32,
@@ -205,17 +364,7 @@ mod app {
         };
 
         let adc = BoardAdc {
-            // PCLK2 84 MHz / 4 = 21 MHz (the STM32F407's ADC maximum is 36 MHz;
-            // the HAL default, /2, would exceed it); 12-bit as the sensor
-            // calibration expects
-            adc: Adc::new(
-                dp.ADC1,
-                true,
-                AdcConfig::default()
-                    .clock(Clock::Pclk2_div_4)
-                    .resolution(Resolution::Twelve),
-                &mut rcc,
-            ),
+            adc: Adc::new(dp.ADC1, true, adc_config(), &mut rcc),
             pins: (
                 gpioa.pa1.into_analog(),
                 gpioa.pa2.into_analog(),
@@ -228,55 +377,81 @@ mod app {
             ),
             oil: gpioc.pc5.into_analog(),
         };
+        let start = gpiod.pd1.into_pull_down_input();
+        let reset = gpiod.pd3.into_pull_down_input();
+        // the commissioning key, read once at power-up; 1 ms lets the
+        // internal pull-downs (40 kΩ typical) settle a cable's capacitance
+        cortex_m::asm::delay(SYSCLK_HZ / 1000);
+        let key_held = start.is_high() && reset.is_high();
         let panel = PinPanel {
             enable: gpiod.pd0.into_pull_down_input(),
-            start: gpiod.pd1.into_pull_down_input(),
+            start,
             stop: Inverted(gpiod.pd2.into_pull_down_input()),
-            reset: gpiod.pd3.into_pull_down_input(),
+            reset,
             slew_reference: gpiod.pd8.into_pull_down_input(),
             select0: gpiod.pd6.into_pull_down_input(),
             select1: gpiod.pd7.into_pull_down_input(),
             select2: gpiod.pd9.into_pull_down_input(),
         };
-        let led = gpiod.pd12.into_push_pull_output();
+        let mut led = gpiod.pd12.into_push_pull_output();
 
-        // the library image in its own flash region: its directory's
-        // signature and every table's SHA-256 (an erased or refused image
-        // leaves no motion, and the app reports why)
-        let library = Library::from_image(region());
-        defmt::info!(
-            "crane valve controller: {=usize} motions in the library image",
-            library.motions.len()
-        );
-        for (i, m) in library.motions.iter().enumerate() {
-            defmt::info!(
-                "  motion {=usize}: {=str}, period {=u32} us, {=usize} bytes",
-                i,
-                m.name,
-                m.period_us,
-                m.bytes.len()
-            );
-        }
-        if library.development_key {
-            defmt::warn!(
-                "this firmware trusts the DEVELOPMENT signing key (anyone can sign with it): not for a production crane; build with CRANE_PRODUCTION_PUBLIC_KEY (keys/README.md)"
-            );
+        let plan = if key_held {
+            match commissioning::enter(region(), TRUSTED_KEYS, true) {
+                Ok(plan) => Some(plan),
+                Err(e) => {
+                    defmt::warn!(
+                        "commissioning key held at power-up, but no commissioning: {}; running the library",
+                        e
+                    );
+                    None
+                }
+            }
         } else {
-            defmt::info!("tables must be signed with the production key");
-        }
-        // the boot check: every table's signature, CRC and limits (about
-        // 0.35 s at 168 MHz for the library, before the watchdog starts)
-        let app = App::new(&library, adc, panel, valves, led);
-        for e in app.events() {
-            crane_firmware::log::event(e);
-        }
+            None
+        };
+        let (mode, longest_period_us) = match plan {
+            Some(plan) => {
+                defmt::info!(
+                    "commissioning mode: plan of {=u32} rows at {=u32} us, fingerprint {=[u8]:02x}",
+                    plan.rows(),
+                    plan.period_us(),
+                    plan.fingerprint()
+                );
+                // the accelerometer's chip select high: it releases PA5–PA7
+                let _accelerometer_cs = gpioe
+                    .pe3
+                    .into_push_pull_output_in_state(stm32f4xx_hal::gpio::PinState::High);
+                let pins = (
+                    gpioa.pa5.into_analog(),
+                    gpioa.pa6.into_analog(),
+                    gpioa.pa7.into_analog(),
+                    gpioc.pc0.into_analog(),
+                );
+                let kit = BoardKit::new(dp.ADC2, pins, &mut rcc);
+                led.set_high();
+                let session = Commissioning::new(plan, kit, adc, panel, valves);
+                let period_us = session.period_us();
+                (Mode::Commission(session), period_us)
+            }
+            None => {
+                let library = play_library();
+                // the boot check: every table's signature, CRC and limits
+                // (about 0.35 s at 168 MHz for the library, before the
+                // watchdog starts)
+                let app = App::new(&library, adc, panel, valves, led);
+                for e in app.events() {
+                    crane_firmware::log::event(e);
+                }
+                (Mode::Play(app), library.longest_period_us())
+            }
+        };
 
         // the watchdog: 4 of the longest tick periods (at least 40 ms)
         let mut watchdog = IndependentWatchdog::new(dp.IWDG);
-        let timeout_ms = watchdog_timeout_ms(library.longest_period_us());
+        let timeout_ms = watchdog_timeout_ms(longest_period_us);
         watchdog.start(timeout_ms.millis());
 
-        let period_us = app.period_us();
+        let period_us = mode.period_us();
         let mut timer = dp.TIM2.counter_us(&mut rcc);
         if timer.start(period_us.micros()).is_err() {
             defmt::panic!("cannot run the tick timer at {=u32} us", period_us);
@@ -285,7 +460,8 @@ mod app {
         (
             Shared {},
             Local {
-                app,
+                mode,
+                last_phase: Phase::Waiting,
                 timer,
                 watchdog,
                 period_us,
@@ -302,13 +478,12 @@ mod app {
         }
     }
 
-    /// One controller tick per TIM2 update: deadline check, `App::tick`,
-    /// the events to the log, the period of a newly selected motion, and
-    /// the watchdog.
-    #[task(binds = TIM2, local = [app, timer, watchdog, period_us, deadline])]
+    /// One tick per TIM2 update: the mode's tick, then the watchdog.
+    #[task(binds = TIM2, local = [mode, last_phase, timer, watchdog, period_us, deadline])]
     fn tick(cx: tick::Context) {
         let tick::LocalResources {
-            app,
+            mode,
+            last_phase,
             timer,
             watchdog,
             period_us,
@@ -317,39 +492,84 @@ mod app {
         } = cx.local;
         // clear the update flag (the interrupt fired, so it was set)
         timer.clear_flags(TimerFlag::Update);
-        let start = DWT::cycle_count();
-        let selected = if deadline.tick_started(start) {
-            app.deadline_missed();
-            false
-        } else {
-            app.tick().selected
-        };
+        match mode {
+            Mode::Play(app) => play_tick(app, timer, period_us, deadline),
+            Mode::Commission(session) => commission_tick(session, last_phase, deadline),
+        }
+        watchdog.feed();
+    }
+}
+
+/// One controller tick: deadline check, `App::tick`, the events to the
+/// log, and the period of a newly selected motion.
+fn play_tick(
+    app: &mut App<BoardAdc, Panel, Valves, Led>,
+    timer: &mut CounterUs<TIM2>,
+    period_us: &mut u32,
+    deadline: &mut DeadlineMonitor,
+) {
+    let start = DWT::cycle_count();
+    let selected = if deadline.tick_started(start) {
+        app.deadline_missed();
+        false
+    } else {
+        app.tick().selected
+    };
+    for e in app.events() {
+        crane_firmware::log::event(e);
+    }
+    if selected {
+        // a selection checks a whole table, idle with valves neutral:
+        // not judged against the period (the watchdog bounds it), and
+        // the next tick is not late for it
+        deadline.set_period(deadline.period_cycles());
+    } else if deadline.tick_overran(start, DWT::cycle_count()) {
+        // this tick overran its period: abort now, not one tick later
+        app.deadline_missed();
         for e in app.events() {
             crane_firmware::log::event(e);
         }
-        if selected {
-            // a selection checks a whole table, idle with valves neutral:
-            // not judged against the period (the watchdog bounds it), and
-            // the next tick is not late for it
-            deadline.set_period(deadline.period_cycles());
-        } else if deadline.tick_overran(start, DWT::cycle_count()) {
-            // this tick overran its period: abort now, not one tick later
-            app.deadline_missed();
-            for e in app.events() {
-                crane_firmware::log::event(e);
-            }
+    }
+    let wanted = app.period_us();
+    if wanted != *period_us {
+        // a motion with another table period was selected
+        if timer.start(wanted.micros()).is_ok() {
+            *period_us = wanted;
+            deadline.set_period(cycles(wanted));
+        } else {
+            defmt::error!("cannot run the tick timer at {=u32} us", wanted);
         }
-        let wanted = app.period_us();
-        if wanted != *period_us {
-            // a motion with another table period was selected
-            if timer.start(wanted.micros()).is_ok() {
-                *period_us = wanted;
-                deadline.set_period(cycles(wanted));
-            } else {
-                defmt::error!("cannot run the tick timer at {=u32} us", wanted);
-            }
+    }
+}
+
+/// One commissioning tick: deadline check, `Commissioning::tick`, its
+/// record to the stream (`crane_firmware::log::record`: the host's
+/// `crane-sim recording import` reads it) and a phase change to the log.
+/// The stream is written inside the tick: a probe that blocks the RTT
+/// channel when its buffer is full makes the tick overrun, which stops the
+/// session rather than dropping records.
+fn commission_tick(
+    session: &mut Commissioning<'static, BoardKit, BoardAdc, Panel, Valves>,
+    last_phase: &mut Phase,
+    deadline: &mut DeadlineMonitor,
+) {
+    let start = DWT::cycle_count();
+    let (row, mut phase) = if deadline.tick_started(start) {
+        (None, session.deadline_missed())
+    } else {
+        let record = session.tick();
+        crane_firmware::log::record(&record);
+        (Some(record.row), record.phase)
+    };
+    if deadline.tick_overran(start, DWT::cycle_count()) {
+        phase = session.deadline_missed();
+    }
+    if phase != *last_phase {
+        match row {
+            Some(row) => defmt::info!("commissioning: row {=u32}: {}", row, phase),
+            None => defmt::info!("commissioning: {}", phase),
         }
-        watchdog.feed();
+        *last_phase = phase;
     }
 }
 
