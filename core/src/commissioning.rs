@@ -41,6 +41,16 @@ pub const MAX_PLAN_ROWS: u32 = 60_000;
 /// tick.
 pub const KIT_FULL_SCALE: u16 = 16 * 4095;
 
+/// Ticks a session holds the crane at rest at the plan's start, valves
+/// neutral, before it tracks: 200, 2 s at 100 Hz, the time a run is armed
+/// at rest before start (the replays' armed time), over which the
+/// controller takes its rest average of the static pressures. The builder
+/// takes the same average of these ticks as the nominal ΔP's start: from
+/// the first tracking tick alone (one reading, 28 kPa of noise on a ΔP)
+/// every library motion's q2 deviation limit rose by 6–30% (circle 0.032
+/// → 0.042 rad), pile-to-bunk's beyond the firmware's 0.06.
+pub const REST_TICKS: u16 = 200;
+
 /// Fractional bits of a velocity (rad/s or m/s) in the plan: Q15.16.
 pub const VELOCITY_FRAC_BITS: u32 = 16;
 /// Fractional bits of a gain (1/s, 1/s²), of the integral limit (rad·s or

@@ -35,7 +35,7 @@ use crate::safety::SafetyLimits;
 use crate::sensor::SensorReadings;
 use crate::table::{EstimatorKind, MotionTable, PERIOD_RANGE_US};
 use crate::trim;
-use crate::zeroing::{dp_offsets, vented_pascal, KeyOnZero};
+use crate::zeroing::{KeyOnZero, ZeroRefusal};
 use crate::JOINT_COUNT;
 
 /// Operator inputs of one tick.
@@ -616,17 +616,13 @@ impl<'a> Controller<'a> {
     /// The ΔP offsets of a complete zeroing whose every channel is within
     /// the bound, or the fault.
     fn zero_offsets(&self, zero: &KeyOnZero) -> Result<[Pascal; JOINT_COUNT], Fault> {
-        let (Some(q8), Some(counts)) = (zero.averages_q8(), zero.averages()) else {
-            return Err(Fault::NotZeroed);
-        };
-        let calibration = self.table.header().sensor;
-        for ((avg, counts), channel) in q8.iter().zip(counts).zip(0u8..) {
-            let vented = vented_pascal(&calibration, *avg);
-            if vented.0.unsigned_abs() > self.max_zero_offset.0.unsigned_abs() {
-                return Err(Fault::ZeroOutOfRange { channel, counts });
-            }
-        }
-        Ok(dp_offsets(&calibration, &q8))
+        zero.offsets(&self.table.header().sensor, self.max_zero_offset)
+            .map_err(|refusal| match refusal {
+                ZeroRefusal::Incomplete => Fault::NotZeroed,
+                ZeroRefusal::OutOfRange { channel, counts } => {
+                    Fault::ZeroOutOfRange { channel, counts }
+                }
+            })
     }
 
     /// The oil temperature read at rest: while not running, the average so

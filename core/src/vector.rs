@@ -30,7 +30,7 @@
 //! records of [`COMMISSIONING_INPUT_LEN`] bytes (the kit's four `u16` counts,
 //! then an input record as above) and output records of
 //! [`COMMISSIONING_OUTPUT_LEN`] bytes: the plan row (`u32`), the session's
-//! phase code (`u8`: 0 waiting, 1 tracking, 2 finished, 3 stopped) and the
+//! phase code (`u8`: 0 waiting, 1 tracking, 2 finished, 3 stopped, 4 zeroing) and the
 //! four valve commands as `i16`.
 
 use crate::controller::{Fault, OperatorInputs, State, Status, StepOutput};

@@ -100,6 +100,44 @@ impl KeyOnZero {
     }
 }
 
+/// Why a key-on zeroing is refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ZeroRefusal {
+    /// Fewer than [`ZERO_TICKS`] readings, or one failed.
+    Incomplete,
+    /// A channel vented further from 0 Pa than the bound: a transducer out
+    /// of its tolerance, or a crane not vented.
+    OutOfRange {
+        /// The channel (0 … 7).
+        channel: u8,
+        /// Its average, in whole counts.
+        counts: u16,
+    },
+}
+
+impl KeyOnZero {
+    /// Every actuator's vented ΔP ([`dp_offsets`]) if the zeroing is
+    /// complete and every channel vented within `max_offset` of 0 Pa
+    /// through `calibration`; the first channel beyond it otherwise.
+    pub fn offsets(
+        &self,
+        calibration: &SensorCalibration,
+        max_offset: Pascal,
+    ) -> Result<[Pascal; JOINT_COUNT], ZeroRefusal> {
+        let (Some(q8), Some(counts)) = (self.averages_q8(), self.averages()) else {
+            return Err(ZeroRefusal::Incomplete);
+        };
+        for ((avg, counts), channel) in q8.iter().zip(counts).zip(0u8..) {
+            let vented = vented_pascal(calibration, *avg);
+            if vented.0.unsigned_abs() > max_offset.0.unsigned_abs() {
+                return Err(ZeroRefusal::OutOfRange { channel, counts });
+            }
+        }
+        Ok(dp_offsets(calibration, &q8))
+    }
+}
+
 /// The pressure of a key-on average `avg_q8` (1/256 counts) with the
 /// calibration's zero and scale, rounded to nearest.
 pub fn vented_pascal(calibration: &SensorCalibration, avg_q8: u32) -> Pascal {

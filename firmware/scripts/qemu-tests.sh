@@ -103,7 +103,7 @@ done <"$out/cases.tsv"
 # the commissioning key held (the `commissioning` argument), its tracking
 # session on the simulator's inputs; the outputs (row, phase, valve
 # commands) must be the host's bit for bit
-while IFS=$'\t' read -r name motion rows; do
+while IFS=$'\t' read -r name motion rows load_point repeat tip_mass; do
   rc=0
   run_case "$name" "$out/$name.plan" commissioning "$out/$name.in" "$out/$name.actual" || rc=$?
   if [ "$rc" -ne 0 ]; then
@@ -124,13 +124,22 @@ while IFS=$'\t' read -r name motion rows; do
   fi
   # the stream: the board's defmt records decoded on the host into a
   # tracking session recording, its commands the host's, read back as a
-  # build reads it
+  # build reads it, and byte for byte the simulator's recording of the
+  # same session (load point $load_point of the bake, the transducers'
+  # counts less the key-on zero streamed with the session)
+  mass_arg=()
+  [ "$tip_mass" = "-" ] || mass_arg=(--tip-mass-kg "$tip_mass")
   if ! imported="$("$sim" recording import "$out/$name.defmt" --elf "$elf" --plan "$out/$name.plan" \
-    --out "$out/$name-recording" --expect "$out/$name.expected" 2>&1)"; then
+    --out "$out/$name-recording" --load-point "$load_point" --repeat "$repeat" "${mass_arg[@]}" --expect "$out/$name.expected" 2>&1)"; then
     fail "$name" "recording import: $imported"
     continue
   fi
-  echo "ok   $name: $rows rows of $motion tracked, commands bit-identical to the host's, finished; streamed and imported"
+  session="$(printf 'tracking-%02d-%d.mcap' "$load_point" "$repeat")"
+  if ! cmp -s "$out/$name-recording/$session" "$out/$name-sim/$session"; then
+    fail "$name" "the imported $session differs from the simulator's recording of the same session"
+    continue
+  fi
+  echo "ok   $name: $rows rows of $motion tracked, commands bit-identical to the host's, finished; streamed, imported, and the recording byte-identical to the simulator's"
   grep -oE '(commissioning tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
   echo "$imported" | head -1 | sed 's/^[^:]*: /     stream: /'
   passed=$((passed + 1))
@@ -138,7 +147,8 @@ done <"$out/commissioning.tsv"
 # a stream the import refuses: cut short, or of another plan
 first_case="$(head -1 "$out/commissioning.tsv" | cut -f1)"
 other_case="$(tail -1 "$out/commissioning.tsv" | cut -f1)"
-head -c 5000 "$out/$first_case.defmt" >"$out/short.defmt"
+# cut in the middle of the session
+head -c "$(($(stat -c %s "$out/$first_case.defmt") * 3 / 4))" "$out/$first_case.defmt" >"$out/short.defmt"
 for bad in "short.defmt:$first_case:cut short after" "$first_case.defmt:$other_case:rows tracked, the plan has"; do
   IFS=: read -r stream plan expected <<<"$bad"
   if said="$("$sim" recording import "$out/$stream" --elf "$elf" --plan "$out/$plan.plan" --out "$out/refused-recording" 2>&1)"; then

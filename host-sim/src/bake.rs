@@ -13,10 +13,7 @@
 use crane_core::encode::{encode, EstimatorSpec, OilSpec, SegmentSpec, TableSpec, WindowSpec};
 use crane_core::estimator::DpFilter;
 use crane_core::table::{window_count, FINGERPRINT_LEN, MAX_DOMAIN_PA};
-use crane_core::{
-    Celsius, ControlMode, JointPos, MotionTable, Pascal, SafetyLimits, SensorCalibration,
-    ValveCommand,
-};
+use crane_core::{Celsius, ControlMode, JointPos, MotionTable, Pascal, SafetyLimits, ValveCommand};
 use crane_motions::plan::Plan;
 use crane_motions::spec::{ControlChoice, MotionSpec};
 use crane_motions::telescope::bernstein;
@@ -35,7 +32,7 @@ use crate::oil_points;
 use crate::provisional::{unsupervised_open, without_supervision};
 use crate::sessions::{
     seeded_start, CraneDescription, RunConditions, RunRequest, SessionKind, Sessions, TrackRequest,
-    TrackingLog, TrackingTick, DEFAULT_DT, DEFAULT_START_TICK,
+    TrackingLog, DEFAULT_DT, DEFAULT_START_TICK, SENSOR_CALIBRATION,
 };
 use crate::sessions::{JOINT_LABELS, JOINT_UNITS};
 use crate::trim_design::{self, TrimDesign, TrimSettings, ValveInverse};
@@ -207,6 +204,15 @@ pub struct BakeSettings {
     pub load_fit_poses: usize,
     /// Seed of those poses.
     pub load_fit_seed: u64,
+    /// Seed of the tracking sessions' transducer noise (load point k's is
+    /// this plus k).
+    pub tracking_seed: u64,
+    /// Seed of the commissioning's key-on zeroing: one power-up for every
+    /// tracking session, as the board zeroes once and streams that zero
+    /// with each session (an own zero per session, about 1.6 kPa of ΔP
+    /// error each, independent across the load points, raised pile-to-bunk's
+    /// q2 deviation limit by 0.0006–0.0015 rad on three tracking seeds).
+    pub key_on_seed: u64,
     /// Whether the calibration, start-check and validation runs of a table
     /// of several load points draw their oil temperature over the crane's
     /// envelope too (`load_points.rs` has the measurements); without (the
@@ -258,6 +264,8 @@ impl Default for BakeSettings {
             load_points: 9,
             load_fit_poses: 60,
             load_fit_seed: 0x10AD_F000,
+            tracking_seed: 0x74AC_C000,
+            key_on_seed: 0x2E80_0000,
             oil_conditions: false,
             oil_points: true,
         }
@@ -369,8 +377,74 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// (`crane_core::zeroing`), 80 calibration runs; 14: the tracking played
 /// as a commissioning plan by `crane_core::commissioning` (fixed point) on
 /// the commissioning kit's counts, every session's positions as the kit
-/// reads them.
-pub const BAKE_REVISION: u32 = 14;
+/// reads them; 15: the tracking sessions' pressures as the crane's
+/// transducers read them (counts, less the session's key-on zeroing), as a
+/// board records them.
+pub const BAKE_REVISION: u32 = 15;
+
+/// The load points of a bake on `crane` and the tracking sessions it asks
+/// for at each, [`TRACKING_REPEATS`] per point in load-point order: the
+/// tip mass of the point hung (the crane as it is with one load point),
+/// their seeds.
+pub fn tracking_requests(
+    crane: &CraneDescription<'_>,
+    settings: &BakeSettings,
+) -> (Loads, Vec<TrackRequest>) {
+    // the paper's estimator and a motion recorded at speed have one load
+    // point: neither has the pressure map that separates a load at rest
+    let one = settings.estimator == EstimatorChoice::PaperBezier || settings.start_moving;
+    let loads = Loads::of(
+        crane,
+        if one { 1 } else { settings.load_points },
+        settings.oil_conditions,
+    );
+    let requests = loads
+        .points
+        .iter()
+        .enumerate()
+        .flat_map(|(load_point, &kg)| {
+            let conditions = if loads.varies() {
+                RunConditions::Under {
+                    tip_mass_kg: kg,
+                    oil_c: None,
+                }
+            } else {
+                RunConditions::AsIs
+            };
+            (0..TRACKING_REPEATS)
+                .map(move |repeat| track_request(settings, load_point, repeat, conditions))
+        })
+        .collect();
+    (loads, requests)
+}
+
+/// Tracking sessions per load point: the technician tracks each test
+/// weight 4 times in a row (reset, the crane back to the start, start), and
+/// the nominal ΔP is the sessions' mean, which takes each transducer's
+/// noise down by 2. Measured on pile-to-bunk, the library's tightest q2
+/// deviation limit (the firmware's bound is 0.06 rad), over the default
+/// and three other calibration seeds (0x1000_0000, 0x2000_0000,
+/// 0x3000_0000): one session 0.0615 / 0.0628 / 0.0601 / 0.0583 rad, four
+/// 0.0580 / 0.0598 / 0.0567 / 0.0596; the tables of revision 14, recorded
+/// with the chambers' exact pressures, 0.0594 / 0.0623 / 0.0581 / 0.0584.
+pub const TRACKING_REPEATS: usize = 4;
+
+/// The tracking session a build asks for: `repeat` at `load_point` under
+/// `conditions` (a board's import names the same request).
+pub fn track_request(
+    settings: &BakeSettings,
+    load_point: usize,
+    repeat: usize,
+    conditions: RunConditions,
+) -> TrackRequest {
+    let session = load_point * TRACKING_REPEATS + repeat;
+    TrackRequest {
+        load_point,
+        repeat,
+        seed: settings.tracking_seed.wrapping_add(session as u64),
+        conditions,
+    }
+}
 
 /// The commissioning plan a bake's tracking sessions play (and a board's
 /// commissioning mode): `traj` with `nominal`'s valve inverse, a kit
@@ -595,12 +669,12 @@ fn fit_windows(
 /// whose ΔP varies by at least 0.3 MPa is tried, split into its monotonic
 /// windows, and the one with the smallest fit error (largest error per joint
 /// relative to the joint's motion range, summed) is kept.
-pub fn fit_estimator(rec: &TrackingLog, order: usize) -> (Vec<SegmentSpec>, FitReport) {
-    let dp: Vec<[f64; 4]> = rec
-        .ticks
-        .iter()
-        .map(|s| s.differential_pressures())
-        .collect();
+pub fn fit_estimator(
+    rec: &TrackingLog,
+    dp: &[[Pascal; 4]],
+    order: usize,
+) -> (Vec<SegmentSpec>, FitReport) {
+    let dp: Vec<[f64; 4]> = dp.iter().map(|d| d.map(|p| f64::from(p.raw()))).collect();
     let range: [f64; 4] = std::array::from_fn(|j| {
         let (lo, hi) = rec
             .ticks
@@ -628,39 +702,99 @@ pub fn fit_estimator(rec: &TrackingLog, order: usize) -> (Vec<SegmentSpec>, FitR
     }
 }
 
-/// The nominal filtered ΔP of the recording at every sample, with the
-/// controller's own fixed-point filter: the rest average of sample 0's
-/// static pressures at sample 0 (the start tick), the moving stages after.
-fn nominal_filtered_dp(rec: &TrackingLog, alphas: (u16, u16)) -> Vec<[Pascal; 4]> {
+/// The nominal filtered ΔP of a recording's ΔP `dp` at every sample, with
+/// the controller's own fixed-point filter: the rest average of the
+/// session's `rest` ticks and sample 0's static pressures at sample 0 (the
+/// start tick, as a run armed at rest), the moving stages after.
+fn nominal_filtered_dp(
+    rest: &[[Pascal; 4]],
+    dp: &[[Pascal; 4]],
+    alphas: (u16, u16),
+) -> Vec<[Pascal; 4]> {
     let mut filter = DpFilter::new();
-    let pascal = |s: &TrackingTick| {
-        s.differential_pressures().map(|v| {
-            Pascal::from_raw(
-                v.round()
-                    .clamp(-f64::from(MAX_DOMAIN_PA), f64::from(MAX_DOMAIN_PA))
-                    as i32,
-            )
-        })
-    };
-    rec.ticks
-        .iter()
+    let clamp =
+        |d: &[Pascal; 4]| d.map(|p| Pascal::from_raw(p.raw().clamp(-MAX_DOMAIN_PA, MAX_DOMAIN_PA)));
+    for d in rest {
+        filter.update_rest(&clamp(d));
+    }
+    dp.iter()
         .enumerate()
-        .map(|(k, s)| {
+        .map(|(k, d)| {
             if k == 0 {
-                filter.update_rest(&pascal(s));
+                filter.update_rest(&clamp(d));
             } else {
-                filter.update_moving(&pascal(s), alphas.0, alphas.1);
+                filter.update_moving(&clamp(d), alphas.0, alphas.1);
             }
             filter.output()
         })
         .collect()
 }
 
+/// A load point's tracking sessions as the table is built from them: the
+/// first session (its commands are the feed-forward, its positions the
+/// report's), and the mean over the sessions of the ΔP as the controller
+/// sees it, at rest and at every tick.
+#[derive(Debug, Clone, Default)]
+struct LoadPointTracking {
+    first: TrackingLog,
+    rest_dp: Vec<[Pascal; 4]>,
+    dp: Vec<[Pascal; 4]>,
+}
+
+/// The sessions of a bake (`TRACKING_REPEATS` per load point, in order)
+/// merged per load point; refused if a point's sessions differ in length.
+fn load_point_trackings(sessions: Vec<TrackingLog>) -> Result<Vec<LoadPointTracking>, SimError> {
+    let mean = |series: Vec<Vec<[Pascal; 4]>>| -> Option<Vec<[Pascal; 4]>> {
+        let n = series.first()?.len();
+        if series.iter().any(|s| s.len() != n) {
+            return None;
+        }
+        Some(
+            (0..n)
+                .map(|k| {
+                    std::array::from_fn(|j| {
+                        let sum: f64 = series.iter().map(|s| f64::from(s[k][j].raw())).sum();
+                        Pascal::from_raw((sum / series.len() as f64).round() as i32)
+                    })
+                })
+                .collect(),
+        )
+    };
+    let mut points = Vec::new();
+    let mut sessions = sessions.into_iter().peekable();
+    while sessions.peek().is_some() {
+        let repeats: Vec<TrackingLog> = sessions.by_ref().take(TRACKING_REPEATS).collect();
+        let uneven = || {
+            SimError::Invalid(format!(
+                "load point {}: its tracking sessions differ in length",
+                points.len()
+            ))
+        };
+        let rest_dp = mean(
+            repeats
+                .iter()
+                .map(|r| r.rest_differential_pressures(&SENSOR_CALIBRATION))
+                .collect(),
+        )
+        .ok_or_else(uneven)?;
+        let dp = mean(
+            repeats
+                .iter()
+                .map(|r| r.differential_pressures(&SENSOR_CALIBRATION))
+                .collect(),
+        )
+        .ok_or_else(uneven)?;
+        let first = repeats.into_iter().next().unwrap_or_default();
+        points.push(LoadPointTracking { first, rest_dp, dp });
+    }
+    Ok(points)
+}
+
 /// Everything of the table but the estimator (which the calibration fills
 /// in) and the limits that depend on the fit.
 fn table_spec(
     plan: &Plan,
-    recs: &[TrackingLog],
+    recs: &[LoadPointTracking],
     loads: &Loads,
     crane: &CraneDescription<'_>,
     settings: &BakeSettings,
@@ -677,14 +811,15 @@ fn table_spec(
         .step_by(usize::from(stride))
         .map(|q| q.map(JointPos::from_f64))
         .collect();
-    let nominal_dp_of = |rec: &TrackingLog| -> Vec<[Pascal; 4]> {
-        nominal_filtered_dp(rec, alphas)
+    let nominal_dp_of = |rec: &LoadPointTracking| -> Vec<[Pascal; 4]> {
+        nominal_filtered_dp(&rec.rest_dp, &rec.dp, alphas)
             .into_iter()
             .step_by(usize::from(stride))
             .collect()
     };
-    let commands_of = |rec: &TrackingLog| -> Vec<[ValveCommand; 4]> {
-        rec.ticks
+    let commands_of = |rec: &LoadPointTracking| -> Vec<[ValveCommand; 4]> {
+        rec.first
+            .ticks
             .iter()
             .map(|t| t.command.map(ValveCommand::from_f64))
             .collect()
@@ -700,10 +835,11 @@ fn table_spec(
     // the allowed ΔP covers every load point's recording
     let mut dp_lo = [f64::INFINITY; 4];
     let mut dp_hi = [f64::NEG_INFINITY; 4];
-    for s in recs.iter().flat_map(|r| &r.ticks) {
-        for (j, d) in s.differential_pressures().iter().enumerate() {
-            dp_lo[j] = dp_lo[j].min(*d);
-            dp_hi[j] = dp_hi[j].max(*d);
+    for d in recs.iter().flat_map(|r| &r.dp) {
+        for (j, p) in d.iter().enumerate() {
+            let p = f64::from(p.raw());
+            dp_lo[j] = dp_lo[j].min(p);
+            dp_hi[j] = dp_hi[j].max(p);
         }
     }
     let relief = crane.params.supply.relief_pa;
@@ -725,7 +861,7 @@ fn table_spec(
         max_deviation: [JointPos::from_f64(settings.min_deviation_limit); 4],
         deviation_ticks: settings.deviation_ticks,
         dp_allowed,
-        sensor: SensorCalibration::REFERENCE,
+        sensor: SENSOR_CALIBRATION,
         estimator: EstimatorSpec::PaperBezier(Vec::new()),
         observed_joints: if loads.varies() {
             OBSERVED_JOINTS_ANY_LOAD
@@ -857,50 +993,25 @@ pub fn bake_with(
             "bake of {name}: control mode trim needs the pressure-map estimator (the paper's Bezier estimator misses healthy runs by up to 0.3 rad, and a trim would act on that)"
         )));
     }
-    // the paper's estimator and a motion recorded at speed have one load
-    // point: neither has the pressure map that separates a load at rest
-    let one = settings.estimator == EstimatorChoice::PaperBezier || settings.start_moving;
-    let loads = Loads::of(
-        crane,
-        if one { 1 } else { settings.load_points },
-        settings.oil_conditions,
-    );
+    let (loads, requests) = tracking_requests(crane, settings);
     let commissioning = tracking_plan(traj, nominal, crane, settings, fingerprint)?;
-    let recs: Vec<TrackingLog> = loads
-        .points
+    let sessions_recorded: Vec<TrackingLog> = requests
         .par_iter()
-        .enumerate()
-        .map(|(load_point, &kg)| {
-            let conditions = if loads.varies() {
-                RunConditions::Under {
-                    tip_mass_kg: kg,
-                    oil_c: None,
-                }
-            } else {
-                RunConditions::AsIs
-            };
-            sessions
-                .track(
-                    &commissioning,
-                    &TrackRequest {
-                        load_point,
-                        conditions,
-                    },
-                )
-                .map_err(|e| {
-                    SimError::Invalid(format!(
-                        "bake of {name} on crane {}: load point {load_point}: {e}",
-                        crane.label
-                    ))
-                })
+        .map(|request| {
+            sessions.track(&commissioning, request).map_err(|e| {
+                SimError::Invalid(format!(
+                    "bake of {name} on crane {}: load point {} (session {}): {e}",
+                    crane.label, request.load_point, request.repeat
+                ))
+            })
         })
         // the first load point's error in order, whichever thread met one first
         .collect::<Vec<_>>()
         .into_iter()
         .collect::<Result<_, _>>()?;
-    // the gate holds at every load point; the report gives the worst
+    // the gate holds at every session; the report gives the worst
     let mut tracking_max = [0.0f64; 4];
-    for rec in &recs {
+    for rec in &sessions_recorded {
         for (s, q) in rec.ticks.iter().zip(&traj.q) {
             for j in 0..4 {
                 tracking_max[j] = tracking_max[j].max((s.q[j] - q[j]).abs());
@@ -917,7 +1028,8 @@ pub fn bake_with(
             }
         }
     }
-    let mut spec = table_spec(&plan, &recs, &loads, crane, settings, fingerprint);
+    let points = load_point_trackings(sessions_recorded)?;
+    let mut spec = table_spec(&plan, &points, &loads, crane, settings, fingerprint);
     // the trim is part of the table its calibration, start check and
     // validation replays play
     let trim = (plan.spec.control == ControlChoice::Trim).then(|| {
@@ -938,7 +1050,8 @@ pub fn bake_with(
     )?;
     let fit = match settings.estimator {
         EstimatorChoice::PaperBezier => {
-            let (segments, fit) = fit_estimator(&recs[0], settings.bezier_order);
+            let (segments, fit) =
+                fit_estimator(&points[0].first, &points[0].dp, settings.bezier_order);
             spec.estimator = EstimatorSpec::PaperBezier(segments);
             fit
         }
@@ -1018,6 +1131,17 @@ pub fn bake_with(
         )?;
     }
     let table = encode_spec(&spec)?;
+    // the firmware's own check of the finished table: one it would refuse
+    // at boot is not a table
+    let parsed = crate::sessions::parse_table(&table)?;
+    if let Some(field) =
+        SafetyLimits::FIRMWARE.loosened_by(&parsed, parsed.header().table_period_us)
+    {
+        return Err(SimError::Invalid(format!(
+            "bake of {name} on crane {}: table field {field} loosens the firmware's safety limits (core/FORMAT.md): the board would refuse the table",
+            crane.label
+        )));
+    }
     // the recording reported: the load point nearest the crane's own mass
     let own = loads
         .points
@@ -1029,7 +1153,11 @@ pub fn bake_with(
                 .total_cmp(&(b.1 - crane.params.payload_kg).abs())
         })
         .map_or(0, |(i, _)| i);
-    let recording = recs.into_iter().nth(own).unwrap_or_default();
+    let recording = points
+        .into_iter()
+        .nth(own)
+        .map(|p| p.first)
+        .unwrap_or_default();
     Ok(Baked {
         plan,
         recording,

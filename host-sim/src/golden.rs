@@ -21,6 +21,7 @@
 use std::path::Path;
 
 use crane_core::vector::{self, VectorHeader, OUTPUT_LEN};
+use crane_core::zeroing::ZERO_TICKS;
 use crane_core::State;
 
 use crane_motions::output::write_atomically;
@@ -385,15 +386,21 @@ pub struct CommissioningVector {
     pub expected: Vec<u8>,
     /// Rows of the plan.
     pub rows: usize,
+    /// The tracking session it is (the bake's first).
+    pub request: crate::sessions::TrackRequest,
 }
 
-/// The tracking session of `plan` (an unsigned commissioning plan of the
-/// motion `name`) on `crane`, tracked by `crane_core::commissioning` as
-/// the bake's sessions are ([`crate::sim_sessions::play_tracking`]),
-/// recorded as the board's inputs (the kit's counts, the crane's
-/// transducer counts seeded with [`GOLDEN_SEED`], enable and start held
-/// from the first tick) and the outputs the host computed: one record per
-/// row, tracking, then one finished record.
+/// The first tracking session a bake of `plan` (an unsigned commissioning
+/// plan of the motion `name`) asks for on `crane`
+/// ([`crate::bake::tracking_requests`]: load point 0, its tip mass and
+/// seed), run as the bake's sessions run it
+/// ([`crate::sim_sessions::SimSessions::tracking_session`]) and recorded
+/// as the board's inputs: the key-on zeroing's vented readings
+/// ([`ZERO_TICKS`] ticks), then with enable and start held the kit's and
+/// the transducers' counts of the rest at the plan's start and of every
+/// row, then one more tick; and the outputs the host computed: zeroing
+/// (until the tick that completes it, which waits), resting, one record
+/// per row tracking, one finished record.
 pub fn record_commissioning(
     name: &str,
     plan: &[u8],
@@ -402,30 +409,59 @@ pub fn record_commissioning(
     crane: &SimCrane,
     settings: &crate::bake::BakeSettings,
 ) -> Result<CommissioningVector, SimError> {
-    let parsed = crate::sim_sessions::parse_plan(plan)?;
-    let rec = crate::sim_sessions::play_tracking(model, &crane.plant, &parsed, settings)?;
+    let (_, requests) = crate::bake::tracking_requests(&crane.description(), settings);
+    let request = *requests
+        .first()
+        .ok_or_else(|| SimError::Invalid("a bake without load points".into()))?;
+    let sessions = crate::sim_sessions::SimSessions {
+        model,
+        crane,
+        settings,
+    };
+    let (rec, sensed, mut sensors, plant) = sessions.tracking_session(plan, &request)?;
     let rows = rec.commands.len();
     let period_us = (rec.period_s * 1e6).round() as u32;
-    let ticks = u32::try_from(rows + 1)
-        .map_err(|_| SimError::Invalid("too many ticks for a vector".into()))?;
+    let zeroing = usize::from(ZERO_TICKS);
+    let all = zeroing + sensed.rest.len() + rows + 1;
+    let ticks =
+        u32::try_from(all).map_err(|_| SimError::Invalid("too many ticks for a vector".into()))?;
     let mut input = VectorHeader::new(name, period_us, ticks).encode().to_vec();
-    let mut expected = Vec::with_capacity((rows + 1) * vector::COMMISSIONING_OUTPUT_LEN);
+    let mut expected = Vec::with_capacity(all * vector::COMMISSIONING_OUTPUT_LEN);
+    let neutral = [crane_core::ValveCommand::NEUTRAL; 4];
+    let first_kit = rec
+        .rest_kit_counts
+        .first()
+        .or(rec.kit_counts.first())
+        .copied()
+        .unwrap_or_default();
+    for (k, readings) in sensed.key_on.iter().enumerate() {
+        input.extend_from_slice(&vector::encode_commissioning_input(
+            &first_kit,
+            readings,
+            crane_core::OperatorInputs::default(),
+        ));
+        // zeroing (4), then waiting (0) on the tick that completes it
+        let phase = if k + 1 == zeroing { 0 } else { 4 };
+        expected.extend_from_slice(&vector::encode_commissioning_output(0, phase, &neutral));
+    }
     let held = crane_core::OperatorInputs {
         enable: true,
         start: true,
         ..Default::default()
     };
-    let mut sensors = crane.sensors(GOLDEN_SEED);
-    let oil_c = crane.plant.hydraulics.params.oil_temperature();
-    for (k, ((state, kit), u)) in rec
-        .states
+    // the rest at the plan's start, valves neutral (resting, 5)
+    for (readings, kit) in sensed.rest.iter().zip(&rec.rest_kit_counts) {
+        input.extend_from_slice(&vector::encode_commissioning_input(kit, readings, held));
+        expected.extend_from_slice(&vector::encode_commissioning_output(0, 5, &neutral));
+    }
+    for (k, ((readings, kit), u)) in sensed
+        .ticks
         .iter()
         .zip(&rec.kit_counts)
         .zip(&rec.commands)
         .enumerate()
     {
-        let readings = sensors.read(state, oil_c);
-        input.extend_from_slice(&vector::encode_commissioning_input(kit, &readings, held));
+        input.extend_from_slice(&vector::encode_commissioning_input(kit, readings, held));
         let commands = u.map(crane_core::ValveCommand::from_f64);
         expected.extend_from_slice(&vector::encode_commissioning_output(k as u32, 1, &commands));
     }
@@ -435,20 +471,22 @@ pub fn record_commissioning(
         .last()
         .ok_or_else(|| SimError::Invalid("an empty tracking session".into()))?;
     let kit = rec.kit_counts.last().copied().unwrap_or_default();
+    let oil_c = plant.hydraulics.params.oil_temperature();
     input.extend_from_slice(&vector::encode_commissioning_input(
         &kit,
         &sensors.read(last, oil_c),
         held,
     ));
     expected.extend_from_slice(&vector::encode_commissioning_output(
-        ticks - 1,
+        rows as u32,
         2,
-        &[crane_core::ValveCommand::NEUTRAL; 4],
+        &neutral,
     ));
     Ok(CommissioningVector {
         plan: signed,
         input,
         expected,
         rows,
+        request,
     })
 }

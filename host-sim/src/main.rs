@@ -340,7 +340,7 @@ enum RecordingCommand {
     /// Decode a commissioning board's defmt stream (the raw frames of its
     /// RTT channel, or of QEMU's semihosting output) against the
     /// firmware's ELF, and write the tracking session of PLAN it recorded
-    /// into OUT as `tracking-LL.mcap` (core/RECORDING.md).
+    /// into OUT as `tracking-LL-R.mcap` (core/RECORDING.md).
     Import {
         /// The raw defmt stream.
         log: PathBuf,
@@ -360,6 +360,10 @@ enum RecordingCommand {
         /// The load point the session was recorded at.
         #[arg(long, default_value_t = 0)]
         load_point: usize,
+        /// Which of the load point's repeated sessions it is (0 … 3: each
+        /// test weight is tracked 4 times).
+        #[arg(long, default_value_t = 0)]
+        repeat: usize,
         /// The tip mass hung for the session [kg] (grapple and test
         /// weight); without it the crane as it is.
         #[arg(long)]
@@ -760,6 +764,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             out,
             crane,
             load_point,
+            repeat,
             tip_mass_kg,
             expect,
         }) => recording_import(
@@ -769,7 +774,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             &plan,
             &out,
             &crane,
-            load_point,
+            (load_point, repeat),
             tip_mass_kg,
             expect.as_deref(),
         ),
@@ -1498,11 +1503,12 @@ fn golden_record(
     for name in crane_sim::golden::COMMISSIONING_MOTIONS {
         let spec = load_spec(&specs.join(format!("{name}.toml")))?;
         let plan = commissioning_plan_of(setup, &spec, &lab)?;
+        let model = Plant::new(&setup.params, &spec.crane);
         let v = crane_sim::golden::record_commissioning(
             name,
             &plan,
             key.sign(&plan),
-            &Plant::new(&setup.params, &spec.crane),
+            &model,
             &lab,
             &setup.settings,
         )?;
@@ -1510,8 +1516,38 @@ fn golden_record(
         write(&out.join(format!("{case}.plan")), &v.plan)?;
         write(&out.join(format!("{case}.in")), &v.input)?;
         write(&out.join(format!("{case}.expected")), &v.expected)?;
-        lines.push(format!("{case}\t{name}\t{}", v.rows));
-        say!("{case}\t{name}\t{} rows", v.rows);
+        // the same session as `crane-sim record` writes it: the board's
+        // imported stream must be this file byte for byte
+        let sim = crane_sim::sim_sessions::SimSessions {
+            model: &model,
+            crane: &lab,
+            settings: &setup.settings,
+        };
+        let recorder = Recorder {
+            inner: &sim,
+            to: SessionDir {
+                dir: out.join(format!("{case}-sim")),
+                crane: "lab".into(),
+                fingerprint: fingerprint(&spec, &setup.params, &lab.description(), &setup.settings),
+            },
+        };
+        crane_sim::error::create_dir(&recorder.to.dir)?;
+        crane_sim::sessions::Sessions::track(&recorder, &plan, &v.request)?;
+        let tip_mass = match v.request.conditions {
+            crane_sim::sessions::RunConditions::Under { tip_mass_kg, .. } => {
+                tip_mass_kg.to_string()
+            }
+            crane_sim::sessions::RunConditions::AsIs => "-".into(),
+        };
+        lines.push(format!(
+            "{case}\t{name}\t{}\t{}\t{}\t{tip_mass}",
+            v.rows, v.request.load_point, v.request.repeat
+        ));
+        say!(
+            "{case}\t{name}\t{} rows, load point {} (tip mass {tip_mass} kg)",
+            v.rows,
+            v.request.load_point
+        );
     }
     write(
         &out.join("commissioning.tsv"),
@@ -1551,11 +1587,18 @@ fn recording_import(
     plan_path: &Path,
     out: &Path,
     crane: &str,
-    load_point: usize,
+    (load_point, repeat): (usize, usize),
     tip_mass_kg: Option<f64>,
     expect: Option<&Path>,
 ) -> Result<(), SimError> {
     use crane_core::commissioning::TrackingPlan;
+    if repeat >= crane_sim::bake::TRACKING_REPEATS {
+        return Err(SimError::Invalid(format!(
+            "--repeat {repeat}: a load point is tracked {} times (0 … {})",
+            crane_sim::bake::TRACKING_REPEATS,
+            crane_sim::bake::TRACKING_REPEATS - 1
+        )));
+    }
     let stream = read_file(log)?;
     let plan_file = read_file(plan_path)?;
     let unsigned = crane_sim::signing::verified_table(&plan_file, plan_path)?;
@@ -1570,12 +1613,8 @@ fn recording_import(
     }
     let decoded = crane_sim::board_stream::decode(&stream, &read_file(elf)?)
         .map_err(|e| SimError::Invalid(format!("{}: {e}", log.display())))?;
-    let session = crane_sim::board_stream::tracking_log(
-        &decoded.records,
-        &plan,
-        &crane_core::SensorCalibration::REFERENCE,
-    )
-    .map_err(|e| SimError::Invalid(format!("{}: {e}", log.display())))?;
+    let session = crane_sim::board_stream::tracking_log(&decoded, &plan)
+        .map_err(|e| SimError::Invalid(format!("{}: {e}", log.display())))?;
     if let Some(expected) = expect {
         let bytes = read_file(expected)?;
         let streamed: Vec<u8> = decoded
@@ -1605,16 +1644,18 @@ fn recording_import(
             )));
         }
     }
-    let request = crane_sim::sessions::TrackRequest {
+    let request = crane_sim::bake::track_request(
+        &BakeSettings::default(),
         load_point,
-        conditions: match tip_mass_kg {
+        repeat,
+        match tip_mass_kg {
             Some(m) => crane_sim::sessions::RunConditions::Under {
                 tip_mass_kg: m,
                 oil_c: None,
             },
             None => crane_sim::sessions::RunConditions::AsIs,
         },
-    };
+    );
     crane_sim::error::create_dir(out)?;
     let dir = SessionDir {
         dir: out.to_path_buf(),

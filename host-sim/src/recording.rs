@@ -7,8 +7,8 @@
 //! them from the files (`crane-sim build`), refusing a bad recording with
 //! one line naming the session, the tick and the reason.
 //!
-//! A session's file name says what it is: `tracking-LL.mcap` for load point
-//! LL, `KIND-TTTTTTTTTTTT-NNNN.mcap` for play NNNN of the table whose
+//! A session's file name says what it is: `tracking-LL-R.mcap` for session R of load
+//! point LL, `KIND-TTTTTTTTTTTT-NNNN.mcap` for play NNNN of the table whose
 //! SHA-256 starts with TTTTTTTTTTTT (a trim table's calibration plays two
 //! tables, the oil points' second pass another).
 
@@ -27,13 +27,14 @@ use crate::digest::{hex, sha256_hex};
 use crate::error::SimError;
 use crate::sessions::{
     parse_table, CraneDescription, RunRequest, SessionKind, SessionLog, SessionTick, Sessions,
-    TrackRequest, TrackingLog, TrackingTick, DEFAULT_START_TICK,
+    TrackRequest, TrackingLog, TrackingTick, DEFAULT_START_TICK, SENSOR_CALIBRATION,
 };
 use crane_core::commissioning::TrackingPlan;
+use crane_core::zeroing::vented_pascal;
 use crane_core::JointPos;
 
 /// The recording format's version (`/session`'s `format`).
-pub const FORMAT: u32 = 1;
+pub const FORMAT: u32 = 2;
 
 /// Largest miss of the planned start a play may show at its first tick
 /// [rad, m]: a quarter of the calibration starts' ±0.02 spread, and three
@@ -77,6 +78,12 @@ pub struct SessionHeader {
     pub track: Option<TrackRequest>,
     /// The play asked for (every other session).
     pub play: Option<RunRequest>,
+    /// A tracking session's key-on zeroing: every pressure channel's
+    /// vented average in 1/256 counts (`crane_core::zeroing`).
+    pub key_on_zero_q8: Option<[u32; 8]>,
+    /// A tracking session's rest before the motion: its first `rest_ticks`
+    /// `/tick` messages (`crane_core::commissioning::REST_TICKS`).
+    pub rest_ticks: Option<usize>,
     /// Controller tick period \[µs\].
     pub period_us: u32,
     /// Ticks recorded.
@@ -90,7 +97,7 @@ struct TrackingRecord {
     t: f64,
     q: [f64; 4],
     kit_counts: [u16; 4],
-    pressures: [f64; 8],
+    counts: [u16; 8],
     command: [f64; 4],
 }
 
@@ -131,13 +138,15 @@ fn schemas(tracking: bool) -> (serde_json::Value, serde_json::Value) {
         "title": "session", "type": "object",
         "description": "what the session is, for which plan and crane, and what was asked of it (core/RECORDING.md)",
         "properties": {
-            "format": {"type": "integer", "description": "recording format version (1)"},
+            "format": {"type": "integer", "description": "recording format version (2)"},
             "kind": {"type": "string", "enum": ["tracking", "load-fit", "calibration", "start-check", "validation", "oil-point"]},
             "crane": {"type": "string"},
             "fingerprint": {"type": "string", "description": "the bake's provenance fingerprint, hex"},
             "table_sha256": {"type": ["string", "null"], "description": "SHA-256 of the table (a play) or the commissioning plan (tracking) played, hex"},
             "track": {"type": ["object", "null"]},
             "play": {"type": ["object", "null"]},
+    "rest_ticks": {"type": ["integer", "null"], "description": "a tracking session's rest at the plan's start before the motion, valves neutral: its first rest_ticks /tick messages"},
+            "key_on_zero_q8": {"type": ["array", "null"], "items": {"type": "integer", "minimum": 0}, "minItems": 8, "maxItems": 8, "description": "a tracking session's key-on zeroing: each pressure channel's vented average [1/256 counts]"},
             "period_us": {"type": "integer", "description": "tick period [µs]"},
             "ticks": {"type": "integer"}
         },
@@ -150,10 +159,10 @@ fn schemas(tracking: bool) -> (serde_json::Value, serde_json::Value) {
                 "tick": {"type": "integer"}, "t": {"type": "number", "description": "time [s]"},
                 "q": numbers(4, "position sensors q1..q3 [rad], q4 [m], from kit_counts by the plan's kit channels"),
                 "kit_counts": {"type": "array", "items": {"type": "integer", "minimum": 0, "maximum": 65520}, "minItems": 4, "maxItems": 4, "description": "the commissioning kit's counts (16 summed 12-bit conversions)"},
-                "pressures": numbers(8, "chamber pressures A0,B0,A1,B1,.. [Pa]"),
+                "counts": {"type": "array", "items": {"type": "integer", "minimum": 0, "maximum": 65535}, "minItems": 8, "maxItems": 8, "description": "raw pressure counts A0,B0,A1,B1,.."},
                 "command": numbers(4, "valve commands -1..1 applied during the tick")
             },
-            "required": ["tick", "t", "q", "kit_counts", "pressures", "command"]
+            "required": ["tick", "t", "q", "kit_counts", "counts", "command"]
         })
     } else {
         json!({
@@ -292,8 +301,10 @@ pub struct SessionDir {
 impl SessionDir {
     /// Where the tracking session of `request` is.
     pub fn tracking_path(&self, request: &TrackRequest) -> PathBuf {
-        self.dir
-            .join(format!("tracking-{:02}.mcap", request.load_point))
+        self.dir.join(format!(
+            "tracking-{:02}-{}.mcap",
+            request.load_point, request.repeat
+        ))
     }
 
     fn play_path(&self, table: &[u8], request: &RunRequest) -> PathBuf {
@@ -315,6 +326,8 @@ impl SessionDir {
             table_sha256: None,
             track: None,
             play: None,
+            key_on_zero_q8: None,
+            rest_ticks: None,
             period_us,
             ticks,
         }
@@ -334,23 +347,54 @@ pub fn write_tracking(
     let header = SessionHeader {
         table_sha256: Some(sha256_hex(plan)),
         track: Some(*request),
-        ..to.header(SessionKind::Tracking, period_us, log.ticks.len())
+        key_on_zero_q8: Some(log.key_on_zero_q8),
+        rest_ticks: Some(log.rest.len()),
+        ..to.header(
+            SessionKind::Tracking,
+            period_us,
+            log.rest.len() + log.ticks.len(),
+        )
     };
     let records = log
-        .ticks
+        .rest
         .iter()
+        .chain(&log.ticks)
         .enumerate()
         .map(|(tick, t)| TrackingRecord {
             tick,
             t: tick as f64 * log.period_s,
             q: t.q,
             kit_counts: t.kit_counts,
-            pressures: t.pressures,
+            counts: t.counts,
             command: t.command,
         });
     let path = to.tracking_path(request);
     write_session(&path, &header, records)?;
     Ok(path)
+}
+
+/// A tracking session's key-on zeroing, refused if missing or if a channel
+/// vented more than the firmware's `max_zero_offset` from 0 Pa (the board
+/// would refuse every start with that zero: a transducer out of its
+/// tolerance, or a crane not vented).
+fn check_zero(path: &Path, zero: Option<[u32; 8]>) -> Result<[u32; 8], SimError> {
+    let zero = zero.ok_or_else(|| refused(path, None, "no key-on zeroing".into()))?;
+    let bound = crane_core::SafetyLimits::FIRMWARE.max_zero_offset.raw();
+    for (channel, avg) in zero.iter().enumerate() {
+        let vented = vented_pascal(&SENSOR_CALIBRATION, *avg).raw();
+        if vented.unsigned_abs() > bound.unsigned_abs() {
+            return Err(refused(
+                path,
+                None,
+                format!(
+                    "key-on zeroing: channel {channel} vented at {:.0} kPa, beyond the firmware's ±{:.0} kPa (a transducer out of tolerance, or the crane not vented)",
+                    f64::from(vented) * 1e-3,
+                    f64::from(bound) * 1e-3
+                ),
+            ));
+        }
+    }
+    Ok(zero)
 }
 
 /// Serves the sessions of `inner` and writes each into the folder.
@@ -644,11 +688,21 @@ impl Sessions for Recorded {
             .collect::<Result<_, _>>()?;
         Self::check_sequence(&path, records.iter().map(|r| r.tick))?;
         let rows = parsed.rows() as usize;
-        if records.len() != rows {
+        let rest = header.rest_ticks.ok_or_else(|| {
+            refused(
+                &path,
+                None,
+                "no rest_ticks (the rest before the motion)".into(),
+            )
+        })?;
+        if records.len() != rest + rows {
             return Err(refused(
                 &path,
                 None,
-                format!("cut short: {} ticks, the plan has {rows}", records.len()),
+                format!(
+                    "cut short: {} ticks, the plan has {rows} after {rest} at rest",
+                    records.len()
+                ),
             ));
         }
         check_kit_readings(
@@ -656,9 +710,10 @@ impl Sessions for Recorded {
             parsed.kit(),
             records.iter().map(|r| (&r.q, &r.kit_counts)),
         )?;
+        // the rest ticks are at the plan's start
         let planned = |k: usize| {
             parsed
-                .row(u32::try_from(k).ok()?)
+                .row(u32::try_from(k.saturating_sub(rest)).ok()?)
                 .map(|row| row.q.map(JointPos::to_f64))
         };
         let q: Vec<[f64; 4]> = records.iter().map(|r| r.q).collect();
@@ -667,17 +722,18 @@ impl Sessions for Recorded {
         if let (Some(first), Some(start)) = (q.first(), planned(0)) {
             check_start(&path, first, &start)?;
         }
+        let key_on_zero_q8 = check_zero(&path, header.key_on_zero_q8)?;
+        let tick = |r: &TrackingRecord| TrackingTick {
+            q: r.q,
+            kit_counts: r.kit_counts,
+            counts: r.counts,
+            command: r.command,
+        };
         Ok(TrackingLog {
             period_s,
-            ticks: records
-                .iter()
-                .map(|r| TrackingTick {
-                    q: r.q,
-                    kit_counts: r.kit_counts,
-                    pressures: r.pressures,
-                    command: r.command,
-                })
-                .collect(),
+            key_on_zero_q8,
+            rest: records[..rest].iter().map(tick).collect(),
+            ticks: records[rest..].iter().map(tick).collect(),
         })
     }
 
@@ -1122,7 +1178,8 @@ mod tests {
     }
 
     /// A tracking session reads back bit for bit, and one cut short, with a
-    /// dropped tick or recorded for another load point is refused.
+    /// dropped tick, recorded for another load point, without its key-on
+    /// zero or with a zero beyond the firmware's bound is refused.
     #[test]
     fn a_tracking_session_reads_back_and_a_bad_one_is_refused() {
         let rig = Rig::new("tracking");
@@ -1139,6 +1196,8 @@ mod tests {
         };
         let request = TrackRequest {
             load_point: 3,
+            repeat: 1,
+            seed: 11,
             conditions: RunConditions::Under {
                 tip_mass_kg: 127.5,
                 oil_c: None,
@@ -1180,7 +1239,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("tracking-03.mcap: cut short:") && e.contains("the plan has"),
+            e.contains("tracking-03-1.mcap: cut short:") && e.contains("the plan has"),
             "{e}"
         );
         recorder.track(traj, &request).unwrap();
@@ -1214,6 +1273,32 @@ mod tests {
             .to_string();
         assert!(
             e.contains("tick 20: positions") && e.contains("are not what the kit's counts"),
+            "{e}"
+        );
+        recorder.track(traj, &request).unwrap();
+        rewrite(&|h, _| h.key_on_zero_q8 = None);
+        let e = rig
+            .recorded()
+            .track(traj, &request)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("tracking-03-1.mcap: no key-on zeroing"), "{e}");
+        // channel 6 vented 40 counts above 0 Pa: 305 kPa, beyond 250
+        recorder.track(traj, &request).unwrap();
+        rewrite(&|h, _| {
+            if let Some(z) = h.key_on_zero_q8.as_mut() {
+                z[6] = (410 + 40) << 8;
+            }
+        });
+        let e = rig
+            .recorded()
+            .track(traj, &request)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(
+                "key-on zeroing: channel 6 vented at 305 kPa, beyond the firmware's ±250 kPa"
+            ),
             "{e}"
         );
         // another commissioning plan: the same motion with other gains

@@ -15,13 +15,18 @@
 //! builder (`bake`, `calibrate`, `load_points`, `oil_points`,
 //! `trim_design`) do not reach the simulated plant.
 
-use crane_core::{Kilograms, State};
+use crane_core::zeroing::dp_offsets;
+use crane_core::{Kilograms, Pascal, SensorCalibration, SensorReadings, State};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
 use crate::params::PlantParams;
 use crane_core::MotionTable;
 use crane_motions::crane::Crane;
+
+/// The transducers' calibration every table carries (its header's
+/// `sensor`), through which the tracking sessions' counts are read.
+pub const SENSOR_CALIBRATION: SensorCalibration = SensorCalibration::REFERENCE;
 
 /// The joints as messages name them.
 pub const JOINT_LABELS: [&str; 4] = [
@@ -161,6 +166,12 @@ pub struct RunRequest {
 pub struct TrackRequest {
     /// The load point's index.
     pub load_point: usize,
+    /// Which of the load point's repeated sessions this is (0 …
+    /// `bake::TRACKING_REPEATS` − 1: the same test weight tracked again).
+    pub repeat: usize,
+    /// The sensors' noise seed (the simulator's; a board records what its
+    /// transducers read).
+    pub seed: u64,
     /// The crane's conditions.
     pub conditions: RunConditions,
 }
@@ -173,17 +184,11 @@ pub struct TrackingTick {
     pub q: [f64; 4],
     /// The kit's counts those positions were read from.
     pub kit_counts: [u16; 4],
-    /// Chamber pressures A0, B0, A1, B1, … \[Pa\].
-    pub pressures: [f64; 8],
+    /// The chamber transducers' raw counts A0, B0, A1, B1, … (as
+    /// `Controller::step` reads them).
+    pub counts: [u16; 8],
     /// Valve commands (−1 … 1), as the controller will play them.
     pub command: [f64; 4],
-}
-
-impl TrackingTick {
-    /// Each actuator's ΔP = p_A − p_B \[Pa\].
-    pub fn differential_pressures(&self) -> [f64; 4] {
-        std::array::from_fn(|j| self.pressures[2 * j] - self.pressures[2 * j + 1])
-    }
 }
 
 /// What a tracking session recorded.
@@ -191,8 +196,49 @@ impl TrackingTick {
 pub struct TrackingLog {
     /// Tick period \[s\].
     pub period_s: f64,
-    /// One entry per tick.
+    /// The key-on zeroing before the session (`crane_core::zeroing`): every
+    /// channel's vented average in 1/256 counts.
+    pub key_on_zero_q8: [u32; 8],
+    /// The ticks at rest at the plan's start before the motion, valves
+    /// neutral (`crane_core::commissioning::REST_TICKS`): the nominal ΔP's
+    /// rest average.
+    pub rest: Vec<TrackingTick>,
+    /// One entry per tick of the plan.
     pub ticks: Vec<TrackingTick>,
+}
+
+impl TrackingLog {
+    /// Each tick's ΔP per actuator as the controller sees it: the counts'
+    /// difference through `calibration`, less the key-on zeroing's
+    /// (`Controller::step`'s arithmetic, to the pascal).
+    pub fn differential_pressures(&self, calibration: &SensorCalibration) -> Vec<[Pascal; 4]> {
+        self.zeroed_dp(&self.ticks, calibration)
+    }
+
+    /// [`Self::differential_pressures`] of the rest ticks.
+    pub fn rest_differential_pressures(&self, calibration: &SensorCalibration) -> Vec<[Pascal; 4]> {
+        self.zeroed_dp(&self.rest, calibration)
+    }
+
+    /// The ΔP of `ticks` less the key-on zero's.
+    fn zeroed_dp(
+        &self,
+        ticks: &[TrackingTick],
+        calibration: &SensorCalibration,
+    ) -> Vec<[Pascal; 4]> {
+        let zero = dp_offsets(calibration, &self.key_on_zero_q8);
+        ticks
+            .iter()
+            .map(|t| {
+                let readings = SensorReadings {
+                    counts: t.counts,
+                    oil_counts: 0,
+                };
+                let dp = calibration.differential_pressures(&readings);
+                std::array::from_fn(|j| Pascal::from_raw(dp[j].raw().saturating_sub(zero[j].raw())))
+            })
+            .collect()
+    }
 }
 
 /// One tick of an open-loop play: the controller's status and what the

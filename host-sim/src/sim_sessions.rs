@@ -16,13 +16,15 @@ use crate::cranes::SimCrane;
 use crate::error::SimError;
 use crate::plant::{Plant, PlantState, REST_PRELOAD_PA};
 use crate::replay::{replay_within, ReplayLog, Scenario};
+use crate::sensors::PressureSensors;
 use crate::sessions::{
     RunConditions, RunRequest, SessionLog, SessionTick, Sessions, TrackRequest, TrackingLog,
     TrackingTick,
 };
-use crane_core::commissioning::{Tracker, TrackingPlan};
+use crane_core::commissioning::{Tracker, TrackingPlan, REST_TICKS};
 use crane_core::table::FINGERPRINT_LEN;
-use crane_core::{JointPos, ValveCommand};
+use crane_core::zeroing::{KeyOnZero, ZERO_TICKS};
+use crane_core::{JointPos, SensorReadings, ValveCommand};
 
 use crate::commissioning::{commissioning_plan, describe, kit_positions, Kit, TrackingGains};
 use crane_motions::plan::Plan;
@@ -34,6 +36,12 @@ use crane_motions::spec::MotionSpec;
 pub struct Recording {
     /// Tick period \[s\].
     pub period_s: f64,
+    /// Plant state at each tick of the rest before the motion (valves
+    /// neutral; `crane_core::commissioning::REST_TICKS`, none for the
+    /// studies and a motion recorded at speed).
+    pub rest_states: Vec<PlantState>,
+    /// What the kit read at each rest tick.
+    pub rest_kit_counts: Vec<[u16; 4]>,
     /// Plant state at each tick.
     pub states: Vec<PlantState>,
     /// What the commissioning kit read at each tick.
@@ -56,7 +64,7 @@ pub fn track(
     let kit = Kit::spanning(&plant.chain.crane.limits);
     let gains = TrackingGains::of(settings.position_gain, settings.integral_gain);
     let bytes = commissioning_plan(traj, &model.hydraulics, &kit, &gains, [0; FINGERPRINT_LEN])?;
-    play_tracking(model, plant, &parse_plan(&bytes)?, settings)
+    play_tracking(model, plant, &parse_plan(&bytes)?, settings, 0)
 }
 
 /// The commissioning plan `bytes`, parsed (a tracking session's error if
@@ -66,17 +74,19 @@ pub fn parse_plan(bytes: &[u8]) -> Result<TrackingPlan<'_>, SimError> {
 }
 
 /// Plays the commissioning plan `plan` on `plant` in closed loop at its
-/// period: each tick the kit the plan describes reads the plant's joints
-/// and `crane_core::commissioning::Tracker` computes the commands, as on
-/// the board. With `settings.start_moving` the plant starts at the planned
-/// velocity with `model`'s spools for it. A stop of the tracker (following
-/// error, implausible kit reading) ends the session with an error naming
-/// the tick.
+/// period, as on the board: `rest_ticks` at rest at the plan's start with
+/// the valves neutral, then each tick the kit the plan describes reads the
+/// plant's joints and `crane_core::commissioning::Tracker` computes the
+/// commands. With `settings.start_moving` the plant starts at the planned
+/// velocity with `model`'s spools for it, and does not rest. A stop of the
+/// tracker (following error, implausible kit reading) ends the session
+/// with an error naming the tick.
 pub fn play_tracking(
     model: &Plant,
     plant: &Plant,
     plan: &TrackingPlan<'_>,
     settings: &BakeSettings,
+    rest_ticks: u16,
 ) -> Result<Recording, SimError> {
     let period = f64::from(plan.period_us()) * 1e-6;
     let kit = Kit {
@@ -97,10 +107,19 @@ pub fn play_tracking(
     let n = plan.rows() as usize;
     let mut rec = Recording {
         period_s: period,
+        rest_states: Vec::new(),
+        rest_kit_counts: Vec::new(),
         states: Vec::with_capacity(n),
         kit_counts: Vec::with_capacity(n),
         commands: Vec::with_capacity(n),
     };
+    if !settings.start_moving {
+        for _ in 0..rest_ticks {
+            rec.rest_states.push(state);
+            rec.rest_kit_counts.push(kit.counts(&state.q));
+            plant.advance(&mut state, &[0.0; 4], period, settings.dt)?;
+        }
+    }
     let mut tracker = Tracker::new();
     for k in 0..n {
         let counts = kit.counts(&state.q);
@@ -119,6 +138,55 @@ pub fn play_tracking(
         plant.advance(&mut state, &u, period, settings.dt)?;
     }
     Ok(rec)
+}
+
+/// What a board's transducers read through a tracking session.
+#[derive(Debug, Clone, Default)]
+pub struct Sensed {
+    /// The key-on zeroing's readings before the session, every chamber
+    /// vented to the tank ([`ZERO_TICKS`] of them).
+    pub key_on: Vec<SensorReadings>,
+    /// One reading per rest tick before the motion.
+    pub rest: Vec<SensorReadings>,
+    /// One reading per tick of the session.
+    pub ticks: Vec<SensorReadings>,
+    /// The key-on zeroing's result.
+    pub zero: KeyOnZero,
+}
+
+/// What a board's transducers read on `plant` through the tracking session
+/// `rec`: the key-on zeroing from `key_on_sensors` (every chamber vented),
+/// then every rest tick and every tick from `sensors`, in that order (the
+/// tracker does not read the pressures, so they can be read after the
+/// tracking).
+pub fn sense(
+    plant: &Plant,
+    rec: &Recording,
+    key_on_sensors: &mut PressureSensors,
+    sensors: &mut PressureSensors,
+) -> Sensed {
+    let params = &plant.hydraulics.params;
+    let oil_c = params.oil_temperature();
+    let mut zero = KeyOnZero::default();
+    let key_on = (0..ZERO_TICKS)
+        .map(|_| {
+            let r = key_on_sensors.read_vented(params.supply.tank_pa, oil_c);
+            zero.feed(Some(&r));
+            r
+        })
+        .collect();
+    let rest = rec
+        .rest_states
+        .iter()
+        .map(|s| sensors.read(s, oil_c))
+        .collect();
+    let ticks = rec.states.iter().map(|s| sensors.read(s, oil_c)).collect();
+    Sensed {
+        key_on,
+        rest,
+        ticks,
+        zero,
+    }
 }
 
 /// What a play recorded, as a board with the commissioning `kit` would:
@@ -183,31 +251,58 @@ impl SimSessions<'_> {
     }
 }
 
+impl SimSessions<'_> {
+    /// The tracking session `request` of the commissioning plan `plan`
+    /// (unsigned): the tracking, and what the crane's transducers (seeded
+    /// with the request's seed) read through it; with the plant it ran on,
+    /// for the readings after its last tick.
+    pub fn tracking_session(
+        &self,
+        plan: &[u8],
+        request: &TrackRequest,
+    ) -> Result<(Recording, Sensed, PressureSensors, Plant), SimError> {
+        let plant = self.plant(&request.conditions)?.into_owned();
+        let parsed = parse_plan(plan)?;
+        let rec = play_tracking(self.model, &plant, &parsed, self.settings, REST_TICKS)?;
+        // one power-up for every session of a commissioning (the board
+        // zeroes once and streams that zero with each session): one key-on
+        // zeroing, seeded by the settings; the sessions' noise by their own
+        let mut key_on = self.crane.sensors(self.settings.key_on_seed);
+        let mut sensors = self.crane.sensors(request.seed);
+        let sensed = sense(&plant, &rec, &mut key_on, &mut sensors);
+        Ok((rec, sensed, sensors, plant))
+    }
+}
+
 impl Sessions for SimSessions<'_> {
     fn track(&self, plan: &[u8], request: &TrackRequest) -> Result<TrackingLog, SimError> {
-        let plant = self.plant(&request.conditions)?;
+        let (rec, sensed, _, _) = self.tracking_session(plan, request)?;
         let parsed = parse_plan(plan)?;
-        let rec = play_tracking(self.model, &plant, &parsed, self.settings)?;
+        let key_on_zero_q8 = sensed.zero.averages_q8().ok_or_else(|| {
+            SimError::Invalid("tracking session: the key-on zeroing did not complete".into())
+        })?;
         let kit = parsed.kit();
+        let tick = |r: &SensorReadings, counts: &[u16; 4], u: [f64; 4]| TrackingTick {
+            q: kit_positions(kit, counts),
+            kit_counts: *counts,
+            counts: r.counts,
+            command: u,
+        };
         Ok(TrackingLog {
             period_s: rec.period_s,
-            ticks: rec
-                .states
+            key_on_zero_q8,
+            rest: sensed
+                .rest
+                .iter()
+                .zip(&rec.rest_kit_counts)
+                .map(|(r, counts)| tick(r, counts, [0.0; 4]))
+                .collect(),
+            ticks: sensed
+                .ticks
                 .iter()
                 .zip(&rec.kit_counts)
                 .zip(&rec.commands)
-                .map(|((s, counts), u)| TrackingTick {
-                    q: kit_positions(kit, counts),
-                    kit_counts: *counts,
-                    pressures: std::array::from_fn(|c| {
-                        if c % 2 == 0 {
-                            s.pa[c / 2]
-                        } else {
-                            s.pb[c / 2]
-                        }
-                    }),
-                    command: *u,
-                })
+                .map(|((r, counts), u)| tick(r, counts, *u))
                 .collect(),
         })
     }

@@ -471,7 +471,7 @@ fn bake_gates_name_the_joint_and_the_amount() {
         ]),
         &[
             "bake of parabola on crane",
-            "load point 0: tracking session stopped at tick",
+            "load point 0 (session 0): tracking session stopped at tick",
             "q4 (telescope) 0.08",
             "beyond its following-error limit of 0.0800 m",
         ],
@@ -788,7 +788,10 @@ fn stiffest_oil_at_the_largest_step_and_bad_steps() {
     // the largest step allowed, 10 ms: with a fixed step the integration
     // diverged (the fixed-step test in tests/plant.rs keeps that error
     // reachable); the integrator halves the step for it, and the bake runs
-    // to its table
+    // to its end: a table, or a refusal by one of its gates (since bake
+    // revision 15 the firmware's own check refuses this crane's table: the
+    // pressure map's last window on q3 is below the firmware's smallest
+    // sensitivity), never by the integration
     let stiff = dir.join("stiff.toml");
     std::fs::write(
         &stiff,
@@ -806,16 +809,23 @@ fn stiffest_oil_at_the_largest_step_and_bad_steps() {
         "--out",
         dir.join("x.bin").to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(crane_core::signature::parse_verified(
-        &std::fs::read(dir.join("x.bin")).unwrap(),
-        &[crane_core::signature::DEVELOPMENT_KEY]
-    )
-    .is_ok());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if out.status.success() {
+        assert!(crane_core::signature::parse_verified(
+            &std::fs::read(dir.join("x.bin")).unwrap(),
+            &[crane_core::signature::DEVELOPMENT_KEY]
+        )
+        .is_ok());
+    } else {
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.starts_with("error: bake of parabola on crane")
+                && (stderr.contains("loosens the firmware's safety limits")
+                    || stderr.contains("gate")),
+            "{stderr}"
+        );
+        assert!(!dir.join("x.bin").exists(), "a refused bake writes nothing");
+    }
     assert_error(
         &run(&["--dt=-1", "bench"]),
         &["--dt: must be in [1e-5, 0.01] s, got -1"],

@@ -11,8 +11,20 @@
 //! commissioning key must be held at power-up. The firmware owns the
 //! commissioning's limits ([`limits`]); a plan may only tighten them.
 //!
+//! Key-on zeroing first, as the library's controller does
+//! (`crane_core::zeroing`): for the first `ZERO_TICKS` ticks after
+//! power-up, with the crane parked and vented, the board averages every
+//! pressure channel and plays nothing; a failed read or a channel beyond
+//! the firmware's `max_zero_offset` (through the board's front end,
+//! `SensorCalibration::REFERENCE`, which every table's header carries)
+//! stops commissioning until power-up again. The averages go with each session's stream (in its first
+//! tracking record), so that the builder takes the same zero off the
+//! recorded pressures as the controller takes off at run time.
+//!
 //! A session ([`Commissioning::tick`]): the technician holds enable (the
-//! dead-man) and presses start; every tick reads the panel, the kit and
+//! dead-man) and presses start; the board holds the crane at rest for
+//! `REST_TICKS` (valves neutral and unpowered, as a run is armed at rest
+//! before start: the builder's rest average of the static pressures), then every tick reads the panel, the kit and
 //! the pressures, steps the tracker and writes the valves (powered only
 //! while tracking). It stops, valves neutral and unpowered, on any of:
 //! enable released or a panel pin unreadable, stop pressed, a kit or
@@ -22,9 +34,14 @@
 //! Enable released and reset pressed make it wait for the next session
 //! (the next test weight) with the tracker at the plan's start.
 
-use crane_core::commissioning::{plan_len, PlanError, Tracker, TrackingFault, TrackingPlan};
+use crane_core::commissioning::{
+    plan_len, PlanError, Tracker, TrackingFault, TrackingPlan, REST_TICKS,
+};
 use crane_core::signature::{self, PublicKey, SignatureError};
-use crane_core::{SensorReadings, ValveCommand, JOINT_COUNT, VALVE_COUNT};
+use crane_core::zeroing::{KeyOnZero, ZeroRefusal};
+use crane_core::{
+    SafetyLimits, SensorCalibration, SensorReadings, ValveCommand, JOINT_COUNT, VALVE_COUNT,
+};
 
 use crate::io::{OperatorPanel, SensorAdc, ValveOutputs};
 
@@ -53,6 +70,31 @@ pub trait KitAdc {
     type Error: core::fmt::Debug;
     /// Samples every channel.
     fn read(&mut self) -> Result<[u16; JOINT_COUNT], Self::Error>;
+}
+
+/// A kit and a pressure front end on separate converters, as one
+/// commissioning input (a board that reads both on one ADC implements both
+/// traits on one type instead).
+#[derive(Debug)]
+pub struct Separate<K, A> {
+    /// The kit's converter.
+    pub kit: K,
+    /// The pressure transducers' converter.
+    pub adc: A,
+}
+
+impl<K: KitAdc, A> KitAdc for Separate<K, A> {
+    type Error = K::Error;
+    fn read(&mut self) -> Result<[u16; JOINT_COUNT], K::Error> {
+        self.kit.read()
+    }
+}
+
+impl<K, A: SensorAdc> SensorAdc for Separate<K, A> {
+    type Error = A::Error;
+    fn read(&mut self) -> Result<SensorReadings, A::Error> {
+        self.adc.read()
+    }
 }
 
 /// Why the board did not enter commissioning mode.
@@ -109,6 +151,10 @@ pub fn enter<'a>(
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum Stop {
+    /// The key-on zeroing was refused (a pressure read failed during it, or
+    /// a channel vented beyond the firmware's bound): no session until
+    /// power-up again.
+    Zero(ZeroRefusal),
     /// The tracker stopped: a following error or an implausible kit
     /// reading.
     Tracker(TrackingFault),
@@ -130,9 +176,14 @@ pub enum Stop {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum Phase {
+    /// The key-on zeroing (valves neutral, unpowered, every input ignored).
+    Zeroing,
     /// Waiting for enable held and start pressed (valves neutral,
     /// unpowered).
     Waiting,
+    /// At rest before tracking, valves neutral and unpowered: the rest
+    /// tick this is (0 … `REST_TICKS` − 1).
+    Resting(u16),
     /// Tracking the plan.
     Tracking,
     /// The plan's last row was played.
@@ -144,13 +195,15 @@ pub enum Phase {
 impl Phase {
     /// The phase's code in a commissioning output record
     /// (`crane_core::vector`): 0 waiting, 1 tracking, 2 finished, 3
-    /// stopped.
+    /// stopped, 4 zeroing, 5 resting.
     pub fn code(self) -> u8 {
         match self {
             Phase::Waiting => 0,
             Phase::Tracking => 1,
             Phase::Finished => 2,
             Phase::Stopped(_) => 3,
+            Phase::Zeroing => 4,
+            Phase::Resting(_) => 5,
         }
     }
 }
@@ -170,38 +223,42 @@ pub struct Record {
     pub pressures: SensorReadings,
     /// The valve commands written.
     pub commands: [ValveCommand; VALVE_COUNT],
+    /// On a session's first tick (its first rest tick), the key-on zeroing's averages
+    /// (every channel, 1/256 counts) for the stream; `None` on every other
+    /// tick.
+    pub zero_q8: Option<[u32; 8]>,
 }
 
 const NEUTRAL: [ValveCommand; VALVE_COUNT] = [ValveCommand::NEUTRAL; VALVE_COUNT];
 
 /// Commissioning mode's application: the plan, the tracker and the
-/// hardware seams.
-pub struct Commissioning<'a, K, A, P, V> {
+/// hardware seams (`I`: the kit's and the transducers' inputs).
+pub struct Commissioning<'a, I, P, V> {
     plan: TrackingPlan<'a>,
     tracker: Tracker,
     phase: Phase,
-    kit: K,
-    adc: A,
+    zero: KeyOnZero,
+    inputs: I,
     panel: P,
     valves: V,
 }
 
-impl<'a, K, A, P, V> Commissioning<'a, K, A, P, V>
+impl<'a, I, P, V> Commissioning<'a, I, P, V>
 where
-    K: KitAdc,
-    A: SensorAdc,
+    I: KitAdc + SensorAdc,
     P: OperatorPanel,
     V: ValveOutputs,
 {
-    /// Waits for a session of `plan`, valves driven neutral and unpowered.
-    pub fn new(plan: TrackingPlan<'a>, kit: K, adc: A, panel: P, mut valves: V) -> Self {
+    /// Zeroes the transducers, then waits for a session of `plan`; valves
+    /// driven neutral and unpowered.
+    pub fn new(plan: TrackingPlan<'a>, inputs: I, panel: P, mut valves: V) -> Self {
         let _ = valves.write(&NEUTRAL, false);
         Commissioning {
             plan,
             tracker: Tracker::new(),
-            phase: Phase::Waiting,
-            kit,
-            adc,
+            phase: Phase::Zeroing,
+            zero: KeyOnZero::default(),
+            inputs,
             panel,
             valves,
         }
@@ -220,21 +277,42 @@ where
     /// One tick.
     pub fn tick(&mut self) -> Record {
         let panel = self.panel.read();
-        let kit = self.kit.read();
-        let pressures = self.adc.read();
+        let kit = KitAdc::read(&mut self.inputs);
+        let pressures = SensorAdc::read(&mut self.inputs);
         let kit_counts = kit.as_ref().map_or([0; JOINT_COUNT], |c| *c);
         let readings = pressures.as_ref().map_or(SensorReadings::default(), |r| *r);
         let inputs = panel.inputs;
         let row = self.tracker.tick();
-        if self.phase == Phase::Waiting
+        let mut zero_q8 = None;
+        if self.phase == Phase::Zeroing {
+            self.zero.feed(pressures.as_ref().ok());
+            if self.zero.is_complete() {
+                // the tick that completes the zeroing starts nothing
+                self.phase = match self.zero.offsets(
+                    &SensorCalibration::REFERENCE,
+                    SafetyLimits::FIRMWARE.max_zero_offset,
+                ) {
+                    Ok(_) => Phase::Waiting,
+                    Err(refusal) => Phase::Stopped(Stop::Zero(refusal)),
+                };
+            }
+        } else if self.phase == Phase::Waiting
             && inputs.enable
             && inputs.start
             && !inputs.stop
             && !panel.pin_error
         {
-            self.phase = Phase::Tracking;
+            // the session starts at rest; its first record carries the zero
+            self.phase = Phase::Resting(0);
+            zero_q8 = self.zero.averages_q8();
+        } else if let Phase::Resting(k) = self.phase {
+            self.phase = match k.checked_add(1) {
+                Some(next) if next < REST_TICKS => Phase::Resting(next),
+                _ => Phase::Tracking,
+            };
         }
         if matches!(self.phase, Phase::Finished | Phase::Stopped(_))
+            && !matches!(self.phase, Phase::Stopped(Stop::Zero(_)))
             && !inputs.enable
             && inputs.reset
             && !panel.pin_error
@@ -243,7 +321,7 @@ where
             self.phase = Phase::Waiting;
         }
         let mut commands = NEUTRAL;
-        if self.phase == Phase::Tracking {
+        if matches!(self.phase, Phase::Resting(_) | Phase::Tracking) {
             let stop = if panel.pin_error || !inputs.enable {
                 Some(Stop::EnableReleased)
             } else if inputs.stop {
@@ -252,6 +330,8 @@ where
                 Some(Stop::KitReadFailed)
             } else if pressures.is_err() {
                 Some(Stop::SensorReadFailed)
+            } else if self.phase != Phase::Tracking {
+                None
             } else {
                 match self.tracker.step(&self.plan, &kit_counts) {
                     Ok(u) => {
@@ -285,13 +365,14 @@ where
             kit_counts,
             pressures: readings,
             commands,
+            zero_q8,
         }
     }
 
     /// A tick started late or overran its period: a session stops (valves
-    /// neutral, unpowered).
+    /// neutral, unpowered). A late tick during the zeroing only delays it.
     pub fn deadline_missed(&mut self) -> Phase {
-        if self.phase == Phase::Tracking {
+        if matches!(self.phase, Phase::Resting(_) | Phase::Tracking) {
             self.phase = Phase::Stopped(Stop::DeadlineMissed);
         }
         let _ = self.valves.write(&NEUTRAL, false);
@@ -299,7 +380,7 @@ where
     }
 
     /// The peripherals, for a board that needs them back.
-    pub fn release(self) -> (K, A, P, V) {
-        (self.kit, self.adc, self.panel, self.valves)
+    pub fn release(self) -> (I, P, V) {
+        (self.inputs, self.panel, self.valves)
     }
 }

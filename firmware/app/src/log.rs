@@ -79,10 +79,25 @@ pub fn event(e: &Event) {
 
 /// Streams one commissioning tick: row, phase code, the kit's four counts,
 /// the eight pressure counts, the oil transmitter's counts and the four
-/// valve commands (raw), each argument on its own so that a frame is 45
-/// bytes on the wire (`crane-sim recording import` parses this line; keep
-/// its format).
+/// valve commands (raw), each argument on its own (36–39 bytes a tick on
+/// the wire over a session, measured on QEMU); on a session's first tick,
+/// the key-on zero's eight averages before it (`crane-sim recording
+/// import` parses both lines; keep their format).
 pub fn record(r: &Record) {
+    if let Some([z0, z1, z2, z3, z4, z5, z6, z7]) = r.zero_q8 {
+        // a session's first tracking tick: the key-on zero it is read with
+        defmt::info!(
+            "commissioning zero {=u32} {=u32} {=u32} {=u32} {=u32} {=u32} {=u32} {=u32}",
+            z0,
+            z1,
+            z2,
+            z3,
+            z4,
+            z5,
+            z6,
+            z7
+        );
+    }
     let [k0, k1, k2, k3] = r.kit_counts;
     let [p0, p1, p2, p3, p4, p5, p6, p7] = r.pressures.counts;
     let [u0, u1, u2, u3] = r.commands.map(|c| c.raw());

@@ -1,6 +1,8 @@
 //! Commissioning mode on the host: entry refused without the key, with an
-//! unsigned, foreign or loosened plan; a session tracking to the end with
-//! the tracker's own commands; and every stop (dead-man, stop button, kit
+//! unsigned, foreign or loosened plan; the key-on zeroing (nothing starts
+//! during it, its averages go with each session's first record, a channel
+//! beyond the firmware's bound or a failed read refuses every session); a
+//! session tracking to the end with the tracker's own commands; and every stop (dead-man, stop button, kit
 //! and pressure reads, following error, implausible kit reading, valve
 //! write, late tick) leaving the valves neutral and unpowered.
 
@@ -10,13 +12,20 @@ use std::rc::Rc;
 use crane_core::commissioning::encode::{encode, PlanSpec};
 use crane_core::commissioning::{
     JointTracking, KitChannel, PlanRow, Tracker, TrackingFault, TrackingPlan, KIT_FULL_SCALE,
+    REST_TICKS,
 };
 use crane_core::signature::{PublicKey, SignatureError, DEVELOPMENT_KEY};
+use crane_core::zeroing::{ZeroRefusal, ZERO_TICKS};
 use crane_core::{JointPos, OperatorInputs, SensorReadings, ValveCommand};
-use crane_firmware::commissioning::{enter, Commissioning, EntryError, KitAdc, Phase, Stop};
+use crane_firmware::commissioning::{
+    enter, Commissioning, EntryError, KitAdc, Phase, Separate, Stop,
+};
 use crane_firmware::io::{OperatorPanel, PanelReading, SensorAdc, ValveOutputs};
 
 const Q16: f64 = 65536.0;
+
+/// The reference front end's counts at 0 Pa (`SensorCalibration::REFERENCE`).
+const VENTED: u16 = 410;
 
 fn development_key() -> ed25519_dalek::SigningKey {
     let text = include_str!("../../../keys/development-signing-key.txt");
@@ -198,14 +207,44 @@ impl Rig {
             pin_error: false,
         });
     }
-    fn app(&self, plan: TrackingPlan<'static>) -> Commissioning<'static, Kit, Adc, Panel, Valves> {
+    fn app(
+        &self,
+        plan: TrackingPlan<'static>,
+    ) -> Commissioning<'static, Separate<Kit, Adc>, Panel, Valves> {
         Commissioning::new(
             plan,
-            Kit(self.kit.clone()),
-            Adc(self.pressures.clone()),
+            Separate {
+                kit: Kit(self.kit.clone()),
+                adc: Adc(self.pressures.clone()),
+            },
             Panel(self.panel.clone()),
             Valves(self.valves.clone(), self.valves_fail.clone()),
         )
+    }
+    /// The app of `plan` after its key-on zeroing on vented transducers
+    /// (the reference front end's 0 Pa, 410 counts), with enable and start
+    /// held throughout: nothing starts before the zeroing is over.
+    fn zeroed(
+        &self,
+        plan: TrackingPlan<'static>,
+    ) -> Commissioning<'static, Separate<Kit, Adc>, Panel, Valves> {
+        let mut app = self.app(plan);
+        self.pressures.set(Some([VENTED; 8]));
+        self.press(true, true, false, false);
+        for k in 1..=ZERO_TICKS {
+            let r = app.tick();
+            let expected = if k == ZERO_TICKS {
+                Phase::Waiting
+            } else {
+                Phase::Zeroing
+            };
+            assert_eq!(r.phase, expected, "zeroing tick {k}");
+            assert!(self.unpowered_neutral());
+            assert_eq!(r.zero_q8, None);
+        }
+        self.pressures.set(Some([1000; 8]));
+        self.press(false, false, false, false);
+        app
     }
     fn unpowered_neutral(&self) -> bool {
         self.valves.get() == ([ValveCommand::NEUTRAL; 4], false)
@@ -221,11 +260,12 @@ fn plan(n: usize) -> TrackingPlan<'static> {
 fn a_session_waits_for_the_dead_man_tracks_with_the_trackers_commands_and_finishes() {
     let rig = Rig::new();
     let plan = plan(20);
-    let mut app = rig.app(plan);
+    let mut app = rig.zeroed(plan);
     rig.press(false, true, false, false);
     assert_eq!(app.tick().phase, Phase::Waiting, "start without enable");
     assert!(rig.unpowered_neutral());
     rig.press(true, true, false, false);
+    rest(&mut app, &rig);
     // a reference tracker on the same counts gives the same commands
     let mut reference = Tracker::new();
     for k in 0..20u32 {
@@ -234,6 +274,7 @@ fn a_session_waits_for_the_dead_man_tracks_with_the_trackers_commands_and_finish
         let r = app.tick();
         assert_eq!(r.phase, Phase::Tracking);
         assert_eq!(r.row, k);
+        assert_eq!(r.zero_q8, None, "row {k}");
         assert_eq!(r.kit_counts, [counts_at(q); 4]);
         assert_eq!(r.pressures.counts, [1000; 8]);
         assert_eq!(r.pressures.oil_counts, 7);
@@ -250,16 +291,71 @@ fn a_session_waits_for_the_dead_man_tracks_with_the_trackers_commands_and_finish
     assert_eq!(app.tick().phase, Phase::Waiting);
     rig.press(true, true, false, false);
     rig.kit.set(Some([counts_at(0.0); 4]));
+    rest(&mut app, &rig);
     let r = app.tick();
     assert_eq!((r.phase, r.row), (Phase::Tracking, 0));
+}
+
+/// The session's rest: `REST_TICKS` ticks, valves neutral and unpowered,
+/// the first record carrying the key-on zero.
+fn rest(app: &mut Commissioning<'static, Separate<Kit, Adc>, Panel, Valves>, rig: &Rig) {
+    for k in 0..REST_TICKS {
+        let r = app.tick();
+        assert_eq!((r.phase, r.row), (Phase::Resting(k), 0));
+        assert!(rig.unpowered_neutral(), "rest tick {k}");
+        let zero = (k == 0).then_some([u32::from(VENTED) << 8; 8]);
+        assert_eq!(
+            r.zero_q8, zero,
+            "rest tick {k}: every session's stream has the zero"
+        );
+    }
+}
+
+#[test]
+fn a_zero_beyond_the_firmwares_bound_or_a_failed_read_refuses_every_session() {
+    // 250 kPa is 32.8 counts of the reference front end: 40 counts is 305 kPa
+    let rig = Rig::new();
+    let mut app = rig.app(plan(20));
+    let mut vented = [VENTED; 8];
+    vented[5] = VENTED + 40;
+    rig.pressures.set(Some(vented));
+    for _ in 0..ZERO_TICKS {
+        app.tick();
+    }
+    let refused = Phase::Stopped(Stop::Zero(ZeroRefusal::OutOfRange {
+        channel: 5,
+        counts: VENTED + 40,
+    }));
+    assert_eq!(app.phase(), refused);
+    // neither a reset nor enable and start make a session
+    rig.pressures.set(Some([1000; 8]));
+    rig.press(false, false, false, true);
+    assert_eq!(app.tick().phase, refused);
+    rig.press(true, true, false, false);
+    assert_eq!(app.tick().phase, refused);
+    assert!(rig.unpowered_neutral());
+
+    // a failed pressure read during the zeroing
+    let rig = Rig::new();
+    let mut app = rig.app(plan(20));
+    rig.pressures.set(Some([VENTED; 8]));
+    app.tick();
+    rig.pressures.set(None);
+    let r = app.tick();
+    assert_eq!(r.phase, Phase::Stopped(Stop::Zero(ZeroRefusal::Incomplete)));
+    rig.pressures.set(Some([VENTED; 8]));
+    rig.press(true, true, false, false);
+    assert_eq!(app.tick().phase, r.phase);
+    assert!(rig.unpowered_neutral());
 }
 
 /// Starts a session of `plan(50)`, runs 5 ticks, applies `fault` and
 /// returns the phase after the next tick, with the valves then.
 fn stopped_by(fault: &dyn Fn(&Rig)) -> (Phase, bool) {
     let rig = Rig::new();
-    let mut app = rig.app(plan(50));
+    let mut app = rig.zeroed(plan(50));
     rig.press(true, true, false, false);
+    rest(&mut app, &rig);
     for k in 0..5 {
         rig.kit.set(Some([counts_at(0.002 * f64::from(k)); 4]));
         assert_eq!(app.tick().phase, Phase::Tracking);
@@ -349,10 +445,26 @@ fn every_stop_leaves_the_valves_neutral_and_unpowered() {
 }
 
 #[test]
+fn the_dead_man_released_at_rest_stops_the_session_before_it_moves() {
+    let rig = Rig::new();
+    let mut app = rig.zeroed(plan(50));
+    rig.press(true, true, false, false);
+    for _ in 0..10 {
+        assert!(matches!(app.tick().phase, Phase::Resting(_)));
+    }
+    rig.press(false, false, false, false);
+    assert_eq!(app.tick().phase, Phase::Stopped(Stop::EnableReleased));
+    rig.press(true, true, false, false);
+    assert_eq!(app.tick().phase, Phase::Stopped(Stop::EnableReleased));
+    assert!(rig.unpowered_neutral());
+}
+
+#[test]
 fn a_late_tick_stops_the_session() {
     let rig = Rig::new();
-    let mut app = rig.app(plan(50));
+    let mut app = rig.zeroed(plan(50));
     rig.press(true, true, false, false);
+    rest(&mut app, &rig);
     assert_eq!(app.tick().phase, Phase::Tracking);
     assert_eq!(app.deadline_missed(), Phase::Stopped(Stop::DeadlineMissed));
     assert!(rig.unpowered_neutral());

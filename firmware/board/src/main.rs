@@ -24,7 +24,7 @@
 //! | slew reference switch | PD8 | active high (a PNP inductive proximity switch at the motions' start angle, through a 24 V → 3.3 V input stage), pull-down: a broken wire reads "not at the reference", which refuses a start |
 //! | motion select bit 0, bit 1, bit 2 | PD6, PD7, PD9 | pull-down; index into the library (`crane_firmware::library`) |
 //! | status LED | PD12 (green LED) | patterns in `crane_firmware::led`; steady on in commissioning mode |
-//! | commissioning kit: slew, inner boom, outer boom, telescope | PA5, PA6, PA7, PC0 | ADC2 IN5, 6, 7, 10; 4–20 mA through 150 Ω shunts, each sampled 16 times a tick and summed (`KIT_FULL_SCALE`); read only in commissioning mode; PE3 (the accelerometer's chip select) is driven high so that it releases PA5–PA7 |
+//! | commissioning kit: slew, inner boom, outer boom, telescope | PA5, PA6, PA7, PC0 | ADC1 IN5, 6, 7, 10 after the pressures; 4–20 mA through 150 Ω shunts, each sampled 16 times a tick and summed (`KIT_FULL_SCALE`); read only in commissioning mode; PE3 (the accelerometer's chip select) is driven high so that it releases PA5–PA7 |
 //!
 //! Commissioning mode: start (PD1) and reset (PD3) held together at
 //! power-up, with a signed commissioning plan in the library region
@@ -36,8 +36,7 @@
 //! up with the valves neutral and unpowered and hands the mode (the
 //! application or the commissioning session), the timer and the watchdog
 //! to the `tick` hardware task as `local` resources; nothing is shared, so
-//! there is no lock, and `unsafe` only in the HardFault handler and the
-//! kit ADC's channel selection.
+//! there is no lock and no `unsafe` outside the HardFault handler.
 //!
 //! Timing: TIM2 interrupts at the selected motion's table period (100 Hz for
 //! the default library), or the commissioning plan's. Each interrupt feeds
@@ -60,9 +59,9 @@ use panic_probe as _;
 use stm32f4xx_hal::adc::config::{AdcConfig, Clock, Resolution, SampleTime};
 use stm32f4xx_hal::adc::Adc;
 use stm32f4xx_hal::gpio::{Analog, Input, Output, Pin, PushPull};
-use stm32f4xx_hal::pac::{self, ADC1, ADC2, TIM1, TIM2};
+use stm32f4xx_hal::pac::{self, ADC1, TIM1, TIM2};
 use stm32f4xx_hal::prelude::*;
-use stm32f4xx_hal::rcc::{Config, Enable};
+use stm32f4xx_hal::rcc::Config;
 use stm32f4xx_hal::timer::{CounterUs, Event, Flag as TimerFlag, PwmChannel};
 use stm32f4xx_hal::watchdog::IndependentWatchdog;
 
@@ -88,11 +87,13 @@ type PressurePins = (
     Pin<'C', 4, Analog>,
 );
 
-/// The eight pressure inputs and the oil temperature transmitter on ADC1.
+/// The eight pressure inputs and the oil temperature transmitter on ADC1,
+/// and in commissioning mode the kit's four inputs.
 struct BoardAdc {
     adc: Adc<ADC1>,
     pins: PressurePins,
     oil: Pin<'C', 5, Analog>,
+    kit: Option<KitPins>,
 }
 
 /// 84 + 12 ADC cycles at 21 MHz: 4.6 µs per channel, 41 µs for the nine.
@@ -119,92 +120,45 @@ impl SensorAdc for BoardAdc {
     }
 }
 
-/// The commissioning kit's inputs on ADC2, driven through its registers:
-/// stm32f4xx-hal 0.23's `Adc::new` requires a calibration only ADC1
-/// implements (fixed upstream after 0.23: stm32-rs/stm32f4xx-hal#859).
-/// ADC2 shares ADC1's clock prescaler (ADC_CCR, set by ADC1's `adc_config`).
-struct BoardKit {
-    adc: ADC2,
-    /// The pins, held in analog mode: slew PA5 (IN5), inner boom PA6
-    /// (IN6), outer boom PA7 (IN7), telescope PC0 (IN10).
-    _pins: (
-        Pin<'A', 5, Analog>,
-        Pin<'A', 6, Analog>,
-        Pin<'A', 7, Analog>,
-        Pin<'C', 0, Analog>,
-    ),
-}
-
-/// ADC2's channels of the kit, in joint order (RM0090 Table 7: PA5, PA6,
-/// PA7 are ADC12_IN5–7, PC0 ADC123_IN10).
-const KIT_CHANNELS: [u8; JOINT_COUNT] = [5, 6, 7, 10];
+/// The commissioning kit's inputs: slew PA5 (ADC12_IN5), inner boom PA6
+/// (IN6), outer boom PA7 (IN7), telescope PC0 (ADC123_IN10), read on ADC1
+/// after the pressures (stm32f4xx-hal 0.23 cannot make an ADC2 driver:
+/// its `Adc::new` needs a calibration only ADC1 implements, fixed upstream
+/// after 0.23 in stm32-rs/stm32f4xx-hal#859).
+type KitPins = (
+    Pin<'A', 5, Analog>,
+    Pin<'A', 6, Analog>,
+    Pin<'A', 7, Analog>,
+    Pin<'C', 0, Analog>,
+);
 
 /// Conversions summed per kit channel and tick: 16 × 4095 is
 /// `crane_core::commissioning::KIT_FULL_SCALE`, and 16 samples bring a
 /// 4–20 mA loop's noise down 4× (two more bits).
 const KIT_OVERSAMPLING: u16 = 16;
 
-/// Status polls before a kit conversion counts as failed: one conversion
-/// is 40 ADC cycles (28 sampling + 12), 320 CPU cycles, and a poll takes
-/// at least 2 CPU cycles; 10,000 polls is 60 times that.
-const KIT_CONVERSION_POLLS: u32 = 10_000;
+/// 28 + 12 ADC cycles at 21 MHz: 1.9 µs a conversion (a 150 Ω shunt is a
+/// stiff source; the STM32F407 datasheet allows 6.8 kΩ at 28 cycles),
+/// 122 µs for the kit's 64 conversions a tick.
+const KIT_SAMPLE_TIME: SampleTime = SampleTime::Cycles_28;
 
-/// A kit conversion did not finish.
+/// The kit is read only in commissioning mode (its pins are not
+/// configured otherwise).
 #[derive(Debug)]
-struct KitTimeout;
+struct NoKit;
 
-impl BoardKit {
-    /// ADC2 on, 12-bit, one software-triggered conversion at a time, 28
-    /// sampling cycles on the kit's channels: 1.9 µs a conversion at 21 MHz
-    /// (a 150 Ω shunt is a stiff source; RM0090 allows 6.8 kΩ at 28
-    /// cycles), 122 µs for the kit's 64 conversions a tick.
-    fn new(
-        adc: ADC2,
-        pins: (
-            Pin<'A', 5, Analog>,
-            Pin<'A', 6, Analog>,
-            Pin<'A', 7, Analog>,
-            Pin<'C', 0, Analog>,
-        ),
-        rcc: &mut stm32f4xx_hal::rcc::Rcc,
-    ) -> BoardKit {
-        ADC2::enable(rcc);
-        adc.cr1().write(|w| w.res().twelve_bit());
-        adc.smpr2()
-            .write(|w| w.smp5().cycles28().smp6().cycles28().smp7().cycles28());
-        adc.smpr1().write(|w| w.smp10().cycles28());
-        adc.sqr1().write(|w| w.l().set(0));
-        adc.cr2().write(|w| w.adon().set_bit());
-        // t_STAB: 3 µs from ADON to the first conversion (datasheet)
-        cortex_m::asm::delay(SYSCLK_HZ / 1_000_000 * 3);
-        BoardKit { adc, _pins: pins }
-    }
-
-    /// One conversion of `channel`.
-    fn convert(&mut self, channel: u8) -> Result<u16, KitTimeout> {
-        // SAFETY: SQ1 takes a channel number 0–18 (RM0090 §13.13.11);
-        // `channel` is one of KIT_CHANNELS
-        self.adc.sqr3().write(|w| unsafe { w.sq1().bits(channel) });
-        self.adc.cr2().modify(|_, w| w.swstart().set_bit());
-        for _ in 0..KIT_CONVERSION_POLLS {
-            if self.adc.sr().read().eoc().bit_is_set() {
-                // reading DR clears EOC
-                return Ok(self.adc.dr().read().data().bits());
-            }
-        }
-        Err(KitTimeout)
-    }
-}
-
-impl KitAdc for BoardKit {
-    type Error = KitTimeout;
-    fn read(&mut self) -> Result<[u16; JOINT_COUNT], KitTimeout> {
+impl KitAdc for BoardAdc {
+    type Error = NoKit;
+    fn read(&mut self) -> Result<[u16; JOINT_COUNT], NoKit> {
+        let (slew, inner, outer, telescope) = self.kit.as_ref().ok_or(NoKit)?;
+        let adc = &mut self.adc;
         let mut sum = [0u16; JOINT_COUNT];
         for _ in 0..KIT_OVERSAMPLING {
-            for (s, channel) in sum.iter_mut().zip(KIT_CHANNELS) {
-                // 16 × 4095 = 65,520: the sum cannot overflow a u16
-                *s = s.saturating_add(self.convert(channel)?);
-            }
+            // 16 × 4095 = 65,520: the sums cannot overflow a u16
+            sum[0] = sum[0].saturating_add(adc.convert(slew, KIT_SAMPLE_TIME));
+            sum[1] = sum[1].saturating_add(adc.convert(inner, KIT_SAMPLE_TIME));
+            sum[2] = sum[2].saturating_add(adc.convert(outer, KIT_SAMPLE_TIME));
+            sum[3] = sum[3].saturating_add(adc.convert(telescope, KIT_SAMPLE_TIME));
         }
         Ok(sum)
     }
@@ -238,7 +192,7 @@ enum Mode {
     /// The motion library's controller.
     Play(App<BoardAdc, Panel, Valves, Led>),
     /// Commissioning mode, its LED steady on.
-    Commission(Commissioning<'static, BoardKit, BoardAdc, Panel, Valves>),
+    Commission(Commissioning<'static, BoardAdc, Panel, Valves>),
 }
 
 impl Mode {
@@ -251,7 +205,7 @@ impl Mode {
     }
 }
 
-/// Both ADCs' configuration: PCLK2 84 MHz / 4 = 21 MHz (the STM32F407's ADC
+/// ADC1's configuration: PCLK2 84 MHz / 4 = 21 MHz (the STM32F407's ADC
 /// maximum is 36 MHz; the HAL default, /2, would exceed it); 12-bit as the
 /// sensor calibrations and `KIT_FULL_SCALE` expect.
 fn adc_config() -> AdcConfig {
@@ -376,6 +330,7 @@ mod app {
                 gpioc.pc4.into_analog(),
             ),
             oil: gpioc.pc5.into_analog(),
+            kit: None,
         };
         let start = gpiod.pd1.into_pull_down_input();
         let reset = gpiod.pd3.into_pull_down_input();
@@ -421,15 +376,15 @@ mod app {
                 let _accelerometer_cs = gpioe
                     .pe3
                     .into_push_pull_output_in_state(stm32f4xx_hal::gpio::PinState::High);
-                let pins = (
+                let mut adc = adc;
+                adc.kit = Some((
                     gpioa.pa5.into_analog(),
                     gpioa.pa6.into_analog(),
                     gpioa.pa7.into_analog(),
                     gpioc.pc0.into_analog(),
-                );
-                let kit = BoardKit::new(dp.ADC2, pins, &mut rcc);
+                ));
                 led.set_high();
-                let session = Commissioning::new(plan, kit, adc, panel, valves);
+                let session = Commissioning::new(plan, adc, panel, valves);
                 let period_us = session.period_us();
                 (Mode::Commission(session), period_us)
             }
@@ -461,7 +416,7 @@ mod app {
             Shared {},
             Local {
                 mode,
-                last_phase: Phase::Waiting,
+                last_phase: Phase::Zeroing,
                 timer,
                 watchdog,
                 period_us,
@@ -549,7 +504,7 @@ fn play_tick(
 /// channel when its buffer is full makes the tick overrun, which stops the
 /// session rather than dropping records.
 fn commission_tick(
-    session: &mut Commissioning<'static, BoardKit, BoardAdc, Panel, Valves>,
+    session: &mut Commissioning<'static, BoardAdc, Panel, Valves>,
     last_phase: &mut Phase,
     deadline: &mut DeadlineMonitor,
 ) {
@@ -564,7 +519,7 @@ fn commission_tick(
     if deadline.tick_overran(start, DWT::cycle_count()) {
         phase = session.deadline_missed();
     }
-    if phase != *last_phase {
+    if phase.code() != last_phase.code() {
         match row {
             Some(row) => defmt::info!("commissioning: row {=u32}: {}", row, phase),
             None => defmt::info!("commissioning: {}", phase),

@@ -28,7 +28,7 @@ use cortex_m_rt::entry;
 use crane_core::signature::{self, PublicKey};
 use crane_core::vector::{decode_input, decode_output, encode_output, VectorHeader};
 use crane_core::{Controller, Fault, MotionTable, OperatorInputs, SensorReadings};
-use crane_firmware::commissioning::{enter, Commissioning, KitAdc};
+use crane_firmware::commissioning::{enter, Commissioning, KitAdc, Separate};
 use crane_firmware::io::{OperatorPanel, PanelReading, SensorAdc, ValveOutputs};
 use crane_firmware::{App, Library};
 use defmt as _;
@@ -129,7 +129,7 @@ fn main() -> ! {
     let _ = black_box(decode_output(bytes));
 
     if let Ok(plan) = enter(bytes, black_box(&KEY[..]), black_box(true)) {
-        let mut session = Commissioning::new(plan, Kit, Adc, Panel, Valves);
+        let mut session = Commissioning::new(plan, Separate { kit: Kit, adc: Adc }, Panel, Valves);
         for _ in 0..black_box(3) {
             black_box(session.tick());
         }

@@ -52,7 +52,7 @@ use crane_core::zeroing::{KeyOnZero, ZERO_TICKS};
 use crane_core::ZEROING_OUTPUT;
 use crane_core::{Controller, State};
 use crane_firmware::app::Event;
-use crane_firmware::commissioning::{Commissioning, Phase};
+use crane_firmware::commissioning::{Commissioning, Phase, Separate};
 use crane_firmware::io::{duty_for, PinPanel, PwmValves};
 use crane_firmware::library::{region, TRUSTED_KEYS};
 use crane_firmware::{App, Library, Motion};
@@ -590,8 +590,10 @@ fn commissioning_run(input_arg: &str, output_arg: &str) -> Result<(), Failure> {
     let power = Cell::new(true);
     let mut session = Commissioning::new(
         plan,
-        VectorKit(&kit),
-        VectorAdc(&inputs),
+        Separate {
+            kit: VectorKit(&kit),
+            adc: VectorAdc(&inputs),
+        },
         vector_panel(&inputs),
         recorded_valves(&duties, &power)?,
     );
@@ -622,7 +624,7 @@ fn commissioning_run(input_arg: &str, output_arg: &str) -> Result<(), Failure> {
         if power.get() != (r.phase == Phase::Tracking) {
             return Err(Failure::OutputMismatch { tick, valve: 4 });
         }
-        if r.phase != last {
+        if r.phase.code() != last.code() {
             defmt::info!(
                 "commissioning: tick {=u32}, row {=u32}: {}",
                 tick,
