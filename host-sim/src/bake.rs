@@ -1216,7 +1216,7 @@ fn start_check(
         .filter(|j| spec.observed_joints & (1 << j) != 0)
         .collect();
     let cases = start_cases(&observed, settings);
-    let estimates: Result<Vec<(&StartCase, [f64; 4])>, SimError> = cases
+    let estimates: Vec<Result<(&StartCase, [f64; 4]), SimError>> = cases
         .par_iter()
         .enumerate()
         .map(|(index, case)| {
@@ -1230,7 +1230,8 @@ fn start_check(
             };
             Ok((case, estimate_at_rest(&bytes, sessions, &request)?))
         })
-        .collect();
+        .collect::<Vec<_>>();
+    let estimates = crate::error::in_order(estimates);
     let mut check = StartCheck {
         accept_max: [0.0; 4],
         refuse_min: [f64::INFINITY; 4],
@@ -1285,7 +1286,7 @@ fn validate(
     // a healthy start it refuses must still count here
     let bytes = encode_spec(&without_supervision(spec.clone()))?;
     let d = settings.calibration_offset;
-    let logs: Result<Vec<_>, SimError> = (0..settings.validation_runs)
+    let logs: Vec<Result<_, SimError>> = (0..settings.validation_runs)
         .into_par_iter()
         .map(|run| {
             let seed = settings.validation_seed.wrapping_add(run as u64);
@@ -1302,6 +1303,7 @@ fn validate(
             )
         })
         .collect();
+    let logs = crate::error::in_order(logs);
     let mut v = Validation {
         healthy_max: [0.0; 4],
         estimate_rms: [0.0; 4],

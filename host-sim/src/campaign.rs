@@ -514,7 +514,7 @@ pub fn run(
         ProgressStyle::with_template("campaign {bar:40} {pos}/{len} runs ({per_sec}, eta {eta})")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let outcomes: Result<Vec<Outcome>, SimError> = cases
+    let outcomes: Vec<Result<Outcome, SimError>> = cases
         .par_iter()
         .map(|(index, case)| {
             let (bytes, pa_per_count, _) = &tables[*index];
@@ -523,6 +523,7 @@ pub fn run(
             r
         })
         .collect();
+    let outcomes = crate::error::in_order(outcomes);
     // the nominal runs, streamed: each is made when it runs and folded into
     // its motion's summary as it ends
     let summaries: Result<Vec<NominalSummary>, SimError> = tables

@@ -135,6 +135,15 @@ pub fn read_file(path: &std::path::Path) -> Result<Vec<u8>, SimError> {
         .map_err(file_error(path, "cannot read"))
 }
 
+/// The results of a parallel map, in order, or its first error in order.
+/// Collect a rayon map into a `Vec` first and pass it here: rayon's own
+/// `collect::<Result<_, _>>()` returns whichever error a thread met first,
+/// so the message a failing command prints would change from run to run
+/// (it did in `docs/results.md`, which CI compares).
+pub fn in_order<T>(results: Vec<Result<T, SimError>>) -> Result<Vec<T>, SimError> {
+    results.into_iter().collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -156,5 +165,16 @@ mod tests {
             .and_then(|s| s.downcast_ref::<std::io::Error>())
             .expect("the io::Error is the source");
         assert_eq!(io.kind(), std::io::ErrorKind::NotFound);
+    }
+
+    #[test]
+    fn in_order_names_the_first_failure_in_order() {
+        let results: Vec<Result<u8, SimError>> = vec![
+            Ok(1),
+            Err(SimError::Invalid("second".into())),
+            Err(SimError::Invalid("third".into())),
+        ];
+        assert_eq!(in_order(results).unwrap_err().to_string(), "second");
+        assert_eq!(in_order(vec![Ok(1), Ok(2)]).unwrap(), vec![1, 2]);
     }
 }

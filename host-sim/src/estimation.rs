@@ -120,7 +120,7 @@ pub fn held_out(
     runs: usize,
     offset: f64,
 ) -> Result<Accuracy, SimError> {
-    let logs: Result<Vec<ReplayLog>, SimError> = (0..runs)
+    let logs: Vec<Result<ReplayLog, SimError>> = (0..runs)
         .into_par_iter()
         .map(|run| {
             let seed = HELD_OUT_SEED + run as u64;
@@ -129,7 +129,10 @@ pub fn held_out(
             replay(table, &crane.plant, &mut sensors, start, &Scenario::NOMINAL)
         })
         .collect();
-    Ok(accuracy(&logs?, &crane.plant.chain.crane.limits))
+    Ok(accuracy(
+        &crate::error::in_order(logs)?,
+        &crane.plant.chain.crane.limits,
+    ))
 }
 
 /// The start estimate: the crane at rest at the table's initial

@@ -170,7 +170,7 @@ pub fn fit_rest_load(
     let bytes = crane_core::encode::encode(&crate::provisional::open_range(spec.clone()))?;
     let nominal0 = spec.nominal_dp.first().copied().unwrap_or_default();
     let m0 = loads.span().0;
-    let samples: Result<Vec<([f64; 4], f64)>, SimError> = (0..poses)
+    let samples: Vec<Result<([f64; 4], f64), SimError>> = (0..poses)
         .into_par_iter()
         .map(|k| {
             let seed = seed.wrapping_add(k as u64);
@@ -197,7 +197,7 @@ pub fn fit_rest_load(
             Ok((x, kg - m0))
         })
         .collect();
-    let samples = samples?;
+    let samples = crate::error::in_order(samples)?;
     // columns: 1, x1, x2, x3 in MPa (conditioning); the slew is left out
     let a = DMatrix::from_fn(samples.len(), 4, |i, c| {
         if c == 0 {

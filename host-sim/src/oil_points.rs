@@ -130,11 +130,12 @@ pub fn measure(
             .copied()
             .unwrap_or(0.0);
         let reference = mean_rows(&bytes, sessions, 0, kg, None, offset, stride, rows)?;
-        let measured: Vec<Vec<Option<[f64; 4]>>> = points
+        let measured: Vec<_> = points
             .par_iter()
             .enumerate()
             .map(|(i, t)| mean_rows(&bytes, sessions, i + 1, kg, Some(*t), offset, stride, rows))
-            .collect::<Result<_, _>>()?;
+            .collect::<Vec<_>>();
+        let measured = crate::error::in_order(measured)?;
         oil.offsets = measured
             .iter()
             .map(|at_t| {

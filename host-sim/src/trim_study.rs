@@ -236,7 +236,8 @@ pub fn study(ctx: &Context, revolutions: usize) -> Result<TrimStudy, SimError> {
     let runs = jobs
         .par_iter()
         .map(|(on, (mode, baked))| run(baked, mode, on, [0.0; 4], ctx.seed))
-        .collect::<Result<Vec<_>, SimError>>()?;
+        .collect::<Vec<_>>();
+    let runs = crate::error::in_order(runs)?;
     let offsets = tables
         .iter()
         .map(|(mode, baked)| {
@@ -246,7 +247,8 @@ pub fn study(ctx: &Context, revolutions: usize) -> Result<TrimStudy, SimError> {
                     let seed = OFFSET_SEED + k as u64;
                     run(baked, mode, &ctx.lab, seeded_start(seed, OFFSET), seed)
                 })
-                .collect::<Result<Vec<_>, SimError>>()?;
+                .collect::<Vec<_>>();
+            let runs = crate::error::in_order(runs)?;
             Ok(OffsetSummary::of(mode, &runs))
         })
         .collect::<Result<Vec<_>, SimError>>()?;
@@ -270,7 +272,8 @@ pub fn study(ctx: &Context, revolutions: usize) -> Result<TrimStudy, SimError> {
                 Err(e) => Err(e),
             }
         })
-        .collect::<Result<Vec<_>, SimError>>()?;
+        .collect::<Vec<_>>();
+    let own = crate::error::in_order(own)?;
     Ok(TrimStudy {
         trim: tables.iter().find_map(|(_, b)| b.trim),
         runs: runs.into_iter().chain(own.into_iter().flatten()).collect(),

@@ -298,7 +298,7 @@ pub fn working_day(
             crane.label
         ))
     })?;
-    (0..runs as u64)
+    let runs: Vec<_> = (0..runs as u64)
         .into_par_iter()
         .map(|run| {
             run_one(
@@ -309,7 +309,8 @@ pub fn working_day(
                 &[],
             )
         })
-        .collect()
+        .collect::<Vec<_>>();
+    crate::error::in_order(runs)
 }
 
 /// A 50 kPa zero shift, both signs, on each channel in turn from key-on, at
@@ -322,7 +323,7 @@ pub fn zero_shifts(
     let cases: Vec<(usize, f64)> = (0..8)
         .flat_map(|ch| [(ch, ZERO_SHIFT_PA), (ch, -ZERO_SHIFT_PA)])
         .collect();
-    cases
+    let runs: Vec<_> = cases
         .par_iter()
         .map(|&(channel, shift)| {
             let base = Draw {
@@ -343,5 +344,6 @@ pub fn zero_shifts(
                 run_one(table, crane, nominal, &base, &[fault])?,
             ))
         })
-        .collect()
+        .collect::<Vec<_>>();
+    crate::error::in_order(runs)
 }
