@@ -99,13 +99,15 @@ while IFS=$'\t' read -r name motion final event fingerprint ran; do
   grep -oE '(image cost|boot cost|signature cost|step cost|tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
   passed=$((passed + 1))
 done <"$out/cases.tsv"
-# commissioning mode: each signed commissioning plan in the library region,
-# the commissioning key held (the `commissioning` argument), its tracking
-# session on the simulator's inputs; the outputs (row, phase, valve
-# commands) must be the host's bit for bit
+# commissioning mode: each motion's signed commissioning plan in the
+# library region, the commissioning key held (the `commissioning` argument),
+# a tracking session on the simulator's inputs (every session of the
+# parabola's bake: each load point, each repeat; the circle's first); the
+# outputs (row, phase, valve commands) must be the host's bit for bit
 while IFS=$'\t' read -r name motion rows load_point repeat tip_mass; do
   rc=0
-  run_case "$name" "$out/$name.plan" commissioning "$out/$name.in" "$out/$name.actual" || rc=$?
+  plan="$out/$motion-commissioning.plan"
+  run_case "$name" "$plan" commissioning "$out/$name.in" "$out/$name.actual" || rc=$?
   if [ "$rc" -ne 0 ]; then
     fail "$name" "qemu exited with $rc; log:"
     cat "$out/$name.log"
@@ -125,45 +127,73 @@ while IFS=$'\t' read -r name motion rows load_point repeat tip_mass; do
   # the stream: the board's defmt records decoded on the host into a
   # tracking session recording, its commands the host's, read back as a
   # build reads it, and byte for byte the simulator's recording of the
-  # same session (load point $load_point of the bake, the transducers'
-  # counts less the key-on zero streamed with the session)
+  # same session (the transducers' counts, the key-on zero streamed with
+  # the session)
   mass_arg=()
   [ "$tip_mass" = "-" ] || mass_arg=(--tip-mass-kg "$tip_mass")
-  if ! imported="$("$sim" recording import "$out/$name.defmt" --elf "$elf" --plan "$out/$name.plan" \
-    --out "$out/$name-recording" --load-point "$load_point" --repeat "$repeat" "${mass_arg[@]}" --expect "$out/$name.expected" 2>&1)"; then
+  if ! imported="$("$sim" recording import "$out/$name.defmt" --elf "$elf" --plan "$plan" \
+    --out "$out/$motion-commissioning-board" --load-point "$load_point" --repeat "$repeat" "${mass_arg[@]}" \
+    --expect "$out/$name.expected" 2>&1)"; then
     fail "$name" "recording import: $imported"
     continue
   fi
   session="$(printf 'tracking-%02d-%d.mcap' "$load_point" "$repeat")"
-  if ! cmp -s "$out/$name-recording/$session" "$out/$name-sim/$session"; then
+  if ! cmp -s "$out/$motion-commissioning-board/$session" "$out/$motion-commissioning-sim/$session"; then
     fail "$name" "the imported $session differs from the simulator's recording of the same session"
     continue
   fi
-  echo "ok   $name: $rows rows of $motion tracked, commands bit-identical to the host's, finished; streamed, imported, and the recording byte-identical to the simulator's"
-  grep -oE '(commissioning tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
-  echo "$imported" | head -1 | sed 's/^[^:]*: /     stream: /'
+  echo "ok   $name: $rows rows of $motion tracked (load point $load_point, session $repeat), commands bit-identical to the host's, finished; streamed, imported, the recording byte-identical to the simulator's"
+  if [ "$load_point$repeat" = "00" ]; then
+    grep -oE '(commissioning tick cost|stack): .*' "$out/$name.log" | sed 's/^/     /'
+    echo "$imported" | head -1 | sed 's/^[^:]*: /     stream: /'
+  fi
   passed=$((passed + 1))
 done <"$out/commissioning.tsv"
+# the table built with the board's tracking sessions: the simulator's
+# sessions of the parabola's bake (crane-sim record), their tracking
+# sessions replaced by the ones QEMU recorded and the host imported, built
+# (crane-sim build: no simulation) into the committed table byte for byte
+# (the open-loop plays are still the simulator's)
+rm -rf "$out/parabola-build"
+if ! "$sim" record "$root/motions/specs/parabola.toml" --out "$out/parabola-build" >/dev/null 2>"$out/parabola-build.err"; then
+  fail "parabola-build" "crane-sim record: $(cat "$out/parabola-build.err")"
+else
+  tracked="$(find "$out/parabola-build" -name 'tracking-*.mcap' | wc -l)"
+  boards="$(find "$out/parabola-commissioning-board" -name 'tracking-*.mcap' 2>/dev/null | wc -l)"
+  cp "$out"/parabola-commissioning-board/tracking-*.mcap "$out/parabola-build/" 2>/dev/null || true
+  if [ "$tracked" -eq 0 ] || [ "$boards" -ne "$tracked" ]; then
+    fail "parabola-build" "$boards tracking sessions recorded on QEMU, the bake has $tracked"
+  elif ! said="$("$sim" build "$root/motions/specs/parabola.toml" --recordings "$out/parabola-build" \
+    --out "$out/parabola-built.bin" 2>&1)"; then
+    fail "parabola-build" "crane-sim build: $said"
+  elif ! cmp -s "$out/parabola-built.bin" "$root/motions/library/parabola.bin"; then
+    fail "parabola-build" "the table built with QEMU's tracking sessions differs from motions/library/parabola.bin"
+  else
+    echo "ok   parabola-build: built from $boards tracking sessions recorded on QEMU and $(($(find "$out/parabola-build" -name '*.mcap' | wc -l) - boards)) open-loop sessions of the simulator: motions/library/parabola.bin byte for byte"
+    passed=$((passed + 1))
+  fi
+fi
 # a stream the import refuses: cut short, or of another plan
 first_case="$(head -1 "$out/commissioning.tsv" | cut -f1)"
-other_case="$(tail -1 "$out/commissioning.tsv" | cut -f1)"
+other_motion="$(tail -1 "$out/commissioning.tsv" | cut -f2)"
 # cut in the middle of the session
 head -c "$(($(stat -c %s "$out/$first_case.defmt") * 3 / 4))" "$out/$first_case.defmt" >"$out/short.defmt"
-for bad in "short.defmt:$first_case:cut short after" "$first_case.defmt:$other_case:rows tracked, the plan has"; do
-  IFS=: read -r stream plan expected <<<"$bad"
-  if said="$("$sim" recording import "$out/$stream" --elf "$elf" --plan "$out/$plan.plan" --out "$out/refused-recording" 2>&1)"; then
+first_motion="$(head -1 "$out/commissioning.tsv" | cut -f2)"
+for bad in "short.defmt:$first_motion:cut short after" "$first_case.defmt:$other_motion:rows tracked, the plan has"; do
+  IFS=: read -r stream motion expected <<<"$bad"
+  if said="$("$sim" recording import "$out/$stream" --elf "$elf" --plan "$out/$motion-commissioning.plan" --out "$out/refused-recording" 2>&1)"; then
     fail "import-$stream" "accepted a stream of another plan or cut short"
   elif [[ "$said" != error:*"$expected"* ]] || [ "$(echo "$said" | wc -l)" -ne 1 ]; then
     fail "import-$stream" "expected one error line with \"$expected\", got: $said"
   else
-    echo "ok   import refuses $stream with $plan.plan: $said"
+    echo "ok   import refuses $stream with $motion-commissioning.plan: $said"
     passed=$((passed + 1))
   fi
 done
 # a commissioning plan in the region without the commissioning key: the
 # board boots as in production, finds no library image and plays nothing
 # (the no-image case below with the plan as the region's content)
-plan_without_key="$(head -1 "$out/commissioning.tsv" | cut -f1)"
+plan_without_key="$(head -1 "$out/commissioning.tsv" | cut -f2)-commissioning"
 # a board with no image, and one whose first table changed after the image
 # was signed (the directory's SHA-256 no longer matches)
 # entry 0's offset: bytes 16-19, little-endian (FORMAT.md "Library image";

@@ -374,26 +374,30 @@ pub fn compare(expected: &[u8], actual: &[u8]) -> Result<usize, SimError> {
 /// parabola) and the circle.
 pub const COMMISSIONING_MOTIONS: [&str; 2] = ["parabola", "circle"];
 
-/// A commissioning vector: the signed plan (for the library region), the
-/// input records and the host's output records.
+/// The motion whose every tracking session (each load point, each repeat)
+/// gets a commissioning vector, so that QEMU records all of them and the
+/// table is built with the board's tracking sessions; the others get the
+/// bake's first session only.
+pub const COMMISSIONING_EVERY_SESSION: &str = "parabola";
+
+/// A commissioning vector: the input records and the host's output
+/// records.
 #[derive(Debug, Clone)]
 pub struct CommissioningVector {
-    /// The signed commissioning plan.
-    pub plan: Vec<u8>,
     /// Header + commissioning input records.
     pub input: Vec<u8>,
     /// The host's commissioning output records.
     pub expected: Vec<u8>,
     /// Rows of the plan.
     pub rows: usize,
-    /// The tracking session it is (the bake's first).
+    /// The tracking session it is.
     pub request: crate::sessions::TrackRequest,
 }
 
-/// The first tracking session a bake of `plan` (an unsigned commissioning
-/// plan of the motion `name`) asks for on `crane`
-/// ([`crate::bake::tracking_requests`]: load point 0, its tip mass and
-/// seed), run as the bake's sessions run it
+/// The tracking session `request` of a bake of `plan` (an unsigned
+/// commissioning plan of the motion `name`) on `crane` (one of
+/// [`crate::bake::tracking_requests`]: a load point, its tip mass, the
+/// repeat and its seed), run as the bake's sessions run it
 /// ([`crate::sim_sessions::SimSessions::tracking_session`]) and recorded
 /// as the board's inputs: the key-on zeroing's vented readings
 /// ([`ZERO_TICKS`] ticks), then with enable and start held the kit's and
@@ -404,15 +408,11 @@ pub struct CommissioningVector {
 pub fn record_commissioning(
     name: &str,
     plan: &[u8],
-    signed: Vec<u8>,
     model: &Plant,
     crane: &SimCrane,
     settings: &crate::bake::BakeSettings,
+    request: crate::sessions::TrackRequest,
 ) -> Result<CommissioningVector, SimError> {
-    let (_, requests) = crate::bake::tracking_requests(&crane.description(), settings);
-    let request = *requests
-        .first()
-        .ok_or_else(|| SimError::Invalid("a bake without load points".into()))?;
     let sessions = crate::sim_sessions::SimSessions {
         model,
         crane,
@@ -483,7 +483,6 @@ pub fn record_commissioning(
         &neutral,
     ));
     Ok(CommissioningVector {
-        plan: signed,
         input,
         expected,
         rows,

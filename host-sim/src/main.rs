@@ -1503,21 +1503,10 @@ fn golden_record(
     for name in crane_sim::golden::COMMISSIONING_MOTIONS {
         let spec = load_spec(&specs.join(format!("{name}.toml")))?;
         let plan = commissioning_plan_of(setup, &spec, &lab)?;
+        let signed = key.sign(&plan);
         let model = Plant::new(&setup.params, &spec.crane);
-        let v = crane_sim::golden::record_commissioning(
-            name,
-            &plan,
-            key.sign(&plan),
-            &model,
-            &lab,
-            &setup.settings,
-        )?;
-        let case = format!("{name}-commissioning");
-        write(&out.join(format!("{case}.plan")), &v.plan)?;
-        write(&out.join(format!("{case}.in")), &v.input)?;
-        write(&out.join(format!("{case}.expected")), &v.expected)?;
-        // the same session as `crane-sim record` writes it: the board's
-        // imported stream must be this file byte for byte
+        // the same sessions as `crane-sim record` writes them: the board's
+        // imported streams must be these files byte for byte
         let sim = crane_sim::sim_sessions::SimSessions {
             model: &model,
             crane: &lab,
@@ -1526,28 +1515,51 @@ fn golden_record(
         let recorder = Recorder {
             inner: &sim,
             to: SessionDir {
-                dir: out.join(format!("{case}-sim")),
+                dir: out.join(format!("{name}-commissioning-sim")),
                 crane: "lab".into(),
                 fingerprint: fingerprint(&spec, &setup.params, &lab.description(), &setup.settings),
             },
         };
         crane_sim::error::create_dir(&recorder.to.dir)?;
-        crane_sim::sessions::Sessions::track(&recorder, &plan, &v.request)?;
-        let tip_mass = match v.request.conditions {
-            crane_sim::sessions::RunConditions::Under { tip_mass_kg, .. } => {
-                tip_mass_kg.to_string()
-            }
-            crane_sim::sessions::RunConditions::AsIs => "-".into(),
-        };
-        lines.push(format!(
-            "{case}\t{name}\t{}\t{}\t{}\t{tip_mass}",
-            v.rows, v.request.load_point, v.request.repeat
-        ));
-        say!(
-            "{case}\t{name}\t{} rows, load point {} (tip mass {tip_mass} kg)",
-            v.rows,
-            v.request.load_point
-        );
+        let (_, mut requests) =
+            crane_sim::bake::tracking_requests(&lab.description(), &setup.settings);
+        if name != crane_sim::golden::COMMISSIONING_EVERY_SESSION {
+            requests.truncate(1);
+        }
+        write(&out.join(format!("{name}-commissioning.plan")), &signed)?;
+        for request in requests {
+            let v = crane_sim::golden::record_commissioning(
+                name,
+                &plan,
+                &model,
+                &lab,
+                &setup.settings,
+                request,
+            )?;
+            let case = format!(
+                "{name}-commissioning-{:02}-{}",
+                request.load_point, request.repeat
+            );
+            write(&out.join(format!("{case}.in")), &v.input)?;
+            write(&out.join(format!("{case}.expected")), &v.expected)?;
+            crane_sim::sessions::Sessions::track(&recorder, &plan, &request)?;
+            let tip_mass = match request.conditions {
+                crane_sim::sessions::RunConditions::Under { tip_mass_kg, .. } => {
+                    tip_mass_kg.to_string()
+                }
+                crane_sim::sessions::RunConditions::AsIs => "-".into(),
+            };
+            lines.push(format!(
+                "{case}\t{name}\t{}\t{}\t{}\t{tip_mass}",
+                v.rows, request.load_point, request.repeat
+            ));
+            say!(
+                "{case}\t{name}\t{} rows, load point {} session {} (tip mass {tip_mass} kg)",
+                v.rows,
+                request.load_point,
+                request.repeat
+            );
+        }
     }
     write(
         &out.join("commissioning.tsv"),
