@@ -3,21 +3,23 @@
 //! finishing, every abort path, boot refusal of a corrupted table) on
 //! shared-cell fakes of the same traits.
 
+mod common;
+
 use std::cell::Cell;
 use std::convert::Infallible;
 use std::rc::Rc;
 
+use common::{Adc, Panel};
 use crane_core::encode::{encode, fix_crc, EstimatorSpec, TableSpec};
 use crane_core::image::ImageError;
 use crane_core::signature::{SignatureError, SignedTableError, DEVELOPMENT_KEY};
 use crane_core::zeroing::ZERO_TICKS;
 use crane_core::ZEROING_OUTPUT;
 use crane_core::{
-    Fault, JointPos, MotionTable, Pascal, SensorCalibration, SensorReadings, State, TableError,
-    ValveCommand,
+    Fault, JointPos, MotionTable, Pascal, SensorCalibration, State, TableError, ValveCommand,
 };
 use crane_firmware::io::{
-    duty_for, OperatorPanel, PanelReading, PinPanel, PwmValves, SensorAdc, ValveError, ValveOutputs,
+    duty_for, OperatorPanel, PanelReading, PinPanel, PwmValves, ValveError, ValveOutputs,
 };
 use crane_firmware::led::{lit, pattern, Pattern};
 use crane_firmware::{App, Event, Library, Motion};
@@ -296,30 +298,6 @@ impl SetDutyCycle for Channel {
     }
 }
 
-#[derive(Clone)]
-struct Adc(Rc<Cell<Option<[u16; 8]>>>);
-impl SensorAdc for Adc {
-    type Error = ();
-    fn read(&mut self) -> Result<SensorReadings, ()> {
-        self.0
-            .get()
-            .map(|counts| SensorReadings {
-                counts,
-                oil_counts: 0,
-            })
-            .ok_or(())
-    }
-}
-
-/// A panel whose reading the test sets directly.
-#[derive(Clone, Default)]
-struct Panel(Rc<Cell<PanelReading>>);
-impl OperatorPanel for Panel {
-    fn read(&mut self) -> PanelReading {
-        self.0.get()
-    }
-}
-
 struct Rig {
     adc: Rc<Cell<Option<[u16; 8]>>>,
     panel: Rc<Cell<PanelReading>>,
@@ -372,7 +350,10 @@ fn booted(library: &'static Library) -> (TestApp, Vec<Event>, Rig) {
     let valves = PwmValves::new(c0, c1, c2, c3, r.enable.clone()).unwrap();
     let app = App::new(
         library,
-        Adc(r.adc.clone()),
+        Adc {
+            counts: r.adc.clone(),
+            oil_counts: 0,
+        },
         Panel(r.panel.clone()),
         valves,
         r.led.clone(),

@@ -6,9 +6,12 @@
 //! and pressure reads, following error, implausible kit reading, valve
 //! write, late tick) leaving the valves neutral and unpowered.
 
+mod common;
+
 use std::cell::Cell;
 use std::rc::Rc;
 
+use common::{Adc, Panel};
 use crane_core::commissioning::encode::{encode, PlanSpec};
 use crane_core::commissioning::{
     JointTracking, KitChannel, PlanRow, Tracker, TrackingFault, TrackingPlan, KIT_FULL_SCALE,
@@ -16,11 +19,11 @@ use crane_core::commissioning::{
 };
 use crane_core::signature::{PublicKey, SignatureError, DEVELOPMENT_KEY};
 use crane_core::zeroing::{ZeroRefusal, ZERO_TICKS};
-use crane_core::{JointPos, OperatorInputs, SensorReadings, ValveCommand};
+use crane_core::{JointPos, OperatorInputs, ValveCommand};
 use crane_firmware::commissioning::{
     enter, Commissioning, EntryError, KitAdc, Phase, Separate, Stop,
 };
-use crane_firmware::io::{OperatorPanel, PanelReading, SensorAdc, ValveOutputs};
+use crane_firmware::io::{PanelReading, ValveOutputs};
 
 const Q16: f64 = 65536.0;
 
@@ -155,25 +158,6 @@ impl KitAdc for Kit {
         self.0.get().ok_or(())
     }
 }
-struct Adc(Rc<Cell<Option<[u16; 8]>>>);
-impl SensorAdc for Adc {
-    type Error = ();
-    fn read(&mut self) -> Result<SensorReadings, ()> {
-        self.0
-            .get()
-            .map(|counts| SensorReadings {
-                counts,
-                oil_counts: 7,
-            })
-            .ok_or(())
-    }
-}
-struct Panel(Rc<Cell<PanelReading>>);
-impl OperatorPanel for Panel {
-    fn read(&mut self) -> PanelReading {
-        self.0.get()
-    }
-}
 struct Valves(Rc<Cell<([ValveCommand; 4], bool)>>, Rc<Cell<bool>>);
 impl ValveOutputs for Valves {
     type Error = ();
@@ -215,7 +199,10 @@ impl Rig {
             plan,
             Separate {
                 kit: Kit(self.kit.clone()),
-                adc: Adc(self.pressures.clone()),
+                adc: Adc {
+                    counts: self.pressures.clone(),
+                    oil_counts: 7,
+                },
             },
             Panel(self.panel.clone()),
             Valves(self.valves.clone(), self.valves_fail.clone()),
