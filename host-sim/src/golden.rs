@@ -392,6 +392,9 @@ pub struct CommissioningVector {
     pub rows: usize,
     /// The tracking session it is.
     pub request: crate::sessions::TrackRequest,
+    /// The session as the simulator records it (`crane-sim record`): what
+    /// the board's imported stream must be.
+    pub log: crate::sessions::TrackingLog,
 }
 
 /// The tracking session `request` of a bake of `plan` (an unsigned
@@ -404,7 +407,8 @@ pub struct CommissioningVector {
 /// the transducers' counts of the rest at the plan's start and of every
 /// row, then one more tick; and the outputs the host computed: zeroing
 /// (until the tick that completes it, which waits), resting, one record
-/// per row tracking, one finished record.
+/// per row tracking, one finished record; and the session as the
+/// simulator records it.
 pub fn record_commissioning(
     name: &str,
     plan: &[u8],
@@ -418,7 +422,13 @@ pub fn record_commissioning(
         crane,
         settings,
     };
-    let (rec, sensed, mut sensors, plant) = sessions.tracking_session(plan, &request)?;
+    let crate::sim_sessions::SimTracking {
+        log,
+        rec,
+        sensed,
+        mut sensors,
+        plant,
+    } = sessions.tracking_session(&crate::sim_sessions::parse_plan(plan)?, &request)?;
     let rows = rec.commands.len();
     let period_us = (rec.period_s * 1e6).round() as u32;
     let zeroing = usize::from(ZERO_TICKS);
@@ -487,5 +497,6 @@ pub fn record_commissioning(
         expected,
         rows,
         request,
+        log,
     })
 }

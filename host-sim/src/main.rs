@@ -1505,22 +1505,14 @@ fn golden_record(
         let plan = commissioning_plan_of(setup, &spec, &lab)?;
         let signed = key.sign(&plan);
         let model = Plant::new(&setup.params, &spec.crane);
-        // the same sessions as `crane-sim record` writes them: the board's
+        // each session as `crane-sim record` writes it: the board's
         // imported streams must be these files byte for byte
-        let sim = crane_sim::sim_sessions::SimSessions {
-            model: &model,
-            crane: &lab,
-            settings: &setup.settings,
+        let sim_recordings = SessionDir {
+            dir: out.join(format!("{name}-commissioning-sim")),
+            crane: "lab".into(),
+            fingerprint: fingerprint(&spec, &setup.params, &lab.description(), &setup.settings),
         };
-        let recorder = Recorder {
-            inner: &sim,
-            to: SessionDir {
-                dir: out.join(format!("{name}-commissioning-sim")),
-                crane: "lab".into(),
-                fingerprint: fingerprint(&spec, &setup.params, &lab.description(), &setup.settings),
-            },
-        };
-        crane_sim::error::create_dir(&recorder.to.dir)?;
+        crane_sim::error::create_dir(&sim_recordings.dir)?;
         let (_, mut requests) =
             crane_sim::bake::tracking_requests(&lab.description(), &setup.settings);
         if name != crane_sim::golden::COMMISSIONING_EVERY_SESSION {
@@ -1542,7 +1534,7 @@ fn golden_record(
             );
             write(&out.join(format!("{case}.in")), &v.input)?;
             write(&out.join(format!("{case}.expected")), &v.expected)?;
-            crane_sim::sessions::Sessions::track(&recorder, &plan, &request)?;
+            crane_sim::recording::write_tracking(&sim_recordings, &plan, &request, &v.log)?;
             let tip_mass = match request.conditions {
                 crane_sim::sessions::RunConditions::Under { tip_mass_kg, .. } => {
                     tip_mass_kg.to_string()

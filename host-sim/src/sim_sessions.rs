@@ -251,44 +251,49 @@ impl SimSessions<'_> {
     }
 }
 
+/// A tracking session on the simulated crane: what it recorded as a board
+/// records it, and what the golden vectors take beside it.
+pub struct SimTracking {
+    /// The session as a board records it.
+    pub log: TrackingLog,
+    /// The tracking's plant states, kit counts and commands.
+    pub rec: Recording,
+    /// What the transducers read through it.
+    pub sensed: Sensed,
+    /// The session's transducers after its last reading.
+    pub sensors: PressureSensors,
+    /// The plant it ran on (the crane under the request's conditions).
+    pub plant: Plant,
+}
+
 impl SimSessions<'_> {
-    /// The tracking session `request` of the commissioning plan `plan`
-    /// (unsigned): the tracking, and what the crane's transducers (seeded
-    /// with the request's seed) read through it; with the plant it ran on,
-    /// for the readings after its last tick.
+    /// The tracking session `request` of the commissioning plan `plan`:
+    /// the tracking, and what the crane's transducers (seeded with the
+    /// request's seed) read through it.
     pub fn tracking_session(
         &self,
-        plan: &[u8],
+        plan: &TrackingPlan<'_>,
         request: &TrackRequest,
-    ) -> Result<(Recording, Sensed, PressureSensors, Plant), SimError> {
+    ) -> Result<SimTracking, SimError> {
         let plant = self.plant(&request.conditions)?.into_owned();
-        let parsed = parse_plan(plan)?;
-        let rec = play_tracking(self.model, &plant, &parsed, self.settings, REST_TICKS)?;
+        let rec = play_tracking(self.model, &plant, plan, self.settings, REST_TICKS)?;
         // one power-up for every session of a commissioning (the board
         // zeroes once and streams that zero with each session): one key-on
         // zeroing, seeded by the settings; the sessions' noise by their own
         let mut key_on = self.crane.sensors(self.settings.key_on_seed);
         let mut sensors = self.crane.sensors(request.seed);
         let sensed = sense(&plant, &rec, &mut key_on, &mut sensors);
-        Ok((rec, sensed, sensors, plant))
-    }
-}
-
-impl Sessions for SimSessions<'_> {
-    fn track(&self, plan: &[u8], request: &TrackRequest) -> Result<TrackingLog, SimError> {
-        let (rec, sensed, _, _) = self.tracking_session(plan, request)?;
-        let parsed = parse_plan(plan)?;
         let key_on_zero_q8 = sensed.zero.averages_q8().ok_or_else(|| {
             SimError::Invalid("tracking session: the key-on zeroing did not complete".into())
         })?;
-        let kit = parsed.kit();
+        let kit = plan.kit();
         let tick = |r: &SensorReadings, counts: &[u16; 4], u: [f64; 4]| TrackingTick {
             q: kit_positions(kit, counts),
             kit_counts: *counts,
             counts: r.counts,
             command: u,
         };
-        Ok(TrackingLog {
+        let log = TrackingLog {
             period_s: rec.period_s,
             key_on_zero_q8,
             rest: sensed
@@ -304,7 +309,20 @@ impl Sessions for SimSessions<'_> {
                 .zip(&rec.commands)
                 .map(|((r, counts), u)| tick(r, counts, *u))
                 .collect(),
+        };
+        Ok(SimTracking {
+            log,
+            rec,
+            sensed,
+            sensors,
+            plant,
         })
+    }
+}
+
+impl Sessions for SimSessions<'_> {
+    fn track(&self, plan: &[u8], request: &TrackRequest) -> Result<TrackingLog, SimError> {
+        Ok(self.tracking_session(&parse_plan(plan)?, request)?.log)
     }
 
     fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError> {
