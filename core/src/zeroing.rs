@@ -77,8 +77,7 @@ impl KeyOnZero {
     /// Every channel's average, rounded to the nearest count; `None`
     /// while incomplete or after a failed reading.
     pub fn averages(&self) -> Option<[u16; PRESSURE_CHANNELS]> {
-        let q8 = self.averages_q8()?;
-        Some(q8.map(|a| u16::try_from(a.saturating_add(128) >> 8).unwrap_or(u16::MAX)))
+        Some(self.averages_q8()?.map(whole_counts))
     }
 
     /// Every channel's average in 1/256 counts (rounded); `None` while
@@ -119,23 +118,40 @@ pub enum ZeroRefusal {
 impl KeyOnZero {
     /// Every actuator's vented ΔP ([`dp_offsets`]) if the zeroing is
     /// complete and every channel vented within `max_offset` of 0 Pa
-    /// through `calibration`; the first channel beyond it otherwise.
+    /// through `calibration` ([`check_averages`]).
     pub fn offsets(
         &self,
         calibration: &SensorCalibration,
         max_offset: Pascal,
     ) -> Result<[Pascal; JOINT_COUNT], ZeroRefusal> {
-        let (Some(q8), Some(counts)) = (self.averages_q8(), self.averages()) else {
-            return Err(ZeroRefusal::Incomplete);
-        };
-        for ((avg, counts), channel) in q8.iter().zip(counts).zip(0u8..) {
-            let vented = vented_pascal(calibration, *avg);
-            if vented.0.unsigned_abs() > max_offset.0.unsigned_abs() {
-                return Err(ZeroRefusal::OutOfRange { channel, counts });
-            }
-        }
-        Ok(dp_offsets(calibration, &q8))
+        let q8 = self.averages_q8().ok_or(ZeroRefusal::Incomplete)?;
+        check_averages(calibration, &q8, max_offset)
     }
+}
+
+/// Every actuator's vented ΔP ([`dp_offsets`]) of the key-on averages
+/// `avg_q8` (1/256 counts) if every channel vented within `max_offset` of
+/// 0 Pa through `calibration`; the first channel beyond it otherwise.
+pub fn check_averages(
+    calibration: &SensorCalibration,
+    avg_q8: &[u32; PRESSURE_CHANNELS],
+    max_offset: Pascal,
+) -> Result<[Pascal; JOINT_COUNT], ZeroRefusal> {
+    for (avg, channel) in avg_q8.iter().zip(0u8..) {
+        let vented = vented_pascal(calibration, *avg);
+        if vented.0.unsigned_abs() > max_offset.0.unsigned_abs() {
+            return Err(ZeroRefusal::OutOfRange {
+                channel,
+                counts: whole_counts(*avg),
+            });
+        }
+    }
+    Ok(dp_offsets(calibration, avg_q8))
+}
+
+/// An average in 1/256 counts rounded to the nearest whole count.
+fn whole_counts(avg_q8: u32) -> u16 {
+    u16::try_from(avg_q8.saturating_add(128) >> 8).unwrap_or(u16::MAX)
 }
 
 /// The pressure of a key-on average `avg_q8` (1/256 counts) with the

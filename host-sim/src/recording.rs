@@ -30,7 +30,7 @@ use crate::sessions::{
     TrackRequest, TrackingLog, TrackingTick, DEFAULT_START_TICK, SENSOR_CALIBRATION,
 };
 use crane_core::commissioning::TrackingPlan;
-use crane_core::zeroing::vented_pascal;
+use crane_core::zeroing::{check_averages, vented_pascal, ZeroRefusal};
 use crane_core::JointPos;
 
 /// The recording format's version (`/session`'s `format`).
@@ -379,22 +379,22 @@ pub fn write_tracking(
 /// tolerance, or a crane not vented).
 fn check_zero(path: &Path, zero: Option<[u32; 8]>) -> Result<[u32; 8], SimError> {
     let zero = zero.ok_or_else(|| refused(path, None, "no key-on zeroing".into()))?;
-    let bound = crane_core::SafetyLimits::FIRMWARE.max_zero_offset.raw();
-    for (channel, avg) in zero.iter().enumerate() {
-        let vented = vented_pascal(&SENSOR_CALIBRATION, *avg).raw();
-        if vented.unsigned_abs() > bound.unsigned_abs() {
-            return Err(refused(
-                path,
-                None,
-                format!(
-                    "key-on zeroing: channel {channel} vented at {:.0} kPa, beyond the firmware's ±{:.0} kPa (a transducer out of tolerance, or the crane not vented)",
-                    f64::from(vented) * 1e-3,
-                    f64::from(bound) * 1e-3
-                ),
-            ));
+    let bound = crane_core::SafetyLimits::FIRMWARE.max_zero_offset;
+    let why = match check_averages(&SENSOR_CALIBRATION, &zero, bound) {
+        Ok(_) => return Ok(zero),
+        Err(ZeroRefusal::OutOfRange { channel, .. }) => {
+            let vented = zero
+                .get(usize::from(channel))
+                .map_or(0, |avg| vented_pascal(&SENSOR_CALIBRATION, *avg).raw());
+            format!(
+                "channel {channel} vented at {:.0} kPa, beyond the firmware's ±{:.0} kPa (a transducer out of tolerance, or the crane not vented)",
+                f64::from(vented) * 1e-3,
+                f64::from(bound.raw()) * 1e-3
+            )
         }
-    }
-    Ok(zero)
+        Err(ZeroRefusal::Incomplete) => "incomplete".into(),
+    };
+    Err(refused(path, None, format!("key-on zeroing: {why}")))
 }
 
 /// Serves the sessions of `inner` and writes each into the folder.
