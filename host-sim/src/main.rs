@@ -1649,7 +1649,7 @@ fn recording_import(
         }
     }
     let request = crane_sim::bake::track_request(
-        &BakeSettings::default(),
+        &setup.settings,
         load_point,
         repeat,
         match tip_mass_kg {
