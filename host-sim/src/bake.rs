@@ -13,7 +13,10 @@
 use crane_core::encode::{encode, EstimatorSpec, OilSpec, SegmentSpec, TableSpec, WindowSpec};
 use crane_core::estimator::DpFilter;
 use crane_core::table::{window_count, FINGERPRINT_LEN, MAX_DOMAIN_PA};
-use crane_core::{Celsius, ControlMode, JointPos, MotionTable, Pascal, SafetyLimits, ValveCommand};
+use crane_core::{
+    Celsius, ControlMode, JointPos, MotionTable, Pascal, SafetyLimits, SensorCalibration,
+    ValveCommand,
+};
 use crane_motions::plan::Plan;
 use crane_motions::spec::{ControlChoice, MotionSpec};
 use crane_motions::telescope::bernstein;
@@ -770,20 +773,17 @@ fn load_point_trackings(sessions: Vec<TrackingLog>) -> Result<Vec<LoadPointTrack
                 points.len()
             ))
         };
-        let rest_dp = mean(
-            repeats
-                .iter()
-                .map(|r| r.rest_differential_pressures(&SENSOR_CALIBRATION))
-                .collect(),
-        )
-        .ok_or_else(uneven)?;
-        let dp = mean(
-            repeats
-                .iter()
-                .map(|r| r.differential_pressures(&SENSOR_CALIBRATION))
-                .collect(),
-        )
-        .ok_or_else(uneven)?;
+        let mean_of = |dp_of: fn(&TrackingLog, &SensorCalibration) -> Vec<[Pascal; 4]>| {
+            mean(
+                repeats
+                    .iter()
+                    .map(|r| dp_of(r, &SENSOR_CALIBRATION))
+                    .collect(),
+            )
+            .ok_or_else(uneven)
+        };
+        let rest_dp = mean_of(TrackingLog::rest_differential_pressures)?;
+        let dp = mean_of(TrackingLog::differential_pressures)?;
         let first = repeats.into_iter().next().unwrap_or_default();
         points.push(LoadPointTracking { first, rest_dp, dp });
     }
