@@ -1232,69 +1232,43 @@ mod tests {
             write_session(&path.with_extension("edited"), &h, r.into_iter()).unwrap();
             std::fs::rename(path.with_extension("edited"), &path).unwrap();
         };
-        rewrite(&|_, r| r.truncate(r.len() - 1));
-        let e = rig
-            .recorded()
-            .track(traj, &request)
-            .unwrap_err()
-            .to_string();
+        // each edit of a freshly recorded session, and the build's refusal
+        let refused_after = |edit: &dyn Fn(&mut SessionHeader, &mut Vec<TrackingRecord>)| {
+            recorder.track(traj, &request).unwrap();
+            rewrite(edit);
+            rig.recorded()
+                .track(traj, &request)
+                .unwrap_err()
+                .to_string()
+        };
+        let e = refused_after(&|_, r| r.truncate(r.len() - 1));
         assert!(
             e.contains("tracking-03-1.mcap: cut short:") && e.contains("the plan has"),
             "{e}"
         );
-        recorder.track(traj, &request).unwrap();
-        rewrite(&|_, r| {
+        let e = refused_after(&|_, r| {
             r.remove(10);
         });
-        let e = rig
-            .recorded()
-            .track(traj, &request)
-            .unwrap_err()
-            .to_string();
         assert!(e.contains("tick 10: ticks 10 … 10 dropped"), "{e}");
-        recorder.track(traj, &request).unwrap();
-        rewrite(&|h, _| {
+        let e = refused_after(&|h, _| {
             if let Some(t) = h.track.as_mut() {
                 t.load_point = 4;
             }
         });
-        let e = rig
-            .recorded()
-            .track(traj, &request)
-            .unwrap_err()
-            .to_string();
         assert!(e.contains("the build asks for"), "{e}");
-        recorder.track(traj, &request).unwrap();
-        rewrite(&|_, r| r[20].q[1] += 1e-3);
-        let e = rig
-            .recorded()
-            .track(traj, &request)
-            .unwrap_err()
-            .to_string();
+        let e = refused_after(&|_, r| r[20].q[1] += 1e-3);
         assert!(
             e.contains("tick 20: positions") && e.contains("are not what the kit's counts"),
             "{e}"
         );
-        recorder.track(traj, &request).unwrap();
-        rewrite(&|h, _| h.key_on_zero_q8 = None);
-        let e = rig
-            .recorded()
-            .track(traj, &request)
-            .unwrap_err()
-            .to_string();
+        let e = refused_after(&|h, _| h.key_on_zero_q8 = None);
         assert!(e.contains("tracking-03-1.mcap: no key-on zeroing"), "{e}");
         // channel 6 vented 40 counts above 0 Pa: 305 kPa, beyond 250
-        recorder.track(traj, &request).unwrap();
-        rewrite(&|h, _| {
+        let e = refused_after(&|h, _| {
             if let Some(z) = h.key_on_zero_q8.as_mut() {
                 z[6] = (410 + 40) << 8;
             }
         });
-        let e = rig
-            .recorded()
-            .track(traj, &request)
-            .unwrap_err()
-            .to_string();
         assert!(
             e.contains(
                 "key-on zeroing: channel 6 vented at 305 kPa, beyond the firmware's ±250 kPa"
