@@ -241,7 +241,11 @@ proptest! {
     }
 
     /// The command is the f64 control law evaluated on the same fixed-point
-    /// inputs, within 2 LSB of rounding.
+    /// inputs, within the rounding the integer law makes: the kit position
+    /// (½ LSB of Q16), the P term (K_p·½ + ½ LSB of Q16 velocity), the I
+    /// term (K_i·dt·½ + ½), the arm product and the opening (½ LSB of Q24
+    /// each), all carried through the valve inverse's slope |arm|·k·(full
+    /// − overlap), and the command's own ½ LSB.
     #[test]
     fn the_tracker_is_the_control_law(
         v in -2.0f64..2.0, arm in -0.5f64..0.5, q in -0.05f64..0.05,
@@ -262,9 +266,18 @@ proptest! {
             let opening = (w.abs() * if w > 0.0 { 2.0 } else { 3.0 }).min(1.0);
             Some(w.signum() * (overlap + opening * (32767.0 - overlap)))
         };
+        let velocity_lsb = 0.5 * 5.0 + 0.5 + 0.5 * 6.0 * 0.01 + 0.5;
+        let k = if w > 0.0 { 2.0 } else { 3.0 };
+        let bound = 0.5
+            + (32767.0 - overlap) * (k * (arm.abs() * velocity_lsb / Q16 + 0.5 / Q24) + 0.5 / Q24);
         match expected {
-            Some(x) => prop_assert!((f64::from(u[0].raw()) - x).abs() <= 2.0, "{:?} against {}", u[0], x),
-            None => prop_assert!(u[0].raw().unsigned_abs() <= overlap as u16 + 2),
+            Some(x) => prop_assert!((f64::from(u[0].raw()) - x).abs() <= bound, "{:?} against {} (bound {})", u[0], x, bound),
+            // |w| below 2 LSB of Q16 m/s, where the rounding may flip its
+            // sign: a command just beyond the overlap, either way
+            None => prop_assert!(
+                f64::from(u[0].raw().unsigned_abs())
+                    <= overlap + (32767.0 - overlap) * 3.0 * 2.0 / Q16 + bound
+            ),
         }
     }
 }
