@@ -582,10 +582,16 @@ impl<'a> Controller<'a> {
     }
 
     /// Re-estimates the tip mass from the rest average and the load points
-    /// to blend (not while running: the run keeps the start's).
+    /// to blend (not while running: the run keeps the start's). The rest
+    /// average is judged against the first load point's rest row plus the
+    /// oil offset at the temperature read so far (FORMAT.md, "Load
+    /// points"): the oil's leakage moves the rest ΔP as a few hundred
+    /// grams would, and the rest map reads a mass error as a pose error.
     fn update_load(&mut self) {
         let model = &self.table.header().load;
-        self.load = model.estimate(&self.filter.output(), &self.table.nominal_dp_row(0));
+        let first_point = Blend::default();
+        let nominal_rest = self.nominal_dp_row_at(first_point, 0).map(Pascal);
+        self.load = model.estimate(&self.filter.output(), &nominal_rest);
         self.blend = model.blend(self.load);
         // both within ±2^26 (parser, estimate clamp): no wrap
         self.load_dm = self
@@ -677,7 +683,13 @@ impl<'a> Controller<'a> {
     /// points, plus the oil offset blended between the oil points (held
     /// to the format's ±2²⁶ Pa, the bound every later product assumes).
     fn nominal_dp_row(&self, row: u32) -> [i32; JOINT_COUNT] {
-        let dp = self.table.nominal_dp_row_blended(self.blend, row);
+        self.nominal_dp_row_at(self.blend, row)
+    }
+
+    /// Nominal filtered ΔP at nominal row `row`, blended between the load
+    /// points by `blend`, plus the oil offset (as [`Self::nominal_dp_row`]).
+    fn nominal_dp_row_at(&self, blend: Blend, row: u32) -> [i32; JOINT_COUNT] {
+        let dp = self.table.nominal_dp_row_blended(blend, row);
         if !self.table.header().oil.reads_temperature() {
             return dp.map(|p| p.0);
         }

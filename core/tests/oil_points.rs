@@ -13,10 +13,10 @@
 mod common;
 
 use common::{readings, ENABLE, START};
-use crane_core::encode::{encode, fix_crc, OilSpec};
+use crane_core::encode::{encode, fix_crc, LoadPointRows, LoadSpec, OilSpec};
 use crane_core::{
-    Celsius, Controller, Fault, MotionTable, OilSensorCalibration, Pascal, SensorReadings, State,
-    TableError,
+    Celsius, Controller, Fault, Kilograms, MotionTable, OilSensorCalibration, Pascal,
+    SensorReadings, State, TableError,
 };
 
 /// Header offsets of the oil fields, as FORMAT.md's header table states
@@ -95,6 +95,48 @@ fn the_offset_at_the_measured_temperature_is_added_to_the_nominal_dp() {
     let a = rest_estimate(&bytes, &at(2.1e6, 55.0));
     let b = rest_estimate(&baked, &at(2.1e6, 10.0));
     assert!((a - b).abs() < 2e-5, "{a} vs {b}");
+}
+
+/// The tip mass at rest is judged against the first load point's rest row
+/// plus the oil offset (FORMAT.md, "Load points"): at 70 °C the oil moves
+/// the inner boom's rest ΔP by the table's −300 kPa, and the crane at its
+/// load point must still read as that load point, or the rest map would
+/// read the mass error as a pose error.
+#[test]
+fn the_rest_mass_estimate_takes_the_oil_offset() {
+    let mut spec = common::inner_boom_map_spec();
+    spec.oil = oil(spec.nominal.len());
+    let kg = |m: f64| Kilograms::from_raw((m * 65536.0) as i32);
+    spec.load = LoadSpec {
+        points: vec![kg(100.0), kg(200.0)],
+        further: vec![LoadPointRows {
+            valve_commands: spec.valve_commands.clone(),
+            nominal_dp: spec.nominal_dp.clone(),
+        }],
+        range: (kg(50.0), kg(250.0)),
+        rest_bias: kg(0.0),
+        // 1 kg per 10 kPa of the inner boom's rest ΔP, Q32 kg/Pa
+        rest_gain: [0, (1e-4 * 2f64.powi(32)).round() as i32, 0, 0],
+    };
+    let bytes = encode(&spec).unwrap();
+    let mass = |dp: f64, t: f64| {
+        let mut ctl = Controller::new(MotionTable::parse(&bytes).unwrap(), 10_000).unwrap();
+        common::rest_estimate(&mut ctl, &at(dp, t));
+        ctl.estimated_load().to_f64()
+    };
+    // the nominal 2 MPa at 40 °C (offset 0), 2 MPa − 300 kPa at 70 °C and
+    // 2 MPa + 200 kPa at 20 °C are each the first load point; 10 kPa above
+    // one is 1 kg more
+    // (one ΔP count is 7.6 kPa: 0.76 kg of rounding)
+    for (dp, t, m) in [
+        (2.0e6, 40.0, 100.0),
+        (1.7e6, 70.0, 100.0),
+        (1.71e6, 70.0, 101.0),
+        (2.2e6, 20.0, 100.0),
+    ] {
+        let e = mass(dp, t);
+        assert!((e - m).abs() < 0.8, "{dp} Pa at {t} °C: {e} kg, not {m}");
+    }
 }
 
 #[test]

@@ -382,8 +382,11 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// the commissioning kit's counts, every session's positions as the kit
 /// reads them; 15: the tracking sessions' pressures as the crane's
 /// transducers read them (counts, less the session's key-on zeroing), as a
-/// board records them.
-pub const BAKE_REVISION: u32 = 15;
+/// board records them; 16: every run's rest estimate of the tip mass taken
+/// against the rest row plus the oil offset at the temperature read
+/// (`crane_core::Controller`), so calibration, start-check and validation
+/// runs at other temperatures no longer read the oil as a mass.
+pub const BAKE_REVISION: u32 = 16;
 
 /// The load points of a bake on `crane` and the tracking sessions it asks
 /// for at each, [`TRACKING_REPEATS`] per point in load-point order: the

@@ -26,7 +26,9 @@
 //! The temperature does not change how the tip mass or the pose shows at
 //! rest (no flow, no viscous friction), so the offsets are measured at one
 //! load point and added at every load; the rest window's offset (row 0) is
-//! the leakage the hotter oil adds over the armed rest. Measured against
+//! the leakage the hotter oil adds over the armed rest, and the controller
+//! judges the tip mass's rest estimate against it too (FORMAT.md, "Load
+//! points"). Measured against
 //! the alternatives (`crane-sim working-day --runs 1000 --vary
 //! payload,oil,zeros`, circle / parabola / parabola-trim / pile-to-bunk
 //! finished): one set at the middle load point (146 kg) 982 / 995 / 931 /
