@@ -102,7 +102,7 @@ done <"$out/cases.tsv"
 # commissioning mode: each motion's signed commissioning plan in the
 # library region, the commissioning key held (the `commissioning` argument),
 # a tracking session on the simulator's inputs (every session of the
-# parabola's bake: each load point, each repeat; the circle's first); the
+# parabola's and the circle's bakes: each load point, each repeat); the
 # outputs (row, phase, valve commands) must be the host's bit for bit
 while IFS=$'\t' read -r name motion rows load_point repeat tip_mass; do
   rc=0
@@ -149,30 +149,33 @@ while IFS=$'\t' read -r name motion rows load_point repeat tip_mass; do
   fi
   passed=$((passed + 1))
 done <"$out/commissioning.tsv"
-# the table built with the board's tracking sessions: the simulator's
-# sessions of the parabola's bake (crane-sim record), their tracking
+# each table built with the board's tracking sessions: the simulator's
+# sessions of the motion's bake (crane-sim record), their tracking
 # sessions replaced by the ones QEMU recorded and the host imported, built
 # (crane-sim build: no simulation) into the committed table byte for byte
 # (the open-loop plays are still the simulator's)
-rm -rf "$out/parabola-build"
-if ! "$sim" record "$root/motions/specs/parabola.toml" --out "$out/parabola-build" >/dev/null 2>"$out/parabola-build.err"; then
-  fail "parabola-build" "crane-sim record: $(cat "$out/parabola-build.err")"
-else
-  tracked="$(find "$out/parabola-build" -name 'tracking-*.mcap' | wc -l)"
-  boards="$(find "$out/parabola-commissioning-board" -name 'tracking-*.mcap' 2>/dev/null | wc -l)"
-  cp "$out"/parabola-commissioning-board/tracking-*.mcap "$out/parabola-build/" 2>/dev/null || true
+for motion in parabola circle; do
+  name="$motion-build"
+  rm -rf "$out/$name"
+  if ! "$sim" record "$root/motions/specs/$motion.toml" --out "$out/$name" >/dev/null 2>"$out/$name.err"; then
+    fail "$name" "crane-sim record: $(cat "$out/$name.err")"
+    continue
+  fi
+  tracked="$(find "$out/$name" -name 'tracking-*.mcap' | wc -l)"
+  boards="$(find "$out/$motion-commissioning-board" -name 'tracking-*.mcap' 2>/dev/null | wc -l)"
+  cp "$out/$motion-commissioning-board"/tracking-*.mcap "$out/$name/" 2>/dev/null || true
   if [ "$tracked" -eq 0 ] || [ "$boards" -ne "$tracked" ]; then
-    fail "parabola-build" "$boards tracking sessions recorded on QEMU, the bake has $tracked"
-  elif ! said="$("$sim" build "$root/motions/specs/parabola.toml" --recordings "$out/parabola-build" \
-    --out "$out/parabola-built.bin" 2>&1)"; then
-    fail "parabola-build" "crane-sim build: $said"
-  elif ! cmp -s "$out/parabola-built.bin" "$root/motions/library/parabola.bin"; then
-    fail "parabola-build" "the table built with QEMU's tracking sessions differs from motions/library/parabola.bin"
+    fail "$name" "$boards tracking sessions recorded on QEMU, the bake has $tracked"
+  elif ! said="$("$sim" build "$root/motions/specs/$motion.toml" --recordings "$out/$name" \
+    --out "$out/$motion-built.bin" 2>&1)"; then
+    fail "$name" "crane-sim build: $said"
+  elif ! cmp -s "$out/$motion-built.bin" "$root/motions/library/$motion.bin"; then
+    fail "$name" "the table built with QEMU's tracking sessions differs from motions/library/$motion.bin"
   else
-    echo "ok   parabola-build: built from $boards tracking sessions recorded on QEMU and $(($(find "$out/parabola-build" -name '*.mcap' | wc -l) - boards)) open-loop sessions of the simulator: motions/library/parabola.bin byte for byte"
+    echo "ok   $name: built from $boards tracking sessions recorded on QEMU and $(($(find "$out/$name" -name '*.mcap' | wc -l) - boards)) open-loop sessions of the simulator: motions/library/$motion.bin byte for byte"
     passed=$((passed + 1))
   fi
-fi
+done
 # a stream the import refuses: cut short, or of another plan
 first_case="$(head -1 "$out/commissioning.tsv" | cut -f1)"
 other_motion="$(tail -1 "$out/commissioning.tsv" | cut -f2)"

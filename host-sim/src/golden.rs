@@ -371,14 +371,10 @@ pub fn compare(expected: &[u8], actual: &[u8]) -> Result<usize, SimError> {
 }
 
 /// The motions recorded as commissioning vectors: an open path (the
-/// parabola) and the circle.
+/// parabola) and the circle. Each of their tracking sessions (every load
+/// point, every repeat) gets a vector, so that QEMU records all of them
+/// and each table is built with the board's tracking sessions.
 pub const COMMISSIONING_MOTIONS: [&str; 2] = ["parabola", "circle"];
-
-/// The motion whose every tracking session (each load point, each repeat)
-/// gets a commissioning vector, so that QEMU records all of them and the
-/// table is built with the board's tracking sessions; the others get the
-/// bake's first session only.
-pub const COMMISSIONING_EVERY_SESSION: &str = "parabola";
 
 /// A commissioning vector: the input records and the host's output
 /// records.

@@ -1513,11 +1513,7 @@ fn golden_record(
             fingerprint: fingerprint(&spec, &setup.params, &lab.description(), &setup.settings),
         };
         crane_sim::error::create_dir(&sim_recordings.dir)?;
-        let (_, mut requests) =
-            crane_sim::bake::tracking_requests(&lab.description(), &setup.settings);
-        if name != crane_sim::golden::COMMISSIONING_EVERY_SESSION {
-            requests.truncate(1);
-        }
+        let (_, requests) = crane_sim::bake::tracking_requests(&lab.description(), &setup.settings);
         write(&out.join(format!("{name}-commissioning.plan")), &signed)?;
         for request in requests {
             let v = crane_sim::golden::record_commissioning(
