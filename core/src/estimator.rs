@@ -311,7 +311,7 @@ pub fn estimate_map(
     }
 }
 
-/// The baker's layout (`host-sim/src/calibrate.rs`): the booms and the
+/// The baker's layout (`host-sim/src/build/calibrate.rs`): the booms and the
 /// telescope observed (joints 1–3), on the ΔP of their own actuators
 /// (actuators 1–3), three rows of three columns.
 const BAKER_LAYOUT: u8 = 0b1110;

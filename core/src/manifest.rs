@@ -1,6 +1,6 @@
 //! The motion library's manifest (`motions/library/manifest.tsv`): which
 //! table each selection pin plays, with the SHA-256 of its file. One line
-//! format, checked here for the simulator (`crane_sim::library`) and the
+//! format, checked here for the simulator (`crane_sim::build::library`) and the
 //! firmware's build (`firmware/library/build.rs`) alike; each of them
 //! hashes the files itself.
 //!

@@ -6,12 +6,12 @@
 
 use crane_motions::crane::Crane;
 use crane_motions::spec::MotionSpec;
-use crane_sim::bake::BakeSettings;
-use crane_sim::cranes;
+use crane_sim::build::bake::BakeSettings;
 use crane_sim::params::PlantParams;
-use crane_sim::plant::{Plant, DEFAULT_DT};
-use crane_sim::replay::{replay, Scenario};
-use crane_sim::sim_sessions::bake;
+use crane_sim::replays::replay::{replay, Scenario};
+use crane_sim::sim::cranes;
+use crane_sim::sim::plant::{Plant, DEFAULT_DT};
+use crane_sim::sim::sim_sessions::bake;
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn bench(c: &mut Criterion) {

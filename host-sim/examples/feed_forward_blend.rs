@@ -6,11 +6,11 @@
 //! Run from the repository root:
 //! `cargo run --release -p crane-sim --example feed_forward_blend`.
 
-use crane_sim::plant::{Plant, REST_PRELOAD_PA};
+use crane_sim::sim::plant::{Plant, REST_PRELOAD_PA};
 fn main() {
     let crane = crane_motions::crane::Crane::umea_lab();
     let nominal = crane_sim::params::PlantParams::default_lab();
-    let lab = crane_sim::cranes::build("lab", &nominal, &crane).unwrap();
+    let lab = crane_sim::sim::cranes::build("lab", &nominal, &crane).unwrap();
     let model = Plant::new(&nominal, &crane);
     let plant_at = |kg: f64| {
         let mut p = lab.params.clone();
@@ -26,11 +26,11 @@ fn main() {
             .unwrap()
             .trajectory;
         let rec = |kg: f64| {
-            crane_sim::sim_sessions::track(
+            crane_sim::sim::sim_sessions::track(
                 &model,
                 &plant_at(kg),
                 &traj,
-                &crane_sim::bake::BakeSettings::default(),
+                &crane_sim::build::bake::BakeSettings::default(),
             )
             .unwrap()
             .commands

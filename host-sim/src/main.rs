@@ -33,19 +33,19 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use crane_motions::crane::Crane;
 use crane_motions::spec::MotionSpec;
-use crane_sim::bake::{bake_with, fingerprint, BakeSettings, EstimatorChoice};
-use crane_sim::cranes::{self, SimCrane};
+use crane_sim::build::bake::{bake_with, fingerprint, BakeSettings, EstimatorChoice};
+use crane_sim::build::library::{LIBRARY, REFERENCE};
+use crane_sim::build::recording::{Recorded, Recorder, SensorBounds, SessionDir};
+use crane_sim::build::signing::SigningKey;
 use crane_sim::error::{read_file, SimError};
-use crane_sim::experiments::{run_all, Context};
-use crane_sim::library::{LIBRARY, REFERENCE};
-use crane_sim::mcap_log::write_mcap;
 use crane_sim::params::PlantParams;
-use crane_sim::plant::{Plant, DEFAULT_DT};
-use crane_sim::recording::{Recorded, Recorder, SensorBounds, SessionDir};
-use crane_sim::replay::{metrics, replay};
-use crane_sim::scenario::ScenarioFile;
-use crane_sim::signing::SigningKey;
-use crane_sim::sim_sessions::SimSessions;
+use crane_sim::replays::mcap_log::write_mcap;
+use crane_sim::replays::replay::{metrics, replay};
+use crane_sim::replays::scenario::ScenarioFile;
+use crane_sim::sim::cranes::{self, SimCrane};
+use crane_sim::sim::plant::{Plant, DEFAULT_DT};
+use crane_sim::sim::sim_sessions::SimSessions;
+use crane_sim::studies::experiments::{run_all, Context};
 
 /// `println!` through [`crane_motions::output::print_line`]: a closed pipe
 /// ends the program quietly, a failed write with an `error:` line.
@@ -75,7 +75,7 @@ struct Cli {
     #[arg(long, global = true)]
     params: Option<PathBuf>,
     /// Largest integration step [s]: the integrator halves it where the
-    /// physics needs a shorter one (host-sim/src/plant.rs).
+    /// physics needs a shorter one (host-sim/src/sim/plant.rs).
     #[arg(long, global = true, default_value_t = DEFAULT_DT)]
     dt: f64,
     /// Secret key the bake and the library sign their tables with: a file
@@ -286,7 +286,7 @@ enum Command {
     /// (the demo's section, on its own).
     TrimStudy {
         /// Revolutions of the circle (1 … 100).
-        #[arg(long, default_value_t = crane_sim::trim_study::REVOLUTIONS)]
+        #[arg(long, default_value_t = crane_sim::studies::trim_study::REVOLUTIONS)]
         revolutions: usize,
         /// Folder of motion specs.
         #[arg(long, default_value = DEFAULT_SPECS)]
@@ -513,7 +513,7 @@ fn bake_one(
                 count_sessions(dir)?,
                 dir.display(),
                 crane.label,
-                crane_sim::digest::hex(&fp)
+                crane_sim::build::digest::hex(&fp)
             );
             baked
         }
@@ -521,7 +521,7 @@ fn bake_one(
             let recorded = Recorded {
                 from: folder(dir),
                 bounds: SensorBounds::of(&described),
-                kit: crane_sim::commissioning::Kit::spanning(&described.kinematics.limits),
+                kit: crane_sim::build::commissioning::Kit::spanning(&described.kinematics.limits),
             };
             bake_with(plan, &recorded, &model.hydraulics, &described, settings, fp)?
         }
@@ -536,7 +536,7 @@ fn bake_one(
         baked.recording.ticks.len(),
         baked.table.len(),
         crane.label,
-        crane_sim::digest::hex(&baked.fingerprint),
+        crane_sim::build::digest::hex(&baked.fingerprint),
         key.source
     );
     let points: Vec<String> = baked
@@ -581,7 +581,7 @@ fn bake_one(
     if let Some(c) = &baked.start_check {
         say!(
             "  start check (at rest, {} seeds): accepted starts deviate up to {:.4} / {:.4} / {:.4}, refused ones at least {:.4} / {:.4} / {:.4}{}",
-            crane_sim::bake::BakeSettings::default().start_check_seeds,
+            crane_sim::build::bake::BakeSettings::default().start_check_seeds,
             c.accept_max[1], c.accept_max[2], c.accept_max[3],
             c.refuse_min[1], c.refuse_min[2], c.refuse_min[3],
             if c.overlap == 0 {
@@ -651,7 +651,10 @@ fn real_time(plant: &Plant, dt: f64, repeats: usize) -> Result<(f64, f64), SimEr
     for _ in 0..3 {
         let started = Instant::now();
         for _ in 0..repeats {
-            let mut state = plant.at_rest([0.0, 0.5, -1.4, 0.8], crane_sim::plant::REST_PRELOAD_PA);
+            let mut state = plant.at_rest(
+                [0.0, 0.5, -1.4, 0.8],
+                crane_sim::sim::plant::REST_PRELOAD_PA,
+            );
             for k in 0..(sim_seconds / 0.01) as usize {
                 let t = k as f64 * 0.01;
                 let u = [
@@ -808,7 +811,7 @@ fn campaign(
     if envelope {
         campaign_over_envelope(setup, out, library, runs, &lab)?;
     }
-    let campaign = crane_sim::campaign::run(library, &lab, &setup.params, runs, true)?;
+    let campaign = crane_sim::studies::campaign::run(library, &lab, &setup.params, runs, true)?;
     crane_sim::error::create_dir(out)?;
     write(&out.join("campaign.md"), campaign.markdown().as_bytes())?;
     let json = serde_json::to_string_pretty(&campaign)?;
@@ -844,7 +847,7 @@ fn campaign_over_envelope(
     ];
     for kg in masses {
         for t in e.oil_temperature_c {
-            let conditions = crane_sim::conditions::Conditions {
+            let conditions = crane_sim::sim::conditions::Conditions {
                 payload_kg: Some(kg),
                 oil_temperature_c: Some(t),
                 ..Default::default()
@@ -855,7 +858,7 @@ fn campaign_over_envelope(
                     SimError::Invalid(format!("--envelope: {}: {}", f.field, f.reason))
                 })?
             };
-            let c = crane_sim::campaign::run(library, &crane, &setup.params, runs, false)?;
+            let c = crane_sim::studies::campaign::run(library, &crane, &setup.params, runs, false)?;
             let dir = out.join(format!("{kg:.0}kg-{t:.0}C"));
             crane_sim::error::create_dir(&dir)?;
             write(&dir.join("campaign.md"), c.markdown().as_bytes())?;
@@ -985,7 +988,7 @@ fn working_day(
     library: &Path,
     vary: &str,
 ) -> Result<(), SimError> {
-    use crane_sim::working_day::{summarize, working_day, zero_shifts, Vary};
+    use crane_sim::studies::working_day::{summarize, working_day, zero_shifts, Vary};
     check_count("--runs", runs, 100_000)?;
     let mut varied = Vary {
         payload: false,
@@ -1019,12 +1022,12 @@ fn working_day(
         envelope.oil_temperature_c[0],
         envelope.oil_temperature_c[1],
         envelope.transducer_zero_spread_pa * 1e-3,
-        crane_sim::working_day::START_OFFSET
+        crane_sim::studies::working_day::START_OFFSET
     );
     say!("| motion | finished | refused at start | stopped running (the faults of every run not finished) | tip max of finished [mm] | estimate RMS q2 / q3 / q4 (baseline) | worst decile estimate / baseline q2 / q3 / q4 | tip mass at rest: RMS / max error [kg] (% of rated) |");
     say!("|---|---|---|---|---|---|---|---|");
     for &(name, _, _) in &LIBRARY {
-        let table = crane_sim::library::table(library, name)?;
+        let table = crane_sim::build::library::table(library, name)?;
         let outcomes = working_day(&table, &lab, &setup.params, runs, varied)?;
         let d = summarize(name, &outcomes, &envelope);
         let faults: Vec<String> = d.faults.iter().map(|(f, n)| format!("{n} {f}")).collect();
@@ -1058,7 +1061,7 @@ fn working_day(
     }
     say!("50 kPa zero shift on one channel from key-on (crane's own tip mass and oil, nominal start): channel ±: outcome");
     for &(name, _, _) in &LIBRARY {
-        let table = crane_sim::library::table(library, name)?;
+        let table = crane_sim::build::library::table(library, name)?;
         let cases = zero_shifts(&table, &lab, &setup.params)?;
         let line: Vec<String> = cases
             .iter()
@@ -1078,7 +1081,7 @@ fn working_day(
 /// `envelope`: the rated load on the library's motions, against what the
 /// crane's plant file states.
 fn envelope(setup: &Setup, specs: &Path, crane_name: &str) -> Result<(), SimError> {
-    use crane_sim::envelope::{pressure_limits, rate, rated_payload_kg, MotionLimit};
+    use crane_sim::studies::envelope::{pressure_limits, rate, rated_payload_kg, MotionLimit};
     let on = crane_at(setup.dt, crane_name, &setup.params, &setup.crane)?;
     let mut motions = Vec::new();
     for &(name, spec_name, _) in &LIBRARY {
@@ -1089,7 +1092,7 @@ fn envelope(setup: &Setup, specs: &Path, crane_name: &str) -> Result<(), SimErro
     let mut ratings = rate(&on.params, &on.plant, &motions);
     for (r, (_, traj)) in ratings.iter_mut().zip(&motions) {
         let upper = r.relief.payload_kg.min(r.supply.payload_kg);
-        r.tracked = Some(crane_sim::envelope::largest_tracked_payload(
+        r.tracked = Some(crane_sim::studies::envelope::largest_tracked_payload(
             &on.params,
             &setup.params,
             &setup.crane,
@@ -1103,7 +1106,7 @@ fn envelope(setup: &Setup, specs: &Path, crane_name: &str) -> Result<(), SimErro
         on.label,
         relief * 1e-6,
         on.params.supply.relief_pa * 1e-6,
-        100.0 * crane_sim::envelope::RELIEF_MARGIN,
+        100.0 * crane_sim::studies::envelope::RELIEF_MARGIN,
         supply * 1e-6
     );
     let at = |m: &MotionLimit| {
@@ -1147,7 +1150,7 @@ fn envelope(setup: &Setup, specs: &Path, crane_name: &str) -> Result<(), SimErro
                 e.oil_temperature_c[1],
                 e.transducer_zero_spread_pa * 1e-3
             );
-            if e.rated_payload_kg > rated + crane_sim::envelope::PAYLOAD_RESOLUTION_KG {
+            if e.rated_payload_kg > rated + crane_sim::studies::envelope::PAYLOAD_RESOLUTION_KG {
                 return Err(SimError::Invalid(format!(
                     "crane {}: its plant file's envelope.rated_payload_kg = {} kg is above the derived {rated:.1} kg",
                     on.label, e.rated_payload_kg
@@ -1194,20 +1197,20 @@ fn library(
     // file-name order (the board's pins before the manifest)
     let mut files: Vec<String> = LIBRARY.iter().map(|(n, _, _)| format!("{n}.bin")).collect();
     files.sort();
-    crane_sim::library::write_manifest(out, &files)
+    crane_sim::build::library::write_manifest(out, &files)
 }
 
 /// `library-image`: the image of the library in `dir`, written to `out`.
 fn library_image(setup: &Setup, dir: &Path, out: &Path) -> Result<(), SimError> {
     let key = signing_key(setup)?;
-    let img = crane_sim::library_image::build(dir, &key)?;
+    let img = crane_sim::build::library_image::build(dir, &key)?;
     crane_motions::output::write_atomically(out, &img)?;
     say!(
         "wrote {} ({} bytes of the {}-byte library region at {:#010x}, signed with {}{})",
         out.display(),
         img.len(),
-        crane_sim::library_image::REGION_BYTES,
-        crane_sim::library_image::REGION_ADDRESS,
+        crane_sim::build::library_image::REGION_BYTES,
+        crane_sim::build::library_image::REGION_ADDRESS,
         key.public_hex(),
         if key.is_development() {
             ", the development key"
@@ -1233,10 +1236,10 @@ fn manifest(dir: &Path) -> Result<(), SimError> {
             dir.display()
         )));
     }
-    crane_sim::library::write_manifest(dir, &files)?;
+    crane_sim::build::library::write_manifest(dir, &files)?;
     say!(
         "wrote {} ({} tables)",
-        dir.join(crane_sim::library::MANIFEST).display(),
+        dir.join(crane_sim::build::library::MANIFEST).display(),
         files.len()
     );
     Ok(())
@@ -1252,7 +1255,7 @@ fn replay_command(
     scenario: Option<&Path>,
 ) -> Result<(), SimError> {
     let crane = &setup.crane;
-    let bytes = crane_sim::signing::read_table(table)?;
+    let bytes = crane_sim::build::signing::read_table(table)?;
     let parsed = crane_core::MotionTable::parse(&bytes).map_err(|e| SimError::Table {
         path: table.display().to_string(),
         message: e.to_string(),
@@ -1277,13 +1280,13 @@ fn replay_command(
             &path.display().to_string(),
             period_s,
             duration_s,
-            crane_sim::golden::GOLDEN_SEED,
+            crane_sim::replays::golden::GOLDEN_SEED,
         )?,
         None => ScenarioFile::default().resolve(
             "",
             period_s,
             duration_s,
-            crane_sim::golden::GOLDEN_SEED,
+            crane_sim::replays::golden::GOLDEN_SEED,
         )?,
     };
     let mut on = crane_at(setup.dt, crane_name, &setup.params, crane)?;
@@ -1383,7 +1386,7 @@ fn experiment_context(
         reference,
         out,
         settings: setup.settings,
-        seed: crane_sim::golden::GOLDEN_SEED,
+        seed: crane_sim::replays::golden::GOLDEN_SEED,
         monte_carlo_runs: runs,
         monte_carlo_offset: 0.02,
         progress: true,
@@ -1402,14 +1405,14 @@ fn trim_study(setup: &Setup, revolutions: usize, specs: PathBuf) -> Result<(), S
         PathBuf::new(),
         1,
     )?;
-    let study = crane_sim::trim_study::study(&ctx, revolutions)?;
+    let study = crane_sim::studies::trim_study::study(&ctx, revolutions)?;
     if let Some(t) = &study.trim {
         say!(
             "trim (the booms): valve gain q2 {:.3} q3 {:.3} rad/s per unit command, gain {:.2} / {:.2} per rad, authority {:.3} / {:.3} of full scale",
             t.valve_gain[1], t.valve_gain[2], t.gain[1], t.gain[2], t.authority[1], t.authority[2]
         );
     }
-    for line in crane_sim::trim_study::lines(&study) {
+    for line in crane_sim::studies::trim_study::lines(&study) {
         say!("{line}");
     }
     Ok(())
@@ -1421,7 +1424,7 @@ fn bench(setup: &Setup, runs: usize) -> Result<(), SimError> {
     check_count("--runs", runs, 100_000)?;
     // the step asked for and the fine reference, each: 60 simulated
     // seconds of varying commands, best of three runs
-    for dt in [setup.dt, crane_sim::experiments::REFERENCE_DT] {
+    for dt in [setup.dt, crane_sim::studies::experiments::REFERENCE_DT] {
         // the fine reference is 40 times slower: one repeat is long enough
         let repeats = if dt >= 1e-3 { 10 } else { 1 };
         let (sim_seconds, best) = real_time(&setup.nominal, dt, repeats)?;
@@ -1434,14 +1437,14 @@ fn bench(setup: &Setup, runs: usize) -> Result<(), SimError> {
     // at dt against the same replays at the reference step
     let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
     for motion in ["circle", "parabola"] {
-        let table = crane_sim::signing::read_table(
+        let table = crane_sim::build::signing::read_table(
             &Path::new(DEFAULT_LIBRARY).join(format!("{motion}.bin")),
         )?;
-        let d = crane_sim::experiments::step_accuracy(&table, &lab, setup.dt)?;
+        let d = crane_sim::studies::experiments::step_accuracy(&table, &lab, setup.dt)?;
         say!(
             "accuracy at dt = {} s against {} s, {motion}: tip {:.3} mm; q1 / q2 / q3 {:.3} / {:.3} / {:.3} mrad, q4 {:.3} mm (largest differences over {} ticks)",
             setup.dt,
-            crane_sim::experiments::REFERENCE_DT,
+            crane_sim::studies::experiments::REFERENCE_DT,
             1e3 * d.tip_m,
             1e3 * d.joints[0],
             1e3 * d.joints[1],
@@ -1454,7 +1457,8 @@ fn bench(setup: &Setup, runs: usize) -> Result<(), SimError> {
     // firmware flashes) from seeded offset starts, streamed over threads
     let spec = load_spec(&Path::new(DEFAULT_SPECS).join("parabola.toml"))?;
     let plan = crane_motions::plan::plan_spec(&spec)?;
-    let table = crane_sim::signing::read_table(&Path::new(DEFAULT_LIBRARY).join("parabola.bin"))?;
+    let table =
+        crane_sim::build::signing::read_table(&Path::new(DEFAULT_LIBRARY).join("parabola.bin"))?;
     let ctx = Context {
         params: setup.params.clone(),
         nominal: setup.nominal.clone(),
@@ -1465,14 +1469,14 @@ fn bench(setup: &Setup, runs: usize) -> Result<(), SimError> {
         reference: PathBuf::from(DEFAULT_REFERENCE),
         out: std::env::temp_dir().join("crane-sim-bench"),
         settings: setup.settings,
-        seed: crane_sim::golden::GOLDEN_SEED,
+        seed: crane_sim::replays::golden::GOLDEN_SEED,
         monte_carlo_runs: runs,
         monte_carlo_offset: 0.02,
         progress: false,
     };
     crane_sim::error::create_dir(&ctx.out)?;
     let started = Instant::now();
-    let lines = crane_sim::experiments::monte_carlo(&ctx, &table, &plan)?.lines;
+    let lines = crane_sim::studies::experiments::monte_carlo(&ctx, &table, &plan)?.lines;
     for l in lines {
         say!("{l}");
     }
@@ -1493,14 +1497,16 @@ fn golden_record(
     specs: &Path,
 ) -> Result<(), SimError> {
     let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
-    for line in crane_sim::golden::write_cases(&lab, &setup.params, &[library, reference], out)? {
+    for line in
+        crane_sim::replays::golden::write_cases(&lab, &setup.params, &[library, reference], out)?
+    {
         say!("{line}");
     }
     // the commissioning vectors: each plan signed as `commissioning-plan`
     // writes it, its tracking session on the lab crane
     let key = signing_key(setup)?;
     let mut lines = Vec::new();
-    for name in crane_sim::golden::COMMISSIONING_MOTIONS {
+    for name in crane_sim::replays::golden::COMMISSIONING_MOTIONS {
         let spec = load_spec(&specs.join(format!("{name}.toml")))?;
         let plan = commissioning_plan_of(setup, &spec, &lab)?;
         let signed = key.sign(&plan);
@@ -1513,10 +1519,11 @@ fn golden_record(
             fingerprint: fingerprint(&spec, &setup.params, &lab.description(), &setup.settings),
         };
         crane_sim::error::create_dir(&sim_recordings.dir)?;
-        let (_, requests) = crane_sim::bake::tracking_requests(&lab.description(), &setup.settings);
+        let (_, requests) =
+            crane_sim::build::bake::tracking_requests(&lab.description(), &setup.settings);
         write(&out.join(format!("{name}-commissioning.plan")), &signed)?;
         for request in requests {
-            let v = crane_sim::golden::record_commissioning(
+            let v = crane_sim::replays::golden::record_commissioning(
                 name,
                 &plan,
                 &model,
@@ -1530,12 +1537,12 @@ fn golden_record(
             );
             write(&out.join(format!("{case}.in")), &v.input)?;
             write(&out.join(format!("{case}.expected")), &v.expected)?;
-            crane_sim::recording::write_tracking(&sim_recordings, &plan, &request, &v.log)?;
+            crane_sim::build::recording::write_tracking(&sim_recordings, &plan, &request, &v.log)?;
             let tip_mass = match request.conditions {
-                crane_sim::sessions::RunConditions::Under { tip_mass_kg, .. } => {
+                crane_sim::build::sessions::RunConditions::Under { tip_mass_kg, .. } => {
                     tip_mass_kg.to_string()
                 }
-                crane_sim::sessions::RunConditions::AsIs => "-".into(),
+                crane_sim::build::sessions::RunConditions::AsIs => "-".into(),
             };
             lines.push(format!(
                 "{case}\t{name}\t{}\t{}\t{}\t{tip_mass}",
@@ -1568,7 +1575,7 @@ fn commissioning_plan_of(
     let described = crane.description();
     let fp = fingerprint(spec, &setup.params, &described, &setup.settings);
     let plan = crane_motions::plan::plan_within_limits(spec)?;
-    crane_sim::bake::tracking_plan(
+    crane_sim::build::bake::tracking_plan(
         &plan.trajectory,
         &model.hydraulics,
         &described,
@@ -1592,16 +1599,16 @@ fn recording_import(
     expect: Option<&Path>,
 ) -> Result<(), SimError> {
     use crane_core::commissioning::TrackingPlan;
-    if repeat >= crane_sim::bake::TRACKING_REPEATS {
+    if repeat >= crane_sim::build::bake::TRACKING_REPEATS {
         return Err(SimError::Invalid(format!(
             "--repeat {repeat}: a load point is tracked {} times (0 … {})",
-            crane_sim::bake::TRACKING_REPEATS,
-            crane_sim::bake::TRACKING_REPEATS - 1
+            crane_sim::build::bake::TRACKING_REPEATS,
+            crane_sim::build::bake::TRACKING_REPEATS - 1
         )));
     }
     let stream = read_file(log)?;
     let plan_file = read_file(plan_path)?;
-    let unsigned = crane_sim::signing::verified_table(&plan_file, plan_path)?;
+    let unsigned = crane_sim::build::signing::verified_table(&plan_file, plan_path)?;
     let plan = TrackingPlan::parse(&unsigned)
         .map_err(|e| SimError::Invalid(format!("{}: {e}", plan_path.display())))?;
     if let Some(m) = tip_mass_kg {
@@ -1611,9 +1618,9 @@ fn recording_import(
             )));
         }
     }
-    let decoded = crane_sim::board_stream::decode(&stream, &read_file(elf)?)
+    let decoded = crane_sim::build::board_stream::decode(&stream, &read_file(elf)?)
         .map_err(|e| SimError::Invalid(format!("{}: {e}", log.display())))?;
-    let session = crane_sim::board_stream::tracking_log(&decoded, &plan)
+    let session = crane_sim::build::board_stream::tracking_log(&decoded, &plan)
         .map_err(|e| SimError::Invalid(format!("{}: {e}", log.display())))?;
     if let Some(expected) = expect {
         let bytes = read_file(expected)?;
@@ -1644,16 +1651,16 @@ fn recording_import(
             )));
         }
     }
-    let request = crane_sim::bake::track_request(
+    let request = crane_sim::build::bake::track_request(
         &setup.settings,
         load_point,
         repeat,
         match tip_mass_kg {
-            Some(m) => crane_sim::sessions::RunConditions::Under {
+            Some(m) => crane_sim::build::sessions::RunConditions::Under {
                 tip_mass_kg: m,
                 oil_c: None,
             },
-            None => crane_sim::sessions::RunConditions::AsIs,
+            None => crane_sim::build::sessions::RunConditions::AsIs,
         },
     );
     crane_sim::error::create_dir(out)?;
@@ -1665,15 +1672,15 @@ fn recording_import(
     // the crane the session is for: the builder's checks of the written
     // recording need its joint limits
     let on = crane_at(setup.dt, crane, &setup.params, &setup.crane)?;
-    let path = crane_sim::recording::write_tracking(&dir, &unsigned, &request, &session)?;
+    let path = crane_sim::build::recording::write_tracking(&dir, &unsigned, &request, &session)?;
     // read back as a build reads it: every check of a recording applies
     let described = on.description();
     let recorded = Recorded {
         from: dir,
         bounds: SensorBounds::of(&described),
-        kit: crane_sim::commissioning::Kit::spanning(&described.kinematics.limits),
+        kit: crane_sim::build::commissioning::Kit::spanning(&described.kinematics.limits),
     };
-    use crane_sim::sessions::Sessions as _;
+    use crane_sim::build::sessions::Sessions as _;
     if let Err(e) = recorded.track(&unsigned, &request) {
         let _ = std::fs::remove_file(&path);
         return Err(e);
@@ -1720,7 +1727,7 @@ fn commissioning_plan_command(
         parsed.period_us(),
         plan.len() + crane_core::signature::TRAILER_LEN,
         if key.is_development() { "development" } else { "given" },
-        crane_sim::digest::hex(&parsed.fingerprint())
+        crane_sim::build::digest::hex(&parsed.fingerprint())
     );
     say!(
         "flash it into the library region (commissioning mode needs the commissioning key held at power-up): probe-rs download --chip STM32F407VGTx --binary-format bin --base-address 0x08020000 {}",
@@ -1731,15 +1738,15 @@ fn commissioning_plan_command(
 
 /// `golden compare EXPECTED ACTUAL`: the firmware's outputs against the host's.
 fn golden_compare(expected: &Path, actual: &Path) -> Result<(), SimError> {
-    let ticks =
-        crane_sim::golden::compare(&read_file(expected)?, &read_file(actual)?).map_err(
-            |e| match e {
-                SimError::GoldenMismatch { .. } | SimError::Invalid(_) => SimError::Invalid(
-                    format!("{} vs {}: {e}", actual.display(), expected.display()),
-                ),
-                e => e,
-            },
-        )?;
+    let ticks = crane_sim::replays::golden::compare(&read_file(expected)?, &read_file(actual)?)
+        .map_err(|e| match e {
+            SimError::GoldenMismatch { .. } | SimError::Invalid(_) => SimError::Invalid(format!(
+                "{} vs {}: {e}",
+                actual.display(),
+                expected.display()
+            )),
+            e => e,
+        })?;
     say!("{}: {ticks} ticks identical", actual.display());
     Ok(())
 }

@@ -52,10 +52,10 @@ pub struct Supply {
     pub pump_flow_m3_s: Option<f64>,
 }
 
-/// The hydraulic oil's temperature behaviour (see `crate::conditions`):
+/// The hydraulic oil's temperature behaviour (see `crate::sim::conditions`):
 /// the plant file's bulk modulus, density, viscous frictions and leakage
 /// hold at `reference_temperature_c`; another oil temperature changes them
-/// by the relations of `crate::conditions::oil_at`.
+/// by the relations of `crate::sim::conditions::oil_at`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Oil {

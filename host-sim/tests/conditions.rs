@@ -5,12 +5,12 @@
 //! from their tick and not before.
 
 use crane_motions::crane::Crane;
-use crane_sim::conditions::{oil_at, viscosity_mm2_s, Conditions};
-use crane_sim::cranes::{self, SimCrane};
 use crane_sim::params::{Oil, PlantParams};
-use crane_sim::plant::{Plant, DEFAULT_DT};
-use crane_sim::replay::{replay, Scenario, SensorFault, SensorFaultKind};
-use crane_sim::scenario::ScenarioFile;
+use crane_sim::replays::replay::{replay, Scenario, SensorFault, SensorFaultKind};
+use crane_sim::replays::scenario::ScenarioFile;
+use crane_sim::sim::conditions::{oil_at, viscosity_mm2_s, Conditions};
+use crane_sim::sim::cranes::{self, SimCrane};
+use crane_sim::sim::plant::{Plant, DEFAULT_DT};
 
 fn lab() -> SimCrane {
     cranes::build("lab", &PlantParams::default_lab(), &Crane::umea_lab()).unwrap()
@@ -22,7 +22,7 @@ fn lab_oil() -> Oil {
 
 /// A committed library table, its signature verified.
 fn library(name: &str) -> Vec<u8> {
-    crane_sim::signing::read_table(std::path::Path::new(&format!(
+    crane_sim::build::signing::read_table(std::path::Path::new(&format!(
         "{}/../motions/library/{name}.bin",
         env!("CARGO_MANIFEST_DIR")
     )))
@@ -202,7 +202,7 @@ fn a_change_acts_from_its_tick_and_not_before() {
     assert_ne!(later.pressures, plain.ticks[tick + 5].pressures);
     // 52 kg less at the tip: the inner boom's lifting chamber pressure falls
     let k = tick + 20;
-    let dp = |t: &crane_sim::replay::Tick| t.pressures[2] - t.pressures[3];
+    let dp = |t: &crane_sim::replays::replay::Tick| t.pressures[2] - t.pressures[3];
     assert!(dp(&changed.ticks[k]).abs() < dp(&plain.ticks[k]).abs());
 }
 
@@ -235,7 +235,7 @@ fn a_zero_shift_and_a_gain_error_act_on_their_channel_from_their_tick() {
     // one count is 25 MPa / 3276 = 7.6 kPa: the shift and the gain agree
     // within one count on every tick while the controller has not acted on
     // them (an abort changes the valves, so the cranes part)
-    let acting = |log: &crane_sim::replay::ReplayLog| {
+    let acting = |log: &crane_sim::replays::replay::ReplayLog| {
         log.ticks
             .iter()
             .position(|t| t.state == crane_core::State::Aborted)

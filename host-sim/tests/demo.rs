@@ -48,12 +48,12 @@ fn assert_error(out: &Output, parts: &[&str]) {
 /// A committed library table, its signature verified and taken off: the
 /// table the bake signed.
 fn library_table(name: &str) -> Vec<u8> {
-    crane_sim::signing::read_table(&library_file(name)).unwrap()
+    crane_sim::build::signing::read_table(&library_file(name)).unwrap()
 }
 
 /// `table` signed with the development key, as the bake signs it.
 fn signed(table: &[u8]) -> Vec<u8> {
-    crane_sim::signing::SigningKey::development()
+    crane_sim::build::signing::SigningKey::development()
         .unwrap()
         .sign(table)
 }
@@ -171,7 +171,10 @@ fn trim_section_meets_its_bounds(summary: &str) {
                 .split(", ")
                 .map(|v| v.parse::<f64>().unwrap())
                 .fold(0.0, f64::max);
-            assert!(worst <= 1e3 * crane_sim::campaign::TOLERATED_TIP_M, "{r:?}");
+            assert!(
+                worst <= 1e3 * crane_sim::studies::campaign::TOLERATED_TIP_M,
+                "{r:?}"
+            );
         } else {
             assert!(matches!(r[6], "stopped before an end stop" | "–"), "{r:?}");
         }
@@ -558,7 +561,7 @@ fn envelope_derives_the_rated_load_the_plant_file_states() {
         .and_then(|l| l.split(' ').next())
         .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| panic!("{text}"));
-    let stated = crane_sim::cranes::lab_params()
+    let stated = crane_sim::sim::cranes::lab_params()
         .unwrap()
         .envelope
         .unwrap()
@@ -650,7 +653,7 @@ fn corrupted_table() {
     // signed with a key this build does not trust
     let dir_key = dir.join("other-key.txt");
     std::fs::write(&dir_key, format!("{}\n", "5a".repeat(32))).unwrap();
-    let other = crane_sim::signing::SigningKey::read(&dir_key).unwrap();
+    let other = crane_sim::build::signing::SigningKey::read(&dir_key).unwrap();
     std::fs::write(&table, other.sign(&library_table("parabola.bin"))).unwrap();
     assert_error(
         &replay(),
@@ -1173,7 +1176,7 @@ fn concurrent_replays_into_one_folder_leave_a_whole_log() {
         (a.join().unwrap(), b.join().unwrap())
     });
     assert!(a.status.success() && b.status.success());
-    let counts = crane_sim::mcap_log::count_messages(&dir.join("parabola.mcap")).unwrap();
+    let counts = crane_sim::replays::mcap_log::count_messages(&dir.join("parabola.mcap")).unwrap();
     assert!(
         counts.get("/joints/true").copied().unwrap_or(0) > 500,
         "{counts:?}"
@@ -1353,7 +1356,7 @@ fn keygen_and_signing_key_errors() {
         String::from_utf8_lossy(&out.stderr)
     );
     let printed = String::from_utf8_lossy(&out.stdout).to_string();
-    let public = crane_sim::signing::SigningKey::read(&key)
+    let public = crane_sim::build::signing::SigningKey::read(&key)
         .unwrap()
         .public_hex();
     assert!(

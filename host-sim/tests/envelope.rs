@@ -8,10 +8,12 @@
 
 use crane_motions::crane::Crane;
 use crane_motions::trajectory::Trajectory;
-use crane_sim::cranes;
-use crane_sim::envelope::{largest_payload, pressure_limits, rate, rated_payload_kg, tracked_peak};
 use crane_sim::params::PlantParams;
-use crane_sim::plant::Plant;
+use crane_sim::sim::cranes;
+use crane_sim::sim::plant::Plant;
+use crane_sim::studies::envelope::{
+    largest_payload, pressure_limits, rate, rated_payload_kg, tracked_peak,
+};
 
 /// A trajectory of one sample at rest at `q`.
 fn at_rest(q: [f64; 4]) -> Trajectory {

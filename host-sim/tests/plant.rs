@@ -7,7 +7,7 @@
 
 use crane_motions::crane::Crane;
 use crane_sim::params::PlantParams;
-use crane_sim::plant::{Plant, PlantState, DEFAULT_DT};
+use crane_sim::sim::plant::{Plant, PlantState, DEFAULT_DT};
 
 fn plant() -> (Plant, Crane) {
     let crane = Crane::umea_lab();

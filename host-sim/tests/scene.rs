@@ -129,7 +129,7 @@ fn tf_reproduces_the_dh_forward_kinematics_of_the_logged_joints() {
     }
     assert!(scenes.len() > 5, "{} scene updates", scenes.len());
     // the hydraulic cylinders: drawn lengths are the plant's triangle sides
-    let lab = crane_sim::cranes::build(
+    let lab = crane_sim::sim::cranes::build(
         "lab",
         &crane_sim::params::PlantParams::default_lab(),
         &crane,
@@ -145,7 +145,7 @@ fn tf_reproduces_the_dh_forward_kinematics_of_the_logged_joints() {
             else {
                 continue;
             };
-            let crane_sim::hydraulics::Geometry::Triangle {
+            let crane_sim::sim::hydraulics::Geometry::Triangle {
                 base,
                 arm,
                 angle_offset,
@@ -258,7 +258,7 @@ fn the_foxglove_layout_names_only_logged_topics_and_fields() {
             let (topic, field) = value.split_once('.').unwrap();
             let name = field.split('[').next().unwrap();
             assert!(
-                crane_sim::mcap_log::TOPICS.contains(&topic),
+                crane_sim::replays::mcap_log::TOPICS.contains(&topic),
                 "{value}: {topic} is not logged"
             );
             assert!(fields(topic).contains(&name), "{value}: no field {name}");

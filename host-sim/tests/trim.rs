@@ -8,14 +8,14 @@
 
 use crane_core::{ControlMode, MotionTable};
 use crane_motions::crane::Crane;
-use crane_sim::cranes::{self, SimCrane};
 use crane_sim::params::PlantParams;
-use crane_sim::profile_study::replay_ripple as ripple;
-use crane_sim::replay::{replay, Scenario};
+use crane_sim::replays::replay::{replay, Scenario};
+use crane_sim::sim::cranes::{self, SimCrane};
+use crane_sim::studies::profile_study::replay_ripple as ripple;
 
 /// A committed library table, its signature verified.
 fn library(name: &str) -> Vec<u8> {
-    crane_sim::signing::read_table(std::path::Path::new(&format!(
+    crane_sim::build::signing::read_table(std::path::Path::new(&format!(
         "{}/../motions/library/{name}.bin",
         env!("CARGO_MANIFEST_DIR")
     )))
@@ -141,7 +141,7 @@ fn the_saturation_rule_stops_an_oscillating_trim_sooner() {
     let without_rule = with_saturation_ticks(&oscillating, u16::MAX);
     let run = |table: &[u8], seed: u64| {
         let mut sensors = crane.sensors(seed);
-        let log = crane_sim::replay::replay_within(
+        let log = crane_sim::replays::replay::replay_within(
             table,
             &crane.plant,
             &mut sensors,
@@ -151,7 +151,7 @@ fn the_saturation_rule_stops_an_oscillating_trim_sooner() {
         )
         .unwrap();
         assert!(!log.joint_limit_contact_running, "seed {seed}");
-        let tip = crane_sim::replay::metrics(&log).tip_max_m;
+        let tip = crane_sim::replays::replay::metrics(&log).tip_max_m;
         // a run not stopped ends at its last tick
         let end = log.abort_t_s.unwrap_or(log.ticks.last().unwrap().t);
         (log.fault, end, tip)
@@ -219,8 +219,8 @@ fn the_trim_pulls_a_start_offset_in() {
 /// extension barely changes the pressures, with or without a load.
 #[test]
 fn the_rest_pressures_separate_a_load_from_the_booms_pose() {
-    use crane_sim::plant::Plant;
-    use crane_sim::replay::{replay_within, seeded_start};
+    use crane_sim::replays::replay::{replay_within, seeded_start};
+    use crane_sim::sim::plant::Plant;
     use nalgebra::{DMatrix, DVector};
     let lab = lab();
     let nominal = PlantParams::default_lab();

@@ -8,17 +8,17 @@
 //! `StartOutOfTolerance`.)
 
 use crane_motions::crane::Crane;
-use crane_sim::campaign::TOLERATED_TIP_M;
-use crane_sim::cranes;
 use crane_sim::params::PlantParams;
-use crane_sim::working_day::{summarize, working_day, Vary};
+use crane_sim::sim::cranes;
+use crane_sim::studies::campaign::TOLERATED_TIP_M;
+use crane_sim::studies::working_day::{summarize, working_day, Vary};
 
 #[test]
 fn the_parabola_serves_every_tip_mass_of_the_envelope() {
     let nominal = PlantParams::default_lab();
     let lab = cranes::build("lab", &nominal, &Crane::umea_lab()).unwrap();
     let envelope = lab.params.envelope.unwrap();
-    let table = crane_sim::signing::read_table(std::path::Path::new(concat!(
+    let table = crane_sim::build::signing::read_table(std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../motions/library/parabola.bin"
     )))
@@ -58,14 +58,14 @@ fn the_parabola_serves_every_tip_mass_of_the_envelope() {
 #[test]
 fn an_overload_is_refused_naming_the_mass() {
     use crane_core::{Fault, Kilograms};
-    use crane_sim::replay::{replay, Scenario};
+    use crane_sim::replays::replay::{replay, Scenario};
     let nominal = PlantParams::default_lab();
     let lab = cranes::build("lab", &nominal, &Crane::umea_lab()).unwrap();
     let mut heavy = lab.params.clone();
     heavy.payload_kg = 260.0;
-    let plant = crane_sim::plant::Plant::build(&heavy, &Crane::umea_lab(), &nominal);
+    let plant = crane_sim::sim::plant::Plant::build(&heavy, &Crane::umea_lab(), &nominal);
     for motion in ["circle", "parabola", "parabola-trim", "pile-to-bunk"] {
-        let table = crane_sim::signing::read_table(std::path::Path::new(&format!(
+        let table = crane_sim::build::signing::read_table(std::path::Path::new(&format!(
             "{}/../motions/library/{motion}.bin",
             env!("CARGO_MANIFEST_DIR")
         )))

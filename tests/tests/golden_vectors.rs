@@ -12,9 +12,9 @@ use crane_core::zeroing::{KeyOnZero, ZERO_TICKS};
 use crane_core::ZEROING_OUTPUT;
 use crane_core::{Controller, Fault, MotionTable, State};
 use crane_motions::crane::Crane;
-use crane_sim::cranes;
-use crane_sim::golden::write_cases;
 use crane_sim::params::PlantParams;
+use crane_sim::replays::golden::write_cases;
+use crane_sim::sim::cranes;
 
 fn library() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../motions/library"))
@@ -27,7 +27,7 @@ fn reference() -> PathBuf {
 }
 
 fn table(motion: &str) -> Vec<u8> {
-    crane_sim::signing::find_table(&[&library(), &reference()], motion).unwrap()
+    crane_sim::build::signing::find_table(&[&library(), &reference()], motion).unwrap()
 }
 
 #[test]

@@ -10,15 +10,15 @@
 use crane_core::State;
 use crane_motions::crane::Crane;
 use crane_motions::spec::MotionSpec;
-use crane_sim::bake::{BakeSettings, Baked, EstimatorChoice};
-use crane_sim::cranes::{self, SimCrane};
-use crane_sim::estimation::{held_out, start_error};
-use crane_sim::experiments::per_revolution;
-use crane_sim::mcap_log::{count_messages, write_mcap, TOPICS};
+use crane_sim::build::bake::{BakeSettings, Baked, EstimatorChoice};
 use crane_sim::params::PlantParams;
-use crane_sim::plant::Plant;
-use crane_sim::replay::{metrics, replay, ReplayLog, Scenario};
-use crane_sim::sim_sessions::bake;
+use crane_sim::replays::mcap_log::{count_messages, write_mcap, TOPICS};
+use crane_sim::replays::replay::{metrics, replay, ReplayLog, Scenario};
+use crane_sim::sim::cranes::{self, SimCrane};
+use crane_sim::sim::plant::Plant;
+use crane_sim::sim::sim_sessions::bake;
+use crane_sim::studies::estimation::{held_out, start_error};
+use crane_sim::studies::experiments::per_revolution;
 use crane_tests::spec;
 
 struct Setup {
@@ -71,11 +71,11 @@ fn with_sensor_fault(
     table: &[u8],
     channel: usize,
     from_tick: usize,
-    kind: crane_sim::replay::SensorFaultKind,
+    kind: crane_sim::replays::replay::SensorFaultKind,
     seed: u64,
 ) -> ReplayLog {
     let scenario = Scenario {
-        sensor_faults: vec![crane_sim::replay::SensorFault {
+        sensor_faults: vec![crane_sim::replays::replay::SensorFault {
             channel,
             from_tick,
             kind,
@@ -92,11 +92,11 @@ fn with_valve_fault(
     s: &Setup,
     table: &[u8],
     valve: usize,
-    kind: crane_sim::replay::ValveFaultKind,
+    kind: crane_sim::replays::replay::ValveFaultKind,
     seed: u64,
 ) -> ReplayLog {
     let scenario = Scenario {
-        valve_faults: vec![crane_sim::replay::ValveFault {
+        valve_faults: vec![crane_sim::replays::replay::ValveFault {
             valve,
             from_tick: Scenario::NOMINAL.start_at,
             kind,
@@ -250,7 +250,13 @@ fn circle_drift_stays_bounded_and_the_unreplanned_motion_diverges() {
 fn a_dead_valve_is_caught_by_the_deviation_limit() {
     let s = setup();
     let b = baked(&s, "parabola", &BakeSettings::default());
-    let log = with_valve_fault(&s, &b.table, 2, crane_sim::replay::ValveFaultKind::Dead, 3);
+    let log = with_valve_fault(
+        &s,
+        &b.table,
+        2,
+        crane_sim::replays::replay::ValveFaultKind::Dead,
+        3,
+    );
     assert_eq!(
         log.fault.as_deref(),
         Some("DeviationExceeded"),
@@ -342,9 +348,9 @@ fn valve_faults_abort_before_the_tip_is_far_off_or_an_end_stop() {
         let first = if motion == "pile-to-bunk" { 0 } else { 1 };
         for valve in first..4 {
             for kind in [
-                crane_sim::replay::ValveFaultKind::Dead,
-                crane_sim::replay::ValveFaultKind::Stuck { value: 0.3 },
-                crane_sim::replay::ValveFaultKind::Stuck { value: -0.3 },
+                crane_sim::replays::replay::ValveFaultKind::Dead,
+                crane_sim::replays::replay::ValveFaultKind::Stuck { value: 0.3 },
+                crane_sim::replays::replay::ValveFaultKind::Stuck { value: -0.3 },
             ] {
                 let log = with_valve_fault(&s, &b.table, valve, kind, 5);
                 let m = metrics(&log);
@@ -377,7 +383,7 @@ fn a_stuck_transducer_is_caught_within_half_a_second() {
                 &b.table,
                 channel,
                 from_tick,
-                crane_sim::replay::SensorFaultKind::Stuck { value_pa: None },
+                crane_sim::replays::replay::SensorFaultKind::Stuck { value_pa: None },
                 9,
             );
             let what = format!("channel {channel} at {share}: {:?}", log.events);
@@ -396,7 +402,13 @@ fn a_stuck_transducer_is_caught_within_half_a_second() {
 fn a_dead_valve_is_caught_by_the_expected_pressure_band() {
     let s = setup();
     let b = baked(&s, "circle", &BakeSettings::default());
-    let log = with_valve_fault(&s, &b.table, 1, crane_sim::replay::ValveFaultKind::Dead, 3);
+    let log = with_valve_fault(
+        &s,
+        &b.table,
+        1,
+        crane_sim::replays::replay::ValveFaultKind::Dead,
+        3,
+    );
     assert_eq!(
         log.fault.as_deref(),
         Some("PressureOffBand"),
@@ -425,7 +437,7 @@ fn a_drifting_slew_transducer_is_caught_within_a_second() {
                 &b.table,
                 channel,
                 from_tick,
-                crane_sim::replay::SensorFaultKind::Drift { rate_pa_per_s: 1e6 },
+                crane_sim::replays::replay::SensorFaultKind::Drift { rate_pa_per_s: 1e6 },
                 13,
             );
             let what = format!("channel {channel} at {share}: {:?}", log.events);
@@ -456,7 +468,7 @@ fn an_in_range_spike_aborts_on_its_tick() {
                 &b.table,
                 channel,
                 from_tick,
-                crane_sim::replay::SensorFaultKind::Spike { value_pa: 5e6 },
+                crane_sim::replays::replay::SensorFaultKind::Spike { value_pa: 5e6 },
                 17,
             );
             let what = format!("channel {channel} at {share}: {:?}", log.events);

@@ -1,0 +1,1453 @@
+//! Baking a motion as the paper did (Sections V and VI), as one closed
+//! stage: plan; track the plan in closed loop on the crane the table is for
+//! (default: the lab crane) on the commissioning kit's position sensors
+//! (the commissioning plan: the nominal model's valve inverse of the
+//! planned velocity plus PI on the position error, `crate::build::commissioning`),
+//! and record the commands it applied (the nominal input signals); replay
+//! the recorded table open loop from seeded perturbed starts on the same
+//! crane, with position-sensor truth, and calibrate the pressure estimator on those runs;
+//! gate on the tracking and the fit error; stamp the provenance fingerprint;
+//! encode the `crane-core` table. Deterministic: the same inputs give the
+//! same bytes.
+
+use crane_core::encode::{encode, EstimatorSpec, OilSpec, SegmentSpec, TableSpec, WindowSpec};
+use crane_core::estimator::DpFilter;
+use crane_core::table::{window_count, FINGERPRINT_LEN, MAX_DOMAIN_PA};
+use crane_core::{
+    Celsius, ControlMode, JointPos, MotionTable, Pascal, SafetyLimits, SensorCalibration,
+    ValveCommand,
+};
+use crane_motions::plan::Plan;
+use crane_motions::spec::{ControlChoice, MotionSpec};
+use crane_motions::telescope::bernstein;
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+use serde::Serialize;
+use sha2::{Digest, Sha256};
+
+use crate::build::calibrate::{
+    fit_map, rows_of, MapFitReport, MAP_ACTUATOR_BITS, OBSERVED_JOINTS, OBSERVED_JOINTS_ANY_LOAD,
+};
+use crate::build::commissioning::{commissioning_plan, Kit, TrackingGains};
+use crate::build::load_points::{fit_rest_load, load_spec, LoadFit, Loads};
+use crate::build::oil_points;
+use crate::build::provisional::{unsupervised_open, without_supervision};
+use crate::build::sessions::{
+    seeded_start, CraneDescription, RunConditions, RunRequest, SessionKind, Sessions, TrackRequest,
+    TrackingLog, DEFAULT_DT, DEFAULT_START_TICK, SENSOR_CALIBRATION,
+};
+use crate::build::sessions::{JOINT_LABELS, JOINT_UNITS};
+use crate::build::trim_design::{self, TrimDesign, TrimSettings, ValveInverse};
+use crate::error::SimError;
+
+/// Which estimator the table carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum EstimatorChoice {
+    /// The calibrated multi-pressure map (default).
+    PressureMap,
+    /// The paper's single-ΔP Bezier segments (eq. 15), fitted on the
+    /// tracking run, for reproducing Figs. 5 and 8.
+    PaperBezier,
+}
+
+/// Settings of a bake.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BakeSettings {
+    /// Largest integration step of the plant \[s\]; see `Plant::advance`.
+    pub dt: f64,
+    /// Position gain of the tracking controller [1/s]: commanded velocity =
+    /// planned velocity + gain × position error (the commissioning kit) + integral gain
+    /// × its integral.
+    pub position_gain: f64,
+    /// Integral gain of the tracking controller [1/s²]: removes what the
+    /// nominal valve inverse gets wrong on the real crane (null offset,
+    /// overlap, edge gains) within about 1/gain s.
+    pub integral_gain: f64,
+    /// Nominal positions and nominal ΔP are stored every this many samples.
+    pub nominal_stride: u16,
+    /// The estimator.
+    pub estimator: EstimatorChoice,
+    /// Bezier order of the paper's estimator polynomials.
+    pub bezier_order: usize,
+    /// Cut-off of the first stage of the controller's ΔP low-pass filter
+    /// while moving \[Hz\]: 1 Hz, a fifth of the 4.5–5 Hz boom mode the
+    /// acceleration steps excite (attenuated about 5×).
+    pub filter_cutoff_hz: f64,
+    /// Cut-off of the second stage \[Hz\]: 0.3 Hz. The deviations from the
+    /// plan that the map estimates evolve over seconds, so a slower stage
+    /// costs little lag and averages the sensor noise further; measured on
+    /// held-out parabola runs (calibration split 10/10), the second stage
+    /// took the RMS error from 0.0056 / 0.0059 / 0.0154 to 0.0030 / 0.0036
+    /// / 0.0094 (q2 / q3 / q4), with 0.5 Hz 0.0032 / 0.0041 / 0.0094 and
+    /// 0.2 Hz 0.0029 / 0.0031 / 0.0098.
+    pub filter2_cutoff_hz: f64,
+    /// Length of a pressure-map window \[s\]: 0.1 s. The map between
+    /// pressure and position deviation changes as the crane moves along its
+    /// path, so shorter windows fit it better as long as each keeps enough
+    /// rows (20 runs × 10 ticks for 4 parameters per joint). Measured on
+    /// the held-out lab runs (RMS q2 / q3 / q4, circle; parabola): 0.25 s
+    /// 0.0028 / 0.0038 / 0.0055, 0.0015 / 0.0027 / 0.0055; 0.15 s 0.0025 /
+    /// 0.0036 / 0.0047, 0.0015 / 0.0026 / 0.0046; 0.1 s 0.0022 / 0.0034 /
+    /// 0.0043, 0.0015 / 0.0026 / 0.0044. Costs 1,120 bytes per second of
+    /// motion.
+    pub window_s: f64,
+    /// Calibration runs from perturbed starts (the paper's lab runs): 80.
+    /// Measured on pile-to-bunk, whose q2 deviation limit sits at the
+    /// firmware's 0.06 rad bound: with the key-on zeroing's run-to-run
+    /// error (1.6 kPa of ΔP) in every run, 20 runs asked for 0.090 rad, 40
+    /// for 0.062, 80 for 0.060 (`crane-sim bake … --calibration-runs N`);
+    /// on a real crane 80 runs of a 10 s motion are about 15 minutes of
+    /// commissioning.
+    pub calibration_runs: usize,
+    /// Largest start offset of a calibration run, per joint [rad, m]:
+    /// ±0.02, the spread of starts the estimator is judged on (a wider
+    /// spread fits the moving windows to motions the crane does not make
+    /// from good starts: measured on held-out circle runs, ±0.03 gave RMS
+    /// 0.0030 / 0.0052 / 0.0061 against 0.0028 / 0.0038 / 0.0055).
+    pub calibration_offset: f64,
+    /// Static calibration poses for the rest window: the crane set at rest
+    /// at seeded offsets and its pressures recorded, without moving (cheap
+    /// on a real lab crane: no motion, 2 s each).
+    pub rest_poses: usize,
+    /// Largest offset of a static pose, per joint [rad, m]: ±0.06, so that
+    /// the rest map measures offsets up to the start tolerance (0.05) inside
+    /// its calibrated domain, where the start check decides.
+    pub rest_pose_offset: f64,
+    /// Seed of the calibration runs (held-out evaluations use other seeds).
+    pub calibration_seed: u64,
+    /// A start this far off on any joint must be accepted [rad, m]: 0.01
+    /// (the product's start-check requirement).
+    pub start_accept: f64,
+    /// A start this far off on one observed joint must be refused [rad,
+    /// m]: 0.05 (the product's start-check requirement).
+    pub start_refuse: f64,
+    /// Seeded sensor-noise draws of each start-check measurement (every
+    /// observed joint at ±`start_accept` and ±`start_refuse`, at rest):
+    /// 10, the ones the start tolerance is set from (`start_check`).
+    pub start_check_seeds: usize,
+    /// Seed of the start-check measurement (apart from the calibration,
+    /// the validation and the demo's held-out runs).
+    pub start_check_seed: u64,
+    /// Start tolerance of the joints the pressures do not observe (the
+    /// slew, whose start the slew reference switch checks) \[rad\]: not
+    /// judged; 0.03, inside the firmware's bound.
+    pub unobserved_start_tolerance: f64,
+    /// Half-width of the slew reference switch's window around the
+    /// motion's start angle \[rad\]: 0.035. The simulated cranes carry an
+    /// inductive proximity switch on the slew housing and a target plate
+    /// at each library motion's start angle, made within ±0.035 rad (±2°,
+    /// ±0.17 m of arc at the 4.8 m reach): wider than the ±0.02 starts a
+    /// healthy crane is placed within, narrower than the 0.05 rad a start
+    /// must be refused at (the firmware allows below 0.05).
+    pub slew_reference_window: f64,
+    /// Floor of the supervisor's deviation limit [rad or m]: 0.01 (45 mm
+    /// at the tip at full reach, below which a limit would judge the
+    /// estimator's noise).
+    pub min_deviation_limit: f64,
+    /// Ticks the deviation may exceed its limit before an abort: 10 (0.1 s
+    /// at 10 ms), the time the two-stage ΔP filter needs to settle on a
+    /// step (1 Hz and 0.3 Hz stages: the first one's time constant is
+    /// 0.16 s) is covered by the margin, not by waiting.
+    pub deviation_ticks: u16,
+    /// Validation replays whose healthy deviations set the deviation limits
+    /// (seeded apart from the calibration and from the demo's held-out
+    /// runs).
+    pub validation_runs: usize,
+    /// Seed of the validation replays.
+    pub validation_seed: u64,
+    /// k of the deviation-limit rule (FORMAT.md): limit = the largest
+    /// |estimate − nominal| of the validation runs + k·σ, σ the RMS of
+    /// their estimate error. 4: the held-out maxima are 3–4.2 σ (demo).
+    pub deviation_sigmas: f64,
+    /// Margin of the allowed ΔP range beyond the nominal motion's \[Pa\].
+    pub dp_margin_pa: f64,
+    /// Start the plant moving at the planned initial velocity (to record a
+    /// motion that was not re-planned to start from rest).
+    pub start_moving: bool,
+    /// Gate: largest tracking error per joint of the recording run
+    /// [rad, rad, rad, m]. 0.02 rad at the booms is about 0.1 m at the tip
+    /// at full reach; a table recorded further from its plan is not the
+    /// plan's table. The slew gets 0.05 rad (it carries no gravity load and
+    /// its tracking error is not what the pressures can see). The telescope
+    /// gets 0.04 m: at 99% of its Table II velocity (TOPP-RA plans) a valve
+    /// edge a few percent weaker than the catalogue one cannot keep up at
+    /// full speed (measured 0.034 m on the lab crane's circle); the product
+    /// plans keep velocity headroom (`margins.velocity_fraction`).
+    pub tracking_gate: [f64; 4],
+    /// Gate: largest RMS calibration residual of an observed joint
+    /// [rad or m]: 0.01. An estimator that misses its own training data by
+    /// more is unfit for the deviation and start checks (their limits are a
+    /// few times it). The held-out targets (RMS 0.005, max 0.02) are
+    /// tighter; `crane-sim demo` reports them, the bake does not gate on
+    /// them.
+    pub fit_gate_rms: f64,
+    /// Gate: largest calibration residual of an observed joint: 0.05, a
+    /// quarter of the ±0.2 rad a table's deviation limit may reach.
+    pub fit_gate_max: f64,
+    /// How the trim of a spec with `[control] mode = "trim"` is chosen.
+    pub trim: TrimSettings,
+    /// Load points a table is recorded at, evenly over the recording
+    /// crane's envelope (FORMAT.md, "Load points"): 9, 18.5 kg apart on the
+    /// lab crane. Measured on the lab crane: the open-loop tip deviation of
+    /// a feed-forward blended halfway between two recordings 74 kg apart is
+    /// 11–54 mm on the library's motions (a table recorded at that very
+    /// mass: 12–39 mm; the lighter point's table alone: 35–389 mm; example
+    /// `feed_forward_blend`); with 3
+    /// points pile-to-bunk's validation runs set a q2 deviation limit of
+    /// 0.061 rad, beyond the firmware's 0.06, with 5 points 0.060; the
+    /// 10-revolution circle at the lab's 112 kg grows from 18 to 32 mm per
+    /// revolution open loop with 5 points, 19 to 27 mm with 9, and the
+    /// trimmed circle finishes 15 / 17 of 20 offset starts (`crane-sim
+    /// trim-study`). Each point costs 8 bytes per sample and 16 per
+    /// nominal row.
+    pub load_points: usize,
+    /// Static poses the rest estimate of the tip mass is fitted on, at
+    /// seeded tip masses over the load points and starts within
+    /// ±`calibration_offset`.
+    pub load_fit_poses: usize,
+    /// Seed of those poses.
+    pub load_fit_seed: u64,
+    /// Seed of the tracking sessions' transducer noise (load point k's is
+    /// this plus k).
+    pub tracking_seed: u64,
+    /// Seed of the commissioning's key-on zeroing: one power-up for every
+    /// tracking session, as the board zeroes once and streams that zero
+    /// with each session (an own zero per session, about 1.6 kPa of ΔP
+    /// error each, independent across the load points, raised pile-to-bunk's
+    /// q2 deviation limit by 0.0006–0.0015 rad on three tracking seeds).
+    pub key_on_seed: u64,
+    /// Whether the calibration, start-check and validation runs of a table
+    /// of several load points draw their oil temperature over the crane's
+    /// envelope too (`load_points.rs` has the measurements); without (the
+    /// default, and the library's), they run at the oil's reference
+    /// temperature: the bands the map learns over the whole range are wide
+    /// enough to let faulty valves run on (`crane-sim bake --oil-envelope`).
+    pub oil_conditions: bool,
+    /// Whether a table of several load points, on a crane that states its
+    /// oil and envelope, gets oil points (`oil_points.rs`): its nominal ΔP
+    /// offset at five oil temperatures over the envelope, blended by the
+    /// temperature the controller reads at rest.
+    pub oil_points: bool,
+}
+
+impl Default for BakeSettings {
+    fn default() -> Self {
+        BakeSettings {
+            dt: DEFAULT_DT,
+            position_gain: 5.0,
+            integral_gain: 6.0,
+            nominal_stride: 5,
+            estimator: EstimatorChoice::PressureMap,
+            bezier_order: 5,
+            filter_cutoff_hz: 1.0,
+            filter2_cutoff_hz: 0.3,
+            window_s: 0.1,
+            calibration_runs: 80,
+            calibration_offset: 0.02,
+            rest_poses: 20,
+            rest_pose_offset: 0.06,
+            calibration_seed: 0xCA11_B000,
+            start_accept: 0.01,
+            start_refuse: 0.05,
+            start_check_seeds: 20,
+            start_check_seed: 0x57A7_C000,
+            unobserved_start_tolerance: 0.03,
+            slew_reference_window: 0.035,
+            min_deviation_limit: 0.01,
+            deviation_ticks: 10,
+            validation_runs: 40,
+            validation_seed: 0x5A11_D000,
+            deviation_sigmas: 4.0,
+            dp_margin_pa: 3.0e6,
+            start_moving: false,
+            tracking_gate: [0.05, 0.02, 0.02, 0.04],
+            fit_gate_rms: 0.01,
+            fit_gate_max: 0.05,
+            trim: TrimSettings::default(),
+            load_points: 9,
+            load_fit_poses: 60,
+            load_fit_seed: 0x10AD_F000,
+            tracking_seed: 0x74AC_C000,
+            key_on_seed: 0x2E80_0000,
+            oil_conditions: false,
+            oil_points: true,
+        }
+    }
+}
+
+impl BakeSettings {
+    /// Samples per pressure-map window at a table period of `period_us`
+    /// (at least 1).
+    pub fn window_samples(&self, period_us: u32) -> u16 {
+        ((self.window_s * 1e6 / f64::from(period_us.max(1))).round())
+            .clamp(1.0, f64::from(u16::MAX)) as u16
+    }
+
+    /// The filter weights α·2¹⁶ of the two stages for a table period
+    /// `period_s`: α = 1 − exp(−2π f_c T), the step-invariant discrete
+    /// equivalent of a one-pole low-pass at f_c.
+    pub fn filter_alphas_q16(&self, period_s: f64) -> (u16, u16) {
+        let alpha = |fc: f64| {
+            let a = 1.0 - (-2.0 * std::f64::consts::PI * fc * period_s).exp();
+            (a * 65536.0).round().clamp(1.0, 65535.0) as u16
+        };
+        (alpha(self.filter_cutoff_hz), alpha(self.filter2_cutoff_hz))
+    }
+}
+
+/// Estimator fit quality.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FitReport {
+    /// The estimator kind.
+    pub estimator: EstimatorChoice,
+    /// Bezier segments: (first sample, end sample, actuator); empty for the
+    /// map.
+    pub segments: Vec<(u32, u32, u8)>,
+    /// Pressure-map calibration (absent for the Bezier kind).
+    pub map: Option<MapFitReport>,
+    /// RMS fit error per joint [rad, rad, rad, m] (map: over the
+    /// calibration runs; Bezier: over the tracking run).
+    pub rms: [f64; 4],
+    /// Largest fit error per joint.
+    pub max: [f64; 4],
+}
+
+/// A baked motion.
+#[derive(Debug, Clone)]
+pub struct Baked {
+    /// The plan it came from.
+    pub plan: Plan,
+    /// The closed-loop tracking session on the crane (the load point
+    /// nearest the crane's own tip mass).
+    pub recording: TrackingLog,
+    /// The estimator fit.
+    pub fit: FitReport,
+    /// Largest tracking error of the closed loop per joint.
+    pub tracking_max: [f64; 4],
+    /// The table's provenance fingerprint.
+    pub fingerprint: [u8; FINGERPRINT_LEN],
+    /// The encoded table.
+    pub table: Vec<u8>,
+    /// What set the start tolerance (pressure map from rest; `None` for the
+    /// paper's estimator and motions recorded at speed).
+    pub start_check: Option<StartCheck>,
+    /// The trim the bake chose (control mode trim).
+    pub trim: Option<TrimDesign>,
+    /// The load points \[kg\].
+    pub load_points: Vec<f64>,
+    /// The rest estimate of the tip mass (tables of more than one load
+    /// point).
+    pub load_fit: Option<LoadFit>,
+}
+
+/// Paper Bezier kind: a ΔP reversal smaller than this (or 2% of the ΔP's
+/// span, the larger) does not split a monotonic window [Pa]: 50 kPa, about
+/// the noise of one ΔP (two transducers of 20 kPa RMS each, peaks).
+const MIN_REVERSAL_PA: f64 = 5e4;
+/// Paper Bezier kind: a segment's ΔP span is widened to at least this
+/// [Pa]: 2 kPa, so that a window where the ΔP barely moves still maps to a
+/// finite parameter (the format needs ΔP_low < ΔP_high).
+const MIN_SEGMENT_SPAN_PA: f64 = 2e3;
+/// Paper Bezier kind: an actuator whose ΔP spans less than this over the
+/// motion is not tried as the parameter [Pa]: 0.3 MPa, fifteen times one
+/// transducer's noise; below it the parameter is mostly noise.
+const MIN_PARAMETER_SPAN_PA: f64 = 3e5;
+/// Paper Bezier kind: control points are held to ±60 rad/m, inside the
+/// format's ±64 (`JointPos::TABLE_LIMIT`) with room for rounding.
+const COEFFICIENT_LIMIT: f64 = 60.0;
+
+/// Revision of the bake's algorithm, part of every fingerprint: bump it
+/// whenever a change to the bake (not to its inputs) changes the tables it
+/// writes, so that two different tables never carry the same fingerprint.
+/// 1: pressure map with the start-deviation prior; 2: deviation limits
+/// from validation replays (FORMAT.md's rule), a fixed start tolerance;
+/// 3: the controller's ΔP from the count difference (one rounding instead
+/// of two), which the recorded nominal ΔP and the calibration go through;
+/// 4: the slew reference switch's window in the header; 5: table format
+/// 3 (windows store the observed joints' rows and the map actuators'
+/// columns only); 6: start tolerances from measured start estimates
+/// (`start_check`); 7: the plant integrated with the step the physics
+/// allows (the 10 ms tick halved for stiffness and events, the rigid body
+/// held over a tick) instead of fixed 1 ms steps; 8: the plant's bias
+/// torques evaluated once per step; 9: table format 4 (the control mode,
+/// and for a trim spec the trim with its prior-free, refitted map); 10:
+/// the trim's correction smoothed (its validation replays change); 11:
+/// table format 5, recorded at load points over the crane's envelope with
+/// the rest estimate of the tip mass, every calibration, start-check and
+/// validation run at a seeded tip mass and oil temperature; 12: table
+/// format 6, with oil points measured on the finished table
+/// (`oil_points.rs`); 13: every run's transducers zeroed at key-on
+/// (`crane_core::zeroing`), 80 calibration runs; 14: the tracking played
+/// as a commissioning plan by `crane_core::commissioning` (fixed point) on
+/// the commissioning kit's counts, every session's positions as the kit
+/// reads them; 15: the tracking sessions' pressures as the crane's
+/// transducers read them (counts, less the session's key-on zeroing), as a
+/// board records them; 16: every run's rest estimate of the tip mass taken
+/// against the rest row plus the oil offset at the temperature read
+/// (`crane_core::Controller`), so calibration, start-check and validation
+/// runs at other temperatures no longer read the oil as a mass.
+pub const BAKE_REVISION: u32 = 16;
+
+/// The load points of a bake on `crane` and the tracking sessions it asks
+/// for at each, [`TRACKING_REPEATS`] per point in load-point order: the
+/// tip mass of the point hung (the crane as it is with one load point),
+/// their seeds.
+pub fn tracking_requests(
+    crane: &CraneDescription<'_>,
+    settings: &BakeSettings,
+) -> (Loads, Vec<TrackRequest>) {
+    // the paper's estimator and a motion recorded at speed have one load
+    // point: neither has the pressure map that separates a load at rest
+    let one = settings.estimator == EstimatorChoice::PaperBezier || settings.start_moving;
+    let loads = Loads::of(
+        crane,
+        if one { 1 } else { settings.load_points },
+        settings.oil_conditions,
+    );
+    let requests = loads
+        .points
+        .iter()
+        .enumerate()
+        .flat_map(|(load_point, &kg)| {
+            let conditions = if loads.varies() {
+                RunConditions::Under {
+                    tip_mass_kg: kg,
+                    oil_c: None,
+                }
+            } else {
+                RunConditions::AsIs
+            };
+            (0..TRACKING_REPEATS)
+                .map(move |repeat| track_request(settings, load_point, repeat, conditions))
+        })
+        .collect();
+    (loads, requests)
+}
+
+/// Tracking sessions per load point: the technician tracks each test
+/// weight 4 times in a row (reset, the crane back to the start, start), and
+/// the nominal ΔP is the sessions' mean, which takes each transducer's
+/// noise down by 2. Measured on pile-to-bunk, the library's tightest q2
+/// deviation limit (the firmware's bound is 0.06 rad), over the default
+/// and three other calibration seeds (0x1000_0000, 0x2000_0000,
+/// 0x3000_0000): one session 0.0615 / 0.0628 / 0.0601 / 0.0583 rad, four
+/// 0.0580 / 0.0598 / 0.0567 / 0.0596; the tables of revision 14, recorded
+/// with the chambers' exact pressures, 0.0594 / 0.0623 / 0.0581 / 0.0584.
+pub const TRACKING_REPEATS: usize = 4;
+
+/// The tracking session a build asks for: `repeat` at `load_point` under
+/// `conditions` (a board's import names the same request).
+pub fn track_request(
+    settings: &BakeSettings,
+    load_point: usize,
+    repeat: usize,
+    conditions: RunConditions,
+) -> TrackRequest {
+    let session = load_point * TRACKING_REPEATS + repeat;
+    TrackRequest {
+        load_point,
+        repeat,
+        seed: settings.tracking_seed.wrapping_add(session as u64),
+        conditions,
+    }
+}
+
+/// The commissioning plan a bake's tracking sessions play (and a board's
+/// commissioning mode): `traj` with `nominal`'s valve inverse, a kit
+/// spanning the crane's joint limits, the settings' tracking gains,
+/// stopping at twice the tracking gate.
+pub fn tracking_plan(
+    traj: &crane_motions::trajectory::Trajectory,
+    nominal: &dyn ValveInverse,
+    crane: &CraneDescription<'_>,
+    settings: &BakeSettings,
+    fingerprint: [u8; FINGERPRINT_LEN],
+) -> Result<Vec<u8>, SimError> {
+    let kit = Kit::spanning(&crane.kinematics.limits);
+    let gains = TrackingGains::of(settings.position_gain, settings.integral_gain)
+        .stopping_at_twice(&settings.tracking_gate);
+    commissioning_plan(traj, nominal, &kit, &gains, fingerprint)
+}
+
+/// Refits of a trim table's pressure map on runs played with the trim on
+/// the map fitted before ([`bake_plan`]). The map of a trim table has no
+/// start-deviation prior: the prior predicts how a run drifts open loop
+/// from where it started, which is what the trim changes, so a trim read
+/// from a prior map pushes the crane by its own prediction. Measured on the
+/// 10-revolution circle (`crane-sim trim-study`, validation replays from
+/// ±0.02 starts): with the prior the estimate's RMS error under trim was
+/// 0.019 / 0.020 rad (q2 / q3; open loop 0.0009 / 0.0013) and the
+/// deviation limit left the firmware's bound; refitting the prior map on
+/// trim runs diverged (healthy runs 0.74 rad off after two refits, with
+/// the telescope trimmed too). Without the prior: 0.0036 / 0.0038 rad, one
+/// refit 0.0031 / 0.0029, two 0.0026 / 0.0029 for another calibration's
+/// cost; one is kept. (Measured before the trim's smoother.)
+const TRIM_REFITS: usize = 1;
+
+/// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
+/// bake's inputs, each in its parsed form (`Debug` text, so that comments
+/// and formatting of the files do not change it): [`BAKE_REVISION`], the
+/// planner's [`crane_motions::PLANNER_REVISION`], the
+/// spec with its crane file, the nominal plant file, the recording crane's
+/// plant file and the bake settings. Where the spec file lies is not an input (the same spec
+/// from another checkout gives the same table).
+pub fn fingerprint(
+    spec: &MotionSpec,
+    nominal: &crate::params::PlantParams,
+    crane: &CraneDescription<'_>,
+    settings: &BakeSettings,
+) -> [u8; FINGERPRINT_LEN] {
+    let content = MotionSpec {
+        origin: String::new(),
+        ..spec.clone()
+    };
+    let mut h = Sha256::new();
+    for part in [
+        format!("bake revision {BAKE_REVISION}"),
+        format!("planner revision {}", crane_motions::PLANNER_REVISION),
+        format!("{content:?}"),
+        format!("{nominal:?}"),
+        format!("{:?}", crane.params),
+        format!("{settings:?}"),
+    ] {
+        h.update((part.len() as u64).to_le_bytes());
+        h.update(part.as_bytes());
+    }
+    let digest = h.finalize();
+    let mut out = [0u8; FINGERPRINT_LEN];
+    out.copy_from_slice(&digest[..FINGERPRINT_LEN]);
+    out
+}
+
+/// Turning points of x (indices where a monotonic run ends), ignoring
+/// reversals smaller than `hysteresis`.
+fn monotonic_runs(x: &[f64], hysteresis: f64) -> Vec<(usize, usize)> {
+    let mut runs = Vec::new();
+    let mut start = 0;
+    let mut extreme = 0;
+    let mut direction = 0i8;
+    for i in 1..x.len() {
+        match direction {
+            0 => {
+                if (x[i] - x[start]).abs() > hysteresis {
+                    direction = if x[i] > x[start] { 1 } else { -1 };
+                    extreme = i;
+                }
+            }
+            d => {
+                let beyond = if d > 0 {
+                    x[i] >= x[extreme]
+                } else {
+                    x[i] <= x[extreme]
+                };
+                if beyond {
+                    extreme = i;
+                } else if (x[i] - x[extreme]).abs() > hysteresis {
+                    runs.push((start, extreme + 1));
+                    start = extreme + 1;
+                    extreme = i;
+                    direction = -d;
+                }
+            }
+        }
+    }
+    runs.push((start, x.len()));
+    runs.retain(|(a, b)| b > a);
+    runs
+}
+
+/// Least-squares Bezier fit of y(s) of order n (tiny ridge for conditioning).
+fn fit_bezier(s: &[f64], y: &[f64], n: usize) -> Vec<f64> {
+    let rows = s.len();
+    let a = DMatrix::from_fn(rows, n + 1, |r, c| bernstein(n, s[r])[c]);
+    let ata = a.transpose() * &a;
+    let ridge = 1e-9 * ata.trace().max(1e-12);
+    let lhs = ata + DMatrix::identity(n + 1, n + 1) * ridge;
+    let rhs = a.transpose() * DVector::from_column_slice(y);
+    match lhs.cholesky() {
+        Some(c) => c.solve(&rhs).iter().copied().collect(),
+        None => vec![y.iter().sum::<f64>() / rows as f64; n + 1],
+    }
+}
+
+/// Monotonic windows of actuator `j`'s ΔP (reversals under 2% of its span
+/// ignored), at most [`crane_core::table::MAX_SEGMENTS`].
+fn windows(dp: &[[f64; 4]], j: usize) -> (Vec<(usize, usize)>, f64) {
+    let x: Vec<f64> = dp.iter().map(|d| d[j]).collect();
+    let (lo, hi) = x
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    let span = hi - lo;
+    let mut runs = monotonic_runs(&x, (0.02 * span).max(MIN_REVERSAL_PA));
+    while runs.len() > crane_core::table::MAX_SEGMENTS {
+        // merge the shortest window into its neighbour
+        let k = runs
+            .iter()
+            .enumerate()
+            .min_by_key(|(_, (a, b))| b - a)
+            .map_or(0, |(k, _)| k);
+        if k + 1 < runs.len() {
+            runs[k + 1].0 = runs[k].0;
+        } else if k > 0 {
+            runs[k - 1].1 = runs[k].1;
+        }
+        runs.remove(k);
+    }
+    (runs, span)
+}
+
+/// Fits every joint over `runs` of actuator `actuator`'s ΔP.
+fn fit_windows(
+    rec: &TrackingLog,
+    dp: &[[f64; 4]],
+    actuator: usize,
+    runs: &[(usize, usize)],
+    order: usize,
+) -> (Vec<SegmentSpec>, FitReport) {
+    let n = rec.ticks.len();
+    let mut segments = Vec::new();
+    let mut sq = [0.0; 4];
+    let mut max = [0.0f64; 4];
+    let mut report_segments = Vec::new();
+    for &(a, b) in runs {
+        let x: Vec<f64> = dp[a..b].iter().map(|d| d[actuator]).collect();
+        let (mut lo, mut hi) = x
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+                (l.min(*v), h.max(*v))
+            });
+        if hi - lo < MIN_SEGMENT_SPAN_PA {
+            lo -= MIN_SEGMENT_SPAN_PA / 2.0;
+            hi += MIN_SEGMENT_SPAN_PA / 2.0;
+        }
+        let (lo_pa, hi_pa) = (lo.floor() as i32, hi.ceil() as i32);
+        let s: Vec<f64> = x
+            .iter()
+            .map(|v| (v - f64::from(lo_pa)) / f64::from(hi_pa - lo_pa))
+            .collect();
+        let k = order.min(b - a - 1);
+        let mut control_points: [Vec<JointPos>; 4] = Default::default();
+        for (j, cp) in control_points.iter_mut().enumerate() {
+            let y: Vec<f64> = rec.ticks[a..b].iter().map(|st| st.q[j]).collect();
+            let coeffs: Vec<f64> = fit_bezier(&s, &y, k)
+                .iter()
+                .map(|c| c.clamp(-COEFFICIENT_LIMIT, COEFFICIENT_LIMIT))
+                .collect();
+            for (si, yi) in s.iter().zip(&y) {
+                let e: f64 = bernstein(k, *si)
+                    .iter()
+                    .zip(&coeffs)
+                    .map(|(bv, c)| bv * c)
+                    .sum::<f64>()
+                    - yi;
+                sq[j] += e * e;
+                max[j] = max[j].max(e.abs());
+            }
+            *cp = coeffs.iter().map(|c| JointPos::from_f64(*c)).collect();
+        }
+        segments.push(SegmentSpec {
+            start: a as u32,
+            end: b as u32,
+            actuator: actuator as u8,
+            dp_low: Pascal::from_raw(lo_pa),
+            dp_high: Pascal::from_raw(hi_pa),
+            control_points,
+        });
+        report_segments.push((a as u32, b as u32, actuator as u8));
+    }
+    let rms = sq.map(|v| (v / n as f64).sqrt());
+    (
+        segments,
+        FitReport {
+            estimator: EstimatorChoice::PaperBezier,
+            segments: report_segments,
+            map: None,
+            rms,
+            max,
+        },
+    )
+}
+
+/// Chooses the differential pressure and its monotonic windows, and fits
+/// every joint's Bezier polynomial in it by least squares: every actuator
+/// whose ΔP varies by at least 0.3 MPa is tried, split into its monotonic
+/// windows, and the one with the smallest fit error (largest error per joint
+/// relative to the joint's motion range, summed) is kept.
+pub fn fit_estimator(
+    rec: &TrackingLog,
+    dp: &[[Pascal; 4]],
+    order: usize,
+) -> (Vec<SegmentSpec>, FitReport) {
+    let dp: Vec<[f64; 4]> = dp.iter().map(|d| d.map(|p| f64::from(p.raw()))).collect();
+    let range: [f64; 4] = std::array::from_fn(|j| {
+        let (lo, hi) = rec
+            .ticks
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), s| {
+                (a.min(s.q[j]), b.max(s.q[j]))
+            });
+        (hi - lo).max(1e-3)
+    });
+    let mut best: Option<(f64, (Vec<SegmentSpec>, FitReport))> = None;
+    for j in 0..4 {
+        let (runs, span) = windows(&dp, j);
+        if span < MIN_PARAMETER_SPAN_PA {
+            continue;
+        }
+        let fit = fit_windows(rec, &dp, j, &runs, order);
+        let score: f64 = (0..4).map(|k| fit.1.max[k] / range[k]).sum();
+        if best.as_ref().is_none_or(|(s, _)| score < *s) {
+            best = Some((score, fit));
+        }
+    }
+    match best {
+        Some((_, fit)) => fit,
+        None => fit_windows(rec, &dp, 1, &[(0, rec.ticks.len())], order),
+    }
+}
+
+/// The nominal filtered ΔP of a recording's ΔP `dp` at every sample, with
+/// the controller's own fixed-point filter: the rest average of the
+/// session's `rest` ticks and sample 0's static pressures at sample 0 (the
+/// start tick, as a run armed at rest), the moving stages after.
+fn nominal_filtered_dp(
+    rest: &[[Pascal; 4]],
+    dp: &[[Pascal; 4]],
+    alphas: (u16, u16),
+) -> Vec<[Pascal; 4]> {
+    let mut filter = DpFilter::new();
+    let clamp =
+        |d: &[Pascal; 4]| d.map(|p| Pascal::from_raw(p.raw().clamp(-MAX_DOMAIN_PA, MAX_DOMAIN_PA)));
+    for d in rest {
+        filter.update_rest(&clamp(d));
+    }
+    dp.iter()
+        .enumerate()
+        .map(|(k, d)| {
+            if k == 0 {
+                filter.update_rest(&clamp(d));
+            } else {
+                filter.update_moving(&clamp(d), alphas.0, alphas.1);
+            }
+            filter.output()
+        })
+        .collect()
+}
+
+/// A load point's tracking sessions as the table is built from them: the
+/// first session (its commands are the feed-forward, its positions the
+/// report's), and the mean over the sessions of the ΔP as the controller
+/// sees it, at rest and at every tick.
+#[derive(Debug, Clone, Default)]
+struct LoadPointTracking {
+    first: TrackingLog,
+    rest_dp: Vec<[Pascal; 4]>,
+    dp: Vec<[Pascal; 4]>,
+}
+
+/// The sessions of a bake (`TRACKING_REPEATS` per load point, in order)
+/// merged per load point; refused if a point's sessions differ in length.
+fn load_point_trackings(sessions: Vec<TrackingLog>) -> Result<Vec<LoadPointTracking>, SimError> {
+    let mean = |series: Vec<Vec<[Pascal; 4]>>| -> Option<Vec<[Pascal; 4]>> {
+        let n = series.first()?.len();
+        if series.iter().any(|s| s.len() != n) {
+            return None;
+        }
+        Some(
+            (0..n)
+                .map(|k| {
+                    std::array::from_fn(|j| {
+                        let sum: f64 = series.iter().map(|s| f64::from(s[k][j].raw())).sum();
+                        Pascal::from_raw((sum / series.len() as f64).round() as i32)
+                    })
+                })
+                .collect(),
+        )
+    };
+    let mut points = Vec::new();
+    let mut sessions = sessions.into_iter().peekable();
+    while sessions.peek().is_some() {
+        let repeats: Vec<TrackingLog> = sessions.by_ref().take(TRACKING_REPEATS).collect();
+        let uneven = || {
+            SimError::Invalid(format!(
+                "load point {}: its tracking sessions differ in length",
+                points.len()
+            ))
+        };
+        let mean_of = |dp_of: fn(&TrackingLog, &SensorCalibration) -> Vec<[Pascal; 4]>| {
+            mean(
+                repeats
+                    .iter()
+                    .map(|r| dp_of(r, &SENSOR_CALIBRATION))
+                    .collect(),
+            )
+            .ok_or_else(uneven)
+        };
+        let rest_dp = mean_of(TrackingLog::rest_differential_pressures)?;
+        let dp = mean_of(TrackingLog::differential_pressures)?;
+        let first = repeats.into_iter().next().unwrap_or_default();
+        points.push(LoadPointTracking { first, rest_dp, dp });
+    }
+    Ok(points)
+}
+
+/// Everything of the table but the estimator (which the calibration fills
+/// in) and the limits that depend on the fit.
+fn table_spec(
+    plan: &Plan,
+    recs: &[LoadPointTracking],
+    loads: &Loads,
+    crane: &CraneDescription<'_>,
+    settings: &BakeSettings,
+    fingerprint: [u8; FINGERPRINT_LEN],
+) -> TableSpec {
+    let traj = &plan.trajectory;
+    let rec = &recs[0];
+    let stride = settings.nominal_stride.max(1);
+    let period_s = traj.dt;
+    let alphas = settings.filter_alphas_q16(period_s);
+    let nominal: Vec<[JointPos; 4]> = traj
+        .q
+        .iter()
+        .step_by(usize::from(stride))
+        .map(|q| q.map(JointPos::from_f64))
+        .collect();
+    let nominal_dp_of = |rec: &LoadPointTracking| -> Vec<[Pascal; 4]> {
+        nominal_filtered_dp(&rec.rest_dp, &rec.dp, alphas)
+            .into_iter()
+            .step_by(usize::from(stride))
+            .collect()
+    };
+    let commands_of = |rec: &LoadPointTracking| -> Vec<[ValveCommand; 4]> {
+        rec.first
+            .ticks
+            .iter()
+            .map(|t| t.command.map(ValveCommand::from_f64))
+            .collect()
+    };
+    let nominal_dp = nominal_dp_of(rec);
+    let further = recs[1..]
+        .iter()
+        .map(|r| crane_core::encode::LoadPointRows {
+            valve_commands: commands_of(r),
+            nominal_dp: nominal_dp_of(r),
+        })
+        .collect();
+    // the allowed ΔP covers every load point's recording
+    let mut dp_lo = [f64::INFINITY; 4];
+    let mut dp_hi = [f64::NEG_INFINITY; 4];
+    for d in recs.iter().flat_map(|r| &r.dp) {
+        for (j, p) in d.iter().enumerate() {
+            let p = f64::from(p.raw());
+            dp_lo[j] = dp_lo[j].min(p);
+            dp_hi[j] = dp_hi[j].max(p);
+        }
+    }
+    let relief = crane.params.supply.relief_pa;
+    let dp_allowed = std::array::from_fn(|j| {
+        (
+            Pascal::from_raw((dp_lo[j] - settings.dp_margin_pa).max(-relief).floor() as i32),
+            Pascal::from_raw((dp_hi[j] + settings.dp_margin_pa).min(relief).ceil() as i32),
+        )
+    });
+    TableSpec {
+        name: table_name(&plan.spec.name),
+        table_period_us: (period_s * 1e6).round() as u32,
+        valve_commands: commands_of(rec),
+        nominal_stride: stride,
+        nominal,
+        nominal_dp,
+        initial: traj.q[0].map(JointPos::from_f64),
+        start_tolerance: [JointPos::from_f64(settings.unobserved_start_tolerance); 4],
+        max_deviation: [JointPos::from_f64(settings.min_deviation_limit); 4],
+        deviation_ticks: settings.deviation_ticks,
+        dp_allowed,
+        sensor: SENSOR_CALIBRATION,
+        estimator: EstimatorSpec::PaperBezier(Vec::new()),
+        observed_joints: if loads.varies() {
+            OBSERVED_JOINTS_ANY_LOAD
+        } else {
+            OBSERVED_JOINTS
+        },
+        filter_alpha_q16: alphas.0,
+        filter2_alpha_q16: alphas.1,
+        fingerprint,
+        slew_reference_window: JointPos::from_f64(settings.slew_reference_window),
+        control: ControlMode::OpenLoop,
+        load: load_spec(loads, further),
+        oil: OilSpec::single(Celsius::from_f64(crane.params.oil_temperature())),
+    }
+}
+
+/// The motion name cut to the table's 32 bytes at a character boundary.
+pub fn table_name(name: &str) -> String {
+    let mut end = name.len().min(crane_core::table::NAME_LEN);
+    while !name.is_char_boundary(end) {
+        end -= 1;
+    }
+    name[..end].to_string()
+}
+
+fn encode_spec(spec: &TableSpec) -> Result<Vec<u8>, SimError> {
+    Ok(encode(spec)?)
+}
+
+/// The pressure map calibrated on `crane` from `settings.calibration_runs`
+/// replays of the table `spec` from seeded perturbed starts, plus
+/// `settings.rest_poses` static poses for the rest window. The runs play
+/// the table in its control mode with the map `played` (one fitted
+/// before) or, with `None`, an empty map, under which a trim table's
+/// correction is zero: so a trim table's map can be refitted on the runs
+/// of the trim that reads it.
+fn calibrate(
+    spec: &TableSpec,
+    sessions: &dyn Sessions,
+    crane: &CraneDescription<'_>,
+    loads: &Loads,
+    settings: &BakeSettings,
+    played: Option<&[WindowSpec]>,
+) -> Result<(Vec<WindowSpec>, MapFitReport), SimError> {
+    let samples = spec.valve_commands.len() as u32;
+    let window_samples = settings.window_samples(spec.table_period_us);
+    let windows = window_count(samples, window_samples) as usize;
+    let mut provisional = spec.clone();
+    provisional.estimator = EstimatorSpec::PressureMap {
+        window_samples,
+        map_actuators: MAP_ACTUATOR_BITS,
+        windows: played.map_or_else(
+            || vec![WindowSpec::default(); windows],
+            <[WindowSpec]>::to_vec,
+        ),
+    };
+    // the calibration runs must not be cut short by the supervisor, nor a
+    // run the map was not fitted on have its inputs clamped
+    let bytes = encode_spec(&unsupervised_open(provisional))?;
+    let table = MotionTable::parse(&bytes).map_err(SimError::ProvisionalTable)?;
+    // runs 0 … N−1 move from starts within ±calibration_offset; the static
+    // poses after them sit at rest within ±rest_pose_offset
+    let total = settings.calibration_runs + settings.rest_poses;
+    let logs: Vec<Result<Vec<crate::build::calibrate::Row>, SimError>> = (0..total)
+        .into_par_iter()
+        .map(|run| {
+            let seed = settings.calibration_seed.wrapping_add(run as u64);
+            let moving = run < settings.calibration_runs;
+            let d = if moving {
+                settings.calibration_offset
+            } else {
+                settings.rest_pose_offset
+            };
+            let log = sessions.play(
+                &bytes,
+                &RunRequest {
+                    kind: SessionKind::Calibration,
+                    index: run,
+                    seed,
+                    start: seeded_start(seed, d),
+                    rest_only: !moving,
+                    conditions: loads.conditions_for(crane, seed),
+                },
+            )?;
+            Ok(rows_of(&table, &log.ticks, DEFAULT_START_TICK, crane, run))
+        })
+        .collect();
+    let mut rows = Vec::new();
+    for r in logs {
+        rows.extend(r?);
+    }
+    // a trim table's map has no prior: see `TRIM_REFITS`
+    let prior = spec.control == ControlMode::OpenLoop;
+    let (mut specs, report) = fit_map(
+        &rows,
+        windows,
+        settings.calibration_runs,
+        total,
+        prior,
+        loads.varies(),
+        spec.observed_joints,
+    );
+    if specs.is_empty() {
+        specs.push(WindowSpec::default());
+    }
+    Ok((specs, report))
+}
+
+/// Tracks, calibrates, gates and encodes an existing plan with the
+/// sessions `sessions` serves (the simulator's, or recordings of them):
+/// everything the bake learns of the crane comes from them; `crane` is
+/// its description (label, joint limits and end stops, relief pressure,
+/// envelope), `nominal` the nominal model's valve inverse a trim's gains
+/// are designed on.
+pub fn bake_with(
+    plan: Plan,
+    sessions: &dyn Sessions,
+    nominal: &dyn ValveInverse,
+    crane: &CraneDescription<'_>,
+    settings: &BakeSettings,
+    fingerprint: [u8; FINGERPRINT_LEN],
+) -> Result<Baked, SimError> {
+    let traj = &plan.trajectory;
+    let name = plan.spec.name.clone();
+    if plan.spec.control == ControlChoice::Trim
+        && settings.estimator == EstimatorChoice::PaperBezier
+    {
+        return Err(SimError::Invalid(format!(
+            "bake of {name}: control mode trim needs the pressure-map estimator (the paper's Bezier estimator misses healthy runs by up to 0.3 rad, and a trim would act on that)"
+        )));
+    }
+    let (loads, requests) = tracking_requests(crane, settings);
+    let commissioning = tracking_plan(traj, nominal, crane, settings, fingerprint)?;
+    let sessions_recorded: Vec<TrackingLog> = requests
+        .par_iter()
+        .map(|request| {
+            sessions.track(&commissioning, request).map_err(|e| {
+                SimError::Invalid(format!(
+                    "bake of {name} on crane {}: load point {} (session {}): {e}",
+                    crane.label, request.load_point, request.repeat
+                ))
+            })
+        })
+        // the first load point's error in order, whichever thread met one first
+        .collect::<Vec<_>>()
+        .into_iter()
+        .collect::<Result<_, _>>()?;
+    // the gate holds at every session; the report gives the worst
+    let mut tracking_max = [0.0f64; 4];
+    for rec in &sessions_recorded {
+        for (s, q) in rec.ticks.iter().zip(&traj.q) {
+            for j in 0..4 {
+                tracking_max[j] = tracking_max[j].max((s.q[j] - q[j]).abs());
+            }
+        }
+    }
+    if !settings.start_moving {
+        for j in 0..4 {
+            if tracking_max[j] > settings.tracking_gate[j] {
+                return Err(SimError::Invalid(format!(
+                    "bake of {name} on crane {}: tracking error of {} is {:.4} {}, above the {} {} gate",
+                    crane.label, JOINT_LABELS[j], tracking_max[j], JOINT_UNITS[j], settings.tracking_gate[j], JOINT_UNITS[j]
+                )));
+            }
+        }
+    }
+    let points = load_point_trackings(sessions_recorded)?;
+    let mut spec = table_spec(&plan, &points, &loads, crane, settings, fingerprint);
+    // the trim is part of the table its calibration, start check and
+    // validation replays play
+    let trim = (plan.spec.control == ControlChoice::Trim).then(|| {
+        let design = trim_design::design(nominal, traj, &settings.trim);
+        spec.control = ControlMode::Trim(design.params);
+        design
+    });
+    // the tip mass at rest, before the calibration runs play the table at
+    // the mass it estimates
+    let load_fit = fit_rest_load(
+        &mut spec,
+        sessions,
+        crane,
+        &loads,
+        settings.load_fit_poses,
+        settings.calibration_offset,
+        settings.load_fit_seed,
+    )?;
+    let fit = match settings.estimator {
+        EstimatorChoice::PaperBezier => {
+            let (segments, fit) =
+                fit_estimator(&points[0].first, &points[0].dp, settings.bezier_order);
+            spec.estimator = EstimatorSpec::PaperBezier(segments);
+            fit
+        }
+        EstimatorChoice::PressureMap => {
+            // a trim table: the first calibration runs play it with an
+            // empty map (no correction: open loop), then the map is
+            // refitted TRIM_REFITS times on runs played with the trim on
+            // the map before, so that it is fitted on the motions the
+            // trimmed crane makes; and it has no prior term (see
+            // `TRIM_REFITS`)
+            let (mut windows, mut report) =
+                calibrate(&spec, sessions, crane, &loads, settings, None)?;
+            if trim.is_some() {
+                for _ in 0..TRIM_REFITS {
+                    (windows, report) =
+                        calibrate(&spec, sessions, crane, &loads, settings, Some(&windows))?;
+                }
+            }
+            let window_samples = settings.window_samples(spec.table_period_us);
+            spec.estimator = EstimatorSpec::PressureMap {
+                window_samples,
+                map_actuators: MAP_ACTUATOR_BITS,
+                windows,
+            };
+            FitReport {
+                estimator: EstimatorChoice::PressureMap,
+                segments: Vec::new(),
+                rms: report.rms,
+                max: report.max,
+                map: Some(report),
+            }
+        }
+    };
+    if settings.estimator == EstimatorChoice::PressureMap && !settings.start_moving {
+        for j in (0..4).filter(|j| spec.observed_joints & (1 << j) != 0) {
+            let (rms, max) = (fit.rms[j], fit.max[j]);
+            if rms > settings.fit_gate_rms || max > settings.fit_gate_max {
+                return Err(SimError::Invalid(format!(
+                    "bake of {name} on crane {}: estimator fit error of {} is RMS {rms:.4} / max {max:.4} {}, above the {} / {} gate",
+                    crane.label, JOINT_LABELS[j], JOINT_UNITS[j], settings.fit_gate_rms, settings.fit_gate_max
+                )));
+            }
+        }
+    }
+    let start_check =
+        if settings.estimator == EstimatorChoice::PressureMap && !settings.start_moving {
+            let check = start_check(&spec, sessions, crane, &loads, settings)?;
+            spec.start_tolerance = check.tolerance.map(JointPos::from_f64);
+            Some(check)
+        } else {
+            spec.start_tolerance = [JointPos::from_f64(settings.unobserved_start_tolerance); 4];
+            None
+        };
+    // a motion recorded at speed cannot start from rest (no healthy run to
+    // measure), and the paper's Bezier estimator misses healthy runs by up
+    // to 0.3 rad (it is kept to reproduce the paper's figures, not to
+    // supervise): both get the firmware's bounds
+    let validation = if settings.start_moving || settings.estimator == EstimatorChoice::PaperBezier
+    {
+        None
+    } else {
+        Some(validate(&spec, sessions, crane, &loads, settings)?)
+    };
+    spec.max_deviation = deviation_limits(validation.as_ref(), settings, &name, crane)?;
+    // the oil points, measured on the finished table (`oil_points.rs`)
+    if let Some(points) =
+        oil_points::oil_points(crane).filter(|_| loads.varies() && settings.oil_points)
+    {
+        let passes = if trim.is_some() { 2 } else { 1 };
+        spec.oil = oil_points::measure(
+            &spec,
+            sessions,
+            &loads,
+            &points,
+            settings.calibration_offset,
+            passes,
+        )?;
+    }
+    let table = encode_spec(&spec)?;
+    // the firmware's own check of the finished table: one it would refuse
+    // at boot is not a table
+    let parsed = crate::build::sessions::parse_table(&table)?;
+    if let Some(field) =
+        SafetyLimits::FIRMWARE.loosened_by(&parsed, parsed.header().table_period_us)
+    {
+        return Err(SimError::Invalid(format!(
+            "bake of {name} on crane {}: table field {field} loosens the firmware's safety limits (core/FORMAT.md): the board would refuse the table",
+            crane.label
+        )));
+    }
+    // the recording reported: the load point nearest the crane's own mass
+    let own = loads
+        .points
+        .iter()
+        .enumerate()
+        .min_by(|a, b| {
+            (a.1 - crane.params.payload_kg)
+                .abs()
+                .total_cmp(&(b.1 - crane.params.payload_kg).abs())
+        })
+        .map_or(0, |(i, _)| i);
+    let recording = points
+        .into_iter()
+        .nth(own)
+        .map(|p| p.first)
+        .unwrap_or_default();
+    Ok(Baked {
+        plan,
+        recording,
+        fit,
+        tracking_max,
+        fingerprint,
+        table,
+        start_check,
+        trim,
+        load_points: loads.points.clone(),
+        load_fit,
+    })
+}
+
+/// What the start-check measurement found, per joint [rad, m] (the
+/// observed joints; the others get `unobserved_start_tolerance`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StartCheck {
+    /// Largest |start estimate − initial| of joint j over the starts that
+    /// must be accepted: every observed joint in turn ±`start_accept` off,
+    /// and healthy placements within ±`calibration_offset` on every joint
+    /// (the nominal runs' starts).
+    pub accept_max: [f64; 4],
+    /// Smallest |start estimate − initial| of joint j over the starts that
+    /// must be refused (joint j ±`start_refuse` off).
+    pub refuse_min: [f64; 4],
+    /// The tolerance set: midway between the two, within the firmware's
+    /// bound.
+    pub tolerance: [f64; 4],
+    /// Joints whose accepted and refused starts overlap (accept_max ≥
+    /// refuse_min): the pressures at rest cannot tell a start
+    /// `start_accept` off from one `start_refuse` off there, and the
+    /// midway tolerance errs both ways.
+    pub overlap: u8,
+}
+
+/// The start tolerance from measured start estimates (FORMAT.md, "The
+/// start tolerance rule"): the fitted table replayed at rest (no start)
+/// from starts ±`start_accept` off on each observed joint and ±`start_refuse`
+/// off on each, `start_check_seeds` sensor-noise draws each, and from
+/// 2·`start_check_seeds` healthy placements within ±`calibration_offset`
+/// on every joint; per observed
+/// joint the tolerance is midway between the largest estimate deviation an
+/// accepted start showed and the smallest a refused start showed, capped
+/// below the firmware's bound.
+fn start_check(
+    spec: &TableSpec,
+    sessions: &dyn Sessions,
+    crane: &CraneDescription<'_>,
+    loads: &Loads,
+    settings: &BakeSettings,
+) -> Result<StartCheck, SimError> {
+    let bytes = encode_spec(&without_supervision(spec.clone()))?;
+    let initial = spec.initial.map(|q| q.to_f64());
+    let observed: Vec<usize> = (0..4)
+        .filter(|j| spec.observed_joints & (1 << j) != 0)
+        .collect();
+    let cases = start_cases(&observed, settings);
+    let estimates: Vec<Result<(&StartCase, [f64; 4]), SimError>> = cases
+        .par_iter()
+        .enumerate()
+        .map(|(index, case)| {
+            let request = RunRequest {
+                kind: SessionKind::StartCheck,
+                index,
+                seed: case.seed,
+                start: case.start,
+                rest_only: true,
+                conditions: loads.conditions_for(crane, case.seed),
+            };
+            Ok((case, estimate_at_rest(&bytes, sessions, &request)?))
+        })
+        .collect::<Vec<_>>();
+    let estimates = crate::error::in_order(estimates);
+    let mut check = StartCheck {
+        accept_max: [0.0; 4],
+        refuse_min: [f64::INFINITY; 4],
+        tolerance: [settings.unobserved_start_tolerance; 4],
+        overlap: 0,
+    };
+    for (case, est) in estimates? {
+        if case.refused {
+            for &j in observed.iter().filter(|&&j| case.start[j] != 0.0) {
+                check.refuse_min[j] = check.refuse_min[j].min((est[j] - initial[j]).abs());
+            }
+        } else {
+            for &k in &observed {
+                check.accept_max[k] = check.accept_max[k].max((est[k] - initial[k]).abs());
+            }
+        }
+    }
+    // the firmware refuses a tolerance of 0.05 or more: one unit below it
+    let cap = SafetyLimits::FIRMWARE.max_start_tolerance;
+    for &j in &observed {
+        let (accept, refuse) = (check.accept_max[j], check.refuse_min[j]);
+        if accept >= refuse {
+            check.overlap |= 1 << j;
+        }
+        check.tolerance[j] = (0.5 * (accept + refuse)).min(cap[j].to_f64());
+    }
+    Ok(check)
+}
+
+/// What the validation replays measured, per joint [rad, m].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Validation {
+    /// Largest |estimate − nominal| over the running ticks: the deviation a
+    /// healthy crane shows the supervisor.
+    pub healthy_max: [f64; 4],
+    /// RMS of estimate − true over the same ticks.
+    pub estimate_rms: [f64; 4],
+}
+
+/// Replays `spec` (its estimator fitted, supervision provisional) open loop
+/// on `crane` from `validation_runs` seeded starts within
+/// ±`calibration_offset`, with the supervision off, and measures what a
+/// healthy run shows.
+fn validate(
+    spec: &TableSpec,
+    sessions: &dyn Sessions,
+    crane: &CraneDescription<'_>,
+    loads: &Loads,
+    settings: &BakeSettings,
+) -> Result<Validation, SimError> {
+    // no start tolerance either: the measured one is already in `spec`, and
+    // a healthy start it refuses must still count here
+    let bytes = encode_spec(&without_supervision(spec.clone()))?;
+    let d = settings.calibration_offset;
+    let logs: Vec<Result<_, SimError>> = (0..settings.validation_runs)
+        .into_par_iter()
+        .map(|run| {
+            let seed = settings.validation_seed.wrapping_add(run as u64);
+            sessions.play(
+                &bytes,
+                &RunRequest {
+                    kind: SessionKind::Validation,
+                    index: run,
+                    seed,
+                    start: seeded_start(seed, d),
+                    rest_only: false,
+                    conditions: loads.conditions_for(crane, seed),
+                },
+            )
+        })
+        .collect();
+    let logs = crate::error::in_order(logs);
+    let mut v = Validation {
+        healthy_max: [0.0; 4],
+        estimate_rms: [0.0; 4],
+    };
+    let mut sq = [0.0; 4];
+    let mut n = 0usize;
+    for log in logs? {
+        for t in &log.ticks {
+            let (Some(est), Some(qn)) = (t.estimate, t.q_nominal) else {
+                continue;
+            };
+            n += 1;
+            for j in 0..4 {
+                v.healthy_max[j] = v.healthy_max[j].max((est[j] - qn[j]).abs());
+                sq[j] += (est[j] - t.q[j]).powi(2);
+            }
+        }
+    }
+    if n > 0 {
+        v.estimate_rms = sq.map(|s| (s / n as f64).sqrt());
+    }
+    Ok(v)
+}
+
+/// The deviation limits of the rule in FORMAT.md: per joint the healthy
+/// maximum plus `deviation_sigmas`·σ, at least `min_deviation_limit`. A
+/// limit the firmware's [`SafetyLimits::FIRMWARE`] would refuse fails the
+/// bake: the motion drifts too far open loop to be supervised. Without
+/// validation (a motion recorded at speed, the paper's estimator) every
+/// limit is the firmware's.
+fn deviation_limits(
+    validation: Option<&Validation>,
+    settings: &BakeSettings,
+    name: &str,
+    crane: &CraneDescription<'_>,
+) -> Result<[JointPos; 4], SimError> {
+    let bound = SafetyLimits::FIRMWARE.max_deviation;
+    let Some(v) = validation else {
+        return Ok(bound);
+    };
+    let mut limits = [JointPos::from_raw(0); 4];
+    for j in 0..4 {
+        let limit = (v.healthy_max[j] + settings.deviation_sigmas * v.estimate_rms[j])
+            .max(settings.min_deviation_limit);
+        let raw = JointPos::from_f64(limit);
+        if raw.raw() > bound[j].raw() {
+            return Err(SimError::Invalid(format!(
+                "bake of {name} on crane {}: the deviation limit of {} would be {limit:.4} {} (healthy runs deviate up to {:.4}), above the firmware's {:.4}: the motion drifts too far open loop to be supervised",
+                crane.label, JOINT_LABELS[j], JOINT_UNITS[j], v.healthy_max[j], bound[j].to_f64()
+            )));
+        }
+        limits[j] = raw;
+    }
+    Ok(limits)
+}
+
+/// One start the start-check measurement replays at rest.
+#[derive(Debug, Clone, Copy)]
+struct StartCase {
+    /// Offset from the initial configuration [rad, m].
+    start: [f64; 4],
+    /// Whether the start check must refuse it.
+    refused: bool,
+    /// Sensor-noise seed.
+    seed: u64,
+}
+
+/// The start-check cases: every observed joint ±`start_accept` and
+/// ±`start_refuse` off in turn, and healthy placements within
+/// ±`calibration_offset` on every joint, `start_check_seeds` (twice as many
+/// placements) each, seeded from `start_check_seed`.
+fn start_cases(observed: &[usize], settings: &BakeSettings) -> Vec<StartCase> {
+    let offsets = [
+        (settings.start_accept, false),
+        (-settings.start_accept, false),
+        (settings.start_refuse, true),
+        (-settings.start_refuse, true),
+    ];
+    let single = observed
+        .iter()
+        .flat_map(|&j| offsets.map(|(offset, refused)| (j, offset, refused)))
+        .flat_map(|(j, offset, refused)| {
+            (0..settings.start_check_seeds).map(move |_| {
+                let mut start = [0.0; 4];
+                start[j] = offset;
+                (start, refused)
+            })
+        });
+    let placements = (0..2 * settings.start_check_seeds).map(|n| {
+        let seed = settings.start_check_seed ^ 0x9_0000 ^ n as u64;
+        (seeded_start(seed, settings.calibration_offset), false)
+    });
+    single
+        .chain(placements)
+        .enumerate()
+        .map(|(k, (start, refused))| StartCase {
+            start,
+            refused,
+            seed: settings.start_check_seed.wrapping_add(k as u64),
+        })
+        .collect()
+}
+
+/// The estimate the start check would judge: `table` (supervision off)
+/// with the crane at rest at the request's start, on the last armed tick.
+fn estimate_at_rest(
+    table: &[u8],
+    sessions: &dyn Sessions,
+    request: &RunRequest,
+) -> Result<[f64; 4], SimError> {
+    let log = sessions.play(table, request)?;
+    log.ticks
+        .get(DEFAULT_START_TICK.saturating_sub(1))
+        .and_then(|t| t.estimate)
+        .ok_or_else(|| SimError::Invalid("start check: no estimate at rest".into()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn monotonic_runs_split_at_reversals_and_ignore_small_wiggles() {
+        let x = [0.0, 1.0, 2.0, 1.99, 3.0, 2.0, 1.0, 0.0, 0.5, 1.0];
+        assert_eq!(monotonic_runs(&x, 0.1), vec![(0, 5), (5, 8), (8, 10)]);
+        assert_eq!(monotonic_runs(&[1.0, 1.0, 1.0], 0.1), vec![(0, 3)]);
+    }
+
+    #[test]
+    fn bezier_fit_reproduces_a_cubic() {
+        let s: Vec<f64> = (0..50).map(|i| i as f64 / 49.0).collect();
+        let y: Vec<f64> = s.iter().map(|v| 0.3 - v + 2.0 * v * v * v).collect();
+        let c = fit_bezier(&s, &y, 3);
+        for (si, yi) in s.iter().zip(&y) {
+            let e: f64 = bernstein(3, *si)
+                .iter()
+                .zip(&c)
+                .map(|(b, c)| b * c)
+                .sum::<f64>()
+                - yi;
+            assert!(e.abs() < 1e-6, "{e}");
+        }
+    }
+}
