@@ -998,10 +998,86 @@ pub fn bake_with(
     }
     let (loads, requests) = tracking_requests(crane, settings);
     let commissioning = tracking_plan(traj, nominal, crane, settings, fingerprint)?;
+    let (sessions_recorded, tracking_max) =
+        track_every_session(&plan, &commissioning, &requests, sessions, crane, settings)?;
+    let points = load_point_trackings(sessions_recorded)?;
+    let mut spec = table_spec(&plan, &points, &loads, crane, settings, fingerprint);
+    // the trim is part of the table its calibration, start check and
+    // validation replays play
+    let trim = (plan.spec.control == ControlChoice::Trim).then(|| {
+        let design = trim_design::design(nominal, traj, &settings.trim);
+        spec.control = ControlMode::Trim(design.params);
+        design
+    });
+    // the tip mass at rest, before the calibration runs play the table at
+    // the mass it estimates
+    let load_fit = fit_rest_load(
+        &mut spec,
+        sessions,
+        crane,
+        &loads,
+        settings.load_fit_poses,
+        settings.calibration_offset,
+        settings.load_fit_seed,
+    )?;
+    let fit = fit_estimator_of(
+        &mut spec,
+        &points,
+        sessions,
+        crane,
+        &loads,
+        settings,
+        trim.is_some(),
+    )?;
+    gate_fit(&fit, &spec, settings, &name, crane)?;
+    let start_check = supervise(&mut spec, sessions, crane, &loads, settings, &name)?;
+    // the oil points, measured on the finished table (`oil_points.rs`)
+    if let Some(points) =
+        oil_points::oil_points(crane).filter(|_| loads.varies() && settings.oil_points)
+    {
+        let passes = if trim.is_some() { 2 } else { 1 };
+        spec.oil = oil_points::measure(
+            &spec,
+            sessions,
+            &loads,
+            &points,
+            settings.calibration_offset,
+            passes,
+        )?;
+    }
+    let table = encode_for_firmware(&spec, &name, crane)?;
+    let recording = own_recording(points, &loads, crane);
+    Ok(Baked {
+        plan,
+        recording,
+        fit,
+        tracking_max,
+        fingerprint,
+        table,
+        start_check,
+        trim,
+        load_points: loads.points.clone(),
+        load_fit,
+    })
+}
+
+/// Every tracking session of `requests` (the commissioning plan at each
+/// load point, each repeat), in order, and the largest tracking error per
+/// joint over them [rad, m], refused above the tracking gate (but for a
+/// motion recorded at speed).
+fn track_every_session(
+    plan: &Plan,
+    commissioning: &[u8],
+    requests: &[TrackRequest],
+    sessions: &dyn Sessions,
+    crane: &CraneDescription<'_>,
+    settings: &BakeSettings,
+) -> Result<(Vec<TrackingLog>, [f64; 4]), SimError> {
+    let (traj, name) = (&plan.trajectory, &plan.spec.name);
     let sessions_recorded: Vec<TrackingLog> = requests
         .par_iter()
         .map(|request| {
-            sessions.track(&commissioning, request).map_err(|e| {
+            sessions.track(commissioning, request).map_err(|e| {
                 SimError::Invalid(format!(
                     "bake of {name} on crane {}: load point {} (session {}): {e}",
                     crane.label, request.load_point, request.repeat
@@ -1031,30 +1107,27 @@ pub fn bake_with(
             }
         }
     }
-    let points = load_point_trackings(sessions_recorded)?;
-    let mut spec = table_spec(&plan, &points, &loads, crane, settings, fingerprint);
-    // the trim is part of the table its calibration, start check and
-    // validation replays play
-    let trim = (plan.spec.control == ControlChoice::Trim).then(|| {
-        let design = trim_design::design(nominal, traj, &settings.trim);
-        spec.control = ControlMode::Trim(design.params);
-        design
-    });
-    // the tip mass at rest, before the calibration runs play the table at
-    // the mass it estimates
-    let load_fit = fit_rest_load(
-        &mut spec,
-        sessions,
-        crane,
-        &loads,
-        settings.load_fit_poses,
-        settings.calibration_offset,
-        settings.load_fit_seed,
-    )?;
-    let fit = match settings.estimator {
+    Ok((sessions_recorded, tracking_max))
+}
+
+/// Fits `spec`'s estimator: the paper's Bezier segments on the first load
+/// point's mean ΔP, or the pressure map on calibration runs (a trim table's
+/// refitted `TRIM_REFITS` times, see there).
+fn fit_estimator_of(
+    spec: &mut TableSpec,
+    points: &[LoadPointTracking],
+    sessions: &dyn Sessions,
+    crane: &CraneDescription<'_>,
+    loads: &Loads,
+    settings: &BakeSettings,
+    trimmed: bool,
+) -> Result<FitReport, SimError> {
+    Ok(match settings.estimator {
         EstimatorChoice::PaperBezier => {
-            let (segments, fit) =
-                fit_estimator(&points[0].first, &points[0].dp, settings.bezier_order);
+            let first = points
+                .first()
+                .ok_or_else(|| SimError::Invalid("bake: no load point tracked".into()))?;
+            let (segments, fit) = fit_estimator(&first.first, &first.dp, settings.bezier_order);
             spec.estimator = EstimatorSpec::PaperBezier(segments);
             fit
         }
@@ -1066,11 +1139,11 @@ pub fn bake_with(
             // trimmed crane makes; and it has no prior term (see
             // `TRIM_REFITS`)
             let (mut windows, mut report) =
-                calibrate(&spec, sessions, crane, &loads, settings, None)?;
-            if trim.is_some() {
+                calibrate(spec, sessions, crane, loads, settings, None)?;
+            if trimmed {
                 for _ in 0..TRIM_REFITS {
                     (windows, report) =
-                        calibrate(&spec, sessions, crane, &loads, settings, Some(&windows))?;
+                        calibrate(spec, sessions, crane, loads, settings, Some(&windows))?;
                 }
             }
             let window_samples = settings.window_samples(spec.table_period_us);
@@ -1087,21 +1160,24 @@ pub fn bake_with(
                 map: Some(report),
             }
         }
-    };
-    if settings.estimator == EstimatorChoice::PressureMap && !settings.start_moving {
-        for j in (0..4).filter(|j| spec.observed_joints & (1 << j) != 0) {
-            let (rms, max) = (fit.rms[j], fit.max[j]);
-            if rms > settings.fit_gate_rms || max > settings.fit_gate_max {
-                return Err(SimError::Invalid(format!(
-                    "bake of {name} on crane {}: estimator fit error of {} is RMS {rms:.4} / max {max:.4} {}, above the {} / {} gate",
-                    crane.label, JOINT_LABELS[j], JOINT_UNITS[j], settings.fit_gate_rms, settings.fit_gate_max
-                )));
-            }
-        }
-    }
+    })
+}
+
+/// Sets `spec`'s supervision from measurements on the crane: the start
+/// tolerance from the start check (the firmware's bound where nothing is
+/// measured) and the deviation limits from the validation replays; returns
+/// what the start check found.
+fn supervise(
+    spec: &mut TableSpec,
+    sessions: &dyn Sessions,
+    crane: &CraneDescription<'_>,
+    loads: &Loads,
+    settings: &BakeSettings,
+    name: &str,
+) -> Result<Option<StartCheck>, SimError> {
     let start_check =
         if settings.estimator == EstimatorChoice::PressureMap && !settings.start_moving {
-            let check = start_check(&spec, sessions, crane, &loads, settings)?;
+            let check = start_check(spec, sessions, crane, loads, settings)?;
             spec.start_tolerance = check.tolerance.map(JointPos::from_f64);
             Some(check)
         } else {
@@ -1116,26 +1192,44 @@ pub fn bake_with(
     {
         None
     } else {
-        Some(validate(&spec, sessions, crane, &loads, settings)?)
+        Some(validate(spec, sessions, crane, loads, settings)?)
     };
-    spec.max_deviation = deviation_limits(validation.as_ref(), settings, &name, crane)?;
-    // the oil points, measured on the finished table (`oil_points.rs`)
-    if let Some(points) =
-        oil_points::oil_points(crane).filter(|_| loads.varies() && settings.oil_points)
-    {
-        let passes = if trim.is_some() { 2 } else { 1 };
-        spec.oil = oil_points::measure(
-            &spec,
-            sessions,
-            &loads,
-            &points,
-            settings.calibration_offset,
-            passes,
-        )?;
+    spec.max_deviation = deviation_limits(validation.as_ref(), settings, name, crane)?;
+    Ok(start_check)
+}
+
+/// Refuses a pressure map whose fit error on an observed joint is above
+/// the fit gate (but for a motion recorded at speed).
+fn gate_fit(
+    fit: &FitReport,
+    spec: &TableSpec,
+    settings: &BakeSettings,
+    name: &str,
+    crane: &CraneDescription<'_>,
+) -> Result<(), SimError> {
+    if settings.estimator != EstimatorChoice::PressureMap || settings.start_moving {
+        return Ok(());
     }
-    let table = encode_spec(&spec)?;
-    // the firmware's own check of the finished table: one it would refuse
-    // at boot is not a table
+    for j in (0..4).filter(|j| spec.observed_joints & (1 << j) != 0) {
+        let (rms, max) = (fit.rms[j], fit.max[j]);
+        if rms > settings.fit_gate_rms || max > settings.fit_gate_max {
+            return Err(SimError::Invalid(format!(
+                "bake of {name} on crane {}: estimator fit error of {} is RMS {rms:.4} / max {max:.4} {}, above the {} / {} gate",
+                crane.label, JOINT_LABELS[j], JOINT_UNITS[j], settings.fit_gate_rms, settings.fit_gate_max
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The finished table's bytes, refused if the firmware would refuse it at
+/// boot (a field loosening its safety limits).
+fn encode_for_firmware(
+    spec: &TableSpec,
+    name: &str,
+    crane: &CraneDescription<'_>,
+) -> Result<Vec<u8>, SimError> {
+    let table = encode_spec(spec)?;
     let parsed = crate::build::sessions::parse_table(&table)?;
     if let Some(field) =
         SafetyLimits::FIRMWARE.loosened_by(&parsed, parsed.header().table_period_us)
@@ -1145,7 +1239,16 @@ pub fn bake_with(
             crane.label
         )));
     }
-    // the recording reported: the load point nearest the crane's own mass
+    Ok(table)
+}
+
+/// The recording a bake reports: the first tracking session of the load
+/// point nearest the crane's own tip mass.
+fn own_recording(
+    points: Vec<LoadPointTracking>,
+    loads: &Loads,
+    crane: &CraneDescription<'_>,
+) -> TrackingLog {
     let own = loads
         .points
         .iter()
@@ -1156,23 +1259,11 @@ pub fn bake_with(
                 .total_cmp(&(b.1 - crane.params.payload_kg).abs())
         })
         .map_or(0, |(i, _)| i);
-    let recording = points
+    points
         .into_iter()
         .nth(own)
         .map(|p| p.first)
-        .unwrap_or_default();
-    Ok(Baked {
-        plan,
-        recording,
-        fit,
-        tracking_max,
-        fingerprint,
-        table,
-        start_check,
-        trim,
-        load_points: loads.points.clone(),
-        load_fit,
-    })
+        .unwrap_or_default()
 }
 
 /// What the start-check measurement found, per joint [rad, m] (the
