@@ -275,55 +275,12 @@ impl<'a> TrackingPlan<'a> {
             expected: PLAN_HEADER_LEN.saturating_add(4),
             actual: bytes.len(),
         };
-        if bytes.len() < PLAN_HEADER_LEN.saturating_add(4) {
-            return Err(short);
-        }
-        if bytes.get(..4) != Some(&PLAN_MAGIC[..]) {
-            return Err(PlanError::BadMagic);
-        }
-        let u32_at = |a| read_u32(bytes, a).ok_or(short);
+        let rows = check_frame(bytes)?;
         let i32_at = |a| read_i32(bytes, a).ok_or(short);
-        let version = read_u16(bytes, at::VERSION).ok_or(short)?;
-        if version != PLAN_VERSION {
-            return Err(PlanError::UnsupportedVersion { found: version });
-        }
-        let rows = u32_at(at::ROWS)?;
-        if !(2..=MAX_PLAN_ROWS).contains(&rows) {
-            return Err(PlanError::RowCount { found: rows });
-        }
-        let expected = usize::try_from(rows)
-            .unwrap_or(usize::MAX)
-            .saturating_mul(PLAN_ROW_LEN)
-            .saturating_add(PLAN_HEADER_LEN + 4);
-        if bytes.len() != expected {
-            return Err(PlanError::Length {
-                expected,
-                actual: bytes.len(),
-            });
-        }
-        let crc_at = expected.saturating_sub(4);
-        let stored = read_u32(bytes, crc_at).ok_or(short)?;
-        if CRC32.checksum(bytes.get(..crc_at).unwrap_or(&[])) != stored {
-            return Err(PlanError::CrcMismatch);
-        }
-        let reserved_zero = read_u16(bytes, at::RESERVED) == Some(0)
-            && bytes
-                .get(at::RESERVED_2..at::JOINTS)
-                .is_some_and(|r| r.iter().all(|b| *b == 0));
-        if !reserved_zero {
-            return Err(PlanError::Reserved);
-        }
-        let period_us = u32_at(at::PERIOD)?;
+        let period_us = read_u32(bytes, at::PERIOD).ok_or(short)?;
         if !(1..=1_000_000).contains(&period_us) {
             return Err(PlanError::Period);
         }
-        let within = |field, joint, v: i32, lo: i32, hi: i32| {
-            if (lo..=hi).contains(&v) {
-                Ok(v)
-            } else {
-                Err(PlanError::OutOfBounds { field, joint })
-            }
-        };
         let position_gain = within(
             "position gain",
             0,
@@ -357,57 +314,8 @@ impl<'a> TrackingPlan<'a> {
             per_count: 0,
         }; JOINT_COUNT];
         for (j, (joint, channel)) in joints.iter_mut().zip(kit.iter_mut()).enumerate() {
-            let n = u8::try_from(j).unwrap_or(0);
-            let base = at::JOINTS.saturating_add(j.saturating_mul(at::JOINT_LEN));
-            let overlap = read_i16(bytes, base).ok_or(short)?;
-            if !(0..=bounds::OVERLAP).contains(&overlap) {
-                return Err(PlanError::OutOfBounds {
-                    field: "overlap",
-                    joint: n,
-                });
-            }
-            if read_u16(bytes, base.saturating_add(2)) != Some(0) {
-                return Err(PlanError::Reserved);
-            }
-            let speed =
-                |k: usize| i32_at(base.saturating_add(4).saturating_add(k.saturating_mul(4)));
-            *joint = JointTracking {
-                overlap,
-                per_speed: [
-                    within("opening per speed", n, speed(0)?, 0, bounds::PER_SPEED)?,
-                    within("opening per speed", n, speed(1)?, 0, bounds::PER_SPEED)?,
-                ],
-                following_error: within(
-                    "following-error limit",
-                    n,
-                    i32_at(base.saturating_add(12))?,
-                    1,
-                    bounds::FOLLOWING_ERROR,
-                )?,
-            };
-            let base = at::KIT.saturating_add(j.saturating_mul(at::KIT_LEN));
-            let u16_at = |a: usize| read_u16(bytes, base.saturating_add(a)).ok_or(short);
-            *channel = KitChannel {
-                min_counts: u16_at(0)?,
-                max_counts: u16_at(2)?,
-                origin: i32_at(base.saturating_add(4))?,
-                per_count: i32_at(base.saturating_add(8))?,
-            };
-            let reach = i64::from(channel.origin).saturating_add(
-                i64::from(KIT_FULL_SCALE).saturating_mul(i64::from(channel.per_count)) >> 16,
-            );
-            let limit = i64::from(JointPos::TABLE_LIMIT);
-            if channel.min_counts > channel.max_counts
-                || channel.max_counts > KIT_FULL_SCALE
-                || channel.per_count == 0
-                || !(limit.saturating_neg()..=limit).contains(&i64::from(channel.origin))
-                || !(limit.saturating_neg()..=limit).contains(&reach)
-            {
-                return Err(PlanError::OutOfBounds {
-                    field: "kit channel",
-                    joint: n,
-                });
-            }
+            *joint = parse_joint(bytes, j)?;
+            *channel = parse_kit_channel(bytes, j)?;
         }
         let fingerprint: [u8; FINGERPRINT_LEN] = bytes
             .get(at::FINGERPRINT..at::FINGERPRINT + FINGERPRINT_LEN)
@@ -424,8 +332,19 @@ impl<'a> TrackingPlan<'a> {
             kit,
             fingerprint,
         };
-        for r in 0..rows {
-            let row = plan.row(r).ok_or(short)?;
+        plan.check_rows()?;
+        Ok(plan)
+    }
+
+    /// Every row's planned position, velocity and moment arm within
+    /// [`bounds`].
+    fn check_rows(&self) -> Result<(), PlanError> {
+        let short = PlanError::Length {
+            expected: PLAN_HEADER_LEN.saturating_add(4),
+            actual: self.bytes.len(),
+        };
+        for r in 0..self.rows {
+            let row = self.row(r).ok_or(short)?;
             for j in 0..JOINT_COUNT {
                 let n = u8::try_from(j).unwrap_or(0);
                 let (q, v, arm) = (
@@ -450,7 +369,7 @@ impl<'a> TrackingPlan<'a> {
                 within("moment arm", n, arm, -bounds::ARM, bounds::ARM)?;
             }
         }
-        Ok(plan)
+        Ok(())
     }
 
     /// Ticks in the plan.
@@ -511,6 +430,133 @@ impl<'a> TrackingPlan<'a> {
         }
         Some(row)
     }
+}
+
+/// `v` if within `lo ..= hi`, or field `field` of joint `joint` out of
+/// bounds.
+fn within(field: &'static str, joint: u8, v: i32, lo: i32, hi: i32) -> Result<i32, PlanError> {
+    if (lo..=hi).contains(&v) {
+        Ok(v)
+    } else {
+        Err(PlanError::OutOfBounds { field, joint })
+    }
+}
+
+/// A plan's frame: length, magic, version, row count, length for the
+/// rows, CRC and reserved fields; the row count.
+fn check_frame(bytes: &[u8]) -> Result<u32, PlanError> {
+    let short = PlanError::Length {
+        expected: PLAN_HEADER_LEN.saturating_add(4),
+        actual: bytes.len(),
+    };
+    if bytes.len() < PLAN_HEADER_LEN.saturating_add(4) {
+        return Err(short);
+    }
+    if bytes.get(..4) != Some(&PLAN_MAGIC[..]) {
+        return Err(PlanError::BadMagic);
+    }
+    let version = read_u16(bytes, at::VERSION).ok_or(short)?;
+    if version != PLAN_VERSION {
+        return Err(PlanError::UnsupportedVersion { found: version });
+    }
+    let rows = read_u32(bytes, at::ROWS).ok_or(short)?;
+    if !(2..=MAX_PLAN_ROWS).contains(&rows) {
+        return Err(PlanError::RowCount { found: rows });
+    }
+    let expected = usize::try_from(rows)
+        .unwrap_or(usize::MAX)
+        .saturating_mul(PLAN_ROW_LEN)
+        .saturating_add(PLAN_HEADER_LEN + 4);
+    if bytes.len() != expected {
+        return Err(PlanError::Length {
+            expected,
+            actual: bytes.len(),
+        });
+    }
+    let crc_at = expected.saturating_sub(4);
+    let stored = read_u32(bytes, crc_at).ok_or(short)?;
+    if CRC32.checksum(bytes.get(..crc_at).unwrap_or(&[])) != stored {
+        return Err(PlanError::CrcMismatch);
+    }
+    let reserved_zero = read_u16(bytes, at::RESERVED) == Some(0)
+        && bytes
+            .get(at::RESERVED_2..at::JOINTS)
+            .is_some_and(|r| r.iter().all(|b| *b == 0));
+    if !reserved_zero {
+        return Err(PlanError::Reserved);
+    }
+    Ok(rows)
+}
+
+/// Joint `j`'s tracking fields (valve overlap, opening per speed each
+/// way, following-error limit), each within [`bounds`].
+fn parse_joint(bytes: &[u8], j: usize) -> Result<JointTracking, PlanError> {
+    let short = PlanError::Length {
+        expected: PLAN_HEADER_LEN.saturating_add(4),
+        actual: bytes.len(),
+    };
+    let n = u8::try_from(j).unwrap_or(0);
+    let i32_at = |a| read_i32(bytes, a).ok_or(short);
+    let base = at::JOINTS.saturating_add(j.saturating_mul(at::JOINT_LEN));
+    let overlap = read_i16(bytes, base).ok_or(short)?;
+    if !(0..=bounds::OVERLAP).contains(&overlap) {
+        return Err(PlanError::OutOfBounds {
+            field: "overlap",
+            joint: n,
+        });
+    }
+    if read_u16(bytes, base.saturating_add(2)) != Some(0) {
+        return Err(PlanError::Reserved);
+    }
+    let speed = |k: usize| i32_at(base.saturating_add(4).saturating_add(k.saturating_mul(4)));
+    Ok(JointTracking {
+        overlap,
+        per_speed: [
+            within("opening per speed", n, speed(0)?, 0, bounds::PER_SPEED)?,
+            within("opening per speed", n, speed(1)?, 0, bounds::PER_SPEED)?,
+        ],
+        following_error: within(
+            "following-error limit",
+            n,
+            i32_at(base.saturating_add(12))?,
+            1,
+            bounds::FOLLOWING_ERROR,
+        )?,
+    })
+}
+
+/// Kit channel `j`: its plausible counts and its count-to-position map,
+/// whose whole span must lie within a table's position range.
+fn parse_kit_channel(bytes: &[u8], j: usize) -> Result<KitChannel, PlanError> {
+    let short = PlanError::Length {
+        expected: PLAN_HEADER_LEN.saturating_add(4),
+        actual: bytes.len(),
+    };
+    let base = at::KIT.saturating_add(j.saturating_mul(at::KIT_LEN));
+    let u16_at = |a: usize| read_u16(bytes, base.saturating_add(a)).ok_or(short);
+    let i32_at = |a: usize| read_i32(bytes, base.saturating_add(a)).ok_or(short);
+    let channel = KitChannel {
+        min_counts: u16_at(0)?,
+        max_counts: u16_at(2)?,
+        origin: i32_at(4)?,
+        per_count: i32_at(8)?,
+    };
+    let reach = i64::from(channel.origin).saturating_add(
+        i64::from(KIT_FULL_SCALE).saturating_mul(i64::from(channel.per_count)) >> 16,
+    );
+    let limit = i64::from(JointPos::TABLE_LIMIT);
+    if channel.min_counts > channel.max_counts
+        || channel.max_counts > KIT_FULL_SCALE
+        || channel.per_count == 0
+        || !(limit.saturating_neg()..=limit).contains(&i64::from(channel.origin))
+        || !(limit.saturating_neg()..=limit).contains(&reach)
+    {
+        return Err(PlanError::OutOfBounds {
+            field: "kit channel",
+            joint: u8::try_from(j).unwrap_or(0),
+        });
+    }
+    Ok(channel)
 }
 
 /// Why the tracker stopped.
