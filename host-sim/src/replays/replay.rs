@@ -392,20 +392,13 @@ pub fn replay_within(
         header.initial[0].to_f64(),
         header.slew_reference_window.to_f64(),
     );
-    let crane = &plant.chain.crane;
-    let limits = &crane.limits;
-    let margin = plant.hydraulics.params.end_stops.margin;
     let mut state: PlantState = plant.at_rest(initial, REST_PRELOAD_PA);
     let mut ticks = Vec::with_capacity(header.sample_count as usize + scenario.start_at + 100);
-    let mut events = Vec::new();
-    let mut last_state = State::Idle;
-    let (mut fault, mut abort_t_s, mut contact) = (None, None, false);
-    let (mut contact_running, mut was_running, mut ended) = (false, false, false);
+    let mut events = EventLog::default();
+    let mut contact = Contact::default();
     let max_ticks = header.sample_count as usize + scenario.start_at + 200;
     let mut after_end = 0;
     let mut stuck = [None; 8];
-    // why the controller refuses to arm, reported when it changes
-    let mut refusing = None;
     let max_ticks = scenario.end_at.map_or(max_ticks, |e| e.min(max_ticks));
     for k in 0..max_ticks {
         let oil_c = scenario
@@ -421,70 +414,11 @@ pub fn replay_within(
             scenario.slew_switch(k, (state.q[0] - switch_angle).abs() < switch_window);
         let out = controller.step(&readings, inputs);
         let st = out.status.state;
-        if st != last_state {
-            let message = match out.status.fault {
-                Some(f) if st == State::Aborted => {
-                    fault = Some(f.name().to_string());
-                    abort_t_s = Some(state.t);
-                    format!("{} → aborted: {f:?}", last_state.name())
-                }
-                _ => format!("{} → {}", last_state.name(), st.name()),
-            };
-            events.push(Event {
-                t: state.t,
-                message,
-            });
-            last_state = st;
-        }
-        let refusal = out.status.fault.filter(|_| st == State::Idle);
-        if refusal != refusing {
-            if let Some(f) = refusal {
-                events.push(Event {
-                    t: state.t,
-                    message: format!("arming refused: {f:?}"),
-                });
-            }
-            refusing = refusal;
-        }
-        let beyond = (0..4).any(|j| {
-            state.q[j] < limits.q_min[j] - margin || state.q[j] > limits.q_max[j] + margin
-        });
-        contact |= beyond;
-        // every tick until the run has ended, the tick that ends it included
-        contact_running |= beyond && !ended;
-        ended |= was_running && st != State::Running;
-        was_running |= st == State::Running;
-        let running = st == State::Running;
-        let sample = running.then_some(out.status.sample);
-        let q_nominal =
-            sample.map(|i| interpolated(&table, i, |r| table.nominal_row(r).map(JointPos::to_f64)));
-        let tip = plant.chain.tip(&state.q);
-        let valves = out.valves.map(|v| v.to_f64());
-        let estimate = out.status.estimate;
-        ticks.push(Tick {
-            t: state.t,
-            state: st,
-            sample,
-            q: state.q,
-            q_nominal,
-            estimate: estimate.map(|e| e.joints.map(|j| j.to_f64())),
-            estimate_out_of_domain: estimate.map_or(0, |e| e.out_of_domain),
-            estimate_unobserved: estimate.map_or(0, |e| e.unobserved),
-            filtered_dp: controller.filtered_dp().map(|p| p.raw()),
-            load: controller.estimated_load(),
-            trim: controller.trim_correction().map(|v| v.to_f64()),
-            valves,
-            pressures: std::array::from_fn(|ch| PressureSensors::true_pressure(&state, ch)),
-            counts: readings.counts,
-            oil_counts: readings.oil_counts,
-            tip: [tip.x, tip.y, tip.z],
-            tip_nominal: q_nominal.map(|q| {
-                let p = plant.chain.tip(&q);
-                [p.x, p.y, p.z]
-            }),
-            inputs,
-            output: out,
-        });
+        events.observe(state.t, st, out.status.fault);
+        contact.observe(plant, &state.q, st);
+        let tick = tick_of(&table, plant, &state, &controller, out, &readings, inputs);
+        let valves = tick.valves;
+        ticks.push(tick);
         if matches!(st, State::Finished | State::Aborted) {
             after_end += 1;
             if after_end > 50 {
@@ -500,12 +434,12 @@ pub fn replay_within(
         period_us: header.table_period_us,
         key_on,
         ticks,
-        events,
-        final_state: last_state,
-        fault,
-        abort_t_s,
-        joint_limit_contact: contact,
-        joint_limit_contact_running: contact_running,
+        events: events.events,
+        final_state: events.last_state,
+        fault: events.fault,
+        abort_t_s: events.abort_t_s,
+        joint_limit_contact: contact.any,
+        joint_limit_contact_running: contact.running,
         fingerprint: crate::build::digest::hex(&header.fingerprint),
         crane: plant.chain.crane.clone(),
         cylinders: std::array::from_fn(|j| match plant.hydraulics.actuators[j].geometry {
@@ -522,6 +456,125 @@ pub fn replay_within(
             crate::sim::hydraulics::Geometry::Direct { .. } => None,
         }),
     })
+}
+
+/// A replay's events as they happen: each state change (an abort with
+/// its fault) and each change of why the controller refuses to arm.
+struct EventLog {
+    events: Vec<Event>,
+    last_state: State,
+    refusing: Option<crane_core::Fault>,
+    fault: Option<String>,
+    abort_t_s: Option<f64>,
+}
+
+impl Default for EventLog {
+    /// No event yet, the controller idle.
+    fn default() -> EventLog {
+        EventLog {
+            events: Vec::new(),
+            last_state: State::Idle,
+            refusing: None,
+            fault: None,
+            abort_t_s: None,
+        }
+    }
+}
+
+impl EventLog {
+    /// The controller's state `st` and fault after the tick at time `t`.
+    fn observe(&mut self, t: f64, st: State, fault: Option<crane_core::Fault>) {
+        if st != self.last_state {
+            let message = match fault {
+                Some(f) if st == State::Aborted => {
+                    self.fault = Some(f.name().to_string());
+                    self.abort_t_s = Some(t);
+                    format!("{} → aborted: {f:?}", self.last_state.name())
+                }
+                _ => format!("{} → {}", self.last_state.name(), st.name()),
+            };
+            self.events.push(Event { t, message });
+            self.last_state = st;
+        }
+        let refusal = fault.filter(|_| st == State::Idle);
+        if refusal != self.refusing {
+            if let Some(f) = refusal {
+                self.events.push(Event {
+                    t,
+                    message: format!("arming refused: {f:?}"),
+                });
+            }
+            self.refusing = refusal;
+        }
+    }
+}
+
+/// Whether a joint went beyond its limit by more than the end stops'
+/// margin: ever, and while the run had not ended (the tick that ends it
+/// included).
+#[derive(Default)]
+struct Contact {
+    any: bool,
+    running: bool,
+    was_running: bool,
+    ended: bool,
+}
+
+impl Contact {
+    /// The crane at `q` after a tick that left the controller in `st`.
+    fn observe(&mut self, plant: &Plant, q: &[f64; 4], st: State) {
+        let limits = &plant.chain.crane.limits;
+        let margin = plant.hydraulics.params.end_stops.margin;
+        let beyond =
+            (0..4).any(|j| q[j] < limits.q_min[j] - margin || q[j] > limits.q_max[j] + margin);
+        self.any |= beyond;
+        self.running |= beyond && !self.ended;
+        self.ended |= self.was_running && st != State::Running;
+        self.was_running |= st == State::Running;
+    }
+}
+
+/// The log's tick: the crane at `state`, what `controller` made of
+/// `readings` and `inputs` (its output `out`).
+fn tick_of(
+    table: &crane_core::MotionTable<'_>,
+    plant: &Plant,
+    state: &PlantState,
+    controller: &Controller<'_>,
+    out: StepOutput,
+    readings: &crane_core::SensorReadings,
+    inputs: OperatorInputs,
+) -> Tick {
+    let st = out.status.state;
+    let sample = (st == State::Running).then_some(out.status.sample);
+    let q_nominal =
+        sample.map(|i| interpolated(table, i, |r| table.nominal_row(r).map(JointPos::to_f64)));
+    let tip = plant.chain.tip(&state.q);
+    let estimate = out.status.estimate;
+    Tick {
+        t: state.t,
+        state: st,
+        sample,
+        q: state.q,
+        q_nominal,
+        estimate: estimate.map(|e| e.joints.map(|j| j.to_f64())),
+        estimate_out_of_domain: estimate.map_or(0, |e| e.out_of_domain),
+        estimate_unobserved: estimate.map_or(0, |e| e.unobserved),
+        filtered_dp: controller.filtered_dp().map(|p| p.raw()),
+        load: controller.estimated_load(),
+        trim: controller.trim_correction().map(|v| v.to_f64()),
+        valves: out.valves.map(|v| v.to_f64()),
+        pressures: std::array::from_fn(|ch| PressureSensors::true_pressure(state, ch)),
+        counts: readings.counts,
+        oil_counts: readings.oil_counts,
+        tip: [tip.x, tip.y, tip.z],
+        tip_nominal: q_nominal.map(|q| {
+            let p = plant.chain.tip(&q);
+            [p.x, p.y, p.z]
+        }),
+        inputs,
+        output: out,
+    }
 }
 
 /// The board's key-on zeroing ([`crane_core::zeroing`]) on the simulated
