@@ -138,7 +138,7 @@ pub enum Fault {
     /// [`Controller::abort_external`].
     OutputFailed,
     /// A pressure channel stayed frozen while the motion says its
-    /// actuator's pressure must change ([`crate::plausibility`]).
+    /// actuator's pressure must change (`plausibility`).
     SensorStuck {
         /// Channel (2·actuator for chamber A, +1 for B).
         channel: u8,
@@ -189,7 +189,7 @@ pub enum Fault {
         /// The estimated tip mass.
         estimated: Kilograms,
     },
-    /// At start, a table that reads the oil temperature ([`crate::oil`])
+    /// At start, a table that reads the oil temperature ("Oil points", FORMAT.md)
     /// finds its transmitter's reading outside the valid range (open wire
     /// or short), or no valid reading since key-on.
     OilSensorOutOfRange {

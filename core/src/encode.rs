@@ -256,7 +256,7 @@ pub enum EncodeError {
     /// No load point, more than [`MAX_LOAD_POINTS`], or a further load
     /// point whose rows do not match the table's sample and row counts.
     LoadPoints,
-    /// No oil point, more than [`MAX_OIL_POINTS`], offset rows for one
+    /// No oil point, more than `MAX_OIL_POINTS` (5), offset rows for one
     /// point, or a point's offset rows that do not match the table's
     /// nominal rows.
     OilPoints,

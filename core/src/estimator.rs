@@ -574,7 +574,12 @@ impl Rows<'_> {
 /// ([`inverse_span`](crate::table::inverse_span), stored per segment by the
 /// parser): s = ⌊(ΔP − low)·inv_span / 2³²⌋, two 32×32 multiplies and no
 /// division, within one unit (2⁻³⁰) below the exact quotient.
-pub fn normalized_parameter(dp: Pascal, low: Pascal, high: Pascal, inv_span: u64) -> (i64, bool) {
+pub(crate) fn normalized_parameter(
+    dp: Pascal,
+    low: Pascal,
+    high: Pascal,
+    inv_span: u64,
+) -> (i64, bool) {
     if dp <= low {
         return (0, dp < low);
     }

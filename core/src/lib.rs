@@ -1,32 +1,33 @@
 //! `crane-core`: the code that runs on the valve controller, and the one
 //! piece shared by the firmware and the simulator.
 //!
+//! At the root, what a firmware plays a table with: [`Controller`]
+//! (`Controller::step`, once per tick: state machine, feed-forward player,
+//! estimator, supervisor) with its [`State`], [`Fault`] and
+//! [`OperatorInputs`]; the firmware-owned [`SafetyLimits`] a table may only
+//! tighten; the raw [`SensorReadings`] and their [`SensorCalibration`]; the
+//! named fixed-point types ([`JointPos`], [`Pascal`], [`ValveCommand`],
+//! [`Kilograms`], [`Celsius`]). The modules a firmware or a host needs:
+//!
 //! - [`table`]: the motion table format v6 (`core/FORMAT.md`), a validating
 //!   zero-copy reader; `encode` (feature `alloc`) writes it.
+//! - [`signature`]: the Ed25519 signature after each table, verified
+//!   against the keys a build trusts.
+//! - [`image`]: the library image the board's library flash region holds;
+//!   [`manifest`]: the library's manifest lines (pin, table, SHA-256).
 //! - [`commissioning`]: the commissioning kit's position sensors and the
 //!   fixed-point tracking controller (feed-forward plus PI) a plan is
 //!   recorded with, on the board and in the simulator.
-//! - [`controller`]: `Controller::step`, once per tick: state machine,
-//!   feed-forward player, estimator, supervisor.
-//! - [`estimator`]: joint positions from differential pressure: the ΔP
-//!   filter (rest average, two moving stages), the calibrated pressure map,
-//!   and the paper's Bezier segments (Bernstein basis in Q30).
-//! - [`load`]: load points and the tip mass estimated at rest.
-//! - [`manifest`]: the motion library's manifest lines (pin, table, SHA-256).
-//! - [`oil`]: oil points and the oil temperature read at rest.
-//! - [`trim`]: the pressure-feedback trim of control mode `trim`, a
-//!   bounded correction of the feed-forward from the estimate.
-//! - [`plausibility`]: the stuck-channel and reading-step checks beyond the
-//!   range check.
 //! - [`zeroing`]: the transducers' key-on zeroing in the vented crane.
-//! - [`safety`]: the firmware-owned [`safety::SafetyLimits`] a table may
-//!   only tighten.
-//! - [`sensor`]: raw pressure readings, validity, ADC-count conversion.
-//! - [`signature`]: the Ed25519 signature after each table, verified
-//!   against the keys a build trusts.
-//! - [`fixed`]: the named fixed-point types.
+//! - [`estimator`], [`load`], [`trim`]: what a host that builds tables
+//!   mirrors bit for bit — the ΔP filter and the pressure map, the load
+//!   points and the tip mass at rest, the pressure-feedback trim.
 //! - `vector` (feature `vector`): golden-vector records (tick inputs and
 //!   outputs as bytes) for comparing the firmware with the host bit for bit.
+//!
+//! Inside, not shown: the controller, the oil points, the plausibility
+//! checks (stuck channel, reading step), the safety limits, the sensor
+//! conversions and the fixed-point types, each its own module.
 //!
 //! Features: `alloc` (the table encoder), `f64` (the fixed-point types'
 //! `f64` conversions, for tools and tests), `vector` (the golden-vector
@@ -77,18 +78,18 @@
 )]
 
 pub mod commissioning;
-pub mod controller;
+mod controller;
 #[cfg(feature = "alloc")]
 pub mod encode;
 pub mod estimator;
-pub mod fixed;
+mod fixed;
 pub mod image;
 pub mod load;
 pub mod manifest;
-pub mod oil;
-pub mod plausibility;
-pub mod safety;
-pub mod sensor;
+mod oil;
+mod plausibility;
+mod safety;
+mod sensor;
 pub mod signature;
 pub mod table;
 pub mod trim;

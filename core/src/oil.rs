@@ -38,7 +38,7 @@ pub const OIL_AVERAGE_MAX: u32 = 256;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct OilModel {
-    /// Oil points in use (1 … [`MAX_OIL_POINTS`]).
+    /// Oil points in use (1 … `MAX_OIL_POINTS`).
     pub count: u8,
     /// Temperature of each oil point, increasing (unused entries 0).
     pub points: [Celsius; MAX_OIL_POINTS],

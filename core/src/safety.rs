@@ -44,7 +44,7 @@ pub struct SafetyLimits {
     /// Largest change of one chamber reading between consecutive running
     /// ticks; a larger one aborts ([`crate::Fault::SensorJump`]). No table
     /// field: the firmware's own plausibility rule
-    /// ([`crate::plausibility`]).
+    /// (`plausibility`).
     pub max_reading_step: Pascal,
     /// Smallest and largest slew reference window a table may set: the
     /// start needs the switch made, so a window must exist and be narrower

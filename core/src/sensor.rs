@@ -54,7 +54,7 @@ pub struct SensorReadings {
     /// Counts per channel (layout in the module doc).
     pub counts: [u16; PRESSURE_CHANNELS],
     /// Counts of the oil temperature transmitter (read only by a table
-    /// of several oil points: [`crate::oil`]).
+    /// of several oil points: FORMAT.md "Oil points").
     pub oil_counts: u16,
 }
 

@@ -56,7 +56,7 @@ pub const MAX_SAMPLES: u32 = 10_000_000;
 /// table lookup per byte (the crate's slice-by-16 variant was no faster on
 /// the Cortex-M4 under QEMU and leaves a bounds check, a panic path, in
 /// the build).
-pub const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
+pub(crate) const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
 
 /// Header field offsets [bytes from the table's start]: each constant is
 /// the FORMAT.md header row of the field it names, for the encoder, the
@@ -463,7 +463,7 @@ impl Segment {
 }
 
 /// ⌊2⁶² / (high − low)⌋; 0 unless low < high.
-pub fn inverse_span(low: Pascal, high: Pascal) -> u64 {
+pub(crate) fn inverse_span(low: Pascal, high: Pascal) -> u64 {
     let span = i64::from(high.0).saturating_sub(i64::from(low.0));
     match u64::try_from(span) {
         Ok(span) if span > 0 => (1u64 << 62).checked_div(span).unwrap_or(0),
@@ -526,7 +526,7 @@ pub struct TableHeader {
     /// the tip mass ([`crate::load`]).
     pub load: LoadModel,
     /// The oil points of the nominal-ΔP offsets and the oil temperature
-    /// transmitter ([`crate::oil`]).
+    /// transmitter (FORMAT.md "Oil points").
     pub oil: OilModel,
 }
 
@@ -602,7 +602,7 @@ pub(crate) fn padded_name(field: &[u8]) -> Option<&str> {
 }
 
 /// Number of nominal rows for `samples` samples stored every `stride`.
-pub fn nominal_count(samples: u32, stride: u16) -> u32 {
+pub(crate) fn nominal_count(samples: u32, stride: u16) -> u32 {
     match samples.checked_sub(1) {
         Some(last) => last
             .checked_div(u32::from(stride.max(1)))
@@ -613,7 +613,7 @@ pub fn nominal_count(samples: u32, stride: u16) -> u32 {
 }
 
 /// Bytes of a segment with Bezier order `order`.
-pub fn segment_len(order: u8) -> usize {
+pub(crate) fn segment_len(order: u8) -> usize {
     SEGMENT_HEADER_LEN
         .saturating_add((usize::from(order).saturating_add(1)).saturating_mul(JOINT_COUNT * 4))
 }

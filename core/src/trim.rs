@@ -9,7 +9,7 @@
 //! the authority a_j (valve counts) from the table, within the firmware's
 //! [`crate::SafetyLimits`]. The correction passes a first-order low-pass
 //! with the table's second ΔP-filter weight α₂ (0.3 Hz from the baker)
-//! before it is added ([`Smoother`]): the pressure map's coefficients
+//! before it is added (`Smoother`): the pressure map's coefficients
 //! change from one 0.1 s window to the next, and the steps they put into
 //! the estimate would otherwise reach the valves as a 10 Hz ripple next to
 //! the boom mode. A joint the pressures do not observe has no trim (its
@@ -79,7 +79,7 @@ const SMOOTH_BITS: u32 = 4;
 /// It starts at zero when a run starts, so the first correction ramps in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct Smoother {
+pub(crate) struct Smoother {
     state: [i32; JOINT_COUNT],
 }
 
