@@ -51,6 +51,24 @@ pub const KIT_FULL_SCALE: u16 = 16 * 4095;
 /// → 0.042 rad), pile-to-bunk's beyond the firmware's 0.06.
 pub const REST_TICKS: u16 = 200;
 
+/// The phase codes of a commissioning session's record, as the board
+/// streams it (`crane_firmware::commissioning::Phase::code`) and as a
+/// golden vector's output record and the host's stream decoder read it.
+pub mod phase {
+    /// Waiting for the operator's start (or for the key-on zeroing to end).
+    pub const WAITING: u8 = 0;
+    /// Tracking the plan.
+    pub const TRACKING: u8 = 1;
+    /// Every row tracked.
+    pub const FINISHED: u8 = 2;
+    /// Stopped by a commissioning safety rule, the operator or a failed read.
+    pub const STOPPED: u8 = 3;
+    /// Key-on zeroing at power-up.
+    pub const ZEROING: u8 = 4;
+    /// At rest at the plan's start before tracking (`REST_TICKS`).
+    pub const RESTING: u8 = 5;
+}
+
 /// Fractional bits of a velocity (rad/s or m/s) in the plan: Q15.16.
 pub const VELOCITY_FRAC_BITS: u32 = 16;
 /// Fractional bits of a gain (1/s, 1/s²), of the integral limit (rad·s or

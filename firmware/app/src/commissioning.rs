@@ -193,17 +193,17 @@ pub enum Phase {
 }
 
 impl Phase {
-    /// The phase's code in a commissioning output record
-    /// (`crane_core::vector`): 0 waiting, 1 tracking, 2 finished, 3
-    /// stopped, 4 zeroing, 5 resting.
+    /// The phase's code in a commissioning record
+    /// (`crane_core::commissioning::phase`).
     pub fn code(self) -> u8 {
+        use crane_core::commissioning::phase;
         match self {
-            Phase::Waiting => 0,
-            Phase::Tracking => 1,
-            Phase::Finished => 2,
-            Phase::Stopped(_) => 3,
-            Phase::Zeroing => 4,
-            Phase::Resting(_) => 5,
+            Phase::Waiting => phase::WAITING,
+            Phase::Tracking => phase::TRACKING,
+            Phase::Finished => phase::FINISHED,
+            Phase::Stopped(_) => phase::STOPPED,
+            Phase::Zeroing => phase::ZEROING,
+            Phase::Resting(_) => phase::RESTING,
         }
     }
 }

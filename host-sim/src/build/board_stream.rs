@@ -21,11 +21,7 @@ const RECORD: &str = "commissioning record ";
 /// The key-on zero line's prefix.
 const ZERO: &str = "commissioning zero ";
 
-/// Phase codes of a record (`crane_firmware::commissioning::Phase::code`).
-const TRACKING: u8 = 1;
-const FINISHED: u8 = 2;
-const STOPPED: u8 = 3;
-const RESTING: u8 = 5;
+use crane_core::commissioning::phase::{FINISHED, RESTING, STOPPED, TRACKING};
 
 /// One commissioning tick as the board streamed it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -20,6 +20,7 @@
 
 use std::path::Path;
 
+use crane_core::commissioning::phase;
 use crane_core::vector::{self, VectorHeader, OUTPUT_LEN};
 use crane_core::zeroing::ZERO_TICKS;
 use crane_core::State;
@@ -446,8 +447,12 @@ pub fn record_commissioning(
             readings,
             crane_core::OperatorInputs::default(),
         ));
-        // zeroing (4), then waiting (0) on the tick that completes it
-        let phase = if k + 1 == zeroing { 0 } else { 4 };
+        // zeroing, then waiting on the tick that completes it
+        let phase = if k + 1 == zeroing {
+            phase::WAITING
+        } else {
+            phase::ZEROING
+        };
         expected.extend_from_slice(&vector::encode_commissioning_output(0, phase, &neutral));
     }
     let held = crane_core::OperatorInputs {
@@ -455,10 +460,14 @@ pub fn record_commissioning(
         start: true,
         ..Default::default()
     };
-    // the rest at the plan's start, valves neutral (resting, 5)
+    // the rest at the plan's start, valves neutral
     for (readings, kit) in sensed.rest.iter().zip(&rec.rest_kit_counts) {
         input.extend_from_slice(&vector::encode_commissioning_input(kit, readings, held));
-        expected.extend_from_slice(&vector::encode_commissioning_output(0, 5, &neutral));
+        expected.extend_from_slice(&vector::encode_commissioning_output(
+            0,
+            phase::RESTING,
+            &neutral,
+        ));
     }
     for (k, ((readings, kit), u)) in sensed
         .ticks
@@ -469,7 +478,11 @@ pub fn record_commissioning(
     {
         input.extend_from_slice(&vector::encode_commissioning_input(kit, readings, held));
         let commands = u.map(crane_core::ValveCommand::from_f64);
-        expected.extend_from_slice(&vector::encode_commissioning_output(k as u32, 1, &commands));
+        expected.extend_from_slice(&vector::encode_commissioning_output(
+            k as u32,
+            phase::TRACKING,
+            &commands,
+        ));
     }
     // the tick after the last row: the session finishes, valves neutral
     let last = rec
@@ -485,7 +498,7 @@ pub fn record_commissioning(
     ));
     expected.extend_from_slice(&vector::encode_commissioning_output(
         rows as u32,
-        2,
+        phase::FINISHED,
         &neutral,
     ));
     Ok(CommissioningVector {
