@@ -104,8 +104,8 @@ pub enum SimError {
     Invalid(String),
 }
 
-impl From<crane_motions::error::SpecError> for SimError {
-    fn from(e: crane_motions::error::SpecError) -> SimError {
+impl From<crane_motions::error::FileError> for SimError {
+    fn from(e: crane_motions::error::FileError) -> SimError {
         SimError::Motions(e.into())
     }
 }

@@ -9,7 +9,7 @@ use std::path::Path as FsPath;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{CraneError, FieldError};
+use crate::error::{FieldError, FileError};
 use crate::JOINTS;
 
 /// Human-readable joint names, in joint order.
@@ -104,15 +104,11 @@ impl Crane {
 
     /// Parses and validates a crane from TOML text; `origin` names the source
     /// in error messages.
-    pub fn from_toml_str(text: &str, origin: &str) -> Result<Crane, CraneError> {
-        let crane: Crane = toml::from_str(text).map_err(|e| CraneError::Parse {
-            origin: origin.to_string(),
-            message: e.message().to_string(),
-            span: e.span().map(|s| line_col(text, s.start)),
-        })?;
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Crane, FileError> {
+        let crane: Crane = toml::from_str(text).map_err(|e| FileError::toml(origin, text, &e))?;
         crane
             .validate()
-            .map_err(|FieldError { field, reason }| CraneError::Invalid {
+            .map_err(|FieldError { field, reason }| FileError::Invalid {
                 origin: origin.to_string(),
                 field,
                 reason,
@@ -121,8 +117,8 @@ impl Crane {
     }
 
     /// Reads a crane file.
-    pub fn from_file(path: &FsPath) -> Result<Crane, CraneError> {
-        let text = crate::input::read_text(path).map_err(|e| CraneError::Io {
+    pub fn from_file(path: &FsPath) -> Result<Crane, FileError> {
+        let text = crate::input::read_text(path).map_err(|e| FileError::Io {
             origin: path.display().to_string(),
             source: e,
         })?;
@@ -306,7 +302,7 @@ mod tests {
         assert_eq!(c.limits.qd_max, [0.4, 0.21, 0.39, 0.5]);
     }
 
-    fn with_replaced(from: &str, to: &str) -> Result<Crane, CraneError> {
+    fn with_replaced(from: &str, to: &str) -> Result<Crane, FileError> {
         assert!(DEFAULT_CRANE_TOML.contains(from), "{from}");
         Crane::from_toml_str(&DEFAULT_CRANE_TOML.replacen(from, to, 1), "test.toml")
     }

@@ -53,9 +53,11 @@ impl FieldError {
     }
 }
 
-/// A crane file could not be read or is invalid.
+/// An input file (a crane file, a motion spec, a plant file read for its
+/// mass properties) could not be read or is invalid: one type for every
+/// file the planner reads, each error naming the file it is about.
 #[derive(Debug, Error)]
-pub enum CraneError {
+pub enum FileError {
     /// The file could not be read.
     #[error("{origin}: cannot read: {source}")]
     Io {
@@ -64,7 +66,7 @@ pub enum CraneError {
         /// The operating system's reason.
         source: std::io::Error,
     },
-    /// The TOML is malformed, has an unknown key or misses a field.
+    /// Malformed TOML, an unknown key or kind, or a missing field.
     #[error("{origin}: {}{message}", span.as_ref().map(|s| format!("{s}: ")).unwrap_or_default())]
     Parse {
         /// File name.
@@ -74,8 +76,9 @@ pub enum CraneError {
         /// "line L, column C" where known.
         span: Option<String>,
     },
-    /// A value is out of its allowed range, or the DH chain is not of the
-    /// slew / boom / boom / telescope structure the inverse kinematics solves.
+    /// A value out of its allowed range (negative, NaN, empty, zero-length),
+    /// or a crane whose DH chain is not of the slew / boom / boom /
+    /// telescope structure the inverse kinematics solves.
     #[error("{origin}: {field}: {reason}")]
     Invalid {
         /// File name.
@@ -85,6 +88,18 @@ pub enum CraneError {
         /// Why it is rejected.
         reason: String,
     },
+}
+
+impl FileError {
+    /// The TOML reader's error `e` on `text`, the contents of `origin`,
+    /// with its line and column.
+    pub fn toml(origin: &str, text: &str, e: &toml::de::Error) -> FileError {
+        FileError::Parse {
+            origin: origin.to_string(),
+            message: e.message().to_string(),
+            span: e.span().map(|s| crate::crane::line_col(text, s.start)),
+        }
+    }
 }
 
 /// Which side of a limit was crossed.
@@ -150,42 +165,6 @@ pub enum KinematicsError {
     /// velocities along the path are undefined (e.g. booms stretched straight).
     #[error("the booms' Jacobian is singular here: joint velocities along the path are undefined")]
     Singular,
-}
-
-/// A motion spec could not be read or is invalid.
-#[derive(Debug, Error)]
-pub enum SpecError {
-    /// The file could not be read.
-    #[error("{origin}: cannot read: {source}")]
-    Io {
-        /// File name.
-        origin: String,
-        /// The operating system's reason.
-        source: std::io::Error,
-    },
-    /// Malformed TOML, an unknown key or kind, or a missing field.
-    #[error("{origin}: {}{message}", span.as_ref().map(|s| format!("{s}: ")).unwrap_or_default())]
-    Parse {
-        /// File name.
-        origin: String,
-        /// What the TOML reader reported.
-        message: String,
-        /// "line L, column C" where known.
-        span: Option<String>,
-    },
-    /// A value out of range (negative, NaN, empty, zero-length).
-    #[error("{origin}: {field}: {reason}")]
-    Invalid {
-        /// File name.
-        origin: String,
-        /// Dotted path of the offending field.
-        field: String,
-        /// Why it is rejected.
-        reason: String,
-    },
-    /// The crane file the spec names is invalid.
-    #[error(transparent)]
-    Crane(#[from] CraneError),
 }
 
 /// Planning failed.
@@ -266,9 +245,10 @@ pub enum PlanError {
 /// source.
 #[derive(Debug, Error)]
 pub enum MotionsError {
-    /// The motion spec (or the crane file it names) is unreadable or invalid.
+    /// An input file (the motion spec, the crane file it names, a crane or
+    /// plant file given on the command line) is unreadable or invalid.
     #[error(transparent)]
-    Spec(#[from] SpecError),
+    File(#[from] FileError),
     /// Planning the spec failed.
     #[error("{origin}: {source}")]
     Plan {
@@ -298,13 +278,6 @@ pub enum MotionsError {
     /// An output file could not be written.
     #[error(transparent)]
     Output(#[from] crate::output::OutputError),
-    /// A crane file given on the command line is unreadable or invalid.
-    #[error(transparent)]
-    Crane(#[from] CraneError),
-    /// A plant file given for the URDF's mass properties is unreadable or
-    /// invalid.
-    #[error(transparent)]
-    PlantFile(#[from] crate::urdf::PlantFileError),
     /// A command-line value is out of its range.
     #[error("{0}")]
     Argument(String),

@@ -9,8 +9,8 @@ use std::path::{Path as FsPath, PathBuf};
 
 use serde::Deserialize;
 
-use crate::crane::{line_col, Crane, DEFAULT_CRANE_NAME};
-use crate::error::{FieldError, SpecError};
+use crate::crane::{Crane, DEFAULT_CRANE_NAME};
+use crate::error::{FieldError, FileError};
 use crate::optimize::{Objective, OptimizerSettings};
 use crate::path::{CartesianPath, Circle, Parabola, Spline};
 use crate::telescope::TelescopeKind;
@@ -313,8 +313,8 @@ pub struct MotionSpec {
     pub control: ControlChoice,
 }
 
-fn invalid(origin: &str, field: &str, reason: String) -> SpecError {
-    SpecError::Invalid {
+fn invalid(origin: &str, field: &str, reason: String) -> FileError {
+    FileError::Invalid {
         origin: origin.to_string(),
         field: field.to_string(),
         reason,
@@ -324,7 +324,7 @@ fn invalid(origin: &str, field: &str, reason: String) -> SpecError {
 /// A number as a user wrote it: plain, or in exponent form when plain would
 /// be unreadable (1e-300 prints 300 zeros).
 /// Every value within ±[`MAX_PATH_COORDINATE_M`].
-fn within_reach(origin: &str, field: &str, values: &[f64]) -> Result<(), SpecError> {
+fn within_reach(origin: &str, field: &str, values: &[f64]) -> Result<(), FileError> {
     match values.iter().find(|v| v.abs() > MAX_PATH_COORDINATE_M) {
         Some(v) => Err(invalid(
             origin,
@@ -338,7 +338,7 @@ fn within_reach(origin: &str, field: &str, values: &[f64]) -> Result<(), SpecErr
     }
 }
 
-fn finite(origin: &str, field: &str, values: &[f64]) -> Result<(), SpecError> {
+fn finite(origin: &str, field: &str, values: &[f64]) -> Result<(), FileError> {
     match values.iter().find(|v| !v.is_finite()) {
         Some(v) => Err(invalid(origin, field, format!("must be finite, got {v}"))),
         None => Ok(()),
@@ -348,9 +348,9 @@ fn finite(origin: &str, field: &str, values: &[f64]) -> Result<(), SpecError> {
 impl MotionSpec {
     /// Reads and validates a spec file; a relative `crane` path is resolved
     /// against the spec's folder.
-    pub fn from_file(path: &FsPath) -> Result<MotionSpec, SpecError> {
+    pub fn from_file(path: &FsPath) -> Result<MotionSpec, FileError> {
         let origin = path.display().to_string();
-        let text = crate::input::read_text(path).map_err(|e| SpecError::Io {
+        let text = crate::input::read_text(path).map_err(|e| FileError::Io {
             origin: origin.clone(),
             source: e,
         })?;
@@ -360,12 +360,8 @@ impl MotionSpec {
 
     /// Parses and validates spec text; `origin` names it in errors and `dir`
     /// resolves a relative crane path.
-    pub fn from_toml_str(text: &str, origin: &str, dir: &FsPath) -> Result<MotionSpec, SpecError> {
-        let file: SpecFile = toml::from_str(text).map_err(|e| SpecError::Parse {
-            origin: origin.to_string(),
-            message: e.message().to_string(),
-            span: e.span().map(|s| line_col(text, s.start)),
-        })?;
+    pub fn from_toml_str(text: &str, origin: &str, dir: &FsPath) -> Result<MotionSpec, FileError> {
+        let file: SpecFile = toml::from_str(text).map_err(|e| FileError::toml(origin, text, &e))?;
         if file.name.trim().is_empty() {
             return Err(invalid(origin, "name", "must not be empty".into()));
         }
@@ -431,7 +427,7 @@ impl MotionSpec {
 }
 
 /// `[optimization]`: the evaluation budget and its work bound.
-fn check_optimization(o: &OptimizationSpec, origin: &str) -> Result<(), SpecError> {
+fn check_optimization(o: &OptimizationSpec, origin: &str) -> Result<(), FileError> {
     if !(10..=MAX_EVALUATIONS).contains(&o.max_evaluations) {
         return Err(invalid(
             origin,
@@ -465,7 +461,7 @@ fn check_optimization(o: &OptimizationSpec, origin: &str) -> Result<(), SpecErro
 }
 
 /// `[margins]`: the position margin and the velocity fraction.
-fn check_margins(margins: &MarginsSpec, origin: &str) -> Result<(), SpecError> {
+fn check_margins(margins: &MarginsSpec, origin: &str) -> Result<(), FileError> {
     finite(origin, "margins.position", &[margins.position])?;
     finite(
         origin,
@@ -490,7 +486,7 @@ fn check_margins(margins: &MarginsSpec, origin: &str) -> Result<(), SpecError> {
 }
 
 /// `[profile]`: the grid and the fractions.
-fn check_profile(p: &ProfileSpec, origin: &str) -> Result<(), SpecError> {
+fn check_profile(p: &ProfileSpec, origin: &str) -> Result<(), FileError> {
     finite(origin, "profile.paper_fraction", &[p.paper_fraction])?;
     finite(origin, "profile.limit_fraction", &[p.limit_fraction])?;
     if !(16..=MAX_MOTION_GRID_POINTS).contains(&p.grid_points) {
@@ -526,7 +522,7 @@ fn check_motion(
     p: &ProfileSpec,
     periodic: bool,
     origin: &str,
-) -> Result<(), SpecError> {
+) -> Result<(), FileError> {
     finite(origin, "motion.sample_period_s", &[m.sample_period_s])?;
     finite(
         origin,
@@ -586,7 +582,7 @@ fn check_motion(
     Ok(())
 }
 
-fn build_path(spec: &PathSpec, origin: &str) -> Result<CartesianPath, SpecError> {
+fn build_path(spec: &PathSpec, origin: &str) -> Result<CartesianPath, FileError> {
     match spec {
         PathSpec::Circle {
             radius_m,
@@ -697,8 +693,8 @@ fn build_telescope(
     spec: &TelescopeSpec,
     path: &CartesianPath,
     origin: &str,
-) -> Result<(TelescopeKind, Option<Vec<f64>>), SpecError> {
-    let order = |max: usize| -> Result<usize, SpecError> {
+) -> Result<(TelescopeKind, Option<Vec<f64>>), FileError> {
+    let order = |max: usize| -> Result<usize, FileError> {
         match spec.order {
             None => Err(invalid(
                 origin,
@@ -778,7 +774,7 @@ kind = "fourier"
 order = 2
 "#;
 
-    fn parse(text: &str) -> Result<MotionSpec, SpecError> {
+    fn parse(text: &str) -> Result<MotionSpec, FileError> {
         MotionSpec::from_toml_str(text, "s.toml", FsPath::new("."))
     }
 

@@ -37,6 +37,7 @@ use nalgebra::{Matrix3, Matrix4, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::crane::{Crane, JointKind, JOINT_NAMES};
+use crate::error::FileError;
 use crate::JOINTS;
 
 /// Radius of the visual cylinders [m]: about a forestry boom's half-width.
@@ -125,57 +126,17 @@ impl ActuatorGeometry {
     }
 }
 
-/// A plant file could not be read or has no usable link masses.
-#[derive(Debug, thiserror::Error)]
-pub enum PlantFileError {
-    /// The file could not be read.
-    #[error("{origin}: cannot read: {source}")]
-    Io {
-        /// File name.
-        origin: String,
-        /// The operating system's reason.
-        source: std::io::Error,
-    },
-    /// The TOML is malformed or lacks `links`/`payload_kg`.
-    #[error("{origin}: {message}")]
-    Parse {
-        /// File name.
-        origin: String,
-        /// What the TOML reader reported, with line and column.
-        message: String,
-    },
-    /// A value is out of range.
-    #[error("{origin}: {field}: {reason}")]
-    Invalid {
-        /// File name.
-        origin: String,
-        /// The field.
-        field: String,
-        /// Why.
-        reason: String,
-    },
-}
-
 impl PlantBodies {
     /// Reads the link masses and the payload of a plant file.
-    pub fn from_file(path: &FsPath) -> Result<PlantBodies, PlantFileError> {
+    pub fn from_file(path: &FsPath) -> Result<PlantBodies, FileError> {
         let origin = path.display().to_string();
-        let text = crate::input::read_text(path).map_err(|source| PlantFileError::Io {
+        let text = crate::input::read_text(path).map_err(|source| FileError::Io {
             origin: origin.clone(),
             source,
         })?;
-        let bodies: PlantBodies = toml::from_str(&text).map_err(|e| PlantFileError::Parse {
-            origin: origin.clone(),
-            message: match e.span() {
-                Some(s) => format!(
-                    "{}: {}",
-                    crate::crane::line_col(&text, s.start),
-                    e.message()
-                ),
-                None => e.message().to_string(),
-            },
-        })?;
-        let invalid = |field: String, reason: String| PlantFileError::Invalid {
+        let bodies: PlantBodies =
+            toml::from_str(&text).map_err(|e| FileError::toml(&origin, &text, &e))?;
+        let invalid = |field: String, reason: String| FileError::Invalid {
             origin: origin.clone(),
             field,
             reason,
