@@ -530,9 +530,22 @@ fn bake_one(
         return Ok(());
     };
     write(path, &key.sign(&baked.table))?;
+    report_bake(&spec.name, &baked, crane, key);
+    say!("wrote {}", path.display());
+    Ok(())
+}
+
+/// Prints what the bake of `name` on `crane` measured and set: the load
+/// points, tracking, supervision, trim, start check and estimator fit.
+fn report_bake(
+    name: &str,
+    baked: &crane_sim::build::bake::Baked,
+    crane: &SimCrane,
+    key: &SigningKey,
+) {
     say!(
         "{}: {} samples, {} bytes, recorded on crane {}, fingerprint {}, signed with {}",
-        spec.name,
+        name,
         baked.recording.ticks.len(),
         baked.table.len(),
         crane.label,
@@ -611,8 +624,6 @@ fn bake_one(
             baked.fit.rms[1], baked.fit.rms[2], baked.fit.rms[3]
         ),
     }
-    say!("wrote {}", path.display());
-    Ok(())
 }
 
 /// The crane `choice` (`cranes::build`) whose replays integrate at `dt`
