@@ -144,137 +144,26 @@ impl Hydraulics {
     ) -> (Hydraulics, SizingReport) {
         let lim = &chain.crane.limits;
         let margin = params.end_stops.margin;
-        let area = |d: f64| std::f64::consts::PI * d * d / 4.0;
-        let mut actuators = [Actuator {
-            geometry: Geometry::Direct { q_start: 0.0 },
-            area_a: 0.0,
-            area_b: 0.0,
-            stroke: 0.0,
-            dead_volume: 0.0,
-            friction_coulomb: 0.0,
-            friction_viscous: 0.0,
-            valve: ValveAreas {
-                meter_in: [0.0; 2],
-                meter_out: [0.0; 2],
+        // (a validated plant file has exactly 4 actuators; a missing one
+        // stays a zero-area direct actuator)
+        let mut actuators = [Actuator::unsized_from(
+            &ActuatorParams::Rotary {
+                displacement_m3_rad: 0.0,
+                dead_volume_m3: 0.0,
+                friction_coulomb: 0.0,
+                friction_viscous: 0.0,
             },
-            overlap: params.valves.overlap,
-        }; 4];
-        for (j, a) in params.actuators.iter().enumerate() {
-            let (q0, q1) = (lim.q_min[j] - margin, lim.q_max[j] + margin);
-            actuators[j] = match *a {
-                ActuatorParams::Rotary {
-                    displacement_m3_rad,
-                    dead_volume_m3,
-                    friction_coulomb,
-                    friction_viscous,
-                } => Actuator {
-                    geometry: Geometry::Direct { q_start: q0 },
-                    area_a: displacement_m3_rad,
-                    area_b: displacement_m3_rad,
-                    stroke: q1 - q0,
-                    dead_volume: dead_volume_m3,
-                    friction_coulomb,
-                    friction_viscous,
-                    valve: actuators[j].valve,
-                    overlap: params.valves.overlap,
-                },
-                ActuatorParams::Boom {
-                    bore_m,
-                    rod_m,
-                    base_m,
-                    arm_m,
-                    angle_offset_rad,
-                    dead_volume_m3,
-                    friction_coulomb,
-                    friction_viscous,
-                } => {
-                    let l0 = Geometry::length(base_m, arm_m, angle_offset_rad + q0);
-                    let l1 = Geometry::length(base_m, arm_m, angle_offset_rad + q1);
-                    Actuator {
-                        geometry: Geometry::Triangle {
-                            base: base_m,
-                            arm: arm_m,
-                            angle_offset: angle_offset_rad,
-                            length_start: l0,
-                        },
-                        area_a: area(bore_m),
-                        area_b: area(bore_m) - area(rod_m),
-                        stroke: l1 - l0,
-                        dead_volume: dead_volume_m3,
-                        friction_coulomb,
-                        friction_viscous,
-                        valve: actuators[j].valve,
-                        overlap: params.valves.overlap,
-                    }
-                }
-                ActuatorParams::Telescope {
-                    bore_m,
-                    rod_m,
-                    dead_volume_m3,
-                    friction_coulomb,
-                    friction_viscous,
-                } => Actuator {
-                    geometry: Geometry::Direct { q_start: q0 },
-                    area_a: area(bore_m),
-                    area_b: area(bore_m) - area(rod_m),
-                    stroke: q1 - q0,
-                    dead_volume: dead_volume_m3,
-                    friction_coulomb,
-                    friction_viscous,
-                    valve: actuators[j].valve,
-                    overlap: params.valves.overlap,
-                },
-            };
+            (0.0, 0.0),
+            params.valves.overlap,
+        ); 4];
+        for (j, (slot, a)) in actuators.iter_mut().zip(&params.actuators).enumerate() {
+            *slot = Actuator::unsized_from(
+                a,
+                (lim.q_min[j] - margin, lim.q_max[j] + margin),
+                params.valves.overlap,
+            );
         }
-        // Valve sizing.
-        let f = &params.fluid;
-        let s = &params.supply;
-        let unit_flow = |dp: f64| {
-            orifice_flow(
-                1.0,
-                dp,
-                f.discharge_coefficient,
-                f.density_kg_m3,
-                f.laminar_dp_pa,
-            )
-        };
-        let q_ref = params.valves.reference_q;
-        let gravity = chain.gravity_torques(&q_ref);
-        let back = params.valves.min_back_pressure_pa;
-        let mut report = SizingReport {
-            reference_arm: [0.0; 4],
-            holding_force: [0.0; 4],
-        };
-        for (j, act) in actuators.iter_mut().enumerate() {
-            let (lo, hi) = (lim.q_min[j], lim.q_max[j]);
-            let arm_mean = (0..=20)
-                .map(|k| {
-                    act.geometry
-                        .at(lo + (hi - lo) * (0.25 + 0.5 * k as f64 / 20.0))
-                        .1
-                })
-                .sum::<f64>()
-                / 21.0;
-            let arm_ref = act.geometry.at(q_ref[j]).1;
-            let holding = gravity[j] / arm_ref;
-            report.reference_arm[j] = arm_mean;
-            report.holding_force[j] = holding;
-            for (dir, rated) in [(0usize, rated_pos[j]), (1usize, rated_neg[j].abs())] {
-                let speed = rated * arm_mean;
-                let friction = act.friction_coulomb + act.friction_viscous * speed;
-                let (in_area, out_area, outlet_dp) = if dir == 0 {
-                    // p_A·A_A − p_B·A_B = F_g + friction, p_A ≥ back
-                    let p_b = back.max((back * act.area_a - holding - friction) / act.area_b);
-                    (act.area_a, act.area_b, p_b - s.tank_pa)
-                } else {
-                    // p_A·A_A − p_B·A_B = F_g − friction, p_B ≥ back
-                    let p_a = back.max((holding - friction + back * act.area_b) / act.area_a);
-                    (act.area_b, act.area_a, p_a - s.tank_pa)
-                };
-                act.valve.meter_in[dir] = in_area * speed / unit_flow(s.compensator_dp_pa);
-                act.valve.meter_out[dir] = out_area * speed / unit_flow(outlet_dp.max(back));
-            }
-        }
+        let report = size_valves(&mut actuators, params, chain, rated_pos, rated_neg);
         (
             Hydraulics {
                 actuators,
@@ -399,6 +288,147 @@ impl Hydraulics {
         qb += leak - p.valves.relief_gain_m3_s_pa * (pb - s.relief_pa).max(0.0);
         (qa, qb)
     }
+}
+
+impl Actuator {
+    /// The actuator of plant-file entry `a` over the joint travel `q0 … q1`
+    /// (the limits widened by the end stops' margin), its valve not yet
+    /// sized (areas 0: [`size_valves`]).
+    fn unsized_from(a: &ActuatorParams, (q0, q1): (f64, f64), overlap: f64) -> Actuator {
+        let area = |d: f64| std::f64::consts::PI * d * d / 4.0;
+        let valve = ValveAreas {
+            meter_in: [0.0; 2],
+            meter_out: [0.0; 2],
+        };
+        match *a {
+            ActuatorParams::Rotary {
+                displacement_m3_rad,
+                dead_volume_m3,
+                friction_coulomb,
+                friction_viscous,
+            } => Actuator {
+                geometry: Geometry::Direct { q_start: q0 },
+                area_a: displacement_m3_rad,
+                area_b: displacement_m3_rad,
+                stroke: q1 - q0,
+                dead_volume: dead_volume_m3,
+                friction_coulomb,
+                friction_viscous,
+                valve,
+                overlap,
+            },
+            ActuatorParams::Boom {
+                bore_m,
+                rod_m,
+                base_m,
+                arm_m,
+                angle_offset_rad,
+                dead_volume_m3,
+                friction_coulomb,
+                friction_viscous,
+            } => {
+                let l0 = Geometry::length(base_m, arm_m, angle_offset_rad + q0);
+                let l1 = Geometry::length(base_m, arm_m, angle_offset_rad + q1);
+                Actuator {
+                    geometry: Geometry::Triangle {
+                        base: base_m,
+                        arm: arm_m,
+                        angle_offset: angle_offset_rad,
+                        length_start: l0,
+                    },
+                    area_a: area(bore_m),
+                    area_b: area(bore_m) - area(rod_m),
+                    stroke: l1 - l0,
+                    dead_volume: dead_volume_m3,
+                    friction_coulomb,
+                    friction_viscous,
+                    valve,
+                    overlap,
+                }
+            }
+            ActuatorParams::Telescope {
+                bore_m,
+                rod_m,
+                dead_volume_m3,
+                friction_coulomb,
+                friction_viscous,
+            } => Actuator {
+                geometry: Geometry::Direct { q_start: q0 },
+                area_a: area(bore_m),
+                area_b: area(bore_m) - area(rod_m),
+                stroke: q1 - q0,
+                dead_volume: dead_volume_m3,
+                friction_coulomb,
+                friction_viscous,
+                valve,
+                overlap,
+            },
+        }
+    }
+}
+
+/// Sizes every actuator's valve so that full opening gives `rated_pos` /
+/// `rated_neg` joint velocities at the reference configuration (mid-range
+/// moment arm, gravity load of `chain`): each meter-in edge passes the
+/// rated flow at the compensator's ΔP, each meter-out edge at the outlet
+/// pressure that holds the load (at least the back pressure).
+fn size_valves(
+    actuators: &mut [Actuator; 4],
+    params: &PlantParams,
+    chain: &Chain,
+    rated_pos: [f64; 4],
+    rated_neg: [f64; 4],
+) -> SizingReport {
+    let lim = &chain.crane.limits;
+    let f = &params.fluid;
+    let s = &params.supply;
+    let unit_flow = |dp: f64| {
+        orifice_flow(
+            1.0,
+            dp,
+            f.discharge_coefficient,
+            f.density_kg_m3,
+            f.laminar_dp_pa,
+        )
+    };
+    let q_ref = params.valves.reference_q;
+    let gravity = chain.gravity_torques(&q_ref);
+    let back = params.valves.min_back_pressure_pa;
+    let mut report = SizingReport {
+        reference_arm: [0.0; 4],
+        holding_force: [0.0; 4],
+    };
+    for (j, act) in actuators.iter_mut().enumerate() {
+        let (lo, hi) = (lim.q_min[j], lim.q_max[j]);
+        let arm_mean = (0..=20)
+            .map(|k| {
+                act.geometry
+                    .at(lo + (hi - lo) * (0.25 + 0.5 * k as f64 / 20.0))
+                    .1
+            })
+            .sum::<f64>()
+            / 21.0;
+        let arm_ref = act.geometry.at(q_ref[j]).1;
+        let holding = gravity[j] / arm_ref;
+        report.reference_arm[j] = arm_mean;
+        report.holding_force[j] = holding;
+        for (dir, rated) in [(0usize, rated_pos[j]), (1usize, rated_neg[j].abs())] {
+            let speed = rated * arm_mean;
+            let friction = act.friction_coulomb + act.friction_viscous * speed;
+            let (in_area, out_area, outlet_dp) = if dir == 0 {
+                // p_A·A_A − p_B·A_B = F_g + friction, p_A ≥ back
+                let p_b = back.max((back * act.area_a - holding - friction) / act.area_b);
+                (act.area_a, act.area_b, p_b - s.tank_pa)
+            } else {
+                // p_A·A_A − p_B·A_B = F_g − friction, p_B ≥ back
+                let p_a = back.max((holding - friction + back * act.area_b) / act.area_a);
+                (act.area_b, act.area_a, p_a - s.tank_pa)
+            };
+            act.valve.meter_in[dir] = in_area * speed / unit_flow(s.compensator_dp_pa);
+            act.valve.meter_out[dir] = out_area * speed / unit_flow(outlet_dp.max(back));
+        }
+    }
+    report
 }
 
 impl crate::build::trim_design::ValveInverse for Hydraulics {
