@@ -78,105 +78,17 @@ pub fn circle(ctx: &Context) -> Result<Report, SimError> {
     let plan = ctx.plan("circle")?;
     let log = ctx.replay(&table, [0.0; 4], ctx.seed)?;
     write_mcap(&log, &ctx.file("circle.mcap"))?;
-    let m = metrics(&log);
-    let revs = per_revolution(&log, &plan);
-
-    // recorded on the lab crane without the re-planning from rest (the
-    // paper's Bezier estimator: a calibration from rest is meaningless for
-    // a motion that starts at speed)
-    let mut no_rest_spec = ctx.spec("circle")?;
-    no_rest_spec.motion.start_from_rest = false;
-    // the jerk-limited profile is rest to rest by construction: the motion
-    // at speed is the time-optimal one with free ends
-    no_rest_spec.profile.method = crane_motions::spec::ProfileMethod::Toppra;
-    let settings = BakeSettings {
-        start_moving: true,
-        estimator: EstimatorChoice::PaperBezier,
-        ..ctx.settings
-    };
-    let no_rest = bake(&no_rest_spec, &ctx.nominal, &ctx.lab, &settings, [0; 16])?;
-    let log_nr = ctx.replay(&no_rest.table, [0.0; 4], ctx.seed)?;
+    let (log_nr, plan_nr) = circle_not_replanned(ctx)?;
     write_mcap(&log_nr, &ctx.file("circle-no-replan.mcap"))?;
-    let m_nr = metrics(&log_nr);
-    let revs_nr = per_revolution(&log_nr, &no_rest.plan);
-
-    line_chart(
-        &ctx.file("circle-xz.svg"),
-        "Circle in open loop (x-z plane): plan vs replay (cf. paper Fig. 6)",
-        "x [m]",
-        "z [m]",
-        &[
-            Series {
-                label: "planned".into(),
-                color: RED,
-                points: tip_xz(&log, true),
-                dashed: true,
-            },
-            Series {
-                label: "open loop, re-planned from rest".into(),
-                color: BLUE,
-                points: tip_xz(&log, false),
-                dashed: false,
-            },
-            Series {
-                label: "open loop, not re-planned".into(),
-                color: GREY,
-                points: tip_xz(&log_nr, false),
-                dashed: false,
-            },
-        ],
-    )?;
-    line_chart(
-        &ctx.file("circle-deviation.svg"),
-        "Circle: boom-tip deviation from the plan",
-        "t [s]",
-        "deviation [mm]",
-        &[
-            Series {
-                label: "re-planned from rest".into(),
-                color: BLUE,
-                points: tip_deviation(&log),
-                dashed: false,
-            },
-            Series {
-                label: "not re-planned".into(),
-                color: GREY,
-                points: tip_deviation(&log_nr),
-                dashed: false,
-            },
-        ],
-    )?;
-    let mut md = String::from("## Circle, open loop (Fig. 6)\n\n");
-    let _ = writeln!(md, "{METRICS_HEADER}");
-    let _ = writeln!(
-        md,
-        "{}",
-        metrics_row("re-planned from rest", &m, log.final_state.name())
-    );
-    let _ = writeln!(
-        md,
-        "{}",
-        metrics_row("not re-planned", &m_nr, log_nr.final_state.name())
-    );
-    let _ = writeln!(md, "\nWithout re-planning the recorded signal starts at speed while the crane starts at rest: {}.", last_event(&log_nr));
-    let _ = writeln!(md, "\nTip deviation per revolution [mm] (max / RMS):\n\n| revolution | re-planned | not re-planned |\n|---|---|---|");
-    for (k, (a, b)) in revs.iter().zip(&revs_nr).enumerate() {
-        let _ = writeln!(
-            md,
-            "| {} | {:.1} / {:.1} | {:.1} / {:.1} |",
-            k + 1,
-            1e3 * a.0,
-            1e3 * a.1,
-            1e3 * b.0,
-            1e3 * b.1
-        );
-    }
-    let _ = writeln!(
-        md,
-        "\nCycle time {:.3} s per revolution; table {} bytes (`motions/library/circle.bin`, fingerprint {}).\n\nFigures: `circle-xz.svg`, `circle-deviation.svg`; logs: `circle.mcap`, `circle-no-replan.mcap`.\n",
-        plan.cycle_time_s.unwrap_or(f64::NAN),
+    circle_figures(ctx, &log, &log_nr)?;
+    let (m, m_nr) = (metrics(&log), metrics(&log_nr));
+    let revs = per_revolution(&log, &plan);
+    let revs_nr = per_revolution(&log_nr, &plan_nr);
+    let md = circle_markdown(
+        (&log, &m, &revs),
+        (&log_nr, &m_nr, &revs_nr),
+        plan.cycle_time_s,
         table.len(),
-        log.fingerprint
     );
     let per_rev = |r: &[(f64, f64)]| {
         r.iter()
@@ -203,6 +115,121 @@ pub fn circle(ctx: &Context) -> Result<Report, SimError> {
             ),
         ],
     })
+}
+
+/// The circle recorded on the lab crane without the re-planning from rest
+/// (the paper's Bezier estimator: a calibration from rest is meaningless
+/// for a motion that starts at speed), replayed: its log and its plan.
+fn circle_not_replanned(ctx: &Context) -> Result<(ReplayLog, Plan), SimError> {
+    let mut no_rest_spec = ctx.spec("circle")?;
+    no_rest_spec.motion.start_from_rest = false;
+    // the jerk-limited profile is rest to rest by construction: the motion
+    // at speed is the time-optimal one with free ends
+    no_rest_spec.profile.method = crane_motions::spec::ProfileMethod::Toppra;
+    let settings = BakeSettings {
+        start_moving: true,
+        estimator: EstimatorChoice::PaperBezier,
+        ..ctx.settings
+    };
+    let no_rest = bake(&no_rest_spec, &ctx.nominal, &ctx.lab, &settings, [0; 16])?;
+    let log = ctx.replay(&no_rest.table, [0.0; 4], ctx.seed)?;
+    Ok((log, no_rest.plan))
+}
+
+/// Fig. 6's figures: the tip in the x-z plane and its deviation from the
+/// plan, re-planned (`log`) and not (`log_nr`).
+fn circle_figures(ctx: &Context, log: &ReplayLog, log_nr: &ReplayLog) -> Result<(), SimError> {
+    line_chart(
+        &ctx.file("circle-xz.svg"),
+        "Circle in open loop (x-z plane): plan vs replay (cf. paper Fig. 6)",
+        "x [m]",
+        "z [m]",
+        &[
+            Series {
+                label: "planned".into(),
+                color: RED,
+                points: tip_xz(log, true),
+                dashed: true,
+            },
+            Series {
+                label: "open loop, re-planned from rest".into(),
+                color: BLUE,
+                points: tip_xz(log, false),
+                dashed: false,
+            },
+            Series {
+                label: "open loop, not re-planned".into(),
+                color: GREY,
+                points: tip_xz(log_nr, false),
+                dashed: false,
+            },
+        ],
+    )?;
+    line_chart(
+        &ctx.file("circle-deviation.svg"),
+        "Circle: boom-tip deviation from the plan",
+        "t [s]",
+        "deviation [mm]",
+        &[
+            Series {
+                label: "re-planned from rest".into(),
+                color: BLUE,
+                points: tip_deviation(log),
+                dashed: false,
+            },
+            Series {
+                label: "not re-planned".into(),
+                color: GREY,
+                points: tip_deviation(log_nr),
+                dashed: false,
+            },
+        ],
+    )?;
+    Ok(())
+}
+
+/// The circle's section of the summary: both replays' metrics, the
+/// not-re-planned one's stop, the deviation per revolution, the cycle time
+/// and the table.
+fn circle_markdown(
+    (log, m, revs): (&ReplayLog, &Metrics, &[(f64, f64)]),
+    (log_nr, m_nr, revs_nr): (&ReplayLog, &Metrics, &[(f64, f64)]),
+    cycle_time_s: Option<f64>,
+    table_len: usize,
+) -> String {
+    let mut md = String::from("## Circle, open loop (Fig. 6)\n\n");
+    let _ = writeln!(md, "{METRICS_HEADER}");
+    let _ = writeln!(
+        md,
+        "{}",
+        metrics_row("re-planned from rest", m, log.final_state.name())
+    );
+    let _ = writeln!(
+        md,
+        "{}",
+        metrics_row("not re-planned", m_nr, log_nr.final_state.name())
+    );
+    let _ = writeln!(md, "\nWithout re-planning the recorded signal starts at speed while the crane starts at rest: {}.", last_event(log_nr));
+    let _ = writeln!(md, "\nTip deviation per revolution [mm] (max / RMS):\n\n| revolution | re-planned | not re-planned |\n|---|---|---|");
+    for (k, (a, b)) in revs.iter().zip(revs_nr).enumerate() {
+        let _ = writeln!(
+            md,
+            "| {} | {:.1} / {:.1} | {:.1} / {:.1} |",
+            k + 1,
+            1e3 * a.0,
+            1e3 * a.1,
+            1e3 * b.0,
+            1e3 * b.1
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nCycle time {:.3} s per revolution; table {} bytes (`motions/library/circle.bin`, fingerprint {}).\n\nFigures: `circle-xz.svg`, `circle-deviation.svg`; logs: `circle.mcap`, `circle-no-replan.mcap`.\n",
+        cycle_time_s.unwrap_or(f64::NAN),
+        table_len,
+        log.fingerprint
+    );
+    md
 }
 
 fn joint_series(
