@@ -1,5 +1,5 @@
-//! Whole-chain tests across crates live in `tests/tests/`; this library only
-//! locates the repository's files for them.
+//! Whole-chain tests across crates live in `tests/tests/chain/` (one test
+//! binary); this library only locates the repository's files for them.
 #![forbid(unsafe_code)]
 
 use std::path::PathBuf;
