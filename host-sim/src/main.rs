@@ -319,6 +319,12 @@ enum Command {
         /// (the others stay at the crane's own).
         #[arg(long, default_value = "payload,oil,zeros")]
         vary: String,
+        /// Write the docs' report into this file instead of printing one
+        /// variant: every variant the docs show (payload; oil; zeros;
+        /// payload,oil; payload,oil,zeros) and the zero shifts
+        /// (`docs/working-day.md`, which CI checks).
+        #[arg(long)]
+        report: Option<PathBuf>,
     },
     /// The crane's rated load: the largest tip mass at which every library
     /// motion keeps every chamber 20% below the relief and below the
@@ -769,7 +775,8 @@ fn run(cli: Cli) -> Result<(), SimError> {
             crane,
             library,
             vary,
-        } => working_day(&setup, runs, &crane, &library, &vary),
+            report,
+        } => working_day(&setup, runs, &crane, &library, &vary, report.as_deref()),
         Command::TrimStudy { revolutions, specs } => trim_study(&setup, revolutions, specs),
         Command::Recording(RecordingCommand::Import {
             log,
@@ -998,26 +1005,15 @@ fn working_day(
     crane: &str,
     library: &Path,
     vary: &str,
+    report: Option<&Path>,
 ) -> Result<(), SimError> {
-    use crane_sim::studies::working_day::{summarize, working_day, zero_shifts, Vary};
+    use crane_sim::studies::working_day::{section, Vary, REPORT_VARIANTS};
     check_count("--runs", runs, 100_000)?;
-    let mut varied = Vary {
-        payload: false,
-        oil: false,
-        zeros: false,
-    };
-    for c in vary.split(',').map(str::trim) {
-        match c {
-            "payload" => varied.payload = true,
-            "oil" => varied.oil = true,
-            "zeros" => varied.zeros = true,
-            other => {
-                return Err(SimError::Invalid(format!(
-                    "--vary {vary}: unknown condition {other:?} (payload, oil, zeros)"
-                )))
-            }
-        }
-    }
+    let varied = Vary::parse(vary).map_err(|other| {
+        SimError::Invalid(format!(
+            "--vary {vary}: unknown condition {other:?} (payload, oil, zeros)"
+        ))
+    })?;
     let lab = crane_at(setup.dt, crane, &setup.params, &setup.crane)?;
     let envelope = lab.params.envelope.ok_or_else(|| {
         SimError::Invalid(format!(
@@ -1025,67 +1021,47 @@ fn working_day(
             lab.label
         ))
     })?;
-    say!(
-        "working day on crane {}: {runs} held-out runs per motion, varying {vary} (tip mass uniform {:.0} … {:.0} kg, oil {:.0} … {:.0} °C, transducer zeros ±{:.0} kPa; the others the crane's own), starts ±{} rad/m",
-        lab.label,
-        envelope.grapple_kg,
-        envelope.rated_payload_kg,
-        envelope.oil_temperature_c[0],
-        envelope.oil_temperature_c[1],
-        envelope.transducer_zero_spread_pa * 1e-3,
-        crane_sim::studies::working_day::START_OFFSET
+    let tables: Vec<(&str, Vec<u8>)> = LIBRARY
+        .iter()
+        .map(|&(name, _, _)| Ok((name, crane_sim::build::library::table(library, name)?)))
+        .collect::<Result<_, SimError>>()?;
+    let Some(path) = report else {
+        let text = section(
+            &tables,
+            &lab,
+            &setup.params,
+            &envelope,
+            runs,
+            varied,
+            vary,
+            true,
+        )?;
+        say!("{}", text.trim_end());
+        return Ok(());
+    };
+    // every variant the docs report, then the zero shifts once
+    let mut text = format!(
+        "# A working day on crane {}\n\nWritten by `cargo run --release -p crane-sim -- working-day --report docs/working-day.md` ({runs} runs per motion and variant, the committed library; CI checks that this file is what the command writes). Deterministic: the same seeds on every machine.\n\n",
+        lab.label
     );
-    say!("| motion | finished | refused at start | stopped running (the faults of every run not finished) | tip max of finished [mm] | estimate RMS q2 / q3 / q4 (baseline) | worst decile estimate / baseline q2 / q3 / q4 | tip mass at rest: RMS / max error [kg] (% of rated) |");
-    say!("|---|---|---|---|---|---|---|---|");
-    for &(name, _, _) in &LIBRARY {
-        let table = crane_sim::build::library::table(library, name)?;
-        let outcomes = working_day(&table, &lab, &setup.params, runs, varied)?;
-        let d = summarize(name, &outcomes, &envelope);
-        let faults: Vec<String> = d.faults.iter().map(|(f, n)| format!("{n} {f}")).collect();
-        let ratio = |j: usize| {
-            d.deciles
-                .iter()
-                .map(|(e, b)| if b[j] > 0.0 { e[j] / b[j] } else { 0.0 })
-                .fold(0.0, f64::max)
-        };
-        say!(
-            "| {name} | {} / {} | {} | {}{} | {:.0} | {:.4} / {:.4} / {:.4} ({:.4} / {:.4} / {:.4}) | {:.2} / {:.2} / {:.2} | {:.1} / {:.1} ({:.1}%) |",
-            d.finished,
-            d.runs,
-            d.refused,
-            d.stopped,
-            if faults.is_empty() { String::new() } else { format!(" ({})", faults.join(", ")) },
-            1e3 * d.tip_max_m,
-            d.estimate_rms[1],
-            d.estimate_rms[2],
-            d.estimate_rms[3],
-            d.baseline_rms[1],
-            d.baseline_rms[2],
-            d.baseline_rms[3],
-            ratio(1),
-            ratio(2),
-            ratio(3),
-            d.load_rms_kg,
-            d.load_max_kg,
-            100.0 * d.load_rms_kg / envelope.rated_payload_kg
-        );
+    for (k, variant) in REPORT_VARIANTS.iter().enumerate() {
+        let varied = Vary::parse(variant)
+            .map_err(|c| SimError::Invalid(format!("variant {variant}: {c}")))?;
+        let last = k + 1 == REPORT_VARIANTS.len();
+        text.push_str(&section(
+            &tables,
+            &lab,
+            &setup.params,
+            &envelope,
+            runs,
+            varied,
+            variant,
+            last,
+        )?);
+        text.push('\n');
     }
-    say!("50 kPa zero shift on one channel from key-on (crane's own tip mass and oil, nominal start): channel ±: outcome");
-    for &(name, _, _) in &LIBRARY {
-        let table = crane_sim::build::library::table(library, name)?;
-        let cases = zero_shifts(&table, &lab, &setup.params)?;
-        let line: Vec<String> = cases
-            .iter()
-            .map(|(ch, shift, o)| {
-                format!(
-                    "{ch}{} {}",
-                    if *shift > 0.0 { "+" } else { "−" },
-                    o.fault.as_deref().unwrap_or(o.state)
-                )
-            })
-            .collect();
-        say!("  {name}: {}", line.join(", "));
-    }
+    write(path, text.as_bytes())?;
+    say!("wrote {}", path.display());
     Ok(())
 }
 

@@ -593,8 +593,41 @@ fn working_day_reports_every_motion_and_refuses_an_unknown_condition() {
     let text = String::from_utf8_lossy(&r.stdout);
     for motion in ["circle", "parabola", "parabola-trim", "pile-to-bunk"] {
         assert!(text.contains(&format!("| {motion} | ")), "{text}");
-        assert!(text.contains(&format!("  {motion}: 0+ ")), "{text}");
+        assert!(text.contains(&format!("- {motion}: 0+ ")), "{text}");
     }
+    // the docs' report: every variant, the zero shifts once, into a file
+    let dir = scratch("working-day-report");
+    let report = dir.join("working-day.md");
+    let r = run(&[
+        "working-day",
+        "--runs",
+        "2",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = std::fs::read_to_string(&report).unwrap();
+    for variant in [
+        "payload",
+        "oil",
+        "zeros",
+        "payload,oil",
+        "payload,oil,zeros",
+    ] {
+        assert!(text.contains(&format!("## Varied: {variant}\n")), "{text}");
+    }
+    assert_eq!(text.matches("50 kPa zero shift").count(), 1, "{text}");
+    // a report that cannot be written: one error line naming the file
+    assert_error(
+        &run(&[
+            "working-day",
+            "--runs",
+            "1",
+            "--report",
+            dir.to_str().unwrap(),
+        ]),
+        &[dir.to_str().unwrap()],
+    );
     assert_error(
         &run(&["working-day", "--vary", "payload,rain"]),
         &["--vary payload,rain: unknown condition \"rain\" (payload, oil, zeros)"],

@@ -57,6 +57,25 @@ pub struct Vary {
 }
 
 impl Vary {
+    /// The conditions named in `list` (comma-separated: payload, oil,
+    /// zeros), or the first unknown name.
+    pub fn parse(list: &str) -> Result<Vary, String> {
+        let mut v = Vary {
+            payload: false,
+            oil: false,
+            zeros: false,
+        };
+        for c in list.split(',').map(str::trim) {
+            match c {
+                "payload" => v.payload = true,
+                "oil" => v.oil = true,
+                "zeros" => v.zeros = true,
+                other => return Err(other.to_string()),
+            }
+        }
+        Ok(v)
+    }
+
     /// Every condition.
     pub const ALL: Vary = Vary {
         payload: true,
@@ -348,4 +367,104 @@ pub fn zero_shifts(
         })
         .collect::<Vec<_>>();
     crate::error::in_order(runs)
+}
+
+/// The variants `crane-sim working-day --report` writes, in order.
+pub const REPORT_VARIANTS: [&str; 5] = [
+    "payload",
+    "oil",
+    "zeros",
+    "payload,oil",
+    "payload,oil,zeros",
+];
+
+/// One variant's section in markdown: what was drawn, a row per motion of
+/// `tables` (name, table bytes), and with `zero_shifts` the 50 kPa zero
+/// shift on each channel.
+#[allow(clippy::too_many_arguments)]
+pub fn section(
+    tables: &[(&str, Vec<u8>)],
+    crane: &SimCrane,
+    nominal: &PlantParams,
+    envelope: &crate::params::Envelope,
+    runs: usize,
+    vary: Vary,
+    vary_label: &str,
+    zero_shift_line: bool,
+) -> Result<String, SimError> {
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    let _ = writeln!(out, "## Varied: {vary_label}\n");
+    let _ = writeln!(
+        out,
+        "working day on crane {}: {runs} held-out runs per motion, varying {vary_label} (tip mass uniform {:.0} … {:.0} kg, oil {:.0} … {:.0} °C, transducer zeros ±{:.0} kPa; the others the crane's own), starts ±{} rad/m\n",
+        crane.label,
+        envelope.grapple_kg,
+        envelope.rated_payload_kg,
+        envelope.oil_temperature_c[0],
+        envelope.oil_temperature_c[1],
+        envelope.transducer_zero_spread_pa * 1e-3,
+        START_OFFSET
+    );
+    let _ = writeln!(out, "| motion | finished | refused at start | stopped running (the faults of every run not finished) | tip max of finished [mm] | estimate RMS q2 / q3 / q4 (baseline) | worst decile estimate / baseline q2 / q3 / q4 | tip mass at rest: RMS / max error [kg] (% of rated) |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+    for (name, table) in tables {
+        let outcomes = working_day(table, crane, nominal, runs, vary)?;
+        let _ = writeln!(
+            out,
+            "{}",
+            table_row(&summarize(name, &outcomes, envelope), envelope)
+        );
+    }
+    if zero_shift_line {
+        let _ = writeln!(out, "\n50 kPa zero shift on one channel from key-on (crane's own tip mass and oil, nominal start): channel ±: outcome\n");
+        for (name, table) in tables {
+            let cases = zero_shifts(table, crane, nominal)?;
+            let line: Vec<String> = cases
+                .iter()
+                .map(|(ch, shift, o)| {
+                    format!(
+                        "{ch}{} {}",
+                        if *shift > 0.0 { "+" } else { "−" },
+                        o.fault.as_deref().unwrap_or(o.state)
+                    )
+                })
+                .collect();
+            let _ = writeln!(out, "- {name}: {}", line.join(", "));
+        }
+    }
+    Ok(out)
+}
+
+/// A motion's row of the working day's table.
+fn table_row(d: &MotionDay, envelope: &crate::params::Envelope) -> String {
+    let faults: Vec<String> = d.faults.iter().map(|(f, n)| format!("{n} {f}")).collect();
+    let ratio = |j: usize| {
+        d.deciles
+            .iter()
+            .map(|(e, b)| if b[j] > 0.0 { e[j] / b[j] } else { 0.0 })
+            .fold(0.0, f64::max)
+    };
+    format!(
+        "| {} | {} / {} | {} | {}{} | {:.0} | {:.4} / {:.4} / {:.4} ({:.4} / {:.4} / {:.4}) | {:.2} / {:.2} / {:.2} | {:.1} / {:.1} ({:.1}%) |",
+        d.motion,
+        d.finished,
+        d.runs,
+        d.refused,
+        d.stopped,
+        if faults.is_empty() { String::new() } else { format!(" ({})", faults.join(", ")) },
+        1e3 * d.tip_max_m,
+        d.estimate_rms[1],
+        d.estimate_rms[2],
+        d.estimate_rms[3],
+        d.baseline_rms[1],
+        d.baseline_rms[2],
+        d.baseline_rms[3],
+        ratio(1),
+        ratio(2),
+        ratio(3),
+        d.load_rms_kg,
+        d.load_max_kg,
+        100.0 * d.load_rms_kg / envelope.rated_payload_kg
+    )
 }
