@@ -214,8 +214,9 @@ impl Cost {
     }
 }
 
-#[inline(never)] // its own frame, not merged with the boot check's
-fn run(library: &Library) -> Result<(), Failure> {
+/// The vector's input file and the output file, named by the first two
+/// semihosting arguments.
+fn vector_files() -> Result<(File, File), Failure> {
     let args = env::args::<512>()?;
     let mut it = (&args).into_iter();
     let _program = it.next();
@@ -223,9 +224,82 @@ fn run(library: &Library) -> Result<(), Failure> {
         return Err(Failure::Usage);
     };
     let (mut in_buf, mut out_buf) = ([0u8; 256], [0u8; 256]);
-    let mut input = File::open(c_path(input_arg, &mut in_buf)?)?;
-    let mut output = File::create(c_path(output_arg, &mut out_buf)?)?;
+    let input = File::open(c_path(input_arg, &mut in_buf)?)?;
+    let output = File::create(c_path(output_arg, &mut out_buf)?)?;
+    Ok((input, output))
+}
 
+/// Times the library image's check (directory signature, every table's
+/// SHA-256) again, on the clock: main's ran before it.
+fn log_image_cost(library: &Library, calib: u64) {
+    let t0 = now();
+    let image_ok = crane_core::image::LibraryImage::parse_verified(region(), library.trusted_keys)
+        .map(|i| i.byte_len());
+    defmt::info!(
+        "image cost: {=u64} instructions for the library image's check ({=usize} bytes, verified: {=bool})",
+        instructions(elapsed(t0), calib),
+        image_ok.unwrap_or(0),
+        image_ok.is_ok()
+    );
+}
+
+/// Times the signature check alone, of the table at `index`.
+fn log_signature_cost(library: &Library, index: u8, calib: u64) {
+    if let Some(m) = library.motions.get(usize::from(index)) {
+        let t0 = now();
+        let verified = crane_core::signature::verify(m.bytes, library.trusted_keys).is_ok();
+        defmt::info!(
+            "signature cost: {=u64} instructions for {=usize} bytes (verified: {=bool})",
+            instructions(elapsed(t0), calib),
+            m.bytes.len(),
+            verified
+        );
+    }
+}
+
+/// The PWM duties and the power enable the application set on `tick` are
+/// what `output` commands: each valve's duty, power on while running.
+fn check_valve_outputs(
+    tick: u32,
+    duties: &[Cell<u16>; 4],
+    power: &Cell<bool>,
+    output: &crane_core::StepOutput,
+) -> Result<(), Failure> {
+    for ((valve, duty), command) in (0u8..).zip(duties).zip(output.valves) {
+        if duty.get() != duty_for(command, MAX_DUTY) {
+            return Err(Failure::OutputMismatch { tick, valve });
+        }
+    }
+    if power.get() != (output.status.state == State::Running) {
+        return Err(Failure::OutputMismatch { tick, valve: 4 });
+    }
+    Ok(())
+}
+
+/// The cost lines the QEMU tests read: `Controller::step` alone, and
+/// `App::tick` over the running ticks and over all of them.
+fn log_tick_costs(step_cost: &Cost, running: &Cost, all: &Cost, calib: u64) {
+    defmt::info!(
+        "step cost: Controller::step {=u64} instructions mean, {=u64} max over {=u32} ticks",
+        instructions(step_cost.mean(), calib),
+        instructions(step_cost.max, calib),
+        step_cost.ticks
+    );
+    defmt::info!(
+        "tick cost: App::tick {=u64} instructions mean, {=u64} max over {=u32} running ticks; {=u64} mean, {=u64} max over all {=u32} ticks (SysTick calibration: {=u64} counts per 20000 nops)",
+        instructions(running.mean(), calib),
+        instructions(running.max, calib),
+        running.ticks,
+        instructions(all.mean(), calib),
+        instructions(all.max, calib),
+        all.ticks,
+        calib
+    );
+}
+
+#[inline(never)] // its own frame, not merged with the boot check's
+fn run(library: &Library) -> Result<(), Failure> {
+    let (mut input, mut output) = vector_files()?;
     let mut header_bytes = [0u8; HEADER_LEN];
     input.read_exact(&mut header_bytes)?;
     let header = VectorHeader::decode(&header_bytes)?;
@@ -252,17 +326,7 @@ fn run(library: &Library) -> Result<(), Failure> {
     let valves = recorded_valves(&duties, &power)?;
     let calib = start_clock();
 
-    // the image check (directory signature, every table's SHA-256), timed
-    // again here: main's ran before the clock
-    let t0 = now();
-    let image_ok = crane_core::image::LibraryImage::parse_verified(region(), library.trusted_keys)
-        .map(|i| i.byte_len());
-    defmt::info!(
-        "image cost: {=u64} instructions for the library image's check ({=usize} bytes, verified: {=bool})",
-        instructions(elapsed(t0), calib),
-        image_ok.unwrap_or(0),
-        image_ok.is_ok()
-    );
+    log_image_cost(library, calib);
     // the boot check: every table's signature, CRC and values
     let t0 = now();
     let mut app = App::new(
@@ -283,17 +347,7 @@ fn run(library: &Library) -> Result<(), Failure> {
     for e in app.events() {
         crane_firmware::log::event(e);
     }
-    // the signature check alone, of the vector's table
-    if let Some(m) = library.motions.get(usize::from(index)) {
-        let t0 = now();
-        let verified = crane_core::signature::verify(m.bytes, library.trusted_keys).is_ok();
-        defmt::info!(
-            "signature cost: {=u64} instructions for {=usize} bytes (verified: {=bool})",
-            instructions(elapsed(t0), calib),
-            m.bytes.len(),
-            verified
-        );
-    }
+    log_signature_cost(library, index, calib);
     let (mut all, mut running) = (Cost::default(), Cost::default());
 
     // A bare controller on the same inputs: its `step` alone is timed, and
@@ -349,34 +403,12 @@ fn run(library: &Library) -> Result<(), Failure> {
                 vector_us: header.period_us,
             });
         }
-        for ((valve, duty), command) in (0u8..).zip(&duties).zip(report.output.valves) {
-            if duty.get() != duty_for(command, MAX_DUTY) {
-                return Err(Failure::OutputMismatch { tick, valve });
-            }
-        }
-        if power.get() != (report.output.status.state == State::Running) {
-            return Err(Failure::OutputMismatch { tick, valve: 4 });
-        }
+        check_valve_outputs(tick, &duties, &power, &report.output)?;
         let out: [u8; OUTPUT_LEN] = vector::encode_output(&report.output);
         output.write_all(&out)?;
     }
     defmt::info!("golden vector: {=u32} ticks written", header.ticks);
-    defmt::info!(
-        "step cost: Controller::step {=u64} instructions mean, {=u64} max over {=u32} ticks",
-        instructions(step_cost.mean(), calib),
-        instructions(step_cost.max, calib),
-        step_cost.ticks
-    );
-    defmt::info!(
-        "tick cost: App::tick {=u64} instructions mean, {=u64} max over {=u32} running ticks; {=u64} mean, {=u64} max over all {=u32} ticks (SysTick calibration: {=u64} counts per 20000 nops)",
-        instructions(running.mean(), calib),
-        instructions(running.max, calib),
-        running.ticks,
-        instructions(all.mean(), calib),
-        instructions(all.max, calib),
-        all.ticks,
-        calib
-    );
+    log_tick_costs(&step_cost, &running, &all, calib);
     Ok(())
 }
 
