@@ -19,9 +19,12 @@
 //!   fixed-point tracking controller (feed-forward plus PI) a plan is
 //!   recorded with, on the board and in the simulator.
 //! - [`zeroing`]: the transducers' key-on zeroing in the vented crane.
-//! - [`estimator`], [`load`], [`trim`]: what a host that builds tables
-//!   mirrors bit for bit — the ΔP filter and the pressure map, the load
-//!   points and the tip mass at rest, the pressure-feedback trim.
+//! - [`mirror`]: what a host that builds tables must compute exactly as the
+//!   controller does (the ΔP filter, the window count, the map's scales),
+//!   in one place.
+//! - [`estimator`], [`load`], [`trim`]: the pressure map and the paper's
+//!   Bezier segments, the load points and the tip mass at rest, the
+//!   pressure-feedback trim.
 //! - `vector` (feature `vector`): golden-vector records (tick inputs and
 //!   outputs as bytes) for comparing the firmware with the host bit for bit.
 //!
@@ -86,6 +89,7 @@ mod fixed;
 pub mod image;
 pub mod load;
 pub mod manifest;
+pub mod mirror;
 mod oil;
 mod plausibility;
 mod safety;

@@ -11,8 +11,8 @@
 //! same bytes.
 
 use crane_core::encode::{encode, EstimatorSpec, OilSpec, SegmentSpec, TableSpec, WindowSpec};
-use crane_core::estimator::DpFilter;
-use crane_core::table::{window_count, FINGERPRINT_LEN, MAX_DOMAIN_PA};
+use crane_core::mirror::{window_count, DpFilter, MAX_DOMAIN_PA};
+use crane_core::table::FINGERPRINT_LEN;
 use crane_core::{
     Celsius, ControlMode, JointPos, MotionTable, Pascal, SafetyLimits, SensorCalibration,
     ValveCommand,

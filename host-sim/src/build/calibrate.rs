@@ -30,8 +30,7 @@
 //!   first [`BAND_RUNS`] moving runs and every static pose.
 
 use crane_core::encode::WindowSpec;
-use crane_core::estimator::{LOAD_BIAS_BITS, PRIOR_BITS};
-use crane_core::table::MAX_DOMAIN_PA;
+use crane_core::mirror::{LOAD_BIAS_BITS, MAX_DOMAIN_PA, PRIOR_BITS};
 use crane_core::State;
 use crane_core::{JointPos, MotionTable, Pascal};
 use nalgebra::{DMatrix, DVector};
@@ -111,7 +110,7 @@ pub struct Row {
 }
 
 /// Unit of the load regressor δm \[kg\] (the estimator's).
-pub const LOAD_UNIT_KG: f64 = crane_core::estimator::LOAD_UNIT_KG as f64;
+pub const LOAD_UNIT_KG: f64 = crane_core::mirror::LOAD_UNIT_KG as f64;
 
 /// Fit quality on the calibration runs (the training data).
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]

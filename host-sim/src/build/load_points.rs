@@ -28,7 +28,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crane_core::encode::{LoadSpec, TableSpec};
-use crane_core::load::REST_GAIN_BITS;
+use crane_core::mirror::REST_GAIN_BITS;
 use crane_core::Kilograms;
 
 use crate::build::sessions::{

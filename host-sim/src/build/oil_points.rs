@@ -44,7 +44,7 @@
 use rayon::prelude::*;
 
 use crane_core::encode::{OilSpec, TableSpec};
-use crane_core::table::MAX_DOMAIN_PA;
+use crane_core::mirror::MAX_DOMAIN_PA;
 use crane_core::{Celsius, OilSensorCalibration, Pascal, State};
 
 use crate::build::load_points::Loads;

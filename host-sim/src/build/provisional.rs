@@ -5,7 +5,7 @@
 //! clamped) every pressure-map window's band at the format's bound.
 
 use crane_core::encode::{EstimatorSpec, TableSpec};
-use crane_core::table::MAX_DOMAIN_PA;
+use crane_core::mirror::MAX_DOMAIN_PA;
 use crane_core::{ControlMode, JointPos, Kilograms, Pascal};
 
 /// A deviation limit or start tolerance that never fires, for the
