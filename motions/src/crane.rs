@@ -137,111 +137,124 @@ impl Crane {
             ));
         }
         for (i, link) in self.links.iter().enumerate() {
-            for (name, v) in [
-                ("theta", link.theta),
-                ("d", link.d),
-                ("a", link.a),
-                ("alpha", link.alpha),
-            ] {
-                if !v.is_finite() {
-                    return Err(FieldError::new(
-                        format!("links[{i}].{name}"),
-                        format!("must be finite, got {v}"),
-                    ));
-                }
-                if v.abs() > MAX_LINK_PARAMETER {
-                    return Err(FieldError::new(
-                        format!("links[{i}].{name}"),
-                        format!(
-                            "must be within ±{MAX_LINK_PARAMETER}, got {}",
-                            crate::error::shown(v)
-                        ),
-                    ));
-                }
-            }
+            validate_link(i, link)?;
         }
-        let l = &self.limits;
         for j in 0..JOINTS {
-            let checks = [
-                ("q_min", l.q_min[j]),
-                ("q_max", l.q_max[j]),
-                ("qd_min", l.qd_min[j]),
-                ("qd_max", l.qd_max[j]),
-                ("qdd_max", l.qdd_max[j]),
-                ("qddd_max", l.qddd_max[j]),
-            ];
-            for (name, v) in checks {
-                if !v.is_finite() {
-                    return Err(FieldError::new(
-                        format!("limits.{name}[{j}]"),
-                        format!("must be finite, got {v}"),
-                    ));
-                }
-            }
-            // magnitudes no crane has: the lab crane's are 1–3 orders below
-            for (name, v, bound) in [
-                ("q_min", l.q_min[j], MAX_POSITION),
-                ("q_max", l.q_max[j], MAX_POSITION),
-                ("qd_min", l.qd_min[j], MAX_VELOCITY),
-                ("qd_max", l.qd_max[j], MAX_VELOCITY),
-                ("qdd_max", l.qdd_max[j], MAX_ACCELERATION),
-                ("qddd_max", l.qddd_max[j], MAX_JERK),
-            ] {
-                if v.abs() > bound {
-                    return Err(FieldError::new(
-                        format!("limits.{name}[{j}]"),
-                        format!("must be within ±{bound}, got {}", crate::error::shown(v)),
-                    ));
-                }
-            }
-            if l.q_min[j] >= l.q_max[j] {
-                return Err(FieldError::new(
-                    format!("limits.q_min[{j}]"),
-                    format!(
-                        "must be below limits.q_max[{j}] = {}, got {}",
-                        l.q_max[j], l.q_min[j]
-                    ),
-                ));
-            }
-            if l.qd_min[j] >= 0.0 {
-                return Err(FieldError::new(
-                    format!("limits.qd_min[{j}]"),
-                    format!("must be negative, got {}", l.qd_min[j]),
-                ));
-            }
-            if l.qd_max[j] <= 0.0 {
-                return Err(FieldError::new(
-                    format!("limits.qd_max[{j}]"),
-                    format!("must be positive, got {}", l.qd_max[j]),
-                ));
-            }
-            for (name, v) in [("qdd_max", l.qdd_max[j]), ("qddd_max", l.qddd_max[j])] {
-                if v <= 0.0 {
-                    return Err(FieldError::new(
-                        format!("limits.{name}[{j}]"),
-                        format!("must be positive, got {v}"),
-                    ));
-                }
-            }
-            for (name, v) in [
-                ("qd_min", -l.qd_min[j]),
-                ("qd_max", l.qd_max[j]),
-                ("qdd_max", l.qdd_max[j]),
-                ("qddd_max", l.qddd_max[j]),
-            ] {
-                if v < MIN_RATE_LIMIT {
-                    return Err(FieldError::new(
-                        format!("limits.{name}[{j}]"),
-                        format!(
-                            "must be at least {MIN_RATE_LIMIT} in size, got {}",
-                            crate::error::shown(if name == "qd_min" { -v } else { v })
-                        ),
-                    ));
-                }
-            }
+            validate_joint_limits(&self.limits, j)?;
         }
         crate::kinematics::check_structure(&self.links)
     }
+}
+
+/// DH row `i`: every parameter finite and within ±[`MAX_LINK_PARAMETER`].
+fn validate_link(i: usize, link: &DhLink) -> Result<(), FieldError> {
+    for (name, v) in [
+        ("theta", link.theta),
+        ("d", link.d),
+        ("a", link.a),
+        ("alpha", link.alpha),
+    ] {
+        if !v.is_finite() {
+            return Err(FieldError::new(
+                format!("links[{i}].{name}"),
+                format!("must be finite, got {v}"),
+            ));
+        }
+        if v.abs() > MAX_LINK_PARAMETER {
+            return Err(FieldError::new(
+                format!("links[{i}].{name}"),
+                format!(
+                    "must be within ±{MAX_LINK_PARAMETER}, got {}",
+                    crate::error::shown(v)
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Joint `j`'s limits: finite, of magnitudes a crane has, ordered
+/// (q_min < q_max, qd_min < 0 < qd_max, positive acceleration and jerk)
+/// and each rate limit at least [`MIN_RATE_LIMIT`] in size.
+fn validate_joint_limits(l: &JointLimits, j: usize) -> Result<(), FieldError> {
+    let checks = [
+        ("q_min", l.q_min[j]),
+        ("q_max", l.q_max[j]),
+        ("qd_min", l.qd_min[j]),
+        ("qd_max", l.qd_max[j]),
+        ("qdd_max", l.qdd_max[j]),
+        ("qddd_max", l.qddd_max[j]),
+    ];
+    for (name, v) in checks {
+        if !v.is_finite() {
+            return Err(FieldError::new(
+                format!("limits.{name}[{j}]"),
+                format!("must be finite, got {v}"),
+            ));
+        }
+    }
+    // magnitudes no crane has: the lab crane's are 1–3 orders below
+    for (name, v, bound) in [
+        ("q_min", l.q_min[j], MAX_POSITION),
+        ("q_max", l.q_max[j], MAX_POSITION),
+        ("qd_min", l.qd_min[j], MAX_VELOCITY),
+        ("qd_max", l.qd_max[j], MAX_VELOCITY),
+        ("qdd_max", l.qdd_max[j], MAX_ACCELERATION),
+        ("qddd_max", l.qddd_max[j], MAX_JERK),
+    ] {
+        if v.abs() > bound {
+            return Err(FieldError::new(
+                format!("limits.{name}[{j}]"),
+                format!("must be within ±{bound}, got {}", crate::error::shown(v)),
+            ));
+        }
+    }
+    if l.q_min[j] >= l.q_max[j] {
+        return Err(FieldError::new(
+            format!("limits.q_min[{j}]"),
+            format!(
+                "must be below limits.q_max[{j}] = {}, got {}",
+                l.q_max[j], l.q_min[j]
+            ),
+        ));
+    }
+    if l.qd_min[j] >= 0.0 {
+        return Err(FieldError::new(
+            format!("limits.qd_min[{j}]"),
+            format!("must be negative, got {}", l.qd_min[j]),
+        ));
+    }
+    if l.qd_max[j] <= 0.0 {
+        return Err(FieldError::new(
+            format!("limits.qd_max[{j}]"),
+            format!("must be positive, got {}", l.qd_max[j]),
+        ));
+    }
+    for (name, v) in [("qdd_max", l.qdd_max[j]), ("qddd_max", l.qddd_max[j])] {
+        if v <= 0.0 {
+            return Err(FieldError::new(
+                format!("limits.{name}[{j}]"),
+                format!("must be positive, got {v}"),
+            ));
+        }
+    }
+    for (name, v) in [
+        ("qd_min", -l.qd_min[j]),
+        ("qd_max", l.qd_max[j]),
+        ("qdd_max", l.qdd_max[j]),
+        ("qddd_max", l.qddd_max[j]),
+    ] {
+        if v < MIN_RATE_LIMIT {
+            return Err(FieldError::new(
+                format!("limits.{name}[{j}]"),
+                format!(
+                    "must be at least {MIN_RATE_LIMIT} in size, got {}",
+                    crate::error::shown(if name == "qd_min" { -v } else { v })
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Largest |θ|, |d|, |a|, |α| of a DH row [m or rad]: 100. A forestry
