@@ -739,23 +739,7 @@ impl Sessions for Recorded {
 
     fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError> {
         let path = self.from.play_path(table, request);
-        let (header, messages) = read_session(&path).map_err(|e| match e {
-            SimError::File { .. } if !path.exists() => refused(
-                &path,
-                None,
-                format!(
-                    "missing: the build asks for {} session {} of this table{}",
-                    request.kind.name(),
-                    request.index,
-                    if request.kind == SessionKind::Calibration {
-                        " (too few calibration runs recorded?)"
-                    } else {
-                        ""
-                    }
-                ),
-            ),
-            e => e,
-        })?;
+        let (header, messages) = read_play_session(&path, request)?;
         let parsed: MotionTable<'_> = parse_table(table)?;
         let period_us = parsed.header().table_period_us;
         self.check_header(&path, &header, request.kind, period_us, messages.len())?;
@@ -786,49 +770,8 @@ impl Sessions for Recorded {
             &self.kit.channels,
             records.iter().map(|r| (&r.q, &r.kit_counts)),
         )?;
-        let ticks: Vec<SessionTick> = records
-            .iter()
-            .enumerate()
-            .map(|(k, r)| {
-                Ok(SessionTick {
-                    state: state_named(&r.state).ok_or_else(|| {
-                        refused(&path, Some(k), format!("unknown state {:?}", r.state))
-                    })?,
-                    sample: r.sample,
-                    q: r.q,
-                    kit_counts: r.kit_counts,
-                    q_nominal: r.q_nominal,
-                    estimate: r.estimate,
-                    filtered_dp: r.filtered_dp,
-                    load: Kilograms::from_raw(r.load_raw),
-                    counts: r.counts,
-                    oil_counts: r.oil_counts,
-                    valves: r.valves,
-                })
-            })
-            .collect::<Result<_, SimError>>()?;
-        // whole: a rest pose to its start tick, a run to the table's end
-        let finished = ticks.last().is_some_and(|t| t.state == State::Finished);
-        if request.rest_only && ticks.len() != DEFAULT_START_TICK {
-            return Err(refused(
-                &path,
-                None,
-                format!(
-                    "cut short: {} ticks at rest, the build asks for {DEFAULT_START_TICK}",
-                    ticks.len()
-                ),
-            ));
-        }
-        if !request.rest_only && !finished {
-            return Err(refused(
-                &path,
-                None,
-                format!(
-                    "cut short: {} ticks, and the table did not finish",
-                    ticks.len()
-                ),
-            ));
-        }
+        let ticks = session_ticks(&path, &records)?;
+        check_whole(&path, request, &ticks)?;
         let q: Vec<[f64; 4]> = ticks.iter().map(|t| t.q).collect();
         let period_s = f64::from(period_us) * 1e-6;
         self.check_positions(
@@ -844,6 +787,84 @@ impl Sessions for Recorded {
         }
         Ok(SessionLog { ticks })
     }
+}
+
+/// A play's recording at `path`: its header and tick messages, or, where
+/// there is no file, why the build needs it.
+fn read_play_session(
+    path: &Path,
+    request: &RunRequest,
+) -> Result<(SessionHeader, Vec<Vec<u8>>), SimError> {
+    read_session(path).map_err(|e| match e {
+        SimError::File { .. } if !path.exists() => refused(
+            path,
+            None,
+            format!(
+                "missing: the build asks for {} session {} of this table{}",
+                request.kind.name(),
+                request.index,
+                if request.kind == SessionKind::Calibration {
+                    " (too few calibration runs recorded?)"
+                } else {
+                    ""
+                }
+            ),
+        ),
+        e => e,
+    })
+}
+
+/// A play's ticks as the builder reads them, each state named as the
+/// controller names it.
+fn session_ticks(path: &Path, records: &[PlayRecord]) -> Result<Vec<SessionTick>, SimError> {
+    records
+        .iter()
+        .enumerate()
+        .map(|(k, r)| {
+            Ok(SessionTick {
+                state: state_named(&r.state).ok_or_else(|| {
+                    refused(path, Some(k), format!("unknown state {:?}", r.state))
+                })?,
+                sample: r.sample,
+                q: r.q,
+                kit_counts: r.kit_counts,
+                q_nominal: r.q_nominal,
+                estimate: r.estimate,
+                filtered_dp: r.filtered_dp,
+                load: Kilograms::from_raw(r.load_raw),
+                counts: r.counts,
+                oil_counts: r.oil_counts,
+                valves: r.valves,
+            })
+        })
+        .collect()
+}
+
+/// A play is whole: a rest pose to its start tick, a run to the table's
+/// end.
+fn check_whole(path: &Path, request: &RunRequest, ticks: &[SessionTick]) -> Result<(), SimError> {
+    let finished = ticks.last().is_some_and(|t| t.state == State::Finished);
+    if request.rest_only && ticks.len() != DEFAULT_START_TICK {
+        return Err(refused(
+            path,
+            None,
+            format!(
+                "cut short: {} ticks at rest, the build asks for {DEFAULT_START_TICK}",
+                ticks.len()
+            ),
+        ));
+    }
+    if !request.rest_only && !finished {
+        return Err(refused(
+            path,
+            None,
+            format!(
+                "cut short: {} ticks, and the table did not finish",
+                ticks.len()
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The session's first tick within [`START_MISS`] of the planned start.
