@@ -1242,24 +1242,7 @@ fn replay_command(
     scenario: Option<&Path>,
 ) -> Result<(), SimError> {
     let crane = &setup.crane;
-    let bytes = crane_sim::build::signing::read_table(table)?;
-    let parsed = crane_core::MotionTable::parse(&bytes).map_err(|e| SimError::Table {
-        path: table.display().to_string(),
-        message: e.to_string(),
-    })?;
-    let header = *parsed.header();
-    let initial = header.initial.map(|v| v.to_f64());
-    if let Some((joint, bound, limit)) = crane.limits.position_violation(&initial, 1e-6) {
-        return Err(SimError::Table {
-            path: table.display().to_string(),
-            message: format!(
-                "made for another crane: its initial {} = {:.4} is {bound} {limit} of crane {}",
-                crane_motions::crane::JOINT_NAMES[joint],
-                initial[joint],
-                crane.name
-            ),
-        });
-    }
+    let (bytes, header) = table_for_crane(table, crane)?;
     let period_s = f64::from(header.table_period_us) * 1e-6;
     let duration_s = f64::from(header.sample_count - 1) * period_s;
     let mut resolved = match scenario {
@@ -1305,9 +1288,54 @@ fn replay_command(
     let name = scenario.map_or_else(|| stem(table), |s| format!("{}-{}", stem(table), stem(s)));
     write_mcap(&log, &out.join(format!("{name}.mcap")))?;
     let me = metrics(&log);
+    write_replay_metrics(
+        &log,
+        &me,
+        &on.label,
+        &out.join(format!("{name}-metrics.json")),
+    )?;
+    print_replay(&name, &log, &me, &on.label);
+    say!("wrote {}", out.display());
+    Ok(())
+}
+
+/// The signed table at `path`, its signature verified, parsed, and made
+/// for `crane` (its initial configuration within the crane's limits).
+fn table_for_crane(
+    path: &Path,
+    crane: &Crane,
+) -> Result<(Vec<u8>, crane_core::table::TableHeader), SimError> {
+    let bytes = crane_sim::build::signing::read_table(path)?;
+    let parsed = crane_core::MotionTable::parse(&bytes).map_err(|e| SimError::Table {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let header = *parsed.header();
+    let initial = header.initial.map(|v| v.to_f64());
+    if let Some((joint, bound, limit)) = crane.limits.position_violation(&initial, 1e-6) {
+        return Err(SimError::Table {
+            path: path.display().to_string(),
+            message: format!(
+                "made for another crane: its initial {} = {:.4} is {bound} {limit} of crane {}",
+                crane_motions::crane::JOINT_NAMES[joint],
+                initial[joint],
+                crane.name
+            ),
+        });
+    }
+    Ok((bytes, header))
+}
+
+/// A replay's metrics as JSON (`TABLE-SCENARIO-metrics.json`).
+fn write_replay_metrics(
+    log: &crane_sim::replays::replay::ReplayLog,
+    me: &crane_sim::replays::replay::Metrics,
+    crane_label: &str,
+    path: &Path,
+) -> Result<(), SimError> {
     let text = serde_json::to_string_pretty(&serde_json::json!({
         "motion": log.name,
-        "crane": on.label,
+        "crane": crane_label,
         "final_state": log.final_state.name(),
         "fault": log.fault,
         "abort_t_s": log.abort_t_s,
@@ -1323,11 +1351,21 @@ fn replay_command(
         "fingerprint": log.fingerprint,
         "events": log.events,
     }))?;
-    write(&out.join(format!("{name}-metrics.json")), text.as_bytes())?;
+    write(path, text.as_bytes())
+}
+
+/// What a replay did, for the terminal: its end, the tip's deviation, the
+/// estimate against the nominal positions, its events.
+fn print_replay(
+    name: &str,
+    log: &crane_sim::replays::replay::ReplayLog,
+    me: &crane_sim::replays::replay::Metrics,
+    crane_label: &str,
+) {
     say!(
         "{name}: {} on crane {} ({} running samples), table fingerprint {}",
         log.final_state,
-        on.label,
+        crane_label,
         me.samples,
         log.fingerprint
     );
@@ -1348,8 +1386,6 @@ fn replay_command(
     for e in &log.events {
         say!("  t = {:.2} s: {}", e.t, e.message);
     }
-    say!("wrote {}", out.display());
-    Ok(())
 }
 
 /// The experiments' context: the lab crane and the fleet at `--dt`, the
