@@ -1607,6 +1607,44 @@ fn commissioning_plan_of(
     )
 }
 
+/// The streamed session's rows, phases and commands are the golden
+/// vector's expected outputs at `expected` (QEMU's check), or the first
+/// tick they differ.
+fn check_streamed_outputs(
+    decoded: &crane_sim::build::board_stream::Decoded,
+    expected: &Path,
+    log: &Path,
+) -> Result<(), SimError> {
+    let bytes = read_file(expected)?;
+    let streamed: Vec<u8> = decoded
+        .records
+        .iter()
+        .flat_map(|r| {
+            crane_core::vector::encode_commissioning_output(
+                r.row,
+                r.phase,
+                &r.commands.map(crane_core::ValveCommand::from_raw),
+            )
+        })
+        .collect();
+    if streamed != bytes {
+        let n = crane_core::vector::COMMISSIONING_OUTPUT_LEN;
+        let tick = streamed
+            .chunks(n)
+            .zip(bytes.chunks(n))
+            .position(|(a, b)| a != b)
+            .unwrap_or(streamed.len().min(bytes.len()) / n);
+        return Err(SimError::Invalid(format!(
+            "{}: the streamed session differs from {} from tick {tick} ({} and {} ticks)",
+            log.display(),
+            expected.display(),
+            streamed.len() / n,
+            bytes.len() / n
+        )));
+    }
+    Ok(())
+}
+
 /// `recording import LOG --elf ELF --plan PLAN --out DIR`: the board's
 /// stream as a tracking session.
 #[allow(clippy::too_many_arguments)]
@@ -1646,33 +1684,7 @@ fn recording_import(
     let session = crane_sim::build::board_stream::tracking_log(&decoded, &plan)
         .map_err(|e| SimError::Invalid(format!("{}: {e}", log.display())))?;
     if let Some(expected) = expect {
-        let bytes = read_file(expected)?;
-        let streamed: Vec<u8> = decoded
-            .records
-            .iter()
-            .flat_map(|r| {
-                crane_core::vector::encode_commissioning_output(
-                    r.row,
-                    r.phase,
-                    &r.commands.map(crane_core::ValveCommand::from_raw),
-                )
-            })
-            .collect();
-        if streamed != bytes {
-            let n = crane_core::vector::COMMISSIONING_OUTPUT_LEN;
-            let tick = streamed
-                .chunks(n)
-                .zip(bytes.chunks(n))
-                .position(|(a, b)| a != b)
-                .unwrap_or(streamed.len().min(bytes.len()) / n);
-            return Err(SimError::Invalid(format!(
-                "{}: the streamed session differs from {} from tick {tick} ({} and {} ticks)",
-                log.display(),
-                expected.display(),
-                streamed.len() / n,
-                bytes.len() / n
-            )));
-        }
+        check_streamed_outputs(&decoded, expected, log)?;
     }
     let request = crane_sim::build::bake::track_request(
         &setup.settings,
