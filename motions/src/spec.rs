@@ -587,106 +587,126 @@ fn build_path(spec: &PathSpec, origin: &str) -> Result<CartesianPath, FileError>
         PathSpec::Circle {
             radius_m,
             center_xz_m,
-        } => {
-            finite(origin, "path.radius_m", &[*radius_m])?;
-            finite(origin, "path.center_xz_m", center_xz_m)?;
-            within_reach(origin, "path.radius_m", &[*radius_m])?;
-            within_reach(origin, "path.center_xz_m", center_xz_m)?;
-            if *radius_m <= 0.0 {
-                return Err(invalid(
-                    origin,
-                    "path.radius_m",
-                    format!("must be positive, got {radius_m}"),
-                ));
-            }
-            if *radius_m < MIN_CIRCLE_RADIUS_M {
-                return Err(invalid(
-                    origin,
-                    "path.radius_m",
-                    format!(
-                        "must be at least {MIN_CIRCLE_RADIUS_M} m, got {}",
-                        crate::error::shown(*radius_m)
-                    ),
-                ));
-            }
-            Ok(CartesianPath::Circle(Circle {
-                radius: *radius_m,
-                center_x: center_xz_m[0],
-                center_z: center_xz_m[1],
-            }))
-        }
+        } => circle_path(*radius_m, center_xz_m, origin),
         PathSpec::Parabola {
             slew_angle_rad,
             x_range_m,
             z_range_m,
-        } => {
-            finite(origin, "path.slew_angle_rad", &[*slew_angle_rad])?;
-            finite(origin, "path.x_range_m", x_range_m)?;
-            finite(origin, "path.z_range_m", z_range_m)?;
-            within_reach(origin, "path.x_range_m", x_range_m)?;
-            within_reach(origin, "path.z_range_m", z_range_m)?;
-            if slew_angle_rad.abs() >= 1.5 {
-                return Err(invalid(
-                    origin,
-                    "path.slew_angle_rad",
-                    format!(
-                        "must be within ±1.5 rad (x is the path parameter), got {slew_angle_rad}"
-                    ),
-                ));
-            }
-            if x_range_m[0] >= x_range_m[1] {
-                return Err(invalid(
-                    origin,
-                    "path.x_range_m",
-                    format!("must be increasing with non-zero length, got {x_range_m:?}"),
-                ));
-            }
-            if z_range_m[0] >= z_range_m[1] {
-                return Err(invalid(
-                    origin,
-                    "path.z_range_m",
-                    format!("must be [z_min, z_max] with z_min < z_max, got {z_range_m:?}"),
-                ));
-            }
-            Ok(CartesianPath::Parabola(Parabola {
-                slew_angle: *slew_angle_rad,
-                x_start: x_range_m[0],
-                x_end: x_range_m[1],
-                z_min: z_range_m[0],
-                z_max: z_range_m[1],
-            }))
-        }
-        PathSpec::Spline { waypoints_m } => {
-            if !(2..=MAX_SPLINE_WAYPOINTS).contains(&waypoints_m.len()) {
-                return Err(invalid(
-                    origin,
-                    "path.waypoints_m",
-                    format!(
-                        "needs 2 … {MAX_SPLINE_WAYPOINTS} waypoints, got {}",
-                        waypoints_m.len()
-                    ),
-                ));
-            }
-            for (i, w) in waypoints_m.iter().enumerate() {
-                finite(origin, &format!("path.waypoints_m[{i}]"), w)?;
-                within_reach(origin, &format!("path.waypoints_m[{i}]"), w)?;
-            }
-            for (i, pair) in waypoints_m.windows(2).enumerate() {
-                let d: f64 = (0..3)
-                    .map(|k| (pair[1][k] - pair[0][k]).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                if d < 1e-6 {
-                    return Err(invalid(
-                        origin,
-                        &format!("path.waypoints_m[{}]", i + 1),
-                        "repeats the previous waypoint (zero-length segment)".into(),
-                    ));
-                }
-            }
-            Ok(CartesianPath::Spline(Spline::new(waypoints_m.clone())))
+        } => parabola_path(*slew_angle_rad, x_range_m, z_range_m, origin),
+        PathSpec::Spline { waypoints_m } => spline_path(waypoints_m, origin),
+    }
+}
+
+/// The circle of the spec's `path` (eq. 4): radius and centre finite,
+/// within reach, and the radius at least [`MIN_CIRCLE_RADIUS_M`].
+fn circle_path(
+    radius_m: f64,
+    center_xz_m: &[f64; 2],
+    origin: &str,
+) -> Result<CartesianPath, FileError> {
+    finite(origin, "path.radius_m", &[radius_m])?;
+    finite(origin, "path.center_xz_m", center_xz_m)?;
+    within_reach(origin, "path.radius_m", &[radius_m])?;
+    within_reach(origin, "path.center_xz_m", center_xz_m)?;
+    if radius_m <= 0.0 {
+        return Err(invalid(
+            origin,
+            "path.radius_m",
+            format!("must be positive, got {radius_m}"),
+        ));
+    }
+    if radius_m < MIN_CIRCLE_RADIUS_M {
+        return Err(invalid(
+            origin,
+            "path.radius_m",
+            format!(
+                "must be at least {MIN_CIRCLE_RADIUS_M} m, got {}",
+                crate::error::shown(radius_m)
+            ),
+        ));
+    }
+    Ok(CartesianPath::Circle(Circle {
+        radius: radius_m,
+        center_x: center_xz_m[0],
+        center_z: center_xz_m[1],
+    }))
+}
+
+/// The parabola of the spec's `path` (eqs. 6–8): a slew angle within
+/// ±1.5 rad (x is the path parameter) and increasing x and z ranges,
+/// finite and within reach.
+fn parabola_path(
+    slew_angle_rad: f64,
+    x_range_m: &[f64; 2],
+    z_range_m: &[f64; 2],
+    origin: &str,
+) -> Result<CartesianPath, FileError> {
+    finite(origin, "path.slew_angle_rad", &[slew_angle_rad])?;
+    finite(origin, "path.x_range_m", x_range_m)?;
+    finite(origin, "path.z_range_m", z_range_m)?;
+    within_reach(origin, "path.x_range_m", x_range_m)?;
+    within_reach(origin, "path.z_range_m", z_range_m)?;
+    if slew_angle_rad.abs() >= 1.5 {
+        return Err(invalid(
+            origin,
+            "path.slew_angle_rad",
+            format!("must be within ±1.5 rad (x is the path parameter), got {slew_angle_rad}"),
+        ));
+    }
+    if x_range_m[0] >= x_range_m[1] {
+        return Err(invalid(
+            origin,
+            "path.x_range_m",
+            format!("must be increasing with non-zero length, got {x_range_m:?}"),
+        ));
+    }
+    if z_range_m[0] >= z_range_m[1] {
+        return Err(invalid(
+            origin,
+            "path.z_range_m",
+            format!("must be [z_min, z_max] with z_min < z_max, got {z_range_m:?}"),
+        ));
+    }
+    Ok(CartesianPath::Parabola(Parabola {
+        slew_angle: slew_angle_rad,
+        x_start: x_range_m[0],
+        x_end: x_range_m[1],
+        z_min: z_range_m[0],
+        z_max: z_range_m[1],
+    }))
+}
+
+/// The spline of the spec's `path`: 2 … [`MAX_SPLINE_WAYPOINTS`]
+/// waypoints, each finite and within reach, no two in a row the same.
+fn spline_path(waypoints_m: &[[f64; 3]], origin: &str) -> Result<CartesianPath, FileError> {
+    if !(2..=MAX_SPLINE_WAYPOINTS).contains(&waypoints_m.len()) {
+        return Err(invalid(
+            origin,
+            "path.waypoints_m",
+            format!(
+                "needs 2 … {MAX_SPLINE_WAYPOINTS} waypoints, got {}",
+                waypoints_m.len()
+            ),
+        ));
+    }
+    for (i, w) in waypoints_m.iter().enumerate() {
+        finite(origin, &format!("path.waypoints_m[{i}]"), w)?;
+        within_reach(origin, &format!("path.waypoints_m[{i}]"), w)?;
+    }
+    for (i, pair) in waypoints_m.windows(2).enumerate() {
+        let d: f64 = (0..3)
+            .map(|k| (pair[1][k] - pair[0][k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        if d < 1e-6 {
+            return Err(invalid(
+                origin,
+                &format!("path.waypoints_m[{}]", i + 1),
+                "repeats the previous waypoint (zero-length segment)".into(),
+            ));
         }
     }
+    Ok(CartesianPath::Spline(Spline::new(waypoints_m.to_vec())))
 }
 
 fn build_telescope(
