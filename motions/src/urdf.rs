@@ -441,38 +441,7 @@ pub fn urdf(crane: &Crane, bodies: Option<&PlantBodies>) -> String {
             out.push_str(&inertial(&x[i], l.mass_kg, l.com_m, l.inertia_kgm2));
         }
         let _ = writeln!(out, "  </link>");
-        let parent = if i == 0 {
-            "base".to_string()
-        } else {
-            format!("link{i}")
-        };
-        let fixed = origins[i];
-        let kind = match link.joint {
-            JointKind::Revolute => "revolute",
-            JointKind::Prismatic => "prismatic",
-        };
-        let (lower, upper) = (crane.limits.q_min[i], crane.limits.q_max[i]);
-        let velocity = crane.limits.qd_min[i]
-            .abs()
-            .max(crane.limits.qd_max[i].abs());
-        let _ = writeln!(
-            out,
-            r#"  <!-- {} -->
-  <joint name="{}" type="{kind}">
-    <parent link="{parent}"/>
-    <child link="{name}"/>
-    {}
-    <axis xyz="0 0 1"/>
-    <limit lower="{}" upper="{}" velocity="{}" effort="{}"/>
-  </joint>"#,
-            JOINT_NAMES[i],
-            URDF_JOINTS[i],
-            origin(&fixed),
-            num(lower),
-            num(upper),
-            num(velocity),
-            num(effort(bodies, i, (lower, upper)).round())
-        );
+        out.push_str(&joint_element(crane, bodies, i, link.joint, &origins[i]));
     }
     let _ = writeln!(out, r#"  <link name="tip"/>"#);
     let _ = writeln!(
@@ -485,9 +454,60 @@ pub fn urdf(crane: &Crane, bodies: Option<&PlantBodies>) -> String {
         origin(&x[JOINTS - 1])
     );
     if let Some(b) = bodies {
-        let _ = writeln!(
-            out,
-            r#"  <link name="payload">
+        out.push_str(&payload_elements(b));
+    }
+    let _ = writeln!(out, "</robot>");
+    out
+}
+
+/// Joint `i`'s element: its parent and child links, the fixed transform
+/// `fixed` to its frame, its axis and its limits (the effort from the
+/// actuator's force and arm, `effort`).
+fn joint_element(
+    crane: &Crane,
+    bodies: Option<&PlantBodies>,
+    i: usize,
+    joint: JointKind,
+    fixed: &Matrix4<f64>,
+) -> String {
+    let name = format!("link{}", i + 1);
+    let parent = if i == 0 {
+        "base".to_string()
+    } else {
+        format!("link{i}")
+    };
+    let kind = match joint {
+        JointKind::Revolute => "revolute",
+        JointKind::Prismatic => "prismatic",
+    };
+    let (lower, upper) = (crane.limits.q_min[i], crane.limits.q_max[i]);
+    let velocity = crane.limits.qd_min[i]
+        .abs()
+        .max(crane.limits.qd_max[i].abs());
+    format!(
+        r#"  <!-- {} -->
+  <joint name="{}" type="{kind}">
+    <parent link="{parent}"/>
+    <child link="{name}"/>
+    {}
+    <axis xyz="0 0 1"/>
+    <limit lower="{}" upper="{}" velocity="{}" effort="{}"/>
+  </joint>
+"#,
+        JOINT_NAMES[i],
+        URDF_JOINTS[i],
+        origin(fixed),
+        num(lower),
+        num(upper),
+        num(velocity),
+        num(effort(bodies, i, (lower, upper)).round())
+    )
+}
+
+/// The payload as a point mass fixed at the tip.
+fn payload_elements(b: &PlantBodies) -> String {
+    format!(
+        r#"  <link name="payload">
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <mass value="{}"/>
@@ -498,12 +518,10 @@ pub fn urdf(crane: &Crane, bodies: Option<&PlantBodies>) -> String {
     <parent link="tip"/>
     <child link="payload"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
-  </joint>"#,
-            num(b.payload_kg)
-        );
-    }
-    let _ = writeln!(out, "</robot>");
-    out
+  </joint>
+"#,
+        num(b.payload_kg)
+    )
 }
 
 /// `s` with the five XML special characters escaped.
