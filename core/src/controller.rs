@@ -858,12 +858,51 @@ impl<'a> Controller<'a> {
 
     /// Runs one control tick.
     pub fn step(&mut self, sensors: &SensorReadings, inputs: OperatorInputs) -> StepOutput {
+        let (dp, sensor_fault) = self.read_pressures(sensors);
+        self.trim = [0; JOINT_COUNT];
+        let start_edge = inputs.start && !self.start_was_pressed;
+        self.start_was_pressed = inputs.start;
+        if self.state != State::Running {
+            self.update_oil(sensors.oil_counts);
+            if sensor_fault.is_none() {
+                self.update_load();
+            }
+        }
+        self.advance_state(inputs, start_edge, sensor_fault, &dp);
+        let (valves, sample, mut shown_estimate) = if self.state == State::Running {
+            self.play_tick(inputs, sensor_fault, &dp, sensors)
+        } else {
+            (NEUTRAL, 0, None)
+        };
+        if matches!(self.state, State::Idle | State::Armed) {
+            shown_estimate = self
+                .estimate_at(0, (0, 0), &dp, &self.table.header().initial)
+                .map(|m| m.estimate);
+        }
+        StepOutput {
+            valves,
+            status: Status {
+                state: self.state,
+                sample,
+                estimate: shown_estimate,
+                fault: self.fault,
+            },
+        }
+    }
+
+    /// The readings' ΔP per actuator less the key-on zero (what every ΔP
+    /// rule, the filter and the map see; |ΔP| < 2^31 − 2^26 for counts
+    /// below 2^16: no saturation), fed to the filter (the rest average
+    /// while not running) unless a reading is out of range, and that
+    /// reading's fault.
+    fn read_pressures(
+        &mut self,
+        sensors: &SensorReadings,
+    ) -> ([Pascal; JOINT_COUNT], Option<Fault>) {
         let calibration = self.table.header().sensor;
         let sensor_fault = calibration
             .first_invalid(sensors)
             .map(|(channel, counts)| Fault::SensorOutOfRange { channel, counts });
-        // every ΔP rule, the filter and the map see the ΔP less its key-on
-        // zero (|ΔP| < 2^31 − 2^26 for counts below 2^16: no saturation)
         let mut dp = calibration.differential_pressures(sensors);
         for (p, z) in dp.iter_mut().zip(self.dp_zero) {
             p.0 = p.0.saturating_sub(z.0);
@@ -877,19 +916,19 @@ impl<'a> Controller<'a> {
                 self.filter.update_rest(&dp);
             }
         }
-        self.trim = [0; JOINT_COUNT];
-        let start_edge = inputs.start && !self.start_was_pressed;
-        self.start_was_pressed = inputs.start;
-        let mut valves = NEUTRAL;
-        let mut sample = 0;
-        let mut shown_estimate = None;
-        if self.state != State::Running {
-            self.update_oil(sensors.oil_counts);
-            if sensor_fault.is_none() {
-                self.update_load();
-            }
-        }
+        (dp, sensor_fault)
+    }
 
+    /// The state machine's transitions outside a running tick: reset
+    /// after an end, arming, disarming, and the start (its check passed,
+    /// every running counter restarted).
+    fn advance_state(
+        &mut self,
+        inputs: OperatorInputs,
+        start_edge: bool,
+        sensor_fault: Option<Fault>,
+        dp: &[Pascal; JOINT_COUNT],
+    ) {
         match self.state {
             State::Finished | State::Aborted => {
                 if inputs.reset {
@@ -909,7 +948,7 @@ impl<'a> Controller<'a> {
                 } else if let Some(f) = sensor_fault {
                     self.abort(f);
                 } else if start_edge && !inputs.stop {
-                    match self.start_check(&dp, inputs.slew_reference) {
+                    match self.start_check(dp, inputs.slew_reference) {
                         Some(f) => self.abort(f),
                         None => {
                             self.state = State::Running;
@@ -926,50 +965,47 @@ impl<'a> Controller<'a> {
             }
             State::Running => {}
         }
+    }
 
-        if self.state == State::Running {
-            if inputs.stop {
-                self.abort(Fault::OperatorStop);
-            } else if !inputs.enable {
-                self.abort(Fault::DeadManReleased);
-            } else if let Some(f) = sensor_fault {
-                self.abort(f);
-            } else {
-                match self.position(self.tick) {
-                    None => self.state = State::Finished,
-                    Some((i, rem)) => {
-                        sample = i;
-                        let commands = self
-                            .supervise(i, rem, &dp, sensors, inputs.slew_reference)
-                            .and_then(|judged| {
-                                shown_estimate = judged.estimate;
-                                self.trimmed(self.feed_forward(i, rem), &judged)
-                            });
-                        match commands {
-                            Err(f) => self.abort(f),
-                            Ok(v) => {
-                                valves = v;
-                                self.tick = self.tick.saturating_add(1);
-                            }
+    /// One running tick: the operator's stop and dead-man, a bad reading,
+    /// the end of the table, or the supervised and trimmed commands of the
+    /// tick's sample; the valves, the sample and the estimate shown.
+    fn play_tick(
+        &mut self,
+        inputs: OperatorInputs,
+        sensor_fault: Option<Fault>,
+        dp: &[Pascal; JOINT_COUNT],
+        sensors: &SensorReadings,
+    ) -> ([ValveCommand; JOINT_COUNT], u32, Option<Estimate>) {
+        let (mut valves, mut sample, mut shown_estimate) = (NEUTRAL, 0, None);
+        if inputs.stop {
+            self.abort(Fault::OperatorStop);
+        } else if !inputs.enable {
+            self.abort(Fault::DeadManReleased);
+        } else if let Some(f) = sensor_fault {
+            self.abort(f);
+        } else {
+            match self.position(self.tick) {
+                None => self.state = State::Finished,
+                Some((i, rem)) => {
+                    sample = i;
+                    let commands = self
+                        .supervise(i, rem, dp, sensors, inputs.slew_reference)
+                        .and_then(|judged| {
+                            shown_estimate = judged.estimate;
+                            self.trimmed(self.feed_forward(i, rem), &judged)
+                        });
+                    match commands {
+                        Err(f) => self.abort(f),
+                        Ok(v) => {
+                            valves = v;
+                            self.tick = self.tick.saturating_add(1);
                         }
                     }
                 }
             }
         }
-        if matches!(self.state, State::Idle | State::Armed) {
-            shown_estimate = self
-                .estimate_at(0, (0, 0), &dp, &self.table.header().initial)
-                .map(|m| m.estimate);
-        }
-        StepOutput {
-            valves,
-            status: Status {
-                state: self.state,
-                sample,
-                estimate: shown_estimate,
-                fault: self.fault,
-            },
-        }
+        (valves, sample, shown_estimate)
     }
 
     /// The fault that refuses a start, if any: the slew reference switch
