@@ -668,24 +668,8 @@ impl Sessions for Recorded {
                 "a recording of another commissioning plan".into(),
             ));
         }
-        if header.track.as_ref() != Some(request) {
-            return Err(refused(
-                &path,
-                None,
-                format!(
-                    "recorded for {:?}, the build asks for {request:?}",
-                    header.track
-                ),
-            ));
-        }
-        let records: Vec<TrackingRecord> = messages
-            .iter()
-            .enumerate()
-            .map(|(k, m)| {
-                serde_json::from_slice(m)
-                    .map_err(|e| refused(&path, Some(k), format!("/tick: {e}")))
-            })
-            .collect::<Result<_, _>>()?;
+        check_request(&path, header.track.as_ref(), request)?;
+        let records: Vec<TrackingRecord> = tick_records(&path, &messages)?;
         Self::check_sequence(&path, records.iter().map(|r| r.tick))?;
         let rows = parsed.rows() as usize;
         let rest = header.rest_ticks.ok_or_else(|| {
@@ -746,24 +730,8 @@ impl Sessions for Recorded {
         if header.table_sha256.as_deref() != Some(sha256_hex(table).as_str()) {
             return Err(refused(&path, None, "a recording of another table".into()));
         }
-        if header.play.as_ref() != Some(request) {
-            return Err(refused(
-                &path,
-                None,
-                format!(
-                    "recorded for {:?}, the build asks for {request:?}",
-                    header.play
-                ),
-            ));
-        }
-        let records: Vec<PlayRecord> = messages
-            .iter()
-            .enumerate()
-            .map(|(k, m)| {
-                serde_json::from_slice(m)
-                    .map_err(|e| refused(&path, Some(k), format!("/tick: {e}")))
-            })
-            .collect::<Result<_, _>>()?;
+        check_request(&path, header.play.as_ref(), request)?;
+        let records: Vec<PlayRecord> = tick_records(&path, &messages)?;
         Self::check_sequence(&path, records.iter().map(|r| r.tick))?;
         check_kit_readings(
             &path,
@@ -787,6 +755,37 @@ impl Sessions for Recorded {
         }
         Ok(SessionLog { ticks })
     }
+}
+
+/// The session was recorded for the request the build asks for.
+fn check_request<R: PartialEq + std::fmt::Debug>(
+    path: &Path,
+    recorded: Option<&R>,
+    asked: &R,
+) -> Result<(), SimError> {
+    if recorded == Some(asked) {
+        return Ok(());
+    }
+    Err(refused(
+        path,
+        None,
+        format!("recorded for {recorded:?}, the build asks for {asked:?}"),
+    ))
+}
+
+/// Every `/tick` message of the session at `path`, parsed, or the first
+/// that does not parse.
+fn tick_records<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    messages: &[Vec<u8>],
+) -> Result<Vec<T>, SimError> {
+    messages
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            serde_json::from_slice(m).map_err(|e| refused(path, Some(k), format!("/tick: {e}")))
+        })
+        .collect()
 }
 
 /// A play's recording at `path`: its header and tick messages, or, where
