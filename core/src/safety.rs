@@ -12,7 +12,7 @@
 //! selection, and the simulator's replays refuse it too.
 
 use crate::fixed::{JointPos, Pascal, ValveCommand};
-use crate::table::MotionTable;
+use crate::table::{MotionTable, TableHeader};
 use crate::JOINT_COUNT;
 
 /// Bounds a table's supervision settings must stay within, and the
@@ -201,6 +201,25 @@ impl SafetyLimits {
     /// limit, by the name FORMAT.md gives it; `None` if every one holds.
     pub fn loosened_by(&self, table: &MotionTable<'_>, period_us: u32) -> Option<&'static str> {
         let h = table.header();
+        if let Some(field) = self
+            .supervision_loosened(h, period_us)
+            .or_else(|| self.sensing_loosened(h))
+        {
+            return Some(field);
+        }
+        if self.band_too_wide(table) {
+            return Some("window.domain");
+        }
+        if self.window_insensitive(table) {
+            return Some("window.gain");
+        }
+        self.valve_step_too_large(table).then_some("valve_command")
+    }
+
+    /// The supervision's limits (in ticks of `period_us`): the table period,
+    /// the deviation limits and their debounce, the start tolerance, the
+    /// slew reference window, the trim's authority and saturation time.
+    fn supervision_loosened(&self, h: &TableHeader, period_us: u32) -> Option<&'static str> {
         // first: the debounce and trim bounds are in ticks of this period
         if h.table_period_us > self.max_table_period_us {
             return Some("table_period_us");
@@ -233,6 +252,12 @@ impl SafetyLimits {
                 return Some("trim_saturation_ticks");
             }
         }
+        None
+    }
+
+    /// The sensing's limits: the ΔP range, the transducers' valid range,
+    /// zero and scale, the ΔP filter's cut-offs.
+    fn sensing_loosened(&self, h: &TableHeader) -> Option<&'static str> {
         let bound = self.max_abs_dp.0;
         if h.dp_allowed
             .iter()
@@ -266,14 +291,14 @@ impl SafetyLimits {
         if u64::from(h.filter2_alpha_q16) < alpha_min {
             return Some("filter2_alpha");
         }
-        if self.band_too_wide(table) {
-            return Some("window.domain");
-        }
-        if self.window_insensitive(table) {
-            return Some("window.gain");
-        }
-        // every load point's commands: each is played at some tip mass
-        // (over the raw bytes: a selection checks a whole table in one tick)
+        None
+    }
+
+    /// Whether any load point's valve commands step between two samples by
+    /// more than the firmware allows (each is played at some tip mass).
+    fn valve_step_too_large(&self, table: &MotionTable<'_>) -> bool {
+        let h = table.header();
+        // over the raw bytes: a selection checks a whole table in one tick
         let step = self.max_valve_step_raw;
         for point in 0..h.load.count {
             let rows = table.valve_command_bytes(point);
@@ -297,10 +322,10 @@ impl SafetyLimits {
                     .any(|(x, y)| i16::from_le_bytes(*x).abs_diff(i16::from_le_bytes(*y)) > step)
             });
             if jump {
-                return Some("valve_command");
+                return true;
             }
         }
-        None
+        false
     }
 
     /// Whether any pressure-map window moves an observed joint's estimate
