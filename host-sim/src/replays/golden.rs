@@ -371,6 +371,33 @@ pub fn compare(expected: &[u8], actual: &[u8]) -> Result<usize, SimError> {
     Ok(ticks)
 }
 
+/// A commissioning vector being written: the input records after the
+/// header, and the host's output records.
+struct CommissioningRecords {
+    input: Vec<u8>,
+    expected: Vec<u8>,
+}
+
+impl CommissioningRecords {
+    /// One tick: its inputs (the kit's counts, the transducers' readings,
+    /// the operator's inputs) and the output the board must give (the plan
+    /// row, the phase code, the valve commands).
+    fn push(
+        &mut self,
+        (kit, readings, inputs): (
+            &[u16; 4],
+            &crane_core::SensorReadings,
+            crane_core::OperatorInputs,
+        ),
+        (row, phase, commands): (u32, u8, &[crane_core::ValveCommand; 4]),
+    ) {
+        self.input
+            .extend_from_slice(&vector::encode_commissioning_input(kit, readings, inputs));
+        self.expected
+            .extend_from_slice(&vector::encode_commissioning_output(row, phase, commands));
+    }
+}
+
 /// The motions recorded as commissioning vectors: an open path (the
 /// parabola) and the circle. Each of their tracking sessions (every load
 /// point, every repeat) gets a vector, so that QEMU records all of them
@@ -432,8 +459,10 @@ pub fn record_commissioning(
     let all = zeroing + sensed.rest.len() + rows + 1;
     let ticks =
         u32::try_from(all).map_err(|_| SimError::Invalid("too many ticks for a vector".into()))?;
-    let mut input = VectorHeader::new(name, period_us, ticks).encode().to_vec();
-    let mut expected = Vec::with_capacity(all * vector::COMMISSIONING_OUTPUT_LEN);
+    let mut v = CommissioningRecords {
+        input: VectorHeader::new(name, period_us, ticks).encode().to_vec(),
+        expected: Vec::with_capacity(all * vector::COMMISSIONING_OUTPUT_LEN),
+    };
     let neutral = [crane_core::ValveCommand::NEUTRAL; 4];
     let first_kit = rec
         .rest_kit_counts
@@ -441,19 +470,15 @@ pub fn record_commissioning(
         .or(rec.kit_counts.first())
         .copied()
         .unwrap_or_default();
+    let idle = crane_core::OperatorInputs::default();
     for (k, readings) in sensed.key_on.iter().enumerate() {
-        input.extend_from_slice(&vector::encode_commissioning_input(
-            &first_kit,
-            readings,
-            crane_core::OperatorInputs::default(),
-        ));
         // zeroing, then waiting on the tick that completes it
         let phase = if k + 1 == zeroing {
             phase::WAITING
         } else {
             phase::ZEROING
         };
-        expected.extend_from_slice(&vector::encode_commissioning_output(0, phase, &neutral));
+        v.push((&first_kit, readings, idle), (0, phase, &neutral));
     }
     let held = crane_core::OperatorInputs {
         enable: true,
@@ -462,12 +487,7 @@ pub fn record_commissioning(
     };
     // the rest at the plan's start, valves neutral
     for (readings, kit) in sensed.rest.iter().zip(&rec.rest_kit_counts) {
-        input.extend_from_slice(&vector::encode_commissioning_input(kit, readings, held));
-        expected.extend_from_slice(&vector::encode_commissioning_output(
-            0,
-            phase::RESTING,
-            &neutral,
-        ));
+        v.push((kit, readings, held), (0, phase::RESTING, &neutral));
     }
     for (k, ((readings, kit), u)) in sensed
         .ticks
@@ -476,13 +496,11 @@ pub fn record_commissioning(
         .zip(&rec.commands)
         .enumerate()
     {
-        input.extend_from_slice(&vector::encode_commissioning_input(kit, readings, held));
         let commands = u.map(crane_core::ValveCommand::from_f64);
-        expected.extend_from_slice(&vector::encode_commissioning_output(
-            k as u32,
-            phase::TRACKING,
-            &commands,
-        ));
+        v.push(
+            (kit, readings, held),
+            (k as u32, phase::TRACKING, &commands),
+        );
     }
     // the tick after the last row: the session finishes, valves neutral
     let last = rec
@@ -491,16 +509,12 @@ pub fn record_commissioning(
         .ok_or_else(|| SimError::Invalid("an empty tracking session".into()))?;
     let kit = rec.kit_counts.last().copied().unwrap_or_default();
     let oil_c = plant.hydraulics.params.oil_temperature();
-    input.extend_from_slice(&vector::encode_commissioning_input(
-        &kit,
-        &sensors.read(last, oil_c),
-        held,
-    ));
-    expected.extend_from_slice(&vector::encode_commissioning_output(
-        rows as u32,
-        phase::FINISHED,
-        &neutral,
-    ));
+    let readings = sensors.read(last, oil_c);
+    v.push(
+        (&kit, &readings, held),
+        (rows as u32, phase::FINISHED, &neutral),
+    );
+    let CommissioningRecords { input, expected } = v;
     Ok(CommissioningVector {
         input,
         expected,
