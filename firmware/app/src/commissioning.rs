@@ -43,7 +43,7 @@ use crane_core::{
     SafetyLimits, SensorCalibration, SensorReadings, ValveCommand, JOINT_COUNT, VALVE_COUNT,
 };
 
-use crate::io::{OperatorPanel, SensorAdc, ValveOutputs};
+use crate::io::{OperatorPanel, PanelReading, SensorAdc, ValveOutputs};
 
 /// The firmware's bounds on a commissioning plan: a plan beyond them is
 /// refused at entry.
@@ -283,9 +283,59 @@ where
         let readings = pressures.as_ref().map_or(SensorReadings::default(), |r| *r);
         let inputs = panel.inputs;
         let row = self.tracker.tick();
+        let zero_q8 = self.advance_phase(pressures.as_ref().ok(), &panel);
+        let mut commands = NEUTRAL;
+        if matches!(self.phase, Phase::Resting(_) | Phase::Tracking) {
+            let stop = if panel.pin_error || !inputs.enable {
+                Some(Stop::EnableReleased)
+            } else if inputs.stop {
+                Some(Stop::StopPressed)
+            } else if kit.is_err() {
+                Some(Stop::KitReadFailed)
+            } else if pressures.is_err() {
+                Some(Stop::SensorReadFailed)
+            } else {
+                self.track(&kit_counts, &mut commands)
+            };
+            if let Some(stop) = stop {
+                self.phase = Phase::Stopped(stop);
+            }
+        }
+        let powered = self.phase == Phase::Tracking;
+        if !powered {
+            commands = NEUTRAL;
+        }
+        if self.valves.write(&commands, powered).is_err() {
+            self.phase = Phase::Stopped(Stop::ValveWriteFailed);
+            commands = NEUTRAL;
+            // best effort: the enable line is dropped first
+            let _ = self.valves.write(&NEUTRAL, false);
+        }
+        Record {
+            row,
+            phase: self.phase,
+            kit_counts,
+            pressures: readings,
+            commands,
+            zero_q8,
+        }
+    }
+
+    /// The session's phase before this tick's commands: the key-on
+    /// zeroing fed `pressures` (refused beyond the firmware's bound), the
+    /// start into the rest, the rest's count into tracking, and a reset
+    /// after the end (never after a refused zero). Returns the zero's
+    /// averages on the tick a session starts (its first record carries
+    /// them).
+    fn advance_phase(
+        &mut self,
+        pressures: Option<&SensorReadings>,
+        panel: &PanelReading,
+    ) -> Option<[u32; crane_core::PRESSURE_CHANNELS]> {
+        let inputs = panel.inputs;
         let mut zero_q8 = None;
         if self.phase == Phase::Zeroing {
-            self.zero.feed(pressures.as_ref().ok());
+            self.zero.feed(pressures);
             if self.zero.is_complete() {
                 // the tick that completes the zeroing starts nothing
                 self.phase = match self.zero.offsets(
@@ -320,52 +370,30 @@ where
             self.tracker = Tracker::new();
             self.phase = Phase::Waiting;
         }
-        let mut commands = NEUTRAL;
-        if matches!(self.phase, Phase::Resting(_) | Phase::Tracking) {
-            let stop = if panel.pin_error || !inputs.enable {
-                Some(Stop::EnableReleased)
-            } else if inputs.stop {
-                Some(Stop::StopPressed)
-            } else if kit.is_err() {
-                Some(Stop::KitReadFailed)
-            } else if pressures.is_err() {
-                Some(Stop::SensorReadFailed)
-            } else if self.phase != Phase::Tracking {
+        zero_q8
+    }
+
+    /// While tracking, the tracker's commands for the kit's `counts` into
+    /// `commands`, the session finished after the last row, or the
+    /// tracker's stop (nothing while resting).
+    fn track(
+        &mut self,
+        counts: &[u16; JOINT_COUNT],
+        commands: &mut [ValveCommand; JOINT_COUNT],
+    ) -> Option<Stop> {
+        if self.phase != Phase::Tracking {
+            return None;
+        }
+        match self.tracker.step(&self.plan, counts) {
+            Ok(u) => {
+                *commands = u;
                 None
-            } else {
-                match self.tracker.step(&self.plan, &kit_counts) {
-                    Ok(u) => {
-                        commands = u;
-                        None
-                    }
-                    Err(TrackingFault::Finished) => {
-                        self.phase = Phase::Finished;
-                        None
-                    }
-                    Err(fault) => Some(Stop::Tracker(fault)),
-                }
-            };
-            if let Some(stop) = stop {
-                self.phase = Phase::Stopped(stop);
             }
-        }
-        let powered = self.phase == Phase::Tracking;
-        if !powered {
-            commands = NEUTRAL;
-        }
-        if self.valves.write(&commands, powered).is_err() {
-            self.phase = Phase::Stopped(Stop::ValveWriteFailed);
-            commands = NEUTRAL;
-            // best effort: the enable line is dropped first
-            let _ = self.valves.write(&NEUTRAL, false);
-        }
-        Record {
-            row,
-            phase: self.phase,
-            kit_counts,
-            pressures: readings,
-            commands,
-            zero_q8,
+            Err(TrackingFault::Finished) => {
+                self.phase = Phase::Finished;
+                None
+            }
+            Err(fault) => Some(Stop::Tracker(fault)),
         }
     }
 
