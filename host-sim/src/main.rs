@@ -1007,7 +1007,7 @@ fn working_day(
     vary: &str,
     report: Option<&Path>,
 ) -> Result<(), SimError> {
-    use crane_sim::studies::working_day::{section, Vary, REPORT_VARIANTS};
+    use crane_sim::studies::working_day::{Report, Vary, REPORT_VARIANTS};
     check_count("--runs", runs, 100_000)?;
     let varied = Vary::parse(vary).map_err(|other| {
         SimError::Invalid(format!(
@@ -1025,17 +1025,15 @@ fn working_day(
         .iter()
         .map(|&(name, _, _)| Ok((name, crane_sim::build::library::table(library, name)?)))
         .collect::<Result<_, SimError>>()?;
+    let day = Report {
+        tables: &tables,
+        crane: &lab,
+        nominal: &setup.params,
+        envelope: &envelope,
+        runs,
+    };
     let Some(path) = report else {
-        let text = section(
-            &tables,
-            &lab,
-            &setup.params,
-            &envelope,
-            runs,
-            varied,
-            vary,
-            true,
-        )?;
+        let text = day.section(varied, true)?;
         say!("{}", text.trim_end());
         return Ok(());
     };
@@ -1044,20 +1042,9 @@ fn working_day(
         "# A working day on crane {}\n\nWritten by `cargo run --release -p crane-sim -- working-day --report docs/working-day.md` ({runs} runs per motion and variant, the committed library; CI checks that this file is what the command writes). Deterministic: the same seeds on every machine.\n\n",
         lab.label
     );
-    for (k, variant) in REPORT_VARIANTS.iter().enumerate() {
-        let varied = Vary::parse(variant)
-            .map_err(|c| SimError::Invalid(format!("variant {variant}: {c}")))?;
+    for (k, &variant) in REPORT_VARIANTS.iter().enumerate() {
         let last = k + 1 == REPORT_VARIANTS.len();
-        text.push_str(&section(
-            &tables,
-            &lab,
-            &setup.params,
-            &envelope,
-            runs,
-            varied,
-            variant,
-            last,
-        )?);
+        text.push_str(&day.section(variant, last)?);
         text.push('\n');
     }
     write(path, text.as_bytes())?;

@@ -76,6 +76,25 @@ impl Vary {
         Ok(v)
     }
 
+    /// The conditions varied, comma-separated in the order payload, oil,
+    /// zeros ("none" for none): what [`Vary::parse`] reads.
+    pub fn label(&self) -> String {
+        let names: Vec<&str> = [
+            (self.payload, "payload"),
+            (self.oil, "oil"),
+            (self.zeros, "zeros"),
+        ]
+        .iter()
+        .filter(|(on, _)| *on)
+        .map(|(_, name)| *name)
+        .collect();
+        if names.is_empty() {
+            "none".into()
+        } else {
+            names.join(",")
+        }
+    }
+
     /// Every condition.
     pub const ALL: Vary = Vary {
         payload: true,
@@ -369,71 +388,98 @@ pub fn zero_shifts(
     crate::error::in_order(runs)
 }
 
-/// The variants `crane-sim working-day --report` writes, in order.
-pub const REPORT_VARIANTS: [&str; 5] = [
-    "payload",
-    "oil",
-    "zeros",
-    "payload,oil",
-    "payload,oil,zeros",
+/// The variants `crane-sim working-day --report` writes, in order: each
+/// condition alone, the tip mass with the oil, all three.
+pub const REPORT_VARIANTS: [Vary; 5] = [
+    Vary {
+        payload: true,
+        oil: false,
+        zeros: false,
+    },
+    Vary {
+        payload: false,
+        oil: true,
+        zeros: false,
+    },
+    Vary {
+        payload: false,
+        oil: false,
+        zeros: true,
+    },
+    Vary {
+        payload: true,
+        oil: true,
+        zeros: false,
+    },
+    Vary::ALL,
 ];
 
-/// One variant's section in markdown: what was drawn, a row per motion of
-/// `tables` (name, table bytes), and with `zero_shifts` the 50 kPa zero
-/// shift on each channel.
-#[allow(clippy::too_many_arguments)]
-pub fn section(
-    tables: &[(&str, Vec<u8>)],
-    crane: &SimCrane,
-    nominal: &PlantParams,
-    envelope: &crate::params::Envelope,
-    runs: usize,
-    vary: Vary,
-    vary_label: &str,
-    zero_shift_line: bool,
-) -> Result<String, SimError> {
-    use std::fmt::Write as _;
-    let mut out = String::new();
-    let _ = writeln!(out, "## Varied: {vary_label}\n");
-    let _ = writeln!(
-        out,
-        "working day on crane {}: {runs} held-out runs per motion, varying {vary_label} (tip mass uniform {:.0} … {:.0} kg, oil {:.0} … {:.0} °C, transducer zeros ±{:.0} kPa; the others the crane's own), starts ±{} rad/m\n",
-        crane.label,
-        envelope.grapple_kg,
-        envelope.rated_payload_kg,
-        envelope.oil_temperature_c[0],
-        envelope.oil_temperature_c[1],
-        envelope.transducer_zero_spread_pa * 1e-3,
-        START_OFFSET
-    );
-    let _ = writeln!(out, "| motion | finished | refused at start | stopped running (the faults of every run not finished) | tip max of finished [mm] | estimate RMS q2 / q3 / q4 (baseline) | worst decile estimate / baseline q2 / q3 / q4 | tip mass at rest: RMS / max error [kg] (% of rated) |");
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
-    for (name, table) in tables {
-        let outcomes = working_day(table, crane, nominal, runs, vary)?;
+/// A working day's report on one crane: the library's tables (name,
+/// bytes), the crane, the nominal model its valves are sized on, its
+/// envelope, and the runs per motion.
+pub struct Report<'a> {
+    /// The tables, in the library's order.
+    pub tables: &'a [(&'a str, Vec<u8>)],
+    /// The crane played.
+    pub crane: &'a SimCrane,
+    /// The nominal plant file.
+    pub nominal: &'a PlantParams,
+    /// The crane's envelope, which the conditions are drawn over.
+    pub envelope: &'a crate::params::Envelope,
+    /// Runs per motion.
+    pub runs: usize,
+}
+
+impl Report<'_> {
+    /// One variant's section in markdown: what was drawn, a row per
+    /// motion, and with `zero_shift_line` the 50 kPa zero shift on each
+    /// channel.
+    pub fn section(&self, vary: Vary, zero_shift_line: bool) -> Result<String, SimError> {
+        use std::fmt::Write as _;
+        let (crane, envelope, runs) = (self.crane, self.envelope, self.runs);
+        let label = vary.label();
+        let mut out = String::new();
+        let _ = writeln!(out, "## Varied: {label}\n");
         let _ = writeln!(
             out,
-            "{}",
-            table_row(&summarize(name, &outcomes, envelope), envelope)
+            "working day on crane {}: {runs} held-out runs per motion, varying {label} (tip mass uniform {:.0} … {:.0} kg, oil {:.0} … {:.0} °C, transducer zeros ±{:.0} kPa; the others the crane's own), starts ±{} rad/m\n",
+            crane.label,
+            envelope.grapple_kg,
+            envelope.rated_payload_kg,
+            envelope.oil_temperature_c[0],
+            envelope.oil_temperature_c[1],
+            envelope.transducer_zero_spread_pa * 1e-3,
+            START_OFFSET
         );
-    }
-    if zero_shift_line {
-        let _ = writeln!(out, "\n50 kPa zero shift on one channel from key-on (crane's own tip mass and oil, nominal start): channel ±: outcome\n");
-        for (name, table) in tables {
-            let cases = zero_shifts(table, crane, nominal)?;
-            let line: Vec<String> = cases
-                .iter()
-                .map(|(ch, shift, o)| {
-                    format!(
-                        "{ch}{} {}",
-                        if *shift > 0.0 { "+" } else { "−" },
-                        o.fault.as_deref().unwrap_or(o.state)
-                    )
-                })
-                .collect();
-            let _ = writeln!(out, "- {name}: {}", line.join(", "));
+        let _ = writeln!(out, "| motion | finished | refused at start | stopped running (the faults of every run not finished) | tip max of finished [mm] | estimate RMS q2 / q3 / q4 (baseline) | worst decile estimate / baseline q2 / q3 / q4 | tip mass at rest: RMS / max error [kg] (% of rated) |");
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+        for (name, table) in self.tables {
+            let outcomes = working_day(table, crane, self.nominal, runs, vary)?;
+            let _ = writeln!(
+                out,
+                "{}",
+                table_row(&summarize(name, &outcomes, envelope), envelope)
+            );
         }
+        if zero_shift_line {
+            let _ = writeln!(out, "\n50 kPa zero shift on one channel from key-on (crane's own tip mass and oil, nominal start): channel ±: outcome\n");
+            for (name, table) in self.tables {
+                let cases = zero_shifts(table, crane, self.nominal)?;
+                let line: Vec<String> = cases
+                    .iter()
+                    .map(|(ch, shift, o)| {
+                        format!(
+                            "{ch}{} {}",
+                            if *shift > 0.0 { "+" } else { "−" },
+                            o.fault.as_deref().unwrap_or(o.state)
+                        )
+                    })
+                    .collect();
+                let _ = writeln!(out, "- {name}: {}", line.join(", "));
+            }
+        }
+        Ok(out)
     }
-    Ok(out)
 }
 
 /// A motion's row of the working day's table.
