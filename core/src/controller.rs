@@ -585,8 +585,9 @@ impl<'a> Controller<'a> {
     /// to blend (not while running: the run keeps the start's). The rest
     /// average is judged against the first load point's rest row plus the
     /// oil offset at the temperature read so far (FORMAT.md, "Load
-    /// points"): the oil's leakage moves the rest ΔP as a few hundred
-    /// grams would, and the rest map reads a mass error as a pose error.
+    /// points"): without it the oil's leakage over the rest reads as up to
+    /// 0.8 kg (pile-to-bunk at 65 °C), and the rest map reads a mass error
+    /// as a pose error.
     fn update_load(&mut self) {
         let model = &self.table.header().load;
         let first_point = Blend::default();
