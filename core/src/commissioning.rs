@@ -267,6 +267,17 @@ pub fn plan_len(bytes: &[u8]) -> Option<usize> {
         .checked_add(PLAN_HEADER_LEN + 4)
 }
 
+/// Where the library image of a commissioning-play region starts
+/// (`core/FORMAT.md`, "Commissioning region"): the first 4-byte boundary
+/// after the signed plan at the region's start (the plan's
+/// [`plan_len`], then its signature trailer), if the region starts with a
+/// plan. A region holding the plan alone is a tracking commissioning; with
+/// a library image there, the board plays the image's table open loop.
+pub fn play_image_offset(region: &[u8]) -> Option<usize> {
+    let signed = plan_len(region)?.checked_add(crate::signature::TRAILER_LEN)?;
+    signed.checked_add(3).map(|n| n & !3)
+}
+
 /// Offsets of the header's fields.
 mod at {
     pub const VERSION: usize = 4;
@@ -746,6 +757,17 @@ pub mod encode {
         pub kit: [KitChannel; JOINT_COUNT],
         /// One row per tick.
         pub rows: Vec<PlanRow>,
+    }
+
+    /// A commissioning-play region: the signed plan `signed_plan`, zero
+    /// padding to [`play_image_offset`], then the library `image` of the
+    /// tables to play.
+    pub fn play_region(signed_plan: &[u8], image: &[u8]) -> Vec<u8> {
+        let mut region = signed_plan.to_vec();
+        let at = play_image_offset(signed_plan).unwrap_or(signed_plan.len());
+        region.resize(at.max(signed_plan.len()), 0);
+        region.extend_from_slice(image);
+        region
     }
 
     /// The plan's bytes, checked by [`TrackingPlan::parse`] before they

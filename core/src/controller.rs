@@ -217,6 +217,25 @@ pub enum Fault {
         /// Its key-on average \[counts\].
         counts: u16,
     },
+    /// (Commissioning plays) a joint's commissioning-kit position left the
+    /// table's nominal position by more than the commissioning plan's
+    /// following-error limit while running; reported through
+    /// [`Controller::abort_external`] by the firmware's play mode.
+    KitFollowingError {
+        /// Joint.
+        joint: u8,
+        /// |kit − nominal|, raw Q16.
+        deviation: u32,
+    },
+    /// (Commissioning plays) a commissioning-kit channel read outside its
+    /// plausible range, or its converter failed (read as 0 counts);
+    /// reported through [`Controller::abort_external`].
+    KitSensorOutOfRange {
+        /// The kit channel (joint).
+        channel: u8,
+        /// Its counts.
+        counts: u16,
+    },
 }
 
 /// What a tick reports besides the valve commands.
@@ -308,6 +327,8 @@ impl Fault {
             Fault::OilTemperatureOutOfRange { .. } => "OilTemperatureOutOfRange",
             Fault::NotZeroed => "NotZeroed",
             Fault::ZeroOutOfRange { .. } => "ZeroOutOfRange",
+            Fault::KitFollowingError { .. } => "KitFollowingError",
+            Fault::KitSensorOutOfRange { .. } => "KitSensorOutOfRange",
         }
     }
 }
@@ -393,6 +414,17 @@ impl core::fmt::Display for Fault {
             Fault::ZeroOutOfRange { channel, counts } => write!(
                 f,
                 "pressure channel {channel} read {counts} counts at key-on, beyond the zero tolerance: replace the transducer, or vent the crane and key on again"
+            ),
+            Fault::KitFollowingError { joint, deviation } => {
+                let (int, frac) = q16(deviation);
+                write!(
+                    f,
+                    "joint {joint}'s commissioning-kit position is {int}.{frac:04} rad/m off the table's nominal, beyond the plan's following-error limit"
+                )
+            }
+            Fault::KitSensorOutOfRange { channel, counts } => write!(
+                f,
+                "commissioning-kit channel {channel} reads {counts} counts, outside its plausible range (a broken wire, or the sensor off its travel)"
             ),
             Fault::SlewNotAtReference => write!(
                 f,
@@ -501,9 +533,11 @@ impl<'a> Controller<'a> {
         Controller::with_limits(table, period_us, &SafetyLimits::FIRMWARE)
     }
 
-    /// A controller within other safety `limits`: for the host's
-    /// calibration replays of provisional tables, whose supervision must
-    /// not stop the runs that measure it. The firmware uses [`Self::new`].
+    /// A controller within other safety `limits`: for the calibration
+    /// plays of provisional tables (the host's replays and the firmware's
+    /// commissioning plays, under [`SafetyLimits::UNBOUNDED`]), whose
+    /// supervision must not stop the runs that measure it. The firmware's
+    /// production application uses [`Self::new`].
     pub fn with_limits(
         table: MotionTable<'a>,
         period_us: u32,
@@ -793,6 +827,13 @@ impl<'a> Controller<'a> {
         // |b − a| ≤ 2^27 (positions 2^23, nominal ΔP 2^27, parser) and
         // weight < 2^16: the load points' blend, one multiply per value
         blend_rows(a, row(index.saturating_add(1)), weight)
+    }
+
+    /// The table's nominal joint positions at `sample` (the rows
+    /// interpolated as the supervision compares its estimate with them):
+    /// what the firmware's commissioning plays compare the kit with.
+    pub fn nominal_position(&self, sample: u32) -> [JointPos; JOINT_COUNT] {
+        self.nominal(self.row_position(sample, 0))
     }
 
     /// Nominal joint positions at a row position.

@@ -277,7 +277,8 @@ pub fn state_code(state: State) -> u8 {
     }
 }
 
-fn state_from_code(code: u8) -> Result<State, VectorError> {
+/// The state of a [`state_code`].
+pub fn state_from_code(code: u8) -> Result<State, VectorError> {
     Ok(match code {
         0 => State::Idle,
         1 => State::Armed,
@@ -288,7 +289,7 @@ fn state_from_code(code: u8) -> Result<State, VectorError> {
     })
 }
 
-/// Kind code (1 … 19), index and value of a fault in an output record.
+/// Kind code (1 … 21), index and value of a fault in an output record.
 pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
     match fault {
         Fault::SensorOutOfRange { channel, counts } => (1, channel, u32::from(counts)),
@@ -316,10 +317,13 @@ pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
         }
         Fault::NotZeroed => (18, 0, 0),
         Fault::ZeroOutOfRange { channel, counts } => (19, channel, u32::from(counts)),
+        Fault::KitFollowingError { joint, deviation } => (20, joint, deviation),
+        Fault::KitSensorOutOfRange { channel, counts } => (21, channel, u32::from(counts)),
     }
 }
 
-fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, VectorError> {
+/// The fault of a [`fault_code`] (kind 0: none).
+pub fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, VectorError> {
     Ok(Some(match kind {
         0 => return Ok(None),
         1 => Fault::SensorOutOfRange {
@@ -359,6 +363,14 @@ fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>, Vec
         },
         18 => Fault::NotZeroed,
         19 => Fault::ZeroOutOfRange {
+            channel: index,
+            counts: u16::try_from(value).map_err(|_| VectorError::BadCode { code: kind })?,
+        },
+        20 => Fault::KitFollowingError {
+            joint: index,
+            deviation: value,
+        },
+        21 => Fault::KitSensorOutOfRange {
             channel: index,
             counts: u16::try_from(value).map_err(|_| VectorError::BadCode { code: kind })?,
         },

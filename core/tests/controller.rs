@@ -815,6 +815,14 @@ fn fault_names_are_the_variant_names() {
             channel: 1,
             counts: 900,
         },
+        Fault::KitFollowingError {
+            joint: 2,
+            deviation: 3000,
+        },
+        Fault::KitSensorOutOfRange {
+            channel: 3,
+            counts: 0,
+        },
     ] {
         let debug = format!("{f:?}");
         assert!(debug.starts_with(f.name()), "{debug} / {}", f.name());

@@ -52,6 +52,10 @@ fn fault_strategy() -> impl Strategy<Value = Option<Fault>> {
         any::<i32>().prop_map(|raw| Some(Fault::PayloadOutOfRange {
             estimated: crane_core::Kilograms::from_raw(raw)
         })),
+        (any::<u8>(), any::<u32>())
+            .prop_map(|(joint, deviation)| Some(Fault::KitFollowingError { joint, deviation })),
+        (any::<u8>(), any::<u16>())
+            .prop_map(|(channel, counts)| Some(Fault::KitSensorOutOfRange { channel, counts })),
     ]
 }
 
@@ -241,8 +245,8 @@ fn decoding_errors_name_the_problem() {
     let e = decode_output(&b).unwrap_err();
     assert_eq!(e.to_string(), "unknown state or fault code 9");
     let mut b = encode_output(&out);
-    b[31] = 20; // fault codes end at 19 (ZeroOutOfRange)
-    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 20 }));
+    b[31] = 22; // fault codes end at 21 (KitSensorOutOfRange)
+    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 22 }));
     let mut b = encode_output(&out);
     b[13] = 2;
     assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 2 }));

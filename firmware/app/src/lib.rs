@@ -13,6 +13,9 @@
 //! - [`commissioning`]: commissioning mode — a signed commissioning plan
 //!   tracked on the commissioning kit's sensors, each tick's record for
 //!   the stream;
+//! - [`play`]: commissioning plays — a provisional table played open loop
+//!   under the commissioning kit's rules, each tick's record for the
+//!   stream;
 //! - [`deadline`]: late and overrunning ticks from a cycle counter, and the
 //!   watchdog timeout;
 //! - [`led`]: the status LED's blink patterns;
@@ -39,6 +42,7 @@ pub mod led;
 pub mod library;
 #[cfg(feature = "defmt")]
 pub mod log;
+pub mod play;
 
 pub use app::{App, Event, TickReport};
 pub use library::{Library, Motion};

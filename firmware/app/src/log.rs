@@ -1,6 +1,6 @@
 //! The defmt lines of each [`Event`] (feature `defmt`), and of each
-//! commissioning tick's [`Record`] (the stream `crane-sim recording
-//! import` decodes). The QEMU test reads these lines back: keep `motion
+//! commissioning tick's [`Record`] and each play tick's [`PlayRecord`]
+//! (the streams `crane-sim recording import` and `import-plays` decode). The QEMU test reads these lines back: keep `motion
 //! NAME started`, `motion NAME finished`, `motion NAME aborted: FAULT` and
 //! the record line's format stable.
 
@@ -8,6 +8,7 @@ use crane_core::State;
 
 use crate::app::Event;
 use crate::commissioning::Record;
+use crate::play::PlayRecord;
 
 /// Logs one event.
 pub fn event(e: &Event) {
@@ -122,5 +123,79 @@ pub fn record(r: &Record) {
         u1,
         u2,
         u3
+    );
+}
+
+/// Streams one play tick after the key-on zeroing (a zeroing tick streams
+/// nothing; the tick that completes it streams `commissioning play zero
+/// Q8×8`, the start of a play in the stream): the controller's state code
+/// (`crane_core::vector::state_code`), the table sample, the kit's four
+/// counts, 1 and the estimate's four joints (raw Q16) or 0 and four 0s,
+/// the filtered ΔP's four actuators \[Pa\], the tip mass at rest (raw),
+/// the eight pressure counts, the oil transmitter's counts, the four valve
+/// commands (raw Q15) and the fault (`crane_core::vector::fault_code`: kind,
+/// index, value; 0 0 0 without one). `crane-sim recording import-plays`
+/// parses both lines; keep their format.
+pub fn play_record(r: &PlayRecord) {
+    use crane_core::vector::{fault_code, state_code};
+    if let Some([z0, z1, z2, z3, z4, z5, z6, z7]) = r.zero_q8 {
+        defmt::info!(
+            "commissioning play zero {=u32} {=u32} {=u32} {=u32} {=u32} {=u32} {=u32} {=u32}",
+            z0,
+            z1,
+            z2,
+            z3,
+            z4,
+            z5,
+            z6,
+            z7
+        );
+    }
+    if r.zeroing {
+        return;
+    }
+    let status = r.output.status;
+    let [k0, k1, k2, k3] = r.kit_counts;
+    let (present, [e0, e1, e2, e3]) = status
+        .estimate
+        .map_or((0u8, [0; 4]), |e| (1, e.joints.map(|j| j.raw())));
+    let [f0, f1, f2, f3] = r.filtered_dp.map(|p| p.raw());
+    let [p0, p1, p2, p3, p4, p5, p6, p7] = r.readings.counts;
+    let [u0, u1, u2, u3] = r.output.valves.map(|c| c.raw());
+    let (kind, index, value) = status.fault.map_or((0, 0, 0), fault_code);
+    defmt::info!(
+        "commissioning play {=u8} {=u32} {=u16} {=u16} {=u16} {=u16} {=u8} {=i32} {=i32} {=i32} {=i32} {=i32} {=i32} {=i32} {=i32} {=i32} {=u16} {=u16} {=u16} {=u16} {=u16} {=u16} {=u16} {=u16} {=u16} {=i16} {=i16} {=i16} {=i16} {=u8} {=u8} {=u32}",
+        state_code(status.state),
+        status.sample,
+        k0,
+        k1,
+        k2,
+        k3,
+        present,
+        e0,
+        e1,
+        e2,
+        e3,
+        f0,
+        f1,
+        f2,
+        f3,
+        r.load.raw(),
+        p0,
+        p1,
+        p2,
+        p3,
+        p4,
+        p5,
+        p6,
+        p7,
+        r.readings.oil_counts,
+        u0,
+        u1,
+        u2,
+        u3,
+        kind,
+        index,
+        value
     );
 }
