@@ -23,11 +23,19 @@
 //! (panel, ADC, `Controller::step`, valves, LED) is logged in instructions.
 //! The stack high-water mark (cortex-m-rt's `paint-stack`) is logged too.
 //!
+//! With the arguments `commissioning IN OUT` it runs commissioning mode's
+//! tracking session on a commissioning vector instead, and with
+//! `commissioning-plays IN OUT` a batch of commissioning plays (`plays`).
+//! The defmt frames are buffered in RAM and written in 16 KiB blocks
+//! (`logger`).
+//!
 //! Exit code 0 when every tick ran and matched its duties; 1 with a defmt
 //! error line otherwise; 101 on a panic.
 #![no_std]
 #![no_main]
 
+mod logger;
+mod plays;
 mod vector_io;
 
 use core::cell::Cell;
@@ -39,7 +47,6 @@ use cortex_m::peripheral::SYST;
 use cortex_m_rt::{entry, exception, ExceptionFrame};
 // the critical section for the defmt logger
 use cortex_m as _;
-use defmt_semihosting as _;
 use semihosting::experimental::env;
 use semihosting::fs::File;
 use semihosting::io::{Read, Write};
@@ -94,8 +101,11 @@ enum Failure {
     RefusedLibraryPlayed { tick: u32 },
     /// Commissioning mode was not entered.
     Commissioning(crane_firmware::commissioning::EntryError),
-    /// The commissioning vector's period is not the plan's.
+    /// The commissioning vector's period is not the plan's (or a play
+    /// vector's the table's).
     CommissioningPeriod { plan_us: u32, vector_us: u32 },
+    /// The play mode was not entered.
+    Play(crane_firmware::play::EntryError),
 }
 
 /// A semihosting I/O error kind, logged as its Debug text.
@@ -682,25 +692,37 @@ fn commissioning_run(input_arg: &str, output_arg: &str) -> Result<(), Failure> {
     Ok(())
 }
 
-/// The semihosting arguments `commissioning IN OUT`, if given.
-fn commissioning_args(args: &env::Args<512>) -> Option<(&str, &str)> {
+/// The semihosting arguments `commissioning IN OUT` (a tracking session)
+/// or `commissioning-plays IN OUT` (a batch of plays), if given: whether
+/// they are plays, and the two paths.
+fn commissioning_args(args: &env::Args<512>) -> Option<(bool, &str, &str)> {
     let mut it = args.into_iter();
     let _program = it.next();
     match (it.next(), it.next(), it.next()) {
-        (Some(Ok("commissioning")), Some(Ok(input)), Some(Ok(output))) => Some((input, output)),
+        (Some(Ok("commissioning")), Some(Ok(input)), Some(Ok(output))) => {
+            Some((false, input, output))
+        }
+        (Some(Ok("commissioning-plays")), Some(Ok(input)), Some(Ok(output))) => {
+            Some((true, input, output))
+        }
         _ => None,
     }
 }
 
 /// Runs commissioning mode if the arguments ask for it (`commissioning
-/// IN OUT`), returning the exit code; its own frame, popped before the
-/// production path runs, so that the arguments' buffer is not counted on
-/// that path's stack.
+/// IN OUT` or `commissioning-plays IN OUT`), returning the exit code; its
+/// own frame, popped before the production path runs, so that the
+/// arguments' buffer is not counted on that path's stack.
 #[inline(never)]
 fn commissioning_main() -> Option<i32> {
     let args = env::args::<512>();
-    let (input, output) = args.as_ref().ok().and_then(commissioning_args)?;
-    Some(match commissioning_run(input, output) {
+    let (plays, input, output) = args.as_ref().ok().and_then(commissioning_args)?;
+    let run = if plays {
+        plays::plays_run(input, output)
+    } else {
+        commissioning_run(input, output)
+    };
+    Some(match run {
         Ok(()) => 0,
         Err(f) => {
             defmt::error!("qemu commissioning run failed: {}", f);
@@ -718,7 +740,7 @@ fn main() -> ! {
             used,
             size
         );
-        semihosting::process::exit(code)
+        exit(code)
     }
     // before the vector's run, so that its stack is not counted on top of
     // the run's (the board boots one application, not two)
@@ -743,17 +765,23 @@ fn main() -> ! {
         used,
         size
     );
+    exit(code)
+}
+
+/// Writes the buffered log out, then ends the QEMU run with `code`.
+fn exit(code: i32) -> ! {
+    logger::flush();
     semihosting::process::exit(code)
 }
 
 #[exception]
 unsafe fn HardFault(frame: &ExceptionFrame) -> ! {
     defmt::error!("hard fault at pc {=u32:#x}", frame.pc());
-    semihosting::process::exit(102)
+    exit(102)
 }
 
 #[panic_handler]
 fn panic(info: &core::panic::PanicInfo) -> ! {
     defmt::error!("panic: {}", defmt::Display2Format(info));
-    semihosting::process::exit(101)
+    exit(101)
 }
