@@ -43,18 +43,29 @@ qemu() {
     -monitor none -serial none -icount shift=0 "$@" -kernel "$elf"
 }
 
-# run_case NAME FILE [ARG ...]: the QEMU binary with the library region
+# run_raw NAME FILE [ARG ...]: the QEMU binary with the library region
 # loaded from FILE (nothing loaded if FILE is empty) and the semihosting
-# arguments ARG; its defmt output in NAME.defmt, decoded into NAME.log;
-# returns QEMU's exit code
-run_case() {
+# arguments ARG; its defmt output in NAME.defmt; returns QEMU's exit code
+run_raw() {
   local name="$1" file="$2" args="arg=crane-firmware-qemu" a rc=0
   shift 2
   local loader=()
   [ -n "$file" ] && loader=(-device "loader,file=$file,addr=$image_addr")
   for a in "$@"; do args="$args,arg=$a"; done
   qemu "${loader[@]}" -semihosting-config "enable=on,target=native,$args" >"$out/$name.defmt" || rc=$?
-  defmt-print -e "$elf" <"$out/$name.defmt" >"$out/$name.log" 2>&1 || true
+  return "$rc"
+}
+
+# decode NAME: NAME.defmt decoded into NAME.log
+decode() {
+  defmt-print -e "$elf" <"$out/$1.defmt" >"$out/$1.log" 2>&1 || true
+}
+
+# run_case NAME FILE [ARG ...]: run_raw, then its output decoded
+run_case() {
+  local rc=0
+  run_raw "$@" || rc=$?
+  decode "$1"
   return "$rc"
 }
 
@@ -149,11 +160,75 @@ while IFS=$'\t' read -r name motion rows load_point repeat tip_mass; do
   fi
   passed=$((passed + 1))
 done <"$out/commissioning.tsv"
-# each table built with the board's tracking sessions: the simulator's
-# sessions of the motion's bake (crane-sim record), their tracking
-# sessions replaced by the ones QEMU recorded and the host imported, built
-# (crane-sim build: no simulation) into the committed table byte for byte
-# (the open-loop plays are still the simulator's)
+# commissioning plays: every table the parabola's and the circle's bakes
+# played (the load fit's, the calibration's, the start check's and
+# validation's, the oil points'), each in a region after the signed plan
+# (`crane-sim golden record` writes NAME.region), all its plays in one QEMU
+# run (`commissioning-plays`: one power-up of the play mode per play, the
+# simulator's inputs); the outputs must be the host's bit for bit, and the
+# stream, imported, byte for byte the simulator's recording of each play
+while IFS=$'\t' read -r name motion plays sha; do
+  rc=0
+  # the import decodes the stream (defmt-print would take 9 s for the
+  # circle's calibration plays): the log is decoded only when QEMU failed
+  run_raw "$name" "$out/$name.region" commissioning-plays "$out/$name.in" "$out/$name.actual" || rc=$?
+  if [ "$rc" -ne 0 ]; then
+    decode "$name"
+    fail "$name" "qemu exited with $rc; log:"
+    grep -v 'commissioning play ' "$out/$name.log"
+    continue
+  fi
+  if ! "$sim" golden compare "$out/$name.expected" "$out/$name.actual"; then
+    fail "$name" "outputs differ from the host's"
+    continue
+  fi
+  if ! imported="$("$sim" recording import-plays "$out/$name.defmt" --elf "$elf" --region "$out/$name.region" \
+    --requests "$out/$name.requests.json" --out "$out/$motion-commissioning-board" 2>&1)"; then
+    fail "$name" "recording import-plays: $imported"
+    continue
+  fi
+  differ=0
+  same=0
+  for f in "$out/$motion-commissioning-board"/*-"$sha"-*.mcap; do
+    if cmp -s "$f" "$out/$motion-commissioning-sim/$(basename "$f")"; then
+      same=$((same + 1))
+    else
+      differ=$((differ + 1))
+    fi
+  done
+  if [ "$differ" -ne 0 ] || [ "$same" -ne "$plays" ]; then
+    fail "$name" "$same of $plays imported plays byte-identical to the simulator's recordings, $differ differ"
+    continue
+  fi
+  echo "ok   $name: $plays plays of $motion's table $sha, outputs bit-identical to the host's; streamed, imported, every recording byte-identical to the simulator's"
+  # the board's own lines, as the import prints them
+  echo "$imported" | grep -oE '(play tick cost|stack): .*' | sed 's/^/     /'
+  echo "$imported" | head -1 | sed 's/^[^:]*: /     stream: /'
+  passed=$((passed + 1))
+done <"$out/plays.tsv"
+# a play stream the import refuses: cut in the middle of a play, or the
+# plays of another motion's table
+head -c "$(($(stat -c %s "$out/parabola-plays-0.defmt") / 2))" "$out/parabola-plays-0.defmt" >"$out/short-plays.defmt"
+for bad in "short-plays.defmt:parabola-plays-0:plays (key-on zero lines), 60 asked" \
+  "parabola-plays-0.defmt:circle-plays-0:off the planned start"; do
+  IFS=: read -r stream case expected <<<"$bad"
+  if said="$("$sim" recording import-plays "$out/$stream" --elf "$elf" --region "$out/$case.region" \
+    --requests "$out/$case.requests.json" --out "$out/refused-plays" 2>&1)"; then
+    fail "import-plays-$stream" "accepted a stream cut short or of another table"
+  elif [[ "$said" != error:*"$expected"* ]] || [ "$(echo "$said" | wc -l)" -ne 1 ]; then
+    fail "import-plays-$stream" "expected one error line with \"$expected\", got: $said"
+  elif [ -n "$(find "$out/refused-plays" -name '*.mcap' 2>/dev/null)" ]; then
+    fail "import-plays-$stream" "a refused import left recordings behind"
+  else
+    echo "ok   import-plays refuses $stream with $case.region: $said"
+    passed=$((passed + 1))
+  fi
+done
+# each table built from the board's sessions alone: the sessions of the
+# motion's bake (crane-sim record), every one replaced by the one QEMU
+# recorded and the host imported (the tracking sessions and the plays),
+# built (crane-sim build: no simulation) into the committed table byte for
+# byte
 for motion in parabola circle; do
   name="$motion-build"
   rm -rf "$out/$name"
@@ -161,18 +236,20 @@ for motion in parabola circle; do
     fail "$name" "crane-sim record: $(cat "$out/$name.err")"
     continue
   fi
-  tracked="$(find "$out/$name" -name 'tracking-*.mcap' | wc -l)"
-  boards="$(find "$out/$motion-commissioning-board" -name 'tracking-*.mcap' 2>/dev/null | wc -l)"
-  cp "$out/$motion-commissioning-board"/tracking-*.mcap "$out/$name/" 2>/dev/null || true
-  if [ "$tracked" -eq 0 ] || [ "$boards" -ne "$tracked" ]; then
-    fail "$name" "$boards tracking sessions recorded on QEMU, the bake has $tracked"
+  recorded="$(find "$out/$name" -name '*.mcap' | wc -l)"
+  tracked="$(find "$out/$motion-commissioning-board" -name 'tracking-*.mcap' 2>/dev/null | wc -l)"
+  boards="$(find "$out/$motion-commissioning-board" -name '*.mcap' 2>/dev/null | wc -l)"
+  rm -f "$out/$name"/*.mcap
+  cp "$out/$motion-commissioning-board"/*.mcap "$out/$name/" 2>/dev/null || true
+  if [ "$recorded" -eq 0 ] || [ "$boards" -ne "$recorded" ]; then
+    fail "$name" "$boards sessions recorded on QEMU, the bake has $recorded"
   elif ! said="$("$sim" build "$root/motions/specs/$motion.toml" --recordings "$out/$name" \
     --out "$out/$motion-built.bin" 2>&1)"; then
     fail "$name" "crane-sim build: $said"
   elif ! cmp -s "$out/$motion-built.bin" "$root/motions/library/$motion.bin"; then
-    fail "$name" "the table built with QEMU's tracking sessions differs from motions/library/$motion.bin"
+    fail "$name" "the table built from QEMU's sessions differs from motions/library/$motion.bin"
   else
-    echo "ok   $name: built from $boards tracking sessions recorded on QEMU and $(($(find "$out/$name" -name '*.mcap' | wc -l) - boards)) open-loop sessions of the simulator: motions/library/$motion.bin byte for byte"
+    echo "ok   $name: built from QEMU's sessions alone ($tracked tracking sessions, $((boards - tracked)) plays): motions/library/$motion.bin byte for byte"
     passed=$((passed + 1))
   fi
 done

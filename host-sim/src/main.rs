@@ -380,6 +380,36 @@ enum RecordingCommand {
         #[arg(long)]
         expect: Option<PathBuf>,
     },
+    /// Decode a commissioning board's defmt stream of plays (one power-up
+    /// each: the key-on zeroing, then the table played open loop with the
+    /// kit read) and write each play's session into OUT as
+    /// `KIND-TABLE-NNNN.mcap` (core/RECORDING.md).
+    ImportPlays {
+        /// The raw defmt stream.
+        log: PathBuf,
+        /// The firmware ELF that sent it (its defmt table).
+        #[arg(long)]
+        elf: PathBuf,
+        /// The commissioning-play region the board was flashed with (the
+        /// signed plan, then the library image of the table played).
+        #[arg(long)]
+        region: PathBuf,
+        /// The image's table the selection pins named at power-up.
+        #[arg(long, default_value_t = 0)]
+        table_index: u8,
+        /// The plays asked, in the order they were played: a JSON list of
+        /// play requests (kind, index, start offset, rest only, tip mass
+        /// and oil), as `crane-sim golden record` writes them.
+        #[arg(long)]
+        requests: PathBuf,
+        /// Folder of the session recordings.
+        #[arg(long)]
+        out: PathBuf,
+        /// The crane's label, as the build names it (lab, fleet:SEED, a
+        /// plant file).
+        #[arg(long, default_value = "lab")]
+        crane: String,
+    },
 }
 
 #[derive(Subcommand)]
@@ -798,6 +828,22 @@ fn run(cli: Cli) -> Result<(), SimError> {
             (load_point, repeat),
             tip_mass_kg,
             expect.as_deref(),
+        ),
+        Command::Recording(RecordingCommand::ImportPlays {
+            log,
+            elf,
+            region,
+            table_index,
+            requests,
+            out,
+            crane,
+        }) => recording_import_plays(
+            &setup,
+            (&log, &elf),
+            (&region, table_index),
+            &requests,
+            &out,
+            &crane,
         ),
         Command::CommissioningPlan { spec, crane, out } => {
             commissioning_plan_command(&setup, &spec, &crane, &out)
@@ -1515,7 +1561,7 @@ fn golden_record(
     // the commissioning vectors: each plan signed as `commissioning-plan`
     // writes it, its tracking session on the lab crane
     let key = signing_key(setup)?;
-    let mut lines = Vec::new();
+    let (mut lines, mut play_lines) = (Vec::new(), Vec::new());
     for name in crane_sim::replays::golden::COMMISSIONING_MOTIONS {
         let spec = load_spec(&specs.join(format!("{name}.toml")))?;
         let plan = commissioning_plan_of(setup, &spec, &lab)?;
@@ -1565,13 +1611,76 @@ fn golden_record(
                 request.repeat
             );
         }
+        play_lines.extend(golden_plays(
+            setup,
+            out,
+            (name, &spec),
+            (&signed, &key),
+            &lab,
+            &sim_recordings,
+        )?);
     }
     write(
         &out.join("commissioning.tsv"),
         format!("{}\n", lines.join("\n")).as_bytes(),
     )?;
+    write(
+        &out.join("plays.tsv"),
+        format!("{}\n", play_lines.join("\n")).as_bytes(),
+    )?;
     say!("wrote {}", out.display());
     Ok(())
+}
+
+/// The play vectors of the motion `name`'s bake on `crane`, one batch per
+/// table played: `NAME-plays-K.region` (the signed plan, then the image of
+/// the table), `.in` and `.expected` (the plays' vectors in order) and
+/// `.requests.json` (what each play was asked), and each play's session
+/// as the simulator records it in `sim_recordings`; returns the lines of
+/// `plays.tsv` (case, motion, plays, the table's SHA-256 prefix).
+fn golden_plays(
+    setup: &Setup,
+    out: &Path,
+    (name, spec): (&str, &MotionSpec),
+    (signed_plan, key): (&[u8], &SigningKey),
+    crane: &SimCrane,
+    sim_recordings: &SessionDir,
+) -> Result<Vec<String>, SimError> {
+    let model = Plant::new(&setup.params, &spec.crane);
+    let tables = crane_sim::replays::play_vectors::record_plays(
+        spec,
+        &model,
+        crane,
+        &setup.settings,
+        sim_recordings.fingerprint,
+    )?;
+    let mut lines = Vec::new();
+    for (k, t) in tables.iter().enumerate() {
+        let case = format!("{name}-plays-{k}");
+        let region =
+            crane_sim::build::library_image::play_region(signed_plan, &key.sign(&t.table), key)?;
+        write(&out.join(format!("{case}.region")), &region)?;
+        let (mut input, mut expected) = (Vec::new(), Vec::new());
+        for p in &t.plays {
+            input.extend_from_slice(&p.input);
+            expected.extend_from_slice(&p.expected);
+            crane_sim::build::recording::write_play(sim_recordings, &t.table, &p.request, &p.log)?;
+        }
+        write(&out.join(format!("{case}.in")), &input)?;
+        write(&out.join(format!("{case}.expected")), &expected)?;
+        let requests: Vec<_> = t.plays.iter().map(|p| p.request).collect();
+        let json = serde_json::to_vec_pretty(&requests)
+            .map_err(|e| SimError::Invalid(format!("{case}: the requests: {e}")))?;
+        write(&out.join(format!("{case}.requests.json")), &json)?;
+        let sha = crane_sim::build::digest::sha256_hex(&t.table);
+        say!(
+            "{case}\t{name}\t{} plays of table {}",
+            t.plays.len(),
+            &sha[..12]
+        );
+        lines.push(format!("{case}\t{name}\t{}\t{}", t.plays.len(), &sha[..12]));
+    }
+    Ok(lines)
 }
 
 /// The unsigned commissioning plan of `spec` for `crane`, with the bake's
@@ -1713,7 +1822,7 @@ fn recording_import(
         log.display(),
         decoded.records.len(),
         session.ticks.len(),
-        decoded.other_lines,
+        decoded.other_lines.len(),
         stream.len(),
         stream.len() as f64 / ticks as f64,
         stream.len() as f64 / ticks as f64 / (f64::from(plan.period_us()) * 1e-6) / 1e3,
@@ -1723,6 +1832,120 @@ fn recording_import(
         say!("rows, phases and commands identical to the expected records");
     }
     say!("wrote {}", path.display());
+    Ok(())
+}
+
+/// The unsigned commissioning plan and table of a commissioning-play
+/// `region` (read from `path`): the signed plan at its start, and the
+/// table at `index` of the library image after it, each verified against
+/// the build's trusted keys.
+fn play_region_parts(
+    region: &[u8],
+    path: &Path,
+    index: u8,
+) -> Result<(Vec<u8>, Vec<u8>), SimError> {
+    use crane_core::commissioning::{plan_len, play_image_offset};
+    let refused = |why: String| SimError::Invalid(format!("{}: {why}", path.display()));
+    let signed_plan = plan_len(region)
+        .map(|n| n + crane_core::signature::TRAILER_LEN)
+        .and_then(|n| region.get(..n))
+        .ok_or_else(|| refused("does not start with a commissioning plan".into()))?;
+    let plan = crane_sim::build::signing::verified_table(signed_plan, path)?;
+    let trusted = crane_sim::build::signing::trusted_keys()?;
+    let image = play_image_offset(region)
+        .and_then(|at| region.get(at..))
+        .ok_or_else(|| refused("no library image after the plan".into()))?;
+    let image = crane_core::image::LibraryImage::parse_verified(image, &trusted)
+        .map_err(|e| refused(format!("the library image after the plan: {e}")))?;
+    let table = image
+        .table(usize::from(index))
+        .ok_or_else(|| refused(format!("the image has no table {index}")))?;
+    Ok((
+        plan,
+        crane_sim::build::signing::verified_table(table, path)?,
+    ))
+}
+
+/// `recording import-plays LOG --elf ELF --region REGION --requests FILE
+/// --out DIR`: the board's stream of plays as play sessions.
+fn recording_import_plays(
+    setup: &Setup,
+    (log, elf): (&Path, &Path),
+    (region_path, table_index): (&Path, u8),
+    requests_path: &Path,
+    out: &Path,
+    crane: &str,
+) -> Result<(), SimError> {
+    use crane_core::commissioning::TrackingPlan;
+    use crane_sim::build::sessions::{RunRequest, Sessions as _};
+    let stream = read_file(log)?;
+    let (plan_bytes, table_bytes) =
+        play_region_parts(&read_file(region_path)?, region_path, table_index)?;
+    let plan = TrackingPlan::parse(&plan_bytes)
+        .map_err(|e| SimError::Invalid(format!("{}: {e}", region_path.display())))?;
+    let table = crane_sim::build::sessions::parse_table(&table_bytes)?;
+    if table.header().fingerprint != plan.fingerprint() {
+        return Err(SimError::Invalid(format!(
+            "{}: the table is of another bake than the plan (fingerprints differ)",
+            region_path.display()
+        )));
+    }
+    let requests: Vec<RunRequest> = serde_json::from_slice(&read_file(requests_path)?)
+        .map_err(|e| SimError::Invalid(format!("{}: {e}", requests_path.display())))?;
+    let decoded = crane_sim::build::board_stream::decode(&stream, &read_file(elf)?)
+        .map_err(|e| SimError::Invalid(format!("{}: {e}", log.display())))?;
+    let sessions = crane_sim::build::board_stream::play_logs(&decoded, &plan, &table, &requests)
+        .map_err(|e| SimError::Invalid(format!("{}: {e}", log.display())))?;
+    crane_sim::error::create_dir(out)?;
+    let dir = SessionDir {
+        dir: out.to_path_buf(),
+        crane: crane.to_string(),
+        fingerprint: plan.fingerprint(),
+    };
+    // read back as a build reads them: every check of a recording applies
+    let on = crane_at(setup.dt, crane, &setup.params, &setup.crane)?;
+    let described = on.description();
+    let recorded = Recorded {
+        from: dir.clone(),
+        bounds: SensorBounds::of(&described),
+        kit: crane_sim::build::commissioning::Kit::spanning(&described.kinematics.limits),
+    };
+    // all or nothing: a refused play removes every session written here
+    let mut written = Vec::with_capacity(sessions.len());
+    for (request, session) in requests.iter().zip(&sessions) {
+        let checked = crane_sim::build::recording::write_play(&dir, &table_bytes, request, session)
+            .and_then(|path| {
+                written.push(path);
+                recorded.play(&table_bytes, request)
+            });
+        if let Err(e) = checked {
+            for path in &written {
+                let _ = std::fs::remove_file(path);
+            }
+            return Err(e);
+        }
+    }
+    let records: usize = decoded.plays.iter().map(|p| p.records.len()).sum();
+    let ticks = records.max(1);
+    let period_s = f64::from(table.header().table_period_us) * 1e-6;
+    say!(
+        "{}: {} plays, {records} play records and {} other lines in {} stream bytes: {:.1} bytes per tick, {:.2} kB/s at the table's {} µs period",
+        log.display(),
+        decoded.plays.len(),
+        decoded.other_lines.len(),
+        stream.len(),
+        stream.len() as f64 / ticks as f64,
+        stream.len() as f64 / ticks as f64 / period_s / 1e3,
+        table.header().table_period_us
+    );
+    for line in &decoded.other_lines {
+        say!("board: {line}");
+    }
+    say!(
+        "wrote {} play sessions into {}",
+        sessions.len(),
+        out.display()
+    );
     Ok(())
 }
 

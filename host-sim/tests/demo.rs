@@ -1534,3 +1534,91 @@ fn a_commissioning_plan_tracks_the_bakes_plan_and_bad_inputs_are_refused() {
         &[dir.file_name().unwrap().to_str().unwrap()],
     );
 }
+
+/// `recording import-plays` refuses, with one line naming the file, a
+/// stream that is not there, a region that does not start with a plan or
+/// has no library image after it, an image without the table named, and a
+/// requests file that is not a list of play requests.
+#[test]
+fn import_plays_refuses_bad_regions_and_requests() {
+    let dir = scratch("import-plays");
+    let plan = dir.join("parabola.plan");
+    let r = run(&[
+        "commissioning-plan",
+        &spec("parabola"),
+        "--out",
+        plan.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let image = dir.join("library.img");
+    let r = run(&[
+        "library-image",
+        "--library",
+        library_file("").to_str().unwrap(),
+        "--out",
+        image.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let write = |name: &str, bytes: &[u8]| {
+        let p = dir.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let plan_bytes = std::fs::read(&plan).unwrap();
+    let region = write(
+        "play.region",
+        &crane_core::commissioning::encode::play_region(
+            &plan_bytes,
+            &std::fs::read(&image).unwrap(),
+        ),
+    );
+    let mut alone = plan_bytes.clone();
+    alone.resize(alone.len() + 4096, 0xff);
+    let alone = write("alone.region", &alone);
+    let table = library_file("parabola.bin").to_str().unwrap().to_string();
+    let stream = write("plays.defmt", b"");
+    let requests = write("requests.json", b"[]");
+    let not_json = write("bad.json", b"{ not json");
+    let import = |stream: &str, region: &str, index: &str, requests: &str| {
+        run(&[
+            "recording",
+            "import-plays",
+            stream,
+            "--elf",
+            &table,
+            "--region",
+            region,
+            "--table-index",
+            index,
+            "--requests",
+            requests,
+            "--out",
+            dir.join("out").to_str().unwrap(),
+        ])
+    };
+    let none = dir.join("none.defmt");
+    assert_error(
+        &import(none.to_str().unwrap(), &region, "2", &requests),
+        &["none.defmt"],
+    );
+    assert_error(
+        &import(&stream, &table, "2", &requests),
+        &["parabola.bin", "does not start with a commissioning plan"],
+    );
+    assert_error(
+        &import(&stream, &alone, "0", &requests),
+        &["alone.region", "the library image after the plan"],
+    );
+    assert_error(
+        &import(&stream, &region, "9", &requests),
+        &["play.region", "the image has no table 9"],
+    );
+    assert_error(&import(&stream, &region, "2", &not_json), &["bad.json"]);
+    // the image's pin 0 is the circle's table (2 is the parabola's), of
+    // another bake
+    assert_error(
+        &import(&stream, &region, "0", &requests),
+        &["play.region", "another bake than the plan"],
+    );
+    assert!(!dir.join("out").exists(), "nothing written");
+}

@@ -51,13 +51,8 @@ pub fn build(dir: &Path, key: &SigningKey) -> Result<Vec<u8>, SimError> {
         files.push(file);
     }
     let refs: Vec<&[u8]> = files.iter().map(Vec::as_slice).collect();
-    let img = image::encode(&refs, |directory| {
-        let signed = key.sign(directory);
-        let mut trailer = [0u8; signature::TRAILER_LEN];
-        trailer.copy_from_slice(&signed[directory.len()..]);
-        trailer
-    })
-    .map_err(|e| SimError::Invalid(format!("motion library {}: {e}", dir.display())))?;
+    let img = signed_image(&refs, key)
+        .map_err(|e| SimError::Invalid(format!("motion library {}: {e}", dir.display())))?;
     if img.len() > REGION_BYTES {
         return Err(SimError::Invalid(format!(
             "motion library {}: its image is {} bytes, more than the board's {REGION_BYTES}-byte library region",
@@ -66,6 +61,42 @@ pub fn build(dir: &Path, key: &SigningKey) -> Result<Vec<u8>, SimError> {
         )));
     }
     Ok(img)
+}
+
+/// The image of the signed table `files` in pin order, its directory
+/// signed with `key`.
+pub fn signed_image(
+    files: &[&[u8]],
+    key: &SigningKey,
+) -> Result<Vec<u8>, crane_core::image::ImageError> {
+    image::encode(files, |directory| {
+        let signed = key.sign(directory);
+        let mut trailer = [0u8; signature::TRAILER_LEN];
+        trailer.copy_from_slice(&signed[directory.len()..]);
+        trailer
+    })
+}
+
+/// A commissioning-play region (FORMAT.md "Commissioning region"): the
+/// signed commissioning plan `signed_plan`, then the image of the one
+/// table `signed_table` (the provisional table a stage of the
+/// commissioning plays), its directory signed with `key`; refused if it is
+/// larger than the board's library region.
+pub fn play_region(
+    signed_plan: &[u8],
+    signed_table: &[u8],
+    key: &SigningKey,
+) -> Result<Vec<u8>, SimError> {
+    let img = signed_image(&[signed_table], key)
+        .map_err(|e| SimError::Invalid(format!("commissioning play region: {e}")))?;
+    let region = crane_core::commissioning::encode::play_region(signed_plan, &img);
+    if region.len() > REGION_BYTES {
+        return Err(SimError::Invalid(format!(
+            "commissioning play region: {} bytes, more than the board's {REGION_BYTES}-byte library region",
+            region.len()
+        )));
+    }
+    Ok(region)
 }
 
 /// What the board's selection needs of one table (`file` signed, `table`

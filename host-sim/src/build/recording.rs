@@ -414,30 +414,43 @@ impl Sessions for Recorder<'_> {
 
     fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError> {
         let log = self.inner.play(table, request)?;
-        let period_us = parse_table(table)?.header().table_period_us;
-        let header = SessionHeader {
-            table_sha256: Some(sha256_hex(table)),
-            play: Some(*request),
-            ..self.to.header(request.kind, period_us, log.ticks.len())
-        };
-        let records = log.ticks.iter().enumerate().map(|(tick, t)| PlayRecord {
-            tick,
-            t: tick as f64 * f64::from(period_us) * 1e-6,
-            state: t.state.name().to_string(),
-            sample: t.sample,
-            q: t.q,
-            kit_counts: t.kit_counts,
-            q_nominal: t.q_nominal,
-            estimate: t.estimate,
-            filtered_dp: t.filtered_dp,
-            load_raw: t.load.raw(),
-            counts: t.counts,
-            oil_counts: t.oil_counts,
-            valves: t.valves,
-        });
-        write_session(&self.to.play_path(table, request), &header, records)?;
+        write_play(&self.to, table, request, &log)?;
         Ok(log)
     }
+}
+
+/// Writes the play `log` of `table` (unsigned) under `request` into `to`,
+/// named as a build looks for it; returns its path.
+pub fn write_play(
+    to: &SessionDir,
+    table: &[u8],
+    request: &RunRequest,
+    log: &SessionLog,
+) -> Result<PathBuf, SimError> {
+    let period_us = parse_table(table)?.header().table_period_us;
+    let header = SessionHeader {
+        table_sha256: Some(sha256_hex(table)),
+        play: Some(*request),
+        ..to.header(request.kind, period_us, log.ticks.len())
+    };
+    let records = log.ticks.iter().enumerate().map(|(tick, t)| PlayRecord {
+        tick,
+        t: tick as f64 * f64::from(period_us) * 1e-6,
+        state: t.state.name().to_string(),
+        sample: t.sample,
+        q: t.q,
+        kit_counts: t.kit_counts,
+        q_nominal: t.q_nominal,
+        estimate: t.estimate,
+        filtered_dp: t.filtered_dp,
+        load_raw: t.load.raw(),
+        counts: t.counts,
+        oil_counts: t.oil_counts,
+        valves: t.valves,
+    });
+    let path = to.play_path(table, request);
+    write_session(&path, &header, records)?;
+    Ok(path)
 }
 
 /// What a recorded session is checked against besides its request: the

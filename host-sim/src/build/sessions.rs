@@ -50,6 +50,45 @@ pub const DEFAULT_DT: f64 = 1e-2;
 /// rest pose ends there.
 pub const DEFAULT_START_TICK: usize = 200;
 
+/// Ticks a play records whose state is finished or aborted before it
+/// ends: 51 (half a second at 100 Hz of the crane at rest after the end,
+/// valves neutral). [`play_len`] says where a play ends.
+pub const PLAY_TAIL_TICKS: usize = 51;
+
+/// Ticks a play may run past its start tick and its table's last sample
+/// before it is cut: 200, 2 s at 100 Hz (a run that never finishes).
+pub const PLAY_OVERRUN_TICKS: usize = 200;
+
+/// The most ticks a play of a table of `samples` samples started at
+/// `start_tick` records: `samples + start_tick + PLAY_OVERRUN_TICKS`, or
+/// `start_tick` for a rest-only play.
+pub fn max_play_ticks(samples: usize, start_tick: usize, rest_only: bool) -> usize {
+    let most = samples + start_tick + PLAY_OVERRUN_TICKS;
+    if rest_only {
+        most.min(start_tick)
+    } else {
+        most
+    }
+}
+
+/// How long a play whose tick `k` has ended (finished or aborted) when
+/// `ended(k)` is: up to its [`PLAY_TAIL_TICKS`]-th ended tick, that one
+/// included, and at most `most` ticks ([`max_play_ticks`]). Every play
+/// session is exactly this long, whether the simulator or a board
+/// recorded it.
+pub fn play_len(most: usize, ended: impl Fn(usize) -> bool) -> usize {
+    let mut count = 0;
+    for k in 0..most {
+        if ended(k) {
+            count += 1;
+            if count == PLAY_TAIL_TICKS {
+                return k + 1;
+            }
+        }
+    }
+    most
+}
+
 /// What the builder knows of the crane a table is for: its name, its plant
 /// file (tip mass, envelope, oil, relief pressure, end stops) and its
 /// kinematics (joint limits) — a description, not a simulation.
@@ -96,8 +135,9 @@ pub fn parse_table(bytes: &[u8]) -> Result<MotionTable<'_>, SimError> {
     })
 }
 
-/// What a session is for (the recording's file names and headers say it).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// What a session is for (the recording's file names and headers say it),
+/// in the order a bake runs them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SessionKind {
     /// The plan tracked in closed loop at one load point.
@@ -285,4 +325,24 @@ pub trait Sessions: Sync {
     fn track(&self, plan: &[u8], request: &TrackRequest) -> Result<TrackingLog, SimError>;
     /// Plays `table` (an unsigned encoded table) open loop under `request`.
     fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Hand-derived lengths: a play that finishes at tick 10 and stays
+    /// finished ends with its 51st finished tick (tick 60, 61 ticks); one
+    /// that never ends at its most; a rest-only play at its start tick.
+    #[test]
+    fn a_play_ends_with_its_51st_ended_tick_or_at_its_most() {
+        let most = max_play_ticks(1000, 200, false);
+        assert_eq!(most, 1400);
+        assert_eq!(play_len(most, |k| k >= 10), 61);
+        assert_eq!(play_len(most, |_| false), 1400);
+        // finished from tick 1380: only 20 ended ticks before the most
+        assert_eq!(play_len(most, |k| k >= 1380), 1400);
+        assert_eq!(max_play_ticks(1000, 200, true), 200);
+        assert_eq!(play_len(200, |_| false), 200);
+    }
 }

@@ -7,10 +7,13 @@
 //! - [`mcap_log`]: the replay logs (MCAP, a JSON Schema per channel);
 //! - [`scene`]: the logs' Foxglove 3D scene;
 //! - [`golden`]: golden vectors (tick inputs and host outputs) for the
-//!   firmware's QEMU tests.
+//!   firmware's QEMU tests;
+//! - [`play_vectors`]: the bake's open-loop plays as golden vectors of the
+//!   firmware's commissioning plays.
 
 pub mod golden;
 pub mod mcap_log;
+pub mod play_vectors;
 pub mod replay;
 pub mod scenario;
 pub mod scene;

@@ -9,6 +9,7 @@ use crane_core::zeroing::{KeyOnZero, ZERO_TICKS};
 use crane_core::{Controller, JointPos, OperatorInputs, SafetyLimits, State, StepOutput};
 use serde::Serialize;
 
+use crate::build::sessions::{max_play_ticks, PLAY_TAIL_TICKS};
 use crate::error::SimError;
 use crate::sim::plant::{Plant, PlantState, REST_PRELOAD_PA};
 use crate::sim::sensors::PressureSensors;
@@ -396,7 +397,8 @@ pub fn replay_within(
     let mut ticks = Vec::with_capacity(header.sample_count as usize + scenario.start_at + 100);
     let mut events = EventLog::default();
     let mut contact = Contact::default();
-    let max_ticks = header.sample_count as usize + scenario.start_at + 200;
+    // the play session's length (`sessions::play_len`)
+    let max_ticks = max_play_ticks(header.sample_count as usize, scenario.start_at, false);
     let mut after_end = 0;
     let mut stuck = [None; 8];
     let max_ticks = scenario.end_at.map_or(max_ticks, |e| e.min(max_ticks));
@@ -421,7 +423,7 @@ pub fn replay_within(
         ticks.push(tick);
         if matches!(st, State::Finished | State::Aborted) {
             after_end += 1;
-            if after_end > 50 {
+            if after_end == PLAY_TAIL_TICKS {
                 break;
             }
         }

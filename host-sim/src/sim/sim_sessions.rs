@@ -194,7 +194,8 @@ pub fn sense(
 /// What a play recorded, as a board with the commissioning `kit` would:
 /// the replay's controller status and sensor readings per tick, the joint
 /// positions as the kit reads them.
-fn session_log(log: &ReplayLog, kit: &Kit) -> SessionLog {
+/// The play session a replay recorded, its positions read by `kit`.
+pub fn session_log(log: &ReplayLog, kit: &Kit) -> SessionLog {
     SessionLog {
         ticks: log
             .ticks
@@ -328,6 +329,21 @@ impl Sessions for SimSessions<'_> {
     }
 
     fn play(&self, table: &[u8], request: &RunRequest) -> Result<SessionLog, SimError> {
+        let (log, kit) = self.play_replay(table, request)?;
+        Ok(session_log(&log, &kit))
+    }
+}
+
+impl SimSessions<'_> {
+    /// The open-loop play `request` of `table` as the replay recorded it
+    /// (the key-on zeroing's readings, each tick's inputs and outputs),
+    /// and the simulated commissioning kit its positions are read with:
+    /// what [`Sessions::play`] records, and the golden play vectors.
+    pub fn play_replay(
+        &self,
+        table: &[u8],
+        request: &RunRequest,
+    ) -> Result<(ReplayLog, Kit), SimError> {
         let scenario = if request.rest_only {
             Scenario {
                 end_at: Some(Scenario::NOMINAL.start_at),
@@ -347,7 +363,7 @@ impl Sessions for SimSessions<'_> {
             &crane_core::SafetyLimits::UNBOUNDED,
         )?;
         let kit = Kit::spanning(&self.crane.description().kinematics.limits);
-        Ok(session_log(&log, &kit))
+        Ok((log, kit))
     }
 }
 
