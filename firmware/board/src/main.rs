@@ -29,8 +29,11 @@
 //! Commissioning mode: start (PD1) and reset (PD3) held together at
 //! power-up, with a signed commissioning plan in the library region
 //! (`crane_firmware::commissioning::enter`), run `Commissioning` instead of
-//! `App`; with the key but no plan (a production board's library) the
-//! board says why and runs the library as usual.
+//! `App`; with a library image after the plan (a commissioning-play
+//! region, `crane_firmware::play::enter`), run `Play` on the image's table
+//! the selection pins name at power-up. With the key but no plan (a
+//! production board's library) the board says why and runs the library as
+//! usual.
 //!
 //! Structure: an RTIC 2 application (`app` below). `init` brings the board
 //! up with the valves neutral and unpowered and hands the mode (the
@@ -65,11 +68,14 @@ use stm32f4xx_hal::rcc::Config;
 use stm32f4xx_hal::timer::{CounterUs, Event, Flag as TimerFlag, PwmChannel};
 use stm32f4xx_hal::watchdog::IndependentWatchdog;
 
-use crane_core::{SensorReadings, ValveCommand, JOINT_COUNT};
+use crane_core::commissioning::TrackingPlan;
+use crane_core::{Controller, SensorReadings, State, ValveCommand, JOINT_COUNT};
 use crane_firmware::commissioning::{self, Commissioning, KitAdc, Phase};
 use crane_firmware::deadline::{watchdog_timeout_ms, DeadlineMonitor};
+use crane_firmware::io::OperatorPanel;
 use crane_firmware::io::{duty_for, Inverted, PinPanel, PwmValves, SensorAdc};
 use crane_firmware::library::{region, Library, TRUSTED_KEYS};
+use crane_firmware::play::{self, Play};
 use crane_firmware::App;
 
 /// System clock [Hz].
@@ -186,13 +192,16 @@ type Valves = PwmValves<
 type Led = Pin<'D', 12, Output<PushPull>>;
 
 /// What the board runs: the motion library, or a commissioning session
-/// (entered at power-up only).
+/// or commissioning plays (entered at power-up only).
 #[allow(clippy::large_enum_variant)] // one instance, owned by the tick task
 enum Mode {
     /// The motion library's controller.
     Play(App<BoardAdc, Panel, Valves, Led>),
-    /// Commissioning mode, its LED steady on.
+    /// Commissioning mode's tracking session, its LED steady on.
     Commission(Commissioning<'static, BoardAdc, Panel, Valves>),
+    /// Commissioning plays of a provisional table, its LED steady on, and
+    /// the last state logged.
+    CommissionPlays(Play<'static, BoardAdc, Panel, Valves>, State),
 }
 
 impl Mode {
@@ -201,8 +210,47 @@ impl Mode {
         match self {
             Mode::Play(app) => app.period_us(),
             Mode::Commission(session) => session.period_us(),
+            Mode::CommissionPlays(plays, _) => plays.period_us(),
         }
     }
+}
+
+/// What the region and the commissioning key say the board runs.
+#[allow(clippy::large_enum_variant)] // one instance, moved into the mode
+enum Entry {
+    /// The motion library.
+    Library,
+    /// A tracking session of the plan (the region holds the plan alone).
+    Track(TrackingPlan<'static>),
+    /// Plays of the table the selection pins name, of the image after the
+    /// plan.
+    Plays(TrackingPlan<'static>, Controller<'static>),
+}
+
+/// The mode the region asks for, if the commissioning key was held at
+/// power-up (`key_held`) with the selection pins at `select`: plays with
+/// a library image after the plan, a tracking session with the plan alone,
+/// and otherwise (no plan, or one refused) the library, saying why.
+fn entry(key_held: bool, select: u8) -> Entry {
+    use crane_core::image::ImageError;
+    if !key_held {
+        return Entry::Library;
+    }
+    let refused = match play::enter(region(), TRUSTED_KEYS, true, select) {
+        Ok((plan, controller)) => return Entry::Plays(plan, controller),
+        Err(play::EntryError::Image(ImageError::Missing)) => {
+            match commissioning::enter(region(), TRUSTED_KEYS, true) {
+                Ok(plan) => return Entry::Track(plan),
+                Err(e) => play::EntryError::Plan(e),
+            }
+        }
+        Err(e) => e,
+    };
+    defmt::warn!(
+        "commissioning key held at power-up, but no commissioning: {}; running the library",
+        refused
+    );
+    Entry::Library
 }
 
 /// ADC1's configuration: PCLK2 84 MHz / 4 = 21 MHz (the STM32F407's ADC
@@ -350,45 +398,48 @@ mod app {
         };
         let mut led = gpiod.pd12.into_push_pull_output();
 
-        let plan = if key_held {
-            match commissioning::enter(region(), TRUSTED_KEYS, true) {
-                Ok(plan) => Some(plan),
-                Err(e) => {
-                    defmt::warn!(
-                        "commissioning key held at power-up, but no commissioning: {}; running the library",
-                        e
-                    );
-                    None
-                }
-            }
-        } else {
-            None
-        };
-        let (mode, longest_period_us) = match plan {
-            Some(plan) => {
+        let mut panel = panel;
+        let select = panel.read().select;
+        let entered = entry(key_held, select);
+        let mut adc = adc;
+        if !matches!(entered, Entry::Library) {
+            // the accelerometer's chip select high: it releases PA5–PA7
+            let _accelerometer_cs = gpioe
+                .pe3
+                .into_push_pull_output_in_state(stm32f4xx_hal::gpio::PinState::High);
+            adc.kit = Some((
+                gpioa.pa5.into_analog(),
+                gpioa.pa6.into_analog(),
+                gpioa.pa7.into_analog(),
+                gpioc.pc0.into_analog(),
+            ));
+            led.set_high();
+        }
+        let (mode, longest_period_us) = match entered {
+            Entry::Track(plan) => {
                 defmt::info!(
                     "commissioning mode: plan of {=u32} rows at {=u32} us, fingerprint {=[u8]:02x}",
                     plan.rows(),
                     plan.period_us(),
                     plan.fingerprint()
                 );
-                // the accelerometer's chip select high: it releases PA5–PA7
-                let _accelerometer_cs = gpioe
-                    .pe3
-                    .into_push_pull_output_in_state(stm32f4xx_hal::gpio::PinState::High);
-                let mut adc = adc;
-                adc.kit = Some((
-                    gpioa.pa5.into_analog(),
-                    gpioa.pa6.into_analog(),
-                    gpioa.pa7.into_analog(),
-                    gpioc.pc0.into_analog(),
-                ));
-                led.set_high();
                 let session = Commissioning::new(plan, adc, panel, valves);
                 let period_us = session.period_us();
                 (Mode::Commission(session), period_us)
             }
-            None => {
+            Entry::Plays(plan, controller) => {
+                defmt::info!(
+                    "commissioning plays: table {=u8} ({=str}) at {=u32} us, fingerprint {=[u8]:02x}",
+                    select,
+                    controller.table().name(),
+                    controller.period_us(),
+                    plan.fingerprint()
+                );
+                let plays = Play::new(plan, controller, adc, panel, valves);
+                let period_us = plays.period_us();
+                (Mode::CommissionPlays(plays, State::Idle), period_us)
+            }
+            Entry::Library => {
                 let library = play_library();
                 // the boot check: every table's signature, CRC and limits
                 // (about 0.35 s at 168 MHz for the library, before the
@@ -450,6 +501,7 @@ mod app {
         match mode {
             Mode::Play(app) => play_tick(app, timer, period_us, deadline),
             Mode::Commission(session) => commission_tick(session, last_phase, deadline),
+            Mode::CommissionPlays(plays, last_state) => plays_tick(plays, last_state, deadline),
         }
         watchdog.feed();
     }
@@ -525,6 +577,36 @@ fn commission_tick(
             None => defmt::info!("commissioning: {}", phase),
         }
         *last_phase = phase;
+    }
+}
+
+/// One commissioning play tick: deadline check, `Play::tick`, its record to
+/// the stream (`crane_firmware::log::play_record`: the host's `crane-sim
+/// recording import-plays` reads it) and a state change to the log; the
+/// stream is written inside the tick, as a tracking session's is.
+fn plays_tick(
+    plays: &mut Play<'static, BoardAdc, Panel, Valves>,
+    last_state: &mut State,
+    deadline: &mut DeadlineMonitor,
+) {
+    let start = DWT::cycle_count();
+    let mut output = if deadline.tick_started(start) {
+        plays.deadline_missed()
+    } else {
+        let record = plays.tick();
+        crane_firmware::log::play_record(&record);
+        record.output
+    };
+    if deadline.tick_overran(start, DWT::cycle_count()) {
+        output = plays.deadline_missed();
+    }
+    let state = output.status.state;
+    if state != *last_state {
+        match output.status.fault {
+            Some(fault) => defmt::warn!("commissioning play: {} ({})", state, fault),
+            None => defmt::info!("commissioning play: {}", state),
+        }
+        *last_state = state;
     }
 }
 
