@@ -115,6 +115,9 @@ done <"$out/cases.tsv"
 # a tracking session on the simulator's inputs (every session of the
 # parabola's and the circle's bakes: each load point, each repeat); the
 # outputs (row, phase, valve commands) must be the host's bit for bit
+# the board's recordings start empty: every session in them is one QEMU
+# recorded in this run
+rm -rf "$out"/*-commissioning-board
 while IFS=$'\t' read -r name motion rows load_point repeat tip_mass; do
   rc=0
   plan="$out/$motion-commissioning.plan"
@@ -160,52 +163,82 @@ while IFS=$'\t' read -r name motion rows load_point repeat tip_mass; do
   fi
   passed=$((passed + 1))
 done <"$out/commissioning.tsv"
-# commissioning plays: every table the parabola's and the circle's bakes
-# played (the load fit's, the calibration's, the start check's and
-# validation's, the oil points'), each in a region after the signed plan
-# (`crane-sim golden record` writes NAME.region), all its plays in one QEMU
-# run (`commissioning-plays`: one power-up of the play mode per play, the
-# simulator's inputs); the outputs must be the host's bit for bit, and the
-# stream, imported, byte for byte the simulator's recording of each play
-while IFS=$'\t' read -r name motion plays sha; do
-  rc=0
-  # the import decodes the stream (defmt-print would take 9 s for the
-  # circle's calibration plays): the log is decoded only when QEMU failed
-  run_raw "$name" "$out/$name.region" commissioning-plays "$out/$name.in" "$out/$name.actual" || rc=$?
-  if [ "$rc" -ne 0 ]; then
-    decode "$name"
-    fail "$name" "qemu exited with $rc; log:"
-    grep -v 'commissioning play ' "$out/$name.log"
-    continue
-  fi
-  if ! "$sim" golden compare "$out/$name.expected" "$out/$name.actual"; then
-    fail "$name" "outputs differ from the host's"
-    continue
-  fi
-  if ! imported="$("$sim" recording import-plays "$out/$name.defmt" --elf "$elf" --region "$out/$name.region" \
-    --requests "$out/$name.requests.json" --out "$out/$motion-commissioning-board" 2>&1)"; then
-    fail "$name" "recording import-plays: $imported"
-    continue
-  fi
-  differ=0
-  same=0
-  for f in "$out/$motion-commissioning-board"/*-"$sha"-*.mcap; do
-    if cmp -s "$f" "$out/$motion-commissioning-sim/$(basename "$f")"; then
-      same=$((same + 1))
-    else
-      differ=$((differ + 1))
+# commissioning plays, stage by stage as a crane's commissioning runs
+# them: `crane-sim commissioning-stage` reads the board's recordings so far
+# (first the 36 tracking sessions imported above) and names the next stage,
+# the table the build plays next in a region after the signed plan and the
+# plays it asks; that must be the batch `golden record` wrote from the
+# simulator's bake (the same region and requests, byte for byte). QEMU runs
+# every play of it (`commissioning-plays`: one power-up of the play mode per
+# play, the simulator's inputs), its outputs must be the host's bit for
+# bit, and its stream, imported (`crane-sim recording import-plays`) into
+# the board's recordings, byte for byte the simulator's recording of each
+# play; until the stage command finds every session recorded
+for motion in parabola circle; do
+  board="$out/$motion-commissioning-board"
+  batches="$(grep -c "^$motion-plays-" "$out/plays.tsv")"
+  k=0
+  while :; do
+    stage="$out/$motion-stage-$k"
+    rm -rf "$stage"
+    if ! said="$("$sim" commissioning-stage "$root/motions/specs/$motion.toml" --recordings "$board" --out "$stage" 2>&1)"; then
+      fail "$motion-stage-$k" "crane-sim commissioning-stage: $said"
+      break
     fi
+    if [[ "$said" == *"every session is recorded"* ]]; then
+      break
+    fi
+    name="$motion-plays-$k"
+    IFS=$'\t' read -r _ _ plays sha kind < <(grep "^$name"$'\t' "$out/plays.tsv")
+    region="$stage/$motion-$sha.region"
+    requests="$stage/$motion-$sha.requests.json"
+    if [ "$k" -ge "$batches" ] || ! cmp -s "$region" "$out/$name.region" || ! cmp -s "$requests" "$out/$name.requests.json"; then
+      fail "$name" "the stage the build asks is not the bake's batch $k: $said"
+      break
+    fi
+    rc=0
+    # the import decodes the stream (defmt-print would take 9 s for the
+    # circle's calibration plays): the log is decoded only when QEMU failed
+    run_raw "$name" "$region" commissioning-plays "$out/$name.in" "$out/$name.actual" || rc=$?
+    if [ "$rc" -ne 0 ]; then
+      decode "$name"
+      fail "$name" "qemu exited with $rc; log:"
+      grep -v 'commissioning play ' "$out/$name.log"
+      break
+    fi
+    if ! "$sim" golden compare "$out/$name.expected" "$out/$name.actual"; then
+      fail "$name" "outputs differ from the host's"
+      break
+    fi
+    if ! imported="$("$sim" recording import-plays "$out/$name.defmt" --elf "$elf" --region "$region" \
+      --requests "$requests" --out "$board" 2>&1)"; then
+      fail "$name" "recording import-plays: $imported"
+      break
+    fi
+    differ=0
+    same=0
+    for f in "$board/$kind-$sha"-*.mcap; do
+      if cmp -s "$f" "$out/$motion-commissioning-sim/$(basename "$f")"; then
+        same=$((same + 1))
+      else
+        differ=$((differ + 1))
+      fi
+    done
+    if [ "$differ" -ne 0 ] || [ "$same" -ne "$plays" ]; then
+      fail "$name" "$same of $plays imported plays byte-identical to the simulator's recordings, $differ differ"
+      break
+    fi
+    echo "ok   $name: the stage the build asked ($plays $kind plays of $motion's table $sha, the bake's batch $k); outputs bit-identical to the host's; streamed, imported, every recording byte-identical to the simulator's"
+    # the board's own lines, as the import prints them
+    echo "$imported" | grep -oE '(play tick cost|stack): .*' | sed 's/^/     /'
+    echo "$imported" | head -1 | sed 's/^[^:]*: /     stream: /'
+    passed=$((passed + 1))
+    k=$((k + 1))
   done
-  if [ "$differ" -ne 0 ] || [ "$same" -ne "$plays" ]; then
-    fail "$name" "$same of $plays imported plays byte-identical to the simulator's recordings, $differ differ"
-    continue
+  if [ "$k" -ne "$batches" ]; then
+    fail "$motion-stages" "$k stages played, the bake played $batches"
   fi
-  echo "ok   $name: $plays plays of $motion's table $sha, outputs bit-identical to the host's; streamed, imported, every recording byte-identical to the simulator's"
-  # the board's own lines, as the import prints them
-  echo "$imported" | grep -oE '(play tick cost|stack): .*' | sed 's/^/     /'
-  echo "$imported" | head -1 | sed 's/^[^:]*: /     stream: /'
-  passed=$((passed + 1))
-done <"$out/plays.tsv"
+done
 # a play stream the import refuses: cut in the middle of a play, or the
 # plays of another motion's table
 head -c "$(($(stat -c %s "$out/parabola-plays-0.defmt") / 2))" "$out/parabola-plays-0.defmt" >"$out/short-plays.defmt"
@@ -224,26 +257,19 @@ for bad in "short-plays.defmt:parabola-plays-0:plays (key-on zero lines), 60 ask
     passed=$((passed + 1))
   fi
 done
-# each table built from the board's sessions alone: the sessions of the
-# motion's bake (crane-sim record), every one replaced by the one QEMU
-# recorded and the host imported (the tracking sessions and the plays),
-# built (crane-sim build: no simulation) into the committed table byte for
-# byte
+# each table built from the board's sessions alone (the tracking sessions
+# and every stage's plays QEMU recorded and the host imported; as many as
+# the simulator's bake recorded), with `crane-sim build` (no simulation):
+# the committed table byte for byte
 for motion in parabola circle; do
   name="$motion-build"
-  rm -rf "$out/$name"
-  if ! "$sim" record "$root/motions/specs/$motion.toml" --out "$out/$name" >/dev/null 2>"$out/$name.err"; then
-    fail "$name" "crane-sim record: $(cat "$out/$name.err")"
-    continue
-  fi
-  recorded="$(find "$out/$name" -name '*.mcap' | wc -l)"
-  tracked="$(find "$out/$motion-commissioning-board" -name 'tracking-*.mcap' 2>/dev/null | wc -l)"
-  boards="$(find "$out/$motion-commissioning-board" -name '*.mcap' 2>/dev/null | wc -l)"
-  rm -f "$out/$name"/*.mcap
-  cp "$out/$motion-commissioning-board"/*.mcap "$out/$name/" 2>/dev/null || true
+  board="$out/$motion-commissioning-board"
+  recorded="$(find "$out/$motion-commissioning-sim" -name '*.mcap' | wc -l)"
+  tracked="$(find "$board" -name 'tracking-*.mcap' 2>/dev/null | wc -l)"
+  boards="$(find "$board" -name '*.mcap' 2>/dev/null | wc -l)"
   if [ "$recorded" -eq 0 ] || [ "$boards" -ne "$recorded" ]; then
     fail "$name" "$boards sessions recorded on QEMU, the bake has $recorded"
-  elif ! said="$("$sim" build "$root/motions/specs/$motion.toml" --recordings "$out/$name" \
+  elif ! said="$("$sim" build "$root/motions/specs/$motion.toml" --recordings "$board" \
     --out "$out/$motion-built.bin" 2>&1)"; then
     fail "$name" "crane-sim build: $said"
   elif ! cmp -s "$out/$motion-built.bin" "$root/motions/library/$motion.bin"; then

@@ -175,6 +175,20 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Say what the recordings in RECORDINGS still lack for SPEC's table:
+    /// the tracking sessions missing, or the next stage of plays (the
+    /// table to flash, written into OUT as a commissioning-play region with
+    /// its request list, and each play to run), or nothing.
+    CommissioningStage {
+        #[command(flatten)]
+        bake: BakeOptions,
+        /// Folder of the recordings so far.
+        #[arg(long)]
+        recordings: PathBuf,
+        /// Folder the next stage's region and requests are written into.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Write the signed commissioning plan of SPEC for CRANE (the plan its
     /// tracking sessions play on the commissioning kit, core/FORMAT.md
     /// "Commissioning plan"), to be flashed into the board's library region
@@ -492,6 +506,9 @@ enum Source {
     Record(PathBuf),
     /// The recordings in the folder alone.
     Recorded(PathBuf),
+    /// The recordings in the first folder: what they lack, the next stage
+    /// written into the second (no table).
+    NextStage(PathBuf, PathBuf),
 }
 
 /// The recordings (`*.mcap`) in `dir`.
@@ -561,6 +578,35 @@ fn bake_one(
             };
             bake_with(plan, &recorded, &model.hydraulics, &described, settings, fp)?
         }
+        Source::NextStage(dir, stage_out) => {
+            let recorded = Recorded {
+                from: folder(dir),
+                bounds: SensorBounds::of(&described),
+                kit: crane_sim::build::commissioning::Kit::spanning(&described.kinematics.limits),
+            };
+            let commissioning = crane_sim::build::bake::tracking_plan(
+                &plan.trajectory,
+                &model.hydraulics,
+                &described,
+                settings,
+                fp,
+            )?;
+            let stage = crane_sim::build::stages::next_stage(
+                plan,
+                &recorded,
+                &model.hydraulics,
+                &described,
+                settings,
+                fp,
+            )?;
+            return report_stage(
+                &spec,
+                (dir, stage_out),
+                stage,
+                &key.sign(&commissioning),
+                key,
+            );
+        }
     };
     let Some(path) = path else {
         return Ok(());
@@ -568,6 +614,96 @@ fn bake_one(
     write(path, &key.sign(&baked.table))?;
     report_bake(&spec.name, &baked, crane, key);
     say!("wrote {}", path.display());
+    Ok(())
+}
+
+/// Prints what the recordings in `dir` lack for the bake of `spec`, and
+/// for a stage of plays writes into `out` its region (`signed_plan` and
+/// the image of the stage's table) and its requests.
+fn report_stage(
+    spec: &MotionSpec,
+    (dir, out): (&Path, &Path),
+    stage: crane_sim::build::stages::Stage,
+    signed_plan: &[u8],
+    key: &SigningKey,
+) -> Result<(), SimError> {
+    use crane_sim::build::sessions::{RunConditions, JOINT_UNITS};
+    use crane_sim::build::stages::Stage;
+    let requests = match stage {
+        Stage::Complete => {
+            say!(
+                "{}: every session is recorded in {}: `crane-sim build` writes the table",
+                spec.name,
+                dir.display()
+            );
+            return Ok(());
+        }
+        Stage::Tracking(missing) => {
+            say!(
+                "{}: {} tracking sessions missing in {}: track them with the commissioning plan (`crane-sim commissioning-plan`) and import them (`crane-sim recording import`)",
+                spec.name,
+                missing.len(),
+                dir.display()
+            );
+            for r in &missing {
+                let mass = match r.conditions {
+                    RunConditions::Under { tip_mass_kg, .. } => format!("{tip_mass_kg:.1} kg"),
+                    RunConditions::AsIs => "the crane as it is".into(),
+                };
+                say!(
+                    "  load point {} session {}: tip mass {mass}",
+                    r.load_point,
+                    r.repeat
+                );
+            }
+            return Ok(());
+        }
+        Stage::Plays { table, requests } => (table, requests),
+    };
+    let (table, requests) = requests;
+    crane_sim::error::create_dir(out)?;
+    let sha = crane_sim::build::digest::sha256_hex(&table);
+    let stem = out.join(format!("{}-{}", spec.name, &sha[..12]));
+    let region = crane_sim::build::library_image::play_region(signed_plan, &key.sign(&table), key)?;
+    let region_path = stem.with_extension("region");
+    let requests_path = stem.with_extension("requests.json");
+    let json = serde_json::to_vec_pretty(&requests)
+        .map_err(|e| SimError::Invalid(format!("the stage's requests: {e}")))?;
+    write(&region_path, &region)?;
+    write(&requests_path, &json)?;
+    say!(
+        "{}: next stage: {} plays of table {} (flash {} at 0x{:08x}, select 0; import with `crane-sim recording import-plays STREAM --region {} --requests {}`)",
+        spec.name,
+        requests.len(),
+        &sha[..12],
+        region_path.display(),
+        crane_sim::build::library_image::REGION_ADDRESS,
+        region_path.display(),
+        requests_path.display()
+    );
+    for (k, r) in requests.iter().enumerate() {
+        let conditions = match r.conditions {
+            RunConditions::Under { tip_mass_kg, oil_c } => format!(
+                "tip mass {tip_mass_kg:.1} kg, oil {}",
+                oil_c.map_or("as it is".to_string(), |c| format!("{c:.0} °C"))
+            ),
+            RunConditions::AsIs => "the crane as it is".into(),
+        };
+        let start: Vec<String> = (0..4)
+            .map(|j| format!("{:+.4} {}", r.start[j], JOINT_UNITS[j]))
+            .collect();
+        say!(
+            "  play {k}: {} {}: {conditions}, start offset {}, {}",
+            r.kind.name(),
+            r.index,
+            start.join(" "),
+            if r.rest_only {
+                "at rest (2 s armed, no start)"
+            } else {
+                "to the end"
+            }
+        );
+    }
     Ok(())
 }
 
@@ -766,6 +902,11 @@ fn run(cli: Cli) -> Result<(), SimError> {
             recordings,
             out,
         } => bake_command(&setup, &bake, Source::Recorded(recordings), out),
+        Command::CommissioningStage {
+            bake,
+            recordings,
+            out,
+        } => bake_command(&setup, &bake, Source::NextStage(recordings, out), None),
         Command::Library {
             specs,
             out,
@@ -1039,7 +1180,8 @@ fn bake_command(
         &key,
         (
             &source,
-            (!matches!(source, Source::Record(_))).then_some(path.as_path()),
+            (!matches!(source, Source::Record(_) | Source::NextStage(..)))
+                .then_some(path.as_path()),
         ),
     )
 }
@@ -1633,11 +1775,12 @@ fn golden_record(
 }
 
 /// The play vectors of the motion `name`'s bake on `crane`, one batch per
-/// table played: `NAME-plays-K.region` (the signed plan, then the image of
-/// the table), `.in` and `.expected` (the plays' vectors in order) and
+/// stage (a table and a kind, as `commissioning-stage` names them):
+/// `NAME-plays-K.region` (the signed plan, then the image of the stage's
+/// table), `.in` and `.expected` (the plays' vectors in order) and
 /// `.requests.json` (what each play was asked), and each play's session
 /// as the simulator records it in `sim_recordings`; returns the lines of
-/// `plays.tsv` (case, motion, plays, the table's SHA-256 prefix).
+/// `plays.tsv` (case, motion, plays, the table's SHA-256 prefix, kind).
 fn golden_plays(
     setup: &Setup,
     out: &Path,
@@ -1678,7 +1821,12 @@ fn golden_plays(
             t.plays.len(),
             &sha[..12]
         );
-        lines.push(format!("{case}\t{name}\t{}\t{}", t.plays.len(), &sha[..12]));
+        let kind = t.plays.first().map_or("", |p| p.request.kind.name());
+        lines.push(format!(
+            "{case}\t{name}\t{}\t{}\t{kind}",
+            t.plays.len(),
+            &sha[..12]
+        ));
     }
     Ok(lines)
 }

@@ -1622,3 +1622,109 @@ fn import_plays_refuses_bad_regions_and_requests() {
     );
     assert!(!dir.join("out").exists(), "nothing written");
 }
+
+/// `commissioning-stage` says what a crane's recordings lack, stage by
+/// stage: a missing tracking session by its load point and tip mass; the
+/// oil points' plays (every one of them, in order) with the table they
+/// play, written as a commissioning-play region and its requests; nothing
+/// when every session is there; and a bad recording is the build's error.
+#[test]
+fn commissioning_stage_names_what_the_recordings_lack() {
+    use crane_core::commissioning::{plan_len, play_image_offset, TrackingPlan};
+    use crane_core::signature::{verify, DEVELOPMENT_KEY};
+    let dir = scratch("stage");
+    let recordings = dir.join("recordings");
+    let out = dir.join("stage");
+    let r = run(&[
+        "record",
+        &spec("parabola"),
+        "--out",
+        recordings.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let stage = || {
+        let r = run(&[
+            "commissioning-stage",
+            &spec("parabola"),
+            "--recordings",
+            recordings.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        String::from_utf8_lossy(&r.stdout).to_string()
+    };
+    assert!(stage().contains("every session is recorded"));
+    // a tracking session missing
+    let tracking = recordings.join("tracking-03-2.mcap");
+    let kept = std::fs::read(&tracking).unwrap();
+    std::fs::remove_file(&tracking).unwrap();
+    let said = stage();
+    assert!(said.contains("1 tracking sessions missing"), "{said}");
+    assert!(
+        said.contains("load point 3 session 2: tip mass 127.5 kg"),
+        "{said}"
+    );
+    assert!(!out.exists(), "nothing written for a tracking stage");
+    std::fs::write(&tracking, &kept).unwrap();
+    // the oil points' plays missing: the stage of their table
+    let oil: Vec<PathBuf> = std::fs::read_dir(&recordings)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.file_name()
+                .unwrap()
+                .to_str()
+                .unwrap()
+                .starts_with("oil-point-")
+        })
+        .collect();
+    assert!(!oil.is_empty());
+    let sha = oil[0].file_name().unwrap().to_str().unwrap()["oil-point-".len()..][..12].to_string();
+    for p in &oil {
+        std::fs::remove_file(p).unwrap();
+    }
+    let said = stage();
+    assert!(
+        said.contains(&format!("next stage: {} plays of table {sha}", oil.len())),
+        "{said}"
+    );
+    assert_eq!(
+        said.lines().filter(|l| l.contains(": oil-point ")).count(),
+        oil.len()
+    );
+    let requests: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.join(format!("parabola-{sha}.requests.json"))).unwrap(),
+    )
+    .unwrap();
+    let requests = requests.as_array().unwrap();
+    assert_eq!(requests.len(), oil.len());
+    for (k, r) in requests.iter().enumerate() {
+        assert_eq!(r["kind"], "oil-point");
+        assert_eq!(r["index"], k);
+    }
+    // the region: the signed plan of the bake, then the image of the table
+    let region = std::fs::read(out.join(format!("parabola-{sha}.region"))).unwrap();
+    let signed_plan = &region[..plan_len(&region).unwrap() + crane_core::signature::TRAILER_LEN];
+    let plan = TrackingPlan::parse(verify(signed_plan, &[DEVELOPMENT_KEY]).unwrap()).unwrap();
+    let image = crane_core::image::LibraryImage::parse_verified(
+        &region[play_image_offset(&region).unwrap()..],
+        &[DEVELOPMENT_KEY],
+    )
+    .unwrap();
+    let table = verify(image.table(0).unwrap(), &[DEVELOPMENT_KEY]).unwrap();
+    assert_eq!(&crane_sim::build::digest::sha256_hex(table)[..12], sha);
+    let table = crane_core::MotionTable::parse(table).unwrap();
+    assert_eq!(table.header().fingerprint, plan.fingerprint());
+    // a recording that is there but bad: the build's own refusal
+    std::fs::write(&tracking, b"not a recording").unwrap();
+    let r = run(&[
+        "commissioning-stage",
+        &spec("parabola"),
+        "--recordings",
+        recordings.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_error(&r, &["tracking-03-2.mcap"]);
+}

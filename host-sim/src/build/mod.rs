@@ -9,7 +9,9 @@
 //! - [`recording`]: the sessions' recording files, written as they are
 //!   served and read back for a build from recordings;
 //! - [`board_stream`]: the commissioning board's defmt stream decoded
-//!   into a tracking session;
+//!   into a tracking session or play sessions;
+//! - [`stages`]: what a build from a crane's recordings still lacks (the
+//!   next stage of its commissioning);
 //! - [`commissioning`]: the commissioning plan a tracking session plays
 //!   (`crane_core::commissioning`) and the kit's channels;
 //! - [`bake`]: record, calibrate, gate, encode: the build in order;
@@ -22,7 +24,7 @@
 //! - [`trim_design`]: the gains and bounds of a table's pressure-feedback trim;
 //! - [`library`]: the library's tables and manifest;
 //! - [`library_image`]: the library as the image the board's library flash
-//!   region holds;
+//!   region holds, and a commissioning-play region;
 //! - [`signing`]: the tables' signatures and the keys this build trusts;
 //! - [`digest`]: bytes as hex text, SHA-256 digests.
 
@@ -39,4 +41,5 @@ pub mod provisional;
 pub mod recording;
 pub mod sessions;
 pub mod signing;
+pub mod stages;
 pub mod trim_design;

@@ -131,13 +131,19 @@ pub fn measure(
             .get(loads.points.len() / 2)
             .copied()
             .unwrap_or(0.0);
-        let reference = mean_rows(&bytes, sessions, 0, kg, None, offset, stride, rows)?;
-        let measured: Vec<_> = points
+        // the reference (set 0) and every oil point, every play asked
+        // before any error is returned (a commissioning stage lists them all)
+        let temperatures: Vec<Option<f64>> = std::iter::once(None)
+            .chain(points.iter().copied().map(Some))
+            .collect();
+        let sets: Vec<_> = temperatures
             .par_iter()
             .enumerate()
-            .map(|(i, t)| mean_rows(&bytes, sessions, i + 1, kg, Some(*t), offset, stride, rows))
+            .map(|(set, t)| mean_rows(&bytes, sessions, set, kg, *t, offset, stride, rows))
             .collect::<Vec<_>>();
-        let measured = crate::error::in_order(measured)?;
+        let mut sets = crate::error::in_order(sets)?.into_iter();
+        let reference = sets.next().unwrap_or_default();
+        let measured: Vec<_> = sets.collect();
         oil.offsets = measured
             .iter()
             .map(|at_t| {
@@ -181,22 +187,28 @@ fn mean_rows(
 ) -> Result<Vec<Option<[f64; 4]>>, SimError> {
     let mut sum = vec![[0.0f64; 4]; rows];
     let mut n = vec![0u32; rows];
-    for run in 0..OIL_RUNS {
-        let seed = OIL_SEED.wrapping_add(run);
-        let log = sessions.play(
-            bytes,
-            &RunRequest {
-                kind: SessionKind::OilPoint,
-                index: set * OIL_RUNS as usize + run as usize,
-                seed,
-                start: seeded_start(seed, offset),
-                rest_only: false,
-                conditions: RunConditions::Under {
-                    tip_mass_kg: kg,
-                    oil_c,
+    // every run asked before the first error is returned
+    let logs: Vec<Result<_, SimError>> = (0..OIL_RUNS)
+        .map(|run| {
+            let seed = OIL_SEED.wrapping_add(run);
+            sessions.play(
+                bytes,
+                &RunRequest {
+                    kind: SessionKind::OilPoint,
+                    index: set * OIL_RUNS as usize + run as usize,
+                    seed,
+                    start: seeded_start(seed, offset),
+                    rest_only: false,
+                    conditions: RunConditions::Under {
+                        tip_mass_kg: kg,
+                        oil_c,
+                    },
                 },
-            },
-        )?;
+            )
+        })
+        .collect();
+    for log in logs {
+        let log = log?;
         for tick in log.ticks.iter().filter(|t| t.state == State::Running) {
             let Some(sample) = tick.sample.filter(|s| s % stride == 0) else {
                 continue;

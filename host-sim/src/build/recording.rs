@@ -307,7 +307,8 @@ impl SessionDir {
         ))
     }
 
-    fn play_path(&self, table: &[u8], request: &RunRequest) -> PathBuf {
+    /// Where the play `request` of `table` (unsigned) is.
+    pub fn play_path(&self, table: &[u8], request: &RunRequest) -> PathBuf {
         let sha = sha256_hex(table);
         self.dir.join(format!(
             "{}-{}-{:04}.mcap",

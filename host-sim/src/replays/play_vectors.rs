@@ -1,9 +1,10 @@
 //! Golden vectors of the commissioning plays: every open-loop play of a
 //! bake (the load fit's rest poses, the calibration runs and static poses,
 //! the start-check placements, the validation runs, the oil points) as the
-//! board's inputs in the play mode (`crane_firmware::play`), grouped by the
-//! table played, one batch per table (a board plays one flashed table at a
-//! time).
+//! board's inputs in the play mode (`crane_firmware::play`), one batch per
+//! stage of the commissioning: the plays of one kind of one table, as the
+//! bake asks them together (`crate::build::stages`: the start check and
+//! the validation play the same table, one after the other).
 //!
 //! Each play is one vector (`crane_core::vector`: a header, then
 //! commissioning input records: the kit's counts, the transducers' and the
@@ -25,7 +26,7 @@ use crate::build::bake::{bake_with, BakeSettings};
 use crate::build::commissioning::Kit;
 use crate::build::digest::sha256_hex;
 use crate::build::sessions::{
-    parse_table, RunRequest, SessionLog, Sessions, TrackRequest, TrackingLog,
+    parse_table, RunRequest, SessionKind, SessionLog, Sessions, TrackRequest, TrackingLog,
 };
 use crate::error::SimError;
 use crate::replays::replay::ReplayLog;
@@ -46,7 +47,7 @@ pub struct PlayVector {
     pub log: SessionLog,
 }
 
-/// The plays of one table.
+/// The plays of one stage: one table, one kind.
 #[derive(Debug, Clone)]
 pub struct TablePlays {
     /// The table played (unsigned).
@@ -103,7 +104,9 @@ fn play_vector(request: RunRequest, log: &ReplayLog, kit: &Kit) -> Result<PlayVe
 /// The simulator's sessions, every play also kept as a vector, by table.
 struct Capture<'a> {
     sim: &'a SimSessions<'a>,
-    tables: Mutex<BTreeMap<String, TablePlays>>,
+    /// Each stage (table, kind) with the order it was first asked in (the
+    /// bake asks one stage at a time).
+    tables: Mutex<BTreeMap<(String, SessionKind), (usize, TablePlays)>>,
 }
 
 impl Sessions for Capture<'_> {
@@ -119,22 +122,30 @@ impl Sessions for Capture<'_> {
             .tables
             .lock()
             .map_err(|_| SimError::Invalid("play capture: a thread panicked".into()))?;
+        let stages = tables.len();
         tables
-            .entry(sha256_hex(table))
-            .or_insert_with(|| TablePlays {
-                table: table.to_vec(),
-                plays: Vec::new(),
+            .entry((sha256_hex(table), request.kind))
+            .or_insert_with(|| {
+                (
+                    stages,
+                    TablePlays {
+                        table: table.to_vec(),
+                        plays: Vec::new(),
+                    },
+                )
             })
+            .1
             .plays
             .push(v);
         Ok(session)
     }
 }
 
-/// Bakes `spec` on `crane` as `crane-sim bake` does, and returns every
-/// table it played with its plays as vectors, the tables in the order the
-/// bake first played them (their first play's kind, then index), each
-/// table's plays in kind and index order.
+/// Bakes `spec` on `crane` as `crane-sim bake` does, and returns its plays
+/// as vectors, one batch per stage (a table and a kind), the stages in the
+/// order the bake played them (their kind, then their first index; a trim
+/// table's calibration refits are one stage each), each stage's plays in
+/// index order.
 pub fn record_plays(
     spec: &MotionSpec,
     model: &Plant,
@@ -160,17 +171,18 @@ pub fn record_plays(
         settings,
         fingerprint,
     )?;
-    let mut tables: Vec<TablePlays> = capture
+    let mut stages: Vec<(usize, TablePlays)> = capture
         .tables
         .into_inner()
         .map_err(|_| SimError::Invalid("play capture: a thread panicked".into()))?
         .into_values()
         .collect();
-    let order = |p: &PlayVector| (p.request.kind, p.request.index);
-    for t in &mut tables {
-        t.plays.sort_by_key(order);
+    stages.sort_by_key(|(asked, _)| *asked);
+    let mut tables = Vec::with_capacity(stages.len());
+    for (_, mut t) in stages {
+        t.plays.sort_by_key(|p| p.request.index);
         parse_table(&t.table)?;
+        tables.push(t);
     }
-    tables.sort_by_key(|t| t.plays.first().map(order));
     Ok(tables)
 }
