@@ -551,6 +551,11 @@ fn bake_one(
         crane: crane.label.clone(),
         fingerprint: fp,
     };
+    let recorded = |dir: &Path| Recorded {
+        from: folder(dir),
+        bounds: SensorBounds::of(&described),
+        kit: crane_sim::build::commissioning::Kit::spanning(&described.kinematics.limits),
+    };
     let baked = match source {
         Source::Simulator => bake_with(plan, &sim, &model.hydraulics, &described, settings, fp)?,
         Source::Record(dir) => {
@@ -570,20 +575,15 @@ fn bake_one(
             );
             baked
         }
-        Source::Recorded(dir) => {
-            let recorded = Recorded {
-                from: folder(dir),
-                bounds: SensorBounds::of(&described),
-                kit: crane_sim::build::commissioning::Kit::spanning(&described.kinematics.limits),
-            };
-            bake_with(plan, &recorded, &model.hydraulics, &described, settings, fp)?
-        }
+        Source::Recorded(dir) => bake_with(
+            plan,
+            &recorded(dir),
+            &model.hydraulics,
+            &described,
+            settings,
+            fp,
+        )?,
         Source::NextStage(dir, stage_out) => {
-            let recorded = Recorded {
-                from: folder(dir),
-                bounds: SensorBounds::of(&described),
-                kit: crane_sim::build::commissioning::Kit::spanning(&described.kinematics.limits),
-            };
             let commissioning = crane_sim::build::bake::tracking_plan(
                 &plan.trajectory,
                 &model.hydraulics,
@@ -593,19 +593,14 @@ fn bake_one(
             )?;
             let stage = crane_sim::build::stages::next_stage(
                 plan,
-                &recorded,
+                &recorded(dir),
                 &model.hydraulics,
                 &described,
                 settings,
                 fp,
             )?;
-            return report_stage(
-                &spec,
-                (dir, stage_out),
-                stage,
-                &key.sign(&commissioning),
-                key,
-            );
+            let signed_plan = key.sign(&commissioning);
+            return report_stage(&spec, (dir, stage_out), stage, &signed_plan, key);
         }
     };
     let Some(path) = path else {
@@ -923,16 +918,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
         }
         Command::LibraryImage { library, out } => library_image(&setup, &library, &out),
         Command::Manifest { dir } => manifest(&dir),
-        Command::Keygen { out } => {
-            let key = SigningKey::generate(&out)?;
-            say!(
-                "wrote the secret key {} (keep it off the repo)",
-                out.display()
-            );
-            say!("public key: {}", key.public_hex());
-            say!("build the firmware and crane-sim with CRANE_PRODUCTION_PUBLIC_KEY={}; bake with --signing-key {}", key.public_hex(), out.display());
-            Ok(())
-        }
+        Command::Keygen { out } => keygen(&out),
         Command::Replay {
             table,
             out,
@@ -949,7 +935,18 @@ fn run(cli: Cli) -> Result<(), SimError> {
             report,
         } => working_day(&setup, runs, &crane, &library, &vary, report.as_deref()),
         Command::TrimStudy { revolutions, specs } => trim_study(&setup, revolutions, specs),
-        Command::Recording(RecordingCommand::Import {
+        Command::Recording(command) => recording_command(&setup, command),
+        Command::CommissioningPlan { spec, crane, out } => {
+            commissioning_plan_command(&setup, &spec, &crane, &out)
+        }
+        Command::Golden(command) => golden_command(&setup, command),
+    }
+}
+
+/// `recording import` and `recording import-plays`.
+fn recording_command(setup: &Setup, command: RecordingCommand) -> Result<(), SimError> {
+    match command {
+        RecordingCommand::Import {
             log,
             elf,
             plan,
@@ -959,8 +956,8 @@ fn run(cli: Cli) -> Result<(), SimError> {
             repeat,
             tip_mass_kg,
             expect,
-        }) => recording_import(
-            &setup,
+        } => recording_import(
+            setup,
             &log,
             &elf,
             &plan,
@@ -970,7 +967,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             tip_mass_kg,
             expect.as_deref(),
         ),
-        Command::Recording(RecordingCommand::ImportPlays {
+        RecordingCommand::ImportPlays {
             log,
             elf,
             region,
@@ -978,27 +975,40 @@ fn run(cli: Cli) -> Result<(), SimError> {
             requests,
             out,
             crane,
-        }) => recording_import_plays(
-            &setup,
+        } => recording_import_plays(
+            setup,
             (&log, &elf),
             (&region, table_index),
             &requests,
             &out,
             &crane,
         ),
-        Command::CommissioningPlan { spec, crane, out } => {
-            commissioning_plan_command(&setup, &spec, &crane, &out)
-        }
-        Command::Golden(GoldenCommand::Record {
+    }
+}
+
+/// `golden record` and `golden compare`.
+fn golden_command(setup: &Setup, command: GoldenCommand) -> Result<(), SimError> {
+    match command {
+        GoldenCommand::Record {
             out,
             library,
             reference,
             specs,
-        }) => golden_record(&setup, &out, &library, &reference, &specs),
-        Command::Golden(GoldenCommand::Compare { expected, actual }) => {
-            golden_compare(&expected, &actual)
-        }
+        } => golden_record(setup, &out, &library, &reference, &specs),
+        GoldenCommand::Compare { expected, actual } => golden_compare(&expected, &actual),
     }
+}
+
+/// `keygen OUT`: a new signing key, and what to build and bake with.
+fn keygen(out: &Path) -> Result<(), SimError> {
+    let key = SigningKey::generate(out)?;
+    say!(
+        "wrote the secret key {} (keep it off the repo)",
+        out.display()
+    );
+    say!("public key: {}", key.public_hex());
+    say!("build the firmware and crane-sim with CRANE_PRODUCTION_PUBLIC_KEY={}; bake with --signing-key {}", key.public_hex(), out.display());
+    Ok(())
 }
 
 /// `campaign`: every fault scenario on every library table, then the

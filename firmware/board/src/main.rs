@@ -290,6 +290,75 @@ fn play_library() -> Library {
     library
 }
 
+/// The operator panel and the status LED on port D, and whether the
+/// commissioning key (start and reset held together) was held at power-up.
+fn operator_panel(gpiod: stm32f4xx_hal::gpio::gpiod::Parts) -> (Panel, Led, bool) {
+    let start = gpiod.pd1.into_pull_down_input();
+    let reset = gpiod.pd3.into_pull_down_input();
+    // the commissioning key, read once at power-up; 1 ms lets the
+    // internal pull-downs (40 kΩ typical) settle a cable's capacitance
+    cortex_m::asm::delay(SYSCLK_HZ / 1000);
+    let key_held = start.is_high() && reset.is_high();
+    let panel = PinPanel {
+        enable: gpiod.pd0.into_pull_down_input(),
+        start,
+        stop: Inverted(gpiod.pd2.into_pull_down_input()),
+        reset,
+        slew_reference: gpiod.pd8.into_pull_down_input(),
+        select0: gpiod.pd6.into_pull_down_input(),
+        select1: gpiod.pd7.into_pull_down_input(),
+        select2: gpiod.pd9.into_pull_down_input(),
+    };
+    (panel, gpiod.pd12.into_push_pull_output(), key_held)
+}
+
+/// The mode `entered` asks for, on the board's peripherals, and the longest
+/// tick period it may run at [µs] (the watchdog's): a tracking session, the
+/// plays of the table the selection pins named (`select`), or the library
+/// after its boot check.
+fn start_mode(
+    entered: Entry,
+    select: u8,
+    (adc, panel, valves, led): (BoardAdc, Panel, Valves, Led),
+) -> (Mode, u32) {
+    match entered {
+        Entry::Track(plan) => {
+            defmt::info!(
+                "commissioning mode: plan of {=u32} rows at {=u32} us, fingerprint {=[u8]:02x}",
+                plan.rows(),
+                plan.period_us(),
+                plan.fingerprint()
+            );
+            let session = Commissioning::new(plan, adc, panel, valves);
+            let period_us = session.period_us();
+            (Mode::Commission(session), period_us)
+        }
+        Entry::Plays(plan, controller) => {
+            defmt::info!(
+                "commissioning plays: table {=u8} ({=str}) at {=u32} us, fingerprint {=[u8]:02x}",
+                select,
+                controller.table().name(),
+                controller.period_us(),
+                plan.fingerprint()
+            );
+            let plays = Play::new(plan, controller, adc, panel, valves);
+            let period_us = plays.period_us();
+            (Mode::CommissionPlays(plays, State::Idle), period_us)
+        }
+        Entry::Library => {
+            let library = play_library();
+            // the boot check: every table's signature, CRC and limits
+            // (about 0.35 s at 168 MHz for the library, before the
+            // watchdog starts)
+            let app = App::new(&library, adc, panel, valves, led);
+            for e in app.events() {
+                crane_firmware::log::event(e);
+            }
+            (Mode::Play(app), library.longest_period_us())
+        }
+    }
+}
+
 /// CPU cycles of `us` microseconds.
 fn cycles(us: u32) -> u32 {
     us.saturating_mul(SYSCLK_HZ / 1_000_000)
@@ -365,7 +434,7 @@ mod app {
             defmt::panic!("valve outputs");
         };
 
-        let adc = BoardAdc {
+        let mut adc = BoardAdc {
             adc: Adc::new(dp.ADC1, true, adc_config(), &mut rcc),
             pins: (
                 gpioa.pa1.into_analog(),
@@ -380,28 +449,12 @@ mod app {
             oil: gpioc.pc5.into_analog(),
             kit: None,
         };
-        let start = gpiod.pd1.into_pull_down_input();
-        let reset = gpiod.pd3.into_pull_down_input();
-        // the commissioning key, read once at power-up; 1 ms lets the
-        // internal pull-downs (40 kΩ typical) settle a cable's capacitance
-        cortex_m::asm::delay(SYSCLK_HZ / 1000);
-        let key_held = start.is_high() && reset.is_high();
-        let panel = PinPanel {
-            enable: gpiod.pd0.into_pull_down_input(),
-            start,
-            stop: Inverted(gpiod.pd2.into_pull_down_input()),
-            reset,
-            slew_reference: gpiod.pd8.into_pull_down_input(),
-            select0: gpiod.pd6.into_pull_down_input(),
-            select1: gpiod.pd7.into_pull_down_input(),
-            select2: gpiod.pd9.into_pull_down_input(),
-        };
-        let mut led = gpiod.pd12.into_push_pull_output();
+        let (mut panel, mut led, key_held) = operator_panel(gpiod);
 
-        let mut panel = panel;
+        // the selection pins, read once at power-up: the table a
+        // commissioning play plays
         let select = panel.read().select;
         let entered = entry(key_held, select);
-        let mut adc = adc;
         if !matches!(entered, Entry::Library) {
             // the accelerometer's chip select high: it releases PA5–PA7
             let _accelerometer_cs = gpioe
@@ -415,42 +468,7 @@ mod app {
             ));
             led.set_high();
         }
-        let (mode, longest_period_us) = match entered {
-            Entry::Track(plan) => {
-                defmt::info!(
-                    "commissioning mode: plan of {=u32} rows at {=u32} us, fingerprint {=[u8]:02x}",
-                    plan.rows(),
-                    plan.period_us(),
-                    plan.fingerprint()
-                );
-                let session = Commissioning::new(plan, adc, panel, valves);
-                let period_us = session.period_us();
-                (Mode::Commission(session), period_us)
-            }
-            Entry::Plays(plan, controller) => {
-                defmt::info!(
-                    "commissioning plays: table {=u8} ({=str}) at {=u32} us, fingerprint {=[u8]:02x}",
-                    select,
-                    controller.table().name(),
-                    controller.period_us(),
-                    plan.fingerprint()
-                );
-                let plays = Play::new(plan, controller, adc, panel, valves);
-                let period_us = plays.period_us();
-                (Mode::CommissionPlays(plays, State::Idle), period_us)
-            }
-            Entry::Library => {
-                let library = play_library();
-                // the boot check: every table's signature, CRC and limits
-                // (about 0.35 s at 168 MHz for the library, before the
-                // watchdog starts)
-                let app = App::new(&library, adc, panel, valves, led);
-                for e in app.events() {
-                    crane_firmware::log::event(e);
-                }
-                (Mode::Play(app), library.longest_period_us())
-            }
-        };
+        let (mode, longest_period_us) = start_mode(entered, select, (adc, panel, valves, led));
 
         // the watchdog: 4 of the longest tick periods (at least 40 ms)
         let mut watchdog = IndependentWatchdog::new(dp.IWDG);

@@ -97,92 +97,69 @@ pub fn cases() -> Vec<GoldenCase> {
         },
         ..plain(name, motion)
     };
+    let with = |name, motion, scenario| GoldenCase {
+        scenario,
+        ..plain(name, motion)
+    };
+    let resting_off = |name, motion, offset| GoldenCase {
+        offset,
+        ..plain(name, motion)
+    };
+    let sensor = |channel, from_tick, kind| Scenario {
+        sensor_faults: vec![SensorFault {
+            channel,
+            from_tick,
+            kind,
+        }],
+        ..Scenario::NOMINAL
+    };
     vec![
         plain("circle", "circle"),
         plain("parabola", "parabola"),
         plain("parabola-bezier", "parabola-bezier"),
         plain("parabola-trim", "parabola-trim"),
-        GoldenCase {
-            name: "parabola-trim-offset",
-            motion: "parabola-trim",
-            scenario: Scenario::NOMINAL,
-            offset: [0.0, 0.02, 0.0, 0.0],
-            conditions: Default::default(),
-        },
+        resting_off(
+            "parabola-trim-offset",
+            "parabola-trim",
+            [0.0, 0.02, 0.0, 0.0],
+        ),
         plain("pile-to-bunk", "pile-to-bunk"),
-        GoldenCase {
-            name: "parabola-open-wire",
-            motion: "parabola",
-            scenario: Scenario {
-                sensor_faults: vec![SensorFault {
-                    channel: 3,
-                    from_tick: start + 149,
-                    kind: SensorFaultKind::Open,
-                }],
-                ..Scenario::NOMINAL
-            },
-            offset: [0.0; 4],
-            conditions: Default::default(),
-        },
-        GoldenCase {
-            name: "circle-dead-man",
-            motion: "circle",
-            scenario: Scenario {
+        with(
+            "parabola-open-wire",
+            "parabola",
+            sensor(3, start + 149, SensorFaultKind::Open),
+        ),
+        with(
+            "circle-dead-man",
+            "circle",
+            Scenario {
                 release_enable_at: Some(start + 399),
                 ..Scenario::NOMINAL
             },
-            offset: [0.0; 4],
-            conditions: Default::default(),
-        },
-        GoldenCase {
-            name: "parabola-stop",
-            motion: "parabola",
-            scenario: Scenario {
+        ),
+        with(
+            "parabola-stop",
+            "parabola",
+            Scenario {
                 stop_at: Some(start + 199),
                 ..Scenario::NOMINAL
             },
-            offset: [0.0; 4],
-            conditions: Default::default(),
-        },
-        GoldenCase {
-            name: "parabola-stuck",
-            motion: "parabola",
-            scenario: Scenario {
-                sensor_faults: vec![SensorFault {
-                    channel: 2,
-                    from_tick: start + 200,
-                    kind: SensorFaultKind::Stuck { value_pa: None },
-                }],
-                ..Scenario::NOMINAL
-            },
-            offset: [0.0; 4],
-            conditions: Default::default(),
-        },
-        GoldenCase {
-            name: "circle-refused-start",
-            motion: "circle",
-            scenario: Scenario::NOMINAL,
-            offset: [0.0, 0.0, 0.05, 0.0],
-            conditions: Default::default(),
-        },
-        GoldenCase {
-            name: "parabola-spike",
-            motion: "parabola",
-            scenario: Scenario {
-                sensor_faults: vec![SensorFault {
-                    channel: 2,
-                    from_tick: start + 150,
-                    kind: SensorFaultKind::Spike { value_pa: 5e6 },
-                }],
-                ..Scenario::NOMINAL
-            },
-            offset: [0.0; 4],
-            conditions: Default::default(),
-        },
-        GoldenCase {
-            name: "circle-dead-valve",
-            motion: "circle",
-            scenario: Scenario {
+        ),
+        with(
+            "parabola-stuck",
+            "parabola",
+            sensor(2, start + 200, SensorFaultKind::Stuck { value_pa: None }),
+        ),
+        resting_off("circle-refused-start", "circle", [0.0, 0.0, 0.05, 0.0]),
+        with(
+            "parabola-spike",
+            "parabola",
+            sensor(2, start + 150, SensorFaultKind::Spike { value_pa: 5e6 }),
+        ),
+        with(
+            "circle-dead-valve",
+            "circle",
+            Scenario {
                 valve_faults: vec![ValveFault {
                     valve: 1,
                     from_tick: start,
@@ -190,16 +167,12 @@ pub fn cases() -> Vec<GoldenCase> {
                 }],
                 ..Scenario::NOMINAL
             },
-            offset: [0.0; 4],
-            conditions: Default::default(),
-        },
-        GoldenCase {
-            name: "parabola-slew-off-reference",
-            motion: "parabola",
-            scenario: Scenario::NOMINAL,
-            offset: [0.05, 0.0, 0.0, 0.0],
-            conditions: Default::default(),
-        },
+        ),
+        resting_off(
+            "parabola-slew-off-reference",
+            "parabola",
+            [0.05, 0.0, 0.0, 0.0],
+        ),
         // the envelope's ends and beyond (host-sim/params/lab-crane.toml:
         // grapple 72 kg, rated 220 kg)
         loaded("parabola-empty-grapple", "parabola", 72.0),
