@@ -54,6 +54,68 @@ pub struct GoldenCase {
     pub conditions: crate::sim::conditions::Conditions,
 }
 
+/// A case of `motion` to the end from its initial configuration, nothing
+/// else happening.
+fn plain(name: &'static str, motion: &'static str) -> GoldenCase {
+    GoldenCase {
+        name,
+        motion,
+        scenario: Scenario::NOMINAL,
+        offset: [0.0; 4],
+        conditions: Default::default(),
+    }
+}
+
+/// [`plain`] with a tip mass of `kg`.
+fn loaded(name: &'static str, motion: &'static str, kg: f64) -> GoldenCase {
+    GoldenCase {
+        conditions: crate::sim::conditions::Conditions {
+            payload_kg: Some(kg),
+            ..Default::default()
+        },
+        ..plain(name, motion)
+    }
+}
+
+/// [`plain`] with the oil at `celsius`.
+fn oil(name: &'static str, motion: &'static str, celsius: f64) -> GoldenCase {
+    GoldenCase {
+        conditions: crate::sim::conditions::Conditions {
+            oil_temperature_c: Some(celsius),
+            ..Default::default()
+        },
+        ..plain(name, motion)
+    }
+}
+
+/// [`plain`] under `scenario`.
+fn with(name: &'static str, motion: &'static str, scenario: Scenario) -> GoldenCase {
+    GoldenCase {
+        scenario,
+        ..plain(name, motion)
+    }
+}
+
+/// [`plain`] resting `offset` [rad, m] from the initial configuration.
+fn resting_off(name: &'static str, motion: &'static str, offset: [f64; 4]) -> GoldenCase {
+    GoldenCase {
+        offset,
+        ..plain(name, motion)
+    }
+}
+
+/// The nominal scenario with one sensor fault on `channel` from `from_tick`.
+fn sensor(channel: usize, from_tick: usize, kind: SensorFaultKind) -> Scenario {
+    Scenario {
+        sensor_faults: vec![SensorFault {
+            channel,
+            from_tick,
+            kind,
+        }],
+        ..Scenario::NOMINAL
+    }
+}
+
 /// The default cases: every library motion to the end (the circle, the
 /// parabola and pile-to-bunk, which slews off its reference switch, with the
 /// calibrated pressure map; `parabola-trim` with the pressure-feedback
@@ -76,43 +138,6 @@ pub struct GoldenCase {
 /// start (`OilTemperatureOutOfRange`).
 pub fn cases() -> Vec<GoldenCase> {
     let start = DEFAULT_START_TICK;
-    let plain = |name, motion| GoldenCase {
-        name,
-        motion,
-        scenario: Scenario::NOMINAL,
-        offset: [0.0; 4],
-        conditions: Default::default(),
-    };
-    let loaded = |name, motion, kg| GoldenCase {
-        conditions: crate::sim::conditions::Conditions {
-            payload_kg: Some(kg),
-            ..Default::default()
-        },
-        ..plain(name, motion)
-    };
-    let oil = |name, motion, celsius| GoldenCase {
-        conditions: crate::sim::conditions::Conditions {
-            oil_temperature_c: Some(celsius),
-            ..Default::default()
-        },
-        ..plain(name, motion)
-    };
-    let with = |name, motion, scenario| GoldenCase {
-        scenario,
-        ..plain(name, motion)
-    };
-    let resting_off = |name, motion, offset| GoldenCase {
-        offset,
-        ..plain(name, motion)
-    };
-    let sensor = |channel, from_tick, kind| Scenario {
-        sensor_faults: vec![SensorFault {
-            channel,
-            from_tick,
-            kind,
-        }],
-        ..Scenario::NOMINAL
-    };
     vec![
         plain("circle", "circle"),
         plain("parabola", "parabola"),
