@@ -359,6 +359,30 @@ fn start_mode(
     }
 }
 
+/// Debug builds: keep the debug port clocked while `idle` sleeps in `wfi`,
+/// or probe-rs loses the target (RM0090 §38.16.1, DBGMCU_CR); release
+/// builds leave it alone.
+fn debug_port_in_sleep(dbgmcu: &pac::DBGMCU) {
+    #[cfg(debug_assertions)]
+    dbgmcu.cr().modify(|_, w| {
+        w.dbg_sleep().set_bit();
+        w.dbg_stop().set_bit();
+        w.dbg_standby().set_bit()
+    });
+    #[cfg(not(debug_assertions))]
+    let _ = dbgmcu;
+}
+
+/// TIM2 counting at `period_us`, its update interrupt (the tick) enabled.
+fn tick_timer(tim2: TIM2, rcc: &mut stm32f4xx_hal::rcc::Rcc, period_us: u32) -> CounterUs<TIM2> {
+    let mut timer = tim2.counter_us(rcc);
+    if timer.start(period_us.micros()).is_err() {
+        defmt::panic!("cannot run the tick timer at {=u32} us", period_us);
+    }
+    timer.listen(Event::Update);
+    timer
+}
+
 /// CPU cycles of `us` microseconds.
 fn cycles(us: u32) -> u32 {
     us.saturating_mul(SYSCLK_HZ / 1_000_000)
@@ -389,14 +413,7 @@ mod app {
     #[init]
     fn init(cx: init::Context) -> (Shared, Local) {
         let dp = cx.device;
-        // debug builds: keep the debug port clocked while `idle` sleeps in
-        // `wfi`, or probe-rs loses the target (RM0090 §38.16.1, DBGMCU_CR)
-        #[cfg(debug_assertions)]
-        dp.DBGMCU.cr().modify(|_, w| {
-            w.dbg_sleep().set_bit();
-            w.dbg_stop().set_bit();
-            w.dbg_standby().set_bit()
-        });
+        debug_port_in_sleep(&dp.DBGMCU);
         let mut cp = cx.core;
         // 8 MHz crystal; 168 MHz core, APB1 42 MHz, APB2 84 MHz (timer clocks 84 and
         // 168 MHz): TIM1 at 20 kHz counts to 8400
@@ -476,11 +493,7 @@ mod app {
         watchdog.start(timeout_ms.millis());
 
         let period_us = mode.period_us();
-        let mut timer = dp.TIM2.counter_us(&mut rcc);
-        if timer.start(period_us.micros()).is_err() {
-            defmt::panic!("cannot run the tick timer at {=u32} us", period_us);
-        }
-        timer.listen(Event::Update);
+        let timer = tick_timer(dp.TIM2, &mut rcc, period_us);
         (
             Shared {},
             Local {

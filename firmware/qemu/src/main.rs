@@ -307,6 +307,38 @@ fn log_tick_costs(step_cost: &Cost, running: &Cost, all: &Cost, calib: u64) {
     );
 }
 
+/// A bare controller fed the vector's inputs beside the application, its
+/// `step` timed.
+struct Bare<'a> {
+    controller: Controller<'a>,
+    zero: KeyOnZero,
+    cost: Cost,
+}
+
+impl Bare<'_> {
+    /// Tick `tick`: the board's key-on zeroing for the first `ZERO_TICKS`
+    /// records (they feed it and play nothing), then the controller with
+    /// that zero, as the application's.
+    fn step(
+        &mut self,
+        tick: u32,
+        readings: &crane_core::SensorReadings,
+        op: crane_core::OperatorInputs,
+    ) -> crane_core::StepOutput {
+        if tick < u32::from(ZERO_TICKS) {
+            self.zero.feed(Some(readings));
+            return ZEROING_OUTPUT;
+        }
+        if tick == u32::from(ZERO_TICKS) {
+            let _ = self.controller.set_zero(&self.zero);
+        }
+        let t0 = now();
+        let out = self.controller.step(readings, op);
+        self.cost.add(elapsed(t0));
+        out
+    }
+}
+
 #[inline(never)] // its own frame, not merged with the boot check's
 fn run(library: &Library) -> Result<(), Failure> {
     let (mut input, mut output) = vector_files()?;
@@ -367,9 +399,11 @@ fn run(library: &Library) -> Result<(), Failure> {
         .get(usize::from(index))
         .ok_or(Failure::UnknownMotion)?;
     let table = motion.table().map_err(Failure::Table)?;
-    let mut bare = Controller::new(table, motion.period_us).map_err(Failure::Config)?;
-    let mut step_cost = Cost::default();
-    let mut zero = KeyOnZero::default();
+    let mut bare = Bare {
+        controller: Controller::new(table, motion.period_us).map_err(Failure::Config)?,
+        zero: KeyOnZero::default(),
+        cost: Cost::default(),
+    };
 
     let mut record = [0u8; INPUT_LEN];
     for tick in 0..header.ticks {
@@ -378,20 +412,7 @@ fn run(library: &Library) -> Result<(), Failure> {
         inputs.readings.set(readings);
         inputs.bits.set(select_bits | vector::operator_bits(op));
 
-        // the board's key-on zeroing: the first ZERO_TICKS records feed it
-        // and play nothing; then the controller takes it, as the app's
-        let bare_output = if tick < u32::from(ZERO_TICKS) {
-            zero.feed(Some(&readings));
-            ZEROING_OUTPUT
-        } else {
-            if tick == u32::from(ZERO_TICKS) {
-                let _ = bare.set_zero(&zero);
-            }
-            let t0 = now();
-            let out = bare.step(&readings, op);
-            step_cost.add(elapsed(t0));
-            out
-        };
+        let bare_output = bare.step(tick, &readings, op);
 
         let t0 = now();
         let report = app.tick();
@@ -418,7 +439,7 @@ fn run(library: &Library) -> Result<(), Failure> {
         output.write_all(&out)?;
     }
     defmt::info!("golden vector: {=u32} ticks written", header.ticks);
-    log_tick_costs(&step_cost, &running, &all, calib);
+    log_tick_costs(&bare.cost, &running, &all, calib);
     Ok(())
 }
 
