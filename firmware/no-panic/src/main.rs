@@ -5,7 +5,9 @@
 //! firmware's `Library::from_image_trusting`, `App::new` / `App::tick` /
 //! `App::deadline_missed`, and commissioning mode's `enter`,
 //! `Commissioning::tick` / `deadline_missed` (with
-//! `crane_core::commissioning`'s plan parser and tracker), on any input.
+//! `crane_core::commissioning`'s plan parser and tracker), and the
+//! commissioning plays' `play::enter`, `Play::tick` / `deadline_missed`
+//! (with `Controller::nominal_position`), on any input.
 //!
 //! The panic handler calls a function that exists nowhere. The release
 //! build (fat LTO, the firmware's profile) removes every panic path that the
@@ -134,6 +136,22 @@ fn main() -> ! {
             black_box(session.tick());
         }
         black_box(session.deadline_missed());
+    }
+
+    if let Ok((plan, controller)) =
+        crane_firmware::play::enter(bytes, black_box(&KEY[..]), black_box(true), black_box(0))
+    {
+        let mut plays = crane_firmware::play::Play::new(
+            plan,
+            controller,
+            Separate { kit: Kit, adc: Adc },
+            Panel,
+            Valves,
+        );
+        for _ in 0..black_box(3) {
+            black_box(plays.tick());
+        }
+        black_box(plays.deadline_missed());
     }
 
     let mut app = App::new(&opaque_library(), Adc, Panel, Valves, Led);
