@@ -1899,6 +1899,31 @@ fn check_streamed_outputs(
     Ok(())
 }
 
+/// The folder `out` (created) a board's sessions of crane `crane` and the
+/// bake `fingerprint` are imported into, served as a build reads it (the
+/// crane's joint limits and end stops, the kit spanning its limits).
+fn import_folder(
+    setup: &Setup,
+    out: &Path,
+    crane: &str,
+    fingerprint: [u8; crane_core::table::FINGERPRINT_LEN],
+) -> Result<Recorded, SimError> {
+    // the crane the sessions are for: the builder's checks of a written
+    // recording need its joint limits
+    let on = crane_at(setup.dt, crane, &setup.params, &setup.crane)?;
+    let described = on.description();
+    crane_sim::error::create_dir(out)?;
+    Ok(Recorded {
+        from: SessionDir {
+            dir: out.to_path_buf(),
+            crane: crane.to_string(),
+            fingerprint,
+        },
+        bounds: SensorBounds::of(&described),
+        kit: crane_sim::build::commissioning::Kit::spanning(&described.kinematics.limits),
+    })
+}
+
 /// `recording import LOG --elf ELF --plan PLAN --out DIR`: the board's
 /// stream as a tracking session.
 #[allow(clippy::too_many_arguments)]
@@ -1952,23 +1977,10 @@ fn recording_import(
             None => crane_sim::build::sessions::RunConditions::AsIs,
         },
     );
-    crane_sim::error::create_dir(out)?;
-    let dir = SessionDir {
-        dir: out.to_path_buf(),
-        crane: crane.to_string(),
-        fingerprint: plan.fingerprint(),
-    };
-    // the crane the session is for: the builder's checks of the written
-    // recording need its joint limits
-    let on = crane_at(setup.dt, crane, &setup.params, &setup.crane)?;
-    let path = crane_sim::build::recording::write_tracking(&dir, &unsigned, &request, &session)?;
+    let recorded = import_folder(setup, out, crane, plan.fingerprint())?;
+    let path =
+        crane_sim::build::recording::write_tracking(&recorded.from, &unsigned, &request, &session)?;
     // read back as a build reads it: every check of a recording applies
-    let described = on.description();
-    let recorded = Recorded {
-        from: dir,
-        bounds: SensorBounds::of(&described),
-        kit: crane_sim::build::commissioning::Kit::spanning(&described.kinematics.limits),
-    };
     use crane_sim::build::sessions::Sessions as _;
     if let Err(e) = recorded.track(&unsigned, &request) {
         let _ = std::fs::remove_file(&path);
@@ -2054,28 +2066,17 @@ fn recording_import_plays(
         .map_err(|e| SimError::Invalid(format!("{}: {e}", log.display())))?;
     let sessions = crane_sim::build::board_stream::play_logs(&decoded, &plan, &table, &requests)
         .map_err(|e| SimError::Invalid(format!("{}: {e}", log.display())))?;
-    crane_sim::error::create_dir(out)?;
-    let dir = SessionDir {
-        dir: out.to_path_buf(),
-        crane: crane.to_string(),
-        fingerprint: plan.fingerprint(),
-    };
     // read back as a build reads them: every check of a recording applies
-    let on = crane_at(setup.dt, crane, &setup.params, &setup.crane)?;
-    let described = on.description();
-    let recorded = Recorded {
-        from: dir.clone(),
-        bounds: SensorBounds::of(&described),
-        kit: crane_sim::build::commissioning::Kit::spanning(&described.kinematics.limits),
-    };
+    let recorded = import_folder(setup, out, crane, plan.fingerprint())?;
     // all or nothing: a refused play removes every session written here
     let mut written = Vec::with_capacity(sessions.len());
     for (request, session) in requests.iter().zip(&sessions) {
-        let checked = crane_sim::build::recording::write_play(&dir, &table_bytes, request, session)
-            .and_then(|path| {
-                written.push(path);
-                recorded.play(&table_bytes, request)
-            });
+        let checked =
+            crane_sim::build::recording::write_play(&recorded.from, &table_bytes, request, session)
+                .and_then(|path| {
+                    written.push(path);
+                    recorded.play(&table_bytes, request)
+                });
         if let Err(e) = checked {
             for path in &written {
                 let _ = std::fs::remove_file(path);

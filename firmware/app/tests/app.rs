@@ -9,7 +9,7 @@ use std::cell::Cell;
 use std::convert::Infallible;
 use std::rc::Rc;
 
-use common::{Adc, Panel};
+use common::{development_key, signed, Adc, Panel};
 use crane_core::encode::{encode, fix_crc, EstimatorSpec, TableSpec};
 use crane_core::image::ImageError;
 use crane_core::signature::{SignatureError, SignedTableError, DEVELOPMENT_KEY};
@@ -436,27 +436,6 @@ fn spec(name: &str) -> TableSpec {
 
 fn leak(bytes: Vec<u8>) -> &'static [u8] {
     Box::leak(bytes.into_boxed_slice())
-}
-
-/// The development key (`keys/development-signing-key.txt`), as the bake
-/// signs with it.
-fn development_key() -> ed25519_dalek::SigningKey {
-    let text = include_str!("../../../keys/development-signing-key.txt");
-    let seed = crane_core::signature::key_from_text(text).unwrap();
-    ed25519_dalek::SigningKey::from_bytes(&seed)
-}
-
-/// `table` signed as the bake signs it: a table file.
-fn signed(table: Vec<u8>) -> Vec<u8> {
-    use ed25519_dalek::Signer as _;
-    let key = development_key();
-    let public = crane_core::signature::PublicKey(key.verifying_key().to_bytes());
-    let mut file = table.clone();
-    file.extend_from_slice(&crane_core::signature::trailer(
-        &public,
-        &key.sign(&table).to_bytes(),
-    ));
-    file
 }
 
 /// The table inside a signed file.

@@ -11,51 +11,18 @@ mod common;
 use std::cell::Cell;
 use std::rc::Rc;
 
-use common::{Adc, Panel};
+use common::{channel, counts_at, development_key, signed_by, Adc, Panel, Q16, VENTED};
 use crane_core::commissioning::encode::{encode, PlanSpec};
 use crane_core::commissioning::{
-    JointTracking, KitChannel, PlanRow, Tracker, TrackingFault, TrackingPlan, KIT_FULL_SCALE,
-    REST_TICKS,
+    JointTracking, PlanRow, Tracker, TrackingFault, TrackingPlan, REST_TICKS,
 };
-use crane_core::signature::{PublicKey, SignatureError, DEVELOPMENT_KEY};
+use crane_core::signature::{SignatureError, DEVELOPMENT_KEY};
 use crane_core::zeroing::{ZeroRefusal, ZERO_TICKS};
 use crane_core::{JointPos, OperatorInputs, ValveCommand};
 use crane_firmware::commissioning::{
     enter, Commissioning, EntryError, KitAdc, Phase, Separate, Stop,
 };
 use crane_firmware::io::{PanelReading, ValveOutputs};
-
-const Q16: f64 = 65536.0;
-
-/// The reference front end's counts at 0 Pa (`SensorCalibration::REFERENCE`).
-const VENTED: u16 = 410;
-
-fn development_key() -> ed25519_dalek::SigningKey {
-    let text = include_str!("../../../keys/development-signing-key.txt");
-    let seed = crane_core::signature::key_from_text(text).unwrap();
-    ed25519_dalek::SigningKey::from_bytes(&seed)
-}
-
-fn signed_by(key: &ed25519_dalek::SigningKey, bytes: Vec<u8>) -> Vec<u8> {
-    use ed25519_dalek::Signer as _;
-    let public = PublicKey(key.verifying_key().to_bytes());
-    let mut file = bytes.clone();
-    file.extend_from_slice(&crane_core::signature::trailer(
-        &public,
-        &key.sign(&bytes).to_bytes(),
-    ));
-    file
-}
-
-/// A kit of 1e-4 rad per count, 0 rad at mid-scale.
-fn channel() -> KitChannel {
-    KitChannel {
-        min_counts: 100,
-        max_counts: KIT_FULL_SCALE - 100,
-        origin: -(f64::from(KIT_FULL_SCALE / 2) * 1e-4 * Q16).round() as i32,
-        per_count: (1e-4 * 4_294_967_296.0_f64).round() as i32,
-    }
-}
 
 /// A plan of `n` rows moving every joint at 0.2 rad/s from 0, following
 /// error limit 0.05.
@@ -88,10 +55,6 @@ fn region(file: Vec<u8>) -> &'static [u8] {
     let mut r = file;
     r.resize(r.len() + 4096, 0xFF);
     Box::leak(r.into_boxed_slice())
-}
-
-fn counts_at(q: f64) -> u16 {
-    (f64::from(KIT_FULL_SCALE / 2) + q / 1e-4).round() as u16
 }
 
 #[test]

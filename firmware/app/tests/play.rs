@@ -11,12 +11,12 @@ mod common;
 use std::cell::Cell;
 use std::rc::Rc;
 
-use common::{Adc, Panel};
+use common::{channel, counts_at, signed, Adc, Panel, Q16, VENTED};
 use crane_core::commissioning::encode::{play_region, PlanSpec};
-use crane_core::commissioning::{JointTracking, KitChannel, PlanRow, KIT_FULL_SCALE};
+use crane_core::commissioning::{JointTracking, PlanRow};
 use crane_core::encode::{encode, EstimatorSpec, TableSpec};
 use crane_core::image::ImageError;
-use crane_core::signature::{PublicKey, DEVELOPMENT_KEY};
+use crane_core::signature::DEVELOPMENT_KEY;
 use crane_core::zeroing::{KeyOnZero, ZERO_TICKS};
 use crane_core::{
     Controller, Fault, JointPos, OperatorInputs, Pascal, SafetyLimits, SensorCalibration,
@@ -25,11 +25,6 @@ use crane_core::{
 use crane_firmware::commissioning::{self as tracking, KitAdc, Separate};
 use crane_firmware::io::{PanelReading, ValveOutputs};
 use crane_firmware::play::{enter, EntryError, Play};
-
-const Q16: f64 = 65536.0;
-
-/// The reference front end's counts at 0 Pa (`SensorCalibration::REFERENCE`).
-const VENTED: u16 = 410;
 
 /// Samples of the test table.
 const SAMPLES: usize = 40;
@@ -43,24 +38,6 @@ const FOLLOWING_ERROR: f64 = 0.05;
 /// The bake both the plan and the table are of.
 const FINGERPRINT: [u8; 16] = [3; 16];
 
-fn development_key() -> ed25519_dalek::SigningKey {
-    let text = include_str!("../../../keys/development-signing-key.txt");
-    let seed = crane_core::signature::key_from_text(text).unwrap();
-    ed25519_dalek::SigningKey::from_bytes(&seed)
-}
-
-fn signed(bytes: Vec<u8>) -> Vec<u8> {
-    use ed25519_dalek::Signer as _;
-    let key = development_key();
-    let public = PublicKey(key.verifying_key().to_bytes());
-    let mut file = bytes.clone();
-    file.extend_from_slice(&crane_core::signature::trailer(
-        &public,
-        &key.sign(&bytes).to_bytes(),
-    ));
-    file
-}
-
 /// The signed library image of `tables` (signed files), its directory
 /// signed with the development key.
 fn image(tables: &[&[u8]]) -> Vec<u8> {
@@ -71,21 +48,6 @@ fn image(tables: &[&[u8]]) -> Vec<u8> {
         trailer
     })
     .unwrap()
-}
-
-/// A kit of 1e-4 rad per count, 0 rad at mid-scale, plausible from 100
-/// counts to 100 below full scale.
-fn channel() -> KitChannel {
-    KitChannel {
-        min_counts: 100,
-        max_counts: KIT_FULL_SCALE - 100,
-        origin: -(f64::from(KIT_FULL_SCALE / 2) * 1e-4 * Q16).round() as i32,
-        per_count: (1e-4 * 4_294_967_296.0_f64).round() as i32,
-    }
-}
-
-fn counts_at(q: f64) -> u16 {
-    (f64::from(KIT_FULL_SCALE / 2) + q / 1e-4).round() as u16
 }
 
 /// The signed plan of the bake (its rows are not played in the play mode:

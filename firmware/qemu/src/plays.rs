@@ -16,16 +16,16 @@ use core::cell::Cell;
 use crane_core::vector::{self, VectorHeader, COMMISSIONING_INPUT_LEN, HEADER_LEN, OUTPUT_LEN};
 use crane_core::State;
 use crane_firmware::commissioning::Separate;
-use crane_firmware::io::duty_for;
 use crane_firmware::library::{region, TRUSTED_KEYS};
 use crane_firmware::play::{self, Play};
 use semihosting::fs::File;
 use semihosting::io::{Read, Write};
 
 use super::{
-    c_path, elapsed, instructions, now, recorded_valves, start_clock, vector_panel, Cost, Failure,
+    c_path, check_valve_outputs, elapsed, instructions, now, recorded_valves, start_clock,
+    vector_panel, Cost, Failure,
 };
-use crate::vector_io::{VectorAdc, VectorInputs, VectorKit, MAX_DUTY};
+use crate::vector_io::{VectorAdc, VectorInputs, VectorKit};
 
 /// Reads a play's vector header, or `None` at the end of the batch.
 fn next_header(input: &mut File) -> Result<Option<VectorHeader>, Failure> {
@@ -100,14 +100,7 @@ pub fn plays_run(input_arg: &str, output_arg: &str) -> Result<(), Failure> {
             if r.output.status.state == State::Running {
                 running.add(cost);
             }
-            for ((valve, duty), command) in (0u8..).zip(&duties).zip(r.output.valves) {
-                if duty.get() != duty_for(command, MAX_DUTY) {
-                    return Err(Failure::OutputMismatch { tick, valve });
-                }
-            }
-            if power.get() != (r.output.status.state == State::Running) {
-                return Err(Failure::OutputMismatch { tick, valve: 4 });
-            }
+            check_valve_outputs(tick, &duties, &power, &r.output)?;
             let out: [u8; OUTPUT_LEN] = vector::encode_output(&r.output);
             output.write_all(&out)?;
         }

@@ -1,5 +1,8 @@
-//! Fakes the application's host tests share: a pressure ADC and an
-//! operator panel whose readings the test sets through shared cells.
+//! What the application's host tests share: a pressure ADC and an
+//! operator panel whose readings the test sets through shared cells, the
+//! development key and the bake's signing, and the commissioning kit of
+//! the commissioning and play tests. Each test binary uses a part of it.
+#![allow(dead_code)]
 
 use std::cell::Cell;
 use std::rc::Rc;
@@ -38,4 +41,54 @@ impl OperatorPanel for Panel {
     fn read(&mut self) -> PanelReading {
         self.0.get()
     }
+}
+
+/// Q16.16's one [rad, m].
+pub const Q16: f64 = 65536.0;
+
+/// The reference front end's counts at 0 Pa (`SensorCalibration::REFERENCE`).
+pub const VENTED: u16 = 410;
+
+/// The development key (`keys/development-signing-key.txt`), as the bake
+/// signs with it.
+pub fn development_key() -> ed25519_dalek::SigningKey {
+    let text = include_str!("../../../../keys/development-signing-key.txt");
+    let seed = crane_core::signature::key_from_text(text).unwrap();
+    ed25519_dalek::SigningKey::from_bytes(&seed)
+}
+
+/// `bytes` signed with `key` as the bake signs: the bytes, then the
+/// signature trailer.
+pub fn signed_by(key: &ed25519_dalek::SigningKey, bytes: Vec<u8>) -> Vec<u8> {
+    use ed25519_dalek::Signer as _;
+    let public = crane_core::signature::PublicKey(key.verifying_key().to_bytes());
+    let mut file = bytes.clone();
+    file.extend_from_slice(&crane_core::signature::trailer(
+        &public,
+        &key.sign(&bytes).to_bytes(),
+    ));
+    file
+}
+
+/// `bytes` signed with the development key: a table or plan file.
+pub fn signed(bytes: Vec<u8>) -> Vec<u8> {
+    signed_by(&development_key(), bytes)
+}
+
+/// A kit channel of 1e-4 rad per count, 0 rad at mid-scale, plausible from
+/// 100 counts to 100 below full scale.
+pub fn channel() -> crane_core::commissioning::KitChannel {
+    use crane_core::commissioning::{KitChannel, KIT_FULL_SCALE};
+    KitChannel {
+        min_counts: 100,
+        max_counts: KIT_FULL_SCALE - 100,
+        origin: -(f64::from(KIT_FULL_SCALE / 2) * 1e-4 * Q16).round() as i32,
+        per_count: (1e-4 * 4_294_967_296.0_f64).round() as i32,
+    }
+}
+
+/// The counts [`channel`] reads at `q` [rad].
+pub fn counts_at(q: f64) -> u16 {
+    use crane_core::commissioning::KIT_FULL_SCALE;
+    (f64::from(KIT_FULL_SCALE / 2) + q / 1e-4).round() as u16
 }
