@@ -624,7 +624,7 @@ fn report_stage(
 ) -> Result<(), SimError> {
     use crane_sim::build::sessions::{RunConditions, JOINT_UNITS};
     use crane_sim::build::stages::Stage;
-    let requests = match stage {
+    let (table, requests) = match stage {
         Stage::Complete => {
             say!(
                 "{}: every session is recorded in {}: `crane-sim build` writes the table",
@@ -655,7 +655,6 @@ fn report_stage(
         }
         Stage::Plays { table, requests } => (table, requests),
     };
-    let (table, requests) = requests;
     crane_sim::error::create_dir(out)?;
     let sha = crane_sim::build::digest::sha256_hex(&table);
     let stem = out.join(format!("{}-{}", spec.name, &sha[..12]));

@@ -11,7 +11,7 @@ mod common;
 use std::cell::Cell;
 use std::rc::Rc;
 
-use common::{channel, counts_at, development_key, signed_by, Adc, Panel, Q16, VENTED};
+use common::{channel, counts_at, development_key, signed_by, Adc, Kit, Panel, Q16, VENTED};
 use crane_core::commissioning::encode::{encode, PlanSpec};
 use crane_core::commissioning::{
     JointTracking, PlanRow, Tracker, TrackingFault, TrackingPlan, REST_TICKS,
@@ -19,9 +19,7 @@ use crane_core::commissioning::{
 use crane_core::signature::{SignatureError, DEVELOPMENT_KEY};
 use crane_core::zeroing::{ZeroRefusal, ZERO_TICKS};
 use crane_core::{JointPos, OperatorInputs, ValveCommand};
-use crane_firmware::commissioning::{
-    enter, Commissioning, EntryError, KitAdc, Phase, Separate, Stop,
-};
+use crane_firmware::commissioning::{enter, Commissioning, EntryError, Phase, Separate, Stop};
 use crane_firmware::io::{PanelReading, ValveOutputs};
 
 /// A plan of `n` rows moving every joint at 0.2 rad/s from 0, following
@@ -114,13 +112,6 @@ struct Rig {
     valves_fail: Rc<Cell<bool>>,
 }
 
-struct Kit(Rc<Cell<Option<[u16; 4]>>>);
-impl KitAdc for Kit {
-    type Error = ();
-    fn read(&mut self) -> Result<[u16; 4], ()> {
-        self.0.get().ok_or(())
-    }
-}
 struct Valves(Rc<Cell<([ValveCommand; 4], bool)>>, Rc<Cell<bool>>);
 impl ValveOutputs for Valves {
     type Error = ();

@@ -11,7 +11,7 @@ mod common;
 use std::cell::Cell;
 use std::rc::Rc;
 
-use common::{channel, counts_at, signed, Adc, Panel, Q16, VENTED};
+use common::{channel, counts_at, signed, Adc, Kit, Panel, Q16, VENTED};
 use crane_core::commissioning::encode::{play_region, PlanSpec};
 use crane_core::commissioning::{JointTracking, PlanRow};
 use crane_core::encode::{encode, EstimatorSpec, TableSpec};
@@ -22,7 +22,7 @@ use crane_core::{
     Controller, Fault, JointPos, OperatorInputs, Pascal, SafetyLimits, SensorCalibration,
     SensorReadings, State, ValveCommand, ZEROING_OUTPUT,
 };
-use crane_firmware::commissioning::{self as tracking, KitAdc, Separate};
+use crane_firmware::commissioning::{self as tracking, Separate};
 use crane_firmware::io::{PanelReading, ValveOutputs};
 use crane_firmware::play::{enter, EntryError, Play};
 
@@ -158,14 +158,6 @@ fn entry_needs_the_plan_an_image_after_it_and_a_table_of_the_plans_bake() {
         enter(production, &trusted, true, 0).err(),
         Some(EntryError::Plan(tracking::EntryError::NotAPlan))
     );
-}
-
-struct Kit(Rc<Cell<Option<[u16; 4]>>>);
-impl KitAdc for Kit {
-    type Error = ();
-    fn read(&mut self) -> Result<[u16; 4], ()> {
-        self.0.get().ok_or(())
-    }
 }
 
 struct Valves(Rc<Cell<([ValveCommand; 4], bool)>>);

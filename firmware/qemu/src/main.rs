@@ -267,23 +267,29 @@ fn log_signature_cost(library: &Library, index: u8, calib: u64) {
     }
 }
 
-/// The PWM duties and the power enable the application set on `tick` are
-/// what `output` commands: each valve's duty, power on while running.
+/// The PWM duties and the power enable set on `tick` are what `commands`
+/// and `powered` ask: each valve's duty, the power line.
 fn check_valve_outputs(
     tick: u32,
     duties: &[Cell<u16>; 4],
     power: &Cell<bool>,
-    output: &crane_core::StepOutput,
+    (commands, powered): (&[crane_core::ValveCommand; 4], bool),
 ) -> Result<(), Failure> {
-    for ((valve, duty), command) in (0u8..).zip(duties).zip(output.valves) {
-        if duty.get() != duty_for(command, MAX_DUTY) {
+    for ((valve, duty), command) in (0u8..).zip(duties).zip(commands) {
+        if duty.get() != duty_for(*command, MAX_DUTY) {
             return Err(Failure::OutputMismatch { tick, valve });
         }
     }
-    if power.get() != (output.status.state == State::Running) {
+    if power.get() != powered {
         return Err(Failure::OutputMismatch { tick, valve: 4 });
     }
     Ok(())
+}
+
+/// The valve commands of `output` and whether they are powered (while
+/// running), for [`check_valve_outputs`].
+fn commanded(output: &crane_core::StepOutput) -> (&[crane_core::ValveCommand; 4], bool) {
+    (&output.valves, output.status.state == State::Running)
 }
 
 /// The cost lines the QEMU tests read: `Controller::step` alone, and
@@ -434,7 +440,7 @@ fn run(library: &Library) -> Result<(), Failure> {
                 vector_us: header.period_us,
             });
         }
-        check_valve_outputs(tick, &duties, &power, &report.output)?;
+        check_valve_outputs(tick, &duties, &power, commanded(&report.output))?;
         let out: [u8; OUTPUT_LEN] = vector::encode_output(&report.output);
         output.write_all(&out)?;
     }
@@ -666,10 +672,7 @@ fn commissioning_run(input_arg: &str, output_arg: &str) -> Result<(), Failure> {
     let mut last = session.phase();
     for tick in 0..header.ticks {
         input.read_exact(&mut record)?;
-        let (counts, readings, op) = vector::decode_commissioning_input(&record)?;
-        kit.set(counts);
-        inputs.readings.set(readings);
-        inputs.bits.set(vector::operator_bits(op));
+        inputs.load_commissioning(&kit, &record)?;
         let t0 = now();
         let r = session.tick();
         let cost = elapsed(t0);
@@ -679,14 +682,12 @@ fn commissioning_run(input_arg: &str, output_arg: &str) -> Result<(), Failure> {
         if r.phase == Phase::Tracking {
             tracking.add(cost);
         }
-        for ((valve, duty), command) in (0u8..).zip(&duties).zip(r.commands) {
-            if duty.get() != duty_for(command, MAX_DUTY) {
-                return Err(Failure::OutputMismatch { tick, valve });
-            }
-        }
-        if power.get() != (r.phase == Phase::Tracking) {
-            return Err(Failure::OutputMismatch { tick, valve: 4 });
-        }
+        check_valve_outputs(
+            tick,
+            &duties,
+            &power,
+            (&r.commands, r.phase == Phase::Tracking),
+        )?;
         if r.phase.code() != last.code() {
             defmt::info!(
                 "commissioning: tick {=u32}, row {=u32}: {}",

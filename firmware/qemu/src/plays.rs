@@ -22,8 +22,8 @@ use semihosting::fs::File;
 use semihosting::io::{Read, Write};
 
 use super::{
-    c_path, check_valve_outputs, elapsed, instructions, now, recorded_valves, start_clock,
-    vector_panel, Cost, Failure,
+    c_path, check_valve_outputs, commanded, elapsed, instructions, now, recorded_valves,
+    start_clock, vector_panel, Cost, Failure,
 };
 use crate::vector_io::{VectorAdc, VectorInputs, VectorKit};
 
@@ -88,10 +88,7 @@ pub fn plays_run(input_arg: &str, output_arg: &str) -> Result<(), Failure> {
         );
         for tick in 0..header.ticks {
             input.read_exact(&mut record)?;
-            let (counts, readings, op) = vector::decode_commissioning_input(&record)?;
-            kit.set(counts);
-            inputs.readings.set(readings);
-            inputs.bits.set(vector::operator_bits(op));
+            inputs.load_commissioning(&kit, &record)?;
             let t0 = now();
             let r = board.tick();
             let cost = elapsed(t0);
@@ -100,7 +97,7 @@ pub fn plays_run(input_arg: &str, output_arg: &str) -> Result<(), Failure> {
             if r.output.status.state == State::Running {
                 running.add(cost);
             }
-            check_valve_outputs(tick, &duties, &power, &r.output)?;
+            check_valve_outputs(tick, &duties, &power, commanded(&r.output))?;
             let out: [u8; OUTPUT_LEN] = vector::encode_output(&r.output);
             output.write_all(&out)?;
         }

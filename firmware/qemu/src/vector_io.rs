@@ -7,6 +7,7 @@
 use core::cell::Cell;
 use core::convert::Infallible;
 
+use crane_core::vector::{self, VectorError};
 use crane_core::SensorReadings;
 use crane_firmware::commissioning::KitAdc;
 use crane_firmware::io::SensorAdc;
@@ -29,6 +30,23 @@ pub struct VectorInputs {
     pub readings: Cell<SensorReadings>,
     /// Pin levels (see [`SELECT_SHIFT`]).
     pub bits: Cell<u8>,
+}
+
+impl VectorInputs {
+    /// Sets this tick's inputs from a commissioning input `record`
+    /// (`crane_core::vector`): the kit's counts into `kit`, the readings and
+    /// the operator bits here.
+    pub fn load_commissioning(
+        &self,
+        kit: &Cell<[u16; 4]>,
+        record: &[u8],
+    ) -> Result<(), VectorError> {
+        let (counts, readings, op) = vector::decode_commissioning_input(record)?;
+        kit.set(counts);
+        self.readings.set(readings);
+        self.bits.set(vector::operator_bits(op));
+        Ok(())
+    }
 }
 
 /// The pressure ADC, reading the vector.

@@ -33,6 +33,16 @@ impl SensorAdc for Adc {
     }
 }
 
+/// Commissioning-kit counts the test sets (`None`: the read fails).
+pub struct Kit(pub Rc<Cell<Option<[u16; 4]>>>);
+
+impl crane_firmware::commissioning::KitAdc for Kit {
+    type Error = ();
+    fn read(&mut self) -> Result<[u16; 4], ()> {
+        self.0.get().ok_or(())
+    }
+}
+
 /// A panel whose reading the test sets directly.
 #[derive(Clone, Default)]
 pub struct Panel(pub Rc<Cell<PanelReading>>);
