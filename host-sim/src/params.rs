@@ -4,7 +4,9 @@
 
 use std::path::Path;
 
+use crane_motions::crane::Crane;
 use crane_motions::error::FieldError;
+use crane_motions::linkage::CylinderPins;
 use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
@@ -130,12 +132,11 @@ pub enum ActuatorParams {
         bore_m: f64,
         /// Rod diameter \[m\].
         rod_m: f64,
-        /// Joint to cylinder base on the previous link \[m\].
-        base_m: f64,
-        /// Joint to cylinder eye on the moving link \[m\].
-        arm_m: f64,
-        /// Included angle at q = 0 \[rad\].
-        angle_offset_rad: f64,
+        /// Base pin on the link before the joint, in DH frame j − 1 \[m\]
+        /// (`crane_motions::linkage`).
+        base_pin_m: [f64; 3],
+        /// Eye pin on the link the cylinder turns, in DH frame j \[m\].
+        eye_pin_m: [f64; 3],
         /// Dead volume per chamber \[m³\].
         dead_volume_m3: f64,
         /// Coulomb friction \[N\].
@@ -451,6 +452,7 @@ impl PlantParams {
             a.validate(i)?;
         }
         self.end_stops.validate()?;
+        self.validate_linkages(&Crane::umea_lab())?;
         self.sensors.validate()?;
         if let Some(q) = &self.quirks {
             q.validate()?;
@@ -460,6 +462,23 @@ impl PlantParams {
         }
         if let Some(e) = &self.envelope {
             e.validate()?;
+        }
+        Ok(())
+    }
+
+    /// Each boom cylinder's pins make a triangle it can drive over its
+    /// joint's travel (the limits and the end stops' margin) on `crane`:
+    /// the simulator's cranes all have the paper's kinematics
+    /// (`Crane::umea_lab`), the frames the links' masses and the pins are
+    /// stated in.
+    fn validate_linkages(&self, crane: &Crane) -> Result<(), FieldError> {
+        let (lim, margin) = (&crane.limits, self.end_stops.margin);
+        for (j, (a, link)) in self.actuators.iter().zip(&crane.links).enumerate() {
+            if let Some(pins) = a.pins() {
+                let travel = (lim.q_min[j] - margin, lim.q_max[j] + margin);
+                pins.check(link, travel)
+                    .map_err(|reason| FieldError::new(format!("actuators[{j}]"), reason))?;
+            }
         }
         Ok(())
     }
@@ -592,6 +611,21 @@ impl Valves {
 }
 
 impl ActuatorParams {
+    /// A boom cylinder's pins (`None` for the other kinds).
+    pub fn pins(&self) -> Option<CylinderPins> {
+        match *self {
+            ActuatorParams::Boom {
+                base_pin_m,
+                eye_pin_m,
+                ..
+            } => Some(CylinderPins {
+                base_m: base_pin_m,
+                eye_m: eye_pin_m,
+            }),
+            _ => None,
+        }
+    }
+
     /// The named sizes and the Coulomb and viscous friction.
     fn sizes(&self) -> (Vec<(&'static str, f64)>, [f64; 2]) {
         match *self {
@@ -610,19 +644,14 @@ impl ActuatorParams {
             ActuatorParams::Boom {
                 bore_m,
                 rod_m,
-                base_m,
-                arm_m,
-                angle_offset_rad,
                 dead_volume_m3,
                 friction_coulomb,
                 friction_viscous,
+                ..
             } => (
                 vec![
                     ("bore_m", bore_m),
                     ("rod_m", rod_m),
-                    ("base_m", base_m),
-                    ("arm_m", arm_m),
-                    ("angle_offset_rad", angle_offset_rad),
                     ("dead_volume_m3", dead_volume_m3),
                 ],
                 [friction_coulomb, friction_viscous],
@@ -651,9 +680,6 @@ impl ActuatorParams {
             let (bounds, unit) = match name {
                 // cylinders of 10 mm to 0.5 m bore
                 "bore_m" | "rod_m" => ((0.01, 0.5), "m"),
-                // linkage lengths of a crane's booms
-                "base_m" | "arm_m" => ((0.05, 5.0), "m"),
-                "angle_offset_rad" => ((1e-6, std::f64::consts::TAU), "rad"),
                 // hoses and end caps: 10 mL to 10 L
                 "dead_volume_m3" => ((1e-5, 1e-2), "m³"),
                 // slew motors: 1 mL to 10 L per rad

@@ -9,7 +9,7 @@ use std::path::Path;
 use std::process::Command;
 
 use crane_motions::crane::Crane;
-use nalgebra::{Matrix4, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::{Matrix4, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde_json::Value;
 
 /// The 4×4 transform of a `foxglove.FrameTransform`.
@@ -25,23 +25,28 @@ fn transform(t: &Value) -> Matrix4<f64> {
     Translation3::new(v(p, "x"), v(p, "y"), v(p, "z")).to_homogeneous() * q.to_homogeneous()
 }
 
-/// `world` → `<crane>/tip` by chaining the message's transforms child by
-/// child; `None` if the message has no transforms of that crane.
-fn chain_to_tip(transforms: &[Value], crane: &str) -> Option<Matrix4<f64>> {
-    let mut frame = "world".to_string();
+/// `world` → `<crane>/<frame>` by chaining the message's transforms child
+/// by child; `None` if the message has no such chain.
+fn chain_to(transforms: &[Value], crane: &str, frame: &str) -> Option<Matrix4<f64>> {
+    let mut at = "world".to_string();
     let mut t = Matrix4::identity();
-    let tip = format!("{crane}/tip");
-    while frame != tip {
+    let target = format!("{crane}/{frame}");
+    while at != target {
         let next = transforms.iter().find(|x| {
-            x["parent_frame_id"] == frame.as_str()
+            x["parent_frame_id"] == at.as_str()
                 && x["child_frame_id"]
                     .as_str()
                     .is_some_and(|c| c.starts_with(crane))
         })?;
         t *= transform(next);
-        frame = next["child_frame_id"].as_str().unwrap().to_string();
+        at = next["child_frame_id"].as_str().unwrap().to_string();
     }
     Some(t)
+}
+
+/// `world` → `<crane>/tip`.
+fn chain_to_tip(transforms: &[Value], crane: &str) -> Option<Matrix4<f64>> {
+    chain_to(transforms, crane, "tip")
 }
 
 #[test]
@@ -128,14 +133,13 @@ fn tf_reproduces_the_dh_forward_kinematics_of_the_logged_joints() {
         assert!(ids.contains(&id), "{id} missing from {ids:?}");
     }
     assert!(scenes.len() > 5, "{} scene updates", scenes.len());
-    // the hydraulic cylinders: drawn lengths are the plant's triangle sides
-    let lab = crane_sim::sim::cranes::build(
-        "lab",
-        &crane_sim::params::PlantParams::default_lab(),
-        &crane,
-    )
-    .unwrap();
-    let mut cylinders_checked = 0;
+    // the hydraulic cylinders, at every tick: each end on its pin, found
+    // by chaining this tick's /tf transforms to the link's frame, and the
+    // drawn length the plant's cylinder length at the logged joint angle
+    let params = crane_sim::params::PlantParams::default_lab();
+    let lab = crane_sim::sim::cranes::build("lab", &params, &crane).unwrap();
+    let tf_at: BTreeMap<u64, &Vec<Value>> = tf.iter().map(|(t, x)| (*t, x)).collect();
+    let (mut cylinders_checked, mut worst_end) = (0, 0.0f64);
     for (time, msg) in scene_times.iter().zip(&scenes) {
         for e in msg["entities"].as_array().unwrap() {
             let id = e["id"].as_str().unwrap();
@@ -145,6 +149,37 @@ fn tf_reproduces_the_dh_forward_kinematics_of_the_logged_joints() {
             else {
                 continue;
             };
+            assert_eq!(e["frame_id"], "world", "{id}");
+            let pins = params.actuators[j - 1].pins().expect("a boom cylinder");
+            let p = e["lines"][0]["points"].as_array().unwrap();
+            let point = |k: usize| {
+                Vector3::new(
+                    p[k]["x"].as_f64().unwrap(),
+                    p[k]["y"].as_f64().unwrap(),
+                    p[k]["z"].as_f64().unwrap(),
+                )
+            };
+            // the URDF frame of link j is DH frame j − 1 turned by the
+            // joint (Tz(d)·Rz(θ + q)); DH frame j is that frame · Tx(a)·Rx(α)
+            let transforms = tf_at[time];
+            let urdf_link = |k: usize| chain_to(transforms, "true", &format!("link{k}")).unwrap();
+            let q = joints[&("/joints/true".to_string(), *time)];
+            let link = &crane.links[j - 1];
+            let turn = Translation3::new(0.0, 0.0, link.d).to_homogeneous()
+                * Rotation3::from_axis_angle(&Vector3::z_axis(), link.theta + q[j - 1])
+                    .to_homogeneous();
+            let row_end = Translation3::new(link.a, 0.0, 0.0).to_homogeneous()
+                * Rotation3::from_axis_angle(&Vector3::x_axis(), link.alpha).to_homogeneous();
+            let dh_before = urdf_link(j) * turn.try_inverse().unwrap();
+            let dh_after = urdf_link(j) * row_end;
+            let at = |frame: Matrix4<f64>, [x, y, z]: [f64; 3]| {
+                (frame * nalgebra::Vector4::new(x, y, z, 1.0)).xyz()
+            };
+            let ends = [
+                (point(0) - at(dh_before, pins.base_m)).norm(),
+                (point(1) - at(dh_after, pins.eye_m)).norm(),
+            ];
+            worst_end = ends.into_iter().fold(worst_end, f64::max);
             let crane_sim::sim::hydraulics::Geometry::Triangle {
                 base,
                 arm,
@@ -154,18 +189,10 @@ fn tf_reproduces_the_dh_forward_kinematics_of_the_logged_joints() {
             else {
                 panic!("{id}: joint {j} has no triangle");
             };
-            let q = joints[&("/joints/true".to_string(), *time)][j - 1];
-            let p = e["lines"][0]["points"].as_array().unwrap();
-            let point = |k: usize| {
-                nalgebra::Vector3::new(
-                    p[k]["x"].as_f64().unwrap(),
-                    p[k]["y"].as_f64().unwrap(),
-                    p[k]["z"].as_f64().unwrap(),
-                )
-            };
             let drawn = (point(1) - point(0)).norm();
-            let model =
-                (base * base + arm * arm - 2.0 * base * arm * (angle_offset + q).cos()).sqrt();
+            let model = (base * base + arm * arm
+                - 2.0 * base * arm * (angle_offset + q[j - 1]).cos())
+            .sqrt();
             assert!(
                 (drawn - model).abs() < 1e-6,
                 "{id} at {time}: {drawn} vs {model}"
@@ -173,9 +200,13 @@ fn tf_reproduces_the_dh_forward_kinematics_of_the_logged_joints() {
             cylinders_checked += 1;
         }
     }
-    assert!(
-        cylinders_checked > 300,
-        "{cylinders_checked} cylinders checked"
+    eprintln!("largest cylinder end off its pin {worst_end:e} m");
+    assert!(worst_end < 1e-6, "a cylinder end {worst_end} m off its pin");
+    // both boom cylinders of the true crane, at every /tf tick
+    assert_eq!(
+        cylinders_checked,
+        2 * tf.len(),
+        "cylinders drawn every tick"
     );
     // the nominal ghost's frames exist from the first tick to the last
     for (time, transforms) in &tf {

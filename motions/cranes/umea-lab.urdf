@@ -42,7 +42,7 @@
     <child link="link2"/>
     <origin xyz="0 0 0" rpy="1.5707963267948966 -0.1192 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.45" upper="1.37" velocity="0.21" effort="45239"/>
+    <limit lower="-0.45" upper="1.37" velocity="0.21" effort="45232"/>
   </joint>
   <link name="link3">
     <visual>
@@ -62,7 +62,7 @@
     <child link="link3"/>
     <origin xyz="1.4 0 0" rpy="0 0 1.4515963267948966"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.7" upper="-0.1" velocity="0.43" effort="20782"/>
+    <limit lower="-2.7" upper="-0.1" velocity="0.43" effort="20738"/>
   </joint>
   <link name="link4">
     <visual>

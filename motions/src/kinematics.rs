@@ -148,16 +148,23 @@ impl JointLimits {
     }
 }
 
+impl DhLink {
+    /// A_i at joint value `q` (eq. 1): DH frame i in frame i − 1.
+    pub fn transform(&self, q: f64) -> Matrix4<f64> {
+        let (theta, d) = match self.joint {
+            JointKind::Revolute => (self.theta + q, self.d),
+            JointKind::Prismatic => (self.theta, self.d + q),
+        };
+        dh_matrix(theta, d, self.a, self.alpha)
+    }
+}
+
 impl Crane {
     /// Homogeneous transforms T_0^0 … T_4^0 of every frame (eq. 2 is the last).
     pub fn frames(&self, q: &JointVector) -> [Matrix4<f64>; JOINTS + 1] {
         let mut frames = [Matrix4::identity(); JOINTS + 1];
         for (i, link) in self.links.iter().enumerate() {
-            let (theta, d) = match link.joint {
-                JointKind::Revolute => (link.theta + q[i], link.d),
-                JointKind::Prismatic => (link.theta, link.d + q[i]),
-            };
-            frames[i + 1] = frames[i] * dh_matrix(theta, d, link.a, link.alpha);
+            frames[i + 1] = frames[i] * link.transform(q[i]);
         }
         frames
     }

@@ -17,6 +17,7 @@ pub mod feasibility;
 pub mod input;
 pub mod joint_path;
 pub mod kinematics;
+pub mod linkage;
 pub mod optimize;
 pub mod output;
 pub mod path;

@@ -36,8 +36,9 @@ use std::path::Path as FsPath;
 use nalgebra::{Matrix3, Matrix4, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::crane::{Crane, JointKind, JOINT_NAMES};
+use crate::crane::{Crane, DhLink, JointKind, JOINT_NAMES};
 use crate::error::FileError;
+use crate::linkage::CylinderPins;
 use crate::JOINTS;
 
 /// Radius of the visual cylinders [m]: about a forestry boom's half-width.
@@ -87,42 +88,49 @@ pub struct ActuatorGeometry {
     pub displacement_m3_rad: Option<f64>,
     /// Cylinder bore \[m\].
     pub bore_m: Option<f64>,
-    /// Triangle base: the cylinder's fixed pin from the joint \[m\].
-    pub base_m: Option<f64>,
-    /// Triangle arm: the cylinder's pin on the moving link from the joint \[m\].
-    pub arm_m: Option<f64>,
-    /// Included angle at q = 0 \[rad\].
-    pub angle_offset_rad: Option<f64>,
+    /// A boom cylinder's base pin in DH frame j − 1 \[m\] ([`crate::linkage`]).
+    pub base_pin_m: Option<[f64; 3]>,
+    /// A boom cylinder's eye pin in DH frame j \[m\] ([`crate::linkage`]).
+    pub eye_pin_m: Option<[f64; 3]>,
 }
 
 impl ActuatorGeometry {
-    /// The largest force or torque the actuator makes at `pressure` on its
-    /// larger area, over the joint range `q` [N·m or N]: a rotary actuator
-    /// p·D; a boom cylinder p·A_bore times its largest moment arm
-    /// a·b·sin(φ0 + q) / L(q) over the range (L by the law of cosines); a
-    /// telescope cylinder p·A_bore. `None` when the entry lacks what its
-    /// kind needs.
-    pub fn max_effort(&self, pressure: f64, (q_min, q_max): (f64, f64)) -> Option<f64> {
+    /// A boom cylinder's pins, if the entry has both.
+    pub fn pins(&self) -> Option<CylinderPins> {
+        Some(CylinderPins {
+            base_m: self.base_pin_m?,
+            eye_m: self.eye_pin_m?,
+        })
+    }
+
+    /// The largest force or torque the actuator on `link` makes at
+    /// `pressure` on its larger area, over the joint range `q` [N·m or N]:
+    /// a rotary actuator p·D; a boom cylinder p·A_bore times its largest
+    /// moment arm a·b·sin(φ0 + q) / L(q) over the range (the triangle of
+    /// its pins, [`crate::linkage`]); a telescope cylinder p·A_bore. `None`
+    /// when the entry lacks what its kind needs.
+    pub fn max_effort(
+        &self,
+        pressure: f64,
+        (q_min, q_max): (f64, f64),
+        link: &DhLink,
+    ) -> Option<f64> {
         if let Some(d) = self.displacement_m3_rad {
             return Some(pressure * d);
         }
         let area = std::f64::consts::PI / 4.0 * self.bore_m?.powi(2);
         let force = pressure * area;
-        match (self.base_m, self.arm_m, self.angle_offset_rad) {
-            (Some(a), Some(b), Some(phi0)) => {
-                let arm = |q: f64| {
-                    let angle = phi0 + q;
-                    let length = (a * a + b * b - 2.0 * a * b * angle.cos()).sqrt();
-                    a * b * angle.sin().abs() / length
-                };
-                // sampled finely: the arm is smooth over a joint's range
-                let largest = (0..=1000)
-                    .map(|k| arm(q_min + (q_max - q_min) * f64::from(k) / 1000.0))
-                    .fold(0.0, f64::max);
-                Some(force * largest)
-            }
-            _ => Some(force),
-        }
+        let Some(pins) = self.pins() else {
+            return Some(force);
+        };
+        let t = pins.triangle(link);
+        let (a, b) = (t.base_m, t.arm_m);
+        let arm = |q: f64| a * b * (t.angle_offset_rad + q).sin().abs() / t.length(q);
+        // sampled finely: the arm is smooth over a joint's range
+        let largest = (0..=1000)
+            .map(|k| arm(q_min + (q_max - q_min) * f64::from(k) / 1000.0))
+            .fold(0.0, f64::max);
+        Some(force * largest)
     }
 }
 
@@ -186,16 +194,17 @@ impl PlantBodies {
             ));
         }
         for (i, a) in bodies.actuators.iter().enumerate() {
-            let values = [a.displacement_m3_rad, a.bore_m, a.base_m, a.arm_m];
+            let values = [a.displacement_m3_rad, a.bore_m];
+            let pins = a.base_pin_m.iter().chain(&a.eye_pin_m).flatten();
             if values
                 .iter()
                 .flatten()
                 .any(|v| !(v.is_finite() && *v > 0.0))
-                || a.angle_offset_rad.is_some_and(|v| !v.is_finite())
+                || pins.copied().any(|v| !v.is_finite())
             {
                 return Err(invalid(
                     format!("actuators[{i}]"),
-                    "displacement, bore, base and arm must be positive, every value finite".into(),
+                    "displacement and bore must be positive, every value finite".into(),
                 ));
             }
         }
@@ -213,10 +222,16 @@ impl PlantBodies {
 /// torque at the supply pressure ([`ActuatorGeometry::max_effort`]); 0
 /// without a plant file (the crane file alone says nothing of the
 /// hydraulics).
-fn effort(bodies: Option<&PlantBodies>, i: usize, range: (f64, f64)) -> f64 {
+fn effort(crane: &Crane, bodies: Option<&PlantBodies>, i: usize, range: (f64, f64)) -> f64 {
     bodies
-        .and_then(|b| Some((b.supply?.pressure_pa, b.actuators.get(i)?)))
-        .and_then(|(p, a)| a.max_effort(p, range))
+        .and_then(|b| {
+            Some((
+                b.supply?.pressure_pa,
+                b.actuators.get(i)?,
+                crane.links.get(i)?,
+            ))
+        })
+        .and_then(|(p, a, link)| a.max_effort(p, range, link))
         .unwrap_or(0.0)
 }
 
@@ -500,7 +515,7 @@ fn joint_element(
         num(lower),
         num(upper),
         num(velocity),
-        num(effort(bodies, i, (lower, upper)).round())
+        num(effort(crane, bodies, i, (lower, upper)).round())
     )
 }
 

@@ -109,10 +109,14 @@ proptest! {
 /// file at its 18 MPa supply: the slew's rotary actuator 18e6 Pa × 1e-3
 /// m³/rad = 18,000 N·m; a boom cylinder's largest moment arm is its
 /// triangle's shorter side (cylinder square to it, reached inside the
-/// joint's range: q2 at 0.46 rad, q3 at −1.48 rad), so the inner boom
-/// 18e6 · π/4 · 0.08² · 0.5 = 45,239 N·m and the outer boom
-/// 18e6 · π/4 · 0.07² · 0.3 = 20,782 N·m; the telescope 18e6 · π/4 · 0.05²
-/// = 35,343 N. None is 0, which Gazebo or ros2_control take as "no force".
+/// joint's range: q2 near 0.46 rad, q3 near −1.48 rad). The inner boom's is
+/// its base pin's distance from the pivot, √(0.438² + 0.241²) m (frame 1's
+/// origin is on the pivot), so 18e6 · π/4 · 0.08² · 0.49992 = 45,232 N·m;
+/// the outer boom's is its eye pin's distance from the elbow: the pin is
+/// 0.295 m along the tube and 0.155 m below it, and the tube runs 0.104 m
+/// above the elbow (DH a3), so √(0.295² + 0.051²) m and 18e6 · π/4 · 0.07²
+/// · 0.29938 = 20,738 N·m; the telescope 18e6 · π/4 · 0.05² = 35,343 N.
+/// None is 0, which Gazebo or ros2_control take as "no force".
 #[test]
 fn efforts_are_the_actuators_at_the_supply_pressure() {
     let committed = std::fs::read_to_string(repo("motions/cranes/umea-lab.urdf")).unwrap();
@@ -125,8 +129,8 @@ fn efforts_are_the_actuators_at_the_supply_pressure() {
     let area = |bore: f64| std::f64::consts::PI / 4.0 * bore * bore;
     let expected = [
         p * 1e-3,
-        p * area(0.08) * 0.5,
-        p * area(0.07) * 0.3,
+        p * area(0.08) * 0.438f64.hypot(0.241),
+        p * area(0.07) * 0.295f64.hypot(0.155 - 0.104),
         p * area(0.05),
     ];
     assert_eq!(efforts.len(), 4);

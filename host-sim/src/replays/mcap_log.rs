@@ -236,7 +236,7 @@ fn write_ticks(out: &mut LogWriter<'_>, log: &ReplayLog) -> Result<(), SimError>
 }
 
 /// The 3D scene: the static parts once, the transforms every tick, the
-/// cylinders every few ticks, the tip trail every `scene::TRAIL_PERIOD_S`.
+/// cylinders every tick, the tip trail every `scene::TRAIL_PERIOD_S`.
 fn write_scene(out: &mut LogWriter<'_>, log: &ReplayLog) -> Result<(), SimError> {
     // the 3D scene: the static parts once, the transforms every tick, the
     // tip trail every TRAIL_PERIOD_S; the nominal crane waits at the plan's
@@ -251,7 +251,7 @@ fn write_scene(out: &mut LogWriter<'_>, log: &ReplayLog) -> Result<(), SimError>
     let mut pieces = 0;
     let mut next_trail = log.ticks.first().map_or(0.0, |t| t.t) + scene::TRAIL_PERIOD_S;
     let mut ghost = log.ticks.iter().find_map(|t| t.q_nominal);
-    for (k, tick) in log.ticks.iter().enumerate() {
+    for tick in &log.ticks {
         let t = tick.t;
         ghost = tick.q_nominal.or(ghost);
         let mut transforms = scene::crane_transforms(t, &log.crane, "true", &tick.q);
@@ -259,14 +259,12 @@ fn write_scene(out: &mut LogWriter<'_>, log: &ReplayLog) -> Result<(), SimError>
             transforms.extend(scene::crane_transforms(t, &log.crane, "nominal", &q));
         }
         out.put(out.channels[7], t, scene::frame_transforms(transforms))?;
-        if k % scene::CYLINDER_TICKS == 0 {
-            let cranes = [("true", Some(tick.q)), ("nominal", ghost)];
-            for ((prefix, q), rgba) in cranes.into_iter().zip(scene::CYLINDER_COLORS) {
-                if let Some(q) = q {
-                    let msg =
-                        scene::hydraulic_cylinders(t, &log.crane, prefix, &q, &log.cylinders, rgba);
-                    out.put(out.channels[8], t, msg)?;
-                }
+        let cranes = [("true", Some(tick.q)), ("nominal", ghost)];
+        for ((prefix, q), rgba) in cranes.into_iter().zip(scene::CYLINDER_COLORS) {
+            if let Some(q) = q {
+                let msg =
+                    scene::hydraulic_cylinders(t, &log.crane, prefix, &q, &log.cylinders, rgba);
+                out.put(out.channels[8], t, msg)?;
             }
         }
         trail.push(tick.tip);

@@ -328,12 +328,11 @@ pub struct ReplayLog {
     /// The crane's kinematics (for the logs' 3D scene).
     #[serde(skip)]
     pub crane: crane_motions::crane::Crane,
-    /// Each joint's hydraulic cylinder as a triangle (base, arm \[m\], angle
-    /// offset φ0 \[rad\]: length √(a² + b² − 2ab·cos(φ0 + q))), if it has
-    /// one (the slew's rotary actuator and the telescope's in-line
-    /// cylinder have none), for the logs' 3D scene.
+    /// Each joint's hydraulic cylinder pins, if it has a boom cylinder
+    /// (the slew's rotary actuator and the telescope's in-line cylinder
+    /// have none), for the logs' 3D scene.
     #[serde(skip)]
-    pub cylinders: [Option<crate::replays::scene::CylinderTriangle>; 4],
+    pub cylinders: [Option<crane_motions::linkage::CylinderPins>; 4],
 }
 
 /// A state as the logs and reports write it: `idle`, `armed`, `running`,
@@ -444,18 +443,13 @@ pub fn replay_within(
         joint_limit_contact_running: contact.running,
         fingerprint: crate::build::digest::hex(&header.fingerprint),
         crane: plant.chain.crane.clone(),
-        cylinders: std::array::from_fn(|j| match plant.hydraulics.actuators[j].geometry {
-            crate::sim::hydraulics::Geometry::Triangle {
-                base,
-                arm,
-                angle_offset,
-                ..
-            } => Some(crate::replays::scene::CylinderTriangle {
-                base,
-                arm,
-                angle_offset,
-            }),
-            crate::sim::hydraulics::Geometry::Direct { .. } => None,
+        cylinders: std::array::from_fn(|j| {
+            plant
+                .hydraulics
+                .params
+                .actuators
+                .get(j)
+                .and_then(|a| a.pins())
         }),
     })
 }

@@ -21,20 +21,18 @@
 //! points, joined to the previous piece, added as a new entity, so each
 //! point is sent once.
 //!
-//! The hydraulic cylinders of the booms are sent at 25 Hz, as lines locked
-//! to the boom they push. The plant models each as the third side of a
-//! triangle: base a and arm b from the joint, at the angle φ0 + q between
-//! them. The arm point lies on the boom, at b along its segment direction
-//! d. The base point is fixed in the parent link, at a along d turned by
-//! −φ0 about the joint axis at q = 0. In the boom's frame at q, that is
-//! a·Rz(−(φ0 + q))·d. The drawn length is the model's √(a² + b² −
-//! 2ab·cos(φ0 + q)) (tested); the model has no other 3D attachment
-//! geometry.
+//! The hydraulic cylinders of the booms are sent every tick, as lines in
+//! `world` between their pins: the base pin on the link before the joint
+//! (DH frame j − 1), the eye pin on the link it turns (DH frame j), both
+//! as the plant file states them (`crane_motions::linkage`), so each end
+//! sits on its link and the drawn length is the plant's cylinder length
+//! (tested).
 
-use nalgebra::{Matrix4, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix4, Rotation3, UnitQuaternion, Vector3, Vector4};
 use serde_json::{json, Value};
 
 use crane_motions::crane::Crane;
+use crane_motions::linkage::CylinderPins;
 use crane_motions::urdf::{link_transforms, visual_segments};
 
 /// The published `foxglove.FrameTransforms` JSON Schema.
@@ -63,20 +61,6 @@ const CYLINDER_THICKNESS_M: f64 = 0.05;
 /// end is never more than 0.1 s of motion behind the tip (at the lab
 /// crane's fastest tip speed, about 0.5 m/s, 5 cm).
 pub const TRAIL_PERIOD_S: f64 = 0.1;
-
-/// Ticks between two sends of the hydraulic cylinders (25 Hz at 100 Hz).
-pub const CYLINDER_TICKS: usize = 4;
-
-/// A boom's hydraulic cylinder as the plant models it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CylinderTriangle {
-    /// Base distance a from the joint \[m\].
-    pub base: f64,
-    /// Arm distance b from the joint \[m\].
-    pub arm: f64,
-    /// Angle offset φ0 \[rad\].
-    pub angle_offset: f64,
-}
 
 /// A time as Foxglove's {sec, nsec} (t ≥ 0).
 pub fn timestamp(t: f64) -> Value {
@@ -243,40 +227,51 @@ pub fn tip_trail(t: f64, k: usize, points: &[[f64; 3]]) -> Value {
 }
 
 /// The hydraulic cylinders of the crane `prefix` at joints `q`: per boom
-/// joint with a triangle, a line from its base point to its arm point in
-/// the boom's frame (module documentation).
+/// joint with pins, a line in `world` from its base pin to its eye pin
+/// (module documentation).
 pub fn hydraulic_cylinders(
     t: f64,
     crane: &Crane,
     prefix: &str,
     q: &[f64; 4],
-    cylinders: &[Option<CylinderTriangle>; 4],
+    cylinders: &[Option<CylinderPins>; 4],
     rgba: [f64; 4],
 ) -> Value {
-    let segments = visual_segments(crane);
+    let frames = crane.frames(q);
     let entities: Vec<Value> = cylinders
         .iter()
         .enumerate()
-        .filter_map(|(j, c)| {
-            let c = (*c)?;
-            let link = format!("link{}", j + 1);
-            let (_, from, to) = segments.iter().find(|(name, _, _)| *name == link)?;
-            let d = (to - from).try_normalize(1e-12)?;
-            let turn =
-                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -(c.angle_offset + q[j]));
-            let base = turn * d * c.base;
-            let arm = d * c.arm;
+        .filter_map(|(j, pins)| {
+            let [base, eye] = pin_positions(&frames, j, &(*pins)?)?;
             Some(line_entity(
                 t,
-                &format!("{prefix}/{link}"),
+                WORLD,
                 &format!("{prefix}/cylinder{}", j + 1),
-                &[[base.x, base.y, base.z], [arm.x, arm.y, arm.z]],
+                &[[base.x, base.y, base.z], [eye.x, eye.y, eye.z]],
                 CYLINDER_THICKNESS_M,
                 color(rgba[0], rgba[1], rgba[2], rgba[3]),
             ))
         })
         .collect();
     json!({"deletions": [], "entities": entities})
+}
+
+/// Joint `j`'s (0-based) cylinder pins in the base frame: the base pin in
+/// DH frame j and the eye pin in DH frame j + 1 of `frames`
+/// (`Crane::frames`); `None` past the chain.
+fn pin_positions(
+    frames: &[Matrix4<f64>],
+    j: usize,
+    pins: &CylinderPins,
+) -> Option<[Vector3<f64>; 2]> {
+    let at = |frame: &Matrix4<f64>, [x, y, z]: [f64; 3]| {
+        let p = frame * Vector4::new(x, y, z, 1.0);
+        Vector3::new(p.x, p.y, p.z)
+    };
+    Some([
+        at(frames.get(j)?, pins.base_m),
+        at(frames.get(j + 1)?, pins.eye_m),
+    ])
 }
 
 /// The true crane's cylinders' color, and the nominal ghost's.

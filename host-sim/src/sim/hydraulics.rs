@@ -9,6 +9,8 @@
 //! Cq·A·√(2|Δp|/ρ)·sign(Δp) for |Δp| ≫ Δp_l and linear (laminar) near 0.
 //! Chambers: ṗ_A = β/V_A·(Q_A − A_A·ṡ), ṗ_B = β/V_B·(Q_B + A_B·ṡ).
 
+use crane_motions::crane::DhLink;
+use crane_motions::linkage::CylinderPins;
 use serde::Serialize;
 
 use crate::params::{ActuatorParams, PlantParams};
@@ -65,12 +67,6 @@ impl Geometry {
                 )
             }
         }
-    }
-
-    fn length(base: f64, arm: f64, phi: f64) -> f64 {
-        (base * base + arm * arm - 2.0 * base * arm * phi.cos())
-            .max(1e-12)
-            .sqrt()
     }
 }
 
@@ -153,12 +149,15 @@ impl Hydraulics {
                 friction_coulomb: 0.0,
                 friction_viscous: 0.0,
             },
+            &chain.crane.links[0],
             (0.0, 0.0),
             params.valves.overlap,
         ); 4];
-        for (j, (slot, a)) in actuators.iter_mut().zip(&params.actuators).enumerate() {
+        let entries = params.actuators.iter().zip(&chain.crane.links);
+        for (j, (slot, (a, link))) in actuators.iter_mut().zip(entries).enumerate() {
             *slot = Actuator::unsized_from(
                 a,
+                link,
                 (lim.q_min[j] - margin, lim.q_max[j] + margin),
                 params.valves.overlap,
             );
@@ -291,10 +290,15 @@ impl Hydraulics {
 }
 
 impl Actuator {
-    /// The actuator of plant-file entry `a` over the joint travel `q0 … q1`
-    /// (the limits widened by the end stops' margin), its valve not yet
-    /// sized (areas 0: [`size_valves`]).
-    fn unsized_from(a: &ActuatorParams, (q0, q1): (f64, f64), overlap: f64) -> Actuator {
+    /// The actuator of plant-file entry `a` on `link` over the joint travel
+    /// `q0 … q1` (the limits widened by the end stops' margin), its valve
+    /// not yet sized (areas 0: [`size_valves`]).
+    fn unsized_from(
+        a: &ActuatorParams,
+        link: &DhLink,
+        (q0, q1): (f64, f64),
+        overlap: f64,
+    ) -> Actuator {
         let area = |d: f64| std::f64::consts::PI * d * d / 4.0;
         let valve = ValveAreas {
             meter_in: [0.0; 2],
@@ -320,20 +324,23 @@ impl Actuator {
             ActuatorParams::Boom {
                 bore_m,
                 rod_m,
-                base_m,
-                arm_m,
-                angle_offset_rad,
+                base_pin_m,
+                eye_pin_m,
                 dead_volume_m3,
                 friction_coulomb,
                 friction_viscous,
             } => {
-                let l0 = Geometry::length(base_m, arm_m, angle_offset_rad + q0);
-                let l1 = Geometry::length(base_m, arm_m, angle_offset_rad + q1);
+                let pins = CylinderPins {
+                    base_m: base_pin_m,
+                    eye_m: eye_pin_m,
+                };
+                let t = pins.triangle(link);
+                let (l0, l1) = (t.length(q0), t.length(q1));
                 Actuator {
                     geometry: Geometry::Triangle {
-                        base: base_m,
-                        arm: arm_m,
-                        angle_offset: angle_offset_rad,
+                        base: t.base_m,
+                        arm: t.arm_m,
+                        angle_offset: t.angle_offset_rad,
                         length_start: l0,
                     },
                     area_a: area(bore_m),
