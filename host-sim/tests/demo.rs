@@ -796,6 +796,23 @@ fn invalid_parameters() {
             "noise_pa = 5e9",
             "sensors.noise_pa: must be in [0, 1000000] Pa, got 5e9",
         ),
+        // boom cylinder pins that make no linkage: off the joint's plane,
+        // on its axis, through a dead point within the travel
+        (
+            "eye_pin_m = [-0.505, -0.092, 0.0]",
+            "eye_pin_m = [-0.505, -0.092, 0.05]",
+            "actuators[1]: the pins are 0.0500 m apart along the joint axis",
+        ),
+        (
+            "base_pin_m = [0.438, -0.241, 0.0]",
+            "base_pin_m = [0.01, -0.01, 0.0]",
+            "actuators[1]: the base pin is 0.0141 m from the joint axis, outside [0.05, 5] m",
+        ),
+        (
+            "base_pin_m = [0.438, -0.241, 0.0]",
+            "base_pin_m = [0.5, 0.0, 0.0]",
+            "actuators[1]: the included angle runs",
+        ),
     ] {
         assert!(base.contains(from), "{from}");
         let p = dir.join("range.toml");
