@@ -333,39 +333,49 @@ impl Fault {
     }
 }
 
+/// A raw Q16 rad or m magnitude as a decimal, four places.
+struct Q16Decimal(u32);
+
+impl core::fmt::Display for Q16Decimal {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let frac = (u64::from(self.0 & 0xffff) * 10_000) >> 16;
+        write!(f, "{}.{frac:04}", self.0 >> 16)
+    }
+}
+
+/// A signed raw Q16 kg as a decimal, one place.
+struct Q16Kilograms(i32);
+
+impl core::fmt::Display for Q16Kilograms {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let sign = if self.0 < 0 { "-" } else { "" };
+        let abs = self.0.unsigned_abs();
+        let tenths = ((u64::from(abs & 0xffff) * 10_000) >> 16) / 1000;
+        write!(f, "{sign}{}.{tenths:01}", abs >> 16)
+    }
+}
+
+/// Signed hundredths of a degree Celsius as a decimal, one place.
+struct CentiCelsius(i32);
+
+impl core::fmt::Display for CentiCelsius {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let sign = if self.0 < 0 { "-" } else { "" };
+        let abs = self.0.unsigned_abs();
+        write!(f, "{sign}{}.{}", abs / 100, (abs % 100) / 10)
+    }
+}
+
 impl core::fmt::Display for Fault {
     /// One sentence per fault, with its values in the units of the table
-    /// (counts, Pa, Q16 rad or m shown as decimals).
+    /// (counts, Pa, Q16 rad or m shown as decimals): the sensors' faults
+    /// here, the motion's and the operator's in [`Fault::fmt_motion`].
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        let q16 = |raw: u32| (raw >> 16, (u64::from(raw & 0xffff) * 10_000) >> 16);
         match *self {
             Fault::SensorOutOfRange { channel, counts } => write!(
                 f,
                 "pressure channel {channel} reads {counts} counts, outside the valid range (open wire or short)"
             ),
-            Fault::PressureOutOfRange { actuator, dp } => write!(
-                f,
-                "actuator {actuator}'s ΔP is {} Pa, outside the range the table allows",
-                dp.0
-            ),
-            Fault::DeviationExceeded { joint, deviation } => {
-                let (int, frac) = q16(deviation);
-                write!(
-                    f,
-                    "joint {joint}'s estimate is {int}.{frac:04} rad/m off the plan, over its limit for too long"
-                )
-            }
-            Fault::StartOutOfTolerance { joint, deviation } => {
-                let (int, frac) = q16(deviation);
-                write!(
-                    f,
-                    "joint {joint} is {int}.{frac:04} rad/m from the motion's start, outside the start tolerance"
-                )
-            }
-            Fault::OperatorStop => write!(f, "the operator pressed stop"),
-            Fault::DeadManReleased => write!(f, "the operator released the dead-man switch"),
-            Fault::DeadlineMissed => write!(f, "a tick missed its deadline"),
-            Fault::OutputFailed => write!(f, "the valve outputs could not be written"),
             Fault::SensorStuck { channel } => write!(
                 f,
                 "pressure channel {channel} is stuck: frozen while the motion says it must change"
@@ -374,39 +384,10 @@ impl core::fmt::Display for Fault {
                 f,
                 "pressure channel {channel} jumped to {counts} counts in one tick, further than a chamber pressure can"
             ),
-            Fault::PressureOffBand { actuator } => write!(
-                f,
-                "actuator {actuator}'s filtered ΔP left the band its calibration runs showed"
-            ),
-            Fault::TrimSaturated { joint } => write!(
-                f,
-                "joint {joint}'s trim stayed at its authority for too long: the crane does not answer the correction"
-            ),
-            Fault::PayloadOutOfRange { estimated } => {
-                let raw = estimated.raw();
-                let sign = if raw < 0 { "-" } else { "" };
-                let (int, frac) = q16(raw.unsigned_abs());
-                write!(
-                    f,
-                    "the tip mass is estimated at {sign}{int}.{:01} kg, outside the range the table was calibrated for",
-                    frac / 1000
-                )
-            }
             Fault::OilSensorOutOfRange { counts } => write!(
                 f,
                 "the oil temperature transmitter reads {counts} counts, outside the valid range (open wire or short)"
             ),
-            Fault::OilTemperatureOutOfRange { measured } => {
-                let raw = measured.raw();
-                let sign = if raw < 0 { "-" } else { "" };
-                let abs = raw.unsigned_abs();
-                write!(
-                    f,
-                    "the oil is at {sign}{}.{} °C, outside the range the table's oil points serve",
-                    abs / 100,
-                    (abs % 100) / 10
-                )
-            }
             Fault::NotZeroed => write!(
                 f,
                 "the transducers were not zeroed at key-on (a reading failed): vent the crane and key on again"
@@ -415,13 +396,6 @@ impl core::fmt::Display for Fault {
                 f,
                 "pressure channel {channel} read {counts} counts at key-on, beyond the zero tolerance: replace the transducer, or vent the crane and key on again"
             ),
-            Fault::KitFollowingError { joint, deviation } => {
-                let (int, frac) = q16(deviation);
-                write!(
-                    f,
-                    "joint {joint}'s commissioning-kit position is {int}.{frac:04} rad/m off the table's nominal, beyond the plan's following-error limit"
-                )
-            }
             Fault::KitSensorOutOfRange { channel, counts } => write!(
                 f,
                 "commissioning-kit channel {channel} reads {counts} counts, outside its plausible range (a broken wire, or the sensor off its travel)"
@@ -438,6 +412,61 @@ impl core::fmt::Display for Fault {
                 f,
                 "the slew reference switch was lost though the slew should be at its start angle"
             ),
+            _ => self.fmt_motion(f),
+        }
+    }
+}
+
+impl Fault {
+    /// The sentence of a fault of the motion (its start, its supervision)
+    /// or of the operator and the board.
+    fn fmt_motion(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            Fault::PressureOutOfRange { actuator, dp } => write!(
+                f,
+                "actuator {actuator}'s ΔP is {} Pa, outside the range the table allows",
+                dp.0
+            ),
+            Fault::DeviationExceeded { joint, deviation } => write!(
+                f,
+                "joint {joint}'s estimate is {} rad/m off the plan, over its limit for too long",
+                Q16Decimal(deviation)
+            ),
+            Fault::StartOutOfTolerance { joint, deviation } => write!(
+                f,
+                "joint {joint} is {} rad/m from the motion's start, outside the start tolerance",
+                Q16Decimal(deviation)
+            ),
+            Fault::PressureOffBand { actuator } => write!(
+                f,
+                "actuator {actuator}'s filtered ΔP left the band its calibration runs showed"
+            ),
+            Fault::TrimSaturated { joint } => write!(
+                f,
+                "joint {joint}'s trim stayed at its authority for too long: the crane does not answer the correction"
+            ),
+            Fault::PayloadOutOfRange { estimated } => write!(
+                f,
+                "the tip mass is estimated at {} kg, outside the range the table was calibrated for",
+                Q16Kilograms(estimated.raw())
+            ),
+            Fault::OilTemperatureOutOfRange { measured } => write!(
+                f,
+                "the oil is at {} °C, outside the range the table's oil points serve",
+                CentiCelsius(measured.raw())
+            ),
+            Fault::KitFollowingError { joint, deviation } => write!(
+                f,
+                "joint {joint}'s commissioning-kit position is {} rad/m off the table's nominal, beyond the plan's following-error limit",
+                Q16Decimal(deviation)
+            ),
+            Fault::OperatorStop => write!(f, "the operator pressed stop"),
+            Fault::DeadManReleased => write!(f, "the operator released the dead-man switch"),
+            Fault::DeadlineMissed => write!(f, "a tick missed its deadline"),
+            Fault::OutputFailed => write!(f, "the valve outputs could not be written"),
+            // (the sensors' faults are written by `fmt`; a variant neither
+            // match names would show as its name)
+            _ => f.write_str(self.name()),
         }
     }
 }

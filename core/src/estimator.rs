@@ -192,6 +192,56 @@ pub struct MapEstimate {
     pub off_band: u8,
 }
 
+/// Every actuator's map input x_a = ΔP_f,a − ΔP_nom,a clamped to the
+/// window's domain (`lows`, `highs`: its little-endian words), and the
+/// bits of the actuators outside it.
+fn domain_inputs(
+    lows: &[u8],
+    highs: &[u8],
+    nominal_dp: &[Pascal; JOINT_COUNT],
+    filtered_dp: &[Pascal; JOINT_COUNT],
+) -> ([i32; JOINT_COUNT], u8) {
+    let mut x = [0i32; JOINT_COUNT];
+    let mut off_band = 0u8;
+    for ((((slot, f), n), (lo, hi)), bit) in x
+        .iter_mut()
+        .zip(filtered_dp)
+        .zip(nominal_dp)
+        .zip(lows.chunks_exact(4).zip(highs.chunks_exact(4)))
+        .zip([1u8, 2, 4, 8])
+    {
+        let (input, off) = clamped_input(*f, *n, le_word(lo), le_word(hi));
+        *slot = input;
+        if off {
+            off_band |= bit;
+        }
+    }
+    (x, off_band)
+}
+
+/// The map's inputs `x` in the window's column order with their actuator
+/// bits, and the observed joints' start deviations in its row order.
+fn ordered_inputs(
+    layout: &WindowLayout,
+    x: &[i32; JOINT_COUNT],
+    start_deviation: &[i32; JOINT_COUNT],
+) -> ([(i32, u8); JOINT_COUNT], [i32; JOINT_COUNT]) {
+    let mut inputs = [(0i32, 0u8); JOINT_COUNT];
+    for (slot, a) in inputs.iter_mut().zip(layout.column_actuators()) {
+        let a = a & 3;
+        *slot = (x.get(usize::from(a)).copied().unwrap_or(0), 1 << a);
+    }
+    let mut starts = [0i32; JOINT_COUNT];
+    for (slot, j) in starts.iter_mut().zip(layout.row_joints()) {
+        let d = start_deviation
+            .get(usize::from(j & 3))
+            .copied()
+            .unwrap_or(0);
+        *slot = prior_input(d);
+    }
+    (inputs, starts)
+}
+
 /// Evaluates a pressure-map window (the [`WindowLayout::len`] bytes of
 /// [`MotionTable::window_bytes`], laid out as `layout` says): per observed
 /// joint j,
@@ -238,41 +288,13 @@ pub fn estimate_map(
         };
     }
     let section = |from: usize, to: usize| window.get(from..to).unwrap_or(&[]);
-    let (lows, highs) = (
+    let (x, off_band) = domain_inputs(
         section(layout.domain_low(), layout.domain_high()),
         section(layout.domain_high(), layout.prior()),
+        nominal_dp,
+        filtered_dp,
     );
-    let mut x = [0i32; JOINT_COUNT];
-    let mut off_band = 0u8;
-    for ((((slot, f), n), (lo, hi)), bit) in x
-        .iter_mut()
-        .zip(filtered_dp)
-        .zip(nominal_dp)
-        .zip(lows.chunks_exact(4).zip(highs.chunks_exact(4)))
-        .zip([1u8, 2, 4, 8])
-    {
-        let (input, off) = clamped_input(*f, *n, le_word(lo), le_word(hi));
-        *slot = input;
-        if off {
-            off_band |= bit;
-        }
-    }
-    // the map's inputs in column order with their actuator bits, and the
-    // observed joints' start deviations in row order
-    let mut inputs = [(0i32, 0u8); JOINT_COUNT];
-    for (slot, a) in inputs.iter_mut().zip(layout.column_actuators()) {
-        let a = a & 3;
-        *slot = (x.get(usize::from(a)).copied().unwrap_or(0), 1 << a);
-    }
-    let row_joints = layout.row_joints();
-    let mut starts = [0i32; JOINT_COUNT];
-    for (slot, j) in starts.iter_mut().zip(row_joints) {
-        let d = start_deviation
-            .get(usize::from(j & 3))
-            .copied()
-            .unwrap_or(0);
-        *slot = prior_input(d);
-    }
+    let (inputs, starts) = ordered_inputs(layout, &x, start_deviation);
     let gains = section(layout.gains(), layout.domain_low());
     let priors = section(layout.prior(), layout.load_gains());
     let load_gains = section(layout.load_gains(), layout.load_bias());

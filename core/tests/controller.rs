@@ -13,8 +13,8 @@ mod common;
 use crane_core::encode::{encode, TableSpec};
 use crane_core::estimator::estimate;
 use crane_core::{
-    ConfigError, Controller, Fault, JointPos, Kilograms, MotionTable, OperatorInputs, Pascal,
-    SafetyLimits, SensorCalibration, SensorReadings, State, ValveCommand,
+    Celsius, ConfigError, Controller, Fault, JointPos, Kilograms, MotionTable, OperatorInputs,
+    Pascal, SafetyLimits, SensorCalibration, SensorReadings, State, ValveCommand,
 };
 use proptest::prelude::*;
 
@@ -829,4 +829,72 @@ fn fault_names_are_the_variant_names() {
         let rest = &debug[f.name().len()..];
         assert!(rest.is_empty() || rest.starts_with(' '), "{debug}");
     }
+}
+
+/// Every fault has a sentence of its own (the Display is split in two
+/// matches; a variant neither names would fall back to its bare name),
+/// with its values written as the sentence says: −12.5 kg, 70.5 °C.
+#[test]
+fn every_fault_has_its_own_sentence() {
+    let all = [
+        Fault::SensorOutOfRange {
+            channel: 0,
+            counts: 10,
+        },
+        Fault::PressureOutOfRange {
+            actuator: 1,
+            dp: Pascal::from_raw(1),
+        },
+        Fault::DeviationExceeded {
+            joint: 1,
+            deviation: 1 << 15,
+        },
+        Fault::StartOutOfTolerance {
+            joint: 2,
+            deviation: 1 << 16,
+        },
+        Fault::OperatorStop,
+        Fault::DeadManReleased,
+        Fault::DeadlineMissed,
+        Fault::OutputFailed,
+        Fault::SensorStuck { channel: 2 },
+        Fault::SensorJump {
+            channel: 3,
+            counts: 4000,
+        },
+        Fault::SlewNotAtReference,
+        Fault::SlewReferenceMismatch { made: true },
+        Fault::SlewReferenceMismatch { made: false },
+        Fault::PressureOffBand { actuator: 3 },
+        Fault::TrimSaturated { joint: 1 },
+        Fault::PayloadOutOfRange {
+            estimated: Kilograms::from_raw(-(12 << 16) - (1 << 15)),
+        },
+        Fault::OilSensorOutOfRange { counts: 4000 },
+        Fault::OilTemperatureOutOfRange {
+            measured: Celsius::from_raw(7050),
+        },
+        Fault::NotZeroed,
+        Fault::ZeroOutOfRange {
+            channel: 4,
+            counts: 900,
+        },
+        Fault::KitFollowingError {
+            joint: 3,
+            deviation: 3 << 14,
+        },
+        Fault::KitSensorOutOfRange {
+            channel: 1,
+            counts: 0,
+        },
+    ];
+    for f in all {
+        let text = f.to_string();
+        assert!(text.contains(' ') && text != f.name(), "{f:?}: {text}");
+    }
+    let text = |i: usize| all[i].to_string();
+    assert!(text(2).contains("0.5000 rad/m"), "{}", text(2));
+    assert!(text(15).contains("-12.5 kg"), "{}", text(15));
+    assert!(text(17).contains("70.5 °C"), "{}", text(17));
+    assert!(text(20).contains("0.7500 rad/m"), "{}", text(20));
 }

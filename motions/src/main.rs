@@ -207,19 +207,26 @@ fn orders(kind: TelescopeKind) -> Vec<TelescopeKind> {
     }
 }
 
-/// One row per telescope order and objective: envelope time (∫dθ/envelope,
-/// all of Table II), the velocity-only time at the spec's velocity fraction
-/// (the envelope time ÷ the fraction: with unlimited acceleration the
-/// profile rides the scaled envelope), and the cycle time (periodic) or
-/// duration (open) of the motion the spec's profile method plans. A row
-/// whose plan fails says why; the command fails only when every row does.
-fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), MotionsError> {
-    if evaluations_per_coefficient == 0 {
-        return Err(MotionsError::Argument(
-            "--evaluations-per-coefficient must be at least 1".into(),
-        ));
+/// The rows of [`compare`]: the constant telescope, then every other
+/// order of the spec's kind with each objective (velocity only, the cycle
+/// objective is the envelope time: one row).
+fn compare_variants(spec: &MotionSpec) -> Vec<(TelescopeKind, Objective)> {
+    let objectives: &[Objective] = if spec.profile.acceleration_limits {
+        &[Objective::Time, Objective::Cycle]
+    } else {
+        &[Objective::Time]
+    };
+    let mut variants = vec![(TelescopeKind::Constant, Objective::Time)];
+    for kind in orders(spec.telescope) {
+        if kind != TelescopeKind::Constant {
+            variants.extend(objectives.iter().map(|o| (kind, *o)));
+        }
     }
-    let periodic = spec.path.is_periodic();
+    variants
+}
+
+/// What [`compare`] plans, and its table's header.
+fn compare_header(spec: &MotionSpec, rows: usize) {
     let method = match spec.profile.method {
         ProfileMethod::Paper => "paper",
         ProfileMethod::Toppra => "toppra",
@@ -236,45 +243,65 @@ fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), 
             "velocity limits only"
         }
     );
-    // velocity only, the cycle objective is the envelope time: one row
-    let objectives: &[Objective] = if spec.profile.acceleration_limits {
-        &[Objective::Time, Objective::Cycle]
-    } else {
-        &[Objective::Time]
-    };
-    let mut variants = vec![(TelescopeKind::Constant, Objective::Time)];
-    for kind in orders(spec.telescope) {
-        if kind != TelescopeKind::Constant {
-            variants.extend(objectives.iter().map(|o| (kind, *o)));
-        }
-    }
     say!(
-        "{} rows, printed as each finishes (at most {} optimizer evaluations a row: under 10 s a row on a 2-core machine)",
-        variants.len(),
+        "{rows} rows, printed as each finishes (at most {} optimizer evaluations a row: under 10 s a row on a 2-core machine)",
         crane_motions::spec::MAX_EVALUATIONS
             .min(crane_motions::spec::MAX_OPTIMIZATION_WORK / spec.optimizer.grid_points.max(1))
     );
-    let what = if periodic { "cycle time" } else { "duration" };
+    let what = if spec.path.is_periodic() {
+        "cycle time"
+    } else {
+        "duration"
+    };
     say!(
         "| telescope | objective | ∫dθ/envelope [s] | velocity-only at {:.0}% [s] | planned {what} [s] |",
         100.0 * spec.profile.velocity_fraction
     );
     say!("|---|---|---|---|---|");
+}
+
+/// The spec of one [`compare`] row: the telescope `kind` optimized for
+/// `objective`, with `evaluations_per_coefficient` optimizer evaluations
+/// per coefficient within the spec format's bounds (at most
+/// MAX_EVALUATIONS, and at most MAX_OPTIMIZATION_WORK over the grid: each
+/// row then plans in under 10 s on a 2-core machine).
+fn compare_spec(
+    spec: &MotionSpec,
+    kind: TelescopeKind,
+    objective: Objective,
+    evaluations_per_coefficient: usize,
+) -> MotionSpec {
+    let mut s = spec.clone();
+    s.telescope = kind;
+    s.telescope_coefficients = None;
+    s.optimizer.objective = objective;
+    let work_cap = crane_motions::spec::MAX_OPTIMIZATION_WORK / s.optimizer.grid_points.max(1);
+    s.optimizer.max_evaluations = evaluations_per_coefficient
+        .saturating_mul(kind.dimension())
+        .min(work_cap)
+        .clamp(10, crane_motions::spec::MAX_EVALUATIONS);
+    s
+}
+
+/// One row per telescope order and objective: envelope time (∫dθ/envelope,
+/// all of Table II), the velocity-only time at the spec's velocity fraction
+/// (the envelope time ÷ the fraction: with unlimited acceleration the
+/// profile rides the scaled envelope), and the cycle time (periodic) or
+/// duration (open) of the motion the spec's profile method plans. A row
+/// whose plan fails says why; the command fails only when every row does.
+fn compare(spec: &MotionSpec, evaluations_per_coefficient: usize) -> Result<(), MotionsError> {
+    if evaluations_per_coefficient == 0 {
+        return Err(MotionsError::Argument(
+            "--evaluations-per-coefficient must be at least 1".into(),
+        ));
+    }
+    let periodic = spec.path.is_periodic();
+    let variants = compare_variants(spec);
+    compare_header(spec, variants.len());
     let mut planned = 0;
     let mut first_error = None;
     for (kind, objective) in variants {
-        let mut s = spec.clone();
-        s.telescope = kind;
-        s.telescope_coefficients = None;
-        s.optimizer.objective = objective;
-        // within the spec format's bounds: at most MAX_EVALUATIONS, and at
-        // most MAX_OPTIMIZATION_WORK over the grid (each row then plans
-        // in under 10 s on a 2-core machine)
-        let work_cap = crane_motions::spec::MAX_OPTIMIZATION_WORK / s.optimizer.grid_points.max(1);
-        s.optimizer.max_evaluations = evaluations_per_coefficient
-            .saturating_mul(kind.dimension())
-            .min(work_cap)
-            .clamp(10, crane_motions::spec::MAX_EVALUATIONS);
+        let s = compare_spec(spec, kind, objective, evaluations_per_coefficient);
         let label = match kind {
             TelescopeKind::Constant => "constant".to_string(),
             TelescopeKind::Fourier { order } => format!("Fourier M = {order}"),

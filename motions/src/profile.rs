@@ -438,31 +438,59 @@ pub fn time_optimal_profile_scaled(
             *x *= s * s;
         }
     }
-    // Backward pass: controllable sets K_i = [lo_i, hi_i] of x_i.
-    let mut sets = vec![(0.0, 0.0); n];
-    sets[n - 1] = match settings.end {
+    let rows: Vec<Vec<Row>> = (0..n)
+        .map(|i| {
+            let acceleration_scale = scales.map_or(1.0, |(_, a)| a[i]);
+            let mut rows = segment_rows(points, i, &xv, limits, &settings, acceleration_scale);
+            if !settings.acceleration_limits {
+                let scale = scales.map_or(1.0, |(v, _)| v[i]);
+                rows.extend(between_point_rows(
+                    points,
+                    i,
+                    limits,
+                    velocity_fraction * scale,
+                ));
+            }
+            rows
+        })
+        .collect();
+    let end = match settings.end {
         Boundary::Rest => (0.0, 0.0),
         Boundary::Free => (0.0, xv[n - 1]),
     };
-    let mut rows_cache: Vec<Vec<Row>> = Vec::with_capacity(n);
-    for i in 0..n {
-        let acceleration_scale = scales.map_or(1.0, |(_, a)| a[i]);
-        let mut rows = segment_rows(points, i, &xv, limits, &settings, acceleration_scale);
-        if !settings.acceleration_limits {
-            let scale = scales.map_or(1.0, |(v, _)| v[i]);
-            rows.extend(between_point_rows(
-                points,
-                i,
-                limits,
-                velocity_fraction * scale,
-            ));
+    let sets = controllable_sets(points, &rows, end)?;
+    let x0 = match settings.start {
+        Boundary::Rest => {
+            if sets[0].0 > 1e-12 {
+                return Err(PlanError::NotControllable {
+                    theta: points[0].theta,
+                });
+            }
+            0.0
         }
-        rows_cache.push(rows);
-    }
+        Boundary::Free => sets[0].1,
+    };
+    Ok(PhaseProfile {
+        theta: points.iter().map(|p| p.theta).collect(),
+        x: greedy_forward(points, &rows, &sets, x0),
+    })
+}
+
+/// Backward pass of TOPP-RA: the controllable sets K_i = [lo_i, hi_i] of
+/// x_i = θ̇² under each segment's constraint `rows`, from the last point's
+/// `end` set back.
+fn controllable_sets(
+    points: &[JointPoint],
+    rows: &[Vec<Row>],
+    end: (f64, f64),
+) -> Result<Vec<(f64, f64)>, PlanError> {
+    let n = points.len();
+    let mut sets = vec![(0.0, 0.0); n];
+    sets[n - 1] = end;
     for i in (0..n - 1).rev() {
         let delta = points[i + 1].theta - points[i].theta;
         let (lo, hi) = sets[i + 1];
-        let mut rows = rows_cache[i].clone();
+        let mut rows = rows[i].clone();
         rows.push(Row {
             gx: 1.0,
             gu: 2.0 * delta,
@@ -484,25 +512,27 @@ pub fn time_optimal_profile_scaled(
             }
         }
     }
-    // Forward pass: greedy largest θ̈ that keeps x in the controllable sets.
+    Ok(sets)
+}
+
+/// Forward pass of TOPP-RA from x_0 = `x0`: at each segment the greedy
+/// largest θ̈ its constraint `rows` allow that keeps x in the controllable
+/// `sets`.
+fn greedy_forward(
+    points: &[JointPoint],
+    rows: &[Vec<Row>],
+    sets: &[(f64, f64)],
+    x0: f64,
+) -> Vec<f64> {
+    let n = points.len();
     let mut x = vec![0.0; n];
-    x[0] = match settings.start {
-        Boundary::Rest => {
-            if sets[0].0 > 1e-12 {
-                return Err(PlanError::NotControllable {
-                    theta: points[0].theta,
-                });
-            }
-            0.0
-        }
-        Boundary::Free => sets[0].1,
-    };
+    x[0] = x0;
     for i in 0..n - 1 {
         let delta = points[i + 1].theta - points[i].theta;
         let (lo, hi) = sets[i + 1];
         let mut upper = (hi - x[i]) / (2.0 * delta);
         let mut lower = (lo - x[i]) / (2.0 * delta);
-        for r in &rows_cache[i] {
+        for r in &rows[i] {
             let slack = r.h - r.gx * x[i];
             if r.gu > 0.0 {
                 upper = upper.min(slack / r.gu);
@@ -520,10 +550,7 @@ pub fn time_optimal_profile_scaled(
         };
         x[i + 1] = (x[i] + 2.0 * delta * u).clamp(lo, hi);
     }
-    Ok(PhaseProfile {
-        theta: points.iter().map(|p| p.theta).collect(),
-        x,
-    })
+    x
 }
 
 /// Acceleration-limited traversal time by phase-plane integration: a

@@ -462,16 +462,63 @@ pub fn jerk_limited_timeline(
     joint_path: &JointPath<'_>,
     settings: JerkSettings,
 ) -> Result<(ShapedProfile, Trajectory, JerkReport), PlanError> {
-    let limits = &joint_path.crane.limits;
-    let grid = GridDerivatives::new(points);
-    let n = points.len();
-    let base = |fa: f64, scales: &PointScales| -> Result<(PhaseProfile, Vec<f64>), PlanError> {
+    let mut searches = Searches {
+        points,
+        joint_path,
+        settings,
+        grid: GridDerivatives::new(points),
+        toppra_duration_s: 0.0,
+        iterations: 0,
+        best: None,
+    };
+    let toppra = searches.base(settings.limit_fraction, &searches.ones())?;
+    searches.toppra_duration_s = toppra.1.last().copied().unwrap_or(0.0);
+    for (scale, local_jerk) in SEARCHES {
+        if searches.best.is_some() {
+            break;
+        }
+        let fa = scale * settings.limit_fraction;
+        let start = if scale == 1.0 {
+            toppra.clone()
+        } else {
+            searches.base(fa, &searches.ones())?
+        };
+        searches.run(fa, local_jerk, start)?;
+    }
+    searches.best.ok_or(PlanError::JerkInfeasible {
+        iterations: MAX_ITERATIONS * SEARCHES.len(),
+    })
+}
+
+/// The searches of [`jerk_limited_timeline`]: what they plan along, and
+/// the best verified motion so far.
+struct Searches<'a, 'p> {
+    points: &'a [JointPoint],
+    joint_path: &'a JointPath<'p>,
+    settings: JerkSettings,
+    grid: GridDerivatives<'a>,
+    toppra_duration_s: f64,
+    /// Shaping iterations over every search so far.
+    iterations: usize,
+    best: Option<(ShapedProfile, Trajectory, JerkReport)>,
+}
+
+impl Searches<'_, '_> {
+    /// Unit velocity and acceleration scales at every point.
+    fn ones(&self) -> PointScales {
+        let n = self.points.len();
+        (vec![1.0; n], vec![1.0; n])
+    }
+
+    /// The time-optimal base profile at acceleration fraction `fa` with the
+    /// points' `scales`, and its times.
+    fn base(&self, fa: f64, scales: &PointScales) -> Result<(PhaseProfile, Vec<f64>), PlanError> {
         let profile = time_optimal_profile_scaled(
-            points,
-            limits,
+            self.points,
+            &self.joint_path.crane.limits,
             ToppraSettings {
                 acceleration_limits: true,
-                velocity_fraction: settings.velocity_fraction,
+                velocity_fraction: self.settings.velocity_fraction,
                 acceleration_fraction: fa,
                 start: Boundary::Rest,
                 end: Boundary::Rest,
@@ -479,71 +526,68 @@ pub fn jerk_limited_timeline(
             Some(scales),
         )?;
         let times = profile.times().ok_or(PlanError::NotControllable {
-            theta: points[0].theta,
+            theta: self.points[0].theta,
         })?;
         Ok((profile, times))
-    };
-    let ones = || (vec![1.0; n], vec![1.0; n]);
-    let toppra = base(settings.limit_fraction, &ones())?;
-    let toppra_duration_s = toppra.1.last().copied().unwrap_or(0.0);
-    let mut best: Option<(ShapedProfile, Trajectory, JerkReport)> = None;
-    let mut iterations = 0;
-    let limit = 1.0 - CHECK_GUARD;
-    for (scale, local_jerk) in SEARCHES {
-        if best.is_some() {
-            break;
-        }
-        let fa = scale * settings.limit_fraction;
-        let mut scales = ones();
-        let (mut profile, mut times) = if scale == 1.0 {
-            toppra.clone()
-        } else {
-            base(fa, &scales)?
-        };
+    }
+
+    /// One search from the base `start` at acceleration fraction `fa`
+    /// (`local_jerk`: jerk excesses slow the base where they are instead of
+    /// widening the window): each verified motion shorter than the best
+    /// becomes the best.
+    fn run(
+        &mut self,
+        fa: f64,
+        local_jerk: bool,
+        (mut profile, mut times): (PhaseProfile, Vec<f64>),
+    ) -> Result<(), PlanError> {
+        let limits = &self.joint_path.crane.limits;
+        let settings = self.settings;
+        let limit = 1.0 - CHECK_GUARD;
+        let mut scales = self.ones();
         let mut window = initial_window(limits);
         for _ in 0..MAX_ITERATIONS {
-            iterations += 1;
+            self.iterations += 1;
             let shaped = ShapedProfile::new(profile.clone(), times.clone(), window);
-            let (most, samples) = check(&shaped, &grid, limits, &settings);
+            let (most, samples) = check(&shaped, &self.grid, limits, &settings);
             if most.velocity > limit || most.acceleration > limit || most.jerk > limit {
                 if most.jerk > limit && !local_jerk {
                     window *= most.jerk / (1.0 - 2.0 * CHECK_GUARD);
                 }
-                slow_down(points, &samples, &mut scales, local_jerk);
-                (profile, times) = base(fa, &scales)?;
+                slow_down(self.points, &samples, &mut scales, local_jerk);
+                (profile, times) = self.base(fa, &scales)?;
                 continue;
             }
             let duration_s = shaped.duration();
             let timeline = Timeline {
                 pieces: vec![Piece::Shaped(shaped.clone())],
             };
-            let trajectory = Trajectory::sample(&timeline, joint_path, settings.sample_period_s)?;
+            let trajectory =
+                Trajectory::sample(&timeline, self.joint_path, settings.sample_period_s)?;
             let exact = limit_use(&trajectory, limits, &settings);
             if exact.velocity > 1.0 || exact.acceleration > 1.0 || exact.jerk > 1.0 {
                 // the interpolation missed an excess: slow down everywhere by it
                 let worst = exact.velocity.max(exact.acceleration).max(1.0) * (1.0 + CHECK_GUARD);
                 scales.0.iter_mut().for_each(|v| *v /= worst);
                 window *= exact.jerk.max(1.0) * (1.0 + CHECK_GUARD);
-                (profile, times) = base(fa, &scales)?;
+                (profile, times) = self.base(fa, &scales)?;
                 continue;
             }
-            if best
+            if self
+                .best
                 .as_ref()
                 .is_none_or(|(_, _, r)| duration_s < r.duration_s)
             {
                 let min = |v: &[f64]| v.iter().copied().fold(1.0, f64::min);
-                best = Some((
-                    shaped,
-                    trajectory,
-                    JerkReport {
-                        window_s: window,
-                        base_velocity_fraction: settings.velocity_fraction * min(&scales.0),
-                        base_acceleration_fraction: fa * min(&scales.1),
-                        toppra_duration_s,
-                        duration_s,
-                        iterations,
-                    },
-                ));
+                let report = JerkReport {
+                    window_s: window,
+                    base_velocity_fraction: settings.velocity_fraction * min(&scales.0),
+                    base_acceleration_fraction: fa * min(&scales.1),
+                    toppra_duration_s: self.toppra_duration_s,
+                    duration_s,
+                    iterations: self.iterations,
+                };
+                self.best = Some((shaped, trajectory, report));
             }
             if local_jerk || most.jerk >= 1.0 - NARROWING_TOLERANCE {
                 break;
@@ -551,10 +595,8 @@ pub fn jerk_limited_timeline(
             // room left in jerk: narrow the window (jerk grows about as 1/T)
             window *= most.jerk.max(0.5) * (1.0 + 0.25 * NARROWING_TOLERANCE);
         }
+        Ok(())
     }
-    best.ok_or(PlanError::JerkInfeasible {
-        iterations: MAX_ITERATIONS * SEARCHES.len(),
-    })
 }
 
 #[cfg(test)]

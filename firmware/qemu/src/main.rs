@@ -321,7 +321,21 @@ struct Bare<'a> {
     cost: Cost,
 }
 
-impl Bare<'_> {
+impl<'a> Bare<'a> {
+    /// A bare controller of the library's motion `index`, not yet zeroed.
+    fn of(library: &'a Library, index: u8) -> Result<Bare<'a>, Failure> {
+        let motion = library
+            .motions
+            .get(usize::from(index))
+            .ok_or(Failure::UnknownMotion)?;
+        let table = motion.table().map_err(Failure::Table)?;
+        Ok(Bare {
+            controller: Controller::new(table, motion.period_us).map_err(Failure::Config)?,
+            zero: KeyOnZero::default(),
+            cost: Cost::default(),
+        })
+    }
+
     /// Tick `tick`: the board's key-on zeroing for the first `ZERO_TICKS`
     /// records (they feed it and play nothing), then the controller with
     /// that zero, as the application's.
@@ -345,9 +359,9 @@ impl Bare<'_> {
     }
 }
 
-#[inline(never)] // its own frame, not merged with the boot check's
-fn run(library: &Library) -> Result<(), Failure> {
-    let (mut input, mut output) = vector_files()?;
+/// The golden vector's header from `input`, and the library index of its
+/// motion.
+fn vector_motion(input: &mut File, library: &Library) -> Result<(VectorHeader, u8), Failure> {
     let mut header_bytes = [0u8; HEADER_LEN];
     input.read_exact(&mut header_bytes)?;
     let header = VectorHeader::decode(&header_bytes)?;
@@ -364,6 +378,13 @@ fn run(library: &Library) -> Result<(), Failure> {
         index,
         header.ticks
     );
+    Ok((header, index))
+}
+
+#[inline(never)] // its own frame, not merged with the boot check's
+fn run(library: &Library) -> Result<(), Failure> {
+    let (mut input, mut output) = vector_files()?;
+    let (header, index) = vector_motion(&mut input, library)?;
 
     let inputs = VectorInputs::default();
     let select_bits = index << SELECT_SHIFT;
@@ -400,16 +421,7 @@ fn run(library: &Library) -> Result<(), Failure> {
 
     // A bare controller on the same inputs: its `step` alone is timed, and
     // its output must equal the application's.
-    let motion = library
-        .motions
-        .get(usize::from(index))
-        .ok_or(Failure::UnknownMotion)?;
-    let table = motion.table().map_err(Failure::Table)?;
-    let mut bare = Bare {
-        controller: Controller::new(table, motion.period_us).map_err(Failure::Config)?,
-        zero: KeyOnZero::default(),
-        cost: Cost::default(),
-    };
+    let mut bare = Bare::of(library, index)?;
 
     let mut record = [0u8; INPUT_LEN];
     for tick in 0..header.ticks {
