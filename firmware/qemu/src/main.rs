@@ -322,7 +322,9 @@ struct Bare<'a> {
 }
 
 impl<'a> Bare<'a> {
-    /// A bare controller of the library's motion `index`, not yet zeroed.
+    /// A bare controller of the library's motion `index`, not yet zeroed
+    /// (inlined: built in the caller's frame, not moved into it).
+    #[inline(always)]
     fn of(library: &'a Library, index: u8) -> Result<Bare<'a>, Failure> {
         let motion = library
             .motions
