@@ -369,7 +369,7 @@ impl core::fmt::Display for CentiCelsius {
 impl core::fmt::Display for Fault {
     /// One sentence per fault, with its values in the units of the table
     /// (counts, Pa, Q16 rad or m shown as decimals): the sensors' faults
-    /// here, the motion's and the operator's in [`Fault::fmt_motion`].
+    /// here, the motion's and the operator's in `Fault::fmt_motion`.
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match *self {
             Fault::SensorOutOfRange { channel, counts } => write!(
