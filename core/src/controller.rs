@@ -751,13 +751,19 @@ impl<'a> Controller<'a> {
     }
 
     /// Nominal filtered ΔP at nominal row `row`, blended between the load
-    /// points by `blend`, plus the oil offset (as [`Self::nominal_dp_row`]).
+    /// points by `blend`, plus the oil offset blended between the load
+    /// anchors around the same tip mass and between the oil points (as
+    /// [`Self::nominal_dp_row`]).
     fn nominal_dp_row_at(&self, blend: Blend, row: u32) -> [i32; JOINT_COUNT] {
         let dp = self.table.nominal_dp_row_blended(blend, row);
         if !self.table.header().oil.reads_temperature() {
             return dp.map(|p| p.0);
         }
-        let offset = self.table.oil_dp_offset_row_blended(self.oil_blend, row);
+        let h = self.table.header();
+        let anchors = h.oil.anchor_blend(blend, h.load.count);
+        let offset = self
+            .table
+            .oil_dp_offset_row_blended(anchors, self.oil_blend, row);
         let mut out = [0; JOINT_COUNT];
         for ((slot, p), o) in out.iter_mut().zip(dp).zip(offset) {
             *slot =

@@ -129,9 +129,15 @@ impl Default for LoadSpec {
 pub struct OilSpec {
     /// Temperature of each oil point, increasing.
     pub points: Vec<Celsius>,
-    /// Nominal-ΔP offset rows of each point (as many rows as the table's
-    /// nominal rows); empty for one point.
-    pub offsets: Vec<Vec<[Pascal; JOINT_COUNT]>>,
+    /// Load anchors the offsets are measured at (1 … the load points, A − 1
+    /// dividing K − 1: the load points k·(K − 1)/(A − 1)).
+    pub load_anchors: u8,
+    /// Nominal rows per offset row (≥ 1).
+    pub row_stride: u8,
+    /// Nominal-ΔP offset rows per load anchor, then per oil point
+    /// (`offsets[anchor][point]`, ⌈nominal rows / row_stride⌉ rows each);
+    /// empty for one point.
+    pub offsets: Vec<Vec<Vec<[Pascal; JOINT_COUNT]>>>,
     /// Temperatures a start is accepted at.
     pub range: (Celsius, Celsius),
     /// The oil temperature transmitter.
@@ -144,6 +150,8 @@ impl OilSpec {
     pub fn single(t: Celsius) -> OilSpec {
         OilSpec {
             points: alloc::vec![t],
+            load_anchors: 1,
+            row_stride: 1,
             offsets: Vec::new(),
             range: (t, t),
             sensor: OilSensorCalibration::REFERENCE,
@@ -256,9 +264,10 @@ pub enum EncodeError {
     /// No load point, more than [`MAX_LOAD_POINTS`], or a further load
     /// point whose rows do not match the table's sample and row counts.
     LoadPoints,
-    /// No oil point, more than `MAX_OIL_POINTS` (5), offset rows for one
-    /// point, or a point's offset rows that do not match the table's
-    /// nominal rows.
+    /// No oil point, more than `MAX_OIL_POINTS` (5), load anchors that are
+    /// not evenly among the load points, a row stride of 0, offset rows for
+    /// one point, or offset sets that do not match the anchors, the points
+    /// and ⌈nominal rows / row stride⌉.
     OilPoints,
     /// The encoded table does not validate.
     Invalid(TableError),
@@ -294,7 +303,7 @@ impl core::fmt::Display for EncodeError {
             ),
             EncodeError::OilPoints => write!(
                 f,
-                "a table needs 1 to {MAX_OIL_POINTS} oil points, and for more than one an offset row set of the table's nominal rows per point"
+                "a table needs 1 to {MAX_OIL_POINTS} oil points, and for more than one an offset row set per load anchor and point (⌈nominal rows / row stride⌉ rows each; the anchors evenly among the load points, the stride at least 1)"
             ),
             EncodeError::Invalid(e) => write!(f, "{e}"),
         }
@@ -375,15 +384,23 @@ fn check_rows(spec: &TableSpec, samples: u32) -> Result<(), EncodeError> {
         return Err(EncodeError::LoadPoints);
     }
     let oil = &spec.oil;
-    let stored_oil = if oil.points.len() >= 2 {
-        oil.points.len()
-    } else {
-        0
-    };
+    let (anchors, load_points) = (usize::from(oil.load_anchors), load.points.len());
+    let stored_anchors = if oil.points.len() >= 2 { anchors } else { 0 };
+    let oil_rows = crate::table::oil_row_count(rows, usize::from(oil.row_stride));
     if oil.points.is_empty()
         || oil.points.len() > MAX_OIL_POINTS
-        || oil.offsets.len() != stored_oil
-        || oil.offsets.iter().any(|o| o.len() != rows)
+        || !(1..=load_points).contains(&anchors)
+        || (anchors > 1
+            && load_points
+                .saturating_sub(1)
+                .checked_rem(anchors.saturating_sub(1))
+                != Some(0))
+        || oil.row_stride == 0
+        || oil.offsets.len() != stored_anchors
+        || oil
+            .offsets
+            .iter()
+            .any(|sets| sets.len() != oil.points.len() || sets.iter().any(|o| o.len() != oil_rows))
     {
         return Err(EncodeError::OilPoints);
     }
@@ -633,6 +650,8 @@ fn put_oil_header(bytes: &mut [u8], oil: &OilSpec) {
         offset::OIL_POINT_COUNT,
         &[u8::try_from(oil.points.len()).unwrap_or(0)],
     );
+    put(bytes, offset::OIL_LOAD_ANCHORS, &[oil.load_anchors]);
+    put(bytes, offset::OIL_ROW_STRIDE, &[oil.row_stride]);
     for (i, t) in oil.points.iter().enumerate() {
         put(
             bytes,
@@ -704,7 +723,7 @@ fn put_body(bytes: &mut Vec<u8>, spec: &TableSpec, e: &EstimatorHeader) {
             }
         }
     }
-    for rows in &oil.offsets {
+    for rows in oil.offsets.iter().flatten() {
         for row in rows {
             for v in row {
                 bytes.extend_from_slice(&v.0.to_le_bytes());

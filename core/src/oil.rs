@@ -46,6 +46,11 @@ pub struct OilModel {
     pub range: (Celsius, Celsius),
     /// The oil temperature transmitter.
     pub sensor: OilSensorCalibration,
+    /// Load anchors of the offsets (1 … the table's load points): the
+    /// load points k·(K − 1)/(A − 1), k = 0 … A − 1.
+    pub load_anchors: u8,
+    /// Nominal rows per offset row (≥ 1).
+    pub row_stride: u8,
 }
 
 impl OilModel {
@@ -62,6 +67,32 @@ impl OilModel {
     /// The oil points around `t` and the weight of the upper one.
     pub fn blend(&self, t: Celsius) -> Blend {
         blend_among(used(&self.points, self.count).map(Celsius::raw), t.raw())
+    }
+
+    /// The load anchors around the tip mass that `load` places among the
+    /// table's `load_points` load points, and the weight of the upper
+    /// anchor: the position lower + weight in load points, over the
+    /// anchors' spacing (K − 1)/(A − 1) load points (one 32-bit division
+    /// each). One anchor: the default (anchor 0).
+    pub fn anchor_blend(&self, load: Blend, load_points: u8) -> Blend {
+        let anchors = u32::from(self.load_anchors);
+        if anchors < 2 {
+            return Blend::default();
+        }
+        let spacing = u32::from(load_points.saturating_sub(1))
+            .checked_div(anchors.saturating_sub(1))
+            .unwrap_or(1)
+            .max(1);
+        // lower ≤ 8, weight < 2^16: the position is below 2^20
+        let weight = u32::try_from(load.weight_q16.clamp(0, 0xffff)).unwrap_or(0);
+        let position = u32::from(load.lower).wrapping_shl(16).wrapping_add(weight);
+        let span = spacing.wrapping_shl(16);
+        let lower = position.checked_div(span).unwrap_or(0);
+        let within = position.wrapping_sub(lower.wrapping_mul(span));
+        Blend {
+            lower: u8::try_from(lower.min(anchors.saturating_sub(1))).unwrap_or(0),
+            weight_q16: i32::try_from(within.checked_div(spacing).unwrap_or(0)).unwrap_or(0),
+        }
     }
 }
 
@@ -123,6 +154,8 @@ mod tests {
             points: [c(20), c(40), c(70), c(0), c(0)],
             range: (c(15), c(75)),
             sensor: OilSensorCalibration::REFERENCE,
+            load_anchors: 3,
+            row_stride: 2,
         }
     }
 
@@ -143,6 +176,31 @@ mod tests {
         assert!(m.reads_temperature());
         assert!(!OilModel { count: 1, ..m }.reads_temperature());
         assert_eq!(OilModel { count: 1, ..m }.blend(c(60)), Blend::default());
+    }
+
+    #[test]
+    fn the_anchor_blend_places_a_load_among_the_anchors() {
+        // 9 load points, anchors at points 0, 4 and 8
+        let m = model();
+        let load = |lower: u8, weight_q16: i32| Blend { lower, weight_q16 };
+        for (at, lower, weight_q16) in [
+            (load(0, 0), 0, 0),
+            // two load points up: halfway to anchor 1
+            (load(2, 0), 0, 32768),
+            // a quarter past point 5: (1 + 1/4) / 4 past anchor 1
+            (load(5, 16384), 1, 20480),
+            (load(4, 0), 1, 0),
+            // the last point (blend_among's end: lower 8, weight 0)
+            (load(8, 0), 2, 0),
+            (load(7, 65535), 1, 65535),
+        ] {
+            assert_eq!(m.anchor_blend(at, 9), Blend { lower, weight_q16 }, "{at:?}");
+        }
+        let one = OilModel {
+            load_anchors: 1,
+            ..m
+        };
+        assert_eq!(one.anchor_blend(load(5, 100), 9), Blend::default());
     }
 
     #[test]

@@ -1,10 +1,10 @@
-//! The motion table, format version 6 (byte layout in `core/FORMAT.md`):
-//! a validating, zero-copy reader over `&[u8]`. Version 1 to 5 tables are
+//! The motion table, format version 7 (byte layout in `core/FORMAT.md`):
+//! a validating, zero-copy reader over `&[u8]`. Version 1 to 6 tables are
 //! refused with [`TableError::UnsupportedVersion`] (version 1 has no
 //! pressure filter, no nominal ΔP and no provenance; version 2 stores every
 //! pressure-map window at full size; version 3 has no control mode;
 //! version 4 has one load point and no load estimate; version 5 has no oil
-//! points): re-bake them.
+//! points; version 6's oil offsets are measured at one load): re-bake them.
 //!
 //! [`MotionTable::parse`] checks the structure (magic, version, lengths),
 //! the CRC-32 and every value's documented range before it returns, so the
@@ -25,7 +25,7 @@ use crate::JOINT_COUNT;
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 6;
+pub const FORMAT_VERSION: u16 = 7;
 /// Size of the fixed header \[bytes\].
 pub const HEADER_LEN: usize = 320;
 /// Bytes of the provenance fingerprint in the header.
@@ -102,14 +102,15 @@ pub mod offset {
     pub const TRIM_SATURATION_TICKS: usize = 216;
     pub const RESERVED_218: usize = 218;
     pub const LOAD_POINT_COUNT: usize = 224;
-    pub const RESERVED_225: usize = 225;
+    pub const OIL_ROW_STRIDE: usize = 225;
+    pub const RESERVED_226: usize = 226;
     pub const LOAD_POINTS: usize = 228;
     pub const LOAD_RANGE_LOW: usize = 264;
     pub const LOAD_RANGE_HIGH: usize = 268;
     pub const REST_LOAD_BIAS: usize = 272;
     pub const REST_LOAD_GAIN: usize = 276;
     pub const OIL_POINT_COUNT: usize = 292;
-    pub const RESERVED_293: usize = 293;
+    pub const OIL_LOAD_ANCHORS: usize = 293;
     pub const OIL_POINTS: usize = 294;
     pub const OIL_RANGE_LOW: usize = 304;
     pub const OIL_RANGE_HIGH: usize = 306;
@@ -400,6 +401,10 @@ impl fmt::Display for TableError {
                 f,
                 "table format version 5 is no longer read (no oil points): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
             ),
+            TableError::UnsupportedVersion { found: 6 } => write!(
+                f,
+                "table format version 6 is no longer read (oil offsets of one load): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
             TableError::UnsupportedVersion { found } => {
                 write!(
                     f,
@@ -551,9 +556,19 @@ pub struct MotionTable<'a> {
     load_rows_at: usize,
     /// Bytes of one further load point's rows.
     load_stride: usize,
-    /// Byte offset of oil point 0's nominal-ΔP offset rows (a table of
-    /// several oil points); each further point follows at 16 bytes a row.
+    /// Byte offset of the nominal-ΔP offset rows of load anchor 0's oil
+    /// point 0 (a table of several oil points); each further oil point,
+    /// then each further anchor, follows at `oil_stride`.
     oil_rows_at: usize,
+    /// Bytes of one anchor's one oil point's offset rows.
+    oil_stride: usize,
+}
+
+/// Oil offset rows of a set for `nominal_rows` nominal rows at `stride`
+/// nominal rows each: ⌈R / stride⌉ (nominal row r takes offset row
+/// r / stride).
+pub fn oil_row_count(nominal_rows: usize, stride: usize) -> usize {
+    nominal_rows.div_ceil(stride.max(1))
 }
 
 /// Number of pressure-map windows for `samples` samples with `window_samples`
@@ -711,6 +726,11 @@ struct Layout {
     load_points: usize,
     /// Oil points (1 … MAX_OIL_POINTS).
     oil_points: usize,
+    /// Load anchors of the oil offsets (1 … load_points, evenly among the
+    /// load points).
+    oil_load_anchors: usize,
+    /// Nominal rows per oil offset row (≥ 1).
+    oil_row_stride: usize,
 }
 
 /// Magic, version, header length and the crane layout counts: a table for
@@ -772,6 +792,19 @@ fn read_layout(r: &Reader<'_>) -> Result<Layout, TableError> {
         (1..=MAX_OIL_POINTS).contains(&oil_points),
         "oil_point_count",
     )?;
+    // the anchors are load points k·(K − 1)/(A − 1): A − 1 divides K − 1
+    let oil_load_anchors = usize::from(r.u8(offset::OIL_LOAD_ANCHORS)?);
+    check(
+        (1..=load_points).contains(&oil_load_anchors)
+            && (oil_load_anchors == 1
+                || load_points
+                    .saturating_sub(1)
+                    .checked_rem(oil_load_anchors.saturating_sub(1))
+                    == Some(0)),
+        "oil_load_anchors",
+    )?;
+    let oil_row_stride = usize::from(r.u8(offset::OIL_ROW_STRIDE)?);
+    check(oil_row_stride >= 1, "oil_row_stride")?;
     let map_actuators = r.u8(offset::MAP_ACTUATORS)?;
     check(map_actuators & !ALL_JOINTS == 0, "map_actuators")?;
     match estimator {
@@ -816,6 +849,8 @@ fn read_layout(r: &Reader<'_>) -> Result<Layout, TableError> {
         estimator_at: nominal_dp_at.saturating_add(rows_len),
         load_points,
         oil_points,
+        oil_load_anchors,
+        oil_row_stride,
     })
 }
 
@@ -828,19 +863,26 @@ impl Layout {
             .saturating_add(self.nominal_rows.saturating_mul(JOINT_COUNT * 4))
     }
 
-    /// Oil points whose offset rows the table stores: none for one (the
-    /// table does not read the temperature), every point for more.
-    fn stored_oil_points(&self) -> usize {
+    /// Offset row sets the table stores (one per load anchor and oil
+    /// point): none for one oil point (the table does not read the
+    /// temperature).
+    fn stored_oil_sets(&self) -> usize {
         if self.oil_points >= 2 {
-            self.oil_points
+            self.oil_points.saturating_mul(self.oil_load_anchors)
         } else {
             0
         }
     }
 
-    /// Bytes of one oil point's nominal-ΔP offset rows.
+    /// Offset rows of one set: one per `oil_row_stride` nominal rows,
+    /// the first at nominal row 0.
+    fn oil_rows(&self) -> usize {
+        oil_row_count(self.nominal_rows, self.oil_row_stride)
+    }
+
+    /// Bytes of one set's nominal-ΔP offset rows.
     fn oil_stride(&self) -> usize {
-        self.nominal_rows.saturating_mul(JOINT_COUNT * 4)
+        self.oil_rows().saturating_mul(JOINT_COUNT * 4)
     }
 }
 
@@ -933,8 +975,7 @@ fn check_scales_and_reserved(r: &Reader<'_>) -> Result<(), TableError> {
     let reserved = [
         offset::RESERVED_184..offset::TRIM_GAIN,
         offset::RESERVED_218..offset::LOAD_POINT_COUNT,
-        offset::RESERVED_225..offset::LOAD_POINTS,
-        offset::RESERVED_293..offset::OIL_POINTS,
+        offset::RESERVED_226..offset::LOAD_POINTS,
         offset::RESERVED_314..offset::OIL_SENSOR_PER_COUNT,
     ]
     .into_iter()
@@ -1027,7 +1068,7 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
         map_actuators: layout.map_actuators,
         control: read_control(r, layout.observed_joints)?,
         load: read_load(r, layout.load_points)?,
-        oil: read_oil(r, layout.oil_points)?,
+        oil: read_oil(r, layout)?,
     };
     Ok((header, name))
 }
@@ -1094,7 +1135,8 @@ fn read_load(r: &Reader<'_>, count: usize) -> Result<LoadModel, TableError> {
 /// entries 0), the accepted range (ordered, within the same bounds) and
 /// the transmitter's calibration (an ordered valid range, a scale of at
 /// most 2.56 °C per count so that the conversion cannot wrap).
-fn read_oil(r: &Reader<'_>, count: usize) -> Result<OilModel, TableError> {
+fn read_oil(r: &Reader<'_>, layout: &Layout) -> Result<OilModel, TableError> {
+    let count = layout.oil_points;
     let temperature = |at: usize| {
         read_i16(r.bytes, at)
             .map(|v| Celsius::from_raw(i32::from(v)))
@@ -1137,6 +1179,8 @@ fn read_oil(r: &Reader<'_>, count: usize) -> Result<OilModel, TableError> {
         points,
         range,
         sensor,
+        load_anchors: u8::try_from(layout.oil_load_anchors).unwrap_or(1),
+        row_stride: u8::try_from(layout.oil_row_stride).unwrap_or(1),
     })
 }
 
@@ -1265,7 +1309,10 @@ fn check_rows(r: &Reader<'_>, layout: &Layout, load_rows_at: usize) -> Result<()
         words_valid(
             r.bytes,
             oil_rows_at,
-            words.saturating_mul(layout.stored_oil_points()),
+            layout
+                .oil_rows()
+                .saturating_mul(JOINT_COUNT)
+                .saturating_mul(layout.stored_oil_sets()),
             dp_in_range,
         ),
         "oil_dp_offset",
@@ -1345,11 +1392,8 @@ impl<'a> MotionTable<'a> {
         let load_stride = layout.load_stride();
         let oil_rows_at = load_rows_at
             .saturating_add(load_stride.saturating_mul(layout.load_points.saturating_sub(1)));
-        let crc_at = oil_rows_at.saturating_add(
-            layout
-                .oil_stride()
-                .saturating_mul(layout.stored_oil_points()),
-        );
+        let crc_at = oil_rows_at
+            .saturating_add(layout.oil_stride().saturating_mul(layout.stored_oil_sets()));
         check_length_and_crc(&r, crc_at)?;
         check_scales_and_reserved(&r)?;
         let (header, name) = read_header(&r, &layout)?;
@@ -1371,6 +1415,7 @@ impl<'a> MotionTable<'a> {
             load_rows_at,
             load_stride,
             oil_rows_at,
+            oil_stride: layout.oil_stride(),
         })
     }
 
@@ -1506,27 +1551,40 @@ impl<'a> MotionTable<'a> {
             })
     }
 
-    /// Nominal-ΔP offset of oil point `point` at nominal row `row` (zeros
-    /// for a table of one oil point and past the last point).
-    pub fn oil_dp_offset_row_at(&self, point: u8, row: u32) -> [Pascal; JOINT_COUNT] {
-        if !self.header.oil.reads_temperature() || point >= self.header.oil.count {
+    /// Nominal-ΔP offset of load anchor `anchor`'s oil point `point` at
+    /// nominal row `row` (its offset row `row / oil_row_stride`; zeros for
+    /// a table of one oil point and past the last anchor or point).
+    pub fn oil_dp_offset_row_at(&self, anchor: u8, point: u8, row: u32) -> [Pascal; JOINT_COUNT] {
+        let oil = &self.header.oil;
+        if !oil.reads_temperature() || point >= oil.count || anchor >= oil.load_anchors {
             return [Pascal(0); JOINT_COUNT];
         }
-        let stride = usize::try_from(self.last_row)
-            .unwrap_or(0)
-            .saturating_add(1)
-            .saturating_mul(JOINT_COUNT * 4);
+        let set = usize::from(anchor)
+            .saturating_mul(usize::from(oil.count))
+            .saturating_add(usize::from(point));
         let at = self
             .oil_rows_at
-            .saturating_add(stride.saturating_mul(usize::from(point)));
-        self.row_at(at, row).map(Pascal)
+            .saturating_add(self.oil_stride.saturating_mul(set));
+        let oil_row = row
+            .min(self.last_row)
+            .checked_div(u32::from(oil.row_stride))
+            .unwrap_or(0);
+        self.row_at(at, oil_row).map(Pascal)
     }
 
-    /// Nominal-ΔP offset at nominal row `row` blended between the oil
-    /// points as `blend` says.
-    pub fn oil_dp_offset_row_blended(&self, blend: Blend, row: u32) -> [Pascal; JOINT_COUNT] {
-        blended(blend, |point| {
-            self.oil_dp_offset_row_at(point, row).map(|p| p.0)
+    /// Nominal-ΔP offset at nominal row `row`, blended between the load
+    /// anchors as `anchors` says ([`crate::oil::OilModel::anchor_blend`])
+    /// and between the oil points as `points` says.
+    pub fn oil_dp_offset_row_blended(
+        &self,
+        anchors: Blend,
+        points: Blend,
+        row: u32,
+    ) -> [Pascal; JOINT_COUNT] {
+        blended(points, |point| {
+            blended(anchors, |anchor| {
+                self.oil_dp_offset_row_at(anchor, point, row).map(|p| p.0)
+            })
         })
         .map(Pascal)
     }

@@ -23,7 +23,9 @@ use crane_core::{
 /// them (the test checks the documented layout, not the parser's own
 /// constants).
 mod offset {
+    pub const OIL_ROW_STRIDE: usize = 225;
     pub const OIL_POINT_COUNT: usize = 292;
+    pub const OIL_LOAD_ANCHORS: usize = 293;
     pub const OIL_POINTS: usize = 294;
     pub const OIL_RANGE_LOW: usize = 304;
     pub const OIL_SENSOR_VALID_MIN: usize = 310;
@@ -35,12 +37,15 @@ fn c(t: f64) -> Celsius {
 }
 
 /// Oil points at 20, 40 and 70 °C whose inner-boom offset is +200 kPa, 0
-/// and −300 kPa at every row.
+/// and −300 kPa at every row (one load anchor, one offset row a nominal
+/// row).
 fn oil(rows: usize) -> OilSpec {
     let row = |dp: i32| vec![[0, dp, 0, 0].map(Pascal::from_raw); rows];
     OilSpec {
         points: vec![c(20.0), c(40.0), c(70.0)],
-        offsets: vec![row(200_000), row(0), row(-300_000)],
+        load_anchors: 1,
+        row_stride: 1,
+        offsets: vec![vec![row(200_000), row(0), row(-300_000)]],
         range: (c(19.0), c(71.0)),
         sensor: OilSensorCalibration::REFERENCE,
     }
@@ -257,6 +262,18 @@ fn malformed_oil_fields_are_refused() {
         field(edit(&|b| b[offset::OIL_POINT_COUNT] = 6).unwrap_err()),
         "oil_point_count"
     );
+    // no anchor, more anchors than load points (the fixture has one), a
+    // row stride of 0
+    for anchors in [0u8, 2] {
+        assert_eq!(
+            field(edit(&|b| b[offset::OIL_LOAD_ANCHORS] = anchors).unwrap_err()),
+            "oil_load_anchors"
+        );
+    }
+    assert_eq!(
+        field(edit(&|b| b[offset::OIL_ROW_STRIDE] = 0).unwrap_err()),
+        "oil_row_stride"
+    );
     assert_eq!(
         field(
             edit(
@@ -290,9 +307,101 @@ fn malformed_oil_fields_are_refused() {
     );
     // the encoder refuses offsets for one point or rows of another length
     let mut one = common::inner_boom_map_spec();
-    one.oil.offsets = vec![vec![[Pascal::from_raw(0); 4]; one.nominal.len()]];
+    one.oil.offsets = vec![vec![vec![[Pascal::from_raw(0); 4]; one.nominal.len()]]];
     assert!(encode(&one).is_err());
     let mut short = common::inner_boom_map_spec();
     short.oil = oil(short.nominal.len() - 1);
     assert!(encode(&short).is_err());
+}
+
+/// A spec of load points at 100, 150 and 200 kg (the fixture's rows at
+/// each) whose oil offsets are measured at load anchors 100 and 200 kg:
+/// at 70 °C the inner boom's offset is −300 kPa at the light anchor and
+/// −100 kPa at the heavy one (0 at the 40 °C reference), held over
+/// `stride` nominal rows each.
+fn anchored(stride: u8) -> crane_core::encode::TableSpec {
+    let mut spec = common::inner_boom_map_spec();
+    let rows = crane_core::table::oil_row_count(spec.nominal.len(), usize::from(stride));
+    let row = |dp: i32| vec![[0, dp, 0, 0].map(Pascal::from_raw); rows];
+    let kg = |m: f64| Kilograms::from_raw((m * 65536.0) as i32);
+    let further = LoadPointRows {
+        valve_commands: spec.valve_commands.clone(),
+        nominal_dp: spec.nominal_dp.clone(),
+    };
+    spec.load = LoadSpec {
+        points: vec![kg(100.0), kg(150.0), kg(200.0)],
+        further: vec![further.clone(), further],
+        range: (kg(50.0), kg(250.0)),
+        rest_bias: kg(0.0),
+        // 1 kg per 10 kPa of the inner boom's rest ΔP, Q32 kg/Pa
+        rest_gain: [0, (1e-4 * 2f64.powi(32)).round() as i32, 0, 0],
+    };
+    spec.oil = OilSpec {
+        points: vec![c(40.0), c(70.0)],
+        load_anchors: 2,
+        row_stride: stride,
+        offsets: vec![vec![row(0), row(-300_000)], vec![row(0), row(-100_000)]],
+        range: (c(39.0), c(71.0)),
+        sensor: OilSensorCalibration::REFERENCE,
+    };
+    spec
+}
+
+/// The offsets are blended by the tip mass between the load anchors, as
+/// the rows are between the load points: read through the table, at
+/// 70 °C a mass at the light anchor takes −300 kPa, at the heavy one
+/// −100 kPa, halfway between −200 kPa; a stride of 3 holds each offset
+/// row over three nominal rows and stores a third of the rows.
+#[test]
+fn the_offsets_are_blended_by_load_between_the_anchors() {
+    use crane_core::load::Blend;
+    for stride in [1u8, 3] {
+        let spec = anchored(stride);
+        let bytes = encode(&spec).unwrap();
+        let table = MotionTable::parse(&bytes).unwrap();
+        let h = table.header();
+        let hot = h.oil.blend(c(70.0));
+        for (kg, dp) in [
+            (100.0, -300_000),
+            (150.0, -200_000),
+            (200.0, -100_000),
+            (125.0, -250_000),
+        ] {
+            let load = h.load.blend(Kilograms::from_f64(kg));
+            let anchors = h.oil.anchor_blend(load, h.load.count);
+            let last = spec.nominal.len() as u32 - 1;
+            for row in [0, 1, last] {
+                let got = table.oil_dp_offset_row_blended(anchors, hot, row)[1].raw();
+                assert!(
+                    (got - dp).abs() <= 1,
+                    "{kg} kg, row {row}, stride {stride}: {got}"
+                );
+            }
+        }
+        // the reference temperature's offset is 0 at every load
+        let reference = h.oil.blend(c(40.0));
+        assert_eq!(
+            table.oil_dp_offset_row_blended(
+                Blend {
+                    lower: 0,
+                    weight_q16: 30_000
+                },
+                reference,
+                2
+            )[1]
+            .raw(),
+            0
+        );
+    }
+    // the stored offsets: 2 anchors × 2 points × ⌈rows / stride⌉ rows of 16 B
+    let rows = common::inner_boom_map_spec().nominal.len();
+    let size = |stride: u8| encode(&anchored(stride)).unwrap().len();
+    assert_eq!(size(1) - size(3), 4 * 16 * (rows - rows.div_ceil(3)));
+    // the encoder refuses offset sets for another number of anchors, and
+    // more anchors than load points
+    for anchors in [3u8, 4] {
+        let mut bad = anchored(1);
+        bad.oil.load_anchors = anchors;
+        assert!(encode(&bad).is_err(), "{anchors} anchors");
+    }
 }

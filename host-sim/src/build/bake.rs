@@ -26,7 +26,8 @@ use serde::Serialize;
 use sha2::{Digest, Sha256};
 
 use crate::build::calibrate::{
-    fit_map, rows_of, MapFitReport, MAP_ACTUATOR_BITS, OBSERVED_JOINTS, OBSERVED_JOINTS_ANY_LOAD,
+    fit_map, rows_of, MapFitReport, BAND_RUNS, MAP_ACTUATOR_BITS, OBSERVED_JOINTS,
+    OBSERVED_JOINTS_ANY_LOAD,
 };
 use crate::build::commissioning::{commissioning_plan, Kit, TrackingGains};
 use crate::build::load_points::{fit_rest_load, load_spec, LoadFit, Loads};
@@ -946,7 +947,13 @@ fn calibrate(
                     seed,
                     start: seeded_start(seed, d),
                     rest_only: !moving,
-                    conditions: loads.conditions_for(crane, seed),
+                    // the runs the bands are taken from spread over the
+                    // envelope's tip masses, its ends included
+                    conditions: if run < BAND_RUNS {
+                        loads.conditions_spread(crane, seed, (run, BAND_RUNS))
+                    } else {
+                        loads.conditions_for(crane, seed)
+                    },
                 },
             )?;
             Ok(rows_of(&table, &log.ticks, DEFAULT_START_TICK, crane, run))
@@ -1035,7 +1042,9 @@ pub fn bake_with(
     if let Some(points) =
         oil_points::oil_points(crane).filter(|_| loads.varies() && settings.oil_points)
     {
-        let passes = if trim.is_some() { 2 } else { 1 };
+        // a trim table three times (`oil_points.rs`: two left 28 of 100
+        // healthy runs at the heavy, cold corner stopped)
+        let passes = if trim.is_some() { 3 } else { 1 };
         spec.oil = oil_points::measure(
             &spec,
             sessions,

@@ -99,6 +99,28 @@ impl Loads {
         ChaCha8Rng::seed_from_u64(seed ^ LOAD_SEED).gen_range(lo..=hi)
     }
 
+    /// The conditions of run `k` of `n` that spread their tip masses
+    /// evenly over the load points' span, the lightest and the heaviest
+    /// included (the oil as [`Loads::conditions_for`] draws it): the
+    /// calibration runs the expected-ΔP bands are taken from, so that the
+    /// bands cover the envelope's ends, which uniform draws reach rarely
+    /// (none of 20 in the top tenth of the span once in eight bakes).
+    pub fn conditions_spread(
+        &self,
+        crane: &CraneDescription<'_>,
+        seed: u64,
+        (k, n): (usize, usize),
+    ) -> RunConditions {
+        let (lo, hi) = self.span();
+        match self.conditions_for(crane, seed) {
+            RunConditions::Under { oil_c, .. } if n > 1 => RunConditions::Under {
+                tip_mass_kg: lo + (hi - lo) * k.min(n - 1) as f64 / (n - 1) as f64,
+                oil_c,
+            },
+            other => other,
+        }
+    }
+
     /// The conditions of the run seeded `seed`: the crane as it is for one
     /// load point, else its tip mass drawn and, with `oil`, its oil
     /// temperature drawn uniformly over the crane's envelope.

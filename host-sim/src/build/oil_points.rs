@@ -1,16 +1,21 @@
 //! The bake's oil points (FORMAT.md, "Oil points"): the oil temperatures a
-//! table serves, and the nominal-ΔP offset rows measured at each.
+//! table serves, and the nominal-ΔP offset rows measured at each, at each
+//! of its load anchors.
 //!
 //! The pressure map, its bands and the supervision limits are fitted at
 //! the oil's reference temperature, as before. Then the finished table is
 //! replayed open loop (supervision and bands off, so that every run plays
-//! to its end) at the middle load point from `OIL_RUNS` seeded starts
+//! to its end) at each load anchor (the lightest, the middle and the
+//! heaviest load point, [`load_anchors`]) from `OIL_RUNS` seeded starts
 //! within ±`calibration_offset`, once at each oil point and once at the
 //! reference temperature with the same seeds (same starts, same sensor
 //! noise); a point's offset row is the mean over the runs of the filtered
-//! ΔP at that temperature minus at the reference, at every nominal row.
-//! That is what a technician's commissioning does on a real crane: the
-//! same motion recorded from cold and again warm.
+//! ΔP at that temperature minus at the reference, over the nominal rows
+//! the offset row stands for ([`OIL_ROW_STRIDE`]). The controller blends
+//! the anchors by the tip mass it estimated at rest, as it blends the
+//! load points' rows. That is what a technician's commissioning does on a
+//! real crane: the same motion recorded from cold and again warm, with the
+//! grapple empty, half loaded and at the rated load.
 //!
 //! Measured on the lab crane with the rows of one temperature (the library's
 //! parabola and circle, nominal ΔP shifted to one temperature, `crane-sim
@@ -23,23 +28,26 @@
 //! 0.8 s of the hot parabola: the open-loop motion is what the controller
 //! plays, so it is what the offsets are measured on.
 //!
-//! The temperature does not change how the tip mass or the pose shows at
-//! rest (no flow, no viscous friction), so the offsets are measured at one
-//! load point and added at every load; the rest window's offset (row 0) is
-//! the leakage the hotter oil adds over the armed rest, and the controller
-//! judges the tip mass's rest estimate against it too (FORMAT.md, "Load
-//! points"). Measured against
-//! the alternatives (`crane-sim working-day --runs 1000 --vary
-//! payload,oil,zeros`, circle / parabola / parabola-trim / pile-to-bunk
-//! finished): one set at the middle load point (146 kg) 982 / 995 / 931 /
-//! 796; at 72 kg 977 / 995 / 926 / 809; at 220 kg 969 / 989 / 869 / 491;
-//! the runs' masses drawn over the envelope 981 / 995 / 939 / 811; two
-//! sets, at the lightest and the heaviest point, blended by the estimated
-//! mass (a second load anchor in the format, tried and taken out) 982 /
-//! 993 / 917 / 747. The circle's remaining stops are at the rated load
-//! whatever the oil: at 220 kg a start 0.02 off on every joint leaves the
-//! inner boom's band at 20, 40 and 70 °C alike (the calibration runs'
-//! masses rarely reach the envelope's end).
+//! Why three anchors: the oil's effect on the ΔP a motion takes depends on
+//! the load. With one set of offsets measured at the middle load point,
+//! the campaign's healthy runs at the envelope's corners (`crane-sim
+//! campaign --envelope`, 100 a motion) finished 13 and 0 of 100 on
+//! pile-to-bunk at 220 kg and 20 / 70 °C, the circle 93 and 61; one set
+//! measured at 220 kg instead finished 86 and 81 there but 0–3 of 100 at
+//! 72 and 146 kg. Three anchors blended by load: 85 / 76 at 220 kg (most
+//! of the rest refused at start, pile-to-bunk's start check), 88–96 at 72
+//! and 146 kg; the circle 94–100 at every corner. The working day with
+//! the tip mass, the oil and the zeros drawn together (`crane-sim
+//! working-day`, 1,000 runs) stopped 3, not 9, circles and 13, not 47,
+//! pile-to-bunk runs once running. A trim table is measured three times
+//! (each pass with the previous pass's offsets in the table, see
+//! [`measure`]): with two, its healthy runs at 220 kg and 20 °C finished
+//! 72 of 100, with three 94.
+//!
+//! At rest the temperature moves the ΔP only through the leakage over the
+//! armed rest (row 0's offset), and the controller judges the tip mass's
+//! rest estimate against the first load point's rest row with the
+//! lightest anchor's offset (FORMAT.md, "Load points").
 
 use rayon::prelude::*;
 
@@ -98,11 +106,38 @@ pub fn oil_points(crane: &CraneDescription<'_>) -> Option<Vec<f64>> {
     })
 }
 
+/// Nominal rows per offset row: 2. The offsets follow the motion slowly
+/// (the oil changes the friction and the leakage, not the plan), and
+/// three load anchors at one row each would not fit the circle's table
+/// within the 224 KiB a selection checks (about 256 KB; 219 KB at 2).
+/// Each offset row is the mean of the nominal rows it stands for.
+pub const OIL_ROW_STRIDE: u8 = 2;
+
+/// The load anchors of `loads`' load points the offsets are measured at:
+/// the lightest, the middle and the heaviest for an odd count of three or
+/// more (the working day's running stops sat at the heavy loads and the
+/// oil's ends with offsets of the middle load alone, and offsets of the
+/// heaviest alone fit the heavy corner and miss the light one), the two
+/// ends for an even count, the one point of a table of one.
+pub fn load_anchors(loads: &Loads) -> Vec<f64> {
+    let k = loads.points.len();
+    let picks: &[usize] = match k {
+        0 => &[],
+        1 => &[0],
+        _ if k % 2 == 1 => &[0, k / 2, k - 1],
+        _ => &[0, k - 1],
+    };
+    picks
+        .iter()
+        .filter_map(|&i| loads.points.get(i).copied())
+        .collect()
+}
+
 /// The oil points of `spec` measured on `crane` (see the module doc), from
-/// runs at `loads`' middle point from starts within ±`offset`. A trim
-/// table is measured twice, the second time with the first pass's offsets
-/// in the table: its trim acts on the estimate, so the motion it makes at
-/// another temperature depends on the offsets.
+/// runs at each of `loads`' load anchors ([`load_anchors`]) from starts
+/// within ±`offset`, `passes` times (a trim table three: each pass with the
+/// previous pass's offsets in the table, since its trim acts on the estimate,
+/// so the motion it makes at another temperature depends on the offsets).
 pub fn measure(
     spec: &TableSpec,
     sessions: &dyn Sessions,
@@ -111,9 +146,15 @@ pub fn measure(
     offset: f64,
     passes: usize,
 ) -> Result<OilSpec, SimError> {
+    let anchors = load_anchors(loads);
+    let rows = spec.nominal_dp.len();
+    let oil_rows = crane_core::table::oil_row_count(rows, usize::from(OIL_ROW_STRIDE));
+    let zero = vec![vec![vec![[Pascal::from_raw(0); 4]; oil_rows]; points.len()]; anchors.len()];
     let mut oil = OilSpec {
         points: points.iter().map(|t| Celsius::from_f64(*t)).collect(),
-        offsets: vec![vec![[Pascal::from_raw(0); 4]; spec.nominal_dp.len()]; points.len()],
+        load_anchors: u8::try_from(anchors.len()).unwrap_or(1),
+        row_stride: OIL_ROW_STRIDE,
+        offsets: zero,
         range: (
             Celsius::from_f64(points.first().copied().unwrap_or(0.0) - OIL_RANGE_MARGIN_C),
             Celsius::from_f64(points.last().copied().unwrap_or(0.0) + OIL_RANGE_MARGIN_C),
@@ -125,48 +166,77 @@ pub fn measure(
         played.oil = oil.clone();
         let bytes = crane_core::encode::encode(&played)?;
         let stride = u32::from(spec.nominal_stride.max(1));
-        let rows = spec.nominal_dp.len();
-        let kg = loads
-            .points
-            .get(loads.points.len() / 2)
-            .copied()
-            .unwrap_or(0.0);
-        // the reference (set 0) and every oil point, every play asked
-        // before any error is returned (a commissioning stage lists them all)
+        // per anchor the reference (set 0) and every oil point, every play
+        // asked before any error is returned (a commissioning stage lists
+        // them all)
         let temperatures: Vec<Option<f64>> = std::iter::once(None)
             .chain(points.iter().copied().map(Some))
             .collect();
-        let sets: Vec<_> = temperatures
-            .par_iter()
-            .enumerate()
-            .map(|(set, t)| mean_rows(&bytes, sessions, set, kg, *t, offset, stride, rows))
-            .collect::<Vec<_>>();
-        let mut sets = crate::error::in_order(sets)?.into_iter();
-        let reference = sets.next().unwrap_or_default();
-        let measured: Vec<_> = sets.collect();
-        oil.offsets = measured
+        let plays: Vec<(usize, f64, Option<f64>)> = anchors
             .iter()
-            .map(|at_t| {
-                at_t.iter()
-                    .zip(&reference)
-                    .map(|(a, r)| match (a, r) {
-                        // a row a run at either temperature did not reach
-                        // (none: every run plays to its end) keeps 0
-                        (Some(a), Some(r)) => std::array::from_fn(|j| {
-                            Pascal::from_raw(
-                                (a[j] - r[j])
-                                    .round()
-                                    .clamp(-f64::from(MAX_DOMAIN_PA), f64::from(MAX_DOMAIN_PA))
-                                    as i32,
-                            )
-                        }),
-                        _ => [Pascal::from_raw(0); 4],
-                    })
-                    .collect()
+            .enumerate()
+            .flat_map(|(a, kg)| {
+                let base = a * temperatures.len();
+                temperatures
+                    .iter()
+                    .enumerate()
+                    .map(move |(set, t)| (base + set, *kg, *t))
             })
             .collect();
+        let sets: Vec<_> = plays
+            .par_iter()
+            .map(|(set, kg, t)| mean_rows(&bytes, sessions, *set, *kg, *t, offset, stride, rows))
+            .collect::<Vec<_>>();
+        let sets = crate::error::in_order(sets)?;
+        oil.offsets = sets
+            .chunks(temperatures.len())
+            .map(|at_anchor| {
+                let (reference, measured) = at_anchor.split_first()?;
+                Some(
+                    measured
+                        .iter()
+                        .map(|at_t| offset_rows(at_t, reference, OIL_ROW_STRIDE))
+                        .collect(),
+                )
+            })
+            .collect::<Option<_>>()
+            .unwrap_or_default();
     }
     Ok(oil)
+}
+
+/// The offset rows of one oil point: per offset row, the mean over the
+/// `stride` nominal rows it stands for of the filtered ΔP at the point
+/// (`at_t`) less at the reference (rows a run at either temperature did
+/// not reach, none when every run plays to its end, count for nothing; an
+/// offset row with none keeps 0), held to the format's ±2²⁶ Pa.
+fn offset_rows(
+    at_t: &[Option<[f64; 4]>],
+    reference: &[Option<[f64; 4]>],
+    stride: u8,
+) -> Vec<[Pascal; 4]> {
+    let differences: Vec<Option<[f64; 4]>> = at_t
+        .iter()
+        .zip(reference)
+        .map(|(a, r)| match (a, r) {
+            (Some(a), Some(r)) => Some(std::array::from_fn(|j| a[j] - r[j])),
+            _ => None,
+        })
+        .collect();
+    differences
+        .chunks(usize::from(stride.max(1)))
+        .map(|rows| {
+            let reached: Vec<&[f64; 4]> = rows.iter().flatten().collect();
+            if reached.is_empty() {
+                return [Pascal::from_raw(0); 4];
+            }
+            std::array::from_fn(|j| {
+                let mean = reached.iter().map(|d| d[j]).sum::<f64>() / reached.len() as f64;
+                let limit = f64::from(MAX_DOMAIN_PA);
+                Pascal::from_raw(mean.round().clamp(-limit, limit) as i32)
+            })
+        })
+        .collect()
 }
 
 /// The filtered ΔP at every nominal row (running ticks whose sample is a

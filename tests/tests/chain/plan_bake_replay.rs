@@ -241,13 +241,12 @@ fn circle_drift_stays_bounded_and_the_unreplanned_motion_diverges() {
     assert!(abort < b.plan.cycle_time_s.unwrap(), "{abort}");
 }
 
-/// The deviation-limit rule: the parabola's outer-boom valve dies at
-/// start; the pressures stay inside their calibrated bands long enough for
-/// the estimate to show the boom falling behind, and the deviation limit
-/// (FORMAT.md's held-out rule) aborts within 1.5 s of motion, long before
-/// the table's end.
+/// A dead valve: the parabola's outer-boom valve dies at start; the
+/// supervision (the expected-ΔP band, before the deviation limit can)
+/// aborts within 1.5 s of motion, long before the table's end, and a
+/// healthy run of the same table is not stopped.
 #[test]
-fn a_dead_valve_is_caught_by_the_deviation_limit() {
+fn a_dead_valve_is_caught_within_a_second_and_a_half() {
     let s = setup();
     let b = baked(&s, "parabola", &BakeSettings::default());
     let log = with_valve_fault(
@@ -257,17 +256,37 @@ fn a_dead_valve_is_caught_by_the_deviation_limit() {
         crane_sim::replays::replay::ValveFaultKind::Dead,
         3,
     );
+    assert_eq!(log.final_state, State::Aborted, "{:?}", log.events);
+    let after_start = log.abort_t_s.unwrap() - 2.0;
+    assert!(after_start < 1.5, "{after_start}");
+    let ok = replay_on(&s.lab, &b.table, 3);
+    assert_eq!(ok.final_state, State::Finished, "{:?}", ok.events);
+}
+
+/// The deviation-limit rule (FORMAT.md's held-out rule): pile-to-bunk's
+/// inner-boom valve weak from the start (its spool following 85% of the
+/// command, as in the campaign) keeps every filtered ΔP inside its band,
+/// and the estimate shows the boom falling behind until the deviation
+/// limit stops the run before its end. The tip is then about 0.22 m off
+/// the plan (the campaign's strict verdict counts it not ok: weak valves
+/// are an open item of the working-day issue).
+#[test]
+fn a_weak_valve_the_band_misses_is_caught_by_the_deviation_limit() {
+    let s = setup();
+    let b = baked(&s, "pile-to-bunk", &BakeSettings::default());
+    let log = with_valve_fault(
+        &s,
+        &b.table,
+        1,
+        crane_sim::replays::replay::ValveFaultKind::Weak { gain: 0.85 },
+        3,
+    );
     assert_eq!(
         log.fault.as_deref(),
         Some("DeviationExceeded"),
         "{:?}",
         log.events
     );
-    let after_start = log.abort_t_s.unwrap() - 2.0;
-    assert!(after_start < 1.5, "{after_start}");
-    // and a healthy run of the same table is not stopped by it
-    let ok = replay_on(&s.lab, &b.table, 3);
-    assert_eq!(ok.final_state, State::Finished, "{:?}", ok.events);
 }
 
 /// The start check on a freshly baked parabola (the bake's start tolerance
