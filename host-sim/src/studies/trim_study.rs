@@ -16,7 +16,7 @@ use crane_motions::spec::{ControlChoice, MotionSpec};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::build::bake::Baked;
+use crate::build::bake::{BakeSettings, Baked};
 use crate::build::trim_design::TrimDesign;
 use crate::error::SimError;
 use crate::replays::replay::{metrics, replay, seeded_start, Scenario};
@@ -294,7 +294,14 @@ fn bake_pair(
     .into_par_iter()
     .map(|(name, mode)| {
         let spec = circle_spec(ctx, revolutions, mode)?;
-        Ok((name, bake(&spec, &ctx.nominal, on, &ctx.settings, [0; 16])?))
+        // every replay of the study is at the crane's own oil temperature
+        // (the oil points' reference): its tables need no oil points, which
+        // are a quarter to a half of a bake's plays
+        let settings = BakeSettings {
+            oil_points: false,
+            ..ctx.settings.clone()
+        };
+        Ok((name, bake(&spec, &ctx.nominal, on, &settings, [0; 16])?))
     })
     // the first mode's error in order, whichever thread met one first
     // (the study's report quotes it)
