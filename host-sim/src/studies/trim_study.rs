@@ -299,7 +299,7 @@ fn bake_pair(
         // are a quarter to a half of a bake's plays
         let settings = BakeSettings {
             oil_points: false,
-            ..ctx.settings.clone()
+            ..ctx.settings
         };
         Ok((name, bake(&spec, &ctx.nominal, on, &settings, [0; 16])?))
     })
