@@ -524,6 +524,9 @@ pub struct Controller<'a> {
     load: Kilograms,
     /// The load points the rows are blended from.
     blend: Blend,
+    /// The load anchors the oil offsets are blended from: `blend` over the
+    /// anchors' spacing (`OilModel::anchor_blend`), kept with it.
+    oil_anchors: Blend,
     /// The estimated tip mass above the first load point, Q16 units of
     /// [`LOAD_UNIT_KG`]: the pressure map's load input.
     load_dm: i32,
@@ -603,6 +606,7 @@ impl<'a> Controller<'a> {
             smoother: trim::Smoother::default(),
             load: table.header().load.points[0],
             blend: Blend::default(),
+            oil_anchors: Blend::default(),
             load_dm: 0,
             oil_average: OilAverage::default(),
             oil_counts: 0,
@@ -653,10 +657,18 @@ impl<'a> Controller<'a> {
     /// as a pose error.
     fn update_load(&mut self) {
         let model = &self.table.header().load;
+        // the first load point, and with it the first (lightest) anchor
         let first_point = Blend::default();
-        let nominal_rest = self.nominal_dp_row_at(first_point, 0).map(Pascal);
+        let nominal_rest = self
+            .nominal_dp_row_at(first_point, first_point, 0)
+            .map(Pascal);
         self.load = model.estimate(&self.filter.output(), &nominal_rest);
         self.blend = model.blend(self.load);
+        self.oil_anchors = self
+            .table
+            .header()
+            .oil
+            .anchor_blend(self.blend, model.count);
         // both within ±2^26 (parser, estimate clamp): no wrap
         self.load_dm = self
             .load
@@ -747,20 +759,18 @@ impl<'a> Controller<'a> {
     /// points, plus the oil offset blended between the oil points (held
     /// to the format's ±2²⁶ Pa, the bound every later product assumes).
     fn nominal_dp_row(&self, row: u32) -> [i32; JOINT_COUNT] {
-        self.nominal_dp_row_at(self.blend, row)
+        self.nominal_dp_row_at(self.blend, self.oil_anchors, row)
     }
 
     /// Nominal filtered ΔP at nominal row `row`, blended between the load
     /// points by `blend`, plus the oil offset blended between the load
-    /// anchors around the same tip mass and between the oil points (as
-    /// [`Self::nominal_dp_row`]).
-    fn nominal_dp_row_at(&self, blend: Blend, row: u32) -> [i32; JOINT_COUNT] {
+    /// anchors by `anchors` (the same tip mass's) and between the oil
+    /// points (as [`Self::nominal_dp_row`]).
+    fn nominal_dp_row_at(&self, blend: Blend, anchors: Blend, row: u32) -> [i32; JOINT_COUNT] {
         let dp = self.table.nominal_dp_row_blended(blend, row);
         if !self.table.header().oil.reads_temperature() {
             return dp.map(|p| p.0);
         }
-        let h = self.table.header();
-        let anchors = h.oil.anchor_blend(blend, h.load.count);
         let offset = self
             .table
             .oil_dp_offset_row_blended(anchors, self.oil_blend, row);
