@@ -54,7 +54,9 @@ cp "$root/motions/library/circle.bin" "$scratch/corrupt/circle.bin"
 printf '\x55' | dd of="$scratch/corrupt/circle.bin" bs=1 seek=4000 conv=notrunc status=none
 manifest "$scratch/corrupt"
 image corrupted-table "$scratch/corrupt" "circle.bin: the table's signature does not verify"
-sample() { (cd "$root" && cargo run -q -p crane-core --features alloc,f64 --example sample_table -- "$@"); }
+# --release: the tests' stage built crane-core's dependencies in release
+# (in the dev profile they were all compiled again, ~40 s on 2 cores)
+sample() { (cd "$root" && cargo run -q --release -p crane-core --features alloc,f64 --example sample_table -- "$@"); }
 mkdir -p "$scratch/unsigned" "$scratch/foreign"
 sample "$scratch/unsigned/sample.bin"
 manifest "$scratch/unsigned"
@@ -88,9 +90,12 @@ cp "$root"/motions/library/* "$scratch/extra/"
 cp "$root/motions/library/parabola.bin" "$scratch/extra/zz-extra.bin"
 image extra-table "$scratch/extra" "zz-extra.bin is not in its manifest"
 image missing-folder "$scratch/nonexistent" "cannot read"
-# the identity point's encoding: a curve point of small order
+# the identity point's encoding: a curve point of small order. In the
+# firmware's own target folder, where the application's host tests (the
+# stage before) compiled its dependencies: only the build script runs again
+# (a folder of its own compiled them all once more, ~60 s on 2 cores)
 check production-key-not-a-point "CRANE_PRODUCTION_PUBLIC_KEY is not a public key" \
   env CRANE_PRODUCTION_PUBLIC_KEY="01$(printf '%062x' 0)" bash -c "cd '$root/firmware' && cargo build -q -p crane-firmware \
-      --target '$host' --target-dir '$root/target/firmware-bad-library'"
+      --target '$host'"
 echo "motion library checks: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]
