@@ -42,6 +42,7 @@ fn table(map: bool) -> Vec<u8> {
         filter2_alpha_q16: 4_000,
         fingerprint: [0; 16],
         slew_reference_window: JointPos::from_f64(0.035),
+        telescope_reference_window: JointPos::from_f64(0.03),
         control: crane_core::ControlMode::OpenLoop,
         load: Default::default(),
         oil: Default::default(),
@@ -105,6 +106,7 @@ fn bench_kind(c: &mut Criterion, name: &str, bytes: &[u8]) {
     let enable = OperatorInputs {
         enable: true,
         slew_reference: true,
+        telescope_reference: true,
         ..OperatorInputs::default()
     };
     let start = OperatorInputs {

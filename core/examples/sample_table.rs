@@ -67,6 +67,7 @@ fn main() -> std::process::ExitCode {
         filter2_alpha_q16: 4_000,
         fingerprint: *b"sample-table-fp!",
         slew_reference_window: JointPos::from_f64(0.035),
+        telescope_reference_window: JointPos::from_f64(0.03),
         control: crane_core::ControlMode::OpenLoop,
         load: Default::default(),
         oil: Default::default(),

@@ -31,6 +31,7 @@ use crate::fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
 use crate::load::{blend_rows, Blend};
 use crate::oil::OilAverage;
 use crate::plausibility::StuckDetector;
+use crate::reference::TelescopeReference;
 use crate::safety::SafetyLimits;
 use crate::sensor::SensorReadings;
 use crate::table::{EstimatorKind, MotionTable, PERIOD_RANGE_US};
@@ -55,6 +56,12 @@ pub struct OperatorInputs {
     /// with the panel). The start requires it; while running it must agree
     /// with the nominal slew (FORMAT.md, "The slew reference switch").
     pub slew_reference: bool,
+    /// The telescope reference switch is made: a proximity switch sees its
+    /// target while the telescope is within the table's window of the
+    /// motion's start extension. The start requires it; its edges while
+    /// running measure the telescope's offset from its plan (FORMAT.md,
+    /// "The telescope reference switch").
+    pub telescope_reference: bool,
 }
 
 /// Controller state.
@@ -155,6 +162,10 @@ pub enum Fault {
     /// the motion's start angle (or the switch's wire is broken), which the
     /// pressures cannot tell at rest.
     SlewNotAtReference,
+    /// At start, the telescope reference switch is not made: the telescope
+    /// is not at the motion's start extension (or the switch's wire is
+    /// broken), which the pressures cannot tell at rest.
+    TelescopeNotAtReference,
     /// While running, the slew reference switch disagreed with the nominal
     /// slew for more than the allowed number of consecutive ticks.
     SlewReferenceMismatch {
@@ -319,6 +330,7 @@ impl Fault {
             Fault::SensorStuck { .. } => "SensorStuck",
             Fault::SensorJump { .. } => "SensorJump",
             Fault::SlewNotAtReference => "SlewNotAtReference",
+            Fault::TelescopeNotAtReference => "TelescopeNotAtReference",
             Fault::SlewReferenceMismatch { .. } => "SlewReferenceMismatch",
             Fault::PressureOffBand { .. } => "PressureOffBand",
             Fault::TrimSaturated { .. } => "TrimSaturated",
@@ -403,6 +415,10 @@ impl core::fmt::Display for Fault {
             Fault::SlewNotAtReference => write!(
                 f,
                 "the slew reference switch is not made: the slew is not at the motion's start angle"
+            ),
+            Fault::TelescopeNotAtReference => write!(
+                f,
+                "the telescope reference switch is not made: the telescope is not at the motion's start extension"
             ),
             Fault::SlewReferenceMismatch { made: true } => write!(
                 f,
@@ -503,6 +519,9 @@ pub struct Controller<'a> {
     /// Consecutive running ticks the slew reference switch disagreed with
     /// the nominal slew.
     slew_ticks: u16,
+    /// The telescope reference switch's last state and the offset its
+    /// edges measured.
+    telescope: TelescopeReference,
     start_was_pressed: bool,
     filter: DpFilter,
     /// The estimate the start check judged, for the first running tick.
@@ -596,6 +615,7 @@ impl<'a> Controller<'a> {
             deviation_ticks: 0,
             band_ticks: 0,
             slew_ticks: 0,
+            telescope: TelescopeReference::started(JointPos(0)),
             start_was_pressed: true,
             filter: DpFilter::new(),
             start_estimate: None,
@@ -1035,7 +1055,7 @@ impl<'a> Controller<'a> {
                 } else if let Some(f) = sensor_fault {
                     self.abort(f);
                 } else if start_edge && !inputs.stop {
-                    match self.start_check(dp, inputs.slew_reference) {
+                    match self.start_check(dp, inputs) {
                         Some(f) => self.abort(f),
                         None => {
                             self.state = State::Running;
@@ -1043,6 +1063,8 @@ impl<'a> Controller<'a> {
                             self.deviation_ticks = 0;
                             self.band_ticks = 0;
                             self.slew_ticks = 0;
+                            self.telescope =
+                                TelescopeReference::started(self.table.header().initial[3]);
                             self.trim_ticks = 0;
                             self.smoother = trim::Smoother::default();
                             self.stuck = self.stuck.restarted();
@@ -1077,7 +1099,7 @@ impl<'a> Controller<'a> {
                 Some((i, rem)) => {
                     sample = i;
                     let commands = self
-                        .supervise(i, rem, dp, sensors, inputs.slew_reference)
+                        .supervise(i, rem, dp, sensors, inputs)
                         .and_then(|judged| {
                             shown_estimate = judged.estimate;
                             self.trimmed(self.feed_forward(i, rem), &judged)
@@ -1095,19 +1117,23 @@ impl<'a> Controller<'a> {
         (valves, sample, shown_estimate)
     }
 
-    /// The fault that refuses a start, if any: the slew reference switch
-    /// not made (a table that uses it), or the estimate at sample 0 of an
-    /// observed joint out of the start tolerance (no check when the
-    /// estimator does not cover sample 0).
-    fn start_check(&mut self, dp: &[Pascal; JOINT_COUNT], slew_reference: bool) -> Option<Fault> {
+    /// The fault that refuses a start, if any: the slew or the telescope
+    /// reference switch not made (a table that uses it), or the estimate
+    /// at sample 0 of an observed joint out of the start tolerance (no
+    /// check when the estimator does not cover sample 0).
+    fn start_check(&mut self, dp: &[Pascal; JOINT_COUNT], inputs: OperatorInputs) -> Option<Fault> {
         if let Some(f) = self.zero_fault {
             self.start_estimate = None;
             return Some(f);
         }
         let h = self.table.header();
-        if h.slew_reference_window.0 > 0 && !slew_reference {
+        if h.slew_reference_window.0 > 0 && !inputs.slew_reference {
             self.start_estimate = None;
             return Some(Fault::SlewNotAtReference);
+        }
+        if h.telescope_reference_window.0 > 0 && !inputs.telescope_reference {
+            self.start_estimate = None;
+            return Some(Fault::TelescopeNotAtReference);
         }
         if !h.load.accepts(self.load) {
             self.start_estimate = None;
@@ -1203,16 +1229,18 @@ impl<'a> Controller<'a> {
     /// Supervisor of one running tick, each rule in turn: ΔP range, a jump
     /// (rate of change) or a stuck channel, the slew reference switch
     /// against the nominal slew, then (pressure map) an actuator off its
-    /// expected-ΔP band and the deviation of the estimate from the nominal
-    /// motion; the last three debounced over `deviation_ticks`.
+    /// expected-ΔP band and the deviation of the estimate (the telescope's
+    /// from its reference switch) from the nominal motion; the last three
+    /// debounced over `deviation_ticks`.
     fn supervise(
         &mut self,
         sample: u32,
         rem: u32,
         dp: &[Pascal; JOINT_COUNT],
         sensors: &SensorReadings,
-        slew_reference: bool,
+        inputs: OperatorInputs,
     ) -> Result<Supervised, Fault> {
+        let slew_reference = inputs.slew_reference;
         let h = self.table.header();
         for ((d, (lo, hi)), actuator) in dp.iter().zip(h.dp_allowed.iter()).zip(0u8..) {
             if d < lo || d > hi {
@@ -1249,6 +1277,12 @@ impl<'a> Controller<'a> {
         } else {
             self.slew_ticks = 0;
         }
+        self.telescope.update(
+            h.telescope_reference_window,
+            h.initial[3],
+            nominal[3],
+            inputs.telescope_reference,
+        );
         let reused = self
             .start_estimate
             .take()
@@ -1277,6 +1311,23 @@ impl<'a> Controller<'a> {
                 return Err(Fault::PressureOffBand { actuator });
             }
         }
+        let est = self.telescope.apply(est, &nominal);
+        self.judge_deviation(&est, &nominal)?;
+        Ok(Supervised {
+            estimate: Some(est),
+            nominal,
+        })
+    }
+
+    /// The deviation rule: the first observed joint whose estimate is
+    /// farther from the nominal than the table's limit, for more than
+    /// `deviation_ticks` consecutive ticks, aborts.
+    fn judge_deviation(
+        &mut self,
+        est: &Estimate,
+        nominal: &[JointPos; JOINT_COUNT],
+    ) -> Result<(), Fault> {
+        let h = self.table.header();
         // the first observed joint over its limit
         let over = est
             .joints
@@ -1297,9 +1348,6 @@ impl<'a> Controller<'a> {
                 }
             }
         }
-        Ok(Supervised {
-            estimate: Some(est),
-            nominal,
-        })
+        Ok(())
     }
 }

@@ -206,6 +206,9 @@ pub struct TableSpec {
     /// Half-width of the slew reference switch's window around q1(0)
     /// (0: the table does not use the switch).
     pub slew_reference_window: JointPos,
+    /// Half-width of the telescope reference switch's window around q4(0)
+    /// (0: the table does not use the switch).
+    pub telescope_reference_window: JointPos,
     /// Open loop, or the pressure-feedback trim with its fields.
     pub control: ControlMode,
     /// Load points and the rest estimate of the tip mass.
@@ -512,6 +515,11 @@ fn put_identity(bytes: &mut [u8], spec: &TableSpec, samples: u32, e: &EstimatorH
         bytes,
         offset::SLEW_REFERENCE_WINDOW,
         &spec.slew_reference_window.0.to_le_bytes(),
+    );
+    put(
+        bytes,
+        offset::TELESCOPE_REFERENCE_WINDOW,
+        &spec.telescope_reference_window.0.to_le_bytes(),
     );
     put(
         bytes,

@@ -54,7 +54,8 @@ pub struct Estimate {
     /// bound, not a measurement).
     pub out_of_domain: u8,
     /// Bit j set: the pressures carry no information on joint j (the table
-    /// says so); its value is the nominal position.
+    /// says so) and no reference switch measured it yet; its value is the
+    /// nominal position.
     pub unobserved: u8,
 }
 

@@ -9,7 +9,7 @@
 //! named fixed-point types ([`JointPos`], [`Pascal`], [`ValveCommand`],
 //! [`Kilograms`], [`Celsius`]). The modules a firmware or a host needs:
 //!
-//! - [`table`]: the motion table format v6 (`core/FORMAT.md`), a validating
+//! - [`table`]: the motion table format v8 (`core/FORMAT.md`), a validating
 //!   zero-copy reader; `encode` (feature `alloc`) writes it.
 //! - [`signature`]: the Ed25519 signature after each table, verified
 //!   against the keys a build trusts.
@@ -29,7 +29,7 @@
 //!   outputs as bytes) for comparing the firmware with the host bit for bit.
 //!
 //! Inside, not shown: the controller, the oil points, the plausibility
-//! checks (stuck channel, reading step), the safety limits, the sensor
+//! checks (stuck channel, reading step), the telescope reference switch, the safety limits, the sensor
 //! conversions and the fixed-point types, each its own module.
 //!
 //! Features: `alloc` (the table encoder), `f64` (the fixed-point types'
@@ -92,6 +92,7 @@ pub mod manifest;
 pub mod mirror;
 mod oil;
 mod plausibility;
+mod reference;
 mod safety;
 mod sensor;
 pub mod signature;

@@ -50,6 +50,9 @@ pub struct SafetyLimits {
     /// start needs the switch made, so a window must exist and be narrower
     /// than the start offset that must be refused.
     pub slew_reference_window: (JointPos, JointPos),
+    /// Smallest and largest telescope reference window a table may set, as
+    /// for the slew: the start needs the switch made.
+    pub telescope_reference_window: (JointPos, JointPos),
     /// Largest trim authority a table may set, per joint, in raw command
     /// units ([`ValveCommand::FULL_SCALE`] = fully open).
     pub max_trim_authority: u16,
@@ -124,6 +127,13 @@ impl SafetyLimits {
         // motion's start angle, whose window must be narrower than the
         // 0.05 rad a start must be refused at.
         slew_reference_window: (JointPos(1), JointPos(3276)),
+        // (0, 0.05) m, ends excluded: the telescope's extension is not
+        // observable from pressure at rest either (1 kg of tip mass gives
+        // the rest ΔPs of 8-67 mm of extension: host-sim's example
+        // `telescope_at_rest`), so the start needs the telescope reference
+        // switch at the motion's start extension, narrower than the 0.05 m
+        // a start must be refused at.
+        telescope_reference_window: (JointPos(1), JointPos(3276)),
         // 15% of full scale: the trim corrects a drift, it does not drive
         // the motion. At the booms' valve gains above the spool overlap
         // (0.27–0.58 rad/s per unit command on the library's trim table;
@@ -187,6 +197,7 @@ impl SafetyLimits {
         max_sensor_valid_counts: u16::MAX,
         max_reading_step: Pascal(i32::MAX),
         slew_reference_window: (JointPos(0), JointPos(i32::MAX)),
+        telescope_reference_window: (JointPos(0), JointPos(i32::MAX)),
         max_trim_authority: u16::MAX,
         max_trim_saturation_us: u32::MAX,
         max_zero_offset: Pascal(i32::MAX),
@@ -241,6 +252,11 @@ impl SafetyLimits {
         let (narrowest, widest) = self.slew_reference_window;
         if h.slew_reference_window.0 < narrowest.0 || h.slew_reference_window.0 > widest.0 {
             return Some("slew_reference_window");
+        }
+        let (narrowest, widest) = self.telescope_reference_window;
+        let telescope = h.telescope_reference_window.0;
+        if telescope < narrowest.0 || telescope > widest.0 {
+            return Some("telescope_reference_window");
         }
         if let Some(trim) = h.control.trim() {
             if trim.authority.iter().any(|a| *a > self.max_trim_authority) {

@@ -25,7 +25,7 @@ use crate::JOINT_COUNT;
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 7;
+pub const FORMAT_VERSION: u16 = 8;
 /// Size of the fixed header \[bytes\].
 pub const HEADER_LEN: usize = 320;
 /// Bytes of the provenance fingerprint in the header.
@@ -96,7 +96,8 @@ pub mod offset {
     pub const MAP_ACTUATORS: usize = 178;
     pub const CONTROL_MODE: usize = 179;
     pub const SLEW_REFERENCE_WINDOW: usize = 180;
-    pub const RESERVED_184: usize = 184;
+    pub const TELESCOPE_REFERENCE_WINDOW: usize = 184;
+    pub const RESERVED_188: usize = 188;
     pub const TRIM_GAIN: usize = 192;
     pub const TRIM_AUTHORITY: usize = 208;
     pub const TRIM_SATURATION_TICKS: usize = 216;
@@ -405,6 +406,10 @@ impl fmt::Display for TableError {
                 f,
                 "table format version 6 is no longer read (oil offsets of one load): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
             ),
+            TableError::UnsupportedVersion { found: 7 } => write!(
+                f,
+                "table format version 7 is no longer read (no telescope reference switch): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
             TableError::UnsupportedVersion { found } => {
                 write!(
                     f,
@@ -521,6 +526,10 @@ pub struct TableHeader {
     /// initial slew angle [rad, Q16]: the switch is made while
     /// |q1 − q1(0)| is below it. 0: the table does not use the switch.
     pub slew_reference_window: JointPos,
+    /// Half-width of the telescope reference switch's window around the
+    /// initial extension [m, Q16]: the switch is made while |q4 − q4(0)|
+    /// is below it. 0: the table does not use the switch.
+    pub telescope_reference_window: JointPos,
     /// (Pressure map) bit a set: the map's gains use actuator a's ΔP
     /// (0 for kind 1).
     pub map_actuators: u8,
@@ -973,7 +982,7 @@ fn check_scales_and_reserved(r: &Reader<'_>) -> Result<(), TableError> {
         });
     }
     let reserved = [
-        offset::RESERVED_184..offset::TRIM_GAIN,
+        offset::RESERVED_188..offset::TRIM_GAIN,
         offset::RESERVED_218..offset::LOAD_POINT_COUNT,
         offset::RESERVED_226..offset::LOAD_POINTS,
         offset::RESERVED_314..offset::OIL_SENSOR_PER_COUNT,
@@ -983,14 +992,28 @@ fn check_scales_and_reserved(r: &Reader<'_>) -> Result<(), TableError> {
     check(reserved, "reserved")
 }
 
+/// A reference switch's half-window at `at` (non-negative, within the
+/// joints' range; 0: no switch), refused as `field`.
+fn reference_window(
+    r: &Reader<'_>,
+    at: usize,
+    field: &'static str,
+) -> Result<JointPos, TableError> {
+    let window = JointPos(r.i32(at)?);
+    check(window.0 >= 0 && joint_in_table_range(window), field)?;
+    Ok(window)
+}
+
 /// The header's playback, supervision, filter and sensor fields, each
 /// checked against its range, and the name.
 fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a str), TableError> {
     let bytes = r.bytes;
-    let slew_reference_window = JointPos(r.i32(offset::SLEW_REFERENCE_WINDOW)?);
-    check(
-        slew_reference_window.0 >= 0 && joint_in_table_range(slew_reference_window),
-        "slew_reference_window",
+    let slew_reference_window =
+        reference_window(r, offset::SLEW_REFERENCE_WINDOW, "slew_reference_window")?;
+    let telescope_reference_window = reference_window(
+        r,
+        offset::TELESCOPE_REFERENCE_WINDOW,
+        "telescope_reference_window",
     )?;
     let filter_alpha_q16 = r.u16(offset::FILTER_ALPHA)?;
     check(filter_alpha_q16 >= 1, "filter_alpha")?;
@@ -1065,6 +1088,7 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
         window_samples: layout.window_samples,
         fingerprint,
         slew_reference_window,
+        telescope_reference_window,
         map_actuators: layout.map_actuators,
         control: read_control(r, layout.observed_joints)?,
         load: read_load(r, layout.load_points)?,

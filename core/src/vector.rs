@@ -103,7 +103,7 @@ pub const INPUT_LEN: usize = offset::input::END;
 /// Bytes of one output record.
 pub const OUTPUT_LEN: usize = offset::output::END;
 
-const OPERATOR_BITS: u8 = 0b1_1111;
+const OPERATOR_BITS: u8 = 0b11_1111;
 
 /// A record could not be decoded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -115,7 +115,7 @@ pub enum VectorError {
     Truncated,
     /// The motion name is not NUL-padded UTF-8.
     BadName,
-    /// The operator byte has bits set above bit 4.
+    /// The operator byte has bits set above bit 5.
     BadOperatorBits {
         /// The byte.
         bits: u8,
@@ -136,7 +136,7 @@ impl core::fmt::Display for VectorError {
             VectorError::Truncated => write!(f, "record shorter than its fixed length"),
             VectorError::BadName => write!(f, "motion name is not NUL-padded UTF-8"),
             VectorError::BadOperatorBits { bits } => {
-                write!(f, "operator byte {bits:#04x} has bits set above bit 4")
+                write!(f, "operator byte {bits:#04x} has bits set above bit 5")
             }
             VectorError::BadCode { code } => write!(f, "unknown state or fault code {code}"),
         }
@@ -235,13 +235,15 @@ pub fn encode_input(readings: &SensorReadings, inputs: OperatorInputs) -> [u8; I
 }
 
 /// The operator byte of an input record: bit 0 enable, 1 start, 2 stop,
-/// 3 reset, 4 slew reference switch made.
+/// 3 reset, 4 slew reference switch made, 5 telescope reference switch
+/// made.
 pub fn operator_bits(inputs: OperatorInputs) -> u8 {
     u8::from(inputs.enable)
         | u8::from(inputs.start) << 1
         | u8::from(inputs.stop) << 2
         | u8::from(inputs.reset) << 3
         | u8::from(inputs.slew_reference) << 4
+        | u8::from(inputs.telescope_reference) << 5
 }
 
 /// Decodes an input record.
@@ -262,6 +264,7 @@ pub fn decode_input(bytes: &[u8]) -> Result<(SensorReadings, OperatorInputs), Ve
         stop: bits & 4 != 0,
         reset: bits & 8 != 0,
         slew_reference: bits & 16 != 0,
+        telescope_reference: bits & 32 != 0,
     };
     Ok((SensorReadings { counts, oil_counts }, inputs))
 }
@@ -289,7 +292,7 @@ pub fn state_from_code(code: u8) -> Result<State, VectorError> {
     })
 }
 
-/// Kind code (1 … 21), index and value of a fault in an output record.
+/// Kind code (1 … 22), index and value of a fault in an output record.
 pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
     match fault {
         Fault::SensorOutOfRange { channel, counts } => (1, channel, u32::from(counts)),
@@ -319,6 +322,7 @@ pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
         Fault::ZeroOutOfRange { channel, counts } => (19, channel, u32::from(counts)),
         Fault::KitFollowingError { joint, deviation } => (20, joint, deviation),
         Fault::KitSensorOutOfRange { channel, counts } => (21, channel, u32::from(counts)),
+        Fault::TelescopeNotAtReference => (22, 0, 0),
     }
 }
 
@@ -374,6 +378,7 @@ pub fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>,
             channel: index,
             counts: u16::try_from(value).map_err(|_| VectorError::BadCode { code: kind })?,
         },
+        22 => Fault::TelescopeNotAtReference,
         17 => Fault::OilTemperatureOutOfRange {
             measured: crate::fixed::Celsius::from_raw(i32::from_le_bytes(value.to_le_bytes())),
         },

@@ -480,6 +480,7 @@ proptest! {
                 stop: buttons & 4 != 0,
                 reset: buttons & 8 != 0,
                 slew_reference: buttons & 16 != 0,
+                telescope_reference: buttons & 32 != 0,
             };
             let out = c.step(&SensorReadings { counts, oil_counts: 0 }, inputs);
             if out.status.state != State::Running {
@@ -520,13 +521,20 @@ fn a_table_may_only_tighten_the_firmware_limits() {
     let ok = encode(&common::spec()).unwrap();
     assert!(Controller::new(MotionTable::parse(&ok).unwrap(), 10_000).is_ok());
     type Loosen = fn(&mut TableSpec);
-    let cases: [(&str, Loosen); 16] = [
+    let cases: [(&str, Loosen); 18] = [
         ("slew_reference_window", |s| {
             // no switch: the slew's start would go unchecked
             s.slew_reference_window = JointPos::from_raw(0)
         }),
         ("slew_reference_window", |s| {
             s.slew_reference_window = JointPos::from_f64(0.05)
+        }),
+        ("telescope_reference_window", |s| {
+            // no switch: the telescope's start would go unchecked
+            s.telescope_reference_window = JointPos::from_raw(0)
+        }),
+        ("telescope_reference_window", |s| {
+            s.telescope_reference_window = JointPos::from_f64(0.05)
         }),
         ("max_deviation", |s| {
             s.max_deviation[2] = JointPos::from_f64(64.0)
@@ -661,6 +669,7 @@ fn a_start_without_the_slew_reference_is_refused() {
     let r = readings(consistent_dp(0));
     let away = OperatorInputs {
         slew_reference: false,
+        telescope_reference: true,
         ..ENABLE
     };
     c.step(&r, away);
@@ -677,6 +686,109 @@ fn a_start_without_the_slew_reference_is_refused() {
     c.step(&r, RESET);
     c.step(&r, ENABLE);
     assert_eq!(c.step(&r, START).status.state, State::Running);
+}
+
+/// The telescope reference switch at start: as the slew's, a table with a
+/// window refuses a start without the switch made (the pressures cannot
+/// tell the telescope's extension from the load at rest) with
+/// `TelescopeNotAtReference`, valves neutral; made, the same crane starts.
+#[test]
+fn a_start_without_the_telescope_reference_is_refused() {
+    let bytes = common::bytes();
+    let mut c = controller(&bytes);
+    let r = readings(consistent_dp(0));
+    let away = OperatorInputs {
+        telescope_reference: false,
+        ..ENABLE
+    };
+    c.step(&r, away);
+    let out = c.step(
+        &r,
+        OperatorInputs {
+            start: true,
+            ..away
+        },
+    );
+    assert_eq!(out.status.state, State::Aborted);
+    assert_eq!(out.status.fault, Some(Fault::TelescopeNotAtReference));
+    assert_eq!(out.valves, neutral());
+    c.step(&r, RESET);
+    c.step(&r, ENABLE);
+    assert_eq!(c.step(&r, START).status.state, State::Running);
+}
+
+/// Runs the fixture with the telescope not observed by its estimator and
+/// the telescope switch made until sample `opens`; each running tick's
+/// sample and telescope estimate (value, observed), and the final status.
+fn run_with_telescope_switch(opens: u32) -> (Vec<(u32, f64, bool)>, crane_core::Status) {
+    let mut spec = common::spec();
+    spec.observed_joints = 0b0110;
+    let bytes = encode(&spec).unwrap();
+    let mut c = controller(&bytes);
+    start_run(&mut c);
+    let mut seen = Vec::new();
+    let mut last = None;
+    for k in 1..60u32 {
+        let out = c.step(
+            &readings(consistent_dp(k.min(49))),
+            OperatorInputs {
+                telescope_reference: k < opens,
+                ..ENABLE
+            },
+        );
+        if let Some(e) = out.status.estimate {
+            seen.push((
+                out.status.sample,
+                e.joints[3].to_f64(),
+                e.unobserved & 8 == 0,
+            ));
+        }
+        last = Some(out.status);
+        if out.status.state != State::Running {
+            break;
+        }
+    }
+    (seen, last.unwrap())
+}
+
+/// The telescope switch's edge while running. The fixture's nominal
+/// extension is 0.5 + 0.5·k/45 m at sample k ≤ 45, the window 0.03 m: the
+/// nominal leaves it at sample 2.7. A telescope 0.02 m behind its plan
+/// opens the switch (at 0.53 m) between samples 4 and 5, where the
+/// nominal's midpoint is 0.55 m: from sample 5 on its estimate is the
+/// nominal − 0.02 m, observed; before, the nominal, not observed. One
+/// 0.0533 m behind (the switch opens between samples 7 and 8) is over the
+/// table's 0.05 m deviation limit: the deviation rule, which now judges the
+/// telescope, aborts once the debounce (3 ticks) is over, at sample 11.
+#[test]
+fn the_telescope_switch_edge_measures_the_telescope_offset() {
+    let nominal = |k: u32| 0.5 + 0.5 * f64::from(k.min(45)) / 45.0;
+    let (seen, end) = run_with_telescope_switch(5);
+    assert_eq!(end.state, State::Finished, "{end:?}");
+    for (k, q4, observed) in seen {
+        let expected = if k >= 5 {
+            nominal(k) - 0.02
+        } else {
+            nominal(k)
+        };
+        assert!(
+            (q4 - expected).abs() < 1e-4,
+            "sample {k}: {q4} against {expected}"
+        );
+        assert_eq!(observed, k >= 5, "sample {k}");
+    }
+    let (_, late) = run_with_telescope_switch(8);
+    match late.fault {
+        Some(Fault::DeviationExceeded {
+            joint: 3,
+            deviation,
+        }) => {
+            let metres = f64::from(deviation) / 65536.0;
+            assert!((metres - 0.0533).abs() < 1e-3, "{metres}");
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(late.sample, 11, "{late:?}");
 }
 
 /// A fixture whose nominal slew turns from 0 to 0.3 rad over the run, the
@@ -702,6 +814,7 @@ fn run_with_switch(table: &[u8], made: impl Fn(u32) -> bool) -> crane_core::Stat
             &readings(consistent_dp(k.min(49))),
             OperatorInputs {
                 slew_reference: made(k),
+                telescope_reference: true,
                 ..ENABLE
             },
         );
@@ -786,6 +899,10 @@ fn faults_read_as_sentences() {
         ),
         (Fault::SlewReferenceMismatch { made: true }, "stayed made"),
         (Fault::SlewNotAtReference, "not at the motion's start angle"),
+        (
+            Fault::TelescopeNotAtReference,
+            "not at the motion's start extension",
+        ),
     ];
     for (fault, part) in cases {
         let text = fault.to_string();
@@ -810,6 +927,7 @@ fn fault_names_are_the_variant_names() {
         Fault::DeadlineMissed,
         Fault::OutputFailed,
         Fault::SlewNotAtReference,
+        Fault::TelescopeNotAtReference,
         Fault::NotZeroed,
         Fault::ZeroOutOfRange {
             channel: 1,
@@ -887,6 +1005,7 @@ fn every_fault_has_its_own_sentence() {
             channel: 1,
             counts: 0,
         },
+        Fault::TelescopeNotAtReference,
     ];
     for f in all {
         let text = f.to_string();

@@ -176,11 +176,14 @@ fn structural_errors_and_their_messages() {
     assert_eq!(e, TableError::BadMagic);
     assert_eq!(e.to_string(), "not a motion table (bad magic)");
 
-    let e = edit(|b| put_u16(b, 4, 8)).unwrap_err();
+    let e = edit(|b| put_u16(b, 4, 9)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "unsupported table format version 8 (this build reads 7)"
+        "unsupported table format version 9 (this build reads 8)"
     );
+    // a version-7 table (no telescope reference switch) says to re-bake it
+    let e = edit(|b| put_u16(b, 4, 7)).unwrap_err();
+    assert!(e.to_string().contains("version 7 is no longer read"), "{e}");
     // a version-6 table (oil offsets of one load) says to re-bake it
     let e = edit(|b| put_u16(b, 4, 6)).unwrap_err();
     assert!(e.to_string().contains("version 6 is no longer read"), "{e}");

@@ -14,7 +14,7 @@ use crane_core::{
 use proptest::prelude::*;
 
 /// The operator inputs of an operator byte, as `crane_core::vector`'s
-/// input record lays the bits out (bit 0 enable … bit 4 slew reference).
+/// input record lays the bits out (bit 0 enable … bit 4 slew reference, bit 5 telescope reference).
 fn inputs_of(bits: u8) -> OperatorInputs {
     OperatorInputs {
         enable: bits & 1 != 0,
@@ -22,6 +22,7 @@ fn inputs_of(bits: u8) -> OperatorInputs {
         stop: bits & 4 != 0,
         reset: bits & 8 != 0,
         slew_reference: bits & 16 != 0,
+        telescope_reference: bits & 32 != 0,
     }
 }
 
@@ -47,6 +48,7 @@ fn fault_strategy() -> impl Strategy<Value = Option<Fault>> {
             .prop_map(|(channel, counts)| Some(Fault::SensorJump { channel, counts })),
         any::<u8>().prop_map(|actuator| Some(Fault::PressureOffBand { actuator })),
         Just(Some(Fault::SlewNotAtReference)),
+        Just(Some(Fault::TelescopeNotAtReference)),
         any::<bool>().prop_map(|made| Some(Fault::SlewReferenceMismatch { made })),
         any::<u8>().prop_map(|joint| Some(Fault::TrimSaturated { joint })),
         any::<i32>().prop_map(|raw| Some(Fault::PayloadOutOfRange {
@@ -147,6 +149,7 @@ fn input_record_layout_is_little_endian_counts_oil_then_bits() {
         stop: true,
         reset: false,
         slew_reference: true,
+        telescope_reference: true,
     };
     let readings = SensorReadings {
         counts,
@@ -157,7 +160,7 @@ fn input_record_layout_is_little_endian_counts_oil_then_bits() {
     assert_eq!(&bytes[0..2], &[0x02, 0x01]);
     assert_eq!(&bytes[14..16], &[0xff, 0x0f]);
     assert_eq!(&bytes[16..18], &[0x0b, 0x0a]);
-    assert_eq!(bytes[18], 0b1_0101);
+    assert_eq!(bytes[18], 0b11_0101);
 }
 
 #[test]
@@ -222,9 +225,9 @@ fn decoding_errors_name_the_problem() {
         },
         OperatorInputs::default(),
     );
-    rec[18] = 0x20;
+    rec[18] = 0x40;
     let e = decode_input(&rec).unwrap_err();
-    assert_eq!(e.to_string(), "operator byte 0x20 has bits set above bit 4");
+    assert_eq!(e.to_string(), "operator byte 0x40 has bits set above bit 5");
     assert_eq!(decode_input(&rec[..18]), Err(VectorError::Truncated));
     assert_eq!(
         VectorError::Truncated.to_string(),
@@ -245,8 +248,8 @@ fn decoding_errors_name_the_problem() {
     let e = decode_output(&b).unwrap_err();
     assert_eq!(e.to_string(), "unknown state or fault code 9");
     let mut b = encode_output(&out);
-    b[31] = 22; // fault codes end at 21 (KitSensorOutOfRange)
-    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 22 }));
+    b[31] = 23; // fault codes end at 22 (TelescopeNotAtReference)
+    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 23 }));
     let mut b = encode_output(&out);
     b[13] = 2;
     assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 2 }));

@@ -358,6 +358,16 @@ fn scenario_replays_and_bad_scenarios() {
             vec!["slew_switch.stuck: unknown state \"sideways\" (made, open)"],
         ),
         (
+            "telescope_switch",
+            "[telescope_switch]\nstuck = \"half\"\nat_s = 1.0\n",
+            vec!["telescope_switch.stuck: unknown state \"half\" (made, open)"],
+        ),
+        (
+            "telescope_switch_time",
+            "[telescope_switch]\nstuck = \"open\"\nat_s = -1.0\n",
+            vec!["telescope_switch.at_s"],
+        ),
+        (
             "both",
             "payload_kg = 200.0\npayload_delta_kg = 5.0\n",
             vec!["both.toml: payload_kg: give payload_kg (the tip mass) or payload_delta_kg"],
@@ -437,7 +447,7 @@ fn scenario_replays_and_bad_scenarios() {
             n += 1;
         }
     }
-    assert_eq!(n, 9);
+    assert_eq!(n, 10);
     let m: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(dir.join("parabola-operator-stop-metrics.json")).unwrap(),
     )
@@ -725,6 +735,7 @@ fn table_for_another_crane() {
         filter2_alpha_q16: 1200,
         fingerprint: [0; 16],
         slew_reference_window: JointPos::from_f64(0.035),
+        telescope_reference_window: JointPos::from_f64(0.03),
         control: crane_core::ControlMode::OpenLoop,
         load: Default::default(),
         oil: Default::default(),

@@ -30,20 +30,21 @@ pub fn readings(dp_inner_pa: f64) -> SensorReadings {
     }
 }
 
-/// Enable held, the slew reference switch made.
+/// Enable held, both reference switches made.
 pub const ENABLE: OperatorInputs = OperatorInputs {
     enable: true,
     start: false,
     stop: false,
     reset: false,
     slew_reference: true,
+    telescope_reference: true,
 };
 /// Enable and start held.
 pub const START: OperatorInputs = OperatorInputs {
     start: true,
     ..ENABLE
 };
-/// Nothing held (the slew reference switch made).
+/// Nothing held (both reference switches made).
 pub const NONE: OperatorInputs = OperatorInputs {
     enable: false,
     ..ENABLE
@@ -119,6 +120,7 @@ pub fn spec() -> TableSpec {
         filter2_alpha_q16: 4000,
         fingerprint: [0; 16],
         slew_reference_window: JointPos::from_f64(0.035),
+        telescope_reference_window: JointPos::from_f64(0.03),
         control: crane_core::ControlMode::OpenLoop,
         load: Default::default(),
         oil: Default::default(),

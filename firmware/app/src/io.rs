@@ -50,9 +50,9 @@ pub trait OperatorPanel {
     fn read(&mut self) -> PanelReading;
 }
 
-/// An operator panel wired to eight active-high `InputPin`s.
+/// An operator panel wired to nine active-high `InputPin`s.
 #[derive(Debug)]
-pub struct PinPanel<EN, ST, SP, RS, SR, S0, S1, S2> {
+pub struct PinPanel<EN, ST, SP, RS, SR, TR, S0, S1, S2> {
     /// Enable / dead-man.
     pub enable: EN,
     /// Start.
@@ -64,6 +64,9 @@ pub struct PinPanel<EN, ST, SP, RS, SR, S0, S1, S2> {
     /// The slew reference switch (high: made, the slew at the motion's
     /// start angle).
     pub slew_reference: SR,
+    /// The telescope reference switch (high: made, the telescope at the
+    /// motion's start extension).
+    pub telescope_reference: TR,
     /// Motion selection, bit 0.
     pub select0: S0,
     /// Motion selection, bit 1.
@@ -82,13 +85,15 @@ fn level<P: InputPin>(pin: &mut P, safe: bool, error: &mut bool) -> bool {
     }
 }
 
-impl<EN, ST, SP, RS, SR, S0, S1, S2> OperatorPanel for PinPanel<EN, ST, SP, RS, SR, S0, S1, S2>
+impl<EN, ST, SP, RS, SR, TR, S0, S1, S2> OperatorPanel
+    for PinPanel<EN, ST, SP, RS, SR, TR, S0, S1, S2>
 where
     EN: InputPin,
     ST: InputPin,
     SP: InputPin,
     RS: InputPin,
     SR: InputPin,
+    TR: InputPin,
     S0: InputPin,
     S1: InputPin,
     S2: InputPin,
@@ -101,6 +106,7 @@ where
             stop: level(&mut self.stop, true, &mut e),
             reset: level(&mut self.reset, false, &mut e),
             slew_reference: level(&mut self.slew_reference, false, &mut e),
+            telescope_reference: level(&mut self.telescope_reference, false, &mut e),
         };
         let select = u8::from(level(&mut self.select0, false, &mut e))
             | u8::from(level(&mut self.select1, false, &mut e)) << 1

@@ -145,7 +145,8 @@ fn pwm_valves_report_which_output_failed() {
     assert!(!wire.0.get(), "unpowered");
 }
 
-type MockPanel = PinPanel<PinMock, PinMock, PinMock, PinMock, PinMock, PinMock, PinMock, PinMock>;
+type MockPanel =
+    PinPanel<PinMock, PinMock, PinMock, PinMock, PinMock, PinMock, PinMock, PinMock, PinMock>;
 
 /// Checks every pin mock of the panel consumed its transactions.
 fn done(p: &mut MockPanel) {
@@ -155,6 +156,7 @@ fn done(p: &mut MockPanel) {
         &mut p.stop,
         &mut p.reset,
         &mut p.slew_reference,
+        &mut p.telescope_reference,
         &mut p.select0,
         &mut p.select1,
         &mut p.select2,
@@ -178,24 +180,26 @@ fn pin_panel_reads_every_pin_and_uses_safe_values_on_errors() {
         stop: low(1),
         reset: high(1),
         slew_reference: high(1),
+        telescope_reference: low(1),
         select0: low(1),
         select1: high(1),
         select2: high(1),
     };
     let r = p.read();
     assert!(r.inputs.enable && !r.inputs.start && !r.inputs.stop && r.inputs.reset);
-    assert!(r.inputs.slew_reference);
+    assert!(r.inputs.slew_reference && !r.inputs.telescope_reference);
     assert_eq!((r.select, r.pin_error), (6, false));
     done(&mut p);
 
-    // every pin failing: enable released, stop pressed, the slew not at its
-    // reference, nothing else
+    // every pin failing: enable released, stop pressed, the slew and the
+    // telescope not at their references, nothing else
     let mut p = PinPanel {
         enable: failing(),
         start: failing(),
         stop: failing(),
         reset: failing(),
         slew_reference: failing(),
+        telescope_reference: failing(),
         select0: failing(),
         select1: failing(),
         select2: failing(),
@@ -207,9 +211,10 @@ fn pin_panel_reads_every_pin_and_uses_safe_values_on_errors() {
             r.inputs.start,
             r.inputs.stop,
             r.inputs.reset,
-            r.inputs.slew_reference
+            r.inputs.slew_reference,
+            r.inputs.telescope_reference
         ),
-        (false, false, true, false, false)
+        (false, false, true, false, false, false)
     );
     assert_eq!((r.select, r.pin_error), (0, true));
     done(&mut p);
@@ -363,8 +368,8 @@ fn booted(library: &'static Library) -> (TestApp, Vec<Event>, Rig) {
 }
 
 impl Rig {
-    /// The panel's buttons and selection; the slew reference switch made
-    /// (the rig's crane stands at the motions' start angle).
+    /// The panel's buttons and selection; both reference switches made
+    /// (the rig's crane stands at the motions' start slew and extension).
     fn operator(&self, enable: bool, start: bool, stop: bool, reset: bool, select: u8) {
         let mut p = self.panel.get();
         p.inputs.enable = enable;
@@ -372,6 +377,7 @@ impl Rig {
         p.inputs.stop = stop;
         p.inputs.reset = reset;
         p.inputs.slew_reference = true;
+        p.inputs.telescope_reference = true;
         p.select = select;
         self.panel.set(p);
     }
@@ -428,6 +434,7 @@ fn spec(name: &str) -> TableSpec {
         filter2_alpha_q16: 1228,
         fingerprint: [0; 16],
         slew_reference_window: JointPos::from_f64(0.035),
+        telescope_reference_window: JointPos::from_f64(0.03),
         control: crane_core::ControlMode::OpenLoop,
         load: Default::default(),
         oil: Default::default(),

@@ -140,6 +140,7 @@ impl Rig {
                 stop,
                 reset,
                 slew_reference: false,
+                telescope_reference: false,
             },
             select: 0,
             pin_error: false,

@@ -22,6 +22,7 @@
 //! | stop | PD2 | normally closed to 3.3 V, pull-down: pressed or broken reads as stop |
 //! | reset | PD3 | active high, pull-down |
 //! | slew reference switch | PD8 | active high (a PNP inductive proximity switch at the motions' start angle, through a 24 V → 3.3 V input stage), pull-down: a broken wire reads "not at the reference", which refuses a start |
+//! | telescope reference switch | PD10 | as the slew's: a PNP inductive proximity switch on the outer boom seeing a target strip on the telescope at the motions' start extension (made within the table's window, 0.03 m), pull-down: a broken wire refuses a start |
 //! | motion select bit 0, bit 1, bit 2 | PD6, PD7, PD9 | pull-down; index into the library (`crane_firmware::library`) |
 //! | status LED | PD12 (green LED) | patterns in `crane_firmware::led`; steady on in commissioning mode |
 //! | commissioning kit: slew, inner boom, outer boom, telescope | PA5, PA6, PA7, PC0 | ADC1 IN5, 6, 7, 10 after the pressures; 4–20 mA through 150 Ω shunts, each sampled 16 times a tick and summed (`KIT_FULL_SCALE`); read only in commissioning mode; PE3 (the accelerometer's chip select) is driven high so that it releases PA5–PA7 |
@@ -176,6 +177,7 @@ type Panel = PinPanel<
     Inverted<Pin<'D', 2, Input>>,
     Pin<'D', 3, Input>,
     Pin<'D', 8, Input>,
+    Pin<'D', 10, Input>,
     Pin<'D', 6, Input>,
     Pin<'D', 7, Input>,
     Pin<'D', 9, Input>,
@@ -305,6 +307,7 @@ fn operator_panel(gpiod: stm32f4xx_hal::gpio::gpiod::Parts) -> (Panel, Led, bool
         stop: Inverted(gpiod.pd2.into_pull_down_input()),
         reset,
         slew_reference: gpiod.pd8.into_pull_down_input(),
+        telescope_reference: gpiod.pd10.into_pull_down_input(),
         select0: gpiod.pd6.into_pull_down_input(),
         select1: gpiod.pd7.into_pull_down_input(),
         select2: gpiod.pd9.into_pull_down_input(),

@@ -389,7 +389,7 @@ fn run(library: &Library) -> Result<(), Failure> {
     let (header, index) = vector_motion(&mut input, library)?;
 
     let inputs = VectorInputs::default();
-    let select_bits = index << SELECT_SHIFT;
+    let select_bits = u16::from(index) << SELECT_SHIFT;
     inputs.bits.set(select_bits);
     let duties = [Cell::new(0u16), Cell::new(0), Cell::new(0), Cell::new(0)];
     let (power, led) = (Cell::new(true), Cell::new(false));
@@ -430,7 +430,9 @@ fn run(library: &Library) -> Result<(), Failure> {
         input.read_exact(&mut record)?;
         let (readings, op) = vector::decode_input(&record)?;
         inputs.readings.set(readings);
-        inputs.bits.set(select_bits | vector::operator_bits(op));
+        inputs
+            .bits
+            .set(select_bits | u16::from(vector::operator_bits(op)));
 
         let bare_output = bare.step(tick, &readings, op);
 
@@ -476,6 +478,7 @@ fn vector_panel(
     VectorPin<'_>,
     VectorPin<'_>,
     VectorPin<'_>,
+    VectorPin<'_>,
 > {
     let pin = |bit| VectorPin { inputs, bit };
     PinPanel {
@@ -484,6 +487,7 @@ fn vector_panel(
         stop: pin(2),
         reset: pin(3),
         slew_reference: pin(4),
+        telescope_reference: pin(5),
         select0: pin(SELECT_SHIFT),
         select1: pin(SELECT_SHIFT + 1),
         select2: pin(SELECT_SHIFT + 2),
@@ -602,8 +606,8 @@ fn refused_library_plays_nothing(library: &Library) -> Result<(), Failure> {
     });
     for tick in 0..REFUSED_TICKS {
         // every selection in turn, enable and start held
-        let select = u8::try_from(tick % 8).unwrap_or(0) << SELECT_SHIFT;
-        inputs.bits.set(held | select);
+        let select = u16::try_from(tick % 8).unwrap_or(0) << SELECT_SHIFT;
+        inputs.bits.set(u16::from(held) | select);
         let report = app.tick();
         let neutral = duties.iter().all(|d| d.get() == MAX_DUTY / 2);
         if !neutral || power.get() || report.output.status.state == State::Running {

@@ -19,9 +19,9 @@ use embedded_hal::pwm::{ErrorType as PwmErrorType, SetDutyCycle};
 pub const MAX_DUTY: u16 = 8400;
 
 /// Bit of the operator panel inputs in [`VectorInputs::bits`]: the vector's
-/// operator byte (enable, start, stop, reset, slew reference in bits 0–4)
-/// plus the three selection pins in bits 5–7.
-pub const SELECT_SHIFT: u8 = 5;
+/// operator byte (enable, start, stop, reset, slew and telescope reference
+/// in bits 0–5) plus the three selection pins in bits 6–8.
+pub const SELECT_SHIFT: u8 = 6;
 
 /// This tick's inputs.
 #[derive(Default)]
@@ -29,7 +29,7 @@ pub struct VectorInputs {
     /// Raw pressure and oil temperature counts.
     pub readings: Cell<SensorReadings>,
     /// Pin levels (see [`SELECT_SHIFT`]).
-    pub bits: Cell<u8>,
+    pub bits: Cell<u16>,
 }
 
 impl VectorInputs {
@@ -44,7 +44,7 @@ impl VectorInputs {
         let (counts, readings, op) = vector::decode_commissioning_input(record)?;
         kit.set(counts);
         self.readings.set(readings);
-        self.bits.set(vector::operator_bits(op));
+        self.bits.set(u16::from(vector::operator_bits(op)));
         Ok(())
     }
 }
@@ -83,7 +83,7 @@ impl PinErrorType for VectorPin<'_> {
 
 impl InputPin for VectorPin<'_> {
     fn is_high(&mut self) -> Result<bool, Infallible> {
-        Ok(self.inputs.bits.get() & 1u8.wrapping_shl(u32::from(self.bit)) != 0)
+        Ok(self.inputs.bits.get() & 1u16.wrapping_shl(u32::from(self.bit)) != 0)
     }
     fn is_low(&mut self) -> Result<bool, Infallible> {
         self.is_high().map(|h| !h)

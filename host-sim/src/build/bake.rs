@@ -141,6 +141,14 @@ pub struct BakeSettings {
     /// healthy crane is placed within, narrower than the 0.05 rad a start
     /// must be refused at (the firmware allows below 0.05).
     pub slew_reference_window: f64,
+    /// Half-width of the telescope reference switch's window [m]: an
+    /// inductive proximity switch on the outer boom and a target strip on
+    /// the telescope at each library motion's start extension, made within
+    /// ±0.03 m: 10 mm wider than the ±0.02 starts a healthy crane is placed
+    /// within and 10 mm narrower than the 0.04 m a start must be refused at
+    /// (a switching point repeats to about 1 mm), below the firmware's
+    /// 0.05 m.
+    pub telescope_reference_window: f64,
     /// Floor of the supervisor's deviation limit [rad or m]: 0.01 (45 mm
     /// at the tip at full reach, below which a limit would judge the
     /// estimator's noise).
@@ -254,6 +262,7 @@ impl Default for BakeSettings {
             start_check_seed: 0x57A7_C000,
             unobserved_start_tolerance: 0.03,
             slew_reference_window: 0.035,
+            telescope_reference_window: 0.03,
             min_deviation_limit: 0.01,
             deviation_ticks: 10,
             validation_runs: 40,
@@ -876,6 +885,7 @@ fn table_spec(
         filter2_alpha_q16: alphas.1,
         fingerprint,
         slew_reference_window: JointPos::from_f64(settings.slew_reference_window),
+        telescope_reference_window: JointPos::from_f64(settings.telescope_reference_window),
         control: ControlMode::OpenLoop,
         load: load_spec(loads, further),
         oil: OilSpec::single(Celsius::from_f64(crane.params.oil_temperature())),

@@ -84,6 +84,9 @@ pub struct Scenario {
     /// (stuck on: it reports its target whatever the slew does) or open (a
     /// broken wire, a dead switch). `None`: it follows the slew.
     pub slew_switch_stuck: Option<(usize, bool)>,
+    /// The telescope reference switch stuck from a tick on, as
+    /// `slew_switch_stuck`. `None`: it follows the telescope.
+    pub telescope_switch_stuck: Option<(usize, bool)>,
     /// The crane under other operating conditions from a tick on (a load
     /// dropped, the oil warmer, the pump shared), in tick order: from its
     /// tick the replay integrates that plant instead of the one it was
@@ -200,6 +203,7 @@ impl Scenario {
         valve_faults: Vec::new(),
         end_at: None,
         slew_switch_stuck: None,
+        telescope_switch_stuck: None,
         plant_changes: Vec::new(),
     };
 
@@ -207,15 +211,26 @@ impl Scenario {
     /// (`at_reference` true) or is not within its window: that, or what a
     /// stuck switch reports.
     pub fn slew_switch(&self, k: usize, at_reference: bool) -> bool {
-        match self.slew_switch_stuck {
+        Self::switch(self.slew_switch_stuck, k, at_reference)
+    }
+
+    /// What the telescope reference switch reports at tick `k`, as
+    /// [`Self::slew_switch`] for the telescope.
+    pub fn telescope_switch(&self, k: usize, at_reference: bool) -> bool {
+        Self::switch(self.telescope_switch_stuck, k, at_reference)
+    }
+
+    fn switch(stuck: Option<(usize, bool)>, k: usize, at_reference: bool) -> bool {
+        match stuck {
             Some((from, made)) if k >= from => made,
             _ => at_reference,
         }
     }
 
     /// The operator's inputs at tick `k`: enable held from tick 0 (until
-    /// released), start pressed at `start_at`; the slew reference switch
-    /// open (the replay sets it from the slew, [`Self::slew_switch`]).
+    /// released), start pressed at `start_at`; the reference switches open
+    /// (the replay sets them from the crane, [`Self::slew_switch`],
+    /// [`Self::telescope_switch`]).
     pub fn inputs(&self, k: usize) -> OperatorInputs {
         OperatorInputs {
             enable: self.release_enable_at.is_none_or(|r| k < r),
@@ -223,6 +238,7 @@ impl Scenario {
             stop: self.stop_at.is_some_and(|s| k >= s),
             reset: false,
             slew_reference: false,
+            telescope_reference: false,
         }
     }
 
@@ -386,12 +402,12 @@ pub fn replay_within(
     let mut controller = Controller::with_limits(table.clone(), header.table_period_us, safety)?;
     let period = f64::from(header.table_period_us) * 1e-6;
     let key_on = key_on_zeroing(&mut controller, plant, sensors, scenario, &header.sensor);
-    // the simulated installation: a slew reference switch at the motion's
-    // start angle, made within the table's window (none: never made)
-    let (switch_angle, switch_window) = (
-        header.initial[0].to_f64(),
-        header.slew_reference_window.to_f64(),
-    );
+    // the simulated installation: reference switches at the motion's start
+    // slew angle and telescope extension, each made within its table
+    // window (none: never made), switching exactly at the window's ends
+    let at_reference = |q: &[f64; 4], joint: usize, window: crane_core::JointPos| {
+        (q[joint] - header.initial[joint].to_f64()).abs() < window.to_f64()
+    };
     let mut state: PlantState = plant.at_rest(initial, REST_PRELOAD_PA);
     let mut ticks = Vec::with_capacity(header.sample_count as usize + scenario.start_at + 100);
     let mut events = EventLog::default();
@@ -412,7 +428,11 @@ pub fn replay_within(
         scenario.corrupt(k, period, &mut readings, &mut stuck, &header.sensor);
         let mut inputs = scenario.inputs(k);
         inputs.slew_reference =
-            scenario.slew_switch(k, (state.q[0] - switch_angle).abs() < switch_window);
+            scenario.slew_switch(k, at_reference(&state.q, 0, header.slew_reference_window));
+        inputs.telescope_reference = scenario.telescope_switch(
+            k,
+            at_reference(&state.q, 3, header.telescope_reference_window),
+        );
         let out = controller.step(&readings, inputs);
         let st = out.status.state;
         events.observe(state.t, st, out.status.fault);

@@ -63,7 +63,10 @@ pub struct ScenarioFile {
     pub stop_s: Option<f64>,
     /// The slew reference switch stuck.
     #[serde(default)]
-    pub slew_switch: Option<SlewSwitchEntry>,
+    pub slew_switch: Option<SwitchEntry>,
+    /// The telescope reference switch stuck.
+    #[serde(default)]
+    pub telescope_switch: Option<SwitchEntry>,
 }
 
 /// One `[[change]]`: operating conditions from `at_s` on; a condition it
@@ -98,10 +101,11 @@ impl ChangeEntry {
     }
 }
 
-/// The `[slew_switch]` table.
+/// A `[slew_switch]` or `[telescope_switch]` table: a reference switch
+/// stuck.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct SlewSwitchEntry {
+pub struct SwitchEntry {
     /// made (stuck on) | open (broken wire, dead switch).
     pub stuck: String,
     /// Seconds after start; absent: from the first tick, before start.
@@ -274,7 +278,10 @@ impl ScenarioFile {
             .transpose()?;
         scenario.stop_at = self.stop_s.map(|t| r.tick("stop_s", t)).transpose()?;
         if let Some(s) = &self.slew_switch {
-            scenario.slew_switch_stuck = Some(s.resolve(&r)?);
+            scenario.slew_switch_stuck = Some(s.resolve(&r, "slew_switch")?);
+        }
+        if let Some(s) = &self.telescope_switch {
+            scenario.telescope_switch_stuck = Some(s.resolve(&r, "telescope_switch")?);
         }
         Ok(Resolved {
             scenario,
@@ -538,9 +545,10 @@ impl ValveFaultEntry {
     }
 }
 
-impl SlewSwitchEntry {
-    /// The tick the switch sticks from and whether it sticks made.
-    fn resolve(&self, r: &Resolver<'_>) -> Result<(usize, bool), SimError> {
+impl SwitchEntry {
+    /// The tick the switch sticks from and whether it sticks made; errors
+    /// name the fields under `table`.
+    fn resolve(&self, r: &Resolver<'_>, table: &str) -> Result<(usize, bool), SimError> {
         let s = self;
         let made = match s.stuck.as_str() {
             "made" => true,
@@ -548,14 +556,14 @@ impl SlewSwitchEntry {
             other => {
                 return Err(invalid(
                     r.origin,
-                    "slew_switch.stuck",
+                    &format!("{table}.stuck"),
                     format!("unknown state {other:?} (made, open)"),
                 ))
             }
         };
         let from = s
             .at_s
-            .map(|t| r.tick("slew_switch.at_s", t))
+            .map(|t| r.tick(&format!("{table}.at_s"), t))
             .transpose()?
             .unwrap_or(0);
         Ok((from, made))

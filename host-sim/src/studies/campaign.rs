@@ -268,6 +268,35 @@ fn other_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
         c.fault_tick = Some(stuck.0.max(start));
         out.push(c);
     }
+    // the telescope switch: refused at start without it; while running a
+    // broken wire or a switch stuck made is a false edge (an offset of up
+    // to the window, or more), which may stop the run or not: either way
+    // (the verdict of a fault that must be stopped or finished near the
+    // plan) the crane must stay within 0.15 m of its plan
+    for (name, stuck) in [
+        (
+            "telescope switch open (broken wire) before start",
+            (0, false),
+        ),
+        (
+            "telescope switch open (broken wire) from mid-motion",
+            (start + samples / 2, false),
+        ),
+        (
+            "telescope switch stuck made from mid-motion",
+            (start + samples / 2, true),
+        ),
+    ] {
+        let mut c = plain(
+            "telescope switch",
+            name.into(),
+            true,
+            0xCC_2000 + out.len() as u64,
+        );
+        c.scenario.telescope_switch_stuck = Some(stuck);
+        c.fault_tick = Some(stuck.0.max(start));
+        out.push(c);
+    }
     let mut heavy = plain("payload", "payload +50 kg".into(), true, 0xCD_0000);
     heavy.payload_delta_kg = 50.0;
     heavy.fault_tick = Some(start);
@@ -449,7 +478,7 @@ fn run_case(
         // margin already, which the scenario put it in, not the motion
         matches!(
             log.fault.as_deref(),
-            Some("StartOutOfTolerance" | "SlewNotAtReference")
+            Some("StartOutOfTolerance" | "SlewNotAtReference" | "TelescopeNotAtReference")
         )
     } else if case.should_stop {
         // stopped or finished, either way close to the plan: a stop counts

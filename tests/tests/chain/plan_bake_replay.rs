@@ -136,17 +136,20 @@ fn parabola_replay_reproduces_the_recording_and_the_map_beats_the_baseline() {
     }
     // held-out runs (seeds the calibration never used): the estimate is at
     // least twice as close to the crane as the nominal positions on every
-    // observed joint, and a joint the table does not observe (the slew; the
-    // telescope of a table of several load points, core/FORMAT.md) is
-    // reported at its nominal position
+    // observed joint, and the slew, which neither the pressures nor a
+    // switch's edges measure, is reported at its nominal position
     let a = held_out(&baked.table, &s.lab, 8, 0.02).unwrap();
     let observed = crane_core::MotionTable::parse(&baked.table)
         .unwrap()
         .header()
         .observed_joints;
     assert_eq!(observed & 0b0110, 0b0110, "the booms are observed");
+    // (the telescope, not observed by the pressures of a table of several
+    // load points, is measured by its reference switch's edges,
+    // core/FORMAT.md "The telescope reference switch", and must beat its
+    // baseline as the booms do)
     for j in 0..4 {
-        if observed & (1 << j) != 0 {
+        if observed & (1 << j) != 0 || j == 3 {
             assert!(
                 a.estimate_rms[j] <= 0.5 * a.baseline_rms[j],
                 "joint {j}: estimate {} vs nominal {}",
@@ -295,11 +298,11 @@ fn a_weak_valve_the_band_misses_is_caught_by_the_deviation_limit() {
 /// requirement). The slew, which the pressures cannot see at rest, the
 /// same through the slew reference switch (made within 0.035 rad of the
 /// start angle): 0.05 and 0.1 off refused with `SlewNotAtReference`, 0.01
-/// off accepted. The telescope of a table of several load points is not
-/// observed (core/FORMAT.md, "Load points": at rest its extension and a
-/// few kilograms of load look alike): its start is not judged, which is a
-/// known gap this test states by skipping it (it is judged where the table
-/// observes it).
+/// off accepted. The telescope, which the pressures of a table of several
+/// load points cannot place at rest (core/FORMAT.md, "Load points"), the
+/// same through the telescope reference switch (made within 0.03 m of the
+/// start extension): 0.04, 0.05 and 0.1 off refused with
+/// `TelescopeNotAtReference`, 0.01 and 0.02 off accepted and finished.
 #[test]
 fn the_start_check_refuses_five_centimetres_and_accepts_one() {
     let s = setup();
@@ -314,13 +317,19 @@ fn start_check_on(s: &Setup, motion: &str) {
         .unwrap()
         .header()
         .observed_joints;
-    for joint in (0..4).filter(|&j| j == 0 || observed & (1 << j) != 0) {
-        let refusal = if joint == 0 {
-            "SlewNotAtReference"
-        } else {
-            "StartOutOfTolerance"
+    for joint in (0..4).filter(|&j| j == 0 || j == 3 || observed & (1 << j) != 0) {
+        // the slew and the telescope by their reference switches (the
+        // telescope's window, 0.03 m, also refuses 0.04 and accepts 0.02)
+        let (refusal, refused_from, extra) = match joint {
+            0 => ("SlewNotAtReference", 0.05, &[][..]),
+            3 => (
+                "TelescopeNotAtReference",
+                0.04,
+                &[-0.04, -0.02, 0.02, 0.04][..],
+            ),
+            _ => ("StartOutOfTolerance", 0.05, &[][..]),
         };
-        for offset in [-0.1, -0.05, -0.01, 0.01, 0.05, 0.1] {
+        for &offset in [-0.1, -0.05, -0.01, 0.01, 0.05, 0.1].iter().chain(extra) {
             let mut start = [0.0; 4];
             start[joint] = offset;
             let mut sensors = s.lab.sensors(21);
@@ -332,7 +341,7 @@ fn start_check_on(s: &Setup, motion: &str) {
                 &Scenario::NOMINAL,
             )
             .unwrap();
-            if f64::abs(offset) >= 0.05 {
+            if f64::abs(offset) >= refused_from {
                 assert_eq!(
                     log.fault.as_deref(),
                     Some(refusal),
