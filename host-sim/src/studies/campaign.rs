@@ -474,12 +474,21 @@ fn run_case(
         .max()
         .unwrap_or(0);
     let ok = if case.category == "start" && case.should_stop {
-        // refused at start; a crane placed 0.1 off may rest in its end-stop
-        // margin already, which the scenario put it in, not the motion
-        matches!(
-            log.fault.as_deref(),
-            Some("StartOutOfTolerance" | "SlewNotAtReference" | "TelescopeNotAtReference")
-        )
+        // refused at start, whichever start rule refused it (a boom 0.1 off
+        // at the lightest tip mass reads as a tip mass below the load
+        // points: PayloadOutOfRange); a crane placed 0.1 off may rest in
+        // its end-stop margin already, which the scenario put it in, not
+        // the motion
+        log.final_state == State::Aborted
+            && matches!(
+                log.fault.as_deref(),
+                Some(
+                    "StartOutOfTolerance"
+                        | "SlewNotAtReference"
+                        | "TelescopeNotAtReference"
+                        | "PayloadOutOfRange"
+                )
+            )
     } else if case.should_stop {
         // stopped or finished, either way close to the plan: a stop counts
         // as safe only if the crane was still within 0.15 m of it; never
