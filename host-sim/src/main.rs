@@ -204,9 +204,9 @@ enum Command {
         out: PathBuf,
     },
     /// Bake every motion of the library (circle, parabola, parabola-trim,
-    /// pile-to-bunk) on
-    /// the lab crane into OUT, and the reference tables (parabola-bezier,
-    /// the paper's estimator) into REFERENCE.
+    /// pile-to-bunk) on the crane (the lab's by default) into OUT, and the
+    /// reference tables (parabola-bezier, the paper's estimator) into
+    /// REFERENCE.
     Library {
         /// Folder of motion specs.
         #[arg(long, default_value = DEFAULT_SPECS)]
@@ -225,6 +225,11 @@ enum Command {
         /// alone (as `build` does), instead of simulating.
         #[arg(long, conflicts_with = "record")]
         from_recordings: Option<PathBuf>,
+        /// The crane the library is baked on: lab, nominal, fleet:SEED or a
+        /// plant file (tables are per crane; `working-day --crane` plays
+        /// them there).
+        #[arg(long, default_value = "lab")]
+        crane: String,
     },
     /// Write the library image the board's library flash region holds (the
     /// tables of LIBRARY in its manifest's pin order behind a directory
@@ -907,13 +912,14 @@ fn run(cli: Cli) -> Result<(), SimError> {
             reference,
             record,
             from_recordings,
+            crane,
         } => {
             let source = |name: &str| match (&record, &from_recordings) {
                 (Some(dir), _) => Source::Record(dir.join(name)),
                 (_, Some(dir)) => Source::Recorded(dir.join(name)),
                 _ => Source::Simulator,
             };
-            library(&setup, &specs, (&out, &reference), &source)
+            library(&setup, &specs, &crane, (&out, &reference), &source)
         }
         Command::LibraryImage { library, out } => library_image(&setup, &library, &out),
         Command::Manifest { dir } => manifest(&dir),
@@ -1337,6 +1343,7 @@ fn envelope(setup: &Setup, specs: &Path, crane_name: &str) -> Result<(), SimErro
 fn library(
     setup: &Setup,
     specs: &Path,
+    crane: &str,
     (out, reference): (&Path, &Path),
     source: &dyn Fn(&str) -> Source,
 ) -> Result<(), SimError> {
@@ -1349,7 +1356,7 @@ fn library(
         .chain(REFERENCE.iter().map(|t| (t, reference)));
     for (&(name, spec_name, estimator), out) in tables {
         let spec = load_spec(&specs.join(format!("{spec_name}.toml")))?;
-        let on = crane_at(setup.dt, "lab", &setup.params, &spec.crane)?;
+        let on = crane_at(setup.dt, crane, &setup.params, &spec.crane)?;
         let settings = BakeSettings {
             estimator,
             ..setup.settings

@@ -273,7 +273,7 @@ fn scenario_replays_and_bad_scenarios() {
         "--out",
         &d,
         "--crane",
-        "fleet:3",
+        "fleet:1",
         "--scenario",
         &dead,
     ]);
@@ -282,7 +282,7 @@ fn scenario_replays_and_bad_scenarios() {
         &std::fs::read_to_string(dir.join("parabola-dead-metrics.json")).unwrap(),
     )
     .unwrap();
-    assert_eq!(m["crane"], "fleet:3");
+    assert_eq!(m["crane"], "fleet:1");
     assert!(dir.join("parabola-dead.mcap").exists());
     // an open wire on channel 3 one second in: aborted then, named
     let open = scenario(&dir, "open", "seed = 3\nstart_offset = [0.0, 0.01, 0.0, 0.0]\n[[sensor_fault]]\nchannel = 3\nkind = \"open\"\nat_s = 1.0\n");
@@ -593,6 +593,63 @@ fn envelope_derives_the_rated_load_the_plant_file_states() {
     assert_error(
         &run(&["envelope", "--crane", heavy.to_str().unwrap()]),
         &["envelope.rated_payload_kg = 400 kg is above the derived"],
+    );
+}
+
+/// A library baked on a fleet crane: every table recorded on that crane
+/// (its bake report says so, and its fingerprint differs from the lab's
+/// table of the same motion), a manifest, and a working day on it; an
+/// unknown crane is one error line.
+#[test]
+fn the_library_bakes_on_a_fleet_crane_and_its_working_day_plays_there() {
+    let dir = scratch("fleet-library");
+    let (library, reference) = (dir.join("library"), dir.join("reference"));
+    let r = run(&[
+        "library",
+        "--crane",
+        "fleet:1",
+        "--out",
+        library.to_str().unwrap(),
+        "--reference",
+        reference.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = String::from_utf8_lossy(&r.stdout);
+    for motion in ["circle", "parabola", "parabola-trim", "pile-to-bunk"] {
+        assert!(
+            text.contains("recorded on crane fleet:1")
+                && library.join(format!("{motion}.bin")).is_file(),
+            "{text}"
+        );
+        assert_ne!(
+            std::fs::read(library.join(format!("{motion}.bin"))).unwrap(),
+            std::fs::read(library_file(&format!("{motion}.bin"))).unwrap(),
+            "{motion}"
+        );
+    }
+    assert!(library.join("manifest.tsv").is_file());
+    let r = run(&[
+        "working-day",
+        "--runs",
+        "2",
+        "--crane",
+        "fleet:1",
+        "--library",
+        library.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(String::from_utf8_lossy(&r.stdout).contains("working day on crane fleet:1"));
+    assert_error(
+        &run(&[
+            "library",
+            "--crane",
+            "no-such-crane.toml",
+            "--out",
+            dir.join("x").to_str().unwrap(),
+            "--reference",
+            dir.join("y").to_str().unwrap(),
+        ]),
+        &["no-such-crane.toml"],
     );
 }
 
