@@ -126,6 +126,17 @@ pub enum Fault {
         /// |estimate − nominal|, raw Q16.
         deviation: u32,
     },
+    /// The estimate's deviation from the nominal motion changed since the
+    /// start by more than the table allows, for more than the allowed
+    /// number of consecutive ticks: the joint falls behind or runs ahead
+    /// of its plan along the motion (a weak or sticking valve), which a
+    /// start offset does not do.
+    DeviationGrew {
+        /// Joint.
+        joint: u8,
+        /// |(estimate − nominal) − (estimate − nominal at start)|, raw Q16.
+        growth: u32,
+    },
     /// At start, the crane is not within the start tolerance of the table's
     /// initial configuration.
     StartOutOfTolerance {
@@ -322,6 +333,7 @@ impl Fault {
             Fault::SensorOutOfRange { .. } => "SensorOutOfRange",
             Fault::PressureOutOfRange { .. } => "PressureOutOfRange",
             Fault::DeviationExceeded { .. } => "DeviationExceeded",
+            Fault::DeviationGrew { .. } => "DeviationGrew",
             Fault::StartOutOfTolerance { .. } => "StartOutOfTolerance",
             Fault::OperatorStop => "OperatorStop",
             Fault::DeadManReleased => "DeadManReleased",
@@ -447,6 +459,11 @@ impl Fault {
                 f,
                 "joint {joint}'s estimate is {} rad/m off the plan, over its limit for too long",
                 Q16Decimal(deviation)
+            ),
+            Fault::DeviationGrew { joint, growth } => write!(
+                f,
+                "joint {joint}'s estimate moved {} rad/m further from the plan than at the start, over its limit for too long (a valve doing less or more than asked)",
+                Q16Decimal(growth)
             ),
             Fault::StartOutOfTolerance { joint, deviation } => write!(
                 f,
@@ -1319,32 +1336,40 @@ impl<'a> Controller<'a> {
         })
     }
 
-    /// The deviation rule: the first observed joint whose estimate is
-    /// farther from the nominal than the table's limit, for more than
-    /// `deviation_ticks` consecutive ticks, aborts.
+    /// The deviation rules: the first observed joint whose estimate is
+    /// farther from the nominal than the table's limit, or (a joint the
+    /// table's estimator observes, with a growth limit) whose deviation
+    /// changed since the start by more than its growth limit, for more
+    /// than `deviation_ticks` consecutive ticks, aborts.
     fn judge_deviation(
         &mut self,
         est: &Estimate,
         nominal: &[JointPos; JOINT_COUNT],
     ) -> Result<(), Fault> {
         let h = self.table.header();
-        // the first observed joint over its limit
-        let over = est
-            .joints
-            .iter()
-            .zip(nominal.iter().zip(&h.max_deviation))
-            .zip(0u8..)
-            .filter(|(_, joint)| est.unobserved & (1 << joint) == 0)
-            .find_map(|((e, (n, limit)), joint)| {
+        let over = (0u8..)
+            .zip(est.joints.iter().zip(nominal))
+            .zip(h.max_deviation.iter().zip(&h.max_deviation_growth))
+            .zip(&self.start_deviation)
+            .filter(|(((joint, _), _), _)| est.unobserved & (1 << joint) == 0)
+            .find_map(|(((joint, (e, n)), (limit, growth_limit)), start)| {
                 let deviation = e.abs_diff(*n);
-                (deviation > limit.0.unsigned_abs()).then_some((joint, deviation))
+                if deviation > limit.0.unsigned_abs() {
+                    return Some(Fault::DeviationExceeded { joint, deviation });
+                }
+                // positions and start deviations within ±2^23 (parser,
+                // estimator): no overflow
+                let growth = e.0.wrapping_sub(n.0).wrapping_sub(*start).unsigned_abs();
+                let judged = growth_limit.0 > 0 && h.observed_joints & (1 << joint) != 0;
+                (judged && growth > growth_limit.0.unsigned_abs())
+                    .then_some(Fault::DeviationGrew { joint, growth })
             });
         match over {
             None => self.deviation_ticks = 0,
-            Some((joint, deviation)) => {
+            Some(fault) => {
                 self.deviation_ticks = self.deviation_ticks.saturating_add(1);
                 if self.deviation_ticks > h.deviation_ticks {
-                    return Err(Fault::DeviationExceeded { joint, deviation });
+                    return Err(fault);
                 }
             }
         }

@@ -187,6 +187,10 @@ pub struct TableSpec {
     pub start_tolerance: [JointPos; JOINT_COUNT],
     /// Allowed |estimate − nominal| per joint while running.
     pub max_deviation: [JointPos; JOINT_COUNT],
+    /// Allowed change of (estimate − nominal) since the start per joint
+    /// while running (0: not judged; the slew's must be 0; each at most
+    /// 65535 in Q16, just under 1 rad or m).
+    pub max_deviation_growth: [JointPos; JOINT_COUNT],
     /// Ticks the deviation may exceed its limit before an abort.
     pub deviation_ticks: u16,
     /// Allowed ΔP per actuator while running.
@@ -264,6 +268,9 @@ pub enum EncodeError {
     },
     /// Too many samples for the format.
     TooManySamples,
+    /// A deviation-growth limit that is negative, above 65535 in Q16, or
+    /// set for the slew.
+    GrowthLimit,
     /// No load point, more than [`MAX_LOAD_POINTS`], or a further load
     /// point whose rows do not match the table's sample and row counts.
     LoadPoints,
@@ -300,6 +307,10 @@ impl core::fmt::Display for EncodeError {
                 MAX_ORDER + 1
             ),
             EncodeError::TooManySamples => write!(f, "too many samples for the table format"),
+            EncodeError::GrowthLimit => write!(
+                f,
+                "a deviation-growth limit must be 0 … 65535 in Q16 (just under 1 rad or m), and 0 for the slew"
+            ),
             EncodeError::LoadPoints => write!(
                 f,
                 "a table needs 1 to {MAX_LOAD_POINTS} load points, each with the table's samples and nominal rows"
@@ -336,6 +347,12 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
     let samples =
         u32::try_from(spec.valve_commands.len()).map_err(|_| EncodeError::TooManySamples)?;
     check_rows(spec, samples)?;
+    let growth = &spec.max_deviation_growth;
+    if growth.first().is_some_and(|g| g.0 != 0)
+        || growth.iter().any(|g| u16::try_from(g.0).is_err())
+    {
+        return Err(EncodeError::GrowthLimit);
+    }
     let estimator = checked_estimator(spec, samples)?;
     let mut bytes = alloc::vec![0u8; HEADER_LEN];
     put_identity(&mut bytes, spec, samples, &estimator);
@@ -554,6 +571,15 @@ fn put_supervision(bytes: &mut [u8], spec: &TableSpec) {
     joints(bytes, offset::INITIAL, &spec.initial);
     joints(bytes, offset::START_TOLERANCE, &spec.start_tolerance);
     joints(bytes, offset::MAX_DEVIATION, &spec.max_deviation);
+    for (g, at) in spec
+        .max_deviation_growth
+        .iter()
+        .skip(1)
+        .zip((offset::MAX_DEVIATION_GROWTH..).step_by(2))
+    {
+        // within u16 (checked in `encode`)
+        put(bytes, at, &u16::try_from(g.0).unwrap_or(0).to_le_bytes());
+    }
     for (j, (lo, hi)) in spec.dp_allowed.iter().enumerate() {
         let at = 4usize.saturating_mul(j);
         put(

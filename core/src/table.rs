@@ -101,7 +101,7 @@ pub mod offset {
     pub const TRIM_GAIN: usize = 192;
     pub const TRIM_AUTHORITY: usize = 208;
     pub const TRIM_SATURATION_TICKS: usize = 216;
-    pub const RESERVED_218: usize = 218;
+    pub const MAX_DEVIATION_GROWTH: usize = 218;
     pub const LOAD_POINT_COUNT: usize = 224;
     pub const OIL_ROW_STRIDE: usize = 225;
     pub const RESERVED_226: usize = 226;
@@ -500,6 +500,11 @@ pub struct TableHeader {
     pub start_tolerance: [JointPos; JOINT_COUNT],
     /// Largest allowed |estimate − nominal| per joint while running.
     pub max_deviation: [JointPos; JOINT_COUNT],
+    /// Largest allowed change of (estimate − nominal) since the start per
+    /// joint while running: a valve that does less (or more) than asked
+    /// makes it grow along the motion, a start offset does not. 0: not
+    /// judged (always for the slew, which the pressures do not observe).
+    pub max_deviation_growth: [JointPos; JOINT_COUNT],
     /// Allowed ΔP per actuator while running: [min, max].
     pub dp_allowed: [(Pascal, Pascal); JOINT_COUNT],
     /// Pressure sensor conversion and valid range.
@@ -983,13 +988,26 @@ fn check_scales_and_reserved(r: &Reader<'_>) -> Result<(), TableError> {
     }
     let reserved = [
         offset::RESERVED_188..offset::TRIM_GAIN,
-        offset::RESERVED_218..offset::LOAD_POINT_COUNT,
         offset::RESERVED_226..offset::LOAD_POINTS,
         offset::RESERVED_314..offset::OIL_SENSOR_PER_COUNT,
     ]
     .into_iter()
     .all(|range| r.bytes.get(range).unwrap_or(&[1]).iter().all(|b| *b == 0));
     check(reserved, "reserved")
+}
+
+/// The deviation-growth limits of joints 1–3 (u16 Q16 each at 218, 220,
+/// 222; the slew's is 0).
+fn read_growth_limits(r: &Reader<'_>) -> Result<[JointPos; JOINT_COUNT], TableError> {
+    let mut limits = [JointPos(0); JOINT_COUNT];
+    for (slot, at) in limits
+        .iter_mut()
+        .skip(1)
+        .zip((offset::MAX_DEVIATION_GROWTH..).step_by(2))
+    {
+        *slot = JointPos(i32::from(r.u16(at)?));
+    }
+    Ok(limits)
 }
 
 /// A reference switch's half-window at `at` (non-negative, within the
@@ -1078,6 +1096,7 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
         initial,
         start_tolerance,
         max_deviation,
+        max_deviation_growth: read_growth_limits(r)?,
         dp_allowed,
         sensor,
         estimator: layout.estimator,

@@ -292,7 +292,7 @@ pub fn state_from_code(code: u8) -> Result<State, VectorError> {
     })
 }
 
-/// Kind code (1 … 22), index and value of a fault in an output record.
+/// Kind code (1 … 23), index and value of a fault in an output record.
 pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
     match fault {
         Fault::SensorOutOfRange { channel, counts } => (1, channel, u32::from(counts)),
@@ -323,6 +323,7 @@ pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
         Fault::KitFollowingError { joint, deviation } => (20, joint, deviation),
         Fault::KitSensorOutOfRange { channel, counts } => (21, channel, u32::from(counts)),
         Fault::TelescopeNotAtReference => (22, 0, 0),
+        Fault::DeviationGrew { joint, growth } => (23, joint, growth),
     }
 }
 
@@ -379,6 +380,10 @@ pub fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>,
             counts: u16::try_from(value).map_err(|_| VectorError::BadCode { code: kind })?,
         },
         22 => Fault::TelescopeNotAtReference,
+        23 => Fault::DeviationGrew {
+            joint: index,
+            growth: value,
+        },
         17 => Fault::OilTemperatureOutOfRange {
             measured: crate::fixed::Celsius::from_raw(i32::from_le_bytes(value.to_le_bytes())),
         },

@@ -271,6 +271,63 @@ fn differential_pressure_outside_the_allowed_range_aborts() {
     }
 }
 
+/// Runs the fixture with a q2 growth limit of `growth_limit` rad (0: not
+/// judged) and the inner-boom ΔP `offset_mpa(k)` above the nominal at
+/// sample k (from the start check on): the final status.
+fn run_with_dp_offset(growth_limit: f64, offset_mpa: impl Fn(u32) -> f64) -> crane_core::Status {
+    let mut spec = common::spec();
+    spec.max_deviation_growth = [0.0, growth_limit, 0.0, 0.0].map(JointPos::from_f64);
+    let bytes = encode(&spec).unwrap();
+    let mut c = controller(&bytes);
+    let at = |k: u32| readings(consistent_dp(k.min(49)) + offset_mpa(k) * MPA);
+    c.step(&at(0), NONE);
+    c.step(&at(0), ENABLE);
+    assert_eq!(c.step(&at(0), START).status.state, State::Running);
+    let mut last = None;
+    for k in 1..60u32 {
+        let out = c.step(&at(k), ENABLE);
+        last = Some(out.status);
+        if out.status.state != State::Running {
+            break;
+        }
+    }
+    last.unwrap()
+}
+
+/// The deviation-growth rule. The fixture's inner-boom ΔP moves the q2
+/// estimate by about 0.0375 rad per MPa (0.4 MPa: 0.015 rad, under the
+/// 0.05 rad deviation limit). A constant 0.4 MPa from the start (a start
+/// offset) does not grow: with a 0.02 rad growth limit the run finishes.
+/// One growing by 0.04 MPa per sample (a valve falling behind) passes the
+/// growth limit at sample 14 and aborts with `DeviationGrew` once the
+/// debounce (3 ticks) is over; without the growth rule the same run goes
+/// on until the absolute deviation limit stops it later (the telescope's
+/// estimate, which the fixture moves 1.66 times as much, reaches its
+/// 0.05 m first).
+#[test]
+fn a_deviation_that_grows_along_the_motion_aborts_before_the_limit() {
+    let offset = run_with_dp_offset(0.02, |_| 0.4);
+    assert_eq!(offset.state, State::Finished, "{offset:?}");
+    let growing = |k: u32| 0.04 * f64::from(k);
+    let grew = run_with_dp_offset(0.02, growing);
+    let unjudged = run_with_dp_offset(0.0, growing);
+    match grew.fault {
+        Some(Fault::DeviationGrew { joint: 1, growth }) => {
+            let rad = f64::from(growth) / 65536.0;
+            assert!(rad > 0.02 && rad < 0.03, "{rad}");
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(
+        matches!(unjudged.fault, Some(Fault::DeviationExceeded { .. })),
+        "{unjudged:?}"
+    );
+    assert!(
+        grew.sample + 3 <= unjudged.sample,
+        "{grew:?} / {unjudged:?}"
+    );
+}
+
 #[test]
 fn deviation_aborts_only_after_the_allowed_number_of_ticks() {
     let bytes = common::bytes();
@@ -928,6 +985,10 @@ fn fault_names_are_the_variant_names() {
         Fault::OutputFailed,
         Fault::SlewNotAtReference,
         Fault::TelescopeNotAtReference,
+        Fault::DeviationGrew {
+            joint: 2,
+            growth: 100,
+        },
         Fault::NotZeroed,
         Fault::ZeroOutOfRange {
             channel: 1,
@@ -1006,6 +1067,10 @@ fn every_fault_has_its_own_sentence() {
             counts: 0,
         },
         Fault::TelescopeNotAtReference,
+        Fault::DeviationGrew {
+            joint: 1,
+            growth: 1 << 15,
+        },
     ];
     for f in all {
         let text = f.to_string();

@@ -49,6 +49,8 @@ fn fault_strategy() -> impl Strategy<Value = Option<Fault>> {
         any::<u8>().prop_map(|actuator| Some(Fault::PressureOffBand { actuator })),
         Just(Some(Fault::SlewNotAtReference)),
         Just(Some(Fault::TelescopeNotAtReference)),
+        (any::<u8>(), any::<u32>())
+            .prop_map(|(joint, growth)| Some(Fault::DeviationGrew { joint, growth })),
         any::<bool>().prop_map(|made| Some(Fault::SlewReferenceMismatch { made })),
         any::<u8>().prop_map(|joint| Some(Fault::TrimSaturated { joint })),
         any::<i32>().prop_map(|raw| Some(Fault::PayloadOutOfRange {
@@ -248,8 +250,8 @@ fn decoding_errors_name_the_problem() {
     let e = decode_output(&b).unwrap_err();
     assert_eq!(e.to_string(), "unknown state or fault code 9");
     let mut b = encode_output(&out);
-    b[31] = 23; // fault codes end at 22 (TelescopeNotAtReference)
-    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 23 }));
+    b[31] = 24; // fault codes end at 23 (DeviationGrew)
+    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 24 }));
     let mut b = encode_output(&out);
     b[13] = 2;
     assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 2 }));

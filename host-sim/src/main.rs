@@ -751,9 +751,10 @@ fn report_bake(
         let h = table.header();
         let d = h.max_deviation.map(|v| v.to_f64());
         let t = h.start_tolerance.map(|v| v.to_f64());
+        let g = h.max_deviation_growth.map(|v| v.to_f64());
         say!(
-            "  supervision: deviation limit q2 {:.4} q3 {:.4} rad, q4 {:.4} m over {} ticks; start tolerance q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
-            d[1], d[2], d[3], h.deviation_ticks, t[1], t[2], t[3]
+            "  supervision: deviation limit q2 {:.4} q3 {:.4} rad, q4 {:.4} m, growth limit q2 {:.4} q3 {:.4} (0: not judged) over {} ticks; start tolerance q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
+            d[1], d[2], d[3], g[1], g[2], h.deviation_ticks, t[1], t[2], t[3]
         );
     }
     if let Some(t) = &baked.trim {

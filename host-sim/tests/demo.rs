@@ -576,11 +576,9 @@ fn envelope_derives_the_rated_load_the_plant_file_states() {
         .envelope
         .unwrap()
         .rated_payload_kg;
-    // stated at most what is derived, rounded down by less than 10 kg
-    assert!(
-        stated <= derived && derived - stated < 10.0,
-        "{stated} vs {derived}"
-    );
+    // stated at most what is derived (the plant file says why it states
+    // less: the supervision's figures at the derived load)
+    assert!(stated <= derived, "{stated} vs {derived}");
     // a plant file that states more than its crane holds is refused
     let dir = scratch("envelope");
     let heavy = dir.join("heavy.toml");
@@ -793,6 +791,7 @@ fn table_for_another_crane() {
         fingerprint: [0; 16],
         slew_reference_window: JointPos::from_f64(0.035),
         telescope_reference_window: JointPos::from_f64(0.03),
+        max_deviation_growth: [JointPos::from_raw(0); 4],
         control: crane_core::ControlMode::OpenLoop,
         load: Default::default(),
         oil: Default::default(),

@@ -168,6 +168,14 @@ pub struct BakeSettings {
     /// |estimate − nominal| of the validation runs + k·σ, σ the RMS of
     /// their estimate error. 4: the held-out maxima are 3–4.2 σ (demo).
     pub deviation_sigmas: f64,
+    /// k of the deviation-growth rule (FORMAT.md): limit = the largest
+    /// change of (estimate − nominal) since the start over the validation
+    /// runs + k·σ, σ as above. 4, as the deviation rule: the validation
+    /// runs play at the crane's own oil, and over 20-70 °C healthy runs
+    /// grow further (the working day's 5,000 runs per motion: k = 2 stopped
+    /// 6 of them, k = 3 one, k = 4 none; the campaign's runs not ok, all
+    /// weak valves: 4, 5 and 6 of 1,092).
+    pub growth_sigmas: f64,
     /// Margin of the allowed ΔP range beyond the nominal motion's \[Pa\].
     pub dp_margin_pa: f64,
     /// Start the plant moving at the planned initial velocity (to record a
@@ -268,6 +276,7 @@ impl Default for BakeSettings {
             validation_runs: 40,
             validation_seed: 0x5A11_D000,
             deviation_sigmas: 4.0,
+            growth_sigmas: 4.0,
             dp_margin_pa: 3.0e6,
             start_moving: false,
             tracking_gate: [0.05, 0.02, 0.02, 0.04],
@@ -872,6 +881,7 @@ fn table_spec(
         initial: traj.q[0].map(JointPos::from_f64),
         start_tolerance: [JointPos::from_f64(settings.unobserved_start_tolerance); 4],
         max_deviation: [JointPos::from_f64(settings.min_deviation_limit); 4],
+        max_deviation_growth: [JointPos::from_raw(0); 4],
         deviation_ticks: settings.deviation_ticks,
         dp_allowed,
         sensor: SENSOR_CALIBRATION,
@@ -1214,6 +1224,7 @@ fn supervise(
         Some(validate(spec, sessions, crane, loads, settings)?)
     };
     spec.max_deviation = deviation_limits(validation.as_ref(), settings, name, crane)?;
+    spec.max_deviation_growth = growth_limits(validation.as_ref(), settings, spec.observed_joints);
     Ok(start_check)
 }
 
@@ -1382,6 +1393,9 @@ pub struct Validation {
     pub healthy_max: [f64; 4],
     /// RMS of estimate − true over the same ticks.
     pub estimate_rms: [f64; 4],
+    /// Largest change of (estimate − nominal) since the first running tick:
+    /// what a healthy crane's deviation grows by along the motion.
+    pub healthy_growth: [f64; 4],
 }
 
 /// Replays `spec` (its estimator fitted, supervision provisional) open loop
@@ -1420,17 +1434,28 @@ fn validate(
     let mut v = Validation {
         healthy_max: [0.0; 4],
         estimate_rms: [0.0; 4],
+        healthy_growth: [0.0; 4],
     };
     let mut sq = [0.0; 4];
     let mut n = 0usize;
     for log in logs? {
+        let mut at_start = None;
         for t in &log.ticks {
             let (Some(est), Some(qn)) = (t.estimate, t.q_nominal) else {
                 continue;
             };
             n += 1;
+            let deviation: [f64; 4] = std::array::from_fn(|j| est[j] - qn[j]);
+            // growth from the first running tick's deviation, as the
+            // controller judges it (from the start check's estimate)
+            let start = if t.state == crane_core::State::Running {
+                *at_start.get_or_insert(deviation)
+            } else {
+                deviation
+            };
             for j in 0..4 {
-                v.healthy_max[j] = v.healthy_max[j].max((est[j] - qn[j]).abs());
+                v.healthy_max[j] = v.healthy_max[j].max(deviation[j].abs());
+                v.healthy_growth[j] = v.healthy_growth[j].max((deviation[j] - start[j]).abs());
                 sq[j] += (est[j] - t.q[j]).powi(2);
             }
         }
@@ -1471,6 +1496,29 @@ fn deviation_limits(
         limits[j] = raw;
     }
     Ok(limits)
+}
+
+/// The deviation-growth limits of the rule in FORMAT.md: for each joint
+/// the estimator observes (`observed` bits; never the slew) the healthy
+/// growth plus `deviation_sigmas`·σ, at least `min_deviation_limit`; 0 (not
+/// judged) for the others and without validation.
+fn growth_limits(
+    validation: Option<&Validation>,
+    settings: &BakeSettings,
+    observed: u8,
+) -> [JointPos; 4] {
+    let Some(v) = validation else {
+        return [JointPos::from_raw(0); 4];
+    };
+    std::array::from_fn(|j| {
+        if j == 0 || observed & (1 << j) == 0 {
+            return JointPos::from_raw(0);
+        }
+        let limit = (v.healthy_growth[j] + settings.growth_sigmas * v.estimate_rms[j])
+            .max(settings.min_deviation_limit);
+        // the format's largest, just under 1 rad or m
+        JointPos::from_raw(JointPos::from_f64(limit).raw().min(i32::from(u16::MAX)))
+    })
 }
 
 /// One start the start-check measurement replays at rest.

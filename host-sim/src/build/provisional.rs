@@ -29,6 +29,7 @@ pub fn open_range(mut spec: TableSpec) -> TableSpec {
 pub fn without_supervision(spec: TableSpec) -> TableSpec {
     let mut spec = open_range(spec);
     spec.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
+    spec.max_deviation_growth = [JointPos::from_raw(0); 4];
     spec.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
     if let ControlMode::Trim(params) = &mut spec.control {
         params.saturation_ticks = u16::MAX;

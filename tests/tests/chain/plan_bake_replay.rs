@@ -266,30 +266,49 @@ fn a_dead_valve_is_caught_within_a_second_and_a_half() {
     assert_eq!(ok.final_state, State::Finished, "{:?}", ok.events);
 }
 
-/// The deviation-limit rule (FORMAT.md's held-out rule): pile-to-bunk's
-/// inner-boom valve weak from the start (its spool following 85% of the
-/// command, as in the campaign) keeps every filtered ΔP inside its band,
-/// and the estimate shows the boom falling behind until the deviation
-/// limit stops the run before its end. The tip is then about 0.22 m off
-/// the plan (the campaign's strict verdict counts it not ok: weak valves
-/// are an open item of the working-day issue).
+/// The deviation-growth rule (FORMAT.md): pile-to-bunk's inner-boom valve
+/// weak from the start (its spool following 85% of the command, as in the
+/// campaign) keeps every filtered ΔP inside its band, and the estimate
+/// shows the boom falling behind. Its deviation from the plan grows past
+/// the bake's growth limit and the run is stopped (`DeviationGrew`) with
+/// the tip within the 0.15 m a stop must keep. Without the growth rule (the
+/// table's growth limits zeroed, CRC fixed) only the absolute deviation
+/// limit is left, and it stops the same run later and farther off the
+/// plan (the 0.22 m this test measured before the rule existed).
 #[test]
-fn a_weak_valve_the_band_misses_is_caught_by_the_deviation_limit() {
+fn a_weak_valve_the_band_misses_is_caught_by_the_deviation_growth() {
     let s = setup();
     let b = baked(&s, "pile-to-bunk", &BakeSettings::default());
-    let log = with_valve_fault(
-        &s,
-        &b.table,
-        1,
-        crane_sim::replays::replay::ValveFaultKind::Weak { gain: 0.85 },
-        3,
-    );
+    let weak = |table: &[u8]| {
+        with_valve_fault(
+            &s,
+            table,
+            1,
+            crane_sim::replays::replay::ValveFaultKind::Weak { gain: 0.85 },
+            3,
+        )
+    };
+    let log = weak(&b.table);
     assert_eq!(
         log.fault.as_deref(),
-        Some("DeviationExceeded"),
+        Some("DeviationGrew"),
         "{:?}",
         log.events
     );
+    let tip = metrics(&log).tip_max_m;
+    assert!(tip <= 0.15, "tip {tip:.3} m off");
+    let mut without = b.table.clone();
+    without[crane_core::table::offset::MAX_DEVIATION_GROWTH..][..6].fill(0);
+    crane_core::encode::fix_crc(&mut without);
+    let late = weak(&without);
+    assert_eq!(
+        late.fault.as_deref(),
+        Some("DeviationExceeded"),
+        "{:?}",
+        late.events
+    );
+    assert!(late.abort_t_s.unwrap() > log.abort_t_s.unwrap());
+    assert!(metrics(&late).tip_max_m > tip);
 }
 
 /// The start check on a freshly baked parabola (the bake's start tolerance
