@@ -141,7 +141,7 @@ pub struct BakeSettings {
     /// healthy crane is placed within, narrower than the 0.05 rad a start
     /// must be refused at (the firmware allows below 0.05).
     pub slew_reference_window: f64,
-    /// Half-width of the telescope reference switch's window [m]: an
+    /// Half-width of the telescope reference switch's window \[m\]: an
     /// inductive proximity switch on the outer boom and a target strip on
     /// the telescope at each library motion's start extension, made within
     /// ±0.03 m: 10 mm wider than the ±0.02 starts a healthy crane is placed
