@@ -26,7 +26,7 @@ use serde::Serialize;
 use sha2::{Digest, Sha256};
 
 use crate::build::calibrate::{
-    fit_map, rows_of, MapFitReport, BAND_RUNS, MAP_ACTUATOR_BITS, OBSERVED_JOINTS,
+    band_run, fit_map, rows_of, MapFitReport, BAND_RUNS, MAP_ACTUATOR_BITS, OBSERVED_JOINTS,
     OBSERVED_JOINTS_ANY_LOAD,
 };
 use crate::build::commissioning::{commissioning_plan, Kit, TrackingGains};
@@ -959,21 +959,23 @@ fn calibrate(
             } else {
                 settings.rest_pose_offset
             };
+            // the runs the bands are taken from at the ends of the
+            // envelope's tip masses and of the booms' start box
+            let (start, conditions) = if run < BAND_RUNS {
+                let (start, fraction) = band_run(run, seed, d);
+                (start, loads.conditions_at(crane, seed, fraction))
+            } else {
+                (seeded_start(seed, d), loads.conditions_for(crane, seed))
+            };
             let log = sessions.play(
                 &bytes,
                 &RunRequest {
                     kind: SessionKind::Calibration,
                     index: run,
                     seed,
-                    start: seeded_start(seed, d),
+                    start,
                     rest_only: !moving,
-                    // the runs the bands are taken from spread over the
-                    // envelope's tip masses, its ends included
-                    conditions: if run < BAND_RUNS {
-                        loads.conditions_spread(crane, seed, (run, BAND_RUNS))
-                    } else {
-                        loads.conditions_for(crane, seed)
-                    },
+                    conditions,
                 },
             )?;
             Ok(rows_of(&table, &log.ticks, DEFAULT_START_TICK, crane, run))

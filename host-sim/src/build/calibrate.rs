@@ -89,6 +89,37 @@ pub const DOMAIN_MARGIN_PA: f64 = 20e3;
 /// (the rest window's rows) all count.
 pub const BAND_RUNS: usize = 20;
 
+/// Band runs at the booms' corners of the start box: the 4 sign patterns
+/// of q2 and q3, at the heaviest load point.
+const CORNER_RUNS: usize = 4;
+
+/// The start and the tip mass (a fraction of the load points' span) of
+/// band run `k` (below [`BAND_RUNS`]) seeded `seed`. The first
+/// four (`CORNER_RUNS`) put both booms at a corner of the ±`offset` box (the
+/// slew and the telescope drawn) at the heaviest load point; the others
+/// are drawn within the box at tip masses spread evenly over the span, the
+/// ends included. Why: the band is the range its runs show, and the
+/// healthy runs that left it were the ones whose booms started near a
+/// corner with a heavy tip (the working day's 10 running stops of 4,000,
+/// at 129–212 kg with q2 and q3 both ±0.015–0.02; the campaign's 15 of
+/// 600 at the envelope's corners): with these four runs none of them
+/// stops, for 3 more weak valves not stopped within 0.15 m (9 of 1,092
+/// against 6). Corners at both ends of the span (8 runs) stopped none
+/// either but let 11 through, a dead valve among them; corners of q2, q3
+/// and q4 at both ends (16 runs) let 18 through.
+pub fn band_run(k: usize, seed: u64, offset: f64) -> ([f64; 4], f64) {
+    let mut start = crate::build::sessions::seeded_start(seed, offset);
+    if k < CORNER_RUNS {
+        let sign = |bit: usize| if k & (1 << bit) == 0 { -offset } else { offset };
+        start[1] = sign(0);
+        start[2] = sign(1);
+        (start, 1.0)
+    } else {
+        let spread = BAND_RUNS.saturating_sub(CORNER_RUNS + 1).max(1);
+        (start, (k - CORNER_RUNS) as f64 / spread as f64)
+    }
+}
+
 /// One calibration row: the window, the filtered-ΔP deviation and the true
 /// position deviation.
 #[derive(Debug, Clone, Copy)]
@@ -435,6 +466,33 @@ mod tests {
         assert!((b - 0.01).abs() < 1e-4, "{b}");
         for (got, want) in k.iter().zip([2e-7, -1e-7, 5e-8]) {
             assert!((got - want).abs() < 0.01 * want.abs(), "{got} vs {want}");
+        }
+    }
+
+    /// The band runs: four at the booms' corners of the box at the heaviest
+    /// tip mass (each sign pattern once), the rest within the box at tip
+    /// masses from the lightest to the heaviest, evenly.
+    #[test]
+    fn band_runs_cover_the_booms_corners_at_the_heaviest_tip_mass() {
+        let runs: Vec<_> = (0..BAND_RUNS)
+            .map(|k| band_run(k, 0x5EED + k as u64, 0.02))
+            .collect();
+        let mut patterns: Vec<_> = runs[..CORNER_RUNS]
+            .iter()
+            .map(|(start, fraction)| {
+                assert_eq!(*fraction, 1.0);
+                assert_eq!((start[1].abs(), start[2].abs()), (0.02, 0.02));
+                (start[1] > 0.0, start[2] > 0.0)
+            })
+            .collect();
+        patterns.sort();
+        patterns.dedup();
+        assert_eq!(patterns.len(), 4);
+        let fractions: Vec<f64> = runs[CORNER_RUNS..].iter().map(|r| r.1).collect();
+        assert_eq!((fractions[0], *fractions.last().unwrap()), (0.0, 1.0));
+        assert!(fractions.windows(2).all(|w| w[1] > w[0]));
+        for (start, _) in &runs {
+            assert!(start.iter().all(|q| q.abs() <= 0.02));
         }
     }
 }

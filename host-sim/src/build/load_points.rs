@@ -99,22 +99,21 @@ impl Loads {
         ChaCha8Rng::seed_from_u64(seed ^ LOAD_SEED).gen_range(lo..=hi)
     }
 
-    /// The conditions of run `k` of `n` that spread their tip masses
-    /// evenly over the load points' span, the lightest and the heaviest
-    /// included (the oil as [`Loads::conditions_for`] draws it): the
-    /// calibration runs the expected-ΔP bands are taken from, so that the
-    /// bands cover the envelope's ends, which uniform draws reach rarely
-    /// (none of 20 in the top tenth of the span once in eight bakes).
-    pub fn conditions_spread(
+    /// The conditions of a run at `fraction` (0 … 1) of the load points'
+    /// span, the oil as [`Loads::conditions_for`] draws it: the calibration
+    /// runs the expected-ΔP bands are taken from, so that the bands cover
+    /// the envelope's ends, which uniform draws reach rarely (none of 20 in
+    /// the top tenth of the span once in eight bakes).
+    pub fn conditions_at(
         &self,
         crane: &CraneDescription<'_>,
         seed: u64,
-        (k, n): (usize, usize),
+        fraction: f64,
     ) -> RunConditions {
         let (lo, hi) = self.span();
         match self.conditions_for(crane, seed) {
-            RunConditions::Under { oil_c, .. } if n > 1 => RunConditions::Under {
-                tip_mass_kg: lo + (hi - lo) * k.min(n - 1) as f64 / (n - 1) as f64,
+            RunConditions::Under { oil_c, .. } => RunConditions::Under {
+                tip_mass_kg: lo + (hi - lo) * fraction.clamp(0.0, 1.0),
                 oil_c,
             },
             other => other,

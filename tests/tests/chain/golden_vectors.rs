@@ -178,9 +178,16 @@ fn assert_reason(name: &str, last: &StepOutput) {
             "{:?}",
             last.status
         ),
-        "circle-dead-valve" => assert_eq!(
-            last.status.fault,
-            Some(Fault::PressureOffBand { actuator: 1 })
+        // the inner boom falls behind from the start: the deviation-growth
+        // rule stops it first (the band, tested alone in plan_bake_replay,
+        // would a little later)
+        "circle-dead-valve" => assert!(
+            matches!(
+                last.status.fault,
+                Some(Fault::DeviationGrew { joint: 1, .. })
+            ),
+            "{:?}",
+            last.status
         ),
         "parabola-slew-off-reference" => {
             assert_eq!(last.status.fault, Some(Fault::SlewNotAtReference))

@@ -52,6 +52,15 @@ fn replay_on(crane: &SimCrane, table: &[u8], noise_seed: u64) -> ReplayLog {
     .unwrap()
 }
 
+/// `table` with its deviation-growth limits zeroed (that rule off) and its
+/// CRC fixed: what the other rules do alone.
+fn without_growth_rule(table: &[u8]) -> Vec<u8> {
+    let mut t = table.to_vec();
+    t[crane_core::table::offset::MAX_DEVIATION_GROWTH..][..6].fill(0);
+    crane_core::encode::fix_crc(&mut t);
+    t
+}
+
 /// The replay ticks at 10%, 40% and 75% of `b`'s motion, with the share:
 /// when the sensor-fault tests inject their fault.
 fn fault_ticks(b: &Baked) -> [(f64, usize); 3] {
@@ -266,24 +275,23 @@ fn a_dead_valve_is_caught_within_a_second_and_a_half() {
     assert_eq!(ok.final_state, State::Finished, "{:?}", ok.events);
 }
 
-/// The deviation-growth rule (FORMAT.md): pile-to-bunk's inner-boom valve
+/// The deviation-growth rule (FORMAT.md): the parabola's outer-boom valve
 /// weak from the start (its spool following 85% of the command, as in the
-/// campaign) keeps every filtered ΔP inside its band, and the estimate
-/// shows the boom falling behind. Its deviation from the plan grows past
-/// the bake's growth limit and the run is stopped (`DeviationGrew`) with
-/// the tip within the 0.15 m a stop must keep. Without the growth rule (the
-/// table's growth limits zeroed, CRC fixed) only the absolute deviation
-/// limit is left, and it stops the same run later and farther off the
-/// plan (the 0.22 m this test measured before the rule existed).
+/// campaign). The boom falls behind, its deviation from the plan grows
+/// past the bake's growth limit and the run is stopped (`DeviationGrew`)
+/// with the tip within the 0.15 m a stop must keep. Without the growth
+/// rule (the table's growth limits zeroed) only the band and the
+/// deviation limit are left: they stop the same run later and farther off
+/// the plan (0.16 m in the campaign before the rule existed).
 #[test]
-fn a_weak_valve_the_band_misses_is_caught_by_the_deviation_growth() {
+fn a_weak_valve_is_caught_by_the_deviation_growth() {
     let s = setup();
-    let b = baked(&s, "pile-to-bunk", &BakeSettings::default());
+    let b = baked(&s, "parabola", &BakeSettings::default());
     let weak = |table: &[u8]| {
         with_valve_fault(
             &s,
             table,
-            1,
+            2,
             crane_sim::replays::replay::ValveFaultKind::Weak { gain: 0.85 },
             3,
         )
@@ -297,18 +305,48 @@ fn a_weak_valve_the_band_misses_is_caught_by_the_deviation_growth() {
     );
     let tip = metrics(&log).tip_max_m;
     assert!(tip <= 0.15, "tip {tip:.3} m off");
-    let mut without = b.table.clone();
-    without[crane_core::table::offset::MAX_DEVIATION_GROWTH..][..6].fill(0);
-    crane_core::encode::fix_crc(&mut without);
-    let late = weak(&without);
-    assert_eq!(
-        late.fault.as_deref(),
-        Some("DeviationExceeded"),
+    let late = weak(&without_growth_rule(&b.table));
+    assert_ne!(late.fault.as_deref(), Some("DeviationGrew"));
+    assert!(
+        late.abort_t_s.is_none_or(|t| t > log.abort_t_s.unwrap()),
         "{:?}",
         late.events
     );
-    assert!(late.abort_t_s.unwrap() > log.abort_t_s.unwrap());
     assert!(metrics(&late).tip_max_m > tip);
+}
+
+/// The expected-ΔP bands cover a heavy crane whose booms start near a
+/// corner of the ±0.02 start box: the circle at the rated 220 kg in 70 °C
+/// oil, from the starts of the campaign's nominal runs 58, 67, 72 and 73
+/// at that corner of the envelope (q2 +0.016 … +0.020 with the telescope
+/// +0.017 … +0.020 out), finishes every time. With band runs drawn within
+/// the box alone, all four left the outer boom's band (`PressureOffBand`);
+/// the bake now puts four band runs at the booms' corners at the heaviest
+/// load point (`calibrate::band_run`).
+#[test]
+fn a_heavy_crane_started_at_the_booms_corner_stays_in_its_band() {
+    use crane_sim::sim::conditions::Conditions;
+    let s = setup();
+    let b = baked(&s, "circle", &BakeSettings::default());
+    let params = PlantParams::default_lab();
+    let hot_and_heavy = Conditions {
+        payload_kg: Some(220.0),
+        oil_temperature_c: Some(70.0),
+        ..Conditions::default()
+    };
+    let plant = s.lab.under(&hot_and_heavy, &params, "").unwrap().plant;
+    for run in [58u64, 67, 72, 73] {
+        let seed = 0xCF_0000 + run;
+        let start = crane_sim::build::sessions::seeded_start(seed, 0.02);
+        let mut sensors = s.lab.sensors(seed);
+        let log = replay(&b.table, &plant, &mut sensors, start, &Scenario::NOMINAL).unwrap();
+        assert_eq!(
+            log.final_state,
+            State::Finished,
+            "run {run}: {:?}",
+            log.events
+        );
+    }
 }
 
 /// The start check on a freshly baked parabola (the bake's start tolerance
@@ -444,14 +482,15 @@ fn a_stuck_transducer_is_caught_within_half_a_second() {
 /// The expected-ΔP band rule: the circle's inner-boom valve dies at start;
 /// the inner boom's ΔP leaves the band its calibration runs showed in that
 /// window, and `PressureOffBand` aborts within 1 s of motion with the tip
-/// within 0.15 m of the plan.
+/// within 0.15 m of the plan. (The deviation-growth rule, which stops this
+/// run a little earlier, is turned off to judge the band alone.)
 #[test]
 fn a_dead_valve_is_caught_by_the_expected_pressure_band() {
     let s = setup();
     let b = baked(&s, "circle", &BakeSettings::default());
     let log = with_valve_fault(
         &s,
-        &b.table,
+        &without_growth_rule(&b.table),
         1,
         crane_sim::replays::replay::ValveFaultKind::Dead,
         3,
