@@ -962,7 +962,8 @@ fn calibrate(
             // the runs the bands are taken from at the ends of the
             // envelope's tip masses and of the booms' start box
             let (start, conditions) = if run < BAND_RUNS {
-                let (start, fraction) = band_run(run, seed, d);
+                let corners = spec.control == ControlMode::OpenLoop;
+                let (start, fraction) = band_run(run, seed, d, corners);
                 (start, loads.conditions_at(crane, seed, fraction))
             } else {
                 (seeded_start(seed, d), loads.conditions_for(crane, seed))

@@ -106,9 +106,17 @@ const CORNER_RUNS: usize = 4;
 /// stops, for 3 more weak valves not stopped within 0.15 m (9 of 1,092
 /// against 6). Corners at both ends of the span (8 runs) stopped none
 /// either but let 11 through, a dead valve among them; corners of q2, q3
-/// and q4 at both ends (16 runs) let 18 through.
-pub fn band_run(k: usize, seed: u64, offset: f64) -> ([f64; 4], f64) {
+/// and q4 at both ends (16 runs) let 18 through. Without `corners` (a
+/// trim table's runs, which the trim pulls in from their starts) every run
+/// is drawn, the tip masses spread evenly: with corners the trimmed
+/// parabola let a valve stuck at +0.3 run 0.36 m off the plan at 72 kg and
+/// 70 °C.
+pub fn band_run(k: usize, seed: u64, offset: f64, corners: bool) -> ([f64; 4], f64) {
     let mut start = crate::build::sessions::seeded_start(seed, offset);
+    if !corners {
+        let spread = BAND_RUNS.saturating_sub(1).max(1);
+        return (start, k as f64 / spread as f64);
+    }
     if k < CORNER_RUNS {
         let sign = |bit: usize| if k & (1 << bit) == 0 { -offset } else { offset };
         start[1] = sign(0);
@@ -475,7 +483,7 @@ mod tests {
     #[test]
     fn band_runs_cover_the_booms_corners_at_the_heaviest_tip_mass() {
         let runs: Vec<_> = (0..BAND_RUNS)
-            .map(|k| band_run(k, 0x5EED + k as u64, 0.02))
+            .map(|k| band_run(k, 0x5EED + k as u64, 0.02, true))
             .collect();
         let mut patterns: Vec<_> = runs[..CORNER_RUNS]
             .iter()
@@ -494,5 +502,15 @@ mod tests {
         for (start, _) in &runs {
             assert!(start.iter().all(|q| q.abs() <= 0.02));
         }
+        // without corners: every start drawn, the masses spread evenly
+        let drawn: Vec<_> = (0..BAND_RUNS)
+            .map(|k| band_run(k, 0x5EED + k as u64, 0.02, false))
+            .collect();
+        assert_eq!((drawn[0].1, drawn[BAND_RUNS - 1].1), (0.0, 1.0));
+        assert!(drawn
+            .iter()
+            .zip(&runs)
+            .skip(CORNER_RUNS)
+            .all(|(d, r)| d.0 == r.0));
     }
 }
