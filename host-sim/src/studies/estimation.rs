@@ -200,18 +200,20 @@ fn row(md: &mut String, motion: &str, crane: &str, a: &Accuracy) {
     );
 }
 
-/// The estimation section of the demo: held-out accuracy of `circle`,
-/// `parabola` (pressure map) and `parabola-bezier` (the paper's estimator)
+/// The estimation section of the demo: held-out accuracy of every library
+/// motion (pressure map) and of `parabola-bezier` (the paper's estimator)
 /// on the lab crane and the fleet, and the start estimate.
 pub fn report(ctx: &Context) -> Result<Report, SimError> {
     let mut md = format!(
-        "## Estimation on held-out runs (Figs. 5, 8, in the paper's protocol)\n\n{HELD_OUT_RUNS} open-loop replays per motion and crane from seeded starts offset uniformly by up to ±{HELD_OUT_OFFSET} rad/m on every joint; none of them was used in the calibration (seeds {HELD_OUT_SEED:#x}+). Each cell: estimate RMS / max (nominal-positions baseline RMS / max), rad for q2 and q3, m for q4, pooled over every running tick. The slew (q1) is not observed: its estimate is the nominal position, flagged as such; nor is the telescope (q4) of a table of several load points (core/FORMAT.md, \"Load points\": at rest its extension and a few kilograms look alike), whose cells then equal the baseline. Target on the lab crane: RMS ≤ 0.005, max ≤ 0.02, RMS at most half the baseline's. The fleet cranes were not calibrated: no target, honest figures; a fleet crane's payload and transducer offsets change its static pressures, which the rest map reads as a pose offset, so the start check refuses many of its starts (column: finished / refused at start / runs; rest max: |estimate − true| at rest before start).\n\n| motion (estimator) | crane | finished / refused / runs | rest max q2 / q3 / q4 | q2 | q3 | q4 | clamped q2 / q3 / q4 |\n|---|---|---|---|---|---|---|---|\n"
+        "## Estimation on held-out runs (Figs. 5, 8, in the paper's protocol)\n\n{HELD_OUT_RUNS} open-loop replays per motion and crane from seeded starts offset uniformly by up to ±{HELD_OUT_OFFSET} rad/m on every joint; none of them was used in the calibration (seeds {HELD_OUT_SEED:#x}+). Each cell: estimate RMS / max (nominal-positions baseline RMS / max), rad for q2 and q3, m for q4, pooled over every running tick. The slew (q1) is not observed: its estimate is the nominal position, flagged as such. Nor do the pressures of a table of several load points place the telescope (q4; core/FORMAT.md, \"Load points\": at rest its extension and a few kilograms look alike): its reference switch does (core/FORMAT.md, \"The telescope reference switch\"), its estimate the nominal position until the switch's first edge and the nominal plus the offset the edge measured after it. Target on the lab crane: RMS ≤ 0.005, max ≤ 0.02, RMS at most half the baseline's. The fleet cranes were not calibrated: no target, honest figures; a fleet crane's payload and transducer offsets change its static pressures, which the rest map reads as a pose offset, so the start check refuses many of its starts (column: finished / refused at start / runs; rest max: |estimate − true| at rest before start).\n\n| motion (estimator) | crane | finished / refused / runs | rest max q2 / q3 / q4 | q2 | q3 | q4 | clamped q2 / q3 / q4 |\n|---|---|---|---|---|---|---|---|\n"
     );
     let mut lines = Vec::new();
     let mut within = Vec::new();
     for (motion, label) in [
         ("circle", "circle (pressure map)"),
         ("parabola", "parabola (pressure map)"),
+        ("parabola-trim", "parabola-trim (pressure map, trim)"),
+        ("pile-to-bunk", "pile-to-bunk (pressure map)"),
         ("parabola-bezier", "parabola (paper's Bezier)"),
     ] {
         let table = ctx.table(motion)?;
@@ -245,7 +247,7 @@ pub fn report(ctx: &Context) -> Result<Report, SimError> {
         md,
         "\nStart estimate (crane at rest at the table's initial configuration plus 0.05 on one joint; |estimate − true| on the last armed tick, target ≤ 0.01):\n\n| motion | offset on | q2 | q3 | q4 |\n|---|---|---|---|---|"
     );
-    for motion in ["circle", "parabola"] {
+    for motion in ["circle", "parabola", "parabola-trim", "pile-to-bunk"] {
         let table = ctx.table(motion)?;
         for j in 1..4 {
             let e = start_error(&table, &ctx.lab, j, 0.05)?;
