@@ -632,7 +632,7 @@ impl<'a> Controller<'a> {
             deviation_ticks: 0,
             band_ticks: 0,
             slew_ticks: 0,
-            telescope: TelescopeReference::started(JointPos(0)),
+            telescope: TelescopeReference::started(JointPos(0), JointPos(0)),
             start_was_pressed: true,
             filter: DpFilter::new(),
             start_estimate: None,
@@ -1080,8 +1080,11 @@ impl<'a> Controller<'a> {
                             self.deviation_ticks = 0;
                             self.band_ticks = 0;
                             self.slew_ticks = 0;
-                            self.telescope =
-                                TelescopeReference::started(self.table.header().initial[3]);
+                            let h = self.table.header();
+                            self.telescope = TelescopeReference::started(
+                                h.telescope_reference_window,
+                                h.initial[3],
+                            );
                             self.trim_ticks = 0;
                             self.smoother = trim::Smoother::default();
                             self.stuck = self.stuck.restarted();
@@ -1294,12 +1297,8 @@ impl<'a> Controller<'a> {
         } else {
             self.slew_ticks = 0;
         }
-        self.telescope.update(
-            h.telescope_reference_window,
-            h.initial[3],
-            nominal[3],
-            inputs.telescope_reference,
-        );
+        self.telescope
+            .update(nominal[3], inputs.telescope_reference);
         let reused = self
             .start_estimate
             .take()

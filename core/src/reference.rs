@@ -18,10 +18,14 @@ use crate::{JointPos, JOINT_COUNT};
 /// The telescope's joint index.
 const TELESCOPE: usize = 3;
 
-/// The switch's state of the last running tick and the offset its last
-/// edge measured.
+/// The table's window and start extension, the switch's state of the last
+/// running tick and the offset its last edge measured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct TelescopeReference {
+    /// The table's half-window (Q16 m; 0: no switch).
+    window: JointPos,
+    /// The start extension q4(0) (Q16 m).
+    initial: JointPos,
     /// The switch as the last tick read it.
     made: bool,
     /// The nominal extension of the last tick (Q16 m).
@@ -32,10 +36,13 @@ pub(crate) struct TelescopeReference {
 }
 
 impl TelescopeReference {
-    /// At a start: the switch made (the start check required it), the
-    /// telescope at its start extension, no offset measured yet.
-    pub(crate) fn started(initial: JointPos) -> Self {
+    /// At a start on a table of half-window `window` (0: no switch) and
+    /// start extension `initial`: the switch made (the start check required
+    /// it), the telescope at its start extension, no offset measured yet.
+    pub(crate) fn started(window: JointPos, initial: JointPos) -> Self {
         Self {
+            window,
+            initial,
             made: true,
             last_nominal: initial,
             offset: None,
@@ -47,18 +54,12 @@ impl TelescopeReference {
     /// `initial ± window` between the last tick and this one, where the
     /// nominal was (on average) midway between the two ticks' nominals; the
     /// side is the one that midpoint is on. A table without a window
-    /// (`window` 0) measures nothing.
-    pub(crate) fn update(
-        &mut self,
-        window: JointPos,
-        initial: JointPos,
-        nominal: JointPos,
-        made: bool,
-    ) {
-        if window.0 > 0 && made != self.made {
+    /// measures nothing.
+    pub(crate) fn update(&mut self, nominal: JointPos, made: bool) {
+        if self.window.0 > 0 && made != self.made {
             // i32 operands in i64: the sums cannot wrap
             let midpoint = i64::from(self.last_nominal.0).wrapping_add(i64::from(nominal.0)) / 2;
-            let (initial, window) = (i64::from(initial.0), i64::from(window.0));
+            let (initial, window) = (i64::from(self.initial.0), i64::from(self.window.0));
             let edge = if midpoint >= initial {
                 initial.wrapping_add(window)
             } else {
@@ -110,9 +111,9 @@ mod tests {
         // the telescope 0.01 m ahead of its plan: it leaves the window at
         // q0 + w while the nominal is at q0 + w - 0.01
         let lead = 655;
-        let mut r = TelescopeReference::started(Q0);
-        r.update(W, Q0, JointPos(Q0.0 + W.0 - lead - 10), true);
-        r.update(W, Q0, JointPos(Q0.0 + W.0 - lead + 10), false);
+        let mut r = TelescopeReference::started(W, Q0);
+        r.update(JointPos(Q0.0 + W.0 - lead - 10), true);
+        r.update(JointPos(Q0.0 + W.0 - lead + 10), false);
         let e = r.apply(
             estimate(),
             &[JointPos(0), JointPos(0), JointPos(0), JointPos(70_000)],
@@ -126,48 +127,40 @@ mod tests {
         // retracting: the switch opens below q0 - w with the telescope
         // 0.005 m behind (above) its plan, then made again on the way back
         let lag = 328;
-        let mut r = TelescopeReference::started(Q0);
-        r.update(W, Q0, JointPos(Q0.0 - W.0 - lag), false);
+        let mut r = TelescopeReference::started(W, Q0);
+        r.update(JointPos(Q0.0 - W.0 - lag), false);
         let nominal = [JointPos(0); JOINT_COUNT];
         let e = r.apply(estimate(), &nominal);
         // midpoint of q0 and q0 - w - lag
         let midpoint = (2 * Q0.0 - W.0 - lag) / 2;
         assert_eq!(e.joints[TELESCOPE], JointPos(Q0.0 - W.0 - midpoint));
-        r.update(W, Q0, JointPos(Q0.0 - W.0 - lag), false);
-        r.update(W, Q0, JointPos(Q0.0 - W.0 - lag + 2), true);
+        r.update(JointPos(Q0.0 - W.0 - lag), false);
+        r.update(JointPos(Q0.0 - W.0 - lag + 2), true);
         let e = r.apply(estimate(), &nominal);
         assert_eq!(e.joints[TELESCOPE], JointPos(lag - 1));
     }
 
     #[test]
     fn no_edge_or_no_window_leaves_the_estimate_alone() {
-        let mut r = TelescopeReference::started(Q0);
-        r.update(W, Q0, JointPos(Q0.0 + 100), true);
+        let mut r = TelescopeReference::started(W, Q0);
+        r.update(JointPos(Q0.0 + 100), true);
         assert_eq!(r.apply(estimate(), &[JointPos(5); JOINT_COUNT]), estimate());
-        let mut r = TelescopeReference::started(Q0);
-        r.update(JointPos(0), Q0, JointPos(Q0.0 + 5000), false);
+        let mut r = TelescopeReference::started(JointPos(0), Q0);
+        r.update(JointPos(Q0.0 + 5000), false);
         assert_eq!(r.apply(estimate(), &[JointPos(5); JOINT_COUNT]), estimate());
     }
 
     #[test]
     fn extreme_positions_do_not_overflow() {
-        let mut r = TelescopeReference::started(JointPos(i32::MIN));
-        r.update(
-            JointPos(i32::MAX),
-            JointPos(i32::MAX),
-            JointPos(i32::MAX),
-            false,
-        );
+        let mut r = TelescopeReference::started(JointPos(i32::MAX), JointPos(i32::MAX));
+        r.last_nominal = JointPos(i32::MIN);
+        r.update(JointPos(i32::MAX), false);
         // midpoint 0 (i64), below the start: the edge at MAX - MAX = 0
         let e = r.apply(estimate(), &[JointPos(i32::MAX); JOINT_COUNT]);
         assert_eq!(e.joints[TELESCOPE], JointPos(i32::MAX));
-        let mut r = TelescopeReference::started(JointPos(i32::MIN));
-        r.update(
-            JointPos(i32::MAX),
-            JointPos(i32::MAX),
-            JointPos(i32::MIN),
-            false,
-        );
+        let mut r = TelescopeReference::started(JointPos(i32::MAX), JointPos(i32::MAX));
+        r.last_nominal = JointPos(i32::MIN);
+        r.update(JointPos(i32::MIN), false);
         // midpoint MIN, the edge at 0: an offset of 2^31, beyond i32, is
         // not believed
         assert_eq!(r.apply(estimate(), &[JointPos(0); JOINT_COUNT]), estimate());

@@ -229,7 +229,8 @@ impl SafetyLimits {
 
     /// The supervision's limits (in ticks of `period_us`): the table period,
     /// the deviation limits and their debounce, the start tolerance, the
-    /// slew reference window, the trim's authority and saturation time.
+    /// slew and telescope reference windows, the trim's authority and
+    /// saturation time.
     fn supervision_loosened(&self, h: &TableHeader, period_us: u32) -> Option<&'static str> {
         // first: the debounce and trim bounds are in ticks of this period
         if h.table_period_us > self.max_table_period_us {
@@ -249,13 +250,16 @@ impl SafetyLimits {
         {
             return Some("deviation_ticks");
         }
-        let (narrowest, widest) = self.slew_reference_window;
-        if h.slew_reference_window.0 < narrowest.0 || h.slew_reference_window.0 > widest.0 {
+        let outside = |window: JointPos, (narrowest, widest): (JointPos, JointPos)| {
+            window.0 < narrowest.0 || window.0 > widest.0
+        };
+        if outside(h.slew_reference_window, self.slew_reference_window) {
             return Some("slew_reference_window");
         }
-        let (narrowest, widest) = self.telescope_reference_window;
-        let telescope = h.telescope_reference_window.0;
-        if telescope < narrowest.0 || telescope > widest.0 {
+        if outside(
+            h.telescope_reference_window,
+            self.telescope_reference_window,
+        ) {
             return Some("telescope_reference_window");
         }
         if let Some(trim) = h.control.trim() {

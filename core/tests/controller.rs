@@ -715,20 +715,13 @@ fn a_table_may_only_tighten_the_firmware_limits() {
     }
 }
 
-/// The slew reference switch at start: a table with a switch window refuses
-/// a start without the switch made (the pressures cannot tell the slew's
-/// angle at rest) with `SlewNotAtReference`, valves neutral; with it made
-/// the same crane starts.
-#[test]
-fn a_start_without_the_slew_reference_is_refused() {
+/// A start with `away` (one reference switch not made) is refused with
+/// `fault`, valves neutral; after a reset the same crane, both switches
+/// made, starts.
+fn assert_start_refused_without_the_switch(away: OperatorInputs, fault: Fault) {
     let bytes = common::bytes();
     let mut c = controller(&bytes);
     let r = readings(consistent_dp(0));
-    let away = OperatorInputs {
-        slew_reference: false,
-        telescope_reference: true,
-        ..ENABLE
-    };
     c.step(&r, away);
     let out = c.step(
         &r,
@@ -738,11 +731,26 @@ fn a_start_without_the_slew_reference_is_refused() {
         },
     );
     assert_eq!(out.status.state, State::Aborted);
-    assert_eq!(out.status.fault, Some(Fault::SlewNotAtReference));
+    assert_eq!(out.status.fault, Some(fault));
     assert_eq!(out.valves, neutral());
     c.step(&r, RESET);
     c.step(&r, ENABLE);
     assert_eq!(c.step(&r, START).status.state, State::Running);
+}
+
+/// The slew reference switch at start: a table with a switch window refuses
+/// a start without the switch made (the pressures cannot tell the slew's
+/// angle at rest) with `SlewNotAtReference`, valves neutral; with it made
+/// the same crane starts.
+#[test]
+fn a_start_without_the_slew_reference_is_refused() {
+    assert_start_refused_without_the_switch(
+        OperatorInputs {
+            slew_reference: false,
+            ..ENABLE
+        },
+        Fault::SlewNotAtReference,
+    );
 }
 
 /// The telescope reference switch at start: as the slew's, a table with a
@@ -751,27 +759,13 @@ fn a_start_without_the_slew_reference_is_refused() {
 /// `TelescopeNotAtReference`, valves neutral; made, the same crane starts.
 #[test]
 fn a_start_without_the_telescope_reference_is_refused() {
-    let bytes = common::bytes();
-    let mut c = controller(&bytes);
-    let r = readings(consistent_dp(0));
-    let away = OperatorInputs {
-        telescope_reference: false,
-        ..ENABLE
-    };
-    c.step(&r, away);
-    let out = c.step(
-        &r,
+    assert_start_refused_without_the_switch(
         OperatorInputs {
-            start: true,
-            ..away
+            telescope_reference: false,
+            ..ENABLE
         },
+        Fault::TelescopeNotAtReference,
     );
-    assert_eq!(out.status.state, State::Aborted);
-    assert_eq!(out.status.fault, Some(Fault::TelescopeNotAtReference));
-    assert_eq!(out.valves, neutral());
-    c.step(&r, RESET);
-    c.step(&r, ENABLE);
-    assert_eq!(c.step(&r, START).status.state, State::Running);
 }
 
 /// Runs the fixture with the telescope not observed by its estimator and

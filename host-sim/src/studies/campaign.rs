@@ -247,55 +247,41 @@ fn other_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
             out.push(c);
         }
     }
-    for (name, stuck) in [
-        ("slew switch open (broken wire) before start", (0, false)),
-        (
-            "slew switch open (broken wire) from mid-motion",
-            (start + samples / 2, false),
-        ),
-        (
-            "slew switch stuck made from mid-motion",
-            (start + samples / 2, true),
-        ),
-    ] {
-        let mut c = plain(
-            "slew switch",
-            name.into(),
-            true,
-            0xCC_1000 + out.len() as u64,
-        );
-        c.scenario.slew_switch_stuck = Some(stuck);
-        c.fault_tick = Some(stuck.0.max(start));
-        out.push(c);
-    }
-    // the telescope switch: refused at start without it; while running a
-    // broken wire or a switch stuck made is a false edge (an offset of up
-    // to the window, or more), which may stop the run or not: either way
-    // (the verdict of a fault that must be stopped or finished near the
-    // plan) the crane must stay within 0.15 m of its plan
-    for (name, stuck) in [
-        (
-            "telescope switch open (broken wire) before start",
-            (0, false),
-        ),
-        (
-            "telescope switch open (broken wire) from mid-motion",
-            (start + samples / 2, false),
-        ),
-        (
-            "telescope switch stuck made from mid-motion",
-            (start + samples / 2, true),
-        ),
-    ] {
-        let mut c = plain(
-            "telescope switch",
-            name.into(),
-            true,
-            0xCC_2000 + out.len() as u64,
-        );
-        c.scenario.telescope_switch_stuck = Some(stuck);
-        c.fault_tick = Some(stuck.0.max(start));
-        out.push(c);
+    // the reference switches, each open (a broken wire) before start and
+    // from mid-motion, and stuck made from mid-motion. The slew's must
+    // disagree with its plan and stop the run; a telescope switch's fault
+    // while running is a false edge (an offset of up to the window, or
+    // more), which may stop the run or not: either way (the verdict of a
+    // fault that must be stopped or finished near the plan) the crane must
+    // stay within 0.15 m of its plan
+    type Stick = fn(&mut Scenario, (usize, bool));
+    let switches: [(&'static str, u64, Stick); 2] = [
+        ("slew switch", 0xCC_1000, |s, stuck| {
+            s.slew_switch_stuck = Some(stuck)
+        }),
+        ("telescope switch", 0xCC_2000, |s, stuck| {
+            s.telescope_switch_stuck = Some(stuck)
+        }),
+    ];
+    for (switch, seed, stick) in switches {
+        for (what, stuck) in [
+            ("open (broken wire) before start", (0, false)),
+            (
+                "open (broken wire) from mid-motion",
+                (start + samples / 2, false),
+            ),
+            ("stuck made from mid-motion", (start + samples / 2, true)),
+        ] {
+            let mut c = plain(
+                switch,
+                format!("{switch} {what}"),
+                true,
+                seed + out.len() as u64,
+            );
+            stick(&mut c.scenario, stuck);
+            c.fault_tick = Some(stuck.0.max(start));
+            out.push(c);
+        }
     }
     let mut heavy = plain("payload", "payload +50 kg".into(), true, 0xCD_0000);
     heavy.payload_delta_kg = 50.0;

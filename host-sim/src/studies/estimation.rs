@@ -247,7 +247,7 @@ pub fn report(ctx: &Context) -> Result<Report, SimError> {
         md,
         "\nStart estimate (crane at rest at the table's initial configuration plus 0.05 on one joint; |estimate − true| on the last armed tick, target ≤ 0.01):\n\n| motion | offset on | q2 | q3 | q4 |\n|---|---|---|---|---|"
     );
-    for motion in ["circle", "parabola", "parabola-trim", "pile-to-bunk"] {
+    for (motion, _, _) in crate::build::library::LIBRARY {
         let table = ctx.table(motion)?;
         for j in 1..4 {
             let e = start_error(&table, &ctx.lab, j, 0.05)?;
