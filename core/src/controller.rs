@@ -1297,8 +1297,9 @@ impl<'a> Controller<'a> {
         } else {
             self.slew_ticks = 0;
         }
+        let expected = self.expected_at_oil(nominal, at.0);
         self.telescope
-            .update(nominal[3], inputs.telescope_reference);
+            .update(expected[3], inputs.telescope_reference);
         let reused = self
             .start_estimate
             .take()
@@ -1327,12 +1328,33 @@ impl<'a> Controller<'a> {
                 return Err(Fault::PressureOffBand { actuator });
             }
         }
-        let est = self.telescope.apply(est, &nominal);
-        self.judge_deviation(&est, &nominal)?;
+        let est = self.telescope.apply(est, &expected);
+        self.judge_deviation(&est, &expected)?;
         Ok(Supervised {
             estimate: Some(est),
             nominal,
         })
+    }
+
+    /// The nominal positions with the telescope's at the oil temperature
+    /// read at rest: plus the table's telescope drift at nominal row `row`
+    /// blended between the oil points (FORMAT.md "Oil points"; the
+    /// nominal itself for a table of one oil point). The telescope moves
+    /// by the oil's viscosity as the pressures cannot tell, so its
+    /// reference switch, its estimate and its deviation rule take this.
+    fn expected_at_oil(
+        &self,
+        nominal: [JointPos; JOINT_COUNT],
+        row: u32,
+    ) -> [JointPos; JOINT_COUNT] {
+        let mut expected = nominal;
+        if self.table.header().oil.reads_temperature() {
+            let drift = self.table.telescope_oil_drift_blended(self.oil_blend, row);
+            if let Some(q) = expected.get_mut(3) {
+                *q = JointPos(q.0.saturating_add(drift.0));
+            }
+        }
+        expected
     }
 
     /// The deviation rules: the first observed joint whose estimate is

@@ -138,6 +138,10 @@ pub struct OilSpec {
     /// (`offsets[anchor][point]`, ⌈nominal rows / row_stride⌉ rows each);
     /// empty for one point.
     pub offsets: Vec<Vec<Vec<[Pascal; JOINT_COUNT]>>>,
+    /// The telescope's drift from its nominal extension per oil point
+    /// (`telescope_drift[point]`, one per offset row, the open-loop motion
+    /// at that temperature less at the recording's); empty for one point.
+    pub telescope_drift: Vec<Vec<JointPos>>,
     /// Temperatures a start is accepted at.
     pub range: (Celsius, Celsius),
     /// The oil temperature transmitter.
@@ -153,6 +157,7 @@ impl OilSpec {
             load_anchors: 1,
             row_stride: 1,
             offsets: Vec::new(),
+            telescope_drift: Vec::new(),
             range: (t, t),
             sensor: OilSensorCalibration::REFERENCE,
         }
@@ -277,7 +282,8 @@ pub enum EncodeError {
     /// No oil point, more than `MAX_OIL_POINTS` (5), load anchors that are
     /// not evenly among the load points, a row stride of 0, offset rows for
     /// one point, or offset sets that do not match the anchors, the points
-    /// and ⌈nominal rows / row stride⌉.
+    /// and ⌈nominal rows / row stride⌉, or telescope drift rows that are
+    /// not one set of as many per oil point of a table of several.
     OilPoints,
     /// The encoded table does not validate.
     Invalid(TableError),
@@ -317,7 +323,7 @@ impl core::fmt::Display for EncodeError {
             ),
             EncodeError::OilPoints => write!(
                 f,
-                "a table needs 1 to {MAX_OIL_POINTS} oil points, and for more than one an offset row set per load anchor and point (⌈nominal rows / row stride⌉ rows each; the anchors evenly among the load points, the stride at least 1)"
+                "a table needs 1 to {MAX_OIL_POINTS} oil points, and for more than one an offset row set per load anchor and point and a telescope drift row set per point (⌈nominal rows / row stride⌉ rows each; the anchors evenly among the load points, the stride at least 1)"
             ),
             EncodeError::Invalid(e) => write!(f, "{e}"),
         }
@@ -421,6 +427,13 @@ fn check_rows(spec: &TableSpec, samples: u32) -> Result<(), EncodeError> {
             .offsets
             .iter()
             .any(|sets| sets.len() != oil.points.len() || sets.iter().any(|o| o.len() != oil_rows))
+        || oil.telescope_drift.len()
+            != if stored_anchors > 0 {
+                oil.points.len()
+            } else {
+                0
+            }
+        || oil.telescope_drift.iter().any(|d| d.len() != oil_rows)
     {
         return Err(EncodeError::OilPoints);
     }
@@ -726,7 +739,8 @@ fn put_oil_header(bytes: &mut [u8], oil: &OilSpec) {
 }
 
 /// Everything after the header but the CRC: valve commands, nominal rows,
-/// the estimator, the further load points, the oil offsets.
+/// the estimator, the further load points, the oil offsets and the
+/// telescope's oil drift.
 fn put_body(bytes: &mut Vec<u8>, spec: &TableSpec, e: &EstimatorHeader) {
     let (load, oil) = (&spec.load, &spec.oil);
     encode_commands(bytes, &spec.valve_commands);
@@ -763,6 +777,9 @@ fn put_body(bytes: &mut Vec<u8>, spec: &TableSpec, e: &EstimatorHeader) {
                 bytes.extend_from_slice(&v.0.to_le_bytes());
             }
         }
+    }
+    for v in oil.telescope_drift.iter().flatten() {
+        bytes.extend_from_slice(&v.0.to_le_bytes());
     }
 }
 

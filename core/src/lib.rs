@@ -9,7 +9,7 @@
 //! named fixed-point types ([`JointPos`], [`Pascal`], [`ValveCommand`],
 //! [`Kilograms`], [`Celsius`]). The modules a firmware or a host needs:
 //!
-//! - [`table`]: the motion table format v8 (`core/FORMAT.md`), a validating
+//! - [`table`]: the motion table format v9 (`core/FORMAT.md`), a validating
 //!   zero-copy reader; `encode` (feature `alloc`) writes it.
 //! - [`signature`]: the Ed25519 signature after each table, verified
 //!   against the keys a build trusts.

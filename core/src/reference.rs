@@ -10,7 +10,9 @@
 //! difference to the nominal there is the telescope's offset from its
 //! plan, which the estimate carries from then on: q̂4 = nominal + offset.
 //! Before the first edge the telescope's estimate is its nominal position,
-//! flagged not observed, as without a switch.
+//! flagged not observed, as without a switch. "Nominal" is the plan's
+//! extension plus the drift the table measured at the run's oil
+//! temperature (FORMAT.md "Oil points").
 
 use crate::estimator::Estimate;
 use crate::{JointPos, JOINT_COUNT};
@@ -72,20 +74,24 @@ impl TelescopeReference {
     }
 
     /// The estimate with the telescope at its nominal position plus the
-    /// measured offset, and observed, once an edge measured one; as it
-    /// was before.
+    /// measured offset, and observed, once an edge measured one; before
+    /// that at its nominal position, not observed. `nominal` is the
+    /// telescope's at the run's oil temperature (the controller's
+    /// `expected_at_oil`).
     pub(crate) fn apply(
         &self,
         mut estimate: Estimate,
         nominal: &[JointPos; JOINT_COUNT],
     ) -> Estimate {
-        if let (Some(offset), Some(q), Some(n)) = (
-            self.offset,
-            estimate.joints.get_mut(TELESCOPE),
-            nominal.get(TELESCOPE),
-        ) {
-            *q = JointPos(n.0.saturating_add(offset));
-            estimate.unobserved &= !(1 << TELESCOPE);
+        if let (Some(q), Some(n)) = (estimate.joints.get_mut(TELESCOPE), nominal.get(TELESCOPE)) {
+            match self.offset {
+                Some(offset) => {
+                    *q = JointPos(n.0.saturating_add(offset));
+                    estimate.unobserved &= !(1 << TELESCOPE);
+                }
+                None if estimate.unobserved & (1 << TELESCOPE) != 0 => *q = *n,
+                None => {}
+            }
         }
         estimate
     }
@@ -140,14 +146,28 @@ mod tests {
         assert_eq!(e.joints[TELESCOPE], JointPos(lag - 1));
     }
 
+    /// Without an edge (none yet, or no window) an unobserved telescope's
+    /// estimate is the nominal it is given (the oil's), still not
+    /// observed, and an observed one (a table whose estimator observes the
+    /// telescope) keeps the estimator's.
     #[test]
-    fn no_edge_or_no_window_leaves_the_estimate_alone() {
+    fn without_an_edge_the_telescope_is_its_nominal_or_the_estimators() {
+        let at_nominal = Estimate {
+            joints: [JointPos(0), JointPos(0), JointPos(0), JointPos(5)],
+            ..estimate()
+        };
+        let observed = Estimate {
+            unobserved: 0,
+            ..estimate()
+        };
         let mut r = TelescopeReference::started(W, Q0);
         r.update(JointPos(Q0.0 + 100), true);
-        assert_eq!(r.apply(estimate(), &[JointPos(5); JOINT_COUNT]), estimate());
+        assert_eq!(r.apply(estimate(), &[JointPos(5); JOINT_COUNT]), at_nominal);
+        assert_eq!(r.apply(observed, &[JointPos(5); JOINT_COUNT]), observed);
         let mut r = TelescopeReference::started(JointPos(0), Q0);
         r.update(JointPos(Q0.0 + 5000), false);
-        assert_eq!(r.apply(estimate(), &[JointPos(5); JOINT_COUNT]), estimate());
+        assert_eq!(r.apply(estimate(), &[JointPos(5); JOINT_COUNT]), at_nominal);
+        assert_eq!(r.apply(observed, &[JointPos(5); JOINT_COUNT]), observed);
     }
 
     #[test]
@@ -162,7 +182,7 @@ mod tests {
         r.last_nominal = JointPos(i32::MIN);
         r.update(JointPos(i32::MIN), false);
         // midpoint MIN, the edge at 0: an offset of 2^31, beyond i32, is
-        // not believed
+        // not believed (the telescope stays at its nominal, not observed)
         assert_eq!(r.apply(estimate(), &[JointPos(0); JOINT_COUNT]), estimate());
     }
 }

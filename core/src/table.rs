@@ -1,10 +1,12 @@
-//! The motion table, format version 7 (byte layout in `core/FORMAT.md`):
-//! a validating, zero-copy reader over `&[u8]`. Version 1 to 6 tables are
+//! The motion table, format version 9 (byte layout in `core/FORMAT.md`):
+//! a validating, zero-copy reader over `&[u8]`. Version 1 to 8 tables are
 //! refused with [`TableError::UnsupportedVersion`] (version 1 has no
 //! pressure filter, no nominal ΔP and no provenance; version 2 stores every
 //! pressure-map window at full size; version 3 has no control mode;
 //! version 4 has one load point and no load estimate; version 5 has no oil
-//! points; version 6's oil offsets are measured at one load): re-bake them.
+//! points; version 6's oil offsets are measured at one load; version 7 has
+//! no telescope reference switch; version 8 no telescope oil drift):
+//! re-bake them.
 //!
 //! [`MotionTable::parse`] checks the structure (magic, version, lengths),
 //! the CRC-32 and every value's documented range before it returns, so the
@@ -25,7 +27,7 @@ use crate::JOINT_COUNT;
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 8;
+pub const FORMAT_VERSION: u16 = 9;
 /// Size of the fixed header \[bytes\].
 pub const HEADER_LEN: usize = 320;
 /// Bytes of the provenance fingerprint in the header.
@@ -410,6 +412,10 @@ impl fmt::Display for TableError {
                 f,
                 "table format version 7 is no longer read (no telescope reference switch): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
             ),
+            TableError::UnsupportedVersion { found: 8 } => write!(
+                f,
+                "table format version 8 is no longer read (no telescope oil drift): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
             TableError::UnsupportedVersion { found } => {
                 write!(
                     f,
@@ -576,6 +582,11 @@ pub struct MotionTable<'a> {
     oil_rows_at: usize,
     /// Bytes of one anchor's one oil point's offset rows.
     oil_stride: usize,
+    /// Byte offset of oil point 0's telescope drift rows (a table of
+    /// several oil points); each further point follows at `drift_stride`.
+    drift_at: usize,
+    /// Bytes of one oil point's telescope drift rows.
+    drift_stride: usize,
 }
 
 /// Oil offset rows of a set for `nominal_rows` nominal rows at `stride`
@@ -897,6 +908,22 @@ impl Layout {
     /// Bytes of one set's nominal-ΔP offset rows.
     fn oil_stride(&self) -> usize {
         self.oil_rows().saturating_mul(JOINT_COUNT * 4)
+    }
+
+    /// Telescope drift row sets the table stores: one per oil point, none
+    /// for one oil point.
+    fn stored_drift_sets(&self) -> usize {
+        if self.oil_points >= 2 {
+            self.oil_points
+        } else {
+            0
+        }
+    }
+
+    /// Bytes of one oil point's telescope drift rows (one i32 per offset
+    /// row).
+    fn drift_stride(&self) -> usize {
+        self.oil_rows().saturating_mul(4)
     }
 }
 
@@ -1360,6 +1387,17 @@ fn check_rows(r: &Reader<'_>, layout: &Layout, load_rows_at: usize) -> Result<()
         ),
         "oil_dp_offset",
     )?;
+    let drift_at =
+        oil_rows_at.saturating_add(layout.oil_stride().saturating_mul(layout.stored_oil_sets()));
+    check(
+        words_valid(
+            r.bytes,
+            drift_at,
+            layout.oil_rows().saturating_mul(layout.stored_drift_sets()),
+            |v| joint_in_table_range(JointPos(v)),
+        ),
+        "oil_telescope_drift",
+    )?;
     Ok(())
 }
 
@@ -1435,8 +1473,13 @@ impl<'a> MotionTable<'a> {
         let load_stride = layout.load_stride();
         let oil_rows_at = load_rows_at
             .saturating_add(load_stride.saturating_mul(layout.load_points.saturating_sub(1)));
-        let crc_at = oil_rows_at
+        let drift_at = oil_rows_at
             .saturating_add(layout.oil_stride().saturating_mul(layout.stored_oil_sets()));
+        let crc_at = drift_at.saturating_add(
+            layout
+                .drift_stride()
+                .saturating_mul(layout.stored_drift_sets()),
+        );
         check_length_and_crc(&r, crc_at)?;
         check_scales_and_reserved(&r)?;
         let (header, name) = read_header(&r, &layout)?;
@@ -1459,6 +1502,8 @@ impl<'a> MotionTable<'a> {
             load_stride,
             oil_rows_at,
             oil_stride: layout.oil_stride(),
+            drift_at,
+            drift_stride: layout.drift_stride(),
         })
     }
 
@@ -1613,6 +1658,36 @@ impl<'a> MotionTable<'a> {
             .checked_div(u32::from(oil.row_stride))
             .unwrap_or(0);
         self.row_at(at, oil_row).map(Pascal)
+    }
+
+    /// The telescope's drift from its nominal extension at oil point
+    /// `point` and nominal row `row` (its offset row `row / oil_row_stride`;
+    /// 0 for a table of one oil point and past the last point) \[Q16 m\]:
+    /// the open-loop motion at that oil temperature less at the
+    /// recording's (FORMAT.md "Oil points").
+    pub fn telescope_oil_drift_at(&self, point: u8, row: u32) -> JointPos {
+        let oil = &self.header.oil;
+        if !oil.reads_temperature() || point >= oil.count {
+            return JointPos(0);
+        }
+        let oil_row = row
+            .min(self.last_row)
+            .checked_div(u32::from(oil.row_stride))
+            .unwrap_or(0);
+        let at = self
+            .drift_at
+            .saturating_add(self.drift_stride.saturating_mul(usize::from(point)))
+            .saturating_add(usize::try_from(oil_row).unwrap_or(0).saturating_mul(4));
+        JointPos(read_i32(self.bytes, at).unwrap_or(0))
+    }
+
+    /// The telescope's drift at nominal row `row`, blended between the oil
+    /// points as `points` says.
+    pub fn telescope_oil_drift_blended(&self, points: Blend, row: u32) -> JointPos {
+        let [drift, ..] = blended(points, |point| {
+            [self.telescope_oil_drift_at(point, row).0, 0, 0, 0]
+        });
+        JointPos(drift)
     }
 
     /// Nominal-ΔP offset at nominal row `row`, blended between the load

@@ -774,14 +774,27 @@ fn a_start_without_the_telescope_reference_is_refused() {
 fn run_with_telescope_switch(opens: u32) -> (Vec<(u32, f64, bool)>, crane_core::Status) {
     let mut spec = common::spec();
     spec.observed_joints = 0b0110;
-    let bytes = encode(&spec).unwrap();
-    let mut c = controller(&bytes);
-    start_run(&mut c);
+    run_with_telescope_switch_on(&encode(&spec).unwrap(), opens, readings)
+}
+
+/// As [`run_with_telescope_switch`] on the table `bytes`, each tick's
+/// readings `at(inner-boom ΔP)`.
+fn run_with_telescope_switch_on(
+    bytes: &[u8],
+    opens: u32,
+    at: impl Fn(f64) -> SensorReadings,
+) -> (Vec<(u32, f64, bool)>, crane_core::Status) {
+    let mut c = controller(bytes);
+    let r = at(consistent_dp(0));
+    assert_eq!(c.step(&r, NONE).status.state, State::Idle);
+    assert_eq!(c.step(&r, ENABLE).status.state, State::Armed);
+    let out = c.step(&r, START);
+    assert_eq!(out.status.state, State::Running, "{:?}", out.status);
     let mut seen = Vec::new();
     let mut last = None;
     for k in 1..60u32 {
         let out = c.step(
-            &readings(consistent_dp(k.min(49))),
+            &at(consistent_dp(k.min(49))),
             OperatorInputs {
                 telescope_reference: k < opens,
                 ..ENABLE
@@ -840,6 +853,61 @@ fn the_telescope_switch_edge_measures_the_telescope_offset() {
         other => panic!("{other:?}"),
     }
     assert_eq!(late.sample, 11, "{late:?}");
+}
+
+/// The telescope's oil drift. The fixture with oil points at 40 and 70 °C
+/// (no ΔP offsets) whose telescope drifts 0.02 m behind its plan at 70 °C
+/// and not at 40 °C. At 70 °C, before the switch's edge, the telescope's
+/// estimate is the nominal − 0.02 m, not observed; a telescope 0.0533 m
+/// behind its plan (the switch opens between samples 7 and 8) is
+/// 0.0333 m behind what the oil makes of it, within the 0.05 m limit, so
+/// the run finishes with the estimate at the nominal − 0.0533 m; at 40 °C
+/// the same telescope aborts (`DeviationExceeded` on q4), as without oil
+/// points; at 55 °C the drift is halfway, −0.01 m.
+#[test]
+fn the_telescope_takes_the_oil_drift_of_the_measured_temperature() {
+    let mut spec = common::spec();
+    spec.observed_joints = 0b0110;
+    let rows = spec.nominal.len();
+    let t = Celsius::from_f64;
+    spec.oil = crane_core::encode::OilSpec {
+        points: vec![t(40.0), t(70.0)],
+        load_anchors: 1,
+        row_stride: 1,
+        offsets: vec![vec![vec![[Pascal::from_raw(0); 4]; rows]; 2]],
+        telescope_drift: vec![
+            vec![JointPos::from_raw(0); rows],
+            vec![JointPos::from_f64(-0.02); rows],
+        ],
+        range: (t(39.0), t(71.0)),
+        sensor: crane_core::OilSensorCalibration::REFERENCE,
+    };
+    let bytes = encode(&spec).unwrap();
+    let oil_at = |c: f64| {
+        move |dp: f64| SensorReadings {
+            oil_counts: crane_core::OilSensorCalibration::REFERENCE.to_counts(c),
+            ..readings(dp)
+        }
+    };
+    let nominal = |k: u32| 0.5 + 0.5 * f64::from(k.min(45)) / 45.0;
+    let (seen, hot) = run_with_telescope_switch_on(&bytes, 8, oil_at(70.0));
+    assert_eq!(hot.state, State::Finished, "{hot:?}");
+    for (k, q4, observed) in seen {
+        let expected = nominal(k) - if k >= 8 { 0.0533 } else { 0.02 };
+        assert!(
+            (q4 - expected).abs() < 1e-3,
+            "sample {k}: {q4} against {expected}"
+        );
+        assert_eq!(observed, k >= 8, "sample {k}");
+    }
+    let (_, cold) = run_with_telescope_switch_on(&bytes, 8, oil_at(40.0));
+    assert!(
+        matches!(cold.fault, Some(Fault::DeviationExceeded { joint: 3, .. })),
+        "{cold:?}"
+    );
+    let (seen, _) = run_with_telescope_switch_on(&bytes, 20, oil_at(55.0));
+    let (k, q4, _) = seen[1];
+    assert!((q4 - (nominal(k) - 0.01)).abs() < 1e-4, "{q4}");
 }
 
 /// A fixture whose nominal slew turns from 0 to 0.3 rad over the run, the

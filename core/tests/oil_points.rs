@@ -15,7 +15,7 @@ mod common;
 use common::{readings, ENABLE, START};
 use crane_core::encode::{encode, fix_crc, LoadPointRows, LoadSpec, OilSpec};
 use crane_core::{
-    Celsius, Controller, Fault, Kilograms, MotionTable, OilSensorCalibration, Pascal,
+    Celsius, Controller, Fault, JointPos, Kilograms, MotionTable, OilSensorCalibration, Pascal,
     SensorReadings, State, TableError,
 };
 
@@ -46,6 +46,7 @@ fn oil(rows: usize) -> OilSpec {
         load_anchors: 1,
         row_stride: 1,
         offsets: vec![vec![row(200_000), row(0), row(-300_000)]],
+        telescope_drift: vec![vec![JointPos::from_raw(0); rows]; 3],
         range: (c(19.0), c(71.0)),
         sensor: OilSensorCalibration::REFERENCE,
     }
@@ -296,8 +297,20 @@ fn malformed_oil_fields_are_refused() {
             "oil_sensor.centi_per_count_q16"
         );
     }
+    // a telescope drift beyond the format's ±64 m (the last of the 3
+    // points' drift rows, 4 B each, before the CRC)
+    assert_eq!(
+        field(
+            edit(&|b| {
+                let at = b.len() - 8;
+                b[at..at + 4].copy_from_slice(&(65i32 << 16).to_le_bytes())
+            })
+            .unwrap_err()
+        ),
+        "oil_telescope_drift"
+    );
     // an offset row beyond the format's ±2^26 Pa
-    let last_row = good.len() - 4 - 16;
+    let last_row = good.len() - 4 - 3 * 4 * spec.nominal.len() - 16;
     assert_eq!(
         field(
             edit(&|b| b[last_row + 4..last_row + 8].copy_from_slice(&(1i32 << 27).to_le_bytes()))
@@ -341,6 +354,7 @@ fn anchored(stride: u8) -> crane_core::encode::TableSpec {
         load_anchors: 2,
         row_stride: stride,
         offsets: vec![vec![row(0), row(-300_000)], vec![row(0), row(-100_000)]],
+        telescope_drift: vec![vec![JointPos::from_raw(0); rows]; 2],
         range: (c(39.0), c(71.0)),
         sensor: OilSensorCalibration::REFERENCE,
     };
@@ -393,10 +407,14 @@ fn the_offsets_are_blended_by_load_between_the_anchors() {
             0
         );
     }
-    // the stored offsets: 2 anchors × 2 points × ⌈rows / stride⌉ rows of 16 B
+    // the stored offsets: 2 anchors × 2 points × ⌈rows / stride⌉ rows of
+    // 16 B, and the telescope's drift, 2 points × ⌈rows / stride⌉ of 4 B
     let rows = common::inner_boom_map_spec().nominal.len();
     let size = |stride: u8| encode(&anchored(stride)).unwrap().len();
-    assert_eq!(size(1) - size(3), 4 * 16 * (rows - rows.div_ceil(3)));
+    assert_eq!(
+        size(1) - size(3),
+        (4 * 16 + 2 * 4) * (rows - rows.div_ceil(3))
+    );
     // the encoder refuses offset sets for another number of anchors, and
     // more anchors than load points
     for anchors in [3u8, 4] {

@@ -115,6 +115,32 @@ fn table_size_per_second_at_100_hz() {
         bytes.len(),
         320 + 100 * 8 + 2 * 10 * 16 + 3 * 164 + 2 * (100 * 8 + 10 * 16) + 4
     );
+    // five oil points at three load anchors, an offset row every two
+    // nominal rows: 3 × 5 × 5 offset rows of 16 bytes and 5 × 5 telescope
+    // drift rows of 4
+    let celsius = |t: i32| crane_core::Celsius::from_raw(t * crane_core::Celsius::SCALE);
+    let oil_rows = 5;
+    spec.oil = crane_core::encode::OilSpec {
+        points: [20, 30, 40, 55, 70].map(celsius).to_vec(),
+        load_anchors: 3,
+        row_stride: 2,
+        offsets: vec![vec![vec![[Pascal::from_raw(0); 4]; oil_rows]; 5]; 3],
+        telescope_drift: vec![vec![JointPos::from_raw(0); oil_rows]; 5],
+        range: (celsius(19), celsius(71)),
+        sensor: crane_core::OilSensorCalibration::REFERENCE,
+    };
+    let bytes = encode(&spec).unwrap();
+    assert_eq!(
+        bytes.len(),
+        320 + 100 * 8
+            + 2 * 10 * 16
+            + 3 * 164
+            + 2 * (100 * 8 + 10 * 16)
+            + 3 * 5 * 5 * 16
+            + 5 * 5 * 4
+            + 4
+    );
+    spec.oil = crane_core::encode::OilSpec::default();
     // a further point without its rows is refused
     spec.load.further.pop();
     assert_eq!(
@@ -176,11 +202,14 @@ fn structural_errors_and_their_messages() {
     assert_eq!(e, TableError::BadMagic);
     assert_eq!(e.to_string(), "not a motion table (bad magic)");
 
-    let e = edit(|b| put_u16(b, 4, 9)).unwrap_err();
+    let e = edit(|b| put_u16(b, 4, 10)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "unsupported table format version 9 (this build reads 8)"
+        "unsupported table format version 10 (this build reads 9)"
     );
+    // a version-8 table (no telescope oil drift) says to re-bake it
+    let e = edit(|b| put_u16(b, 4, 8)).unwrap_err();
+    assert!(e.to_string().contains("version 8 is no longer read"), "{e}");
     // a version-7 table (no telescope reference switch) says to re-bake it
     let e = edit(|b| put_u16(b, 4, 7)).unwrap_err();
     assert!(e.to_string().contains("version 7 is no longer read"), "{e}");

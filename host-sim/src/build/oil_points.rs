@@ -1,6 +1,7 @@
 //! The bake's oil points (FORMAT.md, "Oil points"): the oil temperatures a
 //! table serves, and the nominal-ΔP offset rows measured at each, at each
-//! of its load anchors.
+//! of its load anchors, with the telescope's drift from its plan (one row
+//! set per point, the anchors' runs pooled).
 //!
 //! The pressure map, its bands and the supervision limits are fitted at
 //! the oil's reference temperature, as before. Then the finished table is
@@ -53,7 +54,7 @@ use rayon::prelude::*;
 
 use crane_core::encode::{OilSpec, TableSpec};
 use crane_core::mirror::MAX_DOMAIN_PA;
-use crane_core::{Celsius, OilSensorCalibration, Pascal, State};
+use crane_core::{Celsius, JointPos, OilSensorCalibration, Pascal, State};
 
 use crate::build::load_points::Loads;
 use crate::build::sessions::{
@@ -155,6 +156,7 @@ pub fn measure(
         load_anchors: u8::try_from(anchors.len()).unwrap_or(1),
         row_stride: OIL_ROW_STRIDE,
         offsets: zero,
+        telescope_drift: vec![vec![JointPos::from_raw(0); oil_rows]; points.len()],
         range: (
             Celsius::from_f64(points.first().copied().unwrap_or(0.0) - OIL_RANGE_MARGIN_C),
             Celsius::from_f64(points.last().copied().unwrap_or(0.0) + OIL_RANGE_MARGIN_C),
@@ -195,14 +197,78 @@ pub fn measure(
                 Some(
                     measured
                         .iter()
-                        .map(|at_t| offset_rows(at_t, reference, OIL_ROW_STRIDE))
+                        .map(|at_t| offset_rows(&dp_of(at_t), &dp_of(reference), OIL_ROW_STRIDE))
                         .collect(),
                 )
             })
             .collect::<Option<_>>()
             .unwrap_or_default();
+        oil.telescope_drift = telescope_drift(&sets, temperatures.len(), OIL_ROW_STRIDE);
     }
     Ok(oil)
+}
+
+/// The mean filtered ΔP [Pa] and telescope deviation from its nominal
+/// extension [m] at one nominal row, over the runs that reached it.
+#[derive(Debug, Clone, Copy)]
+struct RowMean {
+    dp: [f64; 4],
+    telescope: f64,
+}
+
+/// The filtered-ΔP column of a set's row means.
+fn dp_of(rows: &[Option<RowMean>]) -> Vec<Option<[f64; 4]>> {
+    rows.iter().map(|r| r.map(|r| r.dp)).collect()
+}
+
+/// The telescope drift rows of every oil point: per offset row, the mean
+/// over the load anchors and the `stride` nominal rows it stands for of
+/// the telescope's deviation at the point less at the reference (the
+/// anchors' sets in `sets`, `per_anchor` each: the reference, then every
+/// point). The oil moves the telescope by its viscosity, not by the load
+/// (the lab crane's pile-to-bunk at 72, 146 and 220 kg: the same drift
+/// within 0.3 mm, +8 mm at 20 °C and −11 mm at 70 °C from the 40 °C
+/// recording), so the anchors' runs are pooled; each value is held to the
+/// format's ±64 m.
+fn telescope_drift(
+    sets: &[Vec<Option<RowMean>>],
+    per_anchor: usize,
+    stride: u8,
+) -> Vec<Vec<JointPos>> {
+    let points = per_anchor.saturating_sub(1);
+    (1..=points)
+        .map(|point| {
+            let differences: Vec<Vec<Option<f64>>> = sets
+                .chunks(per_anchor)
+                .filter_map(|at_anchor| {
+                    let (reference, at_t) = (at_anchor.first()?, at_anchor.get(point)?);
+                    Some(
+                        at_t.iter()
+                            .zip(reference)
+                            .map(|(a, r)| Some(a.as_ref()?.telescope - r.as_ref()?.telescope))
+                            .collect(),
+                    )
+                })
+                .collect();
+            let rows = differences.first().map_or(0, Vec::len);
+            let stride = usize::from(stride.max(1));
+            (0..rows.div_ceil(stride))
+                .map(|row| {
+                    let reached: Vec<f64> = differences
+                        .iter()
+                        .flat_map(|d| d.iter().skip(row * stride).take(stride).flatten())
+                        .copied()
+                        .collect();
+                    let mean = if reached.is_empty() {
+                        0.0
+                    } else {
+                        reached.iter().sum::<f64>() / reached.len() as f64
+                    };
+                    JointPos::from_f64(mean.clamp(-64.0, 64.0))
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// The offset rows of one oil point: per offset row, the mean over the
@@ -254,8 +320,9 @@ fn mean_rows(
     offset: f64,
     stride: u32,
     rows: usize,
-) -> Result<Vec<Option<[f64; 4]>>, SimError> {
+) -> Result<Vec<Option<RowMean>>, SimError> {
     let mut sum = vec![[0.0f64; 4]; rows];
+    let mut telescope = vec![0.0f64; rows];
     let mut n = vec![0u32; rows];
     // every run asked before the first error is returned
     let logs: Vec<Result<_, SimError>> = (0..OIL_RUNS)
@@ -284,17 +351,29 @@ fn mean_rows(
                 continue;
             };
             let row = (sample / stride) as usize;
-            if let (Some(s), Some(k)) = (sum.get_mut(row), n.get_mut(row)) {
+            let Some(nominal) = tick.q_nominal else {
+                continue;
+            };
+            if let (Some(s), Some(q4), Some(k)) =
+                (sum.get_mut(row), telescope.get_mut(row), n.get_mut(row))
+            {
                 for (acc, v) in s.iter_mut().zip(tick.filtered_dp) {
                     *acc += f64::from(v);
                 }
+                *q4 += tick.q[3] - nominal[3];
                 *k += 1;
             }
         }
     }
     Ok(sum
         .into_iter()
+        .zip(telescope)
         .zip(n)
-        .map(|(s, k)| (k > 0).then(|| s.map(|v| v / f64::from(k))))
+        .map(|((s, q4), k)| {
+            (k > 0).then(|| RowMean {
+                dp: s.map(|v| v / f64::from(k)),
+                telescope: q4 / f64::from(k),
+            })
+        })
         .collect())
 }

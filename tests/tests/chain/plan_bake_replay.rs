@@ -349,6 +349,104 @@ fn a_heavy_crane_started_at_the_booms_corner_stays_in_its_band() {
     }
 }
 
+/// The telescope's oil drift a fresh pile-to-bunk table stores (core/FORMAT.md
+/// "Oil points") is what the crane does: on held-out runs (seeds the bake
+/// never used, 110 kg, a load between its anchors) the telescope's mean
+/// deviation from its plan at 20 and 70 °C less at the crane's own 40 °C
+/// is within 1.5 mm of the table's drift at that oil point at every row,
+/// where the drift itself reaches 5 mm or more. And the controller uses it:
+/// the telescope's estimate on those runs is within the 5 mm RMS
+/// (with the drift zeroed in the table, the 70 °C runs' estimate is not).
+#[test]
+fn the_telescope_oil_drift_in_the_table_is_the_cranes() {
+    use crane_sim::sim::conditions::Conditions;
+    let s = setup();
+    let b = baked(&s, "pile-to-bunk", &BakeSettings::default());
+    let table = crane_core::MotionTable::parse(&b.table).unwrap();
+    let stride = u32::from(table.header().nominal_stride);
+    let params = PlantParams::default_lab();
+    let seeds = [0xD81F_0001u64, 0xD81F_0002, 0xD81F_0003, 0xD81F_0004];
+    // per tick: (row, mean telescope deviation, estimate error squared)
+    let runs_at = |oil: Option<f64>, bytes: &[u8]| {
+        let c = Conditions {
+            payload_kg: Some(110.0),
+            oil_temperature_c: oil,
+            ..Conditions::default()
+        };
+        let plant = s.lab.under(&c, &params, "").unwrap().plant;
+        let mut deviation = std::collections::BTreeMap::<u32, (f64, u32)>::new();
+        let (mut squared, mut ticks) = (0.0, 0usize);
+        for seed in seeds {
+            let start = crane_sim::build::sessions::seeded_start(seed, 0.02);
+            let mut sensors = s.lab.sensors(seed);
+            let log = replay(bytes, &plant, &mut sensors, start, &Scenario::NOMINAL).unwrap();
+            assert_eq!(
+                log.final_state,
+                State::Finished,
+                "{oil:?}: {:?}",
+                log.events
+            );
+            for t in &log.ticks {
+                let (Some(n), Some(e), Some(k)) = (t.q_nominal, t.estimate, t.sample) else {
+                    continue;
+                };
+                squared += (e[3] - t.q[3]).powi(2);
+                ticks += 1;
+                if k % stride == 0 {
+                    let d = deviation.entry(k / stride).or_default();
+                    d.0 += t.q[3] - n[3];
+                    d.1 += 1;
+                }
+            }
+        }
+        let mean = deviation
+            .into_iter()
+            .map(|(row, (sum, n))| (row, sum / f64::from(n)))
+            .collect::<Vec<_>>();
+        (mean, (squared / ticks as f64).sqrt())
+    };
+    let (reference, _) = runs_at(None, &b.table);
+    let points = table.header().oil.points;
+    for (point, oil) in [(0u8, 20.0), (4, 70.0)] {
+        assert!((points[usize::from(point)].to_f64() - oil).abs() < 1e-6);
+        let (at_oil, rms) = runs_at(Some(oil), &b.table);
+        let mut largest = 0.0f64;
+        for ((row, d), (_, r)) in at_oil.iter().zip(&reference) {
+            let stored = table.telescope_oil_drift_at(point, *row).to_f64();
+            largest = largest.max(stored.abs());
+            assert!(
+                (d - r - stored).abs() < 1.5e-3,
+                "{oil} °C row {row}: the crane drifts {:.4} m, the table says {stored:.4}",
+                d - r
+            );
+        }
+        assert!(
+            largest >= 5e-3,
+            "{oil} °C: the drift is only {largest:.4} m"
+        );
+        assert!(rms <= 5e-3, "{oil} °C: telescope estimate {rms:.4} m RMS");
+    }
+    let mut zeroed = b.table.clone();
+    // five oil points' rows of 4 bytes
+    let drift_bytes = 5
+        * 4
+        * crane_core::table::oil_row_count(
+            usize::try_from(table_rows(&table)).unwrap(),
+            usize::from(table.header().oil.row_stride),
+        );
+    // the drift rows are the last section, before the CRC
+    let end = zeroed.len() - 4;
+    zeroed[end - drift_bytes..end].fill(0);
+    crane_core::encode::fix_crc(&mut zeroed);
+    let (_, without) = runs_at(Some(70.0), &zeroed);
+    assert!(without > 5e-3, "without the drift: {without:.4} m RMS");
+}
+
+/// Nominal rows of `table`.
+fn table_rows(table: &crane_core::MotionTable<'_>) -> u32 {
+    (table.header().sample_count - 1) / u32::from(table.header().nominal_stride) + 1
+}
+
 /// The start check on a freshly baked parabola (the bake's start tolerance
 /// and rest map): a crane at rest 0.05 or 0.1 rad off on q2 or q3 is
 /// refused at start, one 0.01 off starts and finishes (the start-check
