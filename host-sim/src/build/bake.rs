@@ -27,7 +27,7 @@ use sha2::{Digest, Sha256};
 
 use crate::build::calibrate::{
     band_run, fit_map, rows_of, MapFitReport, BAND_RUNS, MAP_ACTUATOR_BITS, OBSERVED_JOINTS,
-    OBSERVED_JOINTS_ANY_LOAD,
+    OBSERVED_JOINTS_ANY_LOAD, OPEN_LOOP_CORNER, TRIM_CORNER,
 };
 use crate::build::commissioning::{commissioning_plan, Kit, TrackingGains};
 use crate::build::load_points::{fit_rest_load, load_spec, LoadFit, Loads};
@@ -962,8 +962,11 @@ fn calibrate(
             // the runs the bands are taken from at the ends of the
             // envelope's tip masses and of the booms' start box
             let (start, conditions) = if run < BAND_RUNS {
-                let corners = spec.control == ControlMode::OpenLoop;
-                let (start, fraction) = band_run(run, seed, d, corners);
+                let corner = match spec.control {
+                    ControlMode::OpenLoop => OPEN_LOOP_CORNER,
+                    ControlMode::Trim(_) => TRIM_CORNER,
+                };
+                let (start, fraction) = band_run(run, seed, d, corner);
                 (start, loads.conditions_at(crane, seed, fraction))
             } else {
                 (seeded_start(seed, d), loads.conditions_for(crane, seed))

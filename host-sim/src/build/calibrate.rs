@@ -93,34 +93,55 @@ pub const BAND_RUNS: usize = 20;
 /// of q2 and q3, at the heaviest load point.
 const CORNER_RUNS: usize = 4;
 
+/// Where an open-loop table's corner runs put the booms: at the corners
+/// of the start box (a fraction 1 of its half-width; see [`band_run`]).
+pub const OPEN_LOOP_CORNER: f64 = 1.0;
+
+/// Where a trim table's corner runs put the booms: at half the start box's
+/// half-width (0.01 rad of ±0.02). The trim pulls a start offset in, and
+/// its correction's ΔP transient grows with the offset and the tip mass,
+/// so its healthy runs that left the band were heavy ones started with
+/// both booms 0.01–0.02 off (`crane-sim working-day`: 3 of 1,000, and 14
+/// of 3,000 more held-out draws, at 172–218 kg; the campaign's envelope
+/// corners 11 of 200 at 220 kg). Measured over the corner's size (the
+/// trimmed parabola; healthy runs stopped of 4,000 held-out working-day
+/// draws; the campaign's valve stuck at +0.3 at 72 kg and 70 °C, where a
+/// wider band is caught latest):
+///
+/// | corner | healthy stops | stuck valve |
+/// |---|---|---|
+/// | none (drawn) | 17 | within 0.15 m |
+/// | **0.5** | **3** | within 0.15 m |
+/// | 0.6 | 2 | within 0.15 m |
+/// | 0.75 | 0 | 0.32 m |
+/// | 1 | 0 of the first 1,000 | 0.36 m |
+///
+/// 0.5 keeps clear of the stuck valve's cliff, for one more weak valve
+/// (85% of the inner boom's command from mid-motion) stopped 0.164 m off
+/// the plan instead of within 0.15.
+pub const TRIM_CORNER: f64 = 0.5;
+
 /// The start and the tip mass (a fraction of the load points' span) of
 /// band run `k` (below [`BAND_RUNS`]) seeded `seed`. The first
-/// four (`CORNER_RUNS`) put both booms at a corner of the ±`offset` box (the
-/// slew and the telescope drawn) at the heaviest load point; the others
-/// are drawn within the box at tip masses spread evenly over the span, the
-/// ends included. Why: the band is the range its runs show, and the
-/// healthy runs that left it were the ones whose booms started near a
-/// corner with a heavy tip (the working day's 10 running stops of 4,000,
-/// at 129–212 kg with q2 and q3 both ±0.015–0.02; the campaign's 15 of
-/// 600 at the envelope's corners): with these four runs none of them
-/// stops, for 3 more weak valves not stopped within 0.15 m (9 of 1,092
-/// against 6). Corners at both ends of the span (8 runs) stopped none
-/// either but let 11 through, a dead valve among them; corners of q2, q3
-/// and q4 at both ends (16 runs) let 18 through. Without `corners` (a
-/// trim table's runs, which the trim pulls in from their starts) every run
-/// is drawn, the tip masses spread evenly: with corners the trimmed
-/// parabola let a valve stuck at +0.3 run 0.36 m off the plan at 72 kg and
-/// 70 °C.
-pub fn band_run(k: usize, seed: u64, offset: f64, corners: bool) -> ([f64; 4], f64) {
+/// four (`CORNER_RUNS`) put both booms at `corner`·`offset` with each sign
+/// pattern (the slew and the telescope drawn within ±`offset`) at the
+/// heaviest load point; the others are drawn within the box at tip masses
+/// spread evenly over the span, the ends included. Why: the band is the
+/// range its runs show, and the healthy runs that left it were the ones
+/// whose booms started near a corner with a heavy tip (open loop: the
+/// working day's 10 running stops of 4,000, at 129–212 kg with q2 and q3
+/// both ±0.015–0.02; the campaign's 15 of 600 at the envelope's corners):
+/// with these four runs none of them stops, for 3 more weak valves not
+/// stopped within 0.15 m (9 of 1,092 against 6). Corners at both ends of
+/// the span (8 runs) stopped none either but let 11 through, a dead valve
+/// among them; corners of q2, q3 and q4 at both ends (16 runs) let 18
+/// through. A trim table's corners are nearer ([`TRIM_CORNER`]).
+pub fn band_run(k: usize, seed: u64, offset: f64, corner: f64) -> ([f64; 4], f64) {
     let mut start = crate::build::sessions::seeded_start(seed, offset);
-    if !corners {
-        let spread = BAND_RUNS.saturating_sub(1).max(1);
-        return (start, k as f64 / spread as f64);
-    }
     if k < CORNER_RUNS {
-        let sign = |bit: usize| if k & (1 << bit) == 0 { -offset } else { offset };
-        start[1] = sign(0);
-        start[2] = sign(1);
+        let sign = |bit: usize| if k & (1 << bit) == 0 { -1.0 } else { 1.0 };
+        start[1] = sign(0) * corner * offset;
+        start[2] = sign(1) * corner * offset;
         (start, 1.0)
     } else {
         let spread = BAND_RUNS.saturating_sub(CORNER_RUNS + 1).max(1);
@@ -483,7 +504,7 @@ mod tests {
     #[test]
     fn band_runs_cover_the_booms_corners_at_the_heaviest_tip_mass() {
         let runs: Vec<_> = (0..BAND_RUNS)
-            .map(|k| band_run(k, 0x5EED + k as u64, 0.02, true))
+            .map(|k| band_run(k, 0x5EED + k as u64, 0.02, OPEN_LOOP_CORNER))
             .collect();
         let mut patterns: Vec<_> = runs[..CORNER_RUNS]
             .iter()
@@ -502,15 +523,14 @@ mod tests {
         for (start, _) in &runs {
             assert!(start.iter().all(|q| q.abs() <= 0.02));
         }
-        // without corners: every start drawn, the masses spread evenly
-        let drawn: Vec<_> = (0..BAND_RUNS)
-            .map(|k| band_run(k, 0x5EED + k as u64, 0.02, false))
+        // a trim table's: the same runs, the booms at half the box
+        let trim: Vec<_> = (0..BAND_RUNS)
+            .map(|k| band_run(k, 0x5EED + k as u64, 0.02, TRIM_CORNER))
             .collect();
-        assert_eq!((drawn[0].1, drawn[BAND_RUNS - 1].1), (0.0, 1.0));
-        assert!(drawn
-            .iter()
-            .zip(&runs)
-            .skip(CORNER_RUNS)
-            .all(|(d, r)| d.0 == r.0));
+        for (t, r) in trim.iter().zip(&runs).take(CORNER_RUNS) {
+            assert_eq!((t.0[1], t.0[2]), (r.0[1] * 0.5, r.0[2] * 0.5));
+            assert_eq!(t.1, 1.0);
+        }
+        assert_eq!(trim[CORNER_RUNS..], runs[CORNER_RUNS..]);
     }
 }

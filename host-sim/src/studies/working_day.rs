@@ -175,8 +175,9 @@ pub struct RunOutcome {
 }
 
 /// The crane `crane` under `draw`'s tip mass and oil temperature, valves
-/// sized on `nominal`, with its sensors' zeros shifted.
-fn run_one(
+/// sized on `nominal`, with its sensors' zeros shifted, plays `table` with
+/// the sensor faults `faults`: one working-day run.
+pub fn run_one(
     table: &[u8],
     crane: &SimCrane,
     nominal: &PlantParams,

@@ -349,6 +349,26 @@ fn a_heavy_crane_started_at_the_booms_corner_stays_in_its_band() {
     }
 }
 
+/// A freshly baked trimmed parabola on the working day's draws whose
+/// healthy runs left the band before its corner runs were at half the
+/// start box (`calibrate::TRIM_CORNER`): runs 403, 639 and 827 (178, 212
+/// and 201 kg, both booms 0.011–0.018 off with the same sign,
+/// `PressureOffBand` on the outer boom) now finish.
+#[test]
+fn a_heavy_trimmed_crane_started_near_the_booms_corner_stays_in_its_band() {
+    use crane_sim::studies::working_day::{draw, run_one, Vary};
+    let s = setup();
+    let b = baked(&s, "parabola-trim", &BakeSettings::default());
+    let params = PlantParams::default_lab();
+    let envelope = s.lab.params.envelope.unwrap();
+    for run in [403u64, 639, 827] {
+        let d = draw(&s.lab, &envelope, Vary::ALL, run);
+        assert!(d.payload_kg > 170.0, "run {run}: {d:?}");
+        let outcome = run_one(&b.table, &s.lab, &params, &d, &[]).unwrap();
+        assert_eq!(outcome.state, "finished", "run {run}: {outcome:?}");
+    }
+}
+
 /// The telescope's oil drift a fresh pile-to-bunk table stores (core/FORMAT.md
 /// "Oil points") is what the crane does: on held-out runs (seeds the bake
 /// never used, 110 kg, a load between its anchors) the telescope's mean
