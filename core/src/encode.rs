@@ -139,8 +139,9 @@ pub struct OilSpec {
     /// empty for one point.
     pub offsets: Vec<Vec<Vec<[Pascal; JOINT_COUNT]>>>,
     /// The telescope's drift from its nominal extension per oil point
-    /// (`telescope_drift[point]`, one per offset row, the open-loop motion
-    /// at that temperature less at the recording's); empty for one point.
+    /// (`telescope_drift[point]`, one per offset row: how far the open-loop
+    /// motion at that temperature departs from the plan, its start offset
+    /// taken out); empty for one point.
     pub telescope_drift: Vec<Vec<JointPos>>,
     /// Temperatures a start is accepted at.
     pub range: (Celsius, Celsius),

@@ -1663,8 +1663,8 @@ impl<'a> MotionTable<'a> {
     /// The telescope's drift from its nominal extension at oil point
     /// `point` and nominal row `row` (its offset row `row / oil_row_stride`;
     /// 0 for a table of one oil point and past the last point) \[Q16 m\]:
-    /// the open-loop motion at that oil temperature less at the
-    /// recording's (FORMAT.md "Oil points").
+    /// how far the open-loop motion at that oil temperature departs from
+    /// the plan, its start offset taken out (FORMAT.md "Oil points").
     pub fn telescope_oil_drift_at(&self, point: u8, row: u32) -> JointPos {
         let oil = &self.header.oil;
         if !oil.reads_temperature() || point >= oil.count {

@@ -7,7 +7,8 @@
 //! nominal, off by the start offset), the RMS error there and after it,
 //! and how well the edge itself measures the offset (its error at the
 //! edge): what a better edge measurement could still win and what it
-//! cannot (the offset before the edge, the open-loop drift after it).
+//! cannot (the offset before the edge, the open-loop scatter after it
+//! that the table's drift rows, "Oil points" step 4, do not hold).
 //! Run from the repository root:
 //! `cargo run --release -p crane-sim --example telescope_switch_budget`.
 

@@ -209,7 +209,8 @@ pub fn measure(
 }
 
 /// The mean filtered ΔP [Pa] and telescope deviation from its nominal
-/// extension [m] at one nominal row, over the runs that reached it.
+/// extension less the run's start offset [m] at one nominal row, over the
+/// runs that reached it.
 #[derive(Debug, Clone, Copy)]
 struct RowMean {
     dp: [f64; 4],
@@ -223,13 +224,16 @@ fn dp_of(rows: &[Option<RowMean>]) -> Vec<Option<[f64; 4]>> {
 
 /// The telescope drift rows of every oil point: per offset row, the mean
 /// over the load anchors and the `stride` nominal rows it stands for of
-/// the telescope's deviation at the point less at the reference (the
-/// anchors' sets in `sets`, `per_anchor` each: the reference, then every
-/// point). The oil moves the telescope by its viscosity, not by the load
-/// (the lab crane's pile-to-bunk at 72, 146 and 220 kg: the same drift
-/// within 0.3 mm, +8 mm at 20 °C and −11 mm at 70 °C from the 40 °C
-/// recording), so the anchors' runs are pooled; each value is held to the
-/// format's ±64 m.
+/// the telescope's deviation from its plan at the point, each run's start
+/// offset taken out (the anchors' sets in `sets`, `per_anchor` each: the
+/// reference, then every point). That is the open-loop motion's own
+/// departure from the plan (the feed-forward does not carry the telescope
+/// exactly: on fleet crane 1's circle, baked on it, 2 mm on average) and
+/// the oil's (the lab crane's pile-to-bunk runs 8 mm ahead of its 40 °C
+/// motion at 20 °C and 11 mm behind at 70 °C), neither of which the
+/// pressures see. Neither depends on the load (at 72, 146 and 220 kg the
+/// same within 0.3 mm), so the anchors' runs are pooled; each value is
+/// held to the format's ±64 m.
 fn telescope_drift(
     sets: &[Vec<Option<RowMean>>],
     per_anchor: usize,
@@ -241,13 +245,8 @@ fn telescope_drift(
             let differences: Vec<Vec<Option<f64>>> = sets
                 .chunks(per_anchor)
                 .filter_map(|at_anchor| {
-                    let (reference, at_t) = (at_anchor.first()?, at_anchor.get(point)?);
-                    Some(
-                        at_t.iter()
-                            .zip(reference)
-                            .map(|(a, r)| Some(a.as_ref()?.telescope - r.as_ref()?.telescope))
-                            .collect(),
-                    )
+                    let at_t = at_anchor.get(point)?;
+                    Some(at_t.iter().map(|a| Some(a.as_ref()?.telescope)).collect())
                 })
                 .collect();
             let rows = differences.first().map_or(0, Vec::len);
@@ -346,21 +345,25 @@ fn mean_rows(
         .collect();
     for log in logs {
         let log = log?;
+        // the telescope's deviation at the run's first running tick: its
+        // start offset, which the reference switch's edge measures
+        let mut start_offset = None;
         for tick in log.ticks.iter().filter(|t| t.state == State::Running) {
+            let Some(nominal) = tick.q_nominal else {
+                continue;
+            };
+            let start_offset = *start_offset.get_or_insert(tick.q[3] - nominal[3]);
             let Some(sample) = tick.sample.filter(|s| s % stride == 0) else {
                 continue;
             };
             let row = (sample / stride) as usize;
-            let Some(nominal) = tick.q_nominal else {
-                continue;
-            };
             if let (Some(s), Some(q4), Some(k)) =
                 (sum.get_mut(row), telescope.get_mut(row), n.get_mut(row))
             {
                 for (acc, v) in s.iter_mut().zip(tick.filtered_dp) {
                     *acc += f64::from(v);
                 }
-                *q4 += tick.q[3] - nominal[3];
+                *q4 += tick.q[3] - nominal[3] - start_offset;
                 *k += 1;
             }
         }

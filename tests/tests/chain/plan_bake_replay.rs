@@ -369,14 +369,15 @@ fn a_heavy_trimmed_crane_started_near_the_booms_corner_stays_in_its_band() {
     }
 }
 
-/// The telescope's oil drift a fresh pile-to-bunk table stores (core/FORMAT.md
+/// The telescope's drift a fresh pile-to-bunk table stores (core/FORMAT.md
 /// "Oil points") is what the crane does: on held-out runs (seeds the bake
 /// never used, 110 kg, a load between its anchors) the telescope's mean
-/// deviation from its plan at 20 and 70 °C less at the crane's own 40 °C
-/// is within 1.5 mm of the table's drift at that oil point at every row,
-/// where the drift itself reaches 5 mm or more. And the controller uses it:
-/// the telescope's estimate on those runs is within the 5 mm RMS
-/// (with the drift zeroed in the table, the 70 °C runs' estimate is not).
+/// deviation from its plan, each run's start offset taken out, at 20, 40
+/// and 70 °C is within 1.5 mm of the table's drift at that oil point at
+/// every row, where the drift itself reaches 5 mm or more at 20 and 70 °C.
+/// And the controller uses it: the telescope's estimate on those runs is
+/// within the 5 mm RMS (with the drift zeroed in the table, the
+/// 70 °C runs' estimate is not).
 #[test]
 fn the_telescope_oil_drift_in_the_table_is_the_cranes() {
     use crane_sim::sim::conditions::Conditions;
@@ -406,15 +407,17 @@ fn the_telescope_oil_drift_in_the_table_is_the_cranes() {
                 "{oil:?}: {:?}",
                 log.events
             );
+            let mut start_offset = None;
             for t in &log.ticks {
                 let (Some(n), Some(e), Some(k)) = (t.q_nominal, t.estimate, t.sample) else {
                     continue;
                 };
+                let start_offset = *start_offset.get_or_insert(t.q[3] - n[3]);
                 squared += (e[3] - t.q[3]).powi(2);
                 ticks += 1;
                 if k % stride == 0 {
                     let d = deviation.entry(k / stride).or_default();
-                    d.0 += t.q[3] - n[3];
+                    d.0 += t.q[3] - n[3] - start_offset;
                     d.1 += 1;
                 }
             }
@@ -425,23 +428,21 @@ fn the_telescope_oil_drift_in_the_table_is_the_cranes() {
             .collect::<Vec<_>>();
         (mean, (squared / ticks as f64).sqrt())
     };
-    let (reference, _) = runs_at(None, &b.table);
     let points = table.header().oil.points;
-    for (point, oil) in [(0u8, 20.0), (4, 70.0)] {
+    for (point, oil) in [(0u8, 20.0), (2, 40.0), (4, 70.0)] {
         assert!((points[usize::from(point)].to_f64() - oil).abs() < 1e-6);
         let (at_oil, rms) = runs_at(Some(oil), &b.table);
         let mut largest = 0.0f64;
-        for ((row, d), (_, r)) in at_oil.iter().zip(&reference) {
+        for (row, d) in &at_oil {
             let stored = table.telescope_oil_drift_at(point, *row).to_f64();
             largest = largest.max(stored.abs());
             assert!(
-                (d - r - stored).abs() < 1.5e-3,
-                "{oil} °C row {row}: the crane drifts {:.4} m, the table says {stored:.4}",
-                d - r
+                (d - stored).abs() < 1.5e-3,
+                "{oil} °C row {row}: the crane drifts {d:.4} m, the table says {stored:.4}"
             );
         }
         assert!(
-            largest >= 5e-3,
+            oil == 40.0 || largest >= 5e-3,
             "{oil} °C: the drift is only {largest:.4} m"
         );
         assert!(rms <= 5e-3, "{oil} °C: telescope estimate {rms:.4} m RMS");
