@@ -272,13 +272,19 @@ enum Command {
         #[arg(long)]
         scenario: Option<PathBuf>,
     },
-    /// The fault campaign: every library motion on the lab crane under
-    /// sensor, valve, start-offset, payload and operator faults plus nominal
-    /// runs; writes OUT/campaign.md and OUT/campaign.json.
+    /// The fault campaign: every library motion on a crane (the lab's by
+    /// default) under sensor, valve, start-offset, payload and operator
+    /// faults plus nominal runs; writes OUT/campaign.md and
+    /// OUT/campaign.json.
     Campaign {
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
+        /// The crane: lab, nominal, fleet:SEED or a plant file (play it the
+        /// tables baked on it, `--library`; `--envelope` needs its plant
+        /// file's [envelope]).
+        #[arg(long, default_value = "lab")]
+        crane: String,
         /// Folder of the baked tables (read only).
         #[arg(long, default_value = DEFAULT_LIBRARY)]
         library: PathBuf,
@@ -286,7 +292,7 @@ enum Command {
         #[arg(long, default_value_t = 100)]
         runs: usize,
         /// Run the matrix at three tip masses (empty grapple, halfway,
-        /// rated) × two oil temperatures (the envelope's ends) of the lab
+        /// rated) × two oil temperatures (the envelope's ends) of the
         /// crane's envelope too, each into OUT/NAME.
         #[arg(long)]
         envelope: bool,
@@ -884,10 +890,11 @@ fn run(cli: Cli) -> Result<(), SimError> {
     match cli.command {
         Command::Campaign {
             out,
+            crane,
             library,
             runs,
             envelope,
-        } => campaign(&setup, &out, &library, runs, envelope),
+        } => campaign(&setup, &out, &crane, &library, runs, envelope),
         Command::Demo {
             out,
             specs,
@@ -1022,17 +1029,18 @@ fn keygen(out: &Path) -> Result<(), SimError> {
 fn campaign(
     setup: &Setup,
     out: &Path,
+    crane: &str,
     library: &Path,
     runs: usize,
     envelope: bool,
 ) -> Result<(), SimError> {
     check_count("--runs", runs, 100_000)?;
     let started = Instant::now();
-    let lab = crane_at(setup.dt, "lab", &setup.params, &setup.crane)?;
+    let crane = crane_at(setup.dt, crane, &setup.params, &setup.crane)?;
     if envelope {
-        campaign_over_envelope(setup, out, library, runs, &lab)?;
+        campaign_over_envelope(setup, out, library, runs, &crane)?;
     }
-    let campaign = crane_sim::studies::campaign::run(library, &lab, &setup.params, runs, true)?;
+    let campaign = crane_sim::studies::campaign::run(library, &crane, &setup.params, runs, true)?;
     crane_sim::error::create_dir(out)?;
     write(&out.join("campaign.md"), campaign.markdown().as_bytes())?;
     let json = serde_json::to_string_pretty(&campaign)?;
@@ -1049,17 +1057,20 @@ fn campaign(
     Ok(())
 }
 
-/// The campaign at the lab crane's envelope corners (three tip masses ×
-/// two oil temperatures), each into `out/NAME`, with a line per corner.
+/// The campaign at the crane's envelope corners (three tip masses × two
+/// oil temperatures), each into `out/NAME`, with a line per corner.
 fn campaign_over_envelope(
     setup: &Setup,
     out: &Path,
     library: &Path,
     runs: usize,
-    lab: &cranes::SimCrane,
+    base: &cranes::SimCrane,
 ) -> Result<(), SimError> {
-    let e = lab.params.envelope.ok_or_else(|| {
-        SimError::Invalid("--envelope: the lab crane's plant file states no [envelope]".into())
+    let e = base.params.envelope.ok_or_else(|| {
+        SimError::Invalid(format!(
+            "--envelope: crane {}: its plant file states no [envelope]",
+            base.label
+        ))
     })?;
     let masses = [
         e.grapple_kg,
@@ -1074,8 +1085,8 @@ fn campaign_over_envelope(
                 ..Default::default()
             };
             let crane = cranes::SimCrane {
-                label: format!("lab at {kg:.0} kg, {t:.0} °C"),
-                ..lab.under(&conditions, &setup.params, "").map_err(|f| {
+                label: format!("{} at {kg:.0} kg, {t:.0} °C", base.label),
+                ..base.under(&conditions, &setup.params, "").map_err(|f| {
                     SimError::Invalid(format!("--envelope: {}: {}", f.field, f.reason))
                 })?
             };

@@ -1162,6 +1162,30 @@ fn campaign_writes_its_reports() {
         stderr.starts_with("error: ") && stderr.lines().count() == 1,
         "{stderr}"
     );
+    // another crane: its label in the report; a bad one is one error line
+    let fleet = dir.join("f");
+    let r = run(&[
+        "campaign",
+        "--out",
+        fleet.to_str().unwrap(),
+        "--runs",
+        "1",
+        "--crane",
+        "fleet:3",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let md = std::fs::read_to_string(fleet.join("campaign.md")).unwrap();
+    assert!(md.contains("Crane fleet:3, every library motion"), "{md}");
+    assert_error(
+        &run(&[
+            "campaign",
+            "--out",
+            out.to_str().unwrap(),
+            "--crane",
+            "fleet:x",
+        ]),
+        &["--crane fleet:x: the fleet seed must be a whole number"],
+    );
 }
 
 /// Standard output closed or full, an output file that is a device or a

@@ -1,5 +1,6 @@
 //! The fault campaign (`crane-sim campaign`): every library motion replayed
-//! on the lab crane in its table's control mode (open loop, or with the
+//! on a crane (the lab's by default; `--crane`, with its own tables) in its
+//! table's control mode (open loop, or with the
 //! trim) under a matrix of faults and operator actions, with what the
 //! controller did about each.
 //!
@@ -135,6 +136,8 @@ pub struct Outcome {
 /// The campaign's result.
 #[derive(Debug, Clone, Serialize)]
 pub struct Campaign {
+    /// The crane it ran on (its label).
+    pub crane: String,
     /// Every fault and operator scenario.
     pub outcomes: Vec<Outcome>,
     /// The nominal runs of each motion, summarized.
@@ -574,6 +577,7 @@ pub fn run(
         .collect();
     bar.finish_and_clear();
     Ok(Campaign {
+        crane: crane.label.clone(),
         outcomes: outcomes?,
         nominal: summaries?,
     })
@@ -646,9 +650,9 @@ impl Campaign {
     /// scenario that is not ok (nominal runs: the first
     /// [`LISTED_NOMINAL_FAILURES`] per motion, and how many more).
     pub fn markdown(&self) -> String {
-        let mut md = String::from(
-            "# Fault campaign\n\n\
-             Lab crane, every library motion played in its table's control mode (open loop, or with the trim: `parabola-trim`; `crane-sim campaign`). \
+        let mut md = format!("# Fault campaign\n\nCrane {}, ", self.crane);
+        md.push_str(
+            "every library motion played in its table's control mode (open loop, or with the trim: `parabola-trim`; `crane-sim campaign`). \
              ok: a fault run stopped or finished with the tip within 0.15 m of the plan and no end-stop contact while it ran (a stop counts as safe only if the crane was still near its plan); \
              for nominal runs and starts 0.01 off: finished. Latency: ticks from the fault's first tick to the abort. \
              End-stop contact: runs in which a joint entered its end-stop margin while the motion ran (up to the abort tick); \
@@ -813,6 +817,7 @@ mod tests {
         let expected: Vec<usize> = (0..1000).step_by(3).take(LISTED_NOMINAL_FAILURES).collect();
         assert_eq!(listed, expected);
         let campaign = Campaign {
+            crane: "lab".into(),
             outcomes: Vec::new(),
             nominal: vec![s],
         };
