@@ -26,7 +26,9 @@
 //! Only integer arithmetic, all of it checked or saturating: the same table
 //! and inputs give the same outputs, bit for bit, on every target.
 
-use crate::estimator::{estimate, estimate_map, DpFilter, Estimate, MapEstimate, LOAD_UNIT_KG};
+use crate::estimator::{
+    band_scale_q16, estimate, estimate_map, DpFilter, Estimate, MapEstimate, LOAD_UNIT_KG,
+};
 use crate::fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
 use crate::load::{blend_rows, Blend};
 use crate::oil::OilAverage;
@@ -566,6 +568,9 @@ pub struct Controller<'a> {
     /// The estimated tip mass above the first load point, Q16 units of
     /// [`LOAD_UNIT_KG`]: the pressure map's load input.
     load_dm: i32,
+    /// The expected-ΔP band's width at the estimated tip mass, Q16 of the
+    /// stored width (`estimator::band_scale_q16`; 1 if not scaled).
+    band_scale_q16: i32,
     /// The oil temperature transmitter's rest average (a table of several
     /// oil points).
     oil_average: OilAverage,
@@ -645,6 +650,7 @@ impl<'a> Controller<'a> {
             blend: Blend::default(),
             oil_anchors: Blend::default(),
             load_dm: 0,
+            band_scale_q16: 1 << 16,
             oil_average: OilAverage::default(),
             oil_counts: 0,
             oil_temperature: table.header().oil.points[0],
@@ -706,6 +712,12 @@ impl<'a> Controller<'a> {
             .header()
             .oil
             .anchor_blend(self.blend, model.count);
+        let heaviest = model
+            .points
+            .get(usize::from(model.count.saturating_sub(1)))
+            .copied()
+            .unwrap_or_default();
+        self.band_scale_q16 = band_scale_q16(self.table.header().band_mass, self.load, heaviest);
         // both within ±2^26 (parser, estimate clamp): no wrap
         self.load_dm = self
             .load
@@ -950,6 +962,7 @@ impl<'a> Controller<'a> {
                     &self.filter.output(),
                     &self.start_deviation,
                     self.load_dm,
+                    self.band_scale_q16,
                 ))
             }
         }

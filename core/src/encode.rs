@@ -219,6 +219,10 @@ pub struct TableSpec {
     /// Half-width of the telescope reference switch's window around q4(0)
     /// (0: the table does not use the switch).
     pub telescope_reference_window: JointPos,
+    /// The booms' equivalent tip mass M₀ the expected-ΔP band's width
+    /// scales with (FORMAT.md "Supervision: the expected-ΔP band"); 0: the
+    /// band is not scaled.
+    pub band_mass: Kilograms,
     /// Open loop, or the pressure-feedback trim with its fields.
     pub control: ControlMode,
     /// Load points and the rest estimate of the tip mass.
@@ -551,6 +555,11 @@ fn put_identity(bytes: &mut [u8], spec: &TableSpec, samples: u32, e: &EstimatorH
         bytes,
         offset::TELESCOPE_REFERENCE_WINDOW,
         &spec.telescope_reference_window.0.to_le_bytes(),
+    );
+    put(
+        bytes,
+        offset::BAND_MASS,
+        &spec.band_mass.raw().to_le_bytes(),
     );
     put(
         bytes,

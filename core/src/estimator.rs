@@ -34,7 +34,7 @@
 //! each product is below 2⁵², a joint's sum below 9·2⁵² < 2⁵⁶, and
 //! s·b_i ≤ 2⁶⁰.
 
-use crate::fixed::{JointPos, Pascal};
+use crate::fixed::{JointPos, Kilograms, Pascal};
 use crate::table::{MotionTable, Segment, WindowLayout};
 use crate::JOINT_COUNT;
 
@@ -195,12 +195,14 @@ pub struct MapEstimate {
 
 /// Every actuator's map input x_a = ΔP_f,a − ΔP_nom,a clamped to the
 /// window's domain (`lows`, `highs`: its little-endian words), and the
-/// bits of the actuators outside it.
+/// bits of the actuators outside it or outside it narrowed to
+/// `band_scale_q16` of its width ([`band_scale_q16`]).
 fn domain_inputs(
     lows: &[u8],
     highs: &[u8],
     nominal_dp: &[Pascal; JOINT_COUNT],
     filtered_dp: &[Pascal; JOINT_COUNT],
+    band_scale_q16: i32,
 ) -> ([i32; JOINT_COUNT], u8) {
     let mut x = [0i32; JOINT_COUNT];
     let mut off_band = 0u8;
@@ -211,7 +213,7 @@ fn domain_inputs(
         .zip(lows.chunks_exact(4).zip(highs.chunks_exact(4)))
         .zip([1u8, 2, 4, 8])
     {
-        let (input, off) = clamped_input(*f, *n, le_word(lo), le_word(hi));
+        let (input, off) = clamped_input(*f, *n, le_word(lo), le_word(hi), band_scale_q16);
         *slot = input;
         if off {
             off_band |= bit;
@@ -252,9 +254,15 @@ fn ordered_inputs(
 /// start deviation of joint k (Q16, held to ±16) that the rest window
 /// measured when the run started. Joints outside `layout.joints` get
 /// `nominal`, flagged unobserved. Every actuator outside its domain (map
-/// actuator or not) is reported in [`MapEstimate::off_band`]. Magnitudes:
+/// actuator or not), or outside it narrowed to `band_scale_q16` of its
+/// width at the run's tip mass ([`band_scale_q16`]; 2¹⁶: not narrowed),
+/// is reported in [`MapEstimate::off_band`]. Magnitudes:
 /// |clamp(x)| ≤ 2²⁶ (parser), |K| < 2³¹, |b| ≤ 2²²: the sum stays below
 /// 2⁶⁰, exact in i64.
+// the window, its layout, the nominal motion and ΔP, the measured ΔP, and
+// the run's start deviation, tip mass and band scale: each an input of
+// the same evaluation, none derived from another
+#[allow(clippy::too_many_arguments)]
 pub fn estimate_map(
     window: &[u8],
     layout: &WindowLayout,
@@ -263,6 +271,7 @@ pub fn estimate_map(
     filtered_dp: &[Pascal; JOINT_COUNT],
     start_deviation: &[i32; JOINT_COUNT],
     load_dm: i32,
+    band_scale_q16: i32,
 ) -> MapEstimate {
     let dm = load_dm.clamp(-LOAD_INPUT_LIMIT, LOAD_INPUT_LIMIT);
     // the baker's layout with every offset known at compile time
@@ -275,6 +284,7 @@ pub fn estimate_map(
                 filtered_dp,
                 start_deviation,
                 dm,
+                band_scale_q16,
             );
         }
     }
@@ -294,6 +304,7 @@ pub fn estimate_map(
         section(layout.domain_high(), layout.prior()),
         nominal_dp,
         filtered_dp,
+        band_scale_q16,
     );
     let (inputs, starts) = ordered_inputs(layout, &x, start_deviation);
     let gains = section(layout.gains(), layout.domain_low());
@@ -360,6 +371,44 @@ fn load_input(x: i32, dm: i32) -> i32 {
 
 /// A little-endian i32 of a 4-byte slice (0 for another length).
 #[inline(always)]
+/// The expected-ΔP band's width at tip mass `load`, Q16 of its stored
+/// width (FORMAT.md "Supervision: the expected-ΔP band"): (M₀ + m̂) /
+/// (M₀ + m_max) with M₀ the table's `band_mass` (the booms' equivalent
+/// tip mass) and m_max its heaviest load point, at most 1 (a table only
+/// narrows the band it was measured with); 1 for `band_mass` 0 (not
+/// scaled). The ΔP a pose error makes grows with the mass the booms hold,
+/// so a band measured over every load is wider than a light crane needs.
+pub fn band_scale_q16(band_mass: Kilograms, load: Kilograms, heaviest: Kilograms) -> i32 {
+    const ONE: i32 = 1 << 16;
+    let m0 = i64::from(band_mass.raw());
+    if m0 <= 0 {
+        return ONE;
+    }
+    // masses within ±2^26 Q16 (parser, estimate clamp): no overflow
+    let num = m0.saturating_add(i64::from(load.raw().max(0)));
+    let den = m0.saturating_add(i64::from(heaviest.raw().max(0)));
+    let scale = num
+        .saturating_mul(i64::from(ONE))
+        .checked_div(den)
+        .unwrap_or(i64::from(ONE));
+    i32::try_from(scale.clamp(0, i64::from(ONE))).unwrap_or(ONE)
+}
+
+/// Whether the ΔP deviation `x` lies outside the band [`lo`, `hi`]
+/// narrowed about its middle to `scale_q16` of its width
+/// ([`band_scale_q16`]): |2x − (lo + hi)| > (hi − lo)·scale. With x and
+/// the band ends within ±2²⁷ Pa (parser, filter), 2x − (lo + hi) stays
+/// within ±2²⁹ and (hi − lo)·scale within 2⁴⁵.
+#[inline(always)]
+fn outside_narrowed(x: i32, lo: i32, hi: i32, scale_q16: i32) -> bool {
+    let from_middle = x
+        .wrapping_mul(2)
+        .wrapping_sub(lo.wrapping_add(hi))
+        .unsigned_abs();
+    let scaled_width = i64::from(hi.wrapping_sub(lo)).wrapping_mul(i64::from(scale_q16)) >> 16;
+    i64::from(from_middle) > scaled_width
+}
+
 fn le_word(b: &[u8]) -> i32 {
     b.try_into().map_or(0, i32::from_le_bytes)
 }
@@ -375,9 +424,18 @@ fn word_at<const N: usize>(window: &[u8; N], at: usize) -> i32 {
 /// be clamped. i32 throughout, so that the products after are single
 /// `smlal`s: saturating cannot change the clamped value (|lo|, |hi| ≤ 2²⁶).
 #[inline(always)]
-fn clamped_input(filtered: Pascal, nominal: Pascal, lo: i32, hi: i32) -> (i32, bool) {
+fn clamped_input(
+    filtered: Pascal,
+    nominal: Pascal,
+    lo: i32,
+    hi: i32,
+    band_scale_q16: i32,
+) -> (i32, bool) {
     let raw = filtered.0.saturating_sub(nominal.0);
-    (raw.min(hi).max(lo), raw < lo || raw > hi)
+    let off = raw < lo
+        || raw > hi
+        || (band_scale_q16 < 1 << 16 && outside_narrowed(raw, lo, hi, band_scale_q16));
+    (raw.min(hi).max(lo), off)
 }
 
 /// A start deviation as the prior term takes it: held to ±16 rad/m (2²⁰ in
@@ -451,6 +509,7 @@ fn estimate_baker_layout(
     filtered_dp: &[Pascal; JOINT_COUNT],
     start_deviation: &[i32; JOINT_COUNT],
     dm: i32,
+    band_scale_q16: i32,
 ) -> MapEstimate {
     const LOWS: usize = 48;
     const HIGHS: usize = 64;
@@ -462,7 +521,7 @@ fn estimate_baker_layout(
             word_at(window, LOWS.wrapping_add(at)),
             word_at(window, HIGHS.wrapping_add(at)),
         );
-        let (input, off) = clamped_input(*f, *n, lo, hi);
+        let (input, off) = clamped_input(*f, *n, lo, hi, band_scale_q16);
         *slot = input;
         if off {
             off_band |= 1 << a;
@@ -718,6 +777,62 @@ fn joints_of<const N: usize>(block: &[u8], s: i64) -> [JointPos; JOINT_COUNT] {
 mod tests {
     use super::*;
     use crate::table::MAX_ORDER;
+
+    fn kg(m: i32) -> Kilograms {
+        Kilograms::from_raw(m << 16)
+    }
+
+    /// (M₀ + m) / (M₀ + m_max): 300 kg of booms, 100 of 200 kg → 400/500;
+    /// at or above the heaviest point 1 (never wider); M₀ 0: not scaled.
+    #[test]
+    fn the_band_scale_is_the_mass_ratio_at_most_one() {
+        assert_eq!(band_scale_q16(kg(300), kg(100), kg(200)), 52_428);
+        assert_eq!(band_scale_q16(kg(300), kg(200), kg(200)), 1 << 16);
+        assert_eq!(band_scale_q16(kg(300), kg(250), kg(200)), 1 << 16);
+        assert_eq!(band_scale_q16(kg(0), kg(10), kg(200)), 1 << 16);
+        assert_eq!(band_scale_q16(kg(300), kg(-5), kg(200)), 39_321);
+        let extreme = band_scale_q16(Kilograms::from_raw(i32::MAX), kg(0), kg(1000));
+        assert!((0..=1 << 16).contains(&extreme));
+    }
+
+    /// A band [−100, 300] kPa (middle 100, half-width 200) narrowed to a
+    /// half: [0, 200]; x = 210 and −1 kPa are off it, 190 and 0 on it;
+    /// at a scale of 1 the whole band.
+    #[test]
+    fn the_narrowed_band_keeps_its_middle() {
+        let layout = WindowLayout::new(0b0110, 0b1110);
+        assert_eq!(layout.len(), 112);
+        let mut window = [0u8; 112];
+        for a in 0..JOINT_COUNT {
+            window[layout.domain_low() + 4 * a..][..4]
+                .copy_from_slice(&(-100_000i32).to_le_bytes());
+            window[layout.domain_high() + 4 * a..][..4].copy_from_slice(&300_000i32.to_le_bytes());
+        }
+        let nominal = [Pascal(1_000_000); JOINT_COUNT];
+        let filtered = [
+            Pascal(1_210_000),
+            Pascal(1_190_000),
+            Pascal(1_000_000),
+            Pascal(999_000),
+        ];
+        let off = |scale: i32| {
+            estimate_map(
+                &window,
+                &layout,
+                &[JointPos(0); JOINT_COUNT],
+                &nominal,
+                &filtered,
+                &[0; JOINT_COUNT],
+                0,
+                scale,
+            )
+            .off_band
+        };
+        assert_eq!(off(1 << 15), 0b1001);
+        assert_eq!(off(1 << 16), 0);
+        assert!(outside_narrowed(-1, 0, 10, 1 << 16));
+        assert!(!outside_narrowed(0, 0, 10, 1 << 16));
+    }
 
     /// The basis of degree `order` (`basis_of` dispatched like `estimate`),
     /// padded with zeros to MAX_ORDER + 1 entries.

@@ -99,7 +99,7 @@ pub mod offset {
     pub const CONTROL_MODE: usize = 179;
     pub const SLEW_REFERENCE_WINDOW: usize = 180;
     pub const TELESCOPE_REFERENCE_WINDOW: usize = 184;
-    pub const RESERVED_188: usize = 188;
+    pub const BAND_MASS: usize = 188;
     pub const TRIM_GAIN: usize = 192;
     pub const TRIM_AUTHORITY: usize = 208;
     pub const TRIM_SATURATION_TICKS: usize = 216;
@@ -541,6 +541,9 @@ pub struct TableHeader {
     /// initial extension [m, Q16]: the switch is made while |q4 − q4(0)|
     /// is below it. 0: the table does not use the switch.
     pub telescope_reference_window: JointPos,
+    /// The booms' equivalent tip mass M₀ the expected-ΔP band's width
+    /// scales with (`estimator::band_scale_q16`); 0: not scaled.
+    pub band_mass: Kilograms,
     /// (Pressure map) bit a set: the map's gains use actuator a's ΔP
     /// (0 for kind 1).
     pub map_actuators: u8,
@@ -1014,7 +1017,6 @@ fn check_scales_and_reserved(r: &Reader<'_>) -> Result<(), TableError> {
         });
     }
     let reserved = [
-        offset::RESERVED_188..offset::TRIM_GAIN,
         offset::RESERVED_226..offset::LOAD_POINTS,
         offset::RESERVED_314..offset::OIL_SENSOR_PER_COUNT,
     ]
@@ -1059,6 +1061,11 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
         r,
         offset::TELESCOPE_REFERENCE_WINDOW,
         "telescope_reference_window",
+    )?;
+    let band_mass = Kilograms::from_raw(r.i32(offset::BAND_MASS)?);
+    check(
+        (0..=Kilograms::TABLE_LIMIT).contains(&band_mass.raw()),
+        "band_mass",
     )?;
     let filter_alpha_q16 = r.u16(offset::FILTER_ALPHA)?;
     check(filter_alpha_q16 >= 1, "filter_alpha")?;
@@ -1135,6 +1142,7 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
         fingerprint,
         slew_reference_window,
         telescope_reference_window,
+        band_mass,
         map_actuators: layout.map_actuators,
         control: read_control(r, layout.observed_joints)?,
         load: read_load(r, layout.load_points)?,

@@ -84,6 +84,7 @@ fn hand_derived_map() {
         &dp,
         &[0; 4],
         0,
+        1 << 16,
     );
     assert_eq!(m.off_band, 0);
     let e = m.estimate;
@@ -113,6 +114,7 @@ fn hand_derived_map() {
         &dp,
         &[0; 4],
         0,
+        1 << 16,
     );
     let e = m.estimate;
     assert!((e.joints[2].to_f64() - (-1.0 - 0.002 + 0.1)).abs() < 2e-5);
@@ -132,11 +134,22 @@ fn hand_derived_map() {
         &nominal_dp,
         &start,
         0,
+        1 << 16,
     )
     .estimate;
     assert!((e.joints[3].to_f64() - (0.8 + 0.024)).abs() < 2e-5, "{e:?}");
     // a window of the wrong size: nominal, every joint unobserved
-    let e = estimate_map(&[0; 7], &layout(), &nominal, &nominal_dp, &dp, &[0; 4], 0).estimate;
+    let e = estimate_map(
+        &[0; 7],
+        &layout(),
+        &nominal,
+        &nominal_dp,
+        &dp,
+        &[0; 4],
+        0,
+        1 << 16,
+    )
+    .estimate;
     assert_eq!((e.joints, e.unobserved), (nominal, 0b1111));
 }
 
@@ -179,7 +192,7 @@ proptest! {
         prop_assert!(w.fits(&layout));
         let bytes = w.to_bytes(&layout);
         prop_assert_eq!(bytes.len(), layout.len());
-        let m = estimate_map(&bytes, &layout, &nominal.map(JointPos::from_raw), &ndp.map(Pascal::from_raw), &dp.map(Pascal::from_raw), &start, dm);
+        let m = estimate_map(&bytes, &layout, &nominal.map(JointPos::from_raw), &ndp.map(Pascal::from_raw), &dp.map(Pascal::from_raw), &start, dm, 1 << 16);
         let e = m.estimate;
         for a in 0..4 {
             let x = i64::from(dp[a]) - i64::from(ndp[a]);

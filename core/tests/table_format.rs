@@ -327,7 +327,14 @@ fn value_range_errors() {
         edit_fixed(|b| put_u16(b, 150, 0)),
         out_of_range("filter_alpha")
     );
-    assert_eq!(edit_fixed(|b| b[191] = 1), out_of_range("reserved"));
+    assert_eq!(edit_fixed(|b| b[226] = 1), out_of_range("reserved"));
+    // the band's scale mass (offset 188): 0 … 1000 kg
+    assert_eq!(edit_fixed(|b| b[191] = 0x80), out_of_range("band_mass"));
+    assert_eq!(
+        edit_fixed(|b| put_i32(b, 188, 1001 << 16)),
+        out_of_range("band_mass")
+    );
+    assert_eq!(edit_fixed(|b| put_i32(b, 188, 1000 << 16)), Ok(()));
     assert_eq!(
         edit_fixed(|b| put_i32(b, nominal_dp0 + 8, 1 << 27)),
         out_of_range("nominal_dp")

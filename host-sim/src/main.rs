@@ -762,6 +762,17 @@ fn report_bake(
             "  supervision: deviation limit q2 {:.4} q3 {:.4} rad, q4 {:.4} m, growth limit q2 {:.4} q3 {:.4} (0: not judged) over {} ticks; start tolerance q2 {:.4} q3 {:.4} rad, q4 {:.4} m",
             d[1], d[2], d[3], g[1], g[2], h.deviation_ticks, t[1], t[2], t[3]
         );
+        let m0 = h.band_mass.to_f64();
+        if m0 > 0.0 {
+            let load = &h.load;
+            let lightest = load.points[0];
+            let heaviest = load.points[usize::from(load.count.saturating_sub(1))];
+            let scale = crane_core::estimator::band_scale_q16(h.band_mass, lightest, heaviest);
+            say!(
+                "  expected-ΔP band: width scaled with the tip mass, M0 = {m0:.1} kg ({:.2} of it at the lightest load point)",
+                f64::from(scale) / 65536.0
+            );
+        }
     }
     if let Some(t) = &baked.trim {
         say!(

@@ -896,6 +896,7 @@ fn table_spec(
         fingerprint,
         slew_reference_window: JointPos::from_f64(settings.slew_reference_window),
         telescope_reference_window: JointPos::from_f64(settings.telescope_reference_window),
+        band_mass: crane_core::Kilograms::from_raw(0),
         control: ControlMode::OpenLoop,
         load: load_spec(loads, further),
         oil: OilSpec::single(Celsius::from_f64(crane.params.oil_temperature())),
@@ -921,7 +922,8 @@ fn encode_spec(spec: &TableSpec) -> Result<Vec<u8>, SimError> {
 /// the table in its control mode with the map `played` (one fitted
 /// before) or, with `None`, an empty map, under which a trim table's
 /// correction is zero: so a trim table's map can be refitted on the runs
-/// of the trim that reads it.
+/// of the trim that reads it. Also returns the band's scale mass M₀ [kg]
+/// (`calibrate::band_mass`; 0: not scaled).
 fn calibrate(
     spec: &TableSpec,
     sessions: &dyn Sessions,
@@ -929,7 +931,7 @@ fn calibrate(
     loads: &Loads,
     settings: &BakeSettings,
     played: Option<&[WindowSpec]>,
-) -> Result<(Vec<WindowSpec>, MapFitReport), SimError> {
+) -> Result<(Vec<WindowSpec>, MapFitReport, f64), SimError> {
     let samples = spec.valve_commands.len() as u32;
     let window_samples = settings.window_samples(spec.table_period_us);
     let windows = window_count(samples, window_samples) as usize;
@@ -1003,7 +1005,25 @@ fn calibrate(
     if specs.is_empty() {
         specs.push(WindowSpec::default());
     }
-    Ok((specs, report))
+    // the band's width scaled with the tip mass, open-loop tables only: a
+    // trim table's at the same headroom stopped 2 more of 4,000 held-out
+    // healthy working-day runs (and a nominal campaign run at 72 kg),
+    // for a valve stuck at +0.3 on fleet crane 1 at 36 kg stopped 0.16 m
+    // off the plan instead of 0.35
+    let band_mass = if loads.varies() && spec.control == ControlMode::OpenLoop {
+        let first = loads.points.first().copied().unwrap_or(0.0);
+        let heaviest = loads.points.last().copied().unwrap_or(0.0);
+        crate::build::calibrate::band_mass(
+            &rows,
+            &specs,
+            settings.calibration_runs,
+            first,
+            heaviest,
+        )
+    } else {
+        0.0
+    };
+    Ok((specs, report, band_mass))
 }
 
 /// Tracks, calibrates, gates and encodes an existing plan with the
@@ -1173,14 +1193,15 @@ fn fit_estimator_of(
             // the map before, so that it is fitted on the motions the
             // trimmed crane makes; and it has no prior term (see
             // `TRIM_REFITS`)
-            let (mut windows, mut report) =
+            let (mut windows, mut report, mut band_mass) =
                 calibrate(spec, sessions, crane, loads, settings, None)?;
             if trimmed {
                 for _ in 0..TRIM_REFITS {
-                    (windows, report) =
+                    (windows, report, band_mass) =
                         calibrate(spec, sessions, crane, loads, settings, Some(&windows))?;
                 }
             }
+            spec.band_mass = crane_core::Kilograms::from_f64(band_mass);
             let window_samples = settings.window_samples(spec.table_period_us);
             spec.estimator = EstimatorSpec::PressureMap {
                 window_samples,

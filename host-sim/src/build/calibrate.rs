@@ -149,6 +149,79 @@ pub fn band_run(k: usize, seed: u64, offset: f64, corner: f64) -> ([f64; 4], f64
     }
 }
 
+/// How much of a band's width its own runs may use at the scaled band
+/// before they count against it: 1/1.5, the share the baker's band leaves
+/// the data it is taken from at the span's end (its margin is a quarter
+/// of the span on each side, [`DOMAIN_MARGIN`]), so that the narrowed band
+/// keeps that margin at every tip mass.
+pub const BAND_SCALE_HEADROOM: f64 = 1.5;
+
+/// The booms' equivalent tip mass M₀ of the band's scale
+/// (`crane_core::estimator::band_scale_q16`, FORMAT.md "Supervision: the
+/// expected-ΔP band") \[kg\]: the smallest M₀ with which every band row
+/// (the first [`BAND_RUNS`] moving runs and the static poses, `rows` at
+/// tip masses the controller estimated, the first load point
+/// `first_kg` plus δm) keeps `BAND_SCALE_HEADROOM` × its distance from its
+/// window's band middle within the band narrowed to (M₀ + m̂)/(M₀ +
+/// `heaviest_kg`), at most the format's 1000 kg (a light row that would
+/// need more keeps less headroom, never less than its own band: the
+/// narrowed band still holds every band row); 0 (not scaled) when a light
+/// row needs the whole width or no row is lighter than the heaviest
+/// point.
+///
+/// Measured (open-loop tables; trim tables are not scaled, see the
+/// bake): the lab library's M₀ 362 kg (circle), 627 (parabola), 987
+/// (pile-to-bunk), 0.75–0.88 of the width at 72 kg; fleet crane 1's own
+/// pile-to-bunk at 1000 kg (its 36 kg empty grapple, 0.85): its outer-boom
+/// valve dead at 36 kg stopped 0.154 m off the plan instead of 0.257;
+/// no healthy run stopped in 5,000 working-day runs per motion on either
+/// crane (`crane-sim working-day`, every condition drawn).
+pub fn band_mass(
+    rows: &[Row],
+    windows: &[WindowSpec],
+    moving_runs: usize,
+    first_kg: f64,
+    heaviest_kg: f64,
+) -> f64 {
+    let mut m0 = 0.0f64;
+    let mut light_rows = false;
+    for r in rows
+        .iter()
+        .filter(|r| r.run < BAND_RUNS || r.run >= moving_runs)
+    {
+        let Some(w) = windows.get(r.window) else {
+            continue;
+        };
+        let m = first_kg + r.dm * LOAD_UNIT_KG;
+        for a in 0..4 {
+            let (lo, hi) = (
+                f64::from(w.domain[a].0.raw()),
+                f64::from(w.domain[a].1.raw()),
+            );
+            let half = 0.5 * (hi - lo);
+            if half <= 0.0 {
+                continue;
+            }
+            let needed = BAND_SCALE_HEADROOM * (r.x[a] - 0.5 * (lo + hi)).abs() / half;
+            if m >= heaviest_kg {
+                continue;
+            }
+            light_rows = true;
+            if needed >= 1.0 {
+                return 0.0;
+            }
+            // (M0 + m) / (M0 + m_max) >= needed
+            m0 = m0.max((needed * heaviest_kg - m) / (1.0 - needed));
+        }
+    }
+    if !light_rows {
+        0.0
+    } else {
+        // at least 1 kg: 0 means not scaled
+        m0.clamp(1.0, 1000.0)
+    }
+}
+
 /// One calibration row: the window, the filtered-ΔP deviation and the true
 /// position deviation.
 #[derive(Debug, Clone, Copy)]

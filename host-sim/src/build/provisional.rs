@@ -23,11 +23,13 @@ pub fn open_range(mut spec: TableSpec) -> TableSpec {
     spec
 }
 
-/// `spec` with its deviation limits and start tolerances at `NO_LIMIT`:
-/// the provisional table of the bake's own replays (calibration,
-/// start check, validation), which the supervisor must not cut short.
+/// `spec` with its deviation limits and start tolerances at `NO_LIMIT`
+/// and its band not narrowed by the tip mass: the provisional table of
+/// the bake's own replays (calibration, start check, validation), which
+/// the supervisor must not cut short.
 pub fn without_supervision(spec: TableSpec) -> TableSpec {
     let mut spec = open_range(spec);
+    spec.band_mass = Kilograms::from_raw(0);
     spec.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
     spec.max_deviation_growth = [JointPos::from_raw(0); 4];
     spec.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];

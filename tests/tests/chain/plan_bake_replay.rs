@@ -349,6 +349,58 @@ fn a_heavy_crane_started_at_the_booms_corner_stays_in_its_band() {
     }
 }
 
+/// The expected-ΔP band narrowed at a light tip mass (core/FORMAT.md
+/// "Supervision: the expected-ΔP band", offset 188): fleet crane 1's own
+/// pile-to-bunk, its empty grapple (36 kg) at 20 °C, the outer-boom valve
+/// dead from the start, six sensor-noise seeds. With the band scaled (M₀
+/// at the format's 1000 kg, 0.85 of the width at 36 kg) `PressureOffBand`
+/// stops it 0.18–0.23 m off the plan (the campaign's seed: 0.154); with
+/// the table's band mass zeroed (the band as measured over every load)
+/// 0.264 m on every seed (the campaign's: 0.257). Each seed is stopped
+/// earlier by more than 10 mm.
+#[test]
+fn a_light_crane_with_a_dead_valve_is_stopped_earlier_by_the_narrowed_band() {
+    use crane_sim::replays::replay::{ValveFault, ValveFaultKind};
+    use crane_sim::sim::conditions::Conditions;
+    let s = setup();
+    let params = PlantParams::default_lab();
+    let fleet = cranes::build("fleet:1", &params, &Crane::umea_lab()).unwrap();
+    let spec = MotionSpec::from_file(&spec("pile-to-bunk")).unwrap();
+    let b = bake(&spec, &s.nominal, &fleet, &BakeSettings::default(), [0; 16]).unwrap();
+    let table = crane_core::MotionTable::parse(&b.table).unwrap();
+    assert!(table.header().band_mass.to_f64() > 0.0);
+    let empty = Conditions {
+        payload_kg: Some(36.0),
+        oil_temperature_c: Some(20.0),
+        ..Conditions::default()
+    };
+    let plant = fleet.under(&empty, &params, "").unwrap().plant;
+    let dead = Scenario {
+        valve_faults: vec![ValveFault {
+            valve: 2,
+            from_tick: Scenario::NOMINAL.start_at,
+            kind: ValveFaultKind::Dead,
+        }],
+        ..Scenario::NOMINAL
+    };
+    let tip_at_stop = |bytes: &[u8], seed: u64| {
+        let mut sensors = fleet.sensors(seed);
+        let log = replay(bytes, &plant, &mut sensors, [0.0; 4], &dead).unwrap();
+        assert_eq!(log.final_state, State::Aborted, "{:?}", log.events);
+        metrics(&log).tip_max_m
+    };
+    let mut unscaled = b.table.clone();
+    unscaled[crane_core::table::offset::BAND_MASS..][..4].fill(0);
+    crane_core::encode::fix_crc(&mut unscaled);
+    for seed in 0xDEAD_0000..0xDEAD_0006u64 {
+        let (narrowed, whole) = (tip_at_stop(&b.table, seed), tip_at_stop(&unscaled, seed));
+        assert!(
+            narrowed + 0.01 < whole,
+            "seed {seed:#x}: narrowed band {narrowed:.3} m, whole band {whole:.3} m"
+        );
+    }
+}
+
 /// A freshly baked trimmed parabola on the working day's draws whose
 /// healthy runs left the band before its corner runs were at half the
 /// start box (`calibrate::TRIM_CORNER`): runs 403, 639 and 827 (178, 212
