@@ -174,8 +174,8 @@ pub const BAND_SCALE_HEADROOM: f64 = 1.5;
 /// (pile-to-bunk), 0.75–0.88 of the width at 72 kg; fleet crane 1's own
 /// pile-to-bunk at 1000 kg (its 36 kg empty grapple, 0.85): its outer-boom
 /// valve dead at 36 kg stopped 0.154 m off the plan instead of 0.257;
-/// no healthy run stopped in 5,000 working-day runs per motion on either
-/// crane (`crane-sim working-day`, every condition drawn).
+/// no healthy run of these tables stopped in 5,000 working-day runs per
+/// motion on either crane (`crane-sim working-day`'s five variants).
 pub fn band_mass(
     rows: &[Row],
     windows: &[WindowSpec],
