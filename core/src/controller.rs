@@ -712,12 +712,8 @@ impl<'a> Controller<'a> {
             .header()
             .oil
             .anchor_blend(self.blend, model.count);
-        let heaviest = model
-            .points
-            .get(usize::from(model.count.saturating_sub(1)))
-            .copied()
-            .unwrap_or_default();
-        self.band_scale_q16 = band_scale_q16(self.table.header().band_mass, self.load, heaviest);
+        self.band_scale_q16 =
+            band_scale_q16(self.table.header().band_mass, self.load, model.heaviest());
         // both within ±2^26 (parser, estimate clamp): no wrap
         self.load_dm = self
             .load

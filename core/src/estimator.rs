@@ -369,8 +369,6 @@ fn load_input(x: i32, dm: i32) -> i32 {
     i32::try_from(z).unwrap_or(0)
 }
 
-/// A little-endian i32 of a 4-byte slice (0 for another length).
-#[inline(always)]
 /// The expected-ΔP band's width at tip mass `load`, Q16 of its stored
 /// width (FORMAT.md "Supervision: the expected-ΔP band"): (M₀ + m̂) /
 /// (M₀ + m_max) with M₀ the table's `band_mass` (the booms' equivalent
@@ -394,7 +392,7 @@ pub fn band_scale_q16(band_mass: Kilograms, load: Kilograms, heaviest: Kilograms
     i32::try_from(scale.clamp(0, i64::from(ONE))).unwrap_or(ONE)
 }
 
-/// Whether the ΔP deviation `x` lies outside the band [`lo`, `hi`]
+/// Whether the ΔP deviation `x` lies outside the band [lo, hi]
 /// narrowed about its middle to `scale_q16` of its width
 /// ([`band_scale_q16`]): |2x − (lo + hi)| > (hi − lo)·scale. With x and
 /// the band ends within ±2²⁷ Pa (parser, filter), 2x − (lo + hi) stays
@@ -409,6 +407,8 @@ fn outside_narrowed(x: i32, lo: i32, hi: i32, scale_q16: i32) -> bool {
     i64::from(from_middle) > scaled_width
 }
 
+/// A little-endian i32 of a 4-byte slice (0 for another length).
+#[inline(always)]
 fn le_word(b: &[u8]) -> i32 {
     b.try_into().map_or(0, i32::from_le_bytes)
 }

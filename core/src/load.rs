@@ -61,6 +61,14 @@ pub struct Blend {
 }
 
 impl LoadModel {
+    /// The heaviest load point's tip mass (the last in use).
+    pub fn heaviest(&self) -> Kilograms {
+        self.points
+            .get(usize::from(self.count.saturating_sub(1)))
+            .copied()
+            .unwrap_or_default()
+    }
+
     /// The tip mass the rest ΔPs `rest` say, against the first load
     /// point's nominal ΔP at sample 0 `nominal_rest`.
     pub fn estimate(

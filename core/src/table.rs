@@ -1661,11 +1661,15 @@ impl<'a> MotionTable<'a> {
         let at = self
             .oil_rows_at
             .saturating_add(self.oil_stride.saturating_mul(set));
-        let oil_row = row
-            .min(self.last_row)
-            .checked_div(u32::from(oil.row_stride))
-            .unwrap_or(0);
-        self.row_at(at, oil_row).map(Pascal)
+        self.row_at(at, self.oil_row(row)).map(Pascal)
+    }
+
+    /// The oil offset row (and telescope drift row) nominal row `row`
+    /// takes: `row / oil_row_stride`, the last nominal row's past the end.
+    fn oil_row(&self, row: u32) -> u32 {
+        row.min(self.last_row)
+            .checked_div(u32::from(self.header.oil.row_stride))
+            .unwrap_or(0)
     }
 
     /// The telescope's drift from its nominal extension at oil point
@@ -1678,14 +1682,14 @@ impl<'a> MotionTable<'a> {
         if !oil.reads_temperature() || point >= oil.count {
             return JointPos(0);
         }
-        let oil_row = row
-            .min(self.last_row)
-            .checked_div(u32::from(oil.row_stride))
-            .unwrap_or(0);
         let at = self
             .drift_at
             .saturating_add(self.drift_stride.saturating_mul(usize::from(point)))
-            .saturating_add(usize::try_from(oil_row).unwrap_or(0).saturating_mul(4));
+            .saturating_add(
+                usize::try_from(self.oil_row(row))
+                    .unwrap_or(0)
+                    .saturating_mul(4),
+            );
         JointPos(read_i32(self.bytes, at).unwrap_or(0))
     }
 

@@ -764,10 +764,11 @@ fn report_bake(
         );
         let m0 = h.band_mass.to_f64();
         if m0 > 0.0 {
-            let load = &h.load;
-            let lightest = load.points[0];
-            let heaviest = load.points[usize::from(load.count.saturating_sub(1))];
-            let scale = crane_core::estimator::band_scale_q16(h.band_mass, lightest, heaviest);
+            let scale = crane_core::estimator::band_scale_q16(
+                h.band_mass,
+                h.load.points[0],
+                h.load.heaviest(),
+            );
             say!(
                 "  expected-ΔP band: width scaled with the tip mass, M0 = {m0:.1} kg ({:.2} of it at the lightest load point)",
                 f64::from(scale) / 65536.0

@@ -193,6 +193,9 @@ pub fn band_mass(
             continue;
         };
         let m = first_kg + r.dm * LOAD_UNIT_KG;
+        if m >= heaviest_kg {
+            continue;
+        }
         for a in 0..4 {
             let (lo, hi) = (
                 f64::from(w.domain[a].0.raw()),
@@ -203,9 +206,6 @@ pub fn band_mass(
                 continue;
             }
             let needed = BAND_SCALE_HEADROOM * (r.x[a] - 0.5 * (lo + hi)).abs() / half;
-            if m >= heaviest_kg {
-                continue;
-            }
             light_rows = true;
             if needed >= 1.0 {
                 return 0.0;

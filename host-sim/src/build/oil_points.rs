@@ -242,21 +242,19 @@ fn telescope_drift(
     let points = per_anchor.saturating_sub(1);
     (1..=points)
         .map(|point| {
-            let differences: Vec<Vec<Option<f64>>> = sets
+            // each anchor's row means at this point
+            let deviations: Vec<&Vec<Option<RowMean>>> = sets
                 .chunks(per_anchor)
-                .filter_map(|at_anchor| {
-                    let at_t = at_anchor.get(point)?;
-                    Some(at_t.iter().map(|a| Some(a.as_ref()?.telescope)).collect())
-                })
+                .filter_map(|at_anchor| at_anchor.get(point))
                 .collect();
-            let rows = differences.first().map_or(0, Vec::len);
+            let rows = deviations.first().map_or(0, |d| d.len());
             let stride = usize::from(stride.max(1));
             (0..rows.div_ceil(stride))
                 .map(|row| {
-                    let reached: Vec<f64> = differences
+                    let reached: Vec<f64> = deviations
                         .iter()
                         .flat_map(|d| d.iter().skip(row * stride).take(stride).flatten())
-                        .copied()
+                        .map(|m| m.telescope)
                         .collect();
                     let mean = if reached.is_empty() {
                         0.0
