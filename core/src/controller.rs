@@ -158,7 +158,8 @@ pub enum Fault {
     /// [`Controller::abort_external`].
     OutputFailed,
     /// A pressure channel stayed frozen while the motion says its
-    /// actuator's pressure must change (`plausibility`).
+    /// actuator's pressure must change, or longer than a live transducer's
+    /// noise lets a reading hold (`plausibility`).
     SensorStuck {
         /// Channel (2·actuator for chamber A, +1 for B).
         channel: u8,
@@ -404,7 +405,7 @@ impl core::fmt::Display for Fault {
             ),
             Fault::SensorStuck { channel } => write!(
                 f,
-                "pressure channel {channel} is stuck: frozen while the motion says it must change"
+                "pressure channel {channel} is stuck: frozen while the motion or the transducer's noise says it must change"
             ),
             Fault::SensorJump { channel, counts } => write!(
                 f,
@@ -642,7 +643,11 @@ impl<'a> Controller<'a> {
             filter: DpFilter::new(),
             start_estimate: None,
             start_deviation: [0; JOINT_COUNT],
-            stuck: StuckDetector::with_max_step(&table.header().sensor, limits.max_reading_step),
+            stuck: StuckDetector::with_max_step(
+                &table.header().sensor,
+                limits.max_reading_step,
+                limits.max_frozen_ticks,
+            ),
             trim_ticks: 0,
             trim: [0; JOINT_COUNT],
             smoother: trim::Smoother::default(),

@@ -16,12 +16,19 @@
 //! one with odds of about 0.15, so 19 repeats in a row have odds of about
 //! 2·10⁻¹⁶. A transducer that flickers by one count while stuck is not
 //! caught by this rule (it needs a band, which costs twice the
-//! instructions per tick for the same false-alarm odds). A
-//! channel of an actuator the motion does not move (the slew in the
-//! library's motions) is never judged: a frozen reading there says nothing
-//! the motion contradicts. Detection takes [`WINDOW_TICKS`] (0.2 s at the
-//! product's 10 ms period) once the motion has changed the actuator's
-//! nominal ΔP by 20 kPa.
+//! instructions per tick for the same false-alarm odds). Detection takes
+//! [`WINDOW_TICKS`] (0.2 s at the product's 10 ms period) once the motion
+//! has changed the actuator's nominal ΔP by 20 kPa.
+//!
+//! **An actuator the motion holds still** (the slew in most of the
+//! library's motions): its chamber pressures hold too, so only the
+//! transducer's noise moves the reading. A channel that holds one count for
+//! the firmware's
+//! [`SafetyLimits::max_frozen_ticks`](crate::SafetyLimits) (40 ticks,
+//! 0.4 s) is stuck whatever the nominal does: a live reference transducer
+//! repeats its last count 39 times in a row with odds of about
+//! 0.15³⁹ ≈ 10⁻³². This needs transducer noise of at least about one count
+//! RMS: the reference transducer's 20 kPa is 2.6 counts.
 //!
 //! **Rate of change.** A reading that differs from the previous running
 //! tick's by more than the firmware's
@@ -62,6 +69,8 @@ struct Window {
 pub struct StuckDetector {
     windows: [Window; PRESSURE_CHANNELS],
     max_step_counts: u16,
+    /// Ticks after which a held reading is stuck whatever the nominal does.
+    max_frozen_ticks: u16,
     /// The limit of this tick: none on a run's first (no previous reading).
     step_limit: u16,
 }
@@ -84,24 +93,35 @@ impl Default for StuckDetector {
 }
 
 impl StuckDetector {
-    /// A detector with every channel's window empty and no rate limit.
+    /// A detector with every channel's window empty, no rate limit and no
+    /// frozen-reading limit (a channel is judged only while its actuator's
+    /// nominal ΔP changes).
     pub const fn new() -> StuckDetector {
-        StuckDetector::with_step_counts(u16::MAX)
+        StuckDetector::with_limits(u16::MAX, u16::MAX)
     }
 
     /// A detector whose rate limit is `max_step` in the counts of `sensor`
-    /// (rounded down, at least one count).
-    pub fn with_max_step(sensor: &SensorCalibration, max_step: Pascal) -> StuckDetector {
+    /// (rounded down, at least one count), and that judges a channel stuck
+    /// once it has held one count for `max_frozen_ticks` running ticks
+    /// whatever the nominal does.
+    pub fn with_max_step(
+        sensor: &SensorCalibration,
+        max_step: Pascal,
+        max_frozen_ticks: u16,
+    ) -> StuckDetector {
         // counts = Pa·2^16 / (Pa per count·2^16); a scale of 0 is refused by
         // the parser, and a scale so fine that the limit exceeds u16 counts
         // leaves no limit
         let counts = (i64::from(max_step.0.max(0)) << 16)
             .checked_div(i64::from(sensor.pa_per_count_q16))
             .unwrap_or(i64::MAX);
-        StuckDetector::with_step_counts(u16::try_from(counts.max(1)).unwrap_or(u16::MAX))
+        StuckDetector::with_limits(
+            u16::try_from(counts.max(1)).unwrap_or(u16::MAX),
+            max_frozen_ticks,
+        )
     }
 
-    const fn with_step_counts(max_step_counts: u16) -> StuckDetector {
+    const fn with_limits(max_step_counts: u16, max_frozen_ticks: u16) -> StuckDetector {
         const EMPTY: Window = Window {
             held: 0,
             ticks: 0,
@@ -110,13 +130,14 @@ impl StuckDetector {
         StuckDetector {
             windows: [EMPTY; PRESSURE_CHANNELS],
             max_step_counts,
+            max_frozen_ticks,
             step_limit: u16::MAX,
         }
     }
 
     /// The same detector with every window emptied (a new run).
     pub fn restarted(&self) -> StuckDetector {
-        StuckDetector::with_step_counts(self.max_step_counts)
+        StuckDetector::with_limits(self.max_step_counts, self.max_frozen_ticks)
     }
 
     /// One running tick with the raw `counts` of every channel at nominal
@@ -154,10 +175,10 @@ impl StuckDetector {
         }
     }
 
-    /// The first candidate channel (a bit of `candidates`) whose actuator's
-    /// nominal ΔP, `nominal_dp(row)`, changed by at least
-    /// [`MIN_NOMINAL_CHANGE_PA`] between its window's start and `row`: the
-    /// stuck channel.
+    /// The first candidate channel (a bit of `candidates`) that has held
+    /// its reading for the detector's `max_frozen_ticks`, or whose actuator's nominal
+    /// ΔP, `nominal_dp(row)`, changed by at least [`MIN_NOMINAL_CHANGE_PA`]
+    /// between its window's start and `row`: the stuck channel.
     pub fn judge(
         &self,
         candidates: u8,
@@ -172,6 +193,9 @@ impl StuckDetector {
                 candidates & 1u8.checked_shl(u32::from(*channel)).unwrap_or(0) != 0
             })
             .find_map(|(w, channel)| {
+                if w.ticks >= self.max_frozen_ticks {
+                    return Some(channel);
+                }
                 let actuator = usize::from(channel >> 1);
                 let then = nominal_dp(w.start_row);
                 let change = now
@@ -219,9 +243,31 @@ mod tests {
         assert_eq!(d.judge(0b0011_0011, 19, nominal), None);
     }
 
+    /// A channel of an actuator the motion holds still is stuck once it
+    /// has held one count for the frozen-reading limit (40 ticks here, and
+    /// not a tick before), whatever its nominal does; a live one (±2
+    /// counts) never is.
+    #[test]
+    fn a_frozen_channel_of_a_still_actuator_is_stuck_after_the_long_window() {
+        let mut d =
+            StuckDetector::with_max_step(&SensorCalibration::REFERENCE, Pascal(i32::MAX), 40);
+        let still_nominal = |_: u32| [Pascal(0); JOINT_COUNT];
+        for row in 0..39 {
+            let mut counts = STILL;
+            counts[1] = if row % 2 == 0 { 998 } else { 1002 };
+            let candidates = d.update(&counts, row).stuck_candidates;
+            assert_eq!(d.judge(candidates, row, still_nominal), None, "row {row}");
+        }
+        let mut counts = STILL;
+        counts[1] = 1002;
+        let candidates = d.update(&counts, 39).stuck_candidates;
+        assert_eq!(candidates & 0b10, 0, "the live channel");
+        assert_eq!(d.judge(candidates, 39, still_nominal), Some(0));
+    }
+
     /// A live channel (noise of ±2 counts) is never a candidate, however
     /// long it runs; a frozen one whose actuator's nominal changes by less
-    /// than 20 kPa is not judged stuck.
+    /// than 20 kPa is not judged stuck (no frozen-reading limit).
     #[test]
     fn live_channels_and_still_motions_are_not_stuck() {
         let mut d = StuckDetector::new();
@@ -242,7 +288,11 @@ mod tests {
     /// previous reading to compare with.
     #[test]
     fn a_reading_that_jumps_further_than_a_chamber_pressure_is_caught() {
-        let mut d = StuckDetector::with_max_step(&SensorCalibration::REFERENCE, Pascal(2_500_000));
+        let mut d = StuckDetector::with_max_step(
+            &SensorCalibration::REFERENCE,
+            Pascal(2_500_000),
+            u16::MAX,
+        );
         let mut counts = STILL;
         counts[5] = 3000;
         assert_eq!(d.update(&counts, 0).jumped, 0, "first tick");

@@ -46,6 +46,13 @@ pub struct SafetyLimits {
     /// field: the firmware's own plausibility rule
     /// (`plausibility`).
     pub max_reading_step: Pascal,
+    /// Most running ticks one chamber reading may hold the very same count,
+    /// whatever the motion does; longer aborts
+    /// ([`crate::Fault::SensorStuck`]). A property of the board's
+    /// transducers and ADC (their noise), so no table field: the firmware's
+    /// own plausibility rule (`plausibility`). `u16::MAX`: a channel is
+    /// only judged while its actuator's nominal ΔP changes.
+    pub max_frozen_ticks: u16,
     /// Smallest and largest slew reference window a table may set: the
     /// start needs the switch made, so a window must exist and be narrower
     /// than the start offset that must be refused.
@@ -121,6 +128,16 @@ impl SafetyLimits {
         // most. Five times that, and half the 5 MPa in-range spike the
         // supervision must catch on the tick.
         max_reading_step: Pascal(2_500_000),
+        // 40 ticks (0.4 s at 10 ms, inside the 0.5 s a stuck channel must
+        // be caught in): the reference transducer's 20 kPa of noise is 2.6
+        // counts RMS, so a live reading repeats its last count with odds of
+        // about 0.15, and 39 times in a row with odds of about 10⁻³². An
+        // actuator the motion holds still (the slew in most library
+        // motions) holds its chamber pressures too, so only this catches
+        // its frozen channel. A board whose transducers have less than
+        // about one count of noise needs a longer window (0.5 counts: odds
+        // of about 0.6 per repeat, 2·10⁻⁹ per window).
+        max_frozen_ticks: 40,
         // (0, 0.05) rad, ends excluded: the slew's position is not
         // observable from pressure at rest (no gravity load about its
         // axis), so the start needs the slew reference switch at the
@@ -196,6 +213,7 @@ impl SafetyLimits {
         min_sensor_valid_counts: 0,
         max_sensor_valid_counts: u16::MAX,
         max_reading_step: Pascal(i32::MAX),
+        max_frozen_ticks: u16::MAX,
         slew_reference_window: (JointPos(0), JointPos(i32::MAX)),
         telescope_reference_window: (JointPos(0), JointPos(i32::MAX)),
         max_trim_authority: u16::MAX,

@@ -1070,7 +1070,8 @@ fn campaign(
 }
 
 /// The campaign at the crane's envelope corners (three tip masses × two
-/// oil temperatures), each into `out/NAME`, with a line per corner.
+/// oil temperatures), each into `out/NAME` (campaign.md and campaign.json),
+/// with a line per corner.
 fn campaign_over_envelope(
     setup: &Setup,
     out: &Path,
@@ -1106,12 +1107,23 @@ fn campaign_over_envelope(
             let dir = out.join(format!("{kg:.0}kg-{t:.0}C"));
             crane_sim::error::create_dir(&dir)?;
             write(&dir.join("campaign.md"), c.markdown().as_bytes())?;
+            let json = serde_json::to_string_pretty(&c)?;
+            write(&dir.join("campaign.json"), json.as_bytes())?;
+            let slowest = |label: &str| {
+                c.sensor_kinds()
+                    .iter()
+                    .find(|k| k.label == label)
+                    .and_then(|k| k.slowest)
+                    .map_or("–".into(), |(l, _)| l.to_string())
+            };
             say!(
-                "campaign on {}: {} of {} runs ok ({})",
+                "campaign on {}: {} of {} runs ok ({}); slowest stop of a stuck transducer {} ticks, of a drifting one {}",
                 crane.label,
                 c.ok(),
                 c.runs(),
-                dir.join("campaign.md").display()
+                dir.join("campaign.md").display(),
+                slowest("stuck"),
+                slowest("drift 1 MPa/s")
             );
         }
     }

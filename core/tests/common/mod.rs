@@ -56,12 +56,14 @@ pub const RESET: OperatorInputs = OperatorInputs {
 };
 
 /// A controller of the fixture at 10 ms with the firmware's limits but no
-/// reading-step rule: the fixture's ΔP steps by up to 5 MPa where its
-/// segments meet (it is not a crane); `controller.rs` tests that rule with
-/// the firmware's own limits.
+/// reading-step rule and no frozen-reading rule: the fixture's ΔP steps by
+/// up to 5 MPa where its segments meet, and its readings have no noise (it
+/// is not a crane, and its transducers are not real ones); `controller.rs`
+/// tests both rules with the firmware's own limits.
 pub fn controller(bytes: &[u8]) -> Controller<'_> {
     let limits = SafetyLimits {
         max_reading_step: Pascal::from_raw(i32::MAX),
+        max_frozen_ticks: u16::MAX,
         ..SafetyLimits::FIRMWARE
     };
     Controller::with_limits(MotionTable::parse(bytes).unwrap(), 10_000, &limits).unwrap()

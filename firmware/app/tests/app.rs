@@ -16,7 +16,8 @@ use crane_core::signature::{SignatureError, SignedTableError, DEVELOPMENT_KEY};
 use crane_core::zeroing::ZERO_TICKS;
 use crane_core::ZEROING_OUTPUT;
 use crane_core::{
-    Fault, JointPos, MotionTable, Pascal, SensorCalibration, State, TableError, ValveCommand,
+    Fault, JointPos, MotionTable, Pascal, SafetyLimits, SensorCalibration, State, TableError,
+    ValveCommand,
 };
 use crane_firmware::io::{
     duty_for, OperatorPanel, PanelReading, PinPanel, PwmValves, ValveError, ValveOutputs,
@@ -769,6 +770,10 @@ fn a_run_powers_the_valves_only_while_running_and_plays_the_table_to_its_end() {
     assert_eq!(r.duties(), expect(0));
     assert!(r.enable.get());
     for k in 1..SAMPLES as u32 {
+        // live transducers: their noise moves every reading by a count or
+        // so each tick (a reading frozen for 40 ticks is a stuck channel)
+        r.adc
+            .set(Some(GOOD_COUNTS.map(|c| c + u16::from(k % 2 == 1))));
         let t = app.tick();
         assert_eq!(t.output.status.state, State::Running);
         assert_eq!(t.output.status.sample, k);
@@ -854,6 +859,29 @@ fn a_start_without_the_slew_reference_is_refused() {
             ..
         }]
     ));
+}
+
+/// An ADC that returns the very same counts on every channel while running
+/// (a frozen converter): the firmware's frozen-reading limit
+/// (`SafetyLimits::FIRMWARE.max_frozen_ticks`, 40 ticks) aborts the run on
+/// the tick the readings have held for 40 running ticks, valves neutral,
+/// though the table's nominal says nothing must change.
+#[test]
+fn a_frozen_adc_aborts_the_run_as_a_stuck_channel() {
+    let lib = library();
+    let (mut app, _, r) = rig(lib);
+    start(&mut app, &r, 1);
+    let frozen = SafetyLimits::FIRMWARE.max_frozen_ticks;
+    for k in 1..u32::from(frozen) - 1 {
+        assert_eq!(app.tick().output.status.state, State::Running, "tick {k}");
+    }
+    let t = app.tick();
+    assert_eq!(t.output.status.state, State::Aborted);
+    assert_eq!(
+        t.output.status.fault,
+        Some(Fault::SensorStuck { channel: 0 })
+    );
+    assert!(r.neutral());
 }
 
 #[test]

@@ -150,6 +150,35 @@ impl Campaign {
         self.outcomes.len() + self.nominal.iter().map(|n| n.runs).sum::<usize>()
     }
 
+    /// Per transducer fault kind over every motion and channel: its label,
+    /// the runs, how many were stopped, and the slowest stop (its latency
+    /// in ticks and its scenario).
+    pub fn sensor_kinds(&self) -> Vec<SensorKindSummary<'_>> {
+        SENSOR_FAULTS
+            .iter()
+            .map(|(label, _)| {
+                let tag = format!(" {label} at ");
+                let runs: Vec<&Outcome> = self
+                    .outcomes
+                    .iter()
+                    .filter(|o| o.category == "sensor" && o.name.contains(&tag))
+                    .collect();
+                SensorKindSummary {
+                    label,
+                    runs: runs.len(),
+                    stopped: runs
+                        .iter()
+                        .filter(|o| o.final_state == State::Aborted)
+                        .count(),
+                    slowest: runs
+                        .iter()
+                        .filter_map(|o| o.latency_ticks.map(|l| (l, *o)))
+                        .max_by_key(|(l, _)| *l),
+                }
+            })
+            .collect()
+    }
+
     /// Runs that are ok (fault scenarios and nominal runs).
     pub fn ok(&self) -> usize {
         self.outcomes.iter().filter(|o| o.ok).count()
@@ -157,19 +186,23 @@ impl Campaign {
     }
 }
 
+/// The transducer faults of the campaign, each with the label its
+/// scenarios' names carry ("channel C LABEL at S%").
+const SENSOR_FAULTS: [(&str, SensorFaultKind); 5] = [
+    ("open", SensorFaultKind::Open),
+    ("short", SensorFaultKind::Short),
+    ("stuck", SensorFaultKind::Stuck { value_pa: None }),
+    (
+        "drift 1 MPa/s",
+        SensorFaultKind::Drift {
+            rate_pa_per_s: 1.0e6,
+        },
+    ),
+    ("spike 5 MPa", SensorFaultKind::Spike { value_pa: 5.0e6 }),
+];
+
 fn sensor_cases(motion: &str, samples: usize, start: usize) -> Vec<Case> {
-    let kinds: [(&str, SensorFaultKind); 5] = [
-        ("open", SensorFaultKind::Open),
-        ("short", SensorFaultKind::Short),
-        ("stuck", SensorFaultKind::Stuck { value_pa: None }),
-        (
-            "drift 1 MPa/s",
-            SensorFaultKind::Drift {
-                rate_pa_per_s: 1.0e6,
-            },
-        ),
-        ("spike 5 MPa", SensorFaultKind::Spike { value_pa: 5.0e6 }),
-    ];
+    let kinds = SENSOR_FAULTS;
     let mut out = Vec::new();
     for channel in 0..8 {
         for (label, kind) in kinds {
@@ -691,6 +724,21 @@ impl Campaign {
                 1e-6 * n.largest_reading_step_pa
             );
         }
+        md.push_str(
+            "\nTransducer faults by kind, over every motion, channel and fault time \
+             (latency from the fault's first tick, 10 ms per tick):\n\n\
+             | kind | runs | stopped | slowest stop [ticks] | its scenario |\n|---|---|---|---|---|\n",
+        );
+        for k in self.sensor_kinds() {
+            let (ticks, scenario) = k.slowest.map_or(("–".into(), "–".into()), |(l, o)| {
+                (l.to_string(), format!("{} {}", o.motion, o.name))
+            });
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {ticks} | {scenario} |",
+                k.label, k.runs, k.stopped
+            );
+        }
         let bad: Vec<&Outcome> = self
             .outcomes
             .iter()
@@ -742,6 +790,15 @@ impl Campaign {
                     r.motion, r.category, r.ok, r.scenarios, r.stopped
                 )
             })
+            .chain(self.sensor_kinds().iter().map(|k| {
+                format!(
+                    "campaign transducer {}: {} of {} stopped, slowest after {} ticks",
+                    k.label,
+                    k.stopped,
+                    k.runs,
+                    k.slowest.map_or("–".into(), |(l, _)| l.to_string())
+                )
+            }))
             .collect()
     }
 }
@@ -761,6 +818,20 @@ impl SummaryRow<'_> {
             after: n.end_stop_contact_after_stop,
         }
     }
+}
+
+/// One transducer fault kind's runs over every motion and channel
+/// ([`Campaign::sensor_kinds`]).
+#[derive(Debug, Clone, Copy)]
+pub struct SensorKindSummary<'a> {
+    /// The kind's label (`stuck`, `drift 1 MPa/s`, ...).
+    pub label: &'static str,
+    /// Its runs.
+    pub runs: usize,
+    /// Runs the controller stopped.
+    pub stopped: usize,
+    /// The slowest stop: latency \[ticks\] and its run.
+    pub slowest: Option<(i64, &'a Outcome)>,
 }
 
 /// One row of the campaign's summary table.

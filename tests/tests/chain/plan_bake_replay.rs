@@ -622,17 +622,19 @@ fn valve_faults_abort_before_the_tip_is_far_off_or_an_end_stop() {
     }
 }
 
-/// A transducer that freezes at its reading, on every channel of the three
-/// actuators the parabola moves, at 10%, 40% and 75% of the motion: the
-/// controller aborts with `SensorStuck` naming the channel within 0.5 s (the
-/// product's target), before the estimate's drift would (`DeviationExceeded`
-/// alone takes 1.9–3.0 s).
+/// A transducer that freezes at its reading, on every channel, at 10%, 40%
+/// and 75% of the motion: the controller aborts with `SensorStuck` within
+/// 0.5 s (the product's target), before the estimate's drift would
+/// (`DeviationExceeded` alone takes 1.9–3.0 s). The parabola holds the slew
+/// still: its channels 0 and 1 are caught only by the frozen-reading limit
+/// (`SafetyLimits::max_frozen_ticks`; without it they are never caught, or
+/// after 2.6 s by the band).
 #[test]
 fn a_stuck_transducer_is_caught_within_half_a_second() {
     let s = setup();
     let b = baked(&s, "parabola", &BakeSettings::default());
     let period = b.plan.trajectory.dt;
-    for channel in 2..8 {
+    for channel in 0..8 {
         for (share, from_tick) in fault_ticks(&b) {
             let log = with_sensor_fault(
                 &s,
