@@ -214,9 +214,12 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = DEFAULT_LIBRARY)]
         out: PathBuf,
-        /// Output folder of the reference tables.
-        #[arg(long, default_value = DEFAULT_REFERENCE)]
-        reference: PathBuf,
+        /// Output folder of the reference tables (default: the committed
+        /// motions/reference with the default OUT, else OUT-reference beside
+        /// OUT, so that a library baked elsewhere, e.g. on a fleet crane,
+        /// never overwrites the committed reference tables).
+        #[arg(long)]
+        reference: Option<PathBuf>,
         /// Also write every session each bake runs as recordings, into
         /// RECORD/NAME/ (as `record` does).
         #[arg(long)]
@@ -939,6 +942,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 (_, Some(dir)) => Source::Recorded(dir.join(name)),
                 _ => Source::Simulator,
             };
+            let reference = reference.unwrap_or_else(|| reference_beside(&out));
             library(&setup, &specs, &crane, (&out, &reference), &source)
         }
         Command::LibraryImage { library, out } => library_image(&setup, &library, &out),
@@ -966,6 +970,18 @@ fn run(cli: Cli) -> Result<(), SimError> {
         }
         Command::Golden(command) => golden_command(&setup, command),
     }
+}
+
+/// Where `library --out OUT` writes its reference tables without
+/// `--reference`: the committed folder for the committed library, else
+/// OUT-reference beside OUT.
+fn reference_beside(out: &Path) -> PathBuf {
+    if out == Path::new(DEFAULT_LIBRARY) {
+        return PathBuf::from(DEFAULT_REFERENCE);
+    }
+    let mut name = out.file_name().unwrap_or_default().to_os_string();
+    name.push("-reference");
+    out.with_file_name(name)
 }
 
 /// `recording import` and `recording import-plays`.

@@ -596,22 +596,22 @@ fn envelope_derives_the_rated_load_the_plant_file_states() {
 
 /// A library baked on a fleet crane: every table recorded on that crane
 /// (its bake report says so, and its fingerprint differs from the lab's
-/// table of the same motion), a manifest, and a working day on it; an
-/// unknown crane is one error line.
+/// table of the same motion), a manifest, its reference tables beside it
+/// (not over the committed ones: no `--reference` given), and a working day
+/// on it; an unknown crane is one error line.
 #[test]
 fn the_library_bakes_on_a_fleet_crane_and_its_working_day_plays_there() {
     let dir = scratch("fleet-library");
-    let (library, reference) = (dir.join("library"), dir.join("reference"));
+    let library = dir.join("library");
     let r = run(&[
         "library",
         "--crane",
         "fleet:1",
         "--out",
         library.to_str().unwrap(),
-        "--reference",
-        reference.to_str().unwrap(),
     ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(dir.join("library-reference/parabola-bezier.bin").is_file());
     let text = String::from_utf8_lossy(&r.stdout);
     for motion in ["circle", "parabola", "parabola-trim", "pile-to-bunk"] {
         assert!(
