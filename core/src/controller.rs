@@ -34,6 +34,7 @@ use crate::load::{blend_rows, Blend};
 use crate::oil::OilAverage;
 use crate::plausibility::StuckDetector;
 use crate::reference::TelescopeReference;
+use crate::residual::{self, Residual};
 use crate::safety::SafetyLimits;
 use crate::sensor::SensorReadings;
 use crate::table::{EstimatorKind, MotionTable, PERIOD_RANGE_US};
@@ -198,6 +199,15 @@ pub enum Fault {
         /// Actuator.
         actuator: u8,
     },
+    /// (Pressure map) the map's inputs left what a healthy crane shows from
+    /// this run's start: the smoothed squared residual d̄² of the window's
+    /// residual model rose above the table's limit ([`crate::residual`]):
+    /// a weak valve, or any fault that changes how the pressures build
+    /// along the motion.
+    PressureResidual {
+        /// The smoothed d² when it aborted, Q16 (saturated to u32).
+        residual: u32,
+    },
     /// (Control mode trim) a joint's trim correction stayed at its
     /// authority for more than the table's saturation ticks: the crane is
     /// further from its plan than the trim may pull it back, or its valve
@@ -348,6 +358,7 @@ impl Fault {
             Fault::TelescopeNotAtReference => "TelescopeNotAtReference",
             Fault::SlewReferenceMismatch { .. } => "SlewReferenceMismatch",
             Fault::PressureOffBand { .. } => "PressureOffBand",
+            Fault::PressureResidual { .. } => "PressureResidual",
             Fault::TrimSaturated { .. } => "TrimSaturated",
             Fault::PayloadOutOfRange { .. } => "PayloadOutOfRange",
             Fault::OilSensorOutOfRange { .. } => "OilSensorOutOfRange",
@@ -477,6 +488,11 @@ impl Fault {
                 f,
                 "actuator {actuator}'s filtered ΔP left the band its calibration runs showed"
             ),
+            Fault::PressureResidual { residual } => write!(
+                f,
+                "the pressures left what a healthy crane shows from this start (smoothed squared residual {})",
+                Q16Decimal(residual)
+            ),
             Fault::TrimSaturated { joint } => write!(
                 f,
                 "joint {joint}'s trim stayed at its authority for too long: the crane does not answer the correction"
@@ -552,6 +568,8 @@ pub struct Controller<'a> {
     start_deviation: [i32; JOINT_COUNT],
     /// The stuck-channel and rate-of-change checks of the running ticks.
     stuck: StuckDetector,
+    /// The pressure-residual rule's state of this run.
+    residual: Residual,
     /// Consecutive running ticks a trim correction was at its authority.
     trim_ticks: u16,
     /// The trim's correction of the last tick \[raw valve counts\].
@@ -648,6 +666,7 @@ impl<'a> Controller<'a> {
                 limits.max_reading_step,
                 limits.max_frozen_ticks,
             ),
+            residual: Residual::new(),
             trim_ticks: 0,
             trim: [0; JOINT_COUNT],
             smoother: trim::Smoother::default(),
@@ -688,6 +707,30 @@ impl<'a> Controller<'a> {
     pub fn trim_correction(&self) -> [ValveCommand; JOINT_COUNT] {
         self.trim
             .map(|c| ValveCommand::from_raw(i16::try_from(c).unwrap_or(0)))
+    }
+
+    /// The run's conditions the pressure-residual model takes: the tip
+    /// mass estimated at rest above the first load point's (Q16 kg) and
+    /// the oil temperature read at rest above the first oil point's
+    /// (0.01 °C; 0 for a table that does not read it).
+    fn residual_conditions(&self) -> [i32; 2] {
+        let h = self.table.header();
+        let dm = self.load.raw().saturating_sub(h.load.points[0].raw());
+        let dt = if h.oil.reads_temperature() {
+            self.oil_temperature
+                .raw()
+                .saturating_sub(h.oil.points[0].raw())
+        } else {
+            0
+        };
+        [dm, dt]
+    }
+
+    /// The pressure-residual rule's smoothed squared residual d̄² of this
+    /// run so far, Q16 ([`crate::residual`]; 0 before its first running
+    /// tick): what the bake measures healthy runs' limit with.
+    pub fn residual_mean_q16(&self) -> i64 {
+        self.residual.mean_q16()
     }
 
     /// The tip mass estimated at rest: while armed, from the rest average
@@ -942,6 +985,7 @@ impl<'a> Controller<'a> {
     fn estimate_at(
         &self,
         sample: u32,
+        window: u32,
         at: (u32, i32),
         dp: &[Pascal; JOINT_COUNT],
         nominal: &[JointPos; JOINT_COUNT],
@@ -951,10 +995,11 @@ impl<'a> Controller<'a> {
             EstimatorKind::PaperBezier => self.table.segment_at(sample).map(|s| MapEstimate {
                 estimate: estimate(&self.table, s, dp, nominal),
                 off_band: 0,
+                inputs: [0; JOINT_COUNT],
             }),
             EstimatorKind::PressureMap => {
                 let nominal_dp = Self::interpolate_rows(at, |r| self.nominal_dp_row(r)).map(Pascal);
-                let window = self.table.window_bytes(self.table.window_index(sample));
+                let window = self.table.window_bytes(window);
                 Some(estimate_map(
                     window,
                     self.table.window_layout(),
@@ -1014,7 +1059,7 @@ impl<'a> Controller<'a> {
         };
         if matches!(self.state, State::Idle | State::Armed) {
             shown_estimate = self
-                .estimate_at(0, (0, 0), &dp, &self.table.header().initial)
+                .estimate_at(0, 0, (0, 0), &dp, &self.table.header().initial)
                 .map(|m| m.estimate);
         }
         StepOutput {
@@ -1102,6 +1147,7 @@ impl<'a> Controller<'a> {
                             self.trim_ticks = 0;
                             self.smoother = trim::Smoother::default();
                             self.stuck = self.stuck.restarted();
+                            self.residual = Residual::starting(self.residual_conditions());
                         }
                     }
                 }
@@ -1182,7 +1228,7 @@ impl<'a> Controller<'a> {
         // the first running tick (same sample, same readings, same filter
         // state) reuses it instead of computing it again; None clears what
         // an earlier start left
-        self.start_estimate = self.estimate_at(0, (0, 0), dp, &h.initial);
+        self.start_estimate = self.estimate_at(0, 0, (0, 0), dp, &h.initial);
         self.start_deviation = [0; JOINT_COUNT];
         let est = self.start_estimate?.estimate;
         let h = self.table.header();
@@ -1314,6 +1360,7 @@ impl<'a> Controller<'a> {
         let expected = self.expected_at_oil(nominal, at.0);
         self.telescope
             .update(expected[3], inputs.telescope_reference);
+        let window = self.table.window_index(sample);
         let reused = self
             .start_estimate
             .take()
@@ -1321,7 +1368,8 @@ impl<'a> Controller<'a> {
         let Some(MapEstimate {
             estimate: est,
             off_band,
-        }) = reused.or_else(|| self.estimate_at(sample, at, dp, &nominal))
+            inputs,
+        }) = reused.or_else(|| self.estimate_at(sample, window, at, dp, &nominal))
         else {
             self.deviation_ticks = 0;
             self.band_ticks = 0;
@@ -1341,6 +1389,21 @@ impl<'a> Controller<'a> {
                 let actuator = u8::try_from(off_band.trailing_zeros()).unwrap_or(0);
                 return Err(Fault::PressureOffBand { actuator });
             }
+        }
+        let mean = if let Some(model) = self.table.baker_residual_model(window) {
+            self.residual.update_baker(model, window, &inputs)
+        } else {
+            self.residual.update(
+                self.table.residual_bytes(window),
+                window,
+                self.table.window_layout().column_actuators(),
+                &inputs,
+            )
+        };
+        if residual::exceeds(mean, h.residual_limit_q8) {
+            return Err(Fault::PressureResidual {
+                residual: u32::try_from(mean.clamp(0, i64::from(u32::MAX))).unwrap_or(u32::MAX),
+            });
         }
         let est = self.telescope.apply(est, &expected);
         self.judge_deviation(&est, &expected)?;

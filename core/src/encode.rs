@@ -172,6 +172,95 @@ impl Default for OilSpec {
     }
 }
 
+/// The pressure-residual rule of a pressure-map table (FORMAT.md,
+/// "Supervision: the pressure residual"): per window, what a healthy crane's
+/// map inputs carry of their value at the start, and how to whiten what
+/// they do not.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ResidualSpec {
+    /// The limit of the smoothed squared residual d̄², raw = round(d̄²·2⁸);
+    /// 0: the rule does not judge.
+    pub limit_q8: u16,
+    /// One per pressure-map window (the rest window's first); empty: every
+    /// window's words are 0.
+    pub windows: Vec<ResidualWindow>,
+}
+
+/// One window's residual model, indexed by actuator; only the map
+/// actuators' rows and columns are stored (the others must be 0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ResidualWindow {
+    /// G_ab, raw = round(G·2¹⁶): how much of the start's input x_b (at the
+    /// first running tick) actuator a's input x_a carries in this window.
+    pub carry: [[i32; JOINT_COUNT]; JOINT_COUNT],
+    /// c_a \[Pa\]: the mean of x_a a healthy crane shows beyond G·x(0) at
+    /// the first load point's tip mass and the first oil point's
+    /// temperature.
+    pub offset: [Pascal; JOINT_COUNT],
+    /// h_a, raw = round(h·2⁸) for h in Pa per kg: how x_a moves with the
+    /// tip mass estimated at rest, above the first load point's.
+    pub load: [i32; JOINT_COUNT],
+    /// k_a, raw = round(k·2¹⁶) for k in Pa per 0.01 °C: how x_a moves with
+    /// the oil temperature read at rest, above the first oil point's.
+    pub oil: [i32; JOINT_COUNT],
+    /// U_ia, raw = round(U·2³²) for U in 1/Pa: the whitening of the
+    /// residual r = x − G·x(0) − c, z = U·r (UᵀU the inverse of the healthy
+    /// residual's covariance).
+    pub whiten: [[i32; JOINT_COUNT]; JOINT_COUNT],
+}
+
+impl ResidualWindow {
+    /// Whether every coefficient outside the map actuators `columns` (bit
+    /// a) is 0.
+    fn inside(&self, columns: u8) -> bool {
+        let mapped = |a: usize| columns & (1 << a) != 0;
+        let matrix = |m: &[[i32; JOINT_COUNT]; JOINT_COUNT]| {
+            m.iter().enumerate().all(|(a, row)| {
+                row.iter()
+                    .enumerate()
+                    .all(|(b, v)| *v == 0 || (mapped(a) && mapped(b)))
+            })
+        };
+        let vector =
+            |v: &[i32; JOINT_COUNT]| v.iter().enumerate().all(|(a, v)| *v == 0 || mapped(a));
+        matrix(&self.carry)
+            && matrix(&self.whiten)
+            && vector(&self.offset.map(|p| p.0))
+            && vector(&self.load)
+            && vector(&self.oil)
+    }
+
+    /// The window's words for map actuators `columns` (their list, lowest
+    /// first): G row-major, c, h, k, U row-major.
+    fn to_bytes(self, columns: &[u8]) -> Vec<u8> {
+        let entry = |m: &[[i32; JOINT_COUNT]; JOINT_COUNT], a: u8, b: u8| {
+            m.get(usize::from(a))
+                .and_then(|row| row.get(usize::from(b)))
+                .copied()
+                .unwrap_or(0)
+        };
+        let element = |v: &[i32; JOINT_COUNT], a: u8| v.get(usize::from(a)).copied().unwrap_or(0);
+        let mut out = Vec::new();
+        let mut push = |v: i32| out.extend_from_slice(&v.to_le_bytes());
+        for a in columns {
+            for b in columns {
+                push(entry(&self.carry, *a, *b));
+            }
+        }
+        for v in [self.offset.map(|p| p.0), self.load, self.oil] {
+            for a in columns {
+                push(element(&v, *a));
+            }
+        }
+        for i in columns {
+            for a in columns {
+                push(entry(&self.whiten, *i, *a));
+            }
+        }
+        out
+    }
+}
+
 /// Everything a table holds, owned.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TableSpec {
@@ -229,6 +318,9 @@ pub struct TableSpec {
     pub load: LoadSpec,
     /// Oil points and their nominal-ΔP offsets.
     pub oil: OilSpec,
+    /// The pressure-residual rule (pressure map only; default: not
+    /// judged, no words).
+    pub residual: ResidualSpec,
 }
 
 impl TableSpec {
@@ -290,6 +382,9 @@ pub enum EncodeError {
     /// and ⌈nominal rows / row stride⌉, or telescope drift rows that are
     /// not one set of as many per oil point of a table of several.
     OilPoints,
+    /// Residual windows that are not one per pressure-map window, given
+    /// for a Bezier table, or with a coefficient outside the map actuators.
+    Residual,
     /// The encoded table does not validate.
     Invalid(TableError),
 }
@@ -330,6 +425,10 @@ impl core::fmt::Display for EncodeError {
                 f,
                 "a table needs 1 to {MAX_OIL_POINTS} oil points, and for more than one an offset row set per load anchor and point and a telescope drift row set per point (⌈nominal rows / row stride⌉ rows each; the anchors evenly among the load points, the stride at least 1)"
             ),
+            EncodeError::Residual => write!(
+                f,
+                "residual windows must be one per pressure-map window, with coefficients of the map actuators only (none for a Bezier table)"
+            ),
             EncodeError::Invalid(e) => write!(f, "{e}"),
         }
     }
@@ -365,6 +464,7 @@ pub fn encode(spec: &TableSpec) -> Result<Vec<u8>, EncodeError> {
         return Err(EncodeError::GrowthLimit);
     }
     let estimator = checked_estimator(spec, samples)?;
+    check_residual(spec, &estimator)?;
     let mut bytes = alloc::vec![0u8; HEADER_LEN];
     put_identity(&mut bytes, spec, samples, &estimator);
     put_supervision(&mut bytes, spec);
@@ -443,6 +543,24 @@ fn check_rows(spec: &TableSpec, samples: u32) -> Result<(), EncodeError> {
         return Err(EncodeError::OilPoints);
     }
     Ok(())
+}
+
+/// The residual windows: none for a Bezier table; for a pressure map none
+/// or one per window, each within the map actuators.
+fn check_residual(spec: &TableSpec, e: &EstimatorHeader) -> Result<(), EncodeError> {
+    let windows = &spec.residual.windows;
+    let ok = match e.kind {
+        EstimatorKind::PaperBezier => windows.is_empty() && spec.residual.limit_q8 == 0,
+        EstimatorKind::PressureMap => {
+            (windows.is_empty() || windows.len() == e.count)
+                && windows.iter().all(|w| w.inside(e.map_actuators))
+        }
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(EncodeError::Residual)
+    }
 }
 
 /// The estimator's segments or windows, checked.
@@ -591,6 +709,11 @@ fn put_supervision(bytes: &mut [u8], spec: &TableSpec) {
             );
         }
     };
+    put(
+        bytes,
+        offset::RESIDUAL_LIMIT,
+        &spec.residual.limit_q8.to_le_bytes(),
+    );
     joints(bytes, offset::INITIAL, &spec.initial);
     joints(bytes, offset::START_TOLERANCE, &spec.start_tolerance);
     joints(bytes, offset::MAX_DEVIATION, &spec.max_deviation);
@@ -790,6 +913,15 @@ fn put_body(bytes: &mut Vec<u8>, spec: &TableSpec, e: &EstimatorHeader) {
     }
     for v in oil.telescope_drift.iter().flatten() {
         bytes.extend_from_slice(&v.0.to_le_bytes());
+    }
+    if let EstimatorSpec::PressureMap { windows, .. } = &spec.estimator {
+        let columns = WindowLayout::new(spec.observed_joints, e.map_actuators);
+        let columns = columns.column_actuators();
+        let none = ResidualWindow::default();
+        for k in 0..windows.len() {
+            let w = spec.residual.windows.get(k).unwrap_or(&none);
+            bytes.extend_from_slice(&w.to_bytes(columns));
+        }
     }
 }
 

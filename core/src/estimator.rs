@@ -191,6 +191,10 @@ pub struct MapEstimate {
     /// (widened by the baker's margin), whether or not a joint's map uses
     /// it: the supervisor's expected-ΔP band rule (FORMAT.md).
     pub off_band: u8,
+    /// Every actuator's x_a = ΔP_f,a − ΔP_nom,a clamped to the window's
+    /// domain: the map's inputs, which the pressure-residual rule judges
+    /// (0 for the Bezier kind and a window of the wrong length).
+    pub inputs: [i32; JOINT_COUNT],
 }
 
 /// Every actuator's map input x_a = ΔP_f,a − ΔP_nom,a clamped to the
@@ -296,6 +300,7 @@ pub fn estimate_map(
                 unobserved: crate::table::ALL_JOINTS,
             },
             off_band: 0,
+            inputs: [0; JOINT_COUNT],
         };
     }
     let section = |from: usize, to: usize| window.get(from..to).unwrap_or(&[]);
@@ -342,6 +347,7 @@ pub fn estimate_map(
             unobserved: !layout.joints() & crate::table::ALL_JOINTS,
         },
         off_band,
+        inputs: x,
     }
 }
 
@@ -416,7 +422,7 @@ fn le_word(b: &[u8]) -> i32 {
 /// The i32 at byte `at` of a fixed-size window (the table's reader); with
 /// a constant `at` its bounds check folds away.
 #[inline(always)]
-fn word_at<const N: usize>(window: &[u8; N], at: usize) -> i32 {
+pub(crate) fn word_at<const N: usize>(window: &[u8; N], at: usize) -> i32 {
     crate::table::read_i32(window, at).unwrap_or(0)
 }
 
@@ -545,6 +551,7 @@ fn estimate_baker_layout(
             unobserved: !BAKER_LAYOUT & crate::table::ALL_JOINTS,
         },
         off_band,
+        inputs: x,
     }
 }
 

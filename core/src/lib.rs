@@ -93,6 +93,7 @@ pub mod mirror;
 mod oil;
 mod plausibility;
 mod reference;
+pub mod residual;
 mod safety;
 mod sensor;
 pub mod signature;

@@ -27,7 +27,7 @@ use crate::JOINT_COUNT;
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 9;
+pub const FORMAT_VERSION: u16 = 10;
 /// Size of the fixed header \[bytes\].
 pub const HEADER_LEN: usize = 320;
 /// Bytes of the provenance fingerprint in the header.
@@ -106,7 +106,7 @@ pub mod offset {
     pub const MAX_DEVIATION_GROWTH: usize = 218;
     pub const LOAD_POINT_COUNT: usize = 224;
     pub const OIL_ROW_STRIDE: usize = 225;
-    pub const RESERVED_226: usize = 226;
+    pub const RESIDUAL_LIMIT: usize = 226;
     pub const LOAD_POINTS: usize = 228;
     pub const LOAD_RANGE_LOW: usize = 264;
     pub const LOAD_RANGE_HIGH: usize = 268;
@@ -416,6 +416,10 @@ impl fmt::Display for TableError {
                 f,
                 "table format version 8 is no longer read (no telescope oil drift): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
             ),
+            TableError::UnsupportedVersion { found: 9 } => write!(
+                f,
+                "table format version 9 is no longer read (no pressure residual): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
             TableError::UnsupportedVersion { found } => {
                 write!(
                     f,
@@ -544,6 +548,9 @@ pub struct TableHeader {
     /// The booms' equivalent tip mass M₀ the expected-ΔP band's width
     /// scales with (`estimator::band_scale_q16`); 0: not scaled.
     pub band_mass: Kilograms,
+    /// (Pressure map) the limit of the smoothed squared pressure residual
+    /// d̄², ×2⁸ (`residual`); 0: not judged.
+    pub residual_limit_q8: u16,
     /// (Pressure map) bit a set: the map's gains use actuator a's ΔP
     /// (0 for kind 1).
     pub map_actuators: u8,
@@ -590,6 +597,11 @@ pub struct MotionTable<'a> {
     drift_at: usize,
     /// Bytes of one oil point's telescope drift rows.
     drift_stride: usize,
+    /// Byte offset of the pressure-map windows' residual models (one per
+    /// window, `residual_stride` bytes each; none for kind 1).
+    residual_at: usize,
+    /// Bytes of one window's residual model (0 for kind 1).
+    residual_stride: usize,
 }
 
 /// Oil offset rows of a set for `nominal_rows` nominal rows at `stride`
@@ -928,6 +940,23 @@ impl Layout {
     fn drift_stride(&self) -> usize {
         self.oil_rows().saturating_mul(4)
     }
+
+    /// Bytes of one window's residual model: c·(2c + 3) i32 for the c map
+    /// actuators (G, c, h, k, U); 0 for the Bezier kind.
+    fn residual_stride(&self) -> usize {
+        if self.estimator != EstimatorKind::PressureMap {
+            return 0;
+        }
+        let c = self.window_layout.columns();
+        c.saturating_mul(c.saturating_mul(2).saturating_add(3))
+            .saturating_mul(4)
+    }
+
+    /// Bytes of every window's residual model.
+    fn residual_len(&self) -> usize {
+        self.residual_stride()
+            .saturating_mul(usize::from(self.estimator_count))
+    }
 }
 
 /// The paper-Bezier segment headers into `segments` (none for a pressure
@@ -1016,12 +1045,12 @@ fn check_scales_and_reserved(r: &Reader<'_>) -> Result<(), TableError> {
             field: "pressure_lsb_pa",
         });
     }
-    let reserved = [
-        offset::RESERVED_226..offset::LOAD_POINTS,
-        offset::RESERVED_314..offset::OIL_SENSOR_PER_COUNT,
-    ]
-    .into_iter()
-    .all(|range| r.bytes.get(range).unwrap_or(&[1]).iter().all(|b| *b == 0));
+    let reserved = r
+        .bytes
+        .get(offset::RESERVED_314..offset::OIL_SENSOR_PER_COUNT)
+        .unwrap_or(&[1])
+        .iter()
+        .all(|b| *b == 0);
     check(reserved, "reserved")
 }
 
@@ -1143,6 +1172,7 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
         slew_reference_window,
         telescope_reference_window,
         band_mass,
+        residual_limit_q8: r.u16(offset::RESIDUAL_LIMIT)?,
         map_actuators: layout.map_actuators,
         control: read_control(r, layout.observed_joints)?,
         load: read_load(r, layout.load_points)?,
@@ -1483,11 +1513,12 @@ impl<'a> MotionTable<'a> {
             .saturating_add(load_stride.saturating_mul(layout.load_points.saturating_sub(1)));
         let drift_at = oil_rows_at
             .saturating_add(layout.oil_stride().saturating_mul(layout.stored_oil_sets()));
-        let crc_at = drift_at.saturating_add(
+        let residual_at = drift_at.saturating_add(
             layout
                 .drift_stride()
                 .saturating_mul(layout.stored_drift_sets()),
         );
+        let crc_at = residual_at.saturating_add(layout.residual_len());
         check_length_and_crc(&r, crc_at)?;
         check_scales_and_reserved(&r)?;
         let (header, name) = read_header(&r, &layout)?;
@@ -1512,6 +1543,8 @@ impl<'a> MotionTable<'a> {
             oil_stride: layout.oil_stride(),
             drift_at,
             drift_stride: layout.drift_stride(),
+            residual_at,
+            residual_stride: layout.residual_stride(),
         })
     }
 
@@ -1787,6 +1820,34 @@ impl<'a> MotionTable<'a> {
                 .saturating_mul(len),
         );
         self.bytes.get(at..at.saturating_add(len)).unwrap_or(&[])
+    }
+
+    /// Window `index`'s residual model (FORMAT.md "Supervision: the
+    /// pressure residual"): c·(2c + 3) little-endian i32 for the c map
+    /// actuators; empty for the Bezier kind or past the last window.
+    pub fn residual_bytes(&self, index: u32) -> &'a [u8] {
+        if self.residual_stride == 0 || index >= u32::from(self.header.estimator_count) {
+            return &[];
+        }
+        let at = self.residual_at.saturating_add(
+            usize::try_from(index)
+                .unwrap_or(usize::MAX)
+                .saturating_mul(self.residual_stride),
+        );
+        self.bytes
+            .get(at..at.saturating_add(self.residual_stride))
+            .unwrap_or(&[])
+    }
+
+    /// Window `index`'s residual model as the fixed-size array of the
+    /// baker's layout (three map actuators, actuators 1–3: 108 bytes), for
+    /// the controller's fast path; `None` for any other layout, the Bezier
+    /// kind or past the last window.
+    pub fn baker_residual_model(&self, index: u32) -> Option<&'a [u8; 108]> {
+        if self.residual_stride != 108 || self.window_layout.actuators() != 0b1110 {
+            return None;
+        }
+        <&[u8; 108]>::try_from(self.residual_bytes(index)).ok()
     }
 
     /// Table size \[bytes\].

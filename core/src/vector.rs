@@ -292,7 +292,7 @@ pub fn state_from_code(code: u8) -> Result<State, VectorError> {
     })
 }
 
-/// Kind code (1 … 23), index and value of a fault in an output record.
+/// Kind code (1 … 24), index and value of a fault in an output record.
 pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
     match fault {
         Fault::SensorOutOfRange { channel, counts } => (1, channel, u32::from(counts)),
@@ -324,6 +324,7 @@ pub fn fault_code(fault: Fault) -> (u8, u8, u32) {
         Fault::KitSensorOutOfRange { channel, counts } => (21, channel, u32::from(counts)),
         Fault::TelescopeNotAtReference => (22, 0, 0),
         Fault::DeviationGrew { joint, growth } => (23, joint, growth),
+        Fault::PressureResidual { residual } => (24, 0, residual),
     }
 }
 
@@ -384,6 +385,7 @@ pub fn fault_from_code(kind: u8, index: u8, value: u32) -> Result<Option<Fault>,
             joint: index,
             growth: value,
         },
+        24 => Fault::PressureResidual { residual: value },
         17 => Fault::OilTemperatureOutOfRange {
             measured: crate::fixed::Celsius::from_raw(i32::from_le_bytes(value.to_le_bytes())),
         },

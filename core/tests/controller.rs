@@ -1133,6 +1133,7 @@ fn every_fault_has_its_own_sentence() {
             joint: 1,
             growth: 1 << 15,
         },
+        Fault::PressureResidual { residual: 47 << 16 },
     ];
     for f in all {
         let text = f.to_string();

@@ -297,12 +297,15 @@ fn malformed_oil_fields_are_refused() {
             "oil_sensor.centi_per_count_q16"
         );
     }
+    // the windows' residual models sit between the drift rows and the CRC
+    let parsed = MotionTable::parse(&good).unwrap();
+    let residual = parsed.residual_bytes(0).len() * usize::from(parsed.header().estimator_count);
     // a telescope drift beyond the format's ±64 m (the last of the 3
-    // points' drift rows, 4 B each, before the CRC)
+    // points' drift rows, 4 B each, before the residual models)
     assert_eq!(
         field(
             edit(&|b| {
-                let at = b.len() - 8;
+                let at = b.len() - 8 - residual;
                 b[at..at + 4].copy_from_slice(&(65i32 << 16).to_le_bytes())
             })
             .unwrap_err()
@@ -310,7 +313,7 @@ fn malformed_oil_fields_are_refused() {
         "oil_telescope_drift"
     );
     // an offset row beyond the format's ±2^26 Pa
-    let last_row = good.len() - 4 - 3 * 4 * spec.nominal.len() - 16;
+    let last_row = good.len() - 4 - residual - 3 * 4 * spec.nominal.len() - 16;
     assert_eq!(
         field(
             edit(&|b| b[last_row + 4..last_row + 8].copy_from_slice(&(1i32 << 27).to_le_bytes()))

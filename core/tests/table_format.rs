@@ -78,16 +78,21 @@ fn table_size_per_second_at_100_hz() {
         std::array::from_fn(|_| vec![JointPos::from_raw(0); 6]);
     let bytes = encode(&spec).unwrap();
     assert_eq!(bytes.len(), 320 + 100 * 8 + 2 * 10 * 16 + (20 + 6 * 16) + 4);
-    // every joint observed and every actuator mapped: 256-byte windows
+    // every joint observed and every actuator mapped: 256-byte windows,
+    // and a residual model of 4·4·(2·4 + 3) = 176 bytes per window
     spec.estimator = EstimatorSpec::PressureMap {
         window_samples: 50,
         map_actuators: 0b1111,
         windows: vec![WindowSpec::default(); 3],
     };
     let bytes = encode(&spec).unwrap();
-    assert_eq!(bytes.len(), 320 + 100 * 8 + 2 * 10 * 16 + 3 * 256 + 4);
+    assert_eq!(
+        bytes.len(),
+        320 + 100 * 8 + 2 * 10 * 16 + 3 * 256 + 3 * 176 + 4
+    );
     // the baker's layout (the booms and the telescope, their actuators):
-    // 3 + 9 + 8 + 9 + 9 + 3 words, 164 bytes a window
+    // 3 + 9 + 8 + 9 + 9 + 3 words, 164 bytes a window, and residual
+    // models of 9 + 3 + 3 + 3 + 9 words, 108 bytes
     spec.observed_joints = 0b1110;
     spec.estimator = EstimatorSpec::PressureMap {
         window_samples: 50,
@@ -95,7 +100,10 @@ fn table_size_per_second_at_100_hz() {
         windows: vec![WindowSpec::default(); 3],
     };
     let bytes = encode(&spec).unwrap();
-    assert_eq!(bytes.len(), 320 + 100 * 8 + 2 * 10 * 16 + 3 * 164 + 4);
+    assert_eq!(
+        bytes.len(),
+        320 + 100 * 8 + 2 * 10 * 16 + 3 * 164 + 3 * 108 + 4
+    );
     // two further load points: their valve commands and nominal ΔP rows
     let kg = |m: i32| crane_core::Kilograms::from_raw(m << 16);
     spec.load = crane_core::encode::LoadSpec {
@@ -113,7 +121,7 @@ fn table_size_per_second_at_100_hz() {
     let bytes = encode(&spec).unwrap();
     assert_eq!(
         bytes.len(),
-        320 + 100 * 8 + 2 * 10 * 16 + 3 * 164 + 2 * (100 * 8 + 10 * 16) + 4
+        320 + 100 * 8 + 2 * 10 * 16 + 3 * 164 + 2 * (100 * 8 + 10 * 16) + 3 * 108 + 4
     );
     // five oil points at three load anchors, an offset row every two
     // nominal rows: 3 × 5 × 5 offset rows of 16 bytes and 5 × 5 telescope
@@ -138,6 +146,7 @@ fn table_size_per_second_at_100_hz() {
             + 2 * (100 * 8 + 10 * 16)
             + 3 * 5 * 5 * 16
             + 5 * 5 * 4
+            + 3 * 108
             + 4
     );
     spec.oil = crane_core::encode::OilSpec::default();
@@ -202,11 +211,14 @@ fn structural_errors_and_their_messages() {
     assert_eq!(e, TableError::BadMagic);
     assert_eq!(e.to_string(), "not a motion table (bad magic)");
 
-    let e = edit(|b| put_u16(b, 4, 10)).unwrap_err();
+    let e = edit(|b| put_u16(b, 4, 11)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "unsupported table format version 10 (this build reads 9)"
+        "unsupported table format version 11 (this build reads 10)"
     );
+    // a version-9 table (no pressure-residual models) says to re-bake it
+    let e = edit(|b| put_u16(b, 4, 9)).unwrap_err();
+    assert!(e.to_string().contains("version 9 is no longer read"), "{e}");
     // a version-8 table (no telescope oil drift) says to re-bake it
     let e = edit(|b| put_u16(b, 4, 8)).unwrap_err();
     assert!(e.to_string().contains("version 8 is no longer read"), "{e}");
@@ -327,7 +339,7 @@ fn value_range_errors() {
         edit_fixed(|b| put_u16(b, 150, 0)),
         out_of_range("filter_alpha")
     );
-    assert_eq!(edit_fixed(|b| b[226] = 1), out_of_range("reserved"));
+    assert_eq!(edit_fixed(|b| b[314] = 1), out_of_range("reserved"));
     // the band's scale mass (offset 188): 0 … 1000 kg
     assert_eq!(edit_fixed(|b| b[191] = 0x80), out_of_range("band_mass"));
     assert_eq!(
@@ -674,4 +686,63 @@ fn pressure_map_round_trips_and_is_validated() {
         edited(&|b| put_u16(b, 158, 10)),
         out_of_range("estimator_count")
     );
+}
+
+/// The pressure-residual models (FORMAT.md "Supervision: the pressure
+/// residual"): the limit at offset 226 and each window's G, c, h, k and U
+/// over the map actuators, in that order, round trip; none is a window
+/// of zeros; a count other than the windows', a coefficient of an actuator
+/// outside the map, or models for a Bezier table are refused.
+#[test]
+fn pressure_residual_models_round_trip_and_are_validated() {
+    use crane_core::encode::{ResidualSpec, ResidualWindow};
+    let mut spec = map_spec();
+    let window = |w: i32| {
+        let mut r = ResidualWindow::default();
+        for a in 1..4 {
+            for b in 1..4 {
+                r.carry[a][b] = 100 * w + 10 * a as i32 + b as i32;
+                r.whiten[a][b] = -(100 * w + 10 * a as i32 + b as i32);
+            }
+            r.offset[a] = Pascal::from_raw(1000 * w + a as i32);
+            r.load[a] = 2000 * w + a as i32;
+            r.oil[a] = 3000 * w + a as i32;
+        }
+        r
+    };
+    spec.residual = ResidualSpec {
+        limit_q8: 0x1234,
+        windows: (0..4).map(window).collect(),
+    };
+    let bytes = encode(&spec).unwrap();
+    let t = MotionTable::parse(&bytes).unwrap();
+    assert_eq!(t.header().residual_limit_q8, 0x1234);
+    assert_eq!(u16::from_le_bytes([bytes[226], bytes[227]]), 0x1234);
+    let m = t.residual_bytes(2);
+    assert_eq!(m.len(), 108);
+    let word = |k: usize| i32::from_le_bytes(m[4 * k..4 * k + 4].try_into().unwrap());
+    // G row-major over actuators 1–3: G_12 (row 1, column 2) is word 1
+    assert_eq!(word(1), 212);
+    assert_eq!(word(9), 2001); // c_1
+    assert_eq!(word(12), 4001); // h_1
+    assert_eq!(word(17), 6003); // k_3
+    assert_eq!(word(26), -233); // U_33
+    assert!(t.residual_bytes(4).is_empty());
+    // none given: every window's words 0, the same length
+    spec.residual = ResidualSpec::default();
+    let plain = encode(&spec).unwrap();
+    assert_eq!(plain.len(), bytes.len());
+    let t = MotionTable::parse(&plain).unwrap();
+    assert!(t.residual_bytes(0).iter().all(|b| *b == 0));
+    assert_eq!(t.header().residual_limit_q8, 0);
+    // refused: three windows for four, the slew's column, a Bezier table's
+    spec.residual.windows = (0..3).map(window).collect();
+    assert_eq!(encode(&spec), Err(EncodeError::Residual));
+    let mut slew = window(1);
+    slew.carry[0][1] = 1;
+    spec.residual.windows = vec![window(0), slew, window(2), window(3)];
+    assert_eq!(encode(&spec), Err(EncodeError::Residual));
+    let mut bezier = common::spec();
+    bezier.residual.limit_q8 = 1;
+    assert_eq!(encode(&bezier), Err(EncodeError::Residual));
 }

@@ -51,6 +51,7 @@ fn fault_strategy() -> impl Strategy<Value = Option<Fault>> {
         Just(Some(Fault::TelescopeNotAtReference)),
         (any::<u8>(), any::<u32>())
             .prop_map(|(joint, growth)| Some(Fault::DeviationGrew { joint, growth })),
+        any::<u32>().prop_map(|residual| Some(Fault::PressureResidual { residual })),
         any::<bool>().prop_map(|made| Some(Fault::SlewReferenceMismatch { made })),
         any::<u8>().prop_map(|joint| Some(Fault::TrimSaturated { joint })),
         any::<i32>().prop_map(|raw| Some(Fault::PayloadOutOfRange {
@@ -250,8 +251,8 @@ fn decoding_errors_name_the_problem() {
     let e = decode_output(&b).unwrap_err();
     assert_eq!(e.to_string(), "unknown state or fault code 9");
     let mut b = encode_output(&out);
-    b[31] = 24; // fault codes end at 23 (DeviationGrew)
-    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 24 }));
+    b[31] = 25; // fault codes end at 24 (PressureResidual)
+    assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 25 }));
     let mut b = encode_output(&out);
     b[13] = 2;
     assert_eq!(decode_output(&b), Err(VectorError::BadCode { code: 2 }));

@@ -160,7 +160,11 @@ fn a_limited_pump_delivers_its_flow_and_no_more() {
 #[test]
 fn a_change_acts_from_its_tick_and_not_before() {
     let c = lab();
-    let table = library("parabola");
+    // the pressure-residual rule off (its limit zeroed): it stops the run
+    // 0.1–0.2 s after the log drops, and this test is about the plant
+    let mut table = library("parabola");
+    table[crane_core::table::offset::RESIDUAL_LIMIT..][..2].fill(0);
+    crane_core::encode::fix_crc(&mut table);
     let crane = Crane::umea_lab();
     let nominal = PlantParams::default_lab();
     let text = "[[change]]\nat_s = 1.5\npayload_kg = 60.0\noil_temperature_c = 60.0\n";

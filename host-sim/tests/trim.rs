@@ -133,11 +133,14 @@ fn with_saturation_ticks(table: &[u8], ticks: u16) -> Vec<u8> {
 /// between its bounds, and the saturation rule stops the run; without the
 /// rule (saturation allowed for 65,535 ticks) the expected-ΔP band stops
 /// it later and further from the plan, or nothing does. Five sensor-noise
-/// seeds.
+/// seeds. The pressure-residual rule, which stops these runs before
+/// either, is turned off (its limit zeroed) to judge the saturation rule.
 #[test]
 fn the_saturation_rule_stops_an_oscillating_trim_sooner() {
     let crane = lab();
-    let oscillating = stiffer(&library("parabola-trim"), 40);
+    let mut oscillating = stiffer(&library("parabola-trim"), 40);
+    oscillating[crane_core::table::offset::RESIDUAL_LIMIT..][..2].fill(0);
+    crane_core::encode::fix_crc(&mut oscillating);
     let without_rule = with_saturation_ticks(&oscillating, u16::MAX);
     let run = |table: &[u8], seed: u64| {
         let mut sensors = crane.sensors(seed);

@@ -54,7 +54,8 @@ fn the_parabola_serves_every_tip_mass_of_the_envelope() {
 /// library motion). With the table's accepted range opened (CRC fixed) the
 /// same run is still stopped, but by another rule that names a boom joint
 /// as out of place or its ΔP as off its band (the start check, or the band
-/// once moving): the rule is what tells the operator the cause.
+/// once moving), or by the pressure residual (the pressures off a healthy
+/// crane's course): the rule is what tells the operator the cause.
 #[test]
 fn an_overload_is_refused_naming_the_mass() {
     use crane_core::{Fault, Kilograms};
@@ -102,6 +103,7 @@ fn an_overload_is_refused_naming_the_mass() {
                     Fault::StartOutOfTolerance { joint: 1 | 2, .. }
                         | Fault::PressureOffBand { actuator: 1 | 2 }
                         | Fault::DeviationExceeded { joint: 1 | 2, .. }
+                        | Fault::PressureResidual { .. }
                 )
             ),
             "{motion}: {:?}",

@@ -112,6 +112,7 @@ fn table_file(fingerprint: [u8; 16]) -> Vec<u8> {
         slew_reference_window: JointPos::from_f64(0.0),
         telescope_reference_window: JointPos::from_f64(0.0),
         band_mass: crane_core::Kilograms::from_raw(0),
+        residual: crane_core::encode::ResidualSpec::default(),
         max_deviation_growth: [JointPos::from_raw(0); 4],
         control: crane_core::ControlMode::OpenLoop,
         load: Default::default(),

@@ -21,6 +21,8 @@ use crane_motions::plan::Plan;
 use crane_motions::spec::{ControlChoice, MotionSpec};
 use crane_motions::telescope::bernstein;
 use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 use sha2::{Digest, Sha256};
@@ -164,6 +166,11 @@ pub struct BakeSettings {
     pub validation_runs: usize,
     /// Seed of the validation replays.
     pub validation_seed: u64,
+    /// Further validation replays (after the first `validation_runs`, the
+    /// same seeding) the pressure-residual model is fitted on
+    /// (`residual_fit.rs`): 80, as many as the map is fitted on; the first
+    /// `validation_runs` set its limit.
+    pub residual_runs: usize,
     /// k of the deviation-limit rule (FORMAT.md): limit = the largest
     /// |estimate − nominal| of the validation runs + k·σ, σ the RMS of
     /// their estimate error. 4: the held-out maxima are 3–4.2 σ (demo).
@@ -275,6 +282,7 @@ impl Default for BakeSettings {
             deviation_ticks: 10,
             validation_runs: 40,
             validation_seed: 0x5A11_D000,
+            residual_runs: 80,
             deviation_sigmas: 4.0,
             growth_sigmas: 4.0,
             dp_margin_pa: 3.0e6,
@@ -404,8 +412,10 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// board records them; 16: every run's rest estimate of the tip mass taken
 /// against the rest row plus the oil offset at the temperature read
 /// (`crane_core::Controller`), so calibration, start-check and validation
-/// runs at other temperatures no longer read the oil as a mass.
-pub const BAKE_REVISION: u32 = 16;
+/// runs at other temperatures no longer read the oil as a mass; 17: table
+/// format 10, the pressure-residual rule fitted on further validation
+/// runs (`residual_fit.rs`).
+pub const BAKE_REVISION: u32 = 17;
 
 /// The load points of a bake on `crane` and the tracking sessions it asks
 /// for at each, [`TRACKING_REPEATS`] per point in load-point order: the
@@ -897,6 +907,7 @@ fn table_spec(
         slew_reference_window: JointPos::from_f64(settings.slew_reference_window),
         telescope_reference_window: JointPos::from_f64(settings.telescope_reference_window),
         band_mass: crane_core::Kilograms::from_raw(0),
+        residual: crane_core::encode::ResidualSpec::default(),
         control: ControlMode::OpenLoop,
         load: load_spec(loads, further),
         oil: OilSpec::single(Celsius::from_f64(crane.params.oil_temperature())),
@@ -1100,6 +1111,8 @@ pub fn bake_with(
             passes,
         )?;
     }
+    // the pressure-residual rule, on the table its oil points finished
+    spec.residual = residual_rule(&spec, sessions, crane, &loads, settings)?;
     let table = encode_for_firmware(&spec, &name, crane)?;
     let recording = own_recording(points, &loads, crane);
     Ok(Baked {
@@ -1439,25 +1452,14 @@ fn validate(
     // no start tolerance either: the measured one is already in `spec`, and
     // a healthy start it refuses must still count here
     let bytes = encode_spec(&without_supervision(spec.clone()))?;
-    let d = settings.calibration_offset;
-    let logs: Vec<Result<_, SimError>> = (0..settings.validation_runs)
-        .into_par_iter()
-        .map(|run| {
-            let seed = settings.validation_seed.wrapping_add(run as u64);
-            sessions.play(
-                &bytes,
-                &RunRequest {
-                    kind: SessionKind::Validation,
-                    index: run,
-                    seed,
-                    start: seeded_start(seed, d),
-                    rest_only: false,
-                    conditions: loads.conditions_for(crane, seed),
-                },
-            )
-        })
-        .collect();
-    let logs = crate::error::in_order(logs);
+    let logs = validation_plays(
+        &bytes,
+        sessions,
+        crane,
+        loads,
+        settings,
+        0..settings.validation_runs,
+    )?;
     let mut v = Validation {
         healthy_max: [0.0; 4],
         estimate_rms: [0.0; 4],
@@ -1465,7 +1467,7 @@ fn validate(
     };
     let mut sq = [0.0; 4];
     let mut n = 0usize;
-    for log in logs? {
+    for log in logs.iter().take(settings.validation_runs) {
         let mut at_start = None;
         for t in &log.ticks {
             let (Some(est), Some(qn)) = (t.estimate, t.q_nominal) else {
@@ -1491,6 +1493,155 @@ fn validate(
         v.estimate_rms = sq.map(|s| (s / n as f64).sqrt());
     }
     Ok(v)
+}
+
+/// The validation plays `runs` of `bytes` (seeded starts within
+/// ±`calibration_offset`, seeded conditions), in order.
+fn validation_plays(
+    bytes: &[u8],
+    sessions: &dyn Sessions,
+    crane: &CraneDescription<'_>,
+    loads: &Loads,
+    settings: &BakeSettings,
+    runs: std::ops::Range<usize>,
+) -> Result<Vec<crate::build::sessions::SessionLog>, SimError> {
+    validation_plays_under(bytes, sessions, settings, runs, |_, seed| {
+        loads.conditions_for(crane, seed)
+    })
+}
+
+/// [`validation_plays`] with each run's conditions from
+/// `conditions(run, seed)`.
+fn validation_plays_under(
+    bytes: &[u8],
+    sessions: &dyn Sessions,
+    settings: &BakeSettings,
+    runs: std::ops::Range<usize>,
+    conditions: impl Fn(usize, u64) -> RunConditions + Sync,
+) -> Result<Vec<crate::build::sessions::SessionLog>, SimError> {
+    let d = settings.calibration_offset;
+    let logs: Vec<Result<_, SimError>> = runs
+        .into_par_iter()
+        .map(|run| {
+            let seed = settings.validation_seed.wrapping_add(run as u64);
+            sessions.play(
+                bytes,
+                &RunRequest {
+                    kind: SessionKind::Validation,
+                    index: run,
+                    seed,
+                    start: seeded_start(seed, d),
+                    rest_only: false,
+                    conditions: conditions(run, seed),
+                },
+            )
+        })
+        .collect();
+    crate::error::in_order(logs)
+}
+
+/// Runs of the pressure-residual rule's limit and fit set that play at
+/// the envelope's corners: the first 16 of each (4 at each of the
+/// lightest and heaviest load point × the coldest and hottest oil), the
+/// rest at drawn conditions. Drawn conditions reach the corners rarely,
+/// and a model fitted and a limit taken on drawn runs alone stopped every
+/// healthy circle run at the campaign's envelope corners.
+const RESIDUAL_CORNER_RUNS: usize = 16;
+
+/// Seed of the residual sets' oil temperatures (apart from the load draw's).
+const RESIDUAL_OIL_SEED: u64 = 0x0E5D_0A11;
+
+/// The conditions of run `k` of a residual set (seeded `seed`): a corner
+/// of the envelope for the first [`RESIDUAL_CORNER_RUNS`], else a tip mass
+/// drawn over the load points and an oil temperature over the envelope
+/// (whatever the other validation runs do: a table of several oil points
+/// reads the oil, so the model must see it; one that does not plays at
+/// the crane's own oil, as it is used). A crane without an envelope, or a
+/// table of one load point, plays as the other validation runs.
+fn residual_conditions(
+    loads: &Loads,
+    crane: &CraneDescription<'_>,
+    reads_oil: bool,
+    k: usize,
+    seed: u64,
+) -> RunConditions {
+    let (Some(e), true) = (crane.params.envelope, loads.varies()) else {
+        return loads.conditions_for(crane, seed);
+    };
+    let (lo, hi) = loads.span();
+    let [cold, hot] = e.oil_temperature_c;
+    let corner = k < RESIDUAL_CORNER_RUNS;
+    let oil_c = reads_oil.then(|| {
+        if corner {
+            if (k / 2).is_multiple_of(2) {
+                cold
+            } else {
+                hot
+            }
+        } else {
+            ChaCha8Rng::seed_from_u64(seed ^ RESIDUAL_OIL_SEED).gen_range(cold..=hot)
+        }
+    });
+    RunConditions::Under {
+        tip_mass_kg: match (corner, k % 2) {
+            (true, 0) => lo,
+            (true, _) => hi,
+            _ => loads.draw(crane, seed),
+        },
+        oil_c,
+    }
+}
+
+/// The pressure-residual rule of the finished `spec` (oil points and all;
+/// `residual_fit.rs`), from validation plays after the first
+/// `validation_runs`: the next `validation_runs` set its limit, the
+/// `residual_runs` after them its model. A Bezier table, or a bake without
+/// validation, has none.
+fn residual_rule(
+    spec: &TableSpec,
+    sessions: &dyn Sessions,
+    crane: &CraneDescription<'_>,
+    loads: &Loads,
+    settings: &BakeSettings,
+) -> Result<crane_core::encode::ResidualSpec, SimError> {
+    use crate::build::residual_fit;
+    if !matches!(spec.estimator, EstimatorSpec::PressureMap { .. })
+        || settings.start_moving
+        || settings.residual_runs == 0
+    {
+        return Ok(crane_core::encode::ResidualSpec::default());
+    }
+    let played = without_supervision(spec.clone());
+    let bytes = encode_spec(&played)?;
+    let first = settings.validation_runs;
+    let checked = settings.validation_runs;
+    let logs = validation_plays_under(
+        &bytes,
+        sessions,
+        settings,
+        first..first + checked + settings.residual_runs,
+        |run, seed| {
+            let k = run - first;
+            let k = if k < checked { k } else { k - checked };
+            residual_conditions(loads, crane, spec.oil.points.len() >= 2, k, seed)
+        },
+    )?;
+    let table = crate::build::sessions::parse_table(&bytes)?;
+    let inputs: Vec<residual_fit::RunInputs> = logs
+        .iter()
+        .map(|l| residual_fit::map_inputs(&table, &l.ticks))
+        .collect();
+    let (check_runs, fit_runs) = inputs.split_at(checked.min(inputs.len()));
+    let windows = residual_fit::fit(&table, fit_runs);
+    let mut with_model = played.clone();
+    with_model.residual.windows = windows.clone();
+    let model_bytes = encode_spec(&with_model)?;
+    let model = crate::build::sessions::parse_table(&model_bytes)?;
+    let largest = residual_fit::largest_mean_q16(&model, check_runs);
+    Ok(crane_core::encode::ResidualSpec {
+        limit_q8: residual_fit::limit_q8(largest),
+        windows,
+    })
 }
 
 /// The deviation limits of the rule in FORMAT.md: per joint the healthy

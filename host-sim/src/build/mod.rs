@@ -21,6 +21,8 @@
 //! - [`load_points`]: the tip masses a table is recorded at and the rest
 //!   estimate of the tip mass;
 //! - [`oil_points`]: the oil temperatures a table serves and their offsets;
+//! - [`residual_fit`]: the pressure-residual rule's models and limit, from
+//!   healthy runs of the finished table;
 //! - [`trim_design`]: the gains and bounds of a table's pressure-feedback trim;
 //! - [`library`]: the library's tables and manifest;
 //! - [`library_image`]: the library as the image the board's library flash
@@ -39,6 +41,7 @@ pub mod load_points;
 pub mod oil_points;
 pub mod provisional;
 pub mod recording;
+pub mod residual_fit;
 pub mod sessions;
 pub mod signing;
 pub mod stages;

@@ -107,12 +107,19 @@ pub fn oil_points(crane: &CraneDescription<'_>) -> Option<Vec<f64>> {
     })
 }
 
-/// Nominal rows per offset row: 2. The offsets follow the motion slowly
-/// (the oil changes the friction and the leakage, not the plan), and
-/// three load anchors at one row each would not fit the circle's table
-/// within the 224 KiB a selection checks (about 256 KB; 219 KB at 2).
+/// Nominal rows per offset row: at least 2. The offsets follow the motion
+/// slowly (the oil changes the friction and the leakage, not the plan),
+/// and three load anchors at one row each would not fit the circle's
+/// table within the 224 KiB a selection checks (about 256 KB; 219 KB at 2
+/// before the telescope drift rows and the pressure-residual models, with
+/// which the circle's needs 3: `measure` takes the finest that fits).
 /// Each offset row is the mean of the nominal rows it stands for.
 pub const OIL_ROW_STRIDE: u8 = 2;
+
+/// The coarsest offset row stride `measure` goes to for a table to fit:
+/// 8 (the offsets then move every 8 nominal rows; a table that needs more
+/// is refused by the library build's size check).
+pub const MAX_OIL_ROW_STRIDE: u8 = 8;
 
 /// The load anchors of `loads`' load points the offsets are measured at:
 /// the lightest, the middle and the heaviest for an odd count of three or
@@ -149,20 +156,38 @@ pub fn measure(
 ) -> Result<OilSpec, SimError> {
     let anchors = load_anchors(loads);
     let rows = spec.nominal_dp.len();
-    let oil_rows = crane_core::table::oil_row_count(rows, usize::from(OIL_ROW_STRIDE));
-    let zero = vec![vec![vec![[Pascal::from_raw(0); 4]; oil_rows]; points.len()]; anchors.len()];
-    let mut oil = OilSpec {
-        points: points.iter().map(|t| Celsius::from_f64(*t)).collect(),
-        load_anchors: u8::try_from(anchors.len()).unwrap_or(1),
-        row_stride: OIL_ROW_STRIDE,
-        offsets: zero,
-        telescope_drift: vec![vec![JointPos::from_raw(0); oil_rows]; points.len()],
-        range: (
-            Celsius::from_f64(points.first().copied().unwrap_or(0.0) - OIL_RANGE_MARGIN_C),
-            Celsius::from_f64(points.last().copied().unwrap_or(0.0) + OIL_RANGE_MARGIN_C),
-        ),
-        sensor: OilSensorCalibration::REFERENCE,
+    let zero_oil = |row_stride: u8| {
+        let oil_rows = crane_core::table::oil_row_count(rows, usize::from(row_stride));
+        OilSpec {
+            points: points.iter().map(|t| Celsius::from_f64(*t)).collect(),
+            load_anchors: u8::try_from(anchors.len()).unwrap_or(1),
+            row_stride,
+            offsets: vec![
+                vec![vec![[Pascal::from_raw(0); 4]; oil_rows]; points.len()];
+                anchors.len()
+            ],
+            telescope_drift: vec![vec![JointPos::from_raw(0); oil_rows]; points.len()],
+            range: (
+                Celsius::from_f64(points.first().copied().unwrap_or(0.0) - OIL_RANGE_MARGIN_C),
+                Celsius::from_f64(points.last().copied().unwrap_or(0.0) + OIL_RANGE_MARGIN_C),
+            ),
+            sensor: OilSensorCalibration::REFERENCE,
+        }
     };
+    // the finest stride from OIL_ROW_STRIDE on at which the signed table
+    // fits the 224 KiB a selection checks (the circle's needs 3 with the
+    // pressure-residual models)
+    let fits = |row_stride: u8| {
+        let mut trial = spec.clone();
+        trial.oil = zero_oil(row_stride);
+        crane_core::encode::encode(&trial).is_ok_and(|b| {
+            b.len() + crane_core::signature::TRAILER_LEN <= crane_core::image::MAX_TABLE_BYTES
+        })
+    };
+    let row_stride = (OIL_ROW_STRIDE..=MAX_OIL_ROW_STRIDE)
+        .find(|s| fits(*s))
+        .unwrap_or(MAX_OIL_ROW_STRIDE);
+    let mut oil = zero_oil(row_stride);
     for _ in 0..passes.max(1) {
         let mut played = crate::build::provisional::unsupervised_open(spec.clone());
         played.oil = oil.clone();
@@ -197,13 +222,13 @@ pub fn measure(
                 Some(
                     measured
                         .iter()
-                        .map(|at_t| offset_rows(&dp_of(at_t), &dp_of(reference), OIL_ROW_STRIDE))
+                        .map(|at_t| offset_rows(&dp_of(at_t), &dp_of(reference), row_stride))
                         .collect(),
                 )
             })
             .collect::<Option<_>>()
             .unwrap_or_default();
-        oil.telescope_drift = telescope_drift(&sets, temperatures.len(), OIL_ROW_STRIDE);
+        oil.telescope_drift = telescope_drift(&sets, temperatures.len(), row_stride);
     }
     Ok(oil)
 }

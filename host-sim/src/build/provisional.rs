@@ -32,6 +32,7 @@ pub fn without_supervision(spec: TableSpec) -> TableSpec {
     spec.band_mass = Kilograms::from_raw(0);
     spec.max_deviation = [JointPos::from_f64(NO_LIMIT); 4];
     spec.max_deviation_growth = [JointPos::from_raw(0); 4];
+    spec.residual.limit_q8 = 0;
     spec.start_tolerance = [JointPos::from_f64(NO_LIMIT); 4];
     if let ControlMode::Trim(params) = &mut spec.control {
         params.saturation_ticks = u16::MAX;

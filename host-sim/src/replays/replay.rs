@@ -39,6 +39,9 @@ pub struct Tick {
     /// The tip mass the controller estimated at rest (frozen at start).
     #[serde(serialize_with = "serialize_kilograms")]
     pub load: crane_core::Kilograms,
+    /// The pressure-residual rule's smoothed squared residual d̄² so far
+    /// (`crane_core::residual`; 0 before the first running tick).
+    pub residual: f64,
     /// The trim's correction in the valve commands (−1 … 1; 0 open loop).
     pub trim: [f64; 4],
     /// Valve commands (−1 … 1).
@@ -578,6 +581,7 @@ fn tick_of(
         estimate_unobserved: estimate.map_or(0, |e| e.unobserved),
         filtered_dp: controller.filtered_dp().map(|p| p.raw()),
         load: controller.estimated_load(),
+        residual: controller.residual_mean_q16() as f64 / 65536.0,
         trim: controller.trim_correction().map(|v| v.to_f64()),
         valves: out.valves.map(|v| v.to_f64()),
         pressures: std::array::from_fn(|ch| PressureSensors::true_pressure(state, ch)),

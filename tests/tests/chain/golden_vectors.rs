@@ -178,14 +178,11 @@ fn assert_reason(name: &str, last: &StepOutput) {
             "{:?}",
             last.status
         ),
-        // the inner boom falls behind from the start: the deviation-growth
-        // rule stops it first (the band, tested alone in plan_bake_replay,
-        // would a little later)
+        // the inner boom falls behind from the start: the pressure
+        // residual stops it first (the deviation growth and the band,
+        // tested alone in plan_bake_replay, would a little later)
         "circle-dead-valve" => assert!(
-            matches!(
-                last.status.fault,
-                Some(Fault::DeviationGrew { joint: 1, .. })
-            ),
+            matches!(last.status.fault, Some(Fault::PressureResidual { .. })),
             "{:?}",
             last.status
         ),

@@ -61,6 +61,15 @@ fn without_growth_rule(table: &[u8]) -> Vec<u8> {
     t
 }
 
+/// `table` with the pressure-residual rule off (its limit zeroed; the
+/// CRC redone, the signature trailer not: the replays take bare tables).
+fn without_residual_rule(table: &[u8]) -> Vec<u8> {
+    let mut t = table.to_vec();
+    t[crane_core::table::offset::RESIDUAL_LIMIT..][..2].fill(0);
+    crane_core::encode::fix_crc(&mut t);
+    t
+}
+
 /// The replay ticks at 10%, 40% and 75% of `b`'s motion, with the share:
 /// when the sensor-fault tests inject their fault.
 fn fault_ticks(b: &Baked) -> [(f64, usize); 3] {
@@ -282,11 +291,14 @@ fn a_dead_valve_is_caught_within_a_second_and_a_half() {
 /// with the tip within the 0.15 m a stop must keep. Without the growth
 /// rule (the table's growth limits zeroed) only the band and the
 /// deviation limit are left: they stop the same run later and farther off
-/// the plan (0.16 m in the campaign before the rule existed).
+/// the plan (0.16 m in the campaign before the rule existed). The
+/// pressure-residual rule, which stops this run earlier, is turned off to
+/// judge the growth rule alone.
 #[test]
 fn a_weak_valve_is_caught_by_the_deviation_growth() {
     let s = setup();
-    let b = baked(&s, "parabola", &BakeSettings::default());
+    let mut b = baked(&s, "parabola", &BakeSettings::default());
+    b.table = without_residual_rule(&b.table);
     let weak = |table: &[u8]| {
         with_valve_fault(
             &s,
@@ -357,7 +369,8 @@ fn a_heavy_crane_started_at_the_booms_corner_stays_in_its_band() {
 /// stops it 0.18–0.23 m off the plan (the campaign's seed: 0.154); with
 /// the table's band mass zeroed (the band as measured over every load)
 /// 0.264 m on every seed (the campaign's: 0.257). Each seed is stopped
-/// earlier by more than 10 mm.
+/// earlier by more than 10 mm. (The pressure-residual rule, which stops
+/// every seed 0.012 m off, is turned off in both to judge the band.)
 #[test]
 fn a_light_crane_with_a_dead_valve_is_stopped_earlier_by_the_narrowed_band() {
     use crane_sim::replays::replay::{ValveFault, ValveFaultKind};
@@ -389,11 +402,17 @@ fn a_light_crane_with_a_dead_valve_is_stopped_earlier_by_the_narrowed_band() {
         assert_eq!(log.final_state, State::Aborted, "{:?}", log.events);
         metrics(&log).tip_max_m
     };
-    let mut unscaled = b.table.clone();
+    // the pressure-residual rule off in both: it stops the dead valve
+    // earlier than either band (0.012 m)
+    let narrowed_table = without_residual_rule(&b.table);
+    let mut unscaled = narrowed_table.clone();
     unscaled[crane_core::table::offset::BAND_MASS..][..4].fill(0);
     crane_core::encode::fix_crc(&mut unscaled);
     for seed in 0xDEAD_0000..0xDEAD_0006u64 {
-        let (narrowed, whole) = (tip_at_stop(&b.table, seed), tip_at_stop(&unscaled, seed));
+        let (narrowed, whole) = (
+            tip_at_stop(&narrowed_table, seed),
+            tip_at_stop(&unscaled, seed),
+        );
         assert!(
             narrowed + 0.01 < whole,
             "seed {seed:#x}: narrowed band {narrowed:.3} m, whole band {whole:.3} m"
@@ -507,8 +526,10 @@ fn the_telescope_oil_drift_in_the_table_is_the_cranes() {
             usize::try_from(table_rows(&table)).unwrap(),
             usize::from(table.header().oil.row_stride),
         );
-    // the drift rows are the last section, before the CRC
-    let end = zeroed.len() - 4;
+    // the drift rows come last before the windows' residual models and
+    // the CRC
+    let residual = table.residual_bytes(0).len() * usize::from(table.header().estimator_count);
+    let end = zeroed.len() - 4 - residual;
     zeroed[end - drift_bytes..end].fill(0);
     crane_core::encode::fix_crc(&mut zeroed);
     let (_, without) = runs_at(Some(70.0), &zeroed);
@@ -652,18 +673,46 @@ fn a_stuck_transducer_is_caught_within_half_a_second() {
     }
 }
 
+/// The pressure-residual rule (FORMAT.md "Supervision: the pressure
+/// residual"): a weak valve, its spool following 85% of the command from
+/// the start, on the circle's outer boom and on pile-to-bunk's inner boom
+/// (the campaign's, which the other rules stopped only 0.21 and 0.22 m off
+/// the plan). The rule stops each with the tip within the product's
+/// 0.15 m; with its limit zeroed the same runs pass 0.15 m.
+#[test]
+fn a_weak_valve_is_caught_by_the_pressure_residual() {
+    let s = setup();
+    for (motion, valve) in [("circle", 2), ("pile-to-bunk", 1)] {
+        let b = baked(&s, motion, &BakeSettings::default());
+        let weak = crane_sim::replays::replay::ValveFaultKind::Weak { gain: 0.85 };
+        let log = with_valve_fault(&s, &b.table, valve, weak, 5);
+        let what = format!("{motion} valve {valve}: {:?}", log.events);
+        assert_eq!(log.fault.as_deref(), Some("PressureResidual"), "{what}");
+        let tip = metrics(&log).tip_max_m;
+        assert!(tip <= 0.15, "{what}: tip {tip:.3} m off");
+        let log = with_valve_fault(&s, &without_residual_rule(&b.table), valve, weak, 5);
+        let tip = metrics(&log).tip_max_m;
+        assert!(
+            tip > 0.15,
+            "{motion} without the rule: {tip:.3} m, {:?}",
+            log.fault
+        );
+    }
+}
+
 /// The expected-ΔP band rule: the circle's inner-boom valve dies at start;
 /// the inner boom's ΔP leaves the band its calibration runs showed in that
 /// window, and `PressureOffBand` aborts within 1 s of motion with the tip
-/// within 0.15 m of the plan. (The deviation-growth rule, which stops this
-/// run a little earlier, is turned off to judge the band alone.)
+/// within 0.15 m of the plan. (The deviation-growth and pressure-residual
+/// rules, which stop this run a little earlier, are turned off to judge the
+/// band alone.)
 #[test]
 fn a_dead_valve_is_caught_by_the_expected_pressure_band() {
     let s = setup();
     let b = baked(&s, "circle", &BakeSettings::default());
     let log = with_valve_fault(
         &s,
-        &without_growth_rule(&b.table),
+        &without_residual_rule(&without_growth_rule(&b.table)),
         1,
         crane_sim::replays::replay::ValveFaultKind::Dead,
         3,
