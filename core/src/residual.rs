@@ -48,6 +48,8 @@ pub const SMOOTHING_SHIFT: u32 = 3;
 /// is 16,384), so that d² and its mean stay within u32 in Q16 (at most
 /// 3·2³⁰).
 const Z_LIMIT_Q16: i64 = 1 << 23;
+/// [`Z_LIMIT_Q16`] as an i32.
+const Z_LIMIT_Q16_I32: i32 = 1 << 23;
 
 /// One run's residual state: the start's inputs, the prediction of the
 /// window last seen, and the smoothed d².
@@ -262,8 +264,9 @@ fn predict_baker(
     [row(0), row(1), row(2)]
 }
 
-/// The baker's model's d² (Q16) of `inputs` against `predicted`: r held to
-/// ±[`R_LIMIT`], z = U·r held to ±[`Z_LIMIT_Q16`], Σ z² in Q16.
+/// The baker's model's d² (Q16) of `inputs` against `predicted`:
+/// z = U·r held to ±[`Z_LIMIT_Q16`], Σ z² in Q16 (the general loop's, whose
+/// r clamp never acts on inputs within the domain).
 #[inline(always)]
 fn d2_baker(
     model: &[u8; BAKER_MODEL_LEN],
@@ -271,22 +274,26 @@ fn d2_baker(
     predicted: &[i32; JOINT_COUNT],
 ) -> i64 {
     let w = |k: usize| i64::from(word_at(model, k.wrapping_mul(4)));
-    let [_, x1, x2, x3] = inputs.map(i64::from);
-    let [p1, p2, p3, _] = predicted.map(i64::from);
-    // r and z as i32 after their clamps, so that the products are
-    // i32 × i32 (`smull`/`smlal`), not 64 × 64
-    let r = |x: i64, p: i64| {
-        i64::from(i32::try_from(x.wrapping_sub(p).clamp(-R_LIMIT, R_LIMIT)).unwrap_or(0))
-    };
-    let (r1, r2, r3) = (r(x1, p1), r(x2, p2), r(x3, p3));
+    // |x| ≤ 2²⁶ (the domain's clamp) and |p| ≤ 2²⁷ (held): r fits i32
+    // without a clamp, and every product is an i32 × i32 (`smull`/`smlal`)
+    let [_, x1, x2, x3] = *inputs;
+    let [p1, p2, p3, _] = *predicted;
+    let (r1, r2, r3) = (
+        i64::from(x1.wrapping_sub(p1)),
+        i64::from(x2.wrapping_sub(p2)),
+        i64::from(x3.wrapping_sub(p3)),
+    );
     let z = |i: usize| {
         let u = 18usize.wrapping_add(i.wrapping_mul(3));
         let sum = w(u)
             .wrapping_mul(r1)
             .wrapping_add(w(u.wrapping_add(1)).wrapping_mul(r2))
             .wrapping_add(w(u.wrapping_add(2)).wrapping_mul(r3));
-        let z = i64::from(i32::try_from((sum >> 16).clamp(-Z_LIMIT_Q16, Z_LIMIT_Q16)).unwrap_or(0));
-        z.wrapping_mul(z) >> 16
+        // held to ±2²³ through an i32 (a 32-bit clamp, not a 64-bit one)
+        let z = i32::try_from(sum >> 16)
+            .unwrap_or(if sum < 0 { i32::MIN } else { i32::MAX })
+            .clamp(-Z_LIMIT_Q16_I32, Z_LIMIT_Q16_I32);
+        i64::from(z).wrapping_mul(i64::from(z)) >> 16
     };
     z(0).wrapping_add(z(1)).wrapping_add(z(2))
 }
