@@ -126,8 +126,12 @@ impl Residual {
         inputs: &[i32; JOINT_COUNT],
     ) -> i64 {
         if !self.started {
+            // the first running tick is x(0) itself: its residual is 0 by
+            // construction, and that tick (the start check's) is the
+            // controller's heaviest, so it only records the start
             self.start = *inputs;
             self.started = true;
+            return self.mean_q16();
         }
         if window != self.window {
             self.window = window;
@@ -142,8 +146,9 @@ impl Residual {
     /// `model` (the table's `residual_bytes`: G row-major, c, h, k, U
     /// row-major over the map actuators `columns`), with the map's inputs
     /// `inputs` (every actuator's, Pa). The first call of a run takes
-    /// `inputs` as x(0). Returns the smoothed d², Q16. A model of the
-    /// wrong length (a Bezier table) judges nothing: the mean stays 0.
+    /// `inputs` as x(0) and judges nothing (the residual of x(0) against
+    /// itself). Returns the smoothed d², Q16. A model of the wrong length
+    /// (a Bezier table) judges nothing: the mean stays 0.
     #[inline(never)]
     pub fn update(
         &mut self,
@@ -153,8 +158,12 @@ impl Residual {
         inputs: &[i32; JOINT_COUNT],
     ) -> i64 {
         if !self.started {
+            // the first running tick is x(0) itself: its residual is 0 by
+            // construction, and that tick (the start check's) is the
+            // controller's heaviest, so it only records the start
             self.start = *inputs;
             self.started = true;
+            return self.mean_q16();
         }
         let c = columns.len().min(JOINT_COUNT);
         // c ≤ 4: every index below is at most 4·(2·4 + 3) = 44 words
@@ -387,12 +396,9 @@ mod tests {
         assert_eq!(r.update(&m, 1, &COLUMNS, &x), 0);
         let mut bare = Residual::new();
         let three = 3i64 << 16;
-        let first = three >> 3;
-        assert_eq!(bare.update(&m, 0, &COLUMNS, &x), first);
-        assert_eq!(
-            bare.update(&m, 1, &COLUMNS, &x),
-            first + ((three - first) >> 3)
-        );
+        // the first tick records x(0) and judges nothing
+        assert_eq!(bare.update(&m, 0, &COLUMNS, &x), 0);
+        assert_eq!(bare.update(&m, 1, &COLUMNS, &x), three >> 3);
     }
 
     /// The baker's layout's fast path (map actuators 1–3) and the general

@@ -211,13 +211,22 @@ struct Cost {
     ticks: u32,
     total: u64,
     max: u64,
+    /// The table sample of the tick that cost `max` (`add_at`'s; 0 else).
+    max_at: u32,
 }
 
 impl Cost {
     fn add(&mut self, counts: u64) {
+        self.add_at(counts, 0);
+    }
+    /// [`Cost::add`] of a tick at table sample `sample`.
+    fn add_at(&mut self, counts: u64, sample: u32) {
         self.ticks += 1;
         self.total += counts;
-        self.max = self.max.max(counts);
+        if counts > self.max {
+            self.max = counts;
+            self.max_at = sample;
+        }
     }
     fn mean(&self) -> u64 {
         self.total.checked_div(u64::from(self.ticks)).unwrap_or(0)
@@ -302,14 +311,15 @@ fn log_tick_costs(step_cost: &Cost, running: &Cost, all: &Cost, calib: u64) {
         step_cost.ticks
     );
     defmt::info!(
-        "tick cost: App::tick {=u64} instructions mean, {=u64} max over {=u32} running ticks; {=u64} mean, {=u64} max over all {=u32} ticks (SysTick calibration: {=u64} counts per 20000 nops)",
+        "tick cost: App::tick {=u64} instructions mean, {=u64} max over {=u32} running ticks; {=u64} mean, {=u64} max over all {=u32} ticks (SysTick calibration: {=u64} counts per 20000 nops); the running maximum at sample {=u32}",
         instructions(running.mean(), calib),
         instructions(running.max, calib),
         running.ticks,
         instructions(all.mean(), calib),
         instructions(all.max, calib),
         all.ticks,
-        calib
+        calib,
+        running.max_at
     );
 }
 
@@ -445,7 +455,7 @@ fn run(library: &Library) -> Result<(), Failure> {
 
         all.add(cost);
         if report.output.status.state == State::Running {
-            running.add(cost);
+            running.add_at(cost, report.output.status.sample);
         }
         for e in app.events() {
             crane_firmware::log::event(e);
