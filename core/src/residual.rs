@@ -105,6 +105,19 @@ impl Residual {
         i64::from(self.mean_q16)
     }
 
+    /// Whether this is the run's first running tick, whose `inputs` it
+    /// records as x(0): that tick judges nothing (x(0)'s residual against
+    /// itself is 0 by construction), which keeps the rule off the start
+    /// check's tick, the controller's heaviest.
+    fn records_start(&mut self, inputs: &[i32; JOINT_COUNT]) -> bool {
+        if self.started {
+            return false;
+        }
+        self.start = *inputs;
+        self.started = true;
+        true
+    }
+
     /// The mean after a tick of d² `d2_q16` (at most 3·2³⁰).
     fn smoothed(&mut self, d2_q16: i64) -> i64 {
         let mean = i64::from(self.mean_q16);
@@ -125,12 +138,7 @@ impl Residual {
         window: u32,
         inputs: &[i32; JOINT_COUNT],
     ) -> i64 {
-        if !self.started {
-            // the first running tick is x(0) itself: its residual is 0 by
-            // construction, and that tick (the start check's) is the
-            // controller's heaviest, so it only records the start
-            self.start = *inputs;
-            self.started = true;
+        if self.records_start(inputs) {
             return self.mean_q16();
         }
         if window != self.window {
@@ -157,12 +165,7 @@ impl Residual {
         columns: &[u8],
         inputs: &[i32; JOINT_COUNT],
     ) -> i64 {
-        if !self.started {
-            // the first running tick is x(0) itself: its residual is 0 by
-            // construction, and that tick (the start check's) is the
-            // controller's heaviest, so it only records the start
-            self.start = *inputs;
-            self.started = true;
+        if self.records_start(inputs) {
             return self.mean_q16();
         }
         let c = columns.len().min(JOINT_COUNT);
