@@ -414,8 +414,10 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// (`crane_core::Controller`), so calibration, start-check and validation
 /// runs at other temperatures no longer read the oil as a mass; 17: table
 /// format 10, the pressure-residual rule fitted on further validation
-/// runs (`residual_fit.rs`).
-pub const BAKE_REVISION: u32 = 17;
+/// runs (`residual_fit.rs`); 18: the residual limit from a log-normal fit
+/// of the limit runs' maxima at 10⁻⁴ false-stop odds (was twice their
+/// largest).
+pub const BAKE_REVISION: u32 = 18;
 
 /// The load points of a bake on `crane` and the tracking sessions it asks
 /// for at each, [`TRACKING_REPEATS`] per point in load-point order: the
@@ -1637,9 +1639,9 @@ fn residual_rule(
     with_model.residual.windows = windows.clone();
     let model_bytes = encode_spec(&with_model)?;
     let model = crate::build::sessions::parse_table(&model_bytes)?;
-    let largest = residual_fit::largest_mean_q16(&model, check_runs);
+    let maxima = residual_fit::run_maxima_q16(&model, check_runs);
     Ok(crane_core::encode::ResidualSpec {
-        limit_q8: residual_fit::limit_q8(largest),
+        limit_q8: residual_fit::limit_q8(&maxima),
         windows,
     })
 }

@@ -15,9 +15,10 @@
 //!   and oil points), and the whitening
 //!   U of what that leaves (UᵀU the inverse of its covariance, floored at
 //!   [`RESIDUAL_FLOOR_PA`]² per actuator).
-//! - [`limit_q8`]: the largest smoothed d² the (other) validation runs show,
-//!   computed by the core's own `Residual` on the encoded model, times
-//!   [`LIMIT_FACTOR`].
+//! - [`limit_q8`]: from each (other) validation run's largest smoothed d²
+//!   ([`run_maxima_q16`], computed by the core's own `Residual` on the
+//!   encoded model), the level a healthy run passes with odds of
+//!   [`FALSE_STOP_ODDS`] under a log-normal fit of those maxima.
 
 use crane_core::encode::ResidualWindow;
 use crane_core::residual::Residual;
@@ -32,14 +33,22 @@ use crate::build::sessions::{interpolated, SessionTick};
 /// (the rest window, where x = x(0)) does not whiten by a huge factor.
 pub const RESIDUAL_FLOOR_PA: f64 = 1.0e3;
 
-/// The limit is this many times the largest smoothed d² of the validation
-/// runs: 2. Measured on the library's four motions on the lab crane
-/// (200 held-out healthy runs each across the envelope, against 80 fit
-/// runs): the held-out maximum was 1.38–1.60 times the fit runs' own, and
-/// at twice it no held-out run was stopped while 743–790 of 800 weak-valve
-/// runs per motion were stopped before the tip was 0.15 m off (519–673 by
-/// the other rules alone).
-pub const LIMIT_FACTOR: f64 = 2.0;
+/// The odds that a healthy run's largest smoothed d² passes the limit,
+/// under the log-normal fit [`limit_q8`] makes: 10⁻⁴ per run (about one
+/// false stop in 100 working days of 100 cycles of one motion). The
+/// logarithms of the runs' maxima are close to normal: on 1,000 held-out
+/// working-day runs per motion on three cranes (lab, fleet:1, fleet:9, each
+/// with its own library) their 99.9th percentile is within 10% of the
+/// normal fit's. The tail is a little heavier than the fit's (the
+/// fleet:1 circle's largest of 1,000 is where the fit puts 10⁻⁵), so the
+/// true odds are somewhat higher; a higher limit costs weak-valve stops
+/// (README "Weak valves").
+pub const FALSE_STOP_ODDS: f64 = 1.0e-4;
+
+/// The standard normal's quantile at 1 − [`FALSE_STOP_ODDS`]
+/// (`scipy.stats.norm.ppf(1 - 1e-4)`, Python's
+/// `statistics.NormalDist().inv_cdf(1 - 1e-4)`).
+const FALSE_STOP_QUANTILE: f64 = 3.719_016_485_455_68;
 
 /// One run's map inputs as the controller computed them.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -232,10 +241,10 @@ fn fit_window(rows: &[Row], columns: &[usize]) -> Option<ResidualWindow> {
     Some(w)
 }
 
-/// The largest smoothed d² (Q16) `table`'s residual model gives the runs
-/// `runs` ([`map_inputs`] of each), computed with the controller's own
-/// `Residual`.
-pub fn largest_mean_q16(table: &MotionTable<'_>, runs: &[RunInputs]) -> i64 {
+/// Each run's largest smoothed d² (Q16) under `table`'s residual model
+/// (`runs`: [`map_inputs`] of each), computed with the controller's own
+/// `Residual`; 0 for a run that never ran.
+pub fn run_maxima_q16(table: &MotionTable<'_>, runs: &[RunInputs]) -> Vec<i64> {
     let columns = table.window_layout().column_actuators();
     runs.iter()
         .map(|run| {
@@ -250,14 +259,71 @@ pub fn largest_mean_q16(table: &MotionTable<'_>, runs: &[RunInputs]) -> i64 {
                 .max()
                 .unwrap_or(0)
         })
-        .max()
-        .unwrap_or(0)
+        .collect()
 }
 
-/// The table's limit (d̄² ×2⁸) for runs whose largest smoothed d² is
-/// `largest_q16`: [`LIMIT_FACTOR`] times it, at least 1, at most the
-/// format's u16.
-pub fn limit_q8(largest_q16: i64) -> u16 {
-    let limit = LIMIT_FACTOR * largest_q16 as f64 / 256.0;
-    limit.ceil().clamp(1.0, f64::from(u16::MAX)) as u16
+/// The table's limit (d̄² ×2⁸) for healthy runs whose largest smoothed d²
+/// are `maxima_q16` ([`run_maxima_q16`]): exp(μ + z·σ) of their
+/// logarithms' mean μ and standard deviation σ, z the normal quantile at
+/// [`FALSE_STOP_ODDS`]; never below the largest of them (no run the limit
+/// was taken on is stopped), at least 1, at most the format's u16. Runs
+/// that never ran (0) are left out; with fewer than two runs left the
+/// limit is 0, the rule off (too little is known to judge).
+pub fn limit_q8(maxima_q16: &[i64]) -> u16 {
+    let logs: Vec<f64> = maxima_q16
+        .iter()
+        .filter(|&&m| m > 0)
+        .map(|&m| (m as f64 / 65536.0).ln())
+        .collect();
+    if logs.len() < 2 {
+        return 0;
+    }
+    let n = logs.len() as f64;
+    let mean = logs.iter().sum::<f64>() / n;
+    let sd = (logs.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    let largest = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let limit = (mean + FALSE_STOP_QUANTILE * sd).max(largest).exp() * 256.0;
+    // rounded up, less the exp∘ln round trip's last-bit noise (a run at
+    // exactly 10 gives 2560, not 2561)
+    (limit * (1.0 - 1.0e-12))
+        .ceil()
+        .clamp(1.0, f64::from(u16::MAX)) as u16
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// d̄² = `v` in Q16.
+    fn q16(v: f64) -> i64 {
+        (v * 65536.0).round() as i64
+    }
+
+    #[test]
+    fn the_limit_is_the_log_normal_quantile_of_the_run_maxima() {
+        // ln d̄² = 0 and 0.2: μ = 0.1, σ = √0.02 = 0.141421; exp(0.1 +
+        // 3.719016 × 0.141421) = exp(0.625948) = 1.869968, × 2⁸ = 478.7
+        assert_eq!(limit_q8(&[q16(1.0), q16(0.2f64.exp())]), 479);
+        // equal maxima: σ = 0, the limit is that maximum (10 × 2⁸)
+        assert_eq!(limit_q8(&[q16(10.0); 5]), 2560);
+        // runs that never ran are left out
+        assert_eq!(limit_q8(&[q16(10.0), 0, q16(10.0), 0]), 2560);
+    }
+
+    #[test]
+    fn the_limit_is_never_below_a_run_it_was_taken_on_and_fits_the_format() {
+        // one run far above the others still passes
+        let mut maxima = vec![q16(1.0); 200];
+        maxima.push(q16(60.0));
+        assert!(i64::from(limit_q8(&maxima)) * 256 >= q16(60.0));
+        // a spread the format cannot hold saturates at its largest
+        assert_eq!(limit_q8(&[q16(1.0), q16(1.0e4)]), u16::MAX);
+    }
+
+    #[test]
+    fn too_few_runs_turn_the_rule_off() {
+        assert_eq!(limit_q8(&[]), 0);
+        assert_eq!(limit_q8(&[q16(5.0)]), 0);
+        assert_eq!(limit_q8(&[0, 0, q16(5.0)]), 0);
+    }
 }
