@@ -416,8 +416,9 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// format 10, the pressure-residual rule fitted on further validation
 /// runs (`residual_fit.rs`); 18: the residual limit from a log-normal fit
 /// of the limit runs' maxima at 10⁻⁴ false-stop odds (was twice their
-/// largest).
-pub const BAKE_REVISION: u32 = 18;
+/// largest); 19: the band's margin 40 kPa beyond the calibration range's
+/// quarter (was 20).
+pub const BAKE_REVISION: u32 = 19;
 
 /// The load points of a bake on `crane` and the tracking sessions it asks
 /// for at each, [`TRACKING_REPEATS`] per point in load-point order: the

@@ -75,10 +75,20 @@ pub const RIDGE: f64 = 1e-3;
 /// Widening of a window's domain beyond the calibration range, as a fraction
 /// of its span.
 pub const DOMAIN_MARGIN: f64 = 0.25;
-/// Widening of a window's domain beyond the calibration range \[Pa\]: about
-/// four times the filtered noise of one ΔP (2 × 20 kPa per chamber through
-/// the 1 Hz filter ≈ 5 kPa).
-pub const DOMAIN_MARGIN_PA: f64 = 20e3;
+/// Widening of a window's domain beyond the calibration range \[Pa\]:
+/// 40 kPa, about eight times the filtered noise of one ΔP (2 × 20 kPa per
+/// chamber through the 1 Hz filter ≈ 5 kPa). Measured against 20 kPa
+/// (four times), on 2,000 held-out working-day runs per motion (runs
+/// 10,000–11,999, every condition drawn) on the lab crane, fleet:1 and
+/// fleet:9, each with its own library: 20 kPa let 1 / 10 / 4 healthy runs
+/// leave the band (`PressureOffBand`, 9 of the 15 on the trimmed
+/// parabola, heavy loads), 40 kPa none; weak valves
+/// (`--example residual_limit`) and the campaign's dead and stuck valves
+/// at the envelope's corners were stopped as before, the pressure-residual
+/// rule now being what stops weak valves first (one fleet:1 weak valve
+/// 0.1501 m off instead of within 0.15). Before that rule the band was
+/// what stopped them, and 40 kPa cost the trimmed parabola's weak valves.
+pub const DOMAIN_MARGIN_PA: f64 = 40e3;
 /// Moving calibration runs a window's domain (the expected-ΔP band) is
 /// taken from: the first 20, however many the map is fitted on. The band
 /// is the range the runs showed, so every run more widens it (extreme
@@ -170,8 +180,11 @@ pub const BAND_SCALE_HEADROOM: f64 = 1.5;
 /// point.
 ///
 /// Measured (open-loop tables; trim tables are not scaled, see the
-/// bake): the lab library's M₀ 362 kg (circle), 627 (parabola), 987
-/// (pile-to-bunk), 0.75–0.88 of the width at 72 kg; fleet crane 1's own
+/// bake): the lab library's M₀ 214 kg (circle), 303 (parabola), 395
+/// (pile-to-bunk), 0.66–0.76 of the width at 72 kg (with the band's
+/// margin at 20 kPa, [`DOMAIN_MARGIN_PA`], 362 / 627 / 987 kg and
+/// 0.75–0.88: a wider margin leaves a light row more room). With that
+/// 20 kPa margin, fleet crane 1's own
 /// pile-to-bunk at 1000 kg (its 36 kg empty grapple, 0.85): its outer-boom
 /// valve dead at 36 kg stopped 0.154 m off the plan instead of 0.257;
 /// no healthy run of these tables stopped in 5,000 working-day runs per
