@@ -739,11 +739,13 @@ fn report_bake(
         .collect();
     match &baked.load_fit {
         Some(f) => say!(
-            "  load points {} kg; tip mass at rest from {} static poses: RMS {:.1} kg, max {:.1} kg; starts accepted at {:.1} … {:.1} kg",
+            "  load points {} kg; tip mass at rest from {} static poses: RMS {:.1} kg, max {:.1} kg; on {} validation plays across the envelope RMS {:.1} kg; starts accepted at {:.1} … {:.1} kg",
             points.join(" / "),
             f.poses,
             f.rms_kg,
             f.max_kg,
+            f.validated_rms_kg.1,
+            f.validated_rms_kg.0,
             f.range_kg.0,
             f.range_kg.1
         ),

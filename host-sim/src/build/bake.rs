@@ -417,8 +417,9 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// runs (`residual_fit.rs`); 18: the residual limit from a log-normal fit
 /// of the limit runs' maxima at 10⁻⁴ false-stop odds (was twice their
 /// largest); 19: the band's margin 40 kPa beyond the calibration range's
-/// quarter (was 20).
-pub const BAKE_REVISION: u32 = 19;
+/// quarter (was 20); 20: the accepted tip-mass range widened by the rest
+/// estimate's error on the residual rule's validation plays.
+pub const BAKE_REVISION: u32 = 20;
 
 /// The load points of a bake on `crane` and the tracking sessions it asks
 /// for at each, [`TRACKING_REPEATS`] per point in load-point order: the
@@ -1078,7 +1079,7 @@ pub fn bake_with(
     });
     // the tip mass at rest, before the calibration runs play the table at
     // the mass it estimates
-    let load_fit = fit_rest_load(
+    let mut load_fit = fit_rest_load(
         &mut spec,
         sessions,
         crane,
@@ -1114,8 +1115,13 @@ pub fn bake_with(
             passes,
         )?;
     }
-    // the pressure-residual rule, on the table its oil points finished
-    spec.residual = residual_rule(&spec, sessions, crane, &loads, settings)?;
+    // the pressure-residual rule, on the table its oil points finished;
+    // its plays' rest estimates of the tip mass widen the accepted range
+    let (residual, rest_errors_kg) = residual_rule(&spec, sessions, crane, &loads, settings)?;
+    spec.residual = residual;
+    if let Some(fit) = load_fit.as_mut() {
+        crate::build::load_points::widen_range(&mut spec.load, fit, &loads, &rest_errors_kg);
+    }
     let table = encode_for_firmware(&spec, &name, crane)?;
     let recording = own_recording(points, &loads, crane);
     Ok(Baked {
@@ -1513,8 +1519,13 @@ fn validation_plays(
     })
 }
 
+/// The sensor-noise seed of validation play `run`.
+fn validation_seed(settings: &BakeSettings, run: usize) -> u64 {
+    settings.validation_seed.wrapping_add(run as u64)
+}
+
 /// [`validation_plays`] with each run's conditions from
-/// `conditions(run, seed)`.
+/// `conditions(run, seed)` (`seed`: [`validation_seed`]).
 fn validation_plays_under(
     bytes: &[u8],
     sessions: &dyn Sessions,
@@ -1526,7 +1537,7 @@ fn validation_plays_under(
     let logs: Vec<Result<_, SimError>> = runs
         .into_par_iter()
         .map(|run| {
-            let seed = settings.validation_seed.wrapping_add(run as u64);
+            let seed = validation_seed(settings, run);
             sessions.play(
                 bytes,
                 &RunRequest {
@@ -1599,36 +1610,37 @@ fn residual_conditions(
 /// `residual_fit.rs`), from validation plays after the first
 /// `validation_runs`: the next `validation_runs` set its limit, the
 /// `residual_runs` after them its model. A Bezier table, or a bake without
-/// validation, has none.
+/// validation, has none. Also returns the rest estimate's error of the
+/// tip mass (estimated − played) of each of those plays that ran \[kg\]:
+/// plays across the envelope on the finished table.
 fn residual_rule(
     spec: &TableSpec,
     sessions: &dyn Sessions,
     crane: &CraneDescription<'_>,
     loads: &Loads,
     settings: &BakeSettings,
-) -> Result<crane_core::encode::ResidualSpec, SimError> {
+) -> Result<(crane_core::encode::ResidualSpec, Vec<f64>), SimError> {
     use crate::build::residual_fit;
     if !matches!(spec.estimator, EstimatorSpec::PressureMap { .. })
         || settings.start_moving
         || settings.residual_runs == 0
     {
-        return Ok(crane_core::encode::ResidualSpec::default());
+        return Ok((crane_core::encode::ResidualSpec::default(), Vec::new()));
     }
     let played = without_supervision(spec.clone());
     let bytes = encode_spec(&played)?;
     let first = settings.validation_runs;
     let checked = settings.validation_runs;
-    let logs = validation_plays_under(
-        &bytes,
-        sessions,
-        settings,
-        first..first + checked + settings.residual_runs,
-        |run, seed| {
-            let k = run - first;
-            let k = if k < checked { k } else { k - checked };
-            residual_conditions(loads, crane, spec.oil.points.len() >= 2, k, seed)
-        },
-    )?;
+    let runs = first..first + checked + settings.residual_runs;
+    let conditions_of = |run: usize, seed: u64| {
+        let k = run - first;
+        let k = if k < checked { k } else { k - checked };
+        residual_conditions(loads, crane, spec.oil.points.len() >= 2, k, seed)
+    };
+    let logs = validation_plays_under(&bytes, sessions, settings, runs.clone(), conditions_of)?;
+    let played_conditions: Vec<RunConditions> = runs
+        .map(|run| conditions_of(run, validation_seed(settings, run)))
+        .collect();
     let table = crate::build::sessions::parse_table(&bytes)?;
     let inputs: Vec<residual_fit::RunInputs> = logs
         .iter()
@@ -1641,10 +1653,27 @@ fn residual_rule(
     let model_bytes = encode_spec(&with_model)?;
     let model = crate::build::sessions::parse_table(&model_bytes)?;
     let maxima = residual_fit::run_maxima_q16(&model, check_runs);
-    Ok(crane_core::encode::ResidualSpec {
-        limit_q8: residual_fit::limit_q8(&maxima),
-        windows,
-    })
+    let rest_errors_kg = logs
+        .iter()
+        .zip(&played_conditions)
+        .filter_map(|(l, c)| {
+            let RunConditions::Under { tip_mass_kg, .. } = c else {
+                return None;
+            };
+            let start = l
+                .ticks
+                .iter()
+                .find(|t| t.state == crane_core::State::Running)?;
+            Some(start.load.to_f64() - tip_mass_kg)
+        })
+        .collect();
+    Ok((
+        crane_core::encode::ResidualSpec {
+            limit_q8: residual_fit::limit_q8(&maxima),
+            windows,
+        },
+        rest_errors_kg,
+    ))
 }
 
 /// The deviation limits of the rule in FORMAT.md: per joint the healthy

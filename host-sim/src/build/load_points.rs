@@ -157,6 +157,10 @@ pub struct LoadFit {
     pub max_kg: f64,
     /// The range a start is accepted in \[kg\].
     pub range_kg: (f64, f64),
+    /// RMS of the rest estimate's error over the validation plays across
+    /// the envelope (oil points and all, [`widen_range`]) \[kg\], and how
+    /// many; (0, 0) before them.
+    pub validated_rms_kg: (f64, usize),
 }
 
 /// How far beyond the load points a start is accepted, in residual
@@ -253,7 +257,38 @@ pub fn fit_rest_load(
         rms_kg: rms,
         max_kg: max,
         range_kg: range,
+        validated_rms_kg: (0.0, 0),
     }))
+}
+
+/// Widens the accepted tip-mass range of `load` (a table's) to [`RANGE_SIGMAS`] × the RMS
+/// of `errors_kg` beyond the load points, if that is wider than it is:
+/// the rest estimate's errors (estimated − true tip mass) of validation
+/// plays on the finished table, its oil points included, across the
+/// envelope's tip masses and oil temperatures. The fit's own residual
+/// ([`fit_rest_load`]) is taken at the crane's own oil on poses alone and
+/// understates them: fleet crane 1's pile-to-bunk fitted 0.5 kg RMS
+/// (margin 2 kg) where its working day showed 0.6 kg RMS and up to 2.1 kg,
+/// and the campaign refused one healthy start in 100 at its rated 220 kg
+/// and 20 °C (`PayloadOutOfRange`). Returns the range and the RMS; `None`
+/// (nothing changed) without errors or a fit.
+pub fn widen_range(
+    load: &mut LoadSpec,
+    fit: &mut LoadFit,
+    loads: &Loads,
+    errors_kg: &[f64],
+) -> Option<((f64, f64), f64)> {
+    if errors_kg.is_empty() {
+        return None;
+    }
+    let rms = (errors_kg.iter().map(|e| e * e).sum::<f64>() / errors_kg.len() as f64).sqrt();
+    let (lo, hi) = loads.span();
+    let margin = (RANGE_SIGMAS * rms).max(fit.range_kg.1 - hi);
+    let range = ((lo - margin).max(0.0), hi + margin);
+    load.range = (Kilograms::from_f64(range.0), Kilograms::from_f64(range.1));
+    fit.range_kg = range;
+    fit.validated_rms_kg = (rms, errors_kg.len());
+    Some((range, rms))
 }
 
 /// The load points of `loads` as the table stores them, with the rows of
@@ -268,5 +303,56 @@ pub fn load_spec(loads: &Loads, further: Vec<crane_core::encode::LoadPointRows>)
             .collect(),
         further,
         ..LoadSpec::single(m0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fit whose range is 2 kg beyond the load points 70 … 220 kg.
+    fn fit() -> LoadFit {
+        LoadFit {
+            poses: 60,
+            bias_kg: 0.0,
+            gain_kg_per_pa: [0.0; 4],
+            rms_kg: 0.4,
+            max_kg: 1.0,
+            range_kg: (68.0, 222.0),
+            validated_rms_kg: (0.0, 0),
+        }
+    }
+
+    fn loads() -> Loads {
+        Loads {
+            points: vec![70.0, 145.0, 220.0],
+            oil: false,
+        }
+    }
+
+    #[test]
+    fn validation_errors_wider_than_the_fit_widen_the_accepted_range() {
+        let (mut load, mut fit) = (LoadSpec::default(), fit());
+        // RMS 1 kg: 4 kg beyond the load points
+        let widened = widen_range(&mut load, &mut fit, &loads(), &[1.0, -1.0, 1.0, -1.0]);
+        assert_eq!(widened, Some(((66.0, 224.0), 1.0)));
+        assert_eq!(fit.range_kg, (66.0, 224.0));
+        assert_eq!(fit.validated_rms_kg, (1.0, 4));
+        assert_eq!(
+            load.range,
+            (Kilograms::from_f64(66.0), Kilograms::from_f64(224.0))
+        );
+    }
+
+    #[test]
+    fn validation_errors_narrower_than_the_fit_keep_its_range() {
+        let (mut load, mut fit) = (LoadSpec::default(), fit());
+        // RMS 0.25 kg: 1 kg, less than the fit's 2
+        let widened = widen_range(&mut load, &mut fit, &loads(), &[0.25, -0.25]);
+        assert_eq!(widened, Some(((68.0, 222.0), 0.25)));
+        // no error, nothing changed
+        let mut untouched = self::fit();
+        assert_eq!(widen_range(&mut load, &mut untouched, &loads(), &[]), None);
+        assert_eq!(untouched.range_kg, (68.0, 222.0));
     }
 }
