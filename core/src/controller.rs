@@ -570,6 +570,9 @@ pub struct Controller<'a> {
     stuck: StuckDetector,
     /// The pressure-residual rule's state of this run.
     residual: Residual,
+    /// The table's residual limit over the conditions, its spans'
+    /// reciprocals worked out at selection.
+    residual_limit: residual::LimitPlane,
     /// Consecutive running ticks a trim correction was at its authority.
     trim_ticks: u16,
     /// The trim's correction of the last tick \[raw valve counts\].
@@ -667,6 +670,7 @@ impl<'a> Controller<'a> {
                 limits.max_frozen_ticks,
             ),
             residual: Residual::new(),
+            residual_limit: residual::LimitPlane::of(table.header()),
             trim_ticks: 0,
             trim: [0; JOINT_COUNT],
             smoother: trim::Smoother::default(),
@@ -731,6 +735,12 @@ impl<'a> Controller<'a> {
     /// tick): what the bake measures healthy runs' limit with.
     pub fn residual_mean_q16(&self) -> i64 {
         self.residual.mean_q16()
+    }
+
+    /// This run's limit of the smoothed d², ×2⁸
+    /// (`residual::LimitPlane`; 0 before a run or when not judged).
+    pub fn residual_limit_q8(&self) -> u32 {
+        self.residual.limit_q8()
     }
 
     /// The tip mass estimated at rest: while armed, from the rest average
@@ -1400,7 +1410,7 @@ impl<'a> Controller<'a> {
                 &inputs,
             )
         };
-        if residual::exceeds(mean, h.residual_limit_q8) {
+        if self.residual.exceeds_limit(mean, &self.residual_limit) {
             return Err(Fault::PressureResidual {
                 residual: u32::try_from(mean.clamp(0, i64::from(u32::MAX))).unwrap_or(u32::MAX),
             });

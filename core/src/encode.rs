@@ -178,9 +178,13 @@ impl Default for OilSpec {
 /// they do not.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ResidualSpec {
-    /// The limit of the smoothed squared residual d̄², raw = round(d̄²·2⁸);
-    /// 0: the rule does not judge.
+    /// The limit of the smoothed squared residual d̄² at the first load
+    /// point and the first oil point, raw = round(d̄²·2⁸); 0: the rule
+    /// does not judge.
     pub limit_q8: u16,
+    /// Its change over the load points' span and over the oil points'
+    /// span, in 1/128ths of it (`residual::LimitPlane`).
+    pub limit_slopes: [i8; 2],
     /// One per pressure-map window (the rest window's first); empty: every
     /// window's words are 0.
     pub windows: Vec<ResidualWindow>,
@@ -550,7 +554,11 @@ fn check_rows(spec: &TableSpec, samples: u32) -> Result<(), EncodeError> {
 fn check_residual(spec: &TableSpec, e: &EstimatorHeader) -> Result<(), EncodeError> {
     let windows = &spec.residual.windows;
     let ok = match e.kind {
-        EstimatorKind::PaperBezier => windows.is_empty() && spec.residual.limit_q8 == 0,
+        EstimatorKind::PaperBezier => {
+            windows.is_empty()
+                && spec.residual.limit_q8 == 0
+                && spec.residual.limit_slopes == [0, 0]
+        }
         EstimatorKind::PressureMap => {
             (windows.is_empty() || windows.len() == e.count)
                 && windows.iter().all(|w| w.inside(e.map_actuators))
@@ -713,6 +721,11 @@ fn put_supervision(bytes: &mut [u8], spec: &TableSpec) {
         bytes,
         offset::RESIDUAL_LIMIT,
         &spec.residual.limit_q8.to_le_bytes(),
+    );
+    put(
+        bytes,
+        offset::RESIDUAL_LIMIT_SLOPES,
+        &spec.residual.limit_slopes.map(|a| a.to_le_bytes()[0]),
     );
     joints(bytes, offset::INITIAL, &spec.initial);
     joints(bytes, offset::START_TOLERANCE, &spec.start_tolerance);

@@ -51,6 +51,10 @@ const Z_LIMIT_Q16: i64 = 1 << 23;
 /// [`Z_LIMIT_Q16`] as an i32.
 const Z_LIMIT_Q16_I32: i32 = 1 << 23;
 
+/// [`Residual`]'s limit before it is worked out: no plane gives it (its
+/// largest is 65,535 · 382 / 128 < 2¹⁸).
+const LIMIT_DUE: u32 = u32::MAX;
+
 /// One run's residual state: the start's inputs, the prediction of the
 /// window last seen, and the smoothed d².
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -68,6 +72,9 @@ pub struct Residual {
     predicted: [i32; JOINT_COUNT],
     /// The smoothed d², Q16.
     mean_q16: u32,
+    /// This run's limit of the smoothed d², ×2⁸ ([`LimitPlane::at`]),
+    /// worked out on its first judged tick ([`LIMIT_DUE`] before).
+    limit_q8: u32,
 }
 
 impl Default for Residual {
@@ -86,6 +93,7 @@ impl Residual {
             window: u32::MAX,
             predicted: [0; JOINT_COUNT],
             mean_q16: 0,
+            limit_q8: LIMIT_DUE,
         }
     }
 
@@ -97,6 +105,33 @@ impl Residual {
         Residual {
             conditions,
             ..Residual::new()
+        }
+    }
+
+    /// Whether the smoothed d² `mean_q16` exceeds this run's limit on
+    /// `plane` at its conditions. Nothing is judged before a tick has
+    /// been (the first running tick only records x(0)); the limit is
+    /// worked out on the first judged tick and kept, which keeps its
+    /// multiplies off the first running tick (the start check's, the
+    /// controller's heaviest).
+    #[inline]
+    pub fn exceeds_limit(&mut self, mean_q16: i64, plane: &LimitPlane) -> bool {
+        if self.window == u32::MAX {
+            return false;
+        }
+        if self.limit_q8 == LIMIT_DUE {
+            self.limit_q8 = plane.at(self.conditions);
+        }
+        exceeds(mean_q16, self.limit_q8)
+    }
+
+    /// This run's limit, ×2⁸, once worked out (0 before, or when not
+    /// judged).
+    pub fn limit_q8(&self) -> u32 {
+        if self.limit_q8 == LIMIT_DUE {
+            0
+        } else {
+            self.limit_q8
         }
     }
 
@@ -310,10 +345,120 @@ fn d2_baker(
     z(0).wrapping_add(z(1)).wrapping_add(z(2))
 }
 
-/// Whether the smoothed d² `mean_q16` exceeds the table's limit
-/// `limit_q8` (d̄² ×2⁸; 0: not judged).
-pub fn exceeds(mean_q16: i64, limit_q8: u16) -> bool {
+/// Whether the smoothed d² `mean_q16` exceeds the limit `limit_q8`
+/// (d̄² ×2⁸; 0: not judged).
+pub fn exceeds(mean_q16: i64, limit_q8: u32) -> bool {
     limit_q8 != 0 && mean_q16 > i64::from(limit_q8) << 8
+}
+
+/// The spans a table's residual-limit slopes are over: its load points'
+/// (the last less the first, Q16 kg) and, for a table that reads the oil,
+/// its oil points' (0.01 °C); 0 where there is one point.
+pub fn condition_spans(h: &crate::table::TableHeader) -> [i32; 2] {
+    let span = |first: Option<i32>, last: Option<i32>| match (first, last) {
+        (Some(f), Some(l)) => l.saturating_sub(f),
+        _ => 0,
+    };
+    let loads = &h.load.points;
+    let load = span(
+        loads.first().map(|p| p.raw()),
+        loads
+            .get(usize::from(h.load.count).saturating_sub(1))
+            .map(|p| p.raw()),
+    );
+    let oil = if h.oil.reads_temperature() {
+        let points = &h.oil.points;
+        span(
+            points.first().map(|p| p.raw()),
+            points
+                .get(usize::from(h.oil.count).saturating_sub(1))
+                .map(|p| p.raw()),
+        )
+    } else {
+        0
+    };
+    [load, oil]
+}
+
+/// The table's residual limit as a plane over a run's conditions
+/// (FORMAT.md "Supervision: the pressure residual"), with its spans'
+/// reciprocals worked out once (`LimitPlane::new`, at table selection), so
+/// that a run's limit ([`LimitPlane::at`], at its start, the controller's
+/// heaviest tick) takes multiplies only.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LimitPlane {
+    /// The limit at the first load point and the first oil point, ×2⁸
+    /// (0: the rule off).
+    base_q8: u16,
+    /// Its change over each span, in 1/128ths of it.
+    slopes: [i8; 2],
+    /// The spans ([`condition_spans`]): Q16 kg and 0.01 °C.
+    spans: [i32; 2],
+    /// ⌈2⁴⁸ / span⌉ per span (0 for an empty span).
+    reciprocals: [i64; 2],
+}
+
+impl LimitPlane {
+    /// The plane of `base_q8` and `slopes` over `spans` (two divisions:
+    /// once per table, at selection).
+    pub fn new(base_q8: u16, slopes: [i8; 2], spans: [i32; 2]) -> LimitPlane {
+        let reciprocal = |span: i32| {
+            if span <= 0 {
+                return 0;
+            }
+            let s = i64::from(span);
+            (1i64 << 48)
+                .wrapping_add(s.wrapping_sub(1))
+                .checked_div(s)
+                .unwrap_or(0)
+        };
+        LimitPlane {
+            base_q8,
+            slopes,
+            spans,
+            reciprocals: spans.map(reciprocal),
+        }
+    }
+
+    /// The plane a table's header holds.
+    pub fn of(h: &crate::table::TableHeader) -> LimitPlane {
+        LimitPlane::new(
+            h.residual_limit_q8,
+            h.residual_limit_slopes,
+            condition_spans(h),
+        )
+    }
+
+    /// A run's limit of the smoothed d² (×2⁸) at its `conditions` (δm Q16
+    /// kg, δT 0.01 °C above the first points, each clamped to its span):
+    /// base·(1 + a·fm/128 + b·ft/128), fm and ft the conditions' fractions
+    /// of their spans in Q16 (|δ| ≤ 2³¹ times a reciprocal ≤ 2⁴⁸ would not
+    /// fit: δ is clamped to the span first, so the product is at most
+    /// 2⁴⁸ + 2³¹), through an i64 (|base·factor| < 2⁴¹); at least 1 when the
+    /// base is not 0 (a table may tighten the rule to stopping at once,
+    /// never turn it off by its slopes); 0 when it is.
+    #[inline(never)]
+    #[cold]
+    pub fn at(&self, conditions: [i32; 2]) -> u32 {
+        if self.base_q8 == 0 {
+            return 0;
+        }
+        let fraction = |d: i32, span: i32, reciprocal: i64| {
+            if span <= 0 {
+                return 0;
+            }
+            (i64::from(d.clamp(0, span)).wrapping_mul(reciprocal) >> 32).min(1 << 16)
+        };
+        let ([dm, dt], [sm, st], [rm, rt]) = (conditions, self.spans, self.reciprocals);
+        let (fm, ft) = (fraction(dm, sm, rm), fraction(dt, st, rt));
+        let [a, b] = self.slopes.map(i64::from);
+        let factor = (128i64 << 16)
+            .wrapping_add(a.wrapping_mul(fm))
+            .wrapping_add(b.wrapping_mul(ft))
+            .max(0);
+        let limit = i64::from(self.base_q8).wrapping_mul(factor) >> 23;
+        u32::try_from(limit.max(1)).unwrap_or(u32::MAX)
+    }
 }
 
 #[cfg(test)]
@@ -451,5 +596,46 @@ mod tests {
         assert_eq!(s.update(short, 0, &COLUMNS, &big), 0);
         assert_eq!(s.update(short, 1, &COLUMNS, &big), 0);
         assert_eq!(s.update(&m, 1, &[], &big), 0);
+    }
+
+    /// The run's limit from the table's plane, hand-derived.
+    #[test]
+    fn the_run_limit_follows_the_conditions_over_their_spans() {
+        // 100 kg (Q16) and 50 °C (0.01 °C) spans; base 1000, slopes +64 / −32
+        let spans = [100 << 16, 5000];
+        let plane = LimitPlane::new(1000, [64, -32], spans);
+        let at = |dm: i32, dt: i32| plane.at([dm, dt]);
+        assert_eq!(at(0, 0), 1000, "at the first points: the base");
+        assert_eq!(at(100 << 16, 0), 1500, "heaviest: 1000·(1 + 64/128)");
+        assert_eq!(at(0, 5000), 750, "hottest: 1000·(1 − 32/128)");
+        assert_eq!(at(50 << 16, 2500), 1125, "mid: 1000·(1 + 0.25 − 0.125)");
+        assert_eq!(at(300 << 16, -7000), 1500, "clamped to the spans");
+        // no span: that condition leaves the base
+        let no_oil = LimitPlane::new(1000, [64, -32], [100 << 16, 0]);
+        assert_eq!(no_oil.at([50 << 16, 2500]), 1250);
+        // 0: the rule off whatever the slopes; slopes never turn it off
+        assert_eq!(
+            LimitPlane::new(0, [127, 127], spans).at([50 << 16, 2500]),
+            0
+        );
+        let down = LimitPlane::new(1000, [-128, -128], spans);
+        assert_eq!(down.at([100 << 16, 5000]), 1);
+        // the largest base and slopes, and the smallest span, stay in range
+        let top = LimitPlane::new(u16::MAX, [127, 127], spans).at([100 << 16, 5000]);
+        assert_eq!(top, (65535u32 * (128 + 254)) / 128);
+        let tiny = LimitPlane::new(u16::MAX, [127, 127], [1, 1]).at([i32::MAX, i32::MAX]);
+        assert_eq!(tiny, top);
+        assert_eq!(LimitPlane::default().at([1, 1]), 0);
+        // the run's state works it out on its first judged tick and keeps it
+        let plane = LimitPlane::new(1000, [0, 0], spans);
+        let mut r = Residual::starting([0, 0]);
+        assert!(!r.exceeds_limit(i64::MAX, &plane), "nothing judged yet");
+        let m = model(1 << 16, 0, 1 << 16);
+        r.update(&m, 0, &COLUMNS, &[0; 4]);
+        assert!(!r.exceeds_limit(i64::MAX, &plane), "x(0) only recorded");
+        r.update(&m, 0, &COLUMNS, &[0; 4]);
+        assert!(r.exceeds_limit((1000 << 8) + 1, &plane));
+        assert!(!r.exceeds_limit(1000 << 8, &plane));
+        assert_eq!(r.limit_q8(), 1000);
     }
 }

@@ -1,12 +1,13 @@
-//! The motion table, format version 9 (byte layout in `core/FORMAT.md`):
-//! a validating, zero-copy reader over `&[u8]`. Version 1 to 8 tables are
+//! The motion table, format version 11 (byte layout in `core/FORMAT.md`):
+//! a validating, zero-copy reader over `&[u8]`. Version 1 to 10 tables are
 //! refused with [`TableError::UnsupportedVersion`] (version 1 has no
 //! pressure filter, no nominal ΔP and no provenance; version 2 stores every
 //! pressure-map window at full size; version 3 has no control mode;
 //! version 4 has one load point and no load estimate; version 5 has no oil
 //! points; version 6's oil offsets are measured at one load; version 7 has
-//! no telescope reference switch; version 8 no telescope oil drift):
-//! re-bake them.
+//! no telescope reference switch; version 8 no telescope oil drift;
+//! version 9 no pressure residual; version 10 one residual limit for
+//! every condition): re-bake them.
 //!
 //! [`MotionTable::parse`] checks the structure (magic, version, lengths),
 //! the CRC-32 and every value's documented range before it returns, so the
@@ -27,7 +28,7 @@ use crate::JOINT_COUNT;
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 10;
+pub const FORMAT_VERSION: u16 = 11;
 /// Size of the fixed header \[bytes\].
 pub const HEADER_LEN: usize = 320;
 /// Bytes of the provenance fingerprint in the header.
@@ -120,7 +121,9 @@ pub mod offset {
     pub const OIL_SENSOR_ZERO: usize = 308;
     pub const OIL_SENSOR_VALID_MIN: usize = 310;
     pub const OIL_SENSOR_VALID_MAX: usize = 312;
-    pub const RESERVED_314: usize = 314;
+    /// The pressure-residual limit's slopes: 2 × i8, per the tip mass and
+    /// per the oil temperature over their spans (`residual::LimitPlane`).
+    pub const RESIDUAL_LIMIT_SLOPES: usize = 314;
     pub const OIL_SENSOR_PER_COUNT: usize = 316;
 }
 
@@ -420,6 +423,10 @@ impl fmt::Display for TableError {
                 f,
                 "table format version 9 is no longer read (no pressure residual): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
             ),
+            TableError::UnsupportedVersion { found: 10 } => write!(
+                f,
+                "table format version 10 is no longer read (one pressure-residual limit for every condition): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
             TableError::UnsupportedVersion { found } => {
                 write!(
                     f,
@@ -549,8 +556,12 @@ pub struct TableHeader {
     /// scales with (`estimator::band_scale_q16`); 0: not scaled.
     pub band_mass: Kilograms,
     /// (Pressure map) the limit of the smoothed squared pressure residual
-    /// d̄², ×2⁸ (`residual`); 0: not judged.
+    /// d̄², ×2⁸, at the first load point and the first oil point
+    /// (`residual`); 0: not judged.
     pub residual_limit_q8: u16,
+    /// Its change over the load points' span and over the oil points' span,
+    /// in 1/128ths of it (`residual::LimitPlane`).
+    pub residual_limit_slopes: [i8; 2],
     /// (Pressure map) bit a set: the map's gains use actuator a's ΔP
     /// (0 for kind 1).
     pub map_actuators: u8,
@@ -1045,13 +1056,7 @@ fn check_scales_and_reserved(r: &Reader<'_>) -> Result<(), TableError> {
             field: "pressure_lsb_pa",
         });
     }
-    let reserved = r
-        .bytes
-        .get(offset::RESERVED_314..offset::OIL_SENSOR_PER_COUNT)
-        .unwrap_or(&[1])
-        .iter()
-        .all(|b| *b == 0);
-    check(reserved, "reserved")
+    Ok(())
 }
 
 /// The deviation-growth limits of joints 1–3 (u16 Q16 each at 218, 220,
@@ -1173,6 +1178,10 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
         telescope_reference_window,
         band_mass,
         residual_limit_q8: r.u16(offset::RESIDUAL_LIMIT)?,
+        residual_limit_slopes: [
+            i8::from_le_bytes([r.u8(offset::RESIDUAL_LIMIT_SLOPES)?]),
+            i8::from_le_bytes([r.u8(offset::RESIDUAL_LIMIT_SLOPES.saturating_add(1))?]),
+        ],
         map_actuators: layout.map_actuators,
         control: read_control(r, layout.observed_joints)?,
         load: read_load(r, layout.load_points)?,

@@ -211,10 +211,16 @@ fn structural_errors_and_their_messages() {
     assert_eq!(e, TableError::BadMagic);
     assert_eq!(e.to_string(), "not a motion table (bad magic)");
 
-    let e = edit(|b| put_u16(b, 4, 11)).unwrap_err();
+    let e = edit(|b| put_u16(b, 4, 12)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "unsupported table format version 11 (this build reads 10)"
+        "unsupported table format version 12 (this build reads 11)"
+    );
+    // a version-10 table (one residual limit) says to re-bake it
+    let e = edit(|b| put_u16(b, 4, 10)).unwrap_err();
+    assert!(
+        e.to_string().contains("version 10 is no longer read"),
+        "{e}"
     );
     // a version-9 table (no pressure-residual models) says to re-bake it
     let e = edit(|b| put_u16(b, 4, 9)).unwrap_err();
@@ -339,7 +345,10 @@ fn value_range_errors() {
         edit_fixed(|b| put_u16(b, 150, 0)),
         out_of_range("filter_alpha")
     );
-    assert_eq!(edit_fixed(|b| b[314] = 1), out_of_range("reserved"));
+    // the residual limit's slopes (314, 315): any i8 (the run's limit is
+    // at least 1 whatever they are: `residual::run_limit_q8`)
+    assert_eq!(edit_fixed(|b| b[314] = 0x80), Ok(()));
+    assert_eq!(edit_fixed(|b| b[315] = 0x7F), Ok(()));
     // the band's scale mass (offset 188): 0 … 1000 kg
     assert_eq!(edit_fixed(|b| b[191] = 0x80), out_of_range("band_mass"));
     assert_eq!(
@@ -712,12 +721,15 @@ fn pressure_residual_models_round_trip_and_are_validated() {
     };
     spec.residual = ResidualSpec {
         limit_q8: 0x1234,
+        limit_slopes: [-5, 77],
         windows: (0..4).map(window).collect(),
     };
     let bytes = encode(&spec).unwrap();
     let t = MotionTable::parse(&bytes).unwrap();
     assert_eq!(t.header().residual_limit_q8, 0x1234);
     assert_eq!(u16::from_le_bytes([bytes[226], bytes[227]]), 0x1234);
+    assert_eq!(t.header().residual_limit_slopes, [-5, 77]);
+    assert_eq!([bytes[314], bytes[315]], [(-5i8).to_le_bytes()[0], 77]);
     let m = t.residual_bytes(2);
     assert_eq!(m.len(), 108);
     let word = |k: usize| i32::from_le_bytes(m[4 * k..4 * k + 4].try_into().unwrap());
@@ -744,5 +756,8 @@ fn pressure_residual_models_round_trip_and_are_validated() {
     assert_eq!(encode(&spec), Err(EncodeError::Residual));
     let mut bezier = common::spec();
     bezier.residual.limit_q8 = 1;
+    assert_eq!(encode(&bezier), Err(EncodeError::Residual));
+    let mut bezier = common::spec();
+    bezier.residual.limit_slopes = [0, 1];
     assert_eq!(encode(&bezier), Err(EncodeError::Residual));
 }

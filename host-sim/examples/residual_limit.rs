@@ -1,26 +1,26 @@
 //! What the pressure-residual rule's limit (core/FORMAT.md "Supervision:
-//! the pressure residual") trades: healthy runs it would stop against weak
+//! the pressure residual") trades: healthy runs it stops against weak
 //! valves it stops in time, on held-out runs across the crane's envelope.
 //!
 //! For every table of a library, played on its crane:
 //! - **healthy**: the working day's draws (tip mass, oil temperature,
 //!   transducer zeros, start within ±0.02; `crane-sim working-day`, runs
-//!   0 … N−1, seeds the bake never used), each run's largest smoothed d²
-//!   with the rule never firing (its limit raised to the format's largest),
-//!   its median, 99th and 99.9th percentile and largest against the
-//!   table's limit, and how many runs pass the limit;
+//!   0 … N−1, seeds the bake never used), how many the rule stopped, and
+//!   each run's largest smoothed d² against its own limit (the table's
+//!   limit at the conditions the run read at rest): the median, 99th and
+//!   99.9th percentile and largest of their ratio;
 //! - **weak valves**: the working day's draws 50,000 … 50,099 with the inner
 //!   or the outer boom's spool following 70% or 85% of the command from the
 //!   start or from mid-motion; a run is ok if the tip never passed 0.15 m
-//!   from the plan while it ran. Counted at the table's limit and with the
-//!   rule off (the other rules alone), from one replay each: until the rule
-//!   fires, the run is the same whatever its limit. The runs whose start
-//!   offset alone puts the tip 0.15 m off (pile-to-bunk's long reach) are
-//!   counted apart: no rule can make those ok.
+//!   from the plan while it ran. Counted with the table as it is and with
+//!   the rule off (its limit 0: the other rules alone). The runs whose
+//!   start offset alone puts the tip 0.15 m off (pile-to-bunk's long reach)
+//!   are counted apart: no rule can make those ok.
 //!
 //! Run from the repository root:
-//! `cargo run --release -p crane-sim --example residual_limit [CRANE LIBRARY HEALTHY_RUNS]`
-//! (default: `lab motions/library 1000`; a fleet crane with its own
+//! `cargo run --release -p crane-sim --example residual_limit [CRANE LIBRARY HEALTHY_RUNS FIRST_RUN]`
+//! (default: `lab motions/library 1000 0`, the healthy runs FIRST_RUN …
+//! FIRST_RUN + HEALTHY_RUNS − 1 of the working day; a fleet crane with its own
 //! library: `fleet:1 DIR`, DIR written by `crane-sim library --crane
 //! fleet:1 --out DIR`).
 
@@ -83,18 +83,12 @@ fn tip_off(t: &crane_sim::replays::replay::Tick) -> Option<f64> {
     )
 }
 
-/// Whether the tip stayed within [`TIP_BOUND_M`] while `log` ran, the run
-/// stopped at the first tick whose d̄² passes `limit`.
-fn ok_at(log: &ReplayLog, limit: f64) -> bool {
-    for t in log.ticks.iter().filter(|t| t.state == State::Running) {
-        if t.residual > limit {
-            return true;
-        }
-        if tip_off(t).is_some_and(|d| d >= TIP_BOUND_M) {
-            return false;
-        }
-    }
-    true
+/// Whether the tip stayed within [`TIP_BOUND_M`] while `log` ran.
+fn ok(log: &ReplayLog) -> bool {
+    !log.ticks
+        .iter()
+        .filter(|t| t.state == State::Running)
+        .any(|t| tip_off(t).is_some_and(|d| d >= TIP_BOUND_M))
 }
 
 /// `q` quantile of sorted `v` (nearest rank).
@@ -110,6 +104,7 @@ fn main() {
     let healthy_runs: u64 = args
         .get(3)
         .map_or(1000, |n| n.parse().expect("a run count"));
+    let first_run: u64 = args.get(4).map_or(0, |n| n.parse().expect("a run index"));
     let nominal = PlantParams::default_lab();
     let crane = crane_sim::sim::cranes::build(
         crane_name,
@@ -120,38 +115,41 @@ fn main() {
     let envelope: Envelope = crane.params.envelope.expect("a crane with an envelope");
     println!("crane {crane_name}, library {library}: {healthy_runs} healthy runs, {WEAK_RUNS} per weak valve case");
     for (motion, _, _) in crane_sim::build::library::LIBRARY {
-        let mut table = crane_sim::build::library::table(std::path::Path::new(library), motion)
+        let table = crane_sim::build::library::table(std::path::Path::new(library), motion)
             .expect("a library table");
-        let limit = f64::from(
-            MotionTable::parse(&table)
-                .expect("a table")
-                .header()
-                .residual_limit_q8,
-        ) / 256.0;
+        let header = *MotionTable::parse(&table).expect("a table").header();
+        let mut rule_off = table.clone();
         let at = crane_core::table::offset::RESIDUAL_LIMIT;
-        table[at..at + 2].copy_from_slice(&u16::MAX.to_le_bytes());
-        crane_core::encode::fix_crc(&mut table);
-        let mut maxima: Vec<f64> = (0..healthy_runs)
+        rule_off[at..at + 2].fill(0);
+        crane_core::encode::fix_crc(&mut rule_off);
+        let healthy: Vec<(f64, bool)> = (first_run..first_run + healthy_runs)
             .into_par_iter()
             .map(|run| {
                 let d = draw(&crane, &envelope, Vary::ALL, run);
                 let log = play(&table, &crane, &nominal, &d, Vec::new());
-                log.ticks.iter().map(|t| t.residual).fold(0.0, f64::max)
+                let ratio = log
+                    .ticks
+                    .iter()
+                    .filter(|t| t.residual_limit > 0.0)
+                    .map(|t| t.residual / t.residual_limit)
+                    .fold(0.0, f64::max);
+                (ratio, log.fault.as_deref() == Some("PressureResidual"))
             })
             .collect();
-        maxima.sort_by(f64::total_cmp);
-        let over = maxima.iter().filter(|&&m| m > limit).count();
+        let mut ratios: Vec<f64> = healthy.iter().map(|h| h.0).collect();
+        ratios.sort_by(f64::total_cmp);
+        let stopped = healthy.iter().filter(|h| h.1).count();
         println!(
-            "{motion}: limit {limit:.1}; healthy largest d̄² median {:.1}, 99% {:.1}, 99.9% {:.1}, largest {:.1}; {over} of {healthy_runs} above the limit",
-            quantile(&maxima, 0.5),
-            quantile(&maxima, 0.99),
-            quantile(&maxima, 0.999),
-            maxima.last().copied().unwrap_or(0.0),
+            "{motion}: limit {:.1} at the first load and oil point, slopes {:+} / {:+} (1/128ths over the load / oil span); healthy largest d̄² over its run's limit: median {:.2}, 99% {:.2}, 99.9% {:.2}, largest {:.2}; {stopped} of {healthy_runs} stopped by the rule",
+            f64::from(header.residual_limit_q8) / 256.0,
+            header.residual_limit_slopes[0],
+            header.residual_limit_slopes[1],
+            quantile(&ratios, 0.5),
+            quantile(&ratios, 0.99),
+            quantile(&ratios, 0.999),
+            ratios.last().copied().unwrap_or(0.0),
         );
-        let samples = MotionTable::parse(&table)
-            .expect("a table")
-            .header()
-            .sample_count as usize;
+        let samples = header.sample_count as usize;
         let (mut with_rule, mut without) = (0, 0);
         for valve in [1usize, 2] {
             for gain in [0.7, 0.85] {
@@ -167,10 +165,11 @@ fn main() {
                         .map(|k| {
                             let d = draw(&crane, &envelope, Vary::ALL, WEAK_FIRST_RUN + k);
                             let log = play(&table, &crane, &nominal, &d, vec![fault]);
+                            let off = play(&rule_off, &crane, &nominal, &d, vec![fault]);
                             let first = log.ticks.iter().find(|t| t.state == State::Running);
                             let starts_off =
                                 first.and_then(tip_off).is_some_and(|d| d >= TIP_BOUND_M);
-                            (ok_at(&log, limit), ok_at(&log, f64::INFINITY), starts_off)
+                            (ok(&log), ok(&off), starts_off)
                         })
                         .collect();
                     let a = oks.iter().filter(|o| o.0).count();

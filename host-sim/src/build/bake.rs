@@ -419,7 +419,9 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// largest); 19: the band's margin 40 kPa beyond the calibration range's
 /// quarter (was 20); 20: the accepted tip-mass range widened by the rest
 /// estimate's error on the residual rule's validation plays.
-pub const BAKE_REVISION: u32 = 20;
+/// 21: table format 11, the residual limit a plane over the tip mass and
+/// the oil temperature (`residual_fit::limit`).
+pub const BAKE_REVISION: u32 = 21;
 
 /// The load points of a bake on `crane` and the tracking sessions it asks
 /// for at each, [`TRACKING_REPEATS`] per point in load-point order: the
@@ -1653,6 +1655,12 @@ fn residual_rule(
     let model_bytes = encode_spec(&with_model)?;
     let model = crate::build::sessions::parse_table(&model_bytes)?;
     let maxima = residual_fit::run_maxima_q16(&model, check_runs);
+    let conditions: Vec<[i32; 2]> = check_runs.iter().map(|r| r.conditions).collect();
+    let (limit_q8, limit_slopes) = residual_fit::limit(
+        &maxima,
+        &conditions,
+        crane_core::residual::condition_spans(model.header()),
+    );
     let rest_errors_kg = logs
         .iter()
         .zip(&played_conditions)
@@ -1669,7 +1677,8 @@ fn residual_rule(
         .collect();
     Ok((
         crane_core::encode::ResidualSpec {
-            limit_q8: residual_fit::limit_q8(&maxima),
+            limit_q8,
+            limit_slopes,
             windows,
         },
         rest_errors_kg,

@@ -15,13 +15,16 @@
 //!   and oil points), and the whitening
 //!   U of what that leaves (UᵀU the inverse of its covariance, floored at
 //!   [`RESIDUAL_FLOOR_PA`]² per actuator).
-//! - [`limit_q8`]: from each (other) validation run's largest smoothed d²
+//! - [`limit`]: from each (other) validation run's largest smoothed d²
 //!   ([`run_maxima_q16`], computed by the core's own `Residual` on the
-//!   encoded model), the level a healthy run passes with odds of
-//!   [`FALSE_STOP_ODDS`] under a log-normal fit of those maxima.
+//!   encoded model) and its conditions, the level a healthy run at given
+//!   conditions passes with odds of [`FALSE_STOP_ODDS`], the logarithms
+//!   of the maxima fitted as a plane over the tip mass and the oil
+//!   temperature: the table's limit at the first load and oil point and
+//!   its slopes (`crane_core::residual::LimitPlane`).
 
 use crane_core::encode::ResidualWindow;
-use crane_core::residual::Residual;
+use crane_core::residual::{LimitPlane, Residual};
 use crane_core::{MotionTable, Pascal, State};
 use nalgebra::{DMatrix, Matrix3};
 
@@ -33,22 +36,25 @@ use crate::build::sessions::{interpolated, SessionTick};
 /// (the rest window, where x = x(0)) does not whiten by a huge factor.
 pub const RESIDUAL_FLOOR_PA: f64 = 1.0e3;
 
-/// The odds that a healthy run's largest smoothed d² passes the limit,
-/// under the log-normal fit [`limit_q8`] makes: 10⁻⁴ per run (about one
-/// false stop in 100 working days of 100 cycles of one motion). The
-/// logarithms of the runs' maxima are close to normal: on 1,000 held-out
-/// working-day runs per motion on three cranes (lab, fleet:1, fleet:9, each
-/// with its own library) their 99.9th percentile is within 10% of the
-/// normal fit's. The tail is a little heavier than the fit's (the
-/// fleet:1 circle's largest of 1,000 is where the fit puts 10⁻⁵), so the
-/// true odds are somewhat higher; a higher limit costs weak-valve stops
-/// (README "Weak valves").
-pub const FALSE_STOP_ODDS: f64 = 1.0e-4;
+/// The odds that a healthy run's largest smoothed d² passes its limit,
+/// under the fit [`limit`] makes: 10⁻⁵ per run. Why that low: the issue's
+/// targets count thousands of healthy runs with none stopped (1,000 per
+/// motion on each crane, 100 per campaign condition), and the tail of the
+/// maxima is a little heavier than the fit's (fleet:1's circle showed one
+/// run in 3,000 where the fit puts 10⁻⁵). Measured on 1,000 held-out
+/// working-day runs per motion on the lab crane, fleet:1 and fleet:9 (each
+/// with its own library, `--example residual_limit`): at 10⁻⁴ one healthy
+/// run of 12,000 was stopped (that fleet:1 circle run) and every
+/// campaign condition was ok; at 10⁻⁵ none was stopped, the largest
+/// healthy d̄² at 0.92 of its run's limit, and fleet:1's campaign kept
+/// three weak valves stopped 0.150–0.183 m off; the lab's weak valves
+/// 784 / 794 / 795 / 749 of 800 against 793 / 797 / 799 / 764.
+pub const FALSE_STOP_ODDS: f64 = 1.0e-5;
 
 /// The standard normal's quantile at 1 − [`FALSE_STOP_ODDS`]
-/// (`scipy.stats.norm.ppf(1 - 1e-4)`, Python's
-/// `statistics.NormalDist().inv_cdf(1 - 1e-4)`).
-const FALSE_STOP_QUANTILE: f64 = 3.719_016_485_455_68;
+/// (`scipy.stats.norm.ppf(1 - 1e-5)`, Python's
+/// `statistics.NormalDist().inv_cdf(1 - 1e-5)`).
+const FALSE_STOP_QUANTILE: f64 = 4.264_890_793_922_825;
 
 /// One run's map inputs as the controller computed them.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -262,68 +268,204 @@ pub fn run_maxima_q16(table: &MotionTable<'_>, runs: &[RunInputs]) -> Vec<i64> {
         .collect()
 }
 
-/// The table's limit (d̄² ×2⁸) for healthy runs whose largest smoothed d²
-/// are `maxima_q16` ([`run_maxima_q16`]): exp(μ + z·σ) of their
-/// logarithms' mean μ and standard deviation σ, z the normal quantile at
-/// [`FALSE_STOP_ODDS`]; never below the largest of them (no run the limit
-/// was taken on is stopped), at least 1, at most the format's u16. Runs
-/// that never ran (0) are left out; with fewer than two runs left the
-/// limit is 0, the rule off (too little is known to judge).
-pub fn limit_q8(maxima_q16: &[i64]) -> u16 {
-    let logs: Vec<f64> = maxima_q16
+/// The table's limit for healthy runs whose largest smoothed d² are
+/// `maxima_q16` ([`run_maxima_q16`]) at conditions `conditions` (each
+/// run's δm and δT, as [`RunInputs::conditions`]) over the table's
+/// `spans` (`crane_core::residual::condition_spans`): the limit at the
+/// first load and oil point (d̄² ×2⁸) and its slopes
+/// (`crane_core::residual::LimitPlane`).
+///
+/// The logarithms of the maxima are fitted by least squares as
+/// α + β_m·f_m + β_T·f_T (f the conditions' fractions of their spans; a
+/// condition without a span, or that the runs do not vary, left out), and
+/// the limit at a run's conditions is exp(α + β_m·f_m + β_T·f_T + z·σ), σ
+/// the fit's residual standard deviation and z the normal quantile at
+/// [`FALSE_STOP_ODDS`]: the level a healthy run at those conditions passes
+/// with those odds if the logarithms are normal about the plane. The
+/// table holds it as a plane through its value at the first points and
+/// at the ends of each span, raised to lie above it everywhere in the
+/// envelope and above every run it was taken on; at least 1, at most the
+/// format's u16. Runs that never ran (0) are left out; with fewer than
+/// two left the limit is 0, the rule off (too little is known to judge).
+pub fn limit(maxima_q16: &[i64], conditions: &[[i32; 2]], spans: [i32; 2]) -> (u16, [i8; 2]) {
+    let fraction = |d: i32, span: i32| {
+        if span > 0 {
+            (f64::from(d) / f64::from(span)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    };
+    let runs: Vec<(f64, [f64; 2], [i32; 2])> = maxima_q16
         .iter()
-        .filter(|&&m| m > 0)
-        .map(|&m| (m as f64 / 65536.0).ln())
+        .zip(conditions)
+        .filter(|(&m, _)| m > 0)
+        .map(|(&m, c)| {
+            (
+                (m as f64 / 65536.0).ln(),
+                [fraction(c[0], spans[0]), fraction(c[1], spans[1])],
+                *c,
+            )
+        })
         .collect();
-    if logs.len() < 2 {
-        return 0;
+    if runs.len() < 2 {
+        return (0, [0, 0]);
     }
-    let n = logs.len() as f64;
-    let mean = logs.iter().sum::<f64>() / n;
-    let sd = (logs.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
-    let largest = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let limit = (mean + FALSE_STOP_QUANTILE * sd).max(largest).exp() * 256.0;
-    // rounded up, less the exp∘ln round trip's last-bit noise (a run at
-    // exactly 10 gives 2560, not 2561)
-    (limit * (1.0 - 1.0e-12))
+    // the conditions the runs vary, as long as the fit keeps a residual
+    let varies = |k: usize| {
+        let (lo, hi) = runs
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| {
+                (l.min(r.1[k]), h.max(r.1[k]))
+            });
+        hi - lo > 0.1
+    };
+    let mut used: Vec<usize> = (0..2).filter(|&k| varies(k)).collect();
+    used.truncate(runs.len().saturating_sub(2));
+    let p = 1 + used.len();
+    let a = DMatrix::from_fn(runs.len(), p, |r, c| {
+        if c == 0 {
+            1.0
+        } else {
+            runs[r].1[used[c - 1]]
+        }
+    });
+    let y = DMatrix::from_fn(runs.len(), 1, |r, _| runs[r].0);
+    let Ok(beta) = a.clone().svd(true, true).solve(&y, 1e-12) else {
+        return (0, [0, 0]);
+    };
+    let residual = &y - &a * &beta;
+    let sigma = (residual.iter().map(|e| e * e).sum::<f64>() / (runs.len() - p) as f64).sqrt();
+    let mut coef = [0.0f64; 2];
+    for (c, &k) in used.iter().enumerate() {
+        coef[k] = beta[c + 1];
+    }
+    let level = |f: [f64; 2]| {
+        (beta[0] + coef[0] * f[0] + coef[1] * f[1] + FALSE_STOP_QUANTILE * sigma).exp()
+    };
+    // the plane through the first points and the ends of each span, its
+    // value at both ends kept above a quarter of the first points'
+    let base = level([0.0, 0.0]);
+    let slopes = [level([1.0, 0.0]), level([0.0, 1.0])]
+        .map(|l| (128.0 * (l / base - 1.0)).round().clamp(-96.0, 127.0) as i8);
+    let (sa, sb) = (f64::from(slopes[0]), f64::from(slopes[1]));
+    let factor = |f: [f64; 2]| 1.0 + sa * f[0] / 128.0 + sb * f[1] / 128.0;
+    let factor = |f: [f64; 2]| factor(f).max(0.25);
+    // raised to lie above the level over the envelope (a grid of 11 × 11)
+    // and above every run it was taken on
+    let grid =
+        (0..=10).flat_map(|i| (0..=10).map(move |j| [f64::from(i) / 10.0, f64::from(j) / 10.0]));
+    let needed = grid
+        .map(|f| level(f) / factor(f))
+        .chain(runs.iter().map(|r| r.0.exp() / factor(r.1)))
+        .fold(0.0f64, f64::max);
+    let mut base_q8 = (needed * 256.0 * (1.0 - 1.0e-12))
         .ceil()
-        .clamp(1.0, f64::from(u16::MAX)) as u16
+        .clamp(1.0, f64::from(u16::MAX)) as u16;
+    // the core's own fixed point: every run below the limit at its conditions
+    while base_q8 < u16::MAX
+        && runs.iter().any(|r| {
+            let limit = LimitPlane::new(base_q8, slopes, spans).at(r.2);
+            (r.0.exp() * 65536.0).round() as i64 > i64::from(limit) << 8
+        })
+    {
+        base_q8 = base_q8.saturating_add(1);
+    }
+    (base_q8, slopes)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// The core's limit of `base` and `slopes` at `c` over [`SPANS`].
+    fn run_limit_q8(base: u16, slopes: [i8; 2], c: [i32; 2], spans: [i32; 2]) -> u32 {
+        LimitPlane::new(base, slopes, spans).at(c)
+    }
+
     /// d̄² = `v` in Q16.
     fn q16(v: f64) -> i64 {
         (v * 65536.0).round() as i64
     }
 
-    #[test]
-    fn the_limit_is_the_log_normal_quantile_of_the_run_maxima() {
-        // ln d̄² = 0 and 0.2: μ = 0.1, σ = √0.02 = 0.141421; exp(0.1 +
-        // 3.719016 × 0.141421) = exp(0.625948) = 1.869968, × 2⁸ = 478.7
-        assert_eq!(limit_q8(&[q16(1.0), q16(0.2f64.exp())]), 479);
-        // equal maxima: σ = 0, the limit is that maximum (10 × 2⁸)
-        assert_eq!(limit_q8(&[q16(10.0); 5]), 2560);
-        // runs that never ran are left out
-        assert_eq!(limit_q8(&[q16(10.0), 0, q16(10.0), 0]), 2560);
+    /// Spans of 100 kg (Q16) and 50 °C (0.01 °C).
+    const SPANS: [i32; 2] = [100 << 16, 5000];
+
+    /// Conditions at fractions `fm`, `ft` of the spans.
+    fn at(fm: f64, ft: f64) -> [i32; 2] {
+        [
+            (fm * f64::from(SPANS[0])) as i32,
+            (ft * f64::from(SPANS[1])) as i32,
+        ]
     }
 
     #[test]
-    fn the_limit_is_never_below_a_run_it_was_taken_on_and_fits_the_format() {
-        // one run far above the others still passes
-        let mut maxima = vec![q16(1.0); 200];
+    fn equal_maxima_give_that_limit_everywhere() {
+        // σ = 0 and no trend: exp(ln 10) = 10 at every condition
+        let conditions = [
+            at(0.0, 0.0),
+            at(1.0, 0.0),
+            at(0.0, 1.0),
+            at(0.5, 0.5),
+            at(1.0, 1.0),
+        ];
+        let (base, slopes) = limit(&[q16(10.0); 5], &conditions, SPANS);
+        assert_eq!((base, slopes), (2560, [0, 0]));
+        // the same without spans (one load point, no oil transmitter)
+        assert_eq!(limit(&[q16(10.0); 5], &conditions, [0, 0]), (2560, [0, 0]));
+    }
+
+    #[test]
+    fn a_trend_with_the_load_becomes_the_slope() {
+        // noise-free: d̄² = 10·1.5^fm, ln-linear in the load, none in the oil
+        let conditions = [
+            at(0.0, 0.0),
+            at(0.5, 1.0),
+            at(1.0, 0.0),
+            at(0.0, 1.0),
+            at(1.0, 1.0),
+        ];
+        let maxima: Vec<i64> = conditions
+            .iter()
+            .map(|c| q16(10.0 * 1.5f64.powf(f64::from(c[0]) / f64::from(SPANS[0]))))
+            .collect();
+        let (base, slopes) = limit(&maxima, &conditions, SPANS);
+        // 10 at the first points, 15 at the heaviest: +64/128; the plane
+        // raised above 10·√1.5 = 12.25 at mid-span (the chord gives 12.5:
+        // nothing to raise)
+        // (within 2 of 2⁸ per d̄²: the maxima's Q16 rounding leaves the fit
+        // a residual of a few 10⁻⁶, and z·σ of it)
+        assert_eq!(slopes, [64, 0]);
+        assert!((2560..=2562).contains(&base), "{base}");
+        assert!((3840..=3843).contains(&run_limit_q8(base, slopes, at(1.0, 0.0), SPANS)));
+    }
+
+    #[test]
+    fn no_run_the_limit_was_taken_on_passes_it() {
+        // one run far above the rest of its corner
+        let mut maxima = vec![q16(5.0); 40];
+        let mut conditions: Vec<[i32; 2]> = (0..40)
+            .map(|k| at(f64::from(k % 5) / 4.0, f64::from(k % 3) / 2.0))
+            .collect();
         maxima.push(q16(60.0));
-        assert!(i64::from(limit_q8(&maxima)) * 256 >= q16(60.0));
+        conditions.push(at(0.3, 0.7));
+        let (base, slopes) = limit(&maxima, &conditions, SPANS);
+        for (m, c) in maxima.iter().zip(&conditions) {
+            assert!(*m <= i64::from(run_limit_q8(base, slopes, *c, SPANS)) << 8);
+        }
         // a spread the format cannot hold saturates at its largest
-        assert_eq!(limit_q8(&[q16(1.0), q16(1.0e4)]), u16::MAX);
+        assert_eq!(
+            limit(&[q16(1.0), q16(1.0e4)], &[at(0.0, 0.0); 2], SPANS).0,
+            u16::MAX
+        );
     }
 
     #[test]
     fn too_few_runs_turn_the_rule_off() {
-        assert_eq!(limit_q8(&[]), 0);
-        assert_eq!(limit_q8(&[q16(5.0)]), 0);
-        assert_eq!(limit_q8(&[0, 0, q16(5.0)]), 0);
+        assert_eq!(limit(&[], &[], SPANS), (0, [0, 0]));
+        assert_eq!(limit(&[q16(5.0)], &[at(0.0, 0.0)], SPANS), (0, [0, 0]));
+        assert_eq!(
+            limit(&[0, 0, q16(5.0)], &[at(0.0, 0.0); 3], SPANS),
+            (0, [0, 0])
+        );
     }
 }

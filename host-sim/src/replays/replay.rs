@@ -42,6 +42,10 @@ pub struct Tick {
     /// The pressure-residual rule's smoothed squared residual d̄² so far
     /// (`crane_core::residual`; 0 before the first running tick).
     pub residual: f64,
+    /// This run's limit of it (`crane_core::residual::LimitPlane` of the
+    /// conditions read at rest; 0 before the first running tick or when
+    /// the rule does not judge).
+    pub residual_limit: f64,
     /// The trim's correction in the valve commands (−1 … 1; 0 open loop).
     pub trim: [f64; 4],
     /// Valve commands (−1 … 1).
@@ -582,6 +586,7 @@ fn tick_of(
         filtered_dp: controller.filtered_dp().map(|p| p.raw()),
         load: controller.estimated_load(),
         residual: controller.residual_mean_q16() as f64 / 65536.0,
+        residual_limit: f64::from(controller.residual_limit_q8()) / 256.0,
         trim: controller.trim_correction().map(|v| v.to_f64()),
         valves: out.valves.map(|v| v.to_f64()),
         pressures: std::array::from_fn(|ch| PressureSensors::true_pressure(state, ch)),

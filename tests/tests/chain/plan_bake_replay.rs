@@ -827,3 +827,73 @@ fn a_slew_reference_switch_stuck_made_aborts_a_slewing_motion() {
         .fold(0.0, f64::max);
     assert!(turned < 0.15, "{turned}");
 }
+
+/// `table` (signed or bare) with its pressure-residual limit flattened:
+/// the plane's slopes zeroed and its base raised to the plane's largest
+/// value over the envelope (the one limit that would cover every corner,
+/// as format 10 held), the CRC redone.
+fn with_flat_residual_limit(table: &[u8]) -> Vec<u8> {
+    let h = *crane_core::MotionTable::parse(table).unwrap().header();
+    let [a, b] = h.residual_limit_slopes.map(|s| f64::from(s) / 128.0);
+    let widest = [0.0, a, b, a + b].into_iter().fold(0.0f64, f64::max);
+    let base = (f64::from(h.residual_limit_q8) * (1.0 + widest)).ceil() as u16;
+    let mut t = table.to_vec();
+    t[crane_core::table::offset::RESIDUAL_LIMIT..][..2].copy_from_slice(&base.to_le_bytes());
+    t[crane_core::table::offset::RESIDUAL_LIMIT_SLOPES..][..2].fill(0);
+    crane_core::encode::fix_crc(&mut t);
+    t
+}
+
+/// The residual limit's plane over the conditions (FORMAT.md "Supervision:
+/// the pressure residual"): the campaign's trimmed parabola at the lab
+/// envelope's light, hot corner (72 kg, 70 °C) with the inner boom's spool
+/// following 70% of the command from mid-motion (the campaign's seed).
+/// The committed table's limit there, lower than at the heavy, cold
+/// corner, stops it with the tip within 0.15 m; one limit covering every
+/// corner lets it pass 0.15 m.
+#[test]
+fn the_residual_limit_follows_the_conditions() {
+    let s = setup();
+    let library = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../motions/library");
+    let table = crane_sim::build::library::table(&library, "parabola-trim").unwrap();
+    let samples = crane_core::MotionTable::parse(&table)
+        .unwrap()
+        .header()
+        .sample_count as usize;
+    let corner = crane_sim::sim::conditions::Conditions {
+        payload_kg: Some(72.0),
+        oil_temperature_c: Some(70.0),
+        ..Default::default()
+    };
+    let plant = s
+        .lab
+        .under(&corner, &PlantParams::default_lab(), "")
+        .unwrap()
+        .plant;
+    let scenario = Scenario {
+        valve_faults: vec![crane_sim::replays::replay::ValveFault {
+            valve: 1,
+            from_tick: Scenario::NOMINAL.start_at + samples / 2,
+            kind: crane_sim::replays::replay::ValveFaultKind::Weak { gain: 0.7 },
+        }],
+        ..Scenario::NOMINAL
+    };
+    // the campaign's seed of that case (`studies/campaign.rs`: valve 1's
+    // fourth case)
+    let play = |t: &[u8]| {
+        let mut sensors = s.lab.sensors(0xCB_0000 + 13);
+        replay(t, &plant, &mut sensors, [0.0; 4], &scenario).unwrap()
+    };
+    let log = play(&table);
+    assert_eq!(
+        log.fault.as_deref(),
+        Some("PressureResidual"),
+        "{:?}",
+        log.events
+    );
+    let tip = metrics(&log).tip_max_m;
+    assert!(tip <= 0.15, "with the plane: {tip:.3} m");
+    let flat = play(&with_flat_residual_limit(&table));
+    let tip = metrics(&flat).tip_max_m;
+    assert!(tip > 0.15, "one limit: {tip:.3} m, {:?}", flat.fault);
+}
