@@ -27,11 +27,10 @@
 use crane_core::{MotionTable, State};
 use crane_sim::params::{Envelope, PlantParams};
 use crane_sim::replays::replay::{
-    replay, ReplayLog, Scenario, ValveFault, ValveFaultKind, DEFAULT_START_TICK,
+    ReplayLog, Scenario, ValveFault, ValveFaultKind, DEFAULT_START_TICK,
 };
-use crane_sim::sim::conditions::Conditions;
 use crane_sim::sim::cranes::SimCrane;
-use crane_sim::studies::working_day::{draw, Draw, Vary};
+use crane_sim::studies::working_day::{draw, replay_drawn, Draw, Vary};
 use rayon::prelude::*;
 
 /// The campaign's bound on the tip's distance to the plan \[m\].
@@ -52,24 +51,11 @@ fn play(
     draw: &Draw,
     faults: Vec<ValveFault>,
 ) -> ReplayLog {
-    let conditions = Conditions {
-        payload_kg: Some(draw.payload_kg),
-        oil_temperature_c: Some(draw.oil_temperature_c),
-        ..Conditions::default()
-    };
-    let plant = crane
-        .under(&conditions, nominal, "")
-        .expect("the envelope's conditions")
-        .plant;
-    let mut sensors = crane.sensors(draw.seed);
-    for (o, z) in sensors.offsets_pa.iter_mut().zip(draw.zero_shift_pa) {
-        *o += z;
-    }
     let scenario = Scenario {
         valve_faults: faults,
         ..Scenario::NOMINAL
     };
-    replay(table, &plant, &mut sensors, draw.start, &scenario).expect("a library table")
+    replay_drawn(table, crane, nominal, draw, &scenario).expect("a library table")
 }
 
 /// The tip's distance to the plan at `t` \[m\], if it has a plan.

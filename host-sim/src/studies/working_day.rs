@@ -175,15 +175,15 @@ pub struct RunOutcome {
 }
 
 /// The crane `crane` under `draw`'s tip mass and oil temperature, valves
-/// sized on `nominal`, with its sensors' zeros shifted, plays `table` with
-/// the sensor faults `faults`: one working-day run.
-pub fn run_one(
+/// sized on `nominal`, with its sensors' zeros shifted, plays `table` in
+/// `scenario` from `draw`'s start: one working-day run's replay.
+pub fn replay_drawn(
     table: &[u8],
     crane: &SimCrane,
     nominal: &PlantParams,
     draw: &Draw,
-    faults: &[SensorFault],
-) -> Result<RunOutcome, SimError> {
+    scenario: &Scenario,
+) -> Result<crate::replays::replay::ReplayLog, SimError> {
     let conditions = Conditions {
         payload_kg: Some(draw.payload_kg),
         oil_temperature_c: Some(draw.oil_temperature_c),
@@ -197,11 +197,22 @@ pub fn run_one(
     for (o, d) in sensors.offsets_pa.iter_mut().zip(draw.zero_shift_pa) {
         *o += d;
     }
+    replay(table, &plant, &mut sensors, draw.start, scenario)
+}
+
+/// [`replay_drawn`] with the sensor faults `faults`: one working-day run.
+pub fn run_one(
+    table: &[u8],
+    crane: &SimCrane,
+    nominal: &PlantParams,
+    draw: &Draw,
+    faults: &[SensorFault],
+) -> Result<RunOutcome, SimError> {
     let scenario = Scenario {
         sensor_faults: faults.to_vec(),
         ..Scenario::NOMINAL
     };
-    let log = replay(table, &plant, &mut sensors, draw.start, &scenario)?;
+    let log = replay_drawn(table, crane, nominal, draw, &scenario)?;
     let m = metrics(&log);
     // this run's sums of squares, from the held-out study's pooling
     let a = accuracy(std::slice::from_ref(&log), &crane.plant.chain.crane.limits);
