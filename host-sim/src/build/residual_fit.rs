@@ -343,13 +343,19 @@ pub fn limit(maxima_q16: &[i64], conditions: &[[i32; 2]], spans: [i32; 2]) -> (u
         (beta[0] + coef[0] * f[0] + coef[1] * f[1] + FALSE_STOP_QUANTILE * sigma).exp()
     };
     // the plane through the first points and the ends of each span, its
-    // value at both ends kept above a quarter of the first points'
+    // value at every corner of the envelope kept above a quarter of the
+    // first points' (a linear factor is smallest at a corner), so that it
+    // is the core's factor everywhere (the core floors it at 0 only)
     let base = level([0.0, 0.0]);
-    let slopes = [level([1.0, 0.0]), level([0.0, 1.0])]
-        .map(|l| (128.0 * (l / base - 1.0)).round().clamp(-96.0, 127.0) as i8);
-    let (sa, sb) = (f64::from(slopes[0]), f64::from(slopes[1]));
+    let [mut sa, mut sb] = [level([1.0, 0.0]), level([0.0, 1.0])]
+        .map(|l| (128.0 * (l / base - 1.0)).round().clamp(-96.0, 127.0));
+    let falling = sa.min(0.0) + sb.min(0.0);
+    if falling < -96.0 {
+        let shrink = -96.0 / falling;
+        [sa, sb] = [sa, sb].map(|v| if v < 0.0 { (v * shrink).ceil() } else { v });
+    }
+    let slopes = [sa as i8, sb as i8];
     let factor = |f: [f64; 2]| 1.0 + sa * f[0] / 128.0 + sb * f[1] / 128.0;
-    let factor = |f: [f64; 2]| factor(f).max(0.25);
     // raised to lie above the level over the envelope (a grid of 11 × 11)
     // and above every run it was taken on
     let grid =
@@ -457,6 +463,34 @@ mod tests {
             limit(&[q16(1.0), q16(1.0e4)], &[at(0.0, 0.0); 2], SPANS).0,
             u16::MAX
         );
+    }
+
+    #[test]
+    fn the_plane_never_falls_below_a_quarter_of_its_base() {
+        // maxima falling tenfold with both the load and the oil: each end
+        // alone would ask for −96, both together for −192
+        let conditions = [
+            at(0.0, 0.0),
+            at(1.0, 0.0),
+            at(0.0, 1.0),
+            at(1.0, 1.0),
+            at(0.5, 0.5),
+        ];
+        let maxima: Vec<i64> = conditions
+            .iter()
+            .map(|c| {
+                let f =
+                    f64::from(c[0]) / f64::from(SPANS[0]) + f64::from(c[1]) / f64::from(SPANS[1]);
+                q16(40.0 * 0.1f64.powf(f))
+            })
+            .collect();
+        let (base, [a, b]) = limit(&maxima, &conditions, SPANS);
+        assert!(
+            a < 0 && b < 0 && i32::from(a) + i32::from(b) >= -96,
+            "{a} {b}"
+        );
+        let corner = run_limit_q8(base, [a, b], at(1.0, 1.0), SPANS);
+        assert!(4 * corner >= u32::from(base) - 3, "{corner} of {base}");
     }
 
     #[test]
