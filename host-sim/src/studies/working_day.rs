@@ -28,6 +28,7 @@ use crate::replays::replay::{
 };
 use crate::sim::conditions::Conditions;
 use crate::sim::cranes::SimCrane;
+use crate::studies::campaign::TOLERATED_TIP_M;
 use crate::studies::estimation::accuracy;
 
 /// Seed base of the working day's runs, apart from the bake's
@@ -163,6 +164,9 @@ pub struct RunOutcome {
     pub fault: Option<String>,
     /// Largest tip distance to the plan \[m\].
     pub tip_max_m: f64,
+    /// The tip's distance to the plan on the first running tick \[m\]
+    /// (the start offset alone; 0 if the run never ran).
+    pub tip_start_m: f64,
     /// Σ (estimate − true)² per joint over the running ticks (pooled as
     /// `estimation::accuracy` pools them).
     pub estimate_sq: [f64; 4],
@@ -227,11 +231,26 @@ pub fn run_one(
         .ticks
         .get(Scenario::NOMINAL.start_at)
         .map_or(f64::NAN, |t| t.load.to_f64());
+    let tip_start_m = log
+        .ticks
+        .iter()
+        .find_map(|t| {
+            let n = t.tip_nominal?;
+            t.sample?;
+            Some(
+                (0..3)
+                    .map(|k| (t.tip[k] - n[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt(),
+            )
+        })
+        .unwrap_or(0.0);
     Ok(RunOutcome {
         draw: *draw,
         state,
         fault: log.fault.clone(),
         tip_max_m: m.tip_max_m,
+        tip_start_m,
         estimate_sq: sum_of_squares(a.estimate_rms),
         baseline_sq: sum_of_squares(a.baseline_rms),
         samples: a.ticks,
@@ -256,6 +275,11 @@ pub struct MotionDay {
     pub faults: Vec<(String, usize)>,
     /// Largest tip distance to the plan of a finished run \[m\].
     pub tip_max_m: f64,
+    /// Finished runs whose tip passed [`TOLERATED_TIP_M`] from the plan.
+    pub past_bound: usize,
+    /// The smallest and the largest tip distance at the start among them
+    /// \[m\] (how much of the bound the start offset alone took).
+    pub past_bound_start_m: [f64; 2],
     /// Pooled estimation RMS per joint over the finished runs.
     pub estimate_rms: [f64; 4],
     /// The baseline's.
@@ -316,6 +340,11 @@ pub fn summarize(
         .map(|r| r.load_error_kg)
         .filter(|e| e.is_finite())
         .collect();
+    let past: Vec<f64> = runs
+        .iter()
+        .filter(|r| r.state == "finished" && r.tip_max_m > TOLERATED_TIP_M)
+        .map(|r| r.tip_start_m)
+        .collect();
     MotionDay {
         motion: motion.to_string(),
         runs: runs.len(),
@@ -328,6 +357,11 @@ pub fn summarize(
             .filter(|r| r.state == "finished")
             .map(|r| r.tip_max_m)
             .fold(0.0, f64::max),
+        past_bound: past.len(),
+        past_bound_start_m: [
+            past.iter().copied().fold(f64::INFINITY, f64::min),
+            past.iter().copied().fold(0.0, f64::max),
+        ],
         estimate_rms,
         baseline_rms,
         deciles,
@@ -463,7 +497,7 @@ impl Report<'_> {
             envelope.transducer_zero_spread_pa * 1e-3,
             START_OFFSET
         );
-        let _ = writeln!(out, "| motion | finished | refused at start | stopped running (the faults of every run not finished) | tip max of finished [mm] | estimate RMS q2 / q3 / q4 (baseline) | worst decile estimate / baseline q2 / q3 / q4 | tip mass at rest: RMS / max error [kg] (% of rated) |");
+        let _ = writeln!(out, "| motion | finished | refused at start | stopped running (the faults of every run not finished) | tip max of finished [mm]; finished past 0.15 m (their tip at the start [mm]) | estimate RMS q2 / q3 / q4 (baseline) | worst decile estimate / baseline q2 / q3 / q4 | tip mass at rest: RMS / max error [kg] (% of rated) |");
         let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
         for (name, table) in self.tables {
             let outcomes = working_day(table, crane, self.nominal, runs, vary)?;
@@ -504,7 +538,7 @@ fn table_row(d: &MotionDay, envelope: &crate::params::Envelope) -> String {
             .fold(0.0, f64::max)
     };
     format!(
-        "| {} | {} / {} | {} | {}{} | {:.0} | {:.4} / {:.4} / {:.4} ({:.4} / {:.4} / {:.4}) | {:.2} / {:.2} / {:.2} | {:.1} / {:.1} ({:.1}%) |",
+        "| {} | {} / {} | {} | {}{} | {:.0}; {} | {:.4} / {:.4} / {:.4} ({:.4} / {:.4} / {:.4}) | {:.2} / {:.2} / {:.2} | {:.1} / {:.1} ({:.1}%) |",
         d.motion,
         d.finished,
         d.runs,
@@ -512,6 +546,16 @@ fn table_row(d: &MotionDay, envelope: &crate::params::Envelope) -> String {
         d.stopped,
         if faults.is_empty() { String::new() } else { format!(" ({})", faults.join(", ")) },
         1e3 * d.tip_max_m,
+        if d.past_bound == 0 {
+            "0".to_string()
+        } else {
+            format!(
+                "{} ({:.0} … {:.0})",
+                d.past_bound,
+                1e3 * d.past_bound_start_m[0],
+                1e3 * d.past_bound_start_m[1]
+            )
+        },
         d.estimate_rms[1],
         d.estimate_rms[2],
         d.estimate_rms[3],
@@ -525,4 +569,58 @@ fn table_row(d: &MotionDay, envelope: &crate::params::Envelope) -> String {
         d.load_max_kg,
         100.0 * d.load_rms_kg / envelope.rated_payload_kg
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn outcome(state: &'static str, tip_max_m: f64, tip_start_m: f64) -> RunOutcome {
+        RunOutcome {
+            draw: Draw {
+                payload_kg: 100.0,
+                oil_temperature_c: 40.0,
+                zero_shift_pa: [0.0; 8],
+                start: [0.0; 4],
+                seed: 0,
+            },
+            state,
+            fault: None,
+            tip_max_m,
+            tip_start_m,
+            estimate_sq: [0.0; 4],
+            baseline_sq: [0.0; 4],
+            samples: 1,
+            load_error_kg: 0.0,
+        }
+    }
+
+    /// Only finished runs whose tip passed the bound are counted, with
+    /// their start's tip distance: a stopped run past it is the
+    /// supervision's (counted as stopped), one at the bound is within it.
+    #[test]
+    fn runs_past_the_tip_bound_are_counted_with_their_start() {
+        let envelope = crate::params::Envelope {
+            grapple_kg: 72.0,
+            rated_payload_kg: 220.0,
+            oil_temperature_c: [20.0, 70.0],
+            transducer_zero_spread_pa: 50e3,
+        };
+        let runs = [
+            outcome("finished", 0.16, 0.14),
+            outcome("finished", 0.155, 0.152),
+            outcome("finished", TOLERATED_TIP_M, 0.10),
+            outcome("finished", 0.05, 0.04),
+            outcome("stopped", 0.30, 0.02),
+        ];
+        let day = summarize("m", &runs, &envelope);
+        assert_eq!(day.past_bound, 2);
+        assert_eq!(day.past_bound_start_m, [0.14, 0.152]);
+        assert_eq!(day.tip_max_m, 0.16);
+        let row = table_row(&day, &envelope);
+        assert!(row.contains("| 160; 2 (140 … 152) |"), "{row}");
+        let none = summarize("m", &runs[3..4], &envelope);
+        assert_eq!(none.past_bound, 0);
+        assert!(table_row(&none, &envelope).contains("| 50; 0 |"));
+    }
 }
