@@ -610,13 +610,9 @@ pub struct Controller<'a> {
     /// Why the key-on zeroing refused, if it did: every start is refused
     /// with it.
     zero_fault: Option<Fault>,
-}
-
-/// What the supervisor of a running tick hands on: the estimate it judged
-/// and the nominal positions it judged it against.
-struct Supervised {
-    estimate: Option<Estimate>,
-    nominal: [JointPos; JOINT_COUNT],
+    /// The nominal positions the last tick's supervision judged its
+    /// estimate against ([`Self::judged_nominal`]).
+    judged_nominal: [JointPos; JOINT_COUNT],
 }
 
 const NEUTRAL: [ValveCommand; JOINT_COUNT] = [ValveCommand::NEUTRAL; JOINT_COUNT];
@@ -686,6 +682,7 @@ impl<'a> Controller<'a> {
             dp_zero: [Pascal(0); JOINT_COUNT],
             max_zero_offset: limits.max_zero_offset,
             zero_fault: None,
+            judged_nominal: [JointPos(0); JOINT_COUNT],
             table,
         })
     }
@@ -984,6 +981,17 @@ impl<'a> Controller<'a> {
         self.nominal(self.row_position(sample, 0))
     }
 
+    /// The nominal joint positions the last tick's supervision judged its
+    /// estimate against: after a step whose state is
+    /// [`State::Running`], the table's nominal at that tick's sample (and
+    /// sub-sample time), as [`Self::nominal_position`] gives it at a
+    /// tick on the sample; what the firmware's commissioning plays compare
+    /// the kit with, without working it out again. Before the first
+    /// running tick: zeros; after a run: its last running tick's.
+    pub fn judged_nominal(&self) -> [JointPos; JOINT_COUNT] {
+        self.judged_nominal
+    }
+
     /// Nominal joint positions at a row position.
     fn nominal(&self, at: (u32, i32)) -> [JointPos; JOINT_COUNT] {
         Self::interpolate_rows(at, |r| self.table.nominal_row(r).map(|p| p.0)).map(JointPos)
@@ -1191,8 +1199,8 @@ impl<'a> Controller<'a> {
                     let commands = self
                         .supervise(i, rem, dp, sensors, inputs)
                         .and_then(|judged| {
-                            shown_estimate = judged.estimate;
-                            self.trimmed(self.feed_forward(i, rem), &judged)
+                            shown_estimate = judged;
+                            self.trimmed(self.feed_forward(i, rem), judged)
                         });
                     match commands {
                         Err(f) => self.abort(f),
@@ -1293,15 +1301,14 @@ impl<'a> Controller<'a> {
     fn trimmed(
         &mut self,
         ff: [ValveCommand; JOINT_COUNT],
-        judged: &Supervised,
+        judged: Option<Estimate>,
     ) -> Result<[ValveCommand; JOINT_COUNT], Fault> {
         let h = self.table.header();
         let Some(params) = h.control.trim() else {
             return Ok(ff);
         };
         let c = judged
-            .estimate
-            .map(|est| trim::correction(params, &est, &judged.nominal))
+            .map(|est| trim::correction(params, &est, &self.judged_nominal))
             .unwrap_or_default();
         if c.saturated == 0 {
             self.trim_ticks = 0;
@@ -1321,7 +1328,9 @@ impl<'a> Controller<'a> {
     /// against the nominal slew, then (pressure map) an actuator off its
     /// expected-ΔP band and the deviation of the estimate (the telescope's
     /// from its reference switch) from the nominal motion; the last three
-    /// debounced over `deviation_ticks`.
+    /// debounced over `deviation_ticks`. Returns the estimate it judged;
+    /// the nominal positions it judged it against are kept as
+    /// `judged_nominal` (the trim's and the commissioning plays').
     fn supervise(
         &mut self,
         sample: u32,
@@ -1329,7 +1338,7 @@ impl<'a> Controller<'a> {
         dp: &[Pascal; JOINT_COUNT],
         sensors: &SensorReadings,
         inputs: OperatorInputs,
-    ) -> Result<Supervised, Fault> {
+    ) -> Result<Option<Estimate>, Fault> {
         let slew_reference = inputs.slew_reference;
         let h = self.table.header();
         for ((d, (lo, hi)), actuator) in dp.iter().zip(h.dp_allowed.iter()).zip(0u8..) {
@@ -1357,6 +1366,7 @@ impl<'a> Controller<'a> {
             }
         }
         let nominal = self.nominal(at);
+        self.judged_nominal = nominal;
         if self.slew_reference_disagrees(&nominal, slew_reference) {
             self.slew_ticks = self.slew_ticks.saturating_add(1);
             if self.slew_ticks > h.deviation_ticks {
@@ -1383,10 +1393,7 @@ impl<'a> Controller<'a> {
         else {
             self.deviation_ticks = 0;
             self.band_ticks = 0;
-            return Ok(Supervised {
-                estimate: None,
-                nominal,
-            });
+            return Ok(None);
         };
         // outside its band the map measures nothing and the crane is loaded
         // as no calibration run was: that counts against it, whichever
@@ -1417,10 +1424,7 @@ impl<'a> Controller<'a> {
         }
         let est = self.telescope.apply(est, &expected);
         self.judge_deviation(&est, &expected)?;
-        Ok(Supervised {
-            estimate: Some(est),
-            nominal,
-        })
+        Ok(Some(est))
     }
 
     /// The nominal positions with the telescope's at the oil temperature

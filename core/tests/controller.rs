@@ -121,6 +121,8 @@ fn full_run_plays_every_sample_then_finishes_and_holds_until_reset() {
             out.status
         );
         assert_eq!(out.status.sample, k);
+        // the supervision's nominal, kept for the commissioning plays
+        assert_eq!(c.judged_nominal(), c.nominal_position(k), "sample {k}");
         assert_eq!(out.valves, spec.valve_commands[k as usize], "sample {k}");
         assert!(out.status.estimate.is_some());
         assert_eq!(out.status.fault, None);

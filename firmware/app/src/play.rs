@@ -237,7 +237,9 @@ where
         if out.status.state != State::Running {
             return None;
         }
-        let nominal = self.controller.nominal_position(out.status.sample);
+        // the nominal the tick's supervision judged against (a running
+        // tick's), not worked out again
+        let nominal = self.controller.judged_nominal();
         for (joint, ((kit, nominal), limits)) in
             (0u8..).zip(q.iter().zip(nominal.iter()).zip(self.plan.joints().iter()))
         {

@@ -7,7 +7,7 @@
 //! `Commissioning::tick` / `deadline_missed` (with
 //! `crane_core::commissioning`'s plan parser and tracker), and the
 //! commissioning plays' `play::enter`, `Play::tick` / `deadline_missed`
-//! (with `Controller::nominal_position`), on any input.
+//! (with `Controller::judged_nominal`), on any input.
 //!
 //! The panic handler calls a function that exists nowhere. The release
 //! build (fat LTO, the firmware's profile) removes every panic path that the
