@@ -508,6 +508,8 @@ fn bake_gates_name_the_joint_and_the_amount() {
         &[
             "bake of parabola on crane",
             "tracking error of q4 (telescope) is",
+            // the session it was met in, with its test weight
+            " kg, session ",
             "above the 0.04 m gate",
         ],
     );

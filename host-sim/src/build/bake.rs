@@ -1167,20 +1167,35 @@ fn track_every_session(
         .collect::<Vec<_>>()
         .into_iter()
         .collect::<Result<_, _>>()?;
-    // the gate holds at every session; the report gives the worst
+    // the gate holds at every session; the report gives the worst, and a
+    // refusal names the session it was met in
     let mut tracking_max = [0.0f64; 4];
-    for rec in &sessions_recorded {
+    let mut worst_session = [0usize; 4];
+    for (k, rec) in sessions_recorded.iter().enumerate() {
         for (s, q) in rec.ticks.iter().zip(&traj.q) {
             for j in 0..4 {
-                tracking_max[j] = tracking_max[j].max((s.q[j] - q[j]).abs());
+                let e = (s.q[j] - q[j]).abs();
+                if e > tracking_max[j] {
+                    tracking_max[j] = e;
+                    worst_session[j] = k;
+                }
             }
         }
     }
     if !settings.start_moving {
         for j in 0..4 {
             if tracking_max[j] > settings.tracking_gate[j] {
+                let at = requests.get(worst_session[j]).map_or(String::new(), |r| {
+                    let mass = match r.conditions {
+                        RunConditions::Under { tip_mass_kg, .. } => {
+                            format!(", {tip_mass_kg:.0} kg")
+                        }
+                        RunConditions::AsIs => String::new(),
+                    };
+                    format!(" (load point {}{mass}, session {})", r.load_point, r.repeat)
+                });
                 return Err(SimError::Invalid(format!(
-                    "bake of {name} on crane {}: tracking error of {} is {:.4} {}, above the {} {} gate",
+                    "bake of {name} on crane {}: tracking error of {} is {:.4} {}{at}, above the {} {} gate",
                     crane.label, JOINT_LABELS[j], tracking_max[j], JOINT_UNITS[j], settings.tracking_gate[j], JOINT_UNITS[j]
                 )));
             }
