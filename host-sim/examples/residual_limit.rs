@@ -27,7 +27,7 @@
 use crane_core::{MotionTable, State};
 use crane_sim::params::{Envelope, PlantParams};
 use crane_sim::replays::replay::{
-    ReplayLog, Scenario, ValveFault, ValveFaultKind, DEFAULT_START_TICK,
+    ReplayLog, Scenario, Tick, ValveFault, ValveFaultKind, DEFAULT_START_TICK,
 };
 use crane_sim::sim::cranes::SimCrane;
 use crane_sim::studies::working_day::{draw, replay_drawn, Draw, Vary};
@@ -58,23 +58,12 @@ fn play(
     replay_drawn(table, crane, nominal, draw, &scenario).expect("a library table")
 }
 
-/// The tip's distance to the plan at `t` \[m\], if it has a plan.
-fn tip_off(t: &crane_sim::replays::replay::Tick) -> Option<f64> {
-    let n = t.tip_nominal?;
-    Some(
-        (0..3)
-            .map(|i| (t.tip[i] - n[i]).powi(2))
-            .sum::<f64>()
-            .sqrt(),
-    )
-}
-
 /// Whether the tip stayed within [`TIP_BOUND_M`] while `log` ran.
 fn ok(log: &ReplayLog) -> bool {
     !log.ticks
         .iter()
         .filter(|t| t.state == State::Running)
-        .any(|t| tip_off(t).is_some_and(|d| d >= TIP_BOUND_M))
+        .any(|t| t.tip_off_plan().is_some_and(|d| d >= TIP_BOUND_M))
 }
 
 /// `q` quantile of sorted `v` (nearest rank).
@@ -153,8 +142,9 @@ fn main() {
                             let log = play(&table, &crane, &nominal, &d, vec![fault]);
                             let off = play(&rule_off, &crane, &nominal, &d, vec![fault]);
                             let first = log.ticks.iter().find(|t| t.state == State::Running);
-                            let starts_off =
-                                first.and_then(tip_off).is_some_and(|d| d >= TIP_BOUND_M);
+                            let starts_off = first
+                                .and_then(Tick::tip_off_plan)
+                                .is_some_and(|d| d >= TIP_BOUND_M);
                             (ok(&log), ok(&off), starts_off)
                         })
                         .collect();

@@ -38,7 +38,7 @@
 use crane_core::{MotionTable, State};
 use crane_sim::params::PlantParams;
 use crane_sim::replays::replay::{
-    ReplayLog, Scenario, Tick, ValveFault, ValveFaultKind, DEFAULT_START_TICK,
+    ReplayLog, Scenario, ValveFault, ValveFaultKind, DEFAULT_START_TICK,
 };
 use crane_sim::studies::working_day::{draw, replay_drawn, Vary};
 use rayon::prelude::*;
@@ -81,11 +81,6 @@ fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
 }
 
-/// The tip's distance to the plan at `t`, if it has a plan \[m\].
-fn tip_off(t: &Tick) -> Option<f64> {
-    t.tip_nominal.map(|n| distance(&t.tip, &n))
-}
-
 /// |U·s|² of the fault signature `s` (Pa, map actuators 1–3) in the
 /// residual model `model` (baker layout, U as round(U·2³²) per Pa).
 fn whitened_sq(model: &[u8], s: [f64; 3]) -> f64 {
@@ -116,7 +111,7 @@ fn compare(
         .ticks
         .iter()
         .filter(|t| t.state == State::Running)
-        .any(|t| tip_off(t).is_some_and(|d| d >= TIP_BOUND_M));
+        .any(|t| t.tip_off_plan().is_some_and(|d| d >= TIP_BOUND_M));
     let mut pair = Pair {
         ok,
         share_at_stop: 0.0,

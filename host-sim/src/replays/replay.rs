@@ -68,6 +68,15 @@ pub struct Tick {
     pub output: StepOutput,
 }
 
+impl Tick {
+    /// The tip's distance to the plan's tip at this tick's sample \[m\], if
+    /// the tick has a plan.
+    pub fn tip_off_plan(&self) -> Option<f64> {
+        let n = self.tip_nominal?;
+        Some(((0..3).map(|k| (self.tip[k] - n[k]).powi(2)).sum::<f64>()).sqrt())
+    }
+}
+
 /// What the operator, the sensors and the valves do during a replay, tick
 /// by tick (ticks counted from the first tick of the replay; the motion
 /// starts at `start_at`).
@@ -651,6 +660,9 @@ pub struct Metrics {
     pub estimate_out_of_domain: [f64; 4],
     /// Tip deviation at the end of the motion \[m\].
     pub tip_final_m: f64,
+    /// Tip deviation on the first running sample \[m\]: the start offset
+    /// alone.
+    pub tip_start_m: f64,
     /// Running samples.
     pub samples: usize,
 }
@@ -660,10 +672,12 @@ pub fn metrics(log: &ReplayLog) -> Metrics {
     let mut m = Metrics::default();
     let (mut tip_sq, mut j_sq, mut e_sq, mut e_n) = (0.0, [0.0; 4], [0.0; 4], 0usize);
     for t in log.ticks.iter().filter(|t| t.sample.is_some()) {
-        let (Some(qn), Some(tn)) = (t.q_nominal, t.tip_nominal) else {
+        let (Some(qn), Some(d)) = (t.q_nominal, t.tip_off_plan()) else {
             continue;
         };
-        let d = ((0..3).map(|k| (t.tip[k] - tn[k]).powi(2)).sum::<f64>()).sqrt();
+        if m.samples == 0 {
+            m.tip_start_m = d;
+        }
         m.tip_max_m = m.tip_max_m.max(d);
         m.tip_final_m = d;
         tip_sq += d * d;

@@ -54,14 +54,7 @@ fn tip_xz(log: &ReplayLog, nominal: bool) -> Vec<(f64, f64)> {
 fn tip_deviation(log: &ReplayLog) -> Vec<(f64, f64)> {
     log.ticks
         .iter()
-        .filter_map(|t| {
-            t.tip_nominal.map(|n| {
-                (
-                    t.t,
-                    1e3 * ((0..3).map(|k| (t.tip[k] - n[k]).powi(2)).sum::<f64>()).sqrt(),
-                )
-            })
-        })
+        .filter_map(|t| t.tip_off_plan().map(|d| (t.t, 1e3 * d)))
         .collect()
 }
 

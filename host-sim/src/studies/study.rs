@@ -100,14 +100,13 @@ pub fn per_revolution(log: &ReplayLog, plan: &Plan) -> Vec<(f64, f64)> {
     let revs = plan.spec.motion.revolutions;
     let mut acc = vec![(0.0f64, 0.0f64, 0usize); revs];
     for t in &log.ticks {
-        let (Some(i), Some(tn)) = (t.sample, t.tip_nominal) else {
+        let (Some(i), Some(d)) = (t.sample, t.tip_off_plan()) else {
             continue;
         };
         let Some(theta) = plan.trajectory.theta.get(i as usize) else {
             continue;
         };
         let r = (((theta - t0) / span).floor().max(0.0) as usize).min(revs - 1);
-        let d = ((0..3).map(|k| (t.tip[k] - tn[k]).powi(2)).sum::<f64>()).sqrt();
         acc[r].0 = acc[r].0.max(d);
         acc[r].1 += d * d;
         acc[r].2 += 1;

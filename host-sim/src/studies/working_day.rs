@@ -231,26 +231,12 @@ pub fn run_one(
         .ticks
         .get(Scenario::NOMINAL.start_at)
         .map_or(f64::NAN, |t| t.load.to_f64());
-    let tip_start_m = log
-        .ticks
-        .iter()
-        .find_map(|t| {
-            let n = t.tip_nominal?;
-            t.sample?;
-            Some(
-                (0..3)
-                    .map(|k| (t.tip[k] - n[k]).powi(2))
-                    .sum::<f64>()
-                    .sqrt(),
-            )
-        })
-        .unwrap_or(0.0);
     Ok(RunOutcome {
         draw: *draw,
         state,
         fault: log.fault.clone(),
         tip_max_m: m.tip_max_m,
-        tip_start_m,
+        tip_start_m: m.tip_start_m,
         estimate_sq: sum_of_squares(a.estimate_rms),
         baseline_sq: sum_of_squares(a.baseline_rms),
         samples: a.ticks,
