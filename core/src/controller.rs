@@ -987,7 +987,8 @@ impl<'a> Controller<'a> {
     /// sub-sample time), as [`Self::nominal_position`] gives it at a
     /// tick on the sample; what the firmware's commissioning plays compare
     /// the kit with, without working it out again. Before the first
-    /// running tick: zeros; after a run: its last running tick's.
+    /// running tick: zeros; after a run: its last supervised tick's (an
+    /// aborting tick's too).
     pub fn judged_nominal(&self) -> [JointPos; JOINT_COUNT] {
         self.judged_nominal
     }

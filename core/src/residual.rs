@@ -383,8 +383,8 @@ pub fn condition_spans(h: &crate::table::TableHeader) -> [i32; 2] {
 /// The table's residual limit as a plane over a run's conditions
 /// (FORMAT.md "Supervision: the pressure residual"), with its spans'
 /// reciprocals worked out once (`LimitPlane::new`, at table selection), so
-/// that a run's limit ([`LimitPlane::at`], at its start, the controller's
-/// heaviest tick) takes multiplies only.
+/// that a run's limit ([`LimitPlane::at`], on its first judged tick:
+/// [`Residual::exceeds_limit`]) takes multiplies only.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct LimitPlane {
     /// The limit at the first load point and the first oil point, ×2⁸
