@@ -9,26 +9,38 @@
 //! arm at the planned position; per joint the nominal valve inverse's
 //! overlap and opening per cylinder speed and the following-error limit;
 //! per kit channel its count-to-position map and plausible count range.
-//! [`Tracker::step`] is feed-forward plus PI in integer arithmetic,
+//! [`Tracker::step`] is feed-forward plus PI in integer arithmetic, less a
+//! pressure-feedback damping term on the joint's high-passed ΔP,
 //!
 //! ```text
 //! e = q_ref − q_kit,   I = clamp(I + e·T, ±I_max),   v = v_ref + Kp·e + Ki·I
+//!                      (I held while the last command was at full scale
+//!                      and e would push it further: anti-windup)
 //! w = arm·v,           u = sign(w)·(overlap + min(|w|·per_speed, 1)·(1 − overlap))
+//! L = L + α·(ΔP − L),  u = clamp(u − D·(ΔP − L), ±1)
 //! ```
 //!
 //! so the board and the simulator's recording compute the same command
-//! bits from the same kit counts. It stops (returns a [`TrackingFault`],
-//! the caller sets every valve neutral) on a kit reading outside its
-//! plausible range or a following error beyond the joint's limit.
+//! bits from the same kit counts and pressure readings. The damping is
+//! what lets a crane with soft oil (a low bulk modulus: a low, lightly
+//! damped hydraulic resonance) track the plan within the bake's gate: the
+//! oscillation of the load shows in ΔP first, and a command that opposes
+//! its fast part damps it (the standard pressure feedback of hydraulic
+//! cranes) while the low-pass keeps the load's static ΔP out of it. It
+//! stops (returns a [`TrackingFault`], the caller sets every valve
+//! neutral) on a kit reading outside its plausible range, a damped joint's
+//! pressure reading outside the transducer's valid range, or a following
+//! error beyond the joint's limit.
 
 use crate::fixed::{JointPos, ValveCommand};
+use crate::sensor::{SensorCalibration, SensorReadings};
 use crate::table::{read_i16, read_i32, read_u16, read_u32, CRC32, FINGERPRINT_LEN};
 use crate::JOINT_COUNT;
 
 /// The commissioning plan's first four bytes.
 pub const PLAN_MAGIC: [u8; 4] = *b"CRCP";
 /// The commissioning plan format version this crate reads and writes.
-pub const PLAN_VERSION: u16 = 1;
+pub const PLAN_VERSION: u16 = 2;
 /// Bytes before the first row.
 pub const PLAN_HEADER_LEN: usize = 176;
 /// Bytes of one row: planned positions, planned velocities, moment arms.
@@ -80,6 +92,12 @@ pub const ARM_FRAC_BITS: u32 = 24;
 /// Fractional bits of a kit channel's position per count: Q0.32 of a rad
 /// or m (at most 0.5 per count).
 pub const PER_COUNT_FRAC_BITS: u32 = 32;
+/// Fractional bits of the damping's low-pass coefficient α per tick and
+/// of a joint's damping gain D (valve full scale per MPa): Q0.16, so both
+/// are a u16 below 1.
+pub const DAMPING_FRAC_BITS: u32 = 16;
+/// Pascal per MPa, the unit of the damping gain's denominator.
+const PA_PER_MPA: i64 = 1_000_000;
 
 /// Bounds a plan's values must keep, so that no product in the tick can
 /// overflow and no plan can ask the crane for more than a commissioning
@@ -213,12 +231,16 @@ impl KitChannel {
     }
 }
 
-/// The nominal valve inverse of one joint, and its following-error limit.
+/// The nominal valve inverse of one joint, its pressure-feedback damping
+/// and its following-error limit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct JointTracking {
     /// The spool overlap the inverse jumps over, as a raw command (≥ 0).
     pub overlap: i16,
+    /// Damping gain D, Q0.16 [valve full scale per MPa of high-passed
+    /// ΔP]: 0 leaves the joint undamped (and its pressures unread).
+    pub damping: u16,
     /// Opening per cylinder speed extending and retracting, Q7.24 [1 per
     /// m/s]: the side's meter-in area over its full-opening flow.
     pub per_speed: [i32; 2],
@@ -248,6 +270,7 @@ pub struct TrackingPlan<'a> {
     position_gain: i32,
     integral_gain: i32,
     integral_limit: i32,
+    damping_low_pass: u16,
     joints: [JointTracking; JOINT_COUNT],
     kit: [KitChannel; JOINT_COUNT],
     fingerprint: [u8; FINGERPRINT_LEN],
@@ -288,8 +311,9 @@ mod at {
     pub const POSITION_GAIN: usize = 32;
     pub const INTEGRAL_GAIN: usize = 36;
     pub const INTEGRAL_LIMIT: usize = 40;
-    /// Reserved, 44 … 64.
-    pub const RESERVED_2: usize = 44;
+    pub const DAMPING_LOW_PASS: usize = 44;
+    /// Reserved, 46 … 64.
+    pub const RESERVED_2: usize = 46;
     pub const JOINTS: usize = 64;
     pub const JOINT_LEN: usize = 16;
     pub const KIT: usize = 128;
@@ -331,8 +355,10 @@ impl<'a> TrackingPlan<'a> {
             0,
             bounds::INTEGRAL_LIMIT,
         )?;
+        let damping_low_pass = read_u16(bytes, at::DAMPING_LOW_PASS).ok_or(short)?;
         let mut joints = [JointTracking {
             overlap: 0,
+            damping: 0,
             per_speed: [0; 2],
             following_error: 0,
         }; JOINT_COUNT];
@@ -357,6 +383,7 @@ impl<'a> TrackingPlan<'a> {
             position_gain,
             integral_gain,
             integral_limit,
+            damping_low_pass,
             joints,
             kit,
             fingerprint,
@@ -426,12 +453,17 @@ impl<'a> TrackingPlan<'a> {
         self.integral_gain
     }
 
+    /// The damping's low-pass coefficient per tick α, Q0.16.
+    pub fn damping_low_pass(&self) -> u16 {
+        self.damping_low_pass
+    }
+
     /// The kit's channels, one per joint.
     pub fn kit(&self) -> &[KitChannel; JOINT_COUNT] {
         &self.kit
     }
 
-    /// Each joint's valve inverse and following-error limit.
+    /// Each joint's valve inverse, damping and following-error limit.
     pub fn joints(&self) -> &[JointTracking; JOINT_COUNT] {
         &self.joints
     }
@@ -517,8 +549,8 @@ fn check_frame(bytes: &[u8]) -> Result<u32, PlanError> {
     Ok(rows)
 }
 
-/// Joint `j`'s tracking fields (valve overlap, opening per speed each
-/// way, following-error limit), each within [`bounds`].
+/// Joint `j`'s tracking fields (valve overlap, damping gain, opening per
+/// speed each way, following-error limit), each within [`bounds`].
 fn parse_joint(bytes: &[u8], j: usize) -> Result<JointTracking, PlanError> {
     let short = PlanError::Length {
         expected: PLAN_HEADER_LEN.saturating_add(4),
@@ -534,12 +566,11 @@ fn parse_joint(bytes: &[u8], j: usize) -> Result<JointTracking, PlanError> {
             joint: n,
         });
     }
-    if read_u16(bytes, base.saturating_add(2)) != Some(0) {
-        return Err(PlanError::Reserved);
-    }
+    let damping = read_u16(bytes, base.saturating_add(2)).ok_or(short)?;
     let speed = |k: usize| i32_at(base.saturating_add(4).saturating_add(k.saturating_mul(4)));
     Ok(JointTracking {
         overlap,
+        damping,
         per_speed: [
             within("opening per speed", n, speed(0)?, 0, bounds::PER_SPEED)?,
             within("opening per speed", n, speed(1)?, 0, bounds::PER_SPEED)?,
@@ -600,6 +631,15 @@ pub enum TrackingFault {
         /// Its counts.
         counts: u16,
     },
+    /// A pressure channel of a damped joint read outside the transducer's
+    /// valid range (`SensorCalibration::REFERENCE`: an open or shorted
+    /// wire): its damping term would be made of it.
+    PressureSensorOutOfRange {
+        /// The pressure channel (2·joint for chamber A, 2·joint + 1 for B).
+        channel: u8,
+        /// Its counts.
+        counts: u16,
+    },
     /// A joint further from the plan than its following-error limit.
     FollowingError {
         /// The joint.
@@ -611,11 +651,18 @@ pub enum TrackingFault {
     Finished,
 }
 
-/// The tracking controller's state: each joint's error integral.
+/// The tracking controller's state: each joint's error integral, its
+/// ΔP's low-pass and whether its last command was at full scale.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Tracker {
     /// Σ error × period, Q15.16 × µs.
     integral: [i64; JOINT_COUNT],
+    /// The low-pass L of each joint's ΔP, Q16 Pa (set to the first
+    /// tick's ΔP, so the damping starts at zero).
+    low_pass: [i64; JOINT_COUNT],
+    /// Where each joint's last command held its valve: +1 at +full scale,
+    /// −1 at −full scale, 0 within (the anti-windup's state).
+    saturated: [i8; JOINT_COUNT],
     /// The next row to play.
     tick: u32,
 }
@@ -647,16 +694,88 @@ impl Tracker {
         Ok(q)
     }
 
+    /// Each damped joint's ΔP from `pressures` (0 for an undamped one),
+    /// both its channels checked against the reference transducer's valid
+    /// range.
+    fn damped_pressures(
+        plan: &TrackingPlan<'_>,
+        pressures: &SensorReadings,
+    ) -> Result<[i64; JOINT_COUNT], TrackingFault> {
+        let calibration = SensorCalibration::REFERENCE;
+        let dp = calibration.differential_pressures(pressures);
+        let mut out = [0i64; JOINT_COUNT];
+        let channels = pressures.counts.chunks_exact(2).zip((0u8..).step_by(2));
+        for (((out, joint), dp), (pair, first)) in
+            out.iter_mut().zip(&plan.joints).zip(dp).zip(channels)
+        {
+            if joint.damping == 0 {
+                continue;
+            }
+            for (c, ch) in pair.iter().zip(first..) {
+                if *c < calibration.valid_min_counts || *c > calibration.valid_max_counts {
+                    return Err(TrackingFault::PressureSensorOutOfRange {
+                        channel: ch,
+                        counts: *c,
+                    });
+                }
+            }
+            *out = i64::from(dp.raw());
+        }
+        Ok(out)
+    }
+
+    /// The damping term of joint `j` (raw command) for its ΔP `dp` [Pa],
+    /// the low-pass advanced by one tick (set to `dp` on the first).
+    fn damping(&mut self, plan: &TrackingPlan<'_>, j: usize, dp: i64) -> i64 {
+        let gain = plan.joints.get(j).map_or(0, |joint| joint.damping);
+        let Some(low_pass) = self.low_pass.get_mut(j) else {
+            return 0;
+        };
+        if gain == 0 {
+            return 0;
+        }
+        let x = dp.saturating_mul(1 << DAMPING_FRAC_BITS);
+        *low_pass = if self.tick == 0 {
+            x
+        } else {
+            low_pass.saturating_add(round_shift(
+                x.saturating_sub(*low_pass)
+                    .saturating_mul(i64::from(plan.damping_low_pass)),
+                DAMPING_FRAC_BITS,
+            ))
+        };
+        let high_pass = dp.saturating_sub(round_shift(*low_pass, DAMPING_FRAC_BITS));
+        // Pa × (full scale/MPa, Q16) × raw full scale / (2¹⁶ · 10⁶ Pa/MPa)
+        const DENOMINATOR: i64 = PA_PER_MPA << DAMPING_FRAC_BITS;
+        const HALF: i64 = DENOMINATOR >> 1;
+        let product = high_pass
+            .saturating_mul(i64::from(gain))
+            .saturating_mul(i64::from(ValveCommand::FULL_SCALE));
+        // rounded to nearest, halves away from zero
+        let half = if product < 0 {
+            HALF.saturating_neg()
+        } else {
+            HALF
+        };
+        product
+            .saturating_add(half)
+            .checked_div(DENOMINATOR)
+            .unwrap_or(0)
+    }
+
     /// One tick: the valve commands that track the plan's next row from
-    /// the kit's `counts`, or why the session stops (every valve to
-    /// neutral: the caller's job, whatever the fault).
+    /// the kit's `counts` and the chamber `pressures` (read only for a
+    /// damped joint), or why the session stops (every valve to neutral:
+    /// the caller's job, whatever the fault).
     pub fn step(
         &mut self,
         plan: &TrackingPlan<'_>,
         counts: &[u16; JOINT_COUNT],
+        pressures: &SensorReadings,
     ) -> Result<[ValveCommand; JOINT_COUNT], TrackingFault> {
         let row = plan.row(self.tick).ok_or(TrackingFault::Finished)?;
         let q = Tracker::kit_positions(plan, counts)?;
+        let dp = Tracker::damped_pressures(plan, pressures)?;
         let limit = i64::from(plan.integral_limit).saturating_mul(1_000_000);
         let mut out = [ValveCommand::NEUTRAL; JOINT_COUNT];
         for j in 0..JOINT_COUNT {
@@ -672,11 +791,18 @@ impl Tracker {
                     error: i32::try_from(e).unwrap_or(i32::MAX),
                 });
             }
+            let arm = i64::from(row.arm.get(j).copied().unwrap_or(0));
+            // anti-windup: while the last command held the valve at full
+            // scale, an error that would push it further is not integrated
+            let pushes = e.signum().saturating_mul(arm.signum());
+            let held = i64::from(self.saturated.get(j).copied().unwrap_or(0));
             let integral = self.integral.get_mut(j).ok_or(TrackingFault::Finished)?;
-            *integral = integral
-                .saturating_add(e.saturating_mul(i64::from(plan.period_us)))
-                .max(limit.saturating_neg())
-                .min(limit);
+            if held == 0 || held != pushes {
+                *integral = integral
+                    .saturating_add(e.saturating_mul(i64::from(plan.period_us)))
+                    .max(limit.saturating_neg())
+                    .min(limit);
+            }
             let v = i64::from(row.v.get(j).copied().unwrap_or(0))
                 .saturating_add(round_shift(
                     e.saturating_mul(i64::from(plan.position_gain)),
@@ -689,10 +815,16 @@ impl Tracker {
                         .unwrap_or(0),
                     GAIN_FRAC_BITS,
                 ));
-            let arm = i64::from(row.arm.get(j).copied().unwrap_or(0));
             // Q7.24 × Q15.16 → Q24 m/s
             let w = round_shift(arm.saturating_mul(v), VELOCITY_FRAC_BITS);
-            *out.get_mut(j).ok_or(TrackingFault::Finished)? = inverse(&joint, w);
+            let damping = self.damping(plan, j, dp.get(j).copied().unwrap_or(0));
+            let u = damped(inverse(&joint, w), damping);
+            *self.saturated.get_mut(j).ok_or(TrackingFault::Finished)? = match u.raw() {
+                ValveCommand::FULL_SCALE => 1,
+                raw if raw == ValveCommand::FULL_SCALE.saturating_neg() => -1,
+                _ => 0,
+            };
+            *out.get_mut(j).ok_or(TrackingFault::Finished)? = u;
         }
         self.tick = self.tick.saturating_add(1);
         Ok(out)
@@ -725,6 +857,18 @@ fn inverse(joint: &JointTracking, w: i64) -> ValveCommand {
     ValveCommand::from_raw(if w > 0 { u } else { u.saturating_neg() })
 }
 
+/// `command` less the raw `damping`, clamped to the valve's full scale.
+fn damped(command: ValveCommand, damping: i64) -> ValveCommand {
+    if damping == 0 {
+        return command;
+    }
+    let full = i64::from(ValveCommand::FULL_SCALE);
+    let u = i64::from(command.raw())
+        .saturating_sub(damping)
+        .clamp(full.saturating_neg(), full);
+    ValveCommand::from_raw(i16::try_from(u).unwrap_or(0))
+}
+
 /// `x / 2^bits` rounded to nearest, halves up (toward +∞).
 fn round_shift(x: i64, bits: u32) -> i64 {
     let half = 1i64.checked_shl(bits.saturating_sub(1)).unwrap_or(0);
@@ -751,7 +895,9 @@ pub mod encode {
         pub integral_gain: i32,
         /// Integral limit, Q15.16 [rad·s, m·s].
         pub integral_limit: i32,
-        /// Each joint's valve inverse and following-error limit.
+        /// The damping's low-pass coefficient per tick α, Q0.16.
+        pub damping_low_pass: u16,
+        /// Each joint's valve inverse, damping and following-error limit.
         pub joints: [JointTracking; JOINT_COUNT],
         /// The kit's channels.
         pub kit: [KitChannel; JOINT_COUNT],
@@ -789,10 +935,11 @@ pub mod encode {
         for g in [spec.position_gain, spec.integral_gain, spec.integral_limit] {
             b.extend_from_slice(&g.to_le_bytes());
         }
+        b.extend_from_slice(&spec.damping_low_pass.to_le_bytes());
         b.resize(at::JOINTS, 0);
         for j in &spec.joints {
             b.extend_from_slice(&j.overlap.to_le_bytes());
-            b.extend_from_slice(&0u16.to_le_bytes());
+            b.extend_from_slice(&j.damping.to_le_bytes());
             for s in j.per_speed {
                 b.extend_from_slice(&s.to_le_bytes());
             }

@@ -16,7 +16,8 @@
 //! - [`image`]: the library image the board's library flash region holds;
 //!   [`manifest`]: the library's manifest lines (pin, table, SHA-256).
 //! - [`commissioning`]: the commissioning kit's position sensors and the
-//!   fixed-point tracking controller (feed-forward plus PI) a plan is
+//!   fixed-point tracking controller (feed-forward plus PI, the booms
+//!   damped on their high-passed ΔP) a plan is
 //!   recorded with, on the board and in the simulator.
 //! - [`zeroing`]: the transducers' key-on zeroing in the vented crane.
 //! - [`mirror`]: what a host that builds tables must compute exactly as the

@@ -6,7 +6,7 @@ use crane_core::commissioning::{
     JointTracking, KitChannel, PlanError, PlanRow, Tracker, TrackingFault, TrackingPlan,
     KIT_FULL_SCALE,
 };
-use crane_core::{JointPos, ValveCommand};
+use crane_core::{JointPos, SensorCalibration, SensorReadings, ValveCommand, PRESSURE_CHANNELS};
 use proptest::prelude::*;
 
 const Q16: f64 = 65536.0;
@@ -28,6 +28,7 @@ fn channel() -> KitChannel {
 fn joint() -> JointTracking {
     JointTracking {
         overlap: (0.2 * 32767.0_f64).round() as i16,
+        damping: 0,
         per_speed: [(2.0 * Q24) as i32, (3.0 * Q24) as i32],
         following_error: (0.1 * Q16) as i32,
     }
@@ -40,6 +41,7 @@ fn spec(rows: Vec<PlanRow>) -> PlanSpec {
         position_gain: (5.0 * Q16) as i32,
         integral_gain: (6.0 * Q16) as i32,
         integral_limit: (0.5 * Q16) as i32,
+        damping_low_pass: 0,
         joints: [joint(); 4],
         kit: [channel(); 4],
         rows,
@@ -58,6 +60,13 @@ fn rows(n: usize, v: f64, arm: f64) -> Vec<PlanRow> {
         .collect()
 }
 
+/// Pressure readings of a crane at rest: every channel 1,000 counts (4.5
+/// MPa on the reference transducer), inside the valid range.
+const PRESSURES_AT_REST: SensorReadings = SensorReadings {
+    counts: [1000; PRESSURE_CHANNELS],
+    oil_counts: 0,
+};
+
 /// The counts a channel reads at position `q` [rad].
 fn counts_at(q: f64) -> u16 {
     (f64::from(KIT_FULL_SCALE / 2) + q / 1e-4).round() as u16
@@ -68,14 +77,18 @@ fn a_plan_round_trips() {
     let mut r = rows(5, 0.3, 0.25);
     r[2].q[1] = JointPos::from_f64(-0.75);
     r[3].arm[3] = (1.0 * Q24) as i32;
-    let s = spec(r.clone());
+    let mut s = spec(r.clone());
+    s.damping_low_pass = 3855;
+    s.joints[1].damping = 3277;
+    s.joints[2].damping = u16::MAX;
     let bytes = encode(&s).unwrap();
     let plan = TrackingPlan::parse(&bytes).unwrap();
     assert_eq!(plan.rows(), 5);
+    assert_eq!(plan.damping_low_pass(), 3855);
     assert_eq!(plan.period_us(), 10_000);
     assert_eq!(plan.fingerprint(), [7; 16]);
     assert_eq!(plan.kit(), &[channel(); 4]);
-    assert_eq!(plan.joints(), &[joint(); 4]);
+    assert_eq!(plan.joints(), &s.joints);
     for (k, row) in r.iter().enumerate() {
         assert_eq!(plan.row(k as u32), Some(*row));
     }
@@ -101,7 +114,9 @@ fn the_feed_forward_is_the_valve_inverse_by_hand() {
     let bytes = encode(&spec(rows(3, 0.4, 0.25))).unwrap();
     let plan = TrackingPlan::parse(&bytes).unwrap();
     let mut t = Tracker::new();
-    let u = t.step(&plan, &[counts_at(0.0); 4]).unwrap();
+    let u = t
+        .step(&plan, &[counts_at(0.0); 4], &PRESSURES_AT_REST)
+        .unwrap();
     let overlap = (0.2 * 32767.0_f64).round();
     let expected = overlap + 0.2 * (32767.0 - overlap);
     for c in u {
@@ -113,7 +128,9 @@ fn the_feed_forward_is_the_valve_inverse_by_hand() {
     // retracting: 3 per m/s × 0.1 = 0.3 opening, negative command
     let bytes = encode(&spec(rows(3, -0.4, 0.25))).unwrap();
     let plan = TrackingPlan::parse(&bytes).unwrap();
-    let u = Tracker::new().step(&plan, &[counts_at(0.0); 4]).unwrap();
+    let u = Tracker::new()
+        .step(&plan, &[counts_at(0.0); 4], &PRESSURES_AT_REST)
+        .unwrap();
     let expected = -(overlap + 0.3 * (32767.0 - overlap));
     assert!(
         u.iter()
@@ -123,7 +140,9 @@ fn the_feed_forward_is_the_valve_inverse_by_hand() {
     // no velocity, no error: neutral (the inverse does not jump the overlap)
     let bytes = encode(&spec(rows(3, 0.0, 0.25))).unwrap();
     let plan = TrackingPlan::parse(&bytes).unwrap();
-    let u = Tracker::new().step(&plan, &[counts_at(0.0); 4]).unwrap();
+    let u = Tracker::new()
+        .step(&plan, &[counts_at(0.0); 4], &PRESSURES_AT_REST)
+        .unwrap();
     assert_eq!(u, [ValveCommand::NEUTRAL; 4]);
 }
 
@@ -131,20 +150,21 @@ fn the_feed_forward_is_the_valve_inverse_by_hand() {
 fn the_integral_accumulates_the_error_and_stops_at_its_limit() {
     // a steady error of 0.01 rad: after k ticks I = 0.01 × 0.01 s × k, the
     // commanded velocity 5 × 0.01 + 6 × I; the limit 0.5 rad·s binds
-    // after 5,000 ticks
+    // after 5,000 ticks (an arm of 0.1 keeps the valve below full opening,
+    // where the anti-windup would hold the integral)
     let n = 6_000;
-    let bytes = encode(&spec(rows(n, 0.0, 0.25))).unwrap();
+    let bytes = encode(&spec(rows(n, 0.0, 0.1))).unwrap();
     let plan = TrackingPlan::parse(&bytes).unwrap();
     let mut t = Tracker::new();
     let counts = [counts_at(-0.01); 4];
     let mut last = [ValveCommand::NEUTRAL; 4];
     for k in 1..=n {
-        last = t.step(&plan, &counts).unwrap();
+        last = t.step(&plan, &counts, &PRESSURES_AT_REST).unwrap();
         // the kit reads −0.01 rad as −655 / 65536
         let e = 655.0 / Q16;
         let integral = (e * 0.01 * k as f64).min(0.5);
         let v = 5.0 * e + 6.0 * integral;
-        let opening = (0.25 * v * 2.0_f64).min(1.0);
+        let opening = 0.1 * v * 2.0_f64;
         let overlap = (0.2 * 32767.0_f64).round();
         let expected = overlap + opening * (32767.0 - overlap);
         assert!(
@@ -153,9 +173,49 @@ fn the_integral_accumulates_the_error_and_stops_at_its_limit() {
             last[0]
         );
     }
-    // at the limit: v = 0.05 + 3 = 3.05 rad/s, opening saturated at 1
-    assert_eq!(last[0].raw(), ValveCommand::FULL_SCALE);
-    assert_eq!(t.step(&plan, &counts), Err(TrackingFault::Finished));
+    // at the limit: v = 0.05 + 3 = 3.05 rad/s, opening 0.61
+    let overlap = (0.2 * 32767.0_f64).round();
+    let at_limit = overlap + 0.61 * (32767.0 - overlap);
+    assert!((f64::from(last[0].raw()) - at_limit).abs() <= 2.0);
+    assert_eq!(
+        t.step(&plan, &counts, &PRESSURES_AT_REST),
+        Err(TrackingFault::Finished)
+    );
+}
+
+#[test]
+fn the_integral_is_held_while_the_valve_is_at_full_scale() {
+    // arm 0.25: the command reaches full opening when 0.25 × 2 × (5e +
+    // 6I) = 1 with I = e × 0.01 s × k, e = 655 / 2¹⁶ rad (the kit's
+    // −0.01): k ≥ (2 − 5e) / (0.06e) = 3,251.8, tick 3,252, I = 0.32502
+    // rad·s; from then the integral is held. Back on the plan after 4,000
+    // ticks, v = 6 × 0.32502 = 1.950 rad/s: opening 0.975, below full
+    // scale (integrated on, I would be 0.39978: v = 2.399, the valve still
+    // wide open)
+    let bytes = encode(&spec(rows(4_001, 0.0, 0.25))).unwrap();
+    let plan = TrackingPlan::parse(&bytes).unwrap();
+    let mut t = Tracker::new();
+    let mut first_full = None;
+    for k in 1..=4_000u32 {
+        let u = t
+            .step(&plan, &[counts_at(-0.01); 4], &PRESSURES_AT_REST)
+            .unwrap();
+        if u[0].raw() == ValveCommand::FULL_SCALE && first_full.is_none() {
+            first_full = Some(k);
+        }
+    }
+    assert_eq!(first_full, Some(3_252));
+    let u = t
+        .step(&plan, &[counts_at(0.0); 4], &PRESSURES_AT_REST)
+        .unwrap();
+    let overlap = (0.2 * 32767.0_f64).round();
+    let held = 655.0 / Q16 * 0.01 * 3_252.0;
+    let expected = overlap + 0.25 * 2.0 * 6.0 * held * (32767.0 - overlap);
+    assert!(
+        (f64::from(u[0].raw()) - expected).abs() <= 2.0,
+        "{:?} against {expected}",
+        u[0]
+    );
 }
 
 #[test]
@@ -165,16 +225,18 @@ fn a_following_error_or_an_implausible_kit_reading_stops_the_session() {
     // 0.1 rad is the limit: 0.0999 tracks, 0.1001 stops
     let mut counts = [counts_at(0.0); 4];
     counts[2] = counts_at(0.0999);
-    assert!(Tracker::new().step(&plan, &counts).is_ok());
+    assert!(Tracker::new()
+        .step(&plan, &counts, &PRESSURES_AT_REST)
+        .is_ok());
     counts[2] = counts_at(0.1001);
     assert!(matches!(
-        Tracker::new().step(&plan, &counts),
+        Tracker::new().step(&plan, &counts, &PRESSURES_AT_REST),
         Err(TrackingFault::FollowingError { joint: 2, error }) if error < 0
     ));
     let mut counts = [counts_at(0.0); 4];
     counts[1] = 0;
     assert_eq!(
-        Tracker::new().step(&plan, &counts),
+        Tracker::new().step(&plan, &counts, &PRESSURES_AT_REST),
         Err(TrackingFault::KitSensorOutOfRange {
             channel: 1,
             counts: 0
@@ -194,11 +256,12 @@ fn a_bad_plan_is_refused_naming_what_is_wrong() {
     let mut b = good.clone();
     b[0] = b'X';
     assert_eq!(TrackingPlan::parse(&b).err(), Some(PlanError::BadMagic));
+    // version 1 (before the damping) is refused, not read as undamped
     let mut b = good.clone();
-    b[4] = 2;
+    b[4] = 1;
     assert_eq!(
         TrackingPlan::parse(&b).err(),
-        Some(PlanError::UnsupportedVersion { found: 2 })
+        Some(PlanError::UnsupportedVersion { found: 1 })
     );
     let mut b = good.clone();
     b.push(0);
@@ -232,6 +295,136 @@ fn a_bad_plan_is_refused_naming_what_is_wrong() {
     );
 }
 
+/// Readings with actuator `j`'s chambers `a` and `b` counts apart around
+/// 1,000 counts, every other channel at rest.
+fn pressures_with(j: usize, a: u16, b: u16) -> SensorReadings {
+    let mut r = PRESSURES_AT_REST;
+    r.counts[2 * j] = a;
+    r.counts[2 * j + 1] = b;
+    r
+}
+
+/// A plan at rest (no velocity, no error: the feed-forward and PI give
+/// neutral) with joint 1 damped at 0.05 of full scale per MPa and the
+/// low-pass coefficient 3855 / 2¹⁶ (about 1 Hz at 100 Hz: 1 − e^(−2π·0.01)
+/// = 0.0609 would be exact; any value does for these checks).
+fn damped_spec(n: usize) -> PlanSpec {
+    let mut s = spec(rows(n, 0.0, 0.25));
+    s.damping_low_pass = 3855;
+    s.joints[1].damping = 3277;
+    s
+}
+
+#[test]
+fn a_steady_pressure_is_not_fed_back_whatever_its_level() {
+    // the load's static ΔP (here 0 and 10.7 MPa across the chambers) is
+    // what the low-pass keeps: the damping term is zero on every tick
+    let bytes = encode(&damped_spec(50)).unwrap();
+    let plan = TrackingPlan::parse(&bytes).unwrap();
+    for (a, b) in [(1000, 1000), (2000, 600)] {
+        let mut t = Tracker::new();
+        for _ in 0..50 {
+            let u = t
+                .step(&plan, &[counts_at(0.0); 4], &pressures_with(1, a, b))
+                .unwrap();
+            assert_eq!(u, [ValveCommand::NEUTRAL; 4]);
+        }
+    }
+}
+
+#[test]
+fn a_pressure_step_is_damped_by_hand_and_decays_with_the_low_pass() {
+    // ΔP steps by 131 counts (999.7 kPa on the reference transducer) after
+    // the first tick. With L the low-pass and α = 3855 / 2¹⁶, tick k ≥ 1
+    // after the step has ΔP − L = S·(1 − α)^k, and the command is
+    // −D·(ΔP − L) = −(3277 / 2¹⁶ full scale per MPa) × that × 32767
+    let bytes = encode(&damped_spec(40)).unwrap();
+    let plan = TrackingPlan::parse(&bytes).unwrap();
+    let dp = |a: u16, b: u16| {
+        f64::from(
+            SensorCalibration::REFERENCE.differential_pressures(&pressures_with(1, a, b))[1].raw(),
+        )
+    };
+    let step = dp(1131, 1000) - dp(1000, 1000);
+    assert!((step - 999_700.0).abs() < 200.0, "{step}");
+    let mut t = Tracker::new();
+    let u0 = t
+        .step(&plan, &[counts_at(0.0); 4], &pressures_with(1, 1000, 1000))
+        .unwrap();
+    assert_eq!(u0, [ValveCommand::NEUTRAL; 4]);
+    let alpha = 3855.0 / Q16;
+    let gain = 3277.0 / Q16 / 1e6 * 32767.0;
+    let mut previous = f64::NEG_INFINITY;
+    for k in 1..40 {
+        let u = t
+            .step(&plan, &[counts_at(0.0); 4], &pressures_with(1, 1131, 1000))
+            .unwrap();
+        let expected = -gain * step * (1.0 - alpha).powi(k);
+        // the low-pass is rounded to Q16 Pa each tick, the term to 1 LSB
+        assert!(
+            (f64::from(u[1].raw()) - expected).abs() <= 1.0,
+            "tick {k}: {:?} against {expected}",
+            u[1]
+        );
+        // a rising ΔP closes the valve a little (u < 0), less each tick
+        assert!(u[1].raw() < 0 && f64::from(u[1].raw()) >= previous);
+        previous = f64::from(u[1].raw());
+        // the undamped joints stay neutral
+        assert_eq!([u[0], u[2], u[3]], [ValveCommand::NEUTRAL; 3]);
+    }
+}
+
+#[test]
+fn the_damping_adds_to_the_feed_forward_and_clamps_at_full_scale() {
+    // planned 0.4 rad/s: the feed-forward alone is 0.36 of full scale
+    // (`the_feed_forward_is_the_valve_inverse_by_hand`); a ΔP falling by
+    // 10 MPa at the largest gain (≈ 1 full scale per MPa) asks for far
+    // more than the rest of the stroke: the command clamps at +full scale
+    let mut s = spec(rows(3, 0.4, 0.25));
+    s.damping_low_pass = 3855;
+    s.joints[1].damping = u16::MAX;
+    let bytes = encode(&s).unwrap();
+    let plan = TrackingPlan::parse(&bytes).unwrap();
+    let mut t = Tracker::new();
+    let first = t
+        .step(&plan, &[counts_at(0.0); 4], &pressures_with(1, 2000, 600))
+        .unwrap();
+    let overlap = (0.2 * 32767.0_f64).round();
+    let feed_forward = overlap + 0.2 * (32767.0 - overlap);
+    assert!((f64::from(first[1].raw()) - feed_forward).abs() <= 1.0);
+    let u = t
+        .step(&plan, &[counts_at(0.0); 4], &pressures_with(1, 700, 600))
+        .unwrap();
+    assert_eq!(u[1].raw(), ValveCommand::FULL_SCALE);
+    assert!((f64::from(u[0].raw()) - feed_forward).abs() <= 1.0);
+}
+
+#[test]
+fn a_damped_joint_stops_on_a_broken_pressure_wire_an_undamped_one_ignores_it() {
+    let bytes = encode(&damped_spec(3)).unwrap();
+    let plan = TrackingPlan::parse(&bytes).unwrap();
+    // joint 1's chamber B (channel 3) open: below 205 counts
+    assert_eq!(
+        Tracker::new().step(&plan, &[counts_at(0.0); 4], &pressures_with(1, 1000, 0)),
+        Err(TrackingFault::PressureSensorOutOfRange {
+            channel: 3,
+            counts: 0
+        })
+    );
+    // chamber A shorted: above 3890
+    assert_eq!(
+        Tracker::new().step(&plan, &[counts_at(0.0); 4], &pressures_with(1, 4000, 1000)),
+        Err(TrackingFault::PressureSensorOutOfRange {
+            channel: 2,
+            counts: 4000
+        })
+    );
+    // joint 3 is not damped: its channels are not read
+    assert!(Tracker::new()
+        .step(&plan, &[counts_at(0.0); 4], &pressures_with(3, 0, 4095))
+        .is_ok());
+}
+
 proptest! {
     #[test]
     fn any_changed_byte_is_refused(at in 0usize..(176 + 3 * 48 + 4), bit in 0u8..8) {
@@ -253,7 +446,7 @@ proptest! {
         let bytes = encode(&spec(rows(2, v, arm))).unwrap();
         let plan = TrackingPlan::parse(&bytes).unwrap();
         let counts = counts_at(q);
-        let u = Tracker::new().step(&plan, &[counts; 4]).unwrap();
+        let u = Tracker::new().step(&plan, &[counts; 4], &PRESSURES_AT_REST).unwrap();
         let row = plan.row(0).unwrap();
         let q_kit = (f64::from(counts) - f64::from(KIT_FULL_SCALE / 2)) * 1e-4;
         let e = -q_kit;

@@ -81,7 +81,9 @@ fn tracking_at_the_rated_load_keeps_the_margin_and_the_rigid_bodys_rating_does_n
     let (peak, at) = tracked_peak(&lab.params, &nominal, &crane, &traj, stated).unwrap();
     assert!(peak <= relief, "{stated} kg: peak {peak:.0} Pa at {at:?}");
     // at the rigid body's own rating it does not: lowering the outer boom's
-    // overrunning load opens the relief
+    // overrunning load rings the boom past the 20% margin (undamped
+    // tracking opened the relief itself; the booms' damping keeps it
+    // below, 18.2 of 21 MPa)
     let rigid = rated_payload_kg(&rate(
         &lab.params,
         &lab.plant,
@@ -89,9 +91,6 @@ fn tracking_at_the_rated_load_keeps_the_margin_and_the_rigid_bodys_rating_does_n
     ));
     assert!(rigid > 1.5 * stated, "{rigid}");
     let (peak, at) = tracked_peak(&lab.params, &nominal, &crane, &traj, rigid).unwrap();
-    assert!(
-        peak >= lab.params.supply.relief_pa,
-        "{rigid} kg: peak {peak:.0} Pa at {at:?}"
-    );
+    assert!(peak > relief, "{rigid} kg: peak {peak:.0} Pa at {at:?}");
     assert_eq!((at.joint, at.chamber), (2, 'A'));
 }

@@ -60,6 +60,12 @@ pub mod limits {
     /// Largest integral gain, Q15.16 [1/s²]: 20, about three times the
     /// bake's 6 1/s².
     pub const INTEGRAL_GAIN: i32 = 20 << 16;
+    /// Largest pressure-feedback damping gain, Q0.16 [valve full scale per
+    /// MPa of high-passed ΔP]: 0.2, eight times the bake's 0.025 (at 0.1
+    /// the lab crane's circle already tracks worse than undamped); at 0.2
+    /// a 5 MPa pressure transient (a load's bounce) asks for the whole
+    /// stroke.
+    pub const DAMPING: u16 = 13_107;
 }
 
 /// The commissioning kit's position sensors, one channel per joint,
@@ -114,7 +120,8 @@ pub enum EntryError {
         /// The joint.
         joint: u8,
     },
-    /// A gain is above the firmware's.
+    /// A gain (position, integral or a joint's damping) is above the
+    /// firmware's.
     GainAboveFirmware,
 }
 
@@ -140,7 +147,9 @@ pub fn enter<'a>(
             return Err(EntryError::FollowingErrorAboveFirmware { joint });
         }
     }
-    if plan.position_gain() > limits::POSITION_GAIN || plan.integral_gain() > limits::INTEGRAL_GAIN
+    if plan.position_gain() > limits::POSITION_GAIN
+        || plan.integral_gain() > limits::INTEGRAL_GAIN
+        || plan.joints().iter().any(|j| j.damping > limits::DAMPING)
     {
         return Err(EntryError::GainAboveFirmware);
     }
@@ -155,8 +164,9 @@ pub enum Stop {
     /// a channel vented beyond the firmware's bound): no session until
     /// power-up again.
     Zero(ZeroRefusal),
-    /// The tracker stopped: a following error or an implausible kit
-    /// reading.
+    /// The tracker stopped: a following error, an implausible kit
+    /// reading or a damped joint's pressure reading outside the
+    /// transducer's valid range.
     Tracker(TrackingFault),
     /// Enable (the dead-man) released, or a panel pin unreadable.
     EnableReleased,
@@ -295,7 +305,7 @@ where
             } else if pressures.is_err() {
                 Some(Stop::SensorReadFailed)
             } else {
-                self.track(&kit_counts, &mut commands)
+                self.track(&kit_counts, &readings, &mut commands)
             };
             if let Some(stop) = stop {
                 self.phase = Phase::Stopped(stop);
@@ -373,18 +383,19 @@ where
         zero_q8
     }
 
-    /// While tracking, the tracker's commands for the kit's `counts` into
-    /// `commands`, the session finished after the last row, or the
-    /// tracker's stop (nothing while resting).
+    /// While tracking, the tracker's commands for the kit's `counts` and
+    /// the chamber `pressures` into `commands`, the session finished after
+    /// the last row, or the tracker's stop (nothing while resting).
     fn track(
         &mut self,
         counts: &[u16; JOINT_COUNT],
+        pressures: &SensorReadings,
         commands: &mut [ValveCommand; JOINT_COUNT],
     ) -> Option<Stop> {
         if self.phase != Phase::Tracking {
             return None;
         }
-        match self.tracker.step(&self.plan, counts) {
+        match self.tracker.step(&self.plan, counts, pressures) {
             Ok(u) => {
                 *commands = u;
                 None

@@ -3,7 +3,8 @@
 //! during it, its averages go with each session's first record, a channel
 //! beyond the firmware's bound or a failed read refuses every session); a
 //! session tracking to the end with the tracker's own commands; and every stop (dead-man, stop button, kit
-//! and pressure reads, following error, implausible kit reading, valve
+//! and pressure reads, following error, implausible kit reading, a damped
+//! joint's implausible pressure reading, valve
 //! write, late tick) leaving the valves neutral and unpowered.
 
 mod common;
@@ -23,7 +24,8 @@ use crane_firmware::commissioning::{enter, Commissioning, EntryError, Phase, Sep
 use crane_firmware::io::{PanelReading, ValveOutputs};
 
 /// A plan of `n` rows moving every joint at 0.2 rad/s from 0, following
-/// error limit 0.05.
+/// error limit 0.05; the booms (joints 1 and 2) damped at the bake's 0.025
+/// of full scale per MPa of high-passed ΔP.
 fn spec(n: usize) -> PlanSpec {
     PlanSpec {
         period_us: 10_000,
@@ -31,11 +33,13 @@ fn spec(n: usize) -> PlanSpec {
         position_gain: (5.0 * Q16) as i32,
         integral_gain: (6.0 * Q16) as i32,
         integral_limit: (0.5 * Q16) as i32,
-        joints: [JointTracking {
+        damping_low_pass: 3855,
+        joints: std::array::from_fn(|j| JointTracking {
             overlap: 3277,
+            damping: if j == 1 || j == 2 { 1638 } else { 0 },
             per_speed: [2 << 24, 3 << 24],
             following_error: (0.05 * Q16) as i32,
-        }; 4],
+        }),
         kit: [channel(); 4],
         rows: (0..n)
             .map(|k| PlanRow {
@@ -101,6 +105,18 @@ fn entry_needs_the_key_a_signed_plan_and_the_firmwares_limits() {
         enter(hot, &[DEVELOPMENT_KEY], true).err(),
         Some(EntryError::GainAboveFirmware)
     );
+    // a damping gain above the firmware's 0.2 of full scale per MPa
+    let mut stiff = spec(50);
+    stiff.joints[1].damping = 13_108;
+    let stiff = region(signed_by(&key, encode(&stiff).unwrap()));
+    assert_eq!(
+        enter(stiff, &[DEVELOPMENT_KEY], true).err(),
+        Some(EntryError::GainAboveFirmware)
+    );
+    let mut at_limit = spec(50);
+    at_limit.joints[1].damping = 13_107;
+    let at_limit = region(signed_by(&key, encode(&at_limit).unwrap()));
+    assert!(enter(at_limit, &[DEVELOPMENT_KEY], true).is_ok());
 }
 
 #[derive(Clone, Default)]
@@ -208,23 +224,50 @@ fn a_session_waits_for_the_dead_man_tracks_with_the_trackers_commands_and_finish
     assert!(rig.unpowered_neutral());
     rig.press(true, true, false, false);
     rest(&mut app, &rig);
-    // a reference tracker on the same counts gives the same commands
+    // a reference tracker on the same counts and pressures gives the same
+    // commands; the booms' chamber A pressures swing (a bouncing load), so
+    // their damping is in the commands
     let mut reference = Tracker::new();
+    let mut damped = [false; 4];
+    let undamped_reference = &mut Tracker::new();
     for k in 0..20u32 {
         let q = 0.2 * 0.01 * f64::from(k) - 0.001;
+        let mut pressures = [1000u16; 8];
+        let swing = if k % 4 < 2 { 1100 } else { 900 };
+        pressures[2] = swing;
+        pressures[4] = swing;
         rig.kit.set(Some([counts_at(q); 4]));
+        rig.pressures.set(Some(pressures));
         let r = app.tick();
         assert_eq!(r.phase, Phase::Tracking);
         assert_eq!(r.row, k);
         assert_eq!(r.zero_q8, None, "row {k}");
         assert_eq!(r.kit_counts, [counts_at(q); 4]);
-        assert_eq!(r.pressures.counts, [1000; 8]);
+        assert_eq!(r.pressures.counts, pressures);
         assert_eq!(r.pressures.oil_counts, 7);
-        let expected = reference.step(&plan, &[counts_at(q); 4]).unwrap();
+        let readings = crane_core::SensorReadings {
+            counts: pressures,
+            oil_counts: 7,
+        };
+        let expected = reference
+            .step(&plan, &[counts_at(q); 4], &readings)
+            .unwrap();
+        let steady = crane_core::SensorReadings {
+            counts: [1000; 8],
+            oil_counts: 7,
+        };
+        let undamped = undamped_reference
+            .step(&plan, &[counts_at(q); 4], &steady)
+            .unwrap();
+        for (d, (u, v)) in damped.iter_mut().zip(expected.iter().zip(&undamped)) {
+            *d |= u != v;
+        }
         assert_eq!(r.commands, expected);
         assert_eq!(rig.valves.get(), (expected, true));
         assert!(expected.iter().all(|c| c.raw() > 0), "moving: {expected:?}");
     }
+    assert_eq!(damped, [false, true, true, false], "only the booms damped");
+    rig.pressures.set(Some([1000; 8]));
     let r = app.tick();
     assert_eq!(r.phase, Phase::Finished);
     assert!(rig.unpowered_neutral());
@@ -363,6 +406,18 @@ fn every_stop_leaves_the_valves_neutral_and_unpowered() {
             }),
             Phase::Stopped(Stop::Tracker(TrackingFault::KitSensorOutOfRange {
                 channel: 1,
+                counts: 0,
+            })),
+        ),
+        (
+            "an open wire on the inner boom's chamber B (a damped joint)",
+            Box::new(|r| {
+                let mut p = [1000; 8];
+                p[3] = 0;
+                r.pressures.set(Some(p))
+            }),
+            Phase::Stopped(Stop::Tracker(TrackingFault::PressureSensorOutOfRange {
+                channel: 3,
                 counts: 0,
             })),
         ),

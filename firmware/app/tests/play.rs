@@ -59,8 +59,10 @@ fn plan_file() -> Vec<u8> {
         position_gain: (5.0 * Q16) as i32,
         integral_gain: (6.0 * Q16) as i32,
         integral_limit: (0.5 * Q16) as i32,
+        damping_low_pass: 0,
         joints: [JointTracking {
             overlap: 3277,
+            damping: 0,
             per_speed: [2 << 24, 3 << 24],
             following_error: (FOLLOWING_ERROR * Q16) as i32,
         }; 4],

@@ -2,7 +2,8 @@
 //! stage: plan; track the plan in closed loop on the crane the table is for
 //! (default: the lab crane) on the commissioning kit's position sensors
 //! (the commissioning plan: the nominal model's valve inverse of the
-//! planned velocity plus PI on the position error, `crate::build::commissioning`),
+//! planned velocity plus PI on the position error, the booms damped on
+//! their high-passed ΔP, `crate::build::commissioning`),
 //! and record the commands it applied (the nominal input signals); replay
 //! the recorded table open loop from seeded perturbed starts on the same
 //! crane, with position-sensor truth, and calibrate the pressure estimator on those runs;
@@ -66,6 +67,29 @@ pub struct BakeSettings {
     /// nominal valve inverse gets wrong on the real crane (null offset,
     /// overlap, edge gains) within about 1/gain s.
     pub integral_gain: f64,
+    /// Pressure-feedback damping of the tracking controller per joint
+    /// [valve full scale per MPa of high-passed ΔP]: the command less this
+    /// times ΔP's part above [`Self::damping_cutoff_hz`]
+    /// (`crane_core::commissioning`). 0.025 on both booms, none on the
+    /// slew (no gravity load, no pressure-visible bounce) and the telescope.
+    /// Without it the cranes with the softest oil (bulk modulus ×0.81–0.89
+    /// of the lab's: a lower, less damped boom mode) track the circle's
+    /// outer boom up to 0.033 rad off, beyond the 0.02 gate, and no higher
+    /// PI gain helps. Chosen on the lab crane and fleet:1–6 (`--example
+    /// tracking_damping`): every boom gain from 0.0125 to 0.05 brought
+    /// each of their circles within the gate (largest error / gate, worst
+    /// crane: 1.31 undamped; 0.93, 0.91, 0.98 at 0.0125, 0.025, 0.05), 0.1
+    /// made every circle worse (1.63); 0.025 is the middle of that range,
+    /// a factor of two from either end. Held out, fleet:7–20: circles
+    /// beyond the gate 7 of 14 undamped, 1 of 14 at 0.025 (fleet:19, whose
+    /// outer boom misses by the same 1.28 at every gain). At 0.025 a 1 MPa
+    /// pressure transient moves the spool by 2.5% of its stroke.
+    pub damping_per_mpa: [f64; 4],
+    /// Cut-off of the damping's low-pass \[Hz\]: 1 Hz, a fifth of the
+    /// 4.5–5 Hz boom mode the damping works on, as the ΔP filter's first
+    /// stage; the load's ΔP changes along a motion over seconds, below it,
+    /// and are not fed back.
+    pub damping_cutoff_hz: f64,
     /// Nominal positions and nominal ΔP are stored every this many samples.
     pub nominal_stride: u16,
     /// The estimator.
@@ -260,6 +284,8 @@ impl Default for BakeSettings {
             dt: DEFAULT_DT,
             position_gain: 5.0,
             integral_gain: 6.0,
+            damping_per_mpa: [0.0, 0.025, 0.025, 0.0],
+            damping_cutoff_hz: 1.0,
             nominal_stride: 5,
             estimator: EstimatorChoice::PressureMap,
             bezier_order: 5,
@@ -303,6 +329,17 @@ impl Default for BakeSettings {
 }
 
 impl BakeSettings {
+    /// The tracking controller's gains and damping, stopping only at the
+    /// format's widest following error
+    /// (`commissioning::WIDEST_FOLLOWING_ERROR`).
+    pub fn tracking_gains(&self) -> TrackingGains {
+        TrackingGains {
+            damping_per_mpa: self.damping_per_mpa,
+            damping_cutoff_hz: self.damping_cutoff_hz,
+            ..TrackingGains::of(self.position_gain, self.integral_gain)
+        }
+    }
+
     /// Samples per pressure-map window at a table period of `period_us`
     /// (at least 1).
     pub fn window_samples(&self, period_us: u32) -> u16 {
@@ -489,8 +526,8 @@ pub fn track_request(
 
 /// The commissioning plan a bake's tracking sessions play (and a board's
 /// commissioning mode): `traj` with `nominal`'s valve inverse, a kit
-/// spanning the crane's joint limits, the settings' tracking gains,
-/// stopping at twice the tracking gate.
+/// spanning the crane's joint limits, the settings' tracking gains and
+/// damping, stopping at twice the tracking gate.
 pub fn tracking_plan(
     traj: &crane_motions::trajectory::Trajectory,
     nominal: &dyn ValveInverse,
@@ -499,7 +536,8 @@ pub fn tracking_plan(
     fingerprint: [u8; FINGERPRINT_LEN],
 ) -> Result<Vec<u8>, SimError> {
     let kit = Kit::spanning(&crane.kinematics.limits);
-    let gains = TrackingGains::of(settings.position_gain, settings.integral_gain)
+    let gains = settings
+        .tracking_gains()
         .stopping_at_twice(&settings.tracking_gate);
     commissioning_plan(traj, nominal, &kit, &gains, fingerprint)
 }

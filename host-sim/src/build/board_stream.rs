@@ -489,8 +489,10 @@ mod tests {
             position_gain: 0,
             integral_gain: 0,
             integral_limit: 0,
+            damping_low_pass: 0,
             joints: [JointTracking {
                 overlap: 0,
+                damping: 0,
                 per_speed: [1 << 24; 2],
                 following_error: 1 << 15,
             }; 4],

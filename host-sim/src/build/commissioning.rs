@@ -62,24 +62,31 @@ pub const FOLLOWING_ERROR_PER_GATE: f64 = 2.0;
 /// `profile_study`) rather than commission a crane.
 pub const WIDEST_FOLLOWING_ERROR: f64 = 0.5;
 
-/// The tracking controller's gains and stops.
+/// The tracking controller's gains, damping and stops.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackingGains {
     /// Position gain [1/s].
     pub position_gain: f64,
     /// Integral gain [1/s²].
     pub integral_gain: f64,
+    /// Pressure-feedback damping per joint [valve full scale per MPa of
+    /// high-passed ΔP], 0 … 65535 / 65536 (the format's Q0.16).
+    pub damping_per_mpa: [f64; 4],
+    /// Cut-off of the damping's low-pass \[Hz\].
+    pub damping_cutoff_hz: f64,
     /// Following-error limit per joint [rad, m].
     pub following_error: [f64; 4],
 }
 
 impl TrackingGains {
-    /// `position_gain` and `integral_gain`, stopping only at
+    /// `position_gain` and `integral_gain`, undamped, stopping only at
     /// [`WIDEST_FOLLOWING_ERROR`].
     pub fn of(position_gain: f64, integral_gain: f64) -> TrackingGains {
         TrackingGains {
             position_gain,
             integral_gain,
+            damping_per_mpa: [0.0; 4],
+            damping_cutoff_hz: 1.0,
             following_error: [WIDEST_FOLLOWING_ERROR; 4],
         }
     }
@@ -113,6 +120,14 @@ pub fn describe(fault: &TrackingFault, plan: &TrackingPlan<'_>) -> String {
             format!(
                 "the kit's {} sensor reads {counts} counts, outside its plausible {} … {}",
                 JOINT_LABELS[j], c.min_counts, c.max_counts
+            )
+        }
+        TrackingFault::PressureSensorOutOfRange { channel, counts } => {
+            let j = usize::from(channel / 2).min(3);
+            let chamber = if channel % 2 == 0 { 'A' } else { 'B' };
+            format!(
+                "pressure channel {channel} ({} chamber {chamber}) reads {counts} counts, outside the transducer's valid range",
+                JOINT_LABELS[j]
             )
         }
         TrackingFault::Finished => "the plan has no more rows".into(),
@@ -190,6 +205,7 @@ pub fn commissioning_plan(
             traj.qd.len()
         )));
     }
+    let damping = damping_terms(gains, traj.dt)?;
     let lag = inverse.valve_lag_s();
     let rows = traj
         .t
@@ -210,10 +226,12 @@ pub fn commissioning_plan(
         position_gain: (gains.position_gain * Q16).round() as i32,
         integral_gain: (gains.integral_gain * Q16).round() as i32,
         integral_limit: (INTEGRAL_LIMIT * Q16).round() as i32,
+        damping_low_pass: damping.0,
         joints: std::array::from_fn(|j| {
             let (overlap, per_speed) = inverse.inverse_terms(j);
             JointTracking {
                 overlap: crane_core::ValveCommand::from_f64(overlap).raw(),
+                damping: damping.1[j],
                 per_speed: per_speed.map(|s| (s * Q24).round() as i32),
                 following_error: (gains.following_error[j] * Q16).round() as i32,
             }
@@ -222,6 +240,33 @@ pub fn commissioning_plan(
         rows,
     };
     encode(&spec).map_err(|e| SimError::Invalid(format!("commissioning plan: {e}")))
+}
+
+/// The damping's fields of a plan at period `period_s`: the low-pass
+/// coefficient α = 1 − exp(−2π f_c T) and each joint's gain, Q0.16 both;
+/// an error for a gain outside 0 … 65535 / 65536 full scale per MPa or a
+/// cut-off that is not positive.
+fn damping_terms(gains: &TrackingGains, period_s: f64) -> Result<(u16, [u16; 4]), SimError> {
+    let fc = gains.damping_cutoff_hz;
+    if !(fc.is_finite() && fc > 0.0) {
+        return Err(SimError::Invalid(format!(
+            "commissioning plan: damping cut-off {fc} Hz is not positive"
+        )));
+    }
+    let alpha = 1.0 - (-2.0 * std::f64::consts::PI * fc * period_s).exp();
+    let low_pass = (alpha * Q16).round().clamp(1.0, 65535.0) as u16;
+    let mut per_joint = [0u16; 4];
+    for (j, (out, g)) in per_joint.iter_mut().zip(gains.damping_per_mpa).enumerate() {
+        let q = (g * Q16).round();
+        if !(0.0..=65535.0).contains(&q) {
+            return Err(SimError::Invalid(format!(
+                "commissioning plan: {} damping {g} full scale per MPa is outside 0 … 0.99998",
+                JOINT_LABELS[j]
+            )));
+        }
+        *out = q as u16;
+    }
+    Ok((low_pass, per_joint))
 }
 
 /// The positions the kit's `counts` stand for [rad, m]: the tracker's

@@ -447,14 +447,14 @@ pub fn record_commissioning(
     let crate::sim::sim_sessions::SimTracking {
         log,
         rec,
-        sensed,
+        key_on,
         mut sensors,
         plant,
     } = sessions.tracking_session(&crate::sim::sim_sessions::parse_plan(plan)?, &request)?;
     let rows = rec.commands.len();
     let period_us = (rec.period_s * 1e6).round() as u32;
     let zeroing = usize::from(ZERO_TICKS);
-    let all = zeroing + sensed.rest.len() + rows + 1;
+    let all = zeroing + rec.rest_readings.len() + rows + 1;
     let ticks =
         u32::try_from(all).map_err(|_| SimError::Invalid("too many ticks for a vector".into()))?;
     let mut v = CommissioningRecords {
@@ -469,7 +469,7 @@ pub fn record_commissioning(
         .copied()
         .unwrap_or_default();
     let idle = crane_core::OperatorInputs::default();
-    for (k, readings) in sensed.key_on.iter().enumerate() {
+    for (k, readings) in key_on.readings.iter().enumerate() {
         // zeroing, then waiting on the tick that completes it
         let phase = if k + 1 == zeroing {
             phase::WAITING
@@ -484,11 +484,11 @@ pub fn record_commissioning(
         ..Default::default()
     };
     // the rest at the plan's start, valves neutral
-    for (readings, kit) in sensed.rest.iter().zip(&rec.rest_kit_counts) {
+    for (readings, kit) in rec.rest_readings.iter().zip(&rec.rest_kit_counts) {
         v.push((kit, readings, held), (0, phase::RESTING, &neutral));
     }
-    for (k, ((readings, kit), u)) in sensed
-        .ticks
+    for (k, ((readings, kit), u)) in rec
+        .readings
         .iter()
         .zip(&rec.kit_counts)
         .zip(&rec.commands)

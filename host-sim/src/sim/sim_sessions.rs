@@ -1,8 +1,9 @@
 //! The bake's sessions on the simulated crane (`crate::build::sessions`): the
 //! commissioning plan tracked in closed loop by `crane_core::commissioning`
-//! on a simulated commissioning kit (the board's code on the counts the
-//! kit would read), and the open-loop replays through `crane-core`, each
-//! under the conditions the request names.
+//! on a simulated commissioning kit and the crane's transducers (the
+//! board's code on the counts the kit and the transducers would read), and
+//! the open-loop replays through `crane-core`, each under the conditions
+//! the request names.
 
 use std::borrow::Cow;
 
@@ -26,9 +27,7 @@ use crane_core::table::FINGERPRINT_LEN;
 use crane_core::zeroing::{KeyOnZero, ZERO_TICKS};
 use crane_core::{JointPos, SensorReadings, ValveCommand};
 
-use crate::build::commissioning::{
-    commissioning_plan, describe, kit_positions, Kit, TrackingGains,
-};
+use crate::build::commissioning::{commissioning_plan, describe, kit_positions, Kit};
 use crane_motions::plan::Plan;
 use crane_motions::spec::MotionSpec;
 
@@ -44,17 +43,26 @@ pub struct Recording {
     pub rest_states: Vec<PlantState>,
     /// What the kit read at each rest tick.
     pub rest_kit_counts: Vec<[u16; 4]>,
+    /// What the transducers read at each rest tick (not serialized: the
+    /// states carry the pressures).
+    #[serde(skip)]
+    pub rest_readings: Vec<SensorReadings>,
     /// Plant state at each tick.
     pub states: Vec<PlantState>,
     /// What the commissioning kit read at each tick.
     pub kit_counts: Vec<[u16; 4]>,
+    /// What the transducers read at each tick (the tracker's damping reads
+    /// them; not serialized).
+    #[serde(skip)]
+    pub readings: Vec<SensorReadings>,
     /// Commands (−1 … 1) applied during each tick.
     pub commands: Vec<[f64; 4]>,
 }
 
 /// Tracks `traj` on `plant` in closed loop as the bake does: the
-/// commissioning plan of `traj` with `model`'s valve inverse and a kit
-/// spanning `plant`'s joint limits, played by [`play_tracking`] — for the
+/// commissioning plan of `traj` with `model`'s valve inverse, the
+/// settings' gains and damping and a kit spanning `plant`'s joint limits,
+/// played by [`play_tracking`] on noise-free transducers — for the
 /// studies: the following error stops it only at the format's widest
 /// limit.
 pub fn track(
@@ -64,9 +72,18 @@ pub fn track(
     settings: &BakeSettings,
 ) -> Result<Recording, SimError> {
     let kit = Kit::spanning(&plant.chain.crane.limits);
-    let gains = TrackingGains::of(settings.position_gain, settings.integral_gain);
+    let gains = settings.tracking_gains();
     let bytes = commissioning_plan(traj, &model.hydraulics, &kit, &gains, [0; FINGERPRINT_LEN])?;
-    play_tracking(model, plant, &parse_plan(&bytes)?, settings, 0)
+    let range_pa = plant.hydraulics.params.sensors.range_pa;
+    let mut noise_free = PressureSensors::new(range_pa, 0.0, 0.0, 0);
+    play_tracking(
+        model,
+        plant,
+        &parse_plan(&bytes)?,
+        settings,
+        0,
+        &mut noise_free,
+    )
 }
 
 /// The commissioning plan `bytes`, parsed (a tracking session's error if
@@ -78,18 +95,21 @@ pub fn parse_plan(bytes: &[u8]) -> Result<TrackingPlan<'_>, SimError> {
 /// Plays the commissioning plan `plan` on `plant` in closed loop at its
 /// period, as on the board: `rest_ticks` at rest at the plan's start with
 /// the valves neutral, then each tick the kit the plan describes reads the
-/// plant's joints and `crane_core::commissioning::Tracker` computes the
-/// commands. With `settings.start_moving` the plant starts at the planned
-/// velocity with `model`'s spools for it, and does not rest. A stop of the
-/// tracker (following error, implausible kit reading) ends the session
-/// with an error naming the tick.
+/// plant's joints, `sensors` read its chambers and
+/// `crane_core::commissioning::Tracker` computes the commands. With
+/// `settings.start_moving` the plant starts at the planned velocity with
+/// `model`'s spools for it, and does not rest. A stop of the tracker
+/// (following error, implausible kit or damped pressure reading) ends the
+/// session with an error naming the tick.
 pub fn play_tracking(
     model: &Plant,
     plant: &Plant,
     plan: &TrackingPlan<'_>,
     settings: &BakeSettings,
     rest_ticks: u16,
+    sensors: &mut PressureSensors,
 ) -> Result<Recording, SimError> {
+    let oil_c = plant.hydraulics.params.oil_temperature();
     let period = f64::from(plan.period_us()) * 1e-6;
     let kit = Kit {
         channels: *plan.kit(),
@@ -111,22 +131,26 @@ pub fn play_tracking(
         period_s: period,
         rest_states: Vec::new(),
         rest_kit_counts: Vec::new(),
+        rest_readings: Vec::new(),
         states: Vec::with_capacity(n),
         kit_counts: Vec::with_capacity(n),
+        readings: Vec::with_capacity(n),
         commands: Vec::with_capacity(n),
     };
     if !settings.start_moving {
         for _ in 0..rest_ticks {
             rec.rest_states.push(state);
             rec.rest_kit_counts.push(kit.counts(&state.q));
+            rec.rest_readings.push(sensors.read(&state, oil_c));
             plant.advance(&mut state, &[0.0; 4], period, settings.dt)?;
         }
     }
     let mut tracker = Tracker::new();
     for k in 0..n {
         let counts = kit.counts(&state.q);
+        let readings = sensors.read(&state, oil_c);
         let u = tracker
-            .step(plan, &counts)
+            .step(plan, &counts, &readings)
             .map_err(|fault| {
                 SimError::Invalid(format!(
                     "tracking session stopped at tick {k} of {n}: {}",
@@ -136,59 +160,38 @@ pub fn play_tracking(
             .map(ValveCommand::to_f64);
         rec.states.push(state);
         rec.kit_counts.push(counts);
+        rec.readings.push(readings);
         rec.commands.push(u);
         plant.advance(&mut state, &u, period, settings.dt)?;
     }
     Ok(rec)
 }
 
-/// What a board's transducers read through a tracking session.
+/// The key-on zeroing before a board's tracking sessions.
 #[derive(Debug, Clone, Default)]
-pub struct Sensed {
-    /// The key-on zeroing's readings before the session, every chamber
-    /// vented to the tank ([`ZERO_TICKS`] of them).
-    pub key_on: Vec<SensorReadings>,
-    /// One reading per rest tick before the motion.
-    pub rest: Vec<SensorReadings>,
-    /// One reading per tick of the session.
-    pub ticks: Vec<SensorReadings>,
-    /// The key-on zeroing's result.
+pub struct KeyOn {
+    /// Its readings, every chamber vented to the tank ([`ZERO_TICKS`] of
+    /// them).
+    pub readings: Vec<SensorReadings>,
+    /// Its result.
     pub zero: KeyOnZero,
 }
 
-/// What a board's transducers read on `plant` through the tracking session
-/// `rec`: the key-on zeroing from `key_on_sensors` (every chamber vented),
-/// then every rest tick and every tick from `sensors`, in that order (the
-/// tracker does not read the pressures, so they can be read after the
-/// tracking).
-pub fn sense(
-    plant: &Plant,
-    rec: &Recording,
-    key_on_sensors: &mut PressureSensors,
-    sensors: &mut PressureSensors,
-) -> Sensed {
+/// The key-on zeroing on `plant` from `key_on_sensors`, every chamber
+/// vented (the session's own readings are the tracking's:
+/// [`Recording::rest_readings`], [`Recording::readings`]).
+pub fn key_on(plant: &Plant, key_on_sensors: &mut PressureSensors) -> KeyOn {
     let params = &plant.hydraulics.params;
     let oil_c = params.oil_temperature();
     let mut zero = KeyOnZero::default();
-    let key_on = (0..ZERO_TICKS)
+    let readings = (0..ZERO_TICKS)
         .map(|_| {
             let r = key_on_sensors.read_vented(params.supply.tank_pa, oil_c);
             zero.feed(Some(&r));
             r
         })
         .collect();
-    let rest = rec
-        .rest_states
-        .iter()
-        .map(|s| sensors.read(s, oil_c))
-        .collect();
-    let ticks = rec.states.iter().map(|s| sensors.read(s, oil_c)).collect();
-    Sensed {
-        key_on,
-        rest,
-        ticks,
-        zero,
-    }
+    KeyOn { readings, zero }
 }
 
 /// What a play recorded, as a board with the commissioning `kit` would:
@@ -259,10 +262,11 @@ impl SimSessions<'_> {
 pub struct SimTracking {
     /// The session as a board records it.
     pub log: TrackingLog,
-    /// The tracking's plant states, kit counts and commands.
+    /// The tracking's plant states, kit counts, transducer readings and
+    /// commands.
     pub rec: Recording,
-    /// What the transducers read through it.
-    pub sensed: Sensed,
+    /// The key-on zeroing before it.
+    pub key_on: KeyOn,
     /// The session's transducers after its last reading.
     pub sensors: PressureSensors,
     /// The plant it ran on (the crane under the request's conditions).
@@ -279,14 +283,20 @@ impl SimSessions<'_> {
         request: &TrackRequest,
     ) -> Result<SimTracking, SimError> {
         let plant = self.plant(&request.conditions)?.into_owned();
-        let rec = play_tracking(self.model, &plant, plan, self.settings, REST_TICKS)?;
         // one power-up for every session of a commissioning (the board
         // zeroes once and streams that zero with each session): one key-on
         // zeroing, seeded by the settings; the sessions' noise by their own
-        let mut key_on = self.crane.sensors(self.settings.key_on_seed);
+        let key_on = key_on(&plant, &mut self.crane.sensors(self.settings.key_on_seed));
         let mut sensors = self.crane.sensors(request.seed);
-        let sensed = sense(&plant, &rec, &mut key_on, &mut sensors);
-        let key_on_zero_q8 = sensed.zero.averages_q8().ok_or_else(|| {
+        let rec = play_tracking(
+            self.model,
+            &plant,
+            plan,
+            self.settings,
+            REST_TICKS,
+            &mut sensors,
+        )?;
+        let key_on_zero_q8 = key_on.zero.averages_q8().ok_or_else(|| {
             SimError::Invalid("tracking session: the key-on zeroing did not complete".into())
         })?;
         let kit = plan.kit();
@@ -299,14 +309,14 @@ impl SimSessions<'_> {
         let log = TrackingLog {
             period_s: rec.period_s,
             key_on_zero_q8,
-            rest: sensed
-                .rest
+            rest: rec
+                .rest_readings
                 .iter()
                 .zip(&rec.rest_kit_counts)
                 .map(|(r, counts)| tick(r, counts, [0.0; 4]))
                 .collect(),
-            ticks: sensed
-                .ticks
+            ticks: rec
+                .readings
                 .iter()
                 .zip(&rec.kit_counts)
                 .zip(&rec.commands)
@@ -316,7 +326,7 @@ impl SimSessions<'_> {
         Ok(SimTracking {
             log,
             rec,
-            sensed,
+            key_on,
             sensors,
             plant,
         })

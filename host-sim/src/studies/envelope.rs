@@ -257,7 +257,7 @@ pub fn rated_payload_kg(ratings: &[MotionRating]) -> f64 {
 }
 
 /// The highest chamber pressure of the bake's closed-loop tracking run
-/// (`sim_sessions::track`: the nominal model's valve inverse plus PI on the commissioning kit)
+/// (`sim_sessions::track`: the nominal model's valve inverse plus PI on the commissioning kit, the booms damped on ΔP)
 /// of `traj` on the crane of `params` (kinematics `crane`) with tip mass
 /// `payload_kg`, valves sized on `nominal` \[Pa\], and where it is.
 pub fn tracked_peak(

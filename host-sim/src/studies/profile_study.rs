@@ -115,7 +115,7 @@ pub fn tracked_figures(ctx: &Context, plan: &Plan) -> Result<TrackedFigures, Sim
 pub fn report(ctx: &Context) -> Result<Report, SimError> {
     let mut md = String::from(
         "\n## Profiles: TOPP-RA against jerk-limited with margins and headroom\n\n\
-         Nominal crane, the bake's closed-loop tracking (the commissioning kit, fixed-point feed-forward plus PI). \
+         Nominal crane, the bake's closed-loop tracking (the commissioning kit, fixed-point feed-forward plus PI, booms damped on ΔP). \
          ΔP ripple: RMS of p_A − p_B above ~2 Hz (residual of a centred 0.5 s moving average). \
          TOPP-RA: the time-optimal profile without a jerk limit (`motions/specs/NAME-toppra.toml`: \
          99% of every velocity and acceleration limit, no jerk limit); jerk-limited: the product spec \
