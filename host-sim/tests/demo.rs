@@ -511,8 +511,53 @@ fn bake_gates_name_the_joint_and_the_amount() {
             // the session it was met in, with its test weight
             " kg, session ",
             "above the 0.04 m gate",
+            // and why: the valve sat at full scale, slower than planned
+            "its valve was at full scale for",
+            "the crane's valve cannot deliver the plan's velocity",
         ],
     );
+    // planned at the velocity fraction the refusal suggests, the same
+    // crane's table bakes
+    let refusal = String::from_utf8_lossy(
+        &run(&[
+            "bake",
+            &spec("parabola"),
+            "--crane",
+            weak.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stderr,
+    )
+    .to_string();
+    let fraction: f64 = refusal
+        .split("velocity_fraction = ")
+        .nth(1)
+        .and_then(|rest| rest.split('`').next())
+        .and_then(|f| f.parse().ok())
+        .unwrap_or_else(|| panic!("no suggested fraction in {refusal}"));
+    assert!((0.5..0.9).contains(&fraction), "{fraction}");
+    let slower = dir.join("parabola-slower.toml");
+    std::fs::write(
+        &slower,
+        std::fs::read_to_string(spec("parabola")).unwrap().replacen(
+            "[margins]",
+            &format!("[margins]\nvelocity_fraction = {fraction}"),
+            1,
+        ),
+    )
+    .unwrap();
+    let baked = dir.join("slower.bin");
+    let r = run(&[
+        "bake",
+        slower.to_str().unwrap(),
+        "--crane",
+        weak.to_str().unwrap(),
+        "--out",
+        baked.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(baked.exists());
     // transducers ten times noisier and 10 calibration runs: the booms'
     // map still fits its calibration runs within the fit gate (the ridge
     // shrinks the noisy gains), but the validation runs show an estimate

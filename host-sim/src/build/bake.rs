@@ -592,6 +592,85 @@ pub fn fingerprint(
     out
 }
 
+/// Shortest time a joint's valve must sit at full scale before a tracking
+/// refusal is put down to the valve's authority \[s\]: 0.2, twice the
+/// 4.5–5 Hz boom mode's half period, so that a bounce through full scale
+/// does not count.
+const AUTHORITY_MIN_S: f64 = 0.2;
+
+/// A command this close to full scale is the valve fully open: 0.995
+/// (the tracker's damping term moves a saturated command by a few
+/// thousandths).
+const FULL_SCALE_COMMAND: f64 = 0.995;
+
+/// What a tracking session says of joint `j`'s valve when the plan asked
+/// for more than it delivers: how long its command sat at full scale and
+/// how fast the joint moved there against the plan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValveAuthority {
+    /// Time at full scale \[s\].
+    pub at_full_scale_s: f64,
+    /// Mean |velocity| the kit read over those ticks [rad/s, m/s].
+    pub achieved: f64,
+    /// Mean |planned velocity| over the same ticks [rad/s, m/s].
+    pub planned: f64,
+    /// A velocity fraction the spec could be planned at instead: its own
+    /// times achieved / planned, less 0.02, rounded down to 0.05.
+    pub suggested_fraction: f64,
+}
+
+impl ValveAuthority {
+    /// The refusal's hint, from "; " on.
+    fn describe(&self, j: usize) -> String {
+        format!(
+            "; its valve was at full scale for {:.2} s, moving it at {:.3} of the planned {:.3} {}/s: the crane's valve cannot deliver the plan's velocity (plan it slower: `[margins] velocity_fraction = {:.2}`)",
+            self.at_full_scale_s,
+            self.achieved,
+            self.planned,
+            JOINT_UNITS[j],
+            self.suggested_fraction
+        )
+    }
+}
+
+/// Joint `j`'s valve authority in the session `log` of `traj` planned at
+/// `velocity_fraction`, if its valve sat at full scale, in the direction
+/// the plan moved it, for [`AUTHORITY_MIN_S`] or longer while the joint
+/// moved slower than planned.
+pub fn valve_authority(
+    log: &TrackingLog,
+    traj: &crane_motions::trajectory::Trajectory,
+    j: usize,
+    velocity_fraction: f64,
+) -> Option<ValveAuthority> {
+    let dt = log.period_s;
+    let (mut n, mut achieved, mut planned) = (0usize, 0.0, 0.0);
+    for (k, pair) in log.ticks.windows(2).enumerate() {
+        let (Some(u), Some(qd)) = (
+            pair[0].command.get(j),
+            traj.qd.get(k).and_then(|v| v.get(j)),
+        ) else {
+            continue;
+        };
+        if u.abs() >= FULL_SCALE_COMMAND && u.signum() == qd.signum() {
+            n += 1;
+            achieved += ((pair[1].q[j] - pair[0].q[j]) / dt).abs();
+            planned += qd.abs();
+        }
+    }
+    let at_full_scale_s = n as f64 * dt;
+    if at_full_scale_s < AUTHORITY_MIN_S || achieved >= planned {
+        return None;
+    }
+    let ratio = achieved / planned;
+    Some(ValveAuthority {
+        at_full_scale_s,
+        achieved: achieved / n as f64,
+        planned: planned / n as f64,
+        suggested_fraction: ((velocity_fraction * ratio - 0.02) * 20.0).floor() / 20.0,
+    })
+}
+
 /// Turning points of x (indices where a monotonic run ends), ignoring
 /// reversals smaller than `hysteresis`.
 fn monotonic_runs(x: &[f64], hysteresis: f64) -> Vec<(usize, usize)> {
@@ -1232,8 +1311,14 @@ fn track_every_session(
                     };
                     format!(" (load point {}{mass}, session {})", r.load_point, r.repeat)
                 });
+                let hint = sessions_recorded
+                    .get(worst_session[j])
+                    .and_then(|log| {
+                        valve_authority(log, traj, j, plan.spec.profile.velocity_fraction)
+                    })
+                    .map_or(String::new(), |a| a.describe(j));
                 return Err(SimError::Invalid(format!(
-                    "bake of {name} on crane {}: tracking error of {} is {:.4} {}{at}, above the {} {} gate",
+                    "bake of {name} on crane {}: tracking error of {} is {:.4} {}{at}, above the {} {} gate{hint}",
                     crane.label, JOINT_LABELS[j], tracking_max[j], JOINT_UNITS[j], settings.tracking_gate[j], JOINT_UNITS[j]
                 )));
             }
@@ -1857,6 +1942,77 @@ fn estimate_at_rest(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A 100-tick session of joint 1 planned at 0.2 rad/s, its command
+    /// `u(k)` and the kit reading it at `v(k)` rad/s.
+    fn session(
+        u: impl Fn(usize) -> f64,
+        v: impl Fn(usize) -> f64,
+    ) -> (TrackingLog, crane_motions::trajectory::Trajectory) {
+        let n = 100;
+        let dt = 0.01;
+        let mut q = 0.0;
+        let ticks = (0..n)
+            .map(|k| {
+                let t = crate::build::sessions::TrackingTick {
+                    q: [0.0, q, 0.0, 0.0],
+                    kit_counts: [0; 4],
+                    counts: [0; 8],
+                    command: [0.0, u(k), 0.0, 0.0],
+                };
+                q += v(k) * dt;
+                t
+            })
+            .collect();
+        let traj = crane_motions::trajectory::Trajectory {
+            dt,
+            t: (0..n).map(|k| k as f64 * dt).collect(),
+            theta: vec![0.0; n],
+            theta_dot: vec![0.0; n],
+            theta_ddot: vec![0.0; n],
+            q: vec![[0.0; 4]; n],
+            qd: vec![[0.0, 0.2, 0.0, 0.0]; n],
+            qdd: vec![[0.0; 4]; n],
+            qddd: vec![[0.0; 4]; n],
+            tip: vec![[0.0; 3]; n],
+        };
+        let log = TrackingLog {
+            period_s: dt,
+            ticks,
+            ..Default::default()
+        };
+        (log, traj)
+    }
+
+    #[test]
+    fn a_valve_held_at_full_scale_below_the_planned_speed_is_named_with_a_slower_fraction() {
+        // 60 ticks (0.6 s) at full scale moving 0.18 of the planned 0.2
+        // rad/s: ratio 0.9, fraction 0.9 × 0.9 − 0.02 = 0.79 → 0.75
+        let (log, traj) = session(
+            |k| if (20..80).contains(&k) { 1.0 } else { 0.6 },
+            |k| if (20..80).contains(&k) { 0.18 } else { 0.2 },
+        );
+        let a = valve_authority(&log, &traj, 1, 0.9).unwrap();
+        assert!((a.at_full_scale_s - 0.6).abs() < 1e-9, "{a:?}");
+        assert!((a.achieved - 0.18).abs() < 1e-9 && (a.planned - 0.2).abs() < 1e-12);
+        assert!((a.suggested_fraction - 0.75).abs() < 1e-12, "{a:?}");
+        assert!(a.describe(1).contains("velocity_fraction = 0.75"));
+        // the other joints never saturate
+        assert_eq!(valve_authority(&log, &traj, 2, 0.9), None);
+    }
+
+    #[test]
+    fn a_bounce_through_full_scale_or_a_valve_that_keeps_up_is_not_put_down_to_authority() {
+        // 10 ticks (0.1 s) at full scale: a bounce, below 0.2 s
+        let (log, traj) = session(|k| if (20..30).contains(&k) { 1.0 } else { 0.5 }, |_| 0.15);
+        assert_eq!(valve_authority(&log, &traj, 1, 0.9), None);
+        // at full scale for 0.6 s, at the planned speed
+        let (log, traj) = session(|k| if (20..80).contains(&k) { 1.0 } else { 0.5 }, |_| 0.2);
+        assert_eq!(valve_authority(&log, &traj, 1, 0.9), None);
+        // at full scale against the plan's direction (braking)
+        let (log, traj) = session(|k| if (20..80).contains(&k) { -1.0 } else { 0.5 }, |_| 0.1);
+        assert_eq!(valve_authority(&log, &traj, 1, 0.9), None);
+    }
 
     #[test]
     fn monotonic_runs_split_at_reversals_and_ignore_small_wiggles() {
