@@ -118,6 +118,13 @@ struct BakeOptions {
     /// reference temperature).
     #[arg(long)]
     oil_envelope: bool,
+    /// Plan at this fraction of the crane's Table II joint velocities
+    /// (0.5 … 1) instead of the spec's `[margins] velocity_fraction`: for a
+    /// crane whose valves cannot deliver the spec's (the bake's tracking
+    /// refusal says so and suggests one). The recordings, the build and
+    /// the commissioning plan of the crane must all be given the same.
+    #[arg(long)]
+    velocity_fraction: Option<f64>,
 }
 
 #[derive(Subcommand)]
@@ -202,6 +209,10 @@ enum Command {
         /// Plan file to write.
         #[arg(long)]
         out: PathBuf,
+        /// Plan at this fraction of the Table II joint velocities (0.5 … 1)
+        /// instead of the spec's (as `bake --velocity-fraction`).
+        #[arg(long)]
+        velocity_fraction: Option<f64>,
     },
     /// Bake every motion of the library (circle, parabola, parabola-trim,
     /// pile-to-bunk) on the crane (the lab's by default) into OUT, and the
@@ -233,6 +244,11 @@ enum Command {
         /// them there).
         #[arg(long, default_value = "lab")]
         crane: String,
+        /// Plan every motion at this fraction of the crane's Table II joint
+        /// velocities (0.5 … 1) instead of its spec's (as `bake
+        /// --velocity-fraction`).
+        #[arg(long)]
+        velocity_fraction: Option<f64>,
     },
     /// Write the library image the board's library flash region holds (the
     /// tables of LIBRARY in its manifest's pin order behind a directory
@@ -506,6 +522,24 @@ fn signing_key(setup: &Setup) -> Result<SigningKey, SimError> {
 
 fn load_spec(path: &Path) -> Result<MotionSpec, SimError> {
     MotionSpec::from_file(path).map_err(SimError::from)
+}
+
+/// `spec` planned at `velocity_fraction` of the Table II joint velocities
+/// instead of its own `[margins] velocity_fraction`, if given: within the
+/// spec's own bounds, 0.5 … 1.
+fn planned_at(
+    mut spec: MotionSpec,
+    velocity_fraction: Option<f64>,
+) -> Result<MotionSpec, SimError> {
+    if let Some(f) = velocity_fraction {
+        if !(0.5..=1.0).contains(&f) {
+            return Err(SimError::Invalid(format!(
+                "--velocity-fraction {f}: must be in [0.5, 1] (the spec's margins.velocity_fraction bounds)"
+            )));
+        }
+        spec.profile.velocity_fraction = f;
+    }
+    Ok(spec)
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
@@ -938,6 +972,7 @@ fn run(cli: Cli) -> Result<(), SimError> {
             record,
             from_recordings,
             crane,
+            velocity_fraction,
         } => {
             let source = |name: &str| match (&record, &from_recordings) {
                 (Some(dir), _) => Source::Record(dir.join(name)),
@@ -945,7 +980,13 @@ fn run(cli: Cli) -> Result<(), SimError> {
                 _ => Source::Simulator,
             };
             let reference = reference.unwrap_or_else(|| reference_beside(&out));
-            library(&setup, &specs, &crane, (&out, &reference), &source)
+            library(
+                &setup,
+                &specs,
+                (&crane, velocity_fraction),
+                (&out, &reference),
+                &source,
+            )
         }
         Command::LibraryImage { library, out } => library_image(&setup, &library, &out),
         Command::Manifest { dir } => manifest(&dir),
@@ -967,9 +1008,12 @@ fn run(cli: Cli) -> Result<(), SimError> {
         } => working_day(&setup, runs, &crane, &library, &vary, report.as_deref()),
         Command::TrimStudy { revolutions, specs } => trim_study(&setup, revolutions, specs),
         Command::Recording(command) => recording_command(&setup, command),
-        Command::CommissioningPlan { spec, crane, out } => {
-            commissioning_plan_command(&setup, &spec, &crane, &out)
-        }
+        Command::CommissioningPlan {
+            spec,
+            crane,
+            out,
+            velocity_fraction,
+        } => commissioning_plan_command(&setup, &spec, &crane, &out, velocity_fraction),
         Command::Golden(command) => golden_command(&setup, command),
     }
 }
@@ -1201,6 +1245,7 @@ fn bake_command(
         name,
         calibration_runs,
         oil_envelope,
+        velocity_fraction,
     } = options;
     check_count("--calibration-runs", *calibration_runs, 1000)?;
     // a table name is 1 to 32 bytes (FORMAT.md): refused before any work
@@ -1212,7 +1257,7 @@ fn bake_command(
             )));
         }
     }
-    let spec = load_spec(spec)?;
+    let spec = planned_at(load_spec(spec)?, *velocity_fraction)?;
     let on = crane_at(setup.dt, crane_name, &setup.params, &spec.crane)?;
     let settings = BakeSettings {
         estimator: match estimator {
@@ -1397,7 +1442,7 @@ fn envelope(setup: &Setup, specs: &Path, crane_name: &str) -> Result<(), SimErro
 fn library(
     setup: &Setup,
     specs: &Path,
-    crane: &str,
+    (crane, velocity_fraction): (&str, Option<f64>),
     (out, reference): (&Path, &Path),
     source: &dyn Fn(&str) -> Source,
 ) -> Result<(), SimError> {
@@ -1409,7 +1454,10 @@ fn library(
         .map(|t| (t, out))
         .chain(REFERENCE.iter().map(|t| (t, reference)));
     for (&(name, spec_name, estimator), out) in tables {
-        let spec = load_spec(&specs.join(format!("{spec_name}.toml")))?;
+        let spec = planned_at(
+            load_spec(&specs.join(format!("{spec_name}.toml")))?,
+            velocity_fraction,
+        )?;
         let on = crane_at(setup.dt, crane, &setup.params, &spec.crane)?;
         let settings = BakeSettings {
             estimator,
@@ -2174,9 +2222,10 @@ fn commissioning_plan_command(
     spec: &Path,
     crane_name: &str,
     out: &Path,
+    velocity_fraction: Option<f64>,
 ) -> Result<(), SimError> {
     crane_motions::output::check_replaceable(out).map_err(SimError::from)?;
-    let spec = load_spec(spec)?;
+    let spec = planned_at(load_spec(spec)?, velocity_fraction)?;
     let crane = crane_at(setup.dt, crane_name, &setup.params, &spec.crane)?;
     let plan = commissioning_plan_of(setup, &spec, &crane)?;
     let key = signing_key(setup)?;

@@ -530,34 +530,39 @@ fn bake_gates_name_the_joint_and_the_amount() {
         .stderr,
     )
     .to_string();
-    let fraction: f64 = refusal
-        .split("velocity_fraction = ")
+    let fraction = refusal
+        .split("--velocity-fraction ")
         .nth(1)
         .and_then(|rest| rest.split('`').next())
-        .and_then(|f| f.parse().ok())
-        .unwrap_or_else(|| panic!("no suggested fraction in {refusal}"));
-    assert!((0.5..0.9).contains(&fraction), "{fraction}");
-    let slower = dir.join("parabola-slower.toml");
-    std::fs::write(
-        &slower,
-        std::fs::read_to_string(spec("parabola")).unwrap().replacen(
-            "[margins]",
-            &format!("[margins]\nvelocity_fraction = {fraction}"),
-            1,
-        ),
-    )
-    .unwrap();
+        .unwrap_or_else(|| panic!("no suggested fraction in {refusal}"))
+        .to_string();
+    let value: f64 = fraction.parse().unwrap();
+    assert!((0.5..0.9).contains(&value), "{fraction}");
     let baked = dir.join("slower.bin");
-    let r = run(&[
-        "bake",
-        slower.to_str().unwrap(),
-        "--crane",
-        weak.to_str().unwrap(),
-        "--out",
-        baked.to_str().unwrap(),
-    ]);
+    let bake_at = |f: &str| {
+        run(&[
+            "bake",
+            &spec("parabola"),
+            "--crane",
+            weak.to_str().unwrap(),
+            "--velocity-fraction",
+            f,
+            "--out",
+            baked.to_str().unwrap(),
+        ])
+    };
+    let r = bake_at(&fraction);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert!(baked.exists());
+    std::fs::remove_file(&baked).unwrap();
+    // outside the spec's own bounds: refused before any work
+    for bad in ["0.3", "1.5", "NaN"] {
+        assert_error(
+            &bake_at(bad),
+            &[&format!("--velocity-fraction {bad}: must be in [0.5, 1]")],
+        );
+        assert!(!baked.exists());
+    }
     // transducers ten times noisier and 10 calibration runs: the booms'
     // map still fits its calibration runs within the fit gate (the ridge
     // shrinks the noisy gains), but the validation runs show an estimate

@@ -623,7 +623,7 @@ impl ValveAuthority {
     /// The refusal's hint, from "; " on.
     fn describe(&self, j: usize) -> String {
         format!(
-            "; its valve was at full scale for {:.2} s, moving it at {:.3} of the planned {:.3} {}/s: the crane's valve cannot deliver the plan's velocity (plan it slower: `[margins] velocity_fraction = {:.2}`)",
+            "; its valve was at full scale for {:.2} s, moving it at {:.3} of the planned {:.3} {}/s: the crane's valve cannot deliver the plan's velocity (plan it slower: `--velocity-fraction {:.2}`, or `[margins] velocity_fraction` in the spec)",
             self.at_full_scale_s,
             self.achieved,
             self.planned,
@@ -1996,7 +1996,7 @@ mod tests {
         assert!((a.at_full_scale_s - 0.6).abs() < 1e-9, "{a:?}");
         assert!((a.achieved - 0.18).abs() < 1e-9 && (a.planned - 0.2).abs() < 1e-12);
         assert!((a.suggested_fraction - 0.75).abs() < 1e-12, "{a:?}");
-        assert!(a.describe(1).contains("velocity_fraction = 0.75"));
+        assert!(a.describe(1).contains("--velocity-fraction 0.75"));
         // the other joints never saturate
         assert_eq!(valve_authority(&log, &traj, 2, 0.9), None);
     }
