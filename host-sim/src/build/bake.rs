@@ -596,12 +596,12 @@ pub fn fingerprint(
 /// refusal is put down to the valve's authority \[s\]: 0.2, twice the
 /// 4.5–5 Hz boom mode's half period, so that a bounce through full scale
 /// does not count.
-const AUTHORITY_MIN_S: f64 = 0.2;
+pub const AUTHORITY_MIN_S: f64 = 0.2;
 
 /// A command this close to full scale is the valve fully open: 0.995
 /// (the tracker's damping term moves a saturated command by a few
 /// thousandths).
-const FULL_SCALE_COMMAND: f64 = 0.995;
+pub const FULL_SCALE_COMMAND: f64 = 0.995;
 
 /// What a tracking session says of joint `j`'s valve when the plan asked
 /// for more than it delivers: how long its command sat at full scale and
