@@ -79,7 +79,7 @@ pub struct BakeSettings {
     /// tracking_damping`): every boom gain from 0.0125 to 0.05 brought
     /// each of their circles within the gate (largest error / gate, worst
     /// crane: 1.31 undamped; 0.93, 0.91, 0.98 at 0.0125, 0.025, 0.05), 0.1
-    /// made every circle worse (1.63); 0.025 is the middle of that range,
+    /// made every circle worse (1.67); 0.025 is the middle of that range,
     /// a factor of two from either end. Held out, fleet:7–20: circles
     /// beyond the gate 7 of 14 undamped, 1 of 14 at 0.025 (fleet:19, whose
     /// outer boom misses by the same 1.28 at every gain). At 0.025 a 1 MPa
