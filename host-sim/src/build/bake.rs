@@ -82,7 +82,8 @@ pub struct BakeSettings {
     /// made every circle worse (1.67); 0.025 is the middle of that range,
     /// a factor of two from either end. Held out, fleet:7–20: circles
     /// beyond the gate 7 of 14 undamped, 1 of 14 at 0.025 (fleet:19, whose
-    /// outer boom misses by the same 1.28 at every gain). At 0.025 a 1 MPa
+    /// outer boom's valve cannot deliver the plan's velocity: 1.24–1.28 of
+    /// the gate at every gain, [`valve_authority`]). At 0.025 a 1 MPa
     /// pressure transient moves the spool by 2.5% of its stroke.
     pub damping_per_mpa: [f64; 4],
     /// Cut-off of the damping's low-pass \[Hz\]: 1 Hz, a fifth of the
