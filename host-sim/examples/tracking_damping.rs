@@ -10,7 +10,8 @@
 //! undamped as in the bake). Per case it prints the largest tracking error
 //! of every joint over the sessions as a fraction of the bake's gate
 //! (> 1: the bake refuses the crane), or the tracker's stop. Run from the
-//! repository root (about 20 minutes on 2 cores):
+//! repository root (about 30 s for the lab crane and fleet:1–11 on 2
+//! cores):
 //! `cargo run --release -p crane-sim --example tracking_damping [CRANE …]`.
 
 use crane_sim::build::bake::{fingerprint, tracking_plan, tracking_requests, BakeSettings};
@@ -21,7 +22,7 @@ use crane_sim::sim::sim_sessions::SimSessions;
 use rayon::prelude::*;
 
 /// Boom damping gains tried [valve full scale per MPa]: none, half the
-/// bake's, the bake's 0.05 and twice it.
+/// bake's, the bake's 0.025, twice and four times it.
 const GAINS: [f64; 5] = [0.0, 0.0125, 0.025, 0.05, 0.1];
 
 fn main() {
