@@ -526,15 +526,16 @@ fn load_spec(path: &Path) -> Result<MotionSpec, SimError> {
 
 /// `spec` planned at `velocity_fraction` of the Table II joint velocities
 /// instead of its own `[margins] velocity_fraction`, if given: within the
-/// spec's own bounds, 0.5 … 1.
+/// spec's own bounds (`crane_motions::spec::VELOCITY_FRACTION_RANGE`).
 fn planned_at(
     mut spec: MotionSpec,
     velocity_fraction: Option<f64>,
 ) -> Result<MotionSpec, SimError> {
     if let Some(f) = velocity_fraction {
-        if !(0.5..=1.0).contains(&f) {
+        let (lo, hi) = crane_motions::spec::VELOCITY_FRACTION_RANGE;
+        if !(lo..=hi).contains(&f) {
             return Err(SimError::Invalid(format!(
-                "--velocity-fraction {f}: must be in [0.5, 1] (the spec's margins.velocity_fraction bounds)"
+                "--velocity-fraction {f}: must be in [{lo}, {hi}] (the spec's margins.velocity_fraction bounds)"
             )));
         }
         spec.profile.velocity_fraction = f;

@@ -496,15 +496,16 @@ fn bake_gates_name_the_joint_and_the_amount() {
         lab.replace("[0.97, 1.04]]\nmeter_out", "[0.85, 1.04]]\nmeter_out"),
     )
     .unwrap();
+    let refused = run(&[
+        "bake",
+        &spec("parabola"),
+        "--crane",
+        weak.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_error(
-        &run(&[
-            "bake",
-            &spec("parabola"),
-            "--crane",
-            weak.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]),
+        &refused,
         &[
             "bake of parabola on crane",
             "tracking error of q4 (telescope) is",
@@ -518,18 +519,7 @@ fn bake_gates_name_the_joint_and_the_amount() {
     );
     // planned at the velocity fraction the refusal suggests, the same
     // crane's table bakes
-    let refusal = String::from_utf8_lossy(
-        &run(&[
-            "bake",
-            &spec("parabola"),
-            "--crane",
-            weak.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .stderr,
-    )
-    .to_string();
+    let refusal = String::from_utf8_lossy(&refused.stderr).to_string();
     let fraction = refusal
         .split("--velocity-fraction ")
         .nth(1)

@@ -165,6 +165,11 @@ pub const DEFAULT_POSITION_MARGIN: f64 = 0.035;
 /// README for the measurement behind it.
 pub const DEFAULT_VELOCITY_FRACTION: f64 = 0.9;
 
+/// The bounds of `margins.velocity_fraction` (and of a planner's override
+/// of it): 0.5 … 1. Above 1 the plan leaves Table II; below 0.5 a motion
+/// takes twice its time, which no crane's valves call for.
+pub const VELOCITY_FRACTION_RANGE: (f64, f64) = (0.5, 1.0);
+
 /// Room kept from the limits: first-class because open loop drifts and the
 /// bake's tracking loop needs valve authority beyond the plan.
 #[derive(Debug, Deserialize)]
@@ -478,7 +483,7 @@ fn check_margins(margins: &MarginsSpec, origin: &str) -> Result<(), FileError> {
     FieldError::check_range(
         "margins.velocity_fraction",
         margins.velocity_fraction,
-        (0.5, 1.0),
+        VELOCITY_FRACTION_RANGE,
         "",
     )
     .map_err(|e| invalid(origin, &e.field, e.reason))?;

@@ -32,7 +32,7 @@ use crate::build::calibrate::{
     band_run, fit_map, rows_of, MapFitReport, BAND_RUNS, MAP_ACTUATOR_BITS, OBSERVED_JOINTS,
     OBSERVED_JOINTS_ANY_LOAD, OPEN_LOOP_CORNER, TRIM_CORNER,
 };
-use crate::build::commissioning::{commissioning_plan, Kit, TrackingGains};
+use crate::build::commissioning::{commissioning_plan, one_pole_alpha_q16, Kit, TrackingGains};
 use crate::build::load_points::{fit_rest_load, load_spec, LoadFit, Loads};
 use crate::build::oil_points;
 use crate::build::provisional::{unsupervised_open, without_supervision};
@@ -349,14 +349,12 @@ impl BakeSettings {
     }
 
     /// The filter weights α·2¹⁶ of the two stages for a table period
-    /// `period_s`: α = 1 − exp(−2π f_c T), the step-invariant discrete
-    /// equivalent of a one-pole low-pass at f_c.
+    /// `period_s` (`commissioning::one_pole_alpha_q16`).
     pub fn filter_alphas_q16(&self, period_s: f64) -> (u16, u16) {
-        let alpha = |fc: f64| {
-            let a = 1.0 - (-2.0 * std::f64::consts::PI * fc * period_s).exp();
-            (a * 65536.0).round().clamp(1.0, 65535.0) as u16
-        };
-        (alpha(self.filter_cutoff_hz), alpha(self.filter2_cutoff_hz))
+        (
+            one_pole_alpha_q16(self.filter_cutoff_hz, period_s),
+            one_pole_alpha_q16(self.filter2_cutoff_hz, period_s),
+        )
     }
 }
 

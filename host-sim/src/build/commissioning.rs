@@ -242,8 +242,17 @@ pub fn commissioning_plan(
     encode(&spec).map_err(|e| SimError::Invalid(format!("commissioning plan: {e}")))
 }
 
+/// The weight α·2¹⁶ per tick of a one-pole low-pass at `cutoff_hz` for a
+/// tick period `period_s`: α = 1 − exp(−2π f_c T), the step-invariant
+/// discrete equivalent, rounded and held to 1 … 65535 (the table's ΔP
+/// filter stages and the plan's damping low-pass both take it).
+pub fn one_pole_alpha_q16(cutoff_hz: f64, period_s: f64) -> u16 {
+    let alpha = 1.0 - (-2.0 * std::f64::consts::PI * cutoff_hz * period_s).exp();
+    (alpha * Q16).round().clamp(1.0, 65535.0) as u16
+}
+
 /// The damping's fields of a plan at period `period_s`: the low-pass
-/// coefficient α = 1 − exp(−2π f_c T) and each joint's gain, Q0.16 both;
+/// coefficient ([`one_pole_alpha_q16`]) and each joint's gain, Q0.16 both;
 /// an error for a gain outside 0 … 65535 / 65536 full scale per MPa or a
 /// cut-off that is not positive.
 fn damping_terms(gains: &TrackingGains, period_s: f64) -> Result<(u16, [u16; 4]), SimError> {
@@ -253,8 +262,7 @@ fn damping_terms(gains: &TrackingGains, period_s: f64) -> Result<(u16, [u16; 4])
             "commissioning plan: damping cut-off {fc} Hz is not positive"
         )));
     }
-    let alpha = 1.0 - (-2.0 * std::f64::consts::PI * fc * period_s).exp();
-    let low_pass = (alpha * Q16).round().clamp(1.0, 65535.0) as u16;
+    let low_pass = one_pole_alpha_q16(fc, period_s);
     let mut per_joint = [0u16; 4];
     for (j, (out, g)) in per_joint.iter_mut().zip(gains.damping_per_mpa).enumerate() {
         let q = (g * Q16).round();
