@@ -368,8 +368,10 @@ impl SafetyLimits {
 
     /// Whether any pressure-map window moves an observed joint's estimate
     /// across its band by less than [`Self::min_window_span_q8`] of the
-    /// joint's start tolerance (gains raw K·2⁴⁸ rad/Pa, bands in Pa).
-    fn window_insensitive(&self, table: &MotionTable<'_>) -> bool {
+    /// joint's start tolerance (gains raw K·2⁴⁸ rad/Pa, bands in Pa): the
+    /// `window.gain` check of [`Self::loosened_by`], on its own for a baker
+    /// choosing between maps.
+    pub fn window_insensitive(&self, table: &MotionTable<'_>) -> bool {
         let h = table.header();
         if h.estimator != crate::table::EstimatorKind::PressureMap {
             return false;

@@ -843,8 +843,11 @@ fn report_bake(
     }
     match &baked.fit.map {
         Some(m) => say!(
-            "  pressure map: {} windows from {} calibration runs ({} ticks); fit RMS q2 {:.4} q3 {:.4} q4 {:.4}, max {:.4} / {:.4} / {:.4}; start (rest window) max {:.4} / {:.4} / {:.4}",
-            m.windows, m.runs, m.rows, m.rms[1], m.rms[2], m.rms[3], m.max[1], m.max[2], m.max[3],
+            "  pressure map: {} windows from {} calibration runs ({} ticks){}{}; fit RMS q2 {:.4} q3 {:.4} q4 {:.4}, max {:.4} / {:.4} / {:.4}; start (rest window) max {:.4} / {:.4} / {:.4}",
+            m.windows, m.runs, m.rows,
+            if m.prior { ", with the start-deviation prior" } else { ", without the start-deviation prior" },
+            match m.trim_refits { 0 => String::new(), 1 => ", refitted once on trimmed runs".into(), n => format!(", refitted {n} times on trimmed runs") },
+            m.rms[1], m.rms[2], m.rms[3], m.max[1], m.max[2], m.max[3],
             m.rest_max[1], m.rest_max[2], m.rest_max[3]
         ),
         None => say!(

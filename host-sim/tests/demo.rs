@@ -459,6 +459,56 @@ fn scenario_replays_and_bad_scenarios() {
     );
 }
 
+/// A trim table's pressure map: on the lab crane it keeps the
+/// start-deviation prior, refitted three times on trimmed runs; on fleet:12
+/// (planned at 0.85 of its velocities, where its library bakes) the prior
+/// map's last refit leaves a window below the firmware's sensitivity floor
+/// (`window.gain`), and the bake fits the map without the prior instead of
+/// refusing the table (before that rule: `table field window.gain loosens
+/// the firmware's safety limits`).
+#[test]
+fn a_trim_map_keeps_its_prior_only_where_the_firmware_accepts_it() {
+    let dir = scratch("trim-map");
+    let bake = |crane: &str, extra: &[&str]| {
+        let out = dir.join(format!("{crane}.bin"));
+        let mut args = vec![
+            "bake",
+            &spec("parabola-trim"),
+            "--crane",
+            crane,
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
+        args.extend(extra.iter().map(|s| s.to_string()));
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let r = run(&refs);
+        let stdout = String::from_utf8_lossy(&r.stdout).to_string();
+        assert!(
+            r.status.success(),
+            "{crane}: {}",
+            String::from_utf8_lossy(&r.stderr)
+        );
+        stdout
+            .lines()
+            .find(|l| l.contains("pressure map:"))
+            .unwrap_or_else(|| panic!("{crane}: no pressure map line in {stdout}"))
+            .to_string()
+    };
+    let lab = bake("lab", &[]);
+    assert!(
+        lab.contains("with the start-deviation prior, refitted 3 times on trimmed runs"),
+        "{lab}"
+    );
+    let fleet = bake("fleet:12", &["--velocity-fraction", "0.85"]);
+    assert!(
+        fleet.contains("without the start-deviation prior, refitted once on trimmed runs"),
+        "{fleet}"
+    );
+}
+
 #[test]
 fn bake_gates_name_the_joint_and_the_amount() {
     let dir = scratch("gates");

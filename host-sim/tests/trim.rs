@@ -3,8 +3,9 @@
 //! 2 Hz with the trim is no larger than without, within the trimmed runs'
 //! own seed-to-seed spread, which resolves a 1% increase); a start offset
 //! pulled in; and the saturation rule stopping a trim that oscillates
-//! sooner, and nearer the plan, than the other rules do without it; and
-//! that the rest pressures could tell a heavier load from a pose offset.
+//! sooner, and nearer the plan, than the other rules do without it; the
+//! trim's estimate as good as the same motion's open loop; and that the
+//! rest pressures could tell a heavier load from a pose offset.
 
 use crane_core::{ControlMode, MotionTable};
 use crane_motions::crane::Crane;
@@ -208,6 +209,39 @@ fn the_trim_pulls_a_start_offset_in() {
     );
     assert!(open > 0.01, "open loop keeps the offset: {open}");
     assert!(trim < 0.5 * open, "trim {trim} against open loop {open}");
+}
+
+/// The trimmed parabola's estimate, on the working day's held-out draws
+/// (tip mass, oil, zeros and starts across the envelope), is as good as
+/// the open-loop parabola's on the same draws: the two read the same
+/// pressures through a map of the same form, and the bake refits the trim
+/// table's map, its start-deviation prior included, on runs its own trim
+/// played. The bound is 1.25 × (a quarter above the open loop's, about
+/// twice the 100-run RMS spread). Measured over the working day's 1,000
+/// runs, a map without the prior is 1.3–2.6 times worse on q2 (3 refits
+/// or 1), one whose prior still predicts the open-loop drift the trim
+/// removes 4.3 times (`TRIM_REFITS` in bake.rs); the library's table
+/// before the prior failed this test (0.0038 against 0.0015).
+#[test]
+fn the_trim_estimates_as_well_as_open_loop() {
+    use crane_sim::studies::working_day::{summarize, working_day, Vary};
+    let crane = lab();
+    let nominal = PlantParams::default_lab();
+    let envelope = crane.params.envelope.unwrap();
+    let rms = |name: &str| {
+        let runs = working_day(&library(name), &crane, &nominal, 100, Vary::ALL).unwrap();
+        summarize(name, &runs, &envelope).estimate_rms
+    };
+    let (open, trim) = (rms("parabola"), rms("parabola-trim"));
+    for j in [1, 2] {
+        assert!(
+            trim[j] <= 1.25 * open[j],
+            "q{}: trim {:.4} against open loop {:.4}",
+            j + 1,
+            trim[j],
+            open[j]
+        );
+    }
 }
 
 /// Why a heavier load is refused and what would let the trim carry it:

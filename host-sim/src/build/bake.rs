@@ -456,8 +456,10 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// quarter (was 20); 20: the accepted tip-mass range widened by the rest
 /// estimate's error on the residual rule's validation plays.
 /// 21: table format 11, the residual limit a plane over the tip mass and
-/// the oil temperature (`residual_fit::limit`).
-pub const BAKE_REVISION: u32 = 21;
+/// the oil temperature (`residual_fit::limit`); 22: a trim table's map
+/// with the start-deviation prior, refitted `TRIM_REFITS` = 3 times
+/// (without it, once, where those refits diverge).
+pub const BAKE_REVISION: u32 = 22;
 
 /// The load points of a bake on `crane` and the tracking sessions it asks
 /// for at each, [`TRACKING_REPEATS`] per point in load-point order: the
@@ -542,19 +544,61 @@ pub fn tracking_plan(
 }
 
 /// Refits of a trim table's pressure map on runs played with the trim on
-/// the map fitted before ([`bake_plan`]). The map of a trim table has no
-/// start-deviation prior: the prior predicts how a run drifts open loop
-/// from where it started, which is what the trim changes, so a trim read
-/// from a prior map pushes the crane by its own prediction. Measured on the
-/// 10-revolution circle (`crane-sim trim-study`, validation replays from
-/// ±0.02 starts): with the prior the estimate's RMS error under trim was
-/// 0.019 / 0.020 rad (q2 / q3; open loop 0.0009 / 0.0013) and the
-/// deviation limit left the firmware's bound; refitting the prior map on
-/// trim runs diverged (healthy runs 0.74 rad off after two refits, with
-/// the telescope trimmed too). Without the prior: 0.0036 / 0.0038 rad, one
-/// refit 0.0031 / 0.0029, two 0.0026 / 0.0029 for another calibration's
-/// cost; one is kept. (Measured before the trim's smoother.)
-const TRIM_REFITS: usize = 1;
+/// the map fitted before ([`bake_plan`]). The first map is fitted on runs
+/// played open loop; its start-deviation prior predicts how a run drifts
+/// open loop from where it started, which is what the trim changes, so a
+/// trim read from that map pushes the crane by its own prediction. Each
+/// refit fits the prior (and the ΔP terms) on runs the trim played with
+/// the map before, so the prior learns how a trimmed run moves from its
+/// start; the refits converge. Measured on the trimmed parabola over the
+/// lab crane's working day (`crane-sim working-day --library DIR`, 1,000
+/// held-out runs, payload, oil and zeros drawn; estimate RMS q2 / q3 and
+/// the worst payload decile's ratio to the nominal-positions baseline):
+///
+/// | map | refits | q2 / q3 RMS [rad] | worst decile / baseline |
+/// |---|---|---|---|
+/// | no prior | 1 | 0.0039 / 0.0042 | 0.66 / 0.78 |
+/// | no prior | 2 | 0.0027 / 0.0035 | 0.52 / 0.63 |
+/// | no prior | 3, 5 | 0.0020 / 0.0034 | 0.34–0.36 / 0.61–0.62 |
+/// | prior | 1 | 0.0065 / 0.0052 | 0.95 / 0.82 |
+/// | prior | 3 | 0.0017 / 0.0028 | 0.28 / 0.52 |
+/// | prior | 5, 8 | 0.0015 / 0.0028 | 0.26 / 0.53 |
+///
+/// With the prior and 3 refits the trimmed parabola's estimate is within
+/// 0.0002 rad of the open-loop parabola's (0.0015 / 0.0028); 5 and 8
+/// change nothing that matters. Each refit is one more set of calibration
+/// runs on the crane (80 plays of the motion, the commissioning's cost),
+/// and the library's bake takes 7.4 s instead of 7.2 on this 2-core
+/// machine: 3 is kept.
+///
+/// The refits can diverge: on the 10-revolution circle (`crane-sim
+/// trim-study`) the calibration runs' inner boom left the plan by 0.011
+/// rad RMS open loop, then 0.025, 0.074 and 0.067 on the prior maps' trim, and
+/// the bake was refused (healthy runs 0.26 rad off after 8 refits). So a
+/// refit whose runs leave the plan further than the open-loop runs ends
+/// the prior's refits (`refit_trim`), and the map is fitted without the
+/// prior instead, [`TRIM_REFITS_PRIOR_FREE`] times. So does a last prior
+/// map the firmware would refuse as too insensitive to the pressures: on
+/// fleet:12 (planned at 0.85 of its velocities) the prior carried so much
+/// of the estimate that a window's ΔP gains fell below the sensitivity
+/// floor (`window.gain`), and its trimmed parabola now bakes prior-free
+/// (0.0044 / 0.0043 rad over its working day, as before the prior).
+const TRIM_REFITS: usize = 3;
+
+/// Refits of a trim table's map without the prior, where the prior's
+/// diverged: 1, as the trim's tables were baked before the prior. On the
+/// 10-revolution circle 1 bakes (its figures in docs/figures.md); 3 asked
+/// a 0.0667 rad deviation limit, above the firmware's 0.06.
+const TRIM_REFITS_PRIOR_FREE: usize = 1;
+
+/// Which map a trim table's refits fit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum TrimMap {
+    /// With the start-deviation prior, [`TRIM_REFITS`] times.
+    Prior,
+    /// Without it, [`TRIM_REFITS_PRIOR_FREE`] times.
+    PriorFree,
+}
 
 /// The provenance fingerprint: the first 16 bytes of the SHA-256 of the
 /// bake's inputs, each in its parsed form (`Debug` text, so that comments
@@ -1055,8 +1099,9 @@ fn encode_spec(spec: &TableSpec) -> Result<Vec<u8>, SimError> {
 /// the table in its control mode with the map `played` (one fitted
 /// before) or, with `None`, an empty map, under which a trim table's
 /// correction is zero: so a trim table's map can be refitted on the runs
-/// of the trim that reads it. Also returns the band's scale mass M₀ [kg]
-/// (`calibrate::band_mass`; 0: not scaled).
+/// of the trim that reads it. `prior`: the moving windows take the start
+/// deviation as regressors too (`calibrate::fit_map`). Also returns the
+/// band's scale mass M₀ [kg] (`calibrate::band_mass`; 0: not scaled).
 fn calibrate(
     spec: &TableSpec,
     sessions: &dyn Sessions,
@@ -1064,6 +1109,7 @@ fn calibrate(
     loads: &Loads,
     settings: &BakeSettings,
     played: Option<&[WindowSpec]>,
+    prior: bool,
 ) -> Result<(Vec<WindowSpec>, MapFitReport, f64), SimError> {
     let samples = spec.valve_commands.len() as u32;
     let window_samples = settings.window_samples(spec.table_period_us);
@@ -1124,8 +1170,6 @@ fn calibrate(
     for r in logs {
         rows.extend(r?);
     }
-    // a trim table's map has no prior: see `TRIM_REFITS`
-    let prior = spec.control == ControlMode::OpenLoop;
     let (mut specs, report) = fit_map(
         &rows,
         windows,
@@ -1350,18 +1394,46 @@ fn fit_estimator_of(
         EstimatorChoice::PressureMap => {
             // a trim table: the first calibration runs play it with an
             // empty map (no correction: open loop), then the map is
-            // refitted TRIM_REFITS times on runs played with the trim on
-            // the map before, so that it is fitted on the motions the
-            // trimmed crane makes; and it has no prior term (see
-            // `TRIM_REFITS`)
-            let (mut windows, mut report, mut band_mass) =
-                calibrate(spec, sessions, crane, loads, settings, None)?;
-            if trimmed {
-                for _ in 0..TRIM_REFITS {
-                    (windows, report, band_mass) =
-                        calibrate(spec, sessions, crane, loads, settings, Some(&windows))?;
+            // refitted on runs played with the trim on the map before, so
+            // that it is fitted on the motions the trimmed crane makes
+            // (see `TRIM_REFITS`)
+            let first = calibrate(spec, sessions, crane, loads, settings, None, true)?;
+            let (windows, report, band_mass) = if trimmed {
+                match refit_trim(
+                    spec,
+                    sessions,
+                    crane,
+                    loads,
+                    settings,
+                    first,
+                    TrimMap::Prior,
+                )? {
+                    Some(fit) => fit,
+                    None => {
+                        let first = calibrate(spec, sessions, crane, loads, settings, None, false)?;
+                        refit_trim(
+                            spec,
+                            sessions,
+                            crane,
+                            loads,
+                            settings,
+                            first,
+                            TrimMap::PriorFree,
+                        )?
+                        .ok_or_else(|| {
+                            SimError::Invalid(format!(
+                                "bake of {}: no pressure map for its trim, with or without \
+                                 the start-deviation prior: refitted on trimmed runs, the runs \
+                                 left the plan further than open loop, or a window fell below \
+                                 the firmware's sensitivity floor (window.gain, core/FORMAT.md)",
+                                spec.name
+                            ))
+                        })?
+                    }
                 }
-            }
+            } else {
+                first
+            };
             spec.band_mass = crane_core::Kilograms::from_f64(band_mass);
             let window_samples = settings.window_samples(spec.table_period_us);
             spec.estimator = EstimatorSpec::PressureMap {
@@ -1378,6 +1450,51 @@ fn fit_estimator_of(
             }
         }
     })
+}
+
+/// A trim table's map of `kind` refitted from `first` (fitted on open-loop
+/// runs), each time on runs the trim played with the map before. `None`
+/// when a refit's runs left the plan further than the open-loop runs did
+/// (RMS of q − q_nom over the trimmed booms: the trim then pushes the crane
+/// by its own map's prediction, and the refits diverge), or when the last
+/// map has a window the firmware would refuse as too insensitive to the
+/// pressures (`SafetyLimits::window_insensitive`: a prior that carries
+/// the estimate can shrink a window's ΔP gains below the floor).
+fn refit_trim(
+    spec: &TableSpec,
+    sessions: &dyn Sessions,
+    crane: &CraneDescription<'_>,
+    loads: &Loads,
+    settings: &BakeSettings,
+    first: (Vec<WindowSpec>, MapFitReport, f64),
+    kind: TrimMap,
+) -> Result<Option<(Vec<WindowSpec>, MapFitReport, f64)>, SimError> {
+    let (prior, refits) = match kind {
+        TrimMap::Prior => (true, TRIM_REFITS),
+        TrimMap::PriorFree => (false, TRIM_REFITS_PRIOR_FREE),
+    };
+    let booms = |r: &MapFitReport| r.moving_deviation_rms[1].hypot(r.moving_deviation_rms[2]);
+    let open_loop = booms(&first.1);
+    let mut fit = first;
+    for _ in 0..refits {
+        fit = calibrate(spec, sessions, crane, loads, settings, Some(&fit.0), prior)?;
+        if booms(&fit.1) > open_loop {
+            return Ok(None);
+        }
+    }
+    let mut probe = spec.clone();
+    probe.estimator = EstimatorSpec::PressureMap {
+        window_samples: settings.window_samples(spec.table_period_us),
+        map_actuators: MAP_ACTUATOR_BITS,
+        windows: fit.0.clone(),
+    };
+    let bytes = encode_spec(&probe)?;
+    let table = crate::build::sessions::parse_table(&bytes)?;
+    if SafetyLimits::FIRMWARE.window_insensitive(&table) {
+        return Ok(None);
+    }
+    fit.1.trim_refits = refits;
+    Ok(Some(fit))
 }
 
 /// Sets `spec`'s supervision from measurements on the crane: the start

@@ -275,6 +275,15 @@ pub struct MapFitReport {
     pub rest_max: [f64; 4],
     /// RMS residual per joint over the moving windows' rows.
     pub moving_rms: [f64; 4],
+    /// RMS of q − q_nom per joint over the moving windows' rows [rad, m]:
+    /// how far the calibration runs themselves left the plan (what a trim
+    /// played on them shrinks).
+    pub moving_deviation_rms: [f64; 4],
+    /// Whether the moving windows took the start deviation as regressors
+    /// (the prior).
+    pub prior: bool,
+    /// Refits on runs played with the trim (0: fitted on open-loop runs).
+    pub trim_refits: usize,
     /// Windows whose gains had to be saturated to the format's range.
     pub saturated_windows: usize,
 }
@@ -503,6 +512,7 @@ pub fn fit_map(
         runs,
         rows: rows.len(),
         windows,
+        prior,
         ..MapFitReport::default()
     };
     let mut by_window: Vec<Vec<&Row>> = vec![Vec::new(); windows.max(1)];
@@ -529,7 +539,7 @@ pub fn fit_map(
         specs.push(spec);
     }
     let mut sq = [0.0; 4];
-    let (mut moving_sq, mut moving_n) = ([0.0; 4], 0usize);
+    let (mut moving_sq, mut deviation_sq, mut moving_n) = ([0.0; 4], [0.0; 4], 0usize);
     for r in rows {
         let Some(spec) = specs.get(r.window) else {
             continue;
@@ -543,12 +553,14 @@ pub fn fit_map(
                 report.rest_max[j] = report.rest_max[j].max(e.abs());
             } else {
                 moving_sq[j] += e * e;
+                deviation_sq[j] += r.y[j] * r.y[j];
             }
         }
         moving_n += usize::from(r.window != 0);
     }
     if moving_n > 0 {
         report.moving_rms = moving_sq.map(|v| (v / moving_n as f64).sqrt());
+        report.moving_deviation_rms = deviation_sq.map(|v| (v / moving_n as f64).sqrt());
     }
     if !rows.is_empty() {
         report.rms = sq.map(|v| (v / rows.len() as f64).sqrt());
