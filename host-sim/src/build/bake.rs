@@ -1250,17 +1250,34 @@ pub fn bake_with(
         settings.calibration_offset,
         settings.load_fit_seed,
     )?;
-    let fit = fit_estimator_of(
+    let mut fit = fit_estimator_of(
         &mut spec,
         &points,
         sessions,
         crane,
         &loads,
         settings,
-        trim.is_some(),
+        trim.is_some().then_some(TrimMap::Prior),
     )?;
     gate_fit(&fit, &spec, settings, &name, crane)?;
-    let start_check = supervise(&mut spec, sessions, crane, &loads, settings, &name)?;
+    let mut start_check = supervise(&mut spec, sessions, crane, &loads, settings, &name)?;
+    // a trim table whose prior carries so much of the estimate that a
+    // window's ΔP gains fall below the firmware's sensitivity floor at the
+    // table's own start tolerance: fitted again without the prior (see
+    // `TRIM_REFITS`)
+    if trim.is_some() && fit.map.as_ref().is_some_and(|m| m.prior) && window_insensitive(&spec)? {
+        fit = fit_estimator_of(
+            &mut spec,
+            &points,
+            sessions,
+            crane,
+            &loads,
+            settings,
+            Some(TrimMap::PriorFree),
+        )?;
+        gate_fit(&fit, &spec, settings, &name, crane)?;
+        start_check = supervise(&mut spec, sessions, crane, &loads, settings, &name)?;
+    }
     // the oil points, measured on the finished table (`oil_points.rs`)
     if let Some(points) =
         oil_points::oil_points(crane).filter(|_| loads.varies() && settings.oil_points)
@@ -1380,7 +1397,7 @@ fn fit_estimator_of(
     crane: &CraneDescription<'_>,
     loads: &Loads,
     settings: &BakeSettings,
-    trimmed: bool,
+    trim_map: Option<TrimMap>,
 ) -> Result<FitReport, SimError> {
     Ok(match settings.estimator {
         EstimatorChoice::PaperBezier => {
@@ -1397,42 +1414,45 @@ fn fit_estimator_of(
             // refitted on runs played with the trim on the map before, so
             // that it is fitted on the motions the trimmed crane makes
             // (see `TRIM_REFITS`)
-            let first = calibrate(spec, sessions, crane, loads, settings, None, true)?;
-            let (windows, report, band_mass) = if trimmed {
-                match refit_trim(
-                    spec,
-                    sessions,
-                    crane,
-                    loads,
-                    settings,
-                    first,
-                    TrimMap::Prior,
-                )? {
-                    Some(fit) => fit,
-                    None => {
-                        let first = calibrate(spec, sessions, crane, loads, settings, None, false)?;
-                        refit_trim(
-                            spec,
-                            sessions,
-                            crane,
-                            loads,
-                            settings,
-                            first,
-                            TrimMap::PriorFree,
-                        )?
-                        .ok_or_else(|| {
-                            SimError::Invalid(format!(
-                                "bake of {}: no pressure map for its trim, with or without \
-                                 the start-deviation prior: refitted on trimmed runs, the runs \
-                                 left the plan further than open loop, or a window fell below \
-                                 the firmware's sensitivity floor (window.gain, core/FORMAT.md)",
+            let prior = trim_map != Some(TrimMap::PriorFree);
+            let first = calibrate(spec, sessions, crane, loads, settings, None, prior)?;
+            let (windows, report, band_mass) = match trim_map {
+                None => first,
+                Some(kind) => {
+                    match refit_trim(spec, sessions, crane, loads, settings, first, kind)? {
+                        Some(fit) => fit,
+                        None if kind == TrimMap::PriorFree => {
+                            return Err(SimError::Invalid(format!(
+                                "bake of {}: its trim's pressure map, refitted on trimmed runs \
+                             without the start-deviation prior, left the plan further than \
+                             open loop",
                                 spec.name
-                            ))
-                        })?
+                            )))
+                        }
+                        // the prior's refits diverged: without the prior
+                        None => {
+                            let first =
+                                calibrate(spec, sessions, crane, loads, settings, None, false)?;
+                            refit_trim(
+                                spec,
+                                sessions,
+                                crane,
+                                loads,
+                                settings,
+                                first,
+                                TrimMap::PriorFree,
+                            )?
+                            .ok_or_else(|| {
+                                SimError::Invalid(format!(
+                                    "bake of {}: its trim's pressure map, refitted on trimmed \
+                                     runs with and without the start-deviation prior, left the \
+                                     plan further than open loop",
+                                    spec.name
+                                ))
+                            })?
+                        }
                     }
                 }
-            } else {
-                first
             };
             spec.band_mass = crane_core::Kilograms::from_f64(band_mass);
             let window_samples = settings.window_samples(spec.table_period_us);
@@ -1456,10 +1476,7 @@ fn fit_estimator_of(
 /// runs), each time on runs the trim played with the map before. `None`
 /// when a refit's runs left the plan further than the open-loop runs did
 /// (RMS of q − q_nom over the trimmed booms: the trim then pushes the crane
-/// by its own map's prediction, and the refits diverge), or when the last
-/// map has a window the firmware would refuse as too insensitive to the
-/// pressures (`SafetyLimits::window_insensitive`: a prior that carries
-/// the estimate can shrink a window's ΔP gains below the floor).
+/// by its own map's prediction, and the refits diverge).
 fn refit_trim(
     spec: &TableSpec,
     sessions: &dyn Sessions,
@@ -1481,17 +1498,6 @@ fn refit_trim(
         if booms(&fit.1) > open_loop {
             return Ok(None);
         }
-    }
-    let mut probe = spec.clone();
-    probe.estimator = EstimatorSpec::PressureMap {
-        window_samples: settings.window_samples(spec.table_period_us),
-        map_actuators: MAP_ACTUATOR_BITS,
-        windows: fit.0.clone(),
-    };
-    let bytes = encode_spec(&probe)?;
-    let table = crate::build::sessions::parse_table(&bytes)?;
-    if SafetyLimits::FIRMWARE.window_insensitive(&table) {
-        return Ok(None);
     }
     fit.1.trim_refits = refits;
     Ok(Some(fit))
@@ -1555,6 +1561,15 @@ fn gate_fit(
         }
     }
     Ok(())
+}
+
+/// Whether `spec`'s pressure map has a window the firmware would refuse as
+/// too insensitive to the pressures at the table's start tolerance
+/// (`SafetyLimits::window_insensitive`, the `window.gain` check).
+fn window_insensitive(spec: &TableSpec) -> Result<bool, SimError> {
+    let bytes = encode_spec(spec)?;
+    let table = crate::build::sessions::parse_table(&bytes)?;
+    Ok(SafetyLimits::FIRMWARE.window_insensitive(&table))
 }
 
 /// The finished table's bytes, refused if the firmware would refuse it at
