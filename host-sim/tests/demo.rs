@@ -509,6 +509,37 @@ fn a_trim_map_keeps_its_prior_only_where_the_firmware_accepts_it() {
     );
 }
 
+/// A trim table's prior refits that diverge: the circle for 10
+/// revolutions with the trim (the trim study's table), whose calibration
+/// runs leave the plan further on each prior map's trim (the inner boom
+/// 0.011 rad RMS open loop, then 0.025, 0.074), is fitted without the
+/// prior instead (`TRIM_REFITS`); without that rule its bake is refused
+/// (the fit error gate, or a deviation limit above the firmware's).
+#[test]
+fn a_trim_map_whose_prior_refits_diverge_is_fitted_without_it() {
+    let dir = scratch("trim-diverge");
+    let circle = std::fs::read_to_string(spec("circle")).unwrap();
+    let ten = circle
+        .replace("name = \"circle\"", "name = \"circle-10rev-trim\"")
+        .replace("revolutions = 3", "revolutions = 10")
+        + "\n[control]\nmode = \"trim\"\n";
+    let file = dir.join("circle-10rev-trim.toml");
+    std::fs::write(&file, ten).unwrap();
+    let out = dir.join("t.bin");
+    let r = run(&[
+        "bake",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(
+        stdout.contains("without the start-deviation prior, refitted once on trimmed runs"),
+        "{stdout}"
+    );
+}
+
 #[test]
 fn bake_gates_name_the_joint_and_the_amount() {
     let dir = scratch("gates");
