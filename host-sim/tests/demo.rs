@@ -459,6 +459,33 @@ fn scenario_replays_and_bad_scenarios() {
     );
 }
 
+/// The `pressure map:` line of a bake of `spec_path` on `crane` (with
+/// `extra` arguments) into `dir`, the bake required to succeed.
+fn bake_map_line(dir: &Path, spec_path: &str, crane: &str, extra: &[&str]) -> String {
+    let out = dir.join(format!("{crane}.bin"));
+    let mut args = vec![
+        "bake",
+        spec_path,
+        "--crane",
+        crane,
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let r = run(&args);
+    let stdout = String::from_utf8_lossy(&r.stdout).to_string();
+    assert!(
+        r.status.success(),
+        "{crane}: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    stdout
+        .lines()
+        .find(|l| l.contains("pressure map:"))
+        .unwrap_or_else(|| panic!("{crane}: no pressure map line in {stdout}"))
+        .to_string()
+}
+
 /// A trim table's pressure map: on the lab crane it keeps the
 /// start-deviation prior, refitted three times on trimmed runs; on fleet:12
 /// (planned at 0.85 of its velocities, where its library bakes) the prior
@@ -469,40 +496,13 @@ fn scenario_replays_and_bad_scenarios() {
 #[test]
 fn a_trim_map_keeps_its_prior_only_where_the_firmware_accepts_it() {
     let dir = scratch("trim-map");
-    let bake = |crane: &str, extra: &[&str]| {
-        let out = dir.join(format!("{crane}.bin"));
-        let mut args = vec![
-            "bake",
-            &spec("parabola-trim"),
-            "--crane",
-            crane,
-            "--out",
-            out.to_str().unwrap(),
-        ]
-        .into_iter()
-        .map(String::from)
-        .collect::<Vec<_>>();
-        args.extend(extra.iter().map(|s| s.to_string()));
-        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-        let r = run(&refs);
-        let stdout = String::from_utf8_lossy(&r.stdout).to_string();
-        assert!(
-            r.status.success(),
-            "{crane}: {}",
-            String::from_utf8_lossy(&r.stderr)
-        );
-        stdout
-            .lines()
-            .find(|l| l.contains("pressure map:"))
-            .unwrap_or_else(|| panic!("{crane}: no pressure map line in {stdout}"))
-            .to_string()
-    };
-    let lab = bake("lab", &[]);
+    let trim = spec("parabola-trim");
+    let lab = bake_map_line(&dir, &trim, "lab", &[]);
     assert!(
         lab.contains("with the start-deviation prior, refitted 3 times on trimmed runs"),
         "{lab}"
     );
-    let fleet = bake("fleet:12", &["--velocity-fraction", "0.85"]);
+    let fleet = bake_map_line(&dir, &trim, "fleet:12", &["--velocity-fraction", "0.85"]);
     assert!(
         fleet.contains("without the start-deviation prior, refitted once on trimmed runs"),
         "{fleet}"
@@ -525,18 +525,10 @@ fn a_trim_map_whose_prior_refits_diverge_is_fitted_without_it() {
         + "\n[control]\nmode = \"trim\"\n";
     let file = dir.join("circle-10rev-trim.toml");
     std::fs::write(&file, ten).unwrap();
-    let out = dir.join("t.bin");
-    let r = run(&[
-        "bake",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let stdout = String::from_utf8_lossy(&r.stdout);
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let line = bake_map_line(&dir, file.to_str().unwrap(), "lab", &[]);
     assert!(
-        stdout.contains("without the start-deviation prior, refitted once on trimmed runs"),
-        "{stdout}"
+        line.contains("without the start-deviation prior, refitted once on trimmed runs"),
+        "{line}"
     );
 }
 

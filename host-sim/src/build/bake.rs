@@ -576,9 +576,11 @@ pub fn tracking_plan(
 /// rad RMS open loop, then 0.025, 0.074 and 0.067 on the prior maps' trim, and
 /// the bake was refused (healthy runs 0.26 rad off after 8 refits). So a
 /// refit whose runs leave the plan further than the open-loop runs ends
-/// the prior's refits (`refit_trim`), and the map is fitted without the
-/// prior instead, [`TRIM_REFITS_PRIOR_FREE`] times. So does a last prior
-/// map the firmware would refuse as too insensitive to the pressures: on
+/// the prior's refits (`trim_fit`), and the map is fitted without the
+/// prior instead, [`TRIM_REFITS_PRIOR_FREE`] times. So is a prior map the
+/// firmware would refuse as too insensitive to the pressures at the
+/// table's own start tolerance (judged after the start check, in
+/// [`bake_with`]): on
 /// fleet:12 (planned at 0.85 of its velocities) the prior carried so much
 /// of the estimate that a window's ΔP gains fell below the sensitivity
 /// floor (`window.gain`), and its trimmed parabola now bakes prior-free
@@ -1250,33 +1252,21 @@ pub fn bake_with(
         settings.calibration_offset,
         settings.load_fit_seed,
     )?;
-    let mut fit = fit_estimator_of(
-        &mut spec,
-        &points,
-        sessions,
-        crane,
-        &loads,
-        settings,
-        trim.is_some().then_some(TrimMap::Prior),
-    )?;
-    gate_fit(&fit, &spec, settings, &name, crane)?;
-    let mut start_check = supervise(&mut spec, sessions, crane, &loads, settings, &name)?;
+    // the estimator fitted and gated, then the supervision measured on it
+    let fit_and_supervise = |spec: &mut TableSpec, trim_map: Option<TrimMap>| {
+        let fit = fit_estimator_of(spec, &points, sessions, crane, &loads, settings, trim_map)?;
+        gate_fit(&fit, spec, settings, &name, crane)?;
+        let start_check = supervise(spec, sessions, crane, &loads, settings, &name)?;
+        Ok::<_, SimError>((fit, start_check))
+    };
+    let (mut fit, mut start_check) =
+        fit_and_supervise(&mut spec, trim.is_some().then_some(TrimMap::Prior))?;
     // a trim table whose prior carries so much of the estimate that a
     // window's ΔP gains fall below the firmware's sensitivity floor at the
     // table's own start tolerance: fitted again without the prior (see
     // `TRIM_REFITS`)
     if trim.is_some() && fit.map.as_ref().is_some_and(|m| m.prior) && window_insensitive(&spec)? {
-        fit = fit_estimator_of(
-            &mut spec,
-            &points,
-            sessions,
-            crane,
-            &loads,
-            settings,
-            Some(TrimMap::PriorFree),
-        )?;
-        gate_fit(&fit, &spec, settings, &name, crane)?;
-        start_check = supervise(&mut spec, sessions, crane, &loads, settings, &name)?;
+        (fit, start_check) = fit_and_supervise(&mut spec, Some(TrimMap::PriorFree))?;
     }
     // the oil points, measured on the finished table (`oil_points.rs`)
     if let Some(points) =
@@ -1414,42 +1404,28 @@ fn fit_estimator_of(
             // refitted on runs played with the trim on the map before, so
             // that it is fitted on the motions the trimmed crane makes
             // (see `TRIM_REFITS`)
-            let prior = trim_map != Some(TrimMap::PriorFree);
-            let first = calibrate(spec, sessions, crane, loads, settings, None, prior)?;
             let (windows, report, band_mass) = match trim_map {
-                None => first,
+                None => calibrate(spec, sessions, crane, loads, settings, None, true)?,
                 Some(kind) => {
-                    match refit_trim(spec, sessions, crane, loads, settings, first, kind)? {
+                    // the prior's refits first, if asked; where they
+                    // diverge, the map without the prior
+                    let with_prior = if kind == TrimMap::Prior {
+                        trim_fit(spec, sessions, crane, loads, settings, TrimMap::Prior)?
+                    } else {
+                        None
+                    };
+                    match with_prior {
                         Some(fit) => fit,
-                        None if kind == TrimMap::PriorFree => {
-                            return Err(SimError::Invalid(format!(
-                                "bake of {}: its trim's pressure map, refitted on trimmed runs \
-                             without the start-deviation prior, left the plan further than \
-                             open loop",
-                                spec.name
-                            )))
-                        }
-                        // the prior's refits diverged: without the prior
                         None => {
-                            let first =
-                                calibrate(spec, sessions, crane, loads, settings, None, false)?;
-                            refit_trim(
-                                spec,
-                                sessions,
-                                crane,
-                                loads,
-                                settings,
-                                first,
-                                TrimMap::PriorFree,
-                            )?
-                            .ok_or_else(|| {
-                                SimError::Invalid(format!(
-                                    "bake of {}: its trim's pressure map, refitted on trimmed \
-                                     runs with and without the start-deviation prior, left the \
-                                     plan further than open loop",
-                                    spec.name
-                                ))
-                            })?
+                            trim_fit(spec, sessions, crane, loads, settings, TrimMap::PriorFree)?
+                                .ok_or_else(|| {
+                                    SimError::Invalid(format!(
+                                        "bake of {}: its trim's pressure map, refitted on trimmed \
+                                     runs without the start-deviation prior, left the plan \
+                                     further than open loop",
+                                        spec.name
+                                    ))
+                                })?
                         }
                     }
                 }
@@ -1472,24 +1448,25 @@ fn fit_estimator_of(
     })
 }
 
-/// A trim table's map of `kind` refitted from `first` (fitted on open-loop
-/// runs), each time on runs the trim played with the map before. `None`
-/// when a refit's runs left the plan further than the open-loop runs did
-/// (RMS of q − q_nom over the trimmed booms: the trim then pushes the crane
-/// by its own map's prediction, and the refits diverge).
-fn refit_trim(
+/// A trim table's map of `kind`: fitted on runs played open loop (an empty
+/// map), then refitted, each time on runs the trim played with the map
+/// before. `None` when a refit's runs left the plan further than the
+/// open-loop runs did (RMS of q − q_nom over the trimmed booms: the trim
+/// then pushes the crane by its own map's prediction, and the refits
+/// diverge).
+fn trim_fit(
     spec: &TableSpec,
     sessions: &dyn Sessions,
     crane: &CraneDescription<'_>,
     loads: &Loads,
     settings: &BakeSettings,
-    first: (Vec<WindowSpec>, MapFitReport, f64),
     kind: TrimMap,
 ) -> Result<Option<(Vec<WindowSpec>, MapFitReport, f64)>, SimError> {
     let (prior, refits) = match kind {
         TrimMap::Prior => (true, TRIM_REFITS),
         TrimMap::PriorFree => (false, TRIM_REFITS_PRIOR_FREE),
     };
+    let first = calibrate(spec, sessions, crane, loads, settings, None, prior)?;
     let booms = |r: &MapFitReport| r.moving_deviation_rms[1].hypot(r.moving_deviation_rms[2]);
     let open_loop = booms(&first.1);
     let mut fit = first;
