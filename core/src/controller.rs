@@ -610,8 +610,8 @@ pub struct Controller<'a> {
     /// Why the key-on zeroing refused, if it did: every start is refused
     /// with it.
     zero_fault: Option<Fault>,
-    /// The nominal positions the last tick's supervision judged its
-    /// estimate against ([`Self::judged_nominal`]).
+    /// The nominal positions of the last supervised tick
+    /// ([`Self::judged_nominal`]).
     judged_nominal: [JointPos; JOINT_COUNT],
 }
 
@@ -981,12 +981,13 @@ impl<'a> Controller<'a> {
         self.nominal(self.row_position(sample, 0))
     }
 
-    /// The nominal joint positions the last tick's supervision judged its
-    /// estimate against: after a step whose state is
-    /// [`State::Running`], the table's nominal at that tick's sample (and
-    /// sub-sample time), as [`Self::nominal_position`] gives it at a
-    /// tick on the sample; what the firmware's commissioning plays compare
-    /// the kit with, without working it out again. Before the first
+    /// The nominal joint positions of the last supervised tick: after a
+    /// step whose state is [`State::Running`], the table's nominal at that
+    /// tick's sample (and sub-sample time), as [`Self::nominal_position`]
+    /// gives it at a tick on the sample (the plan, without the oil drift
+    /// the deviation rules add to it); what the trim steers to and the
+    /// firmware's commissioning plays compare the kit with, without
+    /// working it out again. Before the first
     /// running tick: zeros; after a run: its last supervised tick's (an
     /// aborting tick's too).
     pub fn judged_nominal(&self) -> [JointPos; JOINT_COUNT] {
@@ -1390,7 +1391,7 @@ impl<'a> Controller<'a> {
             estimate: est,
             off_band,
             inputs,
-        }) = reused.or_else(|| self.estimate_at(sample, window, at, dp, &nominal))
+        }) = reused.or_else(|| self.estimate_at(sample, window, at, dp, &expected))
         else {
             self.deviation_ticks = 0;
             self.band_ticks = 0;
@@ -1428,12 +1429,16 @@ impl<'a> Controller<'a> {
         Ok(Some(est))
     }
 
-    /// The nominal positions with the telescope's at the oil temperature
-    /// read at rest: plus the table's telescope drift at nominal row `row`
-    /// blended between the oil points (FORMAT.md "Oil points"; the
-    /// nominal itself for a table of one oil point). The telescope moves
-    /// by the oil's viscosity as the pressures cannot tell, so its
-    /// reference switch, its estimate and its deviation rule take this.
+    /// The positions expected at the oil temperature read at rest: the
+    /// nominal plus the table's oil drift at nominal row `row` blended
+    /// between the oil points (FORMAT.md "Oil points"; the nominal itself
+    /// for a table of one oil point). The booms' drift is their departure
+    /// from the reference temperature's motion, which the oil offsets take
+    /// out of the ΔP the map reads, and the telescope's its departure from
+    /// the plan, which the pressures cannot tell: the map's estimate is
+    /// made about these positions, and the telescope's reference switch
+    /// and the deviation rules judge against them. The trim steers to the
+    /// nominal itself.
     fn expected_at_oil(
         &self,
         nominal: [JointPos; JOINT_COUNT],
@@ -1441,9 +1446,9 @@ impl<'a> Controller<'a> {
     ) -> [JointPos; JOINT_COUNT] {
         let mut expected = nominal;
         if self.table.header().oil.reads_temperature() {
-            let drift = self.table.telescope_oil_drift_blended(self.oil_blend, row);
-            if let Some(q) = expected.get_mut(3) {
-                *q = JointPos(q.0.saturating_add(drift.0));
+            let drift = self.table.oil_drift_blended(self.oil_blend, row);
+            for (q, d) in expected.iter_mut().zip(drift) {
+                *q = JointPos(q.0.saturating_add(d.0));
             }
         }
         expected

@@ -10,7 +10,7 @@ use alloc::vec::Vec;
 
 use crate::fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
 use crate::load::MAX_LOAD_POINTS;
-use crate::oil::MAX_OIL_POINTS;
+use crate::oil::{MAX_OIL_DRIFT, MAX_OIL_POINTS, OIL_DRIFT_JOINTS};
 use crate::sensor::{OilSensorCalibration, SensorCalibration, PRESSURE_CHANNELS};
 use crate::table::{
     nominal_count, offset, window_count, EstimatorKind, MotionTable, TableError, WindowLayout,
@@ -138,11 +138,14 @@ pub struct OilSpec {
     /// (`offsets[anchor][point]`, ⌈nominal rows / row_stride⌉ rows each);
     /// empty for one point.
     pub offsets: Vec<Vec<Vec<[Pascal; JOINT_COUNT]>>>,
-    /// The telescope's drift from its nominal extension per oil point
-    /// (`telescope_drift[point]`, one per offset row: how far the open-loop
-    /// motion at that temperature departs from the plan, its start offset
-    /// taken out); empty for one point.
-    pub telescope_drift: Vec<Vec<JointPos>>,
+    /// The motion's drift at each oil point (`drift[point]`, one per
+    /// offset row, the booms' and the telescope's: q2, q3, q4 [rad, rad,
+    /// m], each within ±[`MAX_OIL_DRIFT`]): the booms' departure from their
+    /// motion at the reference temperature (which the offsets absorb, so
+    /// the map cannot see it) and the telescope's from its plan, its start
+    /// offset taken out (which the pressures never see); empty for one
+    /// point (FORMAT.md "Oil points").
+    pub drift: Vec<Vec<[JointPos; OIL_DRIFT_JOINTS]>>,
     /// Temperatures a start is accepted at.
     pub range: (Celsius, Celsius),
     /// The oil temperature transmitter.
@@ -158,7 +161,7 @@ impl OilSpec {
             load_anchors: 1,
             row_stride: 1,
             offsets: Vec::new(),
-            telescope_drift: Vec::new(),
+            drift: Vec::new(),
             range: (t, t),
             sensor: OilSensorCalibration::REFERENCE,
         }
@@ -383,8 +386,9 @@ pub enum EncodeError {
     /// No oil point, more than `MAX_OIL_POINTS` (5), load anchors that are
     /// not evenly among the load points, a row stride of 0, offset rows for
     /// one point, or offset sets that do not match the anchors, the points
-    /// and ⌈nominal rows / row stride⌉, or telescope drift rows that are
-    /// not one set of as many per oil point of a table of several.
+    /// and ⌈nominal rows / row stride⌉, or oil drift rows that are not one
+    /// set of as many per oil point of a table of several, or a drift
+    /// beyond ±`MAX_OIL_DRIFT`.
     OilPoints,
     /// Residual windows that are not one per pressure-map window, given
     /// for a Bezier table, or with a coefficient outside the map actuators.
@@ -427,7 +431,7 @@ impl core::fmt::Display for EncodeError {
             ),
             EncodeError::OilPoints => write!(
                 f,
-                "a table needs 1 to {MAX_OIL_POINTS} oil points, and for more than one an offset row set per load anchor and point and a telescope drift row set per point (⌈nominal rows / row stride⌉ rows each; the anchors evenly among the load points, the stride at least 1)"
+                "a table needs 1 to {MAX_OIL_POINTS} oil points, and for more than one an offset row set per load anchor and point and a drift row set per point (⌈nominal rows / row stride⌉ rows each; the anchors evenly among the load points, the stride at least 1, each drift within ±0.49998 rad or m)"
             ),
             EncodeError::Residual => write!(
                 f,
@@ -536,13 +540,19 @@ fn check_rows(spec: &TableSpec, samples: u32) -> Result<(), EncodeError> {
             .offsets
             .iter()
             .any(|sets| sets.len() != oil.points.len() || sets.iter().any(|o| o.len() != oil_rows))
-        || oil.telescope_drift.len()
+        || oil.drift.len()
             != if stored_anchors > 0 {
                 oil.points.len()
             } else {
                 0
             }
-        || oil.telescope_drift.iter().any(|d| d.len() != oil_rows)
+        || oil.drift.iter().any(|d| d.len() != oil_rows)
+        || oil
+            .drift
+            .iter()
+            .flatten()
+            .flatten()
+            .any(|v| v.0.unsigned_abs() > MAX_OIL_DRIFT.0.unsigned_abs())
     {
         return Err(EncodeError::OilPoints);
     }
@@ -924,8 +934,10 @@ fn put_body(bytes: &mut Vec<u8>, spec: &TableSpec, e: &EstimatorHeader) {
             }
         }
     }
-    for v in oil.telescope_drift.iter().flatten() {
-        bytes.extend_from_slice(&v.0.to_le_bytes());
+    for v in oil.drift.iter().flatten().flatten() {
+        // (checked within ±MAX_OIL_DRIFT, an i16)
+        let raw = i16::try_from(v.0).unwrap_or(0);
+        bytes.extend_from_slice(&raw.to_le_bytes());
     }
     if let EstimatorSpec::PressureMap { windows, .. } = &spec.estimator {
         let columns = WindowLayout::new(spec.observed_joints, e.map_actuators);

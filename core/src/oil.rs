@@ -22,12 +22,26 @@
 //! cannot change the run. A table of one oil point does not read the
 //! transmitter.
 
-use crate::fixed::Celsius;
+use crate::fixed::{Celsius, JointPos};
 use crate::load::{blend_among, used, Blend};
 use crate::sensor::OilSensorCalibration;
 
 /// Most oil points a table holds.
 pub const MAX_OIL_POINTS: usize = 5;
+
+/// Joints an oil drift row holds: q2, q3 and q4 (the slew is never
+/// estimated, so no drift of it is of use).
+pub const OIL_DRIFT_JOINTS: usize = 3;
+
+/// The first joint of an oil drift row: the inner boom, q2 (index 1).
+pub const OIL_DRIFT_FIRST_JOINT: usize = 1;
+
+/// Largest drift a table stores [Q16 rad or m]: an i16's, 0.49998 rad or
+/// m. The drifts measured are millimetres and milliradians (the lab
+/// crane's: the telescope 8–11 mm and the booms 1–6 mrad over 20–70 °C);
+/// a drift near this bound is a motion the deviation rules (limits of
+/// 0.03–0.05) would stop long before.
+pub const MAX_OIL_DRIFT: JointPos = JointPos(i16::MAX as i32);
 
 /// Rest readings the oil average weighs equally before it becomes a
 /// moving average (1/256 per tick: a 2.6 s time constant at 10 ms, so a

@@ -1,5 +1,5 @@
-//! The motion table, format version 11 (byte layout in `core/FORMAT.md`):
-//! a validating, zero-copy reader over `&[u8]`. Version 1 to 10 tables are
+//! The motion table, format version 12 (byte layout in `core/FORMAT.md`):
+//! a validating, zero-copy reader over `&[u8]`. Version 1 to 11 tables are
 //! refused with [`TableError::UnsupportedVersion`] (version 1 has no
 //! pressure filter, no nominal ΔP and no provenance; version 2 stores every
 //! pressure-map window at full size; version 3 has no control mode;
@@ -7,7 +7,7 @@
 //! points; version 6's oil offsets are measured at one load; version 7 has
 //! no telescope reference switch; version 8 no telescope oil drift;
 //! version 9 no pressure residual; version 10 one residual limit for
-//! every condition): re-bake them.
+//! every condition; version 11 no booms' oil drift): re-bake them.
 //!
 //! [`MotionTable::parse`] checks the structure (magic, version, lengths),
 //! the CRC-32 and every value's documented range before it returns, so the
@@ -21,14 +21,14 @@ use heapless::Vec;
 
 use crate::fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
 use crate::load::{blended, Blend, LoadModel, MAX_LOAD_POINTS};
-use crate::oil::{OilModel, MAX_OIL_POINTS};
+use crate::oil::{OilModel, MAX_OIL_POINTS, OIL_DRIFT_FIRST_JOINT, OIL_DRIFT_JOINTS};
 use crate::sensor::{OilSensorCalibration, SensorCalibration, PRESSURE_CHANNELS};
 use crate::JOINT_COUNT;
 
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 11;
+pub const FORMAT_VERSION: u16 = 12;
 /// Size of the fixed header \[bytes\].
 pub const HEADER_LEN: usize = 320;
 /// Bytes of the provenance fingerprint in the header.
@@ -427,6 +427,10 @@ impl fmt::Display for TableError {
                 f,
                 "table format version 10 is no longer read (one pressure-residual limit for every condition): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
             ),
+            TableError::UnsupportedVersion { found: 11 } => write!(
+                f,
+                "table format version 11 is no longer read (no booms' oil drift): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
             TableError::UnsupportedVersion { found } => {
                 write!(
                     f,
@@ -603,10 +607,10 @@ pub struct MotionTable<'a> {
     oil_rows_at: usize,
     /// Bytes of one anchor's one oil point's offset rows.
     oil_stride: usize,
-    /// Byte offset of oil point 0's telescope drift rows (a table of
-    /// several oil points); each further point follows at `drift_stride`.
+    /// Byte offset of oil point 0's drift rows (a table of several oil
+    /// points); each further point follows at `drift_stride`.
     drift_at: usize,
-    /// Bytes of one oil point's telescope drift rows.
+    /// Bytes of one oil point's drift rows.
     drift_stride: usize,
     /// Byte offset of the pressure-map windows' residual models (one per
     /// window, `residual_stride` bytes each; none for kind 1).
@@ -936,8 +940,8 @@ impl Layout {
         self.oil_rows().saturating_mul(JOINT_COUNT * 4)
     }
 
-    /// Telescope drift row sets the table stores: one per oil point, none
-    /// for one oil point.
+    /// Oil drift row sets the table stores: one per oil point, none for
+    /// one oil point.
     fn stored_drift_sets(&self) -> usize {
         if self.oil_points >= 2 {
             self.oil_points
@@ -946,10 +950,10 @@ impl Layout {
         }
     }
 
-    /// Bytes of one oil point's telescope drift rows (one i32 per offset
+    /// Bytes of one oil point's drift rows (q2, q3, q4 as i16 per offset
     /// row).
     fn drift_stride(&self) -> usize {
-        self.oil_rows().saturating_mul(4)
+        self.oil_rows().saturating_mul(OIL_DRIFT_JOINTS * 2)
     }
 
     /// Bytes of one window's residual model: c·(2c + 3) i32 for the c map
@@ -1434,17 +1438,8 @@ fn check_rows(r: &Reader<'_>, layout: &Layout, load_rows_at: usize) -> Result<()
         ),
         "oil_dp_offset",
     )?;
-    let drift_at =
-        oil_rows_at.saturating_add(layout.oil_stride().saturating_mul(layout.stored_oil_sets()));
-    check(
-        words_valid(
-            r.bytes,
-            drift_at,
-            layout.oil_rows().saturating_mul(layout.stored_drift_sets()),
-            |v| joint_in_table_range(JointPos(v)),
-        ),
-        "oil_telescope_drift",
-    )?;
+    // (the oil drift rows are i16 Q16: every value is within the table's
+    // position range, so there is nothing to check)
     Ok(())
 }
 
@@ -1706,7 +1701,7 @@ impl<'a> MotionTable<'a> {
         self.row_at(at, self.oil_row(row)).map(Pascal)
     }
 
-    /// The oil offset row (and telescope drift row) nominal row `row`
+    /// The oil offset row (and drift row) nominal row `row`
     /// takes: `row / oil_row_stride`, the last nominal row's past the end.
     fn oil_row(&self, row: u32) -> u32 {
         row.min(self.last_row)
@@ -1714,15 +1709,17 @@ impl<'a> MotionTable<'a> {
             .unwrap_or(0)
     }
 
-    /// The telescope's drift from its nominal extension at oil point
-    /// `point` and nominal row `row` (its offset row `row / oil_row_stride`;
-    /// 0 for a table of one oil point and past the last point) \[Q16 m\]:
-    /// how far the open-loop motion at that oil temperature departs from
-    /// the plan, its start offset taken out (FORMAT.md "Oil points").
-    pub fn telescope_oil_drift_at(&self, point: u8, row: u32) -> JointPos {
+    /// The motion's drift at oil point `point` and nominal row `row` (its
+    /// offset row `row / oil_row_stride`; zeros for a table of one oil
+    /// point and past the last point), q2, q3, q4 \[Q16 rad, rad, m\]: how
+    /// far the open-loop motion at that oil temperature departs, the
+    /// booms from their motion at the reference temperature and the
+    /// telescope from its plan, its start offset taken out (FORMAT.md "Oil
+    /// points").
+    pub fn oil_drift_at(&self, point: u8, row: u32) -> [JointPos; OIL_DRIFT_JOINTS] {
         let oil = &self.header.oil;
         if !oil.reads_temperature() || point >= oil.count {
-            return JointPos(0);
+            return [JointPos(0); OIL_DRIFT_JOINTS];
         }
         let at = self
             .drift_at
@@ -1730,18 +1727,27 @@ impl<'a> MotionTable<'a> {
             .saturating_add(
                 usize::try_from(self.oil_row(row))
                     .unwrap_or(0)
-                    .saturating_mul(4),
+                    .saturating_mul(OIL_DRIFT_JOINTS * 2),
             );
-        JointPos(read_i32(self.bytes, at).unwrap_or(0))
+        core::array::from_fn(|k| {
+            JointPos(i32::from(
+                read_i16(self.bytes, at.saturating_add(k.saturating_mul(2))).unwrap_or(0),
+            ))
+        })
     }
 
-    /// The telescope's drift at nominal row `row`, blended between the oil
-    /// points as `points` says.
-    pub fn telescope_oil_drift_blended(&self, points: Blend, row: u32) -> JointPos {
-        let [drift, ..] = blended(points, |point| {
-            [self.telescope_oil_drift_at(point, row).0, 0, 0, 0]
-        });
-        JointPos(drift)
+    /// The drift at nominal row `row` blended between the oil points as
+    /// `points` says, per joint (the slew's 0).
+    pub fn oil_drift_blended(&self, points: Blend, row: u32) -> [JointPos; JOINT_COUNT] {
+        blended(points, |point| {
+            let drift = self.oil_drift_at(point, row);
+            core::array::from_fn(|j| {
+                j.checked_sub(OIL_DRIFT_FIRST_JOINT)
+                    .and_then(|k| drift.get(k))
+                    .map_or(0, |d| d.0)
+            })
+        })
+        .map(JointPos)
     }
 
     /// Nominal-ΔP offset at nominal row `row`, blended between the load

@@ -877,9 +877,9 @@ fn the_telescope_takes_the_oil_drift_of_the_measured_temperature() {
         load_anchors: 1,
         row_stride: 1,
         offsets: vec![vec![vec![[Pascal::from_raw(0); 4]; rows]; 2]],
-        telescope_drift: vec![
-            vec![JointPos::from_raw(0); rows],
-            vec![JointPos::from_f64(-0.02); rows],
+        drift: vec![
+            vec![[JointPos::from_raw(0); 3]; rows],
+            vec![[0.0, 0.0, -0.02].map(JointPos::from_f64); rows],
         ],
         range: (t(39.0), t(71.0)),
         sensor: crane_core::OilSensorCalibration::REFERENCE,

@@ -46,7 +46,7 @@ fn oil(rows: usize) -> OilSpec {
         load_anchors: 1,
         row_stride: 1,
         offsets: vec![vec![row(200_000), row(0), row(-300_000)]],
-        telescope_drift: vec![vec![JointPos::from_raw(0); rows]; 3],
+        drift: vec![vec![[JointPos::from_raw(0); 3]; rows]; 3],
         range: (c(19.0), c(71.0)),
         sensor: OilSensorCalibration::REFERENCE,
     }
@@ -300,20 +300,10 @@ fn malformed_oil_fields_are_refused() {
     // the windows' residual models sit between the drift rows and the CRC
     let parsed = MotionTable::parse(&good).unwrap();
     let residual = parsed.residual_bytes(0).len() * usize::from(parsed.header().estimator_count);
-    // a telescope drift beyond the format's ±64 m (the last of the 3
-    // points' drift rows, 4 B each, before the residual models)
-    assert_eq!(
-        field(
-            edit(&|b| {
-                let at = b.len() - 8 - residual;
-                b[at..at + 4].copy_from_slice(&(65i32 << 16).to_le_bytes())
-            })
-            .unwrap_err()
-        ),
-        "oil_telescope_drift"
-    );
     // an offset row beyond the format's ±2^26 Pa
-    let last_row = good.len() - 4 - residual - 3 * 4 * spec.nominal.len() - 16;
+    // (before the 3 points' drift rows, 3 × i16 each, and the residual
+    // models)
+    let last_row = good.len() - 4 - residual - 3 * 6 * spec.nominal.len() - 16;
     assert_eq!(
         field(
             edit(&|b| b[last_row + 4..last_row + 8].copy_from_slice(&(1i32 << 27).to_le_bytes()))
@@ -328,6 +318,17 @@ fn malformed_oil_fields_are_refused() {
     let mut short = common::inner_boom_map_spec();
     short.oil = oil(short.nominal.len() - 1);
     assert!(encode(&short).is_err());
+    // and a drift beyond an i16's ±0.49998 rad or m, which the format
+    // cannot hold (every i16 it can is within the positions' range)
+    let mut far = common::inner_boom_map_spec();
+    far.oil = oil(far.nominal.len());
+    far.oil.drift[2][0][1] = JointPos::from_raw(crane_core::MAX_OIL_DRIFT.raw() + 1);
+    assert_eq!(
+        encode(&far).unwrap_err(),
+        crane_core::encode::EncodeError::OilPoints
+    );
+    far.oil.drift[2][0][1] = JointPos::from_raw(-crane_core::MAX_OIL_DRIFT.raw());
+    assert!(encode(&far).is_ok());
 }
 
 /// A spec of load points at 100, 150 and 200 kg (the fixture's rows at
@@ -357,7 +358,7 @@ fn anchored(stride: u8) -> crane_core::encode::TableSpec {
         load_anchors: 2,
         row_stride: stride,
         offsets: vec![vec![row(0), row(-300_000)], vec![row(0), row(-100_000)]],
-        telescope_drift: vec![vec![JointPos::from_raw(0); rows]; 2],
+        drift: vec![vec![[JointPos::from_raw(0); 3]; rows]; 2],
         range: (c(39.0), c(71.0)),
         sensor: OilSensorCalibration::REFERENCE,
     };
@@ -411,12 +412,12 @@ fn the_offsets_are_blended_by_load_between_the_anchors() {
         );
     }
     // the stored offsets: 2 anchors × 2 points × ⌈rows / stride⌉ rows of
-    // 16 B, and the telescope's drift, 2 points × ⌈rows / stride⌉ of 4 B
+    // 16 B, and the drift, 2 points × ⌈rows / stride⌉ of 3 × 2 B
     let rows = common::inner_boom_map_spec().nominal.len();
     let size = |stride: u8| encode(&anchored(stride)).unwrap().len();
     assert_eq!(
         size(1) - size(3),
-        (4 * 16 + 2 * 4) * (rows - rows.div_ceil(3))
+        (4 * 16 + 2 * 6) * (rows - rows.div_ceil(3))
     );
     // the encoder refuses offset sets for another number of anchors, and
     // more anchors than load points
@@ -424,5 +425,67 @@ fn the_offsets_are_blended_by_load_between_the_anchors() {
         let mut bad = anchored(1);
         bad.oil.load_anchors = anchors;
         assert!(encode(&bad).is_err(), "{anchors} anchors");
+    }
+}
+
+/// The booms' oil drift (FORMAT.md "Oil points"): the fixture with oil
+/// points at 40 and 70 °C (no ΔP offsets) whose inner boom drifts
+/// +0.02 rad from its reference motion at 70 °C. With the inner boom's ΔP
+/// 350 kPa above its nominal from rest on (the map reads +0.035 rad,
+/// inside the 0.04 start tolerance) the running estimate is the nominal +
+/// 0.035 at 40 °C, + 0.055 at 70 °C and + 0.045 at 55 °C (the drift
+/// blended halfway); the deviation rule judges the map's 0.035 against the
+/// 0.05 limit at every temperature (the run finishes, though 0.055 from
+/// the plan at 70 °C), and the nominal the trim steers to is the plan's
+/// (`judged_nominal`).
+#[test]
+fn the_booms_estimate_takes_the_oil_drift_of_the_measured_temperature() {
+    let mut spec = common::inner_boom_map_spec();
+    let rows = spec.nominal.len();
+    spec.oil = OilSpec {
+        points: vec![c(40.0), c(70.0)],
+        load_anchors: 1,
+        row_stride: 1,
+        offsets: vec![vec![vec![[Pascal::from_raw(0); 4]; rows]; 2]],
+        drift: vec![
+            vec![[JointPos::from_raw(0); 3]; rows],
+            vec![[0.02, 0.0, 0.0].map(JointPos::from_f64); rows],
+        ],
+        range: (c(39.0), c(71.0)),
+        sensor: OilSensorCalibration::REFERENCE,
+    };
+    let bytes = encode(&spec).unwrap();
+    for (t, drift) in [(40.0, 0.0), (70.0, 0.02), (55.0, 0.01)] {
+        // (the stuck-channel check off: the fixture's readings are
+        // noiseless)
+        let mut ctl = common::controller(&bytes);
+        let r = at(2.35e6, t);
+        for _ in 0..200 {
+            ctl.step(&r, ENABLE);
+        }
+        assert_eq!(ctl.step(&r, START).status.state, State::Running);
+        let mut last = None;
+        for _ in 1..60u32 {
+            let out = ctl.step(&r, ENABLE);
+            if out.status.state != State::Running {
+                last = Some(out.status);
+                break;
+            }
+            let sample = out.status.sample;
+            let plan = ctl.judged_nominal()[1].to_f64();
+            assert_eq!(
+                ctl.judged_nominal(),
+                ctl.nominal_position(sample),
+                "{t} °C, sample {sample}"
+            );
+            let e = out.status.estimate.unwrap().joints[1].to_f64();
+            // (one ΔP count is 7.6 kPa: 0.76 mrad of rounding)
+            assert!(
+                (e - plan - 0.035 - drift).abs() < 8e-4,
+                "{t} °C, sample {sample}: {e} against the plan {plan} + 0.035 + {drift}"
+            );
+        }
+        let last = last.unwrap();
+        assert_eq!(last.state, State::Finished, "{t} °C: {last:?}");
     }
 }

@@ -124,8 +124,8 @@ fn table_size_per_second_at_100_hz() {
         320 + 100 * 8 + 2 * 10 * 16 + 3 * 164 + 2 * (100 * 8 + 10 * 16) + 3 * 108 + 4
     );
     // five oil points at three load anchors, an offset row every two
-    // nominal rows: 3 × 5 × 5 offset rows of 16 bytes and 5 × 5 telescope
-    // drift rows of 4
+    // nominal rows: 3 × 5 × 5 offset rows of 16 bytes and 5 × 5 drift
+    // rows of 6 (q2, q3, q4 as i16)
     let celsius = |t: i32| crane_core::Celsius::from_raw(t * crane_core::Celsius::SCALE);
     let oil_rows = 5;
     spec.oil = crane_core::encode::OilSpec {
@@ -133,7 +133,7 @@ fn table_size_per_second_at_100_hz() {
         load_anchors: 3,
         row_stride: 2,
         offsets: vec![vec![vec![[Pascal::from_raw(0); 4]; oil_rows]; 5]; 3],
-        telescope_drift: vec![vec![JointPos::from_raw(0); oil_rows]; 5],
+        drift: vec![vec![[JointPos::from_raw(0); 3]; oil_rows]; 5],
         range: (celsius(19), celsius(71)),
         sensor: crane_core::OilSensorCalibration::REFERENCE,
     };
@@ -145,7 +145,7 @@ fn table_size_per_second_at_100_hz() {
             + 3 * 164
             + 2 * (100 * 8 + 10 * 16)
             + 3 * 5 * 5 * 16
-            + 5 * 5 * 4
+            + 5 * 5 * 6
             + 3 * 108
             + 4
     );
@@ -211,10 +211,17 @@ fn structural_errors_and_their_messages() {
     assert_eq!(e, TableError::BadMagic);
     assert_eq!(e.to_string(), "not a motion table (bad magic)");
 
-    let e = edit(|b| put_u16(b, 4, 12)).unwrap_err();
+    let e = edit(|b| put_u16(b, 4, 13)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "unsupported table format version 12 (this build reads 11)"
+        "unsupported table format version 13 (this build reads 12)"
+    );
+    // a version-11 table (the telescope's oil drift alone) says to re-bake
+    // it
+    let e = edit(|b| put_u16(b, 4, 11)).unwrap_err();
+    assert!(
+        e.to_string().contains("version 11 is no longer read"),
+        "{e}"
     );
     // a version-10 table (one residual limit) says to re-bake it
     let e = edit(|b| put_u16(b, 4, 10)).unwrap_err();

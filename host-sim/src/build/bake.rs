@@ -458,8 +458,23 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// 21: table format 11, the residual limit a plane over the tip mass and
 /// the oil temperature (`residual_fit::limit`); 22: a trim table's map
 /// with the start-deviation prior, refitted `TRIM_REFITS` = 3 times
-/// (without it, once, where those refits diverge).
-pub const BAKE_REVISION: u32 = 22;
+/// (without it, once, where those refits diverge); 23: table format 12,
+/// the booms' oil drift measured with the telescope's (`oil_points.rs`).
+pub const BAKE_REVISION: u32 = 23;
+
+/// How many times a trim table's oil points are measured, each pass with
+/// the previous pass's offsets and drift in the table
+/// (`oil_points::measure`: the trim acts on the estimate, so the motion
+/// it makes at another temperature depends on them): 5. The booms' drift
+/// makes the estimate see the oil's departure, so the trim corrects it
+/// and the next pass measures a smaller one. The lab crane's trimmed
+/// parabola, the working day's 1,000 held-out runs (`crane-sim
+/// working-day`), q2 / q3 estimate RMS after 1, 2, 3, 4, 5 and 8 passes:
+/// 0.0060 / 0.0025 (4 runs stopped, `PressureOffBand`), 0.0043 / 0.0017,
+/// 0.0021 / 0.0013 (1 stopped), 0.0015 / 0.0012, 0.0014 / 0.0012 and
+/// 0.0014 / 0.0012; before the booms' drift, two passes left 28 of 100
+/// healthy runs at the heavy, cold corner stopped, three 6.
+pub const TRIM_OIL_PASSES: usize = 5;
 
 /// The load points of a bake on `crane` and the tracking sessions it asks
 /// for at each, [`TRACKING_REPEATS`] per point in load-point order: the
@@ -1272,9 +1287,8 @@ pub fn bake_with(
     if let Some(points) =
         oil_points::oil_points(crane).filter(|_| loads.varies() && settings.oil_points)
     {
-        // a trim table three times (`oil_points.rs`: two left 28 of 100
-        // healthy runs at the heavy, cold corner stopped)
-        let passes = if trim.is_some() { 3 } else { 1 };
+        // a trim table `TRIM_OIL_PASSES` times
+        let passes = if trim.is_some() { TRIM_OIL_PASSES } else { 1 };
         spec.oil = oil_points::measure(
             &spec,
             sessions,

@@ -40,10 +40,9 @@
 //! and 146 kg; the circle 94–100 at every corner. The working day with
 //! the tip mass, the oil and the zeros drawn together (`crane-sim
 //! working-day`, 1,000 runs) stopped 3, not 9, circles and 13, not 47,
-//! pile-to-bunk runs once running. A trim table is measured three times
-//! (each pass with the previous pass's offsets in the table, see
-//! [`measure`]): with two, its healthy runs at 220 kg and 20 °C finished
-//! 72 of 100, with three 94.
+//! pile-to-bunk runs once running. A trim table is measured
+//! `bake::TRIM_OIL_PASSES` = 5 times (each pass with the previous pass's
+//! offsets and drift in the table, see [`measure`]; the figures there).
 //!
 //! At rest the temperature moves the ΔP only through the leakage over the
 //! armed rest (row 0's offset), and the controller judges the tip mass's
@@ -55,6 +54,7 @@ use rayon::prelude::*;
 use crane_core::encode::{OilSpec, TableSpec};
 use crane_core::mirror::MAX_DOMAIN_PA;
 use crane_core::{Celsius, JointPos, OilSensorCalibration, Pascal, State};
+use crane_core::{MAX_OIL_DRIFT, OIL_DRIFT_JOINTS};
 
 use crate::build::load_points::Loads;
 use crate::build::sessions::{
@@ -143,9 +143,10 @@ pub fn load_anchors(loads: &Loads) -> Vec<f64> {
 
 /// The oil points of `spec` measured on `crane` (see the module doc), from
 /// runs at each of `loads`' load anchors ([`load_anchors`]) from starts
-/// within ±`offset`, `passes` times (a trim table three: each pass with the
-/// previous pass's offsets in the table, since its trim acts on the estimate,
-/// so the motion it makes at another temperature depends on the offsets).
+/// within ±`offset`, `passes` times (a trim table
+/// `bake::TRIM_OIL_PASSES`: each pass with the previous pass's offsets and
+/// drift in the table, since its trim acts on the estimate, so the motion
+/// it makes at another temperature depends on them).
 pub fn measure(
     spec: &TableSpec,
     sessions: &dyn Sessions,
@@ -166,7 +167,7 @@ pub fn measure(
                 vec![vec![[Pascal::from_raw(0); 4]; oil_rows]; points.len()];
                 anchors.len()
             ],
-            telescope_drift: vec![vec![JointPos::from_raw(0); oil_rows]; points.len()],
+            drift: vec![vec![[JointPos::from_raw(0); OIL_DRIFT_JOINTS]; oil_rows]; points.len()],
             range: (
                 Celsius::from_f64(points.first().copied().unwrap_or(0.0) - OIL_RANGE_MARGIN_C),
                 Celsius::from_f64(points.last().copied().unwrap_or(0.0) + OIL_RANGE_MARGIN_C),
@@ -228,65 +229,99 @@ pub fn measure(
             })
             .collect::<Option<_>>()
             .unwrap_or_default();
-        oil.telescope_drift = telescope_drift(&sets, temperatures.len(), row_stride);
+        oil.drift = drift_rows(&sets, temperatures.len(), row_stride);
     }
     Ok(oil)
 }
 
-/// The mean filtered ΔP [Pa] and telescope deviation from its nominal
-/// extension less the run's start offset [m] at one nominal row, over the
-/// runs that reached it.
+/// The mean filtered ΔP [Pa], booms' deviation from their nominal [rad]
+/// and telescope deviation from its nominal extension less the run's start
+/// offset [m] at one nominal row, over the runs that reached it.
 #[derive(Debug, Clone, Copy)]
 struct RowMean {
     dp: [f64; 4],
+    booms: [f64; 2],
     telescope: f64,
 }
+
+/// One nominal row's means in a set of runs (`None`: no run reached it).
+type RowSet = Option<RowMean>;
 
 /// The filtered-ΔP column of a set's row means.
 fn dp_of(rows: &[Option<RowMean>]) -> Vec<Option<[f64; 4]>> {
     rows.iter().map(|r| r.map(|r| r.dp)).collect()
 }
 
-/// The telescope drift rows of every oil point: per offset row, the mean
-/// over the load anchors and the `stride` nominal rows it stands for of
-/// the telescope's deviation from its plan at the point, each run's start
-/// offset taken out (the anchors' sets in `sets`, `per_anchor` each: the
-/// reference, then every point). That is the open-loop motion's own
-/// departure from the plan (the feed-forward does not carry the telescope
-/// exactly: on fleet crane 1's circle, baked on it, 2 mm on average) and
-/// the oil's (the lab crane's pile-to-bunk runs 8 mm ahead of its 40 °C
-/// motion at 20 °C and 11 mm behind at 70 °C), neither of which the
-/// pressures see. Neither depends on the load (at 72, 146 and 220 kg the
-/// same within 0.3 mm), so the anchors' runs are pooled; each value is
-/// held to the format's ±64 m.
-fn telescope_drift(
+/// The drift rows of every oil point (FORMAT.md "Oil points"): per offset
+/// row, the mean over the load anchors and the `stride` nominal rows it
+/// stands for, of
+///
+/// - the booms' deviation from their nominal at the point less at the
+///   reference (the same starts): how far the oil moves the booms from the
+///   motion the map was fitted on. The offsets take the ΔP of that out
+///   with the friction's, so without it the map reads the crane at the
+///   reference's motion: on the lab crane's library at 146 kg and 20 or
+///   70 °C, with the drift rows zeroed, the booms' estimate was biased
+///   1.0–6.4 mrad RMS, about their departure (1.0–5.8), and with them
+///   0.4–2.2 (`cargo run --release -p crane-sim --example oil_drift`);
+/// - the telescope's deviation from its plan at the point, each run's
+///   start offset taken out: the open-loop motion's own departure from
+///   the plan (the feed-forward does not carry the telescope exactly: on
+///   fleet crane 1's circle, baked on it, 2 mm on average) and the oil's
+///   (the lab crane's pile-to-bunk runs 8 mm ahead of its 40 °C motion at
+///   20 °C and 11 mm behind at 70 °C), neither of which the pressures see.
+///
+/// Neither depends much on the load (the telescope's the same within 0.3
+/// mm at 72, 146 and 220 kg; the booms' within 0.5 mrad RMS on the
+/// parabolas and pile-to-bunk, 1–2 on the circle's outer boom), so the
+/// anchors' runs are pooled. `sets` holds the anchors' sets, `per_anchor`
+/// each: the reference, then every point. Each value is held to the
+/// format's ±[`MAX_OIL_DRIFT`].
+fn drift_rows(
     sets: &[Vec<Option<RowMean>>],
     per_anchor: usize,
     stride: u8,
-) -> Vec<Vec<JointPos>> {
+) -> Vec<Vec<[JointPos; OIL_DRIFT_JOINTS]>> {
     let points = per_anchor.saturating_sub(1);
     (1..=points)
         .map(|point| {
-            // each anchor's row means at this point
-            let deviations: Vec<&Vec<Option<RowMean>>> = sets
+            // each anchor's (reference, point) row means
+            let pairs: Vec<(&[RowSet], &[RowSet])> = sets
                 .chunks(per_anchor)
-                .filter_map(|at_anchor| at_anchor.get(point))
+                .filter_map(|at_anchor| {
+                    Some((
+                        at_anchor.first()?.as_slice(),
+                        at_anchor.get(point)?.as_slice(),
+                    ))
+                })
                 .collect();
-            let rows = deviations.first().map_or(0, |d| d.len());
+            let rows = pairs.first().map_or(0, |(_, d)| d.len());
             let stride = usize::from(stride.max(1));
             (0..rows.div_ceil(stride))
                 .map(|row| {
-                    let reached: Vec<f64> = deviations
-                        .iter()
-                        .flat_map(|d| d.iter().skip(row * stride).take(stride).flatten())
-                        .map(|m| m.telescope)
-                        .collect();
-                    let mean = if reached.is_empty() {
-                        0.0
-                    } else {
-                        reached.iter().sum::<f64>() / reached.len() as f64
-                    };
-                    JointPos::from_f64(mean.clamp(-64.0, 64.0))
+                    let nominal_rows = row * stride..(row * stride + stride).min(rows);
+                    let mut sum = [0.0f64; OIL_DRIFT_JOINTS];
+                    let mut n = [0usize; OIL_DRIFT_JOINTS];
+                    for (reference, at_t) in &pairs {
+                        for r in nominal_rows.clone() {
+                            let (Some(Some(t)), reference) = (at_t.get(r), reference.get(r)) else {
+                                continue;
+                            };
+                            if let Some(Some(reference)) = reference {
+                                for k in 0..2 {
+                                    sum[k] += t.booms[k] - reference.booms[k];
+                                    n[k] += 1;
+                                }
+                            }
+                            sum[2] += t.telescope;
+                            n[2] += 1;
+                        }
+                    }
+                    let limit = MAX_OIL_DRIFT.to_f64();
+                    std::array::from_fn(|k| {
+                        let mean = if n[k] == 0 { 0.0 } else { sum[k] / n[k] as f64 };
+                        JointPos::from_f64(mean.clamp(-limit, limit))
+                    })
                 })
                 .collect()
         })
@@ -344,6 +379,7 @@ fn mean_rows(
     rows: usize,
 ) -> Result<Vec<Option<RowMean>>, SimError> {
     let mut sum = vec![[0.0f64; 4]; rows];
+    let mut booms = vec![[0.0f64; 2]; rows];
     let mut telescope = vec![0.0f64; rows];
     let mut n = vec![0u32; rows];
     // every run asked before the first error is returned
@@ -380,12 +416,17 @@ fn mean_rows(
                 continue;
             };
             let row = (sample / stride) as usize;
-            if let (Some(s), Some(q4), Some(k)) =
-                (sum.get_mut(row), telescope.get_mut(row), n.get_mut(row))
-            {
+            if let (Some(s), Some(b), Some(q4), Some(k)) = (
+                sum.get_mut(row),
+                booms.get_mut(row),
+                telescope.get_mut(row),
+                n.get_mut(row),
+            ) {
                 for (acc, v) in s.iter_mut().zip(tick.filtered_dp) {
                     *acc += f64::from(v);
                 }
+                b[0] += tick.q[1] - nominal[1];
+                b[1] += tick.q[2] - nominal[2];
                 *q4 += tick.q[3] - nominal[3] - start_offset;
                 *k += 1;
             }
@@ -393,11 +434,13 @@ fn mean_rows(
     }
     Ok(sum
         .into_iter()
+        .zip(booms)
         .zip(telescope)
         .zip(n)
-        .map(|((s, q4), k)| {
+        .map(|(((s, b), q4), k)| {
             (k > 0).then(|| RowMean {
                 dp: s.map(|v| v / f64::from(k)),
+                booms: b.map(|v| v / f64::from(k)),
                 telescope: q4 / f64::from(k),
             })
         })

@@ -440,17 +440,19 @@ fn a_heavy_trimmed_crane_started_near_the_booms_corner_stays_in_its_band() {
     }
 }
 
-/// The telescope's drift a fresh pile-to-bunk table stores (core/FORMAT.md
-/// "Oil points") is what the crane does: on held-out runs (seeds the bake
-/// never used, 110 kg, a load between its anchors) the telescope's mean
-/// deviation from its plan, each run's start offset taken out, at 20, 40
-/// and 70 °C is within 1.5 mm of the table's drift at that oil point at
-/// every row, where the drift itself reaches 5 mm or more at 20 and 70 °C.
-/// And the controller uses it: the telescope's estimate on those runs is
-/// within the issue's 5 mm RMS (with the drift zeroed in the table, the
-/// 70 °C runs' estimate is not).
+/// The oil drift a fresh pile-to-bunk table stores (core/FORMAT.md "Oil
+/// points") is what the crane does, on held-out runs (seeds the bake never
+/// used, 110 kg, a load between its anchors) at 20, 40 and 70 °C, at every
+/// row: the telescope's mean deviation from its plan, each run's start
+/// offset taken out, within 1.5 mm of the table's, where it reaches 5 mm or
+/// more at 20 and 70 °C; the booms' mean deviation less the same runs' at
+/// the 40 °C reference within 1.5 mrad, where the inner boom's reaches
+/// 5 mrad or more at 70 °C. And the controller uses it: the estimate of
+/// every observed joint on those runs is within the issue's 0.005 RMS;
+/// with the drift zeroed in the table, the 70 °C runs' telescope and inner
+/// boom estimates are not.
 #[test]
-fn the_telescope_oil_drift_in_the_table_is_the_cranes() {
+fn the_oil_drift_in_the_table_is_the_cranes() {
     use crane_sim::sim::conditions::Conditions;
     let s = setup();
     let b = baked(&s, "pile-to-bunk", &BakeSettings::default());
@@ -458,70 +460,86 @@ fn the_telescope_oil_drift_in_the_table_is_the_cranes() {
     let stride = u32::from(table.header().nominal_stride);
     let params = PlantParams::default_lab();
     let seeds = [0xD81F_0001u64, 0xD81F_0002, 0xD81F_0003, 0xD81F_0004];
-    // per tick: (row, mean telescope deviation, estimate error squared)
-    let runs_at = |oil: Option<f64>, bytes: &[u8]| {
+    // per row the mean deviation of q2, q3 (from the plan) and q4 (less
+    // its start offset); the estimate RMS of q2, q3, q4
+    let runs_at = |oil: f64, bytes: &[u8]| {
         let c = Conditions {
             payload_kg: Some(110.0),
-            oil_temperature_c: oil,
+            oil_temperature_c: Some(oil),
             ..Conditions::default()
         };
         let plant = s.lab.under(&c, &params, "").unwrap().plant;
-        let mut deviation = std::collections::BTreeMap::<u32, (f64, u32)>::new();
-        let (mut squared, mut ticks) = (0.0, 0usize);
+        let mut deviation = std::collections::BTreeMap::<u32, ([f64; 3], u32)>::new();
+        let (mut squared, mut ticks) = ([0.0; 3], 0usize);
         for seed in seeds {
             let start = crane_sim::build::sessions::seeded_start(seed, 0.02);
             let mut sensors = s.lab.sensors(seed);
             let log = replay(bytes, &plant, &mut sensors, start, &Scenario::NOMINAL).unwrap();
-            assert_eq!(
-                log.final_state,
-                State::Finished,
-                "{oil:?}: {:?}",
-                log.events
-            );
+            assert_eq!(log.final_state, State::Finished, "{oil}: {:?}", log.events);
             let mut start_offset = None;
             for t in &log.ticks {
                 let (Some(n), Some(e), Some(k)) = (t.q_nominal, t.estimate, t.sample) else {
                     continue;
                 };
                 let start_offset = *start_offset.get_or_insert(t.q[3] - n[3]);
-                squared += (e[3] - t.q[3]).powi(2);
+                for (j, sq) in squared.iter_mut().enumerate() {
+                    *sq += (e[j + 1] - t.q[j + 1]).powi(2);
+                }
                 ticks += 1;
                 if k % stride == 0 {
                     let d = deviation.entry(k / stride).or_default();
-                    d.0 += t.q[3] - n[3] - start_offset;
+                    d.0[0] += t.q[1] - n[1];
+                    d.0[1] += t.q[2] - n[2];
+                    d.0[2] += t.q[3] - n[3] - start_offset;
                     d.1 += 1;
                 }
             }
         }
         let mean = deviation
             .into_iter()
-            .map(|(row, (sum, n))| (row, sum / f64::from(n)))
-            .collect::<Vec<_>>();
-        (mean, (squared / ticks as f64).sqrt())
+            .map(|(row, (sum, n))| (row, sum.map(|v| v / f64::from(n))))
+            .collect::<std::collections::BTreeMap<_, _>>();
+        (mean, squared.map(|v| (v / ticks as f64).sqrt()))
     };
     let points = table.header().oil.points;
+    let (reference, _) = runs_at(40.0, &b.table);
     for (point, oil) in [(0u8, 20.0), (2, 40.0), (4, 70.0)] {
         assert!((points[usize::from(point)].to_f64() - oil).abs() < 1e-6);
-        let (at_oil, rms) = runs_at(Some(oil), &b.table);
-        let mut largest = 0.0f64;
+        let (at_oil, rms) = runs_at(oil, &b.table);
+        let mut largest = [0.0f64; 3];
         for (row, d) in &at_oil {
-            let stored = table.telescope_oil_drift_at(point, *row).to_f64();
-            largest = largest.max(stored.abs());
-            assert!(
-                (d - stored).abs() < 1.5e-3,
-                "{oil} °C row {row}: the crane drifts {d:.4} m, the table says {stored:.4}"
-            );
+            let stored = table.oil_drift_at(point, *row).map(|v| v.to_f64());
+            let crane = [d[0] - reference[row][0], d[1] - reference[row][1], d[2]];
+            for j in 0..3 {
+                largest[j] = largest[j].max(stored[j].abs());
+                assert!(
+                    (crane[j] - stored[j]).abs() < 1.5e-3,
+                    "{oil} °C row {row} q{}: the crane drifts {:.4}, the table says {:.4}",
+                    j + 2,
+                    crane[j],
+                    stored[j]
+                );
+            }
         }
         assert!(
-            oil == 40.0 || largest >= 5e-3,
-            "{oil} °C: the drift is only {largest:.4} m"
+            oil == 40.0 || largest[2] >= 5e-3,
+            "{oil} °C: the telescope's drift is only {:.4} m",
+            largest[2]
         );
-        assert!(rms <= 5e-3, "{oil} °C: telescope estimate {rms:.4} m RMS");
+        assert!(
+            oil != 70.0 || largest[0] >= 5e-3,
+            "{oil} °C: the inner boom's drift is only {:.4} rad",
+            largest[0]
+        );
+        assert!(
+            rms.iter().all(|r| *r <= 5e-3),
+            "{oil} °C: estimate RMS q2 / q3 / q4 {rms:.4?}"
+        );
     }
     let mut zeroed = b.table.clone();
-    // five oil points' rows of 4 bytes
+    // five oil points' rows of 3 × 2 bytes
     let drift_bytes = 5
-        * 4
+        * 6
         * crane_core::table::oil_row_count(
             usize::try_from(table_rows(&table)).unwrap(),
             usize::from(table.header().oil.row_stride),
@@ -532,8 +550,11 @@ fn the_telescope_oil_drift_in_the_table_is_the_cranes() {
     let end = zeroed.len() - 4 - residual;
     zeroed[end - drift_bytes..end].fill(0);
     crane_core::encode::fix_crc(&mut zeroed);
-    let (_, without) = runs_at(Some(70.0), &zeroed);
-    assert!(without > 5e-3, "without the drift: {without:.4} m RMS");
+    let (_, without) = runs_at(70.0, &zeroed);
+    assert!(
+        without[0] > 5e-3 && without[2] > 5e-3,
+        "without the drift: estimate RMS q2 / q3 / q4 {without:.4?}"
+    );
 }
 
 /// Nominal rows of `table`.
