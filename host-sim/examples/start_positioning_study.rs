@@ -52,6 +52,14 @@ fn tip(log: &ReplayLog) -> Tip {
     }
 }
 
+/// One healthy draw played as drawn and with the booms positioned, and
+/// the rest estimate's error on q2 and q3 [rad].
+struct Healthy {
+    as_drawn: Tip,
+    positioned: Tip,
+    rest_error: [f64; 2],
+}
+
 /// `draw` with its booms moved by what the rest estimate read on `log`'s
 /// first running tick (the start check's estimate), and that estimate's
 /// error on q2 and q3 [rad].
@@ -92,39 +100,41 @@ fn main() {
         let table =
             crane_sim::build::library::table(std::path::Path::new("motions/library"), motion)
                 .expect("the committed library (run from the repository root)");
-        // (as drawn, positioned, the rest estimate's error)
-        let healthy: Vec<(Tip, Tip, [f64; 2])> = (0..HEALTHY_RUNS)
+        let healthy: Vec<Healthy> = (0..HEALTHY_RUNS)
             .into_par_iter()
             .filter_map(|run| {
                 let d = draw(&crane, &envelope, Vary::ALL, run);
                 let log = play(&table, &crane, &nominal, &d, Vec::new());
                 let (moved, error) = positioned(&d, &log)?;
                 let after = play(&table, &crane, &nominal, &moved, Vec::new());
-                Some((tip(&log), tip(&after), error))
+                Some(Healthy {
+                    as_drawn: tip(&log),
+                    positioned: tip(&after),
+                    rest_error: error,
+                })
             })
             .collect();
-        let largest =
-            |f: &dyn Fn(&(Tip, Tip, [f64; 2])) -> f64| healthy.iter().map(f).fold(0.0, f64::max);
-        let past = |f: &dyn Fn(&(Tip, Tip, [f64; 2])) -> f64| {
-            healthy.iter().filter(|h| f(h) >= TIP_BOUND_M).count()
-        };
+        let largest = |f: &dyn Fn(&Healthy) -> f64| healthy.iter().map(f).fold(0.0, f64::max);
+        let past =
+            |f: &dyn Fn(&Healthy) -> f64| healthy.iter().filter(|h| f(h) >= TIP_BOUND_M).count();
         let rms = |k: usize| {
-            (healthy.iter().map(|h| h.2[k].powi(2)).sum::<f64>() / healthy.len().max(1) as f64)
+            (healthy.iter().map(|h| h.rest_error[k].powi(2)).sum::<f64>()
+                / healthy.len().max(1) as f64)
                 .sqrt()
         };
         println!(
             "{motion}: {} healthy runs started; as drawn: tip at the start up to {:.0} mm, over the run {:.0}, {} past 0.15 m; booms positioned: {:.0}, {:.0}, {}; rest estimate error q2 / q3 RMS {:.4} / {:.4}, largest {:.4} / {:.4} rad",
             healthy.len(),
-            largest(&|h| h.0.start) * 1e3,
-            largest(&|h| h.0.max) * 1e3,
-            past(&|h| h.0.max),
-            largest(&|h| h.1.start) * 1e3,
-            largest(&|h| h.1.max) * 1e3,
-            past(&|h| h.1.max),
+            largest(&|h| h.as_drawn.start) * 1e3,
+            largest(&|h| h.as_drawn.max) * 1e3,
+            past(&|h| h.as_drawn.max),
+            largest(&|h| h.positioned.start) * 1e3,
+            largest(&|h| h.positioned.max) * 1e3,
+            past(&|h| h.positioned.max),
             rms(0),
             rms(1),
-            largest(&|h| h.2[0].abs()),
-            largest(&|h| h.2[1].abs()),
+            largest(&|h| h.rest_error[0].abs()),
+            largest(&|h| h.rest_error[1].abs()),
         );
         let samples = crane_core::MotionTable::parse(&table)
             .expect("a table")
