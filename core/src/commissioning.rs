@@ -702,7 +702,9 @@ impl Tracker {
         pressures: &SensorReadings,
     ) -> Result<[i64; JOINT_COUNT], TrackingFault> {
         let calibration = SensorCalibration::REFERENCE;
-        let dp = calibration.differential_pressures(pressures);
+        // the paper's ΔP: its high-frequency part is what the damping
+        // acts on, and the chambers' level does not move it
+        let dp = calibration.differential_pressures(pressures, &crate::sensor::PLAIN_DP);
         let mut out = [0i64; JOINT_COUNT];
         let channels = pressures.counts.chunks_exact(2).zip((0u8..).step_by(2));
         for (((out, joint), dp), (pair, first)) in

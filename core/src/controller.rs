@@ -798,7 +798,8 @@ impl<'a> Controller<'a> {
     /// The ΔP offsets of a complete zeroing whose every channel is within
     /// the bound, or the fault.
     fn zero_offsets(&self, zero: &KeyOnZero) -> Result<[Pascal; JOINT_COUNT], Fault> {
-        zero.offsets(&self.table.header().sensor, self.max_zero_offset)
+        let h = self.table.header();
+        zero.offsets(&h.sensor, &h.area_ratio_q15, self.max_zero_offset)
             .map_err(|refusal| match refusal {
                 ZeroRefusal::Incomplete => Fault::NotZeroed,
                 ZeroRefusal::OutOfRange { channel, counts } => {
@@ -1106,7 +1107,8 @@ impl<'a> Controller<'a> {
         let sensor_fault = calibration
             .first_invalid(sensors)
             .map(|(channel, counts)| Fault::SensorOutOfRange { channel, counts });
-        let mut dp = calibration.differential_pressures(sensors);
+        let mut dp =
+            calibration.differential_pressures(sensors, &self.table.header().area_ratio_q15);
         for (p, z) in dp.iter_mut().zip(self.dp_zero) {
             p.0 = p.0.saturating_sub(z.0);
         }

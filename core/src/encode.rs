@@ -299,6 +299,10 @@ pub struct TableSpec {
     pub dp_allowed: [(Pascal, Pascal); JOINT_COUNT],
     /// Pressure sensor calibration.
     pub sensor: SensorCalibration,
+    /// Each actuator's area ratio κ = A_B/A_A, Q15 (1 … 2¹⁵): the table's
+    /// ΔP is P_A − κ·P_B (`crate::sensor::PLAIN_DP`: the paper's P_A −
+    /// P_B).
+    pub area_ratio_q15: [u16; JOINT_COUNT],
     /// The estimator.
     pub estimator: EstimatorSpec,
     /// Bit j: the pressures carry information on joint j.
@@ -767,6 +771,13 @@ fn put_supervision(bytes: &mut [u8], spec: &TableSpec) {
         offset::SENSOR_ZERO,
         &spec.sensor.zero_counts.to_le_bytes(),
     );
+    for (j, kappa) in spec.area_ratio_q15.iter().enumerate() {
+        put(
+            bytes,
+            offset::AREA_RATIOS.saturating_add(j.saturating_mul(2)),
+            &kappa.to_le_bytes(),
+        );
+    }
     put(
         bytes,
         offset::SENSOR_VALID_MIN,

@@ -112,7 +112,10 @@ pub use fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
 pub use load::{Blend, LoadModel};
 pub use oil::{OilModel, MAX_OIL_DRIFT, OIL_DRIFT_FIRST_JOINT, OIL_DRIFT_JOINTS};
 pub use safety::SafetyLimits;
-pub use sensor::{OilSensorCalibration, SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
+pub use sensor::{
+    OilSensorCalibration, SensorCalibration, SensorReadings, AREA_RATIO_BITS, AREA_RATIO_ONE,
+    PLAIN_DP, PRESSURE_CHANNELS,
+};
 pub use table::{MotionTable, TableError};
 pub use trim::{ControlMode, TrimParams};
 

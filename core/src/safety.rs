@@ -192,11 +192,12 @@ impl SafetyLimits {
         // 1/8 of the start tolerance: an accepted start and a refused one
         // differ by at least the tolerance, so a window whose whole band
         // moves the estimate by an eighth of it reads them nearly alike.
-        // The lab library's least sensitive window moves q3 by 0.18 of
-        // its tolerance (parabola; the median window 1.2–11.6 times it;
-        // `cargo test -p crane-core --all-features --test safety_bounds --
-        // --nocapture` prints them), so the bound refuses a table whose
-        // gains a bake shrank eightfold or zeroed
+        // The lab library's least sensitive window moves q2 by 0.27 of
+        // its tolerance (the trimmed parabola; the median window 0.89–6.62
+        // times it; `cargo test -p crane-core --all-features --test
+        // safety_bounds -- --nocapture` prints them), so the bound refuses
+        // that table's gains shrunk 2.2-fold, the circle's 17-fold, and
+        // zeroed gains
         min_window_span_q8: 32,
     };
 

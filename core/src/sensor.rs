@@ -4,8 +4,12 @@
 //!
 //! Channel layout: channel 2·i is chamber A (piston side) of actuator i,
 //! channel 2·i + 1 its chamber B (rod side); actuators in joint order
-//! (slew, inner boom, outer boom, telescope), so ΔP_i = P_{2i} − P_{2i+1}
-//! (eq. 18).
+//! (slew, inner boom, outer boom, telescope). The ΔP every estimate and
+//! rule reads is the force-equivalent one, ΔP_i = P_{2i} − κ_i·P_{2i+1}
+//! with κ_i = A_B/A_A the actuator's area ratio from the table (its
+//! force over the piston area, whatever level the chambers hold it at);
+//! with κ = 1, the paper's ΔP = P_A − P_B (eq. 18), which the
+//! commissioning tracker damps on.
 //!
 //! Conversion: P \[Pa\] = (counts − zero_counts) · pa_per_count_q16 / 2¹⁶,
 //! rounded to nearest. The reference sensor (see [`SensorCalibration::REFERENCE`])
@@ -30,9 +34,10 @@ use crate::JOINT_COUNT;
 /// `delta` counts with `frac_bits` fractional bits times `factor_q16`
 /// (units per count × 2¹⁶), rounded to nearest and saturated to i32: every
 /// count conversion of the transducers, one multiply and one shift. Every
-/// caller keeps the product below 2⁵⁶, so nothing wraps: the pressures'
-/// |delta| < 2^(16 + frac_bits) with frac_bits 0 or 8 and a factor below
-/// 2³²; the oil's |delta| < 2³² (Q16 counts) with a factor of at most 2²⁴.
+/// caller keeps the product below 2⁶¹, so nothing wraps: the pressures'
+/// |delta| < 2^(13 + frac_bits) with frac_bits 0, 8 or 15 (the
+/// force-equivalent ΔP's Q15 counts: below 2²⁸) and a factor below 2³²;
+/// the oil's |delta| < 2³² (Q16 counts) with a factor of at most 2²⁴.
 pub(crate) fn scale_counts(delta: i64, factor_q16: u32, frac_bits: u32) -> i32 {
     let shift = frac_bits.saturating_add(16);
     let half = 1i64.wrapping_shl(shift.saturating_sub(1));
@@ -46,6 +51,16 @@ pub(crate) fn scale_counts(delta: i64, factor_q16: u32, frac_bits: u32) -> i32 {
 
 /// Pressure channels: two chambers per actuator.
 pub const PRESSURE_CHANNELS: usize = 2 * JOINT_COUNT;
+
+/// Fractional bits of an area ratio κ = A_B/A_A (a table's, per actuator).
+pub const AREA_RATIO_BITS: u32 = 15;
+
+/// The area ratio 1 (2¹⁵): equal areas (the slew's rotary motor), or the
+/// paper's ΔP = P_A − P_B for any actuator.
+pub const AREA_RATIO_ONE: u16 = 1 << AREA_RATIO_BITS;
+
+/// κ = 1 on every actuator: the paper's ΔP = P_A − P_B (eq. 18).
+pub const PLAIN_DP: [u16; JOINT_COUNT] = [AREA_RATIO_ONE; JOINT_COUNT];
 
 /// One tick's raw ADC counts of every chamber sensor.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -163,17 +178,32 @@ impl SensorCalibration {
             .map(|(c, ch)| (ch, *c))
     }
 
-    /// ΔP = P_A − P_B of every actuator (eq. 18) from the difference of
-    /// the counts, (c_A − c_B)·(Pa per count × 2¹⁶)/2¹⁶ rounded to nearest,
-    /// saturated to i32: the zero offset cancels, so one multiply and one
-    /// rounding per actuator (within 1 Pa of the difference of the two
-    /// rounded pressures).
-    pub fn differential_pressures(&self, readings: &SensorReadings) -> [Pascal; JOINT_COUNT] {
+    /// The force-equivalent ΔP = P_A − κ·P_B of every actuator, κ its area
+    /// ratio `area_ratio_q15` (Q15, 1 … 2¹⁵; [`PLAIN_DP`]: the paper's
+    /// P_A − P_B, eq. 18), from the counts: ((c_A − z)·2¹⁵ − κ·(c_B − z))
+    /// × (Pa per count × 2¹⁶) / 2³¹ rounded to nearest, saturated to i32
+    /// (|Q15 counts| < 2²⁸ and a factor below 2³²: below 2⁶⁰). With κ = 1
+    /// the zero offset cancels, (c_A − c_B)·(Pa per count) in one rounding,
+    /// within 1 Pa of the difference of the two rounded pressures.
+    pub fn differential_pressures(
+        &self,
+        readings: &SensorReadings,
+        area_ratio_q15: &[u16; JOINT_COUNT],
+    ) -> [Pascal; JOINT_COUNT] {
         let mut dp = [Pascal(0); JOINT_COUNT];
-        for (out, pair) in dp.iter_mut().zip(readings.counts.chunks_exact(2)) {
+        let zero = i64::from(self.zero_counts);
+        for ((out, pair), kappa) in dp
+            .iter_mut()
+            .zip(readings.counts.chunks_exact(2))
+            .zip(area_ratio_q15)
+        {
             if let [a, b] = pair {
-                let diff = i64::from(*a).wrapping_sub(i64::from(*b));
-                *out = Pascal(scale_counts(diff, self.pa_per_count_q16, 0));
+                let a = i64::from(*a).wrapping_sub(zero);
+                let b = i64::from(*b).wrapping_sub(zero);
+                let q15 = a
+                    .wrapping_shl(AREA_RATIO_BITS)
+                    .wrapping_sub(i64::from(*kappa).wrapping_mul(b));
+                *out = Pascal(scale_counts(q15, self.pa_per_count_q16, AREA_RATIO_BITS));
             }
         }
         dp
@@ -253,7 +283,7 @@ mod tests {
         };
         r.counts[2] = 1720; // actuator 1, chamber A
         r.counts[3] = 1065; // actuator 1, chamber B
-        let dp = c.differential_pressures(&r);
+        let dp = c.differential_pressures(&r, &PLAIN_DP);
         // 655 counts × 7631.2576 Pa = 4 998 473.7 Pa, and within 1 Pa of the
         // difference of the two pressures
         assert_eq!(dp[1].0, 4_998_474);
@@ -262,6 +292,44 @@ mod tests {
         // B above A: negative, rounded to nearest
         r.counts[6] = 500;
         r.counts[7] = 501;
-        assert_eq!(c.differential_pressures(&r)[3], Pascal(-7631));
+        assert_eq!(c.differential_pressures(&r, &PLAIN_DP)[3], Pascal(-7631));
+    }
+
+    /// The force-equivalent ΔP at κ = 0.6 (19 661 / 2¹⁵): actuator 1 at
+    /// 10 MPa in A and 5 MPa in B reads 10 − 0.6·5 = 7 MPa, as the same
+    /// force held at A 8 MPa, B 1.667 MPa does (to within a count's
+    /// rounding, 7.6 kPa, of each pressure), where the paper's ΔP reads
+    /// 5 and 6.33 MPa.
+    #[test]
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    fn the_force_equivalent_dp_does_not_see_the_chambers_level() {
+        let c = SensorCalibration::REFERENCE;
+        let counts = |p: f64| (410.0 + p / 7631.2576).round() as u16;
+        let kappa = [AREA_RATIO_ONE, 19_661, AREA_RATIO_ONE, AREA_RATIO_ONE];
+        let read = |pa: f64, pb: f64| {
+            let mut r = SensorReadings {
+                counts: [410; 8],
+                oil_counts: 0,
+            };
+            r.counts[2] = counts(pa);
+            r.counts[3] = counts(pb);
+            (
+                c.differential_pressures(&r, &kappa)[1].0,
+                c.differential_pressures(&r, &PLAIN_DP)[1].0,
+            )
+        };
+        let (high, plain_high) = read(10e6, 5e6);
+        let (low, plain_low) = read(8e6, 5e6 / 3.0);
+        assert!((high - 7_000_000).abs() < 8_000, "{high}");
+        assert!((low - 7_000_000).abs() < 8_000, "{low}");
+        assert!((plain_high - 5_000_000).abs() < 8_000, "{plain_high}");
+        assert!((plain_low - 6_333_333).abs() < 8_000, "{plain_low}");
+        // the vented sensors read 0 at any κ
+        let mut vented = SensorReadings {
+            counts: [410; 8],
+            oil_counts: 0,
+        };
+        vented.counts[3] = 410;
+        assert_eq!(c.differential_pressures(&vented, &kappa)[1], Pascal(0));
     }
 }

@@ -1,5 +1,5 @@
-//! The motion table, format version 12 (byte layout in `core/FORMAT.md`):
-//! a validating, zero-copy reader over `&[u8]`. Version 1 to 11 tables are
+//! The motion table, format version 13 (byte layout in `core/FORMAT.md`):
+//! a validating, zero-copy reader over `&[u8]`. Version 1 to 12 tables are
 //! refused with [`TableError::UnsupportedVersion`] (version 1 has no
 //! pressure filter, no nominal ΔP and no provenance; version 2 stores every
 //! pressure-map window at full size; version 3 has no control mode;
@@ -7,7 +7,8 @@
 //! points; version 6's oil offsets are measured at one load; version 7 has
 //! no telescope reference switch; version 8 no telescope oil drift;
 //! version 9 no pressure residual; version 10 one residual limit for
-//! every condition; version 11 no booms' oil drift): re-bake them.
+//! every condition; version 11 no booms' oil drift; version 12 the
+//! paper's ΔP, not the force-equivalent one): re-bake them.
 //!
 //! [`MotionTable::parse`] checks the structure (magic, version, lengths),
 //! the CRC-32 and every value's documented range before it returns, so the
@@ -21,16 +22,16 @@ use heapless::Vec;
 
 use crate::fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
 use crate::load::{blended, Blend, LoadModel, MAX_LOAD_POINTS};
-use crate::oil::{OilModel, MAX_OIL_POINTS, OIL_DRIFT_FIRST_JOINT, OIL_DRIFT_JOINTS};
+use crate::oil::{OilModel, MAX_OIL_POINTS, OIL_DRIFT_JOINTS};
 use crate::sensor::{OilSensorCalibration, SensorCalibration, PRESSURE_CHANNELS};
 use crate::JOINT_COUNT;
 
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 12;
+pub const FORMAT_VERSION: u16 = 13;
 /// Size of the fixed header \[bytes\].
-pub const HEADER_LEN: usize = 320;
+pub const HEADER_LEN: usize = 328;
 /// Bytes of the provenance fingerprint in the header.
 pub const FINGERPRINT_LEN: usize = 16;
 /// Most pressure-map windows a table may hold (rest window included).
@@ -125,6 +126,7 @@ pub mod offset {
     /// per the oil temperature over their spans (`residual::LimitPlane`).
     pub const RESIDUAL_LIMIT_SLOPES: usize = 314;
     pub const OIL_SENSOR_PER_COUNT: usize = 316;
+    pub const AREA_RATIOS: usize = 320;
 }
 
 /// Field offsets inside an estimator segment (estimator kind 1).
@@ -427,6 +429,10 @@ impl fmt::Display for TableError {
                 f,
                 "table format version 10 is no longer read (one pressure-residual limit for every condition): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
             ),
+            TableError::UnsupportedVersion { found: 12 } => write!(
+                f,
+                "table format version 12 is no longer read (the paper's ΔP, not the force-equivalent one): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
             TableError::UnsupportedVersion { found: 11 } => write!(
                 f,
                 "table format version 11 is no longer read (no booms' oil drift): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
@@ -506,6 +512,10 @@ pub(crate) fn inverse_span(low: Pascal, high: Pascal) -> u64 {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct TableHeader {
+    /// Each actuator's area ratio κ = A_B/A_A, Q15 (1 … 2¹⁵): the ΔP every
+    /// estimate and rule reads is P_A − κ·P_B
+    /// ([`SensorCalibration::differential_pressures`]).
+    pub area_ratio_q15: [u16; JOINT_COUNT],
     /// Period between samples \[µs\].
     pub table_period_us: u32,
     /// Samples (≥ 2).
@@ -1160,7 +1170,18 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
         "sensor.valid_range",
     )?;
     check(sensor.pa_per_count_q16 > 0, "sensor.pa_per_count_q16")?;
+    let mut area_ratio_q15 = [0u16; JOINT_COUNT];
+    for (j, slot) in area_ratio_q15.iter_mut().enumerate() {
+        *slot = r.u16(offset::AREA_RATIOS.saturating_add(j.saturating_mul(2)))?;
+    }
+    check(
+        area_ratio_q15
+            .iter()
+            .all(|k| (1..=crate::sensor::AREA_RATIO_ONE).contains(k)),
+        "area_ratio",
+    )?;
     let header = TableHeader {
+        area_ratio_q15,
         table_period_us,
         sample_count: layout.sample_count,
         nominal_stride: layout.nominal_stride,
@@ -1717,37 +1738,49 @@ impl<'a> MotionTable<'a> {
     /// telescope from its plan, its start offset taken out (FORMAT.md "Oil
     /// points").
     pub fn oil_drift_at(&self, point: u8, row: u32) -> [JointPos; OIL_DRIFT_JOINTS] {
-        let oil = &self.header.oil;
-        if !oil.reads_temperature() || point >= oil.count {
+        if !self.header.oil.reads_temperature() {
             return [JointPos(0); OIL_DRIFT_JOINTS];
         }
-        let at = self
-            .drift_at
-            .saturating_add(self.drift_stride.saturating_mul(usize::from(point)))
-            .saturating_add(
-                usize::try_from(self.oil_row(row))
-                    .unwrap_or(0)
-                    .saturating_mul(OIL_DRIFT_JOINTS * 2),
-            );
-        core::array::from_fn(|k| {
-            JointPos(i32::from(
-                read_i16(self.bytes, at.saturating_add(k.saturating_mul(2))).unwrap_or(0),
-            ))
-        })
+        let [_, rows @ ..] = self.drift_row(self.drift_row_at(row), point);
+        rows.map(JointPos)
     }
 
     /// The drift at nominal row `row` blended between the oil points as
     /// `points` says, per joint (the slew's 0).
     pub fn oil_drift_blended(&self, points: Blend, row: u32) -> [JointPos; JOINT_COUNT] {
-        blended(points, |point| {
-            let drift = self.oil_drift_at(point, row);
-            core::array::from_fn(|j| {
-                j.checked_sub(OIL_DRIFT_FIRST_JOINT)
-                    .and_then(|k| drift.get(k))
-                    .map_or(0, |d| d.0)
-            })
-        })
-        .map(JointPos)
+        if !self.header.oil.reads_temperature() {
+            return [JointPos(0); JOINT_COUNT];
+        }
+        let row_at = self.drift_row_at(row);
+        blended(points, |point| self.drift_row(row_at, point)).map(JointPos)
+    }
+
+    /// Byte offset of oil point 0's drift row for nominal row `row`.
+    fn drift_row_at(&self, row: u32) -> usize {
+        self.drift_at.saturating_add(
+            usize::try_from(self.oil_row(row))
+                .unwrap_or(0)
+                .saturating_mul(OIL_DRIFT_JOINTS * 2),
+        )
+    }
+
+    /// Oil point `point`'s drift row at `row_at` (point 0's), per joint
+    /// (the slew's 0; zeros past the last point): one read of its three
+    /// i16.
+    fn drift_row(&self, row_at: usize, point: u8) -> [i32; JOINT_COUNT] {
+        if point >= self.header.oil.count {
+            return [0; JOINT_COUNT];
+        }
+        let at = row_at.saturating_add(self.drift_stride.saturating_mul(usize::from(point)));
+        match self.bytes.get(at..at.saturating_add(OIL_DRIFT_JOINTS * 2)) {
+            Some(&[q2a, q2b, q3a, q3b, q4a, q4b]) => [
+                0,
+                i32::from(i16::from_le_bytes([q2a, q2b])),
+                i32::from(i16::from_le_bytes([q3a, q3b])),
+                i32::from(i16::from_le_bytes([q4a, q4b])),
+            ],
+            _ => [0; JOINT_COUNT],
+        }
     }
 
     /// Nominal-ΔP offset at nominal row `row`, blended between the load

@@ -30,7 +30,9 @@
 //! [`SafetyLimits::max_zero_offset`]: crate::SafetyLimits::max_zero_offset
 
 use crate::fixed::Pascal;
-use crate::sensor::{scale_counts, SensorCalibration, SensorReadings, PRESSURE_CHANNELS};
+use crate::sensor::{
+    scale_counts, SensorCalibration, SensorReadings, AREA_RATIO_BITS, PRESSURE_CHANNELS,
+};
 use crate::JOINT_COUNT;
 
 /// Readings averaged at key-on: 300, 3 s at the 10 ms period (a forestry
@@ -122,10 +124,11 @@ impl KeyOnZero {
     pub fn offsets(
         &self,
         calibration: &SensorCalibration,
+        area_ratio_q15: &[u16; JOINT_COUNT],
         max_offset: Pascal,
     ) -> Result<[Pascal; JOINT_COUNT], ZeroRefusal> {
         let q8 = self.averages_q8().ok_or(ZeroRefusal::Incomplete)?;
-        check_averages(calibration, &q8, max_offset)
+        check_averages(calibration, &q8, area_ratio_q15, max_offset)
     }
 }
 
@@ -135,6 +138,7 @@ impl KeyOnZero {
 pub fn check_averages(
     calibration: &SensorCalibration,
     avg_q8: &[u32; PRESSURE_CHANNELS],
+    area_ratio_q15: &[u16; JOINT_COUNT],
     max_offset: Pascal,
 ) -> Result<[Pascal; JOINT_COUNT], ZeroRefusal> {
     for (avg, channel) in avg_q8.iter().zip(0u8..) {
@@ -146,7 +150,7 @@ pub fn check_averages(
             });
         }
     }
-    Ok(dp_offsets(calibration, avg_q8))
+    Ok(dp_offsets(calibration, avg_q8, area_ratio_q15))
 }
 
 /// An average in 1/256 counts rounded to the nearest whole count.
@@ -161,17 +165,40 @@ pub fn vented_pascal(calibration: &SensorCalibration, avg_q8: u32) -> Pascal {
     Pascal::from_raw(scale_counts(offset, calibration.pa_per_count_q16, 8))
 }
 
-/// Each actuator's vented ΔP (chamber A's key-on pressure less chamber
-/// B's) from the averages `avg_q8`: what the controller takes off every ΔP.
+/// Each actuator's vented ΔP (chamber A's key-on pressure less κ times
+/// chamber B's, κ its area ratio `area_ratio_q15` as the controller forms
+/// ΔP: `SensorCalibration::differential_pressures`) from the averages
+/// `avg_q8`: what the controller takes off every ΔP. The Q8 counts times
+/// κ (Q15) times the scale reach 2⁶⁸, so the product is taken in 128 bits
+/// (once, at key-on); with κ = 1 it is the difference of the averages
+/// scaled in one rounding.
 pub fn dp_offsets(
     calibration: &SensorCalibration,
     avg_q8: &[u32; PRESSURE_CHANNELS],
+    area_ratio_q15: &[u16; JOINT_COUNT],
 ) -> [Pascal; JOINT_COUNT] {
     let mut out = [Pascal::from_raw(0); JOINT_COUNT];
-    for (o, pair) in out.iter_mut().zip(avg_q8.chunks_exact(2)) {
+    let zero = i128::from(calibration.zero_counts).wrapping_shl(8);
+    let shift = 8 + AREA_RATIO_BITS + 16;
+    for ((o, pair), kappa) in out
+        .iter_mut()
+        .zip(avg_q8.chunks_exact(2))
+        .zip(area_ratio_q15)
+    {
         if let [a, b] = pair {
-            let diff = i64::from(*a).wrapping_sub(i64::from(*b));
-            *o = Pascal::from_raw(scale_counts(diff, calibration.pa_per_count_q16, 8));
+            let a = i128::from(*a).wrapping_sub(zero);
+            let b = i128::from(*b).wrapping_sub(zero);
+            let q23 = a
+                .wrapping_shl(AREA_RATIO_BITS)
+                .wrapping_sub(i128::from(*kappa).wrapping_mul(b));
+            let scaled = q23
+                .wrapping_mul(i128::from(calibration.pa_per_count_q16))
+                .wrapping_add(1i128.wrapping_shl(shift - 1))
+                .wrapping_shr(shift);
+            let limit = i128::from(i32::MAX);
+            *o = Pascal::from_raw(
+                i32::try_from(scaled.clamp(limit.wrapping_neg(), limit)).unwrap_or(0),
+            );
         }
     }
     out
@@ -185,6 +212,7 @@ pub fn dp_offsets(
 )]
 mod tests {
     use super::*;
+    use crate::sensor::PLAIN_DP;
 
     #[test]
     fn the_average_is_rounded_and_complete_after_zero_ticks() {
@@ -229,11 +257,11 @@ mod tests {
         avg[2] = (410 << 8) + 128;
         assert_eq!(vented_pascal(&c, avg[2]).raw(), 3816);
         assert_eq!(vented_pascal(&c, avg[3]).raw(), 0);
-        let dp = dp_offsets(&c, &avg);
+        let dp = dp_offsets(&c, &avg, &PLAIN_DP);
         assert_eq!(dp[1].raw(), 3816);
         assert_eq!([dp[0], dp[2], dp[3]], [Pascal::from_raw(0); 3]);
         // B above A: negative
         avg[7] = (420 << 8) + 64;
-        assert_eq!(dp_offsets(&c, &avg)[3].raw(), -78_220);
+        assert_eq!(dp_offsets(&c, &avg, &PLAIN_DP)[3].raw(), -78_220);
     }
 }

@@ -342,7 +342,9 @@ fn a_pressure_step_is_damped_by_hand_and_decays_with_the_low_pass() {
     let plan = TrackingPlan::parse(&bytes).unwrap();
     let dp = |a: u16, b: u16| {
         f64::from(
-            SensorCalibration::REFERENCE.differential_pressures(&pressures_with(1, a, b))[1].raw(),
+            SensorCalibration::REFERENCE
+                .differential_pressures(&pressures_with(1, a, b), &crane_core::PLAIN_DP)[1]
+                .raw(),
         )
     };
     let step = dp(1131, 1000) - dp(1000, 1000);

@@ -122,7 +122,9 @@ fn zeroed_or_shrunk_gains_are_refused_naming_the_field() {
     let refused = Err(ConfigError::LoosensSafetyLimit {
         field: "window.gain",
     });
-    for factor in [0.0, 1.0 / 16.0] {
+    // (the circle's least sensitive window moves q3 by 2.16 of its start
+    // tolerance: shrunk 32-fold, 0.068, below the firmware's 1/8)
+    for factor in [0.0, 1.0 / 32.0] {
         let bytes = scaled_gains(factor);
         let t = MotionTable::parse(&bytes).unwrap();
         assert_eq!(
@@ -137,7 +139,7 @@ fn zeroed_or_shrunk_gains_are_refused_naming_the_field() {
         };
         assert!(Controller::with_limits(t, 10_000, &without).is_ok());
     }
-    // halved: the circle's lowest window is at 0.93 of its tolerance
+    // halved: the circle's lowest window is at 1.08 of its tolerance
     let bytes = scaled_gains(0.5);
     assert!(Controller::new(MotionTable::parse(&bytes).unwrap(), 10_000).is_ok());
 }

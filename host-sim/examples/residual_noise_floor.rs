@@ -46,11 +46,7 @@ fn main() {
         crane_sim::sim::cranes::build("lab", &nominal, &crane_motions::crane::Crane::umea_lab())
             .expect("the lab crane");
     let envelope = crane.params.envelope.expect("the lab crane's envelope");
-    let nothing = Vary {
-        payload: false,
-        oil: false,
-        zeros: false,
-    };
+    let nothing = Vary::NONE;
     let variants: [(&str, Vary, bool); 6] = [
         ("noise only", nothing, false),
         ("start ±0.02", nothing, true),

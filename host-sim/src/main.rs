@@ -359,9 +359,10 @@ enum Command {
         /// Folder of the motion library.
         #[arg(long, default_value = DEFAULT_LIBRARY)]
         library: PathBuf,
-        /// The conditions varied, comma-separated: payload, oil, zeros
-        /// (the others stay at the crane's own).
-        #[arg(long, default_value = "payload,oil,zeros")]
+        /// The conditions varied, comma-separated: payload, oil, zeros,
+        /// preload (the lower chambers' level at rest before the start;
+        /// the others stay at the crane's own).
+        #[arg(long, default_value = "payload,oil,zeros,preload")]
         vary: String,
         /// Write the docs' report into this file instead of printing one
         /// variant: every variant the docs show (payload; oil; zeros;
@@ -1317,7 +1318,7 @@ fn working_day(
     check_count("--runs", runs, 100_000)?;
     let varied = Vary::parse(vary).map_err(|other| {
         SimError::Invalid(format!(
-            "--vary {vary}: unknown condition {other:?} (payload, oil, zeros)"
+            "--vary {vary}: unknown condition {other:?} (payload, oil, zeros, preload)"
         ))
     })?;
     let lab = crane_at(setup.dt, crane, &setup.params, &setup.crane)?;

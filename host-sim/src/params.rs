@@ -611,6 +611,17 @@ impl Valves {
 }
 
 impl ActuatorParams {
+    /// The rod side's area over the piston side's, A_B/A_A: 1 for the
+    /// rotary slew (equal displacement both ways), 1 − (rod/bore)² for a
+    /// cylinder (`validate` keeps the rod inside the bore).
+    pub fn area_ratio(&self) -> f64 {
+        match *self {
+            ActuatorParams::Rotary { .. } => 1.0,
+            ActuatorParams::Boom { bore_m, rod_m, .. }
+            | ActuatorParams::Telescope { bore_m, rod_m, .. } => 1.0 - (rod_m / bore_m).powi(2),
+        }
+    }
+
     /// A boom cylinder's pins (`None` for the other kinds).
     pub fn pins(&self) -> Option<CylinderPins> {
         match *self {

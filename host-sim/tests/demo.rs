@@ -487,12 +487,14 @@ fn bake_map_line(dir: &Path, spec_path: &str, crane: &str, extra: &[&str]) -> St
 }
 
 /// A trim table's pressure map: on the lab crane it keeps the
-/// start-deviation prior, refitted three times on trimmed runs; on fleet:12
-/// (planned at 0.85 of its velocities, where its library bakes) the prior
-/// map's last refit leaves a window below the firmware's sensitivity floor
-/// (`window.gain`), and the bake fits the map without the prior instead of
-/// refusing the table (before that rule: `table field window.gain loosens
-/// the firmware's safety limits`).
+/// start-deviation prior, refitted three times on trimmed runs; on fleet:2
+/// the prior map's last refit leaves a window below the firmware's
+/// sensitivity floor (`window.gain`), and the bake fits the map without
+/// the prior instead of refusing the table (without that rule: `table
+/// field window.gain loosens the firmware's safety limits`, checked
+/// 2026-12-25 on fleet:2, 4 and 14; fleet:12 at 0.85 of its velocities was
+/// this test's case until the bake's plays started at drawn chamber
+/// levels, and keeps its prior now).
 #[test]
 fn a_trim_map_keeps_its_prior_only_where_the_firmware_accepts_it() {
     let dir = scratch("trim-map");
@@ -502,7 +504,7 @@ fn a_trim_map_keeps_its_prior_only_where_the_firmware_accepts_it() {
         lab.contains("with the start-deviation prior, refitted 3 times on trimmed runs"),
         "{lab}"
     );
-    let fleet = bake_map_line(&dir, &trim, "fleet:12", &["--velocity-fraction", "0.85"]);
+    let fleet = bake_map_line(&dir, &trim, "fleet:2", &[]);
     assert!(
         fleet.contains("without the start-deviation prior, refitted once on trimmed runs"),
         "{fleet}"
@@ -791,8 +793,9 @@ fn working_day_reports_every_motion_and_refuses_an_unknown_condition() {
         "payload",
         "oil",
         "zeros",
+        "preload",
         "payload,oil",
-        "payload,oil,zeros",
+        "payload,oil,zeros,preload",
     ] {
         assert!(text.contains(&format!("## Varied: {variant}\n")), "{text}");
     }
@@ -810,7 +813,7 @@ fn working_day_reports_every_motion_and_refuses_an_unknown_condition() {
     );
     assert_error(
         &run(&["working-day", "--vary", "payload,rain"]),
-        &["--vary payload,rain: unknown condition \"rain\" (payload, oil, zeros)"],
+        &["--vary payload,rain: unknown condition \"rain\" (payload, oil, zeros, preload)"],
     );
     assert_error(&run(&["working-day", "--runs", "0"]), &["--runs"]);
     // a crane whose plant file states no envelope has no working day
@@ -898,6 +901,7 @@ fn table_for_another_crane() {
         deviation_ticks: 5,
         dp_allowed: [(Pascal::from_raw(-20_000_000), Pascal::from_raw(20_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
+        area_ratio_q15: crane_core::PLAIN_DP,
         nominal_dp: vec![[Pascal::from_raw(0); 4]; 10],
         estimator: EstimatorSpec::PaperBezier(vec![]),
         observed_joints: 0b1110,

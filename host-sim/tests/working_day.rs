@@ -25,8 +25,7 @@ fn the_parabola_serves_every_tip_mass_of_the_envelope() {
     .unwrap();
     let vary = Vary {
         payload: true,
-        oil: false,
-        zeros: false,
+        ..Vary::NONE
     };
     let runs = working_day(&table, &lab, &nominal, 60, vary).unwrap();
     let day = summarize("parabola", &runs, &envelope);

@@ -350,6 +350,7 @@ where
                 // the tick that completes the zeroing starts nothing
                 self.phase = match self.zero.offsets(
                     &SensorCalibration::REFERENCE,
+                    &crane_core::PLAIN_DP,
                     SafetyLimits::FIRMWARE.max_zero_offset,
                 ) {
                     Ok(_) => Phase::Waiting,

@@ -459,8 +459,11 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// the oil temperature (`residual_fit::limit`); 22: a trim table's map
 /// with the start-deviation prior, refitted `TRIM_REFITS` = 3 times
 /// (without it, once, where those refits diverge); 23: table format 12,
-/// the booms' oil drift measured with the telescope's (`oil_points.rs`).
-pub const BAKE_REVISION: u32 = 23;
+/// the booms' oil drift measured with the telescope's (`oil_points.rs`);
+/// 24: table format 13, the force-equivalent ΔP (`area_ratios`), and
+/// every seeded play starting at a rest level drawn from its seed
+/// (`plant::REST_PRELOAD_RANGE_PA`).
+pub const BAKE_REVISION: u32 = 24;
 
 /// How many times a trim table's oil points are measured, each pass with
 /// the previous pass's offsets and drift in the table
@@ -961,7 +964,10 @@ struct LoadPointTracking {
 
 /// The sessions of a bake (`TRACKING_REPEATS` per load point, in order)
 /// merged per load point; refused if a point's sessions differ in length.
-fn load_point_trackings(sessions: Vec<TrackingLog>) -> Result<Vec<LoadPointTracking>, SimError> {
+fn load_point_trackings(
+    sessions: Vec<TrackingLog>,
+    area_ratio_q15: &[u16; 4],
+) -> Result<Vec<LoadPointTracking>, SimError> {
     let mean = |series: Vec<Vec<[Pascal; 4]>>| -> Option<Vec<[Pascal; 4]>> {
         let n = series.first()?.len();
         if series.iter().any(|s| s.len() != n) {
@@ -988,11 +994,12 @@ fn load_point_trackings(sessions: Vec<TrackingLog>) -> Result<Vec<LoadPointTrack
                 points.len()
             ))
         };
-        let mean_of = |dp_of: fn(&TrackingLog, &SensorCalibration) -> Vec<[Pascal; 4]>| {
+        type DpOf = fn(&TrackingLog, &SensorCalibration, &[u16; 4]) -> Vec<[Pascal; 4]>;
+        let mean_of = |dp_of: DpOf| {
             mean(
                 repeats
                     .iter()
-                    .map(|r| dp_of(r, &SENSOR_CALIBRATION))
+                    .map(|r| dp_of(r, &SENSOR_CALIBRATION, area_ratio_q15))
                     .collect(),
             )
             .ok_or_else(uneven)
@@ -1003,6 +1010,31 @@ fn load_point_trackings(sessions: Vec<TrackingLog>) -> Result<Vec<LoadPointTrack
         points.push(LoadPointTracking { first, rest_dp, dp });
     }
     Ok(points)
+}
+
+/// The area ratios κ = A_B/A_A the table forms its ΔP with, Q15
+/// (FORMAT.md "The force-equivalent ΔP"): the crane's actuators' for the
+/// pressure map, whose rest estimates of the pose and the tip mass must
+/// not read the level the chambers were left at by the move before the
+/// start (at the same load, the paper's P_A − P_B moves by (1 − κ) times
+/// the rod side's level: with the lab crane's library, a 1.5 or 2.5 MPa
+/// rest level instead of the 2.0 it was fitted at refused every start);
+/// the paper's P_A − P_B (κ = 1) for its Bezier estimator, as it is
+/// written.
+fn area_ratios(crane: &CraneDescription<'_>, settings: &BakeSettings) -> [u16; 4] {
+    if settings.estimator == EstimatorChoice::PaperBezier {
+        return crane_core::PLAIN_DP;
+    }
+    std::array::from_fn(|j| {
+        crane
+            .params
+            .actuators
+            .get(j)
+            .map_or(crane_core::AREA_RATIO_ONE, |a| {
+                let q15 = (a.area_ratio() * f64::from(crane_core::AREA_RATIO_ONE)).round();
+                q15.clamp(1.0, f64::from(crane_core::AREA_RATIO_ONE)) as u16
+            })
+    })
 }
 
 /// Everything of the table but the estimator (which the calibration fills
@@ -1078,6 +1110,7 @@ fn table_spec(
         deviation_ticks: settings.deviation_ticks,
         dp_allowed,
         sensor: SENSOR_CALIBRATION,
+        area_ratio_q15: crane_core::PLAIN_DP,
         estimator: EstimatorSpec::PaperBezier(Vec::new()),
         observed_joints: if loads.varies() {
             OBSERVED_JOINTS_ANY_LOAD
@@ -1247,8 +1280,10 @@ pub fn bake_with(
     let commissioning = tracking_plan(traj, nominal, crane, settings, fingerprint)?;
     let (sessions_recorded, tracking_max) =
         track_every_session(&plan, &commissioning, &requests, sessions, crane, settings)?;
-    let points = load_point_trackings(sessions_recorded)?;
+    let area_ratio_q15 = area_ratios(crane, settings);
+    let points = load_point_trackings(sessions_recorded, &area_ratio_q15)?;
     let mut spec = table_spec(&plan, &points, &loads, crane, settings, fingerprint);
+    spec.area_ratio_q15 = area_ratio_q15;
     // the trim is part of the table its calibration, start check and
     // validation replays play
     let trim = (plan.spec.control == ControlChoice::Trim).then(|| {

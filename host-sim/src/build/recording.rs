@@ -381,7 +381,8 @@ pub fn write_tracking(
 fn check_zero(path: &Path, zero: Option<[u32; 8]>) -> Result<[u32; 8], SimError> {
     let zero = zero.ok_or_else(|| refused(path, None, "no key-on zeroing".into()))?;
     let bound = crane_core::SafetyLimits::FIRMWARE.max_zero_offset;
-    let why = match check_averages(&SENSOR_CALIBRATION, &zero, bound) {
+    // (the bound is per channel: the area ratios do not enter it)
+    let why = match check_averages(&SENSOR_CALIBRATION, &zero, &crane_core::PLAIN_DP, bound) {
         Ok(_) => return Ok(zero),
         Err(ZeroRefusal::OutOfRange { channel, .. }) => {
             let vented = zero

@@ -248,16 +248,25 @@ pub struct TrackingLog {
 }
 
 impl TrackingLog {
-    /// Each tick's ΔP per actuator as the controller sees it: the counts'
-    /// difference through `calibration`, less the key-on zeroing's
-    /// (`Controller::step`'s arithmetic, to the pascal).
-    pub fn differential_pressures(&self, calibration: &SensorCalibration) -> Vec<[Pascal; 4]> {
-        self.zeroed_dp(&self.ticks, calibration)
+    /// Each tick's ΔP per actuator as the controller sees it: P_A − κ·P_B
+    /// of the counts through `calibration` with the area ratios
+    /// `area_ratio_q15`, less the key-on zeroing's (`Controller::step`'s
+    /// arithmetic, to the pascal).
+    pub fn differential_pressures(
+        &self,
+        calibration: &SensorCalibration,
+        area_ratio_q15: &[u16; 4],
+    ) -> Vec<[Pascal; 4]> {
+        self.zeroed_dp(&self.ticks, calibration, area_ratio_q15)
     }
 
     /// [`Self::differential_pressures`] of the rest ticks.
-    pub fn rest_differential_pressures(&self, calibration: &SensorCalibration) -> Vec<[Pascal; 4]> {
-        self.zeroed_dp(&self.rest, calibration)
+    pub fn rest_differential_pressures(
+        &self,
+        calibration: &SensorCalibration,
+        area_ratio_q15: &[u16; 4],
+    ) -> Vec<[Pascal; 4]> {
+        self.zeroed_dp(&self.rest, calibration, area_ratio_q15)
     }
 
     /// The ΔP of `ticks` less the key-on zero's.
@@ -265,8 +274,9 @@ impl TrackingLog {
         &self,
         ticks: &[TrackingTick],
         calibration: &SensorCalibration,
+        area_ratio_q15: &[u16; 4],
     ) -> Vec<[Pascal; 4]> {
-        let zero = dp_offsets(calibration, &self.key_on_zero_q8);
+        let zero = dp_offsets(calibration, &self.key_on_zero_q8, area_ratio_q15);
         ticks
             .iter()
             .map(|t| {
@@ -274,7 +284,7 @@ impl TrackingLog {
                     counts: t.counts,
                     oil_counts: 0,
                 };
-                let dp = calibration.differential_pressures(&readings);
+                let dp = calibration.differential_pressures(&readings, area_ratio_q15);
                 std::array::from_fn(|j| Pascal::from_raw(dp[j].raw().saturating_sub(zero[j].raw())))
             })
             .collect()

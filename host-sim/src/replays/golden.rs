@@ -170,10 +170,14 @@ pub fn cases() -> Vec<GoldenCase> {
                 ..Scenario::NOMINAL
             },
         ),
+        // frozen 3 s into the motion: where the stuck-channel rule is the
+        // first to see it (frozen at 1.5 or 2 s, the pressure residual
+        // stops it first since the bake's plays start at drawn chamber
+        // levels)
         with(
             "parabola-stuck",
             "parabola",
-            sensor(2, start + 200, SensorFaultKind::Stuck { value_pa: None }),
+            sensor(2, start + 300, SensorFaultKind::Stuck { value_pa: None }),
         ),
         resting_off("circle-refused-start", "circle", [0.0, 0.0, 0.05, 0.0]),
         with(

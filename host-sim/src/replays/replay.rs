@@ -108,6 +108,10 @@ pub struct Scenario {
     /// tick the replay integrates that plant instead of the one it was
     /// given, from the state reached.
     pub plant_changes: Vec<PlantChange>,
+    /// The lower chambers' pressure the crane rests at before the start
+    /// \[Pa\] (`plant::REST_PRELOAD_RANGE_PA`: what the move before it
+    /// left); `None`: `plant::REST_PRELOAD_PA`.
+    pub rest_preload_pa: Option<f64>,
 }
 
 /// The crane's plant from a tick on ([`Scenario::plant_changes`]).
@@ -221,6 +225,7 @@ impl Scenario {
         slew_switch_stuck: None,
         telescope_switch_stuck: None,
         plant_changes: Vec::new(),
+        rest_preload_pa: None,
     };
 
     /// What the slew reference switch reports at tick `k` when the slew is
@@ -424,7 +429,8 @@ pub fn replay_within(
     let at_reference = |q: &[f64; 4], joint: usize, window: crane_core::JointPos| {
         (q[joint] - header.initial[joint].to_f64()).abs() < window.to_f64()
     };
-    let mut state: PlantState = plant.at_rest(initial, REST_PRELOAD_PA);
+    let mut state: PlantState =
+        plant.at_rest(initial, scenario.rest_preload_pa.unwrap_or(REST_PRELOAD_PA));
     let mut ticks = Vec::with_capacity(header.sample_count as usize + scenario.start_at + 100);
     let mut events = EventLog::default();
     let mut contact = Contact::default();

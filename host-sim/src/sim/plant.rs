@@ -79,6 +79,31 @@ pub const MAX_HALVINGS: u32 = 8;
 /// than it was recorded and calibrated with.
 pub const REST_PRELOAD_PA: f64 = 2e6;
 
+/// The lower chambers' pressures a crane comes to rest at after a move
+/// \[Pa\]: 0.05 … 3.0 MPa. A real start follows a move (the last
+/// motion, or the operator's joystick), and the move sets the level: half
+/// a second after the end of the lab crane's library motions this
+/// simulator leaves the cylinders' lower chambers at 0.03–2.89 MPa
+/// (`cargo run --release -p crane-sim --example rest_preload`; the lower
+/// end taken up to 0.05 MPa, 50 kPa of gauge pressure, as the lowest
+/// a chamber holds with its check valves), and [`REST_PRELOAD_PA`] is a
+/// crane set down with some back pressure. Every seeded play of a table
+/// (the bake's calibration, validation and oil plays, the working day's
+/// runs) starts at a level drawn in this range from its seed
+/// ([`seeded_rest_preload`]); the commissioning kit's tracking sessions
+/// start at [`REST_PRELOAD_PA`].
+pub const REST_PRELOAD_RANGE_PA: [f64; 2] = [0.05e6, 3.0e6];
+
+/// The rest level of the play seeded `seed`, uniform in
+/// [`REST_PRELOAD_RANGE_PA`] (its own stream of the seed, so the run's
+/// start offset and sensor noise do not change with it).
+pub fn seeded_rest_preload(seed: u64) -> f64 {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x9E57_10AD);
+    let [low, high] = REST_PRELOAD_RANGE_PA;
+    rng.gen_range(low..=high)
+}
+
 /// Speed scale of the tanh-smoothed Coulomb friction [m/s or rad/s]: below
 /// it friction acts like a strong viscous damper, F_c / 1 cm/s, chosen to
 /// stay within RK4's stability region at a 1 ms step; the integrator counts

@@ -354,13 +354,12 @@ impl SimSessions<'_> {
         table: &[u8],
         request: &RunRequest,
     ) -> Result<(ReplayLog, Kit), SimError> {
-        let scenario = if request.rest_only {
-            Scenario {
-                end_at: Some(Scenario::NOMINAL.start_at),
-                ..Scenario::NOMINAL
-            }
-        } else {
-            Scenario::NOMINAL
+        // the crane at rest where the move before the play left its
+        // chambers (`plant::REST_PRELOAD_RANGE_PA`)
+        let scenario = Scenario {
+            end_at: request.rest_only.then_some(Scenario::NOMINAL.start_at),
+            rest_preload_pa: Some(crate::sim::plant::seeded_rest_preload(request.seed)),
+            ..Scenario::NOMINAL
         };
         let plant = self.plant(&request.conditions)?;
         let mut sensors = self.crane.sensors(request.seed);

@@ -55,22 +55,22 @@ pub struct Vary {
     pub oil: bool,
     /// Every transducer's zero, within the envelope's spread.
     pub zeros: bool,
+    /// The lower chambers' level the crane rests at before the start
+    /// (`plant::REST_PRELOAD_RANGE_PA`: what the move before it left).
+    pub preload: bool,
 }
 
 impl Vary {
     /// The conditions named in `list` (comma-separated: payload, oil,
-    /// zeros), or the first unknown name.
+    /// zeros, preload), or the first unknown name.
     pub fn parse(list: &str) -> Result<Vary, String> {
-        let mut v = Vary {
-            payload: false,
-            oil: false,
-            zeros: false,
-        };
+        let mut v = Vary::NONE;
         for c in list.split(',').map(str::trim) {
             match c {
                 "payload" => v.payload = true,
                 "oil" => v.oil = true,
                 "zeros" => v.zeros = true,
+                "preload" => v.preload = true,
                 other => return Err(other.to_string()),
             }
         }
@@ -78,12 +78,13 @@ impl Vary {
     }
 
     /// The conditions varied, comma-separated in the order payload, oil,
-    /// zeros ("none" for none): what [`Vary::parse`] reads.
+    /// zeros, preload ("none" for none): what [`Vary::parse`] reads.
     pub fn label(&self) -> String {
         let names: Vec<&str> = [
             (self.payload, "payload"),
             (self.oil, "oil"),
             (self.zeros, "zeros"),
+            (self.preload, "preload"),
         ]
         .iter()
         .filter(|(on, _)| *on)
@@ -96,11 +97,20 @@ impl Vary {
         }
     }
 
+    /// No condition.
+    pub const NONE: Vary = Vary {
+        payload: false,
+        oil: false,
+        zeros: false,
+        preload: false,
+    };
+
     /// Every condition.
     pub const ALL: Vary = Vary {
         payload: true,
         oil: true,
         zeros: true,
+        preload: true,
     };
 }
 
@@ -113,6 +123,8 @@ pub struct Draw {
     pub oil_temperature_c: f64,
     /// Zero shift of each transducer \[Pa\].
     pub zero_shift_pa: [f64; 8],
+    /// The lower chambers' pressure at rest before the start \[Pa\].
+    pub rest_preload_pa: f64,
     /// Start offset [rad, m].
     pub start: [f64; 4],
     /// Sensor-noise seed.
@@ -130,6 +142,10 @@ pub fn draw(crane: &SimCrane, envelope: &crate::params::Envelope, vary: Vary, ru
     let payload_kg = rng.gen_range(envelope.grapple_kg..=envelope.rated_payload_kg);
     let oil_temperature_c = rng.gen_range(cold..=hot);
     let zero_shift_pa: [f64; 8] = std::array::from_fn(|_| rng.gen_range(-spread..=spread));
+    // (drawn last: the draws before it are those of the working days
+    // before the preload was drawn)
+    let [low, high] = crate::sim::plant::REST_PRELOAD_RANGE_PA;
+    let rest_preload_pa = rng.gen_range(low..=high);
     Draw {
         payload_kg: if vary.payload {
             payload_kg
@@ -142,6 +158,11 @@ pub fn draw(crane: &SimCrane, envelope: &crate::params::Envelope, vary: Vary, ru
             own_oil_temperature(crane)
         },
         zero_shift_pa: if vary.zeros { zero_shift_pa } else { [0.0; 8] },
+        rest_preload_pa: if vary.preload {
+            rest_preload_pa
+        } else {
+            crate::sim::plant::REST_PRELOAD_PA
+        },
         start: seeded_start(seed, START_OFFSET),
         seed,
     }
@@ -201,7 +222,11 @@ pub fn replay_drawn(
     for (o, d) in sensors.offsets_pa.iter_mut().zip(draw.zero_shift_pa) {
         *o += d;
     }
-    replay(table, &plant, &mut sensors, draw.start, scenario)
+    let scenario = Scenario {
+        rest_preload_pa: Some(draw.rest_preload_pa),
+        ..scenario.clone()
+    };
+    replay(table, &plant, &mut sensors, draw.start, &scenario)
 }
 
 /// [`replay_drawn`] with the sensor faults `faults`: one working-day run.
@@ -402,6 +427,7 @@ pub fn zero_shifts(
                 payload_kg: crane.params.payload_kg,
                 oil_temperature_c: own_oil_temperature(crane),
                 zero_shift_pa: [0.0; 8],
+                rest_preload_pa: crate::sim::plant::REST_PRELOAD_PA,
                 start: [0.0; 4],
                 seed: WORKING_DAY_SEED ^ 0x2E50 ^ channel as u64,
             };
@@ -421,27 +447,28 @@ pub fn zero_shifts(
 }
 
 /// The variants `crane-sim working-day --report` writes, in order: each
-/// condition alone, the tip mass with the oil, all three.
-pub const REPORT_VARIANTS: [Vary; 5] = [
+/// condition alone, the tip mass with the oil, all four.
+pub const REPORT_VARIANTS: [Vary; 6] = [
     Vary {
         payload: true,
-        oil: false,
-        zeros: false,
+        ..Vary::NONE
     },
     Vary {
-        payload: false,
         oil: true,
-        zeros: false,
+        ..Vary::NONE
     },
     Vary {
-        payload: false,
-        oil: false,
         zeros: true,
+        ..Vary::NONE
+    },
+    Vary {
+        preload: true,
+        ..Vary::NONE
     },
     Vary {
         payload: true,
         oil: true,
-        zeros: false,
+        ..Vary::NONE
     },
     Vary::ALL,
 ];
@@ -474,13 +501,16 @@ impl Report<'_> {
         let _ = writeln!(out, "## Varied: {label}\n");
         let _ = writeln!(
             out,
-            "working day on crane {}: {runs} held-out runs per motion, varying {label} (tip mass uniform {:.0} … {:.0} kg, oil {:.0} … {:.0} °C, transducer zeros ±{:.0} kPa; the others the crane's own), starts ±{} rad/m\n",
+            "working day on crane {}: {runs} held-out runs per motion, varying {label} (tip mass uniform {:.0} … {:.0} kg, oil {:.0} … {:.0} °C, transducer zeros ±{:.0} kPa, lower chambers at rest {:.2} … {:.2} MPa; the others the crane's own, the chambers {:.1} MPa), starts ±{} rad/m\n",
             crane.label,
             envelope.grapple_kg,
             envelope.rated_payload_kg,
             envelope.oil_temperature_c[0],
             envelope.oil_temperature_c[1],
             envelope.transducer_zero_spread_pa * 1e-3,
+            crate::sim::plant::REST_PRELOAD_RANGE_PA[0] * 1e-6,
+            crate::sim::plant::REST_PRELOAD_RANGE_PA[1] * 1e-6,
+            crate::sim::plant::REST_PRELOAD_PA * 1e-6,
             START_OFFSET
         );
         let _ = writeln!(out, "| motion | finished | refused at start | stopped running (the faults of every run not finished) | tip max of finished [mm]; finished past 0.15 m (their tip at the start [mm]) | estimate RMS q2 / q3 / q4 (baseline) | worst decile estimate / baseline q2 / q3 / q4 | tip mass at rest: RMS / max error [kg] (% of rated) |");
@@ -567,6 +597,7 @@ mod tests {
                 payload_kg: 100.0,
                 oil_temperature_c: 40.0,
                 zero_shift_pa: [0.0; 8],
+                rest_preload_pa: crate::sim::plant::REST_PRELOAD_PA,
                 start: [0.0; 4],
                 seed: 0,
             },

@@ -362,32 +362,32 @@ fn a_heavy_crane_started_at_the_booms_corner_stays_in_its_band() {
 }
 
 /// The expected-ΔP band narrowed at a light tip mass (core/FORMAT.md
-/// "Supervision: the expected-ΔP band", offset 188): fleet crane 1's own
-/// pile-to-bunk, its empty grapple (36 kg) at 20 °C, the outer-boom valve
-/// dead from the start, six sensor-noise seeds. With the band scaled (M₀
-/// at the format's 1000 kg, 0.85 of the width at 36 kg) `PressureOffBand`
-/// stops it 0.18–0.23 m off the plan (the campaign's seed: 0.154); with
-/// the table's band mass zeroed (the band as measured over every load)
-/// 0.264 m on every seed (the campaign's: 0.257). Each seed is stopped
+/// "Supervision: the expected-ΔP band", offset 188): the lab crane's
+/// pile-to-bunk at its empty grapple (72 kg) and 20 °C, the outer-boom
+/// valve dead from the start, six sensor-noise seeds. With the band
+/// scaled `PressureOffBand` stops it 0.13–0.15 m off the plan; with the
+/// table's band mass zeroed (the band as measured over every load) the
+/// band does not see it and `DeviationExceeded` stops it 0.26 m off on
+/// every seed (measured on three seeds, 2026-12-25). Each seed is stopped
 /// earlier by more than 10 mm. (The pressure-residual rule, which stops
-/// every seed 0.012 m off, is turned off in both to judge the band.)
+/// it first, is turned off in both to judge the band. Fleet crane 1's
+/// pile-to-bunk at 36 kg was this test's case until the bake's plays
+/// started at drawn chamber levels; there both bands now stop it alike.)
 #[test]
 fn a_light_crane_with_a_dead_valve_is_stopped_earlier_by_the_narrowed_band() {
     use crane_sim::replays::replay::{ValveFault, ValveFaultKind};
     use crane_sim::sim::conditions::Conditions;
     let s = setup();
     let params = PlantParams::default_lab();
-    let fleet = cranes::build("fleet:1", &params, &Crane::umea_lab()).unwrap();
-    let spec = MotionSpec::from_file(&spec("pile-to-bunk")).unwrap();
-    let b = bake(&spec, &s.nominal, &fleet, &BakeSettings::default(), [0; 16]).unwrap();
+    let b = baked(&s, "pile-to-bunk", &BakeSettings::default());
     let table = crane_core::MotionTable::parse(&b.table).unwrap();
     assert!(table.header().band_mass.to_f64() > 0.0);
     let empty = Conditions {
-        payload_kg: Some(36.0),
+        payload_kg: Some(72.0),
         oil_temperature_c: Some(20.0),
         ..Conditions::default()
     };
-    let plant = fleet.under(&empty, &params, "").unwrap().plant;
+    let plant = s.lab.under(&empty, &params, "").unwrap().plant;
     let dead = Scenario {
         valve_faults: vec![ValveFault {
             valve: 2,
@@ -397,7 +397,7 @@ fn a_light_crane_with_a_dead_valve_is_stopped_earlier_by_the_narrowed_band() {
         ..Scenario::NOMINAL
     };
     let tip_at_stop = |bytes: &[u8], seed: u64| {
-        let mut sensors = fleet.sensors(seed);
+        let mut sensors = s.lab.sensors(seed);
         let log = replay(bytes, &plant, &mut sensors, [0.0; 4], &dead).unwrap();
         assert_eq!(log.final_state, State::Aborted, "{:?}", log.events);
         metrics(&log).tip_max_m
@@ -665,10 +665,13 @@ fn valve_faults_abort_before_the_tip_is_far_off_or_an_end_stop() {
 }
 
 /// A transducer that freezes at its reading, on every channel, at 10%, 40%
-/// and 75% of the motion: the controller aborts with `SensorStuck` within
-/// 0.5 s (the product's target), before the estimate's drift would
-/// (`DeviationExceeded` alone takes 1.9–3.0 s). The parabola holds the slew
-/// still: its channels 0 and 1 are caught only by the frozen-reading limit
+/// and 75% of the motion: the controller aborts within 0.5 s (the
+/// product's target), before the estimate's drift would
+/// (`DeviationExceeded` alone takes 1.9–3.0 s), with `SensorStuck` or, on
+/// a channel whose frozen pressure leaves a healthy crane's course first,
+/// `PressureResidual`; with the residual rule off, every one with
+/// `SensorStuck` within 0.5 s. The parabola holds the slew still: its
+/// channels 0 and 1 are caught only by the frozen-reading limit
 /// (`SafetyLimits::max_frozen_ticks`; without it they are never caught, or
 /// after 2.6 s by the band).
 #[test]
@@ -676,37 +679,46 @@ fn a_stuck_transducer_is_caught_within_half_a_second() {
     let s = setup();
     let b = baked(&s, "parabola", &BakeSettings::default());
     let period = b.plan.trajectory.dt;
+    let residual_off = without_residual_rule(&b.table);
     for channel in 0..8 {
         for (share, from_tick) in fault_ticks(&b) {
-            let log = with_sensor_fault(
-                &s,
-                &b.table,
-                channel,
-                from_tick,
-                crane_sim::replays::replay::SensorFaultKind::Stuck { value_pa: None },
-                9,
-            );
-            let what = format!("channel {channel} at {share}: {:?}", log.events);
-            assert_eq!(log.fault.as_deref(), Some("SensorStuck"), "{what}");
-            let latency = log.abort_t_s.unwrap() - from_tick as f64 * period;
-            assert!(latency <= 0.5, "{what}: {latency:.2} s");
+            for (table, faults) in [
+                (&b.table, &["SensorStuck", "PressureResidual"][..]),
+                (&residual_off, &["SensorStuck"][..]),
+            ] {
+                let log = with_sensor_fault(
+                    &s,
+                    table,
+                    channel,
+                    from_tick,
+                    crane_sim::replays::replay::SensorFaultKind::Stuck { value_pa: None },
+                    9,
+                );
+                let what = format!("channel {channel} at {share}: {:?}", log.events);
+                assert!(
+                    log.fault.as_deref().is_some_and(|f| faults.contains(&f)),
+                    "{what}"
+                );
+                let latency = log.abort_t_s.unwrap() - from_tick as f64 * period;
+                assert!(latency <= 0.5, "{what}: {latency:.2} s");
+            }
         }
     }
 }
 
 /// The pressure-residual rule (FORMAT.md "Supervision: the pressure
-/// residual"): a weak valve from the start, on the circle's outer boom
-/// (its spool following 85% of the command) and on pile-to-bunk's outer
-/// boom (80%), which the other rules stop only 0.21 and 0.19 m off the
-/// plan. The rule stops each with the tip within the product's 0.15 m;
-/// with its limit zeroed the same runs pass 0.15 m. (Pile-to-bunk's inner
-/// boom at 85%, this test's case before the tracking's damping, is now
-/// stopped by the deviation-growth rule at 0.04 m on this seed, and at
-/// 0.28 m on the next: not a case that needs the residual on every seed.)
+/// residual"): a weak valve from the start, on the trimmed parabola's
+/// outer boom (its spool following 85% of the command) and on
+/// pile-to-bunk's outer boom (80%), which the other rules stop only 0.29
+/// and 0.18 m off the plan (seeds 5–7 alike). The rule stops each with
+/// the tip within the product's 0.15 m; with its limit zeroed the same
+/// runs pass 0.15 m. (The circle's outer boom at 85%, this test's case
+/// until the bake's plays started at drawn chamber levels, is now stopped
+/// by the deviation-growth rule at 0.09–0.11 m without it.)
 #[test]
 fn a_weak_valve_is_caught_by_the_pressure_residual() {
     let s = setup();
-    for (motion, valve, gain) in [("circle", 2, 0.85), ("pile-to-bunk", 2, 0.8)] {
+    for (motion, valve, gain) in [("parabola-trim", 2, 0.85), ("pile-to-bunk", 2, 0.8)] {
         let b = baked(&s, motion, &BakeSettings::default());
         let weak = crane_sim::replays::replay::ValveFaultKind::Weak { gain };
         let log = with_valve_fault(&s, &b.table, valve, weak, 5);
@@ -871,10 +883,12 @@ fn with_flat_residual_limit(table: &[u8]) -> Vec<u8> {
 /// The residual limit's plane over the conditions (FORMAT.md "Supervision:
 /// the pressure residual"): the campaign's trimmed parabola at the lab
 /// envelope's light, hot corner (72 kg, 70 °C) with the inner boom's spool
-/// following 70% of the command from mid-motion (the campaign's seed).
-/// The committed table's limit there, lower than at the heavy, cold
-/// corner, stops it with the tip within 0.15 m; one limit covering every
-/// corner lets it pass 0.15 m.
+/// following 70% of the command from mid-motion (the campaign's seed and
+/// the next two). The committed table's limit there, lower than at the
+/// heavy, cold corner, stops it with the tip within 0.15 m (0.053–0.061
+/// m, measured 2026-12-25); one limit covering every corner stops it at
+/// least 50 mm later (0.136–0.154 m: until the bake's plays started at
+/// drawn chamber levels, past 0.15 m on the campaign's seed).
 #[test]
 fn the_residual_limit_follows_the_conditions() {
     let s = setup();
@@ -903,21 +917,106 @@ fn the_residual_limit_follows_the_conditions() {
         ..Scenario::NOMINAL
     };
     // the campaign's seed of that case (`studies/campaign.rs`: valve 1's
-    // fourth case)
-    let play = |t: &[u8]| {
-        let mut sensors = s.lab.sensors(0xCB_0000 + 13);
-        replay(t, &plant, &mut sensors, [0.0; 4], &scenario).unwrap()
+    // fourth case) and the next two
+    let flat_table = with_flat_residual_limit(&table);
+    for seed in 0xCB_0000 + 13..0xCB_0000 + 16 {
+        let play = |t: &[u8]| {
+            let mut sensors = s.lab.sensors(seed);
+            replay(t, &plant, &mut sensors, [0.0; 4], &scenario).unwrap()
+        };
+        let log = play(&table);
+        assert_eq!(
+            log.fault.as_deref(),
+            Some("PressureResidual"),
+            "{:?}",
+            log.events
+        );
+        let tip = metrics(&log).tip_max_m;
+        assert!(tip <= 0.15, "seed {seed:#x}, with the plane: {tip:.3} m");
+        let flat = play(&flat_table);
+        let flat_tip = metrics(&flat).tip_max_m;
+        assert!(
+            flat_tip >= tip + 0.05,
+            "seed {seed:#x}: one limit {flat_tip:.3} m, the plane {tip:.3} m, {:?}",
+            flat.fault
+        );
+    }
+}
+
+/// A start after a move (core/FORMAT.md "The force-equivalent ΔP"): a
+/// fresh parabola, the crane at rest at its start 0.01 off on the booms
+/// with its lower chambers at 0.05, 1, 2 and 3 MPa (what a move leaves:
+/// `plant::REST_PRELOAD_RANGE_PA`), the same sensor noise. The pressures
+/// the chambers hold the same load at do not change the force, so the
+/// rest estimates must not change either: every run starts and finishes,
+/// and the rest estimate of q2 and q3 agrees within 1.5 mrad and the tip
+/// mass within 1.5 kg across the levels (two counts of the transducers,
+/// 15 kPa, through the rest map). The same table reading the paper's
+/// P_A − P_B (its area ratios set to 1) reads the levels as a mass: its
+/// tip-mass estimates spread by more than ten times that (measured: 0.07
+/// kg and 0.3 mrad with the ratios, 191 kg without).
+#[test]
+fn a_start_after_a_move_reads_the_same_crane_at_any_chamber_level() {
+    /// A run's rest estimate of q2 and q3 at the start press (NaN if
+    /// refused), its tip mass, and whether it finished.
+    #[derive(Debug)]
+    struct AtRest {
+        booms: [f64; 2],
+        kg: f64,
+        finished: bool,
+    }
+    let s = setup();
+    let b = baked(&s, "parabola", &BakeSettings::default());
+    let levels = [0.05e6, 1e6, 2e6, 3e6];
+    let start = [0.0, 0.01, -0.01, 0.0];
+    let runs = |table: &[u8]| -> Vec<AtRest> {
+        levels
+            .iter()
+            .map(|level| {
+                let mut sensors = s.lab.sensors(0x5EA7_0001);
+                let scenario = Scenario {
+                    rest_preload_pa: Some(*level),
+                    ..Scenario::NOMINAL
+                };
+                let log = replay(table, &s.lab.plant, &mut sensors, start, &scenario).unwrap();
+                let at = log
+                    .ticks
+                    .get(Scenario::NOMINAL.start_at)
+                    .or(log.ticks.last())
+                    .unwrap();
+                let e = at.estimate.unwrap_or([f64::NAN; 4]);
+                AtRest {
+                    booms: [e[1], e[2]],
+                    kg: at.load.to_f64(),
+                    finished: log.final_state == State::Finished,
+                }
+            })
+            .collect()
     };
-    let log = play(&table);
-    assert_eq!(
-        log.fault.as_deref(),
-        Some("PressureResidual"),
-        "{:?}",
-        log.events
+    let spread = |r: &[AtRest]| {
+        let range = |f: &dyn Fn(&AtRest) -> f64| {
+            let v: Vec<f64> = r.iter().map(f).collect();
+            v.iter().copied().fold(f64::MIN, f64::max) - v.iter().copied().fold(f64::MAX, f64::min)
+        };
+        (
+            range(&|x| x.booms[0]).max(range(&|x| x.booms[1])),
+            range(&|x| x.kg),
+        )
+    };
+    let with = runs(&b.table);
+    assert!(with.iter().all(|r| r.finished), "{with:?}");
+    let (pose, mass) = spread(&with);
+    assert!(
+        pose < 1.5e-3 && mass < 1.5,
+        "pose {pose:.4} rad, mass {mass:.2} kg"
     );
-    let tip = metrics(&log).tip_max_m;
-    assert!(tip <= 0.15, "with the plane: {tip:.3} m");
-    let flat = play(&with_flat_residual_limit(&table));
-    let tip = metrics(&flat).tip_max_m;
-    assert!(tip > 0.15, "one limit: {tip:.3} m, {:?}", flat.fault);
+    // the paper's ΔP: the area ratios at offset 320 set to 1 (2^15)
+    let mut plain = b.table.clone();
+    for j in 0..4 {
+        plain[320 + 2 * j..322 + 2 * j].copy_from_slice(&32768u16.to_le_bytes());
+    }
+    crane_core::encode::fix_crc(&mut plain);
+    let plain = runs(&plain);
+    let (_, mass) = spread(&plain);
+    assert!(mass > 15.0, "mass {mass:.2} kg: {plain:?}");
 }
