@@ -110,7 +110,7 @@ pub use controller::{
 pub use estimator::Estimate;
 pub use fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
 pub use load::{Blend, LoadModel};
-pub use oil::{OilModel, MAX_OIL_DRIFT, OIL_DRIFT_FIRST_JOINT, OIL_DRIFT_JOINTS};
+pub use oil::{OilModel, MAX_OIL_DRIFT, OIL_DRIFT_JOINTS};
 pub use safety::SafetyLimits;
 pub use sensor::{
     OilSensorCalibration, SensorCalibration, SensorReadings, AREA_RATIO_BITS, AREA_RATIO_ONE,

@@ -33,9 +33,6 @@ pub const MAX_OIL_POINTS: usize = 5;
 /// estimated, so no drift of it is of use).
 pub const OIL_DRIFT_JOINTS: usize = 3;
 
-/// The first joint of an oil drift row: the inner boom, q2 (index 1).
-pub const OIL_DRIFT_FIRST_JOINT: usize = 1;
-
 /// Largest drift a table stores [Q16 rad or m]: an i16's, 0.49998 rad or
 /// m. The drifts measured are millimetres and milliradians (the lab
 /// crane's: the telescope 8–11 mm and the booms 1–6 mrad over 20–70 °C);
