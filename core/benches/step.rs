@@ -33,6 +33,7 @@ fn table(map: bool) -> Vec<u8> {
         dp_allowed: [(Pascal::from_raw(-30_000_000), Pascal::from_raw(30_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
         area_ratio_q15: crane_core::PLAIN_DP,
+        positioning: crane_core::PositioningParams::default(),
         nominal_dp: vec![[Pascal::from_raw(1_000_000); 4]; samples],
         observed_joints: if map {
             0b1110

@@ -60,6 +60,7 @@ fn main() -> std::process::ExitCode {
         dp_allowed: [(Pascal::from_raw(-25_000_000), Pascal::from_raw(25_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
         area_ratio_q15: crane_core::PLAIN_DP,
+        positioning: crane_core::PositioningParams::default(),
         nominal_dp: (0..(samples - 1) / 4 + 1)
             .map(|r| [Pascal::from_raw(100_000 * r as i32); 4])
             .collect(),

@@ -6,7 +6,9 @@
 //! tolerance) → `Finished`; or `Aborted` with a [`Fault`]. Stop, or release of
 //! the dead-man, neutralizes the valves on the same tick. `Finished` and
 //! `Aborted` hold until the reset input. Valves are neutral in every state
-//! but `Running`.
+//! but `Running` and `Positioning` ([`crate::positioning`]: a table that
+//! positions its start goes `Armed` → `Positioning` → `Running` when the
+//! booms start far enough off).
 //!
 //! Timing: tick k of a run is at t = k·period_us; the table sample is
 //! i = ⌊t / table_period⌋ and the command is interpolated linearly between
@@ -33,12 +35,13 @@ use crate::fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
 use crate::load::{blend_rows, Blend};
 use crate::oil::OilAverage;
 use crate::plausibility::StuckDetector;
+use crate::positioning;
 use crate::reference::TelescopeReference;
 use crate::residual::{self, Residual};
 use crate::safety::SafetyLimits;
 use crate::sensor::SensorReadings;
 use crate::table::{EstimatorKind, MotionTable, PERIOD_RANGE_US};
-use crate::trim;
+use crate::trim::{self, TrimParams};
 use crate::zeroing::{KeyOnZero, ZeroRefusal};
 use crate::JOINT_COUNT;
 
@@ -75,6 +78,9 @@ pub enum State {
     Idle,
     /// Enable held; waiting for start.
     Armed,
+    /// Start accepted; moving the booms onto the table's start, settling,
+    /// checking again ([`crate::positioning`]) before the table plays.
+    Positioning,
     /// Playing the table.
     Running,
     /// The table played to its end.
@@ -84,11 +90,19 @@ pub enum State {
 }
 
 impl State {
+    /// Whether the valves may be open in this state: running, or
+    /// positioning the booms before the table plays. The firmware powers
+    /// the valve drivers only then.
+    pub fn opens_valves(self) -> bool {
+        matches!(self, State::Running | State::Positioning)
+    }
+
     /// The state's lowercase name, as logs and reports write it.
     pub fn name(self) -> &'static str {
         match self {
             State::Idle => "idle",
             State::Armed => "armed",
+            State::Positioning => "positioning",
             State::Running => "running",
             State::Finished => "finished",
             State::Aborted => "aborted",
@@ -570,11 +584,19 @@ pub struct Controller<'a> {
     stuck: StuckDetector,
     /// The pressure-residual rule's state of this run.
     residual: Residual,
+    /// The residual limit at the conditions read at rest on the last tick
+    /// before the run (worked out on the ticks at rest, which keeps its
+    /// multiplies off the running ticks, the heaviest).
+    rest_limit_q8: u32,
     /// The table's residual limit over the conditions, its spans'
     /// reciprocals worked out at selection.
     residual_limit: residual::LimitPlane,
     /// Consecutive running ticks a trim correction was at its authority.
     trim_ticks: u16,
+    /// Where the positioning before the start stands.
+    positioning: positioning::Progress,
+    /// The joints the table's trim has a gain on (bit j; none open loop).
+    trimmed_joints: u8,
     /// The trim's correction of the last tick \[raw valve counts\].
     trim: [i32; JOINT_COUNT],
     /// The low-pass the trim's corrections pass through.
@@ -607,6 +629,9 @@ pub struct Controller<'a> {
     dp_zero: [Pascal; JOINT_COUNT],
     /// The firmware's bound on a vented reading.
     max_zero_offset: Pascal,
+    /// The firmware's bound on one positioning move, in ticks of the
+    /// controller's period.
+    max_positioning_move_ticks: u16,
     /// Why the key-on zeroing refused, if it did: every start is refused
     /// with it.
     zero_fault: Option<Fault>,
@@ -667,7 +692,14 @@ impl<'a> Controller<'a> {
             ),
             residual: Residual::new(),
             residual_limit: residual::LimitPlane::of(table.header()),
+            rest_limit_q8: residual::LimitPlane::of(table.header()).at([0; 2]),
             trim_ticks: 0,
+            positioning: positioning::Progress::default(),
+            trimmed_joints: table
+                .header()
+                .control
+                .trim()
+                .map_or(0, TrimParams::trimmed_joints),
             trim: [0; JOINT_COUNT],
             smoother: trim::Smoother::default(),
             load: table.header().load.points[0],
@@ -681,6 +713,13 @@ impl<'a> Controller<'a> {
             oil_blend: Blend::default(),
             dp_zero: [Pascal(0); JOINT_COUNT],
             max_zero_offset: limits.max_zero_offset,
+            max_positioning_move_ticks: u16::try_from(
+                limits
+                    .max_positioning_move_us
+                    .checked_div(period_us)
+                    .unwrap_or(0),
+            )
+            .unwrap_or(u16::MAX),
             zero_fault: None,
             judged_nominal: [JointPos(0); JOINT_COUNT],
             table,
@@ -1073,12 +1112,15 @@ impl<'a> Controller<'a> {
             }
         }
         self.advance_state(inputs, start_edge, sensor_fault, &dp);
-        let (valves, sample, mut shown_estimate) = if self.state == State::Running {
-            self.play_tick(inputs, sensor_fault, &dp, sensors)
-        } else {
-            (NEUTRAL, 0, None)
+        let (valves, sample, mut shown_estimate) = match self.state {
+            State::Running => self.play_tick(inputs, sensor_fault, &dp, sensors),
+            State::Positioning => (self.positioning.valves(), 0, None),
+            _ => (NEUTRAL, 0, None),
         };
-        if matches!(self.state, State::Idle | State::Armed) {
+        if matches!(self.state, State::Armed | State::Positioning) {
+            self.rest_limit_q8 = self.residual_limit.at(self.residual_conditions());
+        }
+        if matches!(self.state, State::Idle | State::Armed | State::Positioning) {
             shown_estimate = self
                 .estimate_at(0, 0, (0, 0), &dp, &self.table.header().initial)
                 .map(|m| m.estimate);
@@ -1114,7 +1156,12 @@ impl<'a> Controller<'a> {
         }
         if sensor_fault.is_none() {
             let h = self.table.header();
-            if self.state == State::Running {
+            let moving = match self.state {
+                State::Running => true,
+                State::Positioning => self.positioning.moving(),
+                _ => false,
+            };
+            if moving {
                 self.filter
                     .update_moving(&dp, h.filter_alpha_q16, h.filter2_alpha_q16);
             } else {
@@ -1153,29 +1200,91 @@ impl<'a> Controller<'a> {
                 } else if let Some(f) = sensor_fault {
                     self.abort(f);
                 } else if start_edge && !inputs.stop {
-                    match self.start_check(dp, inputs) {
-                        Some(f) => self.abort(f),
-                        None => {
-                            self.state = State::Running;
-                            self.tick = 0;
-                            self.deviation_ticks = 0;
-                            self.band_ticks = 0;
-                            self.slew_ticks = 0;
-                            let h = self.table.header();
-                            self.telescope = TelescopeReference::started(
-                                h.telescope_reference_window,
-                                h.initial[3],
-                            );
-                            self.trim_ticks = 0;
-                            self.smoother = trim::Smoother::default();
-                            self.stuck = self.stuck.restarted();
-                            self.residual = Residual::starting(self.residual_conditions());
-                        }
-                    }
+                    self.check_and_start(dp, inputs, 0);
                 }
             }
+            State::Positioning => self.positioning_tick(inputs, sensor_fault, dp),
             State::Running => {}
         }
+    }
+
+    /// A positioning tick's transitions: the operator's stop and dead-man
+    /// and a bad reading abort; the tick after the last check starts the
+    /// table; a pass's last settle tick checks again. Kept out of line: the
+    /// start press's tick, which checks and plays, is the costliest of a
+    /// run.
+    #[inline(never)]
+    fn positioning_tick(
+        &mut self,
+        inputs: OperatorInputs,
+        sensor_fault: Option<Fault>,
+        dp: &[Pascal; JOINT_COUNT],
+    ) {
+        if inputs.stop {
+            self.abort(Fault::OperatorStop);
+        } else if !inputs.enable {
+            self.abort(Fault::DeadManReleased);
+        } else if let Some(f) = sensor_fault {
+            self.abort(f);
+        } else if self.positioning.starting {
+            self.start_running();
+        } else {
+            self.positioning.tick = self.positioning.tick.saturating_add(1);
+            if self.positioning.settled() {
+                self.check_and_start(dp, inputs, self.positioning.pass);
+            }
+        }
+    }
+
+    /// The start check after `passes` positioning passes: its fault
+    /// aborts. A table without positioning starts playing on this tick. A
+    /// positioning table's start whose booms put the tip beyond its
+    /// threshold (passes left) begins a pass; otherwise it plays from the
+    /// next tick (`Positioning` with no move for this one: the check and
+    /// the first running tick would not fit one tick's budget together).
+    #[inline(always)]
+    fn check_and_start(&mut self, dp: &[Pascal; JOINT_COUNT], inputs: OperatorInputs, passes: u8) {
+        if let Some(f) = self.start_check(dp, inputs) {
+            self.abort(f);
+            return;
+        }
+        if self.table.positioning_passes() == 0 {
+            self.start_running();
+            return;
+        }
+        let p = self.table.positioning();
+        let moves = (passes < p.passes && p.needs_move(&self.start_deviation))
+            .then(|| p.pass(&self.start_deviation, self.max_positioning_move_ticks));
+        self.state = State::Positioning;
+        self.positioning = positioning::Progress {
+            pass: passes.saturating_add(u8::from(moves.is_some())),
+            moves: moves.unwrap_or_default(),
+            tick: 0,
+            settle_ticks: p.settle_ticks,
+            starting: moves.is_none(),
+        };
+        // the first running tick estimates on its own readings
+        if moves.is_none() {
+            self.start_estimate = None;
+        }
+    }
+
+    /// Every running counter restarted: the table plays from sample 0 on
+    /// this tick.
+    #[inline(always)]
+    fn start_running(&mut self) {
+        self.state = State::Running;
+        self.tick = 0;
+        self.deviation_ticks = 0;
+        self.band_ticks = 0;
+        self.slew_ticks = 0;
+        let h = self.table.header();
+        self.telescope = TelescopeReference::started(h.telescope_reference_window, h.initial[3]);
+        self.trim_ticks = 0;
+        self.smoother = trim::Smoother::default();
+        self.stuck = self.stuck.restarted();
+        self.residual = Residual::starting(self.residual_conditions());
+        self.residual.set_limit(self.rest_limit_q8);
     }
 
     /// One running tick: the operator's stop and dead-man, a bad reading,
@@ -1254,28 +1363,25 @@ impl<'a> Controller<'a> {
         self.start_deviation = [0; JOINT_COUNT];
         let est = self.start_estimate?.estimate;
         let h = self.table.header();
-        for (j, ((d, e), q0)) in self
-            .start_deviation
-            .iter_mut()
-            .zip(est.joints)
-            .zip(h.initial)
-            .enumerate()
-        {
-            if est.unobserved & (1 << j) == 0 {
-                // both within ±2^22 (parser): no wrap
-                *d = e.0.wrapping_sub(q0.0);
+        // each observed joint's deviation, and the first beyond its
+        // tolerance (both within ±2^22, parser: no wrap)
+        let mut refused = None;
+        for (joint, ((d, e), (q0, tol))) in (0u8..).zip(
+            self.start_deviation
+                .iter_mut()
+                .zip(est.joints)
+                .zip(h.initial.iter().zip(&h.start_tolerance)),
+        ) {
+            if est.unobserved & (1 << joint) != 0 {
+                continue;
+            }
+            *d = e.0.wrapping_sub(q0.0);
+            let deviation = d.unsigned_abs();
+            if refused.is_none() && deviation > tol.0.unsigned_abs() {
+                refused = Some(Fault::StartOutOfTolerance { joint, deviation });
             }
         }
-        est.joints
-            .iter()
-            .zip(h.initial.iter().zip(&h.start_tolerance))
-            .zip(0u8..)
-            .filter(|(_, joint)| est.unobserved & (1 << joint) == 0)
-            .find_map(|((e, (q0, tol)), joint)| {
-                let deviation = e.abs_diff(*q0);
-                (deviation > tol.0.unsigned_abs())
-                    .then_some(Fault::StartOutOfTolerance { joint, deviation })
-            })
+        refused
     }
 
     /// Whether the slew reference switch (`made`) contradicts the nominal
@@ -1323,7 +1429,10 @@ impl<'a> Controller<'a> {
                 return Err(Fault::TrimSaturated { joint });
             }
         }
-        self.trim = self.smoother.update(&c.valves, h.filter2_alpha_q16);
+        // a joint without gain is never corrected: its smoother stays at 0
+        self.trim = self
+            .smoother
+            .update(&c.valves, h.filter2_alpha_q16, self.trimmed_joints);
         Ok(trim::apply(ff, &self.trim))
     }
 
@@ -1446,12 +1555,11 @@ impl<'a> Controller<'a> {
         nominal: [JointPos; JOINT_COUNT],
         row: u32,
     ) -> [JointPos; JOINT_COUNT] {
+        // zeros for a table of one oil point
+        let drift = self.table.oil_drift_blended(self.oil_blend, row);
         let mut expected = nominal;
-        if self.table.header().oil.reads_temperature() {
-            let drift = self.table.oil_drift_blended(self.oil_blend, row);
-            for (q, d) in expected.iter_mut().zip(drift) {
-                *q = JointPos(q.0.saturating_add(d.0));
-            }
+        for (q, d) in expected.iter_mut().zip(drift) {
+            *q = JointPos(q.0.saturating_add(d.0));
         }
         expected
     }

@@ -325,6 +325,8 @@ pub struct TableSpec {
     pub band_mass: Kilograms,
     /// Open loop, or the pressure-feedback trim with its fields.
     pub control: ControlMode,
+    /// The booms' positioning onto the start (`passes` 0: none).
+    pub positioning: crate::PositioningParams,
     /// Load points and the rest estimate of the tip mass.
     pub load: LoadSpec,
     /// Oil points and their nominal-ΔP offsets.
@@ -771,6 +773,7 @@ fn put_supervision(bytes: &mut [u8], spec: &TableSpec) {
         offset::SENSOR_ZERO,
         &spec.sensor.zero_counts.to_le_bytes(),
     );
+    put_positioning(bytes, &spec.positioning);
     for (j, kappa) in spec.area_ratio_q15.iter().enumerate() {
         put(
             bytes,
@@ -1041,5 +1044,63 @@ impl WindowSpec {
                         && (row_stored && layout.joints() & column != 0 || at(&self.prior, k) == 0)
                 })
         })
+    }
+}
+
+/// The positioning fields (FORMAT.md, offsets 328–419).
+fn put_positioning(bytes: &mut [u8], p: &crate::PositioningParams) {
+    put(bytes, offset::POSITIONING_PASSES, &[p.passes, 0]);
+    put(
+        bytes,
+        offset::POSITIONING_TIP_THRESHOLD,
+        &p.tip_threshold.to_le_bytes(),
+    );
+    for (j, per_rad) in p.tip_per_rad.iter().enumerate() {
+        for (k, g) in per_rad.iter().enumerate() {
+            put(
+                bytes,
+                offset::POSITIONING_TIP_PER_RAD
+                    .saturating_add(j.saturating_mul(8))
+                    .saturating_add(k.saturating_mul(4)),
+                &g.to_le_bytes(),
+            );
+        }
+    }
+    put(
+        bytes,
+        offset::POSITIONING_SETTLE_TICKS,
+        &p.settle_ticks.to_le_bytes(),
+    );
+    put(
+        bytes,
+        offset::POSITIONING_MIN_MOVE_TICKS,
+        &p.min_move_ticks.to_le_bytes(),
+    );
+    for j in 0..JOINT_COUNT {
+        let at = |base: usize, size: usize| base.saturating_add(j.saturating_mul(size));
+        let tol = p.tolerance.get(j).copied().unwrap_or(0);
+        let per_rad = p.ticks_per_rad.get(j).copied().unwrap_or(0);
+        put(
+            bytes,
+            at(offset::POSITIONING_TOLERANCE, 2),
+            &tol.to_le_bytes(),
+        );
+        put(
+            bytes,
+            at(offset::POSITIONING_TICKS_PER_RAD, 2),
+            &per_rad.to_le_bytes(),
+        );
+        for (base, pairs) in [
+            (offset::POSITIONING_COMMAND, &p.command),
+            (offset::POSITIONING_EDGE, &p.edge),
+        ] {
+            for (k, c) in pairs.get(j).copied().unwrap_or([0; 2]).iter().enumerate() {
+                put(
+                    bytes,
+                    at(base, 4).saturating_add(k.saturating_mul(2)),
+                    &c.to_le_bytes(),
+                );
+            }
+        }
     }
 }

@@ -93,6 +93,7 @@ pub mod manifest;
 pub mod mirror;
 mod oil;
 mod plausibility;
+pub mod positioning;
 mod reference;
 pub mod residual;
 mod safety;
@@ -111,6 +112,7 @@ pub use estimator::Estimate;
 pub use fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
 pub use load::{Blend, LoadModel};
 pub use oil::{OilModel, MAX_OIL_DRIFT, OIL_DRIFT_JOINTS};
+pub use positioning::PositioningParams;
 pub use safety::SafetyLimits;
 pub use sensor::{
     OilSensorCalibration, SensorCalibration, SensorReadings, AREA_RATIO_BITS, AREA_RATIO_ONE,

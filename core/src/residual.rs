@@ -110,10 +110,9 @@ impl Residual {
 
     /// Whether the smoothed d² `mean_q16` exceeds this run's limit on
     /// `plane` at its conditions. Nothing is judged before a tick has
-    /// been (the first running tick only records x(0)); the limit is
-    /// worked out on the first judged tick and kept, which keeps its
-    /// multiplies off the first running tick (the start check's, the
-    /// controller's heaviest).
+    /// been (the first running tick only records x(0)); the limit, unless
+    /// set before the run ([`Self::set_limit`]), is worked out on the first
+    /// judged tick and kept.
     #[inline]
     pub fn exceeds_limit(&mut self, mean_q16: i64, plane: &LimitPlane) -> bool {
         if self.window == u32::MAX {
@@ -123,6 +122,13 @@ impl Residual {
             self.limit_q8 = plane.at(self.conditions);
         }
         exceeds(mean_q16, self.limit_q8)
+    }
+
+    /// Sets this run's limit, ×2⁸ (worked out before the run: see
+    /// `Controller`'s armed ticks); [`Self::exceeds_limit`] works it out on
+    /// the first judged tick otherwise.
+    pub fn set_limit(&mut self, limit_q8: u32) {
+        self.limit_q8 = limit_q8;
     }
 
     /// This run's limit, ×2⁸, once worked out (0 before, or when not

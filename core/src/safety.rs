@@ -12,6 +12,7 @@
 //! selection, and the simulator's replays refuse it too.
 
 use crate::fixed::{JointPos, Pascal, ValveCommand};
+use crate::positioning::PositioningParams;
 use crate::table::{MotionTable, TableHeader};
 use crate::JOINT_COUNT;
 
@@ -88,6 +89,18 @@ pub struct SafetyLimits {
     /// ([`crate::zeroing`]); beyond it the zeroing refuses every start,
     /// naming the channel. No table field: the firmware's own rule.
     pub max_zero_offset: Pascal,
+    /// Largest |valve command| a table's positioning may set
+    /// ([`crate::positioning`]), raw command units.
+    pub max_positioning_command: u16,
+    /// Most positioning passes a table may set.
+    pub max_positioning_passes: u8,
+    /// Longest one positioning move may last \[µs\]: the controller cuts
+    /// a longer one short (no table field bounds it alone: the move's
+    /// length follows from the deviation read).
+    pub max_positioning_move_us: u32,
+    /// Longest a table's positioning may settle after a move, as
+    /// `positioning_settle_ticks` × controller period \[µs\].
+    pub max_positioning_settle_us: u32,
 }
 
 impl SafetyLimits {
@@ -199,6 +212,27 @@ impl SafetyLimits {
         // that table's gains shrunk 2.2-fold, the circle's 17-fold, and
         // zeroed gains
         min_window_span_q8: 32,
+        // 30% of full scale: twice the trim's bound. At the booms' valve
+        // gains above the spool overlap (0.25-0.58 rad/s per unit command,
+        // `crane-sim library` prints them) the command the bake's 0.02
+        // rad/s positioning speed needs is 0.08-0.12 of full scale with
+        // the 0.06 overlap; 30% moves a boom at most 0.17 rad/s, what a
+        // running table's feed-forward does every second.
+        max_positioning_command: 9830,
+        // 3: a pass ends within the estimate's error at rest (a few mrad)
+        // of the start unless the valve does not do what it is told; two
+        // more are for a crane whose valve gain is off the nominal one.
+        max_positioning_passes: 3,
+        // 2 s: the largest start tolerance (0.05 rad) at 0.025 rad/s; a
+        // move that long at the positioning speed is a start as far off
+        // as the start check accepts.
+        max_positioning_move_us: 2_000_000,
+        // 5 s: the bake settles 3 s, what the booms' chambers take to relax
+        // after a move on the lab crane (host-sim's
+        // `positioning_design::PositioningSettings::settle_s`), with room
+        // for a crane whose oil holds more air; longer and the operator
+        // waits on a crane already at rest.
+        max_positioning_settle_us: 5_000_000,
     };
 
     /// No bounds at all: for the host's calibration replays of provisional
@@ -225,6 +259,10 @@ impl SafetyLimits {
         min_filter_cutoff_mhz: 0,
         max_band_width: Pascal(i32::MAX),
         min_window_span_q8: 0,
+        max_positioning_command: u16::MAX,
+        max_positioning_passes: u8::MAX,
+        max_positioning_move_us: u32::MAX,
+        max_positioning_settle_us: u32::MAX,
     };
 
     /// The first field of `table` (played at `period_us`) that loosens a
@@ -234,6 +272,7 @@ impl SafetyLimits {
         if let Some(field) = self
             .supervision_loosened(h, period_us)
             .or_else(|| self.sensing_loosened(h))
+            .or_else(|| self.positioning_loosened(&table.positioning(), period_us))
         {
             return Some(field);
         }
@@ -290,6 +329,26 @@ impl SafetyLimits {
             {
                 return Some("trim_saturation_ticks");
             }
+        }
+        None
+    }
+
+    /// The positioning's limits: its commands, passes and settle.
+    fn positioning_loosened(&self, p: &PositioningParams, period_us: u32) -> Option<&'static str> {
+        if p.command
+            .iter()
+            .flatten()
+            .any(|c| c.unsigned_abs() > self.max_positioning_command)
+        {
+            return Some("positioning_command");
+        }
+        if p.passes > self.max_positioning_passes {
+            return Some("positioning_passes");
+        }
+        if u64::from(p.settle_ticks).saturating_mul(u64::from(period_us))
+            > u64::from(self.max_positioning_settle_us)
+        {
+            return Some("positioning_settle_ticks");
         }
         None
     }

@@ -23,15 +23,16 @@ use heapless::Vec;
 use crate::fixed::{Celsius, JointPos, Kilograms, Pascal, ValveCommand};
 use crate::load::{blended, Blend, LoadModel, MAX_LOAD_POINTS};
 use crate::oil::{OilModel, MAX_OIL_POINTS, OIL_DRIFT_JOINTS};
+use crate::positioning::PositioningParams;
 use crate::sensor::{OilSensorCalibration, SensorCalibration, PRESSURE_CHANNELS};
 use crate::JOINT_COUNT;
 
 /// First four bytes of every table.
 pub const MAGIC: [u8; 4] = *b"CRMT";
 /// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 13;
+pub const FORMAT_VERSION: u16 = 14;
 /// Size of the fixed header \[bytes\].
-pub const HEADER_LEN: usize = 328;
+pub const HEADER_LEN: usize = 420;
 /// Bytes of the provenance fingerprint in the header.
 pub const FINGERPRINT_LEN: usize = 16;
 /// Most pressure-map windows a table may hold (rest window included).
@@ -127,6 +128,15 @@ pub mod offset {
     pub const RESIDUAL_LIMIT_SLOPES: usize = 314;
     pub const OIL_SENSOR_PER_COUNT: usize = 316;
     pub const AREA_RATIOS: usize = 320;
+    pub const POSITIONING_PASSES: usize = 328;
+    pub const POSITIONING_SETTLE_TICKS: usize = 330;
+    pub const POSITIONING_MIN_MOVE_TICKS: usize = 332;
+    pub const POSITIONING_TOLERANCE: usize = 336;
+    pub const POSITIONING_TICKS_PER_RAD: usize = 344;
+    pub const POSITIONING_COMMAND: usize = 352;
+    pub const POSITIONING_EDGE: usize = 368;
+    pub const POSITIONING_TIP_THRESHOLD: usize = 384;
+    pub const POSITIONING_TIP_PER_RAD: usize = 388;
 }
 
 /// Field offsets inside an estimator segment (estimator kind 1).
@@ -428,6 +438,10 @@ impl fmt::Display for TableError {
             TableError::UnsupportedVersion { found: 10 } => write!(
                 f,
                 "table format version 10 is no longer read (one pressure-residual limit for every condition): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
+            ),
+            TableError::UnsupportedVersion { found: 13 } => write!(
+                f,
+                "table format version 13 is no longer read (no positioning of the booms onto the start): re-bake it with `crane-sim bake` (this build reads version {FORMAT_VERSION})"
             ),
             TableError::UnsupportedVersion { found: 12 } => write!(
                 f,
@@ -1212,6 +1226,9 @@ fn read_header<'a>(r: &Reader<'a>, layout: &Layout) -> Result<(TableHeader, &'a 
         load: read_load(r, layout.load_points)?,
         oil: read_oil(r, layout)?,
     };
+    // checked here, read when a start needs it (`MotionTable::positioning`):
+    // no running tick carries it
+    read_positioning(r, layout.observed_joints, &start_tolerance)?;
     Ok((header, name))
 }
 
@@ -1366,6 +1383,84 @@ fn read_control(r: &Reader<'_>, observed_joints: u8) -> Result<ControlMode, Tabl
         }
         _ => Err(out_of_range("control_mode")),
     }
+}
+
+/// The positioning fields (offsets 328–419): all zero (no positioning),
+/// or passes ≥ 1, settle ticks ≥ 2, shortest move ≥ 2 ticks, a tip
+/// threshold ≥ 1, and per joint
+/// either all zero or an observed joint with a tolerance within its start
+/// tolerance, ticks per rad, two commands of opposite signs (toward larger
+/// q, toward smaller q) and the overlap's edge of each, of its sign and no
+/// larger.
+fn read_positioning(
+    r: &Reader<'_>,
+    observed_joints: u8,
+    start_tolerance: &[JointPos; JOINT_COUNT],
+) -> Result<PositioningParams, TableError> {
+    let mut p = PositioningParams {
+        passes: r.u8(offset::POSITIONING_PASSES)?,
+        settle_ticks: r.u16(offset::POSITIONING_SETTLE_TICKS)?,
+        min_move_ticks: r.u16(offset::POSITIONING_MIN_MOVE_TICKS)?,
+        tip_threshold: r.u32(offset::POSITIONING_TIP_THRESHOLD)?,
+        ..PositioningParams::default()
+    };
+    for (j, per_rad) in p.tip_per_rad.iter_mut().enumerate() {
+        let at = offset::POSITIONING_TIP_PER_RAD.saturating_add(j.saturating_mul(8));
+        *per_rad = [r.i32(at)?, r.i32(at.saturating_add(4))?];
+    }
+    check(
+        r.u8(offset::POSITIONING_PASSES.saturating_add(1))? == 0
+            && r.u16(offset::POSITIONING_MIN_MOVE_TICKS.saturating_add(2))? == 0,
+        "positioning_reserved",
+    )?;
+    let pair = |base: usize, j: usize| -> Result<[i16; 2], TableError> {
+        let at = base.saturating_add(j.saturating_mul(4));
+        Ok([
+            i16::from_le_bytes(r.u16(at)?.to_le_bytes()),
+            i16::from_le_bytes(r.u16(at.saturating_add(2))?.to_le_bytes()),
+        ])
+    };
+    for (j, ((((tol, per_rad), (command, edge)), start), tip)) in p
+        .tolerance
+        .iter_mut()
+        .zip(p.ticks_per_rad.iter_mut())
+        .zip(p.command.iter_mut().zip(p.edge.iter_mut()))
+        .zip(start_tolerance)
+        .zip(p.tip_per_rad)
+        .enumerate()
+    {
+        *tol = r.u16(offset::POSITIONING_TOLERANCE.saturating_add(j.saturating_mul(2)))?;
+        *per_rad = r.u16(offset::POSITIONING_TICKS_PER_RAD.saturating_add(j.saturating_mul(2)))?;
+        *command = pair(offset::POSITIONING_COMMAND, j)?;
+        *edge = pair(offset::POSITIONING_EDGE, j)?;
+        let unused =
+            *tol == 0 && *per_rad == 0 && *command == [0; 2] && *edge == [0; 2] && tip == [0; 2];
+        let [up, down] = *command;
+        let within = |c: i16, e: i16| {
+            c != 0
+                && c >= -ValveCommand::FULL_SCALE
+                && (e == 0 || (e > 0) == (c > 0))
+                && e.unsigned_abs() <= c.unsigned_abs()
+        };
+        let used = observed_joints & (1 << j) != 0
+            && *tol > 0
+            && i32::from(*tol) <= start.raw()
+            && *per_rad > 0
+            && (up > 0) != (down > 0)
+            && within(up, edge[0])
+            && within(down, edge[1]);
+        check(unused || (used && p.passes > 0), "positioning")?;
+    }
+    if p.passes == 0 {
+        check(p == PositioningParams::default(), "positioning")?;
+    } else {
+        check(
+            p.settle_ticks >= 2 && p.min_move_ticks >= 2,
+            "positioning_ticks",
+        )?;
+        check(p.tip_threshold >= 1, "positioning_tip_threshold")?;
+    }
+    Ok(p)
 }
 
 /// Byte offsets of load point `point`'s valve commands and nominal-ΔP
@@ -1581,6 +1676,23 @@ impl<'a> MotionTable<'a> {
     /// The decoded header.
     pub fn header(&self) -> &TableHeader {
         &self.header
+    }
+
+    /// The booms' positioning onto the start before the table plays
+    /// ([`crate::positioning`], FORMAT.md "Positioning"), read from the
+    /// table's bytes (checked when it was parsed); `passes` 0: none.
+    pub fn positioning(&self) -> PositioningParams {
+        read_positioning(
+            &Reader { bytes: self.bytes },
+            self.header.observed_joints,
+            &self.header.start_tolerance,
+        )
+        .unwrap_or_default()
+    }
+
+    /// The positioning's passes alone (0: the table does not position).
+    pub fn positioning_passes(&self) -> u8 {
+        read_u8(self.bytes, offset::POSITIONING_PASSES).unwrap_or(0)
     }
 
     /// The estimator segments (estimator kind 1), in sample order.
@@ -1923,6 +2035,17 @@ pub struct TrimParams {
     /// Consecutive running ticks a correction may stay at its authority
     /// before the run aborts (≥ 1).
     pub saturation_ticks: u16,
+}
+
+impl TrimParams {
+    /// The joints with a gain (bit j).
+    pub fn trimmed_joints(&self) -> u8 {
+        self.gain
+            .iter()
+            .enumerate()
+            .filter(|(_, g)| **g != 0)
+            .fold(0, |mask, (j, _)| mask | (1 << j))
+    }
 }
 
 /// How a table's valve commands are made (header offset 179).

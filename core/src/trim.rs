@@ -85,12 +85,27 @@ pub(crate) struct Smoother {
 
 impl Smoother {
     /// One update toward `target` (valve counts, within ±full scale) with
-    /// weight `alpha_q16`/2¹⁶; the smoothed corrections, rounded to counts.
-    /// Each stays between its previous value and its target, so within
-    /// the authority.
-    pub fn update(&mut self, target: &[i32; JOINT_COUNT], alpha_q16: u16) -> [i32; JOINT_COUNT] {
+    /// weight `alpha_q16`/2¹⁶ of the joints in `joints` (bit j; the others'
+    /// targets are always 0, so their state and output stay 0); the
+    /// smoothed corrections, rounded to counts. Each stays between its
+    /// previous value and its target, so within the authority.
+    pub fn update(
+        &mut self,
+        target: &[i32; JOINT_COUNT],
+        alpha_q16: u16,
+        joints: u8,
+    ) -> [i32; JOINT_COUNT] {
         let mut out = [0; JOINT_COUNT];
-        for ((y, x), slot) in self.state.iter_mut().zip(target).zip(out.iter_mut()) {
+        for (j, ((y, x), slot)) in self
+            .state
+            .iter_mut()
+            .zip(target)
+            .zip(out.iter_mut())
+            .enumerate()
+        {
+            if joints & (1 << j) == 0 {
+                continue;
+            }
             let full = i32::from(ValveCommand::FULL_SCALE);
             let x = (*x)
                 .clamp(full.wrapping_neg(), full)

@@ -277,6 +277,7 @@ pub fn state_code(state: State) -> u8 {
         State::Running => 2,
         State::Finished => 3,
         State::Aborted => 4,
+        State::Positioning => 5,
     }
 }
 
@@ -288,6 +289,7 @@ pub fn state_from_code(code: u8) -> Result<State, VectorError> {
         2 => State::Running,
         3 => State::Finished,
         4 => State::Aborted,
+        5 => State::Positioning,
         _ => return Err(VectorError::BadCode { code }),
     })
 }

@@ -58,7 +58,7 @@ fn round_trip_preserves_every_field() {
     assert_eq!(encode(&spec).unwrap(), bytes);
 }
 
-/// Table size (FORMAT.md): 328-byte header, 8 bytes per sample of valve
+/// Table size (FORMAT.md): 420-byte header, 8 bytes per sample of valve
 /// commands, 16 bytes per nominal row of positions and 16 of nominal ΔP,
 /// the estimator, 8 bytes per sample and 16 per row for each further load
 /// point, and the CRC. One second at 100 Hz with rows every 10 samples and
@@ -77,7 +77,7 @@ fn table_size_per_second_at_100_hz() {
     common::segs(&mut spec)[0].control_points =
         std::array::from_fn(|_| vec![JointPos::from_raw(0); 6]);
     let bytes = encode(&spec).unwrap();
-    assert_eq!(bytes.len(), 328 + 100 * 8 + 2 * 10 * 16 + (20 + 6 * 16) + 4);
+    assert_eq!(bytes.len(), 420 + 100 * 8 + 2 * 10 * 16 + (20 + 6 * 16) + 4);
     // every joint observed and every actuator mapped: 256-byte windows,
     // and a residual model of 4·4·(2·4 + 3) = 176 bytes per window
     spec.estimator = EstimatorSpec::PressureMap {
@@ -88,7 +88,7 @@ fn table_size_per_second_at_100_hz() {
     let bytes = encode(&spec).unwrap();
     assert_eq!(
         bytes.len(),
-        328 + 100 * 8 + 2 * 10 * 16 + 3 * 256 + 3 * 176 + 4
+        420 + 100 * 8 + 2 * 10 * 16 + 3 * 256 + 3 * 176 + 4
     );
     // the baker's layout (the booms and the telescope, their actuators):
     // 3 + 9 + 8 + 9 + 9 + 3 words, 164 bytes a window, and residual
@@ -102,7 +102,7 @@ fn table_size_per_second_at_100_hz() {
     let bytes = encode(&spec).unwrap();
     assert_eq!(
         bytes.len(),
-        328 + 100 * 8 + 2 * 10 * 16 + 3 * 164 + 3 * 108 + 4
+        420 + 100 * 8 + 2 * 10 * 16 + 3 * 164 + 3 * 108 + 4
     );
     // two further load points: their valve commands and nominal ΔP rows
     let kg = |m: i32| crane_core::Kilograms::from_raw(m << 16);
@@ -121,7 +121,7 @@ fn table_size_per_second_at_100_hz() {
     let bytes = encode(&spec).unwrap();
     assert_eq!(
         bytes.len(),
-        328 + 100 * 8 + 2 * 10 * 16 + 3 * 164 + 2 * (100 * 8 + 10 * 16) + 3 * 108 + 4
+        420 + 100 * 8 + 2 * 10 * 16 + 3 * 164 + 2 * (100 * 8 + 10 * 16) + 3 * 108 + 4
     );
     // five oil points at three load anchors, an offset row every two
     // nominal rows: 3 × 5 × 5 offset rows of 16 bytes and 5 × 5 drift
@@ -140,7 +140,7 @@ fn table_size_per_second_at_100_hz() {
     let bytes = encode(&spec).unwrap();
     assert_eq!(
         bytes.len(),
-        328 + 100 * 8
+        420 + 100 * 8
             + 2 * 10 * 16
             + 3 * 164
             + 2 * (100 * 8 + 10 * 16)
@@ -195,7 +195,7 @@ fn structural_errors_and_their_messages() {
             actual: 100
         }
     );
-    assert_eq!(e.to_string(), "table truncated: 100 bytes, 332 needed");
+    assert_eq!(e.to_string(), "table truncated: 100 bytes, 424 needed");
 
     let full = common::bytes();
     let e = MotionTable::parse(&full[..full.len() - 1]).unwrap_err();
@@ -211,10 +211,16 @@ fn structural_errors_and_their_messages() {
     assert_eq!(e, TableError::BadMagic);
     assert_eq!(e.to_string(), "not a motion table (bad magic)");
 
-    let e = edit(|b| put_u16(b, 4, 14)).unwrap_err();
+    let e = edit(|b| put_u16(b, 4, 15)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "unsupported table format version 14 (this build reads 13)"
+        "unsupported table format version 15 (this build reads 14)"
+    );
+    // a version-13 table (no positioning) says to re-bake it
+    let e = edit(|b| put_u16(b, 4, 13)).unwrap_err();
+    assert!(
+        e.to_string().contains("version 13 is no longer read"),
+        "{e}"
     );
     // a version-12 table (the paper's ΔP) says to re-bake it
     let e = edit(|b| put_u16(b, 4, 12)).unwrap_err();
@@ -285,7 +291,7 @@ fn structural_errors_and_their_messages() {
     let e = edit(|b| put_u16(b, 6, 128)).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "inconsistent length: header_len is 128, the format requires 328"
+        "inconsistent length: header_len is 128, the format requires 420"
     );
 
     let e = edit(|b| b.push(0)).unwrap_err();

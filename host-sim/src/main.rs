@@ -822,6 +822,13 @@ fn report_bake(
             t.valve_gain[1], t.valve_gain[2], t.gain[1], t.gain[2], t.authority[1], t.authority[2], t.params.saturation_ticks
         );
     }
+    if let Some(p) = &baked.positioning {
+        let s = crane_sim::build::bake::BakeSettings::default().positioning;
+        say!(
+            "  positioning: a start whose booms put the tip {} m off moved onto it at {} rad/s at most (joints beyond {} rad), commands q2 {:+.3} / {:+.3} q3 {:+.3} / {:+.3} of full scale, {} s to settle, {} passes at most",
+            s.tip_threshold_m, s.speed_rad_s, s.tolerance_rad, p.command[1][0], p.command[1][1], p.command[2][0], p.command[2][1], s.settle_s, p.params.passes
+        );
+    }
     if let Some(c) = &baked.start_check {
         say!(
             "  start check (at rest, {} seeds): accepted starts deviate up to {:.4} / {:.4} / {:.4}, refused ones at least {:.4} / {:.4} / {:.4}{}",

@@ -902,6 +902,7 @@ fn table_for_another_crane() {
         dp_allowed: [(Pascal::from_raw(-20_000_000), Pascal::from_raw(20_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
         area_ratio_q15: crane_core::PLAIN_DP,
+        positioning: crane_core::PositioningParams::default(),
         nominal_dp: vec![[Pascal::from_raw(0); 4]; 10],
         estimator: EstimatorSpec::PaperBezier(vec![]),
         observed_joints: 0b1110,
@@ -1105,6 +1106,39 @@ fn a_trim_spec_needs_the_pressure_map() {
             out.to_str().unwrap(),
         ]),
         &["control mode trim needs the pressure-map estimator"],
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_positioning_spec_needs_the_pressure_map_and_a_boolean() {
+    let dir = scratch("positioning-spec");
+    let out = dir.join("t.bin");
+    assert_error(
+        &run(&[
+            "bake",
+            &spec("pile-to-bunk"),
+            "--estimator",
+            "paper",
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &["positioning needs the pressure-map estimator"],
+    );
+    assert!(!out.exists());
+    let text = std::fs::read_to_string(spec("pile-to-bunk"))
+        .unwrap()
+        .replace("positioning = true", "positioning = 3");
+    let file = dir.join("bad-positioning.toml");
+    std::fs::write(&file, text).unwrap();
+    assert_error(
+        &run(&[
+            "bake",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &["positioning", "expected a boolean"],
     );
     assert!(!out.exists());
 }

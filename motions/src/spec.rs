@@ -41,6 +41,7 @@ struct SpecFile {
 #[serde(deny_unknown_fields, default)]
 struct ControlSection {
     mode: ControlChoice,
+    positioning: bool,
 }
 
 /// How the controller plays the baked table (`[control] mode`): the
@@ -316,6 +317,11 @@ pub struct MotionSpec {
     pub motion: MotionSettings,
     /// Control mode of the baked table.
     pub control: ControlChoice,
+    /// Whether the controller moves the booms onto the table's start
+    /// (`[control] positioning`, default false) when the rest estimate
+    /// reads them off it by more than the bake's tolerance, before the
+    /// table plays (`crane_core::positioning`).
+    pub positioning: bool,
 }
 
 fn invalid(origin: &str, field: &str, reason: String) -> FileError {
@@ -427,6 +433,7 @@ impl MotionSpec {
                 transition_fraction: m.transition_fraction,
             },
             control: file.control.mode,
+            positioning: file.control.positioning,
         })
     }
 }

@@ -117,6 +117,7 @@ pub fn spec() -> TableSpec {
         dp_allowed: [(Pascal::from_raw(-20_000_000), Pascal::from_raw(20_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
         area_ratio_q15: crane_core::PLAIN_DP,
+        positioning: crane_core::PositioningParams::default(),
         nominal_dp: vec![[Pascal::from_raw(0); 4]; rows],
         observed_joints: crane_core::table::ALL_JOINTS,
         filter_alpha_q16: 4000,

@@ -6,7 +6,7 @@
 //!    the controller as 0 counts, which its supervisor treats as an open
 //!    wire: a run aborts, arming is refused);
 //! 4. `crane_core::Controller::step`;
-//! 5. write the valves (powered only while running; a write failure aborts
+//! 5. write the valves (powered only while running or positioning; a write failure aborts
 //!    the run and retries neutral, unpowered);
 //! 6. set the status LED;
 //! 7. report what changed as [`Event`]s for the log.
@@ -350,8 +350,8 @@ where
             Some((_, c)) => c.step(&readings, panel.inputs),
             None => IDLE_NEUTRAL,
         };
-        let running = output.status.state == State::Running;
-        if self.valves.write(&output.valves, running).is_err() {
+        let powered = output.status.state.opens_valves();
+        if self.valves.write(&output.valves, powered).is_err() {
             if !self.valves_failing {
                 self.push_event(Event::ValveWriteFailed);
             }

@@ -6,6 +6,7 @@
 //! | no valid motion selected, or aborted | fast blink, 5 Hz |
 //! | idle | slow blink, 1 Hz |
 //! | armed (enable held) | steady on |
+//! | positioning the booms onto the start | blink, 1.7 Hz |
 //! | running | blink, 2.5 Hz |
 //! | finished | steady off |
 
@@ -37,6 +38,9 @@ pub fn pattern(state: Option<State>) -> Pattern {
         Some(State::Armed) => Pattern::On,
         Some(State::Running) => Pattern::Blink {
             half_period_ms: 200,
+        },
+        Some(State::Positioning) => Pattern::Blink {
+            half_period_ms: 300,
         },
         Some(State::Finished) => Pattern::Off,
     }

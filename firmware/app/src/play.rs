@@ -206,8 +206,8 @@ where
                 None => out,
             }
         };
-        let running = output.status.state == State::Running;
-        if self.valves.write(&output.valves, running).is_err() {
+        let powered = output.status.state.opens_valves();
+        if self.valves.write(&output.valves, powered).is_err() {
             output = self.controller.abort_external(Fault::OutputFailed);
             // best effort: the enable line is dropped first
             let _ = self.valves.write(&NEUTRAL, false);

@@ -106,6 +106,7 @@ fn table_file(fingerprint: [u8; 16]) -> Vec<u8> {
         dp_allowed: [(Pascal::from_raw(-20_000_000), Pascal::from_raw(20_000_000)); 4],
         sensor: SensorCalibration::REFERENCE,
         area_ratio_q15: crane_core::PLAIN_DP,
+        positioning: crane_core::PositioningParams::default(),
         nominal_dp: vec![[Pascal::from_raw(0); 4]; rows],
         estimator: EstimatorSpec::PaperBezier(vec![]),
         observed_joints: 0b1110,

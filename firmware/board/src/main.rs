@@ -16,7 +16,7 @@
 //! | pressure A0, B0, A1, B1, A2, B2, A3, B3 | PA1, PA2, PA3, PB0, PB1, PC1, PC2, PC4 | ADC1 IN1, 2, 3, 8, 9, 11, 12, 14 (12-bit, 3.3 V reference); the 0.5–4.5 V transducers through a gain-0.66 divider, so 0 Pa reads 410 counts and 25 MPa 3686, as `SensorCalibration::REFERENCE` assumes |
 //! | oil temperature transmitter | PC5 | ADC1 IN15, the same 0.66 divider: a 0.5–4.5 V transmitter over −25 … 125 °C in the tank or return line (the cooler's own, or one beside it), as `OilSensorCalibration::REFERENCE` assumes; read only by tables with oil points |
 //! | valves 0–3 (slew, inner, outer, telescope) | PE9, PE11, PE13, PE14 | TIM1 CH1–4, 20 kHz PWM, 50 % = neutral, to the amplifiers' ±10 V input filters |
-//! | valve power enable | PE7 | high only while running; the relay driver's pull-down keeps the valves unpowered through reset |
+//! | valve power enable | PE7 | high only while running or positioning; the relay driver's pull-down keeps the valves unpowered through reset |
 //! | enable / dead-man | PD0 | active high, pull-down: a broken wire is a release |
 //! | start | PD1 | active high, pull-down |
 //! | stop | PD2 | normally closed to 3.3 V, pull-down: pressed or broken reads as stop |

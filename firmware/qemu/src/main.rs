@@ -296,9 +296,9 @@ fn check_valve_outputs(
 }
 
 /// The valve commands of `output` and whether they are powered (while
-/// running), for [`check_valve_outputs`].
+/// running or positioning), for [`check_valve_outputs`].
 fn commanded(output: &crane_core::StepOutput) -> (&[crane_core::ValveCommand; 4], bool) {
-    (&output.valves, output.status.state == State::Running)
+    (&output.valves, output.status.state.opens_valves())
 }
 
 /// The cost lines the QEMU tests read: `Controller::step` alone, and

@@ -35,6 +35,7 @@ use crate::build::calibrate::{
 use crate::build::commissioning::{commissioning_plan, one_pole_alpha_q16, Kit, TrackingGains};
 use crate::build::load_points::{fit_rest_load, load_spec, LoadFit, Loads};
 use crate::build::oil_points;
+use crate::build::positioning_design::{self, PositioningDesign, PositioningSettings};
 use crate::build::provisional::{unsupervised_open, without_supervision};
 use crate::build::sessions::{
     seeded_start, CraneDescription, RunConditions, RunRequest, SessionKind, Sessions, TrackRequest,
@@ -235,6 +236,9 @@ pub struct BakeSettings {
     pub fit_gate_max: f64,
     /// How the trim of a spec with `[control] mode = "trim"` is chosen.
     pub trim: TrimSettings,
+    /// How the positioning of a spec with `[control] positioning = true`
+    /// is chosen.
+    pub positioning: PositioningSettings,
     /// Load points a table is recorded at, evenly over the recording
     /// crane's envelope (FORMAT.md, "Load points"): 9, 18.5 kg apart on the
     /// lab crane. Measured on the lab crane: the open-loop tip deviation of
@@ -318,6 +322,7 @@ impl Default for BakeSettings {
             fit_gate_rms: 0.01,
             fit_gate_max: 0.05,
             trim: TrimSettings::default(),
+            positioning: PositioningSettings::default(),
             load_points: 9,
             load_fit_poses: 60,
             load_fit_seed: 0x10AD_F000,
@@ -396,6 +401,8 @@ pub struct Baked {
     pub start_check: Option<StartCheck>,
     /// The trim the bake chose (control mode trim).
     pub trim: Option<TrimDesign>,
+    /// The positioning the bake chose (`[control] positioning`).
+    pub positioning: Option<PositioningDesign>,
     /// The load points \[kg\].
     pub load_points: Vec<f64>,
     /// The rest estimate of the tip mass (tables of more than one load
@@ -462,8 +469,10 @@ const COEFFICIENT_LIMIT: f64 = 60.0;
 /// the booms' oil drift measured with the telescope's (`oil_points.rs`);
 /// 24: table format 13, the force-equivalent ΔP (`area_ratios`), and
 /// every seeded play starting at a rest level drawn from its seed
-/// (`plant::REST_PRELOAD_RANGE_PA`).
-pub const BAKE_REVISION: u32 = 24;
+/// (`plant::REST_PRELOAD_RANGE_PA`); 25: table format 14, the booms'
+/// positioning onto the start of a spec that asks for it
+/// (`positioning_design.rs`).
+pub const BAKE_REVISION: u32 = 25;
 
 /// How many times a trim table's oil points are measured, each pass with
 /// the previous pass's offsets and drift in the table
@@ -1111,6 +1120,7 @@ fn table_spec(
         dp_allowed,
         sensor: SENSOR_CALIBRATION,
         area_ratio_q15: crane_core::PLAIN_DP,
+        positioning: crane_core::PositioningParams::default(),
         estimator: EstimatorSpec::PaperBezier(Vec::new()),
         observed_joints: if loads.varies() {
             OBSERVED_JOINTS_ANY_LOAD
@@ -1276,6 +1286,11 @@ pub fn bake_with(
             "bake of {name}: control mode trim needs the pressure-map estimator (the paper's Bezier estimator misses healthy runs by up to 0.3 rad, and a trim would act on that)"
         )));
     }
+    if plan.spec.positioning && settings.estimator == EstimatorChoice::PaperBezier {
+        return Err(SimError::Invalid(format!(
+            "bake of {name}: positioning needs the pressure-map estimator (it moves the booms by the rest estimate, which the paper's Bezier estimator misses by up to 0.3 rad)"
+        )));
+    }
     let (loads, requests) = tracking_requests(crane, settings);
     let commissioning = tracking_plan(traj, nominal, crane, settings, fingerprint)?;
     let (sessions_recorded, tracking_max) =
@@ -1340,9 +1355,23 @@ pub fn bake_with(
     if let Some(fit) = load_fit.as_mut() {
         crate::build::load_points::widen_range(&mut spec.load, fit, &loads, &rest_errors_kg);
     }
+    // the positioning on the finished table only: the bake's sessions
+    // play from their drawn starts, which is what each fit needs to see
+    let positioning = plan.spec.positioning.then(|| {
+        let design = positioning_design::design(
+            nominal,
+            crane.kinematics,
+            traj,
+            &spec.start_tolerance,
+            &settings.positioning,
+        );
+        spec.positioning = design.params;
+        design
+    });
     let table = encode_for_firmware(&spec, &name, crane)?;
     let recording = own_recording(points, &loads, crane);
     Ok(Baked {
+        positioning,
         plan,
         recording,
         fit,

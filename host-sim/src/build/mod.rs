@@ -24,6 +24,8 @@
 //! - [`residual_fit`]: the pressure-residual rule's models and limit, from
 //!   healthy runs of the finished table;
 //! - [`trim_design`]: the gains and bounds of a table's pressure-feedback trim;
+//! - [`positioning_design`]: the fields of a table's positioning of the
+//!   booms onto its start;
 //! - [`library`]: the library's tables and manifest;
 //! - [`library_image`]: the library as the image the board's library flash
 //!   region holds, and a commissioning-play region;
@@ -39,6 +41,7 @@ pub mod library;
 pub mod library_image;
 pub mod load_points;
 pub mod oil_points;
+pub mod positioning_design;
 pub mod provisional;
 pub mod recording;
 pub mod residual_fit;

@@ -120,7 +120,8 @@ fn sensor(channel: usize, from_tick: usize, kind: SensorFaultKind) -> Scenario {
 /// parabola and pile-to-bunk, which slews off its reference switch, with the
 /// calibrated pressure map; `parabola-trim` with the pressure-feedback
 /// trim, from its nominal start and with the inner boom resting 0.02 rad
-/// off, which the trim pulls in; the reference table `parabola-bezier`
+/// off, which the trim pulls in; pile-to-bunk with both booms resting
+/// 0.0195 rad off, which the positioning moves onto the start first; the reference table `parabola-bezier`
 /// with the paper's Bezier estimator); runs aborted by an open wire (sensor channel
 /// 3 reads 0 from 1.49 s after start), by the operator letting go of the
 /// dead-man 3.99 s after start, by the stop button held from 1.99 s
@@ -149,6 +150,14 @@ pub fn cases() -> Vec<GoldenCase> {
             [0.0, 0.02, 0.0, 0.0],
         ),
         plain("pile-to-bunk", "pile-to-bunk"),
+        // both booms resting 0.0195 rad below their start: 0.11 m at the
+        // tip, past the table's positioning threshold; moved onto the start
+        // before the table plays
+        resting_off(
+            "pile-to-bunk-positioned",
+            "pile-to-bunk",
+            [0.0, -0.0195, -0.0195, 0.0],
+        ),
         with(
             "parabola-open-wire",
             "parabola",

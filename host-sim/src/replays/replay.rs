@@ -435,7 +435,8 @@ pub fn replay_within(
     let mut events = EventLog::default();
     let mut contact = Contact::default();
     // the play session's length (`sessions::play_len`)
-    let max_ticks = max_play_ticks(header.sample_count as usize, scenario.start_at, false);
+    let max_ticks = max_play_ticks(header.sample_count as usize, scenario.start_at, false)
+        + positioning_ticks(&table, safety);
     let mut after_end = 0;
     let mut stuck = [None; 8];
     let max_ticks = scenario.end_at.map_or(max_ticks, |e| e.min(max_ticks));
@@ -494,6 +495,19 @@ pub fn replay_within(
                 .and_then(|a| a.pins())
         }),
     })
+}
+
+/// The longest the positioning before a start of `table` can take under
+/// `safety` \[ticks\]: every pass's longest move and settle, and the
+/// check's tick before the table plays.
+fn positioning_ticks(table: &crane_core::MotionTable<'_>, safety: &SafetyLimits) -> usize {
+    let p = table.positioning();
+    let move_ticks = safety
+        .max_positioning_move_us
+        .checked_div(table.header().table_period_us)
+        .unwrap_or(0)
+        .min(u32::from(u16::MAX)) as usize;
+    usize::from(p.passes) * (move_ticks + usize::from(p.settle_ticks)) + usize::from(p.passes > 0)
 }
 
 /// A replay's events as they happen: each state change (an abort with

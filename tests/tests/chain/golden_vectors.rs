@@ -41,7 +41,7 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         &out,
     )
     .unwrap();
-    assert_eq!(lines.len(), 19);
+    assert_eq!(lines.len(), 20);
     for line in &lines {
         let fields: Vec<&str> = line.split('\t').collect();
         let (name, motion) = (fields[0], fields[1]);
@@ -60,6 +60,15 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         assert_eq!(input.len(), HEADER_LEN + header.ticks as usize * INPUT_LEN);
 
         let (last, largest_trim) = replayed(name, &bytes, &input, &expected);
+        // the positioned case moves the booms before the table plays (its
+        // first running tick well after the start press); the others do
+        // not
+        let positioned = positioning_ticks(&bytes, &input);
+        assert_eq!(
+            positioned > 0,
+            name == "pile-to-bunk-positioned",
+            "{name}: {positioned} positioning ticks with valves open"
+        );
         match name {
             "parabola-trim-offset" => assert!(largest_trim > 500, "{largest_trim}"),
             "parabola-trim" => assert!(largest_trim > 0),
@@ -67,6 +76,30 @@ fn recorded_inputs_reproduce_the_expected_outputs_and_reasons() {
         }
         assert_reason(name, &last);
     }
+}
+
+/// Ticks of `input` replayed on `bytes` (zeroing as the board does)
+/// whose state is positioning with a valve open.
+fn positioning_ticks(bytes: &[u8], input: &[u8]) -> usize {
+    let header = VectorHeader::decode(input).unwrap();
+    let mut c = Controller::new(MotionTable::parse(bytes).unwrap(), header.period_us).unwrap();
+    let mut zero = KeyOnZero::default();
+    let mut count = 0;
+    for (k, rec) in input[HEADER_LEN..].chunks(INPUT_LEN).enumerate() {
+        let (readings, inputs) = decode_input(rec).unwrap();
+        if k < usize::from(ZERO_TICKS) {
+            zero.feed(Some(&readings));
+            continue;
+        }
+        if k == usize::from(ZERO_TICKS) {
+            let _ = c.set_zero(&zero);
+        }
+        let o = c.step(&readings, inputs);
+        if o.status.state == State::Positioning && o.valves.iter().any(|v| v.raw() != 0) {
+            count += 1;
+        }
+    }
+    count
 }
 
 /// The case `name`'s input records replayed through a fresh controller of
@@ -121,6 +154,7 @@ fn assert_reason(name: &str, last: &StepOutput) {
         | "parabola-trim"
         | "parabola-trim-offset"
         | "pile-to-bunk"
+        | "pile-to-bunk-positioned"
         | "parabola-empty-grapple"
         | "circle-rated-load"
         | "circle-hot-oil" => {
