@@ -9,7 +9,7 @@
 //! named fixed-point types ([`JointPos`], [`Pascal`], [`ValveCommand`],
 //! [`Kilograms`], [`Celsius`]). The modules a firmware or a host needs:
 //!
-//! - [`table`]: the motion table format v9 (`core/FORMAT.md`), a validating
+//! - [`table`]: the motion table format v14 (`core/FORMAT.md`), a validating
 //!   zero-copy reader; `encode` (feature `alloc`) writes it.
 //! - [`signature`]: the Ed25519 signature after each table, verified
 //!   against the keys a build trusts.
@@ -26,6 +26,8 @@
 //! - [`estimator`], [`load`], [`trim`]: the pressure map and the paper's
 //!   Bezier segments, the load points and the tip mass at rest, the
 //!   pressure-feedback trim.
+//! - [`positioning`]: a long-reach start's booms moved onto the table's
+//!   start before it plays.
 //! - `vector` (feature `vector`): golden-vector records (tick inputs and
 //!   outputs as bytes) for comparing the firmware with the host bit for bit.
 //!
