@@ -642,6 +642,20 @@ pub struct Controller<'a> {
 
 const NEUTRAL: [ValveCommand; JOINT_COUNT] = [ValveCommand::NEUTRAL; JOINT_COUNT];
 
+/// What stops a tick that opens the valves (running or positioning), in
+/// order: the operator's stop, the dead-man released, a reading out of
+/// range.
+#[inline(always)]
+fn stopped(inputs: OperatorInputs, sensor_fault: Option<Fault>) -> Option<Fault> {
+    if inputs.stop {
+        Some(Fault::OperatorStop)
+    } else if !inputs.enable {
+        Some(Fault::DeadManReleased)
+    } else {
+        sensor_fault
+    }
+}
+
 impl<'a> Controller<'a> {
     /// A controller playing `table` with control period `period_us`, within
     /// the firmware's [`SafetyLimits::FIRMWARE`].
@@ -713,13 +727,7 @@ impl<'a> Controller<'a> {
             oil_blend: Blend::default(),
             dp_zero: [Pascal(0); JOINT_COUNT],
             max_zero_offset: limits.max_zero_offset,
-            max_positioning_move_ticks: u16::try_from(
-                limits
-                    .max_positioning_move_us
-                    .checked_div(period_us)
-                    .unwrap_or(0),
-            )
-            .unwrap_or(u16::MAX),
+            max_positioning_move_ticks: limits.max_positioning_move_ticks(period_us),
             zero_fault: None,
             judged_nominal: [JointPos(0); JOINT_COUNT],
             table,
@@ -1220,11 +1228,7 @@ impl<'a> Controller<'a> {
         sensor_fault: Option<Fault>,
         dp: &[Pascal; JOINT_COUNT],
     ) {
-        if inputs.stop {
-            self.abort(Fault::OperatorStop);
-        } else if !inputs.enable {
-            self.abort(Fault::DeadManReleased);
-        } else if let Some(f) = sensor_fault {
+        if let Some(f) = stopped(inputs, sensor_fault) {
             self.abort(f);
         } else if self.positioning.starting {
             self.start_running();
@@ -1298,11 +1302,7 @@ impl<'a> Controller<'a> {
         sensors: &SensorReadings,
     ) -> ([ValveCommand; JOINT_COUNT], u32, Option<Estimate>) {
         let (mut valves, mut sample, mut shown_estimate) = (NEUTRAL, 0, None);
-        if inputs.stop {
-            self.abort(Fault::OperatorStop);
-        } else if !inputs.enable {
-            self.abort(Fault::DeadManReleased);
-        } else if let Some(f) = sensor_fault {
+        if let Some(f) = stopped(inputs, sensor_fault) {
             self.abort(f);
         } else {
             match self.position(self.tick) {

@@ -265,6 +265,17 @@ impl SafetyLimits {
         max_positioning_settle_us: u32::MAX,
     };
 
+    /// The longest positioning move at `period_us` \[ticks\]: the controller
+    /// cuts a longer one short.
+    pub fn max_positioning_move_ticks(&self, period_us: u32) -> u16 {
+        u16::try_from(
+            self.max_positioning_move_us
+                .checked_div(period_us)
+                .unwrap_or(0),
+        )
+        .unwrap_or(u16::MAX)
+    }
+
     /// The first field of `table` (played at `period_us`) that loosens a
     /// limit, by the name FORMAT.md gives it; `None` if every one holds.
     pub fn loosened_by(&self, table: &MotionTable<'_>, period_us: u32) -> Option<&'static str> {

@@ -341,9 +341,10 @@ fn the_firmware_bounds_the_positioning() {
         limited(&|p| p.settle_ticks = 501),
         Err("positioning_settle_ticks")
     );
-    // the move's bound: 2 s at 10 ms, whatever the deviation
+    // the move's bound: 2 s, 200 ticks at 10 ms, whatever the deviation
     let limits = SafetyLimits::FIRMWARE;
     assert_eq!(limits.max_positioning_move_us, 2_000_000);
+    assert_eq!(limits.max_positioning_move_ticks(10_000), 200);
 }
 
 proptest! {

@@ -164,16 +164,10 @@ pub fn design(
 }
 
 /// The tip's displacement per rad of joint `j` at `q0` in the booms' plane
-/// (outward from the slew axis, up) \[m per rad\]: a central difference of
-/// the forward kinematics over ±1 mrad.
+/// (outward from the slew axis, up) \[m per rad\]: the kinematics' position
+/// Jacobian's column, projected.
 fn tip_per_rad(kinematics: &Crane, q0: [f64; 4], j: usize) -> [f64; 2] {
-    const STEP_RAD: f64 = 1e-3;
-    let at = |delta: f64| {
-        let mut q = q0;
-        q[j] += delta;
-        kinematics.forward(&q)
-    };
-    let d = (at(STEP_RAD) - at(-STEP_RAD)) / (2.0 * STEP_RAD);
+    let d = kinematics.jacobian(&q0).column(j).into_owned();
     let tip = kinematics.forward(&q0);
     let reach = tip[0].hypot(tip[1]);
     let (c, s) = if reach > 0.0 {

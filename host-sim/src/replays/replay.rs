@@ -502,11 +502,7 @@ pub fn replay_within(
 /// check's tick before the table plays.
 fn positioning_ticks(table: &crane_core::MotionTable<'_>, safety: &SafetyLimits) -> usize {
     let p = table.positioning();
-    let move_ticks = safety
-        .max_positioning_move_us
-        .checked_div(table.header().table_period_us)
-        .unwrap_or(0)
-        .min(u32::from(u16::MAX)) as usize;
+    let move_ticks = usize::from(safety.max_positioning_move_ticks(table.header().table_period_us));
     usize::from(p.passes) * (move_ticks + usize::from(p.settle_ticks)) + usize::from(p.passes > 0)
 }
 
